@@ -1,0 +1,188 @@
+"""Relaxed hover solutions of the Monospinner, (4.9)-(4.12), by multi-start Newton.
+
+The hover conditions are four equations in the four unknowns ``(Omega, omega_BE^B)``. They are
+solved with CasADi's Newton rootfinder from a fixed set of starting points in one mapped call;
+every distinct converged root is reported, and the physical one is chosen by
+:func:`select_physical`. Having no hover solution is a normal outcome in design space (the
+hatched region of Fig. 4.6): :class:`HoverSolution` then has ``exists == False`` and a reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from symbolic.monospinner import N_PARAMETERS, hover_residual
+
+#: A root is converged when every residual is below this, relative to m||g|| (force) and
+#: m||g|| * 1 m (torque).
+CONVERGENCE_TOL = 1e-9
+#: Two roots are the same when their body rates differ by less than this fraction of |omega|.
+DISTINCT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class HoverCandidate:
+    """One converged root of the hover conditions."""
+
+    prop_speed: float  #: Omega, propeller speed relative to the body [rad/s]
+    omega_body: np.ndarray  #: omega_BE^B [rad/s]
+    thrust: float  #: f_P [N]
+    residual: float  #: max |residual| [N or N m]
+    physical: bool  #: positive thrust, turning the right way, upward thrust component
+    within_thrust_limit: bool  #: thrust <= the vehicle's maximum thrust
+
+
+@dataclass(frozen=True)
+class HoverSolution:
+    """Outcome of the hover search: the chosen solution, if any, and every root found."""
+
+    exists: bool
+    reason: str
+    candidates: tuple[HoverCandidate, ...] = field(default_factory=tuple)
+    chosen: HoverCandidate | None = None
+
+    @property
+    def omega_body(self) -> np.ndarray:
+        """Hover body rates of the chosen solution."""
+        return self._chosen().omega_body
+
+    @property
+    def thrust(self) -> float:
+        """Hover thrust of the chosen solution."""
+        return self._chosen().thrust
+
+    @property
+    def prop_speed(self) -> float:
+        """Propeller speed relative to the body of the chosen solution."""
+        return self._chosen().prop_speed
+
+    def _chosen(self) -> HoverCandidate:
+        if self.chosen is None:
+            raise ValueError(f"no hover solution: {self.reason}")
+        return self.chosen
+
+
+def start_directions(n: int = 12) -> np.ndarray:
+    """Unit vectors spread over the upper hemisphere (a Fibonacci lattice), shape (3, n)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 0.9 * k / n  # z in (0.1, 1): the thrust must have an upward component
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    rho = np.sqrt(1.0 - z**2)
+    return np.vstack([rho * np.cos(phi), rho * np.sin(phi), z])
+
+
+#: Multiples of the yaw-balance rate estimate used as starting magnitudes.
+START_SCALES = (0.6, 1.0, 1.6)
+
+
+@cache
+def _multistart(drag_law: str, n_starts: int) -> ca.Function:
+    """Mapped Newton solve: ``(Z0 [4 x n], p) -> (Z [4 x n], RES [4 x n])``."""
+    residual = hover_residual(drag_law)
+    newton = ca.rootfinder(
+        "hover_newton",
+        "fast_newton",
+        residual,
+        {"error_on_fail": False, "max_iter": 40, "abstol": 1e-13, "abstolStep": 1e-13},
+    )
+    z0 = ca.MX.sym("z0", 4)
+    p = ca.MX.sym("p", N_PARAMETERS)
+    z = newton(z0, p)
+    single = ca.Function("hover_single", [z0, p], [z, residual(z, p)])
+    return single.map("hover_multistart", "serial", n_starts, [1], [])
+
+
+def starting_points(p: np.ndarray) -> np.ndarray:
+    """Starting points (4 x n) for the hover search of the vehicle with parameters ``p``.
+
+    The body-rate magnitude is estimated from the yaw balance ``kappa m g = K_zz |omega|^2``
+    (the propeller torque balanced by the drag about z) and combined with the directions of
+    :func:`start_directions`; the propeller speed from ``f_P = m g``.
+    """
+    mass, kappa, kappa_f, gravity = p[0], p[13], p[14], p[16]
+    k_zz = max(p[12], 1e-12)
+    magnitude = np.sqrt(max(kappa, 1e-6) * mass * gravity / k_zz)
+    dirs = start_directions()
+    rates = np.hstack([s * magnitude * dirs for s in START_SCALES])
+    w_p = np.sqrt(mass * gravity / kappa_f)
+    return np.vstack([rates[2] + w_p, rates])
+
+
+def select_physical(candidates: list[HoverCandidate]) -> HoverCandidate | None:
+    """The documented selection rule for the hover solution.
+
+    A candidate is *physical* if its thrust is positive (the propeller turns in its designed
+    sense relative to the air, ``Omega > r_B``) and its thrust has an upward component
+    (``n_P . omega > 0``, implied by (4.11) with positive thrust). Among the physical
+    candidates within the thrust limit, the one with the smallest thrust is chosen: it leaves
+    the largest control margin. Returns ``None`` when there is none.
+    """
+    usable = [c for c in candidates if c.physical and c.within_thrust_limit]
+    return min(usable, key=lambda c: c.thrust) if usable else None
+
+
+def solve_hover(
+    p: np.ndarray, drag_law: str = "norm", max_thrust: float | None = None
+) -> HoverSolution:
+    """Find the relaxed hover solutions (4.11)-(4.12) of one vehicle.
+
+    Parameters
+    ----------
+    p
+        Parameter vector, layout :data:`symbolic.monospinner.PARAMETERS`.
+    drag_law
+        Airframe drag law, see :data:`symbolic.monospinner.DRAG_LAWS`.
+    max_thrust
+        Maximum propeller thrust [N]; ``None`` means unlimited.
+
+    Returns
+    -------
+    HoverSolution
+        All distinct converged roots and the one chosen by :func:`select_physical`.
+    """
+    p = np.asarray(p, dtype=float).ravel()
+    z0 = starting_points(p)
+    solve = _multistart(drag_law, z0.shape[1])
+    z, res = (np.asarray(a) for a in solve(z0, p))
+    scale = np.array([1.0, 1.0, 1.0, 1.0]) * p[0] * p[16]
+    candidates: list[HoverCandidate] = []
+    for k in range(z.shape[1]):
+        zk, rk = z[:, k], res[:, k]
+        if not (np.all(np.isfinite(zk)) and np.all(np.isfinite(rk))):
+            continue
+        if np.max(np.abs(rk) / scale) > CONVERGENCE_TOL:
+            continue
+        omega = zk[1:4]
+        if any(
+            np.linalg.norm(omega - c.omega_body) <= DISTINCT_TOL * np.linalg.norm(omega)
+            for c in candidates
+        ):
+            continue
+        w_p = zk[0] - omega[2]
+        thrust = p[14] * w_p * abs(w_p)
+        physical = bool(thrust > 0.0 and omega[2] > 0.0)
+        candidates.append(
+            HoverCandidate(
+                prop_speed=float(zk[0]),
+                omega_body=omega,
+                thrust=float(thrust),
+                residual=float(np.max(np.abs(rk))),
+                physical=physical,
+                within_thrust_limit=max_thrust is None or thrust <= max_thrust,
+            )
+        )
+    candidates.sort(key=lambda c: c.thrust)
+    chosen = select_physical(candidates)
+    if chosen is not None:
+        return HoverSolution(True, "ok", tuple(candidates), chosen)
+    if not candidates:
+        reason = "no root of the hover conditions (4.11)-(4.12) found"
+    elif not any(c.physical for c in candidates):
+        reason = "roots found, but none with positive upward thrust"
+    else:
+        reason = f"every physical root needs more than the maximum thrust {max_thrust:g} N"
+    return HoverSolution(False, reason, tuple(candidates), None)

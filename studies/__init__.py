@@ -1,0 +1,11 @@
+"""Reproduced results of the thesis, one module per figure or table.
+
+Each study module exposes ``run(out_dir, quick=False, progress=True) -> dict`` that writes its
+figures and files into ``out_dir`` and returns the machine-readable summary, and a ``TITLE``.
+``omnispin study NAME`` runs the module registered under ``NAME`` in :data:`STUDIES`.
+"""
+
+STUDIES: dict[str, str] = {
+    "monospinner-fit": "studies.monospinner_fit",
+    "monospinner-cases": "studies.monospinner_cases",
+}

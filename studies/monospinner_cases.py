@@ -1,0 +1,130 @@
+"""The three special cases of the Monospinner's controllability (Part A, 3.2 and app. 10).
+
+``omnispin study monospinner-cases`` draws random vehicles of each case, runs the toolbox's
+numerical pipeline on each (hover solver, AD linearization, PBH test, U-tests), compares the
+hover solution with the case's closed form, and puts the verdicts next to the thesis's claims
+and the SymPy determinants. It prints and saves the table (``cases.md``, ``cases.csv``).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from tqdm import tqdm
+
+from toolbox.monospinner.analysis import analyze
+from toolbox.monospinner.special_cases import (
+    case1_hover,
+    case1_symbolic,
+    case2_hover,
+    case3_hover,
+    random_case_vehicle,
+    structural_ui_determinant,
+)
+
+TITLE = "Special cases of the reduced-state controllability (Part A, section 3.2)"
+
+CLAIMS = {
+    1: ("planar object, offset thrust", True),
+    2: ("cylinder, diag(Phi, Theta, Theta)", False),
+    3: ("thrust through the centre of mass", False),
+}
+CLOSED_FORM = {1: case1_hover, 2: case2_hover, 3: case3_hover}
+
+
+def evaluate_case(case: int, n: int, seed: int, progress: bool = False) -> dict[str, Any]:
+    """Run the pipeline on ``n`` random vehicles of one case and tally the verdicts."""
+    rng = np.random.default_rng([seed, case])
+    tally = {"hover_found": 0, "stabilizable": 0, "controllable": 0, "u_tests_agree": 0}
+    hover_error, ui_ranks = [], []
+    for _ in tqdm(range(n), desc=f"case {case}", disable=not progress, leave=False):
+        vehicle = random_case_vehicle(case, rng)
+        analysis = analyze(vehicle)
+        if not analysis.hover.exists or analysis.controllability is None:
+            continue
+        tally["hover_found"] += 1
+        exact = CLOSED_FORM[case](vehicle)
+        hover_error.append(
+            float(np.linalg.norm(analysis.hover.omega_body - exact.omega_body))
+            / float(np.linalg.norm(exact.omega_body))
+        )
+        ctrl = analysis.controllability
+        tally["stabilizable"] += ctrl.reduced.stabilizable
+        tally["controllable"] += ctrl.reduced.controllable
+        tally["u_tests_agree"] += (
+            ctrl.u_tests.stabilizable == ctrl.reduced.stabilizable
+            and ctrl.u_tests.controllable == ctrl.reduced.controllable
+        )
+        ui_ranks.append(ctrl.u_tests.Ui_rank)
+    shape, claim = CLAIMS[case]
+    return {
+        "case": case,
+        "shape": shape,
+        "thesis_stabilizable": claim,
+        "vehicles": n,
+        **tally,
+        "hover_max_rel_error_vs_closed_form": max(hover_error) if hover_error else None,
+        "Ui_rank_min": min(ui_ranks) if ui_ranks else None,
+        "Ui_rank_max": max(ui_ranks) if ui_ranks else None,
+        "agrees_with_thesis": tally["hover_found"] == n
+        and tally["stabilizable"] == (n if claim else 0),
+    }
+
+
+def symbolic_results() -> dict[str, str]:
+    """The SymPy determinants of appendix 10 as strings."""
+    case1 = case1_symbolic()
+    return {
+        "case1_det_U0": str(case1["det_U0"]),
+        "case1_det_Ui": str(case1["det_Ui"]),
+        "case1_det_ctrb": str(case1["det_ctrb"]),
+        "case2_det_Ui": str(structural_ui_determinant(2)),
+        "case3_det_Ui": str(structural_ui_determinant(3)),
+    }
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """Markdown table of the per-case results."""
+    header = (
+        "| case | shape | thesis: stabilizable | vehicles | hover found | stabilizable "
+        "| controllable | U-tests agree with PBH | Ui rank | hover vs closed form |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    body = ""
+    for r in rows:
+        err = r["hover_max_rel_error_vs_closed_form"]
+        body += (
+            f"| {r['case']} | {r['shape']} | {'yes' if r['thesis_stabilizable'] else 'no'} "
+            f"| {r['vehicles']} | {r['hover_found']} | {r['stabilizable']} "
+            f"| {r['controllable']} | {r['u_tests_agree']} "
+            f"| {r['Ui_rank_min']}-{r['Ui_rank_max']} "
+            f"| {'-' if err is None else f'{err:.1e}'} |\n"
+        )
+    return header + body
+
+
+def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0) -> dict[str, Any]:
+    """Evaluate the three cases, write the table and return the summary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n = 20 if quick else 300
+    rows = [evaluate_case(case, n, seed, progress) for case in (1, 2, 3)]
+    symbolic = symbolic_results()
+    text = table(rows)
+    text += "\nSymbolic determinants (SymPy, appendix 10):\n\n"
+    text += "".join(f"- `{k}` = `{v}`\n" for k, v in symbolic.items())
+    (out_dir / "cases.md").write_text(text)
+    with (out_dir / "cases.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(text)
+    return {
+        "cases": rows,
+        "symbolic": symbolic,
+        "case1_det_Ui_vanishes_only_for_D_1": sp.solve(case1_symbolic()["det_Ui"], "D") == [1],
+        "seed": seed,
+    }

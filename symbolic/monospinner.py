@@ -1,0 +1,335 @@
+"""Monospinner dynamics as CasADi Functions (thesis Part A, (4.1)-(4.31), (4.42)).
+
+Sign conventions (see ``docs/monospinner.md``):
+
+* The B-frame has its z-axis along the propeller axis, ``n_P^B = (0, 0, 1)``, and the motor
+  arm along x.
+* The propeller is left-handed and turns at ``omega_PB^B = (0, 0, -Omega)`` (4.3). Its speed
+  relative to the air (the inertial frame) is ``w_P = -(omega_PE . n_P) = Omega - r_B``.
+* Thrust acts along ``+n_P`` with ``f_P = kappa_f * w_P * |w_P|``. This is (4.5) with the sign
+  slip of the printed text corrected: as printed, (4.5) is negative for the propeller of (4.3).
+* The propeller's drag torque acts on the body along ``+n_P``, ``tau_P = kappa * f_P`` (4.6);
+  in hover it is balanced by the airframe drag torque (4.7), so ``r_B > 0``.
+* The propeller's spin-axis inertia ``I_P`` enters (4.2) through the angular momentum
+  ``I_P omega_PE = -I_P w_P n_P`` and its gyroscopic term. Its spin acceleration
+  ``I_P d(omega_PE . n_P)/dt`` is neglected, as in the thesis's (4.57), where the thrust
+  command enters the augmented model only through the motor state.
+
+Everything is parametrised by a numeric parameter vector (layout :data:`PARAMETERS`), so each
+Function is built once per vehicle structure (drag law) and reused for every vehicle of a
+design study. Jacobians are taken by CasADi's algorithmic differentiation.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+
+from symbolic.rotations import euler_rate_matrix, euler_ypr_matrix
+
+#: Layout of the parameter vector ``p`` used by every Function of this module.
+PARAMETERS: tuple[str, ...] = (
+    "mass",  # m [kg]
+    "I_xx", "I_yy", "I_zz", "I_xy", "I_xz", "I_yz",  # I_B^B [kg m^2]
+    "r_P_x", "r_P_y", "r_P_z",  # r_P^B [m]
+    "K_d_xx", "K_d_yy", "K_d_zz",  # K_d^B diagonal (4.8) [N m s^2]
+    "kappa",  # torque-to-thrust ratio (4.6) [m]
+    "kappa_f",  # thrust coefficient (4.5) [N s^2]
+    "I_P",  # propeller inertia about its spin axis [kg m^2]
+    "gravity",  # ||g|| [m s^-2]
+    "tau_mot",  # motor time constant (4.42) [s]
+)  # fmt: skip
+N_PARAMETERS = len(PARAMETERS)
+
+#: Airframe drag-torque laws: "norm" is (4.7), "yaw" is the yaw-only law (4.41) of case 1.
+DRAG_LAWS: tuple[str, ...] = ("norm", "yaw")
+
+#: Names of the twelve C/L-frame states (4.32).
+STATES: tuple[str, ...] = (
+    "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "p", "q", "r",
+)  # fmt: skip
+#: Index of the yaw state, removed in the reduced system (4.36).
+YAW_INDEX = 8
+
+E_Z = ca.DM([0.0, 0.0, 1.0])
+
+
+class Params:
+    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
+
+    def __init__(self, p: ca.SX) -> None:
+        self.mass = p[0]
+        self.inertia = ca.vertcat(
+            ca.horzcat(p[1], p[4], p[5]),
+            ca.horzcat(p[4], p[2], p[6]),
+            ca.horzcat(p[5], p[6], p[3]),
+        )
+        self.r_P = p[7:10]
+        self.K_d = p[10:13]
+        self.kappa = p[13]
+        self.kappa_f = p[14]
+        self.I_P = p[15]
+        self.gravity = p[16]
+        self.tau_mot = p[17]
+
+
+def _check_drag_law(drag_law: str) -> None:
+    if drag_law not in DRAG_LAWS:
+        raise ValueError(f"drag_law must be one of {DRAG_LAWS}, got {drag_law!r}")
+
+
+def drag_torque(omega_B: ca.SX, par: Params, drag_law: str) -> ca.SX:
+    """Airframe drag torque: (4.7)-(4.8) for ``"norm"``, (4.41) for ``"yaw"``."""
+    if drag_law == "norm":
+        return -ca.norm_2(omega_B) * (par.K_d * omega_B)
+    r = omega_B[2]
+    return ca.vertcat(0, 0, -par.K_d[2] * r * ca.fabs(r))
+
+
+def prop_air_speed(f_P: ca.SX, par: Params) -> ca.SX:
+    """Propeller speed relative to the air, ``w_P`` with ``f_P = kappa_f w_P |w_P|`` (4.5)."""
+    return ca.sign(f_P) * ca.sqrt(ca.fabs(f_P) / par.kappa_f)
+
+
+def body_rate_derivative(
+    omega_B: ca.SX, f_P: ca.SX, w_P: ca.SX, par: Params, drag_law: str
+) -> ca.SX:
+    """Angular acceleration from the Euler equation (4.2), expressed in B.
+
+    Parameters
+    ----------
+    omega_B
+        Body rates ``omega_BE^B``.
+    f_P
+        Propeller thrust.
+    w_P
+        Propeller speed relative to the air; its angular momentum is ``-I_P w_P n_P``.
+    par
+        Parameter views.
+    drag_law
+        One of :data:`DRAG_LAWS`.
+    """
+    momentum = ca.mtimes(par.inertia, omega_B) - par.I_P * w_P * E_Z
+    torque = (
+        ca.cross(par.r_P, E_Z) * f_P
+        + E_Z * par.kappa * f_P
+        + drag_torque(omega_B, par, drag_law)
+    )
+    return ca.solve(par.inertia, torque - ca.cross(omega_B, momentum))
+
+
+@cache
+def hover_residual(drag_law: str = "norm") -> ca.Function:
+    """Residual of the relaxed hover conditions (4.10)/(4.11) and (4.12).
+
+    Inputs ``z = (Omega, omega_BE^B)`` (propeller speed relative to the body and body rates)
+    and ``p``; output the four residuals: vertical force balance ``f_P n_P.n_a - m||g||`` [N]
+    and the hover Euler equation (4.12) [N m]. The vertical balance uses ``n_a = omega/|omega|``
+    (4.9), which excludes the trivial root ``omega = 0``.
+    """
+    _check_drag_law(drag_law)
+    z = ca.SX.sym("z", 4)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    omega_B = z[1:4]
+    w_P = z[0] - omega_B[2]
+    f_P = par.kappa_f * w_P * ca.fabs(w_P)
+    vertical = f_P * omega_B[2] / ca.norm_2(omega_B) - par.mass * par.gravity
+    momentum = ca.mtimes(par.inertia, omega_B) - par.I_P * w_P * E_Z
+    euler = (
+        ca.cross(omega_B, momentum)
+        - ca.cross(par.r_P, E_Z) * f_P
+        - E_Z * par.kappa * f_P
+        - drag_torque(omega_B, par, drag_law)
+    )
+    return ca.Function(
+        "monospinner_hover_residual", [z, p], [ca.vertcat(vertical, euler)], ["z", "p"], ["res"]
+    )
+
+
+def c_frame_rotation(omega_bar_B: ca.SX) -> ca.SX:
+    """Rotation ``R^CB`` of the C-frame, (4.13)-(4.14), with ``n_P,x^C < 0``.
+
+    The C-frame's z-axis is ``n_a`` (4.9) and ``n_P^C`` has no y component (4.14). The sign of
+    the x-axis, left free by (4.14), is fixed so that ``n_P,x^C < 0``, as the thesis's numbers
+    (4.56), (4.59) imply. When ``n_P`` is parallel to ``n_a`` (thrust through the centre of
+    mass, case 3) the x-axis is the projection of the B-frame's x-axis instead.
+    """
+    n_a = omega_bar_B / ca.norm_2(omega_bar_B)
+    tangential = E_Z - ca.dot(E_Z, n_a) * n_a
+    norm_t = ca.norm_2(tangential)
+    fallback = ca.DM([1.0, 0.0, 0.0]) - n_a[0] * n_a
+    e_x = ca.if_else(
+        norm_t > 1e-9,
+        -tangential / ca.fmax(norm_t, 1e-300),
+        fallback / ca.norm_2(fallback),
+    )
+    e_y = ca.cross(n_a, e_x)
+    return ca.vertcat(e_x.T, e_y.T, n_a.T)
+
+
+def _c_frame_rhs(
+    x: ca.SX, f_P: ca.SX, par: Params, R_CB: ca.SX, omega_bar: ca.SX, drag_law: str
+) -> ca.SX:
+    """Twelve-state dynamics (4.21), (4.23), (4.31), (4.2) in the C- and L-frames."""
+    s, v, eul, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    R_CL = euler_ypr_matrix(eul[0], eul[1], eul[2])
+    n_P_C = ca.mtimes(R_CB, E_Z)
+    g_C = ca.mtimes(R_CL, ca.vertcat(0, 0, -par.gravity))
+    s_dot = v - ca.cross(w, s)
+    v_dot = n_P_C * f_P / par.mass + g_C - ca.cross(w, v)
+    omega_CL = w - ca.mtimes(R_CL, ca.vertcat(0, 0, omega_bar))
+    eul_dot = ca.mtimes(euler_rate_matrix(eul[0], eul[1]), omega_CL)
+    w_B = ca.mtimes(R_CB.T, w)
+    w_dot = ca.mtimes(
+        R_CB, body_rate_derivative(w_B, f_P, prop_air_speed(f_P, par), par, drag_law)
+    )
+    return ca.vertcat(s_dot, v_dot, eul_dot, w_dot)
+
+
+@cache
+def c_frame_dynamics(drag_law: str = "norm") -> ca.Function:
+    """Twelve-state model in the C/L-frames with the thrust as input.
+
+    Inputs ``x`` (12, :data:`STATES`), ``f_P``, ``p`` and ``omega_bar_B`` (the hover body
+    rates, which define the C-frame (4.13)-(4.14) and the L-frame rate (4.16)); output
+    ``x_dot``.
+    """
+    _check_drag_law(drag_law)
+    x = ca.SX.sym("x", 12)
+    f_P = ca.SX.sym("f_P")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    omega_bar_B = ca.SX.sym("omega_bar_B", 3)
+    R_CB = c_frame_rotation(omega_bar_B)
+    rhs = _c_frame_rhs(x, f_P, Params(p), R_CB, ca.norm_2(omega_bar_B), drag_law)
+    return ca.Function(
+        "monospinner_c_frame",
+        [x, f_P, p, omega_bar_B],
+        [rhs],
+        ["x", "f_P", "p", "omega_bar_B"],
+        ["x_dot"],
+    )
+
+
+def quaternion_to_rotation(q: ca.SX) -> ca.SX:
+    """Rotation matrix ``R^EB`` (B-coordinates to E-coordinates) of a unit quaternion (w,x,y,z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+#: Names of the states of the inertial-frame model :func:`inertial_dynamics`.
+INERTIAL_STATES: tuple[str, ...] = (
+    "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "q_w", "q_x", "q_y", "q_z", "p_B", "q_B", "r_B",
+    "f_P",
+)  # fmt: skip
+
+
+@cache
+def inertial_dynamics(drag_law: str = "norm") -> ca.Function:
+    """Full nonlinear model (4.1)-(4.8) with the motor state (4.42), for simulation.
+
+    State (14, :data:`INERTIAL_STATES`): position and velocity in E, the attitude quaternion
+    of B relative to E (no Euler-angle singularity), body rates ``omega_BE^B`` and the thrust
+    ``f_P``. Input: the thrust command ``f_com``. The quaternion derivative carries a term
+    that pulls its norm back to one, so integration drift does not accumulate.
+    """
+    _check_drag_law(drag_law)
+    x = ca.SX.sym("x", 14)
+    f_com = ca.SX.sym("f_com")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    v, q, w_B, f_P = x[3:6], x[6:10], x[10:13], x[13]
+    R_EB = quaternion_to_rotation(q)
+    a = ca.mtimes(R_EB, E_Z) * f_P / par.mass + ca.vertcat(0, 0, -par.gravity)
+    omega_quat = ca.vertcat(
+        ca.horzcat(0, -w_B[0], -w_B[1], -w_B[2]),
+        ca.horzcat(w_B[0], 0, w_B[2], -w_B[1]),
+        ca.horzcat(w_B[1], -w_B[2], 0, w_B[0]),
+        ca.horzcat(w_B[2], w_B[1], -w_B[0], 0),
+    )
+    q_dot = 0.5 * ca.mtimes(omega_quat, q) + (1 - ca.dot(q, q)) * q
+    w_dot = body_rate_derivative(w_B, f_P, prop_air_speed(f_P, par), par, drag_law)
+    f_dot = (f_com - f_P) / par.tau_mot
+    return ca.Function(
+        "monospinner_inertial",
+        [x, f_com, p],
+        [ca.vertcat(v, a, q_dot, w_dot, f_dot)],
+        ["x", "f_com", "p"],
+        ["x_dot"],
+    )
+
+
+@cache
+def linearization(drag_law: str = "norm") -> ca.Function:
+    """Equilibrium (4.25)-(4.27) and the linearizations (4.33)-(4.36), (4.43) about hover.
+
+    Inputs ``p`` and ``omega_bar_B`` (a hover solution's body rates). Outputs:
+
+    ``f_bar``
+        Equilibrium thrust (4.11).
+    ``x_bar``
+        Twelve-state equilibrium (4.27).
+    ``R_CB``, ``n_P_C``
+        The C-frame (4.13)-(4.14) and the thrust direction in it.
+    ``A``, ``B``
+        Twelve-state linearization (4.33)-(4.34), input ``u = f_P - f_bar``.
+    ``A11``, ``B1``
+        Reduced system (4.36): yaw removed.
+    ``A_c``, ``B_c``
+        Reduced system augmented with the motor state (4.43), input ``u = f_com - f_bar``;
+        state order (4.58).
+    ``A_S``, ``B_S``
+        Linearization of the Euler equation (4.2) in the C-frame (blocks of (4.34)).
+    """
+    _check_drag_law(drag_law)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    omega_bar_B = ca.SX.sym("omega_bar_B", 3)
+    par = Params(p)
+    omega_bar = ca.norm_2(omega_bar_B)
+    f_bar = par.mass * par.gravity * omega_bar / omega_bar_B[2]  # (4.11) with n_P^B = e_z
+    R_CB = c_frame_rotation(omega_bar_B)
+    n_P_C = ca.mtimes(R_CB, E_Z)
+    v_y = -f_bar * n_P_C[0] / (omega_bar * par.mass)  # (4.25)
+    s_x = v_y / omega_bar  # (4.26)
+    x_bar = ca.vertcat(s_x, 0, 0, 0, v_y, 0, 0, 0, 0, 0, 0, omega_bar)
+
+    x = ca.SX.sym("x", 12)
+    f_P = ca.SX.sym("f_P")
+    f_com = ca.SX.sym("f_com")
+    rhs = _c_frame_rhs(x, f_P, par, R_CB, omega_bar, drag_law)
+    rhs_motor = ca.vertcat(rhs, (f_com - f_P) / par.tau_mot)  # (4.42)
+    point = (ca.vertcat(x, f_P, f_com), ca.vertcat(x_bar, f_bar, f_bar))
+    A = ca.substitute(ca.jacobian(rhs, x), *point)
+    B = ca.substitute(ca.jacobian(rhs, f_P), *point)
+    keep = [i for i in range(12) if i != YAW_INDEX]
+    A11 = A[keep, keep]
+    B1 = B[keep, 0]
+    keep_c = [*keep, 12]
+    A_c = ca.substitute(ca.jacobian(rhs_motor, ca.vertcat(x, f_P)), *point)[keep_c, keep_c]
+    B_c = ca.substitute(ca.jacobian(rhs_motor, f_com), *point)[keep_c, 0]
+    outputs = {
+        "f_bar": f_bar,
+        "x_bar": x_bar,
+        "R_CB": R_CB,
+        "n_P_C": n_P_C,
+        "A": A,
+        "B": B,
+        "A11": A11,
+        "B1": B1,
+        "A_c": A_c,
+        "B_c": B_c,
+        "A_S": A[9:12, 9:12],
+        "B_S": B[9:12, 0],
+    }
+    return ca.Function(
+        "monospinner_linearization",
+        [p, omega_bar_B],
+        list(outputs.values()),
+        ["p", "omega_bar_B"],
+        list(outputs.keys()),
+    )

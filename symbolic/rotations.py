@@ -1,0 +1,53 @@
+"""Rotation helpers shared by the models, written for CasADi SX/MX and NumPy alike.
+
+The elementary rotations follow the thesis's passive (coordinate-transformation) convention
+(4.18)-(4.20): ``R_x(phi)`` maps coordinates in the rotated frame's parent into the rotated
+frame.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+
+def skew(a: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
+    """Return the cross-product matrix [[a x]] with [[a x]] b = a x b."""
+    return ca.vertcat(
+        ca.horzcat(0, -a[2], a[1]),
+        ca.horzcat(a[2], 0, -a[0]),
+        ca.horzcat(-a[1], a[0], 0),
+    )
+
+
+def rot_x(phi):
+    """Elementary rotation (4.18)."""
+    c, s = ca.cos(phi), ca.sin(phi)
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, s), ca.horzcat(0, -s, c))
+
+
+def rot_y(theta):
+    """Elementary rotation (4.19)."""
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(ca.horzcat(c, 0, -s), ca.horzcat(0, 1, 0), ca.horzcat(s, 0, c))
+
+
+def rot_z(psi):
+    """Elementary rotation (4.20)."""
+    c, s = ca.cos(psi), ca.sin(psi)
+    return ca.vertcat(ca.horzcat(c, s, 0), ca.horzcat(-s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def euler_ypr_matrix(phi, theta, psi):
+    """Yaw-pitch-roll rotation R = R_x(phi) R_y(theta) R_z(psi) of (4.17)."""
+    return ca.mtimes([rot_x(phi), rot_y(theta), rot_z(psi)])
+
+
+def euler_rate_matrix(phi, theta):
+    """Map from body rates to yaw-pitch-roll Euler-angle rates, the matrix of (4.29)."""
+    sp, cp = ca.sin(phi), ca.cos(phi)
+    tt, ct = ca.tan(theta), ca.cos(theta)
+    return ca.vertcat(
+        ca.horzcat(1, sp * tt, cp * tt),
+        ca.horzcat(0, cp, -sp),
+        ca.horzcat(0, sp / ct, cp / ct),
+    )

@@ -1,0 +1,110 @@
+"""Parameter-file validation and the ``omnispin monospinner analyze`` command."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import tomli_w
+
+from toolbox.cli.main import main
+from toolbox.monospinner.params import MonospinnerParams
+from toolbox.params import ParameterError
+
+
+def write_variant(tmp_path, reference, **changes):
+    data = reference.to_dict()
+    for key, value in changes.items():
+        if value is None:
+            data["vehicle"].pop(key)
+        else:
+            data["vehicle"][key] = value
+    path = tmp_path / "vehicle.toml"
+    path.write_text(tomli_w.dumps(data))
+    return path
+
+
+BAD = [
+    ("mass_kg", -0.2, "vehicle.mass_kg", "> 0"),
+    ("mass_kg", "heavy", "vehicle.mass_kg", "number"),
+    ("mass_kg", float("nan"), "vehicle.mass_kg", "finite"),
+    ("inertia_kg_m2", [[1e-3, 1e-4, 0], [0, 2e-3, 0], [0, 0, 2.5e-3]], "vehicle.inertia_kg_m2",
+     "symmetric"),
+    ("inertia_kg_m2", [[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 3e-3]], "vehicle.inertia_kg_m2",
+     "triangle"),
+    ("inertia_kg_m2", [[1e-3, 0, 0], [0, -1e-3, 0], [0, 0, 1e-3]], "vehicle.inertia_kg_m2",
+     "positive definite"),
+    ("inertia_kg_m2", [[1e-3, 0], [0, 1e-3]], "vehicle.inertia_kg_m2", "3x3"),
+    ("prop_position_m", [0.1, 0.0], "vehicle.prop_position_m", "3 numbers"),
+    ("drag_coefficients_N_m_s2", [7e-5, -1e-5, 7e-5], "vehicle.drag_coefficients_N_m_s2[1]",
+     ">= 0"),
+    ("torque_ratio_m", 0.0, "vehicle.torque_ratio_m", "> 0"),
+    ("thrust_coefficient_N_s2", None, "vehicle.thrust_coefficient_N_s2", "required"),
+    ("motor_time_constant_s", float("inf"), "vehicle.motor_time_constant_s", "finite"),
+    ("drag_law", "cubic", "vehicle.drag_law", "one of"),
+    ("mass_gram", 208, "vehicle.mass_gram", "not a known field"),
+]
+
+
+@pytest.mark.parametrize("key, value, field, constraint", BAD)
+def test_bad_parameter_files_name_the_field(tmp_path, reference, key, value, field, constraint):
+    path = write_variant(tmp_path, reference, **{key: value})
+    with pytest.raises(ParameterError) as err:
+        MonospinnerParams.from_toml(path)
+    assert err.value.field == field
+    assert constraint in err.value.constraint
+
+
+def test_cli_rejects_bad_file_with_one_line_and_status_2(tmp_path, reference):
+    path = write_variant(tmp_path, reference, mass_kg=-1.0)
+    proc = subprocess.run(
+        [sys.executable, "-m", "toolbox.cli.main", "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "vehicle.mass_kg" in lines[0] and "> 0" in lines[0]
+
+
+def test_cli_missing_file_and_bad_toml(tmp_path, capsys):
+    assert main(["monospinner", "analyze", "--params", str(tmp_path / "none.toml")]) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle\nmass_kg = ")
+    assert main(["monospinner", "analyze", "--params", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "file not found" in err and "not valid TOML" in err
+
+
+def test_analyze_json_keys(capsys, reference_analysis):
+    assert main(["monospinner", "analyze", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    hover = out["hover"]
+    assert len(hover["omega_body"]) == 3
+    assert np.allclose(hover["omega_body"], reference_analysis.hover.omega_body)
+    for key in ("thrust", "prop_speed", "radius", "speed"):
+        assert isinstance(hover[key], float)
+    assert hover["radius"] == pytest.approx(reference_analysis.linearization.radius)
+    assert all(len(z) == 2 for z in out["eigenvalues"]) and len(out["eigenvalues"]) == 12
+    assert out["reduced_controllable"] is True and out["reduced_stabilizable"] is True
+    assert out["full_state_stabilizable"] is False
+    assert out["u_tests"]["U0_rank"] == 4 and out["u_tests"]["Ui_rank"] == 4
+    assert {m["rank"] for m in out["pbh"]["full"]["modes"]} == {11, 12}
+
+
+def test_no_hover_solution_is_reported_not_raised(tmp_path, reference, capsys):
+    path = write_variant(tmp_path, reference, max_thrust_N=1.0)  # below m g
+    assert main(["monospinner", "analyze", "--params", str(path), "--json"]) == 3
+    out = json.loads(capsys.readouterr().out)
+    assert out["hover"]["exists"] is False
+    assert "maximum thrust" in out["hover"]["reason"]
+    assert out["eigenvalues"] is None
+    assert main(["monospinner", "analyze", "--params", str(path)]) == 3
+    assert "NO HOVER SOLUTION" in capsys.readouterr().out
+
+
+def test_readable_report(capsys):
+    assert main(["monospinner", "analyze"]) == 0
+    text = capsys.readouterr().out
+    assert "Hover solution" in text and "stabilizable" in text

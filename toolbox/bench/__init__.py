@@ -1,0 +1,10 @@
+"""Benchmarks run by ``omnispin bench NAME``.
+
+:data:`BENCHMARKS` maps a name to ``"module:function"``; the function takes ``quick: bool``
+and returns a JSON-serialisable dict of measured medians (seconds) and the targets they are
+compared with.
+"""
+
+BENCHMARKS: dict[str, str] = {
+    "analyze": "toolbox.bench.analyze:bench_analyze",
+}

@@ -1,0 +1,27 @@
+"""``omnispin bench NAME``: run a registered benchmark and print its measurements as JSON."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+
+from toolbox.bench import BENCHMARKS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``bench`` command."""
+    parser = subparsers.add_parser(
+        "bench", help="run a benchmark", description="Run a benchmark and print JSON."
+    )
+    parser.add_argument("name", choices=sorted(BENCHMARKS), help="benchmark to run")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark ``args.name``."""
+    module, function = BENCHMARKS[args.name].split(":")
+    result = getattr(importlib.import_module(module), function)(quick=args.quick)
+    print(json.dumps(result, indent=2))
+    return 0

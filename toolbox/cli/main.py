@@ -1,0 +1,60 @@
+"""Entry point of the ``omnispin`` command.
+
+Each command group lives in its own module of :mod:`toolbox.cli` and exposes
+``register(subparsers)``, which adds its parser and sets ``func`` (a callable taking the parsed
+arguments and returning the exit status). Bad input is reported as one line on stderr with exit
+status 2 and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from toolbox import __version__
+from toolbox.params import ParameterError
+
+#: Modules of :mod:`toolbox.cli` that register a command group, in help order.
+COMMAND_MODULES: tuple[str, ...] = (
+    "toolbox.cli.demo",
+    "toolbox.cli.monospinner",
+    "toolbox.cli.study",
+    "toolbox.cli.bench",
+)
+
+
+class UsageError(Exception):
+    """Invalid command-line input that argparse cannot detect (reported with exit status 2)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Assemble the argument parser from the registered command modules."""
+    parser = argparse.ArgumentParser(
+        prog="omnispin",
+        description="Model, analyse, design and control the Monospinner and the Omav.",
+    )
+    parser.add_argument("--version", action="version", version=f"omnispin {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``omnispin`` command and return its exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, UsageError) as exc:
+        print(f"omnispin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("omnispin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

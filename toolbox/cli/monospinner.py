@@ -1,0 +1,82 @@
+"""``omnispin monospinner ...``: analysis of one Monospinner from a parameter file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from toolbox.monospinner.analysis import analysis_summary, analyze
+from toolbox.monospinner.params import MonospinnerParams
+
+#: Exit status of ``analyze`` when the vehicle has no hover solution (the analysis itself ran).
+EXIT_NO_HOVER = 3
+
+
+def load_params(path: str | None) -> MonospinnerParams:
+    """The vehicle of ``--params FILE``, or the shipped reference vehicle."""
+    return MonospinnerParams.reference() if path is None else MonospinnerParams.from_toml(path)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``monospinner`` command group."""
+    parser = subparsers.add_parser("monospinner", help="Monospinner analysis and control")
+    sub = parser.add_subparsers(dest="monospinner_command", metavar="SUBCOMMAND", required=True)
+    analyze_parser = sub.add_parser(
+        "analyze",
+        help="hover solution, spectrum and controllability of one vehicle",
+        description="Hover solution (4.11)-(4.12), linearization (4.33)-(4.43) and "
+        "controllability (PBH, U0/Ui/Us) of one Monospinner.",
+    )
+    analyze_parser.add_argument(
+        "--params", metavar="FILE", help="vehicle parameter file (default: reference vehicle)"
+    )
+    analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    analyze_parser.set_defaults(func=run_analyze)
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    """Analyse the vehicle and print the JSON summary or a readable report."""
+    summary = analysis_summary(analyze(load_params(args.params)))
+    print(json.dumps(summary, indent=2) if args.json else report(summary))
+    return 0 if summary["hover"]["exists"] else EXIT_NO_HOVER
+
+
+def _fmt_eig(z: list[float]) -> str:
+    re, im = z
+    if abs(im) < 1e-9:
+        return f"{re:+.3f}"
+    return f"{re:+.3f} {'+' if im >= 0 else '-'} {abs(im):.3f}i"
+
+
+def report(summary: dict[str, Any]) -> str:
+    """Readable form of :func:`toolbox.monospinner.analysis.analysis_summary`."""
+    hover = summary["hover"]
+    lines = [f"Monospinner '{summary['vehicle']}'"]
+    if not hover["exists"]:
+        lines.append(f"  NO HOVER SOLUTION: {hover['reason']}")
+        for c in hover["candidates"]:
+            rates = ", ".join(f"{w:.2f}" for w in c["omega_body"])
+            lines.append(f"    root: omega_B = ({rates}) rad/s, thrust {c['thrust']:.3f} N")
+        return "\n".join(lines)
+    rates = ", ".join(f"{w:.2f}" for w in hover["omega_body"])
+    yes = {True: "yes", False: "no"}
+    lines += [
+        "Hover solution (4.11)-(4.12)",
+        f"  body rates omega_BE^B   ({rates}) rad/s   |omega| = {hover['omega_bar']:.2f} rad/s",
+        f"  thrust f_P              {hover['thrust']:.3f} N",
+        f"  propeller speed Omega   {hover['prop_speed']:.1f} rad/s (relative to the body)",
+        f"  circle radius |s_x^C|   {hover['radius'] * 1000:.2f} mm",
+        f"  speed |v_y^C|           {hover['speed']:.3f} m/s",
+        f"  distinct roots found    {len(hover['candidates'])}",
+        "Spectrum of A_c (4.43)",
+        "  " + ", ".join(_fmt_eig(z) for z in summary["eigenvalues"]),
+        "Controllability (PBH)",
+        f"  full twelve-state (A, B) stabilizable     {yes[summary['full_state_stabilizable']]}",
+        f"  reduced (A11, B1) controllable            {yes[summary['reduced_controllable']]}",
+        f"  reduced (A11, B1) stabilizable            {yes[summary['reduced_stabilizable']]}",
+        f"  with motor state (A_c, B_c) controllable  {yes[summary['augmented_controllable']]}",
+        f"  U0 rank {summary['u_tests']['U0_rank']}/4, Ui rank {summary['u_tests']['Ui_rank']}/4, "
+        "Us ranks " + ", ".join(f"{u['rank']}/3" for u in summary["u_tests"]["Us"]),
+    ]
+    return "\n".join(lines)

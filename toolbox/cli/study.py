@@ -1,0 +1,59 @@
+"""``omnispin study NAME``: run a reproduced result of the thesis and save its summary."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import json
+from pathlib import Path
+
+from studies import STUDIES
+from toolbox.cli.main import UsageError
+
+#: Options forwarded to a study's ``run`` as keyword arguments when given.
+FORWARDED = ("seed", "scheduler", "resume", "workers")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``study`` command."""
+    parser = subparsers.add_parser(
+        "study",
+        help="reproduce a result of the thesis",
+        description="Run a study; it writes its figures, files and summary.json into "
+        "OUT/NAME and prints the summary with --json.",
+    )
+    parser.add_argument("name", choices=sorted(STUDIES), help="study to run")
+    parser.add_argument("--quick", action="store_true", help="smaller run of the same code")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
+    )
+    parser.add_argument("--seed", type=int, help="random seed")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
+    parser.add_argument("--resume", action="store_true", default=None, help="skip finished work")
+    parser.add_argument("--workers", type=int, help="number of local worker processes")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the study and write ``summary.json``."""
+    module = importlib.import_module(STUDIES[args.name])
+    options = {k: getattr(args, k) for k in FORWARDED if getattr(args, k) is not None}
+    accepted = inspect.signature(module.run).parameters
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in accepted.values())
+    for key in options:
+        if key not in accepted and not takes_any:
+            raise UsageError(f"study {args.name} does not take --{key}")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers must be >= 1")
+    out_dir = Path(args.out) / args.name
+    summary = module.run(out_dir, quick=args.quick, progress=not args.no_progress, **options)
+    summary = {"study": args.name, "title": module.TITLE, "quick": args.quick, **summary}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{module.TITLE}: results in {out_dir}")
+    return 0

@@ -1,0 +1,175 @@
+"""Controllability and stabilizability of LTI pairs by the Popov-Belevitch-Hautus test.
+
+The thesis (footnote 2 of Part A) calls a pair (A, B) *controllable* if every initial state
+can be steered to zero in finite time and *stabilizable* if it can be made to converge to zero.
+By the PBH test, (A, B) is controllable iff ``[lambda I - A, B]`` has full row rank for every
+eigenvalue ``lambda`` of A, and stabilizable iff this holds for every eigenvalue with
+``Re(lambda) >= 0``.
+
+Numerical choices (both are arguments):
+
+* **Rank.** The rank of a test matrix is the number of its singular values above
+  ``rtol`` times the largest one (default :data:`RANK_RTOL`).
+* **Eigenvalue clusters.** Eigenvalues of a defective matrix (a Jordan block of size k) are
+  computed with errors of order ``eps**(1/k)``, which can make an uncontrollable mode look
+  controllable. Computed eigenvalues closer than ``cluster_tol * max(1, |lambda|)`` (default
+  :data:`CLUSTER_TOL`) *and* with nearly parallel eigenvectors (``|v_i^H v_j| >= 1 -``
+  :data:`PARALLEL_TOL`), which is how a Jordan block shows up numerically, are merged and tested
+  at their mean (accurate to rounding error, as the trace of a block is) and at each member;
+  the smallest rank counts. Close but distinct eigenvalues have independent eigenvectors and
+  are tested separately, so a distinct eigenvalue next to a multiple one does not pull the
+  test point off either.
+* **Imaginary axis.** A mode counts as stable when the cluster mean has
+  ``Re(lambda) < -axis_tol * max(1, |lambda|)`` (default :data:`AXIS_TOL`); modes on the
+  imaginary axis up to that tolerance (like the Monospinner's 0 and ``+-omega_bar i``) are
+  not.
+
+python-control does not offer a PBH test (only the controllability matrix, whose rank is
+numerically unreliable for lightly damped, widely scaled systems), so it is written here; the
+tests check it against ``control.ctrb`` on well-conditioned examples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RANK_RTOL = 1e-10
+CLUSTER_TOL = 1e-3
+PARALLEL_TOL = 1e-3
+AXIS_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ModeTest:
+    """PBH test at one (clustered) eigenvalue."""
+
+    eigenvalue: complex
+    multiplicity: int
+    rank: int
+    size: int  #: number of rows: full rank means ``rank == size``
+    sigma_ratio: float  #: smallest over largest singular value of the test matrix
+
+    @property
+    def full_rank(self) -> bool:
+        """Whether the test matrix has full row rank (the mode is controllable)."""
+        return self.rank == self.size
+
+
+@dataclass(frozen=True)
+class PBHResult:
+    """Outcome of the PBH test for every eigenvalue of A."""
+
+    modes: tuple[ModeTest, ...]
+    controllable: bool
+    stabilizable: bool
+
+    @property
+    def uncontrollable_modes(self) -> tuple[ModeTest, ...]:
+        """The modes whose test matrix is rank deficient."""
+        return tuple(m for m in self.modes if not m.full_rank)
+
+
+def numerical_rank(matrix: np.ndarray, rtol: float = RANK_RTOL) -> tuple[int, float]:
+    """Rank by singular values above ``rtol * sigma_max``; also return ``sigma_min/sigma_max``.
+
+    ``sigma_min`` is the ``min(rows, cols)``-th singular value, so the ratio measures the
+    distance to rank deficiency.
+    """
+    sigma = np.linalg.svd(np.asarray(matrix), compute_uv=False)
+    if sigma.size == 0 or sigma[0] == 0.0:
+        return 0, 0.0
+    return int(np.sum(sigma > rtol * sigma[0])), float(sigma[-1] / sigma[0])
+
+
+def cluster_eigenvalues(
+    eigenvalues: np.ndarray,
+    eigenvectors: np.ndarray,
+    cluster_tol: float = CLUSTER_TOL,
+    parallel_tol: float = PARALLEL_TOL,
+) -> list[tuple[complex, list[complex]]]:
+    """Merge the computed copies of defective eigenvalues; return ``(mean, members)`` pairs.
+
+    Two computed eigenvalues belong together when they are within ``cluster_tol`` (relative)
+    and their unit eigenvectors are parallel to within ``parallel_tol``; clusters are closed
+    under this relation.
+    """
+    lam = np.asarray(eigenvalues, dtype=complex)
+    vec = np.asarray(eigenvectors, dtype=complex)
+    vec = vec / np.linalg.norm(vec, axis=0)
+    n = lam.size
+    close = np.abs(lam[:, None] - lam[None, :]) <= cluster_tol * np.maximum(1.0, np.abs(lam))
+    parallel = np.abs(vec.conj().T @ vec) >= 1.0 - parallel_tol
+    linked = close & parallel
+    unassigned = set(range(n))
+    clusters: list[tuple[complex, list[complex]]] = []
+    while unassigned:
+        frontier = [min(unassigned)]
+        members = set(frontier)
+        while frontier:
+            i = frontier.pop()
+            for j in np.flatnonzero(linked[i]):
+                if j not in members:
+                    members.add(int(j))
+                    frontier.append(int(j))
+        unassigned -= members
+        values = [complex(lam[i]) for i in sorted(members)]
+        mean = complex(np.mean(values))
+        for k, (other, other_values) in enumerate(clusters):
+            if abs(other - mean) <= 1e-12 * max(1.0, abs(mean)):  # same test point
+                clusters[k] = (other, other_values + values)
+                break
+        else:
+            clusters.append((mean, values))
+    return clusters
+
+
+def is_stable_eigenvalue(lam: complex, axis_tol: float = AXIS_TOL) -> bool:
+    """Whether ``lam`` lies strictly in the open left half-plane (beyond the tolerance)."""
+    return lam.real < -axis_tol * max(1.0, abs(lam))
+
+
+def pbh_test(
+    A: np.ndarray,
+    B: np.ndarray,
+    rtol: float = RANK_RTOL,
+    cluster_tol: float = CLUSTER_TOL,
+    axis_tol: float = AXIS_TOL,
+    parallel_tol: float = PARALLEL_TOL,
+) -> PBHResult:
+    """PBH controllability and stabilizability test of the pair (A, B).
+
+    Parameters
+    ----------
+    A, B
+        System and input matrices, shapes (n, n) and (n, m).
+    rtol
+        Relative singular-value tolerance of the rank decision.
+    cluster_tol
+        Relative tolerance for merging repeated eigenvalues.
+    axis_tol
+        Relative tolerance of the imaginary axis.
+    parallel_tol
+        Tolerance on ``1 - |cos(angle)|`` between eigenvectors of one cluster.
+
+    Returns
+    -------
+    PBHResult
+        Per-eigenvalue ranks and the controllable / stabilizable verdicts.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n = A.shape[0]
+    modes = []
+    eigenvalues, eigenvectors = np.linalg.eig(A)
+    for lam, members in cluster_eigenvalues(eigenvalues, eigenvectors, cluster_tol, parallel_tol):
+        if abs(lam.imag) <= axis_tol * max(1.0, abs(lam)):
+            lam = complex(lam.real, 0.0)
+        rank, ratio = min(
+            numerical_rank(np.hstack([mu * np.eye(n) - A, B]), rtol) for mu in [lam, *members]
+        )
+        modes.append(ModeTest(lam, len(members), rank, n, ratio))
+    controllable = all(m.full_rank for m in modes)
+    stabilizable = all(m.full_rank or is_stable_eigenvalue(m.eigenvalue, axis_tol) for m in modes)
+    return PBHResult(tuple(modes), controllable, stabilizable)

@@ -1,0 +1,1 @@
+"""Shipped reference vehicle parameter files."""

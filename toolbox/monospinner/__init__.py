@@ -1,0 +1,1 @@
+"""Monospinner: parameters, analysis (hover, linearization, controllability)."""

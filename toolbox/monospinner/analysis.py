@@ -1,0 +1,271 @@
+"""Monospinner analysis: hover solution, linearization and controllability (Part A, sec. 2-3).
+
+:func:`analyze` runs the whole chain for one vehicle: the relaxed hover solution (4.11)-(4.12),
+the C-frame and equilibrium (4.13)-(4.27), the linearizations (4.33)-(4.36) and (4.43), the PBH
+test on the full, reduced and motor-augmented pairs, and the equivalent tests U0, Ui, Us
+(4.37)-(4.39). :func:`analysis_summary` turns the result into the JSON object of
+``omnispin monospinner analyze --json`` (keys documented in ``docs/cli.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from solvers.hover import HoverSolution, solve_hover
+from symbolic.monospinner import linearization
+from toolbox.controllability import (
+    CLUSTER_TOL,
+    RANK_RTOL,
+    PBHResult,
+    is_stable_eigenvalue,
+    numerical_rank,
+    pbh_test,
+)
+from toolbox.monospinner.params import MonospinnerParams
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """Equilibrium and linear models of one vehicle about its hover solution.
+
+    Attributes
+    ----------
+    omega_bar
+        |omega_bar_BE| [rad/s], the L-frame rate (4.16).
+    f_bar
+        Equilibrium thrust (4.11) [N].
+    x_bar
+        Twelve-state equilibrium (4.27), state order (4.32).
+    R_CB
+        Rotation from B to C coordinates (4.13)-(4.14).
+    n_P_C
+        Thrust direction in the C-frame; ``n_P_C[0] < 0`` and ``n_P_C[1] == 0``.
+    A, B
+        Twelve-state linearization (4.33)-(4.34).
+    A11, B1
+        Reduced system without yaw (4.36).
+    A_c, B_c
+        Reduced system with the motor state (4.43), state order (4.58).
+    A_S, B_S
+        Linearized Euler equation in the C-frame (blocks of (4.34)).
+    """
+
+    omega_bar: float
+    f_bar: float
+    x_bar: np.ndarray
+    R_CB: np.ndarray
+    n_P_C: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    A11: np.ndarray
+    B1: np.ndarray
+    A_c: np.ndarray
+    B_c: np.ndarray
+    A_S: np.ndarray
+    B_S: np.ndarray
+
+    @property
+    def radius(self) -> float:
+        """Radius of the circle of the centre of mass in hover, ``|s_bar_x^C|`` (4.26) [m]."""
+        return abs(float(self.x_bar[0]))
+
+    @property
+    def speed(self) -> float:
+        """Speed of the centre of mass in hover, ``|v_bar_y^C|`` (4.25) [m/s]."""
+        return abs(float(self.x_bar[4]))
+
+
+@dataclass(frozen=True)
+class UTests:
+    """The equivalent controllability tests (4.37)-(4.39) of the reduced system."""
+
+    U0: np.ndarray
+    Ui: np.ndarray
+    U0_rank: int
+    Ui_rank: int
+    Us: tuple[tuple[complex, int], ...]  #: (eigenvalue of A_S, rank of Us(eigenvalue))
+
+    @property
+    def controllable(self) -> bool:
+        """Whether every test matrix has full row rank (4 for U0, Ui; 3 for Us)."""
+        return self.U0_rank == 4 and self.Ui_rank == 4 and all(r == 3 for _, r in self.Us)
+
+    @property
+    def stabilizable(self) -> bool:
+        """U0, Ui full rank and Us(lambda) full rank for every unstable lambda of A_S."""
+        return (
+            self.U0_rank == 4
+            and self.Ui_rank == 4
+            and all(r == 3 or is_stable_eigenvalue(lam) for lam, r in self.Us)
+        )
+
+
+@dataclass(frozen=True)
+class Controllability:
+    """PBH verdicts on the three pairs and the U-tests."""
+
+    full: PBHResult  #: (A, B), twelve states
+    reduced: PBHResult  #: (A11, B1), yaw removed
+    augmented: PBHResult  #: (A_c, B_c), with the motor state
+    u_tests: UTests
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything :func:`analyze` computes; ``linearization`` is ``None`` without hover."""
+
+    params: MonospinnerParams
+    hover: HoverSolution
+    linearization: Linearization | None
+    controllability: Controllability | None
+
+
+def linearize(params: MonospinnerParams, omega_bar_B: np.ndarray) -> Linearization:
+    """Evaluate the linearization Function at a hover solution's body rates."""
+    out = linearization(params.drag_law)(p=params.vector(), omega_bar_B=omega_bar_B)
+    arr = {k: np.array(v) for k, v in out.items()}
+    return Linearization(
+        omega_bar=float(np.linalg.norm(omega_bar_B)),
+        f_bar=float(arr["f_bar"].item()),
+        x_bar=arr["x_bar"].ravel(),
+        R_CB=arr["R_CB"],
+        n_P_C=arr["n_P_C"].ravel(),
+        A=arr["A"],
+        B=arr["B"],
+        A11=arr["A11"],
+        B1=arr["B1"],
+        A_c=arr["A_c"],
+        B_c=arr["B_c"],
+        A_S=arr["A_S"],
+        B_S=arr["B_S"],
+    )
+
+
+def u_tests(lin: Linearization, mass: float, rtol: float = RANK_RTOL) -> UTests:
+    """Build and rank the test matrices U0 (4.37), Ui (4.38) and Us(lambda) (4.39).
+
+    ``V0 = (v_bar_y^C, 0, 0)`` and ``Vi = (1, -i, 0)``.
+    """
+    A_S, B_S = lin.A_S, lin.B_S.reshape(3, 1)
+    V0 = np.array([[lin.x_bar[4]], [0.0], [0.0]])
+    U0 = np.block([[V0, -A_S.T], [np.array([[lin.n_P_C[2] / mass]]), B_S.T]])
+    Vi = np.array([[1.0], [-1.0j], [0.0]])
+    Ui = np.block([[Vi, 1j * lin.omega_bar * np.eye(3) - A_S.T], [np.zeros((1, 1)), B_S.T]])
+    Us = []
+    for lam in np.linalg.eigvals(A_S):
+        Us.append((complex(lam), numerical_rank(np.hstack([lam * np.eye(3) - A_S, B_S]), rtol)[0]))
+    return UTests(
+        U0=U0,
+        Ui=Ui,
+        U0_rank=numerical_rank(U0, rtol)[0],
+        Ui_rank=numerical_rank(Ui, rtol)[0],
+        Us=tuple(Us),
+    )
+
+
+def controllability(
+    lin: Linearization, mass: float, rtol: float = RANK_RTOL, cluster_tol: float = CLUSTER_TOL
+) -> Controllability:
+    """PBH tests of (A, B), (A11, B1), (A_c, B_c) and the U-tests."""
+    return Controllability(
+        full=pbh_test(lin.A, lin.B, rtol, cluster_tol),
+        reduced=pbh_test(lin.A11, lin.B1, rtol, cluster_tol),
+        augmented=pbh_test(lin.A_c, lin.B_c, rtol, cluster_tol),
+        u_tests=u_tests(lin, mass, rtol),
+    )
+
+
+def analyze(params: MonospinnerParams) -> Analysis:
+    """Hover solution, linearization and controllability of one vehicle."""
+    hover = solve_hover(params.vector(), params.drag_law, params.max_thrust)
+    if not hover.exists:
+        return Analysis(params, hover, None, None)
+    lin = linearize(params, hover.omega_body)
+    return Analysis(params, hover, lin, controllability(lin, params.mass))
+
+
+def _complex_pair(z: complex) -> list[float]:
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def _pbh_summary(result: PBHResult) -> dict[str, Any]:
+    return {
+        "controllable": result.controllable,
+        "stabilizable": result.stabilizable,
+        "modes": [
+            {
+                "eigenvalue": _complex_pair(m.eigenvalue),
+                "multiplicity": m.multiplicity,
+                "rank": m.rank,
+                "size": m.size,
+            }
+            for m in result.modes
+        ],
+    }
+
+
+def analysis_summary(analysis: Analysis) -> dict[str, Any]:
+    """The JSON object printed by ``omnispin monospinner analyze --json``."""
+    hover = analysis.hover
+    hover_part: dict[str, Any] = {
+        "exists": hover.exists,
+        "reason": hover.reason,
+        "candidates": [
+            {
+                "omega_body": c.omega_body.tolist(),
+                "prop_speed": c.prop_speed,
+                "thrust": c.thrust,
+                "physical": c.physical,
+                "within_thrust_limit": bool(c.within_thrust_limit),
+            }
+            for c in hover.candidates
+        ],
+    }
+    summary: dict[str, Any] = {"vehicle": analysis.params.name, "hover": hover_part}
+    lin, ctrl = analysis.linearization, analysis.controllability
+    if lin is None or ctrl is None:
+        hover_part.update(omega_body=None, thrust=None, prop_speed=None, radius=None, speed=None)
+        summary.update(
+            eigenvalues=None,
+            reduced_controllable=None,
+            reduced_stabilizable=None,
+            full_state_stabilizable=None,
+            augmented_controllable=None,
+            pbh=None,
+            u_tests=None,
+        )
+        return summary
+    hover_part.update(
+        omega_body=hover.omega_body.tolist(),
+        thrust=hover.thrust,
+        prop_speed=hover.prop_speed,
+        radius=lin.radius,
+        speed=lin.speed,
+        omega_bar=lin.omega_bar,
+        n_P_C=lin.n_P_C.tolist(),
+    )
+    eig = sorted(np.linalg.eigvals(lin.A_c), key=lambda z: (-z.real, z.imag))
+    u = ctrl.u_tests
+    summary.update(
+        eigenvalues=[_complex_pair(z) for z in eig],
+        reduced_controllable=ctrl.reduced.controllable,
+        reduced_stabilizable=ctrl.reduced.stabilizable,
+        full_state_stabilizable=ctrl.full.stabilizable,
+        augmented_controllable=ctrl.augmented.controllable,
+        pbh={
+            "full": _pbh_summary(ctrl.full),
+            "reduced": _pbh_summary(ctrl.reduced),
+            "augmented": _pbh_summary(ctrl.augmented),
+        },
+        u_tests={
+            "U0_rank": u.U0_rank,
+            "Ui_rank": u.Ui_rank,
+            "Us": [{"eigenvalue": _complex_pair(lam), "rank": r} for lam, r in u.Us],
+            "controllable": u.controllable,
+            "stabilizable": u.stabilizable,
+        },
+    )
+    return summary

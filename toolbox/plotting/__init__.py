@@ -1,0 +1,1 @@
+"""Figures of the toolbox (matplotlib, non-interactive backend)."""

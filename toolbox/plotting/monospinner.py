@@ -1,0 +1,70 @@
+"""Figures of a Monospinner analysis."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from toolbox.controllability import RANK_RTOL  # noqa: E402
+from toolbox.monospinner.analysis import Analysis  # noqa: E402
+
+
+def plot_analysis(
+    analysis: Analysis, path: Path, reference_spectrum: np.ndarray | None = None
+) -> None:
+    """Spectrum of A_c (4.43) and the PBH distance to rank loss of every mode.
+
+    Parameters
+    ----------
+    analysis
+        A completed analysis with a hover solution.
+    path
+        Where to write the PNG.
+    reference_spectrum
+        Eigenvalues to overlay (e.g. the thesis's), or ``None``.
+    """
+    lin, ctrl = analysis.linearization, analysis.controllability
+    if lin is None or ctrl is None:
+        raise ValueError(f"no hover solution: {analysis.hover.reason}")
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    eig = np.linalg.eigvals(lin.A_c)
+    ax1.scatter(eig.real, eig.imag, marker="x", s=60, color="tab:blue", label="model, A_c")
+    if reference_spectrum is not None:
+        ax1.scatter(
+            reference_spectrum.real, reference_spectrum.imag, marker="o", s=90,
+            facecolors="none", edgecolors="tab:red", label="thesis",
+        )
+    ax1.axvline(0.0, color="k", lw=0.8)
+    ax1.set_xlabel("Re(lambda) [1/s]")
+    ax1.set_ylabel("Im(lambda) [rad/s]")
+    ax1.set_title(f"Spectrum of A_c  ({analysis.params.name})")
+    ax1.grid(alpha=0.3)
+    ax1.legend(loc="upper left")
+
+    labels, ratios, colors = [], [], []
+    for name, result in (("full", ctrl.full), ("reduced", ctrl.reduced), ("A_c", ctrl.augmented)):
+        for m in result.modes:
+            lam = m.eigenvalue
+            re = 0.0 if abs(lam.real) < 5e-3 else lam.real
+            im = 0.0 if abs(lam.imag) < 5e-3 else lam.imag
+            labels.append(f"{name}: {re:.2f}{im:+.2f}i (x{m.multiplicity})")
+            ratios.append(max(m.sigma_ratio, 1e-17))
+            colors.append("tab:green" if m.full_rank else "tab:red")
+    y = np.arange(len(labels))
+    ax2.barh(y, ratios, color=colors)
+    ax2.set_xscale("log")
+    ax2.axvline(RANK_RTOL, color="k", ls="--", lw=1.0, label="rank tolerance")
+    ax2.legend(loc="lower right", fontsize=8)
+    ax2.set_yticks(y, labels, fontsize=7)
+    ax2.invert_yaxis()
+    ax2.set_xlabel("sigma_min / sigma_max of [lambda I - A, B]")
+    ax2.set_title("PBH test per eigenvalue (red: rank deficient)")
+    ax2.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,1 @@
+"""The ``omnispin`` command-line interface."""

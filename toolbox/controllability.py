@@ -161,15 +161,28 @@ def pbh_test(
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     n = A.shape[0]
-    modes = []
     eigenvalues, eigenvectors = np.linalg.eig(A)
-    for lam, members in cluster_eigenvalues(eigenvalues, eigenvectors, cluster_tol, parallel_tol):
+    clusters = cluster_eigenvalues(eigenvalues, eigenvectors, cluster_tol, parallel_tol)
+    # one batched SVD over every test point: each cluster's mean and its members
+    points, owner = [], []
+    for k, (lam, members) in enumerate(clusters):
+        points += [lam, *members]
+        owner += [k] * (1 + len(members))
+    mu = np.array(points)[:, None, None]
+    tests = np.concatenate(
+        [mu * np.eye(n) - A, np.broadcast_to(B, (len(points), *B.shape))], axis=2
+    )
+    sigma = np.linalg.svd(tests, compute_uv=False)
+    ranks = np.sum(sigma > rtol * sigma[:, :1], axis=1)
+    ratios = sigma[:, -1] / sigma[:, 0]
+    owner = np.array(owner)
+    modes = []
+    for k, (lam, members) in enumerate(clusters):
         if abs(lam.imag) <= axis_tol * max(1.0, abs(lam)):
             lam = complex(lam.real, 0.0)
-        rank, ratio = min(
-            numerical_rank(np.hstack([mu * np.eye(n) - A, B]), rtol) for mu in [lam, *members]
-        )
-        modes.append(ModeTest(lam, len(members), rank, n, ratio))
+        mine = np.flatnonzero(owner == k)
+        worst = mine[np.lexsort((ratios[mine], ranks[mine]))[0]]
+        modes.append(ModeTest(lam, len(members), int(ranks[worst]), n, float(ratios[worst])))
     controllable = all(m.full_rank for m in modes)
     stabilizable = all(m.full_rank or is_stable_eigenvalue(m.eigenvalue, axis_tol) for m in modes)
     return PBHResult(tuple(modes), controllable, stabilizable)

@@ -7,4 +7,5 @@ compared with.
 
 BENCHMARKS: dict[str, str] = {
     "analyze": "toolbox.bench.analyze:bench_analyze",
+    "omav-allocation": "toolbox.bench.omav:bench_allocation",
 }

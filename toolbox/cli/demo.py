@@ -1,24 +1,33 @@
-"""``omnispin demo``: analyse the shipped reference vehicles and write a figure."""
+"""``omnispin demo``: analyse the shipped reference vehicles and write figures."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+import numpy as np
+
+from solvers.allocation import PinvAllocator
 from studies.monospinner_fit import THESIS_SPECTRUM
 from toolbox.cli.monospinner import report
 from toolbox.monospinner.analysis import analysis_summary, analyze
 from toolbox.monospinner.params import MonospinnerParams
+from toolbox.omav import params as omav_params
+from toolbox.omav.plant import DefaultMismatch
+from toolbox.omav.simulation import simulate, tracking_errors
+from toolbox.omav.trajectories import trajectory
 from toolbox.plotting.monospinner import plot_analysis
+from toolbox.plotting.omav import plot_flight
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``demo`` command."""
     parser = subparsers.add_parser(
         "demo",
-        help="analyse the reference vehicles and write a figure",
+        help="analyse the reference vehicles and write figures",
         description="Hover solution, spectrum and controllability verdict of the reference "
-        "Monospinner, with a figure.",
+        "Monospinner; hover allocation and a 63-degree figure-8 flight of the reference Omav "
+        "against the nominal and the default mismatched plant.",
     )
     parser.add_argument(
         "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
@@ -27,12 +36,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the reference Monospinner's analysis and save its figure."""
+    """Print both reference vehicles' results and save the figures."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     analysis = analyze(MonospinnerParams.reference())
     print(report(analysis_summary(analysis)))
     figure = out / "monospinner_analysis.png"
     plot_analysis(analysis, figure, reference_spectrum=THESIS_SPECTRUM)
-    print(f"figure: {figure}")
+    print(f"figure: {figure}\n")
+
+    omav = omav_params.reference()
+    hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass_kg * omav.gravity_m_s2, 0, 0, 0]))
+    print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
+    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover.u[:12]))
+    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in hover.u[12:]))
+    print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
+    for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):
+        log = simulate(omav, trajectory("figure8"), plant)
+        errors = tracking_errors(log)
+        rms = ", ".join(f"{e:.3f}" for e in errors["attitude_rms_deg"])
+        pos = ", ".join(f"{1000 * e:.1f}" for e in errors["position_rms_m"])
+        paths = plot_flight(log, out / f"omav_figure8_{name}", f"figure8, {name} plant")
+        print(f"  {name:8s} plant: attitude RMS ({rms}) deg, position RMS ({pos}) mm")
+        print(f"           figures: {', '.join(str(p) for p in paths)}")
     return 0

@@ -20,6 +20,7 @@ from toolbox.params import ParameterError
 COMMAND_MODULES: tuple[str, ...] = (
     "toolbox.cli.demo",
     "toolbox.cli.monospinner",
+    "toolbox.cli.omav",
     "toolbox.cli.study",
     "toolbox.cli.bench",
 )

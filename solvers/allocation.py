@@ -1,0 +1,477 @@
+"""Control allocation of the Omav: from a wrench command to the 18 actuator commands (5.8).
+
+Three allocations, each returning an :class:`AllocationResult` (actuator commands ``u``, the
+wrench ``h(u)`` they achieve under the approximate actuation map (5.2), the wrench error and a
+status):
+
+* :func:`allocate_pinv` -- the mapping ``n(W)`` of (5.8) as in the works the thesis cites
+  (Bodie et al. 2019, Kamel et al. 2018): each arm's force is decomposed into a vertical and a
+  lateral component, which makes the wrench the static linear map ``W = A v`` of
+  :func:`symbolic.omav.decomposed_matrix`; ``v = A^+ W``, tilt ``alpha_i = atan2(v_2i+1,
+  v_2i)``, arm thrust ``T_i = ||(v_2i, v_2i+1)||`` split equally between the coaxial pair, then
+  ``sat(.)``.
+* :class:`QPAllocator` -- the same decomposition as a warm-started QP (qpsolvers, OSQP by
+  default): rotor effort plus a penalty on tilt change, thrust bounds as linear inequalities;
+  the weighted wrench error is minimised instead when the wrench is infeasible.
+* :class:`NLPAllocator` -- a CasADi NLP in the original 18 actuators, with the pair's
+  differential thrust and tilt-rate limits, as a reference for the other two.
+
+The coaxial pair's differential thrust ``D_i = f_iu - f_il`` produces the drag torque
+``kappa D_i n_i`` (mostly about the body z-axis). The decomposition keeps ``D_i = 0`` (equal
+split), so the drag torques of each pair cancel and the linear map is exact; only the NLP uses
+``D_i`` as an extra degree of freedom.
+
+Statuses: ``"exact"`` when ``||h(u) - W_cmd|| <= EXACT_TOL * max(1, ||W_cmd||)``,
+``"saturated"`` when the bounds prevent that (the returned ``u`` is the method's best
+bounded solution), ``"infeasible"`` when no solution could be computed (non-finite wrench
+command or solver failure); ``u`` then falls back to the previous command or to idle thrust
+at zero tilt. ``u`` is never NaN.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from symbolic.omav import (
+    N_ACTUATORS,
+    N_ARMS,
+    N_DECOMPOSED,
+    N_PARAMETERS,
+    N_ROTORS,
+    Params,
+    actuation_map,
+    actuation_wrench,
+    decomposed_matrix,
+)
+from toolbox.omav.params import OmavParams
+
+#: Relative tolerance on the wrench error for the status ``"exact"``.
+EXACT_TOL = 1e-6
+STATUSES = ("exact", "saturated", "infeasible")
+
+
+@dataclass(frozen=True)
+class AllocationResult:
+    """Outcome of one allocation."""
+
+    u: np.ndarray  #: actuator commands: 12 rotor thrusts [N], 6 tilt angles [rad]
+    wrench_achieved: np.ndarray  #: h(u), the wrench the commands produce under (5.2)
+    wrench_error: float  #: ||h(u) - W_cmd||_2 over (N, N m)
+    status: str  #: "exact", "saturated" or "infeasible"
+    method: str  #: "pinv", "qp" or "nlp"
+    message: str = ""  #: what happened when the status is not "exact"
+
+
+def actuation(u: np.ndarray, params: OmavParams) -> np.ndarray:
+    """Evaluate the actuation map ``h(u)`` (5.2) numerically."""
+    return np.asarray(actuation_map()(u, params.vector())).ravel()
+
+
+def decomposed(params: OmavParams) -> np.ndarray:
+    """The 6 x 12 matrix ``A`` of the decomposed linear map ``W = A v``."""
+    return np.asarray(decomposed_matrix()(params.vector()))
+
+
+def actuators_from_decomposed(v: np.ndarray) -> np.ndarray:
+    """Actuator commands from the decomposed forces: tilt = atan2, arm thrust = norm.
+
+    The arm thrust ``T_i`` is split equally between the coaxial pair (no differential thrust).
+    """
+    pairs = np.reshape(v, (N_ARMS, 2))
+    thrust = np.hypot(pairs[:, 0], pairs[:, 1])
+    tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
+    return np.concatenate([np.repeat(0.5 * thrust, 2), tilt])
+
+
+def decomposed_from_actuators(u: np.ndarray) -> np.ndarray:
+    """Decomposed forces ``v`` of actuator commands (exact for equal split in each pair)."""
+    thrust = u[:N_ROTORS].reshape(N_ARMS, 2).sum(axis=1)
+    tilt = u[N_ROTORS:]
+    return np.column_stack([thrust * np.cos(tilt), thrust * np.sin(tilt)]).ravel()
+
+
+def saturate(u: np.ndarray, params: OmavParams) -> np.ndarray:
+    """The saturation ``sat(.)`` of (5.8): clip thrusts and tilt angles to their bounds."""
+    return np.concatenate(
+        [
+            np.clip(u[:N_ROTORS], params.thrust_min_N, params.thrust_max_N),
+            np.clip(u[N_ROTORS:], params.tilt_min_rad, params.tilt_max_rad),
+        ]
+    )
+
+
+def idle_command(params: OmavParams) -> np.ndarray:
+    """Idle thrust on every rotor at zero tilt, the fallback of an infeasible allocation."""
+    return np.concatenate([np.full(N_ROTORS, params.thrust_min_N), np.zeros(N_ARMS)])
+
+
+def _result(
+    u: np.ndarray, wrench: np.ndarray, params: OmavParams, method: str, message: str = ""
+) -> AllocationResult:
+    achieved = actuation(u, params)
+    error = float(np.linalg.norm(achieved - wrench))
+    exact = error <= EXACT_TOL * max(1.0, float(np.linalg.norm(wrench)))
+    status = "exact" if exact else "saturated"
+    if status == "saturated" and not message:
+        message = "the wrench command is not achievable within the actuator bounds"
+    return AllocationResult(u, achieved, error, status, method, message)
+
+
+def _infeasible(
+    wrench: np.ndarray, params: OmavParams, method: str, message: str, fallback: np.ndarray | None
+) -> AllocationResult:
+    u = idle_command(params) if fallback is None else saturate(np.asarray(fallback), params)
+    achieved = actuation(u, params)
+    finite = np.where(np.isfinite(wrench), wrench, 0.0)
+    return AllocationResult(
+        u, achieved, float(np.linalg.norm(achieved - finite)), "infeasible", method, message
+    )
+
+
+@cache
+def pinv_allocation() -> ca.Function:
+    """The allocation ``u_cmd = sat(n(W_cmd))`` of (5.8) as a CasADi Function.
+
+    Inputs ``W`` (wrench command, body frame) and ``p``; output ``u``. The pseudo-inverse is
+    ``A^T (A A^T)^-1`` of the decomposed matrix. This Function is the one exported to C by
+    :mod:`toolbox.bench_omav`.
+    """
+    wrench = ca.SX.sym("W", 6)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    big_a = decomposed_matrix()(p)
+    v = ca.mtimes(big_a.T, ca.solve(ca.mtimes(big_a, big_a.T), wrench))
+    thrusts, tilts = [], []
+    for i in range(N_ARMS):
+        half = 0.5 * ca.norm_2(v[2 * i : 2 * i + 2])
+        half = ca.fmin(ca.fmax(half, par.thrust_min), par.thrust_max)
+        thrusts += [half, half]
+        tilt = ca.atan2(v[2 * i + 1], v[2 * i])
+        tilts.append(ca.fmin(ca.fmax(tilt, par.tilt_min), par.tilt_max))
+    u = ca.vertcat(*thrusts, *tilts)
+    return ca.Function("omav_pinv_allocation", [wrench, p], [u], ["W", "p"], ["u"])
+
+
+class PinvAllocator:
+    """The pseudo-inverse allocation ``sat(n(W))`` of (5.8) with ``A^+`` computed once."""
+
+    method = "pinv"
+
+    def __init__(self, params: OmavParams) -> None:
+        self.params = params
+        self.matrix = decomposed(params)
+        self.pinv = np.linalg.pinv(self.matrix)
+        self.previous: np.ndarray | None = None
+
+    def __call__(self, wrench: np.ndarray) -> AllocationResult:
+        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
+        wrench = np.asarray(wrench, dtype=float).ravel()
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            return _infeasible(
+                wrench, self.params, self.method, "non-finite wrench command", self.previous
+            )
+        u = saturate(actuators_from_decomposed(self.pinv @ wrench), self.params)
+        self.previous = u
+        return _result(u, wrench, self.params, self.method)
+
+
+def allocate_pinv(wrench: np.ndarray, params: OmavParams) -> AllocationResult:
+    """Allocate a wrench command with the pseudo-inverse mapping ``sat(n(W))`` of (5.8)."""
+    return PinvAllocator(params)(wrench)
+
+
+def polygon_normals(sides: int) -> np.ndarray:
+    """Outward unit normals of a regular polygon with ``sides`` sides, shape (sides, 2)."""
+    angles = 2.0 * np.pi * np.arange(sides) / sides
+    return np.column_stack([np.cos(angles), np.sin(angles)])
+
+
+class QPAllocator:
+    """Warm-started QP allocation in the decomposed forces ``v`` (qpsolvers, OSQP by default).
+
+    With ``(x_i, y_i) = (v_2i, v_2i+1)`` and the reference tilt ``alpha_ref,i`` (the previous
+    command's, or the pseudo-inverse's on the first call), the QP is::
+
+        min_v  sum_i (x_i^2 + y_i^2) + tilt_weight * sum_i (m_i . (x_i, y_i))^2
+        s.t.   A v = W_cmd
+               c_k . (x_i, y_i) <= 2 f_max cos(pi / sides)     (k = 1..sides)
+               n_i . (x_i, y_i) >= 2 f_min
+
+    where ``n_i = (cos alpha_ref,i, sin alpha_ref,i)`` and ``m_i`` is ``n_i`` turned by 90
+    degrees, so ``(m_i . (x_i, y_i))^2 = T_i^2 sin^2(alpha_i - alpha_ref,i)`` penalises the
+    tilt change. The polygon is inscribed in the thrust circle ``T_i <= 2 f_max`` and the
+    half-plane lies inside ``T_i >= 2 f_min``, so both rotor bounds hold exactly. The effort
+    ``sum_i T_i^2`` is twice the rotors' ``sum f^2`` with equal split: without active bounds and
+    with ``tilt_weight = 0`` the minimiser is the pseudo-inverse's ``A^+ W``.
+
+    When the equality is infeasible under the bounds, the QP
+    ``min (A v - W)^T S (A v - W) + regularization * (effort + tilt penalty)`` over the same
+    bounds is solved instead and the result's status says ``"saturated"``. ``S`` is
+    ``diag(wrench_weights)``; by default torques are weighted by ``1/arm_length^2``.
+    """
+
+    method = "qp"
+
+    def __init__(
+        self,
+        params: OmavParams,
+        *,
+        tilt_weight: float = 1.0,
+        solver: str = "osqp",
+        polygon_sides: int = 24,
+        wrench_weights: np.ndarray | None = None,
+        regularization: float = 1e-6,
+        tolerance: float = 1e-9,
+    ) -> None:
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(
+                f"QP solver {solver!r} is not available (available: {qpsolvers.available_solvers})"
+            )
+        if polygon_sides < 4:
+            raise ValueError("polygon_sides must be >= 4")
+        self.params = params
+        self.tilt_weight = float(tilt_weight)
+        self.solver = solver
+        self.regularization = float(regularization)
+        self.tolerance = float(tolerance)
+        self.matrix = decomposed(params)
+        self.pinv = np.linalg.pinv(self.matrix)
+        if wrench_weights is None:
+            torque_weight = 1.0 / params.arm_length_m**2
+            wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
+        self.wrench_weights = np.asarray(wrench_weights, dtype=float)
+        normals = polygon_normals(polygon_sides)
+        self._upper_rows = sp.block_diag([normals] * N_ARMS, format="csc")
+        self._upper_bound = np.full(
+            N_ARMS * polygon_sides, 2.0 * params.thrust_max_N * np.cos(np.pi / polygon_sides)
+        )
+        self.previous: np.ndarray | None = None
+        self._warm: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous command (and the warm start)."""
+        self.previous = None
+        self._warm = None
+
+    def _solve(self, P, q, G, h, A=None, b=None) -> np.ndarray | None:  # noqa: N803 (QP names)
+        problem = qpsolvers.Problem(P, q, G, h, A, b)
+        options = {}
+        if self.solver == "osqp":
+            options = {
+                "eps_abs": self.tolerance,
+                "eps_rel": self.tolerance,
+                "polish": True,
+                "max_iter": 20000,
+            }
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solution = qpsolvers.solve_problem(
+                problem, solver=self.solver, initvals=self._warm, **options
+            )
+        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
+            return None
+        return np.asarray(solution.x, dtype=float)
+
+    def __call__(self, wrench: np.ndarray) -> AllocationResult:
+        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
+        wrench = np.asarray(wrench, dtype=float).ravel()
+        params = self.params
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            return _infeasible(
+                wrench, params, self.method, "non-finite wrench command", self.previous
+            )
+        if self.previous is not None:
+            ref_tilt = self.previous[N_ROTORS:]
+        else:
+            pairs = (self.pinv @ wrench).reshape(N_ARMS, 2)
+            ref_tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
+        n_ref = np.column_stack([np.cos(ref_tilt), np.sin(ref_tilt)])
+        m_ref = np.column_stack([-np.sin(ref_tilt), np.cos(ref_tilt)])
+        penalty = sp.block_diag([np.outer(m, m) for m in m_ref], format="csc")
+        effort = sp.identity(N_DECOMPOSED, format="csc") + self.tilt_weight * penalty
+        lower_rows = sp.block_diag([-n[None, :] for n in n_ref], format="csc")
+        G = sp.vstack([self._upper_rows, lower_rows], format="csc")  # noqa: N806
+        h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * params.thrust_min_N)])
+        v = self._solve(2.0 * effort, np.zeros(N_DECOMPOSED), G, h, self.matrix, wrench)
+        message = ""
+        if v is None:
+            weights = sp.diags(self.wrench_weights)
+            A = sp.csc_matrix(self.matrix)  # noqa: N806
+            P = 2.0 * (A.T @ weights @ A + self.regularization * effort)  # noqa: N806
+            q = -2.0 * (A.T @ (self.wrench_weights * wrench))
+            v = self._solve(sp.csc_matrix(P), np.asarray(q).ravel(), G, h)
+            message = "infeasible wrench command: minimised the weighted wrench error instead"
+        if v is None:
+            return _infeasible(
+                wrench, params, self.method, f"QP solver {self.solver!r} failed", self.previous
+            )
+        self._warm = v
+        u = saturate(actuators_from_decomposed(v), params)
+        self.previous = u
+        return _result(u, wrench, params, self.method, message)
+
+
+@cache
+def _nlp_solver(mode: str, plugin: str, equal_split: bool) -> ca.Function:
+    """NLP in the 18 actuators; ``mode`` is ``"equality"`` (h(u) = W) or ``"least_error"``.
+
+    Parameters of the NLP: ``(W, alpha_ref, p, tilt_weight, S, regularization)``; with
+    ``equal_split`` the constraints ``f_iu = f_il`` are added.
+    """
+    u = ca.SX.sym("u", N_ACTUATORS)
+    wrench = ca.SX.sym("W", 6)
+    ref_tilt = ca.SX.sym("alpha_ref", N_ARMS)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    tilt_weight = ca.SX.sym("tilt_weight")
+    weights = ca.SX.sym("S", 6)
+    regularization = ca.SX.sym("regularization")
+    thrust = u[:N_ROTORS]
+    tilt = u[N_ROTORS:]
+    arm_thrust = thrust[0::2] + thrust[1::2]
+    effort = ca.sumsqr(thrust) + 0.5 * tilt_weight * ca.sumsqr(arm_thrust * ca.sin(tilt - ref_tilt))
+    residual = actuation_wrench(u, Params(p)) - wrench
+    split = thrust[0::2] - thrust[1::2] if equal_split else ca.SX.zeros(0)
+    if mode == "equality":
+        objective, constraints = effort, ca.vertcat(residual, split)
+    else:
+        objective = ca.sum1(weights * residual**2) + regularization * effort
+        constraints = split
+    parameters = ca.vertcat(wrench, ref_tilt, p, tilt_weight, weights, regularization)
+    nlp = {"x": u, "p": parameters, "f": objective, "g": constraints}
+    if plugin == "ipopt":
+        options = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-12,
+            "ipopt.max_iter": 500,
+            "print_time": False,
+        }
+    else:
+        options = {
+            "print_time": False,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "qpsol": "qrqp",
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "error_on_fail": False,
+            "max_iter": 200,
+            "tol_pr": 1e-12,
+            "tol_du": 1e-12,
+        }
+    return ca.nlpsol(f"omav_nlp_allocation_{mode}", plugin, nlp, options)
+
+
+class NLPAllocator:
+    """Allocation as a CasADi NLP in the original 18 actuators (ipopt or sqpmethod).
+
+    The NLP minimises the rotor effort ``sum f_k^2`` plus ``tilt_weight / 2 * sum_i
+    T_i^2 sin^2(alpha_i - alpha_ref,i)`` (the QP's objective, halved) subject to ``h(u) = W``
+    (5.2), the rotor thrust bounds, the tilt bounds and, when ``dt`` is given and a previous
+    command exists, the tilt-rate limit ``|alpha_i - alpha_prev,i| <= tilt_rate_max * dt``.
+    Unlike the decomposition it may use each pair's differential thrust (its drag torque);
+    ``equal_split=True`` removes that freedom, making its feasible set the QP's with exact
+    circular thrust bounds. When ``h(u) = W`` is infeasible, the weighted wrench error is
+    minimised instead (status ``"saturated"``). The start is the saturated pseudo-inverse.
+    """
+
+    method = "nlp"
+
+    def __init__(
+        self,
+        params: OmavParams,
+        *,
+        tilt_weight: float = 1.0,
+        dt: float | None = None,
+        equal_split: bool = False,
+        plugin: str = "ipopt",
+        wrench_weights: np.ndarray | None = None,
+        regularization: float = 1e-6,
+    ) -> None:
+        if plugin not in ("ipopt", "sqpmethod"):
+            raise ValueError("plugin must be 'ipopt' or 'sqpmethod'")
+        self.params = params
+        self.tilt_weight = float(tilt_weight)
+        self.dt = dt
+        self.equal_split = bool(equal_split)
+        self.plugin = plugin
+        self.regularization = float(regularization)
+        self.pinv = PinvAllocator(params)
+        if wrench_weights is None:
+            torque_weight = 1.0 / params.arm_length_m**2
+            wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
+        self.wrench_weights = np.asarray(wrench_weights, dtype=float)
+        self.previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous command."""
+        self.previous = None
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        params = self.params
+        lower_tilt = np.full(N_ARMS, params.tilt_min_rad)
+        upper_tilt = np.full(N_ARMS, params.tilt_max_rad)
+        if self.previous is not None and self.dt is not None:
+            reach = params.tilt_rate_max_rad_s * self.dt
+            prev = self.previous[N_ROTORS:]
+            lower_tilt = np.maximum(lower_tilt, prev - reach)
+            upper_tilt = np.minimum(upper_tilt, prev + reach)
+        lower = np.concatenate([np.full(N_ROTORS, params.thrust_min_N), lower_tilt])
+        upper = np.concatenate([np.full(N_ROTORS, params.thrust_max_N), upper_tilt])
+        return lower, upper
+
+    def _solve(
+        self,
+        mode: str,
+        parameters: np.ndarray,
+        x0: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> np.ndarray | None:
+        solver = _nlp_solver(mode, self.plugin, self.equal_split)
+        result = solver(x0=x0, p=parameters, lbx=lower, ubx=upper, lbg=0.0, ubg=0.0)
+        x = np.asarray(result["x"]).ravel()
+        if not solver.stats()["success"] or not np.all(np.isfinite(x)):
+            return None
+        return np.clip(x, lower, upper)
+
+    def __call__(self, wrench: np.ndarray) -> AllocationResult:
+        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
+        wrench = np.asarray(wrench, dtype=float).ravel()
+        params = self.params
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            return _infeasible(
+                wrench, params, self.method, "non-finite wrench command", self.previous
+            )
+        lower, upper = self._bounds()
+        start = self.pinv(wrench).u
+        ref_tilt = start[N_ROTORS:] if self.previous is None else self.previous[N_ROTORS:]
+        x0 = np.clip(start, lower, upper)
+        parameters = np.concatenate(
+            [
+                wrench,
+                ref_tilt,
+                params.vector(),
+                [self.tilt_weight],
+                self.wrench_weights,
+                [self.regularization],
+            ]
+        )
+        u = self._solve("equality", parameters, x0, lower, upper)
+        message = ""
+        if u is None:
+            u = self._solve("least_error", parameters, x0, lower, upper)
+            message = "infeasible wrench command: minimised the weighted wrench error instead"
+        if u is None:
+            return _infeasible(
+                wrench, params, self.method, f"NLP solver {self.plugin!r} failed", self.previous
+            )
+        self.previous = u
+        return _result(u, wrench, params, self.method, message)

@@ -1,0 +1,253 @@
+"""Omav dynamics and actuation as CasADi Functions (thesis Part B1 (5.1)-(5.3), Part C (7.1)).
+
+Geometry and sign conventions (see ``docs/omav.md``):
+
+* The body frame B has its origin at the centre of mass, z up through the hexagon's centre,
+  x along arm 0. The inertial frame E has z up; gravity is ``-gravity * e_z^E``.
+* Arm ``i`` (``i = 0..5``) points along ``a_i = (cos g_i, sin g_i, 0)`` with azimuth
+  ``g_i = i * 60 deg``. Its rotor pair sits at ``r_i = arm_length * a_i + arm_offset_z * e_z``.
+  The tangential direction is ``t_i = e_z x a_i = (-sin g_i, cos g_i, 0)``.
+* The servo of arm ``i`` tilts the arm about ``a_i`` by the tilt angle ``alpha_i``; the rotor
+  disks' normal (the thrust direction of both rotors of the pair) is
+  ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i``.
+* The actuator vector (the ``u_cmd`` of (5.2)) is ``u = (f_0u, f_0l, f_1u, f_1l, ..., f_5l,
+  alpha_0, ..., alpha_5)``: twelve rotor thrusts [N] (upper, lower rotor of each arm) and six
+  tilt angles [rad].
+* Under the five assumptions of Part B section 4.2, each rotor pushes along ``n_i`` and, being
+  counter-rotating, the upper rotor's drag torque on the body is ``+kappa f_iu n_i`` and the
+  lower rotor's is ``-kappa f_il n_i``: the pair's drag torque is ``kappa (f_iu - f_il) n_i``.
+* Attitude is a unit quaternion ``q = (w, x, y, z)`` whose rotation matrix ``R(q)`` maps
+  body coordinates to inertial coordinates (no Euler-angle singularity at large tilts).
+
+Every Function takes the numeric parameter vector ``p`` (layout :data:`PARAMETERS`) as an
+input, so each is built once and reused for every vehicle.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from symbolic.rotations import skew
+
+#: Layout of the parameter vector ``p`` used by every Function of this module.
+PARAMETERS: tuple[str, ...] = (
+    "mass",  # m [kg]
+    "I_xx", "I_yy", "I_zz", "I_xy", "I_xz", "I_yz",  # I_B^B [kg m^2]
+    "arm_length",  # distance from the z-axis to each rotor pair [m]
+    "arm_offset_z",  # height of the rotor plane above the centre of mass [m]
+    "kappa",  # drag-torque-to-thrust ratio of every rotor [m]
+    "gravity",  # ||g|| [m s^-2]
+    "thrust_min", "thrust_max",  # bounds on each rotor thrust [N]
+    "tilt_min", "tilt_max",  # bounds on each tilt angle [rad]
+    "tilt_rate_max",  # servo rate limit [rad/s]
+)  # fmt: skip
+N_PARAMETERS = len(PARAMETERS)
+
+N_ARMS = 6
+N_ROTORS = 2 * N_ARMS
+N_ACTUATORS = N_ROTORS + N_ARMS
+#: Number of decomposed allocation variables: vertical and lateral force of each arm.
+N_DECOMPOSED = 2 * N_ARMS
+#: Length of the state ``x = (p^E, v^E, q, omega_BE^B)``.
+N_STATES = 13
+
+#: Azimuth of each arm in the body xy-plane [rad].
+ARM_AZIMUTHS: np.ndarray = np.arange(N_ARMS) * (np.pi / 3.0)
+
+E_Z = ca.DM([0.0, 0.0, 1.0])
+
+
+class Params:
+    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
+
+    def __init__(self, p: ca.SX) -> None:
+        self.mass = p[0]
+        self.inertia = ca.vertcat(
+            ca.horzcat(p[1], p[4], p[5]),
+            ca.horzcat(p[4], p[2], p[6]),
+            ca.horzcat(p[5], p[6], p[3]),
+        )
+        self.arm_length = p[7]
+        self.arm_offset_z = p[8]
+        self.kappa = p[9]
+        self.gravity = p[10]
+        self.thrust_min = p[11]
+        self.thrust_max = p[12]
+        self.tilt_min = p[13]
+        self.tilt_max = p[14]
+        self.tilt_rate_max = p[15]
+
+
+def arm_axis(i: int) -> ca.DM:
+    """Unit vector ``a_i`` along arm ``i`` (the servo's tilt axis), in B."""
+    g = ARM_AZIMUTHS[i]
+    return ca.DM([np.cos(g), np.sin(g), 0.0])
+
+
+def arm_tangent(i: int) -> ca.DM:
+    """Unit tangential vector ``t_i = e_z x a_i`` of arm ``i``, in B."""
+    g = ARM_AZIMUTHS[i]
+    return ca.DM([-np.sin(g), np.cos(g), 0.0])
+
+
+def rotor_position(i: int, par: Params) -> ca.SX:
+    """Position ``r_i`` of the rotor pair of arm ``i`` relative to the centre of mass, in B."""
+    return par.arm_length * arm_axis(i) + par.arm_offset_z * E_Z
+
+
+def thrust_direction(i: int, alpha: ca.SX) -> ca.SX:
+    """Rotor-disk normal ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i`` of arm ``i``."""
+    return ca.cos(alpha) * E_Z + ca.sin(alpha) * arm_tangent(i)
+
+
+def actuation_wrench(u: ca.SX, par: Params) -> ca.SX:
+    """Expression of the approximate actuation map ``h(u)`` (5.2), ``W^B = (F^B, M^B)``.
+
+    Each arm contributes the force ``(f_iu + f_il) n_i`` and the torque
+    ``r_i x (f_iu + f_il) n_i + kappa (f_iu - f_il) n_i`` (thrust moment plus the pair's
+    net drag torque), under the assumptions of Part B section 4.2.
+    """
+    force = ca.SX.zeros(3)
+    torque = ca.SX.zeros(3)
+    for i in range(N_ARMS):
+        f_up, f_low, alpha = u[2 * i], u[2 * i + 1], u[N_ROTORS + i]
+        n_i = thrust_direction(i, alpha)
+        force += (f_up + f_low) * n_i
+        torque += ca.cross(rotor_position(i, par), n_i) * (f_up + f_low)
+        torque += par.kappa * (f_up - f_low) * n_i
+    return ca.vertcat(force, torque)
+
+
+@cache
+def actuation_map() -> ca.Function:
+    """The approximate actuation map ``h: R^18 -> R^6`` of (5.2).
+
+    Inputs ``u`` (twelve rotor thrusts [N], six tilt angles [rad]) and ``p``; output the body
+    wrench ``W = (F^B [N], M^B [N m])``.
+    """
+    u = ca.SX.sym("u", N_ACTUATORS)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    return ca.Function(
+        "omav_actuation_map", [u, p], [actuation_wrench(u, Params(p))], ["u", "p"], ["W"]
+    )
+
+
+@cache
+def decomposed_matrix() -> ca.Function:
+    """Static linear form of the actuation map, ``W = A v`` (the decomposition behind (5.8)).
+
+    Each arm's total thrust ``T_i = f_iu + f_il`` is split into a vertical component
+    ``v_2i = T_i cos(alpha_i)`` (along ``e_z``) and a lateral component
+    ``v_2i+1 = T_i sin(alpha_i)`` (along ``t_i``). With equal thrust in both rotors of a pair
+    (no differential thrust, so the drag torques cancel) the wrench is linear in
+    ``v in R^12``: column ``2i`` of ``A`` is ``(e_z, r_i x e_z)``, column ``2i+1`` is
+    ``(t_i, r_i x t_i)``. Input ``p``; output ``A`` (6 x 12).
+    """
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    columns = []
+    for i in range(N_ARMS):
+        r_i = rotor_position(i, par)
+        for direction in (E_Z, arm_tangent(i)):
+            columns.append(ca.vertcat(direction, ca.cross(r_i, direction)))
+    return ca.Function("omav_decomposed_matrix", [p], [ca.horzcat(*columns)], ["p"], ["A"])
+
+
+def quaternion_matrix(q: ca.SX) -> ca.SX:
+    """Rotation matrix ``R(q)`` (body to inertial coordinates) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def quaternion_rate(q: ca.SX, omega_B: ca.SX) -> ca.SX:
+    """Quaternion kinematics ``q_dot = 1/2 q (x) (0, omega_BE^B)``."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    big_omega = ca.vertcat(
+        ca.horzcat(-x, -y, -z),
+        ca.horzcat(w, -z, y),
+        ca.horzcat(z, w, -x),
+        ca.horzcat(-y, x, w),
+    )
+    return 0.5 * ca.mtimes(big_omega, omega_B)
+
+
+def generalized_terms(x: ca.SX, par: Params) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Inertia matrix ``M``, Coriolis matrix ``C`` and gravity vector ``g`` of (7.1).
+
+    The generalized velocity is ``(v^E, omega_BE^B)`` (centre-of-mass velocity in E, body
+    rates in B) and the generalized forces are ``(F^E, M^B)``:
+    ``M = blkdiag(m I_3, I_B^B)``, ``C = blkdiag(0, [omega x] I_B^B)``, ``g = (m ||g|| e_z, 0)``.
+    """
+    omega_B = x[10:13]
+    big_m = ca.diagcat(par.mass * ca.DM.eye(3), par.inertia)
+    big_c = ca.diagcat(ca.DM.zeros(3, 3), ca.mtimes(skew(omega_B), par.inertia))
+    big_g = ca.vertcat(par.mass * par.gravity * E_Z, ca.DM.zeros(3))
+    return big_m, big_c, big_g
+
+
+@cache
+def rigid_body() -> ca.Function:
+    """Rigid-body dynamics of (5.1), written in the Newton-Euler form (7.1).
+
+    Inputs: state ``x = (p^E [m], v^E [m/s], q (w, x, y, z), omega_BE^B [rad/s])``, actuation
+    wrench ``W = (F^B, M^B)`` (from ``h`` or ``h*``), disturbance wrench
+    ``w_dist = (f_dist^B, tau_dist^B)`` (both in B), and ``p``. Output ``x_dot``:
+    ``M nu_dot + C nu + g = w_act + w_dist`` with ``w_act = (R F^B, M^B)``; translational and
+    rotational drag are neglected as in (5.1).
+    """
+    x = ca.SX.sym("x", N_STATES)
+    wrench = ca.SX.sym("W", 6)
+    w_dist = ca.SX.sym("w_dist", 6)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    q = x[6:10]
+    rot = quaternion_matrix(q)
+    nu = ca.vertcat(x[3:6], x[10:13])
+    total = wrench + w_dist
+    w_act = ca.vertcat(ca.mtimes(rot, total[0:3]), total[3:6])
+    big_m, big_c, big_g = generalized_terms(x, par)
+    nu_dot = ca.solve(big_m, w_act - ca.mtimes(big_c, nu) - big_g)
+    x_dot = ca.vertcat(x[3:6], nu_dot[0:3], quaternion_rate(q, x[10:13]), nu_dot[3:6])
+    return ca.Function(
+        "omav_rigid_body",
+        [x, wrench, w_dist, p],
+        [x_dot],
+        ["x", "W", "w_dist", "p"],
+        ["x_dot"],
+    )
+
+
+@cache
+def rk4_step() -> ca.Function:
+    """One classical Runge-Kutta step of :func:`rigid_body` with the wrenches held constant.
+
+    Inputs ``x``, ``W``, ``w_dist``, ``p`` and the step ``dt`` [s]; output the next state with
+    its quaternion renormalised.
+    """
+    x = ca.SX.sym("x", N_STATES)
+    wrench = ca.SX.sym("W", 6)
+    w_dist = ca.SX.sym("w_dist", 6)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    dt = ca.SX.sym("dt")
+    f = rigid_body()
+    k1 = f(x, wrench, w_dist, p)
+    k2 = f(x + 0.5 * dt * k1, wrench, w_dist, p)
+    k3 = f(x + 0.5 * dt * k2, wrench, w_dist, p)
+    k4 = f(x + dt * k3, wrench, w_dist, p)
+    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    q = x_next[6:10]
+    x_next = ca.vertcat(x_next[0:6], q / ca.norm_2(q), x_next[10:13])
+    return ca.Function(
+        "omav_rk4_step",
+        [x, wrench, w_dist, p, dt],
+        [x_next],
+        ["x", "W", "w_dist", "p", "dt"],
+        ["x_next"],
+    )

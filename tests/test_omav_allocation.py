@@ -1,0 +1,179 @@
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from solvers.allocation import (
+    NLPAllocator,
+    PinvAllocator,
+    QPAllocator,
+    actuation,
+    allocate_pinv,
+    decomposed,
+    decomposed_from_actuators,
+    pinv_allocation,
+    polygon_normals,
+)
+from toolbox.omav.params import reference
+
+
+@pytest.fixture(scope="module")
+def omav():
+    return reference()
+
+
+def feasible_wrenches(rng, omav, n):
+    """Random wrenches whose pseudo-inverse allocation is strictly within the bounds."""
+    big_a = decomposed(omav)
+    pinv = np.linalg.pinv(big_a)
+    out = []
+    while len(out) < n:
+        force = rng.uniform(-15, 15, 3) + [0, 0, omav.mass_kg * omav.gravity_m_s2]
+        wrench = np.concatenate([force, rng.uniform(-1.5, 1.5, 3)])
+        thrust = np.hypot(*(pinv @ wrench).reshape(6, 2).T)
+        if np.all(thrust > 2 * omav.thrust_min_N + 0.5) and np.all(
+            thrust < 2 * omav.thrust_max_N * np.cos(np.pi / 24) - 0.5
+        ):
+            out.append(wrench)
+    return out
+
+
+def effort(u):
+    return float(np.sum(u[:12] ** 2))
+
+
+def test_pinv_allocation_inverts_the_actuation_map(omav, rng):
+    for wrench in feasible_wrenches(rng, omav, 50):
+        result = allocate_pinv(wrench, omav)
+        assert result.status == "exact"
+        np.testing.assert_allclose(actuation(result.u, omav), wrench, atol=1e-9)
+        assert result.wrench_error < 1e-9
+
+
+def test_casadi_pinv_function_matches_numpy(omav, rng):
+    for wrench in feasible_wrenches(rng, omav, 10) + [np.array([0, 0, 200.0, 0, 0, 0])]:
+        u_ca = np.asarray(pinv_allocation()(wrench, omav.vector())).ravel()
+        np.testing.assert_allclose(u_ca, allocate_pinv(wrench, omav).u, atol=1e-12)
+
+
+def test_pinv_saturates_an_infeasible_wrench(omav):
+    result = allocate_pinv(np.array([0, 0, 200.0, 0, 0, 0]), omav)
+    assert result.status == "saturated"
+    np.testing.assert_allclose(result.u[:12], omav.thrust_max_N)
+    np.testing.assert_allclose(result.wrench_achieved, [0, 0, 96.0, 0, 0, 0], atol=1e-9)
+
+
+def test_qp_equals_pinv_without_active_bounds(omav, rng):
+    for wrench in feasible_wrenches(rng, omav, 20):
+        fresh = QPAllocator(omav, tilt_weight=5.0)  # first call: reference tilt = pinv tilt
+        np.testing.assert_allclose(fresh(wrench).u, allocate_pinv(wrench, omav).u, atol=1e-6)
+    # a warm-started sequence of nearby wrenches (so that the half-plane T_i >= 2 f_min about
+    # the previous tilt stays inactive), without tilt penalty
+    qp = QPAllocator(omav, tilt_weight=0.0)
+    wrench = feasible_wrenches(rng, omav, 1)[0]
+    for _ in range(20):
+        wrench = wrench + rng.normal(0.0, 0.2, 6) * [1, 1, 1, 0.1, 0.1, 0.1]
+        result = qp(wrench)
+        assert result.status == "exact"
+        np.testing.assert_allclose(result.u, allocate_pinv(wrench, omav).u, atol=1e-6)
+
+
+def test_qp_tilt_penalty_matches_weighted_pseudo_inverse(omav, rng):
+    """With a previous command, the QP's minimiser is the analytic weighted least-norm one."""
+    first, second = feasible_wrenches(rng, omav, 2)
+    weight = 3.0
+    qp = QPAllocator(omav, tilt_weight=weight)
+    previous = qp(first).u
+    result = qp(second)
+    tilt = previous[12:]
+    blocks = [
+        np.eye(2) + weight * np.outer(m, m) for m in np.column_stack([-np.sin(tilt), np.cos(tilt)])
+    ]
+    q_mat = np.zeros((12, 12))
+    for i, block in enumerate(blocks):
+        q_mat[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = block
+    big_a = decomposed(omav)
+    q_inv_at = np.linalg.solve(q_mat, big_a.T)
+    v = q_inv_at @ np.linalg.solve(big_a @ q_inv_at, second)
+    np.testing.assert_allclose(decomposed_from_actuators(result.u), v, atol=1e-6)
+    assert result.status == "exact"
+
+
+def test_qp_respects_bounds_exactly(omav, rng):
+    qp = QPAllocator(omav)
+    for _ in range(30):
+        wrench = rng.uniform(-60, 60, 6) * [1, 1, 1, 0.1, 0.1, 0.1] + [0, 0, 40, 0, 0, 0]
+        result = qp(wrench)
+        thrust = result.u[:12]
+        assert np.all(thrust >= omav.thrust_min_N) and np.all(thrust <= omav.thrust_max_N)
+        assert np.all(np.abs(result.u[12:]) <= np.pi)
+        assert result.status in ("exact", "saturated")
+        assert np.all(np.isfinite(result.u))
+
+
+def test_infeasible_wrench_gives_least_error_solution(omav):
+    wrench = np.array([40.0, 0.0, 90.0, 0.0, 0.0, 2.0])  # |F| = 98.5 N > 12 * 8 N
+    qp = QPAllocator(omav)
+    result = qp(wrench)
+    assert result.status == "saturated"
+    assert "infeasible" in result.message
+    # independent solution of the same least-error problem with SciPy (SLSQP)
+    big_a = decomposed(omav)
+    weights = qp.wrench_weights
+    normals = polygon_normals(24)
+    radius = 2 * omav.thrust_max_N * np.cos(np.pi / 24)
+    start = decomposed_from_actuators(allocate_pinv(wrench, omav).u) * 0.5
+
+    def cost(v):
+        r = big_a @ v - wrench
+        return float(r @ (weights * r))
+
+    def inside(v):
+        return np.concatenate([radius - normals @ pair for pair in v.reshape(6, 2)])
+
+    ref = minimize(
+        cost,
+        start,
+        constraints=[{"type": "ineq", "fun": inside}],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 1000},
+    )
+    got = cost(decomposed_from_actuators(result.u))
+    assert got <= ref.fun * (1 + 1e-4) + 1e-9
+    # the NLP's exact thrust circle contains the QP's polygon: its error is not larger
+    nlp = NLPAllocator(omav)(wrench)
+    assert nlp.status == "saturated"
+    r = nlp.wrench_achieved - wrench
+    assert r @ (weights * r) <= got * (1 + 1e-6)
+    assert np.all(nlp.u[:12] >= omav.thrust_min_N) and np.all(nlp.u[:12] <= omav.thrust_max_N)
+
+
+def test_nlp_agrees_with_qp_on_feasible_wrenches(omav, rng):
+    for wrench in feasible_wrenches(rng, omav, 5):
+        qp_result = QPAllocator(omav)(wrench)
+        same = NLPAllocator(omav, equal_split=True)(wrench)
+        assert same.status == "exact"
+        np.testing.assert_allclose(same.u, qp_result.u, atol=1e-5)
+        free = NLPAllocator(omav)(wrench)  # may also use the pairs' differential thrust
+        assert free.status == "exact"
+        assert free.wrench_error < 1e-9
+        assert effort(free.u) <= effort(qp_result.u) + 1e-9
+    sqp = NLPAllocator(omav, equal_split=True, plugin="sqpmethod")(wrench)
+    np.testing.assert_allclose(sqp.u, qp_result.u, atol=1e-5)
+
+
+def test_nlp_respects_tilt_rate_limit(omav):
+    dt = 0.004
+    nlp = NLPAllocator(omav, dt=dt)
+    first = nlp(np.array([0, 0, 39.24, 0, 0, 0.0]))
+    second = nlp(np.array([0, 0, 39.24, 0, 0, 3.0]))  # a large yaw torque needs large tilts
+    step = np.abs(second.u[12:] - first.u[12:])
+    assert np.all(step <= omav.tilt_rate_max_rad_s * dt + 1e-12)
+    assert np.max(step) > 0.5 * omav.tilt_rate_max_rad_s * dt
+    assert second.status == "saturated"
+
+
+@pytest.mark.parametrize("allocator", [PinvAllocator, QPAllocator, NLPAllocator])
+def test_non_finite_wrench_is_infeasible_without_nan(omav, allocator):
+    result = allocator(omav)(np.array([0, 0, np.nan, 0, 0, 0]))
+    assert result.status == "infeasible"
+    assert np.all(np.isfinite(result.u)) and np.all(np.isfinite(result.wrench_achieved))

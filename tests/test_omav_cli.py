@@ -1,0 +1,68 @@
+import json
+
+import numpy as np
+import pytest
+
+from solvers.allocation import actuation
+from toolbox.cli.main import main
+from toolbox.omav.params import reference
+
+
+@pytest.mark.parametrize("method", ["pinv", "qp", "nlp"])
+def test_allocate_json(capsys, method):
+    wrench = [1.0, -2.0, 40.0, 0.2, -0.1, 0.3]
+    assert (
+        main(["omav", "allocate", "--wrench", *map(str, wrench), "--method", method, "--json"]) == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["u"]) == 18 and len(out["wrench_achieved"]) == 6
+    assert out["status"] == "exact"
+    np.testing.assert_allclose(actuation(np.array(out["u"]), reference()), wrench, atol=1e-8)
+    assert out["wrench_error"] < 1e-8
+
+
+def test_allocate_rejects_bad_input(capsys, tmp_path):
+    assert main(["omav", "allocate", "--wrench", "0", "0", "nan", "0", "0", "0"]) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\nmass_kg = -1\n")
+    assert (
+        main(["omav", "allocate", "--wrench", "0", "0", "1", "0", "0", "0", "--params", str(bad)])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2 and "Traceback" not in err
+
+
+def test_fly_with_user_plant_module(capsys, tmp_path, monkeypatch):
+    (tmp_path / "my_omav_plant.py").write_text(
+        "from solvers.allocation import actuation\n"
+        "from toolbox.omav.params import reference\n"
+        "P = reference()\n"
+        "def weak(u):\n"
+        "    return 0.9 * actuation(u, P)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    args = [
+        "omav",
+        "fly",
+        "--trajectory",
+        "attitude8",
+        "--duration",
+        "1.0",
+        "--dt",
+        "0.002",
+        "--json",
+    ]
+    assert main([*args, "--plant", "nominal"]) == 0
+    nominal = json.loads(capsys.readouterr().out)
+    assert main([*args, "--plant", "my_omav_plant:weak", "--out", str(tmp_path / "plots")]) == 0
+    weak = json.loads(capsys.readouterr().out)
+    for key in ("attitude_rms_deg", "attitude_max_deg", "position_rms_m", "position_max_m"):
+        assert len(weak[key]) == 3
+    assert weak["position_rms_m"][2] > 10 * nominal["position_rms_m"][2]
+    assert all(
+        (tmp_path / "plots" / name).stat().st_size > 0
+        for name in ("omav_fly_errors.png", "omav_fly_actuators.png")
+    )
+    assert main([*args, "--plant", "my_omav_plant:missing"]) == 2
+    assert main([*args, "--plant", "nocolon"]) == 2

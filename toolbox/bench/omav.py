@@ -1,0 +1,154 @@
+"""Benchmark of the Omav allocations (medians of seconds per call, one run).
+
+Measured in the same run, on the same random feasible wrench commands around hover:
+
+* ``pinv_python_s`` -- :class:`solvers.allocation.PinvAllocator` (NumPy, with ``h(u)``);
+* ``pinv_c_s`` -- the pseudo-inverse allocation ``sat(n(W))`` of (5.8)
+  (:func:`solvers.allocation.pinv_allocation`) exported to C by CasADi, compiled with gcc
+  ``-O2`` and loaded with ``casadi.external`` (the time includes CasADi's call overhead from
+  Python);
+* ``pinv_c_native_s`` -- the same generated C called from a compiled C loop, as a flight
+  computer would call it (no Python in the loop);
+* ``qp_python_s`` -- :class:`solvers.allocation.QPAllocator` (qpsolvers + OSQP, warm-started).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
+from toolbox.omav import params as omav_params
+
+
+def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -> float:
+    samples = []
+    for wrench in inputs:
+        start = time.perf_counter()
+        function(wrench)
+        samples.append(time.perf_counter() - start)
+    return float(np.median(samples))
+
+
+def compile_pinv(directory: Path) -> ca.Function:
+    """Generate C for the pseudo-inverse allocation, compile it with gcc and load it."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise RuntimeError("gcc is required to benchmark the generated C code")
+    source = "omav_pinv_allocation.c"
+    generator = ca.CodeGenerator(source)
+    generator.add(pinv_allocation())
+    generator.generate(str(directory) + "/")
+    library = directory / "omav_pinv_allocation.so"
+    subprocess.run(
+        [gcc, "-O2", "-fPIC", "-shared", str(directory / source), "-o", str(library), "-lm"],
+        check=True,
+        capture_output=True,
+    )
+    return ca.external("omav_pinv_allocation", str(library))
+
+
+_NATIVE_DRIVER = r"""
+#include <stdio.h>
+#include <time.h>
+#include "omav_pinv_allocation.h"
+int main(int argc, char** argv) {
+  casadi_real wrench[6], p[N_PARAMS], u[18];
+  for (int i = 0; i < N_PARAMS; ++i) if (scanf("%lf", &p[i]) != 1) return 1;
+  for (int i = 0; i < 6; ++i) if (scanf("%lf", &wrench[i]) != 1) return 1;
+  const casadi_real* arg[OMAV_SZ_ARG]; casadi_real* res[OMAV_SZ_RES];
+  casadi_int iw[OMAV_SZ_IW + 1]; casadi_real w[OMAV_SZ_W + 1];
+  arg[0] = wrench; arg[1] = p; res[0] = u;
+  long n = N_CALLS;
+  for (int rep = 0; rep < 7; ++rep) {
+    struct timespec t0, t1; clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (long k = 0; k < n; ++k) { wrench[0] += 1e-12; omav_pinv_allocation(arg, res, iw, w, 0); }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    double s = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+    printf("%.12e\n", s / n);
+  }
+  return 0;
+}
+"""
+
+
+def _native_median(function: ca.Function, directory: Path, wrench: np.ndarray,
+                   p_vec: np.ndarray, calls: int) -> float:
+    """Median seconds per call of the generated C from a compiled C loop (7 batches)."""
+    generator = ca.CodeGenerator("omav_pinv_allocation.c", {"with_header": True})
+    generator.add(function)
+    generator.generate(str(directory) + "/")
+    sizes = (function.sz_arg(), function.sz_res(), function.sz_iw(), function.sz_w())
+    driver = directory / "driver.c"
+    driver.write_text(
+        f"#define N_PARAMS {p_vec.size}\n#define N_CALLS {calls}L\n"
+        f"#define OMAV_SZ_ARG {sizes[0]}\n#define OMAV_SZ_RES {sizes[1]}\n"
+        f"#define OMAV_SZ_IW {sizes[2]}\n#define OMAV_SZ_W {sizes[3]}\n" + _NATIVE_DRIVER
+    )
+    binary = directory / "driver"
+    subprocess.run(
+        ["gcc", "-O2", "-o", str(binary), str(driver), str(directory / "omav_pinv_allocation.c"),
+         "-lm"],
+        check=True, capture_output=True,
+    )
+    stdin = " ".join(f"{v:.17g}" for v in [*p_vec, *wrench])
+    out = subprocess.run([str(binary)], input=stdin, capture_output=True, text=True, check=True)
+    return float(np.median([float(v) for v in out.stdout.split()[:7]]))
+
+
+def bench_allocation(quick: bool = False) -> dict:
+    """Median seconds per call of the pinv (Python and C) and QP allocations.
+
+    Parameters
+    ----------
+    quick
+        200 timed calls per method instead of 2000 (after a few warm-up calls).
+
+    Returns
+    -------
+    dict
+        ``pinv_python_s``, ``pinv_c_s``, ``pinv_c_native_s``, ``qp_python_s`` (medians [s]),
+        ``repeats`` and ``max_pinv_c_difference`` (largest difference between the C and
+        Python commands).
+    """
+    repeats = 200 if quick else 2000
+    params = omav_params.reference()
+    rng = np.random.default_rng(0)
+    hover = np.array([0.0, 0.0, params.mass_kg * params.gravity_m_s2, 0.0, 0.0, 0.0])
+    scale = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
+    inputs = hover + scale * rng.uniform(-1.0, 1.0, size=(repeats, 6))
+    warmup = inputs[: min(5, repeats)]
+
+    pinv = PinvAllocator(params)
+    qp = QPAllocator(params)
+    p_vec = params.vector()
+    with tempfile.TemporaryDirectory() as tmp:
+        compiled = compile_pinv(Path(tmp))
+
+        def pinv_c(wrench: np.ndarray) -> object:
+            return compiled(wrench, p_vec)
+
+        for function in (pinv, qp, pinv_c):
+            for wrench in warmup:
+                function(wrench)
+        result = {
+            "pinv_python_s": _median_time(pinv, inputs),
+            "pinv_c_s": _median_time(pinv_c, inputs),
+            "pinv_c_native_s": _native_median(
+                pinv_allocation(), Path(tmp), hover, p_vec, 20_000 if quick else 200_000
+            ),
+            "qp_python_s": _median_time(qp, inputs),
+        }
+        difference = max(
+            float(np.max(np.abs(np.asarray(pinv_c(w)).ravel() - pinv(w).u))) for w in warmup
+        )
+    result["repeats"] = repeats
+    result["max_pinv_c_difference"] = difference
+    return result

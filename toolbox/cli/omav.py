@@ -1,0 +1,157 @@
+"""The ``omnispin omav`` command group: ``allocate`` and ``fly``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
+from toolbox.cli.main import UsageError
+from toolbox.omav import params as omav_params
+from toolbox.omav.control import ControllerGains
+from toolbox.omav.plant import DefaultMismatch, as_plant
+from toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
+from toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from toolbox.params import ParameterError
+from toolbox.plotting.omav import plot_flight
+
+ALLOCATORS = {"pinv": PinvAllocator, "qp": QPAllocator, "nlp": NLPAllocator}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``omav`` command group to the ``omnispin`` parser."""
+    parser = subparsers.add_parser("omav", help="Omav: allocation and closed-loop flight")
+    commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
+
+    allocate = commands.add_parser("allocate", help="allocate a wrench command (5.8)")
+    allocate.add_argument(
+        "--wrench",
+        nargs=6,
+        type=float,
+        required=True,
+        metavar=("FX", "FY", "FZ", "MX", "MY", "MZ"),
+        help="wrench command in the body frame [N, N m]",
+    )
+    allocate.add_argument("--method", choices=tuple(ALLOCATORS), default="pinv")
+    allocate.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
+    allocate.add_argument("--json", action="store_true", help="print JSON")
+    allocate.set_defaults(func=run_allocate)
+
+    fly = commands.add_parser("fly", help="fly the nominal controller along a trajectory")
+    fly.add_argument("--trajectory", choices=TRAJECTORIES, default="figure8")
+    fly.add_argument(
+        "--plant",
+        default="nominal",
+        help="true plant: nominal, default, or MODULE:FUNCTION (a callable or CasADi Function)",
+    )
+    fly.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
+    fly.add_argument("--allocation", choices=tuple(ALLOCATORS), default="pinv")
+    fly.add_argument("--duration", type=float, help="simulated time [s] (default: trajectory)")
+    fly.add_argument("--dt", type=float, default=0.001, help="RK4 step [s]")
+    fly.add_argument("--controller-rate", type=float, default=250.0, help="[Hz], 100-500")
+    fly.add_argument(
+        "--integral-gain", type=float, default=0.3, help="attitude integral gain k_I [1/s]"
+    )
+    fly.add_argument("--seed", type=int, default=0, help="seed of noise and default mismatch")
+    fly.add_argument("--out", type=Path, help="directory for the PNG plots")
+    fly.add_argument("--json", action="store_true", help="print JSON")
+    fly.set_defaults(func=run_fly)
+
+
+def _load_params(path: Path | None) -> omav_params.OmavParams:
+    return omav_params.reference() if path is None else omav_params.load(path)
+
+
+def run_allocate(args: argparse.Namespace) -> int:
+    """Allocate one wrench command and print the result."""
+    wrench = np.asarray(args.wrench, dtype=float)
+    for i, value in enumerate(wrench):
+        if not math.isfinite(value):
+            raise ParameterError(f"--wrench[{i}]", "must be finite")
+    params = _load_params(args.params)
+    result = ALLOCATORS[args.method](params)(wrench)
+    out = {
+        "u": result.u.tolist(),
+        "wrench_achieved": result.wrench_achieved.tolist(),
+        "wrench_error": result.wrench_error,
+        "status": result.status,
+        "method": result.method,
+        "message": result.message,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"status: {result.status} ({result.method}) {result.message}".rstrip())
+        print("rotor thrusts [N]: " + " ".join(f"{f:.4f}" for f in result.u[:12]))
+        print("tilt angles [deg]: " + " ".join(f"{np.rad2deg(a):.3f}" for a in result.u[12:]))
+        print("achieved wrench:   " + " ".join(f"{w:.6g}" for w in result.wrench_achieved))
+        print(f"wrench error: {result.wrench_error:.3g}")
+    return 0
+
+
+def _plant_from_spec(spec: str, params: omav_params.OmavParams, seed: int) -> Any:
+    if spec == "nominal":
+        return as_plant("nominal", params)
+    if spec == "default":
+        return DefaultMismatch(params, seed=seed)
+    module_name, sep, attribute = spec.partition(":")
+    if not sep or not module_name or not attribute:
+        raise UsageError(f"--plant must be nominal, default or MODULE:FUNCTION (got {spec!r})")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise UsageError(f"--plant: cannot import module {module_name!r} ({exc})") from None
+    obj = getattr(module, attribute, None)
+    if obj is None:
+        raise UsageError(f"--plant: module {module_name!r} has no attribute {attribute!r}")
+    try:
+        return as_plant(obj, params)
+    except ValueError as exc:
+        raise UsageError(f"--plant: {exc}") from None
+
+
+def run_fly(args: argparse.Namespace) -> int:
+    """Fly the nominal controller and print the tracking errors."""
+    params = _load_params(args.params)
+    plant = _plant_from_spec(args.plant, params, args.seed)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError("--duration", "must be > 0")
+    if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
+        raise ParameterError("--integral-gain", "must be >= 0")
+    try:
+        config = SimulationConfig(
+            dt_s=args.dt,
+            controller_rate_hz=args.controller_rate,
+            allocation=args.allocation,
+            seed=args.seed,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    gains = ControllerGains(attitude_integral_gain=args.integral_gain)
+    try:
+        log = simulate(
+            params,
+            trajectory(args.trajectory),
+            plant,
+            gains=gains,
+            config=config,
+            duration_s=args.duration,
+        )
+    except ValueError as exc:
+        raise UsageError(f"--plant: {exc}") from None
+    errors = tracking_errors(log)
+    out = {"trajectory": args.trajectory, "plant": args.plant, **errors}
+    if args.out is not None:
+        out["plots"] = [str(p) for p in plot_flight(log, args.out, args.trajectory)]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, value in out.items():
+            print(f"{key}: {value}")
+    return 0

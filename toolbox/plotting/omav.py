@@ -1,0 +1,52 @@
+"""Figures of an Omav flight: tracking errors and actuator commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from toolbox.omav.simulation import SimulationLog  # noqa: E402
+
+
+def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
+    """Write the tracking-error and actuator plots of a flight; return their paths."""
+    directory.mkdir(parents=True, exist_ok=True)
+    att = np.rad2deg(log.attitude_error())
+    pos = log.position_error()
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for i, axis in enumerate("xyz"):
+        axes[0].plot(log.t, att[:, i], label=f"body {axis}")
+        axes[1].plot(log.t, 1000.0 * pos[:, i], label=f"inertial {axis}")
+    axes[0].set_ylabel("attitude error (rotation vector) [deg]")
+    axes[1].set_ylabel("position error [mm]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(f"Omav tracking errors, trajectory {title}")
+    for ax in axes:
+        ax.grid(True)
+        ax.legend(loc="upper right")
+    fig.tight_layout()
+    errors_path = directory / "omav_fly_errors.png"
+    fig.savefig(errors_path, dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for arm in range(6):
+        axes[0].plot(log.t, log.u_cmd[:, 2 * arm], label=f"arm {arm}")
+        axes[1].plot(log.t, np.rad2deg(log.u_cmd[:, 12 + arm]), label=f"arm {arm}")
+    axes[0].set_ylabel("upper-rotor thrust command [N]")
+    axes[1].set_ylabel("tilt command [deg]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(f"Omav actuator commands, trajectory {title}")
+    for ax in axes:
+        ax.grid(True)
+        ax.legend(loc="upper right", ncol=3, fontsize="small")
+    fig.tight_layout()
+    actuators_path = directory / "omav_fly_actuators.png"
+    fig.savefig(actuators_path, dpi=120)
+    plt.close(fig)
+    return [errors_path, actuators_path]

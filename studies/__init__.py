@@ -8,4 +8,5 @@ figures and files into ``out_dir`` and returns the machine-readable summary, and
 STUDIES: dict[str, str] = {
     "monospinner-fit": "studies.monospinner_fit",
     "monospinner-cases": "studies.monospinner_cases",
+    "monospinner-flight": "studies.monospinner_flight",
 }

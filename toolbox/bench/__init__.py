@@ -8,4 +8,5 @@ compared with.
 BENCHMARKS: dict[str, str] = {
     "analyze": "toolbox.bench.analyze:bench_analyze",
     "omav-allocation": "toolbox.bench.omav:bench_allocation",
+    "monte-carlo": "toolbox.bench.simulation:bench_monte_carlo",
 }

@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from toolbox.cli import monospinner_roa
 from toolbox.monospinner.analysis import analysis_summary, analyze
 from toolbox.monospinner.params import MonospinnerParams
 
@@ -33,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
     analyze_parser.set_defaults(func=run_analyze)
+    monospinner_roa.register(sub)
 
 
 def run_analyze(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 
 from toolbox.controllability import RANK_RTOL  # noqa: E402
 from toolbox.monospinner.analysis import Analysis  # noqa: E402
+from toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
 
 
 def plot_analysis(
@@ -67,4 +68,27 @@ def plot_analysis(
     ax2.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_roa(roa: RegionOfAttraction, path: Path) -> None:
+    """Recovery probability over body-rate deviation and tilt, and the samples."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    mesh = ax1.pcolormesh(100 * roa.rate_edges, roa.tilt_edges, roa.probability.T,
+                          vmin=0, vmax=1, cmap="RdYlGn")
+    fig.colorbar(mesh, ax=ax1, label="recovery probability")
+    ax1.set_xlabel("body-rate deviation $|\\omega_0-\\bar\\omega|/|\\bar\\omega|$ [%]")
+    ax1.set_ylabel("tilt of $n_a$ from vertical [deg]")
+    ax1.set_title("Recovery probability (binned)")
+    tilt = np.degrees(roa.tilt)
+    ax2.scatter(100 * roa.rate_fraction[~roa.recovered], tilt[~roa.recovered], s=6,
+                color="tab:red", label="not recovered")
+    ax2.scatter(100 * roa.rate_fraction[roa.recovered], tilt[roa.recovered], s=6,
+                color="tab:green", label="recovered")
+    ax2.set_xlabel("body-rate deviation [%]")
+    ax2.set_ylabel("tilt [deg]")
+    ax2.set_title("Sampled throws")
+    ax2.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)

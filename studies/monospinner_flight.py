@@ -1,0 +1,158 @@
+"""Take-off from the rotating platform and hand launch (Part A, section 7; Figs. 4.8, 4.9).
+
+``omnispin study monospinner-flight`` flies the reference Monospinner in the nonlinear
+closed-loop simulation (:mod:`toolbox.monospinner.simulation`) through the two experiments of
+the thesis and writes ``takeoff.png`` (Fig. 4.8 analog), ``takeoff_height.png`` (the steady
+height offset of a mismatched vehicle with and without integral action) and
+``hand_launch.png`` (Fig. 4.9 analog). JSON keys are documented in
+``docs/monospinner-simulation.md``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from toolbox.monospinner.control import design_controller  # noqa: E402
+from toolbox.monospinner.flight import (  # noqa: E402
+    STEP_TIME,
+    FlightResult,
+    euler_123,
+    hand_launch,
+    takeoff,
+)
+from toolbox.monospinner.params import MonospinnerParams  # noqa: E402
+
+TITLE = "Monospinner take-off from the platform and hand launch (Figs. 4.8, 4.9)"
+
+#: The mismatched vehicle of the height-offset comparison: 1 % heavier than the nominal one
+#: the controller was designed for (an unmodelled payload such as motion-capture markers).
+MASS_MISMATCH = 1.01
+#: Weight of the height integral [m^-2 s^-3], see
+#: :func:`toolbox.monospinner.flight.integral_controller`.
+INTEGRAL_WEIGHT = 0.3
+
+
+def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]],
+          title: str, events: list[tuple[float, str]]) -> None:
+    """Position, roll/pitch (Euler 1-2-3, E to B) and body rates against time."""
+    t = np.concatenate([p[0] for p in parts])
+    x = np.concatenate([p[1] for p in parts])
+    refs = [p[2] for p in parts if p[2] is not None]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for i, (name, colour) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
+                                           strict=True)):
+        axes[0].plot(t, x[:, i], color=colour, label=name)
+    if refs:
+        t_ref = np.concatenate([p[0] for p in parts if p[2] is not None])
+        ref = np.concatenate(refs)
+        for i, (name, colour) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
+                                               strict=True)):
+            axes[0].plot(t_ref, ref[:, i], color=colour, ls="--", lw=1, label=f"{name}_ref")
+    axes[0].set_ylabel("position [m]")
+    angles = np.degrees(euler_123(x))
+    axes[1].plot(t, angles[:, 0], label="roll")
+    axes[1].plot(t, angles[:, 1], label="pitch")
+    axes[1].set_ylabel("Euler (1,2,3) E to B [deg]")
+    for i, name in enumerate(("p_B", "q_B", "r_B")):
+        axes[2].plot(t, x[:, 10 + i], label=name)
+    axes[2].set_ylabel("body rates $\\omega_{BE}^B$ [rad/s]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        for t_e, _ in events:
+            ax.axvline(t_e, color="grey", ls=":", lw=1)
+        ax.legend(loc="upper left", fontsize=8, ncol=3)
+        ax.grid(alpha=0.3)
+    for t_e, label in events:
+        axes[0].annotate(label, (t_e, axes[0].get_ylim()[1]), fontsize=8, ha="left", va="top")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _summary(result: FlightResult) -> dict[str, Any]:
+    fl = result.flight
+    return {
+        "recovered": result.recovered,
+        "final_position_error_m": result.final_position_error,
+        "height_offset_m": result.height_offset,
+        "max_distance_m": float(np.nanmax(fl.distance()[:, 0])),
+        "thrust_saturated_fraction": float(
+            np.nanmean((fl.f_com[1:, 0] <= 0.0) | (fl.f_com[1:, 0] >= np.nanmax(fl.f_com)))
+        ),
+        "duration_s": float(fl.t[-1] - fl.t[0]),
+    }
+
+
+def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: Any) -> dict:
+    """Fly both scenarios on the reference vehicle and write the figures.
+
+    Options: ``seed`` (noise seed, default 0).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seed = int(options.get("seed", 0))
+    params = MonospinnerParams.reference()
+    design = design_controller(params)
+    end = 20.0 if quick else 25.0
+
+    take = takeoff(design, params, end_time=end, seed=seed)
+    ph = take.platform
+    platform_ref = np.full((ph.t.size, 3), np.nan)
+    _plot(
+        out_dir / "takeoff.png",
+        [(ph.t, ph.plant, platform_ref),
+         (take.flight.t, take.flight.plant[:, 0], take.flight.s_ref[:, 0])],
+        "Take-off from the rotating platform (reference vehicle, simulation)",
+        [(ph.release_time, " control on, take-off"), (STEP_TIME, " 1 m step in y")],
+    )
+
+    heavy = params.with_values(mass=params.mass * MASS_MISMATCH, name="heavier")
+    plain = takeoff(design, heavy, end_time=end, seed=seed)
+    integral = takeoff(design, heavy, end_time=end, seed=seed, integral_weight=INTEGRAL_WEIGHT)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for res, label in ((plain, "LQR (4.44)"), (integral, "LQR + height integral")):
+        ax.plot(res.flight.t, res.flight.plant[:, 0, 2], label=label)
+    ax.plot(plain.flight.t, plain.flight.s_ref[:, 0, 2], "k--", lw=1, label="z_ref")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("height z [m]")
+    ax.set_title(f"Height after take-off, vehicle {100 * (MASS_MISMATCH - 1):.0f} % heavier "
+                 "than the controller's model")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "takeoff_height.png", dpi=110)
+    plt.close(fig)
+
+    hand = hand_launch(design, params, seed=seed, duration=8.0 if quick else 10.0)
+    _plot(
+        out_dir / "hand_launch.png",
+        [(hand.flight.t, hand.flight.plant[:, 0], hand.flight.s_ref[:, 0])],
+        "Hand launch: body rates 30 % and roll/pitch 20 deg off hover (simulation)",
+        [(0.0, " release, control on")],
+    )
+    takeoff_summary = _summary(take)
+    takeoff_summary.update(
+        release_time_s=ph.release_time,
+        spin_rate_at_release_rad_s=float(ph.spin_rate[-1]),
+        omega_bar_rad_s=design.lin.omega_bar,
+        mismatched_mass_factor=MASS_MISMATCH,
+        mismatched_height_offset_m=plain.height_offset,
+        mismatched_height_offset_with_integral_m=integral.height_offset,
+        mismatched_recovered=plain.recovered,
+        mismatched_recovered_with_integral=integral.recovered,
+    )
+    return {
+        "vehicle": params.name,
+        "seed": seed,
+        "takeoff": takeoff_summary,
+        "hand_launch": _summary(hand),
+        "figures": ["takeoff.png", "takeoff_height.png", "hand_launch.png"],
+    }

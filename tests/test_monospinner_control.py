@@ -1,0 +1,211 @@
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from scipy.stats import norm
+
+from toolbox.monospinner.analysis import analyze
+from toolbox.monospinner.control import (
+    HOVER_THRUST_FRACTION,
+    LQRCosts,
+    NoHoverSolutionError,
+    NoiseModel,
+    UncontrollableDesignError,
+    design_controller,
+    extended_system,
+    gaussian_saturation,
+    measurement_matrix,
+    saturation_probability,
+)
+from toolbox.monospinner.special_cases import case3_vehicle
+from toolbox.params import ParameterError
+
+
+@pytest.fixture(scope="module")
+def design(reference, reference_analysis):
+    return design_controller(reference, analysis=reference_analysis)
+
+
+def test_continuous_lqr_matches_riccati_solution_and_python_control(design):
+    A, B = design.lin.A_c, design.lin.B_c
+    Q, R = LQRCosts().Q(), LQRCosts().R()
+    # the thesis's weights (4.44): positions 1, roll/pitch 10, input 1, the rest 0
+    assert np.allclose(np.diag(Q), [1, 1, 1, 0, 0, 0, 10, 10, 0, 0, 0, 0])
+    assert R.item() == 1.0
+    X = sl.solve_continuous_are(A, B, Q, R)
+    K_scipy = np.linalg.solve(R, B.T @ X)
+    K_ctrl, _, _ = control.lqr(A, B, Q, R)
+    assert np.allclose(design.K, K_scipy, rtol=1e-6, atol=1e-9)
+    assert np.allclose(design.K, K_ctrl, rtol=1e-9, atol=1e-12)
+    assert np.max(np.linalg.eigvals(A - B @ design.K).real) < 0
+
+
+def test_zero_order_hold_matches_matrix_exponential(design):
+    A, B, dt = design.lin.A_c, design.lin.B_c, design.dt
+    assert dt == pytest.approx(1e-3)
+    M = np.zeros((13, 13))
+    M[:12, :12], M[:12, 12:] = A * dt, B * dt
+    E = sl.expm(M)
+    assert np.allclose(design.A_d, E[:12, :12], atol=1e-12)
+    assert np.allclose(design.B_d, E[:12, 12:], atol=1e-12)
+
+
+def test_discrete_lqr_matches_riccati_and_tends_to_continuous(
+    reference, reference_analysis, design
+):
+    A_d, B_d, dt = design.A_d, design.B_d, design.dt
+    Q, R = LQRCosts().Q() * dt, LQRCosts().R() * dt
+    X = sl.solve_discrete_are(A_d, B_d, Q, R)
+    K_scipy = np.linalg.solve(R + B_d.T @ X @ B_d, B_d.T @ X @ A_d)
+    assert np.allclose(design.K_d, K_scipy, rtol=1e-6, atol=1e-9)
+    assert np.max(np.abs(np.linalg.eigvals(A_d - B_d @ design.K_d))) < 1
+    errors = []
+    for rate in (100.0, 1000.0, 10000.0):
+        d = design_controller(
+            reference, noise=NoiseModel(control_rate_hz=rate), analysis=reference_analysis
+        )
+        errors.append(np.max(np.abs(d.K_d - d.K)))
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 2e-3 * np.max(np.abs(design.K))
+
+
+def test_measurement_matrix_is_4_48():
+    C = measurement_matrix()
+    assert C.shape == (9, 12)
+    assert np.array_equal(C[:3, :3], np.eye(3))
+    assert np.array_equal(C[3:, 6:], np.eye(6))
+    assert not C[:, 3:6].any()
+
+
+def _filter_error_covariance(design, K_f):
+    """A-posteriori error covariance of (4.49) with gain K_f (error recursion, Lyapunov)."""
+    n = 12
+    C = design.C_d
+    I_KC = np.eye(n) - K_f @ C
+    q = design.noise.actuator_std_N**2
+    R = design.noise.measurement_covariance()
+    # e[k] = (I - K C)(A e[k-1] + B w_act) - K v[k]
+    return sl.solve_discrete_lyapunov(
+        I_KC @ design.A_d, I_KC @ design.B_d @ design.B_d.T @ I_KC.T * q + K_f @ R @ K_f.T
+    )
+
+
+def test_kalman_gain_is_optimal_and_consistent_with_dlqe(design, rng):
+    C, R = design.C_d, design.noise.measurement_covariance()
+    q = np.array([[design.noise.actuator_std_N**2]])
+    L, _, _ = control.dlqe(design.A_d, design.B_d, C, q, R)
+    assert np.allclose(L, design.A_d @ design.K_f, rtol=1e-8, atol=1e-12)
+    # independent: dual Riccati with scipy
+    P = sl.solve_discrete_are(design.A_d.T, C.T, design.B_d @ q @ design.B_d.T, R)
+    K_f = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+    assert np.allclose(design.K_f, K_f, rtol=1e-5, atol=1e-10)
+    # the steady-state gain minimises the error covariance: any perturbation increases it
+    best = np.trace(_filter_error_covariance(design, design.K_f))
+    for _ in range(5):
+        K_other = design.K_f * (1.0 + 0.05 * rng.standard_normal(design.K_f.shape))
+        I_KC = np.eye(12) - K_other @ C
+        assert np.max(np.abs(np.linalg.eigvals(I_KC @ design.A_d))) < 1
+        assert np.trace(_filter_error_covariance(design, K_other)) > best
+
+
+def test_lyapunov_covariance_matches_long_noisy_simulation(reference, reference_analysis, rng):
+    # Larger measurement noise than the defaults, so that the feedback of measurement noise
+    # is a sizeable part of the thrust-command variance.
+    noise = NoiseModel(position_std_m=0.02, attitude_std_rad=0.05, actuator_std_N=0.003)
+    d = design_controller(reference, noise=noise, analysis=reference_analysis)
+    sat = saturation_probability(d)
+    # simulate plant (4.46), measurement (4.47), filter (4.49), control (4.50) directly
+    runs, burn_in, steps = 400, 15000, 6000
+    meas_std = noise.measurement_std()
+    x = np.zeros((runs, 12))
+    x_hat = np.zeros((runs, 12))
+    u_cmd = np.zeros(runs)
+    u_samples = np.empty((steps, runs))
+    x_sum = np.zeros((12, 12))
+    I_KC = np.eye(12) - d.K_f @ d.C_d
+    for k in range(burn_in + steps):
+        w_act = rng.standard_normal(runs) * noise.actuator_std_N
+        u_true = u_cmd + w_act
+        x = x @ d.A_d.T + np.outer(u_true, d.B_d[:, 0])
+        z = x @ d.C_d.T + rng.standard_normal((runs, 9)) * meas_std
+        x_hat = (x_hat @ d.A_d.T + np.outer(u_cmd, d.B_d[:, 0])) @ I_KC.T + z @ d.K_f.T
+        u_cmd = -(x_hat @ d.K_d.T)[:, 0]
+        if k >= burn_in:
+            u_samples[k - burn_in] = u_cmd + rng.standard_normal(runs) * noise.actuator_std_N
+            x_sum += x.T @ x
+    var_u = u_samples.var()
+    assert var_u == pytest.approx(sat.variance, rel=0.05)
+    feedback = sat.variance - noise.actuator_std_N**2
+    assert feedback > 0.3 * sat.variance  # the test exercises the feedback part
+    P_sim = x_sum / (runs * steps)
+    P_lyap = sat.state_covariance[:12, :12]
+    measured = [0, 1, 2, 6, 7]  # positions and roll, pitch: the slow, correlated states
+    assert np.allclose(np.diag(P_sim)[measured], np.diag(P_lyap)[measured], rtol=0.15)
+
+
+def test_extended_system_is_stable_and_saturation_uses_max_thrust(design):
+    ext = extended_system(design)
+    assert ext.A.shape == (24, 24) and ext.B.shape == (24, 10)
+    assert np.max(np.abs(np.linalg.eigvals(ext.A))) < 1
+    sat = saturation_probability(design)
+    assert sat.variance >= design.noise.actuator_std_N**2
+    expected = norm.sf((design.max_thrust - design.f_bar) / sat.std)
+    assert sat.probability_upper == pytest.approx(expected, rel=1e-9)
+    assert 10**sat.log10_probability == pytest.approx(sat.probability, rel=1e-9)
+
+
+def test_default_max_thrust_is_hover_over_three_quarters(reference, reference_analysis):
+    d = design_controller(reference.with_values(max_thrust=None), analysis=reference_analysis)
+    assert d.max_thrust == pytest.approx(d.f_bar / HOVER_THRUST_FRACTION)
+
+
+def test_gaussian_saturation_closed_form_and_tail():
+    upper, lower, log10p = gaussian_saturation(2.0, 0.3, 2.5)
+    assert upper == pytest.approx(norm.sf(0.5 / 0.3))
+    assert lower == pytest.approx(norm.cdf(-2.0 / 0.3))
+    assert log10p == pytest.approx(np.log10(upper + lower))
+    # far tail: Mills-ratio asymptote, where the probability itself underflows
+    z = 50.0
+    _, _, log10p = gaussian_saturation(100.0, 1.0, 100.0 + z)  # lower tail at 100 sigma
+    asymptote = (-(z**2) / 2 - np.log(z * np.sqrt(2 * np.pi))) / np.log(10)
+    assert log10p == pytest.approx(asymptote, abs=1e-3)
+
+
+def test_uncontrollable_design_raises_with_pbh_diagnosis():
+    vehicle = case3_vehicle(np.array([2e-3, 3e-3, 4e-3]), np.full(3, 7e-5), 0.015, 0.2)
+    analysis = analyze(vehicle)
+    assert analysis.hover.exists
+    with pytest.raises(UncontrollableDesignError) as info:
+        design_controller(vehicle, analysis=analysis)
+    err = info.value
+    assert not err.pbh.controllable
+    assert err.pbh.uncontrollable_modes
+    assert "uncontrollable modes" in str(err) and "PBH rank" in str(err)
+
+
+def test_no_hover_raises(reference):
+    heavy = reference.with_values(max_thrust=0.1)
+    with pytest.raises(NoHoverSolutionError):
+        design_controller(heavy)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"gyro_std_rad_s": -1.0}, "noise.gyro_std_rad_s"),
+        ({"actuator_std_N": 0.0}, "noise.actuator_std_N"),
+        ({"mocap_rate_hz": 2000.0}, "noise.mocap_rate_hz"),
+    ],
+)
+def test_bad_noise_raises_parameter_error(kwargs, field):
+    with pytest.raises(ParameterError) as info:
+        NoiseModel(**kwargs)
+    assert info.value.field == field
+
+
+def test_bad_costs_raise_parameter_error():
+    with pytest.raises(ParameterError) as info:
+        LQRCosts(input=0.0)
+    assert info.value.field == "costs.input"
+    with pytest.raises(ParameterError):
+        LQRCosts(position=-1.0)

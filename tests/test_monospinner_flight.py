@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+from toolbox.monospinner import flight as fl
+from toolbox.monospinner.control import design_controller
+from toolbox.monospinner.roa import region_of_attraction
+
+
+@pytest.fixture(scope="module")
+def design(reference):
+    return design_controller(reference)
+
+
+def test_platform_spins_up_to_hover_rate(design, reference):
+    phase = fl.platform_phase(design, reference)
+    assert phase.release_time < 14.0
+    assert abs(phase.spin_rate[-1] - design.lin.omega_bar) < 0.01 * design.lin.omega_bar
+    # On the platform n_a stays vertical: the body z-axis keeps its hover tilt.
+    np.testing.assert_allclose(phase.plant[:, 0:6], 0.0)
+
+
+def test_takeoff_recovers_and_follows_the_step(design, reference):
+    result = fl.takeoff(design, reference, end_time=22.0)
+    assert result.recovered
+    y = result.flight.plant[-1, 0, 1]
+    assert abs(y - 1.0) < 0.1
+
+
+def test_integral_action_removes_height_offset(design, reference):
+    heavy = reference.with_values(mass=reference.mass * 1.01)
+    plain = fl.takeoff(design, heavy, end_time=25.0)
+    integral = fl.takeoff(design, heavy, end_time=25.0, integral_weight=0.3)
+    assert plain.height_offset < -0.03  # the steady offset of Fig. 4.8
+    assert abs(integral.height_offset) < 0.5 * abs(plain.height_offset)
+
+
+def test_small_throw_recovers(design, reference):
+    result = fl.hand_launch(design, reference, rate_fraction=0.1, tilt_deg=5.0, duration=8.0)
+    assert result.recovered
+    assert result.final_position_error < fl.RECOVERY_POSITION_M
+
+
+def test_euler_123_of_hover_is_constant_tilt(design):
+    from toolbox.monospinner.simulation import hover_state
+
+    angles = fl.euler_123(hover_state(design)[None])[0]
+    n_P_tilt = np.arccos(design.lin.n_P_C[2])
+    assert abs(np.arccos(np.cos(angles[0]) * np.cos(angles[1])) - n_P_tilt) < 1e-9
+
+
+def test_roa_small_deviations_recover_large_do_not(design, reference):
+    roa = region_of_attraction(
+        design, reference, n_samples=160, seed=1, duration=6.0, bins=(3, 3)
+    )
+    assert roa.probability[0, 0] > 0.8
+    assert np.nanmax(roa.probability[-1, -2:]) < 0.5
+    assert roa.counts.sum() == 160

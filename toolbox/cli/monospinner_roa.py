@@ -1,0 +1,68 @@
+"""``omnispin monospinner roa``: recovery probability of thrown Monospinners.
+
+JSON keys (``--json``) are documented in ``docs/monospinner-simulation.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.monospinner.control import design_controller
+from toolbox.monospinner.params import MonospinnerParams
+from toolbox.monospinner.roa import region_of_attraction
+from toolbox.params import ParameterError
+from toolbox.plotting.monospinner import plot_roa
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``roa`` command to the ``monospinner`` group's subparsers."""
+    p = subparsers.add_parser(
+        "roa", help="map the recovery probability of thrown vehicles (region of attraction)"
+    )
+    p.add_argument("--params", type=Path, help="vehicle TOML file (default: the reference)")
+    p.add_argument("--samples", type=int, default=2000, help="number of throws (default 2000)")
+    p.add_argument("--seed", type=int, default=0, help="sampling and noise seed")
+    p.add_argument(
+        "--out", type=Path, default=Path("omnispin-out/roa"),
+        help="output directory (default: %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sampling, write ``roa.png`` and ``roa.json``; print JSON with ``--json``."""
+    params = MonospinnerParams.from_toml(args.params) if args.params else (
+        MonospinnerParams.reference()
+    )
+    if args.samples < 1:
+        raise ParameterError("--samples", "must be >= 1")
+    design = design_controller(params)
+    roa = region_of_attraction(design, params, n_samples=args.samples, seed=args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    plot_roa(roa, args.out / "roa.png")
+    summary = {
+        "vehicle": params.name,
+        "samples": int(roa.recovered.size),
+        "seed": args.seed,
+        "recovered_fraction": float(np.mean(roa.recovered)),
+        "rate_edges": roa.rate_edges.tolist(),
+        "tilt_edges_deg": roa.tilt_edges.tolist(),
+        "probability": [[None if np.isnan(v) else float(v) for v in row]
+                        for row in roa.probability],
+        "counts": roa.counts.tolist(),
+        "thesis_hand_launch_probability": roa.predict(0.3, float(np.degrees(
+            np.arccos(np.cos(np.radians(20.0)) ** 2)))),
+        "figure": str(args.out / "roa.png"),
+    }
+    (args.out / "roa.json").write_text(json.dumps(summary, indent=2))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"recovered {summary['recovered_fraction']:.1%} of {summary['samples']} throws; "
+              f"figure {summary['figure']}")
+    return 0

@@ -1,0 +1,513 @@
+"""LQR control, steady-state Kalman filter and saturation probability (Part A, (4.42)-(4.54)).
+
+The controller and estimator of the Monospinner act on the motor-augmented reduced system
+``(A_c, B_c)`` of (4.43), state order (4.58)::
+
+    x = (s_x, s_y, s_z, v_x, v_y, v_z, phi, theta, p, q, r, f_P)   (deviations, C/L-frames)
+    u = f_com - f_bar                                                 (4.45)
+
+Conventions shared with the nonlinear simulation (:mod:`toolbox.monospinner.simulation`):
+
+* **Continuous LQR (4.44).** ``Q = diag(costs)`` in ``m^-2 s^-1``, ``rad^-2 s^-1``, ...;
+  ``R = input`` in ``N^-2 s^-1``; ``u = -K x``. Solved by :func:`control.lqr`.
+* **Discrete model (4.46).** Zero-order hold of ``(A_c, B_c)`` at the control period
+  ``dt = 1 / control_rate_hz`` (1 kHz by default), by :func:`scipy.signal.cont2discrete`.
+* **Discrete LQR.** The cost densities are turned into per-step weights ``Q dt`` and ``R dt``
+  (rectangle rule), solved by :func:`control.dlqr`; ``K_d -> K`` as ``dt -> 0``.
+* **Measurements (4.47)-(4.48).** ``z = C_d x + w_meas``: every state but the velocities,
+  in the order ``(s_x, s_y, s_z, phi, theta, p, q, r, f_P)``.
+* **Measurement rates.** The steady-state filter (4.49) runs at the control rate and takes a
+  measurement of all nine channels at every step. The motion-capture channels (position and
+  attitude) really arrive at ``mocap_rate_hz`` (50 Hz). They are modelled as white noise at
+  the control rate whose variance is inflated by the rate ratio
+  ``N = control_rate_hz / mocap_rate_hz`` (20)::
+
+      Var(w_meas, mocap channel) = N * std**2
+
+  This keeps the information per second (and the low-frequency noise power spectral density
+  ``std**2 / mocap_rate_hz``) of 50 Hz samples of standard deviation ``std``. A simulation
+  is consistent with this model if it either draws white noise of standard deviation
+  ``sqrt(N) * std`` on those channels at every control step (exactly (4.47)), or draws a new
+  50 Hz sample of standard deviation ``std`` every ``N`` steps and holds it in between (same
+  spectral density at the frequencies the closed loop responds to). The gyro (p, q, r) and
+  the motor-force estimate (f_P, from the ESC's speed measurement and (4.5)) are sampled at
+  the control rate with their own standard deviations.
+  :meth:`NoiseModel.measurement_std` returns the per-step standard deviations of (4.47).
+* **Process noise.** Only the actuator noise ``w_act`` of (4.50) drives the model, through
+  ``B_d``: the Kalman filter is designed with process covariance ``B_d actuator_std**2 B_d^T``
+  and measurement covariance ``diag(measurement_std**2)``, so it is optimal for exactly the
+  noise of the saturation analysis.
+* **Kalman filter (4.49).** ``x_hat[k] = (I - K_f C_d)(A_d x_hat[k-1] + B_d u[k-1]) +
+  K_f z[k]`` with ``K_f = P C_d^T (C_d P C_d^T + R)^-1``, where ``P`` is the a-priori
+  (predicted) error covariance from :func:`control.dlqe`. ``u[k-1]`` is the command the
+  controller sent, ``-K_d x_hat[k-1]`` (the filter cannot know ``w_act``).
+* **True input (4.50).** ``u_true[k] = -K_d x_hat[k] + w_act[k]``; the thrust command is
+  ``f_com = f_bar + u_true`` (4.45).
+
+Extended closed loop (4.51)-(4.53): with ``x_tilde[k] = (x[k], x_hat[k])`` and
+``w_tilde[k] = (w_meas[k+1], w_act[k])``, substituting (4.50) into (4.46) and the result into
+(4.47) and (4.49) gives::
+
+    A_tilde = [[A_d,           -B_d K_d                  ],
+               [K_f C_d A_d,   (I - K_f C_d) A_d - B_d K_d]]
+    B_tilde = [[0,    B_d          ],
+               [K_f,  K_f C_d B_d  ]]
+    C_tilde = [0, -K_d],  D_tilde = [0, 1]
+
+The thesis's (4.52) prints ``B_d w_act[k-1]`` in place of ``K_f C_d B_d w_act[k-1]``; that is
+what one gets if the filter is fed the *true* input ``u_true`` (noise included), which it
+cannot measure. Here the filter is fed the command, as in (4.49).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy.signal import cont2discrete
+from scipy.special import log_ndtr
+
+from toolbox.controllability import PBHResult, pbh_test
+from toolbox.monospinner.analysis import Analysis, Linearization, analyze
+from toolbox.monospinner.params import MonospinnerParams
+from toolbox.params import ParameterError, scalar
+
+#: Hover at about 75 % of the maximum thrust (section 5.2): default ``f_max = f_bar / 0.75``.
+HOVER_THRUST_FRACTION = 0.75
+
+#: Number of states of the motor-augmented reduced system (4.43), order (4.58).
+N_STATES = 12
+#: Names of the states (4.58).
+STATE_NAMES: tuple[str, ...] = (
+    "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "phi", "theta", "p", "q", "r", "f_P",
+)  # fmt: skip
+#: Indices of the measured states (4.48): all but the velocities.
+MEASURED_STATES: tuple[int, ...] = (0, 1, 2, 6, 7, 8, 9, 10, 11)
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Measurement and actuator noise of the Monospinner's closed loop, SI units.
+
+    The thesis's noise levels were "identified by dedicated experiments" and are not given;
+    the defaults are documented choices (see ``docs/monospinner-design.md``):
+
+    Attributes
+    ----------
+    position_std_m
+        Motion-capture position noise per 50 Hz sample (default 1 mm, typical of an infrared
+        motion-capture system in a small indoor space).
+    attitude_std_rad
+        Motion-capture roll/pitch noise per 50 Hz sample (default 0.01 rad, about 0.6 deg:
+        markers on a 30 cm vehicle, attitude transmitted wirelessly).
+    gyro_std_rad_s
+        Rate-gyro noise per 1 kHz sample (default 0.05 rad/s: MEMS noise density of about
+        0.01 deg/s/sqrt(Hz) plus propeller vibration, which dominates on a single-rotor
+        vehicle).
+    motor_force_std_N
+        Noise of the motor-force estimate from the ESC's speed measurement via (4.5), per
+        1 kHz sample (default 0.02 N: a speed resolution of about 3 rad/s at the hover speed
+        of about 640 rad/s, ``2 kappa_f w dw``).
+    actuator_std_N
+        Actuator noise ``w_act`` of (4.50) on the thrust command, per control step (default
+        0.1 N, about 5 % of the hover thrust: thrust fluctuations of a small propeller at a
+        fixed command). With the defaults it dominates the thrust-command variance, because
+        the filter, designed for this noise, smooths the measurement noise strongly.
+    mocap_rate_hz
+        Motion-capture rate (50 Hz, section 7).
+    control_rate_hz
+        Rate of the controller and estimator (1 kHz, section 7).
+    """
+
+    position_std_m: float = 1e-3
+    attitude_std_rad: float = 0.01
+    gyro_std_rad_s: float = 0.05
+    motor_force_std_N: float = 0.02
+    actuator_std_N: float = 0.1
+    mocap_rate_hz: float = 50.0
+    control_rate_hz: float = 1000.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "position_std_m",
+            "attitude_std_rad",
+            "gyro_std_rad_s",
+            "motor_force_std_N",
+            "actuator_std_N",
+            "mocap_rate_hz",
+            "control_rate_hz",
+        ):
+            scalar(getattr(self, name), f"noise.{name}", positive=True)
+        if self.mocap_rate_hz > self.control_rate_hz:
+            raise ParameterError(
+                "noise.mocap_rate_hz", "must be <= noise.control_rate_hz (the filter rate)"
+            )
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def rate_ratio(self) -> float:
+        """``control_rate_hz / mocap_rate_hz``: the variance inflation of the mocap channels."""
+        return self.control_rate_hz / self.mocap_rate_hz
+
+    def measurement_std(self) -> np.ndarray:
+        """Per-control-step standard deviations of ``w_meas`` (4.47), order of (4.48).
+
+        Position and attitude are inflated by ``sqrt(rate_ratio)`` (module docstring).
+        """
+        mocap = np.sqrt(self.rate_ratio)
+        return np.array(
+            [self.position_std_m * mocap] * 3
+            + [self.attitude_std_rad * mocap] * 2
+            + [self.gyro_std_rad_s] * 3
+            + [self.motor_force_std_N]
+        )
+
+    def measurement_covariance(self) -> np.ndarray:
+        """Covariance of ``w_meas`` (4.47) per control step, 9x9 diagonal."""
+        return np.diag(self.measurement_std() ** 2)
+
+
+@dataclass(frozen=True)
+class LQRCosts:
+    """Diagonal LQR weights of (4.44), thesis defaults (section 4).
+
+    Attributes
+    ----------
+    position
+        Weight of ``s_x, s_y, s_z`` [m^-2 s^-1] (thesis: 1).
+    roll_pitch
+        Weight of ``phi, theta`` [rad^-2 s^-1] (thesis: 10).
+    input
+        Weight of ``u`` [N^-2 s^-1] (thesis: 1).
+    velocity, body_rates, motor_force
+        Weights of the remaining states (thesis: 0).
+    """
+
+    position: float = 1.0
+    roll_pitch: float = 10.0
+    input: float = 1.0
+    velocity: float = 0.0
+    body_rates: float = 0.0
+    motor_force: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("position", "roll_pitch", "velocity", "body_rates", "motor_force"):
+            scalar(getattr(self, name), f"costs.{name}", nonnegative=True)
+        scalar(self.input, "costs.input", positive=True)
+
+    def Q(self) -> np.ndarray:
+        """State weight (12x12), state order (4.58)."""
+        return np.diag(
+            [self.position] * 3
+            + [self.velocity] * 3
+            + [self.roll_pitch] * 2
+            + [self.body_rates] * 3
+            + [self.motor_force]
+        )
+
+    def R(self) -> np.ndarray:
+        """Input weight (1x1)."""
+        return np.array([[self.input]])
+
+
+def measurement_matrix() -> np.ndarray:
+    """``C_d`` of (4.48): 9x12, every state but the velocities."""
+    C = np.zeros((len(MEASURED_STATES), N_STATES))
+    C[np.arange(len(MEASURED_STATES)), MEASURED_STATES] = 1.0
+    return C
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """LQR controller and steady-state Kalman filter of one vehicle about its hover solution.
+
+    Attributes
+    ----------
+    lin
+        The linearization the design is based on (``A_c``, ``B_c``, equilibrium).
+    K
+        Continuous LQR gain (1x12), ``u = -K x`` (4.44).
+    dt
+        Control period [s].
+    A_d, B_d
+        Zero-order-hold discretization (4.46).
+    K_d
+        Discrete LQR gain (1x12), ``u[k] = -K_d x_hat[k]`` (4.50).
+    C_d
+        Measurement matrix (4.48), 9x12.
+    K_f
+        Steady-state Kalman filter gain (12x9) of (4.49).
+    noise
+        The noise model the filter and the saturation analysis assume.
+    f_bar
+        Hover thrust (4.11) [N].
+    max_thrust
+        Maximum thrust [N]: the vehicle's, or ``f_bar / 0.75`` if it has none.
+    costs
+        The LQR weights.
+    """
+
+    lin: Linearization
+    K: np.ndarray
+    dt: float
+    A_d: np.ndarray
+    B_d: np.ndarray
+    K_d: np.ndarray
+    C_d: np.ndarray
+    K_f: np.ndarray
+    noise: NoiseModel
+    f_bar: float
+    max_thrust: float
+    costs: LQRCosts
+
+
+class UncontrollableDesignError(ValueError):
+    """The pair ``(A_c, B_c)`` is not controllable, so no LQR (4.44) is designed.
+
+    Attributes
+    ----------
+    pbh
+        The PBH test result on ``(A_c, B_c)``; ``pbh.uncontrollable_modes`` lists the modes.
+    """
+
+    def __init__(self, pbh: PBHResult, vehicle: str = "") -> None:
+        self.pbh = pbh
+        modes = ", ".join(
+            f"{m.eigenvalue.real:.4g}{m.eigenvalue.imag:+.4g}j (PBH rank {m.rank} < {m.size})"
+            for m in pbh.uncontrollable_modes
+        )
+        kind = "stabilizable" if pbh.stabilizable else "not even stabilizable"
+        label = f"{vehicle}: " if vehicle else ""
+        super().__init__(
+            f"{label}(A_c, B_c) of (4.43) is not controllable ({kind}); "
+            f"uncontrollable modes: {modes}"
+        )
+
+
+class NoHoverSolutionError(ValueError):
+    """The vehicle has no hover solution (4.11)-(4.12), so there is nothing to linearize."""
+
+
+def discretize(A_c: np.ndarray, B_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization (4.46) of ``(A_c, B_c)`` with period ``dt``."""
+    n = A_c.shape[0]
+    A_d, B_d, *_ = cont2discrete(
+        (A_c, B_c.reshape(n, 1), np.eye(n), np.zeros((n, 1))), dt, method="zoh"
+    )
+    return np.asarray(A_d), np.asarray(B_d)
+
+
+def kalman_gain(A_d: np.ndarray, B_d: np.ndarray, noise: NoiseModel) -> np.ndarray:
+    """Steady-state Kalman gain ``K_f`` (12x9) of the filter form (4.49).
+
+    :func:`control.dlqe` solves the filter Riccati equation for the a-priori covariance ``P``
+    with process noise ``B_d w_act`` and measurement noise (4.47); the correction gain of
+    (4.49) is ``K_f = P C_d^T (C_d P C_d^T + R)^-1`` (dlqe's own gain is ``A_d K_f``, the
+    one-step predictor form).
+    """
+    C_d = measurement_matrix()
+    R = noise.measurement_covariance()
+    _, P, _ = control.dlqe(A_d, B_d, C_d, np.array([[noise.actuator_std_N**2]]), R)
+    S = C_d @ P @ C_d.T + R
+    return np.linalg.solve(S, C_d @ P).T
+
+
+def design_controller(
+    params: MonospinnerParams,
+    costs: LQRCosts = LQRCosts(),  # noqa: B008 (frozen dataclass)
+    noise: NoiseModel = NoiseModel(),  # noqa: B008 (frozen dataclass)
+    analysis: Analysis | None = None,
+) -> ControllerDesign:
+    """LQR (4.44), its discrete version (4.46) and the steady-state Kalman filter (4.49).
+
+    Parameters
+    ----------
+    params
+        The vehicle.
+    costs
+        LQR weights; thesis defaults.
+    noise
+        Noise model of (4.47) and (4.50), which also sets the control rate.
+    analysis
+        A precomputed :func:`toolbox.monospinner.analysis.analyze` of ``params``.
+
+    Returns
+    -------
+    ControllerDesign
+
+    Raises
+    ------
+    NoHoverSolutionError
+        If the vehicle has no hover solution.
+    UncontrollableDesignError
+        If ``(A_c, B_c)`` fails the PBH test; it carries the PBH diagnosis.
+    """
+    if analysis is None:
+        analysis = analyze(params)
+    lin = analysis.linearization
+    if lin is None:
+        raise NoHoverSolutionError(f"{params.name}: no hover solution ({analysis.hover.reason})")
+    pbh = (
+        analysis.controllability.augmented
+        if analysis.controllability is not None
+        else pbh_test(lin.A_c, lin.B_c)
+    )
+    if not pbh.controllable:
+        raise UncontrollableDesignError(pbh, params.name)
+    Q, R = costs.Q(), costs.R()
+    K, _, _ = control.lqr(lin.A_c, lin.B_c, Q, R)
+    dt = noise.dt
+    A_d, B_d = discretize(lin.A_c, lin.B_c, dt)
+    K_d, _, _ = control.dlqr(A_d, B_d, Q * dt, R * dt)
+    max_thrust = (
+        params.max_thrust if params.max_thrust is not None else lin.f_bar / HOVER_THRUST_FRACTION
+    )
+    return ControllerDesign(
+        lin=lin,
+        K=np.asarray(K),
+        dt=dt,
+        A_d=A_d,
+        B_d=B_d,
+        K_d=np.asarray(K_d),
+        C_d=measurement_matrix(),
+        K_f=kalman_gain(A_d, B_d, noise),
+        noise=noise,
+        f_bar=lin.f_bar,
+        max_thrust=float(max_thrust),
+        costs=costs,
+    )
+
+
+@dataclass(frozen=True)
+class ExtendedSystem:
+    """The extended closed loop (4.53) and the covariance of its noise.
+
+    ``x_tilde[k+1] = A x_tilde[k] + B w_tilde[k]`` and ``u_true[k] = C x_tilde[k] +
+    D w_tilde[k]``; ``P_w`` is the covariance of ``w_tilde``.
+    """
+
+    A: np.ndarray  #: 24x24
+    B: np.ndarray  #: 24x10
+    C: np.ndarray  #: 1x24
+    D: np.ndarray  #: 1x10
+    P_w: np.ndarray  #: 10x10, covariance of w_tilde = (w_meas[k+1], w_act[k])
+
+
+def extended_system(design: ControllerDesign) -> ExtendedSystem:
+    """Matrices of the extended closed loop (4.51)-(4.53) (see the module docstring)."""
+    return extended_matrices(design.A_d, design.B_d, design.K_d, design.K_f, design.noise)
+
+
+def extended_matrices(
+    A_d: np.ndarray, B_d: np.ndarray, K_d: np.ndarray, K_f: np.ndarray, noise: NoiseModel
+) -> ExtendedSystem:
+    """:func:`extended_system` from the bare matrices."""
+    n = A_d.shape[0]
+    C_d = measurement_matrix()
+    m = C_d.shape[0]
+    B_d = B_d.reshape(n, 1)
+    K_d = K_d.reshape(1, n)
+    I_KC = np.eye(n) - K_f @ C_d
+    A = np.block([[A_d, -B_d @ K_d], [K_f @ C_d @ A_d, I_KC @ A_d - B_d @ K_d]])
+    B = np.block([[np.zeros((n, m)), B_d], [K_f, K_f @ C_d @ B_d]])
+    C = np.hstack([np.zeros((1, n)), -K_d])
+    D = np.hstack([np.zeros((1, m)), np.ones((1, 1))])
+    P_w = np.zeros((m + 1, m + 1))
+    P_w[:m, :m] = noise.measurement_covariance()
+    P_w[m, m] = noise.actuator_std_N**2
+    return ExtendedSystem(A, B, C, D, P_w)
+
+
+@dataclass(frozen=True)
+class SaturationResult:
+    """Steady-state thrust-command distribution and its saturation probability per step.
+
+    Attributes
+    ----------
+    f_bar
+        Mean of the thrust command, the hover thrust [N].
+    max_thrust
+        Upper thrust limit [N].
+    variance
+        ``P_u_true`` of (4.54b) [N^2].
+    probability_upper
+        ``P(f_bar + u_true > max_thrust)`` per control step.
+    probability_lower
+        ``P(f_bar + u_true < 0)`` per control step (the propeller cannot reverse).
+    log10_probability
+        ``log10`` of the total (upper + lower), accurate where the probability underflows.
+    state_covariance
+        ``P_x_tilde`` of (4.54a), 24x24.
+    """
+
+    f_bar: float
+    max_thrust: float
+    variance: float
+    probability_upper: float
+    probability_lower: float
+    log10_probability: float
+    state_covariance: np.ndarray
+
+    @property
+    def std(self) -> float:
+        """Standard deviation of the thrust command [N]."""
+        return float(np.sqrt(self.variance))
+
+    @property
+    def probability(self) -> float:
+        """Probability of saturating either limit in one control step."""
+        return self.probability_upper + self.probability_lower
+
+
+def gaussian_saturation(
+    f_bar: np.ndarray | float, std: np.ndarray | float, max_thrust: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Saturation probabilities of a Gaussian thrust command ``f ~ N(f_bar, std^2)``.
+
+    Returns ``(P(f > max_thrust), P(f < 0), log10 of their sum)``, elementwise; the logarithm
+    is computed from ``log Phi`` (:func:`scipy.special.log_ndtr`), so it stays accurate where
+    the probabilities underflow.
+    """
+    log_upper = log_ndtr(-(np.asarray(max_thrust) - f_bar) / std)
+    log_lower = log_ndtr(-np.asarray(f_bar) / std)
+    log_total = np.logaddexp(log_upper, log_lower)
+    return np.exp(log_upper), np.exp(log_lower), log_total / np.log(10.0)
+
+
+def saturation_probability(design: ControllerDesign) -> SaturationResult:
+    """Probability of input saturation per control step, (4.50)-(4.54).
+
+    Solves the discrete Lyapunov equation (4.54a) for the steady-state covariance of the
+    extended state with :func:`control.dlyap`, maps it to the variance of ``u_true`` by
+    (4.54b), and evaluates the Gaussian thrust command ``f_bar + u_true`` against the limits
+    ``[0, max_thrust]``.
+
+    Raises
+    ------
+    ValueError
+        If the extended closed loop is not asymptotically stable (no steady state).
+    """
+    ext = extended_system(design)
+    radius = float(np.max(np.abs(np.linalg.eigvals(ext.A))))
+    if radius >= 1.0:
+        raise ValueError(f"extended closed loop (4.53a) is unstable (spectral radius {radius:g})")
+    P_x = np.asarray(control.dlyap(ext.A, ext.B @ ext.P_w @ ext.B.T))
+    P_x = 0.5 * (P_x + P_x.T)
+    variance = float((ext.C @ P_x @ ext.C.T + ext.D @ ext.P_w @ ext.D.T).item())
+    upper, lower, log10_total = gaussian_saturation(
+        design.f_bar, np.sqrt(variance), design.max_thrust
+    )
+    return SaturationResult(
+        f_bar=design.f_bar,
+        max_thrust=design.max_thrust,
+        variance=variance,
+        probability_upper=float(upper),
+        probability_lower=float(lower),
+        log10_probability=float(log10_total),
+        state_covariance=P_x,
+    )

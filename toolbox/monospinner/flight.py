@@ -1,0 +1,345 @@
+"""Flight scenarios of the Monospinner's experiments (Part A, section 7; Figs. 4.8, 4.9).
+
+* :func:`takeoff` -- take-off from the rotating platform (section 7.1). On the platform the
+  vehicle can only turn about its axis ``n_a``, which the bearing holds vertical; the thrust
+  command is ramped from zero to the hover thrust and the propeller torque spins the vehicle
+  up against the airframe drag (:func:`platform_phase`). Once the spin rate is close to the
+  hover rate ``omega_bar`` the full control is switched on and the vehicle takes off to the
+  reference; the reference steps by 1 m in y at 15 s.
+* :func:`hand_launch` -- the vehicle is thrown with its body rates and roll/pitch off the
+  hover equilibrium (section 7.2) and the controller is switched on at release.
+
+The plant may differ from the vehicle the controller was designed for (``plant=``); the
+thesis's Fig. 4.8 shows a steady height offset caused by such a discrepancy between the
+expected and the true hover solution, which an integral term on the height removes
+(:func:`integral_controller`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import control
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from symbolic.monospinner import N_PARAMETERS, Params, drag_torque
+from toolbox.monospinner.control import ControllerDesign
+from toolbox.monospinner.params import MonospinnerParams
+from toolbox.monospinner.simulation import (
+    Trajectories,
+    controller_vector,
+    from_c_frame,
+    hover_state,
+    reduced_deviation,
+    simulate_closed_loop,
+    to_c_frame,
+)
+
+#: Thesis's Fig. 4.8 timing: the reference steps in y at 15 s.
+STEP_TIME = 15.0
+#: Recovery criteria over the last second of a flight: position error, roll/pitch of
+#: ``R^CL`` and body-rate deviation relative to ``omega_bar``.
+RECOVERY_POSITION_M = 0.25
+RECOVERY_TILT_RAD = 0.1
+RECOVERY_RATE_FRACTION = 0.1
+
+
+def integral_controller(design: ControllerDesign, weight: float = 1.0) -> tuple[np.ndarray, float]:
+    """LQR with an integral of the C-frame height, for the height offset of Fig. 4.8.
+
+    The motor-augmented model (4.46) is extended with ``xi[k+1] = xi[k] + dt s_z^C[k]`` and
+    the discrete LQR is solved with the costs of the design plus ``weight`` [m^-2 s^-3] on
+    ``xi``. At hover the C-frame's z-axis ``n_a`` is vertical, so ``xi`` integrates the height
+    error.
+
+    Returns
+    -------
+    (gain, integral_gain)
+        ``u = -gain x_hat - integral_gain xi`` (1x12 and scalar).
+    """
+    n, dt = 12, design.dt
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n] = design.A_d
+    A[n, 2] = dt
+    A[n, n] = 1.0
+    B = np.vstack([design.B_d.reshape(n, 1), [[0.0]]])
+    Q = np.zeros((n + 1, n + 1))
+    Q[:n, :n] = design.costs.Q() * dt
+    Q[n, n] = weight * dt
+    K, _, _ = control.dlqr(A, B, Q, design.costs.R() * dt)
+    K = np.asarray(K)
+    return K[0, :n], float(K[0, n])
+
+
+@cache
+def _platform_rhs(drag_law: str) -> ca.Function:
+    """``(Omega, f_P, f_com, p, n_a^B) -> (Omega_dot, f_P_dot)`` on the platform."""
+    omega = ca.SX.sym("Omega")
+    f_P = ca.SX.sym("f_P")
+    f_com = ca.SX.sym("f_com")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    n_a = ca.SX.sym("n_a", 3)
+    par = Params(p)
+    e_z = ca.DM([0.0, 0.0, 1.0])
+    w_B = omega * n_a
+    # The gyroscopic terms of (4.2) have no component along n_a when omega is parallel to it.
+    torque = ca.cross(par.r_P, e_z) * f_P + e_z * par.kappa * f_P + drag_torque(w_B, par, drag_law)
+    inertia_a = ca.mtimes([n_a.T, par.inertia, n_a])
+    rhs = ca.vertcat(ca.dot(n_a, torque) / inertia_a, (f_com - f_P) / par.tau_mot)
+    return ca.Function("platform_rhs", [omega, f_P, f_com, p, n_a], [rhs])
+
+
+@dataclass(frozen=True)
+class PlatformPhase:
+    """The spin-up on the platform: time, spin rate about ``n_a``, thrust and attitude."""
+
+    t: np.ndarray  #: [s]
+    spin_rate: np.ndarray  #: Omega about n_a [rad/s]
+    thrust: np.ndarray  #: f_P [N]
+    f_com: np.ndarray  #: thrust command [N]
+    plant: np.ndarray  #: inertial states (T, 14)
+    release_time: float  #: when the full control was switched on [s]
+
+
+def platform_phase(
+    design: ControllerDesign,
+    plant: MonospinnerParams,
+    ramp: tuple[float, float] = (1.0, 8.0),
+    tolerance: float = 0.01,
+    max_time: float = 14.0,
+    record_every: float = 0.01,
+) -> PlatformPhase:
+    """Spin-up on the rotating platform, (4.2) constrained to the bearing axis, (4.42).
+
+    The bearing holds the controller's ``n_a`` (4.9) vertical and the centre of mass at the
+    origin; the vehicle turns about ``n_a`` at ``Omega`` driven by the propeller torque
+    ``kappa f_P`` and the thrust moment and braked by the airframe drag (4.7). The thrust
+    command rises linearly from 0 to ``f_bar`` over ``ramp``. The full control is switched on
+    at the first record time after the ramp at which ``|Omega - omega_bar| < tolerance
+    omega_bar`` (at ``max_time`` at the latest). Integrated with RK4 at the control period.
+    """
+    lin = design.lin
+    dt = design.dt
+    n_a = lin.R_CB[2]
+    p = plant.vector()
+    rhs = _platform_rhs(plant.drag_law)
+    x0 = hover_state(design)
+    R0 = Rotation.from_quat(np.r_[x0[7:10], x0[6]])
+    stride = int(round(record_every / dt))
+
+    def command(t: float) -> float:
+        return design.f_bar * float(np.clip((t - ramp[0]) / (ramp[1] - ramp[0]), 0.0, 1.0))
+
+    def f(state: np.ndarray, u: float) -> np.ndarray:
+        return np.append(np.asarray(rhs(state[0], state[1], u, p, n_a)).ravel(), state[0])
+
+    state = np.zeros(3)  # Omega, f_P, angle about n_a
+    rows = [(0.0, 0.0, 0.0, 0.0, 0.0)]
+    k = 0
+    release = max_time
+    while k * dt < max_time - 1e-12:
+        u = command(k * dt)
+        k1 = f(state, u)
+        k2 = f(state + 0.5 * dt * k1, u)
+        k3 = f(state + 0.5 * dt * k2, u)
+        k4 = f(state + dt * k3, u)
+        state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k += 1
+        if k % stride == 0:
+            rows.append((k * dt, state[0], state[1], u, state[2]))
+            if k * dt >= ramp[1] and abs(state[0] - lin.omega_bar) < tolerance * lin.omega_bar:
+                release = k * dt
+                break
+    arr = np.array(rows)
+    t, spin, thrust, f_com, angles = arr.T
+    attitude = Rotation.from_euler("z", angles[:, None]) * R0
+    quat = attitude.as_quat()[:, [3, 0, 1, 2]]
+    quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
+    states = np.zeros((t.size, 14))
+    states[:, 6:10] = quat
+    states[:, 10:13] = spin[:, None] * n_a[None, :]
+    states[:, 13] = thrust
+    return PlatformPhase(t, spin, thrust, f_com, states, float(release))
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One scenario: the closed-loop trajectory and its verdict.
+
+    Attributes
+    ----------
+    flight
+        Closed-loop trajectory after the controller was switched on.
+    recovered
+        Alive, and over the last second within :data:`RECOVERY_POSITION_M` of the
+        reference, roll/pitch of ``R^CL`` within :data:`RECOVERY_TILT_RAD` and body rates
+        within :data:`RECOVERY_RATE_FRACTION` of ``omega_bar``.
+    final_position_error
+        Mean distance of the hover circle's centre from the reference over the last second [m].
+    height_offset
+        Mean height error ``s_z - z_ref`` over the last second [m].
+    platform
+        The platform phase (take-off only).
+    """
+
+    flight: Trajectories
+    recovered: bool
+    final_position_error: float
+    height_offset: float
+    platform: PlatformPhase | None = None
+
+
+def assess(flight: Trajectories, design: ControllerDesign, window: float = 1.0) -> FlightResult:
+    """Recovery verdict of vehicle 0 of ``flight`` over its last ``window`` seconds."""
+    last = flight.t >= flight.t[-1] - window + 1e-9
+    x = flight.plant[last, 0].T
+    s_ref = flight.s_ref[last, 0].T
+    psi_L = design.lin.omega_bar * flight.t[last]
+    y = to_c_frame(x, design, psi_L, s_ref)
+    dev = reduced_deviation(y, design)
+    # The centre of the hover circle: the reference plus the C-frame offset s_bar^C.
+    centre_error = np.linalg.norm(dev[0:3], axis=0)
+    tilt = np.max(np.abs(dev[6:8]))
+    rates = np.max(np.linalg.norm(dev[8:11], axis=0)) / design.lin.omega_bar
+    error = float(np.mean(centre_error))
+    recovered = bool(
+        flight.alive[0]
+        and np.all(np.isfinite(dev))
+        and np.max(centre_error) < RECOVERY_POSITION_M
+        and tilt < RECOVERY_TILT_RAD
+        and rates < RECOVERY_RATE_FRACTION
+    )
+    height = float(np.mean(x[2] - s_ref[2]))
+    return FlightResult(flight, recovered, error, height)
+
+
+def takeoff(
+    design: ControllerDesign,
+    plant: MonospinnerParams,
+    height: float = 1.0,
+    step: float = 1.0,
+    end_time: float = 25.0,
+    integral_weight: float | None = None,
+    seed: int = 0,
+    noise: bool = True,
+) -> FlightResult:
+    """Take-off from the rotating platform and a 1 m step in y at 15 s (Fig. 4.8).
+
+    Parameters
+    ----------
+    design
+        The controller (designed for the nominal vehicle).
+    plant
+        The flown vehicle (may differ from the nominal one).
+    height
+        Reference height above the platform after take-off [m].
+    step
+        Size of the reference step in y at :data:`STEP_TIME` [m].
+    end_time
+        End of the simulation [s].
+    integral_weight
+        ``None`` for the LQR (4.44); otherwise the weight of the height integral
+        (:func:`integral_controller`).
+    seed, noise
+        Noise of (4.47), (4.50).
+    """
+    phase = platform_phase(design, plant)
+    t_on = phase.release_time
+    x0 = phase.plant[-1]
+    psi0 = design.lin.omega_bar * t_on
+    s_ref0 = np.array([0.0, 0.0, height])
+    x_hat0 = reduced_deviation(to_c_frame(x0, design, psi0, s_ref0), design)
+    gain, k_i = (None, 0.0) if integral_weight is None else integral_controller(
+        design, integral_weight
+    )
+    c = controller_vector(design, noise=noise, gain=gain, integral_gain=k_i)
+    tick0 = int(round(t_on / design.dt))
+    flight = simulate_closed_loop(
+        c,
+        plant.vector(),
+        x0,
+        end_time - t_on,
+        seed,
+        x_hat0=x_hat0,
+        reference=[(t_on, s_ref0), (STEP_TIME, s_ref0 + np.array([0.0, step, 0.0]))],
+        tick0=tick0,
+        drag_law=plant.drag_law,
+        dt=design.dt,
+        mocap_div=int(round(design.noise.rate_ratio)),
+    )
+    result = assess(flight, design)
+    return FlightResult(
+        flight, result.recovered, result.final_position_error, result.height_offset, phase
+    )
+
+
+def hand_launch_state(
+    design: ControllerDesign,
+    rate_deviation: np.ndarray,
+    roll: float,
+    pitch: float,
+    s_ref: np.ndarray | None = None,
+) -> np.ndarray:
+    """Inertial state of a throw: hover equilibrium (4.27) with deviations.
+
+    ``rate_deviation`` is added to the hover body rates ``omega_bar_BE^B`` [rad/s];
+    ``roll``, ``pitch`` are the Euler angles of ``R^CL`` (4.17) [rad]; the thrust is the
+    hover thrust and the velocity the hover velocity (4.25).
+    """
+    lin = design.lin
+    y = np.append(lin.x_bar, design.f_bar)
+    y[6], y[7], y[8] = roll, pitch, 0.0
+    y[9:12] += lin.R_CB @ np.asarray(rate_deviation, dtype=float)
+    return from_c_frame(y, lin.R_CB, 0.0, s_ref)[:, 0]
+
+
+def hand_launch(
+    design: ControllerDesign,
+    plant: MonospinnerParams,
+    rate_fraction: float = 0.3,
+    tilt_deg: float = 20.0,
+    duration: float = 10.0,
+    seed: int = 0,
+    noise: bool = True,
+    height: float = 1.5,
+) -> FlightResult:
+    """Hand launch (Fig. 4.9): body rates ``rate_fraction`` off, roll and pitch ``tilt_deg`` off.
+
+    The throw spins the vehicle about ``n_a`` at ``(1 - rate_fraction) omega_bar`` (a throw
+    that is too slow), with roll and pitch of ``R^CL`` both ``tilt_deg``; the controller is
+    switched on at release (t = 0) with the filter initialised at the true state, and the
+    reference is the release point.
+    """
+    lin = design.lin
+    omega_bar_B = lin.R_CB.T @ np.array([0.0, 0.0, lin.omega_bar])
+    s_ref = np.array([0.0, 0.0, height])
+    tilt = np.radians(tilt_deg)
+    x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
+    x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
+    flight = simulate_closed_loop(
+        design,
+        plant.vector(),
+        x0,
+        duration,
+        seed,
+        noise=noise,
+        x_hat0=x_hat0,
+        reference=[(0.0, s_ref)],
+        drag_law=plant.drag_law,
+    )
+    return assess(flight, design)
+
+
+def euler_123(plant_states: np.ndarray) -> np.ndarray:
+    """Roll and pitch (and yaw) of the Euler sequence (1, 2, 3) from E to B, (..., 3) [rad].
+
+    ``R^EB = R_x(roll) R_y(pitch) R_z(yaw)`` with active elementary rotations, the angles
+    Figs. 4.8 and 4.9 plot.
+    """
+    q = np.asarray(plant_states)[..., 6:10]
+    shape = q.shape[:-1]
+    quat = q.reshape(-1, 4)[:, [1, 2, 3, 0]]
+    return Rotation.from_quat(quat).as_euler("XYZ").reshape(*shape, 3)

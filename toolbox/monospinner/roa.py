@@ -1,0 +1,140 @@
+"""Region of attraction of the closed-loop hover (conclusions, future work 3.1).
+
+Initial deviations from the hover equilibrium (4.27) are sampled -- body-rate deviation
+magnitude (a fraction of ``|omega_bar|``) and a direction uniform on the sphere, roll and pitch
+of ``R^CL`` (4.17) -- and each throw is flown in one batched nonlinear closed-loop simulation
+(:mod:`toolbox.monospinner.simulation`) with noise. A throw recovers by the criteria of
+:func:`toolbox.monospinner.flight.assess`. Binning the outcomes over the body-rate deviation
+and the tilt ``arccos(cos(roll) cos(pitch))`` gives the recovery probability map a user reads
+to predict whether a throw will succeed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from toolbox.monospinner.control import ControllerDesign
+from toolbox.monospinner.flight import (
+    RECOVERY_POSITION_M,
+    RECOVERY_RATE_FRACTION,
+    RECOVERY_TILT_RAD,
+)
+from toolbox.monospinner.params import MonospinnerParams
+from toolbox.monospinner.simulation import (
+    from_c_frame,
+    reduced_deviation,
+    simulate_closed_loop,
+    to_c_frame,
+)
+
+
+@dataclass(frozen=True)
+class RegionOfAttraction:
+    """Sampled throws and their outcomes.
+
+    Attributes
+    ----------
+    rate_fraction
+        ``|omega_0 - omega_bar| / |omega_bar|`` of each sample (N,).
+    rate_direction
+        Unit direction of the body-rate deviation in the C-frame (3, N).
+    roll, pitch
+        Initial roll and pitch of ``R^CL`` [rad] (N,).
+    recovered
+        Outcome of each throw (N,).
+    rate_edges, tilt_edges
+        Bin edges of the probability map (rate fraction, tilt in degrees).
+    probability, counts
+        Recovery probability and number of samples per bin (rate bins x tilt bins); NaN
+        where a bin is empty.
+    """
+
+    rate_fraction: np.ndarray
+    rate_direction: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    recovered: np.ndarray
+    rate_edges: np.ndarray
+    tilt_edges: np.ndarray
+    probability: np.ndarray
+    counts: np.ndarray
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """Tilt of ``n_a`` from the vertical, ``arccos(cos(roll) cos(pitch))`` [rad]."""
+        return np.arccos(np.cos(self.roll) * np.cos(self.pitch))
+
+    def predict(self, rate_fraction: float, tilt_deg: float) -> float:
+        """Recovery probability of the bin containing a throw (NaN outside the sampled range)."""
+        i = np.searchsorted(self.rate_edges, rate_fraction, side="right") - 1
+        j = np.searchsorted(self.tilt_edges, tilt_deg, side="right") - 1
+        if not (0 <= i < self.probability.shape[0] and 0 <= j < self.probability.shape[1]):
+            return float("nan")
+        return float(self.probability[i, j])
+
+
+def region_of_attraction(
+    design: ControllerDesign,
+    plant: MonospinnerParams,
+    n_samples: int = 2000,
+    seed: int = 0,
+    max_rate_fraction: float = 0.6,
+    max_angle_deg: float = 30.0,
+    duration: float = 8.0,
+    bins: tuple[int, int] = (6, 6),
+    noise: bool = True,
+) -> RegionOfAttraction:
+    """Sample throws and map the recovery probability of the closed loop.
+
+    Parameters
+    ----------
+    design, plant
+        Controller and flown vehicle.
+    n_samples, seed
+        Number of throws; seed of the sampling and of the noise.
+    max_rate_fraction
+        Body-rate deviations are uniform in ``[0, max_rate_fraction] |omega_bar|``.
+    max_angle_deg
+        Roll and pitch are uniform in ``[-max_angle_deg, max_angle_deg]``.
+    duration
+        Flight time after release [s]; recovery is judged over its last second.
+    bins
+        Number of rate and tilt bins of the map.
+    noise
+        Measurement and actuator noise (4.47), (4.50).
+    """
+    rng = np.random.default_rng(seed)
+    lin = design.lin
+    frac = rng.uniform(0.0, max_rate_fraction, n_samples)
+    direction = rng.normal(size=(3, n_samples))
+    direction /= np.linalg.norm(direction, axis=0)
+    roll, pitch = np.radians(rng.uniform(-max_angle_deg, max_angle_deg, (2, n_samples)))
+    s_ref = np.array([0.0, 0.0, 1.5])
+    y = np.repeat(np.append(lin.x_bar, design.f_bar)[:, None], n_samples, axis=1)
+    y[6], y[7], y[8] = roll, pitch, 0.0
+    y[9:12] += frac * lin.omega_bar * direction
+    x0 = from_c_frame(y, lin.R_CB, 0.0, s_ref)
+    x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
+    flight = simulate_closed_loop(
+        design, plant.vector(), x0, duration, seed, noise=noise, x_hat0=x_hat0,
+        reference=[(0.0, s_ref)], drag_law=plant.drag_law, record_every=0.1,
+    )  # fmt: skip
+    last = flight.t >= flight.t[-1] - 1.0 + 1e-9
+    ok = flight.alive.copy()
+    for k in np.flatnonzero(last):
+        dev = reduced_deviation(to_c_frame(flight.plant[k].T, design, 0.0, s_ref), design)
+        ok &= np.linalg.norm(dev[0:3], axis=0) < RECOVERY_POSITION_M
+        ok &= np.max(np.abs(dev[6:8]), axis=0) < RECOVERY_TILT_RAD
+        ok &= np.linalg.norm(dev[8:11], axis=0) < RECOVERY_RATE_FRACTION * lin.omega_bar
+    tilt_deg = np.degrees(np.arccos(np.cos(roll) * np.cos(pitch)))
+    rate_edges = np.linspace(0.0, max_rate_fraction, bins[0] + 1)
+    tilt_edges = np.linspace(0.0, float(np.degrees(np.arccos(np.cos(np.radians(max_angle_deg))
+                                                             ** 2))), bins[1] + 1)
+    counts, _, _ = np.histogram2d(frac, tilt_deg, [rate_edges, tilt_edges])
+    hits, _, _ = np.histogram2d(frac[ok], tilt_deg[ok], [rate_edges, tilt_edges])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        probability = np.where(counts > 0, hits / counts, np.nan)
+    return RegionOfAttraction(frac, direction, roll, pitch, ok, rate_edges, tilt_edges,
+                              probability, counts.astype(int))

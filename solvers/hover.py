@@ -80,7 +80,7 @@ START_SCALES = (0.6, 1.0, 1.6)
 
 
 @cache
-def _multistart(drag_law: str, n_starts: int) -> ca.Function:
+def multistart_function(drag_law: str, n_starts: int) -> ca.Function:
     """Mapped Newton solve: ``(Z0 [4 x n], p) -> (Z [4 x n], RES [4 x n])``."""
     residual = hover_residual(drag_law)
     newton = ca.rootfinder(
@@ -110,6 +110,37 @@ def starting_points(p: np.ndarray) -> np.ndarray:
     rates = np.hstack([s * magnitude * dirs for s in START_SCALES])
     w_p = np.sqrt(mass * gravity / kappa_f)
     return np.vstack([rates[2] + w_p, rates])
+
+
+def classify_roots(
+    z: np.ndarray, res: np.ndarray, p: np.ndarray, max_thrust: float | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised root tests of the selection rule (see :func:`select_physical`).
+
+    Parameters
+    ----------
+    z, res
+        Newton results and residuals, shape (4, ...) (any trailing shape).
+    p
+        Parameter vectors, shape (N_PARAMETERS,) or (N_PARAMETERS, ...) broadcasting against
+        the trailing shape.
+    max_thrust
+        Maximum thrust [N] or ``None``.
+
+    Returns
+    -------
+    converged, physical, within_limit, thrust : ndarray
+        Masks (trailing shape) and the thrust of each root.
+    """
+    scale = p[0] * p[16]  # m ||g||
+    with np.errstate(invalid="ignore"):
+        converged = np.all(np.isfinite(z), axis=0) & np.all(np.isfinite(res), axis=0)
+        converged &= np.max(np.abs(res), axis=0) / scale <= CONVERGENCE_TOL
+        w_p = z[0] - z[3]
+        thrust = p[14] * w_p * np.abs(w_p)
+        physical = (thrust > 0.0) & (z[3] > 0.0)
+        within = np.ones_like(converged) if max_thrust is None else thrust <= max_thrust
+    return converged, physical, within, thrust
 
 
 def select_physical(candidates: list[HoverCandidate]) -> HoverCandidate | None:
@@ -146,33 +177,24 @@ def solve_hover(
     """
     p = np.asarray(p, dtype=float).ravel()
     z0 = starting_points(p)
-    solve = _multistart(drag_law, z0.shape[1])
-    z, res = (np.asarray(a) for a in solve(z0, p))
-    scale = np.array([1.0, 1.0, 1.0, 1.0]) * p[0] * p[16]
+    z, res = (np.asarray(a) for a in multistart_function(drag_law, z0.shape[1])(z0, p))
+    converged, physical, within, thrust = classify_roots(z, res, p, max_thrust)
     candidates: list[HoverCandidate] = []
-    for k in range(z.shape[1]):
-        zk, rk = z[:, k], res[:, k]
-        if not (np.all(np.isfinite(zk)) and np.all(np.isfinite(rk))):
-            continue
-        if np.max(np.abs(rk) / scale) > CONVERGENCE_TOL:
-            continue
-        omega = zk[1:4]
+    for k in np.flatnonzero(converged):
+        omega = z[1:4, k]
         if any(
             np.linalg.norm(omega - c.omega_body) <= DISTINCT_TOL * np.linalg.norm(omega)
             for c in candidates
         ):
             continue
-        w_p = zk[0] - omega[2]
-        thrust = p[14] * w_p * abs(w_p)
-        physical = bool(thrust > 0.0 and omega[2] > 0.0)
         candidates.append(
             HoverCandidate(
-                prop_speed=float(zk[0]),
+                prop_speed=float(z[0, k]),
                 omega_body=omega,
-                thrust=float(thrust),
-                residual=float(np.max(np.abs(rk))),
-                physical=physical,
-                within_thrust_limit=max_thrust is None or thrust <= max_thrust,
+                thrust=float(thrust[k]),
+                residual=float(np.max(np.abs(res[:, k]))),
+                physical=bool(physical[k]),
+                within_thrust_limit=bool(within[k]),
             )
         )
     candidates.sort(key=lambda c: c.thrust)
@@ -186,3 +208,55 @@ def solve_hover(
     else:
         reason = f"every physical root needs more than the maximum thrust {max_thrust:g} N"
     return HoverSolution(False, reason, tuple(candidates), None)
+
+
+def solve_hover_batch(
+    p: np.ndarray, drag_law: str = "norm", max_thrust: float | None = None
+) -> tuple[list[np.ndarray | None], list[str]]:
+    """Hover body rates of many vehicles, chosen exactly as :func:`solve_hover` chooses them.
+
+    The same starting points and Newton solves run for all vehicles in one mapped CasADi call,
+    and :func:`classify_roots` with the rule of :func:`select_physical` picks each vehicle's
+    root. Vehicles without one are passed to :func:`solve_hover` for its diagnosis.
+
+    Parameters
+    ----------
+    p
+        Parameter vectors, shape (N, N_PARAMETERS).
+    drag_law, max_thrust
+        As for :func:`solve_hover`.
+
+    Returns
+    -------
+    roots : list
+        ``omega_BE^B`` (3,) of each vehicle's hover solution, or ``None``.
+    reasons : list of str
+        ``"ok"`` or :class:`HoverSolution`'s reason.
+    """
+    if p.ndim != 2 or p.shape[1] != N_PARAMETERS:
+        raise ValueError(f"p must have shape (N, {N_PARAMETERS})")
+    n = p.shape[0]
+    z0 = np.hstack([starting_points(pk) for pk in p])
+    n_starts = z0.shape[1] // n
+    solve = _mapped_multistart(drag_law, n_starts, n)
+    z, res = (np.asarray(a).reshape(4, n, n_starts) for a in solve(z0, p.T))
+    converged, physical, within, thrust = classify_roots(z, res, p.T[:, :, None], max_thrust)
+    usable = converged & physical & within
+    roots: list[np.ndarray | None] = []
+    reasons: list[str] = []
+    for k in range(n):
+        if usable[k].any():
+            best = np.argmin(np.where(usable[k], thrust[k], np.inf))
+            roots.append(z[1:, k, best].copy())
+            reasons.append("ok")
+        else:
+            sol = solve_hover(p[k], drag_law, max_thrust)
+            roots.append(sol.omega_body if sol.exists else None)
+            reasons.append(sol.reason)
+    return roots, reasons
+
+
+@cache
+def _mapped_multistart(drag_law: str, n_starts: int, n_vehicles: int) -> ca.Function:
+    """:func:`multistart_function` mapped over vehicles (built once per grid size)."""
+    return multistart_function(drag_law, n_starts).map(n_vehicles)

@@ -9,4 +9,5 @@ STUDIES: dict[str, str] = {
     "monospinner-fit": "studies.monospinner_fit",
     "monospinner-cases": "studies.monospinner_cases",
     "monospinner-flight": "studies.monospinner_flight",
+    "monospinner-design": "studies.monospinner_design",
 }

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from toolbox.monospinner.control import design_controller  # noqa: E402
+from toolbox.monospinner.control import NoiseModel, design_controller  # noqa: E402
 from toolbox.monospinner.flight import (  # noqa: E402
     STEP_TIME,
     FlightResult,
@@ -77,7 +77,7 @@ def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | Non
     plt.close(fig)
 
 
-def _summary(result: FlightResult) -> dict[str, Any]:
+def _summary(result: FlightResult, max_thrust: float) -> dict[str, Any]:
     fl = result.flight
     return {
         "recovered": result.recovered,
@@ -85,7 +85,7 @@ def _summary(result: FlightResult) -> dict[str, Any]:
         "height_offset_m": result.height_offset,
         "max_distance_m": float(np.nanmax(fl.distance()[:, 0])),
         "thrust_saturated_fraction": float(
-            np.nanmean((fl.f_com[1:, 0] <= 0.0) | (fl.f_com[1:, 0] >= np.nanmax(fl.f_com)))
+            np.nanmean((fl.f_com[1:, 0] <= 0.0) | (fl.f_com[1:, 0] >= max_thrust))
         ),
         "duration_s": float(fl.t[-1] - fl.t[0]),
     }
@@ -138,7 +138,13 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: An
         "Hand launch: body rates 30 % and roll/pitch 20 deg off hover (simulation)",
         [(0.0, " release, control on")],
     )
-    takeoff_summary = _summary(take)
+    # the same throw with the filter designed for the actuator noise alone
+    no_model_error = NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
+    hand_plain = hand_launch(
+        design_controller(params, noise=no_model_error), params, seed=seed,
+        duration=8.0 if quick else 10.0,
+    )
+    takeoff_summary = _summary(take, design.max_thrust)
     takeoff_summary.update(
         release_time_s=ph.release_time,
         spin_rate_at_release_rad_s=float(ph.spin_rate[-1]),
@@ -153,6 +159,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: An
         "vehicle": params.name,
         "seed": seed,
         "takeoff": takeoff_summary,
-        "hand_launch": _summary(hand),
+        "hand_launch": _summary(hand, design.max_thrust),
+        "hand_launch_filter_without_model_error": _summary(hand_plain, design.max_thrust),
         "figures": ["takeoff.png", "takeoff_height.png", "hand_launch.png"],
     }

@@ -13,6 +13,7 @@ from toolbox.monospinner.control import (
     UncontrollableDesignError,
     design_controller,
     extended_system,
+    filter_process_covariance,
     gaussian_saturation,
     measurement_matrix,
     saturation_probability,
@@ -82,23 +83,24 @@ def _filter_error_covariance(design, K_f):
     n = 12
     C = design.C_d
     I_KC = np.eye(n) - K_f @ C
-    q = design.noise.actuator_std_N**2
+    Q = filter_process_covariance(design.B_d, design.noise)
     R = design.noise.measurement_covariance()
-    # e[k] = (I - K C)(A e[k-1] + B w_act) - K v[k]
+    # e[k] = (I - K C)(A e[k-1] + w_process) - K v[k], for the noise the filter is designed for
     return sl.solve_discrete_lyapunov(
-        I_KC @ design.A_d, I_KC @ design.B_d @ design.B_d.T @ I_KC.T * q + K_f @ R @ K_f.T
+        I_KC @ design.A_d, I_KC @ Q @ I_KC.T + K_f @ R @ K_f.T
     )
 
 
 def test_kalman_gain_is_optimal_and_consistent_with_dlqe(design, rng):
     C, R = design.C_d, design.noise.measurement_covariance()
-    q = np.array([[design.noise.actuator_std_N**2]])
-    L, _, _ = control.dlqe(design.A_d, design.B_d, C, q, R)
+    Q = filter_process_covariance(design.B_d, design.noise)
+    L, _, _ = control.dlqe(design.A_d, np.eye(12), C, Q, R)
     assert np.allclose(L, design.A_d @ design.K_f, rtol=1e-8, atol=1e-12)
     # independent: dual Riccati with scipy
-    P = sl.solve_discrete_are(design.A_d.T, C.T, design.B_d @ q @ design.B_d.T, R)
+    P = sl.solve_discrete_are(design.A_d.T, C.T, Q, R)
     K_f = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
-    assert np.allclose(design.K_f, K_f, rtol=1e-5, atol=1e-10)
+    # normwise: single small entries of the gain are ill-conditioned functions of the data
+    assert np.linalg.norm(design.K_f - K_f) <= 1e-7 * np.linalg.norm(K_f)
     # the steady-state gain minimises the error covariance: any perturbation increases it
     best = np.trace(_filter_error_covariance(design, design.K_f))
     for _ in range(5):
@@ -209,3 +211,15 @@ def test_bad_costs_raise_parameter_error():
     assert info.value.field == "costs.input"
     with pytest.raises(ParameterError):
         LQRCosts(position=-1.0)
+
+
+def test_filter_process_covariance_reduces_to_actuator_noise(design):
+    noise = NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
+    Q = filter_process_covariance(design.B_d, noise)
+    assert np.allclose(Q, noise.actuator_std_N**2 * design.B_d @ design.B_d.T)
+    Q = filter_process_covariance(design.B_d, design.noise)
+    extra = np.diag(Q - design.noise.actuator_std_N**2 * design.B_d @ design.B_d.T)
+    dt = design.dt
+    assert np.allclose(extra[6:8], design.noise.model_error_attitude**2 * dt)
+    assert np.allclose(extra[8:11], design.noise.model_error_rates**2 * dt)
+    assert np.allclose(np.r_[extra[:6], extra[11]], 0.0)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from toolbox.monospinner import flight as fl
-from toolbox.monospinner.control import design_controller
+from toolbox.monospinner.control import NoiseModel, design_controller
 from toolbox.monospinner.roa import region_of_attraction
 
 
@@ -34,10 +34,19 @@ def test_integral_action_removes_height_offset(design, reference):
     assert abs(integral.height_offset) < 0.5 * abs(plain.height_offset)
 
 
-def test_small_throw_recovers(design, reference):
-    result = fl.hand_launch(design, reference, rate_fraction=0.1, tilt_deg=5.0, duration=8.0)
+def test_thesis_hand_launch_recovers(design, reference):
+    """Section 7.2: body rates about 30 % off, roll and pitch about 20 degrees off."""
+    result = fl.hand_launch(design, reference, rate_fraction=0.3, tilt_deg=20.0, duration=8.0)
     assert result.recovered
     assert result.final_position_error < fl.RECOVERY_POSITION_M
+
+
+def test_filter_without_model_error_loses_the_throw(reference):
+    """The filter designed for the actuator noise alone ignores the gyro away from hover."""
+    noise = NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
+    design = design_controller(reference, noise=noise)
+    result = fl.hand_launch(design, reference, rate_fraction=0.3, tilt_deg=20.0, duration=8.0)
+    assert not result.recovered
 
 
 def test_euler_123_of_hover_is_constant_tilt(design):

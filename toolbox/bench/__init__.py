@@ -9,4 +9,5 @@ BENCHMARKS: dict[str, str] = {
     "analyze": "toolbox.bench.analyze:bench_analyze",
     "omav-allocation": "toolbox.bench.omav:bench_allocation",
     "monte-carlo": "toolbox.bench.simulation:bench_monte_carlo",
+    "saturation-grid": "toolbox.bench.design:bench_saturation_grid",
 }

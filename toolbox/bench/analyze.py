@@ -28,7 +28,7 @@ def bench_analyze(quick: bool = False) -> dict[str, Any]:
     for builder in (
         monospinner.hover_residual,
         monospinner.linearization,
-        hover._multistart,
+        hover.multistart_function,
     ):
         builder.cache_clear()
     start = time.perf_counter()

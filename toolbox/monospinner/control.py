@@ -33,10 +33,20 @@ Conventions shared with the nonlinear simulation (:mod:`toolbox.monospinner.simu
   the motor-force estimate (f_P, from the ESC's speed measurement and (4.5)) are sampled at
   the control rate with their own standard deviations.
   :meth:`NoiseModel.measurement_std` returns the per-step standard deviations of (4.47).
-* **Process noise.** Only the actuator noise ``w_act`` of (4.50) drives the model, through
-  ``B_d``: the Kalman filter is designed with process covariance ``B_d actuator_std**2 B_d^T``
-  and measurement covariance ``diag(measurement_std**2)``, so it is optimal for exactly the
-  noise of the saturation analysis.
+* **Process noise of the filter design.** The actuator noise ``w_act`` of (4.50) drives the
+  model through ``B_d``. The filter is designed with that noise *plus* model-error noise on
+  the roll/pitch kinematics and the body-rate dynamics (spectral densities
+  ``model_error_attitude`` and ``model_error_rates`` of :class:`NoiseModel`, per-step
+  covariance ``density**2 dt``): :func:`filter_process_covariance`. With the actuator noise
+  alone (the thesis's noise sources) the steady-state filter trusts the hover linearization so
+  much that it all but ignores the gyro; as soon as the vehicle leaves the neighbourhood of
+  hover (a throw, a vehicle whose parameters differ from the model) its estimate diverges
+  while the measurements are still good. With the model-error terms the hand launch of
+  section 7.2 recovers and the Monte Carlo of section 5.2 loses far fewer vehicles
+  (``docs/monospinner-design.md`` gives the numbers). Setting both densities to zero gives
+  the filter designed for the actuator noise only. The model-error terms are a property of
+  the filter, not noise of the plant: the saturation analysis (4.53)-(4.54) uses the true
+  noise (actuator and measurement) only.
 * **Kalman filter (4.49).** ``x_hat[k] = (I - K_f C_d)(A_d x_hat[k-1] + B_d u[k-1]) +
   K_f z[k]`` with ``K_f = P C_d^T (C_d P C_d^T + R)^-1``, where ``P`` is the a-priori
   (predicted) error covariance from :func:`control.dlqe`. ``u[k-1]`` is the command the
@@ -118,6 +128,13 @@ class NoiseModel:
         Motion-capture rate (50 Hz, section 7).
     control_rate_hz
         Rate of the controller and estimator (1 kHz, section 7).
+    model_error_attitude
+        Filter design only: spectral density of the model error of the roll/pitch kinematics
+        [rad s^-1 Hz^-1/2] (default 0.1). See the module docstring.
+    model_error_rates
+        Filter design only: spectral density of the model error of the body-rate dynamics
+        (4.2) [rad s^-2 Hz^-1/2] (default 30: unmodelled angular accelerations of the order of
+        the gyroscopic and thrust terms during a throw). See the module docstring.
     """
 
     position_std_m: float = 1e-3
@@ -127,6 +144,8 @@ class NoiseModel:
     actuator_std_N: float = 0.1
     mocap_rate_hz: float = 50.0
     control_rate_hz: float = 1000.0
+    model_error_attitude: float = 0.1
+    model_error_rates: float = 30.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -139,6 +158,8 @@ class NoiseModel:
             "control_rate_hz",
         ):
             scalar(getattr(self, name), f"noise.{name}", positive=True)
+        for name in ("model_error_attitude", "model_error_rates"):
+            scalar(getattr(self, name), f"noise.{name}", nonnegative=True)
         if self.mocap_rate_hz > self.control_rate_hz:
             raise ParameterError(
                 "noise.mocap_rate_hz", "must be <= noise.control_rate_hz (the filter rate)"
@@ -302,17 +323,32 @@ def discretize(A_c: np.ndarray, B_c: np.ndarray, dt: float) -> tuple[np.ndarray,
     return np.asarray(A_d), np.asarray(B_d)
 
 
+def filter_process_covariance(B_d: np.ndarray, noise: NoiseModel) -> np.ndarray:
+    """Per-step process covariance the Kalman filter is designed for (12x12, or stacked).
+
+    ``B_d actuator_std**2 B_d^T`` plus the model-error terms ``density**2 dt`` on phi, theta
+    (``model_error_attitude``) and p, q, r (``model_error_rates``); see the module docstring.
+    ``B_d`` is (12, 1) or stacked (..., 12, 1).
+    """
+    B_d = np.asarray(B_d)
+    model = np.zeros(N_STATES)
+    model[6:8] = noise.model_error_attitude**2
+    model[8:11] = noise.model_error_rates**2
+    return noise.actuator_std_N**2 * (B_d @ np.swapaxes(B_d, -1, -2)) + np.diag(model) * noise.dt
+
+
 def kalman_gain(A_d: np.ndarray, B_d: np.ndarray, noise: NoiseModel) -> np.ndarray:
     """Steady-state Kalman gain ``K_f`` (12x9) of the filter form (4.49).
 
     :func:`control.dlqe` solves the filter Riccati equation for the a-priori covariance ``P``
-    with process noise ``B_d w_act`` and measurement noise (4.47); the correction gain of
-    (4.49) is ``K_f = P C_d^T (C_d P C_d^T + R)^-1`` (dlqe's own gain is ``A_d K_f``, the
-    one-step predictor form).
+    with the process covariance of :func:`filter_process_covariance` and the measurement
+    noise (4.47); the correction gain of (4.49) is ``K_f = P C_d^T (C_d P C_d^T + R)^-1``
+    (dlqe's own gain is ``A_d K_f``, the one-step predictor form).
     """
     C_d = measurement_matrix()
     R = noise.measurement_covariance()
-    _, P, _ = control.dlqe(A_d, B_d, C_d, np.array([[noise.actuator_std_N**2]]), R)
+    Q = filter_process_covariance(B_d, noise)
+    _, P, _ = control.dlqe(A_d, np.eye(N_STATES), C_d, Q, R)
     S = C_d @ P @ C_d.T + R
     return np.linalg.solve(S, C_d @ P).T
 
@@ -391,9 +427,9 @@ class ExtendedSystem:
     D w_tilde[k]``; ``P_w`` is the covariance of ``w_tilde``.
     """
 
-    A: np.ndarray  #: 24x24
-    B: np.ndarray  #: 24x10
-    C: np.ndarray  #: 1x24
+    A: np.ndarray  #: 24x24 (or stacked, ..., 24, 24)
+    B: np.ndarray  #: 24x10 (or stacked)
+    C: np.ndarray  #: 1x24 (or stacked)
     D: np.ndarray  #: 1x10
     P_w: np.ndarray  #: 10x10, covariance of w_tilde = (w_meas[k+1], w_act[k])
 
@@ -406,16 +442,36 @@ def extended_system(design: ControllerDesign) -> ExtendedSystem:
 def extended_matrices(
     A_d: np.ndarray, B_d: np.ndarray, K_d: np.ndarray, K_f: np.ndarray, noise: NoiseModel
 ) -> ExtendedSystem:
-    """:func:`extended_system` from the bare matrices."""
-    n = A_d.shape[0]
+    """:func:`extended_system` from the bare matrices; they may be stacked (leading axes).
+
+    Shapes: ``A_d`` (..., 12, 12), ``B_d`` (..., 12, 1), ``K_d`` (..., 1, 12), ``K_f``
+    (..., 12, 9).
+    """
+    A_d = np.asarray(A_d)
+    n = A_d.shape[-1]
+    lead = A_d.shape[:-2]
     C_d = measurement_matrix()
     m = C_d.shape[0]
-    B_d = B_d.reshape(n, 1)
-    K_d = K_d.reshape(1, n)
+    B_d = np.asarray(B_d).reshape(*lead, n, 1)
+    K_d = np.asarray(K_d).reshape(*lead, 1, n)
+    K_f = np.asarray(K_f)
     I_KC = np.eye(n) - K_f @ C_d
-    A = np.block([[A_d, -B_d @ K_d], [K_f @ C_d @ A_d, I_KC @ A_d - B_d @ K_d]])
-    B = np.block([[np.zeros((n, m)), B_d], [K_f, K_f @ C_d @ B_d]])
-    C = np.hstack([np.zeros((1, n)), -K_d])
+    BK = B_d @ K_d
+    A = np.concatenate(
+        [
+            np.concatenate([A_d, -BK], axis=-1),
+            np.concatenate([K_f @ C_d @ A_d, I_KC @ A_d - BK], axis=-1),
+        ],
+        axis=-2,
+    )
+    B = np.concatenate(
+        [
+            np.concatenate([np.zeros((*lead, n, m)), B_d], axis=-1),
+            np.concatenate([K_f, K_f @ C_d @ B_d], axis=-1),
+        ],
+        axis=-2,
+    )
+    C = np.concatenate([np.zeros((*lead, 1, n)), -K_d], axis=-1)
     D = np.hstack([np.zeros((1, m)), np.ones((1, 1))])
     P_w = np.zeros((m + 1, m + 1))
     P_w[:m, :m] = noise.measurement_covariance()
@@ -479,6 +535,23 @@ def gaussian_saturation(
     return np.exp(log_upper), np.exp(log_lower), log_total / np.log(10.0)
 
 
+def thrust_command_variance(ext: ExtendedSystem) -> tuple[float, np.ndarray]:
+    """``P_u_true`` (4.54b) and ``P_x_tilde`` (4.54a) of an extended closed loop.
+
+    Raises
+    ------
+    ValueError
+        If the extended closed loop is not asymptotically stable (no steady state).
+    """
+    radius = float(np.max(np.abs(np.linalg.eigvals(ext.A))))
+    if radius >= 1.0:
+        raise ValueError(f"extended closed loop (4.53a) is unstable (spectral radius {radius:g})")
+    P_x = np.asarray(control.dlyap(ext.A, ext.B @ ext.P_w @ ext.B.T))
+    P_x = 0.5 * (P_x + P_x.T)
+    variance = float((ext.C @ P_x @ ext.C.T + ext.D @ ext.P_w @ ext.D.T).item())
+    return variance, P_x
+
+
 def saturation_probability(design: ControllerDesign) -> SaturationResult:
     """Probability of input saturation per control step, (4.50)-(4.54).
 
@@ -492,13 +565,7 @@ def saturation_probability(design: ControllerDesign) -> SaturationResult:
     ValueError
         If the extended closed loop is not asymptotically stable (no steady state).
     """
-    ext = extended_system(design)
-    radius = float(np.max(np.abs(np.linalg.eigvals(ext.A))))
-    if radius >= 1.0:
-        raise ValueError(f"extended closed loop (4.53a) is unstable (spectral radius {radius:g})")
-    P_x = np.asarray(control.dlyap(ext.A, ext.B @ ext.P_w @ ext.B.T))
-    P_x = 0.5 * (P_x + P_x.T)
-    variance = float((ext.C @ P_x @ ext.C.T + ext.D @ ext.P_w @ ext.D.T).item())
+    variance, P_x = thrust_command_variance(extended_system(design))
     upper, lower, log10_total = gaussian_saturation(
         design.f_bar, np.sqrt(variance), design.max_thrust
     )

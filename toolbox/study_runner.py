@@ -1,0 +1,220 @@
+"""Parallel, resumable execution of study tasks (local process pool or a Dask cluster).
+
+A study is a list of :class:`Task` objects, each with a unique string ``id`` and a picklable
+``payload``. :func:`run_tasks` calls ``fn(payload, seed)`` for each task, where ``seed`` is a
+:class:`numpy.random.SeedSequence` derived from the study seed and the task id only
+(:func:`task_seed`), so results do not depend on the number of workers, on the scheduler, nor
+on the order in which tasks finish.
+
+Execution:
+
+* ``scheduler=None``: a local :class:`concurrent.futures.ProcessPoolExecutor` with ``workers``
+  processes (default: the number of CPUs). Worker processes are started with one BLAS/OpenMP
+  thread each (``OMP_NUM_THREADS=1`` etc.), so that ``workers`` processes use ``workers``
+  cores. ``workers=1`` runs the tasks in the calling process.
+* ``scheduler="tcp://host:port"``: the tasks are submitted to that Dask ``distributed``
+  scheduler through a :class:`distributed.Client`; ``fn`` must be importable on the workers.
+
+Results on disk: every finished task is appended to ``results_path`` as one JSON line
+``{"id": ..., "result": ...}`` and flushed (``fsync``) at once, so an interruption, even
+``kill -9``, loses only the tasks in flight. With ``resume=True`` the ids already in the file
+are skipped and their stored results returned; a last line cut short by the interruption is
+discarded. Without ``resume`` an existing file is replaced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from toolbox.params import ParameterError
+
+#: Environment variables that cap a worker's BLAS / OpenMP threads.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: a unique ``id`` and the ``payload`` passed to the task function."""
+
+    id: str
+    payload: Any
+
+
+def task_seed(seed: int, task_id: str) -> np.random.SeedSequence:
+    """Seed of one task: a child of ``SeedSequence(seed)`` keyed by a hash of the task id."""
+    digest = hashlib.sha256(task_id.encode()).digest()
+    key = tuple(int.from_bytes(digest[i : i + 4], "little") for i in range(0, 16, 4))
+    return np.random.SeedSequence(seed, spawn_key=key)
+
+
+def read_results(path: Path) -> dict[str, Any]:
+    """Results stored in a results file; a truncated last line is ignored."""
+    done: dict[str, Any] = {}
+    if not path.exists():
+        return done
+    with path.open("rb") as fh:
+        for line in fh:
+            if not line.endswith(b"\n"):
+                break  # cut short by an interruption
+            entry = json.loads(line)
+            done[entry["id"]] = entry["result"]
+    return done
+
+
+def _open_for_append(path: Path, resume: bool) -> Any:
+    """Open the results file, dropping a truncated last line when resuming."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not resume or not path.exists():
+        return path.open("w", encoding="utf-8")
+    data = path.read_bytes()
+    keep = data.rfind(b"\n") + 1
+    if keep != len(data):
+        with path.open("r+b") as fh:
+            fh.truncate(keep)
+    return path.open("a", encoding="utf-8")
+
+
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Set the thread-capping variables while worker processes are started.
+
+    Without them each worker's BLAS starts one thread per core, and the workers' threads
+    compete for the cores (several times slower on small matrices).
+    """
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _completed_local(
+    fn: Callable[[Any, np.random.SeedSequence], Any],
+    tasks: Sequence[Task],
+    seed: int,
+    workers: int,
+) -> Iterator[tuple[str, Any]]:
+    if workers == 1:
+        for task in tasks:
+            yield task.id, fn(task.payload, task_seed(seed, task.id))
+        return
+    # the pool starts its processes lazily, at submission: keep the variables set throughout
+    with (
+        _single_threaded_children(),
+        ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        ) as pool,
+    ):
+        futures = {
+            pool.submit(fn, task.payload, task_seed(seed, task.id)): task.id for task in tasks
+        }
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def _completed_dask(
+    fn: Callable[[Any, np.random.SeedSequence], Any],
+    tasks: Sequence[Task],
+    seed: int,
+    scheduler: str,
+) -> Iterator[tuple[str, Any]]:
+    from distributed import Client
+    from distributed import as_completed as dask_completed
+
+    with Client(scheduler) as client:
+        futures = {}
+        for task in tasks:
+            future = client.submit(
+                fn, task.payload, task_seed(seed, task.id), key=f"task-{task.id}", pure=False
+            )
+            futures[future.key] = (task.id, future)
+        for future in dask_completed([f for _, f in futures.values()]):
+            yield futures[future.key][0], future.result()
+
+
+def run_tasks(
+    fn: Callable[[Any, np.random.SeedSequence], Any],
+    tasks: Sequence[Task],
+    results_path: str | Path,
+    *,
+    seed: int = 0,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    description: str = "tasks",
+) -> dict[str, Any]:
+    """Run ``fn(payload, seed)`` for every task, storing each result as it finishes.
+
+    Parameters
+    ----------
+    fn
+        Module-level (picklable) function; its result must be JSON-serialisable.
+    tasks
+        The tasks; ids must be unique.
+    results_path
+        JSON-lines file of finished tasks (see the module docstring).
+    seed
+        Study seed; task ``t`` gets :func:`task_seed` ``(seed, t.id)``.
+    workers
+        Local worker processes (default: CPU count); ignored with ``scheduler``.
+    scheduler
+        Address of a Dask distributed scheduler, or ``None`` for the local pool.
+    resume
+        Skip tasks already in ``results_path`` and keep their results.
+    progress
+        Show a tqdm progress bar.
+    description
+        Label of the progress bar.
+
+    Returns
+    -------
+    dict
+        Task id -> result, for every task, in the order of ``tasks``.
+    """
+    ids = [t.id for t in tasks]
+    if len(set(ids)) != len(ids):
+        raise ValueError("task ids must be unique")
+    if workers is not None and (
+        isinstance(workers, bool) or int(workers) != workers or workers < 1
+    ):
+        raise ParameterError("workers", "must be a positive integer")
+    path = Path(results_path)
+    done = read_results(path) if resume else {}
+    todo = [t for t in tasks if t.id not in done]
+    workers = workers or os.cpu_count() or 1
+    with (
+        _open_for_append(path, resume) as out,
+        tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=description,
+             disable=not progress) as bar,
+    ):  # fmt: skip
+        if todo:
+            completed = (
+                _completed_local(fn, todo, seed, min(workers, len(todo)))
+                if scheduler is None
+                else _completed_dask(fn, todo, seed, scheduler)
+            )
+            for task_id, result in completed:
+                out.write(json.dumps({"id": task_id, "result": result}) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                done[task_id] = result
+                bar.update(1)
+    return {task_id: done[task_id] for task_id in ids}

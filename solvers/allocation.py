@@ -124,6 +124,14 @@ def _result(
     return AllocationResult(u, achieved, error, status, method, message)
 
 
+def _invalid_wrench(wrench: np.ndarray) -> bool:
+    """Whether a wrench command is not six finite numbers (allocated as ``infeasible``)."""
+    return wrench.shape != (6,) or not bool(np.all(np.isfinite(wrench)))
+
+
+INVALID_WRENCH = "the wrench command must be six finite numbers"
+
+
 def _infeasible(
     wrench: np.ndarray, params: OmavParams, method: str, message: str, fallback: np.ndarray | None
 ) -> AllocationResult:
@@ -141,7 +149,7 @@ def pinv_allocation() -> ca.Function:
 
     Inputs ``W`` (wrench command, body frame) and ``p``; output ``u``. The pseudo-inverse is
     ``A^T (A A^T)^-1`` of the decomposed matrix. This Function is the one exported to C by
-    :mod:`toolbox.bench_omav`.
+    :mod:`toolbox.bench.omav`.
     """
     wrench = ca.SX.sym("W", 6)
     p = ca.SX.sym("p", N_PARAMETERS)
@@ -173,9 +181,9 @@ class PinvAllocator:
     def __call__(self, wrench: np.ndarray) -> AllocationResult:
         """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
         wrench = np.asarray(wrench, dtype=float).ravel()
-        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+        if _invalid_wrench(wrench):
             return _infeasible(
-                wrench, self.params, self.method, "non-finite wrench command", self.previous
+                wrench, self.params, self.method, INVALID_WRENCH, self.previous
             )
         u = saturate(actuators_from_decomposed(self.pinv @ wrench), self.params)
         self.previous = u
@@ -283,9 +291,9 @@ class QPAllocator:
         """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
         wrench = np.asarray(wrench, dtype=float).ravel()
         params = self.params
-        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+        if _invalid_wrench(wrench):
             return _infeasible(
-                wrench, params, self.method, "non-finite wrench command", self.previous
+                wrench, params, self.method, INVALID_WRENCH, self.previous
             )
         if self.previous is not None:
             ref_tilt = self.previous[N_ROTORS:]
@@ -446,9 +454,9 @@ class NLPAllocator:
         """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
         wrench = np.asarray(wrench, dtype=float).ravel()
         params = self.params
-        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+        if _invalid_wrench(wrench):
             return _infeasible(
-                wrench, params, self.method, "non-finite wrench command", self.previous
+                wrench, params, self.method, INVALID_WRENCH, self.previous
             )
         lower, upper = self._bounds()
         start = self.pinv(wrench).u

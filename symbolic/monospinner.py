@@ -26,7 +26,7 @@ from functools import cache
 
 import casadi as ca
 
-from symbolic.rotations import euler_rate_matrix, euler_ypr_matrix
+from symbolic.rotations import euler_rate_matrix, euler_ypr_matrix, inertia_matrix
 
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
@@ -60,11 +60,7 @@ class Params:
 
     def __init__(self, p: ca.SX) -> None:
         self.mass = p[0]
-        self.inertia = ca.vertcat(
-            ca.horzcat(p[1], p[4], p[5]),
-            ca.horzcat(p[4], p[2], p[6]),
-            ca.horzcat(p[5], p[6], p[3]),
-        )
+        self.inertia = inertia_matrix(p[1:7])
         self.r_P = p[7:10]
         self.K_d = p[10:13]
         self.kappa = p[13]

@@ -30,7 +30,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from symbolic.rotations import skew
+from symbolic.rotations import inertia_matrix, skew
 
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
@@ -65,11 +65,7 @@ class Params:
 
     def __init__(self, p: ca.SX) -> None:
         self.mass = p[0]
-        self.inertia = ca.vertcat(
-            ca.horzcat(p[1], p[4], p[5]),
-            ca.horzcat(p[4], p[2], p[6]),
-            ca.horzcat(p[5], p[6], p[3]),
-        )
+        self.inertia = inertia_matrix(p[1:7])
         self.arm_length = p[7]
         self.arm_offset_z = p[8]
         self.kappa = p[9]

@@ -1,4 +1,4 @@
-"""Rotation helpers shared by the models, written for CasADi SX/MX and NumPy alike.
+"""Rotation and rigid-body helpers shared by the models, for CasADi SX/MX.
 
 The elementary rotations follow the thesis's passive (coordinate-transformation) convention
 (4.18)-(4.20): ``R_x(phi)`` maps coordinates in the rotated frame's parent into the rotated
@@ -50,4 +50,14 @@ def euler_rate_matrix(phi, theta):
         ca.horzcat(1, sp * tt, cp * tt),
         ca.horzcat(0, cp, -sp),
         ca.horzcat(0, sp / ct, cp / ct),
+    )
+
+
+def inertia_matrix(entries):
+    """Symmetric inertia tensor from ``(I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)``."""
+    i = entries
+    return ca.vertcat(
+        ca.horzcat(i[0], i[3], i[4]),
+        ca.horzcat(i[3], i[1], i[5]),
+        ca.horzcat(i[4], i[5], i[2]),
     )

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from toolbox import study_runner
+from toolbox.params import ParameterError
 from toolbox.study_runner import Task, read_results, run_tasks, task_seed
 
 
@@ -85,6 +87,14 @@ def test_kill_minus_9_then_resume_gives_identical_results(tmp_path):
 def test_duplicate_ids_rejected(tmp_path):
     with pytest.raises(ValueError):
         run_tasks(draw, [Task("a", 1), Task("a", 2)], tmp_path / "d.jsonl", progress=False)
+
+
+def test_unreachable_scheduler_is_a_parameter_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(study_runner, "SCHEDULER_TIMEOUT_S", 1)
+    with pytest.raises(ParameterError) as err:
+        run_tasks(draw, TASKS[:2], tmp_path / "d.jsonl", scheduler="tcp://127.0.0.1:1",
+                  progress=False)
+    assert err.value.field == "--scheduler"
 
 
 def test_design_study_tasks_on_local_cluster_equal_local_run(tmp_path):

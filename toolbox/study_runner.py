@@ -129,6 +129,10 @@ def _completed_local(
             yield futures[future], future.result()
 
 
+#: Seconds to wait for the Dask scheduler before giving up.
+SCHEDULER_TIMEOUT_S = 10
+
+
 def _completed_dask(
     fn: Callable[[Any, np.random.SeedSequence], Any],
     tasks: Sequence[Task],
@@ -138,7 +142,13 @@ def _completed_dask(
     from distributed import Client
     from distributed import as_completed as dask_completed
 
-    with Client(scheduler) as client:
+    try:
+        client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, ValueError) as exc:
+        raise ParameterError(
+            "--scheduler", f"cannot connect to a Dask scheduler at {scheduler!r} ({exc})"
+        ) from None
+    with client:
         futures = {}
         for task in tasks:
             future = client.submit(

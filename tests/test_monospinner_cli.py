@@ -108,3 +108,18 @@ def test_readable_report(capsys):
     assert main(["monospinner", "analyze"]) == 0
     text = capsys.readouterr().out
     assert "Hover solution" in text and "stabilizable" in text
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["study", "monospinner-cases", "--seed", "-1"],
+        ["monospinner", "roa", "--seed", "x"],
+        ["omav", "fly", "--trajectory", "figure8", "--seed", "-3"],
+    ],
+)
+def test_negative_or_non_integer_seed_is_rejected(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "non-negative integer" in capsys.readouterr().err

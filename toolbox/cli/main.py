@@ -30,6 +30,17 @@ class UsageError(Exception):
     """Invalid command-line input that argparse cannot detect (reported with exit status 2)."""
 
 
+def seed_argument(text: str) -> int:
+    """Argparse type of ``--seed``: a non-negative integer (NumPy's seed sequences need one)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Assemble the argument parser from the registered command modules."""
     parser = argparse.ArgumentParser(

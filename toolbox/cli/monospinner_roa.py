@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from toolbox.cli.main import seed_argument
 from toolbox.monospinner.control import design_controller
 from toolbox.monospinner.params import MonospinnerParams
 from toolbox.monospinner.roa import region_of_attraction
@@ -25,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--params", type=Path, help="vehicle TOML file (default: the reference)")
     p.add_argument("--samples", type=int, default=2000, help="number of throws (default 2000)")
-    p.add_argument("--seed", type=int, default=0, help="sampling and noise seed")
+    p.add_argument("--seed", type=seed_argument, default=0, help="sampling and noise seed")
     p.add_argument(
         "--out", type=Path, default=Path("omnispin-out/roa"),
         help="output directory (default: %(default)s)",

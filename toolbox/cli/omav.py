@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
-from toolbox.cli.main import UsageError
+from toolbox.cli.main import UsageError, seed_argument
 from toolbox.omav import params as omav_params
 from toolbox.omav.control import ControllerGains
 from toolbox.omav.plant import DefaultMismatch, as_plant
@@ -58,7 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument(
         "--integral-gain", type=float, default=0.3, help="attitude integral gain k_I [1/s]"
     )
-    fly.add_argument("--seed", type=int, default=0, help="seed of noise and default mismatch")
+    fly.add_argument(
+        "--seed", type=seed_argument, default=0, help="seed of noise and default mismatch"
+    )
     fly.add_argument("--out", type=Path, help="directory for the PNG plots")
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)

@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 from studies import STUDIES
-from toolbox.cli.main import UsageError
+from toolbox.cli.main import UsageError, seed_argument
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers")
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
     )
-    parser.add_argument("--seed", type=int, help="random seed")
+    parser.add_argument("--seed", type=seed_argument, help="random seed")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
     parser.add_argument("--resume", action="store_true", default=None, help="skip finished work")
     parser.add_argument("--workers", type=int, help="number of local worker processes")

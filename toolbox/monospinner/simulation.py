@@ -872,7 +872,7 @@ def perturbed_vehicles(
     A draw whose inertia matrix is not that of a physical body (positive definite, principal
     moments satisfying the triangle inequality ``I1 + I2 >= I3``) is drawn again. The
     reference vehicle is nearly planar (``I_xx + I_yy`` only 2.5 % above ``I_zz``), so without
-    this a perturbation of 10 % would make about 40 % of the vehicles unphysical.
+    this a perturbation of a few percent would already make many vehicles unphysical.
     """
     nominal = params.vector()
     out = np.repeat(nominal[:, None], n, axis=1)

@@ -223,3 +223,13 @@ def test_filter_process_covariance_reduces_to_actuator_noise(design):
     assert np.allclose(extra[6:8], design.noise.model_error_attitude**2 * dt)
     assert np.allclose(extra[8:11], design.noise.model_error_rates**2 * dt)
     assert np.allclose(np.r_[extra[:6], extra[11]], 0.0)
+
+
+def test_model_error_noise_makes_the_filter_use_the_gyro(reference):
+    """Gains from the gyro (p, q, r) to the rate estimates, without and with model error."""
+    plain = design_controller(
+        reference, noise=NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
+    )
+    default = design_controller(reference)
+    assert np.all(np.diag(plain.K_f[8:11, 5:8]) < 0.05)  # trusts the hover model
+    assert np.all(np.diag(default.K_f[8:11, 5:8]) > 0.9)  # follows the gyro

@@ -1,7 +1,8 @@
 """Reproduced results of the thesis, one module per figure or table.
 
 Each study module exposes ``run(out_dir, quick=False, progress=True) -> dict`` that writes its
-figures and files into ``out_dir`` and returns the machine-readable summary, and a ``TITLE``.
+figures and files into ``out_dir`` and returns the machine-readable summary, and a ``TITLE``;
+optionally ``report(summary) -> str``, the readable result ``omnispin study`` prints.
 ``omnispin study NAME`` runs the module registered under ``NAME`` in :data:`STUDIES`.
 """
 

@@ -107,21 +107,24 @@ def table(rows: list[dict[str, Any]]) -> str:
     return header + body
 
 
+def report(summary: dict[str, Any]) -> str:
+    """The table and the symbolic determinants, as printed by ``omnispin study`` and saved."""
+    text = table(summary["cases"])
+    text += "\nSymbolic determinants (SymPy, appendix 10):\n\n"
+    return text + "".join(f"- `{k}` = `{v}`\n" for k, v in summary["symbolic"].items())
+
+
 def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0) -> dict[str, Any]:
     """Evaluate the three cases, write the table and return the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     n = 20 if quick else 300
     rows = [evaluate_case(case, n, seed, progress) for case in (1, 2, 3)]
     symbolic = symbolic_results()
-    text = table(rows)
-    text += "\nSymbolic determinants (SymPy, appendix 10):\n\n"
-    text += "".join(f"- `{k}` = `{v}`\n" for k, v in symbolic.items())
-    (out_dir / "cases.md").write_text(text)
+    (out_dir / "cases.md").write_text(report({"cases": rows, "symbolic": symbolic}))
     with (out_dir / "cases.csv").open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    print(text)
     return {
         "cases": rows,
         "symbolic": symbolic,

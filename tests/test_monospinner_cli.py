@@ -123,3 +123,12 @@ def test_negative_or_non_integer_seed_is_rejected(argv, capsys):
         main(argv)
     assert exc.value.code == 2
     assert "non-negative integer" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("study", ["monospinner-fit", "monospinner-cases"])
+def test_study_json_output_is_one_object(study, tmp_path, capsys):
+    assert main(["study", study, "--quick", "--json", "--no-progress", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["study"] == study and out["quick"] is True
+    saved = json.loads((tmp_path / study / "summary.json").read_text())
+    assert saved == out

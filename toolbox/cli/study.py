@@ -55,5 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        if hasattr(module, "report"):  # a study with a printed result (a table)
+            print(module.report(summary))
         print(f"{module.TITLE}: results in {out_dir}")
     return 0

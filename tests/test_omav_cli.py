@@ -1,9 +1,12 @@
 import json
+from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
-from solvers.allocation import actuation
+from solvers.allocation import PinvAllocator, actuation
+from solvers.codegen import compile_shared
 from toolbox.cli.main import main
 from toolbox.omav.params import reference
 
@@ -66,3 +69,20 @@ def test_fly_with_user_plant_module(capsys, tmp_path, monkeypatch):
     )
     assert main([*args, "--plant", "my_omav_plant:missing"]) == 2
     assert main([*args, "--plant", "nocolon"]) == 2
+
+
+def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
+    assert main(["omav", "codegen", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    source, header, param_header = (Path(f) for f in out["files"])
+    assert header.exists() and "omav_pinv_allocation_params" in param_header.read_text()
+    library = compile_shared(source, tmp_path / "alloc.so")
+    compiled = ca.external(out["function"], str(library))
+    params = reference()
+    allocator = PinvAllocator(params)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        wrench = np.array([0, 0, params.mass_kg * params.gravity_m_s2, 0, 0, 0])
+        wrench = wrench + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 0.2, 0.2, 0.2])
+        u_c = np.asarray(compiled(wrench, params.vector())).ravel()
+        assert np.allclose(u_c, allocator(wrench).u, rtol=0, atol=1e-10)

@@ -14,7 +14,6 @@ Measured in the same run, on the same random feasible wrench commands around hov
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import tempfile
 import time
@@ -25,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
+from solvers.codegen import compile_shared, generate_c
 from toolbox.omav import params as omav_params
 
 
@@ -39,20 +39,10 @@ def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -
 
 def compile_pinv(directory: Path) -> ca.Function:
     """Generate C for the pseudo-inverse allocation, compile it with gcc and load it."""
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise RuntimeError("gcc is required to benchmark the generated C code")
-    source = "omav_pinv_allocation.c"
-    generator = ca.CodeGenerator(source)
-    generator.add(pinv_allocation())
-    generator.generate(str(directory) + "/")
-    library = directory / "omav_pinv_allocation.so"
-    subprocess.run(
-        [gcc, "-O2", "-fPIC", "-shared", str(directory / source), "-o", str(library), "-lm"],
-        check=True,
-        capture_output=True,
-    )
-    return ca.external("omav_pinv_allocation", str(library))
+    function = pinv_allocation()
+    source = generate_c(function, directory)[0]
+    library = compile_shared(source, directory / f"{function.name()}.so")
+    return ca.external(function.name(), str(library))
 
 
 _NATIVE_DRIVER = r"""
@@ -82,9 +72,7 @@ int main(int argc, char** argv) {
 def _native_median(function: ca.Function, directory: Path, wrench: np.ndarray,
                    p_vec: np.ndarray, calls: int) -> float:
     """Median seconds per call of the generated C from a compiled C loop (7 batches)."""
-    generator = ca.CodeGenerator("omav_pinv_allocation.c", {"with_header": True})
-    generator.add(function)
-    generator.generate(str(directory) + "/")
+    generate_c(function, directory)
     sizes = (function.sz_arg(), function.sz_res(), function.sz_iw(), function.sz_w())
     driver = directory / "driver.c"
     driver.write_text(

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
+from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator, pinv_allocation
+from solvers.codegen import generate_c
 from toolbox.cli.main import UsageError, seed_argument
 from toolbox.omav import params as omav_params
 from toolbox.omav.control import ControllerGains
@@ -64,6 +65,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument("--out", type=Path, help="directory for the PNG plots")
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
+
+    codegen = commands.add_parser(
+        "codegen",
+        help="generate C for the pseudo-inverse allocation (5.8) for a flight computer",
+        description="Write omav_pinv_allocation.c/.h (CasADi code generation, no runtime "
+        "dependency) and omav_pinv_allocation_params.h with the vehicle's parameter vector.",
+    )
+    codegen.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
+    codegen.add_argument(
+        "--out", type=Path, default=Path("omnispin-out/omav-codegen"),
+        help="output directory (default: %(default)s)",
+    )
+    codegen.add_argument("--json", action="store_true", help="print JSON")
+    codegen.set_defaults(func=run_codegen)
 
 
 def _load_params(path: Path | None) -> omav_params.OmavParams:
@@ -156,4 +171,22 @@ def run_fly(args: argparse.Namespace) -> int:
     else:
         for key, value in out.items():
             print(f"{key}: {value}")
+    return 0
+
+
+def run_codegen(args: argparse.Namespace) -> int:
+    """Generate the allocation's C code and the parameter header."""
+    params = _load_params(args.params)
+    function = pinv_allocation()
+    files = generate_c(function, args.out, params.vector(), omav_params.PARAMETERS)
+    out = {
+        "function": function.name(),
+        "inputs": [function.name_in(i) for i in range(function.n_in())],
+        "outputs": [function.name_out(i) for i in range(function.n_out())],
+        "files": [str(f) for f in files],
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print("\n".join(out["files"]))
     return 0

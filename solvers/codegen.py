@@ -1,0 +1,81 @@
+"""C code generation of CasADi Functions for flight computers.
+
+:func:`generate_c` writes self-contained C (CasADi's code generator, no CasADi runtime needed)
+and a header, and optionally a header with a parameter vector as a constant array, so a
+flight computer can call the Function with the vehicle's parameters. :func:`compile_shared`
+builds a shared library from the generated source with gcc, for checks and benchmarks.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+
+def generate_c(
+    function: ca.Function,
+    directory: str | Path,
+    parameters: np.ndarray | None = None,
+    parameter_names: tuple[str, ...] = (),
+) -> list[Path]:
+    """Write ``NAME.c`` and ``NAME.h`` for ``function`` (and ``NAME_params.h``).
+
+    Parameters
+    ----------
+    function
+        The Function to export; its name is the C symbol.
+    directory
+        Output folder (created).
+    parameters
+        A parameter vector to write as ``static const casadi_real NAME_params[]``, with
+        ``parameter_names`` as comments, or ``None``.
+    parameter_names
+        Names of the entries of ``parameters``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    name = function.name()
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": True})
+    generator.add(function)
+    generator.generate(str(directory) + "/")
+    files = [directory / f"{name}.c", directory / f"{name}.h"]
+    if parameters is not None:
+        values = np.asarray(parameters, dtype=float).ravel()
+        names = parameter_names or tuple(f"p[{i}]" for i in range(values.size))
+        lines = [f"  {v:.17g},  /* {n} */" for v, n in zip(values, names, strict=True)]
+        guard = f"{name.upper()}_PARAMS_H"
+        text = (
+            f"#ifndef {guard}\n#define {guard}\n"
+            f"/* Parameter vector of {name} (input 'p'). */\n"
+            f"#define {name.upper()}_N_PARAMS {values.size}\n"
+            f"static const double {name}_params[{values.size}] = {{\n"
+            + "\n".join(lines)
+            + f"\n}};\n#endif /* {guard} */\n"
+        )
+        path = directory / f"{name}_params.h"
+        path.write_text(text)
+        files.append(path)
+    return files
+
+
+def compile_shared(source: str | Path, library: str | Path) -> Path:
+    """Compile generated C into a shared library with ``gcc -O2``; return its path."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise RuntimeError("gcc is required to compile the generated C code")
+    library = Path(library)
+    subprocess.run(
+        [gcc, "-O2", "-fPIC", "-shared", str(source), "-o", str(library), "-lm"],
+        check=True,
+        capture_output=True,
+    )
+    return library

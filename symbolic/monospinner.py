@@ -26,7 +26,13 @@ from functools import cache
 
 import casadi as ca
 
-from symbolic.rotations import euler_rate_matrix, euler_ypr_matrix, inertia_matrix
+from symbolic.rotations import (
+    euler_rate_matrix,
+    euler_ypr_matrix,
+    inertia_matrix,
+    quaternion_rate,
+    quaternion_to_rotation,
+)
 
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
@@ -208,16 +214,6 @@ def c_frame_dynamics(drag_law: str = "norm") -> ca.Function:
     )
 
 
-def quaternion_to_rotation(q: ca.SX) -> ca.SX:
-    """Rotation matrix ``R^EB`` (B-coordinates to E-coordinates) of a unit quaternion (w,x,y,z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
-
-
 #: Names of the states of the inertial-frame model :func:`inertial_dynamics`.
 INERTIAL_STATES: tuple[str, ...] = (
     "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "q_w", "q_x", "q_y", "q_z", "p_B", "q_B", "r_B",
@@ -242,13 +238,7 @@ def inertial_dynamics(drag_law: str = "norm") -> ca.Function:
     v, q, w_B, f_P = x[3:6], x[6:10], x[10:13], x[13]
     R_EB = quaternion_to_rotation(q)
     a = ca.mtimes(R_EB, E_Z) * f_P / par.mass + ca.vertcat(0, 0, -par.gravity)
-    omega_quat = ca.vertcat(
-        ca.horzcat(0, -w_B[0], -w_B[1], -w_B[2]),
-        ca.horzcat(w_B[0], 0, w_B[2], -w_B[1]),
-        ca.horzcat(w_B[1], -w_B[2], 0, w_B[0]),
-        ca.horzcat(w_B[2], w_B[1], -w_B[0], 0),
-    )
-    q_dot = 0.5 * ca.mtimes(omega_quat, q) + (1 - ca.dot(q, q)) * q
+    q_dot = quaternion_rate(q, w_B) + (1 - ca.dot(q, q)) * q
     w_dot = body_rate_derivative(w_B, f_P, prop_air_speed(f_P, par), par, drag_law)
     f_dot = (f_com - f_P) / par.tau_mot
     return ca.Function(

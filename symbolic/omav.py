@@ -30,7 +30,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from symbolic.rotations import inertia_matrix, skew
+from symbolic.rotations import inertia_matrix, quaternion_rate, quaternion_to_rotation, skew
 
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
@@ -152,28 +152,6 @@ def decomposed_matrix() -> ca.Function:
     return ca.Function("omav_decomposed_matrix", [p], [ca.horzcat(*columns)], ["p"], ["A"])
 
 
-def quaternion_matrix(q: ca.SX) -> ca.SX:
-    """Rotation matrix ``R(q)`` (body to inertial coordinates) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
-
-
-def quaternion_rate(q: ca.SX, omega_B: ca.SX) -> ca.SX:
-    """Quaternion kinematics ``q_dot = 1/2 q (x) (0, omega_BE^B)``."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    big_omega = ca.vertcat(
-        ca.horzcat(-x, -y, -z),
-        ca.horzcat(w, -z, y),
-        ca.horzcat(z, w, -x),
-        ca.horzcat(-y, x, w),
-    )
-    return 0.5 * ca.mtimes(big_omega, omega_B)
-
-
 def generalized_terms(x: ca.SX, par: Params) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Inertia matrix ``M``, Coriolis matrix ``C`` and gravity vector ``g`` of (7.1).
 
@@ -204,7 +182,7 @@ def rigid_body() -> ca.Function:
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
     q = x[6:10]
-    rot = quaternion_matrix(q)
+    rot = quaternion_to_rotation(q)
     nu = ca.vertcat(x[3:6], x[10:13])
     total = wrench + w_dist
     w_act = ca.vertcat(ca.mtimes(rot, total[0:3]), total[3:6])

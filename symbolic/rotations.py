@@ -61,3 +61,25 @@ def inertia_matrix(entries):
         ca.horzcat(i[3], i[1], i[5]),
         ca.horzcat(i[4], i[5], i[2]),
     )
+
+
+def quaternion_to_rotation(q):
+    """Rotation matrix ``R^EB`` (B-coordinates to E-coordinates) of a unit quaternion (w,x,y,z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+
+
+def quaternion_rate(q, omega_B):
+    """Quaternion kinematics ``q_dot = 1/2 q (x) (0, omega_BE^B)`` (Hamilton product)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    big_omega = ca.vertcat(
+        ca.horzcat(-x, -y, -z),
+        ca.horzcat(w, -z, y),
+        ca.horzcat(z, w, -x),
+        ca.horzcat(-y, x, w),
+    )
+    return 0.5 * ca.mtimes(big_omega, omega_B)

@@ -58,7 +58,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from symbolic.monospinner import N_PARAMETERS, inertial_dynamics, quaternion_to_rotation
+from symbolic.monospinner import N_PARAMETERS, inertial_dynamics
+from symbolic.rotations import quaternion_to_rotation
 from toolbox.monospinner.control import MEASURED_STATES, ControllerDesign
 from toolbox.monospinner.kernel import LANES, compile_library, simd_body
 from toolbox.monospinner.params import MonospinnerParams

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from toolbox.omav.params import OmavParams
 
@@ -33,36 +34,13 @@ def vee(m: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (body to inertial) of the unit quaternion ``(w, x, y, z)``."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return Rotation.from_quat(np.r_[q[1:4], q[0]]).as_matrix()
 
 
 def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (Shepperd)."""
-    trace = np.trace(rot)
-    candidates = np.array([trace, rot[0, 0], rot[1, 1], rot[2, 2]])
-    k = int(np.argmax(candidates))
-    if k == 0:
-        w = 0.5 * np.sqrt(1.0 + trace)
-        q = np.array(
-            [w, (rot[2, 1] - rot[1, 2]) / (4 * w), (rot[0, 2] - rot[2, 0]) / (4 * w),
-             (rot[1, 0] - rot[0, 1]) / (4 * w)]
-        )  # fmt: skip
-    else:
-        i, j, m = k - 1, k % 3, (k + 1) % 3
-        s = 2.0 * np.sqrt(1.0 + rot[i, i] - rot[j, j] - rot[m, m])
-        q = np.empty(4)
-        q[0] = (rot[m, j] - rot[j, m]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (rot[j, i] + rot[i, j]) / s
-        q[1 + m] = (rot[m, i] + rot[i, m]) / s
-    q = q / np.linalg.norm(q)
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix."""
+    x, y, z, w = Rotation.from_matrix(rot).as_quat()
+    q = np.array([w, x, y, z])
     return q if q[0] >= 0.0 else -q
 
 

@@ -124,14 +124,6 @@ def _result(
     return AllocationResult(u, achieved, error, status, method, message)
 
 
-def _invalid_wrench(wrench: np.ndarray) -> bool:
-    """Whether a wrench command is not six finite numbers (allocated as ``infeasible``)."""
-    return wrench.shape != (6,) or not bool(np.all(np.isfinite(wrench)))
-
-
-INVALID_WRENCH = "the wrench command must be six finite numbers"
-
-
 def _infeasible(
     wrench: np.ndarray, params: OmavParams, method: str, message: str, fallback: np.ndarray | None
 ) -> AllocationResult:
@@ -167,7 +159,32 @@ def pinv_allocation() -> ca.Function:
     return ca.Function("omav_pinv_allocation", [wrench, p], [u], ["W", "p"], ["u"])
 
 
-class PinvAllocator:
+class _Allocator:
+    """Common entry point: a wrench command that is not six finite numbers is ``infeasible``.
+
+    Subclasses set ``method``, ``params`` and ``previous`` (the last command, or ``None``) and
+    implement ``_allocate`` for a valid wrench command.
+    """
+
+    method: str
+    params: OmavParams
+    previous: np.ndarray | None
+
+    def __call__(self, wrench: np.ndarray) -> AllocationResult:
+        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
+        wrench = np.asarray(wrench, dtype=float).ravel()
+        if wrench.shape != (6,) or not bool(np.all(np.isfinite(wrench))):
+            return _infeasible(
+                wrench, self.params, self.method,
+                "the wrench command must be six finite numbers", self.previous,
+            )
+        return self._allocate(wrench)
+
+    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
+        raise NotImplementedError
+
+
+class PinvAllocator(_Allocator):
     """The pseudo-inverse allocation ``sat(n(W))`` of (5.8) with ``A^+`` computed once."""
 
     method = "pinv"
@@ -178,13 +195,7 @@ class PinvAllocator:
         self.pinv = np.linalg.pinv(self.matrix)
         self.previous: np.ndarray | None = None
 
-    def __call__(self, wrench: np.ndarray) -> AllocationResult:
-        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
-        wrench = np.asarray(wrench, dtype=float).ravel()
-        if _invalid_wrench(wrench):
-            return _infeasible(
-                wrench, self.params, self.method, INVALID_WRENCH, self.previous
-            )
+    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         u = saturate(actuators_from_decomposed(self.pinv @ wrench), self.params)
         self.previous = u
         return _result(u, wrench, self.params, self.method)
@@ -201,7 +212,7 @@ def polygon_normals(sides: int) -> np.ndarray:
     return np.column_stack([np.cos(angles), np.sin(angles)])
 
 
-class QPAllocator:
+class QPAllocator(_Allocator):
     """Warm-started QP allocation in the decomposed forces ``v`` (qpsolvers, OSQP by default).
 
     With ``(x_i, y_i) = (v_2i, v_2i+1)`` and the reference tilt ``alpha_ref,i`` (the previous
@@ -287,14 +298,8 @@ class QPAllocator:
             return None
         return np.asarray(solution.x, dtype=float)
 
-    def __call__(self, wrench: np.ndarray) -> AllocationResult:
-        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
-        wrench = np.asarray(wrench, dtype=float).ravel()
+    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         params = self.params
-        if _invalid_wrench(wrench):
-            return _infeasible(
-                wrench, params, self.method, INVALID_WRENCH, self.previous
-            )
         if self.previous is not None:
             ref_tilt = self.previous[N_ROTORS:]
         else:
@@ -377,7 +382,7 @@ def _nlp_solver(mode: str, plugin: str, equal_split: bool) -> ca.Function:
     return ca.nlpsol(f"omav_nlp_allocation_{mode}", plugin, nlp, options)
 
 
-class NLPAllocator:
+class NLPAllocator(_Allocator):
     """Allocation as a CasADi NLP in the original 18 actuators (ipopt or sqpmethod).
 
     The NLP minimises the rotor effort ``sum f_k^2`` plus ``tilt_weight / 2 * sum_i
@@ -450,14 +455,8 @@ class NLPAllocator:
             return None
         return np.clip(x, lower, upper)
 
-    def __call__(self, wrench: np.ndarray) -> AllocationResult:
-        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
-        wrench = np.asarray(wrench, dtype=float).ravel()
+    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         params = self.params
-        if _invalid_wrench(wrench):
-            return _infeasible(
-                wrench, params, self.method, INVALID_WRENCH, self.previous
-            )
         lower, upper = self._bounds()
         start = self.pinv(wrench).u
         ref_tilt = start[N_ROTORS:] if self.previous is None else self.previous[N_ROTORS:]

@@ -7,7 +7,7 @@ status):
 * :func:`allocate_pinv` -- the mapping ``n(W)`` of (5.8) as in the works the thesis cites
   (Bodie et al. 2019, Kamel et al. 2018): each arm's force is decomposed into a vertical and a
   lateral component, which makes the wrench the static linear map ``W = A v`` of
-  :func:`symbolic.omav.decomposed_matrix`; ``v = A^+ W``, tilt ``alpha_i = atan2(v_2i+1,
+  :func:`omnispin.symbolic.omav.decomposed_matrix`; ``v = A^+ W``, tilt ``alpha_i = atan2(v_2i+1,
   v_2i)``, arm thrust ``T_i = ||(v_2i, v_2i+1)||`` split equally between the coaxial pair, then
   ``sat(.)``.
 * :class:`QPAllocator` -- the same decomposition as a warm-started QP (qpsolvers, OSQP by
@@ -38,8 +38,7 @@ import casadi as ca
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
-
-from symbolic.omav import (
+from omnispin.symbolic.omav import (
     N_ACTUATORS,
     N_ARMS,
     N_DECOMPOSED,
@@ -50,7 +49,7 @@ from symbolic.omav import (
     actuation_wrench,
     decomposed_matrix,
 )
-from toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.params import OmavParams
 
 #: Relative tolerance on the wrench error for the status ``"exact"``.
 EXACT_TOL = 1e-6
@@ -141,7 +140,7 @@ def pinv_allocation() -> ca.Function:
 
     Inputs ``W`` (wrench command, body frame) and ``p``; output ``u``. The pseudo-inverse is
     ``A^T (A A^T)^-1`` of the decomposed matrix. This Function is the one exported to C by
-    :mod:`toolbox.bench.omav`.
+    :mod:`omnispin.toolbox.bench.omav`.
     """
     wrench = ca.SX.sym("W", 6)
     p = ca.SX.sym("p", N_PARAMETERS)

@@ -14,8 +14,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-
-from symbolic.monospinner import N_PARAMETERS, hover_residual
+from omnispin.symbolic.monospinner import N_PARAMETERS, hover_residual
 
 #: A root is converged when every residual is below this, relative to m||g|| (force) and
 #: m||g|| * 1 m (torque).
@@ -164,9 +163,9 @@ def solve_hover(
     Parameters
     ----------
     p
-        Parameter vector, layout :data:`symbolic.monospinner.PARAMETERS`.
+        Parameter vector, layout :data:`omnispin.symbolic.monospinner.PARAMETERS`.
     drag_law
-        Airframe drag law, see :data:`symbolic.monospinner.DRAG_LAWS`.
+        Airframe drag law, see :data:`omnispin.symbolic.monospinner.DRAG_LAWS`.
     max_thrust
         Maximum propeller thrust [N]; ``None`` means unlimited.
 

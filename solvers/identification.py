@@ -22,8 +22,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-
-from symbolic.monospinner import N_PARAMETERS, PARAMETERS, hover_residual, linearization
+from omnispin.symbolic.monospinner import N_PARAMETERS, PARAMETERS, hover_residual, linearization
 
 #: The fitted parameters, in the order of the decision vector, with their scales and bounds.
 FITTED: tuple[tuple[str, float, float, float], ...] = (

@@ -7,8 +7,8 @@ optionally ``report(summary) -> str``, the readable result ``omnispin study`` pr
 """
 
 STUDIES: dict[str, str] = {
-    "monospinner-fit": "studies.monospinner_fit",
-    "monospinner-cases": "studies.monospinner_cases",
-    "monospinner-flight": "studies.monospinner_flight",
-    "monospinner-design": "studies.monospinner_design",
+    "monospinner-fit": "omnispin.studies.monospinner_fit",
+    "monospinner-cases": "omnispin.studies.monospinner_cases",
+    "monospinner-flight": "omnispin.studies.monospinner_flight",
+    "monospinner-design": "omnispin.studies.monospinner_design",
 }

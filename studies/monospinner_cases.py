@@ -14,10 +14,8 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from tqdm import tqdm
-
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.special_cases import (
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.special_cases import (
     case1_hover,
     case1_symbolic,
     case2_hover,
@@ -25,6 +23,7 @@ from toolbox.monospinner.special_cases import (
     random_case_vehicle,
     structural_ui_determinant,
 )
+from tqdm import tqdm
 
 TITLE = "Special cases of the reduced-state controllability (Part A, section 3.2)"
 

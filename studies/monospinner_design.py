@@ -1,7 +1,7 @@
 """Design study of the Monospinner over the electronics position (Part A, section 5.2).
 
 ``omnispin study monospinner-design`` evaluates the simplified mechanical model (5.1) of
-:mod:`toolbox.monospinner.mass_model` on two grids of electronics positions in the design
+:mod:`omnispin.toolbox.monospinner.mass_model` on two grids of electronics positions in the design
 frame D and writes:
 
 * ``saturation_probability.png``/``.pdf``: the probability of input saturation per control
@@ -9,7 +9,7 @@ frame D and writes:
   (Fig. 4.6 analog); table ``saturation.csv`` / ``saturation.parquet``.
 * ``monte_carlo_failures.png``/``.pdf``: the number of failures among the perturbed vehicles
   of each design on the coarse grid (Fig. 4.7 analog), from
-  :func:`toolbox.monospinner.simulation.monte_carlo`; table ``monte_carlo.csv`` /
+  :func:`omnispin.toolbox.monospinner.simulation.monte_carlo`; table ``monte_carlo.csv`` /
   ``monte_carlo.parquet``.
 * ``summary.json``: the JSON summary (keys documented in ``docs/monospinner-design.md``),
   with the settings and package versions that produced it.
@@ -17,7 +17,7 @@ frame D and writes:
 Both maps mark the thesis's chosen position ``(-0.32, -0.03) m`` and the study's best design
 (fewest Monte Carlo failures, ties broken by the smaller saturation probability).
 
-Execution goes through :func:`toolbox.study_runner.run_tasks`: one task per grid column of
+Execution goes through :func:`omnispin.toolbox.study_runner.run_tasks`: one task per grid column of
 the saturation map and one per design of the Monte Carlo map, on a local process pool or a
 Dask cluster (``scheduler``), resumable (``resume``), with per-task seeds from ``seed``.
 """
@@ -40,13 +40,12 @@ import pyarrow as pa  # noqa: E402
 import pyarrow.csv as pa_csv  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
-
-from toolbox.monospinner.analysis import analyze  # noqa: E402
-from toolbox.monospinner.control import (  # noqa: E402
+from omnispin.toolbox.monospinner.analysis import analyze  # noqa: E402
+from omnispin.toolbox.monospinner.control import (  # noqa: E402
     UncontrollableDesignError,
     design_controller,
 )
-from toolbox.monospinner.design import (  # noqa: E402
+from omnispin.toolbox.monospinner.design import (  # noqa: E402
     RECORD_KEYS,
     STATUS_NO_HOVER,
     STATUS_OK,
@@ -54,10 +53,10 @@ from toolbox.monospinner.design import (  # noqa: E402
     DesignSettings,
     evaluate_saturation_batch,
 )
-from toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, design_vehicle  # noqa: E402
-from toolbox.monospinner.simulation import monte_carlo  # noqa: E402
-from toolbox.params import ParameterError, scalar  # noqa: E402
-from toolbox.study_runner import Task, run_tasks  # noqa: E402
+from omnispin.toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, design_vehicle  # noqa: E402
+from omnispin.toolbox.monospinner.simulation import monte_carlo  # noqa: E402
+from omnispin.toolbox.params import ParameterError, scalar  # noqa: E402
+from omnispin.toolbox.study_runner import Task, run_tasks  # noqa: E402
 
 TITLE = "Monospinner design: saturation probability and Monte Carlo robustness (Figs. 4.6, 4.7)"
 

@@ -1,7 +1,7 @@
 """Identify the reference Monospinner's unstated parameters from the thesis's numbers.
 
 ``omnispin study monospinner-fit`` fits r_P (x, y), K_d, kappa and I_P (see
-:mod:`solvers.identification`) to the hover body rates (4.60) and the attitude-rate block
+:mod:`omnispin.solvers.identification`) to the hover body rates (4.60) and the attitude-rate block
 A_S^C of (4.56), then runs the forward analysis on the fitted vehicle and compares it with
 every other number the thesis gives: thrust (4.61), radius and speed (4.59), and the spectrum
 of A_c. It writes ``monospinner_fitted.toml`` (the file shipped as the reference vehicle),
@@ -19,11 +19,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from solvers.identification import FITTED, FitData, fit_parameters  # noqa: E402
-from symbolic.monospinner import PARAMETERS  # noqa: E402
-from toolbox.monospinner.analysis import analysis_summary, analyze  # noqa: E402
-from toolbox.monospinner.params import MonospinnerParams  # noqa: E402
+from omnispin.solvers.identification import FITTED, FitData, fit_parameters  # noqa: E402
+from omnispin.symbolic.monospinner import PARAMETERS  # noqa: E402
+from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze  # noqa: E402
+from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
 
 TITLE = "Identification of the reference Monospinner's unstated parameters"
 
@@ -48,7 +47,7 @@ GRAVITY = 9.81
 
 #: kappa_f from propeller data: C_T rho D^4 / (4 pi^2) for the GEMFAN 8045 of Table 4.1, with a
 #: static thrust coefficient C_T = 0.10 typical of 8x4.5 inch propellers, rho = 1.2 kg/m^3 and
-#: D = 8 in. Not identifiable from the thesis's numbers (see solvers.identification).
+#: D = 8 in. Not identifiable from the thesis's numbers (see omnispin.solvers.identification).
 PROP_THRUST_COEFFICIENT_CT = 0.10
 AIR_DENSITY = 1.2
 PROP_DIAMETER = 8 * 0.0254

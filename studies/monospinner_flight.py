@@ -1,7 +1,8 @@
 """Take-off from the rotating platform and hand launch (Part A, section 7; Figs. 4.8, 4.9).
 
 ``omnispin study monospinner-flight`` flies the reference Monospinner in the nonlinear
-closed-loop simulation (:mod:`toolbox.monospinner.simulation`) through the two experiments of
+closed-loop simulation (:mod:`omnispin.toolbox.monospinner.simulation`) through the two experiments
+of
 the thesis and writes ``takeoff.png`` (Fig. 4.8 analog), ``takeoff_height.png`` (the steady
 height offset of a mismatched vehicle with and without integral action) and
 ``hand_launch.png`` (Fig. 4.9 analog). JSON keys are documented in
@@ -18,16 +19,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from toolbox.monospinner.control import NoiseModel, design_controller  # noqa: E402
-from toolbox.monospinner.flight import (  # noqa: E402
+from omnispin.toolbox.monospinner.control import NoiseModel, design_controller  # noqa: E402
+from omnispin.toolbox.monospinner.flight import (  # noqa: E402
     STEP_TIME,
     FlightResult,
     euler_123,
     hand_launch,
     takeoff,
 )
-from toolbox.monospinner.params import MonospinnerParams  # noqa: E402
+from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
 
 TITLE = "Monospinner take-off from the platform and hand launch (Figs. 4.8, 4.9)"
 
@@ -35,7 +35,7 @@ TITLE = "Monospinner take-off from the platform and hand launch (Figs. 4.8, 4.9)
 #: the controller was designed for (an unmodelled payload such as motion-capture markers).
 MASS_MISMATCH = 1.01
 #: Weight of the height integral [m^-2 s^-3], see
-#: :func:`toolbox.monospinner.flight.integral_controller`.
+#: :func:`omnispin.toolbox.monospinner.flight.integral_controller`.
 INTEGRAL_WEIGHT = 0.3
 
 

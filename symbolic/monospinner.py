@@ -25,8 +25,7 @@ from __future__ import annotations
 from functools import cache
 
 import casadi as ca
-
-from symbolic.rotations import (
+from omnispin.symbolic.rotations import (
     euler_rate_matrix,
     euler_ypr_matrix,
     inertia_matrix,

@@ -29,8 +29,12 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-
-from symbolic.rotations import inertia_matrix, quaternion_rate, quaternion_to_rotation, skew
+from omnispin.symbolic.rotations import (
+    inertia_matrix,
+    quaternion_rate,
+    quaternion_to_rotation,
+    skew,
+)
 
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (

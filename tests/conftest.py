@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
-
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 
 @pytest.fixture(scope="session")

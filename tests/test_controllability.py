@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
-from toolbox.controllability import cluster_eigenvalues, pbh_test
+from omnispin.toolbox.controllability import cluster_eigenvalues, pbh_test
 
 
 def ctrb_sigma_ratio(A, B):

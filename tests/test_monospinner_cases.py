@@ -4,9 +4,8 @@ import numpy as np
 import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.special_cases import (
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.special_cases import (
     case1_hover,
     case1_symbolic,
     case2_hover,

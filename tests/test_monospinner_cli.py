@@ -7,10 +7,9 @@ import sys
 import numpy as np
 import pytest
 import tomli_w
-
-from toolbox.cli.main import main
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.params import ParameterError
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
 
 
 def write_variant(tmp_path, reference, **changes):
@@ -59,7 +58,10 @@ def test_bad_parameter_files_name_the_field(tmp_path, reference, key, value, fie
 def test_cli_rejects_bad_file_with_one_line_and_status_2(tmp_path, reference):
     path = write_variant(tmp_path, reference, mass_kg=-1.0)
     proc = subprocess.run(
-        [sys.executable, "-m", "toolbox.cli.main", "monospinner", "analyze", "--params", str(path)],
+        [
+            sys.executable, "-m", "omnispin.toolbox.cli.main",
+            "monospinner", "analyze", "--params", str(path),
+        ],
         capture_output=True, text=True,
     )
     assert proc.returncode == 2

@@ -2,10 +2,8 @@ import control
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from scipy.stats import norm
-
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.control import (
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.control import (
     HOVER_THRUST_FRACTION,
     LQRCosts,
     NoHoverSolutionError,
@@ -18,8 +16,9 @@ from toolbox.monospinner.control import (
     measurement_matrix,
     saturation_probability,
 )
-from toolbox.monospinner.special_cases import case3_vehicle
-from toolbox.params import ParameterError
+from omnispin.toolbox.monospinner.special_cases import case3_vehicle
+from omnispin.toolbox.params import ParameterError
+from scipy.stats import norm
 
 
 @pytest.fixture(scope="module")

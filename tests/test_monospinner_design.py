@@ -1,21 +1,20 @@
 import numpy as np
 import pytest
-
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.control import design_controller, saturation_probability
-from toolbox.monospinner.design import (
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.control import design_controller, saturation_probability
+from omnispin.toolbox.monospinner.design import (
     STATUS_NO_HOVER,
     STATUS_OK,
     evaluate_design,
     evaluate_saturation_batch,
 )
-from toolbox.monospinner.mass_model import (
+from omnispin.toolbox.monospinner.mass_model import (
     THESIS_CHOSEN_POSITION,
     MassModel,
     design_vehicle,
     mass_properties,
 )
-from toolbox.params import ParameterError
+from omnispin.toolbox.params import ParameterError
 
 
 def test_mass_model_closed_form_for_symmetric_layout():
@@ -120,7 +119,7 @@ def test_batch_path_equals_reference_path():
 
 @pytest.mark.slow
 def test_quick_study_interrupted_and_resumed_gives_identical_tables(tmp_path):
-    from studies.monospinner_design import run
+    from omnispin.studies.monospinner_design import run
 
     full = run(tmp_path / "full", quick=True, progress=False, seed=2)
     assert full["designs"] >= 50 and full["no_hover"] > 0
@@ -141,9 +140,9 @@ def test_quick_study_interrupted_and_resumed_gives_identical_tables(tmp_path):
 
 
 def test_monte_carlo_counts_reproducible_with_seed(tmp_path):
-    from studies.monospinner_design import monte_carlo_task
-    from toolbox.monospinner.design import DesignSettings
-    from toolbox.study_runner import Task, run_tasks
+    from omnispin.studies.monospinner_design import monte_carlo_task
+    from omnispin.toolbox.monospinner.design import DesignSettings
+    from omnispin.toolbox.study_runner import Task, run_tasks
 
     payload = {"settings": DesignSettings(), "vehicles": 30, "perturbation": 0.1,
                "duration_s": 3.0, "failure_distance_m": 0.5}  # fmt: skip
@@ -163,13 +162,12 @@ def test_monte_carlo_counts_reproducible_with_seed(tmp_path):
 
 def test_stacked_riccati_and_lyapunov_match_scipy(reference):
     import scipy.linalg as sl
-
-    from toolbox.monospinner.control import (
+    from omnispin.toolbox.monospinner.control import (
         design_controller,
         filter_process_covariance,
         measurement_matrix,
     )
-    from toolbox.monospinner.design import stacked_dare, stacked_dlyap
+    from omnispin.toolbox.monospinner.design import stacked_dare, stacked_dlyap
 
     rng = np.random.default_rng(7)
     d = design_controller(reference)

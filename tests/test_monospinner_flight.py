@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
-
-from toolbox.monospinner import flight as fl
-from toolbox.monospinner.control import NoiseModel, design_controller
-from toolbox.monospinner.roa import region_of_attraction
+from omnispin.toolbox.monospinner import flight as fl
+from omnispin.toolbox.monospinner.control import NoiseModel, design_controller
+from omnispin.toolbox.monospinner.roa import region_of_attraction
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +49,7 @@ def test_filter_without_model_error_loses_the_throw(reference):
 
 
 def test_euler_123_of_hover_is_constant_tilt(design):
-    from toolbox.monospinner.simulation import hover_state
+    from omnispin.toolbox.monospinner.simulation import hover_state
 
     angles = fl.euler_123(hover_state(design)[None])[0]
     n_P_tilt = np.arccos(design.lin.n_P_C[2])

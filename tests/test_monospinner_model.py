@@ -3,10 +3,9 @@
 import casadi as ca
 import numpy as np
 import pytest
-
-from solvers.hover import solve_hover
-from symbolic.monospinner import c_frame_dynamics, hover_residual, inertial_dynamics
-from symbolic.rotations import skew
+from omnispin.solvers.hover import solve_hover
+from omnispin.symbolic.monospinner import c_frame_dynamics, hover_residual, inertial_dynamics
+from omnispin.symbolic.rotations import skew
 
 
 def central_difference(fun, x, h_rel=1e-6):

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from studies.monospinner_fit import (
+from omnispin.studies.monospinner_fit import (
     THESIS_OMEGA_BODY,
     THESIS_RADIUS,
     THESIS_SPECTRUM,
@@ -11,7 +10,7 @@ from studies.monospinner_fit import (
     THESIS_THRUST,
     fitted_vehicle,
 )
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 
 def test_hover_solution_matches_thesis(reference_analysis):

@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
+from omnispin.symbolic.monospinner import inertial_dynamics
+from omnispin.toolbox.monospinner import simulation as sim
+from omnispin.toolbox.monospinner.control import design_controller
 from scipy.integrate import solve_ivp
-
-from symbolic.monospinner import inertial_dynamics
-from toolbox.monospinner import simulation as sim
-from toolbox.monospinner.control import design_controller
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,6 @@
 import numpy as np
 import pytest
-from scipy.optimize import minimize
-
-from solvers.allocation import (
+from omnispin.solvers.allocation import (
     NLPAllocator,
     PinvAllocator,
     QPAllocator,
@@ -13,7 +11,8 @@ from solvers.allocation import (
     pinv_allocation,
     polygon_normals,
 )
-from toolbox.omav.params import reference
+from omnispin.toolbox.omav.params import reference
+from scipy.optimize import minimize
 
 
 @pytest.fixture(scope="module")

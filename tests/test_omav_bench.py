@@ -1,6 +1,6 @@
 import math
 
-from toolbox.bench.omav import bench_allocation
+from omnispin.toolbox.bench.omav import bench_allocation
 
 
 def test_bench_allocation_reports_medians_and_matching_c_code():

@@ -4,11 +4,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-
-from solvers.allocation import PinvAllocator, actuation
-from solvers.codegen import compile_shared
-from toolbox.cli.main import main
-from toolbox.omav.params import reference
+from omnispin.solvers.allocation import PinvAllocator, actuation
+from omnispin.solvers.codegen import compile_shared
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.omav.params import reference
 
 
 @pytest.mark.parametrize("method", ["pinv", "qp", "nlp"])
@@ -38,8 +37,8 @@ def test_allocate_rejects_bad_input(capsys, tmp_path):
 
 def test_fly_with_user_plant_module(capsys, tmp_path, monkeypatch):
     (tmp_path / "my_omav_plant.py").write_text(
-        "from solvers.allocation import actuation\n"
-        "from toolbox.omav.params import reference\n"
+        "from omnispin.solvers.allocation import actuation\n"
+        "from omnispin.toolbox.omav.params import reference\n"
         "P = reference()\n"
         "def weak(u):\n"
         "    return 0.9 * actuation(u, P)\n"

@@ -1,8 +1,6 @@
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-from toolbox.omav.control import (
+from omnispin.toolbox.omav.control import (
     GeometricController,
     Reference,
     attitude_error,
@@ -10,8 +8,9 @@ from toolbox.omav.control import (
     quaternion_to_matrix,
     rate_error,
 )
-from toolbox.omav.params import reference
-from toolbox.omav.trajectories import figure8_amplitude, pitch_period, trajectory
+from omnispin.toolbox.omav.params import reference
+from omnispin.toolbox.omav.trajectories import figure8_amplitude, pitch_period, trajectory
+from scipy.spatial.transform import Rotation
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +51,7 @@ def test_controller_on_reference_outputs_feedforward_wrench(omav):
 
 def test_attitude_error_dynamics_follow_the_second_order_law(omav):
     """With the desired wrench applied exactly, e_R obeys (5.7) (integral off)."""
-    from toolbox.omav.control import ControllerGains
+    from omnispin.toolbox.omav.control import ControllerGains
 
     gains = ControllerGains(attitude_integral_gain=0.0)
     ctrl = GeometricController(omav, gains)

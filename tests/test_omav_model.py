@@ -1,11 +1,17 @@
 import casadi as ca
 import numpy as np
 import pytest
-
-from solvers.allocation import actuation, decomposed, decomposed_from_actuators
-from symbolic.omav import ARM_AZIMUTHS, N_ROTORS, Params, generalized_terms, rigid_body, rk4_step
-from toolbox.omav.control import quaternion_to_matrix
-from toolbox.omav.params import reference
+from omnispin.solvers.allocation import actuation, decomposed, decomposed_from_actuators
+from omnispin.symbolic.omav import (
+    ARM_AZIMUTHS,
+    N_ROTORS,
+    Params,
+    generalized_terms,
+    rigid_body,
+    rk4_step,
+)
+from omnispin.toolbox.omav.control import quaternion_to_matrix
+from omnispin.toolbox.omav.params import reference
 
 
 @pytest.fixture(scope="module")

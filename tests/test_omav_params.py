@@ -2,9 +2,8 @@ import copy
 
 import numpy as np
 import pytest
-
-from toolbox.omav import params as omav_params
-from toolbox.params import ParameterError
+from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.params import ParameterError
 
 
 @pytest.fixture(scope="module")

@@ -3,13 +3,12 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
-
-from solvers.allocation import actuation
-from symbolic.omav import actuation_map
-from toolbox.omav.params import MismatchParams, reference
-from toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
-from toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
-from toolbox.omav.trajectories import trajectory
+from omnispin.solvers.allocation import actuation
+from omnispin.symbolic.omav import actuation_map
+from omnispin.toolbox.omav.params import MismatchParams, reference
+from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
+from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
+from omnispin.toolbox.omav.trajectories import trajectory
 
 COARSE = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
 

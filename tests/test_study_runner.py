@@ -8,10 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from toolbox import study_runner
-from toolbox.params import ParameterError
-from toolbox.study_runner import Task, read_results, run_tasks, task_seed
+from omnispin.toolbox import study_runner
+from omnispin.toolbox.params import ParameterError
+from omnispin.toolbox.study_runner import Task, read_results, run_tasks, task_seed
 
 
 def draw(payload, seed):
@@ -68,7 +67,7 @@ def test_kill_minus_9_then_resume_gives_identical_results(tmp_path):
     script = (
         "from pathlib import Path\n"
         "from test_study_runner import TASKS, slow_draw\n"
-        "from toolbox.study_runner import run_tasks\n"
+        "from omnispin.toolbox.study_runner import run_tasks\n"
         f"run_tasks(slow_draw, TASKS, Path({str(path)!r}), seed=5, workers=1, progress=False)\n"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
@@ -99,8 +98,8 @@ def test_unreachable_scheduler_is_a_parameter_error(tmp_path, monkeypatch):
 
 def test_design_study_tasks_on_local_cluster_equal_local_run(tmp_path):
     distributed = pytest.importorskip("distributed")
-    from studies.monospinner_design import monte_carlo_task, saturation_task
-    from toolbox.monospinner.design import DesignSettings
+    from omnispin.studies.monospinner_design import monte_carlo_task, saturation_task
+    from omnispin.toolbox.monospinner.design import DesignSettings
 
     settings = DesignSettings()
     ys = [-0.1, -0.05, 0.0]

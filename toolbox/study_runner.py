@@ -36,9 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from omnispin.toolbox.params import ParameterError
 from tqdm import tqdm
-
-from toolbox.params import ParameterError
 
 #: Environment variables that cap a worker's BLAS / OpenMP threads.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

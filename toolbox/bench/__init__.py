@@ -6,8 +6,8 @@ compared with.
 """
 
 BENCHMARKS: dict[str, str] = {
-    "analyze": "toolbox.bench.analyze:bench_analyze",
-    "omav-allocation": "toolbox.bench.omav:bench_allocation",
-    "monte-carlo": "toolbox.bench.simulation:bench_monte_carlo",
-    "saturation-grid": "toolbox.bench.design:bench_saturation_grid",
+    "analyze": "omnispin.toolbox.bench.analyze:bench_analyze",
+    "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
+    "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
+    "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",
 }

@@ -6,11 +6,10 @@ import time
 from typing import Any
 
 import numpy as np
-
-from solvers import hover
-from symbolic import monospinner
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.solvers import hover
+from omnispin.symbolic import monospinner
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 #: Target median of one analysis after the Functions are built (issue target).
 TARGET_S = 5e-3
@@ -21,7 +20,8 @@ def bench_analyze(quick: bool = False) -> dict[str, Any]:
 
     The build time is measured from empty Function caches to the end of the first analysis
     (CasADi graph construction, AD and the first evaluation). The per-design time is the median
-    over repeated calls of :func:`toolbox.monospinner.analysis.analyze` (hover solution from all
+    over repeated calls of :func:`omnispin.toolbox.monospinner.analysis.analyze` (hover solution
+    from all
     starts, linearization, PBH tests of the three pairs and the U-tests).
     """
     params = MonospinnerParams.reference()

@@ -2,7 +2,7 @@
 
 ``omnispin bench saturation-grid`` evaluates the study's 200 x 200 grid of electronics
 positions (40,000 designs: hover, linearization, discrete LQR, Kalman filter and (4.54)) on
-the local process pool of :func:`toolbox.study_runner.run_tasks`, one task per grid column,
+the local process pool of :func:`omnispin.toolbox.study_runner.run_tasks`, one task per grid column,
 and reports the wall-clock medians and the throughput.
 """
 
@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from studies.monospinner_design import QUICK, StudyConfig, saturation_task
-from toolbox.monospinner.design import STATUS_OK, DesignSettings
-from toolbox.study_runner import Task, run_tasks
+from omnispin.studies.monospinner_design import QUICK, StudyConfig, saturation_task
+from omnispin.toolbox.monospinner.design import STATUS_OK, DesignSettings
+from omnispin.toolbox.study_runner import Task, run_tasks
 
 
 def bench_saturation_grid(quick: bool = False, repeats: int | None = None) -> dict[str, Any]:

@@ -2,14 +2,15 @@
 
 Measured in the same run, on the same random feasible wrench commands around hover:
 
-* ``pinv_python_s`` -- :class:`solvers.allocation.PinvAllocator` (NumPy, with ``h(u)``);
+* ``pinv_python_s`` -- :class:`omnispin.solvers.allocation.PinvAllocator` (NumPy, with ``h(u)``);
 * ``pinv_c_s`` -- the pseudo-inverse allocation ``sat(n(W))`` of (5.8)
-  (:func:`solvers.allocation.pinv_allocation`) exported to C by CasADi, compiled with gcc
+  (:func:`omnispin.solvers.allocation.pinv_allocation`) exported to C by CasADi, compiled with gcc
   ``-O2`` and loaded with ``casadi.external`` (the time includes CasADi's call overhead from
   Python);
 * ``pinv_c_native_s`` -- the same generated C called from a compiled C loop, as a flight
   computer would call it (no Python in the loop);
-* ``qp_python_s`` -- :class:`solvers.allocation.QPAllocator` (qpsolvers + OSQP, warm-started).
+* ``qp_python_s`` -- :class:`omnispin.solvers.allocation.QPAllocator` (qpsolvers + OSQP,
+  warm-started).
 """
 
 from __future__ import annotations
@@ -22,10 +23,9 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-
-from solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
-from solvers.codegen import compile_shared, generate_c
-from toolbox.omav import params as omav_params
+from omnispin.solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
+from omnispin.solvers.codegen import compile_shared, generate_c
+from omnispin.toolbox.omav import params as omav_params
 
 
 def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -> float:

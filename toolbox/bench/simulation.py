@@ -6,12 +6,11 @@ import time
 from typing import Any
 
 import numpy as np
+from omnispin.symbolic.monospinner import inertial_dynamics
+from omnispin.toolbox.monospinner import simulation as sim
+from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.integrate import solve_ivp
-
-from symbolic.monospinner import inertial_dynamics
-from toolbox.monospinner import simulation as sim
-from toolbox.monospinner.control import design_controller
-from toolbox.monospinner.params import MonospinnerParams
 
 #: Issue target: 100 designs x 200 vehicles x 10 s.
 TARGET_S = 120.0

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-from toolbox.bench import BENCHMARKS
+from omnispin.toolbox.bench import BENCHMARKS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

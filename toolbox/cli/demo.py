@@ -6,18 +6,17 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-
-from solvers.allocation import PinvAllocator
-from studies.monospinner_fit import THESIS_SPECTRUM
-from toolbox.cli.monospinner import report
-from toolbox.monospinner.analysis import analysis_summary, analyze
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.omav import params as omav_params
-from toolbox.omav.plant import DefaultMismatch
-from toolbox.omav.simulation import simulate, tracking_errors
-from toolbox.omav.trajectories import trajectory
-from toolbox.plotting.monospinner import plot_analysis
-from toolbox.plotting.omav import plot_flight
+from omnispin.solvers.allocation import PinvAllocator
+from omnispin.studies.monospinner_fit import THESIS_SPECTRUM
+from omnispin.toolbox.cli.monospinner import report
+from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.omav.plant import DefaultMismatch
+from omnispin.toolbox.omav.simulation import simulate, tracking_errors
+from omnispin.toolbox.omav.trajectories import trajectory
+from omnispin.toolbox.plotting.monospinner import plot_analysis
+from omnispin.toolbox.plotting.omav import plot_flight
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -1,6 +1,6 @@
 """Entry point of the ``omnispin`` command.
 
-Each command group lives in its own module of :mod:`toolbox.cli` and exposes
+Each command group lives in its own module of :mod:`omnispin.toolbox.cli` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` (a callable taking the parsed
 arguments and returning the exit status). Bad input is reported as one line on stderr with exit
 status 2 and no traceback.
@@ -13,16 +13,16 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from toolbox import __version__
-from toolbox.params import ParameterError
+from omnispin.toolbox import __version__
+from omnispin.toolbox.params import ParameterError
 
-#: Modules of :mod:`toolbox.cli` that register a command group, in help order.
+#: Modules of :mod:`omnispin.toolbox.cli` that register a command group, in help order.
 COMMAND_MODULES: tuple[str, ...] = (
-    "toolbox.cli.demo",
-    "toolbox.cli.monospinner",
-    "toolbox.cli.omav",
-    "toolbox.cli.study",
-    "toolbox.cli.bench",
+    "omnispin.toolbox.cli.demo",
+    "omnispin.toolbox.cli.monospinner",
+    "omnispin.toolbox.cli.omav",
+    "omnispin.toolbox.cli.study",
+    "omnispin.toolbox.cli.bench",
 )
 
 

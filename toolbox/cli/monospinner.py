@@ -6,9 +6,9 @@ import argparse
 import json
 from typing import Any
 
-from toolbox.cli import monospinner_roa
-from toolbox.monospinner.analysis import analysis_summary, analyze
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.cli import monospinner_roa
+from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 #: Exit status of ``analyze`` when the vehicle has no hover solution (the analysis itself ran).
 EXIT_NO_HOVER = 3
@@ -52,7 +52,7 @@ def _fmt_eig(z: list[float]) -> str:
 
 
 def report(summary: dict[str, Any]) -> str:
-    """Readable form of :func:`toolbox.monospinner.analysis.analysis_summary`."""
+    """Readable form of :func:`omnispin.toolbox.monospinner.analysis.analysis_summary`."""
     hover = summary["hover"]
     lines = [f"Monospinner '{summary['vehicle']}'"]
     if not hover["exists"]:

@@ -10,13 +10,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-
-from toolbox.cli.main import seed_argument
-from toolbox.monospinner.control import design_controller
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.monospinner.roa import region_of_attraction
-from toolbox.params import ParameterError
-from toolbox.plotting.monospinner import plot_roa
+from omnispin.toolbox.cli.main import seed_argument
+from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.roa import region_of_attraction
+from omnispin.toolbox.params import ParameterError
+from omnispin.toolbox.plotting.monospinner import plot_roa
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -10,17 +10,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator, pinv_allocation
-from solvers.codegen import generate_c
-from toolbox.cli.main import UsageError, seed_argument
-from toolbox.omav import params as omav_params
-from toolbox.omav.control import ControllerGains
-from toolbox.omav.plant import DefaultMismatch, as_plant
-from toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
-from toolbox.omav.trajectories import TRAJECTORIES, trajectory
-from toolbox.params import ParameterError
-from toolbox.plotting.omav import plot_flight
+from omnispin.solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator, pinv_allocation
+from omnispin.solvers.codegen import generate_c
+from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.omav.control import ControllerGains
+from omnispin.toolbox.omav.plant import DefaultMismatch, as_plant
+from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from omnispin.toolbox.params import ParameterError
+from omnispin.toolbox.plotting.omav import plot_flight
 
 ALLOCATORS = {"pinv": PinvAllocator, "qp": QPAllocator, "nlp": NLPAllocator}
 

@@ -8,8 +8,8 @@ import inspect
 import json
 from pathlib import Path
 
-from studies import STUDIES
-from toolbox.cli.main import UsageError, seed_argument
+from omnispin.studies import STUDIES
+from omnispin.toolbox.cli.main import UsageError, seed_argument
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers")

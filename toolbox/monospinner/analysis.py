@@ -13,10 +13,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from solvers.hover import HoverSolution, solve_hover
-from symbolic.monospinner import linearization
-from toolbox.controllability import (
+from omnispin.solvers.hover import HoverSolution, solve_hover
+from omnispin.symbolic.monospinner import linearization
+from omnispin.toolbox.controllability import (
     CLUSTER_TOL,
     RANK_RTOL,
     PBHResult,
@@ -24,7 +23,7 @@ from toolbox.controllability import (
     numerical_rank,
     pbh_test,
 )
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 
 @dataclass(frozen=True)

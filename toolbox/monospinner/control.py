@@ -6,7 +6,7 @@ The controller and estimator of the Monospinner act on the motor-augmented reduc
     x = (s_x, s_y, s_z, v_x, v_y, v_z, phi, theta, p, q, r, f_P)   (deviations, C/L-frames)
     u = f_com - f_bar                                                 (4.45)
 
-Conventions shared with the nonlinear simulation (:mod:`toolbox.monospinner.simulation`):
+Conventions shared with the nonlinear simulation (:mod:`omnispin.toolbox.monospinner.simulation`):
 
 * **Continuous LQR (4.44).** ``Q = diag(costs)`` in ``m^-2 s^-1``, ``rad^-2 s^-1``, ...;
   ``R = input`` in ``N^-2 s^-1``; ``u = -K x``. Solved by :func:`control.lqr`.
@@ -75,13 +75,12 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from omnispin.toolbox.controllability import PBHResult, pbh_test
+from omnispin.toolbox.monospinner.analysis import Analysis, Linearization, analyze
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError, scalar
 from scipy.signal import cont2discrete
 from scipy.special import log_ndtr
-
-from toolbox.controllability import PBHResult, pbh_test
-from toolbox.monospinner.analysis import Analysis, Linearization, analyze
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.params import ParameterError, scalar
 
 #: Hover at about 75 % of the maximum thrust (section 5.2): default ``f_max = f_bar / 0.75``.
 HOVER_THRUST_FRACTION = 0.75
@@ -370,7 +369,7 @@ def design_controller(
     noise
         Noise model of (4.47) and (4.50), which also sets the control rate.
     analysis
-        A precomputed :func:`toolbox.monospinner.analysis.analyze` of ``params``.
+        A precomputed :func:`omnispin.toolbox.monospinner.analysis.analyze` of ``params``.
 
     Returns
     -------

@@ -1,7 +1,8 @@
 """Evaluation of Monospinner designs for the design study (Part A, section 5.2).
 
 A *design* is the electronics position ``(x, y)`` in the design frame D of
-:mod:`toolbox.monospinner.mass_model`. Its evaluation is: simplified mechanical model (5.1) ->
+:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation is: simplified mechanical model
+(5.1) ->
 hover solution (4.11)-(4.12) -> linearization (4.43) -> LQR (4.44) and steady-state Kalman
 filter (4.49) -> saturation probability (4.50)-(4.54). The outcome is a flat *record* (a dict
 with the keys :data:`RECORD_KEYS`); a design without a hover solution, an uncontrollable one
@@ -11,21 +12,21 @@ raised.
 Two paths compute the same records:
 
 * :func:`evaluate_design` is the reference path, one design through
-  :func:`toolbox.monospinner.analysis.analyze`,
-  :func:`toolbox.monospinner.control.design_controller` and
-  :func:`toolbox.monospinner.control.saturation_probability`.
+  :func:`omnispin.toolbox.monospinner.analysis.analyze`,
+  :func:`omnispin.toolbox.monospinner.control.design_controller` and
+  :func:`omnispin.toolbox.monospinner.control.saturation_probability`.
 * :func:`evaluate_saturation_batch` is the fast path for grids. The multi-start hover search
-  of :func:`solvers.hover.solve_hover` runs for all designs in one mapped CasADi call
-  (:func:`solvers.hover.solve_hover_batch`: same starts, same selection rule; continuing
+  of :func:`omnispin.solvers.hover.solve_hover` runs for all designs in one mapped CasADi call
+  (:func:`omnispin.solvers.hover.solve_hover_batch`: same starts, same selection rule; continuing
   roots from neighbouring designs instead was tried and rejected, because near the boundary
   of the no-hover region it follows a branch of larger thrust than the smallest-thrust root
   that ``solve_hover`` selects). The linearization is one mapped CasADi call, the zero-order
   holds are one stacked matrix exponential, and the PBH test is screened with stacked
-  singular values (the full :func:`toolbox.controllability.pbh_test` runs only where the
+  singular values (the full :func:`omnispin.toolbox.controllability.pbh_test` runs only where the
   screen is not conclusive). The two Riccati equations and the Lyapunov equation (4.54) of
   the extended loop are solved for all designs at once by doubling algorithms
   (:func:`stacked_dare`, :func:`stacked_dlyap`), with the same matrices as
-  :func:`toolbox.monospinner.control.saturation_probability`; a design whose iteration does
+  :func:`omnispin.toolbox.monospinner.control.saturation_probability`; a design whose iteration does
   not converge is solved again with SciPy, one at a time. The tests check the two paths
   against each other.
 
@@ -41,12 +42,11 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sl
-
-from solvers.hover import solve_hover_batch
-from symbolic.monospinner import linearization
-from toolbox.controllability import CLUSTER_TOL, pbh_test
-from toolbox.monospinner.analysis import analyze
-from toolbox.monospinner.control import (
+from omnispin.solvers.hover import solve_hover_batch
+from omnispin.symbolic.monospinner import linearization
+from omnispin.toolbox.controllability import CLUSTER_TOL, pbh_test
+from omnispin.toolbox.monospinner.analysis import analyze
+from omnispin.toolbox.monospinner.control import (
     LQRCosts,
     NoiseModel,
     UncontrollableDesignError,
@@ -58,8 +58,8 @@ from toolbox.monospinner.control import (
     saturation_probability,
     thrust_command_variance,
 )
-from toolbox.monospinner.mass_model import MassModel, design_vehicle, parameter_vectors
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.mass_model import MassModel, design_vehicle, parameter_vectors
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 STATUS_OK = "ok"
 STATUS_NO_HOVER = "no_hover"
@@ -77,7 +77,7 @@ RECORD_KEYS: tuple[str, ...] = (
 
 #: The PBH screen of the batch path accepts a design as controllable when every test matrix
 #: keeps ``sigma_min`` above this fraction of ``sigma_max`` (far above the rank tolerance
-#: :data:`toolbox.controllability.RANK_RTOL`) with a margin for eigenvalue clustering.
+#: :data:`omnispin.toolbox.controllability.RANK_RTOL`) with a margin for eigenvalue clustering.
 PBH_SCREEN_RATIO = 1e-4
 
 
@@ -394,8 +394,9 @@ def _thrust_variance(
 ) -> float:
     """``P_u_true`` of (4.54b) for the discrete LQR and the steady-state filter of one design.
 
-    The same equations as :func:`toolbox.monospinner.control.design_controller` and
-    :func:`toolbox.monospinner.control.saturation_probability`, with SciPy's Riccati solvers
+    The same equations as :func:`omnispin.toolbox.monospinner.control.design_controller` and
+    :func:`omnispin.toolbox.monospinner.control.saturation_probability`, with SciPy's Riccati
+    solvers
     called directly (no python-control wrappers, no PBH test: the screen did it).
     """
     C = measurement_matrix()

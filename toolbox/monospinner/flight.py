@@ -23,12 +23,10 @@ from functools import cache
 import casadi as ca
 import control
 import numpy as np
-from scipy.spatial.transform import Rotation
-
-from symbolic.monospinner import N_PARAMETERS, Params, drag_torque
-from toolbox.monospinner.control import ControllerDesign
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.monospinner.simulation import (
+from omnispin.symbolic.monospinner import N_PARAMETERS, Params, drag_torque
+from omnispin.toolbox.monospinner.control import ControllerDesign
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.simulation import (
     Trajectories,
     controller_vector,
     from_c_frame,
@@ -37,6 +35,7 @@ from toolbox.monospinner.simulation import (
     simulate_closed_loop,
     to_c_frame,
 )
+from scipy.spatial.transform import Rotation
 
 #: Thesis's Fig. 4.8 timing: the reference steps in y at 15 s.
 STEP_TIME = 15.0

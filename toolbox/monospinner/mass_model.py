@@ -41,10 +41,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from symbolic.monospinner import N_PARAMETERS
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.params import ParameterError, scalar
+from omnispin.symbolic.monospinner import N_PARAMETERS
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError, scalar
 
 #: The thesis's chosen electronics position "in the coordinate system shown" (section 5.2),
 #: drawn in the design frame D.
@@ -160,9 +159,10 @@ def parameter_vectors(
     model: MassModel = MassModel(),  # noqa: B008 (frozen dataclass)
     base: MonospinnerParams | None = None,
 ) -> np.ndarray:
-    """Parameter vectors (N, 18), layout :data:`symbolic.monospinner.PARAMETERS`, of designs.
+    """Parameter vectors (N, 18) of designs.
 
-    The non-geometric entries come from ``base`` (default: the reference vehicle).
+    The layout is :data:`omnispin.symbolic.monospinner.PARAMETERS`. The non-geometric entries come
+    from ``base`` (default: the reference vehicle).
     """
     base = MonospinnerParams.reference() if base is None else base
     mass, centre, inertia = mass_properties(electronics, model)
@@ -190,7 +190,7 @@ def design_vehicle(
         prop_position=np.array([-centre[0, 0], -centre[0, 1], 0.0]),
         name=f"design({x:+.4f}, {y:+.4f})",
         provenance={
-            "model": "simplified mechanical model (5.1), toolbox.monospinner.mass_model",
+            "model": "simplified mechanical model (5.1), omnispin.toolbox.monospinner.mass_model",
             "electronics_position_m": [x, y],
             "from_base": f"drag, rotor, motor and max thrust of {base.name}",
         },

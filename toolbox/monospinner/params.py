@@ -28,9 +28,8 @@ from typing import Any
 
 import numpy as np
 import tomli_w
-
-from symbolic.monospinner import DRAG_LAWS, N_PARAMETERS
-from toolbox.params import (
+from omnispin.symbolic.monospinner import DRAG_LAWS, N_PARAMETERS
+from omnispin.toolbox.params import (
     ParameterError,
     check_keys,
     inertia_matrix,
@@ -112,7 +111,7 @@ class MonospinnerParams:
         object.__setattr__(self, "inertia", 0.5 * (self.inertia + self.inertia.T))
 
     def vector(self) -> np.ndarray:
-        """The parameter vector in the layout :data:`symbolic.monospinner.PARAMETERS`."""
+        """The parameter vector in the layout :data:`omnispin.symbolic.monospinner.PARAMETERS`."""
         i = self.inertia
         out = np.array(
             [
@@ -143,7 +142,7 @@ class MonospinnerParams:
     @classmethod
     def reference(cls) -> MonospinnerParams:
         """The shipped reference Monospinner."""
-        text = resources.files("toolbox.data").joinpath(REFERENCE_FILE)
+        text = resources.files("omnispin.toolbox.data").joinpath(REFERENCE_FILE)
         with resources.as_file(text) as path:
             return cls.from_toml(path)
 

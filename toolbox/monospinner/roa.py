@@ -3,8 +3,9 @@
 Initial deviations from the hover equilibrium (4.27) are sampled -- body-rate deviation
 magnitude (a fraction of ``|omega_bar|``) and a direction uniform on the sphere, roll and pitch
 of ``R^CL`` (4.17) -- and each throw is flown in one batched nonlinear closed-loop simulation
-(:mod:`toolbox.monospinner.simulation`) with noise. A throw recovers by the criteria of
-:func:`toolbox.monospinner.flight.assess`. Binning the outcomes over the body-rate deviation
+(:mod:`omnispin.toolbox.monospinner.simulation`) with noise. A throw recovers by the criteria of
+:func:`omnispin.toolbox.monospinner.flight.assess`. Binning the outcomes over the body-rate
+deviation
 and the tilt ``arccos(cos(roll) cos(pitch))`` gives the recovery probability map a user reads
 to predict whether a throw will succeed.
 """
@@ -14,15 +15,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from toolbox.monospinner.control import ControllerDesign
-from toolbox.monospinner.flight import (
+from omnispin.toolbox.monospinner.control import ControllerDesign
+from omnispin.toolbox.monospinner.flight import (
     RECOVERY_POSITION_M,
     RECOVERY_RATE_FRACTION,
     RECOVERY_TILT_RAD,
 )
-from toolbox.monospinner.params import MonospinnerParams
-from toolbox.monospinner.simulation import (
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.simulation import (
     from_c_frame,
     reduced_deviation,
     simulate_closed_loop,

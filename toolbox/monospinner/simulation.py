@@ -1,9 +1,9 @@
 """Batched nonlinear closed-loop simulation of the Monospinner (Part A, (4.1)-(4.8), (4.42)-(4.50)).
 
-The plant is the full nonlinear model :func:`symbolic.monospinner.inertial_dynamics` (position,
-velocity, attitude quaternion of B relative to E, body rates, motor state (4.42)), integrated
-with a fixed-step classical Runge-Kutta (RK4) scheme at the control period. One control step
-(1 kHz) is one CasADi SX Function, :func:`closed_loop_step`:
+The plant is the full nonlinear model :func:`omnispin.symbolic.monospinner.inertial_dynamics`
+(position, velocity, attitude quaternion of B relative to E, body rates, motor state (4.42)),
+integrated with a fixed-step classical Runge-Kutta (RK4) scheme at the control period. One
+control step (1 kHz) is one CasADi SX Function, :func:`closed_loop_step`:
 
 1. **Measurement (4.47)-(4.48).** The inertial state is mapped to the controller's C/L-frame
    state (:func:`c_frame_state`): ``s^C = R^CE (s^E - s_ref)``, roll and pitch of ``R^CL``
@@ -11,7 +11,7 @@ with a fixed-step classical Runge-Kutta (RK4) scheme at the control period. One 
    equilibrium (4.27) plus noise give the nine measurements ``z``.
 2. **Kalman filter (4.49)** with the steady-state gain ``K_f`` of the controller design.
 3. **Control law (4.44)-(4.45), (4.50).** ``u = -K_d x_hat`` (plus an optional integral term
-   on the C-frame height, see :mod:`toolbox.monospinner.flight`); the true command
+   on the C-frame height, see :mod:`omnispin.toolbox.monospinner.flight`); the true command
    ``f_com = f_bar + u + w_act`` is saturated to ``[0, max_thrust]``.
 4. **Plant.** One RK4 step of (4.1)-(4.8), (4.42) with ``f_com`` held (zero-order hold).
 
@@ -24,7 +24,7 @@ motion-capture channels (position, roll, pitch) get a new sample every
 50 Hz pose is propagated on board between frames with the 1 kHz gyro, whose integration error
 over 20 ms is negligible, so the signal is current and the noise is a 50 Hz
 sample-and-hold. This has the low-frequency spectral density ``std^2 / mocap_rate`` for which
-the Kalman gain was designed (see :mod:`toolbox.monospinner.control`). ``mocap="white"``
+the Kalman gain was designed (see :mod:`omnispin.toolbox.monospinner.control`). ``mocap="white"``
 instead draws white noise of standard deviation ``sqrt(20) std`` at every step, exactly the
 per-step model (4.47) of the filter design. The filter is fed the thrust command it sent,
 after saturation (which equals ``-K_d x_hat`` of (4.49) whenever the command is not
@@ -35,7 +35,8 @@ The noise is generated from counters, not from a stream: sample ``j`` of vehicle
 A vehicle's trajectory therefore does not depend on how vehicles are batched, nor on how the
 flight is split into calls.
 
-**Speed.** The step Function is translated into lane-parallel C (:mod:`toolbox.monospinner.kernel`)
+**Speed.** The step Function is translated into lane-parallel C
+(:mod:`omnispin.toolbox.monospinner.kernel`)
 that evaluates 8 vehicles per vector instruction, loops over the control steps in C and over
 vehicle blocks with OpenMP, so a Monte Carlo of many designs and vehicles is one call. The
 same step can be evaluated by CasADi's virtual machine (``backend="casadi"``), which the
@@ -55,16 +56,15 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.monospinner import N_PARAMETERS, inertial_dynamics
+from omnispin.symbolic.rotations import quaternion_to_rotation
+from omnispin.toolbox.monospinner.control import MEASURED_STATES, ControllerDesign
+from omnispin.toolbox.monospinner.kernel import LANES, compile_library, simd_body
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from symbolic.monospinner import N_PARAMETERS, inertial_dynamics
-from symbolic.rotations import quaternion_to_rotation
-from toolbox.monospinner.control import MEASURED_STATES, ControllerDesign
-from toolbox.monospinner.kernel import LANES, compile_library, simd_body
-from toolbox.monospinner.params import MonospinnerParams
-
-#: Plant states (:data:`symbolic.monospinner.INERTIAL_STATES`).
+#: Plant states (:data:`omnispin.symbolic.monospinner.INERTIAL_STATES`).
 N_PLANT = 14
 #: Closed-loop state per vehicle: plant (14), filter estimate (12, order (4.58)), previous
 #: thrust command deviation ``u[k-1]`` (1), integral of the C-frame height estimate (1).
@@ -213,7 +213,8 @@ def controller_vector(
     Parameters
     ----------
     design
-        LQR, Kalman filter and noise model (:func:`toolbox.monospinner.control.design_controller`).
+        LQR, Kalman filter and noise model
+        (:func:`omnispin.toolbox.monospinner.control.design_controller`).
     noise
         ``False`` sets every noise standard deviation to zero.
     mocap
@@ -554,7 +555,7 @@ class Trajectories:
     t
         Record times [s], shape (T,); ``t[0]`` is the initial time.
     plant
-        Inertial states (T, N, 14), :data:`symbolic.monospinner.INERTIAL_STATES`.
+        Inertial states (T, N, 14), :data:`omnispin.symbolic.monospinner.INERTIAL_STATES`.
     estimate
         Filter estimates (T, N, 12), deviations in the order (4.58).
     integral
@@ -998,7 +999,7 @@ def monte_carlo(
     Parameters
     ----------
     design
-        The nominal controller (:func:`toolbox.monospinner.control.design_controller`).
+        The nominal controller (:func:`omnispin.toolbox.monospinner.control.design_controller`).
     params
         The nominal vehicle (the perturbation centre and the plant's drag law).
     n_vehicles, perturbation, duration, failure_distance

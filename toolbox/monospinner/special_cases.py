@@ -23,8 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 import sympy as sp
-
-from toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 #: Values that do not enter the simplified cases (the thrust coefficient only sets the
 #: propeller speed when I_P = 0), taken from the reference vehicle's order of magnitude.

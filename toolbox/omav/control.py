@@ -17,9 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from omnispin.toolbox.omav.params import OmavParams
 from scipy.spatial.transform import Rotation
-
-from toolbox.omav.params import OmavParams
 
 
 def hat(a: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Omav parameters: a validated type, TOML load and save (SI units in the key names).
 
 The file has three tables: ``[vehicle]`` (rigid body and geometry), ``[actuators]`` (rotor and
-servo limits) and ``[mismatch]`` (the default true-plant mismatch of :mod:`toolbox.omav.plant`).
+servo limits) and ``[mismatch]`` (the default true-plant mismatch of
+:mod:`omnispin.toolbox.omav.plant`).
 The shipped reference is ``toolbox/data/omav_reference.toml``; every value in it that the
 thesis does not give is a documented choice (``docs/omav.md``).
 """
@@ -16,9 +17,15 @@ from typing import Any
 
 import numpy as np
 import tomli_w
-
-from symbolic.omav import N_ROTORS, PARAMETERS
-from toolbox.params import ParameterError, check_keys, inertia_matrix, read_toml, scalar, section
+from omnispin.symbolic.omav import N_ROTORS, PARAMETERS
+from omnispin.toolbox.params import (
+    ParameterError,
+    check_keys,
+    inertia_matrix,
+    read_toml,
+    scalar,
+    section,
+)
 
 VEHICLE_KEYS = ("mass_kg", "inertia_kg_m2", "arm_length_m", "arm_offset_z_m", "gravity_m_s2")
 ACTUATOR_KEYS = (
@@ -71,7 +78,7 @@ class OmavParams:
     mismatch: MismatchParams = field(default_factory=MismatchParams)
 
     def vector(self) -> np.ndarray:
-        """Numeric parameter vector in the layout :data:`symbolic.omav.PARAMETERS`."""
+        """Numeric parameter vector in the layout :data:`omnispin.symbolic.omav.PARAMETERS`."""
         inertia = self.inertia_kg_m2
         values = {
             "mass": self.mass_kg,
@@ -201,6 +208,6 @@ def save(params: OmavParams, path: str | Path) -> None:
 
 def reference() -> OmavParams:
     """The shipped reference Omav, ``toolbox/data/omav_reference.toml``."""
-    resource = resources.files("toolbox") / "data" / "omav_reference.toml"
+    resource = resources.files("omnispin.toolbox") / "data" / "omav_reference.toml"
     with resources.as_file(resource) as path:
         return load(path)

@@ -27,9 +27,8 @@ from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
-
-from solvers.allocation import actuation
-from symbolic.omav import (
+from omnispin.solvers.allocation import actuation
+from omnispin.symbolic.omav import (
     ARM_AZIMUTHS,
     N_ACTUATORS,
     N_ARMS,
@@ -41,7 +40,7 @@ from symbolic.omav import (
     rotor_position,
     thrust_direction,
 )
-from toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.params import OmavParams
 
 
 @dataclass(frozen=True)
@@ -214,7 +213,7 @@ def true_actuation_map() -> ca.Function:
 class DefaultMismatch:
     """The shipped true plant ``h*(u) = h(u) + eta(u)`` (5.3), with dynamics.
 
-    Causes modelled (magnitudes in :class:`toolbox.omav.params.MismatchParams`):
+    Causes modelled (magnitudes in :class:`omnispin.toolbox.omav.params.MismatchParams`):
 
     1. per-powertrain thrust-coefficient spread: each rotor's thrust is scaled by
        ``1 + spread * N(0, 1)`` (drawn once per seed, clipped to +-3 sigma); the thesis's

@@ -18,19 +18,18 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-
-from solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
-from symbolic.omav import N_ACTUATORS, rk4_step
-from toolbox.omav.control import (
+from omnispin.solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
+from omnispin.symbolic.omav import N_ACTUATORS, rk4_step
+from omnispin.toolbox.omav.control import (
     ControllerGains,
     GeometricController,
     matrix_to_quaternion,
     quaternion_to_matrix,
 )
-from toolbox.omav.params import OmavParams
-from toolbox.omav.plant import CommandHistory, Plant, as_plant
-from toolbox.omav.trajectories import Trajectory
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import CommandHistory, Plant, as_plant
+from omnispin.toolbox.omav.trajectories import Trajectory
+from scipy.spatial.transform import Rotation
 
 ALLOCATIONS = ("pinv", "qp", "nlp")
 

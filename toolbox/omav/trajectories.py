@@ -26,10 +26,9 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.rotations import euler_ypr_matrix
+from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
-
-from symbolic.rotations import euler_ypr_matrix
-from toolbox.omav.control import Reference
 
 TRAJECTORIES: tuple[str, ...] = ("pitch", "figure8", "attitude8", "attitude8-wide")
 

@@ -9,10 +9,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from toolbox.controllability import RANK_RTOL  # noqa: E402
-from toolbox.monospinner.analysis import Analysis  # noqa: E402
-from toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
+from omnispin.toolbox.controllability import RANK_RTOL  # noqa: E402
+from omnispin.toolbox.monospinner.analysis import Analysis  # noqa: E402
+from omnispin.toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
 
 
 def plot_analysis(

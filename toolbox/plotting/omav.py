@@ -9,8 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from toolbox.omav.simulation import SimulationLog  # noqa: E402
+from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:

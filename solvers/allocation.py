@@ -100,15 +100,15 @@ def saturate(u: np.ndarray, params: OmavParams) -> np.ndarray:
     """The saturation ``sat(.)`` of (5.8): clip thrusts and tilt angles to their bounds."""
     return np.concatenate(
         [
-            np.clip(u[:N_ROTORS], params.thrust_min_N, params.thrust_max_N),
-            np.clip(u[N_ROTORS:], params.tilt_min_rad, params.tilt_max_rad),
+            np.clip(u[:N_ROTORS], params.thrust_min, params.thrust_max),
+            np.clip(u[N_ROTORS:], params.tilt_min, params.tilt_max),
         ]
     )
 
 
 def idle_command(params: OmavParams) -> np.ndarray:
     """Idle thrust on every rotor at zero tilt, the fallback of an infeasible allocation."""
-    return np.concatenate([np.full(N_ROTORS, params.thrust_min_N), np.zeros(N_ARMS)])
+    return np.concatenate([np.full(N_ROTORS, params.thrust_min), np.zeros(N_ARMS)])
 
 
 def _result(
@@ -262,13 +262,13 @@ class QPAllocator(_Allocator):
         self.matrix = decomposed(params)
         self.pinv = np.linalg.pinv(self.matrix)
         if wrench_weights is None:
-            torque_weight = 1.0 / params.arm_length_m**2
+            torque_weight = 1.0 / params.arm_length**2
             wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
         self.wrench_weights = np.asarray(wrench_weights, dtype=float)
         normals = polygon_normals(polygon_sides)
         self._upper_rows = sp.block_diag([normals] * N_ARMS, format="csc")
         self._upper_bound = np.full(
-            N_ARMS * polygon_sides, 2.0 * params.thrust_max_N * np.cos(np.pi / polygon_sides)
+            N_ARMS * polygon_sides, 2.0 * params.thrust_max * np.cos(np.pi / polygon_sides)
         )
         self.previous: np.ndarray | None = None
         self._warm: np.ndarray | None = None
@@ -310,7 +310,7 @@ class QPAllocator(_Allocator):
         effort = sp.identity(N_DECOMPOSED, format="csc") + self.tilt_weight * penalty
         lower_rows = sp.block_diag([-n[None, :] for n in n_ref], format="csc")
         G = sp.vstack([self._upper_rows, lower_rows], format="csc")  # noqa: N806
-        h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * params.thrust_min_N)])
+        h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * params.thrust_min)])
         v = self._solve(2.0 * effort, np.zeros(N_DECOMPOSED), G, h, self.matrix, wrench)
         message = ""
         if v is None:
@@ -417,7 +417,7 @@ class NLPAllocator(_Allocator):
         self.regularization = float(regularization)
         self.pinv = PinvAllocator(params)
         if wrench_weights is None:
-            torque_weight = 1.0 / params.arm_length_m**2
+            torque_weight = 1.0 / params.arm_length**2
             wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
         self.wrench_weights = np.asarray(wrench_weights, dtype=float)
         self.previous: np.ndarray | None = None
@@ -428,15 +428,15 @@ class NLPAllocator(_Allocator):
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         params = self.params
-        lower_tilt = np.full(N_ARMS, params.tilt_min_rad)
-        upper_tilt = np.full(N_ARMS, params.tilt_max_rad)
+        lower_tilt = np.full(N_ARMS, params.tilt_min)
+        upper_tilt = np.full(N_ARMS, params.tilt_max)
         if self.previous is not None and self.dt is not None:
-            reach = params.tilt_rate_max_rad_s * self.dt
+            reach = params.tilt_rate_max * self.dt
             prev = self.previous[N_ROTORS:]
             lower_tilt = np.maximum(lower_tilt, prev - reach)
             upper_tilt = np.minimum(upper_tilt, prev + reach)
-        lower = np.concatenate([np.full(N_ROTORS, params.thrust_min_N), lower_tilt])
-        upper = np.concatenate([np.full(N_ROTORS, params.thrust_max_N), upper_tilt])
+        lower = np.concatenate([np.full(N_ROTORS, params.thrust_min), lower_tilt])
+        upper = np.concatenate([np.full(N_ROTORS, params.thrust_max), upper_tilt])
         return lower, upper
 
     def _solve(

@@ -97,7 +97,7 @@ def fitted_vehicle(n_starts: int = 12, seed: int = 0) -> tuple[MonospinnerParams
         mass=p[0],
         inertia=THESIS_INERTIA,
         prop_position=p[7:10],
-        drag=p[10:13],
+        drag_coefficients=p[10:13],
         torque_ratio=p[13],
         thrust_coefficient=p[14],
         prop_inertia=p[15],

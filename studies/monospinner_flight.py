@@ -114,7 +114,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: An
         [(ph.release_time, " control on, take-off"), (STEP_TIME, " 1 m step in y")],
     )
 
-    heavy = params.with_values(mass=params.mass * MASS_MISMATCH, name="heavier")
+    heavy = params.replace(mass=params.mass * MASS_MISMATCH, name="heavier")
     plain = takeoff(design, heavy, end_time=end, seed=seed)
     integral = takeoff(design, heavy, end_time=end, seed=seed, integral_weight=INTEGRAL_WEIGHT)
     fig, ax = plt.subplots(figsize=(9, 4))

@@ -40,7 +40,7 @@ def test_case1_planar_offset_thrust_is_stabilizable(seed):
         w: lin.omega_bar,
         f: exact.thrust,
         m: vehicle.mass,
-        k: vehicle.drag[2] / (theta_x + theta_y),
+        k: vehicle.drag_coefficients[2] / (theta_x + theta_y),
         D: (theta_x - theta_y) / (theta_x + theta_y),
     }
     A_closed = np.array(sym["A_S_C"].subs(values).evalf(), dtype=float)
@@ -80,9 +80,9 @@ def test_case3_thrust_through_centre_of_mass_is_not_stabilizable(seed):
 @given(seed=seeds, spread=st.floats(0.05, 0.4))
 def test_u_tests_agree_with_pbh_on_perturbed_vehicles(reference, seed, spread):
     rng = np.random.default_rng(seed)
-    vehicle = reference.with_values(
+    vehicle = reference.replace(
         prop_position=reference.prop_position * (1 + rng.uniform(-spread, spread, 3)),
-        drag=reference.drag * (1 + rng.uniform(-spread, spread, 3)),
+        drag_coefficients=reference.drag_coefficients * (1 + rng.uniform(-spread, spread, 3)),
         torque_ratio=reference.torque_ratio * (1 + rng.uniform(-spread, spread)),
         max_thrust=None,
     )

@@ -156,7 +156,7 @@ def test_extended_system_is_stable_and_saturation_uses_max_thrust(design):
 
 
 def test_default_max_thrust_is_hover_over_three_quarters(reference, reference_analysis):
-    d = design_controller(reference.with_values(max_thrust=None), analysis=reference_analysis)
+    d = design_controller(reference.replace(max_thrust=None), analysis=reference_analysis)
     assert d.max_thrust == pytest.approx(d.f_bar / HOVER_THRUST_FRACTION)
 
 
@@ -185,7 +185,7 @@ def test_uncontrollable_design_raises_with_pbh_diagnosis():
 
 
 def test_no_hover_raises(reference):
-    heavy = reference.with_values(max_thrust=0.1)
+    heavy = reference.replace(max_thrust=0.1)
     with pytest.raises(NoHoverSolutionError):
         design_controller(heavy)
 

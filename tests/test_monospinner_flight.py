@@ -26,7 +26,7 @@ def test_takeoff_recovers_and_follows_the_step(design, reference):
 
 
 def test_integral_action_removes_height_offset(design, reference):
-    heavy = reference.with_values(mass=reference.mass * 1.01)
+    heavy = reference.replace(mass=reference.mass * 1.01)
     plain = fl.takeoff(design, heavy, end_time=25.0)
     integral = fl.takeoff(design, heavy, end_time=25.0, integral_weight=0.3)
     assert plain.height_offset < -0.03  # the steady offset of Fig. 4.8

@@ -11,13 +11,13 @@ from omnispin.solvers.allocation import (
     pinv_allocation,
     polygon_normals,
 )
-from omnispin.toolbox.omav.params import reference
+from omnispin.toolbox.omav.params import OmavParams
 from scipy.optimize import minimize
 
 
 @pytest.fixture(scope="module")
 def omav():
-    return reference()
+    return OmavParams.reference()
 
 
 def feasible_wrenches(rng, omav, n):
@@ -26,11 +26,11 @@ def feasible_wrenches(rng, omav, n):
     pinv = np.linalg.pinv(big_a)
     out = []
     while len(out) < n:
-        force = rng.uniform(-15, 15, 3) + [0, 0, omav.mass_kg * omav.gravity_m_s2]
+        force = rng.uniform(-15, 15, 3) + [0, 0, omav.mass * omav.gravity]
         wrench = np.concatenate([force, rng.uniform(-1.5, 1.5, 3)])
         thrust = np.hypot(*(pinv @ wrench).reshape(6, 2).T)
-        if np.all(thrust > 2 * omav.thrust_min_N + 0.5) and np.all(
-            thrust < 2 * omav.thrust_max_N * np.cos(np.pi / 24) - 0.5
+        if np.all(thrust > 2 * omav.thrust_min + 0.5) and np.all(
+            thrust < 2 * omav.thrust_max * np.cos(np.pi / 24) - 0.5
         ):
             out.append(wrench)
     return out
@@ -57,7 +57,7 @@ def test_casadi_pinv_function_matches_numpy(omav, rng):
 def test_pinv_saturates_an_infeasible_wrench(omav):
     result = allocate_pinv(np.array([0, 0, 200.0, 0, 0, 0]), omav)
     assert result.status == "saturated"
-    np.testing.assert_allclose(result.u[:12], omav.thrust_max_N)
+    np.testing.assert_allclose(result.u[:12], omav.thrust_max)
     np.testing.assert_allclose(result.wrench_achieved, [0, 0, 96.0, 0, 0, 0], atol=1e-9)
 
 
@@ -103,7 +103,7 @@ def test_qp_respects_bounds_exactly(omav, rng):
         wrench = rng.uniform(-60, 60, 6) * [1, 1, 1, 0.1, 0.1, 0.1] + [0, 0, 40, 0, 0, 0]
         result = qp(wrench)
         thrust = result.u[:12]
-        assert np.all(thrust >= omav.thrust_min_N) and np.all(thrust <= omav.thrust_max_N)
+        assert np.all(thrust >= omav.thrust_min) and np.all(thrust <= omav.thrust_max)
         assert np.all(np.abs(result.u[12:]) <= np.pi)
         assert result.status in ("exact", "saturated")
         assert np.all(np.isfinite(result.u))
@@ -119,7 +119,7 @@ def test_infeasible_wrench_gives_least_error_solution(omav):
     big_a = decomposed(omav)
     weights = qp.wrench_weights
     normals = polygon_normals(24)
-    radius = 2 * omav.thrust_max_N * np.cos(np.pi / 24)
+    radius = 2 * omav.thrust_max * np.cos(np.pi / 24)
     start = decomposed_from_actuators(allocate_pinv(wrench, omav).u) * 0.5
 
     def cost(v):
@@ -143,7 +143,7 @@ def test_infeasible_wrench_gives_least_error_solution(omav):
     assert nlp.status == "saturated"
     r = nlp.wrench_achieved - wrench
     assert r @ (weights * r) <= got * (1 + 1e-6)
-    assert np.all(nlp.u[:12] >= omav.thrust_min_N) and np.all(nlp.u[:12] <= omav.thrust_max_N)
+    assert np.all(nlp.u[:12] >= omav.thrust_min) and np.all(nlp.u[:12] <= omav.thrust_max)
 
 
 def test_nlp_agrees_with_qp_on_feasible_wrenches(omav, rng):
@@ -166,8 +166,8 @@ def test_nlp_respects_tilt_rate_limit(omav):
     first = nlp(np.array([0, 0, 39.24, 0, 0, 0.0]))
     second = nlp(np.array([0, 0, 39.24, 0, 0, 3.0]))  # a large yaw torque needs large tilts
     step = np.abs(second.u[12:] - first.u[12:])
-    assert np.all(step <= omav.tilt_rate_max_rad_s * dt + 1e-12)
-    assert np.max(step) > 0.5 * omav.tilt_rate_max_rad_s * dt
+    assert np.all(step <= omav.tilt_rate_max * dt + 1e-12)
+    assert np.max(step) > 0.5 * omav.tilt_rate_max * dt
     assert second.status == "saturated"
 
 

@@ -7,7 +7,7 @@ import pytest
 from omnispin.solvers.allocation import PinvAllocator, actuation
 from omnispin.solvers.codegen import compile_shared
 from omnispin.toolbox.cli.main import main
-from omnispin.toolbox.omav.params import reference
+from omnispin.toolbox.omav.params import OmavParams
 
 
 @pytest.mark.parametrize("method", ["pinv", "qp", "nlp"])
@@ -19,7 +19,8 @@ def test_allocate_json(capsys, method):
     out = json.loads(capsys.readouterr().out)
     assert len(out["u"]) == 18 and len(out["wrench_achieved"]) == 6
     assert out["status"] == "exact"
-    np.testing.assert_allclose(actuation(np.array(out["u"]), reference()), wrench, atol=1e-8)
+    achieved = actuation(np.array(out["u"]), OmavParams.reference())
+    np.testing.assert_allclose(achieved, wrench, atol=1e-8)
     assert out["wrench_error"] < 1e-8
 
 
@@ -38,8 +39,8 @@ def test_allocate_rejects_bad_input(capsys, tmp_path):
 def test_fly_with_user_plant_module(capsys, tmp_path, monkeypatch):
     (tmp_path / "my_omav_plant.py").write_text(
         "from omnispin.solvers.allocation import actuation\n"
-        "from omnispin.toolbox.omav.params import reference\n"
-        "P = reference()\n"
+        "from omnispin.toolbox.omav.params import OmavParams\n"
+        "P = OmavParams.reference()\n"
         "def weak(u):\n"
         "    return 0.9 * actuation(u, P)\n"
     )
@@ -77,11 +78,11 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
     assert header.exists() and "omav_pinv_allocation_params" in param_header.read_text()
     library = compile_shared(source, tmp_path / "alloc.so")
     compiled = ca.external(out["function"], str(library))
-    params = reference()
+    params = OmavParams.reference()
     allocator = PinvAllocator(params)
     rng = np.random.default_rng(0)
     for _ in range(5):
-        wrench = np.array([0, 0, params.mass_kg * params.gravity_m_s2, 0, 0, 0])
+        wrench = np.array([0, 0, params.mass * params.gravity, 0, 0, 0])
         wrench = wrench + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 0.2, 0.2, 0.2])
         u_c = np.asarray(compiled(wrench, params.vector())).ravel()
         assert np.allclose(u_c, allocator(wrench).u, rtol=0, atol=1e-10)

@@ -8,14 +8,14 @@ from omnispin.toolbox.omav.control import (
     quaternion_to_matrix,
     rate_error,
 )
-from omnispin.toolbox.omav.params import reference
+from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import figure8_amplitude, pitch_period, trajectory
 from scipy.spatial.transform import Rotation
 
 
 @pytest.fixture(scope="module")
 def omav():
-    return reference()
+    return OmavParams.reference()
 
 
 def test_rate_error_is_the_derivative_of_attitude_error(rng):
@@ -42,9 +42,9 @@ def test_controller_on_reference_outputs_feedforward_wrench(omav):
     ref = trajectory("figure8").sample(1.7)
     ctrl = GeometricController(omav)
     wrench = ctrl(ref, ref.position, ref.velocity, ref.rotation, ref.omega, 0.004)
-    force_e = omav.mass_kg * (ref.acceleration + [0, 0, omav.gravity_m_s2])
+    force_e = omav.mass * (ref.acceleration + [0, 0, omav.gravity])
     np.testing.assert_allclose(wrench[:3], ref.rotation.T @ force_e, atol=1e-12)
-    inertia = omav.inertia_kg_m2
+    inertia = omav.inertia
     torque = inertia @ ref.omega_dot + np.cross(ref.omega, inertia @ ref.omega)
     np.testing.assert_allclose(wrench[3:], torque, atol=1e-12)
 
@@ -58,7 +58,7 @@ def test_attitude_error_dynamics_follow_the_second_order_law(omav):
     still = Reference(np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
     rot = Rotation.from_rotvec([0.02, 0.0, 0.0]).as_matrix()
     wrench = ctrl(still, np.zeros(3), np.zeros(3), rot, np.zeros(3), 0.004)
-    alpha = np.linalg.solve(omav.inertia_kg_m2, wrench[3:])
+    alpha = np.linalg.solve(omav.inertia, wrench[3:])
     np.testing.assert_allclose(alpha[0], -(3.5**2) * attitude_error(rot, np.eye(3))[0], rtol=1e-12)
 
 

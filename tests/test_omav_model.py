@@ -11,16 +11,16 @@ from omnispin.symbolic.omav import (
     rk4_step,
 )
 from omnispin.toolbox.omav.control import quaternion_to_matrix
-from omnispin.toolbox.omav.params import reference
+from omnispin.toolbox.omav.params import OmavParams
 
 
 @pytest.fixture(scope="module")
 def omav():
-    return reference()
+    return OmavParams.reference()
 
 
 def random_command(rng, omav, equal_split=True):
-    half = rng.uniform(omav.thrust_min_N, omav.thrust_max_N, 6)
+    half = rng.uniform(omav.thrust_min, omav.thrust_max, 6)
     thrust = np.repeat(half, 2) if equal_split else rng.uniform(0.3, 8.0, N_ROTORS)
     return np.concatenate([thrust, rng.uniform(-np.pi, np.pi, 6)])
 
@@ -31,14 +31,14 @@ def direct_wrench(u, omav):
     for i, g in enumerate(ARM_AZIMUTHS):
         a = np.array([np.cos(g), np.sin(g), 0.0])
         t = np.cross([0.0, 0.0, 1.0], a)
-        r = omav.arm_length_m * a + np.array([0.0, 0.0, omav.arm_offset_z_m])
+        r = omav.arm_length * a + np.array([0.0, 0.0, omav.arm_offset_z])
         # rotate e_z about the arm axis -a by alpha (Rodrigues): cos e_z + sin (-a x e_z)
         alpha = u[12 + i]
         n = np.cos(alpha) * np.array([0, 0, 1.0]) + np.sin(alpha) * np.cross(-a, [0, 0, 1.0])
         assert np.allclose(np.cross(-a, [0, 0, 1.0]), t)
         for f, spin in ((u[2 * i], 1.0), (u[2 * i + 1], -1.0)):
             force += f * n
-            torque += np.cross(r, f * n) + spin * omav.torque_coefficient_m * f * n
+            torque += np.cross(r, f * n) + spin * omav.torque_coefficient * f * n
     return np.concatenate([force, torque])
 
 
@@ -57,7 +57,7 @@ def test_differential_thrust_gives_yaw_drag_torque(omav):
     u = np.concatenate([np.tile([4.0, 2.0], 6), np.zeros(6)])
     wrench = actuation(u, omav)
     np.testing.assert_allclose(
-        wrench, [0, 0, 36.0, 0, 0, 6 * omav.torque_coefficient_m * 2.0], atol=1e-12
+        wrench, [0, 0, 36.0, 0, 0, 6 * omav.torque_coefficient * 2.0], atol=1e-12
     )
 
 
@@ -75,8 +75,8 @@ def test_rk4_free_fall_is_exact(omav):
     x0 = np.zeros(13)
     x0[6] = 1.0
     x = np.asarray(rk4_step()(x0, np.zeros(6), np.zeros(6), omav.vector(), 0.5)).ravel()
-    np.testing.assert_allclose(x[0:3], [0, 0, -0.5 * omav.gravity_m_s2 * 0.25], atol=1e-12)
-    np.testing.assert_allclose(x[3:6], [0, 0, -omav.gravity_m_s2 * 0.5], atol=1e-12)
+    np.testing.assert_allclose(x[0:3], [0, 0, -0.5 * omav.gravity * 0.25], atol=1e-12)
+    np.testing.assert_allclose(x[3:6], [0, 0, -omav.gravity * 0.5], atol=1e-12)
 
 
 def test_torque_free_rotation_conserves_momentum_and_energy(omav):
@@ -121,7 +121,7 @@ def test_rigid_body_satisfies_newton_euler_form(omav, rng):
         w_act = np.concatenate([rot @ total[:3], total[3:]])
         np.testing.assert_allclose(big_m @ nu_dot + big_c @ nu + big_g.ravel(), w_act, atol=1e-10)
         # Euler's equation written out independently
-        inertia = omav.inertia_kg_m2
+        inertia = omav.inertia
         w = state[10:13]
         np.testing.assert_allclose(
             inertia @ x_dot[10:13], total[3:] - np.cross(w, inertia @ w), atol=1e-10

@@ -2,23 +2,23 @@ import copy
 
 import numpy as np
 import pytest
-from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.params import ParameterError
 
 
 @pytest.fixture(scope="module")
 def raw():
-    return omav_params.reference().to_dict()
+    return OmavParams.reference().to_dict()
 
 
 def test_reference_round_trips_through_toml(tmp_path):
-    ref = omav_params.reference()
+    ref = OmavParams.reference()
     path = tmp_path / "omav.toml"
-    omav_params.save(ref, path)
-    again = omav_params.load(path)
+    ref.to_toml(path)
+    again = OmavParams.from_toml(path)
     np.testing.assert_array_equal(again.vector(), ref.vector())
     assert again.mismatch == ref.mismatch
-    assert ref.mass_kg == 4.0  # the thesis's 4 kg
+    assert ref.mass == 4.0  # the thesis's 4 kg
 
 
 @pytest.mark.parametrize(
@@ -44,7 +44,7 @@ def test_invalid_fields_are_named(raw, table, key, value, field):
     data = copy.deepcopy(raw)
     data[table][key] = value
     with pytest.raises(ParameterError) as info:
-        omav_params.from_dict(data)
+        OmavParams.from_dict(data)
     assert info.value.field == field
 
 
@@ -52,4 +52,4 @@ def test_missing_field_is_reported(raw):
     data = copy.deepcopy(raw)
     del data["actuators"]["tilt_rate_max_rad_s"]
     with pytest.raises(ParameterError, match="actuators.tilt_rate_max_rad_s"):
-        omav_params.from_dict(data)
+        OmavParams.from_dict(data)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import actuation_map
-from omnispin.toolbox.omav.params import MismatchParams, reference
+from omnispin.toolbox.omav.params import MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -15,7 +15,7 @@ COARSE = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
 
 @pytest.fixture(scope="module")
 def omav():
-    return reference()
+    return OmavParams.reference()
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,18 @@ and the constraint it violates, so the CLI can print one line and exit with stat
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Self
 
 import numpy as np
+import tomli_w
 
 
 class ParameterError(ValueError):
@@ -129,3 +134,306 @@ def inertia_matrix(value: Any, field: str) -> np.ndarray:
             f"(got {moments[0]:.4g} + {moments[1]:.4g} < {moments[2]:.4g})",
         )
     return 0.5 * (inertia + inertia.T)
+
+
+# --------------------------------------------------------------------------------------------
+# The parameter-type template shared by every vehicle
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Where a parameter lives in the file and the constraint it must satisfy.
+
+    The file key is the attribute name followed by its SI unit (``mass`` in ``kg`` is stored
+    as ``mass_kg``); dimensionless and text values have no suffix. This is the one naming
+    rule of every vehicle's parameter file.
+    """
+
+    table: str  #: TOML table of the field, e.g. ``"vehicle"``
+    unit: str  #: SI unit suffix of the file key, e.g. ``"kg"``, ``"N_m_s2"``; "" for none
+    check: Callable[[Any, str], Any]  #: ``check(value, path) -> validated value``
+    optional: bool = False  #: the field may be ``None`` (absent from the file)
+    nested: bool = False  #: the field is a whole table (a :class:`ParameterTable`)
+
+
+def spec_field(
+    table: str,
+    unit: str,
+    check: Callable[[Any, str], Any],
+    *,
+    default: Any = MISSING,
+    compare: bool = True,
+) -> Any:
+    """A dataclass field carrying its :class:`Spec` (a ``default`` of ``None`` is optional)."""
+    meta = {"spec": Spec(table, unit, check, optional=default is None)}
+    return _spec_field(meta, default, compare)
+
+
+def table_field(kind: type[ParameterTable]) -> Any:
+    """A field holding a whole table of type ``kind`` (absent from the file: its defaults)."""
+
+    def check(value: Any, path: str) -> ParameterTable:
+        if isinstance(value, kind):
+            return value
+        return kind.from_dict({path: value}, source=path)
+
+    meta = {"spec": Spec(kind.tables()[0], "", check, nested=True)}
+    return field(default_factory=kind, metadata=meta)
+
+
+def _spec_field(meta: dict[str, Spec], default: Any, compare: bool) -> Any:
+    if default is MISSING:
+        return field(metadata=meta, compare=compare)
+    if isinstance(default, (list, dict, np.ndarray)):
+        return field(
+            default_factory=lambda: copy.deepcopy(default), metadata=meta, compare=compare
+        )
+    return field(default=default, metadata=meta, compare=compare)
+
+
+def file_key(name: str, spec: Spec) -> str:
+    """The file key of the attribute ``name``: the name with its unit suffix."""
+    return f"{name}_{spec.unit}" if spec.unit else name
+
+
+def positive(value: Any, path: str) -> float:
+    """A finite number > 0."""
+    return scalar(value, path, positive=True)
+
+
+def nonnegative(value: Any, path: str) -> float:
+    """A finite number >= 0."""
+    return scalar(value, path, nonnegative=True)
+
+
+def real(value: Any, path: str) -> float:
+    """A finite number."""
+    return scalar(value, path)
+
+
+def vector3(value: Any, path: str) -> np.ndarray:
+    """Three finite numbers."""
+    return vector(value, path, 3)
+
+
+def nonnegative3(value: Any, path: str) -> np.ndarray:
+    """Three finite numbers >= 0."""
+    return vector(value, path, 3, nonnegative=True)
+
+
+def text(value: Any, path: str) -> str:
+    """A string."""
+    if not isinstance(value, str):
+        raise ParameterError(path, "must be a string")
+    return value
+
+
+def table(value: Any, path: str) -> dict[str, Any]:
+    """A free-form TOML table."""
+    if not isinstance(value, Mapping):
+        raise ParameterError(path, "must be a TOML table")
+    return dict(value)
+
+
+def one_of(*choices: str) -> Callable[[Any, str], str]:
+    """A string among ``choices``."""
+
+    def check(value: Any, path: str) -> str:
+        if not isinstance(value, str) or value not in choices:
+            raise ParameterError(path, f"must be one of {', '.join(choices)} (got {value!r})")
+        return value
+
+    return check
+
+
+def _to_file_value(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class ParameterTable:
+    """A frozen dataclass of specified fields, validated on construction and on ``replace``.
+
+    Subclasses declare their fields with :func:`spec_field` and may add cross-field
+    constraints in :meth:`_check`. Every field is checked by its :class:`Spec` (which also
+    converts, e.g. lists to arrays), so an invalid value raises :class:`ParameterError` naming
+    the file field, whether it came from a file or from Python.
+    """
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            spec = f.metadata.get("spec")
+            if spec is None:
+                continue
+            value = getattr(self, f.name)
+            if value is None and spec.optional:
+                continue
+            object.__setattr__(self, f.name, spec.check(value, self._path(f.name, spec)))
+        self._check()
+
+    def _path(self, name: str, spec: Spec) -> str:
+        """Dotted file path of a field, e.g. ``vehicle.mass_kg``."""
+        if spec.nested:
+            return spec.table
+        return f"{spec.table}.{file_key(name, spec)}"
+
+    def _check(self) -> None:
+        """Cross-field constraints (none by default)."""
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            if isinstance(getattr(self, f.name), np.ndarray)
+            else getattr(self, f.name) == getattr(other, f.name)
+            for f in fields(self)
+            if f.compare
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @classmethod
+    def _specs(cls) -> list[tuple[str, Spec]]:
+        return [(f.name, f.metadata["spec"]) for f in fields(cls) if "spec" in f.metadata]
+
+    @classmethod
+    def tables(cls) -> tuple[str, ...]:
+        """The TOML tables this type reads, in declaration order."""
+        return tuple(dict.fromkeys(spec.table for _, spec in cls._specs()))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
+        """Validate a parsed file (a mapping of tables) and build the type.
+
+        Raises
+        ------
+        ParameterError
+            Naming the first missing, unknown or invalid field.
+        """
+        if not isinstance(data, Mapping):
+            raise ParameterError(source, "must be a mapping of TOML tables")
+        check_keys(data, "file", (), cls.tables())
+        by_table: dict[str, dict[str, tuple[str, Spec]]] = {}
+        values: dict[str, Any] = {}
+        for name, spec in cls._specs():
+            if spec.nested:
+                if spec.table in data:
+                    values[name] = data[spec.table]
+                continue
+            by_table.setdefault(spec.table, {})[file_key(name, spec)] = (name, spec)
+        for table_name, entries in by_table.items():
+            if table_name == "provenance":
+                continue
+            raw = data.get(table_name, {})
+            if not isinstance(raw, Mapping):
+                raise ParameterError(table_name, f"must be a TOML table ([{table_name}])")
+            required = [
+                key
+                for key, (name, spec) in entries.items()
+                if not spec.optional and cls._has_no_default(name)
+            ]
+            check_keys(raw, table_name, required, entries)
+            for key, (name, _) in entries.items():
+                if key in raw:
+                    values[name] = raw[key]
+        if "provenance" in data:
+            values["provenance"] = data["provenance"]
+        return cls(**cls._prepare(values, source))
+
+    @classmethod
+    def _prepare(cls, values: dict[str, Any], source: str) -> dict[str, Any]:
+        """Hook to fill values derived from the file's context (e.g. a name from its path)."""
+        return values
+
+    @classmethod
+    def _has_no_default(cls, name: str) -> bool:
+        f = next(f for f in fields(cls) if f.name == name)
+        return f.default is MISSING and f.default_factory is MISSING
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file representation: a mapping of tables (inverse of :meth:`from_dict`)."""
+        out: dict[str, dict[str, Any]] = {}
+        for name, spec in self._specs():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if spec.nested:
+                out[spec.table] = value.to_dict()[spec.table]
+                continue
+            if spec.table == "provenance":
+                if value:
+                    out["provenance"] = dict(value)
+                continue
+            out.setdefault(spec.table, {})[file_key(name, spec)] = _to_file_value(value)
+        return out
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Self:
+        """Read and validate a parameter file."""
+        return cls.from_dict(read_toml(path), source=str(path))
+
+    def to_toml(self, path: str | Path, header: str = "") -> None:
+        """Write the parameter file (read back unchanged by :meth:`from_toml`)."""
+        comment = "".join(f"# {line}\n" for line in header.splitlines())
+        Path(path).write_text(comment + tomli_w.dumps(self.to_dict()))
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleParams(ParameterTable):
+    """Base of every vehicle's parameter type: the one template both vehicles follow.
+
+    A vehicle type sets :attr:`VEHICLE_TYPE` (the file's ``vehicle.type``),
+    :attr:`REFERENCE_FILE` (its shipped reference in ``omnispin/toolbox/data``) and
+    :attr:`LAYOUT` (the names of its symbolic parameter vector), declares its fields with
+    :func:`spec_field` and implements :meth:`named_values`. It then has :meth:`reference`,
+    :meth:`from_toml`, :meth:`to_toml`, :meth:`from_dict`, :meth:`to_dict`, :meth:`replace`
+    and :meth:`vector`. A file of another vehicle type is rejected naming ``vehicle.type``.
+    """
+
+    VEHICLE_TYPE: ClassVar[str] = ""
+    REFERENCE_FILE: ClassVar[str] = ""
+    LAYOUT: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
+        """Validate a parsed file; its ``vehicle.type``, if given, must be this type's."""
+        vehicle = data.get("vehicle") if isinstance(data, Mapping) else None
+        if not isinstance(vehicle, Mapping):
+            raise ParameterError("vehicle", "must be a TOML table ([vehicle])")
+        kind = vehicle.get("type", cls.VEHICLE_TYPE)
+        if kind != cls.VEHICLE_TYPE:
+            raise ParameterError(
+                "vehicle.type",
+                f"must be {cls.VEHICLE_TYPE!r} for this command (the file describes {kind!r})",
+            )
+        data = {**data, "vehicle": {k: v for k, v in vehicle.items() if k != "type"}}
+        return super().from_dict(data, source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file representation, with ``vehicle.type`` first."""
+        out = super().to_dict()
+        out["vehicle"] = {"type": self.VEHICLE_TYPE, **out.get("vehicle", {})}
+        return out
+
+    @classmethod
+    def reference(cls) -> Self:
+        """The shipped reference vehicle."""
+        resource = resources.files("omnispin.toolbox.data").joinpath(cls.REFERENCE_FILE)
+        with resources.as_file(resource) as path:
+            return cls.from_toml(path)
+
+    def named_values(self) -> dict[str, float]:
+        """Every entry of the symbolic parameter vector by its :attr:`LAYOUT` name."""
+        raise NotImplementedError
+
+    def vector(self) -> np.ndarray:
+        """The numeric parameter vector in the layout :attr:`LAYOUT`."""
+        values = self.named_values()
+        return np.array([values[name] for name in self.LAYOUT], dtype=float)

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
 from omnispin.solvers.codegen import compile_shared, generate_c
-from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.omav.params import OmavParams
 
 
 def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -> float:
@@ -107,9 +107,9 @@ def bench_allocation(quick: bool = False) -> dict:
         Python commands).
     """
     repeats = 200 if quick else 2000
-    params = omav_params.reference()
+    params = OmavParams.reference()
     rng = np.random.default_rng(0)
-    hover = np.array([0.0, 0.0, params.mass_kg * params.gravity_m_s2, 0.0, 0.0, 0.0])
+    hover = np.array([0.0, 0.0, params.mass * params.gravity, 0.0, 0.0, 0.0])
     scale = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
     inputs = hover + scale * rng.uniform(-1.0, 1.0, size=(repeats, 6))
     warmup = inputs[: min(5, repeats)]

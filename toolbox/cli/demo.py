@@ -11,7 +11,7 @@ from omnispin.studies.monospinner_fit import THESIS_SPECTRUM
 from omnispin.toolbox.cli.monospinner import report
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.omav import params as omav_params
+from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch
 from omnispin.toolbox.omav.simulation import simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -44,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
     plot_analysis(analysis, figure, reference_spectrum=THESIS_SPECTRUM)
     print(f"figure: {figure}\n")
 
-    omav = omav_params.reference()
-    hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass_kg * omav.gravity_m_s2, 0, 0, 0]))
+    omav = OmavParams.reference()
+    hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0]))
     print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
     print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover.u[:12]))
     print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in hover.u[12:]))

@@ -12,9 +12,10 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
+from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, seed_argument
-from omnispin.toolbox.omav import params as omav_params
 from omnispin.toolbox.omav.control import ControllerGains
+from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
@@ -80,8 +81,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     codegen.set_defaults(func=run_codegen)
 
 
-def _load_params(path: Path | None) -> omav_params.OmavParams:
-    return omav_params.reference() if path is None else omav_params.load(path)
+def _load_params(path: Path | None) -> OmavParams:
+    return OmavParams.reference() if path is None else OmavParams.from_toml(path)
 
 
 def run_allocate(args: argparse.Namespace) -> int:
@@ -111,7 +112,7 @@ def run_allocate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plant_from_spec(spec: str, params: omav_params.OmavParams, seed: int) -> Any:
+def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
     if spec == "nominal":
         return as_plant("nominal", params)
     if spec == "default":
@@ -177,7 +178,7 @@ def run_codegen(args: argparse.Namespace) -> int:
     """Generate the allocation's C code and the parameter header."""
     params = _load_params(args.params)
     function = pinv_allocation()
-    files = generate_c(function, args.out, params.vector(), omav_params.PARAMETERS)
+    files = generate_c(function, args.out, params.vector(), OMAV_PARAMETERS)
     out = {
         "function": function.name(),
         "inputs": [function.name_in(i) for i in range(function.n_in())],

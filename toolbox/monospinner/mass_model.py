@@ -184,7 +184,7 @@ def design_vehicle(
     base = MonospinnerParams.reference() if base is None else base
     mass, centre, inertia = mass_properties(np.asarray(electronics, dtype=float), model)
     x, y = (float(v) for v in np.asarray(electronics, dtype=float).ravel())
-    return base.with_values(
+    return base.replace(
         mass=float(mass[0]),
         inertia=inertia[0],
         prop_position=np.array([-centre[0, 0], -centre[0, 1], 0.0]),

@@ -1,7 +1,8 @@
 """Monospinner vehicle parameters: the type, its TOML file format and its validation.
 
-A parameter file has a ``[vehicle]`` table whose keys carry their SI unit as a suffix and an
-optional free-form ``[provenance]`` table saying where the values came from::
+A parameter file has a ``[vehicle]`` table whose keys carry their SI unit as a suffix (the
+naming rule of :mod:`omnispin.toolbox.params`) and an optional free-form ``[provenance]``
+table saying where the values came from::
 
     [vehicle]
     type = "monospinner"
@@ -21,44 +22,35 @@ optional free-form ``[provenance]`` table saying where the values came from::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from importlib import resources
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomli_w
-from omnispin.symbolic.monospinner import DRAG_LAWS, N_PARAMETERS
+from omnispin.symbolic.monospinner import DRAG_LAWS, PARAMETERS
 from omnispin.toolbox.params import (
     ParameterError,
-    check_keys,
+    VehicleParams,
     inertia_matrix,
-    read_toml,
-    scalar,
-    section,
-    vector,
+    nonnegative,
+    nonnegative3,
+    one_of,
+    positive,
+    spec_field,
+    table,
+    text,
+    vector3,
 )
 
-REQUIRED_KEYS = (
-    "mass_kg",
-    "inertia_kg_m2",
-    "prop_position_m",
-    "drag_coefficients_N_m_s2",
-    "torque_ratio_m",
-    "thrust_coefficient_N_s2",
-    "prop_inertia_kg_m2",
-    "motor_time_constant_s",
-)
-OPTIONAL_KEYS = ("type", "name", "max_thrust_N", "gravity_m_s2", "drag_law")
-
-#: The shipped reference vehicle (thesis section 6, with the unstated values identified by
-#: ``omnispin study monospinner-fit``).
-REFERENCE_FILE = "monospinner_reference.toml"
+__all__ = ["MonospinnerParams"]
 
 
-@dataclass(frozen=True, eq=False)
-class MonospinnerParams:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class MonospinnerParams(VehicleParams):
     """Physical parameters of one Monospinner (thesis (4.1)-(4.8), (4.42)).
+
+    Every field is validated on construction and on :meth:`replace`; an invalid value raises
+    :class:`~omnispin.toolbox.params.ParameterError` naming its file key.
 
     Attributes
     ----------
@@ -68,7 +60,7 @@ class MonospinnerParams:
         I_B^B, 3x3 [kg m^2], about the centre of mass.
     prop_position
         r_P^B, propeller position relative to the centre of mass [m].
-    drag
+    drag_coefficients
         Diagonal of the airframe drag matrix K_d^B (4.8) [N m s^2].
     torque_ratio
         kappa of (4.6) [m].
@@ -88,153 +80,67 @@ class MonospinnerParams:
         A label for reports.
     provenance
         Where the values came from (free-form, kept when the file is saved).
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> vehicle.mass
+    0.208
+    >>> vehicle.replace(mass=-1.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: must be > 0 (got -1)
     """
 
-    mass: float
-    inertia: np.ndarray
-    prop_position: np.ndarray
-    drag: np.ndarray
-    torque_ratio: float
-    thrust_coefficient: float
-    prop_inertia: float
-    motor_time_constant: float
-    max_thrust: float | None = None
-    gravity: float = 9.81
-    drag_law: str = "norm"
-    name: str = "monospinner"
-    provenance: dict[str, Any] = field(default_factory=dict, compare=False)
+    VEHICLE_TYPE = "monospinner"
+    #: The shipped reference vehicle (thesis section 6, with the unstated values identified by
+    #: ``omnispin study monospinner-fit``).
+    REFERENCE_FILE = "monospinner_reference.toml"
+    LAYOUT = PARAMETERS
 
-    def __post_init__(self) -> None:
-        validate(self)
-        for name in ("inertia", "prop_position", "drag"):
-            object.__setattr__(self, name, np.array(getattr(self, name), dtype=float))
-        object.__setattr__(self, "inertia", 0.5 * (self.inertia + self.inertia.T))
+    mass: float = spec_field("vehicle", "kg", positive)
+    inertia: np.ndarray = spec_field("vehicle", "kg_m2", inertia_matrix)
+    prop_position: np.ndarray = spec_field("vehicle", "m", vector3)
+    drag_coefficients: np.ndarray = spec_field("vehicle", "N_m_s2", nonnegative3)
+    torque_ratio: float = spec_field("vehicle", "m", positive)
+    thrust_coefficient: float = spec_field("vehicle", "N_s2", positive)
+    prop_inertia: float = spec_field("vehicle", "kg_m2", nonnegative)
+    motor_time_constant: float = spec_field("vehicle", "s", positive)
+    max_thrust: float | None = spec_field("vehicle", "N", positive, default=None)
+    gravity: float = spec_field("vehicle", "m_s2", positive, default=9.81)
+    drag_law: str = spec_field("vehicle", "", one_of(*DRAG_LAWS), default="norm")
+    name: str = spec_field("vehicle", "", text, default="monospinner")
+    provenance: dict[str, Any] = spec_field("provenance", "", table, default={}, compare=False)
 
-    def vector(self) -> np.ndarray:
-        """The parameter vector in the layout :data:`omnispin.symbolic.monospinner.PARAMETERS`."""
+    def _check(self) -> None:
+        if self.drag_coefficients[2] <= 0.0:
+            raise ParameterError(
+                "vehicle.drag_coefficients_N_m_s2[2]",
+                "must be > 0 (the yaw drag balances the propeller torque in hover)",
+            )
+
+    @classmethod
+    def _prepare(cls, values: dict[str, Any], source: str) -> dict[str, Any]:
+        values.setdefault("name", Path(source).stem)
+        return values
+
+    def named_values(self) -> dict[str, float]:
+        """Entries of the parameter vector :data:`omnispin.symbolic.monospinner.PARAMETERS`."""
         i = self.inertia
-        out = np.array(
-            [
-                self.mass,
-                i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2],
-                *self.prop_position,
-                *self.drag,
-                self.torque_ratio,
-                self.thrust_coefficient,
-                self.prop_inertia,
-                self.gravity,
-                self.motor_time_constant,
-            ],
-            dtype=float,
-        )  # fmt: skip
-        assert out.size == N_PARAMETERS
-        return out
-
-    def with_values(self, **changes: Any) -> MonospinnerParams:
-        """A copy with some fields changed (validated again)."""
-        return replace(self, **changes)
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> MonospinnerParams:
-        """Load and validate a parameter file."""
-        return from_dict(read_toml(path), source=str(path))
-
-    @classmethod
-    def reference(cls) -> MonospinnerParams:
-        """The shipped reference Monospinner."""
-        text = resources.files("omnispin.toolbox.data").joinpath(REFERENCE_FILE)
-        with resources.as_file(text) as path:
-            return cls.from_toml(path)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The file representation (see the module docstring)."""
-        vehicle: dict[str, Any] = {
-            "type": "monospinner",
-            "name": self.name,
-            "mass_kg": self.mass,
-            "inertia_kg_m2": self.inertia.tolist(),
-            "prop_position_m": self.prop_position.tolist(),
-            "drag_coefficients_N_m_s2": self.drag.tolist(),
-            "torque_ratio_m": self.torque_ratio,
-            "thrust_coefficient_N_s2": self.thrust_coefficient,
-            "prop_inertia_kg_m2": self.prop_inertia,
-            "motor_time_constant_s": self.motor_time_constant,
-            "gravity_m_s2": self.gravity,
-            "drag_law": self.drag_law,
-        }
-        if self.max_thrust is not None:
-            vehicle["max_thrust_N"] = self.max_thrust
-        data: dict[str, Any] = {"vehicle": vehicle}
-        if self.provenance:
-            data["provenance"] = self.provenance
-        return data
-
-    def to_toml(self, path: str | Path, header: str = "") -> None:
-        """Write the parameter file, with an optional comment header."""
-        comment = "".join(f"# {line}\n" for line in header.splitlines())
-        Path(path).write_text(comment + tomli_w.dumps(self.to_dict()))
-
-
-def validate(params: MonospinnerParams) -> None:
-    """Check every field; raise :class:`ParameterError` naming the first violated constraint."""
-    scalar(params.mass, "vehicle.mass_kg", positive=True)
-    inertia_matrix(params.inertia, "vehicle.inertia_kg_m2")
-    vector(params.prop_position, "vehicle.prop_position_m", 3)
-    vector(params.drag, "vehicle.drag_coefficients_N_m_s2", 3, nonnegative=True)
-    scalar(params.torque_ratio, "vehicle.torque_ratio_m", positive=True)
-    scalar(params.thrust_coefficient, "vehicle.thrust_coefficient_N_s2", positive=True)
-    scalar(params.prop_inertia, "vehicle.prop_inertia_kg_m2", nonnegative=True)
-    scalar(params.motor_time_constant, "vehicle.motor_time_constant_s", positive=True)
-    scalar(params.gravity, "vehicle.gravity_m_s2", positive=True)
-    if params.max_thrust is not None:
-        scalar(params.max_thrust, "vehicle.max_thrust_N", positive=True)
-    if params.drag_law not in DRAG_LAWS:
-        raise ParameterError("vehicle.drag_law", f"must be one of {', '.join(DRAG_LAWS)}")
-    if params.drag[2] <= 0.0:
-        raise ParameterError(
-            "vehicle.drag_coefficients_N_m_s2[2]",
-            "must be > 0 (the yaw drag balances the propeller torque in hover)",
-        )
-
-
-def from_dict(data: dict[str, Any], source: str = "<dict>") -> MonospinnerParams:
-    """Build validated parameters from a parsed parameter file."""
-    vehicle = section(data, "vehicle")
-    check_keys(vehicle, "vehicle", REQUIRED_KEYS, OPTIONAL_KEYS)
-    kind = vehicle.get("type", "monospinner")
-    if kind != "monospinner":
-        raise ParameterError("vehicle.type", f'must be "monospinner" (got {kind!r})')
-    max_thrust = vehicle.get("max_thrust_N")
-    provenance = data.get("provenance", {})
-    if not isinstance(provenance, dict):
-        raise ParameterError("provenance", "must be a TOML table")
-    name = vehicle.get("name", Path(source).stem)
-    drag_law = vehicle.get("drag_law", "norm")
-    if not isinstance(drag_law, str):
-        raise ParameterError("vehicle.drag_law", f"must be one of {', '.join(DRAG_LAWS)}")
-    return MonospinnerParams(
-        mass=scalar(vehicle["mass_kg"], "vehicle.mass_kg", positive=True),
-        inertia=inertia_matrix(vehicle["inertia_kg_m2"], "vehicle.inertia_kg_m2"),
-        prop_position=vector(vehicle["prop_position_m"], "vehicle.prop_position_m", 3),
-        drag=vector(
-            vehicle["drag_coefficients_N_m_s2"], "vehicle.drag_coefficients_N_m_s2", 3,
-            nonnegative=True,
-        ),
-        torque_ratio=scalar(vehicle["torque_ratio_m"], "vehicle.torque_ratio_m", positive=True),
-        thrust_coefficient=scalar(
-            vehicle["thrust_coefficient_N_s2"], "vehicle.thrust_coefficient_N_s2", positive=True
-        ),
-        prop_inertia=scalar(
-            vehicle["prop_inertia_kg_m2"], "vehicle.prop_inertia_kg_m2", nonnegative=True
-        ),
-        motor_time_constant=scalar(
-            vehicle["motor_time_constant_s"], "vehicle.motor_time_constant_s", positive=True
-        ),
-        max_thrust=None
-        if max_thrust is None
-        else scalar(max_thrust, "vehicle.max_thrust_N", positive=True),
-        gravity=scalar(vehicle.get("gravity_m_s2", 9.81), "vehicle.gravity_m_s2", positive=True),
-        drag_law=drag_law,
-        name=str(name),
-        provenance=provenance,
-    )
+        return {
+            "mass": self.mass,
+            "I_xx": i[0, 0], "I_yy": i[1, 1], "I_zz": i[2, 2],
+            "I_xy": i[0, 1], "I_xz": i[0, 2], "I_yz": i[1, 2],
+            "r_P_x": self.prop_position[0],
+            "r_P_y": self.prop_position[1],
+            "r_P_z": self.prop_position[2],
+            "K_d_xx": self.drag_coefficients[0],
+            "K_d_yy": self.drag_coefficients[1],
+            "K_d_zz": self.drag_coefficients[2],
+            "kappa": self.torque_ratio,
+            "kappa_f": self.thrust_coefficient,
+            "I_P": self.prop_inertia,
+            "gravity": self.gravity,
+            "tau_mot": self.motor_time_constant,
+        }  # fmt: skip

@@ -39,7 +39,7 @@ def case1_vehicle(
         mass=mass,
         inertia=np.diag([theta_x, theta_y, theta_x + theta_y]),
         prop_position=np.array([arm, 0.0, 0.0]),
-        drag=np.array([0.0, 0.0, drag]),
+        drag_coefficients=np.array([0.0, 0.0, drag]),
         torque_ratio=kappa,
         thrust_coefficient=_THRUST_COEFFICIENT,
         prop_inertia=0.0,
@@ -57,7 +57,7 @@ def case2_vehicle(
         mass=mass,
         inertia=np.diag([phi, theta, theta]),
         prop_position=np.array([arm, 0.0, 0.0]),
-        drag=np.array([drag_x, drag, drag]),
+        drag_coefficients=np.array([drag_x, drag, drag]),
         torque_ratio=kappa,
         thrust_coefficient=_THRUST_COEFFICIENT,
         prop_inertia=0.0,
@@ -74,7 +74,7 @@ def case3_vehicle(
         mass=mass,
         inertia=np.diag(inertia_diag),
         prop_position=np.zeros(3),
-        drag=np.asarray(drag, dtype=float),
+        drag_coefficients=np.asarray(drag, dtype=float),
         torque_ratio=kappa,
         thrust_coefficient=_THRUST_COEFFICIENT,
         prop_inertia=0.0,
@@ -99,7 +99,7 @@ def case1_hover(params: MonospinnerParams) -> ClosedFormHover:
     coefficient under its square roots.)
     """
     m, g, kappa = params.mass, params.gravity, params.torque_ratio
-    arm, drag, theta_y = params.prop_position[0], params.drag[2], params.inertia[1, 1]
+    arm, drag, theta_y = params.prop_position[0], params.drag_coefficients[2], params.inertia[1, 1]
     thrust = m * g * np.sqrt(1.0 + (arm * drag / (theta_y * kappa)) ** 2)
     r = np.sqrt(kappa * thrust / drag)
     return ClosedFormHover(np.array([arm * thrust / (theta_y * r), 0.0, r]), float(thrust))
@@ -112,7 +112,7 @@ def case2_hover(params: MonospinnerParams) -> ClosedFormHover:
     ``|omega|^2 = f sqrt(l^2 + kappa^2) / K`` and ``f = m g sqrt(l^2 + kappa^2) / kappa``.
     """
     m, g, kappa = params.mass, params.gravity, params.torque_ratio
-    arm, drag = params.prop_position[0], params.drag[1]
+    arm, drag = params.prop_position[0], params.drag_coefficients[1]
     thrust = m * g * np.hypot(arm, kappa) / kappa
     omega = np.sqrt(thrust * np.hypot(arm, kappa) / drag)
     return ClosedFormHover(
@@ -124,7 +124,7 @@ def case2_hover(params: MonospinnerParams) -> ClosedFormHover:
 def case3_hover(params: MonospinnerParams) -> ClosedFormHover:
     """Closed-form hover of case 3: ``omega = (0, 0, sqrt(kappa f / K_zz))``, ``f = m g``."""
     thrust = params.mass * params.gravity
-    r = np.sqrt(params.torque_ratio * thrust / params.drag[2])
+    r = np.sqrt(params.torque_ratio * thrust / params.drag_coefficients[2])
     return ClosedFormHover(np.array([0.0, 0.0, r]), float(thrust))
 
 

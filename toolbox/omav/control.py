@@ -160,7 +160,7 @@ class GeometricController:
             - 2.0 * g.position_damping * wp * e_v
             - wp**2 * (e_p + g.position_integral_gain * self.position_integral)
         )
-        force_e = par.mass_kg * (a_cmd + np.array([0.0, 0.0, par.gravity_m_s2]))
+        force_e = par.mass * (a_cmd + np.array([0.0, 0.0, par.gravity]))
         force_b = rotation.T @ force_e
 
         e_r = attitude_error(rotation, reference.rotation)
@@ -176,6 +176,6 @@ class GeometricController:
             - 2.0 * zeta * wa * e_w
             - wa**2 * (e_r + g.attitude_integral_gain * self.attitude_integral)
         )
-        inertia = par.inertia_kg_m2
+        inertia = par.inertia
         torque_b = inertia @ omega_dot_cmd + np.cross(omega, inertia @ omega)
         return np.concatenate([force_b, torque_b])

@@ -240,7 +240,7 @@ class DefaultMismatch:
         spread = np.clip(rng.standard_normal(N_ROTORS), -3.0, 3.0) * m.thrust_coefficient_spread
         ratio = np.tile([1.0, m.lower_rotor_thrust_ratio], N_ARMS)
         self.thrust_factors = (1.0 + spread) * ratio
-        self.servo_offsets = rng.standard_normal(N_ARMS) * m.servo_offset_std_rad
+        self.servo_offsets = rng.standard_normal(N_ARMS) * m.servo_offset_std
         self._p = params.vector()
         self.reset()
 
@@ -258,17 +258,17 @@ class DefaultMismatch:
             self.servo = tilt_cmd.copy()
             self.arm = tilt_cmd.copy()
             return
-        if m.motor_time_constant_s > 0.0:
-            self.thrust += (1.0 - np.exp(-dt / m.motor_time_constant_s)) * (f_cmd - self.thrust)
+        if m.motor_time_constant > 0.0:
+            self.thrust += (1.0 - np.exp(-dt / m.motor_time_constant)) * (f_cmd - self.thrust)
         else:
             self.thrust = f_cmd.copy()
-        if m.servo_time_constant_s > 0.0:
-            step = (1.0 - np.exp(-dt / m.servo_time_constant_s)) * (tilt_cmd - self.servo)
+        if m.servo_time_constant > 0.0:
+            step = (1.0 - np.exp(-dt / m.servo_time_constant)) * (tilt_cmd - self.servo)
         else:
             step = tilt_cmd - self.servo
-        reach = self.params.tilt_rate_max_rad_s * dt
+        reach = self.params.tilt_rate_max * dt
         self.servo = self.servo + np.clip(step, -reach, reach)
-        half = 0.5 * m.servo_backlash_rad
+        half = 0.5 * m.servo_backlash
         self.arm = np.clip(self.arm, self.servo - half, self.servo + half)
 
     def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:

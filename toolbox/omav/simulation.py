@@ -174,7 +174,7 @@ def simulate(
     history = None
     u = np.zeros(N_ACTUATORS)
     logs: dict[str, list] = {key: [] for key in SimulationLog.__dataclass_fields__}
-    gravity = np.array([0.0, 0.0, params.gravity_m_s2])
+    gravity = np.array([0.0, 0.0, params.gravity])
 
     for k in range(n_steps):
         t = k * dt
@@ -187,7 +187,7 @@ def simulate(
                 v_hat = v_hat + config.filter_beta * residual / (mocap_every * dt)
         if k % control_every == 0:
             omega_meas = x[10:13] + config.gyro_noise_rad_s * rng.standard_normal(3)
-            accel_meas = wrench_true[0:3] / params.mass_kg
+            accel_meas = wrench_true[0:3] / params.mass
             accel_meas = accel_meas + config.accel_noise_m_s2 * rng.standard_normal(3)
             reference = trajectory.sample(t)
             wrench_des = controller(reference, p_hat, v_hat, rot_hat, omega_meas, dt_control)

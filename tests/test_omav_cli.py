@@ -5,7 +5,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from omnispin.solvers.allocation import PinvAllocator, actuation
-from omnispin.solvers.codegen import compile_shared
+from omnispin.solvers.codegen import compile_c
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.omav.params import OmavParams
 
@@ -76,7 +76,7 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     source, header, param_header = (Path(f) for f in out["files"])
     assert header.exists() and "omav_pinv_allocation_params" in param_header.read_text()
-    library = compile_shared(source, tmp_path / "alloc.so")
+    library = compile_c([source], "alloc", directory=tmp_path)
     compiled = ca.external(out["function"], str(library))
     params = OmavParams.reference()
     allocator = PinvAllocator(params)

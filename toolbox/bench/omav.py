@@ -24,7 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
-from omnispin.solvers.codegen import compile_shared, generate_c
+from omnispin.solvers.codegen import compile_c, generate_c
 from omnispin.toolbox.omav.params import OmavParams
 
 
@@ -41,7 +41,7 @@ def compile_pinv(directory: Path) -> ca.Function:
     """Generate C for the pseudo-inverse allocation, compile it with gcc and load it."""
     function = pinv_allocation()
     source = generate_c(function, directory)[0]
-    library = compile_shared(source, directory / f"{function.name()}.so")
+    library = compile_c([source], function.name(), directory=directory)
     return ca.external(function.name(), str(library))
 
 
@@ -80,11 +80,9 @@ def _native_median(function: ca.Function, directory: Path, wrench: np.ndarray,
         f"#define OMAV_SZ_ARG {sizes[0]}\n#define OMAV_SZ_RES {sizes[1]}\n"
         f"#define OMAV_SZ_IW {sizes[2]}\n#define OMAV_SZ_W {sizes[3]}\n" + _NATIVE_DRIVER
     )
-    binary = directory / "driver"
-    subprocess.run(
-        ["gcc", "-O2", "-o", str(binary), str(driver), str(directory / "omav_pinv_allocation.c"),
-         "-lm"],
-        check=True, capture_output=True,
+    binary = compile_c(
+        [driver, directory / "omav_pinv_allocation.c"], "driver", shared=False,
+        include=[directory], directory=directory,
     )
     stdin = " ".join(f"{v:.17g}" for v in [*p_vec, *wrench])
     out = subprocess.run([str(binary)], input=stdin, capture_output=True, text=True, check=True)

@@ -56,10 +56,10 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.solvers.codegen import LANES, compile_library, simd_body
 from omnispin.symbolic.monospinner import N_PARAMETERS, inertial_dynamics
 from omnispin.symbolic.rotations import quaternion_to_rotation
 from omnispin.toolbox.monospinner.control import MEASURED_STATES, ControllerDesign
-from omnispin.toolbox.monospinner.kernel import LANES, compile_library, simd_body
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm

@@ -1,0 +1,112 @@
+"""Named layouts of flat vectors: states, inputs, parameters and loop signals.
+
+A :class:`Layout` gives each named entry of a flat vector its slice, so code takes
+``x[STATE["omega"]]`` instead of ``x[10:13]``. The same slices index NumPy arrays (on their
+last axis with ``x[..., STATE["omega"]]``) and CasADi column vectors.
+
+Examples
+--------
+>>> import numpy as np
+>>> state = Layout(("p", 3), ("v", 3), ("q", 4), ("omega", 3))
+>>> state.size, state["q"]
+(13, slice(6, 10, None))
+>>> x = np.arange(13.0)
+>>> x[state["omega"]]
+array([10., 11., 12.])
+>>> state.pack(p=[0, 0, 1], v=np.zeros(3), q=[1, 0, 0, 0], omega=np.zeros(3))[:4]
+array([0., 0., 1., 0.])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Layout"]
+
+
+class Layout:
+    """Names and sizes of the consecutive blocks of a flat vector.
+
+    Parameters
+    ----------
+    *entries
+        ``(name, size)`` pairs, or bare names for entries of size one, in vector order.
+    """
+
+    def __init__(self, *entries: tuple[str, int] | str) -> None:
+        self._slices: dict[str, slice] = {}
+        start = 0
+        for entry in entries:
+            name, size = (entry, 1) if isinstance(entry, str) else entry
+            if name in self._slices:
+                raise ValueError(f"duplicate layout entry {name!r}")
+            if size < 0:
+                raise ValueError(f"layout entry {name!r} has negative size {size}")
+            self._slices[name] = slice(start, start + size)
+            start += size
+        self.size = start
+
+    @classmethod
+    def from_names(cls, names: Iterable[str]) -> Layout:
+        """A layout of scalar entries, e.g. from a tuple of parameter names."""
+        return cls(*names)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Entry names in vector order."""
+        return tuple(self._slices)
+
+    def __getitem__(self, name: str) -> slice:
+        """Slice of the entry ``name``."""
+        try:
+            return self._slices[name]
+        except KeyError:
+            raise KeyError(f"no entry {name!r} in layout {self.names}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._slices
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{n}:{s.stop - s.start}" for n, s in self._slices.items())
+        return f"Layout({parts})"
+
+    def index(self, name: str) -> int:
+        """Position of a scalar entry."""
+        s = self[name]
+        if s.stop - s.start != 1:
+            raise ValueError(f"layout entry {name!r} is not a scalar")
+        return s.start
+
+    def width(self, name: str) -> int:
+        """Size of the entry ``name``."""
+        s = self[name]
+        return s.stop - s.start
+
+    def split(self, vector: Any) -> dict[str, Any]:
+        """The entries of ``vector`` by name (NumPy: along the last axis; CasADi: rows)."""
+        if isinstance(vector, (ca.SX, ca.MX, ca.DM)):
+            return {name: vector[s] for name, s in self._slices.items()}
+        array = np.asarray(vector)
+        return {name: array[..., s] for name, s in self._slices.items()}
+
+    def pack(self, values: Mapping[str, Any] | None = None, **named: Any) -> np.ndarray:
+        """A NumPy vector from its entries; every entry must be given."""
+        values = {**(values or {}), **named}
+        missing = [name for name in self._slices if name not in values]
+        if missing:
+            raise ValueError(f"missing layout entries {missing}")
+        out = np.empty(self.size)
+        for name, s in self._slices.items():
+            out[s] = np.asarray(values[name], dtype=float).ravel()
+        return out
+
+    def vertcat(self, values: Mapping[str, Any]) -> ca.SX | ca.MX:
+        """A CasADi column vector from its entries, in layout order."""
+        return ca.vertcat(*(values[name] for name in self._slices))

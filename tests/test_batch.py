@@ -1,0 +1,54 @@
+"""The compiled batched step runner against CasADi's virtual machine."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from omnispin.solvers.batch import BatchStep, NoiseGroup, flight_keys, normals
+
+
+@pytest.fixture(scope="module")
+def oscillator():
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 1)
+    w = ca.SX.sym("w", 3)
+    k = ca.SX.sym("k")
+    x_next = ca.vertcat(x[0] + 0.01 * x[1], x[1] - 0.01 * p * x[0] + 1e-3 * w[0] + 1e-4 * w[2])
+    step = ca.Function(
+        "oscillator", [x, p, w, k], [x_next, ca.vertcat(w[1], k), ca.norm_2(x_next) < 1.5],
+        {"cse": True, "live_variables": False},
+    )
+    groups = [NoiseGroup("fast", 1), NoiseGroup("slow", 2, 4, 3, 10, salt=0x5BD1E9955BD1E995)]
+    return BatchStep(step, groups, "test_oscillator")
+
+
+def test_compiled_equals_virtual_machine_and_splitting_is_seamless(oscillator):
+    keys = flight_keys(3, np.arange(11))
+    state = np.tile([1.0, 0.0], (11, 1))
+    par = np.linspace(1, 2, 11)[:, None]
+    whole = oscillator.run(state, par, keys, 100)
+    reference = oscillator.run(state, par, keys, 100, backend="casadi")
+    np.testing.assert_allclose(whole.records, reference.records, rtol=0, atol=1e-12)
+    first = oscillator.run(state, par, keys, 40)
+    rest = oscillator.run(first.state, par, keys, 60, tick0=40)
+    np.testing.assert_array_equal(np.concatenate([first.records, rest.records]), whole.records)
+    # the tick counter reaches the step; a slow group holds its sample between draws
+    np.testing.assert_array_equal(whole.records[:, 0, 3], np.arange(100))
+    slow = whole.records[:, 0, 2]
+    index = (np.arange(100) * 4 + 3) // 10
+    for s in np.unique(index):
+        assert np.all(slow[index == s] == slow[index == s][0])
+        assert slow[index == s][0] == pytest.approx(normals(keys[:1], oscillator.noise[1], s)[0, 0])
+
+
+def test_a_flight_stops_when_unhealthy_and_others_go_on(oscillator):
+    keys = flight_keys(0, np.arange(2))
+    state = np.array([[1.0, 0.0], [1.49, 1.0]])  # the second leaves the healthy ball
+    run = oscillator.run(state, np.ones((2, 1)), keys, 50)
+    assert run.alive.tolist() == [True, False]
+    assert np.isnan(run.records[-1, 1, 2:]).all() and np.isfinite(run.records[-1, 0]).all()
+
+
+def test_normals_are_standard_normal():
+    keys = flight_keys(7, np.arange(20000))
+    samples = normals(keys, NoiseGroup("g", 3), 5).ravel()
+    assert abs(samples.mean()) < 0.02 and abs(samples.std() - 1.0) < 0.02

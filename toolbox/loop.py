@@ -1,0 +1,222 @@
+"""The closed loop as blocks, shared by every vehicle (thesis Fig. 5.2).
+
+One control step of a flight calls the blocks in this order::
+
+    estimate    = estimator(measurement)                       sensor data -> state estimate
+    command     = controller(reference, estimate, dt)          e.g. the desired wrench W_des
+    command     = compensator(command, estimate=..., t=...)    W_des -> W_cmd (identity default)
+    allocation  = allocator(command)                           W_cmd -> actuator command u
+    # then, at every integration step until the next control step:
+    wrench      = plant(u, history, state)                     true actuation h*(u) (5.3)
+    w_dist      = disturbance(t, state)                        contact / external wrench (0)
+    state       = rigid body (7.1) advanced with wrench + w_dist
+
+GP compensation is a compensator, MPC is a controller, contact is a disturbance. What the
+signals hold is the vehicle's business (``omnispin.toolbox.omav.loop`` documents the Omav's
+layouts); the protocols below fix how blocks are called.
+
+**Any block may be a Python callable or a CasADi block.** A Python block is called as the
+protocol says and may keep its own state; an object with ``reset()`` is reset when a flight
+starts. A :class:`CasadiBlock` is a CasADi Function with explicit state and parameters,
+
+    ``(signal_1, ..., signal_n, state, params) -> (output_1, ..., output_m, state_next)``,
+
+with its initial state and numeric parameters. Python loops call it through
+:class:`BlockRunner`; loops made only of CasADi blocks are composed into one step Function
+and compiled for batches of flights (:mod:`omnispin.solvers.batch`).
+
+Examples
+--------
+A compensator that adds a constant torque, as a CasADi block:
+
+>>> import casadi as ca
+>>> import numpy as np
+>>> w = ca.SX.sym("W_des", 6)
+>>> s = ca.SX.sym("state", 0)
+>>> c = ca.SX.sym("params", 6)
+>>> torque = np.array([0, 0, 0, 0, 0, 0.1])
+>>> offset = CasadiBlock(ca.Function("offset", [w, s, c], [w + c, s]), params=torque)
+>>> wrench_cmd, = BlockRunner(offset)(np.zeros(6))
+>>> wrench_cmd.tolist()
+[0.0, 0.0, 0.0, 0.0, 0.0, 0.1]
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "Allocator",
+    "BlockRunner",
+    "BlockTimer",
+    "CasadiBlock",
+    "Compensator",
+    "Controller",
+    "Disturbance",
+    "Estimator",
+    "Plant",
+    "reset_block",
+]
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """Sensor data of one control step to the state estimate."""
+
+    def __call__(self, measurement: Any) -> Any:
+        """Return the estimate after ``measurement``."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Reference and estimate to the command (the Omav's desired wrench ``W_des^B``)."""
+
+    def __call__(self, reference: Any, estimate: Any, dt: float) -> np.ndarray:
+        """Return the command for a control period of ``dt`` seconds."""
+        ...
+
+
+@runtime_checkable
+class Compensator(Protocol):
+    """Desired to commanded wrench, ``W_des -> W_cmd = W_des + dW`` (5.15)."""
+
+    def __call__(self, wrench_des: np.ndarray, **context: Any) -> np.ndarray:
+        """Return ``W_cmd``; ``context`` may hold ``estimate`` and ``t``."""
+        ...
+
+
+@runtime_checkable
+class Allocator(Protocol):
+    """Commanded wrench to actuator commands, ``u = sat(n(W_cmd))`` (5.8), with a status."""
+
+    def __call__(self, wrench_cmd: np.ndarray) -> Any:
+        """Return a result with the command ``u`` and a ``status``."""
+        ...
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """The true actuation: body wrench from the command, its history and the state (5.3)."""
+
+    def __call__(self, u: np.ndarray, history: Any, state: np.ndarray) -> np.ndarray:
+        """Return the wrench acting over the next integration step."""
+        ...
+
+
+@runtime_checkable
+class Disturbance(Protocol):
+    """External wrench on the rigid body (contact, wind), ``w_dist`` of (7.1), body frame."""
+
+    def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
+        """Return ``(f_dist^B, tau_dist^B)`` acting over the next integration step."""
+        ...
+
+
+def reset_block(block: Any) -> None:
+    """Call ``block.reset()`` if the block has one."""
+    reset = getattr(block, "reset", None)
+    if callable(reset):
+        reset()
+
+
+@dataclass(frozen=True)
+class CasadiBlock:
+    """A loop block as a CasADi Function with explicit state and parameters.
+
+    Attributes
+    ----------
+    function
+        ``(signal_1, ..., signal_n, state, params) -> (output_1, ..., output_m,
+        state_next)``; ``state`` and ``params`` are column vectors (possibly empty).
+    state0
+        Initial state (defaults to zeros of the Function's state size).
+    params
+        Numeric parameters (defaults to zeros of the Function's parameter size).
+    """
+
+    function: ca.Function
+    state0: np.ndarray | None = None
+    params: np.ndarray | None = None
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        f = self.function
+        if f.n_in() < 2 or f.n_out() < 1:
+            raise ValueError(
+                f"CasADi block {f.name()!r} must be (signals..., state, params) -> "
+                "(outputs..., state_next)"
+            )
+        n_state = f.numel_in(f.n_in() - 2)
+        if f.numel_out(f.n_out() - 1) != n_state:
+            raise ValueError(
+                f"CasADi block {f.name()!r}: state_next has {f.numel_out(f.n_out() - 1)} "
+                f"entries, state has {n_state}"
+            )
+        for attr, size in (("state0", n_state), ("params", f.numel_in(f.n_in() - 1))):
+            value = getattr(self, attr)
+            value = np.zeros(size) if value is None else np.asarray(value, float).ravel()
+            if value.size != size:
+                raise ValueError(f"CasADi block {f.name()!r}: {attr} must have {size} entries")
+            object.__setattr__(self, attr, value)
+        if not self.name:
+            object.__setattr__(self, "name", f.name())
+
+    @property
+    def n_signals(self) -> int:
+        """Number of signal inputs (without state and params)."""
+        return self.function.n_in() - 2
+
+    def with_params(self, params: np.ndarray) -> CasadiBlock:
+        """The same block with other numeric parameters (e.g. another plant draw)."""
+        return CasadiBlock(self.function, self.state0, params, self.name)
+
+
+class BlockRunner:
+    """Calls a :class:`CasadiBlock` from Python, keeping its state between calls.
+
+    ``runner(*signals)`` returns the block's outputs as a list of NumPy arrays (column
+    vectors flattened) and stores ``state_next``; ``reset()`` restores ``state0``.
+    """
+
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block = block
+        self.reset()
+
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self.state = self.block.state0.copy()
+
+    def __call__(self, *signals: Any) -> list[np.ndarray]:
+        """Evaluate one step of the block."""
+        out = self.block.function(*signals, self.state, self.block.params)
+        if not isinstance(out, (list, tuple)):
+            out = [out]
+        arrays = [np.asarray(o, dtype=float).ravel(order="F") for o in out]
+        self.state = arrays[-1]
+        return arrays[:-1]
+
+
+class BlockTimer:
+    """Wall-clock seconds spent in each named block, per control step."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.samples: dict[str, list[float]] = {name: [] for name in names}
+
+    def call(self, name: str, block: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """Call ``block`` and record its duration under ``name``."""
+        start = time.perf_counter()
+        out = block(*args, **kwargs)
+        self.samples[name].append(time.perf_counter() - start)
+        return out
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Recorded durations per block [s]."""
+        return {name: np.asarray(values) for name, values in self.samples.items()}

@@ -128,8 +128,9 @@ class BatchRun:
     alive
         Whether each flight stayed finite and healthy, (B,).
     records
-        ``(x, y)`` after every ``stride``-th tick, (R, B, NX + NY); ``y`` is NaN once a
-        flight has stopped.
+        ``(x, y)`` after every ``stride``-th tick, (R, B, NX + NY), or ``y`` alone (R, B, NY)
+        when the run was asked not to record the state; ``y`` is NaN once a flight has
+        stopped.
     """
 
     state: np.ndarray
@@ -204,7 +205,7 @@ class BatchStep:
         lib = compile_library(source, self.name)
         run = lib.omnispin_batch_run
         i64, ptr = ctypes.c_int64, ctypes.c_void_p
-        run.argtypes = [i64, i64, i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
+        run.argtypes = [i64, i64, i64, i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
         run.restype = None
         return run
 
@@ -222,6 +223,7 @@ class BatchStep:
         tick0: int = 0,
         stride: int = 1,
         alive: np.ndarray | None = None,
+        record_state: bool = True,
         backend: str = "c",
     ) -> BatchRun:
         """Advance B flights by ``n_ticks`` ticks.
@@ -242,6 +244,8 @@ class BatchStep:
             Record every ``stride``-th tick; 0 records nothing.
         alive
             Which flights are still running (B,); all by default.
+        record_state
+            Record the loop state with each ``y`` (default) or ``y`` alone.
         backend
             ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's virtual machine).
         """
@@ -252,15 +256,17 @@ class BatchStep:
         keys = np.ascontiguousarray(np.asarray(keys, dtype=np.uint64).reshape(n))
         ok = np.ones(n, np.int32) if alive is None else np.asarray(alive, np.int32).copy()
         n_rec = n_ticks // stride if stride > 0 else 0
-        rec = np.full((max(n_rec, 1), n, self.nx + self.ny), np.nan)
+        nxr = self.nx if record_state else 0
+        rec = np.full((max(n_rec, 1), n, nxr + self.ny), np.nan)
         if backend == "c":
             salts = np.array([g.salt for g in self.noise] or [0], dtype=np.uint64)
             self._kernel(
-                n, n_ticks, tick0, stride, state.ctypes.data, par.ctypes.data,
-                keys.ctypes.data, salts.ctypes.data, ok.ctypes.data, rec.ctypes.data,
+                n, n_ticks, tick0, stride, int(record_state), state.ctypes.data,
+                par.ctypes.data, keys.ctypes.data, salts.ctypes.data, ok.ctypes.data,
+                rec.ctypes.data,
             )  # fmt: skip
         elif backend == "casadi":
-            self._run_casadi(state, par, keys, ok, rec, tick0, n_ticks, stride)
+            self._run_casadi(state, par, keys, ok, rec, tick0, n_ticks, stride, nxr)
         else:
             raise ValueError(f"backend must be 'c' or 'casadi', got {backend!r}")
         return BatchRun(state=state, alive=ok.astype(bool), records=rec[:n_rec])
@@ -281,6 +287,7 @@ class BatchStep:
         tick0: int,
         n_ticks: int,
         stride: int,
+        nxr: int,
     ) -> None:
         n = state.shape[0]
         f = self.step.map(n)
@@ -294,5 +301,5 @@ class BatchStep:
             state[live] = x_next[:, live].T
             if stride and (k + 1) % stride == 0:
                 ri = (k + 1) // stride - 1
-                rec[ri, :, : self.nx] = state
-                rec[ri, :, self.nx :] = np.where(live[:, None], y.T, np.nan)
+                rec[ri, :, :nxr] = state[:, :nxr]
+                rec[ri, :, nxr:] = np.where(live[:, None], y.T, np.nan)

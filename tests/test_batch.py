@@ -31,6 +31,8 @@ def test_compiled_equals_virtual_machine_and_splitting_is_seamless(oscillator):
     first = oscillator.run(state, par, keys, 40)
     rest = oscillator.run(first.state, par, keys, 60, tick0=40)
     np.testing.assert_array_equal(np.concatenate([first.records, rest.records]), whole.records)
+    alone = oscillator.run(state, par, keys, 100, record_state=False)
+    np.testing.assert_array_equal(alone.records, whole.records[:, :, 2:])
     # the tick counter reaches the step; a slow group holds its sample between draws
     np.testing.assert_array_equal(whole.records[:, 0, 3], np.arange(100))
     slow = whole.records[:, 0, 2]

@@ -76,10 +76,13 @@ static inline int64_t nonfinite(double v) {
 }
 
 /* Advances n flights by n_ticks steps from tick0; arrays are row-major per flight.
-   rec (n_records x n x (NX + NY)) receives (x, y) after every stride-th step. */
+   rec (n_records x n x width) receives (x, y) after every stride-th step, or y alone when
+   with_state is 0 (width NX + NY or NY). */
 void omnispin_batch_run(int64_t n, int64_t n_ticks, int64_t tick0, int64_t stride,
-                        double *state, const double *par, const uint64_t *keys,
-                        const uint64_t *salts, int32_t *alive, double *rec) {
+                        int64_t with_state, double *state, const double *par,
+                        const uint64_t *keys, const uint64_t *salts, int32_t *alive,
+                        double *rec) {
+  int64_t nxr = with_state ? NX : 0, width = nxr + NY;
   int64_t nb = (n + LANES - 1) / LANES;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t b = 0; b < nb; ++b) {
@@ -116,9 +119,9 @@ void omnispin_batch_run(int64_t n, int64_t n_ticks, int64_t tick0, int64_t strid
         for (int l = 0; l < LANES; ++l) {
           int64_t i = b * LANES + l;
           if (i >= n) break;
-          double *dst = rec + (ri * n + i) * (NX + NY);
-          for (int j = 0; j < NX; ++j) dst[j] = x[j * LANES + l];
-          for (int j = 0; j < NY; ++j) dst[NX + j] = ok[l] ? y[j * LANES + l] : NAN;
+          double *dst = rec + (ri * n + i) * width;
+          for (int j = 0; j < nxr; ++j) dst[j] = x[j * LANES + l];
+          for (int j = 0; j < NY; ++j) dst[nxr + j] = ok[l] ? y[j * LANES + l] : NAN;
         }
       }
     }

@@ -23,13 +23,21 @@ split), so the drag torques of each pair cancel and the linear map is exact; onl
 
 Statuses: ``"exact"`` when ``||h(u) - W_cmd|| <= EXACT_TOL * max(1, ||W_cmd||)``,
 ``"saturated"`` when the bounds prevent that (the returned ``u`` is the method's best
-bounded solution), ``"infeasible"`` when no solution could be computed (non-finite wrench
-command or solver failure); ``u`` then falls back to the previous command or to idle thrust
-at zero tilt. ``u`` is never NaN.
+bounded solution), ``"rate_limited"`` when the servo rate limit changed a tilt (pinv and NLP
+with a control period ``dt``), ``"infeasible"`` when no solution could be computed
+(non-finite wrench command or solver failure); ``u`` then falls back to the previous command
+or to idle thrust at zero tilt. ``u`` is never NaN. A least-error solution (QP, NLP) is never
+worse than the saturated pseudo-inverse's: that allocation is the solvers' first candidate.
+
+The allocators take the vehicle as its parameter vector (layout
+:data:`omnispin.symbolic.omav.PARAMETERS`) or any object with a ``vector()`` method, such as
+:class:`omnispin.toolbox.omav.OmavParams`. :data:`ALLOCATORS` is the registry the simulator
+and the command line read.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -38,22 +46,43 @@ import casadi as ca
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
+from omnispin.symbolic.block import CasadiBlock
 from omnispin.symbolic.omav import (
+    ACTUATORS,
     N_ACTUATORS,
     N_ARMS,
     N_DECOMPOSED,
     N_PARAMETERS,
     N_ROTORS,
+    PARAMETER,
     Params,
     actuation_map,
     actuation_wrench,
     decomposed_matrix,
+    parameter_vector,
 )
-from omnispin.toolbox.omav.params import OmavParams
+from omnispin.symbolic.omav_loop import (
+    ALLOCATION_STATUS,
+    ALLOCATOR_PARAMETERS,
+    ALLOCATOR_STATE,
+    EXACT_TOL,
+    pinv_allocator,
+)
 
-#: Relative tolerance on the wrench error for the status ``"exact"``.
-EXACT_TOL = 1e-6
-STATUSES = ("exact", "saturated", "infeasible")
+__all__ = [
+    "ALLOCATORS",
+    "AllocationResult",
+    "NLPAllocator",
+    "PinvAllocator",
+    "QPAllocator",
+    "actuation",
+    "allocate_pinv",
+    "make_allocator",
+    "pinv_allocation",
+    "status_name",
+]
+
+STATUSES = ("exact", "saturated", "rate_limited", "infeasible")
 
 
 @dataclass(frozen=True)
@@ -63,19 +92,46 @@ class AllocationResult:
     u: np.ndarray  #: actuator commands: 12 rotor thrusts [N], 6 tilt angles [rad]
     wrench_achieved: np.ndarray  #: h(u), the wrench the commands produce under (5.2)
     wrench_error: float  #: ||h(u) - W_cmd||_2 over (N, N m)
-    status: str  #: "exact", "saturated" or "infeasible"
+    status: str  #: one of :data:`STATUSES`
     method: str  #: "pinv", "qp" or "nlp"
     message: str = ""  #: what happened when the status is not "exact"
+    #: the method's own solution before the final clipping to the bounds (for checks)
+    unclipped: np.ndarray | None = None
 
 
-def actuation(u: np.ndarray, params: OmavParams) -> np.ndarray:
+def status_name(code: int) -> str:
+    """The status of an allocation status code (bits of ``ALLOCATION_STATUS``)."""
+    code = int(code)
+    if code & ALLOCATION_STATUS["infeasible"]:
+        return "infeasible"
+    if code & ALLOCATION_STATUS["rate_limited"]:
+        return "rate_limited"
+    if code & ALLOCATION_STATUS["saturated"]:
+        return "saturated"
+    return "exact"
+
+
+class _Bounds:
+    """The actuator bounds of a parameter vector."""
+
+    def __init__(self, p: np.ndarray) -> None:
+        named = {name: float(p[PARAMETER.index(name)]) for name in PARAMETER.names}
+        self.thrust_min = named["thrust_min"]
+        self.thrust_max = named["thrust_max"]
+        self.tilt_min = named["tilt_min"]
+        self.tilt_max = named["tilt_max"]
+        self.tilt_rate_max = named["tilt_rate_max"]
+        self.arm_length = named["arm_length"]
+
+
+def actuation(u: np.ndarray, params: object) -> np.ndarray:
     """Evaluate the actuation map ``h(u)`` (5.2) numerically."""
-    return np.asarray(actuation_map()(u, params.vector())).ravel()
+    return np.asarray(actuation_map()(u, parameter_vector(params))).ravel()
 
 
-def decomposed(params: OmavParams) -> np.ndarray:
+def decomposed(params: object) -> np.ndarray:
     """The 6 x 12 matrix ``A`` of the decomposed linear map ``W = A v``."""
-    return np.asarray(decomposed_matrix()(params.vector()))
+    return np.asarray(decomposed_matrix()(parameter_vector(params)))
 
 
 def actuators_from_decomposed(v: np.ndarray) -> np.ndarray:
@@ -96,23 +152,30 @@ def decomposed_from_actuators(u: np.ndarray) -> np.ndarray:
     return np.column_stack([thrust * np.cos(tilt), thrust * np.sin(tilt)]).ravel()
 
 
-def saturate(u: np.ndarray, params: OmavParams) -> np.ndarray:
+def saturate(u: np.ndarray, params: object) -> np.ndarray:
     """The saturation ``sat(.)`` of (5.8): clip thrusts and tilt angles to their bounds."""
+    b = _Bounds(parameter_vector(params))
     return np.concatenate(
         [
-            np.clip(u[:N_ROTORS], params.thrust_min, params.thrust_max),
-            np.clip(u[N_ROTORS:], params.tilt_min, params.tilt_max),
+            np.clip(u[ACTUATORS["f"]], b.thrust_min, b.thrust_max),
+            np.clip(u[ACTUATORS["alpha"]], b.tilt_min, b.tilt_max),
         ]
     )
 
 
-def idle_command(params: OmavParams) -> np.ndarray:
+def idle_command(params: object) -> np.ndarray:
     """Idle thrust on every rotor at zero tilt, the fallback of an infeasible allocation."""
-    return np.concatenate([np.full(N_ROTORS, params.thrust_min), np.zeros(N_ARMS)])
+    b = _Bounds(parameter_vector(params))
+    return np.concatenate([np.full(N_ROTORS, b.thrust_min), np.zeros(N_ARMS)])
 
 
 def _result(
-    u: np.ndarray, wrench: np.ndarray, params: OmavParams, method: str, message: str = ""
+    u: np.ndarray,
+    wrench: np.ndarray,
+    params: object,
+    method: str,
+    message: str = "",
+    unclipped: np.ndarray | None = None,
 ) -> AllocationResult:
     achieved = actuation(u, params)
     error = float(np.linalg.norm(achieved - wrench))
@@ -120,11 +183,11 @@ def _result(
     status = "exact" if exact else "saturated"
     if status == "saturated" and not message:
         message = "the wrench command is not achievable within the actuator bounds"
-    return AllocationResult(u, achieved, error, status, method, message)
+    return AllocationResult(u, achieved, error, status, method, message, unclipped)
 
 
 def _infeasible(
-    wrench: np.ndarray, params: OmavParams, method: str, message: str, fallback: np.ndarray | None
+    wrench: np.ndarray, params: object, method: str, message: str, fallback: np.ndarray | None
 ) -> AllocationResult:
     u = idle_command(params) if fallback is None else saturate(np.asarray(fallback), params)
     achieved = actuation(u, params)
@@ -161,20 +224,31 @@ def pinv_allocation() -> ca.Function:
 class _Allocator:
     """Common entry point: a wrench command that is not six finite numbers is ``infeasible``.
 
-    Subclasses set ``method``, ``params`` and ``previous`` (the last command, or ``None``) and
-    implement ``_allocate`` for a valid wrench command.
+    Subclasses set ``method``, call :meth:`_setup` and implement ``_allocate`` for a valid
+    wrench command; ``previous`` is the last command or ``None``.
     """
 
     method: str
-    params: OmavParams
     previous: np.ndarray | None
+
+    def _setup(self, params: object) -> None:
+        self.params = params
+        self.p = parameter_vector(params)
+        self.bounds = _Bounds(self.p)
+        self.matrix = decomposed(self.p)
+        self.pinv = np.linalg.pinv(self.matrix)
+        self.previous = None
+
+    def reset(self) -> None:
+        """Forget the previous command."""
+        self.previous = None
 
     def __call__(self, wrench: np.ndarray) -> AllocationResult:
         """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
         wrench = np.asarray(wrench, dtype=float).ravel()
         if wrench.shape != (6,) or not bool(np.all(np.isfinite(wrench))):
             return _infeasible(
-                wrench, self.params, self.method,
+                wrench, self.p, self.method,
                 "the wrench command must be six finite numbers", self.previous,
             )
         return self._allocate(wrench)
@@ -182,27 +256,96 @@ class _Allocator:
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         raise NotImplementedError
 
+    def _least_error_guard(
+        self, candidate: np.ndarray | None, wrench: np.ndarray, weights: np.ndarray
+    ) -> tuple[np.ndarray | None, bool]:
+        """The better of a solver's candidate and the saturated pseudo-inverse, by weighted error.
+
+        The pseudo-inverse allocation is feasible for every least-error problem here, so a
+        solver that stopped at a worse point (e.g. for a wrench of 1e30) is overruled by it.
+        Returns the command and whether the pseudo-inverse's was taken.
+        """
+        fallback = saturate(actuators_from_decomposed(self.pinv @ wrench), self.p)
+
+        def cost(u: np.ndarray) -> float:
+            r = actuation(u, self.p) - wrench
+            return float(r @ (weights * r))
+
+        if candidate is None or cost(fallback) < cost(candidate):
+            return fallback, True
+        return candidate, False
+
 
 class PinvAllocator(_Allocator):
-    """The pseudo-inverse allocation ``sat(n(W))`` of (5.8) with ``A^+`` computed once."""
+    """The pseudo-inverse allocation ``sat(n(W))`` of (5.8) with ``A^+`` computed once.
+
+    With a control period ``dt`` the saturation also limits each tilt change to
+    ``tilt_rate_max * dt`` (status ``"rate_limited"``), so the commands respect the servo's
+    rate. The allocation is the CasADi block
+    :func:`omnispin.symbolic.omav_loop.pinv_allocator` (see :meth:`casadi_block`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> hover = PinvAllocator(omav)(np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0]))
+    >>> hover.status, round(float(hover.u[0]), 4), bool(abs(hover.u[12:]).max() < 1e-12)
+    ('exact', 3.27, True)
+    """
 
     method = "pinv"
 
-    def __init__(self, params: OmavParams) -> None:
-        self.params = params
-        self.matrix = decomposed(params)
-        self.pinv = np.linalg.pinv(self.matrix)
-        self.previous: np.ndarray | None = None
+    def __init__(self, params: object, *, dt: float | None = None) -> None:
+        self._setup(params)
+        self.dt = dt
+        b = self.bounds
+        self.block = CasadiBlock(
+            pinv_allocator(),
+            np.zeros(ALLOCATOR_STATE.size),
+            ALLOCATOR_PARAMETERS.pack(
+                pinv=self.pinv.ravel(order="F"), matrix=self.matrix.ravel(order="F"),
+                thrust_min=b.thrust_min, thrust_max=b.thrust_max, tilt_min=b.tilt_min,
+                tilt_max=b.tilt_max, tilt_reach=b.tilt_rate_max * (dt or 0.0),
+                rate_limit=float(dt is not None),
+            ),
+        )  # fmt: skip
+        self.reset()
+
+    def casadi_block(self) -> CasadiBlock:
+        """The allocation as a CasADi block (fresh state)."""
+        return self.block
+
+    def reset(self) -> None:
+        """Forget the previous command (and the rate limit's reference)."""
+        self.previous = None
+        self._state = self.block.state0.copy()
 
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
-        u = saturate(actuators_from_decomposed(self.pinv @ wrench), self.params)
+        u, code, state = self.block.function(wrench, self._state, self.block.params)
+        self._state = np.asarray(state).ravel()
+        u = np.asarray(u).ravel()
         self.previous = u
-        return _result(u, wrench, self.params, self.method)
+        status = status_name(int(code))
+        result = _result(u, wrench, self.p, self.method)
+        if status == "rate_limited":
+            return dataclasses.replace(
+                result, status=status, message="the servo rate limit changed a tilt command"
+            )
+        return result
 
 
-def allocate_pinv(wrench: np.ndarray, params: OmavParams) -> AllocationResult:
+def allocate_pinv(wrench: np.ndarray, params: object) -> AllocationResult:
     """Allocate a wrench command with the pseudo-inverse mapping ``sat(n(W))`` of (5.8)."""
     return PinvAllocator(params)(wrench)
+
+
+def _wrench_weights(weights: np.ndarray | None, bounds: _Bounds) -> np.ndarray:
+    """Weights ``S`` of the wrench error: given, or torques weighted by ``1/arm_length^2``."""
+    if weights is None:
+        torque = 1.0 / bounds.arm_length**2
+        weights = np.array([1.0, 1.0, 1.0, torque, torque, torque])
+    return np.asarray(weights, dtype=float)
 
 
 def polygon_normals(sides: int) -> np.ndarray:
@@ -239,7 +382,7 @@ class QPAllocator(_Allocator):
 
     def __init__(
         self,
-        params: OmavParams,
+        params: object,
         *,
         tilt_weight: float = 1.0,
         solver: str = "osqp",
@@ -254,23 +397,17 @@ class QPAllocator(_Allocator):
             )
         if polygon_sides < 4:
             raise ValueError("polygon_sides must be >= 4")
-        self.params = params
+        self._setup(params)
         self.tilt_weight = float(tilt_weight)
         self.solver = solver
         self.regularization = float(regularization)
         self.tolerance = float(tolerance)
-        self.matrix = decomposed(params)
-        self.pinv = np.linalg.pinv(self.matrix)
-        if wrench_weights is None:
-            torque_weight = 1.0 / params.arm_length**2
-            wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
-        self.wrench_weights = np.asarray(wrench_weights, dtype=float)
+        self.wrench_weights = _wrench_weights(wrench_weights, self.bounds)
         normals = polygon_normals(polygon_sides)
         self._upper_rows = sp.block_diag([normals] * N_ARMS, format="csc")
         self._upper_bound = np.full(
-            N_ARMS * polygon_sides, 2.0 * params.thrust_max * np.cos(np.pi / polygon_sides)
+            N_ARMS * polygon_sides, 2.0 * self.bounds.thrust_max * np.cos(np.pi / polygon_sides)
         )
-        self.previous: np.ndarray | None = None
         self._warm: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -298,7 +435,6 @@ class QPAllocator(_Allocator):
         return np.asarray(solution.x, dtype=float)
 
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
-        params = self.params
         if self.previous is not None:
             ref_tilt = self.previous[N_ROTORS:]
         else:
@@ -310,9 +446,10 @@ class QPAllocator(_Allocator):
         effort = sp.identity(N_DECOMPOSED, format="csc") + self.tilt_weight * penalty
         lower_rows = sp.block_diag([-n[None, :] for n in n_ref], format="csc")
         G = sp.vstack([self._upper_rows, lower_rows], format="csc")  # noqa: N806
-        h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * params.thrust_min)])
+        h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * self.bounds.thrust_min)])
         v = self._solve(2.0 * effort, np.zeros(N_DECOMPOSED), G, h, self.matrix, wrench)
         message = ""
+        unclipped = None if v is None else actuators_from_decomposed(v)
         if v is None:
             weights = sp.diags(self.wrench_weights)
             A = sp.csc_matrix(self.matrix)  # noqa: N806
@@ -320,14 +457,17 @@ class QPAllocator(_Allocator):
             q = -2.0 * (A.T @ (self.wrench_weights * wrench))
             v = self._solve(sp.csc_matrix(P), np.asarray(q).ravel(), G, h)
             message = "infeasible wrench command: minimised the weighted wrench error instead"
-        if v is None:
-            return _infeasible(
-                wrench, params, self.method, f"QP solver {self.solver!r} failed", self.previous
-            )
-        self._warm = v
-        u = saturate(actuators_from_decomposed(v), params)
+            candidate = None if v is None else saturate(actuators_from_decomposed(v), self.p)
+            unclipped = None if v is None else actuators_from_decomposed(v)
+            u, from_pinv = self._least_error_guard(candidate, wrench, self.wrench_weights)
+            if from_pinv:
+                message += " (the saturated pseudo-inverse's error was lower)"
+        else:
+            u = saturate(unclipped, self.p)
+        if v is not None:
+            self._warm = v
         self.previous = u
-        return _result(u, wrench, params, self.method, message)
+        return _result(u, wrench, self.p, self.method, message, unclipped)
 
 
 @cache
@@ -398,7 +538,7 @@ class NLPAllocator(_Allocator):
 
     def __init__(
         self,
-        params: OmavParams,
+        params: object,
         *,
         tilt_weight: float = 1.0,
         dt: float | None = None,
@@ -409,34 +549,26 @@ class NLPAllocator(_Allocator):
     ) -> None:
         if plugin not in ("ipopt", "sqpmethod"):
             raise ValueError("plugin must be 'ipopt' or 'sqpmethod'")
-        self.params = params
+        self._setup(params)
         self.tilt_weight = float(tilt_weight)
         self.dt = dt
         self.equal_split = bool(equal_split)
         self.plugin = plugin
         self.regularization = float(regularization)
-        self.pinv = PinvAllocator(params)
-        if wrench_weights is None:
-            torque_weight = 1.0 / params.arm_length**2
-            wrench_weights = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
-        self.wrench_weights = np.asarray(wrench_weights, dtype=float)
-        self.previous: np.ndarray | None = None
-
-    def reset(self) -> None:
-        """Forget the previous command."""
-        self.previous = None
+        self.wrench_weights = _wrench_weights(wrench_weights, self.bounds)
+        self._unclipped: np.ndarray | None = None
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        params = self.params
-        lower_tilt = np.full(N_ARMS, params.tilt_min)
-        upper_tilt = np.full(N_ARMS, params.tilt_max)
+        b = self.bounds
+        lower_tilt = np.full(N_ARMS, b.tilt_min)
+        upper_tilt = np.full(N_ARMS, b.tilt_max)
         if self.previous is not None and self.dt is not None:
-            reach = params.tilt_rate_max * self.dt
+            reach = b.tilt_rate_max * self.dt
             prev = self.previous[N_ROTORS:]
             lower_tilt = np.maximum(lower_tilt, prev - reach)
             upper_tilt = np.minimum(upper_tilt, prev + reach)
-        lower = np.concatenate([np.full(N_ROTORS, params.thrust_min), lower_tilt])
-        upper = np.concatenate([np.full(N_ROTORS, params.thrust_max), upper_tilt])
+        lower = np.concatenate([np.full(N_ROTORS, b.thrust_min), lower_tilt])
+        upper = np.concatenate([np.full(N_ROTORS, b.thrust_max), upper_tilt])
         return lower, upper
 
     def _solve(
@@ -452,32 +584,60 @@ class NLPAllocator(_Allocator):
         x = np.asarray(result["x"]).ravel()
         if not solver.stats()["success"] or not np.all(np.isfinite(x)):
             return None
+        self._unclipped = x
         return np.clip(x, lower, upper)
 
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
-        params = self.params
         lower, upper = self._bounds()
-        start = self.pinv(wrench).u
+        start = saturate(actuators_from_decomposed(self.pinv @ wrench), self.p)
         ref_tilt = start[N_ROTORS:] if self.previous is None else self.previous[N_ROTORS:]
         x0 = np.clip(start, lower, upper)
         parameters = np.concatenate(
             [
                 wrench,
                 ref_tilt,
-                params.vector(),
+                self.p,
                 [self.tilt_weight],
                 self.wrench_weights,
                 [self.regularization],
             ]
         )
+        self._unclipped = None
         u = self._solve("equality", parameters, x0, lower, upper)
         message = ""
         if u is None:
             u = self._solve("least_error", parameters, x0, lower, upper)
             message = "infeasible wrench command: minimised the weighted wrench error instead"
-        if u is None:
-            return _infeasible(
-                wrench, params, self.method, f"NLP solver {self.plugin!r} failed", self.previous
-            )
+            weights = self.wrench_weights
+
+            def cost(command: np.ndarray) -> float:
+                r = actuation(command, self.p) - wrench
+                return float(r @ (weights * r))
+
+            # the saturated pseudo-inverse, within this step's bounds, is a feasible point
+            if u is None or cost(x0) < cost(u):
+                u = x0
+                message += " (the saturated pseudo-inverse's error was lower)"
         self.previous = u
-        return _result(u, wrench, params, self.method, message)
+        return _result(u, wrench, self.p, self.method, message, self._unclipped)
+
+
+#: The allocations by name, as the simulator and the command line read them.
+ALLOCATORS: dict[str, type[_Allocator]] = {
+    "pinv": PinvAllocator,
+    "qp": QPAllocator,
+    "nlp": NLPAllocator,
+}
+
+
+def make_allocator(name: str, params: object, *, dt: float | None = None) -> _Allocator:
+    """The allocation ``name`` of :data:`ALLOCATORS` for a control period ``dt``.
+
+    The pseudo-inverse and the NLP take ``dt`` for the servo rate limit; the QP has none
+    (its tilt-change penalty keeps consecutive commands close instead).
+    """
+    if name not in ALLOCATORS:
+        raise ValueError(f"unknown allocation {name!r} (known: {', '.join(ALLOCATORS)})")
+    if name == "qp":
+        return QPAllocator(params)
+    return ALLOCATORS[name](params, dt=dt)

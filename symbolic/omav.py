@@ -26,9 +26,11 @@ input, so each is built once and reused for every vehicle.
 from __future__ import annotations
 
 from functools import cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.rotations import (
     inertia_matrix,
     quaternion_rate,
@@ -49,14 +51,22 @@ PARAMETERS: tuple[str, ...] = (
     "tilt_rate_max",  # servo rate limit [rad/s]
 )  # fmt: skip
 N_PARAMETERS = len(PARAMETERS)
+#: Named entries of the parameter vector.
+PARAMETER = Layout.from_names(PARAMETERS)
 
 N_ARMS = 6
 N_ROTORS = 2 * N_ARMS
 N_ACTUATORS = N_ROTORS + N_ARMS
 #: Number of decomposed allocation variables: vertical and lateral force of each arm.
 N_DECOMPOSED = 2 * N_ARMS
-#: Length of the state ``x = (p^E, v^E, q, omega_BE^B)``.
-N_STATES = 13
+
+#: The rigid-body state ``x = (p^E, v^E, q, omega_BE^B)``.
+STATE = Layout(("p", 3), ("v", 3), ("q", 4), ("omega", 3))
+N_STATES = STATE.size
+#: A body wrench ``W^B = (F^B, M^B)``.
+WRENCH = Layout(("F", 3), ("M", 3))
+#: The actuator command ``u``: twelve rotor thrusts (upper, lower rotor of each arm), six tilts.
+ACTUATORS = Layout(("f", N_ROTORS), ("alpha", N_ARMS))
 
 #: Azimuth of each arm in the body xy-plane [rad].
 ARM_AZIMUTHS: np.ndarray = np.arange(N_ARMS) * (np.pi / 3.0)
@@ -68,17 +78,32 @@ class Params:
     """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
 
     def __init__(self, p: ca.SX) -> None:
-        self.mass = p[0]
-        self.inertia = inertia_matrix(p[1:7])
-        self.arm_length = p[7]
-        self.arm_offset_z = p[8]
-        self.kappa = p[9]
-        self.gravity = p[10]
-        self.thrust_min = p[11]
-        self.thrust_max = p[12]
-        self.tilt_min = p[13]
-        self.tilt_max = p[14]
-        self.tilt_rate_max = p[15]
+        named = PARAMETER.split(p)
+        self.mass = named["mass"]
+        self.inertia = inertia_matrix(
+            ca.vertcat(*(named[k] for k in ("I_xx", "I_yy", "I_zz", "I_xy", "I_xz", "I_yz")))
+        )
+        self.arm_length = named["arm_length"]
+        self.arm_offset_z = named["arm_offset_z"]
+        self.kappa = named["kappa"]
+        self.gravity = named["gravity"]
+        self.thrust_min = named["thrust_min"]
+        self.thrust_max = named["thrust_max"]
+        self.tilt_min = named["tilt_min"]
+        self.tilt_max = named["tilt_max"]
+        self.tilt_rate_max = named["tilt_rate_max"]
+
+
+def parameter_vector(params: Any) -> np.ndarray:
+    """The numeric parameter vector of ``params``: an object with ``vector()`` or an array.
+
+    Solvers take the vehicle either way, so they need not know the toolbox's parameter type.
+    """
+    vector = params.vector() if hasattr(params, "vector") else params
+    out = np.asarray(vector, dtype=float).ravel()
+    if out.size != N_PARAMETERS:
+        raise ValueError(f"an Omav parameter vector has {N_PARAMETERS} entries, got {out.size}")
+    return out
 
 
 def arm_axis(i: int) -> ca.DM:
@@ -112,8 +137,9 @@ def actuation_wrench(u: ca.SX, par: Params) -> ca.SX:
     """
     force = ca.SX.zeros(3)
     torque = ca.SX.zeros(3)
+    thrust, tilt = u[ACTUATORS["f"]], u[ACTUATORS["alpha"]]
     for i in range(N_ARMS):
-        f_up, f_low, alpha = u[2 * i], u[2 * i + 1], u[N_ROTORS + i]
+        f_up, f_low, alpha = thrust[2 * i], thrust[2 * i + 1], tilt[i]
         n_i = thrust_direction(i, alpha)
         force += (f_up + f_low) * n_i
         torque += ca.cross(rotor_position(i, par), n_i) * (f_up + f_low)
@@ -163,7 +189,7 @@ def generalized_terms(x: ca.SX, par: Params) -> tuple[ca.SX, ca.SX, ca.SX]:
     rates in B) and the generalized forces are ``(F^E, M^B)``:
     ``M = blkdiag(m I_3, I_B^B)``, ``C = blkdiag(0, [omega x] I_B^B)``, ``g = (m ||g|| e_z, 0)``.
     """
-    omega_B = x[10:13]
+    omega_B = x[STATE["omega"]]
     big_m = ca.diagcat(par.mass * ca.DM.eye(3), par.inertia)
     big_c = ca.diagcat(ca.DM.zeros(3, 3), ca.mtimes(skew(omega_B), par.inertia))
     big_g = ca.vertcat(par.mass * par.gravity * E_Z, ca.DM.zeros(3))
@@ -185,14 +211,14 @@ def rigid_body() -> ca.Function:
     w_dist = ca.SX.sym("w_dist", 6)
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
-    q = x[6:10]
+    q, v, omega = x[STATE["q"]], x[STATE["v"]], x[STATE["omega"]]
     rot = quaternion_to_rotation(q)
-    nu = ca.vertcat(x[3:6], x[10:13])
+    nu = ca.vertcat(v, omega)
     total = wrench + w_dist
-    w_act = ca.vertcat(ca.mtimes(rot, total[0:3]), total[3:6])
+    w_act = ca.vertcat(ca.mtimes(rot, total[WRENCH["F"]]), total[WRENCH["M"]])
     big_m, big_c, big_g = generalized_terms(x, par)
     nu_dot = ca.solve(big_m, w_act - ca.mtimes(big_c, nu) - big_g)
-    x_dot = ca.vertcat(x[3:6], nu_dot[0:3], quaternion_rate(q, x[10:13]), nu_dot[3:6])
+    x_dot = ca.vertcat(v, nu_dot[0:3], quaternion_rate(q, omega), nu_dot[3:6])
     return ca.Function(
         "omav_rigid_body",
         [x, wrench, w_dist, p],
@@ -200,6 +226,24 @@ def rigid_body() -> ca.Function:
         ["x", "W", "w_dist", "p"],
         ["x_dot"],
     )
+
+
+def normalized_quaternion(x: ca.SX) -> ca.SX:
+    """The state ``x`` with its quaternion scaled to unit norm."""
+    q = x[STATE["q"]]
+    parts = STATE.split(x)
+    parts["q"] = q / ca.norm_2(q)
+    return STATE.vertcat(parts)
+
+
+def rk4(x: ca.SX, wrench: ca.SX, w_dist: ca.SX, p: ca.SX, dt: ca.SX | float) -> ca.SX:
+    """Expression of one classical RK4 step of (7.1) with the wrenches held, unit quaternion."""
+    f = rigid_body()
+    k1 = f(x, wrench, w_dist, p)
+    k2 = f(x + 0.5 * dt * k1, wrench, w_dist, p)
+    k3 = f(x + 0.5 * dt * k2, wrench, w_dist, p)
+    k4 = f(x + dt * k3, wrench, w_dist, p)
+    return normalized_quaternion(x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
 
 
 @cache
@@ -214,14 +258,7 @@ def rk4_step() -> ca.Function:
     w_dist = ca.SX.sym("w_dist", 6)
     p = ca.SX.sym("p", N_PARAMETERS)
     dt = ca.SX.sym("dt")
-    f = rigid_body()
-    k1 = f(x, wrench, w_dist, p)
-    k2 = f(x + 0.5 * dt * k1, wrench, w_dist, p)
-    k3 = f(x + 0.5 * dt * k2, wrench, w_dist, p)
-    k4 = f(x + dt * k3, wrench, w_dist, p)
-    x_next = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    q = x_next[6:10]
-    x_next = ca.vertcat(x_next[0:6], q / ca.norm_2(q), x_next[10:13])
+    x_next = rk4(x, wrench, w_dist, p, dt)
     return ca.Function(
         "omav_rk4_step",
         [x, wrench, w_dist, p, dt],

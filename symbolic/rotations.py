@@ -83,3 +83,23 @@ def quaternion_rate(q, omega_B):
         ca.horzcat(-y, x, w),
     )
     return 0.5 * ca.mtimes(big_omega, omega_B)
+
+
+def vee(m):
+    """Inverse of :func:`skew` for a skew-symmetric matrix (the ``vee`` map of (5.4))."""
+    return ca.vertcat(m[2, 1], m[0, 2], m[1, 0])
+
+
+def rotation_exp(phi):
+    """Rotation matrix ``exp([phi x])`` of a rotation vector (Rodrigues' formula).
+
+    Written with ``sin(theta)/theta`` and ``(1 - cos theta)/theta^2 = (sin(theta/2)/(theta/2))^2
+    / 2`` on ``theta = sqrt(|phi|^2 + 1e-300)``, which is exact to rounding at every angle,
+    zero included, without a branch.
+    """
+    theta = ca.sqrt(ca.dot(phi, phi) + 1e-300)
+    a = ca.sin(theta) / theta
+    half = ca.sin(0.5 * theta) / (0.5 * theta)
+    b = 0.5 * half * half
+    k = skew(phi)
+    return ca.DM.eye(3) + a * k + b * ca.mtimes(k, k)

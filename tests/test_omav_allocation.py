@@ -97,16 +97,55 @@ def test_qp_tilt_penalty_matches_weighted_pseudo_inverse(omav, rng):
     assert result.status == "exact"
 
 
-def test_qp_respects_bounds_exactly(omav, rng):
-    qp = QPAllocator(omav)
+@pytest.mark.parametrize("method", ["qp", "nlp"])
+def test_solvers_own_solutions_respect_the_bounds(omav, rng, method):
+    """The solver's solution before the final clipping is within the bounds (to 1e-7 N).
+
+    Many of these wrenches are infeasible, so the bounds are active: a wrong polygon or a
+    missing constraint shows in the unclipped solution.
+    """
+    allocator = QPAllocator(omav) if method == "qp" else NLPAllocator(omav)
+    active = 0
     for _ in range(30):
         wrench = rng.uniform(-60, 60, 6) * [1, 1, 1, 0.1, 0.1, 0.1] + [0, 0, 40, 0, 0, 0]
-        result = qp(wrench)
-        thrust = result.u[:12]
-        assert np.all(thrust >= omav.thrust_min) and np.all(thrust <= omav.thrust_max)
-        assert np.all(np.abs(result.u[12:]) <= np.pi)
+        result = allocator(wrench)
+        raw = result.unclipped
+        assert raw is not None and np.all(np.isfinite(raw))
+        thrust = raw[:12]
+        assert np.all(thrust >= omav.thrust_min - 1e-7) and np.all(thrust <= omav.thrust_max + 1e-7)
+        assert np.all(np.abs(raw[12:]) <= np.pi + 1e-9)
         assert result.status in ("exact", "saturated")
-        assert np.all(np.isfinite(result.u))
+        active += int(np.max(thrust) > omav.thrust_max - 1e-3)
+    assert active >= 5  # the test exercised the upper thrust bound
+
+
+@pytest.mark.parametrize("method", ["qp", "nlp"])
+def test_absurd_wrench_is_no_worse_than_the_pseudo_inverse(omav, method):
+    allocator = QPAllocator(omav) if method == "qp" else NLPAllocator(omav)
+    for wrench in (np.array([1e30, 0, 0, 0, 0, 0]), np.array([0, 0, 1e8, 0, 3e7, 0])):
+        result = allocator(wrench)
+        assert result.status == "saturated" and np.all(np.isfinite(result.u))
+        weights = allocator.wrench_weights
+        pinv = allocate_pinv(wrench, omav)
+
+        def cost(u, wrench=wrench, weights=weights):
+            r = actuation(u, omav) - wrench
+            return r @ (weights * r)
+
+        assert cost(result.u) <= cost(pinv.u) * (1 + 1e-12)
+
+
+def test_pinv_rate_limit_bounds_every_tilt_change(omav):
+    dt = 0.004
+    allocator = PinvAllocator(omav, dt=dt)
+    hover = np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0])
+    first = allocator(hover)
+    turn = allocator(hover + [0, 0, 0, 0, 0, 3.0])  # a yaw torque needs a large tilt change
+    assert turn.status == "rate_limited"
+    step = np.abs(turn.u[12:] - first.u[12:])
+    assert np.all(step <= omav.tilt_rate_max * dt + 1e-12) and np.max(step) > 0.9 * 4.8 * dt
+    unlimited = PinvAllocator(omav)(hover + [0, 0, 0, 0, 0, 3.0])
+    assert unlimited.status == "exact" and np.max(np.abs(unlimited.u[12:])) > 5 * 4.8 * dt
 
 
 def test_infeasible_wrench_gives_least_error_solution(omav):

@@ -68,6 +68,24 @@ def test_fly_with_user_plant_module(capsys, tmp_path, monkeypatch):
         for name in ("omav_fly_errors.png", "omav_fly_actuators.png")
     )
     assert main([*args, "--plant", "my_omav_plant:missing"]) == 2
+    # a callable of the wrong signature is one clear error, not a traceback
+    capsys.readouterr()
+    assert main([*args, "--plant", "os:getcwd"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "plant" in err and err.count("\n") == 1
+
+
+def test_plant_seed_changes_the_plant_not_the_noise(capsys):
+    args = ["omav", "fly", "--trajectory", "pitch", "--duration", "0.5", "--dt", "0.002",
+            "--plant", "default", "--json"]  # fmt: skip
+    runs = {}
+    for seed, plant_seed in ((0, 0), (0, 1), (1, 0)):
+        assert main([*args, "--seed", str(seed), "--plant-seed", str(plant_seed)]) == 0
+        runs[seed, plant_seed] = json.loads(capsys.readouterr().out)["attitude_rms_deg"]
+    assert runs[0, 0] != runs[0, 1] and runs[0, 0] != runs[1, 0]
+    with pytest.raises(SystemExit) as info:
+        main([*args, "--plant-seed", "-3"])
+    assert info.value.code == 2
     assert main([*args, "--plant", "nocolon"]) == 2
 
 

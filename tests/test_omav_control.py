@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from omnispin.toolbox.omav.control import (
+    Estimate,
     GeometricController,
     Reference,
     attitude_error,
@@ -41,7 +42,7 @@ def test_quaternion_conversion_round_trips():
 def test_controller_on_reference_outputs_feedforward_wrench(omav):
     ref = trajectory("figure8").sample(1.7)
     ctrl = GeometricController(omav)
-    wrench = ctrl(ref, ref.position, ref.velocity, ref.rotation, ref.omega, 0.004)
+    wrench = ctrl(ref, Estimate(ref.position, ref.velocity, ref.rotation, ref.omega), 0.004)
     force_e = omav.mass * (ref.acceleration + [0, 0, omav.gravity])
     np.testing.assert_allclose(wrench[:3], ref.rotation.T @ force_e, atol=1e-12)
     inertia = omav.inertia
@@ -57,7 +58,7 @@ def test_attitude_error_dynamics_follow_the_second_order_law(omav):
     ctrl = GeometricController(omav, gains)
     still = Reference(np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
     rot = Rotation.from_rotvec([0.02, 0.0, 0.0]).as_matrix()
-    wrench = ctrl(still, np.zeros(3), np.zeros(3), rot, np.zeros(3), 0.004)
+    wrench = ctrl(still, Estimate(np.zeros(3), np.zeros(3), rot, np.zeros(3)), 0.004)
     alpha = np.linalg.solve(omav.inertia, wrench[3:])
     np.testing.assert_allclose(alpha[0], -(3.5**2) * attitude_error(rot, np.eye(3))[0], rtol=1e-12)
 
@@ -96,3 +97,16 @@ def test_trajectories_reach_the_thesis_angles():
         assert abs(np.max(np.abs(euler[:, 2])) - limit) < 0.01  # roll
         assert abs(np.max(np.abs(euler[:, 1])) - limit) < 0.01  # pitch
         np.testing.assert_allclose(traj.sample(3.0).position, 0.0)
+
+
+def test_pitching_reference_is_twice_continuously_differentiable():
+    """Angle, rate and angular acceleration have no jumps (minimum-jerk segments)."""
+    pitch = trajectory("pitch")
+    h = 1e-4
+    for t0 in (1.0, 1.0 + 0.5 * (pitch.duration_s - 2.0), pitch.duration_s - 1.0):
+        before, after = pitch.sample(t0 - h), pitch.sample(t0 + h)
+        assert abs(after.omega_dot[1] - before.omega_dot[1]) < 1e-3
+        assert abs(after.omega[1] - before.omega[1]) < 1e-6
+    ts = np.linspace(0.0, pitch.duration_s, 20001)
+    accel = np.array([pitch.sample(t).omega_dot[1] for t in ts])
+    assert np.max(np.abs(np.diff(accel))) < 1e-2  # no jump anywhere on the grid

@@ -20,7 +20,7 @@ def omav():
 
 @pytest.fixture(scope="module")
 def nominal_figure8(omav):
-    return tracking_errors(simulate(omav, trajectory("figure8"), "nominal", config=COARSE))
+    return tracking_errors(simulate(omav, trajectory("figure8"), config=COARSE))
 
 
 def test_figure8_nominal_plant_tracks_within_half_a_degree(nominal_figure8):
@@ -31,7 +31,7 @@ def test_figure8_nominal_plant_tracks_within_half_a_degree(nominal_figure8):
 
 
 def test_figure8_default_mismatch_degrades_tracking(omav, nominal_figure8):
-    errors = tracking_errors(simulate(omav, trajectory("figure8"), "default", config=COARSE))
+    errors = tracking_errors(simulate(omav, trajectory("figure8"), plant="default", config=COARSE))
     for axis in range(3):
         assert errors["attitude_rms_deg"][axis] > 5 * nominal_figure8["attitude_rms_deg"][axis]
 
@@ -40,7 +40,7 @@ def test_figure8_default_mismatch_degrades_tracking(omav, nominal_figure8):
 @pytest.mark.parametrize("name", ["figure8", "pitch", "attitude8", "attitude8-wide"])
 def test_nominal_tracking_at_fine_step(omav, name):
     errors = tracking_errors(
-        simulate(omav, trajectory(name), "nominal", config=SimulationConfig(dt_s=0.001))
+        simulate(omav, trajectory(name), config=SimulationConfig(dt_s=0.001))
     )
     assert max(errors["attitude_rms_deg"]) < 0.5
 
@@ -48,7 +48,7 @@ def test_nominal_tracking_at_fine_step(omav, name):
 def test_user_plants_match_the_nominal_plant(omav):
     """A Python callable of u, a three-argument callable and a CasADi Function giving h(u)."""
     traj = trajectory("attitude8")
-    base = simulate(omav, traj, "nominal", config=COARSE, duration_s=1.0)
+    base = simulate(omav, traj, config=COARSE, duration_s=1.0)
     p = omav.vector()
     seen = []
 
@@ -63,7 +63,7 @@ def test_user_plants_match_the_nominal_plant(omav):
     static_fn = ca.Function("h", [u], [actuation_map()(u, p)])
     dynamic_fn = ca.Function("h3", [u, big_u, x], [actuation_map()(big_u[:, -1], p)])
     for plant in (lambda u: actuation(u, omav), dynamic, static_fn, dynamic_fn):
-        log = simulate(omav, traj, plant, config=COARSE, duration_s=1.0)
+        log = simulate(omav, traj, plant=plant, config=COARSE, duration_s=1.0)
         np.testing.assert_allclose(log.state, base.state, atol=1e-9)
     assert seen[0][0] == (1, 18) and seen[-1][0] == (COARSE.history_length, 18)
     assert seen[-1][1] == (13,)

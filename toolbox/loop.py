@@ -31,6 +31,7 @@ A compensator that adds a constant torque, as a CasADi block:
 
 >>> import casadi as ca
 >>> import numpy as np
+>>> from omnispin.toolbox.loop import BlockRunner, CasadiBlock
 >>> w = ca.SX.sym("W_des", 6)
 >>> s = ca.SX.sym("state", 0)
 >>> c = ca.SX.sym("params", 6)
@@ -45,11 +46,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-import casadi as ca
 import numpy as np
+from omnispin.symbolic.block import CasadiBlock
 
 __all__ = [
     "Allocator",
@@ -124,58 +124,6 @@ def reset_block(block: Any) -> None:
     reset = getattr(block, "reset", None)
     if callable(reset):
         reset()
-
-
-@dataclass(frozen=True)
-class CasadiBlock:
-    """A loop block as a CasADi Function with explicit state and parameters.
-
-    Attributes
-    ----------
-    function
-        ``(signal_1, ..., signal_n, state, params) -> (output_1, ..., output_m,
-        state_next)``; ``state`` and ``params`` are column vectors (possibly empty).
-    state0
-        Initial state (defaults to zeros of the Function's state size).
-    params
-        Numeric parameters (defaults to zeros of the Function's parameter size).
-    """
-
-    function: ca.Function
-    state0: np.ndarray | None = None
-    params: np.ndarray | None = None
-    name: str = field(default="", compare=False)
-
-    def __post_init__(self) -> None:
-        f = self.function
-        if f.n_in() < 2 or f.n_out() < 1:
-            raise ValueError(
-                f"CasADi block {f.name()!r} must be (signals..., state, params) -> "
-                "(outputs..., state_next)"
-            )
-        n_state = f.numel_in(f.n_in() - 2)
-        if f.numel_out(f.n_out() - 1) != n_state:
-            raise ValueError(
-                f"CasADi block {f.name()!r}: state_next has {f.numel_out(f.n_out() - 1)} "
-                f"entries, state has {n_state}"
-            )
-        for attr, size in (("state0", n_state), ("params", f.numel_in(f.n_in() - 1))):
-            value = getattr(self, attr)
-            value = np.zeros(size) if value is None else np.asarray(value, float).ravel()
-            if value.size != size:
-                raise ValueError(f"CasADi block {f.name()!r}: {attr} must have {size} entries")
-            object.__setattr__(self, attr, value)
-        if not self.name:
-            object.__setattr__(self, "name", f.name())
-
-    @property
-    def n_signals(self) -> int:
-        """Number of signal inputs (without state and params)."""
-        return self.function.n_in() - 2
-
-    def with_params(self, params: np.ndarray) -> CasadiBlock:
-        """The same block with other numeric parameters (e.g. another plant draw)."""
-        return CasadiBlock(self.function, self.state0, params, self.name)
 
 
 class BlockRunner:

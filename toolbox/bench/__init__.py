@@ -8,6 +8,7 @@ compared with.
 BENCHMARKS: dict[str, str] = {
     "analyze": "omnispin.toolbox.bench.analyze:bench_analyze",
     "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
+    "omav-sim": "omnispin.toolbox.bench.omav:bench_simulation",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
     "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",
 }

@@ -25,7 +25,11 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator, QPAllocator, pinv_allocation
 from omnispin.solvers.codegen import compile_c, generate_c
+from omnispin.toolbox.omav.batch import CompiledLoop
 from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import DefaultMismatch
+from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
+from omnispin.toolbox.omav.trajectories import trajectory
 
 
 def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -> float:
@@ -138,3 +142,58 @@ def bench_allocation(quick: bool = False) -> dict:
     result["repeats"] = repeats
     result["max_pinv_c_difference"] = difference
     return result
+
+
+def bench_simulation(quick: bool = False) -> dict:
+    """Simulated vehicle-seconds per wall-second: the Python loop against the compiled batch.
+
+    Both fly the figure-8 at the 1 ms RK4 step with the default mismatched plant and the
+    default blocks in the same run: the Python loop one vehicle (B = 1, median of repeats),
+    the compiled batch B = 64 vehicles (64 plant draws and noise seeds; compilation outside
+    the timing, median of repeats). ``max_state_difference`` is the largest difference
+    between the Python loop's states and the batch's flight of the same seed and draw.
+
+    Parameters
+    ----------
+    quick
+        Fly 2 s of the figure-8 instead of the whole 12 s.
+    """
+    params = OmavParams.reference()
+    figure8 = trajectory("figure8")
+    duration = 2.0 if quick else figure8.duration_s
+    batch = 64
+    config = SimulationConfig(dt_s=0.001)
+    python_times, log = [], None
+    for _ in range(3 if quick else 2):
+        start = time.perf_counter()
+        log = simulate(params, figure8, plant="default", config=config, duration_s=duration)
+        python_times.append(time.perf_counter() - start)
+    plants = [DefaultMismatch(params, seed=s) for s in range(batch)]
+    build = time.perf_counter()
+    loop = CompiledLoop(params, figure8, plant=plants, config=config)
+    loop.compile()
+    build_s = time.perf_counter() - build
+    batch_times, result = [], None
+    for _ in range(5):
+        start = time.perf_counter()
+        result = loop.run(list(range(batch)), duration_s=duration)
+        batch_times.append(time.perf_counter() - start)
+    python_s, batch_s = float(np.median(python_times)), float(np.median(batch_times))
+    python_rate = duration / python_s
+    batch_rate = batch * duration / batch_s
+    return {
+        "benchmark": "omav-sim",
+        "trajectory": "figure8",
+        "plant": "default",
+        "dt_s": config.dt_s,
+        "duration_s": duration,
+        "python_vehicle_s_per_s": python_rate,
+        "batched_vehicle_s_per_s": batch_rate,
+        "ratio": batch_rate / python_rate,
+        "batch": batch,
+        "max_state_difference": float(np.max(np.abs(result.state[0] - log.state))),
+        "python_median_s": python_s,
+        "batch_median_s": batch_s,
+        "build_and_compile_s": build_s,
+        "target_ratio": 200.0,
+    }

@@ -16,6 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("name", choices=sorted(BENCHMARKS), help="benchmark to run")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument(
+        "--json", action="store_true", help="print the JSON on one line (it is JSON either way)"
+    )
     parser.set_defaults(func=run)
 
 
@@ -23,5 +26,5 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark ``args.name``."""
     module, function = BENCHMARKS[args.name].split(":")
     result = getattr(importlib.import_module(module), function)(quick=args.quick)
-    print(json.dumps(result, indent=2))
+    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
     return 0

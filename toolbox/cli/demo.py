@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in hover.u[12:]))
     print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
     for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):
-        log = simulate(omav, trajectory("figure8"), plant)
+        log = simulate(omav, trajectory("figure8"), plant=plant)
         errors = tracking_errors(log)
         rms = ", ".join(f"{e:.3f}" for e in errors["attitude_rms_deg"])
         pos = ", ".join(f"{1000 * e:.1f}" for e in errors["position_rms_m"])

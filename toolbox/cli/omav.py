@@ -10,19 +10,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator, pinv_allocation
+from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, seed_argument
-from omnispin.toolbox.omav.control import ControllerGains
+from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import DefaultMismatch, as_plant
+from omnispin.toolbox.omav.plant import as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight
-
-ALLOCATORS = {"pinv": PinvAllocator, "qp": QPAllocator, "nlp": NLPAllocator}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,9 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument(
         "--integral-gain", type=float, default=0.3, help="attitude integral gain k_I [1/s]"
     )
+    fly.add_argument("--seed", type=seed_argument, default=0, help="seed of the sensor noise")
     fly.add_argument(
-        "--seed", type=seed_argument, default=0, help="seed of noise and default mismatch"
-    )
+        "--plant-seed", type=seed_argument, default=0,
+        help="seed of the default mismatched plant's random draw",
+    )  # fmt: skip
     fly.add_argument("--out", type=Path, help="directory for the PNG plots")
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
@@ -92,7 +92,7 @@ def run_allocate(args: argparse.Namespace) -> int:
         if not math.isfinite(value):
             raise ParameterError(f"--wrench[{i}]", "must be finite")
     params = _load_params(args.params)
-    result = ALLOCATORS[args.method](params)(wrench)
+    result = make_allocator(args.method, params)(wrench)
     out = {
         "u": result.u.tolist(),
         "wrench_achieved": result.wrench_achieved.tolist(),
@@ -113,10 +113,8 @@ def run_allocate(args: argparse.Namespace) -> int:
 
 
 def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
-    if spec == "nominal":
-        return as_plant("nominal", params)
-    if spec == "default":
-        return DefaultMismatch(params, seed=seed)
+    if spec in ("nominal", "default"):
+        return as_plant(spec, params, seed=seed)
     module_name, sep, attribute = spec.partition(":")
     if not sep or not module_name or not attribute:
         raise UsageError(f"--plant must be nominal, default or MODULE:FUNCTION (got {spec!r})")
@@ -136,7 +134,7 @@ def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
 def run_fly(args: argparse.Namespace) -> int:
     """Fly the nominal controller and print the tracking errors."""
     params = _load_params(args.params)
-    plant = _plant_from_spec(args.plant, params, args.seed)
+    plant = _plant_from_spec(args.plant, params, args.plant_seed)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError("--duration", "must be > 0")
     if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
@@ -155,8 +153,8 @@ def run_fly(args: argparse.Namespace) -> int:
         log = simulate(
             params,
             trajectory(args.trajectory),
-            plant,
-            gains=gains,
+            plant=plant,
+            controller=GeometricController(params, gains),
             config=config,
             duration_s=args.duration,
         )

@@ -1,9 +1,62 @@
-"""The Omav (thesis Parts B and C): parameters, nominal controller, true plant and simulator.
+"""The Omav (thesis Parts B and C): parameters, the closed loop, simulation.
 
-The CasADi model is in :mod:`omnispin.symbolic.omav` and the allocations (5.8) in
-:mod:`omnispin.solvers.allocation`; see ``docs/omav.md``.
+The CasADi models are in :mod:`omnispin.symbolic.omav` (rigid body, actuation map),
+:mod:`omnispin.symbolic.omav_loop` (the loop's blocks) and :mod:`omnispin.symbolic.omav_plant`
+(true actuation); the allocations (5.8) in :mod:`omnispin.solvers.allocation`. See
+``docs/omav.md``.
+
+Examples
+--------
+>>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory, tracking_errors
+>>> log = simulate(OmavParams.reference(), trajectory("figure8"), duration_s=1.0)
+>>> max(tracking_errors(log)["attitude_rms_deg"]) < 0.5
+True
 """
 
+from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop, simulate_batch
+from omnispin.toolbox.omav.control import (
+    ControllerGains,
+    Estimate,
+    GeometricController,
+    Reference,
+)
+from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
 from omnispin.toolbox.omav.params import MismatchParams, OmavParams
+from omnispin.toolbox.omav.plant import (
+    CommandHistory,
+    DefaultMismatch,
+    NominalPlant,
+    as_plant,
+)
+from omnispin.toolbox.omav.simulation import (
+    SimulationConfig,
+    SimulationLog,
+    simulate,
+    tracking_errors,
+)
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, trajectory
 
-__all__ = ["MismatchParams", "OmavParams"]
+__all__ = [
+    "TRAJECTORIES",
+    "BatchLog",
+    "CommandHistory",
+    "CompiledLoop",
+    "ControllerGains",
+    "DefaultMismatch",
+    "Estimate",
+    "GeometricController",
+    "Measurement",
+    "MismatchParams",
+    "MocapImuEstimator",
+    "NominalPlant",
+    "OmavParams",
+    "Reference",
+    "SimulationConfig",
+    "SimulationLog",
+    "Trajectory",
+    "as_plant",
+    "simulate",
+    "simulate_batch",
+    "tracking_errors",
+    "trajectory",
+]

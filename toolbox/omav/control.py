@@ -1,5 +1,10 @@
 """Nominal geometric full-pose controller of the Omav (thesis Part B1 (5.4)-(5.7)).
 
+The controller block itself is the CasADi Function
+:func:`omnispin.symbolic.omav_loop.geometric_controller`; :class:`GeometricController` calls it
+from Python and hands it to the compiled loop. :class:`Reference` and :class:`Estimate` are
+the controller's inputs as NumPy values.
+
 The controller computes the desired wrench ``W_des^B = (F_des^B, M_des^B)`` such that, if it
 is produced exactly, the position error obeys (5.6) and the attitude error obeys (5.7): both
 behave like damped second-order systems with a damping ratio and a natural frequency per axis.
@@ -17,8 +22,28 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from omnispin.symbolic.omav_loop import (
+    CONTROLLER_PARAMETERS,
+    CONTROLLER_STATE,
+    ESTIMATE,
+    GAINS,
+    REFERENCE,
+    geometric_controller,
+)
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock
 from omnispin.toolbox.omav.params import OmavParams
 from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "ControllerGains",
+    "Estimate",
+    "GeometricController",
+    "Reference",
+    "attitude_error",
+    "matrix_to_quaternion",
+    "quaternion_to_matrix",
+    "rate_error",
+]
 
 
 def hat(a: np.ndarray) -> np.ndarray:
@@ -58,7 +83,7 @@ def rate_error(
 
 @dataclass(frozen=True)
 class Reference:
-    """One sample of a full-pose reference trajectory."""
+    """One sample of a full-pose reference trajectory (layout :data:`REFERENCE`)."""
 
     position: np.ndarray  #: p_des^E [m]
     velocity: np.ndarray  #: p_des_dot^E [m/s]
@@ -66,6 +91,42 @@ class Reference:
     rotation: np.ndarray  #: R_D, reference frame D to E
     omega: np.ndarray  #: omega_DE^D [rad/s]
     omega_dot: np.ndarray  #: time derivative of omega_DE^D [rad/s^2]
+
+    def vector(self) -> np.ndarray:
+        """The sample as a vector in the layout :data:`REFERENCE`."""
+        return REFERENCE.pack(
+            p=self.position, v=self.velocity, a=self.acceleration,
+            R=self.rotation.ravel(order="F"), omega=self.omega, omega_dot=self.omega_dot,
+        )  # fmt: skip
+
+    @classmethod
+    def from_vector(cls, vector: np.ndarray) -> Reference:
+        """The sample of a vector in the layout :data:`REFERENCE`."""
+        r = REFERENCE.split(np.asarray(vector, dtype=float).ravel())
+        rotation = r["R"].reshape(3, 3, order="F")
+        return cls(r["p"], r["v"], r["a"], rotation, r["omega"], r["omega_dot"])
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The state estimate a controller sees (layout :data:`ESTIMATE`)."""
+
+    position: np.ndarray  #: p^E [m]
+    velocity: np.ndarray  #: p_dot^E [m/s]
+    rotation: np.ndarray  #: R, body to inertial
+    omega: np.ndarray  #: measured body rates omega_BE^B [rad/s]
+
+    def vector(self) -> np.ndarray:
+        """The estimate as a vector in the layout :data:`ESTIMATE`."""
+        return ESTIMATE.pack(
+            p=self.position, v=self.velocity, R=self.rotation.ravel(order="F"), omega=self.omega
+        )
+
+    @classmethod
+    def from_vector(cls, vector: np.ndarray) -> Estimate:
+        """The estimate of a vector in the layout :data:`ESTIMATE`."""
+        e = ESTIMATE.split(np.asarray(vector, dtype=float).ravel())
+        return cls(e["p"], e["v"], e["R"].reshape(3, 3, order="F"), e["omega"])
 
 
 @dataclass(frozen=True)
@@ -98,84 +159,81 @@ class ControllerGains:
         if not self.integral_limit > 0.0:
             raise ValueError("integral_limit must be > 0")
 
+    def vector(self) -> np.ndarray:
+        """The gains in the layout :data:`GAINS` of the controller block."""
+        return GAINS.pack(
+            zeta_p=self.position_damping,
+            omega_p=self.position_frequency_rad_s,
+            zeta_a=self.attitude_damping,
+            omega_a=self.attitude_frequency_rad_s,
+            k_i_attitude=self.attitude_integral_gain,
+            k_i_position=self.position_integral_gain,
+            integral_limit=self.integral_limit,
+        )
+
 
 class GeometricController:
     """The nominal full-pose controller (5.4)-(5.7); outputs the desired wrench ``W_des^B``.
 
-    Translation (5.6) with feedforward of the reference acceleration::
+    See :func:`omnispin.symbolic.omav_loop.geometric_controller` for the law. The integrals of
+    the position and attitude errors are the block's state; :meth:`reset` zeroes them.
 
-        a_cmd = a_des - 2 zeta_p omega_p e_p_dot - omega_p^2 (e_p + k_I,p int e_p)
-        F_des^E = m (a_cmd + ||g|| e_z),   F_des^B = R^T F_des^E
+    Examples
+    --------
+    On the reference, the controller outputs the feedforward wrench:
 
-    Attitude (5.7), per body axis, with feedforward of the reference angular acceleration::
-
-        omega_dot_cmd = R^T R_D omega_D_dot - omega x (R^T R_D omega_D)
-                        - 2 zeta_a omega_a e_omega - omega_a^2 (e_R + k_I,a int e_R)
-        M_des^B = I omega_dot_cmd + omega x I omega
+    >>> from omnispin.toolbox.omav import GeometricController, OmavParams, trajectory
+    >>> omav = OmavParams.reference()
+    >>> ref = trajectory("pitch").sample(0.0)
+    >>> estimate = Estimate(ref.position, ref.velocity, ref.rotation, ref.omega)
+    >>> GeometricController(omav)(ref, estimate, 0.004).round(4).tolist()
+    [0.0, 0.0, 39.24, 0.0, 0.0, 0.0]
     """
 
     def __init__(self, params: OmavParams, gains: ControllerGains | None = None) -> None:
         self.params = params
         self.gains = gains or ControllerGains()
+        self._runners: dict[float, BlockRunner] = {}
         self.reset()
+
+    def casadi_block(self, dt: float) -> CasadiBlock:
+        """The controller as a CasADi block for a control period of ``dt`` seconds."""
+        params = CONTROLLER_PARAMETERS.pack(
+            vehicle=self.params.vector(), gains=self.gains.vector(), dt=dt
+        )
+        return CasadiBlock(geometric_controller(), np.zeros(CONTROLLER_STATE.size), params)
 
     def reset(self) -> None:
         """Zero the integrators."""
-        self.position_integral = np.zeros(3)
-        self.attitude_integral = np.zeros(3)
+        self.state = np.zeros(CONTROLLER_STATE.size)
 
-    def __call__(
-        self,
-        reference: Reference,
-        position: np.ndarray,
-        velocity: np.ndarray,
-        rotation: np.ndarray,
-        omega: np.ndarray,
-        dt: float,
-    ) -> np.ndarray:
+    @property
+    def position_integral(self) -> np.ndarray:
+        """Integrated position error [m s]."""
+        return self.state[CONTROLLER_STATE["position_integral"]]
+
+    @property
+    def attitude_integral(self) -> np.ndarray:
+        """Integrated attitude error [rad s]."""
+        return self.state[CONTROLLER_STATE["attitude_integral"]]
+
+    def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
         """Desired wrench ``W_des^B`` (force [N], torque [N m]) for the estimated state.
 
         Parameters
         ----------
         reference
             Reference sample (position, attitude and their derivatives).
-        position, velocity
-            Estimated ``p^E`` [m] and ``p_dot^E`` [m/s].
-        rotation
-            Estimated ``R`` (body to inertial).
-        omega
-            Measured body rates ``omega_BE^B`` [rad/s].
+        estimate
+            Estimated position, velocity, attitude and measured body rates.
         dt
             Controller period [s], used by the integrators.
         """
-        g = self.gains
-        par = self.params
-        e_p = position - reference.position
-        e_v = velocity - reference.velocity
-        limit = g.integral_limit
-        self.position_integral = np.clip(self.position_integral + e_p * dt, -limit, limit)
-        wp = g.position_frequency_rad_s
-        a_cmd = (
-            reference.acceleration
-            - 2.0 * g.position_damping * wp * e_v
-            - wp**2 * (e_p + g.position_integral_gain * self.position_integral)
-        )
-        force_e = par.mass * (a_cmd + np.array([0.0, 0.0, par.gravity]))
-        force_b = rotation.T @ force_e
+        runner = self._runners.get(dt)
+        if runner is None:
+            runner = self._runners[dt] = BlockRunner(self.casadi_block(dt))
+        runner.state = self.state
+        (wrench,) = runner(reference.vector(), estimate.vector())
+        self.state = runner.state
+        return wrench
 
-        e_r = attitude_error(rotation, reference.rotation)
-        relative = rotation.T @ reference.rotation
-        omega_ref_b = relative @ reference.omega
-        e_w = omega - omega_ref_b
-        self.attitude_integral = np.clip(self.attitude_integral + e_r * dt, -limit, limit)
-        zeta = np.asarray(g.attitude_damping)
-        wa = np.asarray(g.attitude_frequency_rad_s)
-        omega_dot_cmd = (
-            relative @ reference.omega_dot
-            - np.cross(omega, omega_ref_b)
-            - 2.0 * zeta * wa * e_w
-            - wa**2 * (e_r + g.attitude_integral_gain * self.attitude_integral)
-        )
-        inertia = par.inertia
-        torque_b = inertia @ omega_dot_cmd + np.cross(omega, inertia @ omega)
-        return np.concatenate([force_b, torque_b])

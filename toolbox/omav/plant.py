@@ -9,9 +9,13 @@ Users may supply their own plant (:func:`as_plant`):
   ``(p^E, v^E, q, omega_BE^B)``);
 * a CasADi Function with one input ``u`` (18) or three inputs ``u`` (18), ``U`` (18 x K, the
   last K commands, oldest first, the current one last) and ``x`` (13); its first output is
-  ``W`` (6).
+  ``W`` (6);
+* a :class:`~omnispin.toolbox.loop.CasadiBlock` ``(u, x, dt, state, params) -> (W,
+  state_next)`` with explicit actuator state (:mod:`omnispin.symbolic.omav_plant`).
 
-An object with a ``reset()`` method is reset at the start of every simulation.
+An object with a ``reset()`` method is reset at the start of every simulation. Plants with a
+CasADi form (:meth:`casadi_block`: the nominal plant, :class:`DefaultMismatch`, a static
+CasADi Function, a CasADi block) also fly in the compiled batched simulator.
 
 :class:`DefaultMismatch` is the shipped true plant, built from the causes of model-plant
 mismatch the thesis names (conclusions; Part B1 sections 4.2 and 6.1; Part B2 section 4).
@@ -22,25 +26,31 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
-from typing import Any, Protocol
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from omnispin.solvers.allocation import actuation
-from omnispin.symbolic.omav import (
-    ARM_AZIMUTHS,
-    N_ACTUATORS,
-    N_ARMS,
-    N_PARAMETERS,
-    N_ROTORS,
-    N_STATES,
-    Params,
-    arm_tangent,
-    rotor_position,
-    thrust_direction,
+from omnispin.symbolic.omav import N_ACTUATORS, N_ARMS, N_ROTORS, N_STATES
+from omnispin.symbolic.omav_plant import (
+    MISMATCH_PARAMETERS,
+    MISMATCH_STATE,
+    mismatch_plant,
+    nominal_plant,
 )
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock, Plant
 from omnispin.toolbox.omav.params import OmavParams
+
+__all__ = [
+    "BlockPlant",
+    "CallablePlant",
+    "CasadiPlant",
+    "CommandHistory",
+    "DefaultMismatch",
+    "NominalPlant",
+    "Plant",
+    "as_plant",
+]
 
 
 @dataclass(frozen=True)
@@ -53,19 +63,15 @@ class CommandHistory:
     commands: np.ndarray  #: the commands, oldest first, the current one last, shape (K, 18)
 
 
-class Plant(Protocol):
-    """A true actuation: body wrench ``W^B`` from the actuator command, history and state."""
-
-    def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
-        """Return the wrench (force [N], torque [N m], body frame) acting over the next step."""
-        ...
-
-
 class NominalPlant:
     """The plant without mismatch, ``h*(u) = h(u)`` (5.2): what the allocation assumes."""
 
     def __init__(self, params: OmavParams) -> None:
         self.params = params
+
+    def casadi_block(self) -> CasadiBlock:
+        """The plant as a CasADi block (:func:`omnispin.symbolic.omav_plant.nominal_plant`)."""
+        return CasadiBlock(nominal_plant(), params=self.params.vector())
 
     def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
         """Return ``h(u)``."""
@@ -76,8 +82,13 @@ class CallablePlant:
     """Adapter for a user's Python callable ``f(u)`` or ``f(u, history, state)``."""
 
     def __init__(self, function: Callable[..., Any]) -> None:
+        arity = _arity(function)
+        if arity is None:
+            raise ValueError(
+                f"a plant must be callable as f(u) or f(u, history, state); {function!r} is not"
+            )
         self.function = function
-        self.dynamic = _accepts_three(function)
+        self.dynamic = arity == 3
 
     def reset(self) -> None:
         """Reset the wrapped object if it can be reset."""
@@ -87,12 +98,19 @@ class CallablePlant:
 
     def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
         """Evaluate the wrapped callable and check its output."""
-        out = self.function(u, history, state) if self.dynamic else self.function(u)
+        try:
+            out = self.function(u, history, state) if self.dynamic else self.function(u)
+        except Exception as exc:  # a user's plant: report what failed, not a traceback
+            raise ValueError(f"the plant {self.function!r} failed: {exc}") from exc
         return _check_wrench(out)
 
 
 class CasadiPlant:
-    """Adapter for a CasADi Function ``W = f(u)`` or ``W = f(u, U, x)``."""
+    """Adapter for a CasADi Function ``W = f(u)`` or ``W = f(u, U, x)``.
+
+    A static Function of ``u`` alone also has a CasADi block form (:meth:`casadi_block`);
+    the history form ``f(u, U, x)`` flies in the Python loop only.
+    """
 
     def __init__(self, function: ca.Function) -> None:
         n_in = function.n_in()
@@ -111,6 +129,23 @@ class CasadiPlant:
             if function.size_in(2) != (N_STATES, 1):
                 raise ValueError(f"the input x of a CasADi plant must be {N_STATES} x 1")
 
+    def casadi_block(self) -> CasadiBlock:
+        """The static plant as a block ``(u, x, dt, state, params) -> (W, state_next)``."""
+        if self.history_length:
+            raise ValueError(
+                "a CasADi plant of the command history f(u, U, x) flies in the Python loop "
+                "only; give the compiled simulator a CasadiBlock with explicit state"
+            )
+        u, x, dt = ca.SX.sym("u", N_ACTUATORS), ca.SX.sym("x", N_STATES), ca.SX.sym("dt")
+        state, params = ca.SX.sym("state", 0), ca.SX.sym("params", 0)
+        f = self.function.expand() if self.function.is_a("MXFunction") else self.function
+        wrench = ca.reshape(f(u), 6, 1)
+        block = ca.Function(
+            f"{self.function.name()}_block", [u, x, dt, state, params], [wrench, state],
+            ["u", "x", "dt", "state", "params"], ["W", "state_next"],
+        )  # fmt: skip
+        return CasadiBlock(block)
+
     def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
         """Evaluate the Function, padding the history with its oldest command if short."""
         if self.history_length == 0:
@@ -122,16 +157,49 @@ class CasadiPlant:
         return _check_wrench(self.function(u, commands.T, state))
 
 
-def _accepts_three(function: Callable[..., Any]) -> bool:
+class BlockPlant:
+    """Adapter for a :class:`~omnispin.toolbox.loop.CasadiBlock` ``(u, x, dt, ...) -> W``."""
+
+    def __init__(self, block: CasadiBlock) -> None:
+        f = block.function
+        if f.n_in() != 5 or f.n_out() != 2:
+            raise ValueError("a plant block is (u, x, dt, state, params) -> (W, state_next)")
+        if f.numel_in(0) != N_ACTUATORS or f.numel_in(1) != N_STATES or f.numel_out(0) != 6:
+            raise ValueError(
+                f"a plant block takes u ({N_ACTUATORS}), x ({N_STATES}), dt and returns W (6)"
+            )
+        self.block = block
+        self.runner = BlockRunner(block)
+
+    def casadi_block(self) -> CasadiBlock:
+        """The block itself."""
+        return self.block
+
+    def reset(self) -> None:
+        """Restore the block's initial state."""
+        self.runner.reset()
+
+    def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
+        """One integration step of the block."""
+        (wrench,) = self.runner(u, state, history.dt)
+        return _check_wrench(wrench)
+
+
+def _arity(function: Callable[..., Any]) -> int | None:
+    """1 or 3 if ``function`` can be called with that many positional arguments, else None."""
+    if not callable(function):
+        return None
     try:
         signature = inspect.signature(function)
     except (TypeError, ValueError):
-        return False
-    try:
-        signature.bind(None, None, None)
-    except TypeError:
-        return False
-    return True
+        return 1  # no signature to read (some builtins): assume f(u)
+    for arity in (3, 1):
+        try:
+            signature.bind(*([None] * arity))
+        except TypeError:
+            continue
+        return arity
+    return None
 
 
 def _check_wrench(out: Any) -> np.ndarray:
@@ -141,73 +209,45 @@ def _check_wrench(out: Any) -> np.ndarray:
     return wrench
 
 
-def as_plant(obj: Any, params: OmavParams) -> Plant:
+#: The named plants of :func:`as_plant`.
+PLANTS = ("nominal", "default")
+
+
+def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     """Turn a plant specification into a :class:`Plant`.
 
-    ``obj`` is ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` with seed 0), a CasADi
-    Function, an object already following the :class:`Plant` call convention with three
-    arguments, or a Python callable of ``u`` alone.
+    Parameters
+    ----------
+    obj
+        ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` drawn with ``seed``), a CasADi
+        Function, a :class:`~omnispin.toolbox.loop.CasadiBlock`, an object already following
+        the :class:`Plant` call convention with three arguments, or a Python callable of
+        ``u`` alone.
+    params
+        The vehicle.
+    seed
+        Seed of the random draw of a named mismatched plant.
+
+    Raises
+    ------
+    ValueError
+        If ``obj`` is none of these, naming what is wrong.
     """
     if isinstance(obj, str):
         if obj == "nominal":
             return NominalPlant(params)
         if obj == "default":
-            return DefaultMismatch(params)
-        raise ValueError(f"unknown plant {obj!r} (known: nominal, default)")
+            return DefaultMismatch(params, seed=seed)
+        raise ValueError(f"unknown plant {obj!r} (known: {', '.join(PLANTS)})")
     if isinstance(obj, ca.Function):
         return CasadiPlant(obj)
-    if isinstance(obj, (NominalPlant, DefaultMismatch, CallablePlant, CasadiPlant)):
+    if isinstance(obj, CasadiBlock):
+        return BlockPlant(obj)
+    if isinstance(obj, (NominalPlant, DefaultMismatch, CallablePlant, CasadiPlant, BlockPlant)):
         return obj
     if callable(obj):
         return CallablePlant(obj)
     raise ValueError("a plant must be 'nominal', 'default', a callable or a CasADi Function")
-
-
-@cache
-def true_actuation_map() -> ca.Function:
-    """Static part of the default true actuation ``h*``: ``W = h*(f, alpha; c, k_int)``.
-
-    Inputs: actual rotor thrust commands ``f`` (12) and actual arm tilts ``alpha`` (6), the
-    per-rotor thrust factors ``c`` (12, thrust-coefficient spread times the lower-rotor
-    ratio), the interference gain ``k_int`` and ``p``. Each rotor produces ``c_k f_k (1 -
-    loss_i)`` along ``n_i`` with the drag torque ``kappa`` times that thrust (its ratio is
-    unchanged). The interference loss of pair ``i`` is
-    ``k_int sum_j max(0, -n_j . d_ji)^2`` over its two neighbours ``j``, with ``d_ji`` the
-    unit vector from pair ``j`` to pair ``i``: a neighbour's wake (along ``-n_j``) aimed at the
-    pair costs ``k_int`` of its thrust.
-    """
-    thrust = ca.SX.sym("f", N_ROTORS)
-    tilt = ca.SX.sym("alpha", N_ARMS)
-    factors = ca.SX.sym("c", N_ROTORS)
-    gain = ca.SX.sym("k_int")
-    p = ca.SX.sym("p", N_PARAMETERS)
-    par = Params(p)
-    force = ca.SX.zeros(3)
-    torque = ca.SX.zeros(3)
-    for i in range(N_ARMS):
-        loss = 0
-        for j in ((i - 1) % N_ARMS, (i + 1) % N_ARMS):
-            chord = np.array(
-                [np.cos(ARM_AZIMUTHS[i]) - np.cos(ARM_AZIMUTHS[j]),
-                 np.sin(ARM_AZIMUTHS[i]) - np.sin(ARM_AZIMUTHS[j]), 0.0]
-            )  # fmt: skip
-            chord /= np.linalg.norm(chord)
-            # -n_j . d_ji = -sin(alpha_j) t_j . d_ji (the vertical part is orthogonal).
-            aim = -ca.sin(tilt[j]) * float(np.dot(np.asarray(arm_tangent(j)).ravel(), chord))
-            loss += ca.fmax(aim, 0) ** 2
-        n_i = thrust_direction(i, tilt[i])
-        upper = factors[2 * i] * thrust[2 * i] * (1 - gain * loss)
-        lower = factors[2 * i + 1] * thrust[2 * i + 1] * (1 - gain * loss)
-        force += (upper + lower) * n_i
-        torque += ca.cross(rotor_position(i, par), n_i) * (upper + lower)
-        torque += par.kappa * (upper - lower) * n_i
-    return ca.Function(
-        "omav_true_actuation_map",
-        [thrust, tilt, factors, gain, p],
-        [ca.vertcat(force, torque)],
-        ["f", "alpha", "c", "k_int", "p"],
-        ["W"],
-    )
 
 
 class DefaultMismatch:
@@ -221,7 +261,7 @@ class DefaultMismatch:
     2. coaxial loss: the lower rotor of each pair produces ``lower_rotor_thrust_ratio`` of its
        nominal thrust;
     3. interference between neighbouring rotor pairs depending on their tilts
-       (:func:`true_actuation_map`);
+       (:func:`omnispin.symbolic.omav_plant.true_actuation_map`);
     4. servo zero offsets (``N(0, servo_offset_std)`` per arm, drawn once per seed) and
        backlash: the arm follows the servo horn only once the play of ``servo_backlash``
        (total) is taken up;
@@ -230,7 +270,9 @@ class DefaultMismatch:
        effects a static map of the command cannot capture.
 
     The actuator states start at the first command received after :meth:`reset`, and are
-    advanced exactly over each call's ``history.dt`` with the command held.
+    advanced exactly over each call's ``history.dt`` with the command held. The model is the
+    CasADi block :func:`omnispin.symbolic.omav_plant.mismatch_plant`; this draw's numbers are
+    its parameters (:meth:`casadi_block`).
     """
 
     def __init__(self, params: OmavParams, seed: int = 0) -> None:
@@ -241,44 +283,26 @@ class DefaultMismatch:
         ratio = np.tile([1.0, m.lower_rotor_thrust_ratio], N_ARMS)
         self.thrust_factors = (1.0 + spread) * ratio
         self.servo_offsets = rng.standard_normal(N_ARMS) * m.servo_offset_std
-        self._p = params.vector()
-        self.reset()
+        block_params = MISMATCH_PARAMETERS.pack(
+            thrust_factors=self.thrust_factors,
+            servo_offsets=self.servo_offsets,
+            interference_gain=m.interference_gain,
+            servo_backlash=m.servo_backlash,
+            servo_time_constant=m.servo_time_constant,
+            motor_time_constant=m.motor_time_constant,
+            vehicle=params.vector(),
+        )
+        self._block = CasadiBlock(mismatch_plant(), np.zeros(MISMATCH_STATE.size), block_params)
+        self._plant = BlockPlant(self._block)
+
+    def casadi_block(self) -> CasadiBlock:
+        """The draw as a CasADi block (actuators not started)."""
+        return self._block
 
     def reset(self) -> None:
         """Forget the actuator states (servo, arm and motor positions)."""
-        self.thrust: np.ndarray | None = None
-        self.servo: np.ndarray | None = None
-        self.arm: np.ndarray | None = None
-
-    def _advance(self, u: np.ndarray, dt: float) -> None:
-        m = self.params.mismatch
-        f_cmd, tilt_cmd = u[:N_ROTORS], u[N_ROTORS:]
-        if self.thrust is None:
-            self.thrust = f_cmd.copy()
-            self.servo = tilt_cmd.copy()
-            self.arm = tilt_cmd.copy()
-            return
-        if m.motor_time_constant > 0.0:
-            self.thrust += (1.0 - np.exp(-dt / m.motor_time_constant)) * (f_cmd - self.thrust)
-        else:
-            self.thrust = f_cmd.copy()
-        if m.servo_time_constant > 0.0:
-            step = (1.0 - np.exp(-dt / m.servo_time_constant)) * (tilt_cmd - self.servo)
-        else:
-            step = tilt_cmd - self.servo
-        reach = self.params.tilt_rate_max * dt
-        self.servo = self.servo + np.clip(step, -reach, reach)
-        half = 0.5 * m.servo_backlash
-        self.arm = np.clip(self.arm, self.servo - half, self.servo + half)
+        self._plant.reset()
 
     def __call__(self, u: np.ndarray, history: CommandHistory, state: np.ndarray) -> np.ndarray:
         """True wrench over the next step: advance the actuators, then apply ``h*``."""
-        self._advance(np.asarray(u, dtype=float), history.dt)
-        out = true_actuation_map()(
-            self.thrust,
-            self.arm + self.servo_offsets,
-            self.thrust_factors,
-            self.params.mismatch.interference_gain,
-            self._p,
-        )
-        return np.asarray(out).ravel()
+        return self._plant(np.asarray(u, dtype=float), history, state)

@@ -1,42 +1,53 @@
-"""Closed-loop simulation of the Omav: controller, allocation, true plant, rigid body.
+"""Closed-loop simulation of the Omav, block by block (thesis Part B1, Fig. 5.2).
 
-The rigid body (5.1)/(7.1) is integrated with classical RK4 at a fixed step, the plant's wrench
-held over each step. The nominal controller (5.4)-(5.7) and the allocation (5.8) run at the
-controller rate (100-500 Hz, an integer number of steps). The controller sees:
+:func:`simulate` flies one vehicle along a trajectory with the loop of
+:mod:`omnispin.toolbox.loop`: estimator, controller, compensator, allocator, true plant and an
+external-wrench (contact) input, each replaceable. The rigid body (5.1)/(7.1) is integrated
+with classical RK4 at a fixed step, the plant's wrench held over each step; the controller,
+compensator and allocation run at the controller rate (100-500 Hz, an integer number of RK4
+steps). The sensors:
 
-* motion-capture-like pose measurements at 100 Hz (position and attitude with Gaussian noise),
-* IMU-like body rates and specific forces at the controller rate (Gaussian noise),
+* motion capture at 100 Hz (position and attitude with Gaussian noise), a sample taken after
+  every ``mocap_every``-th RK4 step and delivered to the estimator at the next control step;
+* an IMU at the controller rate: body rates, and the specific force of the last RK4 step
+  ``(F + f_dist) / m`` (at ``t = 0`` the reference's, ``R_D^T (a_D + ||g|| e_z)``).
 
-fused by a simple estimator: the attitude is the latest motion-capture attitude propagated with
-the measured rates; position and velocity come from a fixed-gain (alpha-beta) filter driven by
-the measured acceleration and corrected by each motion-capture position.
+The noise comes from counters (:mod:`omnispin.solvers.batch`): flight ``seed`` draws the same
+samples here and in the compiled batched simulator (:mod:`omnispin.toolbox.omav.batch`),
+which flies the same loop, step for step.
+
+A flight that leaves the reference by more than ``divergence_distance_m`` or turns faster
+than ``divergence_rate_rad_s`` is stopped and marked diverged: a failure, not an exception.
 """
 
 from __future__ import annotations
 
+import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from omnispin.solvers.allocation import NLPAllocator, PinvAllocator, QPAllocator
-from omnispin.symbolic.omav import N_ACTUATORS, rk4_step
-from omnispin.toolbox.omav.control import (
-    ControllerGains,
-    GeometricController,
-    matrix_to_quaternion,
-    quaternion_to_matrix,
-)
+from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
+from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
+from omnispin.symbolic.omav_loop import LoopTiming, mocap_sample
+from omnispin.toolbox.omav.blocks import ROLES, resolve_blocks
+from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion, quaternion_to_matrix
+from omnispin.toolbox.omav.estimation import Measurement
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import CommandHistory, Plant, as_plant
+from omnispin.toolbox.omav.plant import CommandHistory
 from omnispin.toolbox.omav.trajectories import Trajectory
 from scipy.spatial.transform import Rotation
 
-ALLOCATIONS = ("pinv", "qp", "nlp")
+__all__ = ["SimulationConfig", "SimulationLog", "simulate", "tracking_errors"]
+
+#: Salt of the motion-capture noise group (separates it from the IMU's).
+MOCAP_SALT = 0x5BD1E9955BD1E995
 
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """Settings of :func:`simulate` (noise levels are standard deviations)."""
+    """Settings of :func:`simulate` and the batched simulator (noise levels are std devs)."""
 
     dt_s: float = 0.001  #: RK4 step [s]
     controller_rate_hz: float = 250.0  #: controller and allocation rate, 100-500 Hz
@@ -47,9 +58,14 @@ class SimulationConfig:
     accel_noise_m_s2: float = 0.05  #: measured specific-force noise
     filter_alpha: float = 0.4  #: position correction gain of the alpha-beta filter
     filter_beta: float = 0.1  #: velocity correction gain of the alpha-beta filter
-    history_length: int = 20  #: commands kept in the plant's CommandHistory
-    allocation: str = "pinv"  #: "pinv", "qp" or "nlp"
-    seed: int = 0  #: seed of the measurement noise
+    history_length: int = 20  #: commands kept in a Python plant's CommandHistory
+    allocation: str = "pinv"  #: "pinv", "qp" or "nlp" (when no allocator is passed)
+    #: the default allocation limits each tilt change to the servo rate (pinv, nlp)
+    tilt_rate_limit: bool = True
+    seed: int = 0  #: seed of the sensor noise
+    plant_seed: int = 0  #: seed of a named mismatched plant's random draw
+    divergence_distance_m: float = 10.0  #: a flight this far from the reference has failed
+    divergence_rate_rad_s: float = 100.0  #: a flight turning this fast has failed
 
     def __post_init__(self) -> None:
         if not self.dt_s > 0.0:
@@ -60,8 +76,8 @@ class SimulationConfig:
             steps = 1.0 / (rate * self.dt_s)
             if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
                 raise ValueError(f"1 / ({name} rate * dt_s) must be a positive integer")
-        if self.allocation not in ALLOCATIONS:
-            raise ValueError(f"allocation must be one of {ALLOCATIONS}")
+        if self.mocap_rate_hz > self.controller_rate_hz:
+            raise ValueError("mocap_rate_hz must not exceed controller_rate_hz")
         noises = (
             self.position_noise_m,
             self.attitude_noise_rad,
@@ -72,6 +88,43 @@ class SimulationConfig:
             raise ValueError("noise levels must be >= 0")
         if self.history_length < 1:
             raise ValueError("history_length must be >= 1")
+        if not (self.divergence_distance_m > 0.0 and self.divergence_rate_rad_s > 0.0):
+            raise ValueError("divergence limits must be > 0")
+
+    @property
+    def timing(self) -> LoopTiming:
+        """RK4 steps per control step and per motion-capture sample."""
+        return LoopTiming(
+            dt=self.dt_s,
+            substeps=round(1.0 / (self.controller_rate_hz * self.dt_s)),
+            mocap_every=round(1.0 / (self.mocap_rate_hz * self.dt_s)),
+        )
+
+    @property
+    def dt_control(self) -> float:
+        """The control period [s]."""
+        return self.timing.substeps * self.dt_s
+
+    def noise_groups(self) -> tuple[NoiseGroup, NoiseGroup]:
+        """The IMU's normals per control step and the motion capture's per sample.
+
+        The motion-capture sample taken during control step ``k`` (after RK4 step
+        ``k * substeps + j + 1``, a multiple of ``mocap_every``) has the index
+        ``(k * substeps + substeps) // mocap_every``; index 0 is the sample at ``t = 0``.
+        """
+        timing = self.timing
+        imu = NoiseGroup("imu", 6)
+        mocap = NoiseGroup(
+            "mocap", 6, timing.substeps, timing.substeps, timing.mocap_every, salt=MOCAP_SALT
+        )
+        return imu, mocap
+
+    def noise_vector(self) -> np.ndarray:
+        """The standard deviations in the loop's layout ``NOISE``."""
+        return np.array(
+            [self.position_noise_m, self.attitude_noise_rad, self.gyro_noise_rad_s,
+             self.accel_noise_m_s2]
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -79,25 +132,31 @@ class SimulationLog:
     """Time series of one simulation, sampled at the controller rate."""
 
     t: np.ndarray  #: time [s], shape (N,)
-    state: np.ndarray  #: true state (p, v, q, omega), shape (N, 13)
+    state: np.ndarray  #: true state (p, v, q, omega) at t, shape (N, 13)
     position_ref: np.ndarray  #: p_des^E, shape (N, 3)
     rotation_ref: np.ndarray  #: R_D, shape (N, 3, 3)
+    estimate: np.ndarray  #: the estimator's output (layout ESTIMATE), shape (N, 18)
     wrench_des: np.ndarray  #: W_des^B of the controller, shape (N, 6)
-    wrench_true: np.ndarray  #: W^B = h*(u) applied over the first step, shape (N, 6)
+    wrench_cmd: np.ndarray  #: W_cmd^B after the compensator, shape (N, 6)
     u_cmd: np.ndarray  #: actuator commands, shape (N, 18)
+    wrench_true: np.ndarray  #: the plant's W^B averaged over the control period, (N, 6)
     status: tuple[str, ...]  #: allocation status per sample
     omega_meas: np.ndarray  #: measured body rates, shape (N, 3)
     accel_meas: np.ndarray  #: measured specific force (body), shape (N, 3)
+    #: wall-clock seconds per control step spent in each block, shape (N,) per block
+    compute_time: dict[str, np.ndarray] = field(default_factory=dict)
+    diverged: bool = False  #: the flight left the divergence limits
+    diverged_at: float | None = None  #: time of the control step that ended it [s]
 
     def attitude_error(self) -> np.ndarray:
         """Rotation vector of ``R_D^T R`` per sample [rad] (about the body axes)."""
-        rot = quaternion_matrices(self.state[:, 6:10])
+        rot = quaternion_matrices(self.state[:, STATE["q"]])
         err = np.einsum("nji,njk->nik", self.rotation_ref, rot)
         return Rotation.from_matrix(err).as_rotvec()
 
     def position_error(self) -> np.ndarray:
         """``p - p_des`` per sample, inertial axes [m]."""
-        return self.state[:, 0:3] - self.position_ref
+        return self.state[:, STATE["p"]] - self.position_ref
 
 
 def quaternion_matrices(q: np.ndarray) -> np.ndarray:
@@ -105,137 +164,215 @@ def quaternion_matrices(q: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(np.column_stack([q[:, 1:4], q[:, 0]])).as_matrix()
 
 
-def _allocator(params: OmavParams, config: SimulationConfig):
-    if config.allocation == "qp":
-        return QPAllocator(params)
-    if config.allocation == "nlp":
-        return NLPAllocator(params, dt=1.0 / config.controller_rate_hz)
-    return PinvAllocator(params)
+def initial_state(trajectory: Trajectory) -> np.ndarray:
+    """The rigid-body state on the reference at ``t = 0``."""
+    ref = trajectory.sample(0.0)
+    return STATE.pack(
+        p=ref.position, v=ref.velocity, q=matrix_to_quaternion(ref.rotation), omega=ref.omega
+    )
 
 
-def _noisy_rotation(rot: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
-    return rot @ Rotation.from_rotvec(std * rng.standard_normal(3)).as_matrix()
+def initial_specific_force(trajectory: Trajectory, params: OmavParams) -> np.ndarray:
+    """The specific force of the reference at ``t = 0``, ``R_D^T (a_D + ||g|| e_z)``."""
+    ref = trajectory.sample(0.0)
+    return ref.rotation.T @ (ref.acceleration + np.array([0.0, 0.0, params.gravity]))
 
 
 def simulate(
     params: OmavParams,
     trajectory: Trajectory,
-    plant: Plant | str = "nominal",
     *,
-    gains: ControllerGains | None = None,
+    plant: Any = "nominal",
+    controller: Any = None,
+    compensator: Any = None,
+    allocator: Any = None,
+    estimator: Any = None,
+    disturbance: Any = None,
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
 ) -> SimulationLog:
-    """Fly the nominal controller along ``trajectory`` against the true ``plant``.
+    """Fly the closed loop along ``trajectory``; every block may be replaced.
 
     The vehicle starts on the reference (pose, velocity and rates at ``t = 0``).
 
     Parameters
     ----------
     params
-        Vehicle parameters (the controller, allocation and rigid body all use them).
+        Vehicle parameters (the default blocks and the rigid body use them).
     trajectory
         Reference trajectory.
     plant
-        True actuation: ``"nominal"``, ``"default"`` or anything :func:`as_plant` accepts.
-    gains
-        Controller gains; the thesis's by default.
+        True actuation: ``"nominal"``, ``"default"`` or anything
+        :func:`omnispin.toolbox.omav.plant.as_plant` accepts.
+    controller, compensator, allocator, estimator, disturbance
+        The loop's blocks (:mod:`omnispin.toolbox.omav.blocks`); ``None`` gives the default:
+        the geometric controller (5.4)-(5.7) with the thesis's gains, no compensation
+        (``W_cmd = W_des``), the allocation ``config.allocation`` (5.8), the motion-capture
+        and IMU estimator, no external wrench.
     config
         Simulation settings.
     duration_s
         Simulated time [s]; the trajectory's duration by default.
+
+    Examples
+    --------
+    A compensator that adds a constant torque shows up in the log as ``W_cmd - W_des``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> offset = np.array([0, 0, 0, 0.0, 0.0, 0.2])
+    >>> log = simulate(OmavParams.reference(), trajectory("pitch"),
+    ...                compensator=lambda w: w + offset, duration_s=0.1)
+    >>> np.allclose(log.wrench_cmd - log.wrench_des, offset)
+    True
     """
     config = config or SimulationConfig()
-    plant = as_plant(plant, params)
-    reset = getattr(plant, "reset", None)
-    if callable(reset):
-        reset()
-    rng = np.random.default_rng(config.seed)
-    controller = GeometricController(params, gains)
-    allocator = _allocator(params, config)
+    timing = config.timing
+    dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
+    dt_control = config.dt_control
+    x = initial_state(trajectory)
+    rot0 = quaternion_to_matrix(x[STATE["q"]])
+    blocks = resolve_blocks(
+        params,
+        Estimate(x[STATE["p"]], x[STATE["v"]], rot0, x[STATE["omega"]]),
+        dt_control=dt_control,
+        dt_mocap=every * dt,
+        allocation=config.allocation,
+        rate_limit=config.tilt_rate_limit,
+        filter_alpha=config.filter_alpha,
+        filter_beta=config.filter_beta,
+        plant=plant,
+        plant_seed=config.plant_seed,
+        controller=controller,
+        compensator=compensator,
+        allocator=allocator,
+        estimator=estimator,
+        disturbance=disturbance,
+    )
+    blocks.reset()
     step = rk4_step()
+    sample = mocap_sample()
     p_vec = params.vector()
     no_disturbance = np.zeros(6)
-    dt = config.dt_s
-    control_every = round(1.0 / (config.controller_rate_hz * dt))
-    mocap_every = round(1.0 / (config.mocap_rate_hz * dt))
-    dt_control = control_every * dt
     duration = trajectory.duration_s if duration_s is None else float(duration_s)
-    n_steps = int(round(duration / dt))
+    n_control = int(round(duration / dt_control))
+    keys = flight_keys(config.seed, np.array([0]))
+    imu_group, mocap_group = config.noise_groups()
+    mocap_std = np.array([config.position_noise_m, config.attitude_noise_rad])
 
-    ref0 = trajectory.sample(0.0)
-    omega0 = ref0.omega
-    x = np.concatenate([ref0.position, ref0.velocity, matrix_to_quaternion(ref0.rotation), omega0])
-    p_hat, v_hat = ref0.position.copy(), ref0.velocity.copy()
-    rot_hat = ref0.rotation.copy()
+    def take_mocap(state: np.ndarray, index: int) -> tuple[np.ndarray, np.ndarray]:
+        p_m, r_m = sample(state, normals(keys, mocap_group, index)[:, 0], mocap_std)
+        return np.asarray(p_m).ravel(), np.asarray(r_m).reshape(3, 3, order="F")
+
+    mocap_p, mocap_r = take_mocap(x, 0)
+    mocap_new = True
+    accel_true = initial_specific_force(trajectory, params)
     times: deque[float] = deque(maxlen=config.history_length)
     commands: deque[np.ndarray] = deque(maxlen=config.history_length)
-    wrench_true = np.zeros(6)
-    history = None
-    u = np.zeros(N_ACTUATORS)
-    logs: dict[str, list] = {key: [] for key in SimulationLog.__dataclass_fields__}
-    gravity = np.array([0.0, 0.0, params.gravity])
+    logs: dict[str, list] = {
+        key: []
+        for key in SimulationLog.__dataclass_fields__
+        if key not in ("compute_time", "diverged", "diverged_at")
+    }
+    clock = {role: [] for role in ROLES}
+    diverged_at = None
 
-    for k in range(n_steps):
-        t = k * dt
-        rot_true = quaternion_to_matrix(x[6:10])
-        if k % mocap_every == 0:
-            rot_hat = _noisy_rotation(rot_true, config.attitude_noise_rad, rng)
-            residual = x[0:3] + config.position_noise_m * rng.standard_normal(3) - p_hat
-            if k > 0:
-                p_hat = p_hat + config.filter_alpha * residual
-                v_hat = v_hat + config.filter_beta * residual / (mocap_every * dt)
-        if k % control_every == 0:
-            omega_meas = x[10:13] + config.gyro_noise_rad_s * rng.standard_normal(3)
-            accel_meas = wrench_true[0:3] / params.mass
-            accel_meas = accel_meas + config.accel_noise_m_s2 * rng.standard_normal(3)
-            reference = trajectory.sample(t)
-            wrench_des = controller(reference, p_hat, v_hat, rot_hat, omega_meas, dt_control)
-            result = allocator(wrench_des)
-            u = result.u
-            times.append(t)
-            commands.append(u)
-            history_times = np.array(times)
-            history_commands = np.array(commands)
-        history = CommandHistory(t, dt, history_times, history_commands)
-        wrench_true = np.asarray(plant(u, history, x), dtype=float).ravel()
-        if k % control_every == 0:
-            logs["t"].append(t)
-            logs["state"].append(x.copy())
-            logs["position_ref"].append(reference.position)
-            logs["rotation_ref"].append(reference.rotation)
-            logs["wrench_des"].append(wrench_des)
-            logs["wrench_true"].append(wrench_true)
-            logs["u_cmd"].append(u)
-            logs["status"].append(result.status)
-            logs["omega_meas"].append(omega_meas)
-            logs["accel_meas"].append(accel_meas)
-            # Dead reckoning of the estimator until the next control step.
-            accel_e = rot_hat @ accel_meas - gravity
-            p_hat = p_hat + v_hat * dt_control + 0.5 * accel_e * dt_control**2
-            v_hat = v_hat + accel_e * dt_control
-            rot_hat = rot_hat @ Rotation.from_rotvec(omega_meas * dt_control).as_matrix()
-        x = np.asarray(step(x, wrench_true, no_disturbance, p_vec, dt)).ravel()
-        if not np.all(np.isfinite(x)):
-            raise FloatingPointError(f"the simulation diverged at t = {t:.3f} s")
+    def timed(role: str, function: Any, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        out = function(*args, **kwargs)
+        clock[role][-1] += time.perf_counter() - start
+        return out
+
+    for k in range(n_control):
+        t = k * dt_control
+        for role in ROLES:
+            clock[role].append(0.0)
+        w_gyro, w_accel = np.split(normals(keys, imu_group, k)[:, 0], 2)
+        gyro = x[STATE["omega"]] + config.gyro_noise_rad_s * w_gyro
+        accel = accel_true + config.accel_noise_m_s2 * w_accel
+        measurement = Measurement(gyro, accel, mocap_p, mocap_r, mocap_new, t)
+        estimate = timed("estimator", blocks.estimator, measurement)
+        reference = trajectory.sample(t)
+        wrench_des = np.asarray(
+            timed("controller", blocks.controller, reference, estimate, dt_control), dtype=float
+        ).ravel()
+        wrench_cmd = timed("compensator", blocks.compensate, wrench_des, estimate, t)
+        result = timed("allocator", blocks.allocator, wrench_cmd)
+        u = np.asarray(result.u, dtype=float).ravel()
+        times.append(t)
+        commands.append(u)
+        history_times, history_commands = np.array(times), np.array(commands)
+        x_k = x
+        wrench_sum = np.zeros(6)
+        mocap_new = False
+        for j in range(substeps):
+            history = CommandHistory(t + j * dt, dt, history_times, history_commands)
+            wrench = timed("plant", blocks.plant, u, history, x)
+            w_dist = (
+                no_disturbance
+                if blocks.disturbance is None
+                else np.asarray(timed("disturbance", blocks.disturbance, t + j * dt, x)).ravel()
+            )
+            x = np.asarray(step(x, wrench, w_dist, p_vec, dt)).ravel()
+            wrench_sum += wrench
+            accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / params.mass
+            if (k * substeps + j + 1) % every == 0:
+                mocap_p, mocap_r = take_mocap(x, (k * substeps + j + 1) // every)
+                mocap_new = True
+        distance = np.linalg.norm(x[STATE["p"]] - reference.position)
+        if not (
+            np.all(np.isfinite(x))
+            and distance < config.divergence_distance_m
+            and np.linalg.norm(x[STATE["omega"]]) < config.divergence_rate_rad_s
+        ):
+            diverged_at = t
+            for role in ROLES:
+                clock[role].pop()
+            break
+        logs["t"].append(t)
+        logs["state"].append(x_k)
+        logs["position_ref"].append(reference.position)
+        logs["rotation_ref"].append(reference.rotation)
+        logs["estimate"].append(estimate.vector())
+        logs["wrench_des"].append(wrench_des)
+        logs["wrench_cmd"].append(wrench_cmd)
+        logs["u_cmd"].append(u)
+        logs["wrench_true"].append(wrench_sum / substeps)
+        logs["status"].append(result.status)
+        logs["omega_meas"].append(gyro)
+        logs["accel_meas"].append(accel)
 
     arrays = {key: np.array(value) for key, value in logs.items() if key != "status"}
-    return SimulationLog(status=tuple(logs["status"]), **arrays)
+    return SimulationLog(
+        status=tuple(logs["status"]),
+        compute_time={role: np.array(v) for role, v in clock.items()},
+        diverged=diverged_at is not None,
+        diverged_at=diverged_at,
+        **arrays,
+    )
 
 
-def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int]:
+def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int | bool]:
     """RMS and maximum tracking errors per axis, and allocation-status counts.
 
     Attitude errors are the components of the rotation vector of ``R_D^T R`` (body axes)
-    [deg]; position errors are per inertial axis [m].
+    [deg]; position errors are per inertial axis [m]. ``rate_limited_samples`` counts the
+    control steps at which the allocation limited a tilt change to the servo rate;
+    ``tilt_rate_max_rad_s`` is the largest tilt rate the commands asked for.
     """
     att = np.rad2deg(log.attitude_error())
     pos = log.position_error()
+    tilts = log.u_cmd[:, ACTUATORS["alpha"]]
+    dt = float(np.median(np.diff(log.t))) if log.t.size > 1 else 1.0
+    rates = np.abs(np.diff(tilts, axis=0)) / dt if log.t.size > 1 else np.zeros((1, 6))
     return {
         "attitude_rms_deg": np.sqrt(np.mean(att**2, axis=0)).tolist(),
         "attitude_max_deg": np.max(np.abs(att), axis=0).tolist(),
         "position_rms_m": np.sqrt(np.mean(pos**2, axis=0)).tolist(),
         "position_max_m": np.max(np.abs(pos), axis=0).tolist(),
         "samples": int(log.t.size),
-        "saturated_samples": int(sum(s != "exact" for s in log.status)),
+        "saturated_samples": int(sum(s in ("saturated", "infeasible") for s in log.status)),
+        "rate_limited_samples": int(sum(s == "rate_limited" for s in log.status)),
+        "tilt_rate_max_rad_s": float(np.max(rates)),
+        "diverged": bool(log.diverged),
     }

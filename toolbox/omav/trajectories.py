@@ -6,8 +6,10 @@ exact derivatives obtained by algorithmic differentiation. The attitude is given
 ``phi``, pitch ``theta`` and yaw ``psi`` with ``R_D = (R_x(phi) R_y(theta) R_z(psi))^T`` (the
 transpose of (4.17): ``R_D`` maps D-coordinates to E-coordinates).
 
-* ``pitch`` -- 0 -> 60 -> 0 degrees in pitch, zero roll and yaw, constant position, a
-  raised-cosine profile whose peak angular acceleration is 1 rad/s^2 (Part B1 section 6).
+* ``pitch`` -- 0 -> 60 -> 0 degrees in pitch, zero roll and yaw, constant position: two
+  minimum-jerk segments (up, then down), whose peak angular acceleration is 1 rad/s^2 (Part
+  B1 section 6: "a smooth feasible reference pitching trajectory"). Angle, rate and
+  angular acceleration are continuous (C^2), also at the start, the peak and the end.
 * ``figure8`` -- a figure-8 in position (1 m x 0.5 m) with the attitude tracing a figure-8 in
   roll and pitch, scaled so that the tilt (angle between body and inertial z) reaches 63
   degrees (Part B1 section 6.2, simulation).
@@ -21,7 +23,7 @@ chosen so that the peak angular accelerations are of the order of the pitching t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 
 import casadi as ca
@@ -43,16 +45,30 @@ PITCH_HOLD_S = 1.0
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A reference trajectory: a CasADi Function of time and its duration."""
+    """A reference trajectory: a CasADi Function of time and its duration.
+
+    ``function`` may take trajectory coefficients ``theta`` as a second input (e.g. the
+    deviations of an informative trajectory); ``theta`` are their values for this trajectory.
+    """
 
     name: str
     duration_s: float
-    function: ca.Function  #: t -> (p, v, a, R_D (column-major 9), omega_D, omega_D_dot)
+    #: ``t`` or ``(t, theta)`` -> (p, v, a, R_D (column-major 9), omega_D, omega_D_dot)
+    function: ca.Function
+    theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def sample(self, t: float) -> Reference:
         """Reference at time ``t`` [s]."""
-        p, v, a, rot, w, w_dot = (np.asarray(o).ravel() for o in self.function(t))
+        out = self.function(t) if self.function.n_in() == 1 else self.function(t, self.theta)
+        p, v, a, rot, w, w_dot = (np.asarray(o).ravel() for o in out)
         return Reference(p, v, a, rot.reshape(3, 3, order="F"), w, w_dot)
+
+    def loop_function(self) -> ca.Function:
+        """The reference as ``(t, theta) -> (...)``, the form the loop step composes."""
+        if self.function.n_in() == 2:
+            return self.function
+        t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 0)
+        return ca.Function(f"{self.function.name()}_loop", [t, theta], self.function(t))
 
 
 def _build(name: str, t: ca.SX, position: ca.SX, roll: ca.SX, pitch: ca.SX) -> ca.Function:
@@ -72,9 +88,22 @@ def _build(name: str, t: ca.SX, position: ca.SX, roll: ca.SX, pitch: ca.SX) -> c
     )
 
 
+#: Peak second derivative of the minimum-jerk profile ``10 x^3 - 15 x^4 + 6 x^5`` on [0, 1].
+MINIMUM_JERK_PEAK_ACCELERATION = 10.0 * np.sqrt(3.0) / 3.0
+
+
+def minimum_jerk(x: ca.SX) -> ca.SX:
+    """The rest-to-rest minimum-jerk profile ``10 x^3 - 15 x^4 + 6 x^5`` (0 -> 1 on [0, 1])."""
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+
+
 def pitch_period(amplitude_rad: float, max_acceleration: float) -> float:
-    """Duration of the raised cosine ``A/2 (1 - cos(2 pi t / T))`` with peak accel ``a_max``."""
-    return 2.0 * np.pi * np.sqrt(amplitude_rad / (2.0 * max_acceleration))
+    """Duration of the 0 -> A -> 0 manoeuvre of two minimum-jerk segments with peak ``a_max``.
+
+    A segment of amplitude ``A`` and duration ``D`` peaks at ``MINIMUM_JERK_PEAK_ACCELERATION
+    A / D^2``.
+    """
+    return 2.0 * np.sqrt(MINIMUM_JERK_PEAK_ACCELERATION * amplitude_rad / max_acceleration)
 
 
 def figure8_amplitude(tilt_deg: float) -> float:
@@ -99,9 +128,11 @@ def trajectory(name: str) -> Trajectory:
     if name == "pitch":
         amplitude = np.deg2rad(60.0)
         period = pitch_period(amplitude, 1.0)
+        half = 0.5 * period
         tau = t - PITCH_HOLD_S
-        inside = ca.logic_and(tau >= 0.0, tau <= period)
-        pitch = ca.if_else(inside, 0.5 * amplitude * (1 - ca.cos(2 * np.pi * tau / period)), 0.0)
+        x_up = ca.fmin(ca.fmax(tau / half, 0.0), 1.0)
+        x_down = ca.fmin(ca.fmax((tau - half) / half, 0.0), 1.0)
+        pitch = amplitude * (minimum_jerk(x_up) - minimum_jerk(x_down))
         function = _build(name, t, zero + 0.0 * t, 0.0 * t, pitch)
         return Trajectory(name, period + 2 * PITCH_HOLD_S, function)
     if name == "figure8":

@@ -1,0 +1,71 @@
+"""A closed-loop block as a CasADi Function with explicit state and parameters.
+
+The loop's blocks (estimator, controller, compensator, allocator, plant, disturbance; see
+:mod:`omnispin.toolbox.loop`) may be CasADi Functions of the form
+
+    ``(signal_1, ..., signal_n, state, params) -> (output_1, ..., output_m, state_next)``.
+
+:class:`CasadiBlock` pairs such a Function with its initial state and numeric parameters, so a
+loop can be evaluated from Python or composed into one step Function and compiled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["CasadiBlock"]
+
+
+@dataclass(frozen=True)
+class CasadiBlock:
+    """A loop block as a CasADi Function with explicit state and parameters.
+
+    Attributes
+    ----------
+    function
+        ``(signal_1, ..., signal_n, state, params) -> (output_1, ..., output_m,
+        state_next)``; ``state`` and ``params`` are column vectors (possibly empty).
+    state0
+        Initial state (defaults to zeros of the Function's state size).
+    params
+        Numeric parameters (defaults to zeros of the Function's parameter size).
+    """
+
+    function: ca.Function
+    state0: np.ndarray | None = None
+    params: np.ndarray | None = None
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        f = self.function
+        if f.n_in() < 2 or f.n_out() < 1:
+            raise ValueError(
+                f"CasADi block {f.name()!r} must be (signals..., state, params) -> "
+                "(outputs..., state_next)"
+            )
+        n_state = f.numel_in(f.n_in() - 2)
+        if f.numel_out(f.n_out() - 1) != n_state:
+            raise ValueError(
+                f"CasADi block {f.name()!r}: state_next has {f.numel_out(f.n_out() - 1)} "
+                f"entries, state has {n_state}"
+            )
+        for attr, size in (("state0", n_state), ("params", f.numel_in(f.n_in() - 1))):
+            value = getattr(self, attr)
+            value = np.zeros(size) if value is None else np.asarray(value, float).ravel()
+            if value.size != size:
+                raise ValueError(f"CasADi block {f.name()!r}: {attr} must have {size} entries")
+            object.__setattr__(self, attr, value)
+        if not self.name:
+            object.__setattr__(self, "name", f.name())
+
+    @property
+    def n_signals(self) -> int:
+        """Number of signal inputs (without state and params)."""
+        return self.function.n_in() - 2
+
+    def with_params(self, params: np.ndarray) -> CasadiBlock:
+        """The same block with other numeric parameters (e.g. another plant draw)."""
+        return CasadiBlock(self.function, self.state0, params, self.name)

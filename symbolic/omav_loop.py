@@ -1,0 +1,468 @@
+"""The Omav's closed loop as CasADi blocks, and the loop step that composes them.
+
+Every block follows the convention of :mod:`omnispin.toolbox.loop`,
+``(signals..., state, params) -> (outputs..., state_next)``. The Omav's blocks and signals:
+
+=============  ====================================  =========================================
+block          signals -> outputs                    default
+=============  ====================================  =========================================
+estimator      measurement -> estimate               :func:`mocap_imu_estimator`
+controller     reference, estimate -> W_des          :func:`geometric_controller` (5.4)-(5.7)
+compensator    W_des, estimate, t -> W_cmd           :func:`identity_compensator`
+allocator      W_cmd -> u, status                    :func:`pinv_allocator` (5.8)
+plant          u, x, dt -> W                         :mod:`omnispin.symbolic.omav_plant`
+disturbance    t, x -> w_dist                        :func:`zero_disturbance`
+=============  ====================================  =========================================
+
+The signal layouts are :data:`REFERENCE`, :data:`ESTIMATE`, :data:`MEASUREMENT`,
+:data:`omnispin.symbolic.omav.WRENCH`, :data:`omnispin.symbolic.omav.ACTUATORS` and
+:data:`omnispin.symbolic.omav.STATE`. Rotation matrices travel column-major (``ca.vec``).
+
+:func:`loop_step` composes the blocks, the sensors and the rigid body (7.1) into one step of
+the control period (the controller and allocation once, then ``substeps`` RK4 steps with the
+plant and the disturbance evaluated at each), the step Function that
+:class:`omnispin.solvers.batch.BatchStep` compiles for batches of flights.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.omav import (
+    N_ACTUATORS,
+    N_ARMS,
+    N_DECOMPOSED,
+    N_PARAMETERS,
+    N_STATES,
+    STATE,
+    WRENCH,
+    Params,
+    rk4,
+)
+from omnispin.symbolic.rotations import quaternion_to_rotation, rotation_exp, vee
+
+__all__ = [
+    "ALLOCATION_STATUS",
+    "ALLOCATOR_PARAMETERS",
+    "ALLOCATOR_STATE",
+    "CONTROLLER_PARAMETERS",
+    "CONTROLLER_STATE",
+    "ESTIMATE",
+    "ESTIMATOR_PARAMETERS",
+    "ESTIMATOR_STATE",
+    "GAINS",
+    "LoopTiming",
+    "MEASUREMENT",
+    "NOISE",
+    "RECORD",
+    "REFERENCE",
+    "loop_layouts",
+    "geometric_controller",
+    "identity_compensator",
+    "loop_step",
+    "mocap_imu_estimator",
+    "mocap_sample",
+    "pinv_allocator",
+    "zero_disturbance",
+]
+
+#: A reference sample: position, velocity and acceleration in E, the reference attitude
+#: ``R_D`` (D to E, column-major), ``omega_D`` and its derivative (in D).
+REFERENCE = Layout(("p", 3), ("v", 3), ("a", 3), ("R", 9), ("omega", 3), ("omega_dot", 3))
+#: The state estimate: position and velocity in E, attitude ``R`` (B to E, column-major) and
+#: the measured body rates.
+ESTIMATE = Layout(("p", 3), ("v", 3), ("R", 9), ("omega", 3))
+#: The sensor data of one control step: gyro and accelerometer (body frame, specific force),
+#: the latest motion-capture pose and whether it is new since the previous control step.
+MEASUREMENT = Layout(("gyro", 3), ("accel", 3), ("mocap_p", 3), ("mocap_R", 9), "mocap_new")
+#: Gains of (5.6)-(5.7) and the integral terms.
+GAINS = Layout(
+    "zeta_p", "omega_p", ("zeta_a", 3), ("omega_a", 3), "k_i_attitude", "k_i_position",
+    "integral_limit",
+)  # fmt: skip
+#: Parameters of :func:`geometric_controller`.
+CONTROLLER_PARAMETERS = Layout(("vehicle", N_PARAMETERS), ("gains", GAINS.size), "dt")
+#: State of :func:`geometric_controller`: the integrated position and attitude errors.
+CONTROLLER_STATE = Layout(("position_integral", 3), ("attitude_integral", 3))
+#: Parameters of :func:`mocap_imu_estimator`.
+ESTIMATOR_PARAMETERS = Layout("alpha", "beta", "dt", "dt_mocap", "gravity")
+#: State of :func:`mocap_imu_estimator`: position, velocity and attitude predicted to the
+#: next control step.
+ESTIMATOR_STATE = Layout(("p", 3), ("v", 3), ("R", 9))
+#: Parameters of :func:`pinv_allocator`: the pseudo-inverse ``A^+`` (12 x 6, column-major)
+#: and ``A`` (6 x 12) of the decomposed map, the bounds, the tilt change allowed per control
+#: step and whether that rate limit is on (1) or off (0).
+ALLOCATOR_PARAMETERS = Layout(
+    ("pinv", N_DECOMPOSED * 6), ("matrix", 6 * N_DECOMPOSED), "thrust_min", "thrust_max",
+    "tilt_min", "tilt_max", "tilt_reach", "rate_limit",
+)  # fmt: skip
+#: State of :func:`pinv_allocator`: the previous tilt command and whether there is one.
+ALLOCATOR_STATE = Layout(("tilt", N_ARMS), "started")
+#: Bits of an allocation status code.
+ALLOCATION_STATUS = {"saturated": 1, "rate_limited": 2, "infeasible": 4}
+#: Standard deviations of the sensors (motion-capture position and attitude, gyro, accel).
+NOISE = Layout("position", "attitude", "gyro", "accel")
+#: Relative tolerance on the wrench error for an exact allocation (as in
+#: :data:`omnispin.solvers.allocation.EXACT_TOL`).
+EXACT_TOL = 1e-6
+
+
+def _rotation(vec9: ca.SX) -> ca.SX:
+    return ca.reshape(vec9, 3, 3)
+
+
+@cache
+def geometric_controller() -> ca.Function:
+    """The nominal full-pose controller (5.4)-(5.7): ``(reference, estimate) -> W_des^B``.
+
+    Translation (5.6) with feedforward of the reference acceleration::
+
+        a_cmd = a_des - 2 zeta_p omega_p e_p_dot - omega_p^2 (e_p + k_I,p int e_p)
+        F_des^E = m (a_cmd + ||g|| e_z),   F_des^B = R^T F_des^E
+
+    Attitude (5.7), per body axis, with feedforward of the reference angular acceleration::
+
+        omega_dot_cmd = R^T R_D omega_D_dot - omega x (R^T R_D omega_D)
+                        - 2 zeta_a omega_a e_omega - omega_a^2 (e_R + k_I,a int e_R)
+        M_des^B = I omega_dot_cmd + omega x I omega
+
+    with ``e_R = 1/2 (R_D^T R - R^T R_D)^vee`` (5.4) and ``e_omega = omega - R^T R_D omega_D``
+    (5.5). The integrals (state :data:`CONTROLLER_STATE`) are clipped to
+    ``+-integral_limit``. Parameters :data:`CONTROLLER_PARAMETERS`.
+    """
+    ref = ca.SX.sym("reference", REFERENCE.size)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
+    state = ca.SX.sym("state", CONTROLLER_STATE.size)
+    params = ca.SX.sym("params", CONTROLLER_PARAMETERS.size)
+    r, e = REFERENCE.split(ref), ESTIMATE.split(est)
+    c = CONTROLLER_PARAMETERS.split(params)
+    g = GAINS.split(c["gains"])
+    s = CONTROLLER_STATE.split(state)
+    par = Params(c["vehicle"])
+    dt, limit = c["dt"], g["integral_limit"]
+
+    def clip(v: ca.SX) -> ca.SX:
+        return ca.fmin(ca.fmax(v, -limit), limit)
+
+    e_p = e["p"] - r["p"]
+    e_v = e["v"] - r["v"]
+    position_integral = clip(s["position_integral"] + e_p * dt)
+    wp = g["omega_p"]
+    a_cmd = (
+        r["a"]
+        - 2.0 * g["zeta_p"] * wp * e_v
+        - wp**2 * (e_p + g["k_i_position"] * position_integral)
+    )
+    rot, rot_ref = _rotation(e["R"]), _rotation(r["R"])
+    force_e = par.mass * (a_cmd + ca.vertcat(0, 0, par.gravity))
+    force_b = ca.mtimes(rot.T, force_e)
+    err = ca.mtimes(rot_ref.T, rot)
+    e_r = 0.5 * vee(err - err.T)
+    relative = ca.mtimes(rot.T, rot_ref)
+    omega = e["omega"]
+    omega_ref_b = ca.mtimes(relative, r["omega"])
+    e_w = omega - omega_ref_b
+    attitude_integral = clip(s["attitude_integral"] + e_r * dt)
+    wa = g["omega_a"]
+    omega_dot_cmd = (
+        ca.mtimes(relative, r["omega_dot"])
+        - ca.cross(omega, omega_ref_b)
+        - 2.0 * g["zeta_a"] * wa * e_w
+        - wa**2 * (e_r + g["k_i_attitude"] * attitude_integral)
+    )
+    inertia = par.inertia
+    torque_b = ca.mtimes(inertia, omega_dot_cmd) + ca.cross(omega, ca.mtimes(inertia, omega))
+    return ca.Function(
+        "omav_geometric_controller",
+        [ref, est, state, params],
+        [ca.vertcat(force_b, torque_b), ca.vertcat(position_integral, attitude_integral)],
+        ["reference", "estimate", "state", "params"],
+        ["W_des", "state_next"],
+    )
+
+
+@cache
+def mocap_imu_estimator() -> ca.Function:
+    """Pose from motion capture fused with the IMU: ``measurement -> estimate``.
+
+    The state (:data:`ESTIMATOR_STATE`) holds the pose predicted to this control step. When a
+    new motion-capture sample arrived, its attitude replaces the predicted one and the
+    position and velocity are corrected by the fixed-gain (alpha-beta) filter
+    ``p += alpha r``, ``v += beta r / dt_mocap`` with ``r = p_mocap - p``. The estimate is
+    that pose with the measured body rates. The pose is then dead-reckoned to the next
+    control step with the measured specific force ``a^E = R f - ||g|| e_z`` and the measured
+    rates ``R <- R exp([omega dt x])``. Parameters :data:`ESTIMATOR_PARAMETERS`.
+    """
+    meas = ca.SX.sym("measurement", MEASUREMENT.size)
+    state = ca.SX.sym("state", ESTIMATOR_STATE.size)
+    params = ca.SX.sym("params", ESTIMATOR_PARAMETERS.size)
+    m, s = MEASUREMENT.split(meas), ESTIMATOR_STATE.split(state)
+    c = ESTIMATOR_PARAMETERS.split(params)
+    new = m["mocap_new"]
+    residual = m["mocap_p"] - s["p"]
+    p = ca.if_else(new, s["p"] + c["alpha"] * residual, s["p"])
+    v = ca.if_else(new, s["v"] + c["beta"] * residual / c["dt_mocap"], s["v"])
+    rot_vec = ca.if_else(new, m["mocap_R"], s["R"])
+    estimate = ESTIMATE.vertcat({"p": p, "v": v, "R": rot_vec, "omega": m["gyro"]})
+    dt = c["dt"]
+    rot = _rotation(rot_vec)
+    accel_e = ca.mtimes(rot, m["accel"]) - ca.vertcat(0, 0, c["gravity"])
+    p_next = p + v * dt + 0.5 * accel_e * dt**2
+    v_next = v + accel_e * dt
+    rot_next = ca.mtimes(rot, rotation_exp(m["gyro"] * dt))
+    return ca.Function(
+        "omav_mocap_imu_estimator",
+        [meas, state, params],
+        [estimate, ca.vertcat(p_next, v_next, ca.vec(rot_next))],
+        ["measurement", "state", "params"],
+        ["estimate", "state_next"],
+    )
+
+
+@cache
+def pinv_allocator() -> ca.Function:
+    """The allocation ``u_cmd = sat(n(W_cmd))`` of (5.8): ``W_cmd -> (u, status)``.
+
+    ``v = A^+ W_cmd`` in the decomposed forces (two per arm); each arm's tilt is
+    ``atan2(v_2i+1, v_2i)`` and its thrust ``||(v_2i, v_2i+1)||``, split equally between the
+    coaxial pair; ``sat`` clips the thrusts and tilts to their bounds and, when the rate
+    limit is on, the tilt change since the previous command to ``tilt_reach`` (the servo
+    rate limit times the control period). The status code has the bits of
+    :data:`ALLOCATION_STATUS`: ``saturated`` when the commanded wrench is not achieved (the
+    decomposed map's error exceeds ``EXACT_TOL * max(1, ||W_cmd||)``), ``rate_limited``
+    when the rate limit changed a tilt. Parameters :data:`ALLOCATOR_PARAMETERS`, state
+    :data:`ALLOCATOR_STATE`.
+    """
+    wrench = ca.SX.sym("W_cmd", 6)
+    state = ca.SX.sym("state", ALLOCATOR_STATE.size)
+    params = ca.SX.sym("params", ALLOCATOR_PARAMETERS.size)
+    c = ALLOCATOR_PARAMETERS.split(params)
+    s = ALLOCATOR_STATE.split(state)
+    v = ca.mtimes(ca.reshape(c["pinv"], N_DECOMPOSED, 6), wrench)
+    thrusts, tilts = [], []
+    for i in range(N_ARMS):
+        half = 0.5 * ca.norm_2(v[2 * i : 2 * i + 2])
+        thrusts += [ca.fmin(ca.fmax(half, c["thrust_min"]), c["thrust_max"])] * 2
+        tilt = ca.atan2(v[2 * i + 1], v[2 * i])
+        tilts.append(ca.fmin(ca.fmax(tilt, c["tilt_min"]), c["tilt_max"]))
+    tilt = ca.vertcat(*tilts)
+    reach = c["tilt_reach"]
+    limited = s["tilt"] + ca.fmin(ca.fmax(tilt - s["tilt"], -reach), reach)
+    active = ca.logic_and(c["rate_limit"], s["started"])
+    tilt_out = ca.if_else(active, limited, tilt)
+    rate_limited = ca.logic_and(active, ca.mmax(ca.fabs(limited - tilt)) > 1e-12)
+    thrust = ca.vertcat(*thrusts)
+    arm_thrust = thrust[0::2] + thrust[1::2]
+    v_out = ca.vertcat(
+        *(ca.vertcat(arm_thrust[i] * ca.cos(tilt_out[i]), arm_thrust[i] * ca.sin(tilt_out[i]))
+          for i in range(N_ARMS))
+    )  # fmt: skip
+    error = ca.norm_2(ca.mtimes(ca.reshape(c["matrix"], 6, N_DECOMPOSED), v_out) - wrench)
+    saturated = error > EXACT_TOL * ca.fmax(1.0, ca.norm_2(wrench))
+    status = ALLOCATION_STATUS["saturated"] * saturated
+    status += ALLOCATION_STATUS["rate_limited"] * rate_limited
+    u = ca.vertcat(thrust, tilt_out)
+    return ca.Function(
+        "omav_pinv_allocator",
+        [wrench, state, params],
+        [u, status, ca.vertcat(tilt_out, 1)],
+        ["W_cmd", "state", "params"],
+        ["u", "status", "state_next"],
+    )
+
+
+@cache
+def identity_compensator() -> ca.Function:
+    """The compensator that passes the desired wrench on, ``W_cmd = W_des``."""
+    wrench = ca.SX.sym("W_des", 6)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
+    t = ca.SX.sym("t")
+    state = ca.SX.sym("state", 0)
+    params = ca.SX.sym("params", 0)
+    return ca.Function(
+        "omav_identity_compensator",
+        [wrench, est, t, state, params],
+        [wrench, state],
+        ["W_des", "estimate", "t", "state", "params"],
+        ["W_cmd", "state_next"],
+    )
+
+
+@cache
+def zero_disturbance() -> ca.Function:
+    """No external wrench, ``w_dist = 0``."""
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", N_STATES)
+    state = ca.SX.sym("state", 0)
+    params = ca.SX.sym("params", 0)
+    return ca.Function(
+        "omav_zero_disturbance",
+        [t, x, state, params],
+        [ca.SX.zeros(6), state],
+        ["t", "x", "state", "params"],
+        ["w_dist", "state_next"],
+    )
+
+
+@cache
+def mocap_sample() -> ca.Function:
+    """A motion-capture pose of ``x``: ``(p + s_p n_p, R exp([s_R n_R x]))``.
+
+    Inputs ``x``, the standard normals ``n`` (6: position, attitude) and the standard
+    deviations ``s`` (2: position [m], attitude [rad]); outputs ``p`` and ``R`` (column-major).
+    """
+    x = ca.SX.sym("x", N_STATES)
+    n = ca.SX.sym("n", 6)
+    s = ca.SX.sym("s", 2)
+    p = x[STATE["p"]] + s[0] * n[0:3]
+    rot = ca.mtimes(quaternion_to_rotation(x[STATE["q"]]), rotation_exp(s[1] * n[3:6]))
+    return ca.Function("omav_mocap_sample", [x, n, s], [p, ca.vec(rot)], ["x", "n", "s"],
+                       ["p", "R"])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """Rates of the loop step.
+
+    ``substeps`` RK4 steps of ``dt`` per control step, and one motion-capture sample every
+    ``mocap_every`` RK4 steps.
+    """
+
+    dt: float
+    substeps: int
+    mocap_every: int
+
+
+#: The record ``y`` of one loop step (see :func:`loop_step`).
+RECORD = Layout(
+    ("x", N_STATES), ("p_ref", 3), ("R_ref", 9), ("W_des", 6), ("W_cmd", 6), ("u", N_ACTUATORS),
+    ("W_true", 6), ("gyro", 3), ("accel", 3), "status",
+)  # fmt: skip
+
+
+def loop_layouts(blocks: Mapping[str, ca.Function], n_trajectory: int) -> tuple[Layout, Layout]:
+    """The loop-state and flight-parameter layouts of a set of blocks (see :func:`loop_step`)."""
+    def state(name: str) -> int:
+        f = blocks[name]
+        return f.numel_in(f.n_in() - 2)
+
+    def params(name: str) -> int:
+        f = blocks[name]
+        return f.numel_in(f.n_in() - 1)
+
+    names = ("estimator", "controller", "compensator", "allocator", "plant", "disturbance")
+    loop = Layout(
+        ("x", N_STATES), *((n, state(n)) for n in names), ("mocap_p", 3), ("mocap_R", 9),
+        "mocap_new", ("accel_true", 3),
+    )  # fmt: skip
+    flight = Layout(
+        *((n, params(n)) for n in names), ("vehicle", N_PARAMETERS), ("noise", NOISE.size),
+        ("trajectory", n_trajectory), "divergence_distance", "divergence_rate",
+    )  # fmt: skip
+    return loop, flight
+
+
+def loop_step(
+    blocks: Mapping[str, ca.Function], trajectory: ca.Function, timing: LoopTiming
+) -> tuple[ca.Function, Layout, Layout]:
+    """One control step of the Omav's closed loop: ``(x, p, w, k) -> (x_next, y, ok)``.
+
+    Parameters
+    ----------
+    blocks
+        The six blocks' Functions by name (``estimator``, ``controller``, ``compensator``,
+        ``allocator``, ``plant``, ``disturbance``), with the signals of the module table.
+        The controller's and plant's control period and step are in their parameters.
+    trajectory
+        ``(t, theta) -> (p, v, a, R_D, omega_D, omega_D_dot)``, the reference at time ``t``
+        for the trajectory coefficients ``theta``.
+    timing
+        The RK4 step, the RK4 steps per control step and per motion-capture sample.
+
+    Returns
+    -------
+    step, loop, flight
+        The SX step Function and the layouts of its state ``x`` and parameters ``p``. The
+        noise ``w`` is the IMU's 6 normals (gyro, accel) of the control step followed by the
+        6 normals (position, attitude) of the motion-capture sample taken in it, if any.
+        The record ``y`` has the layout :data:`RECORD` (the rigid-body state and reference at
+        the control step, the commands, the true wrench averaged over the control period,
+        the measurements and the allocation status); ``ok`` is 0 once the vehicle is farther
+        than ``divergence_distance`` from the reference or turns faster than
+        ``divergence_rate``.
+
+    The control step at tick ``k`` (time ``k * substeps * dt``): the measurement (gyro and
+    accelerometer with noise, the latest motion-capture sample) goes to the estimator, the
+    reference and the estimate to the controller, its ``W_des`` through the compensator to
+    the allocator. Then ``substeps`` RK4 steps of (7.1) with the plant's wrench and the
+    disturbance evaluated at the start of each; a motion-capture sample is taken after
+    every ``mocap_every``-th RK4 step. The accelerometer reads the specific force of the
+    last RK4 step, ``(F + f_dist) / m``.
+    """
+    loop, flight = loop_layouts(blocks, trajectory.numel_in(1))
+    xl = ca.SX.sym("x", loop.size)
+    pf = ca.SX.sym("p", flight.size)
+    w = ca.SX.sym("w", 12)
+    k = ca.SX.sym("k")
+    s, c = loop.split(xl), flight.split(pf)
+    noise = NOISE.split(c["noise"])
+    dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
+    t = k * (substeps * dt)
+    x = s["x"]
+    meas = MEASUREMENT.vertcat({
+        "gyro": x[STATE["omega"]] + noise["gyro"] * w[0:3],
+        "accel": s["accel_true"] + noise["accel"] * w[3:6],
+        "mocap_p": s["mocap_p"],
+        "mocap_R": s["mocap_R"],
+        "mocap_new": s["mocap_new"],
+    })  # fmt: skip
+    estimate, est_state = blocks["estimator"](meas, s["estimator"], c["estimator"])
+    ref = ca.vertcat(*trajectory(t, c["trajectory"]))
+    wrench_des, ctrl_state = blocks["controller"](ref, estimate, s["controller"], c["controller"])
+    wrench_cmd, comp_state = blocks["compensator"](
+        wrench_des, estimate, t, s["compensator"], c["compensator"]
+    )
+    u, status, alloc_state = blocks["allocator"](wrench_cmd, s["allocator"], c["allocator"])
+    plant_state, dist_state = s["plant"], s["disturbance"]
+    mocap_p, mocap_r, mocap_new = s["mocap_p"], s["mocap_R"], 0
+    wrench_sum = ca.SX.zeros(6)
+    accel_true = s["accel_true"]
+    x_k = x
+    par = Params(c["vehicle"])
+    for j in range(substeps):
+        wrench, plant_state = blocks["plant"](u, x, dt, plant_state, c["plant"])
+        w_dist, dist_state = blocks["disturbance"](t + j * dt, x, dist_state, c["disturbance"])
+        x = rk4(x, wrench, w_dist, c["vehicle"], dt)
+        wrench_sum += wrench
+        accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / par.mass
+        taken = ca.fmod(k * substeps + (j + 1), every) == 0
+        p_m, r_m = mocap_sample()(x, w[6:12], ca.vertcat(noise["position"], noise["attitude"]))
+        mocap_p = ca.if_else(taken, p_m, mocap_p)
+        mocap_r = ca.if_else(taken, r_m, mocap_r)
+        mocap_new = ca.if_else(taken, 1, mocap_new)
+    ref_parts = REFERENCE.split(ref)
+    distance = ca.norm_2(x[STATE["p"]] - ref_parts["p"])
+    ok = ca.logic_and(
+        distance < c["divergence_distance"], ca.norm_2(x[STATE["omega"]]) < c["divergence_rate"]
+    )
+    x_next = loop.vertcat({
+        "x": x, "estimator": est_state, "controller": ctrl_state, "compensator": comp_state,
+        "allocator": alloc_state, "plant": plant_state, "disturbance": dist_state,
+        "mocap_p": mocap_p, "mocap_R": mocap_r, "mocap_new": mocap_new,
+        "accel_true": accel_true,
+    })  # fmt: skip
+    y = RECORD.vertcat({
+        "x": x_k, "p_ref": ref_parts["p"], "R_ref": ref_parts["R"], "W_des": wrench_des,
+        "W_cmd": wrench_cmd, "u": u, "W_true": wrench_sum / substeps, "gyro": meas[0:3],
+        "accel": meas[3:6], "status": status,
+    })  # fmt: skip
+    step = ca.Function(
+        "omav_loop_step", [xl, pf, w, k], [x_next, y, ok], ["x", "p", "w", "k"],
+        ["x_next", "y", "ok"], {"cse": True, "live_variables": False},
+    )  # fmt: skip
+    return step, loop, flight
+

@@ -1,0 +1,138 @@
+"""The Omav's closed loop as blocks: replaceable blocks, the log, the compiled batch."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from omnispin.symbolic.omav_loop import ESTIMATE, REFERENCE
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.omav import (
+    CompiledLoop,
+    DefaultMismatch,
+    GeometricController,
+    OmavParams,
+    SimulationConfig,
+    simulate,
+    simulate_batch,
+    tracking_errors,
+    trajectory,
+)
+
+FAST = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
+
+
+@pytest.fixture(scope="module")
+def omav():
+    return OmavParams.reference()
+
+
+def test_constant_compensation_shows_in_the_log(omav):
+    offset = np.array([0.5, -0.2, 1.0, 0.05, -0.03, 0.2])
+    w = ca.SX.sym("W_des", 6)
+    python = simulate(omav, trajectory("pitch"), compensator=lambda wd: wd + offset,
+                      config=FAST, duration_s=0.5)  # fmt: skip
+    casadi_fn = simulate(omav, trajectory("pitch"), config=FAST, duration_s=0.5,
+                         compensator=ca.Function("offset", [w], [w + offset]))  # fmt: skip
+    for log in (python, casadi_fn):
+        np.testing.assert_allclose(log.wrench_cmd - log.wrench_des, np.tile(offset, (125, 1)),
+                                   atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(python.state, casadi_fn.state, atol=1e-12)
+
+
+def test_a_controller_passed_in_replaces_the_geometric_one(omav):
+    calls = []
+
+    def hover_controller(reference, estimate, dt):
+        calls.append(dt)
+        return np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0])
+
+    log = simulate(omav, trajectory("pitch"), controller=hover_controller, config=FAST,
+                   duration_s=0.2)  # fmt: skip
+    assert len(calls) == 50 and calls[0] == pytest.approx(0.004)
+    np.testing.assert_array_equal(log.wrench_des[:, 2], omav.mass * omav.gravity)
+    # the pitching reference starts after a rest: hovering in place is the right answer
+    assert np.max(np.abs(log.position_error())) < 1e-3
+
+
+def test_the_log_holds_measurements_and_block_times(omav):
+    log = simulate(omav, trajectory("figure8"), plant="default", config=FAST, duration_s=0.4)
+    # the first specific force is the reference's (hover-like), not zero
+    assert 8.0 < log.accel_meas[0, 2] < 11.6
+    np.testing.assert_allclose(log.omega_meas[0], log.state[0, 10:13], atol=0.03)
+    assert set(log.compute_time) >= {"estimator", "controller", "compensator", "allocator",
+                                     "plant"}  # fmt: skip
+    assert all(v.shape == log.t.shape and np.all(v >= 0) for v in log.compute_time.values())
+    # the true wrench differs from the command under the mismatched plant
+    assert np.max(np.abs(log.wrench_true - log.wrench_cmd)) > 0.05
+
+
+def test_external_force_gives_the_spring_offset_of_the_position_loop(omav):
+    """With no position integral, a constant push F settles at e = F / (m omega_p^2) (5.6)."""
+    push = np.array([0.0, 2.0, 0.0, 0.0, 0.0, 0.0])  # body y, the vehicle stays level
+    log = simulate(omav, trajectory("pitch"), disturbance=lambda t, x: push, config=FAST,
+                   duration_s=0.9)  # fmt: skip
+    offset = push[1] / (omav.mass * 3.5**2)
+    assert log.position_error()[-1, 1] == pytest.approx(offset, rel=0.05)
+
+
+def test_divergence_is_a_result_not_an_exception(omav):
+    def broken(reference, estimate, dt):
+        return np.array([0.0, 0.0, 0.0, 5.0, 0.0, 0.0])  # free fall, spinning up
+
+    config = SimulationConfig(dt_s=0.002, divergence_rate_rad_s=20.0)
+    log = simulate(omav, trajectory("pitch"), controller=broken, config=config, duration_s=3.0)
+    assert log.diverged and 0.0 < log.diverged_at < 3.0
+    assert tracking_errors(log)["diverged"] is True
+
+
+def test_blocks_of_the_wrong_kind_are_named(omav):
+    with pytest.raises(ValueError, match="plant"):
+        simulate(omav, trajectory("pitch"), plant=lambda: None, duration_s=0.1)
+    with pytest.raises(ValueError, match="compensator"):
+        CompiledLoop(omav, trajectory("pitch"), compensator=lambda w: w)
+
+
+def test_compiled_batch_flies_the_python_loop_to_1e9(omav):
+    """Same blocks and noise seeds: the compiled batch and the Python loop agree (to 1e-9)."""
+    seeds, plant_seeds = [0, 5, 9], [1, 2, 3]
+    plants = [DefaultMismatch(omav, seed=s) for s in plant_seeds]
+    batch = simulate_batch(omav, trajectory("figure8"), seeds=seeds, plant=plants, config=FAST,
+                           duration_s=1.0)  # fmt: skip
+    assert batch.alive.all()
+    for i, (seed, plant_seed) in enumerate(zip(seeds, plant_seeds, strict=True)):
+        config = SimulationConfig(dt_s=0.002, seed=seed, plant_seed=plant_seed)
+        log = simulate(omav, trajectory("figure8"), plant="default", config=config,
+                       duration_s=1.0)  # fmt: skip
+        np.testing.assert_allclose(batch.state[i], log.state, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.u_cmd[i], log.u_cmd, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.accel_meas[i], log.accel_meas, rtol=0, atol=1e-9)
+    # different seeds and draws give different flights
+    assert np.max(np.abs(batch.state[0] - batch.state[1])) > 1e-4
+
+
+def test_casadi_blocks_fly_in_the_batch(omav):
+    """A user's CasADi controller and compensator compile into the batched step."""
+    ref, est = ca.SX.sym("reference", REFERENCE.size), ca.SX.sym("estimate", ESTIMATE.size)
+    geometric = GeometricController(omav).casadi_block(FAST.dt_control)
+    w = ca.SX.sym("W_des", 6)
+    s, c = ca.SX.sym("state", 1), ca.SX.sym("params", 6)
+    # a compensator with state: counts its calls
+    counting = CasadiBlock(ca.Function("counting", [w, est, ca.SX.sym("t"), s, c],
+                                       [w + c, s + 1]), params=np.r_[0, 0, 0, 0, 0, 0.1])
+    batch = simulate_batch(omav, trajectory("pitch"), controller=geometric,
+                           compensator=counting, config=FAST, duration_s=0.2)  # fmt: skip
+    np.testing.assert_allclose(batch.wrench_cmd[0] - batch.wrench_des[0], np.tile(
+        [0, 0, 0, 0, 0, 0.1], (50, 1)), atol=1e-12)  # fmt: skip
+    python = simulate(omav, trajectory("pitch"), controller=geometric, compensator=counting,
+                      config=FAST, duration_s=0.2)  # fmt: skip
+    np.testing.assert_allclose(batch.state[0], python.state, atol=1e-9)
+    assert ref.shape == (REFERENCE.size, 1)
+
+
+def test_rate_limited_allocation_respects_the_servo_and_says_so(omav):
+    log = simulate(omav, trajectory("figure8"), config=FAST, duration_s=4.0)
+    errors = tracking_errors(log)
+    assert errors["tilt_rate_max_rad_s"] <= omav.tilt_rate_max + 1e-9
+    assert errors["rate_limited_samples"] > 0
+    free = simulate(omav, trajectory("figure8"), config=SimulationConfig(
+        dt_s=0.002, tilt_rate_limit=False), duration_s=4.0)  # fmt: skip
+    assert tracking_errors(free)["tilt_rate_max_rad_s"] > omav.tilt_rate_max

@@ -1,0 +1,297 @@
+"""The compiled, batched Omav simulator: many flights of one CasADi loop in one call.
+
+When every block of the loop has a CasADi form (the default blocks do: the geometric
+controller, the pseudo-inverse allocation, the motion-capture/IMU estimator, the nominal and
+the default mismatched plant; so do CasADi compensators and disturbances), the loop composes
+into one step Function (:func:`omnispin.symbolic.omav_loop.loop_step`) that
+:class:`omnispin.solvers.batch.BatchStep` compiles to lane-parallel C. Flights differ in their
+numbers only: vehicles, plant draws, noise seeds, trajectory coefficients. Flight ``i`` with
+noise seed ``s`` flies exactly as :func:`omnispin.toolbox.omav.simulate` with
+``config.seed = s`` and the same blocks (same noise in, same states out).
+
+Examples
+--------
+>>> from omnispin.toolbox.omav import DefaultMismatch, OmavParams, simulate_batch, trajectory
+>>> omav = OmavParams.reference()
+>>> log = simulate_batch(omav, trajectory("pitch"), seeds=[0, 1],
+...                      plant=[DefaultMismatch(omav, seed=s) for s in (3, 4)], duration_s=0.2)
+>>> log.state.shape, bool(log.alive.all())
+((2, 50, 13), True)
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from omnispin.solvers.allocation import status_name
+from omnispin.solvers.batch import BatchStep, flight_keys, normals
+from omnispin.symbolic.omav import STATE
+from omnispin.symbolic.omav_loop import RECORD, loop_step, mocap_sample
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.omav.blocks import ROLES, resolve_blocks
+from omnispin.toolbox.omav.control import Estimate, quaternion_to_matrix
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.simulation import (
+    SimulationConfig,
+    SimulationLog,
+    initial_specific_force,
+    initial_state,
+)
+from omnispin.toolbox.omav.trajectories import Trajectory
+
+__all__ = ["BatchLog", "CompiledLoop", "simulate_batch"]
+
+
+@dataclass(frozen=True)
+class BatchLog:
+    """Time series of B flights, sampled at the controller rate (flight axis first)."""
+
+    t: np.ndarray  #: time [s], (N,)
+    state: np.ndarray  #: rigid-body state at t, (B, N, 13)
+    position_ref: np.ndarray  #: (B, N, 3)
+    rotation_ref: np.ndarray  #: (B, N, 3, 3)
+    wrench_des: np.ndarray  #: (B, N, 6)
+    wrench_cmd: np.ndarray  #: (B, N, 6)
+    u_cmd: np.ndarray  #: (B, N, 18)
+    wrench_true: np.ndarray  #: the plant's wrench averaged over the control period, (B, N, 6)
+    omega_meas: np.ndarray  #: (B, N, 3)
+    accel_meas: np.ndarray  #: (B, N, 3)
+    status_code: np.ndarray  #: allocation status codes, (B, N)
+    alive: np.ndarray  #: whether each flight stayed within the divergence limits, (B,)
+
+    def flight(self, i: int) -> SimulationLog:
+        """Flight ``i`` as a :class:`SimulationLog` (up to its divergence, if any)."""
+        n = int(np.sum(np.all(np.isfinite(self.state[i]), axis=1)))
+        codes = self.status_code[i, :n]
+        return SimulationLog(
+            t=self.t[:n],
+            state=self.state[i, :n],
+            position_ref=self.position_ref[i, :n],
+            rotation_ref=self.rotation_ref[i, :n],
+            estimate=np.full((n, 18), np.nan),
+            wrench_des=self.wrench_des[i, :n],
+            wrench_cmd=self.wrench_cmd[i, :n],
+            u_cmd=self.u_cmd[i, :n],
+            wrench_true=self.wrench_true[i, :n],
+            status=tuple(status_name(int(c)) for c in codes),
+            omega_meas=self.omega_meas[i, :n],
+            accel_meas=self.accel_meas[i, :n],
+            diverged=not bool(self.alive[i]),
+            diverged_at=None if self.alive[i] else float(self.t[n]) if n < self.t.size else None,
+        )
+
+
+def _per_flight(value: Any, n: int, name: str) -> list[Any]:
+    """``value`` repeated ``n`` times, or the sequence of ``n`` values it already is."""
+    if isinstance(value, (list, tuple)):
+        if len(value) == 1:
+            return list(value) * n
+        if len(value) != n:
+            raise ValueError(f"{name} has {len(value)} entries for {n} flights")
+        return list(value)
+    return [value] * n
+
+
+def _count(*values: Any) -> int:
+    lengths = {len(v) for v in values if isinstance(v, (list, tuple)) and len(v) != 1}
+    if len(lengths) > 1:
+        raise ValueError(f"per-flight sequences of different lengths: {sorted(lengths)}")
+    return lengths.pop() if lengths else 1
+
+
+class CompiledLoop:
+    """The Omav loop of B flights compiled into one batched step.
+
+    Every argument may be one value for all flights or a list with one per flight; the
+    blocks of one role must share one CasADi Function (their numbers may differ).
+
+    Parameters
+    ----------
+    params, trajectory, plant, controller, compensator, allocator, estimator, disturbance
+        As for :func:`omnispin.toolbox.omav.simulate` (per flight).
+    config
+        Shared settings; its ``seed`` is replaced by the per-flight ``seeds`` of :meth:`run`.
+    n_flights
+        The number of flights when no argument is a list (e.g. one vehicle, many seeds).
+
+    Raises
+    ------
+    ValueError
+        If a block has no CasADi form, or the flights' blocks differ in structure.
+    """
+
+    def __init__(
+        self,
+        params: OmavParams | Sequence[OmavParams],
+        trajectory: Trajectory | Sequence[Trajectory],
+        *,
+        plant: Any = "nominal",
+        controller: Any = None,
+        compensator: Any = None,
+        allocator: Any = None,
+        estimator: Any = None,
+        disturbance: Any = None,
+        config: SimulationConfig | None = None,
+        n_flights: int | None = None,
+    ) -> None:
+        self.config = config = config or SimulationConfig()
+        specs = dict(
+            params=params, trajectory=trajectory, plant=plant, controller=controller,
+            compensator=compensator, allocator=allocator, estimator=estimator,
+            disturbance=disturbance,
+        )  # fmt: skip
+        n = _count(*specs.values(), [None] * (n_flights or 1))
+        self.n_flights = n
+        per = {key: _per_flight(value, n, key) for key, value in specs.items()}
+        self.trajectories: list[Trajectory] = per["trajectory"]
+        self.vehicles: list[OmavParams] = per["params"]
+        timing = config.timing
+        blocks = []
+        for i in range(n):
+            x0 = initial_state(self.trajectories[i])
+            rot0 = quaternion_to_matrix(x0[STATE["q"]])
+            resolved = resolve_blocks(
+                self.vehicles[i],
+                Estimate(x0[STATE["p"]], x0[STATE["v"]], rot0, x0[STATE["omega"]]),
+                dt_control=config.dt_control, dt_mocap=timing.mocap_every * timing.dt,
+                allocation=config.allocation, rate_limit=config.tilt_rate_limit,
+                filter_alpha=config.filter_alpha, filter_beta=config.filter_beta,
+                plant=per["plant"][i], plant_seed=config.plant_seed,
+                controller=per["controller"][i], compensator=per["compensator"][i],
+                allocator=per["allocator"][i], estimator=per["estimator"][i],
+                disturbance=per["disturbance"][i],
+            )  # fmt: skip
+            blocks.append(resolved.casadi_blocks())
+        self.blocks: list[dict[str, CasadiBlock]] = blocks
+        functions = {role: blocks[0][role].function for role in ROLES}
+        for role in ROLES:
+            first = functions[role].serialize()
+            for flight in blocks[1:]:
+                f = flight[role].function
+                if f is not functions[role] and f.serialize() != first:
+                    raise ValueError(f"the flights' {role} blocks are different Functions")
+        trajectory_function = self.trajectories[0].loop_function()
+        self.step, self.loop_layout, self.flight_layout = loop_step(
+            functions, trajectory_function, timing
+        )
+        digest = hashlib.sha256(self.step.serialize().encode()).hexdigest()[:12]
+        self.kernel = BatchStep(self.step, config.noise_groups(), f"omav_loop_{digest}")
+
+    def flight_parameters(self) -> np.ndarray:
+        """The flights' parameter vectors (B, NP) in the layout ``flight_layout``."""
+        config = self.config
+        rows = []
+        for i in range(self.n_flights):
+            values = {role: self.blocks[i][role].params for role in ROLES}
+            rows.append(
+                self.flight_layout.pack(
+                    values,
+                    vehicle=self.vehicles[i].vector(),
+                    noise=config.noise_vector(),
+                    trajectory=self.trajectories[i].theta,
+                    divergence_distance=config.divergence_distance_m,
+                    divergence_rate=config.divergence_rate_rad_s,
+                )
+            )
+        return np.array(rows)
+
+    def initial_states(self, keys: np.ndarray) -> np.ndarray:
+        """The flights' loop states (B, NX) at ``t = 0``, with their first mocap samples."""
+        config = self.config
+        _, mocap_group = config.noise_groups()
+        std = np.array([config.position_noise_m, config.attitude_noise_rad])
+        rows = []
+        for i in range(self.n_flights):
+            x0 = initial_state(self.trajectories[i])
+            p_m, r_m = mocap_sample()(x0, normals(keys[i : i + 1], mocap_group, 0)[:, 0], std)
+            values = {role: self.blocks[i][role].state0 for role in ROLES}
+            rows.append(
+                self.loop_layout.pack(
+                    values, x=x0, mocap_p=np.asarray(p_m), mocap_R=np.asarray(r_m), mocap_new=1,
+                    accel_true=initial_specific_force(self.trajectories[i], self.vehicles[i]),
+                )  # fmt: skip
+            )
+        return np.array(rows)
+
+    def compile(self) -> None:
+        """Compile the kernel now (it is otherwise compiled on the first run)."""
+        self.kernel.compile()
+
+    def run(
+        self,
+        seeds: Sequence[int] | int = 0,
+        *,
+        duration_s: float | None = None,
+        backend: str = "c",
+    ) -> BatchLog:
+        """Fly the B flights with noise seeds ``seeds`` (one per flight, or one for all).
+
+        Parameters
+        ----------
+        seeds
+            Noise seeds; flight ``i`` with seed ``s`` draws the noise of ``simulate`` with
+            ``config.seed = s``.
+        duration_s
+            Simulated time [s]; the first trajectory's duration by default.
+        backend
+            ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's virtual machine).
+        """
+        seeds = _per_flight(list(np.atleast_1d(seeds)), self.n_flights, "seeds")
+        keys = np.concatenate([flight_keys(int(s), np.array([0])) for s in seeds])
+        duration = self.trajectories[0].duration_s if duration_s is None else float(duration_s)
+        n_control = int(round(duration / self.config.dt_control))
+        result = self.kernel.run(
+            self.initial_states(keys), self.flight_parameters(), keys, n_control,
+            record_state=False, backend=backend,
+        )  # fmt: skip
+        y = np.transpose(result.records, (1, 0, 2))  # (B, N, NY)
+        parts = RECORD.split(y)
+        b, n = y.shape[0], y.shape[1]
+        return BatchLog(
+            t=np.arange(n) * self.config.dt_control,
+            state=parts["x"],
+            position_ref=parts["p_ref"],
+            rotation_ref=parts["R_ref"].reshape(b, n, 3, 3, order="F"),
+            wrench_des=parts["W_des"],
+            wrench_cmd=parts["W_cmd"],
+            u_cmd=parts["u"],
+            wrench_true=parts["W_true"],
+            omega_meas=parts["gyro"],
+            accel_meas=parts["accel"],
+            status_code=np.where(np.isfinite(parts["status"][..., 0]), parts["status"][..., 0],
+                                 -1).astype(int),  # fmt: skip
+            alive=result.alive,
+        )
+
+
+def simulate_batch(
+    params: OmavParams | Sequence[OmavParams],
+    trajectory: Trajectory | Sequence[Trajectory],
+    *,
+    seeds: Sequence[int] | int = 0,
+    plant: Any = "nominal",
+    controller: Any = None,
+    compensator: Any = None,
+    allocator: Any = None,
+    estimator: Any = None,
+    disturbance: Any = None,
+    config: SimulationConfig | None = None,
+    duration_s: float | None = None,
+    backend: str = "c",
+) -> BatchLog:
+    """Fly B flights of the compiled loop (see :class:`CompiledLoop`) in one call.
+
+    Every argument but ``config``, ``duration_s`` and ``backend`` may be one value for all
+    flights or a list with one per flight; B is the length of the lists.
+    """
+    seeds = list(np.atleast_1d(seeds))
+    loop = CompiledLoop(
+        params, trajectory, plant=plant, controller=controller, compensator=compensator,
+        allocator=allocator, estimator=estimator, disturbance=disturbance, config=config,
+        n_flights=len(seeds) if len(seeds) > 1 else None,
+    )  # fmt: skip
+    return loop.run(seeds, duration_s=duration_s, backend=backend)

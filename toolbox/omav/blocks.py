@@ -1,0 +1,327 @@
+"""The Omav's loop blocks: turning what a user passes into callables and CasADi blocks.
+
+:func:`resolve_blocks` takes the six blocks as a user gives them to
+:func:`omnispin.toolbox.omav.simulate` (``None`` for the default, a Python callable, a
+:class:`~omnispin.toolbox.loop.CasadiBlock`, a CasADi Function or an object with a
+``casadi_block`` method) and returns :class:`LoopBlocks`: the Python callables the Python loop
+calls, and, for the compiled batched simulator, each block's CasADi form
+(:meth:`LoopBlocks.casadi_blocks`). The call conventions are those of
+:mod:`omnispin.toolbox.loop`, with the Omav's signals:
+
+* estimator ``(measurement: Measurement) -> Estimate``; CasADi ``measurement -> estimate``;
+* controller ``(reference: Reference, estimate: Estimate, dt) -> W_des``; CasADi
+  ``(reference, estimate) -> W_des``; an object's ``casadi_block(dt)`` gets the control
+  period;
+* compensator ``(W_des[, estimate=..., t=...]) -> W_cmd``; CasADi ``(W_des, estimate, t) ->
+  W_cmd`` (a bare Function may also be ``W_des -> W_cmd``);
+* allocator ``(W_cmd) -> result`` with ``result.u`` and ``result.status``; CasADi ``W_cmd ->
+  (u, status)`` (a bare Function may be ``W_cmd -> u``);
+* plant: :func:`omnispin.toolbox.omav.plant.as_plant`;
+* disturbance ``(t, state) -> w_dist``; CasADi ``(t, x) -> w_dist``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from omnispin.solvers.allocation import make_allocator, status_name
+from omnispin.symbolic.omav import N_ACTUATORS, N_STATES
+from omnispin.symbolic.omav_loop import (
+    ESTIMATE,
+    MEASUREMENT,
+    REFERENCE,
+    identity_compensator,
+    zero_disturbance,
+)
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock
+from omnispin.toolbox.omav.control import Estimate, GeometricController, Reference
+from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import as_plant
+
+__all__ = ["ROLES", "LoopBlocks", "resolve_blocks"]
+
+ROLES = ("estimator", "controller", "compensator", "allocator", "plant", "disturbance")
+
+
+def _wrap(
+    function: ca.Function, inputs: list[ca.SX], outputs: list[ca.SX], name: str
+) -> CasadiBlock:
+    """A block from a bare Function: its signals plus empty state and parameters."""
+    state, params = ca.SX.sym("state", 0), ca.SX.sym("params", 0)
+    block = ca.Function(name, [*inputs, state, params], [*outputs, state])
+    return CasadiBlock(block)
+
+
+def _bare(function: ca.Function) -> ca.Function:
+    return function.expand() if function.is_a("MXFunction") else function
+
+
+def _controller_block(function: ca.Function) -> CasadiBlock:
+    if function.n_in() != 2:
+        raise ValueError("a CasADi controller is (reference, estimate) -> W_des")
+    ref, est = ca.SX.sym("reference", REFERENCE.size), ca.SX.sym("estimate", ESTIMATE.size)
+    return _wrap(function, [ref, est], [ca.reshape(_bare(function)(ref, est), 6, 1)],
+                 f"{function.name()}_block")  # fmt: skip
+
+
+def _compensator_block(function: ca.Function) -> CasadiBlock:
+    w, est, t = ca.SX.sym("W_des", 6), ca.SX.sym("estimate", ESTIMATE.size), ca.SX.sym("t")
+    f = _bare(function)
+    if function.n_in() == 1:
+        out = f(w)
+    elif function.n_in() == 3:
+        out = f(w, est, t)
+    else:
+        raise ValueError("a CasADi compensator is W_des -> W_cmd or (W_des, estimate, t) -> W_cmd")
+    return _wrap(function, [w, est, t], [ca.reshape(out, 6, 1)], f"{function.name()}_block")
+
+
+def _allocator_block(function: ca.Function) -> CasadiBlock:
+    if function.n_in() != 1:
+        raise ValueError("a CasADi allocator is W_cmd -> u or W_cmd -> (u, status)")
+    w = ca.SX.sym("W_cmd", 6)
+    out = _bare(function).call([w])
+    status = out[1] if len(out) > 1 else ca.SX(0)
+    return _wrap(function, [w], [ca.reshape(out[0], N_ACTUATORS, 1), status],
+                 f"{function.name()}_block")  # fmt: skip
+
+
+def _disturbance_block(function: ca.Function) -> CasadiBlock:
+    if function.n_in() != 2:
+        raise ValueError("a CasADi disturbance is (t, x) -> w_dist")
+    t, x = ca.SX.sym("t"), ca.SX.sym("x", N_STATES)
+    return _wrap(function, [t, x], [ca.reshape(_bare(function)(t, x), 6, 1)],
+                 f"{function.name()}_block")  # fmt: skip
+
+
+class _BlockController:
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block, self.runner = block, BlockRunner(block)
+
+    def casadi_block(self, dt: float) -> CasadiBlock:
+        return self.block
+
+    def reset(self) -> None:
+        self.runner.reset()
+
+    def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
+        return self.runner(reference.vector(), estimate.vector())[0]
+
+
+class _BlockEstimator:
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block, self.runner = block, BlockRunner(block)
+
+    def casadi_block(self) -> CasadiBlock:
+        return self.block
+
+    def reset(self) -> None:
+        self.runner.reset()
+
+    def __call__(self, measurement: Measurement) -> Estimate:
+        return Estimate.from_vector(self.runner(measurement.vector())[0])
+
+
+class _BlockCompensator:
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block, self.runner = block, BlockRunner(block)
+
+    def casadi_block(self) -> CasadiBlock:
+        return self.block
+
+    def reset(self) -> None:
+        self.runner.reset()
+
+    def __call__(
+        self, wrench_des: np.ndarray, *, estimate: Estimate | None = None, t: float = 0.0
+    ) -> np.ndarray:
+        est = np.zeros(ESTIMATE.size) if estimate is None else estimate.vector()
+        return self.runner(wrench_des, est, t)[0]
+
+
+@dataclass(frozen=True)
+class _Allocation:
+    u: np.ndarray
+    status: str
+
+
+class _BlockAllocator:
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block, self.runner = block, BlockRunner(block)
+
+    def casadi_block(self) -> CasadiBlock:
+        return self.block
+
+    def reset(self) -> None:
+        self.runner.reset()
+
+    def __call__(self, wrench_cmd: np.ndarray) -> _Allocation:
+        u, code = self.runner(wrench_cmd)
+        return _Allocation(u, status_name(int(code[0])))
+
+
+class _BlockDisturbance:
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block, self.runner = block, BlockRunner(block)
+
+    def casadi_block(self) -> CasadiBlock:
+        return self.block
+
+    def reset(self) -> None:
+        self.runner.reset()
+
+    def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
+        return self.runner(t, state)[0]
+
+
+def _takes_context(function: Callable[..., Any]) -> bool:
+    """Whether a compensator accepts the ``estimate`` and ``t`` keywords."""
+    try:
+        params = inspect.signature(function).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    names = {p.name for p in params}
+    return any(p.kind is p.VAR_KEYWORD for p in params) or {"estimate", "t"} <= names
+
+
+@dataclass
+class LoopBlocks:
+    """The six blocks of one Omav loop, as Python callables with their CasADi forms."""
+
+    estimator: Any
+    controller: Any
+    compensator: Any | None  #: ``None``: the identity
+    allocator: Any
+    plant: Any
+    disturbance: Any | None  #: ``None``: no external wrench
+    dt_control: float
+
+    def compensate(self, wrench_des: np.ndarray, estimate: Estimate, t: float) -> np.ndarray:
+        """Call the compensator as the protocol says (identity when there is none)."""
+        if self.compensator is None:
+            return wrench_des
+        if _takes_context(self.compensator):
+            out = self.compensator(wrench_des, estimate=estimate, t=t)
+        else:
+            out = self.compensator(wrench_des)
+        wrench = np.asarray(out, dtype=float).ravel()
+        if wrench.shape != (6,):
+            raise ValueError("a compensator must return the 6-vector W_cmd")
+        return wrench
+
+    def casadi_blocks(self) -> dict[str, CasadiBlock]:
+        """Every block's CasADi form, for the compiled simulator.
+
+        Raises
+        ------
+        ValueError
+            Naming a block that is a Python callable without a CasADi form.
+        """
+        out = {}
+        for role in ROLES:
+            block = getattr(self, role)
+            if block is None:
+                fallback = identity_compensator() if role == "compensator" else zero_disturbance()
+                out[role] = CasadiBlock(fallback)
+                continue
+            form = getattr(block, "casadi_block", None)
+            if isinstance(block, CasadiBlock):
+                out[role] = block
+            elif callable(form):
+                out[role] = form(self.dt_control) if role == "controller" else form()
+            else:
+                raise ValueError(
+                    f"the {role} {block!r} is a Python callable; the compiled simulator needs "
+                    "every block as a CasADi block (a CasadiBlock, a CasADi Function or an "
+                    "object with casadi_block())"
+                )
+        return out
+
+    def reset(self) -> None:
+        """Reset every block that can be reset."""
+        for role in ROLES:
+            reset = getattr(getattr(self, role), "reset", None)
+            if callable(reset):
+                reset()
+
+
+def resolve_blocks(
+    params: OmavParams,
+    initial: Estimate,
+    *,
+    dt_control: float,
+    dt_mocap: float,
+    allocation: str,
+    rate_limit: bool,
+    filter_alpha: float,
+    filter_beta: float,
+    plant: Any,
+    plant_seed: int,
+    controller: Any = None,
+    compensator: Any = None,
+    allocator: Any = None,
+    estimator: Any = None,
+    disturbance: Any = None,
+) -> LoopBlocks:
+    """The loop's blocks from what the user passed (``None``: the default block).
+
+    Raises
+    ------
+    ValueError
+        If a block is of no accepted kind, naming the block.
+    """
+    if estimator is None:
+        estimator = MocapImuEstimator(
+            params, initial, dt=dt_control, dt_mocap=dt_mocap, alpha=filter_alpha,
+            beta=filter_beta,
+        )  # fmt: skip
+    elif isinstance(estimator, (CasadiBlock, ca.Function)):
+        if isinstance(estimator, ca.Function):
+            m = ca.SX.sym("measurement", MEASUREMENT.size)
+            estimator = _wrap(estimator, [m], [ca.reshape(_bare(estimator)(m), ESTIMATE.size, 1)],
+                              f"{estimator.name()}_block")  # fmt: skip
+        estimator = _BlockEstimator(estimator)
+    if controller is None:
+        controller = GeometricController(params)
+    elif isinstance(controller, ca.Function):
+        controller = _BlockController(_controller_block(controller))
+    elif isinstance(controller, CasadiBlock):
+        controller = _BlockController(controller)
+    if isinstance(compensator, ca.Function):
+        compensator = _BlockCompensator(_compensator_block(compensator))
+    elif isinstance(compensator, CasadiBlock):
+        compensator = _BlockCompensator(compensator)
+    if allocator is None:
+        allocator = make_allocator(
+            allocation, params, dt=dt_control if rate_limit and allocation != "qp" else None
+        )
+    elif isinstance(allocator, ca.Function):
+        allocator = _BlockAllocator(_allocator_block(allocator))
+    elif isinstance(allocator, CasadiBlock):
+        allocator = _BlockAllocator(allocator)
+    if isinstance(disturbance, ca.Function):
+        disturbance = _BlockDisturbance(_disturbance_block(disturbance))
+    elif isinstance(disturbance, CasadiBlock):
+        disturbance = _BlockDisturbance(disturbance)
+    for role, block in (
+        ("estimator", estimator), ("controller", controller), ("compensator", compensator),
+        ("allocator", allocator), ("disturbance", disturbance),
+    ):  # fmt: skip
+        if block is not None and not callable(block):
+            raise ValueError(f"the {role} must be callable or a CasADi block, got {block!r}")
+    return LoopBlocks(
+        estimator=estimator,
+        controller=controller,
+        compensator=compensator,
+        allocator=allocator,
+        plant=as_plant(plant, params, seed=plant_seed),
+        disturbance=disturbance,
+        dt_control=dt_control,
+    )
+

@@ -1,0 +1,94 @@
+"""State estimation of the Omav: motion capture fused with the IMU.
+
+The estimator block is the CasADi Function
+:func:`omnispin.symbolic.omav_loop.mocap_imu_estimator` (a fixed-gain alpha-beta filter on
+the motion-capture position, the motion-capture attitude, dead reckoning with the IMU between
+samples); :class:`MocapImuEstimator` calls it from Python and hands it to the compiled loop.
+:class:`Measurement` is an estimator's input: what the sensors delivered at one control step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from omnispin.symbolic.omav_loop import (
+    ESTIMATOR_PARAMETERS,
+    ESTIMATOR_STATE,
+    MEASUREMENT,
+    mocap_imu_estimator,
+)
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock
+from omnispin.toolbox.omav.control import Estimate
+from omnispin.toolbox.omav.params import OmavParams
+
+__all__ = ["Measurement", "MocapImuEstimator"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The sensor data of one control step (layout :data:`MEASUREMENT`)."""
+
+    gyro: np.ndarray  #: measured body rates [rad/s]
+    accel: np.ndarray  #: measured specific force, body frame [m/s^2]
+    mocap_position: np.ndarray  #: latest motion-capture position [m]
+    mocap_rotation: np.ndarray  #: latest motion-capture attitude (body to inertial)
+    mocap_new: bool  #: whether that sample arrived since the previous control step
+    t: float  #: time of the control step [s]
+
+    def vector(self) -> np.ndarray:
+        """The measurement as a vector in the layout :data:`MEASUREMENT`."""
+        return MEASUREMENT.pack(
+            gyro=self.gyro, accel=self.accel, mocap_p=self.mocap_position,
+            mocap_R=self.mocap_rotation.ravel(order="F"), mocap_new=float(self.mocap_new),
+        )  # fmt: skip
+
+
+class MocapImuEstimator:
+    """The default estimator: motion-capture pose, IMU dead reckoning, alpha-beta filter.
+
+    Parameters
+    ----------
+    params
+        The vehicle (for gravity).
+    initial
+        The estimate at the start of a flight (the simulator passes the true initial pose).
+    dt, dt_mocap
+        Control period and motion-capture period [s].
+    alpha, beta
+        Position and velocity correction gains of the alpha-beta filter.
+    """
+
+    def __init__(
+        self,
+        params: OmavParams,
+        initial: Estimate,
+        *,
+        dt: float,
+        dt_mocap: float,
+        alpha: float = 0.4,
+        beta: float = 0.1,
+    ) -> None:
+        self.params = params
+        self.initial = initial
+        self.gains = ESTIMATOR_PARAMETERS.pack(
+            alpha=alpha, beta=beta, dt=dt, dt_mocap=dt_mocap, gravity=params.gravity
+        )
+        self._runner = BlockRunner(self.casadi_block())
+
+    def casadi_block(self) -> CasadiBlock:
+        """The estimator as a CasADi block, starting from :attr:`initial`."""
+        state0 = ESTIMATOR_STATE.pack(
+            p=self.initial.position, v=self.initial.velocity,
+            R=self.initial.rotation.ravel(order="F"),
+        )  # fmt: skip
+        return CasadiBlock(mocap_imu_estimator(), state0, self.gains)
+
+    def reset(self) -> None:
+        """Return to the initial estimate."""
+        self._runner.reset()
+
+    def __call__(self, measurement: Measurement) -> Estimate:
+        """The estimate at this control step; the pose is then predicted to the next one."""
+        (estimate,) = self._runner(measurement.vector())
+        return Estimate.from_vector(estimate)

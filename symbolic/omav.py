@@ -38,6 +38,35 @@ from omnispin.symbolic.rotations import (
     skew,
 )
 
+__all__ = [
+    "ACTUATORS",
+    "ARM_AZIMUTHS",
+    "N_ACTUATORS",
+    "N_ARMS",
+    "N_DECOMPOSED",
+    "N_PARAMETERS",
+    "N_ROTORS",
+    "N_STATES",
+    "PARAMETER",
+    "PARAMETERS",
+    "STATE",
+    "WRENCH",
+    "Params",
+    "actuation_map",
+    "actuation_wrench",
+    "arm_axis",
+    "arm_tangent",
+    "decomposed_matrix",
+    "generalized_terms",
+    "normalized_quaternion",
+    "parameter_vector",
+    "rigid_body",
+    "rk4",
+    "rk4_step",
+    "rotor_position",
+    "thrust_direction",
+]
+
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
     "mass",  # m [kg]

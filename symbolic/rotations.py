@@ -9,6 +9,20 @@ from __future__ import annotations
 
 import casadi as ca
 
+__all__ = [
+    "euler_rate_matrix",
+    "euler_ypr_matrix",
+    "inertia_matrix",
+    "quaternion_rate",
+    "quaternion_to_rotation",
+    "rot_x",
+    "rot_y",
+    "rot_z",
+    "rotation_exp",
+    "skew",
+    "vee",
+]
+
 
 def skew(a: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     """Return the cross-product matrix [[a x]] with [[a x]] b = a x b."""

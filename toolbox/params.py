@@ -21,6 +21,30 @@ from typing import Any, ClassVar, Self
 import numpy as np
 import tomli_w
 
+__all__ = [
+    "ParameterError",
+    "ParameterTable",
+    "Spec",
+    "VehicleParams",
+    "check_keys",
+    "file_key",
+    "inertia_matrix",
+    "nonnegative",
+    "nonnegative3",
+    "one_of",
+    "positive",
+    "read_toml",
+    "real",
+    "scalar",
+    "section",
+    "spec_field",
+    "table",
+    "table_field",
+    "text",
+    "vector",
+    "vector3",
+]
+
 
 class ParameterError(ValueError):
     """A parameter file or value violates a constraint.

@@ -32,6 +32,15 @@ from omnispin.symbolic.rotations import euler_ypr_matrix
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
 
+__all__ = [
+    "TRAJECTORIES",
+    "Trajectory",
+    "figure8_amplitude",
+    "minimum_jerk",
+    "pitch_period",
+    "trajectory",
+]
+
 TRAJECTORIES: tuple[str, ...] = ("pitch", "figure8", "attitude8", "attitude8-wide")
 
 #: Maximum tilt of the simulated figure-8 (Part B1 section 6.2) [deg].

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import actuation_map
-from omnispin.toolbox.omav.params import MismatchParams, OmavParams
+from omnispin.toolbox.omav.params import SEVERE, MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -81,7 +81,11 @@ def history(t, dt, u):
 
 
 def test_default_mismatch_without_causes_is_the_nominal_map(omav, rng):
-    zero = MismatchParams(0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    zero = MismatchParams(
+        thrust_coefficient_spread=0.0, lower_rotor_thrust_ratio=1.0, interference_gain=0.0,
+        servo_offset_std=0.0, servo_backlash=0.0, servo_time_constant=0.0, motor_time_constant=0.0,
+        thrust_scale=1.0, servo_offset_common=0.0,
+    )
     params = dataclasses.replace(omav, mismatch=zero)
     plant = DefaultMismatch(params, seed=3)
     for k in range(5):
@@ -93,7 +97,11 @@ def test_default_mismatch_without_causes_is_the_nominal_map(omav, rng):
 
 
 def test_default_mismatch_motor_lag_is_first_order(omav):
-    mismatch = MismatchParams(0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.03)
+    mismatch = MismatchParams(
+        thrust_coefficient_spread=0.0, lower_rotor_thrust_ratio=1.0, interference_gain=0.0,
+        servo_offset_std=0.0, servo_backlash=0.0, servo_time_constant=0.0, motor_time_constant=0.03,
+        thrust_scale=1.0, servo_offset_common=0.0,
+    )
     params = dataclasses.replace(omav, mismatch=mismatch)
     plant = DefaultMismatch(params)
     u0 = np.concatenate([np.full(12, 2.0), np.zeros(6)])
@@ -107,9 +115,10 @@ def test_default_mismatch_motor_lag_is_first_order(omav):
 
 def test_default_mismatch_is_reproducible_and_seeded(omav):
     u = np.concatenate([np.full(12, 3.3), np.full(6, 0.2)])
-    a = DefaultMismatch(omav, seed=1)(u, history(0.0, 0.001, u), np.zeros(13))
-    b = DefaultMismatch(omav, seed=1)(u, history(0.0, 0.001, u), np.zeros(13))
-    c = DefaultMismatch(omav, seed=2)(u, history(0.0, 0.001, u), np.zeros(13))
+    severe = omav.replace(mismatch=SEVERE)
+    a = DefaultMismatch(severe, seed=1)(u, history(0.0, 0.001, u), np.zeros(13))
+    b = DefaultMismatch(severe, seed=1)(u, history(0.0, 0.001, u), np.zeros(13))
+    c = DefaultMismatch(severe, seed=2)(u, history(0.0, 0.001, u), np.zeros(13))
     np.testing.assert_array_equal(a, b)
     assert np.linalg.norm(a - c) > 1e-3
     # the coaxial loss alone lowers the lift by (1 - ratio) / 2

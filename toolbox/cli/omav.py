@@ -16,7 +16,7 @@ from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import as_plant
+from omnispin.toolbox.omav.plant import PLANTS, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument(
         "--plant",
         default="nominal",
-        help="true plant: nominal, default, or MODULE:FUNCTION (a callable or CasADi Function)",
+        help="true plant: nominal, default, severe, or MODULE:FUNCTION (a callable or CasADi "
+        "Function)",
     )
     fly.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
     fly.add_argument("--allocation", choices=tuple(ALLOCATORS), default="pinv")
@@ -113,11 +114,13 @@ def run_allocate(args: argparse.Namespace) -> int:
 
 
 def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
-    if spec in ("nominal", "default"):
+    if spec in PLANTS:
         return as_plant(spec, params, seed=seed)
     module_name, sep, attribute = spec.partition(":")
     if not sep or not module_name or not attribute:
-        raise UsageError(f"--plant must be nominal, default or MODULE:FUNCTION (got {spec!r})")
+        raise UsageError(
+            f"--plant must be one of {', '.join(PLANTS)} or MODULE:FUNCTION (got {spec!r})"
+        )
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:

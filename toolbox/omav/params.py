@@ -29,30 +29,39 @@ from omnispin.toolbox.params import (
     text,
 )
 
-__all__ = ["MismatchParams", "OmavParams"]
+__all__ = ["MISMATCH_PRESETS", "SEVERE", "MismatchParams", "OmavParams"]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class MismatchParams(ParameterTable):
     """Magnitudes of the default actuation mismatch ``eta(u)`` of (5.3) (the ``[mismatch]`` table).
 
-    See :class:`omnispin.toolbox.omav.plant.DefaultMismatch` for how each enters.
+    See :class:`omnispin.toolbox.omav.plant.DefaultMismatch` for how each enters. The
+    defaults are the ``default`` preset, calibrated to the signature of the thesis's Table 5.1
+    (``omnispin study omav-mismatch``, ``docs/omav.md``); :data:`SEVERE` is a vehicle with a
+    large lift loss.
     """
 
     #: std of each rotor's relative thrust factor
-    thrust_coefficient_spread: float = spec_field("mismatch", "", nonnegative, default=0.05)
-    #: lower rotor's thrust relative to nominal
-    lower_rotor_thrust_ratio: float = spec_field("mismatch", "", positive, default=0.8)
+    thrust_coefficient_spread: float = spec_field("mismatch", "", nonnegative, default=0.08)
+    #: lower rotor's thrust relative to the upper one's
+    lower_rotor_thrust_ratio: float = spec_field("mismatch", "", positive, default=0.85)
+    #: every rotor's thrust relative to the model's, before the spread and the coaxial loss
+    #: (1: the model's thrust coefficient is the upper rotor's; ``2 / (1 + ratio)``: it was
+    #: identified on whole pairs, so the mean lift is the model's)
+    thrust_scale: float = spec_field("mismatch", "", positive, default=2.0 / 1.85)
     #: thrust loss for a neighbour's wake aimed at a rotor
-    interference_gain: float = spec_field("mismatch", "", nonnegative, default=0.1)
+    interference_gain: float = spec_field("mismatch", "", nonnegative, default=0.03)
     #: std of each servo's zero offset [rad]
     servo_offset_std: float = spec_field("mismatch", "rad", nonnegative, default=0.01)
+    #: zero offset common to every servo (a systematic calibration bias) [rad]
+    servo_offset_common: float = spec_field("mismatch", "rad", real, default=0.04)
     #: total play of each tilt mechanism [rad]
     servo_backlash: float = spec_field("mismatch", "rad", nonnegative, default=0.01)
     #: first-order servo lag [s]
-    servo_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.06)
+    servo_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.04)
     #: first-order motor (thrust) lag [s]
-    motor_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.025)
+    motor_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.02)
 
     def _check(self) -> None:
         if self.lower_rotor_thrust_ratio > 1.0:
@@ -61,6 +70,24 @@ class MismatchParams(ParameterTable):
             raise ParameterError("mismatch.interference_gain", "must be in [0, 1)")
         if self.thrust_coefficient_spread >= 0.5:
             raise ParameterError("mismatch.thrust_coefficient_spread", "must be in [0, 0.5)")
+
+
+#: The severe mismatch: 10 % of the lift lost in the lower rotors, slow servos, strong
+#: interference (the toolbox's first default; mean F_z error about -4 N on the pitching
+#: trajectory, torque mismatch 0.12-0.19 N m with body z the smallest).
+SEVERE = MismatchParams(
+    thrust_coefficient_spread=0.05,
+    lower_rotor_thrust_ratio=0.8,
+    thrust_scale=1.0,
+    interference_gain=0.1,
+    servo_offset_std=0.01,
+    servo_offset_common=0.0,
+    servo_backlash=0.01,
+    servo_time_constant=0.06,
+    motor_time_constant=0.025,
+)
+#: Named mismatch magnitudes: ``default`` (calibrated to Table 5.1's signature), ``severe``.
+MISMATCH_PRESETS: dict[str, MismatchParams] = {"default": MismatchParams(), "severe": SEVERE}
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)

@@ -39,7 +39,7 @@ from omnispin.symbolic.omav_plant import (
     nominal_plant,
 )
 from omnispin.toolbox.loop import BlockRunner, CasadiBlock, Plant
-from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams
 
 __all__ = [
     "BlockPlant",
@@ -210,7 +210,7 @@ def _check_wrench(out: Any) -> np.ndarray:
 
 
 #: The named plants of :func:`as_plant`.
-PLANTS = ("nominal", "default")
+PLANTS = ("nominal", *MISMATCH_PRESETS)
 
 
 def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
@@ -219,7 +219,8 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     Parameters
     ----------
     obj
-        ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` drawn with ``seed``), a CasADi
+        ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` of the vehicle's ``[mismatch]``
+        table, drawn with ``seed``), ``"severe"`` (the :data:`SEVERE` magnitudes), a CasADi
         Function, a :class:`~omnispin.toolbox.loop.CasadiBlock`, an object already following
         the :class:`Plant` call convention with three arguments, or a Python callable of
         ``u`` alone.
@@ -238,6 +239,8 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
             return NominalPlant(params)
         if obj == "default":
             return DefaultMismatch(params, seed=seed)
+        if obj in MISMATCH_PRESETS:
+            return DefaultMismatch(params.replace(mismatch=MISMATCH_PRESETS[obj]), seed=seed)
         raise ValueError(f"unknown plant {obj!r} (known: {', '.join(PLANTS)})")
     if isinstance(obj, ca.Function):
         return CasadiPlant(obj)
@@ -258,11 +261,14 @@ class DefaultMismatch:
     1. per-powertrain thrust-coefficient spread: each rotor's thrust is scaled by
        ``1 + spread * N(0, 1)`` (drawn once per seed, clipped to +-3 sigma); the thesis's
        conclusions name it the dominant cause;
-    2. coaxial loss: the lower rotor of each pair produces ``lower_rotor_thrust_ratio`` of its
-       nominal thrust;
+    2. coaxial loss: the lower rotor of each pair produces ``lower_rotor_thrust_ratio`` of the
+       upper one's thrust; ``thrust_scale`` scales both (the model's thrust coefficient may
+       have been identified on the pair);
     3. interference between neighbouring rotor pairs depending on their tilts
        (:func:`omnispin.symbolic.omav_plant.true_actuation_map`);
-    4. servo zero offsets (``N(0, servo_offset_std)`` per arm, drawn once per seed) and
+    4. servo zero offsets (``servo_offset_common + N(0, servo_offset_std)`` per arm, drawn
+       once per seed; a common offset turns every arm's lateral thrust the same way about its
+       arm, a pure yaw torque in hover) and
        backlash: the arm follows the servo horn only once the play of ``servo_backlash``
        (total) is taken up;
     5. first-order servo dynamics (time constant ``servo_time_constant``, rate limited by
@@ -281,8 +287,9 @@ class DefaultMismatch:
         rng = np.random.default_rng(seed)
         spread = np.clip(rng.standard_normal(N_ROTORS), -3.0, 3.0) * m.thrust_coefficient_spread
         ratio = np.tile([1.0, m.lower_rotor_thrust_ratio], N_ARMS)
-        self.thrust_factors = (1.0 + spread) * ratio
-        self.servo_offsets = rng.standard_normal(N_ARMS) * m.servo_offset_std
+        self.thrust_factors = m.thrust_scale * (1.0 + spread) * ratio
+        offsets = rng.standard_normal(N_ARMS) * m.servo_offset_std
+        self.servo_offsets = m.servo_offset_common + offsets
         block_params = MISMATCH_PARAMETERS.pack(
             thrust_factors=self.thrust_factors,
             servo_offsets=self.servo_offsets,

@@ -10,7 +10,12 @@ from omnispin.toolbox.omav.control import (
     rate_error,
 )
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.trajectories import figure8_amplitude, pitch_period, trajectory
+from omnispin.toolbox.omav.trajectories import (
+    excited,
+    figure8_amplitude,
+    pitch_period,
+    trajectory,
+)
 from scipy.spatial.transform import Rotation
 
 
@@ -63,8 +68,9 @@ def test_attitude_error_dynamics_follow_the_second_order_law(omav):
     np.testing.assert_allclose(alpha[0], -(3.5**2) * attitude_error(rot, np.eye(3))[0], rtol=1e-12)
 
 
-def test_trajectory_rates_match_finite_differences():
-    traj = trajectory("figure8")
+@pytest.mark.parametrize("name", ["figure8", "tilt-sweep", "pitch-excited"])
+def test_trajectory_rates_match_finite_differences(name):
+    traj = excited(trajectory("pitch")) if name == "pitch-excited" else trajectory(name)
     h = 1e-6
     for t in (0.3, 2.9, 7.1):
         a, b = traj.sample(t), traj.sample(t + h)
@@ -110,3 +116,16 @@ def test_pitching_reference_is_twice_continuously_differentiable():
     ts = np.linspace(0.0, pitch.duration_s, 20001)
     accel = np.array([pitch.sample(t).omega_dot[1] for t in ts])
     assert np.max(np.abs(np.diff(accel))) < 1e-2  # no jump anywhere on the grid
+
+
+def test_training_trajectories_reach_their_tilts():
+    sweep = trajectory("tilt-sweep")
+    ts = np.linspace(0.0, sweep.duration_s, 4001)
+    tilts = [np.degrees(np.arccos(sweep.sample(t).rotation[2, 2])) for t in ts]
+    assert abs(max(tilts) - 70.0) < 0.05
+    step = trajectory("roll-step")
+    assert np.degrees(np.arccos(step.sample(0.99).rotation[2, 2])) < 1e-9
+    assert abs(np.degrees(np.arccos(step.sample(1.01).rotation[2, 2])) - 40.0) < 1e-9
+    base, shaken = trajectory("pitch"), excited(trajectory("pitch"))
+    angle = Rotation.from_matrix(base.sample(2.0).rotation.T @ shaken.sample(2.0).rotation)
+    assert 0.0 < np.linalg.norm(angle.as_rotvec()) < np.sqrt(3) * 0.06 + 1e-12

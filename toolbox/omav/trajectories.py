@@ -28,20 +28,23 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-from omnispin.symbolic.rotations import euler_ypr_matrix
+from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
 
 __all__ = [
     "TRAJECTORIES",
     "Trajectory",
+    "excited",
     "figure8_amplitude",
     "minimum_jerk",
     "pitch_period",
     "trajectory",
 ]
 
-TRAJECTORIES: tuple[str, ...] = ("pitch", "figure8", "attitude8", "attitude8-wide")
+TRAJECTORIES: tuple[str, ...] = (
+    "pitch", "figure8", "attitude8", "attitude8-wide", "tilt-sweep", "roll-step",
+)  # fmt: skip
 
 #: Maximum tilt of the simulated figure-8 (Part B1 section 6.2) [deg].
 FIGURE8_TILT_DEG = 63.0
@@ -50,6 +53,12 @@ FIGURE8_PERIOD_S = 12.0
 ATTITUDE8_PERIOD_S = 10.0
 #: Rest before and after the pitching manoeuvre [s].
 PITCH_HOLD_S = 1.0
+#: Largest tilt of the training sweep of the simulation study (Part B1 section 6.2) [deg].
+SWEEP_TILT_DEG = 70.0
+#: Azimuths of the sweep's tilt axes in the horizontal plane [deg]: "various body axes".
+SWEEP_AZIMUTHS_DEG: tuple[float, ...] = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
+#: The roll step from hover (Part B1 section 6.3, Fig. 5.6): size [deg] and time [s].
+ROLL_STEP_DEG, ROLL_STEP_S = 40.0, 1.0
 
 
 @dataclass(frozen=True)
@@ -81,18 +90,25 @@ class Trajectory:
 
 
 def _build(name: str, t: ca.SX, position: ca.SX, roll: ca.SX, pitch: ca.SX) -> ca.Function:
-    rot = euler_ypr_matrix(roll, pitch, 0.0).T
+    return _build_rotation(name, t, position, euler_ypr_matrix(roll, pitch, 0.0).T)
+
+
+def _build_rotation(
+    name: str, t: ca.SX, position: ca.SX, rot: ca.SX, theta: ca.SX | None = None
+) -> ca.Function:
+    """The reference Function of a position and an attitude ``R_D(t)``, derivatives by AD."""
     velocity = ca.jacobian(position, t)
     acceleration = ca.jacobian(velocity, t)
     rot_dot = ca.reshape(ca.jacobian(ca.vec(rot), t), 3, 3)
     omega_hat = ca.mtimes(rot.T, rot_dot)
     omega = ca.vertcat(omega_hat[2, 1], omega_hat[0, 2], omega_hat[1, 0])
     omega_dot = ca.jacobian(omega, t)
+    inputs, names = ([t], ["t"]) if theta is None else ([t, theta], ["t", "theta"])
     return ca.Function(
         f"omav_trajectory_{name}",
-        [t],
+        inputs,
         [position, velocity, acceleration, ca.vec(rot), omega, omega_dot],
-        ["t"],
+        names,
         ["p", "v", "a", "R", "omega", "omega_dot"],
     )
 
@@ -157,4 +173,61 @@ def trajectory(name: str) -> Trajectory:
             name.replace("-", "_"), t, zero + 0.0 * t, a * ca.sin(w * t), a * ca.sin(2 * w * t)
         )
         return Trajectory(name, ATTITUDE8_PERIOD_S, function)
+    if name == "tilt-sweep":
+        return _tilt_sweep(t)
+    if name == "roll-step":
+        roll = ca.if_else(t >= ROLL_STEP_S, np.deg2rad(ROLL_STEP_DEG), 0.0)
+        function = _build("roll_step", t, zero + 0.0 * t, roll, 0.0 * t)
+        return Trajectory(name, ROLL_STEP_S + 4.0, function)
     raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORIES)})")
+
+
+def _bump(t: ca.SX, start: float, amplitude: float, max_acceleration: float) -> tuple[ca.SX, float]:
+    """0 -> amplitude -> 0 of two minimum-jerk segments from ``start``; returns its duration."""
+    period = pitch_period(amplitude, max_acceleration)
+    half = 0.5 * period
+    x_up = ca.fmin(ca.fmax((t - start) / half, 0.0), 1.0)
+    x_down = ca.fmin(ca.fmax((t - start - half) / half, 0.0), 1.0)
+    return amplitude * (minimum_jerk(x_up) - minimum_jerk(x_down)), period
+
+
+def _tilt_sweep(t: ca.SX) -> Trajectory:
+    """Tilts to 70 degrees about horizontal axes at several azimuths, one after the other.
+
+    The training flight of the simulation study (Part B1 section 6.2: "tilting the flying
+    vehicle along various body axes up to 70 degrees"): each tilt is a minimum-jerk bump of
+    peak angular acceleration 1 rad/s^2 about the axis ``(cos b, sin b, 0)``, with 0.5 s of
+    rest between, at constant position. Add excitation with :func:`excited`.
+    """
+    rot = ca.SX.eye(3)
+    start = 0.5
+    for azimuth in np.deg2rad(SWEEP_AZIMUTHS_DEG):
+        angle, period = _bump(t, start, np.deg2rad(SWEEP_TILT_DEG), 1.0)
+        axis = ca.DM([np.cos(azimuth), np.sin(azimuth), 0.0])
+        rot = ca.mtimes(rot, rotation_exp(axis * angle))
+        start += period + 0.5
+    return Trajectory("tilt-sweep", start, _build_rotation("tilt_sweep", t, ca.SX.zeros(3) + 0 * t,
+                                                           rot))  # fmt: skip
+
+
+def excited(
+    base: Trajectory,
+    amplitudes_rad: tuple[float, float, float] = (0.06, 0.06, 0.06),
+    frequencies_hz: tuple[float, float, float] = (0.5, 0.7, 0.9),
+) -> Trajectory:
+    """``base`` with sinusoidal attitude excitation about all three body axes (section 6.1).
+
+    The reference attitude becomes ``R_D exp([e(t) x])`` with ``e_i(t) = a_i sin(2 pi f_i t)``
+    about the reference frame's axes; the rates follow by AD. The thesis adds excitation "to
+    collect diverse training data"; it gives neither amplitudes nor frequencies: the defaults
+    (3.4 degrees at 0.5, 0.7 and 0.9 Hz, incommensurate, peak angular accelerations up to
+    1.9 rad/s^2) are of the order of the manoeuvres' own.
+    """
+    t = ca.SX.sym("t")
+    p, _, _, rot, _, _ = base.function(t)
+    e = ca.vertcat(*(a * ca.sin(2 * np.pi * f * t)
+                     for a, f in zip(amplitudes_rad, frequencies_hz, strict=True)))  # fmt: skip
+    rot_excited = ca.mtimes(ca.reshape(rot, 3, 3), rotation_exp(e))
+    name = f"{base.name}-excited"
+    function = _build_rotation(name.replace("-", "_"), t, p, rot_excited)
+    return Trajectory(name, base.duration_s, function)

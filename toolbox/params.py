@@ -20,23 +20,7 @@ from typing import Any, ClassVar, Self
 
 import numpy as np
 import tomli_w
-
-
-class ParameterError(ValueError):
-    """A parameter file or value violates a constraint.
-
-    Parameters
-    ----------
-    field
-        Dotted name of the offending field, e.g. ``"vehicle.mass_kg"``.
-    constraint
-        What the field must satisfy, e.g. ``"must be > 0"``.
-    """
-
-    def __init__(self, field: str, constraint: str) -> None:
-        self.field = field
-        self.constraint = constraint
-        super().__init__(f"{field}: {constraint}")
+from omnispin.symbolic.errors import ParameterError  # noqa: F401  (re-exported)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

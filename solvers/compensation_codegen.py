@@ -1,0 +1,872 @@
+"""C code of the GP compensator for flight computers, its builds and its Python binding.
+
+:func:`write_sources` writes a self-contained C99 package for a :class:`GPModel`:
+
+* ``omnispin_gp.h`` / ``omnispin_gp.c`` -- the API and the solver of
+  :mod:`omnispin.solvers.compensation` (GP mean, Jacobian and variance as loops over the
+  training points, the projected Levenberg-Marquardt iteration with its fixed cap, the
+  acceptance rule and the uncertainty filter); no dynamic memory, no global mutable state, no
+  CasADi runtime;
+* ``omnispin_gp_config.h`` -- sizes and the default settings (generated);
+* ``omnispin_gp_model.h`` -- the model data as ``static const`` arrays (generated);
+* ``omnispin_gp_example.c`` + ``omnispin_gp_example_inputs.h`` -- an example ``main`` that flies
+  a recorded command sequence and prints every result as exact hexadecimal bit patterns;
+* for ``target="cortex-m7"`` also a bare-metal start-up with semihosting
+  (``omnispin_gp_startup.c``), the linker scripts of the MPS2 AN500 board
+  (``omnispin_gp_mps2_an500.ld``) and of the 64 KB flash / 16 KB RAM budget
+  (``omnispin_gp_budget.ld``), and ``omnispin_gp_footprint.c``;
+* a ``Makefile`` with the same commands for users without Python.
+
+:func:`build` compiles it (through :func:`omnispin.solvers.codegen.compile_c`) with
+``-std=c99 -Wall -Wextra -Werror -O2`` for the host, or with ``arm-none-eabi-gcc
+-mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -O2`` (newlib), and reports code size and
+worst stack use (``-fstack-usage -fcallgraph-info=su``). :func:`run_example` runs the example on
+the host or under ``qemu-system-arm -M mps2-an500`` with semihosting. :class:`CompiledCompensation`
+loads the host build with ctypes, so Python (and :class:`GPCompensator` with ``backend="c"``)
+runs the very code that flies. :func:`fuzz` builds the solver with AddressSanitizer and
+UndefinedBehaviorSanitizer and feeds it random and non-finite inputs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import re
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from omnispin.solvers.codegen import CompileError, compile_c
+from omnispin.solvers.compensation import (
+    STATUS_CODES,
+    CompensationStep,
+    CompensatorSettings,
+)
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel
+
+__all__ = [
+    "BUDGET_FLASH_BYTES",
+    "BUDGET_RAM_BYTES",
+    "CORTEX_M7_FLAGS",
+    "HOST_FLAGS",
+    "TARGETS",
+    "BuildReport",
+    "CompiledCompensation",
+    "build",
+    "example_sequence",
+    "fuzz",
+    "model_hash",
+    "parse_example_output",
+    "run_example",
+    "write_sources",
+]
+
+#: Code-generation targets.
+TARGETS: tuple[str, ...] = ("host", "cortex-m7")
+
+#: Warnings as errors, as flight code is built.
+WARNING_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror")
+#: Host build of the solver.
+HOST_FLAGS: tuple[str, ...] = (*WARNING_FLAGS, "-O2")
+#: Cortex-M7 (Pixhawk-class flight controller, double-precision FPU) build, newlib.
+CORTEX_M7_FLAGS: tuple[str, ...] = (
+    *WARNING_FLAGS,
+    "-O2",
+    "-mcpu=cortex-m7",
+    "-mfpu=fpv5-d16",
+    "-mfloat-abi=hard",
+    "-mthumb",
+    "-ffunction-sections",
+    "-fdata-sections",
+)
+_CORTEX_M7_LINK = ("-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs",
+                   "-Wl,--gc-sections")
+_STACK_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
+_SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1")
+
+#: The embedded budget for N = 100 points and three GPs (issue: 64 KB flash, 16 KB RAM).
+BUDGET_FLASH_BYTES = 64 * 1024
+BUDGET_RAM_BYTES = 16 * 1024
+
+_FIXED = {
+    "host": ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_example.c"),
+    "cortex-m7": ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_example.c",
+                  "omnispin_gp_startup.c", "omnispin_gp_footprint.c"),
+}
+_VARIANCE_MODE = {"exact": 0, "local": 1}
+
+
+def _resource(name: str) -> str:
+    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
+
+
+def _c(value: float) -> str:
+    """Shortest round-trip decimal of a double, as a C literal."""
+    text = repr(float(value))
+    if not np.isfinite(value):
+        raise ValueError("only finite values can be written as C constants")
+    return text
+
+
+def _c_array(values: np.ndarray, per_line: int = 4) -> str:
+    flat = [_c(v) for v in np.asarray(values, dtype=float).ravel()]
+    lines = [", ".join(flat[i:i + per_line]) for i in range(0, len(flat), per_line)]
+    return "{\n    " + ",\n    ".join(lines) + "\n}"
+
+
+def _c_matrix(values: np.ndarray) -> str:
+    rows = ["{" + ", ".join(_c(v) for v in row) + "}" for row in np.asarray(values, dtype=float)]
+    return "{\n    " + ",\n    ".join(rows) + "\n}"
+
+
+def model_hash(model: GPModel) -> str:
+    """SHA-256 (first 16 hex digits) of the model's arrays, written into the generated C."""
+    digest = hashlib.sha256()
+    for array in (model.output_index, model.X, model.lengthscale, model.signal_variance,
+                  model.noise_variance, model.mean, model.alpha, model.cholesky):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def _packed_columns(chol: np.ndarray) -> np.ndarray:
+    """Column-major packed lower triangle: column j holds L[j:, j]."""
+    return np.concatenate([chol[j:, j] for j in range(chol.shape[0])])
+
+
+def _config_header(model: GPModel, settings: CompensatorSettings, include_cholesky: bool,
+                   source: str) -> str:
+    wmin = settings.wrench_min if settings.use_bounds else (0.0,) * 6
+    wmax = settings.wrench_max if settings.use_bounds else (0.0,) * 6
+    lines = [
+        "/* Generated by omnispin (codegen compensation): sizes and default settings. */",
+        "#ifndef OMNISPIN_GP_CONFIG_H",
+        "#define OMNISPIN_GP_CONFIG_H",
+        f"/* model: {source}, outputs {' '.join(model.output_names)} */",
+        f'#define OMNISPIN_GP_MODEL_HASH "{model_hash(model)}"',
+        f"#define OMNISPIN_GP_N_POINTS {model.n_points}",
+        f"#define OMNISPIN_GP_N_OUTPUTS {model.n_outputs}",
+        f"#define OMNISPIN_GP_HAVE_CHOLESKY {int(include_cholesky)}",
+        f"#define OMNISPIN_GP_LOCAL_POINTS_MAX {settings.local_points}",
+        f"#define OMNISPIN_GP_DEFAULT_FILTER_GAIN {_c(settings.filter_gain)}",
+        f"#define OMNISPIN_GP_DEFAULT_SIGMOID_SLOPE {_c(settings.sigmoid_slope)}",
+        f"#define OMNISPIN_GP_DEFAULT_SIGMA_THRESHOLD {_c(settings.sigma_threshold)}",
+        f"#define OMNISPIN_GP_DEFAULT_ACCEPT_COST {_c(settings.accept_cost)}",
+        f"#define OMNISPIN_GP_DEFAULT_GRADIENT_TOLERANCE {_c(settings.gradient_tolerance)}",
+        f"#define OMNISPIN_GP_DEFAULT_DAMPING {_c(settings.damping)}",
+        f"#define OMNISPIN_GP_DEFAULT_REGULARIZATION {_c(settings.regularization)}",
+        f"#define OMNISPIN_GP_DEFAULT_WRENCH_LIMIT {_c(settings.wrench_limit)}",
+        f"#define OMNISPIN_GP_DEFAULT_WRENCH_MIN {{{', '.join(_c(v) for v in wmin)}}}",
+        f"#define OMNISPIN_GP_DEFAULT_WRENCH_MAX {{{', '.join(_c(v) for v in wmax)}}}",
+        f"#define OMNISPIN_GP_DEFAULT_MAX_ITERATIONS {settings.max_iterations}",
+        f"#define OMNISPIN_GP_DEFAULT_USE_BOUNDS {int(settings.use_bounds)}",
+        f"#define OMNISPIN_GP_DEFAULT_VARIANCE_MODE {_VARIANCE_MODE[settings.variance]}",
+        f"#define OMNISPIN_GP_DEFAULT_LOCAL_POINTS {settings.local_points}",
+        "#endif /* OMNISPIN_GP_CONFIG_H */",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _model_header(model: GPModel, include_cholesky: bool) -> str:
+    parts = [
+        "/* Generated by omnispin (codegen compensation): the GP model data (format",
+        f" * omnispin-gp-1, hash {model_hash(model)}). Included by omnispin_gp.c only. */",
+        "#ifndef OMNISPIN_GP_MODEL_H",
+        "#define OMNISPIN_GP_MODEL_H",
+        "/* Wrench component (0..5 = F_x F_y F_z M_x M_y M_z) modelled by each GP. */",
+        "static const int omnispin_gp_output_index[OMNISPIN_GP_N_OUTPUTS] = {"
+        + ", ".join(str(int(i)) for i in model.output_index) + "};",
+        "/* Training inputs X (N x 6). */",
+        "static const double omnispin_gp_X[OMNISPIN_GP_N_POINTS][6] = "
+        + _c_matrix(model.X) + ";",
+        "/* 1 / lengthscale^2 of (5.14). */",
+        "static const double omnispin_gp_inv_lengthscale2[OMNISPIN_GP_N_OUTPUTS][6] = "
+        + _c_matrix(1.0 / np.asarray(model.lengthscale) ** 2) + ";",
+        "static const double omnispin_gp_signal_variance[OMNISPIN_GP_N_OUTPUTS] = "
+        + _c_array(model.signal_variance) + ";",
+        "static const double omnispin_gp_noise_variance[OMNISPIN_GP_N_OUTPUTS] = "
+        + _c_array(model.noise_variance) + ";",
+        "static const double omnispin_gp_mean[OMNISPIN_GP_N_OUTPUTS] = "
+        + _c_array(model.mean) + ";",
+        "/* alpha = (K + s^2 I)^-1 (Z - m) of (5.12). */",
+        "static const double omnispin_gp_alpha[OMNISPIN_GP_N_OUTPUTS][OMNISPIN_GP_N_POINTS] = "
+        + _c_matrix(model.alpha) + ";",
+    ]
+    if include_cholesky:
+        packed = np.array([_packed_columns(c) for c in model.cholesky])
+        parts += [
+            "/* Cholesky factors L of K + s^2 I, lower triangle packed by columns. */",
+            "static const double omnispin_gp_cholesky[OMNISPIN_GP_N_OUTPUTS]"
+            "[OMNISPIN_GP_N_POINTS * (OMNISPIN_GP_N_POINTS + 1) / 2] = "
+            + _c_matrix(packed) + ";",
+        ]
+    parts += ["#endif /* OMNISPIN_GP_MODEL_H */", ""]
+    return "\n".join(parts)
+
+
+def _inputs_header(sequence: np.ndarray) -> str:
+    return (
+        "/* Generated by omnispin: the recorded command sequence W_des of the example. */\n"
+        "#ifndef OMNISPIN_GP_EXAMPLE_INPUTS_H\n#define OMNISPIN_GP_EXAMPLE_INPUTS_H\n"
+        f"#define OMNISPIN_GP_EXAMPLE_STEPS {sequence.shape[0]}\n"
+        "static const double omnispin_gp_example_inputs[OMNISPIN_GP_EXAMPLE_STEPS][6] = "
+        + _c_matrix(sequence) + ";\n#endif\n"
+    )
+
+
+def _linker_script(flash: str, ram: str, stack: str) -> str:
+    return "\n".join([
+        "/* Memory map of the MPS2 AN500 board (Cortex-M7): code at 0, data at 0x20000000. */",
+        "ENTRY(omnispin_gp_reset_handler)",
+        "MEMORY",
+        "{",
+        f"    FLASH (rx) : ORIGIN = 0x00000000, LENGTH = {flash}",
+        f"    RAM (rwx) : ORIGIN = 0x20000000, LENGTH = {ram}",
+        "}",
+        "SECTIONS",
+        "{",
+        "    .vectors : { KEEP(*(.vectors)) } > FLASH",
+        "    .text : { *(.text*) *(.rodata*) . = ALIGN(8); } > FLASH",
+        "    .ARM.exidx : { *(.ARM.exidx*) } > FLASH",
+        "    __data_load = LOADADDR(.data);",
+        "    .data : { . = ALIGN(4); __data_start = .; *(.data*) . = ALIGN(4);",
+        "              __data_end = .; } > RAM AT > FLASH",
+        "    .bss (NOLOAD) : { . = ALIGN(4); __bss_start = .; *(.bss*) *(COMMON)",
+        "                      . = ALIGN(4); __bss_end = .; } > RAM",
+        "    .stack (NOLOAD) : { . = ALIGN(8); __stack_limit = .;",
+        f"                        . = . + {stack}; . = ALIGN(8); __stack_top = .; }} > RAM",
+        "    end = __bss_end;",
+        "}",
+        "",
+    ])
+
+
+_MAKEFILE = """# Build the GP compensator (generated by omnispin, the flags of `omnispin codegen`).
+CC = gcc
+CFLAGS = -std=c99 -Wall -Wextra -Werror -O2
+ARMCC = arm-none-eabi-gcc
+ARMFLAGS = $(CFLAGS) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb \\
+	-ffunction-sections -fdata-sections -fstack-usage
+ARMLINK = -nostartfiles --specs=nano.specs --specs=nosys.specs -Wl,--gc-sections
+
+example: omnispin_gp.c omnispin_gp_example.c
+\t$(CC) $(CFLAGS) -o $@ omnispin_gp.c omnispin_gp_example.c -lm
+
+example-cortex-m7.elf: omnispin_gp.c omnispin_gp_example.c omnispin_gp_startup.c
+\t$(ARMCC) $(ARMFLAGS) -DOMNISPIN_GP_SEMIHOSTING -T omnispin_gp_mps2_an500.ld $(ARMLINK) \\
+\t\t-o $@ omnispin_gp.c omnispin_gp_example.c omnispin_gp_startup.c -lm
+
+footprint-cortex-m7.elf: omnispin_gp.c omnispin_gp_footprint.c omnispin_gp_startup.c
+\t$(ARMCC) $(ARMFLAGS) -T omnispin_gp_budget.ld $(ARMLINK) \\
+\t\t-o $@ omnispin_gp.c omnispin_gp_footprint.c omnispin_gp_startup.c -lm
+
+qemu: example-cortex-m7.elf
+\tqemu-system-arm -M mps2-an500 -nographic -monitor none -serial none \\
+\t\t-semihosting-config enable=on,target=native -kernel example-cortex-m7.elf
+"""
+
+
+def example_sequence(model: GPModel, steps: int = 200, rate_hz: float = 250.0) -> np.ndarray:
+    """A smooth recorded command sequence through the model's training inputs.
+
+    Each component oscillates about the training inputs' mean with their standard deviation
+    as amplitude and frequencies between 0.3 and 1.3 Hz, sampled at ``rate_hz``: what a
+    manoeuvre sends along the training trajectory.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(steps, 6)`` desired wrenches.
+    """
+    X = np.asarray(model.X)
+    centre, spread = X.mean(axis=0), X.std(axis=0)
+    t = np.arange(steps)[:, None] / rate_hz
+    frequency = np.array([0.5, 0.7, 0.3, 1.1, 0.9, 1.3])
+    phase = np.array([0.0, 1.0, 2.0, 0.5, 1.5, 2.5])
+    return centre + spread * np.sin(2 * np.pi * frequency * t + phase)
+
+
+def write_sources(
+    model: GPModel,
+    directory: str | Path,
+    *,
+    settings: CompensatorSettings | None = None,
+    target: str = "host",
+    include_cholesky: bool | None = None,
+    sequence: ArrayLike | None = None,
+    source: str = "in-memory model",
+) -> list[Path]:
+    """Write the C package of the compensator for ``model``.
+
+    Parameters
+    ----------
+    model
+        The GP model.
+    directory
+        Output folder (created).
+    settings
+        The default settings compiled in (:class:`CompensatorSettings`); ``settings.variance``
+        selects the default variance and ``settings.local_points`` sizes the local variance.
+    target
+        ``"host"`` or ``"cortex-m7"`` (adds start-up, linker scripts and the footprint program).
+    include_cholesky
+        Whether the exact variance's ``N x N`` Cholesky data are compiled in; default: always
+        on the host, on the Cortex-M7 only when ``settings.variance == "exact"`` (for
+        ``N = 100`` and three GPs they are 121 KB, above the 64 KB flash budget).
+    sequence
+        ``(K, 6)`` recorded command sequence of the example (default :func:`example_sequence`).
+    source
+        Where the model came from, written into the header's comment.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    settings = settings if settings is not None else CompensatorSettings()
+    if include_cholesky is None:
+        include_cholesky = target == "host" or settings.variance == "exact"
+    if settings.variance == "exact" and not include_cholesky:
+        raise ParameterError("variance", "'exact' needs the Cholesky data (include_cholesky)")
+    sequence = example_sequence(model) if sequence is None else np.asarray(sequence, float)
+    if sequence.ndim != 2 or sequence.shape[1] != 6 or sequence.shape[0] < 1:
+        raise ParameterError("sequence", f"must have shape (K, 6) (got {sequence.shape})")
+    if not np.all(np.isfinite(sequence)):
+        raise ParameterError("sequence", "must be finite")
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    files = []
+    for name in _FIXED[target]:
+        path = directory / name
+        path.write_text(_resource(name))
+        files.append(path)
+    generated = {
+        "omnispin_gp_config.h": _config_header(model, settings, include_cholesky, source),
+        "omnispin_gp_model.h": _model_header(model, include_cholesky),
+        "omnispin_gp_example_inputs.h": _inputs_header(sequence),
+        "Makefile": _MAKEFILE,
+    }
+    if target == "cortex-m7":
+        generated["omnispin_gp_mps2_an500.ld"] = _linker_script("4M", "4M", "64K")
+        generated["omnispin_gp_budget.ld"] = _linker_script(
+            f"{BUDGET_FLASH_BYTES // 1024}K", f"{BUDGET_RAM_BYTES // 1024}K", "0"
+        )
+    for name, text in generated.items():
+        path = directory / name
+        path.write_text(text)
+        files.append(path)
+    return files
+
+
+# -- builds and reports ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """What a build produced and how big it is.
+
+    ``flash_bytes`` is code plus constant data plus initialised data (text + data), and
+    ``static_ram_bytes`` data + bss, of the solver, its model data and the C library
+    functions it pulls in (on the Cortex-M7: the footprint program, linked within the
+    budget; on the host: the example program). ``stack_bytes`` is the worst stack use of one
+    ``omnispin_gp_compensate`` call from ``-fstack-usage``/``-fcallgraph-info`` along its call
+    graph; calls into the C library (``exp``, ``sqrt``) are listed in ``stack_external``
+    (leaf functions whose frames are not in that figure; the qemu run measures the whole
+    program's stack by painting it).
+    """
+
+    target: str
+    compiler: str
+    flags: tuple[str, ...]
+    example: Path
+    footprint: Path | None
+    flash_bytes: int
+    static_ram_bytes: int
+    stack_bytes: int
+    stack_external: tuple[str, ...]
+
+    @property
+    def ram_bytes(self) -> int:
+        """Static RAM plus the worst stack use."""
+        return self.static_ram_bytes + self.stack_bytes
+
+    @property
+    def fits_budget(self) -> bool:
+        """Whether flash and RAM fit the 64 KB / 16 KB embedded budget."""
+        return self.flash_bytes <= BUDGET_FLASH_BYTES and self.ram_bytes <= BUDGET_RAM_BYTES
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-serialisable summary."""
+        return {
+            "target": self.target,
+            "compiler": self.compiler,
+            "flags": list(self.flags),
+            "example": str(self.example),
+            "footprint": str(self.footprint) if self.footprint else None,
+            "flash_bytes": self.flash_bytes,
+            "static_ram_bytes": self.static_ram_bytes,
+            "stack_bytes": self.stack_bytes,
+            "stack_external": list(self.stack_external),
+            "ram_bytes": self.ram_bytes,
+            "budget_flash_bytes": BUDGET_FLASH_BYTES,
+            "budget_ram_bytes": BUDGET_RAM_BYTES,
+            "fits_budget": self.fits_budget,
+        }
+
+
+def _section_sizes(binary: Path, size_tool: str) -> tuple[int, int]:
+    """(text + data, data + bss) of a linked program from binutils' ``size`` (Berkeley)."""
+    tool = shutil.which(size_tool)
+    if tool is None:
+        raise CompileError(f"{size_tool} not found on PATH")
+    out = subprocess.run([tool, str(binary)], capture_output=True, text=True, check=True)
+    text, data, bss = (int(v) for v in out.stdout.splitlines()[1].split()[:3])
+    return text + data, data + bss
+
+
+_NODE = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*?\\n[^"]*?\\n(\d+) bytes')
+_EXTERNAL = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*" shape : ellipse')
+_EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+
+
+def _worst_stack(folder: Path, entry: str) -> tuple[int, tuple[str, ...]]:
+    """Worst stack use from ``entry`` along the call graph of the ``.ci`` files in folder."""
+    frames: dict[str, int] = {}
+    calls: dict[str, set[str]] = {}
+    external: set[str] = set()
+    for ci in folder.glob("*.ci"):
+        text = ci.read_text()
+        for name, size in _NODE.findall(text):
+            frames[name] = max(frames.get(name, 0), int(size))
+        external.update(_EXTERNAL.findall(text))
+        for source, target in _EDGE.findall(text):
+            calls.setdefault(source, set()).add(target)
+    if entry not in frames:
+        raise CompileError(f"no stack-usage information for {entry} in {folder}")
+    reached: set[str] = set()
+
+    def depth(name: str, path: tuple[str, ...]) -> int:
+        if name in path:  # recursion: the solver has none
+            raise CompileError(f"recursive call through {name}: stack use is unbounded")
+        if name not in frames:
+            reached.add(name)
+            return 0
+        below = [depth(c, (*path, name)) for c in sorted(calls.get(name, ()))]
+        return frames[name] + max(below, default=0)
+
+    worst = depth(entry, ())
+    return worst, tuple(sorted(reached & (external | reached)))
+
+
+def build(directory: str | Path, target: str = "host") -> BuildReport:
+    """Compile the package written by :func:`write_sources` and measure it.
+
+    The host build is ``gcc -std=c99 -Wall -Wextra -Werror -O2`` (the example program); the
+    Cortex-M7 build is ``arm-none-eabi-gcc`` with :data:`CORTEX_M7_FLAGS`, newlib (nano), the
+    example linked for the MPS2 AN500 board and the footprint program linked within the
+    64 KB / 16 KB budget (the link fails if the solver's static memory does not fit).
+
+    Returns
+    -------
+    BuildReport
+        Paths of the programs (in :func:`omnispin.solvers.codegen.compile_c`'s cache), sizes
+        and stack use.
+    """
+    directory = Path(directory)
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    solver = directory / "omnispin_gp.c"
+    if target == "host":
+        flags = (*HOST_FLAGS, *_STACK_FLAGS)
+        example = compile_c([solver, directory / "omnispin_gp_example.c"], kind="executable",
+                            flags=flags, name="omnispin_gp_example")
+        flash, ram = _section_sizes(example, "size")
+        stack, external = _worst_stack(example.parent, "omnispin_gp_compensate")
+        return BuildReport("host", "gcc", HOST_FLAGS, example, None, flash, ram, stack,
+                           external)
+    startup = directory / "omnispin_gp_startup.c"
+    compiler = "arm-none-eabi-gcc"
+    board = directory / "omnispin_gp_mps2_an500.ld"
+    budget = directory / "omnispin_gp_budget.ld"
+    example = compile_c(
+        [solver, directory / "omnispin_gp_example.c", startup],
+        kind="executable",
+        flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_GP_SEMIHOSTING", "-T", str(board),
+               *_CORTEX_M7_LINK),
+        compiler=compiler,
+        inputs=[board],
+        name="omnispin_gp_example.elf",
+    )
+    footprint = compile_c(
+        [solver, directory / "omnispin_gp_footprint.c", startup],
+        kind="executable",
+        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(budget), *_CORTEX_M7_LINK),
+        compiler=compiler,
+        inputs=[budget],
+        name="omnispin_gp_footprint.elf",
+    )
+    flash, ram = _section_sizes(footprint, "arm-none-eabi-size")
+    stack, external = _worst_stack(footprint.parent, "omnispin_gp_compensate")
+    return BuildReport("cortex-m7", compiler, CORTEX_M7_FLAGS, example, footprint, flash, ram,
+                       stack, external)
+
+
+def _double(hex_bits: str) -> float:
+    return float(np.frombuffer(bytes.fromhex(hex_bits)[::-1], dtype="<f8")[0])
+
+
+def _signed(hex_bits: str) -> int:
+    value = int(hex_bits, 16)
+    return value - (1 << 32) if value >= 1 << 31 else value
+
+
+def parse_example_output(text: str) -> dict[str, Any]:
+    """Arrays from the example program's output (exact: the doubles are bit patterns).
+
+    Returns
+    -------
+    dict
+        ``status`` and ``iterations`` (K,) ints, ``delta_w`` (K, 6), ``sigma`` and ``beta``
+        (K,), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or ``None``.
+    """
+    rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
+    stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
+    values = np.array([[_double(h) for h in row[3:11]] for row in rows]).reshape(-1, 8)
+    return {
+        "status": np.array([_signed(row[1]) for row in rows], dtype=int),
+        "iterations": np.array([_signed(row[2]) for row in rows], dtype=int),
+        "delta_w": values[:, :6],
+        "sigma": values[:, 6],
+        "beta": values[:, 7],
+        "done": "done" in text,
+        "stack_used_bytes": int(stack.group(1), 16) if stack else None,
+    }
+
+
+def run_example(report: BuildReport, timeout_s: float = 600.0) -> dict[str, Any]:
+    """Run the example program of a build: natively, or under qemu for the Cortex-M7.
+
+    The Cortex-M7 program runs with ``qemu-system-arm -M mps2-an500 -nographic -monitor none
+    -serial none -semihosting-config enable=on,target=native -kernel ELF``.
+
+    Returns
+    -------
+    dict
+        :func:`parse_example_output` of its output, plus ``command`` and ``returncode``.
+    """
+    if report.target == "host":
+        command = [str(report.example)]
+    else:
+        qemu = shutil.which("qemu-system-arm")
+        if qemu is None:
+            raise CompileError("qemu-system-arm not found on PATH")
+        command = [qemu, "-M", "mps2-an500", "-nographic", "-monitor", "none", "-serial",
+                   "none", "-semihosting-config", "enable=on,target=native", "-kernel",
+                   str(report.example)]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
+                            check=False)
+    out = parse_example_output(result.stdout + result.stderr)
+    out["command"] = " ".join(command)
+    out["returncode"] = result.returncode
+    return out
+
+
+# -- Python binding ----------------------------------------------------------------------------
+
+
+class _CSettings(ctypes.Structure):
+    _fields_ = [
+        ("filter_gain", ctypes.c_double),
+        ("sigmoid_slope", ctypes.c_double),
+        ("sigma_threshold", ctypes.c_double),
+        ("accept_cost", ctypes.c_double),
+        ("gradient_tolerance", ctypes.c_double),
+        ("damping", ctypes.c_double),
+        ("regularization", ctypes.c_double),
+        ("wrench_limit", ctypes.c_double),
+        ("wrench_min", ctypes.c_double * 6),
+        ("wrench_max", ctypes.c_double * 6),
+        ("max_iterations", ctypes.c_int),
+        ("use_bounds", ctypes.c_int),
+        ("variance_mode", ctypes.c_int),
+        ("local_points", ctypes.c_int),
+    ]
+
+
+class _CState(ctypes.Structure):
+    _fields_ = [("delta_w", ctypes.c_double * 6)]
+
+
+class _CInfo(ctypes.Structure):
+    _fields_ = [
+        ("status", ctypes.c_int),
+        ("iterations", ctypes.c_int),
+        ("cost", ctypes.c_double),
+        ("sigma", ctypes.c_double),
+        ("beta", ctypes.c_double),
+        ("delta_w_star", ctypes.c_double * 6),
+    ]
+
+
+def _c_settings(settings: CompensatorSettings) -> _CSettings:
+    s = _CSettings()
+    for name in ("filter_gain", "sigmoid_slope", "sigma_threshold", "accept_cost",
+                 "gradient_tolerance", "damping", "regularization", "wrench_limit"):
+        setattr(s, name, float(getattr(settings, name)))
+    if settings.use_bounds:
+        s.wrench_min[:] = list(settings.wrench_min)
+        s.wrench_max[:] = list(settings.wrench_max)
+    s.max_iterations = settings.max_iterations
+    s.use_bounds = int(settings.use_bounds)
+    s.variance_mode = _VARIANCE_MODE[settings.variance]
+    s.local_points = settings.local_points
+    return s
+
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+_INT_P = ctypes.POINTER(ctypes.c_int)
+
+
+def _ptr(array: np.ndarray, kind: Any = _DOUBLE_P) -> Any:
+    return array.ctypes.data_as(kind)
+
+
+class CompiledCompensation:
+    """The generated C compensator compiled for this host and loaded with ctypes.
+
+    Build one with :meth:`build`; the library is cached by content
+    (:func:`omnispin.solvers.codegen.compile_c`), so a second build of the same model and
+    settings only loads it. The settings passed to :meth:`step` and :meth:`run` are converted
+    to the C ``omnispin_gp_settings`` struct on every call.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> compiled = CompiledCompensation.build(model)
+    >>> step = compiled.step(CompensatorSettings(), np.zeros(6), np.zeros(6))
+    >>> step.status, round(float(step.delta_w_star[3]), 6)
+    ('accepted', -0.3)
+    """
+
+    def __init__(self, library: str | Path, model: GPModel) -> None:
+        self.library_path = Path(library)
+        self.model = model
+        lib = ctypes.CDLL(str(self.library_path))
+        lib.omnispin_gp_compensate.restype = ctypes.c_int
+        lib.omnispin_gp_compensate.argtypes = [
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, _DOUBLE_P,
+            ctypes.POINTER(_CInfo),
+        ]
+        lib.omnispin_gp_run.restype = None
+        lib.omnispin_gp_run.argtypes = [
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, ctypes.c_int,
+            _DOUBLE_P, _INT_P, _INT_P, _DOUBLE_P, _DOUBLE_P,
+        ]
+        lib.omnispin_gp_default_settings.argtypes = [ctypes.POINTER(_CSettings)]
+        lib.omnispin_gp_check_settings.argtypes = [ctypes.POINTER(_CSettings)]
+        lib.omnispin_gp_mean_jacobian.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_gp_variance.restype = ctypes.c_int
+        lib.omnispin_gp_variance.argtypes = [_DOUBLE_P, ctypes.c_int, ctypes.c_int, _DOUBLE_P]
+        lib.omnispin_gp_time_sequence.argtypes = [
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, ctypes.c_int,
+            _DOUBLE_P, _INT_P,
+        ]
+        self._lib = lib
+
+    @classmethod
+    def build(
+        cls,
+        model: GPModel,
+        settings: CompensatorSettings | None = None,
+        *,
+        include_cholesky: bool = True,
+        flags: tuple[str, ...] = HOST_FLAGS,
+    ) -> CompiledCompensation:
+        """Generate the C for ``model`` (:func:`write_sources`), compile it and load it."""
+        settings = settings if settings is not None else CompensatorSettings()
+        with tempfile.TemporaryDirectory(prefix="omnispin-gp-") as tmp:
+            folder = Path(tmp)
+            write_sources(model, folder, settings=settings, include_cholesky=include_cholesky,
+                          sequence=np.zeros((1, 6)))
+            extra = ("omnispin_gp_bench.c", "omnispin_gp_casadi.c")
+            for name in extra:
+                (folder / name).write_text(_resource(name))
+            library = compile_c([folder / "omnispin_gp.c", *(folder / name for name in extra)],
+                                kind="shared", flags=flags, name="libomnispin_gp.so")
+        return cls(library, model)
+
+    def casadi_function(self) -> ca.Function:
+        """``omnispin_gp_step(wrench_des, state, params) -> (wrench_cmd, state_next)``.
+
+        The compiled solver as a CasADi external Function (``params``: the filter constants of
+        :data:`omnispin.solvers.compensation.FILTER_PARAMETERS`; the other settings are those
+        the library was built with). No derivatives.
+        """
+        return ca.external("omnispin_gp_step", str(self.library_path))
+
+    def default_settings_struct(self) -> _CSettings:
+        """The C default settings (``omnispin_gp_default_settings``)."""
+        s = _CSettings()
+        self._lib.omnispin_gp_default_settings(ctypes.byref(s))
+        return s
+
+    def check_settings(self, settings: CompensatorSettings) -> bool:
+        """Whether the C code accepts these settings."""
+        return self._lib.omnispin_gp_check_settings(ctypes.byref(_c_settings(settings))) == 0
+
+    def step(
+        self, settings: CompensatorSettings, delta_w_prev: ArrayLike, wrench_des: ArrayLike
+    ) -> CompensationStep:
+        """One call of ``omnispin_gp_compensate`` (as :func:`compensation_step`)."""
+        state = _CState()
+        state.delta_w[:] = [float(v) for v in np.asarray(delta_w_prev, float).reshape(6)]
+        wrench = np.ascontiguousarray(np.asarray(wrench_des, float).reshape(6))
+        delta_w = np.zeros(6)
+        info = _CInfo()
+        code = self._lib.omnispin_gp_compensate(
+            ctypes.byref(_c_settings(settings)), ctypes.byref(state), _ptr(wrench),
+            _ptr(delta_w), ctypes.byref(info),
+        )
+        return CompensationStep(
+            delta_w=delta_w,
+            delta_w_star=np.array(info.delta_w_star[:]),
+            status=STATUS_CODES[code],
+            iterations=int(info.iterations),
+            cost=float(info.cost),
+            sigma=float(info.sigma),
+            beta=float(info.beta),
+        )
+
+    def run(
+        self,
+        settings: CompensatorSettings,
+        wrench_des: ArrayLike,
+        delta_w_prev: ArrayLike | None = None,
+    ) -> dict[str, np.ndarray]:
+        """``omnispin_gp_run`` along a sequence ``(K, 6)`` from a state (default zero).
+
+        Returns
+        -------
+        dict
+            ``delta_w`` (K, 6), ``status`` and ``iterations`` (K,) ints, ``sigma``, ``beta``.
+        """
+        wrench = np.ascontiguousarray(np.asarray(wrench_des, float).reshape(-1, 6))
+        k = wrench.shape[0]
+        state = _CState()
+        if delta_w_prev is not None:
+            state.delta_w[:] = [float(v) for v in np.asarray(delta_w_prev, float).reshape(6)]
+        out = {
+            "delta_w": np.zeros((k, 6)),
+            "status": np.zeros(k, dtype=np.intc),
+            "iterations": np.zeros(k, dtype=np.intc),
+            "sigma": np.zeros(k),
+            "beta": np.zeros(k),
+        }
+        self._lib.omnispin_gp_run(
+            ctypes.byref(_c_settings(settings)), ctypes.byref(state), _ptr(wrench), k,
+            _ptr(out["delta_w"]), _ptr(out["status"], _INT_P), _ptr(out["iterations"], _INT_P),
+            _ptr(out["sigma"]), _ptr(out["beta"]),
+        )
+        return out
+
+    def time_sequence(
+        self, settings: CompensatorSettings, wrench_des: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Seconds and iterations of every call along a sequence, timed inside C."""
+        wrench = np.ascontiguousarray(np.asarray(wrench_des, float).reshape(-1, 6))
+        k = wrench.shape[0]
+        seconds = np.zeros(k)
+        iterations = np.zeros(k, dtype=np.intc)
+        self._lib.omnispin_gp_time_sequence(
+            ctypes.byref(_c_settings(settings)), ctypes.byref(_CState()), _ptr(wrench), k,
+            _ptr(seconds), _ptr(iterations, _INT_P),
+        )
+        return seconds, iterations
+
+    def mean_jacobian(self, xi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean (n_out,) and Jacobian (n_out, 6) from the C code."""
+        x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
+        mean = np.zeros(self.model.n_outputs)
+        jac = np.zeros((self.model.n_outputs, 6))
+        self._lib.omnispin_gp_mean_jacobian(_ptr(x), _ptr(mean), _ptr(jac))
+        return mean, jac
+
+    def variance(self, xi: ArrayLike, variance: str = "exact", local_points: int = 16
+                 ) -> np.ndarray:
+        """Posterior variance (n_out,) from the C code (exact or local)."""
+        x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
+        out = np.zeros(self.model.n_outputs)
+        code = self._lib.omnispin_gp_variance(_ptr(x), _VARIANCE_MODE[variance],
+                                              int(local_points), _ptr(out))
+        if code != 0:
+            raise ParameterError("variance", f"rejected by the C code ({STATUS_CODES[code]})")
+        return out
+
+
+# -- fuzzing -----------------------------------------------------------------------------------
+
+_FUZZ_FIELDS = ("cases", "violations", "max_iterations", "numerical_failure",
+                "invalid_settings", "out_of_range", "nonfinite_input", "accepted",
+                "best_effort", "zero")
+
+
+def fuzz(
+    model: GPModel,
+    cases: int = 10_000,
+    *,
+    seed: int = 1,
+    settings: CompensatorSettings | None = None,
+    include_cholesky: bool = True,
+    timeout_s: float = 3600.0,
+) -> dict[str, Any]:
+    """Fuzz the generated C solver built with AddressSanitizer and UBSan.
+
+    Random inputs near and far from the training data, huge values, NaN, +-Inf, 1e30,
+    +-DBL_MAX and denormals in the wrench and the state, random valid and some invalid
+    settings (``omnispin_gp_fuzz.c``). The program aborts on any sanitizer finding.
+
+    Returns
+    -------
+    dict
+        ``cases``, ``violations`` (broken invariants; 0 expected), ``max_iterations`` (the
+        largest iteration count seen), counts per status, ``returncode``, ``sanitizer``
+        (the sanitizer's report, empty when clean) and ``command``.
+    """
+    settings = settings if settings is not None else CompensatorSettings()
+    with tempfile.TemporaryDirectory(prefix="omnispin-gp-fuzz-") as tmp:
+        folder = Path(tmp)
+        write_sources(model, folder, settings=settings, include_cholesky=include_cholesky,
+                      sequence=np.zeros((1, 6)))
+        (folder / "omnispin_gp_fuzz.c").write_text(_resource("omnispin_gp_fuzz.c"))
+        program = compile_c(
+            [folder / "omnispin_gp.c", folder / "omnispin_gp_fuzz.c"],
+            kind="executable",
+            # the driver reads the model header for training inputs; the arrays it does not
+            # use would otherwise warn
+            flags=(*WARNING_FLAGS, "-Wno-unused-const-variable", *_SANITIZE_FLAGS),
+            name="omnispin_gp_fuzz",
+        )
+    command = [str(program), str(int(cases)), str(int(seed))]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
+                            check=False)
+    out: dict[str, Any] = {"returncode": result.returncode, "command": " ".join(command),
+                           "sanitizer": result.stderr.strip()}
+    tokens = result.stdout.split()
+    for key in _FUZZ_FIELDS:
+        if key in tokens:
+            out[key] = int(tokens[tokens.index(key) + 1])
+    return out

@@ -1,0 +1,34 @@
+"""The error every layer raises for a value that violates a constraint.
+
+:class:`ParameterError` lives here, in the lowest layer, so that model files read by
+:mod:`omnispin.symbolic` (e.g. the GP model of :mod:`omnispin.symbolic.gp`) report bad fields
+the same way as the vehicle parameter files of :mod:`omnispin.toolbox.params`, which re-exports
+it. The ``omnispin`` command turns it into one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ParameterError"]
+
+
+class ParameterError(ValueError):
+    """A parameter file or value violates a constraint.
+
+    Parameters
+    ----------
+    field
+        Dotted name of the offending field, e.g. ``"vehicle.mass_kg"``.
+    constraint
+        What the field must satisfy, e.g. ``"must be > 0"``.
+
+    Examples
+    --------
+    >>> error = ParameterError("vehicle.mass_kg", "must be > 0")
+    >>> str(error), error.field, error.constraint
+    ('vehicle.mass_kg: must be > 0', 'vehicle.mass_kg', 'must be > 0')
+    """
+
+    def __init__(self, field: str, constraint: str) -> None:
+        self.field = field
+        self.constraint = constraint
+        super().__init__(f"{field}: {constraint}")

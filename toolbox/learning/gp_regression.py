@@ -1,0 +1,201 @@
+"""Maximum-likelihood GP regression of the actuation mismatch with GPy (thesis (5.11)-(5.14)).
+
+:func:`fit_mismatch_gp` trains one GPy regression per modelled wrench component on the
+subsampled flight data and returns an :class:`omnispin.symbolic.gp.GPModel`. Only the
+hyperparameters come from GPy; the Cholesky factor and the weights of the model file are
+recomputed from them with SciPy (:meth:`GPModel.from_data`), so the file describes exactly the
+model that :mod:`omnispin.symbolic.gp`, the compensation solver and its generated C evaluate.
+GPy runs its exact inference without its default diagonal jitter (1e-8 added to the noise
+variance), so its predictions equal the model file's; a lower bound on the noise variance keeps
+``K + s^2 I`` well conditioned instead.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import GPy
+import numpy as np
+from GPy.inference.latent_function_inference.exact_gaussian_inference import (
+    ExactGaussianInference,
+)
+from numpy.typing import ArrayLike
+from omnispin.symbolic.gp import TORQUE_OUTPUTS, WRENCH_NAMES, GPModel
+from omnispin.toolbox.learning.subsampling import subsample_kmedoids
+from omnispin.toolbox.params import ParameterError
+
+__all__ = ["fit_mismatch_gp", "gpy_regression", "output_indices"]
+
+
+def output_indices(outputs: Sequence[str | int] | str) -> tuple[int, ...]:
+    """Indices into :data:`WRENCH_NAMES` of ``outputs``.
+
+    ``outputs`` is ``"torques"``, ``"forces"``, ``"wrench"`` or a sequence of names
+    (``"M_x"``) or indices.
+
+    Examples
+    --------
+    >>> output_indices("torques"), output_indices(["F_z", "M_z"])
+    ((3, 4, 5), (2, 5))
+    """
+    groups = {"torques": TORQUE_OUTPUTS, "forces": (0, 1, 2), "wrench": tuple(range(6))}
+    if isinstance(outputs, str):
+        if outputs not in groups:
+            raise ParameterError("outputs", f"must be one of {', '.join(groups)} or a list")
+        return groups[outputs]
+    indices = []
+    for item in outputs:
+        if isinstance(item, str) and item in WRENCH_NAMES:
+            indices.append(WRENCH_NAMES.index(item))
+        elif isinstance(item, (int, np.integer)) and not isinstance(item, bool) and 0 <= item < 6:
+            indices.append(int(item))
+        else:
+            raise ParameterError("outputs", f"{item!r} is not one of {' '.join(WRENCH_NAMES)}")
+    if not indices or len(set(indices)) != len(indices):
+        raise ParameterError("outputs", "must name at least one component, each once")
+    return tuple(indices)
+
+
+def gpy_regression(
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    *,
+    lengthscale: np.ndarray,
+    signal_variance: float,
+    noise_variance: float,
+) -> GPy.core.GP:
+    """A GPy regression (RBF ARD kernel, Gaussian likelihood, exact inference without jitter).
+
+    This is GPy's ``GPRegression`` model built from its parts so that the inference can be
+    given ``jitter=0``; ``targets`` must already have the prior mean removed.
+    """
+    kernel = GPy.kern.RBF(
+        inputs.shape[1], ARD=True, lengthscale=lengthscale, variance=signal_variance
+    )
+    return GPy.core.GP(
+        inputs,
+        targets.reshape(-1, 1),
+        kernel,
+        GPy.likelihoods.Gaussian(variance=noise_variance),
+        inference_method=ExactGaussianInference(jitter=0.0),
+        name="mismatch_gp",
+    )
+
+
+def fit_mismatch_gp(
+    wrench_cmd: ArrayLike,
+    mismatch: ArrayLike,
+    *,
+    outputs: Sequence[str | int] | str = "torques",
+    n_points: int = 100,
+    restarts: int = 5,
+    noise_variance_min: float = 1e-6,
+    scale: ArrayLike | None = None,
+    seed: int = 0,
+) -> GPModel:
+    """Fit the mismatch GPs ``g_l(W_cmd)`` of (5.10)-(5.11) by maximum likelihood.
+
+    Parameters
+    ----------
+    wrench_cmd
+        ``(n, 6)`` wrench commands ``W_cmd`` (the GP inputs ``xi``) [N, N m].
+    mismatch
+        ``(n, 6)`` targets ``W_meas - W_cmd``; only the columns of ``outputs`` are used.
+    outputs
+        Modelled components (:func:`output_indices`): the torques by default, as in the
+        thesis's experiments; ``"forces"`` or ``"wrench"`` or a list of names for others.
+    n_points
+        Training points per GP, chosen by :func:`subsample_kmedoids` (default 100, section 6.1).
+    restarts
+        Maximum-likelihood optimisations per output (L-BFGS-B in GPy): the first from
+        lengthscales equal to the inputs' standard deviations, signal variance equal to the
+        target variance and noise variance a tenth of it, the others from GPy's random
+        perturbations; the best likelihood is kept.
+    noise_variance_min
+        Lower bound on the noise variance ``s^2`` [(N or N m)^2]; it bounds the condition
+        number of ``K + s^2 I`` by about ``1 + N sf^2 / s^2``.
+    scale
+        Column divisors for the k-medoids distance (``None``: raw inputs, as the thesis).
+    seed
+        Seed of the subsampling and of the restarts (NumPy's global generator, which GPy
+        uses, is restored afterwards).
+
+    Returns
+    -------
+    GPModel
+        Constant prior mean = the mean of each output's training targets, hyperparameters
+        from GPy, ``L`` and ``alpha`` from SciPy.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> w = rng.normal(size=(300, 6)) * [2, 2, 3, 0.3, 0.3, 0.3] + [0, 0, 40, 0, 0, 0]
+    >>> g = np.zeros_like(w); g[:, 3:] = [0.2, -0.2, 0.4] + 0.05 * np.sin(w[:, [0]])
+    >>> model = fit_mismatch_gp(w, g + 0.01 * rng.normal(size=w.shape), n_points=40, restarts=1)
+    >>> model.output_names, model.n_points
+    (('M_x', 'M_y', 'M_z'), 40)
+    >>> bool(np.allclose(model.predict(w[:5])[0], g[:5, 3:], atol=0.03))
+    True
+    """
+    X_all = np.asarray(wrench_cmd, dtype=float)
+    Z_all = np.asarray(mismatch, dtype=float)
+    if X_all.ndim != 2 or X_all.shape[1] != 6 or X_all.shape[0] < 2:
+        raise ParameterError("wrench_cmd", f"must have shape (n, 6), n >= 2 (got {X_all.shape})")
+    if Z_all.shape != X_all.shape:
+        raise ParameterError("mismatch", f"must have the shape of wrench_cmd {X_all.shape}")
+    for name, value in (("wrench_cmd", X_all), ("mismatch", Z_all)):
+        if not np.all(np.isfinite(value)):
+            raise ParameterError(name, "must be finite")
+    if isinstance(restarts, bool) or not isinstance(restarts, (int, np.integer)) or restarts < 1:
+        raise ParameterError("restarts", f"must be an integer >= 1 (got {restarts!r})")
+    if not (np.isfinite(noise_variance_min) and noise_variance_min > 0):
+        raise ParameterError("noise_variance_min", "must be > 0")
+    index = output_indices(outputs)
+    chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
+    X = X_all[chosen]
+    Z = Z_all[chosen][:, index]
+    spread = X.std(axis=0)
+    lengthscale0 = np.where(spread > 0, spread, 1.0)
+
+    lengthscale = np.empty((len(index), 6))
+    signal_variance = np.empty(len(index))
+    noise_variance = np.empty(len(index))
+    mean = Z.mean(axis=0)
+    # GPy's restarts draw from NumPy's global generator: seed it, then restore it.
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for out in range(len(index)):
+                centred = Z[:, out] - mean[out]
+                variance0 = max(float(np.var(centred)), 10 * noise_variance_min)
+                gp = gpy_regression(
+                    X,
+                    centred,
+                    lengthscale=lengthscale0,
+                    signal_variance=variance0,
+                    noise_variance=max(0.1 * variance0, noise_variance_min),
+                )
+                gp.likelihood.variance.constrain_bounded(
+                    noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
+                )
+                gp.optimize_restarts(
+                    num_restarts=int(restarts), robust=True, verbose=False, messages=False
+                )
+                lengthscale[out] = np.asarray(gp.kern.lengthscale.values, dtype=float)
+                signal_variance[out] = float(gp.kern.variance.values[0])
+                noise_variance[out] = float(gp.likelihood.variance.values[0])
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+    return GPModel.from_data(
+        X,
+        Z,
+        output_index=np.asarray(index),
+        lengthscale=lengthscale,
+        signal_variance=signal_variance,
+        noise_variance=noise_variance,
+        mean=mean,
+    )

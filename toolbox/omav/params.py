@@ -100,10 +100,10 @@ class OmavParams(VehicleParams):
     >>> omav = OmavParams.reference()
     >>> omav.mass, omav.arm_length
     (4.0, 0.3)
-    >>> omav.replace(thrust_max=0.1)
+    >>> omav.replace(thrust_max=3.0)
     Traceback (most recent call last):
     ...
-    omnispin.toolbox.params.ParameterError: actuators.thrust_max_N: must be > actuators.thrust_min_N
+    omnispin.symbolic.errors.ParameterError: actuators.thrust_max_N: the 12 rotors must lift ...
     """
 
     VEHICLE_TYPE = "omav"

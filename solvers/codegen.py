@@ -3,13 +3,17 @@
 :func:`generate_c` writes self-contained C (CasADi's code generator, no CasADi runtime needed)
 and a header, and optionally a header with a parameter vector as a constant array, so a
 flight computer can call the Function with the vehicle's parameters. :func:`compile_shared`
-builds a shared library from the generated source with gcc, for checks and benchmarks.
+builds a shared library from the generated source with gcc, for checks and benchmarks;
+:func:`compile_function` does both for a Function and loads the result (cached by source).
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -79,3 +83,42 @@ def compile_shared(source: str | Path, library: str | Path) -> Path:
         capture_output=True,
     )
     return library
+
+
+def cache_directory() -> Path:
+    """Folder of compiled Functions: ``$OMNISPIN_CACHE/functions`` or ``~/.cache/omnispin``."""
+    root = os.environ.get("OMNISPIN_CACHE")
+    path = (Path(root) if root else Path.home() / ".cache" / "omnispin") / "functions"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def compile_function(function: ca.Function, name: str | None = None) -> ca.Function:
+    """Generate C for ``function``, compile it with :func:`compile_shared` and load it.
+
+    The library is cached by the hash of the generated source, so a Function is compiled once
+    per machine. Returns the compiled Function (``casadi.external``), with the same inputs
+    and outputs as ``function``.
+    """
+    name = name or function.name()
+    renamed = function if function.name() == name else _renamed(function, name)
+    with tempfile.TemporaryDirectory() as tmp:
+        source = generate_c(renamed, tmp)[0]
+        text = source.read_text()
+        key = hashlib.sha256(text.encode()).hexdigest()[:16]
+        library = cache_directory() / f"{name}_{key}.so"
+        if not library.exists():
+            partial = library.with_suffix(f".{os.getpid()}.tmp")
+            compile_shared(source, partial)
+            os.replace(partial, library)
+    compiled = ca.external(name, str(library))
+    compiled.library = library
+    return compiled
+
+
+def _renamed(function: ca.Function, name: str) -> ca.Function:
+    """``function`` under another name (the C symbol), wrapping it in an MX Function."""
+    args = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
+    return ca.Function(
+        name, args, function(*args), function.name_in(), function.name_out()
+    )

@@ -1,0 +1,1 @@
+"""Aerial sliding of the Omav with learned variable impedance (thesis Part C)."""

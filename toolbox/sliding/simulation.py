@@ -1,0 +1,598 @@
+"""Batched closed-loop simulation of aerial sliding with simplified dynamics (Part C section 3.4).
+
+One control period is one CasADi Function, :func:`closed_loop_step`, of the loop state of one
+instance:
+
+1. **Gain adaptation.** The action ``a`` (the policy output ``pi(z)`` in (0, 1)^2: normal
+   translational gain, pitch gain) is low-pass filtered (section 3.5) and slew-rate limited
+   (section 3.6; the limit is a parameter, effectively off in training) and mapped to the
+   stiffness by (7.6).
+2. **Impedance control** (7.8) (:func:`omnispin.symbolic.impedance.impedance_wrench`) on the
+   reference of the sliding task: the tip a penetration ``delta`` behind the mapped (flat)
+   surface (7.10), the pole normal to it.
+3. **Actuators**: the wrench command saturated per body axis and delayed by a whole number of
+   control periods (a delay line in the state): one process for all eighteen actuators.
+4. **Plant**: ``substeps`` classical Runge-Kutta steps of the Omav's rigid body
+   (:func:`omnispin.symbolic.omav.rigid_body`, (7.1)) with the contact wrench of
+   :func:`omnispin.symbolic.contact.contact_wrench` as its disturbance input ``w_dist``.
+5. **Sensing**: the force-torque sensor (contact force plus noise) and the gyro (plus noise)
+   feed the first-order input filters of the policy's measurements.
+
+The step Function is mapped over the batch (``Function.map``), exported to C and compiled
+once (:func:`omnispin.solvers.codegen.compile_function`); :class:`SlidingBatch` drives it.
+Noise is drawn per instance from its own seeded generator at reset, so an instance's
+trajectory does not depend on the batch it runs in.
+
+Observation ``z`` (section 4.1, :data:`OBSERVATION`): filtered pitch rate, pitch error,
+position error along the sliding direction, velocity along it, filtered friction force and
+filtered normal force (both from the sensor, in the wall's frame).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+
+import casadi as ca
+import numpy as np
+from omnispin.solvers.codegen import compile_function
+from omnispin.solvers.native import NativeFunction
+from omnispin.symbolic.contact import (
+    CONTACT,
+    N_CONTACT,
+    N_MAP,
+    contact_wrench,
+    plane_contact_wrench,
+    tangent_plane,
+)
+from omnispin.symbolic.impedance import impedance_wrench
+from omnispin.symbolic.omav import N_PARAMETERS, rigid_body
+from omnispin.symbolic.rotations import quaternion_to_rotation
+from omnispin.toolbox.sliding.params import SlidingParams
+
+__all__ = [
+    "ENV",
+    "LOG",
+    "OBSERVATION",
+    "PRIVILEGED",
+    "STATE",
+    "SlidingBatch",
+    "Trajectory",
+    "closed_loop_step",
+    "env_vector",
+    "randomised_env",
+]
+
+D_MAX = SlidingParams.MAX_DELAY_STEPS
+
+#: Loop state of one instance.
+STATE: tuple[str, ...] = (
+    *(f"x_{i}" for i in range(13)),  # Omav state (p^E, v^E, q, omega_BE^B)
+    *(f"delay_{j}_{i}" for j in range(D_MAX) for i in range(6)),  # saturated commands
+    "pitch_rate_f", "friction_f", "normal_f",  # input filters
+    "action_f_0", "action_f_1",  # filtered (and slew-limited) normalised gains
+    "action_prev_0", "action_prev_1",  # previous raw action, for (7.12)
+    "t",
+)  # fmt: skip
+N_STATE = len(STATE)
+
+#: Per-instance parameters of the step (vehicle, actuator, contact, controller, task).
+ENV: tuple[str, ...] = (
+    *(f"omav_{i}" for i in range(N_PARAMETERS)),  # true rigid body, omnispin.symbolic.omav
+    "lever_x", "lever_y", "lever_z",  # true r_end - r_com in B
+    "lever_nom_x", "lever_nom_y", "lever_nom_z",  # the controller's
+    *(f"sat_lo_{i}" for i in range(6)), *(f"sat_hi_{i}" for i in range(6)),
+    "delay_steps",
+    *(f"contact_{name}" for name in CONTACT),
+    "force_noise", "gyro_noise",
+    "model_mass", "model_Ixx", "model_Iyy", "model_Izz", "model_gravity",  # controller's
+    "k_min_t", "k_min_a", "k_max_t", "k_max_a",
+    "k_x", "k_y", "k_z", "k_roll", "k_pitch", "k_yaw",
+    "zeta", "delta",
+    "alpha_in", "alpha_out", "slew",  # filter gains per step, slew limit per step
+    "tip_y0", "tip_z0", "direction", "speed", "approach_distance",
+    "t_approach", "t_settle", "t_accel",
+    "l_attitude", "l_position", "l_distance", "l_rate", "l_action",
+)  # fmt: skip
+N_ENV = len(ENV)
+
+#: The policy's six measurements of section 4.1.
+OBSERVATION: tuple[str, ...] = (
+    "pitch_rate_f",  # filtered pitch rate [rad/s]
+    "pitch_error",  # e_R about body y [rad]
+    "position_error_slide",  # (p - p_ref) along the sliding direction [m]
+    "velocity_slide",  # v along the sliding direction [m/s]
+    "friction_f",  # filtered friction force, opposing the slide [N]
+    "normal_f",  # filtered normal force [N]
+)
+N_OBS = len(OBSERVATION)
+
+#: Privileged (ground-truth) information for the teacher (section 3.5).
+PRIVILEGED: tuple[str, ...] = ("mu", "n_x", "n_y", "n_z", "penetration", "normal_force")
+N_PRIV = len(PRIVILEGED)
+
+#: Logged quantities per step.
+LOG: tuple[str, ...] = (
+    "pitch",  # pitch angle [rad] (tilt of the pole about body y)
+    "pitch_error", "pitch_rate",
+    "e_slide", "e_lateral", "e_normal",  # position error in the wall frame [m]
+    "normal_force", "friction_force",  # true contact forces [N]
+    "k_t", "k_a",  # adapted stiffness [1/s^2]
+    "reward",  # (7.12)
+    "penetration", "omega_norm",
+    "tip_x", "tip_y", "tip_z",
+    "t",
+)  # fmt: skip
+N_LOG = len(LOG)
+
+#: Standard-normal samples per instance and step: force-torque sensor (6), gyro (3).
+N_NOISE = 9
+
+
+def _unpack(v, layout: tuple[str, ...]) -> dict[str, ca.SX]:
+    return {name: v[i] for i, name in enumerate(layout)}
+
+
+def _min_jerk(u):
+    u = ca.fmin(ca.fmax(u, 0.0), 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+
+def _reference(t, e: dict[str, ca.SX]):
+    """Tip reference of the sliding task: approach, settle in contact, slide (section 4.1).
+
+    The tip approaches from ``approach_distance`` in front of the nominal wall to ``delta``
+    behind it (7.10) with a minimum-jerk profile, waits ``t_settle``, then slides along
+    ``direction * e_z`` with a minimum-jerk speed ramp of ``t_accel`` to ``speed``. Returns the
+    tip position and its first two time derivatives (by CasADi AD).
+    """
+    x_tip = -e["approach_distance"] + (e["approach_distance"] + e["delta"]) * _min_jerk(
+        t / e["t_approach"]
+    )
+    t1 = e["t_approach"] + e["t_settle"]
+    ta = e["t_accel"]
+    u = ca.fmin(ca.fmax((t - t1) / ta, 0.0), 1.0)
+    ramp = ta * u**4 * (2.5 - 3.0 * u + u**2)  # integral of the min-jerk ramp
+    s = e["speed"] * (ramp + ca.fmax(t - t1 - ta, 0.0))
+    tip = ca.vertcat(x_tip, e["tip_y0"], e["tip_z0"] + e["direction"] * s)
+    d1 = ca.jacobian(tip, t)
+    d2 = ca.jacobian(d1, t)
+    return tip, d1, d2
+
+
+def _observation(xs, es, ms):
+    """Observation, privileged information and tracking errors of a loop state (SX)."""
+    e = _unpack(es, ENV)
+    x = xs[0:13]
+    t = xs[STATE.index("t")]
+    tip_ref, _, _ = _reference(t, e)
+    lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
+    p_ref = tip_ref - lever_nom
+    rot = quaternion_to_rotation(x[6:10])
+    e_p = x[0:3] - p_ref
+    e_r = 0.5 * ca.vertcat(rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1])
+    d = e["direction"]
+    lever = ca.vertcat(e["lever_x"], e["lever_y"], e["lever_z"])
+    c = ca.vertcat(*(e[f"contact_{name}"] for name in CONTACT))
+    w_dist, f_perp, f_par, pen, n, mu, p_c = contact_wrench()(x, lever, ms, c)
+    i_zf = STATE.index("pitch_rate_f")
+    zf = xs[i_zf : i_zf + 3]
+    obs = ca.vertcat(zf[0], e_r[1], d * e_p[2], d * x[5], zf[1], zf[2])
+    priv = ca.vertcat(mu, n, pen, f_perp)
+    pitch = ca.atan2(-rot[2, 0], ca.sqrt(rot[0, 0] ** 2 + rot[1, 0] ** 2))
+    extra = ca.vertcat(pitch, e_r, e_p, f_perp, ca.norm_2(f_par), pen, p_c)
+    return obs, priv, extra, w_dist, rot
+
+
+@cache
+def _observe() -> ca.Function:
+    """Observation :data:`OBSERVATION` and privileged information of a loop state."""
+    xs = ca.SX.sym("X", N_STATE)
+    es = ca.SX.sym("P", N_ENV)
+    ms = ca.SX.sym("map", N_MAP)
+    obs, priv, extra, _, _ = _observation(xs, es, ms)
+    return ca.Function(
+        "sliding_observe", [xs, es, ms], [obs, priv, extra], ["X", "P", "map"],
+        ["z", "priv", "extra"],
+    )
+
+
+@cache
+def _sense() -> ca.Function:
+    """Force-torque sensor and gyro into the input filters, then observe the new state.
+
+    Input the loop state after the plant update with the old filter values; outputs the
+    updated filters and, for the updated state, :func:`_observe`'s outputs.
+    """
+    xs = ca.SX.sym("X", N_STATE)
+    noise = ca.SX.sym("noise", N_NOISE)
+    es = ca.SX.sym("P", N_ENV)
+    ms = ca.SX.sym("map", N_MAP)
+    e = _unpack(es, ENV)
+    x = xs[0:13]
+    i_zf = STATE.index("pitch_rate_f")
+    _, priv, extra, w_dist, rot = _observation(xs, es, ms)
+    f_meas = ca.mtimes(rot, w_dist[0:3] + e["force_noise"] * noise[0:3])
+    friction = -e["direction"] * f_meas[2]
+    normal = -f_meas[0]
+    q_meas = x[11] + e["gyro_noise"] * noise[7]
+    zf = xs[i_zf : i_zf + 3]
+    zf_next = zf + e["alpha_in"] * (ca.vertcat(q_meas, friction, normal) - zf)
+    d = e["direction"]
+    obs = ca.vertcat(zf_next[0], extra[2], d * extra[6], d * x[5], zf_next[1], zf_next[2])
+    return ca.Function("sliding_sense", [xs, noise, es, ms], [zf_next, obs, priv, extra])
+
+
+@cache
+def _substep() -> ca.Function:
+    """One RK4 step of the rigid body (7.1) with the contact wrench as ``w_dist``.
+
+    The surface's tangent plane at the tip is evaluated once at the start of the step
+    (:func:`omnispin.symbolic.contact.plane_contact_wrench`).
+    """
+    x = ca.SX.sym("x", 13)
+    w = ca.SX.sym("W", 6)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    lever = ca.SX.sym("r", 3)
+    m = ca.SX.sym("map", N_MAP)
+    c = ca.SX.sym("c", N_CONTACT)
+    h = ca.SX.sym("h")
+    body = rigid_body()
+    wrench = plane_contact_wrench()
+    p_c = x[0:3] + ca.mtimes(quaternion_to_rotation(x[6:10]), lever)
+    plane = tangent_plane()(p_c[1:3], m)
+
+    def f(xx):
+        return body(xx, w, wrench(xx, lever, plane, c), p)
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn = ca.vertcat(xn[0:6], xn[6:10] / ca.norm_2(xn[6:10]), xn[10:13])
+    return ca.Function("sliding_substep", [x, w, p, lever, m, c, h], [xn])
+
+
+@cache
+def _control() -> ca.Function:
+    """Gain adaptation, impedance control and the actuator model of one control period."""
+    xs = ca.SX.sym("X", N_STATE)
+    a = ca.SX.sym("a", 2)
+    noise = ca.SX.sym("noise", N_NOISE)
+    es = ca.SX.sym("P", N_ENV)
+    e = _unpack(es, ENV)
+    x = xs[0:13]
+    t = xs[STATE.index("t")]
+    i_af = STATE.index("action_f_0")
+    a_f = xs[i_af : i_af + 2]
+    a_c = ca.fmin(ca.fmax(a, 0.0), 1.0)
+    step = e["alpha_out"] * (a_c - a_f)
+    step = ca.fmin(ca.fmax(step, -e["slew"]), e["slew"])
+    a_f_next = a_f + step
+    k_t = e["k_min_t"] + (e["k_max_t"] - e["k_min_t"]) * a_f_next[0]  # (7.6)
+    k_a = e["k_min_a"] + (e["k_max_a"] - e["k_min_a"]) * a_f_next[1]
+    k = ca.vertcat(k_t, e["k_y"], e["k_z"], e["k_roll"], k_a, e["k_yaw"])
+    tip_ref, tip_v, tip_a = _reference(t, e)
+    lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
+    x_meas = ca.vertcat(x[0:10], x[10:13] + e["gyro_noise"] * noise[6:9])
+    model = ca.vertcat(
+        e["model_mass"], e["model_Ixx"], e["model_Iyy"], e["model_Izz"], e["model_gravity"]
+    )
+    w_cmd, _, _ = impedance_wrench()(
+        x_meas, tip_ref - lever_nom, tip_v, tip_a, ca.DM.eye(3), k, e["zeta"], model
+    )
+    lo = ca.vertcat(*(e[f"sat_lo_{i}"] for i in range(6)))
+    hi = ca.vertcat(*(e[f"sat_hi_{i}"] for i in range(6)))
+    w_sat = ca.fmin(ca.fmax(w_cmd, lo), hi)
+    i_d = STATE.index("delay_0_0")
+    line = ca.vertcat(w_sat, xs[i_d : i_d + 6 * (D_MAX - 1)])
+    applied = ca.SX.zeros(6)
+    for j in range(D_MAX):
+        applied += ca.if_else(e["delay_steps"] == j, 1.0, 0.0) * line[6 * j : 6 * j + 6]
+    return ca.Function(
+        "sliding_control", [xs, a, noise, es], [line, applied, a_f_next, k_t, k_a]
+    )
+
+
+def _step_expression(xs, a, noise, es, ms, n_sub: int, dt: float):
+    """The closed-loop update of one control period (MX, calling the SX pieces)."""
+    line, applied, a_f_next, k_t, k_a = _control()(xs, a, noise, es)
+    x = xs[0:13]
+    e_p = es[ENV.index("omav_0") : ENV.index("omav_0") + N_PARAMETERS]
+    lever = es[ENV.index("lever_x") : ENV.index("lever_x") + 3]
+    c = es[ENV.index("contact_stiffness") : ENV.index("contact_stiffness") + N_CONTACT]
+    sub = _substep()
+    for _ in range(n_sub):
+        x = sub(x, applied, e_p, lever, ms, c, dt / n_sub)
+    i_af = STATE.index("action_f_0")
+    t_next = xs[STATE.index("t")] + dt
+    partial = ca.vertcat(
+        x, line[0 : 6 * D_MAX], xs[STATE.index("pitch_rate_f") : i_af], a_f_next, a, t_next
+    )
+    zf_next, z, priv, extra = _sense()(partial, noise, es, ms)
+    i_zf = STATE.index("pitch_rate_f")
+    x_next = ca.vertcat(partial[0:i_zf], zf_next, partial[i_zf + 3 :])
+    # reward (7.12) at the new state, with the tangential position error and d = -pen
+    e = {name: es[i] for i, name in enumerate(ENV)}
+    e_r = extra[1:4]
+    e_p_wall = extra[4:7]
+    e_tan = ca.vertcat(e_p_wall[1], e_p_wall[2])
+    pen = extra[9]
+    omega = x_next[10:13]
+    a_prev = xs[STATE.index("action_prev_0") : STATE.index("action_prev_0") + 2]
+    da = a / ca.norm_2(a + 1e-9) - a_prev / ca.norm_2(a_prev + 1e-9)
+    reward = -(
+        e["l_attitude"] * ca.sumsqr(e_r)
+        + e["l_position"] * ca.sumsqr(e_tan)
+        + e["l_distance"] * pen**2
+        + e["l_rate"] * ca.sumsqr(omega)
+        + e["l_action"] * ca.sumsqr(da)
+    )
+    log = ca.vertcat(
+        extra[0], e_r[1], x_next[11], e_p_wall[2] * e["direction"], e_p_wall[1],
+        e_p_wall[0], extra[7], extra[8], k_t, k_a, reward, pen, ca.norm_2(omega),
+        extra[10:13], t_next,
+    )  # fmt: skip
+    return x_next, z, priv, log
+
+
+def closed_loop_step(params: SlidingParams, policy: ca.Function | None = None) -> ca.Function:
+    """One control period of one instance (the block-shaped step of the sliding loop).
+
+    Without ``policy``: inputs ``(X, a, noise, P, map)`` with the action ``a`` (2) from outside
+    (a Python policy, the gymnasium environment, a constant baseline). With a policy Function
+    ``pi(z) -> a`` the action is computed inside from the observation of ``X``:
+    inputs ``(X, noise, P, map)``. Outputs ``(X_next, z, priv, log)``: the next loop state
+    (:data:`STATE`), the observation of the next state (:data:`OBSERVATION`), the privileged
+    information (:data:`PRIVILEGED`) and the logged quantities (:data:`LOG`).
+    """
+    n_sub = int(params.substeps)
+    dt = float(params.control_period)
+    xs = ca.MX.sym("X", N_STATE)
+    noise = ca.MX.sym("noise", N_NOISE)
+    es = ca.MX.sym("P", N_ENV)
+    ms = ca.MX.sym("map", N_MAP)
+    if policy is None:
+        a = ca.MX.sym("a", 2)
+        inputs, names = [xs, a, noise, es, ms], ["X", "a", "noise", "P", "map"]
+    else:
+        z0 = _observe()(xs, es, ms)[0]
+        a = policy(z0)
+        inputs, names = [xs, noise, es, ms], ["X", "noise", "P", "map"]
+    outputs = _step_expression(xs, a, noise, es, ms, n_sub, dt)
+    name = "sliding_step" if policy is None else f"sliding_step_{policy.name()}"
+    return ca.Function(name, inputs, list(outputs), names, ["X_next", "z", "priv", "log"])
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A straight sliding line on the wall: start of the tip and direction along ``e_z``."""
+
+    tip_y0: float = 0.0  #: lateral position of the line [m]
+    tip_z0: float = 1.0  #: height where sliding starts [m]
+    direction: float = 1.0  #: +1 slides up, -1 down
+
+
+def env_vector(
+    params: SlidingParams, trajectory: Trajectory = Trajectory(), training: bool = True
+) -> np.ndarray:
+    """The nominal (not randomised) parameter vector :data:`ENV` of one instance.
+
+    ``training=False`` applies the deployment slew-rate limit of section 3.6.
+    """
+    sp = params
+    dt = sp.control_period
+    omav = sp.omav()
+    lever = sp.lever
+    g_tip = 1.0 / sp.mass + float(lever @ lever) / float(min(sp.inertia[1, 1], sp.inertia[2, 2]))
+    lo = np.r_[-sp.force_limit[0:2], sp.force_z_min, -sp.torque_limit]
+    hi = np.r_[sp.force_limit, sp.torque_limit]
+    alpha_in = dt / (sp.input_time_constant + dt)
+    alpha_out = dt / (sp.output_time_constant + dt)
+    values = {
+        **{f"omav_{i}": v for i, v in enumerate(omav.vector())},
+        "lever_x": lever[0], "lever_y": lever[1], "lever_z": lever[2],
+        "lever_nom_x": lever[0], "lever_nom_y": lever[1], "lever_nom_z": lever[2],
+        **{f"sat_lo_{i}": lo[i] for i in range(6)},
+        **{f"sat_hi_{i}": hi[i] for i in range(6)},
+        "delay_steps": sp.delay_steps,
+        "contact_stiffness": sp.contact_stiffness,
+        "contact_damping": sp.contact_damping,
+        "contact_v_eps_min": sp.stick_speed,
+        "contact_inverse_mass_tip": g_tip,
+        "contact_dt": dt / sp.substeps,
+        "contact_beta": sp.stick_safety,
+        "force_noise": sp.force_noise, "gyro_noise": sp.gyro_noise,
+        "model_mass": sp.mass, "model_Ixx": sp.inertia[0, 0], "model_Iyy": sp.inertia[1, 1],
+        "model_Izz": sp.inertia[2, 2], "model_gravity": omav.gravity,
+        "k_min_t": sp.translational_gain_range[0], "k_max_t": sp.translational_gain_range[1],
+        "k_min_a": sp.angular_gain_range[0], "k_max_a": sp.angular_gain_range[1],
+        "k_x": sp.translational_gains[0], "k_y": sp.translational_gains[1],
+        "k_z": sp.translational_gains[2], "k_roll": sp.angular_gains[0],
+        "k_pitch": sp.angular_gains[1], "k_yaw": sp.angular_gains[2],
+        "zeta": sp.damping_ratio, "delta": sp.penetration,
+        "alpha_in": alpha_in, "alpha_out": alpha_out,
+        "slew": 1e9 if training else sp.slew_rate * dt,
+        "tip_y0": trajectory.tip_y0, "tip_z0": trajectory.tip_z0,
+        "direction": trajectory.direction, "speed": sp.slide_speed,
+        "approach_distance": sp.approach_distance,
+        "t_approach": sp.approach_time, "t_settle": sp.settle_time, "t_accel": sp.accel_time,
+        "l_attitude": sp.weight_attitude, "l_position": sp.weight_position,
+        "l_distance": sp.weight_distance, "l_rate": sp.weight_rate,
+        "l_action": sp.weight_action,
+    }  # fmt: skip
+    return np.array([float(values[name]) for name in ENV])
+
+
+def randomised_env(
+    params: SlidingParams, rng: np.random.Generator, trajectory: Trajectory = Trajectory(),
+    training: bool = True,
+) -> np.ndarray:
+    """An :func:`env_vector` with domain randomisation (section 4.1).
+
+    The true vehicle (mass, inertia, lever), the actuators (saturation, delay), the contact
+    stiffness and the sensor noise are perturbed uniformly within the ``[randomisation]``
+    half-widths; the controller keeps the nominal model.
+    """
+    sp = params
+    v = env_vector(sp, trajectory, training)
+    i = {name: k for k, name in enumerate(ENV)}
+
+    def factor(half: float) -> float:
+        return float(rng.uniform(1.0 - half, 1.0 + half))
+
+    v[i["omav_0"]] *= factor(sp.random_mass)
+    for k in (1, 2, 3):
+        v[i[f"omav_{k}"]] *= factor(sp.random_inertia)
+    for axis in "xyz":
+        v[i[f"lever_{axis}"]] += rng.uniform(-sp.random_lever, sp.random_lever)
+    s = factor(sp.random_saturation)
+    for k in range(6):
+        v[i[f"sat_lo_{k}"]] *= s
+        v[i[f"sat_hi_{k}"]] *= s
+    spread = int(sp.random_delay_steps)
+    v[i["delay_steps"]] = sp.delay_steps + int(rng.integers(-spread, spread + 1))
+    v[i["contact_stiffness"]] *= factor(sp.random_stiffness)
+    noise = factor(sp.random_noise)
+    v[i["force_noise"]] *= noise
+    v[i["gyro_noise"]] *= noise
+    return v
+
+
+def initial_state(params: SlidingParams, env: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """Hover at the start of the approach with the delay line full of the hover wrench."""
+    e = dict(zip(ENV, env, strict=True))
+    x = np.zeros(N_STATE)
+    lever_nom = np.array([e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"]])
+    tip = np.array([-e["approach_distance"], e["tip_y0"], e["tip_z0"]])
+    x[0:3] = tip - lever_nom
+    x[6] = 1.0
+    hover = np.array([0.0, 0.0, e["model_mass"] * e["model_gravity"], 0.0, 0.0, 0.0])
+    i_d = STATE.index("delay_0_0")
+    x[i_d : i_d + 6 * D_MAX] = np.tile(hover, D_MAX)
+    i_af = STATE.index("action_f_0")
+    x[i_af : i_af + 2] = action
+    x[STATE.index("action_prev_0") : STATE.index("action_prev_0") + 2] = action
+    return x
+
+
+_COMPILED: dict[tuple, ca.Function] = {}
+
+
+def compiled_step(
+    params: SlidingParams, n: int, policy: ca.Function | None = None
+) -> ca.Function:
+    """:func:`closed_loop_step` mapped over ``n`` instances, compiled to C (cached)."""
+    tag = None if policy is None else hashlib.sha256(policy.serialize().encode()).hexdigest()
+    key = (float(params.control_period), int(params.substeps), n, tag)
+    if key not in _COMPILED:
+        step = closed_loop_step(params, policy)
+        _COMPILED[key] = compile_function(step.map(n), f"{step.name()}_{n}")
+    return _COMPILED[key]
+
+
+@dataclass
+class Rollout:
+    """Recorded trajectories of a batch: arrays of shape (steps, instances, ...)."""
+
+    z: np.ndarray  #: observations (before each action)
+    priv: np.ndarray  #: privileged information (before each action)
+    action: np.ndarray  #: actions applied
+    log: np.ndarray  #: logged quantities (:data:`LOG`) after each step
+    alive: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def series(self, name: str) -> np.ndarray:
+        """One logged quantity, shape (steps, instances)."""
+        return self.log[:, :, LOG.index(name)]
+
+
+class SlidingBatch:
+    """A batch of sliding instances stepped together by one compiled Function.
+
+    Parameters
+    ----------
+    params
+        Sliding parameters (the control period and substeps fix the compiled step).
+    n
+        Number of instances.
+    """
+
+    def __init__(self, params: SlidingParams, n: int) -> None:
+        self.params = params
+        self.n = n
+        compiled = compiled_step(params, n)
+        self.step_function = NativeFunction(compiled, compiled.library)
+        self.X = np.zeros((N_STATE, n))
+        self.P = np.zeros((N_ENV, n))
+        self.M = np.zeros((N_MAP, n))
+        self.k = 0
+        self._noise = np.zeros((0, N_NOISE, n))
+
+    def reset(
+        self,
+        envs: np.ndarray,
+        maps: np.ndarray,
+        seeds: np.ndarray,
+        steps: int,
+        initial_action: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Start every instance; return the first observation and privileged information.
+
+        ``envs`` (``N_ENV`` x n) and ``maps`` (``N_MAP`` x n) are per-instance vectors,
+        ``seeds`` one noise seed per instance, ``steps`` the number of steps to draw noise
+        for, ``initial_action`` (2 x n or 2) the initial filtered gains (default 0.5).
+        """
+        envs = np.asarray(envs, dtype=float).reshape(N_ENV, self.n)
+        maps = np.asarray(maps, dtype=float).reshape(N_MAP, self.n)
+        a0 = np.full((2, self.n), 0.5)
+        if initial_action is not None:
+            a0[:] = np.asarray(initial_action, dtype=float).reshape(2, -1)
+        self.P, self.M = envs.copy(), maps.copy()
+        self.X = np.column_stack(
+            [initial_state(self.params, envs[:, j], a0[:, j]) for j in range(self.n)]
+        )
+        self._noise = np.stack(
+            [np.random.default_rng(int(s)).standard_normal((steps, N_NOISE)) for s in seeds],
+            axis=2,
+        )
+        self.k = 0
+        z, priv, _ = _observe().map(self.n)(self.X, self.P, self.M)
+        return np.asarray(z), np.asarray(priv)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every instance by one control period with ``action`` (2 x n)."""
+        noise = self._noise[self.k]
+        self.X, z, priv, log = self.step_function(self.X, action, noise, self.P, self.M)
+        self.k += 1
+        return z, priv, log
+
+    def rollout(
+        self,
+        envs: np.ndarray,
+        maps: np.ndarray,
+        seeds: np.ndarray,
+        steps: int,
+        policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        initial_action: np.ndarray | None = None,
+    ) -> Rollout:
+        """Run ``steps`` control periods with ``policy(z, priv) -> action`` (2 x n)."""
+        z, priv = self.reset(envs, maps, seeds, steps, initial_action)
+        zs = np.zeros((steps, N_OBS, self.n))
+        ps = np.zeros((steps, N_PRIV, self.n))
+        acts = np.zeros((steps, 2, self.n))
+        logs = np.zeros((steps, N_LOG, self.n))
+        for k in range(steps):
+            a = np.asarray(policy(z, priv), dtype=float).reshape(2, self.n)
+            zs[k], ps[k], acts[k] = z, priv, a
+            z, priv, logs[k] = self.step(a)
+        logs = np.transpose(logs, (0, 2, 1))
+        alive = np.all(np.isfinite(logs), axis=(0, 2)) & (
+            np.nanmax(np.abs(logs[:, :, LOG.index("pitch")]), axis=0) < np.radians(60.0)
+        )
+        return Rollout(
+            np.transpose(zs, (0, 2, 1)), np.transpose(ps, (0, 2, 1)),
+            np.transpose(acts, (0, 2, 1)), logs, alive,
+        )

@@ -1,0 +1,210 @@
+"""Gain-adaptation blocks of the variable impedance controller (thesis Part C sections 3.2-3.5).
+
+Each block maps the policy's measurements ``z`` (and, for the teacher, the privileged
+information) of a batch to the normalised gains ``a = pi(z)`` in [0, 1]^2 (normal
+translational, pitch), which (7.6) turns into stiffness. Every block is a Python callable
+``block(z, priv) -> a`` (arrays of shape (6, n), (6, n) -> (2, n)) with ``reset(n)``:
+
+* :class:`ConstantGains` -- the baseline impedance controller (7.4) with constant gains;
+* :class:`HandcraftedTeacher` -- the teacher with privileged information of section 3.5;
+* :class:`StudentPolicy` -- the learned policy ``pi*(z)`` (7.13), a NumPy evaluation of the
+  network of :mod:`omnispin.symbolic.policy`, with its CasADi Function form
+  (:meth:`StudentPolicy.casadi`) for the compiled simulator and C code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_function
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import PRIVILEGED
+
+__all__ = ["ConstantGains", "HandcraftedTeacher", "StudentPolicy", "normalised_gain"]
+
+
+def normalised_gain(k: float, k_range: np.ndarray) -> float:
+    """The action ``a`` with ``k = k_min + (k_max - k_min) a`` (inverse of (7.6))."""
+    return float((k - k_range[0]) / (k_range[1] - k_range[0]))
+
+
+class ConstantGains:
+    """The baseline: constant translational and pitch stiffness [1/s^2].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.controllers import ConstantGains
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> block = ConstantGains(SlidingParams.reference(), k_t=10.0, k_a=50.0)
+    >>> np.round(block(np.zeros((6, 2)), np.zeros((6, 2))), 4).tolist()
+    [[0.3333, 0.3333], [0.3333, 0.3333]]
+    """
+
+    def __init__(self, params: SlidingParams, k_t: float, k_a: float) -> None:
+        self.k_t, self.k_a = k_t, k_a
+        self.action = np.array(
+            [
+                normalised_gain(k_t, params.translational_gain_range),
+                normalised_gain(k_a, params.angular_gain_range),
+            ]
+        )
+        if not np.all((self.action >= 0.0) & (self.action <= 1.0)):
+            raise ValueError("constant gains must lie within the gain ranges")
+
+    def reset(self, n: int = 1) -> None:
+        """Nothing to reset (stateless)."""
+
+    def __call__(self, z: np.ndarray, priv: np.ndarray | None = None) -> np.ndarray:
+        """The constant action for every instance."""
+        n = np.shape(z)[1]
+        return np.repeat(self.action[:, None], n, axis=1)
+
+
+class HandcraftedTeacher:
+    """The handcrafted teacher ``pi_t(z_gt)`` of section 3.5, on privileged information.
+
+    Rules (the thesis: "upon a rough surface, the handcrafted policy decreases the
+    translational stiffness gain to reduce the normal force and therefore the torque
+    disturbance, while the angular stiffness gain is also increased"):
+
+    * in contact, with the true friction coefficient ``mu`` at C scaled to
+      ``s = clip((mu - mu_low) / (mu_high - mu_low), 0, 1)``: translational gain
+      ``a_t = a_t_max (1 - s)``, pitch gain ``a_a = a_a_min + (1 - a_a_min) s``;
+    * at a geometric discontinuity (the local normal tilted from the nominal one by more than
+      ``edge_angle``, the tip blocked by a step): the lowest translational gain (a small normal
+      force lets the tip ride over the edge) and the highest pitch gain (against the torque of
+      the blocking force);
+    * for ``release_time`` after the tip leaves the surface: compliant in pitch,
+      ``a_a = a_release``, so the stored pitch error does not swing back through a stiff
+      loop;
+    * in free flight before the first contact: the middle gains.
+    """
+
+    def __init__(
+        self,
+        params: SlidingParams,
+        mu_low: float = 0.1,
+        mu_high: float = 0.5,
+        a_t_max: float = 0.6,
+        a_a_min: float = 0.35,
+        edge_angle: float = 0.15,
+        a_release: float = 0.1,
+        release_time: float = 1.0,
+        contact_gap: float = 0.003,
+    ) -> None:
+        self.dt = params.control_period
+        self.mu_low, self.mu_high = mu_low, mu_high
+        self.a_t_max, self.a_a_min = a_t_max, a_a_min
+        self.edge_angle, self.a_release, self.release_time = edge_angle, a_release, release_time
+        self.contact_gap = contact_gap
+        self.reset(1)
+
+    def reset(self, n: int = 1) -> None:
+        """Forget the contact history of ``n`` instances."""
+        self.touched = np.zeros(n, dtype=bool)
+        self.since_contact = np.full(n, np.inf)
+        self.last_s = np.zeros(n)
+
+    def __call__(self, z: np.ndarray, priv: np.ndarray) -> np.ndarray:
+        """Teacher action (2, n) from the privileged information (:data:`PRIVILEGED`)."""
+        n = priv.shape[1]
+        if self.touched.size != n:
+            self.reset(n)
+        p = {name: priv[i] for i, name in enumerate(PRIVILEGED)}
+        contact = (p["penetration"] > -self.contact_gap) & (p["normal_force"] > 0.0)
+        s = np.clip((p["mu"] - self.mu_low) / (self.mu_high - self.mu_low), 0.0, 1.0)
+        self.last_s = np.where(contact, s, self.last_s)
+        self.touched |= contact
+        self.since_contact = np.where(contact, 0.0, self.since_contact + self.dt)
+        edge = np.arccos(np.clip(-p["n_x"], -1.0, 1.0)) > self.edge_angle
+        a_t = self.a_t_max * (1.0 - self.last_s)
+        a_a = self.a_a_min + (1.0 - self.a_a_min) * self.last_s
+        blocked = contact & edge
+        a_t = np.where(blocked, 0.0, a_t)
+        a_a = np.where(blocked, 1.0, a_a)
+        released = self.touched & ~contact & (self.since_contact < self.release_time)
+        a_a = np.where(released, self.a_release, a_a)
+        free = ~self.touched | (~contact & ~released)
+        a_t = np.where(free, 0.5, a_t)
+        a_a = np.where(free, 0.5, a_a)
+        return np.vstack([a_t, a_a])
+
+
+class StudentPolicy:
+    """The learned policy ``pi*(z)`` (7.13): the network of :mod:`omnispin.symbolic.policy`.
+
+    Parameters
+    ----------
+    theta
+        Flat weight vector (layout of :func:`omnispin.symbolic.policy.layer_shapes`).
+    z_mean, z_scale
+        Input normalisation ``(z - z_mean) / z_scale``.
+    """
+
+    def __init__(
+        self, theta: np.ndarray, z_mean: np.ndarray, z_scale: np.ndarray,
+        hidden: tuple[int, ...] = HIDDEN,
+    ) -> None:
+        self.theta = np.asarray(theta, dtype=float).ravel()
+        self.z_mean = np.asarray(z_mean, dtype=float).ravel()
+        self.z_scale = np.asarray(z_scale, dtype=float).ravel()
+        self.hidden = tuple(hidden)
+        self.sizes = (self.z_mean.size, *self.hidden, 2)
+        self.layers = unpack(self.theta, self.sizes)
+
+    def reset(self, n: int = 1) -> None:
+        """Nothing to reset (the filters are part of the loop state)."""
+
+    def __call__(self, z: np.ndarray, priv: np.ndarray | None = None) -> np.ndarray:
+        """Policy output (2, n) for measurements ``z`` (6, n)."""
+        return forward(self.layers, (np.asarray(z) - self.z_mean[:, None]) / self.z_scale[:, None])
+
+    def casadi(self, name: str = "sliding_policy") -> ca.Function:
+        """The policy as a CasADi Function ``z -> pi`` (weights as constants), for C export."""
+        return policy_function(
+            self.theta, self.z_mean, self.z_scale, hidden=self.hidden, name=name
+        )
+
+    def save(self, path: str | Path) -> None:
+        """Write the weights and the normalisation as JSON."""
+        Path(path).write_text(
+            json.dumps(
+                {
+                    "hidden": list(self.hidden),
+                    "leaky_slope": LEAKY_SLOPE,
+                    "z_mean": self.z_mean.tolist(),
+                    "z_scale": self.z_scale.tolist(),
+                    "theta": self.theta.tolist(),
+                }
+            )
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> StudentPolicy:
+        """Read a policy written by :meth:`save`."""
+        data = json.loads(Path(path).read_text())
+        return cls(data["theta"], data["z_mean"], data["z_scale"], tuple(data["hidden"]))
+
+
+def unpack(theta: np.ndarray, sizes: tuple[int, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Weight matrices and biases of each layer from the flat ``theta`` (column-major)."""
+    layers, k = [], 0
+    for o, i in layer_shapes(sizes):
+        w = theta[k : k + o * i].reshape((o, i), order="F")
+        k += o * i
+        layers.append((w, theta[k : k + o]))
+        k += o
+    return layers
+
+
+def forward(layers: list[tuple[np.ndarray, np.ndarray]], zn: np.ndarray) -> np.ndarray:
+    """The network on normalised inputs ``zn`` (n_in, n): leaky ReLU, sigmoid output."""
+    a = zn
+    for j, (w, b) in enumerate(layers):
+        a = w @ a + b[:, None]
+        a = np.maximum(a, LEAKY_SLOPE * a) if j < len(layers) - 1 else 1.0 / (1.0 + np.exp(-a))
+    return a

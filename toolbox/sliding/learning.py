@@ -1,0 +1,241 @@
+"""Student-teacher learning of the gain-adaptation policy (thesis Part C section 3.5, (7.13)).
+
+1. Roll out the batched simulation with the handcrafted teacher (privileged information):
+   approach, contact, slide (section 4.1), on randomised training surfaces and vehicles.
+2. Fit the student ``pi(z)`` to the teacher's actions by (7.13),
+   ``min ||pi_t(z_gt) - pi(z)||^2``.
+3. DAgger: roll out the *student*, label every visited state with the teacher's action,
+   aggregate with the earlier data and fit again.
+
+**Optimiser.** Full-batch L-BFGS (SciPy's ``L-BFGS-B``) on the mean squared error: the data
+set is small (1e5 samples, 2402 weights), so a quasi-Newton method on the whole set converges
+in a few hundred iterations without a learning rate to tune, deterministically. The loss and
+its gradient are evaluated by NumPy matrix products (BLAS): CasADi's dense matrix products
+(its virtual machine and its generated C) took about 3.5 s per loss-and-gradient on 6e4
+samples here, against tens of milliseconds with BLAS. The network stays one definition: the
+NumPy evaluation is checked against the CasADi Function and its gradient against CasADi's
+reverse-mode AD in ``tests/test_sliding.py``; the deployed and exported policy is the CasADi
+Function (:meth:`omnispin.toolbox.sliding.controllers.StudentPolicy.casadi`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, n_weights
+from omnispin.toolbox.sliding import surfaces
+from omnispin.toolbox.sliding.controllers import (
+    HandcraftedTeacher,
+    StudentPolicy,
+    forward,
+    unpack,
+)
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import (
+    N_OBS,
+    SlidingBatch,
+    Trajectory,
+    randomised_env,
+)
+from scipy.optimize import minimize
+from tqdm import tqdm
+
+__all__ = ["TrainingResult", "loss_and_gradient", "scenarios", "train_student"]
+
+#: Kinds of training environment: one policy per kind, as in the thesis (section 4.1).
+KINDS = ("flat", "step", "rock")
+
+
+def scenarios(
+    params: SlidingParams, kind: str, n: int, rng: np.random.Generator, iteration: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Randomised training instances: ENV vectors and maps (``N`` x n each).
+
+    ``kind`` is ``"flat"`` (friction patches of :data:`surfaces.FLAT_TRAINING_MU`),
+    ``"step"`` (iteration 0 flat, 1 with 1 cm steps, later 2 cm: the thesis's curriculum) or
+    ``"rock"`` (procedural terrain, friction from :data:`surfaces.ROCK_TRAINING_MU`).
+    Trajectories slide up or down from ``z = 1`` (up) or ``z = 4`` (down) at a random lateral
+    offset.
+    """
+    envs, maps = [], []
+    for _ in range(n):
+        direction = float(rng.choice([-1.0, 1.0]))
+        z0 = 1.0 if direction > 0 else 4.0
+        trajectory = Trajectory(float(rng.uniform(-0.3, 0.3)), z0, direction)
+        envs.append(randomised_env(params, rng, trajectory))
+        if kind == "flat" or (kind == "step" and iteration == 0):
+            maps.append(surfaces.flat_training(rng, z0 + 0.3 * direction, direction))
+        elif kind == "step":
+            step = 0.01 if iteration == 1 else 0.02
+            maps.append(surfaces.step_training(rng, z0 + 0.3 * direction, step, direction))
+        elif kind == "rock":
+            maps.append(surfaces.rock_training(rng, z0, direction))
+        else:
+            raise ValueError(f"unknown training kind {kind!r} (known: {', '.join(KINDS)})")
+    return np.column_stack(envs), np.column_stack(maps)
+
+
+def loss_and_gradient(
+    theta: np.ndarray, zn: np.ndarray, target: np.ndarray, sizes: tuple[int, ...]
+) -> tuple[float, np.ndarray]:
+    """Mean squared error (7.13) of the network on normalised inputs and its gradient.
+
+    ``zn`` (n_in x N), ``target`` (n_out x N); backpropagation through the leaky-ReLU layers
+    and the sigmoid output, in the weight layout of :mod:`omnispin.symbolic.policy`.
+    """
+    layers = unpack(theta, sizes)
+    n = zn.shape[1]
+    acts, pres = [zn], []
+    a = zn
+    for j, (w, b) in enumerate(layers):
+        pre = w @ a + b[:, None]
+        pres.append(pre)
+        a = np.maximum(pre, LEAKY_SLOPE * pre) if j < len(layers) - 1 else 1.0 / (1.0 + np.exp(-pre))
+        acts.append(a)
+    err = a - target
+    loss = float(np.sum(err**2) / n)
+    delta = (2.0 / n) * err * a * (1.0 - a)
+    grads = []
+    for j in range(len(layers) - 1, -1, -1):
+        w, _ = layers[j]
+        grads.append((delta @ acts[j].T, delta.sum(axis=1)))
+        if j > 0:
+            delta = (w.T @ delta) * np.where(pres[j - 1] > 0.0, 1.0, LEAKY_SLOPE)
+    flat = []
+    for gw, gb in reversed(grads):
+        flat.append(gw.ravel(order="F"))
+        flat.append(gb)
+    return loss, np.concatenate(flat)
+
+
+def initial_weights(sizes: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """He-initialised weights (for leaky ReLU), zero biases."""
+    out = []
+    for o, i in zip(sizes[1:], sizes[:-1], strict=True):
+        out.append((rng.standard_normal((o, i)) * np.sqrt(2.0 / i)).ravel(order="F"))
+        out.append(np.zeros(o))
+    return np.concatenate(out)
+
+
+@dataclass
+class TrainingResult:
+    """A trained student and the record of its training."""
+
+    policy: StudentPolicy
+    losses: list[float] = field(default_factory=list)  #: final MSE per DAgger iteration
+    samples: list[int] = field(default_factory=list)  #: aggregated data set size
+    seconds: float = 0.0  #: wall time of rollouts and fitting
+    rollout_seconds: float = 0.0
+    fit_seconds: float = 0.0
+    teacher_reward: float = 0.0  #: mean reward (7.12) of the teacher's rollouts
+    student_reward: list[float] = field(default_factory=list)  #: per DAgger iteration
+
+
+def _labelled_rollout(
+    batch: SlidingBatch, envs: np.ndarray, maps: np.ndarray, seeds: np.ndarray, steps: int,
+    teacher: HandcraftedTeacher, executor: Callable | None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Roll out ``executor`` (the teacher if None); label every visited state by the teacher."""
+    labels = []
+    teacher.reset(batch.n)
+
+    def act(z: np.ndarray, priv: np.ndarray) -> np.ndarray:
+        a_t = teacher(z, priv)
+        labels.append(a_t)
+        return a_t if executor is None else executor(z, priv)
+
+    rollout = batch.rollout(envs, maps, seeds, steps, act)
+    z = rollout.z  # (steps, n, 6)
+    y = np.transpose(np.stack(labels), (0, 2, 1))  # (steps, n, 2)
+    alive = rollout.alive
+    reward = float(np.mean(rollout.series("reward")[:, alive])) if alive.any() else -np.inf
+    return z[:, alive].reshape(-1, N_OBS).T, y[:, alive].reshape(-1, 2).T, reward
+
+
+def train_student(
+    params: SlidingParams,
+    kind: str = "flat",
+    n: int = 100,
+    iterations: int = 3,
+    duration: float | None = None,
+    subsample: int = 5,
+    maxiter: int = 300,
+    seed: int = 0,
+    teacher: HandcraftedTeacher | None = None,
+    progress: bool = False,
+) -> TrainingResult:
+    """Teacher rollouts, then ``iterations`` DAgger rounds of student rollouts and refits.
+
+    Parameters
+    ----------
+    params
+        Sliding parameters.
+    kind
+        Training environment (:data:`KINDS`).
+    n
+        Instances per rollout batch (the thesis: a hundred).
+    iterations
+        DAgger rounds after the teacher's round.
+    duration
+        Rollout length [s]; default approach + settle + slide of ``params`` (about 19 s).
+    subsample
+        Keep every ``subsample``-th step of each rollout.
+    maxiter
+        L-BFGS iterations per fit.
+    """
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    teacher = teacher or HandcraftedTeacher(params)
+    duration = duration or (params.approach_time + params.settle_time + params.slide_time)
+    steps = int(round(duration / params.control_period))
+    batch = SlidingBatch(params, n)
+    sizes = (N_OBS, *HIDDEN, 2)
+    result = TrainingResult(policy=None)  # type: ignore[arg-type]
+    data_z, data_y = [], []
+    theta = initial_weights(sizes, rng)
+    z_mean = z_scale = None
+    policy = None
+    rollout_time = fit_time = 0.0
+    rounds = tqdm(range(iterations + 1), desc=f"student ({kind})", disable=not progress)
+    for it in rounds:
+        envs, maps = scenarios(params, kind, n, rng, it)
+        seeds = rng.integers(0, 2**31, n)
+        t0 = time.perf_counter()
+        z, y, reward = _labelled_rollout(batch, envs, maps, seeds, steps, teacher, policy)
+        rollout_time += time.perf_counter() - t0
+        if it == 0:
+            result.teacher_reward = reward
+        else:
+            result.student_reward.append(reward)
+        data_z.append(z[:, ::subsample])
+        data_y.append(y[:, ::subsample])
+        zs, ys = np.hstack(data_z), np.hstack(data_y)
+        if z_mean is None:
+            z_mean = zs.mean(axis=1)
+            z_scale = zs.std(axis=1) + 1e-6
+        zn = (zs - z_mean[:, None]) / z_scale[:, None]
+        t0 = time.perf_counter()
+        fit = minimize(
+            loss_and_gradient, theta, args=(zn, ys, sizes), jac=True, method="L-BFGS-B",
+            options={"maxiter": maxiter},
+        )
+        fit_time += time.perf_counter() - t0
+        theta = fit.x
+        policy = StudentPolicy(theta, z_mean, z_scale)
+        result.losses.append(float(fit.fun))
+        result.samples.append(int(zs.shape[1]))
+        rounds.set_postfix(loss=f"{fit.fun:.4f}", samples=zs.shape[1])
+    result.policy = policy
+    result.seconds = time.perf_counter() - start
+    result.rollout_seconds = rollout_time
+    result.fit_seconds = fit_time
+    assert theta.size == n_weights(sizes)
+    return result
+
+
+def evaluate_numpy(policy: StudentPolicy, z: np.ndarray) -> np.ndarray:
+    """The policy on raw measurements (6, N) (NumPy), for checks against the C export."""
+    return forward(policy.layers, (z - policy.z_mean[:, None]) / policy.z_scale[:, None])

@@ -71,14 +71,20 @@ def generate_c(
     return files
 
 
-def compile_shared(source: str | Path, library: str | Path) -> Path:
-    """Compile generated C into a shared library with ``gcc -O2``; return its path."""
+def compile_shared(
+    source: str | Path, library: str | Path, extra_flags: tuple[str, ...] = ()
+) -> Path:
+    """Compile generated C into a shared library with ``gcc -O2``; return its path.
+
+    ``extra_flags`` are added to the command line (e.g. the flight-computer warnings
+    ``-std=c99 -Wall -Wextra -Werror``).
+    """
     gcc = shutil.which("gcc")
     if gcc is None:
         raise RuntimeError("gcc is required to compile the generated C code")
     library = Path(library)
     subprocess.run(
-        [gcc, "-O2", "-fPIC", "-shared", str(source), "-o", str(library), "-lm"],
+        [gcc, "-O2", *extra_flags, "-fPIC", "-shared", str(source), "-o", str(library), "-lm"],
         check=True,
         capture_output=True,
     )

@@ -11,4 +11,5 @@ STUDIES: dict[str, str] = {
     "monospinner-cases": "omnispin.studies.monospinner_cases",
     "monospinner-flight": "omnispin.studies.monospinner_flight",
     "monospinner-design": "omnispin.studies.monospinner_design",
+    "omav-sliding": "omnispin.studies.omav_sliding",
 }

@@ -10,4 +10,5 @@ BENCHMARKS: dict[str, str] = {
     "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
     "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",
+    "sliding": "omnispin.toolbox.bench.sliding:bench_sliding",
 }

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_function
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import PRIVILEGED
@@ -168,6 +169,21 @@ class StudentPolicy:
         return policy_function(
             self.theta, self.z_mean, self.z_scale, hidden=self.hidden, name=name
         )
+
+    def export_c(self, directory: str | Path, name: str = "sliding_policy") -> list[Path]:
+        """Write the policy as C99 (``NAME.c``, ``NAME.h``; CasADi's code generator).
+
+        The generated functions share CasADi's generic signature, whose work-vector and
+        memory arguments this Function does not use; a pragma at the top of ``NAME.c``
+        silences exactly that warning (``-Wunused-parameter``), so the file builds with
+        ``gcc -std=c99 -Wall -Wextra -Werror``. No malloc, no loops, no CasADi runtime.
+        """
+        files = generate_c(self.casadi(name), directory)
+        source = files[0]
+        source.write_text(
+            '#pragma GCC diagnostic ignored "-Wunused-parameter"\n' + source.read_text()
+        )
+        return files
 
     def save(self, path: str | Path) -> None:
         """Write the weights and the normalisation as JSON."""

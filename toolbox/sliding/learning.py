@@ -93,7 +93,8 @@ def loss_and_gradient(
     for j, (w, b) in enumerate(layers):
         pre = w @ a + b[:, None]
         pres.append(pre)
-        a = np.maximum(pre, LEAKY_SLOPE * pre) if j < len(layers) - 1 else 1.0 / (1.0 + np.exp(-pre))
+        last = j == len(layers) - 1
+        a = 1.0 / (1.0 + np.exp(-pre)) if last else np.maximum(pre, LEAKY_SLOPE * pre)
         acts.append(a)
     err = a - target
     loss = float(np.sum(err**2) / n)
@@ -185,6 +186,12 @@ def train_student(
         Keep every ``subsample``-th step of each rollout.
     maxiter
         L-BFGS iterations per fit.
+    seed
+        Seed of the scenarios, the noise and the initial weights.
+    teacher
+        The teacher (default :class:`HandcraftedTeacher` with its default rules).
+    progress
+        Show a progress bar over the DAgger rounds.
     """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)

@@ -528,8 +528,8 @@ class SlidingBatch:
         self.X = np.zeros((N_STATE, n))
         self.P = np.zeros((N_ENV, n))
         self.M = np.zeros((N_MAP, n))
-        self.k = 0
-        self._noise = np.zeros((0, N_NOISE, n))
+        self.k = np.zeros(n, dtype=int)
+        self._noise = np.zeros((1, N_NOISE, n))
 
     def reset(
         self,
@@ -558,13 +558,35 @@ class SlidingBatch:
             [np.random.default_rng(int(s)).standard_normal((steps, N_NOISE)) for s in seeds],
             axis=2,
         )
-        self.k = 0
+        self.k = np.zeros(self.n, dtype=int)
+        z, priv, _ = _observe().map(self.n)(self.X, self.P, self.M)
+        return np.asarray(z), np.asarray(priv)
+
+    def reset_instances(
+        self, which: np.ndarray, envs: np.ndarray, maps: np.ndarray, seeds: np.ndarray,
+        initial_action: np.ndarray | None = None,
+    ) -> None:
+        """Restart the instances ``which`` (indices) with new vectors and noise seeds."""
+        which = np.asarray(which, dtype=int)
+        steps = self._noise.shape[0]
+        for col, j in enumerate(which):
+            a0 = np.full(2, 0.5) if initial_action is None else np.asarray(initial_action)
+            self.P[:, j] = envs[:, col]
+            self.M[:, j] = maps[:, col]
+            self.X[:, j] = initial_state(self.params, envs[:, col], a0)
+            self._noise[:, :, j] = np.random.default_rng(int(seeds[col])).standard_normal(
+                (steps, N_NOISE)
+            )
+            self.k[j] = 0
+
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observation and privileged information of the current states."""
         z, priv, _ = _observe().map(self.n)(self.X, self.P, self.M)
         return np.asarray(z), np.asarray(priv)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance every instance by one control period with ``action`` (2 x n)."""
-        noise = self._noise[self.k]
+        noise = self._noise[np.minimum(self.k, self._noise.shape[0] - 1), :, np.arange(self.n)].T
         self.X, z, priv, log = self.step_function(self.X, action, noise, self.P, self.M)
         self.k += 1
         return z, priv, log

@@ -163,8 +163,10 @@ def _waves(
 def rock_training(
     rng: np.random.Generator, z0: float, direction: float = 1.0, rms: float = 0.008
 ) -> np.ndarray:
-    """Procedural rock: plane waves (wavelengths 0.15-1.2 m, ``rms`` height) and friction
-    bands 0.8 m long (4 s of sliding) drawn from :data:`ROCK_TRAINING_MU`."""
+    """Procedural rock: plane waves and friction bands drawn from :data:`ROCK_TRAINING_MU`.
+
+    Wavelengths 0.15-1.2 m with an ``rms`` height; bands 0.8 m long (4 s of sliding).
+    """
     count = N_PATCHES - 1
     bounds = 0.8 * np.arange(1, count + 1) - rng.uniform(0.0, 0.8)
     mus = rng.choice(np.asarray(ROCK_TRAINING_MU), count + 1)

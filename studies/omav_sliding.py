@@ -1,0 +1,356 @@
+"""Learned variable impedance for aerial sliding (thesis Part C section 4, Figs. 7.5-7.8).
+
+``omnispin study omav-sliding`` trains three student policies by teacher-student learning with
+DAgger (:mod:`omnispin.toolbox.sliding.learning`), one per training environment as in the
+thesis (flat heterogeneous, steps, rock-like), and evaluates them on *different* surfaces
+(:mod:`omnispin.toolbox.sliding.surfaces`) against constant-gain impedance control:
+
+* ``heterogeneous.png`` (Fig. 7.5): whiteboard / sandpaper / whiteboard; pitch and the two
+  gains over time; mean tilt on the high-friction patch;
+* ``step.png`` (Fig. 7.6): a 2 cm step on a slippery whiteboard; pitch rate, RMS after the
+  tip detaches;
+* ``rock.png`` (Fig. 7.7): the evaluation rock, two trajectories, nine constant-gain
+  combinations (low/middle/high translational x angular stiffness) and the policy; RMS
+  tangential position error against RMS pitch error, log-log, each point the mean of three
+  runs;
+* ``policy_io.png`` (Fig. 7.8): inputs and outputs of the rock policy along one trajectory.
+
+Instabilities are counted over randomised rollouts on the evaluation rock. JSON keys are
+documented in ``docs/cli.md``; the policies are written as ``policy_KIND.json`` and reused
+with ``--resume``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from omnispin.toolbox.sliding import surfaces  # noqa: E402
+from omnispin.toolbox.sliding.controllers import ConstantGains, StudentPolicy  # noqa: E402
+from omnispin.toolbox.sliding.learning import train_student  # noqa: E402
+from omnispin.toolbox.sliding.params import SlidingParams  # noqa: E402
+from omnispin.toolbox.sliding.simulation import (  # noqa: E402
+    OBSERVATION,
+    Rollout,
+    SlidingBatch,
+    Trajectory,
+    env_vector,
+    randomised_env,
+)
+
+TITLE = "Learned variable impedance for aerial sliding (Figs. 7.5-7.8)"
+
+#: Trajectories on the evaluation rock ("red" and "blue" of Fig. 7.7).
+ROCK_TRAJECTORIES = {
+    "red": Trajectory(tip_y0=-0.15, tip_z0=1.0, direction=1.0),
+    "blue": Trajectory(tip_y0=0.2, tip_z0=4.2, direction=-1.0),
+}
+#: Low, middle and high stiffness of the nine constant-gain combinations [1/s^2].
+GAIN_LEVELS = ("low", "mid", "high")
+
+
+def _gain_grid(params: SlidingParams) -> dict[str, tuple[float, float]]:
+    kt = params.translational_gain_range
+    ka = params.angular_gain_range
+    levels_t = (kt[0], float(np.sqrt(kt[0] * kt[1])), kt[1])
+    levels_a = (ka[0], float(np.sqrt(ka[0] * ka[1])), ka[1])
+    return {
+        f"kt_{lt}_ka_{la}": (levels_t[i], levels_a[j])
+        for i, lt in enumerate(GAIN_LEVELS)
+        for j, la in enumerate(GAIN_LEVELS)
+    }
+
+
+class _Mixed:
+    """Per-instance controllers in one batch: instance j runs ``blocks[owner[j]]``."""
+
+    def __init__(self, blocks: list, owner: np.ndarray) -> None:
+        self.blocks, self.owner = blocks, np.asarray(owner)
+
+    def __call__(self, z: np.ndarray, priv: np.ndarray) -> np.ndarray:
+        out = np.zeros((2, z.shape[1]))
+        for k, block in enumerate(self.blocks):
+            sel = self.owner == k
+            if sel.any():
+                out[:, sel] = block(z[:, sel], priv[:, sel])
+        return out
+
+
+def _run(
+    params: SlidingParams, envs: np.ndarray, maps: np.ndarray, seeds: np.ndarray,
+    duration: float, blocks: list, owner: np.ndarray,
+) -> Rollout:
+    n = envs.shape[1]
+    batch = SlidingBatch(params, n)
+    steps = int(round(duration / params.control_period))
+    return batch.rollout(envs, maps, seeds, steps, _Mixed(blocks, owner))
+
+
+def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
+           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any]]:
+    path = out_dir / f"policy_{kind}.json"
+    info_path = out_dir / f"training_{kind}.json"
+    if resume and path.exists() and info_path.exists():
+        return StudentPolicy.load(path), json.loads(info_path.read_text())
+    res = train_student(
+        params, kind, n=50 if quick else 100, iterations=1 if quick else 3,
+        subsample=10, maxiter=100 if quick else 200, seed=seed, progress=progress,
+    )
+    res.policy.save(path)
+    info = {
+        "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
+        "fit_seconds": res.fit_seconds, "losses": res.losses, "samples": res.samples,
+        "teacher_reward": res.teacher_reward, "student_reward": res.student_reward,
+    }
+    info_path.write_text(json.dumps(info, indent=2))
+    return res.policy, info
+
+
+def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
+                   ) -> dict[str, Any]:
+    traj = Trajectory(0.0, 1.0, 1.0)
+    env = env_vector(params, traj, training=False)
+    m = surfaces.heterogeneous_evaluation(traj.tip_z0)
+    baseline = ConstantGains(params, *params.translational_gains[0:1], params.angular_gains[1])
+    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([1, 1]),
+             13.0, [baseline, policy], np.array([0, 1]))
+    t = r.series("t")[:, 0]
+    tip_z = r.series("tip_z")
+    z_lo, z_hi = traj.tip_z0 + 0.8, traj.tip_z0 + 1.4
+    tilt = {}
+    for j, name in enumerate(("baseline", "policy")):
+        on = (tip_z[:, j] >= z_lo) & (tip_z[:, j] < z_hi)
+        tilt[name] = float(np.degrees(np.mean(np.abs(r.series("pitch")[on, j]))))
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    on = (tip_z[:, 1] >= z_lo) & (tip_z[:, 1] < z_hi)
+    for a in ax:
+        a.axvspan(t[on][0], t[on][-1], color="tab:orange", alpha=0.15)
+        a.grid(alpha=0.3)
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+        ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
+        ax[1].plot(t, r.series("k_a")[:, j], style, label=name)
+        ax[2].plot(t, r.series("k_t")[:, j], style, label=name)
+    ax[0].set_ylabel("pitch [deg]")
+    ax[1].set_ylabel("$k_a$ [1/s$^2$]")
+    ax[2].set_ylabel("$k_t$ [1/s$^2$]")
+    ax[2].set_xlabel("time [s] (shaded: sandpaper, high friction)")
+    ax[0].legend()
+    ax[0].set_title(
+        f"whiteboard ($\\mu$={surfaces.WHITEBOARD_MU}) / sandpaper "
+        f"($\\mu$={surfaces.SANDPAPER_MU}) / whiteboard; mean tilt on sandpaper: "
+        f"baseline {tilt['baseline']:.2f}°, policy {tilt['policy']:.2f}°", fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(out_dir / "heterogeneous.png", dpi=110)
+    plt.close(fig)
+    return tilt
+
+
+def _step(params: SlidingParams, policy: StudentPolicy, out_dir: Path) -> dict[str, Any]:
+    traj = Trajectory(0.0, 1.0, 1.0)
+    env = env_vector(params, traj, training=False)
+    m = surfaces.step_evaluation(traj.tip_z0)
+    baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
+    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([2, 2]),
+             12.0, [baseline, policy], np.array([0, 1]))
+    t = r.series("t")[:, 0]
+    out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
+                           "max_pitch_deg": {}}
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+        reached = r.series("tip_z")[:, j] > traj.tip_z0 + 0.6 - 0.03
+        off = reached & (r.series("penetration")[:, j] < -0.003)
+        k0 = int(np.argmax(off)) if off.any() else len(t) - 1
+        window = (t >= t[k0]) & (t < t[k0] + 2.0)
+        q = r.series("pitch_rate")[:, j]
+        out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
+        out["detach_time_s"][name] = float(t[k0])
+        out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
+        ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
+        ax[1].plot(t, q, style, label=name)
+        ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
+        ax[2].plot(t, r.series("k_a")[:, j], style, label=f"$k_a$ {name}")
+        ax[2].plot(t, 5 * r.series("k_t")[:, j], style, lw=0.8, label=f"5 $k_t$ {name}")
+    ax[0].set_ylabel("pitch [deg]")
+    ax[1].set_ylabel("pitch rate [rad/s]")
+    ax[2].set_ylabel("stiffness [1/s$^2$]")
+    ax[2].set_xlabel("time [s] (shaded: 2 s after the tip detaches)")
+    ax[0].legend()
+    ax[2].legend(fontsize=7, ncol=2)
+    rms = out["pitch_rate_rms_after_detach"]
+    ax[0].set_title(
+        f"2 cm step on a slippery whiteboard; pitch-rate RMS after detaching: "
+        f"baseline {rms['baseline']:.3f}, policy {rms['policy']:.3f} rad/s", fontsize=9,
+    )
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_dir / "step.png", dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _tracking(r: Rollout, params: SlidingParams) -> tuple[np.ndarray, np.ndarray]:
+    """RMS tangential position error [m] and RMS pitch error [rad] while sliding."""
+    t = r.series("t")[:, 0]
+    sliding = t > params.approach_time + params.settle_time
+    e_pos = np.sqrt(np.mean(r.series("e_slide")[sliding] ** 2
+                            + r.series("e_lateral")[sliding] ** 2, axis=0))
+    e_pitch = np.sqrt(np.mean(r.series("pitch_error")[sliding] ** 2, axis=0))
+    return e_pos, e_pitch
+
+
+def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bool,
+          seed: int) -> dict[str, Any]:
+    grid = _gain_grid(params)
+    blocks = [ConstantGains(params, kt, ka) for kt, ka in grid.values()] + [policy]
+    names = [*grid, "policy"]
+    m = surfaces.rock_evaluation()
+    duration = params.approach_time + params.settle_time + 15.0
+    rng = np.random.default_rng(seed)
+    envs, owner, traj_of, seeds = [], [], [], []
+    for name, traj in ROCK_TRAJECTORIES.items():
+        for k in range(len(blocks)):
+            for run in range(3):
+                envs.append(env_vector(params, traj, training=False))
+                owner.append(k)
+                traj_of.append(name)
+                seeds.append(100 * k + run)
+    envs = np.column_stack(envs)
+    r = _run(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
+             duration, blocks, np.array(owner))
+    e_pos, e_pitch = _tracking(r, params)
+    traj_of = np.array(traj_of)
+    owner = np.array(owner)
+    points: dict[str, dict[str, list[float]]] = {}
+    for tname in ROCK_TRAJECTORIES:
+        points[tname] = {}
+        for k, cname in enumerate(names):
+            sel = (traj_of == tname) & (owner == k)
+            stable = bool(r.alive[sel].all())
+            points[tname][cname] = [float(np.mean(e_pos[sel])), float(np.mean(e_pitch[sel])),
+                                    stable]
+    dominates = all(
+        points[t]["policy"][0] < points[t][c][0] and points[t]["policy"][1] < points[t][c][1]
+        for t in points for c in grid
+    )
+    # Fig. 7.8: policy inputs and outputs along the red trajectory (first run)
+    j = int(np.flatnonzero((traj_of == "red") & (owner == len(blocks) - 1))[0])
+    t = r.series("t")[:, 0]
+    fig, ax = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    ax[0].plot(t, r.z[:, j, OBSERVATION.index("pitch_error")], label="pitch error [rad]")
+    ax[0].plot(t, r.z[:, j, OBSERVATION.index("pitch_rate_f")], label="filtered pitch rate "
+               "[rad/s]")
+    ax[1].plot(t, r.z[:, j, OBSERVATION.index("normal_f")], label="normal force [N]")
+    ax[1].plot(t, r.z[:, j, OBSERVATION.index("friction_f")], label="friction force [N]")
+    ax[2].plot(t, r.z[:, j, OBSERVATION.index("position_error_slide")],
+               label="position error, sliding [m]")
+    ax[2].plot(t, r.z[:, j, OBSERVATION.index("velocity_slide")], label="velocity, sliding "
+               "[m/s]")
+    ax[3].plot(t, r.series("k_a")[:, j], label="$k_a$")
+    ax[3].plot(t, 5 * r.series("k_t")[:, j], label="5 $k_t$")
+    ax[3].set_ylabel("stiffness [1/s$^2$]")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.legend(fontsize=7, loc="upper left")
+        a.grid(alpha=0.3)
+    ax[0].set_title("Rock policy on the evaluation rock (red trajectory): inputs and outputs",
+                    fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out_dir / "policy_io.png", dpi=110)
+    plt.close(fig)
+    # Fig. 7.7
+    fig, ax = plt.subplots(figsize=(7, 6))
+    colours = {"red": "tab:red", "blue": "tab:blue"}
+    for tname, pts in points.items():
+        for cname, (ep, ea, stable) in pts.items():
+            marker = "*" if cname == "policy" else ("o" if stable else "x")
+            size = 200 if cname == "policy" else 40
+            ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size)
+            if cname != "policy":
+                label = cname.replace("kt_", "$k_t$ ").replace("_ka_", ", $k_a$ ")
+                ax.annotate(label, (ep, np.degrees(ea)), fontsize=6, alpha=0.7)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("RMS tangential position error [m]")
+    ax.set_ylabel("RMS pitch error [deg]")
+    ax.set_title("Evaluation rock: nine constant gains (o, x unstable) and the policy (*); "
+                 "red and blue trajectories", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(out_dir / "rock.png", dpi=110)
+    plt.close(fig)
+    # instabilities over randomised rollouts
+    n_roll = 10 if quick else 24
+    envs, owner, seeds = [], [], []
+    for k in range(len(blocks)):
+        for i in range(n_roll):
+            traj = list(ROCK_TRAJECTORIES.values())[i % 2]
+            envs.append(randomised_env(params, rng, traj, training=False))
+            owner.append(k)
+            seeds.append(int(rng.integers(0, 2**31)))
+    envs = np.column_stack(envs)
+    rr = _run(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
+              duration, blocks, np.array(owner))
+    owner = np.array(owner)
+    unstable = {c: int(np.sum(~rr.alive[owner == k])) for k, c in enumerate(names)}
+    return {
+        "points": points,
+        "dominates_constant_gains": dominates,
+        "instabilities": {"policy": unstable.pop("policy"), "rollouts": n_roll,
+                          "baseline": unstable},
+        "gains": {c: list(v) for c, v in grid.items()},
+    }
+
+
+def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0,
+        resume: bool = False) -> dict[str, Any]:
+    """Train the three policies, run the four evaluations, write figures; return the summary."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    params = SlidingParams.reference()
+    policies, training = {}, {}
+    for kind in ("flat", "step", "rock"):
+        policies[kind], training[kind] = _train(
+            params, out_dir, kind, quick, resume, seed, progress
+        )
+    tilt = _heterogeneous(params, policies["flat"], out_dir)
+    step = _step(params, policies["step"], out_dir)
+    rock = _rock(params, policies["rock"], out_dir, quick, seed)
+    summary = {
+        "tilt_deg": tilt,
+        "tilt_ratio": tilt["policy"] / tilt["baseline"],
+        "dominates_constant_gains": rock["dominates_constant_gains"],
+        "instabilities": rock["instabilities"],
+        "step": step,
+        "rock": {"points": rock["points"], "gains": rock["gains"]},
+        "training": training,
+        "figures": [str(out_dir / f) for f in
+                    ("heterogeneous.png", "step.png", "rock.png", "policy_io.png")],
+    }
+    (out_dir / "results.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def report(summary: dict[str, Any]) -> str:
+    """Readable result: the four claims of section 4 with the measured numbers."""
+    t = summary["tilt_deg"]
+    s = summary["step"]["pitch_rate_rms_after_detach"]
+    inst = summary["instabilities"]
+    lines = [
+        f"high-friction patch, mean tilt: baseline {t['baseline']:.2f} deg, policy "
+        f"{t['policy']:.2f} deg (ratio {summary['tilt_ratio']:.2f}; thesis 4.9 -> 1.3)",
+        f"2 cm step, pitch-rate RMS after detaching: baseline {s['baseline']:.3f}, policy "
+        f"{s['policy']:.3f} rad/s",
+        f"rock: policy below and left of all nine constant gains on both trajectories: "
+        f"{summary['dominates_constant_gains']}",
+        f"instabilities in {inst['rollouts']} randomised rollouts: policy {inst['policy']}, "
+        + ", ".join(f"{k} {v}" for k, v in inst["baseline"].items()),
+    ]
+    return "\n".join(lines)

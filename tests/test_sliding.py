@@ -1,0 +1,204 @@
+"""Aerial sliding (Part C): contact model, impedance steady state, batching, policy export."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from omnispin.solvers.codegen import compile_shared
+from omnispin.solvers.native import NativeFunction
+from omnispin.symbolic.contact import (
+    CONTACT,
+    MAP,
+    contact_force,
+    contact_wrench,
+    flat_map,
+    index,
+)
+from omnispin.symbolic.policy import network
+from omnispin.toolbox.omav.control import quaternion_to_matrix
+from omnispin.toolbox.sliding import surfaces
+from omnispin.toolbox.sliding.controllers import (
+    ConstantGains,
+    HandcraftedTeacher,
+    StudentPolicy,
+)
+from omnispin.toolbox.sliding.learning import initial_weights, loss_and_gradient
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import (
+    PRIVILEGED,
+    SlidingBatch,
+    Trajectory,
+    env_vector,
+    randomised_env,
+)
+
+SIZES = (6, 32, 32, 32, 2)
+
+
+@pytest.fixture(scope="module")
+def params():
+    return SlidingParams.reference()
+
+
+def contact_vector(stiffness=5000.0, damping=0.0, v_eps=0.01):
+    c = dict(stiffness=stiffness, damping=damping, v_eps_min=v_eps, inverse_mass_tip=2.5,
+             dt=1e-3, beta=0.5)
+    return np.array([c[name] for name in CONTACT])
+
+
+def rough_map(seed):
+    return surfaces.rock_training(np.random.default_rng(seed), 1.0)
+
+
+def test_friction_is_mu_times_normal_force_and_opposes_the_slip(rng):
+    for seed in range(5):
+        m = rough_map(seed)
+        for _ in range(20):
+            yz = rng.uniform([-0.3, 1.0], [0.3, 3.0])
+            h, n, mu = (np.asarray(v).ravel() for v in _surface(yz, m))
+            depth = rng.uniform(1e-4, 3e-3)
+            p_c = np.r_[-h[0], yz] - depth * n  # inside the solid, along the normal
+            n = np.asarray(_surface(p_c[1:3], m)[1]).ravel()  # the normal at C itself
+            tangent = np.cross(n, rng.standard_normal(3))
+            v_t = rng.uniform(0.05, 0.4) * tangent / np.linalg.norm(tangent)
+            f, f_perp, f_par, pen, n_out, mu_out = (
+                np.asarray(v).ravel() for v in contact_force()(p_c, v_t, m, contact_vector())
+            )
+            assert f_perp[0] > 0.0
+            assert np.linalg.norm(f_par) == pytest.approx(mu[0] * f_perp[0], rel=1e-9)
+            # opposes the slip: antiparallel to the tangential velocity
+            assert np.dot(f_par, v_t) == pytest.approx(
+                -np.linalg.norm(f_par) * np.linalg.norm(v_t), rel=1e-9
+            )
+            assert np.allclose(f, f_perp[0] * n + f_par)
+
+
+def _surface(yz, m):
+    from omnispin.symbolic.contact import surface
+
+    return surface()(yz, m)
+
+
+def test_normal_force_is_the_spring_and_vanishes_off_the_surface():
+    m = flat_map(0.3)
+    k = 4000.0
+    out = contact_force()([0.002, 0.0, 1.0], [0.0, 0.0, 0.0], m, contact_vector(k, 1e4))
+    assert float(out[1]) == pytest.approx(k * 0.002)  # no penetration rate: no damping
+    off = contact_force()([-0.001, 0.0, 1.0], [0.5, 0.0, 0.2], m, contact_vector(k, 1e4))
+    assert float(off[1]) == 0.0
+    assert np.allclose(np.asarray(off[0]), 0.0)
+
+
+def test_contact_torque_is_lever_cross_force(rng):
+    m = rough_map(3)
+    c = contact_vector(damping=2e4)
+    for _ in range(20):
+        q = rng.standard_normal(4) * np.array([1.0, 0.1, 0.1, 0.1]) + np.array([3.0, 0, 0, 0])
+        q /= np.linalg.norm(q)
+        lever = np.array([0.59, 0.0, 0.03]) + 0.02 * rng.standard_normal(3)
+        rot = quaternion_to_matrix(q)
+        tip = np.array([0.001, rng.uniform(-0.3, 0.3), rng.uniform(1.0, 3.0)])
+        x = np.r_[tip - rot @ lever, rng.standard_normal(3) * 0.1, q, rng.standard_normal(3) * 0.2]
+        w, f_perp, f_par, pen, n, mu, p_c = (
+            np.asarray(v).ravel() for v in contact_wrench()(x, lever, m, c)
+        )
+        f_e = np.asarray(contact_force()(p_c, x[3:6] + rot @ np.cross(x[10:13], lever), m, c)[0])
+        f_b = rot.T @ f_e.ravel()
+        assert np.allclose(w[0:3], f_b, atol=1e-12)
+        assert np.allclose(w[3:6], np.cross(lever, f_b), atol=1e-12)
+
+
+def test_steady_contact_force_is_stiffness_times_penetration(params):
+    """(7.10): on a frictionless wall the normal force settles at m k_perp delta."""
+    sp = params.replace(slide_speed=0.0, force_noise=0.0, gyro_noise=0.0)
+    env = env_vector(sp, Trajectory(0.0, 1.0, 1.0))
+    batch = SlidingBatch(sp, 1)
+    k_t = 12.0
+    rollout = batch.rollout(env, flat_map(0.0), np.array([0]), int(8.0 / sp.control_period),
+                            ConstantGains(sp, k_t, 50.0))
+    force = rollout.series("normal_force")[-200:, 0]
+    error = rollout.series("e_normal")[-200:, 0]  # steady error along the normal, about delta
+    assert -np.mean(error) == pytest.approx(sp.penetration, rel=0.05)
+    assert np.mean(force) == pytest.approx(-sp.mass * k_t * np.mean(error), rel=1e-3)
+
+
+def test_batch_equals_single_instance_runs(params):
+    sp = params.replace(approach_time=0.6, settle_time=0.2)
+    rng = np.random.default_rng(5)
+    envs = np.column_stack([randomised_env(sp, rng, Trajectory(0.1 * j, 1.0, 1.0))
+                            for j in range(3)])
+    maps = np.column_stack([surfaces.flat_training(rng, 1.0), surfaces.rock_training(rng, 1.0),
+                            surfaces.step_training(rng, 1.0, 0.02)])
+    seeds = np.array([11, 12, 13])
+    steps = 300
+    teacher = HandcraftedTeacher(sp)
+    both = SlidingBatch(sp, 3).rollout(envs, maps, seeds, steps, teacher)
+    single = SlidingBatch(sp, 1)
+    for j in range(3):
+        teacher.reset(1)
+        one = single.rollout(envs[:, j], maps[:, j], seeds[j : j + 1], steps, teacher)
+        assert np.array_equal(one.log[:, 0], both.log[:, j])
+    assert np.max(both.series("normal_force")) > 0.0  # the runs reach the surface
+
+
+def test_numpy_network_and_gradient_match_casadi(rng):
+    theta = initial_weights(SIZES, rng)
+    zn = rng.standard_normal((6, 7))
+    y = rng.uniform(size=(2, 7))
+    loss, grad = loss_and_gradient(theta, zn, y, SIZES)
+    f = network()
+    t = ca.SX.sym("t", theta.size)
+    expr = sum(ca.sumsqr(f(zn[:, j], t) - y[:, j]) for j in range(7)) / 7
+    ref = ca.Function("ref", [t], [expr, ca.gradient(expr, t)])
+    loss_ad, grad_ad = ref(theta)
+    assert loss == pytest.approx(float(loss_ad), rel=1e-12)
+    assert np.allclose(grad, np.asarray(grad_ad).ravel(), rtol=1e-9, atol=1e-14)
+    policy = StudentPolicy(theta, np.zeros(6), np.ones(6))
+    assert np.allclose(policy(zn), np.asarray(f.map(7)(zn, theta)), atol=1e-14)
+
+
+def test_exported_c_policy_equals_python_policy(tmp_path, rng):
+    theta = initial_weights(SIZES, rng)
+    policy = StudentPolicy(theta, rng.standard_normal(6), rng.uniform(0.5, 2.0, 6))
+    source = policy.export_c(tmp_path, "sliding_policy_test")[0]
+    library = compile_shared(
+        source, tmp_path / "policy.so", ("-std=c99", "-Wall", "-Wextra", "-Werror")
+    )
+    function = policy.casadi("sliding_policy_test")
+    native = NativeFunction(function, library)
+    z = rng.standard_normal((6, 50)) * 3.0
+    c_out = np.column_stack([native(z[:, j])[0].ravel() for j in range(50)])
+    assert np.allclose(c_out, policy(z), rtol=1e-12, atol=1e-15)
+    assert np.all((c_out > 0.0) & (c_out < 1.0))
+
+
+def test_teacher_softens_translation_and_stiffens_pitch_on_high_friction(params):
+    teacher = HandcraftedTeacher(params)
+    priv = np.zeros((len(PRIVILEGED), 2))
+    priv[PRIVILEGED.index("mu")] = [0.1, 0.6]
+    priv[PRIVILEGED.index("n_x")] = -1.0
+    priv[PRIVILEGED.index("penetration")] = 0.001
+    priv[PRIVILEGED.index("normal_force")] = 3.0
+    a = teacher(np.zeros((6, 2)), priv)
+    assert a[0, 1] < a[0, 0] and a[1, 1] > a[1, 0]
+
+
+def test_surface_patches_have_their_friction_and_height():
+    m = surfaces.step_evaluation(1.0, start=0.6, step=0.02)
+    from omnispin.symbolic.contact import surface
+
+    h_before, _, mu_before = surface()([0.0, 1.3], m)
+    h_on, n_on, mu_on = surface()([0.0, 1.8], m)
+    h_edge, n_edge, _ = surface()([0.0, 1.6], m)
+    assert float(h_before) == 0.0 and float(h_on) == pytest.approx(0.02)
+    assert float(mu_before) == 0.1 and float(mu_on) == 0.3
+    assert float(n_edge[2]) < -0.5  # the step's face turns the normal against the slide
+    assert m[index(MAP, "step_width")] == 0.02
+
+
+def test_bad_parameters_name_the_field(params):
+    from omnispin.toolbox.params import ParameterError
+
+    with pytest.raises(ParameterError, match="controller.translational_gain_range_1_s2"):
+        params.replace(translational_gain_range=[20.0, 5.0])
+    with pytest.raises(ParameterError, match="actuators.delay_s"):
+        params.replace(delay=1.0)

@@ -1,0 +1,54 @@
+"""Benchmark of aerial sliding (thesis Part C): training time and simulation throughput.
+
+* ``teacher_to_student_s`` -- wall time of :func:`omnispin.toolbox.sliding.learning.train_student`
+  on the flat heterogeneous surfaces (the teacher's round and three DAgger rounds of 100
+  instances, 19 s each, with the L-BFGS fits), against the issue's target of 10 minutes;
+* ``instance_seconds_per_second`` -- simulated instance-seconds per wall-second of the batched
+  compiled environment (100 instances, constant gains, median of three 5 s batches).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from omnispin.symbolic.contact import flat_map
+from omnispin.toolbox.sliding.controllers import ConstantGains
+from omnispin.toolbox.sliding.learning import train_student
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import SlidingBatch, randomised_env
+
+TRAINING_TARGET_S = 600.0
+
+
+def bench_sliding(quick: bool = False) -> dict:
+    """Measure the training time and the batched environment's throughput."""
+    params = SlidingParams.reference()
+    n = 100
+    batch = SlidingBatch(params, n)  # compiles (cached) before timing
+    rng = np.random.default_rng(0)
+    envs = np.column_stack([randomised_env(params, rng) for _ in range(n)])
+    maps = np.column_stack([flat_map(mu) for mu in np.linspace(0.05, 0.9, n)])
+    block = ConstantGains(params, 10.0, 50.0)
+    steps = int(round(5.0 / params.control_period))
+    rates = []
+    for rep in range(3):
+        start = time.perf_counter()
+        batch.rollout(envs, maps, np.arange(n) + rep, steps, block)
+        rates.append(n * steps * params.control_period / (time.perf_counter() - start))
+    iterations = 1 if quick else 3
+    result = train_student(params, "flat", n=n, iterations=iterations, subsample=10,
+                           maxiter=200, seed=0)
+    return {
+        "teacher_to_student_s": result.seconds,
+        "teacher_to_student_rollout_s": result.rollout_seconds,
+        "teacher_to_student_fit_s": result.fit_seconds,
+        "dagger_iterations": iterations,
+        "instances": n,
+        "samples": result.samples[-1],
+        "training_target_s": TRAINING_TARGET_S,
+        "training_within_target": result.seconds <= TRAINING_TARGET_S,
+        "instance_seconds_per_second": float(np.median(rates)),
+        "instance_seconds_per_second_runs": rates,
+        "quick": quick,
+    }

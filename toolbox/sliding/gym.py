@@ -1,0 +1,115 @@
+"""The batched sliding simulation as a gymnasium vector environment (for RL libraries).
+
+:class:`SlidingVectorEnv` steps ``num_envs`` instances together through one compiled step
+Function (:class:`omnispin.toolbox.sliding.simulation.SlidingBatch`). Observation: the six
+measurements of section 4.1 (:data:`~omnispin.toolbox.sliding.simulation.OBSERVATION`);
+action: the normalised gains ``pi`` in [0, 1]^2 of (7.6); reward (7.12). An episode is one
+sliding task (approach, contact, slide); it is truncated at its duration and terminated when
+the vehicle becomes unstable (pitch beyond 60 degrees or a non-finite state). Finished
+instances restart on the next step with a new randomised scenario (gymnasium's next-step
+autoreset), drawn by :func:`omnispin.toolbox.sliding.learning.scenarios`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from omnispin.toolbox.sliding.learning import scenarios
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import LOG, N_OBS, SlidingBatch
+
+__all__ = ["SlidingVectorEnv"]
+
+
+class SlidingVectorEnv(VectorEnv):
+    """Gymnasium vector environment of aerial sliding with domain randomisation.
+
+    Parameters
+    ----------
+    num_envs
+        Instances stepped together (the thesis: a hundred).
+    kind
+        Training surfaces: ``"flat"``, ``"step"`` or ``"rock"``.
+    params
+        Sliding parameters (default: the shipped reference).
+    duration
+        Episode length [s] (default approach + settle + slide).
+    curriculum
+        Iteration index passed to the scenario generator (``kind="step"``: 1 for 1 cm steps,
+        2 for 2 cm).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.gym import SlidingVectorEnv
+    >>> env = SlidingVectorEnv(num_envs=2, duration=0.05)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape
+    (2, 6)
+    >>> obs, reward, terminated, truncated, info = env.step(np.full((2, 2), 0.5))
+    >>> reward.shape, bool(truncated.any())
+    ((2,), False)
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self, num_envs: int = 100, kind: str = "flat", params: SlidingParams | None = None,
+        duration: float | None = None, curriculum: int = 2,
+    ) -> None:
+        self.params = params or SlidingParams.reference()
+        self.num_envs = num_envs
+        self.kind = kind
+        self.curriculum = curriculum
+        p = self.params
+        duration = duration or (p.approach_time + p.settle_time + p.slide_time)
+        self.max_steps = int(round(duration / p.control_period))
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (N_OBS,), np.float64)
+        self.single_action_space = gym.spaces.Box(0.0, 1.0, (2,), np.float64)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, num_envs
+        )
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.batch = SlidingBatch(self.params, num_envs)
+        self._rng = np.random.default_rng()
+        self._pending = np.zeros(num_envs, dtype=bool)
+
+    def _draw(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        envs, maps = scenarios(self.params, self.kind, n, self._rng, self.curriculum)
+        return envs, maps, self._rng.integers(0, 2**31, n)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start every instance with a new randomised scenario."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        envs, maps, seeds = self._draw(self.num_envs)
+        z, _ = self.batch.reset(envs, maps, seeds, self.max_steps + 1)
+        self._pending[:] = False
+        return z.T.copy(), {}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One control period for every instance (next-step autoreset of finished ones)."""
+        actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 2)
+        _, _, log = self.batch.step(actions.T)
+        reward = log[LOG.index("reward")].copy()
+        pitch = log[LOG.index("pitch")]
+        terminated = ~np.isfinite(reward) | (np.abs(pitch) > np.radians(60.0))
+        truncated = (self.batch.k >= self.max_steps) & ~terminated
+        reward = np.where(np.isfinite(reward), reward, -1e3)
+        restarted = np.flatnonzero(self._pending)
+        if restarted.size:
+            envs, maps, seeds = self._draw(restarted.size)
+            self.batch.reset_instances(restarted, envs, maps, seeds)
+            reward[restarted] = 0.0
+            terminated[restarted] = False
+            truncated[restarted] = False
+        self._pending = terminated | truncated
+        z, _ = self.batch.observe()
+        return z.T.copy(), reward, terminated, truncated, {}

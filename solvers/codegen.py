@@ -315,8 +315,39 @@ def compile_c(
     return target
 
 
-def compile_shared(source: str | Path, library: str | Path) -> Path:
-    """Compile generated C into a shared library with ``gcc -O2``; return its path."""
+def compile_shared(
+    source: str | Path, library: str | Path, extra_flags: tuple[str, ...] = ()
+) -> Path:
+    """Compile generated C into a shared library with ``gcc -O2``; return its path.
+
+    ``extra_flags`` are added to the command line (e.g. the flight-computer warnings
+    ``-std=c99 -Wall -Wextra -Werror``).
+    """
     library = Path(library)
-    shutil.copyfile(compile_c([source], kind="shared", flags=("-O2",)), library)
+    shutil.copyfile(compile_c([source], kind="shared", flags=("-O2", *extra_flags)), library)
     return library
+
+
+def compile_function(function: ca.Function, name: str | None = None) -> ca.Function:
+    """Generate C for ``function``, compile it with :func:`compile_c` and load it.
+
+    The library is cached by the hash of the generated source, so a Function is compiled once
+    per machine. Returns the compiled Function (``casadi.external``), with the same inputs
+    and outputs as ``function``; its ``library`` attribute is the shared library's path.
+    """
+    name = name or function.name()
+    renamed = function if function.name() == name else _renamed(function, name)
+    with tempfile.TemporaryDirectory() as tmp:
+        source = generate_c(renamed, tmp)[0]
+        library = compile_c([source], kind="shared", flags=("-O2",), name=f"{name}.so")
+    compiled = ca.external(name, str(library))
+    compiled.library = library
+    return compiled
+
+
+def _renamed(function: ca.Function, name: str) -> ca.Function:
+    """``function`` under another name (the C symbol), wrapping it in an MX Function."""
+    args = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
+    return ca.Function(
+        name, args, function(*args), function.name_in(), function.name_out()
+    )

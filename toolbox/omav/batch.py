@@ -29,11 +29,9 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import status_name
 from omnispin.solvers.batch import BatchStep, flight_keys, normals
-from omnispin.symbolic.omav import STATE
 from omnispin.symbolic.omav_loop import RECORD, loop_step, mocap_sample
 from omnispin.toolbox.loop import CasadiBlock
-from omnispin.toolbox.omav.blocks import ROLES, resolve_blocks
-from omnispin.toolbox.omav.control import Estimate, quaternion_to_matrix
+from omnispin.toolbox.omav.blocks import ROLES, loop_blocks
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import (
     SimulationConfig,
@@ -152,18 +150,9 @@ class CompiledLoop:
         timing = config.timing
         blocks = []
         for i in range(n):
-            x0 = initial_state(self.trajectories[i])
-            rot0 = quaternion_to_matrix(x0[STATE["q"]])
-            resolved = resolve_blocks(
-                self.vehicles[i],
-                Estimate(x0[STATE["p"]], x0[STATE["v"]], rot0, x0[STATE["omega"]]),
-                dt_control=config.dt_control, dt_mocap=timing.mocap_every * timing.dt,
-                allocation=config.allocation, rate_limit=config.tilt_rate_limit,
-                filter_alpha=config.filter_alpha, filter_beta=config.filter_beta,
-                plant=per["plant"][i], plant_seed=config.plant_seed,
-                controller=per["controller"][i], compensator=per["compensator"][i],
-                allocator=per["allocator"][i], estimator=per["estimator"][i],
-                disturbance=per["disturbance"][i],
+            resolved = loop_blocks(
+                self.vehicles[i], self.trajectories[i], config,
+                **{role: per[role][i] for role in ROLES},
             )  # fmt: skip
             blocks.append(resolved.casadi_blocks())
         self.blocks: list[dict[str, CasadiBlock]] = blocks

@@ -25,7 +25,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -43,8 +43,12 @@ from omnispin.toolbox.omav.control import Estimate, GeometricController, Referen
 from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import as_plant
+from omnispin.toolbox.omav.trajectories import Trajectory
 
-__all__ = ["ROLES", "LoopBlocks", "resolve_blocks"]
+if TYPE_CHECKING:
+    from omnispin.toolbox.omav.simulation import SimulationConfig as SimulationSettings
+
+__all__ = ["ROLES", "LoopBlocks", "loop_blocks", "resolve_blocks"]
 
 ROLES = ("estimator", "controller", "compensator", "allocator", "plant", "disturbance")
 
@@ -100,44 +104,30 @@ def _disturbance_block(function: ca.Function) -> CasadiBlock:
                  f"{function.name()}_block")  # fmt: skip
 
 
-class _BlockController:
+class _RunnerBlock:
+    """A CasADi block called from Python (the adapters below add the role's call)."""
+
     def __init__(self, block: CasadiBlock) -> None:
         self.block, self.runner = block, BlockRunner(block)
 
-    def casadi_block(self, dt: float) -> CasadiBlock:
+    def casadi_block(self, dt: float | None = None) -> CasadiBlock:
         return self.block
 
     def reset(self) -> None:
         self.runner.reset()
 
+
+class _BlockController(_RunnerBlock):
     def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
         return self.runner(reference.vector(), estimate.vector())[0]
 
 
-class _BlockEstimator:
-    def __init__(self, block: CasadiBlock) -> None:
-        self.block, self.runner = block, BlockRunner(block)
-
-    def casadi_block(self) -> CasadiBlock:
-        return self.block
-
-    def reset(self) -> None:
-        self.runner.reset()
-
+class _BlockEstimator(_RunnerBlock):
     def __call__(self, measurement: Measurement) -> Estimate:
         return Estimate.from_vector(self.runner(measurement.vector())[0])
 
 
-class _BlockCompensator:
-    def __init__(self, block: CasadiBlock) -> None:
-        self.block, self.runner = block, BlockRunner(block)
-
-    def casadi_block(self) -> CasadiBlock:
-        return self.block
-
-    def reset(self) -> None:
-        self.runner.reset()
-
+class _BlockCompensator(_RunnerBlock):
     def __call__(
         self, wrench_des: np.ndarray, *, estimate: Estimate | None = None, t: float = 0.0
     ) -> np.ndarray:
@@ -151,31 +141,13 @@ class _Allocation:
     status: str
 
 
-class _BlockAllocator:
-    def __init__(self, block: CasadiBlock) -> None:
-        self.block, self.runner = block, BlockRunner(block)
-
-    def casadi_block(self) -> CasadiBlock:
-        return self.block
-
-    def reset(self) -> None:
-        self.runner.reset()
-
+class _BlockAllocator(_RunnerBlock):
     def __call__(self, wrench_cmd: np.ndarray) -> _Allocation:
         u, code = self.runner(wrench_cmd)
         return _Allocation(u, status_name(int(code[0])))
 
 
-class _BlockDisturbance:
-    def __init__(self, block: CasadiBlock) -> None:
-        self.block, self.runner = block, BlockRunner(block)
-
-    def casadi_block(self) -> CasadiBlock:
-        return self.block
-
-    def reset(self) -> None:
-        self.runner.reset()
-
+class _BlockDisturbance(_RunnerBlock):
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
         return self.runner(t, state)[0]
 
@@ -249,6 +221,29 @@ class LoopBlocks:
             reset = getattr(getattr(self, role), "reset", None)
             if callable(reset):
                 reset()
+
+
+def loop_blocks(
+    params: OmavParams, trajectory: Trajectory, config: SimulationSettings, **blocks: Any
+) -> LoopBlocks:
+    """:func:`resolve_blocks` for a flight along ``trajectory`` with the settings ``config``.
+
+    The default estimator starts from the reference's pose at ``t = 0``.
+    """
+    timing = config.timing
+    ref = trajectory.sample(0.0)
+    return resolve_blocks(
+        params,
+        Estimate(ref.position, ref.velocity, ref.rotation, ref.omega),
+        dt_control=config.dt_control,
+        dt_mocap=timing.mocap_every * timing.dt,
+        allocation=config.allocation,
+        rate_limit=config.tilt_rate_limit,
+        filter_alpha=config.filter_alpha,
+        filter_beta=config.filter_beta,
+        plant_seed=config.plant_seed,
+        **blocks,
+    )
 
 
 def resolve_blocks(

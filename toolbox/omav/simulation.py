@@ -31,8 +31,8 @@ import numpy as np
 from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
 from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
 from omnispin.symbolic.omav_loop import LoopTiming, mocap_sample
-from omnispin.toolbox.omav.blocks import ROLES, resolve_blocks
-from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion, quaternion_to_matrix
+from omnispin.toolbox.omav.blocks import ROLES, loop_blocks
+from omnispin.toolbox.omav.control import matrix_to_quaternion
 from omnispin.toolbox.omav.estimation import Measurement
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory
@@ -231,24 +231,11 @@ def simulate(
     dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
     dt_control = config.dt_control
     x = initial_state(trajectory)
-    rot0 = quaternion_to_matrix(x[STATE["q"]])
-    blocks = resolve_blocks(
-        params,
-        Estimate(x[STATE["p"]], x[STATE["v"]], rot0, x[STATE["omega"]]),
-        dt_control=dt_control,
-        dt_mocap=every * dt,
-        allocation=config.allocation,
-        rate_limit=config.tilt_rate_limit,
-        filter_alpha=config.filter_alpha,
-        filter_beta=config.filter_beta,
-        plant=plant,
-        plant_seed=config.plant_seed,
-        controller=controller,
-        compensator=compensator,
-        allocator=allocator,
-        estimator=estimator,
+    blocks = loop_blocks(
+        params, trajectory, config, plant=plant, controller=controller,
+        compensator=compensator, allocator=allocator, estimator=estimator,
         disturbance=disturbance,
-    )
+    )  # fmt: skip
     blocks.reset()
     step = rk4_step()
     sample = mocap_sample()

@@ -9,7 +9,7 @@ frame D and writes:
   (Fig. 4.6 analog); table ``saturation.csv`` / ``saturation.parquet``.
 * ``monte_carlo_failures.png``/``.pdf``: the number of failures among the perturbed vehicles
   of each design on the coarse grid (Fig. 4.7 analog), from
-  :func:`omnispin.toolbox.monospinner.simulation.monte_carlo`; table ``monte_carlo.csv`` /
+  :func:`omnispin.toolbox.monospinner.robustness.monte_carlo`; table ``monte_carlo.csv`` /
   ``monte_carlo.parquet``.
 * ``summary.json``: the JSON summary (keys documented in ``docs/monospinner-design.md``),
   with the settings and package versions that produced it.
@@ -54,7 +54,7 @@ from omnispin.toolbox.monospinner.design import (  # noqa: E402
     evaluate_saturation_batch,
 )
 from omnispin.toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, design_vehicle  # noqa: E402
-from omnispin.toolbox.monospinner.simulation import monte_carlo  # noqa: E402
+from omnispin.toolbox.monospinner.robustness import monte_carlo  # noqa: E402
 from omnispin.toolbox.params import ParameterError, scalar  # noqa: E402
 from omnispin.toolbox.study_runner import Task, run_tasks  # noqa: E402
 

@@ -1,12 +1,11 @@
 """Take-off from the rotating platform and hand launch (Part A, section 7; Figs. 4.8, 4.9).
 
 ``omnispin study monospinner-flight`` flies the reference Monospinner in the nonlinear
-closed-loop simulation (:mod:`omnispin.toolbox.monospinner.simulation`) through the two experiments
-of
-the thesis and writes ``takeoff.png`` (Fig. 4.8 analog), ``takeoff_height.png`` (the steady
-height offset of a mismatched vehicle with and without integral action) and
-``hand_launch.png`` (Fig. 4.9 analog). JSON keys are documented in
-``docs/monospinner-simulation.md``.
+closed-loop simulation (:mod:`omnispin.toolbox.monospinner.closed_loop`) through the two
+experiments of the thesis and writes ``takeoff.png`` (Fig. 4.8 analog),
+``takeoff_height.png`` (the steady height offset of a mismatched vehicle with and without
+integral action) and ``hand_launch.png`` (Fig. 4.9 analog). JSON keys are documented in
+``docs/cli.md``.
 """
 
 from __future__ import annotations
@@ -19,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from omnispin.symbolic.monospinner import INERTIAL_LAYOUT  # noqa: E402
 from omnispin.toolbox.monospinner.control import NoiseModel, design_controller  # noqa: E402
 from omnispin.toolbox.monospinner.flight import (  # noqa: E402
     STEP_TIME,
@@ -35,7 +35,7 @@ TITLE = "Monospinner take-off from the platform and hand launch (Figs. 4.8, 4.9)
 #: the controller was designed for (an unmodelled payload such as motion-capture markers).
 MASS_MISMATCH = 1.01
 #: Weight of the height integral [m^-2 s^-3], see
-#: :func:`omnispin.toolbox.monospinner.flight.integral_controller`.
+#: :func:`omnispin.toolbox.monospinner.control.integral_gains`.
 INTEGRAL_WEIGHT = 0.3
 
 
@@ -46,9 +46,8 @@ def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | Non
     x = np.concatenate([p[1] for p in parts])
     refs = [p[2] for p in parts if p[2] is not None]
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    for i, (name, colour) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
-                                           strict=True)):
-        axes[0].plot(t, x[:, i], color=colour, label=name)
+    for name, colour in zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True):
+        axes[0].plot(t, x[:, INERTIAL_LAYOUT.index(f"s_{name}")], color=colour, label=name)
     if refs:
         t_ref = np.concatenate([p[0] for p in parts if p[2] is not None])
         ref = np.concatenate(refs)
@@ -60,8 +59,8 @@ def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | Non
     axes[1].plot(t, angles[:, 0], label="roll")
     axes[1].plot(t, angles[:, 1], label="pitch")
     axes[1].set_ylabel("Euler (1,2,3) E to B [deg]")
-    for i, name in enumerate(("p_B", "q_B", "r_B")):
-        axes[2].plot(t, x[:, 10 + i], label=name)
+    for name in ("p_B", "q_B", "r_B"):
+        axes[2].plot(t, x[:, INERTIAL_LAYOUT.index(name)], label=name)
     axes[2].set_ylabel("body rates $\\omega_{BE}^B$ [rad/s]")
     axes[2].set_xlabel("time [s]")
     for ax in axes:
@@ -119,7 +118,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: An
     integral = takeoff(design, heavy, end_time=end, seed=seed, integral_weight=INTEGRAL_WEIGHT)
     fig, ax = plt.subplots(figsize=(9, 4))
     for res, label in ((plain, "LQR (4.44)"), (integral, "LQR + height integral")):
-        ax.plot(res.flight.t, res.flight.plant[:, 0, 2], label=label)
+        ax.plot(res.flight.t, res.flight.plant[:, 0, INERTIAL_LAYOUT.index("s_z")], label=label)
     ax.plot(plain.flight.t, plain.flight.s_ref[:, 0, 2], "k--", lw=1, label="z_ref")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("height z [m]")

@@ -22,9 +22,11 @@ design study. Jacobians are taken by CasADi's algorithmic differentiation.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cache
 
 import casadi as ca
+from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.rotations import (
     euler_rate_matrix,
     euler_ypr_matrix,
@@ -47,6 +49,47 @@ PARAMETERS: tuple[str, ...] = (
 )  # fmt: skip
 N_PARAMETERS = len(PARAMETERS)
 
+
+def grouped_layout(names: Sequence[str], **groups: Sequence[str]) -> Layout:
+    """A layout of ``names`` whose runs of consecutive names listed in ``groups`` are blocks.
+
+    Every name not in a group is a scalar entry of its own name; a group must list
+    consecutive names in their order, so the layout cannot drift from the name tuple.
+
+    Examples
+    --------
+    >>> grouped_layout(("a", "x1", "x2", "b"), x=("x1", "x2"))
+    Layout(a:1, x:2, b:1)
+    """
+    names = tuple(names)
+    entries: list[tuple[str, int]] = []
+    owner = {member: group for group, members in groups.items() for member in members}
+    i = 0
+    while i < len(names):
+        group = owner.get(names[i])
+        if group is None:
+            entries.append((names[i], 1))
+            i += 1
+            continue
+        members = tuple(groups[group])
+        if names[i : i + len(members)] != members:
+            raise ValueError(f"group {group!r} is not a run of consecutive names: {members}")
+        entries.append((group, len(members)))
+        i += len(members)
+    return Layout(*entries)
+
+
+#: The parameter vector by name (scalar entries, e.g. ``PARAMETER_LAYOUT.index("kappa")``).
+PARAMETER_LAYOUT = Layout.from_names(PARAMETERS)
+#: The parameter vector by physical quantity: ``mass``, ``inertia`` (the six entries of
+#: ``I_B^B``), ``r_P``, ``K_d``, ``kappa``, ``kappa_f``, ``I_P``, ``gravity``, ``tau_mot``.
+PARAMETER_BLOCKS = grouped_layout(
+    PARAMETERS,
+    inertia=PARAMETERS[1:7],
+    r_P=("r_P_x", "r_P_y", "r_P_z"),
+    K_d=("K_d_xx", "K_d_yy", "K_d_zz"),
+)
+
 #: Airframe drag-torque laws: "norm" is (4.7), "yaw" is the yaw-only law (4.41) of case 1.
 DRAG_LAWS: tuple[str, ...] = ("norm", "yaw")
 
@@ -54,8 +97,27 @@ DRAG_LAWS: tuple[str, ...] = ("norm", "yaw")
 STATES: tuple[str, ...] = (
     "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "phi", "theta", "psi", "p", "q", "r",
 )  # fmt: skip
+#: The C/L-frame state by name and by block (``s``, ``v``, ``phi``, ``theta``, ``psi``,
+#: ``omega`` = (p, q, r)).
+STATE_LAYOUT = Layout.from_names(STATES)
+STATE_BLOCKS = grouped_layout(
+    STATES, s=("s_x", "s_y", "s_z"), v=("v_x", "v_y", "v_z"), omega=("p", "q", "r")
+)
 #: Index of the yaw state, removed in the reduced system (4.36).
-YAW_INDEX = 8
+YAW_INDEX = STATE_LAYOUT.index("psi")
+#: The reduced state with the motor state (4.43), the order (4.58) of the controller and
+#: estimator: yaw removed, thrust ``f_P`` appended.
+REDUCED_STATES: tuple[str, ...] = (*(n for n in STATES if n != "psi"), "f_P")
+REDUCED_LAYOUT = Layout.from_names(REDUCED_STATES)
+REDUCED_BLOCKS = grouped_layout(
+    REDUCED_STATES, s=("s_x", "s_y", "s_z"), v=("v_x", "v_y", "v_z"), omega=("p", "q", "r")
+)
+#: The C/L-frame state (4.32) with the thrust appended (output of the frame converters).
+C_FRAME_STATES: tuple[str, ...] = (*STATES, "f_P")
+C_FRAME_LAYOUT = Layout.from_names(C_FRAME_STATES)
+C_FRAME_BLOCKS = grouped_layout(
+    C_FRAME_STATES, s=("s_x", "s_y", "s_z"), v=("v_x", "v_y", "v_z"), omega=("p", "q", "r")
+)
 
 E_Z = ca.DM([0.0, 0.0, 1.0])
 
@@ -64,15 +126,16 @@ class Params:
     """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
 
     def __init__(self, p: ca.SX) -> None:
-        self.mass = p[0]
-        self.inertia = inertia_matrix(p[1:7])
-        self.r_P = p[7:10]
-        self.K_d = p[10:13]
-        self.kappa = p[13]
-        self.kappa_f = p[14]
-        self.I_P = p[15]
-        self.gravity = p[16]
-        self.tau_mot = p[17]
+        blocks = PARAMETER_BLOCKS.split(p)
+        self.mass = blocks["mass"]
+        self.inertia = inertia_matrix(blocks["inertia"])
+        self.r_P = blocks["r_P"]
+        self.K_d = blocks["K_d"]
+        self.kappa = blocks["kappa"]
+        self.kappa_f = blocks["kappa_f"]
+        self.I_P = blocks["I_P"]
+        self.gravity = blocks["gravity"]
+        self.tau_mot = blocks["tau_mot"]
 
 
 def _check_drag_law(drag_law: str) -> None:
@@ -174,7 +237,9 @@ def _c_frame_rhs(
     x: ca.SX, f_P: ca.SX, par: Params, R_CB: ca.SX, omega_bar: ca.SX, drag_law: str
 ) -> ca.SX:
     """Twelve-state dynamics (4.21), (4.23), (4.31), (4.2) in the C- and L-frames."""
-    s, v, eul, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    blocks = STATE_BLOCKS.split(x)
+    s, v, w = blocks["s"], blocks["v"], blocks["omega"]
+    eul = ca.vertcat(blocks["phi"], blocks["theta"], blocks["psi"])
     R_CL = euler_ypr_matrix(eul[0], eul[1], eul[2])
     n_P_C = ca.mtimes(R_CB, E_Z)
     g_C = ca.mtimes(R_CL, ca.vertcat(0, 0, -par.gravity))
@@ -198,7 +263,7 @@ def c_frame_dynamics(drag_law: str = "norm") -> ca.Function:
     ``x_dot``.
     """
     _check_drag_law(drag_law)
-    x = ca.SX.sym("x", 12)
+    x = ca.SX.sym("x", len(STATES))
     f_P = ca.SX.sym("f_P")
     p = ca.SX.sym("p", N_PARAMETERS)
     omega_bar_B = ca.SX.sym("omega_bar_B", 3)
@@ -218,6 +283,17 @@ INERTIAL_STATES: tuple[str, ...] = (
     "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "q_w", "q_x", "q_y", "q_z", "p_B", "q_B", "r_B",
     "f_P",
 )  # fmt: skip
+#: The inertial state by name and by block (``s``, ``v``, ``q``, ``omega`` = omega_BE^B,
+#: ``f_P``).
+INERTIAL_LAYOUT = Layout.from_names(INERTIAL_STATES)
+INERTIAL_BLOCKS = grouped_layout(
+    INERTIAL_STATES,
+    s=("s_x", "s_y", "s_z"),
+    v=("v_x", "v_y", "v_z"),
+    q=("q_w", "q_x", "q_y", "q_z"),
+    omega=("p_B", "q_B", "r_B"),
+)
+N_INERTIAL = INERTIAL_LAYOUT.size
 
 
 @cache
@@ -230,11 +306,12 @@ def inertial_dynamics(drag_law: str = "norm") -> ca.Function:
     that pulls its norm back to one, so integration drift does not accumulate.
     """
     _check_drag_law(drag_law)
-    x = ca.SX.sym("x", 14)
+    x = ca.SX.sym("x", N_INERTIAL)
     f_com = ca.SX.sym("f_com")
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
-    v, q, w_B, f_P = x[3:6], x[6:10], x[10:13], x[13]
+    blocks = INERTIAL_BLOCKS.split(x)
+    v, q, w_B, f_P = blocks["v"], blocks["q"], blocks["omega"], blocks["f_P"]
     R_EB = quaternion_to_rotation(q)
     a = ca.mtimes(R_EB, E_Z) * f_P / par.mass + ca.vertcat(0, 0, -par.gravity)
     q_dot = quaternion_rate(q, w_B) + (1 - ca.dot(q, q)) * q
@@ -281,9 +358,10 @@ def linearization(drag_law: str = "norm") -> ca.Function:
     n_P_C = ca.mtimes(R_CB, E_Z)
     v_y = -f_bar * n_P_C[0] / (omega_bar * par.mass)  # (4.25)
     s_x = v_y / omega_bar  # (4.26)
-    x_bar = ca.vertcat(s_x, 0, 0, 0, v_y, 0, 0, 0, 0, 0, 0, omega_bar)
+    equilibrium = {"s_x": s_x, "v_y": v_y, "r": omega_bar}  # (4.27), zero elsewhere
+    x_bar = ca.vertcat(*(equilibrium.get(name, 0) for name in STATES))
 
-    x = ca.SX.sym("x", 12)
+    x = ca.SX.sym("x", len(STATES))
     f_P = ca.SX.sym("f_P")
     f_com = ca.SX.sym("f_com")
     rhs = _c_frame_rhs(x, f_P, par, R_CB, omega_bar, drag_law)
@@ -291,10 +369,10 @@ def linearization(drag_law: str = "norm") -> ca.Function:
     point = (ca.vertcat(x, f_P, f_com), ca.vertcat(x_bar, f_bar, f_bar))
     A = ca.substitute(ca.jacobian(rhs, x), *point)
     B = ca.substitute(ca.jacobian(rhs, f_P), *point)
-    keep = [i for i in range(12) if i != YAW_INDEX]
+    keep = [i for i in range(len(STATES)) if i != YAW_INDEX]
     A11 = A[keep, keep]
     B1 = B[keep, 0]
-    keep_c = [*keep, 12]
+    keep_c = [C_FRAME_LAYOUT.index(name) for name in REDUCED_STATES]  # order (4.58)
     A_c = ca.substitute(ca.jacobian(rhs_motor, ca.vertcat(x, f_P)), *point)[keep_c, keep_c]
     B_c = ca.substitute(ca.jacobian(rhs_motor, f_com), *point)[keep_c, 0]
     outputs = {
@@ -308,8 +386,8 @@ def linearization(drag_law: str = "norm") -> ca.Function:
         "B1": B1,
         "A_c": A_c,
         "B_c": B_c,
-        "A_S": A[9:12, 9:12],
-        "B_S": B[9:12, 0],
+        "A_S": A[STATE_BLOCKS["omega"], STATE_BLOCKS["omega"]],
+        "B_S": B[STATE_BLOCKS["omega"], 0],
     }
     return ca.Function(
         "monospinner_linearization",

@@ -49,7 +49,7 @@ def test_filter_without_model_error_loses_the_throw(reference):
 
 
 def test_euler_123_of_hover_is_constant_tilt(design):
-    from omnispin.toolbox.monospinner.simulation import hover_state
+    from omnispin.toolbox.monospinner.frames import hover_state
 
     angles = fl.euler_123(hover_state(design)[None])[0]
     n_P_tilt = np.arccos(design.lin.n_P_C[2])

@@ -1,8 +1,17 @@
 import numpy as np
 import pytest
-from omnispin.symbolic.monospinner import inertial_dynamics
-from omnispin.toolbox.monospinner import simulation as sim
+from omnispin.symbolic.monospinner import INERTIAL_BLOCKS, inertial_dynamics
+from omnispin.symbolic.monospinner_loop import NOISE_BLOCKS, plant_step
+from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
 from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.frames import from_c_frame, hover_state, to_c_frame
+from omnispin.toolbox.monospinner.robustness import monte_carlo, perturbed_vehicles
+from omnispin.toolbox.monospinner.noise import (
+    noise_samples,
+    noise_sequence,
+    vehicle_keys,
+)
+from omnispin.toolbox.params import ParameterError
 from scipy.integrate import solve_ivp
 
 
@@ -12,28 +21,31 @@ def design(reference):
 
 
 def test_hover_without_noise_stays_within_1mm(design, reference):
-    x0 = sim.hover_state(design)
-    tr = sim.simulate_closed_loop(design, reference.vector(), x0, 10.0, noise=False)
+    x0 = hover_state(design)
+    tr = simulate_batch(design, reference, x0, SimulationConfig(duration=10.0, noise=False))
     assert tr.alive[0]
     # The ideal hover: the centre of mass circles about the vertical at omega_bar.
     angle = design.lin.omega_bar * tr.t
     c, s = np.cos(angle), np.sin(angle)
     ideal = np.stack([c * x0[0] - s * x0[1], s * x0[0] + c * x0[1], np.full_like(c, x0[2])], 1)
-    assert np.max(np.linalg.norm(tr.plant[:, 0, 0:3] - ideal, axis=1)) < 1e-3
+    position = tr.plant[:, 0, INERTIAL_BLOCKS["s"]]
+    assert np.max(np.linalg.norm(position - ideal, axis=1)) < 1e-3
 
 
 def test_compiled_kernel_matches_casadi_and_batching(design, reference):
     rng = np.random.default_rng(4)
-    p = sim.perturbed_vehicles(reference, 5, 0.1, rng)
-    x0 = np.repeat(sim.hover_state(design)[:, None], 5, axis=1)
-    x0[0:3] += rng.normal(0.0, 0.2, (3, 5))
-    kwargs = dict(seed=11, reference=[(0.0, np.zeros(3)), (0.2, np.array([0.0, 0.5, 0.0]))])
-    batched = sim.simulate_closed_loop(design, p, x0, 0.4, **kwargs)
-    vm = sim.simulate_closed_loop(design, p, x0, 0.4, backend="casadi", **kwargs)
+    p = perturbed_vehicles(reference, 5, 0.1, rng)
+    x0 = np.repeat(hover_state(design)[:, None], 5, axis=1)
+    x0[INERTIAL_BLOCKS["s"]] += rng.normal(0.0, 0.2, (3, 5))
+    config = SimulationConfig(duration=0.4, seed=11)
+    reference_steps = [(0.0, np.zeros(3)), (0.2, np.array([0.0, 0.5, 0.0]))]
+    batched = simulate_batch(design, p, x0, config, reference=reference_steps)
+    vm = simulate_batch(design, p, x0, config.replace(backend="casadi"), reference=reference_steps)
     np.testing.assert_allclose(batched.plant, vm.plant, atol=1e-9)
     np.testing.assert_allclose(batched.estimate, vm.estimate, atol=1e-9)
     for i in (0, 3):
-        single = sim.simulate_closed_loop(design, p[:, i], x0[:, i], 0.4, vehicle_ids=[i], **kwargs)
+        single = simulate_batch(design, p[:, i], x0[:, i], config, reference=reference_steps,
+                                vehicle_ids=[i])  # fmt: skip
         np.testing.assert_array_equal(single.plant[:, 0], batched.plant[:, i])
 
 
@@ -41,13 +53,13 @@ def test_compiled_kernel_matches_casadi_and_batching(design, reference):
 def test_rk4_matches_solve_ivp_open_loop(design, reference, f_P0, atol):
     # f_P0 = 0: take-off from zero thrust, where w_P = sqrt(f_P / kappa_f) of (4.5) is not
     # smooth; the step must stay finite and RK4 loses its fourth order there.
-    x0 = sim.hover_state(design)
-    x0[10:13] *= 1.2
-    x0[13] = f_P0 * design.f_bar
+    x0 = hover_state(design)
+    x0[INERTIAL_BLOCKS["omega"]] *= 1.2
+    x0[INERTIAL_BLOCKS["f_P"]] = f_P0 * design.f_bar
     f = inertial_dynamics(reference.drag_law)
     p = reference.vector()
     f_com = 1.1 * design.f_bar
-    step = sim.plant_step(reference.drag_law)
+    step = plant_step(reference.drag_law)
     x = x0.copy()
     for _ in range(300):
         x = np.asarray(step(x, f_com, p, 1e-3)).ravel()
@@ -63,27 +75,42 @@ def test_converter_round_trip(design):
     y = np.append(design.lin.x_bar, design.f_bar)[:, None] + rng.normal(0, 0.3, (13, n))
     psi_L = rng.uniform(-3, 3, n)
     s_ref = rng.normal(0, 1, (3, n))
-    x = sim.from_c_frame(y, design.lin.R_CB, psi_L, s_ref)
-    np.testing.assert_allclose(np.linalg.norm(x[6:10], axis=0), 1.0, atol=1e-12)
-    np.testing.assert_allclose(sim.to_c_frame(x, design, psi_L, s_ref), y, atol=1e-10)
+    x = from_c_frame(y, design.lin.R_CB, psi_L, s_ref)
+    np.testing.assert_allclose(np.linalg.norm(x[INERTIAL_BLOCKS["q"]], axis=0), 1.0, atol=1e-12)
+    np.testing.assert_allclose(to_c_frame(x, design, psi_L, s_ref), y, atol=1e-10)
 
 
 def test_hover_state_is_equilibrium_in_c_frame(design):
-    y = sim.to_c_frame(sim.hover_state(design, psi_L=0.7), design, 0.7)
+    y = to_c_frame(hover_state(design, psi_L=0.7), design, 0.7)
     np.testing.assert_allclose(y.ravel(), np.append(design.lin.x_bar, design.f_bar), atol=1e-12)
 
 
-def test_noise_matches_numpy_mirror_statistics():
-    keys = sim.vehicle_keys(5, np.arange(4000))
-    w = sim.normals(keys, 3, "step")[5:10]
-    assert abs(w.mean()) < 0.02 and abs(w.std() - 1.0) < 0.02
-    assert np.all(sim.normals(keys, 3, "mocap")[5:] == 0.0)
+def test_noise_statistics_and_the_held_motion_capture_sample():
+    keys = vehicle_keys(5, np.arange(4000))
+    w = noise_samples(keys, 3, 20)
+    step_rows = slice(NOISE_BLOCKS["gyro"].start, NOISE_BLOCKS.size)
+    assert abs(w[step_rows].mean()) < 0.02 and abs(w[step_rows].std() - 1.0) < 0.02
+    mocap = slice(0, NOISE_BLOCKS["attitude"].stop)
+    # the 50 Hz motion-capture sample is held for 20 steps, the others change every step
+    assert np.array_equal(noise_samples(keys, 19, 20)[mocap], w[mocap])
+    assert not np.array_equal(noise_samples(keys, 20, 20)[mocap], w[mocap])
+    assert not np.any(noise_samples(keys, 4, 20)[step_rows] == w[step_rows])
+    # the per-step mocap samples of the white model are independent of the held ones
+    assert not np.array_equal(noise_samples(keys, 3, 1)[mocap], w[mocap])
+
+
+def test_noise_sequence_equals_the_samples_of_each_tick():
+    key = vehicle_keys(9, np.array([4]))
+    for div in (20, 1):
+        sequence = noise_sequence(int(key[0]), 33, 90, div)
+        each = np.array([noise_samples(key, t, div)[:, 0] for t in range(33, 123)])
+        np.testing.assert_array_equal(sequence, each)
 
 
 def test_monte_carlo_reproducible_with_seed(design, reference):
-    a = sim.monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=7)
-    b = sim.monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=7)
-    c = sim.monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=8)
+    a = monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=7)
+    b = monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=7)
+    c = monte_carlo(design, reference, n_vehicles=24, perturbation=0.05, duration=2.0, seed=8)
     assert a.failures == b.failures
     np.testing.assert_array_equal(a.final_distance, b.final_distance)
     assert not np.array_equal(a.final_distance, c.final_distance)
@@ -91,9 +118,28 @@ def test_monte_carlo_reproducible_with_seed(design, reference):
 
 
 def test_divergent_vehicle_is_a_failure_not_an_exception(design, reference):
-    x0 = sim.hover_state(design)
-    x0[10:13] = [40.0, -40.0, 0.0]  # thrown far outside the region of attraction
-    tr = sim.simulate_closed_loop(design, reference.vector(), x0, 5.0, noise=False,
-                                  divergence_distance=5.0)
+    x0 = hover_state(design)
+    x0[INERTIAL_BLOCKS["omega"]] = [40.0, -40.0, 0.0]  # thrown far outside the region of attraction
+    config = SimulationConfig(duration=5.0, noise=False, divergence_distance=5.0)
+    tr = simulate_batch(design, reference, x0, config)
     assert not tr.alive[0]
     assert np.all(np.isfinite(tr.plant))
+    assert np.isnan(tr.f_com[-1, 0])
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"duration": 0.0}, "config.duration"),
+        ({"seed": -1}, "config.seed"),
+        ({"mocap": "pink"}, "config.mocap"),
+        ({"record_every": -0.1}, "config.record_every"),
+        ({"backend": "gpu"}, "config.backend"),
+        ({"divergence_rate": float("nan")}, "config.divergence_rate"),
+    ],
+)
+def test_simulation_config_names_the_bad_field(change, field):
+    with pytest.raises(ParameterError, match=field):
+        SimulationConfig(**change)
+    with pytest.raises(ParameterError, match=field):
+        SimulationConfig().replace(**change)

@@ -7,8 +7,13 @@ from typing import Any
 
 import numpy as np
 from omnispin.symbolic.monospinner import inertial_dynamics
-from omnispin.toolbox.monospinner import simulation as sim
-from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.symbolic.monospinner_loop import NOISE_BLOCKS
+from omnispin.toolbox.monospinner.blocks import controller_parameters, kalman_parameters
+from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, compiled_loop
+from omnispin.toolbox.monospinner.control import N_STATES, design_controller
+from omnispin.toolbox.monospinner.frames import hover_state
+from omnispin.toolbox.monospinner.robustness import monte_carlo, monte_carlo_many
+from omnispin.toolbox.monospinner.noise import mocap_divider
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.integrate import solve_ivp
 
@@ -21,27 +26,35 @@ TARGET_RATIO = 50.0
 def _baseline(design, params: MonospinnerParams, duration: float, n_vehicles: int) -> float:
     """Seconds per vehicle-second of a straightforward per-vehicle ``solve_ivp`` closed loop.
 
-    The same discrete controller and filter (4.44)-(4.50) run at the control rate; between
-    control steps the plant (4.1)-(4.8), (4.42) is integrated by ``solve_ivp`` (RK45) with the
-    command held. Noise is drawn with NumPy.
+    The same discrete controller and filter (4.44)-(4.50) run at the control rate (the step
+    Function evaluated by CasADi's virtual machine); between control steps the plant
+    (4.1)-(4.8), (4.42) is integrated by ``solve_ivp`` (RK45) with the command held. Noise is
+    drawn with NumPy.
     """
     f = inertial_dynamics(params.drag_law)
-    c = sim.controller_vector(design)
-    step = sim.closed_loop_step(params.drag_law)
-    rng = np.random.default_rng(0)
+    loop = compiled_loop(params.drag_law, mocap_divider("hold", design.noise.rate_ratio))
+    layout, record = loop.step.state, loop.step.record
+    step = loop.step.function
+    config = SimulationConfig(duration=duration)
     p = params.vector()
+    flight = loop.flight_parameters(
+        design, p[None, :], kalman_parameters(design), controller_parameters(design), config
+    )[0]
+    state0 = loop.initial_state(hover_state(design), np.zeros(N_STATES), np.zeros(1), 1)[0]
+    rng = np.random.default_rng(0)
     start = time.perf_counter()
     for _ in range(n_vehicles):
-        state = sim.initial_loop_state(sim.hover_state(design))[0]
-        for _ in range(int(round(duration / design.dt))):
-            w = rng.standard_normal(sim.N_NOISE)
-            nxt, f_com = step(state, p, c, np.zeros(3), w)
-            f_com = float(f_com)
+        state = state0.copy()
+        for _ in range(config.ticks(design.dt)):
+            w = rng.standard_normal(NOISE_BLOCKS.size)
+            nxt, y, _ = (np.asarray(a).ravel() for a in step(state, flight, w, 0.0))
+            f_com = float(y[record["f_com"]][0])
             plant = solve_ivp(
-                lambda t, y, u=f_com: np.asarray(f(y, u, p)).ravel(),
-                (0.0, design.dt), state[:14], rtol=1e-6, atol=1e-9,
-            ).y[:, -1]
-            state = np.concatenate([plant, np.asarray(nxt).ravel()[14:]])
+                lambda t, x, u=f_com: np.asarray(f(x, u, p)).ravel(),
+                (0.0, design.dt), state[layout["plant"]], rtol=1e-6, atol=1e-9,
+            ).y[:, -1]  # fmt: skip
+            state = nxt
+            state[layout["plant"]] = plant
     return (time.perf_counter() - start) / (n_vehicles * duration)
 
 
@@ -56,11 +69,11 @@ def bench_monte_carlo(quick: bool = False) -> dict[str, Any]:
     params = MonospinnerParams.reference()
     design = design_controller(params)
     n_designs, n_vehicles, duration, repeats = (5, 200, 2.0, 3) if quick else (100, 200, 10.0, 3)
-    sim.monte_carlo(design, params, 8, duration=0.1)  # compile the kernel outside the timing
+    monte_carlo(design, params, 8, duration=0.1)  # compile the kernel outside the timing
     times = []
     for r in range(repeats):
         start = time.perf_counter()
-        sim.monte_carlo_many(
+        monte_carlo_many(
             [design] * n_designs, [params] * n_designs, n_vehicles, duration=duration,
             seeds=[1000 * r + k for k in range(n_designs)], progress=not quick,
         )

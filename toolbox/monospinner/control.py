@@ -75,6 +75,8 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from omnispin.symbolic.monospinner import REDUCED_BLOCKS, REDUCED_LAYOUT, REDUCED_STATES
+from omnispin.symbolic.monospinner_loop import MEASURED_STATES as MEASURED_STATE_NAMES
 from omnispin.toolbox.controllability import PBHResult, pbh_test
 from omnispin.toolbox.monospinner.analysis import Analysis, Linearization, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
@@ -85,14 +87,12 @@ from scipy.special import log_ndtr
 #: Hover at about 75 % of the maximum thrust (section 5.2): default ``f_max = f_bar / 0.75``.
 HOVER_THRUST_FRACTION = 0.75
 
-#: Number of states of the motor-augmented reduced system (4.43), order (4.58).
-N_STATES = 12
-#: Names of the states (4.58).
-STATE_NAMES: tuple[str, ...] = (
-    "s_x", "s_y", "s_z", "v_x", "v_y", "v_z", "phi", "theta", "p", "q", "r", "f_P",
-)  # fmt: skip
+#: Names of the states of the motor-augmented reduced system (4.43), order (4.58).
+STATE_NAMES: tuple[str, ...] = REDUCED_STATES
+#: Number of states of the motor-augmented reduced system (4.43).
+N_STATES = len(STATE_NAMES)
 #: Indices of the measured states (4.48): all but the velocities.
-MEASURED_STATES: tuple[int, ...] = (0, 1, 2, 6, 7, 8, 9, 10, 11)
+MEASURED_STATES: tuple[int, ...] = tuple(REDUCED_LAYOUT.index(n) for n in MEASURED_STATE_NAMES)
 
 
 @dataclass(frozen=True)
@@ -331,8 +331,8 @@ def filter_process_covariance(B_d: np.ndarray, noise: NoiseModel) -> np.ndarray:
     """
     B_d = np.asarray(B_d)
     model = np.zeros(N_STATES)
-    model[6:8] = noise.model_error_attitude**2
-    model[8:11] = noise.model_error_rates**2
+    model[REDUCED_LAYOUT["phi"]] = model[REDUCED_LAYOUT["theta"]] = noise.model_error_attitude**2
+    model[REDUCED_BLOCKS["omega"]] = noise.model_error_rates**2
     return noise.actuator_std_N**2 * (B_d @ np.swapaxes(B_d, -1, -2)) + np.diag(model) * noise.dt
 
 
@@ -577,3 +577,30 @@ def saturation_probability(design: ControllerDesign) -> SaturationResult:
         log10_probability=float(log10_total),
         state_covariance=P_x,
     )
+
+
+def integral_gains(design: ControllerDesign, weight: float = 1.0) -> tuple[np.ndarray, float]:
+    """LQR with an integral of the C-frame height, for the height offset of Fig. 4.8.
+
+    The motor-augmented model (4.46) is extended with ``xi[k+1] = xi[k] + dt s_z^C[k]`` and
+    the discrete LQR is solved with the costs of the design plus ``weight`` [m^-2 s^-3] on
+    ``xi``. At hover the C-frame's z-axis ``n_a`` is vertical, so ``xi`` integrates the height
+    error.
+
+    Returns
+    -------
+    (gain, integral_gain)
+        ``u = -gain x_hat - integral_gain xi`` (12 entries and a scalar).
+    """
+    n, dt = N_STATES, design.dt
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n] = design.A_d
+    A[n, REDUCED_LAYOUT.index("s_z")] = dt
+    A[n, n] = 1.0
+    B = np.vstack([design.B_d.reshape(n, 1), [[0.0]]])
+    Q = np.zeros((n + 1, n + 1))
+    Q[:n, :n] = design.costs.Q() * dt
+    Q[n, n] = weight * dt
+    K, _, _ = control.dlqr(A, B, Q, design.costs.R() * dt)
+    K = np.asarray(K)
+    return K[0, :n], float(K[0, n])

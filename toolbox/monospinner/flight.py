@@ -12,31 +12,38 @@
 The plant may differ from the vehicle the controller was designed for (``plant=``); the
 thesis's Fig. 4.8 shows a steady height offset caused by such a discrepancy between the
 expected and the true hover solution, which an integral term on the height removes
-(:func:`integral_controller`).
+(:meth:`omnispin.toolbox.monospinner.blocks.LQRController.with_integral`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
-import casadi as ca
-import control
 import numpy as np
-from omnispin.symbolic.monospinner import N_PARAMETERS, Params, drag_torque
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.monospinner import (
+    C_FRAME_BLOCKS,
+    C_FRAME_LAYOUT,
+    INERTIAL_BLOCKS,
+    INERTIAL_LAYOUT,
+    N_INERTIAL,
+    REDUCED_BLOCKS,
+)
+from omnispin.symbolic.monospinner_loop import platform_rhs
+from omnispin.toolbox.monospinner.blocks import LQRController, NumericFunction
+from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, Trajectories, simulate_batch
 from omnispin.toolbox.monospinner.control import ControllerDesign
-from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.simulation import (
-    Trajectories,
-    controller_vector,
+from omnispin.toolbox.monospinner.frames import (
     from_c_frame,
     hover_state,
     reduced_deviation,
-    simulate_closed_loop,
     to_c_frame,
 )
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.spatial.transform import Rotation
 
+#: State of the platform phase: spin rate about ``n_a``, thrust and the angle turned.
+_PLATFORM = Layout("Omega", "f_P", "angle")
 #: Thesis's Fig. 4.8 timing: the reference steps in y at 15 s.
 STEP_TIME = 15.0
 #: Recovery criteria over the last second of a flight: position error, roll/pitch of
@@ -44,51 +51,6 @@ STEP_TIME = 15.0
 RECOVERY_POSITION_M = 0.25
 RECOVERY_TILT_RAD = 0.1
 RECOVERY_RATE_FRACTION = 0.1
-
-
-def integral_controller(design: ControllerDesign, weight: float = 1.0) -> tuple[np.ndarray, float]:
-    """LQR with an integral of the C-frame height, for the height offset of Fig. 4.8.
-
-    The motor-augmented model (4.46) is extended with ``xi[k+1] = xi[k] + dt s_z^C[k]`` and
-    the discrete LQR is solved with the costs of the design plus ``weight`` [m^-2 s^-3] on
-    ``xi``. At hover the C-frame's z-axis ``n_a`` is vertical, so ``xi`` integrates the height
-    error.
-
-    Returns
-    -------
-    (gain, integral_gain)
-        ``u = -gain x_hat - integral_gain xi`` (1x12 and scalar).
-    """
-    n, dt = 12, design.dt
-    A = np.zeros((n + 1, n + 1))
-    A[:n, :n] = design.A_d
-    A[n, 2] = dt
-    A[n, n] = 1.0
-    B = np.vstack([design.B_d.reshape(n, 1), [[0.0]]])
-    Q = np.zeros((n + 1, n + 1))
-    Q[:n, :n] = design.costs.Q() * dt
-    Q[n, n] = weight * dt
-    K, _, _ = control.dlqr(A, B, Q, design.costs.R() * dt)
-    K = np.asarray(K)
-    return K[0, :n], float(K[0, n])
-
-
-@cache
-def _platform_rhs(drag_law: str) -> ca.Function:
-    """``(Omega, f_P, f_com, p, n_a^B) -> (Omega_dot, f_P_dot)`` on the platform."""
-    omega = ca.SX.sym("Omega")
-    f_P = ca.SX.sym("f_P")
-    f_com = ca.SX.sym("f_com")
-    p = ca.SX.sym("p", N_PARAMETERS)
-    n_a = ca.SX.sym("n_a", 3)
-    par = Params(p)
-    e_z = ca.DM([0.0, 0.0, 1.0])
-    w_B = omega * n_a
-    # The gyroscopic terms of (4.2) have no component along n_a when omega is parallel to it.
-    torque = ca.cross(par.r_P, e_z) * f_P + e_z * par.kappa * f_P + drag_torque(w_B, par, drag_law)
-    inertia_a = ca.mtimes([n_a.T, par.inertia, n_a])
-    rhs = ca.vertcat(ca.dot(n_a, torque) / inertia_a, (f_com - f_P) / par.tau_mot)
-    return ca.Function("platform_rhs", [omega, f_P, f_com, p, n_a], [rhs])
 
 
 @dataclass(frozen=True)
@@ -122,20 +84,24 @@ def platform_phase(
     """
     lin = design.lin
     dt = design.dt
-    n_a = lin.R_CB[2]
+    n_a = lin.R_CB[2]  # the C-frame's z-axis in B (4.13)
     p = plant.vector()
-    rhs = _platform_rhs(plant.drag_law)
+    rhs = NumericFunction(platform_rhs(plant.drag_law))
     x0 = hover_state(design)
-    R0 = Rotation.from_quat(np.r_[x0[7:10], x0[6]])
+    q0 = x0[INERTIAL_BLOCKS["q"]]
+    R0 = Rotation.from_quat(np.r_[q0[1:], q0[0]])  # (w, x, y, z) -> (x, y, z, w)
     stride = int(round(record_every / dt))
 
     def command(t: float) -> float:
         return design.f_bar * float(np.clip((t - ramp[0]) / (ramp[1] - ramp[0]), 0.0, 1.0))
 
-    def f(state: np.ndarray, u: float) -> np.ndarray:
-        return np.append(np.asarray(rhs(state[0], state[1], u, p, n_a)).ravel(), state[0])
+    spin, thrust, angle = (_PLATFORM.index(name) for name in _PLATFORM.names)
 
-    state = np.zeros(3)  # Omega, f_P, angle about n_a
+    def f(state: np.ndarray, u: float) -> np.ndarray:
+        (x_dot,) = rhs(state[spin], state[thrust], u, p, n_a)
+        return np.append(x_dot, state[spin])  # (Omega_dot, f_P_dot, angle_dot = Omega)
+
+    state = np.zeros(_PLATFORM.size)
     rows = [(0.0, 0.0, 0.0, 0.0, 0.0)]
     k = 0
     release = max_time
@@ -148,20 +114,20 @@ def platform_phase(
         state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         k += 1
         if k % stride == 0:
-            rows.append((k * dt, state[0], state[1], u, state[2]))
-            if k * dt >= ramp[1] and abs(state[0] - lin.omega_bar) < tolerance * lin.omega_bar:
+            rows.append((k * dt, state[spin], state[thrust], u, state[angle]))
+            close = abs(state[spin] - lin.omega_bar) < tolerance * lin.omega_bar
+            if k * dt >= ramp[1] and close:
                 release = k * dt
                 break
-    arr = np.array(rows)
-    t, spin, thrust, f_com, angles = arr.T
+    t, spin_rate, f_P, f_com, angles = np.array(rows).T
     attitude = Rotation.from_euler("z", angles[:, None]) * R0
     quat = attitude.as_quat()[:, [3, 0, 1, 2]]
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
-    states = np.zeros((t.size, 14))
-    states[:, 6:10] = quat
-    states[:, 10:13] = spin[:, None] * n_a[None, :]
-    states[:, 13] = thrust
-    return PlatformPhase(t, spin, thrust, f_com, states, float(release))
+    states = np.zeros((t.size, N_INERTIAL))
+    states[:, INERTIAL_BLOCKS["q"]] = quat
+    states[:, INERTIAL_BLOCKS["omega"]] = spin_rate[:, None] * n_a[None, :]
+    states[:, INERTIAL_BLOCKS["f_P"]] = f_P[:, None]
+    return PlatformPhase(t, spin_rate, f_P, f_com, states, float(release))
 
 
 @dataclass(frozen=True)
@@ -200,9 +166,9 @@ def assess(flight: Trajectories, design: ControllerDesign, window: float = 1.0) 
     y = to_c_frame(x, design, psi_L, s_ref)
     dev = reduced_deviation(y, design)
     # The centre of the hover circle: the reference plus the C-frame offset s_bar^C.
-    centre_error = np.linalg.norm(dev[0:3], axis=0)
-    tilt = np.max(np.abs(dev[6:8]))
-    rates = np.max(np.linalg.norm(dev[8:11], axis=0)) / design.lin.omega_bar
+    centre_error = np.linalg.norm(dev[REDUCED_BLOCKS["s"]], axis=0)
+    tilt = max(np.max(np.abs(dev[REDUCED_BLOCKS[name]])) for name in ("phi", "theta"))
+    rates = np.max(np.linalg.norm(dev[REDUCED_BLOCKS["omega"]], axis=0)) / design.lin.omega_bar
     error = float(np.mean(centre_error))
     recovered = bool(
         flight.alive[0]
@@ -211,7 +177,8 @@ def assess(flight: Trajectories, design: ControllerDesign, window: float = 1.0) 
         and tilt < RECOVERY_TILT_RAD
         and rates < RECOVERY_RATE_FRACTION
     )
-    height = float(np.mean(x[2] - s_ref[2]))
+    z = INERTIAL_LAYOUT.index("s_z")
+    height = float(np.mean(x[z] - s_ref[2]))
     return FlightResult(flight, recovered, error, height)
 
 
@@ -241,7 +208,7 @@ def takeoff(
         End of the simulation [s].
     integral_weight
         ``None`` for the LQR (4.44); otherwise the weight of the height integral
-        (:func:`integral_controller`).
+        (:func:`omnispin.toolbox.monospinner.control.integral_gains`).
     seed, noise
         Noise of (4.47), (4.50).
     """
@@ -251,23 +218,22 @@ def takeoff(
     psi0 = design.lin.omega_bar * t_on
     s_ref0 = np.array([0.0, 0.0, height])
     x_hat0 = reduced_deviation(to_c_frame(x0, design, psi0, s_ref0), design)
-    gain, k_i = (None, 0.0) if integral_weight is None else integral_controller(
-        design, integral_weight
+    controller = (
+        LQRController(design)
+        if integral_weight is None
+        else LQRController.with_integral(design, integral_weight)
     )
-    c = controller_vector(design, noise=noise, gain=gain, integral_gain=k_i)
-    tick0 = int(round(t_on / design.dt))
-    flight = simulate_closed_loop(
-        c,
-        plant.vector(),
+    config = SimulationConfig(
+        duration=end_time - t_on, seed=seed, noise=noise, tick0=int(round(t_on / design.dt))
+    )
+    flight = simulate_batch(
+        design,
+        plant,
         x0,
-        end_time - t_on,
-        seed,
+        config,
         x_hat0=x_hat0,
+        controller=controller,
         reference=[(t_on, s_ref0), (STEP_TIME, s_ref0 + np.array([0.0, step, 0.0]))],
-        tick0=tick0,
-        drag_law=plant.drag_law,
-        dt=design.dt,
-        mocap_div=int(round(design.noise.rate_ratio)),
     )
     result = assess(flight, design)
     return FlightResult(
@@ -290,8 +256,8 @@ def hand_launch_state(
     """
     lin = design.lin
     y = np.append(lin.x_bar, design.f_bar)
-    y[6], y[7], y[8] = roll, pitch, 0.0
-    y[9:12] += lin.R_CB @ np.asarray(rate_deviation, dtype=float)
+    y[C_FRAME_LAYOUT["phi"]], y[C_FRAME_LAYOUT["theta"]], y[C_FRAME_LAYOUT["psi"]] = roll, pitch, 0
+    y[C_FRAME_BLOCKS["omega"]] += lin.R_CB @ np.asarray(rate_deviation, dtype=float)
     return from_c_frame(y, lin.R_CB, 0.0, s_ref)[:, 0]
 
 
@@ -318,17 +284,8 @@ def hand_launch(
     tilt = np.radians(tilt_deg)
     x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
-    flight = simulate_closed_loop(
-        design,
-        plant.vector(),
-        x0,
-        duration,
-        seed,
-        noise=noise,
-        x_hat0=x_hat0,
-        reference=[(0.0, s_ref)],
-        drag_law=plant.drag_law,
-    )
+    config = SimulationConfig(duration=duration, seed=seed, noise=noise)
+    flight = simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)])
     return assess(flight, design)
 
 
@@ -338,7 +295,7 @@ def euler_123(plant_states: np.ndarray) -> np.ndarray:
     ``R^EB = R_x(roll) R_y(pitch) R_z(yaw)`` with active elementary rotations, the angles
     Figs. 4.8 and 4.9 plot.
     """
-    q = np.asarray(plant_states)[..., 6:10]
+    q = np.asarray(plant_states)[..., INERTIAL_BLOCKS["q"]]
     shape = q.shape[:-1]
-    quat = q.reshape(-1, 4)[:, [1, 2, 3, 0]]
+    quat = q.reshape(-1, 4)[:, [1, 2, 3, 0]]  # (w, x, y, z) -> (x, y, z, w)
     return Rotation.from_quat(quat).as_euler("XYZ").reshape(*shape, 3)

@@ -3,11 +3,10 @@
 Initial deviations from the hover equilibrium (4.27) are sampled -- body-rate deviation
 magnitude (a fraction of ``|omega_bar|``) and a direction uniform on the sphere, roll and pitch
 of ``R^CL`` (4.17) -- and each throw is flown in one batched nonlinear closed-loop simulation
-(:mod:`omnispin.toolbox.monospinner.simulation`) with noise. A throw recovers by the criteria of
-:func:`omnispin.toolbox.monospinner.flight.assess`. Binning the outcomes over the body-rate
-deviation
-and the tilt ``arccos(cos(roll) cos(pitch))`` gives the recovery probability map a user reads
-to predict whether a throw will succeed.
+(:func:`omnispin.toolbox.monospinner.closed_loop.simulate_batch`) with noise. A throw
+recovers by the criteria of :func:`omnispin.toolbox.monospinner.flight.assess`. Binning the
+outcomes over the body-rate deviation and the tilt ``arccos(cos(roll) cos(pitch))`` gives the
+recovery probability map a user reads to predict whether a throw will succeed.
 """
 
 from __future__ import annotations
@@ -15,19 +14,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, REDUCED_LAYOUT
+from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
 from omnispin.toolbox.monospinner.control import ControllerDesign
 from omnispin.toolbox.monospinner.flight import (
     RECOVERY_POSITION_M,
     RECOVERY_RATE_FRACTION,
     RECOVERY_TILT_RAD,
 )
+from omnispin.toolbox.monospinner.frames import from_c_frame, reduced_deviation, to_c_frame
 from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.simulation import (
-    from_c_frame,
-    reduced_deviation,
-    simulate_closed_loop,
-    to_c_frame,
-)
 
 
 @dataclass(frozen=True)
@@ -113,21 +109,23 @@ def region_of_attraction(
     roll, pitch = np.radians(rng.uniform(-max_angle_deg, max_angle_deg, (2, n_samples)))
     s_ref = np.array([0.0, 0.0, 1.5])
     y = np.repeat(np.append(lin.x_bar, design.f_bar)[:, None], n_samples, axis=1)
-    y[6], y[7], y[8] = roll, pitch, 0.0
-    y[9:12] += frac * lin.omega_bar * direction
+    y[C_FRAME_BLOCKS["phi"]], y[C_FRAME_BLOCKS["theta"]], y[C_FRAME_BLOCKS["psi"]] = roll, pitch, 0
+    y[C_FRAME_BLOCKS["omega"]] += frac * lin.omega_bar * direction
     x0 = from_c_frame(y, lin.R_CB, 0.0, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
-    flight = simulate_closed_loop(
-        design, plant.vector(), x0, duration, seed, noise=noise, x_hat0=x_hat0,
-        reference=[(0.0, s_ref)], drag_law=plant.drag_law, record_every=0.1,
-    )  # fmt: skip
+    config = SimulationConfig(duration=duration, seed=seed, noise=noise, record_every=0.1)
+    flight = simulate_batch(
+        design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)]
+    )
     last = flight.t >= flight.t[-1] - 1.0 + 1e-9
     ok = flight.alive.copy()
+    tilt = [REDUCED_LAYOUT.index("phi"), REDUCED_LAYOUT.index("theta")]
     for k in np.flatnonzero(last):
         dev = reduced_deviation(to_c_frame(flight.plant[k].T, design, 0.0, s_ref), design)
-        ok &= np.linalg.norm(dev[0:3], axis=0) < RECOVERY_POSITION_M
-        ok &= np.max(np.abs(dev[6:8]), axis=0) < RECOVERY_TILT_RAD
-        ok &= np.linalg.norm(dev[8:11], axis=0) < RECOVERY_RATE_FRACTION * lin.omega_bar
+        ok &= np.linalg.norm(dev[REDUCED_BLOCKS["s"]], axis=0) < RECOVERY_POSITION_M
+        ok &= np.max(np.abs(dev[tilt]), axis=0) < RECOVERY_TILT_RAD
+        ok &= (np.linalg.norm(dev[REDUCED_BLOCKS["omega"]], axis=0)
+               < RECOVERY_RATE_FRACTION * lin.omega_bar)  # fmt: skip
     tilt_deg = np.degrees(np.arccos(np.cos(roll) * np.cos(pitch)))
     rate_edges = np.linspace(0.0, max_rate_fraction, bins[0] + 1)
     tilt_edges = np.linspace(0.0, float(np.degrees(np.arccos(np.cos(np.radians(max_angle_deg))

@@ -1,0 +1,456 @@
+"""The Monospinner's closed loop as CasADi blocks and one control step (Part A, (4.42)-(4.50)).
+
+Builders of CasADi Functions, each cached per drag law:
+
+* :func:`c_frame_state` -- inertial state to the C/L-frame state (4.32), with ``f_P``;
+* :func:`plant_step` -- one RK4 step of the nonlinear model (4.1)-(4.8), (4.42);
+* :func:`platform_rhs` -- the vehicle on the rotating platform of the take-off (section 7.1);
+* the loop's blocks, in the explicit-state form ``(signals..., state, params) -> (outputs...,
+  state_next)`` of :mod:`omnispin.toolbox.loop`: :func:`measurement` (4.47)-(4.48),
+  :func:`kalman_filter` (4.49), :func:`lqr_control` (4.44) with the optional height
+  integral, :func:`thrust_plant` (command noise and saturation (4.45), (4.50), motor lag and
+  rigid body);
+* :func:`closed_loop_step` -- the blocks composed into the step ``(x, p, w, k) -> (x_next, y,
+  ok)`` of :class:`omnispin.solvers.batch.BatchStep`.
+
+Every vector is laid out by name (:class:`omnispin.symbolic.layout.Layout`); the signals of the
+loop are documented in ``docs/monospinner-simulation.md``.
+
+Examples
+--------
+>>> step = closed_loop_step()
+>>> step.state
+Layout(plant:14, estimator:12, u_prev:1, controller:1)
+>>> step.function.name()
+'monospinner_closed_loop_step'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.monospinner import (
+    C_FRAME_LAYOUT,
+    INERTIAL_BLOCKS,
+    N_INERTIAL,
+    N_PARAMETERS,
+    REDUCED_LAYOUT,
+    REDUCED_STATES,
+    Params,
+    drag_torque,
+    grouped_layout,
+    inertial_dynamics,
+)
+from omnispin.symbolic.rotations import quaternion_to_rotation
+
+__all__ = [
+    "ClosedLoopStep",
+    "CONTROLLER_PARAMETERS",
+    "ESTIMATOR_PARAMETERS",
+    "INTEGRAL_CLIP",
+    "MEASURED_STATES",
+    "MEASUREMENT_BLOCKS",
+    "NOISE_BLOCKS",
+    "NOISE_CHANNELS",
+    "PLANT_PARAMETERS",
+    "SENSOR_NOISE",
+    "SENSOR_NOISE_STD",
+    "SENSOR_PARAMETERS",
+    "c_frame_state",
+    "closed_loop_step",
+    "health",
+    "kalman_filter",
+    "lqr_control",
+    "measurement",
+    "plant_step",
+    "platform_rhs",
+    "rk4",
+    "thrust_plant",
+]
+
+#: Measured states (4.48): every state of (4.58) but the velocities.
+MEASURED_STATES: tuple[str, ...] = tuple(n for n in REDUCED_STATES if not n.startswith("v_"))
+#: The estimator's input: the measurement ``z`` (deviations from the equilibrium, order
+#: (4.48)) and the thrust command deviation ``u_prev`` the controller sent at the step before.
+MEASUREMENT_BLOCKS = grouped_layout((*MEASURED_STATES, "u_prev"), z=MEASURED_STATES)
+#: Standard normal samples of one control step: motion capture (position, roll/pitch of
+#: ``R^CL``), gyro, motor-force estimate and actuator, in the order the loop draws them.
+NOISE_CHANNELS: tuple[str, ...] = (
+    "position_x", "position_y", "position_z", "roll", "pitch",
+    "gyro_p", "gyro_q", "gyro_r", "motor_force", "actuator",
+)  # fmt: skip
+NOISE_BLOCKS = grouped_layout(
+    NOISE_CHANNELS,
+    position=("position_x", "position_y", "position_z"),
+    attitude=("roll", "pitch"),
+    gyro=("gyro_p", "gyro_q", "gyro_r"),
+)
+#: The sensor channels of :data:`NOISE_BLOCKS` (all but the actuator), input of
+#: :func:`measurement`, and their standard deviations per sample.
+SENSOR_NOISE = grouped_layout(
+    NOISE_CHANNELS[: NOISE_BLOCKS["actuator"].start],
+    position=("position_x", "position_y", "position_z"),
+    attitude=("roll", "pitch"),
+    gyro=("gyro_p", "gyro_q", "gyro_r"),
+)
+SENSOR_NOISE_STD = Layout.from_names(SENSOR_NOISE.names)
+#: Parameters of :func:`measurement`: ``R^CB`` (column-major), the equilibrium measurement
+#: ``C_d x_bar`` and the standard deviations (:data:`SENSOR_NOISE_STD`) per sample.
+SENSOR_PARAMETERS = Layout(
+    ("R_CB", 9), ("z_bar", len(MEASURED_STATES)), ("std", SENSOR_NOISE_STD.size)
+)
+#: Parameters of :func:`kalman_filter`: ``M = (I - K_f C_d) A_d`` and ``K_f`` column-major,
+#: ``N = (I - K_f C_d) B_d``.
+ESTIMATOR_PARAMETERS = Layout(
+    ("M", len(REDUCED_STATES) ** 2),
+    ("N", len(REDUCED_STATES)),
+    ("K_f", len(REDUCED_STATES) * len(MEASURED_STATES)),
+)
+#: Parameters of :func:`lqr_control`: the state-feedback gain and the integral gain.
+CONTROLLER_PARAMETERS = Layout(("K", len(REDUCED_STATES)), ("k_i", 1))
+#: Parameters of :func:`thrust_plant`: the vehicle (:data:`~omnispin.symbolic.monospinner.
+#: PARAMETERS`), the thrust limit, the actuator noise per step and the control period.
+PLANT_PARAMETERS = Layout(("vehicle", N_PARAMETERS), "f_max", "actuator_std", "dt")
+
+#: Height error [m] beyond which the optional integral state stops growing (anti-wind-up).
+INTEGRAL_CLIP = 0.05
+
+_N_REDUCED = len(REDUCED_STATES)
+
+
+@cache
+def c_frame_state() -> ca.Function:
+    """Inertial state to the C/L-frame state (4.32), with the motor force appended.
+
+    Inputs ``x`` (14, inertial), ``R_CB`` (3x3), ``psi_L`` (yaw of the L-frame relative to E,
+    ``omega_bar t + psi_0``) and ``s_ref`` (3); output ``y``
+    (:data:`~omnispin.symbolic.monospinner.C_FRAME_STATES`) with ``R^CE = R^CB R^BE``,
+    ``s^C = R^CE (s^E - s_ref)``, ``v^C = R^CE v^E``, ``(p, q, r) = R^CB omega_BE^B`` and the
+    Euler angles of ``R^CL = R^CE (R^LE)^T`` decomposed as ``R_x(phi) R_y(theta) R_z(psi)``
+    (4.17).
+    """
+    x = ca.SX.sym("x", N_INERTIAL)
+    R_CB = ca.SX.sym("R_CB", 3, 3)
+    psi_L = ca.SX.sym("psi_L")
+    s_ref = ca.SX.sym("s_ref", 3)
+    blocks = INERTIAL_BLOCKS.split(x)
+    q = blocks["q"] / ca.norm_2(blocks["q"])
+    R_CE = ca.mtimes(R_CB, quaternion_to_rotation(q).T)
+    s_C = ca.mtimes(R_CE, blocks["s"] - s_ref)
+    v_C = ca.mtimes(R_CE, blocks["v"])
+    phi = ca.atan2(R_CE[1, 2], R_CE[2, 2])
+    theta = -ca.asin(ca.fmin(ca.fmax(R_CE[0, 2], -1.0), 1.0))
+    # R^CL[0, 0:2] = R^CE[0, :] R_z(psi_L)^T[:, 0:2] = (cos theta cos psi, cos theta sin psi)
+    c, s = ca.cos(psi_L), ca.sin(psi_L)
+    psi = ca.atan2(R_CE[0, 1] * c - R_CE[0, 0] * s, R_CE[0, 0] * c + R_CE[0, 1] * s)
+    w_C = ca.mtimes(R_CB, blocks["omega"])
+    out = ca.vertcat(s_C, v_C, phi, theta, psi, w_C, blocks["f_P"])
+    return ca.Function(
+        "c_frame_state", [x, R_CB, psi_L, s_ref], [out], ["x", "R_CB", "psi_L", "s_ref"], ["y"]
+    )
+
+
+def rk4(f: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, dt: ca.SX | float) -> ca.SX:
+    """One classical Runge-Kutta step of ``x' = f(x, u, p)`` with ``u`` held."""
+    k1 = f(x, u, p)
+    k2 = f(x + 0.5 * dt * k1, u, p)
+    k3 = f(x + 0.5 * dt * k2, u, p)
+    k4 = f(x + dt * k3, u, p)
+    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@cache
+def plant_step(drag_law: str = "norm") -> ca.Function:
+    """Open-loop RK4 step of the plant (4.1)-(4.8), (4.42): ``(x, f_com, p, dt) -> x_next``."""
+    f = inertial_dynamics(drag_law)
+    x = ca.SX.sym("x", N_INERTIAL)
+    u = ca.SX.sym("f_com")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    dt = ca.SX.sym("dt")
+    return ca.Function(
+        "plant_rk4", [x, u, p, dt], [rk4(f, x, u, p, dt)], ["x", "f_com", "p", "dt"], ["x_next"]
+    )
+
+
+@cache
+def platform_rhs(drag_law: str = "norm") -> ca.Function:
+    """The vehicle on the rotating platform: ``(Omega, f_P, f_com, p, n_a^B) -> x_dot``.
+
+    The bearing holds the axis ``n_a`` fixed; the vehicle turns about it at ``Omega``, driven
+    by the propeller torque ``kappa f_P`` (4.6) and the thrust moment and braked by the
+    airframe drag (4.7): ``Omega_dot = n_a . tau / (n_a^T I n_a)`` (the gyroscopic terms of
+    (4.2) have no component along ``n_a`` when ``omega`` is parallel to it), with the motor
+    lag ``f_P_dot = (f_com - f_P) / tau_mot`` (4.42). Output ``(Omega_dot, f_P_dot)``.
+    """
+    omega = ca.SX.sym("Omega")
+    f_P = ca.SX.sym("f_P")
+    f_com = ca.SX.sym("f_com")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    n_a = ca.SX.sym("n_a", 3)
+    par = Params(p)
+    e_z = ca.DM([0.0, 0.0, 1.0])
+    w_B = omega * n_a
+    torque = ca.cross(par.r_P, e_z) * f_P + e_z * par.kappa * f_P + drag_torque(w_B, par, drag_law)
+    inertia_a = ca.mtimes([n_a.T, par.inertia, n_a])
+    rhs = ca.vertcat(ca.dot(n_a, torque) / inertia_a, (f_com - f_P) / par.tau_mot)
+    return ca.Function(
+        "platform_rhs", [omega, f_P, f_com, p, n_a], [rhs],
+        ["Omega", "f_P", "f_com", "p", "n_a"], ["x_dot"],
+    )  # fmt: skip
+
+
+@cache
+def measurement() -> ca.Function:
+    """Sensor model (4.47)-(4.48): ``(x, s_ref, w, params) -> z``.
+
+    The inertial state ``x`` is mapped to the C-frame (:func:`c_frame_state` with
+    ``psi_L = 0``: roll and pitch of ``R^CL`` do not depend on the L-frame's yaw); the
+    measured states (:data:`MEASURED_STATES`) minus their equilibrium ``z_bar`` plus the
+    noise ``std * w`` give ``z``. ``w`` holds the sensor channels (:data:`SENSOR_NOISE`);
+    ``params`` is laid out as :data:`SENSOR_PARAMETERS`.
+    """
+    x = ca.SX.sym("x", N_INERTIAL)
+    s_ref = ca.SX.sym("s_ref", 3)
+    w = ca.SX.sym("w", SENSOR_NOISE.size)
+    params = ca.SX.sym("params", SENSOR_PARAMETERS.size)
+    k = SENSOR_PARAMETERS.split(params)
+    y = c_frame_state()(x, ca.reshape(k["R_CB"], 3, 3), 0.0, s_ref)
+    std = SENSOR_NOISE_STD.split(k["std"])
+    sample = ca.vertcat(*(std[name] * w[SENSOR_NOISE[name]] for name in SENSOR_NOISE.names))
+    measured = [C_FRAME_LAYOUT.index(name) for name in MEASURED_STATES]
+    z = y[measured] - k["z_bar"] + sample
+    return ca.Function(
+        "monospinner_measurement", [x, s_ref, w, params], [z], ["x", "s_ref", "w", "params"],
+        ["z"],
+    )  # fmt: skip
+
+
+@cache
+def kalman_filter() -> ca.Function:
+    """Steady-state Kalman filter (4.49) as a block: ``(measurement, state, params)``.
+
+    ``x_hat[k] = M x_hat[k-1] + N u[k-1] + K_f z[k]`` with ``M = (I - K_f C_d) A_d`` and
+    ``N = (I - K_f C_d) B_d``; the measurement is laid out as :data:`MEASUREMENT_BLOCKS`
+    (``z[k]`` and the command ``u[k-1]`` sent), the state is ``x_hat`` (order (4.58)), the
+    params :data:`ESTIMATOR_PARAMETERS`. Outputs ``(estimate, state_next)``, both ``x_hat[k]``.
+    """
+    meas = ca.SX.sym("measurement", MEASUREMENT_BLOCKS.size)
+    x_hat = ca.SX.sym("state", _N_REDUCED)
+    params = ca.SX.sym("params", ESTIMATOR_PARAMETERS.size)
+    k = ESTIMATOR_PARAMETERS.split(params)
+    m = MEASUREMENT_BLOCKS.split(meas)
+    M = ca.reshape(k["M"], _N_REDUCED, _N_REDUCED)
+    K_f = ca.reshape(k["K_f"], _N_REDUCED, len(MEASURED_STATES))
+    x_new = ca.mtimes(M, x_hat) + k["N"] * m["u_prev"] + ca.mtimes(K_f, m["z"])  # (4.49)
+    return ca.Function(
+        "monospinner_kalman_filter", [meas, x_hat, params], [x_new, x_new],
+        ["measurement", "state", "params"], ["estimate", "state_next"],
+    )  # fmt: skip
+
+
+@cache
+def lqr_control() -> ca.Function:
+    """LQR (4.44) with an optional height integral: ``(reference, estimate, dt, state, params)``.
+
+    ``e = x_hat - x_ref`` (order (4.58); the reference is the target deviation, zero for
+    hover at the reference position); the state ``xi`` integrates the height error
+    ``e_{s_z}`` clipped to :data:`INTEGRAL_CLIP` (anti-wind-up),
+    ``xi[k] = xi[k-1] + dt clip(e_{s_z})``, and ``u = -K e - k_i xi[k]`` is the thrust
+    command deviation ``f_com - f_bar`` (4.45). ``params``: :data:`CONTROLLER_PARAMETERS`.
+    Outputs ``(u, state_next)``.
+    """
+    reference = ca.SX.sym("reference", _N_REDUCED)
+    estimate = ca.SX.sym("estimate", _N_REDUCED)
+    dt = ca.SX.sym("dt")
+    integral = ca.SX.sym("state", 1)
+    params = ca.SX.sym("params", CONTROLLER_PARAMETERS.size)
+    k = CONTROLLER_PARAMETERS.split(params)
+    error = estimate - reference
+    height = error[REDUCED_LAYOUT.index("s_z")]
+    integral_new = integral + dt * ca.fmin(ca.fmax(height, -INTEGRAL_CLIP), INTEGRAL_CLIP)
+    u = -ca.dot(k["K"], error) - k["k_i"] * integral_new  # (4.44)
+    return ca.Function(
+        "monospinner_lqr", [reference, estimate, dt, integral, params], [u, integral_new],
+        ["reference", "estimate", "dt", "state", "params"], ["u", "state_next"],
+    )  # fmt: skip
+
+
+@cache
+def thrust_plant(drag_law: str = "norm") -> ca.Function:
+    """The true vehicle over one control step: ``(f_cmd, w_act, state, params)``.
+
+    The thrust command ``f_cmd = f_bar + u`` gets the actuator noise
+    ``actuator_std * w_act`` of (4.50) and the thrust limits ``[0, f_max]``,
+    ``f_com = clip(f_cmd + actuator_std w_act, 0, f_max)`` (4.45), held over one RK4 step of
+    (4.1)-(4.8), (4.42) (:func:`plant_step`). The state is the inertial state, ``params``
+    :data:`PLANT_PARAMETERS`. Outputs ``(f_com, state_next)``.
+    """
+    f_cmd = ca.SX.sym("f_cmd")
+    w_act = ca.SX.sym("w_act")
+    x = ca.SX.sym("state", N_INERTIAL)
+    params = ca.SX.sym("params", PLANT_PARAMETERS.size)
+    k = PLANT_PARAMETERS.split(params)
+    f_com = ca.fmin(ca.fmax(f_cmd + k["actuator_std"] * w_act, 0.0), k["f_max"])  # (4.50)
+    x_next = rk4(inertial_dynamics(drag_law), x, f_com, k["vehicle"], k["dt"])
+    return ca.Function(
+        "monospinner_plant", [f_cmd, w_act, x, params], [f_com, x_next],
+        ["f_cmd", "w_act", "state", "params"], ["f_com", "state_next"],
+    )  # fmt: skip
+
+
+@cache
+def health() -> ca.Function:
+    """``(x, s_ref, limits) -> ok``: 1 while the flight is within its divergence limits.
+
+    ``limits = (distance, rate)``: the distance of the centre of mass from the reference [m]
+    and the norm of the body rates [rad/s] beyond which a flight counts as diverged.
+    """
+    x = ca.SX.sym("x", N_INERTIAL)
+    s_ref = ca.SX.sym("s_ref", 3)
+    limits = ca.SX.sym("limits", 2)
+    blocks = INERTIAL_BLOCKS.split(x)
+    d = blocks["s"] - s_ref
+    w = blocks["omega"]
+    ok = ca.logic_and(ca.dot(d, d) <= limits[0] ** 2, ca.dot(w, w) <= limits[1] ** 2)
+    return ca.Function("monospinner_health", [x, s_ref, limits], [ok], ["x", "s_ref", "limits"],
+                       ["ok"])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ClosedLoopStep:
+    """The composed control step and the layouts of its vectors.
+
+    Attributes
+    ----------
+    function
+        SX Function ``(x, p, w, k) -> (x_next, y, ok)`` of
+        :class:`omnispin.solvers.batch.BatchStep`.
+    state
+        Layout of ``x``: ``plant`` (inertial state), ``estimator`` and ``controller`` (the
+        blocks' states) and ``u_prev`` (the thrust command deviation sent at the step before).
+    params
+        Layout of ``p``: ``vehicle``, ``sensor`` (:data:`SENSOR_PARAMETERS`), ``f_bar``,
+        ``f_max``, ``dt``, ``actuator_std``, ``estimator`` and ``controller`` (the blocks'
+        params), ``s_ref`` and the divergence limits ``limits`` (distance, rate).
+    record
+        Layout of ``y``: the applied thrust ``f_com`` and the ``estimate`` (order (4.58)).
+    """
+
+    function: ca.Function
+    state: Layout
+    params: Layout
+    record: Layout
+
+
+def _block_function(f: ca.Function, n_signals: int, what: str) -> ca.Function:
+    """An SX form of a block Function with ``n_signals`` signals, state and params."""
+    if f.n_in() != n_signals + 2 or f.n_out() != 2:
+        raise ValueError(
+            f"the {what} block {f.name()!r} must take {n_signals} signals, state and params "
+            "and return its output and state_next"
+        )
+    if not f.is_a("SXFunction"):
+        try:
+            f = f.expand()
+        except RuntimeError as exc:
+            raise ValueError(
+                f"the {what} block {f.name()!r} cannot be expanded to an SX Function, so it "
+                "cannot be compiled into the batched step"
+            ) from exc
+    return f
+
+
+@cache
+def closed_loop_step(
+    drag_law: str = "norm",
+    estimator: ca.Function | None = None,
+    controller: ca.Function | None = None,
+) -> ClosedLoopStep:
+    """One control step of the closed loop (4.47)-(4.50) with one RK4 step of the plant.
+
+    In order: the measurement (:func:`measurement`) of the plant state, the estimator
+    (default :func:`kalman_filter`) fed ``z`` and the command sent before, the controller
+    (default :func:`lqr_control`) with the reference ``x_ref = 0`` (hover at ``s_ref``), the
+    command limit ``u_sent = clip(f_bar + u, 0, f_max) - f_bar`` the estimator is told at the
+    next step, and the plant (:func:`thrust_plant`) with the actuator noise. ``ok`` is
+    :func:`health` of the next plant state.
+
+    Parameters
+    ----------
+    drag_law
+        The plant's drag law.
+    estimator
+        A block ``(measurement, state, params) -> (estimate, state_next)`` (SX, or MX that
+        expands to SX), or ``None`` for the Kalman filter.
+    controller
+        A block ``(reference, estimate, dt, state, params) -> (u, state_next)``, or ``None``
+        for the LQR.
+    """
+    estimator = _block_function(estimator or kalman_filter(), 1, "estimator")
+    controller = _block_function(controller or lqr_control(), 3, "controller")
+    if estimator.numel_in(0) != MEASUREMENT_BLOCKS.size or estimator.numel_out(0) != _N_REDUCED:
+        raise ValueError(
+            f"the estimator block {estimator.name()!r} must map a measurement of "
+            f"{MEASUREMENT_BLOCKS.size} entries to an estimate of {_N_REDUCED}"
+        )
+    if (controller.numel_in(0), controller.numel_in(1), controller.numel_in(2)) != (
+        _N_REDUCED, _N_REDUCED, 1
+    ) or controller.numel_out(0) != 1:
+        raise ValueError(
+            f"the controller block {controller.name()!r} must map a reference and an estimate "
+            f"of {_N_REDUCED} entries and dt to one thrust command deviation"
+        )
+    state = Layout(
+        ("plant", N_INERTIAL),
+        ("estimator", estimator.numel_in(1)),
+        ("u_prev", 1),
+        ("controller", controller.numel_in(3)),
+    )
+    params = Layout(
+        ("vehicle", N_PARAMETERS),
+        ("sensor", SENSOR_PARAMETERS.size),
+        "f_bar",
+        "f_max",
+        "dt",
+        "actuator_std",
+        ("estimator", estimator.numel_in(2)),
+        ("controller", controller.numel_in(4)),
+        ("s_ref", 3),
+        ("limits", 2),
+    )
+    record = Layout("f_com", ("estimate", _N_REDUCED))
+    x = ca.SX.sym("x", state.size)
+    p = ca.SX.sym("p", params.size)
+    w = ca.SX.sym("w", NOISE_BLOCKS.size)
+    tick = ca.SX.sym("k")
+    xs, ps = state.split(x), params.split(p)
+    w_sensor = ca.vertcat(*(w[NOISE_BLOCKS[name]] for name in SENSOR_NOISE.names))
+    z = measurement()(xs["plant"], ps["s_ref"], w_sensor, ps["sensor"])
+    x_hat, estimator_next = estimator(ca.vertcat(z, xs["u_prev"]), xs["estimator"],
+                                      ps["estimator"])  # fmt: skip
+    reference = ca.DM.zeros(_N_REDUCED)
+    u, controller_next = controller(reference, x_hat, ps["dt"], xs["controller"],
+                                    ps["controller"])  # fmt: skip
+    f_cmd = ps["f_bar"] + u
+    u_sent = ca.fmin(ca.fmax(f_cmd, 0.0), ps["f_max"]) - ps["f_bar"]  # (4.45)
+    plant_params = ca.vertcat(ps["vehicle"], ps["f_max"], ps["actuator_std"], ps["dt"])
+    f_com, plant_next = thrust_plant(drag_law)(
+        f_cmd, w[NOISE_BLOCKS["actuator"]], xs["plant"], plant_params
+    )
+    ok = health()(plant_next, ps["s_ref"], ps["limits"])
+    x_next = state.vertcat(
+        {"plant": plant_next, "estimator": estimator_next, "u_prev": u_sent,
+         "controller": controller_next}
+    )  # fmt: skip
+    function = ca.Function(
+        "monospinner_closed_loop_step",
+        [x, p, w, tick],
+        [x_next, record.vertcat({"f_com": f_com, "estimate": x_hat}), ok],
+        ["x", "p", "w", "k"],
+        ["x_next", "y", "ok"],
+        {"cse": True, "live_variables": False},
+    )
+    return ClosedLoopStep(function, state, params, record)

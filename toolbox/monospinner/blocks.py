@@ -1,0 +1,356 @@
+"""The blocks of the Monospinner's closed loop: estimator, controller and their parameters.
+
+The loop of one control step (``docs/monospinner-simulation.md`` has the whole picture)::
+
+    z         = measurement(plant state, s_ref, noise)            (4.47)-(4.48)
+    estimate  = estimator(measurement = (z, u_prev))               x_hat, order (4.58)
+    u         = controller(reference, estimate, dt)                thrust command deviation
+    u_prev    = clip(f_bar + u, 0, f_max) - f_bar                  the command sent (4.45)
+    plant     : f_com = clip(f_bar + u + w_act, 0, f_max), one RK4 step of (4.1)-(4.8), (4.42)
+
+* ``measurement`` is a vector laid out as
+  :data:`omnispin.symbolic.monospinner_loop.MEASUREMENT_BLOCKS`: the nine measured deviations
+  ``z`` (position, roll, pitch, gyro, motor force) and the command deviation ``u_prev`` the
+  controller sent at the step before (the estimator cannot know the actuator noise);
+* ``estimate`` and ``reference`` are deviations from the hover equilibrium (4.27) in the
+  state order (4.58), :data:`omnispin.symbolic.monospinner.REDUCED_STATES`; the reference is
+  zero for hover at the reference position ``s_ref`` (which enters through the measurement
+  ``s^C = R^CE (s^E - s_ref)``);
+* ``u`` is the thrust command deviation ``f_com - f_bar`` (4.45), a float.
+
+Any estimator or controller that follows these signatures plugs into
+:func:`omnispin.toolbox.monospinner.simulate` (the Python loop); an object with ``reset()`` is
+reset when a flight starts, and an estimator with ``move_reference(offset)`` is told the known
+jump ``offset`` of the C-frame position ``s^C`` when the reference position steps. The
+defaults -- :class:`KalmanFilter` (4.49) and :class:`LQRController` (4.44) -- are CasADi
+blocks (:class:`omnispin.toolbox.loop.CasadiBlock`), so the same Functions also compile into
+the batched step (:func:`omnispin.toolbox.monospinner.simulate_batch`); any other
+:class:`EstimatorBlock` or :class:`ControllerBlock` whose Function expands to SX does too.
+
+Examples
+--------
+>>> import numpy as np
+>>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+>>> design = design_controller(MonospinnerParams.reference())
+>>> lqr = LQRController(design)
+>>> estimate = np.zeros(12)
+>>> estimate[2] = 0.1  # 10 cm above the reference
+>>> u = lqr(np.zeros(12), estimate, design.dt)
+>>> bool(u < 0.0)  # less thrust
+True
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, YAW_INDEX
+from omnispin.symbolic.monospinner_loop import (
+    CONTROLLER_PARAMETERS,
+    ESTIMATOR_PARAMETERS,
+    MEASURED_STATES,
+    MEASUREMENT_BLOCKS,
+    PLANT_PARAMETERS,
+    SENSOR_NOISE_STD,
+    SENSOR_PARAMETERS,
+    c_frame_state,
+    kalman_filter,
+    lqr_control,
+)
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.monospinner.control import (
+    STATE_NAMES,
+    ControllerDesign,
+    integral_gains,
+)
+from omnispin.toolbox.monospinner.noise import MOCAP_MODES
+
+__all__ = [
+    "ControllerBlock",
+    "EstimatorBlock",
+    "KalmanFilter",
+    "LQRController",
+    "NumericFunction",
+    "controller_parameters",
+    "kalman_parameters",
+    "plant_parameters",
+    "reference_offset",
+    "sensor_parameters",
+]
+
+#: The estimate's position entries, moved when the reference position steps.
+_POSITION = REDUCED_BLOCKS["s"]
+
+
+class NumericFunction:
+    """Repeated numeric evaluation of a CasADi Function with little call overhead.
+
+    A plain call converts every argument to a ``DM`` (tens of microseconds per call); a
+    Function with dense inputs and outputs is evaluated here through its buffer interface
+    (:meth:`casadi.Function.buffer`) into preallocated arrays instead, with the same
+    results. Other Functions fall back to the plain call.
+
+    Parameters
+    ----------
+    function
+        The Function; ``self(*args)`` returns its outputs as flat arrays (column-major).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        f = function
+        dense = all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) and all(
+            f.sparsity_out(i).is_dense() for i in range(f.n_out())
+        )
+        self._buffer = None
+        if dense:
+            self._args = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
+            self._res = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+            buffer, self._trigger = f.buffer()
+            for i, a in enumerate(self._args):
+                buffer.set_arg(i, memoryview(a))
+            for i, r in enumerate(self._res):
+                buffer.set_res(i, memoryview(r))
+            self._buffer = buffer  # keeps the memory views alive
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        """The outputs for ``args``, as flat NumPy arrays."""
+        if self._buffer is None:
+            out = self.function(*args)
+            out = out if isinstance(out, (list, tuple)) else [out]
+            return [np.asarray(o, dtype=float).ravel(order="F") for o in out]
+        for a, value in zip(self._args, args, strict=True):
+            a[:] = np.asarray(value, dtype=float).ravel(order="F")
+        self._trigger()
+        return [r.copy() for r in self._res]
+
+
+class _Runner:
+    """A :class:`~omnispin.toolbox.loop.CasadiBlock` evaluated by :class:`NumericFunction`."""
+
+    def __init__(self, block: CasadiBlock) -> None:
+        self.block = block
+        self.function = NumericFunction(block.function)
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.block.state0.copy()
+
+    def __call__(self, *signals: Any) -> list[np.ndarray]:
+        out = self.function(*signals, self.state, self.block.params)
+        self.state = out[-1]
+        return out[:-1]
+
+
+class EstimatorBlock:
+    """A CasADi estimator block called as ``estimator(measurement) -> estimate``.
+
+    Parameters
+    ----------
+    block
+        ``(measurement, state, params) -> (estimate, state_next)``; the measurement is laid
+        out as :data:`~omnispin.symbolic.monospinner_loop.MEASUREMENT_BLOCKS`, the estimate in
+        the order (4.58). The first three entries of the state are the C-frame position
+        estimate, which :meth:`move_reference` moves.
+    """
+
+    def __init__(self, block: CasadiBlock) -> None:
+        f = block.function
+        if f.n_in() != 3 or f.numel_in(0) != MEASUREMENT_BLOCKS.size:
+            raise ValueError(
+                f"estimator block {f.name()!r} must be (measurement[{MEASUREMENT_BLOCKS.size}]"
+                ", state, params) -> (estimate, state_next)"
+            )
+        self.block = block
+        self._runner = _Runner(block)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The block's current state."""
+        return self._runner.state
+
+    def __call__(self, measurement: np.ndarray) -> np.ndarray:
+        """The estimate (12, order (4.58)) after ``measurement``."""
+        return self._runner(measurement)[0]
+
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self._runner.reset()
+
+    def move_reference(self, offset: np.ndarray) -> None:
+        """The reference position stepped: the C-frame position jumps by ``offset``."""
+        self._runner.state[_POSITION] += np.asarray(offset, dtype=float)
+
+
+class ControllerBlock:
+    """A CasADi controller block called as ``controller(reference, estimate, dt) -> u``.
+
+    Parameters
+    ----------
+    block
+        ``(reference, estimate, dt, state, params) -> (u, state_next)``; reference and
+        estimate in the order (4.58), ``u`` the thrust command deviation (4.45).
+    """
+
+    def __init__(self, block: CasadiBlock) -> None:
+        f = block.function
+        if f.n_in() != 5 or f.numel_out(0) != 1:
+            raise ValueError(
+                f"controller block {f.name()!r} must be (reference, estimate, dt, state, "
+                "params) -> (u, state_next)"
+            )
+        self.block = block
+        self._runner = _Runner(block)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The block's current state."""
+        return self._runner.state
+
+    def __call__(self, reference: np.ndarray, estimate: np.ndarray, dt: float) -> float:
+        """The thrust command deviation ``f_com - f_bar`` [N] for one control period."""
+        return float(self._runner(reference, estimate, dt)[0][0])
+
+    def reset(self) -> None:
+        """Restore the initial state."""
+        self._runner.reset()
+
+
+def kalman_parameters(design: ControllerDesign) -> np.ndarray:
+    """Parameters of the filter (4.49): ``M``, ``N``, ``K_f`` (:data:`ESTIMATOR_PARAMETERS`)."""
+    I_KC = np.eye(len(STATE_NAMES)) - design.K_f @ design.C_d
+    return ESTIMATOR_PARAMETERS.pack(
+        M=(I_KC @ design.A_d).ravel(order="F"),
+        N=(I_KC @ design.B_d).ravel(),
+        K_f=design.K_f.ravel(order="F"),
+    )
+
+
+class KalmanFilter(EstimatorBlock):
+    """The steady-state Kalman filter (4.49) of a design.
+
+    Parameters
+    ----------
+    design
+        The controller design (``A_d``, ``B_d``, ``C_d``, ``K_f``).
+    x_hat0
+        Initial estimate (12, order (4.58)); zero (the equilibrium) by default.
+    """
+
+    def __init__(self, design: ControllerDesign, x_hat0: np.ndarray | None = None) -> None:
+        super().__init__(
+            CasadiBlock(kalman_filter(), state0=x_hat0, params=kalman_parameters(design),
+                        name="kalman_filter")  # fmt: skip
+        )
+
+
+def controller_parameters(
+    design: ControllerDesign, gain: np.ndarray | None = None, integral_gain: float = 0.0
+) -> np.ndarray:
+    """Parameters of the LQR block: ``K`` (default ``design.K_d``) and ``k_i``."""
+    K = design.K_d if gain is None else gain
+    return CONTROLLER_PARAMETERS.pack(K=np.asarray(K, dtype=float).ravel(), k_i=integral_gain)
+
+
+class LQRController(ControllerBlock):
+    """The discrete LQR (4.44), ``u = -K_d (x_hat - x_ref)``, optionally with a height integral.
+
+    Parameters
+    ----------
+    design
+        The controller design.
+    gain
+        State-feedback gain (12); ``design.K_d`` by default.
+    integral_gain
+        Gain ``k_i`` of the integral of the C-frame height error (0: pure LQR);
+        ``u = -K e - k_i xi`` with ``xi`` clipped against wind-up
+        (:func:`omnispin.symbolic.monospinner_loop.lqr_control`).
+    """
+
+    def __init__(
+        self,
+        design: ControllerDesign,
+        gain: np.ndarray | None = None,
+        integral_gain: float = 0.0,
+    ) -> None:
+        super().__init__(
+            CasadiBlock(lqr_control(), params=controller_parameters(design, gain, integral_gain),
+                        name="lqr")  # fmt: skip
+        )
+
+    @classmethod
+    def with_integral(cls, design: ControllerDesign, weight: float = 1.0) -> LQRController:
+        """The LQR with a height integral of weight ``weight`` (:func:`integral_gains`)."""
+        gain, k_i = integral_gains(design, weight)
+        return cls(design, gain, k_i)
+
+
+def sensor_parameters(
+    design: ControllerDesign, noise: bool = True, mocap: str = "hold"
+) -> np.ndarray:
+    """Parameters of the measurement (4.47)-(4.48) (:data:`SENSOR_PARAMETERS`).
+
+    The motion-capture standard deviations are inflated by ``sqrt(rate_ratio)`` for
+    ``mocap="white"`` (:mod:`omnispin.toolbox.monospinner.noise`); ``noise=False`` zeroes
+    them all.
+    """
+    if mocap not in MOCAP_MODES:
+        raise ValueError(f"mocap must be one of {MOCAP_MODES}, got {mocap!r}")
+    nm = design.noise
+    inflate = np.sqrt(nm.rate_ratio) if mocap == "white" else 1.0
+    std = SENSOR_NOISE_STD.pack(
+        position=nm.position_std_m * inflate,
+        attitude=nm.attitude_std_rad * inflate,
+        gyro=nm.gyro_std_rad_s,
+        motor_force=nm.motor_force_std_N,
+    )
+    x_bar = dict(zip(STATE_NAMES, np.append(np.delete(design.lin.x_bar, YAW_INDEX), design.f_bar),
+                     strict=True))  # fmt: skip
+    return SENSOR_PARAMETERS.pack(
+        R_CB=design.lin.R_CB.ravel(order="F"),
+        z_bar=[x_bar[name] for name in MEASURED_STATES],
+        std=std if noise else np.zeros_like(std),
+    )
+
+
+def plant_parameters(
+    vehicle_p: np.ndarray, design: ControllerDesign, noise: bool = True
+) -> np.ndarray:
+    """Parameters of the plant block (:data:`PLANT_PARAMETERS`) for each vehicle.
+
+    ``vehicle_p`` is (N_PARAMETERS,) or (N, N_PARAMETERS); the thrust limit is the design's
+    ``max_thrust``, the actuator noise ``design.noise.actuator_std_N`` (0 without noise).
+    """
+    vehicle_p = np.asarray(vehicle_p, dtype=float)
+    n = 1 if vehicle_p.ndim == 1 else vehicle_p.shape[0]
+    rows = np.atleast_2d(vehicle_p)
+    out = np.empty((n, PLANT_PARAMETERS.size))
+    out[:, PLANT_PARAMETERS["vehicle"]] = rows
+    out[:, PLANT_PARAMETERS["f_max"]] = design.max_thrust
+    out[:, PLANT_PARAMETERS["actuator_std"]] = design.noise.actuator_std_N if noise else 0.0
+    out[:, PLANT_PARAMETERS["dt"]] = design.dt
+    return out[0] if vehicle_p.ndim == 1 else out
+
+
+def reference_offset(
+    plant: np.ndarray, R_CB: np.ndarray, old_ref: np.ndarray, new_ref: np.ndarray
+) -> np.ndarray:
+    """The jump of the C-frame position when the reference steps, (N, 3).
+
+    The filter estimates ``s^C = R^CE (s^E - s_ref)``; a reference step moves that state by
+    ``R^CE (s_ref_old - s_ref_new)``, applied with the current attitude (which the vehicle
+    knows from its attitude measurement), so that the estimator does not mistake the step for
+    a measurement error. ``plant`` holds inertial states (N, 14), the references are (N, 3).
+    """
+    plant = np.atleast_2d(plant)
+    n = plant.shape[0]
+    f = c_frame_state().map(n)
+    R = np.tile(R_CB, (1, n))
+    psi = np.zeros((1, n))
+    y_old = np.asarray(f(plant.T, R, psi, np.atleast_2d(old_ref).T))
+    y_new = np.asarray(f(plant.T, R, psi, np.atleast_2d(new_ref).T))
+    s = C_FRAME_BLOCKS["s"]
+    return (y_new[s] - y_old[s]).T
+

@@ -1,0 +1,648 @@
+"""Nonlinear closed-loop simulation of the Monospinner (Part A, (4.1)-(4.8), (4.42)-(4.50)).
+
+Two simulators fly the same loop of blocks (:mod:`omnispin.toolbox.monospinner.blocks`):
+
+* :func:`simulate` -- one vehicle in a Python loop that calls the blocks one control step at a
+  time, so any estimator or controller (a Python callable, an MPC, ...) can be plugged in;
+  it logs the compute time of each block.
+* :func:`simulate_batch` -- many vehicles at once: the blocks, which must be CasADi blocks,
+  are composed into one step Function
+  (:func:`omnispin.symbolic.monospinner_loop.closed_loop_step`) and compiled to lane-parallel
+  C by :class:`omnispin.solvers.batch.BatchStep`; ``backend="casadi"`` runs the same step on
+  CasADi's virtual machine.
+
+With the default blocks and the same noise both give the same trajectory (to rounding). The
+settings of a run are a :class:`SimulationConfig`; ``docs/monospinner-simulation.md``
+describes the loop, the noise and the failure rules.
+
+Examples
+--------
+>>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+>>> vehicle = MonospinnerParams.reference()
+>>> design = design_controller(vehicle)
+>>> flight = simulate(vehicle, design, config=SimulationConfig(duration=0.5))
+>>> flight.plant.shape  # records (t = 0, 0.01, ..., 0.5 s), vehicles, inertial state
+(51, 1, 14)
+>>> bool(flight.alive[0]) and float(flight.distance()[-1, 0]) < 0.05
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from omnispin.solvers.batch import BatchStep
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.monospinner import (
+    INERTIAL_BLOCKS,
+    N_INERTIAL,
+    N_PARAMETERS,
+    REDUCED_BLOCKS,
+)
+from omnispin.symbolic.monospinner_loop import (
+    MEASUREMENT_BLOCKS,
+    NOISE_BLOCKS,
+    SENSOR_NOISE,
+    ClosedLoopStep,
+    closed_loop_step,
+    health,
+    measurement,
+    thrust_plant,
+)
+from omnispin.toolbox.loop import BlockTimer, CasadiBlock, reset_block
+from omnispin.toolbox.monospinner.blocks import (
+    ControllerBlock,
+    EstimatorBlock,
+    KalmanFilter,
+    LQRController,
+    NumericFunction,
+    plant_parameters,
+    reference_offset,
+    sensor_parameters,
+)
+from omnispin.toolbox.monospinner.control import N_STATES, ControllerDesign
+from omnispin.toolbox.monospinner.frames import hover_state
+from omnispin.toolbox.monospinner.noise import (
+    MOCAP_MODES,
+    mocap_divider,
+    noise_groups,
+    noise_sequence,
+    vehicle_keys,
+)
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError, scalar
+
+__all__ = [
+    "BACKENDS",
+    "DIVERGENCE_DISTANCE",
+    "DIVERGENCE_RATE",
+    "CompiledLoop",
+    "SimulationConfig",
+    "Trajectories",
+    "compiled_loop",
+    "simulate",
+    "simulate_batch",
+]
+
+#: Default divergence limits: distance from the reference [m] and body-rate norm [rad/s].
+DIVERGENCE_DISTANCE = 1e3
+DIVERGENCE_RATE = 1e3
+#: Evaluators of the compiled loop: the lane-parallel C kernel, or CasADi's virtual machine.
+BACKENDS: tuple[str, ...] = ("c", "casadi")
+
+#: A piecewise-constant reference position: ``[(t_start, s_ref), ...]``, ``s_ref`` in E [m].
+Reference = Sequence[tuple[float, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Settings of a closed-loop simulation, validated on construction.
+
+    Attributes
+    ----------
+    duration
+        Simulated time [s], rounded to whole control steps.
+    seed
+        Noise seed (64-bit); with the vehicle identities it fixes every noise sample.
+    noise
+        Measurement and actuator noise (4.47), (4.50); ``False`` flies the noise-free loop.
+    mocap
+        Motion-capture noise model: ``"hold"`` (a 50 Hz sample held over the control steps,
+        the default) or ``"white"`` (per-step white noise of the filter's model (4.47)); see
+        :mod:`omnispin.toolbox.monospinner.noise`.
+    record_every
+        Record period [s], a multiple of the control period; ``None`` records the initial
+        and the final state only.
+    tick0
+        Control-step counter at the start (the noise counter; the loop is time-invariant).
+    divergence_distance, divergence_rate
+        A flight farther than this from the reference [m], or spinning faster [rad/s], is
+        stopped and counted as diverged (``alive == False``), never an exception.
+    backend
+        :func:`simulate_batch` only: ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's
+        virtual machine, one mapped call per step; slow, for verification).
+
+    Examples
+    --------
+    >>> SimulationConfig(duration=2.0, mocap="white").record_every
+    0.01
+    >>> SimulationConfig(duration=-1.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: config.duration: must be > 0 (got -1)
+    """
+
+    duration: float = 10.0
+    seed: int = 0
+    noise: bool = True
+    mocap: str = "hold"
+    record_every: float | None = 0.01
+    tick0: int = 0
+    divergence_distance: float = DIVERGENCE_DISTANCE
+    divergence_rate: float = DIVERGENCE_RATE
+    backend: str = "c"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration", scalar(self.duration, "config.duration",
+                                                    positive=True))  # fmt: skip
+        for name in ("seed", "tick0"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 0:
+                raise ParameterError(f"config.{name}", f"must be a non-negative integer (got "
+                                     f"{value!r})")  # fmt: skip
+            object.__setattr__(self, name, int(value))
+        if not isinstance(self.noise, (bool, np.bool_)):
+            raise ParameterError("config.noise", "must be true or false")
+        if self.mocap not in MOCAP_MODES:
+            raise ParameterError("config.mocap", f"must be one of {MOCAP_MODES}")
+        if self.record_every is not None:
+            object.__setattr__(self, "record_every", scalar(
+                self.record_every, "config.record_every", positive=True))  # fmt: skip
+        for name in ("divergence_distance", "divergence_rate"):
+            scalar(getattr(self, name), f"config.{name}", positive=True)
+        if self.backend not in BACKENDS:
+            raise ParameterError("config.backend", f"must be one of {BACKENDS}")
+
+    def replace(self, **changes: Any) -> SimulationConfig:
+        """A copy with some fields changed, validated."""
+        return replace(self, **changes)
+
+    def ticks(self, dt: float) -> int:
+        """Number of control steps of period ``dt`` in :attr:`duration`."""
+        return int(round(self.duration / dt))
+
+    def stride(self, dt: float) -> int:
+        """Control steps per record (0: no records between the first and the last)."""
+        return 0 if self.record_every is None else max(1, int(round(self.record_every / dt)))
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """Recorded closed-loop trajectories of N vehicles.
+
+    Attributes
+    ----------
+    t
+        Record times [s], shape (T,); ``t[0]`` is the initial time.
+    plant
+        Inertial states (T, N, 14), :data:`omnispin.symbolic.monospinner.INERTIAL_STATES`.
+    estimate
+        The estimator's output (T, N, 12), deviations in the order (4.58); at ``t[0]`` the
+        estimator's initial state when it is the estimate (the Kalman filter), else NaN.
+    f_com
+        Applied (noisy, saturated) thrust command over the step ending at ``t`` (T, N) [N];
+        ``NaN`` at ``t[0]`` and after a failure.
+    s_ref
+        Reference position at each record (T, N, 3) [m].
+    alive
+        Whether each vehicle stayed finite and within the divergence limits (N,).
+    tick
+        Control-step counter at the end.
+    state
+        Full loop states (T, N, NX) of :func:`simulate_batch`, laid out as :attr:`layout`
+        (``None`` from :func:`simulate`).
+    layout
+        Layout of :attr:`state` (plant, estimator, u_prev, controller).
+    block_times
+        :func:`simulate` only: compute time of each block per control step [s].
+    """
+
+    t: np.ndarray
+    plant: np.ndarray
+    estimate: np.ndarray
+    f_com: np.ndarray
+    s_ref: np.ndarray
+    alive: np.ndarray
+    tick: int
+    state: np.ndarray | None = None
+    layout: Layout | None = None
+    block_times: dict[str, np.ndarray] | None = field(default=None, compare=False)
+
+    def distance(self) -> np.ndarray:
+        """Distance of the centre of mass from the reference (T, N) [m]."""
+        return np.linalg.norm(self.plant[:, :, INERTIAL_BLOCKS["s"]] - self.s_ref, axis=2)
+
+    @property
+    def final_state(self) -> np.ndarray:
+        """Loop state at the end (N, NX), to continue a :func:`simulate_batch` flight."""
+        if self.state is None:
+            raise ValueError("the Python loop does not record a loop state")
+        return self.state[-1]
+
+    @property
+    def controller_state(self) -> np.ndarray:
+        """The controller block's state (T, N, n); the LQR's is the height integral."""
+        if self.state is None or self.layout is None:
+            raise ValueError("the Python loop does not record a loop state")
+        return self.state[:, :, self.layout["controller"]]
+
+
+# --------------------------------------------------------------------------------------------
+# The compiled batch
+
+
+@dataclass(frozen=True)
+class CompiledLoop:
+    """The loop of given blocks as one step Function compiled for batches of flights.
+
+    Attributes
+    ----------
+    step
+        The composed step and its layouts (:class:`~omnispin.symbolic.monospinner_loop.
+        ClosedLoopStep`).
+    batch
+        Its compiled runner, with the noise groups of ``mocap_div``.
+    """
+
+    step: ClosedLoopStep
+    batch: BatchStep
+
+    def initial_state(
+        self, x0: np.ndarray, estimator: np.ndarray, controller: np.ndarray, n: int
+    ) -> np.ndarray:
+        """Loop states (n, NX): plant ``x0`` (14 or 14 x n), block states, ``u_prev = 0``."""
+        layout = self.step.state
+        state = np.zeros((n, layout.size))
+        state[:, layout["plant"]] = np.broadcast_to(
+            np.asarray(x0, dtype=float).reshape(N_INERTIAL, -1), (N_INERTIAL, n)
+        ).T
+        for name, value in (("estimator", estimator), ("controller", controller)):
+            width = layout.width(name)
+            state[:, layout[name]] = np.broadcast_to(
+                np.asarray(value, dtype=float).reshape(width, -1), (width, n)
+            ).T
+        return state
+
+    def flight_parameters(
+        self,
+        design: ControllerDesign,
+        vehicle_p: np.ndarray,
+        estimator: np.ndarray,
+        controller: np.ndarray,
+        config: SimulationConfig,
+    ) -> np.ndarray:
+        """Parameter vectors (n, NP) of flights of one design; ``s_ref`` at the origin.
+
+        ``vehicle_p`` is (n, N_PARAMETERS); ``estimator`` and ``controller`` are the blocks'
+        parameters.
+        """
+        layout = self.step.params
+        n = vehicle_p.shape[0]
+        out = np.empty((n, layout.size))
+        out[:, layout["vehicle"]] = vehicle_p
+        out[:, layout["sensor"]] = sensor_parameters(design, config.noise, config.mocap)
+        out[:, layout["f_bar"]] = design.f_bar
+        out[:, layout["f_max"]] = design.max_thrust
+        out[:, layout["dt"]] = design.dt
+        out[:, layout["actuator_std"]] = design.noise.actuator_std_N if config.noise else 0.0
+        out[:, layout["estimator"]] = estimator
+        out[:, layout["controller"]] = controller
+        out[:, layout["s_ref"]] = 0.0
+        out[:, layout["limits"]] = (config.divergence_distance, config.divergence_rate)
+        return out
+
+
+@cache
+def compiled_loop(
+    drag_law: str = "norm",
+    mocap_div: int = 20,
+    estimator: ca.Function | None = None,
+    controller: ca.Function | None = None,
+) -> CompiledLoop:
+    """The :class:`CompiledLoop` of the blocks' Functions (default: Kalman filter and LQR).
+
+    Built once per process and drag law, motion-capture divider and block Functions; the
+    compiled kernel is cached on disk (:func:`omnispin.solvers.codegen.compile_c`).
+    """
+    step = closed_loop_step(drag_law, estimator, controller)
+    name = f"monospinner_closed_loop_{drag_law}_{mocap_div}"
+    return CompiledLoop(step, BatchStep(step.function, noise_groups(mocap_div), name))
+
+
+def _casadi_block(block: Any, kind: str) -> CasadiBlock:
+    if isinstance(block, CasadiBlock):
+        return block
+    inner = getattr(block, "block", None)
+    if isinstance(inner, CasadiBlock):
+        return inner
+    raise TypeError(
+        f"the compiled batch needs a CasADi {kind} block (a CasadiBlock or an object with a "
+        f".block CasadiBlock), got {type(block).__name__}; fly Python blocks with simulate()"
+    )
+
+
+def _vehicle_rows(plant: MonospinnerParams | np.ndarray) -> tuple[np.ndarray, str | None]:
+    """Vehicle parameter rows (n, N_PARAMETERS) and the drag law if known."""
+    if isinstance(plant, MonospinnerParams):
+        return plant.vector()[None, :], plant.drag_law
+    p = np.asarray(plant, dtype=float)
+    return p.reshape(N_PARAMETERS, -1).T, None
+
+
+def _schedule(
+    reference: Reference | None, n: int, dt: float, tick0: int
+) -> list[tuple[int, np.ndarray]]:
+    """``(first tick relative to tick0, s_ref (n, 3))`` of each reference segment."""
+    schedule = list(reference) if reference is not None else [(0.0, np.zeros(3))]
+    segments = []
+    for k, (t_start, s) in enumerate(schedule):
+        start = max(int(round(t_start / dt)) - tick0, 0) if k else 0
+        s_ref = np.broadcast_to(np.asarray(s, dtype=float).reshape(3, -1), (3, n)).T.copy()
+        segments.append((start, s_ref))
+    return segments
+
+
+def simulate_batch(
+    design: ControllerDesign,
+    plant: MonospinnerParams | np.ndarray,
+    x0: np.ndarray | None = None,
+    config: SimulationConfig | None = None,
+    *,
+    reference: Reference | None = None,
+    x_hat0: np.ndarray | None = None,
+    estimator: EstimatorBlock | CasadiBlock | None = None,
+    controller: ControllerBlock | CasadiBlock | None = None,
+    vehicle_ids: np.ndarray | None = None,
+    drag_law: str = "norm",
+) -> Trajectories:
+    """Fly N vehicles at once in the compiled closed loop (4.44)-(4.50).
+
+    Parameters
+    ----------
+    design
+        The controller design: equilibrium, sensor model, command limits, default blocks.
+    plant
+        The flown vehicles: a :class:`MonospinnerParams`, or parameter vectors
+        (N_PARAMETERS, N) or (N_PARAMETERS,) with the drag law ``drag_law``.
+    x0
+        Initial inertial states, (14, N) or (14,); the hover state (4.27) by default.
+    config
+        Duration, seed, noise, records, divergence limits, backend.
+    reference
+        Piecewise-constant reference position ``[(t_start, s_ref), ...]``, ``s_ref`` of shape
+        (3,) or (3, N); the origin by default. At a step the estimator state's position
+        entries move by the known jump (:func:`~omnispin.toolbox.monospinner.blocks.
+        reference_offset`). Steps must fall on record times.
+    x_hat0
+        Initial estimator state, (n_e,) or (n_e, N); the estimator block's own by default
+        (zero, the equilibrium, for the Kalman filter).
+    estimator, controller
+        CasADi blocks (:class:`~omnispin.toolbox.monospinner.blocks.EstimatorBlock`,
+        :class:`~omnispin.toolbox.monospinner.blocks.ControllerBlock` or
+        :class:`~omnispin.toolbox.loop.CasadiBlock`), shared by every vehicle; the design's
+        Kalman filter and LQR by default.
+    vehicle_ids
+        Noise identities of the vehicles (default ``0..N-1``).
+    drag_law
+        The plant's drag law when ``plant`` is a parameter array.
+
+    Returns
+    -------
+    Trajectories
+    """
+    config = config or SimulationConfig()
+    rows, law = _vehicle_rows(plant)
+    drag_law = law or drag_law
+    est = _casadi_block(estimator if estimator is not None else KalmanFilter(design), "estimator")
+    ctrl = _casadi_block(controller if controller is not None else LQRController(design),
+                         "controller")  # fmt: skip
+    loop = compiled_loop(drag_law, mocap_divider(config.mocap, design.noise.rate_ratio),
+                         est.function, ctrl.function)  # fmt: skip
+    layout = loop.step.state
+    x0 = hover_state(design) if x0 is None else np.asarray(x0, dtype=float)
+    n = max(x0.reshape(N_INERTIAL, -1).shape[1], rows.shape[0])
+    if x_hat0 is not None:
+        n = max(n, np.asarray(x_hat0).reshape(layout.width("estimator"), -1).shape[1])
+    if rows.shape[0] not in (1, n):
+        raise ValueError(f"{rows.shape[0]} parameter vectors for {n} vehicles")
+    state = loop.initial_state(x0, est.state0 if x_hat0 is None else x_hat0, ctrl.state0, n)
+    rows = np.broadcast_to(rows, (n, N_PARAMETERS))
+    params = loop.flight_parameters(design, rows, est.params, ctrl.params, config)
+    ids = np.arange(n) if vehicle_ids is None else np.asarray(vehicle_ids)
+    keys = vehicle_keys(config.seed, ids)
+    dt = design.dt
+    n_ticks = config.ticks(dt)
+    stride = config.stride(dt)
+    segments = _schedule(reference, n, dt, config.tick0)
+    bounds = [start for start, _ in segments[1:]] + [n_ticks]
+    alive = np.ones(n, dtype=bool)
+    estimate0 = (
+        state[:, layout["estimator"]]
+        if layout.width("estimator") == N_STATES
+        else np.full((n, N_STATES), np.nan)
+    )
+    record = loop.step.record
+    states, f_com, estimates, refs = [state.copy()], [np.full(n, np.nan)], [estimate0], [
+        segments[0][1]
+    ]
+    previous = segments[0][1]
+    for (start, s_ref), end in zip(segments, bounds, strict=True):
+        end = min(end, n_ticks)
+        if end <= start:
+            continue
+        if start > 0:
+            offset = reference_offset(state[:, layout["plant"]], design.lin.R_CB, previous, s_ref)
+            estimator_state = state[:, layout["estimator"]]  # a view: moved in place
+            estimator_state[:, REDUCED_BLOCKS["s"]] += offset
+        previous = s_ref
+        if stride and (start % stride or (end - start) % stride) and end != n_ticks:
+            raise ValueError("reference changes must fall on record times")
+        params[:, loop.step.params["s_ref"]] = s_ref
+        run = loop.batch.run(
+            state, params, keys, end - start, tick0=config.tick0 + start, stride=stride,
+            alive=alive, backend=config.backend,
+        )  # fmt: skip
+        state, alive = run.state, run.alive
+        for rec in run.records:
+            states.append(rec[:, : layout.size])
+            y = rec[:, layout.size :]
+            f_com.append(y[:, record["f_com"]][:, 0])
+            estimates.append(y[:, record["estimate"]])
+            refs.append(s_ref)
+    if not stride:
+        states.append(state.copy())
+        f_com.append(np.full(n, np.nan))
+        estimates.append(np.full((n, N_STATES), np.nan))
+        refs.append(segments[-1][1])
+        t = config.tick0 * dt + np.array([0.0, dt * n_ticks])
+    else:
+        t = config.tick0 * dt + dt * stride * np.arange(len(states))
+    all_states = np.array(states)
+    return Trajectories(
+        t=t,
+        plant=all_states[:, :, layout["plant"]],
+        estimate=np.array(estimates),
+        f_com=np.array(f_com),
+        s_ref=np.array(refs),
+        alive=alive,
+        tick=config.tick0 + n_ticks,
+        state=all_states,
+        layout=layout,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The Python loop
+
+
+class _PythonBlock:
+    """A block called as the protocol says, from a CasADi block or a Python callable."""
+
+    def __init__(self, block: Any, kind: str) -> None:
+        if isinstance(block, CasadiBlock):
+            block = EstimatorBlock(block) if kind == "estimator" else ControllerBlock(block)
+        if not callable(block):
+            raise TypeError(f"the {kind} must be callable or a CasadiBlock, got {block!r}")
+        self.block = block
+
+    def __call__(self, *args: Any) -> Any:
+        return self.block(*args)
+
+
+def _command(value: Any) -> float:
+    """A controller's output as a float thrust command deviation."""
+    u = np.asarray(value, dtype=float).ravel()
+    if u.size != 1:
+        raise ValueError(f"the controller must return one thrust command deviation, got {u.size}")
+    return float(u[0])
+
+
+def simulate(
+    params: MonospinnerParams,
+    design: ControllerDesign,
+    *,
+    controller: Callable[[np.ndarray, np.ndarray, float], float] | CasadiBlock | None = None,
+    estimator: Callable[[np.ndarray], np.ndarray] | CasadiBlock | None = None,
+    config: SimulationConfig | None = None,
+    x0: np.ndarray | None = None,
+    x_hat0: np.ndarray | None = None,
+    reference: Reference | None = None,
+    vehicle_id: int = 0,
+) -> Trajectories:
+    """Fly one vehicle in a Python loop of blocks, one control step at a time.
+
+    Each step: the measurement (4.47)-(4.48) of the plant state with the noise of step ``k``
+    (:func:`omnispin.toolbox.monospinner.noise.noise_samples`, the compiled kernel's samples),
+    ``estimate = estimator(measurement)``, ``u = controller(reference, estimate, dt)``, the
+    command limit ``u_sent = clip(f_bar + u, 0, f_max) - f_bar`` (the next measurement's
+    ``u_prev``) and one RK4 step of the plant with the actuator noise and the thrust
+    saturation (:func:`omnispin.symbolic.monospinner_loop.thrust_plant`). The signals are
+    described in :mod:`omnispin.toolbox.monospinner.blocks`; the reference handed to the
+    controller is zero (hover at the reference position).
+
+    Parameters
+    ----------
+    params
+        The flown vehicle (may differ from the one ``design`` was made for).
+    design
+        The controller design: equilibrium, sensor model, command limits, default blocks.
+    controller
+        ``controller(reference, estimate, dt) -> u`` or a CasADi controller block; the
+        design's LQR (4.44) by default.
+    estimator
+        ``estimator(measurement) -> estimate`` or a CasADi estimator block; the design's
+        Kalman filter (4.49) by default.
+    config
+        Duration, seed, noise, records and divergence limits (``backend`` is not used).
+    x0
+        Initial inertial state (14,); the hover state (4.27) by default.
+    x_hat0
+        Initial estimate of the default Kalman filter (12); give your own estimator its
+        initial state instead.
+    reference
+        Piecewise-constant reference position ``[(t_start, s_ref), ...]`` in E [m]. At a step
+        an estimator with ``move_reference(offset)`` is told the jump of ``s^C``.
+    vehicle_id
+        The vehicle's noise identity (its index in a batch).
+
+    Returns
+    -------
+    Trajectories
+        One vehicle (N = 1), with the compute time of each block per step.
+    """
+    config = config or SimulationConfig()
+    if estimator is not None and x_hat0 is not None:
+        raise ValueError("x_hat0 initialises the default Kalman filter; set the initial state "
+                         "of your own estimator on it")  # fmt: skip
+    est = _PythonBlock(estimator if estimator is not None else KalmanFilter(design, x_hat0),
+                       "estimator")  # fmt: skip
+    ctrl = _PythonBlock(controller if controller is not None else LQRController(design),
+                        "controller")  # fmt: skip
+    reset_block(est.block)
+    reset_block(ctrl.block)
+    x = hover_state(design) if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
+    plant = NumericFunction(thrust_plant(params.drag_law))
+    plant_p = plant_parameters(params.vector(), design, config.noise)
+    sensor = NumericFunction(measurement())
+    sensor_p = sensor_parameters(design, config.noise, config.mocap)
+    healthy = NumericFunction(health())
+    limits = np.array([config.divergence_distance, config.divergence_rate])
+    sensor_rows = np.concatenate([np.arange(NOISE_BLOCKS.size)[NOISE_BLOCKS[name]]
+                                  for name in SENSOR_NOISE.names])  # fmt: skip
+    actuator = NOISE_BLOCKS.index("actuator")
+    dt, f_bar, f_max = design.dt, design.f_bar, design.max_thrust
+    n_ticks, stride = config.ticks(dt), config.stride(dt)
+    key = int(vehicle_keys(config.seed, np.array([vehicle_id]))[0])
+    noise = noise_sequence(key, config.tick0, n_ticks, mocap_divider(config.mocap,
+                                                                     design.noise.rate_ratio))
+    segments = _schedule(reference, 1, dt, config.tick0)
+    starts = {start: s_ref[0] for start, s_ref in segments}
+    s_ref = segments[0][1][0]
+    x_ref = np.zeros(N_STATES)
+    u_prev = 0.0
+    alive = True
+    timer = BlockTimer(("estimator", "controller", "plant"))
+    state0 = getattr(est.block, "state", None)
+    estimate = (
+        np.array(state0, dtype=float)
+        if state0 is not None and np.size(state0) == N_STATES
+        else np.full(N_STATES, np.nan)
+    )
+    rows: list[tuple[np.ndarray, np.ndarray, float, np.ndarray]] = [
+        (x.copy(), estimate, np.nan, s_ref)
+    ]
+    f_com = np.nan
+    for k in range(n_ticks):
+        if k in starts and k > 0:
+            new_ref = starts[k]
+            move = getattr(est.block, "move_reference", None)
+            if alive and callable(move):
+                move(reference_offset(x, design.lin.R_CB, s_ref, new_ref)[0])
+            s_ref = new_ref
+        if alive:
+            w = noise[k]
+            (z,) = sensor(x, s_ref, w[sensor_rows], sensor_p)
+            meas = MEASUREMENT_BLOCKS.pack(z=z, u_prev=u_prev)
+            estimate = np.asarray(timer.call("estimator", est, meas), dtype=float).ravel()
+            u = _command(timer.call("controller", ctrl, x_ref, estimate, dt))
+            f_cmd = f_bar + u
+            u_prev = min(max(f_cmd, 0.0), f_max) - f_bar  # (4.45)
+            f_out, x_next = timer.call("plant", plant, f_cmd, w[actuator], x, plant_p)
+            ok = bool(np.all(np.isfinite(x_next))) and healthy(x_next, s_ref, limits)[0][0] > 0
+            if ok:
+                x, f_com = x_next, float(f_out[0])
+            else:
+                alive, f_com = False, np.nan
+        if stride and (k + 1) % stride == 0:
+            rows.append((x.copy(), estimate if alive else np.full(N_STATES, np.nan),
+                         f_com, s_ref))  # fmt: skip
+    if not stride:
+        rows.append((x.copy(), np.full(N_STATES, np.nan), np.nan, s_ref))
+        t = config.tick0 * dt + np.array([0.0, dt * n_ticks])
+    else:
+        t = config.tick0 * dt + dt * stride * np.arange(len(rows))
+    return Trajectories(
+        t=t,
+        plant=np.array([r[0] for r in rows])[:, None, :],
+        estimate=np.array([r[1] for r in rows])[:, None, :],
+        f_com=np.array([r[2] for r in rows])[:, None],
+        s_ref=np.array([r[3] for r in rows])[:, None, :],
+        alive=np.array([alive]),
+        tick=config.tick0 + n_ticks,
+        block_times=timer.arrays(),
+    )

@@ -14,7 +14,17 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-from omnispin.symbolic.monospinner import N_PARAMETERS, hover_residual
+from omnispin.symbolic.monospinner import (
+    HOVER_BLOCKS,
+    HOVER_LAYOUT,
+    N_PARAMETERS,
+    PARAMETER_LAYOUT,
+    hover_residual,
+)
+
+_MASS, _GRAVITY, _KAPPA_F = (PARAMETER_LAYOUT.index(n) for n in ("mass", "gravity", "kappa_f"))
+_OMEGA, _R_B = HOVER_LAYOUT.index("Omega"), HOVER_LAYOUT.index("r_B")
+_RATES = HOVER_BLOCKS["omega"]
 
 #: A root is converged when every residual is below this, relative to m||g|| (force) and
 #: m||g|| * 1 m (torque).
@@ -88,7 +98,7 @@ def multistart_function(drag_law: str, n_starts: int) -> ca.Function:
         residual,
         {"error_on_fail": False, "max_iter": 40, "abstol": 1e-13, "abstolStep": 1e-13},
     )
-    z0 = ca.MX.sym("z0", 4)
+    z0 = ca.MX.sym("z0", HOVER_LAYOUT.size)
     p = ca.MX.sym("p", N_PARAMETERS)
     z = newton(z0, p)
     single = ca.Function("hover_single", [z0, p], [z, residual(z, p)])
@@ -102,13 +112,14 @@ def starting_points(p: np.ndarray) -> np.ndarray:
     (the propeller torque balanced by the drag about z) and combined with the directions of
     :func:`start_directions`; the propeller speed from ``f_P = m g``.
     """
-    mass, kappa, kappa_f, gravity = p[0], p[13], p[14], p[16]
-    k_zz = max(p[12], 1e-12)
+    names = ("mass", "kappa", "kappa_f", "gravity", "K_d_zz")
+    mass, kappa, kappa_f, gravity, k_zz = (p[PARAMETER_LAYOUT.index(n)] for n in names)
+    k_zz = max(k_zz, 1e-12)
     magnitude = np.sqrt(max(kappa, 1e-6) * mass * gravity / k_zz)
     dirs = start_directions()
     rates = np.hstack([s * magnitude * dirs for s in START_SCALES])
     w_p = np.sqrt(mass * gravity / kappa_f)
-    return np.vstack([rates[2] + w_p, rates])
+    return np.vstack([rates[2] + w_p, rates])  # (Omega, omega_BE^B), HOVER_UNKNOWNS
 
 
 def classify_roots(
@@ -131,13 +142,14 @@ def classify_roots(
     converged, physical, within_limit, thrust : ndarray
         Masks (trailing shape) and the thrust of each root.
     """
-    scale = p[0] * p[16]  # m ||g||
+    scale = p[_MASS] * p[_GRAVITY]  # m ||g||
     with np.errstate(invalid="ignore"):
         converged = np.all(np.isfinite(z), axis=0) & np.all(np.isfinite(res), axis=0)
         converged &= np.max(np.abs(res), axis=0) / scale <= CONVERGENCE_TOL
-        w_p = z[0] - z[3]
-        thrust = p[14] * w_p * np.abs(w_p)
-        physical = (thrust > 0.0) & (z[3] > 0.0)
+        r_B = z[_R_B]
+        w_p = z[_OMEGA] - r_B
+        thrust = p[_KAPPA_F] * w_p * np.abs(w_p)
+        physical = (thrust > 0.0) & (r_B > 0.0)
         within = np.ones_like(converged) if max_thrust is None else thrust <= max_thrust
     return converged, physical, within, thrust
 
@@ -173,6 +185,18 @@ def solve_hover(
     -------
     HoverSolution
         All distinct converged roots and the one chosen by :func:`select_physical`.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> hover.exists, round(hover.thrust, 2)  # (4.61): 2.12 N
+    (True, 2.12)
+    >>> hover.omega_body.round(2)  # omega_BE^B (4.60): (6.62, -2.04, 24.69) rad/s
+    array([ 6.62, -2.01, 24.67])
+    >>> sum(c.physical for c in hover.candidates) >= 1
+    True
     """
     p = np.asarray(p, dtype=float).ravel()
     z0 = starting_points(p)
@@ -180,7 +204,7 @@ def solve_hover(
     converged, physical, within, thrust = classify_roots(z, res, p, max_thrust)
     candidates: list[HoverCandidate] = []
     for k in np.flatnonzero(converged):
-        omega = z[1:4, k]
+        omega = z[_RATES, k]
         if any(
             np.linalg.norm(omega - c.omega_body) <= DISTINCT_TOL * np.linalg.norm(omega)
             for c in candidates
@@ -188,7 +212,7 @@ def solve_hover(
             continue
         candidates.append(
             HoverCandidate(
-                prop_speed=float(z[0, k]),
+                prop_speed=float(z[_OMEGA, k]),
                 omega_body=omega,
                 thrust=float(thrust[k]),
                 residual=float(np.max(np.abs(res[:, k]))),
@@ -238,7 +262,7 @@ def solve_hover_batch(
     z0 = np.hstack([starting_points(pk) for pk in p])
     n_starts = z0.shape[1] // n
     solve = _mapped_multistart(drag_law, n_starts, n)
-    z, res = (np.asarray(a).reshape(4, n, n_starts) for a in solve(z0, p.T))
+    z, res = (np.asarray(a).reshape(HOVER_LAYOUT.size, n, n_starts) for a in solve(z0, p.T))
     converged, physical, within, thrust = classify_roots(z, res, p.T[:, :, None], max_thrust)
     usable = converged & physical & within
     roots: list[np.ndarray | None] = []
@@ -246,7 +270,7 @@ def solve_hover_batch(
     for k in range(n):
         if usable[k].any():
             best = np.argmin(np.where(usable[k], thrust[k], np.inf))
-            roots.append(z[1:, k, best].copy())
+            roots.append(z[_RATES, k, best].copy())
             reasons.append("ok")
         else:
             sol = solve_hover(p[k], drag_law, max_thrust)

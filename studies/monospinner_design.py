@@ -46,12 +46,17 @@ from omnispin.toolbox.monospinner.control import (  # noqa: E402
     design_controller,
 )
 from omnispin.toolbox.monospinner.design import (  # noqa: E402
+    QUICK_SATURATION_GRID,
     RECORD_KEYS,
+    SATURATION_GRID,
     STATUS_NO_HOVER,
     STATUS_OK,
     STATUS_UNCONTROLLABLE,
+    DesignGrid,
     DesignSettings,
     evaluate_saturation_batch,
+    saturation_task,
+    saturation_tasks,
 )
 from omnispin.toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, design_vehicle  # noqa: E402
 from omnispin.toolbox.monospinner.robustness import monte_carlo  # noqa: E402
@@ -69,9 +74,9 @@ class StudyConfig:
     Monte Carlo grid ``n_mc x n_mc`` points spaced ``mc_step`` (thesis: 0.001 m and 0.02 m).
     """
 
-    origin: tuple[float, float] = (-0.42, -0.12)
-    sat_step: float = 0.001
-    n_sat: int = 200
+    origin: tuple[float, float] = SATURATION_GRID.origin
+    sat_step: float = SATURATION_GRID.step
+    n_sat: int = SATURATION_GRID.n
     mc_step: float = 0.02
     n_mc: int = 11
     vehicles: int = 200
@@ -80,10 +85,14 @@ class StudyConfig:
     failure_distance_m: float = 5.0
     seed: int = 0
 
+    @property
+    def sat_grid(self) -> DesignGrid:
+        """The saturation grid."""
+        return DesignGrid(self.origin, self.sat_step, self.n_sat)
+
     def sat_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Coordinates of the saturation grid in D [m]."""
-        i = np.arange(self.n_sat)
-        return self.origin[0] + self.sat_step * i, self.origin[1] + self.sat_step * i
+        return self.sat_grid.axes()
 
     def mc_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Coordinates of the Monte Carlo grid in D [m]."""
@@ -92,16 +101,15 @@ class StudyConfig:
 
 
 #: ``--quick``: 50 x 50 saturation designs, 8 x 8 Monte Carlo designs of 50 vehicles.
-QUICK = {"sat_step": 0.004, "n_sat": 50, "mc_step": 0.0285, "n_mc": 8, "vehicles": 50}
+QUICK = {
+    "sat_step": QUICK_SATURATION_GRID.step,
+    "n_sat": QUICK_SATURATION_GRID.n,
+    "mc_step": 0.0285,
+    "n_mc": 8,
+    "vehicles": 50,
+}
 
 KNOWN_OPTIONS = ("scheduler", "resume", "seed", "workers", "perturbation", "vehicles")
-
-
-def saturation_task(payload: dict[str, Any], seed: np.random.SeedSequence) -> list[dict]:
-    """One column of the saturation grid (no randomness: ``seed`` is unused)."""
-    ys = np.asarray(payload["ys"])
-    points = np.column_stack([np.full(ys.size, payload["x"]), ys])
-    return evaluate_saturation_batch(points, payload["settings"])
 
 
 def monte_carlo_task(payload: dict[str, Any], seed: np.random.SeedSequence) -> dict[str, Any]:
@@ -302,9 +310,7 @@ def run(
     }
 
     xs, ys = config.sat_axes()
-    sat_tasks = [
-        Task(f"sat-x{x:+.5f}", {"x": float(x), "ys": ys.tolist(), "settings": settings}) for x in xs
-    ]
+    sat_tasks = saturation_tasks(config.sat_grid, settings)
     sat_columns = run_tasks(
         saturation_task, sat_tasks, out_dir / "saturation.jsonl",
         description="saturation grid (columns)", **runner,

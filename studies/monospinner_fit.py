@@ -20,25 +20,27 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omnispin.solvers.identification import FITTED, FitData, fit_parameters  # noqa: E402
-from omnispin.symbolic.monospinner import PARAMETERS  # noqa: E402
-from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze  # noqa: E402
+from omnispin.symbolic.monospinner import PARAMETER_BLOCKS, PARAMETERS  # noqa: E402
+from omnispin.toolbox.monospinner.analysis import (  # noqa: E402
+    THESIS_A_S,
+    THESIS_OMEGA_BODY,
+    THESIS_RADIUS,
+    THESIS_SPECTRUM,
+    THESIS_SPEED,
+    THESIS_THRUST,
+    analysis_summary,
+    analyze,
+)
 from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
 
 TITLE = "Identification of the reference Monospinner's unstated parameters"
 
-#: Thesis values (Part A, section 6).
+#: Thesis values (Part A, section 6); its published analysis of the vehicle is in
+#: :mod:`omnispin.toolbox.monospinner.analysis` (``THESIS_OMEGA_BODY``, ...).
 THESIS_MASS = 0.208  # kg
 THESIS_INERTIA = np.array(
     [[103e-5, 15e-5, 13e-5], [15e-5, 307e-5, 4e-5], [13e-5, 4e-5, 400e-5]]
 )  # (4.55) [kg m^2]
-THESIS_OMEGA_BODY = np.array([6.62, -2.04, 24.69])  # (4.60)
-THESIS_THRUST = 2.12  # (4.61)
-THESIS_RADIUS = 0.0043  # (4.59)
-THESIS_SPEED = 0.11  # (4.59), v_y^C by (4.25)
-#: Attitude-rate block of (4.56) (rows 9-11, columns p, q, r; see shared/README.md).
-THESIS_A_S = np.array([[-3.41, -16.64, 1.48], [19.89, 0.64, 10.94], [0.04, -6.78, -0.53]])
-#: Spectrum of A_c listed after (4.58).
-THESIS_SPECTRUM = np.array([25.6j, -25.6j, 0.0, -0.9 + 20.0j, -0.9 - 20.0j, -1.6, -13.3])
 #: tau_mot from the eigenvalue -13.33 = -1/tau_mot of (4.56).
 THESIS_MOTOR_TIME_CONSTANT = 0.075
 #: Hover at about 75 % of the maximum thrust (section 5.2).
@@ -93,16 +95,17 @@ def fitted_vehicle(n_starts: int = 12, seed: int = 0) -> tuple[MonospinnerParams
             np.max(np.abs(fit.omega_body - THESIS_OMEGA_BODY))
         ),
     }
+    v = PARAMETER_BLOCKS.split(p)
     vehicle = MonospinnerParams(
-        mass=p[0],
+        mass=float(v["mass"][0]),
         inertia=THESIS_INERTIA,
-        prop_position=p[7:10],
-        drag_coefficients=p[10:13],
-        torque_ratio=p[13],
-        thrust_coefficient=p[14],
-        prop_inertia=p[15],
-        gravity=p[16],
-        motor_time_constant=p[17],
+        prop_position=v["r_P"],
+        drag_coefficients=v["K_d"],
+        torque_ratio=float(v["kappa"][0]),
+        thrust_coefficient=float(v["kappa_f"][0]),
+        prop_inertia=float(v["I_P"][0]),
+        gravity=float(v["gravity"][0]),
+        motor_time_constant=float(v["tau_mot"][0]),
         max_thrust=round(THESIS_THRUST / HOVER_THRUST_FRACTION, 4),
         name="monospinner-reference",
         provenance=provenance,

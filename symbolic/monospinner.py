@@ -183,6 +183,13 @@ def body_rate_derivative(
     return ca.solve(par.inertia, torque - ca.cross(omega_B, momentum))
 
 
+#: Unknowns of the hover conditions: the propeller speed relative to the body and the body
+#: rates omega_BE^B.
+HOVER_UNKNOWNS: tuple[str, ...] = ("Omega", "p_B", "q_B", "r_B")
+HOVER_LAYOUT = Layout.from_names(HOVER_UNKNOWNS)
+HOVER_BLOCKS = grouped_layout(HOVER_UNKNOWNS, omega=("p_B", "q_B", "r_B"))
+
+
 @cache
 def hover_residual(drag_law: str = "norm") -> ca.Function:
     """Residual of the relaxed hover conditions (4.10)/(4.11) and (4.12).
@@ -193,11 +200,12 @@ def hover_residual(drag_law: str = "norm") -> ca.Function:
     (4.9), which excludes the trivial root ``omega = 0``.
     """
     _check_drag_law(drag_law)
-    z = ca.SX.sym("z", 4)
+    z = ca.SX.sym("z", HOVER_LAYOUT.size)
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
-    omega_B = z[1:4]
-    w_P = z[0] - omega_B[2]
+    unknowns = HOVER_BLOCKS.split(z)
+    omega_B = unknowns["omega"]
+    w_P = unknowns["Omega"] - omega_B[2]
     f_P = par.kappa_f * w_P * ca.fabs(w_P)
     vertical = f_P * omega_B[2] / ca.norm_2(omega_B) - par.mass * par.gravity
     momentum = ca.mtimes(par.inertia, omega_B) - par.I_P * w_P * E_Z

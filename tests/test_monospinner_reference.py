@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
-from omnispin.studies.monospinner_fit import (
+from omnispin.studies.monospinner_fit import fitted_vehicle
+from omnispin.toolbox.monospinner.analysis import (
     THESIS_OMEGA_BODY,
     THESIS_RADIUS,
     THESIS_SPECTRUM,
     THESIS_SPEED,
     THESIS_THRUST,
-    fitted_vehicle,
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 

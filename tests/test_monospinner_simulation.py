@@ -5,12 +5,12 @@ from omnispin.symbolic.monospinner_loop import NOISE_BLOCKS, plant_step
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
 from omnispin.toolbox.monospinner.control import design_controller
 from omnispin.toolbox.monospinner.frames import from_c_frame, hover_state, to_c_frame
-from omnispin.toolbox.monospinner.robustness import monte_carlo, perturbed_vehicles
 from omnispin.toolbox.monospinner.noise import (
     noise_samples,
     noise_sequence,
     vehicle_keys,
 )
+from omnispin.toolbox.monospinner.robustness import monte_carlo, perturbed_vehicles
 from omnispin.toolbox.params import ParameterError
 from scipy.integrate import solve_ivp
 

@@ -98,8 +98,8 @@ def test_unreachable_scheduler_is_a_parameter_error(tmp_path, monkeypatch):
 
 def test_design_study_tasks_on_local_cluster_equal_local_run(tmp_path):
     distributed = pytest.importorskip("distributed")
-    from omnispin.studies.monospinner_design import monte_carlo_task, saturation_task
-    from omnispin.toolbox.monospinner.design import DesignSettings
+    from omnispin.studies.monospinner_design import monte_carlo_task
+    from omnispin.toolbox.monospinner.design import DesignSettings, saturation_task
 
     settings = DesignSettings()
     ys = [-0.1, -0.05, 0.0]

@@ -12,9 +12,9 @@ from omnispin.toolbox.monospinner.blocks import controller_parameters, kalman_pa
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, compiled_loop
 from omnispin.toolbox.monospinner.control import N_STATES, design_controller
 from omnispin.toolbox.monospinner.frames import hover_state
-from omnispin.toolbox.monospinner.robustness import monte_carlo, monte_carlo_many
 from omnispin.toolbox.monospinner.noise import mocap_divider
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.robustness import monte_carlo, monte_carlo_many
 from scipy.integrate import solve_ivp
 
 #: Issue target: 100 designs x 200 vehicles x 10 s.

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator
-from omnispin.studies.monospinner_fit import THESIS_SPECTRUM
 from omnispin.toolbox.cli.monospinner import report
-from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
+from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch

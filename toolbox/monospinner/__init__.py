@@ -56,14 +56,14 @@ from omnispin.toolbox.monospinner.frames import (
     reduced_deviation,
     to_c_frame,
 )
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.monospinner.roa import RegionOfAttraction, region_of_attraction
 from omnispin.toolbox.monospinner.robustness import (
     MonteCarloResult,
     monte_carlo,
     monte_carlo_many,
     perturbed_vehicles,
 )
-from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.roa import RegionOfAttraction, region_of_attraction
 
 __all__ = [
     "Analysis",

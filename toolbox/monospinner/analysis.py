@@ -25,6 +25,18 @@ from omnispin.toolbox.controllability import (
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
+#: The thesis's analysis of its reference vehicle (Part A, section 6), to compare with:
+#: hover body rates (4.60) [rad/s], hover thrust (4.61) [N], radius (4.59) [m] and speed
+#: (4.59), ``v_y^C`` by (4.25) [m/s] of the hover circle.
+THESIS_OMEGA_BODY = np.array([6.62, -2.04, 24.69])
+THESIS_THRUST = 2.12
+THESIS_RADIUS = 0.0043
+THESIS_SPEED = 0.11
+#: Attitude-rate block ``A_S^C`` of (4.56) (rows 9-11, columns p, q, r).
+THESIS_A_S = np.array([[-3.41, -16.64, 1.48], [19.89, 0.64, 10.94], [0.04, -6.78, -0.53]])
+#: Spectrum of ``A_c`` listed after (4.58).
+THESIS_SPECTRUM = np.array([25.6j, -25.6j, 0.0, -0.9 + 20.0j, -0.9 - 20.0j, -1.6, -13.3])
+
 
 @dataclass(frozen=True)
 class Linearization:
@@ -178,7 +190,24 @@ def controllability(
 
 
 def analyze(params: MonospinnerParams) -> Analysis:
-    """Hover solution, linearization and controllability of one vehicle."""
+    """Hover solution, linearization and controllability of one vehicle.
+
+    The relaxed hover solution (4.9)-(4.12) (:func:`omnispin.solvers.hover.solve_hover`); with
+    one, the C-frame, equilibrium and linearizations (4.13)-(4.43) (:func:`linearize`) and the
+    PBH and U-tests (4.37)-(4.39) (:func:`controllability`). Without one,
+    ``linearization`` and ``controllability`` are ``None`` and ``hover.reason`` says why.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> analysis = analyze(MonospinnerParams.reference())
+    >>> analysis.hover.omega_body.round(2)  # (4.60): (6.62, -2.04, 24.69) rad/s
+    array([ 6.62, -2.01, 24.67])
+    >>> round(analysis.linearization.radius * 1000, 1)  # hover circle (4.59): 4.3 mm
+    4.2
+    >>> analysis.controllability.augmented.controllable, analysis.controllability.full.stabilizable
+    (True, False)
+    """
     hover = solve_hover(params.vector(), params.drag_law, params.max_thrust)
     if not hover.exists:
         return Analysis(params, hover, None, None)

@@ -14,17 +14,6 @@ Two simulators fly the same loop of blocks (:mod:`omnispin.toolbox.monospinner.b
 With the default blocks and the same noise both give the same trajectory (to rounding). The
 settings of a run are a :class:`SimulationConfig`; ``docs/monospinner-simulation.md``
 describes the loop, the noise and the failure rules.
-
-Examples
---------
->>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
->>> vehicle = MonospinnerParams.reference()
->>> design = design_controller(vehicle)
->>> flight = simulate(vehicle, design, config=SimulationConfig(duration=0.5))
->>> flight.plant.shape  # records (t = 0, 0.01, ..., 0.5 s), vehicles, inertial state
-(51, 1, 14)
->>> bool(flight.alive[0]) and float(flight.distance()[-1, 0]) < 0.05
-True
 """
 
 from __future__ import annotations
@@ -404,6 +393,22 @@ def simulate_batch(
     Returns
     -------
     Trajectories
+
+    Examples
+    --------
+    Eight throws with their body rates 20 % too slow, flown at once:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> x0 = np.repeat(hover_state(design)[:, None], 8, axis=1)
+    >>> x0[INERTIAL_BLOCKS["omega"]] *= 0.8
+    >>> flights = simulate_batch(design, vehicle, x0, SimulationConfig(duration=3.0))
+    >>> flights.plant.shape, bool(flights.alive.all())
+    ((301, 8, 14), True)
+    >>> bool(np.all(flights.distance()[-1] < 0.1))  # back near the reference
+    True
     """
     config = config or SimulationConfig()
     rows, law = _vehicle_rows(plant)
@@ -564,6 +569,26 @@ def simulate(
     -------
     Trajectories
         One vehicle (N = 1), with the compute time of each block per step.
+
+    Examples
+    --------
+    Hover for half a second with the default blocks, then with a controller of one's own:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> config = SimulationConfig(duration=0.5)
+    >>> flight = simulate(vehicle, design, config=config)
+    >>> flight.plant.shape  # records at t = 0, 0.01, ..., 0.5 s; one vehicle; inertial state
+    (51, 1, 14)
+    >>> bool(flight.alive[0]), bool(flight.distance()[-1, 0] < 0.01)
+    (True, True)
+    >>> def lqr(reference, estimate, dt):  # u = -K_d (x_hat - x_ref), (4.44)
+    ...     return float(-design.K_d[0] @ (estimate - reference))
+    >>> mine = simulate(vehicle, design, controller=lqr, config=config)
+    >>> bool(np.allclose(mine.plant, flight.plant, rtol=0, atol=1e-12))
+    True
     """
     config = config or SimulationConfig()
     if estimator is not None and x_hat0 is not None:

@@ -1,72 +1,26 @@
 """LQR control, steady-state Kalman filter and saturation probability (Part A, (4.42)-(4.54)).
 
-The controller and estimator of the Monospinner act on the motor-augmented reduced system
-``(A_c, B_c)`` of (4.43), state order (4.58)::
+The controller and estimator act on the motor-augmented reduced system ``(A_c, B_c)`` of
+(4.43), state order (4.58) (:data:`STATE_NAMES`; deviations from hover in the C/L-frames),
+input ``u = f_com - f_bar`` (4.45):
 
-    x = (s_x, s_y, s_z, v_x, v_y, v_z, phi, theta, p, q, r, f_P)   (deviations, C/L-frames)
-    u = f_com - f_bar                                                 (4.45)
+* :func:`design_controller` -- continuous LQR (4.44) (:func:`control.lqr`), zero-order hold
+  (4.46), discrete LQR with the per-step weights ``Q dt``, ``R dt`` (:func:`control.dlqr`) and
+  the steady-state Kalman filter (4.49) (:func:`kalman_gain`, designed for the actuator noise
+  plus model-error noise, :func:`filter_process_covariance`);
+* :func:`saturation_probability` -- the extended closed loop (4.51)-(4.53)
+  (:func:`extended_system`) and the thrust-command variance (4.54).
 
-Conventions shared with the nonlinear simulation (:mod:`omnispin.toolbox.monospinner.simulation`):
+The conventions -- measurement rates, the filter's process noise, the extended loop and where
+it departs from the printed (4.52) -- are set out in ``docs/monospinner-design.md``.
 
-* **Continuous LQR (4.44).** ``Q = diag(costs)`` in ``m^-2 s^-1``, ``rad^-2 s^-1``, ...;
-  ``R = input`` in ``N^-2 s^-1``; ``u = -K x``. Solved by :func:`control.lqr`.
-* **Discrete model (4.46).** Zero-order hold of ``(A_c, B_c)`` at the control period
-  ``dt = 1 / control_rate_hz`` (1 kHz by default), by :func:`scipy.signal.cont2discrete`.
-* **Discrete LQR.** The cost densities are turned into per-step weights ``Q dt`` and ``R dt``
-  (rectangle rule), solved by :func:`control.dlqr`; ``K_d -> K`` as ``dt -> 0``.
-* **Measurements (4.47)-(4.48).** ``z = C_d x + w_meas``: every state but the velocities,
-  in the order ``(s_x, s_y, s_z, phi, theta, p, q, r, f_P)``.
-* **Measurement rates.** The steady-state filter (4.49) runs at the control rate and takes a
-  measurement of all nine channels at every step. The motion-capture channels (position and
-  attitude) really arrive at ``mocap_rate_hz`` (50 Hz). They are modelled as white noise at
-  the control rate whose variance is inflated by the rate ratio
-  ``N = control_rate_hz / mocap_rate_hz`` (20)::
-
-      Var(w_meas, mocap channel) = N * std**2
-
-  This keeps the information per second (and the low-frequency noise power spectral density
-  ``std**2 / mocap_rate_hz``) of 50 Hz samples of standard deviation ``std``. A simulation
-  is consistent with this model if it either draws white noise of standard deviation
-  ``sqrt(N) * std`` on those channels at every control step (exactly (4.47)), or draws a new
-  50 Hz sample of standard deviation ``std`` every ``N`` steps and holds it in between (same
-  spectral density at the frequencies the closed loop responds to). The gyro (p, q, r) and
-  the motor-force estimate (f_P, from the ESC's speed measurement and (4.5)) are sampled at
-  the control rate with their own standard deviations.
-  :meth:`NoiseModel.measurement_std` returns the per-step standard deviations of (4.47).
-* **Process noise of the filter design.** The actuator noise ``w_act`` of (4.50) drives the
-  model through ``B_d``. The filter is designed with that noise *plus* model-error noise on
-  the roll/pitch kinematics and the body-rate dynamics (spectral densities
-  ``model_error_attitude`` and ``model_error_rates`` of :class:`NoiseModel`, per-step
-  covariance ``density**2 dt``): :func:`filter_process_covariance`. With the actuator noise
-  alone (the thesis's noise sources) the steady-state filter trusts the hover linearization so
-  much that it all but ignores the gyro; as soon as the vehicle leaves the neighbourhood of
-  hover (a throw, a vehicle whose parameters differ from the model) its estimate diverges
-  while the measurements are still good. With the model-error terms the hand launch of
-  section 7.2 recovers and the Monte Carlo of section 5.2 loses far fewer vehicles
-  (``docs/monospinner-design.md`` gives the numbers). Setting both densities to zero gives
-  the filter designed for the actuator noise only. The model-error terms are a property of
-  the filter, not noise of the plant: the saturation analysis (4.53)-(4.54) uses the true
-  noise (actuator and measurement) only.
-* **Kalman filter (4.49).** ``x_hat[k] = (I - K_f C_d)(A_d x_hat[k-1] + B_d u[k-1]) +
-  K_f z[k]`` with ``K_f = P C_d^T (C_d P C_d^T + R)^-1``, where ``P`` is the a-priori
-  (predicted) error covariance from :func:`control.dlqe`. ``u[k-1]`` is the command the
-  controller sent, ``-K_d x_hat[k-1]`` (the filter cannot know ``w_act``).
-* **True input (4.50).** ``u_true[k] = -K_d x_hat[k] + w_act[k]``; the thrust command is
-  ``f_com = f_bar + u_true`` (4.45).
-
-Extended closed loop (4.51)-(4.53): with ``x_tilde[k] = (x[k], x_hat[k])`` and
-``w_tilde[k] = (w_meas[k+1], w_act[k])``, substituting (4.50) into (4.46) and the result into
-(4.47) and (4.49) gives::
-
-    A_tilde = [[A_d,           -B_d K_d                  ],
-               [K_f C_d A_d,   (I - K_f C_d) A_d - B_d K_d]]
-    B_tilde = [[0,    B_d          ],
-               [K_f,  K_f C_d B_d  ]]
-    C_tilde = [0, -K_d],  D_tilde = [0, 1]
-
-The thesis's (4.52) prints ``B_d w_act[k-1]`` in place of ``K_f C_d B_d w_act[k-1]``; that is
-what one gets if the filter is fed the *true* input ``u_true`` (noise included), which it
-cannot measure. Here the filter is fed the command, as in (4.49).
+Examples
+--------
+>>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+>>> design = design_controller(MonospinnerParams.reference())
+>>> result = saturation_probability(design)
+>>> round(result.log10_probability, 1), round(result.f_bar, 2)  # per 1 ms control step
+(-7.5, 2.12)
 """
 
 from __future__ import annotations
@@ -381,6 +335,15 @@ def design_controller(
         If the vehicle has no hover solution.
     UncontrollableDesignError
         If ``(A_c, B_c)`` fails the PBH test; it carries the PBH diagnosis.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> design.dt, design.K_d.shape, design.K_f.shape  # 1 kHz, u = -K_d x_hat, (4.49)
+    (0.001, (1, 12), (12, 9))
+    >>> round(design.f_bar, 3), round(design.max_thrust, 3)  # hover thrust (4.11), limit [N]
+    (2.119, 2.827)
     """
     if analysis is None:
         analysis = analyze(params)

@@ -1,38 +1,21 @@
 """Evaluation of Monospinner designs for the design study (Part A, section 5.2).
 
 A *design* is the electronics position ``(x, y)`` in the design frame D of
-:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation is: simplified mechanical model
-(5.1) ->
-hover solution (4.11)-(4.12) -> linearization (4.43) -> LQR (4.44) and steady-state Kalman
-filter (4.49) -> saturation probability (4.50)-(4.54). The outcome is a flat *record* (a dict
-with the keys :data:`RECORD_KEYS`); a design without a hover solution, an uncontrollable one
-or one whose Riccati equations fail is recorded with its ``status`` and ``reason``, never
-raised.
+:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation -- mechanical model (5.1),
+hover solution (4.11)-(4.12), linearization (4.43), LQR (4.44), Kalman filter (4.49),
+saturation probability (4.50)-(4.54) -- gives a flat *record* (:data:`RECORD_KEYS`); a design
+without hover solution, an uncontrollable one or one whose Riccati equations fail is recorded
+with its ``status`` and ``reason``, never raised.
 
-Two paths compute the same records:
-
-* :func:`evaluate_design` is the reference path, one design through
-  :func:`omnispin.toolbox.monospinner.analysis.analyze`,
-  :func:`omnispin.toolbox.monospinner.control.design_controller` and
-  :func:`omnispin.toolbox.monospinner.control.saturation_probability`.
-* :func:`evaluate_saturation_batch` is the fast path for grids. The multi-start hover search
-  of :func:`omnispin.solvers.hover.solve_hover` runs for all designs in one mapped CasADi call
-  (:func:`omnispin.solvers.hover.solve_hover_batch`: same starts, same selection rule; continuing
-  roots from neighbouring designs instead was tried and rejected, because near the boundary
-  of the no-hover region it follows a branch of larger thrust than the smallest-thrust root
-  that ``solve_hover`` selects). The linearization is one mapped CasADi call, the zero-order
-  holds are one stacked matrix exponential, and the PBH test is screened with stacked
-  singular values (the full :func:`omnispin.toolbox.controllability.pbh_test` runs only where the
-  screen is not conclusive). The two Riccati equations and the Lyapunov equation (4.54) of
-  the extended loop are solved for all designs at once by doubling algorithms
-  (:func:`stacked_dare`, :func:`stacked_dlyap`), with the same matrices as
-  :func:`omnispin.toolbox.monospinner.control.saturation_probability`; a design whose iteration does
-  not converge is solved again with SciPy, one at a time. The tests check the two paths
-  against each other.
-
-Hover existence is decided with the base vehicle's thrust limit, as ``solve_hover`` does: a
-design whose every hover solution needs more than the maximum thrust cannot hover with the
-available motor and is recorded as ``no_hover`` (the hatched region of Fig. 4.6).
+Two paths compute the same records: :func:`evaluate_design`, one design through
+:func:`~omnispin.toolbox.monospinner.analysis.analyze`,
+:func:`~omnispin.toolbox.monospinner.control.design_controller` and
+:func:`~omnispin.toolbox.monospinner.control.saturation_probability`; and
+:func:`evaluate_saturation_batch`, many designs at once (mapped CasADi calls, stacked matrix
+exponentials, a stacked PBH screen and the doubling solvers :func:`stacked_dare`,
+:func:`stacked_dlyap`). ``docs/monospinner-design.md`` describes both; the tests compare them.
+:data:`SATURATION_GRID` is the grid of Fig. 4.6 and :func:`saturation_task` one column of it
+as a task of :func:`omnispin.toolbox.study_runner.run_tasks`.
 """
 
 from __future__ import annotations
@@ -43,10 +26,11 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sl
 from omnispin.solvers.hover import solve_hover_batch
-from omnispin.symbolic.monospinner import linearization
+from omnispin.symbolic.monospinner import PARAMETER_LAYOUT, linearization
 from omnispin.toolbox.controllability import CLUSTER_TOL, pbh_test
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.control import (
+    N_STATES,
     LQRCosts,
     NoiseModel,
     UncontrollableDesignError,
@@ -60,6 +44,7 @@ from omnispin.toolbox.monospinner.control import (
 )
 from omnispin.toolbox.monospinner.mass_model import MassModel, design_vehicle, parameter_vectors
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.study_runner import Task
 
 STATUS_OK = "ok"
 STATUS_NO_HOVER = "no_hover"
@@ -82,6 +67,47 @@ PBH_SCREEN_RATIO = 1e-4
 
 
 @dataclass(frozen=True)
+class DesignGrid:
+    """A square grid of electronics positions in the design frame D.
+
+    Attributes
+    ----------
+    origin
+        Position of the first design ``(x, y)`` [m].
+    step
+        Spacing of the designs [m].
+    n
+        Designs per axis (``n x n`` in all).
+
+    Examples
+    --------
+    >>> xs, ys = QUICK_SATURATION_GRID.axes()
+    >>> xs.size * ys.size, round(float(xs[1] - xs[0]), 6)
+    (2500, 0.004)
+    """
+
+    origin: tuple[float, float] = (-0.42, -0.12)
+    step: float = 0.001
+    n: int = 200
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Coordinates of the grid along x and y in D [m]."""
+        i = np.arange(self.n)
+        return self.origin[0] + self.step * i, self.origin[1] + self.step * i
+
+    @property
+    def size(self) -> int:
+        """Number of designs."""
+        return self.n * self.n
+
+
+#: The saturation-probability map of Fig. 4.6: 200 x 200 designs 1 mm apart.
+SATURATION_GRID = DesignGrid()
+#: Its ``--quick`` version: 50 x 50 designs 4 mm apart over the same region.
+QUICK_SATURATION_GRID = DesignGrid(step=0.004, n=50)
+
+
+@dataclass(frozen=True)
 class DesignSettings:
     """Everything besides the electronics position that defines a design's evaluation.
 
@@ -101,28 +127,15 @@ class DesignSettings:
 def _record(x: float, y: float, p: np.ndarray, max_thrust: float) -> dict[str, Any]:
     """A record with the geometry filled in and every result empty."""
     rec: dict[str, Any] = dict.fromkeys(RECORD_KEYS)
-    rec.update(
-        x=float(x),
-        y=float(y),
-        mass=float(p[0]),
-        r_P_x=float(p[7]),
-        r_P_y=float(p[8]),
-        I_xx=float(p[1]),
-        I_yy=float(p[2]),
-        I_zz=float(p[3]),
-        I_xy=float(p[4]),
-        max_thrust=float(max_thrust),
-    )
+    rec.update(x=float(x), y=float(y), max_thrust=float(max_thrust))
+    for name in ("mass", "r_P_x", "r_P_y", "I_xx", "I_yy", "I_zz", "I_xy"):
+        rec[name] = float(p[PARAMETER_LAYOUT.index(name)])
     return rec
 
 
 def _set_hover(rec: dict[str, Any], omega: np.ndarray, f_bar: float) -> None:
-    rec.update(
-        omega_x=float(omega[0]),
-        omega_y=float(omega[1]),
-        omega_z=float(omega[2]),
-        f_bar=float(f_bar),
-    )
+    omega_x, omega_y, omega_z = (float(w) for w in omega)
+    rec.update(omega_x=omega_x, omega_y=omega_y, omega_z=omega_z, f_bar=float(f_bar))
 
 
 def _set_saturation(rec: dict[str, Any], variance: float) -> None:
@@ -249,7 +262,7 @@ def evaluate_saturation_batch(
         return records
     omega = np.array([roots[k] for k in hover])
     out = linearization(base.drag_law).map(len(hover))(p=P[hover].T, omega_bar_B=omega.T)
-    n = 12
+    n = N_STATES
     f_bar = np.asarray(out["f_bar"]).ravel()
     A_c = np.asarray(out["A_c"]).reshape(n, len(hover), n).transpose(1, 0, 2)
     B_c = np.asarray(out["B_c"]).T[:, :, None]
@@ -409,3 +422,23 @@ def _thrust_variance(
     K_f = np.linalg.solve(C @ P @ C.T + R_meas, C @ P).T
     variance, _ = thrust_command_variance(extended_matrices(A_d, B_d, K_d, K_f, noise))
     return variance
+
+
+def saturation_task(payload: dict[str, Any], seed: np.random.SeedSequence) -> list[dict]:
+    """One column of a saturation grid, a task of :func:`omnispin.toolbox.study_runner.run_tasks`.
+
+    ``payload`` holds ``x`` (the column), ``ys`` and ``settings``; there is no randomness, so
+    ``seed`` is unused.
+    """
+    ys = np.asarray(payload["ys"])
+    points = np.column_stack([np.full(ys.size, payload["x"]), ys])
+    return evaluate_saturation_batch(points, payload["settings"])
+
+
+def saturation_tasks(grid: DesignGrid, settings: DesignSettings) -> list[Task]:
+    """The tasks of :func:`saturation_task`, one per column of ``grid``."""
+    xs, ys = grid.axes()
+    return [
+        Task(f"sat-x{x:+.5f}", {"x": float(x), "ys": ys.tolist(), "settings": settings})
+        for x in xs
+    ]

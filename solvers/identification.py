@@ -22,6 +22,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import N_PARAMETERS, PARAMETERS, hover_residual, linearization
 
 #: The fitted parameters, in the order of the decision vector, with their scales and bounds.
@@ -35,6 +36,10 @@ FITTED: tuple[tuple[str, float, float, float], ...] = (
     ("kappa", 1e-2, 0.0, 0.05),  # the text: "of the order of 1.5 cm"
     ("I_P", 1e-5, 0.0, 1e-4),
 )
+
+
+#: The fit's data vector: the hover body rates, ``A_S^C`` row-major, the weight.
+_DATA = Layout(("omega", 3), ("A_S", 9), "sigma")
 
 
 @dataclass(frozen=True)
@@ -66,7 +71,8 @@ def _fit_nlp(drag_law: str) -> tuple[ca.Function, ca.Function]:
     theta = ca.MX.sym("theta", n_fit)
     omega = ca.MX.sym("omega", 3)
     p0 = ca.MX.sym("p0", N_PARAMETERS)
-    data = ca.MX.sym("data", 13)  # omega (3), A_S row-major (9), sigma
+    data_vector = ca.MX.sym("data", _DATA.size)
+    data = _DATA.split(data_vector)
     index = [PARAMETERS.index(name) for name, *_ in FITTED]
     scale = ca.DM([s for _, s, _, _ in FITTED])
     p = ca.vertcat(*[p0[i] for i in range(N_PARAMETERS)])
@@ -77,9 +83,11 @@ def _fit_nlp(drag_law: str) -> tuple[ca.Function, ca.Function]:
     lin = linearization(drag_law)(p=p, omega_bar_B=omega)
     w_P = ca.sqrt(lin["f_bar"] / p[PARAMETERS.index("kappa_f")])
     residual = hover_residual(drag_law)(ca.vertcat(omega[2] + w_P, omega), p)
-    A_data = ca.reshape(data[3:12], 3, 3).T
-    cost = ca.sumsqr((omega - data[0:3]) / data[12]) + ca.sumsqr((lin["A_S"] - A_data) / data[12])
-    nlp = {"x": ca.vertcat(theta, omega), "p": ca.vertcat(p0, data), "f": cost, "g": residual}
+    A_data = ca.reshape(data["A_S"], 3, 3).T
+    sigma = data["sigma"]
+    cost = ca.sumsqr((omega - data["omega"]) / sigma) + ca.sumsqr((lin["A_S"] - A_data) / sigma)
+    decision, parameters = ca.vertcat(theta, omega), ca.vertcat(p0, data_vector)
+    nlp = {"x": decision, "p": parameters, "f": cost, "g": residual}
     solver = ca.nlpsol(
         "monospinner_fit",
         "ipopt",
@@ -121,7 +129,9 @@ def fit_parameters(
     solver, evaluate = _fit_nlp(drag_law)
     lbx = [lo / s for _, s, lo, _ in FITTED] + [-100.0, -100.0, 0.0]
     ubx = [hi / s for _, s, _, hi in FITTED] + [100.0, 100.0, 100.0]
-    par = np.concatenate([p_known, data.omega_body, data.A_S.ravel(), [data.sigma]])
+    par = np.concatenate(
+        [p_known, _DATA.pack(omega=data.omega_body, A_S=data.A_S.ravel(), sigma=data.sigma)]
+    )
     rng = np.random.default_rng(seed)
     best = None
     costs = []

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 from omnispin.solvers.hover import HoverSolution, solve_hover
-from omnispin.symbolic.monospinner import linearization
+from omnispin.symbolic.monospinner import STATE_LAYOUT, linearization
 from omnispin.toolbox.controllability import (
     CLUSTER_TOL,
     RANK_RTOL,
@@ -81,12 +81,12 @@ class Linearization:
     @property
     def radius(self) -> float:
         """Radius of the circle of the centre of mass in hover, ``|s_bar_x^C|`` (4.26) [m]."""
-        return abs(float(self.x_bar[0]))
+        return abs(float(self.x_bar[STATE_LAYOUT.index("s_x")]))
 
     @property
     def speed(self) -> float:
         """Speed of the centre of mass in hover, ``|v_bar_y^C|`` (4.25) [m/s]."""
-        return abs(float(self.x_bar[4]))
+        return abs(float(self.x_bar[STATE_LAYOUT.index("v_y")]))
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,7 @@ def u_tests(lin: Linearization, mass: float, rtol: float = RANK_RTOL) -> UTests:
     ``V0 = (v_bar_y^C, 0, 0)`` and ``Vi = (1, -i, 0)``.
     """
     A_S, B_S = lin.A_S, lin.B_S.reshape(3, 1)
-    V0 = np.array([[lin.x_bar[4]], [0.0], [0.0]])
+    V0 = np.array([[lin.x_bar[STATE_LAYOUT.index("v_y")]], [0.0], [0.0]])
     U0 = np.block([[V0, -A_S.T], [np.array([[lin.n_P_C[2] / mass]]), B_S.T]])
     Vi = np.array([[1.0], [-1.0j], [0.0]])
     Ui = np.block([[Vi, 1j * lin.omega_bar * np.eye(3) - A_S.T], [np.zeros((1, 1)), B_S.T]])

@@ -30,11 +30,12 @@ the batched step (:func:`omnispin.toolbox.monospinner.simulate_batch`); any othe
 Examples
 --------
 >>> import numpy as np
+>>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
 >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
 >>> design = design_controller(MonospinnerParams.reference())
 >>> lqr = LQRController(design)
 >>> estimate = np.zeros(12)
->>> estimate[2] = 0.1  # 10 cm above the reference
+>>> estimate[REDUCED_LAYOUT.index("s_z")] = 0.1  # 10 cm above the reference
 >>> u = lqr(np.zeros(12), estimate, design.dt)
 >>> bool(u < 0.0)  # less thrust
 True

@@ -437,7 +437,7 @@ def simulate_batch(
     bounds = [start for start, _ in segments[1:]] + [n_ticks]
     alive = np.ones(n, dtype=bool)
     estimate0 = (
-        state[:, layout["estimator"]]
+        state[:, layout["estimator"]].copy()
         if layout.width("estimator") == N_STATES
         else np.full((n, N_STATES), np.nan)
     )
@@ -495,18 +495,13 @@ def simulate_batch(
 # The Python loop
 
 
-class _PythonBlock:
-    """A block called as the protocol says, from a CasADi block or a Python callable."""
-
-    def __init__(self, block: Any, kind: str) -> None:
-        if isinstance(block, CasadiBlock):
-            block = EstimatorBlock(block) if kind == "estimator" else ControllerBlock(block)
-        if not callable(block):
-            raise TypeError(f"the {kind} must be callable or a CasadiBlock, got {block!r}")
-        self.block = block
-
-    def __call__(self, *args: Any) -> Any:
-        return self.block(*args)
+def _python_block(block: Any, kind: str) -> Any:
+    """A block to call as the protocol says: a callable, or a CasADi block wrapped."""
+    if isinstance(block, CasadiBlock):
+        block = EstimatorBlock(block) if kind == "estimator" else ControllerBlock(block)
+    if not callable(block):
+        raise TypeError(f"the {kind} must be callable or a CasadiBlock, got {block!r}")
+    return block
 
 
 def _command(value: Any) -> float:
@@ -594,12 +589,12 @@ def simulate(
     if estimator is not None and x_hat0 is not None:
         raise ValueError("x_hat0 initialises the default Kalman filter; set the initial state "
                          "of your own estimator on it")  # fmt: skip
-    est = _PythonBlock(estimator if estimator is not None else KalmanFilter(design, x_hat0),
-                       "estimator")  # fmt: skip
-    ctrl = _PythonBlock(controller if controller is not None else LQRController(design),
-                        "controller")  # fmt: skip
-    reset_block(est.block)
-    reset_block(ctrl.block)
+    est = _python_block(estimator if estimator is not None else KalmanFilter(design, x_hat0),
+                        "estimator")  # fmt: skip
+    ctrl = _python_block(controller if controller is not None else LQRController(design),
+                         "controller")  # fmt: skip
+    reset_block(est)
+    reset_block(ctrl)
     x = hover_state(design) if x0 is None else np.asarray(x0, dtype=float).ravel().copy()
     plant = NumericFunction(thrust_plant(params.drag_law))
     plant_p = plant_parameters(params.vector(), design, config.noise)
@@ -622,7 +617,7 @@ def simulate(
     u_prev = 0.0
     alive = True
     timer = BlockTimer(("estimator", "controller", "plant"))
-    state0 = getattr(est.block, "state", None)
+    state0 = getattr(est, "state", None)
     estimate = (
         np.array(state0, dtype=float)
         if state0 is not None and np.size(state0) == N_STATES
@@ -635,7 +630,7 @@ def simulate(
     for k in range(n_ticks):
         if k in starts and k > 0:
             new_ref = starts[k]
-            move = getattr(est.block, "move_reference", None)
+            move = getattr(est, "move_reference", None)
             if alive and callable(move):
                 move(reference_offset(x, design.lin.R_CB, s_ref, new_ref)[0])
             s_ref = new_ref

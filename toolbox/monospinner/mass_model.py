@@ -41,7 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from omnispin.symbolic.monospinner import N_PARAMETERS
+from omnispin.symbolic.monospinner import PARAMETER_LAYOUT
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError, scalar
 
@@ -167,11 +167,14 @@ def parameter_vectors(
     base = MonospinnerParams.reference() if base is None else base
     mass, centre, inertia = mass_properties(electronics, model)
     p = np.tile(base.vector(), (mass.size, 1))
-    p[:, 0] = mass
-    p[:, 1], p[:, 2], p[:, 3] = inertia[:, 0, 0], inertia[:, 1, 1], inertia[:, 2, 2]
-    p[:, 4], p[:, 5], p[:, 6] = inertia[:, 0, 1], inertia[:, 0, 2], inertia[:, 1, 2]
-    p[:, 7], p[:, 8], p[:, 9] = -centre[:, 0], -centre[:, 1], 0.0
-    assert p.shape[1] == N_PARAMETERS
+    values = {
+        "mass": mass,
+        "I_xx": inertia[:, 0, 0], "I_yy": inertia[:, 1, 1], "I_zz": inertia[:, 2, 2],
+        "I_xy": inertia[:, 0, 1], "I_xz": inertia[:, 0, 2], "I_yz": inertia[:, 1, 2],
+        "r_P_x": -centre[:, 0], "r_P_y": -centre[:, 1], "r_P_z": 0.0,
+    }  # fmt: skip
+    for name, value in values.items():
+        p[:, PARAMETER_LAYOUT.index(name)] = value
     return p
 
 

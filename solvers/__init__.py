@@ -2,9 +2,12 @@
 
 * :mod:`omnispin.solvers.hover` -- the Monospinner's relaxed hover solutions (4.9)-(4.12);
 * :mod:`omnispin.solvers.identification` -- the fit of the reference Monospinner;
-* :mod:`omnispin.solvers.allocation` -- the Omav's wrench allocation;
+* :mod:`omnispin.solvers.allocation` -- the Omav's wrench allocation and its registry;
+* :mod:`omnispin.solvers.compensation`, :mod:`omnispin.solvers.compensation_codegen` -- the
+  GP-compensated wrench command, in Python and as C;
 * :mod:`omnispin.solvers.batch` -- compiled batched loop steps (many flights at once);
-* :mod:`omnispin.solvers.codegen` -- C for flight computers, the one compile helper.
+* :mod:`omnispin.solvers.codegen` -- C for flight computers, the one compile helper;
+  :mod:`omnispin.solvers.native` -- calling compiled Functions on NumPy arrays.
 
 Examples
 --------

@@ -4,14 +4,34 @@ Every Jacobian used by the toolbox is obtained from these models by CasADi's alg
 differentiation. The package imports nothing else from omnispin, and importing it loads no
 model: import the module you need.
 
-* :mod:`omnispin.symbolic.layout` -- named slices of flat vectors (:class:`~omnispin.symbolic.
-  layout.Layout`);
-* :mod:`omnispin.symbolic.rotations` -- quaternions, rotation matrices, Euler angles;
-* :mod:`omnispin.symbolic.monospinner` -- the Monospinner's dynamics, hover residual and
+* :mod:`~omnispin.symbolic.layout` -- named slices of flat vectors;
+  :mod:`~omnispin.symbolic.block` -- a loop block as a Function with explicit state;
+  :mod:`~omnispin.symbolic.errors` -- the error every layer raises for a bad value;
+  :mod:`~omnispin.symbolic.rotations` -- quaternions, rotation matrices, Euler angles;
+* :mod:`~omnispin.symbolic.monospinner` -- the Monospinner's dynamics, hover residual and
   linearizations (Part A, (4.1)-(4.43)), with the layouts of its vectors;
-* :mod:`omnispin.symbolic.monospinner_loop` -- its closed loop as CasADi blocks and one
-  control step (4.44)-(4.50);
-* :mod:`omnispin.symbolic.omav` -- the Omav's rigid body and actuation.
+  :mod:`~omnispin.symbolic.monospinner_loop` -- its closed loop as blocks and one control
+  step (4.44)-(4.50);
+* :mod:`~omnispin.symbolic.omav`, :mod:`~omnispin.symbolic.omav_plant`,
+  :mod:`~omnispin.symbolic.omav_loop` -- the Omav's rigid body, actuation, true plant and
+  closed loop; :mod:`~omnispin.symbolic.gp` -- the GP mismatch model;
+  :mod:`~omnispin.symbolic.contact`, :mod:`~omnispin.symbolic.impedance`,
+  :mod:`~omnispin.symbolic.policy` -- contact, impedance control and the gain policy of
+  aerial sliding.
 """
 
-__all__ = ["layout", "monospinner", "monospinner_loop", "omav", "rotations"]
+__all__ = [
+    "block",
+    "contact",
+    "errors",
+    "gp",
+    "impedance",
+    "layout",
+    "monospinner",
+    "monospinner_loop",
+    "omav",
+    "omav_loop",
+    "omav_plant",
+    "policy",
+    "rotations",
+]

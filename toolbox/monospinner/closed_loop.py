@@ -123,7 +123,7 @@ class SimulationConfig:
     >>> SimulationConfig(duration=-1.0)
     Traceback (most recent call last):
     ...
-    omnispin.toolbox.params.ParameterError: config.duration: must be > 0 (got -1)
+    omnispin.symbolic.errors.ParameterError: config.duration: must be > 0 (got -1)
     """
 
     duration: float = 10.0

@@ -31,7 +31,7 @@ def start(design):
 
 
 STEPS = [(0.0, np.zeros(3)), (0.3, np.array([0.0, 0.3, 0.1]))]
-CONFIG = SimulationConfig(duration=0.6, seed=3, tick0=20)
+CONFIG = SimulationConfig(duration_s=0.6, seed=3, tick0=20)
 
 
 def test_python_loop_equals_compiled_batch_with_the_default_blocks(design, reference, start):
@@ -121,7 +121,7 @@ def _proportional_height_block(gain: float) -> CasadiBlock:
 
 def test_a_casadi_controller_block_compiles_into_the_batch(design, reference, start):
     block = _proportional_height_block(2.0)
-    config = SimulationConfig(duration=0.3, seed=1)
+    config = SimulationConfig(duration_s=0.3, seed=1)
     compiled = simulate_batch(design, reference, start, config, controller=block)
     python = simulate(reference, design, controller=ControllerBlock(block), config=config,
                       x0=start)  # fmt: skip

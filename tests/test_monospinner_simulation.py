@@ -22,7 +22,7 @@ def design(reference):
 
 def test_hover_without_noise_stays_within_1mm(design, reference):
     x0 = hover_state(design)
-    tr = simulate_batch(design, reference, x0, SimulationConfig(duration=10.0, noise=False))
+    tr = simulate_batch(design, reference, x0, SimulationConfig(duration_s=10.0, noise=False))
     assert tr.alive[0]
     # The ideal hover: the centre of mass circles about the vertical at omega_bar.
     angle = design.lin.omega_bar * tr.t
@@ -37,7 +37,7 @@ def test_compiled_kernel_matches_casadi_and_batching(design, reference):
     p = perturbed_vehicles(reference, 5, 0.1, rng)
     x0 = np.repeat(hover_state(design)[:, None], 5, axis=1)
     x0[INERTIAL_BLOCKS["s"]] += rng.normal(0.0, 0.2, (3, 5))
-    config = SimulationConfig(duration=0.4, seed=11)
+    config = SimulationConfig(duration_s=0.4, seed=11)
     reference_steps = [(0.0, np.zeros(3)), (0.2, np.array([0.0, 0.5, 0.0]))]
     batched = simulate_batch(design, p, x0, config, reference=reference_steps)
     vm = simulate_batch(design, p, x0, config.replace(backend="casadi"), reference=reference_steps)
@@ -120,7 +120,7 @@ def test_monte_carlo_reproducible_with_seed(design, reference):
 def test_divergent_vehicle_is_a_failure_not_an_exception(design, reference):
     x0 = hover_state(design)
     x0[INERTIAL_BLOCKS["omega"]] = [40.0, -40.0, 0.0]  # thrown far outside the region of attraction
-    config = SimulationConfig(duration=5.0, noise=False, divergence_distance=5.0)
+    config = SimulationConfig(duration_s=5.0, noise=False, divergence_distance_m=5.0)
     tr = simulate_batch(design, reference, x0, config)
     assert not tr.alive[0]
     assert np.all(np.isfinite(tr.plant))
@@ -130,12 +130,12 @@ def test_divergent_vehicle_is_a_failure_not_an_exception(design, reference):
 @pytest.mark.parametrize(
     ("change", "field"),
     [
-        ({"duration": 0.0}, "config.duration"),
+        ({"duration_s": 0.0}, "config.duration_s"),
         ({"seed": -1}, "config.seed"),
         ({"mocap": "pink"}, "config.mocap"),
-        ({"record_every": -0.1}, "config.record_every"),
+        ({"record_every_s": -0.1}, "config.record_every_s"),
         ({"backend": "gpu"}, "config.backend"),
-        ({"divergence_rate": float("nan")}, "config.divergence_rate"),
+        ({"divergence_rate_rad_s": float("nan")}, "config.divergence_rate_rad_s"),
     ],
 )
 def test_simulation_config_names_the_bad_field(change, field):

@@ -35,7 +35,7 @@ def _baseline(design, params: MonospinnerParams, duration: float, n_vehicles: in
     loop = compiled_loop(params.drag_law, mocap_divider("hold", design.noise.rate_ratio))
     layout, record = loop.step.state, loop.step.record
     step = loop.step.function
-    config = SimulationConfig(duration=duration)
+    config = SimulationConfig(duration_s=duration)
     p = params.vector()
     flight = loop.flight_parameters(
         design, p[None, :], kalman_parameters(design), controller_parameters(design), config

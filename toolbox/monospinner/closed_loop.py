@@ -94,7 +94,7 @@ class SimulationConfig:
 
     Attributes
     ----------
-    duration
+    duration_s
         Simulated time [s], rounded to whole control steps.
     seed
         Noise seed (64-bit); with the vehicle identities it fixes every noise sample.
@@ -104,12 +104,12 @@ class SimulationConfig:
         Motion-capture noise model: ``"hold"`` (a 50 Hz sample held over the control steps,
         the default) or ``"white"`` (per-step white noise of the filter's model (4.47)); see
         :mod:`omnispin.toolbox.monospinner.noise`.
-    record_every
+    record_every_s
         Record period [s], a multiple of the control period; ``None`` records the initial
         and the final state only.
     tick0
         Control-step counter at the start (the noise counter; the loop is time-invariant).
-    divergence_distance, divergence_rate
+    divergence_distance_m, divergence_rate_rad_s
         A flight farther than this from the reference [m], or spinning faster [rad/s], is
         stopped and counted as diverged (``alive == False``), never an exception.
     backend
@@ -118,27 +118,27 @@ class SimulationConfig:
 
     Examples
     --------
-    >>> SimulationConfig(duration=2.0, mocap="white").record_every
+    >>> SimulationConfig(duration_s=2.0, mocap="white").record_every_s
     0.01
-    >>> SimulationConfig(duration=-1.0)
+    >>> SimulationConfig(duration_s=-1.0)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: config.duration: must be > 0 (got -1)
+    omnispin.symbolic.errors.ParameterError: config.duration_s: must be > 0 (got -1)
     """
 
-    duration: float = 10.0
+    duration_s: float = 10.0
     seed: int = 0
     noise: bool = True
     mocap: str = "hold"
-    record_every: float | None = 0.01
+    record_every_s: float | None = 0.01
     tick0: int = 0
-    divergence_distance: float = DIVERGENCE_DISTANCE
-    divergence_rate: float = DIVERGENCE_RATE
+    divergence_distance_m: float = DIVERGENCE_DISTANCE
+    divergence_rate_rad_s: float = DIVERGENCE_RATE
     backend: str = "c"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "duration", scalar(self.duration, "config.duration",
-                                                    positive=True))  # fmt: skip
+        object.__setattr__(self, "duration_s", scalar(self.duration_s, "config.duration_s",
+                                                      positive=True))  # fmt: skip
         for name in ("seed", "tick0"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 0:
@@ -149,10 +149,10 @@ class SimulationConfig:
             raise ParameterError("config.noise", "must be true or false")
         if self.mocap not in MOCAP_MODES:
             raise ParameterError("config.mocap", f"must be one of {MOCAP_MODES}")
-        if self.record_every is not None:
-            object.__setattr__(self, "record_every", scalar(
-                self.record_every, "config.record_every", positive=True))  # fmt: skip
-        for name in ("divergence_distance", "divergence_rate"):
+        if self.record_every_s is not None:
+            object.__setattr__(self, "record_every_s", scalar(
+                self.record_every_s, "config.record_every_s", positive=True))  # fmt: skip
+        for name in ("divergence_distance_m", "divergence_rate_rad_s"):
             scalar(getattr(self, name), f"config.{name}", positive=True)
         if self.backend not in BACKENDS:
             raise ParameterError("config.backend", f"must be one of {BACKENDS}")
@@ -162,12 +162,13 @@ class SimulationConfig:
         return replace(self, **changes)
 
     def ticks(self, dt: float) -> int:
-        """Number of control steps of period ``dt`` in :attr:`duration`."""
-        return int(round(self.duration / dt))
+        """Number of control steps of period ``dt`` in :attr:`duration_s`."""
+        return int(round(self.duration_s / dt))
 
     def stride(self, dt: float) -> int:
         """Control steps per record (0: no records between the first and the last)."""
-        return 0 if self.record_every is None else max(1, int(round(self.record_every / dt)))
+        every = self.record_every_s
+        return 0 if every is None else max(1, int(round(every / dt)))
 
 
 @dataclass(frozen=True)
@@ -292,7 +293,7 @@ class CompiledLoop:
         out[:, layout["estimator"]] = estimator
         out[:, layout["controller"]] = controller
         out[:, layout["s_ref"]] = 0.0
-        out[:, layout["limits"]] = (config.divergence_distance, config.divergence_rate)
+        out[:, layout["limits"]] = (config.divergence_distance_m, config.divergence_rate_rad_s)
         return out
 
 
@@ -404,7 +405,7 @@ def simulate_batch(
     >>> design = design_controller(vehicle)
     >>> x0 = np.repeat(hover_state(design)[:, None], 8, axis=1)
     >>> x0[INERTIAL_BLOCKS["omega"]] *= 0.8
-    >>> flights = simulate_batch(design, vehicle, x0, SimulationConfig(duration=3.0))
+    >>> flights = simulate_batch(design, vehicle, x0, SimulationConfig(duration_s=3.0))
     >>> flights.plant.shape, bool(flights.alive.all())
     ((301, 8, 14), True)
     >>> bool(np.all(flights.distance()[-1] < 0.1))  # back near the reference
@@ -573,7 +574,7 @@ def simulate(
     >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
     >>> vehicle = MonospinnerParams.reference()
     >>> design = design_controller(vehicle)
-    >>> config = SimulationConfig(duration=0.5)
+    >>> config = SimulationConfig(duration_s=0.5)
     >>> flight = simulate(vehicle, design, config=config)
     >>> flight.plant.shape  # records at t = 0, 0.01, ..., 0.5 s; one vehicle; inertial state
     (51, 1, 14)
@@ -601,7 +602,7 @@ def simulate(
     sensor = NumericFunction(measurement())
     sensor_p = sensor_parameters(design, config.noise, config.mocap)
     healthy = NumericFunction(health())
-    limits = np.array([config.divergence_distance, config.divergence_rate])
+    limits = np.array([config.divergence_distance_m, config.divergence_rate_rad_s])
     sensor_rows = np.concatenate([np.arange(NOISE_BLOCKS.size)[NOISE_BLOCKS[name]]
                                   for name in SENSOR_NOISE.names])  # fmt: skip
     actuator = NOISE_BLOCKS.index("actuator")

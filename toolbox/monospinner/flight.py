@@ -224,7 +224,7 @@ def takeoff(
         else LQRController.with_integral(design, integral_weight)
     )
     config = SimulationConfig(
-        duration=end_time - t_on, seed=seed, noise=noise, tick0=int(round(t_on / design.dt))
+        duration_s=end_time - t_on, seed=seed, noise=noise, tick0=int(round(t_on / design.dt))
     )
     flight = simulate_batch(
         design,
@@ -284,7 +284,7 @@ def hand_launch(
     tilt = np.radians(tilt_deg)
     x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
-    config = SimulationConfig(duration=duration, seed=seed, noise=noise)
+    config = SimulationConfig(duration_s=duration, seed=seed, noise=noise)
     flight = simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)])
     return assess(flight, design)
 

@@ -113,7 +113,7 @@ def region_of_attraction(
     y[C_FRAME_BLOCKS["omega"]] += frac * lin.omega_bar * direction
     x0 = from_c_frame(y, lin.R_CB, 0.0, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
-    config = SimulationConfig(duration=duration, seed=seed, noise=noise, record_every=0.1)
+    config = SimulationConfig(duration_s=duration, seed=seed, noise=noise, record_every_s=0.1)
     flight = simulate_batch(
         design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)]
     )

@@ -169,9 +169,9 @@ def monte_carlo_many(
     dt = designs[0].dt
     if any(abs(d.dt - dt) > 1e-15 for d in designs):
         raise ValueError("all designs of a batch must share one control period")
-    config = SimulationConfig(duration=duration, mocap=mocap, record_every=None,
-                              divergence_distance=DIVERGENCE_DISTANCE,
-                              divergence_rate=DIVERGENCE_RATE)  # fmt: skip
+    config = SimulationConfig(duration_s=duration, mocap=mocap, record_every_s=None,
+                              divergence_distance_m=DIVERGENCE_DISTANCE,
+                              divergence_rate_rad_s=DIVERGENCE_RATE)  # fmt: skip
     loop = compiled_loop(drag_laws.pop(), mocap_divider(mocap, designs[0].noise.rate_ratio))
     p_all, state_all, par_all, keys_all = [], [], [], []
     for design, par, seed in zip(designs, params, seeds, strict=True):

@@ -172,6 +172,10 @@ class EstimatorBlock:
         """The block's current state."""
         return self._runner.state
 
+    def casadi_block(self, dt: float | None = None) -> CasadiBlock:
+        """The CasADi block, for the compiled batch (``dt`` is not needed)."""
+        return self.block
+
     def __call__(self, measurement: np.ndarray) -> np.ndarray:
         """The estimate (12, order (4.58)) after ``measurement``."""
         return self._runner(measurement)[0]
@@ -209,6 +213,10 @@ class ControllerBlock:
     def state(self) -> np.ndarray:
         """The block's current state."""
         return self._runner.state
+
+    def casadi_block(self, dt: float | None = None) -> CasadiBlock:
+        """The CasADi block, for the compiled batch (``dt`` is an input of the block)."""
+        return self.block
 
     def __call__(self, reference: np.ndarray, estimate: np.ndarray, dt: float) -> float:
         """The thrust command deviation ``f_com - f_bar`` [N] for one control period."""

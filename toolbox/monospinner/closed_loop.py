@@ -314,15 +314,18 @@ def compiled_loop(
     return CompiledLoop(step, BatchStep(step.function, noise_groups(mocap_div), name))
 
 
-def _casadi_block(block: Any, kind: str) -> CasadiBlock:
+def _casadi_block(block: Any, kind: str, dt: float) -> CasadiBlock:
+    """The CasADi form of a block: itself, or its ``casadi_block(dt)``."""
     if isinstance(block, CasadiBlock):
         return block
-    inner = getattr(block, "block", None)
+    method = getattr(block, "casadi_block", None)
+    inner = method(dt) if callable(method) else None
     if isinstance(inner, CasadiBlock):
         return inner
     raise TypeError(
-        f"the compiled batch needs a CasADi {kind} block (a CasadiBlock or an object with a "
-        f".block CasadiBlock), got {type(block).__name__}; fly Python blocks with simulate()"
+        f"the compiled batch needs a CasADi {kind} block (a CasadiBlock or an object whose "
+        f"casadi_block(dt) returns one), got {type(block).__name__}; fly Python blocks with "
+        "simulate()"
     )
 
 
@@ -382,10 +385,11 @@ def simulate_batch(
         Initial estimator state, (n_e,) or (n_e, N); the estimator block's own by default
         (zero, the equilibrium, for the Kalman filter).
     estimator, controller
-        CasADi blocks (:class:`~omnispin.toolbox.monospinner.blocks.EstimatorBlock`,
-        :class:`~omnispin.toolbox.monospinner.blocks.ControllerBlock` or
-        :class:`~omnispin.toolbox.loop.CasadiBlock`), shared by every vehicle; the design's
-        Kalman filter and LQR by default.
+        CasADi blocks (:class:`~omnispin.toolbox.loop.CasadiBlock`, or an object whose
+        ``casadi_block(dt)`` returns one, as
+        :class:`~omnispin.toolbox.monospinner.blocks.EstimatorBlock` and
+        :class:`~omnispin.toolbox.monospinner.blocks.ControllerBlock` do), shared by every
+        vehicle; the design's Kalman filter and LQR by default.
     vehicle_ids
         Noise identities of the vehicles (default ``0..N-1``).
     drag_law
@@ -414,9 +418,10 @@ def simulate_batch(
     config = config or SimulationConfig()
     rows, law = _vehicle_rows(plant)
     drag_law = law or drag_law
-    est = _casadi_block(estimator if estimator is not None else KalmanFilter(design), "estimator")
+    est = _casadi_block(estimator if estimator is not None else KalmanFilter(design),
+                        "estimator", design.dt)  # fmt: skip
     ctrl = _casadi_block(controller if controller is not None else LQRController(design),
-                         "controller")  # fmt: skip
+                         "controller", design.dt)  # fmt: skip
     loop = compiled_loop(drag_law, mocap_divider(config.mocap, design.noise.rate_ratio),
                          est.function, ctrl.function)  # fmt: skip
     layout = loop.step.state

@@ -48,12 +48,14 @@ import time
 from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
+import casadi as ca
 import numpy as np
 from omnispin.symbolic.block import CasadiBlock
 
 __all__ = [
     "Allocator",
     "BlockRunner",
+    "NumericFunction",
     "BlockTimer",
     "CasadiBlock",
     "Compensator",
@@ -126,6 +128,49 @@ def reset_block(block: Any) -> None:
         reset()
 
 
+class NumericFunction:
+    """Repeated numeric evaluation of a CasADi Function with little call overhead.
+
+    A plain call converts every argument to a ``DM`` (tens of microseconds per call); a
+    Function with dense inputs and outputs is evaluated here through its buffer interface
+    (:meth:`casadi.Function.buffer`) into preallocated arrays instead, with the same
+    results. Other Functions fall back to the plain call.
+
+    Parameters
+    ----------
+    function
+        The Function; ``self(*args)`` returns its outputs as flat arrays (column-major).
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        f = function
+        dense = all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) and all(
+            f.sparsity_out(i).is_dense() for i in range(f.n_out())
+        )
+        self._buffer = None
+        if dense:
+            self._args = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
+            self._res = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+            buffer, self._trigger = f.buffer()
+            for i, a in enumerate(self._args):
+                buffer.set_arg(i, memoryview(a))
+            for i, r in enumerate(self._res):
+                buffer.set_res(i, memoryview(r))
+            self._buffer = buffer  # keeps the memory views alive
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        """The outputs for ``args``, as flat NumPy arrays."""
+        if self._buffer is None:
+            out = self.function(*args)
+            out = out if isinstance(out, (list, tuple)) else [out]
+            return [np.asarray(o, dtype=float).ravel(order="F") for o in out]
+        for a, value in zip(self._args, args, strict=True):
+            a[:] = np.asarray(value, dtype=float).ravel(order="F")
+        self._trigger()
+        return [r.copy() for r in self._res]
+
+
 class BlockRunner:
     """Calls a :class:`CasadiBlock` from Python, keeping its state between calls.
 
@@ -135,6 +180,7 @@ class BlockRunner:
 
     def __init__(self, block: CasadiBlock) -> None:
         self.block = block
+        self.function = NumericFunction(block.function)
         self.reset()
 
     def reset(self) -> None:
@@ -143,12 +189,9 @@ class BlockRunner:
 
     def __call__(self, *signals: Any) -> list[np.ndarray]:
         """Evaluate one step of the block."""
-        out = self.block.function(*signals, self.state, self.block.params)
-        if not isinstance(out, (list, tuple)):
-            out = [out]
-        arrays = [np.asarray(o, dtype=float).ravel(order="F") for o in out]
-        self.state = arrays[-1]
-        return arrays[:-1]
+        out = self.function(*signals, self.state, self.block.params)
+        self.state = out[-1]
+        return out[:-1]
 
 
 class BlockTimer:

@@ -43,9 +43,6 @@ True
 
 from __future__ import annotations
 
-from typing import Any
-
-import casadi as ca
 import numpy as np
 from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, YAW_INDEX
 from omnispin.symbolic.monospinner_loop import (
@@ -60,7 +57,7 @@ from omnispin.symbolic.monospinner_loop import (
     kalman_filter,
     lqr_control,
 )
-from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock
 from omnispin.toolbox.monospinner.control import (
     STATE_NAMES,
     ControllerDesign,
@@ -73,7 +70,6 @@ __all__ = [
     "EstimatorBlock",
     "KalmanFilter",
     "LQRController",
-    "NumericFunction",
     "controller_parameters",
     "kalman_parameters",
     "plant_parameters",
@@ -83,66 +79,6 @@ __all__ = [
 
 #: The estimate's position entries, moved when the reference position steps.
 _POSITION = REDUCED_BLOCKS["s"]
-
-
-class NumericFunction:
-    """Repeated numeric evaluation of a CasADi Function with little call overhead.
-
-    A plain call converts every argument to a ``DM`` (tens of microseconds per call); a
-    Function with dense inputs and outputs is evaluated here through its buffer interface
-    (:meth:`casadi.Function.buffer`) into preallocated arrays instead, with the same
-    results. Other Functions fall back to the plain call.
-
-    Parameters
-    ----------
-    function
-        The Function; ``self(*args)`` returns its outputs as flat arrays (column-major).
-    """
-
-    def __init__(self, function: ca.Function) -> None:
-        self.function = function
-        f = function
-        dense = all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) and all(
-            f.sparsity_out(i).is_dense() for i in range(f.n_out())
-        )
-        self._buffer = None
-        if dense:
-            self._args = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
-            self._res = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
-            buffer, self._trigger = f.buffer()
-            for i, a in enumerate(self._args):
-                buffer.set_arg(i, memoryview(a))
-            for i, r in enumerate(self._res):
-                buffer.set_res(i, memoryview(r))
-            self._buffer = buffer  # keeps the memory views alive
-
-    def __call__(self, *args: Any) -> list[np.ndarray]:
-        """The outputs for ``args``, as flat NumPy arrays."""
-        if self._buffer is None:
-            out = self.function(*args)
-            out = out if isinstance(out, (list, tuple)) else [out]
-            return [np.asarray(o, dtype=float).ravel(order="F") for o in out]
-        for a, value in zip(self._args, args, strict=True):
-            a[:] = np.asarray(value, dtype=float).ravel(order="F")
-        self._trigger()
-        return [r.copy() for r in self._res]
-
-
-class _Runner:
-    """A :class:`~omnispin.toolbox.loop.CasadiBlock` evaluated by :class:`NumericFunction`."""
-
-    def __init__(self, block: CasadiBlock) -> None:
-        self.block = block
-        self.function = NumericFunction(block.function)
-        self.reset()
-
-    def reset(self) -> None:
-        self.state = self.block.state0.copy()
-
-    def __call__(self, *signals: Any) -> list[np.ndarray]:
-        out = self.function(*signals, self.state, self.block.params)
-        self.state = out[-1]
-        return out[:-1]
 
 
 class EstimatorBlock:
@@ -165,7 +101,7 @@ class EstimatorBlock:
                 ", state, params) -> (estimate, state_next)"
             )
         self.block = block
-        self._runner = _Runner(block)
+        self._runner = BlockRunner(block)
 
     @property
     def state(self) -> np.ndarray:
@@ -207,7 +143,7 @@ class ControllerBlock:
                 "params) -> (u, state_next)"
             )
         self.block = block
-        self._runner = _Runner(block)
+        self._runner = BlockRunner(block)
 
     @property
     def state(self) -> np.ndarray:

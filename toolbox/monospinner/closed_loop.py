@@ -43,13 +43,12 @@ from omnispin.symbolic.monospinner_loop import (
     measurement,
     thrust_plant,
 )
-from omnispin.toolbox.loop import BlockTimer, CasadiBlock, reset_block
+from omnispin.toolbox.loop import BlockTimer, CasadiBlock, NumericFunction, reset_block
 from omnispin.toolbox.monospinner.blocks import (
     ControllerBlock,
     EstimatorBlock,
     KalmanFilter,
     LQRController,
-    NumericFunction,
     plant_parameters,
     reference_offset,
     sensor_parameters,

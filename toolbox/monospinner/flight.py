@@ -30,7 +30,8 @@ from omnispin.symbolic.monospinner import (
     REDUCED_BLOCKS,
 )
 from omnispin.symbolic.monospinner_loop import platform_rhs
-from omnispin.toolbox.monospinner.blocks import LQRController, NumericFunction
+from omnispin.toolbox.loop import NumericFunction
+from omnispin.toolbox.monospinner.blocks import LQRController
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, Trajectories, simulate_batch
 from omnispin.toolbox.monospinner.control import ControllerDesign
 from omnispin.toolbox.monospinner.frames import (

@@ -482,7 +482,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
         Paths of the programs (in :func:`omnispin.solvers.codegen.compile_c`'s cache), sizes
         and stack use.
     """
-    directory = Path(directory)
+    directory = Path(directory).resolve()
     if target not in TARGETS:
         raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
     solver = directory / "omnispin_gp.c"

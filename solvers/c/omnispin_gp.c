@@ -409,6 +409,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
         delta_w[j] = 0.0;
     }
     if (state == NULL || wdes == NULL || omnispin_gp_check_settings(s) != OMNISPIN_GP_ACCEPTED) {
+        omnispin_gp_reset(state);
         finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }

@@ -77,8 +77,8 @@ int omnispin_gp_check_settings(const omnispin_gp_settings* settings);
 void omnispin_gp_reset(omnispin_gp_state* state);
 
 /*
- * One control step: dW for the desired wrench W_des; updates the state. delta_w is always
- * finite (zero on an error status). info may be NULL.
+ * One control step: dW for the desired wrench W_des; updates the state. delta_w and the state
+ * are always finite: on an error status (< 0) dW = 0 and the state is reset. info may be NULL.
  */
 int omnispin_gp_compensate(const omnispin_gp_settings* settings, omnispin_gp_state* state,
                            const double wrench_des[OMNISPIN_GP_WRENCH],

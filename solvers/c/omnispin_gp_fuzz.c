@@ -62,6 +62,24 @@ static double special(void)
     }
 }
 
+static long reported = 0;
+
+/* Print the first violations (what broke, and the inputs) to stderr. */
+static void report(const char* what, long t, int status, const double* wrench,
+                   const omnispin_gp_settings* s)
+{
+    int j;
+    if (reported++ >= 10) {
+        return;
+    }
+    fprintf(stderr, "case %ld: %s (status %d, bounds %d, variance %d, regularization %g)\n  W =",
+            t, what, status, s->use_bounds, s->variance_mode, s->regularization);
+    for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
+        fprintf(stderr, " %.17g", wrench[j]);
+    }
+    fprintf(stderr, "\n");
+}
+
 static int finite_all(const double* x, int n)
 {
     int i;
@@ -152,6 +170,7 @@ int main(int argc, char** argv)
         status = omnispin_gp_compensate(&settings, &state, wrench, delta_w, &info);
         if (status < -4 || status > 2) {
             ++violations;
+            report("unknown status", t, status, wrench, &settings);
             continue;
         }
         ++counts[status + 4];
@@ -162,10 +181,12 @@ int main(int argc, char** argv)
             info.iterations < 0 || !(info.beta >= 0.0 && info.beta <= 1.0) ||
             !(info.sigma >= 0.0)) {
             ++violations;
+            report("non-finite or out-of-range output", t, status, wrench, &settings);
         }
         if (!valid) {
             if (status != OMNISPIN_GP_INVALID_SETTINGS) {
                 ++violations;
+                report("invalid settings accepted", t, status, wrench, &settings);
             }
             for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
                 violations += delta_w[j] != 0.0;
@@ -175,11 +196,16 @@ int main(int argc, char** argv)
         }
         if (info.iterations > settings.max_iterations) {
             ++violations;
+            report("iteration cap exceeded", t, status, wrench, &settings);
         }
         if (nonfinite) {
-            violations += status != OMNISPIN_GP_NONFINITE_INPUT;
+            int nonzero = status != OMNISPIN_GP_NONFINITE_INPUT;
             for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
-                violations += delta_w[j] != 0.0 || state.delta_w[j] != 0.0;
+                nonzero += delta_w[j] != 0.0 || state.delta_w[j] != 0.0;
+            }
+            if (nonzero) {
+                violations += nonzero;
+                report("non-finite input not rejected", t, status, wrench, &settings);
             }
         }
         if (status >= 0 && settings.use_bounds) {
@@ -189,7 +215,10 @@ int main(int argc, char** argv)
                 double hi = settings.wrench_max[m] - wrench[m];
                 lo = lo < 0.0 ? lo : 0.0;
                 hi = hi > 0.0 ? hi : 0.0;
-                violations += !(delta_w[m] >= lo && delta_w[m] <= hi);
+                if (!(delta_w[m] >= lo && delta_w[m] <= hi)) {
+                    ++violations;
+                    report("box violated", t, status, wrench, &settings);
+                }
             }
         }
     }

@@ -7,6 +7,7 @@ compared with.
 
 BENCHMARKS: dict[str, str] = {
     "analyze": "omnispin.toolbox.bench.analyze:bench_analyze",
+    "compensation": "omnispin.toolbox.bench.compensation:bench_compensation",
     "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
     "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",

@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "omnispin.toolbox.cli.demo",
     "omnispin.toolbox.cli.monospinner",
     "omnispin.toolbox.cli.omav",
+    "omnispin.toolbox.cli.codegen",
     "omnispin.toolbox.cli.study",
     "omnispin.toolbox.cli.bench",
 )

@@ -71,7 +71,8 @@ def gpy_regression(
     given ``jitter=0``; ``targets`` must already have the prior mean removed.
     """
     kernel = GPy.kern.RBF(
-        inputs.shape[1], ARD=True, lengthscale=lengthscale, variance=signal_variance
+        inputs.shape[1], ARD=True, lengthscale=np.array(lengthscale, dtype=float),
+        variance=float(signal_variance),
     )
     return GPy.core.GP(
         inputs,
@@ -109,9 +110,9 @@ def fit_mismatch_gp(
         Training points per GP, chosen by :func:`subsample_kmedoids` (default 100, section 6.1).
     restarts
         Maximum-likelihood optimisations per output (L-BFGS-B in GPy): the first from
-        lengthscales equal to the inputs' standard deviations, signal variance equal to the
-        target variance and noise variance a tenth of it, the others from GPy's random
-        perturbations; the best likelihood is kept.
+        lengthscales of three times the inputs' standard deviations (a smooth start), signal
+        variance equal to the target variance and noise variance a hundredth of it, the
+        others from GPy's random perturbations; the best likelihood is kept.
     noise_variance_min
         Lower bound on the noise variance ``s^2`` [(N or N m)^2]; it bounds the condition
         number of ``K + s^2 I`` by about ``1 + N sf^2 / s^2``.
@@ -129,14 +130,17 @@ def fit_mismatch_gp(
 
     Examples
     --------
+    Lateral force commands at hover; a torque mismatch that depends on F_x:
+
     >>> import numpy as np
     >>> rng = np.random.default_rng(0)
-    >>> w = rng.normal(size=(300, 6)) * [2, 2, 3, 0.3, 0.3, 0.3] + [0, 0, 40, 0, 0, 0]
-    >>> g = np.zeros_like(w); g[:, 3:] = [0.2, -0.2, 0.4] + 0.05 * np.sin(w[:, [0]])
+    >>> w = np.zeros((400, 6)); w[:, :2] = rng.uniform(-10, 10, (400, 2)); w[:, 2] = 39.2
+    >>> g = np.zeros_like(w); g[:, 3:] = [0.2, -0.2, 0.4] + 0.05 * np.sin(w[:, [0]] / 4)
     >>> model = fit_mismatch_gp(w, g + 0.01 * rng.normal(size=w.shape), n_points=40, restarts=1)
     >>> model.output_names, model.n_points
     (('M_x', 'M_y', 'M_z'), 40)
-    >>> bool(np.allclose(model.predict(w[:5])[0], g[:5, 3:], atol=0.03))
+    >>> error = np.abs(model.predict(w)[0] - g[:, 3:]).mean(axis=0)
+    >>> bool(np.all(error < 0.01))
     True
     """
     X_all = np.asarray(wrench_cmd, dtype=float)
@@ -157,7 +161,7 @@ def fit_mismatch_gp(
     X = X_all[chosen]
     Z = Z_all[chosen][:, index]
     spread = X.std(axis=0)
-    lengthscale0 = np.where(spread > 0, spread, 1.0)
+    lengthscale0 = 3.0 * np.where(spread > 0, spread, 1.0)
 
     lengthscale = np.empty((len(index), 6))
     signal_variance = np.empty(len(index))
@@ -177,7 +181,7 @@ def fit_mismatch_gp(
                     centred,
                     lengthscale=lengthscale0,
                     signal_variance=variance0,
-                    noise_variance=max(0.1 * variance0, noise_variance_min),
+                    noise_variance=max(0.01 * variance0, noise_variance_min),
                 )
                 gp.likelihood.variance.constrain_bounded(
                     noise_variance_min, 10 * variance0 + noise_variance_min, warning=False

@@ -852,12 +852,17 @@ def fuzz(
         write_sources(model, folder, settings=settings, include_cholesky=include_cholesky,
                       sequence=np.zeros((1, 6)))
         (folder / "omnispin_gp_fuzz.c").write_text(_resource("omnispin_gp_fuzz.c"))
+        (folder / "omnispin_gp_fuzz_points.h").write_text(
+            "/* Training inputs and modelled components, for drawing inputs near the data. */\n"
+            "static const double omnispin_gp_fuzz_X[OMNISPIN_GP_N_POINTS][6] = "
+            + _c_matrix(model.X) + ";\n"
+            "static const int omnispin_gp_fuzz_outputs[OMNISPIN_GP_N_OUTPUTS] = {"
+            + ", ".join(str(int(i)) for i in model.output_index) + "};\n"
+        )
         program = compile_c(
             [folder / "omnispin_gp.c", folder / "omnispin_gp_fuzz.c"],
             kind="executable",
-            # the driver reads the model header for training inputs; the arrays it does not
-            # use would otherwise warn
-            flags=(*WARNING_FLAGS, "-Wno-unused-const-variable", *_SANITIZE_FLAGS),
+            flags=(*WARNING_FLAGS, *_SANITIZE_FLAGS),
             name="omnispin_gp_fuzz",
         )
     command = [str(program), str(int(cases)), str(int(seed))]

@@ -18,7 +18,7 @@
 #include <stdlib.h>
 
 #include "omnispin_gp.h"
-#include "omnispin_gp_model.h"
+#include "omnispin_gp_fuzz_points.h" /* omnispin_gp_fuzz_X, omnispin_gp_fuzz_outputs */
 
 static uint64_t rng_state;
 
@@ -144,13 +144,13 @@ int main(int argc, char** argv)
         for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
             const double scale = j < 3 ? 1.0 : 0.1;
             if (kind < 5) {
-                wrench[j] = omnispin_gp_X[row][j] + scale * normal();
+                wrench[j] = omnispin_gp_fuzz_X[row][j] + scale * normal();
             } else if (kind < 7) {
                 wrench[j] = 1e3 * (2.0 * uniform() - 1.0);
             } else if (kind < 8) {
                 wrench[j] = (below(2) ? 1.0 : -1.0) * pow(10.0, 300.0 * uniform());
             } else {
-                wrench[j] = below(3) == 0 ? special() : omnispin_gp_X[row][j] + normal();
+                wrench[j] = below(3) == 0 ? special() : omnispin_gp_fuzz_X[row][j] + normal();
             }
         }
         switch (below(10)) {
@@ -210,7 +210,7 @@ int main(int argc, char** argv)
         }
         if (status >= 0 && settings.use_bounds) {
             for (j = 0; j < OMNISPIN_GP_N_OUTPUTS; ++j) {
-                const int m = omnispin_gp_output_index[j];
+                const int m = omnispin_gp_fuzz_outputs[j];
                 double lo = settings.wrench_min[m] - wrench[m];
                 double hi = settings.wrench_max[m] - wrench[m];
                 lo = lo < 0.0 ? lo : 0.0;

@@ -32,7 +32,7 @@ import numpy as np
 import scipy.optimize
 from omnispin.solvers.compensation import CompensatorSettings, sigmoid
 from omnispin.solvers.compensation_codegen import CompiledCompensation
-from omnispin.symbolic.gp import GPModel
+from omnispin.symbolic.gp import GPModel, posterior_mean_jacobian, posterior_variance
 from omnispin.toolbox.learning import fit_mismatch_gp, gpy_regression, subsample_kmedoids
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -298,7 +298,8 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
         plus ``iterations_max``, ``iteration_cap``, ``calls``, ``baseline_calls``,
         ``baseline_p99_us``, ``baseline_max_difference`` (largest difference between the C and
         baseline compensations), ``variance``, ``scaling`` (per N: local and exact medians),
-        ``sparse`` (full mode), ``fit_s`` and the targets.
+        ``sigma_local_minus_exact_median``/``_max``/``_min`` (the local variance's standard
+        deviation minus the exact one, N m), ``sparse`` (full mode), ``fit_s`` and the targets.
     """
     settings = CompensatorSettings()
     commands, targets = _training_data()
@@ -331,10 +332,22 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
             differences.append(float(np.max(np.abs(dw - reference[k]))))
     base = np.asarray(base_times)
 
+    # the local variance's upper bound against the exact one, at the commands of the sequence
+    # and far from the data
+    points = np.vstack([sequence[:20_000:10], sequence[:2000:10] + [30, -30, 20, 2, -2, 1]])
+    gap = np.array([
+        np.sqrt(compiled.variance(xi, "local", settings.local_points).max())
+        - np.sqrt(compiled.variance(xi, "exact").max())
+        for xi in points
+    ])
     scaling = []
     for n in (50, 100, 200) if quick else (50, 100, 200, 500, 1000):
         conditioned = model if n == model.n_points else _conditioned(model, commands, targets, n)
         row: dict[str, Any] = {"n_points": n}
+        t0 = time.perf_counter()
+        posterior_mean_jacobian(conditioned)
+        posterior_variance(conditioned)
+        row["casadi_build_s"] = time.perf_counter() - t0
         for variance in ("local", "exact"):
             s = settings.replace(variance=variance)
             lib = CompiledCompensation.build(conditioned, s)
@@ -343,6 +356,7 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
             t, _, _ = _timed(lib, s, steps, 3)
             row[f"{variance}_median_us"] = float(np.median(t) * 1e6)
             row[f"{variance}_p999_us"] = float(np.percentile(t, 99.9) * 1e6)
+            row[f"{variance}_max_us"] = float(np.max(t) * 1e6)
         scaling.append(row)
 
     result.update({
@@ -358,6 +372,9 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
         "baseline_calls": int(base.size),
         "baseline_max_difference": float(np.max(differences)),
         "variance": settings.variance,
+        "sigma_local_minus_exact_median": float(np.median(gap)),
+        "sigma_local_minus_exact_max": float(np.max(gap)),
+        "sigma_local_minus_exact_min": float(np.min(gap)),
         "scaling": scaling,
         "fit_s": fit_s,
         "target_speedup": TARGET_SPEEDUP,

@@ -1,0 +1,223 @@
+"""The compensation solver (5.15)-(5.20): its properties, and Python = C = CasADi."""
+
+import numpy as np
+import pytest
+from omnispin.solvers.compensation import (
+    CompensatorSettings,
+    GPCompensator,
+    compensation_function,
+    compensation_step,
+    local_variance,
+    sigmoid,
+)
+from omnispin.solvers.compensation_codegen import CompiledCompensation
+from omnispin.symbolic.gp import GPModel
+from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
+from omnispin.toolbox.params import ParameterError
+
+TOL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    """A warm-started command sequence: the pitching manoeuvre, then far from the data, then
+    faults (NaN, Inf, 1e30), then back."""
+    pitch = feedforward_wrench("pitch", excitation=0.2, seed=3)[::4]
+    far = pitch[-20:] + np.array([30.0, -25.0, 20.0, 3.0, -3.0, 2.0])
+    faults = pitch[:4].copy()
+    faults[0, 1] = np.nan
+    faults[1, 4] = np.inf
+    faults[2, 0] = 1e30
+    faults[3, 5] = -np.inf
+    return np.vstack([pitch, far, faults, pitch[:30]])
+
+
+@pytest.fixture(scope="module")
+def compiled(mismatch_model):
+    return CompiledCompensation.build(mismatch_model, CompensatorSettings())
+
+
+def _python_run(model, settings, sequence):
+    prev = np.zeros(6)
+    steps = []
+    for w in sequence:
+        step = compensation_step(model, settings, w, prev)
+        prev = step.delta_w
+        steps.append(step)
+    return steps
+
+
+def test_solution_satisfies_5_17_and_cancels_a_learnable_mismatch(mismatch_model):
+    commands = feedforward_wrench("pitch", excitation=0.2, seed=4)[::10]
+    settings = CompensatorSettings(sigma_threshold=10.0)  # filter off: check dW* itself
+    for w in commands:
+        step = compensation_step(mismatch_model, settings, w, np.zeros(6))
+        assert step.status == "accepted"
+        xi = w + step.delta_w_star
+        residual = step.delta_w_star[3:] + mismatch_model.predict(xi)[0][0]
+        assert np.max(np.abs(residual)) < 1e-5  # (5.17)
+        np.testing.assert_array_equal(step.delta_w_star[:3], 0.0)  # forces not modelled
+        produced = xi + synthetic_mismatch(xi)[0]  # the true plant (5.10)
+        assert np.max(np.abs(produced - w)) < 0.02  # W = W_des up to the model error
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        CompensatorSettings(),
+        CompensatorSettings(variance="exact", max_iterations=3),
+        CompensatorSettings(variance="local", local_points=20, regularization=1e-3),
+        CompensatorSettings(
+            wrench_min=(-50, -50, 0, -0.1, -0.1, -0.35), wrench_max=(50, 50, 60, 0.1, 0.1, 0.0),
+            sigma_threshold=0.05, sigmoid_slope=200.0, filter_gain=0.9,
+        ),
+    ],
+    ids=["default", "exact", "local20-regularized", "bounds-filter"],
+)
+def test_generated_c_equals_python(mismatch_model, sequence, settings):
+    steps = _python_run(mismatch_model, settings, sequence)
+    compiled = CompiledCompensation.build(mismatch_model, settings)
+    out = compiled.run(settings, sequence)
+    for k, step in enumerate(steps):
+        assert step.status_code == out["status"][k], k
+        assert step.iterations == out["iterations"][k], k
+        np.testing.assert_allclose(out["delta_w"][k], step.delta_w, rtol=0, atol=TOL)
+        assert abs(out["sigma"][k] - step.sigma) <= TOL and abs(out["beta"][k] - step.beta) <= TOL
+    statuses = {s.status for s in steps}
+    assert {"accepted", "nonfinite_input", "out_of_range"} <= statuses
+
+
+def test_casadi_unrolled_form_equals_python(mismatch_model, sequence):
+    settings = CompensatorSettings(variance="exact")
+    function = compensation_function(mismatch_model, settings)
+    params = [settings.filter_gain, settings.sigmoid_slope, settings.sigma_threshold]
+    state = np.zeros(6)
+    for step, w in zip(_python_run(mismatch_model, settings, sequence), sequence, strict=True):
+        w_cmd, state = (np.asarray(v).ravel() for v in function(w, state, params))
+        np.testing.assert_allclose(state, step.delta_w, rtol=0, atol=TOL)
+        if np.all(np.isfinite(w)):
+            np.testing.assert_allclose(w_cmd, w + step.delta_w, rtol=0, atol=TOL)
+
+
+def test_casadi_external_runs_the_compiled_code(mismatch_model, sequence):
+    compensator = GPCompensator(mismatch_model, backend="c")
+    function = compensator.casadi_function()
+    params = [0.98, 50.0, 0.2]
+    state = np.zeros(6)
+    reference = GPCompensator(mismatch_model)
+    for w in sequence[:60]:
+        w_cmd, state = (np.asarray(v).ravel() for v in function(w, state, params))
+        np.testing.assert_allclose(w_cmd, reference(w), rtol=0, atol=TOL)
+
+
+def test_compensator_block(mismatch_model, sequence):
+    python, c = GPCompensator(mismatch_model), GPCompensator(mismatch_model, backend="c")
+    for w in sequence[:40]:
+        np.testing.assert_allclose(c(w, t=0.0, estimate=None), python(w), rtol=0, atol=TOL)
+        assert (c.status, c.iterations) == (python.status, python.iterations)
+        assert abs(c.sigma - python.sigma) <= TOL and abs(c.beta - python.beta) <= TOL
+    assert np.any(python.delta_w != 0.0)
+    python.reset()
+    assert python.status == "reset" and np.all(python.delta_w == 0.0)
+    with pytest.raises(ParameterError):
+        GPCompensator(mismatch_model, backend="fortran")
+
+
+def test_acceptance_rule(mismatch_model):
+    w = feedforward_wrench("pitch")[200]
+    settings = CompensatorSettings(max_iterations=0, sigma_threshold=10.0)
+    # No iteration from dW = 0: the cost is |mu(W_des)|^2 > 1e-4, and dW = 0 is not worse.
+    assert compensation_step(mismatch_model, settings, w, np.zeros(6)).status == "zero"
+    # A bad warm start costs more than dW = 0: keep dW = 0.
+    bad = np.array([0, 0, 0, 1.0, 1.0, 1.0])
+    step = compensation_step(mismatch_model, settings, w, bad)
+    assert step.status == "zero" and np.all(step.delta_w_star == 0.0)
+    # A warm start near the solution, off by more than 1e-2 N m: kept as the better one.
+    solution = compensation_step(mismatch_model, settings.replace(max_iterations=10), w,
+                                 np.zeros(6)).delta_w_star
+    step = compensation_step(mismatch_model, settings, w, solution + [0, 0, 0, 0.02, 0, 0])
+    assert step.status == "best_effort" and step.cost >= 1e-4
+    np.testing.assert_allclose(step.delta_w_star, solution + [0, 0, 0, 0.02, 0, 0])
+
+
+def test_uncertainty_filter(mismatch_model):
+    far = feedforward_wrench("pitch")[0] + np.array([60.0, 60.0, 60.0, 5.0, 5.0, 5.0])
+    settings = CompensatorSettings(variance="exact")
+    prev = np.array([0, 0, 0, 0.1, -0.2, 0.3])
+    step = compensation_step(mismatch_model, settings, far, prev)
+    variance = mismatch_model.predict(far + step.delta_w_star)[1][0]
+    assert step.sigma == pytest.approx(np.sqrt(variance.max()), rel=1e-12)  # (5.20)
+    near = compensation_step(mismatch_model, settings, far - [60, 60, 60, 5, 5, 5], prev)
+    assert step.sigma > 2 * near.sigma and step.beta > near.beta
+    beta = sigmoid(settings.sigmoid_slope * (step.sigma - settings.sigma_threshold))
+    assert step.beta == pytest.approx(beta, rel=1e-12)
+    expected = settings.filter_gain * beta * prev + (1 - beta) * step.delta_w_star  # (5.19)
+    np.testing.assert_allclose(step.delta_w, expected, rtol=0, atol=1e-15)
+    # Switched off by a huge threshold: dW = dW*.
+    off = compensation_step(mismatch_model, settings.replace(sigma_threshold=1e9), far, prev)
+    assert off.beta == 0.0
+    np.testing.assert_array_equal(off.delta_w, off.delta_w_star)
+    assert sigmoid(1e4) == 1.0 and sigmoid(-1e4) == 0.0
+
+
+def test_local_variance_is_an_upper_bound_equal_to_exact_for_all_points(mismatch_model, rng):
+    model = mismatch_model
+    inv_ls2 = 1.0 / model.lengthscale**2
+    for xi in np.asarray(model.X)[:10] + rng.normal(size=(10, 6)) * [3, 3, 3, .2, .2, .2]:
+        exact = model.predict(xi)[1][0]
+        k = model.kernel_vectors(xi)
+        for out in range(model.n_outputs):
+            bounds = [local_variance(model, out, k[out], m, inv_ls2) for m in (1, 4, 8, 30)]
+            assert all(b >= exact[out] - 1e-12 for b in bounds)
+            assert all(a >= b - 1e-12 for a, b in zip(bounds, bounds[1:], strict=False))
+            full = local_variance(model, out, k[out], model.n_points, inv_ls2)
+            assert full == pytest.approx(exact[out], abs=1e-10)
+
+
+def test_faults_give_zero_compensation_and_reset(mismatch_model):
+    settings = CompensatorSettings()
+    prev = np.array([0, 0, 0, 0.1, 0.1, 0.1])
+    good = feedforward_wrench("pitch")[0]
+    for bad, status in ((np.nan, "nonfinite_input"), (np.inf, "nonfinite_input"),
+                        (1e30, "out_of_range")):
+        w = good.copy()
+        w[2] = bad
+        step = compensation_step(mismatch_model, settings, w, prev)
+        assert step.status == status
+        assert np.all(step.delta_w == 0.0) and np.all(step.delta_w_star == 0.0)
+    step = compensation_step(mismatch_model, settings, good, [0, 0, 0, np.nan, 0, 0])
+    assert step.status == "nonfinite_input" and np.all(step.delta_w == 0.0)
+
+
+def test_settings_are_validated():
+    for field, value in (("filter_gain", 1.0), ("sigmoid_slope", 0.0), ("max_iterations", -1),
+                         ("variance", "approx"), ("local_points", 0), ("wrench_limit", np.inf),
+                         ("accept_cost", np.nan)):
+        with pytest.raises(ParameterError) as info:
+            CompensatorSettings(**{field: value})
+        assert info.value.field == field
+    with pytest.raises(ParameterError):
+        CompensatorSettings(wrench_min=(0,) * 6, wrench_max=(-1,) * 6)
+    with pytest.raises(ParameterError):
+        compensation_function(GPModel.from_data(
+            np.eye(6), np.zeros((6, 1)), output_index=[3], lengthscale=np.ones((1, 6)),
+            signal_variance=[1.0], noise_variance=[0.1], mean=[0.0]), CompensatorSettings())
+
+
+def test_c_defaults_match_the_settings(compiled):
+    c = compiled.default_settings_struct()
+    s = CompensatorSettings()
+    assert (c.filter_gain, c.sigmoid_slope, c.sigma_threshold) == (
+        s.filter_gain, s.sigmoid_slope, s.sigma_threshold)
+    assert (c.max_iterations, c.variance_mode, c.local_points) == (s.max_iterations, 1, 8)
+    assert compiled.check_settings(s) and not compiled.check_settings(s.replace(local_points=9))
+
+
+def test_c_posterior_equals_python(compiled, mismatch_model, rng):
+    for xi in np.asarray(mismatch_model.X)[:5] + rng.normal(size=(5, 6)):
+        mean, jac = mismatch_model.mean_jacobian(xi)
+        c_mean, c_jac = compiled.mean_jacobian(xi)
+        np.testing.assert_allclose(c_mean, mean, rtol=0, atol=TOL)
+        np.testing.assert_allclose(c_jac, jac, rtol=0, atol=TOL)
+        np.testing.assert_allclose(compiled.variance(xi, "exact"),
+                                   mismatch_model.predict(xi)[1][0], rtol=0, atol=TOL)

@@ -1,0 +1,133 @@
+"""`omnispin codegen compensation`: the C builds, equals Python, fits, survives fuzzing."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from omnispin.solvers.codegen import CompileError, compile_c
+from omnispin.solvers.compensation import CompensatorSettings, compensation_step
+from omnispin.solvers.compensation_codegen import (
+    build,
+    example_sequence,
+    fuzz,
+    parse_example_output,
+    run_example,
+    write_sources,
+)
+from omnispin.toolbox.cli.main import main
+
+needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                               reason="arm-none-eabi-gcc not installed")
+needs_qemu = pytest.mark.skipif(shutil.which("qemu-system-arm") is None,
+                                reason="qemu-system-arm not installed")
+
+
+@pytest.fixture(scope="module")
+def model_file(mismatch_model, tmp_path_factory):
+    return mismatch_model.save(tmp_path_factory.mktemp("gp") / "model.npz")
+
+
+def _python_sequence(model, settings, sequence):
+    prev = np.zeros(6)
+    out = []
+    for w in sequence:
+        step = compensation_step(model, settings, w, prev)
+        prev = step.delta_w
+        out.append(step)
+    return out
+
+
+def test_cli_host_build_runs_and_equals_python(model_file, mismatch_model, tmp_path, capsys):
+    out_dir = tmp_path / "c"
+    assert main(["codegen", "compensation", "--model", str(model_file), "--out", str(out_dir),
+                 "--run", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_points"] == 60 and out["n_gps"] == 3
+    assert out["run"]["returncode"] == 0 and out["run"]["done"]
+    assert out["build"]["stack_bytes"] > 0 and out["build"]["flash_bytes"] > 0
+    for name in ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_model.h", "omnispin_gp_config.h",
+                 "omnispin_gp_example.c", "Makefile"):
+        assert (out_dir / name).exists()
+    source = (out_dir / "omnispin_gp.c").read_text() + (out_dir / "omnispin_gp.h").read_text()
+    assert "malloc" not in source and "casadi" not in source
+    # the example's printed bit patterns equal the Python solver's results
+    result = run_example(build(out_dir, "host"))
+    commands = example_sequence(mismatch_model)
+    steps = _python_sequence(mismatch_model, CompensatorSettings(), commands)
+    np.testing.assert_allclose(result["delta_w"], [s.delta_w for s in steps], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result["sigma"], [s.sigma for s in steps], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(result["status"], [s.status_code for s in steps])
+    np.testing.assert_array_equal(result["iterations"], [s.iterations for s in steps])
+
+
+def test_cli_rejects_a_corrupt_model(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a model")
+    assert main(["codegen", "compensation", "--model", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.npz" in err and "Traceback" not in err
+    assert main(["codegen", "compensation", "--model", str(bad), "--out", str(tmp_path),
+                 "--filter-gain", "2"]) == 2
+
+
+@needs_arm
+def test_cortex_m7_build_fits_flash_and_ram(mismatch_data, tmp_path):
+    from omnispin.toolbox.learning import fit_mismatch_gp
+
+    commands, targets = mismatch_data
+    model = fit_mismatch_gp(commands, targets, n_points=100, restarts=1)  # N = 100, three GPs
+    write_sources(model, tmp_path, target="cortex-m7")
+    assert "omnispin_gp_cholesky" not in (tmp_path / "omnispin_gp_model.h").read_text()
+    report = build(tmp_path, "cortex-m7")
+    assert report.fits_budget, report.as_dict()
+    assert report.flash_bytes <= 64 * 1024 and report.ram_bytes <= 16 * 1024
+    assert set(report.stack_external) <= {"exp", "sqrt", "memset", "memcpy"}
+
+
+@needs_arm
+@needs_qemu
+@pytest.mark.slow
+def test_qemu_cortex_m7_reproduces_the_host(model_file, tmp_path, capsys):
+    assert main(["codegen", "compensation", "--model", str(model_file), "--out", str(tmp_path),
+                 "--target", "cortex-m7", "--run", "--json"]) == 0
+    run = json.loads(capsys.readouterr().out)["run"]
+    assert run["returncode"] == 0 and run["steps"] == 200
+    assert run["host_comparison"]["match"]
+    assert run["host_comparison"]["max_difference"] <= 1e-12
+    assert run["stack_used_bytes"] < 16 * 1024
+
+
+def test_fuzz_small(mismatch_model):
+    result = fuzz(mismatch_model, 10_000, seed=3)
+    assert result["returncode"] == 0 and result["sanitizer"] == "", result
+    assert result["cases"] == 10_000 and result["violations"] == 0
+    assert result["max_iterations"] <= 20  # the largest cap the fuzzer draws
+    assert result["nonfinite_input"] > 0 and result["out_of_range"] > 0
+
+
+@pytest.mark.slow
+def test_fuzz_one_million(mismatch_model):
+    result = fuzz(mismatch_model, 1_000_000, seed=1)
+    assert result["returncode"] == 0 and result["violations"] == 0, result
+
+
+def test_parse_example_output_is_exact():
+    text = "s 00000000 00000001" + " 3ff0000000000000" * 6 + " 0000000000000000" * 2
+    text += "\ns ffffffff 00000000" + " 8000000000000000" * 8 + "\ndone\n"
+    out = parse_example_output(text)
+    assert out["status"].tolist() == [0, -1] and out["iterations"].tolist() == [1, 0]
+    assert out["delta_w"][0].tolist() == [1.0] * 6 and out["done"]
+
+
+def test_compile_c_caches_by_content(tmp_path):
+    source = tmp_path / "prog.c"
+    source.write_text('#include "value.h"\nint main(void) { return VALUE; }\n')
+    (tmp_path / "value.h").write_text("#define VALUE 4\n")
+    first = compile_c([source], kind="executable", cache_dir=tmp_path / "cache")
+    assert compile_c([source], kind="executable", cache_dir=tmp_path / "cache") == first
+    (tmp_path / "value.h").write_text("#define VALUE 5\n")
+    assert compile_c([source], kind="executable", cache_dir=tmp_path / "cache") != first
+    source.write_text("int main(void) { return undefined; }\n")
+    with pytest.raises(CompileError):
+        compile_c([source], kind="executable", flags=("-Werror",), cache_dir=tmp_path / "cache")

@@ -1,0 +1,168 @@
+"""The GP mismatch model: GPy agreement, model file validation, training and subsampling."""
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+import scipy.spatial.distance
+from omnispin.symbolic.gp import (
+    FILE_FIELDS,
+    GPModel,
+    posterior_mean,
+    posterior_mean_jacobian,
+    posterior_variance,
+    posterior_variance_jacobian,
+)
+from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
+from omnispin.toolbox.learning import gpy_regression, subsample_kmedoids
+from omnispin.toolbox.params import ParameterError
+
+
+def _queries(model, rng, n=40):
+    X = np.asarray(model.X)
+    near = X[rng.integers(0, X.shape[0], n)] + rng.normal(size=(n, 6)) * [2, 2, 2, .1, .1, .1]
+    far = X[rng.integers(0, X.shape[0], n)] + rng.normal(size=(n, 6)) * [20, 20, 20, 1, 1, 1]
+    return np.vstack([near, far])
+
+
+def test_posterior_equals_gpy(mismatch_model, rng):
+    model = mismatch_model
+    queries = _queries(model, rng)
+    mean_f, var_f = posterior_mean(model), posterior_variance(model)
+    jac_f, jvar_f = posterior_mean_jacobian(model), posterior_variance_jacobian(model)
+    mean, var = model.predict(queries)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for out in range(model.n_outputs):
+            gp = gpy_regression(
+                np.asarray(model.X),
+                np.zeros(model.n_points),
+                lengthscale=model.lengthscale[out],
+                signal_variance=model.signal_variance[out],
+                noise_variance=model.noise_variance[out],
+            )
+            # targets whose GPy weights are the model's alpha
+            gp.set_Y((model.cholesky[out] @ (model.cholesky[out].T @ model.alpha[out]))[:, None])
+            gpy_mean, gpy_var = gp.predict(queries, include_likelihood=True)
+            gpy_dmean, gpy_dvar = gp.predictive_gradients(queries)
+            np.testing.assert_allclose(mean[:, out], gpy_mean[:, 0] + model.mean[out],
+                                       rtol=0, atol=1e-9)
+            np.testing.assert_allclose(var[:, out], gpy_var[:, 0], rtol=0, atol=1e-9)
+            for k, xi in enumerate(queries):
+                assert abs(float(mean_f(xi)[out]) - gpy_mean[k, 0] - model.mean[out]) < 1e-9
+                assert abs(float(var_f(xi)[out]) - gpy_var[k, 0]) < 1e-9
+                jac = np.asarray(jac_f(xi)[1])
+                np.testing.assert_allclose(jac[out], gpy_dmean[k, :, 0], rtol=0, atol=1e-9)
+                jvar = np.asarray(jvar_f(xi)[1])
+                np.testing.assert_allclose(jvar[out], gpy_dvar[k], rtol=0, atol=1e-9)
+
+
+def test_analytic_jacobian_matches_finite_differences(mismatch_model, rng):
+    def mean(x):
+        return mismatch_model.predict(x)[0][0]
+
+    for xi in _queries(mismatch_model, rng, 5):
+        _, jac = mismatch_model.mean_jacobian(xi)
+        step = 1e-6 * np.maximum(1.0, np.abs(xi))
+        fd = np.column_stack([
+            (mean(xi + step * e) - mean(xi - step * e)) / (2 * step[j])
+            for j, e in enumerate(np.eye(6))
+        ])
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-8)
+
+
+def test_casadi_functions_stay_small_for_1000_points(rng):
+    X = rng.normal(size=(1000, 6))
+    model = GPModel.from_data(X, np.sin(X[:, :3]), output_index=[3, 4, 5],
+                              lengthscale=np.ones((3, 6)), signal_variance=[1.0, 1.0, 1.0],
+                              noise_variance=[1e-2] * 3, mean=[0.0] * 3)
+    start = time.perf_counter()
+    functions = [posterior_mean(model), posterior_mean_jacobian(model),
+                 posterior_variance(model)]
+    assert time.perf_counter() - start < 60.0  # loose: only rules out per-point expressions
+    assert all(f.n_nodes() < 200 for f in functions)
+    mean, var = model.predict(X[:3])
+    for k in range(3):
+        np.testing.assert_allclose(np.asarray(functions[0](X[k])).ravel(), mean[k], atol=1e-10)
+        np.testing.assert_allclose(np.asarray(functions[2](X[k])).ravel(), var[k], atol=1e-10)
+
+
+def test_fit_learns_a_known_mismatch(mismatch_model):
+    validation = feedforward_wrench("figure8", excitation=0.5, seed=5, rate_hz=50.0)
+    truth = synthetic_mismatch(validation)[:, 3:]
+    error = np.abs(mismatch_model.predict(validation)[0] - truth).mean(axis=0)
+    baseline = np.abs(truth).mean(axis=0)  # no model: |M_cmd - M_meas|
+    assert mismatch_model.output_names == ("M_x", "M_y", "M_z")
+    assert np.all(error < 0.1 * baseline), (error, baseline)
+
+
+def test_model_file_round_trip(mismatch_model, tmp_path):
+    path = mismatch_model.save(tmp_path / "gp.npz")
+    again = GPModel.load(path)
+    for name in FILE_FIELDS:
+        if name not in ("format", "input_names"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(mismatch_model, name))
+    with np.load(path) as archive:
+        assert sorted(archive.files) == sorted(FILE_FIELDS)
+        assert str(archive["format"]) == "omnispin-gp-1"
+
+
+def _write(path, data):
+    np.savez(path, **data)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("field", "change"),
+    [
+        ("format", lambda d: d.update(format=np.array("omnispin-gp-2"))),
+        ("input_names", lambda d: d.update(input_names=np.array(["a"] * 6))),
+        ("X", lambda d: d.update(X=d["X"][:, :5])),
+        ("X", lambda d: d["X"].__setitem__((0, 0), np.nan)),
+        ("alpha", lambda d: d["alpha"].__setitem__((1, 3), np.inf)),
+        ("noise_variance", lambda d: d["noise_variance"].__setitem__(0, -1e-3)),
+        ("signal_variance", lambda d: d["signal_variance"].__setitem__(2, 0.0)),
+        ("lengthscale", lambda d: d.update(lengthscale=d["lengthscale"][:2])),
+        ("output_index", lambda d: d.update(output_index=np.array([3, 4, 7]))),
+        ("output_index", lambda d: d.update(output_index=np.array([3, 3, 5]))),
+        ("cholesky", lambda d: d["cholesky"].__setitem__((0, 5, 4), d["cholesky"][0, 5, 4] + 1e-3)),
+        ("cholesky", lambda d: d["cholesky"].__setitem__((1, 2, 7), 1e-3)),
+        ("cholesky", lambda d: d.update(cholesky=d["cholesky"][:, :-1, :-1])),
+        ("mean", lambda d: d.pop("mean")),
+        ("extra", lambda d: d.update(extra=np.zeros(1))),
+    ],
+)
+def test_corrupt_model_file_names_the_field(mismatch_model, tmp_path, field, change):
+    with np.load(mismatch_model.save(tmp_path / "good.npz")) as archive:
+        data = {key: archive[key].copy() for key in archive.files}
+    change(data)
+    path = _write(tmp_path / "bad.npz", data)
+    with pytest.raises(ParameterError) as info:
+        GPModel.load(path)
+    assert info.value.field == f"{path}:{field}"
+
+
+def test_truncated_or_missing_file(mismatch_model, tmp_path):
+    good = mismatch_model.save(tmp_path / "good.npz").read_bytes()
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good[: len(good) // 2])
+    for path in (truncated, tmp_path / "missing.npz"):
+        with pytest.raises(ParameterError) as info:
+            GPModel.load(path)
+        assert info.value.field == str(path)
+
+
+def test_kmedoids_beats_random_subsets(rng):
+    data = rng.normal(size=(600, 6)) * [10, 10, 5, 0.3, 0.3, 0.3]
+    chosen = subsample_kmedoids(data, 30, seed=0)
+    assert chosen.size == 30 and np.unique(chosen).size == 30
+
+    def cost(idx):
+        return scipy.spatial.distance.cdist(data, data[idx], "sqeuclidean").min(axis=1).sum()
+
+    random_costs = [cost(rng.choice(600, 30, replace=False)) for _ in range(20)]
+    assert cost(chosen) < min(random_costs)
+    with pytest.raises(ParameterError):
+        subsample_kmedoids(data, 0)
+    np.testing.assert_array_equal(subsample_kmedoids(data[:10], 30), np.arange(10))

@@ -125,9 +125,10 @@ class CompensatorSettings:
     * ``gradient_tolerance`` = 1e-6 [N m]: far below any torque the vehicle resolves.
     * ``variance`` = ``"local"`` with ``local_points`` M = 8: sigma from the 8 nearest training
       points, an upper bound of the exact (5.13) (so the filter acts at least as early) that
-      needs no ``N x N`` data, fits a 64 KB flight controller and costs a fifth of the exact
-      variance; for a 100-point torque model its standard deviation exceeds the exact one by a
-      median 0.002 N m (docs/compensation.md). ``"exact"`` is the thesis's.
+      needs no ``N x N`` data, fits a 64 KB flight controller and halves the time per call
+      for 100 points; for the benchmark's 100-point torque model its standard deviation
+      exceeds the exact one by a median 0.001 N m (``omnispin bench compensation``).
+      ``"exact"`` is the thesis's.
 
     Parameters
     ----------

@@ -13,8 +13,9 @@
   a recorded command sequence and prints every result as exact hexadecimal bit patterns;
 * for ``target="cortex-m7"`` also a bare-metal start-up with semihosting
   (``omnispin_gp_startup.c``), the linker scripts of the MPS2 AN500 board
-  (``omnispin_gp_mps2_an500.ld``) and of the 64 KB flash / 16 KB RAM budget
-  (``omnispin_gp_budget.ld``), and ``omnispin_gp_footprint.c``;
+  (``omnispin_gp_mps2_an500.ld``; ``omnispin_gp_footprint.ld`` without a stack, to measure)
+  and of the 64 KB flash / 16 KB RAM budget (``omnispin_gp_budget.ld``), and
+  ``omnispin_gp_footprint.c``;
 * a ``Makefile`` with the same commands for users without Python.
 
 :func:`build` compiles it (through :func:`omnispin.solvers.codegen.compile_c`) with
@@ -358,6 +359,7 @@ def write_sources(
     }
     if target == "cortex-m7":
         generated["omnispin_gp_mps2_an500.ld"] = _linker_script("4M", "4M", "64K")
+        generated["omnispin_gp_footprint.ld"] = _linker_script("4M", "4M", "0")
         generated["omnispin_gp_budget.ld"] = _linker_script(
             f"{BUDGET_FLASH_BYTES // 1024}K", f"{BUDGET_RAM_BYTES // 1024}K", "0"
         )
@@ -377,8 +379,8 @@ class BuildReport:
 
     ``flash_bytes`` is code plus constant data plus initialised data (text + data), and
     ``static_ram_bytes`` data + bss, of the solver, its model data and the C library
-    functions it pulls in (on the Cortex-M7: the footprint program, linked within the
-    budget; on the host: the example program). ``stack_bytes`` is the worst stack use of one
+    functions it pulls in (on the Cortex-M7: the footprint program; on the host: the example
+    program). ``stack_bytes`` is the worst stack use of one
     ``omnispin_gp_compensate`` call from ``-fstack-usage``/``-fcallgraph-info`` along its call
     graph; calls into the C library (``exp``, ``sqrt``) are listed in ``stack_external``
     (leaf functions whose frames are not in that figure; the qemu run measures the whole
@@ -473,8 +475,9 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
 
     The host build is ``gcc -std=c99 -Wall -Wextra -Werror -O2`` (the example program); the
     Cortex-M7 build is ``arm-none-eabi-gcc`` with :data:`CORTEX_M7_FLAGS`, newlib (nano), the
-    example linked for the MPS2 AN500 board and the footprint program linked within the
-    64 KB / 16 KB budget (the link fails if the solver's static memory does not fit).
+    example linked for the MPS2 AN500 board and the footprint program (the solver alone) linked
+    without a stack reservation, whose sizes are compared with the 64 KB / 16 KB budget
+    (``make footprint-cortex-m7.elf`` links it within the budget, and fails if it does not fit).
 
     Returns
     -------
@@ -497,7 +500,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     startup = directory / "omnispin_gp_startup.c"
     compiler = "arm-none-eabi-gcc"
     board = directory / "omnispin_gp_mps2_an500.ld"
-    budget = directory / "omnispin_gp_budget.ld"
+    measure = directory / "omnispin_gp_footprint.ld"
     example = compile_c(
         [solver, directory / "omnispin_gp_example.c", startup],
         kind="executable",
@@ -510,9 +513,9 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     footprint = compile_c(
         [solver, directory / "omnispin_gp_footprint.c", startup],
         kind="executable",
-        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(budget), *_CORTEX_M7_LINK),
+        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(measure), *_CORTEX_M7_LINK),
         compiler=compiler,
-        inputs=[budget],
+        inputs=[measure],
         name="omnispin_gp_footprint.elf",
     )
     flash, ram = _section_sizes(footprint, "arm-none-eabi-size")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from pathlib import Path
 from typing import Any
 
 import GPy
@@ -53,6 +54,9 @@ TARGET_MEDIAN_US = 10.0
 TARGET_P999_US = 30.0
 
 RATE_HZ = 250.0
+
+#: Where the benchmark saves its fitted model (for ``omnispin codegen compensation --model``).
+MODEL_FILE = Path("omnispin-out") / "bench-compensation" / "model.npz"
 
 
 def feedforward_wrench(
@@ -299,7 +303,8 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
         ``baseline_p99_us``, ``baseline_max_difference`` (largest difference between the C and
         baseline compensations), ``variance``, ``scaling`` (per N: local and exact medians),
         ``sigma_local_minus_exact_median``/``_max``/``_min`` (the local variance's standard
-        deviation minus the exact one, N m), ``sparse`` (full mode), ``fit_s`` and the targets.
+        deviation minus the exact one, N m), ``sparse`` (full mode), ``fit_s``, ``model_file``
+        (the fitted model, saved to :data:`MODEL_FILE`) and the targets.
     """
     settings = CompensatorSettings()
     commands, targets = _training_data()
@@ -308,6 +313,7 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
                             seed=0) if not quick else fit_mismatch_gp(
         commands, targets, n_points=100, restarts=1, seed=0)
     fit_s = time.perf_counter() - start
+    model_file = model.save(MODEL_FILE)
 
     period = feedforward_wrench("pitch").shape[0]
     calls = 20_000 if quick else 100_000
@@ -377,6 +383,7 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
         "sigma_local_minus_exact_min": float(np.min(gap)),
         "scaling": scaling,
         "fit_s": fit_s,
+        "model_file": str(model_file),
         "target_speedup": TARGET_SPEEDUP,
         "target_median_us": TARGET_MEDIAN_US,
         "target_p999_us": TARGET_P999_US,

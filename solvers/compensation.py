@@ -165,7 +165,7 @@ class CompensatorSettings:
     >>> CompensatorSettings(filter_gain=1.5)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: filter_gain: must be finite, >= 0 and < 1 (got 1.5)
+    omnispin.toolbox.params.ParameterError: filter_gain: must be finite, >= 0 and < 1 (got 1.5)
     """
 
     filter_gain: float = 0.98

@@ -32,3 +32,8 @@ class ParameterError(ValueError):
         self.field = field
         self.constraint = constraint
         super().__init__(f"{field}: {constraint}")
+
+
+# Its public name is omnispin.toolbox.params.ParameterError (where users import it from), so
+# tracebacks and doctests name it the same whichever layer raised it.
+ParameterError.__module__ = "omnispin.toolbox.params"

@@ -15,7 +15,9 @@ from omnispin.solvers.compensation_codegen import (
     run_example,
     write_sources,
 )
+from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.learning import subsample_kmedoids
 
 needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
                                reason="arm-none-eabi-gcc not installed")
@@ -72,11 +74,14 @@ def test_cli_rejects_a_corrupt_model(tmp_path, capsys):
 
 
 @needs_arm
-def test_cortex_m7_build_fits_flash_and_ram(mismatch_data, tmp_path):
-    from omnispin.toolbox.learning import fit_mismatch_gp
-
+def test_cortex_m7_build_fits_flash_and_ram(mismatch_data, mismatch_model, tmp_path):
     commands, targets = mismatch_data
-    model = fit_mismatch_gp(commands, targets, n_points=100, restarts=1)  # N = 100, three GPs
+    idx = subsample_kmedoids(commands, 100)  # N = 100 and three GPs (sizes need no new fit)
+    model = GPModel.from_data(
+        commands[idx], targets[idx][:, 3:], output_index=[3, 4, 5],
+        lengthscale=mismatch_model.lengthscale, signal_variance=mismatch_model.signal_variance,
+        noise_variance=mismatch_model.noise_variance, mean=mismatch_model.mean,
+    )
     write_sources(model, tmp_path, target="cortex-m7")
     assert "omnispin_gp_cholesky" not in (tmp_path / "omnispin_gp_model.h").read_text()
     report = build(tmp_path, "cortex-m7")

@@ -578,8 +578,9 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     where ``state`` is ``dW_prev`` (zero initially), ``params`` the filter constants
     (:data:`FILTER_PARAMETERS`: ``a``, ``kappa``, ``sigma_th``) and the other settings are
     built in. The ``max_iterations`` iterations are unrolled with ``if_else`` (an iteration
-    after convergence changes nothing), so the graph has a fixed size: about 40 MX nodes per
-    model evaluation over matrices of the training data, whatever ``N``. It computes what
+    after convergence changes nothing), so the graph has a fixed size whatever ``N``: its
+    nodes are matrix operations on the training data (842 MX nodes for one GP and 10
+    iterations; tests check that it does not grow with N). It computes what
     :func:`compensation_step` computes (to rounding); do not ``expand()`` it to SX, which would
     write every training point out as scalar nodes.
 
@@ -596,6 +597,8 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     >>> step = compensation_step(model, settings, [0, 0, 0.5, 0.1, 0, 0], np.zeros(6))
     >>> bool(np.allclose(np.asarray(state).ravel(), step.delta_w, rtol=0, atol=1e-12))
     True
+    >>> f.n_nodes()
+    842
     """
     if settings.variance != "exact":
         raise ParameterError("variance", "the CasADi form computes the exact variance only")

@@ -422,7 +422,7 @@ class BuildReport:
             "ram_bytes": self.ram_bytes,
             "budget_flash_bytes": BUDGET_FLASH_BYTES,
             "budget_ram_bytes": BUDGET_RAM_BYTES,
-            "fits_budget": self.fits_budget,
+            "fits_budget": self.fits_budget if self.target == "cortex-m7" else None,
         }
 
 

@@ -221,3 +221,14 @@ def test_c_posterior_equals_python(compiled, mismatch_model, rng):
         np.testing.assert_allclose(c_jac, jac, rtol=0, atol=TOL)
         np.testing.assert_allclose(compiled.variance(xi, "exact"),
                                    mismatch_model.predict(xi)[1][0], rtol=0, atol=TOL)
+
+
+def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):
+    sizes = []
+    for n in (30, 300):
+        X = rng.normal(size=(n, 6))
+        model = GPModel.from_data(X, np.sin(X[:, :2]), output_index=[3, 5],
+                                  lengthscale=np.ones((2, 6)), signal_variance=[0.1, 0.1],
+                                  noise_variance=[1e-3, 1e-3], mean=[0.0, 0.0])
+        sizes.append(compensation_function(model, CompensatorSettings(variance="exact")).n_nodes())
+    assert sizes[0] == sizes[1]

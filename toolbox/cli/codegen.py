@@ -153,9 +153,10 @@ def run_compensation(args: argparse.Namespace) -> int:
         b = out["build"]
         print(f"wrote {len(files)} files to {args.out} ({model.n_points} points, "
               f"{model.n_outputs} GPs, variance {settings.variance})")
+        budget = {True: "fits", False: "does not fit", None: "n/a on the host"}
         print(f"{b['target']}: flash {b['flash_bytes']} B, static RAM {b['static_ram_bytes']} B, "
               f"worst stack {b['stack_bytes']} B (+ {', '.join(b['stack_external'])}); "
-              f"64 KB / 16 KB budget: {'fits' if b['fits_budget'] else 'does not fit'}")
+              f"64 KB / 16 KB budget: {budget[b['fits_budget']]}")
         if "run" in out:
             print(f"run: {out['run']}")
         if "fuzz" in out:

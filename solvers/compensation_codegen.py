@@ -437,7 +437,6 @@ def _section_sizes(binary: Path, size_tool: str) -> tuple[int, int]:
 
 
 _NODE = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*?\\n[^"]*?\\n(\d+) bytes')
-_EXTERNAL = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*" shape : ellipse')
 _EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
 
 
@@ -445,17 +444,15 @@ def _worst_stack(folder: Path, entry: str) -> tuple[int, tuple[str, ...]]:
     """Worst stack use from ``entry`` along the call graph of the ``.ci`` files in folder."""
     frames: dict[str, int] = {}
     calls: dict[str, set[str]] = {}
-    external: set[str] = set()
     for ci in folder.glob("*.ci"):
         text = ci.read_text()
         for name, size in _NODE.findall(text):
             frames[name] = max(frames.get(name, 0), int(size))
-        external.update(_EXTERNAL.findall(text))
         for source, target in _EDGE.findall(text):
             calls.setdefault(source, set()).add(target)
     if entry not in frames:
         raise CompileError(f"no stack-usage information for {entry} in {folder}")
-    reached: set[str] = set()
+    reached: set[str] = set()  # called functions without stack information (the C library)
 
     def depth(name: str, path: tuple[str, ...]) -> int:
         if name in path:  # recursion: the solver has none
@@ -467,7 +464,7 @@ def _worst_stack(folder: Path, entry: str) -> tuple[int, tuple[str, ...]]:
         return frames[name] + max(below, default=0)
 
     worst = depth(entry, ())
-    return worst, tuple(sorted(reached & (external | reached)))
+    return worst, tuple(sorted(reached))
 
 
 def build(directory: str | Path, target: str = "host") -> BuildReport:

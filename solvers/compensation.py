@@ -125,9 +125,10 @@ class CompensatorSettings:
     * ``gradient_tolerance`` = 1e-6 [N m]: far below any torque the vehicle resolves.
     * ``variance`` = ``"local"`` with ``local_points`` M = 8: sigma from the 8 nearest training
       points, an upper bound of the exact (5.13) (so the filter acts at least as early) that
-      needs no ``N x N`` data, fits a 64 KB flight controller and costs a fifth of the exact
-      variance; for a 100-point torque model its standard deviation exceeds the exact one by a
-      median 0.002 N m (docs/compensation.md). ``"exact"`` is the thesis's.
+      needs no ``N x N`` data, fits a 64 KB flight controller and halves the time per call
+      for 100 points; for the benchmark's 100-point torque model its standard deviation
+      exceeds the exact one by a median 0.001 N m (``omnispin bench compensation``).
+      ``"exact"`` is the thesis's.
 
     Parameters
     ----------
@@ -164,7 +165,7 @@ class CompensatorSettings:
     >>> CompensatorSettings(filter_gain=1.5)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: filter_gain: must be finite, >= 0 and < 1 (got 1.5)
+    omnispin.toolbox.params.ParameterError: filter_gain: must be finite, >= 0 and < 1 (got 1.5)
     """
 
     filter_gain: float = 0.98
@@ -577,8 +578,9 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     where ``state`` is ``dW_prev`` (zero initially), ``params`` the filter constants
     (:data:`FILTER_PARAMETERS`: ``a``, ``kappa``, ``sigma_th``) and the other settings are
     built in. The ``max_iterations`` iterations are unrolled with ``if_else`` (an iteration
-    after convergence changes nothing), so the graph has a fixed size: about 40 MX nodes per
-    model evaluation over matrices of the training data, whatever ``N``. It computes what
+    after convergence changes nothing), so the graph has a fixed size whatever ``N``: its
+    nodes are matrix operations on the training data (842 MX nodes for one GP and 10
+    iterations; tests check that it does not grow with N). It computes what
     :func:`compensation_step` computes (to rounding); do not ``expand()`` it to SX, which would
     write every training point out as scalar nodes.
 
@@ -595,6 +597,8 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     >>> step = compensation_step(model, settings, [0, 0, 0.5, 0.1, 0, 0], np.zeros(6))
     >>> bool(np.allclose(np.asarray(state).ravel(), step.delta_w, rtol=0, atol=1e-12))
     True
+    >>> f.n_nodes()
+    842
     """
     if settings.variance != "exact":
         raise ParameterError("variance", "the CasADi form computes the exact variance only")

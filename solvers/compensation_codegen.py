@@ -13,8 +13,9 @@
   a recorded command sequence and prints every result as exact hexadecimal bit patterns;
 * for ``target="cortex-m7"`` also a bare-metal start-up with semihosting
   (``omnispin_gp_startup.c``), the linker scripts of the MPS2 AN500 board
-  (``omnispin_gp_mps2_an500.ld``) and of the 64 KB flash / 16 KB RAM budget
-  (``omnispin_gp_budget.ld``), and ``omnispin_gp_footprint.c``;
+  (``omnispin_gp_mps2_an500.ld``; ``omnispin_gp_footprint.ld`` without a stack, to measure)
+  and of the 64 KB flash / 16 KB RAM budget (``omnispin_gp_budget.ld``), and
+  ``omnispin_gp_footprint.c``;
 * a ``Makefile`` with the same commands for users without Python.
 
 :func:`build` compiles it (through :func:`omnispin.solvers.codegen.compile_c`) with
@@ -358,6 +359,7 @@ def write_sources(
     }
     if target == "cortex-m7":
         generated["omnispin_gp_mps2_an500.ld"] = _linker_script("4M", "4M", "64K")
+        generated["omnispin_gp_footprint.ld"] = _linker_script("4M", "4M", "0")
         generated["omnispin_gp_budget.ld"] = _linker_script(
             f"{BUDGET_FLASH_BYTES // 1024}K", f"{BUDGET_RAM_BYTES // 1024}K", "0"
         )
@@ -377,8 +379,8 @@ class BuildReport:
 
     ``flash_bytes`` is code plus constant data plus initialised data (text + data), and
     ``static_ram_bytes`` data + bss, of the solver, its model data and the C library
-    functions it pulls in (on the Cortex-M7: the footprint program, linked within the
-    budget; on the host: the example program). ``stack_bytes`` is the worst stack use of one
+    functions it pulls in (on the Cortex-M7: the footprint program; on the host: the example
+    program). ``stack_bytes`` is the worst stack use of one
     ``omnispin_gp_compensate`` call from ``-fstack-usage``/``-fcallgraph-info`` along its call
     graph; calls into the C library (``exp``, ``sqrt``) are listed in ``stack_external``
     (leaf functions whose frames are not in that figure; the qemu run measures the whole
@@ -420,7 +422,7 @@ class BuildReport:
             "ram_bytes": self.ram_bytes,
             "budget_flash_bytes": BUDGET_FLASH_BYTES,
             "budget_ram_bytes": BUDGET_RAM_BYTES,
-            "fits_budget": self.fits_budget,
+            "fits_budget": self.fits_budget if self.target == "cortex-m7" else None,
         }
 
 
@@ -435,7 +437,6 @@ def _section_sizes(binary: Path, size_tool: str) -> tuple[int, int]:
 
 
 _NODE = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*?\\n[^"]*?\\n(\d+) bytes')
-_EXTERNAL = re.compile(r'node: \{ title: "([^"]+)" label: "[^"]*" shape : ellipse')
 _EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
 
 
@@ -443,17 +444,15 @@ def _worst_stack(folder: Path, entry: str) -> tuple[int, tuple[str, ...]]:
     """Worst stack use from ``entry`` along the call graph of the ``.ci`` files in folder."""
     frames: dict[str, int] = {}
     calls: dict[str, set[str]] = {}
-    external: set[str] = set()
     for ci in folder.glob("*.ci"):
         text = ci.read_text()
         for name, size in _NODE.findall(text):
             frames[name] = max(frames.get(name, 0), int(size))
-        external.update(_EXTERNAL.findall(text))
         for source, target in _EDGE.findall(text):
             calls.setdefault(source, set()).add(target)
     if entry not in frames:
         raise CompileError(f"no stack-usage information for {entry} in {folder}")
-    reached: set[str] = set()
+    reached: set[str] = set()  # called functions without stack information (the C library)
 
     def depth(name: str, path: tuple[str, ...]) -> int:
         if name in path:  # recursion: the solver has none
@@ -465,7 +464,7 @@ def _worst_stack(folder: Path, entry: str) -> tuple[int, tuple[str, ...]]:
         return frames[name] + max(below, default=0)
 
     worst = depth(entry, ())
-    return worst, tuple(sorted(reached & (external | reached)))
+    return worst, tuple(sorted(reached))
 
 
 def build(directory: str | Path, target: str = "host") -> BuildReport:
@@ -473,8 +472,9 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
 
     The host build is ``gcc -std=c99 -Wall -Wextra -Werror -O2`` (the example program); the
     Cortex-M7 build is ``arm-none-eabi-gcc`` with :data:`CORTEX_M7_FLAGS`, newlib (nano), the
-    example linked for the MPS2 AN500 board and the footprint program linked within the
-    64 KB / 16 KB budget (the link fails if the solver's static memory does not fit).
+    example linked for the MPS2 AN500 board and the footprint program (the solver alone) linked
+    without a stack reservation, whose sizes are compared with the 64 KB / 16 KB budget
+    (``make footprint-cortex-m7.elf`` links it within the budget, and fails if it does not fit).
 
     Returns
     -------
@@ -482,7 +482,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
         Paths of the programs (in :func:`omnispin.solvers.codegen.compile_c`'s cache), sizes
         and stack use.
     """
-    directory = Path(directory)
+    directory = Path(directory).resolve()
     if target not in TARGETS:
         raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
     solver = directory / "omnispin_gp.c"
@@ -497,7 +497,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     startup = directory / "omnispin_gp_startup.c"
     compiler = "arm-none-eabi-gcc"
     board = directory / "omnispin_gp_mps2_an500.ld"
-    budget = directory / "omnispin_gp_budget.ld"
+    measure = directory / "omnispin_gp_footprint.ld"
     example = compile_c(
         [solver, directory / "omnispin_gp_example.c", startup],
         kind="executable",
@@ -510,9 +510,9 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     footprint = compile_c(
         [solver, directory / "omnispin_gp_footprint.c", startup],
         kind="executable",
-        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(budget), *_CORTEX_M7_LINK),
+        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(measure), *_CORTEX_M7_LINK),
         compiler=compiler,
-        inputs=[budget],
+        inputs=[measure],
         name="omnispin_gp_footprint.elf",
     )
     flash, ram = _section_sizes(footprint, "arm-none-eabi-size")
@@ -852,12 +852,17 @@ def fuzz(
         write_sources(model, folder, settings=settings, include_cholesky=include_cholesky,
                       sequence=np.zeros((1, 6)))
         (folder / "omnispin_gp_fuzz.c").write_text(_resource("omnispin_gp_fuzz.c"))
+        (folder / "omnispin_gp_fuzz_points.h").write_text(
+            "/* Training inputs and modelled components, for drawing inputs near the data. */\n"
+            "static const double omnispin_gp_fuzz_X[OMNISPIN_GP_N_POINTS][6] = "
+            + _c_matrix(model.X) + ";\n"
+            "static const int omnispin_gp_fuzz_outputs[OMNISPIN_GP_N_OUTPUTS] = {"
+            + ", ".join(str(int(i)) for i in model.output_index) + "};\n"
+        )
         program = compile_c(
             [folder / "omnispin_gp.c", folder / "omnispin_gp_fuzz.c"],
             kind="executable",
-            # the driver reads the model header for training inputs; the arrays it does not
-            # use would otherwise warn
-            flags=(*WARNING_FLAGS, "-Wno-unused-const-variable", *_SANITIZE_FLAGS),
+            flags=(*WARNING_FLAGS, *_SANITIZE_FLAGS),
             name="omnispin_gp_fuzz",
         )
     command = [str(program), str(int(cases)), str(int(seed))]

@@ -18,7 +18,7 @@
 #include <stdlib.h>
 
 #include "omnispin_gp.h"
-#include "omnispin_gp_model.h"
+#include "omnispin_gp_fuzz_points.h" /* omnispin_gp_fuzz_X, omnispin_gp_fuzz_outputs */
 
 static uint64_t rng_state;
 
@@ -60,6 +60,24 @@ static double special(void)
     case 14: return 1e-300;
     default: return -NAN;
     }
+}
+
+static long reported = 0;
+
+/* Print the first violations (what broke, and the inputs) to stderr. */
+static void report(const char* what, long t, int status, const double* wrench,
+                   const omnispin_gp_settings* s)
+{
+    int j;
+    if (reported++ >= 10) {
+        return;
+    }
+    fprintf(stderr, "case %ld: %s (status %d, bounds %d, variance %d, regularization %g)\n  W =",
+            t, what, status, s->use_bounds, s->variance_mode, s->regularization);
+    for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
+        fprintf(stderr, " %.17g", wrench[j]);
+    }
+    fprintf(stderr, "\n");
 }
 
 static int finite_all(const double* x, int n)
@@ -126,13 +144,13 @@ int main(int argc, char** argv)
         for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
             const double scale = j < 3 ? 1.0 : 0.1;
             if (kind < 5) {
-                wrench[j] = omnispin_gp_X[row][j] + scale * normal();
+                wrench[j] = omnispin_gp_fuzz_X[row][j] + scale * normal();
             } else if (kind < 7) {
                 wrench[j] = 1e3 * (2.0 * uniform() - 1.0);
             } else if (kind < 8) {
                 wrench[j] = (below(2) ? 1.0 : -1.0) * pow(10.0, 300.0 * uniform());
             } else {
-                wrench[j] = below(3) == 0 ? special() : omnispin_gp_X[row][j] + normal();
+                wrench[j] = below(3) == 0 ? special() : omnispin_gp_fuzz_X[row][j] + normal();
             }
         }
         switch (below(10)) {
@@ -152,6 +170,7 @@ int main(int argc, char** argv)
         status = omnispin_gp_compensate(&settings, &state, wrench, delta_w, &info);
         if (status < -4 || status > 2) {
             ++violations;
+            report("unknown status", t, status, wrench, &settings);
             continue;
         }
         ++counts[status + 4];
@@ -162,10 +181,12 @@ int main(int argc, char** argv)
             info.iterations < 0 || !(info.beta >= 0.0 && info.beta <= 1.0) ||
             !(info.sigma >= 0.0)) {
             ++violations;
+            report("non-finite or out-of-range output", t, status, wrench, &settings);
         }
         if (!valid) {
             if (status != OMNISPIN_GP_INVALID_SETTINGS) {
                 ++violations;
+                report("invalid settings accepted", t, status, wrench, &settings);
             }
             for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
                 violations += delta_w[j] != 0.0;
@@ -175,21 +196,29 @@ int main(int argc, char** argv)
         }
         if (info.iterations > settings.max_iterations) {
             ++violations;
+            report("iteration cap exceeded", t, status, wrench, &settings);
         }
         if (nonfinite) {
-            violations += status != OMNISPIN_GP_NONFINITE_INPUT;
+            int nonzero = status != OMNISPIN_GP_NONFINITE_INPUT;
             for (j = 0; j < OMNISPIN_GP_WRENCH; ++j) {
-                violations += delta_w[j] != 0.0 || state.delta_w[j] != 0.0;
+                nonzero += delta_w[j] != 0.0 || state.delta_w[j] != 0.0;
+            }
+            if (nonzero) {
+                violations += nonzero;
+                report("non-finite input not rejected", t, status, wrench, &settings);
             }
         }
         if (status >= 0 && settings.use_bounds) {
             for (j = 0; j < OMNISPIN_GP_N_OUTPUTS; ++j) {
-                const int m = omnispin_gp_output_index[j];
+                const int m = omnispin_gp_fuzz_outputs[j];
                 double lo = settings.wrench_min[m] - wrench[m];
                 double hi = settings.wrench_max[m] - wrench[m];
                 lo = lo < 0.0 ? lo : 0.0;
                 hi = hi > 0.0 ? hi : 0.0;
-                violations += !(delta_w[m] >= lo && delta_w[m] <= hi);
+                if (!(delta_w[m] >= lo && delta_w[m] <= hi)) {
+                    ++violations;
+                    report("box violated", t, status, wrench, &settings);
+                }
             }
         }
     }

@@ -122,7 +122,7 @@ class SimulationConfig:
     >>> SimulationConfig(duration_s=-1.0)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: config.duration_s: must be > 0 (got -1)
+    omnispin.toolbox.params.ParameterError: config.duration_s: must be > 0 (got -1)
     """
 
     duration_s: float = 10.0

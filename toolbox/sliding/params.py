@@ -64,7 +64,7 @@ class SlidingParams(ParameterTable):
     >>> sp.replace(control_period=-1.0)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: task.control_period_s: must be > 0 (got -1)
+    omnispin.toolbox.params.ParameterError: task.control_period_s: must be > 0 (got -1)
     """
 
     REFERENCE_FILE: ClassVar[str] = "omav_sliding.toml"

@@ -32,7 +32,7 @@ from importlib import resources
 
 import casadi as ca
 import numpy as np
-from omnispin.solvers.codegen import LANES, compile_library, simd_body
+from omnispin.solvers.codegen import CFLAGS, LANES, compile_library, simd_body
 
 __all__ = ["BatchRun", "BatchStep", "NoiseGroup", "flight_keys", "normals"]
 
@@ -141,10 +141,16 @@ class BatchRun:
 class BatchStep:
     """A loop step Function compiled to lane-parallel C (or run on CasADi's VM).
 
+    An SX step is translated instruction by instruction into a loop over :data:`LANES`
+    flights that the compiler vectorises (with ``-ffast-math`` for the vector math library).
+    Any other Function (e.g. an MX step whose blocks keep matrix operations on a GP's
+    training data) is written by CasADi's code generator and called once per flight and tick
+    from the same harness, compiled without ``-ffast-math``.
+
     Parameters
     ----------
     step
-        SX Function ``(x, p, w, k) -> (x_next, y, ok)`` with column-vector inputs and outputs;
+        Function ``(x, p, w, k) -> (x_next, y, ok)`` with column-vector inputs and outputs;
         ``w`` holds the noise groups' samples in declaration order.
     noise
         The noise groups; their counts must add up to the size of ``w``.
@@ -153,8 +159,6 @@ class BatchStep:
     """
 
     def __init__(self, step: ca.Function, noise: Sequence[NoiseGroup], name: str) -> None:
-        if not step.is_a("SXFunction"):
-            raise TypeError("a batched step must be an SX Function")
         if step.n_in() != 4 or step.n_out() != 3:
             raise ValueError("a batched step is (x, p, w, k) -> (x_next, y, ok)")
         self.step = step
@@ -191,7 +195,14 @@ class BatchStep:
             first += group.count
         if not self.noise:
             keys.append("    (void)salts; (void)keys;")
-        body = simd_body(self.step, ["in0", "in1", "in2", "in3"], ["out0", "out1", "out2"])
+        if self.step.is_a("SXFunction"):
+            body, generated = simd_body(
+                self.step, ["in0", "in1", "in2", "in3"], ["out0", "out1", "out2"]
+            ), ""
+            flags = CFLAGS
+        else:
+            body, generated = self._generated_body()
+            flags = tuple(f for f in CFLAGS if f != "-ffast-math")
         source = (
             template.replace("@LANES@", str(LANES))
             .replace("@NX@", str(self.nx))
@@ -201,13 +212,42 @@ class BatchStep:
             .replace("@KEYS@", "\n".join(keys))
             .replace("@NOISE@", "\n".join(draws))
             .replace("@BODY@", body)
+            .replace("@GENERATED@", generated)
         )
-        lib = compile_library(source, self.name)
+        lib = compile_library(source, self.name, flags=flags)
         run = lib.omnispin_batch_run
         i64, ptr = ctypes.c_int64, ctypes.c_void_p
         run.argtypes = [i64, i64, i64, i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
         run.restype = None
         return run
+
+    def _generated_body(self) -> tuple[str, str]:
+        """CasADi's C of the step, and a lane loop calling it once per flight."""
+        f = self.step
+        name = "omnispin_generated_step"
+        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(4)]
+        renamed = ca.Function(name, args, f(*args))
+        generator = ca.CodeGenerator(name, {"with_header": False, "casadi_int": "long long int"})
+        generator.add(renamed)
+        generated = generator.dump()
+        sizes = (renamed.sz_arg(), renamed.sz_res(), renamed.sz_iw(), renamed.sz_w())
+        n_in, n_out = (self.nx, self.np, self.nw, 1), (self.nx, self.ny, 1)
+        lines = [
+            f"  const casadi_real* arg[{sizes[0] + 1}]; casadi_real* res[{sizes[1] + 1}];",
+            f"  casadi_int iw[{sizes[2] + 1}]; casadi_real work[{sizes[3] + 1}];",
+            *(f"  casadi_real a{i}[{max(n, 1)}];" for i, n in enumerate(n_in)),
+            *(f"  casadi_real r{i}[{max(n, 1)}];" for i, n in enumerate(n_out)),
+            "  for (int l = 0; l < LANES; ++l) {",
+            *(f"    for (int j = 0; j < {n}; ++j) a{i}[j] = in{i}[j * LANES + l];"
+              for i, n in enumerate(n_in)),  # fmt: skip
+            *(f"    arg[{i}] = a{i};" for i in range(4)),
+            *(f"    res[{i}] = r{i};" for i in range(3)),
+            f"    {name}(arg, res, iw, work, 0);",
+            *(f"    for (int j = 0; j < {n}; ++j) out{i}[j * LANES + l] = r{i}[j];"
+              for i, n in enumerate(n_out)),  # fmt: skip
+            "  }",
+        ]
+        return "\n".join(lines), generated
 
     def compile(self) -> None:
         """Compile the kernel now (it is otherwise compiled on the first run)."""

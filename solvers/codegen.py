@@ -143,12 +143,14 @@ def simd_body(f: ca.Function, inputs: list[str], outputs: list[str]) -> str:
     return "\n".join(lines)
 
 
-def compile_library(source: str, name: str) -> ctypes.CDLL:
-    """Compile one C source string with :data:`CFLAGS` into a shared library and load it."""
+def compile_library(
+    source: str, name: str, *, flags: Sequence[str] = CFLAGS
+) -> ctypes.CDLL:
+    """Compile one C source string (:data:`CFLAGS` by default) to a shared library; load it."""
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)
-        library = compile_c([src], flags=CFLAGS, libraries=LIBS, name=f"{name}.so")
+        library = compile_c([src], flags=flags, libraries=LIBS, name=f"{name}.so")
     return ctypes.CDLL(str(library))
 
 

@@ -53,8 +53,10 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
+from omnispin.symbolic.block import CasadiBlock
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import WRENCH_NAMES, GPModel
+from omnispin.symbolic.omav_loop import ESTIMATE
 
 __all__ = [
     "FILTER_PARAMETERS",
@@ -82,6 +84,8 @@ _CODE = {name: code for code, name in STATUS_CODES.items()}
 
 #: Layout of the ``params`` input of :func:`compensation_function`: the filter constants.
 FILTER_PARAMETERS: tuple[str, ...] = ("filter_gain", "sigmoid_slope", "sigma_threshold")
+#: Size of the Omav loop's estimate signal, which a compensator block takes (and ignores).
+_ESTIMATE_SIZE = ESTIMATE.size
 
 _N = len(WRENCH_NAMES)
 
@@ -547,6 +551,33 @@ class GPCompensator:
         """The wrench command ``W_des + dW`` (``estimate`` and ``t`` are not used)."""
         wrench = np.asarray(wrench_des, dtype=float).reshape(_N)
         return wrench + self.step(wrench).delta_w
+
+    def casadi_block(self) -> CasadiBlock:
+        """The compensator as a loop block for the compiled batched simulator (exact variance).
+
+        ``(W_des, estimate, t, state, params) -> (W_cmd, state_next)`` around
+        :func:`compensation_function`, with ``state = dW_prev`` (zero) and ``params`` the
+        filter constants of this compensator's settings (:data:`FILTER_PARAMETERS`).
+
+        Raises
+        ------
+        ParameterError
+            If the settings ask for the local variance, which has no CasADi form.
+        """
+        core = compensation_function(self.model, self.settings)
+        wrench = ca.MX.sym("W_des", _N)
+        estimate = ca.MX.sym("estimate", _ESTIMATE_SIZE)
+        t = ca.MX.sym("t")
+        state = ca.MX.sym("state", _N)
+        params = ca.MX.sym("params", len(FILTER_PARAMETERS))
+        wrench_cmd, state_next = core(wrench, state, params)
+        block = ca.Function(
+            "gp_compensator_block", [wrench, estimate, t, state, params],
+            [wrench_cmd, state_next], ["W_des", "estimate", "t", "state", "params"],
+            ["W_cmd", "state_next"],
+        )  # fmt: skip
+        constants = [getattr(self.settings, name) for name in FILTER_PARAMETERS]
+        return CasadiBlock(block, np.zeros(_N), np.array(constants, dtype=float))
 
     def casadi_function(self) -> ca.Function:
         """The compiled C solver as a CasADi external Function.

@@ -12,5 +12,6 @@ STUDIES: dict[str, str] = {
     "monospinner-flight": "omnispin.studies.monospinner_flight",
     "monospinner-design": "omnispin.studies.monospinner_design",
     "omav-mismatch": "omnispin.studies.omav_mismatch",
+    "omav-compensation": "omnispin.studies.omav_compensation",
     "omav-sliding": "omnispin.studies.omav_sliding",
 }

@@ -386,7 +386,8 @@ def loop_step(
     Returns
     -------
     step, loop, flight
-        The SX step Function and the layouts of its state ``x`` and parameters ``p``. The
+        The step Function (SX, or MX when a block is an MX Function) and the layouts of its
+        state ``x`` and parameters ``p``. The
         noise ``w`` is the IMU's 6 normals (gyro, accel) of the control step followed by the
         6 normals (position, attitude) of the motion-capture sample taken in it, if any.
         The record ``y`` has the layout :data:`RECORD` (the rigid-body state and reference at
@@ -404,10 +405,14 @@ def loop_step(
     last RK4 step, ``(F + f_dist) / m``.
     """
     loop, flight = loop_layouts(blocks, trajectory.numel_in(1))
-    xl = ca.SX.sym("x", loop.size)
-    pf = ca.SX.sym("p", flight.size)
-    w = ca.SX.sym("w", 12)
-    k = ca.SX.sym("k")
+    # SX (scalar expressions, for the lane-parallel kernel) unless a block is an MX Function,
+    # whose matrix operations should stay matrix operations (e.g. a GP's training data).
+    mx = any(not f.is_a("SXFunction") for f in blocks.values())
+    sym = ca.MX if mx else ca.SX
+    xl = sym.sym("x", loop.size)
+    pf = sym.sym("p", flight.size)
+    w = sym.sym("w", 12)
+    k = sym.sym("k")
     s, c = loop.split(xl), flight.split(pf)
     noise = NOISE.split(c["noise"])
     dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
@@ -429,7 +434,7 @@ def loop_step(
     u, status, alloc_state = blocks["allocator"](wrench_cmd, s["allocator"], c["allocator"])
     plant_state, dist_state = s["plant"], s["disturbance"]
     mocap_p, mocap_r, mocap_new = s["mocap_p"], s["mocap_R"], 0
-    wrench_sum = ca.SX.zeros(6)
+    wrench_sum = sym.zeros(6)
     accel_true = s["accel_true"]
     x_k = x
     par = Params(c["vehicle"])
@@ -460,9 +465,10 @@ def loop_step(
         "W_cmd": wrench_cmd, "u": u, "W_true": wrench_sum / substeps, "gyro": meas[0:3],
         "accel": meas[3:6], "status": status,
     })  # fmt: skip
+    options = {} if mx else {"cse": True, "live_variables": False}
     step = ca.Function(
         "omav_loop_step", [xl, pf, w, k], [x_next, y, ok], ["x", "p", "w", "k"],
-        ["x_next", "y", "ok"], {"cse": True, "live_variables": False},
+        ["x_next", "y", "ok"], options,
     )  # fmt: skip
     return step, loop, flight
 

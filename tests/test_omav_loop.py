@@ -136,3 +136,22 @@ def test_rate_limited_allocation_respects_the_servo_and_says_so(omav):
     free = simulate(omav, trajectory("figure8"), config=SimulationConfig(
         dt_s=0.002, tilt_rate_limit=False), duration_s=4.0)  # fmt: skip
     assert tracking_errors(free)["tilt_rate_max_rad_s"] > omav.tilt_rate_max
+
+
+def test_gp_compensation_flies_in_the_compiled_batch(omav, mismatch_model):
+    """The GP compensator's CasADi block (an MX step, CasADi's C) equals the Python loop."""
+    from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
+
+    compensator = GPCompensator(mismatch_model, CompensatorSettings(variance="exact"))
+    block = compensator.casadi_block()
+    batch = simulate_batch(omav, trajectory("pitch"), seeds=[3, 4], plant="default",
+                           compensator=block, config=FAST, duration_s=0.6)  # fmt: skip
+    python = simulate(omav, trajectory("pitch"), plant="default", compensator=block,
+                      config=SimulationConfig(dt_s=0.002, seed=3), duration_s=0.6)  # fmt: skip
+    np.testing.assert_allclose(batch.state[0], python.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(batch.wrench_cmd[0], python.wrench_cmd, rtol=0, atol=1e-9)
+    # the block computes what the compensator (Python solver) computes
+    reference = simulate(omav, trajectory("pitch"), plant="default", compensator=compensator,
+                         config=SimulationConfig(dt_s=0.002, seed=3), duration_s=0.6)
+    np.testing.assert_allclose(reference.wrench_cmd, python.wrench_cmd, rtol=0, atol=1e-9)
+    assert np.max(np.abs(python.wrench_cmd - python.wrench_des)) > 0.05

@@ -4,7 +4,9 @@
  *   @LANES@  flights evaluated per vector instruction
  *   @NX@ @NP@ @NW@ @NY@  sizes of the state, parameters, noise and record of one flight
  *   @NOISE@  the draw calls of the noise groups (see draw_group below)
- *   @BODY@   the step Function's instructions as a lane-parallel loop (codegen.simd_body)
+ *   @BODY@   the step Function's instructions as a lane-parallel loop (codegen.simd_body),
+ *            or a loop over the lanes calling CasADi's C of the step, inserted at the
+ *            GENERATED marker above the step
  *
  * The step is x_next, y, ok = step(x, p, w, k): state, parameters, standard normal samples
  * and the tick counter in; next state, record and a health flag out. A flight whose next
@@ -62,6 +64,8 @@ static void draw_group(const uint64_t *restrict key, uint64_t s, int first, int 
     pair(key, c + 2 * (uint64_t)j, a, b);
   }
 }
+
+@GENERATED@
 
 static void step(const double *restrict in0, const double *restrict in1,
                  const double *restrict in2, const double *restrict in3,

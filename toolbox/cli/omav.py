@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import math
 from pathlib import Path
@@ -16,7 +15,7 @@ from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import PLANTS, as_plant
+from omnispin.toolbox.omav.plant import load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
@@ -114,22 +113,8 @@ def run_allocate(args: argparse.Namespace) -> int:
 
 
 def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
-    if spec in PLANTS:
-        return as_plant(spec, params, seed=seed)
-    module_name, sep, attribute = spec.partition(":")
-    if not sep or not module_name or not attribute:
-        raise UsageError(
-            f"--plant must be one of {', '.join(PLANTS)} or MODULE:FUNCTION (got {spec!r})"
-        )
     try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise UsageError(f"--plant: cannot import module {module_name!r} ({exc})") from None
-    obj = getattr(module, attribute, None)
-    if obj is None:
-        raise UsageError(f"--plant: module {module_name!r} has no attribute {attribute!r}")
-    try:
-        return as_plant(obj, params)
+        return load_plant(spec, params, seed=seed)
     except ValueError as exc:
         raise UsageError(f"--plant: {exc}") from None
 

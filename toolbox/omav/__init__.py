@@ -13,7 +13,7 @@ Examples
 True
 """
 
-from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop, simulate_batch
+from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop, fly, simulate_batch
 from omnispin.toolbox.omav.control import (
     ControllerGains,
     Estimate,
@@ -55,6 +55,7 @@ __all__ = [
     "SimulationLog",
     "Trajectory",
     "as_plant",
+    "fly",
     "simulate",
     "simulate_batch",
     "tracking_errors",

@@ -38,10 +38,11 @@ from omnispin.toolbox.omav.simulation import (
     SimulationLog,
     initial_specific_force,
     initial_state,
+    simulate,
 )
 from omnispin.toolbox.omav.trajectories import Trajectory
 
-__all__ = ["BatchLog", "CompiledLoop", "simulate_batch"]
+__all__ = ["BatchLog", "CompiledLoop", "fly", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -284,3 +285,41 @@ def simulate_batch(
         n_flights=len(seeds) if len(seeds) > 1 else None,
     )  # fmt: skip
     return loop.run(seeds, duration_s=duration_s, backend=backend)
+
+
+def fly(
+    params: OmavParams,
+    trajectory: Trajectory,
+    *,
+    seeds: Sequence[int],
+    plant: Any = "nominal",
+    controller: Any = None,
+    compensator: Any = None,
+    allocator: Any = None,
+    estimator: Any = None,
+    disturbance: Any = None,
+    config: SimulationConfig | None = None,
+    duration_s: float | None = None,
+) -> list[SimulationLog]:
+    """Flights of one loop with several noise seeds, as :class:`SimulationLog` each.
+
+    In one compiled batch when every block has a CasADi form; otherwise one after the other
+    in the Python loop (:func:`omnispin.toolbox.omav.simulate`). The two give the same flights
+    (to 1e-9), so callers need not know which ran.
+    """
+    config = config or SimulationConfig()
+    blocks = dict(
+        plant=plant, controller=controller, compensator=compensator, allocator=allocator,
+        estimator=estimator, disturbance=disturbance,
+    )  # fmt: skip
+    try:
+        loop_blocks(params, trajectory, config, **blocks).casadi_blocks()
+    except ValueError:
+        return [
+            simulate(params, trajectory, config=config.replace(seed=int(s)),
+                     duration_s=duration_s, **blocks)  # fmt: skip
+            for s in seeds
+        ]
+    log = simulate_batch(params, trajectory, seeds=list(seeds), config=config,
+                         duration_s=duration_s, **blocks)  # fmt: skip
+    return [log.flight(i) for i in range(len(seeds))]

@@ -23,6 +23,7 @@ mismatch the thesis names (conclusions; Part B1 sections 4.2 and 6.1; Part B2 se
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,6 +51,7 @@ __all__ = [
     "NominalPlant",
     "Plant",
     "as_plant",
+    "load_plant",
 ]
 
 
@@ -251,6 +253,32 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     if callable(obj):
         return CallablePlant(obj)
     raise ValueError("a plant must be 'nominal', 'default', a callable or a CasADi Function")
+
+
+def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
+    """The plant a command line names: one of :data:`PLANTS`, or ``MODULE:FUNCTION``.
+
+    ``MODULE:FUNCTION`` imports ``MODULE`` and passes its attribute ``FUNCTION`` (a callable,
+    a CasADi Function or block) to :func:`as_plant`.
+
+    Raises
+    ------
+    ValueError
+        Saying what is wrong with ``spec``.
+    """
+    if spec in PLANTS:
+        return as_plant(spec, params, seed=seed)
+    module_name, sep, attribute = spec.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ValueError(f"must be one of {', '.join(PLANTS)} or MODULE:FUNCTION (got {spec!r})")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r} ({exc})") from None
+    obj = getattr(module, attribute, None)
+    if obj is None:
+        raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
+    return as_plant(obj, params)
 
 
 class DefaultMismatch:

@@ -22,6 +22,7 @@ than ``divergence_rate_rad_s`` is stopped and marked diverged: a failure, not an
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -90,6 +91,10 @@ class SimulationConfig:
             raise ValueError("history_length must be >= 1")
         if not (self.divergence_distance_m > 0.0 and self.divergence_rate_rad_s > 0.0):
             raise ValueError("divergence limits must be > 0")
+
+    def replace(self, **changes: Any) -> SimulationConfig:
+        """A copy with some settings changed (validated again)."""
+        return dataclasses.replace(self, **changes)
 
     @property
     def timing(self) -> LoopTiming:

@@ -178,7 +178,7 @@ def trajectory(name: str) -> Trajectory:
     if name == "roll-step":
         roll = ca.if_else(t >= ROLL_STEP_S, np.deg2rad(ROLL_STEP_DEG), 0.0)
         function = _build("roll_step", t, zero + 0.0 * t, roll, 0.0 * t)
-        return Trajectory(name, ROLL_STEP_S + 4.0, function)
+        return Trajectory(name, ROLL_STEP_S + 6.0, function)
     raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORIES)})")
 
 

@@ -117,6 +117,17 @@ def normals(keys: np.ndarray, group: NoiseGroup, sample: int) -> np.ndarray:
     return np.array(values[: group.count])
 
 
+def _dense(step: ca.Function) -> ca.Function:
+    """``step`` with dense outputs: the kernels write every entry, structural zeros too."""
+    if all(step.sparsity_out(i).is_dense() for i in range(step.n_out())):
+        return step
+    sym = ca.SX if step.is_a("SXFunction") else ca.MX
+    args = [sym.sym(step.name_in(i), step.sparsity_in(i)) for i in range(step.n_in())]
+    outputs = [ca.densify(o) for o in step.call(args)]
+    options = {"cse": True, "live_variables": False} if sym is ca.SX else {}
+    return ca.Function(step.name(), args, outputs, step.name_in(), step.name_out(), options)
+
+
 @dataclass(frozen=True)
 class BatchRun:
     """Result of :meth:`BatchStep.run`.
@@ -161,7 +172,7 @@ class BatchStep:
     def __init__(self, step: ca.Function, noise: Sequence[NoiseGroup], name: str) -> None:
         if step.n_in() != 4 or step.n_out() != 3:
             raise ValueError("a batched step is (x, p, w, k) -> (x_next, y, ok)")
-        self.step = step
+        self.step = _dense(step)
         self.noise = tuple(noise)
         self.name = name
         self.nx = step.numel_in(0)

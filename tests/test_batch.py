@@ -54,3 +54,17 @@ def test_normals_are_standard_normal():
     keys = flight_keys(7, np.arange(20000))
     samples = normals(keys, NoiseGroup("g", 3), 5).ravel()
     assert abs(samples.mean()) < 0.02 and abs(samples.std() - 1.0) < 0.02
+
+
+def test_structural_zeros_in_the_record_are_written():
+    x = ca.SX.sym("x", 1)
+    p = ca.SX.sym("p", 1)
+    w = ca.SX.sym("w", 0)
+    k = ca.SX.sym("k")
+    y = ca.vertcat(x, ca.SX(1, 1), 2 * x)  # a structural zero between two entries
+    step = ca.Function("sparse_record", [x, p, w, k], [x + p, y, ca.SX(1)])
+    assert not step.sparsity_out(1).is_dense()
+    run = BatchStep(step, [], "test_sparse_record").run(np.ones((2, 1)), np.ones((2, 1)),
+                                                        flight_keys(0, np.arange(2)), 3,
+                                                        record_state=False)  # fmt: skip
+    np.testing.assert_array_equal(run.records[:, 0, :], [[1, 0, 2], [2, 0, 4], [3, 0, 6]])

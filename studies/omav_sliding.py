@@ -31,9 +31,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from omnispin.toolbox.params import ParameterError  # noqa: E402
 from omnispin.toolbox.sliding import surfaces  # noqa: E402
-from omnispin.toolbox.sliding.controllers import ConstantGains, StudentPolicy  # noqa: E402
-from omnispin.toolbox.sliding.learning import train_student  # noqa: E402
+from omnispin.toolbox.sliding.controllers import (  # noqa: E402
+    ConstantGains,
+    ScheduledTeacher,
+    StudentPolicy,
+)
+from omnispin.toolbox.sliding.learning import search_teacher, train_student  # noqa: E402
 from omnispin.toolbox.sliding.params import SlidingParams  # noqa: E402
 from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     OBSERVATION,
@@ -92,39 +97,82 @@ def _run(
     return batch.rollout(envs, maps, seeds, steps, _Mixed(blocks, owner))
 
 
+#: Settings of the teacher search and the student's training (quick, full).
+TEACHER_SEARCH = {
+    True: {"popsize": 8, "scenarios_per_candidate": 8, "generations": 12, "duration": 10.0},
+    False: {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25, "duration": None},
+}
+STUDENT_TRAINING = {
+    True: {"n": 64, "iterations": 2, "maxiter": 200},
+    False: {"n": 100, "iterations": 4, "maxiter": 300},
+}
+#: Randomised rollouts per controller for the instability count (quick, full).
+INSTABILITY_ROLLOUTS = {True: 24, False: 48}
+
+
 def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
-           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any]]:
+           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any], bool]:
+    """Teacher search (CMA-ES on the reward (7.12)), then DAgger; both written as they finish.
+
+    ``teacher_KIND.json`` holds the teacher's schedule and its search record,
+    ``policy_KIND.json`` the student, ``training_KIND.json`` the training record; with
+    ``resume`` each finished file is read instead of recomputed. The flag returned says
+    whether the student was read (not trained now).
+    """
     path = out_dir / f"policy_{kind}.json"
     info_path = out_dir / f"training_{kind}.json"
+    teacher_path = out_dir / f"teacher_{kind}.json"
     if resume and path.exists() and info_path.exists():
-        return StudentPolicy.load(path), json.loads(info_path.read_text())
-    res = train_student(
-        params, kind, n=50 if quick else 100, iterations=1 if quick else 3,
-        subsample=10, maxiter=100 if quick else 200, seed=seed, progress=progress,
-    )
+        return StudentPolicy.load(path), json.loads(info_path.read_text()), True
+    if resume and teacher_path.exists():
+        record = json.loads(teacher_path.read_text())
+        teacher = ScheduledTeacher(params, np.array(list(record["schedule"].values())))
+    else:
+        found = search_teacher(params, kind, seed=seed, progress=progress,
+                               **TEACHER_SEARCH[quick])
+        teacher = found.teacher
+        record = {
+            "schedule": found.schedule, "seconds": found.seconds,
+            "evaluations": found.evaluations, "initial_reward": found.initial_reward,
+            "final_reward": found.final_reward, "rewards": found.rewards,
+        }
+        teacher_path.write_text(json.dumps(record, indent=2))
+    res = train_student(params, kind, subsample=10, seed=seed, teacher=teacher,
+                        progress=progress, **STUDENT_TRAINING[quick])
     res.policy.save(path)
     info = {
         "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
         "fit_seconds": res.fit_seconds, "losses": res.losses, "samples": res.samples,
         "teacher_reward": res.teacher_reward, "student_reward": res.student_reward,
+        "teacher_search": record,
     }
     info_path.write_text(json.dumps(info, indent=2))
-    return res.policy, info
+    return res.policy, info, False
 
 
-def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
-                   ) -> dict[str, Any]:
+def _section(out_dir: Path, name: str, resume: bool, compute) -> dict[str, Any]:
+    """A section's result from ``section_NAME.json`` (with ``resume``) or computed and written."""
+    path = out_dir / f"section_{name}.json"
+    if resume and path.exists():
+        return json.loads(path.read_text())
+    result = compute()
+    path.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+                   out_dir: Path) -> dict[str, Any]:
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.heterogeneous_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, *params.translational_gains[0:1], params.angular_gains[1])
-    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([1, 1]),
-             13.0, [baseline, policy], np.array([0, 1]))
+    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([1, 1, 1]),
+             13.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     tip_z = r.series("tip_z")
     z_lo, z_hi = traj.tip_z0 + 0.8, traj.tip_z0 + 1.4
     tilt = {}
-    for j, name in enumerate(("baseline", "policy")):
+    for j, name in enumerate(("baseline", "policy", "teacher")):
         on = (tip_z[:, j] >= z_lo) & (tip_z[:, j] < z_hi)
         tilt[name] = float(np.degrees(np.mean(np.abs(r.series("pitch")[on, j]))))
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
@@ -132,7 +180,7 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
     for a in ax:
         a.axvspan(t[on][0], t[on][-1], color="tab:orange", alpha=0.15)
         a.grid(alpha=0.3)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, r.series("k_a")[:, j], style, label=name)
         ax[2].plot(t, r.series("k_t")[:, j], style, label=name)
@@ -152,18 +200,19 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
     return tilt
 
 
-def _step(params: SlidingParams, policy: StudentPolicy, out_dir: Path) -> dict[str, Any]:
+def _step(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+          out_dir: Path) -> dict[str, Any]:
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.step_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
-    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([2, 2]),
-             12.0, [baseline, policy], np.array([0, 1]))
+    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([2, 2, 2]),
+             12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
                            "max_pitch_deg": {}}
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
         reached = r.series("tip_z")[:, j] > traj.tip_z0 + 0.6 - 0.03
         off = reached & (r.series("penetration")[:, j] < -0.003)
         k0 = int(np.argmax(off)) if off.any() else len(t) - 1
@@ -206,11 +255,12 @@ def _tracking(r: Rollout, params: SlidingParams) -> tuple[np.ndarray, np.ndarray
     return e_pos, e_pitch
 
 
-def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bool,
-          seed: int) -> dict[str, Any]:
+def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+          out_dir: Path, quick: bool, seed: int) -> dict[str, Any]:
     grid = _gain_grid(params)
-    blocks = [ConstantGains(params, kt, ka) for kt, ka in grid.values()] + [policy]
-    names = [*grid, "policy"]
+    blocks = [ConstantGains(params, kt, ka) for kt, ka in grid.values()] + [policy, teacher]
+    names = [*grid, "policy", "teacher"]
+    i_policy = names.index("policy")
     m = surfaces.rock_evaluation()
     duration = params.approach_time + params.settle_time + 15.0
     rng = np.random.default_rng(seed)
@@ -241,7 +291,7 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
         for t in points for c in grid
     )
     # Fig. 7.8: policy inputs and outputs along the red trajectory (first run)
-    j = int(np.flatnonzero((traj_of == "red") & (owner == len(blocks) - 1))[0])
+    j = int(np.flatnonzero((traj_of == "red") & (owner == i_policy))[0])
     t = r.series("t")[:, 0]
     fig, ax = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     ax[0].plot(t, r.z[:, j, OBSERVATION.index("pitch_error")], label="pitch error [rad]")
@@ -270,24 +320,24 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
     colours = {"red": "tab:red", "blue": "tab:blue"}
     for tname, pts in points.items():
         for cname, (ep, ea, stable) in pts.items():
-            marker = "*" if cname == "policy" else ("o" if stable else "x")
-            size = 200 if cname == "policy" else 40
+            marker = {"policy": "*", "teacher": "P"}.get(cname, "o" if stable else "x")
+            size = {"policy": 200, "teacher": 90}.get(cname, 40)
             ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size)
-            if cname != "policy":
+            if cname not in ("policy", "teacher"):
                 label = cname.replace("kt_", "$k_t$ ").replace("_ka_", ", $k_a$ ")
                 ax.annotate(label, (ep, np.degrees(ea)), fontsize=6, alpha=0.7)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("RMS tangential position error [m]")
     ax.set_ylabel("RMS pitch error [deg]")
-    ax.set_title("Evaluation rock: nine constant gains (o, x unstable) and the policy (*); "
-                 "red and blue trajectories", fontsize=9)
+    ax.set_title("Evaluation rock: nine constant gains (o, x unstable), the policy (*) and "
+                 "its teacher (+); red and blue trajectories", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(out_dir / "rock.png", dpi=110)
     plt.close(fig)
     # instabilities over randomised rollouts
-    n_roll = 10 if quick else 24
+    n_roll = INSTABILITY_ROLLOUTS[quick]
     envs, owner, seeds = [], [], []
     for k in range(len(blocks)):
         for i in range(n_roll):
@@ -304,7 +354,7 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
         "points": points,
         "dominates_constant_gains": dominates,
         "instabilities": {"policy": unstable.pop("policy"), "rollouts": n_roll,
-                          "baseline": unstable},
+                          "teacher": unstable.pop("teacher"), "baseline": unstable},
         "gains": {c: list(v) for c, v in grid.items()},
     }
 
@@ -315,14 +365,27 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = SlidingParams.reference()
-    policies, training = {}, {}
+    settings = {"quick": quick, "seed": seed}
+    run_file = out_dir / "run.json"
+    if resume and run_file.exists() and json.loads(run_file.read_text()) != settings:
+        raise ParameterError("resume", f"the settings differ from those of the run in {run_file}")
+    run_file.write_text(json.dumps(settings))
+    policies, teachers, training = {}, {}, {}
+    reused = resume
     for kind in ("flat", "step", "rock"):
-        policies[kind], training[kind] = _train(
+        policies[kind], training[kind], loaded = _train(
             params, out_dir, kind, quick, resume, seed, progress
         )
-    tilt = _heterogeneous(params, policies["flat"], out_dir)
-    step = _step(params, policies["step"], out_dir)
-    rock = _rock(params, policies["rock"], out_dir, quick, seed)
+        reused &= loaded
+        schedule = training[kind]["teacher_search"]["schedule"]
+        teachers[kind] = ScheduledTeacher(params, np.array(list(schedule.values())))
+    # an evaluation is read back only if it was made with the policies read back
+    tilt = _section(out_dir, "heterogeneous", reused, lambda: _heterogeneous(
+        params, policies["flat"], teachers["flat"], out_dir))
+    step = _section(out_dir, "step", reused, lambda: _step(
+        params, policies["step"], teachers["step"], out_dir))
+    rock = _section(out_dir, "rock", reused, lambda: _rock(
+        params, policies["rock"], teachers["rock"], out_dir, quick, seed))
     summary = {
         "tilt_deg": tilt,
         "tilt_ratio": tilt["policy"] / tilt["baseline"],

@@ -7,6 +7,9 @@ translational, pitch), which (7.6) turns into stiffness. Every block is a Python
 
 * :class:`ConstantGains` -- the baseline impedance controller (7.4) with constant gains;
 * :class:`HandcraftedTeacher` -- the teacher with privileged information of section 3.5;
+* :class:`ScheduledTeacher` -- a parametrised gain schedule on the same privileged
+  information, whose parameters a policy search (:func:`omnispin.toolbox.sliding.learning.
+  search_teacher`) fits to the reward (7.12): the "RL-trained" teacher of section 3.5;
 * :class:`StudentPolicy` -- the learned policy ``pi*(z)`` (7.13), a NumPy evaluation of the
   network of :mod:`omnispin.symbolic.policy`, with its CasADi Function form
   (:meth:`StudentPolicy.casadi`) for the compiled simulator and C code.
@@ -24,7 +27,16 @@ from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_f
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import PRIVILEGED
 
-__all__ = ["ConstantGains", "HandcraftedTeacher", "StudentPolicy", "normalised_gain"]
+__all__ = [
+    "SCHEDULE",
+    "ConstantGains",
+    "HandcraftedTeacher",
+    "ScheduledTeacher",
+    "StudentPolicy",
+    "normalised_gain",
+    "scale_schedule",
+    "unit_schedule",
+]
 
 
 def normalised_gain(k: float, k_range: np.ndarray) -> float:
@@ -133,6 +145,133 @@ class HandcraftedTeacher:
         a_t = np.where(free, 0.5, a_t)
         a_a = np.where(free, 0.5, a_a)
         return np.vstack([a_t, a_a])
+
+
+#: Parameters of :class:`ScheduledTeacher` with their search ranges ``(low, high)``.
+SCHEDULE: dict[str, tuple[float, float]] = {
+    "t_contact": (0.0, 1.0),  #: translational gain in contact at mu = MU_PIVOT
+    "t_mu": (-4.0, 4.0),  #: its slope in the friction coefficient
+    "a_contact": (0.0, 1.0),  #: pitch gain in contact at mu = MU_PIVOT
+    "a_mu": (-4.0, 4.0),  #: its slope in the friction coefficient
+    "t_edge": (0.0, 1.0),  #: translational gain while a step blocks the tip
+    "a_edge": (0.0, 1.0),  #: pitch gain while a step blocks the tip
+    "release_time": (0.0, 2.0),  #: how long the release gains hold [s]
+    "t_release": (0.0, 1.0),  #: translational gain after the tip leaves the surface or an edge
+    "a_release": (0.0, 1.0),  #: pitch gain after the tip leaves the surface or an edge
+    "t_free": (0.0, 1.0),  #: translational gain in free flight
+    "a_free": (0.0, 1.0),  #: pitch gain in free flight
+}
+#: Friction coefficient about which :class:`ScheduledTeacher`'s contact gains are linear.
+MU_PIVOT = 0.35
+
+
+class ScheduledTeacher:
+    """A teacher ``pi_t(z_gt)`` (section 3.5) as a gain schedule with parameters.
+
+    The schedule (normalised gains, clipped to [0, 1]) on the privileged information
+    (:data:`~omnispin.toolbox.sliding.simulation.PRIVILEGED`: friction coefficient at C,
+    local normal, penetration, normal force) and the contact history:
+
+    * in contact: ``a_t = t_contact + t_mu (mu - MU_PIVOT)``,
+      ``a_a = a_contact + a_mu (mu - MU_PIVOT)``;
+    * in contact at a geometric discontinuity (local normal tilted from the nominal one by
+      more than ``edge_angle``): ``(t_edge, a_edge)``;
+    * for ``release_time`` after a release (the tip leaves the surface, or leaves the edge
+      that blocked it), unless blocked again: ``(t_release, a_release)``;
+    * otherwise (free flight): ``(t_free, a_free)``.
+
+    Parameters
+    ----------
+    params
+        Sliding parameters (the control period).
+    theta
+        Schedule parameters (layout :data:`SCHEDULE`), one vector for every instance or one
+        column per instance (``len(SCHEDULE)`` x n), as a policy search evaluates a population
+        in one batch.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.controllers import SCHEDULE, ScheduledTeacher
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> from omnispin.toolbox.sliding.simulation import PRIVILEGED
+    >>> theta = dict.fromkeys(SCHEDULE, 0.5) | {"t_mu": -2.0, "a_mu": 2.0}
+    >>> teacher = ScheduledTeacher(SlidingParams.reference(), list(theta.values()))
+    >>> priv = np.zeros((len(PRIVILEGED), 2))
+    >>> priv[PRIVILEGED.index("mu")] = [0.35, 0.45]
+    >>> priv[PRIVILEGED.index("n_x")] = -1.0
+    >>> priv[PRIVILEGED.index("normal_force")] = 2.0
+    >>> np.round(teacher(np.zeros((6, 2)), priv), 3).tolist()
+    [[0.5, 0.3], [0.5, 0.7]]
+    """
+
+    def __init__(
+        self, params: SlidingParams, theta: np.ndarray, edge_angle: float = 0.15,
+        contact_gap: float = 0.003,
+    ) -> None:
+        self.dt = params.control_period
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape[0] != len(SCHEDULE):
+            raise ValueError(f"theta needs {len(SCHEDULE)} rows (layout SCHEDULE)")
+        self.theta = theta.reshape(len(SCHEDULE), -1)
+        self.edge_angle, self.contact_gap = edge_angle, contact_gap
+        self.reset(self.theta.shape[1])
+
+    @classmethod
+    def from_unit(cls, params: SlidingParams, unit: np.ndarray, **kwargs: float
+                  ) -> ScheduledTeacher:
+        """The teacher of a point of the unit box (each parameter scaled to its range)."""
+        return cls(params, scale_schedule(unit), **kwargs)
+
+    def reset(self, n: int = 1) -> None:
+        """Forget the contact history of ``n`` instances."""
+        self.touched = np.zeros(n, dtype=bool)
+        self.in_contact = np.zeros(n, dtype=bool)
+        self.on_edge = np.zeros(n, dtype=bool)
+        self.since_release = np.full(n, np.inf)
+
+    def as_dict(self) -> dict[str, float]:
+        """The parameters by name (of the first instance)."""
+        return {name: float(self.theta[i, 0]) for i, name in enumerate(SCHEDULE)}
+
+    def __call__(self, z: np.ndarray, priv: np.ndarray) -> np.ndarray:
+        """Teacher action (2, n) from the privileged information."""
+        n = priv.shape[1]
+        if self.touched.size != n:
+            self.reset(n)
+        th = {name: np.broadcast_to(self.theta[i], (n,)) for i, name in enumerate(SCHEDULE)}
+        p = {name: priv[i] for i, name in enumerate(PRIVILEGED)}
+        contact = (p["penetration"] > -self.contact_gap) & (p["normal_force"] > 0.0)
+        self.touched |= contact
+        edge = contact & (np.arccos(np.clip(-p["n_x"], -1.0, 1.0)) > self.edge_angle)
+        # a release: the tip leaves the surface, or the edge that blocked it
+        event = (self.in_contact & ~contact) | (self.on_edge & ~edge)
+        self.since_release = np.where(event, 0.0, self.since_release + self.dt)
+        self.in_contact, self.on_edge = contact, edge
+        released = self.touched & ~edge & (self.since_release < th["release_time"])
+        a_t = np.where(contact, th["t_contact"] + th["t_mu"] * (p["mu"] - MU_PIVOT), th["t_free"])
+        a_a = np.where(contact, th["a_contact"] + th["a_mu"] * (p["mu"] - MU_PIVOT), th["a_free"])
+        a_t = np.where(edge, th["t_edge"], np.where(released, th["t_release"], a_t))
+        a_a = np.where(edge, th["a_edge"], np.where(released, th["a_release"], a_a))
+        return np.clip(np.vstack([a_t, a_a]), 0.0, 1.0)
+
+
+def scale_schedule(unit: np.ndarray) -> np.ndarray:
+    """Schedule parameters (:data:`SCHEDULE`) from points of the unit box (rows: parameters)."""
+    unit = np.asarray(unit, dtype=float)
+    low = np.array([r[0] for r in SCHEDULE.values()])
+    high = np.array([r[1] for r in SCHEDULE.values()])
+    shape = (-1,) + (1,) * (unit.ndim - 1)
+    return low.reshape(shape) + (high - low).reshape(shape) * unit
+
+
+def unit_schedule(theta: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`scale_schedule`."""
+    theta = np.asarray(theta, dtype=float)
+    low = np.array([r[0] for r in SCHEDULE.values()])
+    high = np.array([r[1] for r in SCHEDULE.values()])
+    shape = (-1,) + (1,) * (theta.ndim - 1)
+    return (theta - low.reshape(shape)) / (high - low).reshape(shape)
 
 
 class StudentPolicy:

@@ -1,6 +1,11 @@
 """Student-teacher learning of the gain-adaptation policy (thesis Part C section 3.5, (7.13)).
 
-1. Roll out the batched simulation with the handcrafted teacher (privileged information):
+0. Find the teacher: :func:`search_teacher` fits the parameters of a gain schedule on the
+   privileged information (:class:`~omnispin.toolbox.sliding.controllers.ScheduledTeacher`)
+   to the reward (7.12) on the training surfaces by CMA-ES (the ``cma`` package), the whole
+   population of candidate teachers rolled out in one batch of the compiled simulator. The
+   handcrafted teacher of section 3.5 is its starting point.
+1. Roll out the batched simulation with the teacher (privileged information):
    approach, contact, slide (section 4.1), on randomised training surfaces and vehicles.
 2. Fit the student ``pi(z)`` to the teacher's actions by (7.13),
    ``min ||pi_t(z_gt) - pi(z)||^2``.
@@ -24,13 +29,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import cma
 import numpy as np
 from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, n_weights
 from omnispin.toolbox.sliding import surfaces
 from omnispin.toolbox.sliding.controllers import (
     HandcraftedTeacher,
+    ScheduledTeacher,
     StudentPolicy,
     forward,
+    unit_schedule,
     unpack,
 )
 from omnispin.toolbox.sliding.params import SlidingParams
@@ -43,7 +51,15 @@ from omnispin.toolbox.sliding.simulation import (
 from scipy.optimize import minimize
 from tqdm import tqdm
 
-__all__ = ["TrainingResult", "loss_and_gradient", "scenarios", "train_student"]
+__all__ = [
+    "HANDCRAFTED_SCHEDULE",
+    "TeacherSearch",
+    "TrainingResult",
+    "loss_and_gradient",
+    "scenarios",
+    "search_teacher",
+    "train_student",
+]
 
 #: Kinds of training environment: one policy per kind, as in the thesis (section 4.1).
 KINDS = ("flat", "step", "rock")
@@ -76,6 +92,139 @@ def scenarios(
         else:
             raise ValueError(f"unknown training kind {kind!r} (known: {', '.join(KINDS)})")
     return np.column_stack(envs), np.column_stack(maps)
+
+
+#: The handcrafted teacher's rules written as a schedule (the search's starting point):
+#: softer in translation and stiffer in pitch with more friction, softest translation and
+#: stiffest pitch at an edge, compliant pitch for a second after the tip leaves the surface.
+HANDCRAFTED_SCHEDULE: dict[str, float] = {
+    "t_contact": 0.225, "t_mu": -1.5, "a_contact": 0.75, "a_mu": 1.6, "t_edge": 0.0,
+    "a_edge": 1.0, "release_time": 1.0, "t_release": 0.5, "a_release": 0.1, "t_free": 0.5,
+    "a_free": 0.5,
+}  # fmt: skip
+#: Reward per step charged to a rollout that became unstable (far below any stable one).
+UNSTABLE_REWARD = -100.0
+
+
+@dataclass
+class TeacherSearch:
+    """A teacher found by :func:`search_teacher` and the record of the search."""
+
+    teacher: ScheduledTeacher
+    schedule: dict[str, float]  #: the best parameters (layout SCHEDULE)
+    rewards: list[float] = field(default_factory=list)  #: best mean reward per generation
+    initial_reward: float = 0.0  #: mean reward of the starting schedule (final instances)
+    final_reward: float = 0.0  #: mean reward of the chosen schedule (the same instances)
+    evaluations: int = 0  #: candidate teachers rolled out
+    seconds: float = 0.0
+
+
+def _mean_reward(rollout, start: int = 0) -> np.ndarray:
+    """Mean reward (7.12) per instance from step ``start`` on (unstable: a fixed penalty).
+
+    An instance that became unstable gets :data:`UNSTABLE_REWARD`.
+    """
+    reward = rollout.series("reward")[start:]
+    finite = np.all(np.isfinite(reward), axis=0)
+    mean = np.where(finite, np.mean(np.where(np.isfinite(reward), reward, 0.0), axis=0),
+                    UNSTABLE_REWARD)
+    return np.where(rollout.alive, mean, UNSTABLE_REWARD)
+
+
+def search_teacher(
+    params: SlidingParams,
+    kind: str = "flat",
+    popsize: int = 10,
+    scenarios_per_candidate: int = 8,
+    generations: int = 15,
+    duration: float | None = None,
+    seed: int = 0,
+    start: dict[str, float] | None = None,
+    sigma: float = 0.2,
+    progress: bool = False,
+) -> TeacherSearch:
+    """Fit a :class:`ScheduledTeacher` to the reward (7.12) by CMA-ES on training surfaces.
+
+    Each generation draws ``scenarios_per_candidate`` randomised training instances of
+    ``kind`` (:func:`scenarios`; for ``"step"`` half with 1 cm and half with 2 cm steps) and
+    rolls out every candidate of the population on the same instances (common random numbers)
+    in one batch of ``popsize * scenarios_per_candidate`` instances. A candidate's fitness is
+    its mean reward per step over the instances from the end of the approach on (before, the
+    distance term of (7.12) measures the approach reference), an unstable rollout counting
+    :data:`UNSTABLE_REWARD` per step. CMA-ES (``cma``, a maintained implementation) searches the
+    unit box of the schedule's parameter ranges (:data:`SCHEDULE`), starting from ``start``
+    (default :data:`HANDCRAFTED_SCHEDULE`). The result is the best mean of the final search
+    distribution or the best candidate seen, whichever does better on a fresh set of instances
+    (where the starting schedule is evaluated too, for comparison).
+
+    Why a policy search over eleven parameters, not PPO over a network: the teacher may use
+    privileged information, so a small schedule holds what it needs (friction, local normal,
+    contact state); CMA-ES needs only rollouts of the batched simulator on the CPU, no
+    gradient of the closed loop and no value function.
+    """
+    start_time = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    duration = duration or (params.approach_time + params.settle_time + params.slide_time)
+    steps = int(round(duration / params.control_period))
+    n_s = scenarios_per_candidate
+    n = popsize * n_s
+    # the task's reward: from the end of the approach, when the reference tip is behind the
+    # surface (before, the distance term d of (7.12) measures the approach, not the teacher)
+    first = int(round(params.approach_time / params.control_period))
+    batch = SlidingBatch(params, n)
+    x0 = np.clip(unit_schedule(np.array(list((start or HANDCRAFTED_SCHEDULE).values()))),
+                 0.0, 1.0)
+    es = cma.CMAEvolutionStrategy(
+        x0, sigma, {"bounds": [0.0, 1.0], "popsize": popsize, "seed": int(seed) + 1,
+                    "verbose": -9, "maxiter": generations},
+    )  # fmt: skip
+    result = TeacherSearch(teacher=None, schedule={})  # type: ignore[arg-type]
+    best_x, best_f = x0, np.inf
+
+    def draw(count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if kind == "step":
+            half = count // 2
+            e1, m1 = scenarios(params, kind, half, rng, 1)
+            e2, m2 = scenarios(params, kind, count - half, rng, 2)
+            envs, maps = np.hstack([e1, e2]), np.hstack([m1, m2])
+        else:
+            envs, maps = scenarios(params, kind, count, rng, 2)
+        return envs, maps, rng.integers(0, 2**31, count)
+
+    def evaluate(candidates: list[np.ndarray]) -> np.ndarray:
+        envs, maps, seeds = draw(n_s)
+        reps = int(np.ceil(n / (len(candidates) * n_s)))
+        cols = [np.tile(c[:, None], (1, n_s)) for c in candidates] * reps
+        unit = np.hstack(cols)[:, :n]
+        tile = (n + n_s - 1) // n_s
+        teacher = ScheduledTeacher.from_unit(params, unit)
+        rollout = batch.rollout(np.tile(envs, tile)[:, :n], np.tile(maps, tile)[:, :n],
+                                np.tile(seeds, tile)[:n], steps, teacher)  # fmt: skip
+        mean = _mean_reward(rollout, first)[: len(candidates) * n_s]
+        return mean.reshape(len(candidates), n_s).mean(axis=1)
+
+    bar = tqdm(total=generations, desc=f"teacher ({kind})", disable=not progress)
+    while not es.stop():
+        xs = es.ask()
+        f = -evaluate(xs)
+        es.tell(xs, f.tolist())
+        result.evaluations += len(xs)
+        k = int(np.argmin(f))
+        if f[k] < best_f:
+            best_x, best_f = np.asarray(xs[k]), float(f[k])
+        result.rewards.append(float(-f[k]))
+        bar.update(1)
+        bar.set_postfix(reward=f"{-f[k]:.3f}")
+    bar.close()
+    mean_x = np.clip(np.asarray(es.result.xfavorite), 0.0, 1.0)
+    final = evaluate([mean_x, best_x, x0])
+    chosen = mean_x if final[0] >= final[1] else best_x
+    result.final_reward = float(max(final[0], final[1]))
+    result.initial_reward = float(final[2])
+    result.teacher = ScheduledTeacher.from_unit(params, chosen)
+    result.schedule = result.teacher.as_dict()
+    result.seconds = time.perf_counter() - start_time
+    return result
 
 
 def loss_and_gradient(
@@ -137,7 +286,7 @@ class TrainingResult:
 
 def _labelled_rollout(
     batch: SlidingBatch, envs: np.ndarray, maps: np.ndarray, seeds: np.ndarray, steps: int,
-    teacher: HandcraftedTeacher, executor: Callable | None,
+    teacher: HandcraftedTeacher | ScheduledTeacher, executor: Callable | None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Roll out ``executor`` (the teacher if None); label every visited state by the teacher."""
     labels = []
@@ -165,7 +314,7 @@ def train_student(
     subsample: int = 5,
     maxiter: int = 300,
     seed: int = 0,
-    teacher: HandcraftedTeacher | None = None,
+    teacher: HandcraftedTeacher | ScheduledTeacher | None = None,
     progress: bool = False,
 ) -> TrainingResult:
     """Teacher rollouts, then ``iterations`` DAgger rounds of student rollouts and refits.

@@ -202,3 +202,45 @@ def test_bad_parameters_name_the_field(params):
         params.replace(translational_gain_range=[20.0, 5.0])
     with pytest.raises(ParameterError, match="actuators.delay_s"):
         params.replace(delay=1.0)
+
+
+def test_the_omav_loop_slides_along_a_wall_in_simulate_and_the_compiled_batch(params):
+    """Contact as the disturbance block, impedance control as the controller block, with the
+    pseudo-inverse allocation and the mismatched true plant: the Python loop and the compiled
+    batch fly the same slide (to 1e-9), the tip stays on the wall and friction is mu F."""
+    from omnispin.toolbox.omav import SimulationConfig, simulate, simulate_batch
+    from omnispin.toolbox.omav.control import quaternion_to_matrix as rotation
+    from omnispin.toolbox.sliding.blocks import (
+        CONTACT_PARAMETERS,
+        ContactDisturbance,
+        ImpedanceController,
+        sliding_reference,
+    )
+
+    sp = params.replace(approach_time=1.0, settle_time=0.5, accel_time=0.5)
+    config = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
+    mu = 0.3
+    wall = ContactDisturbance(sp, flat_map(mu), dt=config.dt_s)
+    reference = sliding_reference(sp, duration_s=3.5)
+    theta = initial_weights(SIZES, np.random.default_rng(2)) * 0.1
+    policy = StudentPolicy(theta, np.zeros(6), np.ones(6))
+    omav = sp.omav()
+    log = simulate(omav, reference, plant="default", config=config,
+                   controller=ImpedanceController(sp, policy), disturbance=wall)
+    batch = simulate_batch(omav, reference, seeds=[0], plant="default", config=config,
+                           controller=ImpedanceController(sp, policy), disturbance=wall)
+    assert not log.diverged and batch.alive.all()
+    np.testing.assert_allclose(batch.state[0], log.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(batch.u_cmd[0], log.u_cmd, rtol=0, atol=1e-9)
+    # sliding: the tip is on the wall and moves up at the reference speed
+    tips = np.array([x[0:3] + rotation(x[6:10]) @ sp.lever for x in log.state])
+    sliding = log.t > 2.5
+    assert np.all(np.abs(tips[sliding, 0]) < 0.003)
+    speed = np.diff(tips[sliding, 2]) / np.diff(log.t[sliding])
+    assert np.mean(speed) == pytest.approx(sp.slide_speed, rel=0.1)
+    c = CONTACT_PARAMETERS.split(wall.casadi_block().params)["contact"]
+    out = [contact_wrench()(x, sp.lever, flat_map(mu), c) for x in log.state[sliding]]
+    normal = np.array([float(o[1]) for o in out])
+    friction = np.array([np.linalg.norm(np.asarray(o[2])) for o in out])
+    assert normal.min() > 0.5  # never off the wall
+    np.testing.assert_allclose(friction, mu * normal, rtol=1e-6)  # slipping: Coulomb (7.3)

@@ -1,8 +1,12 @@
 """Benchmark of aerial sliding (thesis Part C): training time and simulation throughput.
 
+* ``teacher_search_s`` -- wall time of :func:`omnispin.toolbox.sliding.learning.search_teacher`
+  on the flat heterogeneous surfaces (CMA-ES over the teacher's gain schedule, the settings of
+  the study's full mode, or of its quick mode with ``--quick``);
 * ``teacher_to_student_s`` -- wall time of :func:`omnispin.toolbox.sliding.learning.train_student`
-  on the flat heterogeneous surfaces (the teacher's round and three DAgger rounds of 100
-  instances, 19 s each, with the L-BFGS fits), against the issue's target of 10 minutes;
+  from that teacher on the flat heterogeneous surfaces (the teacher's round and three DAgger
+  rounds of 100 instances, 19 s each, with the L-BFGS fits), against the issue's target of 10
+  minutes; ``training_total_s`` is the sum of the two;
 * ``instance_seconds_per_second`` -- simulated instance-seconds per wall-second of the batched
   compiled environment (100 instances, constant gains, median of three 5 s batches).
 """
@@ -14,7 +18,7 @@ import time
 import numpy as np
 from omnispin.symbolic.contact import flat_map
 from omnispin.toolbox.sliding.controllers import ConstantGains
-from omnispin.toolbox.sliding.learning import train_student
+from omnispin.toolbox.sliding.learning import search_teacher, train_student
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import SlidingBatch, randomised_env
 
@@ -37,17 +41,27 @@ def bench_sliding(quick: bool = False) -> dict:
         batch.rollout(envs, maps, np.arange(n) + rep, steps, block)
         rates.append(n * steps * params.control_period / (time.perf_counter() - start))
     iterations = 1 if quick else 3
+    search = (
+        {"popsize": 8, "scenarios_per_candidate": 8, "generations": 12, "duration": 10.0}
+        if quick
+        else {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25}
+    )
+    found = search_teacher(params, "flat", seed=0, **search)
     result = train_student(params, "flat", n=n, iterations=iterations, subsample=10,
-                           maxiter=200, seed=0)
+                           maxiter=200, seed=0, teacher=found.teacher)
     return {
+        "teacher_search_s": found.seconds,
+        "teacher_search_evaluations": found.evaluations,
         "teacher_to_student_s": result.seconds,
         "teacher_to_student_rollout_s": result.rollout_seconds,
         "teacher_to_student_fit_s": result.fit_seconds,
+        "training_total_s": found.seconds + result.seconds,
         "dagger_iterations": iterations,
         "instances": n,
         "samples": result.samples[-1],
         "training_target_s": TRAINING_TARGET_S,
         "training_within_target": result.seconds <= TRAINING_TARGET_S,
+        "training_total_within_target": found.seconds + result.seconds <= TRAINING_TARGET_S,
         "instance_seconds_per_second": float(np.median(rates)),
         "instance_seconds_per_second_runs": rates,
         "quick": quick,

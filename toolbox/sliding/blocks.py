@@ -89,7 +89,7 @@ def _reference_function() -> ca.Function:
 
 
 def sliding_reference(
-    params: SlidingParams, trajectory: Trajectory = Trajectory(), duration_s: float | None = None
+    params: SlidingParams, trajectory: Trajectory | None = None, duration_s: float | None = None
 ) -> OmavTrajectory:
     """The sliding task (approach, contact, slide) as a reference of the Omav loop.
 
@@ -107,7 +107,7 @@ def sliding_reference(
     >>> [round(float(v), 2) for v in start + sp.lever]
     [-0.15, 0.0, 1.0]
     """
-    env = dict(zip(ENV, env_vector(params, trajectory), strict=True))
+    env = dict(zip(ENV, env_vector(params, trajectory or Trajectory()), strict=True))
     theta = np.array([env[name] for name in _REFERENCE_ENTRIES])
     duration = duration_s or (params.approach_time + params.settle_time + params.slide_time)
     return OmavTrajectory("sliding", float(duration), _reference_function(), theta)
@@ -239,7 +239,7 @@ class ImpedanceController:
         Constant ``(k_t, k_a)`` [1/s^2] when there is no policy (default: the baseline, the
         constant normal and pitch gains of ``params``).
     trajectory
-        The sliding line (its direction orients the measurements).
+        The sliding line (its direction orients the measurements; default up from z = 1 m).
     training
         ``False`` (default) applies the deployment slew-rate limit of section 3.6.
 
@@ -261,11 +261,11 @@ class ImpedanceController:
         params: SlidingParams,
         policy: StudentPolicy | None = None,
         gains: tuple[float, float] | None = None,
-        trajectory: Trajectory = Trajectory(),
+        trajectory: Trajectory | None = None,
         training: bool = False,
     ) -> None:
         self.params, self.policy = params, policy
-        env = dict(zip(ENV, env_vector(params, trajectory, training), strict=True))
+        env = dict(zip(ENV, env_vector(params, trajectory or Trajectory(), training), strict=True))
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
         self.action = np.array([normalised_gain(k_t, params.translational_gain_range),
                                 normalised_gain(k_a, params.angular_gain_range)])  # fmt: skip

@@ -26,6 +26,7 @@ from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_function
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import PRIVILEGED
+from scipy.special import expit
 
 __all__ = [
     "SCHEDULE",
@@ -361,5 +362,5 @@ def forward(layers: list[tuple[np.ndarray, np.ndarray]], zn: np.ndarray) -> np.n
     a = zn
     for j, (w, b) in enumerate(layers):
         a = w @ a + b[:, None]
-        a = np.maximum(a, LEAKY_SLOPE * a) if j < len(layers) - 1 else 1.0 / (1.0 + np.exp(-a))
+        a = np.maximum(a, LEAKY_SLOPE * a) if j < len(layers) - 1 else expit(a)
     return a

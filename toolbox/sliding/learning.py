@@ -49,6 +49,7 @@ from omnispin.toolbox.sliding.simulation import (
     randomised_env,
 )
 from scipy.optimize import minimize
+from scipy.special import expit
 from tqdm import tqdm
 
 __all__ = [
@@ -243,7 +244,7 @@ def loss_and_gradient(
         pre = w @ a + b[:, None]
         pres.append(pre)
         last = j == len(layers) - 1
-        a = 1.0 / (1.0 + np.exp(-pre)) if last else np.maximum(pre, LEAKY_SLOPE * pre)
+        a = expit(pre) if last else np.maximum(pre, LEAKY_SLOPE * pre)
         acts.append(a)
     err = a - target
     loss = float(np.sum(err**2) / n)

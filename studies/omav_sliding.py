@@ -103,8 +103,8 @@ TEACHER_SEARCH = {
     False: {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25, "duration": None},
 }
 STUDENT_TRAINING = {
-    True: {"n": 64, "iterations": 2, "maxiter": 200},
-    False: {"n": 100, "iterations": 4, "maxiter": 300},
+    True: {"n": 64, "iterations": 2, "maxiter": 200, "subsample": 10},
+    False: {"n": 100, "iterations": 3, "maxiter": 200, "subsample": 20},
 }
 #: Randomised rollouts per controller for the instability count (quick, full).
 INSTABILITY_ROLLOUTS = {True: 24, False: 48}
@@ -137,8 +137,8 @@ def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume:
             "final_reward": found.final_reward, "rewards": found.rewards,
         }
         teacher_path.write_text(json.dumps(record, indent=2))
-    res = train_student(params, kind, subsample=10, seed=seed, teacher=teacher,
-                        progress=progress, **STUDENT_TRAINING[quick])
+    res = train_student(params, kind, seed=seed, teacher=teacher, progress=progress,
+                        **STUDENT_TRAINING[quick])
     res.policy.save(path)
     info = {
         "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
@@ -290,6 +290,15 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
         points[t]["policy"][0] < points[t][c][0] and points[t]["policy"][1] < points[t][c][1]
         for t in points for c in grid
     )
+    # the best constant gains per axis, and the policy's and teacher's errors relative to them
+    best = {
+        t: [min(points[t][c][axis] for c in grid) for axis in (0, 1)] for t in points
+    }
+    relative = {
+        t: {who: [points[t][who][axis] / best[t][axis] for axis in (0, 1)]
+            for who in ("policy", "teacher")}
+        for t in points
+    }  # fmt: skip
     # Fig. 7.8: policy inputs and outputs along the red trajectory (first run)
     j = int(np.flatnonzero((traj_of == "red") & (owner == i_policy))[0])
     t = r.series("t")[:, 0]
@@ -322,7 +331,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
         for cname, (ep, ea, stable) in pts.items():
             marker = {"policy": "*", "teacher": "P"}.get(cname, "o" if stable else "x")
             size = {"policy": 200, "teacher": 90}.get(cname, 40)
-            ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size)
+            ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size,
+                       edgecolors="k" if cname == "teacher" else "none", zorder=3)
             if cname not in ("policy", "teacher"):
                 label = cname.replace("kt_", "$k_t$ ").replace("_ka_", ", $k_a$ ")
                 ax.annotate(label, (ep, np.degrees(ea)), fontsize=6, alpha=0.7)
@@ -330,8 +340,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
     ax.set_yscale("log")
     ax.set_xlabel("RMS tangential position error [m]")
     ax.set_ylabel("RMS pitch error [deg]")
-    ax.set_title("Evaluation rock: nine constant gains (o, x unstable), the policy (*) and "
-                 "its teacher (+); red and blue trajectories", fontsize=9)
+    ax.set_title("Evaluation rock, red and blue trajectories: nine constant gains\n"
+                 "(o; x unstable), the policy (*) and its teacher (+)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(out_dir / "rock.png", dpi=110)
@@ -353,6 +363,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
     return {
         "points": points,
         "dominates_constant_gains": dominates,
+        "best_constant": best,
+        "relative_to_best_constant": relative,
         "instabilities": {"policy": unstable.pop("policy"), "rollouts": n_roll,
                           "teacher": unstable.pop("teacher"), "baseline": unstable},
         "gains": {c: list(v) for c, v in grid.items()},
@@ -392,7 +404,9 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
         "dominates_constant_gains": rock["dominates_constant_gains"],
         "instabilities": rock["instabilities"],
         "step": step,
-        "rock": {"points": rock["points"], "gains": rock["gains"]},
+        "rock": {"points": rock["points"], "gains": rock["gains"],
+                 "best_constant": rock["best_constant"],
+                 "relative_to_best_constant": rock["relative_to_best_constant"]},
         "training": training,
         "figures": [str(out_dir / f) for f in
                     ("heterogeneous.png", "step.png", "rock.png", "policy_io.png")],
@@ -412,7 +426,9 @@ def report(summary: dict[str, Any]) -> str:
         f"2 cm step, pitch-rate RMS after detaching: baseline {s['baseline']:.3f}, policy "
         f"{s['policy']:.3f} rad/s",
         f"rock: policy below and left of all nine constant gains on both trajectories: "
-        f"{summary['dominates_constant_gains']}",
+        f"{summary['dominates_constant_gains']}; policy / best constant (position, pitch): "
+        + ", ".join(f"{k} {v['policy'][0]:.2f}, {v['policy'][1]:.2f}"
+                    for k, v in summary["rock"]["relative_to_best_constant"].items()),
         f"instabilities in {inst['rollouts']} randomised rollouts: policy {inst['policy']}, "
         + ", ".join(f"{k} {v}" for k, v in inst["baseline"].items()),
     ]

@@ -244,3 +244,18 @@ def test_the_omav_loop_slides_along_a_wall_in_simulate_and_the_compiled_batch(pa
     friction = np.array([np.linalg.norm(np.asarray(o[2])) for o in out])
     assert normal.min() > 0.5  # never off the wall
     np.testing.assert_allclose(friction, mu * normal, rtol=1e-6)  # slipping: Coulomb (7.3)
+
+
+def test_teacher_search_moves_towards_the_thesis_rule_on_high_friction(params):
+    """CMA-ES on the reward (7.12), started from stiff translation and soft pitch in contact,
+    lowers the translational and raises the angular stiffness (section 3.5's rule)."""
+    from omnispin.toolbox.sliding.learning import HANDCRAFTED_SCHEDULE, search_teacher
+
+    sp = params.replace(approach_time=1.0, settle_time=0.5, accel_time=0.5)
+    start = HANDCRAFTED_SCHEDULE | {"t_contact": 0.8, "t_mu": 0.0, "a_contact": 0.2, "a_mu": 0.0}
+    found = search_teacher(sp, "flat", popsize=6, scenarios_per_candidate=3, generations=6,
+                           duration=4.0, seed=1, start=start, sigma=0.3)
+    assert found.schedule["t_contact"] < start["t_contact"] - 0.2
+    assert found.schedule["a_contact"] > start["a_contact"] + 0.2
+    assert found.final_reward > found.initial_reward
+    assert found.evaluations == 36

@@ -259,3 +259,31 @@ def test_teacher_search_moves_towards_the_thesis_rule_on_high_friction(params):
     assert found.schedule["a_contact"] > start["a_contact"] + 0.2
     assert found.final_reward > found.initial_reward
     assert found.evaluations == 36
+
+
+def test_scheduled_teacher_releases_after_an_edge_and_after_contact_loss(params):
+    from omnispin.toolbox.sliding.controllers import SCHEDULE, ScheduledTeacher
+
+    theta = dict.fromkeys(SCHEDULE, 0.0) | {
+        "t_contact": 0.2, "a_contact": 0.9, "t_edge": 0.05, "a_edge": 1.0,
+        "release_time": 0.0175, "t_release": 0.7, "a_release": 0.1, "t_free": 0.5, "a_free": 0.5,
+    }  # fmt: skip
+    teacher = ScheduledTeacher(params, np.array(list(theta.values())))
+
+    def priv(n_x, pen):
+        p = np.zeros((len(PRIVILEGED), 1))
+        p[PRIVILEGED.index("mu")] = 0.35
+        p[PRIVILEGED.index("n_x")] = n_x
+        p[PRIVILEGED.index("penetration")] = pen
+        p[PRIVILEGED.index("normal_force")] = 3.0 if pen > 0 else 0.0
+        return p
+
+    flat, face = -1.0, -np.cos(0.5)
+    sequence = [(flat, 1e-3)] * 2 + [(face, 1e-3)] * 2 + [(flat, 1e-3)] * 6 + [(flat, -0.01)] * 6
+    actions = [teacher(np.zeros((6, 1)), priv(*s))[:, 0].round(6).tolist() for s in sequence]
+    assert actions[0] == [0.2, 0.9]  # contact
+    assert actions[2] == [0.05, 1.0]  # blocked by the edge
+    # released from the edge: release gains for release_time (4 control periods), then contact
+    assert actions[4:8] == [[0.7, 0.1]] * 4 and actions[8] == [0.2, 0.9]
+    # the tip leaves the surface: release gains again, then free flight
+    assert actions[10:14] == [[0.7, 0.1]] * 4 and actions[15] == [0.5, 0.5]

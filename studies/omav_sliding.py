@@ -38,7 +38,12 @@ from omnispin.toolbox.sliding.controllers import (  # noqa: E402
     ScheduledTeacher,
     StudentPolicy,
 )
-from omnispin.toolbox.sliding.learning import search_teacher, train_student  # noqa: E402
+from omnispin.toolbox.sliding.learning import (  # noqa: E402
+    STUDENT_TRAINING,
+    TEACHER_SEARCH,
+    search_teacher,
+    train_student,
+)
 from omnispin.toolbox.sliding.params import SlidingParams  # noqa: E402
 from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     OBSERVATION,
@@ -97,15 +102,6 @@ def _run(
     return batch.rollout(envs, maps, seeds, steps, _Mixed(blocks, owner))
 
 
-#: Settings of the teacher search and the student's training (quick, full).
-TEACHER_SEARCH = {
-    True: {"popsize": 8, "scenarios_per_candidate": 8, "generations": 12, "duration": 10.0},
-    False: {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25, "duration": None},
-}
-STUDENT_TRAINING = {
-    True: {"n": 64, "iterations": 2, "maxiter": 200, "subsample": 10},
-    False: {"n": 100, "iterations": 3, "maxiter": 200, "subsample": 20},
-}
 #: Randomised rollouts per controller for the instability count (quick, full).
 INSTABILITY_ROLLOUTS = {True: 24, False: 48}
 
@@ -129,7 +125,7 @@ def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume:
         teacher = ScheduledTeacher(params, np.array(list(record["schedule"].values())))
     else:
         found = search_teacher(params, kind, seed=seed, progress=progress,
-                               **TEACHER_SEARCH[quick])
+                               **TEACHER_SEARCH["quick" if quick else "full"])
         teacher = found.teacher
         record = {
             "schedule": found.schedule, "seconds": found.seconds,
@@ -138,7 +134,7 @@ def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume:
         }
         teacher_path.write_text(json.dumps(record, indent=2))
     res = train_student(params, kind, seed=seed, teacher=teacher, progress=progress,
-                        **STUDENT_TRAINING[quick])
+                        **STUDENT_TRAINING["quick" if quick else "full"])
     res.policy.save(path)
     info = {
         "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,

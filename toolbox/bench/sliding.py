@@ -4,9 +4,10 @@
   on the flat heterogeneous surfaces (CMA-ES over the teacher's gain schedule, the settings of
   the study's full mode, or of its quick mode with ``--quick``);
 * ``teacher_to_student_s`` -- wall time of :func:`omnispin.toolbox.sliding.learning.train_student`
-  from that teacher on the flat heterogeneous surfaces (the teacher's round and three DAgger
-  rounds of 100 instances, 19 s each, with the L-BFGS fits), against the issue's target of 10
-  minutes; ``training_total_s`` is the sum of the two;
+  from that teacher on the flat heterogeneous surfaces (the teacher's round and the DAgger
+  rounds of 100 instances, 19 s each, with the L-BFGS fits; the study's settings,
+  ``STUDENT_TRAINING``), against the issue's target of 10 minutes; ``training_total_s`` is the
+  sum of the two;
 * ``instance_seconds_per_second`` -- simulated instance-seconds per wall-second of the batched
   compiled environment (100 instances, constant gains, median of three 5 s batches).
 """
@@ -18,7 +19,12 @@ import time
 import numpy as np
 from omnispin.symbolic.contact import flat_map
 from omnispin.toolbox.sliding.controllers import ConstantGains
-from omnispin.toolbox.sliding.learning import search_teacher, train_student
+from omnispin.toolbox.sliding.learning import (
+    STUDENT_TRAINING,
+    TEACHER_SEARCH,
+    search_teacher,
+    train_student,
+)
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import SlidingBatch, randomised_env
 
@@ -40,15 +46,11 @@ def bench_sliding(quick: bool = False) -> dict:
         start = time.perf_counter()
         batch.rollout(envs, maps, np.arange(n) + rep, steps, block)
         rates.append(n * steps * params.control_period / (time.perf_counter() - start))
-    iterations = 1 if quick else 3
-    search = (
-        {"popsize": 8, "scenarios_per_candidate": 8, "generations": 12, "duration": 10.0}
-        if quick
-        else {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25}
-    )
-    found = search_teacher(params, "flat", seed=0, **search)
-    result = train_student(params, "flat", n=n, iterations=iterations, subsample=10,
-                           maxiter=200, seed=0, teacher=found.teacher)
+    mode = "quick" if quick else "full"
+    found = search_teacher(params, "flat", seed=0, **TEACHER_SEARCH[mode])
+    training = STUDENT_TRAINING[mode] | {"n": n}
+    iterations = training["iterations"]
+    result = train_student(params, "flat", seed=0, teacher=found.teacher, **training)
     return {
         "teacher_search_s": found.seconds,
         "teacher_search_evaluations": found.evaluations,

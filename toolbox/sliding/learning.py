@@ -54,6 +54,8 @@ from tqdm import tqdm
 
 __all__ = [
     "HANDCRAFTED_SCHEDULE",
+    "STUDENT_TRAINING",
+    "TEACHER_SEARCH",
     "TeacherSearch",
     "TrainingResult",
     "loss_and_gradient",
@@ -103,6 +105,16 @@ HANDCRAFTED_SCHEDULE: dict[str, float] = {
     "a_edge": 1.0, "release_time": 1.0, "t_release": 0.5, "a_release": 0.1, "t_free": 0.5,
     "a_free": 0.5,
 }  # fmt: skip
+#: Settings of :func:`search_teacher` in the study's quick and full modes (and the bench).
+TEACHER_SEARCH: dict[str, dict[str, float | int | None]] = {
+    "quick": {"popsize": 8, "scenarios_per_candidate": 8, "generations": 12, "duration": 10.0},
+    "full": {"popsize": 12, "scenarios_per_candidate": 10, "generations": 25, "duration": None},
+}
+#: Settings of :func:`train_student` in the study's quick and full modes (and the bench).
+STUDENT_TRAINING: dict[str, dict[str, int]] = {
+    "quick": {"n": 64, "iterations": 2, "maxiter": 200, "subsample": 10},
+    "full": {"n": 100, "iterations": 3, "maxiter": 200, "subsample": 20},
+}
 #: Reward per step charged to a rollout that became unstable (far below any stable one).
 UNSTABLE_REWARD = -100.0
 

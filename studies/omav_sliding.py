@@ -206,7 +206,8 @@ def _step(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
              12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
-                           "max_pitch_deg": {}}
+                           "max_pitch_deg": {}, "pitch_rate_rms_after_release": {},
+                           "release_time_s": {}, "max_pitch_rate": {}}
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
         reached = r.series("tip_z")[:, j] > traj.tip_z0 + 0.6 - 0.03
@@ -217,6 +218,13 @@ def _step(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
         out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
         out["detach_time_s"][name] = float(t[k0])
         out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
+        # the blocked tip's release: the pitch maximum, where the swing back starts (the tip may
+        # still touch the surface then; the detachment above is when it first leaves it)
+        k1 = int(np.argmax(np.abs(r.series("pitch")[:, j])))
+        release = (t >= t[k1]) & (t < t[k1] + 2.0)
+        out["pitch_rate_rms_after_release"][name] = float(np.sqrt(np.mean(q[release] ** 2)))
+        out["release_time_s"][name] = float(t[k1])
+        out["max_pitch_rate"][name] = float(np.max(np.abs(q)))
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, q, style, label=name)
         ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)

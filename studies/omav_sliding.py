@@ -1,9 +1,11 @@
 """Learned variable impedance for aerial sliding (thesis Part C section 4, Figs. 7.5-7.8).
 
-``omnispin study omav-sliding`` trains three student policies by teacher-student learning with
-DAgger (:mod:`omnispin.toolbox.sliding.learning`), one per training environment as in the
-thesis (flat heterogeneous, steps, rock-like), and evaluates them on *different* surfaces
-(:mod:`omnispin.toolbox.sliding.surfaces`) against constant-gain impedance control:
+``omnispin study omav-sliding`` trains, per training environment as in the thesis (flat
+heterogeneous, steps, rock-like), a teacher on privileged information (CMA-ES over a gain
+schedule, on the reward (7.12)) and a student policy distilled from it by DAgger
+(:mod:`omnispin.toolbox.sliding.learning`), and evaluates baseline, student and teacher on
+*different* surfaces (:mod:`omnispin.toolbox.sliding.surfaces`) against constant-gain
+impedance control:
 
 * ``heterogeneous.png`` (Fig. 7.5): whiteboard / sandpaper / whiteboard; pitch and the two
   gains over time; mean tilt on the high-friction patch;
@@ -16,7 +18,8 @@ thesis (flat heterogeneous, steps, rock-like), and evaluates them on *different*
 * ``policy_io.png`` (Fig. 7.8): inputs and outputs of the rock policy along one trajectory.
 
 Instabilities are counted over randomised rollouts on the evaluation rock. JSON keys are
-documented in ``docs/cli.md``; the policies are written as ``policy_KIND.json`` and reused
+documented in ``docs/cli.md``. Teachers, policies and each evaluation are written as they
+finish (``teacher_KIND.json``, ``policy_KIND.json``, ``section_NAME.json``) and read back
 with ``--resume``.
 """
 

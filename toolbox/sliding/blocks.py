@@ -40,7 +40,7 @@ from omnispin.toolbox.omav.control import Estimate, Reference
 from omnispin.toolbox.omav.trajectories import Trajectory as OmavTrajectory
 from omnispin.toolbox.sliding.controllers import StudentPolicy, normalised_gain
 from omnispin.toolbox.sliding.params import SlidingParams
-from omnispin.toolbox.sliding.simulation import ENV, Trajectory, _reference, env_vector
+from omnispin.toolbox.sliding.simulation import ENV, Trajectory, env_vector, tip_reference
 
 __all__ = [
     "CONTACT_PARAMETERS",
@@ -77,7 +77,7 @@ def _reference_function() -> ca.Function:
     t = ca.SX.sym("t")
     theta = ca.SX.sym("theta", len(_REFERENCE_ENTRIES))
     e = {name: theta[i] for i, name in enumerate(_REFERENCE_ENTRIES)}
-    tip, d1, d2 = _reference(t, e)
+    tip, d1, d2 = tip_reference(t, e)
     lever = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
     zero = ca.SX.zeros(3)
     # dense outputs: the compiled batch records outputs by their nonzeros

@@ -63,6 +63,7 @@ __all__ = [
     "closed_loop_step",
     "env_vector",
     "randomised_env",
+    "tip_reference",
 ]
 
 D_MAX = SlidingParams.MAX_DELAY_STEPS
@@ -140,8 +141,12 @@ def _min_jerk(u):
     return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
 
 
-def _reference(t, e: dict[str, ca.SX]):
+def tip_reference(t: ca.SX, e: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Tip reference of the sliding task: approach, settle in contact, slide (section 4.1).
+
+    ``e`` holds the task's entries of :data:`ENV` (``approach_distance``, ``delta``,
+    ``t_approach``, ``t_settle``, ``t_accel``, ``speed``, ``tip_y0``, ``tip_z0``,
+    ``direction``) as symbols or numbers.
 
     The tip approaches from ``approach_distance`` in front of the nominal wall to ``delta``
     behind it (7.10) with a minimum-jerk profile, waits ``t_settle``, then slides along
@@ -167,7 +172,7 @@ def _observation(xs, es, ms):
     e = _unpack(es, ENV)
     x = xs[0:13]
     t = xs[STATE.index("t")]
-    tip_ref, _, _ = _reference(t, e)
+    tip_ref, _, _ = tip_reference(t, e)
     lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
     p_ref = tip_ref - lever_nom
     rot = quaternion_to_rotation(x[6:10])
@@ -275,7 +280,7 @@ def _control() -> ca.Function:
     k_t = e["k_min_t"] + (e["k_max_t"] - e["k_min_t"]) * a_f_next[0]  # (7.6)
     k_a = e["k_min_a"] + (e["k_max_a"] - e["k_min_a"]) * a_f_next[1]
     k = ca.vertcat(k_t, e["k_y"], e["k_z"], e["k_roll"], k_a, e["k_yaw"])
-    tip_ref, tip_v, tip_a = _reference(t, e)
+    tip_ref, tip_v, tip_a = tip_reference(t, e)
     lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
     x_meas = ca.vertcat(x[0:10], x[10:13] + e["gyro_noise"] * noise[6:9])
     model = ca.vertcat(

@@ -1,9 +1,11 @@
 """Learned variable impedance for aerial sliding (thesis Part C section 4, Figs. 7.5-7.8).
 
-``omnispin study omav-sliding`` trains three student policies by teacher-student learning with
-DAgger (:mod:`omnispin.toolbox.sliding.learning`), one per training environment as in the
-thesis (flat heterogeneous, steps, rock-like), and evaluates them on *different* surfaces
-(:mod:`omnispin.toolbox.sliding.surfaces`) against constant-gain impedance control:
+``omnispin study omav-sliding`` trains, per training environment as in the thesis (flat
+heterogeneous, steps, rock-like), a teacher on privileged information (CMA-ES over a gain
+schedule, on the reward (7.12)) and a student policy distilled from it by DAgger
+(:mod:`omnispin.toolbox.sliding.learning`), and evaluates baseline, student and teacher on
+*different* surfaces (:mod:`omnispin.toolbox.sliding.surfaces`) against constant-gain
+impedance control:
 
 * ``heterogeneous.png`` (Fig. 7.5): whiteboard / sandpaper / whiteboard; pitch and the two
   gains over time; mean tilt on the high-friction patch;
@@ -16,7 +18,8 @@ thesis (flat heterogeneous, steps, rock-like), and evaluates them on *different*
 * ``policy_io.png`` (Fig. 7.8): inputs and outputs of the rock policy along one trajectory.
 
 Instabilities are counted over randomised rollouts on the evaluation rock. JSON keys are
-documented in ``docs/cli.md``; the policies are written as ``policy_KIND.json`` and reused
+documented in ``docs/cli.md``. Teachers, policies and each evaluation are written as they
+finish (``teacher_KIND.json``, ``policy_KIND.json``, ``section_NAME.json``) and read back
 with ``--resume``.
 """
 
@@ -31,9 +34,19 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from omnispin.toolbox.params import ParameterError  # noqa: E402
 from omnispin.toolbox.sliding import surfaces  # noqa: E402
-from omnispin.toolbox.sliding.controllers import ConstantGains, StudentPolicy  # noqa: E402
-from omnispin.toolbox.sliding.learning import train_student  # noqa: E402
+from omnispin.toolbox.sliding.controllers import (  # noqa: E402
+    ConstantGains,
+    ScheduledTeacher,
+    StudentPolicy,
+)
+from omnispin.toolbox.sliding.learning import (  # noqa: E402
+    STUDENT_TRAINING,
+    TEACHER_SEARCH,
+    search_teacher,
+    train_student,
+)
 from omnispin.toolbox.sliding.params import SlidingParams  # noqa: E402
 from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     OBSERVATION,
@@ -92,39 +105,73 @@ def _run(
     return batch.rollout(envs, maps, seeds, steps, _Mixed(blocks, owner))
 
 
+#: Randomised rollouts per controller for the instability count (quick, full).
+INSTABILITY_ROLLOUTS = {True: 24, False: 48}
+
+
 def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
-           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any]]:
+           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any], bool]:
+    """Teacher search (CMA-ES on the reward (7.12)), then DAgger; both written as they finish.
+
+    ``teacher_KIND.json`` holds the teacher's schedule and its search record,
+    ``policy_KIND.json`` the student, ``training_KIND.json`` the training record; with
+    ``resume`` each finished file is read instead of recomputed. The flag returned says
+    whether the student was read (not trained now).
+    """
     path = out_dir / f"policy_{kind}.json"
     info_path = out_dir / f"training_{kind}.json"
+    teacher_path = out_dir / f"teacher_{kind}.json"
     if resume and path.exists() and info_path.exists():
-        return StudentPolicy.load(path), json.loads(info_path.read_text())
-    res = train_student(
-        params, kind, n=50 if quick else 100, iterations=1 if quick else 3,
-        subsample=10, maxiter=100 if quick else 200, seed=seed, progress=progress,
-    )
+        return StudentPolicy.load(path), json.loads(info_path.read_text()), True
+    if resume and teacher_path.exists():
+        record = json.loads(teacher_path.read_text())
+        teacher = ScheduledTeacher(params, np.array(list(record["schedule"].values())))
+    else:
+        found = search_teacher(params, kind, seed=seed, progress=progress,
+                               **TEACHER_SEARCH["quick" if quick else "full"])
+        teacher = found.teacher
+        record = {
+            "schedule": found.schedule, "seconds": found.seconds,
+            "evaluations": found.evaluations, "initial_reward": found.initial_reward,
+            "final_reward": found.final_reward, "rewards": found.rewards,
+        }
+        teacher_path.write_text(json.dumps(record, indent=2))
+    res = train_student(params, kind, seed=seed, teacher=teacher, progress=progress,
+                        **STUDENT_TRAINING["quick" if quick else "full"])
     res.policy.save(path)
     info = {
         "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
         "fit_seconds": res.fit_seconds, "losses": res.losses, "samples": res.samples,
         "teacher_reward": res.teacher_reward, "student_reward": res.student_reward,
+        "teacher_search": record,
     }
     info_path.write_text(json.dumps(info, indent=2))
-    return res.policy, info
+    return res.policy, info, False
 
 
-def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
-                   ) -> dict[str, Any]:
+def _section(out_dir: Path, name: str, resume: bool, compute) -> dict[str, Any]:
+    """A section's result from ``section_NAME.json`` (with ``resume``) or computed and written."""
+    path = out_dir / f"section_{name}.json"
+    if resume and path.exists():
+        return json.loads(path.read_text())
+    result = compute()
+    path.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+                   out_dir: Path) -> dict[str, Any]:
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.heterogeneous_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, *params.translational_gains[0:1], params.angular_gains[1])
-    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([1, 1]),
-             13.0, [baseline, policy], np.array([0, 1]))
+    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([1, 1, 1]),
+             13.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     tip_z = r.series("tip_z")
     z_lo, z_hi = traj.tip_z0 + 0.8, traj.tip_z0 + 1.4
     tilt = {}
-    for j, name in enumerate(("baseline", "policy")):
+    for j, name in enumerate(("baseline", "policy", "teacher")):
         on = (tip_z[:, j] >= z_lo) & (tip_z[:, j] < z_hi)
         tilt[name] = float(np.degrees(np.mean(np.abs(r.series("pitch")[on, j]))))
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
@@ -132,7 +179,7 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
     for a in ax:
         a.axvspan(t[on][0], t[on][-1], color="tab:orange", alpha=0.15)
         a.grid(alpha=0.3)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, r.series("k_a")[:, j], style, label=name)
         ax[2].plot(t, r.series("k_t")[:, j], style, label=name)
@@ -152,18 +199,20 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, out_dir: Path
     return tilt
 
 
-def _step(params: SlidingParams, policy: StudentPolicy, out_dir: Path) -> dict[str, Any]:
+def _step(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+          out_dir: Path) -> dict[str, Any]:
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.step_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
-    r = _run(params, np.column_stack([env, env]), np.column_stack([m, m]), np.array([2, 2]),
-             12.0, [baseline, policy], np.array([0, 1]))
+    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([2, 2, 2]),
+             12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
-                           "max_pitch_deg": {}}
+                           "max_pitch_deg": {}, "pitch_rate_rms_after_release": {},
+                           "release_time_s": {}, "max_pitch_rate": {}}
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"))):
+    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
         reached = r.series("tip_z")[:, j] > traj.tip_z0 + 0.6 - 0.03
         off = reached & (r.series("penetration")[:, j] < -0.003)
         k0 = int(np.argmax(off)) if off.any() else len(t) - 1
@@ -172,6 +221,13 @@ def _step(params: SlidingParams, policy: StudentPolicy, out_dir: Path) -> dict[s
         out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
         out["detach_time_s"][name] = float(t[k0])
         out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
+        # the blocked tip's release: the pitch maximum, where the swing back starts (the tip may
+        # still touch the surface then; the detachment above is when it first leaves it)
+        k1 = int(np.argmax(np.abs(r.series("pitch")[:, j])))
+        release = (t >= t[k1]) & (t < t[k1] + 2.0)
+        out["pitch_rate_rms_after_release"][name] = float(np.sqrt(np.mean(q[release] ** 2)))
+        out["release_time_s"][name] = float(t[k1])
+        out["max_pitch_rate"][name] = float(np.max(np.abs(q)))
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, q, style, label=name)
         ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
@@ -206,11 +262,12 @@ def _tracking(r: Rollout, params: SlidingParams) -> tuple[np.ndarray, np.ndarray
     return e_pos, e_pitch
 
 
-def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bool,
-          seed: int) -> dict[str, Any]:
+def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+          out_dir: Path, quick: bool, seed: int) -> dict[str, Any]:
     grid = _gain_grid(params)
-    blocks = [ConstantGains(params, kt, ka) for kt, ka in grid.values()] + [policy]
-    names = [*grid, "policy"]
+    blocks = [ConstantGains(params, kt, ka) for kt, ka in grid.values()] + [policy, teacher]
+    names = [*grid, "policy", "teacher"]
+    i_policy = names.index("policy")
     m = surfaces.rock_evaluation()
     duration = params.approach_time + params.settle_time + 15.0
     rng = np.random.default_rng(seed)
@@ -240,8 +297,17 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
         points[t]["policy"][0] < points[t][c][0] and points[t]["policy"][1] < points[t][c][1]
         for t in points for c in grid
     )
+    # the best constant gains per axis, and the policy's and teacher's errors relative to them
+    best = {
+        t: [min(points[t][c][axis] for c in grid) for axis in (0, 1)] for t in points
+    }
+    relative = {
+        t: {who: [points[t][who][axis] / best[t][axis] for axis in (0, 1)]
+            for who in ("policy", "teacher")}
+        for t in points
+    }  # fmt: skip
     # Fig. 7.8: policy inputs and outputs along the red trajectory (first run)
-    j = int(np.flatnonzero((traj_of == "red") & (owner == len(blocks) - 1))[0])
+    j = int(np.flatnonzero((traj_of == "red") & (owner == i_policy))[0])
     t = r.series("t")[:, 0]
     fig, ax = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     ax[0].plot(t, r.z[:, j, OBSERVATION.index("pitch_error")], label="pitch error [rad]")
@@ -270,24 +336,25 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
     colours = {"red": "tab:red", "blue": "tab:blue"}
     for tname, pts in points.items():
         for cname, (ep, ea, stable) in pts.items():
-            marker = "*" if cname == "policy" else ("o" if stable else "x")
-            size = 200 if cname == "policy" else 40
-            ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size)
-            if cname != "policy":
+            marker = {"policy": "*", "teacher": "P"}.get(cname, "o" if stable else "x")
+            size = {"policy": 200, "teacher": 90}.get(cname, 40)
+            ax.scatter(ep, np.degrees(ea), color=colours[tname], marker=marker, s=size,
+                       edgecolors="k" if cname == "teacher" else "none", zorder=3)
+            if cname not in ("policy", "teacher"):
                 label = cname.replace("kt_", "$k_t$ ").replace("_ka_", ", $k_a$ ")
                 ax.annotate(label, (ep, np.degrees(ea)), fontsize=6, alpha=0.7)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("RMS tangential position error [m]")
     ax.set_ylabel("RMS pitch error [deg]")
-    ax.set_title("Evaluation rock: nine constant gains (o, x unstable) and the policy (*); "
-                 "red and blue trajectories", fontsize=9)
+    ax.set_title("Evaluation rock, red and blue trajectories: nine constant gains\n"
+                 "(o; x unstable), the policy (*) and its teacher (+)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(out_dir / "rock.png", dpi=110)
     plt.close(fig)
     # instabilities over randomised rollouts
-    n_roll = 10 if quick else 24
+    n_roll = INSTABILITY_ROLLOUTS[quick]
     envs, owner, seeds = [], [], []
     for k in range(len(blocks)):
         for i in range(n_roll):
@@ -303,8 +370,10 @@ def _rock(params: SlidingParams, policy: StudentPolicy, out_dir: Path, quick: bo
     return {
         "points": points,
         "dominates_constant_gains": dominates,
+        "best_constant": best,
+        "relative_to_best_constant": relative,
         "instabilities": {"policy": unstable.pop("policy"), "rollouts": n_roll,
-                          "baseline": unstable},
+                          "teacher": unstable.pop("teacher"), "baseline": unstable},
         "gains": {c: list(v) for c, v in grid.items()},
     }
 
@@ -315,21 +384,36 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = SlidingParams.reference()
-    policies, training = {}, {}
+    settings = {"quick": quick, "seed": seed}
+    run_file = out_dir / "run.json"
+    if resume and run_file.exists() and json.loads(run_file.read_text()) != settings:
+        raise ParameterError("resume", f"the settings differ from those of the run in {run_file}")
+    run_file.write_text(json.dumps(settings))
+    policies, teachers, training = {}, {}, {}
+    reused = resume
     for kind in ("flat", "step", "rock"):
-        policies[kind], training[kind] = _train(
+        policies[kind], training[kind], loaded = _train(
             params, out_dir, kind, quick, resume, seed, progress
         )
-    tilt = _heterogeneous(params, policies["flat"], out_dir)
-    step = _step(params, policies["step"], out_dir)
-    rock = _rock(params, policies["rock"], out_dir, quick, seed)
+        reused &= loaded
+        schedule = training[kind]["teacher_search"]["schedule"]
+        teachers[kind] = ScheduledTeacher(params, np.array(list(schedule.values())))
+    # an evaluation is read back only if it was made with the policies read back
+    tilt = _section(out_dir, "heterogeneous", reused, lambda: _heterogeneous(
+        params, policies["flat"], teachers["flat"], out_dir))
+    step = _section(out_dir, "step", reused, lambda: _step(
+        params, policies["step"], teachers["step"], out_dir))
+    rock = _section(out_dir, "rock", reused, lambda: _rock(
+        params, policies["rock"], teachers["rock"], out_dir, quick, seed))
     summary = {
         "tilt_deg": tilt,
         "tilt_ratio": tilt["policy"] / tilt["baseline"],
         "dominates_constant_gains": rock["dominates_constant_gains"],
         "instabilities": rock["instabilities"],
         "step": step,
-        "rock": {"points": rock["points"], "gains": rock["gains"]},
+        "rock": {"points": rock["points"], "gains": rock["gains"],
+                 "best_constant": rock["best_constant"],
+                 "relative_to_best_constant": rock["relative_to_best_constant"]},
         "training": training,
         "figures": [str(out_dir / f) for f in
                     ("heterogeneous.png", "step.png", "rock.png", "policy_io.png")],
@@ -349,7 +433,9 @@ def report(summary: dict[str, Any]) -> str:
         f"2 cm step, pitch-rate RMS after detaching: baseline {s['baseline']:.3f}, policy "
         f"{s['policy']:.3f} rad/s",
         f"rock: policy below and left of all nine constant gains on both trajectories: "
-        f"{summary['dominates_constant_gains']}",
+        f"{summary['dominates_constant_gains']}; policy / best constant (position, pitch): "
+        + ", ".join(f"{k} {v['policy'][0]:.2f}, {v['policy'][1]:.2f}"
+                    for k, v in summary["rock"]["relative_to_best_constant"].items()),
         f"instabilities in {inst['rollouts']} randomised rollouts: policy {inst['policy']}, "
         + ", ".join(f"{k} {v}" for k, v in inst["baseline"].items()),
     ]

@@ -7,10 +7,12 @@
 * :func:`simd_body` translates an SX Function into the body of a lane-parallel loop, so the
   compiler evaluates :data:`LANES` flights per vector instruction
   (:mod:`omnispin.solvers.batch`).
-* :func:`compile_c` is the one place the C compiler is called: it builds a shared library
-  or an executable from C sources, cached on disk by the hash of the sources and flags.
+* :func:`compile_c` is the single place where the toolbox runs a C compiler (host gcc or a
+  cross gcc such as ``arm-none-eabi-gcc``): it builds a shared library or an executable from
+  C sources with the given flags, cached by a hash of everything that determines the result.
   :func:`compile_library` compiles one source string with the batched-simulation flags and
-  loads it with ctypes.
+  loads it with ctypes; :func:`compile_shared` builds a shared library from one generated
+  source, for checks and benchmarks.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ CFLAGS: tuple[str, ...] = (
     "-ffast-math",
     "-fopenmp",
 )
-LIBS: tuple[str, ...] = ("-lmvec", "-lm")
+LIBS: tuple[str, ...] = ("mvec", "m")
 
 _UNARY: dict[int, str] = {
     ca.OP_ASSIGN: "{0}",
@@ -141,89 +143,12 @@ def simd_body(f: ca.Function, inputs: list[str], outputs: list[str]) -> str:
     return "\n".join(lines)
 
 
-def cache_dir() -> Path:
-    """Directory of compiled kernels: ``$OMNISPIN_CACHE`` or ``~/.cache/omnispin/kernels``."""
-    root = os.environ.get("OMNISPIN_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "omnispin"
-    path = base / "kernels"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def compile_c(
-    sources: Sequence[str | Path],
-    name: str,
-    *,
-    flags: Sequence[str] = ("-O2",),
-    libs: Sequence[str] = ("-lm",),
-    shared: bool = True,
-    compiler: str | None = None,
-    include: Sequence[str | Path] = (),
-    directory: str | Path | None = None,
-) -> Path:
-    """Compile C sources into a shared library or an executable; return its path.
-
-    The result is cached in :func:`cache_dir` (or written to ``directory``) under a name
-    that contains the hash of the sources, headers, compiler and flags, so an unchanged
-    build is not repeated.
-
-    Parameters
-    ----------
-    sources
-        C source files.
-    name
-        Base name of the output.
-    flags, libs
-        Compiler flags and link libraries (``-fPIC -shared`` are added for a shared library).
-    shared
-        Build a shared library (``.so``) rather than an executable.
-    compiler
-        The C compiler; ``$CC`` or ``gcc`` by default (e.g. ``arm-none-eabi-gcc``).
-    include
-        Header directories (``-I``); their ``.h`` files are part of the hash.
-    directory
-        Where to write the output instead of the cache.
-
-    Raises
-    ------
-    RuntimeError
-        If the compiler is missing or fails; the message holds its diagnostics.
-    """
-    compiler = compiler or os.environ.get("CC", "gcc")
-    if shutil.which(compiler) is None:
-        raise RuntimeError(f"the C compiler {compiler!r} is not installed")
-    paths = [Path(s) for s in sources]
-    headers = sorted(h for d in include for h in Path(d).glob("*.h"))
-    digest = hashlib.sha256()
-    for part in [compiler, *flags, *libs, str(shared)]:
-        digest.update(part.encode() + b"\0")
-    for path in [*paths, *headers]:
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
-    suffix = ".so" if shared else ""
-    out_dir = Path(directory) if directory is not None else cache_dir()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"{name}_{digest.hexdigest()[:16]}{suffix}"
-    if target.exists():
-        return target
-    cmd = [compiler, *flags, *(f"-I{d}" for d in include)]
-    if shared:
-        cmd += ["-fPIC", "-shared"]
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp_out = Path(tmp) / (name + suffix)
-        cmd += [*map(str, paths), "-o", str(tmp_out), *libs]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise RuntimeError(f"compiling {name} failed:\n{' '.join(cmd)}\n{proc.stderr[-4000:]}")
-        os.replace(tmp_out, target)
-    return target
-
-
 def compile_library(source: str, name: str) -> ctypes.CDLL:
     """Compile one C source string with :data:`CFLAGS` into a shared library and load it."""
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)
-        library = compile_c([src], name, flags=CFLAGS, libs=LIBS)
+        library = compile_c([src], flags=CFLAGS, libraries=LIBS, name=f"{name}.so")
     return ctypes.CDLL(str(library))
 
 
@@ -276,3 +201,122 @@ def generate_c(
         path.write_text(text)
         files.append(path)
     return files
+
+
+class CompileError(RuntimeError):
+    """The C compiler is missing or rejected the sources (the message holds its output)."""
+
+
+def cache_directory() -> Path:
+    """Where :func:`compile_c` keeps its builds: ``$OMNISPIN_CACHE_DIR/c`` or ``~/.cache``."""
+    root = os.environ.get("OMNISPIN_CACHE_DIR")
+    base = Path(root) if root else Path.home() / ".cache" / "omnispin"
+    return base / "c"
+
+
+def _compiler_identity(compiler: str) -> tuple[str, str]:
+    path = shutil.which(compiler)
+    if path is None:
+        raise CompileError(f"C compiler {compiler!r} not found on PATH")
+    version = subprocess.run([path, "--version"], capture_output=True, text=True, check=False)
+    return path, version.stdout
+
+
+def compile_c(
+    sources: Sequence[str | Path],
+    *,
+    kind: str = "shared",
+    flags: Sequence[str] = ("-O2",),
+    libraries: Sequence[str] = ("m",),
+    compiler: str = "gcc",
+    inputs: Sequence[str | Path] = (),
+    name: str | None = None,
+    cache_dir: str | Path | None = None,
+) -> Path:
+    """Compile C sources into a shared library or an executable, cached by content hash.
+
+    Parameters
+    ----------
+    sources
+        The ``.c`` files, compiled and linked in one compiler invocation.
+    kind
+        ``"shared"`` (adds ``-shared -fPIC``) or ``"executable"``.
+    flags
+        Compiler and linker flags, e.g. ``("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2")``
+        or a target's ``-mcpu=...``; include directories as ``-I`` flags.
+    libraries
+        Libraries to link (``-l`` names), after the sources.
+    compiler
+        The compiler command (``gcc``, ``arm-none-eabi-gcc``, ...).
+    inputs
+        Further files the result depends on (a linker script); every ``.h`` file in the
+        sources' directories is included in the hash automatically.
+    name
+        File name of the result (default: the first source's stem, ``.so`` for libraries).
+    cache_dir
+        Cache root (default :func:`cache_directory`).
+
+    Returns
+    -------
+    Path
+        ``CACHE/KEY/NAME``, where ``KEY`` hashes the compiler's path and version, ``kind``,
+        the flags, the libraries and the bytes of every source, header and input. Auxiliary
+        compiler outputs (``-fstack-usage`` ``.su`` files, ``-fcallgraph-info`` ``.ci`` files)
+        are in the same directory.
+
+    Raises
+    ------
+    CompileError
+        The compiler is missing or failed (its output is the message).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, subprocess
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "hello.c").write_text('int main(void) { return 3; }')
+    >>> program = compile_c([folder / "hello.c"], kind="executable", cache_dir=folder / "cache")
+    >>> subprocess.run([program]).returncode
+    3
+    """
+    if kind not in ("shared", "executable"):
+        raise ValueError(f"kind must be 'shared' or 'executable', got {kind!r}")
+    sources = [Path(s).resolve() for s in sources]
+    if not sources:
+        raise ValueError("compile_c needs at least one source")
+    path, version = _compiler_identity(compiler)
+    digest = hashlib.sha256()
+    for part in (path, version, kind, *flags, "--", *libraries):
+        digest.update(part.encode() + b"\0")
+    headers = sorted({h for s in sources for h in s.parent.glob("*.h")})
+    for file in [*sources, *headers, *(Path(i).resolve() for i in inputs)]:
+        digest.update(file.name.encode() + b"\0" + file.read_bytes() + b"\0")
+    key = digest.hexdigest()[:24]
+    if name is None:
+        name = sources[0].stem + (".so" if kind == "shared" else "")
+    root = Path(cache_dir) if cache_dir is not None else cache_directory()
+    target = root / key / name
+    if target.exists():
+        return target
+    root.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix=f"{key}.", dir=root))
+    command = [path, *flags]
+    if kind == "shared":
+        command += ["-shared", "-fPIC"]
+    command += [str(s) for s in sources]
+    command += ["-o", str(build / name), *(f"-l{lib}" for lib in libraries)]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=build, check=False)
+    if result.returncode != 0:
+        shutil.rmtree(build, ignore_errors=True)
+        raise CompileError(f"{' '.join(command)}\n{result.stdout}{result.stderr}")
+    try:
+        build.rename(root / key)
+    except OSError:  # built concurrently by another process: keep theirs
+        shutil.rmtree(build, ignore_errors=True)
+    return target
+
+
+def compile_shared(source: str | Path, library: str | Path) -> Path:
+    """Compile generated C into a shared library with ``gcc -O2``; return its path."""
+    library = Path(library)
+    shutil.copyfile(compile_c([source], kind="shared", flags=("-O2",)), library)
+    return library

@@ -94,7 +94,7 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     source, header, param_header = (Path(f) for f in out["files"])
     assert header.exists() and "omav_pinv_allocation_params" in param_header.read_text()
-    library = compile_c([source], "alloc", directory=tmp_path)
+    library = compile_c([source])
     compiled = ca.external(out["function"], str(library))
     params = OmavParams.reference()
     allocator = PinvAllocator(params)

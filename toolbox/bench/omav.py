@@ -45,7 +45,7 @@ def compile_pinv(directory: Path) -> ca.Function:
     """Generate C for the pseudo-inverse allocation, compile it with gcc and load it."""
     function = pinv_allocation()
     source = generate_c(function, directory)[0]
-    library = compile_c([source], function.name(), directory=directory)
+    library = compile_c([source])
     return ca.external(function.name(), str(library))
 
 
@@ -85,8 +85,8 @@ def _native_median(function: ca.Function, directory: Path, wrench: np.ndarray,
         f"#define OMAV_SZ_IW {sizes[2]}\n#define OMAV_SZ_W {sizes[3]}\n" + _NATIVE_DRIVER
     )
     binary = compile_c(
-        [driver, directory / "omav_pinv_allocation.c"], "driver", shared=False,
-        include=[directory], directory=directory,
+        [driver, directory / "omav_pinv_allocation.c"], kind="executable",
+        flags=("-O2", f"-I{directory}"),
     )
     stdin = " ".join(f"{v:.17g}" for v in [*p_vec, *wrench])
     out = subprocess.run([str(binary)], input=stdin, capture_output=True, text=True, check=True)

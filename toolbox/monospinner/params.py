@@ -90,7 +90,7 @@ class MonospinnerParams(VehicleParams):
     >>> vehicle.replace(mass=-1.0)
     Traceback (most recent call last):
     ...
-    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: must be > 0 (got -1)
+    omnispin.symbolic.errors.ParameterError: vehicle.mass_kg: must be > 0 (got -1)
     """
 
     VEHICLE_TYPE = "monospinner"

@@ -103,7 +103,7 @@ class OmavParams(VehicleParams):
     >>> omav.replace(thrust_max=0.1)
     Traceback (most recent call last):
     ...
-    omnispin.toolbox.params.ParameterError: actuators.thrust_max_N: must be > actuators.thrust_min_N
+    omnispin.symbolic.errors.ParameterError: actuators.thrust_max_N: must be > actuators.thrust_min_N
     """
 
     VEHICLE_TYPE = "omav"

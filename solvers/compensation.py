@@ -38,23 +38,31 @@ Three implementations of exactly this algorithm, tested against each other to 1e
 * the generated C of :mod:`omnispin.solvers.compensation_codegen` (the flight code), which
   :class:`GPCompensator` runs with ``backend="c"``;
 * :func:`compensation_function` -- a CasADi Function ``(W_des, state, params) -> (W_cmd,
-  state_next)`` with the iterations unrolled (exact variance), for compiled simulators.
+  state_next)`` with the iterations unrolled (exact variance), for compiled simulators;
+  :func:`compensation_block` is the same graph in SX with the GP model in its parameters, the
+  loop block of the compiled batched simulator (one compiled kernel for every model of up to
+  ``capacity`` points).
 
-:class:`GPCompensator` is the compensator block of the closed loop (``W_des -> W_cmd``).
+:class:`GPCompensator` is the compensator block of the closed loop (``W_des -> W_cmd``);
+:meth:`GPCompensator.casadi_block` its form for the compiled batch.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from functools import cache
 from typing import Any
 
 import casadi as ca
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
+from omnispin.symbolic.block import CasadiBlock
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import WRENCH_NAMES, GPModel
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.omav_loop import ESTIMATE
 
 __all__ = [
     "FILTER_PARAMETERS",
@@ -62,7 +70,10 @@ __all__ = [
     "CompensationStep",
     "CompensatorSettings",
     "GPCompensator",
+    "compensation_block",
     "compensation_function",
+    "compensation_parameter_layout",
+    "compensation_parameters",
     "compensation_step",
     "local_variance",
     "sigmoid",
@@ -561,6 +572,28 @@ class GPCompensator:
         compiled = self._compiled or CompiledCompensation.build(self.model, self.settings)
         return compiled.casadi_function()
 
+    def casadi_block(self, capacity: int | None = None) -> CasadiBlock:
+        """The compensator as a loop block for the compiled batched simulator.
+
+        The block is :func:`compensation_block` (SX, exact variance) with this model padded
+        to ``capacity`` points in its parameters: compensators of different models with the
+        same capacity, outputs and settings share one Function, so their flights compile
+        once and fly in one batch. The state (``dW_prev``) starts at zero.
+
+        Raises
+        ------
+        ParameterError
+            If the settings ask for the local variance (the block computes the exact one),
+            or the model has more than ``capacity`` points.
+        """
+        n = self.model.n_points if capacity is None else int(capacity)
+        function = compensation_block(
+            n, tuple(int(i) for i in self.model.output_index), self.settings
+        )
+        return CasadiBlock(
+            function, np.zeros(_N), compensation_parameters(self.model, self.settings, n)
+        )
+
 
 # -- CasADi form -------------------------------------------------------------------------------
 
@@ -580,7 +613,8 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     after convergence changes nothing), so the graph has a fixed size: about 40 MX nodes per
     model evaluation over matrices of the training data, whatever ``N``. It computes what
     :func:`compensation_step` computes (to rounding); do not ``expand()`` it to SX, which would
-    write every training point out as scalar nodes.
+    write every training point out as scalar nodes. For the compiled batched simulator use
+    :func:`compensation_block`, the same graph in SX with the model in its parameters.
 
     Examples
     --------
@@ -598,28 +632,159 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     """
     if settings.variance != "exact":
         raise ParameterError("variance", "the CasADi form computes the exact variance only")
-    index = [int(i) for i in model.output_index]
-    n_out = len(index)
     n = model.n_points
-    XT = ca.DM(model.X.T)
-    inv_ls2 = ca.DM(1.0 / model.lengthscale**2)
-    sf2 = ca.DM(model.signal_variance)
-    alpha = ca.DM(model.alpha)
-    mean = ca.DM(model.mean)
+    data = {
+        "XT": ca.DM(model.X.T),
+        "inv_ls2": ca.DM(1.0 / model.lengthscale**2),
+        "sf2": ca.DM(model.signal_variance),
+        "alpha": ca.DM(model.alpha),
+        "mean": ca.DM(model.mean),
+        "inverses": [
+            ca.DM(scipy.linalg.solve_triangular(model.cholesky[j], np.eye(n), lower=True))
+            for j in range(model.n_outputs)
+        ],
+        "prior": [float(model.signal_variance[j] + model.noise_variance[j])
+                  for j in range(model.n_outputs)],
+    }  # fmt: skip
+    w_in = ca.MX.sym("wrench_des", _N)
+    st_in = ca.MX.sym("state", _N)
+    p = ca.MX.sym("params", len(FILTER_PARAMETERS))
+    w_cmd, delta_w = _compensation_graph(
+        w_in, st_in, p, data, settings, [int(i) for i in model.output_index], n
+    )
+    return ca.Function(
+        "gp_compensation",
+        [w_in, st_in, p],
+        [w_cmd, delta_w],
+        ["wrench_des", "state", "params"],
+        ["wrench_cmd", "state_next"],
+    )
+
+
+def compensation_parameter_layout(capacity: int, n_outputs: int) -> Layout:
+    """Layout of the ``params`` of :func:`compensation_block` (filter constants and the GP).
+
+    Entries: ``filter`` (:data:`FILTER_PARAMETERS`), ``X`` (``capacity x 6``, row-major),
+    ``inv_lengthscale2`` (``n_out x 6``, row-major), ``signal_variance``, ``prior_variance``
+    (``sf^2 + s^2``), ``mean`` (``n_out`` each), ``alpha`` (``n_out x capacity``, row-major)
+    and ``cholesky_inverse``: the lower triangle of ``L_l^-1`` of every output, column by column
+    (CasADi's order of the nonzeros of a lower-triangular matrix).
+    """
+    tri = capacity * (capacity + 1) // 2
+    return Layout(
+        ("filter", len(FILTER_PARAMETERS)), ("X", capacity * _N),
+        ("inv_lengthscale2", n_outputs * _N),
+        ("signal_variance", n_outputs), ("prior_variance", n_outputs), ("mean", n_outputs),
+        ("alpha", n_outputs * capacity), ("cholesky_inverse", n_outputs * tri),
+    )  # fmt: skip
+
+
+@cache
+def compensation_block(
+    capacity: int, output_index: tuple[int, ...], settings: CompensatorSettings
+) -> ca.Function:
+    """The compensator as an SX loop block with the GP model in its parameters.
+
+    ``gp_compensation_block(W_des[6], estimate, t, state[6], params) -> (W_cmd[6],
+    state_next[6])`` in the compensator convention of the Omav loop
+    (:mod:`omnispin.symbolic.omav_loop`; ``estimate`` and ``t`` are not used). It is the graph
+    of :func:`compensation_function` with the model's arrays as the symbolic parameters
+    :func:`compensation_parameter_layout`, so every model of up to ``capacity`` points with
+    these outputs and settings flies in one compiled batch (:func:`compensation_parameters`
+    pads a smaller model with points whose weight and Cholesky rows are zero, which changes
+    neither the mean, its Jacobian nor the variance). The graph is SX: about
+    ``(12 * 25 + capacity / 2) * capacity * n_out`` scalar operations.
+    """
+    if settings.variance != "exact":
+        raise ParameterError("variance", "the CasADi form computes the exact variance only")
+    index = [int(i) for i in output_index]
+    n_out, n = len(index), int(capacity)
+    if n < 1:
+        raise ParameterError("capacity", f"must be >= 1 (got {capacity})")
+    layout = compensation_parameter_layout(n, n_out)
+    w_in = ca.SX.sym("W_des", _N)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
+    t = ca.SX.sym("t")
+    st_in = ca.SX.sym("state", _N)
+    params = ca.SX.sym("params", layout.size)
+    part = layout.split(params)
+    tri = ca.Sparsity.lower(n)
+    size = n * (n + 1) // 2
     inverses = [
-        ca.DM(scipy.linalg.solve_triangular(model.cholesky[j], np.eye(n), lower=True))
-        for j in range(n_out)
+        ca.SX(tri, part["cholesky_inverse"][j * size : (j + 1) * size]) for j in range(n_out)
     ]
+    data = {
+        "XT": ca.reshape(part["X"], _N, n),
+        "inv_ls2": ca.reshape(part["inv_lengthscale2"], _N, n_out).T,
+        "sf2": part["signal_variance"],
+        "alpha": ca.reshape(part["alpha"], n, n_out).T,
+        "mean": part["mean"],
+        "inverses": inverses,
+        "prior": [part["prior_variance"][j] for j in range(n_out)],
+    }
+    w_cmd, delta_w = _compensation_graph(w_in, st_in, part["filter"], data, settings, index, n)
+    return ca.Function(
+        "gp_compensation_block",
+        [w_in, est, t, st_in, params],
+        [w_cmd, delta_w],
+        ["W_des", "estimate", "t", "state", "params"],
+        ["W_cmd", "state_next"],
+    )
+
+
+def compensation_parameters(
+    model: GPModel, settings: CompensatorSettings, capacity: int | None = None
+) -> np.ndarray:
+    """The ``params`` of :func:`compensation_block` for ``model`` (padded to ``capacity``).
+
+    Raises
+    ------
+    ParameterError
+        If the model has more than ``capacity`` points.
+    """
+    n = model.n_points if capacity is None else int(capacity)
+    if model.n_points > n:
+        raise ParameterError("capacity", f"must be >= the model's {model.n_points} points")
+    m = model.n_outputs
+    X = np.zeros((n, _N))
+    X[: model.n_points] = model.X
+    alpha = np.zeros((m, n))
+    alpha[:, : model.n_points] = model.alpha
+    upper = np.triu_indices(n)  # of L^-T row by row: L^-1's lower triangle column by column
+    tri = []
+    for j in range(m):
+        inverse = np.zeros((n, n))
+        inverse[: model.n_points, : model.n_points] = scipy.linalg.solve_triangular(
+            model.cholesky[j], np.eye(model.n_points), lower=True
+        )
+        tri.append(inverse.T[upper])
+    return compensation_parameter_layout(n, m).pack(
+        filter=[settings.filter_gain, settings.sigmoid_slope, settings.sigma_threshold],
+        X=X,
+        inv_lengthscale2=1.0 / np.asarray(model.lengthscale) ** 2,
+        signal_variance=model.signal_variance,
+        prior_variance=np.asarray(model.signal_variance) + np.asarray(model.noise_variance),
+        mean=model.mean,
+        alpha=alpha,
+        cholesky_inverse=np.concatenate(tri),
+    )
+
+
+def _compensation_graph(
+    w_in: Any, st_in: Any, p: Any, data: dict[str, Any], settings: CompensatorSettings,
+    index: list[int], n: int,
+) -> tuple[Any, Any]:
+    """(5.18)-(5.20) as a CasADi graph over the model's arrays ``data`` (DM or symbols)."""
+    n_out = len(index)
+    XT, inv_ls2, sf2 = data["XT"], data["inv_ls2"], data["sf2"]
+    alpha, mean, inverses = data["alpha"], data["mean"], data["inverses"]
     select = np.zeros((_N, n_out))
     select[index, range(n_out)] = 1.0
     E = ca.DM(select)
     eye = ca.DM.eye(n_out)
     rho = settings.regularization
-
-    w_in = ca.MX.sym("wrench_des", _N)
-    st_in = ca.MX.sym("state", _N)
-    p = ca.MX.sym("params", len(FILTER_PARAMETERS))
     a, kappa, sigma_th = p[0], p[1], p[2]
+    zero = type(w_in)(0)
 
     finite = ca.logic_and(_finite_mx(w_in), _finite_mx(st_in))
     limit = settings.wrench_limit
@@ -635,25 +800,26 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
         lo = ca.DM.ones(n_out) * -np.inf
         hi = ca.DM.ones(n_out) * np.inf
 
-    def kernel(xi: ca.MX) -> ca.MX:
+    def kernel(xi: Any) -> Any:
         diff = ca.repmat(xi, 1, n) - XT
         return ca.mtimes(ca.diag(sf2), ca.exp(-0.5 * ca.mtimes(inv_ls2, diff * diff)))
 
-    def point(d: ca.MX) -> dict[str, ca.MX]:
+    def point(d: Any) -> dict[str, Any]:
         xi = w + ca.mtimes(E, d)
         diff = ca.repmat(xi, 1, n) - XT
-        c = alpha * kernel(xi)
+        k = kernel(xi)
+        c = alpha * k
         mu = mean + ca.sum2(c)
         jac = -inv_ls2 * ca.mtimes(c, diff.T)
         r = mu + d
         cost = ca.sumsqr(r)
         f = cost + rho * ca.sumsqr(ca.mtimes(E.T, xi))
         f = ca.if_else(ca.fabs(f) < np.inf, f, np.inf)
-        return {"d": d, "r": r, "jr": ca.mtimes(jac, E) + eye, "cost": cost, "f": f}
+        return {"d": d, "r": r, "jr": ca.mtimes(jac, E) + eye, "cost": cost, "f": f, "k": k}
 
     cur = point(ca.fmin(ca.fmax(ca.mtimes(E.T, st), lo), hi))
-    damping = ca.MX(settings.damping)
-    done = ca.MX(0)
+    damping = zero + settings.damping
+    done = zero
     for _ in range(settings.max_iterations):
         g = ca.mtimes(cur["jr"].T, cur["r"]) + rho * (wm + cur["d"])
         outward = ca.logic_or(
@@ -675,11 +841,11 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     at_zero = point(ca.DM.zeros(n_out))
     use_zero = ca.logic_and(ca.logic_not(accepted), at_zero["f"] <= cur["f"])
     dstar = ca.if_else(use_zero, ca.DM.zeros(n_out), cur["d"])
-    k = kernel(w + ca.mtimes(E, dstar))
-    sigma = ca.MX(0)
+    k = ca.if_else(use_zero, at_zero["k"], cur["k"])  # the kernel vectors at W_des + dW*
+    sigma = zero
     for j in range(n_out):
         v = ca.mtimes(inverses[j], k[j, :].T)
-        var = float(model.signal_variance[j] + model.noise_variance[j]) - ca.sumsqr(v)
+        var = data["prior"][j] - ca.sumsqr(v)
         sigma = ca.fmax(sigma, ca.sqrt(ca.fmax(var, 0.0)))
     z = kappa * (sigma - sigma_th)
     beta = ca.if_else(z >= 0, 1.0 / (1.0 + ca.exp(-z)), ca.exp(z) / (1.0 + ca.exp(z)))
@@ -687,10 +853,4 @@ def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.F
     delta_w = ca.mtimes(E, ca.fmin(ca.fmax(filtered, lo), hi))
     good = ca.logic_and(valid, _finite_mx(delta_w))
     delta_w = ca.if_else(good, delta_w, ca.DM.zeros(_N))
-    return ca.Function(
-        "gp_compensation",
-        [w_in, st_in, p],
-        [w_in + delta_w, delta_w],
-        ["wrench_des", "state", "params"],
-        ["wrench_cmd", "state_next"],
-    )
+    return w_in + delta_w, delta_w

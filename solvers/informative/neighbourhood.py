@@ -1,0 +1,147 @@
+"""The estimated task neighbourhood (6.13) and the Monte Carlo informative cost (6.14).
+
+The informative cost (6.10) integrates the posterior variance over the neighbourhood
+``Z_Delta`` (6.9) of the inputs of perfect task tracking. Those inputs are unknown, so the
+neighbourhood is estimated from ``M`` simulated task runs with residuals sampled from the
+model (6.12): every input ``z`` within ``epsilon`` of a simulated task input (6.13). For the
+Omav the GP input is the wrench command (Part B2 section 4: the residual does not depend on
+the state), so ``z = W_cmd`` in R^6.
+
+**Norm.** Forces [N] and torques [N m] are not comparable, so the distance is the weighted
+norm the thesis allows (footnote to (6.9)), ``||(z - z') / scale||``; :func:`kernel_scale`
+gives the geometric mean over the outputs of the GP's lengthscales per input, so one unit
+of distance is about one lengthscale, the distance over which data informs the model.
+**Epsilon.** "heuristically tuned by simulation computing the average distance between the
+commanded wrench and the achieved wrench" (section 5.1): :func:`epsilon_from_runs`.
+
+**Monte Carlo points (6.14).** The thesis samples the state and input spaces uniformly and
+keeps the points within epsilon. A six-dimensional box around a thin tube would reject almost
+every point, so :meth:`TaskNeighbourhood.sample` samples the same uniform distribution on the
+union of balls directly: a centre uniformly among the simulated inputs, a point uniformly in
+its ball, and the self-normalised importance weight ``1 / m(z)``, ``m(z)`` the number of balls
+containing ``z`` (found with SciPy's k-d tree). The weighted average is the average over the
+union with uniform density, ``(1/V) integral sigma^2``, i.e. (6.14) up to the constant ``V``
+that the thesis notes can be omitted.
+
+Examples
+--------
+>>> import numpy as np
+>>> line = np.c_[np.linspace(0, 1, 50), np.zeros((50, 5))]
+>>> hood = TaskNeighbourhood(line, scale=np.ones(6), epsilon=0.1)
+>>> bool(hood.contains(line).all()), bool(hood.contains(np.full((1, 6), 0.5)).any())
+(True, False)
+>>> points, weights = hood.sample(200, seed=0)
+>>> bool(hood.contains(points).all()), round(float(weights.sum()), 12)
+(True, 1.0)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.spatial
+from numpy.typing import ArrayLike
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel
+from omnispin.symbolic.gp_sample import N_INPUTS
+
+__all__ = ["TaskNeighbourhood", "epsilon_from_runs", "informative_cost", "kernel_scale"]
+
+
+def kernel_scale(model: GPModel) -> np.ndarray:
+    """Per-input divisors of the neighbourhood's norm: the geometric mean of the lengthscales."""
+    return np.exp(np.mean(np.log(np.asarray(model.lengthscale)), axis=0))
+
+
+def epsilon_from_runs(
+    wrench_cmd: Sequence[np.ndarray], wrench_achieved: Sequence[np.ndarray], scale: ArrayLike
+) -> float:
+    """The mean weighted distance between commanded and achieved wrench over simulated runs."""
+    scale = np.asarray(scale, dtype=float)
+    distances = [
+        np.linalg.norm((np.asarray(c) - np.asarray(a)) / scale, axis=1)
+        for c, a in zip(wrench_cmd, wrench_achieved, strict=True)
+    ]
+    return float(np.mean(np.concatenate(distances)))
+
+
+class TaskNeighbourhood:
+    """The inputs within ``epsilon`` of simulated task inputs, in a weighted norm (6.13).
+
+    Parameters
+    ----------
+    centres
+        ``(n, 6)`` simulated task inputs ``W_cmd`` of the ``M`` runs (rows of all runs).
+    scale
+        ``(6,)`` positive divisors of the norm (:func:`kernel_scale`).
+    epsilon
+        The radius, in units of ``scale``.
+    """
+
+    def __init__(self, centres: ArrayLike, scale: ArrayLike, epsilon: float) -> None:
+        centres = np.atleast_2d(np.asarray(centres, dtype=float))
+        if centres.ndim != 2 or centres.shape[1] != N_INPUTS or centres.shape[0] < 1:
+            raise ParameterError("centres", f"must have shape (n, 6), n >= 1 (got {centres.shape})")
+        if not np.all(np.isfinite(centres)):
+            raise ParameterError("centres", "must be finite")
+        scale = np.asarray(scale, dtype=float)
+        if scale.shape != (N_INPUTS,) or not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ParameterError("scale", "must be 6 finite numbers > 0")
+        if not (np.isfinite(epsilon) and epsilon > 0):
+            raise ParameterError("epsilon", f"must be finite and > 0 (got {epsilon})")
+        self.centres = centres
+        self.scale = scale
+        self.epsilon = float(epsilon)
+        self._tree = scipy.spatial.cKDTree(centres / scale)
+
+    def contains(self, z: ArrayLike) -> np.ndarray:
+        """Whether each row of ``z`` is within ``epsilon`` of a centre, ``(n,)`` bool."""
+        z = np.atleast_2d(np.asarray(z, dtype=float)) / self.scale
+        distance, _ = self._tree.query(z, k=1)
+        return distance <= self.epsilon * (1 + 1e-12)
+
+    def multiplicity(self, z: ArrayLike) -> np.ndarray:
+        """The number of centres within ``epsilon`` of each row of ``z``."""
+        z = np.atleast_2d(np.asarray(z, dtype=float)) / self.scale
+        return np.asarray(
+            self._tree.query_ball_point(z, self.epsilon * (1 + 1e-12), return_length=True)
+        )
+
+    def sample(self, n: int, seed: int | None = 0) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` Monte Carlo points of the union of balls and their weights (summing to 1).
+
+        A point is a centre drawn uniformly plus a point drawn uniformly in the ball of
+        radius ``epsilon`` around it; its weight ``1 / m(z)`` undoes the over-representation
+        of regions covered by ``m(z)`` balls, so weighted averages are averages with uniform
+        density over the union.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ParameterError("n", f"must be an integer >= 1 (got {n!r})")
+        rng = np.random.default_rng(seed)
+        centre = self.centres[rng.integers(0, self.centres.shape[0], size=n)] / self.scale
+        direction = rng.standard_normal((n, N_INPUTS))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        radius = self.epsilon * rng.uniform(size=(n, 1)) ** (1.0 / N_INPUTS)
+        points = (centre + radius * direction) * self.scale
+        weights = 1.0 / np.maximum(self.multiplicity(points), 1)
+        return points, weights / weights.sum()
+
+
+def informative_cost(variance: np.ndarray, weights: np.ndarray) -> float:
+    """The Monte Carlo informative cost (6.14) from the posterior variance at the points.
+
+    Parameters
+    ----------
+    variance
+        ``(S, n_out)`` posterior variance of every modelled output at the Monte Carlo points.
+    weights
+        ``(S,)`` their weights (:meth:`TaskNeighbourhood.sample`, summing to 1).
+
+    Returns
+    -------
+    float
+        ``sum_j w_j sum_l sigma_l^2(z_j)``: the variance summed over the outputs, averaged
+        over the neighbourhood (the thesis's ``V / S`` sum with ``V`` omitted).
+    """
+    return float(np.asarray(weights) @ np.sum(np.asarray(variance), axis=1))

@@ -1,0 +1,289 @@
+"""Informative trajectories (Part B2): posterior updates, function samples, DFT, neighbourhood."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from omnispin.solvers.compensation import (
+    CompensatorSettings,
+    GPCompensator,
+    compensation_block,
+    compensation_parameters,
+    compensation_step,
+)
+from omnispin.solvers.informative import (
+    TaskNeighbourhood,
+    VarianceUpdate,
+    condition,
+    draw_function_samples,
+    epsilon_from_runs,
+    informative_cost,
+    latent_covariance,
+    zero_sample_parameters,
+)
+from omnispin.symbolic.deviation import deviation_layout, dft_deviation, dft_deviation_numeric
+from omnispin.symbolic.gp import GPModel
+from omnispin.symbolic.gp_sample import gp_function_sample, sampled_plant, sampled_plant_layout
+from omnispin.symbolic.omav import actuation_map
+from omnispin.symbolic.omav_plant import MISMATCH_STATE
+from omnispin.toolbox.learning.gp_regression import gpy_regression
+from omnispin.toolbox.learning.informative import (
+    DeviationBounds,
+    attitude_figure8,
+    informative_trajectory,
+    sample_deviations,
+    task_theta,
+)
+from omnispin.toolbox.omav import DefaultMismatch, OmavParams
+from omnispin.toolbox.omav.trajectories import trajectory
+from omnispin.toolbox.params import ParameterError
+
+HYPER = dict(
+    output_index=[3, 4, 5],
+    lengthscale=[[1.5, 2.0, 1.0, 0.8, 1.2, 2.5], [1.0] * 6, [2.0, 1.0, 1.5, 1.0, 0.7, 1.0]],
+    signal_variance=[0.5, 1.0, 0.2],
+    noise_variance=[1e-2, 1e-3, 5e-3],
+    mean=[0.1, -0.2, 0.3],
+)
+
+
+@pytest.fixture(scope="module")
+def data() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(30, 6))
+    Z = np.c_[np.sin(X[:, 0]), np.cos(X[:, 1]) - 0.2, 0.3 * X[:, 2] + 0.3]
+    return X, Z
+
+
+@pytest.fixture(scope="module")
+def model(data: tuple[np.ndarray, np.ndarray]) -> GPModel:
+    return GPModel.from_data(*data, **HYPER)
+
+
+def test_condition_equals_full_refactorisation(model, data) -> None:
+    """Conditioning by the block update equals a new factorisation of all the data."""
+    rng = np.random.default_rng(1)
+    X_new, Z_new = rng.normal(size=(9, 6)), rng.normal(size=(9, 3))
+    updated = condition(model, X_new, Z_new)
+    full = GPModel.from_data(np.vstack([data[0], X_new]), np.vstack([data[1], Z_new]), **HYPER)
+    np.testing.assert_allclose(updated.cholesky, full.cholesky, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(updated.alpha, full.alpha, rtol=0, atol=1e-9)
+    test = rng.normal(size=(5, 6))
+    for a, b in zip(updated.predict(test), full.predict(test), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
+
+
+def test_rank_update_variance_equals_refactorisation_and_gpy(model, data) -> None:
+    """The rank-k variance update equals a full refactorisation and GPy's prediction."""
+    rng = np.random.default_rng(2)
+    points, X_new = rng.normal(size=(40, 6)), rng.normal(size=(12, 6))
+    update = VarianceUpdate(model, points)
+    after = update.variance_after(X_new)
+    X_all = np.vstack([data[0], X_new])
+    full = GPModel.from_data(X_all, np.zeros((X_all.shape[0], 3)), **HYPER)
+    np.testing.assert_allclose(after, full.predict(points)[1] - HYPER["noise_variance"],
+                               rtol=0, atol=1e-10)  # fmt: skip
+    for j in range(3):
+        gp = gpy_regression(X_all, np.zeros(X_all.shape[0]),
+                            lengthscale=np.asarray(HYPER["lengthscale"][j]),
+                            signal_variance=HYPER["signal_variance"][j],
+                            noise_variance=HYPER["noise_variance"][j])  # fmt: skip
+        _, variance = gp.predict_noiseless(points)
+        np.testing.assert_allclose(after[:, j], variance.ravel(), rtol=1e-8, atol=1e-10)
+    # adding data never raises the variance; the prior variance is the model's own
+    assert np.all(after <= update.prior_variance + 1e-12)
+    np.testing.assert_allclose(update.prior_variance,
+                               model.predict(points)[1] - HYPER["noise_variance"], atol=1e-12)
+
+
+def test_function_samples_are_consistent_functions(model) -> None:
+    """One sample gives one value per input, in NumPy and in its CasADi Function alike."""
+    samples = draw_function_samples(model, 3, n_features=32, seed=4)
+    xi = np.random.default_rng(3).normal(size=(6, 6))
+    first = samples.evaluate(xi)
+    np.testing.assert_array_equal(first, samples.evaluate(xi))
+    # the same point inside a longer sequence (as a trajectory revisits it) has the same value
+    repeated = samples.evaluate(np.vstack([xi[2:3], xi, xi[2:3]]))
+    np.testing.assert_array_equal(repeated[:, 0], repeated[:, -1])
+    np.testing.assert_allclose(repeated[:, 0], first[:, 2], rtol=0, atol=1e-14)
+    f = gp_function_sample(40, 32, 3)  # padded to 40 points
+    for g in range(3):
+        params = samples.parameters(g, capacity=40)
+        values = np.array([np.asarray(f(x, params)).ravel() for x in xi])
+        np.testing.assert_allclose(values, first[g], rtol=0, atol=1e-12)
+    assert not np.allclose(first[0], first[1])  # different samples differ
+
+
+def test_function_samples_have_the_posterior_mean_and_covariance(model) -> None:
+    """Sample mean and covariance match (5.12)-(5.13) within Monte Carlo tolerance.
+
+    Every sample draws its own random features, so the prior part's covariance is the SE
+    kernel in expectation and the pathwise update makes the samples' mean and covariance
+    the posterior's exactly in expectation; the tolerance is five Monte Carlo standard
+    errors of a Gaussian (mean: ``sqrt(C_ii / G)``; covariance: ``sqrt((C_ii C_jj +
+    C_ij^2) / G)``), with G = 3000 samples.
+    """
+    G = 3000
+    samples = draw_function_samples(model, G, n_features=128, seed=11)
+    rng = np.random.default_rng(5)
+    points = np.vstack([model.X[:2] + 0.3 * rng.normal(size=(2, 6)), rng.normal(size=(2, 6))])
+    values = samples.evaluate(points)
+    mean = model.predict(points)[0]
+    for j in range(3):
+        cov = latent_covariance(model, j, points, points)
+        d = np.sqrt(np.diag(cov))
+        assert np.all(np.abs(values[:, :, j].mean(axis=0) - mean[:, j]) <= 5 * d / np.sqrt(G))
+        tolerance = 5 * np.sqrt((np.outer(d**2, d**2) + cov**2) / G)
+        assert np.all(np.abs(np.cov(values[:, :, j].T) - cov) <= tolerance)
+
+
+def test_sampled_plant_adds_the_sample_to_the_nominal_wrench(model) -> None:
+    """Model mode: W = h(u) + g'(h(u)) on the torques; true mode: the mismatch plant alone."""
+    omav = OmavParams.reference()
+    samples = draw_function_samples(model, 1, n_features=16, seed=0)
+    plant = sampled_plant(model.n_points, 16, (3, 4, 5))
+    layout = sampled_plant_layout(model.n_points, 16, 3)
+    draw = DefaultMismatch(omav, seed=2).casadi_block()
+    u = np.r_[np.full(12, 3.4), np.linspace(-0.2, 0.2, 6)]
+    state = np.zeros(MISMATCH_STATE.size)
+    model_params = layout.pack(mismatch=draw.params, true_plant=0.0, sample=samples.parameters(0))
+    wrench, _ = plant(u, np.zeros(13), 1e-3, state, model_params)
+    nominal = np.asarray(actuation_map()(u, omav.vector())).ravel()
+    expected = nominal.copy()
+    expected[3:] += samples.evaluate(nominal[None])[0, 0]
+    np.testing.assert_allclose(np.asarray(wrench).ravel(), expected, rtol=0, atol=1e-12)
+    true_params = layout.pack(mismatch=draw.params, true_plant=1.0,
+                              sample=zero_sample_parameters(model.n_points, 16, 3))  # fmt: skip
+    wrench, _ = plant(u, np.zeros(13), 1e-3, state, true_params)
+    reference, _ = draw.function(u, np.zeros(13), 1e-3, state, draw.params)
+    np.testing.assert_allclose(np.asarray(wrench), np.asarray(reference), rtol=0, atol=1e-12)
+
+
+def test_dft_parametrisation_reproduces_a_known_signal() -> None:
+    """Coefficients read off NumPy's FFT of a two-tone signal re-synthesise it (6.16)."""
+    period, n = 10.0, 1000
+    t = np.arange(n) * period / n
+    tones = {0: [(0.4, 0.8), (1.3, -0.5)], 1: [(0.7, 1.1), (1.9, 0.3)],
+             2: [(0.2, -0.6), (1.0, 0.9)]}  # fmt: skip
+    signal = np.stack([sum(a * np.cos(2 * np.pi * f * t) for f, a in tones[i])
+                       for i in range(3)], axis=1)  # fmt: skip
+    layout = deviation_layout(2)
+    theta = np.empty(layout.size)
+    spectrum = np.fft.rfft(signal, axis=0)
+    freqs = np.fft.rfftfreq(n, period / n)
+    for i in range(3):
+        bins = np.sort(np.argsort(-np.abs(spectrum[:, i]))[:2])
+        for k, b in enumerate(bins):
+            theta[layout["frequency"]][i * 2 + k] = freqs[b]
+            # the real part of (6.16) with the thesis's 1/P: c = P * 2 Re(X_b) / n
+            theta[i * 2 + k + layout["frequency"].stop] = 2 * 2 * spectrum[b, i].real / n
+    _, _, acceleration = dft_deviation_numeric(t, theta, 2)
+    np.testing.assert_allclose(acceleration, signal, rtol=0, atol=1e-9)
+    # the CasADi form and its derivatives agree with the closed forms
+    ts, th = ca.SX.sym("t"), ca.SX.sym("theta", layout.size)
+    angle, rate, acc = dft_deviation(ts, th, 2)
+    f = ca.Function("f", [ts, th], [angle, ca.jacobian(angle, ts), ca.jacobian(rate, ts), acc])
+    a_num, r_num, e_num = dft_deviation_numeric([3.3], theta, 2)
+    values = [np.asarray(v).ravel() for v in f(3.3, theta)]
+    np.testing.assert_allclose(values[0], a_num[0], atol=1e-12)
+    np.testing.assert_allclose(values[1], r_num[0], atol=1e-12)
+    np.testing.assert_allclose(values[2], e_num[0], atol=1e-12)
+    np.testing.assert_allclose(values[3], e_num[0], atol=1e-12)
+
+
+def test_informative_trajectory_deviates_from_rest_at_the_acceleration_level() -> None:
+    """The family starts on the task; a small deviation shows as delta_alpha in omega_dot."""
+    task = trajectory("attitude8")
+    family = informative_trajectory(task)
+    np.testing.assert_allclose(family.with_theta(task_theta()).sample(4.2).rotation,
+                               task.sample(4.2).rotation, atol=1e-14)  # fmt: skip
+    theta = sample_deviations(1, seed=3)[0] * np.r_[np.ones(6), np.full(6, 1e-3)]
+    deviated = family.with_theta(theta)
+    start, base = deviated.sample(0.0), task.sample(0.0)
+    np.testing.assert_allclose(start.rotation, base.rotation, atol=1e-14)
+    np.testing.assert_allclose(start.omega, base.omega, atol=1e-14)
+    # about a task at rest (the pitching trajectory's first second) the deviation's angular
+    # acceleration is delta_alpha to first order (here 1e-3 of the bounds: 1e-6 relative)
+    pitch = trajectory("pitch")
+    at_rest = informative_trajectory(pitch).with_theta(theta)
+    for t in (0.3, 0.8):
+        _, _, alpha = dft_deviation_numeric([t], theta, 2)
+        difference = at_rest.sample(t).omega_dot - pitch.sample(t).omega_dot
+        np.testing.assert_allclose(difference, alpha[0], rtol=0, atol=1e-3 * np.abs(alpha).max())
+    wide = informative_trajectory(attitude_figure8()).with_theta(task_theta(), [np.deg2rad(43)])
+    np.testing.assert_allclose(wide.sample(2.0).omega_dot,
+                               trajectory("attitude8-wide").sample(2.0).omega_dot, atol=1e-13)
+    with pytest.raises(ParameterError, match="theta"):
+        family.with_theta(np.zeros(12))  # zero frequencies
+
+
+def test_sampled_deviations_respect_their_bounds() -> None:
+    bounds = DeviationBounds()
+    theta = sample_deviations(500, bounds, seed=0)
+    layout = deviation_layout(2)
+    f, c = theta[:, layout["frequency"]], theta[:, layout["magnitude"]]
+    assert f.min() >= bounds.frequency_min_hz and f.max() <= bounds.frequency_max_hz
+    assert np.all(np.abs(c) <= bounds.acceleration_max)
+    _, _, acc = dft_deviation_numeric(np.linspace(0, 10, 200), theta[0], 2)
+    assert np.abs(acc).max() <= bounds.acceleration_max
+    angle, _, _ = dft_deviation_numeric(np.linspace(0, 10, 2001), theta[0], 2)
+    assert np.abs(angle).max() <= 2 * bounds.angle_max_rad + 1e-12
+    with pytest.raises(ParameterError, match="frequency_min_hz"):
+        DeviationBounds(frequency_min_hz=3.0)
+
+
+def test_neighbourhood_contains_the_task_points_and_samples_uniformly() -> None:
+    """(6.13): every simulated task point is inside; the weighted points are uniform on it."""
+    rng = np.random.default_rng(0)
+    s = np.linspace(0, 2 * np.pi, 400)
+    runs = [np.c_[np.cos(s), np.sin(2 * s), 0.1 * s, np.zeros((400, 3))] + 0.01 * rng.normal(
+        size=(400, 6)) for _ in range(3)]  # fmt: skip
+    achieved = [r + 0.05 for r in runs]
+    scale = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+    epsilon = epsilon_from_runs(runs, achieved, scale)
+    np.testing.assert_allclose(epsilon, np.linalg.norm(0.05 / scale))
+    hood = TaskNeighbourhood(np.vstack(runs), scale, epsilon)
+    assert hood.contains(np.vstack(runs)).all()
+    assert not hood.contains(np.full((1, 6), 3.0)).any()
+    points, weights = hood.sample(4000, seed=1)
+    assert hood.contains(points).all()
+    assert abs(weights.sum() - 1) < 1e-12
+    # uniformity against rejection sampling from the bounding box (the thesis's procedure)
+    low = np.vstack(runs).min(axis=0) - epsilon * scale
+    high = np.vstack(runs).max(axis=0) + epsilon * scale
+    box = rng.uniform(low, high, size=(400_000, 6))
+    inside = box[hood.contains(box)]
+    assert inside.shape[0] > 500
+    for axis, cut in ((0, 0.0), (2, 0.3)):
+        share_box = np.mean(inside[:, axis] > cut)
+        share_weighted = weights @ (points[:, axis] > cut)
+        assert abs(share_box - share_weighted) < 0.05
+
+
+def test_informative_cost_is_the_weighted_mean_of_the_summed_variance() -> None:
+    variance = np.array([[1.0, 2.0], [3.0, 0.0]])
+    assert informative_cost(variance, np.array([0.25, 0.75])) == 0.25 * 3 + 0.75 * 3
+
+
+def test_compensation_block_with_the_model_in_its_parameters(model) -> None:
+    """The SX block of a padded model equals compensation_step along a command sequence."""
+    settings = CompensatorSettings(variance="exact", max_iterations=3)
+    compensator = GPCompensator(model, settings)
+    block = compensator.casadi_block(capacity=41)
+    assert block.function is compensation_block(41, (3, 4, 5), settings)
+    np.testing.assert_array_equal(block.params, compensation_parameters(model, settings, 41))
+    state, reference = np.zeros(6), np.zeros(6)
+    rng = np.random.default_rng(9)
+    for k in range(30):
+        wrench = np.r_[0.5 * rng.normal(size=3), 0.3 * np.sin(0.2 * k) + 0.2 * rng.normal(size=3)]
+        out = block.function(wrench, np.zeros(18), 0.0, state, block.params)
+        state = np.asarray(out[1]).ravel()
+        step = compensation_step(model, settings, wrench, reference)
+        reference = step.delta_w
+        np.testing.assert_allclose(state, reference, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(out[0]).ravel(), wrench + reference, atol=1e-12)
+    with pytest.raises(ParameterError, match="capacity"):
+        compensation_parameters(model, settings, capacity=10)
+    with pytest.raises(ParameterError, match="variance"):
+        GPCompensator(model).casadi_block()  # the default settings use the local variance

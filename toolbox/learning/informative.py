@@ -1,0 +1,702 @@
+"""Active model learning with informative trajectories (thesis Part B2, (6.1)-(6.19)).
+
+A user with a freshly learned residual model asks which trajectory to fly next so that one
+more flight improves the controller the most. The answer of Part B2:
+
+1. **Candidates** (6.15)-(6.16): deviations of the task trajectory, a DFT of ``P``
+   frequencies per body axis on the angular-acceleration level below 2 Hz
+   (:func:`informative_trajectory`, :func:`sample_deviations`).
+2. **Neighbourhood** (6.12)-(6.13): ``M`` simulated task runs with residuals ``g'`` sampled
+   from the GP posterior give the inputs the task visits, and an epsilon-neighbourhood of them.
+3. **Score** (6.11), (6.14): every candidate is simulated (with a sampled residual), its data
+   subsampled as a real flight's would be, the posterior variance updated by a rank-k
+   update of the Cholesky factor at the neighbourhood's Monte Carlo points, and the variance
+   averaged: the informative cost. The minimum is the informative trajectory (6.17).
+4. **Outer loop**: the chosen trajectory flies on the true plant, its data (k-medoids
+   subsample) are added, the hyperparameters re-optimised, and the search repeats
+   (:class:`ActiveLearner`).
+
+The controller of Assumption 1 / (6.19) is the geometric controller (feedback linearisation
+with PID action) with the learned residual compensated by the GP compensation (5.18)-(5.20)
+(:class:`omnispin.solvers.compensation.GPCompensator`). Every multi-flight step flies in one
+call of the compiled batched simulator (:class:`InformativeLoop`): the compensator carries
+its GP model and the plant its residual sample in their parameters, so the candidates, the
+task runs, the true flights and the evaluations of different models all share one compiled
+kernel per task trajectory.
+
+Examples
+--------
+>>> import numpy as np
+>>> from omnispin.toolbox.omav.trajectories import trajectory
+>>> task = trajectory("attitude8")
+>>> family = informative_trajectory(task)
+>>> theta = sample_deviations(1, seed=0)[0]
+>>> deviated = family.with_theta(theta)
+>>> bool(np.allclose(family.with_theta(task_theta()).sample(3.0).rotation,
+...                  task.sample(3.0).rotation))
+True
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from omnispin.solvers.compensation import (
+    CompensatorSettings,
+    compensation_block,
+    compensation_parameter_layout,
+    compensation_parameters,
+)
+from omnispin.solvers.informative import (
+    TaskNeighbourhood,
+    VarianceUpdate,
+    draw_function_samples,
+    epsilon_from_runs,
+    informative_cost,
+    kernel_scale,
+    zero_sample_parameters,
+)
+from omnispin.symbolic.deviation import deviation_layout, dft_deviation
+from omnispin.symbolic.gp import TORQUE_OUTPUTS, GPModel
+from omnispin.symbolic.gp_sample import sampled_plant, sampled_plant_layout
+from omnispin.symbolic.omav import WRENCH
+from omnispin.symbolic.omav_plant import MISMATCH_STATE
+from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp
+from omnispin.toolbox.learning.gp_regression import fit_mismatch_gp
+from omnispin.toolbox.learning.subsampling import subsample_kmedoids
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop
+from omnispin.toolbox.omav.measured_wrench import measured_wrench
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import DefaultMismatch
+from omnispin.toolbox.omav.simulation import SimulationConfig
+from omnispin.toolbox.omav.trajectories import (
+    ATTITUDE8_PERIOD_S,
+    Trajectory,
+    _build_rotation,
+)
+from omnispin.toolbox.params import ParameterError
+from threadpoolctl import threadpool_limits
+
+__all__ = [
+    "ActiveLearner",
+    "DeviationBounds",
+    "Flight",
+    "InformativeLoop",
+    "InformativeSettings",
+    "InformativeTrajectory",
+    "SearchResult",
+    "angular_acceleration_error",
+    "attitude_figure8",
+    "flight_data",
+    "informative_trajectory",
+    "sample_deviations",
+    "search_informative",
+    "task_theta",
+]
+
+
+# -- informative trajectories (6.15)-(6.16) ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InformativeTrajectory:
+    """A task trajectory and its family of deviated trajectories ``(t, theta)`` (6.15).
+
+    Attributes
+    ----------
+    task
+        The task trajectory ``x_t^r`` (with its own coefficients ``task.theta``, if any).
+    trajectory
+        The deviated reference as a :class:`Trajectory` of ``(t, theta)`` with ``theta =
+        (task coefficients, deviation coefficients)``; with the deviation's magnitudes zero
+        it is the task itself.
+    n_frequencies
+        ``P`` of (6.16).
+    """
+
+    task: Trajectory
+    trajectory: Trajectory
+    n_frequencies: int
+
+    def with_theta(self, theta: ArrayLike, task: ArrayLike | None = None) -> Trajectory:
+        """The informative trajectory of the deviation ``theta`` (:func:`deviation_layout`).
+
+        ``task`` replaces the task's own coefficients (e.g. the figure-8's amplitude of
+        :func:`attitude_figure8`); by default they are ``self.task.theta``.
+        """
+        layout = deviation_layout(self.n_frequencies)
+        theta = np.asarray(theta, dtype=float).ravel()
+        if theta.shape != (layout.size,) or not np.all(np.isfinite(theta)):
+            raise ParameterError("theta", f"must be {layout.size} finite coefficients")
+        if np.any(layout.split(theta)["frequency"] <= 0):
+            raise ParameterError("theta", "frequencies must be > 0")
+        base = self.task.theta if task is None else np.asarray(task, dtype=float).ravel()
+        if base.shape != self.task.theta.shape:
+            raise ParameterError("task", f"must have {self.task.theta.size} coefficients")
+        return replace(self.trajectory, theta=np.concatenate([base, theta]),
+                       name=self.trajectory.name)  # fmt: skip
+
+
+def informative_trajectory(task: Trajectory, n_frequencies: int = 2) -> InformativeTrajectory:
+    """The family ``x_i^r = x_t^r + delta_x(theta)`` of (6.15) around ``task``.
+
+    The attitude becomes ``R_D(t) exp([delta_eta(t) x])``, with the DFT deviation
+    ``delta_eta`` of :func:`omnispin.symbolic.deviation.dft_deviation` about the reference
+    frame's axes (zero angle and rate at ``t = 0``, angular-acceleration deviation
+    ``delta_alpha`` to first order); the position is the task's. Velocities, rates and
+    accelerations follow by algorithmic differentiation. A task of ``(t, theta)`` keeps its
+    coefficients as the first entries of the family's ``theta``.
+    """
+    t = ca.SX.sym("t")
+    n_task = task.theta.size if task.function.n_in() == 2 else 0
+    theta = ca.SX.sym("theta", n_task + deviation_layout(n_frequencies).size)
+    outputs = task.function(t, theta[:n_task]) if n_task else task.function(t)
+    p, rot = outputs[0], outputs[3]
+    angle, _, _ = dft_deviation(t, theta[n_task:], n_frequencies)
+    rot_i = ca.mtimes(ca.reshape(rot, 3, 3), rotation_exp(angle))
+    name = f"{task.name}-informative"
+    function = _build_rotation(name.replace("-", "_"), t, p, rot_i, theta)
+    default = np.concatenate([task.theta if n_task else np.zeros(0), task_theta(n_frequencies)])
+    family = Trajectory(name, task.duration_s, function, default)
+    return InformativeTrajectory(task, family, int(n_frequencies))
+
+
+def attitude_figure8(amplitude_deg: float = 26.0) -> Trajectory:
+    """The attitude figure-8 of Part B2 section 5 with its amplitude as a coefficient.
+
+    Roll ``A sin(w t)``, pitch ``A sin(2 w t)``, constant position, the period of
+    ``trajectory("attitude8")``: ``theta = (A [rad],)``, so the 26-degree task and the
+    43-degree modification of section 5.3 (``attitude8`` and ``attitude8-wide``) are one
+    Function and fly in one compiled kernel.
+    """
+    t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 1)
+    w = 2.0 * np.pi / ATTITUDE8_PERIOD_S
+    rot = euler_ypr_matrix(theta[0] * ca.sin(w * t), theta[0] * ca.sin(2 * w * t), 0.0).T
+    function = _build_rotation("attitude_figure8", t, ca.SX.zeros(3) + 0.0 * t, rot, theta)
+    return Trajectory("attitude-figure8", ATTITUDE8_PERIOD_S, function,
+                      np.array([np.deg2rad(amplitude_deg)]))  # fmt: skip
+
+
+def task_theta(n_frequencies: int = 2) -> np.ndarray:
+    """Coefficients of no deviation (zero magnitudes; the frequencies are 1 Hz)."""
+    layout = deviation_layout(n_frequencies)
+    theta = np.zeros(layout.size)
+    theta[layout["frequency"]] = 1.0
+    return theta
+
+
+@dataclass(frozen=True)
+class DeviationBounds:
+    """The sampling set ``O_x`` of the DFT coefficients (6.16).
+
+    The thesis gives "below 2 Hz" and ``P = 2`` with frequencies and magnitudes sampled; the
+    rest is chosen here. Frequencies are uniform in ``[frequency_min_hz, frequency_max_hz]``;
+    magnitudes uniform in ``[-c_max, c_max]`` with ``c_max = min(acceleration_max, P
+    angle_max (2 pi f)^2 / 2)``, so each term's angular-acceleration deviation stays below
+    ``acceleration_max / P`` and its angle deviation below ``angle_max_rad``.
+
+    Attributes
+    ----------
+    frequency_min_hz
+        0.2 Hz: two periods within the 10 s figure-8 (a slower term is a near-constant tilt).
+    frequency_max_hz
+        2 Hz (the thesis).
+    acceleration_max
+        2 rad/s^2, of the order of the excitation of the training flights
+        (:func:`omnispin.toolbox.omav.trajectories.excited`, up to 1.9 rad/s^2).
+    angle_max_rad
+        0.15 rad (8.6 deg) per term, a third of the task's 26 degrees.
+    """
+
+    frequency_min_hz: float = 0.2
+    frequency_max_hz: float = 2.0
+    acceleration_max: float = 2.0
+    angle_max_rad: float = 0.15
+
+    def __post_init__(self) -> None:
+        if not 0 < self.frequency_min_hz < self.frequency_max_hz:
+            raise ParameterError("frequency_min_hz", "must be > 0 and < frequency_max_hz")
+        for name in ("acceleration_max", "angle_max_rad"):
+            if not getattr(self, name) > 0:
+                raise ParameterError(name, "must be > 0")
+
+
+def sample_deviations(
+    n: int,
+    bounds: DeviationBounds | None = None,
+    *,
+    n_frequencies: int = 2,
+    seed: int | np.random.Generator | None = 0,
+) -> np.ndarray:
+    """``n`` coefficient vectors ``theta`` drawn uniformly from ``bounds`` (step 1 of (6.17))."""
+    bounds = bounds or DeviationBounds()
+    rng = np.random.default_rng(seed)
+    layout = deviation_layout(n_frequencies)
+    size = layout.width("frequency")
+    f = rng.uniform(bounds.frequency_min_hz, bounds.frequency_max_hz, size=(n, size))
+    c_max = np.minimum(
+        bounds.acceleration_max,
+        n_frequencies * bounds.angle_max_rad * (2 * np.pi * f) ** 2 / 2,
+    )
+    c = rng.uniform(-1.0, 1.0, size=(n, size)) * c_max
+    out = np.empty((n, layout.size))
+    out[:, layout["frequency"]] = f
+    out[:, layout["magnitude"]] = c
+    return out
+
+
+# -- the compiled loop of a task family --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One flight of an :class:`InformativeLoop` batch.
+
+    Attributes
+    ----------
+    theta
+        Trajectory coefficients (:func:`task_theta` for the task).
+    compensator
+        Parameters of the compensator block (:meth:`InformativeLoop.compensator`).
+    plant
+        Parameters of the plant block (:meth:`InformativeLoop.true_plant`,
+        :meth:`InformativeLoop.model_plant`).
+    seed
+        Sensor-noise seed.
+    """
+
+    theta: np.ndarray
+    compensator: np.ndarray
+    plant: np.ndarray
+    seed: int = 0
+    task: np.ndarray | None = None  #: the task's own coefficients (default: the family's)
+
+
+class InformativeLoop:
+    """The Omav loop of one task family, compiled once for every flight of the method.
+
+    The compensator block is :func:`omnispin.solvers.compensation.compensation_block` (the
+    GP compensation (5.18)-(5.20) of :class:`~omnispin.solvers.compensation.GPCompensator`,
+    with the model in its parameters, up to ``capacity`` points); the plant block is
+    :func:`omnispin.symbolic.gp_sample.sampled_plant` (the default mismatch draw for true
+    flights, or the nominal actuation plus a posterior function sample for simulations).
+    The other blocks are the defaults (geometric controller, pseudo-inverse allocation,
+    motion-capture/IMU estimator).
+
+    Parameters
+    ----------
+    params
+        The vehicle.
+    task
+        The task trajectory (of time alone).
+    capacity
+        Largest number of GP training points of any model flown.
+    n_features
+        Random features ``D`` of the residual samples.
+    settings
+        Compensator settings (the exact variance is used: the block computes it).
+    config
+        Simulation settings.
+    n_frequencies
+        ``P`` of (6.16).
+    """
+
+    def __init__(
+        self,
+        params: OmavParams,
+        task: Trajectory,
+        *,
+        capacity: int,
+        n_features: int = 256,
+        settings: CompensatorSettings | None = None,
+        config: SimulationConfig | None = None,
+        n_frequencies: int = 2,
+    ) -> None:
+        self.params = params
+        self.family = informative_trajectory(task, n_frequencies)
+        self.capacity = int(capacity)
+        self.n_features = int(n_features)
+        self.output_index = TORQUE_OUTPUTS
+        base = settings or CompensatorSettings()
+        self.settings = base.replace(variance="exact")
+        self.config = config or SimulationConfig()
+        n_out = len(self.output_index)
+        self._compensation = compensation_block(self.capacity, self.output_index, self.settings)
+        self._plant = sampled_plant(self.capacity, self.n_features, self.output_index)
+        self._plant_layout = sampled_plant_layout(self.capacity, self.n_features, n_out)
+        self._null_sample = zero_sample_parameters(self.capacity, self.n_features, n_out)
+        comp = CasadiBlock(self._compensation, np.zeros(6), self.compensator(None))
+        plant = CasadiBlock(self._plant, np.zeros(MISMATCH_STATE.size),
+                            self.true_plant(DefaultMismatch(params, seed=0)))  # fmt: skip
+        self._template = CompiledLoop(
+            params, self.family.trajectory, plant=plant, compensator=comp, config=self.config
+        )
+
+    def compile(self) -> None:
+        """Compile the kernel now (otherwise on the first :meth:`fly`)."""
+        self._template.compile()
+
+    def compensator(self, model: GPModel | None) -> np.ndarray:
+        """Compensator parameters of ``model``; ``None``: no compensation (no learning)."""
+        if model is not None:
+            if tuple(int(i) for i in model.output_index) != self.output_index:
+                raise ParameterError("model", "must model the three torques")
+            return compensation_parameters(model, self.settings, self.capacity)
+        n_out = len(self.output_index)
+        layout = compensation_parameter_layout(self.capacity, n_out)
+        p = np.zeros(layout.size)
+        s = self.settings
+        p[layout["filter"]] = [s.filter_gain, s.sigmoid_slope, s.sigma_threshold]
+        p[layout["inv_lengthscale2"]] = 1.0
+        p[layout["signal_variance"]] = 1.0
+        p[layout["prior_variance"]] = 1.0
+        return p  # a zero mean: dW = 0, the nominal controller
+
+    def true_plant(self, draw: DefaultMismatch) -> np.ndarray:
+        """Plant parameters of the true vehicle: the mismatch draw, no sampled residual."""
+        return self._plant_layout.pack(
+            mismatch=draw.casadi_block().params, true_plant=1.0, sample=self._null_sample
+        )
+
+    def model_plant(self, samples: Any, index: int) -> np.ndarray:
+        """Plant parameters of the model ``h + g'`` with function sample ``index`` (6.11)."""
+        draw = DefaultMismatch(self.params, seed=0)
+        return self._plant_layout.pack(
+            mismatch=draw.casadi_block().params, true_plant=0.0,
+            sample=samples.parameters(index, self.capacity),
+        )  # fmt: skip
+
+    def fly(self, flights: Sequence[Flight], *, duration_s: float | None = None) -> BatchLog:
+        """Fly ``flights`` in one call of the compiled kernel."""
+        if not flights:
+            raise ParameterError("flights", "must hold at least one flight")
+        loop = copy.copy(self._template)
+        template = self._template.blocks[0]
+        loop.n_flights = len(flights)
+        loop.trajectories = [self.family.with_theta(f.theta, f.task) for f in flights]
+        loop.vehicles = [self.params] * len(flights)
+        loop.blocks = [
+            {**template, "compensator": template["compensator"].with_params(f.compensator),
+             "plant": template["plant"].with_params(f.plant)}
+            for f in flights
+        ]  # fmt: skip
+        return loop.run([int(f.seed) for f in flights], duration_s=duration_s)
+
+
+# -- measurements ------------------------------------------------------------------------------
+
+
+def angular_acceleration_error(log: BatchLog, params: OmavParams) -> np.ndarray:
+    """Mean absolute angular-acceleration tracking error per body axis, ``(B, 3)`` [rad/s^2].
+
+    The controller demands ``omega_dot_des = I^-1 (M_des - omega x I omega)``; the vehicle
+    achieves ``I^-1 (M - omega x I omega)``, so the error is ``I^-1 (M_des - M)`` with ``M``
+    the plant's torque over each control period (Part B2 footnote 4: the angular-acceleration
+    error is the error between commanded and actual torque). A diverged flight's samples
+    after its divergence are left out (its row is ``inf`` if nothing remains).
+    """
+    torque_error = log.wrench_des[..., WRENCH["M"]] - log.wrench_true[..., WRENCH["M"]]
+    error = np.abs(torque_error @ np.linalg.inv(params.inertia).T)
+    out = np.full((error.shape[0], 3), np.inf)
+    for i in range(error.shape[0]):
+        good = np.all(np.isfinite(error[i]), axis=1)
+        if log.alive[i] and good.any():
+            out[i] = error[i, good].mean(axis=0)
+    return out
+
+
+def flight_data(log: BatchLog, index: int, params: OmavParams) -> tuple[np.ndarray, np.ndarray]:
+    """Training data of flight ``index``: ``W_cmd`` and the IMU-measured ``W_meas - W_cmd``."""
+    measured = measured_wrench(log.flight(index), params)
+    return measured.wrench_cmd, measured.residual()
+
+
+# -- the sampling-based search (6.17) -----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InformativeSettings:
+    """Settings of the informative search (6.17) (values the thesis leaves out are chosen).
+
+    Attributes
+    ----------
+    n_candidates
+        Candidates per search (the thesis generates 20, section 5.2).
+    samples_per_candidate
+        Residual samples ``g'`` each candidate is simulated with (the same ``G`` samples for
+        every candidate: common random numbers make their costs comparable).
+    task_runs
+        ``M`` simulated task runs of the neighbourhood estimate (6.12)-(6.13).
+    neighbourhood_points
+        ``S`` Monte Carlo points of (6.14).
+    score_points
+        Points subsampled from each simulated candidate flight (k-medoids, as a real flight's
+        data are), the data whose effect the cost measures.
+    n_features
+        Random features ``D`` of the residual samples.
+    epsilon
+        Radius of the neighbourhood in units of the GP's lengthscales; ``None``: the mean
+        distance between commanded and achieved wrench of the simulated task runs (the
+        thesis's heuristic, section 5.1).
+    kmedoids_candidates
+        Samples of a flight entering k-medoids (evenly thinned before; bounds its cost).
+    bounds
+        The sampling set of the DFT coefficients.
+    n_frequencies
+        ``P`` of (6.16).
+    """
+
+    n_candidates: int = 20
+    samples_per_candidate: int = 1
+    task_runs: int = 4
+    neighbourhood_points: int = 1000
+    score_points: int = 50
+    n_features: int = 256
+    epsilon: float | None = None
+    kmedoids_candidates: int = 1000
+    bounds: DeviationBounds = field(default_factory=DeviationBounds)
+    n_frequencies: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("n_candidates", "samples_per_candidate", "task_runs",
+                     "neighbourhood_points", "score_points", "n_features",
+                     "kmedoids_candidates", "n_frequencies"):  # fmt: skip
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ParameterError(name, f"must be an integer >= 1 (got {value!r})")
+        if self.epsilon is not None and not (np.isfinite(self.epsilon) and self.epsilon > 0):
+            raise ParameterError("epsilon", "must be > 0 (or None for the heuristic)")
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """Outcome of one informative search.
+
+    Attributes
+    ----------
+    thetas
+        ``(C, 12)`` candidate coefficients.
+    costs
+        ``(C,)`` informative costs (6.14), averaged over the residual samples; ``inf`` for a
+        candidate whose simulation diverged.
+    best
+        Index of the minimum (the informative trajectory).
+    prior_cost
+        The cost of the prior model (no new data), the same Monte Carlo points.
+    epsilon
+        The neighbourhood radius used (lengthscale units).
+    neighbourhood
+        The estimated neighbourhood (6.13).
+    timing_s
+        Wall-clock seconds per stage: ``simulation`` (the batch of task runs and candidates),
+        ``neighbourhood`` (6.13 and the Monte Carlo points), ``subsampling`` (k-medoids of
+        each candidate), ``posterior_update`` (rank-k updates and the costs).
+    candidate_inputs
+        ``W_cmd`` of every simulated candidate flight, ``(C, G, N, 6)``.
+    """
+
+    thetas: np.ndarray
+    costs: np.ndarray
+    best: int
+    prior_cost: float
+    epsilon: float
+    neighbourhood: TaskNeighbourhood
+    timing_s: dict[str, float]
+    candidate_inputs: np.ndarray
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The informative trajectory's coefficients."""
+        return self.thetas[self.best]
+
+
+def search_informative(
+    loop: InformativeLoop,
+    model: GPModel,
+    *,
+    thetas: np.ndarray | None = None,
+    settings: InformativeSettings | None = None,
+    seed: int = 0,
+) -> SearchResult:
+    """The sampling-based search (6.17) for the most informative trajectory.
+
+    Steps (section 3.3): sample the candidates (unless ``thetas`` are given); simulate the
+    ``M`` task runs and every candidate with residuals ``g'`` sampled from ``model`` and the
+    controller using ``model`` (6.11)-(6.12), all in one batch; estimate the neighbourhood
+    (6.13) and its Monte Carlo points; for each candidate flight subsample its inputs
+    (k-medoids), update the posterior variance at the points (rank-k update of the Cholesky
+    factor, no refactorisation) and evaluate the cost (6.14); pick the minimum.
+
+    Parameters
+    ----------
+    loop
+        The compiled loop of the task family.
+    model
+        The prior model (also the controller's).
+    thetas
+        ``(C, 12)`` candidates; ``None`` draws ``settings.n_candidates`` of them.
+    settings
+        Search settings.
+    seed
+        Seed of the candidates, the residual samples, the sensor noise and the Monte Carlo
+        points.
+    """
+    settings = settings or InformativeSettings()
+    rng = np.random.default_rng(seed)
+    if thetas is None:
+        thetas = sample_deviations(settings.n_candidates, settings.bounds,
+                                   n_frequencies=settings.n_frequencies, seed=rng)  # fmt: skip
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    n_cand, n_g, n_task = thetas.shape[0], settings.samples_per_candidate, settings.task_runs
+    timing = {}
+
+    start = time.perf_counter()
+    samples = draw_function_samples(model, n_task + n_g, n_features=loop.n_features,
+                                    seed=int(rng.integers(2**31)))  # fmt: skip
+    comp = loop.compensator(model)
+    noise = int(rng.integers(2**31))
+    flights = [Flight(task_theta(loop.family.n_frequencies), comp, loop.model_plant(samples, j),
+                      noise + j) for j in range(n_task)]  # fmt: skip
+    for c in range(n_cand):
+        for g in range(n_g):
+            flights.append(Flight(thetas[c], comp, loop.model_plant(samples, n_task + g),
+                                  noise + n_task + c * n_g + g))  # fmt: skip
+    log = loop.fly(flights)
+    timing["simulation"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    scale = kernel_scale(model)
+    task_cmd, task_true = [], []
+    for j in range(n_task):
+        good = np.all(np.isfinite(log.wrench_cmd[j]), axis=1)
+        task_cmd.append(log.wrench_cmd[j, good])
+        task_true.append(log.wrench_true[j, good])
+    epsilon = settings.epsilon or epsilon_from_runs(task_cmd, task_true, scale)
+    hood = TaskNeighbourhood(np.vstack(task_cmd), scale, epsilon)
+    points, weights = hood.sample(settings.neighbourhood_points, seed=int(rng.integers(2**31)))
+    timing["neighbourhood"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    # small matrices: one BLAS thread (a pool's threads idling beside the batch kernel's
+    # OpenMP threads slow these products down by an order of magnitude on a busy machine)
+    limits = threadpool_limits(1)
+    update = VarianceUpdate(model, points)
+    prior_cost = informative_cost(update.prior_variance, weights)
+    subsampling = 0.0
+    costs = np.empty((n_cand, n_g))
+    inputs = np.full((n_cand, n_g) + log.wrench_cmd.shape[1:], np.nan)
+    for c in range(n_cand):
+        for g in range(n_g):
+            i = n_task + c * n_g + g
+            inputs[c, g] = log.wrench_cmd[i]
+            if not log.alive[i]:
+                costs[c, g] = np.inf
+                continue
+            t0 = time.perf_counter()
+            chosen = subsample_kmedoids(log.wrench_cmd[i], settings.score_points,
+                                        max_candidates=settings.kmedoids_candidates, seed=seed)
+            subsampling += time.perf_counter() - t0  # fmt: skip
+            variance = update.variance_after(log.wrench_cmd[i, chosen])
+            costs[c, g] = informative_cost(variance, weights)
+    limits.restore_original_limits()
+    timing["subsampling"] = subsampling
+    timing["posterior_update"] = time.perf_counter() - start - subsampling
+    mean_costs = costs.mean(axis=1)
+    return SearchResult(
+        thetas=thetas, costs=mean_costs, best=int(np.argmin(mean_costs)), prior_cost=prior_cost,
+        epsilon=float(epsilon), neighbourhood=hood, timing_s=timing, candidate_inputs=inputs,
+    )  # fmt: skip
+
+
+# -- the outer loop ----------------------------------------------------------------------------
+
+
+class ActiveLearner:
+    """The outer loop of active model learning on one vehicle (Part B2 section 3.3).
+
+    Holds the training data (wrench commands and IMU-measured residuals) and the current
+    model. :meth:`collect` flies trajectories of the family on the true plant with the
+    current model in the controller and returns their data; :meth:`add` appends a k-medoids
+    subsample of a flight's data and re-optimises the hyperparameters (GPy);
+    :meth:`iterate` is one round: search, fly the informative trajectory, add its data.
+
+    Parameters
+    ----------
+    loop
+        The compiled loop of the task family.
+    true_plant
+        The real vehicle's mismatch draw.
+    restarts
+        Maximum-likelihood restarts of each refit.
+    seed
+        Seed of the sensor noise of the true flights, the subsampling and the refits.
+    """
+
+    def __init__(
+        self, loop: InformativeLoop, true_plant: DefaultMismatch, *, restarts: int = 2,
+        seed: int = 0,
+    ) -> None:  # fmt: skip
+        self.loop = loop
+        self.true_plant = true_plant
+        self.restarts = int(restarts)
+        self.seed = int(seed)
+        self.inputs = np.zeros((0, 6))
+        self.residuals = np.zeros((0, 6))
+        self.model: GPModel | None = None
+        self._flights = 0
+
+    def collect(self, thetas: Sequence[np.ndarray], model: GPModel | None = None,
+                ) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+        """Fly ``thetas`` on the true plant (one batch) with ``model`` (default: current)."""
+        model = self.model if model is None else model
+        comp = self.loop.compensator(model)
+        plant = self.loop.true_plant(self.true_plant)
+        flights = [Flight(np.asarray(th), comp, plant, self.seed * 1000 + self._flights + k)
+                   for k, th in enumerate(thetas)]  # fmt: skip
+        self._flights += len(flights)
+        log = self.loop.fly(flights)
+        if not np.all(log.alive):
+            raise RuntimeError("a true flight diverged; its data cannot train the model")
+        return [flight_data(log, k, self.loop.params) for k in range(len(flights))]
+
+    def training_set(
+        self, data: Sequence[tuple[np.ndarray, np.ndarray]], n_points: Sequence[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The current training data plus a k-medoids subsample of each flight's data."""
+        X, Z = [self.inputs], [self.residuals]
+        for (x, z), n in zip(data, n_points, strict=True):
+            chosen = subsample_kmedoids(x, int(n), seed=self.seed)
+            X.append(x[chosen])
+            Z.append(z[chosen])
+        return np.vstack(X), np.vstack(Z)
+
+    def fit(self, X: np.ndarray, Z: np.ndarray) -> GPModel:
+        """Maximum-likelihood torque GPs on all of ``X, Z`` (hyperparameters re-optimised)."""
+        with threadpool_limits(1):  # GPy's small products, beside the kernel's OpenMP pool
+            return fit_mismatch_gp(X, Z, outputs="torques", n_points=X.shape[0],
+                                   restarts=self.restarts, seed=self.seed)  # fmt: skip
+
+    def add(
+        self, data: Sequence[tuple[np.ndarray, np.ndarray]], n_points: Sequence[int]
+    ) -> GPModel:
+        """Append subsamples of flights to the training data and refit; returns the model."""
+        self.inputs, self.residuals = self.training_set(data, n_points)
+        self.model = self.fit(self.inputs, self.residuals)
+        return self.model
+
+    def iterate(self, n_points: int, settings: InformativeSettings | None = None,
+                seed: int = 0) -> SearchResult:  # fmt: skip
+        """One round: search (6.17), fly the informative trajectory, add ``n_points``, refit."""
+        if self.model is None:
+            raise ParameterError("model", "collect and add a first flight before searching")
+        result = search_informative(self.loop, self.model, settings=settings, seed=seed)
+        self.add(self.collect([result.theta]), [n_points])
+        return result

@@ -12,4 +12,5 @@ STUDIES: dict[str, str] = {
     "monospinner-flight": "omnispin.studies.monospinner_flight",
     "monospinner-design": "omnispin.studies.monospinner_design",
     "omav-mismatch": "omnispin.studies.omav_mismatch",
+    "omav-informative": "omnispin.studies.omav_informative",
 }

@@ -287,3 +287,50 @@ def test_compensation_block_with_the_model_in_its_parameters(model) -> None:
         compensation_parameters(model, settings, capacity=10)
     with pytest.raises(ParameterError, match="variance"):
         GPCompensator(model).casadi_block()  # the default settings use the local variance
+
+
+def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:
+    from omnispin.toolbox.cli.main import main
+
+    assert main(["study", "omav-informative", "--plant", "bogus", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "plant" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model) -> None:
+    """A small search end to end; a sampled-plant flight of the batch equals ``simulate``."""
+    from omnispin.toolbox.learning.informative import (
+        Flight,
+        InformativeLoop,
+        InformativeSettings,
+        search_informative,
+    )
+    from omnispin.toolbox.omav import SimulationConfig, simulate
+
+    omav = OmavParams.reference()
+    rng = np.random.default_rng(0)
+    X = np.c_[rng.normal(0, 3, (12, 2)), 39 + rng.normal(0, 1, 12), rng.normal(0, 0.1, (12, 3))]
+    prior = GPModel.from_data(X, 0.2 + 0.02 * rng.normal(size=(12, 3)), output_index=[3, 4, 5],
+                              lengthscale=np.tile([20, 20, 20, 1, 1, 1.0], (3, 1)),
+                              signal_variance=[0.01] * 3, noise_variance=[1e-4] * 3,
+                              mean=[0.2] * 3)  # fmt: skip
+    loop = InformativeLoop(omav, trajectory("attitude8"), capacity=16, n_features=8,
+                           settings=CompensatorSettings(max_iterations=1))  # fmt: skip
+    settings = InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
+                                   score_points=10, n_features=8)  # fmt: skip
+    result = search_informative(loop, prior, settings=settings, seed=1)
+    assert result.costs.shape == (3,) and np.all(np.isfinite(result.costs))
+    assert result.best == int(np.argmin(result.costs))
+    assert np.all(result.costs < result.prior_cost)  # data never raise the variance
+    assert set(result.timing_s) == {"simulation", "neighbourhood", "subsampling",
+                                    "posterior_update"}  # fmt: skip
+    # one batch flight against the Python loop with the same blocks
+    samples = draw_function_samples(prior, 1, n_features=8, seed=3)
+    flight = Flight(result.theta, loop.compensator(prior), loop.model_plant(samples, 0), 5)
+    batch = loop.fly([flight], duration_s=0.4)
+    blocks = loop.flight_blocks(flight)
+    python = simulate(omav, loop.family.with_theta(result.theta), plant=blocks["plant"],
+                      compensator=blocks["compensator"], config=SimulationConfig(seed=5),
+                      duration_s=0.4)  # fmt: skip
+    np.testing.assert_allclose(batch.state[0], python.state, rtol=0, atol=1e-8)

@@ -7,6 +7,7 @@ compared with.
 
 BENCHMARKS: dict[str, str] = {
     "analyze": "omnispin.toolbox.bench.analyze:bench_analyze",
+    "informative": "omnispin.toolbox.bench.informative:bench_informative",
     "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
     "omav-sim": "omnispin.toolbox.bench.omav:bench_simulation",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",

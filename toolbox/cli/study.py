@@ -12,7 +12,7 @@ from omnispin.studies import STUDIES
 from omnispin.toolbox.cli.main import UsageError, seed_argument
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
-FORWARDED = ("seed", "scheduler", "resume", "workers")
+FORWARDED = ("seed", "scheduler", "resume", "workers", "plant")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
     parser.add_argument("--resume", action="store_true", default=None, help="skip finished work")
     parser.add_argument("--workers", type=int, help="number of local worker processes")
+    parser.add_argument("--plant", metavar="PRESET", help="mismatch preset of the true vehicle")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 

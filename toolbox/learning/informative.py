@@ -341,8 +341,13 @@ class InformativeLoop:
         )
 
     def compile(self) -> None:
-        """Compile the kernel now (otherwise on the first :meth:`fly`)."""
+        """Compile the kernel now (otherwise on the first :meth:`fly`; cached on disk)."""
         self._template.compile()
+
+    @property
+    def instructions(self) -> int:
+        """Scalar operations of one control step of one flight (the kernel's size)."""
+        return int(self._template.step.n_instructions())
 
     def compensator(self, model: GPModel | None) -> np.ndarray:
         """Compensator parameters of ``model``; ``None``: no compensation (no learning)."""
@@ -374,20 +379,22 @@ class InformativeLoop:
             sample=samples.parameters(index, self.capacity),
         )  # fmt: skip
 
+    def flight_blocks(self, flight: Flight) -> dict[str, CasadiBlock]:
+        """The six CasADi blocks of ``flight`` (e.g. to fly it with ``simulate``)."""
+        template = self._template.blocks[0]
+        return {**template, "compensator": template["compensator"].with_params(flight.compensator),
+                "plant": template["plant"].with_params(flight.plant)}  # fmt: skip
+
     def fly(self, flights: Sequence[Flight], *, duration_s: float | None = None) -> BatchLog:
         """Fly ``flights`` in one call of the compiled kernel."""
         if not flights:
             raise ParameterError("flights", "must hold at least one flight")
+        # the compiled loop of the first flight, given every flight's numbers
         loop = copy.copy(self._template)
-        template = self._template.blocks[0]
         loop.n_flights = len(flights)
         loop.trajectories = [self.family.with_theta(f.theta, f.task) for f in flights]
         loop.vehicles = [self.params] * len(flights)
-        loop.blocks = [
-            {**template, "compensator": template["compensator"].with_params(f.compensator),
-             "plant": template["plant"].with_params(f.plant)}
-            for f in flights
-        ]  # fmt: skip
+        loop.blocks = [self.flight_blocks(f) for f in flights]
         return loop.run([int(f.seed) for f in flights], duration_s=duration_s)
 
 

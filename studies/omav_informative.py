@@ -57,7 +57,6 @@ from omnispin.toolbox.learning.informative import (  # noqa: E402
     search_informative,
     task_theta,
 )
-from omnispin.toolbox.learning.subsampling import subsample_kmedoids  # noqa: E402
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams  # noqa: E402
 from omnispin.toolbox.omav.plant import DefaultMismatch  # noqa: E402
 from omnispin.toolbox.omav.simulation import quaternion_matrices  # noqa: E402
@@ -242,7 +241,7 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
         for name in ("informative", "task")
     }
     if figure_dir is not None:
-        _save_figure_data(figure_dir / "figure_data.npz", learner, data, wide_log, cfg)
+        _save_figure_data(figure_dir / "figure_data.npz", learner, search.theta, wide_log, cfg)
     return {
         "costs": search.costs.tolist(), "best": search.best, "prior_cost": search.prior_cost,
         "epsilon": search.epsilon, "theta": search.theta.tolist(),
@@ -259,25 +258,25 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
     }  # fmt: skip
 
 
-def _save_figure_data(path: Path, learner: ActiveLearner, data: list[Any], wide_log: Any,
+def _save_figure_data(path: Path, learner: ActiveLearner, theta: np.ndarray, wide_log: Any,
                       cfg: StudyConfig) -> None:  # fmt: skip
     """The flights behind Figs. 6.3-6.4 (first seed): commands, rates, attitudes."""
     loop = learner.loop
-    flights = [Flight(task_theta(), loop.compensator(learner.model), loop.true_plant(
-        learner.true_plant), 7, task) for task in (None, [np.deg2rad(WIDE_AMPLITUDE_DEG)])]
-    log = loop.fly(flights)  # the task and the modified task with the prior model
+    comp, plant = loop.compensator(learner.model), loop.true_plant(learner.true_plant)
+    wide = [np.deg2rad(WIDE_AMPLITUDE_DEG)]
+    # with the prior model: the task, the modified task and the informative trajectory
+    log = loop.fly([Flight(task_theta(), comp, plant, 7), Flight(task_theta(), comp, plant, 7,
+                    wide), Flight(theta, comp, plant, 7)])  # fmt: skip
     stride = cfg.evaluation_seeds
     rotations = np.full(wide_log.state[::stride].shape[:2] + (3, 3), np.nan)
     for k, x in enumerate(wide_log.state[::stride]):
         good = np.all(np.isfinite(x), axis=1)  # up to a divergence, if any
         rotations[k, good] = quaternion_matrices(x[good][:, STATE["q"]])
-    chosen = [subsample_kmedoids(x, max(POINT_COUNTS), seed=0) for x, _ in data]
     np.savez(
         path,
         task_cmd=log.wrench_cmd[0], task_omega=log.state[0, :, STATE["omega"]],
         wide_cmd=log.wrench_cmd[1], wide_omega=log.state[1, :, STATE["omega"]],
-        informative_cmd=data[0][0], task_flight_cmd=data[1][0],
-        informative_points=chosen[0], task_points=chosen[1],
+        informative_cmd=log.wrench_cmd[2], informative_omega=log.state[2, :, STATE["omega"]],
         wide_rotation=rotations, wide_rotation_ref=wide_log.rotation_ref[0],
     )  # fmt: skip
 
@@ -352,7 +351,7 @@ def _figures(done: dict[str, Any], seeds: list[int], out_dir: Path) -> dict[str,
         line, = ax.plot(cost[:-1], err[:-1], "o", label=f"seed {s}: rho = {c['spearman']:.2f}")
         ax.plot(cost[-1], err[-1], "*", ms=12, color=line.get_color())
     ax.set_xlabel("informative cost / prior cost")
-    ax.set_ylabel("tracking error [rad/s^2] (mean |angular-acceleration error|)")
+    ax.set_ylabel("tracking error [rad/s^2]")
     ax.set_title("(a) sampled trajectories (o) and task (*), pitching task")
     ax.legend(fontsize=7)
     ax.grid(True)
@@ -392,13 +391,16 @@ def _phase_plot(data: Any, path: Path) -> Path:
     for i, ax in enumerate(axes):
         ax.plot(data["wide_omega"][:, i], data["wide_cmd"][:, 3 + i], color="tab:red", lw=1,
                 label="modified task (43 deg)")  # fmt: skip
+        if "informative_omega" in data:
+            ax.plot(data["informative_omega"][:, i], data["informative_cmd"][:, 3 + i],
+                    color="tab:green", lw=0.8, label="informative trajectory")  # fmt: skip
         ax.plot(data["task_omega"][:, i], data["task_cmd"][:, 3 + i], color="tab:blue", lw=1.5,
                 label="task (26 deg)")  # fmt: skip
         ax.set_xlabel(f"omega_{'xyz'[i]} [rad/s]")
         ax.set_ylabel(f"M_cmd,{'xyz'[i]} [N m]")
         ax.grid(True)
     axes[0].legend(fontsize=8)
-    fig.suptitle("Phase plots (state, input) of the task and the modified task, prior model")
+    fig.suptitle("Phase plots (body rate, torque command) with the prior model in the controller")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -425,6 +427,9 @@ def _sphere_plot(data: Any, path: Path) -> Path:
         ax.set_xlim(centre[0] - span, centre[0] + span)
         ax.set_ylim(centre[1] - span, centre[1] + span)
         ax.set_zlim(centre[2] - span, centre[2] + span)
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_zlabel("z")
         ax.set_title(f"modified figure-8 (43 deg): {name} model")
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()

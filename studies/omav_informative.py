@@ -295,7 +295,16 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         np.concatenate([np.asarray(c["costs"]) / c["prior_cost"] for c in corr]),
         np.concatenate([np.mean(c["tracking_error"], axis=1) for c in corr]),
     ).statistic
-    improvement, spread, per_seed, errors = {}, {}, {}, {}
+    improvement, spread, per_seed, median, errors = {}, {}, {}, {}, {}
+    failures = {"informative": 0, "task": 0, "prior": 0}
+    for c in comp:
+        # a failed model: it removes less than half of the mismatch (error above half of the
+        # nominal controller's), e.g. a wild extrapolation of a fit to one-dimensional data
+        half = 0.5 * np.mean(c["no_learning_tracking_error"])
+        for name in ("informative", "task"):
+            failures[name] += int(sum(np.mean(v) > half
+                                      for v in c["tracking_error"][name].values()))  # fmt: skip
+        failures["prior"] += int(np.mean(c["prior_tracking_error"]) > half)
     for n in POINT_COUNTS:
         info = np.array([np.mean(c["tracking_error"]["informative"][str(n)]) for c in comp])
         task = np.array([np.mean(c["tracking_error"]["task"][str(n)]) for c in comp])
@@ -303,14 +312,16 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         ratios = 1 - info / task
         per_seed[str(n)] = ratios.tolist()
         spread[str(n)] = float(ratios.std())
+        median[str(n)] = float(np.median(ratios))
         errors[str(n)] = {"informative": [float(info.mean()), float(info.std())],
                           "task": [float(task.mean()), float(task.std())]}  # fmt: skip
-    generalization, gen_spread = {}, {}
+    generalization, gen_spread, gen_median = {}, {}, {}
     none = np.array([c["wide_tracking_error"]["no_learning"] for c in comp])
     for name in ("informative", "task"):
         err = np.array([c["wide_tracking_error"][name] for c in comp])
         generalization[name] = (1 - err.mean(axis=0) / none.mean(axis=0)).tolist()
         gen_spread[name] = (1 - err / none).std(axis=0).tolist()
+        gen_median[name] = np.median(1 - err / none, axis=0).tolist()
     return {
         "spearman_cost_vs_error": float(rho),
         "spearman_spread": float(rho_std),
@@ -321,6 +332,8 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         "improvement_mean": float(np.mean(list(improvement.values()))),
         "improvement_spread": spread,
         "improvement_by_seed": per_seed,
+        "improvement_median_by_points": median,
+        "failed_models": failures,
         "tracking_error_rad_s2": errors,
         "prior_tracking_error_rad_s2": float(np.mean([np.mean(c["prior_tracking_error"])
                                                       for c in comp])),  # fmt: skip
@@ -328,6 +341,7 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
             [np.mean(c["no_learning_tracking_error"]) for c in comp])),  # fmt: skip
         "generalization": generalization,
         "generalization_spread": gen_spread,
+        "generalization_median": gen_median,
         "informative_cost_ratio": [float(c["costs"][c["best"]] / c["prior_cost"])
                                    for c in comp],  # fmt: skip
         "epsilon": [c["epsilon"] for c in comp],
@@ -352,21 +366,25 @@ def _figures(done: dict[str, Any], seeds: list[int], out_dir: Path) -> dict[str,
         ax.plot(cost[-1], err[-1], "*", ms=12, color=line.get_color())
     ax.set_xlabel("informative cost / prior cost")
     ax.set_ylabel("tracking error [rad/s^2]")
+    ax.set_yscale("log")
     ax.set_title("(a) sampled trajectories (o) and task (*), pitching task")
     ax.legend(fontsize=7)
     ax.grid(True)
     ax = axes[1]
     counts = np.array(POINT_COUNTS)
-    for name, marker in (("informative", "o-"), ("task", "s--")):
+    for k, (name, marker) in enumerate((("informative", "o-"), ("task", "s--"))):
         values = np.array([[np.mean(c["tracking_error"][name][str(n)]) for n in counts]
                            for c in comp])  # fmt: skip
-        ax.errorbar(counts, values.mean(axis=0), yerr=values.std(axis=0), fmt=marker,
-                    capsize=3, label=f"{name} trajectory")  # fmt: skip
+        line, = ax.plot(counts, values.mean(axis=0), marker, label=f"{name} trajectory (mean)")
+        offset = (k - 0.5) * 2.0  # the seeds' values beside each other
+        ax.plot(np.repeat(counts + offset, len(comp)), values.T.ravel(), ".", alpha=0.5,
+                color=line.get_color())  # fmt: skip
     prior = np.mean([np.mean(c["prior_tracking_error"]) for c in comp])
     ax.axhline(prior, color="0.5", ls=":", label="prior model (20 points)")
     ax.set_xlabel("subsampled points added to the prior model")
     ax.set_ylabel("tracking error [rad/s^2]")
-    ax.set_title(f"(b) attitude figure-8 (26 deg), {len(seeds)} seeds (bar: std)")
+    ax.set_title(f"(b) attitude figure-8 (26 deg), {len(seeds)} seeds (dots: each seed)")
+    ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.grid(True)
     fig.tight_layout()
@@ -450,10 +468,15 @@ def report(summary: dict[str, Any]) -> str:
         lines.append(f"{n:>6}   {e['informative'][0]:.4f}      {e['task'][0]:.4f}       "
                      f"{100 * imp:5.1f} % ({100 * summary['improvement_spread'][n]:.1f})")
     lines.append(f"mean improvement {100 * summary['improvement_mean']:.1f} % "
-                 f"(thesis {100 * THESIS_IMPROVEMENT:.1f} %)")
+                 f"(thesis {100 * THESIS_IMPROVEMENT:.1f} %); median over seeds by points: "
+                 + ", ".join(f"{100 * v:.1f} %" for v in
+                             summary["improvement_median_by_points"].values()))  # fmt: skip
+    lines.append(f"failed models (error above half of no learning's): "
+                 f"{summary['failed_models']}")
     lines.append("reduction vs no learning, modified figure-8 (x, y, z) [%]:")
     for name in ("task", "informative"):
         ours = ", ".join(f"{100 * v:.1f}" for v in summary["generalization"][name])
         thesis = ", ".join(f"{v:.1f}" for v in THESIS_TABLE_6_1[name])
-        lines.append(f"  {name:12s} {ours}   (thesis {thesis})")
+        med = ", ".join(f"{100 * v:.1f}" for v in summary["generalization_median"][name])
+        lines.append(f"  {name:12s} {ours}   median over seeds {med}   (thesis {thesis})")
     return "\n".join(lines)

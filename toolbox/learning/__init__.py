@@ -5,6 +5,9 @@
 * :func:`fit_mismatch_gp` -- independent single-output GPs (squared-exponential ARD kernel
   (5.14)) on the wrench command, hyperparameters by maximum likelihood with GPy, returned as an
   :class:`omnispin.symbolic.gp.GPModel` (its file format is ``omnispin-gp-1``).
+
+Active model learning with informative trajectories (Part B2: the search (6.17), the outer
+loop, the compiled loop of a task family) is in :mod:`omnispin.toolbox.learning.informative`.
 """
 
 from omnispin.toolbox.learning.gp_regression import fit_mismatch_gp, gpy_regression

@@ -14,4 +14,5 @@ STUDIES: dict[str, str] = {
     "omav-mismatch": "omnispin.studies.omav_mismatch",
     "omav-compensation": "omnispin.studies.omav_compensation",
     "omav-sliding": "omnispin.studies.omav_sliding",
+    "omav-informative": "omnispin.studies.omav_informative",
 }

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 from omnispin.toolbox.params import ParameterError
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 #: Environment variables that cap a worker's BLAS / OpenMP threads.
@@ -111,8 +112,11 @@ def _completed_local(
     workers: int,
 ) -> Iterator[tuple[str, Any]]:
     if workers == 1:
-        for task in tasks:
-            yield task.id, fn(task.payload, task_seed(seed, task.id))
+        # one BLAS thread here too, as in the workers: a threaded BLAS sums in another order,
+        # and a task's result must not depend on the number of workers
+        with threadpool_limits(1):
+            for task in tasks:
+                yield task.id, fn(task.payload, task_seed(seed, task.id))
         return
     # the pool starts its processes lazily, at submission: keep the variables set throughout
     with (

@@ -10,7 +10,9 @@ The workflow a user runs, each step one call:
   controller), :func:`simulate_batch` -- many flights in the compiled loop, both configured by
   a :class:`SimulationConfig`;
 * :func:`monte_carlo` -- the robustness test of section 5.2; :func:`takeoff`,
-  :func:`hand_launch` -- the experiments of section 7; :func:`region_of_attraction`.
+  :func:`hand_launch` -- the experiments of section 7; :func:`region_of_attraction`;
+* :class:`MPCController` -- the thrust-constrained linear MPC, a controller block;
+  :func:`compare_roa` -- the throws it and the LQR recover.
 
 ``docs/monospinner.md``, ``docs/monospinner-design.md`` and ``docs/monospinner-simulation.md``
 explain the conventions.
@@ -56,8 +58,9 @@ from omnispin.toolbox.monospinner.frames import (
     reduced_deviation,
     to_c_frame,
 )
+from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.roa import RegionOfAttraction, region_of_attraction
+from omnispin.toolbox.monospinner.roa import RegionOfAttraction, compare_roa, region_of_attraction
 from omnispin.toolbox.monospinner.robustness import (
     MonteCarloResult,
     monte_carlo,
@@ -75,6 +78,8 @@ __all__ = [
     "LQRController",
     "LQRCosts",
     "Linearization",
+    "MPCController",
+    "MPCSettings",
     "MonospinnerParams",
     "MonteCarloResult",
     "NoiseModel",
@@ -83,6 +88,7 @@ __all__ = [
     "SimulationConfig",
     "Trajectories",
     "analyze",
+    "compare_roa",
     "design_controller",
     "from_c_frame",
     "hand_launch",

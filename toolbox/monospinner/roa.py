@@ -7,6 +7,10 @@ of ``R^CL`` (4.17) -- and each throw is flown in one batched nonlinear closed-lo
 recovers by the criteria of :func:`omnispin.toolbox.monospinner.flight.assess`. Binning the
 outcomes over the body-rate deviation and the tilt ``arccos(cos(roll) cos(pitch))`` gives the
 recovery probability map a user reads to predict whether a throw will succeed.
+
+Any CasADi controller block can be flown (the LQR (4.44) by default); :func:`compare_roa`
+flies the same throws with the LQR and with the constrained MPC
+(:mod:`omnispin.toolbox.monospinner.mpc`) and returns the fraction each recovers.
 """
 
 from __future__ import annotations
@@ -15,15 +19,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, REDUCED_LAYOUT
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.monospinner.blocks import ControllerBlock
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
-from omnispin.toolbox.monospinner.control import ControllerDesign
+from omnispin.toolbox.monospinner.control import ControllerDesign, design_controller
 from omnispin.toolbox.monospinner.flight import (
     RECOVERY_POSITION_M,
     RECOVERY_RATE_FRACTION,
     RECOVERY_TILT_RAD,
 )
 from omnispin.toolbox.monospinner.frames import from_c_frame, reduced_deviation, to_c_frame
+from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+
+__all__ = ["RegionOfAttraction", "compare_roa", "region_of_attraction"]
 
 
 @dataclass(frozen=True)
@@ -81,6 +90,7 @@ def region_of_attraction(
     duration: float = 8.0,
     bins: tuple[int, int] = (6, 6),
     noise: bool = True,
+    controller: ControllerBlock | CasadiBlock | None = None,
 ) -> RegionOfAttraction:
     """Sample throws and map the recovery probability of the closed loop.
 
@@ -100,6 +110,10 @@ def region_of_attraction(
         Number of rate and tilt bins of the map.
     noise
         Measurement and actuator noise (4.47), (4.50).
+    controller
+        The controller block flown (a CasADi block, as :func:`simulate_batch` needs); the
+        design's LQR (4.44) by default. The throws, the noise and the thrust clipping are the
+        same whatever the controller.
     """
     rng = np.random.default_rng(seed)
     lin = design.lin
@@ -115,7 +129,8 @@ def region_of_attraction(
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise, record_every_s=0.1)
     flight = simulate_batch(
-        design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)]
+        design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
+        controller=controller,
     )
     last = flight.t >= flight.t[-1] - 1.0 + 1e-9
     ok = flight.alive.copy()
@@ -136,3 +151,52 @@ def region_of_attraction(
         probability = np.where(counts > 0, hits / counts, np.nan)
     return RegionOfAttraction(frac, direction, roll, pitch, ok, rate_edges, tilt_edges,
                               probability, counts.astype(int))
+
+
+def compare_roa(
+    params: MonospinnerParams | None = None,
+    n_samples: int = 2000,
+    seed: int = 0,
+    settings: MPCSettings | None = None,
+    max_rate_fraction: float = 0.6,
+    max_angle_deg: float = 30.0,
+    duration: float = 8.0,
+    noise: bool = True,
+) -> dict[str, float | int]:
+    """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
+
+    Both controllers fly the same throws with the same noise, estimator (the design's Kalman
+    filter) and thrust clipping ``[0, f_max]`` (:func:`region_of_attraction`); the MPC is
+    :class:`~omnispin.toolbox.monospinner.mpc.MPCController` of the same design (same ``Q``,
+    ``R``), in its compiled fast-gradient form.
+
+    Parameters
+    ----------
+    params
+        The vehicle, designed for and flown; :meth:`MonospinnerParams.reference` by default,
+        whose hover thrust is 75 % of its maximum thrust (2.119 N of 2.827 N), so a throw
+        saturates the upper bound.
+    n_samples, seed
+        Number of throws; seed of the sampling and of the noise.
+    settings
+        The MPC's settings (default :class:`~omnispin.toolbox.monospinner.mpc.MPCSettings`).
+    max_rate_fraction, max_angle_deg, duration, noise
+        The throws and the flight, as in :func:`region_of_attraction`.
+
+    Returns
+    -------
+    dict
+        ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
+    """
+    vehicle = params if params is not None else MonospinnerParams.reference()
+    design = design_controller(vehicle)
+    kwargs = dict(n_samples=n_samples, seed=seed, max_rate_fraction=max_rate_fraction,
+                  max_angle_deg=max_angle_deg, duration=duration, noise=noise)  # fmt: skip
+    lqr = region_of_attraction(design, vehicle, **kwargs)
+    mpc = region_of_attraction(design, vehicle, controller=MPCController(design, settings),
+                               **kwargs)  # fmt: skip
+    return {
+        "lqr": float(lqr.recovered.mean()),
+        "mpc": float(mpc.recovered.mean()),
+        "samples": int(n_samples),
+    }

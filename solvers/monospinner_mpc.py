@@ -1,0 +1,257 @@
+"""Input-constrained linear MPC of the Monospinner: the condensed box QP and its two solvers.
+
+The model is a discrete linear system ``x[k+1] = A x[k] + B u[k]`` with one input (the
+Monospinner's thrust deviation (4.45) on the motor-augmented model (4.43), (4.46)). Over a
+horizon of ``N`` inputs ``U = (u_0, ..., u_{N-1})`` the MPC minimises
+
+    ``sum_{k<N} x_k^T Q x_k + u_k^T R u_k  +  x_N^T P x_N``     s.t.  ``lb <= u_k <= ub``,
+
+with the terminal weight ``P`` the LQR's Riccati solution, so that without active constraints
+the first input is the infinite-horizon LQR's ``u_0 = -K x_0`` exactly (dynamic programming:
+``P`` is the cost-to-go of the LQR from ``x_N`` on). Eliminating the states (``X = Phi x0 +
+Gamma U``) leaves the *condensed* QP (:func:`condensed_qp`)
+
+    ``minimize_U  1/2 U^T H U + (F x0)^T U``     s.t.  ``lb <= U <= ub``,
+
+whose only constraints are boxes, because the vehicle has one actuator. Two solvers:
+
+* :func:`solve_osqp` -- OSQP through :mod:`qpsolvers`, warm-started from a given ``U``; for
+  the Python loop;
+* :func:`fast_gradient_function` -- the projected fast gradient method with a fixed number of
+  iterations (Nesterov's constant-momentum scheme for a strongly convex ``H``, the method
+  certified for input-constrained MPC by Richter, Jones and Morari, IEEE TAC 57(6), 2012), as
+  one SX expression. It is written here by hand because no QP library offers a
+  fixed-iteration solver as a CasADi SX graph that embeds in the compiled batched loop step
+  (:mod:`omnispin.solvers.batch`); the projection onto the box is exact (``fmin``/``fmax``),
+  so every iterate, and the output, satisfies the bounds whatever the iteration count.
+
+Its contraction per iteration is ``1 - sqrt(mu / L)`` (``mu``, ``L`` the extreme eigenvalues
+of ``H``; :attr:`CondensedQP.condition`), so a well-conditioned ``H`` needs few iterations.
+
+Examples
+--------
+>>> import numpy as np
+>>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+>>> Q, R = np.eye(2), np.array([[0.1]])
+>>> P, K = riccati(A, B, Q, R)
+>>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+>>> x0 = np.array([0.1, 0.0])
+>>> U = qp.unconstrained(x0)
+>>> bool(np.isclose(U[0], -(K @ x0)[0]))  # the LQR's input when no bound is active
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+from qpsolvers import solve_qp
+
+__all__ = [
+    "CondensedQP",
+    "condensed_qp",
+    "fast_gradient_function",
+    "fast_gradient_parameters",
+    "riccati",
+    "solve_osqp",
+]
+
+
+@dataclass(frozen=True)
+class CondensedQP:
+    """The condensed MPC QP ``min 1/2 U^T H U + (F x0)^T U`` over ``N`` scalar inputs.
+
+    Attributes
+    ----------
+    H
+        Hessian (N, N), symmetric positive definite (``R > 0``).
+    F
+        Linear term per initial state (N, n): ``g = F x0``.
+    """
+
+    H: np.ndarray
+    F: np.ndarray
+
+    @property
+    def horizon(self) -> int:
+        """Number of inputs ``N``."""
+        return self.H.shape[0]
+
+    @property
+    def eigenvalue_bounds(self) -> tuple[float, float]:
+        """Smallest and largest eigenvalue ``(mu, L)`` of ``H``."""
+        e = np.linalg.eigvalsh(self.H)
+        return float(e[0]), float(e[-1])
+
+    @property
+    def condition(self) -> float:
+        """Condition number ``L / mu`` of ``H``."""
+        mu, L = self.eigenvalue_bounds
+        return L / mu
+
+    def unconstrained(self, x0: np.ndarray) -> np.ndarray:
+        """The minimiser ``-H^-1 F x0`` without bounds (N,)."""
+        return -np.linalg.solve(self.H, self.F @ np.asarray(x0, dtype=float))
+
+    def cost(self, U: np.ndarray, x0: np.ndarray) -> float:
+        """``1/2 U^T H U + (F x0)^T U`` (the MPC cost without its constant in ``x0``)."""
+        U = np.asarray(U, dtype=float)
+        return float(0.5 * U @ self.H @ U + (self.F @ np.asarray(x0, dtype=float)) @ U)
+
+
+def riccati(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete algebraic Riccati solution ``P`` and LQR gain ``K`` (``u = -K x``).
+
+    ``P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q``, ``K = (R + B^T P B)^-1 B^T P A``
+    (:func:`scipy.linalg.solve_discrete_are`).
+    """
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    P = 0.5 * (P + P.T)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return P, K
+
+
+def condensed_qp(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, P: np.ndarray, horizon: int
+) -> CondensedQP:
+    """The condensed QP of the MPC over ``horizon`` inputs (module docstring).
+
+    With ``x_{k+1} = A x_k + B u_k``, ``X = (x_1, ..., x_N) = Phi x_0 + Gamma U``, stage weight
+    ``Q`` on ``x_1..x_{N-1}``, terminal ``P`` on ``x_N`` and ``R`` on each input:
+    ``H = 2 (Gamma^T Qbar Gamma + R I)``, ``F = 2 Gamma^T Qbar Phi`` (the stage cost of
+    ``x_0`` does not depend on ``U``).
+
+    Raises
+    ------
+    ValueError
+        If the shapes do not fit one input, or ``horizon < 1``.
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    B = np.asarray(B, dtype=float).reshape(n, -1)
+    R = np.atleast_2d(np.asarray(R, dtype=float))
+    if B.shape[1] != 1 or R.shape != (1, 1):
+        raise ValueError(f"one input expected: B is {B.shape}, R is {R.shape}")
+    if A.shape != (n, n) or np.shape(Q) != (n, n) or np.shape(P) != (n, n):
+        raise ValueError(f"A, Q and P must be {n}x{n}")
+    if int(horizon) != horizon or horizon < 1:
+        raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+    N = int(horizon)
+    powers = [np.eye(n)]
+    for _ in range(N):
+        powers.append(A @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    Gamma = np.zeros((N * n, N))
+    for k in range(N):  # x_{k+1} = ... + A^(k-j) B u_j
+        for j in range(k + 1):
+            Gamma[k * n : (k + 1) * n, j] = (powers[k - j] @ B)[:, 0]
+    Qbar = scipy.linalg.block_diag(*([np.asarray(Q, dtype=float)] * (N - 1) + [P]))
+    H = 2.0 * (Gamma.T @ Qbar @ Gamma + R[0, 0] * np.eye(N))
+    return CondensedQP(H=0.5 * (H + H.T), F=2.0 * Gamma.T @ Qbar @ Phi)
+
+
+def solve_osqp(
+    qp: CondensedQP,
+    x0: np.ndarray,
+    lb: float,
+    ub: float,
+    warm_start: np.ndarray | None = None,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
+    """Solve the box QP at ``x0`` with OSQP (:func:`qpsolvers.solve_qp`), warm-started.
+
+    Parameters
+    ----------
+    qp
+        The condensed QP.
+    x0
+        Initial state (n,).
+    lb, ub
+        Bounds of every input.
+    warm_start
+        Primal initial guess (N,), e.g. the previous solution shifted.
+    tolerance
+        OSQP's absolute and relative tolerances.
+
+    Returns
+    -------
+    numpy.ndarray
+        The inputs (N,), clipped to the box (OSQP meets the bounds to its tolerance only).
+
+    Raises
+    ------
+    RuntimeError
+        If OSQP returns no solution.
+    """
+    N = qp.horizon
+    g = qp.F @ np.asarray(x0, dtype=float)
+    U = solve_qp(
+        scipy.sparse.csc_matrix(qp.H), g, lb=np.full(N, lb), ub=np.full(N, ub),
+        solver="osqp", initvals=warm_start, eps_abs=tolerance, eps_rel=tolerance,
+        verbose=False,
+    )  # fmt: skip
+    if U is None:
+        raise RuntimeError("OSQP found no solution of the MPC QP")
+    return np.clip(U, lb, ub)
+
+
+def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarray:
+    """Parameters of :func:`fast_gradient_function`: ``M = I - H/L``, ``G = F/L``, bounds.
+
+    Laid out as ``[M (N*N, column-major), G (N*n, column-major), lb, ub, beta]`` with the
+    momentum ``beta = (sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))``.
+    """
+    mu, L = qp.eigenvalue_bounds
+    M = np.eye(qp.horizon) - qp.H / L
+    G = qp.F / L
+    beta = (np.sqrt(L) - np.sqrt(mu)) / (np.sqrt(L) + np.sqrt(mu))
+    return np.concatenate([M.ravel(order="F"), G.ravel(order="F"), [lb, ub, beta]])
+
+
+def fast_gradient_function(horizon: int, n_states: int, iterations: int) -> ca.Function:
+    """The projected fast gradient method on the box QP, ``iterations`` steps unrolled in SX.
+
+    ``(x0[n], U_warm[N], params) -> U[N]`` with ``params`` from
+    :func:`fast_gradient_parameters`. From ``z_0 = y_0 = clip(U_warm)``::
+
+        z_{i+1} = clip(M y_i - G x0, lb, ub)          (gradient step 1/L, exact projection)
+        y_{i+1} = z_{i+1} + beta (z_{i+1} - z_i)
+
+    and ``U = z_iterations``, inside the box by construction.
+
+    Raises
+    ------
+    ValueError
+        If a size is not a positive integer (``iterations`` may be 0: the clipped warm start).
+    """
+    for name, value, low in (("horizon", horizon, 1), ("n_states", n_states, 1),
+                             ("iterations", iterations, 0)):  # fmt: skip
+        if int(value) != value or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    N, n = int(horizon), int(n_states)
+    x0 = ca.SX.sym("x0", n)
+    warm = ca.SX.sym("U_warm", N)
+    params = ca.SX.sym("params", N * N + N * n + 3)
+    M = ca.reshape(params[: N * N], N, N)
+    G = ca.reshape(params[N * N : N * N + N * n], N, n)
+    lb, ub, beta = params[N * N + N * n], params[N * N + N * n + 1], params[N * N + N * n + 2]
+    g = ca.mtimes(G, x0)
+
+    def clip(v: ca.SX) -> ca.SX:
+        return ca.fmin(ca.fmax(v, lb), ub)
+
+    z = clip(warm)
+    y = z
+    for _ in range(int(iterations)):
+        z_next = clip(ca.mtimes(M, y) - g)
+        y = z_next + beta * (z_next - z)
+        z = z_next
+    return ca.Function("monospinner_mpc_fgm", [x0, warm, params], [z],
+                       ["x0", "U_warm", "params"], ["U"])  # fmt: skip

@@ -1,0 +1,166 @@
+"""The Monospinner's constrained linear MPC: LQR equivalence, bounds, solvers, loop, ROA."""
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from omnispin.solvers.monospinner_mpc import (
+    condensed_qp,
+    fast_gradient_function,
+    fast_gradient_parameters,
+    riccati,
+    solve_osqp,
+)
+from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+from omnispin.toolbox.monospinner import (
+    LQRController,
+    MPCController,
+    MPCSettings,
+    SimulationConfig,
+    compare_roa,
+    design_controller,
+    hover_state,
+    region_of_attraction,
+    simulate,
+    simulate_batch,
+)
+from omnispin.toolbox.monospinner.control import discretize
+from omnispin.toolbox.params import ParameterError
+
+#: A small MPC that compiles quickly into the batch.
+SMALL = MPCSettings(horizon=6, block=10, iterations=8)
+
+
+@pytest.fixture(scope="module")
+def design(reference):
+    return design_controller(reference)
+
+
+def _small_states(rng, n, scale=1e-3):
+    return rng.normal(size=(n, 12)) * scale
+
+
+def test_unconstrained_mpc_with_riccati_terminal_cost_is_the_design_lqr(design, rng):
+    # block = 1: prediction model and weights are the design's, so u_0 = -K_d x exactly.
+    mpc = MPCController(design, MPCSettings(horizon=8, block=1))
+    for x in _small_states(rng, 5):
+        u = mpc.qp.unconstrained(x)[0]
+        assert u == pytest.approx(-(design.K_d @ x)[0], rel=1e-9, abs=1e-12)
+        mpc.reset()
+        assert mpc(np.zeros(12), x, design.dt) == pytest.approx(u, rel=1e-6, abs=1e-9)
+
+
+def test_move_blocked_mpc_is_the_lqr_of_its_prediction_model(design, rng):
+    settings_ = MPCSettings(horizon=12, block=10)
+    mpc = MPCController(design, settings_)
+    h = design.dt * settings_.block
+    A, B = discretize(design.lin.A_c, design.lin.B_c, h)
+    K, _, _ = control.dlqr(A, B, design.costs.Q() * h, design.costs.R() * h)
+    np.testing.assert_allclose(mpc.gain, K, rtol=1e-8, atol=1e-10)
+    for x in _small_states(rng, 4):
+        assert mpc.qp.unconstrained(x)[0] == pytest.approx(-(K @ x)[0], rel=1e-9)
+        plan = mpc.plan(x)
+        assert np.all((plan > mpc.lower) & (plan < mpc.upper))  # bounds inactive
+        assert plan[0] == pytest.approx(-(K @ x)[0], rel=1e-6, abs=1e-9)
+
+
+def test_first_input_is_the_lqr_regardless_of_horizon_with_riccati_terminal_cost(rng):
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    Q, R = np.diag([1.0, 0.1]), np.array([[0.2]])
+    P, K = riccati(A, B, Q, R)
+    K_ref, _, _ = control.dlqr(A, B, Q, R)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-10)
+    x = rng.normal(size=2)
+    for N in (1, 3, 17):
+        assert condensed_qp(A, B, Q, R, P, N).unconstrained(x)[0] == pytest.approx(
+            -(K_ref @ x)[0], rel=1e-9
+        )
+
+
+def test_fast_gradient_agrees_with_osqp_with_active_bounds(design, rng):
+    mpc = MPCController(design)
+    fgm = fast_gradient_function(mpc.qp.horizon, 12, 80)
+    params = fast_gradient_parameters(mpc.qp, mpc.lower, mpc.upper)
+    active = 0
+    for x in rng.normal(size=(12, 12)) * 0.3:
+        U_osqp = solve_osqp(mpc.qp, x, mpc.lower, mpc.upper)
+        U_fgm = np.asarray(fgm(x, np.zeros(mpc.qp.horizon), params)).ravel()
+        np.testing.assert_allclose(U_fgm, U_osqp, atol=1e-6)
+        active += np.any(np.isclose(U_osqp, mpc.lower) | np.isclose(U_osqp, mpc.upper))
+    assert active >= 6  # the comparison covers saturated solutions
+
+
+def test_osqp_solution_satisfies_the_kkt_conditions_of_the_box_qp(design, rng):
+    mpc = MPCController(design)
+    x = rng.normal(size=12) * 0.3
+    U = solve_osqp(mpc.qp, x, mpc.lower, mpc.upper)
+    grad = mpc.qp.H @ U + mpc.qp.F @ x
+    free = (U > mpc.lower + 1e-7) & (U < mpc.upper - 1e-7)
+    assert np.all(np.abs(grad[free]) < 1e-5)
+    assert np.all(grad[np.isclose(U, mpc.lower)] >= -1e-5)  # pushing below the lower bound
+    assert np.all(grad[np.isclose(U, mpc.upper)] <= 1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    x=arrays(np.float64, 12, elements=st.floats(-50.0, 50.0)),
+    warm=arrays(np.float64, SMALL.horizon, elements=st.floats(-1e3, 1e3)),
+    iterations=st.integers(0, 4),
+)
+def test_constraints_are_never_violated(design, x, warm, iterations):
+    mpc = MPCController(design, SMALL.replace(iterations=iterations))
+    fgm = fast_gradient_function(SMALL.horizon, 12, iterations)
+    params = fast_gradient_parameters(mpc.qp, mpc.lower, mpc.upper)
+    U = np.asarray(fgm(x, warm, params)).ravel()
+    assert np.all((U >= mpc.lower) & (U <= mpc.upper))
+    U = solve_osqp(mpc.qp, x, mpc.lower, mpc.upper, warm)
+    assert np.all((U >= mpc.lower) & (U <= mpc.upper))
+
+
+def test_python_loop_equals_compiled_batch_and_bounds_hold(design, reference):
+    x0 = hover_state(design)
+    x0[INERTIAL_BLOCKS["omega"]] *= 1.3  # a throw that saturates the thrust
+    config = SimulationConfig(duration_s=0.3, seed=2)
+    mpc = MPCController(design, SMALL.replace(solver="fgm"))
+    python = simulate(reference, design, controller=mpc, config=config, x0=x0)
+    batch = simulate_batch(design, reference, x0, config, controller=mpc)
+    np.testing.assert_allclose(python.plant, batch.plant, rtol=0, atol=1e-9)
+    plans = batch.controller_state[1:, 0]
+    assert np.all((plans >= mpc.lower) & (plans <= mpc.upper))
+    assert np.any(np.isclose(plans[:, 0], mpc.upper))  # the upper bound was reached
+    # OSQP in the Python loop flies (nearly) the same flight as the fast gradient block
+    osqp = simulate(reference, design, controller=MPCController(design, SMALL), config=config,
+                    x0=x0)  # fmt: skip
+    assert np.max(np.abs(osqp.plant - python.plant)) < 1e-3
+
+
+def test_region_of_attraction_with_the_lqr_block_is_the_default(design, reference):
+    kwargs = dict(n_samples=24, seed=4, duration=1.0, noise=True)
+    default = region_of_attraction(design, reference, **kwargs)
+    lqr = region_of_attraction(design, reference, controller=LQRController(design), **kwargs)
+    np.testing.assert_array_equal(default.recovered, lqr.recovered)
+
+
+def test_compare_roa_flies_both_controllers_on_the_same_throws(design, reference):
+    result = compare_roa(reference, n_samples=16, seed=5, settings=SMALL, duration=1.5)
+    assert set(result) == {"lqr", "mpc", "samples"} and result["samples"] == 16
+    kwargs = dict(n_samples=16, seed=5, duration=1.5)
+    lqr = region_of_attraction(design, reference, **kwargs)
+    mpc = region_of_attraction(design, reference, controller=MPCController(design, SMALL),
+                               **kwargs)  # fmt: skip
+    assert result["lqr"] == lqr.recovered.mean() and result["mpc"] == mpc.recovered.mean()
+
+
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [({"horizon": 0}, "mpc.horizon"), ({"block": 1.5}, "mpc.block"),
+     ({"iterations": -1}, "mpc.iterations"), ({"solver": "qpoases"}, "mpc.solver"),
+     ({"tolerance": 0.0}, "mpc.tolerance")],
+)  # fmt: skip
+def test_settings_name_the_bad_field(changes, field):
+    with pytest.raises(ParameterError) as info:
+        MPCSettings(**changes)
+    assert info.value.field == field

@@ -1,0 +1,198 @@
+"""Input-constrained linear MPC of the Monospinner's hover, a controller block of its loop.
+
+The MPC acts on the motor-augmented reduced model ``(A_c, B_c)`` of (4.43) with the LQR's
+weights ``Q``, ``R`` (4.44) and the thrust bounds ``0 <= f_bar + u <= f_max`` (4.45), i.e.
+``-f_bar <= u <= f_max - f_bar``; at the default hover near 75 % of the maximum thrust
+(section 5.2) the upper bound is only ``f_bar / 3`` away and a throw saturates it. The
+condensed box QP and its solvers are in :mod:`omnispin.solvers.monospinner_mpc`.
+
+**Rate and horizon.** The QP is re-solved at every control step (1 kHz, the LQR's rate), but
+its prediction step is ``block`` control periods: each of the ``horizon`` predicted inputs is
+held for ``block * dt`` (zero-order hold (4.46) at that period; a move-blocked 1 kHz horizon).
+The defaults, 20 inputs of 10 ms, look 0.2 s ahead -- several periods of the nutation at the
+spin rate (|omega_bar| = 25.6 rad/s for the reference vehicle, a 0.25 s period) -- with 20
+decision variables; a 1 kHz prediction grid would need 200. Re-solving at every step rather
+than at a slower MPC rate with the LQR in between keeps the feedback delay of the LQR, and in
+the compiled batch a slower rate would save nothing: both branches of a switch are evaluated
+in every lane. The warm start is the previous solution (shifted by one input when
+``block == 1``; with longer blocks the time moved by ``1 / block`` of an input, so the
+previous solution is kept as is).
+
+The terminal weight is the Riccati solution of the discrete LQR of the prediction model,
+with the per-step weights ``Q block dt``, ``R block dt`` of :func:`design_controller`; with no
+bound active the first input is that LQR's ``-K x`` exactly. For ``block == 1`` that is the
+design's own ``K_d``.
+
+**Solvers.** The compiled batch runs the projected fast gradient method with ``iterations``
+steps (:func:`omnispin.solvers.monospinner_mpc.fast_gradient_function`); the Python loop runs
+OSQP (``solver="osqp"``, the default) or the same fast gradient block (``solver="fgm"``).
+
+Examples
+--------
+>>> import numpy as np
+>>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+>>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+>>> design = design_controller(MonospinnerParams.reference())
+>>> mpc = MPCController(design)
+>>> estimate = np.zeros(12)
+>>> estimate[REDUCED_LAYOUT.index("s_z")] = -2.0  # 2 m below the reference: full thrust
+>>> u = mpc(np.zeros(12), estimate, design.dt)
+>>> bool(np.isclose(u, design.max_thrust - design.f_bar))
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from omnispin.solvers.monospinner_mpc import (
+    CondensedQP,
+    condensed_qp,
+    fast_gradient_function,
+    fast_gradient_parameters,
+    riccati,
+    solve_osqp,
+)
+from omnispin.toolbox.loop import CasadiBlock
+from omnispin.toolbox.monospinner.blocks import ControllerBlock
+from omnispin.toolbox.monospinner.control import N_STATES, ControllerDesign, discretize
+from omnispin.toolbox.params import ParameterError, scalar
+
+__all__ = ["MPC_SOLVERS", "MPCController", "MPCSettings", "mpc_block_function"]
+
+#: Solvers of the Python loop's MPC call.
+MPC_SOLVERS: tuple[str, ...] = ("osqp", "fgm")
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of :class:`MPCController`, validated on construction.
+
+    Attributes
+    ----------
+    horizon
+        Number of predicted inputs ``N``.
+    block
+        Control periods each predicted input is held (prediction step ``block * dt``).
+    iterations
+        Fast-gradient iterations per control step (the compiled block; ``solver="fgm"``).
+    solver
+        Solver of the Python call: ``"osqp"`` (:mod:`qpsolvers`) or ``"fgm"`` (the compiled
+        block's fast gradient method).
+    tolerance
+        OSQP's absolute and relative tolerance.
+
+    Examples
+    --------
+    >>> MPCSettings(horizon=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.symbolic.errors.ParameterError: mpc.horizon: must be an integer >= 1 (got 0)
+    """
+
+    horizon: int = 20
+    block: int = 10
+    iterations: int = 20
+    solver: str = "osqp"
+    tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name, low in (("horizon", 1), ("block", 1), ("iterations", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < low:
+                raise ParameterError(f"mpc.{name}", f"must be an integer >= {low} (got "
+                                     f"{value!r})")  # fmt: skip
+            object.__setattr__(self, name, int(value))
+        if self.solver not in MPC_SOLVERS:
+            raise ParameterError("mpc.solver", f"must be one of {MPC_SOLVERS}")
+        scalar(self.tolerance, "mpc.tolerance", positive=True)
+
+    def replace(self, **changes: Any) -> MPCSettings:
+        """A copy with some fields changed, validated."""
+        return replace(self, **changes)
+
+
+@cache
+def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Function:
+    """The MPC controller block ``(reference, estimate, dt, state, params) -> (u, state_next)``.
+
+    ``x0 = estimate - reference``; the state is the previous solution ``U`` (N), the warm
+    start (shifted by one input, the last repeated, if ``shift``); ``params`` are
+    :func:`~omnispin.solvers.monospinner_mpc.fast_gradient_parameters`. Outputs the first
+    input ``U[0]`` and the new solution. Cached, so equal settings share one Function (and one
+    compiled batch kernel).
+    """
+    fgm = fast_gradient_function(horizon, N_STATES, iterations)
+    reference = ca.SX.sym("reference", N_STATES)
+    estimate = ca.SX.sym("estimate", N_STATES)
+    dt = ca.SX.sym("dt")
+    previous = ca.SX.sym("state", horizon)
+    params = ca.SX.sym("params", fgm.numel_in(2))
+    warm = ca.vertcat(previous[1:], previous[-1]) if shift and horizon > 1 else previous
+    U = fgm(estimate - reference, warm, params)
+    return ca.Function("monospinner_mpc", [reference, estimate, dt, previous, params],
+                       [U[0], U], ["reference", "estimate", "dt", "state", "params"],
+                       ["u", "state_next"])  # fmt: skip
+
+
+class MPCController(ControllerBlock):
+    """Linear MPC of the hover with the thrust bounds (module docstring), a controller block.
+
+    Parameters
+    ----------
+    design
+        The controller design: ``(A_c, B_c)``, the LQR weights, ``dt``, ``f_bar``,
+        ``max_thrust``.
+    settings
+        Horizon, input block, iterations, Python solver.
+
+    Attributes
+    ----------
+    settings
+        The settings.
+    qp
+        The condensed QP (:class:`~omnispin.solvers.monospinner_mpc.CondensedQP`).
+    gain
+        The LQR gain of the prediction model (1, 12): the unconstrained MPC's ``u = -K x``.
+    terminal_weight
+        The terminal weight ``P`` (12, 12), that LQR's Riccati solution.
+    lower, upper
+        Bounds of the thrust command deviation, ``-f_bar`` and ``f_max - f_bar`` [N].
+    prediction_dt
+        Prediction step ``block * dt`` [s].
+    """
+
+    def __init__(self, design: ControllerDesign, settings: MPCSettings | None = None) -> None:
+        self.settings = s = settings or MPCSettings()
+        self.prediction_dt = design.dt * s.block
+        A, B = discretize(design.lin.A_c, design.lin.B_c, self.prediction_dt)
+        Q, R = design.costs.Q() * self.prediction_dt, design.costs.R() * self.prediction_dt
+        self.terminal_weight, self.gain = riccati(A, B, Q, R)
+        self.qp: CondensedQP = condensed_qp(A, B, Q, R, self.terminal_weight, s.horizon)
+        self.lower, self.upper = -design.f_bar, design.max_thrust - design.f_bar
+        self._shift = s.block == 1
+        function = mpc_block_function(s.horizon, s.iterations, self._shift)
+        params = fast_gradient_parameters(self.qp, self.lower, self.upper)
+        super().__init__(CasadiBlock(function, params=params, name="mpc"))
+
+    def __call__(self, reference: np.ndarray, estimate: np.ndarray, dt: float) -> float:
+        """The thrust command deviation [N] of one control period (first MPC input)."""
+        if self.settings.solver == "fgm":
+            return super().__call__(reference, estimate, dt)
+        previous = self._runner.state
+        warm = np.append(previous[1:], previous[-1]) if self._shift else previous
+        x0 = np.asarray(estimate, dtype=float) - np.asarray(reference, dtype=float)
+        U = solve_osqp(self.qp, x0, self.lower, self.upper, warm, self.settings.tolerance)
+        self._runner.state = U
+        return float(U[0])
+
+    def plan(self, estimate: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """The MPC's predicted inputs ``U`` (N,) from ``estimate`` by OSQP, no warm start."""
+        x0 = np.asarray(estimate, dtype=float)
+        if reference is not None:
+            x0 = x0 - np.asarray(reference, dtype=float)
+        return solve_osqp(self.qp, x0, self.lower, self.upper, None, self.settings.tolerance)

@@ -91,7 +91,7 @@ class MPCSettings:
     >>> MPCSettings(horizon=0)
     Traceback (most recent call last):
     ...
-    omnispin.symbolic.errors.ParameterError: mpc.horizon: must be an integer >= 1 (got 0)
+    omnispin.toolbox.params.ParameterError: mpc.horizon: must be an integer >= 1 (got 0)
     """
 
     horizon: int = 20

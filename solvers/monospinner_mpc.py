@@ -15,8 +15,9 @@ Gamma U``) leaves the *condensed* QP (:func:`condensed_qp`)
 
 whose only constraints are boxes, because the vehicle has one actuator. Two solvers:
 
-* :func:`solve_osqp` -- OSQP through :mod:`qpsolvers`, warm-started from a given ``U``; for
-  the Python loop;
+* :func:`solve_osqp` -- OSQP through :mod:`qpsolvers`, warm-started from a given ``U``, one
+  call one setup; :class:`OSQPBoxSolver` keeps one OSQP workspace and changes only the
+  linear term between calls (a control step's solve, warm-started), for the Python loop;
 * :func:`fast_gradient_function` -- the projected fast gradient method with a fixed number of
   iterations (Nesterov's constant-momentum scheme for a strongly convex ``H``, the method
   certified for input-constrained MPC by Richter, Jones and Morari, IEEE TAC 57(6), 2012), as
@@ -47,12 +48,14 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import osqp
 import scipy.linalg
 import scipy.sparse
 from qpsolvers import solve_qp
 
 __all__ = [
     "CondensedQP",
+    "OSQPBoxSolver",
     "condensed_qp",
     "fast_gradient_function",
     "fast_gradient_parameters",
@@ -200,6 +203,54 @@ def solve_osqp(
     if U is None:
         raise RuntimeError("OSQP found no solution of the MPC QP")
     return np.clip(U, lb, ub)
+
+
+class OSQPBoxSolver:
+    """A persistent OSQP workspace of the box QP at changing ``x0``, warm-started per call.
+
+    The Hessian and the bounds are set up once; each call updates the linear term ``F x0``
+    and the primal warm start and solves (the dual warm start is OSQP's previous one).
+
+    Parameters
+    ----------
+    qp
+        The condensed QP.
+    lb, ub
+        Bounds of every input.
+    tolerance
+        OSQP's absolute and relative tolerances.
+    max_iterations
+        OSQP's iteration limit: past it the last iterate, clipped to the box, is returned.
+    """
+
+    def __init__(
+        self, qp: CondensedQP, lb: float, ub: float, tolerance: float = 1e-9,
+        max_iterations: int = 4000,
+    ) -> None:  # fmt: skip
+        self.qp, self.lb, self.ub = qp, float(lb), float(ub)
+        N = qp.horizon
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            scipy.sparse.triu(qp.H, format="csc"), np.zeros(N),
+            scipy.sparse.identity(N, format="csc"), np.full(N, lb), np.full(N, ub),
+            eps_abs=tolerance, eps_rel=tolerance, max_iter=max_iterations, verbose=False,
+        )  # fmt: skip
+
+    def __call__(self, x0: np.ndarray, warm_start: np.ndarray | None = None) -> np.ndarray:
+        """The inputs ``U`` (N,) at ``x0``, inside the box.
+
+        Raises
+        ------
+        RuntimeError
+            If OSQP returns a non-finite iterate.
+        """
+        self._solver.update(q=self.qp.F @ np.asarray(x0, dtype=float))
+        if warm_start is not None:
+            self._solver.warm_start(x=np.asarray(warm_start, dtype=float))
+        U = self._solver.solve().x
+        if U is None or not np.all(np.isfinite(U)):
+            raise RuntimeError("OSQP returned no finite solution of the MPC QP")
+        return np.clip(U, self.lb, self.ub)
 
 
 def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarray:

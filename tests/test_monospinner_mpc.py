@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from omnispin.solvers.monospinner_mpc import (
+    OSQPBoxSolver,
     condensed_qp,
     fast_gradient_function,
     fast_gradient_parameters,
@@ -84,11 +85,15 @@ def test_fast_gradient_agrees_with_osqp_with_active_bounds(design, rng):
     mpc = MPCController(design)
     fgm = fast_gradient_function(mpc.qp.horizon, 12, 80)
     params = fast_gradient_parameters(mpc.qp, mpc.lower, mpc.upper)
+    persistent = OSQPBoxSolver(mpc.qp, mpc.lower, mpc.upper)
     active = 0
+    U_prev = None
     for x in rng.normal(size=(12, 12)) * 0.3:
         U_osqp = solve_osqp(mpc.qp, x, mpc.lower, mpc.upper)
         U_fgm = np.asarray(fgm(x, np.zeros(mpc.qp.horizon), params)).ravel()
         np.testing.assert_allclose(U_fgm, U_osqp, atol=1e-6)
+        U_prev = persistent(x, U_prev)  # warm-started from the previous, other state
+        np.testing.assert_allclose(U_prev, U_osqp, atol=1e-6)
         active += np.any(np.isclose(U_osqp, mpc.lower) | np.isclose(U_osqp, mpc.upper))
     assert active >= 6  # the comparison covers saturated solutions
 

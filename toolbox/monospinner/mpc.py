@@ -25,7 +25,9 @@ design's own ``K_d``.
 
 **Solvers.** The compiled batch runs the projected fast gradient method with ``iterations``
 steps (:func:`omnispin.solvers.monospinner_mpc.fast_gradient_function`); the Python loop runs
-OSQP (``solver="osqp"``, the default) or the same fast gradient block (``solver="fgm"``).
+OSQP (``solver="osqp"``, the default; one persistent workspace,
+:class:`~omnispin.solvers.monospinner_mpc.OSQPBoxSolver`) or the same fast gradient block
+(``solver="fgm"``).
 
 Examples
 --------
@@ -51,6 +53,7 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers.monospinner_mpc import (
     CondensedQP,
+    OSQPBoxSolver,
     condensed_qp,
     fast_gradient_function,
     fast_gradient_parameters,
@@ -178,6 +181,7 @@ class MPCController(ControllerBlock):
         function = mpc_block_function(s.horizon, s.iterations, self._shift)
         params = fast_gradient_parameters(self.qp, self.lower, self.upper)
         super().__init__(CasadiBlock(function, params=params, name="mpc"))
+        self._osqp: OSQPBoxSolver | None = None
 
     def __call__(self, reference: np.ndarray, estimate: np.ndarray, dt: float) -> float:
         """The thrust command deviation [N] of one control period (first MPC input)."""
@@ -186,9 +190,16 @@ class MPCController(ControllerBlock):
         previous = self._runner.state
         warm = np.append(previous[1:], previous[-1]) if self._shift else previous
         x0 = np.asarray(estimate, dtype=float) - np.asarray(reference, dtype=float)
-        U = solve_osqp(self.qp, x0, self.lower, self.upper, warm, self.settings.tolerance)
+        if self._osqp is None:
+            self._osqp = OSQPBoxSolver(self.qp, self.lower, self.upper, self.settings.tolerance)
+        U = self._osqp(x0, warm)
         self._runner.state = U
         return float(U[0])
+
+    def reset(self) -> None:
+        """Zero the warm start and drop OSQP's workspace (a flight starts afresh)."""
+        super().reset()
+        self._osqp = None
 
     def plan(self, estimate: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
         """The MPC's predicted inputs ``U`` (N,) from ``estimate`` by OSQP, no warm start."""

@@ -17,6 +17,7 @@ from omnispin.solvers.monospinner_mpc import (
 from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.toolbox.monospinner import (
     LQRController,
+    LQRCosts,
     MPCController,
     MPCSettings,
     SimulationConfig,
@@ -149,9 +150,12 @@ def test_region_of_attraction_with_the_lqr_block_is_the_default(design, referenc
     np.testing.assert_array_equal(default.recovered, lqr.recovered)
 
 
-def test_compare_roa_flies_both_controllers_on_the_same_throws(design, reference):
-    result = compare_roa(reference, n_samples=16, seed=5, settings=SMALL, duration=1.5)
+@pytest.mark.parametrize("costs", [None, LQRCosts(position=10.0)])
+def test_compare_roa_flies_both_controllers_on_the_same_throws(reference, costs):
+    result = compare_roa(reference, n_samples=16, seed=5, settings=SMALL, duration=1.5,
+                         costs=costs)  # fmt: skip
     assert set(result) == {"lqr", "mpc", "samples"} and result["samples"] == 16
+    design = design_controller(reference, costs or LQRCosts())
     kwargs = dict(n_samples=16, seed=5, duration=1.5)
     lqr = region_of_attraction(design, reference, **kwargs)
     mpc = region_of_attraction(design, reference, controller=MPCController(design, SMALL),

@@ -22,7 +22,7 @@ from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, REDUCE
 from omnispin.toolbox.loop import CasadiBlock
 from omnispin.toolbox.monospinner.blocks import ControllerBlock
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
-from omnispin.toolbox.monospinner.control import ControllerDesign, design_controller
+from omnispin.toolbox.monospinner.control import ControllerDesign, LQRCosts, design_controller
 from omnispin.toolbox.monospinner.flight import (
     RECOVERY_POSITION_M,
     RECOVERY_RATE_FRACTION,
@@ -162,6 +162,7 @@ def compare_roa(
     max_angle_deg: float = 30.0,
     duration: float = 8.0,
     noise: bool = True,
+    costs: LQRCosts | None = None,
 ) -> dict[str, float | int]:
     """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
 
@@ -182,6 +183,8 @@ def compare_roa(
         The MPC's settings (default :class:`~omnispin.toolbox.monospinner.mpc.MPCSettings`).
     max_rate_fraction, max_angle_deg, duration, noise
         The throws and the flight, as in :func:`region_of_attraction`.
+    costs
+        The weights ``Q``, ``R`` of both controllers (thesis defaults, :class:`LQRCosts`).
 
     Returns
     -------
@@ -189,7 +192,7 @@ def compare_roa(
         ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
     """
     vehicle = params if params is not None else MonospinnerParams.reference()
-    design = design_controller(vehicle)
+    design = design_controller(vehicle, costs or LQRCosts())
     kwargs = dict(n_samples=n_samples, seed=seed, max_rate_fraction=max_rate_fraction,
                   max_angle_deg=max_angle_deg, duration=duration, noise=noise)  # fmt: skip
     lqr = region_of_attraction(design, vehicle, **kwargs)

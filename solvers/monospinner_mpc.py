@@ -247,7 +247,7 @@ class OSQPBoxSolver:
         self._solver.update(q=self.qp.F @ np.asarray(x0, dtype=float))
         if warm_start is not None:
             self._solver.warm_start(x=np.asarray(warm_start, dtype=float))
-        U = self._solver.solve().x
+        U = self._solver.solve(raise_error=False).x  # the check below raises
         if U is None or not np.all(np.isfinite(U)):
             raise RuntimeError("OSQP returned no finite solution of the MPC QP")
         return np.clip(U, self.lb, self.ub)

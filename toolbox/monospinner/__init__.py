@@ -60,7 +60,12 @@ from omnispin.toolbox.monospinner.frames import (
 )
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.roa import RegionOfAttraction, compare_roa, region_of_attraction
+from omnispin.toolbox.monospinner.roa import (
+    RegionOfAttraction,
+    compare_roa,
+    region_of_attraction,
+    roa_maps,
+)
 from omnispin.toolbox.monospinner.robustness import (
     MonteCarloResult,
     monte_carlo,
@@ -99,6 +104,7 @@ __all__ = [
     "perturbed_vehicles",
     "reduced_deviation",
     "region_of_attraction",
+    "roa_maps",
     "saturation_probability",
     "simulate",
     "simulate_batch",

@@ -32,7 +32,7 @@ from omnispin.toolbox.monospinner.frames import from_c_frame, reduced_deviation,
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
-__all__ = ["RegionOfAttraction", "compare_roa", "region_of_attraction"]
+__all__ = ["RegionOfAttraction", "compare_roa", "region_of_attraction", "roa_maps"]
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ def region_of_attraction(
                               probability, counts.astype(int))
 
 
-def compare_roa(
+def roa_maps(
     params: MonospinnerParams | None = None,
     n_samples: int = 2000,
     seed: int = 0,
@@ -163,8 +163,8 @@ def compare_roa(
     duration: float = 8.0,
     noise: bool = True,
     costs: LQRCosts | None = None,
-) -> dict[str, float | int]:
-    """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
+) -> dict[str, RegionOfAttraction]:
+    """The regions of attraction of the LQR and of the MPC on the same throws.
 
     Both controllers fly the same throws with the same noise, estimator (the design's Kalman
     filter) and thrust clipping ``[0, f_max]`` (:func:`region_of_attraction`); the MPC is
@@ -189,17 +189,43 @@ def compare_roa(
     Returns
     -------
     dict
-        ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
+        ``{"lqr": RegionOfAttraction, "mpc": RegionOfAttraction}``.
     """
     vehicle = params if params is not None else MonospinnerParams.reference()
     design = design_controller(vehicle, costs or LQRCosts())
     kwargs = dict(n_samples=n_samples, seed=seed, max_rate_fraction=max_rate_fraction,
                   max_angle_deg=max_angle_deg, duration=duration, noise=noise)  # fmt: skip
-    lqr = region_of_attraction(design, vehicle, **kwargs)
-    mpc = region_of_attraction(design, vehicle, controller=MPCController(design, settings),
-                               **kwargs)  # fmt: skip
     return {
-        "lqr": float(lqr.recovered.mean()),
-        "mpc": float(mpc.recovered.mean()),
+        "lqr": region_of_attraction(design, vehicle, **kwargs),
+        "mpc": region_of_attraction(design, vehicle, controller=MPCController(design, settings),
+                                    **kwargs),
+    }  # fmt: skip
+
+
+def compare_roa(
+    params: MonospinnerParams | None = None,
+    n_samples: int = 2000,
+    seed: int = 0,
+    settings: MPCSettings | None = None,
+    max_rate_fraction: float = 0.6,
+    max_angle_deg: float = 30.0,
+    duration: float = 8.0,
+    noise: bool = True,
+    costs: LQRCosts | None = None,
+) -> dict[str, float | int]:
+    """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
+
+    The throws and both controllers are those of :func:`roa_maps`, whose arguments these are.
+
+    Returns
+    -------
+    dict
+        ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
+    """
+    maps = roa_maps(params, n_samples, seed, settings, max_rate_fraction, max_angle_deg,
+                    duration, noise, costs)  # fmt: skip
+    return {
+        "lqr": float(maps["lqr"].recovered.mean()),
+        "mpc": float(maps["mpc"].recovered.mean()),
         "samples": int(n_samples),
     }

@@ -105,6 +105,18 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ[name] = value
 
 
+def _one_blas_thread(
+    fn: Callable[[Any, np.random.SeedSequence], Any], payload: Any, seed: np.random.SeedSequence
+) -> Any:
+    """Run one task with one BLAS thread, wherever it runs.
+
+    A threaded BLAS sums in another order than a single-threaded one, so without the cap a
+    task's result would depend on where it ran (in-process, a pool worker, a Dask worker).
+    """
+    with threadpool_limits(1):
+        return fn(payload, seed)
+
+
 def _completed_local(
     fn: Callable[[Any, np.random.SeedSequence], Any],
     tasks: Sequence[Task],
@@ -112,11 +124,8 @@ def _completed_local(
     workers: int,
 ) -> Iterator[tuple[str, Any]]:
     if workers == 1:
-        # one BLAS thread here too, as in the workers: a threaded BLAS sums in another order,
-        # and a task's result must not depend on the number of workers
-        with threadpool_limits(1):
-            for task in tasks:
-                yield task.id, fn(task.payload, task_seed(seed, task.id))
+        for task in tasks:
+            yield task.id, _one_blas_thread(fn, task.payload, task_seed(seed, task.id))
         return
     # the pool starts its processes lazily, at submission: keep the variables set throughout
     with (
@@ -126,7 +135,8 @@ def _completed_local(
         ) as pool,
     ):
         futures = {
-            pool.submit(fn, task.payload, task_seed(seed, task.id)): task.id for task in tasks
+            pool.submit(_one_blas_thread, fn, task.payload, task_seed(seed, task.id)): task.id
+            for task in tasks
         }
         for future in as_completed(futures):
             yield futures[future], future.result()
@@ -155,8 +165,9 @@ def _completed_dask(
         futures = {}
         for task in tasks:
             future = client.submit(
-                fn, task.payload, task_seed(seed, task.id), key=f"task-{task.id}", pure=False
-            )
+                _one_blas_thread, fn, task.payload, task_seed(seed, task.id),
+                key=f"task-{task.id}", pure=False,
+            )  # fmt: skip
             futures[future.key] = (task.id, future)
         for future in dask_completed([f for _, f in futures.values()]):
             yield futures[future.key][0], future.result()

@@ -21,6 +21,7 @@ from omnispin.toolbox.omav.control import (
     Reference,
 )
 from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
+from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.params import MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import (
     CommandHistory,
@@ -48,6 +49,7 @@ __all__ = [
     "Measurement",
     "MismatchParams",
     "MocapImuEstimator",
+    "NMPCController",
     "NominalPlant",
     "OmavParams",
     "Reference",

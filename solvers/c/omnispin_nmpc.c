@@ -1,0 +1,131 @@
+/* Real-time-iteration NMPC of the Omav: the C wrapper of the generated solver.
+ * See omnispin_nmpc.h. C99, no dynamic memory, one bounded SQP step per call. */
+#include "omnispin_nmpc.h"
+
+#include <math.h>
+
+#include "omav_nmpc_rti.h"
+
+static const double omnispin_nmpc_wrench_min[OMNISPIN_NMPC_N_U] = OMNISPIN_NMPC_WRENCH_MIN;
+static const double omnispin_nmpc_wrench_max[OMNISPIN_NMPC_N_U] = OMNISPIN_NMPC_WRENCH_MAX;
+static const double omnispin_nmpc_hover[OMNISPIN_NMPC_N_U] = OMNISPIN_NMPC_HOVER_WRENCH;
+
+static int all_finite(const double *x, int n) {
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) return 0;
+    }
+    return 1;
+}
+
+static double clip(double x, double low, double high) {
+    return x < low ? low : (x > high ? high : x);
+}
+
+/* Offset of the wrench W_k in w (layout x0, W0, x1, W1, ..., xN). */
+static int wrench_offset(int k) {
+    return k * (OMNISPIN_NMPC_N_X + OMNISPIN_NMPC_N_U) + OMNISPIN_NMPC_N_X;
+}
+
+void omnispin_nmpc_reset(omnispin_nmpc_state *state) {
+    int i;
+    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) {
+        state->w[i] = 0.0;
+        state->lam_x[i] = 0.0;
+    }
+    for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) state->lam_g[i] = 0.0;
+    for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+        state->w[wrench_offset(0) + i] = omnispin_nmpc_hover[i];
+    }
+    state->warm = 0;
+}
+
+static void cold_start(omnispin_nmpc_state *state, const double *x_hat) {
+    int k, i;
+    omnispin_nmpc_reset(state);
+    for (k = 0; k <= OMNISPIN_NMPC_N_HORIZON; ++k) {
+        double *node = state->w + k * (OMNISPIN_NMPC_N_X + OMNISPIN_NMPC_N_U);
+        for (i = 0; i < OMNISPIN_NMPC_N_X; ++i) node[i] = x_hat[i];
+        if (k < OMNISPIN_NMPC_N_HORIZON) {
+            for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+                node[OMNISPIN_NMPC_N_X + i] = omnispin_nmpc_hover[i];
+            }
+        }
+    }
+    state->warm = 1;
+}
+
+/* The fallback command: the previous W0 inside the box; then the warm start is dropped. */
+static int fail(omnispin_nmpc_state *state, double *wrench, int code) {
+    int i;
+    double previous[OMNISPIN_NMPC_N_U];
+    for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+        double value = state->w[wrench_offset(0) + i];
+        previous[i] = isfinite(value) ? value : omnispin_nmpc_hover[i];
+    }
+    omnispin_nmpc_reset(state);
+    for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+        wrench[i] = clip(previous[i], omnispin_nmpc_wrench_min[i], omnispin_nmpc_wrench_max[i]);
+        state->w[wrench_offset(0) + i] = wrench[i];
+    }
+    return code;
+}
+
+int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
+                        const double *x_hat, const double *reference, double *wrench) {
+    int i, k, ret;
+    if (!all_finite(x_hat, OMNISPIN_NMPC_N_X) ||
+        !all_finite(reference, OMNISPIN_NMPC_N_P - OMNISPIN_NMPC_N_X)) {
+        return fail(state, wrench, OMNISPIN_NMPC_NONFINITE_INPUT);
+    }
+    if (!state->warm) cold_start(state, x_hat);
+    for (i = 0; i < OMNISPIN_NMPC_N_X; ++i) work->p[i] = x_hat[i];
+    for (i = OMNISPIN_NMPC_N_X; i < OMNISPIN_NMPC_N_P; ++i) {
+        work->p[i] = reference[i - OMNISPIN_NMPC_N_X];
+    }
+    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) {
+        work->lbx[i] = -INFINITY;
+        work->ubx[i] = INFINITY;
+    }
+    for (k = 0; k < OMNISPIN_NMPC_N_HORIZON; ++k) {
+        for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+            work->lbx[wrench_offset(k) + i] = omnispin_nmpc_wrench_min[i];
+            work->ubx[wrench_offset(k) + i] = omnispin_nmpc_wrench_max[i];
+        }
+    }
+    for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) work->zeros_g[i] = 0.0;
+    for (i = 0; i < OMNISPIN_NMPC_SZ_ARG; ++i) work->arg[i] = 0;
+    for (i = 0; i < OMNISPIN_NMPC_SZ_RES; ++i) work->res[i] = 0;
+    /* inputs: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0 */
+    work->arg[0] = state->w;
+    work->arg[1] = work->p;
+    work->arg[2] = work->lbx;
+    work->arg[3] = work->ubx;
+    work->arg[4] = work->zeros_g;
+    work->arg[5] = work->zeros_g;
+    work->arg[6] = state->lam_x;
+    work->arg[7] = state->lam_g;
+    /* outputs: x, f, g, lam_x, lam_g, lam_p */
+    work->res[0] = work->w_out;
+    work->res[1] = &work->cost;
+    work->res[2] = work->g_out;
+    work->res[3] = work->lam_x_out;
+    work->res[4] = work->lam_g_out;
+    ret = omav_nmpc_rti(work->arg, work->res, work->iw, work->w, 0);
+    if (ret != 0) return fail(state, wrench, OMNISPIN_NMPC_SOLVER_FAILURE);
+    if (!all_finite(work->w_out, OMNISPIN_NMPC_N_W) ||
+        !all_finite(work->lam_x_out, OMNISPIN_NMPC_N_W) ||
+        !all_finite(work->lam_g_out, OMNISPIN_NMPC_N_G)) {
+        return fail(state, wrench, OMNISPIN_NMPC_NUMERICAL_FAILURE);
+    }
+    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) {
+        state->w[i] = work->w_out[i];
+        state->lam_x[i] = work->lam_x_out[i];
+    }
+    for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) state->lam_g[i] = work->lam_g_out[i];
+    for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
+        wrench[i] = clip(state->w[wrench_offset(0) + i], omnispin_nmpc_wrench_min[i],
+                         omnispin_nmpc_wrench_max[i]);
+    }
+    return OMNISPIN_NMPC_OK;
+}

@@ -1,0 +1,64 @@
+/* Real-time-iteration NMPC of the Omav (omnispin.solvers.omav_nmpc): the flight API.
+ *
+ * One call of omnispin_nmpc_solve performs one Gauss-Newton SQP step (one QP, qrqp) of the
+ * multiple-shooting tracking problem from the warm start in the state, and returns the first
+ * wrench command. The solver itself is CasADi's generated code (omav_nmpc_rti.c); sizes,
+ * bounds and the cold start come from the generated omnispin_nmpc_config.h. No dynamic
+ * memory: the caller owns the state and the workspace (the generated code keeps one static
+ * solver memory, so calls must not run concurrently).
+ */
+#ifndef OMNISPIN_NMPC_H
+#define OMNISPIN_NMPC_H
+
+#include "omnispin_nmpc_config.h"
+
+/* Status codes. */
+#define OMNISPIN_NMPC_OK 0                  /* one SQP step taken, finite result */
+#define OMNISPIN_NMPC_NONFINITE_INPUT (-1)  /* NaN/Inf in the state or the reference */
+#define OMNISPIN_NMPC_SOLVER_FAILURE (-2)   /* the generated solver returned an error */
+#define OMNISPIN_NMPC_NUMERICAL_FAILURE (-4) /* a non-finite solution */
+
+/* Warm start carried from call to call. */
+typedef struct {
+    double w[OMNISPIN_NMPC_N_W];         /* decision variables (x0, W0, ..., xN) */
+    double lam_x[OMNISPIN_NMPC_N_W];     /* bound multipliers */
+    double lam_g[OMNISPIN_NMPC_N_G];     /* constraint multipliers */
+    int warm;                            /* 0: cold start at the next call */
+} omnispin_nmpc_state;
+
+/* Work memory of one solve (large: keep it static or on the heap of the caller). */
+typedef struct {
+    const double *arg[OMNISPIN_NMPC_SZ_ARG];
+    double *res[OMNISPIN_NMPC_SZ_RES];
+    long long int iw[OMNISPIN_NMPC_SZ_IW];
+    double w[OMNISPIN_NMPC_SZ_W];
+    double p[OMNISPIN_NMPC_N_P];
+    double lbx[OMNISPIN_NMPC_N_W];
+    double ubx[OMNISPIN_NMPC_N_W];
+    double zeros_g[OMNISPIN_NMPC_N_G];
+    double w_out[OMNISPIN_NMPC_N_W];
+    double lam_x_out[OMNISPIN_NMPC_N_W];
+    double lam_g_out[OMNISPIN_NMPC_N_G];
+    double g_out[OMNISPIN_NMPC_N_G];
+    double cost;
+} omnispin_nmpc_workspace;
+
+/* Forget the warm start (the next call cold-starts: every node at the state, hover wrench). */
+void omnispin_nmpc_reset(omnispin_nmpc_state *state);
+
+/* One real-time iteration.
+ * x_hat: the state (p, v, q (w, x, y, z), omega), OMNISPIN_NMPC_N_X values;
+ * reference: the N + 1 reference samples (p, v, a, R column-major, omega, omega_dot) at
+ *   t + k h, OMNISPIN_NMPC_N_REF values each, node after node;
+ * wrench: out, the wrench command W0 (F^B, M^B), always finite and inside the box.
+ * Returns a status code; on an error the wrench is the previous command (clipped; the hover
+ * wrench after a reset) and the warm start is reset. */
+int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
+                        const double *x_hat, const double *reference, double *wrench);
+
+/* Seconds of every call along a sequence of K states and references, timed inside C. */
+void omnispin_nmpc_time_sequence(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
+                                 const double *x_hats, const double *references, int k,
+                                 double *seconds, double *wrenches, int *status);
+
+#endif /* OMNISPIN_NMPC_H */

@@ -1,0 +1,483 @@
+"""Trajectory-tracking nonlinear MPC of the Omav: the NLP, ipopt and the real-time iteration.
+
+The prediction model is the rigid body (5.1)/(7.1) of :func:`omnispin.symbolic.omav.rigid_body`
+with the body wrench ``W = (F^B, M^B)`` as the input, held over each of the ``N`` shooting
+intervals of length ``h`` and integrated with classical RK4 (unit quaternion after each step).
+Optionally the learned mismatch of Part B1 (5.10) is added: the wrench the vehicle produces for
+the command ``W`` is ``W + E mu(W)`` with ``mu`` the GP posterior mean (5.12)
+(:func:`omnispin.symbolic.gp.posterior_mean`) and ``E`` placing its outputs (the torques) in
+the wrench.
+
+Multiple shooting, decision variables ``w = (x_0, W_0, x_1, W_1, ..., W_{N-1}, x_N)``::
+
+    minimize   sum_{k<N} |r(x_k, d_k)|_Q^2 + |W_k + E mu(W_k) - W_ff(d_k)|_R^2 + |r(x_N, d_N)|_QN^2
+    subject to x_0 = x_hat,   x_{k+1} = RK4(x_k, W_k + E mu(W_k), h),   W_min <= W_k <= W_max
+
+with the reference samples ``d_k`` (layout :data:`omnispin.symbolic.omav_loop.REFERENCE`) at
+``t + k h`` as parameters. The tracking residual ``r = (p - p_D, v - v_D, e_R, e_omega)`` uses
+the attitude and rate errors (5.4)-(5.5) of the geometric controller, and ``W_ff`` is the
+feedforward wrench that flies the reference exactly, ``F_ff = m R_D^T (a_D + ||g|| e_z)``,
+``M_ff = I omega_D_dot + omega_D x I omega_D``. The initial state enters as an equality
+constraint, so a warm-started SQP step embeds the new measurement (the initial-value embedding
+of the real-time iteration).
+
+Two solvers of the same NLP (:func:`nmpc_problem`):
+
+* :func:`ipopt_solver` -- interior point to convergence, the reference;
+* :func:`rti_solver` -- CasADi's ``sqpmethod`` limited to one iteration (``max_iter = 1``), each
+  iteration one QP solved by ``qrqp``, the Gauss-Newton Hessian ``2 J_r^T diag(weights) J_r``
+  of the least-squares cost (positive semi-definite, no Lagrangian curvature), warm-started at
+  the previous solution: the real-time iteration. It is code-generated to C by
+  :mod:`omnispin.solvers.omav_nmpc_codegen`.
+
+:class:`NMPCSolver` runs either from Python, keeping the warm start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel, posterior_mean
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.omav import (
+    N_ROTORS,
+    N_STATES,
+    PARAMETER,
+    STATE,
+    WRENCH,
+    Params,
+    parameter_vector,
+    rk4,
+)
+from omnispin.symbolic.omav_loop import REFERENCE
+from omnispin.symbolic.rotations import quaternion_to_rotation, skew, vee
+
+__all__ = [
+    "RESIDUAL",
+    "NMPCProblem",
+    "NMPCSettings",
+    "NMPCSolution",
+    "NMPCSolver",
+    "default_wrench_bounds",
+    "ipopt_solver",
+    "nmpc_problem",
+    "rti_solver",
+]
+
+#: The tracking residual ``r(x, d)``: position, velocity, attitude (5.4) and rate (5.5) errors.
+RESIDUAL = Layout(("e_p", 3), ("e_v", 3), ("e_R", 3), ("e_omega", 3))
+N_WRENCH = WRENCH.size
+
+
+def _positive(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(name, "must be a number")
+    if not (math.isfinite(float(value)) and float(value) > 0.0):
+        raise ParameterError(name, f"must be finite and > 0 (got {value})")
+    return float(value)
+
+
+def _weights(value: Any, name: str, size: int) -> tuple[float, ...]:
+    values = np.asarray(value, dtype=float).ravel()
+    if values.size != size:
+        raise ParameterError(name, f"must have {size} entries (got {values.size})")
+    if not np.all(np.isfinite(values) & (values >= 0.0)):
+        raise ParameterError(name, "must be finite and >= 0")
+    return tuple(float(v) for v in values)
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """Horizon, weights and input bounds of the Omav NMPC.
+
+    The defaults are chosen for the toolbox's reference Omav on the figure-8 (the thesis has no
+    MPC): a 0.6 s horizon of 15 intervals of 40 ms covers about two time constants of the
+    geometric controller's attitude loop (``1 / 3.5 = 0.29 s``); the weights make 1 cm of
+    position error cost as much as 0.3 degrees of attitude error, and penalise the wrench's
+    deviation from the feedforward lightly (1 N costs as much as 1.4 cm).
+
+    Parameters
+    ----------
+    horizon_steps
+        Number of shooting intervals ``N`` (1-100).
+    step_s
+        Interval length ``h`` [s].
+    position_weight, velocity_weight, attitude_weight, rate_weight
+        Diagonal of ``Q`` per axis for ``e_p`` [1/m^2], ``e_v`` [s^2/m^2], ``e_R`` [1/rad^2],
+        ``e_omega`` [s^2/rad^2].
+    force_weight, torque_weight
+        Diagonal of ``R`` per axis [1/N^2], [1/(N m)^2].
+    terminal_factor
+        ``Q_N = terminal_factor * Q``.
+    wrench_min, wrench_max
+        Box on the commanded wrench (6 values each, [N], [N m]); ``None``: the box of
+        :func:`default_wrench_bounds`.
+    rk4_substeps
+        RK4 steps per interval (1-10).
+    """
+
+    horizon_steps: int = 15
+    step_s: float = 0.04
+    position_weight: tuple[float, float, float] = (500.0, 500.0, 500.0)
+    velocity_weight: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    attitude_weight: tuple[float, float, float] = (2000.0, 2000.0, 2000.0)
+    rate_weight: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    force_weight: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    torque_weight: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    terminal_factor: float = 2.0
+    wrench_min: tuple[float, ...] | None = None
+    wrench_max: tuple[float, ...] | None = None
+    rk4_substeps: int = 1
+
+    def __post_init__(self) -> None:
+        for name, low, high in (("horizon_steps", 1, 100), ("rk4_substeps", 1, 10)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ParameterError(name, "must be an integer")
+            if not low <= value <= high:
+                raise ParameterError(name, f"must be within {low}-{high} (got {value})")
+        _positive(self.step_s, "step_s")
+        _positive(self.terminal_factor, "terminal_factor")
+        for name in ("position_weight", "velocity_weight", "attitude_weight", "rate_weight",
+                     "force_weight", "torque_weight"):
+            object.__setattr__(self, name, _weights(getattr(self, name), name, 3))
+        if (self.wrench_min is None) != (self.wrench_max is None):
+            raise ParameterError("wrench_min", "give both wrench_min and wrench_max, or neither")
+        if self.wrench_min is not None:
+            low = np.asarray(self.wrench_min, dtype=float).ravel()
+            high = np.asarray(self.wrench_max, dtype=float).ravel()
+            for name, values in (("wrench_min", low), ("wrench_max", high)):
+                if values.size != N_WRENCH or not np.all(np.isfinite(values)):
+                    raise ParameterError(name, f"must be {N_WRENCH} finite values")
+            if not np.all(low < high):
+                raise ParameterError("wrench_max", "must be > wrench_min in every component")
+            object.__setattr__(self, "wrench_min", tuple(low.tolist()))
+            object.__setattr__(self, "wrench_max", tuple(high.tolist()))
+
+    @property
+    def horizon_s(self) -> float:
+        """The prediction horizon ``N h`` [s]."""
+        return self.horizon_steps * self.step_s
+
+    def residual_weights(self) -> np.ndarray:
+        """Diagonal of ``Q`` in the layout :data:`RESIDUAL`."""
+        return np.r_[self.position_weight, self.velocity_weight, self.attitude_weight,
+                     self.rate_weight]  # fmt: skip
+
+    def wrench_weights(self) -> np.ndarray:
+        """Diagonal of ``R`` (forces, torques)."""
+        return np.r_[self.force_weight, self.torque_weight]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The settings as plain values (JSON)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def default_wrench_bounds(params: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A box of wrench commands the twelve rotors can produce with margin.
+
+    With ``T = 12 f_max`` the total thrust: ``|F_x|, |F_y| <= 0.45 T`` (the tilted arms'
+    lateral thrust), ``0 <= F_z <= 0.9 T``, ``|M| <= 0.45 T l / 4`` about every axis (``l`` the
+    arm length). The box keeps the NMPC's commands where the allocation (5.8) is close to
+    exact; it is not the exact set of feasible wrenches, which is not a box.
+    """
+    p = parameter_vector(params)
+    total = N_ROTORS * p[PARAMETER.index("thrust_max")]
+    torque = 0.45 * total * p[PARAMETER.index("arm_length")] / 4.0
+    high = np.array([0.45 * total, 0.45 * total, 0.9 * total, torque, torque, torque])
+    low = np.array([-0.45 * total, -0.45 * total, 0.0, -torque, -torque, -torque])
+    return low, high
+
+
+def _residual(x: ca.SX, d: ca.SX) -> ca.SX:
+    """Tracking residual ``r(x, d)`` (layout :data:`RESIDUAL`), errors (5.4)-(5.5)."""
+    ref = REFERENCE.split(d)
+    rot = quaternion_to_rotation(x[STATE["q"]])
+    rot_d = ca.reshape(ref["R"], 3, 3)
+    err = ca.mtimes(rot_d.T, rot)
+    e_r = 0.5 * vee(err - err.T)
+    e_omega = x[STATE["omega"]] - ca.mtimes(ca.mtimes(rot.T, rot_d), ref["omega"])
+    return ca.vertcat(x[STATE["p"]] - ref["p"], x[STATE["v"]] - ref["v"], e_r, e_omega)
+
+
+def _feedforward(d: ca.SX, par: Params) -> ca.SX:
+    """``W_ff(d)``: the wrench that flies the reference exactly (rigid body (7.1))."""
+    ref = REFERENCE.split(d)
+    rot_d = ca.reshape(ref["R"], 3, 3)
+    force = par.mass * ca.mtimes(rot_d.T, ref["a"] + ca.vertcat(0.0, 0.0, par.gravity))
+    omega = ref["omega"]
+    torque = ca.mtimes(par.inertia, ref["omega_dot"]) + ca.mtimes(
+        skew(omega), ca.mtimes(par.inertia, omega))
+    return ca.vertcat(force, torque)
+
+
+@dataclass(frozen=True)
+class NMPCProblem:
+    """The multiple-shooting NLP of one vehicle, settings and (optional) GP model.
+
+    ``variables`` is the layout of ``w`` (``x0, W0, x1, ..., xN``); ``parameters`` the layout
+    of the NLP parameter (``x_hat``, then the reference samples ``d0..dN``). ``nlp`` is the
+    CasADi NLP dict (MX calling SX Functions per node) with the Gauss-Newton Hessian Function
+    ``hessian``
+    ``(x, p, lam_f, lam_g) -> lam_f 2 J_r^T J_r`` (``r`` the weighted residuals).
+    """
+
+    settings: NMPCSettings
+    vehicle: np.ndarray
+    gp_model: GPModel | None
+    nlp: dict[str, ca.MX]
+    hessian: ca.Function
+    variables: Layout
+    parameters: Layout
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    wrench_min: np.ndarray
+    wrench_max: np.ndarray
+    #: ``(x, W) -> x_next`` over one interval, the prediction model with the GP term
+    interval: ca.Function
+    #: ``d -> W_ff``
+    feedforward: ca.Function
+
+    @property
+    def n_variables(self) -> int:
+        """Size of ``w``."""
+        return self.variables.size
+
+    def parameter_vector(self, x0: ArrayLike, references: ArrayLike) -> np.ndarray:
+        """The NLP parameter: ``x0`` (13,) and ``references`` (N+1, 24) in REFERENCE layout."""
+        x0 = np.asarray(x0, dtype=float).ravel()
+        refs = np.asarray(references, dtype=float)
+        n = self.settings.horizon_steps
+        if x0.size != N_STATES:
+            raise ParameterError("x0", f"must have {N_STATES} entries (got {x0.size})")
+        if refs.shape != (n + 1, REFERENCE.size):
+            raise ParameterError(
+                "references", f"must have shape ({n + 1}, {REFERENCE.size}) (got {refs.shape})"
+            )
+        return np.r_[x0, refs.ravel()]
+
+    def wrench(self, w: ArrayLike, k: int = 0) -> np.ndarray:
+        """The wrench command ``W_k`` of a solution ``w``."""
+        return np.asarray(w, dtype=float).ravel()[self.variables[f"W{k}"]]
+
+    def states(self, w: ArrayLike) -> np.ndarray:
+        """The predicted states ``x_0..x_N`` of ``w``, shape (N+1, 13)."""
+        w = np.asarray(w, dtype=float).ravel()
+        return np.array([w[self.variables[f"x{k}"]]
+                         for k in range(self.settings.horizon_steps + 1)])  # fmt: skip
+
+    def initial_guess(self, x0: ArrayLike, references: ArrayLike) -> np.ndarray:
+        """A cold start: every ``x_k = x0`` and every ``W_k`` the feedforward (clipped)."""
+        x0 = np.asarray(x0, dtype=float).ravel()
+        refs = np.asarray(references, dtype=float)
+        w = np.zeros(self.n_variables)
+        for k in range(self.settings.horizon_steps + 1):
+            w[self.variables[f"x{k}"]] = x0
+            if k < self.settings.horizon_steps:
+                ff = np.asarray(self.feedforward(refs[k])).ravel()
+                w[self.variables[f"W{k}"]] = np.clip(ff, self.wrench_min, self.wrench_max)
+        return w
+
+
+def nmpc_problem(
+    params: Any, settings: NMPCSettings | None = None, gp_model: GPModel | None = None
+) -> NMPCProblem:
+    """Build the NLP of the module docstring for the vehicle ``params``.
+
+    Parameters
+    ----------
+    params
+        The vehicle (an object with ``vector()`` or the parameter vector).
+    settings
+        Horizon, weights and bounds.
+    gp_model
+        The learned mismatch ``W_cmd -> W_meas - W_cmd``, added to the prediction model, or
+        ``None`` for the nominal model.
+    """
+    settings = settings if settings is not None else NMPCSettings()
+    vehicle = parameter_vector(params)
+    p_dm = ca.DM(vehicle)
+    par = Params(ca.SX(p_dm))
+    n = settings.horizon_steps
+    if settings.wrench_min is None:
+        w_min, w_max = default_wrench_bounds(vehicle)
+    else:
+        w_min, w_max = np.array(settings.wrench_min), np.array(settings.wrench_max)
+
+    x = ca.SX.sym("x", N_STATES)
+    u = ca.SX.sym("W", N_WRENCH)
+    d = ca.SX.sym("d", REFERENCE.size)
+    produced = u
+    if gp_model is not None:
+        mu = posterior_mean(gp_model).expand()(u)
+        placement = np.zeros((N_WRENCH, gp_model.n_outputs))
+        placement[np.asarray(gp_model.output_index), np.arange(gp_model.n_outputs)] = 1.0
+        produced = u + ca.mtimes(ca.DM(placement), mu)
+    h = settings.step_s / settings.rk4_substeps
+    x_next = x
+    no_dist = ca.DM.zeros(N_WRENCH)
+    for _ in range(settings.rk4_substeps):
+        x_next = rk4(x_next, produced, no_dist, p_dm, h)
+    interval = ca.Function("omav_nmpc_interval", [x, u], [x_next], ["x", "W"], ["x_next"])
+    feedforward = ca.Function("omav_nmpc_feedforward", [d], [_feedforward(d, par)], ["d"],
+                              ["W_ff"])  # fmt: skip
+    wq = np.sqrt(settings.residual_weights())
+    wr = np.sqrt(settings.wrench_weights())
+    # Weighted residuals of one stage (x_k, W_k) and of the terminal node, as SX Functions the
+    # MX NLP calls once per node: the generated C holds each derivative once, not N times.
+    stage_r = ca.vertcat(ca.DM(wq) * _residual(x, d),
+                         ca.DM(wr) * (produced - _feedforward(d, par)))  # fmt: skip
+    xu = ca.vertcat(x, u)
+    jac_stage = ca.jacobian(stage_r, xu)
+    stage = ca.Function("omav_nmpc_stage", [x, u, d],
+                        [ca.sumsqr(stage_r), 2.0 * ca.mtimes(jac_stage.T, jac_stage)])
+    terminal_r = math.sqrt(settings.terminal_factor) * ca.DM(wq) * _residual(x, d)
+    jac_terminal = ca.jacobian(terminal_r, x)
+    terminal = ca.Function("omav_nmpc_terminal", [x, d],
+                           [ca.sumsqr(terminal_r), 2.0 * ca.mtimes(jac_terminal.T, jac_terminal)])
+
+    entries: list[tuple[str, int]] = []
+    for k in range(n):
+        entries += [(f"x{k}", N_STATES), (f"W{k}", N_WRENCH)]
+    entries.append((f"x{n}", N_STATES))
+    variables = Layout(*entries)
+    parameters = Layout(("x_hat", N_STATES), *((f"d{k}", REFERENCE.size) for k in range(n + 1)))
+    w = ca.MX.sym("w", variables.size)
+    p = ca.MX.sym("p", parameters.size)
+    wv, pv = variables.split(w), parameters.split(p)
+
+    costs, blocks, constraints = [], [], [wv["x0"] - pv["x_hat"]]
+    for k in range(n):
+        xk, uk, dk = wv[f"x{k}"], wv[f"W{k}"], pv[f"d{k}"]
+        cost_k, hess_k = stage(xk, uk, dk)
+        costs.append(cost_k)
+        blocks.append(hess_k)
+        constraints.append(wv[f"x{k + 1}"] - interval(xk, uk))
+    cost_n, hess_n = terminal(wv[f"x{n}"], pv[f"d{n}"])
+    costs.append(cost_n)
+    blocks.append(hess_n)
+    g = ca.vertcat(*constraints)
+    objective = ca.sum1(ca.vertcat(*costs))
+
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g.numel())
+    hessian = ca.Function("omav_nmpc_hess_gn", [w, p, lam_f, lam_g],
+                          [lam_f * ca.diagcat(*blocks)],
+                          ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])  # fmt: skip
+
+    lbx = np.full(variables.size, -np.inf)
+    ubx = np.full(variables.size, np.inf)
+    for k in range(n):
+        lbx[variables[f"W{k}"]] = w_min
+        ubx[variables[f"W{k}"]] = w_max
+    zeros = np.zeros(g.numel())
+    return NMPCProblem(
+        settings=settings, vehicle=vehicle, gp_model=gp_model,
+        nlp={"x": w, "p": p, "f": objective, "g": g}, hessian=hessian,
+        variables=variables, parameters=parameters, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros,
+        wrench_min=w_min, wrench_max=w_max, interval=interval, feedforward=feedforward,
+    )  # fmt: skip
+
+
+#: Options of the QP solver of the real-time iteration (qrqp, silent).
+QRQP_OPTIONS: dict[str, Any] = {"print_iter": False, "print_header": False, "print_info": False,
+                                "error_on_fail": False}  # fmt: skip
+
+
+def rti_solver(problem: NMPCProblem, *, name: str = "omav_nmpc_rti") -> ca.Function:
+    """The real-time iteration: ``sqpmethod`` with one Gauss-Newton SQP step, QPs by qrqp.
+
+    A CasADi ``nlpsol`` Function (inputs ``x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0``);
+    called with the previous solution as ``x0``/``lam_x0``/``lam_g0`` it performs one full
+    step (no line search: ``max_iter_ls = 0``) from there.
+    """
+    options = {
+        "max_iter": 1,
+        "max_iter_ls": 0,
+        "hess_lag": problem.hessian,
+        "qpsol": "qrqp",
+        "qpsol_options": QRQP_OPTIONS,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        "error_on_fail": False,
+        "calc_lam_p": False,
+        "tol_pr": 1e-10,
+        "tol_du": 1e-10,
+    }
+    return ca.nlpsol(name, "sqpmethod", problem.nlp, options)
+
+
+def ipopt_solver(problem: NMPCProblem, *, tolerance: float = 1e-10,
+                 max_iter: int = 500) -> ca.Function:
+    """The interior-point solver ipopt on the same NLP (exact Hessian): the reference."""
+    options = {
+        "ipopt.print_level": 0,
+        "ipopt.tol": tolerance,
+        "ipopt.max_iter": max_iter,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "error_on_fail": False,
+    }
+    return ca.nlpsol("omav_nmpc_ipopt", "ipopt", problem.nlp, options)
+
+
+@dataclass(frozen=True)
+class NMPCSolution:
+    """One solve: the first wrench command, the whole solution and the solver's status."""
+
+    wrench: np.ndarray  #: W_0, the command to apply [N, N m]
+    w: np.ndarray  #: every decision variable
+    lam_g: np.ndarray  #: multipliers of the constraints (the next warm start)
+    lam_x: np.ndarray  #: multipliers of the bounds
+    cost: float  #: objective at ``w``
+    success: bool  #: the solver's verdict (one SQP step: its QP solved)
+    status: str  #: the solver's return status
+
+
+class NMPCSolver:
+    """A CasADi NMPC solver (:func:`rti_solver` or :func:`ipopt_solver`) with its warm start.
+
+    ``solve(x0, references)`` starts from the previous solution (the first call, or the first
+    after :meth:`reset`, from :meth:`NMPCProblem.initial_guess`).
+    """
+
+    def __init__(self, problem: NMPCProblem, solver: ca.Function) -> None:
+        self.problem = problem
+        self.solver = solver
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self.w: np.ndarray | None = None
+        self.lam_g = np.zeros(self.problem.lbg.size)
+        self.lam_x = np.zeros(self.problem.n_variables)
+
+    def solve(self, x0: ArrayLike, references: ArrayLike) -> NMPCSolution:
+        """Solve from the state ``x0`` along ``references`` ((N+1, 24), REFERENCE layout)."""
+        prob = self.problem
+        p = prob.parameter_vector(x0, references)
+        if self.w is None:
+            self.w = prob.initial_guess(x0, references)
+        out = self.solver(x0=self.w, p=p, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg,
+                          ubg=prob.ubg, lam_x0=self.lam_x, lam_g0=self.lam_g)  # fmt: skip
+        stats = self.solver.stats()
+        self.w = np.asarray(out["x"]).ravel()
+        self.lam_g = np.asarray(out["lam_g"]).ravel()
+        self.lam_x = np.asarray(out["lam_x"]).ravel()
+        return NMPCSolution(
+            wrench=prob.wrench(self.w), w=self.w.copy(), lam_g=self.lam_g.copy(),
+            lam_x=self.lam_x.copy(), cost=float(out["f"]),
+            success=bool(stats.get("success", False)),
+            status=str(stats.get("return_status", "")),
+        )  # fmt: skip
+

@@ -1,0 +1,168 @@
+"""Trajectory-tracking NMPC of the Omav as a controller block of the closed loop.
+
+:class:`NMPCController` is a controller of :mod:`omnispin.toolbox.loop`,
+``controller(reference, estimate, dt) -> W_des``, for the Python loop of
+:func:`omnispin.toolbox.omav.simulate`. It is built with the :class:`Trajectory` it tracks,
+because the NMPC needs the reference over its horizon, not only the current sample: it counts
+its calls since :meth:`NMPCController.reset` (which the loop calls when a flight starts), so the
+time of call ``k`` is ``k dt``, the loop's own clock, and samples the trajectory at
+``k dt + j h`` for the nodes ``j = 0..N``. The state estimate becomes the NMPC's state
+``(p, v, q, omega)``. The solver (:mod:`omnispin.solvers.omav_nmpc`) is
+
+* ``backend="c"`` -- the generated C real-time iteration
+  (:mod:`omnispin.solvers.omav_nmpc_codegen`), the default and what a flight computer runs;
+* ``backend="casadi"`` -- the same real-time iteration in CasADi's virtual machine;
+* ``backend="ipopt"`` -- ipopt to convergence at every call (slow; a reference).
+
+``solve_every`` > 1 solves only at every ``solve_every``-th call and holds the command in
+between (a lower MPC rate). With ``gp_model`` the learned mismatch's mean is part of the
+prediction model (GP-NMPC): the command is the wrench whose *produced* wrench
+``W + mu(W)`` tracks the reference, so no separate compensator is needed.
+
+Examples
+--------
+>>> from omnispin.toolbox.omav import NMPCController, OmavParams, simulate, trajectory
+>>> from omnispin.toolbox.omav import tracking_errors
+>>> omav, eight = OmavParams.reference(), trajectory("figure8")
+>>> nmpc = NMPCController(omav, eight, backend="casadi")
+>>> log = simulate(omav, eight, controller=nmpc, duration_s=0.2)
+>>> max(tracking_errors(log)["attitude_rms_deg"]) < 0.5
+True
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from omnispin.solvers.omav_nmpc import (
+    NMPCProblem,
+    NMPCSettings,
+    NMPCSolver,
+    ipopt_solver,
+    nmpc_problem,
+    rti_solver,
+)
+from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel
+from omnispin.symbolic.omav import STATE
+from omnispin.toolbox.omav.control import Estimate, Reference, matrix_to_quaternion
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.trajectories import Trajectory
+
+__all__ = ["BACKENDS", "NMPCController", "estimate_state"]
+
+BACKENDS: tuple[str, ...] = ("c", "casadi", "ipopt")
+
+
+def estimate_state(estimate: Estimate, previous_q: np.ndarray | None = None) -> np.ndarray:
+    """The rigid-body state ``(p, v, q, omega)`` of an estimate.
+
+    The quaternion's sign is chosen on the side of ``previous_q`` (the prediction it replaces),
+    so the NMPC's warm start never sees the sign flip of the double cover.
+    """
+    q = matrix_to_quaternion(estimate.rotation)
+    if previous_q is not None and float(np.dot(q, previous_q)) < 0.0:
+        q = -q
+    return STATE.pack(p=estimate.position, v=estimate.velocity, q=q, omega=estimate.omega)
+
+
+class NMPCController:
+    """The NMPC of :mod:`omnispin.solvers.omav_nmpc` as a controller block (see the module).
+
+    Parameters
+    ----------
+    params
+        The vehicle (the prediction model's parameters).
+    trajectory
+        The reference the loop flies; sampled over the horizon.
+    settings
+        Horizon, weights and bounds (:class:`NMPCSettings`).
+    gp_model
+        The learned mismatch added to the prediction model, or ``None``.
+    backend
+        ``"c"``, ``"casadi"`` or ``"ipopt"``.
+    solve_every
+        Solve at every ``solve_every``-th call and hold the command in between.
+
+    Attributes
+    ----------
+    solve_times : list of float
+        Wall-clock seconds of every solver call since :meth:`reset` (around the call).
+    statuses : list of str
+        The solver's status of every call.
+    """
+
+    def __init__(
+        self,
+        params: OmavParams,
+        trajectory: Trajectory,
+        settings: NMPCSettings | None = None,
+        *,
+        gp_model: GPModel | None = None,
+        backend: str = "c",
+        solve_every: int = 1,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)} "
+                                 f"(got {backend!r})")  # fmt: skip
+        if isinstance(solve_every, bool) or not isinstance(solve_every, int) or solve_every < 1:
+            raise ParameterError("solve_every", f"must be an integer >= 1 (got {solve_every!r})")
+        self.params = params
+        self.trajectory = trajectory
+        self.backend = backend
+        self.solve_every = solve_every
+        self.problem: NMPCProblem = nmpc_problem(params, settings, gp_model)
+        self.settings = self.problem.settings
+        n = self.settings.horizon_steps
+        self._offsets = np.arange(n + 1) * self.settings.step_s
+        self._samples = trajectory.loop_function().map(n + 1)
+        if backend == "c":
+            self._solver: Any = CompiledNMPC(self.problem)
+        else:
+            build = rti_solver if backend == "casadi" else ipopt_solver
+            self._solver = NMPCSolver(self.problem, build(self.problem))
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the clock and forget the warm start (called when a flight starts)."""
+        self.steps = 0
+        self.solve_times: list[float] = []
+        self.statuses: list[str] = []
+        self._wrench: np.ndarray | None = None
+        self._solver.reset()
+
+    def references(self, t: float) -> np.ndarray:
+        """The reference samples at ``t + j h``, ``j = 0..N``: (N+1, 24), REFERENCE layout."""
+        theta = ca.repmat(ca.DM(self.trajectory.theta), 1, self._offsets.size)
+        out = self._samples(ca.DM(t + self._offsets).T, theta)
+        return np.vstack([np.asarray(o) for o in out]).T
+
+    def _previous_q(self) -> np.ndarray | None:
+        if self.backend == "c":
+            return self._solver.w[self.problem.variables["x0"]][STATE["q"]] \
+                if self._solver.warm else None
+        w = self._solver.w
+        return None if w is None else w[self.problem.variables["x0"]][STATE["q"]]
+
+    def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
+        """The wrench command ``W_des^B`` for this control step (``dt``: the control period)."""
+        t = self.steps * dt
+        self.steps += 1
+        if self._wrench is not None and (self.steps - 1) % self.solve_every:
+            return self._wrench.copy()
+        x0 = estimate_state(estimate, self._previous_q())
+        refs = self.references(t)
+        start = time.perf_counter()
+        if self.backend == "c":
+            status, wrench = self._solver.solve(x0, refs)
+        else:
+            solution = self._solver.solve(x0, refs)
+            status, wrench = solution.status, solution.wrench
+        self.solve_times.append(time.perf_counter() - start)
+        self.statuses.append(status)
+        self._wrench = np.asarray(wrench, dtype=float).copy()
+        return self._wrench.copy()

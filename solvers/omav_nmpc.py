@@ -419,12 +419,16 @@ def rti_solver(problem: NMPCProblem, *, name: str = "omav_nmpc_rti") -> ca.Funct
 
 def ipopt_solver(problem: NMPCProblem, *, tolerance: float = 1e-10,
                  max_iter: int = 500) -> ca.Function:
-    """The interior-point solver ipopt on the same NLP (exact Hessian): the reference."""
+    """The interior-point solver ipopt on the same NLP (exact Hessian): the reference.
+
+    The bounds are not relaxed (``bound_relax_factor = 0``), so its iterates stay in the box.
+    """
     options = {
         "ipopt.print_level": 0,
         "ipopt.tol": tolerance,
         "ipopt.max_iter": max_iter,
         "ipopt.sb": "yes",
+        "ipopt.bound_relax_factor": 0.0,  # the box exactly, not relaxed by 1e-8
         "print_time": False,
         "error_on_fail": False,
     }

@@ -30,7 +30,6 @@ means 60 % lower).
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -56,6 +55,7 @@ from omnispin.toolbox.omav import (  # noqa: E402
 )
 from omnispin.toolbox.omav.measured_wrench import measured_wrench  # noqa: E402
 from omnispin.toolbox.omav.mismatch_learning import (  # noqa: E402
+    filter_settings,
     learn_mismatch,
     prediction_errors,
     training_data,
@@ -74,24 +74,6 @@ THESIS = {
     "figure8_tracking_reduction": (0.945, 0.879, 0.837),
 }
 AXES = ("x", "y", "z")
-
-
-def filter_settings(model: GPModel, data_inputs: np.ndarray) -> CompensatorSettings:
-    """Compensator settings whose uncertainty filter sits between the data and the prior.
-
-    ``sigma_th`` is the geometric mean of the largest (over outputs) median posterior std at
-    the training inputs and the smallest prior std ``sqrt(sf^2 + s^2)``; ``kappa`` takes beta
-    from 0.1 to 0.9 over a quarter of the gap between the two. The variance is the exact
-    (5.13), as in the thesis.
-    """
-    _, var = model.predict(data_inputs)
-    inside = float(np.max(np.sqrt(np.median(var, axis=0))))
-    prior = float(np.min(np.sqrt(model.signal_variance + model.noise_variance)))
-    threshold = math.sqrt(inside * prior)
-    width = max(prior - inside, 1e-6)
-    return CompensatorSettings(
-        sigma_threshold=threshold, sigmoid_slope=4.0 * math.log(9.0) / width, variance="exact"
-    )
 
 
 def _gains(integral: float) -> ControllerGains:

@@ -11,6 +11,7 @@ BENCHMARKS: dict[str, str] = {
     "informative": "omnispin.toolbox.bench.informative:bench_informative",
     "omav-allocation": "omnispin.toolbox.bench.omav:bench_allocation",
     "omav-sim": "omnispin.toolbox.bench.omav:bench_simulation",
+    "mpc": "omnispin.toolbox.bench.mpc:bench_mpc",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
     "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",
     "sliding": "omnispin.toolbox.bench.sliding:bench_sliding",

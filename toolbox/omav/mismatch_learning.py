@@ -11,11 +11,13 @@ how far the command, and the command plus the learned mismatch, are from the mea
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from omnispin.solvers.compensation import CompensatorSettings
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import WRENCH
 from omnispin.toolbox.learning import fit_mismatch_gp
@@ -25,7 +27,13 @@ from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import SimulationConfig, SimulationLog
 from omnispin.toolbox.omav.trajectories import Trajectory
 
-__all__ = ["TrainingData", "learn_mismatch", "prediction_errors", "training_data"]
+__all__ = [
+    "TrainingData",
+    "filter_settings",
+    "learn_mismatch",
+    "prediction_errors",
+    "training_data",
+]
 
 
 @dataclass(frozen=True)
@@ -106,3 +114,21 @@ def prediction_errors(model: GPModel, measured: MeasuredWrench) -> dict[str, lis
         "learned_std": learned.std(axis=0).tolist(),
         "reduction": (1.0 - learned.mean(axis=0) / nominal.mean(axis=0)).tolist(),
     }
+
+
+def filter_settings(model: GPModel, data_inputs: np.ndarray) -> CompensatorSettings:
+    """Compensator settings whose uncertainty filter sits between the data and the prior.
+
+    ``sigma_th`` is the geometric mean of the largest (over outputs) median posterior std at
+    the training inputs and the smallest prior std ``sqrt(sf^2 + s^2)``; ``kappa`` takes beta
+    from 0.1 to 0.9 over a quarter of the gap between the two. The variance is the exact
+    (5.13), as in the thesis.
+    """
+    _, var = model.predict(data_inputs)
+    inside = float(np.max(np.sqrt(np.median(var, axis=0))))
+    prior = float(np.min(np.sqrt(model.signal_variance + model.noise_variance)))
+    threshold = math.sqrt(inside * prior)
+    width = max(prior - inside, 1e-6)
+    return CompensatorSettings(
+        sigma_threshold=threshold, sigmoid_slope=4.0 * math.log(9.0) / width, variance="exact"
+    )

@@ -94,6 +94,9 @@ class NMPCController:
         Wall-clock seconds of every solver call since :meth:`reset` (around the call).
     statuses : list of str
         The solver's status of every call.
+    solver
+        The solver: :class:`~omnispin.solvers.omav_nmpc_codegen.CompiledNMPC` or
+        :class:`~omnispin.solvers.omav_nmpc.NMPCSolver`.
     """
 
     def __init__(
@@ -121,10 +124,10 @@ class NMPCController:
         self._offsets = np.arange(n + 1) * self.settings.step_s
         self._samples = trajectory.loop_function().map(n + 1)
         if backend == "c":
-            self._solver: Any = CompiledNMPC(self.problem)
+            self.solver: Any = CompiledNMPC(self.problem)
         else:
             build = rti_solver if backend == "casadi" else ipopt_solver
-            self._solver = NMPCSolver(self.problem, build(self.problem))
+            self.solver = NMPCSolver(self.problem, build(self.problem))
         self.reset()
 
     def reset(self) -> None:
@@ -133,7 +136,7 @@ class NMPCController:
         self.solve_times: list[float] = []
         self.statuses: list[str] = []
         self._wrench: np.ndarray | None = None
-        self._solver.reset()
+        self.solver.reset()
 
     def references(self, t: float) -> np.ndarray:
         """The reference samples at ``t + j h``, ``j = 0..N``: (N+1, 24), REFERENCE layout."""
@@ -143,9 +146,9 @@ class NMPCController:
 
     def _previous_q(self) -> np.ndarray | None:
         if self.backend == "c":
-            return self._solver.w[self.problem.variables["x0"]][STATE["q"]] \
-                if self._solver.warm else None
-        w = self._solver.w
+            return self.solver.w[self.problem.variables["x0"]][STATE["q"]] \
+                if self.solver.warm else None
+        w = self.solver.w
         return None if w is None else w[self.problem.variables["x0"]][STATE["q"]]
 
     def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
@@ -158,9 +161,9 @@ class NMPCController:
         refs = self.references(t)
         start = time.perf_counter()
         if self.backend == "c":
-            status, wrench = self._solver.solve(x0, refs)
+            status, wrench = self.solver.solve(x0, refs)
         else:
-            solution = self._solver.solve(x0, refs)
+            solution = self.solver.solve(x0, refs)
             status, wrench = solution.status, solution.wrench
         self.solve_times.append(time.perf_counter() - start)
         self.statuses.append(status)

@@ -1,0 +1,189 @@
+"""The Omav NMPC: RTI against ipopt, generated C against CasADi, bounds, the GP term, the block."""
+
+import numpy as np
+import pytest
+from omnispin.solvers.omav_nmpc import (
+    NMPCSettings,
+    NMPCSolver,
+    default_wrench_bounds,
+    ipopt_solver,
+    nmpc_problem,
+    rti_solver,
+)
+from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC, write_sources
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel
+from omnispin.symbolic.omav import STATE
+from omnispin.symbolic.omav_loop import REFERENCE
+from omnispin.toolbox.omav import (
+    NMPCController,
+    OmavParams,
+    simulate,
+    tracking_errors,
+    trajectory,
+)
+from omnispin.toolbox.omav.control import matrix_to_quaternion
+from scipy.spatial.transform import Rotation
+
+SMALL = NMPCSettings(horizon_steps=6, step_s=0.05)
+
+
+@pytest.fixture(scope="module")
+def omav():
+    return OmavParams.reference()
+
+
+@pytest.fixture(scope="module")
+def problem(omav):
+    return nmpc_problem(omav, SMALL)
+
+
+@pytest.fixture(scope="module")
+def compiled(problem):
+    return CompiledNMPC(problem)
+
+
+def _references(settings, t=2.0):
+    eight = trajectory("figure8")
+    return np.array([eight.sample(t + k * settings.step_s).vector()
+                     for k in range(settings.horizon_steps + 1)])
+
+
+def _off_reference(refs, rotation_deg=(4.0, -3.0, 2.0)):
+    """A state 10 cm, 0.2 m/s, a few degrees and 0.3 rad/s off the first reference sample."""
+    ref = REFERENCE.split(refs[0])
+    rot = ref["R"].reshape(3, 3, order="F") @ Rotation.from_euler(
+        "xyz", rotation_deg, degrees=True).as_matrix()
+    return STATE.pack(p=ref["p"] + [0.1, -0.05, 0.08], v=ref["v"] + [0.2, 0.0, -0.1],
+                      q=matrix_to_quaternion(rot), omega=[0.3, -0.2, 0.1])
+
+
+def test_settings_are_validated():
+    with pytest.raises(ParameterError, match="horizon_steps"):
+        NMPCSettings(horizon_steps=0)
+    with pytest.raises(ParameterError, match="step_s"):
+        NMPCSettings(step_s=-0.1)
+    with pytest.raises(ParameterError, match="attitude_weight"):
+        NMPCSettings(attitude_weight=(1.0, -1.0, 1.0))
+    with pytest.raises(ParameterError, match="wrench_min"):
+        NMPCSettings(wrench_min=(0.0,) * 6)
+    with pytest.raises(ParameterError, match="wrench_max"):
+        NMPCSettings(wrench_min=(0.0,) * 6, wrench_max=(1.0, 1.0, 1.0, 1.0, 1.0, -1.0))
+
+
+def test_rti_converges_to_ipopt(problem):
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    reference = NMPCSolver(problem, ipopt_solver(problem)).solve(x0, refs)
+    assert reference.success
+    rti = NMPCSolver(problem, rti_solver(problem))
+    gaps = []
+    for _ in range(12):
+        gaps.append(np.max(np.abs(rti.solve(x0, refs).w - reference.w)))
+    assert gaps[0] > 1e-3  # the first step is far from the solution
+    assert gaps[-1] < 1e-7
+    assert gaps[6] < 1e-2 * gaps[0]
+
+
+def test_generated_c_equals_casadi(problem, compiled):
+    rti = NMPCSolver(problem, rti_solver(problem))
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    compiled.set_warm_start(problem.initial_guess(x0, refs), np.zeros(problem.n_variables),
+                            np.zeros(problem.lbg.size))
+    for k in range(5):
+        refs = _references(SMALL, 2.0 + 0.004 * k)
+        solution = rti.solve(x0, refs)
+        status, wrench = compiled.solve(x0, refs)
+        assert status == "ok"
+        np.testing.assert_allclose(compiled.w, solution.w, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(wrench, solution.wrench, rtol=0, atol=1e-9)
+        x0 = problem.states(solution.w)[1]
+
+
+def test_bounds_never_violated(omav):
+    low, high = default_wrench_bounds(omav)
+    low[3:], high[3:] = -0.3, 0.3  # torques tight enough to be active
+    settings = NMPCSettings(horizon_steps=6, step_s=0.05, wrench_min=tuple(low),
+                            wrench_max=tuple(high))
+    prob = nmpc_problem(omav, settings)
+    refs = _references(settings)
+    solvers = [NMPCSolver(prob, rti_solver(prob)), NMPCSolver(prob, ipopt_solver(prob))]
+    compiled = CompiledNMPC(prob)
+    active = 0
+    for angles in ((20.0, -15.0, 10.0), (-25.0, 5.0, -20.0), (0.0, 30.0, 0.0)):
+        x0 = _off_reference(refs, angles)
+        for solver in solvers:
+            solver.reset()
+            for _ in range(3):
+                w = solver.solve(x0, refs).w
+                wrenches = np.array([prob.wrench(w, k) for k in range(settings.horizon_steps)])
+                assert np.all(wrenches >= low - 1e-9) and np.all(wrenches <= high + 1e-9)
+                active += int(np.any(np.isclose(np.abs(wrenches[:, 3:]), 0.3, atol=1e-6)))
+        compiled.reset()
+        for _ in range(3):
+            status, wrench = compiled.solve(x0, refs)
+            assert status == "ok"
+            assert np.all(wrench >= low) and np.all(wrench <= high)
+    assert active > 0  # the torque box was reached, so the check can fail
+
+
+def test_nonfinite_input_gives_a_finite_command(problem, compiled):
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    compiled.reset()
+    compiled.solve(x0, refs)
+    bad = x0.copy()
+    bad[0] = np.nan
+    status, wrench = compiled.solve(bad, refs)
+    assert status == "nonfinite_input"
+    assert np.all(np.isfinite(wrench))
+    assert np.all(wrench >= problem.wrench_min) and np.all(wrench <= problem.wrench_max)
+    assert not compiled.warm
+    refs_bad = refs.copy()
+    refs_bad[3, REFERENCE["v"].start] = np.inf
+    assert compiled.solve(x0, refs_bad)[0] == "nonfinite_input"
+
+
+def test_gp_term_is_the_learned_wrench_in_the_prediction(omav):
+    torque = np.array([0.2, -0.1, 0.3])
+    X = np.random.default_rng(0).normal(size=(20, 6))
+    # Data equal to the prior mean: the posterior mean is that constant everywhere.
+    model = GPModel.from_data(X, np.tile(torque, (20, 1)), output_index=[3, 4, 5],
+                              lengthscale=np.ones((3, 6)), signal_variance=[0.1] * 3,
+                              noise_variance=[1e-4] * 3, mean=torque)
+    nominal = nmpc_problem(omav, SMALL)
+    learned = nmpc_problem(omav, SMALL, gp_model=model)
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    wrench = np.array([1.0, -2.0, 40.0, 0.1, 0.0, -0.2])
+    np.testing.assert_allclose(
+        np.asarray(learned.interval(x0, wrench)).ravel(),
+        np.asarray(nominal.interval(x0, wrench + np.r_[0.0, 0.0, 0.0, torque])).ravel(),
+        rtol=0, atol=1e-12,
+    )
+    # The GP-NMPC commands the torque that, with the learned offset, gives the nominal's.
+    w_nom = NMPCSolver(nominal, ipopt_solver(nominal)).solve(x0, refs).wrench
+    w_gp = NMPCSolver(learned, ipopt_solver(learned)).solve(x0, refs).wrench
+    np.testing.assert_allclose(w_gp[3:] + torque, w_nom[3:], atol=1e-6)
+
+
+def test_write_sources_builds_a_self_contained_package(problem, tmp_path):
+    names = {path.name for path in write_sources(problem, tmp_path)}
+    assert {"omav_nmpc_rti.c", "omnispin_nmpc.c", "omnispin_nmpc_config.h"} <= names
+    text = (tmp_path / "omav_nmpc_rti.c").read_text() + (tmp_path / "omnispin_nmpc.c").read_text()
+    assert "malloc" not in text
+
+
+def test_controller_block_tracks_and_restarts_its_clock(omav):
+    eight = trajectory("figure8")
+    nmpc = NMPCController(omav, eight, SMALL, backend="casadi", solve_every=2)
+    log = simulate(omav, eight, controller=nmpc, duration_s=0.2)
+    assert nmpc.steps == log.t.size
+    assert len(nmpc.solve_times) == (log.t.size + 1) // 2
+    np.testing.assert_array_equal(log.wrench_des[1], log.wrench_des[0])  # held
+    assert max(tracking_errors(log)["attitude_rms_deg"]) < 0.5
+    simulate(omav, eight, controller=nmpc, duration_s=0.1)
+    assert nmpc.steps == 25  # reset at the flight's start
+    with pytest.raises(ParameterError, match="backend"):
+        NMPCController(omav, eight, SMALL, backend="acados")

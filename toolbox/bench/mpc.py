@@ -1,0 +1,107 @@
+"""Benchmark of the Omav NMPC: the generated C real-time iteration against ipopt, same problem.
+
+``omnispin bench mpc`` (keys in ``docs/cli.md``):
+
+1. a closed-loop flight of the figure-8 with the default mismatched plant and the nominal NMPC
+   (generated C, default :class:`~omnispin.solvers.omav_nmpc.NMPCSettings`) at the 250 Hz
+   control rate (``--quick``: 2 s, otherwise the 12 s period) records the solver's inputs of
+   every control step: the state estimate and the reference over the horizon;
+2. the generated C replays that sequence from a reset, warm-started call to call, every call
+   timed inside C; the replay is repeated (deterministic: the same solutions) and each call's
+   time is the minimum over the repeats, which removes preemption by other processes (the
+   first replay alone is reported as ``raw_``);
+3. ipopt (exact Hessian, tolerance 1e-8, warm-started at the previous solution) solves the same
+   NLP at every 10th step of the sequence (every 25th with ``--quick``), timed around the call,
+   and the first wrench command of both solvers is compared there.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver
+from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
+from omnispin.toolbox.omav.control import Estimate
+from omnispin.toolbox.omav.mpc import NMPCController, estimate_state
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.simulation import simulate
+from omnispin.toolbox.omav.trajectories import trajectory
+
+__all__ = ["TARGET_MEDIAN_MS", "bench_mpc"]
+
+#: Issue target on the median real-time-iteration step.
+TARGET_MEDIAN_MS = 2.0
+
+
+def bench_mpc(quick: bool = False) -> dict[str, Any]:
+    """Time the generated C RTI step and ipopt on the recorded figure-8 sequence."""
+    params = OmavParams.reference()
+    eight = trajectory("figure8")
+    start = time.perf_counter()
+    controller = NMPCController(params, eight, backend="c")
+    build_s = time.perf_counter() - start
+    duration = 2.0 if quick else eight.duration_s
+    log = simulate(params, eight, plant="default", controller=controller, duration_s=duration)
+    problem = controller.problem
+    settings = problem.settings
+    x0s, refs = [], []
+    previous = None
+    for t, estimate in zip(log.t, log.estimate, strict=True):
+        x0 = estimate_state(Estimate.from_vector(estimate), previous)
+        previous = x0[6:10]
+        x0s.append(x0)
+        refs.append(controller.references(float(t)))
+    x0s, refs = np.array(x0s), np.array(refs)
+
+    compiled = CompiledNMPC(problem, controller.solver.library_path)
+    repeats = 3 if quick else 5
+    runs, wrenches, statuses = [], None, None
+    for _ in range(repeats):
+        compiled.reset()
+        seconds, wrenches, statuses = compiled.time_sequence(x0s, refs)
+        runs.append(seconds)
+    per_call = np.min(np.array(runs), axis=0)
+    raw = runs[0]
+
+    every = 25 if quick else 10
+    ipopt = NMPCSolver(problem, ipopt_solver(problem, tolerance=1e-8))
+    ipopt_times, gaps, successes = [], [], 0
+    for k in range(0, len(x0s), every):
+        start = time.perf_counter()
+        solution = ipopt.solve(x0s[k], refs[k])
+        ipopt_times.append(time.perf_counter() - start)
+        successes += int(solution.success)
+        gaps.append(float(np.max(np.abs(solution.wrench - wrenches[k]))))
+    ipopt_times = np.array(ipopt_times)
+    median_ms = float(np.median(per_call) * 1e3)
+    return {
+        "benchmark": "mpc",
+        "horizon_steps": settings.horizon_steps,
+        "nodes": settings.horizon_steps + 1,
+        "step_s": settings.step_s,
+        "horizon_s": settings.horizon_s,
+        "variables": problem.n_variables,
+        "constraints": int(problem.lbg.size),
+        "calls": int(len(x0s)),
+        "repeats": repeats,
+        "rti_c_median_ms": median_ms,
+        "rti_c_p99_ms": float(np.percentile(per_call, 99) * 1e3),
+        "rti_c_max_ms": float(np.max(per_call) * 1e3),
+        "raw_rti_c_median_ms": float(np.median(raw) * 1e3),
+        "raw_rti_c_max_ms": float(np.max(raw) * 1e3),
+        "rti_status_ok": int(np.sum(statuses == 0)),
+        "replay_max_difference": float(np.max(np.abs(wrenches - log.wrench_des))),
+        "ipopt_calls": int(ipopt_times.size),
+        "ipopt_successes": successes,
+        "ipopt_median_ms": float(np.median(ipopt_times) * 1e3),
+        "ipopt_max_ms": float(np.max(ipopt_times) * 1e3),
+        "speedup_median": float(np.median(ipopt_times) * 1e3 / median_ms),
+        "rti_ipopt_wrench_gap_median": float(np.median(gaps)),
+        "rti_ipopt_wrench_gap_max": float(np.max(gaps)),
+        "build_and_compile_s": build_s,
+        "duration_s": duration,
+        "target_median_ms": TARGET_MEDIAN_MS,
+        "meets_target": bool(median_ms <= TARGET_MEDIAN_MS),
+    }

@@ -1,7 +1,11 @@
 """The Omav NMPC: RTI against ipopt, generated C against CasADi, bounds, the GP term, the block."""
 
+import shutil
+
 import numpy as np
 import pytest
+from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS
 from omnispin.solvers.omav_nmpc import (
     NMPCSettings,
     NMPCSolver,
@@ -173,6 +177,16 @@ def test_write_sources_builds_a_self_contained_package(problem, tmp_path):
     assert {"omav_nmpc_rti.c", "omnispin_nmpc.c", "omnispin_nmpc_config.h"} <= names
     text = (tmp_path / "omav_nmpc_rti.c").read_text() + (tmp_path / "omnispin_nmpc.c").read_text()
     assert "malloc" not in text
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc not installed")
+def test_builds_for_cortex_m7(problem, tmp_path):
+    write_sources(problem, tmp_path)
+    for name in ("omav_nmpc_rti.c", "omnispin_nmpc.c"):
+        obj = compile_c([tmp_path / name], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
+                        libraries=(), compiler="arm-none-eabi-gcc", name=name[:-2] + ".o")
+        assert obj.stat().st_size > 0
 
 
 def test_controller_block_tracks_and_restarts_its_clock(omav):

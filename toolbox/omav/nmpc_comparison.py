@@ -46,6 +46,7 @@ def figure8_comparison(
     settings: NMPCSettings | None = None,
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
+    details: bool = False,
 ) -> dict[str, Any]:
     """Fly the figure-8 with the four controllers of the module docstring; compare.
 
@@ -66,6 +67,10 @@ def figure8_comparison(
         Simulation settings.
     duration_s
         Length of the figure-8 flights (default: the trajectory's, one period).
+    details
+        Add the key ``details``: per flight the position RMS [m], divergence, samples and
+        saturated samples; the NMPC statuses, each NMPC's median solve time, the NMPC's horizon
+        and rate, and the number of GP points.
 
     Returns
     -------
@@ -73,8 +78,8 @@ def figure8_comparison(
         ``solve_median_ms`` and ``solve_max_ms`` (every NMPC call of both NMPC flights, timed
         around the call of the compiled solver), the attitude RMS per body axis [deg] of each
         flight (``pid_attitude_rms_deg``, ``gp_pid_attitude_rms_deg``,
-        ``nominal_attitude_rms_deg``, ``gp_attitude_rms_deg``), and ``details``: position RMS,
-        divergence, statuses, the NMPC settings and the model size.
+        ``nominal_attitude_rms_deg``, ``gp_attitude_rms_deg``); with ``details`` also
+        ``details``.
     """
     params = params if params is not None else OmavParams.reference()
     config = config if config is not None else SimulationConfig()
@@ -97,32 +102,34 @@ def figure8_comparison(
         "gp": {"controller": learned},
     }  # fmt: skip
     out: dict[str, Any] = {}
-    details: dict[str, Any] = {}
+    record: dict[str, Any] = {}
     for name, blocks in runs.items():
         log = simulate(params, eight, plant=true_plant, config=flight_config,
                        duration_s=duration_s, **blocks)  # fmt: skip
         errors = tracking_errors(log)
         out[f"{name}_attitude_rms_deg"] = errors["attitude_rms_deg"]
-        details[name] = {"position_rms_m": errors["position_rms_m"],
+        record[name] = {"position_rms_m": errors["position_rms_m"],
                          "diverged": errors["diverged"], "samples": errors["samples"],
                          "saturated_samples": errors["saturated_samples"]}  # fmt: skip
     times = np.array(nominal.solve_times + learned.solve_times)
-    details["nmpc_status_counts"] = {
+    record["nmpc_status_counts"] = {
         status: (nominal.statuses + learned.statuses).count(status)
         for status in sorted(set(nominal.statuses + learned.statuses))
     }
-    details["gp_solve_median_ms"] = float(np.median(learned.solve_times) * 1e3)
-    details["nominal_solve_median_ms"] = float(np.median(nominal.solve_times) * 1e3)
-    details["nmpc"] = {"horizon_steps": nominal.settings.horizon_steps,
+    record["gp_solve_median_ms"] = float(np.median(learned.solve_times) * 1e3)
+    record["nominal_solve_median_ms"] = float(np.median(nominal.solve_times) * 1e3)
+    record["nmpc"] = {"horizon_steps": nominal.settings.horizon_steps,
                        "step_s": nominal.settings.step_s,
                        "control_rate_hz": flight_config.controller_rate_hz}  # fmt: skip
-    details["gp_points"] = int(model.n_points)
-    return {
+    record["gp_points"] = int(model.n_points)
+    result = {
         "solve_median_ms": float(np.median(times) * 1e3),
         "solve_max_ms": float(np.max(times) * 1e3),
         "nominal_attitude_rms_deg": out["nominal_attitude_rms_deg"],
         "gp_attitude_rms_deg": out["gp_attitude_rms_deg"],
         "pid_attitude_rms_deg": out["pid_attitude_rms_deg"],
         "gp_pid_attitude_rms_deg": out["gp_pid_attitude_rms_deg"],
-        "details": details,
     }
+    if details:
+        result["details"] = record
+    return result

@@ -10,8 +10,14 @@ the wrench.
 
 Multiple shooting, decision variables ``w = (x_0, W_0, x_1, W_1, ..., W_{N-1}, x_N)``::
 
-    minimize   sum_{k<N} |r(x_k, d_k)|_Q^2 + |W_k + E mu(W_k) - W_ff(d_k)|_R^2 + |r(x_N, d_N)|_QN^2
-    subject to x_0 = x_hat,   x_{k+1} = RK4(x_k, W_k + E mu(W_k), h),   W_min <= W_k <= W_max
+    minimize   sum_{k<N} |r(x_k, d_k)|_Q^2 + |W_k + E m_k - W_ff(d_k)|_R^2 + |r(x_N, d_N)|_QN^2
+    subject to x_0 = x_hat,   x_{k+1} = RK4(x_k, W_k + E m_k, h),   m_k = mu(W_k),
+               W_min <= W_k <= W_max
+
+where, with a GP model, the learned mismatch ``m_k`` of each stage is a decision variable too
+(``w = (x_0, W_0, m_0, x_1, ...)``), lifted so that the GP and its Jacobian are evaluated once
+per stage rather than inside the RK4 step's and the cost's derivatives; without one, ``m_k``
+is absent (``E m_k = 0``).
 
 with the reference samples ``d_k`` (layout :data:`omnispin.symbolic.omav_loop.REFERENCE`) at
 ``t + k h`` as parameters. The tracking residual ``r = (p - p_D, v - v_D, e_R, e_omega)`` uses
@@ -221,7 +227,7 @@ def _feedforward(d: ca.SX, par: Params) -> ca.SX:
 class NMPCProblem:
     """The multiple-shooting NLP of one vehicle, settings and (optional) GP model.
 
-    ``variables`` is the layout of ``w`` (``x0, W0, x1, ..., xN``); ``parameters`` the layout
+    ``variables`` is the layout of ``w`` (``x0, W0[, m0], x1, ..., xN``); ``parameters`` the layout
     of the NLP parameter (``x_hat``, then the reference samples ``d0..dN``). ``nlp`` is the
     CasADi NLP dict (MX calling SX Functions per node) with the Gauss-Newton Hessian Function
     ``hessian``
@@ -275,7 +281,7 @@ class NMPCProblem:
                          for k in range(self.settings.horizon_steps + 1)])  # fmt: skip
 
     def initial_guess(self, x0: ArrayLike, references: ArrayLike) -> np.ndarray:
-        """A cold start: every ``x_k = x0`` and every ``W_k`` the feedforward (clipped)."""
+        """A cold start: ``x_k = x0``, ``W_k`` the feedforward (clipped), ``m_k = mu(W_k)``."""
         x0 = np.asarray(x0, dtype=float).ravel()
         refs = np.asarray(references, dtype=float)
         w = np.zeros(self.n_variables)
@@ -283,7 +289,10 @@ class NMPCProblem:
             w[self.variables[f"x{k}"]] = x0
             if k < self.settings.horizon_steps:
                 ff = np.asarray(self.feedforward(refs[k])).ravel()
-                w[self.variables[f"W{k}"]] = np.clip(ff, self.wrench_min, self.wrench_max)
+                wrench = np.clip(ff, self.wrench_min, self.wrench_max)
+                w[self.variables[f"W{k}"]] = wrench
+                if self.gp_model is not None:
+                    w[self.variables[f"m{k}"]] = self.gp_model.predict(wrench)[0].ravel()
         return w
 
 
@@ -315,29 +324,33 @@ def nmpc_problem(
     x = ca.SX.sym("x", N_STATES)
     u = ca.SX.sym("W", N_WRENCH)
     d = ca.SX.sym("d", REFERENCE.size)
-    produced = u
+    n_m = 0 if gp_model is None else gp_model.n_outputs
+    m = ca.SX.sym("m", n_m)  # the learned mismatch of the stage, a decision variable
+    placement = np.zeros((N_WRENCH, n_m))
     if gp_model is not None:
-        mu = posterior_mean(gp_model).expand()(u)
-        placement = np.zeros((N_WRENCH, gp_model.n_outputs))
-        placement[np.asarray(gp_model.output_index), np.arange(gp_model.n_outputs)] = 1.0
-        produced = u + ca.mtimes(ca.DM(placement), mu)
+        placement[np.asarray(gp_model.output_index), np.arange(n_m)] = 1.0
+        gp_mean = posterior_mean(gp_model).expand()
+    produced = u + ca.mtimes(ca.DM(placement), m) if n_m else u
     h = settings.step_s / settings.rk4_substeps
     x_next = x
     no_dist = ca.DM.zeros(N_WRENCH)
     for _ in range(settings.rk4_substeps):
         x_next = rk4(x_next, produced, no_dist, p_dm, h)
-    interval = ca.Function("omav_nmpc_interval", [x, u], [x_next], ["x", "W"], ["x_next"])
+    shoot = ca.Function("omav_nmpc_shoot", [x, u, m], [x_next])
+    mean = gp_mean(u) if n_m else ca.SX(0, 1)
+    interval = ca.Function("omav_nmpc_interval", [x, u], [shoot(x, u, mean)], ["x", "W"],
+                           ["x_next"])  # fmt: skip
     feedforward = ca.Function("omav_nmpc_feedforward", [d], [_feedforward(d, par)], ["d"],
                               ["W_ff"])  # fmt: skip
     wq = np.sqrt(settings.residual_weights())
     wr = np.sqrt(settings.wrench_weights())
-    # Weighted residuals of one stage (x_k, W_k) and of the terminal node, as SX Functions the
-    # MX NLP calls once per node: the generated C holds each derivative once, not N times.
+    # Weighted residuals of one stage (x_k, W_k, m_k) and of the terminal node, as SX Functions
+    # the MX NLP calls once per node: the generated C holds each derivative once, not N times.
     stage_r = ca.vertcat(ca.DM(wq) * _residual(x, d),
                          ca.DM(wr) * (produced - _feedforward(d, par)))  # fmt: skip
-    xu = ca.vertcat(x, u)
-    jac_stage = ca.jacobian(stage_r, xu)
-    stage = ca.Function("omav_nmpc_stage", [x, u, d],
+    xum = ca.vertcat(x, u, m)
+    jac_stage = ca.jacobian(stage_r, xum)
+    stage = ca.Function("omav_nmpc_stage", [x, u, m, d],
                         [ca.sumsqr(stage_r), 2.0 * ca.mtimes(jac_stage.T, jac_stage)])
     terminal_r = math.sqrt(settings.terminal_factor) * ca.DM(wq) * _residual(x, d)
     jac_terminal = ca.jacobian(terminal_r, x)
@@ -347,6 +360,8 @@ def nmpc_problem(
     entries: list[tuple[str, int]] = []
     for k in range(n):
         entries += [(f"x{k}", N_STATES), (f"W{k}", N_WRENCH)]
+        if n_m:
+            entries.append((f"m{k}", n_m))
     entries.append((f"x{n}", N_STATES))
     variables = Layout(*entries)
     parameters = Layout(("x_hat", N_STATES), *((f"d{k}", REFERENCE.size) for k in range(n + 1)))
@@ -357,10 +372,13 @@ def nmpc_problem(
     costs, blocks, constraints = [], [], [wv["x0"] - pv["x_hat"]]
     for k in range(n):
         xk, uk, dk = wv[f"x{k}"], wv[f"W{k}"], pv[f"d{k}"]
-        cost_k, hess_k = stage(xk, uk, dk)
+        mk = wv[f"m{k}"] if n_m else ca.MX(0, 1)
+        cost_k, hess_k = stage(xk, uk, mk, dk)
         costs.append(cost_k)
         blocks.append(hess_k)
-        constraints.append(wv[f"x{k + 1}"] - interval(xk, uk))
+        constraints.append(wv[f"x{k + 1}"] - shoot(xk, uk, mk))
+        if n_m:
+            constraints.append(mk - gp_mean(uk))
     cost_n, hess_n = terminal(wv[f"x{n}"], pv[f"d{n}"])
     costs.append(cost_n)
     blocks.append(hess_n)

@@ -89,7 +89,24 @@ def test_rti_converges_to_ipopt(problem):
     assert gaps[6] < 1e-2 * gaps[0]
 
 
+def _constant_gp(torque):
+    """A GP whose data equal its prior mean: the posterior mean is ``torque`` everywhere."""
+    X = np.random.default_rng(0).normal(size=(20, 6))
+    return GPModel.from_data(X, np.tile(torque, (20, 1)), output_index=[3, 4, 5],
+                             lengthscale=np.ones((3, 6)), signal_variance=[0.1] * 3,
+                             noise_variance=[1e-4] * 3, mean=torque)
+
+
 def test_generated_c_equals_casadi(problem, compiled):
+    _same_steps(problem, compiled)
+
+
+def test_generated_c_equals_casadi_with_the_gp_term(omav):
+    problem = nmpc_problem(omav, SMALL, gp_model=_constant_gp(np.array([0.2, -0.1, 0.3])))
+    _same_steps(problem, CompiledNMPC(problem))
+
+
+def _same_steps(problem, compiled):
     rti = NMPCSolver(problem, rti_solver(problem))
     refs = _references(SMALL)
     x0 = _off_reference(refs)
@@ -151,11 +168,7 @@ def test_nonfinite_input_gives_a_finite_command(problem, compiled):
 
 def test_gp_term_is_the_learned_wrench_in_the_prediction(omav):
     torque = np.array([0.2, -0.1, 0.3])
-    X = np.random.default_rng(0).normal(size=(20, 6))
-    # Data equal to the prior mean: the posterior mean is that constant everywhere.
-    model = GPModel.from_data(X, np.tile(torque, (20, 1)), output_index=[3, 4, 5],
-                              lengthscale=np.ones((3, 6)), signal_variance=[0.1] * 3,
-                              noise_variance=[1e-4] * 3, mean=torque)
+    model = _constant_gp(torque)
     nominal = nmpc_problem(omav, SMALL)
     learned = nmpc_problem(omav, SMALL, gp_model=model)
     refs = _references(SMALL)

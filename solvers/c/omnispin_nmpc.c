@@ -22,9 +22,9 @@ static double clip(double x, double low, double high) {
     return x < low ? low : (x > high ? high : x);
 }
 
-/* Offset of the wrench W_k in w (layout x0, W0, x1, W1, ..., xN). */
+/* Offset of the wrench W_k in w (layout x0, W0[, m0], x1, W1[, m1], ..., xN). */
 static int wrench_offset(int k) {
-    return k * (OMNISPIN_NMPC_N_X + OMNISPIN_NMPC_N_U) + OMNISPIN_NMPC_N_X;
+    return k * OMNISPIN_NMPC_N_NODE + OMNISPIN_NMPC_N_X;
 }
 
 void omnispin_nmpc_reset(omnispin_nmpc_state *state) {
@@ -44,7 +44,7 @@ static void cold_start(omnispin_nmpc_state *state, const double *x_hat) {
     int k, i;
     omnispin_nmpc_reset(state);
     for (k = 0; k <= OMNISPIN_NMPC_N_HORIZON; ++k) {
-        double *node = state->w + k * (OMNISPIN_NMPC_N_X + OMNISPIN_NMPC_N_U);
+        double *node = state->w + k * OMNISPIN_NMPC_N_NODE;
         for (i = 0; i < OMNISPIN_NMPC_N_X; ++i) node[i] = x_hat[i];
         if (k < OMNISPIN_NMPC_N_HORIZON) {
             for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {

@@ -20,7 +20,7 @@
 
 /* Warm start carried from call to call. */
 typedef struct {
-    double w[OMNISPIN_NMPC_N_W];         /* decision variables (x0, W0, ..., xN) */
+    double w[OMNISPIN_NMPC_N_W];         /* decision variables (x0, W0[, m0], ..., xN) */
     double lam_x[OMNISPIN_NMPC_N_W];     /* bound multipliers */
     double lam_g[OMNISPIN_NMPC_N_G];     /* constraint multipliers */
     int warm;                            /* 0: cold start at the next call */
@@ -52,7 +52,8 @@ void omnispin_nmpc_reset(omnispin_nmpc_state *state);
  *   t + k h, OMNISPIN_NMPC_N_REF values each, node after node;
  * wrench: out, the wrench command W0 (F^B, M^B), always finite and inside the box.
  * Returns a status code; on an error the wrench is the previous command (clipped; the hover
- * wrench after a reset) and the warm start is reset. */
+ * wrench after a reset) and the warm start is reset. A cold start puts every node at x_hat,
+ * every wrench at the hover wrench and every learned mismatch m_k at zero. */
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
                         const double *x_hat, const double *reference, double *wrench);
 

@@ -214,3 +214,16 @@ def test_controller_block_tracks_and_restarts_its_clock(omav):
     assert nmpc.steps == 25  # reset at the flight's start
     with pytest.raises(ParameterError, match="backend"):
         NMPCController(omav, eight, SMALL, backend="acados")
+
+
+@pytest.mark.slow
+def test_figure8_comparison_gp_nmpc_beats_nominal_nmpc(omav):
+    from omnispin.toolbox.omav.nmpc_comparison import figure8_comparison
+
+    result = figure8_comparison(omav, quick=True)
+    assert set(result) == {"solve_median_ms", "solve_max_ms", "nominal_attitude_rms_deg",
+                           "gp_attitude_rms_deg", "pid_attitude_rms_deg",
+                           "gp_pid_attitude_rms_deg"}
+    assert all(len(result[key]) == 3 for key in result if key.endswith("_deg"))
+    assert np.all(np.array(result["gp_attitude_rms_deg"])
+                  < np.array(result["nominal_attitude_rms_deg"]))

@@ -12,7 +12,11 @@
    first replay alone is reported as ``raw_``);
 3. ipopt (exact Hessian, tolerance 1e-8, warm-started at the previous solution) solves the same
    NLP at every 10th step of the sequence (every 25th with ``--quick``), timed around the call,
-   and the first wrench command of both solvers is compared there.
+   and the first wrench command of both solvers is compared there;
+4. the GP-NMPC's generated C replays the same sequence the same way: three torque GPs with 100
+   k-medoid points fitted (GPy, one restart) to the flight's wrench commands and the known
+   mismatch of :func:`omnispin.toolbox.bench.compensation.synthetic_mismatch` (a stand-in for
+   a learned model of the same size).
 """
 
 from __future__ import annotations
@@ -21,8 +25,10 @@ import time
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver
+from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
+from omnispin.toolbox.bench.compensation import synthetic_mismatch
+from omnispin.toolbox.learning import fit_mismatch_gp
 from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.mpc import NMPCController, estimate_state
 from omnispin.toolbox.omav.params import OmavParams
@@ -55,15 +61,9 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         refs.append(controller.references(float(t)))
     x0s, refs = np.array(x0s), np.array(refs)
 
-    compiled = CompiledNMPC(problem, controller.solver.library_path)
     repeats = 3 if quick else 5
-    runs, wrenches, statuses = [], None, None
-    for _ in range(repeats):
-        compiled.reset()
-        seconds, wrenches, statuses = compiled.time_sequence(x0s, refs)
-        runs.append(seconds)
-    per_call = np.min(np.array(runs), axis=0)
-    raw = runs[0]
+    compiled = CompiledNMPC(problem, controller.solver.library_path)
+    per_call, raw, wrenches, statuses = _replay(compiled, x0s, refs, repeats)
 
     every = 25 if quick else 10
     ipopt = NMPCSolver(problem, ipopt_solver(problem, tolerance=1e-8))
@@ -76,6 +76,14 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         gaps.append(float(np.max(np.abs(solution.wrench - wrenches[k]))))
     ipopt_times = np.array(ipopt_times)
     median_ms = float(np.median(per_call) * 1e3)
+
+    noise = 0.02 * np.random.default_rng(0).normal(size=log.wrench_cmd.shape)
+    model = fit_mismatch_gp(log.wrench_cmd, synthetic_mismatch(log.wrench_cmd) + noise,
+                            n_points=100, restarts=1, seed=0)  # fmt: skip
+    start = time.perf_counter()
+    gp_compiled = CompiledNMPC(nmpc_problem(params, settings, model))
+    gp_build_s = time.perf_counter() - start
+    gp_per_call, _, _, gp_statuses = _replay(gp_compiled, x0s, refs, repeats)
     return {
         "benchmark": "mpc",
         "horizon_steps": settings.horizon_steps,
@@ -100,8 +108,27 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         "speedup_median": float(np.median(ipopt_times) * 1e3 / median_ms),
         "rti_ipopt_wrench_gap_median": float(np.median(gaps)),
         "rti_ipopt_wrench_gap_max": float(np.max(gaps)),
+        "gp_rti_c_median_ms": float(np.median(gp_per_call) * 1e3),
+        "gp_rti_c_p99_ms": float(np.percentile(gp_per_call, 99) * 1e3),
+        "gp_rti_c_max_ms": float(np.max(gp_per_call) * 1e3),
+        "gp_rti_status_ok": int(np.sum(gp_statuses == 0)),
+        "gp_points": int(model.n_points),
+        "gp_variables": gp_compiled.problem.n_variables,
         "build_and_compile_s": build_s,
+        "gp_build_and_compile_s": gp_build_s,
         "duration_s": duration,
         "target_median_ms": TARGET_MEDIAN_MS,
         "meets_target": bool(median_ms <= TARGET_MEDIAN_MS),
     }
+
+
+def _replay(
+    compiled: CompiledNMPC, x0s: np.ndarray, refs: np.ndarray, repeats: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-call minimum and first-run seconds, and the commands and statuses, of the replays."""
+    runs, wrenches, statuses = [], None, None
+    for _ in range(repeats):
+        compiled.reset()
+        seconds, wrenches, statuses = compiled.time_sequence(x0s, refs)
+        runs.append(seconds)
+    return np.min(np.array(runs), axis=0), runs[0], wrenches, statuses

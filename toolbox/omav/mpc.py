@@ -145,11 +145,11 @@ class NMPCController:
         return np.vstack([np.asarray(o) for o in out]).T
 
     def _previous_q(self) -> np.ndarray | None:
-        if self.backend == "c":
-            return self.solver.w[self.problem.variables["x0"]][STATE["q"]] \
-                if self.solver.warm else None
-        w = self.solver.w
-        return None if w is None else w[self.problem.variables["x0"]][STATE["q"]]
+        """The quaternion of the warm start's first node (``None`` before the first solve)."""
+        warm = self.solver.warm if self.backend == "c" else self.solver.w is not None
+        if not warm:
+            return None
+        return self.solver.w[self.problem.variables["x0"]][STATE["q"]]
 
     def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
         """The wrench command ``W_des^B`` for this control step (``dt``: the control period)."""

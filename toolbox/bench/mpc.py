@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
+from omnispin.symbolic.omav import STATE
 from omnispin.toolbox.bench.compensation import synthetic_mismatch
 from omnispin.toolbox.learning import fit_mismatch_gp
 from omnispin.toolbox.omav.control import Estimate
@@ -56,7 +57,7 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
     previous = None
     for t, estimate in zip(log.t, log.estimate, strict=True):
         x0 = estimate_state(Estimate.from_vector(estimate), previous)
-        previous = x0[6:10]
+        previous = x0[STATE["q"]]
         x0s.append(x0)
         refs.append(controller.references(float(t)))
     x0s, refs = np.array(x0s), np.array(refs)

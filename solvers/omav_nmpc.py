@@ -14,11 +14,6 @@ Multiple shooting, decision variables ``w = (x_0, W_0, x_1, W_1, ..., W_{N-1}, x
     subject to x_0 = x_hat,   x_{k+1} = RK4(x_k, W_k + E m_k, h),   m_k = mu(W_k),
                W_min <= W_k <= W_max
 
-where, with a GP model, the learned mismatch ``m_k`` of each stage is a decision variable too
-(``w = (x_0, W_0, m_0, x_1, ...)``), lifted so that the GP and its Jacobian are evaluated once
-per stage rather than inside the RK4 step's and the cost's derivatives; without one, ``m_k``
-is absent (``E m_k = 0``).
-
 with the reference samples ``d_k`` (layout :data:`omnispin.symbolic.omav_loop.REFERENCE`) at
 ``t + k h`` as parameters. The tracking residual ``r = (p - p_D, v - v_D, e_R, e_omega)`` uses
 the attitude and rate errors (5.4)-(5.5) of the geometric controller, and ``W_ff`` is the
@@ -27,13 +22,19 @@ feedforward wrench that flies the reference exactly, ``F_ff = m R_D^T (a_D + ||g
 constraint, so a warm-started SQP step embeds the new measurement (the initial-value embedding
 of the real-time iteration).
 
+With a GP model, the learned mismatch ``m_k`` of each stage is a decision variable too
+(``w = (x_0, W_0, m_0, x_1, ...)``), lifted so that the GP and its Jacobian are evaluated once
+per stage rather than inside the RK4 step's and the cost's derivatives; without one, ``m_k``
+is absent (``E m_k = 0``).
+
 Two solvers of the same NLP (:func:`nmpc_problem`):
 
 * :func:`ipopt_solver` -- interior point to convergence, the reference;
 * :func:`rti_solver` -- CasADi's ``sqpmethod`` limited to one iteration (``max_iter = 1``), each
   iteration one QP solved by ``qrqp``, the Gauss-Newton Hessian ``2 J_r^T diag(weights) J_r``
   of the least-squares cost (positive semi-definite, no Lagrangian curvature), warm-started at
-  the previous solution: the real-time iteration. It is code-generated to C by
+  the previous solution: the real-time iteration. Its work is bounded: one QP, whose active-set
+  iterations qrqp caps (1000 by default). It is code-generated to C by
   :mod:`omnispin.solvers.omav_nmpc_codegen`.
 
 :class:`NMPCSolver` runs either from Python, keeping the warm start.

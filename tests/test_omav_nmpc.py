@@ -227,3 +227,16 @@ def test_figure8_comparison_gp_nmpc_beats_nominal_nmpc(omav):
     assert all(len(result[key]) == 3 for key in result if key.endswith("_deg"))
     assert np.all(np.array(result["gp_attitude_rms_deg"])
                   < np.array(result["nominal_attitude_rms_deg"]))
+
+
+@pytest.mark.slow
+def test_bench_mpc_replays_the_flight_exactly():
+    from omnispin.toolbox.bench.mpc import bench_mpc
+
+    result = bench_mpc(quick=True)
+    assert result["replay_max_difference"] == 0.0  # the replay is the flight's solver
+    assert result["rti_status_ok"] == result["calls"] == result["gp_rti_status_ok"]
+    assert result["ipopt_successes"] == result["ipopt_calls"]
+    assert result["nodes"] == result["horizon_steps"] + 1
+    for key in ("rti_c_median_ms", "rti_c_max_ms", "ipopt_median_ms", "gp_rti_c_median_ms"):
+        assert np.isfinite(result[key]) and result[key] > 0.0

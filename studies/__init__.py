@@ -15,4 +15,5 @@ STUDIES: dict[str, str] = {
     "omav-compensation": "omnispin.studies.omav_compensation",
     "omav-sliding": "omnispin.studies.omav_sliding",
     "omav-informative": "omnispin.studies.omav_informative",
+    "mpc": "omnispin.studies.mpc",
 }

@@ -21,20 +21,27 @@ Every controller feeds the same allocation (5.8); the NMPCs run at every control
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from omnispin.solvers.compensation import GPCompensator
 from omnispin.solvers.omav_nmpc import NMPCSettings
+from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.mismatch_learning import filter_settings, learn_mismatch, training_data
 from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import load_plant
-from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
+from omnispin.toolbox.omav.simulation import (
+    SimulationConfig,
+    SimulationLog,
+    simulate,
+    tracking_errors,
+)
 from omnispin.toolbox.omav.trajectories import excited, trajectory
 
-__all__ = ["figure8_comparison"]
+__all__ = ["Figure8Flights", "figure8_comparison", "figure8_flights"]
 
 
 def figure8_comparison(
@@ -81,6 +88,68 @@ def figure8_comparison(
         ``nominal_attitude_rms_deg``, ``gp_attitude_rms_deg``); with ``details`` also
         ``details``.
     """
+    return figure8_flights(params, quick, plant=plant, seed=seed, settings=settings,
+                           config=config, duration_s=duration_s).summary(details)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Figure8Flights:
+    """The four figure-8 flights of :func:`figure8_flights` and what flew them."""
+
+    logs: dict[str, SimulationLog]  #: the flights, keys ``pid``, ``gp_pid``, ``nominal``, ``gp``
+    nominal: NMPCController  #: the nominal NMPC, with its solve times and statuses
+    learned: NMPCController  #: the GP-NMPC
+    model: GPModel  #: the learned mismatch
+    control_rate_hz: float  #: the loop's control rate
+
+    def summary(self, details: bool = False) -> dict[str, Any]:
+        """The result of :func:`figure8_comparison` (its Returns)."""
+        out: dict[str, Any] = {}
+        record: dict[str, Any] = {}
+        for name, log in self.logs.items():
+            errors = tracking_errors(log)
+            out[f"{name}_attitude_rms_deg"] = errors["attitude_rms_deg"]
+            record[name] = {"position_rms_m": errors["position_rms_m"],
+                            "diverged": errors["diverged"], "samples": errors["samples"],
+                            "saturated_samples": errors["saturated_samples"]}  # fmt: skip
+        nominal, learned = self.nominal, self.learned
+        times = np.array(nominal.solve_times + learned.solve_times)
+        statuses = nominal.statuses + learned.statuses
+        record["nmpc_status_counts"] = {s: statuses.count(s) for s in sorted(set(statuses))}
+        record["gp_solve_median_ms"] = float(np.median(learned.solve_times) * 1e3)
+        record["nominal_solve_median_ms"] = float(np.median(nominal.solve_times) * 1e3)
+        record["nmpc"] = {"horizon_steps": nominal.settings.horizon_steps,
+                          "step_s": nominal.settings.step_s,
+                          "control_rate_hz": self.control_rate_hz}  # fmt: skip
+        record["gp_points"] = int(self.model.n_points)
+        result = {
+            "solve_median_ms": float(np.median(times) * 1e3),
+            "solve_max_ms": float(np.max(times) * 1e3),
+            "nominal_attitude_rms_deg": out["nominal_attitude_rms_deg"],
+            "gp_attitude_rms_deg": out["gp_attitude_rms_deg"],
+            "pid_attitude_rms_deg": out["pid_attitude_rms_deg"],
+            "gp_pid_attitude_rms_deg": out["gp_pid_attitude_rms_deg"],
+        }
+        if details:
+            result["details"] = record
+        return result
+
+
+def figure8_flights(
+    params: OmavParams | None = None,
+    quick: bool = False,
+    *,
+    plant: str = "default",
+    seed: int = 0,
+    settings: NMPCSettings | None = None,
+    config: SimulationConfig | None = None,
+    duration_s: float | None = None,
+) -> Figure8Flights:
+    """Learn the mismatch and fly the four flights of :func:`figure8_comparison`.
+
+    The arguments are those of :func:`figure8_comparison`; the flights are returned whole,
+    for plotting (``omnispin study mpc``).
+    """
     params = params if params is not None else OmavParams.reference()
     config = config if config is not None else SimulationConfig()
     true_plant = load_plant(plant, params, seed=0)
@@ -101,35 +170,7 @@ def figure8_comparison(
         "nominal": {"controller": nominal},
         "gp": {"controller": learned},
     }  # fmt: skip
-    out: dict[str, Any] = {}
-    record: dict[str, Any] = {}
-    for name, blocks in runs.items():
-        log = simulate(params, eight, plant=true_plant, config=flight_config,
-                       duration_s=duration_s, **blocks)  # fmt: skip
-        errors = tracking_errors(log)
-        out[f"{name}_attitude_rms_deg"] = errors["attitude_rms_deg"]
-        record[name] = {"position_rms_m": errors["position_rms_m"],
-                         "diverged": errors["diverged"], "samples": errors["samples"],
-                         "saturated_samples": errors["saturated_samples"]}  # fmt: skip
-    times = np.array(nominal.solve_times + learned.solve_times)
-    record["nmpc_status_counts"] = {
-        status: (nominal.statuses + learned.statuses).count(status)
-        for status in sorted(set(nominal.statuses + learned.statuses))
-    }
-    record["gp_solve_median_ms"] = float(np.median(learned.solve_times) * 1e3)
-    record["nominal_solve_median_ms"] = float(np.median(nominal.solve_times) * 1e3)
-    record["nmpc"] = {"horizon_steps": nominal.settings.horizon_steps,
-                       "step_s": nominal.settings.step_s,
-                       "control_rate_hz": flight_config.controller_rate_hz}  # fmt: skip
-    record["gp_points"] = int(model.n_points)
-    result = {
-        "solve_median_ms": float(np.median(times) * 1e3),
-        "solve_max_ms": float(np.max(times) * 1e3),
-        "nominal_attitude_rms_deg": out["nominal_attitude_rms_deg"],
-        "gp_attitude_rms_deg": out["gp_attitude_rms_deg"],
-        "pid_attitude_rms_deg": out["pid_attitude_rms_deg"],
-        "gp_pid_attitude_rms_deg": out["gp_pid_attitude_rms_deg"],
-    }
-    if details:
-        result["details"] = record
-    return result
+    logs = {name: simulate(params, eight, plant=true_plant, config=flight_config,
+                           duration_s=duration_s, **blocks)
+            for name, blocks in runs.items()}  # fmt: skip
+    return Figure8Flights(logs, nominal, learned, model, flight_config.controller_rate_hz)

@@ -160,6 +160,15 @@ def condensed_qp(
     return CondensedQP(H=0.5 * (H + H.T), F=2.0 * Gamma.T @ Qbar @ Phi)
 
 
+#: OSQP updates its step size ``rho`` every this many iterations. OSQP's default (0) times
+#: its setup and adapts at a fraction of that time, so its iterates, and whether it converges
+#: within its limit, would depend on the machine's load; a fixed interval makes them repeatable.
+OSQP_RHO_INTERVAL = 25
+
+#: Iteration limit of :func:`solve_osqp`.
+OSQP_MAX_ITERATIONS = 20000
+
+
 def solve_osqp(
     qp: CondensedQP,
     x0: np.ndarray,
@@ -198,7 +207,7 @@ def solve_osqp(
     U = solve_qp(
         scipy.sparse.csc_matrix(qp.H), g, lb=np.full(N, lb), ub=np.full(N, ub),
         solver="osqp", initvals=warm_start, eps_abs=tolerance, eps_rel=tolerance,
-        verbose=False,
+        max_iter=OSQP_MAX_ITERATIONS, adaptive_rho_interval=OSQP_RHO_INTERVAL, verbose=False,
     )  # fmt: skip
     if U is None:
         raise RuntimeError("OSQP found no solution of the MPC QP")
@@ -233,7 +242,8 @@ class OSQPBoxSolver:
         self._solver.setup(
             scipy.sparse.triu(qp.H, format="csc"), np.zeros(N),
             scipy.sparse.identity(N, format="csc"), np.full(N, lb), np.full(N, ub),
-            eps_abs=tolerance, eps_rel=tolerance, max_iter=max_iterations, verbose=False,
+            eps_abs=tolerance, eps_rel=tolerance, max_iter=max_iterations,
+            adaptive_rho_interval=OSQP_RHO_INTERVAL, verbose=False,
         )  # fmt: skip
 
     def __call__(self, x0: np.ndarray, warm_start: np.ndarray | None = None) -> np.ndarray:

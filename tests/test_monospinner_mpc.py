@@ -51,7 +51,8 @@ def test_unconstrained_mpc_with_riccati_terminal_cost_is_the_design_lqr(design, 
         u = mpc.qp.unconstrained(x)[0]
         assert u == pytest.approx(-(design.K_d @ x)[0], rel=1e-9, abs=1e-12)
         mpc.reset()
-        assert mpc(np.zeros(12), x, design.dt) == pytest.approx(u, rel=1e-6, abs=1e-9)
+        # OSQP (the block's solver) stops at its residual tolerance: about 1e-6 relative here
+        assert mpc(np.zeros(12), x, design.dt) == pytest.approx(u, rel=1e-5, abs=1e-9)
 
 
 def test_move_blocked_mpc_is_the_lqr_of_its_prediction_model(design, rng):

@@ -20,8 +20,6 @@ sections. The summary keys are documented in ``docs/cli.md``.
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +33,7 @@ from omnispin.toolbox.monospinner import MonospinnerParams, RegionOfAttraction, 
 from omnispin.toolbox.omav import OmavParams  # noqa: E402
 from omnispin.toolbox.omav.nmpc_comparison import figure8_flights  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
+from omnispin.toolbox.study_runner import cached_section  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 TITLE = "MPC: Monospinner region of attraction, Omav figure-8 tracking (issue 10)"
@@ -49,15 +48,6 @@ FLIGHTS = {
     "nominal": "nominal NMPC",
     "gp": "GP-NMPC",
 }
-
-
-def _cached(out_dir: Path, name: str, resume: bool, compute: Callable[[], dict]) -> dict:
-    path = out_dir / f"{name}.json"
-    if resume and path.exists():
-        return json.loads(path.read_text())
-    result = compute()
-    path.write_text(json.dumps(result, indent=2))
-    return result
 
 
 def run(
@@ -83,7 +73,7 @@ def run(
                 "both": int(np.sum(lqr & mpc)), "only_lqr": int(np.sum(lqr & ~mpc)),
                 "only_mpc": int(np.sum(~lqr & mpc))}  # fmt: skip
 
-    roa = _cached(out_dir, "monospinner_roa", resume, monospinner)
+    roa = cached_section(out_dir / "monospinner_roa.json", resume, monospinner)
     bar.update()
 
     def omav() -> dict:
@@ -91,7 +81,7 @@ def run(
         _plot_figure8(flights.logs, out_dir / "omav_figure8.png")
         return flights.summary(details=True)
 
-    nmpc = _cached(out_dir, "omav_nmpc", resume, omav)
+    nmpc = cached_section(out_dir / "omav_nmpc.json", resume, omav)
     bar.update()
     bar.close()
     gp_better = [g < n for g, n in zip(nmpc["gp_attitude_rms_deg"],

@@ -29,7 +29,6 @@ means 60 % lower).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -62,6 +61,7 @@ from omnispin.toolbox.omav.mismatch_learning import (  # noqa: E402
 )
 from omnispin.toolbox.omav.plant import load_plant  # noqa: E402
 from omnispin.toolbox.omav.trajectories import excited  # noqa: E402
+from omnispin.toolbox.study_runner import cached_section  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 TITLE = "GP-compensated wrench optimisation of the Omav (Part B1 section 6)"
@@ -78,15 +78,6 @@ AXES = ("x", "y", "z")
 
 def _gains(integral: float) -> ControllerGains:
     return ControllerGains(attitude_integral_gain=integral, position_integral_gain=0.0)
-
-
-def _cached(out_dir: Path, name: str, resume: bool, compute: Callable[[], dict]) -> dict:
-    path = out_dir / f"{name}.json"
-    if resume and path.exists():
-        return json.loads(path.read_text())
-    result = compute()
-    path.write_text(json.dumps(result, indent=2))
-    return result
 
 
 def _model(out_dir: Path, name: str, resume: bool, fit: Callable[[], GPModel]) -> GPModel:
@@ -134,7 +125,7 @@ def run(
     bar.update()
     settings = filter_settings(pitch_model, data.wrench_cmd)
     validation = simulate(params, pitch, plant=true_plant, config=config.replace(seed=seed + 50))
-    table = _cached(out_dir, "table_5_1", resume,
+    table = cached_section(out_dir / "table_5_1.json", resume,
                     lambda: prediction_errors(pitch_model, measured_wrench(validation, params)))
     _plot_prediction(pitch_model, measured_wrench(validation, params), out_dir)
     bar.update()
@@ -155,7 +146,7 @@ def run(
                 "median_compensated_rad": m_comp.tolist(),
                 "median_reduction": (1.0 - m_comp / m_nom).tolist()}  # fmt: skip
 
-    pitching_result = _cached(out_dir, "pitching", resume, pitching)
+    pitching_result = cached_section(out_dir / "pitching.json", resume, pitching)
     bar.update()
 
     # 3. tilt sweep model, figure-8 without integral action, Fig. 5.5
@@ -181,7 +172,7 @@ def run(
                 "reduction": (1.0 - rms_comp / rms_nom).tolist(),
                 "diverged": [nominal.diverged, compensated.diverged]}  # fmt: skip
 
-    figure8_result = _cached(out_dir, "figure8", resume, figure8)
+    figure8_result = cached_section(out_dir / "figure8.json", resume, figure8)
     bar.update()
 
     # 4. roll step far from the pitching data, Fig. 5.6
@@ -210,7 +201,7 @@ def run(
             }
         return out
 
-    roll = _cached(out_dir, "roll_step", resume, roll_step)
+    roll = cached_section(out_dir / "roll_step.json", resume, roll_step)
     bar.update()
     bar.close()
 

@@ -56,6 +56,7 @@ from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     env_vector,
     randomised_env,
 )
+from omnispin.toolbox.study_runner import cached_section  # noqa: E402
 
 TITLE = "Learned variable impedance for aerial sliding (Figs. 7.5-7.8)"
 
@@ -147,16 +148,6 @@ def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume:
     }
     info_path.write_text(json.dumps(info, indent=2))
     return res.policy, info, False
-
-
-def _section(out_dir: Path, name: str, resume: bool, compute) -> dict[str, Any]:
-    """A section's result from ``section_NAME.json`` (with ``resume``) or computed and written."""
-    path = out_dir / f"section_{name}.json"
-    if resume and path.exists():
-        return json.loads(path.read_text())
-    result = compute()
-    path.write_text(json.dumps(result, indent=2))
-    return result
 
 
 def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
@@ -399,11 +390,11 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
         schedule = training[kind]["teacher_search"]["schedule"]
         teachers[kind] = ScheduledTeacher(params, np.array(list(schedule.values())))
     # an evaluation is read back only if it was made with the policies read back
-    tilt = _section(out_dir, "heterogeneous", reused, lambda: _heterogeneous(
+    tilt = cached_section(out_dir / "section_heterogeneous.json", reused, lambda: _heterogeneous(
         params, policies["flat"], teachers["flat"], out_dir))
-    step = _section(out_dir, "step", reused, lambda: _step(
+    step = cached_section(out_dir / "section_step.json", reused, lambda: _step(
         params, policies["step"], teachers["step"], out_dir))
-    rock = _section(out_dir, "rock", reused, lambda: _rock(
+    rock = cached_section(out_dir / "section_rock.json", reused, lambda: _rock(
         params, policies["rock"], teachers["rock"], out_dir, quick, seed))
     summary = {
         "tilt_deg": tilt,

@@ -122,3 +122,20 @@ def test_design_study_tasks_on_local_cluster_equal_local_run(tmp_path):
     assert remote_sat == local_sat
     assert remote_mc == local_mc
     assert all(r["status"] == "ok" and r["median_final_distance"] > 0 for r in local_mc.values())
+
+
+def test_cached_section_reads_back_only_with_resume(tmp_path):
+    from omnispin.toolbox.study_runner import cached_section
+
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"value": len(calls)}
+
+    path = tmp_path / "section.json"
+    assert cached_section(path, False, compute) == {"value": 1}
+    assert cached_section(path, True, compute) == {"value": 1}  # read back, not computed
+    assert len(calls) == 1
+    assert cached_section(path, False, compute) == {"value": 2}  # without resume: computed
+    assert json.loads(path.read_text()) == {"value": 2}

@@ -242,3 +242,18 @@ def run_tasks(
                 done[task_id] = result
                 bar.update(1)
     return {task_id: done[task_id] for task_id in ids}
+
+
+def cached_section(path: Path, resume: bool, compute: Callable[[], Any]) -> Any:
+    """A study section's result: read from ``path`` with ``resume``, else computed and written.
+
+    The JSON file is written when the section finishes, so an interrupted study resumed with
+    ``--resume`` skips the sections it had finished.
+    """
+    path = Path(path)
+    if resume and path.exists():
+        return json.loads(path.read_text())
+    result = compute()
+    path.write_text(json.dumps(result, indent=2))
+    return result
+

@@ -224,6 +224,21 @@ def _compiler_identity(compiler: str) -> tuple[str, str]:
     return path, version.stdout
 
 
+#: Flags that change the process's floating-point environment when linked into a shared
+#: library (crtfastmath.o); :func:`compile_c` compiles with them and links without them.
+FLOATING_POINT_ENVIRONMENT_FLAGS = ("-ffast-math", "-Ofast", "-funsafe-math-optimizations")
+
+#: Part of every cache key: changes when the way a result is built changes.
+_BUILD_RULES = "fast-math-objects-linked-without-crtfastmath"
+
+
+def _run(command: list[str], cwd: Path) -> None:
+    result = subprocess.run(command, capture_output=True, text=True, cwd=cwd, check=False)
+    if result.returncode != 0:
+        shutil.rmtree(cwd, ignore_errors=True)
+        raise CompileError(f"{' '.join(command)}\n{result.stdout}{result.stderr}")
+
+
 def compile_c(
     sources: Sequence[str | Path],
     *,
@@ -287,7 +302,7 @@ def compile_c(
         raise ValueError("compile_c needs at least one source")
     path, version = _compiler_identity(compiler)
     digest = hashlib.sha256()
-    for part in (path, version, kind, *flags, "--", *libraries):
+    for part in (path, version, kind, *flags, "--", *libraries, _BUILD_RULES):
         digest.update(part.encode() + b"\0")
     headers = sorted({h for s in sources for h in s.parent.glob("*.h")})
     for file in [*sources, *headers, *(Path(i).resolve() for i in inputs)]:
@@ -301,15 +316,21 @@ def compile_c(
         return target
     root.mkdir(parents=True, exist_ok=True)
     build = Path(tempfile.mkdtemp(prefix=f"{key}.", dir=root))
-    command = [path, *flags]
+    link_flags = [f for f in flags if f not in FLOATING_POINT_ENVIRONMENT_FLAGS]
+    objects: list[str] = []
+    if kind == "shared" and len(link_flags) < len(flags):
+        # compiled with the flags, linked without them: GCC links crtfastmath.o into a shared
+        # library when -ffast-math is on the link line, and loading it would switch the whole
+        # process to flush-to-zero (denormals read as zero in every later computation)
+        for k, source in enumerate(sources):
+            objects.append(str(build / f"{k}_{source.stem}.o"))
+            _run([path, *flags, "-fPIC", "-c", str(source), "-o", objects[-1]], build)
+    command = [path, *(link_flags if objects else flags)]
     if kind == "shared":
         command += ["-shared", "-fPIC"]
-    command += [str(s) for s in sources]
+    command += objects or [str(s) for s in sources]
     command += ["-o", str(build / name), *(f"-l{lib}" for lib in libraries)]
-    result = subprocess.run(command, capture_output=True, text=True, cwd=build, check=False)
-    if result.returncode != 0:
-        shutil.rmtree(build, ignore_errors=True)
-        raise CompileError(f"{' '.join(command)}\n{result.stdout}{result.stderr}")
+    _run(command, build)
     try:
         build.rename(root / key)
     except OSError:  # built concurrently by another process: keep theirs

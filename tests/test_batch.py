@@ -68,3 +68,22 @@ def test_structural_zeros_in_the_record_are_written():
                                                         flight_keys(0, np.arange(2)), 3,
                                                         record_state=False)  # fmt: skip
     np.testing.assert_array_equal(run.records[:, 0, :], [[1, 0, 2], [2, 0, 4], [3, 0, 6]])
+
+
+def test_loading_a_fast_math_library_keeps_the_process_floating_point_environment(tmp_path):
+    # a library linked with -ffast-math would switch the process to flush-to-zero on load
+    import ctypes
+    import subprocess
+    import sys
+
+    from omnispin.solvers.codegen import CFLAGS, LIBS, compile_c
+
+    source = tmp_path / "scale.c"
+    source.write_text("double scale(double x) { return 2.0 * x; }\n")
+    library = compile_c([source], flags=CFLAGS, libraries=LIBS, cache_dir=tmp_path / "cache")
+    ctypes.CDLL(str(library))
+    # in a fresh process too: loading is what would change the state
+    check = ("import ctypes, sys; ctypes.CDLL(sys.argv[1]); "
+             "sys.exit(0 if 5e-324 * 1.0 > 0 else 1)")  # fmt: skip
+    assert subprocess.run([sys.executable, "-c", check, str(library)]).returncode == 0
+    assert 5e-324 * 1.0 > 0

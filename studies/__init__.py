@@ -14,6 +14,7 @@ STUDIES: dict[str, str] = {
     "omav-mismatch": "omnispin.studies.omav_mismatch",
     "omav-compensation": "omnispin.studies.omav_compensation",
     "omav-sliding": "omnispin.studies.omav_sliding",
+    "omav-sliding-ppo": "omnispin.studies.omav_sliding_ppo",
     "omav-informative": "omnispin.studies.omav_informative",
     "mpc": "omnispin.studies.mpc",
 }

@@ -6,8 +6,11 @@ measurements of section 4.1 (:data:`~omnispin.toolbox.sliding.simulation.OBSERVA
 action: the normalised gains ``pi`` in [0, 1]^2 of (7.6); reward (7.12). An episode is one
 sliding task (approach, contact, slide); it is truncated at its duration and terminated when
 the vehicle becomes unstable (pitch beyond 60 degrees or a non-finite state). Finished
-instances restart on the next step with a new randomised scenario (gymnasium's next-step
-autoreset), drawn by :func:`omnispin.toolbox.sliding.learning.scenarios`.
+instances restart with a new randomised scenario, drawn by
+:func:`omnispin.toolbox.sliding.learning.scenarios`: on the next step (gymnasium's next-step
+autoreset, the default) or within the same step (same-step autoreset, the convention of
+Stable-Baselines3's vector environments; the last observation of a finished episode is then in
+``info["final_obs"]``).
 """
 
 from __future__ import annotations
@@ -39,7 +42,9 @@ class SlidingVectorEnv(VectorEnv):
         Episode length [s] (default approach + settle + slide).
     curriculum
         Iteration index passed to the scenario generator (``kind="step"``: 1 for 1 cm steps,
-        2 for 2 cm).
+        2 for 2 cm); may be changed between episodes (a curriculum).
+    autoreset_mode
+        ``AutoresetMode.NEXT_STEP`` or ``AutoresetMode.SAME_STEP``.
 
     Examples
     --------
@@ -59,7 +64,13 @@ class SlidingVectorEnv(VectorEnv):
     def __init__(
         self, num_envs: int = 100, kind: str = "flat", params: SlidingParams | None = None,
         duration: float | None = None, curriculum: int = 2,
+        autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
     ) -> None:
+        if autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(
+                f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode}"
+            )
+        self.metadata = {"autoreset_mode": autoreset_mode}
         self.params = params or SlidingParams.reference()
         self.num_envs = num_envs
         self.kind = kind
@@ -95,14 +106,16 @@ class SlidingVectorEnv(VectorEnv):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One control period for every instance (next-step autoreset of finished ones)."""
+        """One control period for every instance (finished ones restart, see the class)."""
         actions = np.asarray(actions, dtype=float).reshape(self.num_envs, 2)
-        _, _, log = self.batch.step(actions.T)
+        z, _, log = self.batch.step(actions.T)
         reward = log[LOG.index("reward")].copy()
         pitch = log[LOG.index("pitch")]
         terminated = ~np.isfinite(reward) | (np.abs(pitch) > np.radians(60.0))
         truncated = (self.batch.k >= self.max_steps) & ~terminated
         reward = np.where(np.isfinite(reward), reward, -1e3)
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            return self._same_step(np.asarray(z), reward, terminated, truncated)
         restarted = np.flatnonzero(self._pending)
         if restarted.size:
             envs, maps, seeds = self._draw(restarted.size)
@@ -113,3 +126,21 @@ class SlidingVectorEnv(VectorEnv):
         self._pending = terminated | truncated
         z, _ = self.batch.observe()
         return z.T.copy(), reward, terminated, truncated, {}
+
+    def _same_step(
+        self, z: np.ndarray, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Restart the finished instances now; their last observation goes in the info."""
+        obs = z.T.copy()
+        info: dict[str, Any] = {}
+        done = np.flatnonzero(terminated | truncated)
+        if done.size:
+            final = np.full(self.num_envs, None, dtype=object)
+            for j in done:
+                final[j] = obs[j].copy()
+            info = {"final_obs": final, "_final_obs": terminated | truncated}
+            envs, maps, seeds = self._draw(done.size)
+            self.batch.reset_instances(done, envs, maps, seeds)
+            z, _ = self.batch.observe()
+            obs[done] = z.T[done]
+        return obs, reward, terminated, truncated, info

@@ -114,6 +114,8 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
             params, {"distilled": student, "refined": refined, "teacher": teacher},
             REWARD_INSTANCES[quick], seed),
         "ppo": record,
+        "weight_change": float(np.linalg.norm(refined.theta - student.theta)
+                               / np.linalg.norm(student.theta)),
         "figures": [str(out_dir / name / "step.png") for name in evaluations],
     }
     (out_dir / "results.json").write_text(json.dumps(summary, indent=2))
@@ -133,5 +135,5 @@ def report(summary: dict[str, Any]) -> str:
         + ", ".join(f"{k} {v['mean_reward'] or float('nan'):.3f} ({v['unstable']})"
                     for k, v in w.items())
         + f"\nPPO: {p['settings']['timesteps']} steps per stage (1 cm, 2 cm), "
-        f"{p['seconds']:.0f} s"
+        f"{p['seconds']:.0f} s; weights moved by {summary['weight_change']:.2%} (relative norm)"
     )

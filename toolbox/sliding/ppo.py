@@ -260,6 +260,8 @@ def refine_with_ppo(
     """
     if timesteps < 1 or num_envs < 1 or critic_warmup < 0 or threads < 1:
         raise ValueError("timesteps, num_envs and threads must be >= 1, critic_warmup >= 0")
+    if not curriculum:
+        raise ValueError("curriculum needs at least one stage")
     torch = _sb3()["torch"]
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -280,7 +282,7 @@ def _refine(student, params, kind, curriculum, timesteps, num_envs, duration, cr
     lib = _sb3()
     lib["torch"].manual_seed(seed)
     gym_env = SlidingVectorEnv(
-        num_envs, kind, params, duration, curriculum=curriculum[0] if curriculum else 2,
+        num_envs, kind, params, duration, curriculum=curriculum[0],
         autoreset_mode=AutoresetMode.SAME_STEP,
     )
     vec = lib["VecNormalize"](sb3_vec_env(gym_env), norm_obs=False, norm_reward=True,
@@ -314,7 +316,7 @@ def _refine(student, params, kind, curriculum, timesteps, num_envs, duration, cr
         for p in actor:
             p.requires_grad_(True)
         first = False
-    for stage, level in enumerate(curriculum or (2,)):
+    for stage, level in enumerate(curriculum):
         gym_env.curriculum = level
         stage_of["stage"] = stage
         model.learn(timesteps, callback=Record(), reset_num_timesteps=first)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from omnispin.studies.omav_sliding import _run, _step, _train
 from omnispin.toolbox.params import ParameterError
-from omnispin.toolbox.sliding.controllers import ScheduledTeacher, StudentPolicy
+from omnispin.toolbox.sliding.controllers import ConstantGains, ScheduledTeacher, StudentPolicy
 from omnispin.toolbox.sliding.learning import scenarios
 from omnispin.toolbox.sliding.params import SlidingParams
 
@@ -42,7 +42,7 @@ REWARD_INSTANCES = {True: 32, False: 64}
 
 
 def _training_reward(params: SlidingParams, blocks: dict[str, Any], n: int, seed: int
-                     ) -> dict[str, dict[str, float]]:
+                     ) -> dict[str, dict[str, Any]]:
     """Mean reward (7.12) per step after the approach on ``n`` fresh 2 cm training instances.
 
     Every controller runs on the same instances and noise (common random numbers); an
@@ -57,12 +57,13 @@ def _training_reward(params: SlidingParams, blocks: dict[str, Any], n: int, seed
              list(blocks.values()), np.repeat(np.arange(k), n))
     start = int(round(params.approach_time / params.control_period))
     reward = r.series("reward")[start:]
-    out: dict[str, dict[str, float]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for j, name in enumerate(blocks):
         sel = np.arange(j * n, (j + 1) * n)
         stable = sel[r.alive[sel]]
         out[name] = {"mean_reward": float(np.mean(reward[:, stable])) if stable.size else None,
-                     "unstable": int(n - stable.size)}
+                     "unstable": int(n - stable.size),
+                     "unstable_instances": np.flatnonzero(~r.alive[sel]).tolist()}
     return out
 
 
@@ -95,6 +96,8 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
                   "curriculum": [1, 2], "history": history}
         refined.save(refined_path)
         record_path.write_text(json.dumps(record, indent=2))
+    # the baseline of the step evaluation (the same constant gains)
+    baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
     evaluations = {}
     for name, policy in (("distilled", student), ("refined", refined)):
         (out_dir / name).mkdir(exist_ok=True)
@@ -111,8 +114,8 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     summary = {
         "step": step,
         "training_reward": _training_reward(
-            params, {"distilled": student, "refined": refined, "teacher": teacher},
-            REWARD_INSTANCES[quick], seed),
+            params, {"distilled": student, "refined": refined, "teacher": teacher,
+                     "baseline": baseline}, REWARD_INSTANCES[quick], seed),
         "ppo": record,
         "weight_change": float(np.linalg.norm(refined.theta - student.theta)
                                / np.linalg.norm(student.theta)),

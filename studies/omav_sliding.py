@@ -96,10 +96,14 @@ class _Mixed:
         return out
 
 
-def _run(
+def fly_rollouts(
     params: SlidingParams, envs: np.ndarray, maps: np.ndarray, seeds: np.ndarray,
     duration: float, blocks: list, owner: np.ndarray,
 ) -> Rollout:
+    """Fly the instances of ``envs`` on ``maps`` for ``duration``, each with its block.
+
+    ``blocks`` are the controllers; ``owner[i]`` is the index of instance ``i``'s block.
+    """
     n = envs.shape[1]
     batch = SlidingBatch(params, n)
     steps = int(round(duration / params.control_period))
@@ -110,8 +114,8 @@ def _run(
 INSTABILITY_ROLLOUTS = {True: 24, False: 48}
 
 
-def _train(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
-           seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any], bool]:
+def train_policy(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
+                 seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any], bool]:
     """Teacher search (CMA-ES on the reward (7.12)), then DAgger; both written as they finish.
 
     ``teacher_KIND.json`` holds the teacher's schedule and its search record,
@@ -156,8 +160,8 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: Schedu
     env = env_vector(params, traj, training=False)
     m = surfaces.heterogeneous_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, *params.translational_gains[0:1], params.angular_gains[1])
-    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([1, 1, 1]),
-             13.0, [baseline, policy, teacher], np.array([0, 1, 2]))
+    r = fly_rollouts(params, np.column_stack([env] * 3), np.column_stack([m] * 3),
+                     np.array([1, 1, 1]), 13.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     tip_z = r.series("tip_z")
     z_lo, z_hi = traj.tip_z0 + 0.8, traj.tip_z0 + 1.4
@@ -190,14 +194,15 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: Schedu
     return tilt
 
 
-def _step(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
-          out_dir: Path) -> dict[str, Any]:
+def step_section(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
+                 out_dir: Path) -> dict[str, Any]:
+    """The 2 cm step (Fig. 7.6): baseline, policy and teacher; pitch-rate RMS after detaching."""
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.step_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
-    r = _run(params, np.column_stack([env] * 3), np.column_stack([m] * 3), np.array([2, 2, 2]),
-             12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
+    r = fly_rollouts(params, np.column_stack([env] * 3), np.column_stack([m] * 3),
+                     np.array([2, 2, 2]), 12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
                            "max_pitch_deg": {}, "pitch_rate_rms_after_release": {},
@@ -271,8 +276,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
                 traj_of.append(name)
                 seeds.append(100 * k + run)
     envs = np.column_stack(envs)
-    r = _run(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
-             duration, blocks, np.array(owner))
+    r = fly_rollouts(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
+                     duration, blocks, np.array(owner))
     e_pos, e_pitch = _tracking(r, params)
     traj_of = np.array(traj_of)
     owner = np.array(owner)
@@ -354,8 +359,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
             owner.append(k)
             seeds.append(int(rng.integers(0, 2**31)))
     envs = np.column_stack(envs)
-    rr = _run(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
-              duration, blocks, np.array(owner))
+    rr = fly_rollouts(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
+                      duration, blocks, np.array(owner))
     owner = np.array(owner)
     unstable = {c: int(np.sum(~rr.alive[owner == k])) for k, c in enumerate(names)}
     return {
@@ -383,7 +388,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     policies, teachers, training = {}, {}, {}
     reused = resume
     for kind in ("flat", "step", "rock"):
-        policies[kind], training[kind], loaded = _train(
+        policies[kind], training[kind], loaded = train_policy(
             params, out_dir, kind, quick, resume, seed, progress
         )
         reused &= loaded
@@ -392,7 +397,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     # an evaluation is read back only if it was made with the policies read back
     tilt = cached_section(out_dir / "section_heterogeneous.json", reused, lambda: _heterogeneous(
         params, policies["flat"], teachers["flat"], out_dir))
-    step = cached_section(out_dir / "section_step.json", reused, lambda: _step(
+    step = cached_section(out_dir / "section_step.json", reused, lambda: step_section(
         params, policies["step"], teachers["step"], out_dir))
     rock = cached_section(out_dir / "section_rock.json", reused, lambda: _rock(
         params, policies["rock"], teachers["rock"], out_dir, quick, seed))

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.studies.omav_sliding import _run, _step, _train
+from omnispin.studies.omav_sliding import fly_rollouts, step_section, train_policy
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.sliding.controllers import ConstantGains, ScheduledTeacher, StudentPolicy
 from omnispin.toolbox.sliding.learning import scenarios
@@ -53,8 +53,8 @@ def _training_reward(params: SlidingParams, blocks: dict[str, Any], n: int, seed
     seeds = rng.integers(0, 2**31, n)
     k = len(blocks)
     duration = params.approach_time + params.settle_time + params.slide_time
-    r = _run(params, np.tile(envs, k), np.tile(maps, k), np.tile(seeds, k), duration,
-             list(blocks.values()), np.repeat(np.arange(k), n))
+    r = fly_rollouts(params, np.tile(envs, k), np.tile(maps, k), np.tile(seeds, k), duration,
+                     list(blocks.values()), np.repeat(np.arange(k), n))
     start = int(round(params.approach_time / params.control_period))
     reward = r.series("reward")[start:]
     out: dict[str, dict[str, Any]] = {}
@@ -80,7 +80,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     if resume and run_file.exists() and json.loads(run_file.read_text()) != settings:
         raise ParameterError("resume", f"the settings differ from those of the run in {run_file}")
     run_file.write_text(json.dumps(settings))
-    student, training, _ = _train(params, out_dir, "step", quick, resume, seed, progress)
+    student, training, _ = train_policy(params, out_dir, "step", quick, resume, seed, progress)
     schedule = training["teacher_search"]["schedule"]
     teacher = ScheduledTeacher(params, np.array(list(schedule.values())))
     refined_path, record_path = out_dir / "policy_step_ppo.json", out_dir / "ppo_step.json"
@@ -101,7 +101,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     evaluations = {}
     for name, policy in (("distilled", student), ("refined", refined)):
         (out_dir / name).mkdir(exist_ok=True)
-        evaluations[name] = _step(params, policy, teacher, out_dir / name)
+        evaluations[name] = step_section(params, policy, teacher, out_dir / name)
     metrics = ("pitch_rate_rms_after_detach", "detach_time_s", "max_pitch_deg",
                "pitch_rate_rms_after_release", "max_pitch_rate")
     step = {

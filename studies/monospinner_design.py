@@ -61,7 +61,7 @@ from omnispin.toolbox.monospinner.design import (  # noqa: E402
 from omnispin.toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, design_vehicle  # noqa: E402
 from omnispin.toolbox.monospinner.robustness import monte_carlo  # noqa: E402
 from omnispin.toolbox.params import ParameterError, scalar  # noqa: E402
-from omnispin.toolbox.study_runner import Task, run_tasks  # noqa: E402
+from omnispin.toolbox.study_runner import Task, check_resume, run_tasks  # noqa: E402
 
 TITLE = "Monospinner design: saturation probability and Monte Carlo robustness (Figs. 4.6, 4.7)"
 
@@ -160,16 +160,6 @@ def _config(quick: bool, options: dict[str, Any]) -> StudyConfig:
             raise ParameterError("vehicles", "must be a positive integer")
         changes["vehicles"] = int(vehicles)
     return StudyConfig(**changes)
-
-
-def _check_resume(out_dir: Path, config: StudyConfig, resume: bool) -> None:
-    run_file = out_dir / "run.json"
-    stored = json.loads(json.dumps(asdict(config)))
-    if resume and run_file.exists() and json.loads(run_file.read_text()) != stored:
-        raise ParameterError(
-            "resume", f"the settings differ from those of the interrupted run in {run_file}"
-        )
-    run_file.write_text(json.dumps(stored, indent=2))
 
 
 def _write_table(rows: list[dict[str, Any]], columns: tuple[str, ...], stem: Path) -> None:
@@ -299,7 +289,7 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     config = _config(quick, options)
     resume = bool(options.get("resume", False))
-    _check_resume(out_dir, config, resume)
+    check_resume(out_dir, asdict(config), resume)
     settings = DesignSettings()
     runner = {
         "seed": config.seed,

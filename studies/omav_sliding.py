@@ -34,7 +34,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from omnispin.toolbox.params import ParameterError  # noqa: E402
 from omnispin.toolbox.sliding import surfaces  # noqa: E402
 from omnispin.toolbox.sliding.controllers import (  # noqa: E402
     ConstantGains,
@@ -56,7 +55,7 @@ from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     env_vector,
     randomised_env,
 )
-from omnispin.toolbox.study_runner import cached_section  # noqa: E402
+from omnispin.toolbox.study_runner import cached_section, check_resume  # noqa: E402
 
 TITLE = "Learned variable impedance for aerial sliding (Figs. 7.5-7.8)"
 
@@ -380,11 +379,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = SlidingParams.reference()
-    settings = {"quick": quick, "seed": seed}
-    run_file = out_dir / "run.json"
-    if resume and run_file.exists() and json.loads(run_file.read_text()) != settings:
-        raise ParameterError("resume", f"the settings differ from those of the run in {run_file}")
-    run_file.write_text(json.dumps(settings))
+    check_resume(out_dir, {"quick": quick, "seed": seed}, resume)
     policies, teachers, training = {}, {}, {}
     reused = resume
     for kind in ("flat", "step", "rock"):

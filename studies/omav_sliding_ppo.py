@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 from omnispin.studies.omav_sliding import fly_rollouts, step_section, train_policy
-from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.sliding.controllers import ConstantGains, ScheduledTeacher, StudentPolicy
 from omnispin.toolbox.sliding.learning import scenarios
 from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.study_runner import check_resume
 
 TITLE = "PPO refinement of the step policy (section 3.5, Fig. 7.6)"
 
@@ -75,11 +75,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = SlidingParams.reference()
-    settings = {"quick": quick, "seed": seed}
-    run_file = out_dir / "run.json"
-    if resume and run_file.exists() and json.loads(run_file.read_text()) != settings:
-        raise ParameterError("resume", f"the settings differ from those of the run in {run_file}")
-    run_file.write_text(json.dumps(settings))
+    check_resume(out_dir, {"quick": quick, "seed": seed}, resume)
     student, training, _ = train_policy(params, out_dir, "step", quick, resume, seed, progress)
     schedule = training["teacher_search"]["schedule"]
     teacher = ScheduledTeacher(params, np.array(list(schedule.values())))

@@ -139,3 +139,15 @@ def test_cached_section_reads_back_only_with_resume(tmp_path):
     assert len(calls) == 1
     assert cached_section(path, False, compute) == {"value": 2}  # without resume: computed
     assert json.loads(path.read_text()) == {"value": 2}
+
+
+def test_check_resume_refuses_a_run_made_with_other_settings(tmp_path):
+    from omnispin.toolbox.params import ParameterError
+    from omnispin.toolbox.study_runner import check_resume
+
+    check_resume(tmp_path, {"quick": True, "seed": 0}, resume=False)
+    check_resume(tmp_path, {"quick": True, "seed": 0}, resume=True)  # same settings: fine
+    with pytest.raises(ParameterError, match="resume"):
+        check_resume(tmp_path, {"quick": False, "seed": 0}, resume=True)
+    check_resume(tmp_path, {"quick": False, "seed": 0}, resume=False)  # a new run overwrites
+    assert json.loads((tmp_path / "run.json").read_text()) == {"quick": False, "seed": 0}

@@ -257,3 +257,20 @@ def cached_section(path: Path, resume: bool, compute: Callable[[], Any]) -> Any:
     path.write_text(json.dumps(result, indent=2))
     return result
 
+
+def check_resume(out_dir: Path, settings: dict[str, Any], resume: bool) -> None:
+    """Record a study's settings in ``OUT/run.json``; refuse to resume a run made with others.
+
+    Raises
+    ------
+    ParameterError
+        ``resume`` with a ``run.json`` whose settings differ from ``settings``.
+    """
+    run_file = Path(out_dir) / "run.json"
+    stored = json.loads(json.dumps(settings))
+    if resume and run_file.exists() and json.loads(run_file.read_text()) != stored:
+        raise ParameterError(
+            "resume", f"the settings differ from those of the interrupted run in {run_file}"
+        )
+    run_file.write_text(json.dumps(stored, indent=2))
+

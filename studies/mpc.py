@@ -6,8 +6,11 @@
    (:class:`omnispin.toolbox.monospinner.MPCController`) against the clipped LQR (4.44) on the
    region of attraction of sampled throws (:func:`omnispin.toolbox.monospinner.roa_maps`): the
    reference vehicle hovers at 75 % of its maximum thrust, so the throws saturate it. Both fly
-   the same throws, noise, Kalman filter and clipping. Figure ``monospinner_roa.png``: the
-   recovery probability over body-rate deviation and tilt of each, and their difference.
+   the same throws, noise, estimator and clipping: the constant-gain extended Kalman filter
+   (:class:`omnispin.toolbox.monospinner.ConstantGainEKF`), and again with the thesis's
+   Kalman filter (4.49) (``kalman_filter`` in the summary). Figure ``monospinner_roa.png``:
+   the recovery probability over body-rate deviation and tilt of each with the extended
+   filter, and their difference.
 2. **Omav**: the 63-degree figure-8 with the default true plant, flown by the geometric PID
    (5.4)-(5.7), the PID with the GP compensation (5.15)-(5.20), the nominal NMPC and the NMPC
    with the learned GP mean in its prediction model
@@ -66,12 +69,17 @@ def run(
 
     def monospinner() -> dict:
         n = THROWS[quick]
-        maps = roa_maps(MonospinnerParams.reference(), n_samples=n, seed=seed)
+        vehicle = MonospinnerParams.reference()
+        maps = roa_maps(vehicle, n_samples=n, seed=seed, estimator="ekf")
         _plot_roa(maps, out_dir / "monospinner_roa.png")
         lqr, mpc = maps["lqr"].recovered, maps["mpc"].recovered
+        thesis_filter = roa_maps(vehicle, n_samples=n, seed=seed, estimator="kalman")
         return {"lqr": float(lqr.mean()), "mpc": float(mpc.mean()), "samples": n,
+                "estimator": "ekf",
                 "both": int(np.sum(lqr & mpc)), "only_lqr": int(np.sum(lqr & ~mpc)),
-                "only_mpc": int(np.sum(~lqr & mpc))}  # fmt: skip
+                "only_mpc": int(np.sum(~lqr & mpc)),
+                "kalman_filter": {name: float(m.recovered.mean())
+                                  for name, m in thesis_filter.items()}}  # fmt: skip
 
     roa = cached_section(out_dir / "monospinner_roa.json", resume, monospinner)
     bar.update()
@@ -122,7 +130,8 @@ def _plot_roa(maps: dict[str, RegionOfAttraction], path: Path) -> Path:
     for ax in axes:
         ax.set_xlabel("initial tilt [deg]")
         ax.set_ylabel("body-rate deviation / |omega_bar|")
-    fig.suptitle("Monospinner throws at the saturation limit (hover at 75 % of f_max)")
+    fig.suptitle("Monospinner throws at the saturation limit (hover at 75 % of f_max), "
+                 "both with the constant-gain extended Kalman filter")
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -151,8 +160,9 @@ def report(summary: dict[str, Any]) -> str:
     """Both comparisons as short tables."""
     roa, nmpc = summary["monospinner_roa"], summary["omav_nmpc"]
     lines = [
-        f"Monospinner throws recovered ({roa['samples']}): LQR {roa['lqr']:.1%}, "
-        f"MPC {roa['mpc']:.1%}",
+        f"Monospinner throws recovered ({roa['samples']}, extended Kalman filter): "
+        f"LQR {roa['lqr']:.1%}, MPC {roa['mpc']:.1%}; with the Kalman filter (4.49): "
+        f"LQR {roa['kalman_filter']['lqr']:.1%}, MPC {roa['kalman_filter']['mpc']:.1%}",
         f"Omav NMPC solve: median {nmpc['solve_median_ms']:.3f} ms, "
         f"max {nmpc['solve_max_ms']:.3f} ms",
         "figure-8 attitude RMS [deg]   x      y      z",

@@ -404,3 +404,41 @@ def linearization(drag_law: str = "norm") -> ca.Function:
         ["p", "omega_bar_B"],
         list(outputs.keys()),
     )
+
+
+@cache
+def reduced_dynamics(drag_law: str = "norm") -> ca.Function:
+    """The nonlinear model of the state the controller and estimator use (4.43), (4.58).
+
+    ``(x, u, p, omega_bar_B) -> x_dot``: ``x`` is the deviation from the hover equilibrium
+    (4.27) in the order (4.58) (:data:`REDUCED_STATES`: the C/L-frame states (4.21)-(4.31)
+    without the yaw, and the motor state), ``u = f_com - f_bar`` the thrust command deviation
+    of (4.42). The yaw of ``R^CL`` is set to zero: gravity is along the L-frame's z-axis, so
+    no other state's rate depends on it, which is what removes it in (4.36). Its Jacobians at
+    ``x = 0``, ``u = 0`` are ``A_c`` and ``B_c`` of :func:`linearization`; away from the
+    equilibrium it keeps what they drop, e.g. the transport term ``omega x s`` of the rotating
+    C-frame with the actual body rates rather than the hover rates.
+    """
+    _check_drag_law(drag_law)
+    x = ca.SX.sym("x", len(REDUCED_STATES))
+    u = ca.SX.sym("u")
+    p = ca.SX.sym("p", N_PARAMETERS)
+    omega_bar_B = ca.SX.sym("omega_bar_B", 3)
+    par = Params(p)
+    equilibrium = linearization(drag_law)(p=p, omega_bar_B=omega_bar_B)
+    f_bar, x_bar = equilibrium["f_bar"], equilibrium["x_bar"]
+    deviation = REDUCED_LAYOUT.split(x)
+    y = ca.vertcat(*(0 if name == "psi" else x_bar[i] + deviation[name]
+                     for i, name in enumerate(STATES)))  # fmt: skip
+    f_P = f_bar + deviation["f_P"]
+    rhs = _c_frame_rhs(y, f_P, par, c_frame_rotation(omega_bar_B), ca.norm_2(omega_bar_B),
+                       drag_law)  # fmt: skip
+    rates = STATE_LAYOUT.split(rhs)
+    rates["f_P"] = (f_bar + u - f_P) / par.tau_mot  # (4.42)
+    return ca.Function(
+        "monospinner_reduced_dynamics",
+        [x, u, p, omega_bar_B],
+        [ca.vertcat(*(rates[name] for name in REDUCED_STATES))],
+        ["x", "u", "p", "omega_bar_B"],
+        ["x_dot"],
+    )

@@ -7,7 +7,8 @@ Builders of CasADi Functions, each cached per drag law:
 * :func:`platform_rhs` -- the vehicle on the rotating platform of the take-off (section 7.1);
 * the loop's blocks, in the explicit-state form ``(signals..., state, params) -> (outputs...,
   state_next)`` of :mod:`omnispin.toolbox.loop`: :func:`measurement` (4.47)-(4.48),
-  :func:`kalman_filter` (4.49), :func:`lqr_control` (4.44) with the optional height
+  :func:`kalman_filter` (4.49), :func:`extended_kalman_filter` (the same gain with the
+  nonlinear prediction), :func:`lqr_control` (4.44) with the optional height
   integral, :func:`thrust_plant` (command noise and saturation (4.45), (4.50), motor lag and
   rigid body);
 * :func:`closed_loop_step` -- the blocks composed into the step ``(x, p, w, k) -> (x_next, y,
@@ -43,12 +44,14 @@ from omnispin.symbolic.monospinner import (
     drag_torque,
     grouped_layout,
     inertial_dynamics,
+    reduced_dynamics,
 )
 from omnispin.symbolic.rotations import quaternion_to_rotation
 
 __all__ = [
     "ClosedLoopStep",
     "CONTROLLER_PARAMETERS",
+    "EKF_PARAMETERS",
     "ESTIMATOR_PARAMETERS",
     "INTEGRAL_CLIP",
     "MEASURED_STATES",
@@ -61,6 +64,7 @@ __all__ = [
     "SENSOR_PARAMETERS",
     "c_frame_state",
     "closed_loop_step",
+    "extended_kalman_filter",
     "health",
     "kalman_filter",
     "lqr_control",
@@ -108,6 +112,16 @@ ESTIMATOR_PARAMETERS = Layout(
     ("M", len(REDUCED_STATES) ** 2),
     ("N", len(REDUCED_STATES)),
     ("K_f", len(REDUCED_STATES) * len(MEASURED_STATES)),
+)
+#: Parameters of :func:`extended_kalman_filter`: the model vehicle
+#: (:data:`~omnispin.symbolic.monospinner.PARAMETERS`), its hover body rates ``omega_bar_B``
+#: (which fix the C-frame and the equilibrium), the gain ``K_f`` column-major and the control
+#: period.
+EKF_PARAMETERS = Layout(
+    ("vehicle", N_PARAMETERS),
+    ("omega_bar_B", 3),
+    ("K_f", len(REDUCED_STATES) * len(MEASURED_STATES)),
+    "dt",
 )
 #: Parameters of :func:`lqr_control`: the state-feedback gain and the integral gain.
 CONTROLLER_PARAMETERS = Layout(("K", len(REDUCED_STATES)), ("k_i", 1))
@@ -247,6 +261,38 @@ def kalman_filter() -> ca.Function:
     x_new = ca.mtimes(M, x_hat) + k["N"] * m["u_prev"] + ca.mtimes(K_f, m["z"])  # (4.49)
     return ca.Function(
         "monospinner_kalman_filter", [meas, x_hat, params], [x_new, x_new],
+        ["measurement", "state", "params"], ["estimate", "state_next"],
+    )  # fmt: skip
+
+
+@cache
+def extended_kalman_filter(drag_law: str = "norm") -> ca.Function:
+    """The Kalman filter (4.49) with the nonlinear model's prediction, as a block.
+
+    ``x_pred = RK4 step of`` :func:`~omnispin.symbolic.monospinner.reduced_dynamics` ``from
+    x_hat[k-1] with u[k-1] held``, then ``x_hat[k] = x_pred + K_f (z[k] - C_d x_pred)``: the
+    steady-state gain of (4.49) (a constant-gain extended Kalman filter). About the
+    equilibrium it is (4.49) to first order; away from it the prediction keeps what
+    ``A_d`` drops -- in the rotating C-frame the position rate ``v - omega x s`` uses the
+    actual body rates, so the unmeasured velocity is not corrupted when a throw spins the
+    vehicle faster or slower than in hover. Same signature as :func:`kalman_filter`; the
+    params are laid out as :data:`EKF_PARAMETERS`.
+    """
+    meas = ca.SX.sym("measurement", MEASUREMENT_BLOCKS.size)
+    x_hat = ca.SX.sym("state", _N_REDUCED)
+    params = ca.SX.sym("params", EKF_PARAMETERS.size)
+    k = EKF_PARAMETERS.split(params)
+    m = MEASUREMENT_BLOCKS.split(meas)
+    f = reduced_dynamics(drag_law)
+    x, u, q = ca.SX.sym("x", _N_REDUCED), ca.SX.sym("u"), ca.SX.sym("q", N_PARAMETERS + 3)
+    model = ca.Function("model", [x, u, q], [f(x, u, q[:N_PARAMETERS], q[N_PARAMETERS:])])
+    x_pred = rk4(model, x_hat, m["u_prev"], ca.vertcat(k["vehicle"], k["omega_bar_B"]),
+                 k["dt"])  # fmt: skip
+    measured = [REDUCED_LAYOUT.index(name) for name in MEASURED_STATES]
+    K_f = ca.reshape(k["K_f"], _N_REDUCED, len(MEASURED_STATES))
+    x_new = x_pred + ca.mtimes(K_f, m["z"] - x_pred[measured])
+    return ca.Function(
+        "monospinner_extended_kalman_filter", [meas, x_hat, params], [x_new, x_new],
         ["measurement", "state", "params"], ["estimate", "state_next"],
     )  # fmt: skip
 

@@ -4,7 +4,14 @@ import casadi as ca
 import numpy as np
 import pytest
 from omnispin.solvers.hover import solve_hover
-from omnispin.symbolic.monospinner import c_frame_dynamics, hover_residual, inertial_dynamics
+from omnispin.symbolic.monospinner import (
+    REDUCED_LAYOUT,
+    STATES,
+    c_frame_dynamics,
+    hover_residual,
+    inertial_dynamics,
+    reduced_dynamics,
+)
 from omnispin.symbolic.rotations import skew
 
 
@@ -112,3 +119,36 @@ def test_motor_augmentation_4_43(reference, reference_analysis):
     assert np.allclose(lin.A_c[:11, 11], lin.B1[:, 0])
     assert lin.A_c[11, 11] == pytest.approx(-1.0 / tau)
     assert np.allclose(lin.B_c[:, 0], np.r_[np.zeros(11), 1.0 / tau])
+
+
+def test_reduced_dynamics_linearizes_to_a_c_and_b_c(reference, reference_analysis):
+    """Finite differences of the nonlinear reduced model at hover give (A_c, B_c) of (4.43)."""
+    lin = reference_analysis.linearization
+    f = reduced_dynamics(reference.drag_law)
+    p, w_bar = reference.vector(), reference_analysis.hover.omega_body
+    assert np.max(np.abs(np.array(f(np.zeros(12), 0.0, p, w_bar)))) < 1e-9  # an equilibrium
+    fd_x = central_difference(lambda z: np.array(f(z, 0.0, p, w_bar)).ravel(), np.zeros(12))
+    fd_u = central_difference(lambda z: np.array(f(np.zeros(12), z[0], p, w_bar)).ravel(), [0.0])
+    assert relative_error(fd_x, lin.A_c) < 1e-6
+    assert relative_error(fd_u, lin.B_c.reshape(12, 1)) < 1e-6
+
+
+def test_reduced_dynamics_is_the_c_frame_model_at_any_yaw(reference, reference_analysis, rng):
+    """Away from hover the reduced model is (4.21)-(4.31), (4.42) whatever the yaw of R^CL."""
+    lin = reference_analysis.linearization
+    f, g = reduced_dynamics(reference.drag_law), c_frame_dynamics(reference.drag_law)
+    p, w_bar = reference.vector(), reference_analysis.hover.omega_body
+    tau = reference.motor_time_constant
+    for _ in range(5):
+        x = rng.normal(scale=0.3, size=12)
+        u = rng.normal(scale=0.3)
+        y = lin.x_bar.copy()
+        for i, name in enumerate(STATES):
+            y[i] = rng.uniform(-np.pi, np.pi) if name == "psi" else y[i] + x[
+                REDUCED_LAYOUT.index(name)]
+        f_P = lin.f_bar + x[REDUCED_LAYOUT.index("f_P")]
+        full = np.array(g(y, f_P, p, w_bar)).ravel()
+        expected = [full[STATES.index(n)] for n in REDUCED_LAYOUT.names if n != "f_P"]
+        expected.append((lin.f_bar + u - f_P) / tau)
+        np.testing.assert_allclose(np.array(f(x, u, p, w_bar)).ravel(), expected,
+                                   rtol=1e-12, atol=1e-10)  # fmt: skip

@@ -16,6 +16,7 @@ from omnispin.solvers.monospinner_mpc import (
 )
 from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.toolbox.monospinner import (
+    ConstantGainEKF,
     LQRController,
     LQRCosts,
     MPCController,
@@ -151,17 +152,28 @@ def test_region_of_attraction_with_the_lqr_block_is_the_default(design, referenc
     np.testing.assert_array_equal(default.recovered, lqr.recovered)
 
 
-@pytest.mark.parametrize("costs", [None, LQRCosts(position=10.0)])
-def test_compare_roa_flies_both_controllers_on_the_same_throws(reference, costs):
+@pytest.mark.parametrize(("costs", "estimator"),
+                         [(None, "ekf"), (LQRCosts(position=10.0), "ekf"), (None, "kalman")])
+def test_compare_roa_flies_both_controllers_on_the_same_throws(reference, costs, estimator):
     result = compare_roa(reference, n_samples=16, seed=5, settings=SMALL, duration=1.5,
-                         costs=costs)  # fmt: skip
+                         costs=costs, estimator=estimator)  # fmt: skip
     assert set(result) == {"lqr", "mpc", "samples"} and result["samples"] == 16
     design = design_controller(reference, costs or LQRCosts())
+
+    def filter_block():
+        return ConstantGainEKF(design, reference) if estimator == "ekf" else None
+
     kwargs = dict(n_samples=16, seed=5, duration=1.5)
-    lqr = region_of_attraction(design, reference, **kwargs)
+    lqr = region_of_attraction(design, reference, estimator=filter_block(), **kwargs)
     mpc = region_of_attraction(design, reference, controller=MPCController(design, SMALL),
-                               **kwargs)  # fmt: skip
+                               estimator=filter_block(), **kwargs)  # fmt: skip
     assert result["lqr"] == lqr.recovered.mean() and result["mpc"] == mpc.recovered.mean()
+
+
+def test_compare_roa_names_a_bad_estimator(reference):
+    with pytest.raises(ParameterError) as info:
+        compare_roa(reference, n_samples=4, estimator="particle")
+    assert info.value.field == "estimator"
 
 
 @pytest.mark.parametrize(

@@ -12,9 +12,9 @@ def test_mpc_study_quick_keys_figures_and_resume(tmp_path, capsys):
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
     roa, nmpc = summary["monospinner_roa"], summary["omav_nmpc"]
-    assert roa["samples"] == 300
+    assert roa["samples"] == 300 and roa["estimator"] == "ekf"
     for key in ("lqr", "mpc"):
-        assert 0.0 <= roa[key] <= 1.0
+        assert 0.0 <= roa[key] <= 1.0 and 0.0 <= roa["kalman_filter"][key] <= 1.0
     assert roa["both"] + roa["only_lqr"] == round(roa["lqr"] * roa["samples"])
     assert roa["both"] + roa["only_mpc"] == round(roa["mpc"] * roa["samples"])
     assert 0.0 < nmpc["solve_median_ms"] <= nmpc["solve_max_ms"]

@@ -31,6 +31,7 @@ Examples
 
 from omnispin.toolbox.monospinner.analysis import Analysis, Linearization, analyze
 from omnispin.toolbox.monospinner.blocks import (
+    ConstantGainEKF,
     ControllerBlock,
     EstimatorBlock,
     KalmanFilter,
@@ -75,6 +76,7 @@ from omnispin.toolbox.monospinner.robustness import (
 
 __all__ = [
     "Analysis",
+    "ConstantGainEKF",
     "ControllerBlock",
     "ControllerDesign",
     "EstimatorBlock",

@@ -44,9 +44,15 @@ True
 from __future__ import annotations
 
 import numpy as np
-from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, YAW_INDEX
+from omnispin.symbolic.monospinner import (
+    C_FRAME_BLOCKS,
+    REDUCED_BLOCKS,
+    YAW_INDEX,
+    linearization,
+)
 from omnispin.symbolic.monospinner_loop import (
     CONTROLLER_PARAMETERS,
+    EKF_PARAMETERS,
     ESTIMATOR_PARAMETERS,
     MEASURED_STATES,
     MEASUREMENT_BLOCKS,
@@ -54,6 +60,7 @@ from omnispin.symbolic.monospinner_loop import (
     SENSOR_NOISE_STD,
     SENSOR_PARAMETERS,
     c_frame_state,
+    extended_kalman_filter,
     kalman_filter,
     lqr_control,
 )
@@ -64,13 +71,16 @@ from omnispin.toolbox.monospinner.control import (
     integral_gains,
 )
 from omnispin.toolbox.monospinner.noise import MOCAP_MODES
+from omnispin.toolbox.monospinner.params import MonospinnerParams
 
 __all__ = [
+    "ConstantGainEKF",
     "ControllerBlock",
     "EstimatorBlock",
     "KalmanFilter",
     "LQRController",
     "controller_parameters",
+    "ekf_parameters",
     "kalman_parameters",
     "plant_parameters",
     "reference_offset",
@@ -188,6 +198,66 @@ class KalmanFilter(EstimatorBlock):
         super().__init__(
             CasadiBlock(kalman_filter(), state0=x_hat0, params=kalman_parameters(design),
                         name="kalman_filter")  # fmt: skip
+        )
+
+
+def ekf_parameters(design: ControllerDesign, vehicle: MonospinnerParams) -> np.ndarray:
+    """Parameters of the extended filter: ``vehicle``, its hover body rates, ``K_f``, ``dt``.
+
+    ``vehicle`` must be the one ``design`` was designed for (its hover solution fixes the
+    C-frame the estimate lives in); the body rates are ``R^BC (0, 0, |omega_bar|)``.
+    """
+    lin = design.lin
+    return EKF_PARAMETERS.pack(
+        vehicle=vehicle.vector(),
+        omega_bar_B=lin.R_CB.T @ np.array([0.0, 0.0, lin.omega_bar]),
+        K_f=design.K_f.ravel(order="F"),
+        dt=design.dt,
+    )
+
+
+class ConstantGainEKF(EstimatorBlock):
+    """The filter (4.49) with the nonlinear prediction of the reduced model, a constant gain.
+
+    :func:`~omnispin.symbolic.monospinner_loop.extended_kalman_filter`: one RK4 step of the
+    nonlinear C/L-frame model with the motor (:func:`~omnispin.symbolic.monospinner.
+    reduced_dynamics`) predicts, and the steady-state gain ``K_f`` of the design corrects.
+    Near hover it estimates what :class:`KalmanFilter` does; on a throw that spins the
+    vehicle away from its hover rates it keeps the velocity estimate consistent, which a
+    model predictive controller, planning from the whole estimate, needs
+    (``docs/monospinner-simulation.md``, "Constrained MPC").
+
+    Parameters
+    ----------
+    design
+        The controller design (``K_f``, ``dt``, the hover solution).
+    vehicle
+        The vehicle the design is for: the filter's model.
+    x_hat0
+        Initial estimate (12, order (4.58)); zero (the equilibrium) by default.
+
+    Raises
+    ------
+    ValueError
+        If ``design`` is not a design of ``vehicle`` (its hover thrust differs).
+    """
+
+    def __init__(
+        self,
+        design: ControllerDesign,
+        vehicle: MonospinnerParams,
+        x_hat0: np.ndarray | None = None,
+    ) -> None:
+        params = ekf_parameters(design, vehicle)
+        check = linearization(vehicle.drag_law)(
+            p=vehicle.vector(), omega_bar_B=EKF_PARAMETERS.split(params)["omega_bar_B"]
+        )
+        if not np.isclose(float(check["f_bar"]), design.f_bar, rtol=1e-9):
+            raise ValueError(f"the design is not one of {vehicle.name!r}: hover thrust "
+                             f"{float(check['f_bar']):.6g} N, the design's {design.f_bar:.6g} N")
+        super().__init__(
+            CasadiBlock(extended_kalman_filter(vehicle.drag_law), state0=x_hat0, params=params,
+                        name="extended_kalman_filter")  # fmt: skip
         )
 
 

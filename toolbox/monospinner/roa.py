@@ -8,9 +8,11 @@ recovers by the criteria of :func:`omnispin.toolbox.monospinner.flight.assess`. 
 outcomes over the body-rate deviation and the tilt ``arccos(cos(roll) cos(pitch))`` gives the
 recovery probability map a user reads to predict whether a throw will succeed.
 
-Any CasADi controller block can be flown (the LQR (4.44) by default); :func:`compare_roa`
-flies the same throws with the LQR and with the constrained MPC
-(:mod:`omnispin.toolbox.monospinner.mpc`) and returns the fraction each recovers.
+Any CasADi controller and estimator block can be flown (the LQR (4.44) and the Kalman filter
+(4.49) by default); :func:`compare_roa` flies the same throws with the LQR and with the
+constrained MPC (:mod:`omnispin.toolbox.monospinner.mpc`), both with the same estimator (by
+default the constant-gain extended Kalman filter, which the MPC needs: ``docs/mpc.md``), and
+returns the fraction each recovers.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, REDUCED_LAYOUT
 from omnispin.toolbox.loop import CasadiBlock
-from omnispin.toolbox.monospinner.blocks import ControllerBlock
+from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, ControllerBlock, EstimatorBlock
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
 from omnispin.toolbox.monospinner.control import ControllerDesign, LQRCosts, design_controller
 from omnispin.toolbox.monospinner.flight import (
@@ -31,8 +33,20 @@ from omnispin.toolbox.monospinner.flight import (
 from omnispin.toolbox.monospinner.frames import from_c_frame, reduced_deviation, to_c_frame
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
 
-__all__ = ["RegionOfAttraction", "compare_roa", "region_of_attraction", "roa_maps"]
+__all__ = [
+    "ROA_ESTIMATORS",
+    "RegionOfAttraction",
+    "compare_roa",
+    "region_of_attraction",
+    "roa_maps",
+]
+
+#: Estimators :func:`roa_maps` can give both controllers: the constant-gain extended Kalman
+#: filter (:class:`~omnispin.toolbox.monospinner.ConstantGainEKF`) and the thesis's Kalman
+#: filter (4.49).
+ROA_ESTIMATORS: tuple[str, ...] = ("ekf", "kalman")
 
 
 @dataclass(frozen=True)
@@ -91,6 +105,7 @@ def region_of_attraction(
     bins: tuple[int, int] = (6, 6),
     noise: bool = True,
     controller: ControllerBlock | CasadiBlock | None = None,
+    estimator: EstimatorBlock | CasadiBlock | None = None,
 ) -> RegionOfAttraction:
     """Sample throws and map the recovery probability of the closed loop.
 
@@ -114,6 +129,9 @@ def region_of_attraction(
         The controller block flown (a CasADi block, as :func:`simulate_batch` needs); the
         design's LQR (4.44) by default. The throws, the noise and the thrust clipping are the
         same whatever the controller.
+    estimator
+        The estimator block flown (a CasADi block); the design's Kalman filter (4.49) by
+        default. It starts from the true deviation of the throw.
     """
     rng = np.random.default_rng(seed)
     lin = design.lin
@@ -130,7 +148,7 @@ def region_of_attraction(
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise, record_every_s=0.1)
     flight = simulate_batch(
         design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
-        controller=controller,
+        controller=controller, estimator=estimator,
     )
     last = flight.t >= flight.t[-1] - 1.0 + 1e-9
     ok = flight.alive.copy()
@@ -163,11 +181,12 @@ def roa_maps(
     duration: float = 8.0,
     noise: bool = True,
     costs: LQRCosts | None = None,
+    estimator: str = "ekf",
 ) -> dict[str, RegionOfAttraction]:
     """The regions of attraction of the LQR and of the MPC on the same throws.
 
-    Both controllers fly the same throws with the same noise, estimator (the design's Kalman
-    filter) and thrust clipping ``[0, f_max]`` (:func:`region_of_attraction`); the MPC is
+    Both controllers fly the same throws with the same noise, estimator and thrust clipping
+    ``[0, f_max]`` (:func:`region_of_attraction`); the MPC is
     :class:`~omnispin.toolbox.monospinner.mpc.MPCController` of the same design (same ``Q``,
     ``R``), in its compiled fast-gradient form.
 
@@ -185,20 +204,36 @@ def roa_maps(
         The throws and the flight, as in :func:`region_of_attraction`.
     costs
         The weights ``Q``, ``R`` of both controllers (thesis defaults, :class:`LQRCosts`).
+    estimator
+        The estimator of both controllers, one of :data:`ROA_ESTIMATORS`: ``"ekf"`` (the
+        default, :class:`~omnispin.toolbox.monospinner.ConstantGainEKF`) or ``"kalman"`` (the
+        thesis's filter (4.49), whose linear prediction corrupts the velocity estimate on a
+        throw that spins the vehicle off its hover rates, which misleads the MPC's plan).
 
     Returns
     -------
     dict
         ``{"lqr": RegionOfAttraction, "mpc": RegionOfAttraction}``.
+
+    Raises
+    ------
+    ParameterError
+        If ``estimator`` is not one of :data:`ROA_ESTIMATORS`.
     """
+    if estimator not in ROA_ESTIMATORS:
+        raise ParameterError("estimator", f"must be one of {ROA_ESTIMATORS} (got {estimator!r})")
     vehicle = params if params is not None else MonospinnerParams.reference()
     design = design_controller(vehicle, costs or LQRCosts())
     kwargs = dict(n_samples=n_samples, seed=seed, max_rate_fraction=max_rate_fraction,
                   max_angle_deg=max_angle_deg, duration=duration, noise=noise)  # fmt: skip
+
+    def filter_block() -> ConstantGainEKF | None:
+        return ConstantGainEKF(design, vehicle) if estimator == "ekf" else None
+
     return {
-        "lqr": region_of_attraction(design, vehicle, **kwargs),
+        "lqr": region_of_attraction(design, vehicle, estimator=filter_block(), **kwargs),
         "mpc": region_of_attraction(design, vehicle, controller=MPCController(design, settings),
-                                    **kwargs),
+                                    estimator=filter_block(), **kwargs),
     }  # fmt: skip
 
 
@@ -212,6 +247,7 @@ def compare_roa(
     duration: float = 8.0,
     noise: bool = True,
     costs: LQRCosts | None = None,
+    estimator: str = "ekf",
 ) -> dict[str, float | int]:
     """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
 
@@ -223,7 +259,7 @@ def compare_roa(
         ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
     """
     maps = roa_maps(params, n_samples, seed, settings, max_rate_fraction, max_angle_deg,
-                    duration, noise, costs)  # fmt: skip
+                    duration, noise, costs, estimator)  # fmt: skip
     return {
         "lqr": float(maps["lqr"].recovered.mean()),
         "mpc": float(maps["mpc"].recovered.mean()),

@@ -8,6 +8,12 @@ import numpy as np
 import pytest
 import tomli_w
 from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.monospinner import (
+    ConstantGainEKF,
+    MPCController,
+    design_controller,
+    region_of_attraction,
+)
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
 
@@ -134,3 +140,19 @@ def test_study_json_output_is_one_object(study, tmp_path, capsys):
     assert out["study"] == study and out["quick"] is True
     saved = json.loads((tmp_path / study / "summary.json").read_text())
     assert saved == out
+
+
+def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, reference):
+    argv = ["monospinner", "roa", "--samples", "12", "--seed", "3", "--controller", "mpc",
+            "--estimator", "ekf", "--out", str(tmp_path), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["controller"], out["estimator"], out["samples"]) == ("mpc", "ekf", 12)
+    design = design_controller(reference)
+    roa = region_of_attraction(design, reference, n_samples=12, seed=3,
+                               controller=MPCController(design),
+                               estimator=ConstantGainEKF(design, reference))  # fmt: skip
+    assert out["recovered_fraction"] == roa.recovered.mean()
+    with pytest.raises(SystemExit) as exc:
+        main(["monospinner", "roa", "--estimator", "particle"])
+    assert exc.value.code == 2

@@ -11,11 +11,16 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.toolbox.cli.main import seed_argument
+from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
 from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.mpc import MPCController
 from omnispin.toolbox.monospinner.params import MonospinnerParams
-from omnispin.toolbox.monospinner.roa import region_of_attraction
+from omnispin.toolbox.monospinner.roa import ROA_ESTIMATORS, region_of_attraction
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.monospinner import plot_roa
+
+#: Controllers ``--controller`` flies.
+ROA_CONTROLLERS: tuple[str, ...] = ("lqr", "mpc")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,6 +31,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--params", type=Path, help="vehicle TOML file (default: the reference)")
     p.add_argument("--samples", type=int, default=2000, help="number of throws (default 2000)")
     p.add_argument("--seed", type=seed_argument, default=0, help="sampling and noise seed")
+    p.add_argument("--controller", choices=ROA_CONTROLLERS, default="lqr",
+                   help="the clipped LQR (4.44) or the thrust-constrained MPC "
+                        "(default: %(default)s)")  # fmt: skip
+    p.add_argument("--estimator", choices=ROA_ESTIMATORS, default="kalman",
+                   help="the Kalman filter (4.49) or the constant-gain extended Kalman filter "
+                        "(default: %(default)s)")  # fmt: skip
     p.add_argument(
         "--out", type=Path, default=Path("omnispin-out/roa"),
         help="output directory (default: %(default)s)",
@@ -42,13 +53,19 @@ def run(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
     design = design_controller(params)
-    roa = region_of_attraction(design, params, n_samples=args.samples, seed=args.seed)
+    roa = region_of_attraction(
+        design, params, n_samples=args.samples, seed=args.seed,
+        controller=MPCController(design) if args.controller == "mpc" else None,
+        estimator=ConstantGainEKF(design, params) if args.estimator == "ekf" else None,
+    )  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     plot_roa(roa, args.out / "roa.png")
     summary = {
         "vehicle": params.name,
         "samples": int(roa.recovered.size),
         "seed": args.seed,
+        "controller": args.controller,
+        "estimator": args.estimator,
         "recovered_fraction": float(np.mean(roa.recovered)),
         "rate_edges": roa.rate_edges.tolist(),
         "tilt_edges_deg": roa.tilt_edges.tolist(),

@@ -53,6 +53,7 @@ from omnispin.toolbox.learning.informative import (  # noqa: E402
     InformativeSettings,
     angular_acceleration_error,
     attitude_figure8,
+    learned_torque_gain,
     sample_deviations,
     search_informative,
     task_theta,
@@ -90,6 +91,9 @@ class StudyConfig:
     evaluation_seeds: int = 2  #: noise seeds each model is evaluated with
     n_features: int = 128  #: random features of the residual samples
     max_iterations: int = 1  #: Levenberg-Marquardt iterations of the compensator per step
+    #: bound on every refit's signal variance relative to its targets' variance (``None``:
+    #: unbounded); the same for the informative, task and prior models
+    signal_variance_ratio_max: float | None = 10.0
 
     @classmethod
     def quick(cls) -> StudyConfig:
@@ -173,7 +177,8 @@ def run(
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
              ) -> ActiveLearner:  # fmt: skip
     """A learner on the seed's true vehicle with its prior model from one task flight."""
-    learner = ActiveLearner(loop, DefaultMismatch(params, seed=s), restarts=cfg.restarts, seed=s)
+    learner = ActiveLearner(loop, DefaultMismatch(params, seed=s), restarts=cfg.restarts, seed=s,
+                            signal_variance_ratio_max=cfg.signal_variance_ratio_max)
     learner.add(learner.collect([task_theta()], model=None), [cfg.prior_points])
     return learner
 
@@ -240,6 +245,12 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
         name: {str(n): error[keys.index((name, n))].tolist() for n in POINT_COUNTS}
         for name in ("informative", "task")
     }
+    # the learned torque gain along the task flight (a near-singular one marks a model that
+    # attributes the residual to the torque command; see learned_torque_gain)
+    task_inputs = data[1][0][:: max(1, data[1][0].shape[0] // 100)]
+    gain = {f"{name}-{n}": float(learned_torque_gain(m, task_inputs).min())
+            for (name, n), m in models.items()}  # fmt: skip
+    gain["prior"] = float(learned_torque_gain(prior, task_inputs).min())
     if figure_dir is not None:
         _save_figure_data(figure_dir / "figure_data.npz", learner, search.theta, wide_log, cfg)
     return {
@@ -251,6 +262,7 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
                                 "task": wide_error[1].tolist(), "prior": wide_error[2].tolist(),
                                 "no_learning": wide_error[3].tolist()},
         "search_timing_s": search.timing_s,
+        "torque_gain_min": gain,
         "hyperparameters": {f"{name}-{n}": {"lengthscale": m.lengthscale.tolist(),
                                             "signal_variance": m.signal_variance.tolist(),
                                             "noise_variance": m.noise_variance.tolist()}
@@ -315,6 +327,21 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         median[str(n)] = float(np.median(ratios))
         errors[str(n)] = {"informative": [float(info.mean()), float(info.std())],
                           "task": [float(task.mean()), float(task.std())]}  # fmt: skip
+    # smallest learned torque gain of each model along its task flight, and the errors of the
+    # models with a near-singular one (below 0.3) against the others
+    gains = {name: np.array([[c["torque_gain_min"][f"{name}-{n}"] for n in POINT_COUNTS]
+                             for c in comp]) for name in ("informative", "task")}  # fmt: skip
+    all_gain = np.concatenate([g.ravel() for g in gains.values()])
+    all_error = np.concatenate([[np.mean(c["tracking_error"][name][str(n)]) for c in comp
+                                 for n in POINT_COUNTS] for name in gains])  # fmt: skip
+    singular = all_gain < 0.3
+    torque_gain = {
+        "median": {name: float(np.median(g)) for name, g in gains.items()},
+        "below_0.3": {name: int((g < 0.3).sum()) for name, g in gains.items()},
+        "error_below_0.3": float(all_error[singular].mean()) if singular.any() else None,
+        "error_above_0.3": float(all_error[~singular].mean()) if (~singular).any() else None,
+        "spearman_gain_vs_error": float(spearmanr(all_gain, all_error).statistic),
+    }
     generalization, gen_spread, gen_median = {}, {}, {}
     none = np.array([c["wide_tracking_error"]["no_learning"] for c in comp])
     for name in ("informative", "task"):
@@ -334,6 +361,7 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         "improvement_by_seed": per_seed,
         "improvement_median_by_points": median,
         "failed_models": failures,
+        "torque_gain": torque_gain,
         "tracking_error_rad_s2": errors,
         "prior_tracking_error_rad_s2": float(np.mean([np.mean(c["prior_tracking_error"])
                                                       for c in comp])),  # fmt: skip
@@ -473,6 +501,11 @@ def report(summary: dict[str, Any]) -> str:
                              summary["improvement_median_by_points"].values()))  # fmt: skip
     lines.append(f"failed models (error above half of no learning's): "
                  f"{summary['failed_models']}")
+    g = summary["torque_gain"]
+    lines.append(f"smallest learned torque gain along the task (median): informative "
+                 f"{g['median']['informative']:.2f}, task {g['median']['task']:.2f}; models "
+                 f"below 0.3: {g['below_0.3']}, their mean error {g['error_below_0.3']}, "
+                 f"the others' {g['error_above_0.3']}")
     lines.append("reduction vs no learning, modified figure-8 (x, y, z) [%]:")
     for name in ("task", "informative"):
         ours = ", ".join(f"{100 * v:.1f}" for v in summary["generalization"][name])

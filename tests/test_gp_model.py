@@ -15,7 +15,7 @@ from omnispin.symbolic.gp import (
     posterior_variance_jacobian,
 )
 from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
-from omnispin.toolbox.learning import gpy_regression, subsample_kmedoids
+from omnispin.toolbox.learning import fit_mismatch_gp, gpy_regression, subsample_kmedoids
 from omnispin.toolbox.params import ParameterError
 
 
@@ -166,3 +166,27 @@ def test_kmedoids_beats_random_subsets(rng):
     with pytest.raises(ParameterError):
         subsample_kmedoids(data, 0)
     np.testing.assert_array_equal(subsample_kmedoids(data[:10], 30), np.arange(10))
+
+
+def test_signal_variance_bound_holds_where_the_unbounded_fit_exceeds_it(rng):
+    """A linear trend on a curve: maximum likelihood explains it with a huge ``sf^2``."""
+    t = np.linspace(0.0, 1.0, 40)
+    w = np.zeros((40, 6))
+    w[:, 2], w[:, 3], w[:, 4] = 39.0, t, 0.5 * t  # data on a line of the input space
+    z = np.zeros_like(w)
+    z[:, 3:] = (0.2 * t)[:, None] + 0.002 * rng.normal(size=(40, 3))
+    variance = np.var(z[:, 3:], axis=0)
+    free = fit_mismatch_gp(w, z, n_points=40, restarts=2)
+    bounded = fit_mismatch_gp(w, z, n_points=40, restarts=2, signal_variance_ratio_max=4.0)
+    assert np.all(free.signal_variance > 4.0 * variance)
+    assert np.all(bounded.signal_variance <= 4.0 * variance * (1 + 1e-6))
+    # on the data the bounded model still fits the trend
+    assert np.max(np.abs(bounded.predict(w)[0] - 0.2 * t[:, None])) < 0.02
+
+
+@pytest.mark.parametrize("ratio", [0.5, float("nan"), float("inf")])
+def test_signal_variance_bound_must_be_at_least_one(ratio):
+    w = np.zeros((10, 6))
+    w[:, 3] = np.arange(10.0)
+    with pytest.raises(ParameterError, match="signal_variance_ratio_max"):
+        fit_mismatch_gp(w, np.zeros_like(w), n_points=10, signal_variance_ratio_max=ratio)

@@ -32,6 +32,7 @@ from omnispin.toolbox.learning.informative import (
     DeviationBounds,
     attitude_figure8,
     informative_trajectory,
+    learned_torque_gain,
     sample_deviations,
     task_theta,
 )
@@ -287,6 +288,29 @@ def test_compensation_block_with_the_model_in_its_parameters(model) -> None:
         compensation_parameters(model, settings, capacity=10)
     with pytest.raises(ParameterError, match="variance"):
         GPCompensator(model).casadi_block()  # the default settings use the local variance
+
+
+def test_learned_torque_gain_of_a_linear_residual() -> None:
+    """Data of ``g_M = A M_cmd`` spread in 6-D: the gain is ``sigma_min(I + A)``."""
+    rng = np.random.default_rng(3)
+    a = np.array([[-0.3, 0.1, 0.0], [0.05, -0.5, 0.1], [0.0, 0.2, -0.1]])
+    X = rng.uniform(-1.0, 1.0, size=(80, 6))
+    Z = X[:, 3:] @ a.T
+    gp = GPModel.from_data(X, Z, output_index=[3, 4, 5], lengthscale=np.full((3, 6), 5.0),
+                           signal_variance=[1.0] * 3, noise_variance=[1e-6] * 3,
+                           mean=[0.0] * 3)  # fmt: skip
+    points = rng.uniform(-0.3, 0.3, size=(5, 6))
+    gain = learned_torque_gain(gp, points)
+    expected = np.linalg.svd(np.eye(3) + a, compute_uv=False)[-1]
+    np.testing.assert_allclose(gain, expected, atol=0.02)
+    # the same from finite differences of the posterior mean
+    h, xi = 1e-5, points[0]
+    jac = np.column_stack([(gp.predict(xi + h * e)[0][0] - gp.predict(xi - h * e)[0][0]) / (2 * h)
+                           for e in np.eye(6)[3:]])  # fmt: skip
+    fd = np.linalg.svd(np.eye(3) + jac, compute_uv=False)[-1]
+    assert abs(fd - gain[0]) < 1e-6
+    with pytest.raises(ParameterError, match="inputs"):
+        learned_torque_gain(gp, np.zeros((2, 5)))
 
 
 def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:

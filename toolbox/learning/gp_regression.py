@@ -92,6 +92,7 @@ def fit_mismatch_gp(
     n_points: int = 100,
     restarts: int = 5,
     noise_variance_min: float = 1e-6,
+    signal_variance_ratio_max: float | None = None,
     scale: ArrayLike | None = None,
     seed: int = 0,
 ) -> GPModel:
@@ -116,6 +117,15 @@ def fit_mismatch_gp(
     noise_variance_min
         Lower bound on the noise variance ``s^2`` [(N or N m)^2]; it bounds the condition
         number of ``K + s^2 I`` by about ``1 + N sf^2 / s^2``.
+    signal_variance_ratio_max
+        Upper bound on each output's signal variance ``sf^2`` of (5.14) as a multiple of the
+        variance of its centred training targets (at least ``10 noise_variance_min``;
+        ``None``: unbounded, GPy's positivity only). Far from the data the posterior mean of
+        an SE kernel may swing by a few ``sf``; a maximum-likelihood fit to data on one
+        curve of the six-dimensional input space can choose ``sf^2`` orders of magnitude
+        above the targets' variance (short lengthscales, large amplitude) and extrapolate
+        wildly a short way off the curve. The bound is the prior belief that the residual off
+        the data is of the size seen on them.
     scale
         Column divisors for the k-medoids distance (``None``: raw inputs, as the thesis).
     seed
@@ -156,6 +166,10 @@ def fit_mismatch_gp(
         raise ParameterError("restarts", f"must be an integer >= 1 (got {restarts!r})")
     if not (np.isfinite(noise_variance_min) and noise_variance_min > 0):
         raise ParameterError("noise_variance_min", "must be > 0")
+    if signal_variance_ratio_max is not None and not (
+        np.isfinite(signal_variance_ratio_max) and signal_variance_ratio_max >= 1
+    ):
+        raise ParameterError("signal_variance_ratio_max", "must be >= 1 (or None: unbounded)")
     index = output_indices(outputs)
     chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
     X = X_all[chosen]
@@ -186,6 +200,10 @@ def fit_mismatch_gp(
                 gp.likelihood.variance.constrain_bounded(
                     noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
                 )
+                if signal_variance_ratio_max is not None:
+                    gp.kern.variance.constrain_bounded(
+                        1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False
+                    )
                 gp.optimize_restarts(
                     num_restarts=int(restarts), robust=True, verbose=False, messages=False
                 )

@@ -97,6 +97,7 @@ __all__ = [
     "attitude_figure8",
     "flight_data",
     "informative_trajectory",
+    "learned_torque_gain",
     "sample_deviations",
     "search_informative",
     "task_theta",
@@ -420,6 +421,32 @@ def angular_acceleration_error(log: BatchLog, params: OmavParams) -> np.ndarray:
     return out
 
 
+def learned_torque_gain(model: GPModel, inputs: ArrayLike) -> np.ndarray:
+    """Smallest singular value of the learned torque gain ``I + d mu_M / d M_cmd`` per input.
+
+    With the torque model ``mu`` the compensation (5.18) / (6.19) inverts the map ``M_cmd ->
+    M_cmd + mu(W_cmd)``; its Jacobian in the torque command is ``I + d mu_M / d M_cmd``. On a
+    vehicle whose actuation mismatch is a few per cent of the command the true gain is close
+    to the identity (singular values near 1). A model that attributes the residual's variation
+    along a trajectory to the torque command (possible when the training inputs are collinear,
+    e.g. data on one closed curve) can have a gain near singular there: the compensation then
+    asks for large, wrong torque corrections, or its solver stalls. ``inputs`` is ``(n, 6)``
+    ``W_cmd``; returns ``(n,)``.
+    """
+    if tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
+        raise ParameterError("model", "must model the three torques")
+    points = np.atleast_2d(np.asarray(inputs, dtype=float))
+    if points.shape[1] != len(WRENCH) or not np.all(np.isfinite(points)):
+        raise ParameterError("inputs", "must be finite wrench commands of shape (n, 6)")
+    torque = np.arange(len(WRENCH))[WRENCH["M"]]
+    out = np.empty(points.shape[0])
+    for k, xi in enumerate(points):
+        _, jacobian = model.mean_jacobian(xi)
+        gain = np.eye(torque.size) + jacobian[:, torque]
+        out[k] = np.linalg.svd(gain, compute_uv=False)[-1]
+    return out
+
+
 def flight_data(log: BatchLog, index: int, params: OmavParams) -> tuple[np.ndarray, np.ndarray]:
     """Training data of flight ``index``: ``W_cmd`` and the IMU-measured ``W_meas - W_cmd``."""
     measured = measured_wrench(log.flight(index), params)
@@ -645,15 +672,20 @@ class ActiveLearner:
         Maximum-likelihood restarts of each refit.
     seed
         Seed of the sensor noise of the true flights, the subsampling and the refits.
+    signal_variance_ratio_max
+        Bound on the refits' signal variances relative to their targets' variance
+        (:func:`~omnispin.toolbox.learning.fit_mismatch_gp`; ``None``: unbounded). The same
+        for every model of the learner, whatever trajectory its data come from.
     """
 
     def __init__(
         self, loop: InformativeLoop, true_plant: DefaultMismatch, *, restarts: int = 2,
-        seed: int = 0,
+        seed: int = 0, signal_variance_ratio_max: float | None = None,
     ) -> None:  # fmt: skip
         self.loop = loop
         self.true_plant = true_plant
         self.restarts = int(restarts)
+        self.signal_variance_ratio_max = signal_variance_ratio_max
         self.seed = int(seed)
         self.inputs = np.zeros((0, 6))
         self.residuals = np.zeros((0, 6))
@@ -688,8 +720,10 @@ class ActiveLearner:
     def fit(self, X: np.ndarray, Z: np.ndarray) -> GPModel:
         """Maximum-likelihood torque GPs on all of ``X, Z`` (hyperparameters re-optimised)."""
         with threadpool_limits(1):  # GPy's small products, beside the kernel's OpenMP pool
-            return fit_mismatch_gp(X, Z, outputs="torques", n_points=X.shape[0],
-                                   restarts=self.restarts, seed=self.seed)  # fmt: skip
+            return fit_mismatch_gp(
+                X, Z, outputs="torques", n_points=X.shape[0], restarts=self.restarts,
+                signal_variance_ratio_max=self.signal_variance_ratio_max, seed=self.seed,
+            )  # fmt: skip
 
     def add(
         self, data: Sequence[tuple[np.ndarray, np.ndarray]], n_points: Sequence[int]

@@ -29,7 +29,7 @@ from omnispin.toolbox.params import (
     text,
 )
 
-__all__ = ["MISMATCH_PRESETS", "SEVERE", "MismatchParams", "OmavParams"]
+__all__ = ["MISMATCH_PRESETS", "PART_B2", "SEVERE", "MismatchParams", "OmavParams"]
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -86,8 +86,26 @@ SEVERE = MismatchParams(
     servo_time_constant=0.06,
     motor_time_constant=0.025,
 )
-#: Named mismatch magnitudes: ``default`` (calibrated to Table 5.1's signature), ``severe``.
-MISMATCH_PRESETS: dict[str, MismatchParams] = {"default": MismatchParams(), "severe": SEVERE}
+#: The vehicle of Part B2 (section 4 names its unmodelled effects: "aerodynamic disturbances
+#: among the rotors, unknown servo dynamics, backlashes"): a mismatch dominated by effects
+#: that vary with the command rather than by a constant offset. Strong tilt-dependent
+#: interference between neighbouring pairs (a wake aimed straight at a pair costs 20 % of its
+#: thrust), slow servos (0.12 s) with 0.05 rad (2.9 degrees) of play, motors of 0.03 s, no
+#: common servo bias (the ``default`` preset's constant yaw torque) and a smaller thrust
+#: spread. The thesis gives none of these numbers; they are choices (``docs/informative.md``).
+PART_B2 = MismatchParams(
+    thrust_coefficient_spread=0.04,
+    interference_gain=0.2,
+    servo_offset_common=0.0,
+    servo_backlash=0.05,
+    servo_time_constant=0.12,
+    motor_time_constant=0.03,
+)
+#: Named mismatch magnitudes: ``default`` (calibrated to Table 5.1's signature), ``severe``,
+#: ``partb2`` (:data:`PART_B2`).
+MISMATCH_PRESETS: dict[str, MismatchParams] = {
+    "default": MismatchParams(), "severe": SEVERE, "partb2": PART_B2,
+}
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)

@@ -26,7 +26,13 @@ points (``prior_points``); "100 data points" of section 5.3 is read as the model
 the 20 prior points plus 80 from the flight, which makes the generalisation models those of
 the 80-point comparison; a candidate's simulated flight contributes ``score_points`` points to
 its cost; the compensator solves (5.18) with one Levenberg-Marquardt iteration per control
-step, warm-started (``max_iterations = 1``; the compiled kernel grows with every iteration).
+step, warm-started (``max_iterations = 1``; the compiled kernel grows with every iteration);
+every refit bounds its signal variances by ``signal_variance_ratio_max`` times its targets'
+variance, the same for every model.
+
+Besides Table 6.1's numbers the study reports, per model, the smallest singular value of the
+learned torque gain along the task flight (:func:`learned_torque_gain`): a near-singular one
+marks a model whose compensation destabilises the loop (``docs/informative.md``).
 Results are written as they are obtained (``results.jsonl``) and ``--resume`` continues.
 """
 

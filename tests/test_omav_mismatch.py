@@ -1,11 +1,16 @@
 """The mismatch presets and the measured wrench."""
 
+import casadi as ca
 import numpy as np
 import pytest
+from omnispin.solvers.allocation import pinv_allocation
+from omnispin.symbolic.omav import ACTUATORS
+from omnispin.symbolic.omav_plant import MISMATCH_PARAMETERS, true_actuation_map
 from omnispin.toolbox.omav import OmavParams, simulate, trajectory
 from omnispin.toolbox.omav.calibration import mismatch_signature
 from omnispin.toolbox.omav.measured_wrench import measured_wrench
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS
+from omnispin.toolbox.omav.plant import DefaultMismatch
 
 
 @pytest.fixture(scope="module")
@@ -35,3 +40,28 @@ def test_measured_wrench_recovers_the_true_wrench(omav):
     clean = np.diff(log.state[:, 10:13], axis=0) / dt @ omav.inertia.T
     assert np.mean(np.abs(raw - clean)) > 5 * np.mean(error[3:])
     assert np.allclose(measured.residual(), measured.wrench_meas - measured.wrench_cmd)
+
+
+def test_partb2_preset_varies_with_the_command_and_keeps_the_torque_authority(omav):
+    """``partb2``: no constant yaw bias, a mismatch that varies more along the flight than the
+    ``default``'s, and a static torque gain close to the identity (the map the compensation
+    inverts is not near singular, whatever a learned model says)."""
+    default = mismatch_signature(omav, MISMATCH_PRESETS["default"], draws=4)
+    partb2 = mismatch_signature(omav, MISMATCH_PRESETS["partb2"], draws=4)
+    assert partb2["torque_mean_N_m"][2] < 0.5 * default["torque_mean_N_m"][2]
+    relative = [np.array(s["draw0"]["torque_std_N_m"]) / np.array(s["draw0"]["torque_mean_N_m"])
+                for s in (default, partb2)]  # fmt: skip
+    assert np.all(relative[1] > relative[0]), relative
+
+    vehicle = omav.replace(mismatch=MISMATCH_PRESETS["partb2"])
+    c = MISMATCH_PARAMETERS.split(DefaultMismatch(vehicle, seed=0).casadi_block().params)
+    w = ca.SX.sym("W", 6)
+    u = pinv_allocation()(w, vehicle.vector())
+    wrench = true_actuation_map()(u[ACTUATORS["f"]], u[ACTUATORS["alpha"]] + c["servo_offsets"],
+                                  c["thrust_factors"], c["interference_gain"], c["vehicle"])
+    gain = ca.Function("gain", [w], [ca.jacobian(wrench[3:], w[3:])])
+    weight = vehicle.mass * vehicle.gravity
+    for tilt in np.deg2rad([0.0, 15.0, 30.0]):  # the body force of a hover at that roll
+        command = np.array([0.0, weight * np.sin(tilt), weight * np.cos(tilt), 0.1, -0.1, 0.05])
+        sigma = np.linalg.svd(np.array(gain(command)), compute_uv=False)
+        assert 0.8 < sigma[-1] <= sigma[0] < 1.2, (tilt, sigma)

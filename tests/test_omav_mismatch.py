@@ -43,15 +43,16 @@ def test_measured_wrench_recovers_the_true_wrench(omav):
 
 
 def test_partb2_preset_varies_with_the_command_and_keeps_the_torque_authority(omav):
-    """``partb2``: no constant yaw bias, a mismatch that varies more along the flight than the
-    ``default``'s, and a static torque gain close to the identity (the map the compensation
-    inverts is not near singular, whatever a learned model says)."""
+    """``partb2``: no constant yaw bias; along the pitching flight its torque mismatch about the
+    moving axis (y) and about z varies more, relative to its mean, than the ``default``'s
+    (less of it is a constant offset); and its static torque gain is close to the identity
+    (the map the compensation inverts is not near singular, whatever a learned model says)."""
     default = mismatch_signature(omav, MISMATCH_PRESETS["default"], draws=4)
     partb2 = mismatch_signature(omav, MISMATCH_PRESETS["partb2"], draws=4)
     assert partb2["torque_mean_N_m"][2] < 0.5 * default["torque_mean_N_m"][2]
     relative = [np.array(s["draw0"]["torque_std_N_m"]) / np.array(s["draw0"]["torque_mean_N_m"])
                 for s in (default, partb2)]  # fmt: skip
-    assert np.all(relative[1] > relative[0]), relative
+    assert np.all(relative[1][1:] > 2 * relative[0][1:]), relative
 
     vehicle = omav.replace(mismatch=MISMATCH_PRESETS["partb2"])
     c = MISMATCH_PARAMETERS.split(DefaultMismatch(vehicle, seed=0).casadi_block().params)

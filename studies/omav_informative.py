@@ -69,6 +69,7 @@ from omnispin.toolbox.omav.plant import DefaultMismatch  # noqa: E402
 from omnispin.toolbox.omav.simulation import quaternion_matrices  # noqa: E402
 from omnispin.toolbox.omav.trajectories import trajectory  # noqa: E402
 from omnispin.toolbox.params import ParameterError  # noqa: E402
+from omnispin.toolbox.study_runner import check_resume  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
@@ -144,6 +145,9 @@ def run(
     cfg = StudyConfig.quick() if quick else StudyConfig()
     first = 0 if seed is None else int(seed)
     seeds = list(range(first, first + cfg.seeds))
+    # a resumed run must share the plant, the seeds and the sizes of the interrupted one
+    check_resume(out_dir, {"plant": plant, "first_seed": first, "config": asdict(cfg)},
+                 bool(resume))  # fmt: skip
     params = OmavParams.reference().replace(mismatch=MISMATCH_PRESETS[plant])
     path = out_dir / "results.jsonl"
     done = _results(path, bool(resume))

@@ -321,6 +321,19 @@ def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:
     assert "plant" in err and "Traceback" not in err
 
 
+def test_study_refuses_to_resume_a_run_of_another_plant(tmp_path) -> None:
+    import json
+    from dataclasses import asdict
+
+    from omnispin.studies import omav_informative
+
+    interrupted = {"plant": "default", "first_seed": 0,
+                   "config": asdict(omav_informative.StudyConfig.quick())}  # fmt: skip
+    (tmp_path / "run.json").write_text(json.dumps(interrupted))
+    with pytest.raises(ParameterError, match="resume"):
+        omav_informative.run(tmp_path, quick=True, plant="partb2", resume=True, progress=False)
+
+
 @pytest.mark.slow
 def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model) -> None:
     """A small search end to end; a sampled-plant flight of the batch equals ``simulate``."""

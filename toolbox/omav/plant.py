@@ -222,7 +222,8 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     ----------
     obj
         ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` of the vehicle's ``[mismatch]``
-        table, drawn with ``seed``), ``"severe"`` (the :data:`SEVERE` magnitudes), a CasADi
+        table, drawn with ``seed``), ``"severe"`` and ``"partb2"`` (the :data:`SEVERE` and
+        :data:`PART_B2` magnitudes of :mod:`omnispin.toolbox.omav.params`), a CasADi
         Function, a :class:`~omnispin.toolbox.loop.CasadiBlock`, an object already following
         the :class:`Plant` call convention with three arguments, or a Python callable of
         ``u`` alone.

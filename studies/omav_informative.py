@@ -101,6 +101,9 @@ class StudyConfig:
     #: bound on every refit's signal variance relative to its targets' variance (``None``:
     #: unbounded); the same for the informative, task and prior models
     signal_variance_ratio_max: float | None = 10.0
+    #: lower bound on every refit's lengthscales of the three torque inputs [N m] (``None``:
+    #: none; a sensitivity setting, off in the study's runs)
+    torque_lengthscale_min: float | None = None
 
     @classmethod
     def quick(cls) -> StudyConfig:
@@ -136,13 +139,17 @@ def run(
     seed: int | None = None,
     resume: bool | None = None,
     plant: str = "default",
+    config: StudyConfig | None = None,
 ) -> dict[str, Any]:
-    """Run the three experiments for every seed; write the figures; return the summary."""
+    """Run the three experiments for every seed; write the figures; return the summary.
+
+    ``config`` replaces the sizes of ``quick`` (e.g. a sensitivity setting of the fits).
+    """
     if plant not in MISMATCH_PRESETS:
         raise ParameterError("plant", f"must be one of {', '.join(MISMATCH_PRESETS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    cfg = StudyConfig.quick() if quick else StudyConfig()
+    cfg = config or (StudyConfig.quick() if quick else StudyConfig())
     first = 0 if seed is None else int(seed)
     seeds = list(range(first, first + cfg.seeds))
     # a resumed run must share the plant, the seeds and the sizes of the interrupted one
@@ -187,8 +194,12 @@ def run(
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
              ) -> ActiveLearner:  # fmt: skip
     """A learner on the seed's true vehicle with its prior model from one task flight."""
-    learner = ActiveLearner(loop, DefaultMismatch(params, seed=s), restarts=cfg.restarts, seed=s,
-                            signal_variance_ratio_max=cfg.signal_variance_ratio_max)
+    floor = cfg.torque_lengthscale_min
+    learner = ActiveLearner(
+        loop, DefaultMismatch(params, seed=s), restarts=cfg.restarts, seed=s,
+        signal_variance_ratio_max=cfg.signal_variance_ratio_max,
+        lengthscale_min=None if floor is None else [0.0, 0.0, 0.0, floor, floor, floor],
+    )  # fmt: skip
     learner.add(learner.collect([task_theta()], model=None), [cfg.prior_points])
     return learner
 

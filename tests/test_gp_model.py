@@ -190,3 +190,20 @@ def test_signal_variance_bound_must_be_at_least_one(ratio):
     w[:, 3] = np.arange(10.0)
     with pytest.raises(ParameterError, match="signal_variance_ratio_max"):
         fit_mismatch_gp(w, np.zeros_like(w), n_points=10, signal_variance_ratio_max=ratio)
+
+
+def test_lengthscale_floor_holds_where_the_unbounded_fit_goes_below_it(rng):
+    """A fast wiggle on a line: unbounded, ML fits it with short lengthscales; bounded, not."""
+    t = np.linspace(0.0, 1.0, 40)
+    w = np.zeros((40, 6))
+    w[:, 2], w[:, 3], w[:, 4] = 39.0, t, 0.5 * t
+    z = np.zeros_like(w)
+    z[:, 3:] = 0.2 * np.sin(12 * t)[:, None] + 0.002 * rng.normal(size=(40, 3))
+    floor = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+    free = fit_mismatch_gp(w, z, n_points=40, restarts=2)
+    bounded = fit_mismatch_gp(w, z, n_points=40, restarts=2, lengthscale_min=floor,
+                              signal_variance_ratio_max=4.0)  # fmt: skip
+    assert np.any(free.lengthscale[:, 3:5] < 1.0)
+    assert np.all(bounded.lengthscale >= floor * (1 - 1e-9))
+    with pytest.raises(ParameterError, match="lengthscale_min"):
+        fit_mismatch_gp(w, z, n_points=40, lengthscale_min=[1.0] * 5)

@@ -93,6 +93,7 @@ def fit_mismatch_gp(
     restarts: int = 5,
     noise_variance_min: float = 1e-6,
     signal_variance_ratio_max: float | None = None,
+    lengthscale_min: ArrayLike | None = None,
     scale: ArrayLike | None = None,
     seed: int = 0,
 ) -> GPModel:
@@ -126,6 +127,12 @@ def fit_mismatch_gp(
         above the targets' variance (short lengthscales, large amplitude) and extrapolate
         wildly a short way off the curve. The bound is the prior belief that the residual off
         the data is of the size seen on them.
+    lengthscale_min
+        Lower bounds on the lengthscales, one per input (6 values [N or N m]; ``None``: no
+        bound). With the signal variance bounded too, this limits how steeply the learned
+        mismatch can vary with an input (the slope of a prior sample is of the order of
+        ``sf / ell``), e.g. the belief that the actuation's torque gain is not far from the
+        model's.
     scale
         Column divisors for the k-medoids distance (``None``: raw inputs, as the thesis).
     seed
@@ -170,12 +177,19 @@ def fit_mismatch_gp(
         np.isfinite(signal_variance_ratio_max) and signal_variance_ratio_max >= 1
     ):
         raise ParameterError("signal_variance_ratio_max", "must be >= 1 (or None: unbounded)")
+    floor = None
+    if lengthscale_min is not None:
+        floor = np.asarray(lengthscale_min, dtype=float).ravel()
+        if floor.shape != (6,) or not np.all(np.isfinite(floor)) or np.any(floor < 0):
+            raise ParameterError("lengthscale_min", "must be 6 finite values >= 0 (or None)")
     index = output_indices(outputs)
     chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
     X = X_all[chosen]
     Z = Z_all[chosen][:, index]
     spread = X.std(axis=0)
     lengthscale0 = 3.0 * np.where(spread > 0, spread, 1.0)
+    if floor is not None:
+        lengthscale0 = np.maximum(lengthscale0, 2.0 * floor)
 
     lengthscale = np.empty((len(index), 6))
     signal_variance = np.empty(len(index))
@@ -200,6 +214,11 @@ def fit_mismatch_gp(
                 gp.likelihood.variance.constrain_bounded(
                     noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
                 )
+                if floor is not None:
+                    for i in np.flatnonzero(floor > 0):
+                        gp.kern.lengthscale[[int(i)]].constrain_bounded(
+                            float(floor[i]), 1e8 * float(floor[i]), warning=False
+                        )
                 if signal_variance_ratio_max is not None:
                     gp.kern.variance.constrain_bounded(
                         1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False

@@ -676,16 +676,21 @@ class ActiveLearner:
         Bound on the refits' signal variances relative to their targets' variance
         (:func:`~omnispin.toolbox.learning.fit_mismatch_gp`; ``None``: unbounded). The same
         for every model of the learner, whatever trajectory its data come from.
+    lengthscale_min
+        Lower bounds on the refits' lengthscales (6 values; ``None``: none), the same for
+        every model.
     """
 
     def __init__(
         self, loop: InformativeLoop, true_plant: DefaultMismatch, *, restarts: int = 2,
         seed: int = 0, signal_variance_ratio_max: float | None = None,
+        lengthscale_min: ArrayLike | None = None,
     ) -> None:  # fmt: skip
         self.loop = loop
         self.true_plant = true_plant
         self.restarts = int(restarts)
         self.signal_variance_ratio_max = signal_variance_ratio_max
+        self.lengthscale_min = lengthscale_min
         self.seed = int(seed)
         self.inputs = np.zeros((0, 6))
         self.residuals = np.zeros((0, 6))
@@ -722,7 +727,8 @@ class ActiveLearner:
         with threadpool_limits(1):  # GPy's small products, beside the kernel's OpenMP pool
             return fit_mismatch_gp(
                 X, Z, outputs="torques", n_points=X.shape[0], restarts=self.restarts,
-                signal_variance_ratio_max=self.signal_variance_ratio_max, seed=self.seed,
+                signal_variance_ratio_max=self.signal_variance_ratio_max,
+                lengthscale_min=self.lengthscale_min, seed=self.seed,
             )  # fmt: skip
 
     def add(

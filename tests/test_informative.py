@@ -30,6 +30,7 @@ from omnispin.symbolic.omav_plant import MISMATCH_STATE
 from omnispin.toolbox.learning.gp_regression import gpy_regression
 from omnispin.toolbox.learning.informative import (
     DeviationBounds,
+    acceleration_prediction_error,
     attitude_figure8,
     informative_trajectory,
     learned_torque_gain,
@@ -311,6 +312,29 @@ def test_learned_torque_gain_of_a_linear_residual() -> None:
     assert abs(fd - gain[0]) < 1e-6
     with pytest.raises(ParameterError, match="inputs"):
         learned_torque_gain(gp, np.zeros((2, 5)))
+
+
+def test_prediction_error_on_test_data() -> None:
+    """Nominal: ``|I^-1 (M_cmd - M)|``; a model interpolating the residual: near zero."""
+    omav = OmavParams.reference()
+    rng = np.random.default_rng(5)
+    commands = np.c_[rng.normal(0, 2, (40, 2)), 39 + rng.normal(0, 1, 40),
+                     rng.normal(0, 0.5, (40, 3))]  # fmt: skip
+    residual = np.c_[0.1 * np.sin(commands[:, 0]), 0.05 * commands[:, 4], 0.02 + 0 * commands[:, 5]]
+    produced = commands[:, 3:] + residual
+    inertia_inv = np.linalg.inv(omav.inertia)
+    nominal = acceleration_prediction_error(None, commands, produced, omav)
+    np.testing.assert_allclose(nominal, np.abs(residual @ inertia_inv.T).mean(axis=0),
+                               rtol=1e-12)  # fmt: skip
+    gp = GPModel.from_data(commands, residual, output_index=[3, 4, 5],
+                           lengthscale=np.full((3, 6), 3.0), signal_variance=[0.01] * 3,
+                           noise_variance=[1e-10] * 3, mean=[0.0] * 3)  # fmt: skip
+    learned = acceleration_prediction_error(gp, commands, produced, omav)
+    assert np.all(learned < 1e-3 * nominal)
+    with pytest.raises(ParameterError, match="torque"):
+        acceleration_prediction_error(gp, commands, produced[:, :2], omav)
+    with pytest.raises(ParameterError, match="wrench_cmd"):
+        acceleration_prediction_error(None, commands[:, :5], produced, omav)
 
 
 def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:

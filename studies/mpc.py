@@ -32,7 +32,12 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from omnispin.toolbox.monospinner import MonospinnerParams, RegionOfAttraction, roa_maps  # noqa: E402
+from omnispin.toolbox.monospinner import (  # noqa: E402
+    MonospinnerParams,
+    RegionOfAttraction,
+    roa_maps,
+    saturated_fractions,
+)
 from omnispin.toolbox.omav import OmavParams  # noqa: E402
 from omnispin.toolbox.omav.nmpc_comparison import figure8_flights  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
@@ -78,6 +83,7 @@ def run(
                 "estimator": "ekf",
                 "both": int(np.sum(lqr & mpc)), "only_lqr": int(np.sum(lqr & ~mpc)),
                 "only_mpc": int(np.sum(~lqr & mpc)),
+                "saturated_at_release": saturated_fractions(maps),
                 "kalman_filter": {name: float(m.recovered.mean())
                                   for name, m in thesis_filter.items()}}  # fmt: skip
 
@@ -156,13 +162,20 @@ def _plot_figure8(logs: dict[str, SimulationLog], path: Path) -> Path:
     return path
 
 
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1%}"
+
+
 def report(summary: dict[str, Any]) -> str:
     """Both comparisons as short tables."""
     roa, nmpc = summary["monospinner_roa"], summary["omav_nmpc"]
+    sat = roa["saturated_at_release"]
     lines = [
         f"Monospinner throws recovered ({roa['samples']}, extended Kalman filter): "
         f"LQR {roa['lqr']:.1%}, MPC {roa['mpc']:.1%}; with the Kalman filter (4.49): "
         f"LQR {roa['kalman_filter']['lqr']:.1%}, MPC {roa['kalman_filter']['mpc']:.1%}",
+        f"  of them saturated at release ({sat['samples']}): LQR {_percent(sat['lqr'])}, "
+        f"MPC {_percent(sat['mpc'])}",
         f"Omav NMPC solve: median {nmpc['solve_median_ms']:.3f} ms, "
         f"max {nmpc['solve_max_ms']:.3f} ms",
         "figure-8 attitude RMS [deg]   x      y      z",

@@ -153,6 +153,9 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
                                controller=MPCController(design),
                                estimator=ConstantGainEKF(design, reference))  # fmt: skip
     assert out["recovered_fraction"] == roa.recovered.mean()
+    sat = roa.saturated_at_release
+    assert out["saturated_at_release"] == sat.sum()
+    assert out["saturated_recovered_fraction"] == (roa.recovered[sat].mean() if sat.any() else None)
     with pytest.raises(SystemExit) as exc:
         main(["monospinner", "roa", "--estimator", "particle"])
     assert exc.value.code == 2

@@ -157,7 +157,8 @@ def test_region_of_attraction_with_the_lqr_block_is_the_default(design, referenc
 def test_compare_roa_flies_both_controllers_on_the_same_throws(reference, costs, estimator):
     result = compare_roa(reference, n_samples=16, seed=5, settings=SMALL, duration=1.5,
                          costs=costs, estimator=estimator)  # fmt: skip
-    assert set(result) == {"lqr", "mpc", "samples"} and result["samples"] == 16
+    assert set(result) == {"lqr", "mpc", "samples", "saturated_at_release"}
+    assert result["samples"] == 16
     design = design_controller(reference, costs or LQRCosts())
 
     def filter_block():
@@ -168,6 +169,44 @@ def test_compare_roa_flies_both_controllers_on_the_same_throws(reference, costs,
     mpc = region_of_attraction(design, reference, controller=MPCController(design, SMALL),
                                estimator=filter_block(), **kwargs)  # fmt: skip
     assert result["lqr"] == lqr.recovered.mean() and result["mpc"] == mpc.recovered.mean()
+    sat = lqr.saturated_at_release
+    np.testing.assert_array_equal(sat, mpc.saturated_at_release)  # the same throws
+    assert result["saturated_at_release"]["samples"] == sat.sum()
+    if sat.any():
+        assert result["saturated_at_release"]["mpc"] == mpc.recovered[sat].mean()
+
+
+def test_throws_saturate_at_release_only_past_the_lqr_linear_region(design, reference):
+    """Tiny throws never saturate; on wide ones the flag is the clipped LQR's first command."""
+    tiny = region_of_attraction(design, reference, n_samples=20, seed=2, duration=0.01,
+                                max_rate_fraction=0.01, max_angle_deg=0.5)  # fmt: skip
+    assert not tiny.saturated_at_release.any()
+    wide = region_of_attraction(design, reference, n_samples=20, seed=2, duration=0.01,
+                                noise=False)  # fmt: skip
+    assert 0 < wide.saturated_at_release.sum() < 20
+    # the thrust applied over the first step (noise-free) sits on a bound exactly when flagged
+    from omnispin.symbolic.monospinner import C_FRAME_BLOCKS
+    from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, simulate_batch
+    from omnispin.toolbox.monospinner.frames import from_c_frame, reduced_deviation, to_c_frame
+
+    lin, s_ref = design.lin, np.array([0.0, 0.0, 1.5])
+    y = np.repeat(np.append(lin.x_bar, design.f_bar)[:, None], 20, axis=1)
+    y[C_FRAME_BLOCKS["phi"]], y[C_FRAME_BLOCKS["theta"]] = wide.roll, wide.pitch
+    y[C_FRAME_BLOCKS["psi"]] = 0.0
+    y[C_FRAME_BLOCKS["omega"]] += wide.rate_fraction * lin.omega_bar * wide.rate_direction
+    x0 = from_c_frame(y, lin.R_CB, 0.0, s_ref)
+    x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
+    flight = simulate_batch(design, reference, x0, SimulationConfig(
+        duration_s=design.dt, noise=False, record_every_s=design.dt), x_hat0=x_hat0,
+        reference=[(0.0, s_ref)])  # fmt: skip
+    first = flight.f_com[1]
+    # (the flown command starts from the filter's first update of the estimate, so near the
+    # bounds the two may differ; away from them they agree)
+    on_bound = np.isclose(first, 0.0) | np.isclose(first, design.max_thrust)
+    inside = np.minimum(first, design.max_thrust - first) > 0.1 * design.max_thrust
+    assert on_bound.any() and inside.any()
+    assert np.all(wide.saturated_at_release[on_bound])
+    assert not np.any(wide.saturated_at_release[inside])
 
 
 def test_compare_roa_names_a_bad_estimator(reference):

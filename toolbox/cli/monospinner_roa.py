@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         controller=MPCController(design) if args.controller == "mpc" else None,
         estimator=ConstantGainEKF(design, params) if args.estimator == "ekf" else None,
     )  # fmt: skip
+    saturated = roa.saturated_at_release
     args.out.mkdir(parents=True, exist_ok=True)
     plot_roa(roa, args.out / "roa.png")
     summary = {
@@ -67,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
         "controller": args.controller,
         "estimator": args.estimator,
         "recovered_fraction": float(np.mean(roa.recovered)),
+        "saturated_at_release": int(saturated.sum()),
+        "saturated_recovered_fraction": (float(np.mean(roa.recovered[saturated]))
+                                         if saturated.any() else None),  # fmt: skip
         "rate_edges": roa.rate_edges.tolist(),
         "tilt_edges_deg": roa.tilt_edges.tolist(),
         "probability": [[None if np.isnan(v) else float(v) for v in row]

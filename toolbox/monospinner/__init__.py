@@ -66,6 +66,7 @@ from omnispin.toolbox.monospinner.roa import (
     compare_roa,
     region_of_attraction,
     roa_maps,
+    saturated_fractions,
 )
 from omnispin.toolbox.monospinner.robustness import (
     MonteCarloResult,
@@ -107,6 +108,7 @@ __all__ = [
     "reduced_deviation",
     "region_of_attraction",
     "roa_maps",
+    "saturated_fractions",
     "saturation_probability",
     "simulate",
     "simulate_batch",

@@ -18,6 +18,7 @@ returns the fraction each recovers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from omnispin.symbolic.monospinner import C_FRAME_BLOCKS, REDUCED_BLOCKS, REDUCED_LAYOUT
@@ -41,6 +42,7 @@ __all__ = [
     "compare_roa",
     "region_of_attraction",
     "roa_maps",
+    "saturated_fractions",
 ]
 
 #: Estimators :func:`roa_maps` can give both controllers: the constant-gain extended Kalman
@@ -63,6 +65,10 @@ class RegionOfAttraction:
         Initial roll and pitch of ``R^CL`` [rad] (N,).
     recovered
         Outcome of each throw (N,).
+    saturated_at_release
+        Whether the design's LQR command at the throw, ``f_bar - K_d x_0`` (4.50) on the true
+        initial deviation, lies outside ``[0, f_max]`` (N,): the throws past the LQR's linear
+        region, where the thrust constraint is active from the first step.
     rate_edges, tilt_edges
         Bin edges of the probability map (rate fraction, tilt in degrees).
     probability, counts
@@ -75,6 +81,7 @@ class RegionOfAttraction:
     roll: np.ndarray
     pitch: np.ndarray
     recovered: np.ndarray
+    saturated_at_release: np.ndarray
     rate_edges: np.ndarray
     tilt_edges: np.ndarray
     probability: np.ndarray
@@ -145,6 +152,8 @@ def region_of_attraction(
     y[C_FRAME_BLOCKS["omega"]] += frac * lin.omega_bar * direction
     x0 = from_c_frame(y, lin.R_CB, 0.0, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
+    thrust0 = design.f_bar - (design.K_d @ x_hat0).ravel()
+    saturated = (thrust0 < 0.0) | (thrust0 > design.max_thrust)
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise, record_every_s=0.1)
     flight = simulate_batch(
         design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
@@ -167,8 +176,8 @@ def region_of_attraction(
     hits, _, _ = np.histogram2d(frac[ok], tilt_deg[ok], [rate_edges, tilt_edges])
     with np.errstate(invalid="ignore", divide="ignore"):
         probability = np.where(counts > 0, hits / counts, np.nan)
-    return RegionOfAttraction(frac, direction, roll, pitch, ok, rate_edges, tilt_edges,
-                              probability, counts.astype(int))
+    return RegionOfAttraction(frac, direction, roll, pitch, ok, saturated, rate_edges,
+                              tilt_edges, probability, counts.astype(int))  # fmt: skip
 
 
 def roa_maps(
@@ -248,7 +257,7 @@ def compare_roa(
     noise: bool = True,
     costs: LQRCosts | None = None,
     estimator: str = "ekf",
-) -> dict[str, float | int]:
+) -> dict[str, Any]:
     """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
 
     The throws and both controllers are those of :func:`roa_maps`, whose arguments these are.
@@ -256,7 +265,10 @@ def compare_roa(
     Returns
     -------
     dict
-        ``{"lqr": fraction, "mpc": fraction, "samples": n_samples}``.
+        ``{"lqr": fraction, "mpc": fraction, "samples": n_samples, "saturated_at_release":
+        {"lqr": fraction, "mpc": fraction, "samples": n}}``, the last over the throws whose
+        LQR command at release lies outside ``[0, f_max]``
+        (:attr:`RegionOfAttraction.saturated_at_release`; fractions ``None`` if there are none).
     """
     maps = roa_maps(params, n_samples, seed, settings, max_rate_fraction, max_angle_deg,
                     duration, noise, costs, estimator)  # fmt: skip
@@ -264,4 +276,21 @@ def compare_roa(
         "lqr": float(maps["lqr"].recovered.mean()),
         "mpc": float(maps["mpc"].recovered.mean()),
         "samples": int(n_samples),
+        "saturated_at_release": saturated_fractions(maps),
     }
+
+
+def saturated_fractions(maps: dict[str, RegionOfAttraction]) -> dict[str, float | int | None]:
+    """Fraction of the throws saturated at release that each controller of ``maps`` recovers.
+
+    ``maps`` is :func:`roa_maps`'s result (both controllers on the same throws). Returns
+    ``{"lqr": f, "mpc": f, "samples": n}``; the fractions are ``None`` when ``n = 0``.
+    """
+    saturated = maps["lqr"].saturated_at_release
+    n = int(saturated.sum())
+    out: dict[str, float | int | None] = {
+        name: float(roa.recovered[saturated].mean()) if n else None
+        for name, roa in maps.items()
+    }
+    out["samples"] = n
+    return out

@@ -240,3 +240,7 @@ def test_bench_mpc_replays_the_flight_exactly():
     assert result["nodes"] == result["horizon_steps"] + 1
     for key in ("rti_c_median_ms", "rti_c_max_ms", "ipopt_median_ms", "gp_rti_c_median_ms"):
         assert np.isfinite(result[key]) and result[key] > 0.0
+    mono = result["monospinner"]
+    assert mono["c_status_ok"] == mono["calls"] == 500 and mono["flight_alive"]
+    assert mono["c_at_upper_bound"] > 0  # the throw saturates the thrust
+    assert mono["c_osqp_command_gap_max"] < 1e-4  # both solve the same QPs

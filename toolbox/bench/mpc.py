@@ -1,4 +1,4 @@
-"""Benchmark of the Omav NMPC: the generated C real-time iteration against ipopt, same problem.
+"""Benchmark of the MPCs' generated C: the Omav NMPC against ipopt, the Monospinner MPC too.
 
 ``omnispin bench mpc`` (keys in ``docs/cli.md``):
 
@@ -16,7 +16,14 @@
 4. the GP-NMPC's generated C replays the same sequence the same way: three torque GPs with 100
    k-medoid points fitted (GPy, one restart) to the flight's wrench commands and the known
    mismatch of :func:`omnispin.toolbox.bench.compensation.synthetic_mismatch` (a stand-in for
-   a learned model of the same size).
+   a learned model of the same size);
+5. the Monospinner: a throw that saturates the thrust (body rates 30 % above hover, 2 s, with
+   the constant-gain EKF; ``--quick``: 0.5 s) is flown with the MPC's generated C
+   (:meth:`~omnispin.toolbox.monospinner.MPCController.compiled`, default
+   :class:`~omnispin.toolbox.monospinner.MPCSettings`) at 1 kHz, recording every estimate; the
+   C replays them from a reset, timed inside C (minimum over the repeats), and OSQP (the
+   Python loop's solver, one warm-started workspace) solves the same QPs, timed around the
+   call.
 """
 
 from __future__ import annotations
@@ -25,11 +32,23 @@ import time
 from typing import Any
 
 import numpy as np
+from omnispin.solvers.monospinner_mpc import OSQPBoxSolver
+from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC
 from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
+from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.symbolic.omav import STATE
 from omnispin.toolbox.bench.compensation import synthetic_mismatch
 from omnispin.toolbox.learning import fit_mismatch_gp
+from omnispin.toolbox.monospinner import (
+    ConstantGainEKF,
+    MonospinnerParams,
+    MPCController,
+    SimulationConfig,
+    design_controller,
+    hover_state,
+)
+from omnispin.toolbox.monospinner import simulate as simulate_monospinner
 from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.mpc import NMPCController, estimate_state
 from omnispin.toolbox.omav.params import OmavParams
@@ -120,6 +139,52 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         "duration_s": duration,
         "target_median_ms": TARGET_MEDIAN_MS,
         "meets_target": bool(median_ms <= TARGET_MEDIAN_MS),
+        "monospinner": _monospinner(quick, repeats),
+    }
+
+
+def _monospinner(quick: bool, repeats: int) -> dict[str, Any]:
+    """Step 5 of the module docstring: the Monospinner MPC's C and OSQP on a throw's QPs."""
+    vehicle = MonospinnerParams.reference()
+    design = design_controller(vehicle)
+    mpc = MPCController(design)
+    controller = mpc.compiled()
+    x0 = hover_state(design)
+    x0[INERTIAL_BLOCKS["omega"]] *= 1.3
+    config = SimulationConfig(duration_s=0.5 if quick else 2.0, seed=0, record_every_s=design.dt)
+    flight = simulate_monospinner(vehicle, design, controller=controller, config=config, x0=x0,
+                                  estimator=ConstantGainEKF(design, vehicle))  # fmt: skip
+    estimates = flight.estimate[1:, 0]
+    compiled = CompiledMPC(mpc.fast_gradient(), controller.solver.library_path)
+    runs = []
+    for _ in range(repeats):
+        compiled.reset()
+        seconds, u, status = compiled.time_sequence(estimates)
+        runs.append(seconds)
+    per_call = np.min(np.array(runs), axis=0)
+    osqp = OSQPBoxSolver(mpc.qp, mpc.lower, mpc.upper, mpc.settings.tolerance)
+    osqp_times, gaps, U = [], [], None
+    for k, x in enumerate(estimates):
+        start = time.perf_counter()
+        U = osqp(x, U)
+        osqp_times.append(time.perf_counter() - start)
+        gaps.append(abs(float(U[0]) - float(u[k])))
+    upper = np.isclose(u, mpc.upper)
+    return {
+        "horizon": mpc.settings.horizon,
+        "block": mpc.settings.block,
+        "iterations": mpc.settings.iterations,
+        "calls": int(estimates.shape[0]),
+        "c_median_us": float(np.median(per_call) * 1e6),
+        "c_max_us": float(np.max(per_call) * 1e6),
+        "c_status_ok": int(np.sum(status == 0)),
+        "c_at_upper_bound": int(np.sum(upper)),
+        "osqp_median_us": float(np.median(osqp_times) * 1e6),
+        "osqp_max_us": float(np.max(osqp_times) * 1e6),
+        "speedup_median": float(np.median(osqp_times) / np.median(per_call)),
+        "c_osqp_command_gap_median": float(np.median(gaps)),
+        "c_osqp_command_gap_max": float(np.max(gaps)),
+        "flight_alive": bool(flight.alive[0]),
     }
 
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from omnispin.toolbox.cli import monospinner_roa
+from omnispin.toolbox.cli import monospinner_codegen, monospinner_roa
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
@@ -35,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
     analyze_parser.set_defaults(func=run_analyze)
     monospinner_roa.register(sub)
+    monospinner_codegen.register(sub)
 
 
 def run_analyze(args: argparse.Namespace) -> int:

@@ -11,7 +11,8 @@ The workflow a user runs, each step one call:
   a :class:`SimulationConfig`;
 * :func:`monte_carlo` -- the robustness test of section 5.2; :func:`takeoff`,
   :func:`hand_launch` -- the experiments of section 7; :func:`region_of_attraction`;
-* :class:`MPCController` -- the thrust-constrained linear MPC, a controller block;
+* :class:`MPCController` -- the thrust-constrained linear MPC, a controller block
+  (:meth:`MPCController.compiled`: its generated C, :class:`CompiledMPCController`);
   :func:`compare_roa` -- the throws it and the LQR recover.
 
 ``docs/monospinner.md``, ``docs/monospinner-design.md`` and ``docs/monospinner-simulation.md``
@@ -59,7 +60,7 @@ from omnispin.toolbox.monospinner.frames import (
     reduced_deviation,
     to_c_frame,
 )
-from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
+from omnispin.toolbox.monospinner.mpc import CompiledMPCController, MPCController, MPCSettings
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.monospinner.roa import (
     RegionOfAttraction,
@@ -86,6 +87,7 @@ __all__ = [
     "LQRController",
     "LQRCosts",
     "Linearization",
+    "CompiledMPCController",
     "MPCController",
     "MPCSettings",
     "MonospinnerParams",

@@ -60,12 +60,19 @@ from omnispin.solvers.monospinner_mpc import (
     riccati,
     solve_osqp,
 )
+from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, FastGradientMPC
 from omnispin.toolbox.loop import CasadiBlock
 from omnispin.toolbox.monospinner.blocks import ControllerBlock
 from omnispin.toolbox.monospinner.control import N_STATES, ControllerDesign, discretize
 from omnispin.toolbox.params import ParameterError, scalar
 
-__all__ = ["MPC_SOLVERS", "MPCController", "MPCSettings", "mpc_block_function"]
+__all__ = [
+    "MPC_SOLVERS",
+    "CompiledMPCController",
+    "MPCController",
+    "MPCSettings",
+    "mpc_block_function",
+]
 
 #: Solvers of the Python loop's MPC call.
 MPC_SOLVERS: tuple[str, ...] = ("osqp", "fgm")
@@ -201,9 +208,57 @@ class MPCController(ControllerBlock):
         super().reset()
         self._osqp = None
 
+    def fast_gradient(self) -> FastGradientMPC:
+        """The MPC as its generated C solves it (the compiled block's fast gradient method)."""
+        return FastGradientMPC(self.qp, self.lower, self.upper, self.settings.iterations,
+                               self._shift)  # fmt: skip
+
+    def compiled(self) -> CompiledMPCController:
+        """The MPC as generated, compiled C, a controller block (:class:`CompiledMPCController`)."""
+        return CompiledMPCController(self)
+
     def plan(self, estimate: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
         """The MPC's predicted inputs ``U`` (N,) from ``estimate`` by OSQP, no warm start."""
         x0 = np.asarray(estimate, dtype=float)
         if reference is not None:
             x0 = x0 - np.asarray(reference, dtype=float)
         return solve_osqp(self.qp, x0, self.lower, self.upper, None, self.settings.tolerance)
+
+
+class CompiledMPCController:
+    """The generated C of an :class:`MPCController`, a controller block of the Python loop.
+
+    Each call is one ``omnispin_mpc_step`` of the compiled C (the code a flight computer runs,
+    :class:`~omnispin.solvers.monospinner_mpc_codegen.CompiledMPC`): the same fast gradient
+    iterations as the MPC's compiled-batch block. A call whose status is not ``"ok"`` still
+    returns the C's finite fallback command; :attr:`status_counts` counts the statuses.
+
+    Parameters
+    ----------
+    mpc
+        The MPC to generate.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> controller = MPCController(design).compiled()  # generates and compiles the C
+    >>> controller(np.zeros(12), np.zeros(12), design.dt)  # at hover: the hover thrust
+    0.0
+    """
+
+    def __init__(self, mpc: MPCController) -> None:
+        self.mpc = mpc
+        self.solver = CompiledMPC(mpc.fast_gradient())
+        self.status_counts: dict[str, int] = {}
+
+    def __call__(self, reference: np.ndarray, estimate: np.ndarray, dt: float) -> float:
+        """The thrust command deviation [N] of one control period (``dt`` is the design's)."""
+        status, u = self.solver.step(estimate, reference)
+        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+        return u
+
+    def reset(self) -> None:
+        """Zero the warm start (a flight starts afresh) and the status counts."""
+        self.solver.reset()
+        self.status_counts = {}

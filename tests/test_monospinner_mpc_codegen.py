@@ -1,0 +1,113 @@
+"""The Monospinner MPC's generated C: equal to the SX iterations, guarded, flown in the loop."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS
+from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, FastGradientMPC, write_sources
+from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.monospinner import (
+    MPCController,
+    MPCSettings,
+    SimulationConfig,
+    design_controller,
+    hover_state,
+    simulate,
+)
+
+
+@pytest.fixture(scope="module")
+def design(reference):
+    return design_controller(reference)
+
+
+@pytest.mark.parametrize("block", [10, 1])
+def test_generated_c_equals_the_sx_iterations(design, block):
+    """Step after step (warm start shifted for ``block = 1``), the C's plan is the SX graph's."""
+    mpc = MPCController(design, MPCSettings(horizon=8, block=block, iterations=12))
+    spec = mpc.fast_gradient()
+    assert spec.shift == (block == 1)
+    compiled = CompiledMPC(spec)
+    fgm, params = spec.function(), spec.parameters()
+    rng = np.random.default_rng(block)
+    U = np.zeros(8)
+    saturated = 0
+    for _ in range(60):
+        estimate, reference = rng.normal(0, 0.2, 12), rng.normal(0, 0.02, 12)
+        status, u = compiled.step(estimate, reference)
+        warm = np.append(U[1:], U[-1]) if spec.shift else U
+        U = np.asarray(fgm(estimate - reference, warm, params)).ravel()
+        assert status == "ok"
+        np.testing.assert_allclose(compiled.U, U, rtol=0, atol=1e-12)
+        assert u == pytest.approx(U[0], abs=1e-12)
+        saturated += int(np.isclose(u, mpc.upper) or np.isclose(u, mpc.lower))
+    assert 0 < saturated < 60  # both regimes were exercised
+
+
+def test_nonfinite_input_gives_the_previous_command_inside_the_bounds(design):
+    mpc = MPCController(design, MPCSettings(horizon=6, iterations=5))
+    compiled = CompiledMPC(mpc.fast_gradient())
+    estimate = np.zeros(12)
+    estimate[2] = -1.0  # below the reference: the upper bound
+    status, u = compiled.step(estimate)
+    assert status == "ok" and u == pytest.approx(mpc.upper)
+    bad = estimate.copy()
+    bad[5] = np.nan
+    status, fallback = compiled.step(bad)
+    assert status == "nonfinite_input" and fallback == u
+    assert np.all(compiled.U == 0.0)  # the warm start was reset
+    status, fallback = compiled.step(estimate, np.full(12, np.inf))
+    assert status == "nonfinite_input" and fallback == 0.0  # after a reset: the hover thrust
+
+
+def test_compiled_controller_flies_the_python_loop_like_the_sx_block(design, reference):
+    settings = MPCSettings(horizon=6, block=10, iterations=8, solver="fgm")
+    x0 = hover_state(design)
+    x0[INERTIAL_BLOCKS["omega"]] *= 1.3  # a throw that saturates the thrust
+    config = SimulationConfig(duration_s=0.3, seed=2)
+    sx = simulate(reference, design, controller=MPCController(design, settings), config=config,
+                  x0=x0)  # fmt: skip
+    controller = MPCController(design, settings).compiled()
+    c = simulate(reference, design, controller=controller, config=config, x0=x0)
+    np.testing.assert_allclose(c.plant, sx.plant, rtol=0, atol=1e-9)
+    assert controller.status_counts == {"ok": round(config.duration_s / design.dt)}
+
+
+def test_sources_have_no_dynamic_memory_and_bounds_are_validated(design, tmp_path):
+    mpc = MPCController(design)
+    names = {path.name for path in write_sources(mpc.fast_gradient(), tmp_path)}
+    assert names == {"omnispin_mpc_config.h", "omnispin_mpc.h", "omnispin_mpc.c",
+                     "omnispin_mpc_bench.c"}  # fmt: skip
+    assert "malloc" not in (tmp_path / "omnispin_mpc.c").read_text()
+    with pytest.raises(ValueError, match="bounds"):
+        FastGradientMPC(mpc.qp, 1.0, -1.0, 5)
+    with pytest.raises(ValueError, match="iterations"):
+        FastGradientMPC(mpc.qp, -1.0, 1.0, -2)
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc not installed")
+def test_builds_for_cortex_m7(design, tmp_path):
+    write_sources(MPCController(design).fast_gradient(), tmp_path)
+    obj = compile_c([tmp_path / "omnispin_mpc.c"], kind="executable",
+                    flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(), compiler="arm-none-eabi-gcc",
+                    name="omnispin_mpc.o")  # fmt: skip
+    assert obj.stat().st_size > 0
+
+
+def test_cli_writes_builds_and_checks_the_c(tmp_path, capsys):
+    argv = ["monospinner", "codegen", "--horizon", "6", "--iterations", "5", "--out",
+            str(tmp_path), "--json"]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["horizon"], out["iterations"], out["target"]) == (6, 5, "host")
+    assert out["check"]["max_difference"] < 1e-12 and out["check"]["statuses"] == {"ok": 2000}
+    assert out["timing"]["median_us"] > 0
+    assert (tmp_path / "omnispin_mpc_config.h").exists()
+    assert main(["monospinner", "codegen", "--horizon", "0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--horizon" in err and "Traceback" not in err

@@ -1,0 +1,140 @@
+"""``omnispin monospinner codegen``: the thrust-constrained MPC as C for a flight computer.
+
+JSON keys (``--json``) are documented in ``docs/cli.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omnispin.solvers.codegen import CompileError, compile_c
+from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS, TARGETS
+from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, write_sources
+from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.monospinner.control import N_STATES, design_controller
+from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
+from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
+
+#: Steps of the host check of the generated C against the CasADi block.
+CHECK_STEPS = 2000
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``codegen`` command to the ``monospinner`` group's subparsers."""
+    defaults = MPCSettings()
+    p = subparsers.add_parser(
+        "codegen",
+        help="generate C for the thrust-constrained MPC for a flight computer",
+        description="Write the Monospinner's thrust-constrained MPC (the condensed box QP, "
+        "solved by a fixed number of projected fast-gradient iterations) as C99 with a status "
+        "code and non-finite guards, and build it: on the host (then checked against the "
+        "CasADi block and timed) or as Cortex-M7 objects.",
+    )
+    p.add_argument("--params", type=Path, help="vehicle TOML file (default: the reference)")
+    p.add_argument("--horizon", type=int, default=defaults.horizon,
+                   help="predicted inputs N (default: %(default)s)")  # fmt: skip
+    p.add_argument("--block", type=int, default=defaults.block,
+                   help="control periods each input is held (default: %(default)s)")
+    p.add_argument("--iterations", type=int, default=defaults.iterations,
+                   help="fast-gradient iterations per step (default: %(default)s)")
+    p.add_argument("--target", choices=TARGETS, default="host")
+    p.add_argument("--seed", type=seed_argument, default=0, help="seed of the check's inputs")
+    p.add_argument(
+        "--out", type=Path, default=Path("omnispin-out/monospinner-codegen"),
+        help="output directory (default: %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    p.set_defaults(func=run)
+
+
+def _check(mpc: MPCController, compiled: CompiledMPC, seed: int) -> dict[str, Any]:
+    """The C against the CasADi block on random estimates; the C's own timing of each call."""
+    s, spec = mpc.settings, mpc.fast_gradient()
+    block = mpc_block_function(s.horizon, s.iterations, spec.shift)
+    params = spec.parameters()
+    estimates = np.random.default_rng(seed).normal(0.0, 0.2, (CHECK_STEPS, N_STATES))
+    zero = np.zeros(N_STATES)
+    U = np.zeros(s.horizon)
+    compiled.reset()
+    difference, statuses = 0.0, {}
+    for x in estimates:
+        status, u = compiled.step(x)
+        statuses[status] = statuses.get(status, 0) + 1
+        u_ref, U = block(zero, x, mpc.prediction_dt, U, params)
+        difference = max(difference, abs(u - float(u_ref)),
+                         float(np.max(np.abs(compiled.U - np.asarray(U).ravel()))))  # fmt: skip
+    compiled.reset()
+    seconds, _, _ = compiled.time_sequence(estimates)
+    return {
+        "check": {"steps": CHECK_STEPS, "max_difference": difference, "statuses": statuses},
+        "timing": {"calls": CHECK_STEPS, "median_us": float(np.median(seconds) * 1e6),
+                   "max_us": float(np.max(seconds) * 1e6)},
+    }  # fmt: skip
+
+
+def _cortex_m7(out: Path) -> dict[str, Any]:
+    """The Cortex-M7 object of the MPC and its size (text + data, ``arm-none-eabi-size``)."""
+    obj = compile_c([out / "omnispin_mpc.c"], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
+                    libraries=(), compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")
+    size_tool = shutil.which("arm-none-eabi-size")
+    flash = None
+    if size_tool is not None:
+        row = subprocess.run([size_tool, str(obj)], capture_output=True, text=True,
+                             check=True).stdout.splitlines()[1].split()  # fmt: skip
+        flash = int(row[0]) + int(row[1])
+    return {"compiler": "arm-none-eabi-gcc", "flags": list(CORTEX_M7_FLAGS),
+            "object": str(obj), "flash_bytes": flash}  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate and build the MPC's C; check it against CasADi on the host."""
+    for name in ("horizon", "block"):
+        if getattr(args, name) < 1:
+            raise ParameterError(f"--{name}", "must be an integer >= 1")
+    if args.iterations < 0:
+        raise ParameterError("--iterations", "must be an integer >= 0")
+    params = MonospinnerParams.reference() if args.params is None else (
+        MonospinnerParams.from_toml(args.params))  # fmt: skip
+    design = design_controller(params)
+    mpc = MPCController(design, MPCSettings(horizon=args.horizon, block=args.block,
+                                            iterations=args.iterations, solver="fgm"))
+    spec = mpc.fast_gradient()
+    files = write_sources(spec, args.out)
+    summary: dict[str, Any] = {
+        "vehicle": params.name,
+        "target": args.target,
+        "horizon": spec.qp.horizon,
+        "block": args.block,
+        "iterations": spec.iterations,
+        "prediction_step_s": mpc.prediction_dt,
+        "shift": spec.shift,
+        "bounds_n": [spec.lower, spec.upper],
+        "condition_number": spec.qp.condition,
+        "files": [str(f) for f in files],
+    }
+    try:
+        if args.target == "host":
+            compiled = CompiledMPC(spec)
+            summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
+                                "library": str(compiled.library_path)}  # fmt: skip
+            summary.update(_check(mpc, compiled, args.seed))
+        else:
+            summary["build"] = _cortex_m7(args.out)
+    except (CompileError, subprocess.CalledProcessError) as exc:
+        raise UsageError(f"monospinner codegen: {exc}") from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {len(files)} files to {args.out}; built for {args.target}")
+        if "check" in summary:
+            print(f"C against CasADi over {CHECK_STEPS} steps: max difference "
+                  f"{summary['check']['max_difference']:.3g}; median "
+                  f"{summary['timing']['median_us']:.1f} us per step")  # fmt: skip
+    return 0

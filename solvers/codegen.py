@@ -13,6 +13,9 @@
   :func:`compile_library` compiles one source string with the batched-simulation flags and
   loads it with ctypes; :func:`compile_shared` builds a shared library from one generated
   source, for checks and benchmarks.
+* :data:`STARTUP_SOURCE`, :func:`mps2_an500_linker_script` and :func:`qemu_command`: the
+  bare-metal start-up, memory map and emulator command with which the Cortex-M7 builds of the
+  generated flight code run under ``qemu-system-arm`` (the MPS2 AN500 board).
 """
 
 from __future__ import annotations
@@ -374,3 +377,58 @@ def _renamed(function: ca.Function, name: str) -> ca.Function:
     return ca.Function(
         name, args, function(*args), function.name_in(), function.name_out()
     )
+
+
+#: The bare-metal start-up with semihosting shared by the Cortex-M7 packages
+#: (``solvers/c/omnispin_startup.c``): vector table, FPU, .data/.bss, stack painting.
+STARTUP_SOURCE = "omnispin_startup.c"
+
+
+def mps2_an500_linker_script(flash: str, ram: str, stack: str) -> str:
+    """Linker script of the MPS2 AN500 board (Cortex-M7) for :data:`STARTUP_SOURCE`.
+
+    ``flash``, ``ram`` and ``stack`` are GNU ld sizes (``"4M"``, ``"64K"``, ``"0"``).
+    """
+    return "\n".join([
+        "/* Memory map of the MPS2 AN500 board (Cortex-M7): code at 0, data at 0x20000000. */",
+        "ENTRY(omnispin_reset_handler)",
+        "MEMORY",
+        "{",
+        f"    FLASH (rx) : ORIGIN = 0x00000000, LENGTH = {flash}",
+        f"    RAM (rwx) : ORIGIN = 0x20000000, LENGTH = {ram}",
+        "}",
+        "SECTIONS",
+        "{",
+        "    .vectors : { KEEP(*(.vectors)) } > FLASH",
+        "    .text : { *(.text*) *(.rodata*) . = ALIGN(8); } > FLASH",
+        "    .ARM.exidx : { *(.ARM.exidx*) } > FLASH",
+        "    __data_load = LOADADDR(.data);",
+        "    .data : { . = ALIGN(4); __data_start = .; *(.data*) . = ALIGN(4);",
+        "              __data_end = .; } > RAM AT > FLASH",
+        "    .bss (NOLOAD) : { . = ALIGN(4); __bss_start = .; *(.bss*) *(COMMON)",
+        "                      . = ALIGN(4); __bss_end = .; } > RAM",
+        "    .stack (NOLOAD) : { . = ALIGN(8); __stack_limit = .;",
+        f"                        . = . + {stack}; . = ALIGN(8); __stack_top = .; }} > RAM",
+        "    end = __bss_end;",
+        "}",
+        "",
+    ])
+
+
+def qemu_command(elf: str | Path) -> list[str]:
+    """The command that runs a Cortex-M7 program of :data:`STARTUP_SOURCE` under qemu.
+
+    ``qemu-system-arm -M mps2-an500 -nographic -monitor none -serial none -semihosting-config
+    enable=on,target=native -kernel ELF``: output through semihosting, the program's status as
+    qemu's exit status.
+
+    Raises
+    ------
+    CompileError
+        If ``qemu-system-arm`` is not on the PATH.
+    """
+    qemu = shutil.which("qemu-system-arm")
+    if qemu is None:
+        raise CompileError("qemu-system-arm not found on PATH")
+    return [qemu, "-M", "mps2-an500", "-nographic", "-monitor", "none", "-serial", "none",
+            "-semihosting-config", "enable=on,target=native", "-kernel", str(elf)]

@@ -12,8 +12,8 @@
 #include "omnispin_gp_example_inputs.h"
 
 #ifdef OMNISPIN_GP_SEMIHOSTING
-void omnispin_gp_semihost_write0(const char* text);
-#define EMIT(text) omnispin_gp_semihost_write0(text)
+void omnispin_semihost_write0(const char* text);
+#define EMIT(text) omnispin_semihost_write0(text)
 #else
 #include <stdio.h>
 #define EMIT(text) fputs((text), stdout)

@@ -1,9 +1,10 @@
 /*
  * Minimal bare-metal start-up for a Cortex-M7 (vector table, FPU enable, .data/.bss set-up,
- * stack painting) and ARM semihosting output/exit, for running the compensator under
- * `qemu-system-arm -M mps2-an500 -semihosting`. After main returns it prints the stack high-
- * water mark ("stack_used_bytes" followed by the number in hexadecimal) and exits with main's
- * status. Memory map: omnispin_gp_mps2_an500.ld.
+ * stack painting) and ARM semihosting output/exit, for running generated flight code (the GP
+ * compensator, the Monospinner MPC) under `qemu-system-arm -M mps2-an500 -semihosting`. After
+ * main returns it prints the stack high-water mark ("stack_used_bytes" followed by the number
+ * in hexadecimal) and exits with main's status. Memory map: the package's MPS2 AN500 linker
+ * script (omnispin.solvers.codegen.mps2_an500_linker_script).
  */
 #include <stdint.h>
 
@@ -11,10 +12,10 @@ extern uint32_t __data_load, __data_start, __data_end, __bss_start, __bss_end;
 extern uint32_t __stack_limit, __stack_top;
 
 int main(void);
-void omnispin_gp_semihost_write0(const char* text);
-void omnispin_gp_semihost_exit(int status);
-void omnispin_gp_reset_handler(void);
-void omnispin_gp_fault_handler(void);
+void omnispin_semihost_write0(const char* text);
+void omnispin_semihost_exit(int status);
+void omnispin_reset_handler(void);
+void omnispin_fault_handler(void);
 
 #define STACK_PATTERN 0xA5A5A5A5u
 
@@ -26,12 +27,12 @@ static int semihost(int operation, const void* argument)
     return r0;
 }
 
-void omnispin_gp_semihost_write0(const char* text)
+void omnispin_semihost_write0(const char* text)
 {
     (void)semihost(0x04, text); /* SYS_WRITE0 */
 }
 
-void omnispin_gp_semihost_exit(int status)
+void omnispin_semihost_exit(int status)
 {
     /* SYS_EXIT with ADP_Stopped_ApplicationExit (qemu exits 0) or RunTimeErrorUnknown (1). */
     (void)semihost(0x18, (const void*)(uintptr_t)(status == 0 ? 0x20026u : 0x20023u));
@@ -39,23 +40,23 @@ void omnispin_gp_semihost_exit(int status)
     }
 }
 
-void omnispin_gp_fault_handler(void)
+void omnispin_fault_handler(void)
 {
-    omnispin_gp_semihost_write0("fault\n");
-    omnispin_gp_semihost_exit(1);
+    omnispin_semihost_write0("fault\n");
+    omnispin_semihost_exit(1);
 }
 
-__attribute__((section(".vectors"), used)) const uintptr_t omnispin_gp_vectors[16] = {
+__attribute__((section(".vectors"), used)) const uintptr_t omnispin_vectors[16] = {
     (uintptr_t)&__stack_top,
-    (uintptr_t)omnispin_gp_reset_handler,
-    (uintptr_t)omnispin_gp_fault_handler, /* NMI */
-    (uintptr_t)omnispin_gp_fault_handler, /* HardFault */
-    (uintptr_t)omnispin_gp_fault_handler, /* MemManage */
-    (uintptr_t)omnispin_gp_fault_handler, /* BusFault */
-    (uintptr_t)omnispin_gp_fault_handler, /* UsageFault */
+    (uintptr_t)omnispin_reset_handler,
+    (uintptr_t)omnispin_fault_handler, /* NMI */
+    (uintptr_t)omnispin_fault_handler, /* HardFault */
+    (uintptr_t)omnispin_fault_handler, /* MemManage */
+    (uintptr_t)omnispin_fault_handler, /* BusFault */
+    (uintptr_t)omnispin_fault_handler, /* UsageFault */
 };
 
-void omnispin_gp_reset_handler(void)
+void omnispin_reset_handler(void)
 {
     volatile uint32_t* const cpacr = (volatile uint32_t*)0xE000ED88u;
     uint32_t *src, *dst, *sp, *mark;
@@ -86,6 +87,6 @@ void omnispin_gp_reset_handler(void)
     }
     text[25] = '\n';
     text[26] = '\0';
-    omnispin_gp_semihost_write0(text);
-    omnispin_gp_semihost_exit(status);
+    omnispin_semihost_write0(text);
+    omnispin_semihost_exit(status);
 }

@@ -62,6 +62,7 @@ __all__ = [
     "BUDGET_FLASH_BYTES",
     "BUDGET_RAM_BYTES",
     "CORTEX_M7_FLAGS",
+    "CORTEX_M7_LINK_FLAGS",
     "HOST_FLAGS",
     "TARGETS",
     "BuildReport",
@@ -93,8 +94,9 @@ CORTEX_M7_FLAGS: tuple[str, ...] = (
     "-ffunction-sections",
     "-fdata-sections",
 )
-_CORTEX_M7_LINK = ("-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs",
-                   "-Wl,--gc-sections")
+#: Bare-metal link of a Cortex-M7 program (own start-up, newlib nano, no system calls).
+CORTEX_M7_LINK_FLAGS: tuple[str, ...] = ("-nostartfiles", "--specs=nano.specs",
+                                         "--specs=nosys.specs", "-Wl,--gc-sections")
 _STACK_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
 _SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1")
 
@@ -480,7 +482,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
         [solver, directory / "omnispin_gp_example.c", startup],
         kind="executable",
         flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_GP_SEMIHOSTING", "-T", str(board),
-               *_CORTEX_M7_LINK),
+               *CORTEX_M7_LINK_FLAGS),
         compiler=compiler,
         inputs=[board],
         name="omnispin_gp_example.elf",
@@ -488,7 +490,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     footprint = compile_c(
         [solver, directory / "omnispin_gp_footprint.c", startup],
         kind="executable",
-        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(measure), *_CORTEX_M7_LINK),
+        flags=(*CORTEX_M7_FLAGS, *_STACK_FLAGS, "-T", str(measure), *CORTEX_M7_LINK_FLAGS),
         compiler=compiler,
         inputs=[measure],
         name="omnispin_gp_footprint.elf",

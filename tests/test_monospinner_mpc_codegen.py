@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 from omnispin.solvers.codegen import compile_c
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS
-from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, FastGradientMPC, write_sources
+from omnispin.solvers.monospinner_mpc_codegen import (
+    CompiledMPC,
+    FastGradientMPC,
+    build_example,
+    example_estimates,
+    run_example,
+    write_sources,
+)
 from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.monospinner import (
@@ -18,6 +25,7 @@ from omnispin.toolbox.monospinner import (
     hover_state,
     simulate,
 )
+from omnispin.toolbox.params import ParameterError
 
 
 @pytest.fixture(scope="module")
@@ -81,12 +89,32 @@ def test_sources_have_no_dynamic_memory_and_bounds_are_validated(design, tmp_pat
     mpc = MPCController(design)
     names = {path.name for path in write_sources(mpc.fast_gradient(), tmp_path)}
     assert names == {"omnispin_mpc_config.h", "omnispin_mpc.h", "omnispin_mpc.c",
-                     "omnispin_mpc_bench.c"}  # fmt: skip
+                     "omnispin_mpc_bench.c", "omnispin_mpc_example.c",
+                     "omnispin_mpc_example_inputs.h"}  # fmt: skip
     assert "malloc" not in (tmp_path / "omnispin_mpc.c").read_text()
     with pytest.raises(ValueError, match="bounds"):
         FastGradientMPC(mpc.qp, 1.0, -1.0, 5)
     with pytest.raises(ValueError, match="iterations"):
         FastGradientMPC(mpc.qp, -1.0, 1.0, -2)
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                    or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_cortex_m7_under_qemu_equals_the_host_and_the_python_binding(design, tmp_path):
+    spec = MPCController(design, MPCSettings(horizon=10, iterations=15)).fast_gradient()
+    estimates = example_estimates(steps=60, seed=4)
+    write_sources(spec, tmp_path, target="cortex-m7", estimates=estimates)
+    board = run_example(build_example(tmp_path, "cortex-m7"), "cortex-m7")
+    host = run_example(build_example(tmp_path, "host"), "host")
+    assert board["done"] and board["returncode"] == 0 and board["stack_used_bytes"] > 0
+    assert np.array_equal(board["status"], host["status"]) and np.all(host["status"] == 0)
+    np.testing.assert_array_equal(board["u"], host["u"])  # bit for bit
+    np.testing.assert_array_equal(board["last_input"], host["last_input"])
+    compiled = CompiledMPC(spec)
+    np.testing.assert_array_equal([compiled.step(x)[1] for x in estimates], host["u"])
+    with pytest.raises(ParameterError, match="target"):
+        write_sources(spec, tmp_path, target="avr")
 
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,

@@ -15,7 +15,12 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.codegen import CompileError, compile_c
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS, TARGETS
-from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, write_sources
+from omnispin.solvers.monospinner_mpc_codegen import (
+    CompiledMPC,
+    build_example,
+    run_example,
+    write_sources,
+)
 from omnispin.toolbox.cli.main import UsageError, seed_argument
 from omnispin.toolbox.monospinner.control import N_STATES, design_controller
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
@@ -45,6 +50,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=defaults.iterations,
                    help="fast-gradient iterations per step (default: %(default)s)")
     p.add_argument("--target", choices=TARGETS, default="host")
+    p.add_argument(
+        "--run", action="store_true",
+        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
+        "compared with the host build (exit status 1 if they differ at all)",
+    )
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the check's inputs")
     p.add_argument(
         "--out", type=Path, default=Path("omnispin-out/monospinner-codegen"),
@@ -106,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     mpc = MPCController(design, MPCSettings(horizon=args.horizon, block=args.block,
                                             iterations=args.iterations, solver="fgm"))
     spec = mpc.fast_gradient()
-    files = write_sources(spec, args.out)
+    files = write_sources(spec, args.out, target=args.target)
     summary: dict[str, Any] = {
         "vehicle": params.name,
         "target": args.target,
@@ -127,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
             summary.update(_check(mpc, compiled, args.seed))
         else:
             summary["build"] = _cortex_m7(args.out)
-    except (CompileError, subprocess.CalledProcessError) as exc:
+        if args.run:
+            summary["run"] = _run(args.out, args.target)
+    except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"monospinner codegen: {exc}") from None
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -137,4 +149,27 @@ def run(args: argparse.Namespace) -> int:
             print(f"C against CasADi over {CHECK_STEPS} steps: max difference "
                   f"{summary['check']['max_difference']:.3g}; median "
                   f"{summary['timing']['median_us']:.1f} us per step")  # fmt: skip
-    return 0
+        if "run" in summary:
+            match = summary["run"].get("host_comparison", {}).get("match")
+            print(f"example: {summary['run']['steps']} steps, done {summary['run']['done']}"
+                  + ("" if match is None else f", identical to the host's: {match}"))
+    comparison = summary.get("run", {}).get("host_comparison")
+    return 1 if comparison is not None and not comparison["match"] else 0
+
+
+def _run(out: Path, target: str) -> dict[str, Any]:
+    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
+    result = run_example(build_example(out, target), target)
+    run = {"command": result["command"], "returncode": result["returncode"],
+           "steps": int(result["status"].size), "done": result["done"],
+           "stack_used_bytes": result["stack_used_bytes"]}  # fmt: skip
+    if target == "cortex-m7":
+        host = run_example(build_example(out, "host"), "host")
+        same_shape = host["u"].shape == result["u"].shape
+        difference = (max(float(np.max(np.abs(host[k] - result[k]), initial=0.0))
+                          for k in ("u", "last_input")) if same_shape else None)  # fmt: skip
+        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
+        run["host_comparison"] = {"steps": int(host["u"].size), "max_difference": difference,
+                                  "same_status": same_status,
+                                  "match": bool(same_status and difference == 0.0)}  # fmt: skip
+    return run

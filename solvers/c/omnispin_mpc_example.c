@@ -1,0 +1,66 @@
+/*
+ * Example: run the Monospinner MPC along the recorded estimates of
+ * omnispin_mpc_example_inputs.h from a reset state (zero reference), and print one line per
+ * step: the status, then the command u and the last planned input as the hexadecimal bit
+ * patterns of the doubles (exact, and the same text on every target). On the host it prints
+ * to stdout; built with -DOMNISPIN_SEMIHOSTING (Cortex-M7 under qemu) through semihosting.
+ */
+#include <stdint.h>
+#include <string.h>
+
+#include "omnispin_mpc.h"
+#include "omnispin_mpc_example_inputs.h"
+
+#ifdef OMNISPIN_SEMIHOSTING
+void omnispin_semihost_write0(const char* text);
+#define EMIT(text) omnispin_semihost_write0(text)
+#else
+#include <stdio.h>
+#define EMIT(text) fputs((text), stdout)
+#endif
+
+static char* put_hex(char* out, uint64_t bits, int digits)
+{
+    static const char hex[] = "0123456789abcdef";
+    int i;
+    for (i = digits - 1; i >= 0; --i) {
+        *out++ = hex[(bits >> (4 * i)) & 0xFu];
+    }
+    return out;
+}
+
+static char* put_double(char* out, double value)
+{
+    uint64_t bits;
+    memcpy(&bits, &value, sizeof bits);
+    *out++ = ' ';
+    return put_hex(out, bits, 16);
+}
+
+int main(void)
+{
+    static omnispin_mpc_state state;
+    static omnispin_mpc_workspace work;
+    static const double reference[OMNISPIN_MPC_N_X] = {0.0};
+    char line[64];
+    double u;
+    int t, failures = 0;
+
+    omnispin_mpc_reset(&state);
+    for (t = 0; t < OMNISPIN_MPC_EXAMPLE_STEPS; ++t) {
+        char* out = line;
+        const int status =
+            omnispin_mpc_step(&state, &work, omnispin_mpc_example_inputs[t], reference, &u);
+        failures += status < 0;
+        *out++ = 's';
+        *out++ = ' ';
+        out = put_hex(out, (uint64_t)(uint32_t)status, 8);
+        out = put_double(out, u);
+        out = put_double(out, state.U[OMNISPIN_MPC_N_HORIZON - 1]);
+        *out++ = '\n';
+        *out = '\0';
+        EMIT(line);
+    }
+    EMIT(failures == 0 ? "done\n" : "done with errors\n");
+    return failures == 0 ? 0 : 1;
+}

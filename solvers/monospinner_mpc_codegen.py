@@ -110,10 +110,12 @@ class FastGradientMPC:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.lower) and np.isfinite(self.upper) and self.lower < self.upper):
-            raise ValueError(f"bounds must be finite with lower < upper, got {self.lower}, "
-                             f"{self.upper}")  # fmt: skip
-        if int(self.iterations) != self.iterations or self.iterations < 0:
-            raise ValueError(f"iterations must be an integer >= 0, got {self.iterations!r}")
+            raise ParameterError("bounds", f"must be finite with lower < upper (got "
+                                 f"{self.lower}, {self.upper})")  # fmt: skip
+        if isinstance(self.iterations, bool) or int(self.iterations) != self.iterations or (
+                self.iterations < 0):  # fmt: skip
+            raise ParameterError("iterations", f"must be an integer >= 0 (got "
+                                 f"{self.iterations!r})")  # fmt: skip
 
     @property
     def n_states(self) -> int:
@@ -359,9 +361,12 @@ class CompiledMPC:
     def step(self, estimate: ArrayLike, reference: ArrayLike | None = None) -> tuple[str, float]:
         """One control step: the status name and the thrust command deviation ``u`` [N]."""
         n_x = self.mpc.n_states
-        x_hat = np.ascontiguousarray(np.asarray(estimate, float).reshape(n_x))
-        ref = np.zeros(n_x) if reference is None else np.asarray(reference, float).reshape(n_x)
-        ref = np.ascontiguousarray(ref)
+        x_hat = np.ascontiguousarray(np.asarray(estimate, float).ravel())
+        ref = np.ascontiguousarray(np.zeros(n_x) if reference is None
+                                   else np.asarray(reference, float).ravel())  # fmt: skip
+        for name, value in (("estimate", x_hat), ("reference", ref)):
+            if value.size != n_x:
+                raise ParameterError(name, f"must have {n_x} entries (got {value.size})")
         u = np.zeros(1)
         code = self._lib.omnispin_mpc_step(ctypes.byref(self._state), ctypes.byref(self._work),
                                            _ptr(x_hat), _ptr(ref), _ptr(u))  # fmt: skip
@@ -375,7 +380,9 @@ class CompiledMPC:
         tuple
             Seconds per call (K,), commands (K,), status codes (K,).
         """
-        x_hats = np.ascontiguousarray(np.asarray(estimates, float).reshape(-1, self.mpc.n_states))
+        x_hats = np.ascontiguousarray(np.atleast_2d(np.asarray(estimates, float)))
+        if x_hats.shape[1] != self.mpc.n_states:
+            raise ParameterError("estimates", f"must have shape (K, {self.mpc.n_states})")
         k = x_hats.shape[0]
         seconds, u = np.zeros(k), np.zeros(k)
         status = np.zeros(k, dtype=np.intc)

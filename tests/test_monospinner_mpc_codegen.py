@@ -70,6 +70,8 @@ def test_nonfinite_input_gives_the_previous_command_inside_the_bounds(design):
     assert np.all(compiled.U == 0.0)  # the warm start was reset
     status, fallback = compiled.step(estimate, np.full(12, np.inf))
     assert status == "nonfinite_input" and fallback == 0.0  # after a reset: the hover thrust
+    with pytest.raises(ParameterError, match="estimate"):
+        compiled.step(np.zeros(11))
 
 
 def test_compiled_controller_flies_the_python_loop_like_the_sx_block(design, reference):
@@ -92,9 +94,9 @@ def test_sources_have_no_dynamic_memory_and_bounds_are_validated(design, tmp_pat
                      "omnispin_mpc_bench.c", "omnispin_mpc_example.c",
                      "omnispin_mpc_example_inputs.h"}  # fmt: skip
     assert "malloc" not in (tmp_path / "omnispin_mpc.c").read_text()
-    with pytest.raises(ValueError, match="bounds"):
+    with pytest.raises(ParameterError, match="bounds"):
         FastGradientMPC(mpc.qp, 1.0, -1.0, 5)
-    with pytest.raises(ValueError, match="iterations"):
+    with pytest.raises(ParameterError, match="iterations"):
         FastGradientMPC(mpc.qp, -1.0, 1.0, -2)
 
 

@@ -138,6 +138,26 @@ def test_cli_writes_builds_and_checks_the_c(tmp_path, capsys):
     assert out["check"]["max_difference"] < 1e-12 and out["check"]["statuses"] == {"ok": 2000}
     assert out["timing"]["median_us"] > 0
     assert (tmp_path / "omnispin_mpc_config.h").exists()
+    estimator = out["estimator"]  # the constant-gain EKF's generated C, checked against CasADi
+    assert estimator["kind"] == "ekf" and estimator["check"]["max_difference"] < 1e-12
+    assert (tmp_path / "monospinner_extended_kalman_filter_params.h").exists()
     assert main(["monospinner", "codegen", "--horizon", "0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--horizon" in err and "Traceback" not in err
+
+
+def test_exported_kalman_filter_names_its_parameters_and_equals_casadi(design, tmp_path):
+    import casadi as ca
+    from omnispin.solvers.compensation_codegen import HOST_FLAGS
+    from omnispin.toolbox.monospinner import KalmanFilter
+
+    block = KalmanFilter(design)
+    files = block.export_c(tmp_path)
+    header = (tmp_path / "monospinner_kalman_filter_params.h").read_text()
+    assert "/* K_f[0] */" in header and "/* M[143] */" in header
+    library = compile_c([files[0]], kind="shared", flags=HOST_FLAGS, name="libkf.so")
+    compiled = ca.external(block.block.function.name(), str(library))
+    measurement = np.linspace(-0.1, 0.1, 10)
+    ours = compiled(measurement, block.block.state0, block.block.params)
+    theirs = block.block.function(measurement, block.block.state0, block.block.params)
+    np.testing.assert_allclose(np.asarray(ours[0]), np.asarray(theirs[0]), rtol=0, atol=1e-15)

@@ -12,6 +12,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from omnispin.solvers.codegen import CompileError, compile_c
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS, TARGETS
@@ -22,6 +23,7 @@ from omnispin.solvers.monospinner_mpc_codegen import (
     write_sources,
 )
 from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, EstimatorBlock, KalmanFilter
 from omnispin.toolbox.monospinner.control import N_STATES, design_controller
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
 from omnispin.toolbox.monospinner.params import MonospinnerParams
@@ -29,6 +31,8 @@ from omnispin.toolbox.params import ParameterError
 
 #: Steps of the host check of the generated C against the CasADi block.
 CHECK_STEPS = 2000
+#: Estimators ``--estimator`` writes beside the MPC.
+ESTIMATORS: tuple[str, ...] = ("ekf", "kalman", "none")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,6 +53,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="control periods each input is held (default: %(default)s)")
     p.add_argument("--iterations", type=int, default=defaults.iterations,
                    help="fast-gradient iterations per step (default: %(default)s)")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="ekf",
+                   help="also write the estimator the MPC plans from: the constant-gain "
+                        "extended Kalman filter, the Kalman filter (4.49), or none "
+                        "(default: %(default)s)")  # fmt: skip
     p.add_argument("--target", choices=TARGETS, default="host")
     p.add_argument(
         "--run", action="store_true",
@@ -89,18 +97,50 @@ def _check(mpc: MPCController, compiled: CompiledMPC, seed: int) -> dict[str, An
     }  # fmt: skip
 
 
+def _flash_bytes(obj: Path) -> int | None:
+    """Text + data of a Cortex-M7 object (``arm-none-eabi-size``; ``None`` without it)."""
+    size_tool = shutil.which("arm-none-eabi-size")
+    if size_tool is None:
+        return None
+    row = subprocess.run([size_tool, str(obj)], capture_output=True, text=True,
+                         check=True).stdout.splitlines()[1].split()  # fmt: skip
+    return int(row[0]) + int(row[1])
+
+
 def _cortex_m7(out: Path) -> dict[str, Any]:
-    """The Cortex-M7 object of the MPC and its size (text + data, ``arm-none-eabi-size``)."""
+    """The Cortex-M7 object of the MPC and its size."""
     obj = compile_c([out / "omnispin_mpc.c"], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
                     libraries=(), compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")
-    size_tool = shutil.which("arm-none-eabi-size")
-    flash = None
-    if size_tool is not None:
-        row = subprocess.run([size_tool, str(obj)], capture_output=True, text=True,
-                             check=True).stdout.splitlines()[1].split()  # fmt: skip
-        flash = int(row[0]) + int(row[1])
     return {"compiler": "arm-none-eabi-gcc", "flags": list(CORTEX_M7_FLAGS),
-            "object": str(obj), "flash_bytes": flash}  # fmt: skip
+            "object": str(obj), "flash_bytes": _flash_bytes(obj)}  # fmt: skip
+
+
+def _estimator(block: EstimatorBlock, out: Path, target: str, seed: int) -> dict[str, Any]:
+    """Write the estimator's C; on the host check it against CasADi, else build the object."""
+    files = block.export_c(out)
+    function = block.block.function
+    name = function.name()
+    result: dict[str, Any] = {"function": name, "files": [str(f) for f in files]}
+    if target == "host":
+        library = compile_c([files[0]], kind="shared", flags=HOST_FLAGS, name=f"lib{name}.so")
+        compiled = ca.external(name, str(library))
+        rng = np.random.default_rng(seed)
+        params = block.block.params
+        state_c = state_ref = block.block.state0
+        difference = 0.0
+        for _ in range(CHECK_STEPS // 10):
+            measurement = rng.normal(0.0, 0.05, function.numel_in(0))
+            estimate_c, state_c = compiled(measurement, state_c, params)
+            estimate_ref, state_ref = function(measurement, state_ref, params)
+            difference = max(difference, float(np.max(np.abs(
+                np.asarray(estimate_c) - np.asarray(estimate_ref)))))  # fmt: skip
+        result["check"] = {"steps": CHECK_STEPS // 10, "max_difference": difference}
+    else:
+        obj = compile_c([files[0]], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
+                        libraries=(), compiler="arm-none-eabi-gcc", name=f"{name}.o")
+        result["object"] = str(obj)
+        result["flash_bytes"] = _flash_bytes(obj)
+    return result
 
 
 def run(args: argparse.Namespace) -> int:
@@ -139,6 +179,12 @@ def run(args: argparse.Namespace) -> int:
             summary["build"] = _cortex_m7(args.out)
         if args.run:
             summary["run"] = _run(args.out, args.target)
+        summary["estimator"] = None
+        if args.estimator != "none":
+            block = (ConstantGainEKF(design, params) if args.estimator == "ekf"
+                     else KalmanFilter(design))  # fmt: skip
+            summary["estimator"] = {"kind": args.estimator,
+                                    **_estimator(block, args.out, args.target, args.seed)}
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"monospinner codegen: {exc}") from None
     if args.json:

@@ -43,7 +43,11 @@ True
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+from omnispin.solvers.codegen import generate_c
+from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
     C_FRAME_BLOCKS,
     REDUCED_BLOCKS,
@@ -134,6 +138,30 @@ class EstimatorBlock:
         """The reference position stepped: the C-frame position jumps by ``offset``."""
         self._runner.state[_POSITION] += np.asarray(offset, dtype=float)
 
+    def export_c(self, directory: str | Path) -> list[Path]:
+        """Write the estimator as C for a flight computer: ``NAME.c``, ``.h``, ``NAME_params.h``.
+
+        CasADi's generated code of the block's Function (no CasADi runtime, no dynamic memory;
+        CasADi's calling convention ``NAME(arg, res, iw, w, mem)`` with ``arg = {measurement,
+        state, params}``, ``res = {estimate, state_next}``) and the block's parameter vector as
+        ``static const double NAME_params[]`` (:func:`omnispin.solvers.codegen.generate_c`). A
+        pragma at the top of ``NAME.c`` silences ``-Wunused-parameter`` (the generic signature
+        leaves some work arguments unused), so it builds with ``-Wall -Wextra -Werror``.
+        """
+        layout = self._parameter_layout()
+        names = () if layout is None else tuple(
+            name if layout.width(name) == 1 else f"{name}[{i}]"
+            for name in layout.names for i in range(layout.width(name)))  # fmt: skip
+        files = generate_c(self.block.function, directory, self.block.params, names)
+        source = files[0]
+        source.write_text('#pragma GCC diagnostic ignored "-Wunused-parameter"\n'
+                          + source.read_text())  # fmt: skip
+        return files
+
+    def _parameter_layout(self) -> Layout | None:
+        """Names of the parameter vector, if known (else ``p[i]`` in the header)."""
+        return None
+
 
 class ControllerBlock:
     """A CasADi controller block called as ``controller(reference, estimate, dt) -> u``.
@@ -200,6 +228,9 @@ class KalmanFilter(EstimatorBlock):
                         name="kalman_filter")  # fmt: skip
         )
 
+    def _parameter_layout(self) -> Layout:
+        return ESTIMATOR_PARAMETERS
+
 
 def ekf_parameters(design: ControllerDesign, vehicle: MonospinnerParams) -> np.ndarray:
     """Parameters of the extended filter: ``vehicle``, its hover body rates, ``K_f``, ``dt``.
@@ -259,6 +290,9 @@ class ConstantGainEKF(EstimatorBlock):
             CasadiBlock(extended_kalman_filter(vehicle.drag_law), state0=x_hat0, params=params,
                         name="extended_kalman_filter")  # fmt: skip
         )
+
+    def _parameter_layout(self) -> Layout:
+        return EKF_PARAMETERS
 
 
 def controller_parameters(

@@ -27,7 +27,9 @@ design's own ``K_d``.
 steps (:func:`omnispin.solvers.monospinner_mpc.fast_gradient_function`); the Python loop runs
 OSQP (``solver="osqp"``, the default; one persistent workspace,
 :class:`~omnispin.solvers.monospinner_mpc.OSQPBoxSolver`) or the same fast gradient block
-(``solver="fgm"``).
+(``solver="fgm"``). :meth:`MPCController.compiled` is the same fast gradient method as
+generated C for a flight computer (:mod:`omnispin.solvers.monospinner_mpc_codegen`), called
+through ctypes: the Python loop then flies the code that is tested and shipped.
 
 Examples
 --------

@@ -209,6 +209,22 @@ def test_throws_saturate_at_release_only_past_the_lqr_linear_region(design, refe
     assert not np.any(wide.saturated_at_release[inside])
 
 
+def test_saturated_fractions_count_only_the_saturated_throws():
+    from omnispin.toolbox.monospinner import RegionOfAttraction, saturated_fractions
+
+    def roa(recovered, saturated):
+        n = len(recovered)
+        return RegionOfAttraction(np.zeros(n), np.zeros((3, n)), np.zeros(n), np.zeros(n),
+                                  np.array(recovered), np.array(saturated), np.zeros(2),
+                                  np.zeros(2), np.zeros((1, 1)), np.zeros((1, 1), int))
+    flags = [True, True, False, False]
+    maps = {"lqr": roa([True, False, False, True], flags),
+            "mpc": roa([True, True, False, False], flags)}
+    assert saturated_fractions(maps) == {"lqr": 0.5, "mpc": 1.0, "samples": 2}
+    none = {name: roa([True] * 4, [False] * 4) for name in ("lqr", "mpc")}
+    assert saturated_fractions(none) == {"lqr": None, "mpc": None, "samples": 0}
+
+
 def test_compare_roa_names_a_bad_estimator(reference):
     with pytest.raises(ParameterError) as info:
         compare_roa(reference, n_samples=4, estimator="particle")

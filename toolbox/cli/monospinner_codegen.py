@@ -190,7 +190,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"wrote {len(files)} files to {args.out}; built for {args.target}")
+        estimator = summary["estimator"]
+        extra = "" if estimator is None else f" and {estimator['function']}.c/.h/_params.h"
+        print(f"wrote {len(files)} MPC files{extra} to {args.out}; built for {args.target}")
         if "check" in summary:
             print(f"C against CasADi over {CHECK_STEPS} steps: max difference "
                   f"{summary['check']['max_difference']:.3g}; median "

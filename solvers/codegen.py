@@ -15,7 +15,9 @@
   source, for checks and benchmarks.
 * :data:`STARTUP_SOURCE`, :func:`mps2_an500_linker_script` and :func:`qemu_command`: the
   bare-metal start-up, memory map and emulator command with which the Cortex-M7 builds of the
-  generated flight code run under ``qemu-system-arm`` (the MPS2 AN500 board).
+  generated flight code run under ``qemu-system-arm`` (the MPS2 AN500 board);
+  :func:`hex_double`, :func:`hex_int32` read the exact output of their example programs
+  (``solvers/c/omnispin_example_output.h``).
 """
 
 from __future__ import annotations
@@ -432,3 +434,14 @@ def qemu_command(elf: str | Path) -> list[str]:
         raise CompileError("qemu-system-arm not found on PATH")
     return [qemu, "-M", "mps2-an500", "-nographic", "-monitor", "none", "-serial", "none",
             "-semihosting-config", "enable=on,target=native", "-kernel", str(elf)]
+
+
+def hex_double(bits: str) -> float:
+    """The double whose IEEE-754 bits an example program printed as 16 hexadecimal digits."""
+    return float(np.frombuffer(bytes.fromhex(bits)[::-1], dtype="<f8")[0])
+
+
+def hex_int32(bits: str) -> int:
+    """The signed 32-bit integer an example program printed as 8 hexadecimal digits."""
+    value = int(bits, 16)
+    return value - (1 << 32) if value >= 1 << 31 else value

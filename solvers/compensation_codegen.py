@@ -47,6 +47,8 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     CompileError,
     compile_c,
+    hex_double,
+    hex_int32,
     mps2_an500_linker_script,
     qemu_command,
 )
@@ -105,8 +107,10 @@ BUDGET_FLASH_BYTES = 64 * 1024
 BUDGET_RAM_BYTES = 16 * 1024
 
 _FIXED = {
-    "host": ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_example.c"),
+    "host": ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_example.c",
+             "omnispin_example_output.h"),
     "cortex-m7": ("omnispin_gp.h", "omnispin_gp.c", "omnispin_gp_example.c",
+                  "omnispin_example_output.h",
                   "omnispin_startup.c", "omnispin_gp_footprint.c"),
 }
 _VARIANCE_MODE = {"exact": 0, "local": 1}
@@ -242,7 +246,7 @@ example: omnispin_gp.c omnispin_gp_example.c
 \t$(CC) $(CFLAGS) -o $@ omnispin_gp.c omnispin_gp_example.c -lm
 
 example-cortex-m7.elf: omnispin_gp.c omnispin_gp_example.c omnispin_startup.c
-\t$(ARMCC) $(ARMFLAGS) -DOMNISPIN_GP_SEMIHOSTING -T omnispin_gp_mps2_an500.ld $(ARMLINK) \\
+\t$(ARMCC) $(ARMFLAGS) -DOMNISPIN_SEMIHOSTING -T omnispin_gp_mps2_an500.ld $(ARMLINK) \\
 \t\t-o $@ omnispin_gp.c omnispin_gp_example.c omnispin_startup.c -lm
 
 footprint-cortex-m7.elf: omnispin_gp.c omnispin_gp_footprint.c omnispin_startup.c
@@ -481,7 +485,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
     example = compile_c(
         [solver, directory / "omnispin_gp_example.c", startup],
         kind="executable",
-        flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_GP_SEMIHOSTING", "-T", str(board),
+        flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_SEMIHOSTING", "-T", str(board),
                *CORTEX_M7_LINK_FLAGS),
         compiler=compiler,
         inputs=[board],
@@ -501,15 +505,6 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
                        stack, external)
 
 
-def _double(hex_bits: str) -> float:
-    return float(np.frombuffer(bytes.fromhex(hex_bits)[::-1], dtype="<f8")[0])
-
-
-def _signed(hex_bits: str) -> int:
-    value = int(hex_bits, 16)
-    return value - (1 << 32) if value >= 1 << 31 else value
-
-
 def parse_example_output(text: str) -> dict[str, Any]:
     """Arrays from the example program's output (exact: the doubles are bit patterns).
 
@@ -521,10 +516,10 @@ def parse_example_output(text: str) -> dict[str, Any]:
     """
     rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
     stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
-    values = np.array([[_double(h) for h in row[3:11]] for row in rows]).reshape(-1, 8)
+    values = np.array([[hex_double(h) for h in row[3:11]] for row in rows]).reshape(-1, 8)
     return {
-        "status": np.array([_signed(row[1]) for row in rows], dtype=int),
-        "iterations": np.array([_signed(row[2]) for row in rows], dtype=int),
+        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
+        "iterations": np.array([hex_int32(row[2]) for row in rows], dtype=int),
         "delta_w": values[:, :6],
         "sigma": values[:, 6],
         "beta": values[:, 7],

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import ctypes
 import re
-import struct
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -47,6 +46,8 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
+    hex_double,
+    hex_int32,
     mps2_an500_linker_script,
     qemu_command,
 )
@@ -218,7 +219,7 @@ def write_sources(
         raise ParameterError("estimates", f"must be finite, of shape (K, {mpc.n_states})")
     generated = {"omnispin_mpc_config.h": _config_header(mpc),
                  "omnispin_mpc_example_inputs.h": _example_inputs(inputs)}  # fmt: skip
-    for name in (*_FIXED, "omnispin_mpc_example.c"):
+    for name in (*_FIXED, "omnispin_mpc_example.c", "omnispin_example_output.h"):
         generated[name] = _resource(name)
     if target == "cortex-m7":
         generated[STARTUP_SOURCE] = _resource(STARTUP_SOURCE)
@@ -271,10 +272,9 @@ def run_example(program: str | Path, target: str = "host",
     text = result.stdout + result.stderr
     rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
     stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
-    doubles = np.array([[_double(h) for h in row[2:4]] for row in rows]).reshape(-1, 2)
+    doubles = np.array([[hex_double(h) for h in row[2:4]] for row in rows]).reshape(-1, 2)
     return {
-        "status": np.array([struct.unpack(">i", bytes.fromhex(row[1]))[0] for row in rows],
-                           dtype=int),  # fmt: skip
+        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
         "u": doubles[:, 0],
         "last_input": doubles[:, 1],
         "done": "done" in text,
@@ -282,10 +282,6 @@ def run_example(program: str | Path, target: str = "host",
         "command": " ".join(command),
         "returncode": result.returncode,
     }
-
-
-def _double(bits: str) -> float:
-    return struct.unpack(">d", bytes.fromhex(bits))[0]
 
 
 def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = HOST_FLAGS) -> Path:

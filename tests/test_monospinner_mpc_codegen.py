@@ -92,7 +92,7 @@ def test_sources_have_no_dynamic_memory_and_bounds_are_validated(design, tmp_pat
     names = {path.name for path in write_sources(mpc.fast_gradient(), tmp_path)}
     assert names == {"omnispin_mpc_config.h", "omnispin_mpc.h", "omnispin_mpc.c",
                      "omnispin_mpc_bench.c", "omnispin_mpc_example.c",
-                     "omnispin_mpc_example_inputs.h"}  # fmt: skip
+                     "omnispin_mpc_example_inputs.h", "omnispin_example_output.h"}  # fmt: skip
     assert "malloc" not in (tmp_path / "omnispin_mpc.c").read_text()
     with pytest.raises(ParameterError, match="bounds"):
         FastGradientMPC(mpc.qp, 1.0, -1.0, 5)

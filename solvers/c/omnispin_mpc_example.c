@@ -5,37 +5,9 @@
  * patterns of the doubles (exact, and the same text on every target). On the host it prints
  * to stdout; built with -DOMNISPIN_SEMIHOSTING (Cortex-M7 under qemu) through semihosting.
  */
-#include <stdint.h>
-#include <string.h>
-
+#include "omnispin_example_output.h"
 #include "omnispin_mpc.h"
 #include "omnispin_mpc_example_inputs.h"
-
-#ifdef OMNISPIN_SEMIHOSTING
-void omnispin_semihost_write0(const char* text);
-#define EMIT(text) omnispin_semihost_write0(text)
-#else
-#include <stdio.h>
-#define EMIT(text) fputs((text), stdout)
-#endif
-
-static char* put_hex(char* out, uint64_t bits, int digits)
-{
-    static const char hex[] = "0123456789abcdef";
-    int i;
-    for (i = digits - 1; i >= 0; --i) {
-        *out++ = hex[(bits >> (4 * i)) & 0xFu];
-    }
-    return out;
-}
-
-static char* put_double(char* out, double value)
-{
-    uint64_t bits;
-    memcpy(&bits, &value, sizeof bits);
-    *out++ = ' ';
-    return put_hex(out, bits, 16);
-}
 
 int main(void)
 {

@@ -34,6 +34,26 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+__all__ = [
+    "CFLAGS",
+    "FLOATING_POINT_ENVIRONMENT_FLAGS",
+    "LANES",
+    "LIBS",
+    "STARTUP_SOURCE",
+    "CompileError",
+    "cache_directory",
+    "compile_c",
+    "compile_function",
+    "compile_library",
+    "compile_shared",
+    "generate_c",
+    "hex_double",
+    "hex_int32",
+    "mps2_an500_linker_script",
+    "qemu_command",
+    "simd_body",
+]
+
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
 LANES = 8
 

@@ -22,6 +22,21 @@ from omnispin.symbolic.monospinner import (
     hover_residual,
 )
 
+__all__ = [
+    "CONVERGENCE_TOL",
+    "DISTINCT_TOL",
+    "START_SCALES",
+    "HoverCandidate",
+    "HoverSolution",
+    "classify_roots",
+    "multistart_function",
+    "select_physical",
+    "solve_hover",
+    "solve_hover_batch",
+    "start_directions",
+    "starting_points",
+]
+
 _MASS, _GRAVITY, _KAPPA_F = (PARAMETER_LAYOUT.index(n) for n in ("mass", "gravity", "kappa_f"))
 _OMEGA, _R_B = HOVER_LAYOUT.index("Omega"), HOVER_LAYOUT.index("r_B")
 _RATES = HOVER_BLOCKS["omega"]

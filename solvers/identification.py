@@ -25,6 +25,13 @@ import numpy as np
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import N_PARAMETERS, PARAMETERS, hover_residual, linearization
 
+__all__ = [
+    "FITTED",
+    "FitData",
+    "FitResult",
+    "fit_parameters",
+]
+
 #: The fitted parameters, in the order of the decision vector, with their scales and bounds.
 FITTED: tuple[tuple[str, float, float, float], ...] = (
     # name, scale, lower, upper

@@ -35,6 +35,42 @@ from omnispin.symbolic.rotations import (
     quaternion_to_rotation,
 )
 
+__all__ = [
+    "C_FRAME_BLOCKS",
+    "C_FRAME_LAYOUT",
+    "C_FRAME_STATES",
+    "DRAG_LAWS",
+    "HOVER_BLOCKS",
+    "HOVER_LAYOUT",
+    "HOVER_UNKNOWNS",
+    "INERTIAL_BLOCKS",
+    "INERTIAL_LAYOUT",
+    "INERTIAL_STATES",
+    "N_INERTIAL",
+    "N_PARAMETERS",
+    "PARAMETERS",
+    "PARAMETER_BLOCKS",
+    "PARAMETER_LAYOUT",
+    "REDUCED_BLOCKS",
+    "REDUCED_LAYOUT",
+    "REDUCED_STATES",
+    "STATES",
+    "STATE_BLOCKS",
+    "STATE_LAYOUT",
+    "YAW_INDEX",
+    "Params",
+    "body_rate_derivative",
+    "c_frame_dynamics",
+    "c_frame_rotation",
+    "drag_torque",
+    "grouped_layout",
+    "hover_residual",
+    "inertial_dynamics",
+    "linearization",
+    "prop_air_speed",
+    "reduced_dynamics",
+]
+
 #: Layout of the parameter vector ``p`` used by every Function of this module.
 PARAMETERS: tuple[str, ...] = (
     "mass",  # m [kg]

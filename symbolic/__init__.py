@@ -17,14 +17,19 @@ model: import the module you need.
   closed loop; :mod:`~omnispin.symbolic.gp` -- the GP mismatch model;
   :mod:`~omnispin.symbolic.contact`, :mod:`~omnispin.symbolic.impedance`,
   :mod:`~omnispin.symbolic.policy` -- contact, impedance control and the gain policy of
-  aerial sliding.
+  aerial sliding;
+* :mod:`~omnispin.symbolic.deviation` -- the DFT deviations of an informative trajectory
+  (6.15)-(6.16); :mod:`~omnispin.symbolic.gp_sample` -- GP posterior function samples and the
+  Omav plant they make (6.11)-(6.12).
 """
 
 __all__ = [
     "block",
     "contact",
+    "deviation",
     "errors",
     "gp",
+    "gp_sample",
     "impedance",
     "layout",
     "monospinner",

@@ -33,30 +33,34 @@ def skew(a: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     )
 
 
-def rot_x(phi):
+def rot_x(phi: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
     """Elementary rotation (4.18)."""
     c, s = ca.cos(phi), ca.sin(phi)
     return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, s), ca.horzcat(0, -s, c))
 
 
-def rot_y(theta):
+def rot_y(theta: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
     """Elementary rotation (4.19)."""
     c, s = ca.cos(theta), ca.sin(theta)
     return ca.vertcat(ca.horzcat(c, 0, -s), ca.horzcat(0, 1, 0), ca.horzcat(s, 0, c))
 
 
-def rot_z(psi):
+def rot_z(psi: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
     """Elementary rotation (4.20)."""
     c, s = ca.cos(psi), ca.sin(psi)
     return ca.vertcat(ca.horzcat(c, s, 0), ca.horzcat(-s, c, 0), ca.horzcat(0, 0, 1))
 
 
-def euler_ypr_matrix(phi, theta, psi):
+def euler_ypr_matrix(
+    phi: float | ca.SX | ca.MX, theta: float | ca.SX | ca.MX, psi: float | ca.SX | ca.MX
+) -> ca.SX | ca.MX | ca.DM:
     """Yaw-pitch-roll rotation R = R_x(phi) R_y(theta) R_z(psi) of (4.17)."""
     return ca.mtimes([rot_x(phi), rot_y(theta), rot_z(psi)])
 
 
-def euler_rate_matrix(phi, theta):
+def euler_rate_matrix(
+    phi: float | ca.SX | ca.MX, theta: float | ca.SX | ca.MX
+) -> ca.SX | ca.MX | ca.DM:
     """Map from body rates to yaw-pitch-roll Euler-angle rates, the matrix of (4.29)."""
     sp, cp = ca.sin(phi), ca.cos(phi)
     tt, ct = ca.tan(theta), ca.cos(theta)
@@ -67,7 +71,7 @@ def euler_rate_matrix(phi, theta):
     )
 
 
-def inertia_matrix(entries):
+def inertia_matrix(entries: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     """Symmetric inertia tensor from ``(I_xx, I_yy, I_zz, I_xy, I_xz, I_yz)``."""
     i = entries
     return ca.vertcat(
@@ -77,7 +81,7 @@ def inertia_matrix(entries):
     )
 
 
-def quaternion_to_rotation(q):
+def quaternion_to_rotation(q: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     """Rotation matrix ``R^EB`` (B-coordinates to E-coordinates) of a unit quaternion (w,x,y,z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     return ca.vertcat(
@@ -87,7 +91,9 @@ def quaternion_to_rotation(q):
     )
 
 
-def quaternion_rate(q, omega_B):
+def quaternion_rate(
+    q: ca.SX | ca.MX | ca.DM, omega_B: ca.SX | ca.MX | ca.DM
+) -> ca.SX | ca.MX | ca.DM:
     """Quaternion kinematics ``q_dot = 1/2 q (x) (0, omega_BE^B)`` (Hamilton product)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     big_omega = ca.vertcat(
@@ -99,12 +105,12 @@ def quaternion_rate(q, omega_B):
     return 0.5 * ca.mtimes(big_omega, omega_B)
 
 
-def vee(m):
+def vee(m: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     """Inverse of :func:`skew` for a skew-symmetric matrix (the ``vee`` map of (5.4))."""
     return ca.vertcat(m[2, 1], m[0, 2], m[1, 0])
 
 
-def rotation_exp(phi):
+def rotation_exp(phi: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
     """Rotation matrix ``exp([phi x])`` of a rotation vector (Rodrigues' formula).
 
     Written with ``sin(theta)/theta`` and ``(1 - cos theta)/theta^2 = (sin(theta/2)/(theta/2))^2

@@ -22,13 +22,10 @@ from __future__ import annotations
 from functools import cache
 
 import casadi as ca
-from omnispin.symbolic.rotations import quaternion_to_rotation
+from omnispin.symbolic.omav import N_STATES, STATE
+from omnispin.symbolic.rotations import quaternion_to_rotation, vee
 
 __all__ = ["adaptive_stiffness", "impedance_wrench"]
-
-
-def _vee(m):
-    return ca.vertcat(m[2, 1], m[0, 2], m[1, 0])
 
 
 @cache
@@ -52,7 +49,7 @@ def impedance_wrench() -> ca.Function:
     >>> np.round(np.asarray(w).ravel(), 3).tolist()  # hover plus the stiffness pull 4.5*10*0.1
     [0.0, 0.0, 48.645, 0.0, 0.0, 0.0]
     """
-    x = ca.SX.sym("x", 13)
+    x = ca.SX.sym("x", N_STATES)
     p_ref = ca.SX.sym("p_ref", 3)
     v_ref = ca.SX.sym("v_ref", 3)
     a_ref = ca.SX.sym("a_ref", 3)
@@ -61,16 +58,16 @@ def impedance_wrench() -> ca.Function:
     zeta = ca.SX.sym("zeta")
     model = ca.SX.sym("model", 5)
     mass, inertia, gravity = model[0], ca.diag(model[1:4]), model[4]
-    rot = quaternion_to_rotation(x[6:10])
-    omega = x[10:13]
-    e_p = x[0:3] - p_ref
-    e_v = x[3:6] - v_ref
+    rot = quaternion_to_rotation(x[STATE["q"]])
+    omega = x[STATE["omega"]]
+    e_p = x[STATE["p"]] - p_ref
+    e_v = x[STATE["v"]] - v_ref
     k_p, k_r = k[0:3], k[3:6]
     force_e = mass * (
         a_ref - 2.0 * zeta * ca.sqrt(k_p) * e_v - k_p * e_p + ca.vertcat(0.0, 0.0, gravity)
     )
     err = ca.mtimes(r_ref.T, rot)
-    e_r = 0.5 * _vee(err - err.T)
+    e_r = 0.5 * vee(err - err.T)
     e_w = omega  # omega_ref = 0 on the straight lines
     torque = ca.mtimes(inertia, -2.0 * zeta * ca.sqrt(k_r) * e_w - k_r * e_r) + ca.cross(
         omega, ca.mtimes(inertia, omega)

@@ -22,6 +22,7 @@ from __future__ import annotations
 from functools import cache
 
 import casadi as ca
+import numpy as np
 from omnispin.symbolic.omav import N_STATES, STATE
 from omnispin.symbolic.rotations import quaternion_to_rotation, vee
 
@@ -82,6 +83,10 @@ def impedance_wrench() -> ca.Function:
     )
 
 
-def adaptive_stiffness(pi, k_min, k_max):
+def adaptive_stiffness(
+    pi: float | np.ndarray | ca.SX,
+    k_min: float | np.ndarray | ca.SX,
+    k_max: float | np.ndarray | ca.SX,
+) -> float | np.ndarray | ca.SX:
     """The variable stiffness (7.6) per adapted axis: ``k_min + (k_max - k_min) pi``."""
     return k_min + (k_max - k_min) * pi

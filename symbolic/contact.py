@@ -45,6 +45,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.omav import N_STATES, STATE
 from omnispin.symbolic.rotations import quaternion_to_rotation
 
 __all__ = [
@@ -225,10 +226,11 @@ def contact_force() -> ca.Function:
     )
 
 
-def _tip(x, r):
-    rot = quaternion_to_rotation(x[6:10])
-    p_c = x[0:3] + ca.mtimes(rot, r)
-    v_c = x[3:6] + ca.mtimes(rot, ca.cross(x[10:13], r))
+def _tip(x: ca.SX, r: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``R``, position and velocity in E of the tip at ``r`` (in B) of the state ``x``."""
+    rot = quaternion_to_rotation(x[STATE["q"]])
+    p_c = x[STATE["p"]] + ca.mtimes(rot, r)
+    v_c = x[STATE["v"]] + ca.mtimes(rot, ca.cross(x[STATE["omega"]], r))
     return rot, p_c, v_c
 
 
@@ -241,7 +243,7 @@ def contact_wrench() -> ca.Function:
     Outputs ``w_dist = (f^B, r x f^B)`` (6; ``f^B = R^T f^E`` as in (7.2)) and the details of
     :func:`contact_force` (``F_perp``, ``f_par`` in E, ``pen``, ``n``, ``mu``, ``p_C``).
     """
-    x = ca.SX.sym("x", 13)
+    x = ca.SX.sym("x", N_STATES)
     r = ca.SX.sym("r", 3)
     m = ca.SX.sym("map", N_MAP)
     c = ca.SX.sym("c", N_CONTACT)
@@ -266,7 +268,7 @@ def plane_contact_wrench() -> ca.Function:
     (height, gradient, friction) over the Runge-Kutta stages, where the tip moves a fraction of
     a millimetre. Inputs ``x``, ``r``, ``plane``, ``c``; output ``w_dist``.
     """
-    x = ca.SX.sym("x", 13)
+    x = ca.SX.sym("x", N_STATES)
     r = ca.SX.sym("r", 3)
     plane = ca.SX.sym("plane", len(PLANE))
     c = ca.SX.sym("c", N_CONTACT)

@@ -106,6 +106,9 @@ ALLOCATOR_STATE = Layout(("tilt", N_ARMS), "started")
 ALLOCATION_STATUS = {"saturated": 1, "rate_limited": 2, "infeasible": 4}
 #: Standard deviations of the sensors (motion-capture position and attitude, gyro, accel).
 NOISE = Layout("position", "attitude", "gyro", "accel")
+#: The standard normals ``w`` of one loop step: the IMU's (gyro, accel) and those of the
+#: motion-capture sample taken in it (position, attitude; see :func:`mocap_sample`).
+_STEP_NOISE = Layout(("gyro", 3), ("accel", 3), ("mocap", 6))
 #: Relative tolerance on the wrench error for an exact allocation (as in
 #: :data:`omnispin.solvers.allocation.EXACT_TOL`).
 EXACT_TOL = 1e-6
@@ -411,20 +414,22 @@ def loop_step(
     sym = ca.MX if mx else ca.SX
     xl = sym.sym("x", loop.size)
     pf = sym.sym("p", flight.size)
-    w = sym.sym("w", 12)
+    w = sym.sym("w", _STEP_NOISE.size)
     k = sym.sym("k")
     s, c = loop.split(xl), flight.split(pf)
     noise = NOISE.split(c["noise"])
+    normals = _STEP_NOISE.split(w)
     dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
     t = k * (substeps * dt)
     x = s["x"]
     meas = MEASUREMENT.vertcat({
-        "gyro": x[STATE["omega"]] + noise["gyro"] * w[0:3],
-        "accel": s["accel_true"] + noise["accel"] * w[3:6],
+        "gyro": x[STATE["omega"]] + noise["gyro"] * normals["gyro"],
+        "accel": s["accel_true"] + noise["accel"] * normals["accel"],
         "mocap_p": s["mocap_p"],
         "mocap_R": s["mocap_R"],
         "mocap_new": s["mocap_new"],
     })  # fmt: skip
+    measured = MEASUREMENT.split(meas)
     estimate, est_state = blocks["estimator"](meas, s["estimator"], c["estimator"])
     ref = ca.vertcat(*trajectory(t, c["trajectory"]))
     wrench_des, ctrl_state = blocks["controller"](ref, estimate, s["controller"], c["controller"])
@@ -445,7 +450,9 @@ def loop_step(
         wrench_sum += wrench
         accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / par.mass
         taken = ca.fmod(k * substeps + (j + 1), every) == 0
-        p_m, r_m = mocap_sample()(x, w[6:12], ca.vertcat(noise["position"], noise["attitude"]))
+        p_m, r_m = mocap_sample()(
+            x, normals["mocap"], ca.vertcat(noise["position"], noise["attitude"])
+        )
         mocap_p = ca.if_else(taken, p_m, mocap_p)
         mocap_r = ca.if_else(taken, r_m, mocap_r)
         mocap_new = ca.if_else(taken, 1, mocap_new)
@@ -462,8 +469,8 @@ def loop_step(
     })  # fmt: skip
     y = RECORD.vertcat({
         "x": x_k, "p_ref": ref_parts["p"], "R_ref": ref_parts["R"], "W_des": wrench_des,
-        "W_cmd": wrench_cmd, "u": u, "W_true": wrench_sum / substeps, "gyro": meas[0:3],
-        "accel": meas[3:6], "status": status,
+        "W_cmd": wrench_cmd, "u": u, "W_true": wrench_sum / substeps, "gyro": measured["gyro"],
+        "accel": measured["accel"], "status": status,
     })  # fmt: skip
     options = {} if mx else {"cse": True, "live_variables": False}
     step = ca.Function(

@@ -34,6 +34,7 @@ from functools import cache
 import casadi as ca
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
+    C_FRAME_BLOCKS,
     C_FRAME_LAYOUT,
     INERTIAL_BLOCKS,
     N_INERTIAL,
@@ -161,7 +162,10 @@ def c_frame_state() -> ca.Function:
     c, s = ca.cos(psi_L), ca.sin(psi_L)
     psi = ca.atan2(R_CE[0, 1] * c - R_CE[0, 0] * s, R_CE[0, 0] * c + R_CE[0, 1] * s)
     w_C = ca.mtimes(R_CB, blocks["omega"])
-    out = ca.vertcat(s_C, v_C, phi, theta, psi, w_C, blocks["f_P"])
+    out = C_FRAME_BLOCKS.vertcat(
+        {"s": s_C, "v": v_C, "phi": phi, "theta": theta, "psi": psi, "omega": w_C,
+         "f_P": blocks["f_P"]}
+    )  # fmt: skip
     return ca.Function(
         "c_frame_state", [x, R_CB, psi_L, s_ref], [out], ["x", "R_CB", "psi_L", "s_ref"], ["y"]
     )
@@ -482,7 +486,7 @@ def closed_loop_step(
                                     ps["controller"])  # fmt: skip
     f_cmd = ps["f_bar"] + u
     u_sent = ca.fmin(ca.fmax(f_cmd, 0.0), ps["f_max"]) - ps["f_bar"]  # (4.45)
-    plant_params = ca.vertcat(ps["vehicle"], ps["f_max"], ps["actuator_std"], ps["dt"])
+    plant_params = PLANT_PARAMETERS.vertcat({name: ps[name] for name in PLANT_PARAMETERS.names})
     f_com, plant_next = thrust_plant(drag_law)(
         f_cmd, w[NOISE_BLOCKS["actuator"]], xs["plant"], plant_params
     )

@@ -147,8 +147,8 @@ def actuators_from_decomposed(v: np.ndarray) -> np.ndarray:
 
 def decomposed_from_actuators(u: np.ndarray) -> np.ndarray:
     """Decomposed forces ``v`` of actuator commands (exact for equal split in each pair)."""
-    thrust = u[:N_ROTORS].reshape(N_ARMS, 2).sum(axis=1)
-    tilt = u[N_ROTORS:]
+    thrust = u[ACTUATORS["f"]].reshape(N_ARMS, 2).sum(axis=1)
+    tilt = u[ACTUATORS["alpha"]]
     return np.column_stack([thrust * np.cos(tilt), thrust * np.sin(tilt)]).ravel()
 
 
@@ -436,7 +436,7 @@ class QPAllocator(_Allocator):
 
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         if self.previous is not None:
-            ref_tilt = self.previous[N_ROTORS:]
+            ref_tilt = self.previous[ACTUATORS["alpha"]]
         else:
             pairs = (self.pinv @ wrench).reshape(N_ARMS, 2)
             ref_tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
@@ -484,8 +484,8 @@ def _nlp_solver(mode: str, plugin: str, equal_split: bool) -> ca.Function:
     tilt_weight = ca.SX.sym("tilt_weight")
     weights = ca.SX.sym("S", 6)
     regularization = ca.SX.sym("regularization")
-    thrust = u[:N_ROTORS]
-    tilt = u[N_ROTORS:]
+    thrust = u[ACTUATORS["f"]]
+    tilt = u[ACTUATORS["alpha"]]
     arm_thrust = thrust[0::2] + thrust[1::2]
     effort = ca.sumsqr(thrust) + 0.5 * tilt_weight * ca.sumsqr(arm_thrust * ca.sin(tilt - ref_tilt))
     residual = actuation_wrench(u, Params(p)) - wrench
@@ -564,7 +564,7 @@ class NLPAllocator(_Allocator):
         upper_tilt = np.full(N_ARMS, b.tilt_max)
         if self.previous is not None and self.dt is not None:
             reach = b.tilt_rate_max * self.dt
-            prev = self.previous[N_ROTORS:]
+            prev = self.previous[ACTUATORS["alpha"]]
             lower_tilt = np.maximum(lower_tilt, prev - reach)
             upper_tilt = np.minimum(upper_tilt, prev + reach)
         lower = np.concatenate([np.full(N_ROTORS, b.thrust_min), lower_tilt])
@@ -590,7 +590,8 @@ class NLPAllocator(_Allocator):
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         lower, upper = self._bounds()
         start = saturate(actuators_from_decomposed(self.pinv @ wrench), self.p)
-        ref_tilt = start[N_ROTORS:] if self.previous is None else self.previous[N_ROTORS:]
+        tilts = ACTUATORS["alpha"]
+        ref_tilt = start[tilts] if self.previous is None else self.previous[tilts]
         x0 = np.clip(start, lower, upper)
         parameters = np.concatenate(
             [

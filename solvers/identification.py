@@ -82,8 +82,7 @@ def _fit_nlp(drag_law: str) -> tuple[ca.Function, ca.Function]:
     data = _DATA.split(data_vector)
     index = [PARAMETERS.index(name) for name, *_ in FITTED]
     scale = ca.DM([s for _, s, _, _ in FITTED])
-    p = ca.vertcat(*[p0[i] for i in range(N_PARAMETERS)])
-    entries = [p[i] for i in range(N_PARAMETERS)]
+    entries = [p0[i] for i in range(N_PARAMETERS)]
     for k, i in enumerate(index):
         entries[i] = theta[k] * scale[k]
     p = ca.vertcat(*entries)

@@ -23,7 +23,13 @@ from functools import cache
 import casadi as ca
 import numpy as np
 from omnispin.symbolic.layout import Layout
-from omnispin.symbolic.monospinner import N_PARAMETERS, PARAMETERS, hover_residual, linearization
+from omnispin.symbolic.monospinner import (
+    HOVER_BLOCKS,
+    N_PARAMETERS,
+    PARAMETERS,
+    hover_residual,
+    linearization,
+)
 
 __all__ = [
     "FITTED",
@@ -88,7 +94,9 @@ def _fit_nlp(drag_law: str) -> tuple[ca.Function, ca.Function]:
     p = ca.vertcat(*entries)
     lin = linearization(drag_law)(p=p, omega_bar_B=omega)
     w_P = ca.sqrt(lin["f_bar"] / p[PARAMETERS.index("kappa_f")])
-    residual = hover_residual(drag_law)(ca.vertcat(omega[2] + w_P, omega), p)
+    # the hover unknowns: Omega = r_B + w_P (the propeller relative to the body) and omega
+    unknowns = HOVER_BLOCKS.vertcat({"Omega": omega[2] + w_P, "omega": omega})
+    residual = hover_residual(drag_law)(unknowns, p)
     A_data = ca.reshape(data["A_S"], 3, 3).T
     sigma = data["sigma"]
     cost = ca.sumsqr((omega - data["omega"]) / sigma) + ca.sumsqr((lin["A_S"] - A_data) / sigma)

@@ -258,6 +258,10 @@ class GPModel:
             Z = Z[:, None]
         _shape(Z, "Z", (X.shape[0], n_out), "(N, n_out)")
         _finite(Z, "Z")
+        _shape(lengthscale, "lengthscale", (n_out, len(WRENCH_NAMES)), "(n_out, 6)")
+        for name, value in (("signal_variance", signal_variance),
+                            ("noise_variance", noise_variance), ("mean", mean)):
+            _shape(value, name, (n_out,), "(n_out,)")
         for name, value in (("lengthscale", lengthscale), ("signal_variance", signal_variance),
                             ("noise_variance", noise_variance)):
             _finite(value, name, positive=True)

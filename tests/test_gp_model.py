@@ -143,6 +143,25 @@ def test_corrupt_model_file_names_the_field(mismatch_model, tmp_path, field, cha
     assert info.value.field == f"{path}:{field}"
 
 
+@pytest.mark.parametrize(
+    ("field", "change"),
+    [
+        ("mean", {"mean": [0.0]}),
+        ("signal_variance", {"signal_variance": [1.0]}),
+        ("noise_variance", {"noise_variance": [0.01, 0.01, 0.01]}),
+        ("lengthscale", {"lengthscale": np.ones((2, 5))}),
+    ],
+)
+def test_from_data_names_a_hyperparameter_of_the_wrong_shape(rng, field, change):
+    X = rng.normal(size=(10, 6))
+    good = {"output_index": [3, 4], "lengthscale": np.ones((2, 6)),
+            "signal_variance": [1.0, 1.0], "noise_variance": [0.01, 0.01], "mean": [0.0, 0.0]}
+    GPModel.from_data(X, X[:, :2], **good)
+    with pytest.raises(ParameterError) as info:
+        GPModel.from_data(X, X[:, :2], **{**good, **change})
+    assert info.value.field == field
+
+
 def test_truncated_or_missing_file(mismatch_model, tmp_path):
     good = mismatch_model.save(tmp_path / "good.npz").read_bytes()
     truncated = tmp_path / "truncated.npz"

@@ -93,6 +93,7 @@ _CODE = {name: code for code, name in STATUS_CODES.items()}
 
 #: Layout of the ``params`` input of :func:`compensation_function`: the filter constants.
 FILTER_PARAMETERS: tuple[str, ...] = ("filter_gain", "sigmoid_slope", "sigma_threshold")
+_FILTER = Layout.from_names(FILTER_PARAMETERS)
 
 _N = len(WRENCH_NAMES)
 
@@ -784,7 +785,7 @@ def compensation_parameters(
         )
         tri.append(inverse.T[upper])
     return compensation_parameter_layout(n, m).pack(
-        filter=[settings.filter_gain, settings.sigmoid_slope, settings.sigma_threshold],
+        filter=[getattr(settings, name) for name in FILTER_PARAMETERS],
         X=X,
         inv_lengthscale2=1.0 / np.asarray(model.lengthscale) ** 2,
         signal_variance=model.signal_variance,
@@ -808,7 +809,9 @@ def _compensation_graph(
     E = ca.DM(select)
     eye = ca.DM.eye(n_out)
     rho = settings.regularization
-    a, kappa, sigma_th = p[0], p[1], p[2]
+    constants = _FILTER.split(p)
+    a, kappa = constants["filter_gain"], constants["sigmoid_slope"]
+    sigma_th = constants["sigma_threshold"]
     zero = type(w_in)(0)
 
     finite = ca.logic_and(_finite_mx(w_in), _finite_mx(st_in))

@@ -51,6 +51,7 @@ import numpy as np
 import osqp
 import scipy.linalg
 import scipy.sparse
+from omnispin.symbolic.layout import Layout
 from qpsolvers import solve_qp
 
 __all__ = [
@@ -263,6 +264,11 @@ class OSQPBoxSolver:
         return np.clip(U, self.lb, self.ub)
 
 
+def _fast_gradient_layout(horizon: int, n_states: int) -> Layout:
+    """The ``params`` of :func:`fast_gradient_function` (:func:`fast_gradient_parameters`)."""
+    return Layout(("M", horizon * horizon), ("G", horizon * n_states), "lb", "ub", "beta")
+
+
 def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarray:
     """Parameters of :func:`fast_gradient_function`: ``M = I - H/L``, ``G = F/L``, bounds.
 
@@ -273,7 +279,8 @@ def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarra
     M = np.eye(qp.horizon) - qp.H / L
     G = qp.F / L
     beta = (np.sqrt(L) - np.sqrt(mu)) / (np.sqrt(L) + np.sqrt(mu))
-    return np.concatenate([M.ravel(order="F"), G.ravel(order="F"), [lb, ub, beta]])
+    layout = _fast_gradient_layout(qp.horizon, qp.F.shape[1])
+    return layout.pack(M=M.ravel(order="F"), G=G.ravel(order="F"), lb=lb, ub=ub, beta=beta)
 
 
 def fast_gradient_function(horizon: int, n_states: int, iterations: int) -> ca.Function:
@@ -299,10 +306,12 @@ def fast_gradient_function(horizon: int, n_states: int, iterations: int) -> ca.F
     N, n = int(horizon), int(n_states)
     x0 = ca.SX.sym("x0", n)
     warm = ca.SX.sym("U_warm", N)
-    params = ca.SX.sym("params", N * N + N * n + 3)
-    M = ca.reshape(params[: N * N], N, N)
-    G = ca.reshape(params[N * N : N * N + N * n], N, n)
-    lb, ub, beta = params[N * N + N * n], params[N * N + N * n + 1], params[N * N + N * n + 2]
+    layout = _fast_gradient_layout(N, n)
+    params = ca.SX.sym("params", layout.size)
+    part = layout.split(params)
+    M = ca.reshape(part["M"], N, N)
+    G = ca.reshape(part["G"], N, n)
+    lb, ub, beta = part["lb"], part["ub"], part["beta"]
     g = ca.mtimes(G, x0)
 
     def clip(v: ca.SX) -> ca.SX:

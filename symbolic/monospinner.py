@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from functools import cache
 
 import casadi as ca
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.rotations import (
     euler_rate_matrix,
@@ -176,7 +177,7 @@ class Params:
 
 def _check_drag_law(drag_law: str) -> None:
     if drag_law not in DRAG_LAWS:
-        raise ValueError(f"drag_law must be one of {DRAG_LAWS}, got {drag_law!r}")
+        raise ParameterError("drag_law", f"must be one of {DRAG_LAWS} (got {drag_law!r})")
 
 
 def drag_torque(omega_B: ca.SX, par: Params, drag_law: str) -> ca.SX:

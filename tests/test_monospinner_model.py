@@ -10,9 +10,11 @@ from omnispin.symbolic.monospinner import (
     c_frame_dynamics,
     hover_residual,
     inertial_dynamics,
+    linearization,
     reduced_dynamics,
 )
 from omnispin.symbolic.rotations import skew
+from omnispin.toolbox.params import ParameterError
 
 
 def central_difference(fun, x, h_rel=1e-6):
@@ -152,3 +154,11 @@ def test_reduced_dynamics_is_the_c_frame_model_at_any_yaw(reference, reference_a
         expected.append((lin.f_bar + u - f_P) / tau)
         np.testing.assert_allclose(np.array(f(x, u, p, w_bar)).ravel(), expected,
                                    rtol=1e-12, atol=1e-10)  # fmt: skip
+
+
+@pytest.mark.parametrize("builder", [hover_residual, c_frame_dynamics, inertial_dynamics,
+                                     linearization, reduced_dynamics])
+def test_unknown_drag_law_names_the_field(builder):
+    with pytest.raises(ParameterError) as info:
+        builder("quadratic")
+    assert info.value.field == "drag_law"

@@ -210,7 +210,8 @@ def _residual(x: ca.SX, d: ca.SX) -> ca.SX:
     err = ca.mtimes(rot_d.T, rot)
     e_r = 0.5 * vee(err - err.T)
     e_omega = x[STATE["omega"]] - ca.mtimes(ca.mtimes(rot.T, rot_d), ref["omega"])
-    return ca.vertcat(x[STATE["p"]] - ref["p"], x[STATE["v"]] - ref["v"], e_r, e_omega)
+    return RESIDUAL.vertcat({"e_p": x[STATE["p"]] - ref["p"], "e_v": x[STATE["v"]] - ref["v"],
+                             "e_R": e_r, "e_omega": e_omega})  # fmt: skip
 
 
 def _feedforward(d: ca.SX, par: Params) -> ca.SX:

@@ -14,6 +14,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.monospinner import (
     HOVER_BLOCKS,
     HOVER_LAYOUT,
@@ -260,7 +261,7 @@ def solve_hover_batch(
     Parameters
     ----------
     p
-        Parameter vectors, shape (N, N_PARAMETERS).
+        Parameter vectors, shape (N, N_PARAMETERS), an array or anything NumPy converts to one.
     drag_law, max_thrust
         As for :func:`solve_hover`.
 
@@ -270,9 +271,15 @@ def solve_hover_batch(
         ``omega_BE^B`` (3,) of each vehicle's hover solution, or ``None``.
     reasons : list of str
         ``"ok"`` or :class:`HoverSolution`'s reason.
+
+    Raises
+    ------
+    ParameterError
+        If ``p`` is not of shape (N, N_PARAMETERS).
     """
+    p = np.asarray(p, dtype=float)
     if p.ndim != 2 or p.shape[1] != N_PARAMETERS:
-        raise ValueError(f"p must have shape (N, {N_PARAMETERS})")
+        raise ParameterError("p", f"must have shape (N, {N_PARAMETERS}) (got {p.shape})")
     n = p.shape[0]
     z0 = np.hstack([starting_points(pk) for pk in p])
     n_starts = z0.shape[1] // n

@@ -3,8 +3,9 @@
 import casadi as ca
 import numpy as np
 import pytest
-from omnispin.solvers.hover import solve_hover
+from omnispin.solvers.hover import solve_hover, solve_hover_batch
 from omnispin.symbolic.monospinner import (
+    PARAMETER_LAYOUT,
     REDUCED_LAYOUT,
     STATES,
     c_frame_dynamics,
@@ -73,6 +74,21 @@ def test_hover_residuals_vanish(reference):
         z = np.r_[c.prop_speed, c.omega_body]
         res = np.array(hover_residual(reference.drag_law)(z, reference.vector())).ravel()
         assert np.max(np.abs(res)) < 1e-10
+
+
+def test_hover_batch_chooses_the_roots_of_single_solves(reference):
+    p = reference.vector()
+    heavier = p.copy()
+    heavier[PARAMETER_LAYOUT.index("mass")] *= 1.2  # another vehicle, another hover solution
+    vehicles = [p.tolist(), heavier.tolist()]  # plain lists are accepted
+    roots, reasons = solve_hover_batch(vehicles, reference.drag_law, reference.max_thrust)
+    for vehicle, root, reason in zip(vehicles, roots, reasons, strict=True):
+        single = solve_hover(np.asarray(vehicle), reference.drag_law, reference.max_thrust)
+        assert reason == single.reason
+        assert np.allclose(root, single.omega_body, atol=1e-9)
+    assert not np.allclose(roots[0], roots[1])
+    with pytest.raises(ParameterError, match="p: must have shape"):
+        solve_hover_batch(p, reference.drag_law)
 
 
 def test_relaxed_hover_is_an_equilibrium_of_the_c_frame_model(reference, reference_analysis):

@@ -52,6 +52,7 @@ from omnispin.symbolic.rotations import quaternion_to_rotation
 __all__ = [
     "ClosedLoopStep",
     "CONTROLLER_PARAMETERS",
+    "DIVERGENCE_LIMITS",
     "EKF_PARAMETERS",
     "ESTIMATOR_PARAMETERS",
     "INTEGRAL_CLIP",
@@ -129,6 +130,9 @@ CONTROLLER_PARAMETERS = Layout(("K", len(REDUCED_STATES)), ("k_i", 1))
 #: Parameters of :func:`thrust_plant`: the vehicle (:data:`~omnispin.symbolic.monospinner.
 #: PARAMETERS`), the thrust limit, the actuator noise per step and the control period.
 PLANT_PARAMETERS = Layout(("vehicle", N_PARAMETERS), "f_max", "actuator_std", "dt")
+#: The divergence limits of :func:`health`: distance from the reference [m], body-rate norm
+#: [rad/s].
+DIVERGENCE_LIMITS = Layout("distance", "rate")
 
 #: Height error [m] beyond which the optional integral state stops growing (anti-wind-up).
 INTEGRAL_CLIP = 0.05
@@ -355,16 +359,17 @@ def thrust_plant(drag_law: str = "norm") -> ca.Function:
 def health() -> ca.Function:
     """``(x, s_ref, limits) -> ok``: 1 while the flight is within its divergence limits.
 
-    ``limits = (distance, rate)``: the distance of the centre of mass from the reference [m]
-    and the norm of the body rates [rad/s] beyond which a flight counts as diverged.
+    ``limits`` (layout :data:`DIVERGENCE_LIMITS`): the distance of the centre of mass from the
+    reference [m] and the norm of the body rates [rad/s] beyond which a flight counts as
+    diverged.
     """
     x = ca.SX.sym("x", N_INERTIAL)
     s_ref = ca.SX.sym("s_ref", 3)
-    limits = ca.SX.sym("limits", 2)
-    blocks = INERTIAL_BLOCKS.split(x)
+    limits = ca.SX.sym("limits", DIVERGENCE_LIMITS.size)
+    blocks, bound = INERTIAL_BLOCKS.split(x), DIVERGENCE_LIMITS.split(limits)
     d = blocks["s"] - s_ref
     w = blocks["omega"]
-    ok = ca.logic_and(ca.dot(d, d) <= limits[0] ** 2, ca.dot(w, w) <= limits[1] ** 2)
+    ok = ca.logic_and(ca.dot(d, d) <= bound["distance"] ** 2, ca.dot(w, w) <= bound["rate"] ** 2)
     return ca.Function("monospinner_health", [x, s_ref, limits], [ok], ["x", "s_ref", "limits"],
                        ["ok"])  # fmt: skip
 
@@ -469,7 +474,7 @@ def closed_loop_step(
         ("estimator", estimator.numel_in(2)),
         ("controller", controller.numel_in(4)),
         ("s_ref", 3),
-        ("limits", 2),
+        ("limits", DIVERGENCE_LIMITS.size),
     )
     record = Layout("f_com", ("estimate", _N_REDUCED))
     x = ca.SX.sym("x", state.size)

@@ -41,6 +41,7 @@ from omnispin.symbolic.rotations import (
 __all__ = [
     "ACTUATORS",
     "ARM_AZIMUTHS",
+    "GENERALIZED_VELOCITY",
     "N_ACTUATORS",
     "N_ARMS",
     "N_DECOMPOSED",
@@ -92,6 +93,8 @@ N_DECOMPOSED = 2 * N_ARMS
 #: The rigid-body state ``x = (p^E, v^E, q, omega_BE^B)``.
 STATE = Layout(("p", 3), ("v", 3), ("q", 4), ("omega", 3))
 N_STATES = STATE.size
+#: The generalized velocity ``nu = (v^E, omega_BE^B)`` of (7.1).
+GENERALIZED_VELOCITY = Layout(("v", 3), ("omega", 3))
 #: A body wrench ``W^B = (F^B, M^B)``.
 WRENCH = Layout(("F", 3), ("M", 3))
 #: The actuator command ``u``: twelve rotor thrusts (upper, lower rotor of each arm), six tilts.
@@ -242,12 +245,13 @@ def rigid_body() -> ca.Function:
     par = Params(p)
     q, v, omega = x[STATE["q"]], x[STATE["v"]], x[STATE["omega"]]
     rot = quaternion_to_rotation(q)
-    nu = ca.vertcat(v, omega)
+    nu = GENERALIZED_VELOCITY.vertcat({"v": v, "omega": omega})
     total = wrench + w_dist
     w_act = ca.vertcat(ca.mtimes(rot, total[WRENCH["F"]]), total[WRENCH["M"]])
     big_m, big_c, big_g = generalized_terms(x, par)
-    nu_dot = ca.solve(big_m, w_act - ca.mtimes(big_c, nu) - big_g)
-    x_dot = ca.vertcat(v, nu_dot[0:3], quaternion_rate(q, omega), nu_dot[3:6])
+    nu_dot = GENERALIZED_VELOCITY.split(ca.solve(big_m, w_act - ca.mtimes(big_c, nu) - big_g))
+    x_dot = STATE.vertcat({"p": v, "v": nu_dot["v"], "q": quaternion_rate(q, omega),
+                           "omega": nu_dot["omega"]})  # fmt: skip
     return ca.Function(
         "omav_rigid_body",
         [x, wrench, w_dist, p],

@@ -109,6 +109,9 @@ NOISE = Layout("position", "attitude", "gyro", "accel")
 #: The standard normals ``w`` of one loop step: the IMU's (gyro, accel) and those of the
 #: motion-capture sample taken in it (position, attitude; see :func:`mocap_sample`).
 _STEP_NOISE = Layout(("gyro", 3), ("accel", 3), ("mocap", 6))
+#: The standard normals and the standard deviations of one motion-capture sample.
+_MOCAP_NORMALS = Layout(("position", 3), ("attitude", 3))
+_MOCAP_STD = Layout("position", "attitude")
 #: Relative tolerance on the wrench error for an exact allocation (as in
 #: :data:`omnispin.solvers.allocation.EXACT_TOL`).
 EXACT_TOL = 1e-6
@@ -315,14 +318,17 @@ def zero_disturbance() -> ca.Function:
 def mocap_sample() -> ca.Function:
     """A motion-capture pose of ``x``: ``(p + s_p n_p, R exp([s_R n_R x]))``.
 
-    Inputs ``x``, the standard normals ``n`` (6: position, attitude) and the standard
-    deviations ``s`` (2: position [m], attitude [rad]); outputs ``p`` and ``R`` (column-major).
+    Inputs ``x``, the standard normals ``n`` (layout :data:`_MOCAP_NORMALS`: position,
+    attitude) and the standard deviations ``s`` (layout :data:`_MOCAP_STD`: position [m],
+    attitude [rad]); outputs ``p`` and ``R`` (column-major).
     """
     x = ca.SX.sym("x", N_STATES)
-    n = ca.SX.sym("n", 6)
-    s = ca.SX.sym("s", 2)
-    p = x[STATE["p"]] + s[0] * n[0:3]
-    rot = ca.mtimes(quaternion_to_rotation(x[STATE["q"]]), rotation_exp(s[1] * n[3:6]))
+    n = ca.SX.sym("n", _MOCAP_NORMALS.size)
+    s = ca.SX.sym("s", _MOCAP_STD.size)
+    normals, std = _MOCAP_NORMALS.split(n), _MOCAP_STD.split(s)
+    p = x[STATE["p"]] + std["position"] * normals["position"]
+    rot = ca.mtimes(quaternion_to_rotation(x[STATE["q"]]),
+                    rotation_exp(std["attitude"] * normals["attitude"]))  # fmt: skip
     return ca.Function("omav_mocap_sample", [x, n, s], [p, ca.vec(rot)], ["x", "n", "s"],
                        ["p", "R"])  # fmt: skip
 
@@ -451,7 +457,7 @@ def loop_step(
         accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / par.mass
         taken = ca.fmod(k * substeps + (j + 1), every) == 0
         p_m, r_m = mocap_sample()(
-            x, normals["mocap"], ca.vertcat(noise["position"], noise["attitude"])
+            x, normals["mocap"], _MOCAP_STD.vertcat(noise)
         )
         mocap_p = ca.if_else(taken, p_m, mocap_p)
         mocap_r = ca.if_else(taken, r_m, mocap_r)

@@ -3,7 +3,7 @@
 import casadi as ca
 import numpy as np
 import pytest
-from omnispin.symbolic.omav_loop import ESTIMATE, REFERENCE
+from omnispin.symbolic.omav_loop import ESTIMATE
 from omnispin.toolbox.loop import CasadiBlock
 from omnispin.toolbox.omav import (
     CompiledLoop,
@@ -111,21 +111,25 @@ def test_compiled_batch_flies_the_python_loop_to_1e9(omav):
 
 def test_casadi_blocks_fly_in_the_batch(omav):
     """A user's CasADi controller and compensator compile into the batched step."""
-    ref, est = ca.SX.sym("reference", REFERENCE.size), ca.SX.sym("estimate", ESTIMATE.size)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
     geometric = GeometricController(omav).casadi_block(FAST.dt_control)
     w = ca.SX.sym("W_des", 6)
     s, c = ca.SX.sym("state", 1), ca.SX.sym("params", 6)
-    # a compensator with state: counts its calls
+    # a compensator with state: counts its calls and adds the count times its offset, so the
+    # log shows whether the state is carried from one control period to the next
+    offset = np.r_[0, 0, 0, 0, 0, 0.002]
     counting = CasadiBlock(ca.Function("counting", [w, est, ca.SX.sym("t"), s, c],
-                                       [w + c, s + 1]), params=np.r_[0, 0, 0, 0, 0, 0.1])
+                                       [w + c * (s + 1), s + 1]), params=offset)  # fmt: skip
     batch = simulate_batch(omav, trajectory("pitch"), controller=geometric,
                            compensator=counting, config=FAST, duration_s=0.2)  # fmt: skip
-    np.testing.assert_allclose(batch.wrench_cmd[0] - batch.wrench_des[0], np.tile(
-        [0, 0, 0, 0, 0, 0.1], (50, 1)), atol=1e-12)  # fmt: skip
+    calls = np.arange(1, 51)
+    np.testing.assert_allclose(batch.wrench_cmd[0] - batch.wrench_des[0],
+                               np.outer(calls, offset), rtol=0, atol=1e-12)  # fmt: skip
     python = simulate(omav, trajectory("pitch"), controller=geometric, compensator=counting,
                       config=FAST, duration_s=0.2)  # fmt: skip
+    np.testing.assert_allclose(python.wrench_cmd - python.wrench_des, np.outer(calls, offset),
+                               rtol=0, atol=1e-12)  # fmt: skip
     np.testing.assert_allclose(batch.state[0], python.state, atol=1e-9)
-    assert ref.shape == (REFERENCE.size, 1)
 
 
 def test_rate_limited_allocation_respects_the_servo_and_says_so(omav):

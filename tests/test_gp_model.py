@@ -1,6 +1,5 @@
 """The GP mismatch model: GPy agreement, model file validation, training and subsampling."""
 
-import time
 import warnings
 
 import numpy as np
@@ -77,11 +76,9 @@ def test_casadi_functions_stay_small_for_1000_points(rng):
     model = GPModel.from_data(X, np.sin(X[:, :3]), output_index=[3, 4, 5],
                               lengthscale=np.ones((3, 6)), signal_variance=[1.0, 1.0, 1.0],
                               noise_variance=[1e-2] * 3, mean=[0.0] * 3)
-    start = time.perf_counter()
     functions = [posterior_mean(model), posterior_mean_jacobian(model),
                  posterior_variance(model)]
-    assert time.perf_counter() - start < 60.0  # loose: only rules out per-point expressions
-    assert all(f.n_nodes() < 200 for f in functions)
+    assert all(f.n_nodes() < 200 for f in functions)  # no per-point expressions
     mean, var = model.predict(X[:3])
     for k in range(3):
         np.testing.assert_allclose(np.asarray(functions[0](X[k])).ravel(), mean[k], atol=1e-10)

@@ -37,7 +37,6 @@ from omnispin.toolbox.sliding.controllers import (
     HandcraftedTeacher,
     ScheduledTeacher,
     StudentPolicy,
-    forward,
     unit_schedule,
     unpack,
 )
@@ -403,8 +402,3 @@ def train_student(
     result.fit_seconds = fit_time
     assert theta.size == n_weights(sizes)
     return result
-
-
-def evaluate_numpy(policy: StudentPolicy, z: np.ndarray) -> np.ndarray:
-    """The policy on raw measurements (6, N) (NumPy), for checks against the C export."""
-    return forward(policy.layers, (z - policy.z_mean[:, None]) / policy.z_scale[:, None])

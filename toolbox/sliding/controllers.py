@@ -29,14 +29,17 @@ from omnispin.toolbox.sliding.simulation import PRIVILEGED
 from scipy.special import expit
 
 __all__ = [
+    "MU_PIVOT",
     "SCHEDULE",
     "ConstantGains",
     "HandcraftedTeacher",
     "ScheduledTeacher",
     "StudentPolicy",
+    "forward",
     "normalised_gain",
     "scale_schedule",
     "unit_schedule",
+    "unpack",
 ]
 
 

@@ -53,10 +53,13 @@ from tqdm import tqdm
 
 __all__ = [
     "HANDCRAFTED_SCHEDULE",
+    "KINDS",
     "STUDENT_TRAINING",
     "TEACHER_SEARCH",
+    "UNSTABLE_REWARD",
     "TeacherSearch",
     "TrainingResult",
+    "initial_weights",
     "loss_and_gradient",
     "scenarios",
     "search_teacher",

@@ -55,9 +55,11 @@ from omnispin.toolbox.sliding.params import SlidingParams
 __all__ = [
     "ENV",
     "LOG",
+    "N_OBS",
     "OBSERVATION",
     "PRIVILEGED",
     "STATE",
+    "Rollout",
     "SlidingBatch",
     "Trajectory",
     "closed_loop_step",

@@ -24,6 +24,8 @@ from omnispin.symbolic.contact import MAP, N_BUMPS, N_PATCHES, N_WAVES, flat_map
 __all__ = [
     "FLAT_TRAINING_MU",
     "ROCK_TRAINING_MU",
+    "SANDPAPER_MU",
+    "WHITEBOARD_MU",
     "flat_training",
     "heterogeneous_evaluation",
     "patches",

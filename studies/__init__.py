@@ -6,6 +6,8 @@ optionally ``report(summary) -> str``, the readable result ``omnispin study`` pr
 ``omnispin study NAME`` runs the module registered under ``NAME`` in :data:`STUDIES`.
 """
 
+__all__ = ["STUDIES"]
+
 STUDIES: dict[str, str] = {
     "monospinner-fit": "omnispin.studies.monospinner_fit",
     "monospinner-cases": "omnispin.studies.monospinner_cases",

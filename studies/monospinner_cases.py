@@ -25,6 +25,17 @@ from omnispin.toolbox.monospinner.special_cases import (
 )
 from tqdm import tqdm
 
+__all__ = [
+    "CLAIMS",
+    "CLOSED_FORM",
+    "TITLE",
+    "evaluate_case",
+    "report",
+    "run",
+    "symbolic_results",
+    "table",
+]
+
 TITLE = "Special cases of the reduced-state controllability (Part A, section 3.2)"
 
 CLAIMS = {

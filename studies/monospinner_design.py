@@ -63,6 +63,8 @@ from omnispin.toolbox.monospinner.robustness import monte_carlo  # noqa: E402
 from omnispin.toolbox.params import ParameterError, scalar  # noqa: E402
 from omnispin.toolbox.study_runner import Task, check_resume, run_tasks  # noqa: E402
 
+__all__ = ["KNOWN_OPTIONS", "QUICK", "TITLE", "StudyConfig", "monte_carlo_task", "run"]
+
 TITLE = "Monospinner design: saturation probability and Monte Carlo robustness (Figs. 4.6, 4.7)"
 
 

@@ -33,6 +33,22 @@ from omnispin.toolbox.monospinner.analysis import (  # noqa: E402
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
 
+__all__ = [
+    "AIR_DENSITY",
+    "GRAVITY",
+    "HOVER_THRUST_FRACTION",
+    "PROP_DIAMETER",
+    "PROP_THRUST_COEFFICIENT_CT",
+    "THESIS_INERTIA",
+    "THESIS_MASS",
+    "THESIS_MOTOR_TIME_CONSTANT",
+    "THRUST_COEFFICIENT",
+    "TITLE",
+    "fitted_vehicle",
+    "known_parameters",
+    "run",
+]
+
 TITLE = "Identification of the reference Monospinner's unstated parameters"
 
 #: Thesis values (Part A, section 6); its published analysis of the vehicle is in

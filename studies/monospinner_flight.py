@@ -29,6 +29,8 @@ from omnispin.toolbox.monospinner.flight import (  # noqa: E402
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
 
+__all__ = ["INTEGRAL_WEIGHT", "MASS_MISMATCH", "TITLE", "run"]
+
 TITLE = "Monospinner take-off from the platform and hand launch (Figs. 4.8, 4.9)"
 
 #: The mismatched vehicle of the height-offset comparison: 1 % heavier than the nominal one

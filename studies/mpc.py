@@ -44,6 +44,8 @@ from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 from omnispin.toolbox.study_runner import cached_section  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+__all__ = ["FLIGHTS", "THROWS", "TITLE", "report", "run"]
+
 TITLE = "MPC: Monospinner region of attraction, Omav figure-8 tracking (issue 10)"
 
 #: Throws of the region-of-attraction comparison (full, quick).

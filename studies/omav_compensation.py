@@ -64,6 +64,8 @@ from omnispin.toolbox.omav.trajectories import excited  # noqa: E402
 from omnispin.toolbox.study_runner import cached_section  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+__all__ = ["AXES", "THESIS", "TITLE", "report", "run"]
+
 TITLE = "GP-compensated wrench optimisation of the Omav (Part B1 section 6)"
 
 #: The thesis's numbers, for the report.

@@ -78,6 +78,17 @@ from omnispin.toolbox.study_runner import check_resume  # noqa: E402
 from scipy.stats import spearmanr  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+__all__ = [
+    "POINT_COUNTS",
+    "THESIS_IMPROVEMENT",
+    "THESIS_TABLE_6_1",
+    "TITLE",
+    "WIDE_AMPLITUDE_DEG",
+    "StudyConfig",
+    "report",
+    "run",
+]
+
 TITLE = "Informative trajectories for active model learning on the Omav (Part B2 section 5)"
 
 #: Table 6.1: angular-acceleration tracking-error reduction relative to no learning [%].

@@ -25,6 +25,8 @@ from omnispin.toolbox.omav.calibration import (  # noqa: E402
 )
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams  # noqa: E402
 
+__all__ = ["TITLE", "report", "run"]
+
 TITLE = "Omav mismatch presets against Table 5.1 (Part B1 section 6.1)"
 
 

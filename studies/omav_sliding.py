@@ -57,6 +57,18 @@ from omnispin.toolbox.sliding.simulation import (  # noqa: E402
 )
 from omnispin.toolbox.study_runner import cached_section, check_resume  # noqa: E402
 
+__all__ = [
+    "GAIN_LEVELS",
+    "INSTABILITY_ROLLOUTS",
+    "ROCK_TRAJECTORIES",
+    "TITLE",
+    "fly_rollouts",
+    "report",
+    "run",
+    "step_section",
+    "train_policy",
+]
+
 TITLE = "Learned variable impedance for aerial sliding (Figs. 7.5-7.8)"
 
 #: Trajectories on the evaluation rock ("red" and "blue" of Fig. 7.7).

@@ -29,6 +29,8 @@ from omnispin.toolbox.sliding.learning import scenarios
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.study_runner import check_resume
 
+__all__ = ["PPO_RUN", "REWARD_INSTANCES", "TITLE", "report", "run"]
+
 TITLE = "PPO refinement of the step policy (section 3.5, Fig. 7.6)"
 
 #: Settings of :func:`~omnispin.toolbox.sliding.ppo.refine_with_ppo` (quick, full):

@@ -1,6 +1,6 @@
 """Design study of the Monospinner over the electronics position (Part A, section 5.2).
 
-``omnispin study monospinner-design`` evaluates the simplified mechanical model (5.1) of
+``omnispin study monospinner-design`` evaluates the simplified mechanical model (section 5.1) of
 :mod:`omnispin.toolbox.monospinner.mass_model` on two grids of electronics positions in the design
 frame D and writes:
 

@@ -532,6 +532,7 @@ class SlidingBatch:
         self.n = n
         compiled = compiled_step(params, n)
         self.step_function = NativeFunction(compiled, compiled.library)
+        self._observe = _observe().map(n)  # built once: observe() runs every step of a gym
         self.X = np.zeros((N_STATE, n))
         self.P = np.zeros((N_ENV, n))
         self.M = np.zeros((N_MAP, n))
@@ -566,7 +567,7 @@ class SlidingBatch:
             axis=2,
         )
         self.k = np.zeros(self.n, dtype=int)
-        z, priv, _ = _observe().map(self.n)(self.X, self.P, self.M)
+        z, priv, _ = self._observe(self.X, self.P, self.M)
         return np.asarray(z), np.asarray(priv)
 
     def reset_instances(
@@ -588,7 +589,7 @@ class SlidingBatch:
 
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observation and privileged information of the current states."""
-        z, priv, _ = _observe().map(self.n)(self.X, self.P, self.M)
+        z, priv, _ = self._observe(self.X, self.P, self.M)
         return np.asarray(z), np.asarray(priv)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

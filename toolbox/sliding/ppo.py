@@ -18,12 +18,15 @@ it is imported: the default install does not carry them (``pip install -e '.[rl]
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from omnispin.symbolic.policy import LEAKY_SLOPE
 from omnispin.toolbox.sliding.controllers import StudentPolicy
 from omnispin.toolbox.sliding.params import SlidingParams
+
+if TYPE_CHECKING:
+    from omnispin.toolbox.sliding.gym import SlidingVectorEnv
 
 __all__ = [
     "PPO_SETTINGS",
@@ -144,7 +147,7 @@ def _sb3() -> dict[str, Any]:
             "SlidingVecEnv": SlidingVecEnv}
 
 
-def sb3_vec_env(env) -> Any:
+def sb3_vec_env(env: SlidingVectorEnv) -> Any:
     """A :class:`~omnispin.toolbox.sliding.gym.SlidingVectorEnv` as an SB3 ``VecEnv``.
 
     The environment must use same-step autoreset; observations are float32, a finished
@@ -157,7 +160,7 @@ def sb3_vec_env(env) -> Any:
     return _sb3()["SlidingVecEnv"](env)
 
 
-def actor_critic(student: StudentPolicy, env, seed: int = 0, **settings: Any) -> Any:
+def actor_critic(student: StudentPolicy, env: Any, seed: int = 0, **settings: Any) -> Any:
     """An SB3 PPO on ``env`` (an SB3 VecEnv) whose actor is ``student``.
 
     The actor network has the student's layers and weights and its input normalisation; the
@@ -196,7 +199,7 @@ def _actor_layers(policy) -> list[Any]:
     return [*hidden, policy.action_net]
 
 
-def student_from_actor(model, student: StudentPolicy) -> StudentPolicy:
+def student_from_actor(model: Any, student: StudentPolicy) -> StudentPolicy:
     """The actor's current weights as a :class:`StudentPolicy` (``student``'s normalisation)."""
     parts = []
     for linear in _actor_layers(model.policy):

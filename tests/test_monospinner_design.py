@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
+import scipy.linalg as sl
 from omnispin.toolbox.monospinner.analysis import analyze
-from omnispin.toolbox.monospinner.control import design_controller, saturation_probability
+from omnispin.toolbox.monospinner.control import design_controller, extended_system
 from omnispin.toolbox.monospinner.design import (
     STATUS_NO_HOVER,
     STATUS_OK,
@@ -15,6 +16,7 @@ from omnispin.toolbox.monospinner.mass_model import (
     mass_properties,
 )
 from omnispin.toolbox.params import ParameterError
+from scipy.stats import norm
 
 
 def test_mass_model_closed_form_for_symmetric_layout():
@@ -79,13 +81,28 @@ def test_bad_electronics_position_raises():
         design_vehicle((np.nan, 0.0))
 
 
-def test_evaluate_design_matches_control_module():
+def test_evaluate_design_matches_scipy_lyapunov_and_gaussian_tails():
+    """The record's thrust spread and saturation probability, recomputed with SciPy.
+
+    ``u_true = C x + D w`` of the extended loop (4.53), with the stationary covariance of
+    ``x`` from SciPy's Lyapunov solver (4.54a); the probability is the Gaussian's mass
+    outside ``[0, f_max]``.
+    """
     rec = evaluate_design(*THESIS_CHOSEN_POSITION)
     assert rec["status"] == STATUS_OK
     v = design_vehicle(THESIS_CHOSEN_POSITION)
-    sat = saturation_probability(design_controller(v))
-    assert rec["thrust_std"] == pytest.approx(sat.std, rel=1e-12)
-    assert rec["log10_saturation_probability"] == pytest.approx(sat.log10_probability, rel=1e-12)
+    design = design_controller(v)
+    assert rec["f_bar"] == pytest.approx(analyze(v).hover.thrust, rel=1e-12)
+    ext = extended_system(design)
+    P = sl.solve_discrete_lyapunov(ext.A, ext.B @ ext.P_w @ ext.B.T)
+    variance = (ext.C @ P @ ext.C.T + ext.D @ ext.P_w @ ext.D.T).item()
+    assert rec["thrust_std"] == pytest.approx(np.sqrt(variance), rel=1e-8)
+    std = rec["thrust_std"]
+    upper = norm.sf((rec["max_thrust"] - rec["f_bar"]) / std)
+    lower = norm.cdf(-rec["f_bar"] / std)
+    assert rec["saturation_probability"] == pytest.approx(upper + lower, rel=1e-9)
+    assert rec["log10_saturation_probability"] == pytest.approx(np.log10(upper + lower),
+                                                                rel=1e-9)  # fmt: skip
 
 
 def test_design_without_hover_recorded_as_such():

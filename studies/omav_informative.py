@@ -131,6 +131,8 @@ class StudyConfig:
 def _results(path: Path, resume: bool) -> dict[str, Any]:
     done: dict[str, Any] = {}
     if resume and path.exists():
+        data = path.read_bytes()
+        path.write_bytes(data[: data.rfind(b"\n") + 1])  # the next result starts a new line
         for line in path.read_text().splitlines():
             try:
                 record = json.loads(line)

@@ -358,6 +358,21 @@ def test_study_refuses_to_resume_a_run_of_another_plant(tmp_path) -> None:
         omav_informative.run(tmp_path, quick=True, plant="partb2", resume=True, progress=False)
 
 
+def test_study_resumes_after_a_line_cut_short(tmp_path) -> None:
+    """A result written after an interrupted one is read back on the next resume."""
+    from omnispin.studies.omav_informative import _append, _results
+
+    path = tmp_path / "results.jsonl"
+    _append(path, "correlation/seed0", {"value": 1})
+    _append(path, "comparison/seed0", {"value": 2})
+    path.write_bytes(path.read_bytes()[:-7])  # killed while writing the second line
+    assert _results(path, resume=True) == {"correlation/seed0": {"value": 1}}
+    _append(path, "comparison/seed0", {"value": 3})
+    assert _results(path, resume=True) == {"correlation/seed0": {"value": 1},
+                                           "comparison/seed0": {"value": 3}}  # fmt: skip
+    assert _results(path, resume=False) == {} and not path.exists()
+
+
 @pytest.mark.slow
 def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model) -> None:
     """A small search end to end; a sampled-plant flight of the batch equals ``simulate``."""

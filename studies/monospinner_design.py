@@ -1,6 +1,6 @@
 """Design study of the Monospinner over the electronics position (Part A, section 5.2).
 
-``omnispin study monospinner-design`` evaluates the simplified mechanical model (5.1) of
+``omnispin study monospinner-design`` evaluates the simplified mechanical model (section 5.1) of
 :mod:`omnispin.toolbox.monospinner.mass_model` on two grids of electronics positions in the design
 frame D and writes:
 
@@ -62,6 +62,8 @@ from omnispin.toolbox.monospinner.mass_model import THESIS_CHOSEN_POSITION, desi
 from omnispin.toolbox.monospinner.robustness import monte_carlo  # noqa: E402
 from omnispin.toolbox.params import ParameterError, scalar  # noqa: E402
 from omnispin.toolbox.study_runner import Task, check_resume, run_tasks  # noqa: E402
+
+__all__ = ["KNOWN_OPTIONS", "QUICK", "TITLE", "StudyConfig", "monte_carlo_task", "run"]
 
 TITLE = "Monospinner design: saturation probability and Monte Carlo robustness (Figs. 4.6, 4.7)"
 

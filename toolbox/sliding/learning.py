@@ -37,7 +37,6 @@ from omnispin.toolbox.sliding.controllers import (
     HandcraftedTeacher,
     ScheduledTeacher,
     StudentPolicy,
-    forward,
     unit_schedule,
     unpack,
 )
@@ -54,10 +53,13 @@ from tqdm import tqdm
 
 __all__ = [
     "HANDCRAFTED_SCHEDULE",
+    "KINDS",
     "STUDENT_TRAINING",
     "TEACHER_SEARCH",
+    "UNSTABLE_REWARD",
     "TeacherSearch",
     "TrainingResult",
+    "initial_weights",
     "loss_and_gradient",
     "scenarios",
     "search_teacher",
@@ -403,8 +405,3 @@ def train_student(
     result.fit_seconds = fit_time
     assert theta.size == n_weights(sizes)
     return result
-
-
-def evaluate_numpy(policy: StudentPolicy, z: np.ndarray) -> np.ndarray:
-    """The policy on raw measurements (6, N) (NumPy), for checks against the C export."""
-    return forward(policy.layers, (z - policy.z_mean[:, None]) / policy.z_scale[:, None])

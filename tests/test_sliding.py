@@ -1,5 +1,7 @@
 """Aerial sliding (Part C): contact model, impedance steady state, batching, policy export."""
 
+import json
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from omnispin.symbolic.contact import (
 )
 from omnispin.symbolic.policy import network
 from omnispin.toolbox.omav.control import quaternion_to_matrix
+from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.sliding import surfaces
 from omnispin.toolbox.sliding.controllers import (
     ConstantGains,
@@ -169,6 +172,20 @@ def test_exported_c_policy_equals_python_policy(tmp_path, rng):
     c_out = np.column_stack([native(z[:, j])[0].ravel() for j in range(50)])
     assert np.allclose(c_out, policy(z), rtol=1e-12, atol=1e-15)
     assert np.all((c_out > 0.0) & (c_out < 1.0))
+
+
+def test_saved_policy_loads_to_the_same_outputs_and_refuses_another_activation(tmp_path, rng):
+    policy = StudentPolicy(initial_weights(SIZES, rng), rng.standard_normal(6),
+                           rng.uniform(0.5, 2.0, 6))  # fmt: skip
+    path = tmp_path / "policy.json"
+    policy.save(path)
+    z = rng.standard_normal((6, 20)) * 3.0
+    assert np.array_equal(StudentPolicy.load(path)(z), policy(z))
+    data = json.loads(path.read_text())
+    data["leaky_slope"] = 0.2
+    path.write_text(json.dumps(data))
+    with pytest.raises(ParameterError, match="leaky_slope: must be"):
+        StudentPolicy.load(path)
 
 
 def test_teacher_softens_translation_and_stiffens_pitch_on_high_friction(params):

@@ -23,6 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 from omnispin.solvers.codegen import generate_c
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_function
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import PRIVILEGED
@@ -344,8 +345,20 @@ class StudentPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> StudentPolicy:
-        """Read a policy written by :meth:`save`."""
+        """Read a policy written by :meth:`save`.
+
+        Raises
+        ------
+        ParameterError
+            If the file's ``leaky_slope`` is not the network's
+            (:data:`omnispin.symbolic.policy.LEAKY_SLOPE`): its weights belong to another
+            activation.
+        """
         data = json.loads(Path(path).read_text())
+        slope = data.get("leaky_slope", LEAKY_SLOPE)
+        if slope != LEAKY_SLOPE:
+            raise ParameterError(f"{path}: leaky_slope",
+                                 f"must be {LEAKY_SLOPE}, the network's (got {slope})")  # fmt: skip
         return cls(data["theta"], data["z_mean"], data["z_scale"], tuple(data["hidden"]))
 
 

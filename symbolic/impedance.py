@@ -23,10 +23,76 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.layout import Layout, grouped_layout
 from omnispin.symbolic.omav import N_STATES, STATE
 from omnispin.symbolic.rotations import quaternion_to_rotation, vee
 
-__all__ = ["adaptive_stiffness", "impedance_wrench"]
+__all__ = [
+    "ADAPTED_AXES",
+    "ADAPTED_GAINS",
+    "IMPEDANCE_MODEL",
+    "STIFFNESS",
+    "STIFFNESS_AXES",
+    "adaptive_stiffness",
+    "impedance_law",
+    "impedance_wrench",
+    "variable_stiffness",
+]
+
+#: The mass-normalised stiffness ``k`` [1/s^2] per axis: world x, y, z, body roll, pitch, yaw.
+STIFFNESS_AXES = Layout("x", "y", "z", "roll", "pitch", "yaw")
+#: The same vector by block: ``translational`` (world axes), ``angular`` (body axes).
+STIFFNESS = grouped_layout(
+    STIFFNESS_AXES.names, translational=("x", "y", "z"), angular=("roll", "pitch", "yaw")
+)
+#: The axes whose stiffness the gain policy adapts (7.6), in the order of its output: the
+#: translational one along the wall's normal (world x) and the pitch (body y).
+ADAPTED_AXES: tuple[str, ...] = ("x", "pitch")
+#: The policy's output ``pi(z)`` (and the action), one normalised gain per adapted axis.
+ADAPTED_GAINS = Layout("normal", "pitch")
+#: The controller's model of the vehicle: mass [kg], principal inertia [kg m^2], ``||g||``.
+IMPEDANCE_MODEL = Layout("mass", ("inertia", 3), "gravity")
+
+
+def impedance_law(
+    rot: ca.SX, omega: ca.SX, e_p: ca.SX, e_v: ca.SX, e_r: ca.SX, e_w: ca.SX, a_ref: ca.SX,
+    k: ca.SX, zeta: ca.SX, model: ca.SX,
+) -> tuple[ca.SX, ca.SX]:
+    """The impedance law (7.8) with ``M_des = M`` and mass-normalised stiffness, as expressions.
+
+    Parameters
+    ----------
+    rot, omega
+        Attitude ``R`` (B to E) and body rates ``omega_BE^B``.
+    e_p, e_v
+        Position and velocity errors in E.
+    e_r, e_w
+        Attitude and rate errors in B.
+    a_ref
+        Reference acceleration in E.
+    k, zeta
+        Stiffness (layout :data:`STIFFNESS`) and damping ratio.
+    model
+        The controller's model (layout :data:`IMPEDANCE_MODEL`).
+
+    Returns
+    -------
+    w : casadi.SX
+        The wrench ``(F^B, M^B)``.
+    force_e : casadi.SX
+        Its force in E, ``m (a_ref - 2 zeta sqrt(k_p) e_v - k_p e_p + ||g|| e_z)``.
+    """
+    m = IMPEDANCE_MODEL.split(model)
+    mass, inertia, gravity = m["mass"], ca.diag(m["inertia"]), m["gravity"]
+    gains = STIFFNESS.split(k)
+    k_p, k_r = gains["translational"], gains["angular"]
+    force_e = mass * (
+        a_ref - 2.0 * zeta * ca.sqrt(k_p) * e_v - k_p * e_p + ca.vertcat(0.0, 0.0, gravity)
+    )
+    torque = ca.mtimes(inertia, -2.0 * zeta * ca.sqrt(k_r) * e_w - k_r * e_r) + ca.cross(
+        omega, ca.mtimes(inertia, omega)
+    )
+    return ca.vertcat(ca.mtimes(rot.T, force_e), torque), force_e
 
 
 @cache
@@ -35,8 +101,9 @@ def impedance_wrench() -> ca.Function:
 
     Inputs: state ``x`` (13, ``(p^E, v^E, q, omega_BE^B)``), reference ``p_ref``, ``v_ref``,
     ``a_ref`` (3 each, E), ``R_ref`` (3x3, reference frame to E; its rate is zero on the
-    thesis's straight sliding lines), stiffness ``k`` (6: world x, y, z, body roll, pitch, yaw
-    [1/s^2]), ``zeta`` and the controller's model ``model = (m, I_xx, I_yy, I_zz, g)``.
+    thesis's straight sliding lines), stiffness ``k`` (:data:`STIFFNESS`: world x, y, z, body
+    roll, pitch, yaw [1/s^2]), ``zeta`` and the controller's model ``model``
+    (:data:`IMPEDANCE_MODEL`: ``m, I_xx, I_yy, I_zz, g``).
     Outputs ``w`` (6, ``(F^B, M^B)``), ``e_p`` (3), ``e_R`` (3).
 
     Examples
@@ -55,25 +122,17 @@ def impedance_wrench() -> ca.Function:
     v_ref = ca.SX.sym("v_ref", 3)
     a_ref = ca.SX.sym("a_ref", 3)
     r_ref = ca.SX.sym("R_ref", 3, 3)
-    k = ca.SX.sym("k", 6)
+    k = ca.SX.sym("k", STIFFNESS.size)
     zeta = ca.SX.sym("zeta")
-    model = ca.SX.sym("model", 5)
-    mass, inertia, gravity = model[0], ca.diag(model[1:4]), model[4]
+    model = ca.SX.sym("model", IMPEDANCE_MODEL.size)
     rot = quaternion_to_rotation(x[STATE["q"]])
     omega = x[STATE["omega"]]
     e_p = x[STATE["p"]] - p_ref
     e_v = x[STATE["v"]] - v_ref
-    k_p, k_r = k[0:3], k[3:6]
-    force_e = mass * (
-        a_ref - 2.0 * zeta * ca.sqrt(k_p) * e_v - k_p * e_p + ca.vertcat(0.0, 0.0, gravity)
-    )
     err = ca.mtimes(r_ref.T, rot)
     e_r = 0.5 * vee(err - err.T)
-    e_w = omega  # omega_ref = 0 on the straight lines
-    torque = ca.mtimes(inertia, -2.0 * zeta * ca.sqrt(k_r) * e_w - k_r * e_r) + ca.cross(
-        omega, ca.mtimes(inertia, omega)
-    )
-    w = ca.vertcat(ca.mtimes(rot.T, force_e), torque)
+    # omega_ref = 0 on the straight lines: e_omega = omega
+    w, _ = impedance_law(rot, omega, e_p, e_v, e_r, omega, a_ref, k, zeta, model)
     return ca.Function(
         "impedance_wrench",
         [x, p_ref, v_ref, a_ref, r_ref, k, zeta, model],
@@ -81,6 +140,24 @@ def impedance_wrench() -> ca.Function:
         ["x", "p_ref", "v_ref", "a_ref", "R_ref", "k", "zeta", "model"],
         ["w", "e_p", "e_R"],
     )
+
+
+def variable_stiffness(k: ca.SX, action: ca.SX, k_min: ca.SX, k_max: ca.SX) -> ca.SX:
+    """The stiffness (7.6): ``k`` with the entries of :data:`ADAPTED_AXES` set by ``action``.
+
+    Parameters
+    ----------
+    k
+        The constant stiffness (layout :data:`STIFFNESS_AXES`), kept on the other axes.
+    action
+        The normalised gains in [0, 1] (layout :data:`ADAPTED_GAINS`).
+    k_min, k_max
+        The range of each adapted axis, in the same order.
+    """
+    entries = STIFFNESS_AXES.split(k)
+    for j, axis in enumerate(ADAPTED_AXES):
+        entries[axis] = adaptive_stiffness(action[j], k_min[j], k_max[j])
+    return STIFFNESS_AXES.vertcat(entries)
 
 
 def adaptive_stiffness(

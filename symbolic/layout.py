@@ -19,13 +19,13 @@ array([0., 0., 1., 0.])
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["Layout"]
+__all__ = ["Layout", "grouped_layout"]
 
 
 class Layout:
@@ -110,3 +110,32 @@ class Layout:
     def vertcat(self, values: Mapping[str, Any]) -> ca.SX | ca.MX:
         """A CasADi column vector from its entries, in layout order."""
         return ca.vertcat(*(values[name] for name in self._slices))
+
+
+def grouped_layout(names: Sequence[str], **groups: Sequence[str]) -> Layout:
+    """A layout of ``names`` whose runs of consecutive names listed in ``groups`` are blocks.
+
+    Every name not in a group is a scalar entry of its own name; a group must list
+    consecutive names in their order, so the layout cannot drift from the name tuple.
+
+    Examples
+    --------
+    >>> grouped_layout(("a", "x1", "x2", "b"), x=("x1", "x2"))
+    Layout(a:1, x:2, b:1)
+    """
+    names = tuple(names)
+    entries: list[tuple[str, int]] = []
+    owner = {member: group for group, members in groups.items() for member in members}
+    i = 0
+    while i < len(names):
+        group = owner.get(names[i])
+        if group is None:
+            entries.append((names[i], 1))
+            i += 1
+            continue
+        members = tuple(groups[group])
+        if names[i : i + len(members)] != members:
+            raise ValueError(f"group {group!r} is not a run of consecutive names: {members}")
+        entries.append((group, len(members)))
+        i += len(members)
+    return Layout(*entries)

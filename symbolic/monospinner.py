@@ -22,12 +22,11 @@ design study. Jacobians are taken by CasADi's algorithmic differentiation.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import cache
 
 import casadi as ca
 from omnispin.symbolic.errors import ParameterError
-from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.layout import Layout, grouped_layout
 from omnispin.symbolic.rotations import (
     euler_rate_matrix,
     euler_ypr_matrix,
@@ -64,7 +63,6 @@ __all__ = [
     "c_frame_dynamics",
     "c_frame_rotation",
     "drag_torque",
-    "grouped_layout",
     "hover_residual",
     "inertial_dynamics",
     "linearization",
@@ -85,35 +83,6 @@ PARAMETERS: tuple[str, ...] = (
     "tau_mot",  # motor time constant (4.42) [s]
 )  # fmt: skip
 N_PARAMETERS = len(PARAMETERS)
-
-
-def grouped_layout(names: Sequence[str], **groups: Sequence[str]) -> Layout:
-    """A layout of ``names`` whose runs of consecutive names listed in ``groups`` are blocks.
-
-    Every name not in a group is a scalar entry of its own name; a group must list
-    consecutive names in their order, so the layout cannot drift from the name tuple.
-
-    Examples
-    --------
-    >>> grouped_layout(("a", "x1", "x2", "b"), x=("x1", "x2"))
-    Layout(a:1, x:2, b:1)
-    """
-    names = tuple(names)
-    entries: list[tuple[str, int]] = []
-    owner = {member: group for group, members in groups.items() for member in members}
-    i = 0
-    while i < len(names):
-        group = owner.get(names[i])
-        if group is None:
-            entries.append((names[i], 1))
-            i += 1
-            continue
-        members = tuple(groups[group])
-        if names[i : i + len(members)] != members:
-            raise ValueError(f"group {group!r} is not a run of consecutive names: {members}")
-        entries.append((group, len(members)))
-        i += len(members)
-    return Layout(*entries)
 
 
 #: The parameter vector by name (scalar entries, e.g. ``PARAMETER_LAYOUT.index("kappa")``).

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
-from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.layout import Layout, grouped_layout
 from omnispin.symbolic.monospinner import (
     C_FRAME_BLOCKS,
     C_FRAME_LAYOUT,
@@ -43,7 +43,6 @@ from omnispin.symbolic.monospinner import (
     REDUCED_STATES,
     Params,
     drag_torque,
-    grouped_layout,
     inertial_dynamics,
     reduced_dynamics,
 )

@@ -31,6 +31,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from omnispin.symbolic.contact import CONTACT, N_CONTACT, N_MAP, contact_wrench
+from omnispin.symbolic.impedance import IMPEDANCE_MODEL, impedance_law, variable_stiffness
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.omav import N_STATES
 from omnispin.symbolic.omav_loop import ESTIMATE, REFERENCE
@@ -40,7 +41,17 @@ from omnispin.toolbox.omav.control import Estimate, Reference
 from omnispin.toolbox.omav.trajectories import Trajectory as OmavTrajectory
 from omnispin.toolbox.sliding.controllers import StudentPolicy, normalised_gain
 from omnispin.toolbox.sliding.params import SlidingParams
-from omnispin.toolbox.sliding.simulation import ENV, Trajectory, env_vector, tip_reference
+from omnispin.toolbox.sliding.simulation import (
+    ENV,
+    ENV_BLOCKS,
+    NORMAL_AXIS,
+    PITCH_AXIS,
+    SLIDE_AXIS,
+    Trajectory,
+    env_vector,
+    policy_measurements,
+    tip_reference,
+)
 
 __all__ = [
     "CONTACT_PARAMETERS",
@@ -184,7 +195,8 @@ def _impedance_block_function(policy: ca.Function | None) -> ca.Function:
     r, e = REFERENCE.split(ref), ESTIMATE.split(est)
     s, c = IMPEDANCE_STATE.split(state), IMPEDANCE_PARAMETERS.split(params)
     rot, rot_ref = ca.reshape(e["R"], 3, 3), ca.reshape(r["R"], 3, 3)
-    mass, inertia, gravity = c["mass"], ca.diag(c["inertia"]), c["gravity"]
+    model = IMPEDANCE_MODEL.vertcat(c)
+    mass, gravity = c["mass"], c["gravity"]
     e_p, e_v = e["p"] - r["p"], e["v"] - r["v"]
     err = ca.mtimes(rot_ref.T, rot)
     e_r = 0.5 * vee(err - err.T)
@@ -196,24 +208,17 @@ def _impedance_block_function(policy: ca.Function | None) -> ca.Function:
     observed = ca.if_else(s["started"], observed, ca.SX.zeros(3))
     alpha = c["alpha_in"]
     force_f = s["force_f"] + alpha * (observed - s["force_f"])
-    pitch_rate_f = s["pitch_rate_f"] + alpha * (omega[1] - s["pitch_rate_f"])
+    pitch_rate_f = s["pitch_rate_f"] + alpha * (omega[PITCH_AXIS] - s["pitch_rate_f"])
     d = c["direction"]
-    z = ca.vertcat(pitch_rate_f, e_r[1], d * e_p[2], d * e["v"][2], -d * force_f[2], -force_f[0])
+    z = policy_measurements(pitch_rate_f, e_r, e_p, e["v"], -d * force_f[SLIDE_AXIS],
+                            -force_f[NORMAL_AXIS], d)  # fmt: skip
     a = c["action"] if policy is None else policy(z)
     a = ca.fmin(ca.fmax(a, 0.0), 1.0)
     step = ca.fmin(ca.fmax(c["alpha_out"] * (a - s["action_f"]), -c["slew"]), c["slew"])
     a_f = s["action_f"] + step
-    k_t = c["k_min_t"] + (c["k_max_t"] - c["k_min_t"]) * a_f[0]  # (7.6)
-    k_a = c["k_min_a"] + (c["k_max_a"] - c["k_min_a"]) * a_f[1]
-    k = c["k"]
-    k_p = ca.vertcat(k_t, k[1], k[2])
-    k_r = ca.vertcat(k[3], k_a, k[5])
-    # (7.8) with M_des = M and mass-normalised stiffness (omnispin.symbolic.impedance)
-    force_e = mass * (r["a"] - 2.0 * c["zeta"] * ca.sqrt(k_p) * e_v - k_p * e_p + gz)
-    torque = ca.mtimes(inertia, -2.0 * c["zeta"] * ca.sqrt(k_r) * e_w - k_r * e_r) + ca.cross(
-        omega, ca.mtimes(inertia, omega)
-    )
-    wrench = ca.vertcat(ca.mtimes(rot.T, force_e), torque)
+    k = variable_stiffness(c["k"], a_f, ca.vertcat(c["k_min_t"], c["k_min_a"]),
+                           ca.vertcat(c["k_max_t"], c["k_max_a"]))  # (7.6); fmt: skip
+    wrench, force_e = impedance_law(rot, omega, e_p, e_v, e_r, e_w, r["a"], k, c["zeta"], model)
     state_next = IMPEDANCE_STATE.vertcat({
         "pitch_rate_f": pitch_rate_f, "force_f": force_f, "action_f": a_f, "v_prev": e["v"],
         "force_prev": force_e, "started": 1.0,
@@ -265,11 +270,12 @@ class ImpedanceController:
         training: bool = False,
     ) -> None:
         self.params, self.policy = params, policy
-        env = dict(zip(ENV, env_vector(params, trajectory or Trajectory(), training), strict=True))
+        vector = env_vector(params, trajectory or Trajectory(), training)
+        env = dict(zip(ENV, vector, strict=True))
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
         self.action = np.array([normalised_gain(k_t, params.translational_gain_range),
                                 normalised_gain(k_a, params.angular_gain_range)])  # fmt: skip
-        self._env = env
+        self._env, self._gains = env, ENV_BLOCKS.split(vector)["gains"]
         self._function = _impedance_block_function(None if policy is None else policy.casadi())
         self._runners: dict[float, BlockRunner] = {}
         self.reset()
@@ -280,7 +286,7 @@ class ImpedanceController:
         values = IMPEDANCE_PARAMETERS.pack(
             k_min_t=e["k_min_t"], k_max_t=e["k_max_t"], k_min_a=e["k_min_a"],
             k_max_a=e["k_max_a"],
-            k=[e["k_x"], e["k_y"], e["k_z"], e["k_roll"], e["k_pitch"], e["k_yaw"]],
+            k=self._gains,
             zeta=e["zeta"], mass=sp.mass, inertia=np.diag(sp.inertia), gravity=e["model_gravity"],
             alpha_in=dt / (sp.input_time_constant + dt),
             alpha_out=dt / (sp.output_time_constant + dt),

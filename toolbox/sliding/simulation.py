@@ -47,52 +47,107 @@ from omnispin.symbolic.contact import (
     plane_contact_wrench,
     tangent_plane,
 )
-from omnispin.symbolic.impedance import impedance_wrench
-from omnispin.symbolic.omav import N_PARAMETERS, rigid_body
-from omnispin.symbolic.rotations import quaternion_to_rotation
+from omnispin.symbolic.impedance import (
+    ADAPTED_AXES,
+    ADAPTED_GAINS,
+    IMPEDANCE_MODEL,
+    STIFFNESS_AXES,
+    impedance_wrench,
+    variable_stiffness,
+)
+from omnispin.symbolic.layout import Layout, grouped_layout
+from omnispin.symbolic.omav import N_PARAMETERS, N_STATES, WRENCH, rigid_body
+from omnispin.symbolic.omav import PARAMETER as OMAV_PARAMETER
+from omnispin.symbolic.omav import STATE as OMAV_STATE
+from omnispin.symbolic.rotations import quaternion_to_rotation, vee
 from omnispin.toolbox.sliding.params import SlidingParams
 
 __all__ = [
     "ENV",
+    "ENV_BLOCKS",
+    "FILTERS",
+    "LATERAL_AXIS",
     "LOG",
+    "NOISE",
+    "NORMAL_AXIS",
     "N_OBS",
     "OBSERVATION",
+    "PITCH_AXIS",
     "PRIVILEGED",
+    "SLIDE_AXIS",
     "STATE",
+    "STATE_BLOCKS",
+    "WALL_COORDINATES",
     "Rollout",
     "SlidingBatch",
     "Trajectory",
     "closed_loop_step",
     "env_vector",
+    "policy_measurements",
     "randomised_env",
     "tip_reference",
 ]
 
 D_MAX = SlidingParams.MAX_DELAY_STEPS
 
+#: World axis of the wall's normal (the wall is the plane ``x = 0``, the vehicle in front).
+NORMAL_AXIS = 0
+#: World axis along the wall, across the sliding lines.
+LATERAL_AXIS = 1
+#: Body axis of the pitch (the pole's tilt in the sliding plane).
+PITCH_AXIS = 1
+#: World axis of the sliding lines.
+SLIDE_AXIS = 2
+#: The wall coordinates ``(y, z)`` of a point in E, where the surface map is evaluated.
+WALL_COORDINATES = slice(1, 3)
+
+_VEHICLE_STATE = tuple(f"x_{i}" for i in range(N_STATES))  # Omav state (p^E, v^E, q, omega)
+_DELAY_LINE = tuple(f"delay_{j}_{i}" for j in range(D_MAX) for i in range(WRENCH.size))
+_FILTERS = ("pitch_rate_f", "friction_f", "normal_f")
+_ACTION_F = ("action_f_0", "action_f_1")
+_ACTION_PREV = ("action_prev_0", "action_prev_1")
+
 #: Loop state of one instance.
 STATE: tuple[str, ...] = (
-    *(f"x_{i}" for i in range(13)),  # Omav state (p^E, v^E, q, omega_BE^B)
-    *(f"delay_{j}_{i}" for j in range(D_MAX) for i in range(6)),  # saturated commands
-    "pitch_rate_f", "friction_f", "normal_f",  # input filters
-    "action_f_0", "action_f_1",  # filtered (and slew-limited) normalised gains
-    "action_prev_0", "action_prev_1",  # previous raw action, for (7.12)
+    *_VEHICLE_STATE,
+    *_DELAY_LINE,  # saturated commands, newest first
+    *_FILTERS,  # input filters
+    *_ACTION_F,  # filtered (and slew-limited) normalised gains
+    *_ACTION_PREV,  # previous raw action, for (7.12)
     "t",
 )  # fmt: skip
 N_STATE = len(STATE)
+#: :data:`STATE` by block: ``x`` (layout :data:`omnispin.symbolic.omav.STATE`), ``delay``,
+#: ``filters`` (layout :data:`FILTERS`), ``action_f``, ``action_prev``, ``t``.
+STATE_BLOCKS = grouped_layout(
+    STATE, x=_VEHICLE_STATE, delay=_DELAY_LINE, filters=_FILTERS, action_f=_ACTION_F,
+    action_prev=_ACTION_PREV,
+)  # fmt: skip
+#: The input filters: pitch rate [rad/s], friction and normal force [N].
+FILTERS = Layout.from_names(_FILTERS)
+
+_OMAV = tuple(f"omav_{i}" for i in range(N_PARAMETERS))
+_LEVER = ("lever_x", "lever_y", "lever_z")
+_LEVER_NOM = ("lever_nom_x", "lever_nom_y", "lever_nom_z")
+_SAT_LO = tuple(f"sat_lo_{i}" for i in range(WRENCH.size))
+_SAT_HI = tuple(f"sat_hi_{i}" for i in range(WRENCH.size))
+_CONTACT = tuple(f"contact_{name}" for name in CONTACT)
+_MODEL = ("model_mass", "model_Ixx", "model_Iyy", "model_Izz", "model_gravity")
+_GAIN_RANGES = ("k_min_t", "k_min_a", "k_max_t", "k_max_a")
+_GAINS = ("k_x", "k_y", "k_z", "k_roll", "k_pitch", "k_yaw")
 
 #: Per-instance parameters of the step (vehicle, actuator, contact, controller, task).
 ENV: tuple[str, ...] = (
-    *(f"omav_{i}" for i in range(N_PARAMETERS)),  # true rigid body, omnispin.symbolic.omav
-    "lever_x", "lever_y", "lever_z",  # true r_end - r_com in B
-    "lever_nom_x", "lever_nom_y", "lever_nom_z",  # the controller's
-    *(f"sat_lo_{i}" for i in range(6)), *(f"sat_hi_{i}" for i in range(6)),
+    *_OMAV,  # true rigid body, layout omnispin.symbolic.omav.PARAMETER
+    *_LEVER,  # true r_end - r_com in B
+    *_LEVER_NOM,  # the controller's
+    *_SAT_LO, *_SAT_HI,
     "delay_steps",
-    *(f"contact_{name}" for name in CONTACT),
+    *_CONTACT,  # layout omnispin.symbolic.contact.CONTACT
     "force_noise", "gyro_noise",
-    "model_mass", "model_Ixx", "model_Iyy", "model_Izz", "model_gravity",  # controller's
-    "k_min_t", "k_min_a", "k_max_t", "k_max_a",
-    "k_x", "k_y", "k_z", "k_roll", "k_pitch", "k_yaw",
+    *_MODEL,  # the controller's, layout omnispin.symbolic.impedance.IMPEDANCE_MODEL
+    *_GAIN_RANGES,
+    *_GAINS,  # layout omnispin.symbolic.impedance.STIFFNESS_AXES
     "zeta", "delta",
     "alpha_in", "alpha_out", "slew",  # filter gains per step, slew limit per step
     "tip_y0", "tip_z0", "direction", "speed", "approach_distance",
@@ -100,6 +155,12 @@ ENV: tuple[str, ...] = (
     "l_attitude", "l_position", "l_distance", "l_rate", "l_action",
 )  # fmt: skip
 N_ENV = len(ENV)
+#: :data:`ENV` by block: ``omav``, ``lever``, ``lever_nom``, ``sat_lo``, ``sat_hi``,
+#: ``contact``, ``model``, ``gains`` and the scalar entries by their names.
+ENV_BLOCKS = grouped_layout(
+    ENV, omav=_OMAV, lever=_LEVER, lever_nom=_LEVER_NOM, sat_lo=_SAT_LO, sat_hi=_SAT_HI,
+    contact=_CONTACT, model=_MODEL, gains=_GAINS,
+)  # fmt: skip
 
 #: The policy's six measurements of section 4.1.
 OBSERVATION: tuple[str, ...] = (
@@ -111,6 +172,7 @@ OBSERVATION: tuple[str, ...] = (
     "normal_f",  # filtered normal force [N]
 )
 N_OBS = len(OBSERVATION)
+_OBSERVATION = Layout.from_names(OBSERVATION)
 
 #: Privileged (ground-truth) information for the teacher (section 3.5).
 PRIVILEGED: tuple[str, ...] = ("mu", "n_x", "n_y", "n_z", "penetration", "normal_force")
@@ -129,9 +191,17 @@ LOG: tuple[str, ...] = (
     "t",
 )  # fmt: skip
 N_LOG = len(LOG)
+_LOG = grouped_layout(LOG, tip=("tip_x", "tip_y", "tip_z"))
 
-#: Standard-normal samples per instance and step: force-torque sensor (6), gyro (3).
-N_NOISE = 9
+#: Standard-normal samples per instance and step: force-torque sensor (force, torque), gyro.
+NOISE = Layout(("force", 3), ("torque", 3), ("gyro", 3))
+N_NOISE = NOISE.size
+
+#: The quantities of a loop state shared by the observation, the sensor and the log:
+#: pitch angle, attitude and position errors, true contact forces, penetration, contact point.
+_EXTRA = Layout(
+    "pitch", ("e_r", 3), ("e_p", 3), "normal_force", "friction_force", "penetration", ("p_c", 3)
+)
 
 
 def _unpack(v, layout: tuple[str, ...]) -> dict[str, ca.SX]:
@@ -171,26 +241,54 @@ def tip_reference(t: ca.SX, e: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
 
 def _observation(xs, es, ms):
     """Observation, privileged information and tracking errors of a loop state (SX)."""
-    e = _unpack(es, ENV)
-    x = xs[0:13]
-    t = xs[STATE.index("t")]
+    e, b = _unpack(es, ENV), ENV_BLOCKS.split(es)
+    x = STATE_BLOCKS.split(xs)["x"]
+    t = xs[STATE_BLOCKS["t"]]
     tip_ref, _, _ = tip_reference(t, e)
-    lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
-    p_ref = tip_ref - lever_nom
-    rot = quaternion_to_rotation(x[6:10])
-    e_p = x[0:3] - p_ref
-    e_r = 0.5 * ca.vertcat(rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1])
-    d = e["direction"]
-    lever = ca.vertcat(e["lever_x"], e["lever_y"], e["lever_z"])
-    c = ca.vertcat(*(e[f"contact_{name}"] for name in CONTACT))
-    w_dist, f_perp, f_par, pen, n, mu, p_c = contact_wrench()(x, lever, ms, c)
-    i_zf = STATE.index("pitch_rate_f")
-    zf = xs[i_zf : i_zf + 3]
-    obs = ca.vertcat(zf[0], e_r[1], d * e_p[2], d * x[5], zf[1], zf[2])
+    p_ref = tip_ref - b["lever_nom"]
+    rot = quaternion_to_rotation(x[OMAV_STATE["q"]])
+    e_p = x[OMAV_STATE["p"]] - p_ref
+    e_r = 0.5 * vee(rot - rot.T)  # the attitude error against R_ref = I
+    w_dist, f_perp, f_par, pen, n, mu, p_c = contact_wrench()(x, b["lever"], ms, b["contact"])
+    zf = FILTERS.split(STATE_BLOCKS.split(xs)["filters"])
+    obs = policy_measurements(zf["pitch_rate_f"], e_r, e_p, x[OMAV_STATE["v"]], zf["friction_f"],
+                        zf["normal_f"], e["direction"])  # fmt: skip
     priv = ca.vertcat(mu, n, pen, f_perp)
     pitch = ca.atan2(-rot[2, 0], ca.sqrt(rot[0, 0] ** 2 + rot[1, 0] ** 2))
-    extra = ca.vertcat(pitch, e_r, e_p, f_perp, ca.norm_2(f_par), pen, p_c)
+    extra = _EXTRA.vertcat({
+        "pitch": pitch, "e_r": e_r, "e_p": e_p, "normal_force": f_perp,
+        "friction_force": ca.norm_2(f_par), "penetration": pen, "p_c": p_c,
+    })  # fmt: skip
     return obs, priv, extra, w_dist, rot
+
+
+def policy_measurements(
+    pitch_rate_f: ca.SX, e_r: ca.SX, e_p: ca.SX, v: ca.SX, friction_f: ca.SX, normal_f: ca.SX,
+    direction: ca.SX,
+) -> ca.SX:
+    """The policy's six measurements :data:`OBSERVATION` of section 4.1.
+
+    Parameters
+    ----------
+    pitch_rate_f
+        Filtered pitch rate [rad/s].
+    e_r
+        Attitude error in B (its pitch entry is used).
+    e_p, v
+        Position error and velocity in E (their entries along the sliding axis are used).
+    friction_f, normal_f
+        Filtered friction force (opposing the slide) and normal force [N].
+    direction
+        The sliding direction along :data:`SLIDE_AXIS`, +1 or -1.
+    """
+    return _OBSERVATION.vertcat({
+        "pitch_rate_f": pitch_rate_f,
+        "pitch_error": e_r[PITCH_AXIS],
+        "position_error_slide": direction * e_p[SLIDE_AXIS],
+        "velocity_slide": direction * v[SLIDE_AXIS],
+        "friction_f": friction_f,
+        "normal_f": normal_f,
+    })  # fmt: skip
 
 
 @cache
@@ -217,18 +315,21 @@ def _sense() -> ca.Function:
     noise = ca.SX.sym("noise", N_NOISE)
     es = ca.SX.sym("P", N_ENV)
     ms = ca.SX.sym("map", N_MAP)
-    e = _unpack(es, ENV)
-    x = xs[0:13]
-    i_zf = STATE.index("pitch_rate_f")
+    e, w = _unpack(es, ENV), NOISE.split(noise)
+    x = STATE_BLOCKS.split(xs)["x"]
     _, priv, extra, w_dist, rot = _observation(xs, es, ms)
-    f_meas = ca.mtimes(rot, w_dist[0:3] + e["force_noise"] * noise[0:3])
-    friction = -e["direction"] * f_meas[2]
-    normal = -f_meas[0]
-    q_meas = x[11] + e["gyro_noise"] * noise[7]
-    zf = xs[i_zf : i_zf + 3]
-    zf_next = zf + e["alpha_in"] * (ca.vertcat(q_meas, friction, normal) - zf)
-    d = e["direction"]
-    obs = ca.vertcat(zf_next[0], extra[2], d * extra[6], d * x[5], zf_next[1], zf_next[2])
+    f_meas = ca.mtimes(rot, w_dist[WRENCH["F"]] + e["force_noise"] * w["force"])
+    measured = FILTERS.vertcat({
+        "pitch_rate_f": x[OMAV_STATE["omega"]][PITCH_AXIS]
+        + e["gyro_noise"] * w["gyro"][PITCH_AXIS],
+        "friction_f": -e["direction"] * f_meas[SLIDE_AXIS],
+        "normal_f": -f_meas[NORMAL_AXIS],
+    })  # fmt: skip
+    zf = STATE_BLOCKS.split(xs)["filters"]
+    zf_next = zf + e["alpha_in"] * (measured - zf)
+    f, ex = FILTERS.split(zf_next), _EXTRA.split(extra)
+    obs = policy_measurements(f["pitch_rate_f"], ex["e_r"], ex["e_p"], x[OMAV_STATE["v"]],
+                        f["friction_f"], f["normal_f"], e["direction"])  # fmt: skip
     return ca.Function("sliding_sense", [xs, noise, es, ms], [zf_next, obs, priv, extra])
 
 
@@ -239,8 +340,8 @@ def _substep() -> ca.Function:
     The surface's tangent plane at the tip is evaluated once at the start of the step
     (:func:`omnispin.symbolic.contact.plane_contact_wrench`).
     """
-    x = ca.SX.sym("x", 13)
-    w = ca.SX.sym("W", 6)
+    x = ca.SX.sym("x", N_STATES)
+    w = ca.SX.sym("W", WRENCH.size)
     p = ca.SX.sym("p", N_PARAMETERS)
     lever = ca.SX.sym("r", 3)
     m = ca.SX.sym("map", N_MAP)
@@ -248,8 +349,8 @@ def _substep() -> ca.Function:
     h = ca.SX.sym("h")
     body = rigid_body()
     wrench = plane_contact_wrench()
-    p_c = x[0:3] + ca.mtimes(quaternion_to_rotation(x[6:10]), lever)
-    plane = tangent_plane()(p_c[1:3], m)
+    p_c = x[OMAV_STATE["p"]] + ca.mtimes(quaternion_to_rotation(x[OMAV_STATE["q"]]), lever)
+    plane = tangent_plane()(p_c[WALL_COORDINATES], m)
 
     def f(xx):
         return body(xx, w, wrench(xx, lever, plane, c), p)
@@ -258,47 +359,42 @@ def _substep() -> ca.Function:
     k2 = f(x + 0.5 * h * k1)
     k3 = f(x + 0.5 * h * k2)
     k4 = f(x + h * k3)
-    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    xn = ca.vertcat(xn[0:6], xn[6:10] / ca.norm_2(xn[6:10]), xn[10:13])
-    return ca.Function("sliding_substep", [x, w, p, lever, m, c, h], [xn])
+    xn = OMAV_STATE.split(x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
+    xn["q"] = xn["q"] / ca.norm_2(xn["q"])
+    return ca.Function("sliding_substep", [x, w, p, lever, m, c, h], [OMAV_STATE.vertcat(xn)])
 
 
 @cache
 def _control() -> ca.Function:
     """Gain adaptation, impedance control and the actuator model of one control period."""
     xs = ca.SX.sym("X", N_STATE)
-    a = ca.SX.sym("a", 2)
+    a = ca.SX.sym("a", ADAPTED_GAINS.size)
     noise = ca.SX.sym("noise", N_NOISE)
     es = ca.SX.sym("P", N_ENV)
-    e = _unpack(es, ENV)
-    x = xs[0:13]
-    t = xs[STATE.index("t")]
-    i_af = STATE.index("action_f_0")
-    a_f = xs[i_af : i_af + 2]
+    e, b, st = _unpack(es, ENV), ENV_BLOCKS.split(es), STATE_BLOCKS.split(xs)
+    x = st["x"]
+    a_f = st["action_f"]
     a_c = ca.fmin(ca.fmax(a, 0.0), 1.0)
     step = e["alpha_out"] * (a_c - a_f)
     step = ca.fmin(ca.fmax(step, -e["slew"]), e["slew"])
     a_f_next = a_f + step
-    k_t = e["k_min_t"] + (e["k_max_t"] - e["k_min_t"]) * a_f_next[0]  # (7.6)
-    k_a = e["k_min_a"] + (e["k_max_a"] - e["k_min_a"]) * a_f_next[1]
-    k = ca.vertcat(k_t, e["k_y"], e["k_z"], e["k_roll"], k_a, e["k_yaw"])
-    tip_ref, tip_v, tip_a = tip_reference(t, e)
-    lever_nom = ca.vertcat(e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"])
-    x_meas = ca.vertcat(x[0:10], x[10:13] + e["gyro_noise"] * noise[6:9])
-    model = ca.vertcat(
-        e["model_mass"], e["model_Ixx"], e["model_Iyy"], e["model_Izz"], e["model_gravity"]
-    )
+    k = variable_stiffness(b["gains"], a_f_next, ca.vertcat(e["k_min_t"], e["k_min_a"]),
+                           ca.vertcat(e["k_max_t"], e["k_max_a"]))  # (7.6); fmt: skip
+    tip_ref, tip_v, tip_a = tip_reference(st["t"], e)
+    x_meas = OMAV_STATE.split(x)
+    x_meas["omega"] = x_meas["omega"] + e["gyro_noise"] * NOISE.split(noise)["gyro"]
     w_cmd, _, _ = impedance_wrench()(
-        x_meas, tip_ref - lever_nom, tip_v, tip_a, ca.DM.eye(3), k, e["zeta"], model
-    )
-    lo = ca.vertcat(*(e[f"sat_lo_{i}"] for i in range(6)))
-    hi = ca.vertcat(*(e[f"sat_hi_{i}"] for i in range(6)))
-    w_sat = ca.fmin(ca.fmax(w_cmd, lo), hi)
-    i_d = STATE.index("delay_0_0")
-    line = ca.vertcat(w_sat, xs[i_d : i_d + 6 * (D_MAX - 1)])
-    applied = ca.SX.zeros(6)
+        OMAV_STATE.vertcat(x_meas), tip_ref - b["lever_nom"], tip_v, tip_a, ca.DM.eye(3), k,
+        e["zeta"], b["model"],
+    )  # fmt: skip
+    w_sat = ca.fmin(ca.fmax(w_cmd, b["sat_lo"]), b["sat_hi"])
+    line = ca.vertcat(w_sat, st["delay"][: WRENCH.size * (D_MAX - 1)])
+    applied = ca.SX.zeros(WRENCH.size)
     for j in range(D_MAX):
-        applied += ca.if_else(e["delay_steps"] == j, 1.0, 0.0) * line[6 * j : 6 * j + 6]
+        applied += (ca.if_else(e["delay_steps"] == j, 1.0, 0.0)
+                    * line[WRENCH.size * j : WRENCH.size * (j + 1)])  # fmt: skip
+    adapted = STIFFNESS_AXES.split(k)
+    k_t, k_a = (adapted[axis] for axis in ADAPTED_AXES)
     return ca.Function(
         "sliding_control", [xs, a, noise, es], [line, applied, a_f_next, k_t, k_a]
     )
@@ -307,29 +403,26 @@ def _control() -> ca.Function:
 def _step_expression(xs, a, noise, es, ms, n_sub: int, dt: float):
     """The closed-loop update of one control period (MX, calling the SX pieces)."""
     line, applied, a_f_next, k_t, k_a = _control()(xs, a, noise, es)
-    x = xs[0:13]
-    e_p = es[ENV.index("omav_0") : ENV.index("omav_0") + N_PARAMETERS]
-    lever = es[ENV.index("lever_x") : ENV.index("lever_x") + 3]
-    c = es[ENV.index("contact_stiffness") : ENV.index("contact_stiffness") + N_CONTACT]
+    st, b = STATE_BLOCKS.split(xs), ENV_BLOCKS.split(es)
+    x = st["x"]
     sub = _substep()
     for _ in range(n_sub):
-        x = sub(x, applied, e_p, lever, ms, c, dt / n_sub)
-    i_af = STATE.index("action_f_0")
-    t_next = xs[STATE.index("t")] + dt
-    partial = ca.vertcat(
-        x, line[0 : 6 * D_MAX], xs[STATE.index("pitch_rate_f") : i_af], a_f_next, a, t_next
-    )
+        x = sub(x, applied, b["omav"], b["lever"], ms, b["contact"], dt / n_sub)
+    t_next = st["t"] + dt
+    partial = STATE_BLOCKS.vertcat({
+        "x": x, "delay": line, "filters": st["filters"], "action_f": a_f_next,
+        "action_prev": a, "t": t_next,
+    })  # fmt: skip
     zf_next, z, priv, extra = _sense()(partial, noise, es, ms)
-    i_zf = STATE.index("pitch_rate_f")
-    x_next = ca.vertcat(partial[0:i_zf], zf_next, partial[i_zf + 3 :])
+    parts = STATE_BLOCKS.split(partial)
+    parts["filters"] = zf_next
+    x_next = STATE_BLOCKS.vertcat(parts)
     # reward (7.12) at the new state, with the tangential position error and d = -pen
-    e = {name: es[i] for i, name in enumerate(ENV)}
-    e_r = extra[1:4]
-    e_p_wall = extra[4:7]
-    e_tan = ca.vertcat(e_p_wall[1], e_p_wall[2])
-    pen = extra[9]
-    omega = x_next[10:13]
-    a_prev = xs[STATE.index("action_prev_0") : STATE.index("action_prev_0") + 2]
+    e, ex = _unpack(es, ENV), _EXTRA.split(extra)
+    e_r, e_p_wall, pen = ex["e_r"], ex["e_p"], ex["penetration"]
+    e_tan = ca.vertcat(e_p_wall[LATERAL_AXIS], e_p_wall[SLIDE_AXIS])
+    omega = STATE_BLOCKS.split(x_next)["x"][OMAV_STATE["omega"]]
+    a_prev = st["action_prev"]
     da = a / ca.norm_2(a + 1e-9) - a_prev / ca.norm_2(a_prev + 1e-9)
     reward = -(
         e["l_attitude"] * ca.sumsqr(e_r)
@@ -338,11 +431,13 @@ def _step_expression(xs, a, noise, es, ms, n_sub: int, dt: float):
         + e["l_rate"] * ca.sumsqr(omega)
         + e["l_action"] * ca.sumsqr(da)
     )
-    log = ca.vertcat(
-        extra[0], e_r[1], x_next[11], e_p_wall[2] * e["direction"], e_p_wall[1],
-        e_p_wall[0], extra[7], extra[8], k_t, k_a, reward, pen, ca.norm_2(omega),
-        extra[10:13], t_next,
-    )  # fmt: skip
+    log = _LOG.vertcat({
+        "pitch": ex["pitch"], "pitch_error": e_r[PITCH_AXIS], "pitch_rate": omega[PITCH_AXIS],
+        "e_slide": e_p_wall[SLIDE_AXIS] * e["direction"], "e_lateral": e_p_wall[LATERAL_AXIS],
+        "e_normal": e_p_wall[NORMAL_AXIS], "normal_force": ex["normal_force"],
+        "friction_force": ex["friction_force"], "k_t": k_t, "k_a": k_a, "reward": reward,
+        "penetration": pen, "omega_norm": ca.norm_2(omega), "tip": ex["p_c"], "t": t_next,
+    })  # fmt: skip
     return x_next, z, priv, log
 
 
@@ -399,39 +494,28 @@ def env_vector(
     hi = np.r_[sp.force_limit, sp.torque_limit]
     alpha_in = dt / (sp.input_time_constant + dt)
     alpha_out = dt / (sp.output_time_constant + dt)
-    values = {
-        **{f"omav_{i}": v for i, v in enumerate(omav.vector())},
-        "lever_x": lever[0], "lever_y": lever[1], "lever_z": lever[2],
-        "lever_nom_x": lever[0], "lever_nom_y": lever[1], "lever_nom_z": lever[2],
-        **{f"sat_lo_{i}": lo[i] for i in range(6)},
-        **{f"sat_hi_{i}": hi[i] for i in range(6)},
-        "delay_steps": sp.delay_steps,
-        "contact_stiffness": sp.contact_stiffness,
-        "contact_damping": sp.contact_damping,
-        "contact_v_eps_min": sp.stick_speed,
-        "contact_inverse_mass_tip": g_tip,
-        "contact_dt": dt / sp.substeps,
-        "contact_beta": sp.stick_safety,
-        "force_noise": sp.force_noise, "gyro_noise": sp.gyro_noise,
-        "model_mass": sp.mass, "model_Ixx": sp.inertia[0, 0], "model_Iyy": sp.inertia[1, 1],
-        "model_Izz": sp.inertia[2, 2], "model_gravity": omav.gravity,
-        "k_min_t": sp.translational_gain_range[0], "k_max_t": sp.translational_gain_range[1],
-        "k_min_a": sp.angular_gain_range[0], "k_max_a": sp.angular_gain_range[1],
-        "k_x": sp.translational_gains[0], "k_y": sp.translational_gains[1],
-        "k_z": sp.translational_gains[2], "k_roll": sp.angular_gains[0],
-        "k_pitch": sp.angular_gains[1], "k_yaw": sp.angular_gains[2],
-        "zeta": sp.damping_ratio, "delta": sp.penetration,
-        "alpha_in": alpha_in, "alpha_out": alpha_out,
-        "slew": 1e9 if training else sp.slew_rate * dt,
-        "tip_y0": trajectory.tip_y0, "tip_z0": trajectory.tip_z0,
-        "direction": trajectory.direction, "speed": sp.slide_speed,
-        "approach_distance": sp.approach_distance,
-        "t_approach": sp.approach_time, "t_settle": sp.settle_time, "t_accel": sp.accel_time,
-        "l_attitude": sp.weight_attitude, "l_position": sp.weight_position,
-        "l_distance": sp.weight_distance, "l_rate": sp.weight_rate,
-        "l_action": sp.weight_action,
+    contact = {
+        "stiffness": sp.contact_stiffness, "damping": sp.contact_damping,
+        "v_eps_min": sp.stick_speed, "inverse_mass_tip": g_tip, "dt": dt / sp.substeps,
+        "beta": sp.stick_safety,
     }  # fmt: skip
-    return np.array([float(values[name]) for name in ENV])
+    return ENV_BLOCKS.pack(
+        omav=omav.vector(), lever=lever, lever_nom=lever, sat_lo=lo, sat_hi=hi,
+        delay_steps=sp.delay_steps, contact=[contact[name] for name in CONTACT],
+        force_noise=sp.force_noise, gyro_noise=sp.gyro_noise,
+        model=IMPEDANCE_MODEL.pack(mass=sp.mass, inertia=np.diag(sp.inertia),
+                                   gravity=omav.gravity),
+        k_min_t=sp.translational_gain_range[0], k_max_t=sp.translational_gain_range[1],
+        k_min_a=sp.angular_gain_range[0], k_max_a=sp.angular_gain_range[1],
+        gains=np.r_[sp.translational_gains, sp.angular_gains],
+        zeta=sp.damping_ratio, delta=sp.penetration, alpha_in=alpha_in, alpha_out=alpha_out,
+        slew=1e9 if training else sp.slew_rate * dt,
+        tip_y0=trajectory.tip_y0, tip_z0=trajectory.tip_z0, direction=trajectory.direction,
+        speed=sp.slide_speed, approach_distance=sp.approach_distance,
+        t_approach=sp.approach_time, t_settle=sp.settle_time, t_accel=sp.accel_time,
+        l_attitude=sp.weight_attitude, l_position=sp.weight_position,
+        l_distance=sp.weight_distance, l_rate=sp.weight_rate, l_action=sp.weight_action,
+    )  # fmt: skip
 
 
 def randomised_env(
@@ -446,44 +530,42 @@ def randomised_env(
     """
     sp = params
     v = env_vector(sp, trajectory, training)
-    i = {name: k for k, name in enumerate(ENV)}
+    b = ENV_BLOCKS.split(v)  # views into v
 
     def factor(half: float) -> float:
         return float(rng.uniform(1.0 - half, 1.0 + half))
 
-    v[i["omav_0"]] *= factor(sp.random_mass)
-    for k in (1, 2, 3):
-        v[i[f"omav_{k}"]] *= factor(sp.random_inertia)
-    for axis in "xyz":
-        v[i[f"lever_{axis}"]] += rng.uniform(-sp.random_lever, sp.random_lever)
+    b["omav"][OMAV_PARAMETER["mass"]] *= factor(sp.random_mass)
+    for name in ("I_xx", "I_yy", "I_zz"):
+        b["omav"][OMAV_PARAMETER[name]] *= factor(sp.random_inertia)
+    for axis in range(3):
+        b["lever"][axis] += rng.uniform(-sp.random_lever, sp.random_lever)
     s = factor(sp.random_saturation)
-    for k in range(6):
-        v[i[f"sat_lo_{k}"]] *= s
-        v[i[f"sat_hi_{k}"]] *= s
+    for j in range(WRENCH.size):
+        b["sat_lo"][j] *= s
+        b["sat_hi"][j] *= s
     spread = int(sp.random_delay_steps)
-    v[i["delay_steps"]] = sp.delay_steps + int(rng.integers(-spread, spread + 1))
-    v[i["contact_stiffness"]] *= factor(sp.random_stiffness)
+    b["delay_steps"][:] = sp.delay_steps + int(rng.integers(-spread, spread + 1))
+    b["contact"][CONTACT.index("stiffness")] *= factor(sp.random_stiffness)
     noise = factor(sp.random_noise)
-    v[i["force_noise"]] *= noise
-    v[i["gyro_noise"]] *= noise
+    b["force_noise"] *= noise
+    b["gyro_noise"] *= noise
     return v
 
 
 def initial_state(params: SlidingParams, env: np.ndarray, action: np.ndarray) -> np.ndarray:
     """Hover at the start of the approach with the delay line full of the hover wrench."""
-    e = dict(zip(ENV, env, strict=True))
-    x = np.zeros(N_STATE)
-    lever_nom = np.array([e["lever_nom_x"], e["lever_nom_y"], e["lever_nom_z"]])
+    e, b = dict(zip(ENV, env, strict=True)), ENV_BLOCKS.split(env)
+    model = IMPEDANCE_MODEL.split(b["model"])
     tip = np.array([-e["approach_distance"], e["tip_y0"], e["tip_z0"]])
-    x[0:3] = tip - lever_nom
-    x[6] = 1.0
-    hover = np.array([0.0, 0.0, e["model_mass"] * e["model_gravity"], 0.0, 0.0, 0.0])
-    i_d = STATE.index("delay_0_0")
-    x[i_d : i_d + 6 * D_MAX] = np.tile(hover, D_MAX)
-    i_af = STATE.index("action_f_0")
-    x[i_af : i_af + 2] = action
-    x[STATE.index("action_prev_0") : STATE.index("action_prev_0") + 2] = action
-    return x
+    vehicle = OMAV_STATE.pack(p=tip - b["lever_nom"], v=np.zeros(3), q=[1.0, 0.0, 0.0, 0.0],
+                              omega=np.zeros(3))  # fmt: skip
+    hover = WRENCH.pack(F=[0.0, 0.0, float(model["mass"][0] * model["gravity"][0])],
+                        M=np.zeros(3))  # fmt: skip
+    return STATE_BLOCKS.pack(
+        x=vehicle, delay=np.tile(hover, D_MAX), filters=np.zeros(FILTERS.size), action_f=action,
+        action_prev=action, t=0.0,
+    )
 
 
 _COMPILED: dict[tuple, ca.Function] = {}

@@ -15,6 +15,7 @@ from omnispin.symbolic.contact import (
     flat_map,
     index,
 )
+from omnispin.symbolic.impedance import STIFFNESS_AXES, variable_stiffness
 from omnispin.symbolic.policy import network
 from omnispin.toolbox.omav.control import quaternion_to_matrix
 from omnispin.toolbox.params import ParameterError
@@ -172,6 +173,23 @@ def test_exported_c_policy_equals_python_policy(tmp_path, rng):
     c_out = np.column_stack([native(z[:, j])[0].ravel() for j in range(50)])
     assert np.allclose(c_out, policy(z), rtol=1e-12, atol=1e-15)
     assert np.all((c_out > 0.0) & (c_out < 1.0))
+
+
+def test_variable_stiffness_spans_the_ranges_on_the_normal_and_pitch_axes_only():
+    k = np.arange(1.0, 7.0)
+    k_min, k_max = np.array([2.0, 10.0]), np.array([50.0, 200.0])
+
+    def adapted(action):
+        return np.asarray(ca.DM(variable_stiffness(ca.DM(k), ca.DM(action), ca.DM(k_min),
+                                                   ca.DM(k_max)))).ravel()  # fmt: skip
+
+    others = [i for i, name in enumerate(STIFFNESS_AXES.names) if name not in ("x", "pitch")]
+    x, pitch = STIFFNESS_AXES.index("x"), STIFFNESS_AXES.index("pitch")
+    for action, expected in (([0.0, 1.0], (2.0, 200.0)), ([1.0, 0.0], (50.0, 10.0)),
+                             ([0.25, 0.5], (2.0 + 0.25 * 48.0, 10.0 + 0.5 * 190.0))):
+        out = adapted(action)
+        assert (out[x], out[pitch]) == pytest.approx(expected, rel=1e-15)
+        assert np.array_equal(out[others], k[others])
 
 
 def test_saved_policy_loads_to_the_same_outputs_and_refuses_another_activation(tmp_path, rng):

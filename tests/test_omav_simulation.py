@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from omnispin.solvers.allocation import actuation
-from omnispin.symbolic.omav import actuation_map
+from omnispin.symbolic.omav import WRENCH, actuation_map
 from omnispin.toolbox.omav.params import SEVERE, MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
@@ -121,5 +121,16 @@ def test_default_mismatch_is_reproducible_and_seeded(omav):
     c = DefaultMismatch(severe, seed=2)(u, history(0.0, 0.001, u), np.zeros(13))
     np.testing.assert_array_equal(a, b)
     assert np.linalg.norm(a - c) > 1e-3
-    # the coaxial loss alone lowers the lift by (1 - ratio) / 2
     assert a[2] < actuation(u, omav)[2]
+    # the coaxial loss alone scales the force of equal rotors by (1 + ratio) / 2 (not the
+    # torque: the counter-rotating pair's drag torques no longer cancel)
+    coaxial_only = MismatchParams(
+        thrust_coefficient_spread=0.0, lower_rotor_thrust_ratio=0.7, thrust_scale=1.0,
+        interference_gain=0.0, servo_offset_std=0.0, servo_offset_common=0.0, servo_backlash=0.0,
+        servo_time_constant=0.0, motor_time_constant=0.0,
+    )  # fmt: skip
+    lossy = omav.replace(mismatch=coaxial_only)
+    w = DefaultMismatch(lossy, seed=3)(u, history(0.0, 0.001, u), np.zeros(13))
+    nominal = actuation(u, lossy)
+    assert w[WRENCH["F"]] == pytest.approx(nominal[WRENCH["F"]] * (1.0 + 0.7) / 2.0, rel=1e-12)
+    assert abs(w[WRENCH["M"]][2] - nominal[WRENCH["M"]][2]) > 0.05

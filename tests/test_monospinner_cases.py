@@ -95,6 +95,16 @@ def test_u_tests_agree_with_pbh_on_perturbed_vehicles(reference, seed, spread):
     assert not ctrl.full.stabilizable
 
 
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, case=st.sampled_from([2, 3]))
+def test_u_tests_agree_with_pbh_on_the_unstabilizable_special_cases(seed, case):
+    """The perturbed vehicles above are all controllable; the verdict 'no' is checked here."""
+    ctrl = analyze(random_case_vehicle(case, np.random.default_rng(seed))).controllability
+    assert not ctrl.reduced.stabilizable
+    assert ctrl.u_tests.controllable == ctrl.reduced.controllable
+    assert ctrl.u_tests.stabilizable == ctrl.reduced.stabilizable
+
+
 def test_symbolic_determinants_of_appendix_10():
     sym = case1_symbolic()
     beta, w, f, m, k, D = sym["symbols"]

@@ -85,6 +85,25 @@ def test_cli_missing_file_and_bad_toml(tmp_path, capsys):
     assert "file not found" in err and "not valid TOML" in err
 
 
+@pytest.mark.parametrize(
+    "kind, constraint", [("directory", "is a directory"), ("binary", "not UTF-8")]
+)
+def test_cli_unreadable_params_file_is_one_line(tmp_path, kind, constraint):
+    path = tmp_path / "vehicle.toml"
+    if kind == "directory":
+        path.mkdir()
+    else:
+        path.write_bytes(b"\xff\xfe[vehicle]\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and constraint in lines[0]
+
+
 def test_analyze_json_keys(capsys, reference_analysis):
     assert main(["monospinner", "analyze", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

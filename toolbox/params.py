@@ -55,6 +55,12 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError(str(path), "file not found") from None
+    except IsADirectoryError:
+        raise ParameterError(str(path), "is a directory, not a parameter file") from None
+    except OSError as exc:
+        raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError(str(path), "is not valid TOML (not UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(str(path), f"is not valid TOML ({exc})") from None
 

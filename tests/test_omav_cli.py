@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -104,3 +106,24 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
         wrench = wrench + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 0.2, 0.2, 0.2])
         u_c = np.asarray(compiled(wrench, params.vector())).ravel()
         assert np.allclose(u_c, allocator(wrench).u, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["omav", "codegen", "--out", "{file}"], "argument --out: must be a directory"),
+        (["demo", "--out", "{file}"], "argument --out: must be a directory"),
+        (["omav", "codegen", "--out", "{file}/sub"], "{file}/sub: Not a directory"),
+    ],
+)
+def test_output_that_is_a_file_is_one_line_and_status_2(tmp_path, argv, message):
+    file = tmp_path / "taken"
+    file.write_text("")
+    argv = [a.format(file=file) for a in argv]
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", *argv], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("omnispin") and message.format(file=file) in last

@@ -20,7 +20,7 @@ from omnispin.solvers.compensation_codegen import (
     write_sources,
 )
 from omnispin.symbolic.gp import GPModel
-from omnispin.toolbox.cli.main import UsageError
+from omnispin.toolbox.cli.main import UsageError, output_directory
 from omnispin.toolbox.params import ParameterError
 
 #: Largest difference accepted between the Cortex-M7 (qemu) and the host results.
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "fuzz it with AddressSanitizer and UndefinedBehaviorSanitizer.",
     )
     comp.add_argument("--model", type=Path, required=True, help="GP model file (.npz)")
-    comp.add_argument("--out", type=Path, required=True, help="output directory")
+    comp.add_argument("--out", type=output_directory, required=True, help="output directory")
     comp.add_argument("--target", choices=TARGETS, default="host")
     comp.add_argument(
         "--variance", choices=("local", "exact"), default="local",

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator
+from omnispin.toolbox.cli.main import output_directory
 from omnispin.toolbox.cli.monospinner import report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
@@ -28,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "against the nominal and the default mismatched plant.",
     )
     parser.add_argument(
-        "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
+        "--out", type=output_directory, default="omnispin-out", metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     parser.set_defaults(func=run)
 

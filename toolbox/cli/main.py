@@ -12,6 +12,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from omnispin.toolbox import __version__
 from omnispin.toolbox.params import ParameterError
@@ -42,6 +43,14 @@ def seed_argument(text: str) -> int:
     return value
 
 
+def output_directory(text: str) -> Path:
+    """Argparse type of ``--out``: a directory, created when needed (not an existing file)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"must be a directory, {text!r} is a file")
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Assemble the argument parser from the registered command modules."""
     parser = argparse.ArgumentParser(
@@ -63,6 +72,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ParameterError, UsageError) as exc:
         print(f"omnispin: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output that cannot be written, a file that cannot be read
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        print(f"omnispin: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("omnispin: interrupted", file=sys.stderr)

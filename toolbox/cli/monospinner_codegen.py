@@ -22,7 +22,7 @@ from omnispin.solvers.monospinner_mpc_codegen import (
     run_example,
     write_sources,
 )
-from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, EstimatorBlock, KalmanFilter
 from omnispin.toolbox.monospinner.control import N_STATES, design_controller
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
@@ -65,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the check's inputs")
     p.add_argument(
-        "--out", type=Path, default=Path("omnispin-out/monospinner-codegen"),
+        "--out", type=output_directory, default=Path("omnispin-out/monospinner-codegen"),
         help="output directory (default: %(default)s)",
     )
     p.add_argument("--json", action="store_true", help="print the JSON summary")

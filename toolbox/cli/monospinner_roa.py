@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from omnispin.toolbox.cli.main import seed_argument
+from omnispin.toolbox.cli.main import output_directory, seed_argument
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
 from omnispin.toolbox.monospinner.control import design_controller
 from omnispin.toolbox.monospinner.mpc import MPCController
@@ -38,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the Kalman filter (4.49) or the constant-gain extended Kalman filter "
                         "(default: %(default)s)")  # fmt: skip
     p.add_argument(
-        "--out", type=Path, default=Path("omnispin-out/roa"),
+        "--out", type=output_directory, default=Path("omnispin-out/roa"),
         help="output directory (default: %(default)s)",
     )
     p.add_argument("--json", action="store_true", help="print the JSON summary")

@@ -12,7 +12,7 @@ import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
-from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import load_plant
@@ -62,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--plant-seed", type=seed_argument, default=0,
         help="seed of the default mismatched plant's random draw",
     )  # fmt: skip
-    fly.add_argument("--out", type=Path, help="directory for the PNG plots")
+    fly.add_argument("--out", type=output_directory, help="directory for the PNG plots")
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
 
@@ -74,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     codegen.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
     codegen.add_argument(
-        "--out", type=Path, default=Path("omnispin-out/omav-codegen"),
+        "--out", type=output_directory, default=Path("omnispin-out/omav-codegen"),
         help="output directory (default: %(default)s)",
     )
     codegen.add_argument("--json", action="store_true", help="print JSON")

@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 from omnispin.studies import STUDIES
-from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers", "plant")
@@ -27,7 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--quick", action="store_true", help="smaller run of the same code")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument(
-        "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
+        "--out", type=output_directory, default="omnispin-out", metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     parser.add_argument("--seed", type=seed_argument, help="random seed")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")

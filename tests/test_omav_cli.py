@@ -127,3 +127,21 @@ def test_output_that_is_a_file_is_one_line_and_status_2(tmp_path, argv, message)
     assert "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("omnispin") and message.format(file=file) in last
+
+
+@pytest.mark.parametrize(
+    "option, value, constraint",
+    [
+        ("--dt", "-1", "--dt: must be > 0"),
+        ("--dt", "0.003", "--dt: must fit a whole number of times"),
+        ("--controller-rate", "50", "--controller-rate: must be within 100-500 Hz"),
+    ],
+)
+def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", option, value],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and constraint in lines[0]

@@ -127,6 +127,10 @@ def run_fly(args: argparse.Namespace) -> int:
         raise ParameterError("--duration", "must be > 0")
     if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
         raise ParameterError("--integral-gain", "must be >= 0")
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise ParameterError("--dt", "must be > 0")
+    if not 100.0 <= args.controller_rate <= 500.0:
+        raise ParameterError("--controller-rate", "must be within 100-500 Hz")
     try:
         config = SimulationConfig(
             dt_s=args.dt,
@@ -134,8 +138,13 @@ def run_fly(args: argparse.Namespace) -> int:
             allocation=args.allocation,
             seed=args.seed,
         )
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    except ValueError:
+        raise ParameterError(
+            "--dt",
+            "must fit a whole number of times into the controller period 1 / --controller-rate "
+            f"and the {SimulationConfig.mocap_rate_hz:g} Hz motion-capture period "
+            f"(got {args.dt:g} s)",
+        ) from None
     gains = ControllerGains(attitude_integral_gain=args.integral_gain)
     try:
         log = simulate(

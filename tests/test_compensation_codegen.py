@@ -2,6 +2,8 @@
 
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -74,6 +76,29 @@ def test_cli_rejects_a_corrupt_model(tmp_path, capsys):
 
 
 @needs_arm
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--filter-gain", "2"], "--filter-gain: must be finite, >= 0 and < 1"),
+        (["--local-points", "0"], "--local-points: must be an integer in 1..1000"),
+        (["--max-iterations", "-1"], "--max-iterations: must be an integer in 0..100"),
+        (["--sequence", "{tmp}/short.csv"], "--sequence: must have shape (K, 6)"),
+        (["--fuzz", "5", "--seed", "-1"], "argument --seed: must be a non-negative integer"),
+    ],
+)
+def test_cli_names_the_bad_option(model_file, tmp_path, options, message):
+    (tmp_path / "short.csv").write_text("1.0,2.0\n")
+    options = [o.format(tmp=tmp_path) for o in options]
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "codegen", "compensation",
+         "--model", str(model_file), "--out", str(tmp_path / "c"), *options],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert message in proc.stderr.strip().splitlines()[-1]
+
+
 def test_cortex_m7_build_fits_flash_and_ram(mismatch_data, mismatch_model, tmp_path):
     commands, targets = mismatch_data
     idx = subsample_kmedoids(commands, 100)  # N = 100 and three GPs (sizes need no new fit)

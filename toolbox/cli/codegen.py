@@ -20,7 +20,7 @@ from omnispin.solvers.compensation_codegen import (
     write_sources,
 )
 from omnispin.symbolic.gp import GPModel
-from omnispin.toolbox.cli.main import UsageError, output_directory
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.params import ParameterError
 
 #: Largest difference accepted between the Cortex-M7 (qemu) and the host results.
@@ -66,7 +66,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fuzz the solver with N random inputs under ASan/UBSan (exit status 1 on a "
         "violation)",
     )
-    comp.add_argument("--seed", type=int, default=1, help="seed of the fuzzing inputs")
+    comp.add_argument(
+        "--seed", type=seed_argument, default=1, help="seed of the fuzzing inputs"
+    )
     comp.add_argument("--json", action="store_true", help="print JSON")
     comp.set_defaults(func=run_compensation)
 
@@ -104,20 +106,29 @@ def _compare(host: dict[str, Any], target: dict[str, Any]) -> dict[str, Any]:
 def run_compensation(args: argparse.Namespace) -> int:
     """Generate, build, and optionally run and fuzz the compensation C code."""
     model = GPModel.load(args.model)
-    settings = CompensatorSettings(
-        filter_gain=args.filter_gain,
-        sigmoid_slope=args.sigmoid_slope,
-        sigma_threshold=args.sigma_threshold,
-        max_iterations=args.max_iterations,
-        variance=args.variance,
-        local_points=args.local_points,
-    )
+    try:
+        settings = CompensatorSettings(
+            filter_gain=args.filter_gain,
+            sigmoid_slope=args.sigmoid_slope,
+            sigma_threshold=args.sigma_threshold,
+            max_iterations=args.max_iterations,
+            variance=args.variance,
+            local_points=args.local_points,
+        )
+    except ParameterError as exc:  # each setting is the option of the same name
+        raise ParameterError("--" + exc.field.replace("_", "-"), exc.constraint) from None
     if args.fuzz < 0:
         raise ParameterError("--fuzz", "must be >= 0")
-    files = write_sources(
-        model, args.out, settings=settings, target=args.target,
-        sequence=_sequence(args.sequence), source=str(args.model),
-    )
+    sequence = _sequence(args.sequence)
+    try:
+        files = write_sources(
+            model, args.out, settings=settings, target=args.target,
+            sequence=sequence, source=str(args.model),
+        )
+    except ParameterError as exc:
+        if exc.field != "sequence":
+            raise
+        raise ParameterError("--sequence", exc.constraint) from None
     status = 0
     try:
         report = build(args.out, args.target)

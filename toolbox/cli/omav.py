@@ -15,7 +15,7 @@ from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import load_plant
+from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
@@ -46,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument(
         "--plant",
         default="nominal",
-        help="true plant: nominal, default, severe, or MODULE:FUNCTION (a callable or CasADi "
+        help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (a callable or CasADi "
         "Function)",
     )
     fly.add_argument("--params", type=Path, help="Omav parameter file (TOML)")

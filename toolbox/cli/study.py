@@ -10,6 +10,7 @@ from pathlib import Path
 
 from omnispin.studies import STUDIES
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.omav.plant import PLANTS
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers", "plant")
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--workers", type=int, help="number of local worker processes")
     parser.add_argument(
         "--plant", metavar="PLANT",
-        help="true plant of an Omav study: nominal, default, severe or MODULE:FUNCTION",
+        help=f"true plant of an Omav study: {', '.join(PLANTS)} or MODULE:FUNCTION",
     )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)

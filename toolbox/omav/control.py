@@ -46,13 +46,8 @@ __all__ = [
 ]
 
 
-def hat(a: np.ndarray) -> np.ndarray:
-    """Cross-product matrix ``[a x]``."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
 def vee(m: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`hat` for a skew-symmetric matrix (the ``vee`` map of (5.4))."""
+    """The vector ``a`` of a skew-symmetric matrix ``[a x]`` (the ``vee`` map of (5.4))."""
     return np.array([m[2, 1], m[0, 2], m[1, 0]])
 
 

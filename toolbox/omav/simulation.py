@@ -40,7 +40,15 @@ from omnispin.toolbox.omav.plant import CommandHistory
 from omnispin.toolbox.omav.trajectories import Trajectory
 from scipy.spatial.transform import Rotation
 
-__all__ = ["SimulationConfig", "SimulationLog", "simulate", "tracking_errors"]
+__all__ = [
+    "SimulationConfig",
+    "SimulationLog",
+    "initial_specific_force",
+    "initial_state",
+    "quaternion_matrices",
+    "simulate",
+    "tracking_errors",
+]
 
 #: Salt of the motion-capture noise group (separates it from the IMU's).
 MOCAP_SALT = 0x5BD1E9955BD1E995

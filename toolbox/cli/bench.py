@@ -8,6 +8,8 @@ import json
 
 from omnispin.toolbox.bench import BENCHMARKS
 
+__all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``bench`` command."""

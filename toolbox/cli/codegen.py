@@ -23,6 +23,8 @@ from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.params import ParameterError
 
+__all__ = ["QEMU_TOLERANCE", "register", "run_compensation"]
+
 #: Largest difference accepted between the Cortex-M7 (qemu) and the host results.
 QEMU_TOLERANCE = 1e-12
 

@@ -18,6 +18,8 @@ from omnispin.toolbox.omav.trajectories import trajectory
 from omnispin.toolbox.plotting.monospinner import plot_analysis
 from omnispin.toolbox.plotting.omav import plot_flight
 
+__all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``demo`` command."""

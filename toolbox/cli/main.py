@@ -17,6 +17,15 @@ from pathlib import Path
 from omnispin.toolbox import __version__
 from omnispin.toolbox.params import ParameterError
 
+__all__ = [
+    "COMMAND_MODULES",
+    "UsageError",
+    "build_parser",
+    "main",
+    "output_directory",
+    "seed_argument",
+]
+
 #: Modules of :mod:`omnispin.toolbox.cli` that register a command group, in help order.
 COMMAND_MODULES: tuple[str, ...] = (
     "omnispin.toolbox.cli.demo",

@@ -10,6 +10,8 @@ from omnispin.toolbox.cli import monospinner_codegen, monospinner_roa
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
+__all__ = ["EXIT_NO_HOVER", "load_params", "register", "report", "run_analyze"]
+
 #: Exit status of ``analyze`` when the vehicle has no hover solution (the analysis itself ran).
 EXIT_NO_HOVER = 3
 

@@ -29,6 +29,8 @@ from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_blo
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
 
+__all__ = ["CHECK_STEPS", "ESTIMATORS", "register", "run"]
+
 #: Steps of the host check of the generated C against the CasADi block.
 CHECK_STEPS = 2000
 #: Estimators ``--estimator`` writes beside the MPC.

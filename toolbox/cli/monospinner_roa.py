@@ -19,6 +19,8 @@ from omnispin.toolbox.monospinner.roa import ROA_ESTIMATORS, region_of_attractio
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.monospinner import plot_roa
 
+__all__ = ["ROA_CONTROLLERS", "register", "run"]
+
 #: Controllers ``--controller`` flies.
 ROA_CONTROLLERS: tuple[str, ...] = ("lqr", "mpc")
 

@@ -21,6 +21,8 @@ from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight
 
+__all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``omav`` command group to the ``omnispin`` parser."""

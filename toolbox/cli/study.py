@@ -12,6 +12,8 @@ from omnispin.studies import STUDIES
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.plant import PLANTS
 
+__all__ = ["FORWARDED", "register", "run"]
+
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers", "plant")
 

@@ -4,4 +4,6 @@ Vehicle parameter types and files, analysis (linearisation, controllability), co
 estimator design, simulation, design-study runners, plotting and the ``omnispin`` command.
 """
 
+__all__ = ["__version__"]
+
 __version__ = "0.1.0"

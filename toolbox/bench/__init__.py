@@ -5,6 +5,8 @@ and returns a JSON-serialisable dict of measured medians (seconds) and the targe
 compared with.
 """
 
+__all__ = ["BENCHMARKS"]
+
 BENCHMARKS: dict[str, str] = {
     "analyze": "omnispin.toolbox.bench.analyze:bench_analyze",
     "compensation": "omnispin.toolbox.bench.compensation:bench_compensation",

@@ -11,6 +11,8 @@ from omnispin.symbolic import monospinner
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
+__all__ = ["TARGET_S", "bench_analyze"]
+
 #: Target median of one analysis after the Functions are built (issue target).
 TARGET_S = 5e-3
 

@@ -38,6 +38,8 @@ from omnispin.toolbox.monospinner.design import (
 )
 from omnispin.toolbox.study_runner import run_tasks
 
+__all__ = ["BASELINE_STRIDE", "QUICK_BASELINE_STRIDE", "bench_saturation_grid"]
+
 #: Columns of the grid between two compared columns, rows between two baseline designs.
 BASELINE_STRIDE = 20
 QUICK_BASELINE_STRIDE = 10

@@ -38,6 +38,8 @@ from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch
 from threadpoolctl import threadpool_limits
 
+__all__ = ["TARGET_S", "bench_informative"]
+
 TARGET_S = 60.0
 
 

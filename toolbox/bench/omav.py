@@ -31,6 +31,8 @@ from omnispin.toolbox.omav.plant import DefaultMismatch
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
 from omnispin.toolbox.omav.trajectories import trajectory
 
+__all__ = ["bench_allocation", "bench_simulation", "compile_pinv"]
+
 
 def _median_time(function: Callable[[np.ndarray], object], inputs: np.ndarray) -> float:
     samples = []

@@ -17,6 +17,8 @@ from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.monospinner.robustness import monte_carlo, monte_carlo_many
 from scipy.integrate import solve_ivp
 
+__all__ = ["TARGET_RATIO", "TARGET_S", "bench_monte_carlo"]
+
 #: Issue target: 100 designs x 200 vehicles x 10 s.
 TARGET_S = 120.0
 #: Issue target of the speed-up over the per-vehicle ``solve_ivp`` baseline.

@@ -28,6 +28,8 @@ from omnispin.toolbox.sliding.learning import (
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import SlidingBatch, randomised_env
 
+__all__ = ["TRAINING_TARGET_S", "bench_sliding"]
+
 TRAINING_TARGET_S = 600.0
 
 

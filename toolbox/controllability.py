@@ -35,6 +35,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = [
+    "AXIS_TOL",
+    "CLUSTER_TOL",
+    "PARALLEL_TOL",
+    "RANK_RTOL",
+    "ModeTest",
+    "PBHResult",
+    "cluster_eigenvalues",
+    "is_stable_eigenvalue",
+    "numerical_rank",
+    "pbh_test",
+]
+
 RANK_RTOL = 1e-10
 CLUSTER_TOL = 1e-3
 PARALLEL_TOL = 1e-3

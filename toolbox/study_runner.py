@@ -40,6 +40,17 @@ from omnispin.toolbox.params import ParameterError
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+__all__ = [
+    "SCHEDULER_TIMEOUT_S",
+    "THREAD_VARIABLES",
+    "Task",
+    "cached_section",
+    "check_resume",
+    "read_results",
+    "run_tasks",
+    "task_seed",
+]
+
 #: Environment variables that cap a worker's BLAS / OpenMP threads.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 

@@ -25,6 +25,24 @@ from omnispin.toolbox.controllability import (
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
+__all__ = [
+    "THESIS_A_S",
+    "THESIS_OMEGA_BODY",
+    "THESIS_RADIUS",
+    "THESIS_SPECTRUM",
+    "THESIS_SPEED",
+    "THESIS_THRUST",
+    "Analysis",
+    "Controllability",
+    "Linearization",
+    "UTests",
+    "analysis_summary",
+    "analyze",
+    "controllability",
+    "linearize",
+    "u_tests",
+]
+
 #: The thesis's analysis of its reference vehicle (Part A, section 6), to compare with:
 #: hover body rates (4.60) [rad/s], hover thrust (4.61) [N], radius (4.59) [m] and speed
 #: (4.59), ``v_y^C`` by (4.25) [m/s] of the hover circle.

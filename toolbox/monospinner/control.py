@@ -38,6 +38,31 @@ from omnispin.toolbox.params import ParameterError, scalar
 from scipy.signal import cont2discrete
 from scipy.special import log_ndtr
 
+__all__ = [
+    "HOVER_THRUST_FRACTION",
+    "MEASURED_STATES",
+    "N_STATES",
+    "STATE_NAMES",
+    "ControllerDesign",
+    "ExtendedSystem",
+    "LQRCosts",
+    "NoHoverSolutionError",
+    "NoiseModel",
+    "SaturationResult",
+    "UncontrollableDesignError",
+    "design_controller",
+    "discretize",
+    "extended_matrices",
+    "extended_system",
+    "filter_process_covariance",
+    "gaussian_saturation",
+    "integral_gains",
+    "kalman_gain",
+    "measurement_matrix",
+    "saturation_probability",
+    "thrust_command_variance",
+]
+
 #: Hover at about 75 % of the maximum thrust (section 5.2): default ``f_max = f_bar / 0.75``.
 HOVER_THRUST_FRACTION = 0.75
 

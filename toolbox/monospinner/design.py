@@ -46,6 +46,27 @@ from omnispin.toolbox.monospinner.mass_model import MassModel, design_vehicle, p
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.study_runner import Task
 
+__all__ = [
+    "DOUBLING_MAX_ITER",
+    "DOUBLING_RTOL",
+    "PBH_SCREEN_RATIO",
+    "QUICK_SATURATION_GRID",
+    "RECORD_KEYS",
+    "SATURATION_GRID",
+    "STATUS_FAILED",
+    "STATUS_NO_HOVER",
+    "STATUS_OK",
+    "STATUS_UNCONTROLLABLE",
+    "DesignGrid",
+    "DesignSettings",
+    "evaluate_design",
+    "evaluate_saturation_batch",
+    "saturation_task",
+    "saturation_tasks",
+    "stacked_dare",
+    "stacked_dlyap",
+]
+
 STATUS_OK = "ok"
 STATUS_NO_HOVER = "no_hover"
 STATUS_UNCONTROLLABLE = "uncontrollable"

@@ -43,6 +43,21 @@ from omnispin.toolbox.monospinner.frames import (
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from scipy.spatial.transform import Rotation
 
+__all__ = [
+    "RECOVERY_POSITION_M",
+    "RECOVERY_RATE_FRACTION",
+    "RECOVERY_TILT_RAD",
+    "STEP_TIME",
+    "FlightResult",
+    "PlatformPhase",
+    "assess",
+    "euler_123",
+    "hand_launch",
+    "hand_launch_state",
+    "platform_phase",
+    "takeoff",
+]
+
 #: State of the platform phase: spin rate about ``n_a``, thrust and the angle turned.
 _PLATFORM = Layout("Omega", "f_P", "angle")
 #: Thesis's Fig. 4.8 timing: the reference steps in y at 15 s.

@@ -45,6 +45,14 @@ from omnispin.symbolic.monospinner import PARAMETER_LAYOUT
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError, scalar
 
+__all__ = [
+    "THESIS_CHOSEN_POSITION",
+    "MassModel",
+    "design_vehicle",
+    "mass_properties",
+    "parameter_vectors",
+]
+
 #: The thesis's chosen electronics position "in the coordinate system shown" (section 5.2),
 #: drawn in the design frame D.
 THESIS_CHOSEN_POSITION = (-0.32, -0.03)

@@ -25,6 +25,20 @@ import numpy as np
 import sympy as sp
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
+__all__ = [
+    "RANGES",
+    "ClosedFormHover",
+    "case1_hover",
+    "case1_symbolic",
+    "case1_vehicle",
+    "case2_hover",
+    "case2_vehicle",
+    "case3_hover",
+    "case3_vehicle",
+    "random_case_vehicle",
+    "structural_ui_determinant",
+]
+
 #: Values that do not enter the simplified cases (the thrust coefficient only sets the
 #: propeller speed when I_P = 0), taken from the reference vehicle's order of magnitude.
 _THRUST_COEFFICIENT = 5e-6

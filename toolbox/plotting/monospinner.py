@@ -13,6 +13,8 @@ from omnispin.toolbox.controllability import RANK_RTOL  # noqa: E402
 from omnispin.toolbox.monospinner.analysis import Analysis  # noqa: E402
 from omnispin.toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
 
+__all__ = ["plot_analysis", "plot_roa"]
+
 
 def plot_analysis(
     analysis: Analysis, path: Path, reference_spectrum: np.ndarray | None = None

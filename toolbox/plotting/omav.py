@@ -12,6 +12,8 @@ import numpy as np  # noqa: E402
 from omnispin.symbolic.omav import ACTUATORS  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
+__all__ = ["plot_flight"]
+
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     """Write the tracking-error and actuator plots of a flight; return their paths."""

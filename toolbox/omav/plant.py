@@ -43,6 +43,7 @@ from omnispin.toolbox.loop import BlockRunner, CasadiBlock, Plant
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams
 
 __all__ = [
+    "PLANTS",
     "BlockPlant",
     "CallablePlant",
     "CasadiPlant",

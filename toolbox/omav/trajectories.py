@@ -33,6 +33,7 @@ from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
 
 __all__ = [
+    "ATTITUDE8_PERIOD_S",
     "TRAJECTORIES",
     "Trajectory",
     "excited",
@@ -50,6 +51,8 @@ TRAJECTORIES: tuple[str, ...] = (
 FIGURE8_TILT_DEG = 63.0
 #: Period of the figure-8 trajectories [s] (not given in the thesis).
 FIGURE8_PERIOD_S = 12.0
+#: Period of the attitude-only figure-8 trajectories (hover in place) [s] (not given in the
+#: thesis).
 ATTITUDE8_PERIOD_S = 10.0
 #: Rest before and after the pitching manoeuvre [s].
 PITCH_HOLD_S = 1.0

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator
+from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.cli.main import output_directory
 from omnispin.toolbox.cli.monospinner import report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
@@ -50,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
     omav = OmavParams.reference()
     hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0]))
     print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
-    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover.u[:12]))
-    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in hover.u[12:]))
+    u = ACTUATORS.split(hover.u)
+    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in u["f"]))
+    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in u["alpha"]))
     print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
     for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):
         log = simulate(omav, trajectory("figure8"), plant=plant)

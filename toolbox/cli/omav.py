@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
+from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
@@ -107,8 +108,9 @@ def run_allocate(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         print(f"status: {result.status} ({result.method}) {result.message}".rstrip())
-        print("rotor thrusts [N]: " + " ".join(f"{f:.4f}" for f in result.u[:12]))
-        print("tilt angles [deg]: " + " ".join(f"{np.rad2deg(a):.3f}" for a in result.u[12:]))
+        u = ACTUATORS.split(result.u)
+        print("rotor thrusts [N]: " + " ".join(f"{f:.4f}" for f in u["f"]))
+        print("tilt angles [deg]: " + " ".join(f"{np.rad2deg(a):.3f}" for a in u["alpha"]))
         print("achieved wrench:   " + " ".join(f"{w:.6g}" for w in result.wrench_achieved))
         print(f"wrench error: {result.wrench_error:.3g}")
     return 0

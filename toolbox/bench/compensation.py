@@ -34,6 +34,7 @@ import scipy.optimize
 from omnispin.solvers.compensation import CompensatorSettings, sigmoid
 from omnispin.solvers.compensation_codegen import CompiledCompensation
 from omnispin.symbolic.gp import GPModel, posterior_mean_jacobian, posterior_variance
+from omnispin.symbolic.omav import WRENCH
 from omnispin.toolbox.learning import fit_mismatch_gp, gpy_regression, subsample_kmedoids
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -85,19 +86,19 @@ def feedforward_wrench(
     params = params if params is not None else OmavParams.reference()
     traj = trajectory(name)
     t = np.arange(int(round(traj.duration_s * rate_hz))) / rate_hz
-    outputs = traj.function.map(t.size)(t[None, :])
-    acc = np.asarray(outputs[2])
-    rot = np.asarray(outputs[3])
-    omega = np.asarray(outputs[4])
-    omega_dot = np.asarray(outputs[5])
+    outputs = traj.function.map(t.size)(t=t[None, :])
+    acc = np.asarray(outputs["a"])
+    rot = np.asarray(outputs["R"])
+    omega = np.asarray(outputs["omega"])
+    omega_dot = np.asarray(outputs["omega_dot"])
     inertia = np.asarray(params.inertia)
     gravity = np.array([0.0, 0.0, params.gravity])
-    wrench = np.empty((t.size, 6))
+    wrench = np.empty((t.size, WRENCH.size))
     for k in range(t.size):
         r = rot[:, k].reshape(3, 3, order="F")
-        wrench[k, :3] = params.mass * r.T @ (acc[:, k] + gravity)
+        wrench[k, WRENCH["F"]] = params.mass * r.T @ (acc[:, k] + gravity)
         w = omega[:, k]
-        wrench[k, 3:] = inertia @ omega_dot[:, k] + np.cross(w, inertia @ w)
+        wrench[k, WRENCH["M"]] = inertia @ omega_dot[:, k] + np.cross(w, inertia @ w)
     wrench = np.tile(wrench, (repeats, 1))
     if excitation > 0.0:
         rng = np.random.default_rng(seed)
@@ -125,11 +126,12 @@ def synthetic_mismatch(wrench_cmd: np.ndarray) -> np.ndarray:
         ``(n, 6)`` mismatch ``W - W_cmd``.
     """
     w = np.atleast_2d(wrench_cmd)
-    u = w[:, :3] / np.linalg.norm(w[:, :3], axis=1, keepdims=True)
+    force = w[:, WRENCH["F"]]
+    u_x, u_y, _ = (force / np.linalg.norm(force, axis=1, keepdims=True)).T
     g = np.zeros_like(w)
-    g[:, 3] = 0.15 + 0.12 * u[:, 1]
-    g[:, 4] = -0.18 + 0.10 * u[:, 0]
-    g[:, 5] = 0.45 + 0.10 * (u[:, 0] ** 2 + u[:, 1] ** 2)
+    g[:, WRENCH["M"]] = np.column_stack([
+        0.15 + 0.12 * u_y, -0.18 + 0.10 * u_x, 0.45 + 0.10 * (u_x**2 + u_y**2)
+    ])
     return g
 
 
@@ -250,9 +252,9 @@ def _conditioned(model: GPModel, commands: np.ndarray, targets: np.ndarray, n: i
 def _sparse_comparison(commands: np.ndarray, targets: np.ndarray, sizes: tuple[int, ...],
                        validation: np.ndarray) -> dict[str, Any]:
     """Validation RMSE of subset-of-data GPs and of sparse (DTC) GPs with M inducing points."""
-    truth = synthetic_mismatch(validation)[:, 3:]
+    truth = synthetic_mismatch(validation)[:, WRENCH["M"]]
     pool = subsample_kmedoids(commands, 2000, max_candidates=4000)
-    X, Z = commands[pool], targets[pool][:, 3:]
+    X, Z = commands[pool], targets[pool][:, WRENCH["M"]]
     subset_rmse, sparse_rmse = [], []
     for m in sizes:
         subset = fit_mismatch_gp(commands, targets, n_points=m, restarts=2)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator
-from omnispin.symbolic.omav import ACTUATORS
+from omnispin.symbolic.omav import ACTUATORS, WRENCH
 from omnispin.toolbox.cli.main import output_directory
 from omnispin.toolbox.cli.monospinner import report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"figure: {figure}\n")
 
     omav = OmavParams.reference()
-    hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0]))
+    hover = PinvAllocator(omav)(WRENCH.pack(F=[0.0, 0.0, omav.mass * omav.gravity], M=np.zeros(3)))
     print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
     u = ACTUATORS.split(hover.u)
     print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in u["f"]))

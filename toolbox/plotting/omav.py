@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from omnispin.symbolic.omav import ACTUATORS  # noqa: E402
+from omnispin.symbolic.omav import ACTUATORS, N_ARMS  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
 __all__ = ["plot_flight"]
@@ -37,8 +37,9 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     plt.close(fig)
 
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    for arm in range(6):
-        axes[0].plot(log.t, log.u_cmd[:, ACTUATORS["f"]][:, 2 * arm], label=f"arm {arm}")
+    for arm in range(N_ARMS):
+        upper = log.u_cmd[:, ACTUATORS["f"]][:, 2 * arm]  # f_iu, f_il of each arm in turn
+        axes[0].plot(log.t, upper, label=f"arm {arm}")
         tilt = log.u_cmd[:, ACTUATORS["alpha"]][:, arm]
         axes[1].plot(log.t, np.rad2deg(tilt), label=f"arm {arm}")
     axes[0].set_ylabel("upper-rotor thrust command [N]")

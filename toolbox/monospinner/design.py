@@ -1,7 +1,7 @@
 """Evaluation of Monospinner designs for the design study (Part A, section 5.2).
 
 A *design* is the electronics position ``(x, y)`` in the design frame D of
-:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation -- mechanical model (5.1),
+:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation -- mechanical model (section 5.1),
 hover solution (4.11)-(4.12), linearization (4.43), LQR (4.44), Kalman filter (4.49),
 saturation probability (4.50)-(4.54) -- gives a flat *record* (:data:`RECORD_KEYS`); a design
 without hover solution, an uncontrollable one or one whose Riccati equations fail is recorded

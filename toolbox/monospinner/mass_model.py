@@ -201,7 +201,8 @@ def design_vehicle(
         prop_position=np.array([-centre[0, 0], -centre[0, 1], 0.0]),
         name=f"design({x:+.4f}, {y:+.4f})",
         provenance={
-            "model": "simplified mechanical model (5.1), omnispin.toolbox.monospinner.mass_model",
+            "model": "simplified mechanical model (Part A section 5.1), "
+            "omnispin.toolbox.monospinner.mass_model",
             "electronics_position_m": [x, y],
             "from_base": f"drag, rotor, motor and max thrust of {base.name}",
         },

@@ -131,6 +131,19 @@ def test_no_hover_solution_is_reported_not_raised(tmp_path, reference, capsys):
     assert "NO HOVER SOLUTION" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("command", [["roa", "--samples", "5"], ["codegen"]])
+def test_vehicle_without_hover_is_one_line_for_the_design_commands(tmp_path, reference, command):
+    path = write_variant(tmp_path, reference, max_thrust_N=1.0)  # below m g
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "monospinner", *command,
+         "--params", str(path), "--out", str(tmp_path / "out")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--params" in lines[0] and "no hover solution" in lines[0]
+
+
 def test_readable_report(capsys):
     assert main(["monospinner", "analyze"]) == 0
     text = capsys.readouterr().out

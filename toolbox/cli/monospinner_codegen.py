@@ -24,7 +24,12 @@ from omnispin.solvers.monospinner_mpc_codegen import (
 )
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, EstimatorBlock, KalmanFilter
-from omnispin.toolbox.monospinner.control import N_STATES, design_controller
+from omnispin.toolbox.monospinner.control import (
+    N_STATES,
+    NoHoverSolutionError,
+    UncontrollableDesignError,
+    design_controller,
+)
 from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
@@ -154,7 +159,10 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--iterations", "must be an integer >= 0")
     params = MonospinnerParams.reference() if args.params is None else (
         MonospinnerParams.from_toml(args.params))  # fmt: skip
-    design = design_controller(params)
+    try:
+        design = design_controller(params)
+    except (NoHoverSolutionError, UncontrollableDesignError) as exc:
+        raise ParameterError("--params", f"must be a vehicle with an LQR design ({exc})") from None
     mpc = MPCController(design, MPCSettings(horizon=args.horizon, block=args.block,
                                             iterations=args.iterations, solver="fgm"))
     spec = mpc.fast_gradient()

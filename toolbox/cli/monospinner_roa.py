@@ -12,7 +12,11 @@ from pathlib import Path
 import numpy as np
 from omnispin.toolbox.cli.main import output_directory, seed_argument
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
-from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.control import (
+    NoHoverSolutionError,
+    UncontrollableDesignError,
+    design_controller,
+)
 from omnispin.toolbox.monospinner.mpc import MPCController
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.monospinner.roa import ROA_ESTIMATORS, region_of_attraction
@@ -54,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
-    design = design_controller(params)
+    try:
+        design = design_controller(params)
+    except (NoHoverSolutionError, UncontrollableDesignError) as exc:
+        raise ParameterError("--params", f"must be a vehicle with an LQR design ({exc})") from None
     roa = region_of_attraction(
         design, params, n_samples=args.samples, seed=args.seed,
         controller=MPCController(design) if args.controller == "mpc" else None,

@@ -145,3 +145,17 @@ def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and constraint in lines[0]
+
+
+@pytest.mark.parametrize("plant, message", [("foo", "must be one of"),
+                                            ("nosuchmodule:f", "cannot import module")])
+def test_study_rejects_a_bad_plant_before_flying(tmp_path, plant, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "mpc", "--quick",
+         "--no-progress", "--plant", plant, "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant:")
+    assert message in lines[0]

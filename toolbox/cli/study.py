@@ -10,7 +10,9 @@ from pathlib import Path
 
 from omnispin.studies import STUDIES
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
-from omnispin.toolbox.omav.plant import PLANTS
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import PLANTS, load_plant
+from omnispin.toolbox.params import ParameterError
 
 __all__ = ["FORWARDED", "register", "run"]
 
@@ -56,6 +58,11 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"study {args.name} does not take --{key}")
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers must be >= 1")
+    if args.plant is not None:  # before the study's first flight, not at it
+        try:
+            load_plant(args.plant, OmavParams.reference())
+        except ValueError as exc:
+            raise ParameterError("--plant", str(exc)) from None
     out_dir = Path(args.out) / args.name
     summary = module.run(out_dir, quick=args.quick, progress=not args.no_progress, **options)
     summary = {"study": args.name, "title": module.TITLE, "quick": args.quick, **summary}

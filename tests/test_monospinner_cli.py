@@ -104,6 +104,22 @@ def test_cli_unreadable_params_file_is_one_line(tmp_path, kind, constraint):
     assert len(lines) == 1 and str(path) in lines[0] and constraint in lines[0]
 
 
+def test_cli_unknown_table_is_named(tmp_path, reference):
+    data = reference.to_dict()
+    data["vehicel"] = {"mass_kg": 0.2}  # a misspelt table
+    path = tmp_path / "vehicle.toml"
+    path.write_text(tomli_w.dumps(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("omnispin: error: vehicel: is not a known table (known: ")
+
+
 def test_analyze_json_keys(capsys, reference_analysis):
     assert main(["monospinner", "analyze", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -333,7 +333,12 @@ class ParameterTable:
         """
         if not isinstance(data, Mapping):
             raise ParameterError(source, "must be a mapping of TOML tables")
-        check_keys(data, "file", (), cls.tables())
+        known = cls.tables()
+        for key in data:
+            if key not in known:
+                raise ParameterError(
+                    str(key), f"is not a known table (known: {', '.join(sorted(known))})"
+                )
         by_table: dict[str, dict[str, tuple[str, Spec]]] = {}
         values: dict[str, Any] = {}
         for name, spec in cls._specs():

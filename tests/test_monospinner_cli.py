@@ -104,6 +104,19 @@ def test_cli_unreadable_params_file_is_one_line(tmp_path, kind, constraint):
     assert len(lines) == 1 and str(path) in lines[0] and constraint in lines[0]
 
 
+def test_cli_misspelt_key_is_named_not_the_missing_one(tmp_path, reference):
+    path = write_variant(tmp_path, reference, mass_kg=None, mas_kg=0.208)
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "vehicle.mas_kg: is not a known field" in lines[0] and "mass_kg" in lines[0]
+
+
 def test_cli_unknown_table_is_named(tmp_path, reference):
     data = reference.to_dict()
     data["vehicel"] = {"mass_kg": 0.2}  # a misspelt table

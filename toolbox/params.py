@@ -68,17 +68,21 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 def check_keys(
     table: Mapping[str, Any], section: str, required: Iterable[str], optional: Iterable[str] = ()
 ) -> None:
-    """Reject missing required keys and unknown keys (typos) in one table."""
+    """Reject unknown keys (typos) and missing required keys in one table.
+
+    Unknown keys are reported first: a misspelt key is also a missing one, and its own name
+    is the useful one to report.
+    """
     required = tuple(required)
     allowed = set(required) | set(optional)
-    for key in required:
-        if key not in table:
-            raise ParameterError(f"{section}.{key}", "is required")
     for key in table:
         if key not in allowed:
             raise ParameterError(
                 f"{section}.{key}", f"is not a known field (known: {', '.join(sorted(allowed))})"
             )
+    for key in required:
+        if key not in table:
+            raise ParameterError(f"{section}.{key}", "is required")
 
 
 def section(data: Mapping[str, Any], name: str) -> Mapping[str, Any]:

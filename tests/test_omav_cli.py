@@ -135,6 +135,8 @@ def test_output_that_is_a_file_is_one_line_and_status_2(tmp_path, argv, message)
         ("--dt", "-1", "--dt: must be > 0"),
         ("--dt", "0.003", "--dt: must fit a whole number of times"),
         ("--controller-rate", "50", "--controller-rate: must be within 100-500 Hz"),
+        ("--duration", "0.001", "--duration: must be at least one controller period (0.004 s)"),
+        ("--duration", "-1", "--duration: must be at least one controller period"),
     ],
 )
 def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):

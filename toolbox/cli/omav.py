@@ -127,14 +127,15 @@ def run_fly(args: argparse.Namespace) -> int:
     """Fly the nominal controller and print the tracking errors."""
     params = _load_params(args.params)
     plant = _plant_from_spec(args.plant, params, args.plant_seed)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError("--duration", "must be > 0")
     if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
         raise ParameterError("--integral-gain", "must be >= 0")
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise ParameterError("--dt", "must be > 0")
     if not 100.0 <= args.controller_rate <= 500.0:
         raise ParameterError("--controller-rate", "must be within 100-500 Hz")
+    period = 1.0 / args.controller_rate
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= period):
+        raise ParameterError("--duration", f"must be at least one controller period ({period:g} s)")
     try:
         config = SimulationConfig(
             dt_s=args.dt,

@@ -220,3 +220,13 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
     with pytest.raises(SystemExit) as exc:
         main(["monospinner", "roa", "--estimator", "particle"])
     assert exc.value.code == 2
+
+
+def test_study_workers_below_one_names_the_option(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "monospinner-design",
+         "--quick", "--workers", "0", "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["omnispin: error: --workers: must be >= 1"]

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         if key not in accepted and not takes_any:
             raise UsageError(f"study {args.name} does not take --{key}")
     if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers must be >= 1")
+        raise ParameterError("--workers", "must be >= 1")
     if args.plant is not None:  # before the study's first flight, not at it
         try:
             load_plant(args.plant, OmavParams.reference())

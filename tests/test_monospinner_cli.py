@@ -85,6 +85,54 @@ def test_cli_missing_file_and_bad_toml(tmp_path, capsys):
     assert "file not found" in err and "not valid TOML" in err
 
 
+@pytest.mark.parametrize(
+    "kind, constraint", [("directory", "is a directory"), ("binary", "not UTF-8")]
+)
+def test_cli_unreadable_params_file_is_one_line(tmp_path, kind, constraint):
+    path = tmp_path / "vehicle.toml"
+    if kind == "directory":
+        path.mkdir()
+    else:
+        path.write_bytes(b"\xff\xfe[vehicle]\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and constraint in lines[0]
+
+
+def test_cli_misspelt_key_is_named_not_the_missing_one(tmp_path, reference):
+    path = write_variant(tmp_path, reference, mass_kg=None, mas_kg=0.208)
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "vehicle.mas_kg: is not a known field" in lines[0] and "mass_kg" in lines[0]
+
+
+def test_cli_unknown_table_is_named(tmp_path, reference):
+    data = reference.to_dict()
+    data["vehicel"] = {"mass_kg": 0.2}  # a misspelt table
+    path = tmp_path / "vehicle.toml"
+    path.write_text(tomli_w.dumps(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main",
+         "monospinner", "analyze", "--params", str(path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("omnispin: error: vehicel: is not a known table (known: ")
+
+
 def test_analyze_json_keys(capsys, reference_analysis):
     assert main(["monospinner", "analyze", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -110,6 +158,19 @@ def test_no_hover_solution_is_reported_not_raised(tmp_path, reference, capsys):
     assert out["eigenvalues"] is None
     assert main(["monospinner", "analyze", "--params", str(path)]) == 3
     assert "NO HOVER SOLUTION" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", [["roa", "--samples", "5"], ["codegen"]])
+def test_vehicle_without_hover_is_one_line_for_the_design_commands(tmp_path, reference, command):
+    path = write_variant(tmp_path, reference, max_thrust_N=1.0)  # below m g
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "monospinner", *command,
+         "--params", str(path), "--out", str(tmp_path / "out")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--params" in lines[0] and "no hover solution" in lines[0]
 
 
 def test_readable_report(capsys):
@@ -159,3 +220,13 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
     with pytest.raises(SystemExit) as exc:
         main(["monospinner", "roa", "--estimator", "particle"])
     assert exc.value.code == 2
+
+
+def test_study_workers_below_one_names_the_option(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "monospinner-design",
+         "--quick", "--workers", "0", "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["omnispin: error: --workers: must be >= 1"]

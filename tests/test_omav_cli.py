@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -104,3 +106,58 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
         wrench = wrench + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 0.2, 0.2, 0.2])
         u_c = np.asarray(compiled(wrench, params.vector())).ravel()
         assert np.allclose(u_c, allocator(wrench).u, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["omav", "codegen", "--out", "{file}"], "argument --out: must be a directory"),
+        (["demo", "--out", "{file}"], "argument --out: must be a directory"),
+        (["omav", "codegen", "--out", "{file}/sub"], "{file}/sub: Not a directory"),
+    ],
+)
+def test_output_that_is_a_file_is_one_line_and_status_2(tmp_path, argv, message):
+    file = tmp_path / "taken"
+    file.write_text("")
+    argv = [a.format(file=file) for a in argv]
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", *argv], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("omnispin") and message.format(file=file) in last
+
+
+@pytest.mark.parametrize(
+    "option, value, constraint",
+    [
+        ("--dt", "-1", "--dt: must be > 0"),
+        ("--dt", "0.003", "--dt: must fit a whole number of times"),
+        ("--controller-rate", "50", "--controller-rate: must be within 100-500 Hz"),
+        ("--duration", "0.001", "--duration: must be at least one controller period (0.004 s)"),
+        ("--duration", "-1", "--duration: must be at least one controller period"),
+    ],
+)
+def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", option, value],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and constraint in lines[0]
+
+
+@pytest.mark.parametrize("plant, message", [("foo", "must be one of"),
+                                            ("nosuchmodule:f", "cannot import module")])
+def test_study_rejects_a_bad_plant_before_flying(tmp_path, plant, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "mpc", "--quick",
+         "--no-progress", "--plant", plant, "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant:")
+    assert message in lines[0]

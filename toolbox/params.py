@@ -55,6 +55,12 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError(str(path), "file not found") from None
+    except IsADirectoryError:
+        raise ParameterError(str(path), "is a directory, not a parameter file") from None
+    except OSError as exc:
+        raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError(str(path), "is not valid TOML (not UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(str(path), f"is not valid TOML ({exc})") from None
 
@@ -62,17 +68,21 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 def check_keys(
     table: Mapping[str, Any], section: str, required: Iterable[str], optional: Iterable[str] = ()
 ) -> None:
-    """Reject missing required keys and unknown keys (typos) in one table."""
+    """Reject unknown keys (typos) and missing required keys in one table.
+
+    Unknown keys are reported first: a misspelt key is also a missing one, and its own name
+    is the useful one to report.
+    """
     required = tuple(required)
     allowed = set(required) | set(optional)
-    for key in required:
-        if key not in table:
-            raise ParameterError(f"{section}.{key}", "is required")
     for key in table:
         if key not in allowed:
             raise ParameterError(
                 f"{section}.{key}", f"is not a known field (known: {', '.join(sorted(allowed))})"
             )
+    for key in required:
+        if key not in table:
+            raise ParameterError(f"{section}.{key}", "is required")
 
 
 def section(data: Mapping[str, Any], name: str) -> Mapping[str, Any]:
@@ -327,7 +337,12 @@ class ParameterTable:
         """
         if not isinstance(data, Mapping):
             raise ParameterError(source, "must be a mapping of TOML tables")
-        check_keys(data, "file", (), cls.tables())
+        known = cls.tables()
+        for key in data:
+            if key not in known:
+                raise ParameterError(
+                    str(key), f"is not a known table (known: {', '.join(sorted(known))})"
+                )
         by_table: dict[str, dict[str, tuple[str, Spec]]] = {}
         values: dict[str, Any] = {}
         for name, spec in cls._specs():

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.solvers.allocation import PinvAllocator
+from omnispin.symbolic.omav import ACTUATORS, WRENCH
+from omnispin.toolbox.cli.main import output_directory
 from omnispin.toolbox.cli.monospinner import report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
@@ -16,6 +18,8 @@ from omnispin.toolbox.omav.simulation import simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
 from omnispin.toolbox.plotting.monospinner import plot_analysis
 from omnispin.toolbox.plotting.omav import plot_flight
+
+__all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,7 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "against the nominal and the default mismatched plant.",
     )
     parser.add_argument(
-        "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
+        "--out", type=output_directory, default="omnispin-out", metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     parser.set_defaults(func=run)
 
@@ -44,10 +49,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"figure: {figure}\n")
 
     omav = OmavParams.reference()
-    hover = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0]))
+    hover = PinvAllocator(omav)(WRENCH.pack(F=[0.0, 0.0, omav.mass * omav.gravity], M=np.zeros(3)))
     print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
-    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover.u[:12]))
-    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in hover.u[12:]))
+    u = ACTUATORS.split(hover.u)
+    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in u["f"]))
+    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in u["alpha"]))
     print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
     for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):
         log = simulate(omav, trajectory("figure8"), plant=plant)

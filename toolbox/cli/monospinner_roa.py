@@ -10,14 +10,20 @@ import json
 from pathlib import Path
 
 import numpy as np
-from omnispin.toolbox.cli.main import seed_argument
+from omnispin.toolbox.cli.main import output_directory, seed_argument
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
-from omnispin.toolbox.monospinner.control import design_controller
+from omnispin.toolbox.monospinner.control import (
+    NoHoverSolutionError,
+    UncontrollableDesignError,
+    design_controller,
+)
 from omnispin.toolbox.monospinner.mpc import MPCController
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.monospinner.roa import ROA_ESTIMATORS, region_of_attraction
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.monospinner import plot_roa
+
+__all__ = ["ROA_CONTROLLERS", "register", "run"]
 
 #: Controllers ``--controller`` flies.
 ROA_CONTROLLERS: tuple[str, ...] = ("lqr", "mpc")
@@ -38,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the Kalman filter (4.49) or the constant-gain extended Kalman filter "
                         "(default: %(default)s)")  # fmt: skip
     p.add_argument(
-        "--out", type=Path, default=Path("omnispin-out/roa"),
+        "--out", type=output_directory, default=Path("omnispin-out/roa"),
         help="output directory (default: %(default)s)",
     )
     p.add_argument("--json", action="store_true", help="print the JSON summary")
@@ -52,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
-    design = design_controller(params)
+    try:
+        design = design_controller(params)
+    except (NoHoverSolutionError, UncontrollableDesignError) as exc:
+        raise ParameterError("--params", f"must be a vehicle with an LQR design ({exc})") from None
     roa = region_of_attraction(
         design, params, n_samples=args.samples, seed=args.seed,
         controller=MPCController(design) if args.controller == "mpc" else None,

@@ -11,15 +11,18 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
+from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
-from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.plant import load_plant
+from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight
+
+__all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument(
         "--plant",
         default="nominal",
-        help="true plant: nominal, default, severe, or MODULE:FUNCTION (a callable or CasADi "
+        help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (a callable or CasADi "
         "Function)",
     )
     fly.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
@@ -62,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--plant-seed", type=seed_argument, default=0,
         help="seed of the default mismatched plant's random draw",
     )  # fmt: skip
-    fly.add_argument("--out", type=Path, help="directory for the PNG plots")
+    fly.add_argument("--out", type=output_directory, help="directory for the PNG plots")
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
 
@@ -74,7 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     codegen.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
     codegen.add_argument(
-        "--out", type=Path, default=Path("omnispin-out/omav-codegen"),
+        "--out", type=output_directory, default=Path("omnispin-out/omav-codegen"),
         help="output directory (default: %(default)s)",
     )
     codegen.add_argument("--json", action="store_true", help="print JSON")
@@ -105,8 +108,9 @@ def run_allocate(args: argparse.Namespace) -> int:
         print(json.dumps(out))
     else:
         print(f"status: {result.status} ({result.method}) {result.message}".rstrip())
-        print("rotor thrusts [N]: " + " ".join(f"{f:.4f}" for f in result.u[:12]))
-        print("tilt angles [deg]: " + " ".join(f"{np.rad2deg(a):.3f}" for a in result.u[12:]))
+        u = ACTUATORS.split(result.u)
+        print("rotor thrusts [N]: " + " ".join(f"{f:.4f}" for f in u["f"]))
+        print("tilt angles [deg]: " + " ".join(f"{np.rad2deg(a):.3f}" for a in u["alpha"]))
         print("achieved wrench:   " + " ".join(f"{w:.6g}" for w in result.wrench_achieved))
         print(f"wrench error: {result.wrench_error:.3g}")
     return 0
@@ -123,10 +127,15 @@ def run_fly(args: argparse.Namespace) -> int:
     """Fly the nominal controller and print the tracking errors."""
     params = _load_params(args.params)
     plant = _plant_from_spec(args.plant, params, args.plant_seed)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError("--duration", "must be > 0")
     if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
         raise ParameterError("--integral-gain", "must be >= 0")
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise ParameterError("--dt", "must be > 0")
+    if not 100.0 <= args.controller_rate <= 500.0:
+        raise ParameterError("--controller-rate", "must be within 100-500 Hz")
+    period = 1.0 / args.controller_rate
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= period):
+        raise ParameterError("--duration", f"must be at least one controller period ({period:g} s)")
     try:
         config = SimulationConfig(
             dt_s=args.dt,
@@ -134,8 +143,13 @@ def run_fly(args: argparse.Namespace) -> int:
             allocation=args.allocation,
             seed=args.seed,
         )
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    except ValueError:
+        raise ParameterError(
+            "--dt",
+            "must fit a whole number of times into the controller period 1 / --controller-rate "
+            f"and the {SimulationConfig.mocap_rate_hz:g} Hz motion-capture period "
+            f"(got {args.dt:g} s)",
+        ) from None
     gains = ControllerGains(attitude_integral_gain=args.integral_gain)
     try:
         log = simulate(

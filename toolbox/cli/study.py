@@ -9,7 +9,12 @@ import json
 from pathlib import Path
 
 from omnispin.studies import STUDIES
-from omnispin.toolbox.cli.main import UsageError, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import PLANTS, load_plant
+from omnispin.toolbox.params import ParameterError
+
+__all__ = ["FORWARDED", "register", "run"]
 
 #: Options forwarded to a study's ``run`` as keyword arguments when given.
 FORWARDED = ("seed", "scheduler", "resume", "workers", "plant")
@@ -27,7 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--quick", action="store_true", help="smaller run of the same code")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument(
-        "--out", default="omnispin-out", metavar="DIR", help="output folder (default: %(default)s)"
+        "--out", type=output_directory, default="omnispin-out", metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     parser.add_argument("--seed", type=seed_argument, help="random seed")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
@@ -35,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--workers", type=int, help="number of local worker processes")
     parser.add_argument(
         "--plant", metavar="PLANT",
-        help="true plant of an Omav study: nominal, default, severe or MODULE:FUNCTION",
+        help=f"true plant of an Omav study: {', '.join(PLANTS)} or MODULE:FUNCTION",
     )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -51,7 +57,12 @@ def run(args: argparse.Namespace) -> int:
         if key not in accepted and not takes_any:
             raise UsageError(f"study {args.name} does not take --{key}")
     if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers must be >= 1")
+        raise ParameterError("--workers", "must be >= 1")
+    if args.plant is not None:  # before the study's first flight, not at it
+        try:
+            load_plant(args.plant, OmavParams.reference())
+        except ValueError as exc:
+            raise ParameterError("--plant", str(exc)) from None
     out_dir = Path(args.out) / args.name
     summary = module.run(out_dir, quick=args.quick, progress=not args.no_progress, **options)
     summary = {"study": args.name, "title": module.TITLE, "quick": args.quick, **summary}

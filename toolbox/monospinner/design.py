@@ -1,7 +1,7 @@
 """Evaluation of Monospinner designs for the design study (Part A, section 5.2).
 
 A *design* is the electronics position ``(x, y)`` in the design frame D of
-:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation -- mechanical model (5.1),
+:mod:`omnispin.toolbox.monospinner.mass_model`. Its evaluation -- mechanical model (section 5.1),
 hover solution (4.11)-(4.12), linearization (4.43), LQR (4.44), Kalman filter (4.49),
 saturation probability (4.50)-(4.54) -- gives a flat *record* (:data:`RECORD_KEYS`); a design
 without hover solution, an uncontrollable one or one whose Riccati equations fail is recorded
@@ -45,6 +45,27 @@ from omnispin.toolbox.monospinner.control import (
 from omnispin.toolbox.monospinner.mass_model import MassModel, design_vehicle, parameter_vectors
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.study_runner import Task
+
+__all__ = [
+    "DOUBLING_MAX_ITER",
+    "DOUBLING_RTOL",
+    "PBH_SCREEN_RATIO",
+    "QUICK_SATURATION_GRID",
+    "RECORD_KEYS",
+    "SATURATION_GRID",
+    "STATUS_FAILED",
+    "STATUS_NO_HOVER",
+    "STATUS_OK",
+    "STATUS_UNCONTROLLABLE",
+    "DesignGrid",
+    "DesignSettings",
+    "evaluate_design",
+    "evaluate_saturation_batch",
+    "saturation_task",
+    "saturation_tasks",
+    "stacked_dare",
+    "stacked_dlyap",
+]
 
 STATUS_OK = "ok"
 STATUS_NO_HOVER = "no_hover"

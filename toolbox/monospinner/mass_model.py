@@ -45,6 +45,14 @@ from omnispin.symbolic.monospinner import PARAMETER_LAYOUT
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError, scalar
 
+__all__ = [
+    "THESIS_CHOSEN_POSITION",
+    "MassModel",
+    "design_vehicle",
+    "mass_properties",
+    "parameter_vectors",
+]
+
 #: The thesis's chosen electronics position "in the coordinate system shown" (section 5.2),
 #: drawn in the design frame D.
 THESIS_CHOSEN_POSITION = (-0.32, -0.03)
@@ -193,7 +201,8 @@ def design_vehicle(
         prop_position=np.array([-centre[0, 0], -centre[0, 1], 0.0]),
         name=f"design({x:+.4f}, {y:+.4f})",
         provenance={
-            "model": "simplified mechanical model (5.1), omnispin.toolbox.monospinner.mass_model",
+            "model": "simplified mechanical model (Part A section 5.1), "
+            "omnispin.toolbox.monospinner.mass_model",
             "electronics_position_m": [x, y],
             "from_base": f"drag, rotor, motor and max thrust of {base.name}",
         },

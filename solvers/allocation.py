@@ -44,6 +44,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
+import osqp
 import qpsolvers
 import scipy.sparse as sp
 from omnispin.symbolic.block import CasadiBlock
@@ -68,6 +69,7 @@ from omnispin.symbolic.omav_loop import (
     EXACT_TOL,
     pinv_allocator,
 )
+from qpsolvers.exceptions import QPError
 
 __all__ = [
     "ALLOCATORS",
@@ -427,9 +429,12 @@ class QPAllocator(_Allocator):
             }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            solution = qpsolvers.solve_problem(
-                problem, solver=self.solver, initvals=self._warm, **options
-            )
+            try:
+                solution = qpsolvers.solve_problem(
+                    problem, solver=self.solver, initvals=self._warm, **options
+                )
+            except (QPError, osqp.OSQPException):  # data the solver refuses (e.g. overflow)
+                return None
         if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
             return None
         return np.asarray(solution.x, dtype=float)

@@ -11,6 +11,7 @@ from omnispin.solvers.allocation import (
     pinv_allocation,
     polygon_normals,
 )
+from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.omav.params import OmavParams
 from scipy.optimize import minimize
 
@@ -215,3 +216,13 @@ def test_non_finite_wrench_is_infeasible_without_nan(omav, allocator):
     result = allocator(omav)(np.array([0, 0, np.nan, 0, 0, 0]))
     assert result.status == "infeasible"
     assert np.all(np.isfinite(result.u)) and np.all(np.isfinite(result.wrench_achieved))
+
+
+@pytest.mark.parametrize("allocator", [PinvAllocator, QPAllocator, NLPAllocator])
+def test_overflowing_wrench_saturates_to_the_bounds(omav, allocator):
+    """A wrench too large for the solver's arithmetic (OSQP refuses its data) still saturates."""
+    result = allocator(omav)(np.array([0, 0, 1e100, 0, 0, 0]))
+    assert result.status == "saturated"
+    thrusts = result.u[ACTUATORS["f"]]
+    assert np.all(np.isfinite(result.u))
+    assert np.allclose(thrusts, omav.thrust_max)

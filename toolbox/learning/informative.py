@@ -80,7 +80,7 @@ from omnispin.toolbox.omav.simulation import SimulationConfig
 from omnispin.toolbox.omav.trajectories import (
     ATTITUDE8_PERIOD_S,
     Trajectory,
-    _build_rotation,
+    reference_function,
 )
 from omnispin.toolbox.params import ParameterError
 from threadpoolctl import threadpool_limits
@@ -165,7 +165,7 @@ def informative_trajectory(task: Trajectory, n_frequencies: int = 2) -> Informat
     angle, _, _ = dft_deviation(t, theta[n_task:], n_frequencies)
     rot_i = ca.mtimes(ca.reshape(rot, 3, 3), rotation_exp(angle))
     name = f"{task.name}-informative"
-    function = _build_rotation(name.replace("-", "_"), t, p, rot_i, theta)
+    function = reference_function(name.replace("-", "_"), t, p, rot_i, theta)
     default = np.concatenate([task.theta if n_task else np.zeros(0), task_theta(n_frequencies)])
     family = Trajectory(name, task.duration_s, function, default)
     return InformativeTrajectory(task, family, int(n_frequencies))
@@ -182,7 +182,7 @@ def attitude_figure8(amplitude_deg: float = 26.0) -> Trajectory:
     t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 1)
     w = 2.0 * np.pi / ATTITUDE8_PERIOD_S
     rot = euler_ypr_matrix(theta[0] * ca.sin(w * t), theta[0] * ca.sin(2 * w * t), 0.0).T
-    function = _build_rotation("attitude_figure8", t, ca.SX.zeros(3) + 0.0 * t, rot, theta)
+    function = reference_function("attitude_figure8", t, ca.SX.zeros(3) + 0.0 * t, rot, theta)
     return Trajectory("attitude-figure8", ATTITUDE8_PERIOD_S, function,
                       np.array([np.deg2rad(amplitude_deg)]))  # fmt: skip
 

@@ -28,7 +28,7 @@ from functools import cache
 
 import casadi as ca
 import numpy as np
-from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp
+from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
 
@@ -40,6 +40,7 @@ __all__ = [
     "figure8_amplitude",
     "minimum_jerk",
     "pitch_period",
+    "reference_function",
     "trajectory",
 ]
 
@@ -93,18 +94,36 @@ class Trajectory:
 
 
 def _build(name: str, t: ca.SX, position: ca.SX, roll: ca.SX, pitch: ca.SX) -> ca.Function:
-    return _build_rotation(name, t, position, euler_ypr_matrix(roll, pitch, 0.0).T)
+    return reference_function(name, t, position, euler_ypr_matrix(roll, pitch, 0.0).T)
 
 
-def _build_rotation(
+def reference_function(
     name: str, t: ca.SX, position: ca.SX, rot: ca.SX, theta: ca.SX | None = None
 ) -> ca.Function:
-    """The reference Function of a position and an attitude ``R_D(t)``, derivatives by AD."""
+    """The reference Function of a position ``p_D(t)`` and an attitude ``R_D(t)``.
+
+    Parameters
+    ----------
+    name
+        The Function is named ``omav_trajectory_NAME``.
+    t
+        The time symbol.
+    position, rot
+        ``p_D`` (3) and ``R_D`` (3x3) as expressions of ``t`` (and of ``theta``).
+    theta
+        Optional parameters of the trajectory, a second input.
+
+    Returns
+    -------
+    casadi.Function
+        ``(t[, theta]) -> (p, v, a, R, omega, omega_dot)``: the derivatives by AD, ``omega``
+        from ``(R_D^T R_D_dot)^vee``, ``R`` column-major.
+    """
     velocity = ca.jacobian(position, t)
     acceleration = ca.jacobian(velocity, t)
     rot_dot = ca.reshape(ca.jacobian(ca.vec(rot), t), 3, 3)
     omega_hat = ca.mtimes(rot.T, rot_dot)
-    omega = ca.vertcat(omega_hat[2, 1], omega_hat[0, 2], omega_hat[1, 0])
+    omega = vee(omega_hat)
     omega_dot = ca.jacobian(omega, t)
     inputs, names = ([t], ["t"]) if theta is None else ([t, theta], ["t", "theta"])
     return ca.Function(
@@ -209,8 +228,8 @@ def _tilt_sweep(t: ca.SX) -> Trajectory:
         axis = ca.DM([np.cos(azimuth), np.sin(azimuth), 0.0])
         rot = ca.mtimes(rot, rotation_exp(axis * angle))
         start += period + 0.5
-    return Trajectory("tilt-sweep", start, _build_rotation("tilt_sweep", t, ca.SX.zeros(3) + 0 * t,
-                                                           rot))  # fmt: skip
+    hover = ca.SX.zeros(3) + 0 * t
+    return Trajectory("tilt-sweep", start, reference_function("tilt_sweep", t, hover, rot))
 
 
 def excited(
@@ -232,5 +251,5 @@ def excited(
                      for a, f in zip(amplitudes_rad, frequencies_hz, strict=True)))  # fmt: skip
     rot_excited = ca.mtimes(ca.reshape(rot, 3, 3), rotation_exp(e))
     name = f"{base.name}-excited"
-    function = _build_rotation(name.replace("-", "_"), t, p, rot_excited)
+    function = reference_function(name.replace("-", "_"), t, p, rot_excited)
     return Trajectory(name, base.duration_s, function)

@@ -19,9 +19,10 @@ in every lane. The warm start is the previous solution (shifted by one input whe
 previous solution is kept as is).
 
 The terminal weight is the Riccati solution of the discrete LQR of the prediction model,
-with the per-step weights ``Q block dt``, ``R block dt`` of :func:`design_controller`; with no
-bound active the first input is that LQR's ``-K x`` exactly. For ``block == 1`` that is the
-design's own ``K_d``.
+with the per-step weights ``Q block dt``, ``R block dt`` of
+:func:`~omnispin.toolbox.monospinner.control.design_controller`; with no bound active the
+first input is that LQR's ``-K x`` exactly. For ``block == 1`` that is the design's own
+``K_d``.
 
 **Solvers.** The compiled batch runs the projected fast gradient method with ``iterations``
 steps (:func:`omnispin.solvers.monospinner_mpc.fast_gradient_function`); the Python loop runs

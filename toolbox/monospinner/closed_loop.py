@@ -34,6 +34,7 @@ from omnispin.symbolic.monospinner import (
     REDUCED_BLOCKS,
 )
 from omnispin.symbolic.monospinner_loop import (
+    DIVERGENCE_LIMITS,
     MEASUREMENT_BLOCKS,
     NOISE_BLOCKS,
     SENSOR_NOISE,
@@ -292,7 +293,7 @@ class CompiledLoop:
         out[:, layout["estimator"]] = estimator
         out[:, layout["controller"]] = controller
         out[:, layout["s_ref"]] = 0.0
-        out[:, layout["limits"]] = (config.divergence_distance_m, config.divergence_rate_rad_s)
+        out[:, layout["limits"]] = _divergence_limits(config)
         return out
 
 
@@ -311,6 +312,12 @@ def compiled_loop(
     step = closed_loop_step(drag_law, estimator, controller)
     name = f"monospinner_closed_loop_{drag_law}_{mocap_div}"
     return CompiledLoop(step, BatchStep(step.function, noise_groups(mocap_div), name))
+
+
+def _divergence_limits(config: SimulationConfig) -> np.ndarray:
+    """The divergence limits of ``config`` as the input of :func:`health`."""
+    return DIVERGENCE_LIMITS.pack(distance=config.divergence_distance_m,
+                                  rate=config.divergence_rate_rad_s)  # fmt: skip
 
 
 def _casadi_block(block: Any, kind: str, dt: float) -> CasadiBlock:
@@ -606,7 +613,7 @@ def simulate(
     sensor = NumericFunction(measurement())
     sensor_p = sensor_parameters(design, config.noise, config.mocap)
     healthy = NumericFunction(health())
-    limits = np.array([config.divergence_distance_m, config.divergence_rate_rad_s])
+    limits = _divergence_limits(config)
     sensor_rows = np.concatenate([np.arange(NOISE_BLOCKS.size)[NOISE_BLOCKS[name]]
                                   for name in SENSOR_NOISE.names])  # fmt: skip
     actuator = NOISE_BLOCKS.index("actuator")

@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import WRENCH, actuation_map
+from omnispin.toolbox.omav.batch import simulate_batch
 from omnispin.toolbox.omav.params import SEVERE, MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
+from omnispin.toolbox.params import ParameterError
 
 COARSE = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
 
@@ -134,3 +136,9 @@ def test_default_mismatch_is_reproducible_and_seeded(omav):
     nominal = actuation(u, lossy)
     assert w[WRENCH["F"]] == pytest.approx(nominal[WRENCH["F"]] * (1.0 + 0.7) / 2.0, rel=1e-12)
     assert abs(w[WRENCH["M"]][2] - nominal[WRENCH["M"]][2]) > 0.05
+
+
+def test_a_flight_shorter_than_one_control_period_is_refused_by_name(omav):
+    for fly in (simulate, simulate_batch):
+        with pytest.raises(ParameterError, match="duration_s: must be at least one control"):
+            fly(omav, trajectory("pitch"), config=COARSE, duration_s=0.001)

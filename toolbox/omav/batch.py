@@ -233,7 +233,7 @@ class CompiledLoop:
         seeds = _per_flight(list(np.atleast_1d(seeds)), self.n_flights, "seeds")
         keys = np.concatenate([flight_keys(int(s), np.array([0])) for s in seeds])
         duration = self.trajectories[0].duration_s if duration_s is None else float(duration_s)
-        n_control = int(round(duration / self.config.dt_control))
+        n_control = self.config.control_steps(duration)
         result = self.kernel.run(
             self.initial_states(keys), self.flight_parameters(), keys, n_control,
             record_state=False, backend=backend,

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
 from omnispin.symbolic.omav_loop import LoopTiming, mocap_sample
 from omnispin.toolbox.omav.blocks import ROLES, loop_blocks
@@ -117,6 +118,20 @@ class SimulationConfig:
     def dt_control(self) -> float:
         """The control period [s]."""
         return self.timing.substeps * self.dt_s
+
+    def control_steps(self, duration_s: float) -> int:
+        """The number of control periods of a flight of ``duration_s`` seconds.
+
+        Raises
+        ------
+        ParameterError
+            If the flight is shorter than one control period (or not finite).
+        """
+        duration = float(duration_s)
+        if not (np.isfinite(duration) and round(duration / self.dt_control) >= 1):
+            raise ParameterError("duration_s", f"must be at least one control period "
+                                 f"({self.dt_control:g} s; got {duration:g})")  # fmt: skip
+        return int(round(duration / self.dt_control))
 
     def noise_groups(self) -> tuple[NoiseGroup, NoiseGroup]:
         """The IMU's normals per control step and the motion capture's per sample.
@@ -255,7 +270,7 @@ def simulate(
     p_vec = params.vector()
     no_disturbance = np.zeros(6)
     duration = trajectory.duration_s if duration_s is None else float(duration_s)
-    n_control = int(round(duration / dt_control))
+    n_control = config.control_steps(duration)
     keys = flight_keys(config.seed, np.array([0]))
     imu_group, mocap_group = config.noise_groups()
     mocap_std = np.array([config.position_noise_m, config.attitude_noise_rad])

@@ -426,6 +426,7 @@ class QPAllocator(_Allocator):
                 "eps_rel": self.tolerance,
                 "polish": True,
                 "max_iter": 20000,
+                "raise_error": False,  # a failed solve is reported through solution.found
             }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

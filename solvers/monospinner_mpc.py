@@ -209,6 +209,7 @@ def solve_osqp(
         scipy.sparse.csc_matrix(qp.H), g, lb=np.full(N, lb), ub=np.full(N, ub),
         solver="osqp", initvals=warm_start, eps_abs=tolerance, eps_rel=tolerance,
         max_iter=OSQP_MAX_ITERATIONS, adaptive_rho_interval=OSQP_RHO_INTERVAL, verbose=False,
+        raise_error=False,  # a failed solve returns None, checked below
     )  # fmt: skip
     if U is None:
         raise RuntimeError("OSQP found no solution of the MPC QP")

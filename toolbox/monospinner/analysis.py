@@ -144,7 +144,19 @@ class Controllability:
 
 @dataclass(frozen=True)
 class Analysis:
-    """Everything :func:`analyze` computes; ``linearization`` is ``None`` without hover."""
+    """Everything :func:`analyze` computes; ``linearization`` is ``None`` without hover.
+
+    Attributes
+    ----------
+    params
+        The analysed vehicle.
+    hover
+        The relaxed hover solution (4.11)-(4.12); ``hover.reason`` says why there is none.
+    linearization
+        Equilibrium (4.27) and linear models (4.33)-(4.43), or ``None`` without hover.
+    controllability
+        PBH tests of the three pairs and the U-tests (4.37)-(4.39), or ``None`` without hover.
+    """
 
     params: MonospinnerParams
     hover: HoverSolution
@@ -214,6 +226,16 @@ def analyze(params: MonospinnerParams) -> Analysis:
     one, the C-frame, equilibrium and linearizations (4.13)-(4.43) (:func:`linearize`) and the
     PBH and U-tests (4.37)-(4.39) (:func:`controllability`). Without one,
     ``linearization`` and ``controllability`` are ``None`` and ``hover.reason`` says why.
+
+    Parameters
+    ----------
+    params
+        The vehicle.
+
+    Returns
+    -------
+    Analysis
+        The hover solution, the linearization about it and the controllability verdicts.
 
     Examples
     --------

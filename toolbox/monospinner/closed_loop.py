@@ -116,6 +116,13 @@ class SimulationConfig:
         :func:`simulate_batch` only: ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's
         virtual machine, one mapped call per step; slow, for verification).
 
+    Raises
+    ------
+    ParameterError
+        If ``duration_s``, ``record_every_s`` or a divergence limit is not > 0, ``seed`` or
+        ``tick0`` not a non-negative integer, ``noise`` not a boolean, or ``mocap`` or
+        ``backend`` not one of the names above; the error names the field.
+
     Examples
     --------
     >>> SimulationConfig(duration_s=2.0, mocap="white").record_every_s

@@ -113,6 +113,12 @@ class NoiseModel:
         Filter design only: spectral density of the model error of the body-rate dynamics
         (4.2) [rad s^-2 Hz^-1/2] (default 30: unmodelled angular accelerations of the order of
         the gyroscopic and thrust terms during a throw). See the module docstring.
+
+    Raises
+    ------
+    ParameterError
+        If a standard deviation or rate is not a finite number > 0, a model-error density is
+        negative, or ``mocap_rate_hz > control_rate_hz``; the error names the field.
     """
 
     position_std_m: float = 1e-3
@@ -185,6 +191,12 @@ class LQRCosts:
         Weight of ``u`` [N^-2 s^-1] (thesis: 1).
     velocity, body_rates, motor_force
         Weights of the remaining states (thesis: 0).
+
+    Raises
+    ------
+    ParameterError
+        If a state weight is negative or the input weight is not > 0 (``R`` must be positive
+        definite for (4.44)); the error names the field.
     """
 
     position: float = 1.0
@@ -547,10 +559,37 @@ def saturation_probability(design: ControllerDesign) -> SaturationResult:
     (4.54b), and evaluates the Gaussian thrust command ``f_bar + u_true`` against the limits
     ``[0, max_thrust]``.
 
+    Parameters
+    ----------
+    design
+        The controller and filter design (:func:`design_controller`); its noise model gives
+        ``w_act`` (4.50) and ``w_meas`` (4.47).
+
+    Returns
+    -------
+    SaturationResult
+        Mean, variance and saturation probabilities of the thrust command per control step.
+
     Raises
     ------
     ValueError
         If the extended closed loop is not asymptotically stable (no steady state).
+
+    Examples
+    --------
+    The reference vehicle hovers at 75 % of its maximum thrust, so only the upper limit
+    matters, and a noisier actuator saturates it more often:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, NoiseModel, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> result = saturation_probability(design_controller(vehicle))
+    >>> bool(result.probability_upper > 1e6 * result.probability_lower)
+    True
+    >>> bool(np.isclose(10**result.log10_probability, result.probability))
+    True
+    >>> noisy = design_controller(vehicle, noise=NoiseModel(actuator_std_N=0.2))
+    >>> bool(saturation_probability(noisy).probability > 100 * result.probability)
+    True
     """
     variance, P_x = thrust_command_variance(extended_system(design))
     upper, lower, log10_total = gaussian_saturation(
@@ -574,6 +613,13 @@ def integral_gains(design: ControllerDesign, weight: float = 1.0) -> tuple[np.nd
     the discrete LQR is solved with the costs of the design plus ``weight`` [m^-2 s^-3] on
     ``xi``. At hover the C-frame's z-axis ``n_a`` is vertical, so ``xi`` integrates the height
     error.
+
+    Parameters
+    ----------
+    design
+        The design whose ``A_d``, ``B_d`` (4.46), ``dt`` and LQR weights (4.44) are extended.
+    weight
+        Weight of the height integral ``xi`` [m^-2 s^-3].
 
     Returns
     -------

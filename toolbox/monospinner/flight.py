@@ -150,6 +150,9 @@ def platform_phase(
 class FlightResult:
     """One scenario: the closed-loop trajectory and its verdict.
 
+    The flight is the closed loop of the LQR (4.44) and the Kalman filter (4.49) with the noise
+    of (4.47), (4.50); the verdict compares it with the equilibrium (4.27).
+
     Attributes
     ----------
     flight
@@ -227,6 +230,12 @@ def takeoff(
         (:func:`omnispin.toolbox.monospinner.control.integral_gains`).
     seed, noise
         Noise of (4.47), (4.50).
+
+    Returns
+    -------
+    FlightResult
+        The flight after the controller is switched on, its recovery verdict over the last
+        second (with the reference after the step) and the platform phase.
     """
     phase = platform_phase(design, plant)
     t_on = phase.release_time
@@ -293,6 +302,45 @@ def hand_launch(
     that is too slow), with roll and pitch of ``R^CL`` both ``tilt_deg``; the controller is
     switched on at release (t = 0) with the filter initialised at the true state, and the
     reference is the release point.
+
+    Parameters
+    ----------
+    design
+        The controller (designed for the nominal vehicle).
+    plant
+        The flown vehicle (may differ from the nominal one).
+    rate_fraction
+        Fraction of ``omega_bar`` the throw's spin falls short of the hover rate (Fig. 4.9:
+        about 0.3).
+    tilt_deg
+        Roll and pitch of ``R^CL`` (4.17) at release [deg] (Fig. 4.9: about 20).
+    duration
+        Flight time after release [s]; recovery is judged over its last second.
+    seed, noise
+        Noise of (4.47), (4.50).
+    height
+        Height of the release point, the reference [m].
+
+    Returns
+    -------
+    FlightResult
+        The flight and its recovery verdict (``platform`` is ``None``).
+
+    Examples
+    --------
+    The throw of Fig. 4.9 (30 % too slow, 20 deg off) is caught by the LQR (4.44), and a
+    vehicle 5 % heavier than designed for settles visibly below the reference, the height
+    offset of Fig. 4.8:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> caught = hand_launch(design, vehicle)
+    >>> caught.recovered, bool(caught.final_position_error < 0.05)
+    (True, True)
+    >>> heavy = hand_launch(design, vehicle.replace(mass=1.05 * vehicle.mass))
+    >>> bool(heavy.height_offset < -0.1), bool(abs(caught.height_offset) < 0.05)
+    (True, True)
     """
     lin = design.lin
     omega_bar_B = lin.R_CB.T @ np.array([0.0, 0.0, lin.omega_bar])

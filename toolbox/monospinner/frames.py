@@ -52,6 +52,33 @@ def to_c_frame(
 
     ``psi_L`` is the L-frame yaw ``omega_bar t + psi_0`` (scalar or per column), ``s_ref``
     the reference position in E (3 or 3 x N, default the origin).
+
+    Parameters
+    ----------
+    x
+        Inertial states (14,) or (14, N), :data:`omnispin.symbolic.monospinner.INERTIAL_STATES`.
+    design_or_R_CB
+        A controller design, or the rotation ``R^CB`` (3, 3) of (4.13)-(4.14).
+    psi_L
+        L-frame yaw (4.16) [rad], scalar or (N,).
+    s_ref
+        Reference position in E [m], (3,) or (3, N); the origin by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        C/L-frame states (13, N): ``s^C``, ``v^C``, roll, pitch, yaw of ``R^CL`` (4.17),
+        ``omega_CE^C`` and ``f_P``.
+
+    Examples
+    --------
+    At the hover equilibrium the C-frame state is (4.27):
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> y = to_c_frame(hover_state(design), design)
+    >>> bool(np.allclose(y[:12, 0], design.lin.x_bar) and np.isclose(y[12, 0], design.f_bar))
+    True
     """
     x = np.asarray(x, dtype=float).reshape(N_INERTIAL, -1)
     R_CB = (
@@ -74,6 +101,22 @@ def from_c_frame(
     ``R^CL = R_x(phi) R_y(theta) R_z(psi)`` (4.17), ``R^CE = R^CL R_z(psi_L)``,
     ``R^EB = (R^CE)^T R^CB``; positions and velocities are rotated back with ``R^EC``, body
     rates with ``R^BC``.
+
+    Parameters
+    ----------
+    y
+        C/L-frame states (13,) or (13, N), as :func:`to_c_frame` returns.
+    R_CB
+        Rotation from B to C coordinates (3, 3), (4.13)-(4.14).
+    psi_L
+        L-frame yaw (4.16) [rad], scalar or (N,).
+    s_ref
+        Reference position in E [m], (3,) or (3, N); the origin by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        Inertial states (14, N); the quaternion with a non-negative scalar part.
     """
     y = np.asarray(y, dtype=float).reshape(C_FRAME_LAYOUT.size, -1)
     n = y.shape[1]
@@ -99,7 +142,22 @@ def from_c_frame(
 def hover_state(
     design: ControllerDesign, psi_L: float = 0.0, s_ref: np.ndarray | None = None
 ) -> np.ndarray:
-    """Inertial state (14,) of the hover equilibrium (4.27) at the L-frame yaw ``psi_L``."""
+    """Inertial state (14,) of the hover equilibrium (4.27) at the L-frame yaw ``psi_L``.
+
+    Parameters
+    ----------
+    design
+        The design whose equilibrium (``lin.x_bar``, ``f_bar``, ``lin.R_CB``) is used.
+    psi_L
+        L-frame yaw (4.16) [rad].
+    s_ref
+        Reference position in E [m]; the origin by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        The inertial state (14,), thrust ``f_bar`` (4.11).
+    """
     y = np.append(design.lin.x_bar, design.f_bar)
     y[C_FRAME_LAYOUT.index("psi")] = 0.0
     return from_c_frame(y, design.lin.R_CB, psi_L, s_ref)[:, 0]
@@ -108,7 +166,17 @@ def hover_state(
 def reduced_deviation(y: np.ndarray, design: ControllerDesign) -> np.ndarray:
     """Deviation from the equilibrium in the controller's state order (4.58) (yaw dropped).
 
-    ``y`` is a C/L-frame state (13 x N, :func:`to_c_frame`); returns 12 x N.
+    Parameters
+    ----------
+    y
+        C/L-frame states (13,) or (13, N), as :func:`to_c_frame` returns.
+    design
+        The design whose equilibrium (4.27) and ``f_bar`` (4.11) are subtracted.
+
+    Returns
+    -------
+    numpy.ndarray
+        Deviations (12, N), state order (4.58).
     """
     y = np.asarray(y, dtype=float).reshape(C_FRAME_LAYOUT.size, -1)
     x_bar = np.append(design.lin.x_bar, design.f_bar)

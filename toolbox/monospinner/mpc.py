@@ -85,6 +85,9 @@ MPC_SOLVERS: tuple[str, ...] = ("osqp", "fgm")
 class MPCSettings:
     """Settings of :class:`MPCController`, validated on construction.
 
+    The prediction model is the zero-order hold (4.46) of ``(A_c, B_c)`` (4.43) at the step
+    ``block * dt``.
+
     Attributes
     ----------
     horizon
@@ -98,6 +101,13 @@ class MPCSettings:
         block's fast gradient method).
     tolerance
         OSQP's absolute and relative tolerance.
+
+    Raises
+    ------
+    ParameterError
+        If ``horizon`` or ``block`` is not an integer >= 1, ``iterations`` not an integer >= 0,
+        ``solver`` not one of :data:`MPC_SOLVERS` or ``tolerance`` not > 0; the error names the
+        field.
 
     Examples
     --------
@@ -155,6 +165,10 @@ def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Functio
 class MPCController(ControllerBlock):
     """Linear MPC of the hover with the thrust bounds (module docstring), a controller block.
 
+    It minimises the LQR cost of (4.44) over the zero-order-hold prediction (4.46) of the
+    motor-augmented model (4.43), subject to ``0 <= f_bar + u <= f_max`` on the command
+    (4.45); it is called as ``mpc(reference, estimate, dt) -> u`` like the LQR it replaces.
+
     Parameters
     ----------
     design
@@ -177,6 +191,23 @@ class MPCController(ControllerBlock):
         Bounds of the thrust command deviation, ``-f_bar`` and ``f_max - f_bar`` [N].
     prediction_dt
         Prediction step ``block * dt`` [s].
+
+    Examples
+    --------
+    Near hover no bound is active and the MPC's command is its LQR's ``-K x``; far below the
+    reference it asks for the full thrust, where the LQR would ask for more:
+
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> mpc = MPCController(design)
+    >>> x = np.zeros(12)
+    >>> x[REDUCED_LAYOUT.index("s_z")] = -0.01  # 1 cm low
+    >>> bool(np.isclose(mpc.plan(x)[0], -(mpc.gain @ x).item(), atol=1e-6))
+    True
+    >>> x[REDUCED_LAYOUT.index("s_z")] = -2.0  # 2 m low
+    >>> bool(-(mpc.gain @ x).item() > mpc.upper), bool(np.isclose(mpc.plan(x)[0], mpc.upper))
+    (True, True)
     """
 
     def __init__(self, design: ControllerDesign, settings: MPCSettings | None = None) -> None:
@@ -234,7 +265,9 @@ class CompiledMPCController:
     Each call is one ``omnispin_mpc_step`` of the compiled C (the code a flight computer runs,
     :class:`~omnispin.solvers.monospinner_mpc_codegen.CompiledMPC`): the same fast gradient
     iterations as the MPC's compiled-batch block. A call whose status is not ``"ok"`` still
-    returns the C's finite fallback command; :attr:`status_counts` counts the statuses.
+    returns the C's finite fallback command; :attr:`status_counts` counts the statuses. The
+    command is the MPC's: the LQR cost (4.44) on the prediction (4.46) under the thrust bounds
+    of (4.45).
 
     Parameters
     ----------

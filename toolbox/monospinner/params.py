@@ -81,6 +81,14 @@ class MonospinnerParams(VehicleParams):
     provenance
         Where the values came from (free-form, kept when the file is saved).
 
+    Raises
+    ------
+    ParameterError
+        If a field is missing, not finite or out of its range (a mass not > 0, a negative
+        drag coefficient, an inertia that is not that of a physical body, an unknown drag
+        law, ...), or the yaw drag ``K_d,zz`` is not > 0 (it balances the propeller torque in
+        hover); the error names the file key and the constraint.
+
     Examples
     --------
     >>> from omnispin.toolbox.monospinner import MonospinnerParams

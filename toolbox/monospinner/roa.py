@@ -139,6 +139,23 @@ def region_of_attraction(
     estimator
         The estimator block flown (a CasADi block); the design's Kalman filter (4.49) by
         default. It starts from the true deviation of the throw.
+
+    Returns
+    -------
+    RegionOfAttraction
+        The sampled throws, their outcomes and the binned recovery probability.
+
+    Examples
+    --------
+    Small throws (up to 10 % of the hover rate, 5 deg) all recover under the LQR (4.44):
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> roa = region_of_attraction(design, vehicle, n_samples=16, max_rate_fraction=0.1,
+    ...                            max_angle_deg=5.0, duration=2.0, bins=(1, 1))
+    >>> bool(roa.recovered.all()), roa.counts.tolist(), roa.predict(0.05, 2.0)
+    (True, [[16]], 1.0)
     """
     rng = np.random.default_rng(seed)
     lin = design.lin
@@ -260,7 +277,24 @@ def compare_roa(
 ) -> dict[str, Any]:
     """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
 
-    The throws and both controllers are those of :func:`roa_maps`, whose arguments these are.
+    The throws and both controllers are those of :func:`roa_maps`, whose arguments these are:
+    the LQR (4.44) and the MPC of its weights under the thrust bounds of (4.45), both with
+    the same estimator, clipping and noise (4.47), (4.50).
+
+    Parameters
+    ----------
+    params
+        The vehicle, designed for and flown (:meth:`MonospinnerParams.reference` by default).
+    n_samples, seed
+        Number of throws; seed of the sampling and of the noise.
+    settings
+        The MPC's settings (default :class:`~omnispin.toolbox.monospinner.mpc.MPCSettings`).
+    max_rate_fraction, max_angle_deg, duration, noise
+        The throws and the flight, as in :func:`region_of_attraction`.
+    costs
+        The weights ``Q``, ``R`` of both controllers (thesis defaults, :class:`LQRCosts`).
+    estimator
+        ``"ekf"`` or ``"kalman"``, one of :data:`ROA_ESTIMATORS` (see :func:`roa_maps`).
 
     Returns
     -------
@@ -269,6 +303,20 @@ def compare_roa(
         {"lqr": fraction, "mpc": fraction, "samples": n}}``, the last over the throws whose
         LQR command at release lies outside ``[0, f_max]``
         (:attr:`RegionOfAttraction.saturated_at_release`; fractions ``None`` if there are none).
+
+    Raises
+    ------
+    ParameterError
+        If ``estimator`` is not one of :data:`ROA_ESTIMATORS`.
+
+    Examples
+    --------
+    On small throws, far from the thrust limit, both controllers recover every one:
+
+    >>> fractions = compare_roa(n_samples=8, max_rate_fraction=0.1, max_angle_deg=5.0,
+    ...                         duration=1.5)
+    >>> fractions["lqr"], fractions["mpc"], fractions["saturated_at_release"]["samples"]
+    (1.0, 1.0, 0)
     """
     maps = roa_maps(params, n_samples, seed, settings, max_rate_fraction, max_angle_deg,
                     duration, noise, costs, estimator)  # fmt: skip
@@ -283,8 +331,17 @@ def compare_roa(
 def saturated_fractions(maps: dict[str, RegionOfAttraction]) -> dict[str, float | int | None]:
     """Fraction of the throws saturated at release that each controller of ``maps`` recovers.
 
-    ``maps`` is :func:`roa_maps`'s result (both controllers on the same throws). Returns
-    ``{"lqr": f, "mpc": f, "samples": n}``; the fractions are ``None`` when ``n = 0``.
+    Parameters
+    ----------
+    maps
+        :func:`roa_maps`'s result (both controllers on the same throws).
+
+    Returns
+    -------
+    dict
+        ``{"lqr": f, "mpc": f, "samples": n}``: ``n`` throws whose LQR command at release,
+        ``f_bar - K_d x_0`` (4.50), lies outside ``[0, f_max]``; the fractions are ``None``
+        when ``n = 0``.
     """
     saturated = maps["lqr"].saturated_at_release
     n = int(saturated.sum())

@@ -57,6 +57,8 @@ __all__ = [
 class MonteCarloResult:
     """Outcome of the Monte Carlo robustness test of one design (section 5.2).
 
+    The vehicles fly the nominal closed loop (4.44)-(4.50) with the noise of (4.47), (4.50).
+
     Attributes
     ----------
     failures
@@ -107,12 +109,30 @@ def perturbed_vehicles(
 ) -> np.ndarray:
     """Parameter vectors (N_PARAMETERS, n) with mass, inertia and drag perturbed (section 5.2).
 
+    The perturbed parameters are ``m`` of (4.1), ``I_B^B`` of (4.2) and ``K_d^B`` of (4.8).
+
     Each of the mass, the six independent entries of ``I_B^B`` and the three drag coefficients
     is multiplied by an independent factor uniform in ``[1 - perturbation, 1 + perturbation]``.
     A draw whose inertia matrix is not that of a physical body (positive definite, principal
     moments satisfying the triangle inequality ``I1 + I2 >= I3``) is drawn again. The
     reference vehicle is nearly planar (``I_xx + I_yy`` only 2.5 % above ``I_zz``), so without
     this a perturbation of a few percent would already make many vehicles unphysical.
+
+    Parameters
+    ----------
+    params
+        The nominal vehicle, the centre of the perturbation.
+    n
+        Number of vehicles.
+    perturbation
+        Half-width of the relative perturbation (0.1: +-10 %).
+    rng
+        The random generator drawn from.
+
+    Returns
+    -------
+    numpy.ndarray
+        Parameter vectors (N_PARAMETERS, n), layout of :meth:`MonospinnerParams.vector`.
     """
     nominal = params.vector()
     out = np.repeat(nominal[:, None], n, axis=1)
@@ -157,8 +177,35 @@ def monte_carlo_many(
 ) -> list[MonteCarloResult]:
     """:func:`monte_carlo` of many designs in one batched kernel run.
 
+    Every design's vehicles fly its closed loop (4.44)-(4.50) with the noise of (4.47), (4.50).
+
     ``seeds[k]`` seeds design ``k`` (default ``k``). The flight is advanced in chunks of
     ``chunk_s`` simulated seconds, only to report progress; the result does not depend on it.
+
+    Parameters
+    ----------
+    designs, params
+        The nominal controllers and their nominal vehicles, one pair per test (equal length,
+        one drag law and one control period for all).
+    n_vehicles, perturbation, duration, failure_distance, mocap
+        Test settings of each design, as in :func:`monte_carlo` (section 5.2).
+    seeds
+        One seed per design (default ``0..len(designs)-1``).
+    chunk_s
+        Simulated seconds between progress updates [s].
+    progress
+        Show a progress bar.
+
+    Returns
+    -------
+    list of MonteCarloResult
+        One result per design, in order.
+
+    Raises
+    ------
+    ValueError
+        If ``designs`` and ``params`` differ in length, the vehicles mix drag laws or the
+        designs mix control periods.
     """
     if len(designs) != len(params):
         raise ValueError("designs and params must have the same length")
@@ -252,6 +299,24 @@ def monte_carlo(
     mocap
         Motion-capture noise model (:class:`~omnispin.toolbox.monospinner.closed_loop.
         SimulationConfig`).
+
+    Returns
+    -------
+    MonteCarloResult
+        The number of failures and each vehicle's final distance from the reference.
+
+    Examples
+    --------
+    Eight vehicles perturbed by +-10 % all stay near the reference; at +-50 % some are lost:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> result = monte_carlo(design, vehicle, n_vehicles=8, duration=2.0)
+    >>> result.n_vehicles, result.failures, bool(result.finite.all())
+    (8, 0, True)
+    >>> monte_carlo(design, vehicle, n_vehicles=8, duration=2.0, perturbation=0.5).failures > 0
+    True
     """
     return monte_carlo_many(
         [design], [params], n_vehicles, perturbation, duration, [seed], failure_distance, mocap

@@ -47,20 +47,48 @@ __all__ = ["BatchLog", "CompiledLoop", "fly", "simulate_batch"]
 
 @dataclass(frozen=True)
 class BatchLog:
-    """Time series of B flights, sampled at the controller rate (flight axis first)."""
+    """Time series of B flights, sampled at the controller rate (flight axis first).
 
-    t: np.ndarray  #: time [s], (N,)
-    state: np.ndarray  #: rigid-body state at t, (B, N, 13)
-    position_ref: np.ndarray  #: (B, N, 3)
-    rotation_ref: np.ndarray  #: (B, N, 3, 3)
-    wrench_des: np.ndarray  #: (B, N, 6)
-    wrench_cmd: np.ndarray  #: (B, N, 6)
-    u_cmd: np.ndarray  #: (B, N, 18)
-    wrench_true: np.ndarray  #: the plant's wrench averaged over the control period, (B, N, 6)
-    omega_meas: np.ndarray  #: (B, N, 3)
-    accel_meas: np.ndarray  #: (B, N, 3)
-    status_code: np.ndarray  #: allocation status codes, (B, N)
-    alive: np.ndarray  #: whether each flight stayed within the divergence limits, (B,)
+    Attributes
+    ----------
+    t
+        Time [s], (N,).
+    state
+        Rigid-body state (p, v, q, omega) at t, (B, N, 13).
+    position_ref
+        ``p_des^E``, (B, N, 3).
+    rotation_ref
+        ``R_D``, (B, N, 3, 3).
+    wrench_des
+        ``W_des^B`` of the controller (5.4)-(5.7), (B, N, 6).
+    wrench_cmd
+        ``W_cmd^B`` after the compensator (5.15), (B, N, 6).
+    u_cmd
+        Actuator commands of the allocation (5.8), (B, N, 18).
+    wrench_true
+        The plant's wrench ``W^B`` (5.3) averaged over the control period, (B, N, 6).
+    omega_meas
+        Measured body rates, (B, N, 3).
+    accel_meas
+        Measured specific force (body), (B, N, 3).
+    status_code
+        Allocation status codes, (B, N) (:func:`omnispin.solvers.allocation.status_name`).
+    alive
+        Whether each flight stayed within the divergence limits, (B,).
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    position_ref: np.ndarray
+    rotation_ref: np.ndarray
+    wrench_des: np.ndarray
+    wrench_cmd: np.ndarray
+    u_cmd: np.ndarray
+    wrench_true: np.ndarray
+    omega_meas: np.ndarray
+    accel_meas: np.ndarray
+    status_code: np.ndarray
+    alive: np.ndarray
 
     def flight(self, i: int) -> SimulationLog:
         """Flight ``i`` as a :class:`SimulationLog` (up to its divergence, if any)."""
@@ -105,8 +133,10 @@ def _count(*values: Any) -> int:
 class CompiledLoop:
     """The Omav loop of B flights compiled into one batched step.
 
-    Every argument may be one value for all flights or a list with one per flight; the
-    blocks of one role must share one CasADi Function (their numbers may differ).
+    The loop is that of :func:`~omnispin.toolbox.omav.simulate`: controller (5.4)-(5.7),
+    compensator (5.15), allocation (5.8), true plant (5.3) and rigid body (5.1). Every
+    argument may be one value for all flights or a list with one per flight; the blocks of
+    one role must share one CasADi Function (their numbers may differ).
 
     Parameters
     ----------
@@ -276,7 +306,53 @@ def simulate_batch(
     """Fly B flights of the compiled loop (see :class:`CompiledLoop`) in one call.
 
     Every argument but ``config``, ``duration_s`` and ``backend`` may be one value for all
-    flights or a list with one per flight; B is the length of the lists.
+    flights or a list with one per flight; B is the length of the lists. Flight ``i`` flies
+    as :func:`~omnispin.toolbox.omav.simulate` with ``config.seed = seeds[i]`` would: the
+    loop (5.1)-(5.8), the compensator (5.15) and the true plant (5.3).
+
+    Parameters
+    ----------
+    params, trajectory, plant, controller, compensator, allocator, estimator, disturbance
+        As for :func:`~omnispin.toolbox.omav.simulate`, one for all flights or one per
+        flight; every block must have a CasADi form.
+    seeds
+        Noise seeds, one per flight (or one for all).
+    config
+        Shared settings (its ``seed`` is replaced by ``seeds``).
+    duration_s
+        Simulated time [s]; the first trajectory's duration by default.
+    backend
+        ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's virtual machine).
+
+    Returns
+    -------
+    BatchLog
+        The B flights at the controller rate (flight axis first).
+
+    Raises
+    ------
+    ParameterError
+        If ``duration_s`` is shorter than one control period (``duration_s``).
+    ValueError
+        If a block has no CasADi form, the flights' blocks differ in structure, or the
+        per-flight lists differ in length.
+
+    Examples
+    --------
+    Four draws of the default mismatch (5.3) with four noise seeds; flight 2 is the flight
+    the Python loop flies with that draw and seed:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import DefaultMismatch, OmavParams, simulate, trajectory
+    >>> omav, pitch = OmavParams.reference(), trajectory("pitch")
+    >>> plants = [DefaultMismatch(omav, seed=s) for s in range(4)]
+    >>> batch = simulate_batch(omav, pitch, seeds=[0, 1, 2, 3], plant=plants, duration_s=0.2)
+    >>> batch.state.shape, bool(batch.alive.all())
+    ((4, 50, 13), True)
+    >>> one = simulate(omav, pitch, plant=DefaultMismatch(omav, seed=2),
+    ...                config=SimulationConfig(seed=2), duration_s=0.2)
+    >>> bool(np.allclose(batch.state[2], one.state, rtol=0, atol=1e-9))
+    True
     """
     seeds = list(np.atleast_1d(seeds))
     loop = CompiledLoop(
@@ -306,6 +382,34 @@ def fly(
     In one compiled batch when every block has a CasADi form; otherwise one after the other
     in the Python loop (:func:`omnispin.toolbox.omav.simulate`). The two give the same flights
     (to 1e-9), so callers need not know which ran.
+
+    Parameters
+    ----------
+    params, trajectory, plant, controller, compensator, allocator, estimator, disturbance
+        As for :func:`~omnispin.toolbox.omav.simulate` (the loop (5.1)-(5.8)).
+    seeds
+        Noise seeds, one per flight.
+    config
+        Shared settings (its ``seed`` is replaced by each of ``seeds``).
+    duration_s
+        Simulated time [s]; the trajectory's duration by default.
+
+    Returns
+    -------
+    list of SimulationLog
+        One flight per seed, in order (``estimate`` is NaN for the compiled ones).
+
+    Examples
+    --------
+    A Python compensator has no CasADi form, so these flights run in the Python loop:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> offset = np.array([0, 0, 0, 0.0, 0.0, 0.1])
+    >>> logs = fly(OmavParams.reference(), trajectory("pitch"), seeds=[0, 1],
+    ...            compensator=lambda w: w + offset, duration_s=0.1)
+    >>> len(logs), bool(np.allclose(logs[1].wrench_cmd - logs[1].wrench_des, offset))
+    (2, True)
     """
     config = config or SimulationConfig()
     blocks = dict(

@@ -78,14 +78,33 @@ def rate_error(
 
 @dataclass(frozen=True)
 class Reference:
-    """One sample of a full-pose reference trajectory (layout :data:`REFERENCE`)."""
+    """One sample of a full-pose reference trajectory (layout :data:`REFERENCE`).
 
-    position: np.ndarray  #: p_des^E [m]
-    velocity: np.ndarray  #: p_des_dot^E [m/s]
-    acceleration: np.ndarray  #: p_des_ddot^E [m/s^2]
-    rotation: np.ndarray  #: R_D, reference frame D to E
-    omega: np.ndarray  #: omega_DE^D [rad/s]
-    omega_dot: np.ndarray  #: time derivative of omega_DE^D [rad/s^2]
+    The controller (5.4)-(5.7) tracks it: ``e_p = p - p_des`` in (5.6), ``R_D`` in (5.4) and
+    ``omega_D`` in (5.5).
+
+    Attributes
+    ----------
+    position
+        ``p_des^E`` [m].
+    velocity
+        ``p_des_dot^E`` [m/s].
+    acceleration
+        ``p_des_ddot^E`` [m/s^2].
+    rotation
+        ``R_D``, reference frame D to E.
+    omega
+        ``omega_DE^D`` [rad/s].
+    omega_dot
+        Time derivative of ``omega_DE^D`` [rad/s^2].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    rotation: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
 
     def vector(self) -> np.ndarray:
         """The sample as a vector in the layout :data:`REFERENCE`."""
@@ -104,12 +123,26 @@ class Reference:
 
 @dataclass(frozen=True)
 class Estimate:
-    """The state estimate a controller sees (layout :data:`ESTIMATE`)."""
+    """The state estimate a controller sees (layout :data:`ESTIMATE`).
 
-    position: np.ndarray  #: p^E [m]
-    velocity: np.ndarray  #: p_dot^E [m/s]
-    rotation: np.ndarray  #: R, body to inertial
-    omega: np.ndarray  #: measured body rates omega_BE^B [rad/s]
+    The errors of (5.4)-(5.6) are taken between it and a :class:`Reference`.
+
+    Attributes
+    ----------
+    position
+        ``p^E`` [m].
+    velocity
+        ``p_dot^E`` [m/s].
+    rotation
+        ``R``, body to inertial.
+    omega
+        Measured body rates ``omega_BE^B`` [rad/s].
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    rotation: np.ndarray
+    omega: np.ndarray
 
     def vector(self) -> np.ndarray:
         """The estimate as a vector in the layout :data:`ESTIMATE`."""
@@ -126,18 +159,40 @@ class Estimate:
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """Gains of (5.6)-(5.7); the defaults are the thesis's (Part B1 section 6.2)."""
+    """Gains of (5.6)-(5.7); the defaults are the thesis's (Part B1 section 6.2).
 
-    position_damping: float = 0.707  #: zeta_p
-    position_frequency_rad_s: float = 3.5  #: omega_n,p
-    #: zeta_a per body axis: (1.3, 3.5) for roll and pitch, (0.74, 3.5) for yaw
+    Attributes
+    ----------
+    position_damping
+        ``zeta_p`` of (5.6).
+    position_frequency_rad_s
+        ``omega_n,p`` of (5.6) [rad/s].
+    attitude_damping
+        ``zeta_a`` of (5.7) per body axis: the thesis's (1.3, 3.5) for roll and pitch and
+        (0.74, 3.5) for yaw give 1.3, 1.3, 0.74.
+    attitude_frequency_rad_s
+        ``omega_n,a`` of (5.7) per body axis [rad/s].
+    attitude_integral_gain
+        ``k_I`` of the attitude integral term ``-omega_n,a^2 k_I int(e_R) dt`` [1/s] (the
+        integral term of Part B1 section 6.2).
+    position_integral_gain
+        ``k_I`` of the position integral term ``-omega_n,p^2 k_I int(e_p) dt`` [1/s].
+    integral_limit
+        Anti-windup bound on each component of the integrated errors [rad s] or [m s].
+
+    Raises
+    ------
+    ValueError
+        If a damping ratio or natural frequency is not finite and > 0, an integral gain is
+        negative or ``integral_limit`` is not > 0.
+    """
+
+    position_damping: float = 0.707
+    position_frequency_rad_s: float = 3.5
     attitude_damping: tuple[float, float, float] = (1.3, 1.3, 0.74)
-    attitude_frequency_rad_s: tuple[float, float, float] = (3.5, 3.5, 3.5)  #: omega_n,a
-    #: k_I of the attitude integral term ``-omega_n,a^2 k_I int(e_R) dt`` [1/s]
+    attitude_frequency_rad_s: tuple[float, float, float] = (3.5, 3.5, 3.5)
     attitude_integral_gain: float = 0.3
-    #: k_I of the position integral term ``-omega_n,p^2 k_I int(e_p) dt`` [1/s]
     position_integral_gain: float = 0.0
-    #: anti-windup bound on each component of the integrated errors [rad s] or [m s]
     integral_limit: float = 0.5
 
     def __post_init__(self) -> None:
@@ -172,6 +227,13 @@ class GeometricController:
 
     See :func:`omnispin.symbolic.omav_loop.geometric_controller` for the law. The integrals of
     the position and attitude errors are the block's state; :meth:`reset` zeroes them.
+
+    Parameters
+    ----------
+    params
+        The vehicle (mass, inertia, gravity of the law).
+    gains
+        The gains of (5.6)-(5.7); the thesis's by default.
 
     Examples
     --------

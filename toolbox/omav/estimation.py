@@ -27,14 +27,30 @@ __all__ = ["Measurement", "MocapImuEstimator"]
 
 @dataclass(frozen=True)
 class Measurement:
-    """The sensor data of one control step (layout :data:`MEASUREMENT`)."""
+    """The sensor data of one control step (layout :data:`MEASUREMENT`).
 
-    gyro: np.ndarray  #: measured body rates [rad/s]
-    accel: np.ndarray  #: measured specific force, body frame [m/s^2]
-    mocap_position: np.ndarray  #: latest motion-capture position [m]
-    mocap_rotation: np.ndarray  #: latest motion-capture attitude (body to inertial)
-    mocap_new: bool  #: whether that sample arrived since the previous control step
-    t: float  #: time of the control step [s]
+    Attributes
+    ----------
+    gyro
+        Measured body rates ``omega_BE^B`` of (5.1) [rad/s].
+    accel
+        Measured specific force, body frame [m/s^2].
+    mocap_position
+        Latest motion-capture position [m].
+    mocap_rotation
+        Latest motion-capture attitude (body to inertial).
+    mocap_new
+        Whether that sample arrived since the previous control step.
+    t
+        Time of the control step [s].
+    """
+
+    gyro: np.ndarray
+    accel: np.ndarray
+    mocap_position: np.ndarray
+    mocap_rotation: np.ndarray
+    mocap_new: bool
+    t: float
 
     def vector(self) -> np.ndarray:
         """The measurement as a vector in the layout :data:`MEASUREMENT`."""
@@ -46,6 +62,10 @@ class Measurement:
 
 class MocapImuEstimator:
     """The default estimator: motion-capture pose, IMU dead reckoning, alpha-beta filter.
+
+    It estimates the state ``x = (p_dot^E, omega_BE^B)`` of (5.1) with the pose that the
+    controller (5.4)-(5.7) needs. The thesis gives only the motion capture's 100 Hz pose
+    (Part B1 section 6), not the estimator; this one is a choice of the toolbox.
 
     Parameters
     ----------

@@ -73,6 +73,10 @@ def estimate_state(estimate: Estimate, previous_q: np.ndarray | None = None) -> 
 class NMPCController:
     """The NMPC of :mod:`omnispin.solvers.omav_nmpc` as a controller block (see the module).
 
+    It replaces the geometric controller (5.4)-(5.7): its output is the desired wrench
+    ``W_des^B``; with ``gp_model`` the prediction model is ``W + mu(W)``, the GP mean (5.12)
+    added as in (5.10).
+
     Parameters
     ----------
     params
@@ -87,6 +91,12 @@ class NMPCController:
         ``"c"``, ``"casadi"`` or ``"ipopt"``.
     solve_every
         Solve at every ``solve_every``-th call and hold the command in between.
+
+    Raises
+    ------
+    ParameterError
+        If ``backend`` is not one of ``"c"``, ``"casadi"``, ``"ipopt"`` or ``solve_every`` is
+        not an integer >= 1.
 
     Attributes
     ----------

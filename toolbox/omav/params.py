@@ -40,27 +40,46 @@ class MismatchParams(ParameterTable):
     defaults are the ``default`` preset, calibrated to the signature of the thesis's Table 5.1
     (``omnispin study omav-mismatch``, ``docs/omav.md``); :data:`SEVERE` is a vehicle with a
     large lift loss.
+
+    Attributes
+    ----------
+    thrust_coefficient_spread
+        Standard deviation of each rotor's relative thrust factor.
+    lower_rotor_thrust_ratio
+        Lower rotor's thrust relative to the upper one's, in (0, 1].
+    thrust_scale
+        Every rotor's thrust relative to the model's, before the spread and the coaxial loss
+        (1: the model's thrust coefficient is the upper rotor's; ``2 / (1 + ratio)``: it was
+        identified on whole pairs, so the mean lift is the model's).
+    interference_gain
+        Thrust loss for a neighbour's wake aimed at a rotor, in [0, 1).
+    servo_offset_std
+        Standard deviation of each servo's zero offset [rad].
+    servo_offset_common
+        Zero offset common to every servo (a systematic calibration bias) [rad].
+    servo_backlash
+        Total play of each tilt mechanism [rad].
+    servo_time_constant
+        First-order servo lag [s].
+    motor_time_constant
+        First-order motor (thrust) lag [s].
+
+    Raises
+    ------
+    ParameterError
+        If a value is negative (or not > 0 where it must be), the lower-rotor ratio is above
+        1, the interference gain is 1 or more, or the thrust spread is 0.5 or more; the error
+        names the file key.
     """
 
-    #: std of each rotor's relative thrust factor
     thrust_coefficient_spread: float = spec_field("mismatch", "", nonnegative, default=0.08)
-    #: lower rotor's thrust relative to the upper one's
     lower_rotor_thrust_ratio: float = spec_field("mismatch", "", positive, default=0.85)
-    #: every rotor's thrust relative to the model's, before the spread and the coaxial loss
-    #: (1: the model's thrust coefficient is the upper rotor's; ``2 / (1 + ratio)``: it was
-    #: identified on whole pairs, so the mean lift is the model's)
     thrust_scale: float = spec_field("mismatch", "", positive, default=2.0 / 1.85)
-    #: thrust loss for a neighbour's wake aimed at a rotor
     interference_gain: float = spec_field("mismatch", "", nonnegative, default=0.03)
-    #: std of each servo's zero offset [rad]
     servo_offset_std: float = spec_field("mismatch", "rad", nonnegative, default=0.01)
-    #: zero offset common to every servo (a systematic calibration bias) [rad]
     servo_offset_common: float = spec_field("mismatch", "rad", real, default=0.04)
-    #: total play of each tilt mechanism [rad]
     servo_backlash: float = spec_field("mismatch", "rad", nonnegative, default=0.01)
-    #: first-order servo lag [s]
     servo_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.04)
-    #: first-order motor (thrust) lag [s]
     motor_time_constant: float = spec_field("mismatch", "s", nonnegative, default=0.02)
 
     def _check(self) -> None:
@@ -112,6 +131,43 @@ MISMATCH_PRESETS: dict[str, MismatchParams] = {
 class OmavParams(VehicleParams):
     """Validated Omav parameters (SI units; file keys carry the unit as a suffix).
 
+    The rigid body of (5.1) and the actuation model ``h(u)`` of (5.2): six arms in a hexagon,
+    a coaxial rotor pair and a tilt servo per arm (18 actuators, Part B1 section 3).
+
+    Attributes
+    ----------
+    mass
+        ``m`` of (5.1) [kg].
+    inertia
+        ``I_B^B`` of (5.1) [kg m^2].
+    arm_length
+        Distance from the z-axis to each rotor pair [m].
+    arm_offset_z
+        Height of the rotor plane above the centre of mass [m].
+    gravity
+        ``||g||`` [m s^-2].
+    name
+        A label for reports.
+    torque_coefficient
+        Drag-torque-to-thrust ratio ``kappa`` of every rotor [m].
+    thrust_min, thrust_max
+        Thrust limits per rotor [N].
+    tilt_min, tilt_max
+        Tilt limits per arm [rad], within [-pi, pi] and containing 0.
+    tilt_rate_max
+        Servo rate limit [rad/s].
+    mismatch
+        Magnitudes of the default true plant (5.3) (:class:`MismatchParams`).
+    provenance
+        Where the values came from (free-form, kept when the file is saved).
+
+    Raises
+    ------
+    ParameterError
+        If a value is missing or out of range, ``|arm_offset_z| >= arm_length``, the thrust
+        or tilt limits are inverted, the twelve rotors cannot lift the vehicle, or the tilt
+        range leaves [-pi, pi] or excludes 0; the error names the file key and the constraint.
+
     Examples
     --------
     >>> from omnispin.toolbox.omav import OmavParams
@@ -128,21 +184,18 @@ class OmavParams(VehicleParams):
     REFERENCE_FILE = "omav_reference.toml"
     LAYOUT = PARAMETERS
 
-    mass: float = spec_field("vehicle", "kg", positive)  #: m
-    inertia: np.ndarray = spec_field("vehicle", "kg_m2", inertia_matrix)  #: I_B^B
-    #: distance from the z-axis to each rotor pair
+    mass: float = spec_field("vehicle", "kg", positive)
+    inertia: np.ndarray = spec_field("vehicle", "kg_m2", inertia_matrix)
     arm_length: float = spec_field("vehicle", "m", positive)
-    #: height of the rotor plane above the centre of mass
     arm_offset_z: float = spec_field("vehicle", "m", real)
-    gravity: float = spec_field("vehicle", "m_s2", positive, default=9.81)  #: ||g||
+    gravity: float = spec_field("vehicle", "m_s2", positive, default=9.81)
     name: str = spec_field("vehicle", "", text, default="omav")
-    #: drag-torque-to-thrust ratio kappa of every rotor
     torque_coefficient: float = spec_field("actuators", "m", positive)
-    thrust_min: float = spec_field("actuators", "N", nonnegative)  #: per rotor
-    thrust_max: float = spec_field("actuators", "N", positive)  #: per rotor
-    tilt_min: float = spec_field("actuators", "rad", real)  #: per arm
-    tilt_max: float = spec_field("actuators", "rad", real)  #: per arm
-    tilt_rate_max: float = spec_field("actuators", "rad_s", positive)  #: servo rate limit
+    thrust_min: float = spec_field("actuators", "N", nonnegative)
+    thrust_max: float = spec_field("actuators", "N", positive)
+    tilt_min: float = spec_field("actuators", "rad", real)
+    tilt_max: float = spec_field("actuators", "rad", real)
+    tilt_rate_max: float = spec_field("actuators", "rad_s", positive)
     mismatch: MismatchParams = table_field(MismatchParams)
     provenance: dict[str, Any] = spec_field("provenance", "", table, default={}, compare=False)
 

@@ -58,16 +58,37 @@ __all__ = [
 
 @dataclass(frozen=True)
 class CommandHistory:
-    """The recent actuator commands, as seen by a plant at simulation time ``t``."""
+    """The recent actuator commands, as seen by a plant at simulation time ``t``.
 
-    t: float  #: current simulation time [s]
-    dt: float  #: integration step: the wrench returned is held for this long [s]
-    times: np.ndarray  #: issue times of the commands, oldest first, shape (K,)
-    commands: np.ndarray  #: the commands, oldest first, the current one last, shape (K, 18)
+    A plant with dynamics (the true ``h*`` of (5.3)) may depend on the commands ``u_cmd`` of
+    (5.8) it received before the current one.
+
+    Attributes
+    ----------
+    t
+        Current simulation time [s].
+    dt
+        Integration step: the wrench returned is held for this long [s].
+    times
+        Issue times of the commands, oldest first, shape (K,).
+    commands
+        The commands, oldest first, the current one last, shape (K, 18).
+    """
+
+    t: float
+    dt: float
+    times: np.ndarray
+    commands: np.ndarray
 
 
 class NominalPlant:
-    """The plant without mismatch, ``h*(u) = h(u)`` (5.2): what the allocation assumes."""
+    """The plant without mismatch, ``h*(u) = h(u)`` (5.2): what the allocation assumes.
+
+    Parameters
+    ----------
+    params
+        The vehicle, whose actuation model ``h`` the plant is.
+    """
 
     def __init__(self, params: OmavParams) -> None:
         self.params = params
@@ -233,10 +254,27 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     seed
         Seed of the random draw of a named mismatched plant.
 
+    Returns
+    -------
+    Plant
+        A plant called as ``plant(u, history, state) -> W``: the true wrench ``h*(u)`` of
+        (5.3) (``h(u)`` of (5.2) for ``"nominal"``).
+
     Raises
     ------
     ValueError
         If ``obj`` is none of these, naming what is wrong.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> type(as_plant("partb2", omav, seed=3)).__name__
+    'DefaultMismatch'
+    >>> as_plant("ideal", omav)
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown plant 'ideal' (known: ...)
     """
     if isinstance(obj, str):
         if obj == "nominal":
@@ -309,6 +347,29 @@ class DefaultMismatch:
     advanced exactly over each call's ``history.dt`` with the command held. The model is the
     CasADi block :func:`omnispin.symbolic.omav_plant.mismatch_plant`; this draw's numbers are
     its parameters (:meth:`casadi_block`).
+
+    Parameters
+    ----------
+    params
+        The vehicle; its ``mismatch`` table gives the magnitudes.
+    seed
+        Seed of the draw of the thrust spread and the servo offsets.
+
+    Examples
+    --------
+    Without the thrust spread, the factors of each pair are the coaxial loss times
+    ``thrust_scale``, which keeps the mean lift of the model:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> even = omav.replace(mismatch=omav.mismatch.replace(thrust_coefficient_spread=0.0))
+    >>> factors = DefaultMismatch(even).thrust_factors
+    >>> factors[:2].round(3).tolist(), bool(np.isclose(factors.mean(), 1.0))
+    ([1.081, 0.919], True)
+    >>> a, b = DefaultMismatch(omav, seed=1), DefaultMismatch(omav, seed=1)
+    >>> bool(np.array_equal(a.servo_offsets, b.servo_offsets))  # one draw per seed
+    True
     """
 
     def __init__(self, params: OmavParams, seed: int = 0) -> None:

@@ -57,25 +57,68 @@ MOCAP_SALT = 0x5BD1E9955BD1E995
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """Settings of :func:`simulate` and the batched simulator (noise levels are std devs)."""
+    """Settings of :func:`simulate` and the batched simulator (noise levels are std devs).
 
-    dt_s: float = 0.001  #: RK4 step [s]
-    controller_rate_hz: float = 250.0  #: controller and allocation rate, 100-500 Hz
-    mocap_rate_hz: float = 100.0  #: motion-capture rate (Part B1 section 6)
-    position_noise_m: float = 0.0005  #: motion-capture position noise
-    attitude_noise_rad: float = 0.001  #: motion-capture attitude noise (per axis)
-    gyro_noise_rad_s: float = 0.005  #: measured body-rate noise
-    accel_noise_m_s2: float = 0.05  #: measured specific-force noise
-    filter_alpha: float = 0.4  #: position correction gain of the alpha-beta filter
-    filter_beta: float = 0.1  #: velocity correction gain of the alpha-beta filter
-    history_length: int = 20  #: commands kept in a Python plant's CommandHistory
-    allocation: str = "pinv"  #: "pinv", "qp" or "nlp" (when no allocator is passed)
-    #: the default allocation limits each tilt change to the servo rate (pinv, nlp)
+    Attributes
+    ----------
+    dt_s
+        RK4 step of the rigid body (5.1) [s].
+    controller_rate_hz
+        Controller and allocation rate, 100-500 Hz.
+    mocap_rate_hz
+        Motion-capture rate (Part B1 section 6) [Hz].
+    position_noise_m
+        Motion-capture position noise [m].
+    attitude_noise_rad
+        Motion-capture attitude noise, per axis [rad].
+    gyro_noise_rad_s
+        Measured body-rate noise [rad/s].
+    accel_noise_m_s2
+        Measured specific-force noise [m/s^2].
+    filter_alpha
+        Position correction gain of the alpha-beta filter.
+    filter_beta
+        Velocity correction gain of the alpha-beta filter.
+    history_length
+        Commands kept in a Python plant's :class:`~omnispin.toolbox.omav.plant.CommandHistory`.
+    allocation
+        The allocation (5.8) when no allocator is passed: ``"pinv"``, ``"qp"`` or ``"nlp"``.
+    tilt_rate_limit
+        Whether the default allocation limits each tilt change to the servo rate (pinv, nlp).
+    seed
+        Seed of the sensor noise.
+    plant_seed
+        Seed of a named mismatched plant's random draw.
+    divergence_distance_m
+        A flight this far from the reference has failed [m].
+    divergence_rate_rad_s
+        A flight turning this fast has failed [rad/s].
+
+    Raises
+    ------
+    ValueError
+        If ``dt_s`` is not > 0, the controller rate is outside 100-500 Hz, a rate is not a
+        whole number of RK4 steps, the motion capture is faster than the controller, a noise
+        level is negative, ``history_length < 1`` or a divergence limit is not > 0; the
+        message names the setting.
+    """
+
+    dt_s: float = 0.001
+    controller_rate_hz: float = 250.0
+    mocap_rate_hz: float = 100.0
+    position_noise_m: float = 0.0005
+    attitude_noise_rad: float = 0.001
+    gyro_noise_rad_s: float = 0.005
+    accel_noise_m_s2: float = 0.05
+    filter_alpha: float = 0.4
+    filter_beta: float = 0.1
+    history_length: int = 20
+    allocation: str = "pinv"
     tilt_rate_limit: bool = True
-    seed: int = 0  #: seed of the sensor noise
-    plant_seed: int = 0  #: seed of a named mismatched plant's random draw
-    divergence_distance_m: float = 10.0  #: a flight this far from the reference has failed
-    divergence_rate_rad_s: float = 100.0  #: a flight turning this fast has failed
+    seed: int = 0
+    plant_seed: int = 0
+    divergence_distance_m: float = 10.0
+    divergence_rate_rad_s: float = 100.0
 
     def __post_init__(self) -> None:
         if not self.dt_s > 0.0:
@@ -157,24 +200,57 @@ class SimulationConfig:
 
 @dataclass(frozen=True)
 class SimulationLog:
-    """Time series of one simulation, sampled at the controller rate."""
+    """Time series of one simulation, sampled at the controller rate.
 
-    t: np.ndarray  #: time [s], shape (N,)
-    state: np.ndarray  #: true state (p, v, q, omega) at t, shape (N, 13)
-    position_ref: np.ndarray  #: p_des^E, shape (N, 3)
-    rotation_ref: np.ndarray  #: R_D, shape (N, 3, 3)
-    estimate: np.ndarray  #: the estimator's output (layout ESTIMATE), shape (N, 18)
-    wrench_des: np.ndarray  #: W_des^B of the controller, shape (N, 6)
-    wrench_cmd: np.ndarray  #: W_cmd^B after the compensator, shape (N, 6)
-    u_cmd: np.ndarray  #: actuator commands, shape (N, 18)
-    wrench_true: np.ndarray  #: the plant's W^B averaged over the control period, (N, 6)
-    status: tuple[str, ...]  #: allocation status per sample
-    omega_meas: np.ndarray  #: measured body rates, shape (N, 3)
-    accel_meas: np.ndarray  #: measured specific force (body), shape (N, 3)
-    #: wall-clock seconds per control step spent in each block, shape (N,) per block
+    Attributes
+    ----------
+    t
+        Time [s], shape (N,).
+    state
+        True state (p, v, q, omega) at t, shape (N, 13).
+    position_ref
+        ``p_des^E``, shape (N, 3).
+    rotation_ref
+        ``R_D``, shape (N, 3, 3).
+    estimate
+        The estimator's output (layout ``ESTIMATE``), shape (N, 18).
+    wrench_des
+        ``W_des^B`` of the controller (5.4)-(5.7), shape (N, 6).
+    wrench_cmd
+        ``W_cmd^B`` after the compensator, ``W_des^B + Delta W`` (5.15), shape (N, 6).
+    u_cmd
+        Actuator commands of the allocation (5.8): 12 rotor thrusts, 6 tilts, shape (N, 18).
+    wrench_true
+        The plant's ``W^B`` (5.3) averaged over the control period, shape (N, 6).
+    status
+        Allocation status per sample.
+    omega_meas
+        Measured body rates, shape (N, 3).
+    accel_meas
+        Measured specific force (body), shape (N, 3).
+    compute_time
+        Wall-clock seconds per control step spent in each block, shape (N,) per block.
+    diverged
+        Whether the flight left the divergence limits.
+    diverged_at
+        Time of the control step that ended it [s], or ``None``.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    position_ref: np.ndarray
+    rotation_ref: np.ndarray
+    estimate: np.ndarray
+    wrench_des: np.ndarray
+    wrench_cmd: np.ndarray
+    u_cmd: np.ndarray
+    wrench_true: np.ndarray
+    status: tuple[str, ...]
+    omega_meas: np.ndarray
+    accel_meas: np.ndarray
     compute_time: dict[str, np.ndarray] = field(default_factory=dict)
-    diverged: bool = False  #: the flight left the divergence limits
-    diverged_at: float | None = None  #: time of the control step that ended it [s]
+    diverged: bool = False
+    diverged_at: float | None = None
 
     def attitude_error(self) -> np.ndarray:
         """Rotation vector of ``R_D^T R`` per sample [rad] (about the body axes)."""
@@ -241,6 +317,19 @@ def simulate(
         Simulation settings.
     duration_s
         Simulated time [s]; the trajectory's duration by default.
+
+    Returns
+    -------
+    SimulationLog
+        The flight at the controller rate, up to its divergence if it diverged.
+
+    Raises
+    ------
+    ParameterError
+        If ``duration_s`` is shorter than one control period (``duration_s``).
+    ValueError
+        If a block specification is not understood (:func:`~omnispin.toolbox.omav.plant.
+        as_plant`, :mod:`omnispin.toolbox.omav.blocks`).
 
     Examples
     --------
@@ -373,7 +462,35 @@ def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int |
     Attitude errors are the components of the rotation vector of ``R_D^T R`` (body axes)
     [deg]; position errors are per inertial axis [m]. ``rate_limited_samples`` counts the
     control steps at which the allocation limited a tilt change to the servo rate;
-    ``tilt_rate_max_rad_s`` is the largest tilt rate the commands asked for.
+    ``tilt_rate_max_rad_s`` is the largest tilt rate the commands asked for. To first order
+    the attitude error is ``e_R`` of (5.4).
+
+    Parameters
+    ----------
+    log
+        A flight (:func:`simulate`, or :meth:`BatchLog.flight` of a batch).
+
+    Returns
+    -------
+    dict
+        ``attitude_rms_deg``, ``attitude_max_deg`` (3 each), ``position_rms_m``,
+        ``position_max_m`` (3 each), ``samples``, ``saturated_samples`` (the allocation
+        (5.8) saturated or infeasible), ``rate_limited_samples``, ``tilt_rate_max_rad_s``
+        and ``diverged``.
+
+    Examples
+    --------
+    The nominal plant is what the allocation assumes; the default mismatch (5.3) degrades
+    the tracking of the figure-8 by two orders of magnitude:
+
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> omav, figure8 = OmavParams.reference(), trajectory("figure8")
+    >>> nominal = tracking_errors(simulate(omav, figure8, duration_s=0.5))
+    >>> default = tracking_errors(simulate(omav, figure8, plant="default", duration_s=0.5))
+    >>> nominal["samples"], max(nominal["attitude_rms_deg"]) < 0.05, nominal["diverged"]
+    (125, True, False)
+    >>> bool(max(default["attitude_rms_deg"]) > 100 * max(nominal["attitude_rms_deg"]))
+    True
     """
     att = np.rad2deg(log.attitude_error())
     pos = log.position_error()

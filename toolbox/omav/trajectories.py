@@ -70,12 +70,23 @@ class Trajectory:
     """A reference trajectory: a CasADi Function of time and its duration.
 
     ``function`` may take trajectory coefficients ``theta`` as a second input (e.g. the
-    deviations of an informative trajectory); ``theta`` are their values for this trajectory.
+    deviations of an informative trajectory (6.15)-(6.16)); ``theta`` are their values for
+    this trajectory. Its samples are the :class:`Reference` of the controller (5.4)-(5.7).
+
+    Attributes
+    ----------
+    name
+        The trajectory's name.
+    duration_s
+        Its duration [s].
+    function
+        ``t`` or ``(t, theta)`` -> (p, v, a, R_D (column-major 9), omega_D, omega_D_dot).
+    theta
+        The coefficients passed as the second input (empty when there is none).
     """
 
     name: str
     duration_s: float
-    #: ``t`` or ``(t, theta)`` -> (p, v, a, R_D (column-major 9), omega_D, omega_D_dot)
     function: ca.Function
     theta: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
@@ -169,7 +180,43 @@ def figure8_amplitude(tilt_deg: float) -> float:
 
 @cache
 def trajectory(name: str) -> Trajectory:
-    """The reference trajectory ``name`` (one of :data:`TRAJECTORIES`)."""
+    """The reference trajectory ``name`` (one of :data:`TRAJECTORIES`).
+
+    The trajectories of the module docstring: the pitching trajectory and the figure-8 of Part
+    B1 section 6, the attitude figure-8s of Part B2 section 5, the training sweep and a roll
+    step. Cached: equal names give the same object.
+
+    Parameters
+    ----------
+    name
+        One of :data:`TRAJECTORIES`.
+
+    Returns
+    -------
+    Trajectory
+        The reference as a CasADi Function of time, with its duration.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of :data:`TRAJECTORIES`.
+
+    Examples
+    --------
+    The pitching trajectory rests, reaches 60 degrees at half time and returns; its angular
+    velocity is the exact derivative of its attitude:
+
+    >>> import numpy as np
+    >>> pitch = trajectory("pitch")
+    >>> top = pitch.sample(pitch.duration_s / 2)
+    >>> round(float(np.degrees(np.arcsin(-top.rotation[2, 0]))), 6)
+    60.0
+    >>> h, t = 1e-6, pitch.duration_s / 4
+    >>> R0, R1 = pitch.sample(t).rotation, pitch.sample(t + h).rotation
+    >>> W = R0.T @ (R1 - R0) / h  # R_D^T dR_D/dt = [omega_D x]
+    >>> bool(np.allclose([W[2, 1], W[0, 2], W[1, 0]], pitch.sample(t).omega, atol=1e-4))
+    True
+    """
     t = ca.SX.sym("t")
     zero = ca.SX.zeros(3)
     if name == "pitch":

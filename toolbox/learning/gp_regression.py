@@ -68,7 +68,27 @@ def gpy_regression(
     """A GPy regression (RBF ARD kernel, Gaussian likelihood, exact inference without jitter).
 
     This is GPy's ``GPRegression`` model built from its parts so that the inference can be
-    given ``jitter=0``; ``targets`` must already have the prior mean removed.
+    given ``jitter=0``; ``targets`` must already have the prior mean removed. The kernel is the
+    squared exponential (5.14) with ``Sigma = diag(lengthscale)^-2``; the posterior is
+    (5.12)-(5.13).
+
+    Parameters
+    ----------
+    inputs
+        ``(n, d)`` training inputs ``X``.
+    targets
+        ``(n,)`` or ``(n, 1)`` training targets ``Z`` minus the prior mean.
+    lengthscale
+        ``(d,)`` lengthscales of the ARD kernel.
+    signal_variance
+        ``sigma_f^2`` of (5.14).
+    noise_variance
+        ``sigma^2`` of (5.11)-(5.13).
+
+    Returns
+    -------
+    GPy.core.GP
+        The model, its hyperparameters free for GPy's optimiser.
     """
     kernel = GPy.kern.RBF(
         inputs.shape[1], ARD=True, lengthscale=np.array(lengthscale, dtype=float),
@@ -144,6 +164,14 @@ def fit_mismatch_gp(
     GPModel
         Constant prior mean = the mean of each output's training targets, hyperparameters
         from GPy, ``L`` and ``alpha`` from SciPy.
+
+    Raises
+    ------
+    ParameterError
+        If ``outputs`` names no or unknown components, ``wrench_cmd`` is not ``(n, 6)`` with
+        ``n >= 2``, ``mismatch`` has another shape, the data are not finite, ``restarts < 1``,
+        ``noise_variance_min`` is not > 0, ``signal_variance_ratio_max < 1`` or
+        ``lengthscale_min`` is not 6 finite values >= 0; the error names the argument.
 
     Examples
     --------

@@ -623,6 +623,44 @@ def search_informative(
     seed
         Seed of the candidates, the residual samples, the sensor noise and the Monte Carlo
         points.
+
+    Returns
+    -------
+    SearchResult
+        The candidates, their informative costs (6.14), the chosen one (``best``) and the
+        prior's cost at the same points.
+
+    Raises
+    ------
+    ParameterError
+        If ``model`` does not model the three torques (``model``).
+
+    Examples
+    --------
+    A small search on the attitude figure-8 with a prior learned from twelve hover commands:
+    every candidate's data lower the posterior variance on the task's neighbourhood, and the
+    minimum is chosen.
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.compensation import CompensatorSettings
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[rng.normal(0, 3, (12, 2)), 39 + rng.normal(0, 1, 12),
+    ...           rng.normal(0, 0.1, (12, 3))]
+    >>> prior = GPModel.from_data(
+    ...     X, 0.2 + 0.02 * rng.normal(size=(12, 3)), output_index=[3, 4, 5],
+    ...     lengthscale=np.tile([20, 20, 20, 1, 1, 1.0], (3, 1)), signal_variance=[0.01] * 3,
+    ...     noise_variance=[1e-4] * 3, mean=[0.2] * 3)
+    >>> loop = InformativeLoop(OmavParams.reference(), trajectory("attitude8"), capacity=16,
+    ...                        n_features=8, settings=CompensatorSettings(max_iterations=1))
+    >>> settings = InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
+    ...                                score_points=10, n_features=8)
+    >>> result = search_informative(loop, prior, settings=settings, seed=1)
+    >>> result.costs.shape, bool(np.all(result.costs < result.prior_cost))
+    ((3,), True)
+    >>> result.best == int(np.argmin(result.costs))
+    True
     """
     settings = settings or InformativeSettings()
     rng = np.random.default_rng(seed)

@@ -49,7 +49,15 @@ def subsample_kmedoids(
     Returns
     -------
     numpy.ndarray
-        Sorted indices into ``inputs`` of the medoids (all indices when ``n <= n_points``).
+        Sorted indices into ``inputs`` of the medoids (all indices when ``n <= n_points``):
+        the training inputs ``X`` of the GP posterior (5.12)-(5.13).
+
+    Raises
+    ------
+    ParameterError
+        If ``inputs`` is not a finite ``(n, d)`` array with ``n >= 1``, ``n_points`` not an
+        integer >= 1, ``max_candidates < n_points`` or ``scale`` not ``d`` finite numbers > 0;
+        the error names the argument.
 
     Examples
     --------

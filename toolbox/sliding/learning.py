@@ -176,6 +176,36 @@ def search_teacher(
     privileged information, so a small schedule holds what it needs (friction, local normal,
     contact state); CMA-ES needs only rollouts of the batched simulator on the CPU, no
     gradient of the closed loop and no value function.
+
+    Parameters
+    ----------
+    params
+        Sliding parameters.
+    kind
+        Training environment (:data:`KINDS`).
+    popsize
+        CMA-ES population per generation.
+    scenarios_per_candidate
+        Randomised instances each candidate is rolled out on per generation.
+    generations
+        CMA-ES generations.
+    duration
+        Rollout length [s]; default approach + settle + slide of ``params``. The fitness is
+        taken after the approach, so a rollout must last longer than ``approach_time``.
+    seed
+        Seed of the scenarios, the noise and CMA-ES.
+    start
+        Starting schedule (default :data:`HANDCRAFTED_SCHEDULE`), layout :data:`SCHEDULE`.
+    sigma
+        Initial CMA-ES step size in the unit box.
+    progress
+        Show a progress bar over the generations.
+
+    Returns
+    -------
+    TeacherSearch
+        The teacher (the stiffness schedule of (7.6)), its parameters and the rewards (7.12)
+        of the search, of the starting and of the chosen schedule.
     """
     start_time = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -356,6 +386,12 @@ def train_student(
         The teacher (default :class:`HandcraftedTeacher` with its default rules).
     progress
         Show a progress bar over the DAgger rounds.
+
+    Returns
+    -------
+    TrainingResult
+        The student policy, the minimiser of (7.13) on the aggregated data, with its losses,
+        data set sizes and the rewards (7.12) of the teacher's and the student's rollouts.
     """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)

@@ -6,6 +6,7 @@ import pytest
 from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import WRENCH, actuation_map
 from omnispin.toolbox.omav.batch import simulate_batch
+from omnispin.toolbox.omav.control import ControllerGains
 from omnispin.toolbox.omav.params import SEVERE, MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
@@ -142,3 +143,31 @@ def test_a_flight_shorter_than_one_control_period_is_refused_by_name(omav):
     for fly in (simulate, simulate_batch):
         with pytest.raises(ParameterError, match="duration_s: must be at least one control"):
             fly(omav, trajectory("pitch"), config=COARSE, duration_s=0.001)
+
+
+@pytest.mark.parametrize(
+    ("settings", "field"),
+    [
+        ({"dt_s": -1.0}, "dt_s"),
+        ({"controller_rate_hz": 50.0}, "controller_rate_hz"),
+        ({"gyro_noise_rad_s": -0.1}, "gyro_noise_rad_s"),
+        ({"divergence_rate_rad_s": 0.0}, "divergence_rate_rad_s"),
+    ],
+)
+def test_bad_simulation_settings_name_their_field(settings, field):
+    with pytest.raises(ParameterError, match=f"^{field}: "):
+        SimulationConfig(**settings)
+
+
+@pytest.mark.parametrize(
+    ("settings", "field"),
+    [
+        ({"position_damping": 0.0}, "position_damping"),
+        ({"attitude_frequency_rad_s": (10.0, np.nan, 10.0)}, "attitude_frequency_rad_s"),
+        ({"attitude_integral_gain": -1.0}, "attitude_integral_gain"),
+        ({"integral_limit": 0.0}, "integral_limit"),
+    ],
+)
+def test_bad_controller_gains_name_their_field(settings, field):
+    with pytest.raises(ParameterError, match=f"^{field}: "):
+        ControllerGains(**settings)

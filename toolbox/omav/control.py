@@ -32,6 +32,7 @@ from omnispin.symbolic.omav_loop import (
 )
 from omnispin.toolbox.loop import BlockRunner, CasadiBlock
 from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.params import ParameterError
 from scipy.spatial.transform import Rotation
 
 __all__ = [
@@ -196,18 +197,14 @@ class ControllerGains:
     integral_limit: float = 0.5
 
     def __post_init__(self) -> None:
-        values = (
-            self.position_damping,
-            self.position_frequency_rad_s,
-            *self.attitude_damping,
-            *self.attitude_frequency_rad_s,
-        )
-        if not all(np.isfinite(v) and v > 0.0 for v in values):
-            raise ValueError("damping ratios and natural frequencies must be finite and > 0")
-        if not (self.attitude_integral_gain >= 0.0 and self.position_integral_gain >= 0.0):
-            raise ValueError("integral gains must be >= 0")
-        if not self.integral_limit > 0.0:
-            raise ValueError("integral_limit must be > 0")
+        positive = ("position_damping", "position_frequency_rad_s", "attitude_damping",
+                    "attitude_frequency_rad_s", "integral_limit")  # fmt: skip
+        for name in positive:
+            if not all(np.isfinite(v) and v > 0.0 for v in np.ravel(getattr(self, name))):
+                raise ParameterError(name, "must be finite and > 0")
+        for name in ("attitude_integral_gain", "position_integral_gain"):
+            if not getattr(self, name) >= 0.0:
+                raise ParameterError(name, "must be >= 0")
 
     def vector(self) -> np.ndarray:
         """The gains in the layout :data:`GAINS` of the controller block."""

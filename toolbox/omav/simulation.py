@@ -122,27 +122,24 @@ class SimulationConfig:
 
     def __post_init__(self) -> None:
         if not self.dt_s > 0.0:
-            raise ValueError("dt_s must be > 0")
+            raise ParameterError("dt_s", "must be > 0")
         if not 100.0 <= self.controller_rate_hz <= 500.0:
-            raise ValueError("controller_rate_hz must be within 100-500 Hz")
+            raise ParameterError("controller_rate_hz", "must be within 100-500 Hz")
         for name, rate in (("controller", self.controller_rate_hz), ("mocap", self.mocap_rate_hz)):
             steps = 1.0 / (rate * self.dt_s)
             if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
-                raise ValueError(f"1 / ({name} rate * dt_s) must be a positive integer")
+                raise ParameterError("dt_s", f"1 / ({name} rate * dt_s) must be a positive integer")
         if self.mocap_rate_hz > self.controller_rate_hz:
-            raise ValueError("mocap_rate_hz must not exceed controller_rate_hz")
-        noises = (
-            self.position_noise_m,
-            self.attitude_noise_rad,
-            self.gyro_noise_rad_s,
-            self.accel_noise_m_s2,
-        )
-        if min(noises) < 0.0:
-            raise ValueError("noise levels must be >= 0")
+            raise ParameterError("mocap_rate_hz", "must not exceed controller_rate_hz")
+        for name in ("position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s",
+                     "accel_noise_m_s2"):  # fmt: skip
+            if not getattr(self, name) >= 0.0:
+                raise ParameterError(name, "must be >= 0")
         if self.history_length < 1:
-            raise ValueError("history_length must be >= 1")
-        if not (self.divergence_distance_m > 0.0 and self.divergence_rate_rad_s > 0.0):
-            raise ValueError("divergence limits must be > 0")
+            raise ParameterError("history_length", "must be >= 1")
+        for name in ("divergence_distance_m", "divergence_rate_rad_s"):
+            if not getattr(self, name) > 0.0:
+                raise ParameterError(name, "must be > 0")
 
     def replace(self, **changes: Any) -> SimulationConfig:
         """A copy with some settings changed (validated again)."""

@@ -296,6 +296,14 @@ def test_teacher_search_moves_towards_the_thesis_rule_on_high_friction(params):
     assert found.evaluations == 36
 
 
+def test_teacher_search_refuses_a_rollout_that_ends_in_the_approach(params):
+    from omnispin.toolbox.sliding.learning import search_teacher
+
+    with pytest.raises(ParameterError, match="duration: must be longer than the approach"):
+        search_teacher(params, "flat", popsize=2, scenarios_per_candidate=1, generations=1,
+                       duration=params.approach_time)  # fmt: skip
+
+
 def test_scheduled_teacher_releases_after_an_edge_and_after_contact_loss(params):
     from omnispin.toolbox.sliding.controllers import SCHEDULE, ScheduledTeacher
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import cma
 import numpy as np
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, n_weights
 from omnispin.toolbox.sliding import surfaces
 from omnispin.toolbox.sliding.controllers import (
@@ -206,6 +207,11 @@ def search_teacher(
     TeacherSearch
         The teacher (the stiffness schedule of (7.6)), its parameters and the rewards (7.12)
         of the search, of the starting and of the chosen schedule.
+
+    Raises
+    ------
+    ParameterError
+        If ``duration`` does not last past the approach.
     """
     start_time = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -216,6 +222,9 @@ def search_teacher(
     # the task's reward: from the end of the approach, when the reference tip is behind the
     # surface (before, the distance term d of (7.12) measures the approach, not the teacher)
     first = int(round(params.approach_time / params.control_period))
+    if steps <= first:
+        raise ParameterError("duration", f"must be longer than the approach, "
+                             f"{params.approach_time:g} s (got {duration:g} s)")  # fmt: skip
     batch = SlidingBatch(params, n)
     x0 = np.clip(unit_schedule(np.array(list((start or HANDCRAFTED_SCHEDULE).values()))),
                  0.0, 1.0)

@@ -92,14 +92,28 @@ def _summary(result: FlightResult, max_thrust: float) -> dict[str, Any]:
     }
 
 
-def run(out_dir: Path, quick: bool = False, progress: bool = True, **options: Any) -> dict:
+def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0) -> dict:
     """Fly both scenarios on the reference vehicle and write the figures.
 
-    Options: ``seed`` (noise seed, default 0).
+    Parameters
+    ----------
+    out_dir
+        Output directory (created).
+    quick
+        Shorter take-off flight (20 s instead of 25 s).
+    progress
+        Unused (the two flights take seconds).
+    seed
+        Noise seed.
+
+    Returns
+    -------
+    dict
+        The JSON summary (``docs/cli.md``).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    seed = int(options.get("seed", 0))
+    seed = int(seed)
     params = MonospinnerParams.reference()
     design = design_controller(params)
     end = 20.0 if quick else 25.0

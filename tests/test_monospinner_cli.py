@@ -76,6 +76,13 @@ def test_cli_rejects_bad_file_with_one_line_and_status_2(tmp_path, reference):
     assert len(lines) == 1 and "vehicle.mass_kg" in lines[0] and "> 0" in lines[0]
 
 
+def test_study_rejects_an_option_it_does_not_take(tmp_path, capsys):
+    out = ["--out", str(tmp_path)]
+    assert main(["study", "monospinner-flight", "--quick", "--workers", "2", *out]) == 2
+    assert "study monospinner-flight does not take --workers" in capsys.readouterr().err
+    assert not (tmp_path / "monospinner-flight").exists()  # refused before it ran
+
+
 def test_cli_missing_file_and_bad_toml(tmp_path, capsys):
     assert main(["monospinner", "analyze", "--params", str(tmp_path / "none.toml")]) == 2
     bad = tmp_path / "bad.toml"

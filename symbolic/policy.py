@@ -92,8 +92,9 @@ def network_batch(
     """The policy on a matrix of ``n_samples`` inputs at once (MX, dense matrix products).
 
     Inputs ``Z`` (``n_inputs`` x ``n_samples``, normalised) and ``theta``; output ``P``
-    (``n_outputs`` x ``n_samples``). Used for training, where its gradient with respect to
-    ``theta`` comes from CasADi's reverse mode.
+    (``n_outputs`` x ``n_samples``). Its reverse-mode gradient with respect to ``theta`` is
+    the AD baseline that ``omnispin bench sliding`` (``student_gradient``) times against the
+    NumPy backpropagation the training uses.
     """
     sizes = (n_inputs, *hidden, n_outputs)
     z = ca.MX.sym("Z", n_inputs, n_samples)

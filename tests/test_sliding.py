@@ -330,3 +330,12 @@ def test_scheduled_teacher_releases_after_an_edge_and_after_contact_loss(params)
     assert actions[4:8] == [[0.7, 0.1]] * 4 and actions[8] == [0.2, 0.9]
     # the tip leaves the surface: release gains again, then free flight
     assert actions[10:14] == [[0.7, 0.1]] * 4 and actions[15] == [0.5, 0.5]
+
+
+def test_student_gradient_benchmark_compares_equal_gradients():
+    from omnispin.toolbox.bench.sliding import bench_student_gradient
+
+    result = bench_student_gradient(n_samples=300, repeats=1)
+    assert result["samples"] == 300
+    assert result["gradient_max_difference"] < 1e-12  # NumPy backpropagation == CasADi AD
+    assert result["ratio"] == result["casadi_median_s"] / result["numpy_median_s"]

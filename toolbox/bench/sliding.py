@@ -9,28 +9,82 @@
   ``STUDENT_TRAINING``), against the issue's target of 10 minutes; ``training_total_s`` is the
   sum of the two;
 * ``instance_seconds_per_second`` -- simulated instance-seconds per wall-second of the batched
-  compiled environment (100 instances, constant gains, median of three 5 s batches).
+  compiled environment (100 instances, constant gains, median of three 5 s batches);
+* ``student_gradient`` -- the student's loss (7.13) and its gradient on 6e4 samples by the
+  NumPy backpropagation the training uses
+  (:func:`omnispin.toolbox.sliding.learning.loss_and_gradient`) against CasADi's reverse mode
+  through :func:`omnispin.symbolic.policy.network_batch` (its virtual machine), medians of
+  three evaluations each: the measurement behind writing the backpropagation by hand.
 """
 
 from __future__ import annotations
 
 import time
 
+import casadi as ca
 import numpy as np
 from omnispin.symbolic.contact import flat_map
+from omnispin.symbolic.policy import HIDDEN, network_batch
 from omnispin.toolbox.sliding.controllers import ConstantGains
 from omnispin.toolbox.sliding.learning import (
     STUDENT_TRAINING,
     TEACHER_SEARCH,
+    initial_weights,
+    loss_and_gradient,
     search_teacher,
     train_student,
 )
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import SlidingBatch, randomised_env
 
-__all__ = ["TRAINING_TARGET_S", "bench_sliding"]
+__all__ = ["TRAINING_TARGET_S", "bench_sliding", "bench_student_gradient"]
 
 TRAINING_TARGET_S = 600.0
+
+
+def bench_student_gradient(n_samples: int = 60_000, repeats: int = 3) -> dict:
+    """Time the loss (7.13) and its gradient: NumPy backpropagation against CasADi AD.
+
+    Parameters
+    ----------
+    n_samples
+        Training samples (the study's data sets hold 1e4 to 1e5).
+    repeats
+        Evaluations per implementation; the medians are reported.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``numpy_median_s``, ``casadi_median_s``, ``ratio`` (CasADi over NumPy)
+        and ``gradient_max_difference`` between the two.
+    """
+    rng = np.random.default_rng(0)
+    sizes = (6, *HIDDEN, 2)
+    theta = initial_weights(sizes, rng)
+    zn = rng.standard_normal((sizes[0], n_samples))
+    target = rng.uniform(size=(sizes[-1], n_samples))
+    batch = network_batch(n_samples)
+    t = ca.MX.sym("theta", theta.size)
+    loss = ca.sumsqr(batch(ca.DM(zn), t) - ca.DM(target)) / n_samples
+    casadi_loss = ca.Function("student_loss", [t], [loss, ca.gradient(loss, t)])
+
+    def timed(evaluate):
+        times, out = [], None
+        for _ in range(repeats):
+            start = time.perf_counter()
+            out = evaluate()
+            times.append(time.perf_counter() - start)
+        return float(np.median(times)), out
+
+    numpy_s, (_, grad_np) = timed(lambda: loss_and_gradient(theta, zn, target, sizes))
+    casadi_s, (_, grad_ca) = timed(lambda: casadi_loss(theta))
+    return {
+        "samples": n_samples,
+        "numpy_median_s": numpy_s,
+        "casadi_median_s": casadi_s,
+        "ratio": casadi_s / numpy_s,
+        "gradient_max_difference": float(np.max(np.abs(np.asarray(grad_ca).ravel() - grad_np))),
+    }
 
 
 def bench_sliding(quick: bool = False) -> dict:
@@ -68,5 +122,6 @@ def bench_sliding(quick: bool = False) -> dict:
         "training_total_within_target": found.seconds + result.seconds <= TRAINING_TARGET_S,
         "instance_seconds_per_second": float(np.median(rates)),
         "instance_seconds_per_second_runs": rates,
+        "student_gradient": bench_student_gradient(),
         "quick": quick,
     }

@@ -15,9 +15,12 @@
 **Optimiser.** Full-batch L-BFGS (SciPy's ``L-BFGS-B``) on the mean squared error: the data
 set is small (1e5 samples, 2402 weights), so a quasi-Newton method on the whole set converges
 in a few hundred iterations without a learning rate to tune, deterministically. The loss and
-its gradient are evaluated by NumPy matrix products (BLAS): CasADi's dense matrix products
-(its virtual machine and its generated C) took about 3.5 s per loss-and-gradient on 6e4
-samples here, against tens of milliseconds with BLAS. The network stays one definition: the
+its gradient are evaluated by NumPy matrix products (BLAS): CasADi's reverse mode through the
+same network's dense matrix products (:func:`omnispin.symbolic.policy.network_batch`, its
+virtual machine) took 1.71 s per loss-and-gradient on 6e4 samples here against 0.118 s by
+NumPy, 14.5 times longer (``bench_student_gradient`` in ``omnispin bench sliding``, key
+``student_gradient``), and L-BFGS evaluates it hundreds of times per round. The network stays
+one definition: the
 NumPy evaluation is checked against the CasADi Function and its gradient against CasADi's
 reverse-mode AD in ``tests/test_sliding.py``; the deployed and exported policy is the CasADi
 Function (:meth:`omnispin.toolbox.sliding.controllers.StudentPolicy.casadi`).

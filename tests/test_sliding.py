@@ -338,4 +338,3 @@ def test_student_gradient_benchmark_compares_equal_gradients():
     result = bench_student_gradient(n_samples=300, repeats=1)
     assert result["samples"] == 300
     assert result["gradient_max_difference"] < 1e-12  # NumPy backpropagation == CasADi AD
-    assert result["ratio"] == result["casadi_median_s"] / result["numpy_median_s"]

@@ -648,6 +648,7 @@ class CompiledCompensation:
         ]
         lib.omnispin_gp_default_settings.argtypes = [ctypes.POINTER(_CSettings)]
         lib.omnispin_gp_check_settings.argtypes = [ctypes.POINTER(_CSettings)]
+        lib.omnispin_gp_mean_jacobian.restype = ctypes.c_int
         lib.omnispin_gp_mean_jacobian.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
         lib.omnispin_gp_variance.restype = ctypes.c_int
         lib.omnispin_gp_variance.argtypes = [_DOUBLE_P, ctypes.c_int, ctypes.c_int, _DOUBLE_P]
@@ -768,22 +769,38 @@ class CompiledCompensation:
         return seconds, iterations
 
     def mean_jacobian(self, xi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """Posterior mean (n_out,) and Jacobian (n_out, 6) from the C code."""
+        """Posterior mean (n_out,) and Jacobian (n_out, 6) from the C code.
+
+        Raises
+        ------
+        ParameterError
+            ``xi`` is not finite (the C code's status is the message).
+        """
         x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
         mean = np.zeros(self.model.n_outputs)
         jac = np.zeros((self.model.n_outputs, 6))
-        self._lib.omnispin_gp_mean_jacobian(_ptr(x), _ptr(mean), _ptr(jac))
+        code = self._lib.omnispin_gp_mean_jacobian(_ptr(x), _ptr(mean), _ptr(jac))
+        if code != 0:
+            raise ParameterError("xi", f"rejected by the C code ({STATUS_CODES[code]})")
         return mean, jac
 
     def variance(self, xi: ArrayLike, variance: str = "exact", local_points: int = 16
                  ) -> np.ndarray:
-        """Posterior variance (n_out,) from the C code (exact or local)."""
+        """Posterior variance (n_out,) from the C code (exact or local).
+
+        Raises
+        ------
+        ParameterError
+            ``xi`` is not finite, or ``variance``/``local_points`` is rejected (the C code's
+            status is the message).
+        """
         x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
         out = np.zeros(self.model.n_outputs)
         code = self._lib.omnispin_gp_variance(_ptr(x), _VARIANCE_MODE[variance],
                                               int(local_points), _ptr(out))
         if code != 0:
-            raise ParameterError("variance", f"rejected by the C code ({STATUS_CODES[code]})")
+            field = "xi" if STATUS_CODES[code] == "nonfinite_input" else "variance"
+            raise ParameterError(field, f"rejected by the C code ({STATUS_CODES[code]})")
         return out
 
 

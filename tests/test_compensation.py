@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from omnispin.solvers.compensation import (
+    STATUS_CODES,
     CompensatorSettings,
     GPCompensator,
     compensation_function,
@@ -10,7 +11,11 @@ from omnispin.solvers.compensation import (
     local_variance,
     sigmoid,
 )
-from omnispin.solvers.compensation_codegen import CompiledCompensation
+from omnispin.solvers.compensation_codegen import (
+    _VARIANCE_MODE,
+    CompiledCompensation,
+    _ptr,
+)
 from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
 from omnispin.toolbox.params import ParameterError
@@ -226,6 +231,32 @@ def test_c_posterior_equals_python(compiled, mismatch_model, rng):
         np.testing.assert_allclose(c_jac, jac, rtol=0, atol=TOL)
         np.testing.assert_allclose(compiled.variance(xi, "exact"),
                                    mismatch_model.predict(xi)[1][0], rtol=0, atol=TOL)
+
+
+def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compiled,
+                                                                          mismatch_model):
+    lib, n_out = compiled._lib, mismatch_model.n_outputs
+    prior = np.asarray(mismatch_model.signal_variance) + np.asarray(mismatch_model.noise_variance)
+    for bad in (np.nan, np.inf, -np.inf):
+        xi = np.asarray(mismatch_model.X)[0].copy()
+        xi[4] = bad
+        mean, jac, variance = np.full(n_out, np.nan), np.full((n_out, 6), np.nan), np.zeros(n_out)
+        status = lib.omnispin_gp_mean_jacobian(_ptr(xi), _ptr(mean), _ptr(jac))
+        assert STATUS_CODES[status] == "nonfinite_input"
+        assert np.all(mean == 0.0) and np.all(jac == 0.0)
+        for mode in ("exact", "local"):
+            variance[:] = np.nan
+            status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE[mode], 8, _ptr(variance))
+            assert STATUS_CODES[status] == "nonfinite_input"
+            np.testing.assert_array_equal(variance, prior)  # what the GP knows without data
+        with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
+            compiled.mean_jacobian(xi)
+        with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
+            compiled.variance(xi)
+    variance = np.full(n_out, np.nan)
+    status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE["local"], 0, _ptr(variance))
+    assert STATUS_CODES[status] == "invalid_settings"
+    np.testing.assert_array_equal(variance, prior)
 
 
 def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):

@@ -151,16 +151,37 @@ static void evaluate(const double xi[NW], double mu[NO], double jac[NO][NW], dou
     }
 }
 
-void omnispin_gp_mean_jacobian(const double xi[NW], double mean[NO], double jacobian[NO * NW])
+static int all_finite(const double x[NW])
+{
+    int j;
+    for (j = 0; j < NW; ++j) {
+        if (!isfinite(x[j])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int omnispin_gp_mean_jacobian(const double xi[NW], double mean[NO], double jacobian[NO * NW])
 {
     double jac[NO][NW], k[NO][NP];
     int j, l;
+    if (!all_finite(xi)) {
+        for (l = 0; l < NO; ++l) {
+            mean[l] = 0.0;
+            for (j = 0; j < NW; ++j) {
+                jacobian[l * NW + j] = 0.0;
+            }
+        }
+        return OMNISPIN_GP_NONFINITE_INPUT;
+    }
     evaluate(xi, mean, jac, k);
     for (l = 0; l < NO; ++l) {
         for (j = 0; j < NW; ++j) {
             jacobian[l * NW + j] = jac[l][j];
         }
     }
+    return OMNISPIN_GP_ACCEPTED;
 }
 
 /* Variance (5.13) from the stored Cholesky factor (column-major packed): sf2 + sn2 - |L^-1 k|^2 */
@@ -280,13 +301,21 @@ int omnispin_gp_variance(const double xi[NW], int variance_mode, int local_point
                          double variance[NO])
 {
     double mu[NO], jac[NO][NW], k[NO][NP];
-    int l;
+    int l, status = OMNISPIN_GP_ACCEPTED;
     if ((variance_mode == OMNISPIN_GP_VARIANCE_EXACT && !OMNISPIN_GP_HAVE_CHOLESKY) ||
         (variance_mode == OMNISPIN_GP_VARIANCE_LOCAL &&
          (local_points < 1 || local_points > MMAX)) ||
         (variance_mode != OMNISPIN_GP_VARIANCE_EXACT &&
          variance_mode != OMNISPIN_GP_VARIANCE_LOCAL)) {
-        return OMNISPIN_GP_INVALID_SETTINGS;
+        status = OMNISPIN_GP_INVALID_SETTINGS;
+    } else if (!all_finite(xi)) {
+        status = OMNISPIN_GP_NONFINITE_INPUT;
+    }
+    if (status != OMNISPIN_GP_ACCEPTED) {
+        for (l = 0; l < NO; ++l) {
+            variance[l] = omnispin_gp_signal_variance[l] + omnispin_gp_noise_variance[l];
+        }
+        return status;
     }
     evaluate(xi, mu, jac, k);
     for (l = 0; l < NO; ++l) {

@@ -84,12 +84,19 @@ int omnispin_gp_compensate(const omnispin_gp_settings* settings, omnispin_gp_sta
                            const double wrench_des[OMNISPIN_GP_WRENCH],
                            double delta_w[OMNISPIN_GP_WRENCH], omnispin_gp_info* info);
 
-/* Posterior mean (5.12) and its Jacobian (row-major n_out x 6) at xi (finite). */
-void omnispin_gp_mean_jacobian(const double xi[OMNISPIN_GP_WRENCH],
-                               double mean[OMNISPIN_GP_N_OUTPUTS],
-                               double jacobian[OMNISPIN_GP_N_OUTPUTS * OMNISPIN_GP_WRENCH]);
+/*
+ * Posterior mean (5.12) and its Jacobian (row-major n_out x 6) at xi; returns 0, or
+ * OMNISPIN_GP_NONFINITE_INPUT for NaN/Inf in xi (then mean and Jacobian are 0).
+ */
+int omnispin_gp_mean_jacobian(const double xi[OMNISPIN_GP_WRENCH],
+                              double mean[OMNISPIN_GP_N_OUTPUTS],
+                              double jacobian[OMNISPIN_GP_N_OUTPUTS * OMNISPIN_GP_WRENCH]);
 
-/* Posterior variance (5.13), noise included, by variance_mode; returns 0 or an error status. */
+/*
+ * Posterior variance (5.13), noise included, by variance_mode; returns 0, or
+ * OMNISPIN_GP_NONFINITE_INPUT for NaN/Inf in xi and OMNISPIN_GP_INVALID_SETTINGS for a bad
+ * mode or local_points (then the variance is the prior's, signal plus noise variance).
+ */
 int omnispin_gp_variance(const double xi[OMNISPIN_GP_WRENCH], int variance_mode,
                          int local_points, double variance[OMNISPIN_GP_N_OUTPUTS]);
 

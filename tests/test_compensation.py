@@ -1,5 +1,7 @@
 """The compensation solver (5.15)-(5.20): its properties, and Python = C = CasADi."""
 
+import ctypes
+
 import numpy as np
 import pytest
 from omnispin.solvers.compensation import (
@@ -14,6 +16,9 @@ from omnispin.solvers.compensation import (
 from omnispin.solvers.compensation_codegen import (
     _VARIANCE_MODE,
     CompiledCompensation,
+    _c_settings,
+    _CInfo,
+    _CState,
     _ptr,
 )
 from omnispin.symbolic.gp import GPModel
@@ -257,6 +262,25 @@ def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compil
     status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE["local"], 0, _ptr(variance))
     assert STATUS_CODES[status] == "invalid_settings"
     np.testing.assert_array_equal(variance, prior)
+
+
+def _c_call(compiled, settings, state, wrench, delta_w):
+    """``omnispin_gp_compensate`` on caller-owned buffers (to pass NULL or overlapping ones)."""
+    info = _CInfo(status=99, iterations=99, cost=np.nan, sigma=np.nan, beta=np.nan)
+    info.delta_w_star[:] = [np.nan] * 6
+    code = compiled._lib.omnispin_gp_compensate(
+        ctypes.byref(_c_settings(settings)), ctypes.byref(state), wrench, delta_w,
+        ctypes.byref(info))
+    return code, info
+
+
+def test_c_without_an_output_array_still_reports_through_info(compiled):
+    state = _CState()
+    wrench = np.zeros(6)
+    code, info = _c_call(compiled, CompensatorSettings(), state, _ptr(wrench), None)
+    assert STATUS_CODES[code] == "invalid_settings" and info.status == code
+    assert (info.iterations, info.cost, info.sigma, info.beta) == (0, 0.0, 0.0, 0.0)
+    assert list(info.delta_w_star) == [0.0] * 6
 
 
 def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):

@@ -432,6 +432,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
         dstar[j] = 0.0;
     }
     if (delta_w == NULL) {
+        finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }
     for (j = 0; j < NW; ++j) {

@@ -14,6 +14,7 @@ from omnispin.solvers.compensation import (
     sigmoid,
 )
 from omnispin.solvers.compensation_codegen import (
+    _DOUBLE_P,
     _VARIANCE_MODE,
     CompiledCompensation,
     _c_settings,
@@ -281,6 +282,28 @@ def test_c_without_an_output_array_still_reports_through_info(compiled):
     assert STATUS_CODES[code] == "invalid_settings" and info.status == code
     assert (info.iterations, info.cost, info.sigma, info.beta) == (0, 0.0, 0.0, 0.0)
     assert list(info.delta_w_star) == [0.0] * 6
+
+
+@pytest.mark.parametrize("settings", [CompensatorSettings(),
+                                      CompensatorSettings(sigma_threshold=0.0, filter_gain=0.9)])
+def test_c_output_may_overlap_the_wrench_or_the_state(compiled, mismatch_model, settings):
+    """``delta_w`` written over ``wrench_des`` or over the state gives the same step."""
+    w = np.asarray(mismatch_model.X)[3] + 0.05
+    prev = np.array([0.0, 0.0, 0.0, 0.02, -0.01, 0.03])
+    expected = compiled.step(settings, prev, w)
+    assert np.any(expected.delta_w != 0.0)
+    state = _CState()
+    state.delta_w[:] = list(prev)
+    buffer = w.copy()
+    code, info = _c_call(compiled, settings, state, _ptr(buffer), _ptr(buffer))
+    assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
+    np.testing.assert_array_equal(buffer, expected.delta_w)
+    state.delta_w[:] = list(prev)
+    wrench = w.copy()
+    code, info = _c_call(compiled, settings, state, _ptr(wrench),
+                         ctypes.cast(state.delta_w, _DOUBLE_P))
+    assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
+    np.testing.assert_array_equal(state.delta_w[:], expected.delta_w)
 
 
 def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):

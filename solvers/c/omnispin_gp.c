@@ -420,10 +420,12 @@ static void finish(omnispin_gp_info* info, int status, int iterations, double co
 }
 
 int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* state,
-                           const double wdes[NW], double delta_w[NW], omnispin_gp_info* info)
+                           const double wrench_des[NW], double delta_w[NW],
+                           omnispin_gp_info* info)
 {
     iterate buffers[2];
     iterate *cur = &buffers[0], *cand = &buffers[1], *swap;
+    double wdes[NW], prev[NW]; /* copies: delta_w may overlap wrench_des or the state */
     double lo[NO], hi[NO], d[NO], g[NO], h[NO][NO], step[NO], dstar[NW];
     double lambda, sigma = 0.0, beta = 0.0, z;
     int c, e, j, l, iterations = 0, status;
@@ -435,23 +437,31 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
         finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }
-    for (j = 0; j < NW; ++j) {
-        delta_w[j] = 0.0;
-    }
-    if (state == NULL || wdes == NULL || omnispin_gp_check_settings(s) != OMNISPIN_GP_ACCEPTED) {
+    if (state == NULL || wrench_des == NULL ||
+        omnispin_gp_check_settings(s) != OMNISPIN_GP_ACCEPTED) {
+        for (j = 0; j < NW; ++j) {
+            delta_w[j] = 0.0;
+        }
         omnispin_gp_reset(state);
         finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }
+    for (j = 0; j < NW; ++j) {
+        wdes[j] = wrench_des[j];
+        prev[j] = state->delta_w[j];
+    }
+    for (j = 0; j < NW; ++j) {
+        delta_w[j] = 0.0;
+    }
     status = OMNISPIN_GP_ACCEPTED;
     for (j = 0; j < NW; ++j) {
-        if (!isfinite(wdes[j]) || !isfinite(state->delta_w[j])) {
+        if (!isfinite(wdes[j]) || !isfinite(prev[j])) {
             status = OMNISPIN_GP_NONFINITE_INPUT;
         }
     }
     if (status == OMNISPIN_GP_ACCEPTED) {
         for (j = 0; j < NW; ++j) {
-            if (fabs(wdes[j]) > s->wrench_limit || fabs(state->delta_w[j]) > s->wrench_limit) {
+            if (fabs(wdes[j]) > s->wrench_limit || fabs(prev[j]) > s->wrench_limit) {
                 status = OMNISPIN_GP_OUT_OF_RANGE;
             }
         }
@@ -474,7 +484,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
             lo[c] = -INFINITY;
             hi[c] = INFINITY;
         }
-        d[c] = clip(state->delta_w[m], lo[c], hi[c]);
+        d[c] = clip(prev[m], lo[c], hi[c]);
     }
 
     /* Projected Levenberg-Marquardt on (5.18), warm-started at dW_prev. */
@@ -563,7 +573,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
     for (c = 0; c < NO; ++c) {
         const int m = omnispin_gp_output_index[c];
         const double filtered =
-            s->filter_gain * beta * state->delta_w[m] + (1.0 - beta) * cur->d[c];
+            s->filter_gain * beta * prev[m] + (1.0 - beta) * cur->d[c];
         delta_w[m] = clip(filtered, lo[c], hi[c]);
     }
     for (j = 0; j < NW; ++j) {

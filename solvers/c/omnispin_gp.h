@@ -78,7 +78,8 @@ void omnispin_gp_reset(omnispin_gp_state* state);
 
 /*
  * One control step: dW for the desired wrench W_des; updates the state. delta_w and the state
- * are always finite: on an error status (< 0) dW = 0 and the state is reset. info may be NULL.
+ * are always finite: on an error status (< 0) dW = 0 and the state is reset. info may be NULL;
+ * delta_w may be wrench_des itself or state->delta_w (the inputs are read before it is written).
  */
 int omnispin_gp_compensate(const omnispin_gp_settings* settings, omnispin_gp_state* state,
                            const double wrench_des[OMNISPIN_GP_WRENCH],

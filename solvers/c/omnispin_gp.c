@@ -607,8 +607,9 @@ void omnispin_gp_run(const omnispin_gp_settings* settings, omnispin_gp_state* st
     omnispin_gp_info info;
     int t;
     for (t = 0; t < n; ++t) {
-        const int code = omnispin_gp_compensate(settings, state, wrench_des + NW * t,
-                                                delta_w + NW * t, &info);
+        const ptrdiff_t row = (ptrdiff_t)NW * t; /* no int overflow for long sequences */
+        const int code = omnispin_gp_compensate(settings, state, wrench_des + row,
+                                                delta_w + row, &info);
         if (status != NULL) {
             status[t] = code;
         }

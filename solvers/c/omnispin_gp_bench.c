@@ -3,6 +3,7 @@
  * sequence (CLOCK_MONOTONIC around each call), for `omnispin bench compensation`.
  */
 #define _POSIX_C_SOURCE 199309L
+#include <stddef.h>
 #include <time.h>
 
 #include "omnispin_gp.h"
@@ -21,8 +22,8 @@ void omnispin_gp_time_sequence(const omnispin_gp_settings* settings, omnispin_gp
     int t;
     for (t = 0; t < n; ++t) {
         clock_gettime(CLOCK_MONOTONIC, &t0);
-        omnispin_gp_compensate(settings, state, wrench_des + OMNISPIN_GP_WRENCH * t, delta_w,
-                               &info);
+        omnispin_gp_compensate(settings, state, wrench_des + (ptrdiff_t)OMNISPIN_GP_WRENCH * t,
+                               delta_w, &info);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         seconds[t] = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
         iterations[t] = info.iterations;

@@ -116,7 +116,7 @@ static void random_settings(omnispin_gp_settings* s)
                                                              : OMNISPIN_GP_VARIANCE_LOCAL;
     s->local_points = 1 + below(OMNISPIN_GP_LOCAL_POINTS_MAX);
     if (below(50) == 0) { /* invalid */
-        s->filter_gain = below(2) ? NAN : 1.5;
+        s->filter_gain = below(2) ? (double)NAN : 1.5;
     }
 }
 

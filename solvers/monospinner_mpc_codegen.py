@@ -24,8 +24,9 @@ batch flies, written as a C loop (``omnispin_mpc.c`` says why it is not CasADi's
 of that graph: its size); the tests check the two against each other.
 
 :func:`build` compiles it through :func:`omnispin.solvers.codegen.compile_c` (cached by content)
-with ``-std=c99 -Wall -Wextra -Werror -O2``, and :class:`CompiledMPC` loads it with ctypes:
-Python runs the very code a flight computer would. The toolbox's
+with ``-std=c99 -Wall -Wextra -Werror -O2`` and the further warnings of
+:data:`~omnispin.solvers.compensation_codegen.STRICT_WARNING_FLAGS`, and :class:`CompiledMPC`
+loads it with ctypes: Python runs the very code a flight computer would. The toolbox's
 :meth:`omnispin.toolbox.monospinner.MPCController.compiled` gives it as a controller block.
 """
 
@@ -52,9 +53,9 @@ from omnispin.solvers.codegen import (
     qemu_command,
 )
 from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
     CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
+    STRICT_CORTEX_M7_FLAGS,
+    STRICT_HOST_FLAGS,
     TARGETS,
 )
 from omnispin.solvers.monospinner_mpc import (
@@ -235,21 +236,23 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written by :func:`write_sources` (cached).
 
-    The host program is built with :data:`HOST_FLAGS`; the Cortex-M7 one with
-    ``arm-none-eabi-gcc`` and :data:`CORTEX_M7_FLAGS`, the start-up and the board's linker
-    script, printing through semihosting.
+    The host program is built with
+    :data:`~omnispin.solvers.compensation_codegen.STRICT_HOST_FLAGS`; the Cortex-M7 one with
+    ``arm-none-eabi-gcc`` and
+    :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`, the start-up and
+    the board's linker script, printing through semihosting.
     """
     directory = Path(directory)
     sources = [directory / "omnispin_mpc.c", directory / "omnispin_mpc_example.c"]
     if target == "host":
-        return compile_c(sources, kind="executable", flags=HOST_FLAGS,
+        return compile_c(sources, kind="executable", flags=STRICT_HOST_FLAGS,
                          name="omnispin_mpc_example")  # fmt: skip
     if target != "cortex-m7":
         raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
     board = directory / _BOARD_SCRIPT
     return compile_c(
         [*sources, directory / STARTUP_SOURCE], kind="executable",
-        flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_SEMIHOSTING", "-T", str(board),
+        flags=(*STRICT_CORTEX_M7_FLAGS, "-DOMNISPIN_SEMIHOSTING", "-T", str(board),
                *CORTEX_M7_LINK_FLAGS),
         compiler="arm-none-eabi-gcc", inputs=[board], name="omnispin_mpc_example.elf",
     )  # fmt: skip
@@ -284,7 +287,7 @@ def run_example(program: str | Path, target: str = "host",
     }
 
 
-def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = HOST_FLAGS) -> Path:
+def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = STRICT_HOST_FLAGS) -> Path:
     """Generate and compile the shared library of ``mpc`` (cached); return its path."""
     with tempfile.TemporaryDirectory(prefix="omnispin-mpc-") as tmp:
         folder = Path(tmp)

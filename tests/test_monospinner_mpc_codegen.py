@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 from omnispin.solvers.codegen import compile_c
-from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS
+from omnispin.solvers.compensation_codegen import STRICT_CORTEX_M7_FLAGS
 from omnispin.solvers.monospinner_mpc_codegen import (
     CompiledMPC,
     FastGradientMPC,
@@ -124,8 +124,8 @@ def test_cortex_m7_under_qemu_equals_the_host_and_the_python_binding(design, tmp
 def test_builds_for_cortex_m7(design, tmp_path):
     write_sources(MPCController(design).fast_gradient(), tmp_path)
     obj = compile_c([tmp_path / "omnispin_mpc.c"], kind="executable",
-                    flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(), compiler="arm-none-eabi-gcc",
-                    name="omnispin_mpc.o")  # fmt: skip
+                    flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
+                    compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")  # fmt: skip
     assert obj.stat().st_size > 0
 
 

@@ -15,7 +15,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from omnispin.solvers.codegen import CompileError, compile_c
-from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS, TARGETS
+from omnispin.solvers.compensation_codegen import (
+    CORTEX_M7_FLAGS,
+    HOST_FLAGS,
+    STRICT_CORTEX_M7_FLAGS,
+    STRICT_HOST_FLAGS,
+    TARGETS,
+)
 from omnispin.solvers.monospinner_mpc_codegen import (
     CompiledMPC,
     build_example,
@@ -116,9 +122,10 @@ def _flash_bytes(obj: Path) -> int | None:
 
 def _cortex_m7(out: Path) -> dict[str, Any]:
     """The Cortex-M7 object of the MPC and its size."""
-    obj = compile_c([out / "omnispin_mpc.c"], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
-                    libraries=(), compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")
-    return {"compiler": "arm-none-eabi-gcc", "flags": list(CORTEX_M7_FLAGS),
+    obj = compile_c([out / "omnispin_mpc.c"], kind="executable",
+                    flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
+                    compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")  # fmt: skip
+    return {"compiler": "arm-none-eabi-gcc", "flags": list(STRICT_CORTEX_M7_FLAGS),
             "object": str(obj), "flash_bytes": _flash_bytes(obj)}  # fmt: skip
 
 
@@ -182,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.target == "host":
             compiled = CompiledMPC(spec)
-            summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
+            summary["build"] = {"compiler": "gcc", "flags": list(STRICT_HOST_FLAGS),
                                 "library": str(compiled.library_path)}  # fmt: skip
             summary.update(_check(mpc, compiled, args.seed))
         else:

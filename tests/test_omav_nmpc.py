@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 from omnispin.solvers.codegen import compile_c
-from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS
+from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS
 from omnispin.solvers.omav_nmpc import (
     NMPCSettings,
     NMPCSolver,
@@ -195,9 +195,11 @@ def test_write_sources_builds_a_self_contained_package(problem, tmp_path):
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
                     reason="arm-none-eabi-gcc not installed")
 def test_builds_for_cortex_m7(problem, tmp_path):
+    """CasADi's solver with the flight flags, the hand-written wrapper with the strict ones."""
     write_sources(problem, tmp_path)
-    for name in ("omav_nmpc_rti.c", "omnispin_nmpc.c"):
-        obj = compile_c([tmp_path / name], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
+    for name, flags in (("omav_nmpc_rti.c", CORTEX_M7_FLAGS),
+                        ("omnispin_nmpc.c", STRICT_CORTEX_M7_FLAGS)):
+        obj = compile_c([tmp_path / name], kind="executable", flags=(*flags, "-c"),
                         libraries=(), compiler="arm-none-eabi-gcc", name=name[:-2] + ".o")
         assert obj.stat().st_size > 0
 

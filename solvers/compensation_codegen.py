@@ -861,10 +861,12 @@ def fuzz(
         (folder / "omnispin_gp_fuzz.c").write_text(_resource("omnispin_gp_fuzz.c"))
         (folder / "omnispin_gp_fuzz_points.h").write_text(
             "/* Training inputs and modelled components, for drawing inputs near the data. */\n"
+            "#ifndef OMNISPIN_GP_FUZZ_POINTS_H\n#define OMNISPIN_GP_FUZZ_POINTS_H\n"
             "static const double omnispin_gp_fuzz_X[OMNISPIN_GP_N_POINTS][6] = "
             + _c_matrix(model.X) + ";\n"
             "static const int omnispin_gp_fuzz_outputs[OMNISPIN_GP_N_OUTPUTS] = {"
             + ", ".join(str(int(i)) for i in model.output_index) + "};\n"
+            "#endif /* OMNISPIN_GP_FUZZ_POINTS_H */\n"
         )
         program = compile_c(
             [folder / "omnispin_gp.c", folder / "omnispin_gp_fuzz.c"],

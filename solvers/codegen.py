@@ -194,7 +194,7 @@ def generate_c(
     directory
         Output folder (created).
     parameters
-        A parameter vector to write as ``static const casadi_real NAME_params[]``, with
+        A parameter vector to write as ``static const double NAME_params[]``, with
         ``parameter_names`` as comments, or ``None``.
     parameter_names
         Names of the entries of ``parameters``.

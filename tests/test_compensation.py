@@ -1,8 +1,11 @@
 """The compensation solver (5.15)-(5.20): its properties, and Python = C = CasADi."""
 
+import ctypes
+
 import numpy as np
 import pytest
 from omnispin.solvers.compensation import (
+    STATUS_CODES,
     CompensatorSettings,
     GPCompensator,
     compensation_function,
@@ -10,7 +13,15 @@ from omnispin.solvers.compensation import (
     local_variance,
     sigmoid,
 )
-from omnispin.solvers.compensation_codegen import CompiledCompensation
+from omnispin.solvers.compensation_codegen import (
+    _DOUBLE_P,
+    _VARIANCE_MODE,
+    CompiledCompensation,
+    _c_settings,
+    _CInfo,
+    _CState,
+    _ptr,
+)
 from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
 from omnispin.toolbox.params import ParameterError
@@ -226,6 +237,73 @@ def test_c_posterior_equals_python(compiled, mismatch_model, rng):
         np.testing.assert_allclose(c_jac, jac, rtol=0, atol=TOL)
         np.testing.assert_allclose(compiled.variance(xi, "exact"),
                                    mismatch_model.predict(xi)[1][0], rtol=0, atol=TOL)
+
+
+def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compiled,
+                                                                          mismatch_model):
+    lib, n_out = compiled._lib, mismatch_model.n_outputs
+    prior = np.asarray(mismatch_model.signal_variance) + np.asarray(mismatch_model.noise_variance)
+    for bad in (np.nan, np.inf, -np.inf):
+        xi = np.asarray(mismatch_model.X)[0].copy()
+        xi[4] = bad
+        mean, jac, variance = np.full(n_out, np.nan), np.full((n_out, 6), np.nan), np.zeros(n_out)
+        status = lib.omnispin_gp_mean_jacobian(_ptr(xi), _ptr(mean), _ptr(jac))
+        assert STATUS_CODES[status] == "nonfinite_input"
+        assert np.all(mean == 0.0) and np.all(jac == 0.0)
+        for mode in ("exact", "local"):
+            variance[:] = np.nan
+            status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE[mode], 8, _ptr(variance))
+            assert STATUS_CODES[status] == "nonfinite_input"
+            np.testing.assert_array_equal(variance, prior)  # what the GP knows without data
+        with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
+            compiled.mean_jacobian(xi)
+        with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
+            compiled.variance(xi)
+    variance = np.full(n_out, np.nan)
+    status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE["local"], 0, _ptr(variance))
+    assert STATUS_CODES[status] == "invalid_settings"
+    np.testing.assert_array_equal(variance, prior)
+
+
+def _c_call(compiled, settings, state, wrench, delta_w):
+    """``omnispin_gp_compensate`` on caller-owned buffers (to pass NULL or overlapping ones)."""
+    info = _CInfo(status=99, iterations=99, cost=np.nan, sigma=np.nan, beta=np.nan)
+    info.delta_w_star[:] = [np.nan] * 6
+    code = compiled._lib.omnispin_gp_compensate(
+        ctypes.byref(_c_settings(settings)), ctypes.byref(state), wrench, delta_w,
+        ctypes.byref(info))
+    return code, info
+
+
+def test_c_without_an_output_array_still_reports_through_info(compiled):
+    state = _CState()
+    wrench = np.zeros(6)
+    code, info = _c_call(compiled, CompensatorSettings(), state, _ptr(wrench), None)
+    assert STATUS_CODES[code] == "invalid_settings" and info.status == code
+    assert (info.iterations, info.cost, info.sigma, info.beta) == (0, 0.0, 0.0, 0.0)
+    assert list(info.delta_w_star) == [0.0] * 6
+
+
+@pytest.mark.parametrize("settings", [CompensatorSettings(),
+                                      CompensatorSettings(sigma_threshold=0.0, filter_gain=0.9)])
+def test_c_output_may_overlap_the_wrench_or_the_state(compiled, mismatch_model, settings):
+    """``delta_w`` written over ``wrench_des`` or over the state gives the same step."""
+    w = np.asarray(mismatch_model.X)[3] + 0.05
+    prev = np.array([0.0, 0.0, 0.0, 0.02, -0.01, 0.03])
+    expected = compiled.step(settings, prev, w)
+    assert np.any(expected.delta_w != 0.0)
+    state = _CState()
+    state.delta_w[:] = list(prev)
+    buffer = w.copy()
+    code, info = _c_call(compiled, settings, state, _ptr(buffer), _ptr(buffer))
+    assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
+    np.testing.assert_array_equal(buffer, expected.delta_w)
+    state.delta_w[:] = list(prev)
+    wrench = w.copy()
+    code, info = _c_call(compiled, settings, state, _ptr(wrench),
+                         ctypes.cast(state.delta_w, _DOUBLE_P))
+    assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
+    np.testing.assert_array_equal(state.delta_w[:], expected.delta_w)
 
 
 def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):

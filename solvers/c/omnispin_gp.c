@@ -151,16 +151,37 @@ static void evaluate(const double xi[NW], double mu[NO], double jac[NO][NW], dou
     }
 }
 
-void omnispin_gp_mean_jacobian(const double xi[NW], double mean[NO], double jacobian[NO * NW])
+static int all_finite(const double x[NW])
+{
+    int j;
+    for (j = 0; j < NW; ++j) {
+        if (!isfinite(x[j])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int omnispin_gp_mean_jacobian(const double xi[NW], double mean[NO], double jacobian[NO * NW])
 {
     double jac[NO][NW], k[NO][NP];
     int j, l;
+    if (!all_finite(xi)) {
+        for (l = 0; l < NO; ++l) {
+            mean[l] = 0.0;
+            for (j = 0; j < NW; ++j) {
+                jacobian[l * NW + j] = 0.0;
+            }
+        }
+        return OMNISPIN_GP_NONFINITE_INPUT;
+    }
     evaluate(xi, mean, jac, k);
     for (l = 0; l < NO; ++l) {
         for (j = 0; j < NW; ++j) {
             jacobian[l * NW + j] = jac[l][j];
         }
     }
+    return OMNISPIN_GP_ACCEPTED;
 }
 
 /* Variance (5.13) from the stored Cholesky factor (column-major packed): sf2 + sn2 - |L^-1 k|^2 */
@@ -280,13 +301,21 @@ int omnispin_gp_variance(const double xi[NW], int variance_mode, int local_point
                          double variance[NO])
 {
     double mu[NO], jac[NO][NW], k[NO][NP];
-    int l;
+    int l, status = OMNISPIN_GP_ACCEPTED;
     if ((variance_mode == OMNISPIN_GP_VARIANCE_EXACT && !OMNISPIN_GP_HAVE_CHOLESKY) ||
         (variance_mode == OMNISPIN_GP_VARIANCE_LOCAL &&
          (local_points < 1 || local_points > MMAX)) ||
         (variance_mode != OMNISPIN_GP_VARIANCE_EXACT &&
          variance_mode != OMNISPIN_GP_VARIANCE_LOCAL)) {
-        return OMNISPIN_GP_INVALID_SETTINGS;
+        status = OMNISPIN_GP_INVALID_SETTINGS;
+    } else if (!all_finite(xi)) {
+        status = OMNISPIN_GP_NONFINITE_INPUT;
+    }
+    if (status != OMNISPIN_GP_ACCEPTED) {
+        for (l = 0; l < NO; ++l) {
+            variance[l] = omnispin_gp_signal_variance[l] + omnispin_gp_noise_variance[l];
+        }
+        return status;
     }
     evaluate(xi, mu, jac, k);
     for (l = 0; l < NO; ++l) {
@@ -391,10 +420,12 @@ static void finish(omnispin_gp_info* info, int status, int iterations, double co
 }
 
 int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* state,
-                           const double wdes[NW], double delta_w[NW], omnispin_gp_info* info)
+                           const double wrench_des[NW], double delta_w[NW],
+                           omnispin_gp_info* info)
 {
     iterate buffers[2];
     iterate *cur = &buffers[0], *cand = &buffers[1], *swap;
+    double wdes[NW], prev[NW]; /* copies: delta_w may overlap wrench_des or the state */
     double lo[NO], hi[NO], d[NO], g[NO], h[NO][NO], step[NO], dstar[NW];
     double lambda, sigma = 0.0, beta = 0.0, z;
     int c, e, j, l, iterations = 0, status;
@@ -403,25 +434,34 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
         dstar[j] = 0.0;
     }
     if (delta_w == NULL) {
+        finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }
-    for (j = 0; j < NW; ++j) {
-        delta_w[j] = 0.0;
-    }
-    if (state == NULL || wdes == NULL || omnispin_gp_check_settings(s) != OMNISPIN_GP_ACCEPTED) {
+    if (state == NULL || wrench_des == NULL ||
+        omnispin_gp_check_settings(s) != OMNISPIN_GP_ACCEPTED) {
+        for (j = 0; j < NW; ++j) {
+            delta_w[j] = 0.0;
+        }
         omnispin_gp_reset(state);
         finish(info, OMNISPIN_GP_INVALID_SETTINGS, 0, 0.0, 0.0, 0.0, dstar);
         return OMNISPIN_GP_INVALID_SETTINGS;
     }
+    for (j = 0; j < NW; ++j) {
+        wdes[j] = wrench_des[j];
+        prev[j] = state->delta_w[j];
+    }
+    for (j = 0; j < NW; ++j) {
+        delta_w[j] = 0.0;
+    }
     status = OMNISPIN_GP_ACCEPTED;
     for (j = 0; j < NW; ++j) {
-        if (!isfinite(wdes[j]) || !isfinite(state->delta_w[j])) {
+        if (!isfinite(wdes[j]) || !isfinite(prev[j])) {
             status = OMNISPIN_GP_NONFINITE_INPUT;
         }
     }
     if (status == OMNISPIN_GP_ACCEPTED) {
         for (j = 0; j < NW; ++j) {
-            if (fabs(wdes[j]) > s->wrench_limit || fabs(state->delta_w[j]) > s->wrench_limit) {
+            if (fabs(wdes[j]) > s->wrench_limit || fabs(prev[j]) > s->wrench_limit) {
                 status = OMNISPIN_GP_OUT_OF_RANGE;
             }
         }
@@ -444,7 +484,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
             lo[c] = -INFINITY;
             hi[c] = INFINITY;
         }
-        d[c] = clip(state->delta_w[m], lo[c], hi[c]);
+        d[c] = clip(prev[m], lo[c], hi[c]);
     }
 
     /* Projected Levenberg-Marquardt on (5.18), warm-started at dW_prev. */
@@ -533,7 +573,7 @@ int omnispin_gp_compensate(const omnispin_gp_settings* s, omnispin_gp_state* sta
     for (c = 0; c < NO; ++c) {
         const int m = omnispin_gp_output_index[c];
         const double filtered =
-            s->filter_gain * beta * state->delta_w[m] + (1.0 - beta) * cur->d[c];
+            s->filter_gain * beta * prev[m] + (1.0 - beta) * cur->d[c];
         delta_w[m] = clip(filtered, lo[c], hi[c]);
     }
     for (j = 0; j < NW; ++j) {
@@ -567,8 +607,9 @@ void omnispin_gp_run(const omnispin_gp_settings* settings, omnispin_gp_state* st
     omnispin_gp_info info;
     int t;
     for (t = 0; t < n; ++t) {
-        const int code = omnispin_gp_compensate(settings, state, wrench_des + NW * t,
-                                                delta_w + NW * t, &info);
+        const ptrdiff_t row = (ptrdiff_t)NW * t; /* no int overflow for long sequences */
+        const int code = omnispin_gp_compensate(settings, state, wrench_des + row,
+                                                delta_w + row, &info);
         if (status != NULL) {
             status[t] = code;
         }

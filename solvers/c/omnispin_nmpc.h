@@ -15,7 +15,9 @@
 /* Status codes. */
 #define OMNISPIN_NMPC_OK 0                  /* one SQP step taken, finite result */
 #define OMNISPIN_NMPC_NONFINITE_INPUT (-1)  /* NaN/Inf in the state or the reference */
-#define OMNISPIN_NMPC_SOLVER_FAILURE (-2)   /* the generated solver returned an error */
+/* The generated solver returned an error. Its sqpmethod discards qrqp's return code, so a QP
+ * stopped at qrqp's iteration cap without converging is not reported here (docs/omav.md). */
+#define OMNISPIN_NMPC_SOLVER_FAILURE (-2)
 #define OMNISPIN_NMPC_NUMERICAL_FAILURE (-4) /* a non-finite solution */
 
 /* Warm start carried from call to call. */

@@ -18,6 +18,17 @@ from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
 
 
+def cli_error(*args: str) -> str:
+    """Run ``omnispin ARGS`` in a subprocess; assert exit 2 and one stderr line; return it."""
+    proc = subprocess.run([sys.executable, "-m", "omnispin.toolbox.cli.main", *args],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
 def write_variant(tmp_path, reference, **changes):
     data = reference.to_dict()
     for key, value in changes.items():
@@ -63,17 +74,8 @@ def test_bad_parameter_files_name_the_field(tmp_path, reference, key, value, fie
 
 def test_cli_rejects_bad_file_with_one_line_and_status_2(tmp_path, reference):
     path = write_variant(tmp_path, reference, mass_kg=-1.0)
-    proc = subprocess.run(
-        [
-            sys.executable, "-m", "omnispin.toolbox.cli.main",
-            "monospinner", "analyze", "--params", str(path),
-        ],
-        capture_output=True, text=True,
-    )
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "vehicle.mass_kg" in lines[0] and "> 0" in lines[0]
+    line = cli_error("monospinner", "analyze", "--params", str(path))
+    assert "vehicle.mass_kg" in line and "> 0" in line
 
 
 def test_study_rejects_an_option_it_does_not_take(tmp_path, capsys):
@@ -101,27 +103,14 @@ def test_cli_unreadable_params_file_is_one_line(tmp_path, kind, constraint):
         path.mkdir()
     else:
         path.write_bytes(b"\xff\xfe[vehicle]\n")
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main",
-         "monospinner", "analyze", "--params", str(path)],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and str(path) in lines[0] and constraint in lines[0]
+    line = cli_error("monospinner", "analyze", "--params", str(path))
+    assert str(path) in line and constraint in line
 
 
 def test_cli_misspelt_key_is_named_not_the_missing_one(tmp_path, reference):
     path = write_variant(tmp_path, reference, mass_kg=None, mas_kg=0.208)
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main",
-         "monospinner", "analyze", "--params", str(path)],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1
-    assert "vehicle.mas_kg: is not a known field" in lines[0] and "mass_kg" in lines[0]
+    line = cli_error("monospinner", "analyze", "--params", str(path))
+    assert "vehicle.mas_kg: is not a known field" in line and "mass_kg" in line
 
 
 def test_cli_unknown_table_is_named(tmp_path, reference):
@@ -129,15 +118,8 @@ def test_cli_unknown_table_is_named(tmp_path, reference):
     data["vehicel"] = {"mass_kg": 0.2}  # a misspelt table
     path = tmp_path / "vehicle.toml"
     path.write_text(tomli_w.dumps(data))
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main",
-         "monospinner", "analyze", "--params", str(path)],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1
-    assert lines[0].startswith("omnispin: error: vehicel: is not a known table (known: ")
+    line = cli_error("monospinner", "analyze", "--params", str(path))
+    assert line.startswith("omnispin: error: vehicel: is not a known table (known: ")
 
 
 def test_analyze_json_keys(capsys, reference_analysis):
@@ -170,14 +152,8 @@ def test_no_hover_solution_is_reported_not_raised(tmp_path, reference, capsys):
 @pytest.mark.parametrize("command", [["roa", "--samples", "5"], ["codegen"]])
 def test_vehicle_without_hover_is_one_line_for_the_design_commands(tmp_path, reference, command):
     path = write_variant(tmp_path, reference, max_thrust_N=1.0)  # below m g
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main", "monospinner", *command,
-         "--params", str(path), "--out", str(tmp_path / "out")],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--params" in lines[0] and "no hover solution" in lines[0]
+    line = cli_error("monospinner", *command, "--params", str(path), "--out", str(tmp_path / "out"))
+    assert "--params" in line and "no hover solution" in line
 
 
 def test_readable_report(capsys):
@@ -230,10 +206,6 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
 
 
 def test_study_workers_below_one_names_the_option(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "monospinner-design",
-         "--quick", "--workers", "0", "--out", str(tmp_path)],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == ["omnispin: error: --workers: must be >= 1"]
+    line = cli_error("study", "monospinner-design", "--quick", "--workers", "0", "--out",
+                     str(tmp_path))  # fmt: skip
+    assert line == "omnispin: error: --workers: must be >= 1"

@@ -6,9 +6,9 @@ of :mod:`omnispin.solvers.monospinner_mpc`, its bounds and the iteration count):
 * ``omnispin_mpc.h`` / ``omnispin_mpc.c`` -- the flight API (``omnispin_mpc_step``): input guard
   (a non-finite estimate or reference gives status ``-1``), the warm start (shifted when each
   input is held one control period), the projected fast gradient method with a fixed number of
-  iterations, the guard on the solution (non-finite: ``-4``); on an error the command is the
-  previous first input inside the bounds and the warm start is reset, so the output is never
-  non-finite;
+  iterations, the guard on the solution (non-finite: ``-4``), NULL arguments (``-3``); on an
+  error the command is the previous first input inside the bounds and the warm start is
+  reset, so the output is never non-finite;
 * ``omnispin_mpc_config.h`` -- sizes, bounds, the shift and the QP's data ``M = I - H/L``,
   ``G = F/L`` and the momentum (generated from the vehicle's design);
 * ``omnispin_mpc_bench.c`` -- a loop timing every call inside C (host only);
@@ -80,6 +80,7 @@ __all__ = [
 MPC_STATUS: dict[int, str] = {
     0: "ok",
     -1: "nonfinite_input",
+    -3: "invalid_argument",
     -4: "numerical_failure",
 }
 

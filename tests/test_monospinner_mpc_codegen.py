@@ -1,5 +1,6 @@
 """The Monospinner MPC's generated C: equal to the SX iterations, guarded, flown in the loop."""
 
+import ctypes
 import json
 import shutil
 
@@ -8,6 +9,7 @@ import pytest
 from omnispin.solvers.codegen import compile_c
 from omnispin.solvers.compensation_codegen import STRICT_CORTEX_M7_FLAGS
 from omnispin.solvers.monospinner_mpc_codegen import (
+    MPC_STATUS,
     CompiledMPC,
     FastGradientMPC,
     build_example,
@@ -161,3 +163,24 @@ def test_exported_kalman_filter_names_its_parameters_and_equals_casadi(design, t
     ours = compiled(measurement, block.block.state0, block.block.params)
     theirs = block.block.function(measurement, block.block.state0, block.block.params)
     np.testing.assert_allclose(np.asarray(ours[0]), np.asarray(theirs[0]), rtol=0, atol=1e-15)
+
+
+def test_null_arguments_give_a_status_and_a_hover_command(design):
+    """The flight API's NULL guard, called through the compiled library itself."""
+    mpc = MPCController(design, MPCSettings(horizon=6, iterations=5))
+    compiled = CompiledMPC(mpc.fast_gradient())
+    lib, estimate = compiled._lib, np.zeros(12)
+    estimate[2] = -1.0
+    assert compiled.step(estimate)[0] == "ok"
+    u = np.full(1, np.nan)
+    state, work = ctypes.byref(compiled._state), ctypes.byref(compiled._work)
+    x = estimate.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    out = u.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    code = lib.omnispin_mpc_step(state, work, None, x, out)
+    assert MPC_STATUS[code] == "invalid_argument"
+    assert u[0] == pytest.approx(mpc.upper)  # the previous command; the warm start reset
+    assert np.all(compiled.U == 0.0)
+    u[0] = np.nan
+    assert MPC_STATUS[lib.omnispin_mpc_step(None, work, x, x, out)] == "invalid_argument"
+    assert u[0] == 0.0  # no state: the hover thrust
+    assert MPC_STATUS[lib.omnispin_mpc_step(state, work, x, x, None)] == "invalid_argument"

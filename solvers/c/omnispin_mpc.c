@@ -3,12 +3,13 @@
  *
  * The iterations are those of omnispin.solvers.monospinner_mpc.fast_gradient_function (the
  * SX graph of the compiled batch), written as a loop: CasADi's generated code of that graph is
- * unrolled, one instruction per operation (about 16,000 for 20 iterations with 20 inputs),
+ * unrolled, one instruction per operation (19,135 for 20 iterations with 20 inputs),
  * and its loop construct (mapaccum) would copy the QP data once per iteration into work
  * memory. The tests check this loop against the SX graph. */
 #include "omnispin_mpc.h"
 
 #include <math.h>
+#include <stddef.h>
 
 #define N OMNISPIN_MPC_N_HORIZON
 
@@ -45,6 +46,14 @@ static int fail(omnispin_mpc_state *state, double *u, int code) {
 int omnispin_mpc_step(omnispin_mpc_state *state, omnispin_mpc_workspace *work,
                       const double *estimate, const double *reference, double *u) {
     int i, j, it;
+    if (u == NULL) return OMNISPIN_MPC_INVALID_ARGUMENT;
+    if (state == NULL) {
+        *u = 0.0;
+        return OMNISPIN_MPC_INVALID_ARGUMENT;
+    }
+    if (work == NULL || estimate == NULL || reference == NULL) {
+        return fail(state, u, OMNISPIN_MPC_INVALID_ARGUMENT);
+    }
     if (!all_finite(estimate, OMNISPIN_MPC_N_X) || !all_finite(reference, OMNISPIN_MPC_N_X)) {
         return fail(state, u, OMNISPIN_MPC_NONFINITE_INPUT);
     }

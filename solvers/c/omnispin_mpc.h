@@ -17,6 +17,7 @@
 /* Status codes. */
 #define OMNISPIN_MPC_OK 0                   /* the iterations ran, finite result */
 #define OMNISPIN_MPC_NONFINITE_INPUT (-1)   /* NaN/Inf in the estimate or the reference */
+#define OMNISPIN_MPC_INVALID_ARGUMENT (-3)  /* a NULL pointer argument */
 #define OMNISPIN_MPC_NUMERICAL_FAILURE (-4) /* a non-finite solution */
 
 /* Warm start carried from call to call: the previous solution U (N inputs). */
@@ -41,7 +42,8 @@ void omnispin_mpc_reset(omnispin_mpc_state *state);
  * u: out, the thrust command deviation, always finite and inside
  *   [OMNISPIN_MPC_U_MIN, OMNISPIN_MPC_U_MAX].
  * Returns a status code; on an error u is the previous first input (clipped; 0 after a reset)
- * and the warm start is reset. */
+ * and the warm start is reset. A NULL argument gives OMNISPIN_MPC_INVALID_ARGUMENT (u = 0, the
+ * hover thrust, without a state; nothing is written for a NULL u). */
 int omnispin_mpc_step(omnispin_mpc_state *state, omnispin_mpc_workspace *work,
                       const double *estimate, const double *reference, double *u);
 

@@ -8,9 +8,9 @@
   silences exactly ``-Wunused-parameter``;
 * ``omnispin_nmpc.h`` / ``omnispin_nmpc.c`` -- the flight API (``omnispin_nmpc_solve``): input
   guard (a non-finite state or reference gives status ``-1``), the cold start, the bounds, one
-  call of the generated solver, the guard on its output (a non-finite solution gives ``-4``);
-  on any error the command is the previous one inside the box and the warm start is reset, so
-  the output is never non-finite;
+  call of the generated solver, the guard on its output (a non-finite solution gives ``-4``),
+  NULL arguments (``-3``); on any error the command is the previous one inside the box and the
+  warm start is reset, so the output is never non-finite;
 * ``omnispin_nmpc_config.h`` -- sizes, the wrench box and the hover wrench (generated);
 * ``omnispin_nmpc_bench.c`` -- a loop timing every call inside C (host only).
 
@@ -42,6 +42,7 @@ NMPC_STATUS: dict[int, str] = {
     0: "ok",
     -1: "nonfinite_input",
     -2: "solver_failure",
+    -3: "invalid_argument",
     -4: "numerical_failure",
 }
 

@@ -1,5 +1,6 @@
 """The Omav NMPC: RTI against ipopt, generated C against CasADi, bounds, the GP term, the block."""
 
+import ctypes
 import shutil
 
 import numpy as np
@@ -14,7 +15,7 @@ from omnispin.solvers.omav_nmpc import (
     nmpc_problem,
     rti_solver,
 )
-from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC, write_sources
+from omnispin.solvers.omav_nmpc_codegen import NMPC_STATUS, CompiledNMPC, write_sources
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import STATE
@@ -164,6 +165,31 @@ def test_nonfinite_input_gives_a_finite_command(problem, compiled):
     refs_bad = refs.copy()
     refs_bad[3, REFERENCE["v"].start] = np.inf
     assert compiled.solve(x0, refs_bad)[0] == "nonfinite_input"
+
+
+def test_null_arguments_give_a_status_and_a_finite_command(problem, compiled):
+    """The flight API's NULL guard, called through the compiled library itself."""
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    compiled.reset()
+    status, previous = compiled.solve(x0, refs)
+    assert status == "ok"
+    p = problem.parameter_vector(x0, refs)
+    x_hat = np.ascontiguousarray(p[: STATE.size])
+    lib, double_p = compiled._lib, ctypes.POINTER(ctypes.c_double)
+    state, work = ctypes.byref(compiled._state), ctypes.byref(compiled._work)
+    wrench = np.full(6, np.nan)
+    out = wrench.ctypes.data_as(double_p)
+    code = lib.omnispin_nmpc_solve(state, work, x_hat.ctypes.data_as(double_p), None, out)
+    assert NMPC_STATUS[code] == "invalid_argument"
+    np.testing.assert_array_equal(wrench, previous)  # the previous command; warm start reset
+    assert not compiled.warm
+    wrench[:] = np.nan
+    code = lib.omnispin_nmpc_solve(None, work, x_hat.ctypes.data_as(double_p), None, out)
+    assert NMPC_STATUS[code] == "invalid_argument"
+    assert np.all(np.isfinite(wrench))  # no state: the hover wrench
+    assert np.all(wrench >= problem.wrench_min) and np.all(wrench <= problem.wrench_max)
+    assert NMPC_STATUS[lib.omnispin_nmpc_solve(state, work, None, None, None)] == "invalid_argument"
 
 
 def test_gp_term_is_the_learned_wrench_in_the_prediction(omav):

@@ -3,6 +3,7 @@
 #include "omnispin_nmpc.h"
 
 #include <math.h>
+#include <stddef.h>
 
 #include "omav_nmpc_rti.h"
 
@@ -74,6 +75,14 @@ static int fail(omnispin_nmpc_state *state, double *wrench, int code) {
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
                         const double *x_hat, const double *reference, double *wrench) {
     int i, k, ret;
+    if (wrench == NULL) return OMNISPIN_NMPC_INVALID_ARGUMENT;
+    if (state == NULL) {
+        for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) wrench[i] = omnispin_nmpc_hover[i];
+        return OMNISPIN_NMPC_INVALID_ARGUMENT;
+    }
+    if (work == NULL || x_hat == NULL || reference == NULL) {
+        return fail(state, wrench, OMNISPIN_NMPC_INVALID_ARGUMENT);
+    }
     if (!all_finite(x_hat, OMNISPIN_NMPC_N_X) ||
         !all_finite(reference, OMNISPIN_NMPC_N_P - OMNISPIN_NMPC_N_X)) {
         return fail(state, wrench, OMNISPIN_NMPC_NONFINITE_INPUT);

@@ -18,6 +18,7 @@
 /* The generated solver returned an error. Its sqpmethod discards qrqp's return code, so a QP
  * stopped at qrqp's iteration cap without converging is not reported here (docs/omav.md). */
 #define OMNISPIN_NMPC_SOLVER_FAILURE (-2)
+#define OMNISPIN_NMPC_INVALID_ARGUMENT (-3)  /* a NULL pointer argument */
 #define OMNISPIN_NMPC_NUMERICAL_FAILURE (-4) /* a non-finite solution */
 
 /* Warm start carried from call to call. */
@@ -54,7 +55,9 @@ void omnispin_nmpc_reset(omnispin_nmpc_state *state);
  *   t + k h, OMNISPIN_NMPC_N_REF values each, node after node;
  * wrench: out, the wrench command W0 (F^B, M^B), always finite and inside the box.
  * Returns a status code; on an error the wrench is the previous command (clipped; the hover
- * wrench after a reset) and the warm start is reset. A cold start puts every node at x_hat,
+ * wrench after a reset) and the warm start is reset; a NULL argument gives
+ * OMNISPIN_NMPC_INVALID_ARGUMENT (the hover wrench without a state; nothing is written for a
+ * NULL wrench). A cold start puts every node at x_hat,
  * every wrench at the hover wrench and every learned mismatch m_k at zero. */
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
                         const double *x_hat, const double *reference, double *wrench);

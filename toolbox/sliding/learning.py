@@ -17,9 +17,9 @@ set is small (1e5 samples, 2402 weights), so a quasi-Newton method on the whole 
 in a few hundred iterations without a learning rate to tune, deterministically. The loss and
 its gradient are evaluated by NumPy matrix products (BLAS): CasADi's reverse mode through the
 same network's dense matrix products (:func:`omnispin.symbolic.policy.network_batch`, its
-virtual machine) took 1.71 s per loss-and-gradient on 6e4 samples here against 0.118 s by
-NumPy, 14.5 times longer (``bench_student_gradient`` in ``omnispin bench sliding``, key
-``student_gradient``), and L-BFGS evaluates it hundreds of times per round. The network stays
+virtual machine) took 1.33 s per loss-and-gradient on 6e4 samples here against 0.103 s by
+NumPy, 12.9 times longer (key ``student_gradient`` of ``omnispin bench sliding --quick``), and
+L-BFGS evaluates it hundreds of times per round. The network stays
 one definition: the
 NumPy evaluation is checked against the CasADi Function and its gradient against CasADi's
 reverse-mode AD in ``tests/test_sliding.py``; the deployed and exported policy is the CasADi

@@ -239,6 +239,19 @@ def test_c_posterior_equals_python(compiled, mismatch_model, rng):
                                    mismatch_model.predict(xi)[1][0], rtol=0, atol=TOL)
 
 
+def test_c_local_variance_on_more_points_than_the_model_is_the_exact_variance(rng):
+    """local_points above the model's size: conditioning on every point, the exact (5.13)."""
+    X = rng.normal(size=(6, 6))
+    model = GPModel.from_data(X, rng.normal(size=(6, 1)), output_index=[3],
+                              lengthscale=np.full((1, 6), 2.0), signal_variance=[0.5],
+                              noise_variance=[0.01], mean=[0.0])  # fmt: skip
+    small = CompiledCompensation.build(model, CompensatorSettings(local_points=20))
+    for xi in X + 0.3 * rng.normal(size=X.shape):
+        np.testing.assert_allclose(small.variance(xi, "local", 20), small.variance(xi, "exact"),
+                                   rtol=0, atol=TOL)  # fmt: skip
+        assert small.variance(xi, "local", 2) >= small.variance(xi, "exact") - TOL
+
+
 def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compiled,
                                                                           mismatch_model):
     lib, n_out = compiled._lib, mismatch_model.n_outputs

@@ -19,6 +19,8 @@
 #define NP OMNISPIN_GP_N_POINTS
 #define NO OMNISPIN_GP_N_OUTPUTS
 #define MMAX OMNISPIN_GP_LOCAL_POINTS_MAX
+/* The local variance never conditions on more than the model's points: its arrays' size. */
+#define MSIZE (MMAX < NP ? MMAX : NP)
 
 /* One iterate of the solver: dW on the modelled components and what the model says there. */
 typedef struct {
@@ -216,8 +218,8 @@ static double variance_exact(int l, const double k[NP])
  */
 static double variance_local(int l, const double k[NP], int m)
 {
-    int idx[MMAX], count = 0, a, b, p, j;
-    double val[MMAX], chol[MMAX * (MMAX + 1) / 2], v[MMAX], sum = 0.0;
+    int idx[MSIZE], count = 0, a, b, p, j;
+    double val[MSIZE], chol[MSIZE * (MSIZE + 1) / 2], v[MSIZE], sum = 0.0;
     const double sf2 = omnispin_gp_signal_variance[l];
     const double prior = sf2 + omnispin_gp_noise_variance[l];
     int i;

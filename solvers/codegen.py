@@ -46,6 +46,7 @@ __all__ = [
     "compile_function",
     "compile_library",
     "compile_shared",
+    "flash_bytes",
     "generate_c",
     "hex_double",
     "hex_int32",
@@ -184,6 +185,9 @@ def generate_c(
     directory: str | Path,
     parameters: np.ndarray | None = None,
     parameter_names: tuple[str, ...] = (),
+    *,
+    name: str | None = None,
+    more: Sequence[ca.Function] = (),
 ) -> list[Path]:
     """Write ``NAME.c`` and ``NAME.h`` for ``function`` (and ``NAME_params.h``).
 
@@ -198,6 +202,10 @@ def generate_c(
         ``parameter_names`` as comments, or ``None``.
     parameter_names
         Names of the entries of ``parameters``.
+    name
+        The files' name ``NAME``; ``None``: the Function's name.
+    more
+        Further Functions exported from the same files (each under its own name).
 
     Returns
     -------
@@ -206,9 +214,10 @@ def generate_c(
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    name = function.name()
+    name = name if name is not None else function.name()
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": True})
-    generator.add(function)
+    for exported in (function, *more):
+        generator.add(exported)
     generator.generate(str(directory) + "/")
     files = [directory / f"{name}.c", directory / f"{name}.h"]
     if parameters is not None:
@@ -302,9 +311,9 @@ def compile_c(
     -------
     Path
         ``CACHE/KEY/NAME``, where ``KEY`` hashes the compiler's path and version, ``kind``,
-        the flags, the libraries and the bytes of every source, header and input. Auxiliary
-        compiler outputs (``-fstack-usage`` ``.su`` files, ``-fcallgraph-info`` ``.ci`` files)
-        are in the same directory.
+        the flags, the libraries, ``NAME`` and the bytes of every source, header and input.
+        Auxiliary compiler outputs (``-fstack-usage`` ``.su`` files, ``-fcallgraph-info``
+        ``.ci`` files) are in the same directory.
 
     Raises
     ------
@@ -326,15 +335,15 @@ def compile_c(
     if not sources:
         raise ValueError("compile_c needs at least one source")
     path, version = _compiler_identity(compiler)
+    if name is None:
+        name = sources[0].stem + (".so" if kind == "shared" else "")
     digest = hashlib.sha256()
-    for part in (path, version, kind, *flags, "--", *libraries, _BUILD_RULES):
+    for part in (path, version, kind, *flags, "--", *libraries, _BUILD_RULES, name):
         digest.update(part.encode() + b"\0")
     headers = sorted({h for s in sources for h in s.parent.glob("*.h")})
     for file in [*sources, *headers, *(Path(i).resolve() for i in inputs)]:
         digest.update(file.name.encode() + b"\0" + file.read_bytes() + b"\0")
     key = digest.hexdigest()[:24]
-    if name is None:
-        name = sources[0].stem + (".so" if kind == "shared" else "")
     root = Path(cache_dir) if cache_dir is not None else cache_directory()
     target = root / key / name
     if target.exists():
@@ -435,6 +444,16 @@ def mps2_an500_linker_script(flash: str, ram: str, stack: str) -> str:
         "}",
         "",
     ])
+
+
+def flash_bytes(obj: str | Path) -> int | None:
+    """Text + data of an object or program (``arm-none-eabi-size``; ``None`` without it)."""
+    size_tool = shutil.which("arm-none-eabi-size")
+    if size_tool is None:
+        return None
+    row = subprocess.run([size_tool, str(obj)], capture_output=True, text=True,
+                         check=True).stdout.splitlines()[1].split()  # fmt: skip
+    return int(row[0]) + int(row[1])
 
 
 def qemu_command(elf: str | Path) -> list[str]:

@@ -30,11 +30,11 @@ is absent (``E m_k = 0``).
 Two solvers of the same NLP (:func:`nmpc_problem`):
 
 * :func:`ipopt_solver` -- interior point to convergence, the reference;
-* :func:`rti_solver` -- CasADi's ``sqpmethod`` limited to one iteration (``max_iter = 1``), each
-  iteration one QP solved by ``qrqp``, the Gauss-Newton Hessian ``2 J_r^T diag(weights) J_r``
-  of the least-squares cost (positive semi-definite, no Lagrangian curvature), warm-started at
-  the previous solution: the real-time iteration. Its work is bounded: one QP, whose active-set
-  iterations qrqp caps (1000 by default). It is code-generated to C by
+* :func:`rti_solver` -- the real-time iteration (:class:`RealTimeIteration`): one Gauss-Newton
+  SQP step per call, one QP solved by ``qrqp``, the Hessian ``2 J_r^T diag(weights) J_r`` of
+  the least-squares cost (positive semi-definite, no Lagrangian curvature), warm-started at the
+  previous solution. Its work is bounded: one QP, whose active-set iterations are capped at
+  ``settings.qp_max_iter``, and a QP not solved is reported. It is code-generated to C by
   :mod:`omnispin.solvers.omav_nmpc_codegen`.
 
 :class:`NMPCSolver` runs either from Python, keeping the warm start.
@@ -66,11 +66,14 @@ from omnispin.symbolic.omav_loop import REFERENCE
 from omnispin.symbolic.rotations import quaternion_to_rotation, skew, vee
 
 __all__ = [
+    "QRQP_OPTIONS",
     "RESIDUAL",
     "NMPCProblem",
     "NMPCSettings",
     "NMPCSolution",
     "NMPCSolver",
+    "RTIStep",
+    "RealTimeIteration",
     "default_wrench_bounds",
     "ipopt_solver",
     "nmpc_problem",
@@ -127,6 +130,10 @@ class NMPCSettings:
         :func:`default_wrench_bounds`.
     rk4_substeps
         RK4 steps per interval (1-10).
+    qp_max_iter
+        Cap on qrqp's active-set iterations on the QP of one real-time iteration (1-100000;
+        qrqp's own default, 1000). A QP stopped at the cap is not a solution: the step is
+        discarded and the solve reports ``"qp_failure"`` (:class:`NMPCSolver`, the generated C).
     """
 
     horizon_steps: int = 15
@@ -141,9 +148,11 @@ class NMPCSettings:
     wrench_min: tuple[float, ...] | None = None
     wrench_max: tuple[float, ...] | None = None
     rk4_substeps: int = 1
+    qp_max_iter: int = 1000
 
     def __post_init__(self) -> None:
-        for name, low, high in (("horizon_steps", 1, 100), ("rk4_substeps", 1, 10)):
+        for name, low, high in (("horizon_steps", 1, 100), ("rk4_substeps", 1, 10),
+                                ("qp_max_iter", 1, 100_000)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ParameterError(name, "must be an integer")
@@ -407,34 +416,110 @@ def nmpc_problem(
     )  # fmt: skip
 
 
-#: Options of the QP solver of the real-time iteration (qrqp, silent).
+#: Options of the QP solver of the real-time iteration (qrqp, silent). A QP qrqp does not solve
+#: is reported by its status (``error_on_fail`` off), not raised.
 QRQP_OPTIONS: dict[str, Any] = {"print_iter": False, "print_header": False, "print_info": False,
                                 "error_on_fail": False}  # fmt: skip
 
 
-def rti_solver(problem: NMPCProblem, *, name: str = "omav_nmpc_rti") -> ca.Function:
-    """The real-time iteration: ``sqpmethod`` with one Gauss-Newton SQP step, QPs by qrqp.
+@dataclass(frozen=True)
+class RTIStep:
+    """One real-time iteration: the new iterate and multipliers, and the QP's verdict."""
 
-    A CasADi ``nlpsol`` Function (inputs ``x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0``);
-    called with the previous solution as ``x0``/``lam_x0``/``lam_g0`` it performs one full
-    step (no line search: ``max_iter_ls = 0``) from there.
+    w: np.ndarray  #: the new iterate ``w + dw``
+    lam_x: np.ndarray  #: bound multipliers (the QP's: a full step)
+    lam_g: np.ndarray  #: constraint multipliers (the QP's)
+    cost: float  #: the objective at the linearisation point ``w``
+    success: bool  #: qrqp solved the QP
+    status: str  #: qrqp's return status (``"success"``, ``"Maximum number of iterations reached"``)
+    iterations: int  #: qrqp's active-set iterations
+
+
+class RealTimeIteration:
+    """The real-time iteration: one Gauss-Newton SQP step of the NLP, one QP solved by qrqp.
+
+    At the iterate ``w`` (parameter ``p``) the step ``dw`` solves the QP::
+
+        minimize   1/2 dw^T H dw + grad f(w)^T dw
+        subject to lbg - g(w) <= J_g(w) dw <= ubg - g(w),   lbx - w <= dw <= ubx - w
+
+    with ``H`` the Gauss-Newton Hessian ``2 J_r^T J_r`` of the least-squares cost
+    (:attr:`NMPCProblem.hessian`, positive semi-definite), and the new iterate is ``w + dw``
+    with the QP's multipliers (a full step, no line search): CasADi's ``sqpmethod`` with
+    ``max_iter = 1`` computes the same step (the tests compare them), but it drops the QP's
+    return code and evaluates the constraint Jacobian a second time at the new point, unused.
+    Here the step is two CasADi Functions, both code-generated to C
+    (:mod:`omnispin.solvers.omav_nmpc_codegen`):
+
+    * :attr:`qp_data` -- ``(w, p) -> (h, g, a, lba, uba, lbx, ubx, f)``: the QP's matrices and
+      bounds at ``w`` and the objective ``f(w)`` (AD of the NLP);
+    * :attr:`qp` -- the qrqp QP solver (a ``conic`` Function), at most ``settings.qp_max_iter``
+      active-set iterations, warm-started with the previous multipliers (the active set).
+
+    Parameters
+    ----------
+    problem
+        The NLP (:func:`nmpc_problem`).
+    name
+        Prefix of the Functions' names (their C symbols): ``NAME_qp_data``, ``NAME_qp``.
+
+    Examples
+    --------
+    Repeated steps from one state converge (the Newton-type contraction of the SQP): from
+    10 cm beside the figure-8's start, the second step moves the iterate by less than a tenth
+    of the first.
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> eight = trajectory("figure8")
+    >>> refs = np.array([eight.sample(0.04 * k).vector() for k in range(6)])
+    >>> x0 = np.r_[0.1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]  # p, v, q (w, x, y, z), omega
+    >>> p = problem.parameter_vector(x0, refs)
+    >>> w = problem.initial_guess(x0, refs)
+    >>> rti = rti_solver(problem)
+    >>> first = rti.step(w, p, np.zeros(w.size), np.zeros(problem.lbg.size))
+    >>> second = rti.step(first.w, p, first.lam_x, first.lam_g)
+    >>> first.success, second.success
+    (True, True)
+    >>> bool(np.abs(second.w - first.w).max() < 0.1 * np.abs(first.w - w).max())
+    True
     """
-    options = {
-        "max_iter": 1,
-        "max_iter_ls": 0,
-        "hess_lag": problem.hessian,
-        "qpsol": "qrqp",
-        "qpsol_options": QRQP_OPTIONS,
-        "print_header": False,
-        "print_iteration": False,
-        "print_status": False,
-        "print_time": False,
-        "error_on_fail": False,
-        "calc_lam_p": False,
-        "tol_pr": 1e-10,
-        "tol_du": 1e-10,
-    }
-    return ca.nlpsol(name, "sqpmethod", problem.nlp, options)
+
+    def __init__(self, problem: NMPCProblem, name: str = "omav_nmpc") -> None:
+        self.problem = problem
+        w, p = problem.nlp["x"], problem.nlp["p"]
+        f, g = problem.nlp["f"], problem.nlp["g"]
+        h = problem.hessian(w, p, 1.0, ca.MX.zeros(g.numel()))
+        a = ca.jacobian(g, w)
+        self.qp_data = ca.Function(
+            f"{name}_qp_data", [w, p],
+            [h, ca.gradient(f, w), a, problem.lbg - g, problem.ubg - g, problem.lbx - w,
+             problem.ubx - w, f],
+            ["w", "p"], ["h", "g", "a", "lba", "uba", "lbx", "ubx", "f"],
+        )  # fmt: skip
+        options = {**QRQP_OPTIONS, "max_iter": problem.settings.qp_max_iter}
+        self.qp = ca.conic(f"{name}_qp", "qrqp", {"h": h.sparsity(), "a": a.sparsity()}, options)
+
+    def step(self, w: ArrayLike, p: ArrayLike, lam_x: ArrayLike, lam_g: ArrayLike) -> RTIStep:
+        """One step from ``w`` with the multipliers ``lam_x``, ``lam_g`` (the warm start)."""
+        w = np.asarray(w, dtype=float).ravel()
+        data = self.qp_data(w, p)
+        solution = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
+                           lbx=data[5], ubx=data[6], lam_x0=lam_x, lam_a0=lam_g)  # fmt: skip
+        stats = self.qp.stats()
+        return RTIStep(
+            w=w + np.asarray(solution["x"]).ravel(),
+            lam_x=np.asarray(solution["lam_x"]).ravel(),
+            lam_g=np.asarray(solution["lam_a"]).ravel(), cost=float(data[7]),
+            success=bool(stats["success"]), status=str(stats["return_status"]),
+            iterations=int(stats["iter_count"]),
+        )  # fmt: skip
+
+
+def rti_solver(problem: NMPCProblem, *, name: str = "omav_nmpc") -> RealTimeIteration:
+    """The real-time iteration of ``problem`` (:class:`RealTimeIteration`)."""
+    return RealTimeIteration(problem, name)
 
 
 def ipopt_solver(problem: NMPCProblem, *, tolerance: float = 1e-10,
@@ -463,19 +548,23 @@ class NMPCSolution:
     w: np.ndarray  #: every decision variable
     lam_g: np.ndarray  #: multipliers of the constraints (the next warm start)
     lam_x: np.ndarray  #: multipliers of the bounds
-    cost: float  #: objective at ``w``
-    success: bool  #: the solver's verdict (one SQP step: its QP solved)
-    status: str  #: the solver's return status
+    cost: float  #: objective at ``w`` (ipopt) or at the point the RTI step started from
+    success: bool  #: ipopt converged / the RTI's QP was solved
+    status: str  #: ipopt's return status, or ``"ok"`` / ``"qp_failure"`` (the RTI)
 
 
 class NMPCSolver:
-    """A CasADi NMPC solver (:func:`rti_solver` or :func:`ipopt_solver`) with its warm start.
+    """An NMPC solver (:func:`rti_solver` or :func:`ipopt_solver`) with its warm start.
 
     ``solve(x0, references)`` starts from the previous solution (the first call, or the first
-    after :meth:`reset`, from :meth:`NMPCProblem.initial_guess`).
+    after :meth:`reset`, from :meth:`NMPCProblem.initial_guess`). With the real-time iteration
+    the status is ``"ok"`` when qrqp solved the step's QP; a QP it does not solve (it stops at
+    ``settings.qp_max_iter`` or finds no search direction) discards the step, as the generated
+    C does: the command is the start point's ``W_0`` inside the box, the warm start is
+    forgotten and the status is ``"qp_failure"``. With ipopt the status is ipopt's.
     """
 
-    def __init__(self, problem: NMPCProblem, solver: ca.Function) -> None:
+    def __init__(self, problem: NMPCProblem, solver: RealTimeIteration | ca.Function) -> None:
         self.problem = problem
         self.solver = solver
         self.reset()
@@ -492,16 +581,32 @@ class NMPCSolver:
         p = prob.parameter_vector(x0, references)
         if self.w is None:
             self.w = prob.initial_guess(x0, references)
-        out = self.solver(x0=self.w, p=p, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg,
-                          ubg=prob.ubg, lam_x0=self.lam_x, lam_g0=self.lam_g)  # fmt: skip
-        stats = self.solver.stats()
-        self.w = np.asarray(out["x"]).ravel()
-        self.lam_g = np.asarray(out["lam_g"]).ravel()
-        self.lam_x = np.asarray(out["lam_x"]).ravel()
-        return NMPCSolution(
-            wrench=prob.wrench(self.w), w=self.w.copy(), lam_g=self.lam_g.copy(),
-            lam_x=self.lam_x.copy(), cost=float(out["f"]),
-            success=bool(stats.get("success", False)),
-            status=str(stats.get("return_status", "")),
-        )  # fmt: skip
+        if isinstance(self.solver, RealTimeIteration):
+            step = self.solver.step(self.w, p, self.lam_x, self.lam_g)
+            if not step.success:
+                return self._qp_failure()
+            w, lam_x, lam_g, cost = step.w, step.lam_x, step.lam_g, step.cost
+            success, status = True, "ok"
+        else:
+            out = self.solver(x0=self.w, p=p, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg,
+                              ubg=prob.ubg, lam_x0=self.lam_x, lam_g0=self.lam_g)  # fmt: skip
+            stats = self.solver.stats()
+            w, lam_x, lam_g = (np.asarray(out[key]).ravel() for key in ("x", "lam_x", "lam_g"))
+            cost = float(out["f"])
+            success = bool(stats.get("success", False))
+            status = str(stats.get("return_status", ""))
+        self.w, self.lam_x, self.lam_g = w, lam_x, lam_g
+        return NMPCSolution(wrench=prob.wrench(w), w=w.copy(), lam_g=lam_g.copy(),
+                            lam_x=lam_x.copy(), cost=cost, success=success,
+                            status=status)  # fmt: skip
+
+    def _qp_failure(self) -> NMPCSolution:
+        """Discard the step: the start point's ``W_0`` clipped to the box, no warm start."""
+        prob = self.problem
+        wrench = np.clip(prob.wrench(self.w), prob.wrench_min, prob.wrench_max)
+        start = self.w.copy()
+        self.reset()
+        return NMPCSolution(wrench=wrench, w=start, lam_g=self.lam_g.copy(),
+                            lam_x=self.lam_x.copy(), cost=float("nan"), success=False,
+                            status="qp_failure")  # fmt: skip
 

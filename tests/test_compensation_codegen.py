@@ -158,6 +158,8 @@ def test_compile_c_caches_by_content(tmp_path):
     assert compile_c([source], kind="executable", cache_dir=tmp_path / "cache") == first
     (tmp_path / "value.h").write_text("#define VALUE 5\n")
     assert compile_c([source], kind="executable", cache_dir=tmp_path / "cache") != first
+    renamed = compile_c([source], kind="executable", name="other", cache_dir=tmp_path / "cache")
+    assert renamed.name == "other" and renamed.exists()  # the same sources under another name
     source.write_text("int main(void) { return undefined; }\n")
     with pytest.raises(CompileError):
         compile_c([source], kind="executable", flags=("-Werror",), cache_dir=tmp_path / "cache")

@@ -1,13 +1,18 @@
 """The Omav NMPC: RTI against ipopt, generated C against CasADi, bounds, the GP term, the block."""
 
 import ctypes
+import json
 import shutil
+import subprocess
+import sys
 
+import casadi as ca
 import numpy as np
 import pytest
 from omnispin.solvers.codegen import compile_c
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS
 from omnispin.solvers.omav_nmpc import (
+    QRQP_OPTIONS,
     NMPCSettings,
     NMPCSolver,
     default_wrench_bounds,
@@ -20,6 +25,7 @@ from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import STATE
 from omnispin.symbolic.omav_loop import REFERENCE
+from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.omav import (
     NMPCController,
     OmavParams,
@@ -72,6 +78,8 @@ def test_settings_are_validated():
         NMPCSettings(attitude_weight=(1.0, -1.0, 1.0))
     with pytest.raises(ParameterError, match="wrench_min"):
         NMPCSettings(wrench_min=(0.0,) * 6)
+    with pytest.raises(ParameterError, match="qp_max_iter"):
+        NMPCSettings(qp_max_iter=0)
     with pytest.raises(ParameterError, match="wrench_max"):
         NMPCSettings(wrench_min=(0.0,) * 6, wrench_max=(1.0, 1.0, 1.0, 1.0, 1.0, -1.0))
 
@@ -88,6 +96,53 @@ def test_rti_converges_to_ipopt(problem):
     assert gaps[0] > 1e-3  # the first step is far from the solution
     assert gaps[-1] < 1e-7
     assert gaps[6] < 1e-2 * gaps[0]
+
+
+def test_rti_step_is_the_step_of_casadis_sqpmethod(problem):
+    """The explicit Gauss-Newton step against CasADi's own SQP, one iteration, the same QP."""
+    sqp = ca.nlpsol("sqp", "sqpmethod", problem.nlp, {
+        "max_iter": 1, "max_iter_ls": 0, "hess_lag": problem.hessian, "qpsol": "qrqp",
+        "qpsol_options": QRQP_OPTIONS, "print_header": False, "print_iteration": False,
+        "print_status": False, "print_time": False, "error_on_fail": False,
+        "calc_lam_p": False, "tol_pr": 1e-10, "tol_du": 1e-10,
+    })  # fmt: skip
+    rti = rti_solver(problem)
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    p = problem.parameter_vector(x0, refs)
+    w, lam_x, lam_g = problem.initial_guess(x0, refs), np.zeros(problem.n_variables), np.zeros(
+        problem.lbg.size)
+    for _ in range(4):
+        out = sqp(x0=w, p=p, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg,
+                  lam_x0=lam_x, lam_g0=lam_g)  # fmt: skip
+        step = rti.step(w, p, lam_x, lam_g)
+        assert step.success
+        for mine, theirs in ((step.w, out["x"]), (step.lam_x, out["lam_x"]),
+                             (step.lam_g, out["lam_g"])):  # fmt: skip
+            np.testing.assert_allclose(mine, np.asarray(theirs).ravel(), rtol=0, atol=1e-9)
+        w, lam_x, lam_g = step.w, step.lam_x, step.lam_g
+
+
+def test_unsolved_qp_is_reported_and_discarded(omav):
+    """A QP stopped at qp_max_iter: status qp_failure, the start's W0, no warm start (C, Python)."""
+    refs = _references(SMALL)
+    x0 = _off_reference(refs, (20.0, -15.0, 10.0))
+    capped = nmpc_problem(omav, NMPCSettings(horizon_steps=6, step_s=0.05, qp_max_iter=2))
+    start = capped.initial_guess(x0, refs)
+    p = capped.parameter_vector(x0, refs)
+    zeros_x, zeros_g = np.zeros(capped.n_variables), np.zeros(capped.lbg.size)
+    solved = rti_solver(nmpc_problem(omav, SMALL)).step(start, p, zeros_x, zeros_g)
+    assert solved.success and solved.iterations > 2  # the cap is what fails it
+    python = NMPCSolver(capped, rti_solver(capped))
+    compiled = CompiledNMPC(capped)
+    compiled.set_warm_start(start, zeros_x, zeros_g)
+    solution = python.solve(x0, refs)
+    status, wrench = compiled.solve(x0, refs)
+    assert solution.status == status == "qp_failure" and not solution.success
+    expected = np.clip(capped.wrench(start), capped.wrench_min, capped.wrench_max)
+    np.testing.assert_allclose(solution.wrench, expected, rtol=0, atol=0)
+    np.testing.assert_allclose(wrench, expected, rtol=0, atol=1e-12)
+    assert python.w is None and not compiled.warm
 
 
 def _constant_gp(torque):
@@ -272,3 +327,45 @@ def test_bench_mpc_replays_the_flight_exactly():
     assert mono["c_status_ok"] == mono["calls"] == 500 and mono["flight_alive"]
     assert mono["c_at_upper_bound"] > 0  # the throw saturates the thrust
     assert mono["c_osqp_command_gap_max"] < 1e-4  # both solve the same QPs
+
+
+def test_cli_host_build_equals_the_casadi_rti(tmp_path, capsys):
+    """``omav nmpc-codegen``: the C replays the CasADi RTI's own-model flight exactly."""
+    code = main(["omav", "nmpc-codegen", "--horizon", "6", "--step", "0.05", "--steps", "12",
+                 "--run", "--json", "--out", str(tmp_path)])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert out["check"]["max_difference"] <= 1e-12 and out["check"]["same_status"]
+    assert out["check"]["statuses"] == {"ok": 12}
+    assert out["run"]["done"] and out["run"]["steps"] == 12 and out["run"]["returncode"] == 0
+    assert out["run"]["workspace_bytes"] > 8 * (out["variables"] + out["constraints"])
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                    or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_cli_cortex_m7_under_qemu_equals_the_host(tmp_path, capsys):
+    code = main(["omav", "nmpc-codegen", "--horizon", "6", "--step", "0.05", "--steps", "12",
+                 "--target", "cortex-m7", "--run", "--json", "--out", str(tmp_path)])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert out["run"]["host_comparison"] == {"steps": 12, "max_difference": 0.0,
+                                             "same_status": True, "match": True}
+    assert out["build"]["flash_bytes"] > 0 and out["run"]["stack_used_bytes"] > 0
+
+
+@pytest.mark.parametrize("option, value, constraint", [
+    ("--steps", "0", "--steps: must be an integer >= 1"),
+    ("--horizon", "0", "--horizon: must be within 1-100"),
+    ("--step", "-0.1", "--step: must be"),
+    ("--qp-max-iter", "0", "--qp-max-iter: must be within 1-100000"),
+])  # fmt: skip
+def test_cli_rejects_bad_settings_naming_the_option(tmp_path, option, value, constraint):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "nmpc-codegen", option,
+         value, "--out", str(tmp_path)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and constraint in lines[0]

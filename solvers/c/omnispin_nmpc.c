@@ -74,7 +74,7 @@ static int fail(omnispin_nmpc_state *state, double *wrench, int code) {
 
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
                         const double *x_hat, const double *reference, double *wrench) {
-    int i, k, ret;
+    int i, ret;
     if (wrench == NULL) return OMNISPIN_NMPC_INVALID_ARGUMENT;
     if (state == NULL) {
         for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) wrench[i] = omnispin_nmpc_hover[i];
@@ -92,43 +92,51 @@ int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *wor
     for (i = OMNISPIN_NMPC_N_X; i < OMNISPIN_NMPC_N_P; ++i) {
         work->p[i] = reference[i - OMNISPIN_NMPC_N_X];
     }
-    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) {
-        work->lbx[i] = -INFINITY;
-        work->ubx[i] = INFINITY;
-    }
-    for (k = 0; k < OMNISPIN_NMPC_N_HORIZON; ++k) {
-        for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
-            work->lbx[wrench_offset(k) + i] = omnispin_nmpc_wrench_min[i];
-            work->ubx[wrench_offset(k) + i] = omnispin_nmpc_wrench_max[i];
-        }
-    }
-    for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) work->zeros_g[i] = 0.0;
     for (i = 0; i < OMNISPIN_NMPC_SZ_ARG; ++i) work->arg[i] = 0;
     for (i = 0; i < OMNISPIN_NMPC_SZ_RES; ++i) work->res[i] = 0;
-    /* inputs: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0 */
+    /* the QP at the warm start: (w, p) -> (h, g, a, lba, uba, lbx, ubx, f) */
     work->arg[0] = state->w;
     work->arg[1] = work->p;
-    work->arg[2] = work->lbx;
-    work->arg[3] = work->ubx;
-    work->arg[4] = work->zeros_g;
-    work->arg[5] = work->zeros_g;
-    work->arg[6] = state->lam_x;
-    work->arg[7] = state->lam_g;
-    /* outputs: x, f, g, lam_x, lam_g, lam_p */
-    work->res[0] = work->w_out;
-    work->res[1] = &work->cost;
-    work->res[2] = work->g_out;
-    work->res[3] = work->lam_x_out;
-    work->res[4] = work->lam_g_out;
-    ret = omav_nmpc_rti(work->arg, work->res, work->iw, work->w, 0);
+    work->res[0] = work->h;
+    work->res[1] = work->g;
+    work->res[2] = work->a;
+    work->res[3] = work->lba;
+    work->res[4] = work->uba;
+    work->res[5] = work->lbx;
+    work->res[6] = work->ubx;
+    work->res[7] = &work->cost;
+    ret = omav_nmpc_qp_data(work->arg, work->res, work->iw, work->w, 0);
     if (ret != 0) return fail(state, wrench, OMNISPIN_NMPC_SOLVER_FAILURE);
-    if (!all_finite(work->w_out, OMNISPIN_NMPC_N_W) ||
+    if (!all_finite(work->h, OMNISPIN_NMPC_NNZ_H) || !all_finite(work->g, OMNISPIN_NMPC_N_W) ||
+        !all_finite(work->a, OMNISPIN_NMPC_NNZ_A) || !all_finite(work->lba, OMNISPIN_NMPC_N_G)) {
+        return fail(state, wrench, OMNISPIN_NMPC_NUMERICAL_FAILURE);
+    }
+    /* qrqp: (h, g, a, lba, uba, lbx, ubx, x0, lam_x0, lam_a0, q, p) -> (x, cost, lam_a, lam_x);
+     * x0 NULL: the step starts at zero; the multipliers warm-start the active set */
+    for (i = 0; i < OMNISPIN_NMPC_SZ_ARG; ++i) work->arg[i] = 0;
+    for (i = 0; i < OMNISPIN_NMPC_SZ_RES; ++i) work->res[i] = 0;
+    work->arg[0] = work->h;
+    work->arg[1] = work->g;
+    work->arg[2] = work->a;
+    work->arg[3] = work->lba;
+    work->arg[4] = work->uba;
+    work->arg[5] = work->lbx;
+    work->arg[6] = work->ubx;
+    work->arg[8] = state->lam_x;
+    work->arg[9] = state->lam_g;
+    work->res[0] = work->dw;
+    work->res[1] = &work->qp_cost;
+    work->res[2] = work->lam_g_out;
+    work->res[3] = work->lam_x_out;
+    ret = omav_nmpc_qp(work->arg, work->res, work->iw, work->w, 0);
+    if (ret != 0) return fail(state, wrench, OMNISPIN_NMPC_QP_FAILURE);
+    if (!all_finite(work->dw, OMNISPIN_NMPC_N_W) ||
         !all_finite(work->lam_x_out, OMNISPIN_NMPC_N_W) ||
         !all_finite(work->lam_g_out, OMNISPIN_NMPC_N_G)) {
         return fail(state, wrench, OMNISPIN_NMPC_NUMERICAL_FAILURE);
     }
     for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) {
-        state->w[i] = work->w_out[i];
+        state->w[i] += work->dw[i];
         state->lam_x[i] = work->lam_x_out[i];
     }
     for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) state->lam_g[i] = work->lam_g_out[i];

@@ -1,11 +1,12 @@
 /* Real-time-iteration NMPC of the Omav (omnispin.solvers.omav_nmpc): the flight API.
  *
- * One call of omnispin_nmpc_solve performs one Gauss-Newton SQP step (one QP, qrqp) of the
- * multiple-shooting tracking problem from the warm start in the state, and returns the first
- * wrench command. The solver itself is CasADi's generated code (omav_nmpc_rti.c); sizes,
- * bounds and the cold start come from the generated omnispin_nmpc_config.h. No dynamic
- * memory: the caller owns the state and the workspace (the generated code keeps one static
- * solver memory, so calls must not run concurrently).
+ * One call of omnispin_nmpc_solve performs one Gauss-Newton SQP step of the multiple-shooting
+ * tracking problem from the warm start in the state: the QP of the step at the warm start
+ * (generated omav_nmpc_qp_data), solved by qrqp (generated omav_nmpc_qp, at most
+ * OMNISPIN_NMPC_QP_MAX_ITER active-set iterations), and returns the first wrench command.
+ * Sizes, bounds and the cold start come from the generated omnispin_nmpc_config.h. No dynamic
+ * memory: the caller owns the state and the workspace (the generated code keeps no state
+ * between calls, but the workspace must not be shared by concurrent calls).
  */
 #ifndef OMNISPIN_NMPC_H
 #define OMNISPIN_NMPC_H
@@ -15,11 +16,12 @@
 /* Status codes. */
 #define OMNISPIN_NMPC_OK 0                  /* one SQP step taken, finite result */
 #define OMNISPIN_NMPC_NONFINITE_INPUT (-1)  /* NaN/Inf in the state or the reference */
-/* The generated solver returned an error. Its sqpmethod discards qrqp's return code, so a QP
- * stopped at qrqp's iteration cap without converging is not reported here (docs/omav.md). */
-#define OMNISPIN_NMPC_SOLVER_FAILURE (-2)
+#define OMNISPIN_NMPC_SOLVER_FAILURE (-2)   /* the generated QP data returned an error */
 #define OMNISPIN_NMPC_INVALID_ARGUMENT (-3)  /* a NULL pointer argument */
-#define OMNISPIN_NMPC_NUMERICAL_FAILURE (-4) /* a non-finite solution */
+#define OMNISPIN_NMPC_NUMERICAL_FAILURE (-4) /* a non-finite QP, step or multipliers */
+/* qrqp did not solve the QP: it stopped at OMNISPIN_NMPC_QP_MAX_ITER iterations or found no
+ * search direction. The step is discarded. */
+#define OMNISPIN_NMPC_QP_FAILURE (-5)
 
 /* Warm start carried from call to call. */
 typedef struct {
@@ -36,14 +38,19 @@ typedef struct {
     long long int iw[OMNISPIN_NMPC_SZ_IW];
     double w[OMNISPIN_NMPC_SZ_W];
     double p[OMNISPIN_NMPC_N_P];
+    /* the QP of the step dw: 1/2 dw' h dw + g' dw, lba <= a dw <= uba, lbx <= dw <= ubx */
+    double h[OMNISPIN_NMPC_NNZ_H];
+    double g[OMNISPIN_NMPC_N_W];
+    double a[OMNISPIN_NMPC_NNZ_A];
+    double lba[OMNISPIN_NMPC_N_G];
+    double uba[OMNISPIN_NMPC_N_G];
     double lbx[OMNISPIN_NMPC_N_W];
     double ubx[OMNISPIN_NMPC_N_W];
-    double zeros_g[OMNISPIN_NMPC_N_G];
-    double w_out[OMNISPIN_NMPC_N_W];
+    double dw[OMNISPIN_NMPC_N_W];
     double lam_x_out[OMNISPIN_NMPC_N_W];
     double lam_g_out[OMNISPIN_NMPC_N_G];
-    double g_out[OMNISPIN_NMPC_N_G];
-    double cost;
+    double cost;    /* objective at the warm start */
+    double qp_cost; /* the QP's objective at dw */
 } omnispin_nmpc_workspace;
 
 /* Forget the warm start (the next call cold-starts: every node at the state, hover wrench). */

@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from omnispin.solvers.codegen import CompileError, compile_c
+from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
     HOST_FLAGS,
@@ -110,23 +109,13 @@ def _check(mpc: MPCController, compiled: CompiledMPC, seed: int) -> dict[str, An
     }  # fmt: skip
 
 
-def _flash_bytes(obj: Path) -> int | None:
-    """Text + data of a Cortex-M7 object (``arm-none-eabi-size``; ``None`` without it)."""
-    size_tool = shutil.which("arm-none-eabi-size")
-    if size_tool is None:
-        return None
-    row = subprocess.run([size_tool, str(obj)], capture_output=True, text=True,
-                         check=True).stdout.splitlines()[1].split()  # fmt: skip
-    return int(row[0]) + int(row[1])
-
-
 def _cortex_m7(out: Path) -> dict[str, Any]:
     """The Cortex-M7 object of the MPC and its size."""
     obj = compile_c([out / "omnispin_mpc.c"], kind="executable",
                     flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
                     compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")  # fmt: skip
     return {"compiler": "arm-none-eabi-gcc", "flags": list(STRICT_CORTEX_M7_FLAGS),
-            "object": str(obj), "flash_bytes": _flash_bytes(obj)}  # fmt: skip
+            "object": str(obj), "flash_bytes": flash_bytes(obj)}  # fmt: skip
 
 
 def _estimator(block: EstimatorBlock, out: Path, target: str, seed: int) -> dict[str, Any]:
@@ -153,7 +142,7 @@ def _estimator(block: EstimatorBlock, out: Path, target: str, seed: int) -> dict
         obj = compile_c([files[0]], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
                         libraries=(), compiler="arm-none-eabi-gcc", name=f"{name}.o")
         result["object"] = str(obj)
-        result["flash_bytes"] = _flash_bytes(obj)
+        result["flash_bytes"] = flash_bytes(obj)
     return result
 
 

@@ -103,7 +103,9 @@ class NMPCController:
     solve_times : list of float
         Wall-clock seconds of every solver call since :meth:`reset` (around the call).
     statuses : list of str
-        The solver's status of every call.
+        The solver's status of every call: a name of
+        :data:`~omnispin.solvers.omav_nmpc_codegen.NMPC_STATUS` for the real-time iteration
+        (``"c"``: the C status; ``"casadi"``: ``"ok"`` or ``"qp_failure"``), ipopt's for ipopt.
     solver
         The solver: :class:`~omnispin.solvers.omav_nmpc_codegen.CompiledNMPC` or
         :class:`~omnispin.solvers.omav_nmpc.NMPCSolver`.

@@ -1,0 +1,249 @@
+"""``omnispin omav nmpc-codegen``: the real-time-iteration NMPC as C for a flight computer.
+
+The sequence the C is checked and its example program run on is the NMPC flying its own
+prediction model along a trajectory: from a state off the reference's start, each call's
+wrench command is held over one shooting interval ``h`` of the prediction model
+(``NMPCProblem.interval``), and the references are sampled at ``t_k + j h`` with ``t_k = k h``.
+The CasADi real-time iteration (:class:`~omnispin.solvers.omav_nmpc.NMPCSolver`) flies it;
+the generated C replays the same states and references.
+
+JSON keys (``--json``) are documented in ``docs/cli.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.compensation_codegen import (
+    CORTEX_M7_FLAGS,
+    HOST_FLAGS,
+    STRICT_CORTEX_M7_FLAGS,
+    TARGETS,
+)
+from omnispin.solvers.omav_nmpc import (
+    NMPCProblem,
+    NMPCSettings,
+    NMPCSolver,
+    nmpc_problem,
+    rti_solver,
+)
+from omnispin.solvers.omav_nmpc_codegen import (
+    NMPC_STATUS,
+    CompiledNMPC,
+    build_example,
+    run_example,
+    write_sources,
+)
+from omnispin.symbolic.omav import STATE
+from omnispin.symbolic.omav_loop import REFERENCE
+from omnispin.toolbox.cli.main import UsageError, output_directory
+from omnispin.toolbox.omav.control import matrix_to_quaternion
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from omnispin.toolbox.params import ParameterError
+
+__all__ = ["START_OFFSET", "own_model_sequence", "register", "run"]
+
+#: Offset of the first state from the reference's start: position [m], velocity [m/s].
+START_OFFSET: dict[str, tuple[float, float, float]] = {
+    "p": (0.1, -0.05, 0.08),
+    "v": (0.2, 0.0, -0.1),
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``nmpc-codegen`` command to the ``omav`` group's subparsers."""
+    defaults = NMPCSettings()
+    p = subparsers.add_parser(
+        "nmpc-codegen",
+        help="generate C for the real-time-iteration NMPC for a flight computer",
+        description="Write the Omav's trajectory-tracking NMPC (one Gauss-Newton SQP step per "
+        "call, the QP solved by qrqp with a bounded iteration count) as C99 with a status code "
+        "and non-finite guards, and build it: on the host (then checked against the CasADi "
+        "real-time iteration and timed) or as Cortex-M7 objects.",
+    )
+    p.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
+    p.add_argument("--horizon", type=int, default=defaults.horizon_steps,
+                   help="shooting intervals N (default: %(default)s)")  # fmt: skip
+    p.add_argument("--step", type=float, default=defaults.step_s,
+                   help="interval length h [s] (default: %(default)s)")  # fmt: skip
+    p.add_argument("--qp-max-iter", type=int, default=defaults.qp_max_iter,
+                   help="qrqp's iteration cap per call (default: %(default)s)")  # fmt: skip
+    p.add_argument("--trajectory", choices=sorted(TRAJECTORIES), default="figure8",
+                   help="reference of the check and the example (default: %(default)s)")
+    p.add_argument("--steps", type=int, default=50,
+                   help="calls of the check and the example (default: %(default)s)")
+    p.add_argument("--target", choices=TARGETS, default="host")
+    p.add_argument(
+        "--run", action="store_true",
+        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
+        "compared with the host build (exit status 1 if they differ at all)",
+    )
+    p.add_argument(
+        "--out", type=output_directory, default=Path("omnispin-out/omav-nmpc-codegen"),
+        help="output directory (default: %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    p.set_defaults(func=run)
+
+
+def own_model_sequence(
+    problem: NMPCProblem, name: str, steps: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """The CasADi real-time iteration flying its own prediction model (see the module).
+
+    Parameters
+    ----------
+    problem
+        The NLP.
+    name
+        The reference trajectory (:data:`~omnispin.toolbox.omav.trajectories.TRAJECTORIES`).
+    steps
+        Number of calls ``K``.
+
+    Returns
+    -------
+    tuple
+        States ``(K, 13)``, references ``(K, N+1, 24)``, wrench commands ``(K, 6)`` and the
+        statuses of the ``K`` calls.
+    """
+    reference, h = trajectory(name), problem.settings.step_s
+    n = problem.settings.horizon_steps
+    start = REFERENCE.split(reference.sample(0.0).vector())
+    x = STATE.pack(p=start["p"] + np.array(START_OFFSET["p"]),
+                   v=start["v"] + np.array(START_OFFSET["v"]),
+                   q=matrix_to_quaternion(start["R"].reshape(3, 3, order="F")),
+                   omega=start["omega"])  # fmt: skip
+    solver = NMPCSolver(problem, rti_solver(problem))
+    states, references, wrenches, statuses = [], [], [], []
+    for k in range(steps):
+        refs = np.array([reference.sample((k + j) * h).vector() for j in range(n + 1)])
+        solution = solver.solve(x, refs)
+        states.append(x)
+        references.append(refs)
+        wrenches.append(solution.wrench)
+        statuses.append(solution.status)
+        x = np.asarray(problem.interval(x, solution.wrench)).ravel()
+    return np.array(states), np.array(references), np.array(wrenches), statuses
+
+
+def _check(problem: NMPCProblem, compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
+    """The C against the CasADi RTI on the sequence; the C's own timing of each call.
+
+    The C starts from the CasADi solver's cold start (``NMPCProblem.initial_guess``: the
+    feedforward wrench at every node), not its own (the hover wrench), so both take the same
+    steps.
+    """
+    states, references, wrenches, statuses = sequence
+    compiled.set_warm_start(problem.initial_guess(states[0], references[0]),
+                            np.zeros(problem.n_variables), np.zeros(problem.lbg.size))
+    seconds, c_wrenches, c_status = compiled.time_sequence(states, references)
+    names = [NMPC_STATUS[int(code)] for code in c_status]
+    counts: dict[str, int] = {}
+    for name in names:
+        counts[name] = counts.get(name, 0) + 1
+    return {
+        "check": {"steps": int(len(states)),
+                  "max_difference": float(np.max(np.abs(c_wrenches - wrenches))),
+                  "same_status": names == statuses, "statuses": counts},
+        "timing": {"calls": int(len(states)), "median_ms": float(np.median(seconds) * 1e3),
+                   "max_ms": float(np.max(seconds) * 1e3)},
+    }  # fmt: skip
+
+
+def _cortex_m7(out: Path) -> dict[str, Any]:
+    """The Cortex-M7 objects of the generated solver and the wrapper, and their size."""
+    objects = {
+        "omav_nmpc_rti.o": compile_c([out / "omav_nmpc_rti.c"], kind="executable",
+                                     flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(),
+                                     compiler="arm-none-eabi-gcc", name="omav_nmpc_rti.o"),
+        "omnispin_nmpc.o": compile_c([out / "omnispin_nmpc.c"], kind="executable",
+                                     flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
+                                     compiler="arm-none-eabi-gcc", name="omnispin_nmpc.o"),
+    }  # fmt: skip
+    sizes = {name: flash_bytes(path) for name, path in objects.items()}
+    total = None if None in sizes.values() else sum(sizes.values())
+    return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
+            "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
+
+
+def _run(out: Path, target: str) -> dict[str, Any]:
+    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
+    result = run_example(build_example(out, target), target)
+    run_summary = {
+        "command": result["command"], "returncode": result["returncode"],
+        "steps": int(result["status"].size), "done": result["done"],
+        "state_bytes": result["state_bytes"], "workspace_bytes": result["workspace_bytes"],
+        "stack_used_bytes": result["stack_used_bytes"],
+    }  # fmt: skip
+    if target == "cortex-m7":
+        host = run_example(build_example(out, "host"), "host")
+        same_shape = host["wrench"].shape == result["wrench"].shape
+        difference = (float(np.max(np.abs(host["wrench"] - result["wrench"]), initial=0.0))
+                      if same_shape else None)  # fmt: skip
+        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
+        run_summary["host_comparison"] = {
+            "steps": int(host["status"].size), "max_difference": difference,
+            "same_status": same_status, "match": bool(same_status and difference == 0.0),
+        }  # fmt: skip
+    return run_summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate and build the NMPC's C; check it against the CasADi RTI on the host."""
+    if args.steps < 1:
+        raise ParameterError("--steps", "must be an integer >= 1")
+    try:
+        settings = NMPCSettings(horizon_steps=args.horizon, step_s=args.step,
+                                qp_max_iter=args.qp_max_iter)  # fmt: skip
+    except ParameterError as exc:
+        flag = {"horizon_steps": "--horizon", "step_s": "--step", "qp_max_iter": "--qp-max-iter"}
+        raise ParameterError(flag.get(exc.field, exc.field), exc.constraint) from None
+    params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    problem = nmpc_problem(params, settings)
+    sequence = own_model_sequence(problem, args.trajectory, args.steps)
+    files = write_sources(problem, args.out, target=args.target,
+                          example=(sequence[0], sequence[1]))  # fmt: skip
+    summary: dict[str, Any] = {
+        "vehicle": params.name,
+        "target": args.target,
+        "horizon_steps": settings.horizon_steps,
+        "step_s": settings.step_s,
+        "variables": problem.n_variables,
+        "constraints": int(problem.lbg.size),
+        "qp_max_iter": settings.qp_max_iter,
+        "trajectory": args.trajectory,
+        "files": [str(f) for f in files],
+    }
+    try:
+        if args.target == "host":
+            compiled = CompiledNMPC(problem)
+            summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
+                                "library": str(compiled.library_path)}  # fmt: skip
+            summary.update(_check(problem, compiled, sequence))
+        else:
+            summary["build"] = _cortex_m7(args.out)
+        if args.run:
+            summary["run"] = _run(args.out, args.target)
+    except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
+        raise UsageError(f"omav nmpc-codegen: {exc}") from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {len(files)} NMPC files to {args.out}; built for {args.target}")
+        if "check" in summary:
+            print(f"C against CasADi over {summary['check']['steps']} calls: max difference "
+                  f"{summary['check']['max_difference']:.3g}; median "
+                  f"{summary['timing']['median_ms']:.3f} ms per call")  # fmt: skip
+        if "run" in summary:
+            match = summary["run"].get("host_comparison", {}).get("match")
+            print(f"example: {summary['run']['steps']} calls, done {summary['run']['done']}"
+                  + ("" if match is None else f", identical to the host's: {match}"))
+    comparison = summary.get("run", {}).get("host_comparison")
+    return 1 if comparison is not None and not comparison["match"] else 0

@@ -262,6 +262,8 @@ class NMPCProblem:
     interval: ca.Function
     #: ``d -> W_ff``
     feedforward: ca.Function
+    #: ``p -> w``, the cold start of :meth:`initial_guess` (code-generated with the solver)
+    cold_start: ca.Function
 
     @property
     def n_variables(self) -> int:
@@ -292,19 +294,12 @@ class NMPCProblem:
                          for k in range(self.settings.horizon_steps + 1)])  # fmt: skip
 
     def initial_guess(self, x0: ArrayLike, references: ArrayLike) -> np.ndarray:
-        """A cold start: ``x_k = x0``, ``W_k`` the feedforward (clipped), ``m_k = mu(W_k)``."""
-        x0 = np.asarray(x0, dtype=float).ravel()
-        refs = np.asarray(references, dtype=float)
-        w = np.zeros(self.n_variables)
-        for k in range(self.settings.horizon_steps + 1):
-            w[self.variables[f"x{k}"]] = x0
-            if k < self.settings.horizon_steps:
-                ff = np.asarray(self.feedforward(refs[k])).ravel()
-                wrench = np.clip(ff, self.wrench_min, self.wrench_max)
-                w[self.variables[f"W{k}"]] = wrench
-                if self.gp_model is not None:
-                    w[self.variables[f"m{k}"]] = self.gp_model.predict(wrench)[0].ravel()
-        return w
+        """A cold start: ``x_k = x0``, ``W_k`` the feedforward (clipped), ``m_k = mu(W_k)``.
+
+        It is :attr:`cold_start` of the parameter vector, the Function the generated C calls
+        on its cold start, so both start from the same point.
+        """
+        return np.asarray(self.cold_start(self.parameter_vector(x0, references))).ravel()
 
 
 def nmpc_problem(
@@ -408,12 +403,33 @@ def nmpc_problem(
         lbx[variables[f"W{k}"]] = w_min
         ubx[variables[f"W{k}"]] = w_max
     zeros = np.zeros(g.numel())
+    cold_start = _cold_start(variables, parameters, feedforward, w_min, w_max,
+                             gp_mean if n_m else None)  # fmt: skip
     return NMPCProblem(
         settings=settings, vehicle=vehicle, gp_model=gp_model,
         nlp={"x": w, "p": p, "f": objective, "g": g}, hessian=hessian,
         variables=variables, parameters=parameters, lbx=lbx, ubx=ubx, lbg=zeros, ubg=zeros,
         wrench_min=w_min, wrench_max=w_max, interval=interval, feedforward=feedforward,
+        cold_start=cold_start,
     )  # fmt: skip
+
+
+def _cold_start(variables: Layout, parameters: Layout, feedforward: ca.Function,
+                w_min: np.ndarray, w_max: np.ndarray,
+                gp_mean: ca.Function | None) -> ca.Function:  # fmt: skip
+    """The cold start ``p -> w``: at ``x_hat``, ``W_k = clip(W_ff(d_k))``, ``m_k = mu(W_k)``."""
+    p = ca.SX.sym("p", parameters.size)
+    pv = parameters.split(p)
+    nodes: dict[str, ca.SX] = {}
+    for name in variables.names:
+        kind, k = name[0], name[1:]
+        if kind == "x":
+            nodes[name] = pv["x_hat"]
+        elif kind == "W":
+            nodes[name] = ca.fmin(ca.fmax(feedforward(pv[f"d{k}"]), ca.DM(w_min)), ca.DM(w_max))
+        else:  # m_k, after W_k in the layout
+            nodes[name] = gp_mean(nodes[f"W{k}"])
+    return ca.Function("omav_nmpc_cold_start", [p], [variables.vertcat(nodes)], ["p"], ["w"])
 
 
 #: Options of the QP solver of the real-time iteration (qrqp, silent). A QP qrqp does not solve

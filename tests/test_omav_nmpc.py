@@ -166,8 +166,7 @@ def _same_steps(problem, compiled):
     rti = NMPCSolver(problem, rti_solver(problem))
     refs = _references(SMALL)
     x0 = _off_reference(refs)
-    compiled.set_warm_start(problem.initial_guess(x0, refs), np.zeros(problem.n_variables),
-                            np.zeros(problem.lbg.size))
+    compiled.reset()  # both cold-start: the C through the generated omav_nmpc_cold_start
     for k in range(5):
         refs = _references(SMALL, 2.0 + 0.004 * k)
         solution = rti.solve(x0, refs)
@@ -264,6 +263,21 @@ def test_gp_term_is_the_learned_wrench_in_the_prediction(omav):
     w_nom = NMPCSolver(nominal, ipopt_solver(nominal)).solve(x0, refs).wrench
     w_gp = NMPCSolver(learned, ipopt_solver(learned)).solve(x0, refs).wrench
     np.testing.assert_allclose(w_gp[3:] + torque, w_nom[3:], atol=1e-6)
+
+
+def test_cold_start_is_the_clipped_feedforward_and_the_gp_mean(omav):
+    model = _constant_gp(np.array([0.2, -0.1, 0.3]))
+    problem = nmpc_problem(omav, SMALL, gp_model=model)
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    w = problem.initial_guess(x0, refs)
+    for k in range(SMALL.horizon_steps):
+        wrench = np.clip(np.asarray(problem.feedforward(refs[k])).ravel(), problem.wrench_min,
+                         problem.wrench_max)  # fmt: skip
+        np.testing.assert_allclose(problem.wrench(w, k), wrench, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(w[problem.variables[f"m{k}"]],
+                                   model.predict(wrench)[0].ravel(), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(problem.states(w), np.tile(x0, (SMALL.horizon_steps + 1, 1)))
 
 
 def test_write_sources_builds_a_self_contained_package(problem, tmp_path):

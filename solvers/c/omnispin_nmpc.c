@@ -41,19 +41,23 @@ void omnispin_nmpc_reset(omnispin_nmpc_state *state) {
     state->warm = 0;
 }
 
-static void cold_start(omnispin_nmpc_state *state, const double *x_hat) {
-    int k, i;
-    omnispin_nmpc_reset(state);
-    for (k = 0; k <= OMNISPIN_NMPC_N_HORIZON; ++k) {
-        double *node = state->w + k * OMNISPIN_NMPC_N_NODE;
-        for (i = 0; i < OMNISPIN_NMPC_N_X; ++i) node[i] = x_hat[i];
-        if (k < OMNISPIN_NMPC_N_HORIZON) {
-            for (i = 0; i < OMNISPIN_NMPC_N_U; ++i) {
-                node[OMNISPIN_NMPC_N_X + i] = omnispin_nmpc_hover[i];
-            }
-        }
+/* The cold start (generated omav_nmpc_cold_start, as the Python solver's): every node at
+ * x_hat, W_k the reference's feedforward inside the box, m_k = mu(W_k); no multipliers.
+ * Returns 0, or 1 if the generated function failed or gave a non-finite point. */
+static int cold_start(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work) {
+    int i;
+    for (i = 0; i < OMNISPIN_NMPC_SZ_ARG; ++i) work->arg[i] = 0;
+    for (i = 0; i < OMNISPIN_NMPC_SZ_RES; ++i) work->res[i] = 0;
+    work->arg[0] = work->p;
+    work->res[0] = work->w_start;
+    if (omav_nmpc_cold_start(work->arg, work->res, work->iw, work->w, 0) != 0 ||
+        !all_finite(work->w_start, OMNISPIN_NMPC_N_W)) {
+        return 1;
     }
+    omnispin_nmpc_reset(state);
+    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) state->w[i] = work->w_start[i];
     state->warm = 1;
+    return 0;
 }
 
 /* The fallback command: the previous W0 inside the box; then the warm start is dropped. */
@@ -87,10 +91,12 @@ int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *wor
         !all_finite(reference, OMNISPIN_NMPC_N_P - OMNISPIN_NMPC_N_X)) {
         return fail(state, wrench, OMNISPIN_NMPC_NONFINITE_INPUT);
     }
-    if (!state->warm) cold_start(state, x_hat);
     for (i = 0; i < OMNISPIN_NMPC_N_X; ++i) work->p[i] = x_hat[i];
     for (i = OMNISPIN_NMPC_N_X; i < OMNISPIN_NMPC_N_P; ++i) {
         work->p[i] = reference[i - OMNISPIN_NMPC_N_X];
+    }
+    if (!state->warm && cold_start(state, work) != 0) {
+        return fail(state, wrench, OMNISPIN_NMPC_SOLVER_FAILURE);
     }
     for (i = 0; i < OMNISPIN_NMPC_SZ_ARG; ++i) work->arg[i] = 0;
     for (i = 0; i < OMNISPIN_NMPC_SZ_RES; ++i) work->res[i] = 0;

@@ -4,7 +4,8 @@
  * tracking problem from the warm start in the state: the QP of the step at the warm start
  * (generated omav_nmpc_qp_data), solved by qrqp (generated omav_nmpc_qp, at most
  * OMNISPIN_NMPC_QP_MAX_ITER active-set iterations), and returns the first wrench command.
- * Sizes, bounds and the cold start come from the generated omnispin_nmpc_config.h. No dynamic
+ * Sizes and bounds come from the generated omnispin_nmpc_config.h, the cold start from the
+ * generated omav_nmpc_cold_start (the Python solver's cold start). No dynamic
  * memory: the caller owns the state and the workspace (the generated code keeps no state
  * between calls, but the workspace must not be shared by concurrent calls).
  */
@@ -47,13 +48,15 @@ typedef struct {
     double lbx[OMNISPIN_NMPC_N_W];
     double ubx[OMNISPIN_NMPC_N_W];
     double dw[OMNISPIN_NMPC_N_W];
+    double w_start[OMNISPIN_NMPC_N_W]; /* the cold start */
     double lam_x_out[OMNISPIN_NMPC_N_W];
     double lam_g_out[OMNISPIN_NMPC_N_G];
     double cost;    /* objective at the warm start */
     double qp_cost; /* the QP's objective at dw */
 } omnispin_nmpc_workspace;
 
-/* Forget the warm start (the next call cold-starts: every node at the state, hover wrench). */
+/* Forget the warm start: the next call cold-starts; until then the fallback command is the
+ * hover wrench. */
 void omnispin_nmpc_reset(omnispin_nmpc_state *state);
 
 /* One real-time iteration.
@@ -64,8 +67,9 @@ void omnispin_nmpc_reset(omnispin_nmpc_state *state);
  * Returns a status code; on an error the wrench is the previous command (clipped; the hover
  * wrench after a reset) and the warm start is reset; a NULL argument gives
  * OMNISPIN_NMPC_INVALID_ARGUMENT (the hover wrench without a state; nothing is written for a
- * NULL wrench). A cold start puts every node at x_hat,
- * every wrench at the hover wrench and every learned mismatch m_k at zero. */
+ * NULL wrench). A cold start puts every node at x_hat, every wrench W_k at the feedforward
+ * wrench of the reference sample d_k inside the box, and every learned mismatch m_k at mu(W_k)
+ * (omav_nmpc_cold_start; a failure of it gives OMNISPIN_NMPC_SOLVER_FAILURE). */
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
                         const double *x_hat, const double *reference, double *wrench);
 

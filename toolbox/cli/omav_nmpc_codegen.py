@@ -134,15 +134,9 @@ def own_model_sequence(
 
 
 def _check(problem: NMPCProblem, compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
-    """The C against the CasADi RTI on the sequence; the C's own timing of each call.
-
-    The C starts from the CasADi solver's cold start (``NMPCProblem.initial_guess``: the
-    feedforward wrench at every node), not its own (the hover wrench), so both take the same
-    steps.
-    """
+    """The C against the CasADi RTI on the sequence from a reset; the C's timing of each call."""
     states, references, wrenches, statuses = sequence
-    compiled.set_warm_start(problem.initial_guess(states[0], references[0]),
-                            np.zeros(problem.n_variables), np.zeros(problem.lbg.size))
+    compiled.reset()
     seconds, c_wrenches, c_status = compiled.time_sequence(states, references)
     names = [NMPC_STATUS[int(code)] for code in c_status]
     counts: dict[str, int] = {}

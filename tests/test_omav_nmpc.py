@@ -355,6 +355,16 @@ def test_cli_host_build_equals_the_casadi_rti(tmp_path, capsys):
     assert out["run"]["workspace_bytes"] > 8 * (out["variables"] + out["constraints"])
 
 
+def test_cli_gp_model_file_gives_the_gp_nmpc(tmp_path, capsys):
+    path = _constant_gp(np.array([0.2, -0.1, 0.3])).save(tmp_path / "model.npz")
+    code = main(["omav", "nmpc-codegen", "--horizon", "6", "--step", "0.05", "--steps", "8",
+                 "--model", str(path), "--json", "--out", str(tmp_path / "c")])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["model"]["n_points"] == 20
+    assert out["variables"] == nmpc_problem(OmavParams.reference(), SMALL).n_variables + 6 * 3
+    assert out["check"]["max_difference"] <= 1e-12 and out["check"]["statuses"] == {"ok": 8}
+
+
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
                     or shutil.which("qemu-system-arm") is None,
                     reason="arm-none-eabi-gcc or qemu-system-arm not installed")
@@ -373,6 +383,7 @@ def test_cli_cortex_m7_under_qemu_equals_the_host(tmp_path, capsys):
     ("--horizon", "0", "--horizon: must be within 1-100"),
     ("--step", "-0.1", "--step: must be"),
     ("--qp-max-iter", "0", "--qp-max-iter: must be within 1-100000"),
+    ("--model", "no-such-model.npz", "no-such-model.npz: file not found"),
 ])  # fmt: skip
 def test_cli_rejects_bad_settings_naming_the_option(tmp_path, option, value, constraint):
     proc = subprocess.run(

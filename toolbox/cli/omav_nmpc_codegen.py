@@ -40,6 +40,7 @@ from omnispin.solvers.omav_nmpc_codegen import (
     run_example,
     write_sources,
 )
+from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import STATE
 from omnispin.symbolic.omav_loop import REFERENCE
 from omnispin.toolbox.cli.main import UsageError, output_directory
@@ -69,6 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "real-time iteration and timed) or as Cortex-M7 objects.",
     )
     p.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
+    p.add_argument("--model", type=Path,
+                   help="GP model file (.npz) of the actuation mismatch added to the prediction "
+                        "model (the GP-NMPC; default: the nominal model)")  # fmt: skip
     p.add_argument("--horizon", type=int, default=defaults.horizon_steps,
                    help="shooting intervals N (default: %(default)s)")  # fmt: skip
     p.add_argument("--step", type=float, default=defaults.step_s,
@@ -200,7 +204,8 @@ def run(args: argparse.Namespace) -> int:
         flag = {"horizon_steps": "--horizon", "step_s": "--step", "qp_max_iter": "--qp-max-iter"}
         raise ParameterError(flag.get(exc.field, exc.field), exc.constraint) from None
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
-    problem = nmpc_problem(params, settings)
+    model = None if args.model is None else GPModel.load(args.model)
+    problem = nmpc_problem(params, settings, model)
     sequence = own_model_sequence(problem, args.trajectory, args.steps)
     files = write_sources(problem, args.out, target=args.target,
                           example=(sequence[0], sequence[1]))  # fmt: skip
@@ -212,6 +217,8 @@ def run(args: argparse.Namespace) -> int:
         "variables": problem.n_variables,
         "constraints": int(problem.lbg.size),
         "qp_max_iter": settings.qp_max_iter,
+        "model": None if model is None else {"path": str(args.model), "n_points": model.n_points,
+                                             "outputs": list(model.output_names)},
         "trajectory": args.trajectory,
         "files": [str(f) for f in files],
     }

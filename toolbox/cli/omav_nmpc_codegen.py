@@ -1,11 +1,9 @@
 """``omnispin omav nmpc-codegen``: the real-time-iteration NMPC as C for a flight computer.
 
-The sequence the C is checked and its example program run on is the NMPC flying its own
-prediction model along a trajectory: from a state off the reference's start, each call's
-wrench command is held over one shooting interval ``h`` of the prediction model
-(``NMPCProblem.interval``), and the references are sampled at ``t_k + j h`` with ``t_k = k h``.
-The CasADi real-time iteration (:class:`~omnispin.solvers.omav_nmpc.NMPCSolver`) flies it;
-the generated C replays the same states and references.
+The sequence the C is checked and its example program run on is
+:func:`omnispin.toolbox.omav.mpc.own_model_sequence`: the CasADi real-time iteration flying its
+own prediction model along a trajectory; the generated C replays the same states and
+references.
 
 JSON keys (``--json``) are documented in ``docs/cli.md``.
 """
@@ -27,11 +25,8 @@ from omnispin.solvers.compensation_codegen import (
     TARGETS,
 )
 from omnispin.solvers.omav_nmpc import (
-    NMPCProblem,
     NMPCSettings,
-    NMPCSolver,
     nmpc_problem,
-    rti_solver,
 )
 from omnispin.solvers.omav_nmpc_codegen import (
     NMPC_STATUS,
@@ -41,22 +36,13 @@ from omnispin.solvers.omav_nmpc_codegen import (
     write_sources,
 )
 from omnispin.symbolic.gp import GPModel
-from omnispin.symbolic.omav import STATE
-from omnispin.symbolic.omav_loop import REFERENCE
 from omnispin.toolbox.cli.main import UsageError, output_directory
-from omnispin.toolbox.omav.control import matrix_to_quaternion
+from omnispin.toolbox.omav.mpc import own_model_sequence
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES
 from omnispin.toolbox.params import ParameterError
 
-__all__ = ["START_OFFSET", "own_model_sequence", "register", "run"]
-
-#: Offset of the first state from the reference's start: position [m], velocity [m/s].
-START_OFFSET: dict[str, tuple[float, float, float]] = {
-    "p": (0.1, -0.05, 0.08),
-    "v": (0.2, 0.0, -0.1),
-}
-
+__all__ = ["register", "run"]
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``nmpc-codegen`` command to the ``omav`` group's subparsers."""
@@ -97,47 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def own_model_sequence(
-    problem: NMPCProblem, name: str, steps: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """The CasADi real-time iteration flying its own prediction model (see the module).
-
-    Parameters
-    ----------
-    problem
-        The NLP.
-    name
-        The reference trajectory (:data:`~omnispin.toolbox.omav.trajectories.TRAJECTORIES`).
-    steps
-        Number of calls ``K``.
-
-    Returns
-    -------
-    tuple
-        States ``(K, 13)``, references ``(K, N+1, 24)``, wrench commands ``(K, 6)`` and the
-        statuses of the ``K`` calls.
-    """
-    reference, h = trajectory(name), problem.settings.step_s
-    n = problem.settings.horizon_steps
-    start = REFERENCE.split(reference.sample(0.0).vector())
-    x = STATE.pack(p=start["p"] + np.array(START_OFFSET["p"]),
-                   v=start["v"] + np.array(START_OFFSET["v"]),
-                   q=matrix_to_quaternion(start["R"].reshape(3, 3, order="F")),
-                   omega=start["omega"])  # fmt: skip
-    solver = NMPCSolver(problem, rti_solver(problem))
-    states, references, wrenches, statuses = [], [], [], []
-    for k in range(steps):
-        refs = np.array([reference.sample((k + j) * h).vector() for j in range(n + 1)])
-        solution = solver.solve(x, refs)
-        states.append(x)
-        references.append(refs)
-        wrenches.append(solution.wrench)
-        statuses.append(solution.status)
-        x = np.asarray(problem.interval(x, solution.wrench)).ravel()
-    return np.array(states), np.array(references), np.array(wrenches), statuses
-
-
-def _check(problem: NMPCProblem, compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
+def _check(compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
     """The C against the CasADi RTI on the sequence from a reset; the C's timing of each call."""
     states, references, wrenches, statuses = sequence
     compiled.reset()
@@ -227,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
             compiled = CompiledNMPC(problem)
             summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
                                 "library": str(compiled.library_path)}  # fmt: skip
-            summary.update(_check(problem, compiled, sequence))
+            summary.update(_check(compiled, sequence))
         else:
             summary["build"] = _cortex_m7(args.out)
         if args.run:

@@ -49,11 +49,18 @@ from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import STATE
+from omnispin.symbolic.omav_loop import REFERENCE
 from omnispin.toolbox.omav.control import Estimate, Reference, matrix_to_quaternion
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.trajectories import Trajectory
+from omnispin.toolbox.omav.trajectories import Trajectory, trajectory
 
-__all__ = ["BACKENDS", "NMPCController", "estimate_state"]
+__all__ = ["BACKENDS", "START_OFFSET", "NMPCController", "estimate_state", "own_model_sequence"]
+
+#: Offset of the first state from the reference's start: position [m], velocity [m/s].
+START_OFFSET: dict[str, tuple[float, float, float]] = {
+    "p": (0.1, -0.05, 0.08),
+    "v": (0.2, 0.0, -0.1),
+}
 
 BACKENDS: tuple[str, ...] = ("c", "casadi", "ipopt")
 
@@ -181,3 +188,49 @@ class NMPCController:
         self.statuses.append(status)
         self._wrench = np.asarray(wrench, dtype=float).copy()
         return self._wrench.copy()
+
+
+def own_model_sequence(
+    problem: NMPCProblem, name: str, steps: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """The CasADi real-time iteration flying its own prediction model along a trajectory.
+
+    From a state :data:`START_OFFSET` off the reference's start, each call's wrench command is
+    held over one shooting interval ``h`` of the prediction model (``NMPCProblem.interval``)
+    and the references are sampled at ``t_k + j h`` with ``t_k = k h``: a deterministic
+    sequence of states and references to replay through the generated C
+    (``omnispin omav nmpc-codegen``).
+
+    Parameters
+    ----------
+    problem
+        The NLP.
+    name
+        The reference trajectory (:data:`~omnispin.toolbox.omav.trajectories.TRAJECTORIES`).
+    steps
+        Number of calls ``K``.
+
+    Returns
+    -------
+    tuple
+        States ``(K, 13)``, references ``(K, N+1, 24)``, wrench commands ``(K, 6)`` and the
+        statuses of the ``K`` calls.
+    """
+    reference, h = trajectory(name), problem.settings.step_s
+    n = problem.settings.horizon_steps
+    start = REFERENCE.split(reference.sample(0.0).vector())
+    x = STATE.pack(p=start["p"] + np.array(START_OFFSET["p"]),
+                   v=start["v"] + np.array(START_OFFSET["v"]),
+                   q=matrix_to_quaternion(start["R"].reshape(3, 3, order="F")),
+                   omega=start["omega"])  # fmt: skip
+    solver = NMPCSolver(problem, rti_solver(problem))
+    states, references, wrenches, statuses = [], [], [], []
+    for k in range(steps):
+        refs = np.array([reference.sample((k + j) * h).vector() for j in range(n + 1)])
+        solution = solver.solve(x, refs)
+        states.append(x)
+        references.append(refs)
+        wrenches.append(solution.wrench)
+        statuses.append(solution.status)
+        x = np.asarray(problem.interval(x, solution.wrench)).ravel()
+    return np.array(states), np.array(references), np.array(wrenches), statuses

@@ -567,6 +567,7 @@ class NMPCSolution:
     cost: float  #: objective at ``w`` (ipopt) or at the point the RTI step started from
     success: bool  #: ipopt converged / the RTI's QP was solved
     status: str  #: ipopt's return status, or ``"ok"`` / ``"qp_failure"`` (the RTI)
+    iterations: int  #: ipopt's iterations, or qrqp's active-set iterations on the RTI's QP
 
 
 class NMPCSolver:
@@ -600,9 +601,9 @@ class NMPCSolver:
         if isinstance(self.solver, RealTimeIteration):
             step = self.solver.step(self.w, p, self.lam_x, self.lam_g)
             if not step.success:
-                return self._qp_failure()
+                return self._qp_failure(step.iterations)
             w, lam_x, lam_g, cost = step.w, step.lam_x, step.lam_g, step.cost
-            success, status = True, "ok"
+            success, status, iterations = True, "ok", step.iterations
         else:
             out = self.solver(x0=self.w, p=p, lbx=prob.lbx, ubx=prob.ubx, lbg=prob.lbg,
                               ubg=prob.ubg, lam_x0=self.lam_x, lam_g0=self.lam_g)  # fmt: skip
@@ -611,12 +612,13 @@ class NMPCSolver:
             cost = float(out["f"])
             success = bool(stats.get("success", False))
             status = str(stats.get("return_status", ""))
+            iterations = int(stats.get("iter_count", 0))
         self.w, self.lam_x, self.lam_g = w, lam_x, lam_g
         return NMPCSolution(wrench=prob.wrench(w), w=w.copy(), lam_g=lam_g.copy(),
-                            lam_x=lam_x.copy(), cost=cost, success=success,
-                            status=status)  # fmt: skip
+                            lam_x=lam_x.copy(), cost=cost, success=success, status=status,
+                            iterations=iterations)  # fmt: skip
 
-    def _qp_failure(self) -> NMPCSolution:
+    def _qp_failure(self, iterations: int) -> NMPCSolution:
         """Discard the step: the start point's ``W_0`` clipped to the box, no warm start."""
         prob = self.problem
         wrench = np.clip(prob.wrench(self.w), prob.wrench_min, prob.wrench_max)
@@ -624,5 +626,5 @@ class NMPCSolver:
         self.reset()
         return NMPCSolution(wrench=wrench, w=start, lam_g=self.lam_g.copy(),
                             lam_x=self.lam_x.copy(), cost=float("nan"), success=False,
-                            status="qp_failure")  # fmt: skip
+                            status="qp_failure", iterations=iterations)  # fmt: skip
 

@@ -139,6 +139,7 @@ def test_unsolved_qp_is_reported_and_discarded(omav):
     solution = python.solve(x0, refs)
     status, wrench = compiled.solve(x0, refs)
     assert solution.status == status == "qp_failure" and not solution.success
+    assert solution.iterations == 2  # stopped at the cap
     expected = np.clip(capped.wrench(start), capped.wrench_min, capped.wrench_max)
     np.testing.assert_allclose(solution.wrench, expected, rtol=0, atol=0)
     np.testing.assert_allclose(wrench, expected, rtol=0, atol=1e-12)
@@ -332,6 +333,9 @@ def test_bench_mpc_replays_the_flight_exactly():
 
     result = bench_mpc(quick=True)
     assert result["replay_max_difference"] == 0.0  # the replay is the flight's solver
+    assert result["python_rti_max_difference"] < 1e-9  # the C replays the CasADi RTI
+    assert 1 <= result["qp_iterations_median"] <= result["qp_iterations_max"] < result[
+        "qp_max_iter"]
     assert result["rti_status_ok"] == result["calls"] == result["gp_rti_status_ok"]
     assert result["ipopt_successes"] == result["ipopt_calls"]
     assert result["nodes"] == result["horizon_steps"] + 1

@@ -9,7 +9,8 @@
 2. the generated C replays that sequence from a reset, warm-started call to call, every call
    timed inside C; the replay is repeated (deterministic: the same solutions) and each call's
    time is the minimum over the repeats, which removes preemption by other processes (the
-   first replay alone is reported as ``raw_``);
+   first replay alone is reported as ``raw_``); the CasADi real-time iteration replays it too,
+   counting qrqp's iterations per call and checked against the C's commands;
 3. ipopt (exact Hessian, tolerance 1e-8, warm-started at the previous solution) solves the same
    NLP at every 10th step of the sequence (every 25th with ``--quick``), timed around the call,
    and the first wrench command of both solvers is compared there;
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.monospinner_mpc import OSQPBoxSolver
 from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC
-from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver, nmpc_problem
+from omnispin.solvers.omav_nmpc import NMPCSolver, ipopt_solver, nmpc_problem, rti_solver
 from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
 from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.symbolic.omav import STATE
@@ -85,6 +86,13 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
     compiled = CompiledNMPC(problem, controller.solver.library_path)
     per_call, raw, wrenches, statuses = _replay(compiled, x0s, refs, repeats)
 
+    # The same replay through the CasADi RTI from a reset: qrqp's iterations per call (the C
+    # does not count them) and the check that the C replays the Python solver.
+    python = NMPCSolver(problem, rti_solver(problem))
+    python_steps = [python.solve(x0, ref) for x0, ref in zip(x0s, refs, strict=True)]
+    qp_iterations = np.array([step.iterations for step in python_steps])
+    python_gap = float(np.max(np.abs(np.array([step.wrench for step in python_steps]) - wrenches)))
+
     every = 25 if quick else 10
     ipopt = NMPCSolver(problem, ipopt_solver(problem, tolerance=1e-8))
     ipopt_times, gaps, successes = [], [], 0
@@ -120,6 +128,10 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         "raw_rti_c_median_ms": float(np.median(raw) * 1e3),
         "raw_rti_c_max_ms": float(np.max(raw) * 1e3),
         "rti_status_ok": int(np.sum(statuses == 0)),
+        "qp_iterations_median": float(np.median(qp_iterations)),
+        "qp_iterations_max": int(np.max(qp_iterations)),
+        "qp_max_iter": settings.qp_max_iter,
+        "python_rti_max_difference": python_gap,
         "replay_max_difference": float(np.max(np.abs(wrenches - log.wrench_des))),
         "ipopt_calls": int(ipopt_times.size),
         "ipopt_successes": successes,

@@ -25,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -46,13 +47,16 @@ __all__ = [
     "compile_function",
     "compile_library",
     "compile_shared",
+    "example_rows",
     "flash_bytes",
     "generate_c",
     "hex_double",
     "hex_int32",
     "mps2_an500_linker_script",
     "qemu_command",
+    "run_program",
     "simd_body",
+    "stack_used_bytes",
 ]
 
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
@@ -444,6 +448,32 @@ def mps2_an500_linker_script(flash: str, ram: str, stack: str) -> str:
         "}",
         "",
     ])
+
+
+def run_program(program: str | Path, target: str = "host",
+                timeout_s: float = 600.0) -> tuple[str, str, int]:  # fmt: skip
+    """Run an example program natively (``"host"``) or under qemu (``"cortex-m7"``).
+
+    Returns
+    -------
+    tuple
+        Its output (stdout, then stderr), the command line, and its exit status.
+    """
+    command = [str(program)] if target == "host" else qemu_command(program)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
+                            check=False)  # fmt: skip
+    return result.stdout + result.stderr, " ".join(command), result.returncode
+
+
+def example_rows(text: str) -> list[list[str]]:
+    """The per-step lines (``s STATUS ...``) of an example program's output, split in words."""
+    return [line.split() for line in text.splitlines() if line.startswith("s ")]
+
+
+def stack_used_bytes(text: str) -> int | None:
+    """The stack high-water mark the start-up prints after ``main`` (qemu runs), or ``None``."""
+    found = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
+    return int(found.group(1), 16) if found else None
 
 
 def flash_bytes(obj: str | Path) -> int | None:

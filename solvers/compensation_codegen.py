@@ -48,10 +48,12 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     CompileError,
     compile_c,
+    example_rows,
     hex_double,
     hex_int32,
     mps2_an500_linker_script,
-    qemu_command,
+    run_program,
+    stack_used_bytes,
 )
 from omnispin.solvers.compensation import (
     STATUS_CODES,
@@ -534,8 +536,7 @@ def parse_example_output(text: str) -> dict[str, Any]:
         ``status`` and ``iterations`` (K,) ints, ``delta_w`` (K, 6), ``sigma`` and ``beta``
         (K,), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or ``None``.
     """
-    rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
-    stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
+    rows = example_rows(text)
     values = np.array([[hex_double(h) for h in row[3:11]] for row in rows]).reshape(-1, 8)
     return {
         "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
@@ -544,7 +545,7 @@ def parse_example_output(text: str) -> dict[str, Any]:
         "sigma": values[:, 6],
         "beta": values[:, 7],
         "done": "done" in text,
-        "stack_used_bytes": int(stack.group(1), 16) if stack else None,
+        "stack_used_bytes": stack_used_bytes(text),
     }
 
 
@@ -559,15 +560,10 @@ def run_example(report: BuildReport, timeout_s: float = 600.0) -> dict[str, Any]
     dict
         :func:`parse_example_output` of its output, plus ``command`` and ``returncode``.
     """
-    if report.target == "host":
-        command = [str(report.example)]
-    else:
-        command = qemu_command(report.example)
-    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
-                            check=False)
-    out = parse_example_output(result.stdout + result.stderr)
-    out["command"] = " ".join(command)
-    out["returncode"] = result.returncode
+    text, command, returncode = run_program(report.example, report.target, timeout_s)
+    out = parse_example_output(text)
+    out["command"] = command
+    out["returncode"] = returncode
     return out
 
 

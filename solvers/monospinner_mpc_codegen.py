@@ -33,8 +33,6 @@ loads it with ctypes: Python runs the very code a flight computer would. The too
 from __future__ import annotations
 
 import ctypes
-import re
-import subprocess
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
@@ -47,10 +45,12 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
+    example_rows,
     hex_double,
     hex_int32,
     mps2_an500_linker_script,
-    qemu_command,
+    run_program,
+    stack_used_bytes,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_LINK_FLAGS,
@@ -270,21 +270,17 @@ def run_example(program: str | Path, target: str = "host",
         patterns), ``done``, ``stack_used_bytes`` (qemu) or ``None``, ``command``,
         ``returncode``.
     """
-    command = [str(program)] if target == "host" else qemu_command(program)
-    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
-                            check=False)  # fmt: skip
-    text = result.stdout + result.stderr
-    rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
-    stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
+    text, command, returncode = run_program(program, target, timeout_s)
+    rows = example_rows(text)
     doubles = np.array([[hex_double(h) for h in row[2:4]] for row in rows]).reshape(-1, 2)
     return {
         "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
         "u": doubles[:, 0],
         "last_input": doubles[:, 1],
         "done": "done" in text,
-        "stack_used_bytes": int(stack.group(1), 16) if stack else None,
-        "command": " ".join(command),
-        "returncode": result.returncode,
+        "stack_used_bytes": stack_used_bytes(text),
+        "command": command,
+        "returncode": returncode,
     }
 
 

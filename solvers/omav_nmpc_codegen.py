@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import ctypes
 import re
-import subprocess
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -42,11 +41,13 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
+    example_rows,
     generate_c,
     hex_double,
     hex_int32,
     mps2_an500_linker_script,
-    qemu_command,
+    run_program,
+    stack_used_bytes,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -242,13 +243,9 @@ def run_example(program: str | Path, target: str = "host",
         ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target), ``done``,
         ``stack_used_bytes`` (qemu) or ``None``, ``command``, ``returncode``.
     """
-    command = [str(program)] if target == "host" else qemu_command(program)
-    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
-                            check=False)  # fmt: skip
-    text = result.stdout + result.stderr
-    rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
+    text, command, returncode = run_program(program, target, timeout_s)
+    rows = example_rows(text)
     sizes = re.search(r"^sizes ([0-9a-f]{8}) ([0-9a-f]{8})$", text, re.MULTILINE)
-    stack = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
     wrench = np.array([[hex_double(h) for h in row[2:]] for row in rows]).reshape(-1, WRENCH.size)
     return {
         "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
@@ -256,9 +253,9 @@ def run_example(program: str | Path, target: str = "host",
         "state_bytes": int(sizes.group(1), 16) if sizes else None,
         "workspace_bytes": int(sizes.group(2), 16) if sizes else None,
         "done": "done" in text,
-        "stack_used_bytes": int(stack.group(1), 16) if stack else None,
-        "command": " ".join(command),
-        "returncode": result.returncode,
+        "stack_used_bytes": stack_used_bytes(text),
+        "command": command,
+        "returncode": returncode,
     }
 
 

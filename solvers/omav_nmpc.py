@@ -134,6 +134,12 @@ class NMPCSettings:
         Cap on qrqp's active-set iterations on the QP of one real-time iteration (1-100000;
         qrqp's own default, 1000). A QP stopped at the cap is not a solution: the step is
         discarded and the solve reports ``"qp_failure"`` (:class:`NMPCSolver`, the generated C).
+    expand_gp
+        With a GP model: ``True`` expands the posterior mean (5.12) into scalar operations
+        (every data point's kernel written out in the generated C: the fastest code), ``False``
+        keeps it a matrix expression on the model's data arrays (the generated C loops over
+        them: a fraction of the code size for a somewhat slower step; ``docs/omav.md`` has the
+        figures).
     """
 
     horizon_steps: int = 15
@@ -149,6 +155,7 @@ class NMPCSettings:
     wrench_max: tuple[float, ...] | None = None
     rk4_substeps: int = 1
     qp_max_iter: int = 1000
+    expand_gp: bool = True
 
     def __post_init__(self) -> None:
         for name, low, high in (("horizon_steps", 1, 100), ("rk4_substeps", 1, 10),
@@ -158,6 +165,8 @@ class NMPCSettings:
                 raise ParameterError(name, "must be an integer")
             if not low <= value <= high:
                 raise ParameterError(name, f"must be within {low}-{high} (got {value})")
+        if not isinstance(self.expand_gp, (bool, np.bool_)):
+            raise ParameterError("expand_gp", f"must be true or false (got {self.expand_gp!r})")
         _positive(self.step_s, "step_s")
         _positive(self.terminal_factor, "terminal_factor")
         for name in ("position_weight", "velocity_weight", "attitude_weight", "rate_weight",
@@ -335,7 +344,9 @@ def nmpc_problem(
     placement = np.zeros((N_WRENCH, n_m))
     if gp_model is not None:
         placement[np.asarray(gp_model.output_index), np.arange(n_m)] = 1.0
-        gp_mean = posterior_mean(gp_model).expand()
+        gp_mean = posterior_mean(gp_model).expand()  # SX: inlined into the RK4 step
+        # the Function of the NLP and the cold start: inlined too, or kept on its data arrays
+        nlp_gp_mean = gp_mean if settings.expand_gp else posterior_mean(gp_model)
     produced = u + ca.mtimes(ca.DM(placement), m) if n_m else u
     h = settings.step_s / settings.rk4_substeps
     x_next = x
@@ -384,7 +395,7 @@ def nmpc_problem(
         blocks.append(hess_k)
         constraints.append(wv[f"x{k + 1}"] - shoot(xk, uk, mk))
         if n_m:
-            constraints.append(mk - gp_mean(uk))
+            constraints.append(mk - nlp_gp_mean(uk))
     cost_n, hess_n = terminal(wv[f"x{n}"], pv[f"d{n}"])
     costs.append(cost_n)
     blocks.append(hess_n)
@@ -404,7 +415,7 @@ def nmpc_problem(
         ubx[variables[f"W{k}"]] = w_max
     zeros = np.zeros(g.numel())
     cold_start = _cold_start(variables, parameters, feedforward, w_min, w_max,
-                             gp_mean if n_m else None)  # fmt: skip
+                             nlp_gp_mean if n_m else None)  # fmt: skip
     return NMPCProblem(
         settings=settings, vehicle=vehicle, gp_model=gp_model,
         nlp={"x": w, "p": p, "f": objective, "g": g}, hessian=hessian,
@@ -418,9 +429,9 @@ def _cold_start(variables: Layout, parameters: Layout, feedforward: ca.Function,
                 w_min: np.ndarray, w_max: np.ndarray,
                 gp_mean: ca.Function | None) -> ca.Function:  # fmt: skip
     """The cold start ``p -> w``: at ``x_hat``, ``W_k = clip(W_ff(d_k))``, ``m_k = mu(W_k)``."""
-    p = ca.SX.sym("p", parameters.size)
+    p = ca.MX.sym("p", parameters.size)
     pv = parameters.split(p)
-    nodes: dict[str, ca.SX] = {}
+    nodes: dict[str, ca.MX] = {}
     for name in variables.names:
         kind, k = name[0], name[1:]
         if kind == "x":

@@ -80,6 +80,8 @@ def test_settings_are_validated():
         NMPCSettings(wrench_min=(0.0,) * 6)
     with pytest.raises(ParameterError, match="qp_max_iter"):
         NMPCSettings(qp_max_iter=0)
+    with pytest.raises(ParameterError, match="expand_gp"):
+        NMPCSettings(expand_gp="no")
     with pytest.raises(ParameterError, match="wrench_max"):
         NMPCSettings(wrench_min=(0.0,) * 6, wrench_max=(1.0, 1.0, 1.0, 1.0, 1.0, -1.0))
 
@@ -359,14 +361,33 @@ def test_cli_host_build_equals_the_casadi_rti(tmp_path, capsys):
     assert out["run"]["workspace_bytes"] > 8 * (out["variables"] + out["constraints"])
 
 
-def test_cli_gp_model_file_gives_the_gp_nmpc(tmp_path, capsys):
+@pytest.mark.parametrize("arrays", [[], ["--gp-arrays"]])
+def test_cli_gp_model_file_gives_the_gp_nmpc(tmp_path, capsys, arrays):
     path = _constant_gp(np.array([0.2, -0.1, 0.3])).save(tmp_path / "model.npz")
     code = main(["omav", "nmpc-codegen", "--horizon", "6", "--step", "0.05", "--steps", "8",
-                 "--model", str(path), "--json", "--out", str(tmp_path / "c")])  # fmt: skip
+                 "--model", str(path), *arrays, "--json", "--out", str(tmp_path / "c")])
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out["model"]["n_points"] == 20
+    assert code == 0 and out["model"]["n_points"] == 20 and out["expand_gp"] == (not arrays)
     assert out["variables"] == nmpc_problem(OmavParams.reference(), SMALL).n_variables + 6 * 3
     assert out["check"]["max_difference"] <= 1e-12 and out["check"]["statuses"] == {"ok": 8}
+
+
+def test_gp_kept_on_its_arrays_takes_the_expanded_gps_steps(omav):
+    """expand_gp changes how the GP is written, not what the RTI computes."""
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(15, 6)) * [1, 1, 5, 0.3, 0.3, 0.3] + [0, 0, 44, 0, 0, 0]
+    model = GPModel.from_data(X, 0.1 * rng.normal(size=(15, 3)), output_index=[3, 4, 5],
+                              lengthscale=np.full((3, 6), 3.0), signal_variance=[0.05] * 3,
+                              noise_variance=[1e-3] * 3, mean=[0.0] * 3)  # fmt: skip
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    solvers = [NMPCSolver(prob, rti_solver(prob)) for prob in (
+        nmpc_problem(omav, SMALL, model),
+        nmpc_problem(omav, NMPCSettings(horizon_steps=6, step_s=0.05, expand_gp=False), model))]
+    for _ in range(3):
+        expanded, arrays = (solver.solve(x0, refs) for solver in solvers)
+        assert expanded.status == arrays.status == "ok"
+        np.testing.assert_allclose(arrays.w, expanded.w, rtol=0, atol=1e-9)
 
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None

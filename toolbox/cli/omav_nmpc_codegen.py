@@ -59,6 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--model", type=Path,
                    help="GP model file (.npz) of the actuation mismatch added to the prediction "
                         "model (the GP-NMPC; default: the nominal model)")  # fmt: skip
+    p.add_argument("--gp-arrays", action="store_true",
+                   help="keep the GP's data as arrays the generated C loops over "
+                        "(NMPCSettings(expand_gp=False)): smaller code, a slower step")  # fmt: skip
     p.add_argument("--horizon", type=int, default=defaults.horizon_steps,
                    help="shooting intervals N (default: %(default)s)")  # fmt: skip
     p.add_argument("--step", type=float, default=defaults.step_s,
@@ -145,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--steps", "must be an integer >= 1")
     try:
         settings = NMPCSettings(horizon_steps=args.horizon, step_s=args.step,
-                                qp_max_iter=args.qp_max_iter)  # fmt: skip
+                                qp_max_iter=args.qp_max_iter,
+                                expand_gp=not args.gp_arrays)  # fmt: skip
     except ParameterError as exc:
         flag = {"horizon_steps": "--horizon", "step_s": "--step", "qp_max_iter": "--qp-max-iter"}
         raise ParameterError(flag.get(exc.field, exc.field), exc.constraint) from None
@@ -163,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         "variables": problem.n_variables,
         "constraints": int(problem.lbg.size),
         "qp_max_iter": settings.qp_max_iter,
+        "expand_gp": settings.expand_gp,
         "model": None if model is None else {"path": str(args.model), "n_points": model.n_points,
                                              "outputs": list(model.output_names)},
         "trajectory": args.trajectory,

@@ -24,10 +24,7 @@ from omnispin.solvers.compensation_codegen import (
     STRICT_CORTEX_M7_FLAGS,
     TARGETS,
 )
-from omnispin.solvers.omav_nmpc import (
-    NMPCSettings,
-    nmpc_problem,
-)
+from omnispin.solvers.omav_nmpc import NMPCSettings, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import (
     NMPC_STATUS,
     CompiledNMPC,
@@ -43,6 +40,7 @@ from omnispin.toolbox.omav.trajectories import TRAJECTORIES
 from omnispin.toolbox.params import ParameterError
 
 __all__ = ["register", "run"]
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``nmpc-codegen`` command to the ``omav`` group's subparsers."""

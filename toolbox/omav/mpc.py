@@ -19,6 +19,9 @@ between (a lower MPC rate). With ``gp_model`` the learned mismatch's mean is par
 prediction model (GP-NMPC): the command is the wrench whose *produced* wrench
 ``W + mu(W)`` tracks the reference, so no separate compensator is needed.
 
+:func:`own_model_sequence` flies the CasADi real-time iteration on its own prediction model:
+the deterministic sequence on which ``omnispin omav nmpc-codegen`` checks the generated C.
+
 Examples
 --------
 >>> from omnispin.toolbox.omav import NMPCController, OmavParams, simulate, trajectory

@@ -126,14 +126,18 @@ def starting_points(p: np.ndarray) -> np.ndarray:
 
     The body-rate magnitude is estimated from the yaw balance ``kappa m g = K_zz |omega|^2``
     (the propeller torque balanced by the drag about z) and combined with the directions of
-    :func:`start_directions`; the propeller speed from ``f_P = m g``.
+    :func:`start_directions`; the propeller speed from ``f_P = m g``. One more start spins about
+    the propeller axis at that magnitude: the hover of a vehicle whose thrust passes through
+    the centre of mass (case 3 of section 3.2), whose basin the hemisphere's starts can all
+    miss when another hover exists.
     """
     names = ("mass", "kappa", "kappa_f", "gravity", "K_d_zz")
     mass, kappa, kappa_f, gravity, k_zz = (p[PARAMETER_LAYOUT.index(n)] for n in names)
     k_zz = max(k_zz, 1e-12)
     magnitude = np.sqrt(max(kappa, 1e-6) * mass * gravity / k_zz)
     dirs = start_directions()
-    rates = np.hstack([s * magnitude * dirs for s in START_SCALES])
+    axis = np.array([[0.0], [0.0], [magnitude]])  # n_P^B = e_z
+    rates = np.hstack([*(s * magnitude * dirs for s in START_SCALES), axis])
     w_p = np.sqrt(mass * gravity / kappa_f)
     return np.vstack([rates[2] + w_p, rates])  # (Omega, omega_BE^B), HOVER_UNKNOWNS
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import sympy as sp
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.special_cases import (
@@ -66,6 +66,7 @@ def test_case2_cylinder_is_not_stabilizable(seed):
 
 @SETTINGS
 @given(seed=seeds)
+@example(seed=3117)  # a second, tilted hover of 11 % more thrust; the axis start finds this one
 def test_case3_thrust_through_centre_of_mass_is_not_stabilizable(seed):
     vehicle = random_case_vehicle(3, np.random.default_rng(seed))
     analysis = analyze(vehicle)

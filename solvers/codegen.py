@@ -44,6 +44,7 @@ __all__ = [
     "CompileError",
     "cache_directory",
     "compile_c",
+    "compile_example",
     "compile_function",
     "compile_library",
     "compile_shared",
@@ -448,6 +449,34 @@ def mps2_an500_linker_script(flash: str, ram: str, stack: str) -> str:
         "}",
         "",
     ])
+
+
+def compile_example(
+    sources: Sequence[str | Path],
+    name: str,
+    target: str,
+    *,
+    host_flags: Sequence[str],
+    cortex_m7_flags: Sequence[str],
+    board: str | Path,
+) -> Path:
+    """Compile an example program natively or for the Cortex-M7 under qemu (cached).
+
+    ``"host"``: ``sources`` with ``gcc`` and ``host_flags`` into ``NAME``. ``"cortex-m7"``:
+    with :data:`STARTUP_SOURCE` (from the sources' folder), ``arm-none-eabi-gcc``,
+    ``cortex_m7_flags`` (compile and link flags), semihosting output and the linker script
+    ``board`` (:func:`mps2_an500_linker_script`) into ``NAME.elf``.
+    """
+    sources = [Path(source) for source in sources]
+    if target == "host":
+        return compile_c(sources, kind="executable", flags=tuple(host_flags), name=name)
+    if target != "cortex-m7":
+        raise ValueError(f"target must be 'host' or 'cortex-m7', got {target!r}")
+    return compile_c(
+        [*sources, sources[0].parent / STARTUP_SOURCE], kind="executable",
+        flags=(*cortex_m7_flags, "-DOMNISPIN_SEMIHOSTING", "-T", str(board)),
+        compiler="arm-none-eabi-gcc", inputs=[board], name=f"{name}.elf",
+    )  # fmt: skip
 
 
 def run_program(program: str | Path, target: str = "host",

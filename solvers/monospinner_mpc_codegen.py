@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
+    compile_example,
     example_rows,
     hex_double,
     hex_int32,
@@ -243,20 +244,13 @@ def build_example(directory: str | Path, target: str = "host") -> Path:
     :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`, the start-up and
     the board's linker script, printing through semihosting.
     """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
     directory = Path(directory)
     sources = [directory / "omnispin_mpc.c", directory / "omnispin_mpc_example.c"]
-    if target == "host":
-        return compile_c(sources, kind="executable", flags=STRICT_HOST_FLAGS,
-                         name="omnispin_mpc_example")  # fmt: skip
-    if target != "cortex-m7":
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
-    board = directory / _BOARD_SCRIPT
-    return compile_c(
-        [*sources, directory / STARTUP_SOURCE], kind="executable",
-        flags=(*STRICT_CORTEX_M7_FLAGS, "-DOMNISPIN_SEMIHOSTING", "-T", str(board),
-               *CORTEX_M7_LINK_FLAGS),
-        compiler="arm-none-eabi-gcc", inputs=[board], name="omnispin_mpc_example.elf",
-    )  # fmt: skip
+    return compile_example(sources, "omnispin_mpc_example", target, host_flags=STRICT_HOST_FLAGS,
+                           cortex_m7_flags=(*STRICT_CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
+                           board=directory / _BOARD_SCRIPT)  # fmt: skip
 
 
 def run_example(program: str | Path, target: str = "host",

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
+    compile_example,
     example_rows,
     generate_c,
     hex_double,
@@ -215,21 +216,14 @@ def build_example(directory: str | Path, target: str = "host") -> Path:
     start-up and the board's linker script, printing through semihosting. (CasADi's generated
     file is built without the further warnings of the hand-written code, as everywhere.)
     """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
     directory = Path(directory)
     sources = [directory / f"{_SOLVER_NAME}.c", directory / "omnispin_nmpc.c",
                directory / "omnispin_nmpc_example.c"]  # fmt: skip
-    if target == "host":
-        return compile_c(sources, kind="executable", flags=HOST_FLAGS,
-                         name="omnispin_nmpc_example")  # fmt: skip
-    if target != "cortex-m7":
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
-    board = directory / _BOARD_SCRIPT
-    return compile_c(
-        [*sources, directory / STARTUP_SOURCE], kind="executable",
-        flags=(*CORTEX_M7_FLAGS, "-DOMNISPIN_SEMIHOSTING", "-T", str(board),
-               *CORTEX_M7_LINK_FLAGS),
-        compiler="arm-none-eabi-gcc", inputs=[board], name="omnispin_nmpc_example.elf",
-    )  # fmt: skip
+    return compile_example(sources, "omnispin_nmpc_example", target, host_flags=HOST_FLAGS,
+                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
+                           board=directory / _BOARD_SCRIPT)  # fmt: skip
 
 
 def run_example(program: str | Path, target: str = "host",

@@ -1,7 +1,21 @@
+"""Shared fixtures, and the settings of the property tests.
+
+The property tests (Hypothesis) try the same examples on every default run, so a result of
+``pytest`` (and of CI) depends on the commit only: profile ``omnispin``, derandomized, no
+example database. ``pytest --hypothesis-profile=explore`` draws fresh examples instead and
+keeps the failing ones in ``.hypothesis/``; a counterexample found that way is pinned in its
+test as an ``@example``.
+"""
+
 import numpy as np
 import pytest
+from hypothesis import settings
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+
+settings.register_profile("omnispin", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile("omnispin")
 
 
 @pytest.fixture(scope="session")

@@ -1,9 +1,18 @@
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+from omnispin.solvers.hover import (
+    classify_roots,
+    multistart_function,
+    solve_hover,
+    starting_points,
+)
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.control import design_controller, extended_system
 from omnispin.toolbox.monospinner.design import (
+    SATURATION_GRID,
     STATUS_NO_HOVER,
     STATUS_OK,
     evaluate_design,
@@ -132,6 +141,49 @@ def test_batch_path_equals_reference_path():
                     r["log10_saturation_probability"], rel=1e-6
                 )
     assert statuses == {STATUS_OK, STATUS_NO_HOVER}  # the grid covers both outcomes
+
+
+def _random_start_hover_thrust(p: np.ndarray, drag_law: str, max_thrust: float,
+                               n_starts: int = 2000) -> float | None:
+    """The smallest usable hover thrust that Newton reaches from random starts.
+
+    Body-rate directions uniform on the upper hemisphere, magnitudes log-uniform from 0.2 to 4
+    times the yaw-balance estimate, propeller speeds within a factor e of the weight's.
+    """
+    rng = np.random.default_rng(0)
+    fixed = starting_points(p)
+    magnitude = np.linalg.norm(fixed[1:, -1])  # the start about the propeller axis
+    directions = rng.normal(size=(3, n_starts))
+    directions /= np.linalg.norm(directions, axis=0)
+    directions[2] = np.abs(directions[2])
+    rates = directions * magnitude * np.exp(rng.uniform(np.log(0.2), np.log(4.0), n_starts))
+    w_p = (fixed[0, -1] - fixed[3, -1]) * np.exp(rng.uniform(-1.0, 1.0, n_starts))
+    starts = np.vstack([rates[2] + w_p, rates])
+    z, res = (np.asarray(a) for a in multistart_function(drag_law, n_starts)(starts, p))
+    converged, physical, within, thrust = classify_roots(z, res, p, max_thrust)
+    usable = converged & physical & within
+    return float(thrust[usable].min()) if usable.any() else None
+
+
+_X, _Y = SATURATION_GRID.axes()
+
+
+@settings(max_examples=12, deadline=None)
+@given(x=st.floats(float(_X[0]), float(_X[-1])), y=st.floats(float(_Y[0]), float(_Y[-1])))
+@example(x=-0.238, y=0.072)  # two hovers 0.1 mN apart in thrust, at quite different rates
+@example(x=-0.244, y=0.066)  # just past the fold where the smallest-thrust branch ends
+def test_hover_search_finds_the_smallest_thrust_of_many_random_starts(x, y):
+    # The 37 fixed starts of the hover search against 2000 random ones, anywhere on the grid of
+    # Fig. 4.6: the chosen hover is the smallest usable thrust either finds (or neither finds one).
+    vehicle = design_vehicle((x, y))
+    p = vehicle.vector()
+    hover = solve_hover(p, vehicle.drag_law, vehicle.max_thrust)
+    best = _random_start_hover_thrust(p, vehicle.drag_law, vehicle.max_thrust)
+    if best is None:
+        assert not hover.exists
+    else:
+        assert hover.exists
+        assert hover.thrust <= best * (1.0 + 1e-9)
 
 
 @pytest.mark.slow

@@ -183,7 +183,9 @@ def test_hover_search_finds_the_smallest_thrust_of_many_random_starts(x, y):
         assert not hover.exists
     else:
         assert hover.exists
-        assert hover.thrust <= best * (1.0 + 1e-9)
+        # 1e-6: near a fold the same root, converged from elsewhere, differs by ~1e-9 (the
+        # relative gap of the two closest distinct hovers above is 6e-5)
+        assert hover.thrust <= best * (1.0 + 1e-6)
 
 
 @pytest.mark.slow

@@ -133,7 +133,8 @@ class NMPCSettings:
     qp_max_iter
         Cap on qrqp's active-set iterations on the QP of one real-time iteration (1-100000;
         qrqp's own default, 1000). A QP stopped at the cap is not a solution: the step is
-        discarded and the solve reports ``"qp_failure"`` (:class:`NMPCSolver`, the generated C).
+        discarded and the solve reports ``"qp_failure"`` (:class:`NMPCSolver`, the generated C);
+        the next call goes on from the QP's last active-set guess.
     expand_gp
         With a GP model: ``True`` expands the posterior mean (5.12) into scalar operations
         (every data point's kernel written out in the generated C: the fastest code), ``False``
@@ -588,8 +589,12 @@ class NMPCSolver:
     after :meth:`reset`, from :meth:`NMPCProblem.initial_guess`). With the real-time iteration
     the status is ``"ok"`` when qrqp solved the step's QP; a QP it does not solve (it stops at
     ``settings.qp_max_iter`` or finds no search direction) discards the step, as the generated
-    C does: the command is the start point's ``W_0`` inside the box, the warm start is
-    forgotten and the status is ``"qp_failure"``. With ipopt the status is ipopt's.
+    C does: the command is the start point's ``W_0`` inside the box, the status is
+    ``"qp_failure"``, and the next call cold-starts the iterate (:meth:`NMPCProblem.initial_guess`)
+    but keeps the unfinished QP's multipliers, if finite, as its active-set guess. The search
+    for the active set thus goes on across calls: with a cap below what a cold start needs,
+    dropping the multipliers too would fail every call from then on. With ipopt the status is
+    ipopt's.
     """
 
     def __init__(self, problem: NMPCProblem, solver: RealTimeIteration | ca.Function) -> None:
@@ -612,7 +617,7 @@ class NMPCSolver:
         if isinstance(self.solver, RealTimeIteration):
             step = self.solver.step(self.w, p, self.lam_x, self.lam_g)
             if not step.success:
-                return self._qp_failure(step.iterations)
+                return self._qp_failure(step)
             w, lam_x, lam_g, cost = step.w, step.lam_x, step.lam_g, step.cost
             success, status, iterations = True, "ok", step.iterations
         else:
@@ -629,13 +634,19 @@ class NMPCSolver:
                             lam_x=lam_x.copy(), cost=cost, success=success, status=status,
                             iterations=iterations)  # fmt: skip
 
-    def _qp_failure(self, iterations: int) -> NMPCSolution:
-        """Discard the step: the start point's ``W_0`` clipped to the box, no warm start."""
+    def _qp_failure(self, step: RTIStep) -> NMPCSolution:
+        """Discard the step: the start point's ``W_0`` inside the box, the QP's multipliers kept.
+
+        The next call cold-starts the iterate; the unfinished QP's multipliers, when finite,
+        are its active-set guess.
+        """
         prob = self.problem
         wrench = np.clip(prob.wrench(self.w), prob.wrench_min, prob.wrench_max)
         start = self.w.copy()
         self.reset()
+        if np.all(np.isfinite(step.lam_x)) and np.all(np.isfinite(step.lam_g)):
+            self.lam_x, self.lam_g = step.lam_x.copy(), step.lam_g.copy()
         return NMPCSolution(wrench=wrench, w=start, lam_g=self.lam_g.copy(),
                             lam_x=self.lam_x.copy(), cost=float("nan"), success=False,
-                            status="qp_failure", iterations=iterations)  # fmt: skip
+                            status="qp_failure", iterations=step.iterations)  # fmt: skip
 

@@ -13,7 +13,8 @@
   guard (a non-finite state or reference gives status ``-1``), the cold start, the QP data, the
   QP (one qrqp does not solve gives ``-5``), the guard on its output (a non-finite step gives
   ``-4``), NULL arguments (``-3``); on any error the command is the previous one inside the box
-  and the warm start is reset, so the output is never non-finite;
+  and the warm start is reset (after ``-5`` the unfinished QP's multipliers are kept for the
+  next cold start), so the output is never non-finite;
 * ``omnispin_nmpc_config.h`` -- sizes, the wrench box and the hover wrench (generated);
 * ``omnispin_nmpc_bench.c`` -- a loop timing every call inside C (host only);
 * with an example sequence: ``omnispin_nmpc_example.c`` and its recorded inputs, a program that

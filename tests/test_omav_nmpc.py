@@ -126,7 +126,8 @@ def test_rti_step_is_the_step_of_casadis_sqpmethod(problem):
 
 
 def test_unsolved_qp_is_reported_and_discarded(omav):
-    """A QP stopped at qp_max_iter: status qp_failure, the start's W0, no warm start (C, Python)."""
+    """A QP stopped at qp_max_iter: status qp_failure, the start's W0, the next call cold-starts
+    with the unfinished QP's multipliers (C, Python)."""
     refs = _references(SMALL)
     x0 = _off_reference(refs, (20.0, -15.0, 10.0))
     capped = nmpc_problem(omav, NMPCSettings(horizon_steps=6, step_s=0.05, qp_max_iter=2))
@@ -135,6 +136,8 @@ def test_unsolved_qp_is_reported_and_discarded(omav):
     zeros_x, zeros_g = np.zeros(capped.n_variables), np.zeros(capped.lbg.size)
     solved = rti_solver(nmpc_problem(omav, SMALL)).step(start, p, zeros_x, zeros_g)
     assert solved.success and solved.iterations > 2  # the cap is what fails it
+    unfinished = rti_solver(capped).step(start, p, zeros_x, zeros_g)
+    assert not unfinished.success and np.abs(unfinished.lam_g).max() > 0.0
     python = NMPCSolver(capped, rti_solver(capped))
     compiled = CompiledNMPC(capped)
     compiled.set_warm_start(start, zeros_x, zeros_g)
@@ -145,7 +148,33 @@ def test_unsolved_qp_is_reported_and_discarded(omav):
     expected = np.clip(capped.wrench(start), capped.wrench_min, capped.wrench_max)
     np.testing.assert_allclose(solution.wrench, expected, rtol=0, atol=0)
     np.testing.assert_allclose(wrench, expected, rtol=0, atol=1e-12)
-    assert python.w is None and not compiled.warm
+    assert python.w is None and not compiled.warm  # the iterate cold-starts
+    for carried in (python, compiled):
+        np.testing.assert_allclose(carried.lam_x, unfinished.lam_x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(carried.lam_g, unfinished.lam_g, rtol=0, atol=1e-9)
+
+
+def test_carried_multipliers_let_a_capped_qp_finish_over_calls(omav):
+    """One qrqp iteration per call from a state far off: the active-set search goes on across
+    calls until a QP is solved, in Python and C alike; a cold start at every call never gets
+    there."""
+    refs = _references(SMALL)
+    x0 = _off_reference(refs, (20.0, -15.0, 10.0))
+    capped = nmpc_problem(omav, NMPCSettings(horizon_steps=6, step_s=0.05, qp_max_iter=1))
+    python, compiled = NMPCSolver(capped, rti_solver(capped)), CompiledNMPC(capped)
+    statuses, compiled_statuses, fresh = [], [], []
+    always_cold = NMPCSolver(capped, rti_solver(capped))
+    for _ in range(8):
+        solution = python.solve(x0, refs)
+        statuses.append(solution.status)
+        status, wrench = compiled.solve(x0, refs)
+        compiled_statuses.append(status)
+        np.testing.assert_allclose(wrench, solution.wrench, rtol=0, atol=1e-9)
+        always_cold.reset()
+        fresh.append(always_cold.solve(x0, refs).status)
+    assert statuses == compiled_statuses
+    assert statuses[0] == "qp_failure" and "ok" in statuses
+    assert set(fresh) == {"qp_failure"}
 
 
 def _constant_gp(torque):

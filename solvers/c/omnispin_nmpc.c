@@ -54,7 +54,7 @@ static int cold_start(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work)
         !all_finite(work->w_start, OMNISPIN_NMPC_N_W)) {
         return 1;
     }
-    omnispin_nmpc_reset(state);
+    /* the multipliers stay: zero after a reset, the unfinished QP's after a QP failure */
     for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) state->w[i] = work->w_start[i];
     state->warm = 1;
     return 0;
@@ -74,6 +74,23 @@ static int fail(omnispin_nmpc_state *state, double *wrench, int code) {
         state->w[wrench_offset(0) + i] = wrench[i];
     }
     return code;
+}
+
+/* A QP not solved: the fallback command, and the next call cold-starts the iterate but keeps
+ * the unfinished QP's multipliers (when finite) as its active-set guess, so the active-set
+ * search goes on across calls (with a cap below what a cold start needs, dropping them too
+ * would fail every call from then on). */
+static int qp_fail(omnispin_nmpc_state *state, const omnispin_nmpc_workspace *work,
+                   double *wrench) {
+    int i;
+    int carry = all_finite(work->lam_x_out, OMNISPIN_NMPC_N_W) &&
+                all_finite(work->lam_g_out, OMNISPIN_NMPC_N_G);
+    fail(state, wrench, OMNISPIN_NMPC_QP_FAILURE);
+    if (carry) {
+        for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) state->lam_x[i] = work->lam_x_out[i];
+        for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) state->lam_g[i] = work->lam_g_out[i];
+    }
+    return OMNISPIN_NMPC_QP_FAILURE;
 }
 
 int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *work,
@@ -134,8 +151,11 @@ int omnispin_nmpc_solve(omnispin_nmpc_state *state, omnispin_nmpc_workspace *wor
     work->res[1] = &work->qp_cost;
     work->res[2] = work->lam_g_out;
     work->res[3] = work->lam_x_out;
+    /* NaN until qrqp writes them (it does not if it fails before its first iteration) */
+    for (i = 0; i < OMNISPIN_NMPC_N_W; ++i) work->lam_x_out[i] = NAN;
+    for (i = 0; i < OMNISPIN_NMPC_N_G; ++i) work->lam_g_out[i] = NAN;
     ret = omav_nmpc_qp(work->arg, work->res, work->iw, work->w, 0);
-    if (ret != 0) return fail(state, wrench, OMNISPIN_NMPC_QP_FAILURE);
+    if (ret != 0) return qp_fail(state, work, wrench);
     if (!all_finite(work->dw, OMNISPIN_NMPC_N_W) ||
         !all_finite(work->lam_x_out, OMNISPIN_NMPC_N_W) ||
         !all_finite(work->lam_g_out, OMNISPIN_NMPC_N_G)) {

@@ -7,7 +7,8 @@
  * Sizes and bounds come from the generated omnispin_nmpc_config.h, the cold start from the
  * generated omav_nmpc_cold_start (the Python solver's cold start). No dynamic
  * memory: the caller owns the state and the workspace (the generated code keeps no state
- * between calls, but the workspace must not be shared by concurrent calls).
+ * between calls, but the workspace must not be shared by concurrent calls). Initialise a
+ * state with omnispin_nmpc_reset before its first call.
  */
 #ifndef OMNISPIN_NMPC_H
 #define OMNISPIN_NMPC_H
@@ -65,7 +66,9 @@ void omnispin_nmpc_reset(omnispin_nmpc_state *state);
  *   t + k h, OMNISPIN_NMPC_N_REF values each, node after node;
  * wrench: out, the wrench command W0 (F^B, M^B), always finite and inside the box.
  * Returns a status code; on an error the wrench is the previous command (clipped; the hover
- * wrench after a reset) and the warm start is reset; a NULL argument gives
+ * wrench after a reset) and the warm start is reset, except that after
+ * OMNISPIN_NMPC_QP_FAILURE (a QP not solved within the iteration cap) the unfinished QP's
+ * multipliers are kept for the next call's cold start; a NULL argument gives
  * OMNISPIN_NMPC_INVALID_ARGUMENT (the hover wrench without a state; nothing is written for a
  * NULL wrench). A cold start puts every node at x_hat, every wrench W_k at the feedforward
  * wrench of the reference sample d_k inside the box, and every learned mismatch m_k at mu(W_k)

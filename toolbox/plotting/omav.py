@@ -20,7 +20,7 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     att = np.rad2deg(log.attitude_error())
     pos = log.position_error()
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
     for i, axis in enumerate("xyz"):
         axes[0].plot(log.t, att[:, i], label=f"body {axis}")
         axes[1].plot(log.t, 1000.0 * pos[:, i], label=f"inertial {axis}")
@@ -30,13 +30,13 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     axes[0].set_title(f"Omav tracking errors, trajectory {title}")
     for ax in axes:
         ax.grid(True)
-        ax.legend(loc="upper right")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the curves
     fig.tight_layout()
     errors_path = directory / "omav_fly_errors.png"
     fig.savefig(errors_path, dpi=120)
     plt.close(fig)
 
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
     for arm in range(N_ARMS):
         upper = log.u_cmd[:, ACTUATORS["f"]][:, 2 * arm]  # f_iu, f_il of each arm in turn
         axes[0].plot(log.t, upper, label=f"arm {arm}")
@@ -48,7 +48,7 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     axes[0].set_title(f"Omav actuator commands, trajectory {title}")
     for ax in axes:
         ax.grid(True)
-        ax.legend(loc="upper right", ncol=3, fontsize="small")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     fig.tight_layout()
     actuators_path = directory / "omav_fly_actuators.png"
     fig.savefig(actuators_path, dpi=120)

@@ -146,7 +146,7 @@ def _plot_roa(maps: dict[str, RegionOfAttraction], path: Path) -> Path:
 
 
 def _plot_figure8(logs: dict[str, SimulationLog], path: Path) -> Path:
-    fig, axes = plt.subplots(3, 1, figsize=(9.0, 7.5), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(10.5, 7.5), sharex=True, constrained_layout=True)
     for name, label in FLIGHTS.items():
         log = logs[name]
         error = np.degrees(log.attitude_error())
@@ -156,7 +156,7 @@ def _plot_figure8(logs: dict[str, SimulationLog], path: Path) -> Path:
     for k, ax in enumerate(axes):
         ax.set_ylabel(f"e_R body {'xyz'[k]} [deg]")
         ax.grid(True)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the curves
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title("Omav figure-8 (63 deg), default true plant: attitude error")
     fig.savefig(path, dpi=120)

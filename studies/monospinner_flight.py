@@ -47,7 +47,7 @@ def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | Non
     t = np.concatenate([p[0] for p in parts])
     x = np.concatenate([p[1] for p in parts])
     refs = [p[2] for p in parts if p[2] is not None]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
     for name, colour in zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True):
         axes[0].plot(t, x[:, INERTIAL_LAYOUT.index(f"s_{name}")], color=colour, label=name)
     if refs:
@@ -68,10 +68,10 @@ def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | Non
     for ax in axes:
         for t_e, _ in events:
             ax.axvline(t_e, color="grey", ls=":", lw=1)
-        ax.legend(loc="upper left", fontsize=8, ncol=3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the curves
         ax.grid(alpha=0.3)
     for t_e, label in events:
-        axes[0].annotate(label, (t_e, axes[0].get_ylim()[1]), fontsize=8, ha="left", va="top")
+        axes[0].annotate(label, (t_e, axes[0].get_ylim()[1]), fontsize=8, ha="left", va="bottom")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -14,7 +14,10 @@
 
 **Optimiser.** Full-batch L-BFGS (SciPy's ``L-BFGS-B``) on the mean squared error: the data
 set is small (1e5 samples, 2402 weights), so a quasi-Newton method on the whole set converges
-in a few hundred iterations without a learning rate to tune, deterministically. The loss and
+in a few hundred iterations without a learning rate to tune, deterministically: the fit runs
+on one BLAS thread, because a threaded BLAS sums its products in an order set by the number of
+threads, and over hundreds of iterations that difference changes the student (and the study's
+numbers) from one machine setting to another. The loss and
 its gradient are evaluated by NumPy matrix products (BLAS): CasADi's reverse mode through the
 same network's dense matrix products (:func:`omnispin.symbolic.policy.network_batch`, its
 virtual machine) took 1.33 s per loss-and-gradient on 6e4 samples here against 0.103 s by
@@ -53,6 +56,7 @@ from omnispin.toolbox.sliding.simulation import (
 )
 from scipy.optimize import minimize
 from scipy.special import expit
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 __all__ = [
@@ -437,10 +441,11 @@ def train_student(
             z_scale = zs.std(axis=1) + 1e-6
         zn = (zs - z_mean[:, None]) / z_scale[:, None]
         t0 = time.perf_counter()
-        fit = minimize(
-            loss_and_gradient, theta, args=(zn, ys, sizes), jac=True, method="L-BFGS-B",
-            options={"maxiter": maxiter},
-        )
+        with threadpool_limits(1):  # the same fit whatever the BLAS's thread count
+            fit = minimize(
+                loss_and_gradient, theta, args=(zn, ys, sizes), jac=True, method="L-BFGS-B",
+                options={"maxiter": maxiter},
+            )
         fit_time += time.perf_counter() - t0
         theta = fit.x
         policy = StudentPolicy(theta, z_mean, z_scale)

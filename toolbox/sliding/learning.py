@@ -20,8 +20,8 @@ threads, and over hundreds of iterations that difference changes the student (an
 numbers) from one machine setting to another. The loss and
 its gradient are evaluated by NumPy matrix products (BLAS): CasADi's reverse mode through the
 same network's dense matrix products (:func:`omnispin.symbolic.policy.network_batch`, its
-virtual machine) took 1.33 s per loss-and-gradient on 6e4 samples here against 0.103 s by
-NumPy, 12.9 times longer (key ``student_gradient`` of ``omnispin bench sliding --quick``), and
+virtual machine) took 0.98 s per loss-and-gradient on 6e4 samples here against 0.100 s by
+NumPy, 9.8 times longer (key ``student_gradient`` of ``omnispin bench sliding``), and
 L-BFGS evaluates it hundreds of times per round. The network stays
 one definition: the
 NumPy evaluation is checked against the CasADi Function and its gradient against CasADi's

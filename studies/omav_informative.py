@@ -533,9 +533,9 @@ def _phase_plot(data: Any, path: Path) -> Path:
         ax.set_xlabel(f"omega_{'xyz'[i]} [rad/s]")
         ax.set_ylabel(f"M_cmd,{'xyz'[i]} [N m]")
         ax.grid(True)
-    axes[0].legend(fontsize=8)
     fig.suptitle("Phase plots (body rate, torque command) with the prior model in the controller")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8)
     return _save(fig, path)
 
 

@@ -16,6 +16,7 @@ from omnispin.symbolic.gp import (
 from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
 from omnispin.toolbox.learning import fit_mismatch_gp, gpy_regression, subsample_kmedoids
 from omnispin.toolbox.params import ParameterError
+from threadpoolctl import threadpool_info, threadpool_limits
 
 
 def _queries(model, rng, n=40):
@@ -223,3 +224,16 @@ def test_lengthscale_floor_holds_where_the_unbounded_fit_goes_below_it(rng):
     assert np.all(bounded.lengthscale >= floor * (1 - 1e-9))
     with pytest.raises(ParameterError, match="lengthscale_min"):
         fit_mismatch_gp(w, z, n_points=40, lengthscale_min=[1.0] * 5)
+
+
+def test_fit_is_the_same_whatever_the_blas_thread_count(mismatch_data):
+    """A threaded BLAS sums in another order; the fit pins one thread, so the model is equal."""
+    commands, targets = mismatch_data
+    fits = []
+    for threads in (1, 2):
+        with threadpool_limits(threads):
+            if threads > 1 and max(i["num_threads"] for i in threadpool_info()) < threads:
+                pytest.skip("the BLAS runs one thread here: nothing to compare")
+            fits.append(fit_mismatch_gp(commands, targets, n_points=150, restarts=2, seed=3))
+    for name in ("lengthscale", "signal_variance", "noise_variance", "alpha"):
+        np.testing.assert_array_equal(getattr(fits[1], name), getattr(fits[0], name), name)

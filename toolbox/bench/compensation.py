@@ -38,6 +38,7 @@ from omnispin.symbolic.omav import WRENCH
 from omnispin.toolbox.learning import fit_mismatch_gp, gpy_regression, subsample_kmedoids
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import trajectory
+from threadpoolctl import threadpool_limits
 
 __all__ = [
     "TARGET_MEDIAN_US",
@@ -261,7 +262,8 @@ def _sparse_comparison(commands: np.ndarray, targets: np.ndarray, sizes: tuple[i
         subset_rmse.append(np.sqrt(np.mean((subset.predict(validation)[0] - truth) ** 2, 0)))
         inducing = X[subsample_kmedoids(X, m)]
         errors = []
-        with warnings.catch_warnings():
+        # one BLAS thread, as in fit_mismatch_gp: the fit must not depend on the thread count
+        with warnings.catch_warnings(), threadpool_limits(1):
             warnings.simplefilter("ignore")
             for out in range(3):
                 centred = Z[:, out] - Z[:, out].mean()

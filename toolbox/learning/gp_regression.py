@@ -7,7 +7,8 @@ recomputed from them with SciPy (:meth:`GPModel.from_data`), so the file describ
 model that :mod:`omnispin.symbolic.gp`, the compensation solver and its generated C evaluate.
 GPy runs its exact inference without its default diagonal jitter (1e-8 added to the noise
 variance), so its predictions equal the model file's; a lower bound on the noise variance keeps
-``K + s^2 I`` well conditioned instead.
+``K + s^2 I`` well conditioned instead. The fit runs on one BLAS thread, so a model (and
+every flight with it) is the same whatever the BLAS's thread count.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from numpy.typing import ArrayLike
 from omnispin.symbolic.gp import TORQUE_OUTPUTS, WRENCH_NAMES, GPModel
 from omnispin.toolbox.learning.subsampling import subsample_kmedoids
 from omnispin.toolbox.params import ParameterError
+from threadpoolctl import threadpool_limits
 
 __all__ = ["fit_mismatch_gp", "gpy_regression", "output_indices"]
 
@@ -211,60 +213,63 @@ def fit_mismatch_gp(
         if floor.shape != (6,) or not np.all(np.isfinite(floor)) or np.any(floor < 0):
             raise ParameterError("lengthscale_min", "must be 6 finite values >= 0 (or None)")
     index = output_indices(outputs)
-    chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
-    X = X_all[chosen]
-    Z = Z_all[chosen][:, index]
-    spread = X.std(axis=0)
-    lengthscale0 = 3.0 * np.where(spread > 0, spread, 1.0)
-    if floor is not None:
-        lengthscale0 = np.maximum(lengthscale0, 2.0 * floor)
+    # One BLAS thread: a threaded BLAS sums in another order, and the maximum-likelihood
+    # optimum (and everything flown with the model) would depend on the thread count.
+    with threadpool_limits(1):
+        chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
+        X = X_all[chosen]
+        Z = Z_all[chosen][:, index]
+        spread = X.std(axis=0)
+        lengthscale0 = 3.0 * np.where(spread > 0, spread, 1.0)
+        if floor is not None:
+            lengthscale0 = np.maximum(lengthscale0, 2.0 * floor)
 
-    lengthscale = np.empty((len(index), 6))
-    signal_variance = np.empty(len(index))
-    noise_variance = np.empty(len(index))
-    mean = Z.mean(axis=0)
-    # GPy's restarts draw from NumPy's global generator: seed it, then restore it.
-    state = np.random.get_state()  # noqa: NPY002
-    np.random.seed(seed)  # noqa: NPY002
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for out in range(len(index)):
-                centred = Z[:, out] - mean[out]
-                variance0 = max(float(np.var(centred)), 10 * noise_variance_min)
-                gp = gpy_regression(
-                    X,
-                    centred,
-                    lengthscale=lengthscale0,
-                    signal_variance=variance0,
-                    noise_variance=max(0.01 * variance0, noise_variance_min),
-                )
-                gp.likelihood.variance.constrain_bounded(
-                    noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
-                )
-                if floor is not None:
-                    for i in np.flatnonzero(floor > 0):
-                        gp.kern.lengthscale[[int(i)]].constrain_bounded(
-                            float(floor[i]), 1e8 * float(floor[i]), warning=False
-                        )
-                if signal_variance_ratio_max is not None:
-                    gp.kern.variance.constrain_bounded(
-                        1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False
+        lengthscale = np.empty((len(index), 6))
+        signal_variance = np.empty(len(index))
+        noise_variance = np.empty(len(index))
+        mean = Z.mean(axis=0)
+        # GPy's restarts draw from NumPy's global generator: seed it, then restore it.
+        state = np.random.get_state()  # noqa: NPY002
+        np.random.seed(seed)  # noqa: NPY002
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for out in range(len(index)):
+                    centred = Z[:, out] - mean[out]
+                    variance0 = max(float(np.var(centred)), 10 * noise_variance_min)
+                    gp = gpy_regression(
+                        X,
+                        centred,
+                        lengthscale=lengthscale0,
+                        signal_variance=variance0,
+                        noise_variance=max(0.01 * variance0, noise_variance_min),
                     )
-                gp.optimize_restarts(
-                    num_restarts=int(restarts), robust=True, verbose=False, messages=False
-                )
-                lengthscale[out] = np.asarray(gp.kern.lengthscale.values, dtype=float)
-                signal_variance[out] = float(gp.kern.variance.values[0])
-                noise_variance[out] = float(gp.likelihood.variance.values[0])
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
-    return GPModel.from_data(
-        X,
-        Z,
-        output_index=np.asarray(index),
-        lengthscale=lengthscale,
-        signal_variance=signal_variance,
-        noise_variance=noise_variance,
-        mean=mean,
-    )
+                    gp.likelihood.variance.constrain_bounded(
+                        noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
+                    )
+                    if floor is not None:
+                        for i in np.flatnonzero(floor > 0):
+                            gp.kern.lengthscale[[int(i)]].constrain_bounded(
+                                float(floor[i]), 1e8 * float(floor[i]), warning=False
+                            )
+                    if signal_variance_ratio_max is not None:
+                        gp.kern.variance.constrain_bounded(
+                            1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False
+                        )
+                    gp.optimize_restarts(
+                        num_restarts=int(restarts), robust=True, verbose=False, messages=False
+                    )
+                    lengthscale[out] = np.asarray(gp.kern.lengthscale.values, dtype=float)
+                    signal_variance[out] = float(gp.kern.variance.values[0])
+                    noise_variance[out] = float(gp.likelihood.variance.values[0])
+        finally:
+            np.random.set_state(state)  # noqa: NPY002
+        return GPModel.from_data(
+            X,
+            Z,
+            output_index=np.asarray(index),
+            lengthscale=lengthscale,
+            signal_variance=signal_variance,
+            noise_variance=noise_variance,
+            mean=mean,
+        )

@@ -803,12 +803,11 @@ class ActiveLearner:
 
     def fit(self, X: np.ndarray, Z: np.ndarray) -> GPModel:
         """Maximum-likelihood torque GPs on all of ``X, Z`` (hyperparameters re-optimised)."""
-        with threadpool_limits(1):  # GPy's small products, beside the kernel's OpenMP pool
-            return fit_mismatch_gp(
-                X, Z, outputs="torques", n_points=X.shape[0], restarts=self.restarts,
-                signal_variance_ratio_max=self.signal_variance_ratio_max,
-                lengthscale_min=self.lengthscale_min, seed=self.seed,
-            )  # fmt: skip
+        return fit_mismatch_gp(  # on one BLAS thread, as every fit_mismatch_gp
+            X, Z, outputs="torques", n_points=X.shape[0], restarts=self.restarts,
+            signal_variance_ratio_max=self.signal_variance_ratio_max,
+            lengthscale_min=self.lengthscale_min, seed=self.seed,
+        )  # fmt: skip
 
     def add(
         self, data: Sequence[tuple[np.ndarray, np.ndarray]], n_points: Sequence[int]

@@ -1,4 +1,4 @@
-"""`omnispin codegen compensation`: the C builds, equals Python, fits, survives fuzzing."""
+"""`omnispin omav compensation-codegen`: the C builds, equals Python, fits, survives fuzzing."""
 
 import json
 import shutil
@@ -44,7 +44,7 @@ def _python_sequence(model, settings, sequence):
 
 def test_cli_host_build_runs_and_equals_python(model_file, mismatch_model, tmp_path, capsys):
     out_dir = tmp_path / "c"
-    assert main(["codegen", "compensation", "--model", str(model_file), "--out", str(out_dir),
+    assert main(["omav", "compensation-codegen", "--model", str(model_file), "--out", str(out_dir),
                  "--run", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["n_points"] == 60 and out["n_gps"] == 3
@@ -65,14 +65,14 @@ def test_cli_host_build_runs_and_equals_python(model_file, mismatch_model, tmp_p
     np.testing.assert_array_equal(result["iterations"], [s.iterations for s in steps])
 
 
-def test_cli_rejects_a_corrupt_model(tmp_path, capsys):
+@pytest.mark.parametrize("command", [["omav", "compensation-codegen"], ["codegen", "compensation"]])
+def test_cli_rejects_a_corrupt_model(tmp_path, capsys, command):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a model")
-    assert main(["codegen", "compensation", "--model", str(bad), "--out", str(tmp_path)]) == 2
+    assert main([*command, "--model", str(bad), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "bad.npz" in err and "Traceback" not in err
-    assert main(["codegen", "compensation", "--model", str(bad), "--out", str(tmp_path),
-                 "--filter-gain", "2"]) == 2
+    assert main([*command, "--model", str(bad), "--out", str(tmp_path), "--filter-gain", "2"]) == 2
 
 
 @needs_arm
@@ -90,7 +90,7 @@ def test_cli_names_the_bad_option(model_file, tmp_path, options, message):
     (tmp_path / "short.csv").write_text("1.0,2.0\n")
     options = [o.format(tmp=tmp_path) for o in options]
     proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main", "codegen", "compensation",
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "compensation-codegen",
          "--model", str(model_file), "--out", str(tmp_path / "c"), *options],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -119,7 +119,7 @@ def test_cortex_m7_build_fits_flash_and_ram(mismatch_data, mismatch_model, tmp_p
 @needs_qemu
 @pytest.mark.slow
 def test_qemu_cortex_m7_reproduces_the_host(model_file, tmp_path, capsys):
-    assert main(["codegen", "compensation", "--model", str(model_file), "--out", str(tmp_path),
+    assert main(["omav", "compensation-codegen", "--model", str(model_file), "--out", str(tmp_path),
                  "--target", "cortex-m7", "--run", "--json"]) == 0
     run = json.loads(capsys.readouterr().out)["run"]
     assert run["returncode"] == 0 and run["steps"] == 200

@@ -57,7 +57,7 @@ TARGET_P999_US = 30.0
 
 RATE_HZ = 250.0
 
-#: Where the benchmark saves its fitted model (for ``omnispin codegen compensation --model``).
+#: Where the benchmark saves its fitted model (for ``omnispin omav compensation-codegen --model``).
 MODEL_FILE = Path("omnispin-out") / "bench-compensation" / "model.npz"
 
 

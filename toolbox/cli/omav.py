@@ -13,7 +13,7 @@ from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocat
 from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
-from omnispin.toolbox.cli import omav_nmpc_codegen
+from omnispin.toolbox.cli import omav_compensation_codegen, omav_nmpc_codegen
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
@@ -28,7 +28,7 @@ __all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``omav`` command group to the ``omnispin`` parser."""
-    parser = subparsers.add_parser("omav", help="Omav: allocation and closed-loop flight")
+    parser = subparsers.add_parser("omav", help="Omav: allocation, closed-loop flight, C for flight computers")
     commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
 
     allocate = commands.add_parser("allocate", help="allocate a wrench command (5.8)")
@@ -84,6 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     codegen.add_argument("--json", action="store_true", help="print JSON")
     codegen.set_defaults(func=run_codegen)
     omav_nmpc_codegen.register(commands)
+    omav_compensation_codegen.register(commands)
 
 
 def _load_params(path: Path | None) -> OmavParams:

@@ -468,6 +468,7 @@ def compile_example(
     ``board`` (:func:`mps2_an500_linker_script`) into ``NAME.elf``.
     """
     sources = [Path(source) for source in sources]
+    board = Path(board).resolve()  # the linker runs in the cache's folder, not here
     if target == "host":
         return compile_c(sources, kind="executable", flags=tuple(host_flags), name=name)
     if target != "cortex-m7":

@@ -3,6 +3,7 @@
 import ctypes
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,6 +130,15 @@ def test_builds_for_cortex_m7(design, tmp_path):
                     flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
                     compiler="arm-none-eabi-gcc", name="omnispin_mpc.o")  # fmt: skip
     assert obj.stat().st_size > 0
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc not installed")
+def test_example_builds_for_cortex_m7_from_a_relative_folder(design, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the board's linker script given relative to here
+    spec = MPCController(design, MPCSettings(horizon=6, iterations=5)).fast_gradient()
+    write_sources(spec, "relative", target="cortex-m7", estimates=example_estimates(steps=5))
+    assert build_example(Path("relative"), "cortex-m7").stat().st_size > 0
 
 
 def test_cli_writes_builds_and_checks_the_c(tmp_path, capsys):

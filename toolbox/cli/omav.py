@@ -28,7 +28,9 @@ __all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``omav`` command group to the ``omnispin`` parser."""
-    parser = subparsers.add_parser("omav", help="Omav: allocation, closed-loop flight, C for flight computers")
+    parser = subparsers.add_parser(
+        "omav", help="Omav: allocation, closed-loop flight, C for flight computers"
+    )
     commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
 
     allocate = commands.add_parser("allocate", help="allocate a wrench command (5.8)")

@@ -23,8 +23,8 @@
    (:meth:`~omnispin.toolbox.monospinner.MPCController.compiled`, default
    :class:`~omnispin.toolbox.monospinner.MPCSettings`) at 1 kHz, recording every estimate; the
    C replays them from a reset, timed inside C (minimum over the repeats), and OSQP (the
-   Python loop's solver, one warm-started workspace) solves the same QPs, timed around the
-   call.
+   Python loop's solver, one warm-started workspace per replay) solves the same QPs, timed
+   around the call, each call's time also the minimum over as many replays.
 """
 
 from __future__ import annotations
@@ -174,13 +174,20 @@ def _monospinner(quick: bool, repeats: int) -> dict[str, Any]:
         seconds, u, status = compiled.time_sequence(estimates)
         runs.append(seconds)
     per_call = np.min(np.array(runs), axis=0)
-    osqp = OSQPBoxSolver(mpc.qp, mpc.lower, mpc.upper, mpc.settings.tolerance)
-    osqp_times, gaps, U = [], [], None
-    for k, x in enumerate(estimates):
-        start = time.perf_counter()
-        U = osqp(x, U)
-        osqp_times.append(time.perf_counter() - start)
-        gaps.append(abs(float(U[0]) - float(u[k])))
+    # OSQP timed as the C is: each call the minimum over the replays, each replay from a new
+    # workspace (the same warm-start chain, so the same solves)
+    osqp_runs = []
+    for _ in range(repeats):
+        osqp = OSQPBoxSolver(mpc.qp, mpc.lower, mpc.upper, mpc.settings.tolerance)
+        osqp_times, osqp_u, U = [], [], None
+        for x in estimates:
+            start = time.perf_counter()
+            U = osqp(x, U)
+            osqp_times.append(time.perf_counter() - start)
+            osqp_u.append(float(U[0]))
+        osqp_runs.append(osqp_times)
+    osqp_per_call = np.min(np.array(osqp_runs), axis=0)
+    gaps = np.abs(np.array(osqp_u) - np.asarray(u, dtype=float).ravel())
     upper = np.isclose(u, mpc.upper)
     return {
         "horizon": mpc.settings.horizon,
@@ -191,9 +198,9 @@ def _monospinner(quick: bool, repeats: int) -> dict[str, Any]:
         "c_max_us": float(np.max(per_call) * 1e6),
         "c_status_ok": int(np.sum(status == 0)),
         "c_at_upper_bound": int(np.sum(upper)),
-        "osqp_median_us": float(np.median(osqp_times) * 1e6),
-        "osqp_max_us": float(np.max(osqp_times) * 1e6),
-        "speedup_median": float(np.median(osqp_times) / np.median(per_call)),
+        "osqp_median_us": float(np.median(osqp_per_call) * 1e6),
+        "osqp_max_us": float(np.max(osqp_per_call) * 1e6),
+        "speedup_median": float(np.median(osqp_per_call) / np.median(per_call)),
         "c_osqp_command_gap_median": float(np.median(gaps)),
         "c_osqp_command_gap_max": float(np.max(gaps)),
         "flight_alive": bool(flight.alive[0]),

@@ -14,7 +14,8 @@
 * the baseline, the thesis's stack re-implemented and timed in the same run: GPy's predictions
   and predictive gradients of the same three GPs, (5.18) minimised by SciPy's L-BFGS-B
   warm-started at the previous solution, GPy's predictive variance at the solution, the
-  acceptance rule and the filter;
+  acceptance rule and the filter, each call's time the minimum over 3 identical replays (2 in
+  quick mode), as the C's is over its runs;
 * how the C time grows with ``N`` (50 to 1000 points, local and exact variance), and what a
   sparse GP changes: its cost is a kernel sum over ``M`` inducing points (the C time at
   ``N = M``), and its accuracy is compared with the thesis's subset of data (a full GP on ``M``
@@ -301,7 +302,8 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
         ``median_us``, ``p99_us``, ``p999_us``, ``max_us`` of the C solver per control step
         (each call's time the minimum over 5 identical runs, 3 in quick mode; the first run's
         raw percentiles are ``raw_median_us`` ... ``raw_max_us``),
-        ``baseline_median_us`` of the thesis's stack, ``speedup`` (ratio of the medians),
+        ``baseline_median_us`` of the thesis's stack (each call the minimum over 3 replays, 2
+        in quick mode), ``speedup`` (ratio of the medians),
         ``n_points``, ``n_gps``, ``iterations`` (mean Levenberg-Marquardt iterations per call),
         plus ``iterations_max``, ``iteration_cap``, ``calls``, ``baseline_calls``,
         ``baseline_p99_us``, ``baseline_max_difference`` (largest difference between the C and
@@ -332,15 +334,20 @@ def bench_compensation(quick: bool = False) -> dict[str, Any]:
     reference = compiled.run(settings, sequence[:2000])["delta_w"]
     n_base = 60 if quick else 300
     blocks = np.linspace(0, min(2000, sequence.shape[0]) - n_base // 6, 6).astype(int)
-    base_times, differences = [], []
-    for block in blocks:
-        baseline.delta_w = reference[block - 1] if block > 0 else np.zeros(6)
-        for k in range(block, block + n_base // 6):
-            t0 = time.perf_counter()
-            dw = baseline(sequence[k])
-            base_times.append(time.perf_counter() - t0)
-            differences.append(float(np.max(np.abs(dw - reference[k]))))
-    base = np.asarray(base_times)
+    # timed as the C is: each call the minimum over identical replays (each block starts from
+    # the C's warm start, so every replay makes the same calls)
+    base_runs = []
+    for _ in range(2 if quick else 3):
+        base_times, differences = [], []
+        for block in blocks:
+            baseline.delta_w = reference[block - 1] if block > 0 else np.zeros(6)
+            for k in range(block, block + n_base // 6):
+                t0 = time.perf_counter()
+                dw = baseline(sequence[k])
+                base_times.append(time.perf_counter() - t0)
+                differences.append(float(np.max(np.abs(dw - reference[k]))))
+        base_runs.append(base_times)
+    base = np.min(np.array(base_runs), axis=0)
 
     # the local variance's upper bound against the exact one, at the commands of the sequence
     # and far from the data

@@ -1,0 +1,57 @@
+"""``docs/cli.md`` documents every command of the parser, its options, every study and benchmark."""
+
+import argparse
+import re
+from pathlib import Path
+
+import pytest
+from omnispin.studies import STUDIES
+from omnispin.toolbox.bench import BENCHMARKS
+from omnispin.toolbox.cli.main import build_parser
+
+CLI_DOC = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+
+
+def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()) -> list[tuple]:
+    """``(path, parser)`` of every command of ``parser`` that takes no further subcommand."""
+    groups = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not groups:
+        return [(path, parser)]
+    return [leaf for group in groups for name, sub in group.choices.items()
+            for leaf in _commands(sub, (*path, name))]  # fmt: skip
+
+
+def _section(title: str) -> str:
+    """The text of the ``## `title``` section of the page, up to the next ``## ``."""
+    start = CLI_DOC.index(f"## `{title}`")
+    end = CLI_DOC.find("\n## ", start + 1)
+    return CLI_DOC[start : end if end > 0 else None]
+
+
+def test_the_synopsis_lists_every_command():
+    synopsis = CLI_DOC.split("```")[1]
+    commands = [" ".join(path) for path, _ in _commands(build_parser())]
+    assert len(commands) >= 10
+    missing = [c for c in commands if f"omnispin {c}" not in synopsis]
+    assert not missing, f"not in the synopsis of docs/cli.md: {missing}"
+
+
+def test_every_option_is_documented():
+    missing = [
+        f"{' '.join(path)} {option}"
+        for path, parser in _commands(build_parser())
+        for action in parser._actions
+        for option in action.option_strings
+        if option.startswith("--") and option != "--help"
+        and not any(f"{left}{option}{right}" in CLI_DOC
+                    for left in "`[ " for right in "` ]")  # fmt: skip
+    ]
+    assert not missing, f"options not in docs/cli.md: {missing}"
+
+
+@pytest.mark.parametrize(("section", "names"), [("omnispin study NAME", STUDIES),
+                                                ("omnispin bench NAME", BENCHMARKS)])
+def test_every_study_and_benchmark_has_its_heading(section, names):
+    headings = set(re.findall(r"^### `([^`]+)`", _section(section), flags=re.MULTILINE))
+    missing = sorted(set(names) - headings)
+    assert not missing, f"no heading in '{section}' of docs/cli.md: {missing}"

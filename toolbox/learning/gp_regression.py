@@ -235,33 +235,12 @@ def fit_mismatch_gp(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 for out in range(len(index)):
-                    centred = Z[:, out] - mean[out]
-                    variance0 = max(float(np.var(centred)), 10 * noise_variance_min)
-                    gp = gpy_regression(
-                        X,
-                        centred,
-                        lengthscale=lengthscale0,
-                        signal_variance=variance0,
-                        noise_variance=max(0.01 * variance0, noise_variance_min),
-                    )
-                    gp.likelihood.variance.constrain_bounded(
-                        noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
-                    )
-                    if floor is not None:
-                        for i in np.flatnonzero(floor > 0):
-                            gp.kern.lengthscale[[int(i)]].constrain_bounded(
-                                float(floor[i]), 1e8 * float(floor[i]), warning=False
-                            )
-                    if signal_variance_ratio_max is not None:
-                        gp.kern.variance.constrain_bounded(
-                            1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False
-                        )
-                    gp.optimize_restarts(
-                        num_restarts=int(restarts), robust=True, verbose=False, messages=False
-                    )
-                    lengthscale[out] = np.asarray(gp.kern.lengthscale.values, dtype=float)
-                    signal_variance[out] = float(gp.kern.variance.values[0])
-                    noise_variance[out] = float(gp.likelihood.variance.values[0])
+                    fit = _maximum_likelihood(
+                        X, Z[:, out] - mean[out], lengthscale0, restarts=int(restarts),
+                        noise_variance_min=noise_variance_min, floor=floor,
+                        signal_variance_ratio_max=signal_variance_ratio_max,
+                    )  # fmt: skip
+                    lengthscale[out], signal_variance[out], noise_variance[out] = fit
         finally:
             np.random.set_state(state)  # noqa: NPY002
         return GPModel.from_data(
@@ -273,3 +252,42 @@ def fit_mismatch_gp(
             noise_variance=noise_variance,
             mean=mean,
         )
+
+
+def _maximum_likelihood(
+    X: np.ndarray,
+    centred: np.ndarray,
+    lengthscale0: np.ndarray,
+    *,
+    restarts: int,
+    noise_variance_min: float,
+    floor: np.ndarray | None,
+    signal_variance_ratio_max: float | None,
+) -> tuple[np.ndarray, float, float]:
+    """One output's GPy fit with the bounds of :func:`fit_mismatch_gp`: ``ell, sf^2, s^2``."""
+    variance0 = max(float(np.var(centred)), 10 * noise_variance_min)
+    gp = gpy_regression(
+        X,
+        centred,
+        lengthscale=lengthscale0,
+        signal_variance=variance0,
+        noise_variance=max(0.01 * variance0, noise_variance_min),
+    )
+    gp.likelihood.variance.constrain_bounded(
+        noise_variance_min, 10 * variance0 + noise_variance_min, warning=False
+    )
+    if floor is not None:
+        for i in np.flatnonzero(floor > 0):
+            gp.kern.lengthscale[[int(i)]].constrain_bounded(
+                float(floor[i]), 1e8 * float(floor[i]), warning=False
+            )
+    if signal_variance_ratio_max is not None:
+        gp.kern.variance.constrain_bounded(
+            1e-3 * variance0, signal_variance_ratio_max * variance0, warning=False
+        )
+    gp.optimize_restarts(num_restarts=restarts, robust=True, verbose=False, messages=False)
+    return (
+        np.asarray(gp.kern.lengthscale.values, dtype=float),
+        float(gp.kern.variance.values[0]),
+        float(gp.likelihood.variance.values[0]),
+    )

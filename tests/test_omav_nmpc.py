@@ -369,6 +369,7 @@ def test_bench_mpc_replays_the_flight_exactly():
         "qp_max_iter"]
     assert result["rti_status_ok"] == result["calls"] == result["gp_rti_status_ok"]
     assert result["ipopt_successes"] == result["ipopt_calls"]
+    assert result["ipopt_median_ms"] <= result["raw_ipopt_median_ms"]  # the minimum over replays
     assert result["nodes"] == result["horizon_steps"] + 1
     for key in ("rti_c_median_ms", "rti_c_max_ms", "ipopt_median_ms", "gp_rti_c_median_ms"):
         assert np.isfinite(result[key]) and result[key] > 0.0

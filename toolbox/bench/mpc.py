@@ -12,8 +12,10 @@
    first replay alone is reported as ``raw_``); the CasADi real-time iteration replays it too,
    counting qrqp's iterations per call and checked against the C's commands;
 3. ipopt (exact Hessian, tolerance 1e-8, warm-started at the previous solution) solves the same
-   NLP at every 10th step of the sequence (every 25th with ``--quick``), timed around the call,
-   and the first wrench command of both solvers is compared there;
+   NLP at every 10th step of the sequence (every 25th with ``--quick``), timed around the call;
+   the sequence of solves is replayed ``IPOPT_REPEATS`` times from a reset (the same
+   warm-start chain, so the same solves) and each solve's time is the minimum over them, as
+   the C's is; the first wrench command of both solvers is compared there;
 4. the GP-NMPC's generated C replays the same sequence the same way: three torque GPs with 100
    k-medoid points fitted (GPy, one restart) to the flight's wrench commands and the known
    mismatch of :func:`omnispin.toolbox.bench.compensation.synthetic_mismatch` (a stand-in for
@@ -56,10 +58,13 @@ from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import simulate
 from omnispin.toolbox.omav.trajectories import trajectory
 
-__all__ = ["TARGET_MEDIAN_MS", "bench_mpc"]
+__all__ = ["IPOPT_REPEATS", "TARGET_MEDIAN_MS", "bench_mpc"]
 
 #: Issue target on the median real-time-iteration step.
 TARGET_MEDIAN_MS = 2.0
+
+#: Replays of ipopt's solves (fewer than the C's: a full replay takes about 20 s).
+IPOPT_REPEATS = 3
 
 
 def bench_mpc(quick: bool = False) -> dict[str, Any]:
@@ -95,14 +100,18 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
 
     every = 25 if quick else 10
     ipopt = NMPCSolver(problem, ipopt_solver(problem, tolerance=1e-8))
-    ipopt_times, gaps, successes = [], [], 0
-    for k in range(0, len(x0s), every):
-        start = time.perf_counter()
-        solution = ipopt.solve(x0s[k], refs[k])
-        ipopt_times.append(time.perf_counter() - start)
-        successes += int(solution.success)
-        gaps.append(float(np.max(np.abs(solution.wrench - wrenches[k]))))
-    ipopt_times = np.array(ipopt_times)
+    ipopt_runs = []
+    for _ in range(IPOPT_REPEATS):
+        ipopt.reset()
+        ipopt_times, gaps, successes = [], [], 0
+        for k in range(0, len(x0s), every):
+            start = time.perf_counter()
+            solution = ipopt.solve(x0s[k], refs[k])
+            ipopt_times.append(time.perf_counter() - start)
+            successes += int(solution.success)
+            gaps.append(float(np.max(np.abs(solution.wrench - wrenches[k]))))
+        ipopt_runs.append(ipopt_times)
+    ipopt_times = np.min(np.array(ipopt_runs), axis=0)
     median_ms = float(np.median(per_call) * 1e3)
 
     noise = 0.02 * np.random.default_rng(0).normal(size=log.wrench_cmd.shape)
@@ -134,6 +143,8 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
         "python_rti_max_difference": python_gap,
         "replay_max_difference": float(np.max(np.abs(wrenches - log.wrench_des))),
         "ipopt_calls": int(ipopt_times.size),
+        "ipopt_repeats": IPOPT_REPEATS,
+        "raw_ipopt_median_ms": float(np.median(ipopt_runs[0]) * 1e3),
         "ipopt_successes": successes,
         "ipopt_median_ms": float(np.median(ipopt_times) * 1e3),
         "ipopt_max_ms": float(np.max(ipopt_times) * 1e3),

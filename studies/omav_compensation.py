@@ -272,8 +272,9 @@ def _plot_prediction(model: GPModel, measured: Any, out_dir: Path) -> None:
                         label="3 sigma")  # fmt: skip
         ax.set_ylabel(f"M_{AXES[k]} [N m]")
         ax.grid(True)
-    axes[0].legend(fontsize=8, ncol=4)
-    axes[0].set_title("Validation flight: commanded, measured and predicted torque (Fig. 5.3)")
+    fig.suptitle("Validation flight: commanded, measured and predicted torque (Fig. 5.3)")
+    axes[0].legend(fontsize=8, ncol=4, loc="lower center", bbox_to_anchor=(0.5, 1.0),
+                   frameon=False)  # above the panel: M_cmd's peak fills its top right
     axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(out_dir / "torque_prediction.png", dpi=120)
@@ -330,7 +331,8 @@ def _plot_roll_step(runs: dict, settings: CompensatorSettings, out_dir: Path) ->
         axes[2, col].set_xlabel("time [s]")
         for ax in axes[:, col]:
             ax.grid(True)
-            ax.legend(fontsize=7)
+    for ax in axes[:, -1]:  # beside the panels, the same labels in both columns
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.suptitle("40-degree roll step, model learned on pitching (Fig. 5.6)")
     fig.tight_layout()
     fig.savefig(out_dir / "roll_step.png", dpi=120)

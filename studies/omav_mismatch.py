@@ -45,22 +45,23 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True) -> dict[str, 
 
 
 def _plot(presets: dict[str, dict[str, Any]], path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax = plt.subplots(figsize=(9.5, 4.0))
     axes = np.arange(3)
     width = 0.8 / (2 * len(presets) + 1)
     ax.bar(axes, THESIS_TABLE_5_1["mean"], width, yerr=THESIS_TABLE_5_1["std"], capsize=3,
            label="thesis Table 5.1 (nominal, measured; bar: std)", color="0.6")  # fmt: skip
-    for k, (name, sig) in enumerate(presets.items()):
+    for k, (name, sig) in enumerate(presets.items()):  # one colour per preset, hatched: IMU
         label = f"{name}: true, mean of {sig['draws']} draws (bar: spread over draws)"
-        ax.bar(axes + (2 * k + 1) * width, sig["torque_mean_N_m"], width,
+        ax.bar(axes + (2 * k + 1) * width, sig["torque_mean_N_m"], width, color=f"C{k}",
                yerr=sig["torque_mean_spread_N_m"], capsize=3, label=label)  # fmt: skip
         ax.bar(axes + (2 * k + 2) * width, sig["draw0"]["measured_torque_mean_N_m"], width,
                yerr=sig["draw0"]["measured_torque_std_N_m"], capsize=3, hatch="//",
+               color=f"C{k}", edgecolor="white", alpha=0.6,
                label=f"{name}: draw 0 measured by the IMU (bar: std over time)")  # fmt: skip
     ax.set_xticks(axes + 0.4 - width / 2, ["body x", "body y", "body z"])
     ax.set_ylabel("|M_cmd - M| [N m]")
     ax.set_title("Torque mismatch on the pitching trajectory")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(axis="y")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -373,29 +373,36 @@ def test_study_resumes_after_a_line_cut_short(tmp_path) -> None:
     assert _results(path, resume=False) == {} and not path.exists()
 
 
-@pytest.mark.slow
-def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model) -> None:
+@pytest.fixture(scope="module")
+def small_loop():
+    """A compiled loop of the 26-degree attitude figure-8 for a few flights (10 s to compile)."""
+    from omnispin.toolbox.learning.informative import InformativeLoop
+
+    settings = CompensatorSettings(max_iterations=1)
+    return InformativeLoop(OmavParams.reference(), trajectory("attitude8"), capacity=16,
+                           n_features=8, settings=settings)  # fmt: skip
+
+
+def _small_search_settings():
+    from omnispin.toolbox.learning.informative import InformativeSettings
+
+    return InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
+                               score_points=10, n_features=8)  # fmt: skip
+
+
+def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model, small_loop) -> None:
     """A small search end to end; a sampled-plant flight of the batch equals ``simulate``."""
-    from omnispin.toolbox.learning.informative import (
-        Flight,
-        InformativeLoop,
-        InformativeSettings,
-        search_informative,
-    )
+    from omnispin.toolbox.learning.informative import Flight, search_informative
     from omnispin.toolbox.omav import SimulationConfig, simulate
 
-    omav = OmavParams.reference()
+    omav, loop = OmavParams.reference(), small_loop
     rng = np.random.default_rng(0)
     X = np.c_[rng.normal(0, 3, (12, 2)), 39 + rng.normal(0, 1, 12), rng.normal(0, 0.1, (12, 3))]
     prior = GPModel.from_data(X, 0.2 + 0.02 * rng.normal(size=(12, 3)), output_index=[3, 4, 5],
                               lengthscale=np.tile([20, 20, 20, 1, 1, 1.0], (3, 1)),
                               signal_variance=[0.01] * 3, noise_variance=[1e-4] * 3,
                               mean=[0.2] * 3)  # fmt: skip
-    loop = InformativeLoop(omav, trajectory("attitude8"), capacity=16, n_features=8,
-                           settings=CompensatorSettings(max_iterations=1))  # fmt: skip
-    settings = InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
-                                   score_points=10, n_features=8)  # fmt: skip
-    result = search_informative(loop, prior, settings=settings, seed=1)
+    result = search_informative(loop, prior, settings=_small_search_settings(), seed=1)
     assert result.costs.shape == (3,) and np.all(np.isfinite(result.costs))
     assert result.best == int(np.argmin(result.costs))
     assert np.all(result.costs < result.prior_cost)  # data never raise the variance
@@ -410,3 +417,29 @@ def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model) -
                       compensator=blocks["compensator"], config=SimulationConfig(seed=5),
                       duration_s=0.4)  # fmt: skip
     np.testing.assert_allclose(batch.state[0], python.state, rtol=0, atol=1e-8)
+
+
+def test_active_learner_round_flies_the_informative_trajectory_and_refits(small_loop) -> None:
+    """One outer-loop round (section 3.3): search, fly the chosen trajectory, add, refit."""
+    from omnispin.toolbox.learning.informative import ActiveLearner, Flight, flight_data
+
+    loop = small_loop
+    true_plant = DefaultMismatch(loop.params, seed=0)
+    learner = ActiveLearner(loop, true_plant, restarts=1, seed=0)
+    prior = learner.add(learner.collect([task_theta()], model=None), [10])
+    prior_inputs = learner.inputs.copy()
+    assert prior_inputs.shape == (10, 6) and prior.n_points == 10
+
+    result = learner.iterate(5, settings=_small_search_settings(), seed=1)  # 15: the capacity
+    assert learner.inputs.shape == (15, 6) and learner.model.n_points == 15
+    np.testing.assert_array_equal(learner.inputs[:10], prior_inputs)  # data are kept
+    assert learner.model is not prior
+    # the 5 new points are samples of a true flight of the chosen trajectory, flown with the
+    # model from before the round (the learner's second flight: noise seed 1)
+    flight = Flight(result.theta, loop.compensator(prior), loop.true_plant(true_plant), 1)
+    commands, _ = flight_data(loop.fly([flight]), 0, loop.params)
+    distance = np.min(np.linalg.norm(learner.inputs[10:, None] - commands[None], axis=2), axis=1)
+    np.testing.assert_allclose(distance, 0.0, atol=1e-12)
+    task = Flight(task_theta(), loop.compensator(prior), loop.true_plant(true_plant), 1)
+    task_commands, _ = flight_data(loop.fly([task]), 0, loop.params)
+    assert not np.allclose(task_commands, commands)  # the round did not fly the task

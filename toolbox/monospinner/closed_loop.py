@@ -226,7 +226,7 @@ class Trajectories:
 
     @property
     def final_state(self) -> np.ndarray:
-        """Loop state at the end (N, NX), to continue a :func:`simulate_batch` flight."""
+        """Loop state at the end (N, NX); ``layout`` names each block's entries."""
         if self.state is None:
             raise ValueError("the Python loop does not record a loop state")
         return self.state[-1]

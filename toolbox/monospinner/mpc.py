@@ -9,9 +9,14 @@ condensed box QP and its solvers are in :mod:`omnispin.solvers.monospinner_mpc`.
 **Rate and horizon.** The QP is re-solved at every control step (1 kHz, the LQR's rate), but
 its prediction step is ``block`` control periods: each of the ``horizon`` predicted inputs is
 held for ``block * dt`` (zero-order hold (4.46) at that period; a move-blocked 1 kHz horizon).
-The defaults, 20 inputs of 10 ms, look 0.2 s ahead -- several periods of the nutation at the
-spin rate (|omega_bar| = 25.6 rad/s for the reference vehicle, a 0.25 s period) -- with 20
-decision variables; a 1 kHz prediction grid would need 200. Re-solving at every step rather
+The defaults, 20 inputs of 20 ms, look 0.4 s ahead -- 1.6 periods of the nutation at the
+spin rate (|omega_bar| = 25.6 rad/s for the reference vehicle, a 0.25 s period; the LQR's
+closed loop has its oscillatory modes at 20-27 rad/s), sampled 12 times a period -- with 20
+decision variables; a 1 kHz prediction grid would need 400. Shorter holds see less than a
+period and longer ones sample the nutation too coarsely: on the same 500 throws at the
+saturation limit (``compare_roa(n_samples=500, seed=0, settings=MPCSettings(block=b))``)
+blocks of 5, 10, 15, 20, 25, 30 and 40 ms recover 0.916, 0.944, 0.964, 0.980, 0.974, 0.972
+and 0.942 of them (``docs/mpc.md``). Re-solving at every step rather
 than at a slower MPC rate with the LQR in between keeps the feedback delay of the LQR, and in
 the compiled batch a slower rate would save nothing: both branches of a switch are evaluated
 in every lane. The warm start is the previous solution (shifted by one input when
@@ -118,7 +123,7 @@ class MPCSettings:
     """
 
     horizon: int = 20
-    block: int = 10
+    block: int = 20
     iterations: int = 20
     solver: str = "osqp"
     tolerance: float = 1e-9

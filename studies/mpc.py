@@ -23,6 +23,7 @@ sections. The summary keys are documented in ``docs/cli.md``.
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omnispin.toolbox.monospinner import (  # noqa: E402
     MonospinnerParams,
+    MPCSettings,
     RegionOfAttraction,
     roa_maps,
     saturated_fractions,
@@ -41,7 +43,7 @@ from omnispin.toolbox.monospinner import (  # noqa: E402
 from omnispin.toolbox.omav import OmavParams  # noqa: E402
 from omnispin.toolbox.omav.nmpc_comparison import figure8_flights  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
-from omnispin.toolbox.study_runner import cached_section  # noqa: E402
+from omnispin.toolbox.study_runner import cached_section, check_resume  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 __all__ = ["FLIGHTS", "THROWS", "TITLE", "report", "run"]
@@ -72,6 +74,9 @@ def run(
     """Run both comparisons; write the figures and section files; return the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # the sections of a resumed run must come from the same settings (and MPC defaults)
+    check_resume(out_dir, {"quick": quick, "plant": plant, "seed": seed,
+                           "mpc": asdict(MPCSettings())}, resume)  # fmt: skip
     bar = tqdm(total=2, desc="mpc", disable=not progress)
 
     def monospinner() -> dict:

@@ -61,7 +61,7 @@ from omnispin.toolbox.omav.mismatch_learning import (  # noqa: E402
 )
 from omnispin.toolbox.omav.plant import load_plant  # noqa: E402
 from omnispin.toolbox.omav.trajectories import excited  # noqa: E402
-from omnispin.toolbox.study_runner import cached_section  # noqa: E402
+from omnispin.toolbox.study_runner import cached_section, check_resume  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 __all__ = ["AXES", "THESIS", "TITLE", "report", "run"]
@@ -111,6 +111,7 @@ def run(
     """Run the four experiments; write figures and section files; return the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    check_resume(out_dir, {"quick": quick, "plant": plant, "seed": seed}, resume)
     params = OmavParams.reference()
     true_plant = load_plant(plant, params, seed=0)
     config = SimulationConfig()

@@ -151,3 +151,17 @@ def test_check_resume_refuses_a_run_made_with_other_settings(tmp_path):
         check_resume(tmp_path, {"quick": False, "seed": 0}, resume=True)
     check_resume(tmp_path, {"quick": False, "seed": 0}, resume=False)  # a new run overwrites
     assert json.loads((tmp_path / "run.json").read_text()) == {"quick": False, "seed": 0}
+
+
+@pytest.mark.parametrize("study", ["mpc", "omav-compensation", "omav-sliding"])
+def test_section_studies_refuse_to_resume_a_run_of_other_settings(study, tmp_path, capsys):
+    """A --resume that would mix sections of a --quick run into a full one stops at once."""
+    from omnispin.toolbox.cli.main import main
+
+    out = tmp_path / study
+    out.mkdir()
+    (out / "run.json").write_text(json.dumps({"quick": True, "seed": 0}))
+    for section in ("monospinner_roa.json", "table_5_1.json", "section_step.json"):
+        (out / section).write_text("{}")  # a section the full run must not read back
+    assert main(["study", study, "--resume", "--no-progress", "--out", str(tmp_path)]) == 2
+    assert "resume" in capsys.readouterr().err

@@ -11,6 +11,7 @@ from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.monospinner import (
     ConstantGainEKF,
     MPCController,
+    MPCSettings,
     design_controller,
     region_of_attraction,
 )
@@ -200,6 +201,17 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
     sat = roa.saturated_at_release
     assert out["saturated_at_release"] == sat.sum()
     assert out["saturated_recovered_fraction"] == (roa.recovered[sat].mean() if sat.any() else None)
+    assert out["mpc"] == {"horizon": 20, "block": 20, "iterations": 20}  # MPCSettings()
+    # the MPC's options reach the flown MPC
+    assert main([*argv, "--horizon", "8", "--block", "5", "--iterations", "6"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mpc"] == {"horizon": 8, "block": 5, "iterations": 6}
+    settings = MPCSettings(horizon=8, block=5, iterations=6)
+    roa = region_of_attraction(design, reference, n_samples=12, seed=3,
+                               controller=MPCController(design, settings),
+                               estimator=ConstantGainEKF(design, reference))  # fmt: skip
+    assert out["recovered_fraction"] == roa.recovered.mean()
+    assert "--block" in cli_error("monospinner", "roa", "--controller", "mpc", "--block", "0")
     with pytest.raises(SystemExit) as exc:
         main(["monospinner", "roa", "--estimator", "particle"])
     assert exc.value.code == 2

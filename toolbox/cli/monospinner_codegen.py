@@ -28,6 +28,7 @@ from omnispin.solvers.monospinner_mpc_codegen import (
     write_sources,
 )
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, EstimatorBlock, KalmanFilter
 from omnispin.toolbox.monospinner.control import (
     N_STATES,
@@ -35,7 +36,7 @@ from omnispin.toolbox.monospinner.control import (
     UncontrollableDesignError,
     design_controller,
 )
-from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings, mpc_block_function
+from omnispin.toolbox.monospinner.mpc import MPCController, mpc_block_function
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
 
@@ -49,7 +50,6 @@ ESTIMATORS: tuple[str, ...] = ("ekf", "kalman", "none")
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``codegen`` command to the ``monospinner`` group's subparsers."""
-    defaults = MPCSettings()
     p = subparsers.add_parser(
         "codegen",
         help="generate C for the thrust-constrained MPC for a flight computer",
@@ -59,12 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "CasADi block and timed) or as Cortex-M7 objects.",
     )
     p.add_argument("--params", type=Path, help="vehicle TOML file (default: the reference)")
-    p.add_argument("--horizon", type=int, default=defaults.horizon,
-                   help="predicted inputs N (default: %(default)s)")  # fmt: skip
-    p.add_argument("--block", type=int, default=defaults.block,
-                   help="control periods each input is held (default: %(default)s)")
-    p.add_argument("--iterations", type=int, default=defaults.iterations,
-                   help="fast-gradient iterations per step (default: %(default)s)")
+    add_mpc_arguments(p)
     p.add_argument("--estimator", choices=ESTIMATORS, default="ekf",
                    help="also write the estimator the MPC plans from: the constant-gain "
                         "extended Kalman filter, the Kalman filter (4.49), or none "
@@ -148,19 +143,14 @@ def _estimator(block: EstimatorBlock, out: Path, target: str, seed: int) -> dict
 
 def run(args: argparse.Namespace) -> int:
     """Generate and build the MPC's C; check it against CasADi on the host."""
-    for name in ("horizon", "block"):
-        if getattr(args, name) < 1:
-            raise ParameterError(f"--{name}", "must be an integer >= 1")
-    if args.iterations < 0:
-        raise ParameterError("--iterations", "must be an integer >= 0")
+    settings = mpc_settings(args, solver="fgm")
     params = MonospinnerParams.reference() if args.params is None else (
         MonospinnerParams.from_toml(args.params))  # fmt: skip
     try:
         design = design_controller(params)
     except (NoHoverSolutionError, UncontrollableDesignError) as exc:
         raise ParameterError("--params", f"must be a vehicle with an LQR design ({exc})") from None
-    mpc = MPCController(design, MPCSettings(horizon=args.horizon, block=args.block,
-                                            iterations=args.iterations, solver="fgm"))
+    mpc = MPCController(design, settings)
     spec = mpc.fast_gradient()
     files = write_sources(spec, args.out, target=args.target)
     summary: dict[str, Any] = {

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from omnispin.toolbox.cli.main import output_directory, seed_argument
+from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
 from omnispin.toolbox.monospinner.control import (
     NoHoverSolutionError,
@@ -40,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", choices=ROA_CONTROLLERS, default="lqr",
                    help="the clipped LQR (4.44) or the thrust-constrained MPC "
                         "(default: %(default)s)")  # fmt: skip
+    add_mpc_arguments(p)  # used with --controller mpc
     p.add_argument("--estimator", choices=ROA_ESTIMATORS, default="kalman",
                    help="the Kalman filter (4.49) or the constant-gain extended Kalman filter "
                         "(default: %(default)s)")  # fmt: skip
@@ -58,13 +60,14 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
+    settings = mpc_settings(args, solver="osqp") if args.controller == "mpc" else None
     try:
         design = design_controller(params)
     except (NoHoverSolutionError, UncontrollableDesignError) as exc:
         raise ParameterError("--params", f"must be a vehicle with an LQR design ({exc})") from None
     roa = region_of_attraction(
         design, params, n_samples=args.samples, seed=args.seed,
-        controller=MPCController(design) if args.controller == "mpc" else None,
+        controller=None if settings is None else MPCController(design, settings),
         estimator=ConstantGainEKF(design, params) if args.estimator == "ekf" else None,
     )  # fmt: skip
     saturated = roa.saturated_at_release
@@ -76,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "controller": args.controller,
         "estimator": args.estimator,
+        "mpc": None if settings is None else {"horizon": settings.horizon, "block": settings.block,
+                                               "iterations": settings.iterations},
         "recovered_fraction": float(np.mean(roa.recovered)),
         "saturated_at_release": int(saturated.sum()),
         "saturated_recovered_fraction": (float(np.mean(roa.recovered[saturated]))

@@ -26,17 +26,15 @@ def add_mpc_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def mpc_settings(args: argparse.Namespace, solver: str) -> MPCSettings:
-    """The settings the options give; a bad value is an error naming its option.
+    """The settings the options give; MPCSettings' own check, the error naming the option.
 
     Raises
     ------
     ParameterError
         ``--horizon`` or ``--block`` below 1, or ``--iterations`` below 0.
     """
-    for name in ("horizon", "block"):
-        if getattr(args, name) < 1:
-            raise ParameterError(f"--{name}", "must be an integer >= 1")
-    if args.iterations < 0:
-        raise ParameterError("--iterations", "must be an integer >= 0")
-    return MPCSettings(horizon=args.horizon, block=args.block, iterations=args.iterations,
-                       solver=solver)  # fmt: skip
+    try:
+        return MPCSettings(horizon=args.horizon, block=args.block, iterations=args.iterations,
+                           solver=solver)  # fmt: skip
+    except ParameterError as exc:  # "mpc.block" -> "--block"
+        raise ParameterError(f"--{exc.field.removeprefix('mpc.')}", exc.constraint) from None

@@ -100,18 +100,21 @@ def bench_mpc(quick: bool = False) -> dict[str, Any]:
 
     every = 25 if quick else 10
     ipopt = NMPCSolver(problem, ipopt_solver(problem, tolerance=1e-8))
-    ipopt_runs = []
-    for _ in range(IPOPT_REPEATS):
+    ipopt_runs, solutions = [], []
+    for _ in range(IPOPT_REPEATS):  # the same solves each time; the first replay's are kept
         ipopt.reset()
-        ipopt_times, gaps, successes = [], [], 0
+        times = []
         for k in range(0, len(x0s), every):
             start = time.perf_counter()
             solution = ipopt.solve(x0s[k], refs[k])
-            ipopt_times.append(time.perf_counter() - start)
-            successes += int(solution.success)
-            gaps.append(float(np.max(np.abs(solution.wrench - wrenches[k]))))
-        ipopt_runs.append(ipopt_times)
+            times.append(time.perf_counter() - start)
+            if not ipopt_runs:
+                solutions.append(solution)
+        ipopt_runs.append(times)
     ipopt_times = np.min(np.array(ipopt_runs), axis=0)
+    successes = sum(int(solution.success) for solution in solutions)
+    gaps = [float(np.max(np.abs(solution.wrench - wrenches[k])))
+            for solution, k in zip(solutions, range(0, len(x0s), every), strict=True)]
     median_ms = float(np.median(per_call) * 1e3)
 
     noise = 0.02 * np.random.default_rng(0).normal(size=log.wrench_cmd.shape)

@@ -230,13 +230,53 @@ def test_surface_patches_have_their_friction_and_height():
     assert m[index(MAP, "step_width")] == 0.02
 
 
-def test_bad_parameters_name_the_field(params):
-    from omnispin.toolbox.params import ParameterError
+@pytest.mark.parametrize(
+    ("changes", "field"),
+    [({"translational_gain_range": [20.0, 5.0]}, "controller.translational_gain_range_1_s2"),
+     ({"delay": 1.0}, "actuators.delay_s"),
+     # a spread of one period around no delay would draw a delay of -1: no wrench at all
+     ({"delay": 0.0}, "randomisation.random_delay_steps"),
+     ({"random_delay_steps": 0.5}, "randomisation.random_delay_steps"),
+     # F_z saturated below the weight (44 N; 46 N for the heaviest randomised vehicle)
+     ({"force_limit": [20.0, 20.0, 30.0]}, "actuators.force_limit_N"),
+     ({"force_limit": [20.0, 20.0, 50.0]}, "actuators.force_limit_N"),
+     ({"translational_gains": [30.0, 10.0, 10.0]}, "controller.translational_gains_1_s2"),
+     ({"angular_gains": [50.0, 120.0, 50.0]}, "controller.angular_gains_1_s2")],
+)  # fmt: skip
+def test_bad_parameters_name_the_field(params, changes, field):
+    with pytest.raises(ParameterError) as info:
+        params.replace(**changes)
+    assert info.value.field == field
 
-    with pytest.raises(ParameterError, match="controller.translational_gain_range_1_s2"):
-        params.replace(translational_gain_range=[20.0, 5.0])
-    with pytest.raises(ParameterError, match="actuators.delay_s"):
-        params.replace(delay=1.0)
+
+def test_no_delay_without_a_spread_is_accepted(params):
+    assert params.replace(delay=0.0, random_delay_steps=0).delay_steps == 0
+
+
+def test_constant_gains_outside_the_ranges_are_refused(params):
+    from omnispin.toolbox.sliding.blocks import ImpedanceController
+
+    with pytest.raises(ParameterError) as info:
+        ImpedanceController(params, gains=(40.0, 50.0))
+    assert info.value.field == "gains.k_t"
+    with pytest.raises(ParameterError) as info:
+        ConstantGains(params, k_t=10.0, k_a=10.0)
+    assert info.value.field == "ConstantGains.k_a"
+
+
+def test_policy_and_environment_arguments_are_checked(rng):
+    from omnispin.toolbox.sliding.gym import SlidingVectorEnv
+
+    theta = initial_weights(SIZES, rng)
+    for bad in (theta[:-1], np.append(theta, 0.0)):
+        with pytest.raises(ParameterError) as info:
+            StudentPolicy(bad, np.zeros(6), np.ones(6))
+        assert info.value.field == "theta"
+    for kwargs, field in (({"num_envs": 0}, "num_envs"), ({"kind": "ice"}, "kind"),
+                          ({"duration": -1.0}, "duration")):  # fmt: skip
+        with pytest.raises(ParameterError) as info:
+            SlidingVectorEnv(**kwargs)
+        assert info.value.field == field
 
 
 def test_the_omav_loop_slides_along_a_wall_in_simulate_and_the_compiled_batch(params):

@@ -39,7 +39,7 @@ from omnispin.symbolic.rotations import vee
 from omnispin.toolbox.loop import BlockRunner, CasadiBlock
 from omnispin.toolbox.omav.control import Estimate, Reference
 from omnispin.toolbox.omav.trajectories import Trajectory as OmavTrajectory
-from omnispin.toolbox.sliding.controllers import StudentPolicy, normalised_gain
+from omnispin.toolbox.sliding.controllers import StudentPolicy, constant_action
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import (
     ENV,
@@ -248,6 +248,11 @@ class ImpedanceController:
     training
         ``False`` (default) applies the deployment slew-rate limit of section 3.6.
 
+    Raises
+    ------
+    ParameterError
+        If a constant gain lies outside its gain range (``gains.k_t``, ``gains.k_a``).
+
     Examples
     --------
     >>> import numpy as np
@@ -273,8 +278,7 @@ class ImpedanceController:
         vector = env_vector(params, trajectory or Trajectory(), training)
         env = dict(zip(ENV, vector, strict=True))
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
-        self.action = np.array([normalised_gain(k_t, params.translational_gain_range),
-                                normalised_gain(k_a, params.angular_gain_range)])  # fmt: skip
+        self.action = constant_action(params, k_t, k_a)
         self._env, self._gains = env, ENV_BLOCKS.split(vector)["gains"]
         self._function = _impedance_block_function(None if policy is None else policy.casadi())
         self._runners: dict[float, BlockRunner] = {}

@@ -24,7 +24,13 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.errors import ParameterError
-from omnispin.symbolic.policy import HIDDEN, LEAKY_SLOPE, layer_shapes, policy_function
+from omnispin.symbolic.policy import (
+    HIDDEN,
+    LEAKY_SLOPE,
+    layer_shapes,
+    n_weights,
+    policy_function,
+)
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import PRIVILEGED
 from scipy.special import expit
@@ -36,6 +42,7 @@ __all__ = [
     "HandcraftedTeacher",
     "ScheduledTeacher",
     "StudentPolicy",
+    "constant_action",
     "forward",
     "normalised_gain",
     "scale_schedule",
@@ -47,6 +54,35 @@ __all__ = [
 def normalised_gain(k: float, k_range: np.ndarray) -> float:
     """The action ``a`` with ``k = k_min + (k_max - k_min) a`` (inverse of (7.6))."""
     return float((k - k_range[0]) / (k_range[1] - k_range[0]))
+
+
+def constant_action(
+    params: SlidingParams, k_t: float, k_a: float, field: str = "gains"
+) -> np.ndarray:
+    """The action ``[a_t, a_a]`` of constant gains, which must lie in the gain ranges (7.6).
+
+    Parameters
+    ----------
+    params
+        Sliding parameters (the gain ranges).
+    k_t, k_a
+        Translational (surface-normal) and pitch stiffness [1/s^2].
+    field
+        Name of the argument in the error.
+
+    Raises
+    ------
+    ParameterError
+        If a gain lies outside its range: the loop clips the action to [0, 1], so such a gain
+        would not be the one flown.
+    """
+    for name, k, limits in (("k_t", k_t, params.translational_gain_range),
+                            ("k_a", k_a, params.angular_gain_range)):  # fmt: skip
+        if not (np.isfinite(k) and limits[0] <= k <= limits[1]):
+            raise ParameterError(f"{field}.{name}", f"must lie in the gain range "
+                                 f"[{limits[0]:g}, {limits[1]:g}] (got {k:g})")  # fmt: skip
+    return np.array([normalised_gain(k_t, params.translational_gain_range),
+                     normalised_gain(k_a, params.angular_gain_range)])  # fmt: skip
 
 
 class ConstantGains:
@@ -64,14 +100,7 @@ class ConstantGains:
 
     def __init__(self, params: SlidingParams, k_t: float, k_a: float) -> None:
         self.k_t, self.k_a = k_t, k_a
-        self.action = np.array(
-            [
-                normalised_gain(k_t, params.translational_gain_range),
-                normalised_gain(k_a, params.angular_gain_range),
-            ]
-        )
-        if not np.all((self.action >= 0.0) & (self.action <= 1.0)):
-            raise ValueError("constant gains must lie within the gain ranges")
+        self.action = constant_action(params, k_t, k_a, field="ConstantGains")
 
     def reset(self, n: int = 1) -> None:
         """Nothing to reset (stateless)."""
@@ -299,6 +328,12 @@ class StudentPolicy:
         self.z_scale = np.asarray(z_scale, dtype=float).ravel()
         self.hidden = tuple(hidden)
         self.sizes = (self.z_mean.size, *self.hidden, 2)
+        if self.z_scale.size != self.z_mean.size:
+            raise ParameterError("z_scale", f"must have as many entries as z_mean "
+                                 f"({self.z_mean.size}, got {self.z_scale.size})")  # fmt: skip
+        if self.theta.size != n_weights(self.sizes):
+            raise ParameterError("theta", f"must have {n_weights(self.sizes)} weights for the "
+                                 f"layer widths {self.sizes} (got {self.theta.size})")  # fmt: skip
         self.layers = unpack(self.theta, self.sizes)
 
     def reset(self, n: int = 1) -> None:

@@ -20,7 +20,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
-from omnispin.toolbox.sliding.learning import scenarios
+from omnispin.symbolic.errors import ParameterError
+from omnispin.toolbox.sliding.learning import KINDS, scenarios
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.sliding.simulation import LOG, N_OBS, SlidingBatch
 
@@ -46,6 +47,12 @@ class SlidingVectorEnv(VectorEnv):
     autoreset_mode
         ``AutoresetMode.NEXT_STEP`` or ``AutoresetMode.SAME_STEP``.
 
+    Raises
+    ------
+    ParameterError
+        If ``num_envs`` is not a positive integer, ``kind`` not one of the training surfaces,
+        ``duration`` not positive or ``autoreset_mode`` not one of the two.
+
     Examples
     --------
     >>> import numpy as np
@@ -67,9 +74,14 @@ class SlidingVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
     ) -> None:
         if autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(
-                f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode}"
-            )
+            raise ParameterError("autoreset_mode",
+                                 f"must be NEXT_STEP or SAME_STEP (got {autoreset_mode})")
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ParameterError("num_envs", f"must be an integer >= 1 (got {num_envs})")
+        if kind not in KINDS:
+            raise ParameterError("kind", f"must be one of {KINDS} (got {kind!r})")
+        if duration is not None and not duration > 0.0:
+            raise ParameterError("duration", f"must be > 0 s (got {duration})")
         self.metadata = {"autoreset_mode": autoreset_mode}
         self.params = params or SlidingParams.reference()
         self.num_envs = num_envs

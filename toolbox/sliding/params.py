@@ -137,8 +137,36 @@ class SlidingParams(ParameterTable):
                 f"must be shorter than {self.MAX_DELAY_STEPS} control periods minus the "
                 "randomised spread",
             )
+        if int(self.random_delay_steps) != self.random_delay_steps:
+            raise ParameterError("randomisation.random_delay_steps", "must be an integer")
+        if self.random_delay_steps > self.delay_steps:
+            raise ParameterError(
+                "randomisation.random_delay_steps",
+                f"must be at most the actuator delay in control periods ({self.delay_steps}: "
+                "actuators.delay_s / task.control_period_s), so no drawn delay is negative",
+            )
         if self.force_z_min >= self.mass * 9.81:
             raise ParameterError("actuators.force_z_min_N", "must be below the weight")
+        # every randomised instance can carry its weight: the lowest saturation of F_z above
+        # the heaviest vehicle's weight
+        heaviest = self.mass * (1.0 + self.random_mass) * 9.81
+        if self.force_limit[2] * (1.0 - self.random_saturation) <= heaviest:
+            raise ParameterError(
+                "actuators.force_limit_N",
+                f"its z component times (1 - randomisation.random_saturation) must exceed the "
+                f"heaviest randomised weight, {heaviest:.2f} N",
+            )
+        for name, gains, index, limits in (
+            ("translational_gains_1_s2", self.translational_gains, 0,
+             self.translational_gain_range),
+            ("angular_gains_1_s2", self.angular_gains, 1, self.angular_gain_range),
+        ):  # fmt: skip
+            if not limits[0] <= gains[index] <= limits[1]:
+                raise ParameterError(
+                    f"controller.{name}",
+                    f"entry {index} (the adapted axis) must lie in the gain range "
+                    f"[{limits[0]:g}, {limits[1]:g}] (got {gains[index]:g})",
+                )
 
     @classmethod
     def reference(cls) -> Self:

@@ -237,3 +237,18 @@ def test_fit_is_the_same_whatever_the_blas_thread_count(mismatch_data):
             fits.append(fit_mismatch_gp(commands, targets, n_points=150, restarts=2, seed=3))
     for name in ("lengthscale", "signal_variance", "noise_variance", "alpha"):
         np.testing.assert_array_equal(getattr(fits[1], name), getattr(fits[0], name), name)
+
+
+def test_a_constant_input_does_not_confine_the_model_to_its_value(rng):
+    """F_z fixed at hover in every sample: the model must not change when F_z moves a little."""
+    w = np.zeros((200, 6))
+    w[:, :2] = rng.uniform(-10, 10, (200, 2))
+    w[:, 2] = 39.2
+    g = np.zeros_like(w)
+    g[:, 3:] = [0.2, -0.2, 0.4] + 0.05 * np.sin(w[:, [0]] / 4)
+    model = fit_mismatch_gp(w, g + 0.01 * rng.normal(size=w.shape), n_points=40, restarts=1)
+    assert np.all(model.lengthscale[:, 2] >= 1.0)
+    moved = w.copy()
+    moved[:, 2] += 0.01
+    np.testing.assert_allclose(model.predict(moved)[0], model.predict(w)[0], atol=1e-3)
+    assert np.abs(model.predict(moved)[0] - g[:, 3:]).mean() < 0.01

@@ -219,8 +219,10 @@ def fit_mismatch_gp(
         chosen = subsample_kmedoids(X_all, n_points, scale=scale, seed=seed)
         X = X_all[chosen]
         Z = Z_all[chosen][:, index]
-        spread = X.std(axis=0)
-        lengthscale0 = 3.0 * np.where(spread > 0, spread, 1.0)
+        # a constant input (hover's F_z) starts at 3 N or N m: its std is a rounding error,
+        # not zero, and a lengthscale started there stays there (the likelihood is flat in it)
+        spread = np.where(np.ptp(X, axis=0) > 0, X.std(axis=0), 1.0)
+        lengthscale0 = 3.0 * spread
         if floor is not None:
             lengthscale0 = np.maximum(lengthscale0, 2.0 * floor)
 

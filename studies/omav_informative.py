@@ -246,7 +246,7 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
     thetas = np.vstack([sample_deviations(cfg.correlation_candidates, seed=rng), task_theta()])
     search = search_informative(loop, prior, thetas=thetas, seed=s, settings=InformativeSettings(
         task_runs=cfg.task_runs, neighbourhood_points=cfg.neighbourhood_points,
-        score_points=cfg.score_points, n_features=cfg.n_features))  # fmt: skip
+        score_points=cfg.score_points))  # fmt: skip
     data = learner.collect(list(thetas), model=prior)
     sets = [learner.training_set([d], [cfg.score_points]) for d in data]
     models = [learner.fit(X, Z) for X, Z in sets]
@@ -296,8 +296,7 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
     prior = learner.model
     search = search_informative(loop, prior, seed=s, settings=InformativeSettings(
         n_candidates=cfg.candidates, task_runs=cfg.task_runs,
-        neighbourhood_points=cfg.neighbourhood_points, score_points=cfg.score_points,
-        n_features=cfg.n_features))  # fmt: skip
+        neighbourhood_points=cfg.neighbourhood_points, score_points=cfg.score_points))
     data = learner.collect([search.theta, task_theta()], model=prior)
     models = {}
     for n in POINT_COUNTS:

@@ -21,9 +21,9 @@ file in the format ``omnispin-gp-1`` (:data:`FORMAT`, fields in :data:`FILE_FIEL
 numeric posterior is :meth:`GPModel.predict`. :func:`posterior_mean` and
 :func:`posterior_variance` (and their Jacobians by CasADi's AD) are CasADi Functions of ``xi``
 with the model's data as constants: matrix expressions over the training points whose size does
-not grow with ``N`` (no expression per training point), so they build in milliseconds for
-``N = 1000``. Training (k-medoids subsampling, maximum likelihood with GPy) is in
-:mod:`omnispin.toolbox.learning`.
+not grow with ``N`` (no expression per training point; the variance holds the ``N x N``
+inverse factor ``L^-1`` of each output as a constant, the mean only ``alpha``). Training
+(k-medoids subsampling, maximum likelihood with GPy) is in :mod:`omnispin.toolbox.learning`.
 """
 
 from __future__ import annotations
@@ -244,6 +244,12 @@ class GPModel:
         -------
         GPModel
             ``L = chol(K + s^2 I)`` (SciPy) and ``alpha = L^-T L^-1 (Z - m)``.
+
+        Raises
+        ------
+        ParameterError
+            If an array has the wrong shape or is not finite, a hyperparameter is not > 0, or
+            ``K + s^2 I`` is not positive definite in floating point (``noise_variance``).
         """
         X = _array(X, "X")
         Z = _array(Z, "Z")
@@ -257,6 +263,7 @@ class GPModel:
         if Z.ndim == 1:
             Z = Z[:, None]
         _shape(Z, "Z", (X.shape[0], n_out), "(N, n_out)")
+        _finite(X, "X")
         _finite(Z, "Z")
         _shape(lengthscale, "lengthscale", (n_out, len(WRENCH_NAMES)), "(n_out, 6)")
         for name, value in (("signal_variance", signal_variance),
@@ -271,7 +278,13 @@ class GPModel:
         for out in range(n_out):
             gram = _kernel(X, X, lengthscale[out], signal_variance[out])
             gram[np.diag_indices(n)] += noise_variance[out]
-            chol[out] = scipy.linalg.cholesky(gram, lower=True)
+            try:
+                chol[out] = scipy.linalg.cholesky(gram, lower=True)
+            except np.linalg.LinAlgError:
+                raise ParameterError(
+                    "noise_variance", f"K + s^2 I of output {out} is not positive definite in "
+                    "floating point (repeated inputs need a larger noise variance)"
+                ) from None
             alpha[out] = scipy.linalg.cho_solve((chol[out], True), Z[:, out] - mean[out])
         return cls(
             X=X,
@@ -307,6 +320,12 @@ class GPModel:
         return tuple(WRENCH_NAMES[i] for i in self.output_index)
 
     # -- numeric posterior --------------------------------------------------------------------
+
+    def kernel(self, output: int, a: ArrayLike, b: ArrayLike) -> np.ndarray:
+        """``k_l(a, b)`` (5.14) of output ``l = output`` between the rows of ``a`` and ``b``."""
+        return _kernel(np.atleast_2d(np.asarray(a, dtype=float)),
+                       np.atleast_2d(np.asarray(b, dtype=float)),
+                       self.lengthscale[output], self.signal_variance[output])  # fmt: skip
 
     def kernel_vectors(self, xi: ArrayLike) -> np.ndarray:
         """``k_l(xi, X)`` of every output: an ``(n_out, N)`` array for one input ``xi``."""

@@ -160,6 +160,21 @@ def test_from_data_names_a_hyperparameter_of_the_wrong_shape(rng, field, change)
     assert info.value.field == field
 
 
+def test_from_data_names_non_finite_inputs_and_a_singular_gram_matrix(rng):
+    X = rng.normal(size=(10, 6))
+    hyper = {"output_index": [3], "lengthscale": np.ones((1, 6)), "signal_variance": [1.0],
+             "noise_variance": [0.01], "mean": [0.0]}  # fmt: skip
+    bad = X.copy()
+    bad[2, 4] = np.nan
+    with pytest.raises(ParameterError) as info:
+        GPModel.from_data(bad, X[:, :1], **hyper)
+    assert info.value.field == "X"
+    repeated = np.vstack([X, X])  # the same points twice and almost no noise
+    with pytest.raises(ParameterError) as info:
+        GPModel.from_data(repeated, repeated[:, :1], **{**hyper, "noise_variance": [1e-20]})
+    assert info.value.field == "noise_variance"
+
+
 def test_truncated_or_missing_file(mismatch_model, tmp_path):
     good = mismatch_model.save(tmp_path / "good.npz").read_bytes()
     truncated = tmp_path / "truncated.npz"

@@ -76,6 +76,18 @@ def test_condition_equals_full_refactorisation(model, data) -> None:
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
 
+def test_condition_is_exact_far_from_the_origin(data) -> None:
+    """Hover commands are ~40 N from the origin: conditioning there equals a refactorisation."""
+    rng = np.random.default_rng(3)
+    far = dict(HYPER, lengthscale=np.ones((3, 6)))
+    X, Z = data[0] + 1e4, data[1]
+    model = GPModel.from_data(X, Z, **far)
+    X_new, Z_new = X[:6] + rng.normal(size=(6, 6)), rng.normal(size=(6, 3))
+    updated = condition(model, X_new, Z_new)
+    full = GPModel.from_data(np.vstack([X, X_new]), np.vstack([Z, Z_new]), **far)
+    np.testing.assert_allclose(updated.cholesky, full.cholesky, rtol=0, atol=1e-12)
+
+
 def test_rank_update_variance_equals_refactorisation_and_gpy(model, data) -> None:
     """The rank-k variance update equals a full refactorisation and GPy's prediction."""
     rng = np.random.default_rng(2)
@@ -387,7 +399,7 @@ def _small_search_settings():
     from omnispin.toolbox.learning.informative import InformativeSettings
 
     return InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
-                               score_points=10, n_features=8)  # fmt: skip
+                               score_points=10)
 
 
 def test_search_flies_in_one_compiled_batch_and_matches_the_python_loop(model, small_loop) -> None:

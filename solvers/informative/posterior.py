@@ -68,15 +68,12 @@ __all__ = [
 
 
 def kernel_matrix(model: GPModel, output: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``k_l(a, b)`` (5.14) of output ``l`` between the rows of ``a`` and ``b``."""
-    scaled_a = np.asarray(a, dtype=float) / model.lengthscale[output]
-    scaled_b = np.asarray(b, dtype=float) / model.lengthscale[output]
-    squared = (
-        np.sum(scaled_a**2, axis=1)[:, None]
-        + np.sum(scaled_b**2, axis=1)[None, :]
-        - 2.0 * scaled_a @ scaled_b.T
-    )
-    return model.signal_variance[output] * np.exp(-0.5 * np.maximum(squared, 0.0))
+    """``k_l(a, b)`` (5.14) of output ``l`` between the rows of ``a`` and ``b``.
+
+    The kernel :class:`~omnispin.symbolic.gp.GPModel` conditions with (distances by SciPy's
+    ``cdist``, exact for inputs far from the origin), so an update agrees with a refactorisation.
+    """
+    return model.kernel(output, a, b)
 
 
 def _inputs(value: ArrayLike, name: str) -> np.ndarray:

@@ -515,8 +515,6 @@ class InformativeSettings:
     score_points
         Points subsampled from each simulated candidate flight (k-medoids, as a real flight's
         data are), the data whose effect the cost measures.
-    n_features
-        Random features ``D`` of the residual samples.
     epsilon
         Radius of the neighbourhood in units of the GP's lengthscales; ``None``: the mean
         distance between commanded and achieved wrench of the simulated task runs (the
@@ -534,7 +532,6 @@ class InformativeSettings:
     task_runs: int = 4
     neighbourhood_points: int = 1000
     score_points: int = 50
-    n_features: int = 256
     epsilon: float | None = None
     kmedoids_candidates: int = 1000
     bounds: DeviationBounds = field(default_factory=DeviationBounds)
@@ -542,8 +539,8 @@ class InformativeSettings:
 
     def __post_init__(self) -> None:
         for name in ("n_candidates", "samples_per_candidate", "task_runs",
-                     "neighbourhood_points", "score_points", "n_features",
-                     "kmedoids_candidates", "n_frequencies"):  # fmt: skip
+                     "neighbourhood_points", "score_points", "kmedoids_candidates",
+                     "n_frequencies"):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ParameterError(name, f"must be an integer >= 1 (got {value!r})")
@@ -655,7 +652,7 @@ def search_informative(
     >>> loop = InformativeLoop(OmavParams.reference(), trajectory("attitude8"), capacity=16,
     ...                        n_features=8, settings=CompensatorSettings(max_iterations=1))
     >>> settings = InformativeSettings(n_candidates=3, task_runs=2, neighbourhood_points=200,
-    ...                                score_points=10, n_features=8)
+    ...                                score_points=10)
     >>> result = search_informative(loop, prior, settings=settings, seed=1)
     >>> result.costs.shape, bool(np.all(result.costs < result.prior_cost))
     ((3,), True)

@@ -50,7 +50,9 @@ def subsample_kmedoids(
     -------
     numpy.ndarray
         Sorted indices into ``inputs`` of the medoids (all indices when ``n <= n_points``):
-        the training inputs ``X`` of the GP posterior (5.12)-(5.13).
+        the training inputs ``X`` of the GP posterior (5.12)-(5.13). The indices are distinct,
+        the rows they point to need not be: with fewer distinct rows than ``n_points`` some
+        medoids repeat a row (as a GP's training set may).
 
     Raises
     ------

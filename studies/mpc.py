@@ -91,6 +91,9 @@ def run(
                 "both": int(np.sum(lqr & mpc)), "only_lqr": int(np.sum(lqr & ~mpc)),
                 "only_mpc": int(np.sum(~lqr & mpc)),
                 "saturated_at_release": saturated_fractions(maps),
+                "recovery_time_s": {name: float(np.median(m.recovery_time[lqr & mpc]))
+                                    for name, m in maps.items()},
+                "missed_returning": {name: int(np.sum(m.returning)) for name, m in maps.items()},
                 "kalman_filter": {name: float(m.recovered.mean())
                                   for name, m in thesis_filter.items()}}  # fmt: skip
 
@@ -183,6 +186,9 @@ def report(summary: dict[str, Any]) -> str:
         f"LQR {roa['kalman_filter']['lqr']:.1%}, MPC {roa['kalman_filter']['mpc']:.1%}",
         f"  of them saturated at release ({sat['samples']}): LQR {_percent(sat['lqr'])}, "
         f"MPC {_percent(sat['mpc'])}",
+        f"  median recovery time (both recover): LQR {roa['recovery_time_s']['lqr']:.1f} s, "
+        f"MPC {roa['recovery_time_s']['mpc']:.1f} s; misses still returning at the end: "
+        f"LQR {roa['missed_returning']['lqr']}, MPC {roa['missed_returning']['mpc']}",
         f"Omav NMPC solve: median {nmpc['solve_median_ms']:.3f} ms, "
         f"max {nmpc['solve_max_ms']:.3f} ms",
         "figure-8 attitude RMS [deg]   x      y      z",

@@ -187,6 +187,15 @@ def test_study_json_output_is_one_object(study, tmp_path, capsys):
     assert saved == out
 
 
+def test_roa_json_is_strict_when_the_hand_launch_bin_is_empty(tmp_path, capsys):
+    argv = ["monospinner", "roa", "--samples", "2", "--seed", "1", "--out", str(tmp_path),
+            "--json"]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    out = json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in the JSON"))
+    assert out["thesis_hand_launch_probability"] is None
+
+
 def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, reference):
     argv = ["monospinner", "roa", "--samples", "12", "--seed", "3", "--controller", "mpc",
             "--estimator", "ekf", "--out", str(tmp_path), "--json"]  # fmt: skip
@@ -202,6 +211,9 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
     assert out["saturated_at_release"] == sat.sum()
     assert out["saturated_recovered_fraction"] == (roa.recovered[sat].mean() if sat.any() else None)
     assert out["mpc"] == {"horizon": 20, "block": 20, "iterations": 20}  # MPCSettings()
+    assert out["missed_returning"] == roa.returning.sum()
+    assert out["recovery_time_median_s"] == pytest.approx(
+        np.median(roa.recovery_time[roa.recovered]))
     # the MPC's options reach the flown MPC
     assert main([*argv, "--horizon", "8", "--block", "5", "--iterations", "6"]) == 0
     out = json.loads(capsys.readouterr().out)

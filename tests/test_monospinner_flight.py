@@ -63,3 +63,22 @@ def test_roa_small_deviations_recover_large_do_not(design, reference):
     assert roa.probability[0, 0] > 0.8
     assert np.nanmax(roa.probability[-1, -2:]) < 0.5
     assert roa.counts.sum() == 160
+
+
+def test_roa_recovery_time_agrees_with_the_verdict_and_a_shorter_flight(design, reference):
+    kwargs = dict(n_samples=40, seed=1, bins=(1, 1), noise=False)
+    long = region_of_attraction(design, reference, duration=6.0, **kwargs)
+    short = region_of_attraction(design, reference, duration=4.0, **kwargs)
+    for roa, duration in ((long, 6.0), (short, 4.0)):
+        # a throw recovers when it is inside the criteria at every record (0.1 s apart)
+        # after duration - 1 s
+        np.testing.assert_array_equal(roa.recovered,
+                                      roa.recovery_time <= duration - 0.9 + 1e-9)
+        assert np.all(roa.final_distance[roa.recovered] < fl.RECOVERY_POSITION_M)
+        assert not np.any(roa.returning & roa.recovered)
+    assert 0 < long.recovered.sum() < 40 and long.returning.any()
+    # the same throws without noise: inside from t to 6 s means inside from t to 4 s
+    early = long.recovery_time <= 3.0
+    assert early.any() and np.all(short.recovered[early])
+    np.testing.assert_allclose(short.recovery_time[early], long.recovery_time[early])
+    assert np.all(long.recovery_time[early] > 0.0)

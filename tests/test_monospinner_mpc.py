@@ -216,7 +216,8 @@ def test_saturated_fractions_count_only_the_saturated_throws():
         n = len(recovered)
         return RegionOfAttraction(np.zeros(n), np.zeros((3, n)), np.zeros(n), np.zeros(n),
                                   np.array(recovered), np.array(saturated), np.zeros(2),
-                                  np.zeros(2), np.zeros((1, 1)), np.zeros((1, 1), int))
+                                  np.zeros(2), np.zeros((1, 1)), np.zeros((1, 1), int),
+                                  np.zeros(n), np.zeros(n))
     flags = [True, True, False, False]
     maps = {"lqr": roa([True, False, False, True], flags),
             "mpc": roa([True, True, False, False], flags)}

@@ -53,6 +53,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _json_number(value: float) -> float | None:
+    """``value``, or ``None`` (JSON ``null``) for the NaN of an empty bin."""
+    return None if np.isnan(value) else float(value)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the sampling, write ``roa.png`` and ``roa.json``; print JSON with ``--json``."""
     params = MonospinnerParams.from_toml(args.params) if args.params else (
@@ -85,13 +90,15 @@ def run(args: argparse.Namespace) -> int:
         "saturated_at_release": int(saturated.sum()),
         "saturated_recovered_fraction": (float(np.mean(roa.recovered[saturated]))
                                          if saturated.any() else None),  # fmt: skip
+        "recovery_time_median_s": (float(np.median(roa.recovery_time[roa.recovered]))
+                                   if roa.recovered.any() else None),  # fmt: skip
+        "missed_returning": int(np.sum(roa.returning)),
         "rate_edges": roa.rate_edges.tolist(),
         "tilt_edges_deg": roa.tilt_edges.tolist(),
-        "probability": [[None if np.isnan(v) else float(v) for v in row]
-                        for row in roa.probability],
+        "probability": [[_json_number(v) for v in row] for row in roa.probability],
         "counts": roa.counts.tolist(),
-        "thesis_hand_launch_probability": roa.predict(0.3, float(np.degrees(
-            np.arccos(np.cos(np.radians(20.0)) ** 2)))),
+        "thesis_hand_launch_probability": _json_number(roa.predict(0.3, float(np.degrees(
+            np.arccos(np.cos(np.radians(20.0)) ** 2))))),
         "figure": str(args.out / "roa.png"),
     }
     (args.out / "roa.json").write_text(json.dumps(summary, indent=2))

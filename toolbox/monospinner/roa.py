@@ -37,6 +37,7 @@ from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError
 
 __all__ = [
+    "RETURNING_DISTANCE_M",
     "ROA_ESTIMATORS",
     "RegionOfAttraction",
     "compare_roa",
@@ -49,6 +50,11 @@ __all__ = [
 #: filter (:class:`~omnispin.toolbox.monospinner.ConstantGainEKF`) and the thesis's Kalman
 #: filter (4.49).
 ROA_ESTIMATORS: tuple[str, ...] = ("ekf", "kalman")
+
+#: A missed throw whose hover centre ends closer to the reference than this [m] (four times
+#: the recovery criterion :data:`~omnispin.toolbox.monospinner.flight.RECOVERY_POSITION_M`)
+#: is still returning (:attr:`RegionOfAttraction.returning`).
+RETURNING_DISTANCE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +80,15 @@ class RegionOfAttraction:
     probability, counts
         Recovery probability and number of samples per bin (rate bins x tilt bins); NaN
         where a bin is empty.
+    recovery_time
+        Time after release from which the throw stays inside the recovery criteria to the end
+        of the flight [s], on the records (every 0.1 s) (N,); NaN where it is outside them at
+        the end or diverged. A throw recovers when it is inside at every record after
+        ``duration - 1`` s, so when this is at most ``duration - 0.9`` s.
+    final_distance
+        Distance of the hover circle's centre from the reference at the end of the flight [m]
+        (N,); NaN for a diverged throw. It tells a throw that misses the criteria on its way
+        back (below a metre) from one that has flown off (tens of metres).
     """
 
     rate_fraction: np.ndarray
@@ -86,6 +101,16 @@ class RegionOfAttraction:
     tilt_edges: np.ndarray
     probability: np.ndarray
     counts: np.ndarray
+    recovery_time: np.ndarray
+    final_distance: np.ndarray
+
+    @property
+    def returning(self) -> np.ndarray:
+        """Misses whose hover centre ends within :data:`RETURNING_DISTANCE_M` of the reference.
+
+        They fail the criteria on their way back, where the other misses have flown off.
+        """
+        return ~self.recovered & (self.final_distance < RETURNING_DISTANCE_M)
 
     @property
     def tilt(self) -> np.ndarray:
@@ -176,15 +201,25 @@ def region_of_attraction(
         design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
         controller=controller, estimator=estimator,
     )
-    last = flight.t >= flight.t[-1] - 1.0 + 1e-9
-    ok = flight.alive.copy()
+    # whether each record lies inside the recovery criteria (flight.assess)
     tilt = [REDUCED_LAYOUT.index("phi"), REDUCED_LAYOUT.index("theta")]
-    for k in np.flatnonzero(last):
+    inside = np.zeros((flight.t.size, n_samples), dtype=bool)
+    for k in range(flight.t.size):
         dev = reduced_deviation(to_c_frame(flight.plant[k].T, design, 0.0, s_ref), design)
-        ok &= np.linalg.norm(dev[REDUCED_BLOCKS["s"]], axis=0) < RECOVERY_POSITION_M
-        ok &= np.max(np.abs(dev[tilt]), axis=0) < RECOVERY_TILT_RAD
-        ok &= (np.linalg.norm(dev[REDUCED_BLOCKS["omega"]], axis=0)
-               < RECOVERY_RATE_FRACTION * lin.omega_bar)  # fmt: skip
+        distance = np.linalg.norm(dev[REDUCED_BLOCKS["s"]], axis=0)
+        inside[k] = ((distance < RECOVERY_POSITION_M)
+                     & (np.max(np.abs(dev[tilt]), axis=0) < RECOVERY_TILT_RAD)
+                     & (np.linalg.norm(dev[REDUCED_BLOCKS["omega"]], axis=0)
+                        < RECOVERY_RATE_FRACTION * lin.omega_bar))  # fmt: skip
+    inside &= flight.alive
+    # first record from which every later record is inside
+    outside_after = np.flip(np.cumsum(np.flip(~inside, axis=0), axis=0), axis=0)
+    stays = outside_after == 0
+    first = np.argmax(stays, axis=0)
+    recovery_time = np.where(stays[-1], flight.t[first] - flight.t[0], np.nan)
+    last = flight.t >= flight.t[-1] - 1.0 + 1e-9
+    ok = stays[np.argmax(last)]
+    final_distance = np.where(flight.alive, distance, np.nan)
     tilt_deg = np.degrees(np.arccos(np.cos(roll) * np.cos(pitch)))
     rate_edges = np.linspace(0.0, max_rate_fraction, bins[0] + 1)
     tilt_edges = np.linspace(0.0, float(np.degrees(np.arccos(np.cos(np.radians(max_angle_deg))
@@ -194,7 +229,8 @@ def region_of_attraction(
     with np.errstate(invalid="ignore", divide="ignore"):
         probability = np.where(counts > 0, hits / counts, np.nan)
     return RegionOfAttraction(frac, direction, roll, pitch, ok, saturated, rate_edges,
-                              tilt_edges, probability, counts.astype(int))  # fmt: skip
+                              tilt_edges, probability, counts.astype(int), recovery_time,
+                              final_distance)  # fmt: skip
 
 
 def roa_maps(

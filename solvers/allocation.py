@@ -38,6 +38,7 @@ and the command line read.
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -73,6 +74,7 @@ from qpsolvers.exceptions import QPError
 
 __all__ = [
     "ALLOCATORS",
+    "WRENCH_LIMIT",
     "AllocationResult",
     "NLPAllocator",
     "PinvAllocator",
@@ -85,6 +87,17 @@ __all__ = [
 ]
 
 STATUSES = ("exact", "saturated", "rate_limited", "infeasible")
+
+#: Largest entry of a wrench command the allocations take as it is [N, N m]; a larger command
+#: is scaled down to it (same direction) before the allocation. Far beyond any wrench an Omav
+#: achieves (the reference vehicle's rotors sum to 96 N), and below the magnitudes at which
+#: the pseudo-inverse would overflow or a QP solver refuse its data.
+WRENCH_LIMIT = 1e6
+
+
+def _norm(x: np.ndarray) -> float:
+    """Euclidean norm without overflow (a wrench of 1e155 N has a finite norm)."""
+    return math.hypot(*np.ravel(x))
 
 
 @dataclass(frozen=True)
@@ -180,8 +193,8 @@ def _result(
     unclipped: np.ndarray | None = None,
 ) -> AllocationResult:
     achieved = actuation(u, params)
-    error = float(np.linalg.norm(achieved - wrench))
-    exact = error <= EXACT_TOL * max(1.0, float(np.linalg.norm(wrench)))
+    error = _norm(achieved - wrench)
+    exact = error <= EXACT_TOL * max(1.0, _norm(wrench))
     status = "exact" if exact else "saturated"
     if status == "saturated" and not message:
         message = "the wrench command is not achievable within the actuator bounds"
@@ -195,7 +208,7 @@ def _infeasible(
     achieved = actuation(u, params)
     finite = np.where(np.isfinite(wrench), wrench, 0.0)
     return AllocationResult(
-        u, achieved, float(np.linalg.norm(achieved - finite)), "infeasible", method, message
+        u, achieved, _norm(achieved - finite), "infeasible", method, message
     )
 
 
@@ -203,15 +216,22 @@ def _infeasible(
 def pinv_allocation() -> ca.Function:
     """The allocation ``u_cmd = sat(n(W_cmd))`` of (5.8) as a CasADi Function.
 
-    Inputs ``W`` (wrench command, body frame) and ``p``; output ``u``. The pseudo-inverse is
-    ``A^T (A A^T)^-1`` of the decomposed matrix. This Function is the one exported to C by
-    :mod:`omnispin.toolbox.bench.omav`.
+    Inputs ``W`` (wrench command, body frame) and ``p``; outputs ``u`` and ``status``. The
+    pseudo-inverse is ``A^T (A A^T)^-1`` of the decomposed matrix. A wrench command with a
+    NaN or infinite entry gives ``status = -1`` and the idle command (:func:`idle_command`,
+    as :class:`PinvAllocator` returns for it); otherwise ``status = 0``. A command with an
+    entry above :data:`WRENCH_LIMIT` is scaled down to it first. ``u`` is finite and inside
+    the actuator bounds for every input (in C built without ``-ffast-math``, which would let
+    the compiler assume the NaN test away). This Function is the one exported to C
+    (``omnispin omav codegen``, :mod:`omnispin.toolbox.bench.omav`).
     """
     wrench = ca.SX.sym("W", 6)
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
     big_a = decomposed_matrix()(p)
-    v = ca.mtimes(big_a.T, ca.solve(ca.mtimes(big_a, big_a.T), wrench))
+    # entries above WRENCH_LIMIT scaled down to it, as the allocators do (no division by zero)
+    command = wrench * (WRENCH_LIMIT / ca.fmax(ca.mmax(ca.fabs(wrench)), WRENCH_LIMIT))
+    v = ca.mtimes(big_a.T, ca.solve(ca.mtimes(big_a, big_a.T), command))
     thrusts, tilts = [], []
     for i in range(N_ARMS):
         half = 0.5 * ca.norm_2(v[2 * i : 2 * i + 2])
@@ -220,7 +240,13 @@ def pinv_allocation() -> ca.Function:
         tilt = ca.atan2(v[2 * i + 1], v[2 * i])
         tilts.append(ca.fmin(ca.fmax(tilt, par.tilt_min), par.tilt_max))
     u = ca.vertcat(*thrusts, *tilts)
-    return ca.Function("omav_pinv_allocation", [wrench, p], [u], ["W", "p"], ["u"])
+    # every entry finite: |W_i| <= DBL_MAX is false for NaN and for infinities
+    finite = ca.logic_all(ca.fabs(wrench) <= np.finfo(float).max)
+    idle = ca.vertcat(ca.repmat(par.thrust_min, N_ROTORS, 1), ca.SX.zeros(N_ARMS))
+    u = ca.if_else(finite, u, idle)
+    status = ca.if_else(finite, 0.0, -1.0)
+    return ca.Function("omav_pinv_allocation", [wrench, p], [u, status], ["W", "p"],
+                       ["u", "status"])  # fmt: skip
 
 
 class _Allocator:
@@ -253,7 +279,15 @@ class _Allocator:
                 wrench, self.p, self.method,
                 "the wrench command must be six finite numbers", self.previous,
             )
-        return self._allocate(wrench)
+        largest = float(np.max(np.abs(wrench)))
+        if largest <= WRENCH_LIMIT:
+            return self._allocate(wrench)
+        result = self._allocate(wrench * (WRENCH_LIMIT / largest))
+        return dataclasses.replace(
+            result, wrench_error=_norm(result.wrench_achieved - wrench), status="saturated",
+            message=f"the wrench command was scaled down to entries of at most {WRENCH_LIMIT:g}"
+            + (f"; {result.message}" if result.message else ""),
+        )  # fmt: skip
 
     def _allocate(self, wrench: np.ndarray) -> AllocationResult:
         raise NotImplementedError

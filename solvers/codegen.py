@@ -41,6 +41,7 @@ __all__ = [
     "LANES",
     "LIBS",
     "STARTUP_SOURCE",
+    "UNUSED_PARAMETER_PRAGMA",
     "CompileError",
     "cache_directory",
     "compile_c",
@@ -62,6 +63,10 @@ __all__ = [
 
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
 LANES = 8
+
+#: First line of every file :func:`generate_c` writes: CasADi's generic function signature
+#: leaves work arguments unused, which ``-Wall -Wextra -Werror`` would refuse.
+UNUSED_PARAMETER_PRAGMA = '#pragma GCC diagnostic ignored "-Wunused-parameter"\n'
 
 #: Compiler flags. ``-ffast-math`` lets GCC use the vector math library (libmvec) for
 #: transcendental functions; the simulator therefore tests finiteness on the bit pattern.
@@ -196,6 +201,9 @@ def generate_c(
 ) -> list[Path]:
     """Write ``NAME.c`` and ``NAME.h`` for ``function`` (and ``NAME_params.h``).
 
+    ``NAME.c`` starts with :data:`UNUSED_PARAMETER_PRAGMA`, so it builds with
+    ``gcc -std=c99 -Wall -Wextra -Werror`` whatever work arguments the Functions leave unused.
+
     Parameters
     ----------
     function
@@ -225,6 +233,9 @@ def generate_c(
         generator.add(exported)
     generator.generate(str(directory) + "/")
     files = [directory / f"{name}.c", directory / f"{name}.h"]
+    # CasADi's generic signature NAME(arg, res, iw, w, mem) leaves work arguments unused in
+    # small Functions: silence exactly that warning, so the file builds with -Wall -Wextra -Werror
+    files[0].write_text(UNUSED_PARAMETER_PRAGMA + files[0].read_text())
     if parameters is not None:
         values = np.asarray(parameters, dtype=float).ravel()
         names = parameter_names or tuple(f"p[{i}]" for i in range(values.size))

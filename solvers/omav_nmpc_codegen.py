@@ -196,9 +196,6 @@ def write_sources(
     rti = rti_solver(problem)
     files = generate_c(rti.qp_data, directory, name=_SOLVER_NAME,
                        more=(rti.qp, problem.cold_start))  # fmt: skip
-    source = files[0]
-    source.write_text('#pragma GCC diagnostic ignored "-Wunused-parameter"\n'
-                      + source.read_text())  # fmt: skip
     generated["omnispin_nmpc_config.h"] = _config_header(problem, rti)
     for name in _FIXED:
         generated[name] = _resource(name)

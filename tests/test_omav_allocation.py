@@ -51,7 +51,9 @@ def test_pinv_allocation_inverts_the_actuation_map(omav, rng):
 
 def test_casadi_pinv_function_matches_numpy(omav, rng):
     for wrench in feasible_wrenches(rng, omav, 10) + [np.array([0, 0, 200.0, 0, 0, 0])]:
-        u_ca = np.asarray(pinv_allocation()(wrench, omav.vector())).ravel()
+        u_ca, status = pinv_allocation()(wrench, omav.vector())
+        assert float(status) == 0.0
+        u_ca = np.asarray(u_ca).ravel()
         np.testing.assert_allclose(u_ca, allocate_pinv(wrench, omav).u, atol=1e-12)
 
 

@@ -1,4 +1,5 @@
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -6,7 +7,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from omnispin.solvers.allocation import PinvAllocator, actuation
+from omnispin.solvers.allocation import PinvAllocator, actuation, make_allocator
 from omnispin.solvers.codegen import compile_c
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.omav.params import OmavParams
@@ -104,8 +105,49 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
     for _ in range(5):
         wrench = np.array([0, 0, params.mass * params.gravity, 0, 0, 0])
         wrench = wrench + rng.uniform(-3, 3, 6) * np.array([1, 1, 1, 0.2, 0.2, 0.2])
-        u_c = np.asarray(compiled(wrench, params.vector())).ravel()
+        u_c = np.asarray(compiled(wrench, params.vector())[0]).ravel()
         assert np.allclose(u_c, allocator(wrench).u, rtol=0, atol=1e-10)
+
+
+def test_codegen_c_builds_strictly_and_guards_non_finite_and_huge_commands(tmp_path, capsys):
+    from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
+
+    assert main(["omav", "codegen", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["outputs"] == ["u", "status"]
+    source = Path(out["files"][0])
+    if shutil.which("arm-none-eabi-gcc") is not None:
+        subprocess.run(["arm-none-eabi-gcc", *CORTEX_M7_FLAGS, "-c", str(source), "-o",
+                        str(tmp_path / "arm.o")], check=True)  # fmt: skip
+    # -Wall -Wextra -Werror, no -ffast-math (which would drop the NaN test)
+    compiled = ca.external(out["function"], str(compile_c([source], flags=HOST_FLAGS)))
+    params = OmavParams.reference()
+    idle = np.r_[np.full(12, params.thrust_min), np.zeros(6)]
+    hover = [0.0, 0.0, params.mass * params.gravity, 0.0, 0.0, 0.0]
+    for wrench, status in ((hover, 0), ([0, 0, np.nan, 0, 0, 0], -1), ([np.inf] * 6, -1),
+                           ([0, 0, -np.inf, 0, 0, 1], -1), ([0, 0, 1e155, 0, 0, 0], 0),
+                           ([0, 0, 1e308, 1e308, 0, 0], 0), ([0.0] * 6, 0)):  # fmt: skip
+        u, code = compiled(wrench, params.vector())
+        u = np.asarray(u).ravel()
+        assert float(code) == status
+        assert np.all(np.isfinite(u))
+        assert np.all((u[:12] >= params.thrust_min) & (u[:12] <= params.thrust_max))
+        if status == -1:
+            np.testing.assert_array_equal(u, idle)
+    # above the limit the command keeps its direction: full thrust upwards, no tilt
+    u = np.asarray(compiled([0, 0, 1e155, 0, 0, 0], params.vector())[0]).ravel()
+    np.testing.assert_allclose(u, PinvAllocator(params)(np.array([0, 0, 1e6, 0, 0, 0])).u,
+                               atol=1e-12)
+    np.testing.assert_allclose(u[:12], params.thrust_max)
+
+
+def test_allocators_scale_a_huge_command_and_report_it_saturated():
+    params = OmavParams.reference()
+    for method in ("pinv", "qp", "nlp"):
+        result = make_allocator(method, params)(np.array([0, 0, 1e155, 0, 0, 0]))
+        assert result.status == "saturated"
+        assert result.wrench_error == pytest.approx(1e155)
+        np.testing.assert_allclose(result.wrench_achieved[2], 12 * params.thrust_max)
 
 
 @pytest.mark.parametrize(

@@ -57,7 +57,7 @@ def test_partb2_preset_varies_with_the_command_and_keeps_the_torque_authority(om
     vehicle = omav.replace(mismatch=MISMATCH_PRESETS["partb2"])
     c = MISMATCH_PARAMETERS.split(DefaultMismatch(vehicle, seed=0).casadi_block().params)
     w = ca.SX.sym("W", 6)
-    u = pinv_allocation()(w, vehicle.vector())
+    u = pinv_allocation()(w, vehicle.vector())[0]
     wrench = true_actuation_map()(u[ACTUATORS["f"]], u[ACTUATORS["alpha"]] + c["servo_offsets"],
                                   c["thrust_factors"], c["interference_gain"], c["vehicle"])
     gain = ca.Function("gain", [w], [ca.jacobian(wrench[3:], w[3:])])

@@ -61,7 +61,8 @@ int main(int argc, char** argv) {
   for (int i = 0; i < 6; ++i) if (scanf("%lf", &wrench[i]) != 1) return 1;
   const casadi_real* arg[OMAV_SZ_ARG]; casadi_real* res[OMAV_SZ_RES];
   casadi_int iw[OMAV_SZ_IW + 1]; casadi_real w[OMAV_SZ_W + 1];
-  arg[0] = wrench; arg[1] = p; res[0] = u;
+  casadi_real status;
+  arg[0] = wrench; arg[1] = p; res[0] = u; res[1] = &status;
   long n = N_CALLS;
   for (int rep = 0; rep < 7; ++rep) {
     struct timespec t0, t1; clock_gettime(CLOCK_MONOTONIC, &t0);
@@ -125,7 +126,7 @@ def bench_allocation(quick: bool = False) -> dict:
         compiled = compile_pinv(Path(tmp))
 
         def pinv_c(wrench: np.ndarray) -> object:
-            return compiled(wrench, p_vec)
+            return compiled(wrench, p_vec)[0]
 
         for function in (pinv, qp, pinv_c):
             for wrench in warmup:

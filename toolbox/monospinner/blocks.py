@@ -152,11 +152,7 @@ class EstimatorBlock:
         names = () if layout is None else tuple(
             name if layout.width(name) == 1 else f"{name}[{i}]"
             for name in layout.names for i in range(layout.width(name)))  # fmt: skip
-        files = generate_c(self.block.function, directory, self.block.params, names)
-        source = files[0]
-        source.write_text('#pragma GCC diagnostic ignored "-Wunused-parameter"\n'
-                          + source.read_text())  # fmt: skip
-        return files
+        return generate_c(self.block.function, directory, self.block.params, names)
 
     def _parameter_layout(self) -> Layout | None:
         """Names of the parameter vector, if known (else ``p[i]`` in the header)."""

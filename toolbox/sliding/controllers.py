@@ -357,12 +357,7 @@ class StudentPolicy:
         silences exactly that warning (``-Wunused-parameter``), so the file builds with
         ``gcc -std=c99 -Wall -Wextra -Werror``. No malloc, no loops, no CasADi runtime.
         """
-        files = generate_c(self.casadi(name), directory)
-        source = files[0]
-        source.write_text(
-            '#pragma GCC diagnostic ignored "-Wunused-parameter"\n' + source.read_text()
-        )
-        return files
+        return generate_c(self.casadi(name), directory)
 
     def save(self, path: str | Path) -> None:
         """Write the weights and the normalisation as JSON."""

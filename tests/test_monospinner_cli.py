@@ -169,13 +169,20 @@ def test_readable_report(capsys):
         ["study", "monospinner-cases", "--seed", "-1"],
         ["monospinner", "roa", "--seed", "x"],
         ["omav", "fly", "--trajectory", "figure8", "--seed", "-3"],
+        ["monospinner", "roa", "--samples", "3", "--seed", str(2**64)],
     ],
 )
-def test_negative_or_non_integer_seed_is_rejected(argv, capsys):
+def test_negative_non_integer_or_huge_seed_is_rejected(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
-    assert "non-negative integer" in capsys.readouterr().err
+    assert "argument --seed: must be a" in capsys.readouterr().err
+
+
+def test_the_largest_seed_is_flown(tmp_path, capsys):
+    assert main(["monospinner", "roa", "--samples", "2", "--seed", str(2**63 - 1),
+                 "--out", str(tmp_path), "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)["seed"] == 2**63 - 1
 
 
 @pytest.mark.parametrize("study", ["monospinner-fit", "monospinner-cases"])

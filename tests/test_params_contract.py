@@ -73,3 +73,32 @@ def test_a_file_of_the_other_vehicle_names_vehicle_type(kind, other, tmp_path):
         kind.from_toml(path)
     assert info.value.field == "vehicle.type"
     assert other.VEHICLE_TYPE in info.value.constraint
+
+
+@pytest.mark.parametrize("kind", VEHICLES)
+def test_numbers_of_numpy_and_of_toml_integers_beyond_a_double(kind):
+    ref = kind.reference()
+    again = ref.replace(mass=np.float32(ref.mass), gravity=np.int64(10))
+    assert again.mass == pytest.approx(ref.mass) and again.gravity == 10.0
+    data = ref.to_dict()
+    data["vehicle"]["mass_kg"] = 10**400  # TOML reads it as an integer
+    with pytest.raises(ParameterError) as info:
+        kind.from_dict(data)
+    assert (info.value.field, info.value.constraint) == ("vehicle.mass_kg", "must be finite")
+
+
+@pytest.mark.parametrize("kind", VEHICLES)
+def test_provenance_that_is_not_a_table_is_named(kind):
+    data = kind.reference().to_dict()
+    data["provenance"] = "measured"
+    with pytest.raises(ParameterError) as info:
+        kind.from_dict(data)
+    assert info.value.field == "provenance"
+
+
+@pytest.mark.parametrize("kind", VEHICLES)
+def test_a_mapping_without_a_name_takes_the_default_name(kind):
+    data = kind.reference().to_dict()
+    del data["vehicle"]["name"]
+    default = next(f.default for f in dataclasses.fields(kind) if f.name == "name")
+    assert kind.from_dict(data).name == default

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import numbers
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
@@ -23,6 +24,7 @@ import tomli_w
 from omnispin.symbolic.errors import ParameterError
 
 __all__ = [
+    "DICT_SOURCE",
     "ParameterError",
     "ParameterTable",
     "Spec",
@@ -37,7 +39,6 @@ __all__ = [
     "read_toml",
     "real",
     "scalar",
-    "section",
     "spec_field",
     "table",
     "table_field",
@@ -65,6 +66,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ParameterError(str(path), f"is not valid TOML ({exc})") from None
 
 
+#: ``source`` of a table read from a mapping rather than a file.
+DICT_SOURCE = "<dict>"
+
+
 def check_keys(
     table: Mapping[str, Any], section: str, required: Iterable[str], optional: Iterable[str] = ()
 ) -> None:
@@ -85,14 +90,6 @@ def check_keys(
             raise ParameterError(f"{section}.{key}", "is required")
 
 
-def section(data: Mapping[str, Any], name: str) -> Mapping[str, Any]:
-    """Return the table ``name`` of a parsed file, which must exist and be a table."""
-    value = data.get(name)
-    if not isinstance(value, Mapping):
-        raise ParameterError(name, "must be a TOML table ([" + name + "])")
-    return value
-
-
 def scalar(
     value: Any,
     field: str,
@@ -102,9 +99,12 @@ def scalar(
     upper: float | None = None,
 ) -> float:
     """Validate a finite real scalar with optional sign and upper-bound constraints."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ParameterError(field, "must be a number")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the largest double
+        raise ParameterError(field, "must be finite") from None
     if not math.isfinite(value):
         raise ParameterError(field, "must be finite")
     if positive and not value > 0.0:
@@ -293,7 +293,7 @@ class ParameterTable:
 
     def _path(self, name: str, spec: Spec) -> str:
         """Dotted file path of a field, e.g. ``vehicle.mass_kg``."""
-        if spec.nested:
+        if spec.nested or spec.table == "provenance":  # a whole table
             return spec.table
         return f"{spec.table}.{file_key(name, spec)}"
 
@@ -327,7 +327,7 @@ class ParameterTable:
         return tuple(dict.fromkeys(spec.table for _, spec in cls._specs()))
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
+    def from_dict(cls, data: Mapping[str, Any], source: str = DICT_SOURCE) -> Self:
         """Validate a parsed file (a mapping of tables) and build the type.
 
         Raises
@@ -425,7 +425,7 @@ class VehicleParams(ParameterTable):
     LAYOUT: ClassVar[tuple[str, ...]] = ()
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
+    def from_dict(cls, data: Mapping[str, Any], source: str = DICT_SOURCE) -> Self:
         """Validate a parsed file; its ``vehicle.type``, if given, must be this type's."""
         vehicle = data.get("vehicle") if isinstance(data, Mapping) else None
         if not isinstance(vehicle, Mapping):

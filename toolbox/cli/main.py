@@ -41,14 +41,18 @@ class UsageError(Exception):
     """Invalid command-line input that argparse cannot detect (reported with exit status 2)."""
 
 
+#: Largest ``--seed``: seeds pass through 64-bit signed integers on their way to the noise.
+SEED_MAX = 2**63 - 1
+
+
 def seed_argument(text: str) -> int:
-    """Argparse type of ``--seed``: a non-negative integer (NumPy's seed sequences need one)."""
+    """Argparse type of ``--seed``: an integer in ``[0, SEED_MAX]``."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63 - 1], got {value}")
     return value
 
 

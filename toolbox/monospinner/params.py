@@ -15,7 +15,7 @@ table saying where the values came from::
     thrust_coefficient_N_s2 = 5.18e-6           # kappa_f (4.5)
     prop_inertia_kg_m2 = 8.5e-6                 # I_P about the spin axis
     motor_time_constant_s = 0.075               # tau_mot (4.42)
-    max_thrust_N = 2.83                         # optional
+    max_thrust_N = 2.83                         # optional (a design clips at f_bar / 0.75)
     gravity_m_s2 = 9.81                         # optional, default 9.81
     drag_law = "norm"                           # optional: "norm" (4.7) or "yaw" (4.41)
 """
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from omnispin.symbolic.monospinner import DRAG_LAWS, PARAMETERS
 from omnispin.toolbox.params import (
+    DICT_SOURCE,
     ParameterError,
     VehicleParams,
     inertia_matrix,
@@ -71,7 +72,9 @@ class MonospinnerParams(VehicleParams):
     motor_time_constant
         tau_mot of (4.42) [s].
     max_thrust
-        Maximum propeller thrust [N], or ``None`` for unlimited.
+        Maximum propeller thrust [N], or ``None``: unlimited for the analysis; a controller
+        design then clips at ``f_bar / HOVER_THRUST_FRACTION`` (hover at 75 % of the maximum,
+        :func:`~omnispin.toolbox.monospinner.control.design_controller`).
     gravity
         ||g|| [m s^-2].
     drag_law
@@ -130,7 +133,8 @@ class MonospinnerParams(VehicleParams):
 
     @classmethod
     def _prepare(cls, values: dict[str, Any], source: str) -> dict[str, Any]:
-        values.setdefault("name", Path(source).stem)
+        if source != DICT_SOURCE:  # a file's name; from a mapping the field's default
+            values.setdefault("name", Path(source).stem)
         return values
 
     def named_values(self) -> dict[str, float]:

@@ -136,6 +136,19 @@ def test_fuzz_small(mismatch_model):
     assert result["nonfinite_input"] > 0 and result["out_of_range"] > 0
 
 
+def test_fuzz_builds_and_passes_for_a_one_point_model(mismatch_model):
+    """N = 1: the local variance's candidate arrays hold one point (GCC warned of them)."""
+    X = np.asarray(mismatch_model.X)[:1]
+    one = GPModel.from_data(
+        X, np.zeros((1, mismatch_model.n_outputs)), output_index=mismatch_model.output_index,
+        lengthscale=mismatch_model.lengthscale, signal_variance=mismatch_model.signal_variance,
+        noise_variance=mismatch_model.noise_variance, mean=mismatch_model.mean,
+    )  # fmt: skip
+    result = fuzz(one, 1000, seed=2)
+    assert result["returncode"] == 0 and result["sanitizer"] == "", result
+    assert result["violations"] == 0
+
+
 @pytest.mark.slow
 def test_fuzz_one_million(mismatch_model):
     result = fuzz(mismatch_model, 1_000_000, seed=1)

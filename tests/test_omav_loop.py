@@ -84,6 +84,16 @@ def test_divergence_is_a_result_not_an_exception(omav):
     assert tracking_errors(log)["diverged"] is True
 
 
+def test_divergence_before_the_first_sample_is_a_result(omav):
+    def thrown_away(u):
+        return np.array([0.0, 0.0, 1e9, 0.0, 0.0, 0.0])  # 1e9 N: gone within one period
+
+    log = simulate(omav, trajectory("figure8"), plant=thrown_away, duration_s=0.2)
+    errors = tracking_errors(log)
+    assert log.diverged and errors["samples"] == 0 and errors["diverged"] is True
+    assert errors["attitude_rms_deg"] is None and errors["tilt_rate_max_rad_s"] is None
+
+
 def test_blocks_of_the_wrong_kind_are_named(omav):
     with pytest.raises(ValueError, match="plant"):
         simulate(omav, trajectory("pitch"), plant=lambda: None, duration_s=0.1)

@@ -32,6 +32,9 @@ def test_reference_round_trips_through_toml(tmp_path):
             "vehicle.inertia_kg_m2",
         ),
         ("vehicle", "arm_length_m", 0.0, "vehicle.arm_length_m"),
+        # the allocation's A A^T would be singular or overflow
+        ("vehicle", "arm_length_m", 1e-300, "vehicle.arm_length_m"),
+        ("vehicle", "arm_length_m", 1e308, "vehicle.arm_length_m"),
         ("actuators", "thrust_max_N", 0.2, "actuators.thrust_max_N"),
         ("actuators", "thrust_max_N", 3.0, "actuators.thrust_max_N"),
         ("actuators", "tilt_min_rad", -4.0, "actuators.tilt_min_rad"),

@@ -218,8 +218,9 @@ static double variance_exact(int l, const double k[NP])
  */
 static double variance_local(int l, const double k[NP], int m)
 {
-    int idx[MSIZE], count = 0, a, b, p, j;
-    double val[MSIZE], chol[MSIZE * (MSIZE + 1) / 2], v[MSIZE], sum = 0.0;
+    /* zero-initialised: GCC cannot see that only the first count entries are read */
+    int idx[MSIZE] = {0}, count = 0, a, b, p, j;
+    double val[MSIZE] = {0.0}, chol[MSIZE * (MSIZE + 1) / 2], v[MSIZE], sum = 0.0;
     const double sf2 = omnispin_gp_signal_variance[l];
     const double prior = sf2 + omnispin_gp_noise_variance[l];
     int i;

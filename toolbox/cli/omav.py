@@ -169,8 +169,9 @@ def run_fly(args: argparse.Namespace) -> int:
         raise UsageError(f"--plant: {exc}") from None
     errors = tracking_errors(log)
     out = {"trajectory": args.trajectory, "plant": args.plant, **errors}
-    if args.out is not None:
-        out["plots"] = [str(p) for p in plot_flight(log, args.out, args.trajectory)]
+    if args.out is not None:  # no plots of a flight that diverged before its first sample
+        out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
+                        if log.t.size else [])  # fmt: skip
     if args.json:
         print(json.dumps(out))
     else:

@@ -82,9 +82,9 @@ def _sequence(path: Path | None) -> np.ndarray | None:
         return None
     try:
         data = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=",")
-    except (OSError, ValueError) as exc:
+        return np.atleast_2d(np.asarray(data, dtype=float))
+    except (OSError, ValueError, TypeError) as exc:  # also an array of strings or objects
         raise ParameterError(str(path), f"is not a readable K x 6 sequence ({exc})") from None
-    return np.atleast_2d(np.asarray(data, dtype=float))
 
 
 def _compare(host: dict[str, Any], target: dict[str, Any]) -> dict[str, Any]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from omnispin.symbolic.omav import N_ROTORS, PARAMETERS
+from omnispin.symbolic.omav import N_ROTORS, PARAMETERS, decomposed_matrix
 from omnispin.toolbox.params import (
     ParameterError,
     ParameterTable,
@@ -29,7 +29,18 @@ from omnispin.toolbox.params import (
     text,
 )
 
-__all__ = ["MISMATCH_PRESETS", "PART_B2", "SEVERE", "MismatchParams", "OmavParams"]
+__all__ = [
+    "MAX_ACTUATION_CONDITION",
+    "MISMATCH_PRESETS",
+    "PART_B2",
+    "SEVERE",
+    "MismatchParams",
+    "OmavParams",
+]
+
+#: Largest condition number of the decomposed actuation matrix ``A`` (5.8) an arm geometry
+#: may give: the allocation inverts ``A A^T``. Arms from about 1.4 micrometres to 1.4 km pass.
+MAX_ACTUATION_CONDITION = 1e6
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -56,7 +67,7 @@ class MismatchParams(ParameterTable):
     servo_offset_std
         Standard deviation of each servo's zero offset [rad].
     servo_offset_common
-        Zero offset common to every servo (a systematic calibration bias) [rad].
+        Zero offset common to every servo (a systematic calibration bias, signed) [rad].
     servo_backlash
         Total play of each tilt mechanism [rad].
     servo_time_constant
@@ -67,9 +78,9 @@ class MismatchParams(ParameterTable):
     Raises
     ------
     ParameterError
-        If a value is negative (or not > 0 where it must be), the lower-rotor ratio is above
-        1, the interference gain is 1 or more, or the thrust spread is 0.5 or more; the error
-        names the file key.
+        If a value is negative (the common servo offset is signed) or not > 0 where it must
+        be, the lower-rotor ratio is above 1, the interference gain is 1 or more, or the thrust
+        spread is 0.5 or more; the error names the file key.
     """
 
     thrust_coefficient_spread: float = spec_field("mismatch", "", nonnegative, default=0.08)
@@ -219,6 +230,16 @@ class OmavParams(VehicleParams):
             raise ParameterError("actuators.tilt_max_rad", "must be > actuators.tilt_min_rad")
         if not self.tilt_min <= 0.0 <= self.tilt_max:
             raise ParameterError("actuators.tilt_min_rad", "the tilt range must contain 0")
+        # the allocation (5.8) inverts A A^T: arms of a micrometre or a kilometre make it
+        # numerically singular (the reference vehicle's condition number is 4.7)
+        matrix = np.asarray(decomposed_matrix()(self.vector()))
+        condition = np.linalg.cond(matrix) if np.all(np.isfinite(matrix)) else np.inf
+        if not condition <= MAX_ACTUATION_CONDITION:
+            raise ParameterError(
+                "vehicle.arm_length_m",
+                f"the arms must give an actuation map A of (5.8) with a condition number of at "
+                f"most {MAX_ACTUATION_CONDITION:g} (got {condition:.3g})",
+            )
 
     def named_values(self) -> dict[str, float]:
         """Entries of the parameter vector :data:`omnispin.symbolic.omav.PARAMETERS`."""

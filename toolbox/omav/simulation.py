@@ -473,7 +473,8 @@ def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int |
         ``attitude_rms_deg``, ``attitude_max_deg`` (3 each), ``position_rms_m``,
         ``position_max_m`` (3 each), ``samples``, ``saturated_samples`` (the allocation
         (5.8) saturated or infeasible), ``rate_limited_samples``, ``tilt_rate_max_rad_s``
-        and ``diverged``.
+        and ``diverged``. A flight that diverged before its first sample has ``samples`` 0
+        and ``None`` for every error.
 
     Examples
     --------
@@ -489,6 +490,11 @@ def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int |
     >>> bool(max(default["attitude_rms_deg"]) > 100 * max(nominal["attitude_rms_deg"]))
     True
     """
+    if log.t.size == 0:
+        errors = ("attitude_rms_deg", "attitude_max_deg", "position_rms_m", "position_max_m",
+                  "tilt_rate_max_rad_s")  # fmt: skip
+        return {**dict.fromkeys(errors), "samples": 0, "saturated_samples": 0,
+                "rate_limited_samples": 0, "diverged": bool(log.diverged)}  # fmt: skip
     att = np.rad2deg(log.attitude_error())
     pos = log.position_error()
     tilts = log.u_cmd[:, ACTUATORS["alpha"]]

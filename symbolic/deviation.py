@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.layout import Layout
 
 __all__ = ["N_AXES", "deviation_layout", "dft_deviation", "dft_deviation_numeric"]
@@ -48,7 +49,16 @@ N_AXES = 3
 
 
 def deviation_layout(n_frequencies: int = 2, n_axes: int = N_AXES) -> Layout:
-    """``theta`` of (6.16): ``frequency`` (``n_axes x P`` [Hz]) then ``magnitude`` [rad/s^2]."""
+    """``theta`` of (6.16): ``frequency`` (``n_axes x P`` [Hz]) then ``magnitude`` [rad/s^2].
+
+    Raises
+    ------
+    ParameterError
+        If ``n_frequencies`` (``P``) or ``n_axes`` is not an integer >= 1.
+    """
+    for name, value in (("n_frequencies", n_frequencies), ("n_axes", n_axes)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ParameterError(name, f"must be an integer >= 1 (got {value!r})")
     size = int(n_axes) * int(n_frequencies)
     return Layout(("frequency", size), ("magnitude", size))
 

@@ -88,6 +88,24 @@ def test_condition_is_exact_far_from_the_origin(data) -> None:
     np.testing.assert_allclose(updated.cholesky, full.cholesky, rtol=0, atol=1e-12)
 
 
+def test_bad_arguments_name_the_argument(model) -> None:
+    from omnispin.solvers.informative.neighbourhood import TaskNeighbourhood
+    from omnispin.toolbox.learning.informative import sample_deviations
+
+    rng = np.random.default_rng(4)
+    cases = [
+        (lambda: condition(model, rng.normal(size=(3, 6)), rng.normal(size=(4, 3))), "Z_new"),
+        (lambda: condition(model, np.zeros((0, 6)), np.zeros((0, 3))), "X_new"),
+        (lambda: sample_deviations(-1), "n"),
+        (lambda: sample_deviations(2, n_frequencies=0), "n_frequencies"),
+        (lambda: TaskNeighbourhood(np.zeros((2, 6)), np.ones(6), None), "epsilon"),
+    ]
+    for call, field in cases:
+        with pytest.raises(ParameterError) as info:
+            call()
+        assert info.value.field == field
+
+
 def test_rank_update_variance_equals_refactorisation_and_gpy(model, data) -> None:
     """The rank-k variance update equals a full refactorisation and GPy's prediction."""
     rng = np.random.default_rng(2)

@@ -88,7 +88,8 @@ class TaskNeighbourhood:
         scale = np.asarray(scale, dtype=float)
         if scale.shape != (N_INPUTS,) or not np.all(np.isfinite(scale) & (scale > 0)):
             raise ParameterError("scale", "must be 6 finite numbers > 0")
-        if not (np.isfinite(epsilon) and epsilon > 0):
+        if not (isinstance(epsilon, (int, float, np.number)) and np.isfinite(epsilon)
+                and epsilon > 0):  # fmt: skip
             raise ParameterError("epsilon", f"must be finite and > 0 (got {epsilon})")
         self.centres = centres
         self.scale = scale

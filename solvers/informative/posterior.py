@@ -118,11 +118,23 @@ def condition(model: GPModel, X_new: ArrayLike, Z_new: ArrayLike) -> GPModel:
     -------
     GPModel
         Equal (to rounding) to :meth:`GPModel.from_data` on the stacked data.
+
+    Raises
+    ------
+    ParameterError
+        If ``X_new`` is not a finite ``(k, 6)`` array with ``k >= 1`` or ``Z_new`` not a
+        finite ``(k, n_out)`` array.
     """
     X_new = _inputs(X_new, "X_new")
-    Z_new = np.asarray(Z_new, dtype=float).reshape(X_new.shape[0], -1)
-    if Z_new.shape[1] != model.n_outputs:
-        raise ParameterError("Z_new", f"must have {model.n_outputs} columns (one per output)")
+    if X_new.shape[0] == 0:
+        raise ParameterError("X_new", "must hold at least one point")
+    Z_new = np.asarray(Z_new, dtype=float)
+    if Z_new.ndim == 1:
+        Z_new = Z_new[:, None]
+    if Z_new.shape != (X_new.shape[0], model.n_outputs):
+        raise ParameterError("Z_new", f"must have shape {(X_new.shape[0], model.n_outputs)}: "
+                             f"a row per point of X_new, a column per output (got "
+                             f"{Z_new.shape})")  # fmt: skip
     if not np.all(np.isfinite(Z_new)):
         raise ParameterError("Z_new", "must be finite")
     n, k = model.n_points, X_new.shape[0]

@@ -238,7 +238,15 @@ def sample_deviations(
     n_frequencies: int = 2,
     seed: int | np.random.Generator | None = 0,
 ) -> np.ndarray:
-    """``n`` coefficient vectors ``theta`` drawn uniformly from ``bounds`` (step 1 of (6.17))."""
+    """``n`` coefficient vectors ``theta`` drawn uniformly from ``bounds`` (step 1 of (6.17)).
+
+    Raises
+    ------
+    ParameterError
+        If ``n`` is not an integer >= 0 or ``n_frequencies`` not an integer >= 1.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ParameterError("n", f"must be an integer >= 0 (got {n!r})")
     bounds = bounds or DeviationBounds()
     rng = np.random.default_rng(seed)
     layout = deviation_layout(n_frequencies)

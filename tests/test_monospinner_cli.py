@@ -231,6 +231,8 @@ def test_roa_flies_the_chosen_controller_and_estimator(tmp_path, capsys, referen
                                estimator=ConstantGainEKF(design, reference))  # fmt: skip
     assert out["recovered_fraction"] == roa.recovered.mean()
     assert "--block" in cli_error("monospinner", "roa", "--controller", "mpc", "--block", "0")
+    assert "--horizon" in cli_error("monospinner", "roa", "--horizon", "0")  # the LQR's too
+    assert "not enough memory" in cli_error("monospinner", "roa", "--samples", str(10**13))
     with pytest.raises(SystemExit) as exc:
         main(["monospinner", "roa", "--estimator", "particle"])
     assert exc.value.code == 2

@@ -378,3 +378,17 @@ def test_student_gradient_benchmark_compares_equal_gradients():
     result = bench_student_gradient(n_samples=300, repeats=1)
     assert result["samples"] == 300
     assert result["gradient_max_difference"] < 1e-12  # NumPy backpropagation == CasADi AD
+
+
+def test_same_step_autoreset_reports_the_final_observation_and_info():
+    from gymnasium.vector import AutoresetMode
+    from omnispin.toolbox.sliding.gym import SlidingVectorEnv
+
+    env = SlidingVectorEnv(num_envs=2, duration=0.02, autoreset_mode=AutoresetMode.SAME_STEP)
+    obs, _ = env.reset(seed=1)
+    for _ in range(env.max_steps):
+        obs, _, terminated, truncated, info = env.step(np.full((2, 2), 0.5))
+    assert truncated.all() and not terminated.any()
+    assert info["_final_obs"].all() and info["_final_info"].all() and info["final_info"] == {}
+    final = np.stack(info["final_obs"])
+    assert env.observation_space.contains(obs) and not np.allclose(final, obs)

@@ -65,7 +65,7 @@ def test_same_step_autoreset(env):
         if k < steps - 1:
             assert not truncated.any()
     assert truncated.all()
-    assert info["_final_obs"].all()
+    assert info["_final_obs"].all() and info["_final_info"].all()
     # the returned observation is the first of a new episode, the final one is in the info
     assert np.all(gym_env.batch.k == 0)
     final = np.stack(info["final_obs"])

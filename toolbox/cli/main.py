@@ -92,6 +92,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename is not None else ""
         print(f"omnispin: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
+    except MemoryError:  # e.g. --samples beyond what the batch's records fit in
+        print("omnispin: error: not enough memory for this run (fewer samples, a shorter "
+              "flight or fewer instances)", file=sys.stderr)  # fmt: skip
+        return 2
     except KeyboardInterrupt:
         print("omnispin: interrupted", file=sys.stderr)
         return 130

@@ -65,7 +65,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
-    settings = mpc_settings(args, solver="osqp") if args.controller == "mpc" else None
+    # the MPC options are checked whatever the controller (a bad one is not silently unused)
+    settings = mpc_settings(args, solver="osqp")
+    if args.controller != "mpc":
+        settings = None
     try:
         design = design_controller(params)
     except (NoHoverSolutionError, UncontrollableDesignError) as exc:

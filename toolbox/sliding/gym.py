@@ -150,7 +150,9 @@ class SlidingVectorEnv(VectorEnv):
             final = np.full(self.num_envs, None, dtype=object)
             for j in done:
                 final[j] = obs[j].copy()
-            info = {"final_obs": final, "_final_obs": terminated | truncated}
+            # as gymnasium's own vector envs: the instances' last infos (they have none)
+            info = {"final_obs": final, "_final_obs": terminated | truncated,
+                    "final_info": {}, "_final_info": terminated | truncated}  # fmt: skip
             envs, maps, seeds = self._draw(done.size)
             self.batch.reset_instances(done, envs, maps, seeds)
             z, _ = self.batch.observe()

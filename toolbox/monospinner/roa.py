@@ -88,7 +88,7 @@ class RegionOfAttraction:
     final_distance
         Distance of the hover circle's centre from the reference at the end of the flight [m]
         (N,); NaN for a diverged throw. It tells a throw that misses the criteria on its way
-        back (below a metre) from one that has flown off (tens of metres).
+        back (within a metre, :attr:`returning`) from one that has flown off.
     """
 
     rate_fraction: np.ndarray

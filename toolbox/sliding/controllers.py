@@ -88,6 +88,11 @@ def constant_action(
 class ConstantGains:
     """The baseline: constant translational and pitch stiffness [1/s^2].
 
+    Raises
+    ------
+    ParameterError
+        If ``k_t`` or ``k_a`` lies outside its gain range (``ConstantGains.k_t``, ``.k_a``).
+
     Examples
     --------
     >>> import numpy as np

@@ -42,6 +42,7 @@ Two solvers of the same NLP (:func:`nmpc_problem`):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -280,6 +281,12 @@ class NMPCProblem:
         """Size of ``w``."""
         return self.variables.size
 
+    @property
+    def hover_wrench(self) -> np.ndarray:
+        """``[0, 0, m g, 0, 0, 0]`` inside the box: the fallback command before any other."""
+        weight = self.vehicle[PARAMETER.index("mass")] * self.vehicle[PARAMETER.index("gravity")]
+        return np.clip([0.0, 0.0, weight, 0.0, 0.0, 0.0], self.wrench_min, self.wrench_max)
+
     def parameter_vector(self, x0: ArrayLike, references: ArrayLike) -> np.ndarray:
         """The NLP parameter: ``x0`` (13,) and ``references`` (N+1, 24) in REFERENCE layout."""
         x0 = np.asarray(x0, dtype=float).ravel()
@@ -450,6 +457,11 @@ QRQP_OPTIONS: dict[str, Any] = {"print_iter": False, "print_header": False, "pri
                                 "error_on_fail": False}  # fmt: skip
 
 
+#: :attr:`RTIStep.status` of a step whose QP data (Hessian, gradient, Jacobian, constraint
+#: bounds) are not finite: no QP is solved (the generated C's ``numerical_failure``).
+NONFINITE_QP_DATA = "nonfinite QP data"
+
+
 @dataclass(frozen=True)
 class RTIStep:
     """One real-time iteration: the new iterate and multipliers, and the QP's verdict."""
@@ -533,6 +545,12 @@ class RealTimeIteration:
         """One step from ``w`` with the multipliers ``lam_x``, ``lam_g`` (the warm start)."""
         w = np.asarray(w, dtype=float).ravel()
         data = self.qp_data(w, p)
+        if not all(np.all(np.isfinite(np.asarray(d.nonzeros()))) for d in data[:5]):
+            # the generated C's numerical_failure: no QP of non-finite data (qrqp raises)
+            nan = np.full(w.size, np.nan)
+            return RTIStep(w=w.copy(), lam_x=nan, lam_g=np.full(self.problem.lbg.size, np.nan),
+                           cost=float("nan"), success=False, status=NONFINITE_QP_DATA,
+                           iterations=0)  # fmt: skip
         solution = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
                            lbx=data[5], ubx=data[6], lam_x0=lam_x, lam_a0=lam_g)  # fmt: skip
         stats = self.qp.stats()
@@ -593,8 +611,12 @@ class NMPCSolver:
     ``"qp_failure"``, and the next call cold-starts the iterate (:meth:`NMPCProblem.initial_guess`)
     but keeps the unfinished QP's multipliers, if finite, as its active-set guess. The search
     for the active set thus goes on across calls: with a cap below what a cold start needs,
-    dropping the multipliers too would fail every call from then on. With ipopt the status is
-    ipopt's.
+    dropping the multipliers too would fail every call from then on. As in the C, a NaN or
+    infinite state or reference gives ``"nonfinite_input"``, a non-finite cold start
+    ``"solver_failure"`` and a non-finite step ``"numerical_failure"``: the command is the
+    previous one inside the box (before any, :attr:`NMPCProblem.hover_wrench`) and the warm
+    start is dropped. The real-time iteration's command is always inside the box. With ipopt
+    the status is ipopt's.
     """
 
     def __init__(self, problem: NMPCProblem, solver: RealTimeIteration | ca.Function) -> None:
@@ -603,21 +625,31 @@ class NMPCSolver:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start (the fallback command is the hover wrench again)."""
         self.w: np.ndarray | None = None
         self.lam_g = np.zeros(self.problem.lbg.size)
         self.lam_x = np.zeros(self.problem.n_variables)
+        self._previous = self.problem.hover_wrench
 
     def solve(self, x0: ArrayLike, references: ArrayLike) -> NMPCSolution:
         """Solve from the state ``x0`` along ``references`` ((N+1, 24), REFERENCE layout)."""
         prob = self.problem
         p = prob.parameter_vector(x0, references)
+        rti = isinstance(self.solver, RealTimeIteration)
+        if rti and not np.all(np.isfinite(p)):
+            return self._fail("nonfinite_input")
         if self.w is None:
             self.w = prob.initial_guess(x0, references)
-        if isinstance(self.solver, RealTimeIteration):
+            if rti and not np.all(np.isfinite(self.w)):
+                return self._fail("solver_failure")
+        if rti:
             step = self.solver.step(self.w, p, self.lam_x, self.lam_g)
+            if step.status == NONFINITE_QP_DATA:
+                return self._fail("numerical_failure")
             if not step.success:
                 return self._qp_failure(step)
+            if not all(np.all(np.isfinite(v)) for v in (step.w, step.lam_x, step.lam_g)):
+                return self._fail("numerical_failure", step.iterations)
             w, lam_x, lam_g, cost = step.w, step.lam_x, step.lam_g, step.cost
             success, status, iterations = True, "ok", step.iterations
         else:
@@ -630,23 +662,42 @@ class NMPCSolver:
             status = str(stats.get("return_status", ""))
             iterations = int(stats.get("iter_count", 0))
         self.w, self.lam_x, self.lam_g = w, lam_x, lam_g
-        return NMPCSolution(wrench=prob.wrench(w), w=w.copy(), lam_g=lam_g.copy(),
+        wrench = prob.wrench(w)
+        if rti:  # the generated C's command is inside the box; the Python RTI's too
+            wrench = np.clip(wrench, prob.wrench_min, prob.wrench_max)
+        self._previous = wrench
+        return NMPCSolution(wrench=wrench, w=w.copy(), lam_g=lam_g.copy(),
                             lam_x=lam_x.copy(), cost=cost, success=success, status=status,
                             iterations=iterations)  # fmt: skip
 
+    def _fail(self, status: str, iterations: int = 0) -> NMPCSolution:
+        """The fallback: the start point's ``W_0`` (or the previous command) inside the box.
+
+        Entries of ``W_0`` that are not finite are the hover wrench's; the warm start is
+        dropped, and the command becomes the next fallback (the C's ``fail``).
+        """
+        prob = self.problem
+        start = self.w.copy() if self.w is not None else None
+        previous = self._previous if start is None else prob.wrench(start)
+        previous = np.where(np.isfinite(previous), previous, prob.hover_wrench)
+        wrench = np.clip(previous, prob.wrench_min, prob.wrench_max)
+        self.reset()
+        self._previous = wrench
+        w = start if start is not None else np.full(prob.n_variables, np.nan)
+        return NMPCSolution(wrench=wrench, w=w, lam_g=self.lam_g.copy(), lam_x=self.lam_x.copy(),
+                            cost=float("nan"), success=False, status=status,
+                            iterations=iterations)  # fmt: skip
+
     def _qp_failure(self, step: RTIStep) -> NMPCSolution:
-        """Discard the step: the start point's ``W_0`` inside the box, the QP's multipliers kept.
+        """Discard the step (:meth:`_fail`), keeping the QP's multipliers if finite.
 
         The next call cold-starts the iterate; the unfinished QP's multipliers, when finite,
         are its active-set guess.
         """
-        prob = self.problem
-        wrench = np.clip(prob.wrench(self.w), prob.wrench_min, prob.wrench_max)
-        start = self.w.copy()
-        self.reset()
+        solution = self._fail("qp_failure", step.iterations)
         if np.all(np.isfinite(step.lam_x)) and np.all(np.isfinite(step.lam_g)):
             self.lam_x, self.lam_g = step.lam_x.copy(), step.lam_g.copy()
-        return NMPCSolution(wrench=wrench, w=start, lam_g=self.lam_g.copy(),
-                            lam_x=self.lam_x.copy(), cost=float("nan"), success=False,
-                            status="qp_failure", iterations=step.iterations)  # fmt: skip
+            solution = dataclasses.replace(solution, lam_x=self.lam_x.copy(),
+                                           lam_g=self.lam_g.copy())  # fmt: skip
+        return solution
 

@@ -59,7 +59,7 @@ from omnispin.solvers.compensation_codegen import (
 )
 from omnispin.solvers.omav_nmpc import NMPCProblem, RealTimeIteration, rti_solver
 from omnispin.symbolic.errors import ParameterError
-from omnispin.symbolic.omav import N_STATES, PARAMETER, WRENCH
+from omnispin.symbolic.omav import N_STATES, WRENCH
 from omnispin.symbolic.omav_loop import REFERENCE
 
 __all__ = ["NMPC_STATUS", "CompiledNMPC", "build", "build_example", "run_example", "write_sources"]
@@ -89,9 +89,7 @@ def _c_list(values: np.ndarray) -> str:
 
 def _config_header(problem: NMPCProblem, rti: RealTimeIteration) -> str:
     n = problem.settings.horizon_steps
-    vehicle = problem.vehicle
-    weight = vehicle[PARAMETER.index("mass")] * vehicle[PARAMETER.index("gravity")]
-    hover = np.clip([0.0, 0.0, weight, 0.0, 0.0, 0.0], problem.wrench_min, problem.wrench_max)
+    hover = problem.hover_wrench
     sz_arg, sz_res, sz_iw, sz_w = _sizes(rti)
     n_m = 0 if problem.gp_model is None else problem.gp_model.n_outputs
     lines = [

@@ -55,3 +55,15 @@ def test_every_study_and_benchmark_has_its_heading(section, names):
     headings = set(re.findall(r"^### `([^`]+)`", _section(section), flags=re.MULTILINE))
     missing = sorted(set(names) - headings)
     assert not missing, f"no heading in '{section}' of docs/cli.md: {missing}"
+
+
+def test_a_code_generator_fails_when_any_of_its_checks_does_not_match():
+    from omnispin.toolbox.cli.main import codegen_checks_pass
+
+    good = {"match": True}
+    assert codegen_checks_pass({"check": good, "estimator": None, "run": {}})
+    assert codegen_checks_pass({"check": good, "estimator": {"check": good},
+                                "run": {"host_comparison": good}})  # fmt: skip
+    for bad in ({"check": {"match": False}}, {"estimator": {"check": {"match": False}}},
+                {"run": {"host_comparison": {"match": False}}}):  # fmt: skip
+        assert not codegen_checks_pass({"check": good, **bad})

@@ -253,6 +253,33 @@ def test_nonfinite_input_gives_a_finite_command(problem, compiled):
     assert compiled.solve(x0, refs_bad)[0] == "nonfinite_input"
 
 
+def test_python_rti_fails_as_the_c_does_on_nonfinite_input(problem, compiled):
+    """Good, NaN state, infinite reference, good again: same statuses, same commands."""
+    python = NMPCSolver(problem, rti_solver(problem))
+    refs = _references(SMALL)
+    x0 = _off_reference(refs)
+    nan_state = x0.copy()
+    nan_state[0] = np.nan
+    inf_refs = refs.copy()
+    inf_refs[3, REFERENCE["v"].start] = np.inf
+    compiled.reset()
+    statuses = []
+    for state, references in ((nan_state, refs), (x0, refs), (nan_state, refs),
+                              (x0, inf_refs), (x0, refs), (x0, refs)):  # fmt: skip
+        solution = python.solve(state, references)
+        status, wrench = compiled.solve(state, references)
+        statuses.append(solution.status)
+        assert solution.status == status
+        np.testing.assert_allclose(solution.wrench, wrench, rtol=0, atol=1e-9)
+        assert np.all((wrench >= problem.wrench_min) & (wrench <= problem.wrench_max))
+    # before any command the fallback is the hover wrench; after a failure the warm start is
+    # dropped and the next good call cold-starts
+    assert statuses == ["nonfinite_input", "ok", "nonfinite_input", "nonfinite_input", "ok",
+                        "ok"]  # fmt: skip
+    np.testing.assert_allclose(NMPCSolver(problem, rti_solver(problem)).solve(
+        nan_state, refs).wrench, problem.hover_wrench)  # fmt: skip
+
+
 def test_null_arguments_give_a_status_and_a_finite_command(problem, compiled):
     """The flight API's NULL guard, called through the compiled library itself."""
     refs = _references(SMALL)

@@ -58,6 +58,23 @@ def seed_argument(text: str) -> int:
     return value
 
 
+#: Largest difference [N, N m] a code generator's host check allows between the compiled C
+#: and the CasADi Function it implements (the same operations; a reordered sum's rounding
+#: stays far below it).
+CHECK_TOLERANCE = 1e-9
+
+
+def codegen_checks_pass(summary: dict) -> bool:
+    """Whether every check in a code generator's summary matched (exit status 1 if not).
+
+    The host check of the C against CasADi (``check``), the estimator's (``estimator.check``)
+    and the Cortex-M7 run against the host's (``run.host_comparison``), where present.
+    """
+    checks = (summary.get("check"), (summary.get("estimator") or {}).get("check"),
+              summary.get("run", {}).get("host_comparison"))  # fmt: skip
+    return all(check is None or check["match"] for check in checks)
+
+
 def output_directory(text: str) -> Path:
     """Argparse type of ``--out``: a directory, created when needed (not an existing file)."""
     path = Path(text)

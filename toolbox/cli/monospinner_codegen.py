@@ -27,7 +27,13 @@ from omnispin.solvers.monospinner_mpc_codegen import (
     run_example,
     write_sources,
 )
-from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.cli.main import (
+    CHECK_TOLERANCE,
+    UsageError,
+    codegen_checks_pass,
+    output_directory,
+    seed_argument,
+)
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, EstimatorBlock, KalmanFilter
 from omnispin.toolbox.monospinner.control import (
@@ -98,7 +104,8 @@ def _check(mpc: MPCController, compiled: CompiledMPC, seed: int) -> dict[str, An
     compiled.reset()
     seconds, _, _ = compiled.time_sequence(estimates)
     return {
-        "check": {"steps": CHECK_STEPS, "max_difference": difference, "statuses": statuses},
+        "check": {"steps": CHECK_STEPS, "max_difference": difference, "statuses": statuses,
+                  "match": difference <= CHECK_TOLERANCE},
         "timing": {"calls": CHECK_STEPS, "median_us": float(np.median(seconds) * 1e6),
                    "max_us": float(np.max(seconds) * 1e6)},
     }  # fmt: skip
@@ -132,7 +139,8 @@ def _estimator(block: EstimatorBlock, out: Path, target: str, seed: int) -> dict
             estimate_ref, state_ref = function(measurement, state_ref, params)
             difference = max(difference, float(np.max(np.abs(
                 np.asarray(estimate_c) - np.asarray(estimate_ref)))))  # fmt: skip
-        result["check"] = {"steps": CHECK_STEPS // 10, "max_difference": difference}
+        result["check"] = {"steps": CHECK_STEPS // 10, "max_difference": difference,
+                           "match": difference <= CHECK_TOLERANCE}
     else:
         obj = compile_c([files[0]], kind="executable", flags=(*CORTEX_M7_FLAGS, "-c"),
                         libraries=(), compiler="arm-none-eabi-gcc", name=f"{name}.o")
@@ -197,8 +205,7 @@ def run(args: argparse.Namespace) -> int:
             match = summary["run"].get("host_comparison", {}).get("match")
             print(f"example: {summary['run']['steps']} steps, done {summary['run']['done']}"
                   + ("" if match is None else f", identical to the host's: {match}"))
-    comparison = summary.get("run", {}).get("host_comparison")
-    return 1 if comparison is not None and not comparison["match"] else 0
+    return 0 if codegen_checks_pass(summary) else 1
 
 
 def _run(out: Path, target: str) -> dict[str, Any]:

@@ -33,7 +33,12 @@ from omnispin.solvers.omav_nmpc_codegen import (
     write_sources,
 )
 from omnispin.symbolic.gp import GPModel
-from omnispin.toolbox.cli.main import UsageError, output_directory
+from omnispin.toolbox.cli.main import (
+    CHECK_TOLERANCE,
+    UsageError,
+    codegen_checks_pass,
+    output_directory,
+)
 from omnispin.toolbox.omav.mpc import own_model_sequence
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES
@@ -90,13 +95,14 @@ def _check(compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
     compiled.reset()
     seconds, c_wrenches, c_status = compiled.time_sequence(states, references)
     names = [NMPC_STATUS[int(code)] for code in c_status]
+    difference = float(np.max(np.abs(c_wrenches - wrenches)))
     counts: dict[str, int] = {}
     for name in names:
         counts[name] = counts.get(name, 0) + 1
     return {
-        "check": {"steps": int(len(states)),
-                  "max_difference": float(np.max(np.abs(c_wrenches - wrenches))),
-                  "same_status": names == statuses, "statuses": counts},
+        "check": {"steps": int(len(states)), "max_difference": difference,
+                  "same_status": names == statuses, "statuses": counts,
+                  "match": difference <= CHECK_TOLERANCE and names == statuses},
         "timing": {"calls": int(len(states)), "median_ms": float(np.median(seconds) * 1e3),
                    "max_ms": float(np.max(seconds) * 1e3)},
     }  # fmt: skip
@@ -155,6 +161,9 @@ def run(args: argparse.Namespace) -> int:
     model = None if args.model is None else GPModel.load(args.model)
     problem = nmpc_problem(params, settings, model)
     sequence = own_model_sequence(problem, args.trajectory, args.steps)
+    if not np.all(np.isfinite(sequence[0])):
+        raise UsageError(f"--step, --horizon: the NMPC's flight of its own model diverged "
+                         f"within --steps {args.steps} (a shorter --step or another --horizon)")
     files = write_sources(problem, args.out, target=args.target,
                           example=(sequence[0], sequence[1]))  # fmt: skip
     summary: dict[str, Any] = {
@@ -195,5 +204,4 @@ def run(args: argparse.Namespace) -> int:
             match = summary["run"].get("host_comparison", {}).get("match")
             print(f"example: {summary['run']['steps']} calls, done {summary['run']['done']}"
                   + ("" if match is None else f", identical to the host's: {match}"))
-    comparison = summary.get("run", {}).get("host_comparison")
-    return 1 if comparison is not None and not comparison["match"] else 0
+    return 0 if codegen_checks_pass(summary) else 1

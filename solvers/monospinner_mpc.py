@@ -59,6 +59,7 @@ __all__ = [
     "OSQPBoxSolver",
     "condensed_qp",
     "fast_gradient_function",
+    "fast_gradient_layout",
     "fast_gradient_parameters",
     "riccati",
     "solve_osqp",
@@ -265,7 +266,7 @@ class OSQPBoxSolver:
         return np.clip(U, self.lb, self.ub)
 
 
-def _fast_gradient_layout(horizon: int, n_states: int) -> Layout:
+def fast_gradient_layout(horizon: int, n_states: int) -> Layout:
     """The ``params`` of :func:`fast_gradient_function` (:func:`fast_gradient_parameters`)."""
     return Layout(("M", horizon * horizon), ("G", horizon * n_states), "lb", "ub", "beta")
 
@@ -280,7 +281,7 @@ def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarra
     M = np.eye(qp.horizon) - qp.H / L
     G = qp.F / L
     beta = (np.sqrt(L) - np.sqrt(mu)) / (np.sqrt(L) + np.sqrt(mu))
-    layout = _fast_gradient_layout(qp.horizon, qp.F.shape[1])
+    layout = fast_gradient_layout(qp.horizon, qp.F.shape[1])
     return layout.pack(M=M.ravel(order="F"), G=G.ravel(order="F"), lb=lb, ub=ub, beta=beta)
 
 
@@ -307,7 +308,7 @@ def fast_gradient_function(horizon: int, n_states: int, iterations: int) -> ca.F
     N, n = int(horizon), int(n_states)
     x0 = ca.SX.sym("x0", n)
     warm = ca.SX.sym("U_warm", N)
-    layout = _fast_gradient_layout(N, n)
+    layout = fast_gradient_layout(N, n)
     params = ca.SX.sym("params", layout.size)
     part = layout.split(params)
     M = ca.reshape(part["M"], N, N)

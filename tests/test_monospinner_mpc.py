@@ -235,7 +235,8 @@ def test_compare_roa_names_a_bad_estimator(reference):
 @pytest.mark.parametrize(
     ("changes", "field"),
     [({"horizon": 0}, "mpc.horizon"), ({"block": 1.5}, "mpc.block"),
-     ({"iterations": -1}, "mpc.iterations"), ({"solver": "qpoases"}, "mpc.solver"),
+     ({"iterations": -1}, "mpc.iterations"), ({"iterations": 10**8}, "mpc.iterations"),
+     ({"horizon": 101}, "mpc.horizon"), ({"solver": "qpoases"}, "mpc.solver"),
      ({"tolerance": 0.0}, "mpc.tolerance")],
 )  # fmt: skip
 def test_settings_name_the_bad_field(changes, field):

@@ -77,6 +77,26 @@ def test_nonfinite_input_gives_the_previous_command_inside_the_bounds(design):
         compiled.step(np.zeros(11))
 
 
+@pytest.mark.parametrize("solver", ["fgm", "osqp"])
+def test_python_blocks_fall_back_as_the_c_does_on_nonfinite_input(design, solver):
+    """The SX block and the OSQP block: the C's fallback command and reset, then recovery."""
+    settings = MPCSettings(horizon=6, iterations=5, solver=solver)
+    python = MPCController(design, settings)
+    compiled = MPCController(design, settings).compiled()
+    zero, low, nan = np.zeros(12), np.zeros(12), np.full(12, np.nan)
+    low[2] = -1.0  # below the reference: the upper bound
+    commands = []
+    for estimate, reference in ((low, zero), (nan, zero), (low, np.full(12, np.inf)),
+                                (low, zero), (low, zero)):  # fmt: skip
+        u = python(reference, estimate, design.dt)
+        u_c = compiled(reference, estimate, design.dt)
+        commands.append(u)
+        assert np.isfinite(u) and u == pytest.approx(u_c, abs=1e-6)
+    assert commands[1] == pytest.approx(python.upper)  # the previous command
+    assert commands[2] == 0.0  # after the reset: the hover thrust
+    assert compiled.status_counts == {"ok": 3, "nonfinite_input": 2}
+
+
 def test_compiled_controller_flies_the_python_loop_like_the_sx_block(design, reference):
     settings = MPCSettings(horizon=6, block=10, iterations=8, solver="fgm")
     x0 = hover_state(design)

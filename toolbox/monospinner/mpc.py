@@ -64,6 +64,7 @@ from omnispin.solvers.monospinner_mpc import (
     OSQPBoxSolver,
     condensed_qp,
     fast_gradient_function,
+    fast_gradient_layout,
     fast_gradient_parameters,
     riccati,
     solve_osqp,
@@ -110,9 +111,10 @@ class MPCSettings:
     Raises
     ------
     ParameterError
-        If ``horizon`` or ``block`` is not an integer >= 1, ``iterations`` not an integer >= 0,
-        ``solver`` not one of :data:`MPC_SOLVERS` or ``tolerance`` not > 0; the error names the
-        field.
+        If ``horizon`` is not an integer in [1, 100], ``block`` in [1, 1000], ``iterations``
+        in [0, 1000] (the compiled block unrolls every iteration: a million instructions at
+        the upper bounds), ``solver`` not one of :data:`MPC_SOLVERS` or ``tolerance`` not > 0;
+        the error names the field.
 
     Examples
     --------
@@ -129,11 +131,13 @@ class MPCSettings:
     tolerance: float = 1e-9
 
     def __post_init__(self) -> None:
-        for name, low in (("horizon", 1), ("block", 1), ("iterations", 0)):
+        for name, low, high in (("horizon", 1, 100), ("block", 1, 1000), ("iterations", 0, 1000)):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < low:
                 raise ParameterError(f"mpc.{name}", f"must be an integer >= {low} (got "
                                      f"{value!r})")  # fmt: skip
+            if value > high:
+                raise ParameterError(f"mpc.{name}", f"must be at most {high} (got {value!r})")
             object.__setattr__(self, name, int(value))
         if self.solver not in MPC_SOLVERS:
             raise ParameterError("mpc.solver", f"must be one of {MPC_SOLVERS}")
@@ -151,8 +155,11 @@ def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Functio
     ``x0 = estimate - reference``; the state is the previous solution ``U`` (N), the warm
     start (shifted by one input, the last repeated, if ``shift``); ``params`` are
     :func:`~omnispin.solvers.monospinner_mpc.fast_gradient_parameters`. Outputs the first
-    input ``U[0]`` and the new solution. Cached, so equal settings share one Function (and one
-    compiled batch kernel).
+    input ``U[0]`` and the new solution. A NaN or infinite ``x0`` gives, as the generated C's
+    ``nonfinite_input``, the previous first input inside the bounds (0 if it is not finite)
+    and a zero warm start (evaluated by CasADi; a batch kernel built with ``-ffast-math`` may
+    assume the test away). Cached, so equal settings share one Function (and one compiled
+    batch kernel).
     """
     fgm = fast_gradient_function(horizon, N_STATES, iterations)
     reference = ca.SX.sym("reference", N_STATES)
@@ -161,9 +168,19 @@ def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Functio
     previous = ca.SX.sym("state", horizon)
     params = ca.SX.sym("params", fgm.numel_in(2))
     warm = ca.vertcat(previous[1:], previous[-1]) if shift and horizon > 1 else previous
-    U = fgm(estimate - reference, warm, params)
+    x0 = estimate - reference
+    U = fgm(x0, warm, params)
+
+    def finite(v: ca.SX) -> ca.SX:  # |v| <= DBL_MAX is false for NaN and infinities
+        return ca.logic_all(ca.fabs(v) <= np.finfo(float).max)
+
+    part = fast_gradient_layout(horizon, N_STATES).split(params)
+    inside = ca.fmin(ca.fmax(previous[0], part["lb"]), part["ub"])
+    fallback = ca.if_else(finite(previous[0]), inside, 0.0)
+    ok = finite(x0)
     return ca.Function("monospinner_mpc", [reference, estimate, dt, previous, params],
-                       [U[0], U], ["reference", "estimate", "dt", "state", "params"],
+                       [ca.if_else(ok, U[0], fallback), ca.if_else(ok, U, ca.SX.zeros(horizon))],
+                       ["reference", "estimate", "dt", "state", "params"],
                        ["u", "state_next"])  # fmt: skip
 
 
@@ -236,11 +253,22 @@ class MPCController(ControllerBlock):
         previous = self._runner.state
         warm = np.append(previous[1:], previous[-1]) if self._shift else previous
         x0 = np.asarray(estimate, dtype=float) - np.asarray(reference, dtype=float)
+        if not np.all(np.isfinite(x0)):
+            return self._fail(previous)
         if self._osqp is None:
             self._osqp = OSQPBoxSolver(self.qp, self.lower, self.upper, self.settings.tolerance)
-        U = self._osqp(x0, warm)
+        try:
+            U = self._osqp(x0, warm)
+        except RuntimeError:  # no finite solution: the C's numerical_failure
+            return self._fail(previous)
         self._runner.state = U
         return float(U[0])
+
+    def _fail(self, previous: np.ndarray) -> float:
+        """The generated C's fallback: the previous first input inside the bounds, then reset."""
+        u = float(np.clip(previous[0], self.lower, self.upper)) if np.isfinite(previous[0]) else 0.0
+        self.reset()
+        return u
 
     def reset(self) -> None:
         """Zero the warm start and drop OSQP's workspace (a flight starts afresh)."""

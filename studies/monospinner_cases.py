@@ -124,6 +124,17 @@ def report(summary: dict[str, Any]) -> str:
     return text + "".join(f"- `{k}` = `{v}`\n" for k, v in summary["symbolic"].items())
 
 
+def _vanishes_only_for_d_1() -> bool:
+    """Whether ``D = 1`` is the only root of case 1's ``det(Ui)`` (appendix 10.1).
+
+    Solved for the expression's own ``D`` (a positive symbol): ``sp.solve(expr, "D")`` would
+    make a new symbol without assumptions, absent from the expression, and find no root.
+    """
+    case1 = case1_symbolic()
+    D = case1["symbols"][-1]
+    return sp.solve(case1["det_Ui"], D) == [1]
+
+
 def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0) -> dict[str, Any]:
     """Evaluate the three cases, write the table and return the summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -138,6 +149,6 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     return {
         "cases": rows,
         "symbolic": symbolic,
-        "case1_det_Ui_vanishes_only_for_D_1": sp.solve(case1_symbolic()["det_Ui"], "D") == [1],
+        "case1_det_Ui_vanishes_only_for_D_1": _vanishes_only_for_d_1(),
         "seed": seed,
     }

@@ -72,8 +72,9 @@ def _training_reward(params: SlidingParams, blocks: dict[str, Any], n: int, seed
 def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0,
         resume: bool = False) -> dict[str, Any]:
     """Train, refine and evaluate the step policy; return the summary."""
-    from omnispin.toolbox.sliding.ppo import refine_with_ppo
+    from omnispin.toolbox.sliding.ppo import refine_with_ppo, require_rl_extra
 
+    require_rl_extra()  # before the training, not after it
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = SlidingParams.reference()

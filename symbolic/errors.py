@@ -1,4 +1,4 @@
-"""The error every layer raises for a value that violates a constraint.
+"""The errors every layer raises: a value that violates a constraint, a missing extra.
 
 :class:`ParameterError` lives here, in the lowest layer, so that model files read by
 :mod:`omnispin.symbolic` (e.g. the GP model of :mod:`omnispin.symbolic.gp`) report bad fields
@@ -8,7 +8,7 @@ it. The ``omnispin`` command turns it into one line on stderr and exit status 2.
 
 from __future__ import annotations
 
-__all__ = ["ParameterError"]
+__all__ = ["MissingExtraError", "ParameterError"]
 
 
 class ParameterError(ValueError):
@@ -37,3 +37,11 @@ class ParameterError(ValueError):
 # Its public name is omnispin.toolbox.params.ParameterError (where users import it from), so
 # tracebacks and doctests name it the same whichever layer raised it.
 ParameterError.__module__ = "omnispin.toolbox.params"
+
+
+class MissingExtraError(ImportError):
+    """A capability needs an optional extra of the install that is not installed.
+
+    The message names the extra and how to install it; the ``omnispin`` command prints it as
+    one line with exit status 2.
+    """

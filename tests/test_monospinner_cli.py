@@ -192,6 +192,8 @@ def test_study_json_output_is_one_object(study, tmp_path, capsys):
     assert out["study"] == study and out["quick"] is True
     saved = json.loads((tmp_path / study / "summary.json").read_text())
     assert saved == out
+    if study == "monospinner-cases":  # appendix 10.1: det(Ui) vanishes only for D = 1
+        assert out["case1_det_Ui_vanishes_only_for_D_1"] is True
 
 
 def test_roa_json_is_strict_when_the_hand_launch_bin_is_empty(tmp_path, capsys):

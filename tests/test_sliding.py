@@ -392,3 +392,16 @@ def test_same_step_autoreset_reports_the_final_observation_and_info():
     assert info["_final_obs"].all() and info["_final_info"].all() and info["final_info"] == {}
     final = np.stack(info["final_obs"])
     assert env.observation_space.contains(obs) and not np.allclose(final, obs)
+
+
+def test_ppo_study_without_the_rl_extra_refuses_before_training(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    from omnispin.toolbox.cli.main import main
+
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *args: None)  # not installed
+    assert main(["study", "omav-sliding-ppo", "--quick", "--no-progress",
+                 "--out", str(tmp_path)]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.startswith("omnispin: error: PPO refinement needs the optional extra")
+    assert not list(tmp_path.rglob("*.json"))  # no training ran

@@ -27,6 +27,23 @@ def slow_draw(payload, seed):
 TASKS = [Task(f"t{i}", 3 + i % 4) for i in range(12)]
 
 
+def marked_sleep(payload, seed):
+    """Module-level task: sleep, then leave a file named after the task."""
+    folder, name = payload
+    time.sleep(0.5)
+    (Path(folder) / name).write_text("")
+    return name
+
+
+def test_a_stopped_pool_does_not_run_the_tasks_not_started(tmp_path):
+    """Ctrl-C (or any stop of the consumer) drops the queued tasks instead of running them."""
+    tasks = [Task(f"t{i}", (str(tmp_path), f"t{i}")) for i in range(20)]
+    completed = study_runner._completed_local(marked_sleep, tasks, 0, 2)
+    next(completed)
+    completed.close()  # what an exception in the consumer's loop does
+    assert len(list(tmp_path.iterdir())) < 10  # 20 without the cancel, 10 s of work
+
+
 def test_task_seed_depends_on_seed_and_id_only():
     a = task_seed(7, "x").generate_state(4)
     assert np.array_equal(a, task_seed(7, "x").generate_state(4))

@@ -149,8 +149,13 @@ def _completed_local(
             pool.submit(_one_blas_thread, fn, task.payload, task_seed(seed, task.id)): task.id
             for task in tasks
         }
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            # interrupted (Ctrl-C, or the consumer stopped early): tasks not started are
+            # dropped instead of run to completion by the pool's exit
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 #: Seconds to wait for the Dask scheduler before giving up.

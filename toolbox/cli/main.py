@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
 from omnispin.toolbox.params import ParameterError
 
@@ -102,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ParameterError, UsageError) as exc:
+    except (ParameterError, UsageError, MissingExtraError) as exc:
         print(f"omnispin: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output that cannot be written, a file that cannot be read

@@ -18,9 +18,11 @@ it is imported: the default install does not carry them (``pip install -e '.[rl]
 from __future__ import annotations
 
 import functools
+import importlib.util
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from omnispin.symbolic.errors import MissingExtraError
 from omnispin.symbolic.policy import LEAKY_SLOPE
 from omnispin.toolbox.sliding.controllers import StudentPolicy
 from omnispin.toolbox.sliding.params import SlidingParams
@@ -30,8 +32,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PPO_SETTINGS",
+    "RL_EXTRA_MESSAGE",
     "actor_critic",
     "refine_with_ppo",
+    "require_rl_extra",
     "sb3_vec_env",
     "student_from_actor",
 ]
@@ -55,6 +59,21 @@ INITIAL_STD = 0.05
 VALUE_HIDDEN = (64, 64)
 
 
+#: What :class:`~omnispin.symbolic.errors.MissingExtraError` says without the ``[rl]`` extra.
+RL_EXTRA_MESSAGE = ("PPO refinement needs the optional extra: pip install -e '.[rl]' "
+                    "(on a CPU machine install torch==2.13.0 first, see docs/sliding.md)")
+
+
+def require_rl_extra() -> None:
+    """Raise :class:`~omnispin.symbolic.errors.MissingExtraError` without the ``[rl]`` extra.
+
+    Checks that Stable-Baselines3 and PyTorch are installed without importing them, so a
+    study can refuse before its training rather than after it.
+    """
+    if any(importlib.util.find_spec(name) is None for name in ("stable_baselines3", "torch")):
+        raise MissingExtraError(RL_EXTRA_MESSAGE)
+
+
 @functools.cache
 def _sb3() -> dict[str, Any]:
     """Stable-Baselines3 and PyTorch, and the classes built on them (imported on first use)."""
@@ -65,10 +84,7 @@ def _sb3() -> dict[str, Any]:
         from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
         from stable_baselines3.common.vec_env import VecEnv, VecNormalize
     except ImportError as err:  # pragma: no cover - depends on the install
-        raise ImportError(
-            "PPO refinement needs the optional extra: pip install -e '.[rl]' "
-            "(on a CPU machine install torch==2.13.0 first, see docs/sliding.md)"
-        ) from err
+        raise MissingExtraError(RL_EXTRA_MESSAGE) from err
 
     class Normalise(BaseFeaturesExtractor):
         """The student's fixed input normalisation ``(z - z_mean) / z_scale``."""

@@ -98,6 +98,15 @@ def _finite(array: np.ndarray, field: str, *, positive: bool = False) -> None:
         raise ParameterError(field, f"must be > 0 (smallest entry {array.min():g})")
 
 
+def _one_input(xi: ArrayLike) -> np.ndarray:
+    """One finite wrench command of 6 entries, or a ParameterError naming ``xi``."""
+    xi = np.asarray(xi, dtype=float).ravel()
+    if xi.shape != (len(WRENCH_NAMES),):
+        raise ParameterError("xi", f"must be one wrench command of 6 entries (got {xi.size})")
+    _finite(xi, "xi")
+    return xi
+
+
 def _readonly(array: np.ndarray) -> np.ndarray:
     array = np.ascontiguousarray(array)
     array.setflags(write=False)
@@ -329,7 +338,7 @@ class GPModel:
 
     def kernel_vectors(self, xi: ArrayLike) -> np.ndarray:
         """``k_l(xi, X)`` of every output: an ``(n_out, N)`` array for one input ``xi``."""
-        xi = np.asarray(xi, dtype=float).reshape(len(WRENCH_NAMES))
+        xi = _one_input(xi)
         diff = (xi[None, None, :] - self.X[None, :, :]) / self.lengthscale[:, None, :]
         return self.signal_variance[:, None] * np.exp(-0.5 * np.sum(diff * diff, axis=-1))
 
@@ -349,6 +358,7 @@ class GPModel:
         xi = np.atleast_2d(np.asarray(xi, dtype=float))
         if xi.ndim != 2 or xi.shape[1] != len(WRENCH_NAMES):
             raise ParameterError("xi", f"must have shape (6,) or (n, 6) (got {xi.shape})")
+        _finite(xi, "xi")
         mean = np.empty((xi.shape[0], self.n_outputs))
         variance = np.empty_like(mean)
         for out in range(self.n_outputs):
@@ -367,7 +377,7 @@ class GPModel:
         mean, jacobian
             ``(n_out,)`` and ``(n_out, 6)``.
         """
-        xi = np.asarray(xi, dtype=float).reshape(len(WRENCH_NAMES))
+        xi = _one_input(xi)
         k = self.kernel_vectors(xi)
         weighted = self.alpha * k
         mean = self.mean + weighted.sum(axis=1)

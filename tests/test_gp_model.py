@@ -267,3 +267,12 @@ def test_a_constant_input_does_not_confine_the_model_to_its_value(rng):
     moved[:, 2] += 0.01
     np.testing.assert_allclose(model.predict(moved)[0], model.predict(w)[0], atol=1e-3)
     assert np.abs(model.predict(moved)[0] - g[:, 3:]).mean() < 0.01
+
+
+def test_prediction_inputs_are_checked(mismatch_model):
+    for call in (lambda: mismatch_model.predict([0, 0, 39, np.nan, 0, 0]),
+                 lambda: mismatch_model.mean_jacobian(np.zeros(5)),
+                 lambda: mismatch_model.kernel_vectors(np.zeros(7))):  # fmt: skip
+        with pytest.raises(ParameterError) as info:
+            call()
+        assert info.value.field == "xi"

@@ -115,7 +115,8 @@ class NMPCController:
     statuses : list of str
         The solver's status of every call: a name of
         :data:`~omnispin.solvers.omav_nmpc_codegen.NMPC_STATUS` for the real-time iteration
-        (``"c"``: the C status; ``"casadi"``: ``"ok"`` or ``"qp_failure"``), ipopt's for ipopt.
+        (``"c"``: the C status; ``"casadi"``: the same names, from the Python real-time
+        iteration, :class:`~omnispin.solvers.omav_nmpc.NMPCSolver`), ipopt's for ipopt.
     solver
         The solver: :class:`~omnispin.solvers.omav_nmpc_codegen.CompiledNMPC` or
         :class:`~omnispin.solvers.omav_nmpc.NMPCSolver`.

@@ -24,7 +24,9 @@ split), so the drag torques of each pair cancel and the linear map is exact; onl
 Statuses: ``"exact"`` when ``||h(u) - W_cmd|| <= EXACT_TOL * max(1, ||W_cmd||)``,
 ``"saturated"`` when the bounds prevent that (the returned ``u`` is the method's best
 bounded solution), ``"rate_limited"`` when the servo rate limit changed a tilt (pinv and NLP
-with a control period ``dt``), ``"infeasible"`` when no solution could be computed
+with a control period ``dt``; for the NLP, when a tilt lies on its rate bound and the wrench
+is not achieved; a step both saturated and rate-limited is ``"rate_limited"``),
+``"infeasible"`` when no solution could be computed
 (non-finite wrench command or solver failure); ``u`` then falls back to the previous command
 or to idle thrust at zero tilt. ``u`` is never NaN. A least-error solution (QP, NLP) is never
 worse than the saturated pseudo-inverse's: that allocation is the solvers' first candidate.
@@ -659,8 +661,24 @@ class NLPAllocator(_Allocator):
             if u is None or cost(x0) < cost(u):
                 u = x0
                 message += " (the saturated pseudo-inverse's error was lower)"
+        rate_bound = self._at_rate_bound(u, lower, upper)
         self.previous = u
-        return _result(u, wrench, self.p, self.method, message, self._unclipped)
+        result = _result(u, wrench, self.p, self.method, message, self._unclipped)
+        if result.status == "saturated" and rate_bound:  # the pinv allocation's precedence
+            return dataclasses.replace(result, status="rate_limited", message=(
+                "the servo rate limit bounded a tilt and the wrench command was not achieved; "
+                + result.message))  # fmt: skip
+        return result
+
+    def _at_rate_bound(self, u: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+        """Whether a tilt of ``u`` lies on a bound of this step set by the rate limit."""
+        if self.previous is None or self.dt is None:
+            return False
+        tilt, b = ACTUATORS["alpha"], self.bounds
+        low, high = lower[tilt], upper[tilt]
+        on_low = (low > b.tilt_min + 1e-12) & (u[tilt] <= low + 1e-9)
+        on_high = (high < b.tilt_max - 1e-12) & (u[tilt] >= high - 1e-9)
+        return bool(np.any(on_low | on_high))
 
 
 #: The allocations by name, as the simulator and the command line read them.

@@ -9,7 +9,8 @@ Geometry and sign conventions (see ``docs/omav.md``):
   The tangential direction is ``t_i = e_z x a_i = (-sin g_i, cos g_i, 0)``.
 * The servo of arm ``i`` tilts the arm about ``a_i`` by the tilt angle ``alpha_i``; the rotor
   disks' normal (the thrust direction of both rotors of the pair) is
-  ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i``.
+  ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i``: a positive tilt turns the thrust from ``e_z``
+  towards ``t_i`` (a right-hand rotation by ``-alpha_i`` about ``a_i``).
 * The actuator vector (the ``u_cmd`` of (5.2)) is ``u = (f_0u, f_0l, f_1u, f_1l, ..., f_5l,
   alpha_0, ..., alpha_5)``: twelve rotor thrusts [N] (upper, lower rotor of each arm) and six
   tilt angles [rad].

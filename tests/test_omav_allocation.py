@@ -210,7 +210,9 @@ def test_nlp_respects_tilt_rate_limit(omav):
     step = np.abs(second.u[12:] - first.u[12:])
     assert np.all(step <= omav.tilt_rate_max * dt + 1e-12)
     assert np.max(step) > 0.5 * omav.tilt_rate_max * dt
-    assert second.status == "saturated"
+    assert second.status == "rate_limited"  # as the pinv allocation reports it
+    # a small torque needs no large tilt change: exact, rate bound or not
+    assert nlp(np.array([0, 0, 39.24, 0.01, 0, 0.0])).status == "exact"
 
 
 @pytest.mark.parametrize("allocator", [PinvAllocator, QPAllocator, NLPAllocator])

@@ -39,7 +39,8 @@ __all__ = [
 ]
 
 #: Largest condition number of the decomposed actuation matrix ``A`` (5.8) an arm geometry
-#: may give: the allocation inverts ``A A^T``. Arms from about 1.4 micrometres to 1.4 km pass.
+#: may give: the allocation inverts ``A A^T``. Arms from about 1.4 micrometres to 700 km pass
+#: (the condition number grows as 1.41 times the arm length in metres at large lengths).
 MAX_ACTUATION_CONDITION = 1e6
 
 
@@ -230,7 +231,7 @@ class OmavParams(VehicleParams):
             raise ParameterError("actuators.tilt_max_rad", "must be > actuators.tilt_min_rad")
         if not self.tilt_min <= 0.0 <= self.tilt_max:
             raise ParameterError("actuators.tilt_min_rad", "the tilt range must contain 0")
-        # the allocation (5.8) inverts A A^T: arms of a micrometre or a kilometre make it
+        # the allocation (5.8) inverts A A^T: arms of a micrometre or a thousand km make it
         # numerically singular (the reference vehicle's condition number is 4.7)
         matrix = np.asarray(decomposed_matrix()(self.vector()))
         condition = np.linalg.cond(matrix) if np.all(np.isfinite(matrix)) else np.inf

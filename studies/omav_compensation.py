@@ -18,9 +18,10 @@ thesis's experiments on the simulated vehicle:
 
 The compensator is :class:`omnispin.solvers.compensation.GPCompensator` running the generated
 C solver (what a flight computer runs). Its filter threshold is set from the model: the
-geometric mean of the largest posterior standard deviation at the training data and the
-smallest prior standard deviation ``sqrt(sf^2 + s^2)`` (the thesis chose its constants
-heuristically); the sigmoid's slope takes beta from 0.1 to 0.9 between the two.
+geometric mean of the largest (over the outputs) median posterior standard deviation at the
+training data and the smallest prior standard deviation ``sqrt(sf^2 + s^2)`` (the thesis chose
+its constants heuristically); the sigmoid's slope takes beta from 0.1 to 0.9 over half of the
+gap between the two.
 
 Each section's result is written as it finishes (``SECTION.json``, the models as ``.npz``);
 with ``--resume`` a rerun skips what is there. The summary's reductions are fractions (0.6

@@ -5,7 +5,7 @@
   the study's full mode, or of its quick mode with ``--quick``);
 * ``teacher_to_student_s`` -- wall time of :func:`omnispin.toolbox.sliding.learning.train_student`
   from that teacher on the flat heterogeneous surfaces (the teacher's round and the DAgger
-  rounds of 100 instances, 19 s each, with the L-BFGS fits; the study's settings,
+  rounds of 100 instances, 18 s each, with the L-BFGS fits; the study's settings,
   ``STUDENT_TRAINING``), against the issue's target of 10 minutes; ``training_total_s`` is the
   sum of the two;
 * ``instance_seconds_per_second`` -- simulated instance-seconds per wall-second of the batched

@@ -417,8 +417,8 @@ def angular_acceleration_error(log: BatchLog, params: OmavParams) -> np.ndarray:
     The controller demands ``omega_dot_des = I^-1 (M_des - omega x I omega)``; the vehicle
     achieves ``I^-1 (M - omega x I omega)``, so the error is ``I^-1 (M_des - M)`` with ``M``
     the plant's torque over each control period (Part B2 footnote 4: the angular-acceleration
-    error is the error between commanded and actual torque). A diverged flight's samples
-    after its divergence are left out (its row is ``inf`` if nothing remains).
+    error is the error between commanded and actual torque). Non-finite samples are left
+    out; a diverged flight's row is ``inf`` (a failed flight, whatever its error before).
     """
     torque_error = log.wrench_des[..., WRENCH["M"]] - log.wrench_true[..., WRENCH["M"]]
     error = np.abs(torque_error @ np.linalg.inv(params.inertia).T)

@@ -120,9 +120,9 @@ def filter_settings(model: GPModel, data_inputs: np.ndarray) -> CompensatorSetti
     """Compensator settings whose uncertainty filter sits between the data and the prior.
 
     ``sigma_th`` is the geometric mean of the largest (over outputs) median posterior std at
-    the training inputs and the smallest prior std ``sqrt(sf^2 + s^2)``; ``kappa`` takes beta
-    from 0.1 to 0.9 over a quarter of the gap between the two. The variance is the exact
-    (5.13), as in the thesis.
+    the training inputs and the smallest prior std ``sqrt(sf^2 + s^2)``; ``kappa = 4 ln 9 /
+    gap`` takes beta from 0.1 to 0.9 over half of the gap between the two. The variance is the
+    exact (5.13), as in the thesis.
     """
     _, var = model.predict(data_inputs)
     inside = float(np.max(np.sqrt(np.median(var, axis=0))))

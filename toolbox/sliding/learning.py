@@ -391,7 +391,7 @@ def train_student(
     iterations
         DAgger rounds after the teacher's round.
     duration
-        Rollout length [s]; default approach + settle + slide of ``params`` (about 19 s).
+        Rollout length [s]; default approach + settle + slide of ``params`` (18 s).
     subsample
         Keep every ``subsample``-th step of each rollout.
     maxiter

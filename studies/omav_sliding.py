@@ -9,8 +9,9 @@ impedance control:
 
 * ``heterogeneous.png`` (Fig. 7.5): whiteboard / sandpaper / whiteboard; pitch and the two
   gains over time; mean tilt on the high-friction patch;
-* ``step.png`` (Fig. 7.6): a 2 cm step on a slippery whiteboard; pitch rate, RMS after the
-  tip detaches;
+* ``step.png`` (Fig. 7.6): a 2 cm step on a slippery whiteboard; pitch rate, RMS over 2 s
+  from the release from the step (the pitch maximum, an event of every controller) and after
+  the tip leaves the surface on the step (for those whose tip does);
 * ``rock.png`` (Fig. 7.7): the evaluation rock, two trajectories, nine constant-gain
   combinations (low/middle/high translational x angular stiffness) and the policy; RMS
   tangential position error against RMS pitch error, log-log, each point the mean of three
@@ -78,6 +79,9 @@ ROCK_TRAJECTORIES = {
 }
 #: Low, middle and high stiffness of the nine constant-gain combinations [1/s^2].
 GAIN_LEVELS = ("low", "mid", "high")
+
+#: The evaluation step (Fig. 7.6): the foam block from 0.6 m to 1.0 m of the slide [m].
+STEP_START, STEP_END = 0.6, 1.0
 
 
 def _gain_grid(params: SlidingParams) -> dict[str, tuple[float, float]]:
@@ -210,46 +214,58 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
     """The 2 cm step (Fig. 7.6): baseline, policy and teacher; pitch-rate RMS after detaching."""
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
-    m = surfaces.step_evaluation(traj.tip_z0)
+    m = surfaces.step_evaluation(traj.tip_z0, start=STEP_START, length=STEP_END - STEP_START)
     baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
     r = fly_rollouts(params, np.column_stack([env] * 3), np.column_stack([m] * 3),
                      np.array([2, 2, 2]), 12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
     t = r.series("t")[:, 0]
     out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
-                           "max_pitch_deg": {}, "pitch_rate_rms_after_release": {},
-                           "release_time_s": {}, "max_pitch_rate": {}}
+                           "detached_at_step": {}, "max_pitch_deg": {},
+                           "pitch_rate_rms_after_release": {}, "release_time_s": {},
+                           "max_pitch_rate": {}}  # fmt: skip
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
-        reached = r.series("tip_z")[:, j] > traj.tip_z0 + 0.6 - 0.03
-        off = reached & (r.series("penetration")[:, j] < -0.003)
-        k0 = int(np.argmax(off)) if off.any() else len(t) - 1
-        window = (t >= t[k0]) & (t < t[k0] + 2.0)
         q = r.series("pitch_rate")[:, j]
-        out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
-        out["detach_time_s"][name] = float(t[k0])
-        out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
         # the blocked tip's release: the pitch maximum, where the swing back starts (the tip may
-        # still touch the surface then; the detachment above is when it first leaves it)
+        # still touch the surface then); an event at the step common to every controller
         k1 = int(np.argmax(np.abs(r.series("pitch")[:, j])))
         release = (t >= t[k1]) & (t < t[k1] + 2.0)
         out["pitch_rate_rms_after_release"][name] = float(np.sqrt(np.mean(q[release] ** 2)))
         out["release_time_s"][name] = float(t[k1])
+        # the detachment at the step: the tip first leaves the surface on the step, before the
+        # block's far edge (whose drop-off is another disturbance); None for a tip that stays
+        # on the surface through the step (no such window: compare the release then)
+        tip_z = r.series("tip_z")[:, j]
+        on_step = ((tip_z > traj.tip_z0 + STEP_START - 0.03)
+                   & (tip_z < traj.tip_z0 + STEP_END - 0.03))  # fmt: skip
+        off = on_step & (r.series("penetration")[:, j] < -0.003)
+        out["detached_at_step"][name] = bool(off.any())
+        out["pitch_rate_rms_after_detach"][name] = out["detach_time_s"][name] = None
+        if off.any():
+            k0 = int(np.argmax(off))
+            window = (t >= t[k0]) & (t < t[k0] + 2.0)
+            out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
+            out["detach_time_s"][name] = float(t[k0])
+            ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
+        out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
         out["max_pitch_rate"][name] = float(np.max(np.abs(q)))
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, q, style, label=name)
-        ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
         ax[2].plot(t, r.series("k_a")[:, j], style, label=f"$k_a$ {name}")
         ax[2].plot(t, 5 * r.series("k_t")[:, j], style, lw=0.8, label=f"5 $k_t$ {name}")
     ax[0].set_ylabel("pitch [deg]")
     ax[1].set_ylabel("pitch rate [rad/s]")
     ax[2].set_ylabel("stiffness [1/s$^2$]")
-    ax[2].set_xlabel("time [s] (shaded: 2 s after the tip detaches)")
+    ax[2].set_xlabel("time [s] (shaded: 2 s after the tip leaves the surface on the step; "
+                     "none where it stays on)")
     ax[0].legend()
     ax[2].legend(fontsize=7, ncol=2)
-    rms = out["pitch_rate_rms_after_detach"]
+    rel = out["pitch_rate_rms_after_release"]
+    detached = ", ".join(name for name, d in out["detached_at_step"].items() if d) or "none"
     ax[0].set_title(
-        f"2 cm step on a slippery whiteboard; pitch-rate RMS after detaching: "
-        f"baseline {rms['baseline']:.3f}, policy {rms['policy']:.3f} rad/s", fontsize=9,
+        f"2 cm step on a slippery whiteboard; pitch-rate RMS over 2 s from the release: "
+        f"baseline {rel['baseline']:.3f}, policy {rel['policy']:.3f} rad/s\n(tip leaves the "
+        f"surface on the step: {detached})", fontsize=9,
     )
     for a in ax:
         a.grid(alpha=0.3)
@@ -425,16 +441,22 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     return summary
 
 
+def _rate(value: float | None) -> str:
+    return "no detachment" if value is None else f"{value:.3f} rad/s"
+
+
 def report(summary: dict[str, Any]) -> str:
     """Readable result: the four claims of section 4 with the measured numbers."""
     t = summary["tilt_deg"]
     s = summary["step"]["pitch_rate_rms_after_detach"]
+    rel = summary["step"]["pitch_rate_rms_after_release"]
     inst = summary["instabilities"]
     lines = [
         f"high-friction patch, mean tilt: baseline {t['baseline']:.2f} deg, policy "
         f"{t['policy']:.2f} deg (ratio {summary['tilt_ratio']:.2f}; thesis 4.9 -> 1.3)",
-        f"2 cm step, pitch-rate RMS after detaching: baseline {s['baseline']:.3f}, policy "
-        f"{s['policy']:.3f} rad/s",
+        f"2 cm step, pitch-rate RMS from the release: baseline {rel['baseline']:.3f}, policy "
+        f"{rel['policy']:.3f} rad/s; after detaching on the step: baseline "
+        f"{_rate(s['baseline'])}, policy {_rate(s['policy'])}",
         f"rock: policy below and left of all nine constant gains on both trajectories: "
         f"{summary['dominates_constant_gains']}; policy / best constant (position, pitch): "
         + ", ".join(f"{k} {v['policy'][0]:.2f}, {v['policy'][1]:.2f}"

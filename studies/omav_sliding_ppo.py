@@ -5,7 +5,8 @@
 seed, so the same files), refines the student by PPO on the reward (7.12) with the thesis's
 curriculum of 1 cm, then 2 cm steps (:func:`omnispin.toolbox.sliding.ppo.refine_with_ppo`),
 and evaluates the distilled and the refined policy with that study's step evaluation (Fig. 7.6:
-a 2 cm step on a slippery whiteboard, pitch-rate RMS over the 2 s after the tip detaches).
+a 2 cm step on a slippery whiteboard, pitch-rate RMS over the 2 s after the tip leaves the
+step).
 Needs Stable-Baselines3 and PyTorch (``pip install -e '.[rl]'``, ``docs/sliding.md``); they
 are imported when the study runs, not when this module is imported.
 
@@ -101,8 +102,8 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     for name, policy in (("distilled", student), ("refined", refined)):
         (out_dir / name).mkdir(exist_ok=True)
         evaluations[name] = step_section(params, policy, teacher, out_dir / name)
-    metrics = ("pitch_rate_rms_after_detach", "detach_time_s", "max_pitch_deg",
-               "pitch_rate_rms_after_release", "max_pitch_rate")
+    metrics = ("pitch_rate_rms_after_detach", "detach_time_s", "detached_at_step",
+               "max_pitch_deg", "pitch_rate_rms_after_release", "max_pitch_rate")
     step = {
         key: {"baseline": evaluations["distilled"][key]["baseline"],
               "teacher": evaluations["distilled"][key]["teacher"],
@@ -126,11 +127,11 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
 
 def report(summary: dict[str, Any]) -> str:
     """Readable result: the step metric before and after the refinement."""
-    s = summary["step"]["pitch_rate_rms_after_detach"]
+    s = summary["step"]["pitch_rate_rms_after_release"]
     p = summary["ppo"]
     w = summary["training_reward"]
     return (
-        f"2 cm step, pitch-rate RMS after detaching [rad/s]: baseline {s['baseline']:.3f}, "
+        f"2 cm step, pitch-rate RMS from the release [rad/s]: baseline {s['baseline']:.3f}, "
         f"distilled {s['distilled']:.3f}, PPO-refined {s['refined']:.3f}, teacher "
         f"{s['teacher']:.3f}\n2 cm training instances, mean reward (7.12) per step after the "
         f"approach (unstable rollouts): "

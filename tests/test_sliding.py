@@ -405,3 +405,19 @@ def test_ppo_study_without_the_rl_extra_refuses_before_training(tmp_path, capsys
     err = capsys.readouterr().err
     assert err.startswith("omnispin: error: PPO refinement needs the optional extra")
     assert not list(tmp_path.rglob("*.json"))  # no training ran
+
+
+def test_step_metric_times_every_controller_from_the_step_not_the_far_edge(params, tmp_path):
+    """The baseline's tip stays on through the step and leaves only at the block's far edge:
+    its window starts at its release from the step, as the thesis's disturbance does."""
+    from omnispin.studies.omav_sliding import step_section
+
+    out = step_section(params, HandcraftedTeacher(params), HandcraftedTeacher(params), tmp_path)
+    for name in ("baseline", "policy", "teacher"):
+        detached = out["detached_at_step"][name]
+        assert (out["detach_time_s"][name] is None) == (not detached)
+        assert (out["pitch_rate_rms_after_detach"][name] is None) == (not detached)
+        assert out["pitch_rate_rms_after_release"][name] > 0.0
+    # it leaves the surface 2 cm lower at the block's far edge, 9.1 s: not the step's event
+    assert out["detached_at_step"]["baseline"] is False
+    assert (tmp_path / "step.png").exists()

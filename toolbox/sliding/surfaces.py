@@ -136,13 +136,16 @@ def step_training(
     return patches(z0 + bounds, mus, heights)
 
 
-def step_evaluation(z0: float, start: float = 0.6, step: float = 0.02) -> np.ndarray:
+def step_evaluation(
+    z0: float, start: float = 0.6, step: float = 0.02, length: float = 0.4
+) -> np.ndarray:
     """A foam step of ``step`` (2 cm) on a slippery whiteboard, ``start`` past ``z0``.
 
-    The foam block is 0.4 m long (friction 0.3, not in the training set); then whiteboard.
+    The foam block is ``length`` (0.4 m) long (friction 0.3, not in the training set); then
+    whiteboard again, ``step`` lower (the block's far edge).
     """
     return patches(
-        [z0 + start, z0 + start + 0.4], [0.1, 0.3, 0.1], [0.0, step, 0.0]
+        [z0 + start, z0 + start + length], [0.1, 0.3, 0.1], [0.0, step, 0.0]
     )
 
 

@@ -50,7 +50,7 @@ import numpy as np
 import osqp
 import qpsolvers
 import scipy.sparse as sp
-from omnispin.symbolic.block import CasadiBlock
+from omnispin.symbolic.block import CasadiBlock, all_finite
 from omnispin.symbolic.omav import (
     ACTUATORS,
     N_ACTUATORS,
@@ -242,8 +242,7 @@ def pinv_allocation() -> ca.Function:
         tilt = ca.atan2(v[2 * i + 1], v[2 * i])
         tilts.append(ca.fmin(ca.fmax(tilt, par.tilt_min), par.tilt_max))
     u = ca.vertcat(*thrusts, *tilts)
-    # every entry finite: |W_i| <= DBL_MAX is false for NaN and for infinities
-    finite = ca.logic_all(ca.fabs(wrench) <= np.finfo(float).max)
+    finite = all_finite(wrench)
     idle = ca.vertcat(ca.repmat(par.thrust_min, N_ROTORS, 1), ca.SX.zeros(N_ARMS))
     u = ca.if_else(finite, u, idle)
     status = ca.if_else(finite, 0.0, -1.0)

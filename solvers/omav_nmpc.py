@@ -639,9 +639,10 @@ class NMPCSolver:
         if rti and not np.all(np.isfinite(p)):
             return self._fail("nonfinite_input")
         if self.w is None:
-            self.w = prob.initial_guess(x0, references)
-            if rti and not np.all(np.isfinite(self.w)):
+            start = prob.initial_guess(x0, references)
+            if rti and not np.all(np.isfinite(start)):  # kept out of the warm start, as in C
                 return self._fail("solver_failure")
+            self.w = start
         if rti:
             step = self.solver.step(self.w, p, self.lam_x, self.lam_g)
             if step.status == NONFINITE_QP_DATA:

@@ -16,7 +16,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-__all__ = ["CasadiBlock"]
+__all__ = ["CasadiBlock", "all_finite"]
+
+
+def all_finite(v: ca.SX) -> ca.SX:
+    """1 where every entry of ``v`` is finite, else 0: a block's guard on its inputs.
+
+    ``|v_i| <= DBL_MAX`` is false for NaN and for infinities, in CasADi's evaluation and in its
+    generated C (unless that is built with ``-ffast-math``, which lets the compiler assume the
+    test away).
+    """
+    return ca.logic_all(ca.fabs(v) <= np.finfo(float).max)
 
 
 @dataclass(frozen=True)

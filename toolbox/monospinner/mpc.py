@@ -70,6 +70,7 @@ from omnispin.solvers.monospinner_mpc import (
     solve_osqp,
 )
 from omnispin.solvers.monospinner_mpc_codegen import CompiledMPC, FastGradientMPC
+from omnispin.symbolic.block import all_finite
 from omnispin.toolbox.loop import CasadiBlock
 from omnispin.toolbox.monospinner.blocks import ControllerBlock
 from omnispin.toolbox.monospinner.control import N_STATES, ControllerDesign, discretize
@@ -170,14 +171,10 @@ def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Functio
     warm = ca.vertcat(previous[1:], previous[-1]) if shift and horizon > 1 else previous
     x0 = estimate - reference
     U = fgm(x0, warm, params)
-
-    def finite(v: ca.SX) -> ca.SX:  # |v| <= DBL_MAX is false for NaN and infinities
-        return ca.logic_all(ca.fabs(v) <= np.finfo(float).max)
-
     part = fast_gradient_layout(horizon, N_STATES).split(params)
     inside = ca.fmin(ca.fmax(previous[0], part["lb"]), part["ub"])
-    fallback = ca.if_else(finite(previous[0]), inside, 0.0)
-    ok = finite(x0)
+    fallback = ca.if_else(all_finite(previous[0]), inside, 0.0)
+    ok = all_finite(x0)
     return ca.Function("monospinner_mpc", [reference, estimate, dt, previous, params],
                        [ca.if_else(ok, U[0], fallback), ca.if_else(ok, U, ca.SX.zeros(horizon))],
                        ["reference", "estimate", "dt", "state", "params"],

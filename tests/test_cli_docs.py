@@ -67,3 +67,16 @@ def test_a_code_generator_fails_when_any_of_its_checks_does_not_match():
     for bad in ({"check": {"match": False}}, {"estimator": {"check": {"match": False}}},
                 {"run": {"host_comparison": {"match": False}}}):  # fmt: skip
         assert not codegen_checks_pass({"check": good, **bad})
+
+
+def test_study_and_bench_json_has_no_non_finite_numbers():
+    import json
+    import math
+
+    from omnispin.toolbox.cli.main import strict_json
+
+    summary = {"a": math.inf, "b": [1.0, math.nan, {"c": -math.inf, "d": 2}], "e": "x",
+               "f": None, "g": (3.5,)}  # fmt: skip
+    text = json.dumps(strict_json(summary), allow_nan=False)
+    assert json.loads(text) == {"a": None, "b": [1.0, None, {"c": None, "d": 2}], "e": "x",
+                                "f": None, "g": [3.5]}  # fmt: skip

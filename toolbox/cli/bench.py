@@ -7,6 +7,7 @@ import importlib
 import json
 
 from omnispin.toolbox.bench import BENCHMARKS
+from omnispin.toolbox.cli.main import strict_json
 
 __all__ = ["register", "run"]
 
@@ -28,5 +29,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark ``args.name``."""
     module, function = BENCHMARKS[args.name].split(":")
     result = getattr(importlib.import_module(module), function)(quick=args.quick)
-    print(json.dumps(result) if args.json else json.dumps(result, indent=2))
+    result = strict_json(result)
+    print(json.dumps(result, allow_nan=False) if args.json
+          else json.dumps(result, indent=2, allow_nan=False))  # fmt: skip
     return 0

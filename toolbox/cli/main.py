@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
@@ -74,6 +76,22 @@ def codegen_checks_pass(summary: dict) -> bool:
     checks = (summary.get("check"), (summary.get("estimator") or {}).get("check"),
               summary.get("run", {}).get("host_comparison"))  # fmt: skip
     return all(check is None or check["match"] for check in checks)
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by ``None``, for JSON that parsers accept.
+
+    A study's or benchmark's number is not finite when what it measures did not happen or
+    failed (an empty bin, a diverged flight's error); JSON has no such numbers, so it is
+    ``null`` there.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: strict_json(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(item) for item in value]
+    return value
 
 
 def output_directory(text: str) -> Path:

@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 from omnispin.studies import STUDIES
-from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument, strict_json
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.params import ParameterError
@@ -66,9 +66,10 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) / args.name
     summary = module.run(out_dir, quick=args.quick, progress=not args.no_progress, **options)
     summary = {"study": args.name, "title": module.TITLE, "quick": args.quick, **summary}
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    text = json.dumps(strict_json(summary), indent=2, allow_nan=False)
+    (out_dir / "summary.json").write_text(text)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(text)
     else:
         if hasattr(module, "report"):  # a study with a printed result (a table)
             print(module.report(summary))

@@ -65,10 +65,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1")
-    # the MPC options are checked whatever the controller (a bad one is not silently unused)
-    settings = mpc_settings(args, solver="osqp")
-    if args.controller != "mpc":
-        settings = None
+    checked = mpc_settings(args, solver="osqp")  # with either controller: none silently unused
+    settings = checked if args.controller == "mpc" else None
     try:
         design = design_controller(params)
     except (NoHoverSolutionError, UncontrollableDesignError) as exc:

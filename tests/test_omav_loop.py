@@ -101,6 +101,13 @@ def test_blocks_of_the_wrong_kind_are_named(omav):
         CompiledLoop(omav, trajectory("pitch"), compensator=lambda w: w)
 
 
+def test_a_batch_of_unrelated_trajectories_is_refused(omav):
+    """One kernel flies one trajectory family: pitch and figure-8 together must not pass."""
+    with pytest.raises(ValueError, match="one family"):
+        simulate_batch(omav, [trajectory("pitch"), trajectory("figure8")], seeds=[3, 4],
+                       duration_s=0.1)  # fmt: skip
+
+
 def test_compiled_batch_flies_the_python_loop_to_1e9(omav):
     """Same blocks and noise seeds: the compiled batch and the Python loop agree (to 1e-9)."""
     seeds, plant_seeds = [0, 5, 9], [1, 2, 3]

@@ -150,7 +150,8 @@ class CompiledLoop:
     Raises
     ------
     ValueError
-        If a block has no CasADi form, or the flights' blocks differ in structure.
+        If a block has no CasADi form, the flights' blocks differ in structure, or their
+        trajectories are not one family (one loop Function; only ``theta`` may differ).
     """
 
     def __init__(
@@ -195,6 +196,14 @@ class CompiledLoop:
                 if f is not functions[role] and f.serialize() != first:
                     raise ValueError(f"the flights' {role} blocks are different Functions")
         trajectory_function = self.trajectories[0].loop_function()
+        first = trajectory_function.serialize()
+        for trajectory in self.trajectories[1:]:
+            f = trajectory.loop_function()
+            if f is not trajectory_function and f.serialize() != first:
+                raise ValueError(
+                    "the flights' trajectories must be one family (the same loop Function, "
+                    "its parameters theta per flight); fly other trajectories in another batch"
+                )
         self.step, self.loop_layout, self.flight_layout = loop_step(
             functions, trajectory_function, timing
         )
@@ -334,7 +343,8 @@ def simulate_batch(
     ParameterError
         If ``duration_s`` is shorter than one control period (``duration_s``).
     ValueError
-        If a block has no CasADi form, the flights' blocks differ in structure, or the
+        If a block has no CasADi form, the flights' blocks differ in structure, their
+        trajectories are not one family (one loop Function, ``theta`` per flight), or the
         per-flight lists differ in length.
 
     Examples

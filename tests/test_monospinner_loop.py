@@ -16,6 +16,7 @@ from omnispin.toolbox.monospinner import (
     simulate_batch,
 )
 from omnispin.toolbox.monospinner.blocks import ControllerBlock
+from omnispin.toolbox.params import ParameterError
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,28 @@ def test_python_loop_equals_compiled_batch_with_the_default_blocks(design, refer
     assert python.distance()[-1, 0] < python.distance()[after, 0][0] - 0.01
     assert set(python.block_times) == {"estimator", "controller", "plant"}
     assert all(v.size == CONFIG.ticks(design.dt) for v in python.block_times.values())
+
+
+def test_a_reference_step_before_the_flight_starts_is_flown_alike(design, reference, start):
+    """A segment starting at or before tick0 is the active one: in Python and in the batch."""
+    config = SimulationConfig(duration_s=0.2, seed=7, tick0=100)  # the clock starts at 0.1 s
+    steps = [(0.0, np.zeros(3)), (0.05, np.array([0.0, 0.2, 0.1]))]
+    python = simulate(reference, design, config=config, x0=start, reference=steps)
+    compiled = simulate_batch(design, reference, start, config, reference=steps)
+    np.testing.assert_allclose(python.plant, compiled.plant, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(python.s_ref[:, 0], [[0.0, 0.2, 0.1]] * len(python.t))
+    np.testing.assert_allclose(compiled.s_ref[:, 0], python.s_ref[:, 0])
+
+
+@pytest.mark.parametrize("steps", [[(0.0, np.zeros(3)), (0.2, np.ones(3)), (0.1, np.zeros(3))],
+                                   [(0.0, np.zeros(3)), (0.0, np.ones(3))]])  # fmt: skip
+def test_reference_segments_out_of_order_are_refused(design, reference, start, steps):
+    config = SimulationConfig(duration_s=0.3, seed=7)
+    for fly in (lambda: simulate(reference, design, config=config, x0=start, reference=steps),
+                lambda: simulate_batch(design, reference, start, config, reference=steps)):
+        with pytest.raises(ParameterError) as info:
+            fly()
+        assert info.value.field == "reference"
 
 
 class NumpyLQR:

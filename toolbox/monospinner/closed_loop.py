@@ -353,13 +353,28 @@ def _vehicle_rows(plant: MonospinnerParams | np.ndarray) -> tuple[np.ndarray, st
 def _schedule(
     reference: Reference | None, n: int, dt: float, tick0: int
 ) -> list[tuple[int, np.ndarray]]:
-    """``(first tick relative to tick0, s_ref (n, 3))`` of each reference segment."""
+    """``(first tick relative to tick0, s_ref (n, 3))`` of each reference segment flown.
+
+    Start times are on the flight's clock (tick ``tick0`` is the first): the segment active at
+    ``tick0`` (the last one starting at or before it; the first one if none does) starts the
+    flight, the later ones follow.
+
+    Raises
+    ------
+    ParameterError
+        If the segments' start times do not increase by at least one control period.
+    """
     schedule = list(reference) if reference is not None else [(0.0, np.zeros(3))]
+    ticks = [int(round(t_start / dt)) for t_start, _ in schedule]
+    if any(b <= a for a, b in zip(ticks, ticks[1:], strict=False)):
+        raise ParameterError("reference", "the segments' start times must increase by at "
+                             f"least one control period (got {[t for t, _ in schedule]})")
+    first = max((k for k, tick in enumerate(ticks) if tick <= tick0), default=0)
     segments = []
-    for k, (t_start, s) in enumerate(schedule):
-        start = max(int(round(t_start / dt)) - tick0, 0) if k else 0
+    for k in range(first, len(schedule)):
+        s = schedule[k][1]
         s_ref = np.broadcast_to(np.asarray(s, dtype=float).reshape(3, -1), (3, n)).T.copy()
-        segments.append((start, s_ref))
+        segments.append((0 if k == first else ticks[k] - tick0, s_ref))
     return segments
 
 
@@ -391,9 +406,10 @@ def simulate_batch(
         Duration, seed, noise, records, divergence limits, backend.
     reference
         Piecewise-constant reference position ``[(t_start, s_ref), ...]``, ``s_ref`` of shape
-        (3,) or (3, N); the origin by default. At a step the estimator state's position
-        entries move by the known jump (:func:`~omnispin.toolbox.monospinner.blocks.
-        reference_offset`). Steps must fall on record times.
+        (3,) or (3, N), start times increasing, on the flight's clock (``config.tick0``
+        first); the origin by default. At a step the estimator state's position entries move
+        by the known jump (:func:`~omnispin.toolbox.monospinner.blocks.reference_offset`).
+        Steps must fall on record times.
     x_hat0
         Initial estimator state, (n_e,) or (n_e, N); the estimator block's own by default
         (zero, the equilibrium, for the Kalman filter).
@@ -574,8 +590,9 @@ def simulate(
         Initial estimate of the default Kalman filter (12); give your own estimator its
         initial state instead.
     reference
-        Piecewise-constant reference position ``[(t_start, s_ref), ...]`` in E [m]. At a step
-        an estimator with ``move_reference(offset)`` is told the jump of ``s^C``.
+        Piecewise-constant reference position ``[(t_start, s_ref), ...]`` in E [m], start
+        times increasing, on the flight's clock as in :func:`simulate_batch`. At a step an
+        estimator with ``move_reference(offset)`` is told the jump of ``s^C``.
     vehicle_id
         The vehicle's noise identity (its index in a batch).
 

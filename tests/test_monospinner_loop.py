@@ -164,3 +164,18 @@ def test_block_errors_are_clear(design, reference):
     bad = ca.Function("bad", [a, b, c, d, e], [a[0], d])
     with pytest.raises(ValueError, match="controller block 'bad'"):
         closed_loop_step("norm", None, bad)
+
+
+def test_records_end_at_the_flight_end_or_the_config_is_refused(design, reference, start):
+    short = simulate_batch(design, reference, start,
+                           SimulationConfig(duration_s=0.05, record_every_s=1.0))  # fmt: skip
+    np.testing.assert_allclose(short.t, [0.0, 0.05])  # a long interval: start and end
+    assert short.tick == round(0.05 / design.dt)
+    for config, field in ((SimulationConfig(duration_s=0.05, record_every_s=0.02),
+                           "config.record_every_s"),
+                          (SimulationConfig(duration_s=0.0004), "config.duration_s")):  # fmt: skip
+        for fly in (lambda c=config: simulate(reference, design, config=c, x0=start),
+                    lambda c=config: simulate_batch(design, reference, start, c)):  # fmt: skip
+            with pytest.raises(ParameterError) as info:
+                fly()
+            assert info.value.field == field

@@ -177,6 +177,27 @@ class SimulationConfig:
         every = self.record_every_s
         return 0 if every is None else max(1, int(round(every / dt)))
 
+    def steps(self, dt: float) -> tuple[int, int]:
+        """``(ticks, stride)`` for a control period ``dt``, checked against each other.
+
+        Raises
+        ------
+        ParameterError
+            If ``duration_s`` is shorter than one control period, or ``record_every_s`` does
+            not divide it into whole records (the last record would not be the end); a
+            record interval longer than the flight records its start and its end.
+        """
+        ticks, stride = self.ticks(dt), self.stride(dt)
+        stride = min(stride, ticks)
+        if ticks < 1:
+            raise ParameterError("config.duration_s", f"must be at least one control period "
+                                 f"({dt:g} s; got {self.duration_s:g})")  # fmt: skip
+        if stride and ticks % stride:
+            raise ParameterError("config.record_every_s", f"must divide config.duration_s into "
+                                 f"whole records ({self.duration_s:g} s is {ticks} control "
+                                 f"periods, a record every {stride})")  # fmt: skip
+        return ticks, stride
+
 
 @dataclass(frozen=True)
 class Trajectories:
@@ -466,8 +487,7 @@ def simulate_batch(
     ids = np.arange(n) if vehicle_ids is None else np.asarray(vehicle_ids)
     keys = vehicle_keys(config.seed, ids)
     dt = design.dt
-    n_ticks = config.ticks(dt)
-    stride = config.stride(dt)
+    n_ticks, stride = config.steps(dt)
     segments = _schedule(reference, n, dt, config.tick0)
     bounds = [start for start, _ in segments[1:]] + [n_ticks]
     alive = np.ones(n, dtype=bool)
@@ -642,7 +662,7 @@ def simulate(
                                   for name in SENSOR_NOISE.names])  # fmt: skip
     actuator = NOISE_BLOCKS.index("actuator")
     dt, f_bar, f_max = design.dt, design.f_bar, design.max_thrust
-    n_ticks, stride = config.ticks(dt), config.stride(dt)
+    n_ticks, stride = config.steps(dt)
     key = int(vehicle_keys(config.seed, np.array([vehicle_id]))[0])
     noise = noise_sequence(key, config.tick0, n_ticks, mocap_divider(config.mocap,
                                                                      design.noise.rate_ratio))

@@ -8,7 +8,8 @@ Measured in the same run, on the same random feasible wrench commands around hov
   ``-O2`` and loaded with ``casadi.external`` (the time includes CasADi's call overhead from
   Python);
 * ``pinv_c_native_s`` -- the same generated C called from a compiled C loop, as a flight
-  computer would call it (no Python in the loop);
+  computer would call it (no Python in the loop), on the hover wrench nudged by 1e-12 N per
+  call (the loop reads one wrench);
 * ``qp_python_s`` -- :class:`omnispin.solvers.allocation.QPAllocator` (qpsolvers + OSQP,
   warm-started).
 """
@@ -140,7 +141,7 @@ def bench_allocation(quick: bool = False) -> dict:
             "qp_python_s": _median_time(qp, inputs),
         }
         difference = max(
-            float(np.max(np.abs(np.asarray(pinv_c(w)).ravel() - pinv(w).u))) for w in warmup
+            float(np.max(np.abs(np.asarray(pinv_c(w)).ravel() - pinv(w).u))) for w in inputs
         )
     result["repeats"] = repeats
     result["max_pinv_c_difference"] = difference

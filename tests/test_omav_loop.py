@@ -108,6 +108,22 @@ def test_a_batch_of_unrelated_trajectories_is_refused(omav):
                        duration_s=0.1)  # fmt: skip
 
 
+def test_empty_batches_and_bad_seeds_are_named(omav):
+    from omnispin.toolbox.omav.simulation import SimulationConfig
+    from omnispin.toolbox.params import ParameterError
+
+    for call, field in ((lambda: simulate_batch([], trajectory("pitch"), duration_s=0.1),
+                         "params"),
+                        (lambda: simulate_batch(omav, [], duration_s=0.1), "trajectory"),
+                        (lambda: CompiledLoop(omav, trajectory("pitch"), n_flights=0),
+                         "n_flights"),
+                        (lambda: SimulationConfig(seed=-1), "seed"),
+                        (lambda: SimulationConfig(plant_seed=2**64), "plant_seed")):  # fmt: skip
+        with pytest.raises(ParameterError) as info:
+            call()
+        assert info.value.field == field
+
+
 def test_compiled_batch_flies_the_python_loop_to_1e9(omav):
     """Same blocks and noise seeds: the compiled batch and the Python loop agree (to 1e-9)."""
     seeds, plant_seeds = [0, 5, 9], [1, 2, 3]

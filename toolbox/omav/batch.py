@@ -41,6 +41,7 @@ from omnispin.toolbox.omav.simulation import (
     simulate,
 )
 from omnispin.toolbox.omav.trajectories import Trajectory
+from omnispin.toolbox.params import ParameterError
 
 __all__ = ["BatchLog", "CompiledLoop", "fly", "simulate_batch"]
 
@@ -174,6 +175,11 @@ class CompiledLoop:
             compensator=compensator, allocator=allocator, estimator=estimator,
             disturbance=disturbance,
         )  # fmt: skip
+        if n_flights is not None and not (int(n_flights) == n_flights and n_flights >= 1):
+            raise ParameterError("n_flights", f"must be an integer >= 1 (got {n_flights!r})")
+        for key in ("params", "trajectory"):
+            if isinstance(specs[key], (list, tuple)) and not specs[key]:
+                raise ParameterError(key, "must not be empty (one per flight)")
         n = _count(*specs.values(), [None] * (n_flights or 1))
         self.n_flights = n
         per = {key: _per_flight(value, n, key) for key, value in specs.items()}

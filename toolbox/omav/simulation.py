@@ -137,6 +137,10 @@ class SimulationConfig:
                 raise ParameterError(name, "must be >= 0")
         if self.history_length < 1:
             raise ParameterError("history_length", "must be >= 1")
+        for name in ("seed", "plant_seed"):  # NumPy's seeds, passed as 64-bit integers
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or not 0 <= value < 2**63:
+                raise ParameterError(name, f"must be an integer in [0, 2**63) (got {value!r})")
         for name in ("divergence_distance_m", "divergence_rate_rad_s"):
             if not getattr(self, name) > 0.0:
                 raise ParameterError(name, "must be > 0")
@@ -165,7 +169,8 @@ class SimulationConfig:
         Raises
         ------
         ParameterError
-            If the flight is shorter than one control period (or not finite).
+            If the flight rounds to less than one control period (or is not finite): a
+            duration is rounded to whole control periods.
         """
         duration = float(duration_s)
         if not (np.isfinite(duration) and round(duration / self.dt_control) >= 1):

@@ -179,3 +179,15 @@ def test_records_end_at_the_flight_end_or_the_config_is_refused(design, referenc
             with pytest.raises(ParameterError) as info:
                 fly()
             assert info.value.field == field
+
+
+def test_batch_arguments_of_the_wrong_shape_are_named(design, reference, start):
+    config = SimulationConfig(duration_s=0.01)
+    cases = ((dict(x0=np.zeros(13)), "x0"), (dict(x0=np.zeros((14, 0))), "x0"),
+             (dict(x0=start, x_hat0=np.zeros(11)), "x_hat0"),
+             (dict(x0=np.repeat(start[:, None], 3, axis=1), vehicle_ids=[0, 1]), "vehicle_ids"))
+    for kwargs, field in cases:  # fmt: skip
+        x0 = kwargs.pop("x0")
+        with pytest.raises(ParameterError) as info:
+            simulate_batch(design, reference, x0, config, **kwargs)
+        assert info.value.field == field

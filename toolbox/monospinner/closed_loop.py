@@ -476,11 +476,22 @@ def simulate_batch(
                          est.function, ctrl.function)  # fmt: skip
     layout = loop.step.state
     x0 = hover_state(design) if x0 is None else np.asarray(x0, dtype=float)
+    if x0.shape[0] != N_INERTIAL or x0.size == 0 or x0.ndim > 2:
+        raise ParameterError("x0", f"must be ({N_INERTIAL},) or ({N_INERTIAL}, N) with N >= 1 "
+                             f"(got {x0.shape})")  # fmt: skip
     n = max(x0.reshape(N_INERTIAL, -1).shape[1], rows.shape[0])
     if x_hat0 is not None:
-        n = max(n, np.asarray(x_hat0).reshape(layout.width("estimator"), -1).shape[1])
+        width = layout.width("estimator")
+        x_hat = np.asarray(x_hat0, dtype=float)
+        if x_hat.shape[0] != width or x_hat.size == 0 or x_hat.ndim > 2:
+            raise ParameterError("x_hat0", f"must be ({width},) or ({width}, N), the "
+                                 f"estimator's state (got {x_hat.shape})")  # fmt: skip
+        n = max(n, x_hat.reshape(width, -1).shape[1])
     if rows.shape[0] not in (1, n):
         raise ValueError(f"{rows.shape[0]} parameter vectors for {n} vehicles")
+    if vehicle_ids is not None and np.size(vehicle_ids) != n:
+        raise ParameterError("vehicle_ids", f"must have one entry per vehicle ({n}, got "
+                             f"{np.size(vehicle_ids)})")  # fmt: skip
     state = loop.initial_state(x0, est.state0 if x_hat0 is None else x_hat0, ctrl.state0, n)
     rows = np.broadcast_to(rows, (n, N_PARAMETERS))
     params = loop.flight_parameters(design, rows, est.params, ctrl.params, config)

@@ -94,6 +94,18 @@ def test_divergence_before_the_first_sample_is_a_result(omav):
     assert errors["attitude_rms_deg"] is None and errors["tilt_rate_max_rad_s"] is None
 
 
+def test_casadi_blocks_of_the_wrong_signature_are_named(omav):
+    w, state, params = ca.SX.sym("W", 6), ca.SX.sym("s", 0), ca.SX.sym("p", 0)
+    no_estimate = CasadiBlock(ca.Function("comp", [w, state, params], [w, state]))
+    short = CasadiBlock(ca.Function("alloc", [w, state, params], [w[:3], ca.SX(0), state]))
+    for role, block in (("compensator", no_estimate), ("allocator", short)):
+        for fly in (lambda r=role, b=block: simulate(omav, trajectory("pitch"), duration_s=0.1,
+                                                     **{r: b}),
+                    lambda r=role, b=block: CompiledLoop(omav, trajectory("pitch"), **{r: b})):
+            with pytest.raises(ValueError, match=f"the {role} block"):
+                fly()
+
+
 def test_blocks_of_the_wrong_kind_are_named(omav):
     with pytest.raises(ValueError, match="plant"):
         simulate(omav, trajectory("pitch"), plant=lambda: None, duration_s=0.1)

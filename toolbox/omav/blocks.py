@@ -62,6 +62,39 @@ def _wrap(
     return CasadiBlock(block)
 
 
+#: Each role's CasADi block: sizes of its signals in and its outputs out (then the state).
+_SIGNATURES: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {
+    "estimator": ((MEASUREMENT.size,), (ESTIMATE.size,)),
+    "controller": ((REFERENCE.size, ESTIMATE.size), (6,)),
+    "compensator": ((6, ESTIMATE.size, 1), (6,)),
+    "allocator": ((6,), (N_ACTUATORS, 1)),
+    "disturbance": ((1, N_STATES), (6,)),
+}
+
+
+def _checked(block: CasadiBlock, role: str) -> CasadiBlock:
+    """``block``, if its Function has the role's signature; else a ValueError naming both.
+
+    ``(signals..., state, params) -> (outputs..., state_next)`` with the sizes of
+    :data:`_SIGNATURES` and ``state_next`` the size of ``state``.
+    """
+    f = block.function
+    signals, outputs = _SIGNATURES[role]
+    n_in, n_out = len(signals) + 2, len(outputs) + 1
+    shape = (f"({', '.join(map(str, signals))}, state, params) -> "
+             f"({', '.join(map(str, outputs))}, state_next)")
+    ok = f.n_in() == n_in and f.n_out() == n_out
+    ok = ok and all(f.numel_in(i) == n for i, n in enumerate(signals))
+    ok = ok and all(f.numel_out(i) == n for i, n in enumerate(outputs))
+    ok = ok and f.numel_out(n_out - 1) == f.numel_in(n_in - 2)
+    if not ok:
+        sizes_in = ", ".join(str(f.numel_in(i)) for i in range(f.n_in()))
+        sizes_out = ", ".join(str(f.numel_out(i)) for i in range(f.n_out()))
+        raise ValueError(f"the {role} block {f.name()!r} must be {shape} (sizes); it is "
+                         f"({sizes_in}) -> ({sizes_out})")  # fmt: skip
+    return block
+
+
 def _bare(function: ca.Function) -> ca.Function:
     return function.expand() if function.is_a("MXFunction") else function
 
@@ -281,17 +314,17 @@ def resolve_blocks(
             m = ca.SX.sym("measurement", MEASUREMENT.size)
             estimator = _wrap(estimator, [m], [ca.reshape(_bare(estimator)(m), ESTIMATE.size, 1)],
                               f"{estimator.name()}_block")  # fmt: skip
-        estimator = _BlockEstimator(estimator)
+        estimator = _BlockEstimator(_checked(estimator, "estimator"))
     if controller is None:
         controller = GeometricController(params)
     elif isinstance(controller, ca.Function):
         controller = _BlockController(_controller_block(controller))
     elif isinstance(controller, CasadiBlock):
-        controller = _BlockController(controller)
+        controller = _BlockController(_checked(controller, "controller"))
     if isinstance(compensator, ca.Function):
         compensator = _BlockCompensator(_compensator_block(compensator))
     elif isinstance(compensator, CasadiBlock):
-        compensator = _BlockCompensator(compensator)
+        compensator = _BlockCompensator(_checked(compensator, "compensator"))
     if allocator is None:
         allocator = make_allocator(
             allocation, params, dt=dt_control if rate_limit and allocation != "qp" else None
@@ -299,11 +332,11 @@ def resolve_blocks(
     elif isinstance(allocator, ca.Function):
         allocator = _BlockAllocator(_allocator_block(allocator))
     elif isinstance(allocator, CasadiBlock):
-        allocator = _BlockAllocator(allocator)
+        allocator = _BlockAllocator(_checked(allocator, "allocator"))
     if isinstance(disturbance, ca.Function):
         disturbance = _BlockDisturbance(_disturbance_block(disturbance))
     elif isinstance(disturbance, CasadiBlock):
-        disturbance = _BlockDisturbance(disturbance)
+        disturbance = _BlockDisturbance(_checked(disturbance, "disturbance"))
     for role, block in (
         ("estimator", estimator), ("controller", controller), ("compensator", compensator),
         ("allocator", allocator), ("disturbance", disturbance),

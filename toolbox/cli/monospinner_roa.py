@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from omnispin.toolbox.cli.main import output_directory, seed_argument
+from omnispin.toolbox.cli.main import output_directory, seed_argument, strict_json
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
 from omnispin.toolbox.monospinner.control import (
@@ -53,11 +53,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _json_number(value: float) -> float | None:
-    """``value``, or ``None`` (JSON ``null``) for the NaN of an empty bin."""
-    return None if np.isnan(value) else float(value)
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the sampling, write ``roa.png`` and ``roa.json``; print JSON with ``--json``."""
     params = MonospinnerParams.from_toml(args.params) if args.params else (
@@ -96,13 +91,14 @@ def run(args: argparse.Namespace) -> int:
         "missed_returning": int(np.sum(roa.returning)),
         "rate_edges": roa.rate_edges.tolist(),
         "tilt_edges_deg": roa.tilt_edges.tolist(),
-        "probability": [[_json_number(v) for v in row] for row in roa.probability],
+        "probability": roa.probability.tolist(),  # NaN (an empty bin): null below
         "counts": roa.counts.tolist(),
-        "thesis_hand_launch_probability": _json_number(roa.predict(0.3, float(np.degrees(
-            np.arccos(np.cos(np.radians(20.0)) ** 2))))),
+        "thesis_hand_launch_probability": roa.predict(0.3, float(np.degrees(
+            np.arccos(np.cos(np.radians(20.0)) ** 2)))),
         "figure": str(args.out / "roa.png"),
     }
-    (args.out / "roa.json").write_text(json.dumps(summary, indent=2))
+    summary = strict_json(summary)
+    (args.out / "roa.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

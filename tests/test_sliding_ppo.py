@@ -1,5 +1,7 @@
 """PPO refinement of the sliding policy (the optional ``[rl]`` extra; skipped without it)."""
 
+import tempfile
+
 import numpy as np
 import pytest
 from omnispin.symbolic.policy import HIDDEN
@@ -72,7 +74,8 @@ def test_same_step_autoreset(env):
     assert not np.allclose(final, obs)
 
 
-def test_refinement_changes_the_policy_and_keeps_the_layout():
+def test_refinement_changes_the_policy_and_keeps_the_layout(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger writes
     student = _student(5)
     history = []
     refined = refine_with_ppo(student, timesteps=256, num_envs=4, duration=0.2,
@@ -84,3 +87,4 @@ def test_refinement_changes_the_policy_and_keeps_the_layout():
     stages = [h["stage"] for h in history]
     assert stages == sorted(stages) and set(stages) == {-1, 0, 1}  # warm-up, 1 cm, 2 cm
     assert all(np.isfinite(h["reward"]) for h in history)
+    assert list(tmp_path.iterdir()) == []  # no log folders left behind

@@ -80,6 +80,7 @@ def _sb3() -> dict[str, Any]:
     try:
         import torch
         from stable_baselines3 import PPO
+        from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.policies import ActorCriticPolicy
         from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
         from stable_baselines3.common.vec_env import VecEnv, VecNormalize
@@ -158,8 +159,8 @@ def _sb3() -> dict[str, Any]:
                 return list(range(self.num_envs))
             return [indices] if isinstance(indices, int) else list(indices)
 
-    return {"torch": torch, "PPO": PPO, "VecNormalize": VecNormalize, "Normalise": Normalise,
-            "LeakyReLU": LeakyReLU, "SigmoidPolicy": SigmoidPolicy,
+    return {"torch": torch, "PPO": PPO, "VecNormalize": VecNormalize, "Logger": Logger,
+            "Normalise": Normalise, "LeakyReLU": LeakyReLU, "SigmoidPolicy": SigmoidPolicy,
             "SlidingVecEnv": SlidingVecEnv}
 
 
@@ -198,6 +199,9 @@ def actor_critic(student: StudentPolicy, env: Any, seed: int = 0, **settings: An
         },
         **kwargs,
     )
+    # a logger without outputs: SB3's default, built in ``learn``, creates an empty
+    # ``SB3-<date>`` folder in the temporary directory for every model even with verbose=0
+    model.set_logger(lib["Logger"](folder=None, output_formats=[]))
     linears = _actor_layers(model.policy)
     if len(linears) != len(student.layers):
         raise ValueError(f"the actor has {len(linears)} layers, the student {len(student.layers)}")

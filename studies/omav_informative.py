@@ -54,7 +54,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omnispin.solvers.compensation import CompensatorSettings  # noqa: E402
-from omnispin.solvers.informative import condition  # noqa: E402
+from omnispin.solvers.informative import (  # noqa: E402
+    VarianceUpdate,
+    condition,
+    informative_cost,
+)
 from omnispin.symbolic.omav import STATE, WRENCH  # noqa: E402
 from omnispin.toolbox.learning.informative import (  # noqa: E402
     ActiveLearner,
@@ -193,7 +197,7 @@ def run(
     for part, s in bar:
         key = f"{part}/seed{s}"
         bar.set_postfix_str(key)
-        if key in done and (part != "correlation" or "spearman_test_conditioned" in done[key]):
+        if key in done and (part != "correlation" or "refit_costs" in done[key]):
             continue  # (a correlation result without the test-data evaluations is redone)
         t0 = time.perf_counter()
         if part == "correlation":
@@ -254,6 +258,13 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
     # whose variance the informative cost predicts
     n_prior, outputs = learner.inputs.shape[0], list(prior.output_index)
     conditioned = [condition(prior, X[n_prior:], Z[n_prior:, outputs]) for X, Z in sets]
+    # the informative cost (6.14) of the data each trajectory gave on the true plant, at new
+    # Monte Carlo points of the same neighbourhood: with the prior's hyperparameters (what the
+    # search predicts from simulated data) and with each refit model's own
+    points, weights = search.neighbourhood.sample(cfg.neighbourhood_points, seed=s)
+    update = VarianceUpdate(prior, points)
+    realised = [informative_cost(update.variance_after(X[n_prior:]), weights) for X, _ in sets]
+    refit = [informative_cost(m.predict(points)[1] - m.noise_variance, weights) for m in models]
     error, log = _evaluate(loop, learner, models + [prior], s, cfg)
     mean_error = error[:-1].mean(axis=1)
     rho = spearmanr(search.costs, mean_error).statistic
@@ -276,6 +287,12 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
         "test_error_conditioned": test_conditioned.tolist(),
         "spearman_test_conditioned": float(
             spearmanr(search.costs, test_conditioned.mean(axis=1)).statistic),
+        "realised_costs": realised, "refit_costs": refit,
+        "spearman_predicted_vs_realised_cost": float(spearmanr(search.costs, realised).statistic),
+        "spearman_realised_cost_vs_test_error": float(
+            spearmanr(realised, test_error[:-2].mean(axis=1)).statistic),
+        "spearman_refit_cost_vs_test_error": float(
+            spearmanr(refit, test_error[:-2].mean(axis=1)).statistic),
         "search_timing_s": search.timing_s,
     }  # fmt: skip
 
@@ -434,6 +451,14 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         "spearman_cost_vs_test_error_conditioned": float(np.mean(
             [c["spearman_test_conditioned"] for c in corr])),
         "spearman_test_conditioned_by_seed": [c["spearman_test_conditioned"] for c in corr],
+        # the cost of the data flown on the true plant (prior hyperparameters) against the
+        # predicted cost, and it and the refit models' own cost against the test-data error
+        "spearman_predicted_vs_realised_cost_by_seed": [
+            c["spearman_predicted_vs_realised_cost"] for c in corr],
+        "spearman_realised_cost_vs_test_error_by_seed": [
+            c["spearman_realised_cost_vs_test_error"] for c in corr],
+        "spearman_refit_cost_vs_test_error_by_seed": [
+            c["spearman_refit_cost_vs_test_error"] for c in corr],
         # where the task trajectory (the last of the six) ranks by cost and by test error
         "task_cost_rank_by_seed": [_rank(c["costs"]) for c in corr],
         "task_test_error_rank_by_seed": [_rank(np.mean(c["test_error"], axis=1)) for c in corr],
@@ -569,6 +594,11 @@ def _sphere_plot(data: Any, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _listed(values: list[float | None]) -> str:
+    """Correlations as ``0.12, -0.40`` (``nan`` for an undefined one)."""
+    return ", ".join("nan" if v is None else f"{v:.2f}" for v in values)
+
+
 def report(summary: dict[str, Any]) -> str:
     """The correlation, the comparison by point count and Table 6.1's analogue."""
     lines = [
@@ -578,6 +608,10 @@ def report(summary: dict[str, Any]) -> str:
         f"; thesis target >= 0.6)",
         f"Spearman(informative cost, error on the prior model's test data, section 5.1): "
         f"{summary['spearman_cost_vs_test_error']:.2f} +- {summary['spearman_test_spread']:.2f}",
+        "Spearman per seed: predicted vs realised cost "
+        + _listed(summary["spearman_predicted_vs_realised_cost_by_seed"])
+        + "; realised cost vs test-data error "
+        + _listed(summary["spearman_realised_cost_vs_test_error_by_seed"]),
         "points   informative  task   [rad/s^2]   improvement (seed spread)",
     ]
     for n, imp in summary["improvement_by_points"].items():

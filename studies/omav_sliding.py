@@ -224,7 +224,8 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
                            "pitch_rate_rms_after_release": {}, "release_time_s": {},
                            "max_pitch_rate": {}}  # fmt: skip
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
+    controllers = (("baseline", "--", "C0"), ("policy", "-", "C1"), ("teacher", ":", "C2"))
+    for j, (name, style, colour) in enumerate(controllers):
         q = r.series("pitch_rate")[:, j]
         # the blocked tip's release: the pitch maximum, where the swing back starts (the tip may
         # still touch the surface then); an event at the step common to every controller
@@ -249,15 +250,17 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
             ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
         out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
         out["max_pitch_rate"][name] = float(np.max(np.abs(q)))
-        ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
-        ax[1].plot(t, q, style, label=name)
-        ax[2].plot(t, r.series("k_a")[:, j], style, label=f"$k_a$ {name}")
-        ax[2].plot(t, 5 * r.series("k_t")[:, j], style, lw=0.8, label=f"5 $k_t$ {name}")
+        ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, color=colour, label=name)
+        ax[1].plot(t, q, style, color=colour, label=name)
+        ax[1].axvline(t[k1], color=colour, lw=0.8, alpha=0.7)
+        ax[2].plot(t, r.series("k_a")[:, j], style, color=colour, label=f"$k_a$ {name}")
+        ax[2].plot(t, 5 * r.series("k_t")[:, j], style, color=colour, lw=0.7,
+                   label=f"5 $k_t$ {name}")  # fmt: skip
     ax[0].set_ylabel("pitch [deg]")
     ax[1].set_ylabel("pitch rate [rad/s]")
     ax[2].set_ylabel("stiffness [1/s$^2$]")
-    ax[2].set_xlabel("time [s] (shaded: 2 s after the tip leaves the surface on the step; "
-                     "none where it stays on)")
+    ax[2].set_xlabel("time [s] (lines: the release, at the pitch maximum; shaded: 2 s after "
+                     "the tip leaves the surface on the step)", fontsize=9)
     ax[0].legend()
     ax[2].legend(fontsize=7, ncol=2)
     rel = out["pitch_rate_rms_after_release"]

@@ -17,6 +17,7 @@ from omnispin.solvers.informative import (
     VarianceUpdate,
     condition,
     draw_function_samples,
+    effective_points,
     epsilon_from_runs,
     informative_cost,
     latent_covariance,
@@ -291,6 +292,27 @@ def test_neighbourhood_contains_the_task_points_and_samples_uniformly() -> None:
         share_box = np.mean(inside[:, axis] > cut)
         share_weighted = weights @ (points[:, axis] > cut)
         assert abs(share_box - share_weighted) < 0.05
+
+
+def test_neighbourhood_samples_a_dwelling_task_uniformly_with_even_weights() -> None:
+    """A task that dwells (thousands of equal inputs at its ends) is still sampled uniformly,
+    and most points carry weight: the proposal draws from a net of the inputs, not from them."""
+    rng = np.random.default_rng(3)
+    sweep = np.c_[np.linspace(0, 1, 60), np.zeros((60, 5))]
+    dwell = np.zeros((3000, 6)) + 1e-4 * rng.normal(size=(3000, 6))
+    centres = np.vstack([dwell, sweep, dwell + [1, 0, 0, 0, 0, 0]])
+    hood = TaskNeighbourhood(centres, np.ones(6), 0.1)
+    points, weights = hood.sample(3000, seed=2)
+    assert hood.contains(points).all()
+    assert effective_points(weights) > 0.5 * len(weights)
+    # uniform on the union, against rejection sampling from the bounding box: the share of
+    # the tube's middle, where the dwells' balls do not reach
+    box = rng.uniform([-0.1] + [-0.1] * 5, [1.1] + [0.1] * 5, size=(2_000_000, 6))
+    inside = box[hood.contains(box)]
+    assert inside.shape[0] > 2000
+    share_box = np.mean((inside[:, 0] > 0.1) & (inside[:, 0] < 0.9))
+    share_weighted = weights @ ((points[:, 0] > 0.1) & (points[:, 0] < 0.9))
+    assert abs(share_box - share_weighted) < 0.03
 
 
 def test_informative_cost_is_the_weighted_mean_of_the_summed_variance() -> None:

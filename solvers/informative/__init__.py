@@ -12,6 +12,7 @@ The search (6.17) and the outer learning loop, which fly the closed loop, are in
 
 from omnispin.solvers.informative.neighbourhood import (
     TaskNeighbourhood,
+    effective_points,
     epsilon_from_runs,
     informative_cost,
     kernel_scale,
@@ -32,6 +33,7 @@ __all__ = [
     "VarianceUpdate",
     "condition",
     "draw_function_samples",
+    "effective_points",
     "epsilon_from_runs",
     "informative_cost",
     "kernel_matrix",

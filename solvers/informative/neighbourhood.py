@@ -17,11 +17,18 @@ commanded wrench and the achieved wrench" (section 5.1): :func:`epsilon_from_run
 **Monte Carlo points (6.14).** The thesis samples the state and input spaces uniformly and
 keeps the points within epsilon. A six-dimensional box around a thin tube would reject almost
 every point, so :meth:`TaskNeighbourhood.sample` samples the same uniform distribution on the
-union of balls directly: a centre uniformly among the simulated inputs, a point uniformly in
-its ball, and the self-normalised importance weight ``1 / m(z)``, ``m(z)`` the number of balls
-containing ``z`` (found with SciPy's k-d tree). The weighted average is the average over the
-union with uniform density, ``(1/V) integral sigma^2``, i.e. (6.14) up to the constant ``V``
-that the thesis notes can be omitted.
+union of balls by importance sampling from a proposal that covers it. The simulated inputs
+are spread very unevenly (a trajectory that dwells gives thousands of nearly equal inputs), so
+the proposal draws its ball centres from a *net* of them, a subset no two of which are within
+``rho = NET_SPACING epsilon`` of each other and within ``rho`` of which every input lies
+(greedy, SciPy's k-d tree): a net centre uniformly, a point uniformly in its ball of radius
+``epsilon + rho`` (these balls cover the neighbourhood), kept if it lies in the neighbourhood,
+and the self-normalised weight ``1 / m(z)``, ``m(z)`` the number of enlarged balls containing
+``z``. The weighted average is the average over the union with uniform density, ``(1/V)
+integral sigma^2``, i.e. (6.14) up to the constant ``V`` that the thesis notes can be omitted.
+Drawing the centres among all the inputs instead gives the same expectation, but the weights
+then range over the inputs' multiplicities, and a few points carry most of the weight (their
+effective number, :func:`effective_points`, is ``docs/informative.md``'s measure).
 
 Examples
 --------
@@ -46,7 +53,22 @@ from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.gp_sample import N_INPUTS
 
-__all__ = ["TaskNeighbourhood", "epsilon_from_runs", "informative_cost", "kernel_scale"]
+__all__ = [
+    "NET_SPACING",
+    "TaskNeighbourhood",
+    "effective_points",
+    "epsilon_from_runs",
+    "informative_cost",
+    "kernel_scale",
+]
+
+#: Spacing of the sampling proposal's net of centres, relative to ``epsilon``: every proposal
+#: ball (radius ``(1 + NET_SPACING) epsilon``) holds its centre's own ball, so at least
+#: ``(1 + NET_SPACING)^-6`` (0.26) of the proposals are kept.
+NET_SPACING = 0.25
+#: Proposal rounds :meth:`TaskNeighbourhood.sample` draws at most (each ``4 n`` proposals;
+#: with the acceptance bound above, the chance of needing more is below ``1e-50``).
+MAX_PROPOSAL_ROUNDS = 100
 
 
 def kernel_scale(model: GPModel) -> np.ndarray:
@@ -95,6 +117,18 @@ class TaskNeighbourhood:
         self.scale = scale
         self.epsilon = float(epsilon)
         self._tree = scipy.spatial.cKDTree(centres / scale)
+        self._net = scipy.spatial.cKDTree(self._net_centres(NET_SPACING * self.epsilon))
+
+    def _net_centres(self, rho: float) -> np.ndarray:
+        """Scaled centres, no two within ``rho``, every centre within ``rho`` of one (greedy)."""
+        scaled = self._tree.data
+        covered = np.zeros(scaled.shape[0], dtype=bool)
+        net = []
+        for i in range(scaled.shape[0]):
+            if not covered[i]:
+                net.append(i)
+                covered[self._tree.query_ball_point(scaled[i], rho)] = True
+        return scaled[net]
 
     def contains(self, z: ArrayLike) -> np.ndarray:
         """Whether each row of ``z`` is within ``epsilon`` of a centre, ``(n,)`` bool."""
@@ -112,21 +146,46 @@ class TaskNeighbourhood:
     def sample(self, n: int, seed: int | None = 0) -> tuple[np.ndarray, np.ndarray]:
         """``n`` Monte Carlo points of the union of balls and their weights (summing to 1).
 
-        A point is a centre drawn uniformly plus a point drawn uniformly in the ball of
-        radius ``epsilon`` around it; its weight ``1 / m(z)`` undoes the over-representation
-        of regions covered by ``m(z)`` balls, so weighted averages are averages with uniform
-        density over the union.
+        Importance sampling (module docstring): a centre of the net drawn uniformly, a point
+        drawn uniformly in its ball of radius ``(1 + NET_SPACING) epsilon``, kept if it lies in
+        the neighbourhood; its weight ``1 / m(z)``, ``m(z)`` the number of those balls holding
+        it, undoes the proposal's over-representation of regions covered by several, so
+        weighted averages are averages with uniform density over the union.
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ParameterError("n", f"must be an integer >= 1 (got {n!r})")
         rng = np.random.default_rng(seed)
-        centre = self.centres[rng.integers(0, self.centres.shape[0], size=n)] / self.scale
-        direction = rng.standard_normal((n, N_INPUTS))
-        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-        radius = self.epsilon * rng.uniform(size=(n, 1)) ** (1.0 / N_INPUTS)
-        points = (centre + radius * direction) * self.scale
-        weights = 1.0 / np.maximum(self.multiplicity(points), 1)
-        return points, weights / weights.sum()
+        net = self._net.data
+        radius = (1.0 + NET_SPACING) * self.epsilon
+        kept: list[np.ndarray] = []
+        count = 0
+        for _ in range(MAX_PROPOSAL_ROUNDS):
+            centre = net[rng.integers(0, net.shape[0], size=4 * n)]
+            direction = rng.standard_normal((4 * n, N_INPUTS))
+            direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+            z = centre + radius * rng.uniform(size=(4 * n, 1)) ** (1.0 / N_INPUTS) * direction
+            distance, _ = self._tree.query(z, k=1)
+            z = z[distance <= self.epsilon * (1 + 1e-12)]
+            kept.append(z)
+            count += z.shape[0]
+            if count >= n:
+                break
+        else:  # pragma: no cover - the acceptance bound makes this practically impossible
+            raise RuntimeError("the neighbourhood's proposal kept too few points")
+        points = np.vstack(kept)[:n]
+        multiplicity = self._net.query_ball_point(points, radius * (1 + 1e-12), return_length=True)
+        weights = 1.0 / np.maximum(np.asarray(multiplicity), 1)
+        return points * self.scale, weights / weights.sum()
+
+
+def effective_points(weights: ArrayLike) -> float:
+    """The effective number of Monte Carlo points of self-normalised weights, ``1 / sum w^2``.
+
+    Kish's effective sample size ``(sum w)^2 / sum w^2``: the number of equally weighted
+    points whose average has the same variance; ``len(weights)`` for equal weights.
+    """
+    w = np.asarray(weights, dtype=float)
+    return float(w.sum() ** 2 / np.sum(w * w))
 
 
 def informative_cost(variance: np.ndarray, weights: np.ndarray) -> float:

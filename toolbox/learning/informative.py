@@ -58,6 +58,7 @@ from omnispin.solvers.informative import (
     TaskNeighbourhood,
     VarianceUpdate,
     draw_function_samples,
+    effective_points,
     epsilon_from_runs,
     informative_cost,
     kernel_scale,
@@ -581,6 +582,9 @@ class SearchResult:
         each candidate), ``posterior_update`` (rank-k updates and the costs).
     candidate_inputs
         ``W_cmd`` of every simulated candidate flight, ``(C, G, N, 6)``.
+    effective_points
+        The effective number of the Monte Carlo points (:func:`effective_points` of their
+        weights): how many equally weighted points the cost's estimate is worth.
     """
 
     thetas: np.ndarray
@@ -591,6 +595,7 @@ class SearchResult:
     neighbourhood: TaskNeighbourhood
     timing_s: dict[str, float]
     candidate_inputs: np.ndarray
+    effective_points: float
 
     @property
     def theta(self) -> np.ndarray:
@@ -731,6 +736,7 @@ def search_informative(
     return SearchResult(
         thetas=thetas, costs=mean_costs, best=int(np.argmin(mean_costs)), prior_cost=prior_cost,
         epsilon=float(epsilon), neighbourhood=hood, timing_s=timing, candidate_inputs=inputs,
+        effective_points=effective_points(weights),
     )  # fmt: skip
 
 

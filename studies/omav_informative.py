@@ -197,7 +197,7 @@ def run(
     for part, s in bar:
         key = f"{part}/seed{s}"
         bar.set_postfix_str(key)
-        if key in done and (part != "correlation" or "refit_costs" in done[key]):
+        if key in done and _NEWEST_KEY[part] in done[key]:
             continue  # (a correlation result without the test-data evaluations is redone)
         t0 = time.perf_counter()
         if part == "correlation":
@@ -211,6 +211,10 @@ def run(
     summary["timing_s"] = {**timing, "seeds": {k: v["wall_time_s"] for k, v in done.items()}}
     summary["figures"] = _figures(done, seeds, out_dir)
     return summary
+
+
+#: A result of each part written before this key existed is recomputed on ``--resume``.
+_NEWEST_KEY = {"correlation": "realised_prior_cost", "comparison": "effective_points"}
 
 
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
@@ -287,7 +291,9 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
         "test_error_conditioned": test_conditioned.tolist(),
         "spearman_test_conditioned": float(
             spearmanr(search.costs, test_conditioned.mean(axis=1)).statistic),
+        "effective_points": search.effective_points,
         "realised_costs": realised, "refit_costs": refit,
+        "realised_prior_cost": informative_cost(update.prior_variance, weights),
         "spearman_predicted_vs_realised_cost": float(spearmanr(search.costs, realised).statistic),
         "spearman_realised_cost_vs_test_error": float(
             spearmanr(realised, test_error[:-2].mean(axis=1)).statistic),
@@ -339,6 +345,7 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
     return {
         "costs": search.costs.tolist(), "best": search.best, "prior_cost": search.prior_cost,
         "epsilon": search.epsilon, "theta": search.theta.tolist(),
+        "effective_points": search.effective_points,
         "tracking_error": by_points, "prior_tracking_error": error[-2].tolist(),
         "no_learning_tracking_error": error[-1].tolist(),
         "wide_tracking_error": {"informative": wide_error[0].tolist(),
@@ -480,6 +487,9 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         "informative_cost_ratio": [float(c["costs"][c["best"]] / c["prior_cost"])
                                    for c in comp],  # fmt: skip
         "epsilon": [c["epsilon"] for c in comp],
+        # of the neighbourhood's Monte Carlo points (neighbourhood_points per search)
+        "effective_points": {"correlation": [c["effective_points"] for c in corr],
+                             "comparison": [c["effective_points"] for c in comp]},  # fmt: skip
         "seeds": len(seeds),
         "plant": plant,
         "config": asdict(cfg),

@@ -66,3 +66,30 @@ def test_partb2_preset_varies_with_the_command_and_keeps_the_torque_authority(om
         command = np.array([0.0, weight * np.sin(tilt), weight * np.cos(tilt), 0.1, -0.1, 0.05])
         sigma = np.linalg.svd(np.array(gain(command)), compute_uv=False)
         assert 0.8 < sigma[-1] <= sigma[0] < 1.2, (tilt, sigma)
+
+
+def test_partb2_static_preset_is_a_function_of_the_command_alone(omav):
+    """``partb2-static``: the same command gives the same wrench whatever came before it (no
+    lag, no backlash; tilt changes within one step of the servos' rate limit), where
+    ``partb2`` remembers its history; its static imperfections are ``partb2``'s."""
+    rng = np.random.default_rng(4)
+    u_hover = np.array(pinv_allocation()(
+        [0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0], omav.vector())[0]).ravel()
+    commands = [u_hover + np.r_[rng.normal(0, 1.0, 12), rng.uniform(-0.008, 0.008, 6)]
+                for _ in range(3)]  # fmt: skip
+    assert 0.016 < omav.tilt_rate_max * 0.004  # the largest tilt change above is in reach
+    x = np.zeros(13)
+    produced = {}
+    for name in ("partb2", "partb2-static"):
+        plant = DefaultMismatch(omav.replace(mismatch=MISMATCH_PRESETS[name]), seed=1)
+        block = plant.casadi_block()
+        wrenches = []
+        for before in (commands[0], commands[2]):  # two histories, then the same command
+            _, state = block.function(before, x, 0.004, block.state0, block.params)
+            wrench, _ = block.function(commands[1], x, 0.004, state, block.params)
+            wrenches.append(np.array(wrench).ravel())
+        produced[name] = wrenches
+    static = MISMATCH_PRESETS["partb2-static"]
+    assert static.interference_gain == MISMATCH_PRESETS["partb2"].interference_gain > 0
+    np.testing.assert_allclose(*produced["partb2-static"], rtol=0, atol=1e-12)
+    assert np.max(np.abs(produced["partb2"][0] - produced["partb2"][1])) > 1e-3

@@ -33,6 +33,7 @@ __all__ = [
     "MAX_ACTUATION_CONDITION",
     "MISMATCH_PRESETS",
     "PART_B2",
+    "PART_B2_STATIC",
     "SEVERE",
     "MismatchParams",
     "OmavParams",
@@ -132,10 +133,18 @@ PART_B2 = MismatchParams(
     servo_time_constant=0.12,
     motor_time_constant=0.03,
 )
+#: :data:`PART_B2` without its actuator dynamics (no servo or motor lag, no backlash): its
+#: static imperfections only (thrust spread, tilt-dependent interference, servo offsets), so
+#: the torque mismatch is a function of the command alone, as the GP of Part B2 section 4
+#: models it, as long as the tilt commands change slower than the servos' rate limit
+#: (``tilt_rate_max``; ``docs/informative.md``: the vehicle on which that assumption holds).
+PART_B2_STATIC = PART_B2.replace(servo_backlash=0.0, servo_time_constant=0.0,
+                                 motor_time_constant=0.0)  # fmt: skip
 #: Named mismatch magnitudes: ``default`` (calibrated to Table 5.1's signature), ``severe``,
-#: ``partb2`` (:data:`PART_B2`).
+#: ``partb2`` (:data:`PART_B2`), ``partb2-static`` (:data:`PART_B2_STATIC`).
 MISMATCH_PRESETS: dict[str, MismatchParams] = {
     "default": MismatchParams(), "severe": SEVERE, "partb2": PART_B2,
+    "partb2-static": PART_B2_STATIC,
 }
 
 

@@ -198,7 +198,7 @@ def run(
         key = f"{part}/seed{s}"
         bar.set_postfix_str(key)
         if key in done and _NEWEST_KEY[part] in done[key]:
-            continue  # (a correlation result without the test-data evaluations is redone)
+            continue  # (a result written before its part's newest key is redone)
         t0 = time.perf_counter()
         if part == "correlation":
             result = _correlation(pitch, params, s, cfg)

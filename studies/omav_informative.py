@@ -214,6 +214,21 @@ def run(
     return summary
 
 
+#: Per-seed correlations of section 5.1 that test the informative cost's premise (the summary
+#: lists each as ``NAME_by_seed``): the cost of the data flown on the true plant (prior
+#: hyperparameters) against the predicted cost, and it and the refit models' own cost against
+#: the test-data error; with calibrated hyperparameters (fitted to all six trajectories' data),
+#: the cost of each set against the error of the prior's data conditioned on it; the variance
+#: on the task inputs themselves (no epsilon), with the prior's and with the calibrated
+#: hyperparameters, against the errors of the conditioned models.
+PREMISE_CHECKS = (
+    "spearman_predicted_vs_realised_cost",
+    "spearman_realised_cost_vs_test_error",
+    "spearman_refit_cost_vs_test_error",
+    "spearman_calibrated_cost_vs_test_error",
+    "spearman_axis_cost_vs_test_error_conditioned",
+    "spearman_calibrated_axis_cost_vs_test_error",
+)
 #: A result of each part written before this key existed is recomputed on ``--resume``.
 _NEWEST_KEY = {"correlation": "axis_costs", "comparison": "effective_points"}
 
@@ -491,24 +506,7 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
         "spearman_cost_vs_test_error_conditioned": float(np.mean(
             [c["spearman_test_conditioned"] for c in corr])),
         "spearman_test_conditioned_by_seed": [c["spearman_test_conditioned"] for c in corr],
-        # the cost of the data flown on the true plant (prior hyperparameters) against the
-        # predicted cost, and it and the refit models' own cost against the test-data error
-        "spearman_predicted_vs_realised_cost_by_seed": [
-            c["spearman_predicted_vs_realised_cost"] for c in corr],
-        "spearman_realised_cost_vs_test_error_by_seed": [
-            c["spearman_realised_cost_vs_test_error"] for c in corr],
-        "spearman_refit_cost_vs_test_error_by_seed": [
-            c["spearman_refit_cost_vs_test_error"] for c in corr],
-        # with calibrated hyperparameters (fitted to all six trajectories' data): the cost of
-        # each set against the error of the prior's data conditioned on it
-        "spearman_calibrated_cost_vs_test_error_by_seed": [
-            c["spearman_calibrated_cost_vs_test_error"] for c in corr],
-        # the variance on the task inputs themselves (no epsilon), with the prior's and with
-        # the calibrated hyperparameters, against the errors of the conditioned models
-        "spearman_axis_cost_vs_test_error_conditioned_by_seed": [
-            c["spearman_axis_cost_vs_test_error_conditioned"] for c in corr],
-        "spearman_calibrated_axis_cost_vs_test_error_by_seed": [
-            c["spearman_calibrated_axis_cost_vs_test_error"] for c in corr],
+        **{f"{name}_by_seed": [c[name] for c in corr] for name in PREMISE_CHECKS},
         # where the task trajectory (the last of the six) ranks by cost and by test error
         "task_cost_rank_by_seed": [_rank(c["costs"]) for c in corr],
         "task_test_error_rank_by_seed": [_rank(np.mean(c["test_error"], axis=1)) for c in corr],

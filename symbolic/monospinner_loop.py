@@ -310,10 +310,11 @@ def lqr_control() -> ca.Function:
 
     ``e = x_hat - x_ref`` (order (4.58); the reference is the target deviation, zero for
     hover at the reference position); the state ``xi`` integrates the height error
-    ``e_{s_z}`` clipped to :data:`INTEGRAL_CLIP` (anti-wind-up),
-    ``xi[k] = xi[k-1] + dt clip(e_{s_z})``, and ``u = -K e - k_i xi[k]`` is the thrust
-    command deviation ``f_com - f_bar`` (4.45). ``params``: :data:`CONTROLLER_PARAMETERS`.
-    Outputs ``(u, state_next)``.
+    ``e_{s_z}`` clipped to :data:`INTEGRAL_CLIP` (anti-wind-up), and
+    ``u[k] = -K e[k] - k_i xi[k]`` is the thrust command deviation ``f_com - f_bar`` (4.45),
+    then ``xi[k+1] = xi[k] + dt clip(e_{s_z}[k])``: the timing of the augmented model for
+    which :func:`omnispin.toolbox.monospinner.control.integral_gains` solves the LQR.
+    ``params``: :data:`CONTROLLER_PARAMETERS`. Outputs ``(u, state_next)``.
     """
     reference = ca.SX.sym("reference", _N_REDUCED)
     estimate = ca.SX.sym("estimate", _N_REDUCED)
@@ -324,7 +325,7 @@ def lqr_control() -> ca.Function:
     error = estimate - reference
     height = error[REDUCED_LAYOUT.index("s_z")]
     integral_new = integral + dt * ca.fmin(ca.fmax(height, -INTEGRAL_CLIP), INTEGRAL_CLIP)
-    u = -ca.dot(k["K"], error) - k["k_i"] * integral_new  # (4.44)
+    u = -ca.dot(k["K"], error) - k["k_i"] * integral  # (4.44)
     return ca.Function(
         "monospinner_lqr", [reference, estimate, dt, integral, params], [u, integral_new],
         ["reference", "estimate", "dt", "state", "params"], ["u", "state_next"],

@@ -2,9 +2,12 @@ import control
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+from omnispin.symbolic.monospinner_loop import CONTROLLER_PARAMETERS, lqr_control
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.control import (
     HOVER_THRUST_FRACTION,
+    N_STATES,
     LQRCosts,
     NoHoverSolutionError,
     NoiseModel,
@@ -13,6 +16,7 @@ from omnispin.toolbox.monospinner.control import (
     extended_system,
     filter_process_covariance,
     gaussian_saturation,
+    integral_gains,
     measurement_matrix,
     saturation_probability,
 )
@@ -232,3 +236,31 @@ def test_model_error_noise_makes_the_filter_use_the_gyro(reference):
     default = design_controller(reference)
     assert np.all(np.diag(plain.K_f[8:11, 5:8]) < 0.05)  # trusts the hover model
     assert np.all(np.diag(default.K_f[8:11, 5:8]) > 0.9)  # follows the gyro
+
+
+def test_height_integral_block_flies_the_augmented_design(design):
+    """The LQR block with a height integral, on the linear model (4.46) extended by
+    ``xi[k+1] = xi[k] + dt s_z[k]``, equals the closed loop ``A - B K`` that
+    :func:`integral_gains` designed: the block uses ``xi[k]``, not ``xi[k+1]``."""
+    gain, k_i = integral_gains(design, 0.3)
+    n = N_STATES
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n] = design.A_d
+    A[n, REDUCED_LAYOUT.index("s_z")] = design.dt
+    A[n, n] = 1.0
+    B = np.r_[design.B_d.ravel(), 0.0]
+    closed = A - np.outer(B, np.r_[gain, k_i])
+    block = lqr_control()
+    params = CONTROLLER_PARAMETERS.pack(K=gain, k_i=k_i)
+    x = np.zeros(n)
+    x[REDUCED_LAYOUT.index("s_z")] = 0.01  # inside the anti-wind-up clip
+    x[REDUCED_LAYOUT.index("p")] = 0.05
+    xi = 0.0
+    expected = np.r_[x, xi]
+    for _ in range(200):
+        u, xi_next = block(np.zeros(n), x, design.dt, xi, params)
+        x = design.A_d @ x + design.B_d.ravel() * float(u)
+        xi = float(xi_next)
+        expected = closed @ expected
+    np.testing.assert_allclose(np.r_[x, xi], expected, rtol=0, atol=1e-12)
+    assert abs(xi) > 1e-6  # the integral did act

@@ -54,18 +54,23 @@ from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     SlidingBatch,
     Trajectory,
     env_vector,
+    randomisation_factors,
     randomised_env,
 )
 from omnispin.toolbox.study_runner import cached_section, check_resume  # noqa: E402
 
 __all__ = [
     "GAIN_LEVELS",
-    "INSTABILITY_ROLLOUTS",
+    "CONTROLLERS",
+    "RANDOMISED_ROLLOUTS",
     "ROCK_TRAJECTORIES",
     "TITLE",
+    "fly_on_common_instances",
     "fly_rollouts",
+    "randomised_instances",
     "report",
     "run",
+    "spread",
     "step_section",
     "train_policy",
 ]
@@ -125,8 +130,52 @@ def fly_rollouts(
     return batch.rollout(envs, maps, seeds, steps, _Mixed(blocks, owner))
 
 
-#: Randomised rollouts per controller for the instability count (quick, full).
-INSTABILITY_ROLLOUTS = {True: 24, False: 48}
+#: Randomised rollouts per controller (quick, full): the instability count on the rock and the
+#: randomised repeats of the sandpaper and step evaluations.
+RANDOMISED_ROLLOUTS = {True: 24, False: 48}
+
+#: Controllers of the sandpaper and step evaluations, in their rollouts' column order.
+CONTROLLERS = ("baseline", "policy", "teacher")
+
+
+def randomised_instances(
+    params: SlidingParams, trajectories: list[Trajectory], n: int, rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` randomised evaluation instances (:func:`randomised_env`) and their noise seeds.
+
+    Instance ``i`` flies ``trajectories[i % len(trajectories)]``. Every controller is flown on
+    the same instances and seeds (common random numbers), so their differences are the
+    controllers', not the draws'.
+    """
+    envs = np.column_stack([randomised_env(params, rng, trajectories[i % len(trajectories)],
+                                           training=False) for i in range(n)])  # fmt: skip
+    return envs, rng.integers(0, 2**31, size=n)
+
+
+def fly_on_common_instances(
+    params: SlidingParams, envs: np.ndarray, surface_map: np.ndarray, seeds: np.ndarray,
+    duration: float, blocks: list,
+) -> tuple[Rollout, np.ndarray]:
+    """Fly every block on every instance of ``envs``; return the rollout and each column's block.
+
+    Columns ``k n`` to ``(k + 1) n - 1`` are block ``k`` on the ``n`` instances.
+    """
+    n = envs.shape[1]
+    owner = np.repeat(np.arange(len(blocks)), n)
+    tiled = np.tile(envs, (1, len(blocks)))
+    r = fly_rollouts(params, tiled, np.repeat(surface_map[:, None], tiled.shape[1], axis=1),
+                     np.tile(seeds, len(blocks)), duration, blocks, owner)  # fmt: skip
+    return r, owner
+
+
+def spread(values: np.ndarray) -> dict[str, float | int | None]:
+    """Mean, median, standard deviation, extremes and count of the finite ``values``."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"mean": None, "median": None, "std": None, "min": None, "max": None, "n": 0}
+    return {"mean": float(np.mean(v)), "median": float(np.median(v)), "std": float(np.std(v)),
+            "min": float(np.min(v)), "max": float(np.max(v)), "n": int(v.size)}  # fmt: skip
 
 
 def train_policy(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
@@ -169,27 +218,43 @@ def train_policy(params: SlidingParams, out_dir: Path, kind: str, quick: bool, r
     return res.policy, info, False
 
 
+#: The sandpaper (high friction) of the heterogeneous evaluation, heights above the start [m].
+SANDPAPER = (0.8, 1.4)
+
+
+def sandpaper_tilt(r: Rollout, tip_z0: float) -> np.ndarray:
+    """Mean absolute pitch [deg] of each rollout column while its tip is on the sandpaper.
+
+    ``nan`` for an unstable rollout or one whose tip never reaches the patch.
+    """
+    tip_z = r.series("tip_z")
+    on = (tip_z >= tip_z0 + SANDPAPER[0]) & (tip_z < tip_z0 + SANDPAPER[1])
+    pitch = np.where(on, np.abs(r.series("pitch")), 0.0)
+    count = on.sum(axis=0)
+    tilt = np.degrees(pitch.sum(axis=0) / np.maximum(count, 1))
+    return np.where(r.alive & (count > 0), tilt, np.nan)
+
+
 def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
-                   out_dir: Path) -> dict[str, Any]:
+                   out_dir: Path, quick: bool, seed: int) -> dict[str, Any]:
+    """Fig. 7.5 on the nominal instance, and its tilt over randomised instances."""
     traj = Trajectory(0.0, 1.0, 1.0)
-    env = env_vector(params, traj, training=False)
     m = surfaces.heterogeneous_evaluation(traj.tip_z0)
     baseline = ConstantGains(params, *params.translational_gains[0:1], params.angular_gains[1])
-    r = fly_rollouts(params, np.column_stack([env] * 3), np.column_stack([m] * 3),
-                     np.array([1, 1, 1]), 13.0, [baseline, policy, teacher], np.array([0, 1, 2]))
+    blocks = [baseline, policy, teacher]
+    env = env_vector(params, traj, training=False)
+    r, _ = fly_on_common_instances(params, env[:, None], m, np.array([1]), 13.0, blocks)
+    tilt = {name: float(v) for name, v in zip(CONTROLLERS, sandpaper_tilt(r, traj.tip_z0),
+                                               strict=True)}  # fmt: skip
     t = r.series("t")[:, 0]
     tip_z = r.series("tip_z")
-    z_lo, z_hi = traj.tip_z0 + 0.8, traj.tip_z0 + 1.4
-    tilt = {}
-    for j, name in enumerate(("baseline", "policy", "teacher")):
-        on = (tip_z[:, j] >= z_lo) & (tip_z[:, j] < z_hi)
-        tilt[name] = float(np.degrees(np.mean(np.abs(r.series("pitch")[on, j]))))
+    z_lo, z_hi = traj.tip_z0 + SANDPAPER[0], traj.tip_z0 + SANDPAPER[1]
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     on = (tip_z[:, 1] >= z_lo) & (tip_z[:, 1] < z_hi)
     for a in ax:
         a.axvspan(t[on][0], t[on][-1], color="tab:orange", alpha=0.15)
         a.grid(alpha=0.3)
-    for j, (name, style) in enumerate((("baseline", "--"), ("policy", "-"), ("teacher", ":"))):
+    for j, (name, style) in enumerate(zip(CONTROLLERS, ("--", "-", ":"), strict=True)):
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, label=name)
         ax[1].plot(t, r.series("k_a")[:, j], style, label=name)
         ax[2].plot(t, r.series("k_t")[:, j], style, label=name)
@@ -206,53 +271,124 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: Schedu
     fig.tight_layout()
     fig.savefig(out_dir / "heterogeneous.png", dpi=110)
     plt.close(fig)
-    return tilt
+    n = RANDOMISED_ROLLOUTS[quick]
+    envs, seeds = randomised_instances(params, [traj], n, np.random.default_rng([seed, 1]))
+    rr, owner = fly_on_common_instances(params, envs, m, seeds, 13.0, blocks)
+    per = sandpaper_tilt(rr, traj.tip_z0).reshape(len(blocks), n)
+    with np.errstate(invalid="ignore"):
+        ratio = per[1] / per[0]
+    return {
+        "tilt_deg": tilt,
+        "randomised": {
+            "rollouts": n,
+            "tilt_deg": {name: spread(per[k]) for k, name in enumerate(CONTROLLERS)},
+            "unstable": {name: int(np.sum(~rr.alive[owner == k]))
+                         for k, name in enumerate(CONTROLLERS)},
+            "tilt_ratio": spread(ratio),
+            "ratio_at_most_a_third": int(np.sum(ratio <= 1.0 / 3.0)),
+            "factors": randomisation_factors(params, envs, traj, training=False),
+        },
+    }
+
+
+def step_metrics(r: Rollout, tip_z0: float) -> dict[str, np.ndarray]:
+    """The step evaluation's metrics of each rollout column (Fig. 7.6).
+
+    ``pitch_rate_rms_after_release``: RMS pitch rate [rad/s] over 2 s from the pitch maximum,
+    the blocked tip's release where the swing back starts (the tip may still touch the
+    surface then), an event at the step of every controller; ``release_time_s``.
+    ``detached_at_step``: the tip leaves the surface on the step, before the block's far edge
+    (whose drop-off is another disturbance); ``pitch_rate_rms_after_detach`` over the 2 s after
+    that and ``detach_time_s``, ``nan`` where it stays on. ``max_pitch_deg``,
+    ``max_pitch_rate``. Unstable columns are ``nan`` throughout (``detached_at_step`` false).
+    """
+    t = r.series("t")[:, 0]
+    pitch, rate = r.series("pitch"), r.series("pitch_rate")
+    tip_z = r.series("tip_z")
+    n = pitch.shape[1]
+    out = {key: np.full(n, np.nan) for key in (
+        "pitch_rate_rms_after_release", "release_time_s", "pitch_rate_rms_after_detach",
+        "detach_time_s", "max_pitch_deg", "max_pitch_rate")}  # fmt: skip
+    out["detached_at_step"] = np.zeros(n, dtype=bool)
+    for j in np.flatnonzero(r.alive):
+        k1 = int(np.argmax(np.abs(pitch[:, j])))
+        release = (t >= t[k1]) & (t < t[k1] + 2.0)
+        out["pitch_rate_rms_after_release"][j] = np.sqrt(np.mean(rate[release, j] ** 2))
+        out["release_time_s"][j] = t[k1]
+        on_step = ((tip_z[:, j] > tip_z0 + STEP_START - 0.03)
+                   & (tip_z[:, j] < tip_z0 + STEP_END - 0.03))  # fmt: skip
+        off = on_step & (r.series("penetration")[:, j] < -0.003)
+        if off.any():
+            k0 = int(np.argmax(off))
+            window = (t >= t[k0]) & (t < t[k0] + 2.0)
+            out["detached_at_step"][j] = True
+            out["pitch_rate_rms_after_detach"][j] = np.sqrt(np.mean(rate[window, j] ** 2))
+            out["detach_time_s"][j] = t[k0]
+        out["max_pitch_deg"][j] = np.degrees(np.max(np.abs(pitch[:, j])))
+        out["max_pitch_rate"][j] = np.max(np.abs(rate[:, j]))
+    return out
+
+
+def _number(value: float | bool) -> float | bool | None:
+    """A metric as JSON: ``None`` for ``nan``."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    return None if not np.isfinite(value) else float(value)
+
+
+def _randomised_step_figure(r: Rollout, owner: np.ndarray, path: Path) -> None:
+    """Pitch over time of every randomised step instance, one panel per controller."""
+    t = r.series("t")[:, 0]
+    pitch = np.degrees(r.series("pitch"))
+    fig, ax = plt.subplots(1, len(CONTROLLERS), figsize=(11, 3.8), sharey=True)
+    for k, (name, colour) in enumerate(zip(CONTROLLERS, ("C0", "C1", "C2"), strict=True)):
+        columns = np.flatnonzero(owner == k)
+        for j in columns:
+            style = {"color": colour, "lw": 0.7, "alpha": 0.6} if r.alive[j] else {
+                "color": "k", "lw": 0.9}  # fmt: skip
+            ax[k].plot(t, pitch[:, j], **style)
+        lost = int(np.sum(~r.alive[columns]))
+        ax[k].set_title(f"{name}: {lost} of {columns.size} unstable (black)", fontsize=9)
+        ax[k].set_xlabel("time [s]")
+        ax[k].grid(alpha=0.3)
+    ax[0].set_ylabel("pitch [deg]")
+    ax[0].set_ylim(-20, 70)
+    fig.suptitle("2 cm step, randomised instances (the same for every controller)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def step_section(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeacher,
-                 out_dir: Path) -> dict[str, Any]:
-    """The 2 cm step (Fig. 7.6): baseline, policy and teacher; pitch-rate RMS after detaching."""
+                 out_dir: Path, quick: bool = True, seed: int = 0) -> dict[str, Any]:
+    """The 2 cm step (Fig. 7.6): baseline, policy and teacher, nominal and randomised.
+
+    The nominal instance gives the figure and the metrics of :func:`step_metrics` per
+    controller; ``randomised`` repeats them on :data:`RANDOMISED_ROLLOUTS` randomised
+    instances (common random numbers).
+    """
     traj = Trajectory(0.0, 1.0, 1.0)
     env = env_vector(params, traj, training=False)
     m = surfaces.step_evaluation(traj.tip_z0, start=STEP_START, length=STEP_END - STEP_START)
     baseline = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
-    r = fly_rollouts(params, np.column_stack([env] * 3), np.column_stack([m] * 3),
-                     np.array([2, 2, 2]), 12.0, [baseline, policy, teacher], np.array([0, 1, 2]))
+    blocks = [baseline, policy, teacher]
+    r, _ = fly_on_common_instances(params, env[:, None], m, np.array([2]), 12.0, blocks)
+    metrics = step_metrics(r, traj.tip_z0)
+    out: dict[str, Any] = {
+        key: {name: _number(values[j]) for j, name in enumerate(CONTROLLERS)}
+        for key, values in metrics.items()
+    }
     t = r.series("t")[:, 0]
-    out: dict[str, Any] = {"pitch_rate_rms_after_detach": {}, "detach_time_s": {},
-                           "detached_at_step": {}, "max_pitch_deg": {},
-                           "pitch_rate_rms_after_release": {}, "release_time_s": {},
-                           "max_pitch_rate": {}}  # fmt: skip
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    controllers = (("baseline", "--", "C0"), ("policy", "-", "C1"), ("teacher", ":", "C2"))
-    for j, (name, style, colour) in enumerate(controllers):
+    for j, (name, style, colour) in enumerate(zip(CONTROLLERS, ("--", "-", ":"),
+                                                  ("C0", "C1", "C2"), strict=True)):  # fmt: skip
         q = r.series("pitch_rate")[:, j]
-        # the blocked tip's release: the pitch maximum, where the swing back starts (the tip may
-        # still touch the surface then); an event at the step common to every controller
-        k1 = int(np.argmax(np.abs(r.series("pitch")[:, j])))
-        release = (t >= t[k1]) & (t < t[k1] + 2.0)
-        out["pitch_rate_rms_after_release"][name] = float(np.sqrt(np.mean(q[release] ** 2)))
-        out["release_time_s"][name] = float(t[k1])
-        # the detachment at the step: the tip first leaves the surface on the step, before the
-        # block's far edge (whose drop-off is another disturbance); None for a tip that stays
-        # on the surface through the step (no such window: compare the release then)
-        tip_z = r.series("tip_z")[:, j]
-        on_step = ((tip_z > traj.tip_z0 + STEP_START - 0.03)
-                   & (tip_z < traj.tip_z0 + STEP_END - 0.03))  # fmt: skip
-        off = on_step & (r.series("penetration")[:, j] < -0.003)
-        out["detached_at_step"][name] = bool(off.any())
-        out["pitch_rate_rms_after_detach"][name] = out["detach_time_s"][name] = None
-        if off.any():
-            k0 = int(np.argmax(off))
-            window = (t >= t[k0]) & (t < t[k0] + 2.0)
-            out["pitch_rate_rms_after_detach"][name] = float(np.sqrt(np.mean(q[window] ** 2)))
-            out["detach_time_s"][name] = float(t[k0])
-            ax[1].axvspan(t[k0], t[k0] + 2.0, color="gold" if j else "grey", alpha=0.15)
-        out["max_pitch_deg"][name] = float(np.degrees(np.max(np.abs(r.series("pitch")[:, j]))))
-        out["max_pitch_rate"][name] = float(np.max(np.abs(q)))
+        if metrics["detached_at_step"][j]:
+            k0 = metrics["detach_time_s"][j]
+            ax[1].axvspan(k0, k0 + 2.0, color="gold" if j else "grey", alpha=0.15)
         ax[0].plot(t, np.degrees(r.series("pitch")[:, j]), style, color=colour, label=name)
         ax[1].plot(t, q, style, color=colour, label=name)
-        ax[1].axvline(t[k1], color=colour, lw=0.8, alpha=0.7)
+        ax[1].axvline(metrics["release_time_s"][j], color=colour, lw=0.8, alpha=0.7)
         ax[2].plot(t, r.series("k_a")[:, j], style, color=colour, label=f"$k_a$ {name}")
         ax[2].plot(t, 5 * r.series("k_t")[:, j], style, color=colour, lw=0.7,
                    label=f"5 $k_t$ {name}")  # fmt: skip
@@ -275,6 +411,30 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
     fig.tight_layout()
     fig.savefig(out_dir / "step.png", dpi=110)
     plt.close(fig)
+    n = RANDOMISED_ROLLOUTS[quick]
+    envs, seeds = randomised_instances(params, [traj], n, np.random.default_rng([seed, 2]))
+    rr, owner = fly_on_common_instances(params, envs, m, seeds, 12.0, blocks)
+    per = {key: v.reshape(len(blocks), n) for key, v in step_metrics(rr, traj.tip_z0).items()}
+    release = per["pitch_rate_rms_after_release"]
+    _randomised_step_figure(rr, owner, out_dir / "step_randomised.png")
+    out["randomised"] = {
+        "rollouts": n,
+        "pitch_rate_rms_after_release": {name: spread(release[k])
+                                         for k, name in enumerate(CONTROLLERS)},
+        "pitch_rate_rms_after_detach": {name: spread(per["pitch_rate_rms_after_detach"][k])
+                                        for k, name in enumerate(CONTROLLERS)},
+        "max_pitch_deg": {name: spread(per["max_pitch_deg"][k])
+                          for k, name in enumerate(CONTROLLERS)},
+        "detached_at_step": {name: int(per["detached_at_step"][k].sum())
+                             for k, name in enumerate(CONTROLLERS)},
+        "unstable": {name: int(np.sum(~rr.alive[owner == k]))
+                     for k, name in enumerate(CONTROLLERS)},
+        "unstable_instances": {name: [int(i) for i in np.flatnonzero(~rr.alive[owner == k])]
+                               for k, name in enumerate(CONTROLLERS)},
+        "factors": randomisation_factors(params, envs, traj, training=False),
+        "policy_below_baseline": int(np.sum(release[1] < release[0])),
+        "policy_minus_baseline": spread(release[1] - release[0]),
+    }
     return out
 
 
@@ -296,7 +456,6 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
     i_policy = names.index("policy")
     m = surfaces.rock_evaluation()
     duration = params.approach_time + params.settle_time + 15.0
-    rng = np.random.default_rng(seed)
     envs, owner, traj_of, seeds = [], [], [], []
     for name, traj in ROCK_TRAJECTORIES.items():
         for k in range(len(blocks)):
@@ -304,7 +463,7 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
                 envs.append(env_vector(params, traj, training=False))
                 owner.append(k)
                 traj_of.append(name)
-                seeds.append(100 * k + run)
+                seeds.append(run)  # the same noise for every controller
     envs = np.column_stack(envs)
     r = fly_rollouts(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
                      duration, blocks, np.array(owner))
@@ -379,20 +538,14 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
     fig.tight_layout()
     fig.savefig(out_dir / "rock.png", dpi=110)
     plt.close(fig)
-    # instabilities over randomised rollouts
-    n_roll = INSTABILITY_ROLLOUTS[quick]
-    envs, owner, seeds = [], [], []
-    for k in range(len(blocks)):
-        for i in range(n_roll):
-            traj = list(ROCK_TRAJECTORIES.values())[i % 2]
-            envs.append(randomised_env(params, rng, traj, training=False))
-            owner.append(k)
-            seeds.append(int(rng.integers(0, 2**31)))
-    envs = np.column_stack(envs)
-    rr = fly_rollouts(params, envs, np.repeat(m[:, None], envs.shape[1], axis=1), np.array(seeds),
-                      duration, blocks, np.array(owner))
-    owner = np.array(owner)
-    unstable = {c: int(np.sum(~rr.alive[owner == k])) for k, c in enumerate(names)}
+    # instabilities over randomised rollouts, every controller on the same instances
+    n_roll = RANDOMISED_ROLLOUTS[quick]
+    envs, seeds = randomised_instances(params, list(ROCK_TRAJECTORIES.values()), n_roll,
+                                       np.random.default_rng([seed, 3]))  # fmt: skip
+    rr, owner = fly_on_common_instances(params, envs, m, seeds, duration, blocks)
+    failed = {c: [int(i) for i in np.flatnonzero(~rr.alive[owner == k])]
+              for k, c in enumerate(names)}  # fmt: skip
+    unstable = {c: len(v) for c, v in failed.items()}
     return {
         "points": points,
         "dominates_constant_gains": dominates,
@@ -401,6 +554,8 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
         "instabilities": {"policy": unstable.pop("policy"), "rollouts": n_roll,
                           "teacher": unstable.pop("teacher"), "baseline": unstable},
         "gains": {c: list(v) for c, v in grid.items()},
+        "unstable_instances": failed,
+        "instance_factors": randomisation_factors(params, envs, training=False),
     }
 
 
@@ -421,24 +576,32 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
         schedule = training[kind]["teacher_search"]["schedule"]
         teachers[kind] = ScheduledTeacher(params, np.array(list(schedule.values())))
     # an evaluation is read back only if it was made with the policies read back
-    tilt = cached_section(out_dir / "section_heterogeneous.json", reused, lambda: _heterogeneous(
-        params, policies["flat"], teachers["flat"], out_dir))
+    sandpaper = cached_section(out_dir / "section_heterogeneous.json", reused, lambda: (
+        _heterogeneous(params, policies["flat"], teachers["flat"], out_dir, quick, seed)),
+        newest_key="randomised")
     step = cached_section(out_dir / "section_step.json", reused, lambda: step_section(
-        params, policies["step"], teachers["step"], out_dir))
+        params, policies["step"], teachers["step"], out_dir, quick, seed),
+        newest_key="randomised")
     rock = cached_section(out_dir / "section_rock.json", reused, lambda: _rock(
-        params, policies["rock"], teachers["rock"], out_dir, quick, seed))
+        params, policies["rock"], teachers["rock"], out_dir, quick, seed),
+        newest_key="instance_factors")
+    tilt = sandpaper["tilt_deg"]
     summary = {
         "tilt_deg": tilt,
         "tilt_ratio": tilt["policy"] / tilt["baseline"],
+        "tilt_deg_randomised": sandpaper["randomised"],
         "dominates_constant_gains": rock["dominates_constant_gains"],
         "instabilities": rock["instabilities"],
         "step": step,
         "rock": {"points": rock["points"], "gains": rock["gains"],
                  "best_constant": rock["best_constant"],
-                 "relative_to_best_constant": rock["relative_to_best_constant"]},
+                 "relative_to_best_constant": rock["relative_to_best_constant"],
+                 "unstable_instances": rock["unstable_instances"],
+                 "instance_factors": rock["instance_factors"]},
         "training": training,
         "figures": [str(out_dir / f) for f in
-                    ("heterogeneous.png", "step.png", "rock.png", "policy_io.png")],
+                    ("heterogeneous.png", "step.png", "step_randomised.png", "rock.png",
+                     "policy_io.png")],
     }
     (out_dir / "results.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -448,18 +611,33 @@ def _rate(value: float | None) -> str:
     return "no detachment" if value is None else f"{value:.3f} rad/s"
 
 
+def _mean(stats: dict[str, Any]) -> str:
+    """``mean (std)`` of a :func:`spread`, ``-`` if it has no values."""
+    if not stats["n"]:
+        return "-"
+    return f"{stats['mean']:.3g} (std {stats['std']:.2g})"
+
+
 def report(summary: dict[str, Any]) -> str:
     """Readable result: the four claims of section 4 with the measured numbers."""
     t = summary["tilt_deg"]
     s = summary["step"]["pitch_rate_rms_after_detach"]
     rel = summary["step"]["pitch_rate_rms_after_release"]
     inst = summary["instabilities"]
+    tr = summary["tilt_deg_randomised"]
+    sr = summary["step"]["randomised"]
+    rr = sr["pitch_rate_rms_after_release"]
     lines = [
         f"high-friction patch, mean tilt: baseline {t['baseline']:.2f} deg, policy "
-        f"{t['policy']:.2f} deg (ratio {summary['tilt_ratio']:.2f}; thesis 4.9 -> 1.3)",
+        f"{t['policy']:.2f} deg (ratio {summary['tilt_ratio']:.2f}; thesis 4.9 -> 1.3); over "
+        f"{tr['rollouts']} randomised instances: baseline {_mean(tr['tilt_deg']['baseline'])}, "
+        f"policy {_mean(tr['tilt_deg']['policy'])} deg, ratio at most 1/3 in "
+        f"{tr['ratio_at_most_a_third']}",
         f"2 cm step, pitch-rate RMS from the release: baseline {rel['baseline']:.3f}, policy "
         f"{rel['policy']:.3f} rad/s; after detaching on the step: baseline "
-        f"{_rate(s['baseline'])}, policy {_rate(s['policy'])}",
+        f"{_rate(s['baseline'])}, policy {_rate(s['policy'])}; over {sr['rollouts']} "
+        f"randomised instances: baseline {_mean(rr['baseline'])}, policy "
+        f"{_mean(rr['policy'])} rad/s, policy below baseline in {sr['policy_below_baseline']}",
         f"rock: policy below and left of all nine constant gains on both trajectories: "
         f"{summary['dominates_constant_gains']}; policy / best constant (position, pitch): "
         + ", ".join(f"{k} {v['policy'][0]:.2f}, {v['policy'][1]:.2f}"

@@ -101,7 +101,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     evaluations = {}
     for name, policy in (("distilled", student), ("refined", refined)):
         (out_dir / name).mkdir(exist_ok=True)
-        evaluations[name] = step_section(params, policy, teacher, out_dir / name)
+        evaluations[name] = step_section(params, policy, teacher, out_dir / name, quick, seed)
     metrics = ("pitch_rate_rms_after_detach", "detach_time_s", "detached_at_step",
                "max_pitch_deg", "pitch_rate_rms_after_release", "max_pitch_rate")
     step = {
@@ -113,6 +113,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     }
     summary = {
         "step": step,
+        "step_randomised": {name: e["randomised"] for name, e in evaluations.items()},
         "training_reward": _training_reward(
             params, {"distilled": student, "refined": refined, "teacher": teacher,
                      "baseline": baseline}, REWARD_INSTANCES[quick], seed),

@@ -32,6 +32,7 @@ from omnispin.toolbox.sliding.simulation import (
     SlidingBatch,
     Trajectory,
     env_vector,
+    randomisation_factors,
     randomised_env,
 )
 
@@ -421,3 +422,53 @@ def test_step_metric_times_every_controller_from_the_step_not_the_far_edge(param
     # it leaves the surface 2 cm lower at the block's far edge, 9.1 s: not the step's event
     assert out["detached_at_step"]["baseline"] is False
     assert (tmp_path / "step.png").exists()
+
+
+def test_randomised_evaluations_fly_every_controller_on_the_same_instances(params):
+    """Common random numbers: two copies of one controller give the same metrics instance by
+    instance, while the instances themselves differ (the randomisation acts)."""
+    from omnispin.studies.omav_sliding import (
+        fly_on_common_instances,
+        randomised_instances,
+        spread,
+        step_metrics,
+    )
+
+    traj = Trajectory(0.0, 1.0, 1.0)
+    envs, seeds = randomised_instances(params, [traj], 4, np.random.default_rng(5))
+    surface = surfaces.step_evaluation(traj.tip_z0, start=0.6, length=0.4)
+    gains = ConstantGains(params, params.translational_gains[0], params.angular_gains[1])
+    r, owner = fly_on_common_instances(params, envs, surface, seeds, 12.0, [gains, gains])
+    np.testing.assert_array_equal(owner, [0, 0, 0, 0, 1, 1, 1, 1])
+    rms = step_metrics(r, traj.tip_z0)["pitch_rate_rms_after_release"].reshape(2, 4)
+    np.testing.assert_array_equal(rms[0], rms[1])  # nan (unstable) at the same instances
+    np.testing.assert_array_equal(r.alive[:4], r.alive[4:])
+    finite = rms[0][np.isfinite(rms[0])]
+    assert finite.size >= 2 and np.ptp(finite) > 1e-3
+    stats = spread(rms[0])
+    assert stats["n"] == finite.size and stats["min"] <= stats["median"] <= stats["max"]
+
+
+def test_randomisation_factors_recover_the_draws_of_randomised_env(params):
+    """The factors read back from the parameter vectors are the uniform draws of
+    randomised_env, replayed from the same generator state; the nominal vector gives ones."""
+    traj = Trajectory(0.0, 1.0, 1.0)
+    envs = np.column_stack([randomised_env(params, np.random.default_rng(k), traj)
+                            for k in range(3)])  # fmt: skip
+    factors = randomisation_factors(params, envs, traj)
+    for k in range(3):
+        rng = np.random.default_rng(k)
+        mass = rng.uniform(1 - params.random_mass, 1 + params.random_mass)
+        inertia = rng.uniform(1 - params.random_inertia, 1 + params.random_inertia, 3)
+        lever = [rng.uniform(-params.random_lever, params.random_lever) for _ in range(3)]
+        saturation = rng.uniform(1 - params.random_saturation, 1 + params.random_saturation)
+        assert factors["mass"][k] == pytest.approx(mass, rel=1e-12)
+        assert [factors[f"I_{a}"][k] for a in ("xx", "yy", "zz")] == pytest.approx(inertia)
+        assert [factors[f"lever_{a}"][k] for a in "xyz"] == pytest.approx(lever, abs=1e-15)
+        assert factors["saturation"][k] == pytest.approx(saturation, rel=1e-12)
+        assert abs(factors["delay_steps"][k] - params.delay_steps) <= params.random_delay_steps
+    nominal = randomisation_factors(params, env_vector(params, traj)[:, None], traj)
+    assert {k: v[0] for k, v in nominal.items()} == pytest.approx(
+        {"mass": 1, "I_xx": 1, "I_yy": 1, "I_zz": 1, "lever_x": 0, "lever_y": 0, "lever_z": 0,
+         "saturation": 1, "delay_steps": params.delay_steps, "contact_stiffness": 1,
+         "noise": 1})

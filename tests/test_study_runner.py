@@ -182,3 +182,14 @@ def test_section_studies_refuse_to_resume_a_run_of_other_settings(study, tmp_pat
         (out / section).write_text("{}")  # a section the full run must not read back
     assert main(["study", study, "--resume", "--no-progress", "--out", str(tmp_path)]) == 2
     assert "resume" in capsys.readouterr().err
+
+
+def test_cached_section_recomputes_a_result_without_its_newest_key(tmp_path):
+    from omnispin.toolbox.study_runner import cached_section
+
+    path = tmp_path / "section.json"
+    path.write_text(json.dumps({"value": 0}))  # written by an older version of the section
+    assert cached_section(path, True, lambda: {"value": 1, "spread": 2}, "spread") == {
+        "value": 1, "spread": 2}
+    assert cached_section(path, True, lambda: {"value": 3, "spread": 4}, "spread") == {
+        "value": 1, "spread": 2}  # now it has the key: read back

@@ -260,15 +260,20 @@ def run_tasks(
     return {task_id: done[task_id] for task_id in ids}
 
 
-def cached_section(path: Path, resume: bool, compute: Callable[[], Any]) -> Any:
+def cached_section(
+    path: Path, resume: bool, compute: Callable[[], Any], newest_key: str | None = None
+) -> Any:
     """A study section's result: read from ``path`` with ``resume``, else computed and written.
 
     The JSON file is written when the section finishes, so an interrupted study resumed with
-    ``--resume`` skips the sections it had finished.
+    ``--resume`` skips the sections it had finished. A stored result without ``newest_key``
+    (written before the section had it) is recomputed.
     """
     path = Path(path)
     if resume and path.exists():
-        return json.loads(path.read_text())
+        stored = json.loads(path.read_text())
+        if newest_key is None or newest_key in stored:
+            return stored
     result = compute()
     path.write_text(json.dumps(result, indent=2))
     return result

@@ -74,6 +74,7 @@ __all__ = [
     "OBSERVATION",
     "PITCH_AXIS",
     "PRIVILEGED",
+    "RANDOMISATION_FACTORS",
     "SLIDE_AXIS",
     "STATE",
     "STATE_BLOCKS",
@@ -84,6 +85,7 @@ __all__ = [
     "closed_loop_step",
     "env_vector",
     "policy_measurements",
+    "randomisation_factors",
     "randomised_env",
     "tip_reference",
 ]
@@ -551,6 +553,41 @@ def randomised_env(
     b["force_noise"] *= noise
     b["gyro_noise"] *= noise
     return v
+
+
+#: The perturbations of :func:`randomised_env`, as :func:`randomisation_factors` reports them.
+RANDOMISATION_FACTORS = ("mass", "I_xx", "I_yy", "I_zz", "lever_x", "lever_y", "lever_z",
+                         "saturation", "delay_steps", "contact_stiffness", "noise")  # fmt: skip
+
+
+def randomisation_factors(
+    params: SlidingParams, envs: np.ndarray, trajectory: Trajectory = Trajectory(),
+    training: bool = True,
+) -> dict[str, list[float]]:
+    """What :func:`randomised_env` drew for each column of ``envs``, per instance.
+
+    Relative factors against the nominal :func:`env_vector` (mass, inertias, saturation,
+    contact stiffness, noise), the lever's offsets [m] and the delay [control periods];
+    keys :data:`RANDOMISATION_FACTORS`.
+    """
+    nominal = ENV_BLOCKS.split(env_vector(params, trajectory, training))
+    columns = [ENV_BLOCKS.split(np.asarray(envs, dtype=float)[:, j])
+               for j in range(np.shape(envs)[1])]  # fmt: skip
+
+    def ratio(b: dict, block: str, i: int | slice) -> float:
+        return float(np.ravel(b[block][i])[0] / np.ravel(nominal[block][i])[0])
+
+    out: dict[str, list[float]] = {name: [] for name in RANDOMISATION_FACTORS}
+    for b in columns:
+        for name in ("mass", "I_xx", "I_yy", "I_zz"):
+            out[name].append(ratio(b, "omav", OMAV_PARAMETER[name]))
+        for axis, name in enumerate(("lever_x", "lever_y", "lever_z")):
+            out[name].append(float(b["lever"][axis] - nominal["lever"][axis]))
+        out["saturation"].append(ratio(b, "sat_hi", 0))
+        out["delay_steps"].append(float(b["delay_steps"][0]))
+        out["contact_stiffness"].append(ratio(b, "contact", CONTACT.index("stiffness")))
+        out["noise"].append(ratio(b, "force_noise", 0))
+    return out
 
 
 def initial_state(params: SlidingParams, env: np.ndarray, action: np.ndarray) -> np.ndarray:

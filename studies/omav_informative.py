@@ -73,6 +73,7 @@ from omnispin.toolbox.learning.informative import (  # noqa: E402
     sample_deviations,
     search_informative,
     task_theta,
+    torque_calibration,
 )
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams  # noqa: E402
 from omnispin.toolbox.omav.plant import DefaultMismatch  # noqa: E402
@@ -230,7 +231,7 @@ PREMISE_CHECKS = (
     "spearman_calibrated_axis_cost_vs_test_error",
 )
 #: A result of each part written before this key existed is recomputed on ``--resume``.
-_NEWEST_KEY = {"correlation": "axis_costs", "comparison": "effective_points"}
+_NEWEST_KEY = {"correlation": "calibration_conditioned", "comparison": "effective_points"}
 
 
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
@@ -347,6 +348,12 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
             spearmanr(axis_costs["prior"], test_conditioned.mean(axis=1)).statistic),
         "spearman_calibrated_axis_cost_vs_test_error": float(
             spearmanr(axis_costs["calibrated"], test_calibrated.mean(axis=1)).statistic),
+        # squared error over the latent posterior variance on the test data (1: the variance
+        # is the error)
+        "calibration_prior": torque_calibration(prior, commands, torques).tolist(),
+        **{f"calibration_{name}": [torque_calibration(m, commands, torques).tolist() for m in ms]
+           for name, ms in (("refit", models), ("conditioned", conditioned),
+                            ("calibrated", calibrated_models))},
         "search_timing_s": search.timing_s,
     }  # fmt: skip
 
@@ -507,6 +514,11 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
             [c["spearman_test_conditioned"] for c in corr])),
         "spearman_test_conditioned_by_seed": [c["spearman_test_conditioned"] for c in corr],
         **{f"{name}_by_seed": [c[name] for c in corr] for name in PREMISE_CHECKS},
+        # median over seeds, models and axes of the squared test-data error over the variance
+        "calibration_median": {
+            name: float(np.median([c[f"calibration_{name}"] for c in corr]))
+            for name in ("prior", "refit", "conditioned", "calibrated")
+        },
         # where the task trajectory (the last of the six) ranks by cost and by test error
         "task_cost_rank_by_seed": [_rank(c["costs"]) for c in corr],
         "task_test_error_rank_by_seed": [_rank(np.mean(c["test_error"], axis=1)) for c in corr],

@@ -27,6 +27,7 @@ with ``--resume``.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -168,6 +169,11 @@ def fly_on_common_instances(
     return r, owner
 
 
+def _by_controller(value: Callable[[int], Any]) -> dict[str, Any]:
+    """``{name: value(k)}`` over :data:`CONTROLLERS`, ``k`` the controller's block index."""
+    return {name: value(k) for k, name in enumerate(CONTROLLERS)}
+
+
 def spread(values: np.ndarray) -> dict[str, float | int | None]:
     """Mean, median, standard deviation, extremes and count of the finite ``values``."""
     v = np.asarray(values, dtype=float)
@@ -281,9 +287,8 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: Schedu
         "tilt_deg": tilt,
         "randomised": {
             "rollouts": n,
-            "tilt_deg": {name: spread(per[k]) for k, name in enumerate(CONTROLLERS)},
-            "unstable": {name: int(np.sum(~rr.alive[owner == k]))
-                         for k, name in enumerate(CONTROLLERS)},
+            "tilt_deg": _by_controller(lambda k: spread(per[k])),
+            "unstable": _by_controller(lambda k: int(np.sum(~rr.alive[owner == k]))),
             "tilt_ratio": spread(ratio),
             "ratio_at_most_a_third": int(np.sum(ratio <= 1.0 / 3.0)),
             "factors": randomisation_factors(params, envs, traj, training=False),
@@ -419,18 +424,12 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
     _randomised_step_figure(rr, owner, out_dir / "step_randomised.png")
     out["randomised"] = {
         "rollouts": n,
-        "pitch_rate_rms_after_release": {name: spread(release[k])
-                                         for k, name in enumerate(CONTROLLERS)},
-        "pitch_rate_rms_after_detach": {name: spread(per["pitch_rate_rms_after_detach"][k])
-                                        for k, name in enumerate(CONTROLLERS)},
-        "max_pitch_deg": {name: spread(per["max_pitch_deg"][k])
-                          for k, name in enumerate(CONTROLLERS)},
-        "detached_at_step": {name: int(per["detached_at_step"][k].sum())
-                             for k, name in enumerate(CONTROLLERS)},
-        "unstable": {name: int(np.sum(~rr.alive[owner == k]))
-                     for k, name in enumerate(CONTROLLERS)},
-        "unstable_instances": {name: [int(i) for i in np.flatnonzero(~rr.alive[owner == k])]
-                               for k, name in enumerate(CONTROLLERS)},
+        **{key: _by_controller(lambda k, key=key: spread(per[key][k])) for key in (
+            "pitch_rate_rms_after_release", "pitch_rate_rms_after_detach", "max_pitch_deg")},
+        "detached_at_step": _by_controller(lambda k: int(per["detached_at_step"][k].sum())),
+        "unstable": _by_controller(lambda k: int(np.sum(~rr.alive[owner == k]))),
+        "unstable_instances": _by_controller(
+            lambda k: [int(i) for i in np.flatnonzero(~rr.alive[owner == k])]),
         "factors": randomisation_factors(params, envs, traj, training=False),
         "policy_below_baseline": int(np.sum(release[1] < release[0])),
         "policy_minus_baseline": spread(release[1] - release[0]),

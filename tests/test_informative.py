@@ -37,6 +37,7 @@ from omnispin.toolbox.learning.informative import (
     learned_torque_gain,
     sample_deviations,
     task_theta,
+    torque_calibration,
 )
 from omnispin.toolbox.omav import DefaultMismatch, OmavParams
 from omnispin.toolbox.omav.trajectories import trajectory
@@ -387,6 +388,37 @@ def test_prediction_error_on_test_data() -> None:
         acceleration_prediction_error(gp, commands, produced[:, :2], omav)
     with pytest.raises(ParameterError, match="wrench_cmd"):
         acceleration_prediction_error(None, commands[:, :5], produced, omav)
+
+
+def test_torque_calibration_is_one_for_a_gp_sample_and_large_for_a_biased_residual() -> None:
+    """Data drawn from the GP's own prior (joint Gaussian over training and test inputs, the
+    kernel (5.14) written out here): the squared error over the predicted variance is near 1,
+    for the latent function and, with the noise variance, for noisy test targets. The same
+    data shifted by a bias the kernel cannot hold: far above 1."""
+    rng = np.random.default_rng(11)
+    n_train, n_test, ell, sf2, sn2 = 60, 400, 1.5, 0.04, 0.01
+    X = rng.uniform(-2.0, 2.0, size=(n_train + n_test, 6))
+    d2 = ((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2) / ell**2
+    K = sf2 * np.exp(-0.5 * d2) + 1e-10 * np.eye(len(X))
+    f = np.linalg.cholesky(K) @ rng.standard_normal((len(X), 3))
+    Z = f + np.sqrt(sn2) * rng.standard_normal(f.shape)
+    gp = GPModel.from_data(X[:n_train], Z[:n_train], output_index=[3, 4, 5],
+                           lengthscale=np.full((3, 6), ell), signal_variance=[sf2] * 3,
+                           noise_variance=[sn2] * 3, mean=[0.0] * 3)  # fmt: skip
+    commands = X[n_train:]
+    produced = commands[:, 3:] + f[n_train:]  # the latent function: no measurement noise
+    ratio = torque_calibration(gp, commands, produced)
+    assert ratio.shape == (3,)
+    assert np.all((ratio > 0.7) & (ratio < 1.35))
+    measured = commands[:, 3:] + Z[n_train:]  # with the noise the GP's noise variance models
+    noisy = torque_calibration(gp, commands, measured, noisy=True)
+    assert np.all((noisy > 0.7) & (noisy < 1.35))
+    # the noise variance counted for noise-free targets: too small a ratio
+    assert np.all(torque_calibration(gp, commands, produced, noisy=True) < 0.85)
+    biased = torque_calibration(gp, commands, produced + 3 * np.sqrt(sf2))
+    assert np.all(biased > 5.0)
+    with pytest.raises(ParameterError, match="torque"):
+        torque_calibration(gp, commands, produced[:, :2])
 
 
 def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:

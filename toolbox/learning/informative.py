@@ -103,6 +103,7 @@ __all__ = [
     "sample_deviations",
     "search_informative",
     "task_theta",
+    "torque_calibration",
 ]
 
 
@@ -455,6 +456,47 @@ def acceleration_prediction_error(
     params
         The vehicle (its inertia).
     """
+    commands, produced = _torque_test_data(model, wrench_cmd, torque)
+    predicted = commands[:, WRENCH["M"]].copy()
+    if model is not None:
+        predicted += model.predict(commands)[0]
+    return np.abs((predicted - produced) @ np.linalg.inv(params.inertia).T).mean(axis=0)
+
+
+def torque_calibration(
+    model: GPModel, wrench_cmd: ArrayLike, torque: ArrayLike, noisy: bool = False
+) -> np.ndarray:
+    """Squared torque-prediction error over the predicted variance on test data, ``(3,)``.
+
+    Per torque axis, ``mean((M - M_cmd - mu_M(W_cmd))^2) / mean(sigma^2(W_cmd))`` with the
+    posterior variance (5.13): about 1 where the GP's variance is what its mean's error is
+    (the premise of the informative cost (6.10)), far above 1 where the model is overconfident
+    (its error set by something its variance does not see), below 1 where it is
+    underconfident.
+
+    Parameters
+    ----------
+    model
+        A torque model (:data:`~omnispin.symbolic.gp.TORQUE_OUTPUTS`).
+    wrench_cmd, torque
+        The test data, as for :func:`acceleration_prediction_error`.
+    noisy
+        Whether ``torque`` carries the measurement noise the GP's noise variance models (then
+        the variance includes it); ``False`` (default) for the torque the vehicle produced, for
+        which the variance is that of the latent function, the variance the cost integrates.
+    """
+    commands, produced = _torque_test_data(model, wrench_cmd, torque)
+    mean, variance = model.predict(commands)
+    if not noisy:
+        variance = variance - model.noise_variance
+    error = produced - commands[:, WRENCH["M"]] - mean
+    return np.mean(error**2, axis=0) / np.mean(variance, axis=0)
+
+
+def _torque_test_data(
+    model: GPModel | None, wrench_cmd: ArrayLike, torque: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """The test data as ``(n, 6)`` commands and ``(n, 3)`` torques, checked with the model."""
     commands = np.atleast_2d(np.asarray(wrench_cmd, dtype=float))
     produced = np.atleast_2d(np.asarray(torque, dtype=float))
     if commands.ndim != 2 or commands.shape[1] != len(WRENCH) or commands.shape[0] == 0:
@@ -463,12 +505,9 @@ def acceleration_prediction_error(
         raise ParameterError("torque", f"must have shape ({commands.shape[0]}, 3)")
     if not (np.all(np.isfinite(commands)) and np.all(np.isfinite(produced))):
         raise ParameterError("wrench_cmd", "test data must be finite")
-    predicted = commands[:, WRENCH["M"]].copy()
-    if model is not None:
-        if tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
-            raise ParameterError("model", "must model the three torques")
-        predicted += model.predict(commands)[0]
-    return np.abs((predicted - produced) @ np.linalg.inv(params.inertia).T).mean(axis=0)
+    if model is not None and tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
+        raise ParameterError("model", "must model the three torques")
+    return commands, produced
 
 
 def learned_torque_gain(model: GPModel, inputs: ArrayLike) -> np.ndarray:

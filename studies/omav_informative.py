@@ -70,6 +70,7 @@ from omnispin.toolbox.learning.informative import (  # noqa: E402
     angular_acceleration_error,
     attitude_figure8,
     learned_torque_gain,
+    premise_correlation,
     sample_deviations,
     search_informative,
     task_theta,
@@ -86,6 +87,7 @@ from tqdm import tqdm  # noqa: E402
 
 __all__ = [
     "POINT_COUNTS",
+    "PREMISE_SAMPLES",
     "THESIS_IMPROVEMENT",
     "THESIS_TABLE_6_1",
     "TITLE",
@@ -102,6 +104,8 @@ THESIS_TABLE_6_1 = {"task": [38.4, 41.7, 23.0], "informative": [43.2, 57.9, 62.0
 #: Section 5.2: the informative trajectory's average improvement over the task's.
 THESIS_IMPROVEMENT = 0.133
 POINT_COUNTS = (20, 40, 60, 80)
+#: Residual samples of the premise check (:func:`premise_correlation`) per seed.
+PREMISE_SAMPLES = 200
 WIDE_AMPLITUDE_DEG = 43.0
 
 
@@ -225,13 +229,14 @@ def run(
 PREMISE_CHECKS = (
     "spearman_predicted_vs_realised_cost",
     "spearman_realised_cost_vs_test_error",
+    "spearman_realised_cost_vs_test_error_conditioned",
     "spearman_refit_cost_vs_test_error",
     "spearman_calibrated_cost_vs_test_error",
     "spearman_axis_cost_vs_test_error_conditioned",
     "spearman_calibrated_axis_cost_vs_test_error",
 )
 #: A result of each part written before this key existed is recomputed on ``--resume``.
-_NEWEST_KEY = {"correlation": "calibration_conditioned", "comparison": "effective_points"}
+_NEWEST_KEY = {"correlation": "premise_spearman", "comparison": "effective_points"}
 
 
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
@@ -321,6 +326,13 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
         np.array([acceleration_prediction_error(m, commands, torques, loop.params) for m in ms])
         for ms in ([*models, prior, None], conditioned, calibrated_models)
     )
+    # the premise's correlation for the realised costs and for the variance on the task inputs
+    # (the same residual samples: the same seed)
+    premise = {
+        name: premise_correlation(prior, [X[n_prior:] for X, _ in sets], costs, commands,
+                                  loop.params, samples=PREMISE_SAMPLES, seed=s).tolist()
+        for name, costs in (("realised", realised), ("axis", axis_costs["prior"]))
+    }  # fmt: skip
     return {
         "costs": search.costs.tolist(), "prior_cost": search.prior_cost,
         "tracking_error": error[:-1].tolist(), "prior_tracking_error": error[-1].tolist(),
@@ -348,6 +360,12 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
             spearmanr(axis_costs["prior"], test_conditioned.mean(axis=1)).statistic),
         "spearman_calibrated_axis_cost_vs_test_error": float(
             spearmanr(axis_costs["calibrated"], test_calibrated.mean(axis=1)).statistic),
+        # the correlation the cost's premise predicts on these inputs: each set's model on
+        # residuals drawn from the prior's own posterior, against the realised costs; and the
+        # same pairing on the true residual (the prior's data conditioned on each set)
+        "premise_spearman": premise,
+        "spearman_realised_cost_vs_test_error_conditioned": float(
+            spearmanr(realised, test_conditioned.mean(axis=1)).statistic),
         # squared error over the latent posterior variance on the test data (1: the variance
         # is the error)
         "calibration_prior": torque_calibration(prior, commands, torques).tolist(),
@@ -514,6 +532,15 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
             [c["spearman_test_conditioned"] for c in corr])),
         "spearman_test_conditioned_by_seed": [c["spearman_test_conditioned"] for c in corr],
         **{f"{name}_by_seed": [c[name] for c in corr] for name in PREMISE_CHECKS},
+        # the premise's own prediction of the correlation (residuals from the prior's posterior)
+        "premise_spearman": {
+            name: {"median_by_seed": [float(np.median(c["premise_spearman"][name]))
+                                      for c in corr],
+                   "at_least_0.6_by_seed": [
+                       float(np.mean(np.asarray(c["premise_spearman"][name]) >= 0.6))
+                       for c in corr]}
+            for name in ("realised", "axis")
+        },
         # median over seeds, models and axes of the squared test-data error over the variance
         "calibration_median": {
             name: float(np.median([c[f"calibration_{name}"] for c in corr]))

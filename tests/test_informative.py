@@ -35,6 +35,8 @@ from omnispin.toolbox.learning.informative import (
     attitude_figure8,
     informative_trajectory,
     learned_torque_gain,
+    premise_correlation,
+    premise_errors,
     sample_deviations,
     task_theta,
     torque_calibration,
@@ -419,6 +421,48 @@ def test_torque_calibration_is_one_for_a_gp_sample_and_large_for_a_biased_residu
     assert np.all(biased > 5.0)
     with pytest.raises(ParameterError, match="torque"):
         torque_calibration(gp, commands, produced[:, :2])
+
+
+def test_premise_errors_have_the_posterior_variance_after_the_update() -> None:
+    """Under the premise the mean squared error of the conditioned model at a test input is
+    the latent variance after adding the set's inputs: the rank-k update's VarianceUpdate."""
+    rng = np.random.default_rng(4)
+    prior_X = rng.normal(0.0, 1.0, (15, 6))
+    model = GPModel.from_data(prior_X, 0.05 * np.cos(prior_X[:, 3:]), output_index=[3, 4, 5],
+                              lengthscale=np.full((3, 6), 1.2), signal_variance=[0.02, 0.01, 0.03],
+                              noise_variance=[1e-3, 5e-4, 2e-3], mean=[0.0] * 3)  # fmt: skip
+    test = rng.normal(0.0, 1.0, (8, 6))
+    sets = [rng.normal(0.0, 1.0, (10, 6)), test[:4] + 0.1]
+    errors = premise_errors(model, sets, test, samples=4000, seed=0)
+    update = VarianceUpdate(model, test)
+    for i, X in enumerate(sets):
+        expected = update.variance_after(X)  # (8, 3)
+        np.testing.assert_allclose(np.mean(errors[i] ** 2, axis=0), expected, rtol=0.08)
+
+
+def test_premise_correlation_ranks_sets_by_their_distance_from_the_test_inputs() -> None:
+    """If the residual is a sample of the model's own posterior, data at the test inputs give
+    a smaller error than data less than a lengthscale away, which beat data far away: costs
+    in that order correlate +1 in nearly every sample, reversed -1. Five copies of one set
+    differ by their noise draws only: no correlation on average."""
+    omav = OmavParams.reference()
+    rng = np.random.default_rng(3)
+    prior_X = rng.normal(0.0, 1.0, (20, 6))
+    model = GPModel.from_data(prior_X, 0.05 * np.sin(prior_X[:, 3:]), output_index=[3, 4, 5],
+                              lengthscale=np.ones((3, 6)), signal_variance=[0.01] * 3,
+                              noise_variance=[1e-4] * 3, mean=[0.0] * 3)  # fmt: skip
+    test = rng.normal(0.0, 1.0, (40, 6)) + 3.0
+    sets = [test + 0.01 * rng.normal(size=test.shape), test + 0.3, test + 6.0]
+    rho = premise_correlation(model, sets, [1.0, 2.0, 3.0], test, omav, samples=50, seed=1)
+    assert rho.shape == (50,) and np.mean(rho == 1.0) > 0.9
+    reversed_rho = premise_correlation(model, sets, [3.0, 2.0, 1.0], test, omav, samples=50,
+                                       seed=1)  # fmt: skip
+    np.testing.assert_array_equal(reversed_rho, -rho)
+    same = premise_correlation(model, [sets[1]] * 5, [1.0, 2.0, 3.0, 4.0, 5.0], test, omav,
+                               samples=400, seed=2)  # fmt: skip
+    assert abs(np.mean(same)) < 0.1
+    with pytest.raises(ParameterError, match="costs"):
+        premise_correlation(model, sets, [1.0, 2.0], test, omav)
 
 
 def test_study_rejects_an_unknown_plant(capsys, tmp_path) -> None:

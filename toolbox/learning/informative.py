@@ -62,6 +62,7 @@ from omnispin.solvers.informative import (
     epsilon_from_runs,
     informative_cost,
     kernel_scale,
+    latent_covariance,
     zero_sample_parameters,
 )
 from omnispin.symbolic.deviation import deviation_layout, dft_deviation
@@ -84,6 +85,7 @@ from omnispin.toolbox.omav.trajectories import (
     reference_function,
 )
 from omnispin.toolbox.params import ParameterError
+from scipy.stats import spearmanr
 from threadpoolctl import threadpool_limits
 
 __all__ = [
@@ -100,6 +102,8 @@ __all__ = [
     "flight_data",
     "informative_trajectory",
     "learned_torque_gain",
+    "premise_correlation",
+    "premise_errors",
     "sample_deviations",
     "search_informative",
     "task_theta",
@@ -491,6 +495,113 @@ def torque_calibration(
         variance = variance - model.noise_variance
     error = produced - commands[:, WRENCH["M"]] - mean
     return np.mean(error**2, axis=0) / np.mean(variance, axis=0)
+
+
+def premise_errors(
+    model: GPModel, new_inputs: Sequence[ArrayLike], test_inputs: ArrayLike, samples: int = 200,
+    seed: int = 0,
+) -> np.ndarray:
+    """Torque errors of models conditioned on data from a residual the model itself believes.
+
+    The residual is drawn from ``model``'s posterior (the latent function, jointly over every
+    set's inputs and the test inputs), each set ``new_inputs[i]`` is observed with the model's
+    noise variance, the model is conditioned on it (the posterior mean (5.12), no refit) and
+    its error taken at ``test_inputs``. Under this premise the mean squared error of set
+    ``i`` at a test input is the latent posterior variance after adding its inputs.
+
+    Parameters
+    ----------
+    model
+        A torque model (:data:`~omnispin.symbolic.gp.TORQUE_OUTPUTS`).
+    new_inputs
+        Each data set's ``(k_i, 6)`` wrench commands.
+    test_inputs
+        ``(n, 6)`` test wrench commands.
+    samples, seed
+        Number of residual samples; the generator's seed.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(sets, samples, n, 3)``: predicted minus true torque residual [N m].
+    """
+    if tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
+        raise ParameterError("model", "must model the three torques")
+    sets = [np.atleast_2d(np.asarray(X, dtype=float)) for X in new_inputs]
+    test = np.atleast_2d(np.asarray(test_inputs, dtype=float))
+    points = np.vstack([*sets, test])
+    bounds = np.cumsum([0] + [len(X) for X in sets])
+    rows = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    at_test = slice(bounds[-1], len(points))
+    rng = np.random.default_rng(seed)
+    mean = model.predict(points)[0]
+    errors = np.zeros((len(sets), samples, len(test), 3))
+    for out in range(3):
+        C = latent_covariance(model, out, points, points)
+        jitter = 1e-10 * float(np.mean(np.diag(C)))
+        f = mean[:, out, None] + np.linalg.cholesky(C + jitter * np.eye(len(C))) @ (
+            rng.standard_normal((len(points), samples)))  # fmt: skip
+        noise = model.noise_variance[out]
+        for i, r in enumerate(rows):
+            y = f[r] + np.sqrt(noise) * rng.standard_normal(f[r].shape)
+            # the conditioned mean (5.12): the prior's plus the posterior-covariance gain
+            gain = np.linalg.solve(C[r, r] + noise * np.eye(r.stop - r.start), C[r, at_test]).T
+            predicted = mean[at_test, out, None] + gain @ (y - mean[r, out, None])
+            errors[i, :, :, out] = (predicted - f[at_test]).T
+    return errors
+
+
+def premise_correlation(
+    model: GPModel,
+    new_inputs: Sequence[ArrayLike],
+    costs: ArrayLike,
+    test_inputs: ArrayLike,
+    params: OmavParams,
+    samples: int = 200,
+    seed: int = 0,
+    max_test_points: int = 300,
+) -> np.ndarray:
+    """Spearman correlations of ``costs`` with the test errors the cost's premise predicts.
+
+    The informative cost (6.10) ranks data sets by the posterior variance they leave around
+    the task; the premise is that less variance means a smaller error there. On residuals
+    drawn from ``model``'s own posterior (:func:`premise_errors`: a vehicle whose mismatch is
+    exactly what the model believes) each set's error at ``test_inputs`` is measured as
+    :func:`acceleration_prediction_error` does (mean absolute angular-acceleration error, mean
+    over the axes); this returns, per residual sample, the Spearman correlation between
+    ``costs`` and those errors: the correlation of section 5.1 to expect if the GP were right.
+
+    Parameters
+    ----------
+    model
+        The prior torque model (:data:`~omnispin.symbolic.gp.TORQUE_OUTPUTS`).
+    new_inputs
+        Each data set's ``(k_i, 6)`` wrench commands.
+    costs
+        Each set's informative cost (6.14), with ``model``'s hyperparameters.
+    test_inputs
+        ``(n, 6)`` test wrench commands.
+    params
+        The vehicle (its inertia).
+    samples, seed
+        Number of residual samples; the generator's seed.
+    max_test_points
+        At most this many test inputs are used, evenly spaced in ``test_inputs`` (the joint
+        Gaussian is over all sets' and test inputs).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(samples,)`` Spearman correlations.
+    """
+    costs = np.asarray(costs, dtype=float)
+    if len(new_inputs) < 2 or costs.shape != (len(new_inputs),):
+        raise ParameterError("costs", "must hold one cost per data set, at least two sets")
+    test = np.atleast_2d(np.asarray(test_inputs, dtype=float))
+    test = test[np.linspace(0, len(test) - 1, min(len(test), max_test_points)).astype(int)]
+    errors = premise_errors(model, new_inputs, test, samples, seed)
+    acceleration = np.abs(errors @ np.linalg.inv(params.inertia).T).mean(axis=(2, 3))
+    return np.array([spearmanr(costs, acceleration[:, k]).statistic for k in range(samples)])
 
 
 def _torque_test_data(

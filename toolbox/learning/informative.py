@@ -16,6 +16,11 @@ more flight improves the controller the most. The answer of Part B2:
    subsample) are added, the hyperparameters re-optimised, and the search repeats
    (:class:`ActiveLearner`).
 
+Evaluation as in section 5.1 and checks of the cost's premise: the models' error on test data
+(:func:`acceleration_prediction_error`), their calibration on it (:func:`torque_calibration`)
+and the correlation the premise itself predicts, on residuals drawn from the model's own
+posterior (:func:`premise_errors`, :func:`premise_correlation`).
+
 The controller of Assumption 1 / (6.19) is the geometric controller (feedback linearisation
 with PID action) with the learned residual compensated by the GP compensation (5.18)-(5.20)
 (:class:`omnispin.solvers.compensation.GPCompensator`). Every multi-flight step flies in one

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +63,7 @@ from omnispin.symbolic.gp import GPModel  # noqa: E402
 from omnispin.symbolic.omav import STATE, WRENCH  # noqa: E402
 from omnispin.toolbox.learning.informative import (  # noqa: E402
     ActiveLearner,
+    DeviationBounds,
     Flight,
     InformativeLoop,
     InformativeSettings,
@@ -76,6 +77,7 @@ from omnispin.toolbox.learning.informative import (  # noqa: E402
     task_theta,
     torque_calibration,
 )
+from omnispin.toolbox.learning.subsampling import subsample_kmedoids  # noqa: E402
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams  # noqa: E402
 from omnispin.toolbox.omav.plant import DefaultMismatch  # noqa: E402
 from omnispin.toolbox.omav.simulation import quaternion_matrices  # noqa: E402
@@ -87,6 +89,7 @@ from tqdm import tqdm  # noqa: E402
 
 __all__ = [
     "POINT_COUNTS",
+    "PREMISE_DEVIATION_SCALES",
     "PREMISE_SAMPLES",
     "THESIS_IMPROVEMENT",
     "THESIS_TABLE_6_1",
@@ -106,6 +109,10 @@ THESIS_IMPROVEMENT = 0.133
 POINT_COUNTS = (20, 40, 60, 80)
 #: Residual samples of the premise check (:func:`premise_correlation`) per seed.
 PREMISE_SAMPLES = 200
+#: Factors on the sampling set's magnitudes (``DeviationBounds.acceleration_max`` and
+#: ``angle_max_rad``) for the premise check on simulated candidates: how much more different
+#: the candidates' data would have to be for the cost to rank their models.
+PREMISE_DEVIATION_SCALES = (1.0, 2.0, 4.0)
 WIDE_AMPLITUDE_DEG = 43.0
 
 
@@ -130,6 +137,12 @@ class StudyConfig:
     #: lower bound on every refit's lengthscales of the three torque inputs [N m] (``None``:
     #: none; a sensitivity setting, off in the study's runs)
     torque_lengthscale_min: float | None = None
+
+    def search(self) -> InformativeSettings:
+        """The search settings of these sizes (the candidates given or the default count)."""
+        return InformativeSettings(task_runs=self.task_runs,
+                                   neighbourhood_points=self.neighbourhood_points,
+                                   score_points=self.score_points)  # fmt: skip
 
     @classmethod
     def quick(cls) -> StudyConfig:
@@ -236,7 +249,7 @@ PREMISE_CHECKS = (
     "spearman_calibrated_axis_cost_vs_test_error",
 )
 #: A result of each part written before this key existed is recomputed on ``--resume``.
-_NEWEST_KEY = {"correlation": "premise_spearman", "comparison": "effective_points"}
+_NEWEST_KEY = {"correlation": "premise_by_deviation_scale", "comparison": "effective_points"}
 
 
 def _learner(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
@@ -267,6 +280,39 @@ def _evaluate(
     return error.reshape(len(models), cfg.evaluation_seeds, 3).mean(axis=1), log
 
 
+def _premise_by_scale(loop: InformativeLoop, prior: GPModel, s: int, cfg: StudyConfig,
+                      update: VarianceUpdate, weights: np.ndarray) -> dict[str, Any]:  # fmt: skip
+    """The premise check on the simulated data of candidates from wider sampling sets.
+
+    For each factor of :data:`PREMISE_DEVIATION_SCALES`, five candidates from the scaled
+    :class:`DeviationBounds` and the task are simulated as the search does, each one's first
+    flight subsampled, its cost taken at the correlation's Monte Carlo points (``update``,
+    ``weights``) and :func:`premise_correlation` run with the simulated task inputs as test
+    inputs. No flight on the true plant.
+    """
+    base = DeviationBounds()
+    out: dict[str, Any] = {}
+    for scale in PREMISE_DEVIATION_SCALES:
+        bounds = replace(base, acceleration_max=scale * base.acceleration_max,
+                         angle_max_rad=scale * base.angle_max_rad)  # fmt: skip
+        rng = np.random.default_rng([1000 + s, int(round(10 * scale))])
+        thetas = np.vstack([sample_deviations(cfg.correlation_candidates, bounds, seed=rng),
+                            task_theta()])  # fmt: skip
+        search = search_informative(loop, prior, thetas=thetas, seed=s, settings=cfg.search())
+        alive = np.flatnonzero(np.isfinite(search.costs))
+        flights = [search.candidate_inputs[c, 0] for c in alive]
+        sets = [X[subsample_kmedoids(X, cfg.score_points, seed=s)] for X in flights]
+        costs = np.array([informative_cost(update.variance_after(X), weights) for X in sets])
+        rho = premise_correlation(prior, sets, costs, search.neighbourhood.centres, loop.params,
+                                  samples=PREMISE_SAMPLES, seed=s)  # fmt: skip
+        out[f"{scale:g}"] = {
+            "median": float(np.median(rho)), "at_least_0.6": float(np.mean(rho >= 0.6)),
+            "cost_spread": float(np.ptp(costs) / np.mean(costs)),
+            "diverged": int(len(thetas) - len(alive)),
+        }  # fmt: skip
+    return out
+
+
 def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyConfig,
                  ) -> dict[str, Any]:  # fmt: skip
     """Section 5.1 for one seed."""
@@ -274,9 +320,7 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
     prior = learner.model
     rng = np.random.default_rng(1000 + s)
     thetas = np.vstack([sample_deviations(cfg.correlation_candidates, seed=rng), task_theta()])
-    search = search_informative(loop, prior, thetas=thetas, seed=s, settings=InformativeSettings(
-        task_runs=cfg.task_runs, neighbourhood_points=cfg.neighbourhood_points,
-        score_points=cfg.score_points))  # fmt: skip
+    search = search_informative(loop, prior, thetas=thetas, seed=s, settings=cfg.search())
     data = learner.collect(list(thetas), model=prior)
     sets = [learner.training_set([d], [cfg.score_points]) for d in data]
     models = [learner.fit(X, Z) for X, Z in sets]
@@ -364,6 +408,7 @@ def _correlation(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCo
         # residuals drawn from the prior's own posterior, against the realised costs; and the
         # same pairing on the true residual (the prior's data conditioned on each set)
         "premise_spearman": premise,
+        "premise_by_deviation_scale": _premise_by_scale(loop, prior, s, cfg, update, weights),
         "spearman_realised_cost_vs_test_error_conditioned": float(
             spearmanr(realised, test_conditioned.mean(axis=1)).statistic),
         # squared error over the latent posterior variance on the test data (1: the variance
@@ -390,9 +435,8 @@ def _comparison(loop: InformativeLoop, params: OmavParams, s: int, cfg: StudyCon
     """Sections 5.2 and 5.3 for one seed."""
     learner = _learner(loop, params, s, cfg)
     prior = learner.model
-    search = search_informative(loop, prior, seed=s, settings=InformativeSettings(
-        n_candidates=cfg.candidates, task_runs=cfg.task_runs,
-        neighbourhood_points=cfg.neighbourhood_points, score_points=cfg.score_points))
+    search = search_informative(loop, prior, seed=s,
+                                settings=replace(cfg.search(), n_candidates=cfg.candidates))
     data = learner.collect([search.theta, task_theta()], model=prior)
     models = {}
     for n in POINT_COUNTS:
@@ -540,6 +584,11 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
                        float(np.mean(np.asarray(c["premise_spearman"][name]) >= 0.6))
                        for c in corr]}
             for name in ("realised", "axis")
+        },
+        "premise_by_deviation_scale": {
+            scale: {f"{key}_by_seed": [c["premise_by_deviation_scale"][scale][key] for c in corr]
+                    for key in ("median", "at_least_0.6", "cost_spread", "diverged")}
+            for scale in corr[0]["premise_by_deviation_scale"]
         },
         # median over seeds, models and axes of the squared test-data error over the variance
         "calibration_median": {

@@ -585,6 +585,9 @@ def _summarise(done: dict[str, Any], seeds: list[int], cfg: StudyConfig, plant: 
                        for c in corr]}
             for name in ("realised", "axis")
         },
+        # how different the six sets' realised costs are: their range over their mean
+        "realised_cost_spread_by_seed": [
+            float(np.ptp(c["realised_costs"]) / np.mean(c["realised_costs"])) for c in corr],
         "premise_by_deviation_scale": {
             scale: {f"{key}_by_seed": [c["premise_by_deviation_scale"][scale][key] for c in corr]
                     for key in ("median", "at_least_0.6", "cost_spread", "diverged")}

@@ -549,7 +549,8 @@ def premise_errors(
         noise = model.noise_variance[out]
         for i, r in enumerate(rows):
             y = f[r] + np.sqrt(noise) * rng.standard_normal(f[r].shape)
-            # the conditioned mean (5.12): the prior's plus the posterior-covariance gain
+            # the conditioned mean (5.12): the prior's plus the posterior-covariance gain, for
+            # all samples in one solve (condition() would build a model per sample)
             gain = np.linalg.solve(C[r, r] + noise * np.eye(r.stop - r.start), C[r, at_test]).T
             predicted = mean[at_test, out, None] + gain @ (y - mean[r, out, None])
             errors[i, :, :, out] = (predicted - f[at_test]).T

@@ -291,7 +291,7 @@ def _heterogeneous(params: SlidingParams, policy: StudentPolicy, teacher: Schedu
             "unstable": _by_controller(lambda k: int(np.sum(~rr.alive[owner == k]))),
             "tilt_ratio": spread(ratio),
             "ratio_at_most_a_third": int(np.sum(ratio <= 1.0 / 3.0)),
-            "factors": randomisation_factors(params, envs, traj, training=False),
+            "factors": randomisation_factors(params, envs),
         },
     }
 
@@ -430,7 +430,7 @@ def step_section(params: SlidingParams, policy: StudentPolicy, teacher: Schedule
         "unstable": _by_controller(lambda k: int(np.sum(~rr.alive[owner == k]))),
         "unstable_instances": _by_controller(
             lambda k: [int(i) for i in np.flatnonzero(~rr.alive[owner == k])]),
-        "factors": randomisation_factors(params, envs, traj, training=False),
+        "factors": randomisation_factors(params, envs),
         "policy_below_baseline": int(np.sum(release[1] < release[0])),
         "policy_minus_baseline": spread(release[1] - release[0]),
     }
@@ -554,7 +554,7 @@ def _rock(params: SlidingParams, policy: StudentPolicy, teacher: ScheduledTeache
                           "teacher": unstable.pop("teacher"), "baseline": unstable},
         "gains": {c: list(v) for c, v in grid.items()},
         "unstable_instances": failed,
-        "instance_factors": randomisation_factors(params, envs, training=False),
+        "instance_factors": randomisation_factors(params, envs),
     }
 
 

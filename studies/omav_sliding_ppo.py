@@ -120,7 +120,8 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
         "ppo": record,
         "weight_change": float(np.linalg.norm(refined.theta - student.theta)
                                / np.linalg.norm(student.theta)),
-        "figures": [str(out_dir / name / "step.png") for name in evaluations],
+        "figures": [str(out_dir / name / figure) for name in evaluations
+                    for figure in ("step.png", "step_randomised.png")],
     }
     (out_dir / "results.json").write_text(json.dumps(summary, indent=2))
     return summary

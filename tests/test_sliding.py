@@ -455,7 +455,7 @@ def test_randomisation_factors_recover_the_draws_of_randomised_env(params):
     traj = Trajectory(0.0, 1.0, 1.0)
     envs = np.column_stack([randomised_env(params, np.random.default_rng(k), traj)
                             for k in range(3)])  # fmt: skip
-    factors = randomisation_factors(params, envs, traj)
+    factors = randomisation_factors(params, envs)
     for k in range(3):
         rng = np.random.default_rng(k)
         mass = rng.uniform(1 - params.random_mass, 1 + params.random_mass)
@@ -467,7 +467,7 @@ def test_randomisation_factors_recover_the_draws_of_randomised_env(params):
         assert [factors[f"lever_{a}"][k] for a in "xyz"] == pytest.approx(lever, abs=1e-15)
         assert factors["saturation"][k] == pytest.approx(saturation, rel=1e-12)
         assert abs(factors["delay_steps"][k] - params.delay_steps) <= params.random_delay_steps
-    nominal = randomisation_factors(params, env_vector(params, traj)[:, None], traj)
+    nominal = randomisation_factors(params, env_vector(params, traj)[:, None])
     assert {k: v[0] for k, v in nominal.items()} == pytest.approx(
         {"mass": 1, "I_xx": 1, "I_yy": 1, "I_zz": 1, "lever_x": 0, "lever_y": 0, "lever_z": 0,
          "saturation": 1, "delay_steps": params.delay_steps, "contact_stiffness": 1,

@@ -560,17 +560,15 @@ RANDOMISATION_FACTORS = ("mass", "I_xx", "I_yy", "I_zz", "lever_x", "lever_y", "
                          "saturation", "delay_steps", "contact_stiffness", "noise")  # fmt: skip
 
 
-def randomisation_factors(
-    params: SlidingParams, envs: np.ndarray, trajectory: Trajectory = Trajectory(),
-    training: bool = True,
-) -> dict[str, list[float]]:
+def randomisation_factors(params: SlidingParams, envs: np.ndarray) -> dict[str, list[float]]:
     """What :func:`randomised_env` drew for each column of ``envs``, per instance.
 
     Relative factors against the nominal :func:`env_vector` (mass, inertias, saturation,
     contact stiffness, noise), the lever's offsets [m] and the delay [control periods];
-    keys :data:`RANDOMISATION_FACTORS`.
+    keys :data:`RANDOMISATION_FACTORS`. (The trajectory and the deployment slew limit, the
+    rest of an instance's vector, are not randomised.)
     """
-    nominal = ENV_BLOCKS.split(env_vector(params, trajectory, training))
+    nominal = ENV_BLOCKS.split(env_vector(params))
     columns = [ENV_BLOCKS.split(np.asarray(envs, dtype=float)[:, j])
                for j in range(np.shape(envs)[1])]  # fmt: skip
 

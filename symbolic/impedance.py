@@ -15,6 +15,12 @@ inertia; with unit mass this is (7.7) ``D_des = 2 zeta sqrt(K_des)``. The variab
 Errors: translational ``e_p = p - p_ref`` and ``e_v = v - v_ref`` in E (gains per world axis);
 attitude ``e_R = 1/2 (R_ref^T R - R^T R_ref)^vee`` and ``e_omega = omega - R^T R_ref
 omega_ref`` in B, as in the Omav's geometric controller (5.4)-(5.5).
+
+The deployed gain adaptation of section 3.6 is :func:`gain_schedule`: the first-order low-pass
+filters on the noisy measurements (:func:`low_pass`), the policy, the low-pass filter and the
+slew-rate limit on its output (:func:`filtered_action`), then (7.6) and (7.7). The simplified
+simulator, the Omav loop's controller block and the generated flight code
+(:mod:`omnispin.solvers.sliding_codegen`) all build on these expressions.
 """
 
 from __future__ import annotations
@@ -30,12 +36,22 @@ from omnispin.symbolic.rotations import quaternion_to_rotation, vee
 __all__ = [
     "ADAPTED_AXES",
     "ADAPTED_GAINS",
+    "FILTERED_MEASUREMENTS",
     "IMPEDANCE_MODEL",
+    "SCHEDULED_GAINS",
+    "SCHEDULE_MEASUREMENT",
+    "SCHEDULE_PARAMETERS",
+    "SCHEDULE_STATE",
     "STIFFNESS",
     "STIFFNESS_AXES",
     "adaptive_stiffness",
+    "filtered_action",
+    "gain_schedule",
+    "held_gains",
     "impedance_law",
     "impedance_wrench",
+    "low_pass",
+    "scheduled_gains",
     "variable_stiffness",
 ]
 
@@ -52,6 +68,30 @@ ADAPTED_AXES: tuple[str, ...] = ("x", "pitch")
 ADAPTED_GAINS = Layout("normal", "pitch")
 #: The controller's model of the vehicle: mass [kg], principal inertia [kg m^2], ``||g||``.
 IMPEDANCE_MODEL = Layout("mass", ("inertia", 3), "gravity")
+
+#: The six measurements of section 4.1 as the flight computer has them, before the input
+#: filters, in the order of the policy's input: pitch rate [rad/s], pitch error (``e_R`` about
+#: body y) [rad], position error and velocity along the sliding direction [m, m/s], friction
+#: force opposing the slide and normal force [N].
+SCHEDULE_MEASUREMENT = Layout(
+    "pitch_rate", "pitch_error", "position_error_slide", "velocity_slide", "friction", "normal"
+)
+#: The noisy measurements the input filters smooth (section 3.6: the gyro and the
+#: interaction wrench); the others enter the policy as measured.
+FILTERED_MEASUREMENTS: tuple[str, ...] = ("pitch_rate", "friction", "normal")
+#: State of the gain schedule: the input filters, then the filtered normalised gains.
+SCHEDULE_STATE = Layout(
+    *(f"{name}_f" for name in FILTERED_MEASUREMENTS), ("action_f", ADAPTED_GAINS.size)
+)
+#: Parameters of the gain schedule: the filters' gains and the slew limit per control period,
+#: the stiffness range of each adapted axis (order of :data:`ADAPTED_GAINS`), ``zeta`` of (7.7).
+SCHEDULE_PARAMETERS = Layout(
+    "alpha_in", "alpha_out", "slew", ("k_min", ADAPTED_GAINS.size),
+    ("k_max", ADAPTED_GAINS.size), "zeta",
+)  # fmt: skip
+#: Output of the gain schedule: the stiffness ``k`` [1/s^2] (7.6) and damping ``d = 2 zeta
+#: sqrt(k)`` [1/s] (7.7) of the adapted axes (mass-normalised, order of :data:`ADAPTED_GAINS`).
+SCHEDULED_GAINS = Layout(("k", ADAPTED_GAINS.size), ("d", ADAPTED_GAINS.size))
 
 
 def impedance_law(
@@ -158,6 +198,106 @@ def variable_stiffness(k: ca.SX, action: ca.SX, k_min: ca.SX, k_max: ca.SX) -> c
     for j, axis in enumerate(ADAPTED_AXES):
         entries[axis] = adaptive_stiffness(action[j], k_min[j], k_max[j])
     return STIFFNESS_AXES.vertcat(entries)
+
+
+def low_pass(filtered: ca.SX, measured: ca.SX, alpha: ca.SX) -> ca.SX:
+    """One step of the first-order low-pass filter: ``y + alpha (u - y)``.
+
+    With ``alpha = dt / (tau + dt)`` this is the backward-Euler discretisation of
+    ``tau y' = u - y`` (section 3.6's filters on the policy's inputs and outputs).
+    """
+    return filtered + alpha * (measured - filtered)
+
+
+def filtered_action(action: ca.SX, action_f: ca.SX, alpha_out: ca.SX, slew: ca.SX) -> ca.SX:
+    """The normalised gains after the output filter and the slew-rate limit (section 3.6).
+
+    The action is clipped to [0, 1] (the range (7.6) needs); the filtered gains ``action_f``
+    take the low-pass filter's step towards it (:func:`low_pass`), limited to ``slew`` per
+    control period (a large ``slew``: training, where the thesis does not limit it).
+    """
+    target = ca.fmin(ca.fmax(action, 0.0), 1.0)
+    step = ca.fmin(ca.fmax(alpha_out * (target - action_f), -slew), slew)
+    return action_f + step
+
+
+def scheduled_gains(action_f: ca.SX, params: ca.SX) -> ca.SX:
+    """The stiffness (7.6) and damping (7.7) of the adapted axes (layout :data:`SCHEDULED_GAINS`).
+
+    ``action_f`` are the filtered normalised gains, ``params`` the schedule's parameters
+    (:data:`SCHEDULE_PARAMETERS`).
+    """
+    c = SCHEDULE_PARAMETERS.split(params)
+    k = adaptive_stiffness(action_f, c["k_min"], c["k_max"])  # (7.6)
+    return SCHEDULED_GAINS.vertcat({"k": k, "d": 2.0 * c["zeta"] * ca.sqrt(k)})  # (7.7)
+
+
+def held_gains(name: str = "sliding_held_gains") -> ca.Function:
+    """The gains of a schedule state without a new measurement: ``(state, params) -> gains``.
+
+    What the flight code commands when a measurement cannot be used: the filtered gains it
+    holds, through (7.6)-(7.7) (:func:`scheduled_gains`).
+    """
+    state = ca.SX.sym("state", SCHEDULE_STATE.size)
+    params = ca.SX.sym("params", SCHEDULE_PARAMETERS.size)
+    gains = scheduled_gains(SCHEDULE_STATE.split(state)["action_f"], params)
+    return ca.Function(name, [state, params], [gains], ["state", "params"], ["gains"])
+
+
+def gain_schedule(policy: ca.Function, name: str = "sliding_gain_schedule") -> ca.Function:
+    """The deployed gain adaptation of one control period (sections 3.3 and 3.6, (7.6)-(7.7)).
+
+    Filters the noisy measurements (:data:`FILTERED_MEASUREMENTS`, :func:`low_pass`), evaluates
+    the policy ``pi(z)`` on the filtered measurement vector, filters and slew-limits its output
+    (:func:`filtered_action`) and maps it to the stiffness (7.6) and damping (7.7) of the
+    adapted axes.
+
+    Parameters
+    ----------
+    policy
+        The gain policy ``z -> pi`` (6 inputs in the order of :data:`SCHEDULE_MEASUREMENT` with
+        the filtered channels filtered, 2 outputs in (0, 1)).
+    name
+        The Function's name (its C symbol).
+
+    Returns
+    -------
+    casadi.Function
+        ``(measurement, state, params) -> (gains, state_next, pi)`` (SX) with the layouts
+        :data:`SCHEDULE_MEASUREMENT`, :data:`SCHEDULE_STATE`, :data:`SCHEDULE_PARAMETERS` and
+        :data:`SCHEDULED_GAINS`; ``pi`` is the policy's unfiltered output.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS, gain_schedule
+    >>> z = ca.SX.sym("z", 6)
+    >>> half = ca.Function("half", [z], [ca.DM([0.5, 0.5]) + 0 * z[:2]])
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> gains, state, pi = gain_schedule(half)(np.zeros(6), [0, 0, 0, 0.5, 0.5], params)
+    >>> np.round(np.asarray(gains).ravel(), 3).tolist()  # mid-range k; d = 2 zeta sqrt(k)
+    [12.5, 62.5, 5.657, 12.649]
+    """
+    measurement = ca.SX.sym("measurement", SCHEDULE_MEASUREMENT.size)
+    state = ca.SX.sym("state", SCHEDULE_STATE.size)
+    params = ca.SX.sym("params", SCHEDULE_PARAMETERS.size)
+    m, s = SCHEDULE_MEASUREMENT.split(measurement), SCHEDULE_STATE.split(state)
+    c = SCHEDULE_PARAMETERS.split(params)
+    filtered = {name: low_pass(s[f"{name}_f"], m[name], c["alpha_in"])
+                for name in FILTERED_MEASUREMENTS}  # fmt: skip
+    z = SCHEDULE_MEASUREMENT.vertcat({**m, **filtered})
+    pi = policy(z)
+    action_f = filtered_action(pi, s["action_f"], c["alpha_out"], c["slew"])
+    gains = scheduled_gains(action_f, params)
+    state_next = SCHEDULE_STATE.vertcat(
+        {**{f"{name}_f": value for name, value in filtered.items()}, "action_f": action_f}
+    )
+    return ca.Function(
+        name, [measurement, state, params], [gains, state_next, pi],
+        ["measurement", "state", "params"], ["gains", "state_next", "pi"],
+    )  # fmt: skip
 
 
 def adaptive_stiffness(

@@ -13,7 +13,11 @@ from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocat
 from omnispin.solvers.codegen import generate_c
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
-from omnispin.toolbox.cli import omav_compensation_codegen, omav_nmpc_codegen
+from omnispin.toolbox.cli import (
+    omav_compensation_codegen,
+    omav_nmpc_codegen,
+    omav_sliding_codegen,
+)
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
 from omnispin.toolbox.omav.params import OmavParams
@@ -87,6 +91,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     codegen.set_defaults(func=run_codegen)
     omav_nmpc_codegen.register(commands)
     omav_compensation_codegen.register(commands)
+    omav_sliding_codegen.register(commands)
 
 
 def _load_params(path: Path | None) -> OmavParams:

@@ -31,7 +31,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from omnispin.symbolic.contact import CONTACT, N_CONTACT, N_MAP, contact_wrench
-from omnispin.symbolic.impedance import IMPEDANCE_MODEL, impedance_law, variable_stiffness
+from omnispin.symbolic.impedance import (
+    IMPEDANCE_MODEL,
+    filtered_action,
+    impedance_law,
+    low_pass,
+    variable_stiffness,
+)
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.omav import N_STATES
 from omnispin.symbolic.omav_loop import ESTIMATE, REFERENCE
@@ -207,15 +213,13 @@ def _impedance_block_function(policy: ca.Function | None) -> ca.Function:
     observed = mass * (e["v"] - s["v_prev"]) / c["dt"] + mass * gz - s["force_prev"]
     observed = ca.if_else(s["started"], observed, ca.SX.zeros(3))
     alpha = c["alpha_in"]
-    force_f = s["force_f"] + alpha * (observed - s["force_f"])
-    pitch_rate_f = s["pitch_rate_f"] + alpha * (omega[PITCH_AXIS] - s["pitch_rate_f"])
+    force_f = low_pass(s["force_f"], observed, alpha)
+    pitch_rate_f = low_pass(s["pitch_rate_f"], omega[PITCH_AXIS], alpha)
     d = c["direction"]
     z = policy_measurements(pitch_rate_f, e_r, e_p, e["v"], -d * force_f[SLIDE_AXIS],
                             -force_f[NORMAL_AXIS], d)  # fmt: skip
     a = c["action"] if policy is None else policy(z)
-    a = ca.fmin(ca.fmax(a, 0.0), 1.0)
-    step = ca.fmin(ca.fmax(c["alpha_out"] * (a - s["action_f"]), -c["slew"]), c["slew"])
-    a_f = s["action_f"] + step
+    a_f = filtered_action(a, s["action_f"], c["alpha_out"], c["slew"])  # section 3.6
     k = variable_stiffness(c["k"], a_f, ca.vertcat(c["k_min_t"], c["k_min_a"]),
                            ca.vertcat(c["k_max_t"], c["k_max_a"]))  # (7.6); fmt: skip
     wrench, force_e = impedance_law(rot, omega, e_p, e_v, e_r, e_w, r["a"], k, c["zeta"], model)

@@ -385,11 +385,20 @@ class StudentPolicy:
         Raises
         ------
         ParameterError
-            If the file's ``leaky_slope`` is not the network's
+            If the file is not such a policy (not JSON, or without ``theta``, ``z_mean``,
+            ``z_scale`` and ``hidden``), or its ``leaky_slope`` is not the network's
             (:data:`omnispin.symbolic.policy.LEAKY_SLOPE`): its weights belong to another
             activation.
         """
-        data = json.loads(Path(path).read_text())
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as exc:
+            raise ParameterError(str(path), f"must be a policy file of StudentPolicy.save "
+                                 f"(not JSON: {exc})") from None  # fmt: skip
+        keys = ("theta", "z_mean", "z_scale", "hidden")
+        if not isinstance(data, dict) or any(key not in data for key in keys):
+            raise ParameterError(str(path), f"must be a policy file of StudentPolicy.save "
+                                 f"with the keys {', '.join(keys)}")  # fmt: skip
         slope = data.get("leaky_slope", LEAKY_SLOPE)
         if slope != LEAKY_SLOPE:
             raise ParameterError(f"{path}: leaky_slope",

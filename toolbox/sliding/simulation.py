@@ -51,8 +51,11 @@ from omnispin.symbolic.impedance import (
     ADAPTED_AXES,
     ADAPTED_GAINS,
     IMPEDANCE_MODEL,
+    SCHEDULE_PARAMETERS,
     STIFFNESS_AXES,
+    filtered_action,
     impedance_wrench,
+    low_pass,
     variable_stiffness,
 )
 from omnispin.symbolic.layout import Layout, grouped_layout
@@ -87,7 +90,9 @@ __all__ = [
     "policy_measurements",
     "randomisation_factors",
     "randomised_env",
+    "schedule_parameters",
     "tip_reference",
+    "unfiltered_measurements",
 ]
 
 D_MAX = SlidingParams.MAX_DELAY_STEPS
@@ -328,7 +333,7 @@ def _sense() -> ca.Function:
         "normal_f": -f_meas[NORMAL_AXIS],
     })  # fmt: skip
     zf = STATE_BLOCKS.split(xs)["filters"]
-    zf_next = zf + e["alpha_in"] * (measured - zf)
+    zf_next = low_pass(zf, measured, e["alpha_in"])
     f, ex = FILTERS.split(zf_next), _EXTRA.split(extra)
     obs = policy_measurements(f["pitch_rate_f"], ex["e_r"], ex["e_p"], x[OMAV_STATE["v"]],
                         f["friction_f"], f["normal_f"], e["direction"])  # fmt: skip
@@ -375,11 +380,7 @@ def _control() -> ca.Function:
     es = ca.SX.sym("P", N_ENV)
     e, b, st = _unpack(es, ENV), ENV_BLOCKS.split(es), STATE_BLOCKS.split(xs)
     x = st["x"]
-    a_f = st["action_f"]
-    a_c = ca.fmin(ca.fmax(a, 0.0), 1.0)
-    step = e["alpha_out"] * (a_c - a_f)
-    step = ca.fmin(ca.fmax(step, -e["slew"]), e["slew"])
-    a_f_next = a_f + step
+    a_f_next = filtered_action(a, st["action_f"], e["alpha_out"], e["slew"])  # section 3.6
     k = variable_stiffness(b["gains"], a_f_next, ca.vertcat(e["k_min_t"], e["k_min_a"]),
                            ca.vertcat(e["k_max_t"], e["k_max_a"]))  # (7.6); fmt: skip
     tip_ref, tip_v, tip_a = tip_reference(st["t"], e)
@@ -518,6 +519,40 @@ def env_vector(
         l_attitude=sp.weight_attitude, l_position=sp.weight_position,
         l_distance=sp.weight_distance, l_rate=sp.weight_rate, l_action=sp.weight_action,
     )  # fmt: skip
+
+
+def schedule_parameters(params: SlidingParams, training: bool = False) -> np.ndarray:
+    """The parameters of the deployed gain schedule (:data:`SCHEDULE_PARAMETERS`) of a vehicle.
+
+    The values the simulator flies (:func:`env_vector`): the filters' gains and the slew limit
+    per control period (``training=False``: the deployment limit of section 3.6), the
+    stiffness ranges of (7.6) and ``zeta`` of (7.7); the generated flight code
+    (:mod:`omnispin.solvers.sliding_codegen`) takes them.
+    """
+    e = dict(zip(ENV, env_vector(params, training=training), strict=True))
+    return SCHEDULE_PARAMETERS.pack(
+        alpha_in=e["alpha_in"], alpha_out=e["alpha_out"], slew=e["slew"],
+        k_min=[e["k_min_t"], e["k_min_a"]], k_max=[e["k_max_t"], e["k_max_a"]], zeta=e["zeta"],
+    )  # fmt: skip
+
+
+def unfiltered_measurements(z: np.ndarray, alpha_in: float) -> np.ndarray:
+    """The measurements before the input filters, from a rollout's observations.
+
+    Inverts the filter :func:`~omnispin.symbolic.impedance.low_pass` on the filtered channels
+    of ``z`` (steps, ..., :data:`OBSERVATION`) from its initial state, zero (the simulator's):
+    ``u_k = y_(k-1) + (y_k - y_(k-1)) / alpha_in``; the other channels are as observed. The
+    result, in the order of :data:`~omnispin.symbolic.impedance.SCHEDULE_MEASUREMENT`, is what
+    a flight computer's gain schedule would be given along the same flight.
+    """
+    z = np.asarray(z, dtype=float)
+    raw = z.copy()
+    for name in FILTERS.names:
+        i = OBSERVATION.index(name)
+        y = z[..., i]
+        previous = np.concatenate([np.zeros_like(y[:1]), y[:-1]], axis=0)
+        raw[..., i] = previous + (y - previous) / alpha_in
+    return raw
 
 
 def randomised_env(

@@ -1,0 +1,439 @@
+"""C code of the learned gain schedule of aerial sliding, its build and its Python binding.
+
+The deployed part of the learned variable impedance controller (thesis Part C, sections 3.3
+and 3.6) is the gain schedule of :func:`omnispin.symbolic.impedance.gain_schedule`: input
+filters, the trained policy network, output filter and slew-rate limit, (7.6)-(7.7).
+:func:`write_sources` writes it as a C99 package for a flight computer:
+
+* ``sliding_gain_schedule.c`` / ``.h`` -- CasADi's generated code of the schedule (the network's
+  weights and normalisation as constants) and of ``sliding_held_gains`` (the gains a state
+  holds, :func:`omnispin.symbolic.impedance.held_gains`); no CasADi runtime, no dynamic memory,
+  no loops (a pragma at the top silences exactly ``-Wunused-parameter``, which CasADi's generic
+  signature would raise);
+* ``omnispin_sliding.h`` / ``omnispin_sliding.c`` -- the flight API (``omnispin_sliding_step``):
+  a non-finite measurement gives status ``-1``, a non-finite result ``-4``, a NULL argument
+  ``-3``; on an error the state is kept and the gains are those it holds, so the output is
+  always finite and inside the ranges of (7.6);
+* ``omnispin_sliding_config.h`` -- sizes, the schedule's parameters, the initial state
+  (generated);
+* ``omnispin_sliding_bench.c`` -- a loop timing every call inside C (host only);
+* with an example sequence: ``omnispin_sliding_example.c`` and its recorded measurements, a
+  program that replays them and prints every status and gain exactly (:func:`build_example`,
+  :func:`run_example`; on the Cortex-M7 under qemu, with the start-up and the board's linker
+  script).
+
+:func:`build` compiles it through :func:`omnispin.solvers.codegen.compile_c` (cached by content)
+with ``-std=c99 -Wall -Wextra -Werror -O2``, and :class:`CompiledGainSchedule` loads it with
+ctypes: Python runs the very code a flight computer would.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import tempfile
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from omnispin.solvers.codegen import (
+    STARTUP_SOURCE,
+    compile_c,
+    compile_example,
+    example_rows,
+    generate_c,
+    hex_double,
+    hex_int32,
+    mps2_an500_linker_script,
+    run_program,
+    stack_used_bytes,
+)
+from omnispin.solvers.compensation_codegen import (
+    CORTEX_M7_FLAGS,
+    CORTEX_M7_LINK_FLAGS,
+    HOST_FLAGS,
+    TARGETS,
+)
+from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.impedance import (
+    ADAPTED_GAINS,
+    FILTERED_MEASUREMENTS,
+    SCHEDULE_MEASUREMENT,
+    SCHEDULE_PARAMETERS,
+    SCHEDULE_STATE,
+    SCHEDULED_GAINS,
+    gain_schedule,
+    held_gains,
+)
+
+__all__ = [
+    "INITIAL_ACTION",
+    "SCHEDULE_FUNCTION",
+    "SLIDING_STATUS",
+    "CompiledGainSchedule",
+    "build",
+    "build_example",
+    "check_parameters",
+    "initial_state",
+    "run_example",
+    "schedule_functions",
+    "write_sources",
+]
+
+#: Status names by the C status code (``omnispin_sliding.h``).
+SLIDING_STATUS: dict[int, str] = {
+    0: "ok",
+    -1: "nonfinite_input",
+    -2: "solver_failure",
+    -3: "invalid_argument",
+    -4: "numerical_failure",
+}
+#: Name of the generated schedule (its C symbol and file).
+SCHEDULE_FUNCTION = "sliding_gain_schedule"
+#: The filtered normalised gains after a reset: the middle of each range, as the toolbox's
+#: simulators start a flight with a policy.
+INITIAL_ACTION: tuple[float, ...] = (0.5,) * ADAPTED_GAINS.size
+
+_HELD_FUNCTION = "sliding_held_gains"
+_FIXED = ("omnispin_sliding.h", "omnispin_sliding.c", "omnispin_sliding_bench.c")
+_BOARD_SCRIPT = "omnispin_sliding_mps2_an500.ld"
+
+
+def _resource(name: str) -> str:
+    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
+
+
+def _c_list(values: ArrayLike) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel()) + "}"
+
+
+def check_parameters(parameters: ArrayLike) -> np.ndarray:
+    """The schedule's parameter vector (:data:`SCHEDULE_PARAMETERS`), checked.
+
+    Raises
+    ------
+    ParameterError
+        Naming the entry: the filter gains must lie in (0, 1], the slew limit be positive, each
+        gain range ``0 <= k_min <= k_max`` and ``zeta`` positive, all finite.
+    """
+    values = np.asarray(parameters, dtype=float).ravel()
+    if values.size != SCHEDULE_PARAMETERS.size:
+        raise ParameterError("parameters", f"must have {SCHEDULE_PARAMETERS.size} entries "
+                             f"{SCHEDULE_PARAMETERS.names} (got {values.size})")  # fmt: skip
+    c = SCHEDULE_PARAMETERS.split(values)
+    for name in SCHEDULE_PARAMETERS.names:
+        if not np.all(np.isfinite(c[name])):
+            raise ParameterError(f"parameters.{name}", f"must be finite (got {c[name]})")
+    for name in ("alpha_in", "alpha_out"):
+        if not 0.0 < float(c[name][0]) <= 1.0:
+            raise ParameterError(f"parameters.{name}", f"must be in (0, 1] (got {c[name][0]})")
+    for name in ("slew", "zeta"):
+        if float(c[name][0]) <= 0.0:
+            raise ParameterError(f"parameters.{name}", f"must be > 0 (got {c[name][0]})")
+    if np.any(c["k_min"] < 0.0) or np.any(c["k_max"] < c["k_min"]):
+        raise ParameterError("parameters.k_min, parameters.k_max",
+                             f"must satisfy 0 <= k_min <= k_max per axis (got {c['k_min']}, "
+                             f"{c['k_max']})")  # fmt: skip
+    return values
+
+
+def initial_state() -> np.ndarray:
+    """The state after ``omnispin_sliding_reset``: filters at zero, :data:`INITIAL_ACTION`."""
+    state = np.zeros(SCHEDULE_STATE.size)
+    state[SCHEDULE_STATE["action_f"]] = INITIAL_ACTION
+    return state
+
+
+def schedule_functions(policy: ca.Function) -> tuple[ca.Function, ca.Function]:
+    """The generated Functions: the schedule with ``policy`` and the held gains.
+
+    Raises
+    ------
+    ParameterError
+        If ``policy`` does not map the six measurements to two normalised gains.
+    """
+    if (policy.n_in() != 1 or policy.n_out() != 1
+            or policy.sparsity_in(0).shape != (SCHEDULE_MEASUREMENT.size, 1)
+            or policy.sparsity_out(0).shape != (ADAPTED_GAINS.size, 1)):
+        raise ParameterError("policy", f"must be a Function of one input "
+                             f"({SCHEDULE_MEASUREMENT.size} x 1) and one output "
+                             f"({ADAPTED_GAINS.size} x 1)")  # fmt: skip
+    return gain_schedule(policy, SCHEDULE_FUNCTION), held_gains(_HELD_FUNCTION)
+
+
+def _work_sizes(functions: tuple[ca.Function, ...]) -> dict[str, int]:
+    """The work arrays of the generated Functions (``arg``, ``res``, ``iw``, ``w``)."""
+    return {
+        "arg": max(1, *(f.sz_arg() for f in functions)),
+        "res": max(1, *(f.sz_res() for f in functions)),
+        "iw": max(1, *(f.sz_iw() for f in functions)),
+        "w": max(1, *(f.sz_w() for f in functions)),
+    }
+
+
+def _config_header(schedule: ca.Function, held: ca.Function, parameters: np.ndarray) -> str:
+    functions = (schedule, held)
+    names = ", ".join(SCHEDULE_PARAMETERS.names)
+    gains = np.asarray(held(initial_state(), parameters)).ravel()
+    lines = [
+        "/* Generated by omnispin (sliding_codegen): sizes, parameters, initial state. */",
+        "#ifndef OMNISPIN_SLIDING_CONFIG_H",
+        "#define OMNISPIN_SLIDING_CONFIG_H",
+        f"#define OMNISPIN_SLIDING_N_MEASUREMENT {SCHEDULE_MEASUREMENT.size}",
+        f"#define OMNISPIN_SLIDING_N_FILTERS {len(FILTERED_MEASUREMENTS)}",
+        f"#define OMNISPIN_SLIDING_N_ACTION {ADAPTED_GAINS.size}",
+        f"#define OMNISPIN_SLIDING_N_STATE {SCHEDULE_STATE.size}",
+        f"#define OMNISPIN_SLIDING_N_GAINS {SCHEDULED_GAINS.size}",
+        f"#define OMNISPIN_SLIDING_N_PARAMS {SCHEDULE_PARAMETERS.size}",
+        "/* work sizes: the largest of the generated Functions' (at least 1: C has no empty",
+        " * arrays) */",
+        *(f"#define OMNISPIN_SLIDING_SZ_{name.upper()} {size}"
+          for name, size in _work_sizes(functions).items()),
+        "/* the filters' gains and the slew limit per control period, the stiffness range of the",
+        " * normal and the pitch axis [1/s^2], zeta of (7.7):",
+        f" * {names} */",
+        f"#define OMNISPIN_SLIDING_PARAMS {_c_list(parameters)}",
+        "/* the filtered normalised gains after a reset, and the gains they give */",
+        f"#define OMNISPIN_SLIDING_INITIAL_ACTION {_c_list(INITIAL_ACTION)}",
+        f"#define OMNISPIN_SLIDING_INITIAL_GAINS {_c_list(gains)}",
+        "#endif /* OMNISPIN_SLIDING_CONFIG_H */",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _example_inputs(measurements: np.ndarray) -> str:
+    rows = ",\n".join("    {" + ", ".join(f"{v:.17g}" for v in row) + "}"
+                      for row in measurements)  # fmt: skip
+    return (
+        "/* Generated by omnispin: the measurements the example program replays. */\n"
+        "#ifndef OMNISPIN_SLIDING_EXAMPLE_INPUTS_H\n#define OMNISPIN_SLIDING_EXAMPLE_INPUTS_H\n"
+        f"#define OMNISPIN_SLIDING_EXAMPLE_STEPS {measurements.shape[0]}\n"
+        "static const double omnispin_sliding_example_measurements"
+        "[OMNISPIN_SLIDING_EXAMPLE_STEPS][OMNISPIN_SLIDING_N_MEASUREMENT] = {\n"
+        f"{rows}\n}};\n#endif\n"
+    )
+
+
+def write_sources(
+    policy: ca.Function,
+    parameters: ArrayLike,
+    directory: str | Path,
+    *,
+    target: str = "host",
+    example: ArrayLike | None = None,
+) -> list[Path]:
+    """Write the C package of the gain schedule with ``policy``; return the files.
+
+    Parameters
+    ----------
+    policy
+        The trained policy ``z -> pi`` with its weights as constants
+        (:meth:`omnispin.toolbox.sliding.controllers.StudentPolicy.casadi`).
+    parameters
+        The schedule's parameters (:data:`SCHEDULE_PARAMETERS`;
+        :func:`omnispin.toolbox.sliding.simulation.schedule_parameters` of a vehicle).
+    directory
+        Output folder (created).
+    target
+        ``"host"`` or ``"cortex-m7"`` (with an example: adds the bare-metal start-up and the
+        MPS2 AN500 linker script for qemu).
+    example
+        ``(K, 6)`` measurements the example program ``omnispin_sliding_example.c`` replays
+        (:func:`build_example`); ``None``: no example program.
+
+    Raises
+    ------
+    ParameterError
+        If ``target`` is unknown, the parameters are out of range
+        (:func:`check_parameters`), the policy has the wrong shape or the example is not
+        finite or of the wrong shape.
+    """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    values = check_parameters(parameters)
+    schedule, held = schedule_functions(policy)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    generated: dict[str, str] = {}
+    if example is not None:
+        measurements = np.atleast_2d(np.asarray(example, dtype=float))
+        if (measurements.shape[1] != SCHEDULE_MEASUREMENT.size
+                or not np.all(np.isfinite(measurements))):
+            raise ParameterError("example", f"must be finite measurements "
+                                 f"(K, {SCHEDULE_MEASUREMENT.size})")  # fmt: skip
+        generated["omnispin_sliding_example_inputs.h"] = _example_inputs(measurements)
+        for name in ("omnispin_sliding_example.c", "omnispin_example_output.h"):
+            generated[name] = _resource(name)
+        if target == "cortex-m7":
+            generated[STARTUP_SOURCE] = _resource(STARTUP_SOURCE)
+            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+    files = generate_c(schedule, directory, more=(held,))
+    generated["omnispin_sliding_config.h"] = _config_header(schedule, held, values)
+    for name in _FIXED:
+        generated[name] = _resource(name)
+    for name, text in generated.items():
+        path = directory / name
+        path.write_text(text)
+        files.append(path)
+    return files
+
+
+def build_example(directory: str | Path, target: str = "host") -> Path:
+    """Compile the example program of a package written with an example (cached).
+
+    The host program is built with :data:`HOST_FLAGS`; the Cortex-M7 one with
+    ``arm-none-eabi-gcc``, :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the
+    start-up and the board's linker script, printing through semihosting.
+    """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    directory = Path(directory)
+    sources = [directory / f"{SCHEDULE_FUNCTION}.c", directory / "omnispin_sliding.c",
+               directory / "omnispin_sliding_example.c"]  # fmt: skip
+    return compile_example(sources, "omnispin_sliding_example", target, host_flags=HOST_FLAGS,
+                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
+                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+
+
+def run_example(program: str | Path, target: str = "host",
+                timeout_s: float = 600.0) -> dict[str, Any]:  # fmt: skip
+    """Run an example program natively or (Cortex-M7) under qemu; parse its output.
+
+    Returns
+    -------
+    dict
+        ``status`` (K,) ints, ``gains`` (K, 4) doubles (exact: printed as bit patterns),
+        ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target), ``done``,
+        ``stack_used_bytes`` (qemu) or ``None``, ``command``, ``returncode``.
+    """
+    text, command, returncode = run_program(program, target, timeout_s)
+    rows = example_rows(text)
+    sizes = re.search(r"^sizes ([0-9a-f]{8}) ([0-9a-f]{8})$", text, re.MULTILINE)
+    gains = np.array([[hex_double(h) for h in row[2:]] for row in rows])
+    return {
+        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
+        "gains": gains.reshape(-1, SCHEDULED_GAINS.size),
+        "state_bytes": int(sizes.group(1), 16) if sizes else None,
+        "workspace_bytes": int(sizes.group(2), 16) if sizes else None,
+        "done": "done" in text,
+        "stack_used_bytes": stack_used_bytes(text),
+        "command": command,
+        "returncode": returncode,
+    }
+
+
+def build(policy: ca.Function, parameters: ArrayLike, *,
+          flags: tuple[str, ...] = HOST_FLAGS) -> Path:  # fmt: skip
+    """Generate and compile the shared library of the schedule (cached); return its path."""
+    with tempfile.TemporaryDirectory(prefix="omnispin-sliding-") as tmp:
+        folder = Path(tmp)
+        write_sources(policy, parameters, folder)
+        sources = [folder / f"{SCHEDULE_FUNCTION}.c", folder / "omnispin_sliding.c",
+                   folder / "omnispin_sliding_bench.c"]  # fmt: skip
+        return compile_c(sources, kind="shared", flags=flags, name="libomnispin_sliding.so")
+
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+_INT_P = ctypes.POINTER(ctypes.c_int)
+
+
+def _ptr(array: np.ndarray, kind: type = _DOUBLE_P) -> ctypes._Pointer:
+    return array.ctypes.data_as(kind)
+
+
+class CompiledGainSchedule:
+    """The generated C gain schedule, compiled for this host and loaded with ctypes.
+
+    Holds one schedule state (settable through :attr:`state`) and one workspace; :meth:`step`
+    is one call of ``omnispin_sliding_step``.
+
+    Parameters
+    ----------
+    policy
+        The trained policy ``z -> pi`` (weights as constants).
+    parameters
+        The schedule's parameters (:data:`SCHEDULE_PARAMETERS`).
+    library
+        A library built by :func:`build` (default: build it, or load it from the cache).
+    """
+
+    def __init__(self, policy: ca.Function, parameters: ArrayLike,
+                 library: str | Path | None = None) -> None:  # fmt: skip
+        self.parameters = check_parameters(parameters)
+        schedule, held = schedule_functions(policy)
+        self.library_path = (Path(library) if library is not None
+                             else build(policy, self.parameters))  # fmt: skip
+        sz = _work_sizes((schedule, held))
+        n_x, n_k, n_a = SCHEDULE_STATE.size, SCHEDULED_GAINS.size, ADAPTED_GAINS.size
+
+        class State(ctypes.Structure):
+            _fields_ = [("x", ctypes.c_double * n_x)]
+
+        class Workspace(ctypes.Structure):
+            _fields_ = [
+                ("arg", ctypes.c_void_p * sz["arg"]), ("res", ctypes.c_void_p * sz["res"]),
+                ("iw", ctypes.c_longlong * sz["iw"]), ("w", ctypes.c_double * sz["w"]),
+                ("state_next", ctypes.c_double * n_x), ("gains", ctypes.c_double * n_k),
+                ("pi", ctypes.c_double * n_a),
+            ]  # fmt: skip
+
+        lib = ctypes.CDLL(str(self.library_path))
+        state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
+        lib.omnispin_sliding_reset.argtypes = [state_p]
+        lib.omnispin_sliding_reset.restype = None
+        lib.omnispin_sliding_step.argtypes = [state_p, work_p, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_sliding_step.restype = ctypes.c_int
+        lib.omnispin_sliding_time_sequence.argtypes = [state_p, work_p, _DOUBLE_P, ctypes.c_int,
+                                                       _DOUBLE_P, _INT_P, _DOUBLE_P]
+        lib.omnispin_sliding_time_sequence.restype = None
+        self._lib = lib
+        self._state = State()
+        self._work = Workspace()
+        self.reset()
+
+    def reset(self) -> None:
+        """Filters at zero, the gains at :data:`INITIAL_ACTION` (``omnispin_sliding_reset``)."""
+        self._lib.omnispin_sliding_reset(ctypes.byref(self._state))
+
+    @property
+    def state(self) -> np.ndarray:
+        """The schedule state (layout :data:`SCHEDULE_STATE`)."""
+        return np.array(self._state.x[:])
+
+    @state.setter
+    def state(self, value: ArrayLike) -> None:
+        self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
+
+    def step(self, measurement: ArrayLike) -> tuple[str, np.ndarray]:
+        """One control period: the status name and the gains (layout :data:`SCHEDULED_GAINS`)."""
+        m = np.ascontiguousarray(np.asarray(measurement, float).ravel())
+        if m.size != SCHEDULE_MEASUREMENT.size:
+            raise ParameterError("measurement", f"must have {SCHEDULE_MEASUREMENT.size} entries "
+                                 f"{SCHEDULE_MEASUREMENT.names} (got {m.size})")  # fmt: skip
+        gains = np.zeros(SCHEDULED_GAINS.size)
+        code = self._lib.omnispin_sliding_step(ctypes.byref(self._state),
+                                               ctypes.byref(self._work), _ptr(m), _ptr(gains))
+        return SLIDING_STATUS[code], gains
+
+    def time_sequence(self, measurements: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Call the schedule along ``K`` measurements (K, 6) from the current state, timed in C.
+
+        Returns
+        -------
+        tuple
+            Seconds per call (K,), gains (K, 4), status codes (K,).
+        """
+        m = np.ascontiguousarray(np.asarray(measurements, float).reshape(-1,
+                                                                         SCHEDULE_MEASUREMENT.size))
+        k = m.shape[0]
+        seconds, gains = np.zeros(k), np.zeros((k, SCHEDULED_GAINS.size))
+        status = np.zeros(k, dtype=np.intc)
+        self._lib.omnispin_sliding_time_sequence(
+            ctypes.byref(self._state), ctypes.byref(self._work), _ptr(m), k, _ptr(gains),
+            _ptr(status, _INT_P), _ptr(seconds),
+        )
+        return seconds, gains, status.astype(int)

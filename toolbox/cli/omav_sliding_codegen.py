@@ -1,0 +1,243 @@
+"""``omnispin omav sliding-codegen``: the learned gain schedule of aerial sliding as C.
+
+The sequence the C is checked on and its example program replays is a closed-loop flight of
+the policy in the simplified simulator (:class:`omnispin.toolbox.sliding.simulation.SlidingBatch`,
+the nominal instance, deployment slew limit) on an evaluation surface: the measurements before
+the input filters (:func:`~omnispin.toolbox.sliding.simulation.unfiltered_measurements`) go
+into the C, whose gains are compared with the CasADi schedule's and with those the simulator
+applied.
+
+JSON keys (``--json``) are documented in ``docs/cli.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.compensation_codegen import (
+    CORTEX_M7_FLAGS,
+    HOST_FLAGS,
+    STRICT_CORTEX_M7_FLAGS,
+    TARGETS,
+)
+from omnispin.solvers.sliding_codegen import (
+    SCHEDULE_FUNCTION,
+    SLIDING_STATUS,
+    CompiledGainSchedule,
+    build_example,
+    initial_state,
+    run_example,
+    schedule_functions,
+    write_sources,
+)
+from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS, SCHEDULED_GAINS
+from omnispin.toolbox.cli.main import (
+    CHECK_TOLERANCE,
+    UsageError,
+    codegen_checks_pass,
+    output_directory,
+    seed_argument,
+)
+from omnispin.toolbox.params import ParameterError
+from omnispin.toolbox.sliding import surfaces
+from omnispin.toolbox.sliding.controllers import StudentPolicy
+from omnispin.toolbox.sliding.params import SlidingParams
+from omnispin.toolbox.sliding.simulation import (
+    SlidingBatch,
+    Trajectory,
+    env_vector,
+    schedule_parameters,
+    unfiltered_measurements,
+)
+
+__all__ = ["SURFACES", "register", "run"]
+
+#: Evaluation surfaces of the check flight (:mod:`omnispin.toolbox.sliding.surfaces`).
+SURFACES: tuple[str, ...] = ("heterogeneous", "step", "rock")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``sliding-codegen`` command to the ``omav`` group's subparsers."""
+    p = subparsers.add_parser(
+        "sliding-codegen",
+        help="generate C for the learned gain schedule of aerial sliding",
+        description="Write a trained sliding policy with its input and output filters, the "
+        "slew-rate limit and the gain map (7.6)-(7.7) as C99 with a status code and "
+        "non-finite guards, and build it: on the host (then checked along a simulated flight "
+        "against the CasADi schedule and the simulator's gains) or as Cortex-M7 objects.",
+    )
+    p.add_argument("--policy", type=Path, required=True,
+                   help="policy file (policy_KIND.json of omnispin study omav-sliding, or "
+                        "StudentPolicy.save)")  # fmt: skip
+    p.add_argument("--params", type=Path,
+                   help="sliding parameter file (TOML; default: the shipped omav_sliding.toml)")
+    p.add_argument("--surface", choices=SURFACES, default="heterogeneous",
+                   help="evaluation surface of the check flight (default: %(default)s)")
+    p.add_argument("--duration", type=float,
+                   help="length of the check flight [s] (default: the whole task, approach, "
+                        "settling and slide)")  # fmt: skip
+    p.add_argument("--seed", type=seed_argument, default=0,
+                   help="sensor-noise seed of the check flight (default: %(default)s)")
+    p.add_argument("--target", choices=TARGETS, default="host")
+    p.add_argument(
+        "--run", action="store_true",
+        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
+        "compared with the host build (exit status 1 if they differ at all)",
+    )
+    p.add_argument(
+        "--out", type=output_directory, default=Path("omnispin-out/omav-sliding-codegen"),
+        help="output directory (default: %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    p.set_defaults(func=run)
+
+
+def _surface(name: str, trajectory: Trajectory) -> np.ndarray:
+    if name == "step":
+        return surfaces.step_evaluation(trajectory.tip_z0)
+    if name == "rock":
+        return surfaces.rock_evaluation()
+    return surfaces.heterogeneous_evaluation(trajectory.tip_z0)
+
+
+def check_flight(params: SlidingParams, policy: StudentPolicy, surface: str, steps: int,
+                 seed: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The policy's flight: its unfiltered measurements (steps, 6) and applied ``k`` (steps, 2)."""
+    trajectory = Trajectory()
+    batch = SlidingBatch(params, 1)
+    env = env_vector(params, trajectory, training=False)[:, None]
+    rollout = batch.rollout(env, _surface(surface, trajectory)[:, None], np.array([seed]),
+                            steps, lambda z, priv: policy(z))  # fmt: skip
+    alpha_in = SCHEDULE_PARAMETERS.split(schedule_parameters(params))["alpha_in"][0]
+    applied = np.column_stack([rollout.series("k_t")[:, 0], rollout.series("k_a")[:, 0]])
+    return unfiltered_measurements(rollout.z[:, 0, :], alpha_in), applied
+
+
+def _check(compiled: CompiledGainSchedule, policy: StudentPolicy, measurements: np.ndarray,
+           applied: np.ndarray) -> dict[str, Any]:  # fmt: skip
+    """The C along the flight from a reset against the CasADi schedule and the simulator."""
+    schedule, _ = schedule_functions(policy.casadi())
+    state, reference = initial_state(), []
+    for row in measurements:
+        gains, state, _ = schedule(row, state, compiled.parameters)
+        reference.append(np.asarray(gains).ravel())
+    compiled.reset()
+    seconds, gains, status = compiled.time_sequence(measurements)
+    counts: dict[str, int] = {}
+    for code in status:
+        counts[SLIDING_STATUS[int(code)]] = counts.get(SLIDING_STATUS[int(code)], 0) + 1
+    difference = float(np.max(np.abs(gains - np.array(reference))))
+    k = SCHEDULED_GAINS["k"]
+    flight = float(np.max(np.abs(gains[:, k] - applied)))
+    ok = counts.get("ok", 0) == len(status)
+    return {
+        "check": {"steps": int(len(status)), "max_difference": difference, "statuses": counts,
+                  "max_difference_to_flight": flight,
+                  "match": bool(ok and difference <= CHECK_TOLERANCE
+                                and flight <= CHECK_TOLERANCE)},
+        "timing": {"calls": int(len(status)), "median_us": float(np.median(seconds) * 1e6),
+                   "max_us": float(np.max(seconds) * 1e6)},
+        "gains_range": {"min": gains.min(axis=0).tolist(), "max": gains.max(axis=0).tolist()},
+    }  # fmt: skip
+
+
+def _cortex_m7(out: Path) -> dict[str, Any]:
+    """The Cortex-M7 objects of the generated schedule and the wrapper, and their size."""
+    objects = {
+        f"{SCHEDULE_FUNCTION}.o": compile_c([out / f"{SCHEDULE_FUNCTION}.c"], kind="executable",
+                                            flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(),
+                                            compiler="arm-none-eabi-gcc",
+                                            name=f"{SCHEDULE_FUNCTION}.o"),
+        "omnispin_sliding.o": compile_c([out / "omnispin_sliding.c"], kind="executable",
+                                        flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
+                                        compiler="arm-none-eabi-gcc", name="omnispin_sliding.o"),
+    }  # fmt: skip
+    sizes = {name: flash_bytes(path) for name, path in objects.items()}
+    total = None if None in sizes.values() else sum(sizes.values())
+    return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
+            "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
+
+
+def _run(out: Path, target: str) -> dict[str, Any]:
+    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
+    result = run_example(build_example(out, target), target)
+    summary = {
+        "command": result["command"], "returncode": result["returncode"],
+        "steps": int(result["status"].size), "done": result["done"],
+        "state_bytes": result["state_bytes"], "workspace_bytes": result["workspace_bytes"],
+        "stack_used_bytes": result["stack_used_bytes"],
+    }  # fmt: skip
+    if target == "cortex-m7":
+        host = run_example(build_example(out, "host"), "host")
+        same_shape = host["gains"].shape == result["gains"].shape
+        difference = (float(np.max(np.abs(host["gains"] - result["gains"]), initial=0.0))
+                      if same_shape else None)  # fmt: skip
+        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
+        summary["host_comparison"] = {
+            "steps": int(host["status"].size), "max_difference": difference,
+            "same_status": same_status, "match": bool(same_status and difference == 0.0),
+        }  # fmt: skip
+    return summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate and build the gain schedule's C; check it along a simulated flight (host)."""
+    params = (SlidingParams.reference() if args.params is None
+              else SlidingParams.from_toml(args.params))  # fmt: skip
+    task = params.approach_time + params.settle_time + params.slide_time
+    duration = task if args.duration is None else args.duration
+    steps = int(round(duration / params.control_period))
+    if not np.isfinite(duration) or steps < 1:
+        raise ParameterError("--duration", f"must be at least one control period "
+                             f"({params.control_period} s; got {args.duration})")  # fmt: skip
+    policy = StudentPolicy.load(args.policy)
+    if policy.z_mean.size != 6:
+        raise ParameterError(f"{args.policy}: z_mean", "must have the six measurements of "
+                             f"section 4.1 (got {policy.z_mean.size})")  # fmt: skip
+    parameters = schedule_parameters(params)
+    measurements, applied = check_flight(params, policy, args.surface, steps, args.seed)
+    files = write_sources(policy.casadi(), parameters, args.out, target=args.target,
+                          example=measurements)  # fmt: skip
+    summary: dict[str, Any] = {
+        "params": "reference" if args.params is None else str(args.params),
+        "policy": str(args.policy),
+        "target": args.target,
+        "surface": args.surface,
+        "steps": steps,
+        "control_period_s": params.control_period,
+        "parameters": {name: (value.tolist() if value.size > 1 else float(value[0]))
+                       for name, value in SCHEDULE_PARAMETERS.split(parameters).items()},
+        "files": [str(f) for f in files],
+    }  # fmt: skip
+    try:
+        if args.target == "host":
+            compiled = CompiledGainSchedule(policy.casadi(), parameters)
+            summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
+                                "library": str(compiled.library_path)}  # fmt: skip
+            summary.update(_check(compiled, policy, measurements, applied))
+        else:
+            summary["build"] = _cortex_m7(args.out)
+        if args.run:
+            summary["run"] = _run(args.out, args.target)
+    except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
+        raise UsageError(f"omav sliding-codegen: {exc}") from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {len(files)} gain-schedule files to {args.out}; built for {args.target}")
+        if "check" in summary:
+            print(f"C against CasADi over {summary['check']['steps']} calls: max difference "
+                  f"{summary['check']['max_difference']:.3g}, to the simulator's gains "
+                  f"{summary['check']['max_difference_to_flight']:.3g}; median "
+                  f"{summary['timing']['median_us']:.2f} us per call")  # fmt: skip
+        if "run" in summary:
+            match = summary["run"].get("host_comparison", {}).get("match")
+            print(f"example: {summary['run']['steps']} calls, done {summary['run']['done']}"
+                  + ("" if match is None else f", identical to the host's: {match}"))
+    return 0 if codegen_checks_pass(summary) else 1

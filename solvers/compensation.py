@@ -106,9 +106,10 @@ def _real(value: Any, name: str, low: float, high: float, *, open_low: bool = Fa
     ok = math.isfinite(value) and (value > low if open_low else value >= low) and (
         value < high if open_high else value <= high)
     if not ok:
-        lo = f"{'>' if open_low else '>='} {low:g}"
-        hi = f"{'<' if open_high else '<='} {high:g}"
-        raise ParameterError(name, f"must be finite, {lo} and {hi} (got {value:g})")
+        bounds = [f"{'>' if open_low else '>='} {low:g}"]
+        if math.isfinite(high):
+            bounds.append(f"{'<' if open_high else '<='} {high:g}")
+        raise ParameterError(name, f"must be finite, {' and '.join(bounds)} (got {value:g})")
     return value
 
 

@@ -258,6 +258,8 @@ def test_cli_cortex_m7_under_qemu_equals_the_host(policy, tmp_path, capsys):
     ("not json", [], "must be a policy file of StudentPolicy.save (not JSON"),
     ('{"theta": []}', [], "with the keys theta, z_mean, z_scale, hidden"),
     (None, ["--duration", "0"], "--duration: must be at least one control period"),
+    (None, ["--duration", "nan"], "and at most 120.0 s (got nan)"),
+    (None, ["--duration", "1e12"], "and at most 120.0 s (got 1000000000000.0)"),
 ])  # fmt: skip
 def test_cli_rejects_bad_input_naming_it(policy, tmp_path, content, arguments, constraint):
     path = tmp_path / "policy.json"

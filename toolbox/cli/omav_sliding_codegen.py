@@ -56,10 +56,12 @@ from omnispin.toolbox.sliding.simulation import (
     unfiltered_measurements,
 )
 
-__all__ = ["SURFACES", "register", "run"]
+__all__ = ["MAX_DURATION_S", "SURFACES", "register", "run"]
 
 #: Evaluation surfaces of the check flight (:mod:`omnispin.toolbox.sliding.surfaces`).
 SURFACES: tuple[str, ...] = ("heterogeneous", "step", "rock")
+#: Longest check flight [s]: its measurements are written into the example program's source.
+MAX_DURATION_S = 120.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -192,10 +194,11 @@ def run(args: argparse.Namespace) -> int:
               else SlidingParams.from_toml(args.params))  # fmt: skip
     task = params.approach_time + params.settle_time + params.slide_time
     duration = task if args.duration is None else args.duration
-    steps = int(round(duration / params.control_period))
-    if not np.isfinite(duration) or steps < 1:
+    if not params.control_period <= duration <= MAX_DURATION_S:
         raise ParameterError("--duration", f"must be at least one control period "
-                             f"({params.control_period} s; got {args.duration})")  # fmt: skip
+                             f"({params.control_period} s) and at most {MAX_DURATION_S} s "
+                             f"(got {args.duration})")  # fmt: skip
+    steps = int(round(duration / params.control_period))
     policy = StudentPolicy.load(args.policy)
     if policy.z_mean.size != 6:
         raise ParameterError(f"{args.policy}: z_mean", "must have the six measurements of "

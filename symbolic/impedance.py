@@ -25,6 +25,7 @@ simulator, the Omav loop's controller block and the generated flight code
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cache
 
 import casadi as ca
@@ -44,6 +45,7 @@ __all__ = [
     "SCHEDULE_STATE",
     "STIFFNESS",
     "STIFFNESS_AXES",
+    "adapted_stiffness",
     "adaptive_stiffness",
     "filtered_action",
     "gain_schedule",
@@ -51,6 +53,7 @@ __all__ = [
     "impedance_law",
     "impedance_wrench",
     "low_pass",
+    "schedule_expressions",
     "scheduled_gains",
     "variable_stiffness",
 ]
@@ -194,10 +197,7 @@ def variable_stiffness(k: ca.SX, action: ca.SX, k_min: ca.SX, k_max: ca.SX) -> c
     k_min, k_max
         The range of each adapted axis, in the same order.
     """
-    entries = STIFFNESS_AXES.split(k)
-    for j, axis in enumerate(ADAPTED_AXES):
-        entries[axis] = adaptive_stiffness(action[j], k_min[j], k_max[j])
-    return STIFFNESS_AXES.vertcat(entries)
+    return adapted_stiffness(k, adaptive_stiffness(action, k_min, k_max))
 
 
 def low_pass(filtered: ca.SX, measured: ca.SX, alpha: ca.SX) -> ca.SX:
@@ -244,13 +244,33 @@ def held_gains(name: str = "sliding_held_gains") -> ca.Function:
     return ca.Function(name, [state, params], [gains], ["state", "params"], ["gains"])
 
 
+def schedule_expressions(
+    measurement: ca.SX, state: ca.SX, params: ca.SX, policy: Callable[[ca.SX], ca.SX]
+) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """One control period of the gain schedule as expressions (the body of :func:`gain_schedule`).
+
+    ``policy`` maps the filtered measurement vector to the normalised gains (a Function, or a
+    callable returning constant gains). Returns ``(gains, state_next, pi)``.
+    """
+    m, s = SCHEDULE_MEASUREMENT.split(measurement), SCHEDULE_STATE.split(state)
+    c = SCHEDULE_PARAMETERS.split(params)
+    filtered = {name: low_pass(s[f"{name}_f"], m[name], c["alpha_in"])
+                for name in FILTERED_MEASUREMENTS}  # fmt: skip
+    pi = policy(SCHEDULE_MEASUREMENT.vertcat({**m, **filtered}))
+    action_f = filtered_action(pi, s["action_f"], c["alpha_out"], c["slew"])
+    state_next = SCHEDULE_STATE.vertcat(
+        {**{f"{name}_f": value for name, value in filtered.items()}, "action_f": action_f}
+    )
+    return scheduled_gains(action_f, params), state_next, pi
+
+
 def gain_schedule(policy: ca.Function, name: str = "sliding_gain_schedule") -> ca.Function:
     """The deployed gain adaptation of one control period (sections 3.3 and 3.6, (7.6)-(7.7)).
 
     Filters the noisy measurements (:data:`FILTERED_MEASUREMENTS`, :func:`low_pass`), evaluates
     the policy ``pi(z)`` on the filtered measurement vector, filters and slew-limits its output
     (:func:`filtered_action`) and maps it to the stiffness (7.6) and damping (7.7) of the
-    adapted axes.
+    adapted axes (:func:`schedule_expressions`).
 
     Parameters
     ----------
@@ -283,21 +303,22 @@ def gain_schedule(policy: ca.Function, name: str = "sliding_gain_schedule") -> c
     measurement = ca.SX.sym("measurement", SCHEDULE_MEASUREMENT.size)
     state = ca.SX.sym("state", SCHEDULE_STATE.size)
     params = ca.SX.sym("params", SCHEDULE_PARAMETERS.size)
-    m, s = SCHEDULE_MEASUREMENT.split(measurement), SCHEDULE_STATE.split(state)
-    c = SCHEDULE_PARAMETERS.split(params)
-    filtered = {name: low_pass(s[f"{name}_f"], m[name], c["alpha_in"])
-                for name in FILTERED_MEASUREMENTS}  # fmt: skip
-    z = SCHEDULE_MEASUREMENT.vertcat({**m, **filtered})
-    pi = policy(z)
-    action_f = filtered_action(pi, s["action_f"], c["alpha_out"], c["slew"])
-    gains = scheduled_gains(action_f, params)
-    state_next = SCHEDULE_STATE.vertcat(
-        {**{f"{name}_f": value for name, value in filtered.items()}, "action_f": action_f}
-    )
+    gains, state_next, pi = schedule_expressions(measurement, state, params, policy)
     return ca.Function(
         name, [measurement, state, params], [gains, state_next, pi],
         ["measurement", "state", "params"], ["gains", "state_next", "pi"],
     )  # fmt: skip
+
+
+def adapted_stiffness(k: ca.SX, adapted: ca.SX) -> ca.SX:
+    """The stiffness ``k`` (layout :data:`STIFFNESS_AXES`) with its adapted axes set.
+
+    ``adapted`` is the stiffness of :data:`ADAPTED_AXES`, in the order of :data:`ADAPTED_GAINS`.
+    """
+    entries = STIFFNESS_AXES.split(k)
+    for j, axis in enumerate(ADAPTED_AXES):
+        entries[axis] = adapted[j]
+    return STIFFNESS_AXES.vertcat(entries)
 
 
 def adaptive_stiffness(

@@ -275,3 +275,32 @@ def test_cli_rejects_bad_input_naming_it(policy, tmp_path, content, arguments, c
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and constraint in lines[0]
+
+
+def test_the_flight_c_flies_the_omav_loop_as_the_casadi_block(params, policy):
+    """Software in the loop: the Omav with the default mismatched plant slides along a wall
+    with the gain schedule in the compiled flight C, as with the CasADi controller block."""
+    from omnispin.symbolic.contact import flat_map
+    from omnispin.toolbox.omav import SimulationConfig, simulate
+    from omnispin.toolbox.sliding.blocks import (
+        ContactDisturbance,
+        FlightCodeImpedanceController,
+        ImpedanceController,
+        sliding_reference,
+    )
+
+    sp = params.replace(approach_time=1.0, settle_time=0.5, accel_time=0.5)
+    config = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
+    wall = ContactDisturbance(sp, flat_map(0.3), dt=config.dt_s)
+    reference = sliding_reference(sp, duration_s=3.0)
+    block, flight = ImpedanceController(sp, policy), FlightCodeImpedanceController(sp, policy)
+    logs = [simulate(sp.omav(), reference, plant="default", config=config, controller=c,
+                     disturbance=wall) for c in (block, flight)]  # fmt: skip
+    assert not logs[0].diverged and not logs[1].diverged
+    assert flight.statuses == ["ok"] * logs[1].t.size
+    # the same IEEE operations in the C and in CasADi's virtual machine: the same flight
+    np.testing.assert_array_equal(logs[1].state, logs[0].state)
+    np.testing.assert_array_equal(logs[1].wrench_des, logs[0].wrench_des)
+    for name, value in block.state.items():  # the same filters, gains and observer at the end
+        np.testing.assert_array_equal(flight.state[name], value)
+    assert np.max(np.abs(flight.state["action_f"] - 0.5)) > 0.05  # the schedule moved the gains

@@ -12,6 +12,9 @@
   reward (7.12), the student by (7.13) with DAgger;
 * :class:`ImpedanceController`, :class:`ContactDisturbance`, :func:`sliding_reference` -- the
   controller (7.6)-(7.8), the wall's contact wrench and the task as blocks of the Omav's loop;
+  :class:`FlightCodeImpedanceController` -- the controller with its gain schedule in the
+  generated flight C (software in the loop); :func:`schedule_parameters` -- the gain
+  schedule's parameters of a vehicle;
 * :mod:`~omnispin.toolbox.sliding.surfaces` -- training and evaluation surfaces;
   :mod:`~omnispin.toolbox.sliding.ppo` -- PPO refinement (the optional ``[rl]`` extra, imported
   only from there).
@@ -19,6 +22,7 @@
 
 from omnispin.toolbox.sliding.blocks import (
     ContactDisturbance,
+    FlightCodeImpedanceController,
     ImpedanceController,
     sliding_reference,
 )
@@ -37,11 +41,13 @@ from omnispin.toolbox.sliding.simulation import (
     closed_loop_step,
     env_vector,
     randomised_env,
+    schedule_parameters,
 )
 
 __all__ = [
     "ConstantGains",
     "ContactDisturbance",
+    "FlightCodeImpedanceController",
     "HandcraftedTeacher",
     "ImpedanceController",
     "ScheduledTeacher",
@@ -53,6 +59,7 @@ __all__ = [
     "closed_loop_step",
     "env_vector",
     "randomised_env",
+    "schedule_parameters",
     "search_teacher",
     "sliding_reference",
     "train_student",

@@ -26,17 +26,22 @@ law and the policy are the same Functions as in training.
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any
 
 import casadi as ca
 import numpy as np
+from omnispin.solvers.sliding_codegen import CompiledGainSchedule
 from omnispin.symbolic.contact import CONTACT, N_CONTACT, N_MAP, contact_wrench
 from omnispin.symbolic.impedance import (
+    ADAPTED_GAINS,
     IMPEDANCE_MODEL,
-    filtered_action,
+    SCHEDULE_PARAMETERS,
+    SCHEDULE_STATE,
+    SCHEDULED_GAINS,
+    adapted_stiffness,
     impedance_law,
-    low_pass,
-    variable_stiffness,
+    schedule_expressions,
 )
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.omav import N_STATES
@@ -56,6 +61,7 @@ from omnispin.toolbox.sliding.simulation import (
     Trajectory,
     env_vector,
     policy_measurements,
+    schedule_parameters,
     tip_reference,
 )
 
@@ -63,7 +69,9 @@ __all__ = [
     "CONTACT_PARAMETERS",
     "IMPEDANCE_PARAMETERS",
     "IMPEDANCE_STATE",
+    "OBSERVER_STATE",
     "ContactDisturbance",
+    "FlightCodeImpedanceController",
     "ImpedanceController",
     "sliding_reference",
 ]
@@ -71,16 +79,23 @@ __all__ = [
 #: Parameters of the contact disturbance block: the lever ``r_end - r_com`` in B, the surface
 #: map and the contact model (layout :data:`omnispin.symbolic.contact.CONTACT`).
 CONTACT_PARAMETERS = Layout(("lever", 3), ("map", N_MAP), ("contact", N_CONTACT))
-#: Parameters of the impedance controller block.
+#: Parameters of the impedance controller block: the gain schedule's
+#: (:data:`~omnispin.symbolic.impedance.SCHEDULE_PARAMETERS`, at the loop's control period), the
+#: constant stiffness, the controller's model, the sliding direction, the control period and
+#: the constant action (without a policy).
 IMPEDANCE_PARAMETERS = Layout(
-    "k_min_t", "k_max_t", "k_min_a", "k_max_a", ("k", 6), "zeta", "mass", ("inertia", 3),
-    "gravity", "alpha_in", "alpha_out", "slew", "direction", "dt", ("action", 2),
+    *((name, SCHEDULE_PARAMETERS.width(name)) for name in SCHEDULE_PARAMETERS.names),
+    ("k", 6), "mass", ("inertia", 3), "gravity", "direction", "dt", ("action", 2),
 )  # fmt: skip
-#: State of the impedance controller block: input filters, the contact-force observer, the
-#: filtered gains, the previous velocity estimate and force command, a started flag.
+#: The contact-force observer's state: the previous velocity estimate and force command, a
+#: started flag.
+OBSERVER_STATE = Layout(("v_prev", 3), ("force_prev", 3), "started")
+#: State of the impedance controller block: the gain schedule's
+#: (:data:`~omnispin.symbolic.impedance.SCHEDULE_STATE`: the input filters, the filtered
+#: gains), then the observer's (:data:`OBSERVER_STATE`).
 IMPEDANCE_STATE = Layout(
-    "pitch_rate_f", ("force_f", 3), ("action_f", 2), ("v_prev", 3), ("force_prev", 3),
-    "started",
+    *((name, SCHEDULE_STATE.width(name)) for name in SCHEDULE_STATE.names),
+    *((name, OBSERVER_STATE.width(name)) for name in OBSERVER_STATE.names),
 )  # fmt: skip
 
 #: Entries of the sliding ENV vector that define the reference (one Function, many flights).
@@ -192,41 +207,97 @@ class ContactDisturbance:
         return self.runner(t, state)[0]
 
 
+def _part(layout: Layout, values: dict[str, ca.SX]) -> ca.SX:
+    """The entries of ``layout`` from a dict of named values (a sub-vector of a block's)."""
+    return layout.vertcat({name: values[name] for name in layout.names})
+
+
+def _errors(ref: ca.SX, est: ca.SX) -> dict[str, ca.SX]:
+    """Attitude, rates and the tracking errors of (7.8) from the loop's reference and estimate."""
+    r, e = REFERENCE.split(ref), ESTIMATE.split(est)
+    rot, rot_ref = ca.reshape(e["R"], 3, 3), ca.reshape(r["R"], 3, 3)
+    err = ca.mtimes(rot_ref.T, rot)
+    omega = e["omega"]
+    return {
+        "rot": rot, "omega": omega, "e_p": e["p"] - r["p"], "e_v": e["v"] - r["v"],
+        "e_r": 0.5 * vee(err - err.T),
+        "e_w": omega - ca.mtimes(ca.mtimes(rot.T, rot_ref), r["omega"]), "a_ref": r["a"],
+        "v": e["v"],
+    }  # fmt: skip
+
+
+@cache
+def _measurement_function() -> ca.Function:
+    """The gain schedule's six measurements, unfiltered, with the contact-force observer.
+
+    ``(reference, estimate, observer, params) -> measurement`` (layouts :data:`OBSERVER_STATE`,
+    :data:`IMPEDANCE_PARAMETERS`, :data:`~omnispin.symbolic.impedance.SCHEDULE_MEASUREMENT`).
+    The contact force in E is ``m (v_k - v_(k-1)) / dt + m g e_z - F_(k-1)^E`` (zero at the
+    first call).
+    """
+    ref = ca.SX.sym("reference", REFERENCE.size)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
+    observer = ca.SX.sym("observer", OBSERVER_STATE.size)
+    params = ca.SX.sym("params", IMPEDANCE_PARAMETERS.size)
+    o, c, x = OBSERVER_STATE.split(observer), IMPEDANCE_PARAMETERS.split(params), _errors(ref, est)
+    mass = c["mass"]
+    observed = (mass * (x["v"] - o["v_prev"]) / c["dt"] + mass * ca.vertcat(0.0, 0.0, c["gravity"])
+                - o["force_prev"])  # fmt: skip
+    observed = ca.if_else(o["started"], observed, ca.SX.zeros(3))
+    d = c["direction"]
+    z = policy_measurements(x["omega"][PITCH_AXIS], x["e_r"], x["e_p"], x["v"],
+                            -d * observed[SLIDE_AXIS], -observed[NORMAL_AXIS], d)  # fmt: skip
+    return ca.Function(
+        "sliding_schedule_measurement", [ref, est, observer, params], [z],
+        ["reference", "estimate", "observer", "params"], ["measurement"],
+    )  # fmt: skip
+
+
+@cache
+def _law_function() -> ca.Function:
+    """The impedance law (7.8) with the adapted stiffness, and the observer's next state.
+
+    ``(reference, estimate, k_adapted, params) -> (W_des, observer_next)``: ``k_adapted`` the
+    stiffness of the adapted axes (the gain schedule's ``k``), the other axes at the constant
+    stiffness of ``params``.
+    """
+    ref = ca.SX.sym("reference", REFERENCE.size)
+    est = ca.SX.sym("estimate", ESTIMATE.size)
+    adapted = ca.SX.sym("k_adapted", ADAPTED_GAINS.size)
+    params = ca.SX.sym("params", IMPEDANCE_PARAMETERS.size)
+    c, x = IMPEDANCE_PARAMETERS.split(params), _errors(ref, est)
+    k = adapted_stiffness(c["k"], adapted)  # (7.6)
+    wrench, force_e = impedance_law(x["rot"], x["omega"], x["e_p"], x["e_v"], x["e_r"], x["e_w"],
+                                    x["a_ref"], k, c["zeta"],
+                                    IMPEDANCE_MODEL.vertcat(c))  # (7.8); fmt: skip
+    observer_next = OBSERVER_STATE.vertcat({"v_prev": x["v"], "force_prev": force_e,
+                                            "started": 1.0})  # fmt: skip
+    return ca.Function("sliding_impedance_law", [ref, est, adapted, params],
+                       [wrench, observer_next],
+                       ["reference", "estimate", "k_adapted", "params"],
+                       ["W_des", "observer_next"])  # fmt: skip
+
+
 def _impedance_block_function(policy: ca.Function | None) -> ca.Function:
-    """The controller block (7.6)-(7.8) with the gain policy ``policy`` (or constant gains)."""
+    """The controller block (7.6)-(7.8) with the gain policy ``policy`` (or constant gains).
+
+    The measurements (:func:`_measurement_function`), the gain schedule of section 3.6
+    (:func:`~omnispin.symbolic.impedance.schedule_expressions`, as the flight code's) and the
+    law (:func:`_law_function`).
+    """
     ref = ca.SX.sym("reference", REFERENCE.size)
     est = ca.SX.sym("estimate", ESTIMATE.size)
     state = ca.SX.sym("state", IMPEDANCE_STATE.size)
     params = ca.SX.sym("params", IMPEDANCE_PARAMETERS.size)
-    r, e = REFERENCE.split(ref), ESTIMATE.split(est)
     s, c = IMPEDANCE_STATE.split(state), IMPEDANCE_PARAMETERS.split(params)
-    rot, rot_ref = ca.reshape(e["R"], 3, 3), ca.reshape(r["R"], 3, 3)
-    model = IMPEDANCE_MODEL.vertcat(c)
-    mass, gravity = c["mass"], c["gravity"]
-    e_p, e_v = e["p"] - r["p"], e["v"] - r["v"]
-    err = ca.mtimes(rot_ref.T, rot)
-    e_r = 0.5 * vee(err - err.T)
-    omega = e["omega"]
-    e_w = omega - ca.mtimes(ca.mtimes(rot.T, rot_ref), r["omega"])
-    # the measurements of section 4.1, filtered as the sensor's in the simplified simulator
-    gz = ca.vertcat(0.0, 0.0, gravity)
-    observed = mass * (e["v"] - s["v_prev"]) / c["dt"] + mass * gz - s["force_prev"]
-    observed = ca.if_else(s["started"], observed, ca.SX.zeros(3))
-    alpha = c["alpha_in"]
-    force_f = low_pass(s["force_f"], observed, alpha)
-    pitch_rate_f = low_pass(s["pitch_rate_f"], omega[PITCH_AXIS], alpha)
-    d = c["direction"]
-    z = policy_measurements(pitch_rate_f, e_r, e_p, e["v"], -d * force_f[SLIDE_AXIS],
-                            -force_f[NORMAL_AXIS], d)  # fmt: skip
-    a = c["action"] if policy is None else policy(z)
-    a_f = filtered_action(a, s["action_f"], c["alpha_out"], c["slew"])  # section 3.6
-    k = variable_stiffness(c["k"], a_f, ca.vertcat(c["k_min_t"], c["k_min_a"]),
-                           ca.vertcat(c["k_max_t"], c["k_max_a"]))  # (7.6); fmt: skip
-    wrench, force_e = impedance_law(rot, omega, e_p, e_v, e_r, e_w, r["a"], k, c["zeta"], model)
-    state_next = IMPEDANCE_STATE.vertcat({
-        "pitch_rate_f": pitch_rate_f, "force_f": force_f, "action_f": a_f, "v_prev": e["v"],
-        "force_prev": force_e, "started": 1.0,
-    })  # fmt: skip
+    observer = _part(OBSERVER_STATE, s)
+    measurement = _measurement_function()(ref, est, observer, params)
+    gains, schedule_next, _ = schedule_expressions(
+        measurement, _part(SCHEDULE_STATE, s), _part(SCHEDULE_PARAMETERS, c),
+        (lambda z: c["action"]) if policy is None else policy,
+    )  # fmt: skip
+    wrench, observer_next = _law_function()(ref, est, gains[SCHEDULED_GAINS["k"]], params)
+    state_next = ca.vertcat(schedule_next, observer_next)
     name = "sliding_impedance" if policy is None else f"sliding_impedance_{policy.name()}"
     return ca.Function(
         name, [ref, est, state, params], [wrench, state_next],
@@ -278,7 +349,7 @@ class ImpedanceController:
         trajectory: Trajectory | None = None,
         training: bool = False,
     ) -> None:
-        self.params, self.policy = params, policy
+        self.params, self.policy, self.training = params, policy, training
         vector = env_vector(params, trajectory or Trajectory(), training)
         env = dict(zip(ENV, vector, strict=True))
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
@@ -288,22 +359,28 @@ class ImpedanceController:
         self._runners: dict[float, BlockRunner] = {}
         self.reset()
 
-    def casadi_block(self, dt: float) -> CasadiBlock:
-        """The controller as a CasADi block for a control period of ``dt`` seconds."""
+    def parameters(self, dt: float) -> np.ndarray:
+        """The block's parameters (:data:`IMPEDANCE_PARAMETERS`) for a control period ``dt``."""
         e, sp = self._env, self.params
-        values = IMPEDANCE_PARAMETERS.pack(
-            k_min_t=e["k_min_t"], k_max_t=e["k_max_t"], k_min_a=e["k_min_a"],
-            k_max_a=e["k_max_a"],
-            k=self._gains,
-            zeta=e["zeta"], mass=sp.mass, inertia=np.diag(sp.inertia), gravity=e["model_gravity"],
-            alpha_in=dt / (sp.input_time_constant + dt),
-            alpha_out=dt / (sp.output_time_constant + dt),
-            slew=e["slew"] / sp.control_period * dt, direction=e["direction"], dt=dt,
-            action=self.action,
+        schedule = SCHEDULE_PARAMETERS.split(schedule_parameters(sp, self.training, dt))
+        return IMPEDANCE_PARAMETERS.pack(
+            schedule, k=self._gains, mass=sp.mass, inertia=np.diag(sp.inertia),
+            gravity=e["model_gravity"], direction=e["direction"], dt=dt, action=self.action,
         )  # fmt: skip
+
+    def initial_state(self) -> np.ndarray:
+        """The block's state at the start (:data:`IMPEDANCE_STATE`).
+
+        Filters and observer at zero, the filtered gains at the constant action or, with a
+        policy, at the middle of each range (as the flight code's reset).
+        """
         state0 = np.zeros(IMPEDANCE_STATE.size)
         state0[IMPEDANCE_STATE["action_f"]] = self.action if self.policy is None else 0.5
-        return CasadiBlock(self._function, state0, values)
+        return state0
+
+    def casadi_block(self, dt: float) -> CasadiBlock:
+        """The controller as a CasADi block for a control period of ``dt`` seconds."""
+        return CasadiBlock(self._function, self.initial_state(), self.parameters(dt))
 
     def reset(self) -> None:
         """Restore the filters and the observer."""
@@ -323,3 +400,78 @@ class ImpedanceController:
         if not self._runners:
             return IMPEDANCE_STATE.split(self.casadi_block(self.params.control_period).state0)
         return IMPEDANCE_STATE.split(next(reversed(self._runners.values())).state)
+
+
+class FlightCodeImpedanceController:
+    """The impedance controller with its gain schedule running as the generated flight C.
+
+    Software in the loop: every control period the block's measurements (the contact-force
+    observer of :class:`ImpedanceController`) go into the compiled ``omnispin_sliding_step``
+    (:class:`~omnispin.solvers.sliding_codegen.CompiledGainSchedule`: the C that
+    ``omnispin omav sliding-codegen`` writes, built with the flight warnings as errors), and the
+    impedance law (7.8) uses the stiffness it returns. A Python block only: the compiled batch
+    flies the CasADi form of the same schedule, :class:`ImpedanceController`.
+
+    Parameters
+    ----------
+    params
+        Sliding parameters, as for :class:`ImpedanceController`.
+    policy
+        The trained gain policy.
+    trajectory, training
+        As for :class:`ImpedanceController`.
+
+    Attributes
+    ----------
+    statuses : list of str
+        The C's status name of every call since the last :meth:`reset`.
+    """
+
+    def __init__(
+        self,
+        params: SlidingParams,
+        policy: StudentPolicy,
+        trajectory: Trajectory | None = None,
+        training: bool = False,
+    ) -> None:
+        self.policy = policy
+        self.block = ImpedanceController(params, policy, trajectory=trajectory, training=training)
+        self._schedules: dict[float, tuple[CompiledGainSchedule, np.ndarray]] = {}
+        self._dt: float | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Reset the C's state (filters, filtered gains) and the observer."""
+        self._observer = np.zeros(OBSERVER_STATE.size)
+        self.statuses: list[str] = []
+        for schedule, _ in self._schedules.values():
+            schedule.reset()
+
+    def _schedule(self, dt: float) -> tuple[CompiledGainSchedule, np.ndarray]:
+        if dt not in self._schedules:
+            values = self.block.parameters(dt)
+            schedule = CompiledGainSchedule(
+                self.policy.casadi(), SCHEDULE_PARAMETERS.pack(IMPEDANCE_PARAMETERS.split(values))
+            )
+            self._schedules[dt] = (schedule, values)
+        self._dt = dt
+        return self._schedules[dt]
+
+    def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
+        """Desired wrench ``W_des^B`` for the estimated state, the gains from the C."""
+        schedule, values = self._schedule(dt)
+        ref, est = reference.vector(), estimate.vector()
+        measurement = _measurement_function()(ref, est, self._observer, values)
+        status, gains = schedule.step(np.asarray(measurement).ravel())
+        self.statuses.append(status)
+        wrench, observer = _law_function()(ref, est, gains[SCHEDULED_GAINS["k"]], values)
+        self._observer = np.asarray(observer).ravel()
+        return np.asarray(wrench).ravel()
+
+    @property
+    def state(self) -> dict[str, Any]:
+        """The C's state and the observer's by name (:data:`IMPEDANCE_STATE`)."""
+        if self._dt is None:
+            return IMPEDANCE_STATE.split(self.block.initial_state())
+        schedule = self._schedules[self._dt][0].state
+        return IMPEDANCE_STATE.split(np.r_[schedule, self._observer])

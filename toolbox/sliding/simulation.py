@@ -521,17 +521,26 @@ def env_vector(
     )  # fmt: skip
 
 
-def schedule_parameters(params: SlidingParams, training: bool = False) -> np.ndarray:
+def schedule_parameters(
+    params: SlidingParams, training: bool = False, dt: float | None = None
+) -> np.ndarray:
     """The parameters of the deployed gain schedule (:data:`SCHEDULE_PARAMETERS`) of a vehicle.
 
     The values the simulator flies (:func:`env_vector`): the filters' gains and the slew limit
     per control period (``training=False``: the deployment limit of section 3.6), the
     stiffness ranges of (7.6) and ``zeta`` of (7.7); the generated flight code
-    (:mod:`omnispin.solvers.sliding_codegen`) takes them.
+    (:mod:`omnispin.solvers.sliding_codegen`) takes them. ``dt``: another control period [s]
+    than the parameters' (the Omav loop's), for which the filters' gains ``dt / (tau + dt)``
+    and the slew limit per period are recomputed.
     """
     e = dict(zip(ENV, env_vector(params, training=training), strict=True))
+    alpha_in, alpha_out, slew = e["alpha_in"], e["alpha_out"], e["slew"]
+    if dt is not None:
+        alpha_in = dt / (params.input_time_constant + dt)
+        alpha_out = dt / (params.output_time_constant + dt)
+        slew = slew / params.control_period * dt
     return SCHEDULE_PARAMETERS.pack(
-        alpha_in=e["alpha_in"], alpha_out=e["alpha_out"], slew=e["slew"],
+        alpha_in=alpha_in, alpha_out=alpha_out, slew=slew,
         k_min=[e["k_min_t"], e["k_min_a"]], k_max=[e["k_max_t"], e["k_max_a"]], zeta=e["zeta"],
     )  # fmt: skip
 

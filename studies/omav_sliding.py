@@ -42,12 +42,7 @@ from omnispin.toolbox.sliding.controllers import (  # noqa: E402
     ScheduledTeacher,
     StudentPolicy,
 )
-from omnispin.toolbox.sliding.learning import (  # noqa: E402
-    STUDENT_TRAINING,
-    TEACHER_SEARCH,
-    search_teacher,
-    train_student,
-)
+from omnispin.toolbox.sliding.learning import train_policy  # noqa: E402
 from omnispin.toolbox.sliding.params import SlidingParams  # noqa: E402
 from omnispin.toolbox.sliding.simulation import (  # noqa: E402
     OBSERVATION,
@@ -73,7 +68,6 @@ __all__ = [
     "run",
     "spread",
     "step_section",
-    "train_policy",
 ]
 
 TITLE = "Learned variable impedance for aerial sliding (Figs. 7.5-7.8)"
@@ -182,46 +176,6 @@ def spread(values: np.ndarray) -> dict[str, float | int | None]:
         return {"mean": None, "median": None, "std": None, "min": None, "max": None, "n": 0}
     return {"mean": float(np.mean(v)), "median": float(np.median(v)), "std": float(np.std(v)),
             "min": float(np.min(v)), "max": float(np.max(v)), "n": int(v.size)}  # fmt: skip
-
-
-def train_policy(params: SlidingParams, out_dir: Path, kind: str, quick: bool, resume: bool,
-                 seed: int, progress: bool) -> tuple[StudentPolicy, dict[str, Any], bool]:
-    """Teacher search (CMA-ES on the reward (7.12)), then DAgger; both written as they finish.
-
-    ``teacher_KIND.json`` holds the teacher's schedule and its search record,
-    ``policy_KIND.json`` the student, ``training_KIND.json`` the training record; with
-    ``resume`` each finished file is read instead of recomputed. The flag returned says
-    whether the student was read (not trained now).
-    """
-    path = out_dir / f"policy_{kind}.json"
-    info_path = out_dir / f"training_{kind}.json"
-    teacher_path = out_dir / f"teacher_{kind}.json"
-    if resume and path.exists() and info_path.exists():
-        return StudentPolicy.load(path), json.loads(info_path.read_text()), True
-    if resume and teacher_path.exists():
-        record = json.loads(teacher_path.read_text())
-        teacher = ScheduledTeacher(params, np.array(list(record["schedule"].values())))
-    else:
-        found = search_teacher(params, kind, seed=seed, progress=progress,
-                               **TEACHER_SEARCH["quick" if quick else "full"])
-        teacher = found.teacher
-        record = {
-            "schedule": found.schedule, "seconds": found.seconds,
-            "evaluations": found.evaluations, "initial_reward": found.initial_reward,
-            "final_reward": found.final_reward, "rewards": found.rewards,
-        }
-        teacher_path.write_text(json.dumps(record, indent=2))
-    res = train_student(params, kind, seed=seed, teacher=teacher, progress=progress,
-                        **STUDENT_TRAINING["quick" if quick else "full"])
-    res.policy.save(path)
-    info = {
-        "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
-        "fit_seconds": res.fit_seconds, "losses": res.losses, "samples": res.samples,
-        "teacher_reward": res.teacher_reward, "student_reward": res.student_reward,
-        "teacher_search": record,
-    }
-    info_path.write_text(json.dumps(info, indent=2))
-    return res.policy, info, False
 
 
 #: The sandpaper (high friction) of the heterogeneous evaluation, heights above the start [m].

@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.studies.omav_sliding import fly_rollouts, step_section, train_policy
+from omnispin.studies.omav_sliding import fly_rollouts, step_section
 from omnispin.toolbox.sliding.controllers import ConstantGains, ScheduledTeacher, StudentPolicy
-from omnispin.toolbox.sliding.learning import scenarios
+from omnispin.toolbox.sliding.learning import scenarios, train_policy
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.study_runner import check_resume
 

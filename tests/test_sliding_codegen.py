@@ -173,6 +173,12 @@ def test_a_corrupted_state_is_reset_and_null_arguments_are_refused(compiled, par
     np.testing.assert_allclose(out, reset_gains, rtol=1e-14)
     assert lib.omnispin_sliding_step(ctypes.byref(compiled._state), ctypes.byref(compiled._work),
                                      np.zeros(6).ctypes.data_as(out_p.__class__), None) == -3
+    status, held = compiled.step(np.ones(6))
+    assert status == "ok"
+    out[:] = -1.0
+    assert lib.omnispin_sliding_step(ctypes.byref(compiled._state), ctypes.byref(compiled._work),
+                                     None, out_p) == -3  # a NULL measurement: the gains held
+    np.testing.assert_array_equal(out, held)
 
 
 def test_huge_measurements_keep_the_gains_finite_and_inside_their_ranges(compiled, params):

@@ -279,15 +279,17 @@ def cached_section(
     return result
 
 
-def check_resume(out_dir: Path, settings: dict[str, Any], resume: bool) -> None:
-    """Record a study's settings in ``OUT/run.json``; refuse to resume a run made with others.
+def check_resume(
+    out_dir: Path, settings: dict[str, Any], resume: bool, name: str = "run.json"
+) -> None:
+    """Record a run's settings in ``OUT/NAME``; refuse to resume a run made with others.
 
     Raises
     ------
     ParameterError
-        ``resume`` with a ``run.json`` whose settings differ from ``settings``.
+        ``resume`` with a ``NAME`` whose settings differ from ``settings``.
     """
-    run_file = Path(out_dir) / "run.json"
+    run_file = Path(out_dir) / name
     stored = json.loads(json.dumps(settings))
     if resume and run_file.exists() and json.loads(run_file.read_text()) != stored:
         raise ParameterError(

@@ -54,9 +54,9 @@ void omnispin_sliding_reset(omnispin_sliding_state *state);
  *   the ranges of (7.6).
  * Returns a status code. On OMNISPIN_SLIDING_NONFINITE_INPUT and
  * OMNISPIN_SLIDING_NUMERICAL_FAILURE the state is kept and the gains are those it holds (a
- * state that is itself not finite is reset first); a NULL state or workspace gives
- * OMNISPIN_SLIDING_INVALID_ARGUMENT with the reset state's gains (nothing is written for NULL
- * gains). */
+ * state that is itself not finite is reset first); OMNISPIN_SLIDING_INVALID_ARGUMENT: for a
+ * NULL measurement the gains the state holds, for a NULL state or workspace the reset state's
+ * gains (OMNISPIN_SLIDING_INITIAL_GAINS), nothing for NULL gains. */
 int omnispin_sliding_step(omnispin_sliding_state *state, omnispin_sliding_workspace *work,
                           const double *measurement, double *gains);
 

@@ -17,6 +17,7 @@ from omnispin.toolbox.cli import (
     omav_compensation_codegen,
     omav_nmpc_codegen,
     omav_sliding_codegen,
+    omav_sliding_train,
 )
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
@@ -91,6 +92,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     codegen.set_defaults(func=run_codegen)
     omav_nmpc_codegen.register(commands)
     omav_compensation_codegen.register(commands)
+    omav_sliding_train.register(commands)
     omav_sliding_codegen.register(commands)
 
 

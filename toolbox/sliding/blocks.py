@@ -14,6 +14,9 @@ capability:
   state_next)``);
 * :func:`sliding_reference` -- the sliding task's reference as an Omav trajectory: the tip a
   penetration ``delta`` behind the nominal wall (7.10), the pole normal to it.
+* :class:`FlightCodeImpedanceController` -- the same controller with its gain schedule in the
+  generated flight C (:mod:`omnispin.solvers.sliding_codegen`), a Python block: software in
+  the loop.
 
 **Contact force in the Omav loop.** The Omav loop's measurement has no force-torque channel,
 so the controller's friction and normal-force inputs come from a momentum observer: the

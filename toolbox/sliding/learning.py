@@ -31,9 +31,12 @@ Function (:meth:`omnispin.toolbox.sliding.controllers.StudentPolicy.casadi`).
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import cma
 import numpy as np
@@ -71,6 +74,7 @@ __all__ = [
     "loss_and_gradient",
     "scenarios",
     "search_teacher",
+    "train_policy",
     "train_student",
 ]
 
@@ -458,3 +462,55 @@ def train_student(
     result.fit_seconds = fit_time
     assert theta.size == n_weights(sizes)
     return result
+
+
+def train_policy(
+    params: SlidingParams, out_dir: str | Path, kind: str, quick: bool = False,
+    resume: bool = False, seed: int = 0, progress: bool = True,
+) -> tuple[StudentPolicy, dict[str, Any], bool]:
+    """Teacher search (CMA-ES on the reward (7.12)), then DAgger; both written as they finish.
+
+    The pipeline of section 3.5 with the settings :data:`TEACHER_SEARCH` and
+    :data:`STUDENT_TRAINING` (``quick`` or full). In ``out_dir``: ``teacher_KIND.json`` holds
+    the teacher's schedule and its search record, ``policy_KIND.json`` the student
+    (:meth:`~omnispin.toolbox.sliding.controllers.StudentPolicy.save`), ``training_KIND.json``
+    the training record; with ``resume`` each finished file is read instead of recomputed.
+
+    Returns
+    -------
+    tuple
+        The student, the training record (``seconds``, ``rollout_seconds``, ``fit_seconds``,
+        ``losses``, ``samples``, ``teacher_reward``, ``student_reward``, ``teacher_search``),
+        and whether the student was read (not trained now).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"policy_{kind}.json"
+    info_path = out_dir / f"training_{kind}.json"
+    teacher_path = out_dir / f"teacher_{kind}.json"
+    if resume and path.exists() and info_path.exists():
+        return StudentPolicy.load(path), json.loads(info_path.read_text()), True
+    if resume and teacher_path.exists():
+        record = json.loads(teacher_path.read_text())
+        teacher = ScheduledTeacher(params, np.array(list(record["schedule"].values())))
+    else:
+        found = search_teacher(params, kind, seed=seed, progress=progress,
+                               **TEACHER_SEARCH["quick" if quick else "full"])
+        teacher = found.teacher
+        record = {
+            "schedule": found.schedule, "seconds": found.seconds,
+            "evaluations": found.evaluations, "initial_reward": found.initial_reward,
+            "final_reward": found.final_reward, "rewards": found.rewards,
+        }
+        teacher_path.write_text(json.dumps(record, indent=2))
+    res = train_student(params, kind, seed=seed, teacher=teacher, progress=progress,
+                        **STUDENT_TRAINING["quick" if quick else "full"])
+    res.policy.save(path)
+    info = {
+        "seconds": res.seconds, "rollout_seconds": res.rollout_seconds,
+        "fit_seconds": res.fit_seconds, "losses": res.losses, "samples": res.samples,
+        "teacher_reward": res.teacher_reward, "student_reward": res.student_reward,
+        "teacher_search": record,
+    }
+    info_path.write_text(json.dumps(info, indent=2))
+    return res.policy, info, False

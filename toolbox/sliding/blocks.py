@@ -210,11 +210,6 @@ class ContactDisturbance:
         return self.runner(t, state)[0]
 
 
-def _part(layout: Layout, values: dict[str, ca.SX]) -> ca.SX:
-    """The entries of ``layout`` from a dict of named values (a sub-vector of a block's)."""
-    return layout.vertcat({name: values[name] for name in layout.names})
-
-
 def _errors(ref: ca.SX, est: ca.SX) -> dict[str, ca.SX]:
     """Attitude, rates and the tracking errors of (7.8) from the loop's reference and estimate."""
     r, e = REFERENCE.split(ref), ESTIMATE.split(est)
@@ -293,10 +288,10 @@ def _impedance_block_function(policy: ca.Function | None) -> ca.Function:
     state = ca.SX.sym("state", IMPEDANCE_STATE.size)
     params = ca.SX.sym("params", IMPEDANCE_PARAMETERS.size)
     s, c = IMPEDANCE_STATE.split(state), IMPEDANCE_PARAMETERS.split(params)
-    observer = _part(OBSERVER_STATE, s)
+    observer = OBSERVER_STATE.vertcat(s)
     measurement = _measurement_function()(ref, est, observer, params)
     gains, schedule_next, _ = schedule_expressions(
-        measurement, _part(SCHEDULE_STATE, s), _part(SCHEDULE_PARAMETERS, c),
+        measurement, SCHEDULE_STATE.vertcat(s), SCHEDULE_PARAMETERS.vertcat(c),
         (lambda z: c["action"]) if policy is None else policy,
     )  # fmt: skip
     wrench, observer_next = _law_function()(ref, est, gains[SCHEDULED_GAINS["k"]], params)

@@ -80,3 +80,27 @@ def test_study_and_bench_json_has_no_non_finite_numbers():
     text = json.dumps(strict_json(summary), allow_nan=False)
     assert json.loads(text) == {"a": None, "b": [1.0, None, {"c": None, "d": 2}], "e": "x",
                                 "f": None, "g": [3.5]}  # fmt: skip
+
+
+def test_a_cortex_m7_run_matches_the_host_only_bit_for_bit():
+    import numpy as np
+    from omnispin.toolbox.cli.main import example_run
+
+    def runs(cortex_output):
+        outputs = {"host": np.array([[1.0, 2.0], [3.0, 4.0]]), "cortex-m7": cortex_output}
+
+        def run_example(program, target):
+            return {"command": str(program), "returncode": 0, "done": True,
+                    "stack_used_bytes": None if target == "host" else 100,
+                    "status": np.zeros(2, dtype=int), "gains": outputs[target]}  # fmt: skip
+
+        return example_run(lambda out, target: target, run_example, "out", "cortex-m7",
+                           ("gains",))  # fmt: skip
+
+    same = runs(np.array([[1.0, 2.0], [3.0, 4.0]]))
+    assert same["host_comparison"] == {"steps": 2, "max_difference": 0.0, "same_status": True,
+                                       "match": True}  # fmt: skip
+    assert same["stack_used_bytes"] == 100 and "state_bytes" not in same
+    off = runs(np.array([[1.0, 2.0], [3.0, 4.0 + 2**-50]]))["host_comparison"]
+    assert not off["match"] and off["max_difference"] == 2**-50
+    assert runs(np.ones((1, 2)))["host_comparison"]["max_difference"] is None

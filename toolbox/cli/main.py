@@ -12,21 +12,26 @@ import argparse
 import importlib
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
 from omnispin.toolbox.params import ParameterError
 
 __all__ = [
+    "CHECK_TOLERANCE",
     "COMMAND_MODULES",
     "UsageError",
     "build_parser",
+    "codegen_checks_pass",
+    "example_run",
     "main",
     "output_directory",
     "seed_argument",
+    "strict_json",
 ]
 
 #: Modules of :mod:`omnispin.toolbox.cli` that register a command group, in help order.
@@ -76,6 +81,42 @@ def codegen_checks_pass(summary: dict) -> bool:
     checks = (summary.get("check"), (summary.get("estimator") or {}).get("check"),
               summary.get("run", {}).get("host_comparison"))  # fmt: skip
     return all(check is None or check["match"] for check in checks)
+
+
+def example_run(
+    build_example: Callable[[Path, str], Path],
+    run_example: Callable[[Path, str], dict[str, Any]],
+    out: Path,
+    target: str,
+    outputs: Sequence[str],
+) -> dict[str, Any]:
+    """A code generator's ``--run``: its example program, and for the Cortex-M7 the host's.
+
+    ``build_example(out, target)`` and ``run_example(program, target)`` are the generator's
+    (:mod:`omnispin.solvers`); ``outputs`` the keys of the run's results to compare. Returns
+    ``command``, ``returncode``, ``steps``, ``done``, ``stack_used_bytes`` (and
+    ``state_bytes``, ``workspace_bytes`` where the program prints them); for ``cortex-m7``
+    ``host_comparison``: ``steps``, ``max_difference`` (over ``outputs``; ``None`` if their
+    shapes differ), ``same_status``, ``match`` (the same status codes and bit-for-bit outputs).
+    """
+    result = run_example(build_example(out, target), target)
+    summary = {"command": result["command"], "returncode": result["returncode"],
+               "steps": int(result["status"].size), "done": result["done"]}  # fmt: skip
+    for key in ("state_bytes", "workspace_bytes"):
+        if key in result:
+            summary[key] = result[key]
+    summary["stack_used_bytes"] = result["stack_used_bytes"]
+    if target == "cortex-m7":
+        host = run_example(build_example(out, "host"), "host")
+        same_shape = all(host[k].shape == result[k].shape for k in outputs)
+        difference = (max(float(np.max(np.abs(host[k] - result[k]), initial=0.0))
+                          for k in outputs) if same_shape else None)  # fmt: skip
+        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
+        summary["host_comparison"] = {
+            "steps": int(host["status"].size), "max_difference": difference,
+            "same_status": same_status, "match": bool(same_status and difference == 0.0),
+        }  # fmt: skip
+    return summary
 
 
 def strict_json(value: Any) -> Any:

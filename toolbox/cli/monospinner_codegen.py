@@ -31,6 +31,7 @@ from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     codegen_checks_pass,
+    example_run,
     output_directory,
     seed_argument,
 )
@@ -182,7 +183,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             summary["build"] = _cortex_m7(args.out)
         if args.run:
-            summary["run"] = _run(args.out, args.target)
+            summary["run"] = example_run(build_example, run_example, args.out, args.target,
+                                         ('u', 'last_input'))
         summary["estimator"] = None
         if args.estimator != "none":
             block = (ConstantGainEKF(design, params) if args.estimator == "ekf"
@@ -208,19 +210,3 @@ def run(args: argparse.Namespace) -> int:
     return 0 if codegen_checks_pass(summary) else 1
 
 
-def _run(out: Path, target: str) -> dict[str, Any]:
-    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
-    result = run_example(build_example(out, target), target)
-    run = {"command": result["command"], "returncode": result["returncode"],
-           "steps": int(result["status"].size), "done": result["done"],
-           "stack_used_bytes": result["stack_used_bytes"]}  # fmt: skip
-    if target == "cortex-m7":
-        host = run_example(build_example(out, "host"), "host")
-        same_shape = host["u"].shape == result["u"].shape
-        difference = (max(float(np.max(np.abs(host[k] - result[k]), initial=0.0))
-                          for k in ("u", "last_input")) if same_shape else None)  # fmt: skip
-        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
-        run["host_comparison"] = {"steps": int(host["u"].size), "max_difference": difference,
-                                  "same_status": same_status,
-                                  "match": bool(same_status and difference == 0.0)}  # fmt: skip
-    return run

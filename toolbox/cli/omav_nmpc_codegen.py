@@ -37,6 +37,7 @@ from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     codegen_checks_pass,
+    example_run,
     output_directory,
 )
 from omnispin.toolbox.omav.mpc import own_model_sequence
@@ -124,28 +125,6 @@ def _cortex_m7(out: Path) -> dict[str, Any]:
             "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
 
 
-def _run(out: Path, target: str) -> dict[str, Any]:
-    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
-    result = run_example(build_example(out, target), target)
-    run_summary = {
-        "command": result["command"], "returncode": result["returncode"],
-        "steps": int(result["status"].size), "done": result["done"],
-        "state_bytes": result["state_bytes"], "workspace_bytes": result["workspace_bytes"],
-        "stack_used_bytes": result["stack_used_bytes"],
-    }  # fmt: skip
-    if target == "cortex-m7":
-        host = run_example(build_example(out, "host"), "host")
-        same_shape = host["wrench"].shape == result["wrench"].shape
-        difference = (float(np.max(np.abs(host["wrench"] - result["wrench"]), initial=0.0))
-                      if same_shape else None)  # fmt: skip
-        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
-        run_summary["host_comparison"] = {
-            "steps": int(host["status"].size), "max_difference": difference,
-            "same_status": same_status, "match": bool(same_status and difference == 0.0),
-        }  # fmt: skip
-    return run_summary
-
-
 def run(args: argparse.Namespace) -> int:
     """Generate and build the NMPC's C; check it against the CasADi RTI on the host."""
     if args.steps < 1:
@@ -189,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             summary["build"] = _cortex_m7(args.out)
         if args.run:
-            summary["run"] = _run(args.out, args.target)
+            summary["run"] = example_run(build_example, run_example, args.out, args.target,
+                                         ('wrench',))
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"omav nmpc-codegen: {exc}") from None
     if args.json:

@@ -41,6 +41,7 @@ from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     codegen_checks_pass,
+    example_run,
     output_directory,
     seed_argument,
 )
@@ -166,28 +167,6 @@ def _cortex_m7(out: Path) -> dict[str, Any]:
             "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
 
 
-def _run(out: Path, target: str) -> dict[str, Any]:
-    """The example program's run (and, for the Cortex-M7, its comparison with the host's)."""
-    result = run_example(build_example(out, target), target)
-    summary = {
-        "command": result["command"], "returncode": result["returncode"],
-        "steps": int(result["status"].size), "done": result["done"],
-        "state_bytes": result["state_bytes"], "workspace_bytes": result["workspace_bytes"],
-        "stack_used_bytes": result["stack_used_bytes"],
-    }  # fmt: skip
-    if target == "cortex-m7":
-        host = run_example(build_example(out, "host"), "host")
-        same_shape = host["gains"].shape == result["gains"].shape
-        difference = (float(np.max(np.abs(host["gains"] - result["gains"]), initial=0.0))
-                      if same_shape else None)  # fmt: skip
-        same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
-        summary["host_comparison"] = {
-            "steps": int(host["status"].size), "max_difference": difference,
-            "same_status": same_status, "match": bool(same_status and difference == 0.0),
-        }  # fmt: skip
-    return summary
-
-
 def run(args: argparse.Namespace) -> int:
     """Generate and build the gain schedule's C; check it along a simulated flight (host)."""
     params = (SlidingParams.reference() if args.params is None
@@ -227,7 +206,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             summary["build"] = _cortex_m7(args.out)
         if args.run:
-            summary["run"] = _run(args.out, args.target)
+            summary["run"] = example_run(build_example, run_example, args.out, args.target,
+                                         ('gains',))
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"omav sliding-codegen: {exc}") from None
     if args.json:

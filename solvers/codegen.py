@@ -31,6 +31,7 @@ import subprocess
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -49,6 +50,7 @@ __all__ = [
     "compile_function",
     "compile_library",
     "compile_shared",
+    "example_output",
     "example_rows",
     "flash_bytes",
     "generate_c",
@@ -509,6 +511,36 @@ def run_program(program: str | Path, target: str = "host",
 def example_rows(text: str) -> list[list[str]]:
     """The per-step lines (``s STATUS ...``) of an example program's output, split in words."""
     return [line.split() for line in text.splitlines() if line.startswith("s ")]
+
+
+def example_output(text: str, n_ints: int = 1) -> dict[str, Any]:
+    """The arrays of an example program's output (``omnispin_example_output.h``; exact).
+
+    Each step line is ``s`` followed by ``n_ints`` 32-bit integers (the status first) and then
+    doubles, all as hexadecimal bit patterns.
+
+    Returns
+    -------
+    dict
+        ``status`` (K,) and ``ints`` (K, n_ints) ints, ``doubles`` (K, m), ``sizes`` (the two
+        numbers of a ``sizes`` line, ``sizeof`` of the state and the workspace on the target,
+        or ``None``), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or
+        ``None``.
+    """
+    rows = example_rows(text)
+    ints = np.array([[hex_int32(h) for h in row[1 : 1 + n_ints]] for row in rows],
+                    dtype=int).reshape(-1, n_ints)  # fmt: skip
+    width = len(rows[0]) - 1 - n_ints if rows else 0
+    doubles = np.array([[hex_double(h) for h in row[1 + n_ints :]] for row in rows])
+    sizes = re.search(r"^sizes ([0-9a-f]{8}) ([0-9a-f]{8})$", text, re.MULTILINE)
+    return {
+        "status": ints[:, 0],
+        "ints": ints,
+        "doubles": doubles.reshape(-1, width),
+        "sizes": (int(sizes.group(1), 16), int(sizes.group(2), 16)) if sizes else None,
+        "done": "done" in text,
+        "stack_used_bytes": stack_used_bytes(text),
+    }
 
 
 def stack_used_bytes(text: str) -> int | None:

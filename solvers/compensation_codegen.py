@@ -48,12 +48,9 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     CompileError,
     compile_c,
-    example_rows,
-    hex_double,
-    hex_int32,
+    example_output,
     mps2_an500_linker_script,
     run_program,
-    stack_used_bytes,
 )
 from omnispin.solvers.compensation import (
     STATUS_CODES,
@@ -536,16 +533,16 @@ def parse_example_output(text: str) -> dict[str, Any]:
         ``status`` and ``iterations`` (K,) ints, ``delta_w`` (K, 6), ``sigma`` and ``beta``
         (K,), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or ``None``.
     """
-    rows = example_rows(text)
-    values = np.array([[hex_double(h) for h in row[3:11]] for row in rows]).reshape(-1, 8)
+    out = example_output(text, n_ints=2)
+    values = out["doubles"].reshape(-1, 8)
     return {
-        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
-        "iterations": np.array([hex_int32(row[2]) for row in rows], dtype=int),
+        "status": out["status"],
+        "iterations": out["ints"][:, 1],
         "delta_w": values[:, :6],
         "sigma": values[:, 6],
         "beta": values[:, 7],
-        "done": "done" in text,
-        "stack_used_bytes": stack_used_bytes(text),
+        "done": out["done"],
+        "stack_used_bytes": out["stack_used_bytes"],
     }
 
 

@@ -46,12 +46,9 @@ from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
     compile_example,
-    example_rows,
-    hex_double,
-    hex_int32,
+    example_output,
     mps2_an500_linker_script,
     run_program,
-    stack_used_bytes,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_LINK_FLAGS,
@@ -265,14 +262,14 @@ def run_example(program: str | Path, target: str = "host",
         ``returncode``.
     """
     text, command, returncode = run_program(program, target, timeout_s)
-    rows = example_rows(text)
-    doubles = np.array([[hex_double(h) for h in row[2:4]] for row in rows]).reshape(-1, 2)
+    out = example_output(text)
+    doubles = out["doubles"].reshape(-1, 2)
     return {
-        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
+        "status": out["status"],
         "u": doubles[:, 0],
         "last_input": doubles[:, 1],
-        "done": "done" in text,
-        "stack_used_bytes": stack_used_bytes(text),
+        "done": out["done"],
+        "stack_used_bytes": out["stack_used_bytes"],
         "command": command,
         "returncode": returncode,
     }

@@ -31,7 +31,6 @@ would.
 from __future__ import annotations
 
 import ctypes
-import re
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -43,13 +42,10 @@ from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
     compile_example,
-    example_rows,
+    example_output,
     generate_c,
-    hex_double,
-    hex_int32,
     mps2_an500_linker_script,
     run_program,
-    stack_used_bytes,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -234,19 +230,14 @@ def run_example(program: str | Path, target: str = "host",
         ``stack_used_bytes`` (qemu) or ``None``, ``command``, ``returncode``.
     """
     text, command, returncode = run_program(program, target, timeout_s)
-    rows = example_rows(text)
-    sizes = re.search(r"^sizes ([0-9a-f]{8}) ([0-9a-f]{8})$", text, re.MULTILINE)
-    wrench = np.array([[hex_double(h) for h in row[2:]] for row in rows]).reshape(-1, WRENCH.size)
+    out = example_output(text)
+    sizes = out["sizes"] or (None, None)
     return {
-        "status": np.array([hex_int32(row[1]) for row in rows], dtype=int),
-        "wrench": wrench,
-        "state_bytes": int(sizes.group(1), 16) if sizes else None,
-        "workspace_bytes": int(sizes.group(2), 16) if sizes else None,
-        "done": "done" in text,
-        "stack_used_bytes": stack_used_bytes(text),
-        "command": command,
+        "status": out["status"], "wrench": out["doubles"].reshape(-1, WRENCH.size),
+        "state_bytes": sizes[0], "workspace_bytes": sizes[1], "done": out["done"],
+        "stack_used_bytes": out["stack_used_bytes"], "command": command,
         "returncode": returncode,
-    }
+    }  # fmt: skip
 
 
 def build(problem: NMPCProblem, *, flags: tuple[str, ...] = HOST_FLAGS) -> Path:

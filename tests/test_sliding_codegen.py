@@ -299,7 +299,11 @@ def test_the_flight_c_flies_the_omav_loop_as_the_casadi_block(params, policy):
     config = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
     wall = ContactDisturbance(sp, flat_map(0.3), dt=config.dt_s)
     reference = sliding_reference(sp, duration_s=3.0)
-    block, flight = ImpedanceController(sp, policy), FlightCodeImpedanceController(sp, policy)
+    block = ImpedanceController(sp, policy)
+    flight = block.compiled()
+    assert isinstance(flight, FlightCodeImpedanceController)
+    with pytest.raises(ParameterError, match="policy: must be given"):
+        ImpedanceController(sp).compiled()
     logs = [simulate(sp.omav(), reference, plant="default", config=config, controller=c,
                      disturbance=wall) for c in (block, flight)]  # fmt: skip
     assert not logs[0].diverged and not logs[1].diverged

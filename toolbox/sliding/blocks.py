@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers.sliding_codegen import CompiledGainSchedule
 from omnispin.symbolic.contact import CONTACT, N_CONTACT, N_MAP, contact_wrench
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.impedance import (
     ADAPTED_GAINS,
     IMPEDANCE_MODEL,
@@ -348,7 +349,8 @@ class ImpedanceController:
         training: bool = False,
     ) -> None:
         self.params, self.policy, self.training = params, policy, training
-        vector = env_vector(params, trajectory or Trajectory(), training)
+        self.trajectory = trajectory or Trajectory()
+        vector = env_vector(params, self.trajectory, training)
         env = dict(zip(ENV, vector, strict=True))
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
         self.action = constant_action(params, k_t, k_a)
@@ -379,6 +381,20 @@ class ImpedanceController:
     def casadi_block(self, dt: float) -> CasadiBlock:
         """The controller as a CasADi block for a control period of ``dt`` seconds."""
         return CasadiBlock(self._function, self.initial_state(), self.parameters(dt))
+
+    def compiled(self) -> FlightCodeImpedanceController:
+        """The controller with its gain schedule as generated, compiled flight C.
+
+        Raises
+        ------
+        ParameterError
+            Without a policy: constant gains have no schedule to generate.
+        """
+        if self.policy is None:
+            raise ParameterError("policy", "must be given: constant gains have no gain "
+                                 "schedule to generate")  # fmt: skip
+        return FlightCodeImpedanceController(self.params, self.policy, self.trajectory,
+                                             self.training)  # fmt: skip
 
     def reset(self) -> None:
         """Restore the filters and the observer."""

@@ -314,3 +314,19 @@ def test_the_flight_c_flies_the_omav_loop_as_the_casadi_block(params, policy):
     for name, value in block.state.items():  # the same filters, gains and observer at the end
         np.testing.assert_array_equal(flight.state[name], value)
     assert np.max(np.abs(flight.state["action_f"] - 0.5)) > 0.05  # the schedule moved the gains
+
+
+def test_cli_refuses_a_check_flight_that_diverged(policy, tmp_path, monkeypatch, capsys):
+    from omnispin.toolbox.cli import omav_sliding_codegen
+
+    def diverging(params, policy, surface, steps, seed):
+        measurements = np.zeros((steps, 6))
+        measurements[150:] = np.nan
+        return measurements, np.zeros((steps, 2))
+
+    monkeypatch.setattr(omav_sliding_codegen, "_check_flight", diverging)
+    path = tmp_path / "policy.json"
+    policy.save(path)
+    assert main(["omav", "sliding-codegen", "--policy", str(path), "--duration", "1",
+                 "--out", str(tmp_path / "c")]) == 2  # fmt: skip
+    assert "diverged after 0.75 s" in capsys.readouterr().err

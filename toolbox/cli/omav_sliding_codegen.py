@@ -109,7 +109,7 @@ def _surface(name: str, trajectory: Trajectory) -> np.ndarray:
     return surfaces.heterogeneous_evaluation(trajectory.tip_z0)
 
 
-def check_flight(params: SlidingParams, policy: StudentPolicy, surface: str, steps: int,
+def _check_flight(params: SlidingParams, policy: StudentPolicy, surface: str, steps: int,
                  seed: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The policy's flight: its unfiltered measurements (steps, 6) and applied ``k`` (steps, 2)."""
     trajectory = Trajectory()
@@ -183,7 +183,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"{args.policy}: z_mean", "must have the six measurements of "
                              f"section 4.1 (got {policy.z_mean.size})")  # fmt: skip
     parameters = schedule_parameters(params)
-    measurements, applied = check_flight(params, policy, args.surface, steps, args.seed)
+    measurements, applied = _check_flight(params, policy, args.surface, steps, args.seed)
+    if not np.all(np.isfinite(measurements)):
+        first = int(np.flatnonzero(~np.all(np.isfinite(measurements), axis=1))[0])
+        raise UsageError(f"--surface, --duration: the policy's check flight on the {args.surface} "
+                         f"surface diverged after {first * params.control_period:g} s (a "
+                         f"shorter --duration or another --surface)")  # fmt: skip
     files = write_sources(policy.casadi(), parameters, args.out, target=args.target,
                           example=measurements)  # fmt: skip
     summary: dict[str, Any] = {

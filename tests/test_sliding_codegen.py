@@ -84,6 +84,16 @@ def _numpy_schedule(policy, parameters, measurements):
     return np.array(out)
 
 
+def _casadi_schedule(policy, parameters, measurements):
+    """The CasADi schedule's gains (K, 4) along ``measurements`` from the reset, and its state."""
+    schedule, _ = schedule_functions(policy.casadi())
+    state, gains = initial_state(), []
+    for m in measurements:
+        g, state, _ = schedule(m, state, parameters)
+        gains.append(np.asarray(g).ravel())
+    return np.array(gains), np.asarray(state).ravel()
+
+
 def _measurements(rng, n):
     return np.cumsum(rng.standard_normal((n, 6)) * SCALES * 0.2, axis=0)
 
@@ -98,13 +108,9 @@ def test_the_simulator_filters_the_channels_the_schedule_filters():
 
 def test_casadi_schedule_equals_sections_3_3_and_3_6_written_in_numpy(policy, params, rng):
     parameters = schedule_parameters(params)
-    schedule, held = schedule_functions(policy.casadi())
+    _, held = schedule_functions(policy.casadi())
     measurements = _measurements(rng, 300)
-    state, gains = initial_state(), []
-    for m in measurements:
-        g, state, _ = schedule(m, state, parameters)
-        gains.append(np.asarray(g).ravel())
-    gains = np.array(gains)
+    gains, state = _casadi_schedule(policy, parameters, measurements)
     np.testing.assert_allclose(gains, _numpy_schedule(policy, parameters, measurements),
                                rtol=1e-12, atol=1e-12)  # fmt: skip
     np.testing.assert_allclose(np.asarray(held(state, parameters)).ravel(), gains[-1],
@@ -121,17 +127,13 @@ def test_casadi_schedule_equals_sections_3_3_and_3_6_written_in_numpy(policy, pa
 def test_c_equals_the_casadi_schedule_and_builds_with_strict_flags(policy, params, compiled,
                                                                    tmp_path, rng):  # fmt: skip
     parameters = schedule_parameters(params)
-    schedule, _ = schedule_functions(policy.casadi())
     measurements = _measurements(rng, 400)
-    state, reference = initial_state(), []
-    for m in measurements:
-        g, state, _ = schedule(m, state, parameters)
-        reference.append(np.asarray(g).ravel())
+    reference, state = _casadi_schedule(policy, parameters, measurements)
     compiled.reset()
     _, gains, status = compiled.time_sequence(measurements)
     assert np.all(status == 0)
-    np.testing.assert_allclose(gains, np.array(reference), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(compiled.state, np.asarray(state).ravel(), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(gains, reference, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compiled.state, state, rtol=0, atol=1e-12)
     write_sources(policy.casadi(), parameters, tmp_path)
     assert "malloc" not in "".join(p.read_text() for p in tmp_path.glob("*.[ch]"))
     obj = compile_c([tmp_path / "omnispin_sliding.c"], kind="executable",

@@ -1,4 +1,9 @@
-"""The ``omnispin omav`` command group: ``allocate`` and ``fly``."""
+"""The ``omnispin omav`` command group.
+
+``allocate`` and ``fly`` (here), ``codegen`` (the allocation's C, here), ``nmpc-codegen``,
+``compensation-codegen``, ``sliding-train`` and ``sliding-codegen`` (their own modules of
+:mod:`omnispin.toolbox.cli`).
+"""
 
 from __future__ import annotations
 
@@ -34,7 +39,7 @@ __all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``omav`` command group to the ``omnispin`` parser."""
     parser = subparsers.add_parser(
-        "omav", help="Omav: allocation, closed-loop flight, C for flight computers"
+        "omav", help="Omav: allocation, closed-loop flight, aerial sliding, C for flight computers"
     )
     commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
 

@@ -58,6 +58,7 @@ __all__ = [
     "hex_int32",
     "mps2_an500_linker_script",
     "qemu_command",
+    "run_example_program",
     "run_program",
     "simd_body",
     "stack_used_bytes",
@@ -536,11 +537,50 @@ def example_output(text: str, n_ints: int = 1) -> dict[str, Any]:
     return {
         "status": ints[:, 0],
         "ints": ints,
-        "doubles": doubles.reshape(-1, width),
+        "doubles": doubles.reshape(len(rows), width),
         "sizes": (int(sizes.group(1), 16), int(sizes.group(2), 16)) if sizes else None,
         "done": "done" in text,
         "stack_used_bytes": stack_used_bytes(text),
     }
+
+
+def run_example_program(program: str | Path, target: str, timeout_s: float,
+                        columns: Sequence[tuple[str, int]], *,
+                        sizes: bool = True) -> dict[str, Any]:  # fmt: skip
+    """Run an example program (:func:`run_program`) and name the doubles of its step lines.
+
+    Parameters
+    ----------
+    program, target, timeout_s
+        As for :func:`run_program`.
+    columns
+        ``(name, width)`` of each output in the order the program prints them after the
+        status; a width of 1 gives a (K,) array, a larger one a (K, width) array.
+    sizes
+        Whether the program prints a ``sizes`` line (the sizes of its state and workspace).
+
+    Returns
+    -------
+    dict
+        ``status`` (K,) ints, one array per column (exact: printed as bit patterns),
+        with ``sizes`` ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target, or
+        ``None`` if the program stopped before printing them), ``done``, ``stack_used_bytes``
+        (qemu) or ``None``, ``command``, ``returncode``.
+    """
+    text, command, returncode = run_program(program, target, timeout_s)
+    out = example_output(text)
+    doubles = out["doubles"].reshape(out["status"].size, sum(width for _, width in columns))
+    result: dict[str, Any] = {"status": out["status"]}
+    start = 0
+    for name, width in columns:
+        block = doubles[:, start : start + width]
+        result[name] = block[:, 0] if width == 1 else block
+        start += width
+    if sizes:
+        result["state_bytes"], result["workspace_bytes"] = out["sizes"] or (None, None)
+    result.update(done=out["done"], stack_used_bytes=out["stack_used_bytes"], command=command,
+                  returncode=returncode)  # fmt: skip
+    return result
 
 
 def stack_used_bytes(text: str) -> int | None:

@@ -70,6 +70,7 @@ __all__ = [
     "STRICT_HOST_FLAGS",
     "STRICT_WARNING_FLAGS",
     "TARGETS",
+    "check_target",
     "BuildReport",
     "CompiledCompensation",
     "build",
@@ -83,6 +84,12 @@ __all__ = [
 
 #: Code-generation targets.
 TARGETS: tuple[str, ...] = ("host", "cortex-m7")
+
+
+def check_target(target: str) -> None:
+    """Raise a :class:`ParameterError` naming ``target`` unless it is one of :data:`TARGETS`."""
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
 
 #: Warnings as errors, as flight code is built.
 WARNING_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror")
@@ -333,8 +340,7 @@ def write_sources(
     list of Path
         The files written.
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     settings = settings if settings is not None else CompensatorSettings()
     if include_cholesky is None:
         include_cholesky = target == "host" or settings.variance == "exact"
@@ -485,8 +491,7 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
         and stack use.
     """
     directory = Path(directory).resolve()
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     solver = directory / "omnispin_gp.c"
     if target == "host":
         flags = (*STRICT_HOST_FLAGS, *_STACK_FLAGS)
@@ -534,7 +539,7 @@ def parse_example_output(text: str) -> dict[str, Any]:
         (K,), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or ``None``.
     """
     out = example_output(text, n_ints=2)
-    values = out["doubles"].reshape(-1, 8)
+    values = out["doubles"].reshape(out["status"].size, 8)
     return {
         "status": out["status"],
         "iterations": out["ints"][:, 1],

@@ -46,15 +46,14 @@ from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
     compile_example,
-    example_output,
     mps2_an500_linker_script,
-    run_program,
+    run_example_program,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_LINK_FLAGS,
     STRICT_CORTEX_M7_FLAGS,
     STRICT_HOST_FLAGS,
-    TARGETS,
+    check_target,
 )
 from omnispin.solvers.monospinner_mpc import (
     CondensedQP,
@@ -209,8 +208,7 @@ def write_sources(
     estimates
         ``(K, n)`` estimates the example program replays (default :func:`example_estimates`).
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     inputs = example_estimates(mpc.n_states) if estimates is None else np.atleast_2d(
@@ -241,8 +239,7 @@ def build_example(directory: str | Path, target: str = "host") -> Path:
     :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`, the start-up and
     the board's linker script, printing through semihosting.
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     directory = Path(directory)
     sources = [directory / "omnispin_mpc.c", directory / "omnispin_mpc_example.c"]
     return compile_example(sources, "omnispin_mpc_example", target, host_flags=STRICT_HOST_FLAGS,
@@ -261,18 +258,8 @@ def run_example(program: str | Path, target: str = "host",
         patterns), ``done``, ``stack_used_bytes`` (qemu) or ``None``, ``command``,
         ``returncode``.
     """
-    text, command, returncode = run_program(program, target, timeout_s)
-    out = example_output(text)
-    doubles = out["doubles"].reshape(-1, 2)
-    return {
-        "status": out["status"],
-        "u": doubles[:, 0],
-        "last_input": doubles[:, 1],
-        "done": out["done"],
-        "stack_used_bytes": out["stack_used_bytes"],
-        "command": command,
-        "returncode": returncode,
-    }
+    return run_example_program(program, target, timeout_s, [("u", 1), ("last_input", 1)],
+                               sizes=False)
 
 
 def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = STRICT_HOST_FLAGS) -> Path:

@@ -42,16 +42,15 @@ from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
     compile_example,
-    example_output,
     generate_c,
     mps2_an500_linker_script,
-    run_program,
+    run_example_program,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
     CORTEX_M7_LINK_FLAGS,
     HOST_FLAGS,
-    TARGETS,
+    check_target,
 )
 from omnispin.solvers.omav_nmpc import NMPCProblem, RealTimeIteration, rti_solver
 from omnispin.symbolic.errors import ParameterError
@@ -166,8 +165,7 @@ def write_sources(
     ParameterError
         If ``target`` is unknown or the example is not finite or of the wrong shape.
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     generated: dict[str, str] = {}
@@ -208,8 +206,7 @@ def build_example(directory: str | Path, target: str = "host") -> Path:
     start-up and the board's linker script, printing through semihosting. (CasADi's generated
     file is built without the further warnings of the hand-written code, as everywhere.)
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     directory = Path(directory)
     sources = [directory / f"{_SOLVER_NAME}.c", directory / "omnispin_nmpc.c",
                directory / "omnispin_nmpc_example.c"]  # fmt: skip
@@ -229,15 +226,7 @@ def run_example(program: str | Path, target: str = "host",
         ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target), ``done``,
         ``stack_used_bytes`` (qemu) or ``None``, ``command``, ``returncode``.
     """
-    text, command, returncode = run_program(program, target, timeout_s)
-    out = example_output(text)
-    sizes = out["sizes"] or (None, None)
-    return {
-        "status": out["status"], "wrench": out["doubles"].reshape(-1, WRENCH.size),
-        "state_bytes": sizes[0], "workspace_bytes": sizes[1], "done": out["done"],
-        "stack_used_bytes": out["stack_used_bytes"], "command": command,
-        "returncode": returncode,
-    }  # fmt: skip
+    return run_example_program(program, target, timeout_s, [("wrench", WRENCH.size)])
 
 
 def build(problem: NMPCProblem, *, flags: tuple[str, ...] = HOST_FLAGS) -> Path:

@@ -42,16 +42,15 @@ from omnispin.solvers.codegen import (
     STARTUP_SOURCE,
     compile_c,
     compile_example,
-    example_output,
     generate_c,
     mps2_an500_linker_script,
-    run_program,
+    run_example_program,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
     CORTEX_M7_LINK_FLAGS,
     HOST_FLAGS,
-    TARGETS,
+    check_target,
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.impedance import (
@@ -250,8 +249,7 @@ def write_sources(
         (:func:`check_parameters`), the policy has the wrong shape or the example is not
         finite or of the wrong shape.
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     values = check_parameters(parameters)
     schedule, held = schedule_functions(policy)
     directory = Path(directory)
@@ -287,8 +285,7 @@ def build_example(directory: str | Path, target: str = "host") -> Path:
     ``arm-none-eabi-gcc``, :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the
     start-up and the board's linker script, printing through semihosting.
     """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+    check_target(target)
     directory = Path(directory)
     sources = [directory / f"{SCHEDULE_FUNCTION}.c", directory / "omnispin_sliding.c",
                directory / "omnispin_sliding_example.c"]  # fmt: skip
@@ -308,15 +305,8 @@ def run_example(program: str | Path, target: str = "host",
         ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target), ``done``,
         ``stack_used_bytes`` (qemu) or ``None``, ``command``, ``returncode``.
     """
-    text, command, returncode = run_program(program, target, timeout_s)
-    out = example_output(text)
-    sizes = out["sizes"] or (None, None)
-    return {
-        "status": out["status"], "gains": out["doubles"].reshape(-1, SCHEDULED_GAINS.size),
-        "state_bytes": sizes[0], "workspace_bytes": sizes[1], "done": out["done"],
-        "stack_used_bytes": out["stack_used_bytes"], "command": command,
-        "returncode": returncode,
-    }  # fmt: skip
+    return run_example_program(program, target, timeout_s,
+                               [("gains", SCHEDULED_GAINS.size)])
 
 
 def build(policy: ca.Function, parameters: ArrayLike, *,

@@ -163,6 +163,28 @@ def test_parse_example_output_is_exact():
     assert out["delta_w"][0].tolist() == [1.0] * 6 and out["done"]
 
 
+def test_run_example_program_names_the_columns(tmp_path):
+    from omnispin.solvers.codegen import run_example_program
+
+    def program(name, text):
+        path = tmp_path / name
+        path.write_text(f"#!/bin/sh\nprintf '{text}'\n")
+        path.chmod(0o755)
+        return path
+
+    lines = ("sizes 00000028 000002d8\\n"
+             "s 00000000 3ff0000000000000 4000000000000000 c008000000000000\\n"
+             "s fffffffc 0000000000000000 8000000000000000 3fe0000000000000\\ndone\\n")
+    out = run_example_program(program("ok", lines), "host", 10.0, [("u", 1), ("w", 2)])
+    assert out["status"].tolist() == [0, -4] and out["u"].tolist() == [1.0, 0.0]
+    assert out["w"].tolist() == [[2.0, -3.0], [-0.0, 0.5]]
+    assert (out["state_bytes"], out["workspace_bytes"], out["done"]) == (40, 728, True)
+    silent = run_example_program(program("silent", ""), "host", 10.0, [("w", 6)])
+    assert silent["w"].shape == (0, 6) and silent["state_bytes"] is None and not silent["done"]
+    no_sizes = run_example_program(program("none", lines), "host", 10.0, [("u", 3)], sizes=False)
+    assert "state_bytes" not in no_sizes and no_sizes["u"].shape == (2, 3)
+
+
 def test_compile_c_caches_by_content(tmp_path):
     source = tmp_path / "prog.c"
     source.write_text('#include "value.h"\nint main(void) { return VALUE; }\n')

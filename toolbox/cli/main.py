@@ -27,7 +27,9 @@ __all__ = [
     "UsageError",
     "build_parser",
     "codegen_checks_pass",
+    "cortex_m7_objects",
     "example_run",
+    "example_run_line",
     "main",
     "output_directory",
     "seed_argument",
@@ -117,6 +119,38 @@ def example_run(
             "same_status": same_status, "match": bool(same_status and difference == 0.0),
         }  # fmt: skip
     return summary
+
+
+def example_run_line(run: dict[str, Any], unit: str = "calls") -> str:
+    """The line a code generator prints for its ``--run`` (:func:`example_run`'s summary)."""
+    match = run.get("host_comparison", {}).get("match")
+    return (f"example: {run['steps']} {unit}, done {run['done']}"
+            + ("" if match is None else f", identical to the host's: {match}"))  # fmt: skip
+
+
+def cortex_m7_objects(out: Path, generated: str, wrapper: str) -> dict[str, Any]:
+    """Cortex-M7 objects of a package's generated C and its hand-written wrapper, and sizes.
+
+    ``OUT/GENERATED.c`` is CasADi's code, built with
+    :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`; ``OUT/WRAPPER.c`` the
+    wrapper, built with the further warnings of
+    :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`. Returns
+    ``compiler``, ``objects`` (name to path), ``flash_bytes`` (text and data in all, ``None``
+    without ``arm-none-eabi-size``) and ``flash_bytes_by_object``.
+    """
+    from omnispin.solvers.codegen import compile_c, flash_bytes
+    from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS
+
+    flags = {generated: CORTEX_M7_FLAGS, wrapper: STRICT_CORTEX_M7_FLAGS}
+    objects = {
+        f"{name}.o": compile_c([out / f"{name}.c"], kind="executable", flags=(*flags[name], "-c"),
+                               libraries=(), compiler="arm-none-eabi-gcc", name=f"{name}.o")
+        for name in (generated, wrapper)
+    }  # fmt: skip
+    sizes = {name: flash_bytes(path) for name, path in objects.items()}
+    total = None if None in sizes.values() else sum(sizes.values())
+    return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
+            "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
 
 
 def strict_json(value: Any) -> Any:

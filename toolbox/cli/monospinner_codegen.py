@@ -32,6 +32,7 @@ from omnispin.toolbox.cli.main import (
     UsageError,
     codegen_checks_pass,
     example_run,
+    example_run_line,
     output_directory,
     seed_argument,
 )
@@ -204,9 +205,7 @@ def run(args: argparse.Namespace) -> int:
                   f"{summary['check']['max_difference']:.3g}; median "
                   f"{summary['timing']['median_us']:.1f} us per step")  # fmt: skip
         if "run" in summary:
-            match = summary["run"].get("host_comparison", {}).get("match")
-            print(f"example: {summary['run']['steps']} steps, done {summary['run']['done']}"
-                  + ("" if match is None else f", identical to the host's: {match}"))
+            print(example_run_line(summary["run"], "steps"))
     return 0 if codegen_checks_pass(summary) else 1
 
 

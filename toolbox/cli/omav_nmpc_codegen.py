@@ -17,11 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.codegen import CompileError
 from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
     HOST_FLAGS,
-    STRICT_CORTEX_M7_FLAGS,
     TARGETS,
 )
 from omnispin.solvers.omav_nmpc import NMPCSettings, nmpc_problem
@@ -37,7 +35,9 @@ from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     codegen_checks_pass,
+    cortex_m7_objects,
     example_run,
+    example_run_line,
     output_directory,
 )
 from omnispin.toolbox.omav.mpc import own_model_sequence
@@ -109,22 +109,6 @@ def _check(compiled: CompiledNMPC, sequence: tuple) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _cortex_m7(out: Path) -> dict[str, Any]:
-    """The Cortex-M7 objects of the generated solver and the wrapper, and their size."""
-    objects = {
-        "omav_nmpc_rti.o": compile_c([out / "omav_nmpc_rti.c"], kind="executable",
-                                     flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(),
-                                     compiler="arm-none-eabi-gcc", name="omav_nmpc_rti.o"),
-        "omnispin_nmpc.o": compile_c([out / "omnispin_nmpc.c"], kind="executable",
-                                     flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
-                                     compiler="arm-none-eabi-gcc", name="omnispin_nmpc.o"),
-    }  # fmt: skip
-    sizes = {name: flash_bytes(path) for name, path in objects.items()}
-    total = None if None in sizes.values() else sum(sizes.values())
-    return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
-            "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
-
-
 def run(args: argparse.Namespace) -> int:
     """Generate and build the NMPC's C; check it against the CasADi RTI on the host."""
     if args.steps < 1:
@@ -166,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
                                 "library": str(compiled.library_path)}  # fmt: skip
             summary.update(_check(compiled, sequence))
         else:
-            summary["build"] = _cortex_m7(args.out)
+            summary["build"] = cortex_m7_objects(args.out, "omav_nmpc_rti", "omnispin_nmpc")
         if args.run:
             summary["run"] = example_run(build_example, run_example, args.out, args.target,
                                          ('wrench',))
@@ -181,7 +165,5 @@ def run(args: argparse.Namespace) -> int:
                   f"{summary['check']['max_difference']:.3g}; median "
                   f"{summary['timing']['median_ms']:.3f} ms per call")  # fmt: skip
         if "run" in summary:
-            match = summary["run"].get("host_comparison", {}).get("match")
-            print(f"example: {summary['run']['steps']} calls, done {summary['run']['done']}"
-                  + ("" if match is None else f", identical to the host's: {match}"))
+            print(example_run_line(summary["run"]))
     return 0 if codegen_checks_pass(summary) else 1

@@ -19,11 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.codegen import CompileError
 from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
     HOST_FLAGS,
-    STRICT_CORTEX_M7_FLAGS,
     TARGETS,
 )
 from omnispin.solvers.sliding_codegen import (
@@ -41,7 +39,9 @@ from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     codegen_checks_pass,
+    cortex_m7_objects,
     example_run,
+    example_run_line,
     output_directory,
     seed_argument,
 )
@@ -150,23 +150,6 @@ def _check(compiled: CompiledGainSchedule, policy: StudentPolicy, measurements: 
     }  # fmt: skip
 
 
-def _cortex_m7(out: Path) -> dict[str, Any]:
-    """The Cortex-M7 objects of the generated schedule and the wrapper, and their size."""
-    objects = {
-        f"{SCHEDULE_FUNCTION}.o": compile_c([out / f"{SCHEDULE_FUNCTION}.c"], kind="executable",
-                                            flags=(*CORTEX_M7_FLAGS, "-c"), libraries=(),
-                                            compiler="arm-none-eabi-gcc",
-                                            name=f"{SCHEDULE_FUNCTION}.o"),
-        "omnispin_sliding.o": compile_c([out / "omnispin_sliding.c"], kind="executable",
-                                        flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
-                                        compiler="arm-none-eabi-gcc", name="omnispin_sliding.o"),
-    }  # fmt: skip
-    sizes = {name: flash_bytes(path) for name, path in objects.items()}
-    total = None if None in sizes.values() else sum(sizes.values())
-    return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
-            "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
-
-
 def run(args: argparse.Namespace) -> int:
     """Generate and build the gain schedule's C; check it along a simulated flight (host)."""
     params = (SlidingParams.reference() if args.params is None
@@ -209,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
                                 "library": str(compiled.library_path)}  # fmt: skip
             summary.update(_check(compiled, policy, measurements, applied))
         else:
-            summary["build"] = _cortex_m7(args.out)
+            summary["build"] = cortex_m7_objects(args.out, SCHEDULE_FUNCTION, "omnispin_sliding")
         if args.run:
             summary["run"] = example_run(build_example, run_example, args.out, args.target,
                                          ('gains',))
@@ -225,7 +208,5 @@ def run(args: argparse.Namespace) -> int:
                   f"{summary['check']['max_difference_to_flight']:.3g}; median "
                   f"{summary['timing']['median_us']:.2f} us per call")  # fmt: skip
         if "run" in summary:
-            match = summary["run"].get("host_comparison", {}).get("match")
-            print(f"example: {summary['run']['steps']} calls, done {summary['run']['done']}"
-                  + ("" if match is None else f", identical to the host's: {match}"))
+            print(example_run_line(summary["run"]))
     return 0 if codegen_checks_pass(summary) else 1

@@ -17,6 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from omnispin.solvers.codegen import compile_c, flash_bytes
+from omnispin.solvers.compensation_codegen import (
+    CORTEX_M7_FLAGS,
+    STRICT_CORTEX_M7_FLAGS,
+    TARGETS,
+)
 from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
 from omnispin.toolbox.params import ParameterError
@@ -25,6 +31,7 @@ __all__ = [
     "CHECK_TOLERANCE",
     "COMMAND_MODULES",
     "UsageError",
+    "add_flight_code_arguments",
     "build_parser",
     "codegen_checks_pass",
     "cortex_m7_objects",
@@ -138,9 +145,6 @@ def cortex_m7_objects(out: Path, generated: str, wrapper: str) -> dict[str, Any]
     ``compiler``, ``objects`` (name to path), ``flash_bytes`` (text and data in all, ``None``
     without ``arm-none-eabi-size``) and ``flash_bytes_by_object``.
     """
-    from omnispin.solvers.codegen import compile_c, flash_bytes
-    from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS
-
     flags = {generated: CORTEX_M7_FLAGS, wrapper: STRICT_CORTEX_M7_FLAGS}
     objects = {
         f"{name}.o": compile_c([out / f"{name}.c"], kind="executable", flags=(*flags[name], "-c"),
@@ -175,6 +179,23 @@ def output_directory(text: str) -> Path:
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"must be a directory, {text!r} is a file")
     return path
+
+
+def add_flight_code_arguments(parser: argparse.ArgumentParser, out: str) -> None:
+    """The options every code generator for a flight computer takes.
+
+    ``--target host|cortex-m7``, ``--run`` (the example program, under qemu for the
+    Cortex-M7, compared with the host's), ``--out`` (default ``out``) and ``--json``.
+    """
+    parser.add_argument("--target", choices=TARGETS, default="host")
+    parser.add_argument(
+        "--run", action="store_true",
+        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
+        "compared with the host build (exit status 1 if they differ at all)",
+    )
+    parser.add_argument("--out", type=output_directory, default=Path(out),
+                        help="output directory (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--json", action="store_true", help="print the JSON summary")
 
 
 def build_parser() -> argparse.ArgumentParser:

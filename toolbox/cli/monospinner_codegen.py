@@ -19,7 +19,6 @@ from omnispin.solvers.compensation_codegen import (
     HOST_FLAGS,
     STRICT_CORTEX_M7_FLAGS,
     STRICT_HOST_FLAGS,
-    TARGETS,
 )
 from omnispin.solvers.monospinner_mpc_codegen import (
     CompiledMPC,
@@ -30,10 +29,10 @@ from omnispin.solvers.monospinner_mpc_codegen import (
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
+    add_flight_code_arguments,
     codegen_checks_pass,
     example_run,
     example_run_line,
-    output_directory,
     seed_argument,
 )
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
@@ -72,18 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also write the estimator the MPC plans from: the constant-gain "
                         "extended Kalman filter, the Kalman filter (4.49), or none "
                         "(default: %(default)s)")  # fmt: skip
-    p.add_argument("--target", choices=TARGETS, default="host")
-    p.add_argument(
-        "--run", action="store_true",
-        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
-        "compared with the host build (exit status 1 if they differ at all)",
-    )
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the check's inputs")
-    p.add_argument(
-        "--out", type=output_directory, default=Path("omnispin-out/monospinner-codegen"),
-        help="output directory (default: %(default)s)",
-    )
-    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    add_flight_code_arguments(p, "omnispin-out/monospinner-codegen")
     p.set_defaults(func=run)
 
 

@@ -20,7 +20,6 @@ import numpy as np
 from omnispin.solvers.codegen import CompileError
 from omnispin.solvers.compensation_codegen import (
     HOST_FLAGS,
-    TARGETS,
 )
 from omnispin.solvers.omav_nmpc import NMPCSettings, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import (
@@ -34,11 +33,11 @@ from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
+    add_flight_code_arguments,
     codegen_checks_pass,
     cortex_m7_objects,
     example_run,
     example_run_line,
-    output_directory,
 )
 from omnispin.toolbox.omav.mpc import own_model_sequence
 from omnispin.toolbox.omav.params import OmavParams
@@ -76,17 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="reference of the check and the example (default: %(default)s)")
     p.add_argument("--steps", type=int, default=50,
                    help="calls of the check and the example (default: %(default)s)")
-    p.add_argument("--target", choices=TARGETS, default="host")
-    p.add_argument(
-        "--run", action="store_true",
-        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
-        "compared with the host build (exit status 1 if they differ at all)",
-    )
-    p.add_argument(
-        "--out", type=output_directory, default=Path("omnispin-out/omav-nmpc-codegen"),
-        help="output directory (default: %(default)s)",
-    )
-    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    add_flight_code_arguments(p, "omnispin-out/omav-nmpc-codegen")
     p.set_defaults(func=run)
 
 

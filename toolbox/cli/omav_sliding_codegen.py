@@ -22,7 +22,6 @@ import numpy as np
 from omnispin.solvers.codegen import CompileError
 from omnispin.solvers.compensation_codegen import (
     HOST_FLAGS,
-    TARGETS,
 )
 from omnispin.solvers.sliding_codegen import (
     SCHEDULE_FUNCTION,
@@ -38,11 +37,11 @@ from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS, SCHEDULED_GAINS
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
+    add_flight_code_arguments,
     codegen_checks_pass,
     cortex_m7_objects,
     example_run,
     example_run_line,
-    output_directory,
     seed_argument,
 )
 from omnispin.toolbox.params import ParameterError
@@ -87,17 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "settling and slide)")  # fmt: skip
     p.add_argument("--seed", type=seed_argument, default=0,
                    help="sensor-noise seed of the check flight (default: %(default)s)")
-    p.add_argument("--target", choices=TARGETS, default="host")
-    p.add_argument(
-        "--run", action="store_true",
-        help="run the example program; for cortex-m7 under qemu-system-arm -M mps2-an500, "
-        "compared with the host build (exit status 1 if they differ at all)",
-    )
-    p.add_argument(
-        "--out", type=output_directory, default=Path("omnispin-out/omav-sliding-codegen"),
-        help="output directory (default: %(default)s)",
-    )
-    p.add_argument("--json", action="store_true", help="print the JSON summary")
+    add_flight_code_arguments(p, "omnispin-out/omav-sliding-codegen")
     p.set_defaults(func=run)
 
 

@@ -104,7 +104,22 @@ def _norm(x: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class AllocationResult:
-    """Outcome of one allocation."""
+    """Outcome of one allocation.
+
+    Examples
+    --------
+    A wrench command that is not six finite numbers is ``infeasible``; the commands fall back
+    to idle thrust at zero tilt, never NaN:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> result = allocate_pinv(np.full(6, np.nan), omav)
+    >>> result.status, result.method, result.message
+    ('infeasible', 'pinv', 'the wrench command must be six finite numbers')
+    >>> bool(np.all(result.u[:12] == omav.thrust_min)), bool(np.all(result.u[12:] == 0.0))
+    (True, True)
+    """
 
     u: np.ndarray  #: actuator commands: 12 rotor thrusts [N], 6 tilt angles [rad]
     wrench_achieved: np.ndarray  #: h(u), the wrench the commands produce under (5.2)
@@ -117,7 +132,15 @@ class AllocationResult:
 
 
 def status_name(code: int) -> str:
-    """The status of an allocation status code (bits of ``ALLOCATION_STATUS``)."""
+    """The status of an allocation status code (bits of ``ALLOCATION_STATUS``).
+
+    Examples
+    --------
+    A code with several bits set is named by the one that takes precedence:
+
+    >>> status_name(0), status_name(1), status_name(1 | 2), status_name(4 | 1)
+    ('exact', 'saturated', 'rate_limited', 'infeasible')
+    """
     code = int(code)
     if code & ALLOCATION_STATUS["infeasible"]:
         return "infeasible"
@@ -142,7 +165,19 @@ class _Bounds:
 
 
 def actuation(u: np.ndarray, params: object) -> np.ndarray:
-    """Evaluate the actuation map ``h(u)`` (5.2) numerically."""
+    """Evaluate the actuation map ``h(u)`` (5.2) numerically.
+
+    Examples
+    --------
+    Equal thrusts with the arms untilted give a pure vertical force, the sum of the twelve
+    thrusts; the coaxial pairs' drag torques cancel:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> u = np.r_[np.full(12, 3.0), np.zeros(6)]  # 3 N per rotor, zero tilt
+    >>> actuation(u, OmavParams.reference()).round(9)
+    array([ 0.,  0., 36.,  0.,  0.,  0.])
+    """
     return np.asarray(actuation_map()(u, parameter_vector(params))).ravel()
 
 
@@ -373,7 +408,20 @@ class PinvAllocator(_Allocator):
 
 
 def allocate_pinv(wrench: np.ndarray, params: object) -> AllocationResult:
-    """Allocate a wrench command with the pseudo-inverse mapping ``sat(n(W))`` of (5.8)."""
+    """Allocate a wrench command with the pseudo-inverse mapping ``sat(n(W))`` of (5.8).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> wrench = np.array([1.0, -0.5, omav.mass * omav.gravity, 0.1, 0.0, 0.05])
+    >>> result = allocate_pinv(wrench, omav)
+    >>> result.status, result.u.shape  # 12 rotor thrusts, 6 tilt angles
+    ('exact', (18,))
+    >>> bool(np.allclose(actuation(result.u, omav), wrench))  # h(u) = W_cmd
+    True
+    """
     return PinvAllocator(params)(wrench)
 
 
@@ -413,6 +461,28 @@ class QPAllocator(_Allocator):
     ``min (A v - W)^T S (A v - W) + regularization * (effort + tilt penalty)`` over the same
     bounds is solved instead and the result's status says ``"saturated"``. ``S`` is
     ``diag(wrench_weights)``; by default torques are weighted by ``1/arm_length^2``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> wrench = np.array([1.0, -0.5, omav.mass * omav.gravity, 0.1, 0.0, 0.05])
+    >>> result = QPAllocator(omav)(wrench)
+    >>> result.status, bool(np.allclose(result.wrench_achieved, wrench))
+    ('exact', True)
+
+    Without the tilt penalty and with no bound active, the minimiser is the pseudo-inverse's:
+
+    >>> plain = QPAllocator(omav, tilt_weight=0.0)(wrench)
+    >>> bool(np.allclose(plain.u, allocate_pinv(wrench, omav).u, atol=1e-6))
+    True
+
+    A lift of 1000 N is beyond the twelve 8 N rotors: every rotor at its maximum, 904 N short.
+
+    >>> lift = QPAllocator(omav)(np.array([0.0, 0.0, 1000.0, 0.0, 0.0, 0.0]))
+    >>> lift.status, bool(np.all(lift.u[:12] == omav.thrust_max)), round(lift.wrench_error, 6)
+    ('saturated', True, 904.0)
     """
 
     method = "qp"
@@ -573,6 +643,26 @@ class NLPAllocator(_Allocator):
     ``equal_split=True`` removes that freedom, making its feasible set the QP's with exact
     circular thrust bounds. When ``h(u) = W`` is infeasible, the weighted wrench error is
     minimised instead (status ``"saturated"``). The start is the saturated pseudo-inverse.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> wrench = np.array([1.0, -0.5, omav.mass * omav.gravity, 0.1, 0.0, 0.05])
+    >>> result = NLPAllocator(omav)(wrench)
+    >>> result.status, bool(np.allclose(result.wrench_achieved, wrench))
+    ('exact', True)
+
+    The pseudo-inverse's commands are feasible for the NLP, so its rotor effort is no larger;
+    with ``equal_split`` each coaxial pair shares its thrust equally:
+
+    >>> effort = lambda u: float(np.sum(u[:12] ** 2))
+    >>> effort(result.u) <= effort(allocate_pinv(wrench, omav).u) + 1e-9
+    True
+    >>> pairs = NLPAllocator(omav, equal_split=True)(wrench).u[:12].reshape(6, 2)
+    >>> bool(np.allclose(pairs[:, 0], pairs[:, 1]))
+    True
     """
 
     method = "nlp"
@@ -693,6 +783,26 @@ def make_allocator(name: str, params: object, *, dt: float | None = None) -> _Al
 
     The pseudo-inverse and the NLP take ``dt`` for the servo rate limit; the QP has none
     (its tilt-change penalty keeps consecutive commands close instead).
+
+    Examples
+    --------
+    With ``dt`` a sudden lateral force is reached over several steps: each tilt moves by at
+    most ``tilt_rate_max * dt`` per call.
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> allocate = make_allocator("pinv", omav, dt=0.004)
+    >>> hover = allocate(np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0]))
+    >>> push = allocate(np.array([20.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0]))
+    >>> hover.status, push.status
+    ('exact', 'rate_limited')
+    >>> bool(np.abs(push.u[12:] - hover.u[12:]).max() <= omav.tilt_rate_max * 0.004 + 1e-12)
+    True
+    >>> make_allocator("lqr", omav)
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown allocation 'lqr' (known: pinv, qp, nlp)
     """
     if name not in ALLOCATORS:
         raise ValueError(f"unknown allocation {name!r} (known: {', '.join(ALLOCATORS)})")

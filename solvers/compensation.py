@@ -258,7 +258,15 @@ class CompensationStep:
 
 
 def sigmoid(z: float) -> float:
-    """The logistic function of (5.20), evaluated without overflow (as the C code does)."""
+    """The logistic function of (5.20), evaluated without overflow (as the C code does).
+
+    Examples
+    --------
+    >>> sigmoid(0.0), sigmoid(1000.0), sigmoid(-1000.0)  # no OverflowError from exp(1000)
+    (0.5, 1.0, 0.0)
+    >>> round(sigmoid(2.0) + sigmoid(-2.0), 12)
+    1.0
+    """
     if z >= 0.0:
         return 1.0 / (1.0 + math.exp(-z))
     ez = math.exp(z)
@@ -324,6 +332,23 @@ def local_variance(
     -------
     float
         ``sf^2 + s^2 - k_S^T (K_SS + s^2 I)^-1 k_S``.
+
+    Examples
+    --------
+    With all 30 points it is the exact variance (5.13); with fewer, an upper bound of it:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> xi = np.array([0, 0, 0.5, 0.1, 0, 0])
+    >>> k = model.kernel(0, xi, model.X)[0]
+    >>> exact = model.predict(xi)[1][0, 0]
+    >>> bool(np.isclose(local_variance(model, 0, k, 30), exact, rtol=1e-12))
+    True
+    >>> [bool(local_variance(model, 0, k, m) >= exact) for m in (1, 4, 8, 16)]
+    [True, True, True, True]
     """
     if inv_ls2 is None:
         inv_ls2 = 1.0 / np.asarray(model.lengthscale) ** 2
@@ -768,6 +793,33 @@ def compensation_parameters(
     ------
     ParameterError
         If the model has more than ``capacity`` points.
+
+    Examples
+    --------
+    A 30-point model padded to 40 points: the block computes what :func:`compensation_step`
+    does, the compensation ``dW = -mu = -0.3 N m`` of a constant mismatch in ``M_x``.
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> settings = CompensatorSettings(variance="exact")
+    >>> params = compensation_parameters(model, settings, capacity=40)
+    >>> params.size == compensation_parameter_layout(40, 1).size
+    True
+    >>> block = compensation_block(40, (3,), settings)
+    >>> w_des = np.array([0, 0, 0.5, 0.1, 0, 0])
+    >>> _, delta_w = block(w_des, np.zeros(ESTIMATE.size), 0.0, np.zeros(6), params)  # t = 0
+    >>> step = compensation_step(model, settings, w_des, np.zeros(6))
+    >>> bool(np.allclose(np.asarray(delta_w).ravel(), step.delta_w, rtol=0, atol=1e-12))
+    True
+    >>> step.status, round(float(step.delta_w[3]), 3)
+    ('accepted', -0.3)
+    >>> compensation_parameters(model, settings, capacity=20)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: capacity: must be >= the model's 30 points
     """
     n = model.n_points if capacity is None else int(capacity)
     if model.n_points > n:

@@ -63,7 +63,23 @@ class HoverCandidate:
 
 @dataclass(frozen=True)
 class HoverSolution:
-    """Outcome of the hover search: the chosen solution, if any, and every root found."""
+    """Outcome of the hover search: the chosen solution, if any, and every root found.
+
+    Examples
+    --------
+    The reference Monospinner at twice its mass would need more than its maximum thrust:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> heavy = vehicle.replace(mass=2 * vehicle.mass)
+    >>> hover = solve_hover(heavy.vector(), heavy.drag_law, heavy.max_thrust)
+    >>> hover.exists, hover.reason
+    (False, 'every physical root needs more than the maximum thrust 2.8267 N')
+    >>> hover.thrust
+    Traceback (most recent call last):
+    ...
+    ValueError: no hover solution: every physical root needs more than the maximum thrust 2.8267 N
+    """
 
     exists: bool
     reason: str
@@ -130,6 +146,21 @@ def starting_points(p: np.ndarray) -> np.ndarray:
     the propeller axis at that magnitude: the hover of a vehicle whose thrust passes through
     the centre of mass (case 3 of section 3.2), whose basin the hemisphere's starts can all
     miss when another hover exists.
+
+    Examples
+    --------
+    Three magnitudes of twelve directions and the spin about the propeller axis; every start's
+    propeller speed relative to the air gives the thrust ``kappa_f w_P^2 = m g``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> z0 = starting_points(vehicle.vector())  # rows (Omega, p_B, q_B, r_B)
+    >>> z0.shape, z0[1:3, -1].tolist()
+    ((4, 37), [0.0, 0.0])
+    >>> w_p = z0[0] - z0[3]  # propeller speed relative to the air, Omega - r_B
+    >>> bool(np.allclose(vehicle.thrust_coefficient * w_p**2, vehicle.mass * vehicle.gravity))
+    True
     """
     names = ("mass", "kappa", "kappa_f", "gravity", "K_d_zz")
     mass, kappa, kappa_f, gravity, k_zz = (p[PARAMETER_LAYOUT.index(n)] for n in names)
@@ -161,6 +192,23 @@ def classify_roots(
     -------
     converged, physical, within_limit, thrust : ndarray
         Masks (trailing shape) and the thrust of each root.
+
+    Examples
+    --------
+    The Newton results of the reference Monospinner's starting points: the usable root of
+    least thrust is the hover thrust (4.61), 2.12 N.
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> z0 = starting_points(p)
+    >>> z, res = (np.asarray(a) for a in multistart_function(vehicle.drag_law, z0.shape[1])(z0, p))
+    >>> converged, physical, within, thrust = classify_roots(z, res, p, vehicle.max_thrust)
+    >>> converged.shape, bool(converged.all())
+    ((37,), True)
+    >>> round(float(thrust[converged & physical & within].min()), 2)
+    2.12
     """
     scale = p[_MASS] * p[_GRAVITY]  # m ||g||
     with np.errstate(invalid="ignore"):
@@ -182,6 +230,21 @@ def select_physical(candidates: list[HoverCandidate]) -> HoverCandidate | None:
     (``n_P . omega > 0``, implied by (4.11) with positive thrust). Among the physical
     candidates within the thrust limit, the one with the smallest thrust is chosen: it leaves
     the largest control margin. Returns ``None`` when there is none.
+
+    Examples
+    --------
+    The reference Monospinner's roots: two with negative thrust, one above the maximum
+    thrust; the remaining one is the hover solution.
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> [(c.physical, c.within_thrust_limit) for c in hover.candidates]
+    [(False, True), (False, True), (True, True), (True, False)]
+    >>> select_physical(list(hover.candidates)) is hover.chosen
+    True
+    >>> select_physical([]) is None
+    True
     """
     usable = [c for c in candidates if c.physical and c.within_thrust_limit]
     return min(usable, key=lambda c: c.thrust) if usable else None
@@ -280,6 +343,25 @@ def solve_hover_batch(
     ------
     ParameterError
         If ``p`` is not of shape (N, N_PARAMETERS).
+
+    Examples
+    --------
+    The reference Monospinner and the same vehicle at twice its mass, in one call:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> heavy = vehicle.replace(mass=2 * vehicle.mass)
+    >>> p = np.vstack([vehicle.vector(), heavy.vector()])
+    >>> roots, reasons = solve_hover_batch(p, vehicle.drag_law, vehicle.max_thrust)
+    >>> roots[0].round(2), roots[1]  # the first as solve_hover's: (6.62, -2.01, 24.67) rad/s
+    (array([ 6.62, -2.01, 24.67]), None)
+    >>> reasons
+    ['ok', 'every physical root needs more than the maximum thrust 2.8267 N']
+    >>> solve_hover_batch(vehicle.vector())
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: p: must have shape (N, 18) (got (18,))
     """
     p = np.asarray(p, dtype=float)
     if p.ndim != 2 or p.shape[1] != N_PARAMETERS:

@@ -115,6 +115,21 @@ def riccati(
 
     ``P = A^T P A - A^T P B (R + B^T P B)^-1 B^T P A + Q``, ``K = (R + B^T P B)^-1 B^T P A``
     (:func:`scipy.linalg.solve_discrete_are`).
+
+    Examples
+    --------
+    A double integrator sampled at 0.1 s: ``P`` solves the Riccati equation and ``u = -K x``
+    stabilises it (eigenvalues inside the unit circle):
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> gain = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    >>> bool(np.allclose(A.T @ P @ A - A.T @ P @ B @ gain + Q, P))
+    True
+    >>> K.round(3), np.abs(np.linalg.eigvals(A - B @ K)).round(3)
+    (array([[2.586, 3.443]]), array([0.899, 0.744]))
     """
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     P = scipy.linalg.solve_discrete_are(A, B, Q, R)
@@ -137,6 +152,32 @@ def condensed_qp(
     ------
     ValueError
         If the shapes do not fit one input, or ``horizon < 1``.
+
+    Examples
+    --------
+    :meth:`CondensedQP.cost` differs from the MPC cost of a simulated input sequence by a
+    constant in ``x0`` (its value at ``U = 0``):
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> qp.H.shape, qp.F.shape
+    ((10, 10), (10, 2))
+    >>> def mpc_cost(U, x):
+    ...     total = 0.0
+    ...     for u in U:
+    ...         total += x @ Q @ x + R[0, 0] * u**2
+    ...         x = A @ x + B[:, 0] * u
+    ...     return total + x @ P @ x
+    >>> U, x0 = np.linspace(-1.0, 1.0, 10), np.array([0.1, 0.0])
+    >>> bool(np.isclose(qp.cost(U, x0), mpc_cost(U, x0) - mpc_cost(np.zeros(10), x0)))
+    True
+    >>> condensed_qp(A, np.eye(2), Q, R, P, horizon=10)
+    Traceback (most recent call last):
+    ...
+    ValueError: one input expected: B is (2, 2), R is (1, 1)
     """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
@@ -203,6 +244,22 @@ def solve_osqp(
     ------
     RuntimeError
         If OSQP returns no solution.
+
+    Examples
+    --------
+    From ``x0 = (1, 0)`` the LQR asks for ``u_0 = -2.59``; with ``|u| <= 1`` the first
+    inputs saturate, and with a wide box the solution is the unconstrained one:
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> x0 = np.array([1.0, 0.0])
+    >>> solve_osqp(qp, x0, -1.0, 1.0).round(3)
+    array([-1.   , -1.   , -1.   , -1.   , -1.   , -0.541, -0.218,  0.003,  0.151,  0.246])
+    >>> bool(np.allclose(solve_osqp(qp, x0, -10.0, 10.0), qp.unconstrained(x0), atol=1e-6))
+    True
     """
     N = qp.horizon
     g = qp.F @ np.asarray(x0, dtype=float)
@@ -233,6 +290,20 @@ class OSQPBoxSolver:
         OSQP's absolute and relative tolerances.
     max_iterations
         OSQP's iteration limit: past it the last iterate, clipped to the box, is returned.
+
+    Examples
+    --------
+    One workspace solves the QP at each new state as :func:`solve_osqp` does:
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> solver = OSQPBoxSolver(qp, -1.0, 1.0)
+    >>> states = [np.array([1.0, 0.0]), np.array([0.5, -1.0]), np.array([-2.0, 0.0])]
+    >>> [bool(np.allclose(solver(x), solve_osqp(qp, x, -1.0, 1.0), atol=1e-6)) for x in states]
+    [True, True, True]
     """
 
     def __init__(
@@ -300,6 +371,25 @@ def fast_gradient_function(horizon: int, n_states: int, iterations: int) -> ca.F
     ------
     ValueError
         If a size is not a positive integer (``iterations`` may be 0: the clipped warm start).
+
+    Examples
+    --------
+    Fifty iterations reach OSQP's solution to 1e-6, and every iterate is inside the box:
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> params = fast_gradient_parameters(qp, -1.0, 1.0)
+    >>> x0 = np.array([1.0, 0.0])
+    >>> fgm = fast_gradient_function(horizon=10, n_states=2, iterations=50)
+    >>> U = np.asarray(fgm(x0, np.zeros(10), params)).ravel()
+    >>> bool(np.allclose(U, solve_osqp(qp, x0, -1.0, 1.0), rtol=0, atol=1e-6))
+    True
+    >>> U5 = np.asarray(fast_gradient_function(10, 2, 5)(x0, np.zeros(10), params)).ravel()
+    >>> bool(np.all(np.abs(U5) <= 1.0))
+    True
     """
     for name, value, low in (("horizon", horizon, 1), ("n_states", n_states, 1),
                              ("iterations", iterations, 0)):  # fmt: skip

@@ -142,6 +142,18 @@ class NMPCSettings:
         keeps it a matrix expression on the model's data arrays (the generated C loops over
         them: a fraction of the code size for a somewhat slower step; ``docs/omav.md`` has the
         figures).
+
+    Examples
+    --------
+    >>> settings = NMPCSettings()
+    >>> settings.horizon_steps, round(settings.horizon_s, 3)  # 15 intervals of 40 ms
+    (15, 0.6)
+    >>> settings.residual_weights().shape, settings.wrench_weights().tolist()
+    ((12,), [0.1, 0.1, 0.1, 1.0, 1.0, 1.0])
+    >>> NMPCSettings(horizon_steps=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: horizon_steps: must be within 1-100 (got 0)
     """
 
     horizon_steps: int = 15
@@ -213,6 +225,19 @@ def default_wrench_bounds(params: Any) -> tuple[np.ndarray, np.ndarray]:
     lateral thrust), ``0 <= F_z <= 0.9 T``, ``|M| <= 0.45 T l / 4`` about every axis (``l`` the
     arm length). The box keeps the NMPC's commands where the allocation (5.8) is close to
     exact; it is not the exact set of feasible wrenches, which is not a box.
+
+    Examples
+    --------
+    The reference Omav's twelve rotors of 8 N give ``T = 96 N`` (arm length 0.3 m):
+
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> low, high = default_wrench_bounds(omav)
+    >>> high.round(2), low.round(2)
+    (array([43.2 , 43.2 , 86.4 ,  3.24,  3.24,  3.24]),
+     array([-43.2 , -43.2 ,   0.  ,  -3.24,  -3.24,  -3.24]))
+    >>> bool(low[2] < omav.mass * omav.gravity < high[2])  # the hover weight, 39.24 N, inside
+    True
     """
     p = parameter_vector(params)
     total = N_ROTORS * p[PARAMETER.index("thrust_max")]
@@ -333,6 +358,17 @@ def nmpc_problem(
     gp_model
         The learned mismatch ``W_cmd -> W_meas - W_cmd``, added to the prediction model, or
         ``None`` for the nominal model.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> problem.n_variables  # 5 x (13 states + 6 wrench) + 13 terminal states
+    108
+    >>> problem.lbg.size, problem.parameters.size  # 13 (N + 1); 13 + 24 (N + 1)
+    (78, 157)
+    >>> problem.variables.names[:3], problem.hover_wrench.round(2)
+    (('x0', 'W0', 'x1'), array([ 0.  ,  0.  , 39.24,  0.  ,  0.  ,  0.  ]))
     """
     settings = settings if settings is not None else NMPCSettings()
     vehicle = parameter_vector(params)
@@ -564,7 +600,24 @@ class RealTimeIteration:
 
 
 def rti_solver(problem: NMPCProblem, *, name: str = "omav_nmpc") -> RealTimeIteration:
-    """The real-time iteration of ``problem`` (:class:`RealTimeIteration`)."""
+    """The real-time iteration of ``problem`` (:class:`RealTimeIteration`).
+
+    Examples
+    --------
+    A converged solution of the NLP (ipopt's) is a fixed point of the step:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> eight = trajectory("figure8")
+    >>> refs = np.array([eight.sample(0.04 * k).vector() for k in range(6)])
+    >>> x0 = np.r_[0.1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]  # p, v, q (w, x, y, z), omega
+    >>> best = NMPCSolver(problem, ipopt_solver(problem)).solve(x0, refs)
+    >>> p = problem.parameter_vector(x0, refs)
+    >>> step = rti_solver(problem).step(best.w, p, best.lam_x, best.lam_g)
+    >>> step.success, bool(np.abs(step.w - best.w).max() < 1e-9)
+    (True, True)
+    """
     return RealTimeIteration(problem, name)
 
 
@@ -573,6 +626,25 @@ def ipopt_solver(problem: NMPCProblem, *, tolerance: float = 1e-10,
     """The interior-point solver ipopt on the same NLP (exact Hessian): the reference.
 
     The bounds are not relaxed (``bound_relax_factor = 0``), so its iterates stay in the box.
+
+    Examples
+    --------
+    At rest at the origin with a hover reference, the optimum costs nothing and its command
+    is the weight, ``m g = 39.24 N`` upward:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> hover = np.r_[np.zeros(9), np.eye(3).ravel(), np.zeros(6)]  # p, v, a, R, omega, ...
+    >>> refs = np.tile(hover, (6, 1))
+    >>> x0 = np.r_[np.zeros(6), 1, 0, 0, 0, np.zeros(3)]  # p, v, q (w, x, y, z), omega
+    >>> solver = ipopt_solver(problem)
+    >>> out = solver(x0=problem.initial_guess(x0, refs), p=problem.parameter_vector(x0, refs),
+    ...              lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg, ubg=problem.ubg)
+    >>> solver.stats()["success"], float(out["f"]) < 1e-12
+    (True, True)
+    >>> bool(np.allclose(problem.wrench(out["x"]), problem.hover_wrench))
+    True
     """
     options = {
         "ipopt.print_level": 0,
@@ -617,6 +689,28 @@ class NMPCSolver:
     previous one inside the box (before any, :attr:`NMPCProblem.hover_wrench`) and the warm
     start is dropped. The real-time iteration's command is always inside the box. With ipopt
     the status is ipopt's.
+
+    Examples
+    --------
+    Warm-started calls of the real-time iteration from one state converge to ipopt's
+    solution; a NaN state keeps the previous command:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> eight = trajectory("figure8")
+    >>> refs = np.array([eight.sample(0.04 * k).vector() for k in range(6)])
+    >>> x0 = np.r_[0.1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]  # p, v, q (w, x, y, z), omega
+    >>> best = NMPCSolver(problem, ipopt_solver(problem)).solve(x0, refs)
+    >>> rti = NMPCSolver(problem, rti_solver(problem))
+    >>> steps = [rti.solve(x0, refs) for _ in range(4)]  # one SQP step per call
+    >>> best.status, [step.status for step in steps]
+    ('Solve_Succeeded', ['ok', 'ok', 'ok', 'ok'])
+    >>> bool(np.allclose(steps[-1].wrench, best.wrench, atol=1e-6))
+    True
+    >>> failed = rti.solve(np.full(13, np.nan), refs)
+    >>> failed.status, bool(np.array_equal(failed.wrench, steps[-1].wrench))
+    ('nonfinite_input', True)
     """
 
     def __init__(self, problem: NMPCProblem, solver: RealTimeIteration | ca.Function) -> None:

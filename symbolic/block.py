@@ -25,6 +25,15 @@ def all_finite(v: ca.SX) -> ca.SX:
     ``|v_i| <= DBL_MAX`` is false for NaN and for infinities, in CasADi's evaluation and in its
     generated C (unless that is built with ``-ffast-math``, which lets the compiler assume the
     test away).
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> v = ca.SX.sym("v", 3)
+    >>> guard = ca.Function("guard", [v], [all_finite(v)])
+    >>> [int(guard(x)) for x in ([1.0, -2.0, 3.0], [1.0, np.nan, 3.0], [np.inf, 0.0, 0.0])]
+    [1, 0, 0]
     """
     return ca.logic_all(ca.fabs(v) <= np.finfo(float).max)
 
@@ -42,6 +51,26 @@ class CasadiBlock:
         Initial state (defaults to zeros of the Function's state size).
     params
         Numeric parameters (defaults to zeros of the Function's parameter size).
+
+    Examples
+    --------
+    An integrator block ``(u, state, params) -> (y, state_next)`` with ``y = s`` and
+    ``s_next = s + k u``:
+
+    >>> import casadi as ca
+    >>> u, s, k = ca.SX.sym("u"), ca.SX.sym("s"), ca.SX.sym("k")
+    >>> f = ca.Function("integrator", [u, s, k], [s, s + k * u], ["u", "state", "params"],
+    ...                 ["y", "state_next"])
+    >>> block = CasadiBlock(f, params=[0.1])
+    >>> block.name, block.n_signals, block.state0.tolist(), block.params.tolist()
+    ('integrator', 1, [0.0], [0.1])
+    >>> y, state_next = block.function(2.0, block.state0, block.params)
+    >>> float(state_next), block.with_params([0.5]).params.tolist()
+    (0.2, [0.5])
+    >>> CasadiBlock(ca.Function("bad", [u, s, k], [ca.vertcat(s, s)]))
+    Traceback (most recent call last):
+    ...
+    ValueError: CasADi block 'bad': state_next has 2 entries, state has 1
     """
 
     function: ca.Function

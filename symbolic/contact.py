@@ -95,7 +95,17 @@ N_CONTACT = len(CONTACT)
 
 
 def index(layout: tuple[str, ...], name: str) -> int:
-    """Position of ``name`` in a layout tuple."""
+    """Position of ``name`` in a layout tuple.
+
+    Examples
+    --------
+    >>> index(MAP, "height_0") == N_PATCHES - 1, index(CONTACT, "dt")
+    (True, 4)
+    >>> index(CONTACT, "mass")
+    Traceback (most recent call last):
+    ...
+    ValueError: ...not in tuple
+    """
     return layout.index(name)
 
 
@@ -104,6 +114,17 @@ def flat_map(mu: float, step_width: float = 0.02) -> np.ndarray:
 
     Unused boundaries lie far beyond any trajectory (1e6 m), unused waves and bumps have zero
     amplitude (and unit width, so the map is finite everywhere).
+
+    Examples
+    --------
+    The tangent plane anywhere on it: no height, no slope, the one friction coefficient.
+
+    >>> import numpy as np
+    >>> m = flat_map(0.4)
+    >>> m.shape == (len(MAP),), float(m[index(MAP, "mu_7")]), float(m[index(MAP, "step_width")])
+    (True, 0.4, 0.02)
+    >>> np.asarray(tangent_plane()([0.3, 1.2], m)).ravel().round(12).tolist()  # PLANE
+    [0.3, 1.2, 0.0, 0.0, 0.0, 0.4]
     """
     m = np.zeros(N_MAP)
     m[0 : N_PATCHES - 1] = 1e6

@@ -55,6 +55,16 @@ def deviation_layout(n_frequencies: int = 2, n_axes: int = N_AXES) -> Layout:
     ------
     ParameterError
         If ``n_frequencies`` (``P``) or ``n_axes`` is not an integer >= 1.
+
+    Examples
+    --------
+    >>> layout = deviation_layout()
+    >>> layout, layout.size
+    (Layout(frequency:6, magnitude:6), 12)
+    >>> deviation_layout(n_frequencies=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: n_frequencies: must be an integer >= 1 (got 0)
     """
     for name, value in (("n_frequencies", n_frequencies), ("n_axes", n_axes)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -81,6 +91,22 @@ def dft_deviation(
     -------
     angle, rate, acceleration
         ``(n_axes,)`` SX: ``delta_eta``, its derivative and ``delta_alpha``.
+
+    Examples
+    --------
+    The deviation starts at rest, and each output is the time derivative of the one before:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 12)
+    >>> angle, rate, acceleration = dft_deviation(t, theta)
+    >>> f = ca.Function("f", [t, theta], [angle, rate, ca.jacobian(angle, t) - rate,
+    ...                                   ca.jacobian(rate, t) - acceleration])
+    >>> coefficients = np.r_[[0.5, 1.5] * 3, [0.2, -0.4] * 3]
+    >>> [float(ca.norm_inf(v)) for v in f(0.0, coefficients)[:2]]
+    [0.0, 0.0]
+    >>> [float(ca.norm_inf(v)) < 1e-12 for v in f(0.7, coefficients)[2:]]
+    [True, True]
     """
     p = int(n_frequencies)
     part = deviation_layout(p, n_axes).split(theta)
@@ -103,7 +129,22 @@ def dft_deviation(
 def dft_deviation_numeric(
     t: np.ndarray, theta: np.ndarray, n_frequencies: int = 2, n_axes: int = N_AXES
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`dft_deviation` evaluated with NumPy at times ``t``; arrays ``(len(t), n_axes)``."""
+    """:func:`dft_deviation` evaluated with NumPy at times ``t``; arrays ``(len(t), n_axes)``.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> coefficients = np.r_[[0.5, 1.5] * 3, [0.2, -0.4] * 3]
+    >>> times = np.linspace(0.0, 2.0, 5)
+    >>> angle, rate, acceleration = dft_deviation_numeric(times, coefficients)
+    >>> angle.shape, acceleration[0].round(3).tolist()  # (1/P) sum_p c_ip at t = 0
+    ((5, 3), [-0.1, -0.1, -0.1])
+    >>> t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 12)
+    >>> f = ca.Function("f", [t, theta], [dft_deviation(t, theta)[0]])
+    >>> bool(np.allclose(angle[3], np.asarray(f(times[3], coefficients)).ravel(), atol=1e-15))
+    True
+    """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     p = int(n_frequencies)
     part = deviation_layout(p, n_axes).split(np.asarray(theta, dtype=float))

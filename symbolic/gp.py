@@ -499,13 +499,51 @@ def posterior_mean(model: GPModel) -> ca.Function:
 
 
 def posterior_variance(model: GPModel) -> ca.Function:
-    """CasADi Function ``gp_variance(xi[6]) -> var[n_out]``, the variance (5.13), noise included."""
+    """CasADi Function ``gp_variance(xi[6]) -> var[n_out]``, the variance (5.13), noise included.
+
+    Examples
+    --------
+    Small at a training point (noise ``s^2 = 0.01`` plus as much again), the prior
+    ``sf^2 + s^2`` far from the data, and equal to :meth:`GPModel.predict`:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(1).normal(size=(10, 6))
+    >>> model = GPModel.from_data(X, X[:, :2], output_index=[3, 4],
+    ...                           lengthscale=np.ones((2, 6)), signal_variance=[1.0, 1.0],
+    ...                           noise_variance=[0.01, 0.01], mean=[0.0, 0.0])
+    >>> var = posterior_variance(model)
+    >>> np.asarray(var(X[0])).ravel().round(4).tolist()
+    [0.0199, 0.0199]
+    >>> np.asarray(var(100 * np.ones(6))).ravel().round(4).tolist()
+    [1.01, 1.01]
+    >>> bool(np.allclose(np.asarray(var(X[3])).ravel(), model.predict(X[3])[1][0], atol=1e-12))
+    True
+    """
     xi = ca.MX.sym("xi", len(WRENCH_NAMES))
     return ca.Function("gp_variance", [xi], [_variance_expression(model, xi)], ["xi"], ["var"])
 
 
 def posterior_mean_jacobian(model: GPModel) -> ca.Function:
-    """CasADi Function ``gp_mean_jacobian(xi) -> (mu, jac_mu)``; ``jac_mu`` (n_out x 6) by AD."""
+    """CasADi Function ``gp_mean_jacobian(xi) -> (mu, jac_mu)``; ``jac_mu`` (n_out x 6) by AD.
+
+    Examples
+    --------
+    The AD Jacobian equals the analytic :meth:`GPModel.mean_jacobian` and a central difference:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(1).normal(size=(10, 6))
+    >>> model = GPModel.from_data(X, X[:, :2], output_index=[3, 4],
+    ...                           lengthscale=np.ones((2, 6)), signal_variance=[1.0, 1.0],
+    ...                           noise_variance=[0.01, 0.01], mean=[0.0, 0.0])
+    >>> mu, jac = posterior_mean_jacobian(model)(X[0])
+    >>> jac = np.asarray(jac)
+    >>> jac.shape, bool(np.allclose(jac, model.mean_jacobian(X[0])[1], rtol=0, atol=1e-12))
+    ((2, 6), True)
+    >>> h, e = 1e-6, np.eye(6)[2]
+    >>> fd = (model.predict(X[0] + h * e)[0] - model.predict(X[0] - h * e)[0]).ravel() / (2 * h)
+    >>> bool(np.allclose(jac[:, 2], fd, atol=1e-7))
+    True
+    """
     xi = ca.MX.sym("xi", len(WRENCH_NAMES))
     mu = _mean_expression(model, xi)
     return ca.Function(
@@ -514,7 +552,24 @@ def posterior_mean_jacobian(model: GPModel) -> ca.Function:
 
 
 def posterior_variance_jacobian(model: GPModel) -> ca.Function:
-    """CasADi Function ``gp_variance_jacobian(xi) -> (var, jac_var)``; ``jac_var`` by AD."""
+    """CasADi Function ``gp_variance_jacobian(xi) -> (var, jac_var)``; ``jac_var`` by AD.
+
+    Examples
+    --------
+    The AD Jacobian against central differences of :meth:`GPModel.predict`'s variance:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(1).normal(size=(10, 6))
+    >>> model = GPModel.from_data(X, X[:, :2], output_index=[3, 4],
+    ...                           lengthscale=np.ones((2, 6)), signal_variance=[1.0, 1.0],
+    ...                           noise_variance=[0.01, 0.01], mean=[0.0, 0.0])
+    >>> xi, h = np.array([0.3, -0.2, 0.1, 0.5, 0.0, -0.4]), 1e-6
+    >>> var, jac = posterior_variance_jacobian(model)(xi)
+    >>> fd = np.column_stack([model.predict(xi + h * e)[1][0] - model.predict(xi - h * e)[1][0]
+    ...                       for e in np.eye(6)]) / (2 * h)
+    >>> np.asarray(jac).shape, bool(np.allclose(np.asarray(jac), fd, atol=1e-7))
+    ((2, 6), True)
+    """
     xi = ca.MX.sym("xi", len(WRENCH_NAMES))
     var = _variance_expression(model, xi)
     return ca.Function(

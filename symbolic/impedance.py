@@ -124,6 +124,30 @@ def impedance_law(
         The wrench ``(F^B, M^B)``.
     force_e : casadi.SX
         Its force in E, ``m (a_ref - 2 zeta sqrt(k_p) e_v - k_p e_p + ||g|| e_z)``.
+
+    Examples
+    --------
+    Numeric inputs evaluate the law. A position and velocity error along x, level attitude:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> model = ca.DM([4.5, 0.1, 0.1, 0.2, 9.81])  # m, I_xx, I_yy, I_zz, ||g||
+    >>> k, zero = 10 * ca.DM.ones(6), ca.DM.zeros(3)
+    >>> w, force_e = impedance_law(ca.DM.eye(3), zero, ca.DM([0.1, 0, 0]), ca.DM([0.2, 0, 0]),
+    ...                            zero, zero, zero, k, 0.8, model)
+    >>> np.asarray(w).ravel().round(4).tolist()
+    [-9.0537, 0.0, 44.145, 0.0, 0.0, 0.0]
+    >>> round(-4.5 * (2 * 0.8 * 10**0.5 * 0.2 + 10 * 0.1), 4)  # m (-2 zeta sqrt(k) e_v - k e_p)
+    -9.0537
+
+    Without errors the torque is the gyroscopic term ``omega x I omega``:
+
+    >>> omega = [1.0, 0.0, 2.0]
+    >>> w, _ = impedance_law(ca.DM.eye(3), ca.DM(omega), zero, zero, zero, zero, zero, k, 0.8,
+    ...                      model)
+    >>> I_omega = np.multiply([0.1, 0.1, 0.2], omega)
+    >>> bool(np.allclose(np.asarray(w)[3:, 0], np.cross(omega, I_omega)))
+    True
     """
     m = IMPEDANCE_MODEL.split(model)
     mass, inertia, gravity = m["mass"], ca.diag(m["inertia"]), m["gravity"]
@@ -196,6 +220,18 @@ def variable_stiffness(k: ca.SX, action: ca.SX, k_min: ca.SX, k_max: ca.SX) -> c
         The normalised gains in [0, 1] (layout :data:`ADAPTED_GAINS`).
     k_min, k_max
         The range of each adapted axis, in the same order.
+
+    Examples
+    --------
+    Half-way on the wall's normal (world x), the top of the range on the pitch, the constant
+    stiffness elsewhere:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> k = variable_stiffness(ca.DM([10.0] * 6), ca.DM([0.5, 1.0]), ca.DM([5.0, 25.0]),
+    ...                        ca.DM([20.0, 100.0]))
+    >>> np.asarray(k).ravel().tolist()  # x, y, z, roll, pitch, yaw
+    [12.5, 10.0, 10.0, 10.0, 100.0, 10.0]
     """
     return adapted_stiffness(k, adaptive_stiffness(action, k_min, k_max))
 
@@ -205,6 +241,18 @@ def low_pass(filtered: ca.SX, measured: ca.SX, alpha: ca.SX) -> ca.SX:
 
     With ``alpha = dt / (tau + dt)`` this is the backward-Euler discretisation of
     ``tau y' = u - y`` (section 3.6's filters on the policy's inputs and outputs).
+
+    Examples
+    --------
+    The step response after ``n`` periods is ``1 - (1 - alpha)^n``:
+
+    >>> y = 0.0
+    >>> for _ in range(10):
+    ...     y = low_pass(y, 1.0, 0.1)
+    >>> round(y, 12) == round(1 - 0.9**10, 12)
+    True
+    >>> low_pass(2.0, 2.0, 0.3)  # at rest on its input
+    2.0
     """
     return filtered + alpha * (measured - filtered)
 
@@ -215,6 +263,18 @@ def filtered_action(action: ca.SX, action_f: ca.SX, alpha_out: ca.SX, slew: ca.S
     The action is clipped to [0, 1] (the range (7.6) needs); the filtered gains ``action_f``
     take the low-pass filter's step towards it (:func:`low_pass`), limited to ``slew`` per
     control period (a large ``slew``: training, where the thesis does not limit it).
+
+    Examples
+    --------
+    The action 1.7 is clipped to 1; the filter steps half-way from 0.2, unless the slew limit
+    0.01 caps the step:
+
+    >>> round(float(filtered_action(1.7, 0.2, 0.5, 1.0)), 12)
+    0.6
+    >>> round(float(filtered_action(1.7, 0.2, 0.5, 0.01)), 12)
+    0.21
+    >>> round(float(filtered_action(-3.0, 0.2, 0.5, 1.0)), 12)  # clipped to 0
+    0.1
     """
     target = ca.fmin(ca.fmax(action, 0.0), 1.0)
     step = ca.fmin(ca.fmax(alpha_out * (target - action_f), -slew), slew)
@@ -226,6 +286,15 @@ def scheduled_gains(action_f: ca.SX, params: ca.SX) -> ca.SX:
 
     ``action_f`` are the filtered normalised gains, ``params`` the schedule's parameters
     (:data:`SCHEDULE_PARAMETERS`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> gains = SCHEDULED_GAINS.split(np.asarray(scheduled_gains([0.0, 1.0], params)).ravel())
+    >>> gains["k"].tolist(), gains["d"].round(3).tolist()  # k_min, k_max; d = 2 zeta sqrt(k)
+    ([5.0, 100.0], [3.578, 16.0])
     """
     c = SCHEDULE_PARAMETERS.split(params)
     k = adaptive_stiffness(action_f, c["k_min"], c["k_max"])  # (7.6)
@@ -237,6 +306,21 @@ def held_gains(name: str = "sliding_held_gains") -> ca.Function:
 
     What the flight code commands when a measurement cannot be used: the filtered gains it
     holds, through (7.6)-(7.7) (:func:`scheduled_gains`).
+
+    Examples
+    --------
+    The gains follow the held normalised gains only, whatever the input filters hold:
+
+    >>> import numpy as np
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> f = held_gains()
+    >>> f.name_in(), f.name_out()
+    (['state', 'params'], ['gains'])
+    >>> np.asarray(f([0, 0, 0, 0.5, 0.5], params)).ravel().round(3).tolist()  # k, then d
+    [12.5, 62.5, 5.657, 12.649]
+    >>> np.asarray(f([3.0, -1.0, 7.0, 0.5, 0.5], params)).ravel().round(3).tolist()
+    [12.5, 62.5, 5.657, 12.649]
     """
     state = ca.SX.sym("state", SCHEDULE_STATE.size)
     params = ca.SX.sym("params", SCHEDULE_PARAMETERS.size)
@@ -314,6 +398,15 @@ def adapted_stiffness(k: ca.SX, adapted: ca.SX) -> ca.SX:
     """The stiffness ``k`` (layout :data:`STIFFNESS_AXES`) with its adapted axes set.
 
     ``adapted`` is the stiffness of :data:`ADAPTED_AXES`, in the order of :data:`ADAPTED_GAINS`.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> ADAPTED_AXES
+    ('x', 'pitch')
+    >>> np.asarray(adapted_stiffness(ca.DM.ones(6), ca.DM([7.0, 8.0]))).ravel().tolist()
+    [7.0, 1.0, 1.0, 1.0, 8.0, 1.0]
     """
     entries = STIFFNESS_AXES.split(k)
     for j, axis in enumerate(ADAPTED_AXES):
@@ -326,5 +419,14 @@ def adaptive_stiffness(
     k_min: float | np.ndarray | ca.SX,
     k_max: float | np.ndarray | ca.SX,
 ) -> float | np.ndarray | ca.SX:
-    """The variable stiffness (7.6) per adapted axis: ``k_min + (k_max - k_min) pi``."""
+    """The variable stiffness (7.6) per adapted axis: ``k_min + (k_max - k_min) pi``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> adaptive_stiffness(0.0, 5.0, 20.0), adaptive_stiffness(1.0, 5.0, 20.0)
+    (5.0, 20.0)
+    >>> adaptive_stiffness(np.array([0.5, 0.25]), np.array([5.0, 25.0]), np.array([20.0, 100.0]))
+    array([12.5 , 43.75])
+    """
     return k_min + (k_max - k_min) * pi

@@ -35,6 +35,24 @@ class Layout:
     ----------
     *entries
         ``(name, size)`` pairs, or bare names for entries of size one, in vector order.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> signal = Layout(("F", 3), ("M", 3), "t")
+    >>> signal.names, signal.size, signal.index("t"), signal.width("M")
+    (('F', 'M', 't'), 7, 6, 3)
+    >>> x = np.arange(7.0)
+    >>> signal.split(x)["M"], bool(np.array_equal(signal.pack(signal.split(x)), x))
+    (array([3., 4., 5.]), True)
+    >>> w = ca.SX.sym("w", 7)
+    >>> signal.vertcat(signal.split(w))  # the same slices on a CasADi vector
+    SX([w_0, w_1, w_2, w_3, w_4, w_5, w_6])
+    >>> Layout("a", ("a", 2))
+    Traceback (most recent call last):
+    ...
+    ValueError: duplicate layout entry 'a'
     """
 
     def __init__(self, *entries: tuple[str, int] | str) -> None:

@@ -150,7 +150,26 @@ def _check_drag_law(drag_law: str) -> None:
 
 
 def drag_torque(omega_B: ca.SX, par: Params, drag_law: str) -> ca.SX:
-    """Airframe drag torque: (4.7)-(4.8) for ``"norm"``, (4.41) for ``"yaw"``."""
+    """Airframe drag torque: (4.7)-(4.8) for ``"norm"``, (4.41) for ``"yaw"``.
+
+    Examples
+    --------
+    ``Params`` also takes a numeric parameter vector, which evaluates the expression:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> par = Params(ca.DM(vehicle.vector()))
+    >>> w = np.array([1.0, -2.0, 20.0])
+    >>> tau = np.asarray(drag_torque(ca.DM(w), par, "norm")).ravel()
+    >>> bool(np.allclose(tau, -np.linalg.norm(w) * vehicle.drag_coefficients * w))
+    True
+    >>> bool(tau @ w < 0)  # it dissipates
+    True
+    >>> np.asarray(drag_torque(ca.DM(w), par, "yaw")).ravel().round(6).tolist()  # -K_zz r |r|
+    [0.0, 0.0, -0.025993]
+    """
     if drag_law == "norm":
         return -ca.norm_2(omega_B) * (par.K_d * omega_B)
     r = omega_B[2]
@@ -158,7 +177,20 @@ def drag_torque(omega_B: ca.SX, par: Params, drag_law: str) -> ca.SX:
 
 
 def prop_air_speed(f_P: ca.SX, par: Params) -> ca.SX:
-    """Propeller speed relative to the air, ``w_P`` with ``f_P = kappa_f w_P |w_P|`` (4.5)."""
+    """Propeller speed relative to the air, ``w_P`` with ``f_P = kappa_f w_P |w_P|`` (4.5).
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> par = Params(ca.DM(vehicle.vector()))
+    >>> w_P = float(prop_air_speed(2.0, par))
+    >>> round(w_P, 3), round(vehicle.thrust_coefficient * w_P * abs(w_P), 12)  # back to 2 N
+    (621.236, 2.0)
+    >>> float(prop_air_speed(-2.0, par)) == -w_P
+    True
+    """
     return ca.sign(f_P) * ca.sqrt(ca.fabs(f_P) / par.kappa_f)
 
 
@@ -179,6 +211,25 @@ def body_rate_derivative(
         Parameter views.
     drag_law
         One of :data:`DRAG_LAWS`.
+
+    Examples
+    --------
+    At the hover solution (4.12) the body rates are constant; with less thrust they are not:
+
+    >>> import casadi as ca
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> par = Params(ca.DM(vehicle.vector()))
+    >>> omega, f_P = ca.DM(hover.omega_body), hover.thrust
+    >>> omega_dot = body_rate_derivative(omega, f_P, prop_air_speed(f_P, par), par, "norm")
+    >>> float(ca.norm_inf(omega_dot)) < 1e-9
+    True
+    >>> f_low = 0.9 * f_P
+    >>> omega_dot = body_rate_derivative(omega, f_low, prop_air_speed(f_low, par), par, "norm")
+    >>> float(ca.norm_inf(omega_dot)) > 1.0
+    True
     """
     momentum = ca.mtimes(par.inertia, omega_B) - par.I_P * w_P * E_Z
     torque = (
@@ -233,6 +284,24 @@ def c_frame_rotation(omega_bar_B: ca.SX) -> ca.SX:
     the x-axis, left free by (4.14), is fixed so that ``n_P,x^C < 0``, as the thesis's numbers
     (4.56), (4.59) imply. When ``n_P`` is parallel to ``n_a`` (thrust through the centre of
     mass, case 3) the x-axis is the projection of the B-frame's x-axis instead.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> omega = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust).omega_body
+    >>> R_CB = np.asarray(c_frame_rotation(ca.DM(omega)))
+    >>> bool(np.allclose(R_CB @ R_CB.T, np.eye(3))), round(float(np.linalg.det(R_CB)), 12)
+    (True, 1.0)
+    >>> bool(np.allclose(R_CB[2], omega / np.linalg.norm(omega)))  # z^C = n_a (4.9)
+    True
+    >>> (R_CB @ [0.0, 0.0, 1.0]).round(3)  # n_P^C (4.14): no y component, x < 0
+    array([-0.27 ,  0.   ,  0.963])
+    >>> np.asarray(c_frame_rotation(ca.DM([0.0, 0.0, 5.0]))).tolist() == np.eye(3).tolist()
+    True
     """
     n_a = omega_bar_B / ca.norm_2(omega_bar_B)
     tangential = E_Z - ca.dot(E_Z, n_a) * n_a
@@ -318,6 +387,28 @@ def inertial_dynamics(drag_law: str = "norm") -> ca.Function:
     of B relative to E (no Euler-angle singularity), body rates ``omega_BE^B`` and the thrust
     ``f_P``. Input: the thrust command ``f_com``. The quaternion derivative carries a term
     that pulls its norm back to one, so integration drift does not accumulate.
+
+    Examples
+    --------
+    At the hover solution, with the attitude that turns the body rates' axis ``n_a`` upright,
+    the vertical acceleration, the body-rate derivative and the motor's rate vanish:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> n_a = hover.omega_body / np.linalg.norm(hover.omega_body)
+    >>> axis, angle = np.cross(n_a, [0, 0, 1]), np.arccos(n_a[2])
+    >>> q = np.r_[np.cos(angle / 2), np.sin(angle / 2) * axis / np.linalg.norm(axis)]
+    >>> x = INERTIAL_BLOCKS.pack(s=np.zeros(3), v=np.zeros(3), q=q, omega=hover.omega_body,
+    ...                          f_P=hover.thrust)
+    >>> x_dot = inertial_dynamics("norm")(x, hover.thrust, vehicle.vector())
+    >>> rates = INERTIAL_BLOCKS.split(np.asarray(x_dot).ravel())
+    >>> bool(abs(rates["v"][2]) < 1e-9), bool(np.abs(rates["omega"]).max() < 1e-9)
+    (True, True)
+    >>> float(rates["f_P"][0])
+    0.0
     """
     _check_drag_law(drag_law)
     x = ca.SX.sym("x", N_INERTIAL)

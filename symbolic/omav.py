@@ -131,6 +131,20 @@ def parameter_vector(params: Any) -> np.ndarray:
     """The numeric parameter vector of ``params``: an object with ``vector()`` or an array.
 
     Solvers take the vehicle either way, so they need not know the toolbox's parameter type.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> parameter_vector(omav).shape
+    (16,)
+    >>> bool(np.array_equal(parameter_vector(omav.vector().tolist()), omav.vector()))
+    True
+    >>> parameter_vector([1.0, 2.0])
+    Traceback (most recent call last):
+    ...
+    ValueError: an Omav parameter vector has 16 entries, got 2
     """
     vector = params.vector() if hasattr(params, "vector") else params
     out = np.asarray(vector, dtype=float).ravel()
@@ -140,7 +154,20 @@ def parameter_vector(params: Any) -> np.ndarray:
 
 
 def arm_axis(i: int) -> ca.DM:
-    """Unit vector ``a_i`` along arm ``i`` (the servo's tilt axis), in B."""
+    """Unit vector ``a_i`` along arm ``i`` (the servo's tilt axis), in B.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> np.asarray(arm_axis(0)).ravel().tolist(), np.asarray(arm_axis(2)).ravel().round(4).tolist()
+    ([1.0, 0.0, 0.0], [-0.5, 0.866, 0.0])
+    >>> t_2 = np.asarray(ca.cross(ca.DM([0, 0, 1]), arm_axis(2)))  # t_i = e_z x a_i
+    >>> bool(np.allclose(t_2, np.asarray(arm_tangent(2))))
+    True
+    >>> float(ca.norm_2(sum(arm_axis(i) for i in range(N_ARMS)))) < 1e-15  # a symmetric star
+    True
+    """
     g = ARM_AZIMUTHS[i]
     return ca.DM([np.cos(g), np.sin(g), 0.0])
 
@@ -152,12 +179,37 @@ def arm_tangent(i: int) -> ca.DM:
 
 
 def rotor_position(i: int, par: Params) -> ca.SX:
-    """Position ``r_i`` of the rotor pair of arm ``i`` relative to the centre of mass, in B."""
+    """Position ``r_i`` of the rotor pair of arm ``i`` relative to the centre of mass, in B.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> p = ca.SX.sym("p", N_PARAMETERS)
+    >>> r_1 = ca.Function("r_1", [p], [rotor_position(1, Params(p))])
+    >>> np.asarray(r_1(omav.vector())).ravel().round(4).tolist()  # 0.3 m at 60 deg
+    [0.15, 0.2598, 0.0]
+    """
     return par.arm_length * arm_axis(i) + par.arm_offset_z * E_Z
 
 
 def thrust_direction(i: int, alpha: ca.SX) -> ca.SX:
-    """Rotor-disk normal ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i`` of arm ``i``."""
+    """Rotor-disk normal ``n_i = cos(alpha_i) e_z + sin(alpha_i) t_i`` of arm ``i``.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> np.asarray(thrust_direction(0, 0.0)).ravel().tolist()  # untilted: e_z
+    [0.0, 0.0, 1.0]
+    >>> np.asarray(thrust_direction(0, np.pi / 2)).ravel().round(12).tolist()  # t_0
+    [0.0, 1.0, 0.0]
+    >>> n = thrust_direction(2, 0.7)
+    >>> round(float(ca.norm_2(n)), 12), abs(float(ca.dot(n, arm_axis(2)))) < 1e-15  # _|_ a_i
+    (1.0, True)
+    """
     return ca.cos(alpha) * E_Z + ca.sin(alpha) * arm_tangent(i)
 
 
@@ -167,6 +219,25 @@ def actuation_wrench(u: ca.SX, par: Params) -> ca.SX:
     Each arm contributes the force ``(f_iu + f_il) n_i`` and the torque
     ``r_i x (f_iu + f_il) n_i + kappa (f_iu - f_il) n_i`` (thrust moment plus the pair's
     net drag torque), under the assumptions of Part B section 4.2.
+
+    Examples
+    --------
+    Equal thrusts at zero tilt lift the weight with no torque; more thrust in the upper
+    rotors than the lower ones leaves the yaw torque ``6 kappa (f_u - f_l) = 6 * 0.016 * 2``:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> u, p = ca.SX.sym("u", N_ACTUATORS), ca.SX.sym("p", N_PARAMETERS)
+    >>> h = ca.Function("h", [u, p], [actuation_wrench(u, Params(p))])
+    >>> weight = omav.mass * omav.gravity
+    >>> hover = np.r_[np.full(N_ROTORS, weight / N_ROTORS), np.zeros(N_ARMS)]
+    >>> np.asarray(h(hover, omav.vector())).ravel().round(6).tolist()
+    [0.0, 0.0, 39.24, 0.0, 0.0, 0.0]
+    >>> spin = np.r_[[4.0, 2.0] * N_ARMS, np.zeros(N_ARMS)]
+    >>> np.asarray(h(spin, omav.vector())).ravel().round(6).tolist()
+    [0.0, 0.0, 36.0, 0.0, 0.0, 0.192]
     """
     force = ca.SX.zeros(3)
     torque = ca.SX.zeros(3)
@@ -221,6 +292,25 @@ def generalized_terms(x: ca.SX, par: Params) -> tuple[ca.SX, ca.SX, ca.SX]:
     The generalized velocity is ``(v^E, omega_BE^B)`` (centre-of-mass velocity in E, body
     rates in B) and the generalized forces are ``(F^E, M^B)``:
     ``M = blkdiag(m I_3, I_B^B)``, ``C = blkdiag(0, [omega x] I_B^B)``, ``g = (m ||g|| e_z, 0)``.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> x, p = ca.SX.sym("x", N_STATES), ca.SX.sym("p", N_PARAMETERS)
+    >>> terms = ca.Function("terms", [x, p], list(generalized_terms(x, Params(p))))
+    >>> omega = [1.0, 0.0, 2.0]
+    >>> state = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=omega)
+    >>> M, C, g = (np.asarray(a) for a in terms(state, omav.vector()))
+    >>> np.diag(M).round(3).tolist(), g.ravel().round(2).tolist()
+    ([4.0, 4.0, 4.0, 0.101, 0.101, 0.199], [0.0, 0.0, 39.24, 0.0, 0.0, 0.0])
+    >>> C_nu = C @ np.r_[np.zeros(3), omega]  # the gyroscopic torque omega x I omega
+    >>> bool(np.allclose(C_nu[3:], np.cross(omega, omav.inertia @ omega)))
+    True
+    >>> round(float(C_nu[4]), 3)  # omega_x omega_z (I_xx - I_zz) = 2 (0.101 - 0.199)
+    -0.196
     """
     omega_B = x[STATE["omega"]]
     big_m = ca.diagcat(par.mass * ca.DM.eye(3), par.inertia)
@@ -271,7 +361,30 @@ def normalized_quaternion(x: ca.SX) -> ca.SX:
 
 
 def rk4(x: ca.SX, wrench: ca.SX, w_dist: ca.SX, p: ca.SX, dt: ca.SX | float) -> ca.SX:
-    """Expression of one classical RK4 step of (7.1) with the wrenches held, unit quaternion."""
+    """Expression of one classical RK4 step of (7.1) with the wrenches held, unit quaternion.
+
+    Examples
+    --------
+    Free fall for 0.1 s (RK4 is exact on the quadratic), hover, and a tumble that keeps the
+    quaternion on the unit sphere:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> p, zero = ca.DM(omav.vector()), ca.DM.zeros(6)
+    >>> x0 = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=np.zeros(3))
+    >>> x1 = STATE.split(np.asarray(rk4(ca.DM(x0), zero, zero, p, 0.1)).ravel())
+    >>> x1["p"].round(6).tolist(), x1["v"].round(6).tolist()  # -g t^2 / 2, -g t
+    ([0.0, 0.0, -0.04905], [0.0, 0.0, -0.981])
+    >>> hover = ca.DM([0, 0, omav.mass * omav.gravity, 0, 0, 0])  # W^B balancing the weight
+    >>> bool(np.allclose(np.asarray(rk4(ca.DM(x0), hover, zero, p, 0.1)).ravel(), x0))
+    True
+    >>> x0 = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=[1.0, -2.0, 3.0])
+    >>> x1 = rk4(ca.DM(x0), zero, zero, p, 0.1)
+    >>> round(float(ca.norm_2(x1[STATE["q"]])), 15)
+    1.0
+    """
     f = rigid_body()
     k1 = f(x, wrench, w_dist, p)
     k2 = f(x + 0.5 * dt * k1, wrench, w_dist, p)

@@ -34,12 +34,26 @@ LEAKY_SLOPE = 0.01
 
 
 def layer_shapes(sizes: Sequence[int]) -> list[tuple[int, int]]:
-    """``(out, in)`` of each layer's weight matrix for layer widths ``sizes``."""
+    """``(out, in)`` of each layer's weight matrix for layer widths ``sizes``.
+
+    Examples
+    --------
+    >>> layer_shapes((6, *HIDDEN, 2))
+    [(32, 6), (32, 32), (32, 32), (2, 32)]
+    """
     return [(sizes[i + 1], sizes[i]) for i in range(len(sizes) - 1)]
 
 
 def n_weights(sizes: Sequence[int]) -> int:
-    """Length of ``theta`` for layer widths ``sizes`` (weights and biases)."""
+    """Length of ``theta`` for layer widths ``sizes`` (weights and biases).
+
+    Examples
+    --------
+    >>> n_weights((2, 3, 1)), (3 * 2 + 3) + (1 * 3 + 1)
+    (13, 13)
+    >>> n_weights((6, *HIDDEN, 2))
+    2402
+    """
     return sum(o * i + o for o, i in layer_shapes(sizes))
 
 
@@ -95,6 +109,17 @@ def network_batch(
     (``n_outputs`` x ``n_samples``). Its reverse-mode gradient with respect to ``theta`` is
     the AD baseline that ``omnispin bench sliding`` (``student_gradient``) times against the
     NumPy backpropagation the training uses.
+
+    Examples
+    --------
+    Each column is the single-sample :func:`network` on that column:
+
+    >>> import numpy as np
+    >>> theta = np.random.default_rng(0).normal(scale=0.3, size=n_weights((6, *HIDDEN, 2)))
+    >>> Z = np.random.default_rng(1).normal(size=(6, 4))
+    >>> P = np.asarray(network_batch(4)(Z, theta))
+    >>> P.shape, bool(np.allclose(P[:, 2], np.asarray(network()(Z[:, 2], theta)).ravel()))
+    ((2, 4), True)
     """
     sizes = (n_inputs, *hidden, n_outputs)
     z = ca.MX.sym("Z", n_inputs, n_samples)
@@ -118,6 +143,23 @@ def policy_function(
 
     Input the raw measurement vector ``z``; output ``pi`` in (0, 1)^n_outputs. This is the
     Function exported to C.
+
+    Examples
+    --------
+    The deployed policy is :func:`network` on the normalised measurement:
+
+    >>> import numpy as np
+    >>> theta = np.random.default_rng(0).normal(scale=0.3, size=n_weights((6, *HIDDEN, 2)))
+    >>> z_mean, z_scale = np.array([0, 0, 0.1, 0.2, 1, 5]), np.array([1, 0.1, 0.1, 0.2, 2, 5])
+    >>> pi = policy_function(theta, z_mean, z_scale)
+    >>> z = np.array([0.3, -0.05, 0.15, 0.2, 2.0, 10.0])
+    >>> expected = np.asarray(network()((z - z_mean) / z_scale, theta))
+    >>> bool(np.allclose(np.asarray(pi(z)), expected, rtol=0, atol=1e-15))
+    True
+    >>> policy_function(theta[:10], z_mean, z_scale)
+    Traceback (most recent call last):
+    ...
+    ValueError: theta has 10 entries, the network needs 2402
     """
     z_mean = np.asarray(z_mean, dtype=float).ravel()
     z_scale = np.asarray(z_scale, dtype=float).ravel()

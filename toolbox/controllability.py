@@ -89,6 +89,16 @@ def numerical_rank(matrix: np.ndarray, rtol: float = RANK_RTOL) -> tuple[int, fl
 
     ``sigma_min`` is the ``min(rows, cols)``-th singular value, so the ratio measures the
     distance to rank deficiency.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> numerical_rank(np.array([[1.0, 2.0], [2.0, 4.0]]))[0]  # second row = 2 x first
+    1
+    >>> numerical_rank(np.diag([1.0, 1e-12])), numerical_rank(np.diag([1.0, 1e-12]), rtol=1e-14)
+    ((1, 1e-12), (2, 1e-12))
+    >>> numerical_rank(np.zeros((2, 3)))
+    (0, 0.0)
     """
     sigma = np.linalg.svd(np.asarray(matrix), compute_uv=False)
     if sigma.size == 0 or sigma[0] == 0.0:
@@ -107,6 +117,23 @@ def cluster_eigenvalues(
     Two computed eigenvalues belong together when they are within ``cluster_tol`` (relative)
     and their unit eigenvectors are parallel to within ``parallel_tol``; clusters are closed
     under this relation.
+
+    Examples
+    --------
+    A 3x3 Jordan block at 2 perturbed by 1e-12 has computed eigenvalues 1e-4 apart
+    (``eps**(1/3)``); they form one cluster whose mean is 2 to rounding error. Distinct
+    eigenvalues just as close, with independent eigenvectors, stay apart:
+
+    >>> import numpy as np
+    >>> J = np.array([[2.0, 1.0, 0.0], [0.0, 2.0, 1.0], [1e-12, 0.0, 2.0]])
+    >>> lam, vec = np.linalg.eig(J)
+    >>> bool(np.abs(lam - 2.0).min() > 1e-5)
+    True
+    >>> [(round(mean.real, 9), len(members)) for mean, members in cluster_eigenvalues(lam, vec)]
+    [(2.0, 3)]
+    >>> lam, vec = np.linalg.eig(np.diag([2.0, 2.0001]))
+    >>> len(cluster_eigenvalues(lam, vec))
+    2
     """
     lam = np.asarray(eigenvalues, dtype=complex)
     vec = np.asarray(eigenvectors, dtype=complex)
@@ -139,7 +166,17 @@ def cluster_eigenvalues(
 
 
 def is_stable_eigenvalue(lam: complex, axis_tol: float = AXIS_TOL) -> bool:
-    """Whether ``lam`` lies strictly in the open left half-plane (beyond the tolerance)."""
+    """Whether ``lam`` lies strictly in the open left half-plane (beyond the tolerance).
+
+    Examples
+    --------
+    Rounding errors on the imaginary axis do not make a mode stable:
+
+    >>> is_stable_eigenvalue(-1.0 + 0j), is_stable_eigenvalue(25.6j)
+    (True, False)
+    >>> is_stable_eigenvalue(-1e-9 + 25.6j), is_stable_eigenvalue(-1e-9 + 25.6j, axis_tol=1e-12)
+    (False, True)
+    """
     return lam.real < -axis_tol * max(1.0, abs(lam))
 
 
@@ -170,6 +207,27 @@ def pbh_test(
     -------
     PBHResult
         Per-eigenvalue ranks and the controllable / stabilizable verdicts.
+
+    Examples
+    --------
+    The verdicts agree with the rank of python-control's controllability matrix: the
+    double integrator is controllable; with an input acting on the stable mode only, the
+    unstable mode at 2 is uncontrollable and the pair not even stabilizable:
+
+    >>> import control
+    >>> import numpy as np
+    >>> A, B = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]])
+    >>> result = pbh_test(A, B)
+    >>> result.controllable, int(np.linalg.matrix_rank(control.ctrb(A, B)))
+    (True, 2)
+    >>> A, B = np.diag([-1.0, 2.0]), np.array([[1.0], [0.0]])
+    >>> result = pbh_test(A, B)
+    >>> result.controllable, result.stabilizable, int(np.linalg.matrix_rank(control.ctrb(A, B)))
+    (False, False, 1)
+    >>> [(m.eigenvalue, m.rank, m.size) for m in result.uncontrollable_modes]
+    [((2+0j), 1, 2)]
+    >>> pbh_test(np.diag([2.0, -1.0]), np.array([[1.0], [0.0]])).stabilizable  # stable one lost
+    True
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)

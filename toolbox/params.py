@@ -49,7 +49,20 @@ __all__ = [
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file, turning I/O and syntax problems into :class:`ParameterError`."""
+    """Parse a TOML file, turning I/O and syntax problems into :class:`ParameterError`.
+
+    Examples
+    --------
+    >>> from importlib import resources
+    >>> path = resources.files("omnispin.toolbox.data") / "monospinner_reference.toml"
+    >>> data = read_toml(path)
+    >>> data["vehicle"]["type"], data["vehicle"]["mass_kg"]
+    ('monospinner', 0.208)
+    >>> read_toml("no-such-file.toml")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: no-such-file.toml: file not found
+    """
     path = Path(path)
     try:
         with path.open("rb") as fh:
@@ -215,12 +228,32 @@ def file_key(name: str, spec: Spec) -> str:
 
 
 def positive(value: Any, path: str) -> float:
-    """A finite number > 0."""
+    """A finite number > 0.
+
+    Examples
+    --------
+    >>> positive(2, "vehicle.mass_kg")
+    2.0
+    >>> positive(0.0, "vehicle.mass_kg")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: must be > 0 (got 0)
+    """
     return scalar(value, path, positive=True)
 
 
 def nonnegative(value: Any, path: str) -> float:
-    """A finite number >= 0."""
+    """A finite number >= 0.
+
+    Examples
+    --------
+    >>> nonnegative(0, "vehicle.prop_inertia_kg_m2")
+    0.0
+    >>> nonnegative(float("nan"), "vehicle.prop_inertia_kg_m2")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.prop_inertia_kg_m2: must be finite
+    """
     return scalar(value, path, nonnegative=True)
 
 
@@ -230,7 +263,23 @@ def real(value: Any, path: str) -> float:
 
 
 def vector3(value: Any, path: str) -> np.ndarray:
-    """Three finite numbers."""
+    """Three finite numbers.
+
+    Examples
+    --------
+    An invalid entry is named by its index:
+
+    >>> vector3([0.18, -0.03, 0], "vehicle.prop_position_m").tolist()
+    [0.18, -0.03, 0.0]
+    >>> vector3([0.18, "x", 0], "vehicle.prop_position_m")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.prop_position_m[1]: must be a number
+    >>> vector3([0.18, -0.03], "vehicle.prop_position_m")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.prop_position_m: must be a list of 3 numbers
+    """
     return vector(value, path, 3)
 
 
@@ -254,7 +303,18 @@ def table(value: Any, path: str) -> dict[str, Any]:
 
 
 def one_of(*choices: str) -> Callable[[Any, str], str]:
-    """A string among ``choices``."""
+    """A string among ``choices``.
+
+    Examples
+    --------
+    >>> drag_law = one_of("norm", "yaw")
+    >>> drag_law("yaw", "vehicle.drag_law")
+    'yaw'
+    >>> drag_law("Norm", "vehicle.drag_law")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.drag_law: must be one of norm, yaw (got 'Norm')
+    """
 
     def check(value: Any, path: str) -> str:
         if not isinstance(value, str) or value not in choices:
@@ -418,6 +478,40 @@ class VehicleParams(ParameterTable):
     :func:`spec_field` and implements :meth:`named_values`. It then has :meth:`reference`,
     :meth:`from_toml`, :meth:`to_toml`, :meth:`from_dict`, :meth:`to_dict`, :meth:`replace`
     and :meth:`vector`. A file of another vehicle type is rejected naming ``vehicle.type``.
+
+    Examples
+    --------
+    A minimal vehicle type following the template: its file keys carry the units, it reads
+    back what it writes, and an invalid value, a misspelt key or another vehicle's file is
+    rejected naming the field:
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True, eq=False)
+    ... class Ball(VehicleParams):
+    ...     VEHICLE_TYPE = "ball"
+    ...     LAYOUT = ("mass", "radius")
+    ...     mass: float = spec_field("vehicle", "kg", positive)
+    ...     radius: float = spec_field("vehicle", "m", positive, default=0.1)
+    ...
+    ...     def named_values(self):
+    ...         return {"mass": self.mass, "radius": self.radius}
+    >>> ball = Ball.from_dict({"vehicle": {"type": "ball", "mass_kg": 0.5}})
+    >>> ball.vector().tolist(), ball.to_dict()
+    ([0.5, 0.1], {'vehicle': {'type': 'ball', 'mass_kg': 0.5, 'radius_m': 0.1}})
+    >>> Ball.from_dict(ball.to_dict()) == ball
+    True
+    >>> ball.replace(mass=-1.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: must be > 0 (got -1)
+    >>> Ball.from_dict({"vehicle": {"mass": 0.5}})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass: is not a known field (known: ...)
+    >>> Ball.from_dict({"vehicle": {"type": "omav", "mass_kg": 0.5}})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.type: must be 'ball' for this command ...
     """
 
     VEHICLE_TYPE: ClassVar[str] = ""

@@ -72,14 +72,42 @@ MAX_PROPOSAL_ROUNDS = 100
 
 
 def kernel_scale(model: GPModel) -> np.ndarray:
-    """Per-input divisors of the neighbourhood's norm: the geometric mean of the lengthscales."""
+    """Per-input divisors of the neighbourhood's norm: the geometric mean of the lengthscales.
+
+    Examples
+    --------
+    Two outputs with lengthscales 1 and 4 on every input: ``sqrt(1 * 4) = 2``.
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> X = np.random.default_rng(0).normal(size=(10, 6))
+    >>> model = GPModel.from_data(X, np.zeros((10, 2)), output_index=[3, 4],
+    ...                           lengthscale=[np.ones(6), np.full(6, 4.0)],
+    ...                           signal_variance=[1.0, 1.0], noise_variance=[1e-2, 1e-2],
+    ...                           mean=[0.0, 0.0])
+    >>> kernel_scale(model).round(12).tolist()
+    [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+    """
     return np.exp(np.mean(np.log(np.asarray(model.lengthscale)), axis=0))
 
 
 def epsilon_from_runs(
     wrench_cmd: Sequence[np.ndarray], wrench_achieved: Sequence[np.ndarray], scale: ArrayLike
 ) -> float:
-    """The mean weighted distance between commanded and achieved wrench over simulated runs."""
+    """The mean weighted distance between commanded and achieved wrench over simulated runs.
+
+    Examples
+    --------
+    Two runs whose achieved wrench is 0.3 N off in ``F_x`` at every sample:
+
+    >>> import numpy as np
+    >>> commanded = [np.zeros((4, 6)), np.ones((3, 6))]
+    >>> achieved = [c + np.array([0.3, 0, 0, 0, 0, 0]) for c in commanded]
+    >>> round(epsilon_from_runs(commanded, achieved, np.ones(6)), 12)
+    0.3
+    >>> round(epsilon_from_runs(commanded, achieved, np.full(6, 2.0)), 12)  # in units of 2 N
+    0.15
+    """
     scale = np.asarray(scale, dtype=float)
     distances = [
         np.linalg.norm((np.asarray(c) - np.asarray(a)) / scale, axis=1)
@@ -99,6 +127,23 @@ class TaskNeighbourhood:
         ``(6,)`` positive divisors of the norm (:func:`kernel_scale`).
     epsilon
         The radius, in units of ``scale``.
+
+    Examples
+    --------
+    With forces scaled by 10 N and torques by 1 N m, 0.9 N of force is within ``epsilon =
+    0.1`` of the centre but 0.9 N m of torque is not:
+
+    >>> import numpy as np
+    >>> hood = TaskNeighbourhood(np.zeros((1, 6)), scale=[10, 10, 10, 1, 1, 1], epsilon=0.1)
+    >>> hood.contains([[0.9, 0, 0, 0, 0, 0], [0, 0, 0, 0.9, 0, 0]]).tolist()
+    [True, False]
+    >>> pair = TaskNeighbourhood([[0, 0, 0, 0, 0, 0], [0.1, 0, 0, 0, 0, 0]], np.ones(6), 0.1)
+    >>> pair.multiplicity([[0.05, 0, 0, 0, 0, 0], [0.15, 0, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0]])
+    array([2, 1, 0])
+    >>> TaskNeighbourhood(np.zeros((1, 6)), np.ones(6), epsilon=0.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: epsilon: must be finite and > 0 (got 0.0)
     """
 
     def __init__(self, centres: ArrayLike, scale: ArrayLike, epsilon: float) -> None:
@@ -183,6 +228,13 @@ def effective_points(weights: ArrayLike) -> float:
 
     Kish's effective sample size ``(sum w)^2 / sum w^2``: the number of equally weighted
     points whose average has the same variance; ``len(weights)`` for equal weights.
+
+    Examples
+    --------
+    >>> effective_points([0.25, 0.25, 0.25, 0.25])
+    4.0
+    >>> round(effective_points([0.7, 0.1, 0.1, 0.1]), 3)  # 1 / (0.49 + 3 * 0.01)
+    1.923
     """
     w = np.asarray(weights, dtype=float)
     return float(w.sum() ** 2 / np.sum(w * w))
@@ -203,5 +255,13 @@ def informative_cost(variance: np.ndarray, weights: np.ndarray) -> float:
     float
         ``sum_j w_j sum_l sigma_l^2(z_j)``: the variance summed over the outputs, averaged
         over the neighbourhood (the thesis's ``V / S`` sum with ``V`` omitted).
+
+    Examples
+    --------
+    A variance of 0.02 for each of three outputs at every point costs ``3 * 0.02``:
+
+    >>> import numpy as np
+    >>> round(informative_cost(np.full((5, 3), 0.02), np.full(5, 0.2)), 12)
+    0.06
     """
     return float(np.asarray(weights) @ np.sum(np.asarray(variance), axis=1))

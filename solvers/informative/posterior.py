@@ -72,6 +72,23 @@ def kernel_matrix(model: GPModel, output: int, a: np.ndarray, b: np.ndarray) -> 
 
     The kernel :class:`~omnispin.symbolic.gp.GPModel` conditions with (distances by SciPy's
     ``cdist``, exact for inputs far from the origin), so an update agrees with a refactorisation.
+
+    Examples
+    --------
+    ``sf^2 exp(-|a - b|^2 / (2 ell^2))``: at distance ``sqrt(6) ell`` it is ``sf^2 exp(-3)``.
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> X = np.random.default_rng(0).normal(size=(20, 6))
+    >>> model = GPModel.from_data(X, np.sin(X[:, :1]), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 1.5), signal_variance=[1.0],
+    ...                           noise_variance=[1e-2], mean=[0.0])
+    >>> k = kernel_matrix(model, 0, np.zeros((1, 6)), np.full((2, 6), 1.5))
+    >>> k.shape, bool(np.allclose(k, np.exp(-3.0)))
+    ((1, 2), True)
+    >>> K = kernel_matrix(model, 0, X[:3], X[:3])
+    >>> bool(np.allclose(K, K.T)), np.diag(K).tolist()
+    (True, [1.0, 1.0, 1.0])
     """
     return model.kernel(output, a, b)
 
@@ -124,6 +141,27 @@ def condition(model: GPModel, X_new: ArrayLike, Z_new: ArrayLike) -> GPModel:
     ParameterError
         If ``X_new`` is not a finite ``(k, 6)`` array with ``k >= 1`` or ``Z_new`` not a
         finite ``(k, n_out)`` array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X, new, test = rng.normal(size=(20, 6)), rng.normal(size=(4, 6)), rng.normal(size=(5, 6))
+    >>> hyper = dict(output_index=[3], lengthscale=np.full((1, 6), 1.5), signal_variance=[1.0],
+    ...              noise_variance=[1e-2], mean=[0.0])
+    >>> model = GPModel.from_data(X, np.sin(X[:, :1]), **hyper)
+    >>> updated = condition(model, new, np.sin(new[:, :1]))
+    >>> both = np.vstack([X, new])
+    >>> full = GPModel.from_data(both, np.sin(both[:, :1]), **hyper)
+    >>> updated.n_points, bool(np.allclose(updated.cholesky, full.cholesky))
+    (24, True)
+    >>> [bool(np.allclose(a, b)) for a, b in zip(updated.predict(test), full.predict(test))]
+    [True, True]
+    >>> condition(model, new, np.zeros((3, 1)))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: Z_new: must have shape (4, 1): ... (got (3, 1))
     """
     X_new = _inputs(X_new, "X_new")
     if X_new.shape[0] == 0:
@@ -165,6 +203,23 @@ def latent_covariance(model: GPModel, output: int, a: ArrayLike, b: ArrayLike) -
     """Posterior covariance of the latent ``g_l`` between the rows of ``a`` and ``b``.
 
     ``k(a, b) - k(a, X) (K + s^2 I)^-1 k(X, b)``: (5.13) without the observation noise.
+
+    Examples
+    --------
+    Its diagonal is the predictive variance of :meth:`GPModel.predict` less the noise:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X, test = rng.normal(size=(20, 6)), rng.normal(size=(5, 6))
+    >>> model = GPModel.from_data(X, np.sin(X[:, :1]), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 1.5), signal_variance=[1.0],
+    ...                           noise_variance=[1e-2], mean=[0.0])
+    >>> C = latent_covariance(model, 0, test, test)
+    >>> C.shape, bool(np.allclose(np.diag(C), model.predict(test)[1][:, 0] - 1e-2))
+    ((5, 5), True)
+    >>> bool(np.allclose(C, C.T)), bool(np.linalg.eigvalsh(C).min() > -1e-12)
+    (True, True)
     """
     a, b = _inputs(a, "a"), _inputs(b, "b")
     L = model.cholesky[output]
@@ -187,6 +242,26 @@ class VarianceUpdate:
     ----------
     prior_variance
         ``(S, n_out)`` latent variance at ``points`` under ``model``.
+
+    Examples
+    --------
+    The update equals the variance of the model conditioned on the new inputs
+    (:func:`condition`, the targets do not matter), and new data never raise the variance:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X, new, test = rng.normal(size=(20, 6)), rng.normal(size=(4, 6)), rng.normal(size=(5, 6))
+    >>> model = GPModel.from_data(X, np.sin(X[:, :1]), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 1.5), signal_variance=[1.0],
+    ...                           noise_variance=[1e-2], mean=[0.0])
+    >>> update = VarianceUpdate(model, test)
+    >>> after = update.variance_after(new)
+    >>> refit = latent_covariance(condition(model, new, np.zeros((4, 1))), 0, test, test)
+    >>> bool(np.allclose(after[:, 0], np.diag(refit), rtol=0, atol=1e-10))
+    True
+    >>> bool(np.all(after <= update.prior_variance))
+    True
     """
 
     def __init__(self, model: GPModel, points: ArrayLike) -> None:
@@ -230,6 +305,26 @@ class FunctionSamples:
         ``(G, n_out, D)`` feature weights, ``N(0, 2 sf^2 / D)``.
     v
         ``(G, n_out, N)`` weights of the conditioning term ``k(xi, X) v``.
+
+    Examples
+    --------
+    Three samples of a model of ``cos`` with little noise: at the training inputs every
+    sample passes close to the data.
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> X = np.random.default_rng(0).normal(size=(15, 6))
+    >>> model = GPModel.from_data(X, np.cos(X[:, :1]), output_index=[5],
+    ...                           lengthscale=np.full((1, 6), 2.0), signal_variance=[0.5],
+    ...                           noise_variance=[1e-4], mean=[0.0])
+    >>> samples = draw_function_samples(model, 3, seed=1)
+    >>> samples.n_samples, samples.n_features, samples.evaluate(X[:4]).shape  # (G, n, n_out)
+    (3, 256, (3, 4, 1))
+    >>> bool(np.abs(samples.evaluate(X[:4])[:, :, 0] - np.cos(X[:4, 0])).max() < 0.05)
+    True
+    >>> from omnispin.symbolic.gp_sample import sample_layout
+    >>> samples.parameters(0, capacity=20).size == sample_layout(20, 256, 1).size
+    True
     """
 
     model: GPModel

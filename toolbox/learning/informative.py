@@ -167,6 +167,27 @@ def informative_trajectory(task: Trajectory, n_frequencies: int = 2) -> Informat
     ``delta_alpha`` to first order); the position is the task's. Velocities, rates and
     accelerations follow by algorithmic differentiation. A task of ``(t, theta)`` keeps its
     coefficients as the first entries of the family's ``theta``.
+
+    Examples
+    --------
+    A deviated trajectory starts on the task; later its attitude differs from the task's by
+    the rotation ``exp([delta_eta x])``, whose angle is ``|delta_eta(t)|``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.deviation import dft_deviation_numeric
+    >>> from omnispin.toolbox.omav.trajectories import trajectory
+    >>> task = trajectory("attitude8")
+    >>> family = informative_trajectory(task)
+    >>> family.trajectory.name, family.trajectory.theta.shape  # 3 axes x P = 2 terms
+    ('attitude8-informative', (12,))
+    >>> theta = sample_deviations(1, seed=0)[0]
+    >>> deviated = family.with_theta(theta)
+    >>> bool(np.allclose(deviated.sample(0.0).rotation, task.sample(0.0).rotation))
+    True
+    >>> R = task.sample(3.0).rotation.T @ deviated.sample(3.0).rotation
+    >>> angle, _, _ = dft_deviation_numeric(3.0, theta)
+    >>> bool(np.isclose(np.arccos((np.trace(R) - 1) / 2), np.linalg.norm(angle)))
+    True
     """
     t = ca.SX.sym("t")
     n_task = task.theta.size if task.function.n_in() == 2 else 0
@@ -189,6 +210,17 @@ def attitude_figure8(amplitude_deg: float = 26.0) -> Trajectory:
     ``trajectory("attitude8")``: ``theta = (A [rad],)``, so the 26-degree task and the
     43-degree modification of section 5.3 (``attitude8`` and ``attitude8-wide``) are one
     Function and fly in one compiled kernel.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav.trajectories import trajectory
+    >>> eight = attitude_figure8()
+    >>> wide = dataclasses.replace(eight, theta=np.deg2rad([43.0]))  # the same Function
+    >>> [bool(np.allclose(ours.sample(1.3).rotation, trajectory(name).sample(1.3).rotation))
+    ...  for ours, name in ((eight, "attitude8"), (wide, "attitude8-wide"))]
+    [True, True]
     """
     t, theta = ca.SX.sym("t"), ca.SX.sym("theta", 1)
     w = 2.0 * np.pi / ATTITUDE8_PERIOD_S
@@ -199,7 +231,15 @@ def attitude_figure8(amplitude_deg: float = 26.0) -> Trajectory:
 
 
 def task_theta(n_frequencies: int = 2) -> np.ndarray:
-    """Coefficients of no deviation (zero magnitudes; the frequencies are 1 Hz)."""
+    """Coefficients of no deviation (zero magnitudes; the frequencies are 1 Hz).
+
+    Examples
+    --------
+    >>> from omnispin.symbolic.deviation import deviation_layout
+    >>> theta = deviation_layout(2).split(task_theta(2))
+    >>> theta["frequency"].tolist(), theta["magnitude"].tolist()
+    ([1.0, 1.0, 1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    """
     layout = deviation_layout(n_frequencies)
     theta = np.zeros(layout.size)
     theta[layout["frequency"]] = 1.0
@@ -227,6 +267,15 @@ class DeviationBounds:
         (:func:`omnispin.toolbox.omav.trajectories.excited`, up to 1.9 rad/s^2).
     angle_max_rad
         0.15 rad (8.6 deg) per term, a third of the task's 26 degrees.
+
+    Examples
+    --------
+    >>> DeviationBounds().frequency_max_hz
+    2.0
+    >>> DeviationBounds(frequency_min_hz=3.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: frequency_min_hz: must be > 0 and < frequency_max_hz
     """
 
     frequency_min_hz: float = 0.2
@@ -255,6 +304,26 @@ def sample_deviations(
     ------
     ParameterError
         If ``n`` is not an integer >= 0 or ``n_frequencies`` not an integer >= 1.
+
+    Examples
+    --------
+    A thousand draws: frequencies within 0.2-2 Hz, and each term ``c / P`` of (6.16) keeps
+    its angular acceleration below ``acceleration_max / P`` (``|c| <= acceleration_max``) and
+    its peak angle ``2 |c| / (P (2 pi f)^2)`` below ``angle_max_rad``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.deviation import deviation_layout
+    >>> layout, bounds = deviation_layout(2), DeviationBounds()
+    >>> theta = sample_deviations(1000, bounds, seed=0)
+    >>> theta.shape
+    (1000, 12)
+    >>> f, c = theta[:, layout["frequency"]], theta[:, layout["magnitude"]]
+    >>> bool(f.min() >= 0.2 and f.max() <= 2.0)
+    True
+    >>> bool(np.all(np.abs(c) <= bounds.acceleration_max))
+    True
+    >>> bool(np.all(2 * np.abs(c) / (2 * (2 * np.pi * f) ** 2) <= bounds.angle_max_rad))
+    True
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise ParameterError("n", f"must be an integer >= 0 (got {n!r})")
@@ -430,6 +499,27 @@ def angular_acceleration_error(log: BatchLog, params: OmavParams) -> np.ndarray:
     the plant's torque over each control period (Part B2 footnote 4: the angular-acceleration
     error is the error between commanded and actual torque). Non-finite samples are left
     out; a diverged flight's row is ``inf`` (a failed flight, whatever its error before).
+
+    Examples
+    --------
+    Two flights of three control steps whose plant produced no torque while the controller
+    asked for the angular acceleration ``(0.1, 0, -0.2)`` rad/s^2; the second one diverged:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.batch import BatchLog
+    >>> omav = OmavParams.reference()
+    >>> zeros = [np.zeros((2, 3, k)) for k in (13, 3, 6, 18, 3)]
+    >>> wrench_des = np.zeros((2, 3, 6))
+    >>> wrench_des[..., 3:] = omav.inertia @ [0.1, 0.0, -0.2]  # M = I alpha at rest
+    >>> log = BatchLog(
+    ...     t=np.arange(3) * 0.004, state=zeros[0], position_ref=zeros[1],
+    ...     rotation_ref=np.zeros((2, 3, 3, 3)), wrench_des=wrench_des, wrench_cmd=wrench_des,
+    ...     u_cmd=zeros[3], wrench_true=zeros[2], omega_meas=zeros[4], accel_meas=zeros[1],
+    ...     status_code=np.zeros((2, 3), dtype=int), alive=np.array([True, False]),
+    ... )
+    >>> angular_acceleration_error(log, omav).round(6).tolist()
+    [[0.1, 0.0, 0.2], [inf, inf, inf]]
     """
     torque_error = log.wrench_des[..., WRENCH["M"]] - log.wrench_true[..., WRENCH["M"]]
     error = np.abs(torque_error @ np.linalg.inv(params.inertia).T)
@@ -690,6 +780,16 @@ class InformativeSettings:
         The sampling set of the DFT coefficients.
     n_frequencies
         ``P`` of (6.16).
+
+    Examples
+    --------
+    >>> settings = InformativeSettings(n_candidates=10, task_runs=2)
+    >>> settings.n_candidates, settings.neighbourhood_points, settings.bounds.frequency_max_hz
+    (10, 1000, 2.0)
+    >>> InformativeSettings(n_candidates=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: n_candidates: must be an integer >= 1 (got 0)
     """
 
     n_candidates: int = 20

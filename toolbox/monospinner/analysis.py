@@ -80,6 +80,24 @@ class Linearization:
         Reduced system with the motor state (4.43), state order (4.58).
     A_S, B_S
         Linearized Euler equation in the C-frame (blocks of (4.34)).
+
+    Examples
+    --------
+    The C-frame rotation is orthonormal, the thrust direction has the sign pattern of
+    (4.13)-(4.14), and the hover circle is the thesis's (4.59):
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> lin = linearize(vehicle, hover.omega_body)
+    >>> bool(np.allclose(lin.R_CB @ lin.R_CB.T, np.eye(3)))
+    True
+    >>> bool(lin.n_P_C[0] < 0), float(lin.n_P_C[1]), bool(np.isclose(np.linalg.norm(lin.n_P_C), 1))
+    (True, 0.0, True)
+    >>> round(lin.radius * 1000, 1), round(lin.speed, 2)  # (4.59): 4.3 mm, 0.11 m/s
+    (4.2, 0.11)
     """
 
     omega_bar: float
@@ -165,7 +183,27 @@ class Analysis:
 
 
 def linearize(params: MonospinnerParams, omega_bar_B: np.ndarray) -> Linearization:
-    """Evaluate the linearization Function at a hover solution's body rates."""
+    """Evaluate the linearization Function at a hover solution's body rates.
+
+    Examples
+    --------
+    The linear models of the reference vehicle have the sizes of (4.33), (4.36) and (4.43),
+    the thrust of the hover solution, and the spectrum of ``A_c`` listed after (4.58):
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> lin = linearize(vehicle, hover.omega_body)
+    >>> lin.A.shape, lin.A11.shape, lin.A_c.shape, lin.B_c.shape
+    ((12, 12), (11, 11), (12, 12), (12, 1))
+    >>> bool(np.isclose(lin.f_bar, hover.thrust)), round(lin.omega_bar, 1)
+    (True, 25.6)
+    >>> eig = np.linalg.eigvals(lin.A_c)
+    >>> bool(all(np.abs(eig - z).min() < 0.1 for z in THESIS_SPECTRUM))
+    True
+    """
     out = linearization(params.drag_law)(p=params.vector(), omega_bar_B=omega_bar_B)
     arr = {k: np.array(v) for k, v in out.items()}
     return Linearization(
@@ -189,6 +227,27 @@ def u_tests(lin: Linearization, mass: float, rtol: float = RANK_RTOL) -> UTests:
     """Build and rank the test matrices U0 (4.37), Ui (4.38) and Us(lambda) (4.39).
 
     ``V0 = (v_bar_y^C, 0, 0)`` and ``Vi = (1, -i, 0)``.
+
+    Examples
+    --------
+    The reference vehicle passes every test, as the PBH test of the reduced pair says; with
+    a diagonal inertia and the thrust through the centre of mass (case 3 of section 3.2)
+    ``Ui`` is singular, ``det(Ui) = 0``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> tests = u_tests(linearize(vehicle, hover.omega_body), vehicle.mass)
+    >>> tests.U0_rank, tests.Ui_rank, [rank for _, rank in tests.Us], tests.controllable
+    (4, 4, [3, 3, 3], True)
+    >>> inertia = np.diag(np.diag(vehicle.inertia))
+    >>> case3 = vehicle.replace(prop_position=np.zeros(3), inertia=inertia)
+    >>> hover = solve_hover(case3.vector(), case3.drag_law, case3.max_thrust)
+    >>> tests = u_tests(linearize(case3, hover.omega_body), case3.mass)
+    >>> tests.Ui_rank, tests.stabilizable
+    (3, False)
     """
     A_S, B_S = lin.A_S, lin.B_S.reshape(3, 1)
     V0 = np.array([[lin.x_bar[STATE_LAYOUT.index("v_y")]], [0.0], [0.0]])
@@ -210,7 +269,24 @@ def u_tests(lin: Linearization, mass: float, rtol: float = RANK_RTOL) -> UTests:
 def controllability(
     lin: Linearization, mass: float, rtol: float = RANK_RTOL, cluster_tol: float = CLUSTER_TOL
 ) -> Controllability:
-    """PBH tests of (A, B), (A11, B1), (A_c, B_c) and the U-tests."""
+    """PBH tests of (A, B), (A11, B1), (A_c, B_c) and the U-tests.
+
+    Examples
+    --------
+    The twelve-state pair is not even stabilizable: its one uncontrollable mode is the yaw
+    at 0, which the reduced pair (4.36) drops; the reduced and the motor-augmented pairs
+    are controllable:
+
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> ctrl = controllability(linearize(vehicle, hover.omega_body), vehicle.mass)
+    >>> ctrl.full.stabilizable, [m.eigenvalue for m in ctrl.full.uncontrollable_modes]
+    (False, [0j])
+    >>> ctrl.reduced.controllable, ctrl.augmented.controllable, ctrl.u_tests.controllable
+    (True, True, True)
+    """
     return Controllability(
         full=pbh_test(lin.A, lin.B, rtol, cluster_tol),
         reduced=pbh_test(lin.A11, lin.B1, rtol, cluster_tol),
@@ -276,7 +352,24 @@ def _pbh_summary(result: PBHResult) -> dict[str, Any]:
 
 
 def analysis_summary(analysis: Analysis) -> dict[str, Any]:
-    """The JSON object printed by ``omnispin monospinner analyze --json``."""
+    """The JSON object printed by ``omnispin monospinner analyze --json``.
+
+    Examples
+    --------
+    The summary is plain JSON; without a hover solution its analysis entries are ``None``:
+
+    >>> import json
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> summary = analysis_summary(analyze(vehicle))
+    >>> summary["vehicle"], summary["hover"]["exists"], summary["augmented_controllable"]
+    ('monospinner-reference', True, True)
+    >>> len(summary["eigenvalues"]), json.loads(json.dumps(summary)) == summary
+    (12, True)
+    >>> weak = analysis_summary(analyze(vehicle.replace(max_thrust=1.0)))
+    >>> weak["hover"]["exists"], weak["hover"]["thrust"], weak["pbh"]
+    (False, None, None)
+    """
     hover = analysis.hover
     hover_part: dict[str, Any] = {
         "exists": hover.exists,

@@ -216,6 +216,28 @@ class KalmanFilter(EstimatorBlock):
         The controller design (``A_d``, ``B_d``, ``C_d``, ``K_f``).
     x_hat0
         Initial estimate (12, order (4.58)); zero (the equilibrium) by default.
+
+    Examples
+    --------
+    From the equilibrium, the first estimate is the correction ``K_f z`` of (4.49); a
+    height measurement held at 1 cm (nothing else moving) becomes the estimate:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import MEASUREMENT_BLOCKS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.control import STATE_NAMES
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> kf = KalmanFilter(design)
+    >>> measurement = np.zeros(MEASUREMENT_BLOCKS.size)  # (z, u_prev)
+    >>> measurement[STATE_NAMES.index("s_z")] = 0.01
+    >>> bool(np.allclose(kf(measurement), design.K_f @ measurement[:9]))
+    True
+    >>> estimate = [kf(measurement) for _ in range(5000)][-1]  # 5 s at 1 kHz
+    >>> bool(np.allclose(estimate, 0.01 * np.eye(12)[STATE_NAMES.index("s_z")], atol=1e-6))
+    True
+    >>> kf.reset()
+    >>> bool((kf.state == 0).all())
+    True
     """
 
     def __init__(self, design: ControllerDesign, x_hat0: np.ndarray | None = None) -> None:
@@ -267,6 +289,27 @@ class ConstantGainEKF(EstimatorBlock):
     ------
     ValueError
         If ``design`` is not a design of ``vehicle`` (its hover thrust differs).
+
+    Examples
+    --------
+    Near hover it agrees with the linear filter :class:`KalmanFilter`; it refuses a design
+    of another vehicle:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> ekf, kf = ConstantGainEKF(design, vehicle), KalmanFilter(design)
+    >>> rng = np.random.default_rng(0)
+    >>> for _ in range(20):
+    ...     measurement = np.append(1e-3 * rng.standard_normal(9), 0.0)
+    ...     a, b = ekf(measurement), kf(measurement)
+    >>> bool(np.allclose(a, b, atol=1e-6)), bool(np.abs(b).max() > 1e-3)
+    (True, True)
+    >>> ConstantGainEKF(design, vehicle.replace(mass=0.25))
+    Traceback (most recent call last):
+    ...
+    ValueError: the design is not one of 'monospinner-reference': hover thrust 2.54704 N, ...
     """
 
     def __init__(
@@ -312,6 +355,29 @@ class LQRController(ControllerBlock):
         Gain ``k_i`` of the integral of the C-frame height error (0: pure LQR);
         ``u = -K e - k_i xi`` with ``xi`` clipped against wind-up
         (:func:`omnispin.symbolic.monospinner_loop.lqr_control`).
+
+    Examples
+    --------
+    The command is ``-K_d (x_hat - x_ref)``; with the integral, the first command (``xi = 0``)
+    is ``-gain e`` of :func:`integral_gains`, and ``xi`` integrates the height error:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.control import STATE_NAMES, integral_gains
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> rng = np.random.default_rng(0)
+    >>> estimate, reference = 0.01 * rng.standard_normal((2, 12))
+    >>> u = LQRController(design)(reference, estimate, design.dt)
+    >>> bool(np.isclose(u, -(design.K_d @ (estimate - reference)).item()))
+    True
+    >>> above = 0.01 * np.eye(12)[STATE_NAMES.index("s_z")]  # 1 cm above the reference
+    >>> lqr_i = LQRController.with_integral(design)
+    >>> u_i = lqr_i(np.zeros(12), above, design.dt)
+    >>> gain, k_i = integral_gains(design)
+    >>> bool(np.isclose(u_i, -gain @ above))
+    True
+    >>> bool(u_i < 0), bool(np.allclose(lqr_i.state, design.dt * 0.01))
+    (True, True)
     """
 
     def __init__(

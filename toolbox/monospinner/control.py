@@ -197,6 +197,19 @@ class LQRCosts:
     ParameterError
         If a state weight is negative or the input weight is not > 0 (``R`` must be positive
         definite for (4.44)); the error names the field.
+
+    Examples
+    --------
+    The thesis weights on the diagonal of ``Q``, in the state order (4.58):
+
+    >>> import numpy as np
+    >>> costs = LQRCosts()
+    >>> np.diag(costs.Q()).tolist(), costs.R().tolist()  # s, v, phi, theta, omega, f_P
+    ([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 10.0, 10.0, 0.0, 0.0, 0.0, 0.0], [[1.0]])
+    >>> LQRCosts(input=0.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: costs.input: must be > 0 (got 0)
     """
 
     position: float = 1.0
@@ -227,7 +240,16 @@ class LQRCosts:
 
 
 def measurement_matrix() -> np.ndarray:
-    """``C_d`` of (4.48): 9x12, every state but the velocities."""
+    """``C_d`` of (4.48): 9x12, every state but the velocities.
+
+    Examples
+    --------
+    >>> C_d = measurement_matrix()
+    >>> C_d.shape, [STATE_NAMES[j] for j in C_d.argmax(axis=1)]
+    ((9, 12), ['s_x', 's_y', 's_z', 'phi', 'theta', 'p', 'q', 'r', 'f_P'])
+    >>> bool((C_d @ C_d.T == np.eye(9)).all())  # one distinct state per row
+    True
+    """
     C = np.zeros((len(MEASURED_STATES), N_STATES))
     C[np.arange(len(MEASURED_STATES)), MEASURED_STATES] = 1.0
     return C
@@ -261,6 +283,20 @@ class ControllerDesign:
         Maximum thrust [N]: the vehicle's, or ``f_bar / 0.75`` if it has none.
     costs
         The LQR weights.
+
+    Examples
+    --------
+    Both gains stabilise: the continuous loop ``A_c - B_c K`` has its eigenvalues in the
+    left half-plane, the discrete loop ``A_d - B_d K_d`` inside the unit circle:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> lin = design.lin
+    >>> bool(np.linalg.eigvals(lin.A_c - lin.B_c @ design.K).real.max() < 0)
+    True
+    >>> bool(np.abs(np.linalg.eigvals(design.A_d - design.B_d @ design.K_d)).max() < 1)
+    True
     """
 
     lin: Linearization
@@ -301,11 +337,40 @@ class UncontrollableDesignError(ValueError):
 
 
 class NoHoverSolutionError(ValueError):
-    """The vehicle has no hover solution (4.11)-(4.12), so there is nothing to linearize."""
+    """The vehicle has no hover solution (4.11)-(4.12), so there is nothing to linearize.
+
+    Examples
+    --------
+    The reference vehicle needs 2.12 N to hover (4.61); with a 1 N motor it cannot:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> weak = MonospinnerParams.reference().replace(max_thrust=1.0)
+    >>> design_controller(weak)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.monospinner.control.NoHoverSolutionError: monospinner-reference: no hover ...
+    """
 
 
 def discretize(A_c: np.ndarray, B_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretization (4.46) of ``(A_c, B_c)`` with period ``dt``."""
+    """Zero-order-hold discretization (4.46) of ``(A_c, B_c)`` with period ``dt``.
+
+    Examples
+    --------
+    The double integrator has the exact ZOH model ``[[1, dt], [0, 1]]``, ``(dt^2/2, dt)``,
+    and ``A_d`` is the matrix exponential ``exp(A_c dt)``:
+
+    >>> import numpy as np
+    >>> from scipy.linalg import expm
+    >>> A_d, B_d = discretize(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([0.0, 1.0]), 0.1)
+    >>> A_d.round(12).tolist(), B_d.ravel().round(12).tolist()
+    ([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> lin = analyze(MonospinnerParams.reference()).linearization
+    >>> A_d, B_d = discretize(lin.A_c, lin.B_c, 0.001)
+    >>> bool(np.allclose(A_d, expm(lin.A_c * 0.001))), B_d.shape
+    (True, (12, 1))
+    """
     n = A_c.shape[0]
     A_d, B_d, *_ = cont2discrete(
         (A_c, B_c.reshape(n, 1), np.eye(n), np.zeros((n, 1))), dt, method="zoh"
@@ -334,6 +399,21 @@ def kalman_gain(A_d: np.ndarray, B_d: np.ndarray, noise: NoiseModel) -> np.ndarr
     with the process covariance of :func:`filter_process_covariance` and the measurement
     noise (4.47); the correction gain of (4.49) is ``K_f = P C_d^T (C_d P C_d^T + R)^-1``
     (dlqe's own gain is ``A_d K_f``, the one-step predictor form).
+
+    Examples
+    --------
+    The estimation error of the filter (4.49) evolves with ``(I - K_f C_d) A_d``, which is
+    stable:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> K_f = kalman_gain(design.A_d, design.B_d, design.noise)
+    >>> K_f.shape, bool(np.allclose(K_f, design.K_f))
+    ((12, 9), True)
+    >>> error = (np.eye(12) - K_f @ measurement_matrix()) @ design.A_d
+    >>> bool(np.abs(np.linalg.eigvals(error)).max() < 1)
+    True
     """
     C_d = measurement_matrix()
     R = noise.measurement_covariance()
@@ -434,7 +514,25 @@ class ExtendedSystem:
 
 
 def extended_system(design: ControllerDesign) -> ExtendedSystem:
-    """Matrices of the extended closed loop (4.51)-(4.53) (see the module docstring)."""
+    """Matrices of the extended closed loop (4.51)-(4.53) (see the module docstring).
+
+    Examples
+    --------
+    By the separation principle the eigenvalues of the extended loop are those of the
+    controller, ``A_d - B_d K_d``, and of the filter, ``(I - K_f C_d) A_d``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> ext = extended_system(design)
+    >>> ext.A.shape, ext.B.shape, ext.C.shape, ext.P_w.shape
+    ((24, 24), (24, 10), (1, 24), (10, 10))
+    >>> control_poles = np.linalg.eigvals(design.A_d - design.B_d @ design.K_d)
+    >>> I_KC = np.eye(12) - design.K_f @ design.C_d
+    >>> both = np.concatenate([control_poles, np.linalg.eigvals(I_KC @ design.A_d)])
+    >>> bool(all(np.abs(both - z).min() < 1e-6 for z in np.linalg.eigvals(ext.A)))
+    True
+    """
     return extended_matrices(design.A_d, design.B_d, design.K_d, design.K_f, design.noise)
 
 
@@ -527,6 +625,18 @@ def gaussian_saturation(
     Returns ``(P(f > max_thrust), P(f < 0), log10 of their sum)``, elementwise; the logarithm
     is computed from ``log Phi`` (:func:`scipy.special.log_ndtr`), so it stays accurate where
     the probabilities underflow.
+
+    Examples
+    --------
+    A command of 1 N with a 0.5 N deviation is two standard deviations from either limit of
+    ``[0, 2] N`` (each tail 2.28 %); 71 standard deviations underflow, the logarithm does not:
+
+    >>> upper, lower, log10 = gaussian_saturation(1.0, 0.5, 2.0)
+    >>> round(float(upper), 4), round(float(lower), 4), round(float(log10), 3)
+    (0.0228, 0.0228, -1.342)
+    >>> upper, lower, log10 = gaussian_saturation(2.12, 0.01, 2.83)
+    >>> float(upper), round(float(log10), 1)
+    (0.0, -1096.9)
     """
     log_upper = log_ndtr(-(np.asarray(max_thrust) - f_bar) / std)
     log_lower = log_ndtr(-np.asarray(f_bar) / std)
@@ -541,6 +651,26 @@ def thrust_command_variance(ext: ExtendedSystem) -> tuple[float, np.ndarray]:
     ------
     ValueError
         If the extended closed loop is not asymptotically stable (no steady state).
+
+    Examples
+    --------
+    ``P_x_tilde`` solves the Lyapunov equation (4.54a), and the command varies more than the
+    actuator noise alone; with the feedback's sign reversed there is no steady state:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> ext = extended_system(design)
+    >>> variance, P_x = thrust_command_variance(ext)
+    >>> bool(np.allclose(ext.A @ P_x @ ext.A.T + ext.B @ ext.P_w @ ext.B.T, P_x))
+    True
+    >>> round(variance, 4), bool(variance > design.noise.actuator_std_N**2)
+    (0.0171, True)
+    >>> wrong = extended_matrices(design.A_d, design.B_d, -design.K_d, design.K_f, design.noise)
+    >>> thrust_command_variance(wrong)
+    Traceback (most recent call last):
+    ...
+    ValueError: extended closed loop (4.53a) is unstable (spectral radius ...)
     """
     radius = float(np.max(np.abs(np.linalg.eigvals(ext.A))))
     if radius >= 1.0:
@@ -625,6 +755,24 @@ def integral_gains(design: ControllerDesign, weight: float = 1.0) -> tuple[np.nd
     -------
     (gain, integral_gain)
         ``u = -gain x_hat - integral_gain xi`` (12 entries and a scalar).
+
+    Examples
+    --------
+    The gains stabilise the model extended with the height integral, and a vehicle above the
+    reference (``xi > 0``) gets less thrust:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> gain, k_i = integral_gains(design)
+    >>> gain.shape, bool(k_i > 0)
+    ((12,), True)
+    >>> s_z = STATE_NAMES.index("s_z")
+    >>> A = np.block([[design.A_d, np.zeros((12, 1))], [design.dt * np.eye(1, 12, s_z), 1.0]])
+    >>> B = np.vstack([design.B_d, [[0.0]]])
+    >>> closed = A - B @ np.append(gain, k_i)[None, :]
+    >>> bool(np.abs(np.linalg.eigvals(closed)).max() < 1)
+    True
     """
     n, dt = N_STATES, design.dt
     A = np.zeros((n + 1, n + 1))

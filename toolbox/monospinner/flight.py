@@ -177,7 +177,27 @@ class FlightResult:
 
 
 def assess(flight: Trajectories, design: ControllerDesign, window: float = 1.0) -> FlightResult:
-    """Recovery verdict of vehicle 0 of ``flight`` over its last ``window`` seconds."""
+    """Recovery verdict of vehicle 0 of ``flight`` over its last ``window`` seconds.
+
+    Examples
+    --------
+    Noise-free hover is recovered exactly; a flight started 1 m below the reference is
+    still far below it half a second later:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, SimulationConfig
+    >>> from omnispin.toolbox.monospinner import design_controller, hover_state, simulate
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> config = SimulationConfig(duration_s=0.5, noise=False)
+    >>> result = assess(simulate(vehicle, design, config=config), design, window=0.5)
+    >>> result.recovered, bool(result.final_position_error < 1e-6)
+    (True, True)
+    >>> low = hover_state(design, s_ref=np.array([0.0, 0.0, -1.0]))
+    >>> result = assess(simulate(vehicle, design, config=config, x0=low), design, window=0.1)
+    >>> result.recovered, round(result.height_offset, 1)
+    (False, -0.8)
+    """
     last = flight.t >= flight.t[-1] - window + 1e-9
     x = flight.plant[last, 0].T
     s_ref = flight.s_ref[last, 0].T
@@ -358,6 +378,24 @@ def euler_123(plant_states: np.ndarray) -> np.ndarray:
 
     ``R^EB = R_x(roll) R_y(pitch) R_z(yaw)`` with active elementary rotations, the angles
     Figs. 4.8 and 4.9 plot.
+
+    Examples
+    --------
+    The angles of an attitude built as ``R_x(0.1) R_y(-0.2) R_z(0.3)``; stacked states keep
+    their leading axes:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+    >>> from scipy.spatial.transform import Rotation
+    >>> def rot(axis, angle):  # active elementary rotation
+    ...     return Rotation.from_rotvec(angle * np.eye(3)[axis]).as_matrix()
+    >>> R_EB = rot(0, 0.1) @ rot(1, -0.2) @ rot(2, 0.3)
+    >>> x = np.zeros(14)
+    >>> x[INERTIAL_BLOCKS["q"]] = np.roll(Rotation.from_matrix(R_EB).as_quat(), 1)  # (w, x, y, z)
+    >>> euler_123(x).round(6).tolist()
+    [0.1, -0.2, 0.3]
+    >>> euler_123(np.tile(x, (5, 2, 1))).shape  # (T, N, 14) -> (T, N, 3)
+    (5, 2, 3)
     """
     q = np.asarray(plant_states)[..., INERTIAL_BLOCKS["q"]]
     shape = q.shape[:-1]

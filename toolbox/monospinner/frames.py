@@ -117,6 +117,20 @@ def from_c_frame(
     -------
     numpy.ndarray
         Inertial states (14, N); the quaternion with a non-negative scalar part.
+
+    Examples
+    --------
+    A round trip through :func:`to_c_frame` returns a C/L-frame state off the equilibrium:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> y = to_c_frame(hover_state(design), design)
+    >>> y[:3, 0] += [0.1, 0.2, -0.3]  # position
+    >>> y[6:9, 0] += [0.1, -0.2, 0.5]  # roll, pitch, yaw of R^CL
+    >>> x = from_c_frame(y, design.lin.R_CB, psi_L=0.3)
+    >>> x.shape, bool(np.allclose(to_c_frame(x, design, psi_L=0.3), y))
+    ((14, 1), True)
     """
     y = np.asarray(y, dtype=float).reshape(C_FRAME_LAYOUT.size, -1)
     n = y.shape[1]
@@ -157,6 +171,23 @@ def hover_state(
     -------
     numpy.ndarray
         The inertial state (14,), thrust ``f_bar`` (4.11).
+
+    Examples
+    --------
+    The hover state spins at ``omega_bar`` (4.16) and moves at the speed (4.25) on a circle
+    of radius (4.26) about the reference position:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> x = hover_state(design, psi_L=1.0, s_ref=np.array([0.0, 0.0, 1.0]))
+    >>> s, v, omega, f_P = (x[INERTIAL_BLOCKS[k]] for k in ("s", "v", "omega", "f_P"))
+    >>> norms = [np.linalg.norm(s - [0.0, 0.0, 1.0]), np.linalg.norm(v), np.linalg.norm(omega)]
+    >>> bool(np.allclose(norms, [design.lin.radius, design.lin.speed, design.lin.omega_bar]))
+    True
+    >>> bool(np.isclose(f_P[0], design.f_bar)), x.shape
+    (True, (14,))
     """
     y = np.append(design.lin.x_bar, design.f_bar)
     y[C_FRAME_LAYOUT.index("psi")] = 0.0
@@ -177,6 +208,20 @@ def reduced_deviation(y: np.ndarray, design: ControllerDesign) -> np.ndarray:
     -------
     numpy.ndarray
         Deviations (12, N), state order (4.58).
+
+    Examples
+    --------
+    Hovering 1 m above the origin, with the reference at the origin, is a pure deviation of
+    ``s_z`` (the C-frame's z-axis is vertical in hover):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.control import STATE_NAMES
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> x = hover_state(design, s_ref=np.array([0.0, 0.0, 1.0]))
+    >>> dev = reduced_deviation(to_c_frame(x, design), design)
+    >>> dev.shape, bool(np.allclose(dev[:, 0], np.eye(12)[STATE_NAMES.index("s_z")]))
+    ((12, 1), True)
     """
     y = np.asarray(y, dtype=float).reshape(C_FRAME_LAYOUT.size, -1)
     x_bar = np.append(design.lin.x_bar, design.f_bar)

@@ -72,6 +72,22 @@ class MassModel:
         Hub-to-tip length of the Y's arms [m] (0.15: about 30 cm across).
     battery_angle_deg
         Direction of the battery arm from the motor arm about ``+z`` [deg] (120: the Y).
+
+    Examples
+    --------
+    The battery is an arm's length from the hub and, with the Y's 120 deg, ``sqrt(3) L``
+    from the motor at the origin (two tips of an equilateral triangle):
+
+    >>> import numpy as np
+    >>> model = MassModel()
+    >>> model.hub.tolist(), round(float(np.linalg.norm(model.battery - model.hub)), 6)
+    ([-0.15, 0.0], 0.15)
+    >>> bool(np.isclose(np.linalg.norm(model.battery), np.sqrt(3) * model.arm_length))
+    True
+    >>> MassModel(arm_length=0.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: mass_model.arm_length: must be > 0 (got 0)
     """
 
     battery_mass: float = 0.06
@@ -133,6 +149,24 @@ def mass_properties(
         Centre of mass in D [m]; ``r_P^B = -centre``.
     inertia : ndarray, shape (N, 3, 3)
         ``I_B^B`` [kg m^2].
+
+    Examples
+    --------
+    At the thesis's chosen electronics position the model gives the values of the module
+    docstring: 0.173 kg, ``r_P^B = (0.189, -0.040, 0) m`` and a planar inertia with
+    ``I_xx < I_yy < I_zz = I_xx + I_yy`` and a positive ``I_xy``:
+
+    >>> import numpy as np
+    >>> mass, centre, inertia = mass_properties(np.array(THESIS_CHOSEN_POSITION))
+    >>> round(float(mass[0]), 3), (-centre[0]).round(3).tolist()
+    (0.173, [0.189, -0.04])
+    >>> I = inertia[0]
+    >>> bool(I[0, 0] < I[1, 1] < I[2, 2]), bool(np.isclose(I[2, 2], I[0, 0] + I[1, 1]))
+    (True, True)
+    >>> bool(I[0, 1] > 0), I[:2, 2].tolist()  # no xz, yz products
+    (True, [0.0, 0.0])
+    >>> [a.shape for a in mass_properties(np.zeros((5, 2)) + [-0.3, 0.1])]  # five designs
+    [(5,), (5, 2), (5, 3, 3)]
     """
     e = np.atleast_2d(np.asarray(electronics, dtype=float))
     if e.shape[-1] != 2 or not np.all(np.isfinite(e)):
@@ -191,7 +225,25 @@ def design_vehicle(
     model: MassModel = MassModel(),  # noqa: B008 (frozen dataclass)
     base: MonospinnerParams | None = None,
 ) -> MonospinnerParams:
-    """Build the :class:`MonospinnerParams` of the design with the electronics at (x_e, y_e)."""
+    """Build the :class:`MonospinnerParams` of the design with the electronics at (x_e, y_e).
+
+    Examples
+    --------
+    The thesis's chosen design: its geometry from :func:`mass_properties`, the rest from
+    the reference vehicle; it hovers and its motor-augmented pair is controllable:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> vehicle = design_vehicle(THESIS_CHOSEN_POSITION)
+    >>> vehicle.name, round(vehicle.mass, 3), vehicle.prop_position.round(3).tolist()
+    ('design(-0.3200, -0.0300)', 0.173, [0.189, -0.04, 0.0])
+    >>> reference = MonospinnerParams.reference()
+    >>> bool(np.array_equal(vehicle.drag_coefficients, reference.drag_coefficients))
+    True
+    >>> analysis = analyze(vehicle)
+    >>> analysis.hover.exists, analysis.controllability.augmented.controllable
+    (True, True)
+    """
     base = MonospinnerParams.reference() if base is None else base
     mass, centre, inertia = mass_properties(np.asarray(electronics, dtype=float), model)
     x, y = (float(v) for v in np.asarray(electronics, dtype=float).ravel())

@@ -99,7 +99,19 @@ def case3_vehicle(
 
 @dataclass(frozen=True)
 class ClosedFormHover:
-    """A hover solution in closed form: body rates and thrust."""
+    """A hover solution in closed form: body rates and thrust.
+
+    Examples
+    --------
+    A case-3 vehicle of 0.2 kg with ``kappa = 0.02 m`` and ``K_zz = 1e-4 N m s^2`` hovers on
+    its weight, spinning about its axis at ``sqrt(0.02 * 1.962 / 1e-4) = 19.81 rad/s``:
+
+    >>> import numpy as np
+    >>> vehicle = case3_vehicle(np.array([1e-3, 2e-3, 2.5e-3]), np.full(3, 1e-4), 0.02, 0.2)
+    >>> hover = case3_hover(vehicle)
+    >>> hover.omega_body.round(2).tolist(), round(hover.thrust, 3)
+    ([0.0, 0.0, 19.81], 1.962)
+    """
 
     omega_body: np.ndarray
     thrust: float
@@ -111,6 +123,20 @@ def case1_hover(params: MonospinnerParams) -> ClosedFormHover:
     ``q = 0``, ``r^2 = kappa f / K``, ``p = l f / (Theta_y r)`` and
     ``f = m g sqrt(1 + (l K / (Theta_y kappa))^2)``. (The printed (4.85) lost the drag
     coefficient under its square roots.)
+
+    Examples
+    --------
+    The closed form agrees with the numerical hover solver on a random case-1 vehicle:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> vehicle = random_case_vehicle(1, np.random.default_rng(0))
+    >>> closed = case1_hover(vehicle)
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> bool(np.allclose(hover.omega_body, closed.omega_body, atol=1e-9))  # q = 0
+    True
+    >>> bool(np.isclose(hover.thrust, closed.thrust)), bool(closed.thrust > vehicle.mass * 9.81)
+    (True, True)
     """
     m, g, kappa = params.mass, params.gravity, params.torque_ratio
     arm, drag, theta_y = params.prop_position[0], params.drag_coefficients[2], params.inertia[1, 1]
@@ -124,6 +150,20 @@ def case2_hover(params: MonospinnerParams) -> ClosedFormHover:
 
     ``p = 0``, ``q = -l f / (K |omega|)``, ``r = kappa f / (K |omega|)``,
     ``|omega|^2 = f sqrt(l^2 + kappa^2) / K`` and ``f = m g sqrt(l^2 + kappa^2) / kappa``.
+
+    Examples
+    --------
+    The closed form agrees with the numerical hover solver on a random case-2 vehicle:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> vehicle = random_case_vehicle(2, np.random.default_rng(0))
+    >>> closed = case2_hover(vehicle)
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> bool(np.allclose(hover.omega_body, closed.omega_body, atol=1e-9))  # p = 0
+    True
+    >>> bool(np.isclose(hover.thrust, closed.thrust)), float(closed.omega_body[0])
+    (True, 0.0)
     """
     m, g, kappa = params.mass, params.gravity, params.torque_ratio
     arm, drag = params.prop_position[0], params.drag_coefficients[1]
@@ -136,7 +176,22 @@ def case2_hover(params: MonospinnerParams) -> ClosedFormHover:
 
 
 def case3_hover(params: MonospinnerParams) -> ClosedFormHover:
-    """Closed-form hover of case 3: ``omega = (0, 0, sqrt(kappa f / K_zz))``, ``f = m g``."""
+    """Closed-form hover of case 3: ``omega = (0, 0, sqrt(kappa f / K_zz))``, ``f = m g``.
+
+    Examples
+    --------
+    The closed form agrees with the numerical hover solver on a random case-3 vehicle:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> vehicle = random_case_vehicle(3, np.random.default_rng(0))
+    >>> closed = case3_hover(vehicle)
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> bool(np.allclose(hover.omega_body, closed.omega_body, atol=1e-9))
+    True
+    >>> bool(np.isclose(hover.thrust, closed.thrust)), closed.thrust == vehicle.mass * 9.81
+    (True, True)
+    """
     thrust = params.mass * params.gravity
     r = np.sqrt(params.torque_ratio * thrust / params.drag_coefficients[2])
     return ClosedFormHover(np.array([0.0, 0.0, r]), float(thrust))
@@ -210,7 +265,28 @@ RANGES = {
 
 
 def random_case_vehicle(case: int, rng: np.random.Generator) -> MonospinnerParams:
-    """A random vehicle of case 1, 2 or 3 with parameters uniform in :data:`RANGES`."""
+    """A random vehicle of case 1, 2 or 3 with parameters uniform in :data:`RANGES`.
+
+    Examples
+    --------
+    The generator fixes the vehicle; a case-2 vehicle has the structure of its case and, as
+    section 3.2 proves, its reduced pair is not stabilizable:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import analyze
+    >>> vehicle = random_case_vehicle(2, np.random.default_rng(7))
+    >>> vehicle == random_case_vehicle(2, np.random.default_rng(7)), vehicle.name
+    (True, 'case-2')
+    >>> I = vehicle.inertia.diagonal()
+    >>> bool(I[1] == I[2]), vehicle.prop_position[1:].tolist()  # diag(Phi, Theta, Theta)
+    (True, [0.0, 0.0])
+    >>> analyze(vehicle).controllability.reduced.stabilizable
+    False
+    >>> random_case_vehicle(4, np.random.default_rng(7))
+    Traceback (most recent call last):
+    ...
+    ValueError: case must be 1, 2 or 3
+    """
 
     def u(name: str) -> float:
         return float(rng.uniform(*RANGES[name]))

@@ -58,14 +58,44 @@ def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quaternion(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix."""
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix.
+
+    Examples
+    --------
+    A 270-degree turn about z is the -90-degree one; :func:`quaternion_to_matrix` returns the
+    matrix:
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> rot = Rotation.from_rotvec([0.0, 0.0, 1.5 * np.pi]).as_matrix()
+    >>> q = matrix_to_quaternion(rot)
+    >>> (q.round(4) + 0.0).tolist()
+    [0.7071, 0.0, 0.0, -0.7071]
+    >>> bool(np.allclose(quaternion_to_matrix(q), rot))
+    True
+    """
     x, y, z, w = Rotation.from_matrix(rot).as_quat()
     q = np.array([w, x, y, z])
     return q if q[0] >= 0.0 else -q
 
 
 def attitude_error(rot: np.ndarray, rot_ref: np.ndarray) -> np.ndarray:
-    """Attitude error ``e_R = 1/2 (R_D^T R - R^T R_D)^vee`` of (5.4), in B."""
+    """Attitude error ``e_R = 1/2 (R_D^T R - R^T R_D)^vee`` of (5.4), in B.
+
+    Examples
+    --------
+    A body turned by 0.3 rad about its x axis from the reference has the error
+    ``sin(0.3) e_x``; on the reference it is zero:
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> rot_ref = Rotation.from_euler("z", 0.5).as_matrix()
+    >>> rot = rot_ref @ Rotation.from_rotvec([0.3, 0.0, 0.0]).as_matrix()
+    >>> bool(np.allclose(attitude_error(rot, rot_ref), [np.sin(0.3), 0.0, 0.0]))
+    True
+    >>> attitude_error(rot_ref, rot_ref).tolist()
+    [0.0, 0.0, 0.0]
+    """
     err = rot_ref.T @ rot
     return 0.5 * vee(err - err.T)
 
@@ -73,7 +103,24 @@ def attitude_error(rot: np.ndarray, rot_ref: np.ndarray) -> np.ndarray:
 def rate_error(
     rot: np.ndarray, omega: np.ndarray, rot_ref: np.ndarray, omega_ref: np.ndarray
 ) -> np.ndarray:
-    """Rate error ``e_omega = omega_BD^B = omega - R^T R_D omega_D`` of (5.5), in B."""
+    """Rate error ``e_omega = omega_BD^B = omega - R^T R_D omega_D`` of (5.5), in B.
+
+    Examples
+    --------
+    A body turning with the reference frame, its rate ``omega_D`` expressed in B, has no rate
+    error, whatever its attitude:
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> rot_ref = Rotation.from_euler("z", 0.5).as_matrix()
+    >>> rot = rot_ref @ Rotation.from_rotvec([0.3, 0.0, 0.0]).as_matrix()
+    >>> omega_ref = np.array([0.1, -0.2, 0.4])
+    >>> omega = rot.T @ rot_ref @ omega_ref
+    >>> bool(np.allclose(rate_error(rot, omega, rot_ref, omega_ref), 0.0))
+    True
+    >>> rate_error(rot, omega + [0.0, 0.0, 0.1], rot_ref, omega_ref).round(9).tolist()
+    [0.0, 0.0, 0.1]
+    """
     return omega - rot.T @ rot_ref @ omega_ref
 
 
@@ -98,6 +145,20 @@ class Reference:
         ``omega_DE^D`` [rad/s].
     omega_dot
         Time derivative of ``omega_DE^D`` [rad/s^2].
+
+    Examples
+    --------
+    A sample of a trajectory, as the vector the controller block takes and back:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import trajectory
+    >>> ref = trajectory("pitch").sample(3.0)
+    >>> vector = ref.vector()
+    >>> vector.shape
+    (24,)
+    >>> back = Reference.from_vector(vector)
+    >>> bool(np.array_equal(back.rotation, ref.rotation) and np.array_equal(back.vector(), vector))
+    True
     """
 
     position: np.ndarray
@@ -138,6 +199,17 @@ class Estimate:
         ``R``, body to inertial.
     omega
         Measured body rates ``omega_BE^B`` [rad/s].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> estimate = Estimate(np.zeros(3), np.zeros(3), np.eye(3), np.array([0.1, 0.2, 0.3]))
+    >>> vector = estimate.vector()
+    >>> vector.shape
+    (18,)
+    >>> back = Estimate.from_vector(vector)
+    >>> back.omega.tolist(), bool(np.array_equal(back.rotation, np.eye(3)))
+    ([0.1, 0.2, 0.3], True)
     """
 
     position: np.ndarray
@@ -186,6 +258,19 @@ class ControllerGains:
     ValueError
         If a damping ratio or natural frequency is not finite and > 0, an integral gain is
         negative or ``integral_limit`` is not > 0.
+
+    Examples
+    --------
+    The thesis's gains, in the layout of the controller block:
+
+    >>> from omnispin.symbolic.omav_loop import GAINS
+    >>> gains = ControllerGains()
+    >>> GAINS.split(gains.vector())["zeta_a"].tolist()
+    [1.3, 1.3, 0.74]
+    >>> ControllerGains(attitude_damping=(1.3, 1.3, -0.74))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: attitude_damping: must be finite and > 0
     """
 
     position_damping: float = 0.707

@@ -43,6 +43,18 @@ class Measurement:
         Whether that sample arrived since the previous control step.
     t
         Time of the control step [s].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav_loop import MEASUREMENT
+    >>> hover = Measurement(
+    ...     gyro=np.zeros(3), accel=np.array([0.0, 0.0, 9.81]), mocap_position=np.ones(3),
+    ...     mocap_rotation=np.eye(3), mocap_new=True, t=0.0,
+    ... )
+    >>> vector = hover.vector()
+    >>> vector.shape, MEASUREMENT.split(vector)["mocap_new"].tolist()
+    ((19,), [1.0])
     """
 
     gyro: np.ndarray
@@ -77,6 +89,29 @@ class MocapImuEstimator:
         Control period and motion-capture period [s].
     alpha, beta
         Position and velocity correction gains of the alpha-beta filter.
+
+    Examples
+    --------
+    Starting at rest, the filter finds the velocity of a vehicle the motion capture sees
+    gliding at constant velocity (the IMU measuring gravity alone):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.control import Estimate
+    >>> omav = OmavParams.reference()
+    >>> rest = Estimate(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+    >>> estimator = MocapImuEstimator(omav, rest, dt=0.01, dt_mocap=0.01)
+    >>> v, gravity = np.array([0.5, 0.0, -0.2]), np.array([0.0, 0.0, omav.gravity])
+    >>> for k in range(200):
+    ...     sample = Measurement(np.zeros(3), gravity, v * 0.01 * k, np.eye(3), True, 0.01 * k)
+    ...     estimate = estimator(sample)
+    >>> (estimate.velocity.round(3) + 0.0).tolist()
+    [0.5, 0.0, -0.2]
+    >>> bool(np.allclose(estimate.position, sample.mocap_position))
+    True
+    >>> estimator.reset()  # back to the initial estimate
+    >>> estimator(Measurement(np.zeros(3), gravity, np.zeros(3), np.eye(3), True, 0.0)).velocity
+    array([0., 0., 0.])
     """
 
     def __init__(

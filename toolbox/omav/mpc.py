@@ -120,6 +120,25 @@ class NMPCController:
     solver
         The solver: :class:`~omnispin.solvers.omav_nmpc_codegen.CompiledNMPC` or
         :class:`~omnispin.solvers.omav_nmpc.NMPCSolver`.
+
+    Examples
+    --------
+    At rest on the start of the pitching trajectory (one second of hover), one real-time
+    iteration in CasADi commands the hover wrench:
+
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> omav, pitch = OmavParams.reference(), trajectory("pitch")
+    >>> nmpc = NMPCController(omav, pitch, backend="casadi")
+    >>> ref = pitch.sample(0.0)
+    >>> wrench = nmpc(ref, Estimate(ref.position, ref.velocity, ref.rotation, ref.omega), 0.004)
+    >>> (wrench.round(3) + 0.0).tolist(), nmpc.statuses
+    ([0.0, 0.0, 39.24, 0.0, 0.0, 0.0], ['ok'])
+    >>> nmpc.references(0.0).shape  # the horizon's N + 1 reference samples
+    (16, 24)
+    >>> NMPCController(omav, pitch, backend="gpu")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: backend: must be one of c, casadi, ipopt (got 'gpu')
     """
 
     def __init__(

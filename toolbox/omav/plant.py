@@ -73,6 +73,23 @@ class CommandHistory:
         Issue times of the commands, oldest first, shape (K,).
     commands
         The commands, oldest first, the current one last, shape (K, 18).
+
+    Examples
+    --------
+    A plant one command late reads the previous command, here the hover command, while the
+    current one is zero:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator, actuation
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> hover = PinvAllocator(omav)(np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0])).u
+    >>> history = CommandHistory(
+    ...     t=0.004, dt=0.001, times=np.array([0.0, 0.004]), commands=np.vstack([hover, 0 * hover])
+    ... )
+    >>> late = CallablePlant(lambda u, history, state: actuation(history.commands[-2], omav))
+    >>> round(float(late(history.commands[-1], history, np.zeros(13))[2]), 2)  # m g [N]
+    39.24
     """
 
     t: float
@@ -88,6 +105,24 @@ class NominalPlant:
     ----------
     params
         The vehicle, whose actuation model ``h`` the plant is.
+
+    Examples
+    --------
+    The plant produces the wrench the allocation asked for, and so does its CasADi block:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> wrench = np.array([1.0, -0.5, omav.mass * omav.gravity, 0.1, 0.0, -0.2])
+    >>> u = PinvAllocator(omav)(wrench).u
+    >>> history = CommandHistory(0.0, 0.001, np.zeros(1), u[None, :])
+    >>> plant = NominalPlant(omav)
+    >>> bool(np.allclose(plant(u, history, np.zeros(13)), wrench))
+    True
+    >>> block = BlockPlant(plant.casadi_block())
+    >>> bool(np.allclose(block(u, history, np.zeros(13)), wrench))
+    True
     """
 
     def __init__(self, params: OmavParams) -> None:
@@ -103,7 +138,26 @@ class NominalPlant:
 
 
 class CallablePlant:
-    """Adapter for a user's Python callable ``f(u)`` or ``f(u, history, state)``."""
+    """Adapter for a user's Python callable ``f(u)`` or ``f(u, history, state)``.
+
+    Examples
+    --------
+    A static plant with 10 % less thrust than the model, and a callable that is no plant:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator, actuation
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> u = PinvAllocator(omav)(np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0])).u
+    >>> history = CommandHistory(0.0, 0.001, np.zeros(1), u[None, :])
+    >>> weak = CallablePlant(lambda u: 0.9 * actuation(u, omav))
+    >>> weak.dynamic, round(float(weak(u, history, np.zeros(13))[2]), 3)  # 0.9 m g
+    (False, 35.316)
+    >>> CallablePlant(lambda u: u)(u, history, np.zeros(13))  # returns u, not W
+    Traceback (most recent call last):
+    ...
+    ValueError: a plant must return a finite 6-vector wrench
+    """
 
     def __init__(self, function: Callable[..., Any]) -> None:
         arity = _arity(function)
@@ -134,6 +188,27 @@ class CasadiPlant:
 
     A static Function of ``u`` alone also has a CasADi block form (:meth:`casadi_block`);
     the history form ``f(u, U, x)`` flies in the Python loop only.
+
+    Examples
+    --------
+    A plant with 10 % less thrust than the model's actuation map ``h(u, p)``:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator
+    >>> from omnispin.symbolic.omav import actuation_map
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> u = ca.SX.sym("u", 18)
+    >>> weak = CasadiPlant(ca.Function("weak", [u], [0.9 * actuation_map()(u, omav.vector())]))
+    >>> u_hover = PinvAllocator(omav)(np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0])).u
+    >>> history = CommandHistory(0.0, 0.001, np.zeros(1), u_hover[None, :])
+    >>> round(float(weak(u_hover, history, np.zeros(13))[2]), 3)  # 0.9 m g
+    35.316
+    >>> CasadiPlant(actuation_map())  # two inputs (u, p)
+    Traceback (most recent call last):
+    ...
+    ValueError: a CasADi plant takes 1 input (u) or 3 inputs (u, U, x)
     """
 
     def __init__(self, function: ca.Function) -> None:
@@ -306,6 +381,24 @@ def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
     ------
     ValueError
         Saying what is wrong with ``spec``.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> type(load_plant("nominal", omav)).__name__, type(load_plant("partb2", omav)).__name__
+    ('NominalPlant', 'DefaultMismatch')
+    >>> load_plant("ideal", omav)
+    Traceback (most recent call last):
+    ...
+    ValueError: must be one of nominal, default, ... or MODULE:FUNCTION (got 'ideal')
+
+    ``MODULE:FUNCTION`` imports the module; the model's ``h(u, params)`` is no plant:
+
+    >>> load_plant("omnispin.solvers.allocation:actuation", omav)
+    Traceback (most recent call last):
+    ...
+    ValueError: a plant must be callable as f(u) or f(u, history, state); <function actuation ...
     """
     if spec in PLANTS:
         return as_plant(spec, params, seed=seed)

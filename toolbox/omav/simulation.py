@@ -101,6 +101,25 @@ class SimulationConfig:
         whole number of RK4 steps, the motion capture is faster than the controller, a noise
         level is negative, ``history_length < 1`` or a divergence limit is not > 0; the
         message names the setting.
+
+    Examples
+    --------
+    The defaults: RK4 at 1 kHz, control at 250 Hz (4 steps), motion capture at 100 Hz (every
+    10 steps):
+
+    >>> config = SimulationConfig()
+    >>> config.timing
+    LoopTiming(dt=0.001, substeps=4, mocap_every=10)
+    >>> config.dt_control, config.control_steps(1.0)
+    (0.004, 250)
+    >>> config.replace(controller_rate_hz=1000.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: controller_rate_hz: must be within 100-500 Hz
+    >>> SimulationConfig(dt_s=0.003)  # 250 Hz is not a whole number of 3 ms steps
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: dt_s: 1 / (controller rate * dt_s) must be ...
     """
 
     dt_s: float = 0.001
@@ -271,7 +290,18 @@ def quaternion_matrices(q: np.ndarray) -> np.ndarray:
 
 
 def initial_state(trajectory: Trajectory) -> np.ndarray:
-    """The rigid-body state on the reference at ``t = 0``."""
+    """The rigid-body state on the reference at ``t = 0``.
+
+    Examples
+    --------
+    The figure-8 starts level at the origin, moving at ``(2 pi / 12 s) (1, 2 x 0.5) m``:
+
+    >>> from omnispin.symbolic.omav import STATE
+    >>> from omnispin.toolbox.omav import trajectory
+    >>> x0 = STATE.split(initial_state(trajectory("figure8")))
+    >>> x0["p"].tolist(), x0["v"].round(4).tolist(), x0["q"].tolist()
+    ([0.0, 0.0, 0.0], [0.5236, 0.5236, 0.0], [1.0, 0.0, 0.0, 0.0])
+    """
     ref = trajectory.sample(0.0)
     return STATE.pack(
         p=ref.position, v=ref.velocity, q=matrix_to_quaternion(ref.rotation), omega=ref.omega

@@ -83,6 +83,21 @@ class Trajectory:
         ``t`` or ``(t, theta)`` -> (p, v, a, R_D (column-major 9), omega_D, omega_D_dot).
     theta
         The coefficients passed as the second input (empty when there is none).
+
+    Examples
+    --------
+    A sample is a :class:`Reference`; at a quarter period the attitude figure-8 is at its
+    largest roll, 26 degrees, and zero pitch:
+
+    >>> import numpy as np
+    >>> eight = trajectory("attitude8")
+    >>> ref = eight.sample(eight.duration_s / 4)
+    >>> bool(np.allclose(ref.rotation.T @ ref.rotation, np.eye(3)))
+    True
+    >>> round(float(np.degrees(np.arccos(ref.rotation[2, 2]))), 6)  # tilt
+    26.0
+    >>> eight.function.n_in(), eight.loop_function().n_in()  # t -> (t, theta)
+    (1, 2)
     """
 
     name: str
@@ -129,6 +144,23 @@ def reference_function(
     casadi.Function
         ``(t[, theta]) -> (p, v, a, R, omega, omega_dot)``: the derivatives by AD, ``omega``
         from ``(R_D^T R_D_dot)^vee``, ``R`` column-major.
+
+    Examples
+    --------
+    A point moving along x at 1 m/s and accelerating upwards at 2 m/s^2 while yawing at
+    2 rad/s; the derivatives come by AD:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.rotations import rotation_exp
+    >>> t = ca.SX.sym("t")
+    >>> yaw = rotation_exp(ca.vertcat(0.0, 0.0, 2.0 * t))
+    >>> spin = reference_function("spin", t, ca.vertcat(t, 0.0 * t, t**2), yaw)
+    >>> spin.name()
+    'omav_trajectory_spin'
+    >>> p, v, a, R, omega, omega_dot = (np.asarray(o).ravel() for o in spin(0.3))
+    >>> v.tolist(), a.tolist(), omega.round(9).tolist(), omega_dot.round(9).tolist()
+    ([1.0, 0.0, 0.6], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 0.0, 0.0])
     """
     velocity = ca.jacobian(position, t)
     acceleration = ca.jacobian(velocity, t)
@@ -151,7 +183,24 @@ MINIMUM_JERK_PEAK_ACCELERATION = 10.0 * np.sqrt(3.0) / 3.0
 
 
 def minimum_jerk(x: ca.SX) -> ca.SX:
-    """The rest-to-rest minimum-jerk profile ``10 x^3 - 15 x^4 + 6 x^5`` (0 -> 1 on [0, 1])."""
+    """The rest-to-rest minimum-jerk profile ``10 x^3 - 15 x^4 + 6 x^5`` (0 -> 1 on [0, 1]).
+
+    Examples
+    --------
+    The profile and its first two derivatives: at rest at both ends, the second derivative
+    peaking at :data:`MINIMUM_JERK_PEAK_ACCELERATION` at ``x = 1/2 - sqrt(3)/6``:
+
+    >>> import casadi as ca
+    >>> x = ca.SX.sym("x")
+    >>> s = minimum_jerk(x)
+    >>> ds = ca.jacobian(s, x)
+    >>> profile = ca.Function("profile", [x], [s, ds, ca.jacobian(ds, x)])
+    >>> [[float(v) for v in profile(end)] for end in (0.0, 1.0)]
+    [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
+    >>> peak = float(profile(0.5 - 3**0.5 / 6)[2])
+    >>> round(peak, 6), round(float(MINIMUM_JERK_PEAK_ACCELERATION), 6)
+    (5.773503, 5.773503)
+    """
     return x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
 
 
@@ -160,6 +209,21 @@ def pitch_period(amplitude_rad: float, max_acceleration: float) -> float:
 
     A segment of amplitude ``A`` and duration ``D`` peaks at ``MINIMUM_JERK_PEAK_ACCELERATION
     A / D^2``.
+
+    Examples
+    --------
+    The pitching trajectory (60 degrees, 1 rad/s^2) lasts this long between its rests, and
+    its angular acceleration indeed peaks at 1 rad/s^2:
+
+    >>> import numpy as np
+    >>> period, pitch = pitch_period(np.deg2rad(60.0), 1.0), trajectory("pitch")
+    >>> rest = pitch.duration_s - period  # 1 s before, 1 s after
+    >>> round(float(period), 4), round(float(rest), 6)
+    (4.9177, 2.0)
+    >>> ts = np.linspace(0.0, pitch.duration_s, 2001)
+    >>> alpha = np.asarray(pitch.function.map(ts.size)(ts[None, :])[5])  # omega_dot
+    >>> round(float(np.abs(alpha).max()), 3)
+    1.0
     """
     return 2.0 * np.sqrt(MINIMUM_JERK_PEAK_ACCELERATION * amplitude_rad / max_acceleration)
 
@@ -168,6 +232,17 @@ def figure8_amplitude(tilt_deg: float) -> float:
     """Roll/pitch amplitude ``a`` whose figure-8 ``(a sin s, a sin 2s)`` peaks at ``tilt_deg``.
 
     The tilt of roll ``phi`` and pitch ``theta`` is ``arccos(cos(phi) cos(theta))``.
+
+    Examples
+    --------
+    The simulated figure-8 tilts up to 63 degrees with roll and pitch amplitudes of 53.7:
+
+    >>> import numpy as np
+    >>> a = figure8_amplitude(63.0)
+    >>> s = np.linspace(0.0, 2.0 * np.pi, 4001)
+    >>> tilt = np.arccos(np.cos(a * np.sin(s)) * np.cos(a * np.sin(2 * s)))
+    >>> round(float(np.degrees(a)), 1), round(float(np.degrees(tilt.max())), 6)
+    (53.7, 63.0)
     """
     s = np.linspace(0.0, 2.0 * np.pi, 4001)
 
@@ -291,6 +366,24 @@ def excited(
     collect diverse training data"; it gives neither amplitudes nor frequencies: the defaults
     (3.4 degrees at 0.5, 0.7 and 0.9 Hz, incommensurate, peak angular accelerations up to
     1.9 rad/s^2) are of the order of the manoeuvres' own.
+
+    Examples
+    --------
+    The position is the base's; the attitude differs from it by the rotation ``exp([e x])``,
+    whose angle is ``|e(t)|``:
+
+    >>> import numpy as np
+    >>> pitch = trajectory("pitch")
+    >>> shaken = excited(pitch)
+    >>> shaken.name, bool(shaken.duration_s == pitch.duration_s)
+    ('pitch-excited', True)
+    >>> t = 0.5
+    >>> bool(np.allclose(shaken.sample(t).position, pitch.sample(t).position))
+    True
+    >>> R = pitch.sample(t).rotation.T @ shaken.sample(t).rotation
+    >>> e = 0.06 * np.sin(2 * np.pi * np.array([0.5, 0.7, 0.9]) * t)
+    >>> bool(np.isclose(np.arccos((np.trace(R) - 1) / 2), np.linalg.norm(e)))
+    True
     """
     t = ca.SX.sym("t")
     p, _, _, rot, _, _ = base.function(t)

@@ -52,7 +52,15 @@ __all__ = [
 
 
 def normalised_gain(k: float, k_range: np.ndarray) -> float:
-    """The action ``a`` with ``k = k_min + (k_max - k_min) a`` (inverse of (7.6))."""
+    """The action ``a`` with ``k = k_min + (k_max - k_min) a`` (inverse of (7.6)).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> k_range = np.array([5.0, 20.0])
+    >>> [round(normalised_gain(k, k_range), 4) for k in (5.0, 20.0, 10.0)]
+    [0.0, 1.0, 0.3333]
+    """
     return float((k - k_range[0]) / (k_range[1] - k_range[0]))
 
 
@@ -75,6 +83,19 @@ def constant_action(
     ParameterError
         If a gain lies outside its range: the loop clips the action to [0, 1], so such a gain
         would not be the one flown.
+
+    Examples
+    --------
+    The reference ranges are 5-20 for ``k_t`` and 25-100 for ``k_a``:
+
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> constant_action(sliding, k_t=20.0, k_a=25.0).tolist()
+    [1.0, 0.0]
+    >>> constant_action(sliding, k_t=100.0, k_a=50.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: gains.k_t: must lie in the gain range [5, 20] (got 100)
     """
     for name, k, limits in (("k_t", k_t, params.translational_gain_range),
                             ("k_a", k_a, params.angular_gain_range)):  # fmt: skip
@@ -134,6 +155,34 @@ class HandcraftedTeacher:
       ``a_a = a_release``, so the stored pitch error does not swing back through a stiff
       loop;
     * in free flight before the first contact: the middle gains.
+
+    Examples
+    --------
+    Three instances in contact: on a slippery surface, on a rough one, and blocked by an edge
+    (the normal tilted by 0.3 rad):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> from omnispin.toolbox.sliding.simulation import PRIVILEGED
+    >>> teacher = HandcraftedTeacher(SlidingParams.reference())
+    >>> priv = np.zeros((len(PRIVILEGED), 3))
+    >>> priv[PRIVILEGED.index("mu")] = [0.1, 0.5, 0.1]
+    >>> priv[PRIVILEGED.index("n_x")] = [-1.0, -1.0, -np.cos(0.3)]
+    >>> priv[PRIVILEGED.index("normal_force")] = 2.0
+    >>> np.round(teacher(np.zeros((6, 3)), priv), 3).tolist()  # rows: a_t, a_a
+    [[0.6, 0.0, 0.0], [0.35, 1.0, 1.0]]
+
+    The tips leave the surface: compliant in pitch, then after ``release_time`` (200 steps of
+    5 ms) the middle gains of free flight:
+
+    >>> priv[PRIVILEGED.index("normal_force")] = 0.0
+    >>> priv[PRIVILEGED.index("penetration")] = -0.05
+    >>> np.round(teacher(np.zeros((6, 3)), priv), 3).tolist()
+    [[0.6, 0.0, 0.6], [0.1, 0.1, 0.1]]
+    >>> for _ in range(200):
+    ...     action = teacher(np.zeros((6, 3)), priv)
+    >>> action.tolist()
+    [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]
     """
 
     def __init__(
@@ -296,7 +345,19 @@ class ScheduledTeacher:
 
 
 def scale_schedule(unit: np.ndarray) -> np.ndarray:
-    """Schedule parameters (:data:`SCHEDULE`) from points of the unit box (rows: parameters)."""
+    """Schedule parameters (:data:`SCHEDULE`) from points of the unit box (rows: parameters).
+
+    Examples
+    --------
+    The centre of the unit box is the centre of every range; columns are instances:
+
+    >>> import numpy as np
+    >>> theta = scale_schedule(np.full(len(SCHEDULE), 0.5))
+    >>> dict(zip(SCHEDULE, theta.tolist()))["release_time"]  # range (0, 2) s
+    1.0
+    >>> scale_schedule(np.zeros((len(SCHEDULE), 4))).shape
+    (11, 4)
+    """
     unit = np.asarray(unit, dtype=float)
     low = np.array([r[0] for r in SCHEDULE.values()])
     high = np.array([r[1] for r in SCHEDULE.values()])
@@ -305,7 +366,15 @@ def scale_schedule(unit: np.ndarray) -> np.ndarray:
 
 
 def unit_schedule(theta: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`scale_schedule`."""
+    """Inverse of :func:`scale_schedule`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> unit = np.random.default_rng(0).uniform(size=(len(SCHEDULE), 3))
+    >>> bool(np.allclose(unit_schedule(scale_schedule(unit)), unit))
+    True
+    """
     theta = np.asarray(theta, dtype=float)
     low = np.array([r[0] for r in SCHEDULE.values()])
     high = np.array([r[1] for r in SCHEDULE.values()])
@@ -322,6 +391,26 @@ class StudentPolicy:
         Flat weight vector (layout of :func:`omnispin.symbolic.policy.layer_shapes`).
     z_mean, z_scale
         Input normalisation ``(z - z_mean) / z_scale``.
+
+    Examples
+    --------
+    With zero weights the sigmoid output is 0.5 everywhere; the CasADi form (the one exported
+    to C) computes what NumPy does:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.policy import HIDDEN, n_weights
+    >>> size = n_weights((6, *HIDDEN, 2))
+    >>> StudentPolicy(np.zeros(size), np.zeros(6), np.ones(6))(np.ones((6, 2))).tolist()
+    [[0.5, 0.5], [0.5, 0.5]]
+    >>> rng = np.random.default_rng(0)
+    >>> policy = StudentPolicy(0.3 * rng.standard_normal(size), np.zeros(6), np.ones(6))
+    >>> z = rng.standard_normal((6, 4))
+    >>> bool(np.allclose(np.asarray(policy.casadi()(z)), policy(z)))
+    True
+    >>> StudentPolicy(np.zeros(10), np.zeros(6), np.ones(6))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: theta: must have ... weights for the layer widths ...
     """
 
     def __init__(

@@ -231,6 +231,22 @@ def tip_reference(t: ca.SX, e: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
     behind it (7.10) with a minimum-jerk profile, waits ``t_settle``, then slides along
     ``direction * e_z`` with a minimum-jerk speed ramp of ``t_accel`` to ``speed``. Returns the
     tip position and its first two time derivatives (by CasADi AD).
+
+    Examples
+    --------
+    With the reference task: 0.15 m in front of the wall at the start, 7 cm behind it at the
+    end of the 2 s approach, sliding up at 0.2 m/s once the ramp is over:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> task = dict(zip(ENV, env_vector(SlidingParams.reference())))
+    >>> t = ca.SX.sym("t")
+    >>> tip = ca.Function("tip", [t], list(tip_reference(t, task)))
+    >>> [np.asarray(tip(time)[0]).ravel().round(6).tolist() for time in (0.0, 2.0)]
+    [[-0.15, 0.0, 1.0], [0.07, 0.0, 1.0]]
+    >>> np.asarray(tip(5.0)[1]).ravel().round(6).tolist()  # velocity
+    [0.0, 0.0, 0.2]
     """
     x_tip = -e["approach_distance"] + (e["approach_distance"] + e["delta"]) * _min_jerk(
         t / e["t_approach"]
@@ -287,6 +303,19 @@ def policy_measurements(
         Filtered friction force (opposing the slide) and normal force [N].
     direction
         The sliding direction along :data:`SLIDE_AXIS`, +1 or -1.
+
+    Examples
+    --------
+    Sliding down (``direction = -1``) at 0.2 m/s, 1 cm ahead of the reference: the sliding
+    entries are positive:
+
+    >>> import numpy as np
+    >>> z = policy_measurements(
+    ...     0.1, np.array([0.0, 0.02, 0.0]), np.array([0.0, 0.0, -0.01]),
+    ...     np.array([0.0, 0.0, -0.2]), 1.5, 4.0, -1.0,
+    ... )
+    >>> OBSERVATION[2:4], np.asarray(z).ravel().tolist()
+    (('position_error_slide', 'velocity_slide'), [0.1, 0.02, 0.01, 0.2, 1.5, 4.0])
     """
     return _OBSERVATION.vertcat({
         "pitch_rate_f": pitch_rate_f,
@@ -487,6 +516,17 @@ def env_vector(
     """The nominal (not randomised) parameter vector :data:`ENV` of one instance.
 
     ``training=False`` applies the deployment slew-rate limit of section 3.6.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> env = env_vector(sliding)
+    >>> env.shape == (len(ENV),), float(dict(zip(ENV, env))["slew"])  # no limit in training
+    (True, 1000000000.0)
+    >>> down = dict(zip(ENV, env_vector(sliding, Trajectory(direction=-1.0), training=False)))
+    >>> float(down["direction"]), round(float(down["slew"]), 6)  # the limit per 5 ms period
+    (-1.0, 0.01)
     """
     sp = params
     dt = sp.control_period
@@ -532,6 +572,20 @@ def schedule_parameters(
     (:mod:`omnispin.solvers.sliding_codegen`) takes them. ``dt``: another control period [s]
     than the parameters' (the Omav loop's), for which the filters' gains ``dt / (tau + dt)``
     and the slew limit per period are recomputed.
+
+    Examples
+    --------
+    At half the control period, the slew limit per period halves:
+
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> deployed = SCHEDULE_PARAMETERS.split(schedule_parameters(sliding))
+    >>> deployed["k_min"].tolist(), deployed["k_max"].tolist(), deployed["slew"].round(6).tolist()
+    ([5.0, 25.0], [20.0, 100.0], [0.01])
+    >>> faster = SCHEDULE_PARAMETERS.split(schedule_parameters(sliding, dt=0.0025))
+    >>> faster["slew"].round(6).tolist()
+    [0.005]
     """
     e = dict(zip(ENV, env_vector(params, training=training), strict=True))
     alpha_in, alpha_out, slew = e["alpha_in"], e["alpha_out"], e["slew"]
@@ -573,6 +627,24 @@ def randomised_env(
     The true vehicle (mass, inertia, lever), the actuators (saturation, delay), the contact
     stiffness and the sensor noise are perturbed uniformly within the ``[randomisation]``
     half-widths; the controller keeps the nominal model.
+
+    Examples
+    --------
+    Twenty draws: the true mass stays within its half-width, the controller's model and the
+    task are the nominal ones:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> nominal = env_vector(sliding)
+    >>> envs = np.column_stack([randomised_env(sliding, np.random.default_rng(s))
+    ...                         for s in range(20)])
+    >>> mass = np.array(randomisation_factors(sliding, envs)["mass"])
+    >>> bool(np.all(np.abs(mass - 1.0) <= sliding.random_mass)), bool(np.ptp(mass) > 0)
+    (True, True)
+    >>> kept = np.r_[ENV_BLOCKS["model"], ENV_BLOCKS["lever_nom"], ENV.index("speed")]
+    >>> bool(np.all(envs[kept] == nominal[kept, None]))
+    True
     """
     sp = params
     v = env_vector(sp, trajectory, training)

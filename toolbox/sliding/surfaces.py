@@ -106,13 +106,34 @@ def _random_patches(
 
 
 def flat_training(rng: np.random.Generator, z0: float, direction: float = 1.0) -> np.ndarray:
-    """Flat patches 0.4-1.0 m long with friction drawn from :data:`FLAT_TRAINING_MU`."""
+    """Flat patches 0.4-1.0 m long with friction drawn from :data:`FLAT_TRAINING_MU`.
+
+    Examples
+    --------
+    Along a sliding line the wall is flat and every friction coefficient is a training one:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.contact import surface
+    >>> m = flat_training(np.random.default_rng(0), z0=1.0)
+    >>> zs = np.linspace(0.0, 8.0, 801)
+    >>> h, n, mu = (np.asarray(o) for o in surface().map(zs.size)(np.vstack([0 * zs, zs]), m))
+    >>> float(np.abs(h).max()), bool(np.isin(mu.round(6), FLAT_TRAINING_MU).all())
+    (0.0, True)
+    """
     bounds, mus = _random_patches(rng, 0.0, FLAT_TRAINING_MU, (0.4, 1.0))
     return patches(z0 + direction * bounds if direction > 0 else np.sort(z0 - bounds), mus)
 
 
 def heterogeneous_evaluation(z0: float, start: float = 0.8, length: float = 0.6) -> np.ndarray:
-    """Whiteboard, sandpaper from ``z0 + start`` for ``length`` (3 s at 0.2 m/s), whiteboard."""
+    """Whiteboard, sandpaper from ``z0 + start`` for ``length`` (3 s at 0.2 m/s), whiteboard.
+
+    Examples
+    --------
+    >>> from omnispin.symbolic.contact import surface
+    >>> m = heterogeneous_evaluation(z0=1.0)
+    >>> [round(float(surface()([0.0, z], m)[2]), 3) for z in (1.5, 2.0, 2.6)]
+    [0.12, 0.35, 0.12]
+    """
     return patches(
         [z0 + start, z0 + start + length], [WHITEBOARD_MU, SANDPAPER_MU, WHITEBOARD_MU]
     )
@@ -125,6 +146,17 @@ def step_training(
 
     Heights go up or down at random at each boundary (never below the nominal wall); friction
     is drawn from :data:`FLAT_TRAINING_MU`.
+
+    Examples
+    --------
+    The patch heights of the map differ by exactly one step and are never negative:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.contact import MAP, N_PATCHES, index
+    >>> m = step_training(np.random.default_rng(0), z0=1.0, step=0.02)
+    >>> heights = m[index(MAP, "height_0") :][:N_PATCHES]
+    >>> np.unique(np.abs(np.diff(heights)).round(9)).tolist(), bool(heights.min() >= 0.0)
+    ([0.02], True)
     """
     bounds, mus = _random_patches(rng, 0.0, FLAT_TRAINING_MU, (0.4, 1.0))
     signs = rng.choice([-1.0, 1.0], bounds.size)
@@ -143,6 +175,16 @@ def step_evaluation(
 
     The foam block is ``length`` (0.4 m) long (friction 0.3, not in the training set); then
     whiteboard again, ``step`` lower (the block's far edge).
+
+    Examples
+    --------
+    Height and friction before, on and after the foam block:
+
+    >>> from omnispin.symbolic.contact import surface
+    >>> m = step_evaluation(z0=1.0)
+    >>> samples = [surface()([0.0, z], m) for z in (1.3, 1.8, 2.2)]
+    >>> [(round(float(h), 6), float(mu)) for h, _, mu in samples]
+    [(0.0, 0.1), (0.02, 0.3), (0.0, 0.1)]
     """
     return patches(
         [z0 + start, z0 + start + length], [0.1, 0.3, 0.1], [0.0, step, 0.0]
@@ -171,6 +213,21 @@ def rock_training(
     """Procedural rock: plane waves and friction bands drawn from :data:`ROCK_TRAINING_MU`.
 
     Wavelengths 0.15-1.2 m with an ``rms`` height; bands 0.8 m long (4 s of sliding).
+
+    Examples
+    --------
+    The friction bands are 0.8 m long, and the plane waves' amplitudes ``a_j`` give the RMS
+    height ``sqrt(sum(a_j^2) / 2)`` asked for:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.contact import MAP, N_PATCHES, N_WAVES, index
+    >>> m = rock_training(np.random.default_rng(0), z0=1.0, rms=0.008)
+    >>> bounds = m[index(MAP, "boundary_1") :][: N_PATCHES - 1]
+    >>> np.unique(np.diff(bounds).round(9)).tolist()
+    [0.8]
+    >>> amplitudes = m[index(MAP, "wave_0_amp") :][: 4 * N_WAVES : 4]
+    >>> round(float(np.sqrt(np.sum(amplitudes**2) / 2)), 9)
+    0.008
     """
     count = N_PATCHES - 1
     bounds = 0.8 * np.arange(1, count + 1) - rng.uniform(0.0, 0.8)
@@ -187,6 +244,17 @@ def rock_evaluation(seed: int = 7) -> np.ndarray:
     A fixed surface (``seed``) around ``y = 0``, ``z`` in [0.5, 4.5] m: ``N_BUMPS`` lumps of
     1-2.5 cm height and 6-15 cm width, two long waves of 4 mm, and friction bands of the base
     papier-mache (0.35), double-sided tape (0.8) and lubricated plastic (0.08).
+
+    Examples
+    --------
+    The same rock every time; papier-mache, tape, papier-mache, lubricant along ``y = 0``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.contact import surface
+    >>> bool(np.array_equal(rock_evaluation(), rock_evaluation(7)))
+    True
+    >>> [round(float(surface()([0.0, z], rock_evaluation())[2]), 3) for z in (0.7, 1.2, 1.6, 2.1)]
+    [0.35, 0.8, 0.35, 0.08]
     """
     rng = np.random.default_rng(seed)
     bounds = np.array([1.0, 1.4, 1.9, 2.3, 2.9, 3.3, 3.8])

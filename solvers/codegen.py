@@ -227,6 +227,23 @@ def generate_c(
     -------
     list of Path
         The files written.
+
+    Examples
+    --------
+    The C of ``y = k x`` with the parameter ``k = 2.5`` as a constant array:
+
+    >>> import tempfile
+    >>> x, k = ca.SX.sym("x", 2), ca.SX.sym("k")
+    >>> scale = ca.Function("scale", [x, k], [k * x], ["x", "p"], ["y"])
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> files = generate_c(scale, tmp.name, np.array([2.5]), ("k",))
+    >>> [f.name for f in files]
+    ['scale.c', 'scale.h', 'scale_params.h']
+    >>> files[0].read_text().startswith(UNUSED_PARAMETER_PRAGMA)
+    True
+    >>> [line for line in files[2].read_text().splitlines() if "2.5" in line]
+    ['  2.5,  /* k */']
+    >>> tmp.cleanup()
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -259,11 +276,31 @@ def generate_c(
 
 
 class CompileError(RuntimeError):
-    """The C compiler is missing or rejected the sources (the message holds its output)."""
+    """The C compiler is missing or rejected the sources (the message holds its output).
+
+    Examples
+    --------
+    >>> compile_c(["main.c"], compiler="no-such-gcc")
+    Traceback (most recent call last):
+    ...
+    omnispin.solvers.codegen.CompileError: C compiler 'no-such-gcc' not found on PATH
+    """
 
 
 def cache_directory() -> Path:
-    """Where :func:`compile_c` keeps its builds: ``$OMNISPIN_CACHE_DIR/c`` or ``~/.cache``."""
+    """Where :func:`compile_c` keeps its builds: ``$OMNISPIN_CACHE_DIR/c`` or ``~/.cache``.
+
+    Examples
+    --------
+    >>> from unittest import mock
+    >>> with mock.patch.dict(os.environ, {"OMNISPIN_CACHE_DIR": "/srv/omnispin"}):
+    ...     cache_directory().as_posix()
+    '/srv/omnispin/c'
+    >>> with mock.patch.dict(os.environ):
+    ...     _ = os.environ.pop("OMNISPIN_CACHE_DIR", None)
+    ...     cache_directory() == Path.home() / ".cache" / "omnispin" / "c"
+    True
+    """
     root = os.environ.get("OMNISPIN_CACHE_DIR")
     base = Path(root) if root else Path.home() / ".cache" / "omnispin"
     return base / "c"
@@ -342,11 +379,13 @@ def compile_c(
     Examples
     --------
     >>> import tempfile, pathlib, subprocess
-    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = pathlib.Path(tmp.name)
     >>> _ = (folder / "hello.c").write_text('int main(void) { return 3; }')
     >>> program = compile_c([folder / "hello.c"], kind="executable", cache_dir=folder / "cache")
     >>> subprocess.run([program]).returncode
     3
+    >>> tmp.cleanup()
     """
     if kind not in ("shared", "executable"):
         raise ValueError(f"kind must be 'shared' or 'executable', got {kind!r}")
@@ -438,6 +477,17 @@ def mps2_an500_linker_script(flash: str, ram: str, stack: str) -> str:
     """Linker script of the MPS2 AN500 board (Cortex-M7) for :data:`STARTUP_SOURCE`.
 
     ``flash``, ``ram`` and ``stack`` are GNU ld sizes (``"4M"``, ``"64K"``, ``"0"``).
+
+    Examples
+    --------
+    >>> script = mps2_an500_linker_script("4M", "256K", "64K")
+    >>> for line in script.splitlines():
+    ...     if "ORIGIN" in line:
+    ...         print(line.strip())
+    FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M
+    RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 256K
+    >>> "ENTRY(omnispin_reset_handler)" in script, ". = . + 64K;" in script
+    (True, True)
     """
     return "\n".join([
         "/* Memory map of the MPS2 AN500 board (Cortex-M7): code at 0, data at 0x20000000. */",
@@ -510,7 +560,17 @@ def run_program(program: str | Path, target: str = "host",
 
 
 def example_rows(text: str) -> list[list[str]]:
-    """The per-step lines (``s STATUS ...``) of an example program's output, split in words."""
+    """The per-step lines (``s STATUS ...``) of an example program's output, split in words.
+
+    Examples
+    --------
+    >>> text = '''sizes 00000010 00000020
+    ... s 00000000 3ff0000000000000
+    ... s ffffffff 0000000000000000
+    ... done'''
+    >>> example_rows(text)
+    [['s', '00000000', '3ff0000000000000'], ['s', 'ffffffff', '0000000000000000']]
+    """
     return [line.split() for line in text.splitlines() if line.startswith("s ")]
 
 
@@ -527,6 +587,20 @@ def example_output(text: str, n_ints: int = 1) -> dict[str, Any]:
         numbers of a ``sizes`` line, ``sizeof`` of the state and the workspace on the target,
         or ``None``), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or
         ``None``.
+
+    Examples
+    --------
+    Two steps of one status and one double each (1.0, then 0.5), a ``sizes`` line and the
+    ``done`` line of a host run:
+
+    >>> out = example_output('''sizes 00000010 00000020
+    ... s 00000000 3ff0000000000000
+    ... s ffffffff 3fe0000000000000
+    ... done''')
+    >>> out["status"].tolist(), out["doubles"].tolist(), out["sizes"]
+    ([0, -1], [[1.0], [0.5]], (16, 32))
+    >>> out["done"], out["stack_used_bytes"]
+    (True, None)
     """
     rows = example_rows(text)
     ints = np.array([[hex_int32(h) for h in row[1 : 1 + n_ints]] for row in rows],
@@ -610,6 +684,27 @@ def qemu_command(elf: str | Path) -> list[str]:
     ------
     CompileError
         If ``qemu-system-arm`` is not on the PATH.
+
+    Examples
+    --------
+    With a stand-in ``qemu-system-arm`` on the PATH, and without one:
+
+    >>> import tempfile
+    >>> from unittest import mock
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> qemu = folder / "qemu-system-arm"
+    >>> qemu.touch(mode=0o755)
+    >>> with mock.patch.dict(os.environ, {"PATH": str(folder)}):
+    ...     command = qemu_command("controller.elf")
+    >>> command[0] == str(qemu), command[1:3], command[-2:]
+    (True, ['-M', 'mps2-an500'], ['-kernel', 'controller.elf'])
+    >>> with mock.patch.dict(os.environ, {"PATH": ""}):
+    ...     qemu_command("controller.elf")
+    Traceback (most recent call last):
+    ...
+    omnispin.solvers.codegen.CompileError: qemu-system-arm not found on PATH
+    >>> tmp.cleanup()
     """
     qemu = shutil.which("qemu-system-arm")
     if qemu is None:
@@ -619,11 +714,30 @@ def qemu_command(elf: str | Path) -> list[str]:
 
 
 def hex_double(bits: str) -> float:
-    """The double whose IEEE-754 bits an example program printed as 16 hexadecimal digits."""
+    """The double whose IEEE-754 bits an example program printed as 16 hexadecimal digits.
+
+    Examples
+    --------
+    Exact, to the last bit:
+
+    >>> import struct
+    >>> hex_double("3ff0000000000000"), hex_double("c000000000000000")
+    (1.0, -2.0)
+    >>> hex_double(struct.pack(">d", 0.1).hex()) == 0.1
+    True
+    """
     return float(np.frombuffer(bytes.fromhex(bits)[::-1], dtype="<f8")[0])
 
 
 def hex_int32(bits: str) -> int:
-    """The signed 32-bit integer an example program printed as 8 hexadecimal digits."""
+    """The signed 32-bit integer an example program printed as 8 hexadecimal digits.
+
+    Examples
+    --------
+    Two's complement: the status codes are negative from ``80000000`` on:
+
+    >>> [hex_int32(bits) for bits in ("00000000", "7fffffff", "ffffffff", "fffffffc")]
+    [0, 2147483647, -1, -4]
+    """
     value = int(bits, 16)
     return value - (1 << 32) if value >= 1 << 31 else value

@@ -113,6 +113,22 @@ def check_parameters(parameters: ArrayLike) -> np.ndarray:
     ParameterError
         Naming the entry: the filter gains must lie in (0, 1], the slew limit be positive, each
         gain range ``0 <= k_min <= k_max`` and ``zeta`` positive, all finite.
+
+    Examples
+    --------
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS
+    >>> good = dict(alpha_in=0.1, alpha_out=0.05, slew=0.01, k_min=[5.0, 25.0],
+    ...             k_max=[20.0, 100.0], zeta=0.8)
+    >>> check_parameters(SCHEDULE_PARAMETERS.pack(**good)).tolist()
+    [0.1, 0.05, 0.01, 5.0, 25.0, 20.0, 100.0, 0.8]
+    >>> check_parameters(SCHEDULE_PARAMETERS.pack(**{**good, "alpha_in": 1.5}))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: parameters.alpha_in: must be in (0, 1] (got 1.5)
+    >>> check_parameters(SCHEDULE_PARAMETERS.pack(**{**good, "k_max": [20.0, 10.0]}))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: parameters.k_min, parameters.k_max: must satisfy ...
     """
     values = np.asarray(parameters, dtype=float).ravel()
     if values.size != SCHEDULE_PARAMETERS.size:
@@ -136,7 +152,15 @@ def check_parameters(parameters: ArrayLike) -> np.ndarray:
 
 
 def initial_state() -> np.ndarray:
-    """The state after ``omnispin_sliding_reset``: filters at zero, :data:`INITIAL_ACTION`."""
+    """The state after ``omnispin_sliding_reset``: filters at zero, :data:`INITIAL_ACTION`.
+
+    Examples
+    --------
+    >>> from omnispin.symbolic.impedance import SCHEDULE_STATE
+    >>> state = SCHEDULE_STATE.split(initial_state())
+    >>> state["pitch_rate_f"], state["friction_f"], state["normal_f"], state["action_f"]
+    (array([0.]), array([0.]), array([0.]), array([0.5, 0.5]))
+    """
     state = np.zeros(SCHEDULE_STATE.size)
     state[SCHEDULE_STATE["action_f"]] = INITIAL_ACTION
     return state
@@ -149,6 +173,31 @@ def schedule_functions(policy: ca.Function) -> tuple[ca.Function, ca.Function]:
     ------
     ParameterError
         If ``policy`` does not map the six measurements to two normalised gains.
+
+    Examples
+    --------
+    With a policy that asks for the middle of both gain ranges, the schedule holds the gains
+    of the reset state, which :func:`~omnispin.symbolic.impedance.held_gains` gives too:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS
+    >>> z = ca.SX.sym("z", 6)
+    >>> middle = ca.Function("middle", [z], [ca.DM([0.5, 0.5]) + 0 * z[:2]])
+    >>> schedule, held = schedule_functions(middle)
+    >>> schedule.name(), held.name()
+    ('sliding_gain_schedule', 'sliding_held_gains')
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> gains, state_next, pi = (np.asarray(v).ravel()
+    ...                          for v in schedule(np.zeros(6), initial_state(), params))
+    >>> bool(np.allclose(gains, np.asarray(held(initial_state(), params)).ravel()))
+    True
+    >>> bool(np.array_equal(state_next, initial_state()))  # zero measurements: a fixed point
+    True
+    >>> schedule_functions(ca.Function("wide", [z], [z]))  # six outputs, not two
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: policy: must be a Function of one input (6 x 1) ...
     """
     if (policy.n_in() != 1 or policy.n_out() != 1
             or policy.sparsity_in(0).shape != (SCHEDULE_MEASUREMENT.size, 1)

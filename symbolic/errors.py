@@ -44,4 +44,15 @@ class MissingExtraError(ImportError):
 
     The message names the extra and how to install it; the ``omnispin`` command prints it as
     one line with exit status 2.
+
+    Examples
+    --------
+    An ``ImportError``, so code that guards an optional import catches it too:
+
+    >>> message = "PPO refinement needs the optional extra: pip install -e '.[rl]'"
+    >>> try:
+    ...     raise MissingExtraError(message)
+    ... except ImportError as error:
+    ...     print(type(error).__name__, "-", error)
+    MissingExtraError - PPO refinement needs the optional extra: pip install -e '.[rl]'
     """

@@ -59,6 +59,21 @@ def sample_layout(n_points: int, n_features: int, n_outputs: int) -> Layout:
     ``frequencies`` (``n_out x D x 6``), ``phases`` (``n_out x D``), ``weights``
     (``n_out x D``), ``inv_lengthscale2`` (``n_out x 6``), ``signal_variance`` (``n_out``) and
     ``v`` (``n_out x N``).
+
+    Examples
+    --------
+    One output, two data points and one feature: 12 + 1 + 6 + 1 + 1 + 6 + 1 + 2 entries. With
+    the data term ``v`` zero, the sample is the mean plus the prior feature
+    ``w cos(omega . xi + b)``; here ``w = 2``, ``omega = 0`` and ``b = pi / 3``:
+
+    >>> import numpy as np
+    >>> layout = sample_layout(n_points=2, n_features=1, n_outputs=1)
+    >>> layout.size, layout.width("frequencies"), layout.width("v")
+    (30, 6, 2)
+    >>> p = np.zeros(layout.size)
+    >>> p[layout["mean"]], p[layout["weights"]], p[layout["phases"]] = 0.25, 2.0, np.pi / 3
+    >>> round(float(gp_function_sample(2, 1, 1)(np.ones(6), p)), 12)  # 0.25 + 2 cos(pi / 3)
+    1.25
     """
     n, d, m = int(n_points), int(n_features), int(n_outputs)
     return Layout(
@@ -100,7 +115,30 @@ def gp_function_sample(n_points: int, n_features: int, n_outputs: int) -> ca.Fun
 
 
 def sampled_plant_layout(n_points: int, n_features: int, n_outputs: int) -> Layout:
-    """Parameters of :func:`sampled_plant`: the default mismatch draw, the switch, the sample."""
+    """Parameters of :func:`sampled_plant`: the default mismatch draw, the switch, the sample.
+
+    Examples
+    --------
+    With ``true_plant = 0`` and a sample that is its mean alone, 0.5 N on the vertical force
+    (output 2 of the wrench), the plant is the nominal actuation plus that residual:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import actuation
+    >>> from omnispin.symbolic.omav_plant import MISMATCH_PARAMETERS, MISMATCH_STATE
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> layout = sampled_plant_layout(n_points=2, n_features=3, n_outputs=1)
+    >>> layout.names, layout.width("sample") == sample_layout(2, 3, 1).size
+    (('mismatch', 'true_plant', 'sample'), True)
+    >>> p = layout.split(np.zeros(layout.size))
+    >>> p["mismatch"][MISMATCH_PARAMETERS["vehicle"]] = omav.vector()
+    >>> p["sample"][sample_layout(2, 3, 1)["mean"]] = 0.5
+    >>> u = np.r_[np.full(12, 3.0), np.zeros(6)]  # 3 N per rotor, zero tilt: h(u) = 36 N e_z
+    >>> plant = sampled_plant(2, 3, output_index=(2,))
+    >>> W, _ = plant(u, np.zeros(13), 0.001, np.zeros(MISMATCH_STATE.size), layout.pack(p))
+    >>> bool(np.allclose(np.asarray(W).ravel(), actuation(u, omav) + [0, 0, 0.5, 0, 0, 0]))
+    True
+    """
     return Layout(
         ("mismatch", MISMATCH_PARAMETERS.size),
         "true_plant",

@@ -335,6 +335,32 @@ def schedule_expressions(
 
     ``policy`` maps the filtered measurement vector to the normalised gains (a Function, or a
     callable returning constant gains). Returns ``(gains, state_next, pi)``.
+
+    Examples
+    --------
+    Numeric inputs evaluate one period. The policy sees the filtered channels one filter step
+    (``alpha_in = 0.1``) from zero and the others as measured; its action ``(1, 0)`` moves
+    the held gains 0.5 by the slew limit 0.01 only:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> measured = SCHEDULE_MEASUREMENT.pack(pitch_rate=1.0, pitch_error=0.02,
+    ...     position_error_slide=0.01, velocity_slide=0.2, friction=2.0, normal=4.0)
+    >>> state = SCHEDULE_STATE.pack(pitch_rate_f=0, friction_f=0, normal_f=0, action_f=[0.5, 0.5])
+    >>> seen = []
+    >>> def policy(z):
+    ...     seen.append(z)
+    ...     return ca.DM([1.0, 0.0])
+    >>> gains, state_next, pi = schedule_expressions(ca.DM(measured), ca.DM(state),
+    ...                                              ca.DM(params), policy)
+    >>> np.asarray(seen[0]).ravel().round(6).tolist()
+    [0.1, 0.02, 0.01, 0.2, 0.2, 0.4]
+    >>> np.asarray(state_next).ravel().round(6).tolist()  # three filters, then action_f
+    [0.1, 0.2, 0.4, 0.51, 0.49]
+    >>> np.asarray(gains).ravel().round(3).tolist()[:2]  # k = 5 + 15 * 0.51, 25 + 75 * 0.49
+    [12.65, 61.75]
     """
     m, s = SCHEDULE_MEASUREMENT.split(measurement), SCHEDULE_STATE.split(state)
     c = SCHEDULE_PARAMETERS.split(params)

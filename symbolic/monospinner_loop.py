@@ -175,7 +175,23 @@ def c_frame_state() -> ca.Function:
 
 
 def rk4(f: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, dt: ca.SX | float) -> ca.SX:
-    """One classical Runge-Kutta step of ``x' = f(x, u, p)`` with ``u`` held."""
+    """One classical Runge-Kutta step of ``x' = f(x, u, p)`` with ``u`` held.
+
+    Examples
+    --------
+    On ``x' = -x`` one step is the Taylor series of ``exp(-h)`` to fourth order, within
+    ``h^5 / 120`` of the exact solution:
+
+    >>> import math
+    >>> x, u, p = ca.SX.sym("x"), ca.SX.sym("u"), ca.SX.sym("p")
+    >>> decay = ca.Function("decay", [x, u, p], [-x])
+    >>> h = 0.1
+    >>> x1 = float(rk4(decay, 1.0, 0.0, 0.0, h))
+    >>> math.isclose(x1, 1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24)
+    True
+    >>> abs(x1 - math.exp(-h)) < h**5 / 120
+    True
+    """
     k1 = f(x, u, p)
     k2 = f(x + 0.5 * dt * k1, u, p)
     k3 = f(x + 0.5 * dt * k2, u, p)
@@ -392,6 +408,25 @@ class ClosedLoopStep:
         params), ``s_ref`` and the divergence limits ``limits`` (distance, rate).
     record
         Layout of ``y``: the applied thrust ``f_com`` and the ``estimate`` (order (4.58)).
+
+    Examples
+    --------
+    The layouts give the sizes of the step Function's vectors, and follow the blocks: an
+    open-loop controller without state or parameters leaves ``controller`` empty:
+
+    >>> step = closed_loop_step()
+    >>> f = step.function
+    >>> (f.numel_in(0), f.numel_in(1), f.numel_out(1)) == (step.state.size, step.params.size,
+    ...                                                    step.record.size)
+    True
+    >>> step.record, step.state.width("controller")  # the height integral
+    (Layout(f_com:1, estimate:12), 1)
+    >>> ref, est, dt = ca.SX.sym("reference", 12), ca.SX.sym("estimate", 12), ca.SX.sym("dt")
+    >>> s, c = ca.SX.sym("state", 0), ca.SX.sym("params", 0)
+    >>> off = ca.Function("off", [ref, est, dt, s, c], [ca.SX(0.0), s])  # u = 0: f_com = f_bar
+    >>> other = closed_loop_step(controller=off)
+    >>> other.state.width("controller"), other.params.width("controller")
+    (0, 0)
     """
 
     function: ca.Function

@@ -173,7 +173,21 @@ def arm_axis(i: int) -> ca.DM:
 
 
 def arm_tangent(i: int) -> ca.DM:
-    """Unit tangential vector ``t_i = e_z x a_i`` of arm ``i``, in B."""
+    """Unit tangential vector ``t_i = e_z x a_i`` of arm ``i``, in B.
+
+    Examples
+    --------
+    The tangent leads the arm by 90 deg in the xy-plane; ``(a_i, t_i, e_z)`` is a right-handed
+    frame for every arm:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> np.asarray(arm_tangent(1)).ravel().round(4).tolist()  # arm 1 at 60 deg: t_1 at 150 deg
+    [-0.866, 0.5, 0.0]
+    >>> [bool(np.allclose(np.asarray(ca.cross(arm_axis(i), arm_tangent(i))).ravel(), [0, 0, 1]))
+    ...  for i in range(N_ARMS)]
+    [True, True, True, True, True, True]
+    """
     g = ARM_AZIMUTHS[i]
     return ca.DM([-np.sin(g), np.cos(g), 0.0])
 
@@ -353,7 +367,21 @@ def rigid_body() -> ca.Function:
 
 
 def normalized_quaternion(x: ca.SX) -> ca.SX:
-    """The state ``x`` with its quaternion scaled to unit norm."""
+    """The state ``x`` with its quaternion scaled to unit norm.
+
+    Examples
+    --------
+    Only the quaternion changes:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> x = STATE.pack(p=[1.0, 2.0, 3.0], v=[0.5, 0, 0], q=[1.0, 1.0, 1.0, 1.0], omega=[0.1, 0, 0])
+    >>> y = STATE.split(np.asarray(normalized_quaternion(ca.DM(x))).ravel())
+    >>> y["q"].tolist()  # (1, 1, 1, 1) / 2
+    [0.5, 0.5, 0.5, 0.5]
+    >>> all(np.array_equal(y[name], STATE.split(x)[name]) for name in ("p", "v", "omega"))
+    True
+    """
     q = x[STATE["q"]]
     parts = STATE.split(x)
     parts["q"] = q / ca.norm_2(q)

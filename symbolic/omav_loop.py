@@ -339,6 +339,18 @@ class LoopTiming:
 
     ``substeps`` RK4 steps of ``dt`` per control step, and one motion-capture sample every
     ``mocap_every`` RK4 steps.
+
+    Examples
+    --------
+    RK4 at 1 kHz, the controller at 250 Hz and motion capture at 100 Hz; the simulation
+    settings make the timing from their rates:
+
+    >>> from omnispin.toolbox.omav import SimulationConfig
+    >>> timing = LoopTiming(dt=0.001, substeps=4, mocap_every=10)
+    >>> round(1 / (timing.substeps * timing.dt)), round(1 / (timing.mocap_every * timing.dt))
+    (250, 100)
+    >>> SimulationConfig(controller_rate_hz=500.0).timing
+    LoopTiming(dt=0.001, substeps=2, mocap_every=10)
     """
 
     dt: float
@@ -354,7 +366,26 @@ RECORD = Layout(
 
 
 def loop_layouts(blocks: Mapping[str, ca.Function], n_trajectory: int) -> tuple[Layout, Layout]:
-    """The loop-state and flight-parameter layouts of a set of blocks (see :func:`loop_step`)."""
+    """The loop-state and flight-parameter layouts of a set of blocks (see :func:`loop_step`).
+
+    Examples
+    --------
+    The default blocks' states and parameters take the widths of their layouts (the nominal
+    plant has no state, the vehicle's parameter vector):
+
+    >>> from omnispin.symbolic.omav_plant import nominal_plant
+    >>> blocks = {"estimator": mocap_imu_estimator(), "controller": geometric_controller(),
+    ...           "compensator": identity_compensator(), "allocator": pinv_allocator(),
+    ...           "plant": nominal_plant(), "disturbance": zero_disturbance()}
+    >>> loop, flight = loop_layouts(blocks, n_trajectory=0)
+    >>> loop
+    Layout(x:13, estimator:15, controller:6, compensator:0, allocator:7, plant:0,
+    disturbance:0, mocap_p:3, mocap_R:9, mocap_new:1, accel_true:3)
+    >>> [flight.width(n) for n in ("estimator", "controller", "allocator", "plant")]
+    [5, 28, 150, 16]
+    >>> (ESTIMATOR_PARAMETERS.size, CONTROLLER_PARAMETERS.size, ALLOCATOR_PARAMETERS.size)
+    (5, 28, 150)
+    """
     def state(name: str) -> int:
         f = blocks[name]
         return f.numel_in(f.n_in() - 2)
@@ -412,6 +443,36 @@ def loop_step(
     disturbance evaluated at the start of each; a motion-capture sample is taken after
     every ``mocap_every``-th RK4 step. The accelerometer reads the specific force of the
     last RK4 step, ``(F + f_dist) / m``.
+
+    Examples
+    --------
+    The step of the default blocks of a flight along the pitching trajectory, which rests at
+    the origin at first: hovering there without noise, the controller asks for the weight
+    ``m g``, the allocation is exact and the vehicle stays where it was:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import STATE
+    >>> from omnispin.toolbox.omav import OmavParams, SimulationConfig, trajectory
+    >>> from omnispin.toolbox.omav.blocks import loop_blocks
+    >>> omav, config, pitch = OmavParams.reference(), SimulationConfig(), trajectory("pitch")
+    >>> blocks = loop_blocks(omav, pitch, config, plant="nominal").casadi_blocks()
+    >>> step, loop, flight = loop_step({role: b.function for role, b in blocks.items()},
+    ...                                pitch.loop_function(), config.timing)
+    >>> step.name_in(), step.name_out()
+    (['x', 'p', 'w', 'k'], ['x_next', 'y', 'ok'])
+    >>> hover = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=np.zeros(3))
+    >>> x = loop.pack({role: b.state0 for role, b in blocks.items()}, x=hover,
+    ...               mocap_p=np.zeros(3), mocap_R=np.eye(3), mocap_new=1,
+    ...               accel_true=[0, 0, omav.gravity])
+    >>> p = flight.pack({role: b.params for role, b in blocks.items()}, vehicle=omav.vector(),
+    ...                 noise=np.zeros(4), trajectory=pitch.theta, divergence_distance=10.0,
+    ...                 divergence_rate=100.0)
+    >>> x_next, y, ok = (np.asarray(v).ravel() for v in step(x, p, np.zeros(12), 0))
+    >>> record = RECORD.split(y)
+    >>> record["W_des"].round(6).tolist(), int(record["status"][0]), int(ok[0])  # m g = 39.24 N
+    ([0.0, 0.0, 39.24, 0.0, 0.0, 0.0], 0, 1)
+    >>> bool(np.allclose(loop.split(x_next)["x"], hover, atol=1e-12))
+    True
     """
     loop, flight = loop_layouts(blocks, trajectory.numel_in(1))
     # SX (scalar expressions, for the lane-parallel kernel) unless a block is an MX Function,

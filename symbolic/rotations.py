@@ -68,13 +68,36 @@ def rot_x(phi: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
 
 
 def rot_y(theta: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
-    """Elementary rotation (4.19)."""
+    """Elementary rotation (4.19).
+
+    Examples
+    --------
+    The passive convention of :func:`rot_x`: the transpose of the active turn
+    :func:`rotation_exp` about y, so the parent's z-axis has coordinates
+    ``(-sin 0.4, 0, cos 0.4)`` in the turned frame:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> np.asarray(rot_y(0.4) @ [0.0, 0.0, 1.0]).ravel().round(3)
+    array([-0.389,  0.   ,  0.921])
+    >>> bool(np.allclose(np.asarray(rot_y(0.4)), np.asarray(rotation_exp(ca.DM([0, 0.4, 0]))).T))
+    True
+    """
     c, s = ca.cos(theta), ca.sin(theta)
     return ca.vertcat(ca.horzcat(c, 0, -s), ca.horzcat(0, 1, 0), ca.horzcat(s, 0, c))
 
 
 def rot_z(psi: float | ca.SX | ca.MX) -> ca.SX | ca.MX | ca.DM:
-    """Elementary rotation (4.20)."""
+    """Elementary rotation (4.20).
+
+    Examples
+    --------
+    See :func:`rot_x` for the quarter turn about z. Turns about one axis add up:
+
+    >>> import numpy as np
+    >>> bool(np.allclose(np.asarray(rot_z(0.3) @ rot_z(0.4)), np.asarray(rot_z(0.7))))
+    True
+    """
     c, s = ca.cos(psi), ca.sin(psi)
     return ca.vertcat(ca.horzcat(c, s, 0), ca.horzcat(-s, c, 0), ca.horzcat(0, 0, 1))
 

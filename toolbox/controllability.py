@@ -56,7 +56,22 @@ AXIS_TOL = 1e-6
 
 @dataclass(frozen=True)
 class ModeTest:
-    """PBH test at one (clustered) eigenvalue."""
+    """PBH test at one (clustered) eigenvalue.
+
+    Examples
+    --------
+    A double integrator pushed on its position only: its Jordan block at 0 is one mode of
+    multiplicity 2 whose test matrix ``[0 I - A, B]`` has rank 1; pushed on its velocity, the
+    test matrix has full rank:
+
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    >>> (mode,) = pbh_test(A, [[1.0], [0.0]]).modes
+    >>> mode.eigenvalue, mode.multiplicity, mode.rank, mode.size, mode.full_rank
+    (0j, 2, 1, 2, False)
+    >>> pbh_test(A, [[0.0], [1.0]]).modes[0].full_rank
+    True
+    """
 
     eigenvalue: complex
     multiplicity: int
@@ -72,7 +87,27 @@ class ModeTest:
 
 @dataclass(frozen=True)
 class PBHResult:
-    """Outcome of the PBH test for every eigenvalue of A."""
+    """Outcome of the PBH test for every eigenvalue of A.
+
+    Examples
+    --------
+    An undamped oscillator the input does not reach, beside a stable forced mode: its modes
+    at ``+-i`` are uncontrollable and, on the imaginary axis, not stable, so the pair is not
+    stabilizable; with damping the same modes are uncontrollable but stable:
+
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    >>> B = np.array([[0.0], [0.0], [1.0]])
+    >>> result = pbh_test(A, B)
+    >>> len(result.modes), [m.eigenvalue for m in result.uncontrollable_modes]
+    (3, [1j, -1j])
+    >>> result.controllable, result.stabilizable
+    (False, False)
+    >>> A[1, 1] = -0.2
+    >>> result = pbh_test(A, B)
+    >>> result.controllable, result.stabilizable, len(result.uncontrollable_modes)
+    (False, True, 2)
+    """
 
     modes: tuple[ModeTest, ...]
     controllable: bool

@@ -69,7 +69,25 @@ __all__ = [
 
 @runtime_checkable
 class Estimator(Protocol):
-    """Sensor data of one control step to the state estimate."""
+    """Sensor data of one control step to the state estimate.
+
+    Examples
+    --------
+    A Python estimator may keep its own state; an object with ``reset()`` is reset when a
+    flight starts (:func:`reset_block`). A first-order low-pass filter of a scalar sensor:
+
+    >>> class LowPass:
+    ...     def __init__(self, alpha):
+    ...         self.alpha, self.x = alpha, 0.0
+    ...     def reset(self):
+    ...         self.x = 0.0
+    ...     def __call__(self, measurement):
+    ...         self.x += self.alpha * (measurement - self.x)
+    ...         return self.x
+    >>> estimator = LowPass(0.5)
+    >>> isinstance(estimator, Estimator), [estimator(1.0) for _ in range(3)]  # 1 - 0.5^k
+    (True, [0.5, 0.75, 0.875])
+    """
 
     def __call__(self, measurement: Any) -> Any:
         """Return the estimate after ``measurement``."""
@@ -78,7 +96,21 @@ class Estimator(Protocol):
 
 @runtime_checkable
 class Controller(Protocol):
-    """Reference and estimate to the command (the Omav's desired wrench ``W_des^B``)."""
+    """Reference and estimate to the command (the Omav's desired wrench ``W_des^B``).
+
+    Examples
+    --------
+    Any callable ``controller(reference, estimate, dt)`` plugs in, e.g. a PD law on a
+    position and a velocity:
+
+    >>> import numpy as np
+    >>> K = np.array([4.0, 2.0])  # gains on the position and the velocity error
+    >>> pd = lambda reference, estimate, dt: np.atleast_1d(-K @ (estimate - reference))
+    >>> isinstance(pd, Controller)
+    True
+    >>> pd(np.array([1.0, 0.0]), np.array([0.5, 0.1]), 0.004)  # -(4 (-0.5) + 2 (0.1))
+    array([1.8])
+    """
 
     def __call__(self, reference: Any, estimate: Any, dt: float) -> np.ndarray:
         """Return the command for a control period of ``dt`` seconds."""
@@ -87,7 +119,21 @@ class Controller(Protocol):
 
 @runtime_checkable
 class Compensator(Protocol):
-    """Desired to commanded wrench, ``W_des -> W_cmd = W_des + dW`` (5.15)."""
+    """Desired to commanded wrench, ``W_des -> W_cmd = W_des + dW`` (5.15).
+
+    Examples
+    --------
+    A compensator that adds a known residual ``dW`` (here 0.5 N of missing lift), taking the
+    loop's ``estimate`` and ``t`` as keywords it need not use:
+
+    >>> import numpy as np
+    >>> dW = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    >>> offset = lambda wrench_des, **context: wrench_des + dW
+    >>> isinstance(offset, Compensator)
+    True
+    >>> offset(np.array([0.0, 0.0, 39.24, 0.0, 0.0, 0.0]), estimate=None, t=0.0).tolist()
+    [0.0, 0.0, 39.74, 0.0, 0.0, 0.0]
+    """
 
     def __call__(self, wrench_des: np.ndarray, **context: Any) -> np.ndarray:
         """Return ``W_cmd``; ``context`` may hold ``estimate`` and ``t``."""
@@ -96,7 +142,24 @@ class Compensator(Protocol):
 
 @runtime_checkable
 class Allocator(Protocol):
-    """Commanded wrench to actuator commands, ``u = sat(n(W_cmd))`` (5.8), with a status."""
+    """Commanded wrench to actuator commands, ``u = sat(n(W_cmd))`` (5.8), with a status.
+
+    Examples
+    --------
+    The Omav's pseudo-inverse allocator is one; its result holds ``u`` and the ``status``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator, actuation
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> allocator = PinvAllocator(omav)
+    >>> hover = np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0])
+    >>> result = allocator(hover)
+    >>> isinstance(allocator, Allocator), result.status, result.u.shape
+    (True, 'exact', (18,))
+    >>> bool(np.allclose(actuation(result.u, omav), hover))  # h(u) = W_cmd
+    True
+    """
 
     def __call__(self, wrench_cmd: np.ndarray) -> Any:
         """Return a result with the command ``u`` and a ``status``."""
@@ -105,7 +168,22 @@ class Allocator(Protocol):
 
 @runtime_checkable
 class Plant(Protocol):
-    """The true actuation: body wrench from the command, its history and the state (5.3)."""
+    """The true actuation: body wrench from the command, its history and the state (5.3).
+
+    Examples
+    --------
+    A plant whose rotors give 10 % less thrust than the model ``h`` (5.2) assumes; a static
+    plant ignores the command history and the state:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator, actuation
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> weak = lambda u, history, state: 0.9 * actuation(u, omav)
+    >>> u = PinvAllocator(omav)(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0])).u
+    >>> isinstance(weak, Plant), round(float(weak(u, None, np.zeros(13))[2]), 3)  # 0.9 m g
+    (True, 35.316)
+    """
 
     def __call__(self, u: np.ndarray, history: Any, state: np.ndarray) -> np.ndarray:
         """Return the wrench acting over the next integration step."""
@@ -114,7 +192,19 @@ class Plant(Protocol):
 
 @runtime_checkable
 class Disturbance(Protocol):
-    """External wrench on the rigid body (contact, wind), ``w_dist`` of (7.1), body frame."""
+    """External wrench on the rigid body (contact, wind), ``w_dist`` of (7.1), body frame.
+
+    Examples
+    --------
+    A gust of 1.5 N along body x from ``t = 1 s`` on:
+
+    >>> import numpy as np
+    >>> gust = lambda t, state: np.array([1.5 if t >= 1.0 else 0.0, 0, 0, 0, 0, 0])
+    >>> isinstance(gust, Disturbance)
+    True
+    >>> float(gust(0.5, np.zeros(13))[0]), float(gust(2.0, np.zeros(13))[0])  # f_dist^B x
+    (0.0, 1.5)
+    """
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
         """Return ``(f_dist^B, tau_dist^B)`` acting over the next integration step."""
@@ -122,7 +212,27 @@ class Disturbance(Protocol):
 
 
 def reset_block(block: Any) -> None:
-    """Call ``block.reset()`` if the block has one."""
+    """Call ``block.reset()`` if the block has one.
+
+    Examples
+    --------
+    >>> class Counter:
+    ...     def __init__(self):
+    ...         self.calls = 0
+    ...     def reset(self):
+    ...         self.calls = 0
+    ...     def __call__(self, measurement):
+    ...         self.calls += 1
+    ...         return measurement
+    >>> counter = Counter()
+    >>> _ = counter(1.0), counter(2.0)
+    >>> counter.calls
+    2
+    >>> reset_block(counter)
+    >>> counter.calls
+    0
+    >>> reset_block(lambda measurement: measurement)  # no reset(): nothing to do
+    """
     reset = getattr(block, "reset", None)
     if callable(reset):
         reset()
@@ -140,6 +250,20 @@ class NumericFunction:
     ----------
     function
         The Function; ``self(*args)`` returns its outputs as flat arrays (column-major).
+
+    Examples
+    --------
+    The same outputs as a plain call, flattened column-major:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> x = ca.SX.sym("x", 2)
+    >>> f = ca.Function("f", [x], [ca.horzcat(x, 2 * x), ca.sumsqr(x)])
+    >>> outer, norm2 = NumericFunction(f)([3.0, 4.0])
+    >>> outer.tolist(), norm2.tolist()  # columns x and 2 x, then |x|^2
+    ([3.0, 4.0, 6.0, 8.0], [25.0])
+    >>> bool(np.array_equal(outer, np.asarray(f([3.0, 4.0])[0]).ravel(order="F")))
+    True
     """
 
     def __init__(self, function: ca.Function) -> None:
@@ -176,6 +300,23 @@ class BlockRunner:
 
     ``runner(*signals)`` returns the block's outputs as a list of NumPy arrays (column
     vectors flattened) and stores ``state_next``; ``reset()`` restores ``state0``.
+
+    Examples
+    --------
+    An integrator block ``y = s``, ``s_next = s + k u`` with ``k = 0.1``: the runner carries
+    the state from call to call:
+
+    >>> import casadi as ca
+    >>> from omnispin.toolbox.loop import CasadiBlock
+    >>> u, s, k = ca.SX.sym("u"), ca.SX.sym("s"), ca.SX.sym("k")
+    >>> integrator = CasadiBlock(ca.Function("integrator", [u, s, k], [s, s + k * u]),
+    ...                          params=[0.1])
+    >>> runner = BlockRunner(integrator)
+    >>> [round(float(runner(1.0)[0][0]), 6) for _ in range(3)]
+    [0.0, 0.1, 0.2]
+    >>> runner.reset()
+    >>> runner.state.tolist()
+    [0.0]
     """
 
     def __init__(self, block: CasadiBlock) -> None:
@@ -195,7 +336,18 @@ class BlockRunner:
 
 
 class BlockTimer:
-    """Wall-clock seconds spent in each named block, per control step."""
+    """Wall-clock seconds spent in each named block, per control step.
+
+    Examples
+    --------
+    >>> timer = BlockTimer(("controller", "allocator"))
+    >>> timer.call("controller", lambda reference, estimate, dt: reference - estimate, 3.0,
+    ...            1.0, dt=0.004)
+    2.0
+    >>> times = timer.arrays()
+    >>> times["controller"].shape, times["allocator"].shape, bool(times["controller"][0] >= 0)
+    ((1,), (0,), True)
+    """
 
     def __init__(self, names: tuple[str, ...]) -> None:
         self.names = names

@@ -57,21 +57,63 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 
 @dataclass(frozen=True)
 class Task:
-    """One unit of work: a unique ``id`` and the ``payload`` passed to the task function."""
+    """One unit of work: a unique ``id`` and the ``payload`` passed to the task function.
+
+    Examples
+    --------
+    >>> tasks = [Task(f"gain-{k}", {"gain": k}) for k in (1, 2)]
+    >>> tasks[1].id, tasks[1].payload
+    ('gain-2', {'gain': 2})
+    >>> tasks[0].id = "other"
+    Traceback (most recent call last):
+    ...
+    dataclasses.FrozenInstanceError: cannot assign to field 'id'
+    """
 
     id: str
     payload: Any
 
 
 def task_seed(seed: int, task_id: str) -> np.random.SeedSequence:
-    """Seed of one task: a child of ``SeedSequence(seed)`` keyed by a hash of the task id."""
+    """Seed of one task: a child of ``SeedSequence(seed)`` keyed by a hash of the task id.
+
+    Examples
+    --------
+    The same study seed and id give the same random numbers, wherever and whenever the task
+    runs; another id or study seed gives others:
+
+    >>> import numpy as np
+    >>> draw = lambda seed, task_id: np.random.default_rng(task_seed(seed, task_id)).random()
+    >>> draw(7, "a") == draw(7, "a"), draw(7, "a") == draw(7, "b"), draw(7, "a") == draw(8, "a")
+    (True, False, False)
+    >>> task_seed(7, "a").entropy, len(task_seed(7, "a").spawn_key)
+    (7, 4)
+    """
     digest = hashlib.sha256(task_id.encode()).digest()
     key = tuple(int.from_bytes(digest[i : i + 4], "little") for i in range(0, 16, 4))
     return np.random.SeedSequence(seed, spawn_key=key)
 
 
 def read_results(path: Path) -> dict[str, Any]:
-    """Results stored in a results file; a truncated last line is ignored."""
+    """Results stored in a results file; a truncated last line is ignored.
+
+    Examples
+    --------
+    A file whose last line an interruption cut short; a missing file holds no results:
+
+    >>> import tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = Path(tmp.name) / "results.jsonl"
+    >>> with path.open("w") as fh:
+    ...     print('{"id": "a", "result": 1}', file=fh)
+    ...     print('{"id": "b", "result": 2}', file=fh)
+    ...     print('{"id": "c", "re', end="", file=fh)
+    >>> read_results(path)
+    {'a': 1, 'b': 2}
+    >>> read_results(path.with_name("missing.jsonl"))
+    {}
+    >>> tmp.cleanup()
+    """
     done: dict[str, Any] = {}
     if not path.exists():
         return done
@@ -228,6 +270,31 @@ def run_tasks(
     -------
     dict
         Task id -> result, for every task, in the order of ``tasks``.
+
+    Examples
+    --------
+    Two tasks in the calling process (``workers=1``); results do not depend on the order of
+    the tasks, and a resumed run returns the stored results without calling ``fn``:
+
+    >>> import tempfile
+    >>> def draw(payload, seed):
+    ...     return payload + int(np.random.default_rng(seed).integers(1000))
+    >>> tasks = [Task("a", 0), Task("b", 1000)]
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> options = dict(seed=7, workers=1, progress=False)
+    >>> first = run_tasks(draw, tasks, folder / "results.jsonl", **options)
+    >>> list(first), first == run_tasks(draw, tasks[::-1], folder / "other.jsonl", **options)
+    (['a', 'b'], True)
+    >>> def never(payload, seed):
+    ...     raise RuntimeError("not called")
+    >>> run_tasks(never, tasks, folder / "results.jsonl", resume=True, **options) == first
+    True
+    >>> run_tasks(draw, [Task("a", 0), Task("a", 1)], folder / "twice.jsonl", **options)
+    Traceback (most recent call last):
+    ...
+    ValueError: task ids must be unique
+    >>> tmp.cleanup()
     """
     ids = [t.id for t in tasks]
     if len(set(ids)) != len(ids):
@@ -268,6 +335,22 @@ def cached_section(
     The JSON file is written when the section finishes, so an interrupted study resumed with
     ``--resume`` skips the sections it had finished. A stored result without ``newest_key``
     (written before the section had it) is recomputed.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = Path(tmp.name) / "section.json"
+    >>> calls = []
+    >>> def compute():
+    ...     calls.append(1)
+    ...     return {"gain": 2.0}
+    >>> cached_section(path, False, compute), cached_section(path, True, compute), len(calls)
+    ({'gain': 2.0}, {'gain': 2.0}, 1)
+    >>> _ = cached_section(path, True, compute, newest_key="margin")  # older result: recomputed
+    >>> len(calls)
+    2
+    >>> tmp.cleanup()
     """
     path = Path(path)
     if resume and path.exists():
@@ -288,6 +371,21 @@ def check_resume(
     ------
     ParameterError
         ``resume`` with a ``NAME`` whose settings differ from ``settings``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> out = Path(tmp.name)
+    >>> check_resume(out, {"samples": 100}, resume=False)
+    >>> json.loads((out / "run.json").read_text())
+    {'samples': 100}
+    >>> check_resume(out, {"samples": 100}, resume=True)  # the same settings: resumed
+    >>> check_resume(out, {"samples": 200}, resume=True)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: resume: the settings differ from those of the ...
+    >>> tmp.cleanup()
     """
     run_file = Path(out_dir) / name
     stored = json.loads(json.dumps(settings))

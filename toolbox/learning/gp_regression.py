@@ -91,6 +91,31 @@ def gpy_regression(
     -------
     GPy.core.GP
         The model, its hyperparameters free for GPy's optimiser.
+
+    Examples
+    --------
+    A fit on fifteen points whose target depends on the first input only: the
+    maximum-likelihood ARD lengthscales switch the other five inputs off, and the model file
+    built from GPy's hyperparameters predicts what GPy does (no jitter on either side):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.normal(size=(15, 6))
+    >>> Z = 0.1 * np.sin(X[:, 0]) + 0.01 * rng.normal(size=15)
+    >>> gp = gpy_regression(X, Z, lengthscale=np.ones(6), signal_variance=0.01,
+    ...                     noise_variance=1e-4)
+    >>> _ = gp.optimize()
+    >>> ell = gp.kern.lengthscale.values
+    >>> bool(ell[0] < 3.0), bool(ell[1:].min() > 100.0)
+    (True, True)
+    >>> model = GPModel.from_data(X, Z, output_index=[3], lengthscale=[ell],
+    ...                           signal_variance=gp.kern.variance.values,
+    ...                           noise_variance=gp.likelihood.variance.values, mean=[0.0])
+    >>> mean, variance = gp.predict(X[:5] + 0.1)  # noise included, as in GPModel.predict
+    >>> ours = model.predict(X[:5] + 0.1)
+    >>> [bool(np.allclose(a, b, rtol=0, atol=1e-12)) for a, b in zip((mean, variance), ours)]
+    [True, True]
     """
     kernel = GPy.kern.RBF(
         inputs.shape[1], ARD=True, lengthscale=np.array(lengthscale, dtype=float),

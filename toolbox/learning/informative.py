@@ -133,6 +133,25 @@ class InformativeTrajectory:
         it is the task itself.
     n_frequencies
         ``P`` of (6.16).
+
+    Examples
+    --------
+    The family of the figure-8 whose amplitude is the task's coefficient: no deviation, with
+    that coefficient set to 43 degrees, is the wide figure-8 of section 5.3:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav.trajectories import trajectory
+    >>> family = informative_trajectory(attitude_figure8())
+    >>> family.n_frequencies, family.trajectory.theta.size  # A, then 12 deviation coefficients
+    (2, 13)
+    >>> wide = family.with_theta(task_theta(), task=np.deg2rad([43.0]))
+    >>> bool(np.allclose(wide.sample(1.3).rotation,
+    ...                  trajectory("attitude8-wide").sample(1.3).rotation))
+    True
+    >>> family.with_theta(np.zeros(12))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: theta: frequencies must be > 0
     """
 
     task: Trajectory
@@ -361,6 +380,26 @@ class Flight:
         :meth:`InformativeLoop.model_plant`).
     seed
         Sensor-noise seed.
+
+    Examples
+    --------
+    The task flown on the true vehicle without compensation; the flight's parameter vectors
+    are those of its compensator and plant blocks (:meth:`InformativeLoop.fly` flies a list
+    of flights in one call of the compiled kernel; it compiles, so it is not run here):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> from omnispin.toolbox.omav.plant import DefaultMismatch
+    >>> omav = OmavParams.reference()
+    >>> loop = InformativeLoop(omav, trajectory("attitude8"), capacity=16, n_features=8)
+    >>> flight = Flight(task_theta(), loop.compensator(None),
+    ...                 loop.true_plant(DefaultMismatch(omav, seed=0)), seed=3)
+    >>> blocks = loop.flight_blocks(flight)
+    >>> sorted(blocks)
+    ['allocator', 'compensator', 'controller', 'disturbance', 'estimator', 'plant']
+    >>> [bool(np.array_equal(blocks[name].params, getattr(flight, name)))
+    ...  for name in ("compensator", "plant")]
+    [True, True]
     """
 
     theta: np.ndarray
@@ -397,6 +436,31 @@ class InformativeLoop:
         Simulation settings.
     n_frequencies
         ``P`` of (6.16).
+
+    Examples
+    --------
+    Building the loop compiles nothing (:meth:`compile` or the first :meth:`fly` does). Every
+    torque model of up to ``capacity`` points flies in the same kernel: its compensator
+    parameters have one size, that of no compensation too:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> loop = InformativeLoop(OmavParams.reference(), trajectory("attitude8"), capacity=16,
+    ...                        n_features=8)
+    >>> loop.family.trajectory.name, loop.output_index
+    ('attitude8-informative', (3, 4, 5))
+    >>> X = np.random.default_rng(0).normal(size=(10, 6))
+    >>> def model(outputs):
+    ...     return GPModel.from_data(X, np.zeros((10, 3)), output_index=outputs,
+    ...                              lengthscale=np.ones((3, 6)), signal_variance=[0.01] * 3,
+    ...                              noise_variance=[1e-4] * 3, mean=[0.0] * 3)
+    >>> loop.compensator(model([3, 4, 5])).size == loop.compensator(None).size
+    True
+    >>> loop.compensator(model([0, 1, 2]))
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: model: must model the three torques
     """
 
     def __init__(
@@ -554,6 +618,28 @@ def acceleration_prediction_error(
         ``(n, 3)`` torques the vehicle produced at them [N m].
     params
         The vehicle (its inertia).
+
+    Examples
+    --------
+    Test data of a vehicle producing a constant extra torque ``(0.05, -0.05, 0.1)`` N m: the
+    nominal model misses it by ``I^-1`` times that (inertia 0.101, 0.101, 0.199 kg m^2); a
+    model that learned it from the data leaves almost no error:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> rng = np.random.default_rng(0)
+    >>> W = np.c_[rng.normal(0, 3, (30, 2)), np.full(30, 39.2), rng.normal(0, 0.1, (30, 3))]
+    >>> offset = np.array([0.05, -0.05, 0.1])
+    >>> torque = W[:, 3:] + offset
+    >>> acceleration_prediction_error(None, W, torque, omav).round(3).tolist()
+    [0.495, 0.495, 0.503]
+    >>> model = GPModel.from_data(W, np.tile(offset, (30, 1)), output_index=[3, 4, 5],
+    ...                           lengthscale=np.full((3, 6), 10.0), signal_variance=[0.01] * 3,
+    ...                           noise_variance=[1e-6] * 3, mean=[0.0] * 3)
+    >>> bool(np.all(acceleration_prediction_error(model, W, torque, omav) < 1e-3))
+    True
     """
     commands, produced = _torque_test_data(model, wrench_cmd, torque)
     predicted = commands[:, WRENCH["M"]].copy()
@@ -583,6 +669,27 @@ def torque_calibration(
         Whether ``torque`` carries the measurement noise the GP's noise variance models (then
         the variance includes it); ``False`` (default) for the torque the vehicle produced, for
         which the variance is that of the latent function, the variance the cost integrates.
+
+    Examples
+    --------
+    Far from its data a GP predicts its prior: mean 0 and the signal variance ``sf^2 =
+    0.01``. Test torques off the prediction by ``+-0.1 = sf`` N m are what it expects (1);
+    with the noise variance ``1e-4`` counted, slightly less:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[rng.normal(0, 3, (10, 2)), np.full(10, 39.2), rng.normal(0, 0.1, (10, 3))]
+    >>> model = GPModel.from_data(X, np.zeros((10, 3)), output_index=[3, 4, 5],
+    ...                           lengthscale=np.tile([30, 30, 30, 1.0, 1, 1], (3, 1)),
+    ...                           signal_variance=[0.01] * 3, noise_variance=[1e-4] * 3,
+    ...                           mean=[0.0] * 3)
+    >>> far = X[:4] + [0, 0, 0, 5.0, 5.0, 5.0]
+    >>> torque = far[:, 3:] + 0.1 * np.array([[1, -1, 1], [1, -1, 1], [-1, 1, -1], [-1, 1, -1]])
+    >>> torque_calibration(model, far, torque).round(6).tolist()
+    [1.0, 1.0, 1.0]
+    >>> torque_calibration(model, far, torque, noisy=True).round(3).tolist()  # 0.01 / 0.0101
+    [0.99, 0.99, 0.99]
     """
     commands, produced = _torque_test_data(model, wrench_cmd, torque)
     mean, variance = model.predict(commands)
@@ -619,6 +726,34 @@ def premise_errors(
     -------
     numpy.ndarray
         ``(sets, samples, n, 3)``: predicted minus true torque residual [N m].
+
+    Examples
+    --------
+    Two data sets, one at the test inputs and one far off in torque: over 2000 residual
+    samples each set's mean squared error is the latent posterior variance its inputs leave
+    at the test inputs (the model conditioned on them by :meth:`GPModel.from_data`):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[rng.normal(0, 3, (10, 2)), np.full(10, 39.2), rng.normal(0, 0.1, (10, 3))]
+    >>> hyper = dict(output_index=[3, 4, 5], lengthscale=np.tile([3, 3, 3, 0.3, 0.3, 0.3], (3, 1)),
+    ...              signal_variance=[0.01] * 3, noise_variance=[1e-4] * 3, mean=[0.0] * 3)
+    >>> model = GPModel.from_data(X, np.zeros((10, 3)), **hyper)
+    >>> test = X[:5] + [0, 0, 0, 0.5, 0.5, 0.5]
+    >>> sets = [test + 0.01 * rng.normal(size=test.shape), test + [0, 0, 0, 1.0, 1.0, 1.0]]
+    >>> errors = premise_errors(model, sets, test, samples=2000)
+    >>> errors.shape
+    (2, 2000, 5, 3)
+    >>> ratios = []
+    >>> for new, error in zip(sets, errors):
+    ...     after = GPModel.from_data(np.vstack([X, new]), np.zeros((15, 3)), **hyper)
+    ...     latent = after.predict(test)[1] - after.noise_variance
+    ...     ratios.append(round(float(np.mean(error**2) / np.mean(latent)), 1))
+    >>> ratios
+    [1.0, 1.0]
+    >>> bool(np.mean(errors[0] ** 2) < 0.1 * np.mean(errors[1] ** 2))  # the near set: smaller
+    True
     """
     if tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
         raise ParameterError("model", "must model the three torques")
@@ -689,6 +824,31 @@ def premise_correlation(
     -------
     numpy.ndarray
         ``(samples,)`` Spearman correlations.
+
+    Examples
+    --------
+    Three data sets at the test inputs, 0.2 N m and 1 N m off in torque: costs ranking them in
+    that order correlate with the errors in every residual sample (1, or 0.5 where the two
+    nearer sets swap), costs in the reverse order anti-correlate:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[rng.normal(0, 3, (10, 2)), np.full(10, 39.2), rng.normal(0, 0.1, (10, 3))]
+    >>> model = GPModel.from_data(X, np.zeros((10, 3)), output_index=[3, 4, 5],
+    ...                           lengthscale=np.tile([3, 3, 3, 0.3, 0.3, 0.3], (3, 1)),
+    ...                           signal_variance=[0.01] * 3, noise_variance=[1e-4] * 3,
+    ...                           mean=[0.0] * 3)
+    >>> test = X[:5] + [0, 0, 0, 0.5, 0.5, 0.5]
+    >>> sets = [test + [0, 0, 0, d, d, d] for d in (0.0, 0.2, 1.0)]
+    >>> omav = OmavParams.reference()
+    >>> rho = premise_correlation(model, sets, [0.1, 0.5, 1.0], test, omav, samples=50)
+    >>> rho.shape, round(float(np.median(rho)), 6), bool(rho.min() > 0)
+    ((50,), 1.0, True)
+    >>> reverse = premise_correlation(model, sets, [1.0, 0.5, 0.1], test, omav, samples=50)
+    >>> round(float(np.median(reverse)), 6)
+    -1.0
     """
     costs = np.asarray(costs, dtype=float)
     if len(new_inputs) < 2 or costs.shape != (len(new_inputs),):
@@ -728,6 +888,24 @@ def learned_torque_gain(model: GPModel, inputs: ArrayLike) -> np.ndarray:
     e.g. data on one closed curve) can have a gain near singular there: the compensation then
     asks for large, wrong torque corrections, or its solver stalls. ``inputs`` is ``(n, 6)``
     ``W_cmd``; returns ``(n,)``.
+
+    Examples
+    --------
+    A model that learned a residual ``-0.5 M_x`` (the vehicle makes half the commanded roll
+    torque) has the gain ``diag(0.5, 1, 1)``; a model of no residual, the identity:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> rng = np.random.default_rng(0)
+    >>> X = np.c_[rng.normal(0, 3, (30, 2)), np.full(30, 39.2), rng.normal(0, 0.1, (30, 3))]
+    >>> Z = np.zeros((30, 3))
+    >>> Z[:, 0] = -0.5 * X[:, 3]
+    >>> hyper = dict(output_index=[3, 4, 5], lengthscale=np.tile([30, 30, 30, 1.0, 1, 1], (3, 1)),
+    ...              signal_variance=[0.1] * 3, noise_variance=[1e-6] * 3, mean=[0.0] * 3)
+    >>> learned_torque_gain(GPModel.from_data(X, Z, **hyper), X[:3]).round(1).tolist()
+    [0.5, 0.5, 0.5]
+    >>> learned_torque_gain(GPModel.from_data(X, 0 * Z, **hyper), X[:3]).round(6).tolist()
+    [1.0, 1.0, 1.0]
     """
     if tuple(int(i) for i in model.output_index) != TORQUE_OUTPUTS:
         raise ParameterError("model", "must model the three torques")
@@ -744,7 +922,37 @@ def learned_torque_gain(model: GPModel, inputs: ArrayLike) -> np.ndarray:
 
 
 def flight_data(log: BatchLog, index: int, params: OmavParams) -> tuple[np.ndarray, np.ndarray]:
-    """Training data of flight ``index``: ``W_cmd`` and the IMU-measured ``W_meas - W_cmd``."""
+    """Training data of flight ``index``: ``W_cmd`` and the IMU-measured ``W_meas - W_cmd``.
+
+    Examples
+    --------
+    A flight of 50 control periods commanding hover and no torque, whose accelerometer reads
+    5 % more than gravity and whose gyro shows a roll acceleration of 0.5 rad/s^2: the
+    residual is ``0.05 m g`` in ``F_z`` and ``I_xx 0.5`` in ``M_x``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.batch import BatchLog
+    >>> omav = OmavParams.reference()
+    >>> n, dt = 50, 0.004
+    >>> wrench_cmd = np.zeros((1, n, 6))
+    >>> wrench_cmd[..., 2] = omav.mass * omav.gravity
+    >>> accel, omega = np.zeros((1, n, 3)), np.zeros((1, n, 3))
+    >>> accel[..., 2] = 1.05 * omav.gravity
+    >>> omega[..., 0] = 0.5 * dt * np.arange(n)
+    >>> zeros = [np.zeros((1, n, k)) for k in (13, 3, 6, 18)]
+    >>> log = BatchLog(
+    ...     t=dt * np.arange(n), state=zeros[0], position_ref=zeros[1],
+    ...     rotation_ref=np.zeros((1, n, 3, 3)), wrench_des=wrench_cmd, wrench_cmd=wrench_cmd,
+    ...     u_cmd=zeros[3], wrench_true=zeros[2], omega_meas=omega, accel_meas=accel,
+    ...     status_code=np.zeros((1, n), dtype=int), alive=np.array([True]),
+    ... )
+    >>> W, residual = flight_data(log, 0, omav)
+    >>> W.shape, residual.shape  # the last period has no successor
+    ((49, 6), (49, 6))
+    >>> residual.mean(axis=0).round(4).tolist(), round(0.05 * omav.mass * omav.gravity, 4)
+    ([0.0, 0.0, 1.962, 0.0505, 0.0, 0.0], 1.962)
+    """
     measured = measured_wrench(log.flight(index), params)
     return measured.wrench_cmd, measured.residual()
 
@@ -1025,6 +1233,33 @@ class ActiveLearner:
     lengthscale_min
         Lower bounds on the refits' lengthscales (6 values; ``None``: none), the same for
         every model.
+
+    Examples
+    --------
+    A learner starts without data or model, so it cannot search yet. The data of a flight
+    (made up here: lateral force commands at hover and a constant torque residual) enter the
+    training set as a k-medoids subsample of its rows, what :meth:`add` fits:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> from omnispin.toolbox.omav.plant import DefaultMismatch
+    >>> omav = OmavParams.reference()
+    >>> loop = InformativeLoop(omav, trajectory("attitude8"), capacity=16, n_features=8)
+    >>> learner = ActiveLearner(loop, DefaultMismatch(omav, seed=0))
+    >>> learner.model is None, learner.inputs.shape
+    (True, (0, 6))
+    >>> learner.iterate(n_points=10)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: model: collect and add a first flight before searching
+    >>> rng = np.random.default_rng(0)
+    >>> W = np.c_[rng.normal(0, 3, (200, 2)), 39.2 + rng.normal(0, 0.5, 200),
+    ...           rng.normal(0, 0.1, (200, 3))]
+    >>> residual = np.zeros((200, 6))
+    >>> residual[:, 3:] = [0.05, -0.05, 0.1]
+    >>> X, Z = learner.training_set([(W, residual)], [12])
+    >>> X.shape, bool((X[:, None] == W[None]).all(axis=2).any(axis=1).all())  # rows of W
+    ((12, 6), True)
     """
 
     def __init__(

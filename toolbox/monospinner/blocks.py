@@ -198,7 +198,28 @@ class ControllerBlock:
 
 
 def kalman_parameters(design: ControllerDesign) -> np.ndarray:
-    """Parameters of the filter (4.49): ``M``, ``N``, ``K_f`` (:data:`ESTIMATOR_PARAMETERS`)."""
+    """Parameters of the filter (4.49): ``M``, ``N``, ``K_f`` (:data:`ESTIMATOR_PARAMETERS`).
+
+    Examples
+    --------
+    With them, one step of the filter block is (4.49): the prediction ``A_d x_hat + B_d u``
+    corrected by ``K_f`` with the measurement's innovation:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import kalman_filter
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> params = kalman_parameters(design)
+    >>> params.shape  # M (12 x 12), N (12), K_f (12 x 9)
+    (264,)
+    >>> rng = np.random.default_rng(0)
+    >>> x_hat, z, u = 0.01 * rng.standard_normal(12), 0.01 * rng.standard_normal(9), 0.05
+    >>> estimate = kalman_filter()(np.append(z, u), x_hat, params)[0].full().ravel()
+    >>> prediction = design.A_d @ x_hat + design.B_d.ravel() * u
+    >>> expected = prediction + design.K_f @ (z - design.C_d @ prediction)
+    >>> bool(np.allclose(estimate, expected))
+    True
+    """
     I_KC = np.eye(len(STATE_NAMES)) - design.K_f @ design.C_d
     return ESTIMATOR_PARAMETERS.pack(
         M=(I_KC @ design.A_d).ravel(order="F"),
@@ -255,6 +276,21 @@ def ekf_parameters(design: ControllerDesign, vehicle: MonospinnerParams) -> np.n
 
     ``vehicle`` must be the one ``design`` was designed for (its hover solution fixes the
     C-frame the estimate lives in); the body rates are ``R^BC (0, 0, |omega_bar|)``.
+
+    Examples
+    --------
+    The body rates are the vehicle's hover solution (4.11)-(4.12):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import EKF_PARAMETERS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> params = EKF_PARAMETERS.split(ekf_parameters(design, vehicle))
+    >>> bool(np.allclose(params["omega_bar_B"], analyze(vehicle).hover.omega_body))
+    True
+    >>> bool(np.array_equal(params["vehicle"], vehicle.vector())), params["dt"].tolist()
+    (True, [0.001])
     """
     lin = design.lin
     return EKF_PARAMETERS.pack(
@@ -337,7 +373,25 @@ class ConstantGainEKF(EstimatorBlock):
 def controller_parameters(
     design: ControllerDesign, gain: np.ndarray | None = None, integral_gain: float = 0.0
 ) -> np.ndarray:
-    """Parameters of the LQR block: ``K`` (default ``design.K_d``) and ``k_i``."""
+    """Parameters of the LQR block: ``K`` (default ``design.K_d``) and ``k_i``.
+
+    Examples
+    --------
+    The design's gain and no integral by default; the gains of :func:`integral_gains`
+    otherwise:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import CONTROLLER_PARAMETERS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> params = CONTROLLER_PARAMETERS.split(controller_parameters(design))
+    >>> bool(np.array_equal(params["K"], design.K_d.ravel())), params["k_i"].tolist()
+    (True, [0.0])
+    >>> gain, k_i = integral_gains(design)
+    >>> params = CONTROLLER_PARAMETERS.split(controller_parameters(design, gain, k_i))
+    >>> bool(np.array_equal(params["K"], gain)), bool(params["k_i"][0] == k_i)
+    (True, True)
+    """
     K = design.K_d if gain is None else gain
     return CONTROLLER_PARAMETERS.pack(K=np.asarray(K, dtype=float).ravel(), k_i=integral_gain)
 
@@ -406,6 +460,32 @@ def sensor_parameters(
     The motion-capture standard deviations are inflated by ``sqrt(rate_ratio)`` for
     ``mocap="white"`` (:mod:`omnispin.toolbox.monospinner.noise`); ``noise=False`` zeroes
     them all.
+
+    Examples
+    --------
+    Measured at the hover equilibrium (4.27) without noise, the deviations ``z`` are zero;
+    a unit normal on every channel gives the standard deviations per sample:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import (SENSOR_NOISE, SENSOR_PARAMETERS,
+    ...                                                 measurement)
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> params, x = sensor_parameters(design), hover_state(design)
+    >>> z = measurement()(x, np.zeros(3), np.zeros(SENSOR_NOISE.size), params).full().ravel()
+    >>> bool(np.allclose(z, 0.0, atol=1e-12))
+    True
+    >>> z = measurement()(x, np.zeros(3), np.ones(SENSOR_NOISE.size), params).full().ravel()
+    >>> z.round(6).tolist()  # s (3), phi, theta, p, q, r, f_P
+    [0.001, 0.001, 0.001, 0.01, 0.01, 0.05, 0.05, 0.05, 0.02]
+    >>> white = SENSOR_PARAMETERS.split(sensor_parameters(design, mocap="white"))["std"]
+    >>> (white / SENSOR_PARAMETERS.split(params)["std"]).round(4).tolist()  # sqrt(20)
+    [4.4721, 4.4721, 1.0, 1.0]
+    >>> sensor_parameters(design, mocap="gauss")
+    Traceback (most recent call last):
+    ...
+    ValueError: mocap must be one of ('hold', 'white'), got 'gauss'
     """
     if mocap not in MOCAP_MODES:
         raise ValueError(f"mocap must be one of {MOCAP_MODES}, got {mocap!r}")
@@ -433,6 +513,22 @@ def plant_parameters(
 
     ``vehicle_p`` is (N_PARAMETERS,) or (N, N_PARAMETERS); the thrust limit is the design's
     ``max_thrust``, the actuator noise ``design.noise.actuator_std_N`` (0 without noise).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import PLANT_PARAMETERS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> params = PLANT_PARAMETERS.split(plant_parameters(vehicle.vector(), design))
+    >>> bool(np.array_equal(params["vehicle"], vehicle.vector()))
+    True
+    >>> params["f_max"].tolist(), params["actuator_std"].tolist(), params["dt"].tolist()
+    ([2.8267], [0.1], [0.001])
+    >>> three = plant_parameters(np.tile(vehicle.vector(), (3, 1)), design, noise=False)
+    >>> three.shape, three[:, PLANT_PARAMETERS["actuator_std"]].ravel().tolist()
+    ((3, 21), [0.0, 0.0, 0.0])
     """
     vehicle_p = np.asarray(vehicle_p, dtype=float)
     n = 1 if vehicle_p.ndim == 1 else vehicle_p.shape[0]
@@ -454,6 +550,20 @@ def reference_offset(
     ``R^CE (s_ref_old - s_ref_new)``, applied with the current attitude (which the vehicle
     knows from its attitude measurement), so that the estimator does not mistake the step for
     a measurement error. ``plant`` holds inertial states (N, 14), the references are (N, 3).
+
+    Examples
+    --------
+    A reference 1 m further along E's x: hovering without yaw the vehicle finds itself 1 m
+    behind along C's x; yawed by 90 deg (``psi_L``), the same step lies along C's y:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> plant = np.stack([hover_state(design), hover_state(design, psi_L=np.pi / 2)])
+    >>> offset = reference_offset(plant, design.lin.R_CB, np.zeros(3), np.array([1.0, 0, 0]))
+    >>> (offset.round(9) + 0.0).tolist()
+    [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
     """
     plant = np.atleast_2d(plant)
     n = plant.shape[0]

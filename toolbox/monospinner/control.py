@@ -119,6 +119,24 @@ class NoiseModel:
     ParameterError
         If a standard deviation or rate is not a finite number > 0, a model-error density is
         negative, or ``mocap_rate_hz > control_rate_hz``; the error names the field.
+
+    Examples
+    --------
+    The filter runs at 1 kHz, 20 steps per 50 Hz motion-capture sample, so the per-step
+    position and attitude noise (4.47) is ``sqrt(20)`` times the per-sample value:
+
+    >>> import numpy as np
+    >>> noise = NoiseModel()
+    >>> noise.dt, noise.rate_ratio
+    (0.001, 20.0)
+    >>> noise.measurement_std().round(4).tolist()  # s (3), phi, theta, p, q, r, f_P
+    [0.0045, 0.0045, 0.0045, 0.0447, 0.0447, 0.05, 0.05, 0.05, 0.02]
+    >>> bool(np.isclose(noise.measurement_std()[0], np.sqrt(20) * noise.position_std_m))
+    True
+    >>> NoiseModel(mocap_rate_hz=2000.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: noise.mocap_rate_hz: must be <= ...
     """
 
     position_std_m: float = 1e-3
@@ -320,6 +338,30 @@ class UncontrollableDesignError(ValueError):
     ----------
     pbh
         The PBH test result on ``(A_c, B_c)``; ``pbh.uncontrollable_modes`` lists the modes.
+
+    Examples
+    --------
+    The reference vehicle with its thrust through the centre of mass and a diagonal inertia
+    (case 3 of section 3.2) cannot be tilted: the modes at ``+-|omega_bar| i`` are
+    uncontrollable, and no LQR is designed:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> vehicle = MonospinnerParams.reference().replace(
+    ...     prop_position=np.zeros(3), inertia=np.diag([1e-3, 3e-3, 4e-3]))
+    >>> design_controller(vehicle)
+    Traceback (most recent call last):
+    ...
+    omnispin...UncontrollableDesignError: monospinner-reference: (A_c, B_c) of (4.43) is not ...
+    >>> try:
+    ...     design_controller(vehicle)
+    ... except UncontrollableDesignError as error:
+    ...     pbh = error.pbh
+    >>> modes = [mode.eigenvalue for mode in pbh.uncontrollable_modes]
+    >>> pbh.stabilizable, [(round(z.real, 9) + 0.0, round(z.imag, 3)) for z in modes[:2]]
+    (False, [(0.0, 22.084), (0.0, -22.084)])
+    >>> round(analyze(vehicle).linearization.omega_bar, 3)  # |omega_bar|
+    22.084
     """
 
     def __init__(self, pbh: PBHResult, vehicle: str = "") -> None:
@@ -384,6 +426,24 @@ def filter_process_covariance(B_d: np.ndarray, noise: NoiseModel) -> np.ndarray:
     ``B_d actuator_std**2 B_d^T`` plus the model-error terms ``density**2 dt`` on phi, theta
     (``model_error_attitude``) and p, q, r (``model_error_rates``); see the module docstring.
     ``B_d`` is (12, 1) or stacked (..., 12, 1).
+
+    Examples
+    --------
+    Without model error it is the actuator noise through ``B_d`` alone (rank 1); the
+    defaults add ``0.1^2 dt`` on phi, theta and ``30^2 dt`` on p, q, r:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> bare = NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
+    >>> Q0 = filter_process_covariance(design.B_d, bare)
+    >>> bool(np.allclose(Q0, 0.1**2 * design.B_d @ design.B_d.T)), int(np.linalg.matrix_rank(Q0))
+    (True, 1)
+    >>> Q = filter_process_covariance(design.B_d, NoiseModel())
+    >>> np.diag(Q - Q0).round(6).tolist()  # s, v, phi, theta, p, q, r, f_P
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-05, 1e-05, 0.9, 0.9, 0.9, 0.0]
+    >>> filter_process_covariance(np.stack([design.B_d, design.B_d]), NoiseModel()).shape
+    (2, 12, 12)
     """
     B_d = np.asarray(B_d)
     model = np.zeros(N_STATES)
@@ -504,6 +564,24 @@ class ExtendedSystem:
 
     ``x_tilde[k+1] = A x_tilde[k] + B w_tilde[k]`` and ``u_true[k] = C x_tilde[k] +
     D w_tilde[k]``; ``P_w`` is the covariance of ``w_tilde``.
+
+    Examples
+    --------
+    The true input is the command on the estimate, ``-K_d x_hat``, plus the actuator noise,
+    the last entry of ``w_tilde``, whose covariance follows that of ``w_meas``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> ext = extended_system(design)
+    >>> bool((ext.C[:, :12] == 0).all()), bool(np.array_equal(ext.C[:, 12:], -design.K_d))
+    (True, True)
+    >>> ext.D.tolist()
+    [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]]
+    >>> bool(np.allclose(ext.P_w[:9, :9], design.noise.measurement_covariance()))
+    True
+    >>> round(float(ext.P_w[9, 9]), 12), design.noise.actuator_std_N  # w_act
+    (0.01, 0.1)
     """
 
     A: np.ndarray  #: 24x24 (or stacked, ..., 24, 24)
@@ -543,6 +621,26 @@ def extended_matrices(
 
     Shapes: ``A_d`` (..., 12, 12), ``B_d`` (..., 12, 1), ``K_d`` (..., 1, 12), ``K_f``
     (..., 12, 9).
+
+    Examples
+    --------
+    The reference vehicle and the thesis's chosen design stacked: each slice is the extended
+    loop of that design alone:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.mass_model import design_vehicle
+    >>> vehicles = [MonospinnerParams.reference(), design_vehicle((-0.32, -0.03))]
+    >>> designs = [design_controller(vehicle) for vehicle in vehicles]
+    >>> A_d, B_d, K_d, K_f = (np.stack([getattr(d, name) for d in designs])
+    ...                       for name in ("A_d", "B_d", "K_d", "K_f"))
+    >>> ext = extended_matrices(A_d, B_d, K_d, K_f, NoiseModel())
+    >>> ext.A.shape, ext.B.shape, ext.C.shape, ext.D.shape, ext.P_w.shape
+    ((2, 24, 24), (2, 24, 10), (2, 1, 24), (1, 10), (10, 10))
+    >>> one = [extended_system(d) for d in designs]
+    >>> [bool(np.array_equal(ext.A[k], one[k].A) and np.array_equal(ext.B[k], one[k].B))
+    ...  for k in range(2)]
+    [True, True]
     """
     A_d = np.asarray(A_d)
     n = A_d.shape[-1]
@@ -596,6 +694,26 @@ class SaturationResult:
         ``log10`` of the total (upper + lower), accurate where the probability underflows.
     state_covariance
         ``P_x_tilde`` of (4.54a), 24x24.
+
+    Examples
+    --------
+    The reference vehicle's thrust command varies by 0.13 N about its hover thrust; the
+    probabilities are the Gaussian tails beyond ``[0, max_thrust]``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> result = saturation_probability(design_controller(MonospinnerParams.reference()))
+    >>> round(result.std, 4), round(result.f_bar, 3), round(result.max_thrust, 3)
+    (0.1308, 2.119, 2.827)
+    >>> upper, lower, _ = gaussian_saturation(result.f_bar, result.std, result.max_thrust)
+    >>> bool(np.isclose(upper, result.probability_upper)), bool(np.isclose(lower,
+    ...                                                               result.probability_lower))
+    (True, True)
+    >>> result.probability == result.probability_upper + result.probability_lower
+    True
+    >>> P = result.state_covariance
+    >>> P.shape, bool(np.allclose(P, P.T)), bool(np.linalg.eigvalsh(P).min() > -1e-12)
+    ((24, 24), True, True)
     """
 
     f_bar: float

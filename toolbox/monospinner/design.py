@@ -134,6 +134,18 @@ class DesignSettings:
 
     The base vehicle (drag, rotor, motor, maximum thrust) is the reference vehicle unless
     another is passed to the evaluation functions.
+
+    Examples
+    --------
+    Heavier electronics (60 g instead of 45 g) make the evaluated design 15 g heavier; the
+    summary form is a plain nested dict:
+
+    >>> heavier = DesignSettings(mass_model=MassModel(electronics_mass=0.06))
+    >>> sorted(heavier.to_dict()), heavier.to_dict()["mass_model"]["electronics_mass"]
+    (['costs', 'mass_model', 'noise'], 0.06)
+    >>> mass = evaluate_design(-0.32, -0.03, heavier)["mass"]
+    >>> round(mass - evaluate_design(-0.32, -0.03)["mass"], 6)
+    0.015
     """
 
     mass_model: MassModel = field(default_factory=MassModel)
@@ -201,6 +213,22 @@ def evaluate_design(
     -------
     dict
         A record with the keys :data:`RECORD_KEYS`.
+
+    Examples
+    --------
+    The thesis's chosen design (section 5.2) weighs 0.173 kg and saturates with a probability
+    of about 1e-16 per step, the sum of both tails; with the electronics at ``(-0.24, 0) m``
+    the motor cannot hold the vehicle up, which is recorded, not raised:
+
+    >>> rec = evaluate_design(-0.32, -0.03)
+    >>> rec["status"], round(rec["mass"], 3), round(rec["log10_saturation_probability"], 2)
+    ('ok', 0.173, -16.06)
+    >>> upper, lower = rec["saturation_probability_upper"], rec["saturation_probability_lower"]
+    >>> rec["saturation_probability"] == upper + lower, list(rec) == list(RECORD_KEYS)
+    (True, True)
+    >>> rec = evaluate_design(-0.24, 0.0)
+    >>> rec["status"], rec["reason"], rec["thrust_std"]
+    ('no_hover', 'every physical root needs more than the maximum thrust 2.8267 N', None)
     """
     base = _base(base)
     vehicle = design_vehicle((x, y), settings.mass_model, base)
@@ -352,6 +380,30 @@ def stacked_dare(
         (N, n, n) solutions.
     converged : ndarray of bool
         (N,) whether the relative change fell below :data:`DOUBLING_RTOL`.
+
+    Examples
+    --------
+    The discrete LQR (4.44) of the reference vehicle and of the thesis's chosen design in one
+    call: each slice is SciPy's solution, and its gain is the design's ``K_d``:
+
+    >>> import numpy as np
+    >>> from scipy.linalg import solve_discrete_are
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.mass_model import design_vehicle
+    >>> vehicles = [MonospinnerParams.reference(), design_vehicle((-0.32, -0.03))]
+    >>> designs = [design_controller(vehicle) for vehicle in vehicles]
+    >>> A, B = np.stack([d.A_d for d in designs]), np.stack([d.B_d for d in designs])
+    >>> dt = designs[0].dt
+    >>> Q, R = LQRCosts().Q() * dt, LQRCosts().R() * dt
+    >>> X, converged = stacked_dare(A, B, Q, R)
+    >>> X.shape, converged.tolist()
+    ((2, 12, 12), [True, True])
+    >>> [bool(np.allclose(X[k], solve_discrete_are(A[k], B[k], Q, R))) for k in range(2)]
+    [True, True]
+    >>> B_t = np.swapaxes(B, 1, 2)
+    >>> K_d = np.linalg.solve(R + B_t @ X @ B, B_t @ X @ A)
+    >>> [bool(np.allclose(K_d[k], d.K_d)) for k, d in enumerate(designs)]
+    [True, True]
     """
     n = A.shape[-1]
     G = B @ np.linalg.solve(R, np.swapaxes(B, -1, -2))
@@ -380,6 +432,32 @@ def stacked_dlyap(A: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     ``X = sum_k A^k W (A^k)^T`` summed by doubling (``X <- X + A X A^T``, ``A <- A A``),
     which converges exactly when ``A`` is asymptotically stable; the same reason as
     :func:`stacked_dare` for writing it here. Returns ``X`` and whether each converged.
+
+    Examples
+    --------
+    ``A = I / 2`` gives ``X = sum_k 4^-k W = 4 W / 3``; ``A = 1.1 I`` has no solution and is
+    reported as not converged:
+
+    >>> import numpy as np
+    >>> A = np.stack([0.5 * np.eye(2), 1.1 * np.eye(2)])
+    >>> X, converged = stacked_dlyap(A, np.stack([np.eye(2), np.eye(2)]))
+    >>> X[0].round(12).tolist(), converged.tolist()
+    ([[1.333333333333, 0.0], [0.0, 1.333333333333]], [True, False])
+
+    On the closed loops ``A_d - B_d K_d`` of the reference vehicle and the thesis's chosen
+    design, each slice is SciPy's solution:
+
+    >>> from scipy.linalg import solve_discrete_lyapunov
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.mass_model import design_vehicle
+    >>> vehicles = [MonospinnerParams.reference(), design_vehicle((-0.32, -0.03))]
+    >>> designs = [design_controller(vehicle) for vehicle in vehicles]
+    >>> A = np.stack([d.A_d - d.B_d @ d.K_d for d in designs])
+    >>> W = np.stack([d.B_d @ d.B_d.T for d in designs])
+    >>> X, converged = stacked_dlyap(A, W)
+    >>> converged.tolist(), [bool(np.allclose(X[k], solve_discrete_lyapunov(A[k], W[k])))
+    ...                      for k in range(2)]
+    ([True, True], [True, True])
     """
     X = W.copy()
     A_k = A.copy()
@@ -450,6 +528,21 @@ def saturation_task(payload: dict[str, Any], seed: np.random.SeedSequence) -> li
 
     ``payload`` holds ``x`` (the column), ``ys`` and ``settings``; there is no randomness, so
     ``seed`` is unused.
+
+    Examples
+    --------
+    Two designs of the column ``x = -0.32 m``, on the batch path; the thesis's chosen one
+    agrees with :func:`evaluate_design`:
+
+    >>> import numpy as np
+    >>> payload = {"x": -0.32, "ys": [-0.03, 0.0], "settings": DesignSettings()}
+    >>> records = saturation_task(payload, np.random.SeedSequence(0))
+    >>> [(rec["x"], rec["y"], rec["status"]) for rec in records]
+    [(-0.32, -0.03, 'ok'), (-0.32, 0.0, 'ok')]
+    >>> one = evaluate_design(-0.32, -0.03)
+    >>> key = "log10_saturation_probability"
+    >>> bool(np.isclose(records[0][key], one[key])), round(records[0][key], 2)
+    (True, -16.06)
     """
     ys = np.asarray(payload["ys"])
     points = np.column_stack([np.full(ys.size, payload["x"]), ys])
@@ -457,7 +550,18 @@ def saturation_task(payload: dict[str, Any], seed: np.random.SeedSequence) -> li
 
 
 def saturation_tasks(grid: DesignGrid, settings: DesignSettings) -> list[Task]:
-    """The tasks of :func:`saturation_task`, one per column of ``grid``."""
+    """The tasks of :func:`saturation_task`, one per column of ``grid``.
+
+    Examples
+    --------
+    The ``--quick`` grid: 50 columns 4 mm apart, each with the grid's 50 values of ``y``:
+
+    >>> tasks = saturation_tasks(QUICK_SATURATION_GRID, DesignSettings())
+    >>> len(tasks), tasks[0].id, tasks[-1].id
+    (50, 'sat-x-0.42000', 'sat-x-0.22400')
+    >>> sorted(tasks[0].payload), len(tasks[0].payload["ys"]), tasks[1].payload["x"]
+    (['settings', 'x', 'ys'], 50, -0.416)
+    """
     xs, ys = grid.axes()
     return [
         Task(f"sat-x{x:+.5f}", {"x": float(x), "ys": ys.tolist(), "settings": settings})

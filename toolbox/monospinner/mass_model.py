@@ -205,6 +205,22 @@ def parameter_vectors(
 
     The layout is :data:`omnispin.symbolic.monospinner.PARAMETERS`. The non-geometric entries come
     from ``base`` (default: the reference vehicle).
+
+    Examples
+    --------
+    Each row is the vector of :func:`design_vehicle` at that position; only the mass, the
+    inertia and ``r_P`` differ from the reference vehicle's:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import PARAMETER_BLOCKS
+    >>> points = np.array([THESIS_CHOSEN_POSITION, (-0.3, 0.1)])
+    >>> P = parameter_vectors(points)
+    >>> P.shape, [bool(np.array_equal(P[k], design_vehicle(points[k]).vector())) for k in (0, 1)]
+    ((2, 18), [True, True])
+    >>> rows = PARAMETER_BLOCKS.split(P)
+    >>> reference = PARAMETER_BLOCKS.split(MonospinnerParams.reference().vector())
+    >>> [name for name in rows if not np.all(rows[name] == reference[name])]
+    ['mass', 'inertia', 'r_P']
     """
     base = MonospinnerParams.reference() if base is None else base
     mass, centre, inertia = mass_properties(electronics, model)

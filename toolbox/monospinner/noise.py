@@ -61,12 +61,37 @@ def vehicle_keys(seed: int, vehicle_ids: np.ndarray) -> np.ndarray:
     """Per-vehicle noise keys ``mix(seed ^ mix(id))``.
 
     The flight keys of :func:`omnispin.solvers.batch.flight_keys`, one per vehicle identity.
+
+    Examples
+    --------
+    A vehicle's key depends on the seed and its identity only, not on the batch it is in:
+
+    >>> import numpy as np
+    >>> keys = vehicle_keys(0, np.arange(3))
+    >>> keys.dtype, len(set(keys.tolist()))
+    (dtype('uint64'), 3)
+    >>> bool(vehicle_keys(0, [2])[0] == keys[2]), bool(vehicle_keys(1, [0])[0] != keys[0])
+    (True, True)
     """
     return flight_keys(seed, vehicle_ids)
 
 
 def mocap_divider(mocap: str, rate_ratio: float) -> int:
-    """Control steps per motion-capture sample: ``round(rate_ratio)`` (hold) or 1 (white)."""
+    """Control steps per motion-capture sample: ``round(rate_ratio)`` (hold) or 1 (white).
+
+    Examples
+    --------
+    The default 50 Hz motion capture in a 1 kHz loop holds each sample for 20 steps:
+
+    >>> from omnispin.toolbox.monospinner.control import NoiseModel
+    >>> ratio = NoiseModel().rate_ratio
+    >>> ratio, mocap_divider("hold", ratio), mocap_divider("white", ratio)
+    (20.0, 20, 1)
+    >>> mocap_divider("gauss", ratio)
+    Traceback (most recent call last):
+    ...
+    ValueError: mocap must be one of ('hold', 'white'), got 'gauss'
+    """
     if mocap not in MOCAP_MODES:
         raise ValueError(f"mocap must be one of {MOCAP_MODES}, got {mocap!r}")
     return 1 if mocap == "white" else int(round(rate_ratio))
@@ -85,6 +110,19 @@ def noise_samples(keys: np.ndarray, tick: int, mocap_div: int) -> np.ndarray:
 
     Rows follow :data:`omnispin.symbolic.monospinner_loop.NOISE_CHANNELS`; a NumPy mirror of
     what the compiled kernel draws.
+
+    Examples
+    --------
+    Over 10,000 vehicles every channel is standard normal, and a vehicle draws the same
+    samples alone as in a batch:
+
+    >>> import numpy as np
+    >>> w = noise_samples(vehicle_keys(0, np.arange(10_000)), tick=0, mocap_div=20)
+    >>> w.shape, bool(np.abs(w.mean(axis=1)).max() < 0.05), w.std(axis=1).round(1).tolist()
+    ((10, 10000), True, [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    >>> keys = vehicle_keys(0, np.arange(3))
+    >>> bool(np.array_equal(noise_samples(keys[1:], 7, 20), noise_samples(keys, 7, 20)[:, 1:]))
+    True
     """
     keys = np.asarray(keys, dtype=np.uint64).ravel()
     return np.vstack([normals(keys, g, int(g.sample_index(tick))) for g in noise_groups(mocap_div)])
@@ -97,6 +135,20 @@ def noise_sequence(key: int, tick0: int, n_ticks: int, mocap_div: int) -> np.nda
     The same samples as :func:`noise_samples` tick by tick, drawn at once: sample ``s`` of a
     group with group key ``g`` is sample 0 of the key ``g + 2 pairs s`` (the counter of
     :func:`omnispin.solvers.batch.normals` enters only through that sum, modulo 2^64).
+
+    Examples
+    --------
+    Ticks 35-44 drawn at once equal :func:`noise_samples` tick by tick; the motion-capture
+    sample (first five channels) is held until tick 40, where the next 20-step sample starts:
+
+    >>> import numpy as np
+    >>> key = int(vehicle_keys(0, np.arange(1))[0])
+    >>> w = noise_sequence(key, tick0=35, n_ticks=10, mocap_div=20)
+    >>> by_tick = np.array([noise_samples([key], tick, 20)[:, 0] for tick in range(35, 45)])
+    >>> w.shape, bool(np.array_equal(w, by_tick))
+    ((10, 10), True)
+    >>> (w[:, :5] == w[0, :5]).all(axis=1).tolist()
+    [True, True, True, True, True, False, False, False, False, False]
     """
     ticks = np.arange(tick0, tick0 + n_ticks)
     parts = []

@@ -89,6 +89,31 @@ class RegionOfAttraction:
         Distance of the hover circle's centre from the reference at the end of the flight [m]
         (N,); NaN for a diverged throw. It tells a throw that misses the criteria on its way
         back (within a metre, :attr:`returning`) from one that has flown off.
+
+    Examples
+    --------
+    Four throws without pitch (so the tilt is the roll) on a 2 x 2 map: the two gentle ones
+    recovered, the two hard ones did not; of these one ends 0.6 m away (returning), the other
+    diverged:
+
+    >>> import numpy as np
+    >>> roa = RegionOfAttraction(
+    ...     rate_fraction=np.array([0.05, 0.15, 0.25, 0.35]),
+    ...     rate_direction=np.tile([[0.0], [0.0], [1.0]], 4),
+    ...     roll=np.radians([0.0, 10.0, 20.0, 30.0]), pitch=np.zeros(4),
+    ...     recovered=np.array([True, True, False, False]),
+    ...     saturated_at_release=np.array([False, False, True, True]),
+    ...     rate_edges=np.array([0.0, 0.2, 0.4]), tilt_edges=np.array([0.0, 20.0, 40.0]),
+    ...     probability=np.array([[1.0, np.nan], [np.nan, 0.0]]),
+    ...     counts=np.array([[2, 0], [0, 2]]),
+    ...     recovery_time=np.array([0.3, 0.5, np.nan, np.nan]),
+    ...     final_distance=np.array([0.01, 0.02, 0.6, np.nan]))
+    >>> np.degrees(roa.tilt).round(6).tolist(), roa.returning.tolist()
+    ([0.0, 10.0, 20.0, 30.0], [False, False, True, False])
+    >>> roa.predict(0.1, 5.0), roa.predict(0.3, 25.0)
+    (1.0, 0.0)
+    >>> roa.predict(0.1, 25.0), roa.predict(0.5, 5.0)  # an empty bin, outside the map
+    (nan, nan)
     """
 
     rate_fraction: np.ndarray
@@ -281,6 +306,26 @@ def roa_maps(
     ------
     ParameterError
         If ``estimator`` is not one of :data:`ROA_ESTIMATORS`.
+
+    Examples
+    --------
+    Both controllers fly the same throws, so the LQR command at release, and which throws
+    saturate it, are the same in both maps:
+
+    >>> import numpy as np
+    >>> maps = roa_maps(n_samples=4, max_rate_fraction=0.1, max_angle_deg=5.0, duration=0.5)
+    >>> sorted(maps), maps["mpc"].rate_fraction.size
+    (['lqr', 'mpc'], 4)
+    >>> lqr, mpc = maps["lqr"], maps["mpc"]
+    >>> bool(np.array_equal(lqr.rate_fraction, mpc.rate_fraction)
+    ...      and np.array_equal(lqr.roll, mpc.roll) and np.array_equal(lqr.pitch, mpc.pitch))
+    True
+    >>> bool(np.array_equal(lqr.saturated_at_release, mpc.saturated_at_release))
+    True
+    >>> roa_maps(n_samples=4, estimator="ukf")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: estimator: must be one of ('ekf', 'kalman') (got 'ukf')
     """
     if estimator not in ROA_ESTIMATORS:
         raise ParameterError("estimator", f"must be one of {ROA_ESTIMATORS} (got {estimator!r})")
@@ -378,6 +423,28 @@ def saturated_fractions(maps: dict[str, RegionOfAttraction]) -> dict[str, float 
         ``{"lqr": f, "mpc": f, "samples": n}``: ``n`` throws whose LQR command at release,
         ``f_bar - K_d x_0`` (4.50), lies outside ``[0, f_max]``; the fractions are ``None``
         when ``n = 0``.
+
+    Examples
+    --------
+    Of four throws the last two saturate at release; the LQR recovers neither of them, the
+    MPC one. Without saturated throws there is no fraction:
+
+    >>> import numpy as np
+    >>> from dataclasses import replace
+    >>> zeros = np.zeros(4)
+    >>> lqr = RegionOfAttraction(
+    ...     rate_fraction=zeros, rate_direction=np.zeros((3, 4)), roll=zeros, pitch=zeros,
+    ...     recovered=np.array([True, True, False, False]),
+    ...     saturated_at_release=np.array([False, False, True, True]),
+    ...     rate_edges=np.array([0.0, 1.0]), tilt_edges=np.array([0.0, 1.0]),
+    ...     probability=np.array([[0.5]]), counts=np.array([[4]]),
+    ...     recovery_time=zeros, final_distance=zeros)
+    >>> mpc = replace(lqr, recovered=np.array([True, True, True, False]))
+    >>> saturated_fractions({"lqr": lqr, "mpc": mpc})
+    {'lqr': 0.0, 'mpc': 0.5, 'samples': 2}
+    >>> unsaturated = replace(lqr, saturated_at_release=np.zeros(4, dtype=bool))
+    >>> saturated_fractions({"lqr": unsaturated, "mpc": unsaturated})
+    {'lqr': None, 'mpc': None, 'samples': 0}
     """
     saturated = maps["lqr"].saturated_at_release
     n = int(saturated.sum())

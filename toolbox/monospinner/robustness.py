@@ -71,6 +71,18 @@ class MonteCarloResult:
         The perturbed parameter vectors (N_PARAMETERS, N).
     duration, perturbation, failure_distance
         The test's settings.
+
+    Examples
+    --------
+    Three vehicles, one of which diverged (its distance is ``inf``, it counts as a failure):
+
+    >>> import numpy as np
+    >>> result = MonteCarloResult(
+    ...     failures=1, final_distance=np.array([0.02, 0.05, np.inf]),
+    ...     finite=np.array([True, True, False]), vehicles_p=np.zeros((18, 3)),
+    ...     duration=10.0, perturbation=0.1, failure_distance=5.0)
+    >>> result.n_vehicles, round(result.failure_rate, 4)
+    (3, 0.3333)
     """
 
     failures: int
@@ -133,6 +145,28 @@ def perturbed_vehicles(
     -------
     numpy.ndarray
         Parameter vectors (N_PARAMETERS, n), layout of :meth:`MonospinnerParams.vector`.
+
+    Examples
+    --------
+    A thousand vehicles at +-10 %: mass, inertia and drag within the band, everything else
+    nominal, and every inertia physical. The redraws show on ``I_zz``, which never reaches
+    the band's top (the reference is nearly planar):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import PARAMETER_BLOCKS
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = perturbed_vehicles(vehicle, 1000, 0.1, np.random.default_rng(0))
+    >>> blocks, nominal = PARAMETER_BLOCKS.split(p.T), PARAMETER_BLOCKS.split(vehicle.vector())
+    >>> p.shape, [bool(np.all(np.abs(blocks[k] / nominal[k] - 1) <= 0.1)) for k in PERTURBED]
+    ((18, 1000), [True, True, True])
+    >>> bool(all(np.all(blocks[k] == nominal[k]) for k in blocks if k not in PERTURBED))
+    True
+    >>> I = blocks["inertia"]  # I_xx, I_yy, I_zz, I_xy, I_xz, I_yz
+    >>> moments = np.linalg.eigvalsh(I[:, [0, 3, 4, 3, 1, 5, 4, 5, 2]].reshape(-1, 3, 3))
+    >>> bool(np.all(moments[:, 0] > 0) and np.all(moments[:, 0] + moments[:, 1] >= moments[:, 2]))
+    True
+    >>> (I.max(axis=0) / nominal["inertia"]).round(3).tolist()
+    [1.1, 1.1, 1.094, 1.1, 1.1, 1.1]
     """
     nominal = params.vector()
     out = np.repeat(nominal[:, None], n, axis=1)

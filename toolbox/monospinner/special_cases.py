@@ -48,7 +48,24 @@ _MOTOR_TIME_CONSTANT = 0.075
 def case1_vehicle(
     theta_x: float, theta_y: float, arm: float, drag: float, kappa: float, mass: float
 ) -> MonospinnerParams:
-    """Case 1: planar object, offset thrust ``r_P = (l, 0, 0)``, yaw-only drag (4.41)."""
+    """Case 1: planar object, offset thrust ``r_P = (l, 0, 0)``, yaw-only drag (4.41).
+
+    Examples
+    --------
+    A planar vehicle (``I_zz = Theta_x + Theta_y``) with yaw-only drag hovers at the closed
+    form (4.82)-(4.84), and its reduced pair is stabilizable, as section 3.2 proves:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import analyze
+    >>> vehicle = case1_vehicle(1e-3, 3e-3, arm=0.15, drag=1e-4, kappa=0.015, mass=0.2)
+    >>> vehicle.inertia.diagonal().tolist(), vehicle.drag_law
+    ([0.001, 0.003, 0.004], 'yaw')
+    >>> analysis = analyze(vehicle)
+    >>> bool(np.allclose(analysis.hover.omega_body, case1_hover(vehicle).omega_body))
+    True
+    >>> analysis.controllability.reduced.stabilizable
+    True
+    """
     return MonospinnerParams(
         mass=mass,
         inertia=np.diag([theta_x, theta_y, theta_x + theta_y]),
@@ -66,7 +83,25 @@ def case1_vehicle(
 def case2_vehicle(
     phi: float, theta: float, drag_x: float, drag: float, arm: float, kappa: float, mass: float
 ) -> MonospinnerParams:
-    """Case 2: ``I_B = diag(Phi, Theta, Theta)``, ``K_d = diag(J, K, K)``, ``r_P = (l, 0, 0)``."""
+    """Case 2: ``I_B = diag(Phi, Theta, Theta)``, ``K_d = diag(J, K, K)``, ``r_P = (l, 0, 0)``.
+
+    Examples
+    --------
+    The cylinder hovers (4.110)-(4.112), but its reduced pair is not stabilizable: the modes
+    at ``+-|omega_bar| i`` are uncontrollable (``det(Ui) = 0``, app. 10.2):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import analyze
+    >>> vehicle = case2_vehicle(2e-3, 3e-3, drag_x=1e-4, drag=1e-4, arm=0.15, kappa=0.015,
+    ...                         mass=0.2)
+    >>> analysis = analyze(vehicle)
+    >>> bool(np.allclose(analysis.hover.omega_body, case2_hover(vehicle).omega_body))
+    True
+    >>> reduced = analysis.controllability.reduced
+    >>> modes = [mode.eigenvalue for mode in reduced.uncontrollable_modes]
+    >>> reduced.stabilizable, round(abs(modes[0]), 3), round(analysis.linearization.omega_bar, 3)
+    (False, 172.407, 172.407)
+    """
     return MonospinnerParams(
         mass=mass,
         inertia=np.diag([phi, theta, theta]),
@@ -83,7 +118,25 @@ def case2_vehicle(
 def case3_vehicle(
     inertia_diag: np.ndarray, drag: np.ndarray, kappa: float, mass: float
 ) -> MonospinnerParams:
-    """Case 3: thrust through the centre of mass, ``r_P = 0``, diagonal inertia."""
+    """Case 3: thrust through the centre of mass, ``r_P = 0``, diagonal inertia.
+
+    Examples
+    --------
+    The thrust cannot tilt the vehicle; the modes at ``+-|omega_bar| i`` are uncontrollable:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import analyze
+    >>> vehicle = case3_vehicle(np.array([2e-3, 3e-3, 4e-3]), np.full(3, 7e-5), 0.015, 0.2)
+    >>> vehicle.prop_position.tolist()
+    [0.0, 0.0, 0.0]
+    >>> analysis = analyze(vehicle)
+    >>> reduced = analysis.controllability.reduced
+    >>> modes = [mode.eigenvalue for mode in reduced.uncontrollable_modes]
+    >>> reduced.stabilizable, [(round(z.real, 9) + 0.0, round(z.imag, 3)) for z in modes[:2]]
+    (False, [(0.0, 20.504), (0.0, -20.504)])
+    >>> round(analysis.linearization.omega_bar, 3)
+    20.504
+    """
     return MonospinnerParams(
         mass=mass,
         inertia=np.diag(inertia_diag),
@@ -240,6 +293,15 @@ def structural_ui_determinant(case: int) -> sp.Expr:
     ``B_S^C = (0, 0, b)``. Case 3: (4.128) with ``R^BC = I`` has the same structure. The
     remaining entries are left as free symbols, so a zero determinant holds for every vehicle
     of the case.
+
+    Examples
+    --------
+    >>> structural_ui_determinant(2), structural_ui_determinant(3)
+    (0, 0)
+    >>> structural_ui_determinant(1)
+    Traceback (most recent call last):
+    ...
+    ValueError: case must be 2 or 3
     """
     if case not in (2, 3):
         raise ValueError("case must be 2 or 3")

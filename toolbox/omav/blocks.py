@@ -197,7 +197,36 @@ def _takes_context(function: Callable[..., Any]) -> bool:
 
 @dataclass
 class LoopBlocks:
-    """The six blocks of one Omav loop, as Python callables with their CasADi forms."""
+    """The six blocks of one Omav loop, as Python callables with their CasADi forms.
+
+    Examples
+    --------
+    The default blocks all have CasADi forms, with the identity and the zero wrench standing
+    in for the missing compensator and disturbance; a compensator that takes the keywords
+    gets the estimate and the time, and must return a 6-vector:
+
+    >>> import numpy as np
+    >>> from dataclasses import replace
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> from omnispin.toolbox.omav.simulation import SimulationConfig
+    >>> pitch = trajectory("pitch")
+    >>> blocks = loop_blocks(OmavParams.reference(), pitch, SimulationConfig(), plant="nominal")
+    >>> forms = blocks.casadi_blocks()
+    >>> list(forms) == list(ROLES), forms["compensator"].function.name()
+    (True, 'omav_identity_compensator')
+    >>> ref = pitch.sample(0.0)
+    >>> estimate = Estimate(ref.position, ref.velocity, ref.rotation, ref.omega)
+    >>> wrench = np.array([0.0, 0.0, 39.24, 0.0, 0.0, 0.0])
+    >>> bool(np.array_equal(blocks.compensate(wrench, estimate, 0.0), wrench))
+    True
+    >>> late = replace(blocks, compensator=lambda w, estimate, t: w + [0.0, 0.0, t, 0.0, 0.0, 0.0])
+    >>> late.compensate(wrench, estimate, 2.0).tolist()
+    [0.0, 0.0, 41.24, 0.0, 0.0, 0.0]
+    >>> replace(blocks, compensator=lambda w: w[:3]).compensate(wrench, estimate, 0.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: a compensator must return the 6-vector W_cmd
+    """
 
     estimator: Any
     controller: Any
@@ -262,6 +291,31 @@ def loop_blocks(
     """:func:`resolve_blocks` for a flight along ``trajectory`` with the settings ``config``.
 
     The default estimator starts from the reference's pose at ``t = 0``.
+
+    Examples
+    --------
+    The defaults: at rest on the start of the pitching trajectory the geometric controller
+    commands the hover wrench, which the allocation (5.8) reproduces through ``h(u)`` (5.2):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import actuation_map
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> from omnispin.toolbox.omav.simulation import SimulationConfig
+    >>> omav, pitch = OmavParams.reference(), trajectory("pitch")
+    >>> blocks = loop_blocks(omav, pitch, SimulationConfig(), plant="nominal")
+    >>> [type(getattr(blocks, role)).__name__ for role in ("estimator", "controller", "allocator")]
+    ['MocapImuEstimator', 'GeometricController', 'PinvAllocator']
+    >>> blocks.compensator, blocks.disturbance, blocks.dt_control
+    (None, None, 0.004)
+    >>> ref = pitch.sample(0.0)
+    >>> estimate = Estimate(ref.position, ref.velocity, ref.rotation, ref.omega)
+    >>> wrench = blocks.controller(ref, estimate, blocks.dt_control)
+    >>> (wrench.round(3) + 0.0).tolist()
+    [0.0, 0.0, 39.24, 0.0, 0.0, 0.0]
+    >>> allocation = blocks.allocator(blocks.compensate(wrench, estimate, 0.0))
+    >>> achieved = actuation_map()(allocation.u, omav.vector()).full().ravel()
+    >>> allocation.status, bool(np.allclose(achieved, wrench))
+    ('exact', True)
     """
     timing = config.timing
     ref = trajectory.sample(0.0)
@@ -303,6 +357,33 @@ def resolve_blocks(
     ------
     ValueError
         If a block is of no accepted kind, naming the block.
+
+    Examples
+    --------
+    A CasADi Function becomes a block called from Python; a Python callable runs in the
+    Python loop only, and something that is not callable is refused:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> rest = Estimate(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+    >>> settings = dict(dt_control=0.004, dt_mocap=0.01, allocation="pinv", rate_limit=False,
+    ...                 filter_alpha=0.5, filter_beta=0.1, plant="nominal", plant_seed=0)
+    >>> W = ca.SX.sym("W", 6)
+    >>> half = ca.Function("half", [W], [0.5 * W])
+    >>> blocks = resolve_blocks(omav, rest, **settings, compensator=half,
+    ...                         disturbance=lambda t, x: np.zeros(6))
+    >>> blocks.compensate(np.array([0.0, 0.0, 39.24, 0.0, 0.0, 0.0]), rest, 0.0).tolist()
+    [0.0, 0.0, 19.62, 0.0, 0.0, 0.0]
+    >>> blocks.casadi_blocks()
+    Traceback (most recent call last):
+    ...
+    ValueError: the disturbance <function <lambda> at 0x...> is a Python callable; the ...
+    >>> resolve_blocks(omav, rest, **settings, controller=42)
+    Traceback (most recent call last):
+    ...
+    ValueError: the controller must be callable or a CasADi block, got 42
     """
     if estimator is None:
         estimator = MocapImuEstimator(

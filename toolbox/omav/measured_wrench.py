@@ -32,7 +32,20 @@ __all__ = ["MeasuredWrench", "measured_wrench"]
 
 @dataclass(frozen=True)
 class MeasuredWrench:
-    """Wrenches of each control period of a flight, aligned (see the module docstring)."""
+    """Wrenches of each control period of a flight, aligned (see the module docstring).
+
+    Examples
+    --------
+    Two control periods in hover whose IMU finds 0.2 N m more yaw torque than commanded:
+
+    >>> import numpy as np
+    >>> cmd = np.tile([0.0, 0.0, 39.24, 0.0, 0.0, 0.0], (2, 1))
+    >>> meas = cmd + [0.0, 0.0, 0.0, 0.0, 0.0, 0.2]
+    >>> wrench = MeasuredWrench(t=np.array([0.0, 0.004]), wrench_cmd=cmd, wrench_meas=meas,
+    ...                         wrench_true=meas)
+    >>> (wrench.residual().round(12) + 0.0).tolist()
+    [[0.0, 0.0, 0.0, 0.0, 0.0, 0.2], [0.0, 0.0, 0.0, 0.0, 0.0, 0.2]]
+    """
 
     t: np.ndarray  #: start of each control period [s], (N,)
     wrench_cmd: np.ndarray  #: W_cmd^B, (N, 6)
@@ -62,6 +75,30 @@ def measured_wrench(
     ------
     ValueError
         If the log is shorter than the smoothing window.
+
+    Examples
+    --------
+    Half a second of the pitching trajectory on the default mismatched plant: the torque
+    from the noisy gyro is within a few hundredths of a newton metre of the plant's, well
+    below the mismatch it measures (about 0.2, 0.1, 0.5 N m, the signature of Table 5.1):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import WRENCH
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> omav = OmavParams.reference()
+    >>> log = simulate(omav, trajectory("pitch"), plant="default", duration_s=0.5)
+    >>> wrench = measured_wrench(log, omav)
+    >>> log.t.size, wrench.t.size  # the last sample has no successor
+    (125, 124)
+    >>> M = WRENCH["M"]
+    >>> error = np.abs(wrench.wrench_meas - wrench.wrench_true)[:, M].mean(axis=0)
+    >>> mismatch = np.abs(wrench.wrench_true - wrench.wrench_cmd)[:, M].mean(axis=0)
+    >>> bool(np.all(error < 0.03)), mismatch.round(1).tolist()
+    (True, [0.2, 0.1, 0.5])
+    >>> measured_wrench(simulate(omav, trajectory("pitch"), duration_s=0.05), omav)
+    Traceback (most recent call last):
+    ...
+    ValueError: the log has 12 samples, fewer than the window 25 + 1
     """
     dt = float(np.median(np.diff(log.t)))
     window = int(round(window_s / dt)) | 1  # odd

@@ -38,7 +38,24 @@ __all__ = [
 
 @dataclass(frozen=True)
 class TrainingData:
-    """Wrench commands and measured mismatches of training flights (one row per period)."""
+    """Wrench commands and measured mismatches of training flights (one row per period).
+
+    Examples
+    --------
+    :func:`training_data` flies the trajectory; here, 60 commands about hover with a torque
+    mismatch made up for the purpose (a constant offset plus a part growing with the torque
+    command), measured with 0.01 N m of noise:
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> cmd = [0, 0, 39.24, 0, 0, 0] + rng.normal(scale=[1, 1, 2, 0.3, 0.3, 0.3], size=(60, 6))
+    >>> true = np.zeros((60, 6))
+    >>> true[:, 3:] = [0.2, 0.1, 0.5] + 0.1 * cmd[:, 3:]  # torque offsets as in Table 5.1
+    >>> mismatch = true + 0.01 * rng.standard_normal((60, 6))  # measured, with noise
+    >>> data = TrainingData(wrench_cmd=cmd, mismatch=mismatch, logs=())
+    >>> data.wrench_cmd.shape, data.mismatch[:, 3:].mean(axis=0).round(1).tolist()
+    ((60, 6), [0.2, 0.1, 0.5])
+    """
 
     wrench_cmd: np.ndarray  #: GP inputs W_cmd, (n, 6)
     mismatch: np.ndarray  #: GP targets W_meas - W_cmd, (n, 6)
@@ -86,7 +103,27 @@ def learn_mismatch(
     restarts: int = 3,
     seed: int = 0,
 ) -> GPModel:
-    """The mismatch GPs (5.11)-(5.14) of ``data``: ``n_points`` k-medoids, GPy's likelihood."""
+    """The mismatch GPs (5.11)-(5.14) of ``data``: ``n_points`` k-medoids, GPy's likelihood.
+
+    Examples
+    --------
+    A GP of the yaw torque on 20 of 60 made-up training commands (:class:`TrainingData`)
+    predicts the mismatch at all of them within a few hundredths of a newton metre:
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> cmd = [0, 0, 39.24, 0, 0, 0] + rng.normal(scale=[1, 1, 2, 0.3, 0.3, 0.3], size=(60, 6))
+    >>> true = np.zeros((60, 6))
+    >>> true[:, 3:] = [0.2, 0.1, 0.5] + 0.1 * cmd[:, 3:]  # torque offsets as in Table 5.1
+    >>> mismatch = true + 0.01 * rng.standard_normal((60, 6))  # measured, with noise
+    >>> data = TrainingData(wrench_cmd=cmd, mismatch=mismatch, logs=())
+    >>> model = learn_mismatch(data, n_points=20, outputs=["M_z"], restarts=1)
+    >>> model.output_names, model.n_points
+    (('M_z',), 20)
+    >>> mean, _ = model.predict(cmd)
+    >>> bool(np.abs(mean[:, 0] - true[:, 5]).max() < 0.03)
+    True
+    """
     return fit_mismatch_gp(
         data.wrench_cmd, data.mismatch, outputs=outputs, n_points=n_points, restarts=restarts,
         seed=seed,
@@ -97,6 +134,32 @@ def prediction_errors(model: GPModel, measured: MeasuredWrench) -> dict[str, lis
     """Table 5.1: mean and std per body axis of ``|M_cmd - M_meas|`` and ``|M_pred - M_meas|``.
 
     ``M_pred = M_cmd + mu_M(W_cmd)`` is the torque the learned model predicts for the command.
+
+    Examples
+    --------
+    On made-up data (see :class:`TrainingData`) the command misses the measured torque by the
+    mismatch, 0.2, 0.1 and 0.5 N m on average; GPs of the three torques conditioned on the
+    data (hyperparameters chosen, not fitted) predict it to within 0.01 N m:
+
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> from omnispin.toolbox.omav.measured_wrench import MeasuredWrench
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> cmd = [0, 0, 39.24, 0, 0, 0] + rng.normal(scale=[1, 1, 2, 0.3, 0.3, 0.3], size=(60, 6))
+    >>> true = np.zeros((60, 6))
+    >>> true[:, 3:] = [0.2, 0.1, 0.5] + 0.1 * cmd[:, 3:]  # torque offsets as in Table 5.1
+    >>> mismatch = true + 0.01 * rng.standard_normal((60, 6))  # measured, with noise
+    >>> measured = MeasuredWrench(t=0.004 * np.arange(60), wrench_cmd=cmd,
+    ...                           wrench_meas=cmd + mismatch, wrench_true=cmd + true)
+    >>> model = GPModel.from_data(
+    ...     cmd, mismatch[:, 3:], output_index=[3, 4, 5], mean=[0.2, 0.1, 0.5],
+    ...     lengthscale=np.tile([3.0, 3.0, 6.0, 1.0, 1.0, 1.0], (3, 1)),
+    ...     signal_variance=[0.05] * 3, noise_variance=[1e-4] * 3)
+    >>> errors = prediction_errors(model, measured)
+    >>> np.round(errors["nominal_mean"], 2).tolist(), bool(max(errors["learned_mean"]) < 0.01)
+    ([0.19, 0.09, 0.5], True)
+    >>> bool(min(errors["reduction"]) > 0.9)
+    True
     """
     torque = WRENCH["M"]
     cmd = measured.wrench_cmd[:, torque]
@@ -123,6 +186,32 @@ def filter_settings(model: GPModel, data_inputs: np.ndarray) -> CompensatorSetti
     the training inputs and the smallest prior std ``sqrt(sf^2 + s^2)``; ``kappa = 4 ln 9 /
     gap`` takes beta from 0.1 to 0.9 over half of the gap between the two. The variance is the
     exact (5.13), as in the thesis.
+
+    Examples
+    --------
+    For GPs of the three torques on made-up data (see :class:`TrainingData`) the threshold
+    lies between the posterior std at the data and the prior std:
+
+    >>> import math
+    >>> from omnispin.symbolic.gp import GPModel
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> cmd = [0, 0, 39.24, 0, 0, 0] + rng.normal(scale=[1, 1, 2, 0.3, 0.3, 0.3], size=(60, 6))
+    >>> true = np.zeros((60, 6))
+    >>> true[:, 3:] = [0.2, 0.1, 0.5] + 0.1 * cmd[:, 3:]  # torque offsets as in Table 5.1
+    >>> mismatch = true + 0.01 * rng.standard_normal((60, 6))  # measured, with noise
+    >>> model = GPModel.from_data(
+    ...     cmd, mismatch[:, 3:], output_index=[3, 4, 5], mean=[0.2, 0.1, 0.5],
+    ...     lengthscale=np.tile([3.0, 3.0, 6.0, 1.0, 1.0, 1.0], (3, 1)),
+    ...     signal_variance=[0.05] * 3, noise_variance=[1e-4] * 3)
+    >>> settings = filter_settings(model, cmd)
+    >>> _, variance = model.predict(cmd)
+    >>> inside = float(np.max(np.sqrt(np.median(variance, axis=0))))
+    >>> prior = math.sqrt(0.05 + 1e-4)
+    >>> round(inside, 3), round(settings.sigma_threshold, 3), round(prior, 3), settings.variance
+    (0.014, 0.056, 0.224, 'exact')
+    >>> bool(np.isclose(settings.sigmoid_slope, 4 * math.log(9) / (prior - inside)))
+    True
     """
     _, var = model.predict(data_inputs)
     inside = float(np.max(np.sqrt(np.median(var, axis=0))))

@@ -73,6 +73,23 @@ def estimate_state(estimate: Estimate, previous_q: np.ndarray | None = None) -> 
 
     The quaternion's sign is chosen on the side of ``previous_q`` (the prediction it replaces),
     so the NMPC's warm start never sees the sign flip of the double cover.
+
+    Examples
+    --------
+    Turned by almost 180 degrees about z the quaternion is nearly ``(0, 0, 0, 1)``; after a
+    prediction on the other side of the double cover, the same attitude comes out negated:
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from omnispin.symbolic.omav import STATE
+    >>> turned = Rotation.from_rotvec([0.0, 0.0, 0.999 * np.pi]).as_matrix()
+    >>> estimate = Estimate(np.array([1.0, 2.0, 3.0]), np.zeros(3), turned, np.zeros(3))
+    >>> x = STATE.split(estimate_state(estimate))
+    >>> x["p"].tolist(), x["q"].round(4).tolist()
+    ([1.0, 2.0, 3.0], [0.0016, 0.0, 0.0, 1.0])
+    >>> flipped = STATE.split(estimate_state(estimate, previous_q=np.array([0.0, 0.0, 0.0, -1.0])))
+    >>> bool(np.array_equal(flipped["q"], -x["q"]))
+    True
     """
     q = matrix_to_quaternion(estimate.rotation)
     if previous_q is not None and float(np.dot(q, previous_q)) < 0.0:

@@ -83,6 +83,28 @@ class MismatchParams(ParameterTable):
         If a value is negative (the common servo offset is signed) or not > 0 where it must
         be, the lower-rotor ratio is above 1, the interference gain is 1 or more, or the thrust
         spread is 0.5 or more; the error names the file key.
+
+    Examples
+    --------
+    The defaults are the reference vehicle's; their ``thrust_scale`` keeps the mean lift of
+    a coaxial pair at the model's, and a lower rotor cannot lift more than the upper one:
+
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> mismatch = MismatchParams()
+    >>> OmavParams.reference().mismatch == mismatch
+    True
+    >>> round(mismatch.thrust_scale * (1.0 + mismatch.lower_rotor_thrust_ratio) / 2.0, 12)
+    1.0
+    >>> sorted(MISMATCH_PRESETS), PART_B2_STATIC.servo_time_constant
+    (['default', 'partb2', 'partb2-static', 'severe'], 0.0)
+    >>> mismatch.replace(lower_rotor_thrust_ratio=1.2)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: mismatch.lower_rotor_thrust_ratio: must be in (0, 1]
+    >>> MismatchParams(servo_backlash=-0.01)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: mismatch.servo_backlash_rad: must be >= 0 (got -0.01)
     """
 
     thrust_coefficient_spread: float = spec_field("mismatch", "", nonnegative, default=0.08)

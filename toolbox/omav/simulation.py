@@ -285,7 +285,29 @@ class SimulationLog:
 
 
 def quaternion_matrices(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices of an array of quaternions (w, x, y, z), shape (N, 3, 3)."""
+    """Rotation matrices of an array of quaternions (w, x, y, z), shape (N, 3, 3).
+
+    Examples
+    --------
+    The identity and a quarter turn about z; random unit quaternions give rotations (and
+    :func:`~omnispin.toolbox.omav.control.matrix_to_quaternion` returns them, up to sign):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav.control import matrix_to_quaternion
+    >>> q = np.array([[1.0, 0.0, 0.0, 0.0], [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]])
+    >>> R = quaternion_matrices(q)
+    >>> R.shape, (R[1].round(12) + 0.0).tolist()
+    ((2, 3, 3), [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> q = np.random.default_rng(0).standard_normal((5, 4))
+    >>> q /= np.linalg.norm(q, axis=1, keepdims=True)
+    >>> R = quaternion_matrices(q)
+    >>> orthonormal = np.allclose(R @ R.transpose(0, 2, 1), np.eye(3))
+    >>> bool(orthonormal), bool(np.allclose(np.linalg.det(R), 1.0))
+    (True, True)
+    >>> back = np.array([matrix_to_quaternion(r) for r in R])
+    >>> bool(np.allclose(back, np.sign(q[:, :1]) * q))
+    True
+    """
     return Rotation.from_quat(np.column_stack([q[:, 1:4], q[:, 0]])).as_matrix()
 
 
@@ -309,7 +331,27 @@ def initial_state(trajectory: Trajectory) -> np.ndarray:
 
 
 def initial_specific_force(trajectory: Trajectory, params: OmavParams) -> np.ndarray:
-    """The specific force of the reference at ``t = 0``, ``R_D^T (a_D + ||g|| e_z)``."""
+    """The specific force of the reference at ``t = 0``, ``R_D^T (a_D + ||g|| e_z)``.
+
+    Examples
+    --------
+    Every shipped trajectory starts level and at rest, where the accelerometer reads ``g``
+    along body z; a reference held at 30 degrees of roll reads ``g (0, sin 30, cos 30)``:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> omav = OmavParams.reference()
+    >>> initial_specific_force(trajectory("pitch"), omav).tolist()
+    [0.0, 0.0, 9.81]
+    >>> R_D = Rotation.from_euler("x", 30, degrees=True).as_matrix()
+    >>> zero = ca.DM.zeros(3)
+    >>> held = ca.Function("held", [ca.SX.sym("t")],
+    ...                    [zero, zero, zero, ca.DM(R_D.ravel(order="F")), zero, zero])
+    >>> initial_specific_force(Trajectory("held", 1.0, held), omav).round(4).tolist()
+    [0.0, 4.905, 8.4957]
+    """
     ref = trajectory.sample(0.0)
     return ref.rotation.T @ (ref.acceleration + np.array([0.0, 0.0, params.gravity]))
 

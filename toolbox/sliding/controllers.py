@@ -496,7 +496,22 @@ class StudentPolicy:
 
 
 def unpack(theta: np.ndarray, sizes: tuple[int, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Weight matrices and biases of each layer from the flat ``theta`` (column-major)."""
+    """Weight matrices and biases of each layer from the flat ``theta`` (column-major).
+
+    Examples
+    --------
+    The layout of :mod:`omnispin.symbolic.policy`: per layer the weight matrix column by
+    column, then the bias:
+
+    >>> import numpy as np
+    >>> layers = unpack(np.arange(13.0), (2, 3, 1))  # 2 inputs, 3 hidden, 1 output
+    >>> [(w.shape, b.shape) for w, b in layers]
+    [((3, 2), (3,)), ((1, 3), (1,))]
+    >>> layers[0][0].tolist(), layers[0][1].tolist()
+    ([[0.0, 3.0], [1.0, 4.0], [2.0, 5.0]], [6.0, 7.0, 8.0])
+    >>> layers[1][0].tolist(), layers[1][1].tolist()
+    ([[9.0, 10.0, 11.0]], [12.0])
+    """
     layers, k = [], 0
     for o, i in layer_shapes(sizes):
         w = theta[k : k + o * i].reshape((o, i), order="F")
@@ -507,7 +522,27 @@ def unpack(theta: np.ndarray, sizes: tuple[int, ...]) -> list[tuple[np.ndarray, 
 
 
 def forward(layers: list[tuple[np.ndarray, np.ndarray]], zn: np.ndarray) -> np.ndarray:
-    """The network on normalised inputs ``zn`` (n_in, n): leaky ReLU, sigmoid output."""
+    """The network on normalised inputs ``zn`` (n_in, n): leaky ReLU, sigmoid output.
+
+    Examples
+    --------
+    One hidden unit of unit weight: ``expit(z)`` for ``z > 0``, ``expit(0.01 z)`` below
+    (the leaky slope); and the CasADi Function of the same weights computes the same:
+
+    >>> import numpy as np
+    >>> from scipy.special import expit
+    >>> from omnispin.symbolic.policy import n_weights, policy_function
+    >>> layers = unpack(np.array([1.0, 0.0, 1.0, 0.0]), (1, 1, 1))
+    >>> forward(layers, np.array([[2.0, -2.0]])).round(6).tolist()
+    [[0.880797, 0.495]]
+    >>> round(float(expit(2.0)), 6), round(float(expit(-0.02)), 6)
+    (0.880797, 0.495)
+    >>> rng = np.random.default_rng(0)
+    >>> theta, zn = rng.standard_normal(n_weights((6, 8, 2))), rng.standard_normal((6, 5))
+    >>> pi = policy_function(theta, np.zeros(6), np.ones(6), hidden=(8,))
+    >>> bool(np.allclose(np.asarray(pi(zn)), forward(unpack(theta, (6, 8, 2)), zn)))
+    True
+    """
     a = zn
     for j, (w, b) in enumerate(layers):
         a = w @ a + b[:, None]

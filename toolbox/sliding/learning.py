@@ -92,6 +92,31 @@ def scenarios(
     ``"rock"`` (procedural terrain, friction from :data:`surfaces.ROCK_TRAINING_MU`).
     Trajectories slide up or down from ``z = 1`` (up) or ``z = 4`` (down) at a random lateral
     offset.
+
+    Examples
+    --------
+    Four flat-wall instances: each slides up from 1 m or down from 4 m, within 0.3 m of the
+    wall's centre line; the step curriculum starts on the same flat walls:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> from omnispin.toolbox.sliding.simulation import ENV
+    >>> sliding = SlidingParams.reference()
+    >>> envs, maps = scenarios(sliding, "flat", 4, np.random.default_rng(0))
+    >>> envs.shape == (len(ENV), 4), maps.shape[1]
+    (True, 4)
+    >>> task = dict(zip(ENV, envs))
+    >>> task["direction"].tolist(), task["tip_z0"].tolist()
+    ([1.0, -1.0, -1.0, 1.0], [1.0, 4.0, 4.0, 1.0])
+    >>> bool(np.all(np.abs(task["tip_y0"]) <= 0.3))
+    True
+    >>> step0 = scenarios(sliding, "step", 4, np.random.default_rng(0), iteration=0)
+    >>> bool(np.array_equal(step0[0], envs)), bool(np.array_equal(step0[1], maps))
+    (True, True)
+    >>> scenarios(sliding, "ice", 1, np.random.default_rng(0))
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown training kind 'ice' (known: flat, step, rock)
     """
     envs, maps = [], []
     for _ in range(n):
@@ -135,7 +160,27 @@ UNSTABLE_REWARD = -100.0
 
 @dataclass
 class TeacherSearch:
-    """A teacher found by :func:`search_teacher` and the record of the search."""
+    """A teacher found by :func:`search_teacher` and the record of the search.
+
+    Examples
+    --------
+    :func:`search_teacher` fills it (it rolls out the compiled simulator, so it is not run
+    here). The record of the starting schedule, before any search: in contact at
+    ``mu = MU_PIVOT`` the teacher commands ``(t_contact, a_contact)``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.controllers import ScheduledTeacher
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> from omnispin.toolbox.sliding.simulation import PRIVILEGED
+    >>> teacher = ScheduledTeacher(SlidingParams.reference(), list(HANDCRAFTED_SCHEDULE.values()))
+    >>> found = TeacherSearch(teacher=teacher, schedule=teacher.as_dict())
+    >>> found.schedule == HANDCRAFTED_SCHEDULE, found.rewards, found.evaluations
+    (True, [], 0)
+    >>> priv = np.zeros((len(PRIVILEGED), 1))
+    >>> priv[[PRIVILEGED.index(k) for k in ("mu", "n_x", "normal_force")], 0] = [0.35, -1.0, 2.0]
+    >>> found.teacher(np.zeros((6, 1)), priv).round(3).tolist()
+    [[0.225], [0.75]]
+    """
 
     teacher: ScheduledTeacher
     schedule: dict[str, float]  #: the best parameters (layout SCHEDULE)
@@ -299,6 +344,28 @@ def loss_and_gradient(
 
     ``zn`` (n_in x N), ``target`` (n_out x N); backpropagation through the leaky-ReLU layers
     and the sigmoid output, in the weight layout of :mod:`omnispin.symbolic.policy`.
+
+    Examples
+    --------
+    On a tiny network and data set the loss is the mean over samples of the squared error of
+    :func:`~omnispin.toolbox.sliding.controllers.forward`, and the gradient matches a central
+    finite difference of the loss:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.controllers import forward, unpack
+    >>> sizes = (3, 4, 2)
+    >>> rng = np.random.default_rng(0)
+    >>> theta = initial_weights(sizes, rng) + 0.1 * rng.standard_normal(26)
+    >>> zn, target = rng.standard_normal((3, 5)), rng.uniform(size=(2, 5))
+    >>> loss, grad = loss_and_gradient(theta, zn, target, sizes)
+    >>> bool(np.isclose(loss, np.sum((forward(unpack(theta, sizes), zn) - target) ** 2) / 5))
+    True
+    >>> h = 1e-6
+    >>> fd = [(loss_and_gradient(theta + h * e, zn, target, sizes)[0]
+    ...        - loss_and_gradient(theta - h * e, zn, target, sizes)[0]) / (2 * h)
+    ...       for e in np.eye(theta.size)]
+    >>> grad.shape, bool(np.allclose(grad, fd, rtol=0, atol=1e-8))
+    ((26,), True)
     """
     layers = unpack(theta, sizes)
     n = zn.shape[1]
@@ -327,7 +394,24 @@ def loss_and_gradient(
 
 
 def initial_weights(sizes: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-    """He-initialised weights (for leaky ReLU), zero biases."""
+    """He-initialised weights (for leaky ReLU), zero biases.
+
+    Examples
+    --------
+    The student's layout, biases zero; the weights of a layer of 400 inputs have the standard
+    deviation ``sqrt(2 / 400)``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.policy import HIDDEN, n_weights
+    >>> from omnispin.toolbox.sliding.controllers import unpack
+    >>> sizes = (6, *HIDDEN, 2)
+    >>> theta = initial_weights(sizes, np.random.default_rng(0))
+    >>> theta.size == n_weights(sizes), [float(np.abs(b).max()) for _, b in unpack(theta, sizes)]
+    (True, [0.0, 0.0, 0.0, 0.0])
+    >>> w = unpack(initial_weights((400, 100, 1), np.random.default_rng(0)), (400, 100, 1))[0][0]
+    >>> w.shape, round(float(w.std() / np.sqrt(2 / 400)), 2)
+    ((100, 400), 1.0)
+    """
     out = []
     for o, i in zip(sizes[1:], sizes[:-1], strict=True):
         out.append((rng.standard_normal((o, i)) * np.sqrt(2.0 / i)).ravel(order="F"))
@@ -337,7 +421,29 @@ def initial_weights(sizes: tuple[int, ...], rng: np.random.Generator) -> np.ndar
 
 @dataclass
 class TrainingResult:
-    """A trained student and the record of its training."""
+    """A trained student and the record of its training.
+
+    Examples
+    --------
+    :func:`train_student` fills it after rollouts of the compiled simulator (not run here).
+    One fit of its L-BFGS on made-up labels, the record kept the same way: a small student
+    (8 hidden units) reproduces the labels:
+
+    >>> import numpy as np
+    >>> from scipy.optimize import minimize
+    >>> from scipy.special import expit
+    >>> from omnispin.toolbox.sliding.controllers import StudentPolicy
+    >>> sizes = (6, 8, 2)
+    >>> rng = np.random.default_rng(0)
+    >>> z = rng.normal(size=(6, 200))
+    >>> labels = np.vstack([expit(z[0] - z[1]), np.full(200, 0.7)])
+    >>> fit = minimize(loss_and_gradient, initial_weights(sizes, rng), args=(z, labels, sizes),
+    ...                jac=True, method="L-BFGS-B", options={"maxiter": 200})
+    >>> result = TrainingResult(policy=StudentPolicy(fit.x, np.zeros(6), np.ones(6), hidden=(8,)),
+    ...                         losses=[float(fit.fun)], samples=[z.shape[1]])
+    >>> bool(result.losses[0] < 1e-4), bool(np.allclose(result.policy(z), labels, atol=0.01))
+    (True, True)
+    """
 
     policy: StudentPolicy
     losses: list[float] = field(default_factory=list)  #: final MSE per DAgger iteration

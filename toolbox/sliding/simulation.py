@@ -482,6 +482,27 @@ def closed_loop_step(params: SlidingParams, policy: ca.Function | None = None) -
     inputs ``(X, noise, P, map)``. Outputs ``(X_next, z, priv, log)``: the next loop state
     (:data:`STATE`), the observation of the next state (:data:`OBSERVATION`), the privileged
     information (:data:`PRIVILEGED`) and the logged quantities (:data:`LOG`).
+
+    Examples
+    --------
+    Building the Function compiles nothing (:class:`SlidingBatch` compiles its map). Its
+    first control period from :func:`initial_state`, without noise, in hover at the start of
+    the approach: the tip 0.15 m in front of the wall, no contact force, the mid-range gains
+    (7.6) of the action ``(0.5, 0.5)``, one period of 5 ms later:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.contact import flat_map
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> step = closed_loop_step(sliding)
+    >>> step.name_in(), step.name_out()
+    (['X', 'a', 'noise', 'P', 'map'], ['X_next', 'z', 'priv', 'log'])
+    >>> env = env_vector(sliding)
+    >>> x0 = initial_state(sliding, env, np.full(2, 0.5))
+    >>> x1, z, priv, log = step(x0, [0.5, 0.5], np.zeros(NOISE.size), env, flat_map(0.3))
+    >>> log = dict(zip(LOG, np.asarray(log).ravel().round(6).tolist()))
+    >>> [log[name] for name in ("tip_x", "penetration", "normal_force", "k_t", "k_a", "t")]
+    [-0.15, -0.15, 0.0, 12.5, 62.5, 0.005]
     """
     n_sub = int(params.substeps)
     dt = float(params.control_period)
@@ -503,7 +524,27 @@ def closed_loop_step(params: SlidingParams, policy: ca.Function | None = None) -
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A straight sliding line on the wall: start of the tip and direction along ``e_z``."""
+    """A straight sliding line on the wall: start of the tip and direction along ``e_z``.
+
+    Examples
+    --------
+    A line 0.2 m off the centre sliding down from 4 m: the tip reaches 7 cm behind the wall
+    at the end of the approach there, and slides at 0.2 m/s downwards:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> down = Trajectory(tip_y0=0.2, tip_z0=4.0, direction=-1.0)
+    >>> task = dict(zip(ENV, env_vector(SlidingParams.reference(), down)))
+    >>> t = ca.SX.sym("t")
+    >>> tip = ca.Function("tip", [t], list(tip_reference(t, task)))
+    >>> np.asarray(tip(2.0)[0]).ravel().round(6).tolist()  # position at the end of the approach
+    [0.07, 0.2, 4.0]
+    >>> np.asarray(tip(5.0)[1]).ravel().round(6).tolist()  # velocity
+    [0.0, 0.0, -0.2]
+    >>> Trajectory() == Trajectory(tip_y0=0.0, tip_z0=1.0, direction=1.0)
+    True
+    """
 
     tip_y0: float = 0.0  #: lateral position of the line [m]
     tip_z0: float = 1.0  #: height where sliding starts [m]
@@ -607,6 +648,25 @@ def unfiltered_measurements(z: np.ndarray, alpha_in: float) -> np.ndarray:
     ``u_k = y_(k-1) + (y_k - y_(k-1)) / alpha_in``; the other channels are as observed. The
     result, in the order of :data:`~omnispin.symbolic.impedance.SCHEDULE_MEASUREMENT`, is what
     a flight computer's gain schedule would be given along the same flight.
+
+    Examples
+    --------
+    Fifty random measurements through the reference input filters (``alpha_in = 5 / 55``)
+    from zero, as the simulator filters them: the inversion gives them back:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS, low_pass
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> schedule = SCHEDULE_PARAMETERS.split(schedule_parameters(SlidingParams.reference()))
+    >>> alpha_in = float(schedule["alpha_in"][0])
+    >>> raw = np.random.default_rng(0).normal(size=(50, N_OBS))
+    >>> z, y = raw.copy(), np.zeros(FILTERS.size)
+    >>> filtered = [OBSERVATION.index(name) for name in FILTERS.names]
+    >>> for k in range(50):
+    ...     y = low_pass(y, raw[k, filtered], alpha_in)
+    ...     z[k, filtered] = y
+    >>> round(alpha_in, 6), bool(np.allclose(unfiltered_measurements(z, alpha_in), raw))
+    (0.090909, True)
     """
     z = np.asarray(z, dtype=float)
     raw = z.copy()
@@ -683,6 +743,27 @@ def randomisation_factors(params: SlidingParams, envs: np.ndarray) -> dict[str, 
     contact stiffness, noise), the lever's offsets [m] and the delay [control periods];
     keys :data:`RANDOMISATION_FACTORS`. (The trajectory and the deployment slew limit, the
     rest of an instance's vector, are not randomised.)
+
+    Examples
+    --------
+    The nominal vector has no perturbation; twenty randomised ones stay within the
+    half-widths (the delay within one period of the nominal six):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.sliding.params import SlidingParams
+    >>> sliding = SlidingParams.reference()
+    >>> nominal = randomisation_factors(sliding, env_vector(sliding)[:, None])
+    >>> nominal["mass"], nominal["lever_x"], nominal["noise"], nominal["delay_steps"]
+    ([1.0], [0.0], [1.0], [6.0])
+    >>> envs = np.column_stack([randomised_env(sliding, np.random.default_rng(s))
+    ...                         for s in range(20)])
+    >>> drawn = randomisation_factors(sliding, envs)
+    >>> tuple(drawn) == RANDOMISATION_FACTORS, len(drawn["mass"])
+    (True, 20)
+    >>> bool(np.all(np.abs(np.array(drawn["saturation"]) - 1) <= sliding.random_saturation))
+    True
+    >>> sorted(set(drawn["delay_steps"]))
+    [5.0, 6.0, 7.0]
     """
     nominal = ENV_BLOCKS.split(env_vector(params))
     columns = [ENV_BLOCKS.split(np.asarray(envs, dtype=float)[:, j])
@@ -736,7 +817,22 @@ def compiled_step(
 
 @dataclass
 class Rollout:
-    """Recorded trajectories of a batch: arrays of shape (steps, instances, ...)."""
+    """Recorded trajectories of a batch: arrays of shape (steps, instances, ...).
+
+    Examples
+    --------
+    :meth:`SlidingBatch.rollout` returns it (from the compiled step, not run here). A record
+    of three steps of two instances, read by name:
+
+    >>> import numpy as np
+    >>> steps, n = 3, 2
+    >>> log = np.zeros((steps, n, len(LOG)))
+    >>> log[:, :, LOG.index("t")] = 0.005 * np.arange(1, steps + 1)[:, None]
+    >>> rollout = Rollout(z=np.zeros((steps, n, N_OBS)), priv=np.zeros((steps, n, N_PRIV)),
+    ...                   action=np.full((steps, n, 2), 0.5), log=log, alive=np.ones(n, bool))
+    >>> rollout.series("t").shape, rollout.series("t")[:, 0].tolist()
+    ((3, 2), [0.005, 0.01, 0.015])
+    """
 
     z: np.ndarray  #: observations (before each action)
     priv: np.ndarray  #: privileged information (before each action)

@@ -192,7 +192,8 @@ def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):
 
 
 @pytest.mark.parametrize("plant, message", [("foo", "must be one of"),
-                                            ("nosuchmodule:f", "cannot import module")])
+                                            ("nosuchmodule:f", "cannot import module"),
+                                            ("os:path", "os:path: a plant must be")])
 def test_study_rejects_a_bad_plant_before_flying(tmp_path, plant, message):
     proc = subprocess.run(
         [sys.executable, "-m", "omnispin.toolbox.cli.main", "study", "mpc", "--quick",

@@ -368,7 +368,8 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
         return obj
     if callable(obj):
         return CallablePlant(obj)
-    raise ValueError("a plant must be 'nominal', 'default', a callable or a CasADi Function")
+    raise ValueError("a plant must be 'nominal', 'default', a callable or a CasADi Function "
+                     f"(got {type(obj).__name__})")
 
 
 def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
@@ -398,7 +399,7 @@ def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
     >>> load_plant("omnispin.solvers.allocation:actuation", omav)
     Traceback (most recent call last):
     ...
-    ValueError: a plant must be callable as f(u) or f(u, history, state); <function actuation ...
+    ValueError: omnispin.solvers.allocation:actuation: a plant must be callable as f(u) or ...
     """
     if spec in PLANTS:
         return as_plant(spec, params, seed=seed)
@@ -412,7 +413,10 @@ def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
     obj = getattr(module, attribute, None)
     if obj is None:
         raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
-    return as_plant(obj, params)
+    try:
+        return as_plant(obj, params)
+    except ValueError as exc:
+        raise ValueError(f"{spec}: {exc}") from None
 
 
 class DefaultMismatch:

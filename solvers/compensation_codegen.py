@@ -87,7 +87,16 @@ TARGETS: tuple[str, ...] = ("host", "cortex-m7")
 
 
 def check_target(target: str) -> None:
-    """Raise a :class:`ParameterError` naming ``target`` unless it is one of :data:`TARGETS`."""
+    """Raise a :class:`ParameterError` naming ``target`` unless it is one of :data:`TARGETS`.
+
+    Examples
+    --------
+    >>> check_target("cortex-m7")
+    >>> check_target("cortex-m4")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: target: must be one of host, cortex-m7 (got 'cortex-m4')
+    """
     if target not in TARGETS:
         raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
 

@@ -24,8 +24,9 @@
 -mfpu=fpv5-d16 -mfloat-abi=hard -O2`` and the same warnings (newlib), and reports code size and
 worst stack use (``-fstack-usage -fcallgraph-info=su``). :func:`run_example` runs the example on
 the host or under ``qemu-system-arm -M mps2-an500`` with semihosting. :class:`CompiledCompensation`
-loads the host build with ctypes, so Python (and :class:`GPCompensator` with ``backend="c"``)
-runs the very code that flies. :func:`fuzz` builds the solver with AddressSanitizer and
+loads the host build with ctypes, so Python (and
+:class:`~omnispin.solvers.compensation.GPCompensator` with ``backend="c"``) runs the very code
+that flies. :func:`fuzz` builds the solver with AddressSanitizer and
 UndefinedBehaviorSanitizer and feeds it random and non-finite inputs.
 """
 
@@ -729,7 +730,10 @@ class CompiledCompensation:
     def step(
         self, settings: CompensatorSettings, delta_w_prev: ArrayLike, wrench_des: ArrayLike
     ) -> CompensationStep:
-        """One call of ``omnispin_gp_compensate`` (as :func:`compensation_step`)."""
+        """One call of ``omnispin_gp_compensate``.
+
+        As :func:`~omnispin.solvers.compensation.compensation_step` does it in CasADi.
+        """
         state = _CState()
         state.delta_w[:] = [float(v) for v in np.asarray(delta_w_prev, float).reshape(6)]
         wrench = np.ascontiguousarray(np.asarray(wrench_des, float).reshape(6))

@@ -12,7 +12,7 @@ One control step of a flight calls the blocks in this order::
     state       = rigid body (7.1) advanced with wrench + w_dist
 
 GP compensation is a compensator, MPC is a controller, contact is a disturbance. What the
-signals hold is the vehicle's business (``omnispin.toolbox.omav.loop`` documents the Omav's
+signals hold is the vehicle's business (:mod:`omnispin.symbolic.omav_loop` documents the Omav's
 layouts); the protocols below fix how blocks are called.
 
 **Any block may be a Python callable or a CasADi block.** A Python block is called as the

@@ -320,7 +320,7 @@ def as_plant(obj: Any, params: OmavParams, *, seed: int = 0) -> Plant:
     obj
         ``"nominal"``, ``"default"`` (:class:`DefaultMismatch` of the vehicle's ``[mismatch]``
         table, drawn with ``seed``), ``"severe"``, ``"partb2"`` and ``"partb2-static"`` (the
-        :data:`SEVERE`, :data:`PART_B2` and :data:`PART_B2_STATIC` magnitudes of
+        ``SEVERE``, ``PART_B2`` and ``PART_B2_STATIC`` magnitudes of
         :mod:`omnispin.toolbox.omav.params`), a CasADi
         Function, a :class:`~omnispin.toolbox.loop.CasadiBlock`, an object already following
         the :class:`Plant` call convention with three arguments, or a Python callable of

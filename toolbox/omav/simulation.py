@@ -542,7 +542,8 @@ def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int |
     Parameters
     ----------
     log
-        A flight (:func:`simulate`, or :meth:`BatchLog.flight` of a batch).
+        A flight (:func:`simulate`, or :meth:`~omnispin.toolbox.omav.batch.BatchLog.flight`
+        of a batch).
 
     Returns
     -------

@@ -224,8 +224,9 @@ def search_teacher(
     its mean reward per step over the instances from the end of the approach on (before, the
     distance term of (7.12) measures the approach reference), an unstable rollout counting
     :data:`UNSTABLE_REWARD` per step. CMA-ES (``cma``, a maintained implementation) searches the
-    unit box of the schedule's parameter ranges (:data:`SCHEDULE`), starting from ``start``
-    (default :data:`HANDCRAFTED_SCHEDULE`). The result is the best mean of the final search
+    unit box of the schedule's parameter ranges
+    (:data:`~omnispin.toolbox.sliding.controllers.SCHEDULE`), starting from ``start`` (default
+    :data:`HANDCRAFTED_SCHEDULE`). The result is the best mean of the final search
     distribution or the best candidate seen, whichever does better on a fresh set of instances
     (where the starting schedule is evaluated too, for comparison).
 
@@ -252,7 +253,8 @@ def search_teacher(
     seed
         Seed of the scenarios, the noise and CMA-ES.
     start
-        Starting schedule (default :data:`HANDCRAFTED_SCHEDULE`), layout :data:`SCHEDULE`.
+        Starting schedule (default :data:`HANDCRAFTED_SCHEDULE`), layout
+        :data:`~omnispin.toolbox.sliding.controllers.SCHEDULE`.
     sigma
         Initial CMA-ES step size in the unit box.
     progress

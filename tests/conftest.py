@@ -12,6 +12,7 @@ import pytest
 from hypothesis import settings
 from omnispin.toolbox.monospinner.analysis import analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.omav.params import OmavParams
 
 settings.register_profile("omnispin", derandomize=True, database=None, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)
@@ -26,6 +27,11 @@ def reference() -> MonospinnerParams:
 @pytest.fixture(scope="session")
 def reference_analysis(reference):
     return analyze(reference)
+
+
+@pytest.fixture(scope="session")
+def omav() -> OmavParams:
+    return OmavParams.reference()
 
 
 @pytest.fixture

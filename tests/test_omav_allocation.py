@@ -12,13 +12,7 @@ from omnispin.solvers.allocation import (
     polygon_normals,
 )
 from omnispin.symbolic.omav import ACTUATORS
-from omnispin.toolbox.omav.params import OmavParams
 from scipy.optimize import minimize
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 def feasible_wrenches(rng, omav, n):

@@ -9,7 +9,6 @@ from omnispin.toolbox.omav.control import (
     quaternion_to_matrix,
     rate_error,
 )
-from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import (
     excited,
     figure8_amplitude,
@@ -17,11 +16,6 @@ from omnispin.toolbox.omav.trajectories import (
     trajectory,
 )
 from scipy.spatial.transform import Rotation
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 def test_rate_error_is_the_derivative_of_attitude_error(rng):

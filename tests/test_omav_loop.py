@@ -9,7 +9,6 @@ from omnispin.toolbox.omav import (
     CompiledLoop,
     DefaultMismatch,
     GeometricController,
-    OmavParams,
     SimulationConfig,
     simulate,
     simulate_batch,
@@ -18,11 +17,6 @@ from omnispin.toolbox.omav import (
 )
 
 FAST = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 def test_constant_compensation_shows_in_the_log(omav):

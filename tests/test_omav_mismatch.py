@@ -2,20 +2,14 @@
 
 import casadi as ca
 import numpy as np
-import pytest
 from omnispin.solvers.allocation import pinv_allocation
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav_plant import MISMATCH_PARAMETERS, true_actuation_map
-from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+from omnispin.toolbox.omav import simulate, trajectory
 from omnispin.toolbox.omav.calibration import mismatch_signature
 from omnispin.toolbox.omav.measured_wrench import measured_wrench
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS
 from omnispin.toolbox.omav.plant import DefaultMismatch
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 def test_default_preset_has_the_thesis_signature_and_severe_does_not(omav):

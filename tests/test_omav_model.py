@@ -1,6 +1,5 @@
 import casadi as ca
 import numpy as np
-import pytest
 from omnispin.solvers.allocation import actuation, decomposed, decomposed_from_actuators
 from omnispin.symbolic.omav import (
     ARM_AZIMUTHS,
@@ -11,12 +10,6 @@ from omnispin.symbolic.omav import (
     rk4_step,
 )
 from omnispin.toolbox.omav.control import quaternion_to_matrix
-from omnispin.toolbox.omav.params import OmavParams
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 def random_command(rng, omav, equal_split=True):

@@ -40,11 +40,6 @@ SMALL = NMPCSettings(horizon_steps=6, step_s=0.05)
 
 
 @pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
-
-
-@pytest.fixture(scope="module")
 def problem(omav):
     return nmpc_problem(omav, SMALL)
 

@@ -7,18 +7,13 @@ from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import WRENCH, actuation_map
 from omnispin.toolbox.omav.batch import simulate_batch
 from omnispin.toolbox.omav.control import ControllerGains
-from omnispin.toolbox.omav.params import SEVERE, MismatchParams, OmavParams
+from omnispin.toolbox.omav.params import SEVERE, MismatchParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
 from omnispin.toolbox.params import ParameterError
 
 COARSE = SimulationConfig(dt_s=0.002, controller_rate_hz=250.0)
-
-
-@pytest.fixture(scope="module")
-def omav():
-    return OmavParams.reference()
 
 
 @pytest.fixture(scope="module")

@@ -82,10 +82,11 @@ def run(
     def monospinner() -> dict:
         n = THROWS[quick]
         vehicle = MonospinnerParams.reference()
-        maps = roa_maps(vehicle, n_samples=n, seed=seed, estimator="ekf")
+        maps = roa_maps(vehicle, n_samples=n, seed=seed, estimator="ekf", progress=progress)
         _plot_roa(maps, out_dir / "monospinner_roa.png")
         lqr, mpc = maps["lqr"].recovered, maps["mpc"].recovered
-        thesis_filter = roa_maps(vehicle, n_samples=n, seed=seed, estimator="kalman")
+        thesis_filter = roa_maps(vehicle, n_samples=n, seed=seed, estimator="kalman",
+                                 progress=progress)
         return {"lqr": float(lqr.mean()), "mpc": float(mpc.mean()), "samples": n,
                 "estimator": "ekf",
                 "both": int(np.sum(lqr & mpc)), "only_lqr": int(np.sum(lqr & ~mpc)),

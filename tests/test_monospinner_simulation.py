@@ -49,6 +49,28 @@ def test_compiled_kernel_matches_casadi_and_batching(design, reference):
         np.testing.assert_array_equal(single.plant[:, 0], batched.plant[:, i])
 
 
+@pytest.mark.parametrize("record_every_s", [0.03, None])
+def test_a_batch_flown_in_chunks_for_its_progress_bar_is_the_same_flight(
+    design, reference, record_every_s, monkeypatch, capsys
+):
+    """Chunks of whole record periods: the same records, states and noise as one run."""
+    import omnispin.toolbox.monospinner.closed_loop as closed_loop
+
+    monkeypatch.setattr(closed_loop, "PROGRESS_CHUNK_S", 0.07)  # 0.06 s of records, 3 chunks
+    rng = np.random.default_rng(2)
+    x0 = np.repeat(hover_state(design)[:, None], 3, axis=1)
+    x0[INERTIAL_BLOCKS["omega"]] *= rng.uniform(0.7, 1.3, (3, 3))
+    config = SimulationConfig(duration_s=0.21, seed=5, record_every_s=record_every_s)
+    steps = [(0.0, np.zeros(3)), (0.12, np.array([0.0, 0.3, 0.0]))]
+    one = simulate_batch(design, reference, x0, config, reference=steps)
+    chunked = simulate_batch(design, reference, x0, config, reference=steps, progress=True)
+    assert "flights" in capsys.readouterr().err  # the bar was shown
+    np.testing.assert_array_equal(chunked.t, one.t)
+    np.testing.assert_array_equal(chunked.state, one.state)
+    np.testing.assert_array_equal(chunked.f_com, one.f_com)
+    assert chunked.plant.shape[0] == (8 if record_every_s else 2)
+
+
 @pytest.mark.parametrize(("f_P0", "atol"), [(0.9, 1e-7), (0.0, 1e-4)])
 def test_rk4_matches_solve_ivp_open_loop(design, reference, f_P0, atol):
     # f_P0 = 0: take-off from zero thrust, where w_P = sqrt(f_P / kappa_f) of (4.5) is not

@@ -50,6 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="output directory (default: %(default)s)",
     )
     p.add_argument("--json", action="store_true", help="print the JSON summary")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         design, params, n_samples=args.samples, seed=args.seed,
         controller=None if settings is None else MPCController(design, settings),
         estimator=ConstantGainEKF(design, params) if args.estimator == "ekf" else None,
+        progress=not args.no_progress,
     )  # fmt: skip
     saturated = roa.saturated_at_release
     args.out.mkdir(parents=True, exist_ok=True)

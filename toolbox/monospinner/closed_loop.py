@@ -65,6 +65,7 @@ from omnispin.toolbox.monospinner.noise import (
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.params import ParameterError, scalar
+from tqdm import tqdm
 
 __all__ = [
     "BACKENDS",
@@ -399,6 +400,15 @@ def _schedule(
     return segments
 
 
+#: Simulated seconds per chunk of a batch flown with a progress bar.
+PROGRESS_CHUNK_S = 0.5
+
+
+def _chunks(start: int, end: int, chunk: int) -> list[tuple[int, int]]:
+    """``(first tick, length)`` of the runs that cover ticks ``[start, end)``."""
+    return [(tick, min(chunk, end - tick)) for tick in range(start, end, chunk)]
+
+
 def simulate_batch(
     design: ControllerDesign,
     plant: MonospinnerParams | np.ndarray,
@@ -411,6 +421,7 @@ def simulate_batch(
     controller: ControllerBlock | CasadiBlock | None = None,
     vehicle_ids: np.ndarray | None = None,
     drag_law: str = "norm",
+    progress: bool = False,
 ) -> Trajectories:
     """Fly N vehicles at once in the compiled closed loop (4.44)-(4.50).
 
@@ -444,6 +455,9 @@ def simulate_batch(
         Noise identities of the vehicles (default ``0..N-1``).
     drag_law
         The plant's drag law when ``plant`` is a parameter array.
+    progress
+        Show a progress bar over the simulated time (the flights advance in chunks of about
+        :data:`PROGRESS_CHUNK_S`, whole record periods, which gives the same result).
 
     Returns
     -------
@@ -512,6 +526,11 @@ def simulate_batch(
         segments[0][1]
     ]
     previous = segments[0][1]
+    # chunks of whole record periods, so the records fall where one run puts them
+    chunk = max(1, int(PROGRESS_CHUNK_S / dt)) if progress else max(n_ticks, 1)
+    if progress and stride:
+        chunk = max(stride, chunk - chunk % stride)
+    bar = tqdm(total=round(n_ticks * dt, 9), unit="s", desc="flights", disable=not progress)
     for (start, s_ref), end in zip(segments, bounds, strict=True):
         end = min(end, n_ticks)
         if end <= start:
@@ -524,17 +543,20 @@ def simulate_batch(
         if stride and (start % stride or (end - start) % stride) and end != n_ticks:
             raise ValueError("reference changes must fall on record times")
         params[:, loop.step.params["s_ref"]] = s_ref
-        run = loop.batch.run(
-            state, params, keys, end - start, tick0=config.tick0 + start, stride=stride,
-            alive=alive, backend=config.backend,
-        )  # fmt: skip
-        state, alive = run.state, run.alive
-        for rec in run.records:
-            states.append(rec[:, : layout.size])
-            y = rec[:, layout.size :]
-            f_com.append(y[:, record["f_com"]][:, 0])
-            estimates.append(y[:, record["estimate"]])
-            refs.append(s_ref)
+        for tick, length in _chunks(start, end, chunk):
+            run = loop.batch.run(
+                state, params, keys, length, tick0=config.tick0 + tick, stride=stride,
+                alive=alive, backend=config.backend,
+            )  # fmt: skip
+            state, alive = run.state, run.alive
+            for rec in run.records:
+                states.append(rec[:, : layout.size])
+                y = rec[:, layout.size :]
+                f_com.append(y[:, record["f_com"]][:, 0])
+                estimates.append(y[:, record["estimate"]])
+                refs.append(s_ref)
+            bar.update(length * dt)
+    bar.close()
     if not stride:
         states.append(state.copy())
         f_com.append(np.full(n, np.nan))

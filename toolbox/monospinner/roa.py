@@ -163,6 +163,7 @@ def region_of_attraction(
     noise: bool = True,
     controller: ControllerBlock | CasadiBlock | None = None,
     estimator: EstimatorBlock | CasadiBlock | None = None,
+    progress: bool = False,
 ) -> RegionOfAttraction:
     """Sample throws and map the recovery probability of the closed loop.
 
@@ -189,6 +190,8 @@ def region_of_attraction(
     estimator
         The estimator block flown (a CasADi block); the design's Kalman filter (4.49) by
         default. It starts from the true deviation of the throw.
+    progress
+        Show a progress bar over the simulated time of the throws' flights.
 
     Returns
     -------
@@ -224,7 +227,7 @@ def region_of_attraction(
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise, record_every_s=0.1)
     flight = simulate_batch(
         design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
-        controller=controller, estimator=estimator,
+        controller=controller, estimator=estimator, progress=progress,
     )
     # whether each record lies inside the recovery criteria (flight.assess)
     tilt = [REDUCED_LAYOUT.index("phi"), REDUCED_LAYOUT.index("theta")]
@@ -269,6 +272,7 @@ def roa_maps(
     noise: bool = True,
     costs: LQRCosts | None = None,
     estimator: str = "ekf",
+    progress: bool = False,
 ) -> dict[str, RegionOfAttraction]:
     """The regions of attraction of the LQR and of the MPC on the same throws.
 
@@ -296,6 +300,8 @@ def roa_maps(
         default, :class:`~omnispin.toolbox.monospinner.ConstantGainEKF`) or ``"kalman"`` (the
         thesis's filter (4.49), whose linear prediction corrupts the velocity estimate on a
         throw that spins the vehicle off its hover rates, which misleads the MPC's plan).
+    progress
+        Show a progress bar over the simulated time of each controller's flights.
 
     Returns
     -------
@@ -332,7 +338,8 @@ def roa_maps(
     vehicle = params if params is not None else MonospinnerParams.reference()
     design = design_controller(vehicle, costs or LQRCosts())
     kwargs = dict(n_samples=n_samples, seed=seed, max_rate_fraction=max_rate_fraction,
-                  max_angle_deg=max_angle_deg, duration=duration, noise=noise)  # fmt: skip
+                  max_angle_deg=max_angle_deg, duration=duration, noise=noise,
+                  progress=progress)  # fmt: skip
 
     def filter_block() -> ConstantGainEKF | None:
         return ConstantGainEKF(design, vehicle) if estimator == "ekf" else None
@@ -355,6 +362,7 @@ def compare_roa(
     noise: bool = True,
     costs: LQRCosts | None = None,
     estimator: str = "ekf",
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Fraction of sampled throws the LQR and the MPC each recover, at the saturation limit.
 
@@ -376,6 +384,8 @@ def compare_roa(
         The weights ``Q``, ``R`` of both controllers (thesis defaults, :class:`LQRCosts`).
     estimator
         ``"ekf"`` or ``"kalman"``, one of :data:`ROA_ESTIMATORS` (see :func:`roa_maps`).
+    progress
+        Show a progress bar over the simulated time of each controller's flights.
 
     Returns
     -------
@@ -400,7 +410,7 @@ def compare_roa(
     (1.0, 1.0, 0)
     """
     maps = roa_maps(params, n_samples, seed, settings, max_rate_fraction, max_angle_deg,
-                    duration, noise, costs, estimator)  # fmt: skip
+                    duration, noise, costs, estimator, progress)  # fmt: skip
     return {
         "lqr": float(maps["lqr"].recovered.mean()),
         "mpc": float(maps["mpc"].recovered.mean()),

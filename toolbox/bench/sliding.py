@@ -103,10 +103,11 @@ def bench_sliding(quick: bool = False) -> dict:
         batch.rollout(envs, maps, np.arange(n) + rep, steps, block)
         rates.append(n * steps * params.control_period / (time.perf_counter() - start))
     mode = "quick" if quick else "full"
-    found = search_teacher(params, "flat", seed=0, **TEACHER_SEARCH[mode])
+    found = search_teacher(params, "flat", seed=0, progress=True, **TEACHER_SEARCH[mode])
     training = STUDENT_TRAINING[mode] | {"n": n}
     iterations = training["iterations"]
-    result = train_student(params, "flat", seed=0, teacher=found.teacher, **training)
+    result = train_student(params, "flat", seed=0, teacher=found.teacher, progress=True,
+                           **training)
     return {
         "teacher_search_s": found.seconds,
         "teacher_search_evaluations": found.evaluations,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import sys
+import time
 
 from omnispin.toolbox.bench import BENCHMARKS
 from omnispin.toolbox.cli.main import strict_json
@@ -28,7 +30,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark ``args.name``."""
     module, function = BENCHMARKS[args.name].split(":")
+    mode = "quick" if args.quick else "full"
+    print(f"omnispin bench {args.name} ({mode}): running", file=sys.stderr, flush=True)
+    start = time.perf_counter()
     result = getattr(importlib.import_module(module), function)(quick=args.quick)
+    print(f"omnispin bench {args.name}: done in {time.perf_counter() - start:.0f} s",
+          file=sys.stderr)  # fmt: skip
     result = strict_json(result)
     print(json.dumps(result, allow_nan=False) if args.json
           else json.dumps(result, indent=2, allow_nan=False))  # fmt: skip

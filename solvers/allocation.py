@@ -76,6 +76,7 @@ from qpsolvers.exceptions import QPError
 
 __all__ = [
     "ALLOCATORS",
+    "STATUSES",
     "WRENCH_LIMIT",
     "AllocationResult",
     "NLPAllocator",
@@ -88,7 +89,8 @@ __all__ = [
     "status_name",
 ]
 
-STATUSES = ("exact", "saturated", "rate_limited", "infeasible")
+#: The statuses of an allocation (:attr:`AllocationResult.status`), from the best to the worst.
+STATUSES: tuple[str, ...] = ("exact", "saturated", "rate_limited", "infeasible")
 
 #: Largest entry of a wrench command the allocations take as it is [N, N m]; a larger command
 #: is scaled down to it (same direction) before the allocation. Far beyond any wrench an Omav

@@ -51,6 +51,7 @@ import osqp
 import qpsolvers
 import scipy.sparse as sp
 from omnispin.symbolic.block import CasadiBlock, all_finite
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import (
     ACTUATORS,
     N_ACTUATORS,
@@ -310,9 +311,16 @@ class _Allocator:
         self.previous = None
 
     def __call__(self, wrench: np.ndarray) -> AllocationResult:
-        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame)."""
+        """Allocate the wrench command ``W_cmd`` (force [N], torque [N m], body frame).
+
+        A command that is not finite gives the status ``"infeasible"`` and a safe command (the
+        previous one, or idle); one of another size is a :class:`ParameterError`.
+        """
         wrench = np.asarray(wrench, dtype=float).ravel()
-        if wrench.shape != (6,) or not bool(np.all(np.isfinite(wrench))):
+        if wrench.shape != (6,):
+            raise ParameterError("wrench", f"must have the 6 entries F_x, F_y, F_z, M_x, M_y, "
+                                 f"M_z of a wrench command (got {wrench.size})")  # fmt: skip
+        if not bool(np.all(np.isfinite(wrench))):
             return _infeasible(
                 wrench, self.p, self.method,
                 "the wrench command must be six finite numbers", self.previous,

@@ -82,3 +82,15 @@ def test_roa_recovery_time_agrees_with_the_verdict_and_a_shorter_flight(design, 
     assert early.any() and np.all(short.recovered[early])
     np.testing.assert_allclose(short.recovery_time[early], long.recovery_time[early])
     assert np.all(long.recovery_time[early] > 0.0)
+
+
+@pytest.mark.parametrize("bad, field", [({"n_samples": 0}, "n_samples"),
+                                        ({"max_rate_fraction": -0.1}, "max_rate_fraction"),
+                                        ({"max_angle_deg": 90.0}, "max_angle_deg"),
+                                        ({"bins": (6, 0)}, "bins")])  # fmt: skip
+def test_roa_names_a_throw_argument_out_of_range(design, reference, bad, field):
+    from omnispin.toolbox.params import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        region_of_attraction(design, reference, **{"n_samples": 4, **bad})
+    assert info.value.field == field

@@ -11,6 +11,7 @@ from omnispin.solvers.allocation import (
     pinv_allocation,
     polygon_normals,
 )
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import ACTUATORS
 from scipy.optimize import minimize
 
@@ -214,6 +215,12 @@ def test_non_finite_wrench_is_infeasible_without_nan(omav, allocator):
     result = allocator(omav)(np.array([0, 0, np.nan, 0, 0, 0]))
     assert result.status == "infeasible"
     assert np.all(np.isfinite(result.u)) and np.all(np.isfinite(result.wrench_achieved))
+
+
+@pytest.mark.parametrize("allocator", [PinvAllocator, QPAllocator, NLPAllocator])
+def test_a_wrench_of_another_size_is_a_named_error(omav, allocator):
+    with pytest.raises(ParameterError, match=r"^wrench: must have the 6 entries .*\(got 5\)"):
+        allocator(omav)(np.zeros(5))
 
 
 @pytest.mark.parametrize("allocator", [PinvAllocator, QPAllocator, NLPAllocator])

@@ -151,6 +151,21 @@ class RegionOfAttraction:
         return float(self.probability[i, j])
 
 
+def _check_throws(n_samples: int, max_rate_fraction: float, max_angle_deg: float,
+                  bins: tuple[int, int]) -> None:  # fmt: skip
+    """Raise a :class:`ParameterError` naming the first argument of the throws out of range."""
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
+        raise ParameterError("n_samples", f"must be an integer >= 1 (got {n_samples!r})")
+    if not (np.isfinite(max_rate_fraction) and max_rate_fraction >= 0.0):
+        raise ParameterError("max_rate_fraction", f"must be finite and >= 0 (got "
+                             f"{max_rate_fraction!r})")  # fmt: skip
+    if not (np.isfinite(max_angle_deg) and 0.0 <= max_angle_deg < 90.0):
+        raise ParameterError("max_angle_deg", f"must be in [0, 90) (got {max_angle_deg!r})")
+    if len(bins) != 2 or any(isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 1
+                             for b in bins):  # fmt: skip
+        raise ParameterError("bins", f"must be two integers >= 1 (got {bins!r})")
+
+
 def region_of_attraction(
     design: ControllerDesign,
     plant: MonospinnerParams,
@@ -209,7 +224,12 @@ def region_of_attraction(
     ...                            max_angle_deg=5.0, duration=2.0, bins=(1, 1))
     >>> bool(roa.recovered.all()), roa.counts.tolist(), roa.predict(0.05, 2.0)
     (True, [[16]], 1.0)
+    >>> region_of_attraction(design, vehicle, n_samples=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: n_samples: must be an integer >= 1 (got 0)
     """
+    _check_throws(n_samples, max_rate_fraction, max_angle_deg, bins)
     rng = np.random.default_rng(seed)
     lin = design.lin
     frac = rng.uniform(0.0, max_rate_fraction, n_samples)

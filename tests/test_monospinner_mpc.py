@@ -243,3 +243,16 @@ def test_settings_name_the_bad_field(changes, field):
     with pytest.raises(ParameterError) as info:
         MPCSettings(**changes)
     assert info.value.field == field
+
+
+@pytest.mark.parametrize("solver", ["osqp", "fgm"])
+def test_a_signal_of_another_size_is_a_named_error(solver):
+    from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    from omnispin.toolbox.monospinner.mpc import MPCController, MPCSettings
+    from omnispin.toolbox.params import ParameterError
+
+    design = design_controller(MonospinnerParams.reference())
+    controller = MPCController(design, MPCSettings(solver=solver))
+    with pytest.raises(ParameterError) as info:
+        controller(np.zeros(12), np.zeros(11), design.dt)
+    assert info.value.field == "estimate" and "12 entries" in str(info.value)

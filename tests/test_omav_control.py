@@ -123,3 +123,18 @@ def test_training_trajectories_reach_their_tilts():
     base, shaken = trajectory("pitch"), excited(trajectory("pitch"))
     angle = Rotation.from_matrix(base.sample(2.0).rotation.T @ shaken.sample(2.0).rotation)
     assert 0.0 < np.linalg.norm(angle.as_rotvec()) < np.sqrt(3) * 0.06 + 1e-12
+
+
+def test_geometric_controller_takes_the_signals_as_objects_or_vectors(omav):
+    from omnispin.symbolic.errors import ParameterError
+
+    rng = np.random.default_rng(3)
+    reference = Reference.from_vector(np.r_[rng.normal(size=9), np.eye(3).ravel(),
+                                            rng.normal(size=12)])  # fmt: skip
+    estimate = Estimate.from_vector(np.r_[rng.normal(size=6), np.eye(3).ravel(),
+                                          rng.normal(size=3)])  # fmt: skip
+    objects = GeometricController(omav)(reference, estimate, 0.004)
+    vectors = GeometricController(omav)(reference.vector(), estimate.vector(), 0.004)
+    np.testing.assert_array_equal(objects, vectors)
+    with pytest.raises(ParameterError, match=r"^estimate: must have 18 entries \(got 3\)"):
+        GeometricController(omav)(reference, np.zeros(3), 0.004)

@@ -51,6 +51,7 @@ from typing import Any, Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 from omnispin.symbolic.block import CasadiBlock
+from omnispin.symbolic.errors import ParameterError
 
 __all__ = [
     "Allocator",
@@ -289,8 +290,12 @@ class NumericFunction:
             out = self.function(*args)
             out = out if isinstance(out, (list, tuple)) else [out]
             return [np.asarray(o, dtype=float).ravel(order="F") for o in out]
-        for a, value in zip(self._args, args, strict=True):
-            a[:] = np.asarray(value, dtype=float).ravel(order="F")
+        for i, (a, value) in enumerate(zip(self._args, args, strict=True)):
+            flat = np.asarray(value, dtype=float).ravel(order="F")
+            if flat.size != a.size:
+                raise ParameterError(self.function.name_in(i), f"must have {a.size} entries "
+                                     f"(got {flat.size})")  # fmt: skip
+            a[:] = flat
         self._trigger()
         return [r.copy() for r in self._res]
 

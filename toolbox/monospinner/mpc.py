@@ -249,6 +249,10 @@ class MPCController(ControllerBlock):
             return super().__call__(reference, estimate, dt)
         previous = self._runner.state
         warm = np.append(previous[1:], previous[-1]) if self._shift else previous
+        for name, signal in (("reference", reference), ("estimate", estimate)):
+            if np.size(signal) != N_STATES:
+                raise ParameterError(name, f"must have the {N_STATES} entries of the reduced "
+                                     f"state (got {np.size(signal)})")  # fmt: skip
         x0 = np.asarray(estimate, dtype=float) - np.asarray(reference, dtype=float)
         if not np.all(np.isfinite(x0)):
             return self._fail(previous)

@@ -362,9 +362,11 @@ class GeometricController:
         Parameters
         ----------
         reference
-            Reference sample (position, attitude and their derivatives).
+            Reference sample (position, attitude and their derivatives): a :class:`Reference`
+            or its vector (layout :data:`~omnispin.symbolic.omav_loop.REFERENCE`).
         estimate
-            Estimated position, velocity, attitude and measured body rates.
+            Estimated position, velocity, attitude and measured body rates: an
+            :class:`Estimate` or its vector (layout :data:`~omnispin.symbolic.omav_loop.ESTIMATE`).
         dt
             Controller period [s], used by the integrators.
         """
@@ -372,7 +374,8 @@ class GeometricController:
         if runner is None:
             runner = self._runners[dt] = BlockRunner(self.casadi_block(dt))
         runner.state = self.state
-        (wrench,) = runner(reference.vector(), estimate.vector())
+        (wrench,) = runner(reference.vector() if isinstance(reference, Reference) else reference,
+                           estimate.vector() if isinstance(estimate, Estimate) else estimate)
         self.state = runner.state
         return wrench
 

@@ -165,3 +165,13 @@ def test_simulation_config_names_the_bad_field(change, field):
         SimulationConfig(**change)
     with pytest.raises(ParameterError, match=field):
         SimulationConfig().replace(**change)
+
+
+@pytest.mark.parametrize("bad, field", [
+    ({"n_vehicles": 0}, "n_vehicles"), ({"perturbation": -0.1}, "perturbation"),
+    ({"perturbation": 1.0}, "perturbation"), ({"failure_distance": 0.0}, "failure_distance"),
+])  # fmt: skip
+def test_monte_carlo_names_a_setting_out_of_range(design, reference, bad, field):
+    with pytest.raises(ParameterError) as info:
+        monte_carlo(design, reference, **{"n_vehicles": 2, "duration": 0.1, **bad})
+    assert info.value.field == field

@@ -42,6 +42,7 @@ from omnispin.toolbox.monospinner.control import N_STATES, ControllerDesign
 from omnispin.toolbox.monospinner.frames import hover_state
 from omnispin.toolbox.monospinner.noise import mocap_divider, vehicle_keys
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
 from tqdm import tqdm
 
 __all__ = [
@@ -240,7 +241,17 @@ def monte_carlo_many(
     ValueError
         If ``designs`` and ``params`` differ in length, the vehicles mix drag laws or the
         designs mix control periods.
+    ParameterError
+        If ``n_vehicles`` is not an integer >= 1, ``perturbation`` not in ``[0, 1)`` or
+        ``failure_distance`` not > 0.
     """
+    if (isinstance(n_vehicles, bool) or not isinstance(n_vehicles, (int, np.integer))
+            or n_vehicles < 1):  # fmt: skip
+        raise ParameterError("n_vehicles", f"must be an integer >= 1 (got {n_vehicles!r})")
+    if not (np.isfinite(perturbation) and 0.0 <= perturbation < 1.0):
+        raise ParameterError("perturbation", f"must be in [0, 1) (got {perturbation!r})")
+    if not (np.isfinite(failure_distance) and failure_distance > 0.0):
+        raise ParameterError("failure_distance", f"must be > 0 (got {failure_distance!r})")
     if len(designs) != len(params):
         raise ValueError("designs and params must have the same length")
     seeds = list(range(len(designs))) if seeds is None else list(seeds)

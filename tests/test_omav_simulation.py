@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from omnispin.solvers.allocation import actuation
 from omnispin.symbolic.omav import WRENCH, actuation_map
-from omnispin.toolbox.omav.batch import simulate_batch
+from omnispin.toolbox.omav.batch import fly, simulate_batch
 from omnispin.toolbox.omav.control import ControllerGains
 from omnispin.toolbox.omav.params import SEVERE, MismatchParams
 from omnispin.toolbox.omav.plant import CommandHistory, DefaultMismatch, as_plant
@@ -135,9 +135,9 @@ def test_default_mismatch_is_reproducible_and_seeded(omav):
 
 
 def test_a_flight_shorter_than_one_control_period_is_refused_by_name(omav):
-    for fly in (simulate, simulate_batch):
+    for flights in (simulate, simulate_batch):
         with pytest.raises(ParameterError, match="duration_s: must be at least one control"):
-            fly(omav, trajectory("pitch"), config=COARSE, duration_s=0.001)
+            flights(omav, trajectory("pitch"), config=COARSE, duration_s=0.001)
 
 
 @pytest.mark.parametrize(
@@ -147,11 +147,34 @@ def test_a_flight_shorter_than_one_control_period_is_refused_by_name(omav):
         ({"controller_rate_hz": 50.0}, "controller_rate_hz"),
         ({"gyro_noise_rad_s": -0.1}, "gyro_noise_rad_s"),
         ({"divergence_rate_rad_s": 0.0}, "divergence_rate_rad_s"),
+        ({"filter_alpha": 2.0}, "filter_alpha"),
+        ({"filter_alpha": 1.5, "filter_beta": 1.0}, "filter_beta"),  # 4 - 2 alpha = 1
+        ({"allocation": "lsq"}, "allocation"),
     ],
 )
 def test_bad_simulation_settings_name_their_field(settings, field):
     with pytest.raises(ParameterError, match=f"^{field}: "):
         SimulationConfig(**settings)
+
+
+def test_the_alpha_beta_filter_bounds_are_its_stability_region():
+    """Jury's test against the eigenvalues of the error dynamics at a mocap sample."""
+    rng = np.random.default_rng(0)
+    for alpha, beta in rng.uniform([0.0, 0.0], [2.5, 4.5], (400, 2)):
+        T = 0.01  # noqa: N806 (the sample period)
+        error = np.array([[1 - alpha, (1 - alpha) * T], [-beta / T, 1 - beta]])
+        stable = bool(np.max(np.abs(np.linalg.eigvals(error))) < 1.0)
+        try:
+            SimulationConfig(filter_alpha=alpha, filter_beta=beta)
+            accepted = True
+        except ParameterError:
+            accepted = False
+        assert accepted == stable, (alpha, beta)
+
+
+def test_fly_names_a_bad_seed(omav):
+    with pytest.raises(ParameterError, match=r"^seeds: .*\(got -1\)"):
+        fly(omav, trajectory("pitch"), seeds=[-1], config=COARSE, duration_s=0.01)
 
 
 @pytest.mark.parametrize(

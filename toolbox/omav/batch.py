@@ -276,6 +276,9 @@ class CompiledLoop:
             ``"c"`` (the compiled kernel) or ``"casadi"`` (CasADi's virtual machine).
         """
         seeds = _per_flight(list(np.atleast_1d(seeds)), self.n_flights, "seeds")
+        for seed in seeds:  # NumPy's seeds, passed as 64-bit integers (as SimulationConfig)
+            if isinstance(seed, bool) or int(seed) != seed or not 0 <= seed < 2**63:
+                raise ParameterError("seeds", f"must be integers in [0, 2**63) (got {seed})")
         keys = np.concatenate([flight_keys(int(s), np.array([0])) for s in seeds])
         duration = self.trajectories[0].duration_s if duration_s is None else float(duration_s)
         n_control = self.config.control_steps(duration)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from omnispin.solvers.allocation import ALLOCATORS
 from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
@@ -78,7 +79,9 @@ class SimulationConfig:
     filter_alpha
         Position correction gain of the alpha-beta filter.
     filter_beta
-        Velocity correction gain of the alpha-beta filter.
+        Velocity correction gain of the alpha-beta filter. The two must lie in the filter's
+        stability region, ``0 < alpha < 2`` and ``0 < beta < 4 - 2 alpha`` (Jury's test of
+        its error dynamics ``z^2 - (2 - alpha - beta) z + (1 - alpha)``).
     history_length
         Commands kept in a Python plant's :class:`~omnispin.toolbox.omav.plant.CommandHistory`.
     allocation
@@ -99,8 +102,9 @@ class SimulationConfig:
     ValueError
         If ``dt_s`` is not > 0, the controller rate is outside 100-500 Hz, a rate is not a
         whole number of RK4 steps, the motion capture is faster than the controller, a noise
-        level is negative, ``history_length < 1`` or a divergence limit is not > 0; the
-        message names the setting.
+        level is negative, the filter gains are outside the stability region, the allocation
+        is not one of :data:`~omnispin.solvers.allocation.ALLOCATORS`, ``history_length < 1``
+        or a divergence limit is not > 0; the message names the setting.
 
     Examples
     --------
@@ -154,6 +158,16 @@ class SimulationConfig:
                      "accel_noise_m_s2"):  # fmt: skip
             if not getattr(self, name) >= 0.0:
                 raise ParameterError(name, "must be >= 0")
+        if not 0.0 < self.filter_alpha < 2.0:
+            raise ParameterError("filter_alpha", f"must be in (0, 2), the alpha-beta filter's "
+                                 f"stability region (got {self.filter_alpha!r})")  # fmt: skip
+        if not 0.0 < self.filter_beta < 4.0 - 2.0 * self.filter_alpha:
+            raise ParameterError("filter_beta", f"must be in (0, 4 - 2 filter_alpha) = (0, "
+                                 f"{4.0 - 2.0 * self.filter_alpha:g}), the alpha-beta filter's "
+                                 f"stability region (got {self.filter_beta!r})")  # fmt: skip
+        if self.allocation not in ALLOCATORS:
+            raise ParameterError("allocation", f"must be one of {', '.join(ALLOCATORS)} (got "
+                                 f"{self.allocation!r})")  # fmt: skip
         if self.history_length < 1:
             raise ParameterError("history_length", "must be >= 1")
         for name in ("seed", "plant_seed"):  # NumPy's seeds, passed as 64-bit integers

@@ -583,7 +583,10 @@ class GPCompensator:
         self, wrench_des: ArrayLike, *, estimate: Any = None, t: float | None = None
     ) -> np.ndarray:
         """The wrench command ``W_des + dW`` (``estimate`` and ``t`` are not used)."""
-        wrench = np.asarray(wrench_des, dtype=float).reshape(_N)
+        wrench = np.asarray(wrench_des, dtype=float).ravel()
+        if wrench.size != _N:
+            raise ParameterError("wrench_des", f"must have the {_N} entries of a wrench "
+                                 f"(got {wrench.size})")  # fmt: skip
         return wrench + self.step(wrench).delta_w
 
     def casadi_function(self) -> ca.Function:

@@ -328,3 +328,8 @@ def test_casadi_unrolled_form_does_not_grow_with_the_points(rng):
                                   noise_variance=[1e-3, 1e-3], mean=[0.0, 0.0])
         sizes.append(compensation_function(model, CompensatorSettings(variance="exact")).n_nodes())
     assert sizes[0] == sizes[1]
+
+
+def test_the_compensator_block_names_a_wrench_of_another_size(mismatch_model):
+    with pytest.raises(ParameterError, match=r"^wrench_des: must have the 6 entries"):
+        GPCompensator(mismatch_model)(np.zeros(5))

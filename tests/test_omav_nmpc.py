@@ -471,3 +471,18 @@ def test_cli_rejects_bad_settings_naming_the_option(tmp_path, option, value, con
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and constraint in lines[0]
+
+
+def test_the_controller_takes_the_estimate_as_an_object_or_its_vector(omav):
+    from omnispin.toolbox.omav.control import Estimate
+    from omnispin.toolbox.params import ParameterError
+
+    estimate = Estimate.from_vector(np.r_[0.01, 0.0, -0.02, np.zeros(3), np.eye(3).ravel(),
+                                          0.0, 0.1, 0.0])  # fmt: skip
+    pitch = trajectory("pitch")
+    as_object = NMPCController(omav, pitch, SMALL, backend="casadi")(None, estimate, 0.004)
+    as_vector = NMPCController(omav, pitch, SMALL, backend="casadi")(None, estimate.vector(),
+                                                                      0.004)  # fmt: skip
+    np.testing.assert_array_equal(as_object, as_vector)
+    with pytest.raises(ParameterError, match=r"^estimate: must be an Estimate or its 18"):
+        NMPCController(omav, pitch, SMALL, backend="casadi")(None, np.zeros(17), 0.004)

@@ -52,7 +52,7 @@ from omnispin.solvers.omav_nmpc_codegen import CompiledNMPC
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import STATE
-from omnispin.symbolic.omav_loop import REFERENCE
+from omnispin.symbolic.omav_loop import ESTIMATE, REFERENCE
 from omnispin.toolbox.omav.control import Estimate, Reference, matrix_to_quaternion
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.trajectories import Trajectory, trajectory
@@ -210,8 +210,20 @@ class NMPCController:
             return None
         return self.solver.w[self.problem.variables["x0"]][STATE["q"]]
 
-    def __call__(self, reference: Reference, estimate: Estimate, dt: float) -> np.ndarray:
-        """The wrench command ``W_des^B`` for this control step (``dt``: the control period)."""
+    def __call__(self, reference: Reference, estimate: Estimate | np.ndarray,
+                 dt: float) -> np.ndarray:  # fmt: skip
+        """The wrench command ``W_des^B`` for this control step (``dt``: the control period).
+
+        ``reference`` is not used (the controller samples its own trajectory over the
+        horizon); ``estimate`` is an :class:`Estimate` or its vector (layout
+        :data:`~omnispin.symbolic.omav_loop.ESTIMATE`).
+        """
+        if not isinstance(estimate, Estimate):
+            vector = np.asarray(estimate, dtype=float).ravel()
+            if vector.size != ESTIMATE.size:
+                raise ParameterError("estimate", f"must be an Estimate or its {ESTIMATE.size} "
+                                     f"entries {ESTIMATE.names} (got {vector.size})")  # fmt: skip
+            estimate = Estimate.from_vector(vector)
         t = self.steps * dt
         self.steps += 1
         if self._wrench is not None and (self.steps - 1) % self.solve_every:

@@ -24,6 +24,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.errors import ParameterError
 
 __all__ = ["Layout", "grouped_layout"]
 
@@ -53,6 +54,16 @@ class Layout:
     Traceback (most recent call last):
     ...
     ValueError: duplicate layout entry 'a'
+
+    ``pack`` fills an entry from as many numbers as it holds (or one number), and names an
+    entry given another number of them:
+
+    >>> signal.pack(F=[0.0, 0.0, 39.24], M=0.0, t=1.5).tolist()
+    [0.0, 0.0, 39.24, 0.0, 0.0, 0.0, 1.5]
+    >>> signal.pack(F=[0.0, 39.24], M=0.0, t=1.5)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: F: must have 3 entries (got 2)
     """
 
     def __init__(self, *entries: tuple[str, int] | str) -> None:
@@ -122,7 +133,11 @@ class Layout:
             raise ValueError(f"missing layout entries {missing}")
         out = np.empty(self.size)
         for name, s in self._slices.items():
-            out[s] = np.asarray(values[name], dtype=float).ravel()
+            flat = np.asarray(values[name], dtype=float).ravel()
+            width = s.stop - s.start
+            if flat.size not in (1, width):  # one number fills an entry
+                raise ParameterError(name, f"must have {width} entries (got {flat.size})")
+            out[s] = flat
         return out
 
     def vertcat(self, values: Mapping[str, Any]) -> ca.SX | ca.MX:

@@ -85,3 +85,4 @@ def test_the_rules_catch_an_upward_import(tmp_path, monkeypatch):
         "toolbox/cli/fine.py": [],
         "solvers/fine.py": [],
     }
+

@@ -472,3 +472,13 @@ def test_randomisation_factors_recover_the_draws_of_randomised_env(params):
         {"mass": 1, "I_xx": 1, "I_yy": 1, "I_zz": 1, "lever_x": 0, "lever_y": 0, "lever_z": 0,
          "saturation": 1, "delay_steps": params.delay_steps, "contact_stiffness": 1,
          "noise": 1})
+
+
+def test_the_omav_loop_blocks_of_sliding_name_a_bad_argument(params):
+    from omnispin.symbolic.errors import ParameterError
+    from omnispin.toolbox.sliding.blocks import ContactDisturbance, ImpedanceController
+
+    with pytest.raises(ParameterError, match=r"^map: must have \d+ entries \(got 3\)"):
+        ContactDisturbance(params, np.zeros(3), 0.001)
+    with pytest.raises(ParameterError, match=r"^gains: must be the two stiffnesses"):
+        ImpedanceController(params, gains=(10.0,))

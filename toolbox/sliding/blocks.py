@@ -352,6 +352,9 @@ class ImpedanceController:
         self.trajectory = trajectory or Trajectory()
         vector = env_vector(params, self.trajectory, training)
         env = dict(zip(ENV, vector, strict=True))
+        if gains is not None and np.size(gains) != 2:
+            raise ParameterError("gains", f"must be the two stiffnesses (k_t, k_a) (got "
+                                 f"{np.size(gains)} values)")  # fmt: skip
         k_t, k_a = gains or (params.translational_gains[0], params.angular_gains[1])
         self.action = constant_action(params, k_t, k_a)
         self._env, self._gains = env, ENV_BLOCKS.split(vector)["gains"]

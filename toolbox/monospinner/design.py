@@ -44,6 +44,7 @@ from omnispin.toolbox.monospinner.control import (
 )
 from omnispin.toolbox.monospinner.mass_model import MassModel, design_vehicle, parameter_vectors
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.study_runner import Task
 
 __all__ = [
@@ -100,16 +101,34 @@ class DesignGrid:
     n
         Designs per axis (``n x n`` in all).
 
+    Raises
+    ------
+    ParameterError
+        If ``origin`` is not two finite numbers, ``step`` not finite and > 0 or ``n`` not an
+        integer >= 1.
+
     Examples
     --------
     >>> xs, ys = QUICK_SATURATION_GRID.axes()
     >>> xs.size * ys.size, round(float(xs[1] - xs[0]), 6)
     (2500, 0.004)
+    >>> DesignGrid(n=0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: grid.n: must be an integer >= 1 (got 0)
     """
 
     origin: tuple[float, float] = (-0.42, -0.12)
     step: float = 0.001
     n: int = 200
+
+    def __post_init__(self) -> None:
+        if np.size(self.origin) != 2 or not np.all(np.isfinite(self.origin)):
+            raise ParameterError("grid.origin", f"must be two finite numbers (got {self.origin!r})")
+        if not (np.isfinite(self.step) and self.step > 0.0):
+            raise ParameterError("grid.step", f"must be finite and > 0 (got {self.step!r})")
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
+            raise ParameterError("grid.n", f"must be an integer >= 1 (got {self.n!r})")
 
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Coordinates of the grid along x and y in D [m]."""

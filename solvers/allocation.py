@@ -264,6 +264,26 @@ def pinv_allocation() -> ca.Function:
     the actuator bounds for every input (in C built without ``-ffast-math``, which would let
     the compiler assume the NaN test away). This Function is the one exported to C
     (``omnispin omav codegen``, :mod:`omnispin.toolbox.bench.omav`).
+
+    Examples
+    --------
+    The Function's commands reproduce the wrench (5.2) and are those of
+    :func:`allocate_pinv`; a NaN command gives status -1 and idle thrust at zero tilt:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> allocation = pinv_allocation()
+    >>> wrench = np.array([1.0, -0.5, omav.mass * omav.gravity, 0.1, 0.0, 0.05])
+    >>> u, status = allocation(wrench, omav.vector())
+    >>> u = np.asarray(u).ravel()
+    >>> float(status), u.shape, bool(np.allclose(actuation(u, omav), wrench))
+    (0.0, (18,), True)
+    >>> bool(np.allclose(u, allocate_pinv(wrench, omav).u))
+    True
+    >>> u, status = allocation(np.full(6, np.nan), omav.vector())
+    >>> float(status), bool(np.array_equal(np.asarray(u).ravel(), idle_command(omav)))
+    (-1.0, True)
     """
     wrench = ca.SX.sym("W", 6)
     p = ca.SX.sym("p", N_PARAMETERS)

@@ -54,6 +54,22 @@ class NoiseGroup:
         denominator``; a new sample is drawn whenever it changes.
     salt
         64-bit salt mixed into the flight key (0: the key itself), separating the groups.
+
+    Examples
+    --------
+    A 50 Hz motion-capture sample held over twenty 1 kHz ticks: ticks 0-19 share sample 0,
+    and one second of ticks draws 50 samples:
+
+    >>> import numpy as np
+    >>> mocap = NoiseGroup("mocap", count=3, denominator=20)
+    >>> mocap.sample_index(0), mocap.sample_index(19), mocap.sample_index(20)
+    (0, 0, 1)
+    >>> np.unique(mocap.sample_index(np.arange(1000))).size
+    50
+    >>> NoiseGroup("imu", count=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: noise group 'imu': counts and rates must be positive
     """
 
     name: str
@@ -82,7 +98,19 @@ def _mix64(z: np.ndarray) -> np.ndarray:
 
 
 def flight_keys(seed: int, flight_ids: np.ndarray) -> np.ndarray:
-    """Per-flight noise keys ``mix(seed ^ mix(id))`` (uint64)."""
+    """Per-flight noise keys ``mix(seed ^ mix(id))`` (uint64).
+
+    Examples
+    --------
+    A flight's key depends only on the seed and its own id, not on the batch it is in:
+
+    >>> import numpy as np
+    >>> keys = flight_keys(1, np.arange(4))
+    >>> keys.dtype, np.unique(keys).size
+    (dtype('uint64'), 4)
+    >>> bool(flight_keys(1, [2])[0] == keys[2]), bool(np.all(flight_keys(2, np.arange(4)) != keys))
+    (True, True)
+    """
     ids = np.asarray(flight_ids, dtype=np.uint64)
     return _mix64(np.uint64(seed) ^ _mix64(ids))
 
@@ -99,6 +127,21 @@ def normals(keys: np.ndarray, group: NoiseGroup, sample: int) -> np.ndarray:
     Normal pair ``j`` is the Box-Muller transform of ``mix(key + 2c)``, ``mix(key + 2c + 1)``
     with ``c = pairs * sample + j`` and ``key`` the group key, the sine taken from the cosine
     as in the C harness.
+
+    Examples
+    --------
+    A flight draws the same samples alone as in a batch, and over many flights the samples
+    have mean 0 and standard deviation 1:
+
+    >>> import numpy as np
+    >>> mocap = NoiseGroup("mocap", count=3, denominator=20)
+    >>> keys = flight_keys(1, np.arange(4))
+    >>> w = normals(keys, mocap, 5)
+    >>> w.shape, bool(np.array_equal(normals(keys[2:3], mocap, 5)[:, 0], w[:, 2]))
+    ((3, 4), True)
+    >>> many = normals(flight_keys(0, np.arange(20000)), NoiseGroup("imu", count=2), 0)
+    >>> many.shape, round(float(many.mean()), 1), round(float(many.std()), 2)
+    ((2, 20000), 0.0, 1.0)
     """
     keys = group_keys(keys, group)
     pairs = (group.count + 1) // 2
@@ -142,6 +185,23 @@ class BatchRun:
         ``(x, y)`` after every ``stride``-th tick, (R, B, NX + NY), or ``y`` alone (R, B, NY)
         when the run was asked not to record the state; ``y`` is NaN once a flight has
         stopped.
+
+    Examples
+    --------
+    Two ramps ``x <- x + p`` that are healthy while ``x <= 2``, recorded every fifth tick:
+    the fast one fails on its fifth tick, keeps its last good state 2 and records NaN:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> x, p, w, k = ca.SX.sym("x"), ca.SX.sym("p"), ca.SX.sym("w", 0), ca.SX.sym("k")
+    >>> ramp = ca.Function("ramp", [x, p, w, k], [x + p, x + p, x + p <= 2])
+    >>> run = BatchStep(ramp, [], "ramp").run(np.zeros(2), [[0.1], [0.5]], flight_keys(0, [0, 1]),
+    ...                                      10, stride=5, backend="casadi")
+    >>> run.alive.tolist(), run.state.ravel().round(3).tolist(), run.records.shape  # (R, B, 2)
+    ([True, False], [1.0, 2.0], (2, 2, 2))
+    >>> run.records[:, :, 1].round(3)  # y of each record (rows) and flight (columns)
+    array([[0.5, nan],
+           [1. , nan]])
     """
 
     state: np.ndarray
@@ -167,6 +227,28 @@ class BatchStep:
         The noise groups; their counts must add up to the size of ``w``.
     name
         Name of the compiled library (cached on disk by the hash of its source).
+
+    Examples
+    --------
+    A random walk ``x <- x + p w`` of three flights on CasADi's virtual machine (no C
+    compiled) is the walk a Python loop computes from the same noise:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> x, p, w, k = ca.SX.sym("x"), ca.SX.sym("p"), ca.SX.sym("w"), ca.SX.sym("k")
+    >>> walk = ca.Function("walk", [x, p, w, k], [x + p * w, x, ca.fabs(x) < 3])
+    >>> batch = BatchStep(walk, [NoiseGroup("kick", count=1)], "walk")
+    >>> keys = flight_keys(0, np.arange(3))
+    >>> run = batch.run(np.zeros(3), 0.5, keys, 10, backend="casadi")
+    >>> state = np.zeros(3)
+    >>> for tick in range(10):
+    ...     state = state + 0.5 * batch.noise_samples(keys, tick)[0]
+    >>> bool(np.allclose(run.state.ravel(), state)), run.alive.tolist()
+    (True, [True, True, True])
+    >>> BatchStep(walk, [], "walk")
+    Traceback (most recent call last):
+    ...
+    ValueError: the noise groups give 0 samples, the step takes w of size 1
     """
 
     def __init__(self, step: ca.Function, noise: Sequence[NoiseGroup], name: str) -> None:

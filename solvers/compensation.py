@@ -241,7 +241,25 @@ class CompensatorSettings:
 
 @dataclass(frozen=True)
 class CompensationStep:
-    """Outcome of one compensation step (all arrays are 6-vectors over the wrench)."""
+    """Outcome of one compensation step (all arrays are 6-vectors over the wrench).
+
+    Examples
+    --------
+    A constant torque offset compensated at once (one iteration, cost near 0), and a
+    non-finite desired wrench rejected with ``dW = 0``:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> step = compensation_step(model, CompensatorSettings(), np.zeros(6), np.zeros(6))
+    >>> step.status, step.status_code, step.iterations, step.cost < 1e-12
+    ('accepted', 0, 1, True)
+    >>> fault = compensation_step(model, CompensatorSettings(), np.full(6, np.nan), np.zeros(6))
+    >>> fault.status, fault.status_code, fault.delta_w.tolist()
+    ('nonfinite_input', -1, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    """
 
     delta_w: np.ndarray  #: the filtered compensation dW of (5.19), sent as W_des + dW
     delta_w_star: np.ndarray  #: the optimiser's dW* after the acceptance rule
@@ -724,6 +742,20 @@ def compensation_parameter_layout(capacity: int, n_outputs: int) -> Layout:
     (``sf^2 + s^2``), ``mean`` (``n_out`` each), ``alpha`` (``n_out x capacity``, row-major)
     and ``cholesky_inverse``: the lower triangle of ``L_l^-1`` of every output, column by column
     (CasADi's order of the nonzeros of a lower-triangular matrix).
+
+    Examples
+    --------
+    One output on 40 points: 3 + 240 + 6 + 1 + 1 + 1 + 40 + 820 entries, the last the
+    ``40 * 41 / 2`` entries of the triangle:
+
+    >>> layout = compensation_parameter_layout(40, 1)
+    >>> layout.names
+    ('filter', 'X', 'inv_lengthscale2', 'signal_variance', 'prior_variance', 'mean', 'alpha',
+     'cholesky_inverse')
+    >>> layout.size, layout.width("X"), layout.width("cholesky_inverse")
+    (1112, 240, 820)
+    >>> compensation_parameter_layout(40, 2).width("cholesky_inverse")  # one triangle per output
+    1640
     """
     tri = capacity * (capacity + 1) // 2
     return Layout(
@@ -749,6 +781,37 @@ def compensation_block(
     pads a smaller model with points whose weight and Cholesky rows are zero, which changes
     neither the mean, its Jacobian nor the variance). The graph is SX: about
     ``(12 * 25 + capacity / 2) * capacity * n_out`` scalar operations.
+
+    Examples
+    --------
+    One block of capacity 40 flies models of 20 and 30 points (offsets of -0.2 and 0.3 N m
+    about x) and computes what :func:`compensation_step` does for each:
+
+    >>> import numpy as np
+    >>> settings = CompensatorSettings(variance="exact")
+    >>> block = compensation_block(40, (3,), settings)
+    >>> block.n_in(), block.name_in()
+    (5, ['W_des', 'estimate', 't', 'state', 'params'])
+    >>> rng = np.random.default_rng(1)
+    >>> w_des = np.array([0, 0, 0.5, 0.1, 0, 0])
+    >>> for n, offset in ((20, -0.2), (30, 0.3)):
+    ...     model = GPModel.from_data(rng.normal(size=(n, 6)), np.full((n, 1), offset),
+    ...                               output_index=[3], lengthscale=np.full((1, 6), 3.0),
+    ...                               signal_variance=[0.01], noise_variance=[1e-4],
+    ...                               mean=[offset])
+    ...     params = compensation_parameters(model, settings, capacity=40)
+    ...     w_cmd, delta_w = block(w_des, np.zeros(ESTIMATE.size), 0.0, np.zeros(6), params)
+    ...     step = compensation_step(model, settings, w_des, np.zeros(6))
+    ...     same = np.allclose(np.asarray(delta_w).ravel(), step.delta_w, rtol=0, atol=1e-12)
+    ...     print(n, bool(same), round(float(w_cmd[3]), 3))  # M_x: 0.1 - offset
+    20 True 0.3
+    30 True -0.2
+    >>> compensation_block(40, (3,), settings) is block  # cached
+    True
+    >>> compensation_block(40, (3,), CompensatorSettings())
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: variance: ... computes the exact variance only
     """
     if settings.variance != "exact":
         raise ParameterError("variance", "the CasADi form computes the exact variance only")

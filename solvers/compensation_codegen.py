@@ -174,7 +174,24 @@ def _c_matrix(values: np.ndarray) -> str:
 
 
 def model_hash(model: GPModel) -> str:
-    """SHA-256 (first 16 hex digits) of the model's arrays, written into the generated C."""
+    """SHA-256 (first 16 hex digits) of the model's arrays, written into the generated C.
+
+    Examples
+    --------
+    The same data give the same hash; another offset, another model and another hash:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> hyper = dict(output_index=[3], lengthscale=np.full((1, 6), 3.0),
+    ...              signal_variance=[0.01], noise_variance=[1e-4])
+    >>> def model(offset):
+    ...     return GPModel.from_data(X, np.full((30, 1), offset), mean=[offset], **hyper)
+    >>> digest = model_hash(model(0.3))
+    >>> len(digest), set(digest) <= set("0123456789abcdef")
+    (16, True)
+    >>> model_hash(model(0.3)) == digest, model_hash(model(0.2)) == digest
+    (True, False)
+    """
     digest = hashlib.sha256()
     for array in (model.output_index, model.X, model.lengthscale, model.signal_variance,
                   model.noise_variance, model.mean, model.alpha, model.cholesky):
@@ -304,6 +321,21 @@ def example_sequence(model: GPModel, steps: int = 200, rate_hz: float = 250.0) -
     -------
     numpy.ndarray
         ``(steps, 6)`` desired wrenches.
+
+    Examples
+    --------
+    Every component stays within one standard deviation of the training inputs' mean:
+
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> sequence = example_sequence(model)  # 200 steps at 250 Hz: 0.8 s
+    >>> sequence.shape, example_sequence(model, steps=50).shape
+    ((200, 6), (50, 6))
+    >>> bool(np.all(np.abs(sequence - X.mean(axis=0)) <= X.std(axis=0) + 1e-12))
+    True
     """
     X = np.asarray(model.X)
     centre, spread = X.mean(axis=0), X.std(axis=0)
@@ -540,13 +572,32 @@ def build(directory: str | Path, target: str = "host") -> BuildReport:
 
 
 def parse_example_output(text: str) -> dict[str, Any]:
-    """Arrays from the example program's output (exact: the doubles are bit patterns).
+    r"""Arrays from the example program's output (exact: the doubles are bit patterns).
 
     Returns
     -------
     dict
         ``status`` and ``iterations`` (K,) ints, ``delta_w`` (K, 6), ``sigma`` and ``beta``
         (K,), ``done`` (the program finished), ``stack_used_bytes`` (qemu runs) or ``None``.
+
+    Examples
+    --------
+    Two steps as the program prints them (status, iterations, then ``dW``, ``sigma`` and
+    ``beta`` as IEEE-754 bit patterns): an accepted step and a rejected input (status -1),
+    then the stack high-water mark of a qemu run:
+
+    >>> import struct
+    >>> def line(status, iterations, values):
+    ...     return " ".join(["s", status, iterations, *(struct.pack(">d", v).hex()
+    ...                                                   for v in values)])
+    >>> text = "\n".join([line("00000000", "00000001", [0, 0, 0, -0.25, 0, 0, 0.015625, 0.5]),
+    ...                   line("ffffffff", "00000000", [0.0] * 8),
+    ...                   "done", "stack_used_bytes 00000400"])
+    >>> out = parse_example_output(text)
+    >>> out["status"].tolist(), out["iterations"].tolist(), out["delta_w"][:, 3].tolist()
+    ([0, -1], [1, 0], [-0.25, 0.0])
+    >>> out["sigma"].tolist(), out["beta"].tolist(), out["done"], out["stack_used_bytes"]
+    ([0.015625, 0.0], [0.5, 0.0], True, 1024)
     """
     out = example_output(text, n_ints=2)
     values = out["doubles"].reshape(out["status"].size, 8)

@@ -51,7 +51,25 @@ DISTINCT_TOL = 1e-6
 
 @dataclass(frozen=True)
 class HoverCandidate:
-    """One converged root of the hover conditions."""
+    """One converged root of the hover conditions.
+
+    Examples
+    --------
+    The reference Monospinner's hover: the thrust is ``kappa_f (Omega - r_B)^2`` and the
+    residual is below the convergence tolerance:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust).chosen
+    >>> hover.physical, hover.within_thrust_limit, round(hover.thrust, 2)
+    (True, True, 2.12)
+    >>> w_p = hover.prop_speed - hover.omega_body[2]  # propeller speed relative to the air
+    >>> bool(np.isclose(vehicle.thrust_coefficient * w_p**2, hover.thrust))
+    True
+    >>> hover.residual <= CONVERGENCE_TOL * vehicle.mass * vehicle.gravity
+    True
+    """
 
     prop_speed: float  #: Omega, propeller speed relative to the body [rad/s]
     omega_body: np.ndarray  #: omega_BE^B [rad/s]
@@ -108,7 +126,19 @@ class HoverSolution:
 
 
 def start_directions(n: int = 12) -> np.ndarray:
-    """Unit vectors spread over the upper hemisphere (a Fibonacci lattice), shape (3, n)."""
+    """Unit vectors spread over the upper hemisphere (a Fibonacci lattice), shape (3, n).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = start_directions()
+    >>> d.shape, bool(np.allclose(np.linalg.norm(d, axis=0), 1.0))
+    ((3, 12), True)
+    >>> bool(np.all((d[2] > 0.1) & (d[2] < 1.0)))  # an upward component, never vertical
+    True
+    >>> start_directions(5).shape
+    (3, 5)
+    """
     k = np.arange(n) + 0.5
     z = 1.0 - 0.9 * k / n  # z in (0.1, 1): the thrust must have an upward component
     phi = k * np.pi * (3.0 - np.sqrt(5.0))
@@ -122,7 +152,26 @@ START_SCALES = (0.6, 1.0, 1.6)
 
 @cache
 def multistart_function(drag_law: str, n_starts: int) -> ca.Function:
-    """Mapped Newton solve: ``(Z0 [4 x n], p) -> (Z [4 x n], RES [4 x n])``."""
+    """Mapped Newton solve: ``(Z0 [4 x n], p) -> (Z [4 x n], RES [4 x n])``.
+
+    Examples
+    --------
+    Three starts of the reference Monospinner converge to its hover, ``Omega = 664.14 rad/s``
+    and ``omega_BE^B = (6.62, -2.01, 24.67) rad/s``, with residuals below the tolerance:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> newton = multistart_function(vehicle.drag_law, 3)
+    >>> newton.size_in(0), newton is multistart_function(vehicle.drag_law, 3)  # cached
+    ((4, 3), True)
+    >>> z, res = (np.asarray(a) for a in newton(starting_points(p)[:, :3], p))
+    >>> z[:, 0].round(2), bool(np.allclose(z, z[:, :1]))
+    (array([664.14,   6.62,  -2.01,  24.67]), True)
+    >>> bool(np.abs(res).max() <= CONVERGENCE_TOL * vehicle.mass * vehicle.gravity)
+    True
+    """
     residual = hover_residual(drag_law)
     newton = ca.rootfinder(
         "hover_newton",

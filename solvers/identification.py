@@ -76,7 +76,31 @@ class FitData:
 
 @dataclass(frozen=True)
 class FitResult:
-    """Outcome of :func:`fit_parameters`."""
+    """Outcome of :func:`fit_parameters`.
+
+    Examples
+    --------
+    One start on data of the reference Monospinner's own model: the fitted values are the
+    entries of ``p`` named in :data:`FITTED`, and the fit reproduces the hover rates:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import linearization
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> omega = solve_hover(p, vehicle.drag_law).omega_body
+    >>> A_S = np.asarray(linearization(vehicle.drag_law)(p=p, omega_bar_B=omega)["A_S"])
+    >>> fit = fit_parameters(p, FitData(omega, A_S), vehicle.drag_law, n_starts=1)
+    >>> list(fit.fitted) == [name for name, *_ in FITTED]
+    True
+    >>> all(fit.fitted[name] == fit.p[PARAMETERS.index(name)] for name in fit.fitted)
+    True
+    >>> fit.cost < 1e-4, len(fit.costs), fit.A_S.shape
+    (True, 1, (3, 3))
+    >>> bool(np.allclose(fit.omega_body, omega, atol=1e-4))
+    True
+    """
 
     p: np.ndarray  #: full parameter vector with the fitted values
     fitted: dict[str, float]

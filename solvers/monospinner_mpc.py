@@ -76,6 +76,26 @@ class CondensedQP:
         Hessian (N, N), symmetric positive definite (``R > 0``).
     F
         Linear term per initial state (N, n): ``g = F x0``.
+
+    Examples
+    --------
+    The double integrator's QP over 10 inputs: ``H`` is symmetric positive definite, and the
+    unconstrained minimiser zeroes the gradient ``H U + F x0``:
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> qp.horizon, bool(np.allclose(qp.H, qp.H.T)), qp.eigenvalue_bounds[0] > 0
+    (10, True, True)
+    >>> mu, L = qp.eigenvalue_bounds
+    >>> round(mu, 3), round(L, 3), round(qp.condition, 1)  # condition = L / mu
+    (0.205, 3.385, 16.5)
+    >>> x0 = np.array([1.0, 0.0])
+    >>> U = qp.unconstrained(x0)
+    >>> bool(np.allclose(qp.H @ U + qp.F @ x0, 0.0)), qp.cost(U, x0) < qp.cost(U + 0.01, x0)
+    (True, True)
     """
 
     H: np.ndarray
@@ -338,7 +358,16 @@ class OSQPBoxSolver:
 
 
 def fast_gradient_layout(horizon: int, n_states: int) -> Layout:
-    """The ``params`` of :func:`fast_gradient_function` (:func:`fast_gradient_parameters`)."""
+    """The ``params`` of :func:`fast_gradient_function` (:func:`fast_gradient_parameters`).
+
+    Examples
+    --------
+    Ten inputs and two states: ``M`` (10 x 10), ``G`` (10 x 2) and three scalars:
+
+    >>> layout = fast_gradient_layout(horizon=10, n_states=2)
+    >>> layout.names, layout.size, layout.width("M"), layout.width("G")
+    (('M', 'G', 'lb', 'ub', 'beta'), 123, 100, 20)
+    """
     return Layout(("M", horizon * horizon), ("G", horizon * n_states), "lb", "ub", "beta")
 
 
@@ -347,6 +376,28 @@ def fast_gradient_parameters(qp: CondensedQP, lb: float, ub: float) -> np.ndarra
 
     Laid out as ``[M (N*N, column-major), G (N*n, column-major), lb, ub, beta]`` with the
     momentum ``beta = (sqrt(L) - sqrt(mu)) / (sqrt(L) + sqrt(mu))``.
+
+    Examples
+    --------
+    The gradient step ``M`` contracts by ``1 - mu / L``, and the unconstrained minimiser
+    (inside a wide box) is a fixed point of the step ``U = M U - G x0``:
+
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    >>> Q, R = np.eye(2), np.array([[0.1]])
+    >>> P, K = riccati(A, B, Q, R)
+    >>> qp = condensed_qp(A, B, Q, R, P, horizon=10)
+    >>> part = fast_gradient_layout(10, 2).split(fast_gradient_parameters(qp, -10.0, 10.0))
+    >>> part["lb"].tolist(), part["ub"].tolist(), round(float(part["beta"][0]), 4)
+    ([-10.0], [10.0], 0.6049)
+    >>> M, G = part["M"].reshape(10, 10, order="F"), part["G"].reshape(10, 2, order="F")
+    >>> mu, L = qp.eigenvalue_bounds
+    >>> bool(np.isclose(np.abs(np.linalg.eigvalsh(M)).max(), 1.0 - mu / L))
+    True
+    >>> x0 = np.array([1.0, 0.0])
+    >>> U = qp.unconstrained(x0)
+    >>> bool(np.allclose(M @ U - G @ x0, U))
+    True
     """
     mu, L = qp.eigenvalue_bounds
     M = np.eye(qp.horizon) - qp.H / L

@@ -100,6 +100,32 @@ class FastGradientMPC:
     shift
         Whether the warm start is the previous solution shifted by one input (each input held
         one control period) or the previous solution as is.
+
+    Examples
+    --------
+    The reference Monospinner's MPC (20 inputs, 20 iterations, thrust deviation bounds
+    ``-f_bar`` and ``f_max - f_bar``); 2 m below the reference, its plan starts at full
+    thrust and stays inside the bounds (no C compiled: the SX iterations):
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, MPCController
+    >>> from omnispin.toolbox.monospinner import design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> mpc = MPCController(design).fast_gradient()
+    >>> mpc.qp.horizon, mpc.n_states, mpc.iterations, mpc.shift
+    (20, 12, 20, False)
+    >>> bool(np.isclose(mpc.upper, design.max_thrust - design.f_bar))
+    True
+    >>> estimate = np.zeros(12)
+    >>> estimate[REDUCED_LAYOUT.index("s_z")] = -2.0
+    >>> U = np.asarray(mpc.function()(estimate, np.zeros(20), mpc.parameters())).ravel()
+    >>> bool(U[0] == mpc.upper), bool(np.all((U >= mpc.lower) & (U <= mpc.upper)))
+    (True, True)
+    >>> FastGradientMPC(mpc.qp, 1.0, -1.0, 5)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: bounds: ... lower < upper (got 1.0, -1.0)
     """
 
     qp: CondensedQP
@@ -172,6 +198,26 @@ def example_estimates(n_states: int = 12, steps: int = 200, seed: int = 0) -> np
 
     Large enough that the plan rests on both thrust bounds in some steps and on neither in
     others.
+
+    Examples
+    --------
+    The reference Monospinner's MPC on the 200 default estimates (each from a zero warm
+    start): the first input lies on the upper bound, on the lower one and between them:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, MPCController
+    >>> from omnispin.toolbox.monospinner import design_controller
+    >>> estimates = example_estimates()
+    >>> estimates.shape, round(float(estimates.std()), 2)
+    ((200, 12), 0.2)
+    >>> bool(np.array_equal(example_estimates(seed=0), estimates))  # seeded
+    True
+    >>> mpc = MPCController(design_controller(MonospinnerParams.reference())).fast_gradient()
+    >>> plans = mpc.function().map(200)(estimates.T, np.zeros((20, 200)), mpc.parameters())
+    >>> first = np.asarray(plans)[0]
+    >>> upper, lower = first == mpc.upper, first == mpc.lower
+    >>> bool(upper.any()), bool(lower.any()), bool((~upper & ~lower).any())
+    (True, True, True)
     """
     return np.random.default_rng(seed).normal(0.0, 0.2, (int(steps), int(n_states)))
 

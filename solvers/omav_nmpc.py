@@ -279,6 +279,28 @@ class NMPCProblem:
     CasADi NLP dict (MX calling SX Functions per node) with the Gauss-Newton Hessian Function
     ``hessian``
     ``(x, p, lam_f, lam_g) -> lam_f 2 J_r^T J_r`` (``r`` the weighted residuals).
+
+    Examples
+    --------
+    At rest under a hover reference the cold start keeps every predicted state at ``x0``
+    with the weight as the command, and one interval of the prediction model under that
+    command leaves the state at rest:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> hover = np.r_[np.zeros(9), np.eye(3).ravel(), np.zeros(6)]  # p, v, a, R, omega, ...
+    >>> refs = np.tile(hover, (6, 1))
+    >>> x0 = np.r_[np.zeros(6), 1, 0, 0, 0, np.zeros(3)]  # p, v, q (w, x, y, z), omega
+    >>> w = problem.initial_guess(x0, refs)
+    >>> problem.states(w).shape, bool(np.all(problem.states(w) == x0))
+    ((6, 13), True)
+    >>> bool(np.array_equal(problem.wrench(w, 4), problem.hover_wrench))
+    True
+    >>> np.asarray(problem.feedforward(hover)).ravel().round(2)  # m g = 39.24 N upward
+    array([ 0.  ,  0.  , 39.24,  0.  ,  0.  ,  0.  ])
+    >>> bool(np.allclose(np.asarray(problem.interval(x0, problem.hover_wrench)).ravel(), x0))
+    True
     """
 
     settings: NMPCSettings
@@ -500,7 +522,28 @@ NONFINITE_QP_DATA = "nonfinite QP data"
 
 @dataclass(frozen=True)
 class RTIStep:
-    """One real-time iteration: the new iterate and multipliers, and the QP's verdict."""
+    """One real-time iteration: the new iterate and multipliers, and the QP's verdict.
+
+    Examples
+    --------
+    From 10 cm beside a hover reference, the cost at the cold start is that of the position
+    error at the five stages and, doubled, the terminal node: ``7 * 500 * 0.1^2 = 35``; the
+    step's command pushes back. An iterate that is not finite solves no QP:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> refs = np.tile(np.r_[np.zeros(9), np.eye(3).ravel(), np.zeros(6)], (6, 1))
+    >>> x0 = np.r_[0.1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0]  # p, v, q (w, x, y, z), omega
+    >>> p, w = problem.parameter_vector(x0, refs), problem.initial_guess(x0, refs)
+    >>> rti = rti_solver(problem)
+    >>> step = rti.step(w, p, np.zeros(w.size), np.zeros(problem.lbg.size))
+    >>> step.success, step.status, round(step.cost, 9), bool(problem.wrench(step.w)[0] < 0)
+    (True, 'success', 35.0, True)
+    >>> bad = rti.step(np.full(w.size, np.nan), p, np.zeros(w.size), np.zeros(problem.lbg.size))
+    >>> bad.success, bad.status == NONFINITE_QP_DATA, bad.iterations
+    (False, True, 0)
+    """
 
     w: np.ndarray  #: the new iterate ``w + dw``
     lam_x: np.ndarray  #: bound multipliers (the QP's: a full step)
@@ -660,7 +703,28 @@ def ipopt_solver(problem: NMPCProblem, *, tolerance: float = 1e-10,
 
 @dataclass(frozen=True)
 class NMPCSolution:
-    """One solve: the first wrench command, the whole solution and the solver's status."""
+    """One solve: the first wrench command, the whole solution and the solver's status.
+
+    Examples
+    --------
+    The real-time iteration at rest under a hover reference commands the weight; a NaN
+    state is reported and keeps that command:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=5))
+    >>> refs = np.tile(np.r_[np.zeros(9), np.eye(3).ravel(), np.zeros(6)], (6, 1))
+    >>> x0 = np.r_[np.zeros(6), 1, 0, 0, 0, np.zeros(3)]  # p, v, q (w, x, y, z), omega
+    >>> solver = NMPCSolver(problem, rti_solver(problem))
+    >>> solution = solver.solve(x0, refs)
+    >>> solution.status, solution.success, solution.w.shape, solution.wrench.round(2)
+    ('ok', True, (108,), array([ 0.  ,  0.  , 39.24,  0.  ,  0.  ,  0.  ]))
+    >>> bool(np.array_equal(solution.wrench, problem.wrench(solution.w)))  # W_0 of w
+    True
+    >>> failed = solver.solve(np.full(13, np.nan), refs)
+    >>> failed.status, failed.success, bool(np.array_equal(failed.wrench, solution.wrench))
+    ('nonfinite_input', False, True)
+    """
 
     wrench: np.ndarray  #: W_0, the command to apply [N, N m]
     w: np.ndarray  #: every decision variable

@@ -195,7 +195,24 @@ PLANE: tuple[str, ...] = ("y0", "z0", "h0", "h_y", "h_z", "mu")
 
 @cache
 def tangent_plane() -> ca.Function:
-    """The surface's tangent plane at a wall point ``yz`` (layout :data:`PLANE`)."""
+    """The surface's tangent plane at a wall point ``yz`` (layout :data:`PLANE`).
+
+    Examples
+    --------
+    A 5 mm step up at ``z = 1`` m onto a patch of friction 0.6: halfway up the smoothstep of
+    2 cm the height is 2.5 mm and the slope ``1.5 * 0.005 / 0.02 = 0.375``; past it, flat:
+
+    >>> import numpy as np
+    >>> m = flat_map(0.3)
+    >>> for name, value in (("boundary_1", 1.0), ("height_1", 0.005), ("mu_1", 0.6)):
+    ...     m[index(MAP, name)] = value
+    >>> np.asarray(tangent_plane()([0.2, 1.0], m)).ravel().round(9).tolist()
+    [0.2, 1.0, 0.0025, 0.0, 0.375, 0.6]
+    >>> np.asarray(tangent_plane()([0.2, 0.5], m)).ravel().round(9).tolist()
+    [0.2, 0.5, 0.0, 0.0, 0.0, 0.3]
+    >>> np.asarray(tangent_plane()([0.2, 1.5], m)).ravel().round(9).tolist()
+    [0.2, 1.5, 0.005, 0.0, 0.0, 0.6]
+    """
     yz = ca.SX.sym("yz", 2)
     m = ca.SX.sym("map", N_MAP)
     h, mu = _height_and_mu(yz[0], yz[1], m)
@@ -232,6 +249,39 @@ def contact_force() -> ca.Function:
     ``F_perp`` (scalar normal force, >= 0), ``f_par`` (3, friction force in E), ``pen``
     (penetration along the normal [m], negative when the tip is off the surface), ``n``
     (outward unit normal) and ``mu`` (friction coefficient at C).
+
+    Examples
+    --------
+    The contact parameters of the shipped sliding task (``env_vector`` of
+    :mod:`omnispin.toolbox.sliding.simulation`, ``G`` rounded). Pressing 1 mm into a flat
+    wall while sliding up at 0.2 m/s, the spring pushes back with ``k pen = 5`` N along the
+    normal and friction is ``mu F_perp = 2`` N against the slip:
+
+    >>> import numpy as np
+    >>> shipped = dict(stiffness=5000.0, damping=30000.0, v_eps_min=0.01,
+    ...                inverse_mass_tip=2.87, dt=0.001, beta=0.5)
+    >>> c = [shipped[name] for name in CONTACT]
+    >>> wall = flat_map(0.4)
+    >>> f, f_perp, f_par, pen, n, mu = contact_force()([0.001, 0, 1.0], [0, 0, 0.2], wall, c)
+    >>> (np.asarray(f).ravel().round(9) + 0.0).tolist(), round(float(f_perp), 9)
+    ([-5.0, 0.0, -2.0], 5.0)
+
+    Pressing in at 1 cm/s adds the Hunt-Crossley term ``d pen pen_dot = 0.3`` N; slipping
+    obliquely, friction is still ``mu F_perp`` and opposes the slip velocity:
+
+    >>> v = np.array([0.01, 0.1, -0.2])
+    >>> f, f_perp, f_par, pen, n, mu = contact_force()([0.001, 0, 1.0], v, wall, c)
+    >>> f_par, slip = np.asarray(f_par).ravel(), v - [v[0], 0.0, 0.0]
+    >>> round(float(f_perp), 9), round(float(np.linalg.norm(f_par) / f_perp), 9)
+    (5.3, 0.4)
+    >>> bool(np.allclose(f_par / np.linalg.norm(f_par), -slip / np.linalg.norm(slip)))
+    True
+
+    Off the surface (1 cm in front of it) there is no force:
+
+    >>> f, f_perp, f_par, pen, n, mu = contact_force()([-0.01, 0, 1.0], [0, 0, 0.2], wall, c)
+    >>> np.asarray(f).ravel().tolist(), float(f_perp), round(float(pen), 9)
+    ([0.0, 0.0, 0.0], 0.0, -0.01)
     """
     p_c = ca.SX.sym("p_C", 3)
     v_c = ca.SX.sym("v_C", 3)
@@ -263,6 +313,46 @@ def contact_wrench() -> ca.Function:
     centre of mass to the tip, ``r_end - r_com`` of Fig. 7.2, in B [m]), ``map`` and ``c``.
     Outputs ``w_dist = (f^B, r x f^B)`` (6; ``f^B = R^T f^E`` as in (7.2)) and the details of
     :func:`contact_force` (``F_perp``, ``f_par`` in E, ``pen``, ``n``, ``mu``, ``p_C``).
+
+    Examples
+    --------
+    The shipped lever ``r_end - r_com`` and contact parameters; level, with the tip 1 mm
+    into a flat wall and sliding up, the torque is ``r x f``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import STATE
+    >>> shipped = dict(stiffness=5000.0, damping=30000.0, v_eps_min=0.01,
+    ...                inverse_mass_tip=2.87, dt=0.001, beta=0.5)
+    >>> c = [shipped[name] for name in CONTACT]
+    >>> r, wall = np.array([0.59, 0.0, 0.03]), flat_map(0.4)
+    >>> x = STATE.pack(p=[0.001 - 0.59, 0.0, 1.0 - 0.03], v=[0.0, 0.0, 0.2], q=[1, 0, 0, 0],
+    ...                omega=np.zeros(3))
+    >>> w, f_perp, f_par, pen, n, mu, p_c = contact_wrench()(x, r, wall, c)
+    >>> w = np.asarray(w).ravel()
+    >>> (w.round(9) + 0.0).tolist(), np.asarray(p_c).ravel().round(9).tolist()
+    ([-5.0, 0.0, -2.0, 0.0, 1.03, 0.0], [0.001, 0.0, 1.0])
+    >>> bool(np.allclose(w[3:], np.cross(r, w[:3])))
+    True
+
+    Pitched and turning: the force is the contact force rotated into B, ``R^T f^E``:
+
+    >>> import casadi as ca
+    >>> from omnispin.symbolic.rotations import quaternion_to_rotation
+    >>> q = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]
+    >>> x = STATE.pack(p=[-0.57, 0.05, 1.0], v=[0.02, 0.0, 0.2], q=q, omega=[0.0, 0.3, 0.0])
+    >>> w, f_perp, f_par, pen, n, mu, p_c = (np.asarray(v).ravel()
+    ...                                      for v in contact_wrench()(x, r, wall, c))
+    >>> R = np.asarray(quaternion_to_rotation(ca.DM(q)))
+    >>> bool(pen[0] > 0), bool(np.allclose(w[:3], R.T @ (f_perp * n + f_par)))
+    (True, True)
+    >>> bool(np.allclose(w[3:], np.cross(r, w[:3])))
+    True
+
+    Out of contact, no wrench:
+
+    >>> x = STATE.pack(p=[-0.6, 0.0, 1.0], v=[0.0, 0.0, 0.2], q=[1, 0, 0, 0], omega=np.zeros(3))
+    >>> np.asarray(contact_wrench()(x, r, wall, c)[0]).ravel().tolist()
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     """
     x = ca.SX.sym("x", N_STATES)
     r = ca.SX.sym("r", 3)
@@ -288,6 +378,26 @@ def plane_contact_wrench() -> ca.Function:
     The integrator evaluates the map once per step at the tip and holds its tangent plane
     (height, gradient, friction) over the Runge-Kutta stages, where the tip moves a fraction of
     a millimetre. Inputs ``x``, ``r``, ``plane``, ``c``; output ``w_dist``.
+
+    Examples
+    --------
+    On a wavy wall, the plane anchored at the tip gives the wrench of the map itself:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import STATE
+    >>> shipped = dict(stiffness=5000.0, damping=30000.0, v_eps_min=0.01,
+    ...                inverse_mass_tip=2.87, dt=0.001, beta=0.5)
+    >>> c = [shipped[name] for name in CONTACT]
+    >>> wavy = flat_map(0.4)  # 1 cm waves, a sin(k_y y + k_z z + phase)
+    >>> wavy[index(MAP, "wave_0_amp") :][:4] = [0.01, 3.0, 5.0, 0.2]
+    >>> r = np.array([0.59, 0.0, 0.03])
+    >>> q = [np.cos(0.1), 0.0, np.sin(0.1), 0.0]
+    >>> x = STATE.pack(p=[-0.57, 0.05, 1.0], v=[0.02, 0.0, 0.2], q=q, omega=[0.0, 0.3, 0.0])
+    >>> w, f_perp, *_, p_c = contact_wrench()(x, r, wavy, c)
+    >>> plane = tangent_plane()(p_c[1:], wavy)
+    >>> w_plane = plane_contact_wrench()(x, r, plane, c)
+    >>> float(f_perp) > 0, bool(np.allclose(np.asarray(w_plane), np.asarray(w)))
+    (True, True)
     """
     x = ca.SX.sym("x", N_STATES)
     r = ca.SX.sym("r", 3)

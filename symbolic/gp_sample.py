@@ -107,6 +107,26 @@ def gp_function_sample(n_points: int, n_features: int, n_outputs: int) -> ca.Fun
 
     ``params`` has the layout :func:`sample_layout`; an SX Function, about
     ``n_out (15 D + 20 N)`` operations.
+
+    Examples
+    --------
+    One datum at ``X = (0, 0, 40, 0, 0, 0)`` (a hover wrench) with the data term ``v = 0.5``,
+    ``sf^2 = 2``, unit length scales and no prior features (zero weights): at the datum the
+    sample is ``m + sf^2 v``, one length scale away ``m + sf^2 exp(-1/2) v``, far away the
+    mean:
+
+    >>> import numpy as np
+    >>> layout = sample_layout(n_points=1, n_features=2, n_outputs=1)
+    >>> p = np.zeros(layout.size)
+    >>> p[layout["X"]] = [0.0, 0.0, 40.0, 0.0, 0.0, 0.0]
+    >>> p[layout["mean"]], p[layout["signal_variance"]], p[layout["v"]] = 0.1, 2.0, 0.5
+    >>> p[layout["inv_lengthscale2"]] = 1.0
+    >>> g = gp_function_sample(n_points=1, n_features=2, n_outputs=1)
+    >>> values = [float(g([0, 0, f_z, 0, 0, 0], p)) for f_z in (40.0, 41.0, 50.0)]
+    >>> [round(value, 6) for value in values]
+    [1.1, 0.706531, 0.1]
+    >>> bool(np.isclose(values[1], 0.1 + 2.0 * np.exp(-0.5) * 0.5))
+    True
     """
     xi = ca.SX.sym("xi", N_INPUTS)
     params = ca.SX.sym("params", sample_layout(n_points, n_features, n_outputs).size)
@@ -165,6 +185,32 @@ def sampled_plant(n_points: int, n_features: int, output_index: tuple[int, ...])
     ``W_cmd`` itself, and it is what ``u`` commands when a bound is active). ``E`` places the
     ``n_out`` sampled components at ``output_index`` in the wrench. The mismatch plant's state
     (actuator positions) is advanced in both modes.
+
+    Examples
+    --------
+    With ``true_plant = 1`` and the sample zero, it is the mismatch plant of the default
+    draw (same wrench, same next state); a sample whose mean is 0.2 N m, placed on ``M_z``
+    (output index 5), adds just that:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav_plant import mismatch_plant
+    >>> from omnispin.toolbox.omav import DefaultMismatch, OmavParams
+    >>> draw = DefaultMismatch(OmavParams.reference()).casadi_block()
+    >>> layout = sampled_plant_layout(n_points=1, n_features=2, n_outputs=1)
+    >>> params = layout.pack(mismatch=draw.params, true_plant=1.0, sample=0.0)
+    >>> plant = sampled_plant(n_points=1, n_features=2, output_index=(5,))
+    >>> u, x = np.r_[np.full(12, 3.27), np.zeros(6)], np.zeros(N_STATES)
+    >>> W, state = plant(u, x, 0.004, draw.state0, params)
+    >>> W_true, state_true = mismatch_plant()(u, x, 0.004, draw.state0, draw.params)
+    >>> bool(np.allclose(np.asarray(W), np.asarray(W_true)))
+    True
+    >>> bool(np.allclose(np.asarray(state), np.asarray(state_true)))
+    True
+    >>> parts = layout.split(params)
+    >>> parts["sample"][sample_layout(1, 2, 1)["mean"]] = 0.2
+    >>> W_sampled, _ = plant(u, x, 0.004, draw.state0, layout.pack(parts))
+    >>> (np.asarray(W_sampled - W).ravel().round(9) + 0.0).tolist()
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.2]
     """
     index = tuple(int(i) for i in output_index)
     n, d, m = int(n_points), int(n_features), len(index)

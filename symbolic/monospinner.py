@@ -129,7 +129,26 @@ E_Z = ca.DM([0.0, 0.0, 1.0])
 
 
 class Params:
-    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
+    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`).
+
+    Examples
+    --------
+    The inertia view is the symmetric matrix of the six entries ``I_xx .. I_yz``; a numeric
+    vector gives the vehicle's values:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> par = Params(ca.SX.sym("p", N_PARAMETERS))
+    >>> str(par.inertia[0, 1]), str(par.inertia[1, 0]), PARAMETERS[4]
+    ('p_4', 'p_4', 'I_xy')
+    >>> par.inertia.shape, par.r_P.shape, par.K_d.shape, str(par.tau_mot)
+    ((3, 3), (3, 1), (3, 1), 'p_17')
+    >>> vehicle = MonospinnerParams.reference()
+    >>> par = Params(ca.DM(vehicle.vector()))
+    >>> float(par.mass) == vehicle.mass, bool(np.array_equal(par.inertia.full(), vehicle.inertia))
+    (True, True)
+    """
 
     def __init__(self, p: ca.SX) -> None:
         blocks = PARAMETER_BLOCKS.split(p)
@@ -255,6 +274,29 @@ def hover_residual(drag_law: str = "norm") -> ca.Function:
     and ``p``; output the four residuals: vertical force balance ``f_P n_P.n_a - m||g||`` [N]
     and the hover Euler equation (4.12) [N m]. The vertical balance uses ``n_a = omega/|omega|``
     (4.9), which excludes the trivial root ``omega = 0``.
+
+    Examples
+    --------
+    The residual vanishes at the hover solution (4.12); a propeller 1 % faster gives more
+    thrust than weight and unbalances the torques:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> z = np.r_[hover.prop_speed, hover.omega_body]  # (Omega, p_B, q_B, r_B)
+    >>> res = hover_residual(vehicle.drag_law)
+    >>> bool(np.abs(res(z, vehicle.vector()).full()).max() < 1e-9)
+    True
+    >>> z[0] *= 1.01
+    >>> vertical, *euler = res(z, vehicle.vector()).full().ravel()
+    >>> round(float(vertical), 4), bool(np.abs(euler).max() > 1e-4)  # [N], [N m]
+    (0.0426, True)
+    >>> hover_residual("cubic")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: drag_law: must be one of ('norm', 'yaw') (got 'cubic')
     """
     _check_drag_law(drag_law)
     z = ca.SX.sym("z", HOVER_LAYOUT.size)
@@ -344,6 +386,29 @@ def c_frame_dynamics(drag_law: str = "norm") -> ca.Function:
     Inputs ``x`` (12, :data:`STATES`), ``f_P``, ``p`` and ``omega_bar_B`` (the hover body
     rates, which define the C-frame (4.13)-(4.14) and the L-frame rate (4.16)); output
     ``x_dot``.
+
+    Examples
+    --------
+    The equilibrium (4.27) of :func:`linearization` is stationary, at any yaw (gravity is
+    along the L-frame's z-axis); 10 % more thrust accelerates it upwards at ``0.1 ||g||``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> omega = solve_hover(p, vehicle.drag_law, vehicle.max_thrust).omega_body
+    >>> eq = linearization(vehicle.drag_law)(p=p, omega_bar_B=omega)
+    >>> x_bar, f_bar = eq["x_bar"].full().ravel(), float(eq["f_bar"])
+    >>> f = c_frame_dynamics(vehicle.drag_law)
+    >>> bool(np.abs(f(x_bar, f_bar, p, omega).full()).max() < 1e-9)
+    True
+    >>> x_bar[YAW_INDEX] = 0.7
+    >>> bool(np.abs(f(x_bar, f_bar, p, omega).full()).max() < 1e-9)
+    True
+    >>> rates = STATE_LAYOUT.split(f(x_bar, 1.1 * f_bar, p, omega).full().ravel())
+    >>> round(float(rates["v_z"][0]), 6), round(0.1 * vehicle.gravity, 6)
+    (0.981, 0.981)
     """
     _check_drag_law(drag_law)
     x = ca.SX.sym("x", len(STATES))
@@ -452,6 +517,31 @@ def linearization(drag_law: str = "norm") -> ca.Function:
         state order (4.58).
     ``A_S``, ``B_S``
         Linearization of the Euler equation (4.2) in the C-frame (blocks of (4.34)).
+
+    Examples
+    --------
+    The equilibrium thrust is the hover solution's; ``A_c`` has the spectrum listed after
+    (4.58) (every listed value is an eigenvalue and every eigenvalue is listed), and the
+    command enters only through the motor (4.42), at ``1 / tau_mot``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM
+    >>> vehicle = MonospinnerParams.reference()
+    >>> hover = solve_hover(vehicle.vector(), vehicle.drag_law, vehicle.max_thrust)
+    >>> out = linearization(vehicle.drag_law)(p=vehicle.vector(), omega_bar_B=hover.omega_body)
+    >>> lin = {name: value.full() for name, value in out.items()}
+    >>> bool(np.isclose(lin["f_bar"].item(), hover.thrust)), lin["A_c"].shape
+    (True, (12, 12))
+    >>> eig = np.linalg.eigvals(lin["A_c"])
+    >>> bool(all(np.abs(eig - z).min() < 0.1 for z in THESIS_SPECTRUM))
+    True
+    >>> bool(all(np.abs(THESIS_SPECTRUM - z).min() < 0.1 for z in eig))
+    True
+    >>> B_c = lin["B_c"].ravel()
+    >>> bool(np.all(B_c[:-1] == 0)), bool(np.isclose(B_c[-1], 1 / vehicle.motor_time_constant))
+    (True, True)
     """
     _check_drag_law(drag_law)
     p = ca.SX.sym("p", N_PARAMETERS)
@@ -515,6 +605,31 @@ def reduced_dynamics(drag_law: str = "norm") -> ca.Function:
     ``x = 0``, ``u = 0`` are ``A_c`` and ``B_c`` of :func:`linearization`; away from the
     equilibrium it keeps what they drop, e.g. the transport term ``omega x s`` of the rotating
     C-frame with the actual body rates rather than the hover rates.
+
+    Examples
+    --------
+    The equilibrium is at zero, and the Jacobians there (CasADi's algorithmic
+    differentiation) are ``A_c`` and ``B_c`` of :func:`linearization`:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> omega = solve_hover(p, vehicle.drag_law, vehicle.max_thrust).omega_body
+    >>> f = reduced_dynamics(vehicle.drag_law)
+    >>> bool(np.abs(f(np.zeros(12), 0.0, p, omega).full()).max() < 1e-9)
+    True
+    >>> x, u = ca.SX.sym("x", 12), ca.SX.sym("u")
+    >>> x_dot = f(x, u, p, omega)
+    >>> jacobians = ca.Function("jacobians", [x, u],
+    ...                         [ca.jacobian(x_dot, x), ca.jacobian(x_dot, u)])
+    >>> A, B = (m.full() for m in jacobians(np.zeros(12), 0.0))
+    >>> lin = linearization(vehicle.drag_law)(p=p, omega_bar_B=omega)
+    >>> A_c, B_c = lin["A_c"].full(), lin["B_c"].full()
+    >>> bool(np.allclose(A, A_c, atol=1e-12)), bool(np.allclose(B, B_c, atol=1e-12))
+    (True, True)
     """
     _check_drag_law(drag_law)
     x = ca.SX.sym("x", len(REDUCED_STATES))

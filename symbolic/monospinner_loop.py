@@ -149,6 +149,26 @@ def c_frame_state() -> ca.Function:
     ``s^C = R^CE (s^E - s_ref)``, ``v^C = R^CE v^E``, ``(p, q, r) = R^CB omega_BE^B`` and the
     Euler angles of ``R^CL = R^CE (R^LE)^T`` decomposed as ``R_x(phi) R_y(theta) R_z(psi)``
     (4.17).
+
+    Examples
+    --------
+    With ``R^CB = I``, the body level and ``psi_L = 0`` the state is the inertial one, the
+    position taken from the reference; the hover state of a design, flown at the L-frame yaw
+    ``psi_L``, is the equilibrium (4.27) with the thrust ``f_bar``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> x = INERTIAL_BLOCKS.pack(s=[1.0, 2.0, 3.0], v=[0.1, 0.2, 0.3], q=[1.0, 0.0, 0.0, 0.0],
+    ...                          omega=[0.0, 0.0, 5.0], f_P=2.0)
+    >>> y = c_frame_state()(x, np.eye(3), 0.0, [1.0, 0.0, 0.0]).full().ravel()
+    >>> (y + 0.0).tolist()  # s - s_ref, v, (phi, theta, psi), (p, q, r), f_P
+    [0.0, 2.0, 3.0, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 5.0, 2.0]
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> x = hover_state(design, psi_L=0.3)
+    >>> y = c_frame_state()(x, design.lin.R_CB, 0.3, np.zeros(3)).full().ravel()
+    >>> bool(np.allclose(y[:12], design.lin.x_bar)), bool(np.isclose(y[12], design.f_bar))
+    (True, True)
     """
     x = ca.SX.sym("x", N_INERTIAL)
     R_CB = ca.SX.sym("R_CB", 3, 3)
@@ -201,7 +221,26 @@ def rk4(f: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, dt: ca.SX | float) -> ca.S
 
 @cache
 def plant_step(drag_law: str = "norm") -> ca.Function:
-    """Open-loop RK4 step of the plant (4.1)-(4.8), (4.42): ``(x, f_com, p, dt) -> x_next``."""
+    """Open-loop RK4 step of the plant (4.1)-(4.8), (4.42): ``(x, f_com, p, dt) -> x_next``.
+
+    Examples
+    --------
+    One second at 1 kHz from the hover state with the hover thrust: the vehicle is still at
+    the equilibrium (4.27), seen from the L-frame turned by ``omega_bar t`` (4.16):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.frames import hover_state, to_c_frame
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> flight = plant_step(vehicle.drag_law).mapaccum(1000)  # 1000 steps chained
+    >>> xs = flight(hover_state(design), design.f_bar, vehicle.vector(), 1e-3)
+    >>> xs.shape
+    (14, 1000)
+    >>> y = to_c_frame(xs[:, -1].full(), design, psi_L=design.lin.omega_bar * 1.0).ravel()
+    >>> bool(np.abs(y[:12] - design.lin.x_bar).max() < 1e-7), float(y[12]) == design.f_bar
+    (True, True)
+    """
     f = inertial_dynamics(drag_law)
     x = ca.SX.sym("x", N_INERTIAL)
     u = ca.SX.sym("f_com")
@@ -221,6 +260,27 @@ def platform_rhs(drag_law: str = "norm") -> ca.Function:
     airframe drag (4.7): ``Omega_dot = n_a . tau / (n_a^T I n_a)`` (the gyroscopic terms of
     (4.2) have no component along ``n_a`` when ``omega`` is parallel to it), with the motor
     lag ``f_P_dot = (f_com - f_P) / tau_mot`` (4.42). Output ``(Omega_dot, f_P_dot)``.
+
+    Examples
+    --------
+    On a bearing along the hover axis ``n_a`` (4.9), at the hover speed and thrust, the
+    torques about the axis balance; at half the speed the drag is smaller and the vehicle
+    spins up, and a zero command lets the thrust fall at ``f_P / tau_mot``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.hover import solve_hover
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> vehicle = MonospinnerParams.reference()
+    >>> p = vehicle.vector()
+    >>> hover = solve_hover(p, vehicle.drag_law, vehicle.max_thrust)
+    >>> speed = np.linalg.norm(hover.omega_body)
+    >>> n_a = hover.omega_body / speed
+    >>> f = platform_rhs(vehicle.drag_law)
+    >>> bool(np.abs(f(speed, hover.thrust, hover.thrust, p, n_a).full()).max() < 1e-9)
+    True
+    >>> Omega_dot, f_P_dot = f(0.5 * speed, hover.thrust, 0.0, p, n_a).full().ravel()
+    >>> bool(Omega_dot > 0), bool(np.isclose(f_P_dot, -hover.thrust / vehicle.motor_time_constant))
+    (True, True)
     """
     omega = ca.SX.sym("Omega")
     f_P = ca.SX.sym("f_P")
@@ -248,6 +308,27 @@ def measurement() -> ca.Function:
     measured states (:data:`MEASURED_STATES`) minus their equilibrium ``z_bar`` plus the
     noise ``std * w`` give ``z``. ``w`` holds the sensor channels (:data:`SENSOR_NOISE`);
     ``params`` is laid out as :data:`SENSOR_PARAMETERS`.
+
+    Examples
+    --------
+    At the hover equilibrium with the reference 10 cm below, the noiseless measurement is
+    the height deviation alone; a velocity error is not measured (4.48):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import sensor_parameters
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> params, x = sensor_parameters(design, noise=False), hover_state(design)
+    >>> w = np.zeros(SENSOR_NOISE.size)
+    >>> MEASURED_STATES
+    ('s_x', 's_y', 's_z', 'phi', 'theta', 'p', 'q', 'r', 'f_P')
+    >>> z = measurement()(x, [0.0, 0.0, -0.1], w, params).full().ravel()
+    >>> (z.round(9) + 0.0).tolist()
+    [0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    >>> x[INERTIAL_BLOCKS["v"]] += [0.3, -0.2, 0.5]
+    >>> bool(np.abs(measurement()(x, np.zeros(3), w, params).full()).max() < 1e-12)
+    True
     """
     x = ca.SX.sym("x", N_INERTIAL)
     s_ref = ca.SX.sym("s_ref", 3)
@@ -273,6 +354,28 @@ def kalman_filter() -> ca.Function:
     ``N = (I - K_f C_d) B_d``; the measurement is laid out as :data:`MEASUREMENT_BLOCKS`
     (``z[k]`` and the command ``u[k-1]`` sent), the state is ``x_hat`` (order (4.58)), the
     params :data:`ESTIMATOR_PARAMETERS`. Outputs ``(estimate, state_next)``, both ``x_hat[k]``.
+
+    Examples
+    --------
+    An exact estimate stays exact: if ``x_hat[k-1]`` is the true deviation and ``z[k]``
+    measures the next state ``A_d x_hat[k-1] + B_d u[k-1]`` without error, the innovation is
+    zero and the estimate is that state (at hover, zero stays zero):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import kalman_parameters
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> params = kalman_parameters(design)
+    >>> rng = np.random.default_rng(0)
+    >>> x_prev, u = 0.01 * rng.standard_normal(12), 0.05
+    >>> x_true = design.A_d @ x_prev + design.B_d.ravel() * u
+    >>> z = design.C_d @ x_true
+    >>> out = kalman_filter()(np.append(z, u), x_prev, params)
+    >>> estimate, state_next = (v.full().ravel() for v in out)
+    >>> bool(np.abs(estimate - x_true).max() < 1e-12), bool(np.array_equal(estimate, state_next))
+    (True, True)
+    >>> bool(np.all(kalman_filter()(np.zeros(10), np.zeros(12), params)[0].full() == 0))
+    True
     """
     meas = ca.SX.sym("measurement", MEASUREMENT_BLOCKS.size)
     x_hat = ca.SX.sym("state", _N_REDUCED)
@@ -300,6 +403,29 @@ def extended_kalman_filter(drag_law: str = "norm") -> ca.Function:
     actual body rates, so the unmeasured velocity is not corrupted when a throw spins the
     vehicle faster or slower than in hover. Same signature as :func:`kalman_filter`; the
     params are laid out as :data:`EKF_PARAMETERS`.
+
+    Examples
+    --------
+    At hover with no measurement error the estimate stays at the equilibrium; near hover it
+    is the Kalman filter (4.49) to first order, the gap shrinking with the square of the
+    deviation:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import ekf_parameters, kalman_parameters
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> ekf, p_ekf = extended_kalman_filter(vehicle.drag_law), ekf_parameters(design, vehicle)
+    >>> kf, p_kf = kalman_filter(), kalman_parameters(design)
+    >>> bool(np.abs(ekf(np.zeros(10), np.zeros(12), p_ekf)[0].full()).max() < 1e-15)
+    True
+    >>> rng = np.random.default_rng(0)
+    >>> x_hat, meas = rng.standard_normal(12), np.append(rng.standard_normal(9), 1.0)
+    >>> def gap(eps):
+    ...     a = ekf(eps * meas, eps * x_hat, p_ekf)[0].full()
+    ...     return np.abs(a - kf(eps * meas, eps * x_hat, p_kf)[0].full()).max()
+    >>> bool(gap(1e-3) < 1e-7), round(gap(1e-2) / gap(1e-3))
+    (True, 100)
     """
     meas = ca.SX.sym("measurement", MEASUREMENT_BLOCKS.size)
     x_hat = ca.SX.sym("state", _N_REDUCED)
@@ -331,6 +457,30 @@ def lqr_control() -> ca.Function:
     then ``xi[k+1] = xi[k] + dt clip(e_{s_z}[k])``: the timing of the augmented model for
     which :func:`omnispin.toolbox.monospinner.control.integral_gains` solves the LQR.
     ``params``: :data:`CONTROLLER_PARAMETERS`. Outputs ``(u, state_next)``.
+
+    Examples
+    --------
+    Without the integral the command is ``-K e``; the integral state grows by ``dt`` times
+    the height error clipped to :data:`INTEGRAL_CLIP` and its gain adds ``-k_i xi``:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import controller_parameters
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> lqr = lqr_control()
+    >>> rng = np.random.default_rng(0)
+    >>> estimate, reference = 0.01 * rng.standard_normal((2, 12))
+    >>> u, xi = lqr(reference, estimate, design.dt, 0.0, controller_parameters(design))
+    >>> bool(np.isclose(float(u), (-design.K_d @ (estimate - reference)).item()))
+    True
+    >>> above = 0.2 * np.eye(12)[REDUCED_LAYOUT.index("s_z")]  # 20 cm above the reference
+    >>> params = controller_parameters(design, integral_gain=2.0)
+    >>> u, xi = lqr(np.zeros(12), above, design.dt, 0.01, params)
+    >>> round(float(xi), 9), round(0.01 + design.dt * INTEGRAL_CLIP, 9)
+    (0.01005, 0.01005)
+    >>> bool(np.isclose(float(u), (-design.K_d @ above).item() - 2.0 * 0.01))
+    True
     """
     reference = ca.SX.sym("reference", _N_REDUCED)
     estimate = ca.SX.sym("estimate", _N_REDUCED)
@@ -357,6 +507,27 @@ def thrust_plant(drag_law: str = "norm") -> ca.Function:
     ``f_com = clip(f_cmd + actuator_std w_act, 0, f_max)`` (4.45), held over one RK4 step of
     (4.1)-(4.8), (4.42) (:func:`plant_step`). The state is the inertial state, ``params``
     :data:`PLANT_PARAMETERS`. Outputs ``(f_com, state_next)``.
+
+    Examples
+    --------
+    The command gets the actuator noise (here ``0.1 N`` per unit sample) and is clipped to
+    ``[0, f_max]``; noiseless and within the limits the step is :func:`plant_step`:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import plant_parameters
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> params, x = plant_parameters(vehicle.vector(), design), hover_state(design)
+    >>> plant = thrust_plant(vehicle.drag_law)
+    >>> commands = [(2.0, 0.0), (2.0, 1.0), (5.0, 0.0), (-1.0, 0.0)]  # (f_cmd, w_act)
+    >>> [round(float(plant(f, w, x, params)[0]), 4) for f, w in commands]  # f_max = 2.8267 N
+    [2.0, 2.1, 2.8267, 0.0]
+    >>> f_com, x_next = plant(design.f_bar, 0.0, x, params)
+    >>> expected = plant_step(vehicle.drag_law)(x, design.f_bar, vehicle.vector(), design.dt)
+    >>> bool(np.allclose(x_next.full(), expected.full(), rtol=0, atol=1e-12))
+    True
     """
     f_cmd = ca.SX.sym("f_cmd")
     w_act = ca.SX.sym("w_act")
@@ -378,6 +549,21 @@ def health() -> ca.Function:
     ``limits`` (layout :data:`DIVERGENCE_LIMITS`): the distance of the centre of mass from the
     reference [m] and the norm of the body rates [rad/s] beyond which a flight counts as
     diverged.
+
+    Examples
+    --------
+    Within 1 m of the reference and below 100 rad/s the flight is healthy; 2.5 m away, or
+    spinning at 113 rad/s, it has diverged:
+
+    >>> x = INERTIAL_BLOCKS.pack(s=[0.0, 0.0, 1.0], v=0.0, q=[1.0, 0.0, 0.0, 0.0],
+    ...                          omega=[0.0, 0.0, 25.0], f_P=2.0)
+    >>> limits = DIVERGENCE_LIMITS.pack(distance=1.0, rate=100.0)
+    >>> ok = health()
+    >>> float(ok(x, [0.0, 0.0, 1.0], limits)), float(ok(x, [0.0, 0.0, -1.5], limits))  # 2.5 m
+    (1.0, 0.0)
+    >>> x[INERTIAL_BLOCKS["omega"]] = [80.0, 0.0, 80.0]  # |omega| = 113 rad/s
+    >>> float(ok(x, [0.0, 0.0, 1.0], limits))
+    0.0
     """
     x = ca.SX.sym("x", N_INERTIAL)
     s_ref = ca.SX.sym("s_ref", 3)
@@ -478,6 +664,42 @@ def closed_loop_step(
     controller
         A block ``(reference, estimate, dt, state, params) -> (u, state_next)``, or ``None``
         for the LQR.
+
+    Examples
+    --------
+    One noiseless step from the hover equilibrium with a zero estimate sends the hover
+    thrust, keeps the estimate at zero and is healthy; with the reference 10 cm lower, the
+    filter sees the vehicle above it and the LQR lowers the thrust:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import (
+    ...     controller_parameters, kalman_parameters, sensor_parameters)
+    >>> from omnispin.toolbox.monospinner.frames import hover_state
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> step = closed_loop_step(vehicle.drag_law)
+    >>> p = step.params.pack(
+    ...     vehicle=vehicle.vector(), sensor=sensor_parameters(design, noise=False),
+    ...     f_bar=design.f_bar, f_max=design.max_thrust, dt=design.dt, actuator_std=0.0,
+    ...     estimator=kalman_parameters(design), controller=controller_parameters(design),
+    ...     s_ref=np.zeros(3), limits=DIVERGENCE_LIMITS.pack(distance=1.0, rate=100.0))
+    >>> x = step.state.pack(plant=hover_state(design), estimator=np.zeros(12), u_prev=0.0,
+    ...                     controller=0.0)
+    >>> w = np.zeros(NOISE_BLOCKS.size)
+    >>> x_next, y, ok = (v.full().ravel() for v in step.function(x, p, w, 0))
+    >>> record = step.record.split(y)
+    >>> bool(np.isclose(record["f_com"][0], design.f_bar)), ok.tolist()
+    (True, [1.0])
+    >>> bool(np.abs(record["estimate"]).max() < 1e-12)
+    True
+    >>> p[step.params["s_ref"]] = [0.0, 0.0, -0.1]
+    >>> record = step.record.split(step.function(x, p, w, 0)[1].full().ravel())
+    >>> bool(record["estimate"][REDUCED_LAYOUT.index("s_z")] > 0)
+    True
+    >>> bool(record["f_com"][0] < design.f_bar)
+    True
     """
     estimator = _block_function(estimator or kalman_filter(), 1, "estimator")
     controller = _block_function(controller or lqr_control(), 3, "controller")

@@ -108,7 +108,26 @@ E_Z = ca.DM([0.0, 0.0, 1.0])
 
 
 class Params:
-    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`)."""
+    """Named views into a symbolic parameter vector (layout :data:`PARAMETERS`).
+
+    Examples
+    --------
+    The views are expressions of ``p``: a Function of them, evaluated on the reference
+    vehicle's vector, gives back its values (the weight ``m ||g||``, the inertia matrix):
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> p = ca.SX.sym("p", N_PARAMETERS)
+    >>> par = Params(p)
+    >>> views = ca.Function("views", [p], [par.mass * par.gravity, par.inertia, par.kappa])
+    >>> weight, inertia, kappa = views(omav.vector())
+    >>> round(float(weight), 6), float(kappa) == omav.torque_coefficient
+    (39.24, True)
+    >>> bool(np.array_equal(np.asarray(inertia), omav.inertia))
+    True
+    """
 
     def __init__(self, p: ca.SX) -> None:
         named = PARAMETER.split(p)
@@ -271,6 +290,26 @@ def actuation_map() -> ca.Function:
 
     Inputs ``u`` (twelve rotor thrusts [N], six tilt angles [rad]) and ``p``; output the body
     wrench ``W = (F^B [N], M^B [N m])``.
+
+    Examples
+    --------
+    At the hover allocation (3.27 N per rotor, no tilt) the wrench balances gravity: a lift
+    of ``m ||g||`` and no torque. Tilting every arm by the same angle turns the lateral
+    forces about the hexagon (they cancel) into a pure yaw torque ``6 T l sin(alpha)``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import allocate_pinv
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> weight = omav.mass * omav.gravity
+    >>> u = allocate_pinv(np.array([0.0, 0.0, weight, 0.0, 0.0, 0.0]), omav).u
+    >>> W = np.asarray(actuation_map()(u, omav.vector())).ravel()
+    >>> bool(np.allclose(W, [0.0, 0.0, weight, 0.0, 0.0, 0.0])), round(weight, 2)
+    (True, 39.24)
+    >>> tilted = np.r_[np.full(N_ROTORS, 3.0), np.full(N_ARMS, 0.1)]  # arm thrust T = 6 N
+    >>> W = np.asarray(actuation_map()(tilted, omav.vector())).ravel()
+    >>> (W.round(6) + 0.0).tolist()  # F_z = 36 cos(0.1), M_z = 6 * 6 * 0.3 * sin(0.1)
+    [0.0, 0.0, 35.82015, 0.0, 0.0, 1.078201]
     """
     u = ca.SX.sym("u", N_ACTUATORS)
     p = ca.SX.sym("p", N_PARAMETERS)
@@ -289,6 +328,24 @@ def decomposed_matrix() -> ca.Function:
     (no differential thrust, so the drag torques cancel) the wrench is linear in
     ``v in R^12``: column ``2i`` of ``A`` is ``(e_z, r_i x e_z)``, column ``2i+1`` is
     ``(t_i, r_i x t_i)``. Input ``p``; output ``A`` (6 x 12).
+
+    Examples
+    --------
+    ``A`` has full rank 6 (any wrench is reachable), and for actuators with equal thrusts in
+    each pair, ``A`` times their decomposed vector ``v`` is the actuation map ``h(u)`` (5.2):
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import decomposed_from_actuators
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> A = np.asarray(decomposed_matrix()(omav.vector()))
+    >>> A.shape, int(np.linalg.matrix_rank(A))
+    ((6, 12), 6)
+    >>> thrust = np.repeat([3.0, 2.5, 3.5, 2.0, 4.0, 3.2], 2)  # equal in each coaxial pair
+    >>> u = np.r_[thrust, [0.3, -0.2, 0.5, 0.1, -0.4, 0.25]]
+    >>> h_u = np.asarray(actuation_map()(u, omav.vector())).ravel()
+    >>> bool(np.allclose(A @ decomposed_from_actuators(u), h_u))
+    True
     """
     p = ca.SX.sym("p", N_PARAMETERS)
     par = Params(p)
@@ -342,6 +399,30 @@ def rigid_body() -> ca.Function:
     ``w_dist = (f_dist^B, tau_dist^B)`` (both in B), and ``p``. Output ``x_dot``:
     ``M nu_dot + C nu + g = w_act + w_dist`` with ``w_act = (R F^B, M^B)``; translational and
     rotational drag are neglected as in (5.1).
+
+    Examples
+    --------
+    In free fall (no wrench) the vehicle accelerates at ``-||g|| e_z`` whatever its attitude,
+    its position changes at its velocity and, not rotating, its attitude is constant:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> q = [np.cos(0.3), np.sin(0.3), 0.0, 0.0]  # rolled by 0.6 rad
+    >>> x = STATE.pack(p=np.zeros(3), v=[1.0, 0.0, 0.0], q=q, omega=np.zeros(3))
+    >>> x_dot = rigid_body()(x, np.zeros(6), np.zeros(6), omav.vector())
+    >>> d = STATE.split(np.asarray(x_dot).ravel())
+    >>> d["p"].tolist(), d["v"].tolist(), bool(np.all(d["q"] == 0.0))
+    ([1.0, 0.0, 0.0], [0.0, 0.0, -9.81], True)
+
+    A disturbance wrench adds to the actuation: a body torque about x alone accelerates the
+    rates by ``I^-1 M``:
+
+    >>> w_dist = [0.0, 0.0, 0.0, 0.202, 0.0, 0.0]  # 0.202 N m = 2 I_xx
+    >>> x = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=np.zeros(3))
+    >>> x_dot = rigid_body()(x, np.zeros(6), w_dist, omav.vector())
+    >>> STATE.split(np.asarray(x_dot).ravel())["omega"].round(12).tolist()
+    [2.0, 0.0, 0.0]
     """
     x = ca.SX.sym("x", N_STATES)
     wrench = ca.SX.sym("W", 6)
@@ -427,6 +508,32 @@ def rk4_step() -> ca.Function:
 
     Inputs ``x``, ``W``, ``w_dist``, ``p`` and the step ``dt`` [s]; output the next state with
     its quaternion renormalised.
+
+    Examples
+    --------
+    A torque-free tumble in free fall for one second (100 steps of 10 ms): the quaternion
+    stays a unit quaternion and the angular momentum in E, ``R I omega``, is conserved:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.rotations import quaternion_to_rotation
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> step = rk4_step()
+    >>> step.name_in(), step.name_out()
+    (['x', 'W', 'w_dist', 'p', 'dt'], ['x_next'])
+    >>> def momentum(x):
+    ...     parts = STATE.split(np.asarray(x).ravel())
+    ...     rot = np.asarray(quaternion_to_rotation(ca.DM(parts["q"])))
+    ...     return rot @ omav.inertia @ parts["omega"]
+    >>> x0 = STATE.pack(p=np.zeros(3), v=np.zeros(3), q=[1, 0, 0, 0], omega=[1.0, -2.0, 3.0])
+    >>> x = x0
+    >>> for _ in range(100):
+    ...     x = step(x, np.zeros(6), np.zeros(6), omav.vector(), 0.01)
+    >>> round(float(ca.norm_2(x[STATE["q"]])), 12)
+    1.0
+    >>> bool(np.allclose(momentum(x), momentum(x0), atol=1e-6)), momentum(x0).round(3).tolist()
+    (True, [0.101, -0.202, 0.597])
     """
     x = ca.SX.sym("x", N_STATES)
     wrench = ca.SX.sym("W", 6)

@@ -139,6 +139,39 @@ def geometric_controller() -> ca.Function:
     with ``e_R = 1/2 (R_D^T R - R^T R_D)^vee`` (5.4) and ``e_omega = omega - R^T R_D omega_D``
     (5.5). The integrals (state :data:`CONTROLLER_STATE`) are clipped to
     ``+-integral_limit``. Parameters :data:`CONTROLLER_PARAMETERS`.
+
+    Examples
+    --------
+    On the pitching trajectory at 2 s the reference rests at the origin, pitched by 0.34 rad
+    and turning. An estimate on the reference gets the feedforward wrench: the weight
+    ``m ||g||`` seen in the pitched body frame and ``M = I omega_dot_D + omega x I omega``:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import ControllerGains, OmavParams, trajectory
+    >>> omav = OmavParams.reference()
+    >>> params = CONTROLLER_PARAMETERS.pack(vehicle=omav.vector(),
+    ...                                     gains=ControllerGains().vector(), dt=0.004)
+    >>> ref = trajectory("pitch").sample(2.0)
+    >>> est = ESTIMATE.pack(p=ref.position, v=ref.velocity, R=ref.rotation.ravel(order="F"),
+    ...                     omega=ref.omega)
+    >>> W, state = geometric_controller()(ref.vector(), est, np.zeros(6), params)
+    >>> W = np.asarray(W).ravel()
+    >>> (W.round(3) + 0.0).tolist(), round(float(np.linalg.norm(W[:3])), 6)
+    ([-13.256, 0.0, 36.933, 0.0, 0.047, 0.0], 39.24)
+    >>> I, w = omav.inertia, ref.omega
+    >>> bool(np.allclose(W[3:], I @ ref.omega_dot + np.cross(w, I @ w)))
+    True
+
+    Level hover 0.1 m below the reference: (5.6) adds ``m omega_p^2 e_p`` to the lift
+    (``4 * 3.5^2 * 0.1 = 4.9`` N) and the position error starts to integrate:
+
+    >>> level = trajectory("pitch").sample(0.0)
+    >>> est = ESTIMATE.pack(p=[0.0, 0.0, -0.1], v=np.zeros(3), R=np.eye(3), omega=np.zeros(3))
+    >>> W, state = geometric_controller()(level.vector(), est, np.zeros(6), params)
+    >>> (np.asarray(W).ravel().round(6) + 0.0).tolist()
+    [0.0, 0.0, 44.14, 0.0, 0.0, 0.0]
+    >>> CONTROLLER_STATE.split(np.asarray(state).ravel())["position_integral"].round(6).tolist()
+    [0.0, 0.0, -0.0004]
     """
     ref = ca.SX.sym("reference", REFERENCE.size)
     est = ca.SX.sym("estimate", ESTIMATE.size)
@@ -202,6 +235,35 @@ def mocap_imu_estimator() -> ca.Function:
     that pose with the measured body rates. The pose is then dead-reckoned to the next
     control step with the measured specific force ``a^E = R f - ||g|| e_z`` and the measured
     rates ``R <- R exp([omega dt x])``. Parameters :data:`ESTIMATOR_PARAMETERS`.
+
+    Examples
+    --------
+    At rest at the origin, a new motion-capture sample 0.1 m along x: the position moves by
+    ``alpha r = 0.04`` m, the velocity by ``beta r / dt_mocap = 1`` m/s, and the prediction
+    to the next control step moves on at that velocity and yaws by ``omega_z dt``:
+
+    >>> import numpy as np
+    >>> params = ESTIMATOR_PARAMETERS.pack(alpha=0.4, beta=0.1, dt=0.004, dt_mocap=0.01,
+    ...                                    gravity=9.81)
+    >>> state = ESTIMATOR_STATE.pack(p=np.zeros(3), v=np.zeros(3), R=np.eye(3))
+    >>> meas = MEASUREMENT.pack(gyro=[0.0, 0.0, 0.5], accel=[0.0, 0.0, 9.81],
+    ...                         mocap_p=[0.1, 0.0, 0.0], mocap_R=np.eye(3), mocap_new=1)
+    >>> estimate, state_next = mocap_imu_estimator()(meas, state, params)
+    >>> e = ESTIMATE.split(np.asarray(estimate).ravel())
+    >>> e["p"].round(12).tolist(), e["v"].round(12).tolist(), e["omega"].tolist()
+    ([0.04, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.5])
+    >>> n = ESTIMATOR_STATE.split(np.asarray(state_next).ravel())
+    >>> R = n["R"].reshape(3, 3, order="F")
+    >>> n["p"].round(12).tolist(), round(float(np.arctan2(R[1, 0], R[0, 0])), 12)
+    ([0.044, 0.0, 0.0], 0.002)
+
+    Without a new sample the estimate is the predicted state:
+
+    >>> old = MEASUREMENT.pack(gyro=np.zeros(3), accel=[0.0, 0.0, 9.81],
+    ...                        mocap_p=[0.1, 0.0, 0.0], mocap_R=np.eye(3), mocap_new=0)
+    >>> estimate, _ = mocap_imu_estimator()(old, state_next, params)
+    >>> bool(np.allclose(ESTIMATE.split(np.asarray(estimate).ravel())["p"], n["p"]))
+    True
     """
     meas = ca.SX.sym("measurement", MEASUREMENT.size)
     state = ca.SX.sym("state", ESTIMATOR_STATE.size)
@@ -242,6 +304,38 @@ def pinv_allocator() -> ca.Function:
     decomposed map's error exceeds ``EXACT_TOL * max(1, ||W_cmd||)``), ``rate_limited``
     when the rate limit changed a tilt. Parameters :data:`ALLOCATOR_PARAMETERS`, state
     :data:`ALLOCATOR_STATE`.
+
+    Examples
+    --------
+    The block of :class:`omnispin.solvers.allocation.PinvAllocator` reproduces a feasible
+    wrench through the actuation map ``h(u)`` (5.2), with status 0; its state keeps the
+    tilts:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator
+    >>> from omnispin.symbolic.omav import actuation_map
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> block = PinvAllocator(omav).casadi_block()
+    >>> W = np.array([1.0, -0.5, 40.0, 0.1, 0.0, 0.05])
+    >>> u, status, state_next = pinv_allocator()(W, block.state0, block.params)
+    >>> bool(np.allclose(np.asarray(actuation_map()(u, omav.vector())).ravel(), W)), int(status)
+    (True, 0)
+    >>> bool(np.array_equal(np.asarray(state_next).ravel(), np.r_[np.asarray(u)[12:, 0], 1]))
+    True
+
+    200 N of lift is beyond the twelve 8 N rotors (``saturated``); with a control period of
+    4 ms, a tilt may change by at most ``4.8 rad/s * 0.004 s`` once there is a previous
+    command (``rate_limited`` as well):
+
+    >>> u, status, _ = pinv_allocator()([0, 0, 200.0, 0, 0, 0], block.state0, block.params)
+    >>> np.asarray(u).ravel()[:12].tolist() == [8.0] * 12, int(status)
+    (True, 1)
+    >>> limited = PinvAllocator(omav, dt=0.004).casadi_block()
+    >>> previous = ALLOCATOR_STATE.pack(tilt=np.zeros(6), started=1)
+    >>> u, status, _ = pinv_allocator()([10.0, 0, 40.0, 0, 0, 0], previous, limited.params)
+    >>> round(float(np.abs(np.asarray(u)[12:]).max()), 9), int(status)  # saturated | rate_limited
+    (0.0192, 3)
     """
     wrench = ca.SX.sym("W_cmd", 6)
     state = ca.SX.sym("state", ALLOCATOR_STATE.size)
@@ -283,7 +377,18 @@ def pinv_allocator() -> ca.Function:
 
 @cache
 def identity_compensator() -> ca.Function:
-    """The compensator that passes the desired wrench on, ``W_cmd = W_des``."""
+    """The compensator that passes the desired wrench on, ``W_cmd = W_des``.
+
+    Examples
+    --------
+    Any estimate and time; no state and no parameters:
+
+    >>> import numpy as np
+    >>> W_des = [1.0, -2.0, 40.0, 0.1, 0.2, -0.3]
+    >>> W_cmd, state_next = identity_compensator()(W_des, np.ones(ESTIMATE.size), 0.5, [], [])
+    >>> np.asarray(W_cmd).ravel().tolist() == W_des, state_next.shape
+    (True, (0, 1))
+    """
     wrench = ca.SX.sym("W_des", 6)
     est = ca.SX.sym("estimate", ESTIMATE.size)
     t = ca.SX.sym("t")
@@ -300,7 +405,17 @@ def identity_compensator() -> ca.Function:
 
 @cache
 def zero_disturbance() -> ca.Function:
-    """No external wrench, ``w_dist = 0``."""
+    """No external wrench, ``w_dist = 0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import STATE
+    >>> x = STATE.pack(p=np.ones(3), v=np.ones(3), q=[1, 0, 0, 0], omega=np.ones(3))
+    >>> w_dist, state_next = zero_disturbance()(3.0, x, [], [])
+    >>> np.asarray(w_dist).ravel().tolist(), state_next.shape
+    ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], (0, 1))
+    """
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", N_STATES)
     state = ca.SX.sym("state", 0)
@@ -321,6 +436,30 @@ def mocap_sample() -> ca.Function:
     Inputs ``x``, the standard normals ``n`` (layout :data:`_MOCAP_NORMALS`: position,
     attitude) and the standard deviations ``s`` (layout :data:`_MOCAP_STD`: position [m],
     attitude [rad]); outputs ``p`` and ``R`` (column-major).
+
+    Examples
+    --------
+    Without noise the sample is the true pose ``(p, R(q))``; with noise the position moves
+    by ``s_p n_p``, and the attitude by the rotation ``s_R n_R`` (here 0.01 rad about body z),
+    so ``R`` stays a rotation matrix:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.rotations import quaternion_to_rotation
+    >>> q = [np.cos(0.2), 0.0, np.sin(0.2), 0.0]  # pitched by 0.4 rad
+    >>> x = STATE.pack(p=[1.0, 2.0, 3.0], v=np.zeros(3), q=q, omega=np.zeros(3))
+    >>> R_q = np.asarray(quaternion_to_rotation(ca.DM(q)))
+    >>> p, R = mocap_sample()(x, np.ones(6), [0.0, 0.0])
+    >>> R = np.asarray(R).reshape(3, 3, order="F")  # column-major
+    >>> np.asarray(p).ravel().tolist(), bool(np.allclose(R, R_q))
+    ([1.0, 2.0, 3.0], True)
+    >>> p, R = mocap_sample()(x, [1.0, -1.0, 0.0, 0.0, 0.0, 1.0], [0.002, 0.01])
+    >>> R = np.asarray(R).reshape(3, 3, order="F")
+    >>> dR = R_q.T @ R  # the attitude noise, in the body frame
+    >>> np.asarray(p).ravel().round(12).tolist(), round(float(np.arctan2(dR[1, 0], dR[0, 0])), 12)
+    ([1.002, 1.998, 3.0], 0.01)
+    >>> bool(np.allclose(R.T @ R, np.eye(3)))
+    True
     """
     x = ca.SX.sym("x", N_STATES)
     n = ca.SX.sym("n", _MOCAP_NORMALS.size)

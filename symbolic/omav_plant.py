@@ -72,6 +72,34 @@ def true_actuation_map() -> ca.Function:
     ``k_int sum_j max(0, -n_j . d_ji)^2`` over its two neighbours ``j``, with ``d_ji`` the
     unit vector from pair ``j`` to pair ``i``: a neighbour's wake (along ``-n_j``) aimed at
     the pair costs ``k_int`` of its thrust.
+
+    Examples
+    --------
+    With unit thrust factors and no interference it is the actuation map ``h`` (5.2). Lower
+    rotors at 80 % of their thrust cost lift and leave a net drag torque
+    ``6 kappa (3 - 2.4)`` about body z:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> p = OmavParams.reference().vector()
+    >>> f, alpha = np.full(N_ROTORS, 3.0), np.full(N_ARMS, 0.2)
+    >>> W = true_actuation_map()(f, alpha, np.ones(N_ROTORS), 0.0, p)
+    >>> bool(np.allclose(np.asarray(W), np.asarray(actuation_map()(np.r_[f, alpha], p))))
+    True
+    >>> coaxial = np.tile([1.0, 0.8], N_ARMS)
+    >>> W = true_actuation_map()(f, np.zeros(N_ARMS), coaxial, 0.0, p)
+    >>> (np.asarray(W).ravel().round(6) + 0.0).tolist()
+    [0.0, 0.0, 32.4, 0.0, 0.0, 0.0576]
+
+    Arm 1 tilted by 90 deg aims its wake at pair 0 (``-n_1 . d_10 = cos 30 deg``): with
+    ``k_int = 0.2`` pair 0 loses ``0.2 * 0.75 = 15 %`` of its 6 N, 0.9 N of lift:
+
+    >>> tilt = np.zeros(N_ARMS)
+    >>> tilt[1] = np.pi / 2
+    >>> W = np.asarray(true_actuation_map()(f, tilt, np.ones(N_ROTORS), 0.2, p)).ravel()
+    >>> W_h = np.asarray(actuation_map()(np.r_[f, tilt], p)).ravel()
+    >>> round(float(W_h[2] - W[2]), 9)
+    0.9
     """
     thrust = ca.SX.sym("f", N_ROTORS)
     tilt = ca.SX.sym("alpha", N_ARMS)
@@ -119,7 +147,20 @@ def _plant_symbols(n_state: int, n_params: int) -> tuple[ca.SX, ...]:
 
 @cache
 def nominal_plant() -> ca.Function:
-    """The plant without mismatch, ``W = h(u)`` (5.2); ``params`` is the vehicle's vector."""
+    """The plant without mismatch, ``W = h(u)`` (5.2); ``params`` is the vehicle's vector.
+
+    Examples
+    --------
+    The wrench is the actuation map's whatever the state and step; the plant has no state:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> p = OmavParams.reference().vector()
+    >>> u = np.r_[np.full(N_ROTORS, 3.0), np.full(N_ARMS, 0.2)]
+    >>> W, state_next = nominal_plant()(u, np.zeros(N_STATES), 0.001, [], p)
+    >>> bool(np.allclose(np.asarray(W), np.asarray(actuation_map()(u, p)))), state_next.shape
+    (True, (0, 1))
+    """
     u, x, dt, state, params = _plant_symbols(0, N_PARAMETERS)
     return ca.Function(
         "omav_nominal_plant",
@@ -150,6 +191,36 @@ def mismatch_plant() -> ca.Function:
 
     The actuator states start at the first command received (``started = 0``). State layout
     :data:`MISMATCH_STATE`, parameters :data:`MISMATCH_PARAMETERS`.
+
+    Examples
+    --------
+    A draw without imperfections is the nominal plant; the first command starts the
+    actuators at it:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> p = OmavParams.reference().vector()
+    >>> ideal = MISMATCH_PARAMETERS.pack(
+    ...     thrust_factors=1.0, servo_offsets=0.0, interference_gain=0.0, servo_backlash=0.0,
+    ...     servo_time_constant=0.0, motor_time_constant=0.0, vehicle=p)
+    >>> u, x = np.r_[np.full(N_ROTORS, 3.0), np.full(N_ARMS, 0.2)], np.zeros(N_STATES)
+    >>> W, state = mismatch_plant()(u, x, 0.001, np.zeros(MISMATCH_STATE.size), ideal)
+    >>> bool(np.allclose(np.asarray(W), np.asarray(actuation_map()(u, p))))
+    True
+    >>> s = MISMATCH_STATE.split(np.asarray(state).ravel())
+    >>> float(s["thrust"][0]), float(s["arm"][0]), float(s["started"][0])
+    (3.0, 0.2, 1.0)
+
+    With a motor time constant of 20 ms, a step of the thrust command from 3 N to 4 N is
+    ``1 - 1/e`` covered after 20 ms:
+
+    >>> lag = ideal.copy()
+    >>> lag[MISMATCH_PARAMETERS["motor_time_constant"]] = 0.02
+    >>> u_step = np.r_[np.full(N_ROTORS, 4.0), np.full(N_ARMS, 0.2)]
+    >>> _, state = mismatch_plant()(u_step, x, 0.02, state, lag)
+    >>> thrust = MISMATCH_STATE.split(np.asarray(state).ravel())["thrust"]
+    >>> bool(np.allclose(thrust, 3.0 + (1.0 - np.exp(-1.0))))
+    True
     """
     u, x, dt, state, params = _plant_symbols(MISMATCH_STATE.size, MISMATCH_PARAMETERS.size)
     s = MISMATCH_STATE.split(state)

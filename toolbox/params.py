@@ -90,6 +90,19 @@ def check_keys(
 
     Unknown keys are reported first: a misspelt key is also a missing one, and its own name
     is the useful one to report.
+
+    Examples
+    --------
+    >>> check_keys({"mass_kg": 0.2}, "vehicle", required=["mass_kg"], optional=["name"])
+    >>> check_keys({"mass_g": 200}, "vehicle", required=["mass_kg"], optional=["name"])
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_g: is not a known field
+    (known: mass_kg, name)
+    >>> check_keys({"name": "mine"}, "vehicle", required=["mass_kg"], optional=["name"])
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: is required
     """
     required = tuple(required)
     allowed = set(required) | set(optional)
@@ -111,7 +124,28 @@ def scalar(
     nonnegative: bool = False,
     upper: float | None = None,
 ) -> float:
-    """Validate a finite real scalar with optional sign and upper-bound constraints."""
+    """Validate a finite real scalar with optional sign and upper-bound constraints.
+
+    Examples
+    --------
+    An integer becomes a float; a value above ``upper``, a bool and an integer beyond the
+    largest double are rejected:
+
+    >>> scalar(2, "vehicle.max_thrust_N", positive=True, upper=5.0)
+    2.0
+    >>> scalar(6.5, "vehicle.max_thrust_N", positive=True, upper=5.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.max_thrust_N: must be <= 5 (got 6.5)
+    >>> scalar(True, "vehicle.max_thrust_N")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.max_thrust_N: must be a number
+    >>> scalar(10**400, "vehicle.max_thrust_N")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.max_thrust_N: must be finite
+    """
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ParameterError(field, "must be a number")
     try:
@@ -130,7 +164,23 @@ def scalar(
 
 
 def vector(value: Any, field: str, length: int, *, nonnegative: bool = False) -> np.ndarray:
-    """Validate a list of ``length`` finite numbers."""
+    """Validate a list of ``length`` finite numbers.
+
+    Examples
+    --------
+    A bad entry is named by its index:
+
+    >>> vector((1, 2), "controller.gains", 2).tolist()
+    [1.0, 2.0]
+    >>> vector([1, -2], "controller.gains", 2, nonnegative=True)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: controller.gains[1]: must be >= 0 (got -2)
+    >>> vector([1, 2, 3], "controller.gains", 2)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: controller.gains: must be a list of 2 numbers
+    """
     if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != length:
         raise ParameterError(field, f"must be a list of {length} numbers")
     out = np.array(
@@ -145,6 +195,25 @@ def inertia_matrix(value: Any, field: str) -> np.ndarray:
     It must be a 3x3 list of finite numbers, symmetric, positive definite, and its principal
     moments must satisfy the triangle inequalities ``I1 + I2 >= I3`` (for every permutation),
     which every physical mass distribution does.
+
+    Examples
+    --------
+    The tensor comes back as a symmetric array; an asymmetric one, and one whose moments no
+    body can have (a flat plate is the limit, ``I1 + I2 = I3``), are rejected:
+
+    >>> rows = [[2e-3, 0, 0], [0, 3e-3, 0], [0, 0, 4e-3]]
+    >>> inertia = inertia_matrix(rows, "vehicle.inertia_kg_m2")
+    >>> inertia.diagonal().tolist(), bool((inertia == inertia.T).all())
+    ([0.002, 0.003, 0.004], True)
+    >>> inertia_matrix([[1e-3, 1e-4, 0], [0, 1e-3, 0], [0, 0, 1e-3]], "vehicle.inertia_kg_m2")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.inertia_kg_m2: must be symmetric
+    >>> inertia_matrix(np.diag([1e-3, 1e-3, 3e-3]), "vehicle.inertia_kg_m2")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.inertia_kg_m2: principal moments must satisfy
+    the triangle inequality I1 + I2 >= I3 (got 0.001 + 0.001 < 0.003)
     """
     if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3:
         raise ParameterError(field, "must be a 3x3 matrix (list of 3 rows of 3 numbers)")
@@ -178,6 +247,18 @@ class Spec:
     The file key is the attribute name followed by its SI unit (``mass`` in ``kg`` is stored
     as ``mass_kg``); dimensionless and text values have no suffix. This is the one naming
     rule of every vehicle's parameter file.
+
+    Examples
+    --------
+    A vehicle's mass, in kilograms, must be positive:
+
+    >>> spec = Spec("vehicle", "kg", positive)
+    >>> file_key("mass", spec), spec.check(0.208, "vehicle.mass_kg"), spec.optional
+    ('mass_kg', 0.208, False)
+    >>> spec.check(-0.208, "vehicle.mass_kg")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.mass_kg: must be > 0 (got -0.208)
     """
 
     table: str  #: TOML table of the field, e.g. ``"vehicle"``
@@ -195,13 +276,51 @@ def spec_field(
     default: Any = MISSING,
     compare: bool = True,
 ) -> Any:
-    """A dataclass field carrying its :class:`Spec` (a ``default`` of ``None`` is optional)."""
+    """A dataclass field carrying its :class:`Spec` (a ``default`` of ``None`` is optional).
+
+    Examples
+    --------
+    The fields of a :class:`ParameterTable`: the file keys carry the units, a default of
+    ``None`` makes a field optional (absent from the file), and every value is checked:
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True, eq=False)
+    ... class Motor(ParameterTable):
+    ...     max_thrust: float = spec_field("motor", "N", positive)
+    ...     time_constant: float | None = spec_field("motor", "s", positive, default=None)
+    >>> motor = Motor.from_dict({"motor": {"max_thrust_N": 2.8}})
+    >>> motor.time_constant, motor.to_dict()
+    (None, {'motor': {'max_thrust_N': 2.8}})
+    >>> Motor.from_dict({"motor": {"max_thrust_N": 2.8, "time_constant_s": 0}})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: motor.time_constant_s: must be > 0 (got 0)
+    """
     meta = {"spec": Spec(table, unit, check, optional=default is None)}
     return _spec_field(meta, default, compare)
 
 
 def table_field(kind: type[ParameterTable]) -> Any:
-    """A field holding a whole table of type ``kind`` (absent from the file: its defaults)."""
+    """A field holding a whole table of type ``kind`` (absent from the file: its defaults).
+
+    Examples
+    --------
+    The Omav's ``[mismatch]`` table is one: the keys a file gives replace the defaults, and
+    an invalid one is named inside its table:
+
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> data = OmavParams.reference().to_dict()
+    >>> data["mismatch"] = {"servo_backlash_rad": 0.02}
+    >>> omav = OmavParams.from_dict(data)
+    >>> type(omav.mismatch).__name__, omav.mismatch.servo_backlash
+    ('MismatchParams', 0.02)
+    >>> omav.mismatch.motor_time_constant == type(omav.mismatch)().motor_time_constant  # default
+    True
+    >>> omav.replace(mismatch={"servo_backlash_rad": -0.02})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: mismatch.servo_backlash_rad: must be >= 0 (got -0.02)
+    """
 
     def check(value: Any, path: str) -> ParameterTable:
         if isinstance(value, kind):
@@ -223,7 +342,16 @@ def _spec_field(meta: dict[str, Spec], default: Any, compare: bool) -> Any:
 
 
 def file_key(name: str, spec: Spec) -> str:
-    """The file key of the attribute ``name``: the name with its unit suffix."""
+    """The file key of the attribute ``name``: the name with its unit suffix.
+
+    Examples
+    --------
+    >>> from dataclasses import fields
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> keys = {f.name: file_key(f.name, f.metadata["spec"]) for f in fields(MonospinnerParams)}
+    >>> keys["mass"], keys["drag_coefficients"], keys["drag_law"]  # a text value has no unit
+    ('mass_kg', 'drag_coefficients_N_m_s2', 'drag_law')
+    """
     return f"{name}_{spec.unit}" if spec.unit else name
 
 
@@ -258,7 +386,21 @@ def nonnegative(value: Any, path: str) -> float:
 
 
 def real(value: Any, path: str) -> float:
-    """A finite number."""
+    """A finite number.
+
+    Examples
+    --------
+    >>> real(-0.05, "vehicle.arm_offset_z_m")
+    -0.05
+    >>> real(float("inf"), "vehicle.arm_offset_z_m")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.arm_offset_z_m: must be finite
+    >>> real("-0.05", "vehicle.arm_offset_z_m")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.arm_offset_z_m: must be a number
+    """
     return scalar(value, path)
 
 
@@ -284,19 +426,50 @@ def vector3(value: Any, path: str) -> np.ndarray:
 
 
 def nonnegative3(value: Any, path: str) -> np.ndarray:
-    """Three finite numbers >= 0."""
+    """Three finite numbers >= 0.
+
+    Examples
+    --------
+    >>> nonnegative3([0, 7e-5, 1e-4], "vehicle.drag_coefficients_N_m_s2").tolist()
+    [0.0, 7e-05, 0.0001]
+    >>> nonnegative3([0, -7e-5, 1e-4], "vehicle.drag_coefficients_N_m_s2")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.drag_coefficients_N_m_s2[1]: must be >= 0
+    (got -7e-05)
+    """
     return vector(value, path, 3, nonnegative=True)
 
 
 def text(value: Any, path: str) -> str:
-    """A string."""
+    """A string.
+
+    Examples
+    --------
+    >>> text("monospinner-reference", "vehicle.name")
+    'monospinner-reference'
+    >>> text(1, "vehicle.name")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: vehicle.name: must be a string
+    """
     if not isinstance(value, str):
         raise ParameterError(path, "must be a string")
     return value
 
 
 def table(value: Any, path: str) -> dict[str, Any]:
-    """A free-form TOML table."""
+    """A free-form TOML table.
+
+    Examples
+    --------
+    >>> table({"source": "thesis, Part A"}, "provenance")
+    {'source': 'thesis, Part A'}
+    >>> table("thesis, Part A", "provenance")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: provenance: must be a TOML table
+    """
     if not isinstance(value, Mapping):
         raise ParameterError(path, "must be a TOML table")
     return dict(value)
@@ -338,6 +511,37 @@ class ParameterTable:
     constraints in :meth:`_check`. Every field is checked by its :class:`Spec` (which also
     converts, e.g. lists to arrays), so an invalid value raises :class:`ParameterError` naming
     the file field, whether it came from a file or from Python.
+
+    Examples
+    --------
+    A table of thrust limits whose cross-field constraint lives in ``_check``; it reads back
+    what it writes, and a bad value is named by its file field, whether it comes from a file
+    or from :meth:`replace`:
+
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True, eq=False)
+    ... class Limits(ParameterTable):
+    ...     low: float = spec_field("limits", "N", nonnegative, default=0.0)
+    ...     high: float = spec_field("limits", "N", positive, default=1.0)
+    ...
+    ...     def _check(self):
+    ...         if not self.low < self.high:
+    ...             raise ParameterError("limits.low_N", "must be < limits.high_N")
+    >>> limits = Limits.from_dict({"limits": {"high_N": 2}})
+    >>> limits.high, limits.to_dict(), Limits.from_dict(limits.to_dict()) == limits
+    (2.0, {'limits': {'low_N': 0.0, 'high_N': 2.0}}, True)
+    >>> limits.replace(low=3.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: limits.low_N: must be < limits.high_N
+    >>> Limits.from_dict({"limits": {"high_N": "2 N"}})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: limits.high_N: must be a number
+    >>> Limits.from_dict({"limit": {}})
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: limit: is not a known table (known: limits)
     """
 
     def __post_init__(self) -> None:

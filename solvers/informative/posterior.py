@@ -378,7 +378,23 @@ class FunctionSamples:
 def zero_sample_parameters(
     n_points: int, n_features: int, n_outputs: int
 ) -> np.ndarray:
-    """Parameters of the zero function (no residual) in the layout :func:`sample_layout`."""
+    """Parameters of the zero function (no residual) in the layout :func:`sample_layout`.
+
+    Every entry is zero but the inverse squared lengthscales, which are one (a finite
+    kernel), so the sample is zero at every input.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.symbolic.gp_sample import gp_function_sample, sample_layout
+    >>> p = zero_sample_parameters(n_points=20, n_features=16, n_outputs=2)
+    >>> layout = sample_layout(20, 16, 2)
+    >>> p.size == layout.size, bool(np.all(p[layout["inv_lengthscale2"]] == 1.0))
+    (True, True)
+    >>> xi = np.random.default_rng(0).normal(size=6)
+    >>> np.asarray(gp_function_sample(20, 16, 2)(xi, p)).ravel().tolist()
+    [0.0, 0.0]
+    """
     layout = sample_layout(n_points, n_features, n_outputs)
     p = np.zeros(layout.size)
     p[layout["inv_lengthscale2"]] = 1.0

@@ -1049,6 +1049,23 @@ class SearchResult:
     effective_points
         The effective number of the Monte Carlo points (:func:`effective_points` of their
         weights): how many equally weighted points the cost's estimate is worth.
+
+    Examples
+    --------
+    :func:`search_informative` returns one (its own example runs a search); here one built by
+    hand from three candidates, the third of which diverged (cost ``inf``). The informative
+    trajectory is the minimum, and its cost is half the prior's:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.informative import TaskNeighbourhood
+    >>> hood = TaskNeighbourhood(np.zeros((1, 6)), np.ones(6), epsilon=0.1)
+    >>> costs = np.array([0.8, 0.5, np.inf])
+    >>> result = SearchResult(
+    ...     thetas=np.arange(36.0).reshape(3, 12), costs=costs, best=int(np.argmin(costs)),
+    ...     prior_cost=1.0, epsilon=hood.epsilon, neighbourhood=hood, timing_s={},
+    ...     candidate_inputs=np.zeros((3, 1, 5, 6)), effective_points=200.0)
+    >>> result.best, result.theta[:3].tolist(), float(result.costs[result.best] / result.prior_cost)
+    (1, [12.0, 13.0, 14.0], 0.5)
     """
 
     thetas: np.ndarray

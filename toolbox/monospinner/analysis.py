@@ -127,7 +127,31 @@ class Linearization:
 
 @dataclass(frozen=True)
 class UTests:
-    """The equivalent controllability tests (4.37)-(4.39) of the reduced system."""
+    """The equivalent controllability tests (4.37)-(4.39) of the reduced system.
+
+    Examples
+    --------
+    The reference vehicle's test matrices are 4 x 4 and of full rank, and ``Us`` is ranked at
+    every eigenvalue of ``A_S``; a rank loss at a stable eigenvalue costs controllability but
+    not stabilizability, one at an unstable eigenvalue costs both:
+
+    >>> import dataclasses
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> analysis = analyze(MonospinnerParams.reference())
+    >>> tests = analysis.controllability.u_tests
+    >>> tests.U0.shape, tests.Ui.shape, tests.U0_rank, tests.Ui_rank, tests.controllable
+    ((4, 4), (4, 4), 4, 4, True)
+    >>> eig = np.linalg.eigvals(analysis.linearization.A_S)
+    >>> bool(np.allclose(np.sort_complex(eig), np.sort_complex([lam for lam, _ in tests.Us])))
+    True
+    >>> stable_loss = dataclasses.replace(tests, Us=((-1.5 + 0j, 2), *tests.Us[:2]))
+    >>> stable_loss.controllable, stable_loss.stabilizable
+    (False, True)
+    >>> unstable_loss = dataclasses.replace(tests, Us=((1.5 + 0j, 2), *tests.Us[:2]))
+    >>> unstable_loss.controllable, unstable_loss.stabilizable
+    (False, False)
+    """
 
     U0: np.ndarray
     Ui: np.ndarray
@@ -152,7 +176,21 @@ class UTests:
 
 @dataclass(frozen=True)
 class Controllability:
-    """PBH verdicts on the three pairs and the U-tests."""
+    """PBH verdicts on the three pairs and the U-tests.
+
+    Examples
+    --------
+    The reference vehicle's twelve-state pair loses rank (11 of 12) only at the yaw mode at
+    0, which the reduced pair drops; the U-tests agree with the reduced pair's PBH test:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> ctrl = analyze(MonospinnerParams.reference()).controllability
+    >>> mode, = ctrl.full.uncontrollable_modes
+    >>> mode.eigenvalue, mode.rank, mode.size
+    (0j, 11, 12)
+    >>> ctrl.reduced.controllable, ctrl.augmented.controllable, ctrl.u_tests.controllable
+    (True, True, True)
+    """
 
     full: PBHResult  #: (A, B), twelve states
     reduced: PBHResult  #: (A11, B1), yaw removed
@@ -174,6 +212,22 @@ class Analysis:
         Equilibrium (4.27) and linear models (4.33)-(4.43), or ``None`` without hover.
     controllability
         PBH tests of the three pairs and the U-tests (4.37)-(4.39), or ``None`` without hover.
+
+    Examples
+    --------
+    The reference vehicle hovers at the thrust (4.61); with a thrust limit below its weight
+    there is no hover solution, and so no linearization:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> vehicle = MonospinnerParams.reference()
+    >>> analysis = analyze(vehicle)
+    >>> analysis.params is vehicle, analysis.hover.exists, round(analysis.hover.thrust, 2)
+    (True, True, 2.12)
+    >>> weak = analyze(vehicle.replace(max_thrust=1.0))
+    >>> weak.hover.exists, weak.linearization, weak.controllability
+    (False, None, None)
+    >>> weak.hover.reason
+    'every physical root needs more than the maximum thrust 1 N'
     """
 
     params: MonospinnerParams

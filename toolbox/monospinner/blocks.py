@@ -105,6 +105,38 @@ class EstimatorBlock:
         out as :data:`~omnispin.symbolic.monospinner_loop.MEASUREMENT_BLOCKS`, the estimate in
         the order (4.58). The first three entries of the state are the C-frame position
         estimate, which :meth:`move_reference` moves.
+
+    Examples
+    --------
+    A user's estimator: a low-pass filter of the measured position (gain 0.5 per step), its
+    state the estimate itself. Its height estimate approaches a measured 0.1 m as
+    ``0.1 (1 - 0.5^k)``; when the reference steps 0.1 m up, the C-frame position jumps down by
+    as much; a block without ``u_prev`` in its measurement is refused:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner_loop import MEASUREMENT_BLOCKS
+    >>> from omnispin.toolbox.loop import CasadiBlock
+    >>> z = ca.SX.sym("measurement", MEASUREMENT_BLOCKS.size)  # (z, u_prev)
+    >>> x, alpha = ca.SX.sym("state", 12), ca.SX.sym("params")
+    >>> x_next = ca.vertcat(x[:3] + alpha * (z[:3] - x[:3]), x[3:])
+    >>> f = ca.Function("position_filter", [z, x, alpha], [x_next, x_next])
+    >>> estimator = EstimatorBlock(CasadiBlock(f, params=[0.5]))
+    >>> measurement = np.zeros(MEASUREMENT_BLOCKS.size)
+    >>> measurement[2] = 0.1  # s_z
+    >>> [round(float(estimator(measurement)[2]), 4) for _ in range(3)]
+    [0.05, 0.075, 0.0875]
+    >>> estimator.move_reference([0.0, 0.0, -0.1])
+    >>> estimator.state[:3].round(4).tolist()
+    [0.0, 0.0, -0.0125]
+    >>> estimator.reset()
+    >>> estimator.state[:3].tolist()
+    [0.0, 0.0, 0.0]
+    >>> z9 = ca.SX.sym("z", 9)
+    >>> EstimatorBlock(CasadiBlock(ca.Function("no_u_prev", [z9, x, alpha], [x, x])))
+    Traceback (most recent call last):
+    ...
+    ValueError: estimator block 'no_u_prev' must be (measurement[10], state, params) -> ...
     """
 
     def __init__(self, block: CasadiBlock) -> None:
@@ -167,6 +199,32 @@ class ControllerBlock:
     block
         ``(reference, estimate, dt, state, params) -> (u, state_next)``; reference and
         estimate in the order (4.58), ``u`` the thrust command deviation (4.45).
+
+    Examples
+    --------
+    A user's controller without state: a proportional law on the height error of gain 2 N/m,
+    so 10 cm above the reference it takes 0.2 N of thrust off; a block with two outputs ``u``
+    is refused:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.loop import CasadiBlock
+    >>> reference, estimate = ca.SX.sym("reference", 12), ca.SX.sym("estimate", 12)
+    >>> dt, state, gain = ca.SX.sym("dt"), ca.SX.sym("state", 0), ca.SX.sym("params")
+    >>> z = REDUCED_LAYOUT.index("s_z")
+    >>> u = -gain * (estimate[z] - reference[z])
+    >>> f = ca.Function("height_p", [reference, estimate, dt, state, gain], [u, state])
+    >>> controller = ControllerBlock(CasadiBlock(f, params=[2.0]))
+    >>> above = np.zeros(12)
+    >>> above[z] = 0.1
+    >>> controller(np.zeros(12), above, 0.001)
+    -0.2
+    >>> f2 = ca.Function("two", [reference, estimate, dt, state, gain], [ca.vertcat(u, u), state])
+    >>> ControllerBlock(CasadiBlock(f2, params=[2.0]))
+    Traceback (most recent call last):
+    ...
+    ValueError: controller block 'two' must be (reference, estimate, dt, state, params) -> ...
     """
 
     def __init__(self, block: CasadiBlock) -> None:

@@ -71,7 +71,32 @@ RECOVERY_RATE_FRACTION = 0.1
 
 @dataclass(frozen=True)
 class PlatformPhase:
-    """The spin-up on the platform: time, spin rate about ``n_a``, thrust and attitude."""
+    """The spin-up on the platform: time, spin rate about ``n_a``, thrust and attitude.
+
+    Examples
+    --------
+    One second of spin-up, the thrust command ramped to ``f_bar`` over the first half and
+    recorded every 10 ms: every attitude is a unit quaternion, the body rates lie along
+    ``n_a``, the motor lags the command (4.42), and the spin rate rises all along:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> phase = platform_phase(design, vehicle, ramp=(0.0, 0.5), max_time=1.0)
+    >>> phase.t.shape, phase.plant.shape, phase.release_time
+    ((101,), (101, 14), 1.0)
+    >>> bool(np.allclose(np.linalg.norm(phase.plant[:, INERTIAL_BLOCKS["q"]], axis=1), 1.0))
+    True
+    >>> n_a = design.lin.R_CB[2]
+    >>> bool(np.allclose(np.cross(phase.plant[:, INERTIAL_BLOCKS["omega"]], n_a), 0.0))
+    True
+    >>> bool(np.isclose(phase.f_com[-1], design.f_bar)), bool(phase.thrust[-1] < design.f_bar)
+    (True, True)
+    >>> bool(np.all(np.diff(phase.spin_rate) > 0))
+    True
+    """
 
     t: np.ndarray  #: [s]
     spin_rate: np.ndarray  #: Omega about n_a [rad/s]
@@ -97,6 +122,20 @@ def platform_phase(
     command rises linearly from 0 to ``f_bar`` over ``ramp``. The full control is switched on
     at the first record time after the ramp at which ``|Omega - omega_bar| < tolerance
     omega_bar`` (at ``max_time`` at the latest). Integrated with RK4 at the control period.
+
+    Examples
+    --------
+    A quick spin-up (ramp over 0.5 s) with a loose tolerance of 80 %: the vehicle is released
+    at the first record with ``Omega > 0.2 omega_bar``, and the phase ends there:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> phase = platform_phase(design, vehicle, ramp=(0.0, 0.5), tolerance=0.8, max_time=2.0)
+    >>> phase.release_time, float(phase.t[-1])
+    (0.8, 0.8)
+    >>> (phase.spin_rate[-2:] / design.lin.omega_bar).round(4).tolist()  # the last two records
+    [0.1998, 0.204]
     """
     lin = design.lin
     dt = design.dt
@@ -167,6 +206,30 @@ class FlightResult:
         Mean height error ``s_z - z_ref`` over the last second [m].
     platform
         The platform phase (take-off only).
+
+    Examples
+    --------
+    The verdicts of half a second of noise-free hover (recovered, exactly at the reference)
+    and of the first half second after the throw of Fig. 4.9 (30 % too slow, 20 deg off):
+    alive, but not yet back:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, SimulationConfig
+    >>> from omnispin.toolbox.monospinner import design_controller, simulate
+    >>> from omnispin.toolbox.monospinner.frames import reduced_deviation, to_c_frame
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> config = SimulationConfig(duration_s=0.5, noise=False)
+    >>> hover = assess(simulate(vehicle, design, config=config), design, window=0.5)
+    >>> hover.recovered, bool(hover.final_position_error < 1e-6), hover.platform
+    (True, True, None)
+    >>> omega_bar_B = design.lin.R_CB.T @ np.array([0.0, 0.0, design.lin.omega_bar])
+    >>> x0 = hand_launch_state(design, -0.3 * omega_bar_B, np.radians(20), np.radians(20))
+    >>> x_hat0 = reduced_deviation(to_c_frame(x0, design), design)
+    >>> flight = simulate(vehicle, design, config=config, x0=x0, x_hat0=x_hat0)
+    >>> throw = assess(flight, design, window=0.5)
+    >>> throw.flight is flight, bool(flight.alive[0]), throw.recovered
+    (True, True, False)
     """
 
     flight: Trajectories
@@ -298,6 +361,29 @@ def hand_launch_state(
     ``rate_deviation`` is added to the hover body rates ``omega_bar_BE^B`` [rad/s];
     ``roll``, ``pitch`` are the Euler angles of ``R^CL`` (4.17) [rad]; the thrust is the
     hover thrust and the velocity the hover velocity (4.25).
+
+    Examples
+    --------
+    Without deviations it is the hover state (4.27); otherwise the body rates are the hover
+    rates plus ``rate_deviation``, and the C-frame state has the given roll and pitch:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import C_FRAME_LAYOUT, INERTIAL_BLOCKS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.frames import hover_state, to_c_frame
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> s_ref = np.array([0.0, 0.0, 1.5])
+    >>> x = hand_launch_state(design, np.zeros(3), 0.0, 0.0, s_ref)
+    >>> x.shape, bool(np.allclose(x, hover_state(design, s_ref=s_ref)))
+    ((14,), True)
+    >>> deviation = np.array([1.0, -0.5, -3.0])
+    >>> x = hand_launch_state(design, deviation, 0.2, -0.1, s_ref)
+    >>> omega_bar_B = design.lin.R_CB.T @ np.array([0.0, 0.0, design.lin.omega_bar])
+    >>> bool(np.allclose(x[INERTIAL_BLOCKS["omega"]], omega_bar_B + deviation))
+    True
+    >>> y = to_c_frame(x, design, 0.0, s_ref)[:, 0]
+    >>> (y[[C_FRAME_LAYOUT.index(name) for name in ("phi", "theta", "psi")]].round(9) + 0).tolist()
+    [0.2, -0.1, 0.0]
     """
     lin = design.lin
     y = np.append(lin.x_bar, design.f_bar)

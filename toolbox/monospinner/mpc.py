@@ -161,6 +161,31 @@ def mpc_block_function(horizon: int, iterations: int, shift: bool) -> ca.Functio
     and a zero warm start (evaluated by CasADi; a batch kernel built with ``-ffast-math`` may
     assume the test away). Cached, so equal settings share one Function (and one compiled
     batch kernel).
+
+    Examples
+    --------
+    The block of the default :class:`MPCController` (20 inputs, 20 iterations, no shift),
+    evaluated with that controller's parameters: 2 m below the reference the first input, and
+    the plan's first 0.2 s, are at the upper thrust bound; a NaN estimate gives the previous
+    first input clipped to the bounds and a zero warm start:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.monospinner import REDUCED_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> mpc = MPCController(design)
+    >>> f = mpc_block_function(20, 20, False)
+    >>> f is mpc.block.function, f.name_in(), f.name_out()
+    (True, ['reference', 'estimate', 'dt', 'state', 'params'], ['u', 'state_next'])
+    >>> low = np.zeros(12)
+    >>> low[REDUCED_LAYOUT.index("s_z")] = -2.0
+    >>> u, U = f(np.zeros(12), low, design.dt, np.zeros(20), mpc.block.params)
+    >>> bool(np.isclose(float(u), mpc.upper)), bool(np.allclose(U.full()[:10], mpc.upper))
+    (True, True)
+    >>> low[0] = np.nan
+    >>> u, U = f(np.zeros(12), low, design.dt, np.full(20, 5.0), mpc.block.params)
+    >>> float(u) == mpc.upper, bool(np.all(U.full() == 0.0))
+    (True, True)
     """
     fgm = fast_gradient_function(horizon, N_STATES, iterations)
     reference = ca.SX.sym("reference", N_STATES)

@@ -99,7 +99,26 @@ def mocap_divider(mocap: str, rate_ratio: float) -> int:
 
 @cache
 def noise_groups(mocap_div: int) -> tuple[NoiseGroup, NoiseGroup]:
-    """The ``mocap`` and ``step`` groups, in the order of the noise vector."""
+    """The ``mocap`` and ``step`` groups, in the order of the noise vector.
+
+    Examples
+    --------
+    Five motion-capture channels held for ``mocap_div`` ticks and salted apart, then five
+    drawn every tick; together the ten channels of the noise vector, in its order:
+
+    >>> from omnispin.symbolic.monospinner_loop import NOISE_CHANNELS
+    >>> mocap, step = noise_groups(20)
+    >>> (mocap.name, mocap.count, mocap.denominator), (step.name, step.count, step.denominator)
+    (('mocap', 5, 20), ('step', 5, 1))
+    >>> mocap.salt == MOCAP_SALT, step.salt, mocap.count + step.count == len(NOISE_CHANNELS)
+    (True, 0, True)
+    >>> NOISE_CHANNELS[mocap.count:]
+    ('gyro_p', 'gyro_q', 'gyro_r', 'motor_force', 'actuator')
+    >>> [int(mocap.sample_index(tick)) for tick in (0, 19, 20, 39, 40)]
+    [0, 0, 1, 1, 2]
+    >>> noise_groups(20) is noise_groups(20)  # cached
+    True
+    """
     mocap = NoiseGroup("mocap", _MOCAP_COUNT, denominator=mocap_div, salt=MOCAP_SALT)
     step = NoiseGroup("step", NOISE_BLOCKS.size - _MOCAP_COUNT)
     return mocap, step

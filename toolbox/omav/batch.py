@@ -76,6 +76,30 @@ class BatchLog:
         Allocation status codes, (B, N) (:func:`omnispin.solvers.allocation.status_name`).
     alive
         Whether each flight stayed within the divergence limits, (B,).
+
+    Examples
+    --------
+    Two flights of four samples at 250 Hz, built by hand; the second diverged after two
+    samples (its later states are NaN). :meth:`flight` cuts each flight at its divergence
+    and names the allocation status codes:
+
+    >>> import numpy as np
+    >>> B, N = 2, 4
+    >>> state = np.zeros((B, N, 13))
+    >>> state[:, :, 6] = 1.0  # the identity quaternion (w, x, y, z)
+    >>> state[1, 2:] = np.nan
+    >>> log = BatchLog(
+    ...     t=0.004 * np.arange(N), state=state, position_ref=np.zeros((B, N, 3)),
+    ...     rotation_ref=np.tile(np.eye(3), (B, N, 1, 1)), wrench_des=np.zeros((B, N, 6)),
+    ...     wrench_cmd=np.zeros((B, N, 6)), u_cmd=np.zeros((B, N, 18)),
+    ...     wrench_true=np.zeros((B, N, 6)), omega_meas=np.zeros((B, N, 3)),
+    ...     accel_meas=np.zeros((B, N, 3)), status_code=np.array([[0, 0, 0, 0], [0, 1, 0, 0]]),
+    ...     alive=np.array([True, False]))
+    >>> first, second = log.flight(0), log.flight(1)
+    >>> first.t.size, first.diverged, first.diverged_at
+    (4, False, None)
+    >>> second.t.size, second.diverged, second.diverged_at, second.status
+    (2, True, 0.008, ('exact', 'saturated'))
     """
 
     t: np.ndarray

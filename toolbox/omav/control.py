@@ -53,7 +53,26 @@ def vee(m: np.ndarray) -> np.ndarray:
 
 
 def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (body to inertial) of the unit quaternion ``(w, x, y, z)``."""
+    """Rotation matrix (body to inertial) of the unit quaternion ``(w, x, y, z)``.
+
+    Examples
+    --------
+    A random unit quaternion gives a rotation (orthonormal, determinant 1), the same as the
+    symbolic layer's :func:`~omnispin.symbolic.rotations.quaternion_to_rotation`, and ``-q``
+    the same rotation:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.rotations import quaternion_to_rotation
+    >>> q = np.random.default_rng(0).standard_normal(4)
+    >>> q /= np.linalg.norm(q)
+    >>> R = quaternion_to_matrix(q)
+    >>> bool(np.allclose(R.T @ R, np.eye(3))), round(float(np.linalg.det(R)), 12)
+    (True, 1.0)
+    >>> bool(np.allclose(R, np.asarray(quaternion_to_rotation(q))))
+    True
+    >>> bool(np.allclose(quaternion_to_matrix(-q), R))
+    True
+    """
     return Rotation.from_quat(np.r_[q[1:4], q[0]]).as_matrix()
 
 

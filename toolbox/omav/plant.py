@@ -257,7 +257,39 @@ class CasadiPlant:
 
 
 class BlockPlant:
-    """Adapter for a :class:`~omnispin.toolbox.loop.CasadiBlock` ``(u, x, dt, ...) -> W``."""
+    """Adapter for a :class:`~omnispin.toolbox.loop.CasadiBlock` ``(u, x, dt, ...) -> W``.
+
+    Examples
+    --------
+    A plant one command late, its state the previous command (zero at first): it gives no
+    wrench at the first step, the hover wrench ``m g`` at the next, and none again after a
+    reset; a block of the twelve thrusts alone is refused:
+
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator
+    >>> from omnispin.symbolic.omav import actuation_map
+    >>> from omnispin.toolbox.loop import CasadiBlock
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> u, x, dt = ca.SX.sym("u", 18), ca.SX.sym("x", 13), ca.SX.sym("dt")
+    >>> previous, p = ca.SX.sym("state", 18), ca.SX.sym("params", omav.vector().size)
+    >>> late = ca.Function("late", [u, x, dt, previous, p], [actuation_map()(previous, p), u])
+    >>> plant = BlockPlant(CasadiBlock(late, params=omav.vector()))
+    >>> hover = PinvAllocator(omav)(np.array([0, 0, omav.mass * omav.gravity, 0, 0, 0])).u
+    >>> history = CommandHistory(0.0, 0.001, np.zeros(1), hover[None, :])
+    >>> [round(float(plant(hover, history, np.zeros(13))[2]), 2) for _ in range(2)]  # F_z [N]
+    [0.0, 39.24]
+    >>> plant.reset()
+    >>> round(float(plant(hover, history, np.zeros(13))[2]), 2)
+    0.0
+    >>> f = ca.SX.sym("f", 12)
+    >>> lift = ca.vertcat(0, 0, ca.sum1(f), 0, 0, 0)
+    >>> BlockPlant(CasadiBlock(ca.Function("lift", [f, x, dt, previous, p], [lift, previous])))
+    Traceback (most recent call last):
+    ...
+    ValueError: a plant block takes u (18), x (13), dt and returns W (6)
+    """
 
     def __init__(self, block: CasadiBlock) -> None:
         f = block.function

@@ -269,6 +269,26 @@ class SimulationLog:
         Whether the flight left the divergence limits.
     diverged_at
         Time of the control step that ended it [s], or ``None``.
+
+    Examples
+    --------
+    A tenth of a second of the ``pitch`` trajectory, sampled at the 250 Hz controller rate:
+    the nominal plant produces the commanded wrench, the allocation is exact throughout, and
+    the tracking errors stay below a millimetre and a milliradian:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> log = simulate(OmavParams.reference(), trajectory("pitch"), duration_s=0.1)
+    >>> log.t.shape, log.state.shape, log.rotation_ref.shape, log.u_cmd.shape
+    ((25,), (25, 13), (25, 3, 3), (25, 18))
+    >>> set(log.status), log.diverged, log.diverged_at
+    ({'exact'}, False, None)
+    >>> bool(np.allclose(log.wrench_true, log.wrench_cmd))
+    True
+    >>> float(np.abs(log.position_error()).max()) < 1e-3  # [m]
+    True
+    >>> float(np.abs(log.attitude_error()).max()) < 1e-3  # [rad]
+    True
     """
 
     t: np.ndarray

@@ -29,6 +29,31 @@ def plot_analysis(
         Where to write the PNG.
     reference_spectrum
         Eigenvalues to overlay (e.g. the thesis's), or ``None``.
+
+    Raises
+    ------
+    ValueError
+        If the analysis has no hover solution (nothing to plot).
+
+    Examples
+    --------
+    The reference vehicle's spectrum with the thesis's overlaid, written as a PNG into a
+    temporary directory; an analysis without hover is refused with its reason:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, analyze
+    >>> from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM
+    >>> vehicle = MonospinnerParams.reference()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "analysis.png"
+    ...     plot_analysis(analyze(vehicle), path, THESIS_SPECTRUM)
+    ...     print(path.exists(), path.read_bytes()[1:4])
+    True b'PNG'
+    >>> plot_analysis(analyze(vehicle.replace(max_thrust=1.0)), Path("unused.png"))
+    Traceback (most recent call last):
+    ...
+    ValueError: no hover solution: every physical root needs more than the maximum thrust 1 N
     """
     lin, ctrl = analysis.linearization, analysis.controllability
     if lin is None or ctrl is None:
@@ -73,7 +98,33 @@ def plot_analysis(
 
 
 def plot_roa(roa: RegionOfAttraction, path: Path) -> None:
-    """Recovery probability over body-rate deviation and tilt, and the samples."""
+    """Recovery probability over body-rate deviation and tilt, and the samples.
+
+    Examples
+    --------
+    The map of four throws on a 2 x 2 grid (two recovered), written as a PNG into a
+    temporary directory:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> roa = RegionOfAttraction(
+    ...     rate_fraction=np.array([0.05, 0.15, 0.25, 0.35]),
+    ...     rate_direction=np.tile([[0.0], [0.0], [1.0]], 4),
+    ...     roll=np.radians([0.0, 10.0, 20.0, 30.0]), pitch=np.zeros(4),
+    ...     recovered=np.array([True, True, False, False]),
+    ...     saturated_at_release=np.array([False, False, True, True]),
+    ...     rate_edges=np.array([0.0, 0.2, 0.4]), tilt_edges=np.array([0.0, 20.0, 40.0]),
+    ...     probability=np.array([[1.0, np.nan], [np.nan, 0.0]]),
+    ...     counts=np.array([[2, 0], [0, 2]]),
+    ...     recovery_time=np.array([0.3, 0.5, np.nan, np.nan]),
+    ...     final_distance=np.array([0.01, 0.02, 0.6, np.nan]))
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "roa.png"
+    ...     plot_roa(roa, path)
+    ...     print(path.exists(), path.read_bytes()[1:4])
+    True b'PNG'
+    """
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
     mesh = ax1.pcolormesh(100 * roa.rate_edges, roa.tilt_edges, roa.probability.T,
                           vmin=0, vmax=1, cmap="RdYlGn")

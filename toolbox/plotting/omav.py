@@ -16,7 +16,22 @@ __all__ = ["plot_flight"]
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
-    """Write the tracking-error and actuator plots of a flight; return their paths."""
+    """Write the tracking-error and actuator plots of a flight; return their paths.
+
+    Examples
+    --------
+    The two figures of a tenth of a second of the ``pitch`` trajectory, written into a
+    directory that is created inside a temporary one:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> log = simulate(OmavParams.reference(), trajectory("pitch"), duration_s=0.1)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = plot_flight(log, Path(tmp) / "figures", "pitch")
+    ...     print([path.name for path in paths], all(path.exists() for path in paths))
+    ['omav_fly_errors.png', 'omav_fly_actuators.png'] True
+    """
     directory.mkdir(parents=True, exist_ok=True)
     att = np.rad2deg(log.attitude_error())
     pos = log.position_error()

@@ -69,6 +69,20 @@ def require_rl_extra() -> None:
 
     Checks that Stable-Baselines3 and PyTorch are installed without importing them, so a
     study can refuse before its training rather than after it.
+
+    Examples
+    --------
+    Without the extra, as in the default install (simulated here, so that the example does
+    not depend on what is installed), it refuses with an ``ImportError`` whose message says
+    how to install the extra:
+
+    >>> from unittest import mock
+    >>> with mock.patch("importlib.util.find_spec", return_value=None):  # nothing installed
+    ...     require_rl_extra()
+    Traceback (most recent call last):
+    ...
+    omnispin.symbolic.errors.MissingExtraError: PPO refinement needs the optional extra:
+    pip install -e '.[rl]' (on a CPU machine install torch==2.13.0 first, see docs/sliding.md)
     """
     if any(importlib.util.find_spec(name) is None for name in ("stable_baselines3", "torch")):
         raise MissingExtraError(RL_EXTRA_MESSAGE)

@@ -153,6 +153,26 @@ def simd_body(f: ca.Function, inputs: list[str], outputs: list[str]) -> str:
     -------
     str
         The loop ``for (int l = 0; l < LANES; ++l) {...}`` under ``#pragma omp simd``.
+
+    Examples
+    --------
+    ``y = sin(x) x`` as three work variables, one per instruction:
+
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("f", [x], [ca.sin(x) * x], {"live_variables": False})
+    >>> print(simd_body(f, ["x"], ["y"]))
+    #pragma omp simd
+    for (int l = 0; l < LANES; ++l) {
+      double w0, w1, w2;
+      w0 = x[0 * LANES + l];
+      w1 = sin(w0);
+      w2 = (w1 * w0);
+      y[0 * LANES + l] = w2;
+    }
+    >>> simd_body(ca.Function("g", [ca.MX.sym("x")], [ca.MX(1.0)]), ["x"], ["y"])
+    Traceback (most recent call last):
+    ...
+    TypeError: simd_body needs an SX Function
     """
     if not f.is_a("SXFunction"):
         raise TypeError("simd_body needs an SX Function")
@@ -185,7 +205,27 @@ def simd_body(f: ca.Function, inputs: list[str], outputs: list[str]) -> str:
 def compile_library(
     source: str, name: str, *, flags: Sequence[str] = CFLAGS
 ) -> ctypes.CDLL:
-    """Compile one C source string (:data:`CFLAGS` by default) to a shared library; load it."""
+    """Compile one C source string (:data:`CFLAGS` by default) to a shared library; load it.
+
+    Examples
+    --------
+    Eight lanes of ``y = sin(x) x`` (:func:`simd_body`), vectorised with the vector math
+    library, against NumPy:
+
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("f", [x], [ca.sin(x) * x], {"live_variables": False})
+    >>> source = f'''#include <math.h>
+    ... #define LANES {LANES}
+    ... void f_lanes(const double* x, double* y) {{
+    ... {simd_body(f, ["x"], ["y"])}
+    ... }}'''
+    >>> library = compile_library(source, "f_lanes")
+    >>> library.f_lanes.restype = None
+    >>> xs, ys = np.linspace(-3.0, 3.0, LANES), np.zeros(LANES)
+    >>> library.f_lanes(np.ctypeslib.as_ctypes(xs), np.ctypeslib.as_ctypes(ys))
+    >>> bool(np.allclose(ys, np.sin(xs) * xs))
+    True
+    """
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)
@@ -437,6 +477,23 @@ def compile_shared(
 
     ``extra_flags`` are added to the command line (e.g. the flight-computer warnings
     ``-std=c99 -Wall -Wextra -Werror``).
+
+    Examples
+    --------
+    The C of ``y = sin(x) x`` (:func:`generate_c`) builds with the flight-computer warnings,
+    and the library evaluates as the Function does:
+
+    >>> import tempfile
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("f", [x], [ca.sin(x) * x])
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     source = generate_c(f, tmp)[0]
+    ...     library = compile_shared(source, Path(tmp) / "libf.so",
+    ...                              ("-std=c99", "-Wall", "-Wextra", "-Werror"))
+    ...     compiled = ca.external("f", str(library))
+    ...     same = [bool(np.isclose(float(compiled(v)), float(f(v)))) for v in (0.5, -2.0)]
+    >>> library.name, same
+    ('libf.so', [True, True])
     """
     library = Path(library)
     shutil.copyfile(compile_c([source], kind="shared", flags=("-O2", *extra_flags)), library)
@@ -449,6 +506,25 @@ def compile_function(function: ca.Function, name: str | None = None) -> ca.Funct
     The library is cached by the hash of the generated source, so a Function is compiled once
     per machine. Returns the compiled Function (``casadi.external``), with the same inputs
     and outputs as ``function``; its ``library`` attribute is the shared library's path.
+
+    Examples
+    --------
+    ``y = sin(x) x`` compiled gives the values CasADi's virtual machine gives:
+
+    >>> x = ca.SX.sym("x")
+    >>> f = ca.Function("f", [x], [ca.sin(x) * x])
+    >>> compiled = compile_function(f)
+    >>> compiled.name(), compiled.library.name, compiled.n_in(), compiled.n_out()
+    ('f', 'f.so', 1, 1)
+    >>> xs = [0.5, -2.0, 3.0]
+    >>> bool(np.allclose([float(compiled(v)) for v in xs], [float(f(v)) for v in xs]))
+    True
+
+    Under another name (the C symbol), the same Function:
+
+    >>> renamed = compile_function(f, name="g")
+    >>> renamed.name(), float(renamed(0.5)) == float(compiled(0.5))
+    ('g', True)
     """
     name = name or function.name()
     renamed = function if function.name() == name else _renamed(function, name)
@@ -463,9 +539,8 @@ def compile_function(function: ca.Function, name: str | None = None) -> ca.Funct
 def _renamed(function: ca.Function, name: str) -> ca.Function:
     """``function`` under another name (the C symbol), wrapping it in an MX Function."""
     args = [ca.MX.sym(function.name_in(i), function.sparsity_in(i)) for i in range(function.n_in())]
-    return ca.Function(
-        name, args, function(*args), function.name_in(), function.name_out()
-    )
+    outputs = function.call(args)  # a list whatever the number of outputs
+    return ca.Function(name, args, outputs, function.name_in(), function.name_out())
 
 
 #: The bare-metal start-up with semihosting shared by the Cortex-M7 packages
@@ -530,6 +605,41 @@ def compile_example(
     with :data:`STARTUP_SOURCE` (from the sources' folder), ``arm-none-eabi-gcc``,
     ``cortex_m7_flags`` (compile and link flags), semihosting output and the linker script
     ``board`` (:func:`mps2_an500_linker_script`) into ``NAME.elf``.
+
+    Examples
+    --------
+    A host program printing three steps in the format of ``omnispin_example_output.h``
+    (included from the package's ``c`` folder; the Cortex-M7 arguments are not used for the
+    host):
+
+    >>> import tempfile
+    >>> from importlib import resources
+    >>> include = resources.files("omnispin.solvers") / "c"
+    >>> source = '''#include <math.h>
+    ... #include <stdio.h>
+    ... #include "omnispin_example_output.h"
+    ... int main(void) {
+    ...     char line[64] = "s ";
+    ...     double x;
+    ...     for (x = 0.0; x < 1.2; x += 0.5) {  /* status 0, x, sin(x) x */
+    ...         *put_double(put_double(put_hex(line + 2, 0u, 8), x), sin(x) * x) = 0;
+    ...         puts(line);
+    ...     }
+    ...     puts("done");
+    ...     return 0;
+    ... }'''
+    >>> flags = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{include}")
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     _ = (Path(tmp) / "steps.c").write_text(source)
+    ...     program = compile_example([Path(tmp) / "steps.c"], "steps", "host", host_flags=flags,
+    ...                               cortex_m7_flags=(), board="unused.ld")
+    >>> program.name, run_program(program)[0].splitlines()[0]
+    ('steps', 's 00000000 0000000000000000 0000000000000000')
+    >>> compile_example([], "steps", "cortex-m4", host_flags=(), cortex_m7_flags=(),
+    ...                 board="unused.ld")
+    Traceback (most recent call last):
+    ...
+    ValueError: target must be 'host' or 'cortex-m7', got 'cortex-m4'
     """
     sources = [Path(source) for source in sources]
     board = Path(board).resolve()  # the linker runs in the cache's folder, not here
@@ -552,6 +662,18 @@ def run_program(program: str | Path, target: str = "host",
     -------
     tuple
         Its output (stdout, then stderr), the command line, and its exit status.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> source = '''#include <stdio.h>
+    ... int main(void) { puts("to stdout"); fputs("to stderr", stderr); return 2; }'''
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     _ = (Path(tmp) / "talk.c").write_text(source)
+    ...     program = compile_c([Path(tmp) / "talk.c"], kind="executable")
+    >>> text, command, returncode = run_program(program)
+    >>> text.splitlines(), command == str(program), returncode
+    (['to stdout', 'to stderr'], True, 2)
     """
     command = [str(program)] if target == "host" else qemu_command(program)
     result = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s,
@@ -640,6 +762,37 @@ def run_example_program(program: str | Path, target: str, timeout_s: float,
         with ``sizes`` ``state_bytes`` and ``workspace_bytes`` (``sizeof`` on the target, or
         ``None`` if the program stopped before printing them), ``done``, ``stack_used_bytes``
         (qemu) or ``None``, ``command``, ``returncode``.
+
+    Examples
+    --------
+    A host program printing three steps of ``x`` and ``y = sin(x) x`` (status 0) in the format
+    of ``omnispin_example_output.h``, then ``done``:
+
+    >>> import tempfile
+    >>> from importlib import resources
+    >>> include = resources.files("omnispin.solvers") / "c"
+    >>> source = '''#include <math.h>
+    ... #include <stdio.h>
+    ... #include "omnispin_example_output.h"
+    ... int main(void) {
+    ...     char line[64] = "s ";
+    ...     double x;
+    ...     for (x = 0.0; x < 1.2; x += 0.5) {  /* status 0, x, sin(x) x */
+    ...         *put_double(put_double(put_hex(line + 2, 0u, 8), x), sin(x) * x) = 0;
+    ...         puts(line);
+    ...     }
+    ...     puts("done");
+    ...     return 0;
+    ... }'''
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     _ = (Path(tmp) / "steps.c").write_text(source)
+    ...     program = compile_c([Path(tmp) / "steps.c"], kind="executable",
+    ...                         flags=("-O2", f"-I{include}"))
+    >>> out = run_example_program(program, "host", 10.0, [("x", 1), ("y", 1)], sizes=False)
+    >>> out["status"].tolist(), out["x"].tolist(), out["done"], out["returncode"]
+    ([0, 0, 0], [0.0, 0.5, 1.0], True, 0)
+    >>> bool(np.allclose(out["y"], np.sin(out["x"]) * out["x"])), out["stack_used_bytes"]
+    (True, None)
     """
     text, command, returncode = run_program(program, target, timeout_s)
     out = example_output(text)
@@ -658,7 +811,20 @@ def run_example_program(program: str | Path, target: str, timeout_s: float,
 
 
 def stack_used_bytes(text: str) -> int | None:
-    """The stack high-water mark the start-up prints after ``main`` (qemu runs), or ``None``."""
+    """The stack high-water mark the start-up prints after ``main`` (qemu runs), or ``None``.
+
+    Examples
+    --------
+    The last line of a run under qemu (0x400 bytes), and a host run, which prints none:
+
+    >>> stack_used_bytes('''s 00000000 3ff0000000000000
+    ... done
+    ... stack_used_bytes 00000400''')
+    1024
+    >>> stack_used_bytes('''s 00000000 3ff0000000000000
+    ... done''') is None
+    True
+    """
     found = re.search(r"stack_used_bytes ([0-9a-f]{8})", text)
     return int(found.group(1), 16) if found else None
 

@@ -381,6 +381,42 @@ def write_sources(
     -------
     list of Path
         The files written.
+
+    Examples
+    --------
+    A one-output GP on 30 points: the host package keeps the Cholesky data, the Cortex-M7 one
+    with the default local variance leaves them out and adds the start-up, the footprint
+    program and the linker scripts:
+
+    >>> import tempfile
+    >>> import numpy as np
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     host = [path.name for path in write_sources(model, tmp)]
+    ...     config = (Path(tmp) / "omnispin_gp_config.h").read_text().splitlines()
+    ...     board = [path.name for path in write_sources(model, Path(tmp) / "m7",
+    ...                                                  target="cortex-m7")]
+    ...     m7_config = (Path(tmp) / "m7" / "omnispin_gp_config.h").read_text().splitlines()
+    >>> sorted(host)
+    ['Makefile', 'omnispin_example_output.h', 'omnispin_gp.c', 'omnispin_gp.h',
+     'omnispin_gp_config.h', 'omnispin_gp_example.c', 'omnispin_gp_example_inputs.h',
+     'omnispin_gp_model.h']
+    >>> sorted(set(board) - set(host))
+    ['omnispin_gp_budget.ld', 'omnispin_gp_footprint.c', 'omnispin_gp_footprint.ld',
+     'omnispin_gp_mps2_an500.ld', 'omnispin_startup.c']
+    >>> f'#define OMNISPIN_GP_MODEL_HASH "{model_hash(model)}"' in config
+    True
+    >>> [line for line in config + m7_config if "N_POINTS" in line or "CHOLESKY" in line]
+    ['#define OMNISPIN_GP_N_POINTS 30', '#define OMNISPIN_GP_HAVE_CHOLESKY 1',
+     '#define OMNISPIN_GP_N_POINTS 30', '#define OMNISPIN_GP_HAVE_CHOLESKY 0']
+    >>> write_sources(model, "unused", settings=CompensatorSettings(variance="exact"),
+    ...               include_cholesky=False)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: variance: 'exact' needs the Cholesky data ...
     """
     check_target(target)
     settings = settings if settings is not None else CompensatorSettings()

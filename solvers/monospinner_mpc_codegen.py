@@ -253,6 +253,27 @@ def write_sources(
         script ``omnispin_mpc_mps2_an500.ld`` for the example under qemu).
     estimates
         ``(K, n)`` estimates the example program replays (default :func:`example_estimates`).
+
+    Examples
+    --------
+    The host package of the reference Monospinner's MPC, and what the Cortex-M7 one adds:
+
+    >>> import tempfile
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, MPCController
+    >>> from omnispin.toolbox.monospinner import design_controller
+    >>> mpc = MPCController(design_controller(MonospinnerParams.reference())).fast_gradient()
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     host = [path.name for path in write_sources(mpc, tmp)]
+    ...     config = (Path(tmp) / "omnispin_mpc_config.h").read_text().splitlines()
+    ...     board = [path.name for path in write_sources(mpc, Path(tmp) / "m7",
+    ...                                                  target="cortex-m7")]
+    >>> sorted(host)
+    ['omnispin_example_output.h', 'omnispin_mpc.c', 'omnispin_mpc.h', 'omnispin_mpc_bench.c',
+     'omnispin_mpc_config.h', 'omnispin_mpc_example.c', 'omnispin_mpc_example_inputs.h']
+    >>> sorted(set(board) - set(host))
+    ['omnispin_mpc_mps2_an500.ld', 'omnispin_startup.c']
+    >>> [line for line in config if "N_HORIZON" in line or "ITERATIONS" in line]
+    ['#define OMNISPIN_MPC_N_HORIZON 20', '#define OMNISPIN_MPC_ITERATIONS 20']
     """
     check_target(target)
     directory = Path(directory)
@@ -309,7 +330,19 @@ def run_example(program: str | Path, target: str = "host",
 
 
 def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = STRICT_HOST_FLAGS) -> Path:
-    """Generate and compile the shared library of ``mpc`` (cached); return its path."""
+    """Generate and compile the shared library of ``mpc`` (cached); return its path.
+
+    Examples
+    --------
+    The reference Monospinner's MPC; a second build of the same MPC finds the first one:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, MPCController
+    >>> from omnispin.toolbox.monospinner import design_controller
+    >>> mpc = MPCController(design_controller(MonospinnerParams.reference())).fast_gradient()
+    >>> library = build(mpc)
+    >>> library.name, build(mpc) == library
+    ('libomnispin_mpc.so', True)
+    """
     with tempfile.TemporaryDirectory(prefix="omnispin-mpc-") as tmp:
         folder = Path(tmp)
         write_sources(mpc, folder)
@@ -337,6 +370,31 @@ class CompiledMPC:
         What to generate.
     library
         An already built library of the same ``mpc`` (default: :func:`build`).
+
+    Examples
+    --------
+    The compiled C of the reference Monospinner's MPC against the SX iterations of
+    :meth:`FastGradientMPC.function` from the same warm start, along five estimates; a
+    non-finite estimate keeps the previous command and resets the warm start:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, MPCController
+    >>> from omnispin.toolbox.monospinner import design_controller
+    >>> mpc = MPCController(design_controller(MonospinnerParams.reference())).fast_gradient()
+    >>> compiled = CompiledMPC(mpc)  # built with build(mpc), or found in the cache
+    >>> python, params = mpc.function(), mpc.parameters()
+    >>> checks = []
+    >>> for estimate in example_estimates(steps=5):
+    ...     warm = compiled.U
+    ...     status, u = compiled.step(estimate)
+    ...     U = np.asarray(python(estimate, warm, params)).ravel()
+    ...     checks.append(status == "ok" and u == compiled.U[0]
+    ...                   and bool(np.allclose(compiled.U, U)) and mpc.lower <= u <= mpc.upper)
+    >>> checks
+    [True, True, True, True, True]
+    >>> status, last = compiled.step(np.full(12, np.nan))
+    >>> status, last == u, bool(np.all(compiled.U == 0.0))
+    ('nonfinite_input', True, True)
     """
 
     def __init__(self, mpc: FastGradientMPC, library: str | Path | None = None) -> None:

@@ -164,6 +164,30 @@ def write_sources(
     ------
     ParameterError
         If ``target`` is unknown or the example is not finite or of the wrong shape.
+
+    Examples
+    --------
+    The host package of the reference Omav's NMPC over two intervals (no C compiled): the
+    generated file holds the three Functions and no dynamic memory, the configuration the
+    ``3 * 13 + 2 * 6 = 51`` variables and the hover wrench ``m g = 39.24 N``:
+
+    >>> import tempfile
+    >>> from omnispin.solvers.omav_nmpc import NMPCSettings, nmpc_problem
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference(), NMPCSettings(horizon_steps=2))
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     names = sorted(path.name for path in write_sources(problem, tmp))
+    ...     solver = (Path(tmp) / "omav_nmpc_rti.c").read_text()
+    ...     config = (Path(tmp) / "omnispin_nmpc_config.h").read_text().splitlines()
+    >>> names
+    ['omav_nmpc_rti.c', 'omav_nmpc_rti.h', 'omnispin_nmpc.c', 'omnispin_nmpc.h',
+     'omnispin_nmpc_bench.c', 'omnispin_nmpc_config.h']
+    >>> functions = ("omav_nmpc_qp_data", "omav_nmpc_qp", "omav_nmpc_cold_start")
+    >>> [f"int {name}(" in solver for name in functions], "malloc" in solver
+    ([True, True, True], False)
+    >>> [line for line in config if "_N_W " in line or "HOVER" in line]
+    ['#define OMNISPIN_NMPC_N_W 51',
+     '#define OMNISPIN_NMPC_HOVER_WRENCH {0.0, 0.0, 39.24, 0.0, 0.0, 0.0}']
     """
     check_target(target)
     directory = Path(directory)

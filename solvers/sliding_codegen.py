@@ -297,6 +297,34 @@ def write_sources(
         If ``target`` is unknown, the parameters are out of range
         (:func:`check_parameters`), the policy has the wrong shape or the example is not
         finite or of the wrong shape.
+
+    Examples
+    --------
+    The host package of a small sigmoid policy, and what an example program and the
+    Cortex-M7 target add:
+
+    >>> import tempfile
+    >>> import numpy as np
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS
+    >>> z = ca.SX.sym("z", 6)
+    >>> W = ca.DM([[1.0, -1.0, 0.5, 0.0, 0.1, 0.0], [0.0, 0.5, -1.0, 1.0, 0.0, 0.05]])
+    >>> policy = ca.Function("policy", [z], [1 / (1 + ca.exp(-W @ z))])  # gains in (0, 1)
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     host = {path.name for path in write_sources(policy, params, tmp)}
+    ...     example = {path.name for path in write_sources(policy, params, Path(tmp) / "ex",
+    ...                                                    example=np.zeros((3, 6)))}
+    ...     board = {path.name for path in write_sources(policy, params, Path(tmp) / "m7",
+    ...                                                  target="cortex-m7",
+    ...                                                  example=np.zeros((3, 6)))}
+    >>> sorted(host)
+    ['omnispin_sliding.c', 'omnispin_sliding.h', 'omnispin_sliding_bench.c',
+     'omnispin_sliding_config.h', 'sliding_gain_schedule.c', 'sliding_gain_schedule.h']
+    >>> sorted(example - host), sorted(board - example)
+    (['omnispin_example_output.h', 'omnispin_sliding_example.c',
+      'omnispin_sliding_example_inputs.h'], ['omnispin_sliding_mps2_an500.ld',
+      'omnispin_startup.c'])
     """
     check_target(target)
     values = check_parameters(parameters)
@@ -391,6 +419,35 @@ class CompiledGainSchedule:
         The schedule's parameters (:data:`SCHEDULE_PARAMETERS`).
     library
         A library built by :func:`build` (default: build it, or load it from the cache).
+
+    Examples
+    --------
+    The compiled C of a small sigmoid policy's schedule against the CasADi schedule
+    (:func:`schedule_functions`) along five measurements from the reset state; a non-finite
+    measurement keeps the state and returns the gains it holds:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.impedance import SCHEDULE_PARAMETERS
+    >>> z = ca.SX.sym("z", 6)
+    >>> W = ca.DM([[1.0, -1.0, 0.5, 0.0, 0.1, 0.0], [0.0, 0.5, -1.0, 1.0, 0.0, 0.05]])
+    >>> policy = ca.Function("policy", [z], [1 / (1 + ca.exp(-W @ z))])  # gains in (0, 1)
+    >>> params = SCHEDULE_PARAMETERS.pack(alpha_in=0.1, alpha_out=0.05, slew=0.01,
+    ...                                   k_min=[5.0, 25.0], k_max=[20.0, 100.0], zeta=0.8)
+    >>> compiled = CompiledGainSchedule(policy, params)  # built with build(), or cached
+    >>> schedule, held = schedule_functions(policy)
+    >>> state, checks = initial_state(), []
+    >>> for m in np.random.default_rng(0).normal(size=(5, 6)):
+    ...     status, gains = compiled.step(m)
+    ...     expected, state, _ = (np.asarray(v).ravel() for v in schedule(m, state, params))
+    ...     checks.append(status == "ok" and bool(np.allclose(gains, expected))
+    ...                   and bool(np.allclose(compiled.state, state)))
+    >>> checks
+    [True, True, True, True, True]
+    >>> status, gains = compiled.step(np.full(6, np.nan))
+    >>> status, bool(np.allclose(gains, np.asarray(held(state, params)).ravel()))
+    ('nonfinite_input', True)
+    >>> bool(np.array_equal(compiled.state, state))
+    True
     """
 
     def __init__(self, policy: ca.Function, parameters: ArrayLike,

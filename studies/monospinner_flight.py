@@ -11,23 +11,21 @@ integral action) and ``hand_launch.png`` (Fig. 4.9 analog). JSON keys are docume
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 from omnispin.symbolic.monospinner import INERTIAL_LAYOUT  # noqa: E402
 from omnispin.toolbox.monospinner.control import NoiseModel, design_controller  # noqa: E402
 from omnispin.toolbox.monospinner.flight import (  # noqa: E402
     STEP_TIME,
-    FlightResult,
-    euler_123,
+    flight_summary,
     hand_launch,
     takeoff,
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams  # noqa: E402
+from omnispin.toolbox.plotting.monospinner import plot_flight  # noqa: E402
 
 __all__ = ["INTEGRAL_WEIGHT", "MASS_MISMATCH", "TITLE", "run"]
 
@@ -39,57 +37,6 @@ MASS_MISMATCH = 1.01
 #: Weight of the height integral [m^-2 s^-3], see
 #: :func:`omnispin.toolbox.monospinner.control.integral_gains`.
 INTEGRAL_WEIGHT = 0.3
-
-
-def _plot(path: Path, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]],
-          title: str, events: list[tuple[float, str]]) -> None:
-    """Position, roll/pitch (Euler 1-2-3, E to B) and body rates against time."""
-    t = np.concatenate([p[0] for p in parts])
-    x = np.concatenate([p[1] for p in parts])
-    refs = [p[2] for p in parts if p[2] is not None]
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    for name, colour in zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True):
-        axes[0].plot(t, x[:, INERTIAL_LAYOUT.index(f"s_{name}")], color=colour, label=name)
-    if refs:
-        t_ref = np.concatenate([p[0] for p in parts if p[2] is not None])
-        ref = np.concatenate(refs)
-        for i, (name, colour) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
-                                               strict=True)):
-            axes[0].plot(t_ref, ref[:, i], color=colour, ls="--", lw=1, label=f"{name}_ref")
-    axes[0].set_ylabel("position [m]")
-    angles = np.degrees(euler_123(x))
-    axes[1].plot(t, angles[:, 0], label="roll")
-    axes[1].plot(t, angles[:, 1], label="pitch")
-    axes[1].set_ylabel("Euler (1,2,3) E to B [deg]")
-    for name in ("p_B", "q_B", "r_B"):
-        axes[2].plot(t, x[:, INERTIAL_LAYOUT.index(name)], label=name)
-    axes[2].set_ylabel("body rates $\\omega_{BE}^B$ [rad/s]")
-    axes[2].set_xlabel("time [s]")
-    for ax in axes:
-        for t_e, _ in events:
-            ax.axvline(t_e, color="grey", ls=":", lw=1)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the curves
-        ax.grid(alpha=0.3)
-    for t_e, label in events:
-        axes[0].annotate(label, (t_e, axes[0].get_ylim()[1]), fontsize=8, ha="left", va="bottom")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def _summary(result: FlightResult, max_thrust: float) -> dict[str, Any]:
-    fl = result.flight
-    return {
-        "recovered": result.recovered,
-        "final_position_error_m": result.final_position_error,
-        "height_offset_m": result.height_offset,
-        "max_distance_m": float(np.nanmax(fl.distance()[:, 0])),
-        "thrust_saturated_fraction": float(
-            np.nanmean((fl.f_com[1:, 0] <= 0.0) | (fl.f_com[1:, 0] >= max_thrust))
-        ),
-        "duration_s": float(fl.t[-1] - fl.t[0]),
-    }
 
 
 def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0) -> dict:
@@ -120,14 +67,11 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
 
     take = takeoff(design, params, end_time=end, seed=seed)
     ph = take.platform
-    platform_ref = np.full((ph.t.size, 3), np.nan)
-    _plot(
-        out_dir / "takeoff.png",
-        [(ph.t, ph.plant, platform_ref),
-         (take.flight.t, take.flight.plant[:, 0], take.flight.s_ref[:, 0])],
+    plot_flight(
+        take, out_dir / "takeoff.png",
         "Take-off from the rotating platform (reference vehicle, simulation)",
-        [(ph.release_time, " control on, take-off"), (STEP_TIME, " 1 m step in y")],
-    )
+        ((ph.release_time, " control on, take-off"), (STEP_TIME, " 1 m step in y")),
+    )  # fmt: skip
 
     heavy = params.replace(mass=params.mass * MASS_MISMATCH, name="heavier")
     plain = takeoff(design, heavy, end_time=end, seed=seed)
@@ -147,19 +91,18 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
     plt.close(fig)
 
     hand = hand_launch(design, params, seed=seed, duration=8.0 if quick else 10.0)
-    _plot(
-        out_dir / "hand_launch.png",
-        [(hand.flight.t, hand.flight.plant[:, 0], hand.flight.s_ref[:, 0])],
+    plot_flight(
+        hand, out_dir / "hand_launch.png",
         "Hand launch: body rates 30 % and roll/pitch 20 deg off hover (simulation)",
-        [(0.0, " release, control on")],
-    )
+        ((0.0, " release, control on"),),
+    )  # fmt: skip
     # the same throw with the filter designed for the actuator noise alone
     no_model_error = NoiseModel(model_error_attitude=0.0, model_error_rates=0.0)
     hand_plain = hand_launch(
         design_controller(params, noise=no_model_error), params, seed=seed,
         duration=8.0 if quick else 10.0,
     )
-    takeoff_summary = _summary(take, design.max_thrust)
+    takeoff_summary = flight_summary(take, design)
     takeoff_summary.update(
         release_time_s=ph.release_time,
         spin_rate_at_release_rad_s=float(ph.spin_rate[-1]),
@@ -174,7 +117,7 @@ def run(out_dir: Path, quick: bool = False, progress: bool = True, seed: int = 0
         "vehicle": params.name,
         "seed": seed,
         "takeoff": takeoff_summary,
-        "hand_launch": _summary(hand, design.max_thrust),
-        "hand_launch_filter_without_model_error": _summary(hand_plain, design.max_thrust),
+        "hand_launch": flight_summary(hand, design),
+        "hand_launch_filter_without_model_error": flight_summary(hand_plain, design),
         "figures": ["takeoff.png", "takeoff_height.png", "hand_launch.png"],
     }

@@ -244,3 +244,62 @@ def test_study_workers_below_one_names_the_option(tmp_path):
     line = cli_error("study", "monospinner-design", "--quick", "--workers", "0", "--out",
                      str(tmp_path))  # fmt: skip
     assert line == "omnispin: error: --workers: must be >= 1"
+
+
+def test_fly_json_is_the_flown_scenario(tmp_path, capsys, reference):
+    """``monospinner fly`` flies what its options say: the same throw, blocks and noise as
+    :func:`hand_launch` called directly, and writes its plot and summary."""
+    from omnispin.toolbox.monospinner.flight import flight_summary, hand_launch
+
+    argv = ["monospinner", "fly", "--rate-fraction", "0.5", "--tilt-deg", "35", "--controller",
+            "mpc", "--estimator", "ekf", "--seed", "4", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    design = design_controller(reference)
+    direct = hand_launch(design, reference, rate_fraction=0.5, tilt_deg=35.0, seed=4,
+                         controller=MPCController(design),
+                         estimator=ConstantGainEKF(design, reference))  # fmt: skip
+    for key, value in flight_summary(direct, design).items():
+        assert out[key] == value, key
+    assert (out["scenario"], out["controller"], out["estimator"]) == ("hand-launch", "mpc", "ekf")
+    assert out["options"] == {"rate_fraction": 0.5, "tilt_deg": 35.0, "height": 1.5,
+                              "duration": 10.0}  # fmt: skip
+    assert out["release_time_s"] is None and out["integral_weight"] is None
+    assert json.loads((tmp_path / "fly.json").read_text()) == out
+    assert (tmp_path / "fly.png").read_bytes()[1:4] == b"PNG"
+
+
+def test_fly_takeoff_of_a_heavier_plant_settles_low_unless_integrated(tmp_path, capsys,
+                                                                    reference):
+    """``--plant-params``: the flown vehicle differs from the designed one (Fig. 4.8's height
+    offset), and ``--integral-weight`` removes the offset."""
+    heavy = reference.replace(mass=1.01 * reference.mass, name="heavier")
+    heavy.to_toml(tmp_path / "heavy.toml")
+    argv = ["monospinner", "fly", "--scenario", "takeoff", "--plant-params",
+            str(tmp_path / "heavy.toml"), "--duration", "25", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--integral-weight", "0.3"]) == 0
+    integral = json.loads(capsys.readouterr().out)
+    assert (plain["vehicle"], plain["plant"]) == (reference.name, "heavier")
+    assert plain["release_time_s"] > 0.0
+    assert plain["height_offset_m"] < -0.03
+    assert abs(integral["height_offset_m"]) < 0.5 * abs(plain["height_offset_m"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [(["--scenario", "takeoff", "--tilt-deg", "10"],
+      "--tilt-deg: does not apply to --scenario takeoff"),
+     (["--step", "1"], "--step: does not apply to --scenario hand-launch"),
+     (["--rate-fraction", "1"], "--rate-fraction: must be in (-1, 1)"),
+     (["--tilt-deg", "nan"], "--tilt-deg: must be finite"),
+     (["--scenario", "takeoff", "--duration", "12"], "--duration: must be at least 17 s"),
+     (["--controller", "mpc", "--integral-weight", "0.3"],
+      "--integral-weight: applies to --controller lqr only"),
+     (["--integral-weight", "0"], "--integral-weight: must be > 0"),
+     (["--controller", "mpc", "--block", "0"], "--block: must be an integer >= 1")],
+)  # fmt: skip
+def test_fly_names_the_bad_option(argv, message, tmp_path):
+    line = cli_error("monospinner", "fly", *argv, "--out", str(tmp_path))
+    assert line.startswith(f"omnispin: error: {message}"), line

@@ -3,6 +3,7 @@ import pytest
 from omnispin.toolbox.monospinner import flight as fl
 from omnispin.toolbox.monospinner.control import NoiseModel, design_controller
 from omnispin.toolbox.monospinner.roa import region_of_attraction
+from omnispin.toolbox.params import ParameterError
 
 
 @pytest.fixture(scope="module")
@@ -94,3 +95,57 @@ def test_roa_names_a_throw_argument_out_of_range(design, reference, bad, field):
     with pytest.raises(ParameterError) as info:
         region_of_attraction(design, reference, **{"n_samples": 4, **bad})
     assert info.value.field == field
+
+
+def test_hand_launch_flies_the_given_blocks(design, reference):
+    """The controller and estimator given are flown: the MPC with the extended filter keeps a
+    throw the clipped LQR with the Kalman filter (4.49) loses, and with the LQR's own blocks
+    given explicitly the flight is the default one, bit for bit."""
+    from omnispin.toolbox.monospinner import ConstantGainEKF, LQRController, MPCController
+
+    throw = {"rate_fraction": 0.5, "tilt_deg": 35.0, "duration": 10.0}
+    lqr = fl.hand_launch(design, reference, **throw)
+    mpc = fl.hand_launch(design, reference, **throw, controller=MPCController(design),
+                         estimator=ConstantGainEKF(design, reference))  # fmt: skip
+    assert not lqr.recovered and mpc.recovered
+    explicit = fl.hand_launch(design, reference, **throw, controller=LQRController(design))
+    np.testing.assert_array_equal(explicit.flight.plant, lqr.flight.plant)
+
+
+def test_takeoff_flies_the_given_controller(design, reference):
+    from omnispin.toolbox.monospinner import LQRController
+
+    heavy = reference.replace(mass=reference.mass * 1.01)
+    integral = fl.takeoff(design, heavy, end_time=17.0, integral_weight=0.3)
+    given = fl.takeoff(design, heavy, end_time=17.0,
+                       controller=LQRController.with_integral(design, 0.3))  # fmt: skip
+    np.testing.assert_array_equal(given.flight.plant, integral.flight.plant)
+    with pytest.raises(ParameterError, match="integral_weight: .*not both"):
+        fl.takeoff(design, heavy, integral_weight=0.3, controller=LQRController(design))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [({"rate_fraction": 1.0}, "rate_fraction"), ({"rate_fraction": -1.5}, "rate_fraction"),
+     ({"tilt_deg": 90.0}, "tilt_deg"), ({"tilt_deg": -1.0}, "tilt_deg"),
+     ({"duration": 1.0}, "duration"), ({"height": float("nan")}, "height")],
+)  # fmt: skip
+def test_hand_launch_names_a_throw_out_of_range(design, reference, kwargs, field):
+    with pytest.raises(ParameterError, match=f"^{field}: "):
+        fl.hand_launch(design, reference, **kwargs)
+
+
+def test_takeoff_names_an_end_before_the_step_settles(design, reference):
+    with pytest.raises(ParameterError, match="^end_time: must be at least 17 s"):
+        fl.takeoff(design, reference, end_time=16.0)
+
+
+def test_flight_summary_counts_the_saturated_commands(design, reference):
+    result = fl.hand_launch(design, reference, duration=3.0)
+    summary = fl.flight_summary(result, design)
+    f_com = result.flight.f_com[1:, 0]
+    on_bound = np.isclose(f_com, 0.0) | np.isclose(f_com, design.max_thrust)
+    assert summary["thrust_saturated_fraction"] == pytest.approx(on_bound.mean())
+    assert 0.0 < summary["thrust_saturated_fraction"] < 1.0
+    assert summary["max_distance_m"] >= summary["final_position_error_m"]
+    assert summary["duration_s"] == pytest.approx(3.0)

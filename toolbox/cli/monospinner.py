@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from omnispin.toolbox.cli import monospinner_codegen, monospinner_roa
+from omnispin.toolbox.cli import monospinner_codegen, monospinner_fly, monospinner_roa
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
@@ -36,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
     analyze_parser.set_defaults(func=run_analyze)
+    monospinner_fly.register(sub)
     monospinner_roa.register(sub)
     monospinner_codegen.register(sub)
 

@@ -18,6 +18,7 @@ expected and the true hover solution, which an integral term on the height remov
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from omnispin.symbolic.layout import Layout
@@ -30,8 +31,8 @@ from omnispin.symbolic.monospinner import (
     REDUCED_BLOCKS,
 )
 from omnispin.symbolic.monospinner_loop import platform_rhs
-from omnispin.toolbox.loop import NumericFunction
-from omnispin.toolbox.monospinner.blocks import LQRController
+from omnispin.toolbox.loop import CasadiBlock, NumericFunction
+from omnispin.toolbox.monospinner.blocks import ControllerBlock, EstimatorBlock, LQRController
 from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, Trajectories, simulate_batch
 from omnispin.toolbox.monospinner.control import ControllerDesign
 from omnispin.toolbox.monospinner.frames import (
@@ -41,6 +42,7 @@ from omnispin.toolbox.monospinner.frames import (
     to_c_frame,
 )
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.params import ParameterError
 from scipy.spatial.transform import Rotation
 
 __all__ = [
@@ -52,6 +54,7 @@ __all__ = [
     "PlatformPhase",
     "assess",
     "euler_123",
+    "flight_summary",
     "hand_launch",
     "hand_launch_state",
     "platform_phase",
@@ -293,6 +296,8 @@ def takeoff(
     integral_weight: float | None = None,
     seed: int = 0,
     noise: bool = True,
+    controller: ControllerBlock | CasadiBlock | None = None,
+    estimator: EstimatorBlock | CasadiBlock | None = None,
 ) -> FlightResult:
     """Take-off from the rotating platform and a 1 m step in y at 15 s (Fig. 4.8).
 
@@ -313,24 +318,43 @@ def takeoff(
         (:func:`omnispin.toolbox.monospinner.control.integral_gains`).
     seed, noise
         Noise of (4.47), (4.50).
+    controller, estimator
+        The blocks flown after the switch-on (CasADi blocks, as :func:`simulate_batch` flies
+        them, e.g. :class:`~omnispin.toolbox.monospinner.mpc.MPCController` and
+        :class:`~omnispin.toolbox.monospinner.blocks.ConstantGainEKF`); the LQR (4.44) and
+        the Kalman filter (4.49) by default. The estimator starts from the true deviation.
 
     Returns
     -------
     FlightResult
         The flight after the controller is switched on, its recovery verdict over the last
         second (with the reference after the step) and the platform phase.
+
+    Raises
+    ------
+    ParameterError
+        If ``height`` is not finite, ``end_time`` does not leave 2 s after the step at
+        :data:`STEP_TIME`, or both ``controller`` and ``integral_weight`` are given.
     """
+    if not np.isfinite(height):
+        raise ParameterError("height", "must be finite")
+    if not end_time >= STEP_TIME + 2.0:
+        raise ParameterError("end_time", f"must be at least {STEP_TIME + 2.0:g} s (2 s past the "
+                             f"step at {STEP_TIME:g} s; got {end_time!r})")  # fmt: skip
+    if controller is not None and integral_weight is not None:
+        raise ParameterError("integral_weight", "is the LQR's: give it or a controller, not both")
     phase = platform_phase(design, plant)
     t_on = phase.release_time
     x0 = phase.plant[-1]
     psi0 = design.lin.omega_bar * t_on
     s_ref0 = np.array([0.0, 0.0, height])
     x_hat0 = reduced_deviation(to_c_frame(x0, design, psi0, s_ref0), design)
-    controller = (
-        LQRController(design)
-        if integral_weight is None
-        else LQRController.with_integral(design, integral_weight)
-    )
+    if controller is None:
+        controller = (
+            LQRController(design)
+            if integral_weight is None
+            else LQRController.with_integral(design, integral_weight)
+        )
     config = SimulationConfig(
         duration_s=end_time - t_on, seed=seed, noise=noise, tick0=int(round(t_on / design.dt))
     )
@@ -341,6 +365,7 @@ def takeoff(
         config,
         x_hat0=x_hat0,
         controller=controller,
+        estimator=estimator,
         reference=[(t_on, s_ref0), (STEP_TIME, s_ref0 + np.array([0.0, step, 0.0]))],
     )
     result = assess(flight, design)
@@ -401,6 +426,8 @@ def hand_launch(
     seed: int = 0,
     noise: bool = True,
     height: float = 1.5,
+    controller: ControllerBlock | CasadiBlock | None = None,
+    estimator: EstimatorBlock | CasadiBlock | None = None,
 ) -> FlightResult:
     """Hand launch (Fig. 4.9): body rates ``rate_fraction`` off, roll and pitch ``tilt_deg`` off.
 
@@ -426,11 +453,22 @@ def hand_launch(
         Noise of (4.47), (4.50).
     height
         Height of the release point, the reference [m].
+    controller, estimator
+        The blocks flown (CasADi blocks, as :func:`simulate_batch` flies them); the LQR
+        (4.44) and the Kalman filter (4.49) by default. The estimator starts from the true
+        deviation.
 
     Returns
     -------
     FlightResult
         The flight and its recovery verdict (``platform`` is ``None``).
+
+    Raises
+    ------
+    ParameterError
+        If ``rate_fraction`` is not in ``(-1, 1)`` (a throw spinning the right way, at most
+        twice the hover rate), ``tilt_deg`` not in ``[0, 90)``, ``duration`` not longer than
+        the one second the verdict looks at, or ``height`` not finite.
 
     Examples
     --------
@@ -448,6 +486,15 @@ def hand_launch(
     >>> bool(heavy.height_offset < -0.1), bool(abs(caught.height_offset) < 0.05)
     (True, True)
     """
+    if not -1.0 < rate_fraction < 1.0:
+        raise ParameterError("rate_fraction", f"must be in (-1, 1) (got {rate_fraction!r})")
+    if not 0.0 <= tilt_deg < 90.0:
+        raise ParameterError("tilt_deg", f"must be in [0, 90) degrees (got {tilt_deg!r})")
+    if not duration > 1.0:
+        raise ParameterError("duration", f"must be more than the 1 s the verdict looks at "
+                             f"(got {duration!r})")  # fmt: skip
+    if not np.isfinite(height):
+        raise ParameterError("height", "must be finite")
     lin = design.lin
     omega_bar_B = lin.R_CB.T @ np.array([0.0, 0.0, lin.omega_bar])
     s_ref = np.array([0.0, 0.0, height])
@@ -455,8 +502,52 @@ def hand_launch(
     x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise)
-    flight = simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)])
+    flight = simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
+                            controller=controller, estimator=estimator)  # fmt: skip
     return assess(flight, design)
+
+
+def flight_summary(result: FlightResult, design: ControllerDesign) -> dict[str, Any]:
+    """The JSON summary of a scenario, as ``omnispin monospinner fly`` prints it.
+
+    The ``monospinner-flight`` study writes the same keys (``docs/cli.md``).
+
+    Returns
+    -------
+    dict
+        ``recovered`` and ``final_position_error_m``, ``height_offset_m`` of
+        :class:`FlightResult`; ``max_distance_m``, the largest distance from the reference;
+        ``thrust_saturated_fraction``, the fraction of the records after the first (every
+        ``record_every_s`` of the flight's configuration, 10 ms by default) whose command
+        ``f_com`` lay on a bound ``0`` or ``f_max`` of (4.45); ``duration_s``, the flight
+        after the switch-on.
+
+    Examples
+    --------
+    The throw of Fig. 4.9 is caught within the 10 s, after the vehicle has moved 1.5 m
+    away; the clipped LQR's command lies on a thrust bound in about a fifth of the records:
+
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> summary = flight_summary(hand_launch(design, vehicle), design)
+    >>> summary["recovered"], summary["duration_s"], round(summary["max_distance_m"], 1)
+    (True, 10.0, 1.5)
+    >>> bool(0.1 < summary["thrust_saturated_fraction"] < 0.3)
+    True
+    """
+    flight = result.flight
+    f_com = flight.f_com[1:, 0]
+    return {
+        "recovered": result.recovered,
+        "final_position_error_m": result.final_position_error,
+        "height_offset_m": result.height_offset,
+        "max_distance_m": float(np.nanmax(flight.distance()[:, 0])),
+        "thrust_saturated_fraction": float(
+            np.nanmean((f_com <= 0.0) | (f_com >= design.max_thrust))
+        ),
+        "duration_s": float(flight.t[-1] - flight.t[0]),
+    }
 
 
 def euler_123(plant_states: np.ndarray) -> np.ndarray:

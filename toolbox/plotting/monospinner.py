@@ -1,4 +1,4 @@
-"""Figures of a Monospinner analysis."""
+"""Figures of a Monospinner: its analysis, a flight, the region of attraction."""
 
 from __future__ import annotations
 
@@ -9,11 +9,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from omnispin.symbolic.monospinner import INERTIAL_LAYOUT  # noqa: E402
 from omnispin.toolbox.controllability import RANK_RTOL  # noqa: E402
 from omnispin.toolbox.monospinner.analysis import Analysis  # noqa: E402
+from omnispin.toolbox.monospinner.flight import FlightResult, euler_123  # noqa: E402
 from omnispin.toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_roa"]
+__all__ = ["plot_analysis", "plot_flight", "plot_roa"]
 
 
 def plot_analysis(
@@ -94,6 +96,65 @@ def plot_analysis(
     ax2.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_flight(
+    result: FlightResult, path: Path, title: str, events: tuple[tuple[float, str], ...] = ()
+) -> None:
+    """Position with its reference, roll/pitch and body rates of a scenario against time.
+
+    The platform phase of a take-off, if any, comes first (no reference: the controller is
+    off). Roll and pitch are the Euler (1, 2, 3) angles from E to B
+    (:func:`~omnispin.toolbox.monospinner.flight.euler_123`), as Figs. 4.8 and 4.9 plot them;
+    ``events`` are ``(time, label)`` pairs drawn as vertical lines.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.flight import hand_launch
+    >>> vehicle = MonospinnerParams.reference()
+    >>> result = hand_launch(design_controller(vehicle), vehicle, duration=2.0)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "hand_launch.png"
+    ...     plot_flight(result, path, "Hand launch", ((0.0, " release"),))
+    ...     print(path.read_bytes()[1:4])
+    b'PNG'
+    """
+    parts = [(result.flight.t, result.flight.plant[:, 0], result.flight.s_ref[:, 0])]
+    if result.platform is not None:
+        phase = result.platform
+        parts.insert(0, (phase.t, phase.plant, np.full((phase.t.size, 3), np.nan)))
+    t = np.concatenate([part[0] for part in parts])
+    x = np.concatenate([part[1] for part in parts])
+    reference = np.concatenate([part[2] for part in parts])
+    colours = ("tab:blue", "tab:orange", "tab:green")
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for i, (name, colour) in enumerate(zip("xyz", colours, strict=True)):
+        axes[0].plot(t, x[:, INERTIAL_LAYOUT.index(f"s_{name}")], color=colour, label=name)
+        axes[0].plot(t, reference[:, i], color=colour, ls="--", lw=1, label=f"{name}_ref")
+    axes[0].set_ylabel("position [m]")
+    angles = np.degrees(euler_123(x))
+    axes[1].plot(t, angles[:, 0], label="roll")
+    axes[1].plot(t, angles[:, 1], label="pitch")
+    axes[1].set_ylabel("Euler (1,2,3) E to B [deg]")
+    for name in ("p_B", "q_B", "r_B"):
+        axes[2].plot(t, x[:, INERTIAL_LAYOUT.index(name)], label=name)
+    axes[2].set_ylabel("body rates $\\omega_{BE}^B$ [rad/s]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        for t_event, _ in events:
+            ax.axvline(t_event, color="grey", ls=":", lw=1)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the curves
+        ax.grid(alpha=0.3)
+    for t_event, label in events:
+        axes[0].annotate(label, (t_event, axes[0].get_ylim()[1]), fontsize=8, ha="left",
+                         va="bottom")  # fmt: skip
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 

@@ -204,3 +204,71 @@ def test_study_rejects_a_bad_plant_before_flying(tmp_path, plant, message):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant:")
     assert message in lines[0]
+
+
+def torque_model(tmp_path: Path) -> Path:
+    """A small GP of the three torque offsets (a made-up mismatch of the kind of Table 5.1)."""
+    from omnispin.symbolic.gp import GPModel
+
+    rng = np.random.default_rng(0)
+    commands = [0, 0, 39.24, 0, 0, 0] + rng.normal(scale=[1, 1, 2, 0.3, 0.3, 0.3], size=(20, 6))
+    offsets = [0.2, 0.1, 0.5] + 0.1 * commands[:, 3:]
+    model = GPModel.from_data(commands, offsets, output_index=[3, 4, 5], mean=[0.2, 0.1, 0.5],
+                              lengthscale=np.tile([3.0, 3.0, 6.0, 1.0, 1.0, 1.0], (3, 1)),
+                              signal_variance=[0.05] * 3, noise_variance=[1e-4] * 3)  # fmt: skip
+    return model.save(tmp_path / "model.npz")
+
+
+def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
+    """``--controller`` and ``--model`` fly the blocks of the Python API: the NMPC (the
+    generated C by default), the GP-NMPC and the geometric controller with the GP compensator
+    (5.15), each the same flight as :func:`simulate` with those blocks."""
+    from omnispin.solvers.compensation import GPCompensator
+    from omnispin.symbolic.gp import GPModel
+    from omnispin.toolbox.omav import NMPCController, simulate, tracking_errors, trajectory
+
+    path = torque_model(tmp_path)
+    model, omav, pitch = GPModel.load(path), OmavParams.reference(), trajectory("pitch")
+    args = ["omav", "fly", "--trajectory", "pitch", "--duration", "0.4", "--plant", "default",
+            "--json"]  # fmt: skip
+    runs = {
+        ("nmpc", None): (["--controller", "nmpc"],
+                         {"controller": NMPCController(omav, pitch)}),
+        ("nmpc", "casadi"): (["--controller", "nmpc", "--nmpc-backend", "casadi", "--model",
+                              str(path)],
+                             {"controller": NMPCController(omav, pitch, gp_model=model,
+                                                           backend="casadi")}),
+        ("geometric", None): (["--model", str(path)],
+                              {"compensator": GPCompensator(model, backend="c")}),
+    }  # fmt: skip
+    for (controller, backend), (options, blocks) in runs.items():
+        assert main([*args, *options]) == 0
+        out = json.loads(capsys.readouterr().out)
+        expected = tracking_errors(simulate(omav, pitch, plant="default", duration_s=0.4,
+                                            **blocks))  # fmt: skip
+        assert out["attitude_rms_deg"] == expected["attitude_rms_deg"], options
+        assert (out["controller"], out["model"]) == (controller, None if options == [
+            "--controller", "nmpc"] else str(path))
+        if controller == "nmpc":
+            assert out["nmpc"]["backend"] == (backend or "c")
+            assert out["nmpc"]["statuses"] == {"ok": out["nmpc"]["calls"]} == {"ok": 100}
+            assert 0.0 < out["nmpc"]["solve_median_ms"] <= out["nmpc"]["solve_max_ms"]
+        else:
+            assert out["nmpc"] is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [(["--nmpc-backend", "ipopt"], "--nmpc-backend: applies to --controller nmpc only"),
+     (["--controller", "nmpc", "--integral-gain", "0.3"],
+      "--integral-gain: applies to --controller geometric only"),
+     (["--integral-gain", "-1"], "--integral-gain: must be >= 0")],
+)  # fmt: skip
+def test_fly_names_an_option_of_the_other_controller(argv, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", *argv],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0] == f"omnispin: error: {message}", lines

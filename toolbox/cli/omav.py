@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import generate_c
+from omnispin.solvers.compensation import GPCompensator
+from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli import (
@@ -26,6 +28,8 @@ from omnispin.toolbox.cli import (
 )
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
+from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
+from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate, tracking_errors
@@ -33,7 +37,10 @@ from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight
 
-__all__ = ["register", "run_allocate", "run_codegen", "run_fly"]
+__all__ = ["FLY_CONTROLLERS", "register", "run_allocate", "run_codegen", "run_fly"]
+
+#: Controllers ``omav fly --controller`` flies.
+FLY_CONTROLLERS: tuple[str, ...] = ("geometric", "nmpc")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,8 +64,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     allocate.add_argument("--json", action="store_true", help="print JSON")
     allocate.set_defaults(func=run_allocate)
 
-    fly = commands.add_parser("fly", help="fly the nominal controller along a trajectory")
+    fly = commands.add_parser("fly", help="fly the geometric controller or the NMPC along a "
+                                          "trajectory")  # fmt: skip
     fly.add_argument("--trajectory", choices=TRAJECTORIES, default="figure8")
+    fly.add_argument("--controller", choices=FLY_CONTROLLERS, default="geometric",
+                     help="the geometric PID controller (5.4)-(5.7) or the trajectory-tracking "
+                          "NMPC (default: %(default)s)")  # fmt: skip
+    fly.add_argument("--nmpc-backend", choices=NMPC_BACKENDS,
+                     help="NMPC: the generated C real-time iteration (c, the default), the "
+                          "same iteration in CasADi (casadi) or ipopt to convergence")
+    fly.add_argument("--model", type=Path,
+                     help="learned GP model of the mismatch (.npz): the geometric controller "
+                          "flies with the GP compensator (5.15), the NMPC predicts with it "
+                          "(GP-NMPC)")  # fmt: skip
     fly.add_argument(
         "--plant",
         default="nominal",
@@ -70,9 +88,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument("--duration", type=float, help="simulated time [s] (default: trajectory)")
     fly.add_argument("--dt", type=float, default=0.001, help="RK4 step [s]")
     fly.add_argument("--controller-rate", type=float, default=250.0, help="[Hz], 100-500")
-    fly.add_argument(
-        "--integral-gain", type=float, default=0.3, help="attitude integral gain k_I [1/s]"
-    )
+    fly.add_argument("--integral-gain", type=float,
+                     help="geometric controller: attitude integral gain k_I [1/s] (default "
+                          f"{ControllerGains().attitude_integral_gain:g})")  # fmt: skip
     fly.add_argument("--seed", type=seed_argument, default=0, help="seed of the sensor noise")
     fly.add_argument(
         "--plant-seed", type=seed_argument, default=0,
@@ -144,8 +162,11 @@ def run_fly(args: argparse.Namespace) -> int:
     """Fly the nominal controller and print the tracking errors."""
     params = _load_params(args.params)
     plant = _plant_from_spec(args.plant, params, args.plant_seed)
-    if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
-        raise ParameterError("--integral-gain", "must be >= 0")
+    if args.integral_gain is not None:
+        if args.controller != "geometric":
+            raise ParameterError("--integral-gain", "applies to --controller geometric only")
+        if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
+            raise ParameterError("--integral-gain", "must be >= 0")
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise ParameterError("--dt", "must be > 0")
     if not 100.0 <= args.controller_rate <= 500.0:
@@ -167,20 +188,29 @@ def run_fly(args: argparse.Namespace) -> int:
             f"and the {SimulationConfig.mocap_rate_hz:g} Hz motion-capture period "
             f"(got {args.dt:g} s)",
         ) from None
-    gains = ControllerGains(attitude_integral_gain=args.integral_gain)
+    if args.controller != "nmpc" and args.nmpc_backend is not None:
+        raise ParameterError("--nmpc-backend", "applies to --controller nmpc only")
+    model = None if args.model is None else GPModel.load(args.model)
+    reference = trajectory(args.trajectory)
+    blocks: dict[str, Any] = {}
+    if args.controller == "nmpc":
+        blocks["controller"] = NMPCController(params, reference, gp_model=model,
+                                              backend=args.nmpc_backend or "c")  # fmt: skip
+    else:
+        gains = ControllerGains() if args.integral_gain is None else (
+            ControllerGains(attitude_integral_gain=args.integral_gain))
+        blocks["controller"] = GeometricController(params, gains)
+        if model is not None:
+            blocks["compensator"] = GPCompensator(model, backend="c")
     try:
-        log = simulate(
-            params,
-            trajectory(args.trajectory),
-            plant=plant,
-            controller=GeometricController(params, gains),
-            config=config,
-            duration_s=args.duration,
-        )
+        log = simulate(params, reference, plant=plant, config=config,
+                       duration_s=args.duration, **blocks)  # fmt: skip
     except ValueError as exc:
         raise UsageError(f"--plant: {exc}") from None
     errors = tracking_errors(log)
-    out = {"trajectory": args.trajectory, "plant": args.plant, **errors}
+    out = {"trajectory": args.trajectory, "plant": args.plant, "controller": args.controller,
+           "model": None if args.model is None else str(args.model), **errors,
+           "nmpc": _nmpc_summary(blocks["controller"])}  # fmt: skip
     if args.out is not None:  # no plots of a flight that diverged before its first sample
         out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
                         if log.t.size else [])  # fmt: skip
@@ -190,6 +220,23 @@ def run_fly(args: argparse.Namespace) -> int:
         for key, value in out.items():
             print(f"{key}: {value}")
     return 0
+
+
+def _nmpc_summary(controller: Any) -> dict[str, Any] | None:
+    """The NMPC's backend, solve times and statuses over the flight; ``None`` for the PID."""
+    if not isinstance(controller, NMPCController):
+        return None
+    seconds = np.asarray(controller.solve_times)
+    statuses: dict[str, int] = {}
+    for status in controller.statuses:
+        statuses[status] = statuses.get(status, 0) + 1
+    return {
+        "backend": controller.backend,
+        "calls": int(seconds.size),
+        "solve_median_ms": float(np.median(seconds) * 1e3) if seconds.size else None,
+        "solve_max_ms": float(np.max(seconds) * 1e3) if seconds.size else None,
+        "statuses": statuses,
+    }
 
 
 def run_codegen(args: argparse.Namespace) -> int:

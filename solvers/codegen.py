@@ -599,7 +599,7 @@ def compile_example(
     cortex_m7_flags: Sequence[str],
     board: str | Path,
 ) -> Path:
-    """Compile an example program natively or for the Cortex-M7 under qemu (cached).
+    r"""Compile an example program natively or for the Cortex-M7 under qemu (cached).
 
     ``"host"``: ``sources`` with ``gcc`` and ``host_flags`` into ``NAME``. ``"cortex-m7"``:
     with :data:`STARTUP_SOURCE` (from the sources' folder), ``arm-none-eabi-gcc``,
@@ -608,33 +608,18 @@ def compile_example(
 
     Examples
     --------
-    A host program printing three steps in the format of ``omnispin_example_output.h``
-    (included from the package's ``c`` folder; the Cortex-M7 arguments are not used for the
-    host):
+    A host program (the Cortex-M7 arguments are not used for the host;
+    :func:`run_example_program` runs one that prints steps):
 
     >>> import tempfile
-    >>> from importlib import resources
-    >>> include = resources.files("omnispin.solvers") / "c"
-    >>> source = '''#include <math.h>
-    ... #include <stdio.h>
-    ... #include "omnispin_example_output.h"
-    ... int main(void) {
-    ...     char line[64] = "s ";
-    ...     double x;
-    ...     for (x = 0.0; x < 1.2; x += 0.5) {  /* status 0, x, sin(x) x */
-    ...         *put_double(put_double(put_hex(line + 2, 0u, 8), x), sin(x) * x) = 0;
-    ...         puts(line);
-    ...     }
-    ...     puts("done");
-    ...     return 0;
-    ... }'''
-    >>> flags = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{include}")
     >>> with tempfile.TemporaryDirectory() as tmp:
-    ...     _ = (Path(tmp) / "steps.c").write_text(source)
-    ...     program = compile_example([Path(tmp) / "steps.c"], "steps", "host", host_flags=flags,
+    ...     _ = (Path(tmp) / "hello.c").write_text(
+    ...         '#include <stdio.h>\nint main(void) { puts("done"); return 0; }\n')
+    ...     program = compile_example([Path(tmp) / "hello.c"], "hello", "host",
+    ...                               host_flags=("-std=c99", "-Wall", "-Werror"),
     ...                               cortex_m7_flags=(), board="unused.ld")
-    >>> program.name, run_program(program)[0].splitlines()[0]
-    ('steps', 's 00000000 0000000000000000 0000000000000000')
+    >>> program.name, run_program(program)[0]
+    ('hello', 'done\n')
     >>> compile_example([], "steps", "cortex-m4", host_flags=(), cortex_m7_flags=(),
     ...                 board="unused.ld")
     Traceback (most recent call last):

@@ -163,23 +163,17 @@ def plot_roa(roa: RegionOfAttraction, path: Path) -> None:
 
     Examples
     --------
-    The map of four throws on a 2 x 2 grid (two recovered), written as a PNG into a
+    The map of 16 small throws (all recovered, on one bin), written as a PNG into a
     temporary directory:
 
     >>> import tempfile
     >>> from pathlib import Path
-    >>> import numpy as np
-    >>> roa = RegionOfAttraction(
-    ...     rate_fraction=np.array([0.05, 0.15, 0.25, 0.35]),
-    ...     rate_direction=np.tile([[0.0], [0.0], [1.0]], 4),
-    ...     roll=np.radians([0.0, 10.0, 20.0, 30.0]), pitch=np.zeros(4),
-    ...     recovered=np.array([True, True, False, False]),
-    ...     saturated_at_release=np.array([False, False, True, True]),
-    ...     rate_edges=np.array([0.0, 0.2, 0.4]), tilt_edges=np.array([0.0, 20.0, 40.0]),
-    ...     probability=np.array([[1.0, np.nan], [np.nan, 0.0]]),
-    ...     counts=np.array([[2, 0], [0, 2]]),
-    ...     recovery_time=np.array([0.3, 0.5, np.nan, np.nan]),
-    ...     final_distance=np.array([0.01, 0.02, 0.6, np.nan]))
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.roa import region_of_attraction
+    >>> vehicle = MonospinnerParams.reference()
+    >>> roa = region_of_attraction(design_controller(vehicle), vehicle, n_samples=16,
+    ...                            max_rate_fraction=0.1, max_angle_deg=5.0, duration=2.0,
+    ...                            bins=(1, 1))
     >>> with tempfile.TemporaryDirectory() as tmp:
     ...     path = Path(tmp) / "roa.png"
     ...     plot_roa(roa, path)

@@ -192,8 +192,9 @@ def platform_phase(
 class FlightResult:
     """One scenario: the closed-loop trajectory and its verdict.
 
-    The flight is the closed loop of the LQR (4.44) and the Kalman filter (4.49) with the noise
-    of (4.47), (4.50); the verdict compares it with the equilibrium (4.27).
+    The flight is the closed loop of the scenario's blocks (by default the LQR (4.44) and the
+    Kalman filter (4.49)) with the noise of (4.47), (4.50); the verdict compares it with the
+    equilibrium (4.27).
 
     Attributes
     ----------

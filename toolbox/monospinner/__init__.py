@@ -10,7 +10,9 @@ The workflow a user runs, each step one call:
   controller), :func:`simulate_batch` -- many flights in the compiled loop, both configured by
   a :class:`SimulationConfig`;
 * :func:`monte_carlo` -- the robustness test of section 5.2; :func:`takeoff`,
-  :func:`hand_launch` -- the experiments of section 7; :func:`region_of_attraction`;
+  :func:`hand_launch` -- the experiments of section 7 (with any controller and estimator
+  block; :func:`flight_summary` their verdict as ``omnispin monospinner fly`` prints it);
+  :func:`region_of_attraction`;
 * :class:`MPCController` -- the thrust-constrained linear MPC, a controller block
   (:meth:`MPCController.compiled`: its generated C, :class:`CompiledMPCController`);
   :func:`compare_roa` -- the throws it and the LQR recover.
@@ -53,7 +55,7 @@ from omnispin.toolbox.monospinner.control import (
     integral_gains,
     saturation_probability,
 )
-from omnispin.toolbox.monospinner.flight import FlightResult, hand_launch, takeoff
+from omnispin.toolbox.monospinner.flight import FlightResult, flight_summary, hand_launch, takeoff
 from omnispin.toolbox.monospinner.frames import (
     from_c_frame,
     hover_state,
@@ -100,6 +102,7 @@ __all__ = [
     "analyze",
     "compare_roa",
     "design_controller",
+    "flight_summary",
     "from_c_frame",
     "hand_launch",
     "hover_state",

@@ -60,9 +60,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--scenario", choices=tuple(SCENARIOS), default="hand-launch",
                    help="(default: %(default)s)")  # fmt: skip
-    p.add_argument("--params", type=Path,
+    p.add_argument("--params", type=Path, metavar="FILE",
                    help="vehicle the controller is designed for (TOML; default: the reference)")
-    p.add_argument("--plant-params", type=Path,
+    p.add_argument("--plant-params", type=Path, metavar="FILE",
                    help="vehicle flown (TOML; default: the one of --params)")
     p.add_argument("--controller", choices=FLY_CONTROLLERS, default="lqr",
                    help="the clipped LQR (4.44) or the thrust-constrained MPC "
@@ -92,7 +92,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed_argument, default=0, help="noise seed")
     p.add_argument("--no-noise", action="store_true", help="fly without noise")
     p.add_argument(
-        "--out", type=output_directory, default=Path("omnispin-out/monospinner-fly"),
+        "--out", type=output_directory, default=Path("omnispin-out/monospinner-fly"), metavar="DIR",
         help="output directory of fly.png and fly.json (default: %(default)s)",
     )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the JSON summary")

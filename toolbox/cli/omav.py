@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -159,7 +160,7 @@ def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
 
 
 def run_fly(args: argparse.Namespace) -> int:
-    """Fly the nominal controller and print the tracking errors."""
+    """Fly the chosen controller (and model) and print the tracking errors."""
     params = _load_params(args.params)
     plant = _plant_from_spec(args.plant, params, args.plant_seed)
     if args.integral_gain is not None:
@@ -227,15 +228,12 @@ def _nmpc_summary(controller: Any) -> dict[str, Any] | None:
     if not isinstance(controller, NMPCController):
         return None
     seconds = np.asarray(controller.solve_times)
-    statuses: dict[str, int] = {}
-    for status in controller.statuses:
-        statuses[status] = statuses.get(status, 0) + 1
     return {
         "backend": controller.backend,
         "calls": int(seconds.size),
         "solve_median_ms": float(np.median(seconds) * 1e3) if seconds.size else None,
         "solve_max_ms": float(np.max(seconds) * 1e3) if seconds.size else None,
-        "statuses": statuses,
+        "statuses": dict(Counter(controller.statuses)),
     }
 
 

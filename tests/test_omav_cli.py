@@ -243,7 +243,9 @@ def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
     }  # fmt: skip
     for (controller, backend), (options, blocks) in runs.items():
         assert main([*args, *options]) == 0
-        out = json.loads(capsys.readouterr().out)
+        captured = capsys.readouterr()
+        out = json.loads(captured.out)
+        assert ("compiling the C" in captured.err) == (backend != "casadi")  # says it builds C
         expected = tracking_errors(simulate(omav, pitch, plant="default", duration_s=0.4,
                                             **blocks))  # fmt: skip
         assert out["attitude_rms_deg"] == expected["attitude_rms_deg"], options

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -194,6 +195,10 @@ def run_fly(args: argparse.Namespace) -> int:
     model = None if args.model is None else GPModel.load(args.model)
     reference = trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
+    if (args.nmpc_backend or "c") == "c" and (args.controller == "nmpc" or model is not None):
+        print("omnispin omav fly: generating and compiling the C of the "
+              f"{'NMPC' if args.controller == 'nmpc' else 'GP compensator'} (cached; the first "
+              "build of a model may take minutes)", file=sys.stderr, flush=True)  # fmt: skip
     if args.controller == "nmpc":
         blocks["controller"] = NMPCController(params, reference, gp_model=model,
                                               backend=args.nmpc_backend or "c")  # fmt: skip

@@ -34,6 +34,7 @@ import numpy as np
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.rotations import (
     inertia_matrix,
+    quaternion_product,
     quaternion_rate,
     quaternion_to_rotation,
     skew,
@@ -42,6 +43,7 @@ from omnispin.symbolic.rotations import (
 __all__ = [
     "ACTUATORS",
     "ARM_AZIMUTHS",
+    "ERROR_STATE",
     "GENERALIZED_VELOCITY",
     "N_ACTUATORS",
     "N_ARMS",
@@ -60,6 +62,7 @@ __all__ = [
     "arm_tangent",
     "decomposed_matrix",
     "generalized_terms",
+    "hover_linearization",
     "normalized_quaternion",
     "parameter_vector",
     "rigid_body",
@@ -94,6 +97,9 @@ N_DECOMPOSED = 2 * N_ARMS
 #: The rigid-body state ``x = (p^E, v^E, q, omega_BE^B)``.
 STATE = Layout(("p", 3), ("v", 3), ("q", 4), ("omega", 3))
 N_STATES = STATE.size
+#: The twelve states of a linearisation about an attitude ``q_bar``: position, velocity, the
+#: attitude deviation ``phi`` (``R = R(q_bar) (I + [phi x]) + O(phi^2)``) and the body rates.
+ERROR_STATE = Layout(("p", 3), ("v", 3), ("phi", 3), ("omega", 3))
 #: The generalized velocity ``nu = (v^E, omega_BE^B)`` of (7.1).
 GENERALIZED_VELOCITY = Layout(("v", 3), ("omega", 3))
 #: A body wrench ``W^B = (F^B, M^B)``.
@@ -444,6 +450,77 @@ def rigid_body() -> ca.Function:
         [x_dot],
         ["x", "W", "w_dist", "p"],
         ["x_dot"],
+    )
+
+
+@cache
+def hover_linearization() -> ca.Function:
+    """Linearisation of the rigid body (5.1) about hover at the attitude ``q_bar``.
+
+    Hover holds the vehicle still at any attitude (the Omav's omnidirectionality) with the
+    body wrench ``W_bar = (m ||g|| R(q_bar)^T e_z, 0)``. The state is :data:`ERROR_STATE`; the
+    attitude deviation enters the rigid body as ``q = q_bar (x) (1, phi/2) / |(1, phi/2)|``,
+    whose rotation is ``R(q_bar) (I + [phi x])`` to first order. At hover ``omega = 0``, so the
+    deviation's kinematics linearise to ``phi_dot = omega`` whatever the chart's higher-order
+    terms. Jacobians by CasADi's AD of :func:`rigid_body` and :func:`actuation_map`.
+
+    Inputs ``q_bar`` (unit quaternion), ``u_bar`` (an actuator command achieving ``W_bar``,
+    e.g. an allocation of it) and ``p``. Outputs ``W_bar``; ``A`` (12 x 12) and ``B``
+    (12 x 6), the linearisation with the body wrench deviation as input; ``H = dh/du`` at
+    ``u_bar`` (6 x 18), the actuation map's Jacobian (5.2); ``B_u = B H`` (12 x 18), the
+    linearisation with the actuator deviation as input.
+
+    Examples
+    --------
+    Level hover: the position and velocity are a double integrator, a small roll ``phi_x``
+    tilts the thrust ``m g e_z`` into ``-g phi_x`` of lateral acceleration along ``y``, and a
+    torque about x accelerates the roll rate by ``1 / I_xx``:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import allocate_pinv
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> level = [1.0, 0.0, 0.0, 0.0]
+    >>> hover = allocate_pinv(np.array([0.0, 0.0, omav.mass * omav.gravity, 0, 0, 0]), omav)
+    >>> out = hover_linearization()(q_bar=level, u_bar=hover.u, p=omav.vector())
+    >>> A, B = out["A"].full(), out["B"].full()
+    >>> v, phi, omega = (ERROR_STATE[k] for k in ("v", "phi", "omega"))
+    >>> A[v, phi].round(6) + 0.0
+    array([[ 0.  ,  9.81,  0.  ],
+           [-9.81,  0.  ,  0.  ],
+           [ 0.  ,  0.  ,  0.  ]])
+    >>> round(float(B[omega, 3:][0, 0]), 6), round(float(1 / omav.inertia[0, 0]), 6)
+    (9.90099, 9.90099)
+    >>> int(np.linalg.matrix_rank(out["H"].full()))  # every wrench deviation is reachable
+    6
+    """
+    q_bar = ca.SX.sym("q_bar", 4)
+    u_bar = ca.SX.sym("u_bar", N_ACTUATORS)
+    p = ca.SX.sym("p", N_PARAMETERS)
+    par = Params(p)
+    e = ca.SX.sym("e", ERROR_STATE.size)
+    dw = ca.SX.sym("dW", 6)
+    parts = ERROR_STATE.split(e)
+    rot_bar = quaternion_to_rotation(q_bar)
+    w_bar = ca.vertcat(par.mass * par.gravity * ca.mtimes(rot_bar.T, E_Z), ca.SX.zeros(3))
+    deviation = ca.vertcat(1.0, 0.5 * parts["phi"])
+    q = quaternion_product(q_bar, deviation / ca.norm_2(deviation))
+    x = STATE.vertcat({"p": parts["p"], "v": parts["v"], "q": q, "omega": parts["omega"]})
+    x_dot = STATE.split(rigid_body()(x, w_bar + dw, ca.SX.zeros(6), p))
+    e_dot = ERROR_STATE.vertcat(
+        {"p": x_dot["p"], "v": x_dot["v"], "phi": parts["omega"], "omega": x_dot["omega"]}
+    )
+    deviations = ca.vertcat(e, dw)
+    at_hover = ca.DM.zeros(deviations.numel())
+    a_matrix = ca.substitute(ca.jacobian(e_dot, e), deviations, at_hover)
+    b_matrix = ca.substitute(ca.jacobian(e_dot, dw), deviations, at_hover)
+    h_matrix = ca.jacobian(actuation_wrench(u_bar, par), u_bar)
+    return ca.Function(
+        "omav_hover_linearization",
+        [q_bar, u_bar, p],
+        [w_bar, a_matrix, b_matrix, h_matrix, ca.mtimes(b_matrix, h_matrix)],
+        ["q_bar", "u_bar", "p"],
+        ["W_bar", "A", "B", "H", "B_u"],
     )
 
 

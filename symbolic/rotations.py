@@ -13,6 +13,7 @@ __all__ = [
     "euler_rate_matrix",
     "euler_ypr_matrix",
     "inertia_matrix",
+    "quaternion_product",
     "quaternion_rate",
     "quaternion_to_rotation",
     "rot_x",
@@ -195,6 +196,34 @@ def quaternion_to_rotation(q: ca.SX | ca.MX | ca.DM) -> ca.SX | ca.MX | ca.DM:
         ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
         ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
     )
+
+
+def quaternion_product(
+    a: ca.SX | ca.MX | ca.DM, b: ca.SX | ca.MX | ca.DM
+) -> ca.SX | ca.MX | ca.DM:
+    """Hamilton product ``a (x) b`` of quaternions (w, x, y, z): the rotation ``b``, then ``a``.
+
+    ``R(a (x) b) = R(a) R(b)`` (:func:`quaternion_to_rotation`).
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> a = ca.DM([np.cos(0.2), np.sin(0.2), 0.0, 0.0])  # 0.4 rad about x
+    >>> b = ca.DM([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])  # 1.0 rad about z
+    >>> R = np.asarray(quaternion_to_rotation(quaternion_product(a, b)))
+    >>> Ra, Rb = (np.asarray(quaternion_to_rotation(q)) for q in (a, b))
+    >>> bool(np.allclose(R, Ra @ Rb))
+    True
+    """
+    w, x, y, z = a[0], a[1], a[2], a[3]
+    left = ca.vertcat(
+        ca.horzcat(w, -x, -y, -z),
+        ca.horzcat(x, w, -z, y),
+        ca.horzcat(y, z, w, -x),
+        ca.horzcat(z, -y, x, w),
+    )
+    return ca.mtimes(left, b)
 
 
 def quaternion_rate(

@@ -5,21 +5,22 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-from omnispin.solvers.allocation import PinvAllocator
-from omnispin.symbolic.omav import ACTUATORS, WRENCH
 from omnispin.toolbox.cli.main import output_directory
 from omnispin.toolbox.cli.monospinner import report
+from omnispin.toolbox.cli.omav_analyze import report as omav_report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.control import design_controller
 from omnispin.toolbox.monospinner.flight import flight_summary, hand_launch
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.omav.analysis import analysis_summary as omav_analysis_summary
+from omnispin.toolbox.omav.analysis import analyze as analyze_omav
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch
 from omnispin.toolbox.omav.simulation import simulate, tracking_errors
 from omnispin.toolbox.omav.trajectories import trajectory
 from omnispin.toolbox.plotting.monospinner import plot_analysis
 from omnispin.toolbox.plotting.monospinner import plot_flight as plot_monospinner_flight
+from omnispin.toolbox.plotting.omav import plot_analysis as plot_omav_analysis
 from omnispin.toolbox.plotting.omav import plot_flight
 
 __all__ = ["register", "run"]
@@ -31,9 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="analyse the reference vehicles and write figures",
         description="Hover solution, spectrum and controllability verdict of the reference "
-        "Monospinner and the hand launch of Fig. 4.9; hover allocation and a 63-degree "
-        "figure-8 flight of the reference Omav against the nominal and the default mismatched "
-        "plant.",
+        "Monospinner and the hand launch of Fig. 4.9; hover solution, controllability and "
+        "wrench envelope of the reference Omav and its 63-degree figure-8 flight against the "
+        "nominal and the default mismatched plant.",
     )
     parser.add_argument(
         "--out", type=output_directory, default="omnispin-out", metavar="DIR",
@@ -65,11 +66,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"figure: {figure}\n")
 
     omav = OmavParams.reference()
-    hover = PinvAllocator(omav)(WRENCH.pack(F=[0.0, 0.0, omav.mass * omav.gravity], M=np.zeros(3)))
-    print(f"Omav (reference): hover allocation ({hover.method}) {hover.status}")
-    u = ACTUATORS.split(hover.u)
-    print("  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in u["f"]))
-    print("  tilt angles [deg]  " + " ".join(f"{np.rad2deg(a):.1f}" for a in u["alpha"]))
+    omav_analysis = analyze_omav(omav)
+    print(omav_report(omav_analysis_summary(omav_analysis)))
+    figure = plot_omav_analysis(omav_analysis, out / "omav_analysis.png")
+    print(f"figure: {figure}")
     print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
     for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):
         log = simulate(omav, trajectory("figure8"), plant=plant)

@@ -30,6 +30,7 @@ from omnispin.toolbox.params import ParameterError
 __all__ = [
     "CHECK_TOLERANCE",
     "COMMAND_MODULES",
+    "EXIT_NO_HOVER",
     "UsageError",
     "add_flight_code_arguments",
     "build_parser",
@@ -52,6 +53,10 @@ COMMAND_MODULES: tuple[str, ...] = (
     "omnispin.toolbox.cli.study",
     "omnispin.toolbox.cli.bench",
 )
+
+
+#: Exit status of a vehicle's ``analyze`` when the vehicle cannot hover (the analysis ran).
+EXIT_NO_HOVER = 3
 
 
 class UsageError(Exception):

@@ -7,13 +7,11 @@ import json
 from typing import Any
 
 from omnispin.toolbox.cli import monospinner_codegen, monospinner_fly, monospinner_roa
+from omnispin.toolbox.cli.main import EXIT_NO_HOVER
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 
-__all__ = ["EXIT_NO_HOVER", "load_params", "register", "report", "run_analyze"]
-
-#: Exit status of ``analyze`` when the vehicle has no hover solution (the analysis itself ran).
-EXIT_NO_HOVER = 3
+__all__ = ["load_params", "register", "report", "run_analyze"]
 
 
 def load_params(path: str | None) -> MonospinnerParams:

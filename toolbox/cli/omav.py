@@ -1,6 +1,7 @@
 """The ``omnispin omav`` command group.
 
-``allocate`` and ``fly`` (here), ``codegen`` (the allocation's C, here), ``nmpc-codegen``,
+``analyze`` (its own module), ``allocate`` and ``fly`` (here), ``codegen`` (the allocation's
+C, here), ``nmpc-codegen``,
 ``compensation-codegen``, ``sliding-train`` and ``sliding-codegen`` (their own modules of
 :mod:`omnispin.toolbox.cli`).
 """
@@ -23,6 +24,7 @@ from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli import (
+    omav_analyze,
     omav_compensation_codegen,
     omav_nmpc_codegen,
     omav_sliding_codegen,
@@ -51,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "omav", help="Omav: allocation, closed-loop flight, aerial sliding, C for flight computers"
     )
     commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
+    omav_analyze.register(commands)
 
     allocate = commands.add_parser("allocate", help="allocate a wrench command (5.8)")
     allocate.add_argument(

@@ -1,4 +1,4 @@
-"""The Omav (thesis Parts B and C): parameters, the closed loop, simulation.
+"""The Omav (thesis Parts B and C): parameters, analysis, the closed loop, simulation.
 
 The CasADi models are in :mod:`omnispin.symbolic.omav` (rigid body, actuation map),
 :mod:`omnispin.symbolic.omav_loop` (the loop's blocks) and :mod:`omnispin.symbolic.omav_plant`
@@ -7,12 +7,22 @@ The CasADi models are in :mod:`omnispin.symbolic.omav` (rigid body, actuation ma
 
 Examples
 --------
->>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory, tracking_errors
+>>> from omnispin.toolbox.omav import (
+...     OmavParams, analyze, simulate, trajectory, tracking_errors)
 >>> log = simulate(OmavParams.reference(), trajectory("figure8"), duration_s=1.0)
 >>> max(tracking_errors(log)["attitude_rms_deg"]) < 0.5
 True
+>>> analyze(OmavParams.reference(), resolution_deg=30.0).envelope.hovers_at_any_attitude
+True
 """
 
+from omnispin.toolbox.omav.analysis import (
+    ForceEnvelope,
+    OmavAnalysis,
+    OmavLinearization,
+    analyze,
+    hover_allocation,
+)
 from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop, fly, simulate_batch
 from omnispin.toolbox.omav.control import (
     ControllerGains,
@@ -45,19 +55,24 @@ __all__ = [
     "ControllerGains",
     "DefaultMismatch",
     "Estimate",
+    "ForceEnvelope",
     "GeometricController",
     "Measurement",
     "MismatchParams",
     "MocapImuEstimator",
     "NMPCController",
     "NominalPlant",
+    "OmavAnalysis",
+    "OmavLinearization",
     "OmavParams",
     "Reference",
     "SimulationConfig",
     "SimulationLog",
     "Trajectory",
+    "analyze",
     "as_plant",
     "fly",
+    "hover_allocation",
     "simulate",
     "simulate_batch",
     "tracking_errors",

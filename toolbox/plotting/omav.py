@@ -1,4 +1,4 @@
-"""Figures of an Omav flight: tracking errors and actuator commands."""
+"""Figures of the Omav: a flight's tracking errors and actuator commands, its analysis."""
 
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from omnispin.symbolic.omav import ACTUATORS, N_ARMS  # noqa: E402
+from omnispin.symbolic.omav import ACTUATORS, ARM_AZIMUTHS, N_ARMS  # noqa: E402
+from omnispin.toolbox.omav.analysis import OmavAnalysis  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
-__all__ = ["plot_flight"]
+__all__ = ["plot_analysis", "plot_flight"]
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
@@ -69,3 +70,71 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     fig.savefig(actuators_path, dpi=120)
     plt.close(fig)
     return [errors_path, actuators_path]
+
+
+def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
+    """The force envelope over the body directions and the torque available in hover.
+
+    Left: the largest force with zero torque along each body direction (azimuth and
+    elevation in the body frame) over the weight; where it is above 1 the vehicle hovers with
+    that direction up, and the line at 1 bounds the attitudes it can hover at. The arms'
+    azimuths are dotted. Right: the largest torque about each body axis, both signs, while
+    hovering level.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.analysis import analyze
+    >>> analysis = analyze(OmavParams.reference(), resolution_deg=30.0)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = plot_analysis(analysis, Path(tmp) / "omav_analysis.png")
+    ...     print(path.name, path.read_bytes()[1:4])
+    omav_analysis.png b'PNG'
+    """
+    envelope = analysis.envelope
+    ratio = envelope.thrust_to_weight
+    fig, (ax1, ax2) = plt.subplots(
+        1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [2.2, 1.0]}
+    )
+    mesh = ax1.pcolormesh(
+        envelope.azimuth_deg, envelope.elevation_deg, ratio, shading="gouraud", cmap="viridis"
+    )
+    fig.colorbar(mesh, ax=ax1, label="largest force with zero torque / weight")
+    if np.nanmin(ratio) < 1.0 < np.nanmax(ratio):
+        lines = ax1.contour(envelope.azimuth_deg, envelope.elevation_deg, ratio, levels=[1.0],
+                            colors="white", linewidths=1.5)  # fmt: skip
+        ax1.clabel(lines, fmt={1.0: "hover limit"}, fontsize="small")
+    weakest, direction = envelope.minimum
+    ax1.plot(
+        np.degrees(np.arctan2(direction[1], direction[0])) % 360.0,
+        np.degrees(np.arcsin(np.clip(direction[2], -1.0, 1.0))),
+        "rx", ms=9, mew=2, label=f"weakest: {weakest:.1f} N = {weakest / envelope.weight_N:.2f} mg",
+    )  # fmt: skip
+    for azimuth in np.degrees(ARM_AZIMUTHS):
+        ax1.axvline(azimuth, color="white", lw=0.6, ls=":")
+    ax1.set_xlim(0.0, 360.0)
+    ax1.set_ylim(-90.0, 90.0)
+    ax1.set_xticks(np.arange(0.0, 361.0, 60.0))
+    ax1.set_yticks(np.arange(-90.0, 91.0, 30.0))
+    ax1.set_xlabel("azimuth of the body direction [deg] (dotted: the arms)")
+    ax1.set_ylabel("elevation of the body direction [deg]")
+    ax1.set_title(f"Force envelope of {analysis.params.name} (weight {envelope.weight_N:.1f} N)")
+    ax1.legend(loc="lower right", fontsize="small")
+
+    axes = list(analysis.torque)
+    x = np.arange(len(axes))
+    for offset, sign, color in ((-0.2, "negative", "tab:orange"), (0.2, "positive", "tab:blue")):
+        values = [analysis.torque[axis][sign].scale for axis in axes]
+        ax2.bar(x + offset, values, width=0.4, color=color, label=f"{sign} about the axis")
+    ax2.set_xticks(x, [f"body {axis}" for axis in axes])
+    ax2.set_ylabel("largest torque in level hover [N m]")
+    ax2.set_title("Torque available in hover")
+    ax2.grid(axis="y", alpha=0.3)
+    ax2.legend(loc="upper left", fontsize="small")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,107 @@
+"""``omnispin omav analyze``: hover, controllability and wrench envelope of one Omav."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
+from omnispin.toolbox.omav.analysis import analysis_summary, analyze
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.params import ParameterError
+from omnispin.toolbox.plotting.omav import plot_analysis
+
+__all__ = ["FIGURE", "register", "report", "run_analyze"]
+
+#: File name of the figure ``--out DIR`` writes.
+FIGURE = "omav_analysis.png"
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``analyze`` to the ``omav`` command group."""
+    parser = commands.add_parser(
+        "analyze",
+        help="hover solution, controllability and wrench envelope of one vehicle",
+        description="Level hover solution (the QP allocation (5.8)), linearisation of the "
+        "rigid body (5.1) about it and its controllability through the wrench and through the "
+        "18 actuators (PBH), the largest force with zero torque along every body direction "
+        "(at which attitudes the vehicle can hover) and the torque available in hover.",
+    )
+    parser.add_argument("--params", type=Path, metavar="FILE",
+                        help="Omav parameter file (default: the reference vehicle)")  # fmt: skip
+    parser.add_argument(
+        "--resolution-deg", type=float, default=10.0, metavar="DEG",
+        help="grid spacing of the force envelope in elevation and azimuth; must divide 90 "
+        "(default: %(default)s)",
+    )  # fmt: skip
+    parser.add_argument("--out", type=output_directory, metavar="DIR",
+                        help=f"write the figure {FIGURE} into DIR")  # fmt: skip
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_analyze)
+
+
+def run_analyze(args: argparse.Namespace) -> int:
+    """Analyse the vehicle; print the JSON summary or a readable report; write the figure."""
+    steps = 90.0 / args.resolution_deg if args.resolution_deg > 0 else math.nan
+    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and steps <= 90):
+        raise ParameterError("--resolution-deg", "must divide 90 and be at least 1 degree "
+                             f"(got {args.resolution_deg:g})")  # fmt: skip
+    params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    analysis = analyze(params, args.resolution_deg)
+    summary = analysis_summary(analysis)
+    figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE)
+    print(json.dumps(summary, indent=2) if args.json else report(summary))
+    if figure is not None and not args.json:
+        print(f"figure: {figure}")
+    return 0 if summary["hover"]["status"] == "exact" else EXIT_NO_HOVER
+
+
+def _signed(points: dict[str, float | None]) -> str:
+    values = [points["negative"], points["positive"]]
+    return " / ".join("-" if v is None else f"{v:.2f}" for v in values)
+
+
+def report(summary: dict[str, Any]) -> str:
+    """Readable form of :func:`omnispin.toolbox.omav.analysis.analysis_summary`."""
+    hover = summary["hover"]
+    envelope = summary["force_envelope"]
+    lines = [
+        f"Omav {summary['vehicle']!r} (weight {summary['weight_N']:.2f} N)",
+        f"Hover solution, level (QP allocation (5.8)): {hover['status']}",
+        "  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover["rotor_thrusts_N"]),
+        "  tilt angles [deg]  " + " ".join(f"{round(a, 1) + 0.0:.1f}" for a in hover["tilt_deg"]),
+        "Decomposed allocation matrix (5.8): condition number "
+        f"{summary['decomposed_condition_number']:.3g}",
+    ]
+    if summary["actuation_rank"] is not None:
+        sigma = summary["actuation_singular_values"]
+        lines += [
+            "Linearisation about hover (5.1), state (p, v, phi, omega)",
+            f"  actuation Jacobian dh/du (5.2)     rank {summary['actuation_rank']}/6, "
+            f"singular values {sigma[0]:.3g} ... {sigma[-1]:.3g}",
+            "  controllable through the wrench    "
+            + ("yes" if summary["wrench_controllable"] else "no"),
+            "  controllable through the actuators "
+            + ("yes" if summary["actuator_controllable"] else "no"),
+        ]
+    minimum = envelope["min_N"]
+    lines += [
+        f"Force envelope (zero torque, every {envelope['resolution_deg']:g} deg of body "
+        "direction)",
+        f"  largest  {envelope['max_N']:.2f} N along "
+        + "(" + ", ".join(f"{c:+.2f}" for c in envelope["max_direction"]) + ")",
+        f"  smallest {minimum:.2f} N along "
+        + "(" + ", ".join(f"{c:+.2f}" for c in envelope["min_direction"]) + ")"
+        + f" = {envelope['min_thrust_to_weight']:.2f} times the weight",
+        "  hovers at any attitude             "
+        + ("yes" if envelope["hover_at_any_attitude"] else
+           f"no ({100 * envelope['hover_fraction']:.1f} % of the body directions carry the "
+           "weight)"),
+        "Torque available in level hover [N m], negative / positive",
+    ]  # fmt: skip
+    for axis, points in summary["torque_in_hover_N_m"].items():
+        lines.append(f"  about body {axis}  {_signed(points)}")
+    return "\n".join(lines)

@@ -27,6 +27,7 @@ from omnispin.toolbox.omav.analysis import (
     analyze,
     force_envelope,
     hover_allocation,
+    hover_attitude,
     hover_wrench,
     linearize,
     torque_in_hover,
@@ -239,3 +240,20 @@ def test_cli_names_a_bad_resolution(capsys):
     assert main(["omav", "analyze", "--resolution-deg", "7"]) == 2
     err = capsys.readouterr().err
     assert "--resolution-deg" in err and "Traceback" not in err
+
+
+def test_cli_analyses_the_hover_at_a_roll_and_a_pitch(capsys):
+    assert main(["omav", "analyze", "--resolution-deg", "45", "--roll-deg", "63",
+                 "--pitch-deg", "20", "--json"]) == 0  # fmt: skip
+    printed = json.loads(capsys.readouterr().out)
+    q = hover_attitude(math.radians(63.0), math.radians(20.0))
+    expected = analysis_summary(analyze(REFERENCE, resolution_deg=45.0, q_bar=q))
+    assert printed == json.loads(json.dumps(expected))
+    rot = quaternion_to_matrix(np.array(printed["hover"]["attitude_quaternion"]))
+    weight = REFERENCE.mass * REFERENCE.gravity
+    np.testing.assert_allclose(printed["hover"]["wrench"][:3], weight * rot.T @ [0, 0, 1.0],
+                               atol=1e-6)  # fmt: skip
+    # The trajectories' roll and pitch: R = R_ypr(roll, pitch, 0)^T tilts e_z by both.
+    assert rot[2, 2] == pytest.approx(math.cos(math.radians(63.0)) * math.cos(math.radians(20.0)))
+    assert main(["omav", "analyze", "--roll-deg", "nan"]) == 2
+    assert "--roll-deg" in capsys.readouterr().err

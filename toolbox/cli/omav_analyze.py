@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
-from omnispin.toolbox.omav.analysis import analysis_summary, analyze
+from omnispin.toolbox.omav.analysis import LEVEL, analysis_summary, analyze, hover_attitude
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_analysis
@@ -25,10 +25,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser(
         "analyze",
         help="hover solution, controllability and wrench envelope of one vehicle",
-        description="Level hover solution (the QP allocation (5.8)), linearisation of the "
-        "rigid body (5.1) about it and its controllability through the wrench and through the "
-        "18 actuators (PBH), the largest force with zero torque along every body direction "
-        "(at which attitudes the vehicle can hover) and the torque available in hover.",
+        description="Hover solution at an attitude (level by default; the QP allocation "
+        "(5.8)), linearisation of the rigid body (5.1) about it and its controllability "
+        "through the wrench and through the 18 actuators (PBH), the largest force with zero "
+        "torque along every body direction (at which attitudes the vehicle can hover) and the "
+        "torque available in hover.",
     )
     parser.add_argument("--params", type=Path, metavar="FILE",
                         help="Omav parameter file (default: the reference vehicle)")  # fmt: skip
@@ -37,6 +38,11 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="grid spacing of the force envelope in elevation and azimuth; must divide 90 "
         "(default: %(default)s)",
     )  # fmt: skip
+    for angle in ("roll", "pitch"):
+        parser.add_argument(
+            f"--{angle}-deg", type=float, default=0.0, metavar="DEG",
+            help=f"{angle} of the hover attitude analysed (default: level)",
+        )  # fmt: skip
     parser.add_argument("--out", type=output_directory, metavar="DIR",
                         help=f"write the figure {FIGURE} into DIR")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -49,8 +55,12 @@ def run_analyze(args: argparse.Namespace) -> int:
     if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and steps <= 90):
         raise ParameterError("--resolution-deg", "must divide 90 and be at least 1 degree "
                              f"(got {args.resolution_deg:g})")  # fmt: skip
+    for option, value in (("--roll-deg", args.roll_deg), ("--pitch-deg", args.pitch_deg)):
+        if not (math.isfinite(value) and abs(value) <= 180.0):
+            raise ParameterError(option, f"must be within [-180, 180] degrees (got {value:g})")
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
-    analysis = analyze(params, args.resolution_deg)
+    q_bar = hover_attitude(math.radians(args.roll_deg), math.radians(args.pitch_deg))
+    analysis = analyze(params, args.resolution_deg, q_bar)
     summary = analysis_summary(analysis)
     figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE)
     print(json.dumps(summary, indent=2) if args.json else report(summary))
@@ -68,9 +78,11 @@ def report(summary: dict[str, Any]) -> str:
     """Readable form of :func:`omnispin.toolbox.omav.analysis.analysis_summary`."""
     hover = summary["hover"]
     envelope = summary["force_envelope"]
+    q = hover["attitude_quaternion"]
+    where = "level" if q == LEVEL.tolist() else "at q = (" + ", ".join(f"{c:.4f}" for c in q) + ")"
     lines = [
         f"Omav {summary['vehicle']!r} (weight {summary['weight_N']:.2f} N)",
-        f"Hover solution, level (QP allocation (5.8)): {hover['status']}",
+        f"Hover solution, {where} (QP allocation (5.8)): {hover['status']}",
         "  rotor thrusts [N]  " + " ".join(f"{f:.3f}" for f in hover["rotor_thrusts_N"]),
         "  tilt angles [deg]  " + " ".join(f"{round(a, 1) + 0.0:.1f}" for a in hover["tilt_deg"]),
         "Decomposed allocation matrix (5.8): condition number "
@@ -100,7 +112,7 @@ def report(summary: dict[str, Any]) -> str:
         + ("yes" if envelope["hover_at_any_attitude"] else
            f"no ({100 * envelope['hover_fraction']:.1f} % of the body directions carry the "
            "weight)"),
-        "Torque available in level hover [N m], negative / positive",
+        f"Torque available in hover, {where} [N m], negative / positive",
     ]  # fmt: skip
     for axis, points in summary["torque_in_hover_N_m"].items():
         lines.append(f"  about body {axis}  {_signed(points)}")

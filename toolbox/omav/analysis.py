@@ -6,9 +6,10 @@ what its eighteen actuators buy (Part B1, section 1): "a full actuation wrench e
 is, the ability of producing force and torque in arbitrary directions)" and hover "at
 arbitrary attitudes". :func:`analyze` answers both for one vehicle:
 
-* the **hover solution** at level attitude, the wrench ``(0, 0, m ||g||, 0, 0, 0)`` allocated
-  by the QP allocation (5.8) (:class:`~omnispin.solvers.allocation.QPAllocator`: least rotor
-  effort within the thrust bounds);
+* the **hover solution** at an attitude (level by default, :func:`hover_attitude` for a roll
+  and a pitch): the hover wrench :func:`hover_wrench` allocated by the QP allocation (5.8)
+  (:class:`~omnispin.solvers.allocation.QPAllocator`: least rotor effort within the thrust
+  bounds);
 * the **linearisation** of the rigid body (5.1) about it
   (:func:`omnispin.symbolic.omav.hover_linearization`), with the body wrench and with the 18
   actuators as input, the rank and singular values of the actuation map's Jacobian
@@ -19,7 +20,7 @@ arbitrary attitudes". :func:`analyze` answers both for one vehicle:
   at an attitude needs the weight along the body-frame direction of ``e_z``, so the vehicle
   hovers at every attitude iff the smallest force of the envelope exceeds its weight;
 * the **torque available in hover**: the largest torque about each body axis, both signs,
-  while the level hover force is produced.
+  while the hover force is produced.
 
 :func:`analysis_summary` is the JSON object of ``omnispin omav analyze --json`` (keys in
 ``docs/cli.md``).
@@ -34,11 +35,14 @@ import numpy as np
 from omnispin.solvers.allocation import AllocationResult, QPAllocator, decomposed
 from omnispin.solvers.wrench_envelope import EnvelopePoint, max_wrench_along, sphere_directions
 from omnispin.symbolic.omav import ACTUATORS, ERROR_STATE, N_ACTUATORS, hover_linearization
+from omnispin.symbolic.rotations import euler_ypr_matrix
 from omnispin.toolbox.controllability import PBHResult, numerical_rank, pbh_test
+from omnispin.toolbox.omav.control import matrix_to_quaternion
 from omnispin.toolbox.omav.params import OmavParams
 
 __all__ = [
     "LEVEL",
+    "hover_attitude",
     "ForceEnvelope",
     "OmavAnalysis",
     "OmavLinearization",
@@ -53,6 +57,24 @@ __all__ = [
 
 #: The level attitude, the unit quaternion (w, x, y, z) of no rotation.
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def hover_attitude(roll_rad: float, pitch_rad: float) -> np.ndarray:
+    """The unit quaternion of a roll and a pitch, as the Omav's trajectories define them.
+
+    ``R = R_ypr(roll, pitch, 0)^T`` (:func:`omnispin.symbolic.rotations.euler_ypr_matrix`,
+    yaw zero: the hover wrench does not depend on the yaw).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> q = hover_attitude(np.radians(90.0), 0.0)  # on its side: the body y-axis up
+    >>> hover_wrench(OmavParams.reference(), q)[:3].round(6) + 0.0
+    array([ 0.  , 39.24,  0.  ])
+    """
+    rot = np.asarray(euler_ypr_matrix(float(roll_rad), float(pitch_rad), 0.0)).T
+    return matrix_to_quaternion(rot)
 
 
 def hover_wrench(params: OmavParams, q_bar: np.ndarray = LEVEL) -> np.ndarray:
@@ -171,8 +193,8 @@ class ForceEnvelope:
         Unit vectors in the body frame, shape ``(n_elevation, n_azimuth, 3)``.
     force_N
         The largest force found along each direction with every actuator bound kept [N]
-        (:attr:`~omnispin.solvers.wrench_envelope.EnvelopePoint.scale`); NaN where the
-        solver failed.
+        (:attr:`~omnispin.solvers.wrench_envelope.EnvelopePoint.scale`); NaN where none
+        was found.
     relaxed_N
         The convex bound without the idle thrust [N]: the true envelope lies between
         ``force_N`` and ``relaxed_N``.
@@ -315,10 +337,12 @@ class OmavAnalysis:
     ----------
     params
         The vehicle.
+    q_bar
+        The hover attitude analysed.
     hover
-        The level hover solution (:func:`hover_allocation`).
+        The hover solution there (:func:`hover_allocation`).
     linearization
-        About that hover; None when the vehicle cannot hover level.
+        About that hover; None when the vehicle cannot hover there.
     wrench_pbh, actuator_pbh
         PBH tests of ``(A, B)`` and ``(A, B_u)``; None without hover.
     actuation_rank
@@ -331,10 +355,11 @@ class OmavAnalysis:
     envelope
         The force envelope.
     torque
-        :func:`torque_in_hover` at level.
+        :func:`torque_in_hover` at ``q_bar``.
     """
 
     params: OmavParams
+    q_bar: np.ndarray
     hover: AllocationResult
     linearization: OmavLinearization | None
     wrench_pbh: PBHResult | None
@@ -346,7 +371,9 @@ class OmavAnalysis:
     torque: dict[str, dict[str, EnvelopePoint]]
 
 
-def analyze(params: OmavParams, resolution_deg: float = 10.0) -> OmavAnalysis:
+def analyze(
+    params: OmavParams, resolution_deg: float = 10.0, q_bar: np.ndarray = LEVEL
+) -> OmavAnalysis:
     """Hover, linearisation, controllability and wrench envelope of one Omav.
 
     Parameters
@@ -355,6 +382,9 @@ def analyze(params: OmavParams, resolution_deg: float = 10.0) -> OmavAnalysis:
         The vehicle.
     resolution_deg
         Grid spacing of the force envelope [deg]; must divide 90.
+    q_bar
+        The hover attitude of the hover solution, the linearisation and the torque in hover
+        (default level; :func:`hover_attitude`). The force envelope does not depend on it.
 
     Returns
     -------
@@ -374,17 +404,21 @@ def analyze(params: OmavParams, resolution_deg: float = 10.0) -> OmavAnalysis:
     >>> analysis.envelope.hovers_at_any_attitude
     True
     """
-    hover = hover_allocation(params)
+    q_bar = np.asarray(q_bar, dtype=float)
+    if q_bar.shape != (4,) or not np.isclose(np.linalg.norm(q_bar), 1.0, atol=1e-9):
+        raise ValueError(f"q_bar: must be a unit quaternion (w, x, y, z) (got {q_bar})")
+    hover = hover_allocation(params, q_bar)
     condition = float(np.linalg.cond(decomposed(params)))
     envelope = force_envelope(params, resolution_deg)
-    torque = torque_in_hover(params)
+    torque = torque_in_hover(params, q_bar)
     if hover.status != "exact":
-        return OmavAnalysis(params, hover, None, None, None, None, None, condition, envelope,
-                            torque)  # fmt: skip
-    lin = linearize(params, hover.u)
+        return OmavAnalysis(params, q_bar, hover, None, None, None, None, None, condition,
+                            envelope, torque)  # fmt: skip
+    lin = linearize(params, hover.u, q_bar)
     rank, _ = numerical_rank(lin.H)
     return OmavAnalysis(
         params=params,
+        q_bar=q_bar,
         hover=hover,
         linearization=lin,
         wrench_pbh=pbh_test(lin.A, lin.B),
@@ -423,6 +457,7 @@ def analysis_summary(analysis: OmavAnalysis) -> dict[str, Any]:
         "vehicle": analysis.params.name,
         "weight_N": envelope.weight_N,
         "hover": {
+            "attitude_quaternion": analysis.q_bar.tolist(),
             "status": hover.status,
             "rotor_thrusts_N": hover.u[ACTUATORS["f"]].tolist(),
             "tilt_deg": np.degrees(hover.u[ACTUATORS["alpha"]]).tolist(),

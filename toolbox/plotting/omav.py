@@ -79,7 +79,7 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
     elevation in the body frame) over the weight; where it is above 1 the vehicle hovers with
     that direction up, and the line at 1 bounds the attitudes it can hover at. The arms'
     azimuths are dotted. Right: the largest torque about each body axis, both signs, while
-    hovering level.
+    hovering at the analysed attitude.
 
     Examples
     --------
@@ -129,8 +129,10 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
         values = [analysis.torque[axis][sign].scale for axis in axes]
         ax2.bar(x + offset, values, width=0.4, color=color, label=f"{sign} about the axis")
     ax2.set_xticks(x, [f"body {axis}" for axis in axes])
-    ax2.set_ylabel("largest torque in level hover [N m]")
-    ax2.set_title("Torque available in hover")
+    level = bool(np.allclose(analysis.q_bar, [1.0, 0.0, 0.0, 0.0]))
+    ax2.set_ylabel(f"largest torque in {'level ' if level else ''}hover [N m]")
+    ax2.set_title("Torque available in hover" + ("" if level else ", q = (" + ", ".join(
+        f"{c:.2f}" for c in analysis.q_bar) + ")"))
     ax2.grid(axis="y", alpha=0.3)
     ax2.legend(loc="upper left", fontsize="small")
     fig.tight_layout()

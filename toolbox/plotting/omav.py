@@ -72,14 +72,20 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     return [errors_path, actuators_path]
 
 
+def _is_level(q: np.ndarray) -> bool:
+    """Whether the quaternion ``q`` is the level attitude (no rotation)."""
+    return bool(np.allclose(q, [1.0, 0.0, 0.0, 0.0]))
+
+
 def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
     """The force envelope over the body directions and the torque available in hover.
 
     Left: the largest force with zero torque along each body direction (azimuth and
     elevation in the body frame) over the weight; where it is above 1 the vehicle hovers with
     that direction up, and the line at 1 bounds the attitudes it can hover at. The arms'
-    azimuths are dotted. Right: the largest torque about each body axis, both signs, while
-    hovering at the analysed attitude.
+    azimuths are dotted; a star marks the body direction of the vertical at the analysed hover
+    attitude (when it is not level). Right: the largest torque about each body axis, both
+    signs, while hovering at the analysed attitude.
 
     Examples
     --------
@@ -112,6 +118,13 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
         np.degrees(np.arcsin(np.clip(direction[2], -1.0, 1.0))),
         "rx", ms=9, mew=2, label=f"weakest: {weakest:.1f} N = {weakest / envelope.weight_N:.2f} mg",
     )  # fmt: skip
+    up = np.asarray(analysis.hover.wrench_achieved[:3]) / envelope.weight_N  # R^T e_z
+    if not _is_level(analysis.q_bar):
+        ax1.plot(
+            np.degrees(np.arctan2(up[1], up[0])) % 360.0,
+            np.degrees(np.arcsin(np.clip(up[2], -1.0, 1.0))),
+            "w*", ms=13, mec="k", label="the analysed hover's vertical",
+        )  # fmt: skip
     for azimuth in np.degrees(ARM_AZIMUTHS):
         ax1.axvline(azimuth, color="white", lw=0.6, ls=":")
     ax1.set_xlim(0.0, 360.0)
@@ -129,10 +142,11 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
         values = [analysis.torque[axis][sign].scale for axis in axes]
         ax2.bar(x + offset, values, width=0.4, color=color, label=f"{sign} about the axis")
     ax2.set_xticks(x, [f"body {axis}" for axis in axes])
-    level = bool(np.allclose(analysis.q_bar, [1.0, 0.0, 0.0, 0.0]))
+    level = _is_level(analysis.q_bar)
     ax2.set_ylabel(f"largest torque in {'level ' if level else ''}hover [N m]")
-    ax2.set_title("Torque available in hover" + ("" if level else ", q = (" + ", ".join(
-        f"{c:.2f}" for c in analysis.q_bar) + ")"))
+    ax2.set_title("Torque available in hover" + ("" if level else "\nq = (" + ", ".join(
+        f"{c:.3f}" for c in analysis.q_bar) + ")"))
+    ax2.set_ylim(0.0, 1.3 * max(ax2.get_ylim()[1], 1e-9))
     ax2.grid(axis="y", alpha=0.3)
     ax2.legend(loc="upper left", fontsize="small")
     fig.tight_layout()

@@ -298,6 +298,9 @@ def test_fly_takeoff_of_a_heavier_plant_settles_low_unless_integrated(tmp_path, 
      (["--controller", "mpc", "--integral-weight", "0.3"],
       "--integral-weight: applies to --controller lqr only"),
      (["--integral-weight", "0"], "--integral-weight: must be > 0"),
+     (["--integral-weight", "1e308"], "--integral-weight: the LQR with the height integral has "
+      "no finite solution"),
+     (["--duration", "1e308"], "--duration: must be at most"),
      (["--controller", "mpc", "--block", "0"], "--block: must be an integer >= 1")],
 )  # fmt: skip
 def test_fly_names_the_bad_option(argv, message, tmp_path):

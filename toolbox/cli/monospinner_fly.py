@@ -147,7 +147,10 @@ def run(args: argparse.Namespace) -> int:
     if settings is not None:
         controller = MPCController(design, settings)
     elif args.integral_weight is not None:
-        controller = LQRController.with_integral(design, args.integral_weight)
+        try:
+            controller = LQRController.with_integral(design, args.integral_weight)
+        except ParameterError as exc:
+            raise ParameterError("--integral-weight", exc.constraint) from None
     else:
         controller = None  # the scenario's default, the LQR (4.44)
     blocks = {
@@ -159,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = _fly(args.scenario, design, plant, options, blocks)
     except ParameterError as exc:  # the scenario's argument named as its option
-        flag = {"end_time": "duration"}.get(exc.field, exc.field).replace("_", "-")
+        flag = {"end_time": "duration", "config.duration_s": "duration"}.get(
+            exc.field, exc.field).replace("_", "-")
         raise ParameterError(f"--{flag}", exc.constraint) from None
     if args.scenario == "hand-launch":
         events = ((0.0, " release, control on"),)

@@ -170,8 +170,20 @@ class SimulationConfig:
         return replace(self, **changes)
 
     def ticks(self, dt: float) -> int:
-        """Number of control steps of period ``dt`` in :attr:`duration_s`."""
-        return int(round(self.duration_s / dt))
+        """Number of control steps of period ``dt`` in :attr:`duration_s`.
+
+        Raises
+        ------
+        ParameterError
+            If that is more than ``2**53`` steps (beyond any memory, and where the step
+            count would lose its exactness).
+        """
+        ticks = self.duration_s / dt
+        if not ticks <= 2.0**53:
+            limit, got = 2.0**53 * dt, self.duration_s
+            raise ParameterError("config.duration_s", f"must be at most {limit:.3g} s at a "
+                                 f"control period of {dt:g} s (got {got:g})")  # fmt: skip
+        return int(round(ticks))
 
     def stride(self, dt: float) -> int:
         """Control steps per record (0: no records between the first and the last)."""

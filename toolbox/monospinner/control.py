@@ -25,6 +25,7 @@ Examples
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import control
@@ -874,6 +875,12 @@ def integral_gains(design: ControllerDesign, weight: float = 1.0) -> tuple[np.nd
     (gain, integral_gain)
         ``u = -gain x_hat - integral_gain xi`` (12 entries and a scalar).
 
+    Raises
+    ------
+    ParameterError
+        Naming ``integral_weight`` when the Riccati equation has no finite solution at
+        ``weight``.
+
     Examples
     --------
     The gains stabilise the model extended with the height integral, and a vehicle above the
@@ -901,6 +908,15 @@ def integral_gains(design: ControllerDesign, weight: float = 1.0) -> tuple[np.nd
     Q = np.zeros((n + 1, n + 1))
     Q[:n, :n] = design.costs.Q() * dt
     Q[n, n] = weight * dt
-    K, _, _ = control.dlqr(A, B, Q, design.costs.R() * dt)
+    try:
+        with warnings.catch_warnings():  # the overflow that the error below reports
+            warnings.simplefilter("ignore", RuntimeWarning)
+            K, _, _ = control.dlqr(A, B, Q, design.costs.R() * dt)
+    except np.linalg.LinAlgError:  # e.g. a weight so large that the Riccati solution overflows
+        raise ParameterError("integral_weight", f"the LQR with the height integral has no "
+                             f"finite solution at this weight (got {weight:g})") from None
     K = np.asarray(K)
+    if not np.all(np.isfinite(K)):
+        raise ParameterError("integral_weight", f"the LQR with the height integral has no "
+                             f"finite gain at this weight (got {weight:g})")  # fmt: skip
     return K[0, :n], float(K[0, n])

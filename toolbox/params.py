@@ -666,10 +666,58 @@ class ParameterTable:
         """Read and validate a parameter file."""
         return cls.from_dict(read_toml(path), source=str(path))
 
+    def with_file_values(self, values: Mapping[str, Any]) -> Self:
+        """A validated copy with values set by their file keys, ``"TABLE.KEY"``.
+
+        Parameters
+        ----------
+        values
+            New values by file path, e.g. ``{"vehicle.mass_kg": 7.0}``, in the file's units.
+
+        Raises
+        ------
+        ParameterError
+            Naming a path that is not ``TABLE.KEY``, an unknown table or key, or a value
+            that breaks its constraint.
+
+        Examples
+        --------
+        >>> from omnispin.toolbox.omav import OmavParams
+        >>> heavy = OmavParams.reference().with_file_values({"vehicle.mass_kg": 7.0})
+        >>> heavy.mass, heavy == OmavParams.reference().replace(mass=7.0)
+        (7.0, True)
+        >>> OmavParams.reference().with_file_values({"vehicle.mass": 7.0})
+        Traceback (most recent call last):
+        ...
+        omnispin.toolbox.params.ParameterError: vehicle.mass: is not a known field (known: ...)
+        >>> OmavParams.reference().with_file_values({"actuators.thrust_max_N": -1})
+        Traceback (most recent call last):
+        ...
+        omnispin.toolbox.params.ParameterError: actuators.thrust_max_N: must be > 0 (got -1)
+        """
+        data = self.to_dict()
+        for path, value in values.items():
+            table_name, dot, key = str(path).rpartition(".")
+            if not dot or not table_name or not key:
+                raise ParameterError(str(path), "must be TABLE.KEY, e.g. vehicle.mass_kg")
+            node: Any = data
+            for part in table_name.split("."):
+                if not isinstance(node, dict):
+                    raise ParameterError(str(path), f"{part!r} is not inside a TOML table")
+                node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ParameterError(str(path), f"{table_name} is not a TOML table")
+            node[key] = value
+        return type(self).from_dict(data)
+
+    def toml_text(self, header: str = "") -> str:
+        """The parameter file's text, each line of ``header`` a comment above the tables."""
+        comment = "".join(f"# {line}\n" for line in header.splitlines())
+        return comment + tomli_w.dumps(self.to_dict())
+
     def to_toml(self, path: str | Path, header: str = "") -> None:
         """Write the parameter file (read back unchanged by :meth:`from_toml`)."""
-        comment = "".join(f"# {line}\n" for line in header.splitlines())
-        Path(path).write_text(comment + tomli_w.dumps(self.to_dict()))
+        Path(path).write_text(self.toml_text(header))
 
 
 @dataclass(frozen=True, eq=False)
@@ -749,6 +797,20 @@ class VehicleParams(ParameterTable):
         resource = resources.files("omnispin.toolbox.data").joinpath(cls.REFERENCE_FILE)
         with resources.as_file(resource) as path:
             return cls.from_toml(path)
+
+    @classmethod
+    def reference_text(cls) -> str:
+        """The shipped reference vehicle's file as it is, with the comments on each value.
+
+        Examples
+        --------
+        >>> from omnispin.toolbox.omav import OmavParams
+        >>> text = OmavParams.reference_text()
+        >>> text.startswith("# Reference Omav"), 'type = "omav"' in text
+        (True, True)
+        """
+        resource = resources.files("omnispin.toolbox.data").joinpath(cls.REFERENCE_FILE)
+        return resource.read_text(encoding="utf-8")
 
     def named_values(self) -> dict[str, float]:
         """Every entry of the symbolic parameter vector by its :attr:`LAYOUT` name."""

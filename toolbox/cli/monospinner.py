@@ -1,4 +1,7 @@
-"""``omnispin monospinner ...``: analysis of one Monospinner from a parameter file."""
+"""``omnispin monospinner ...``: analysis of one Monospinner from a parameter file.
+
+``analyze`` (here); ``params``, ``fly``, ``roa`` and ``codegen`` (their own modules).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +9,12 @@ import argparse
 import json
 from typing import Any
 
-from omnispin.toolbox.cli import monospinner_codegen, monospinner_fly, monospinner_roa
+from omnispin.toolbox.cli import (
+    monospinner_codegen,
+    monospinner_fly,
+    monospinner_roa,
+    vehicle_params,
+)
 from omnispin.toolbox.cli.main import EXIT_NO_HOVER
 from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
@@ -34,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
     analyze_parser.set_defaults(func=run_analyze)
+    vehicle_params.register(sub, MonospinnerParams)
     monospinner_fly.register(sub)
     monospinner_roa.register(sub)
     monospinner_codegen.register(sub)

@@ -1,9 +1,8 @@
 """The ``omnispin omav`` command group.
 
-``analyze`` (its own module), ``allocate`` and ``fly`` (here), ``codegen`` (the allocation's
-C, here), ``nmpc-codegen``,
-``compensation-codegen``, ``sliding-train`` and ``sliding-codegen`` (their own modules of
-:mod:`omnispin.toolbox.cli`).
+``allocate``, ``fly`` and ``codegen`` (the allocation's C) here; ``analyze``, ``params``,
+``nmpc-codegen``, ``compensation-codegen``, ``sliding-train`` and ``sliding-codegen`` in their
+own modules of :mod:`omnispin.toolbox.cli`.
 """
 
 from __future__ import annotations
@@ -29,6 +28,7 @@ from omnispin.toolbox.cli import (
     omav_nmpc_codegen,
     omav_sliding_codegen,
     omav_sliding_train,
+    vehicle_params,
 )
 from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
 from omnispin.toolbox.omav.control import ControllerGains, GeometricController
@@ -54,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     commands = parser.add_subparsers(dest="omav_command", metavar="SUBCOMMAND", required=True)
     omav_analyze.register(commands)
+    vehicle_params.register(commands, OmavParams)
 
     allocate = commands.add_parser("allocate", help="allocate a wrench command (5.8)")
     allocate.add_argument(

@@ -257,3 +257,61 @@ def test_cli_analyses_the_hover_at_a_roll_and_a_pitch(capsys):
     assert rot[2, 2] == pytest.approx(math.cos(math.radians(63.0)) * math.cos(math.radians(20.0)))
     assert main(["omav", "analyze", "--roll-deg", "nan"]) == 2
     assert "--roll-deg" in capsys.readouterr().err
+
+
+def test_the_feedforward_wrench_flies_the_reference_open_loop():
+    """Integrated by the rigid body (5.1), the feedforward wrench reproduces the reference."""
+    from omnispin.symbolic.omav import rk4_step
+    from omnispin.toolbox.omav import trajectory
+    from omnispin.toolbox.omav.control import attitude_error
+    from omnispin.toolbox.omav.simulation import initial_state
+
+    reference = trajectory("figure8")
+    dt, steps = 0.001, 1500
+    t = np.arange(steps) * dt
+    wrench = reference.feedforward_wrench(REFERENCE, t + dt / 2)  # held at the step's middle
+    step = rk4_step()
+    x = initial_state(reference)
+    for k in range(steps):
+        x = np.asarray(step(x, wrench[k], np.zeros(6), REFERENCE.vector(), dt)).ravel()
+    end = reference.sample(steps * dt)
+    state = STATE.split(x)
+    assert np.linalg.norm(state["p"] - end.position) < 1e-5  # 1 % more torque: 8e-3
+    assert np.linalg.norm(attitude_error(quaternion_to_matrix(state["q"]), end.rotation)) < 1e-5
+
+
+def test_trajectory_demand_against_the_bounds():
+    from omnispin.toolbox.omav import trajectory
+    from omnispin.toolbox.omav.analysis import trajectory_demand, trajectory_summary
+
+    eight = trajectory_demand(REFERENCE, trajectory("figure8"), margin_every=50)
+    assert eight.within_bounds
+    np.testing.assert_allclose(
+        np.array([actuation(u, REFERENCE) for u in eight.u[::100]]), eight.wrench[::100],
+        atol=1e-9,
+    )  # the allocation achieves the feedforward wrench  # fmt: skip
+    k = int(np.argmin(eight.margin))
+    wrench = eight.wrench[50 * k]
+    assert _nlp(0.98 * eight.margin[k] * wrench).status == "exact"
+    assert _nlp(1.02 * eight.margin[k] * wrench).status == "saturated"
+    # A step of 40 degrees asks the servos for a jump: beyond their rate.
+    step = trajectory_summary(trajectory_demand(REFERENCE, trajectory("roll-step"),
+                                                margin_every=100))  # fmt: skip
+    assert not step["within_bounds"]
+    assert step["tilt_rate_max_rad_s"] > REFERENCE.tilt_rate_max
+    assert step["tilt_rate_max_at_s"] == pytest.approx(1.0, abs=0.01)
+    slow = REFERENCE.replace(tilt_rate_max=2.0)  # the figure-8 asks 3.2 rad/s
+    assert not trajectory_demand(slow, trajectory("figure8"), margin_every=300).within_bounds
+
+
+def test_cli_reports_the_trajectory(capsys):
+    from omnispin.toolbox.omav import trajectory
+    from omnispin.toolbox.omav.analysis import trajectory_demand, trajectory_summary
+
+    assert main(["omav", "analyze", "--resolution-deg", "45", "--trajectory", "pitch",
+                 "--json"]) == 0  # fmt: skip
+    printed = json.loads(capsys.readouterr().out)
+    expected = trajectory_summary(trajectory_demand(REFERENCE, trajectory("pitch")))
+    assert printed["trajectory"] == json.loads(json.dumps(expected))
+    assert main(["omav", "analyze", "--resolution-deg", "45", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["trajectory"] is None

@@ -74,7 +74,8 @@ def feedforward_wrench(
     """Wrench commands that fly a reference trajectory exactly, plus sinusoidal excitation.
 
     ``F^B = m R_D^T (a + g e_z)`` and ``M^B = I omega_dot + omega x I omega`` along the
-    trajectory ``name`` (:func:`omnispin.toolbox.omav.trajectories.trajectory`), sampled at
+    trajectory ``name``
+    (:meth:`omnispin.toolbox.omav.trajectories.Trajectory.feedforward_wrench`), sampled at
     ``rate_hz`` and repeated ``repeats`` times; ``excitation`` scales sinusoids on all six
     components (``excitation * 2 N`` on the forces, ``excitation * 0.2 N m`` on the torques,
     random incommensurate frequencies 0.2-2 Hz), the stand-in for the excitation the thesis
@@ -88,19 +89,7 @@ def feedforward_wrench(
     params = params if params is not None else OmavParams.reference()
     traj = trajectory(name)
     t = np.arange(int(round(traj.duration_s * rate_hz))) / rate_hz
-    outputs = traj.function.map(t.size)(t=t[None, :])
-    acc = np.asarray(outputs["a"])
-    rot = np.asarray(outputs["R"])
-    omega = np.asarray(outputs["omega"])
-    omega_dot = np.asarray(outputs["omega_dot"])
-    inertia = np.asarray(params.inertia)
-    gravity = np.array([0.0, 0.0, params.gravity])
-    wrench = np.empty((t.size, WRENCH.size))
-    for k in range(t.size):
-        r = rot[:, k].reshape(3, 3, order="F")
-        wrench[k, WRENCH["F"]] = params.mass * r.T @ (acc[:, k] + gravity)
-        w = omega[:, k]
-        wrench[k, WRENCH["M"]] = inertia @ omega_dot[:, k] + np.cross(w, inertia @ w)
+    wrench = traj.feedforward_wrench(params, t)
     wrench = np.tile(wrench, (repeats, 1))
     if excitation > 0.0:
         rng = np.random.default_rng(seed)

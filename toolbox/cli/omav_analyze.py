@@ -9,8 +9,15 @@ from pathlib import Path
 from typing import Any
 
 from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
-from omnispin.toolbox.omav.analysis import LEVEL, analysis_summary, analyze, hover_attitude
+from omnispin.toolbox.omav.analysis import (
+    LEVEL,
+    analysis_summary,
+    analyze,
+    hover_attitude,
+    trajectory_demand,
+)
 from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_analysis
 
@@ -43,6 +50,11 @@ def register(commands: argparse._SubParsersAction) -> None:
             f"--{angle}-deg", type=float, default=0.0, metavar="DEG",
             help=f"{angle} of the hover attitude analysed (default: level)",
         )  # fmt: skip
+    parser.add_argument(
+        "--trajectory", choices=TRAJECTORIES,
+        help="also what flying this reference exactly asks: its wrench's margin to the "
+        "envelope, the allocated rotor thrusts and the tilt servos' rates",
+    )  # fmt: skip
     parser.add_argument("--out", type=output_directory, metavar="DIR",
                         help=f"write the figure {FIGURE} into DIR")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -61,8 +73,11 @@ def run_analyze(args: argparse.Namespace) -> int:
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     q_bar = hover_attitude(math.radians(args.roll_deg), math.radians(args.pitch_deg))
     analysis = analyze(params, args.resolution_deg, q_bar)
-    summary = analysis_summary(analysis)
-    figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE)
+    demand = None
+    if args.trajectory is not None:
+        demand = trajectory_demand(params, trajectory(args.trajectory))
+    summary = analysis_summary(analysis, demand)
+    figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE, demand)
     print(json.dumps(summary, indent=2) if args.json else report(summary))
     if figure is not None and not args.json:
         print(f"figure: {figure}")
@@ -116,4 +131,20 @@ def report(summary: dict[str, Any]) -> str:
     ]  # fmt: skip
     for axis, points in summary["torque_in_hover_N_m"].items():
         lines.append(f"  about body {axis}  {_signed(points)}")
+    flown = summary.get("trajectory")
+    if flown is not None:
+        margin = flown["wrench_margin_min"]
+        lines += [
+            f"Trajectory {flown['name']!r} flown exactly ({flown['duration_s']:g} s, allocated "
+            f"at {flown['rate_hz']:g} Hz): " + ("within the bounds" if flown["within_bounds"]
+                                                 else "NOT within the bounds"),
+            "  wrench margin to the envelope      "
+            + ("none found" if margin is None else
+               f"at least {margin:.2f} times (at {flown['wrench_margin_at_s']:.2f} s)"),
+            f"  rotor thrusts                      {flown['rotor_thrust_min_N']:.2f} to "
+            f"{flown['rotor_thrust_max_N']:.2f} N",
+            f"  tilt servo rate                    up to {flown['tilt_rate_max_rad_s']:.2f} "
+            f"rad/s (at {flown['tilt_rate_max_at_s']:.2f} s) of "
+            f"{flown['tilt_rate_limit_rad_s']:g}",
+        ]  # fmt: skip
     return "\n".join(lines)

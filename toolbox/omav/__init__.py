@@ -20,8 +20,10 @@ from omnispin.toolbox.omav.analysis import (
     ForceEnvelope,
     OmavAnalysis,
     OmavLinearization,
+    TrajectoryDemand,
     analyze,
     hover_allocation,
+    trajectory_demand,
 )
 from omnispin.toolbox.omav.batch import BatchLog, CompiledLoop, fly, simulate_batch
 from omnispin.toolbox.omav.control import (
@@ -69,6 +71,7 @@ __all__ = [
     "SimulationConfig",
     "SimulationLog",
     "Trajectory",
+    "TrajectoryDemand",
     "analyze",
     "as_plant",
     "fly",
@@ -77,4 +80,5 @@ __all__ = [
     "simulate_batch",
     "tracking_errors",
     "trajectory",
+    "trajectory_demand",
 ]

@@ -22,6 +22,11 @@ arbitrary attitudes". :func:`analyze` answers both for one vehicle:
 * the **torque available in hover**: the largest torque about each body axis, both signs,
   while the hover force is produced.
 
+:func:`trajectory_demand` asks the same of a reference trajectory: the wrench that flies it
+exactly (:meth:`~omnispin.toolbox.omav.trajectories.Trajectory.feedforward_wrench`), how far
+inside the envelope it stays (the largest multiple of it within the bounds), and what the
+allocation (5.8) of it asks of the rotors and of the tilt servos, against their limits.
+
 :func:`analysis_summary` is the JSON object of ``omnispin omav analyze --json`` (keys in
 ``docs/cli.md``).
 """
@@ -32,13 +37,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.allocation import AllocationResult, QPAllocator, decomposed
+from omnispin.solvers.allocation import AllocationResult, PinvAllocator, QPAllocator, decomposed
 from omnispin.solvers.wrench_envelope import EnvelopePoint, max_wrench_along, sphere_directions
 from omnispin.symbolic.omav import ACTUATORS, ERROR_STATE, N_ACTUATORS, hover_linearization
 from omnispin.symbolic.rotations import euler_ypr_matrix
 from omnispin.toolbox.controllability import PBHResult, numerical_rank, pbh_test
 from omnispin.toolbox.omav.control import matrix_to_quaternion
 from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.trajectories import Trajectory
 
 __all__ = [
     "LEVEL",
@@ -46,6 +52,7 @@ __all__ = [
     "ForceEnvelope",
     "OmavAnalysis",
     "OmavLinearization",
+    "TrajectoryDemand",
     "analysis_summary",
     "analyze",
     "force_envelope",
@@ -53,6 +60,8 @@ __all__ = [
     "hover_wrench",
     "linearize",
     "torque_in_hover",
+    "trajectory_demand",
+    "trajectory_summary",
 ]
 
 #: The level attitude, the unit quaternion (w, x, y, z) of no rotation.
@@ -431,12 +440,147 @@ def analyze(
     )
 
 
+@dataclass(frozen=True)
+class TrajectoryDemand:
+    """What a reference trajectory asks of the vehicle's actuators, flown exactly.
+
+    Attributes
+    ----------
+    name
+        The trajectory's name.
+    t
+        Sample times [s] at the allocation rate.
+    wrench
+        The feedforward wrench at ``t`` (``(n, 6)`` [N, N m]).
+    u
+        Its pseudo-inverse allocation (5.8) (``(n, 18)``: rotor thrusts [N], tilts [rad]).
+    statuses
+        The allocation's status at each sample (``exact`` within every bound).
+    tilt_rate
+        The servos' rates the allocated tilts change at (``(n, 6)`` [rad/s]).
+    margin_t, margin
+        Times [s] (every ``margin_every``-th sample) and the largest multiple of the wrench
+        there within every actuator bound
+        (:func:`~omnispin.solvers.wrench_envelope.max_wrench_along`; above 1 the wrench is
+        inside the envelope).
+    params
+        The vehicle.
+    """
+
+    name: str
+    t: np.ndarray
+    wrench: np.ndarray
+    u: np.ndarray
+    statuses: tuple[str, ...]
+    tilt_rate: np.ndarray
+    margin_t: np.ndarray
+    margin: np.ndarray
+    params: OmavParams
+
+    @property
+    def within_bounds(self) -> bool:
+        """Every wrench inside the envelope, every allocation exact, every servo within its rate."""
+        return bool(
+            np.all(self.margin >= 1.0)
+            and all(status == "exact" for status in self.statuses)
+            and np.max(np.abs(self.tilt_rate)) <= self.params.tilt_rate_max
+        )
+
+
+def trajectory_demand(
+    params: OmavParams, reference: Trajectory, rate_hz: float = 250.0, margin_every: int = 10
+) -> TrajectoryDemand:
+    """The feedforward wrench of a trajectory, its margin to the envelope and its allocation.
+
+    The wrench that flies ``reference`` exactly
+    (:meth:`~omnispin.toolbox.omav.trajectories.Trajectory.feedforward_wrench`), sampled at
+    ``rate_hz`` (the controller's rate); allocated by the pseudo-inverse (5.8) without the
+    servo rate limit, so that the tilt rates it asks are seen, not clipped; the servo rates by
+    central differences of the unwrapped tilts; the wrench margin on every ``margin_every``-th
+    sample (one convex problem each).
+
+    Examples
+    --------
+    The pitching trajectory (60 degrees, Part B1 section 6) stays well inside the reference
+    Omav's envelope and its servos' rate:
+
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> omav = OmavParams.reference()
+    >>> demand = trajectory_demand(omav, trajectory("pitch"), margin_every=25)
+    >>> demand.within_bounds, bool(demand.margin.min() > 1.5)
+    (True, True)
+    >>> bool(abs(demand.tilt_rate).max() < omav.tilt_rate_max)
+    True
+    """
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz: must be > 0 (got {rate_hz})")
+    if not (isinstance(margin_every, int) and margin_every >= 1):
+        raise ValueError(f"margin_every: must be an integer >= 1 (got {margin_every!r})")
+    t = np.arange(int(round(reference.duration_s * rate_hz)) + 1) / rate_hz
+    wrench = reference.feedforward_wrench(params, t)
+    allocator = PinvAllocator(params)
+    results = [allocator(w) for w in wrench]
+    u = np.array([r.u for r in results])
+    tilts = np.unwrap(u[:, ACTUATORS["alpha"]], axis=0)
+    tilt_rate = np.gradient(tilts, t, axis=0)
+    picked = np.arange(0, t.size, margin_every)
+    margin = np.array([max_wrench_along(params, wrench[k]).scale for k in picked])
+    return TrajectoryDemand(
+        name=reference.name,
+        t=t,
+        wrench=wrench,
+        u=u,
+        statuses=tuple(r.status for r in results),
+        tilt_rate=tilt_rate,
+        margin_t=t[picked],
+        margin=margin,
+        params=params,
+    )
+
+
+def trajectory_summary(demand: TrajectoryDemand) -> dict[str, Any]:
+    """The ``trajectory`` object of ``omnispin omav analyze --trajectory NAME --json``.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> demand = trajectory_demand(OmavParams.reference(), trajectory("pitch"), margin_every=50)
+    >>> summary = trajectory_summary(demand)
+    >>> summary["name"], summary["within_bounds"], summary["allocation_statuses"]
+    ('pitch', True, {'exact': 1730})
+    """
+    thrust = demand.u[:, ACTUATORS["f"]]
+    rates = np.abs(demand.tilt_rate).max(axis=1)
+    k = int(np.nanargmin(demand.margin))
+    counts: dict[str, int] = {}
+    for status in demand.statuses:
+        counts[status] = counts.get(status, 0) + 1
+    return {
+        "name": demand.name,
+        "duration_s": float(demand.t[-1]),
+        "rate_hz": float(1.0 / (demand.t[1] - demand.t[0])),
+        "wrench_margin_min": _finite(demand.margin[k]),
+        "wrench_margin_at_s": float(demand.margin_t[k]),
+        "rotor_thrust_max_N": float(thrust.max()),
+        "rotor_thrust_min_N": float(thrust.min()),
+        "tilt_rate_max_rad_s": float(rates.max()),
+        "tilt_rate_max_at_s": float(demand.t[int(np.argmax(rates))]),
+        "tilt_rate_limit_rad_s": float(demand.params.tilt_rate_max),
+        "allocation_statuses": counts,
+        "within_bounds": demand.within_bounds,
+    }
+
+
 def _finite(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
-def analysis_summary(analysis: OmavAnalysis) -> dict[str, Any]:
+def analysis_summary(
+    analysis: OmavAnalysis, demand: TrajectoryDemand | None = None
+) -> dict[str, Any]:
     """The JSON object printed by ``omnispin omav analyze --json`` (keys in ``docs/cli.md``).
+
+    ``demand`` (:func:`trajectory_demand`) fills its ``trajectory`` entry, None without.
 
     Examples
     --------
@@ -487,4 +631,5 @@ def analysis_summary(analysis: OmavAnalysis) -> dict[str, Any]:
             axis: {sign: _finite(point.scale) for sign, point in points.items()}
             for axis, points in analysis.torque.items()
         },
+        "trajectory": None if demand is None else trajectory_summary(demand),
     }

@@ -25,12 +25,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+from omnispin.symbolic.omav import WRENCH
 from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
+
+if TYPE_CHECKING:
+    from omnispin.toolbox.omav.params import OmavParams
 
 __all__ = [
     "ATTITUDE8_PERIOD_S",
@@ -110,6 +115,50 @@ class Trajectory:
         out = self.function(t) if self.function.n_in() == 1 else self.function(t, self.theta)
         p, v, a, rot, w, w_dot = (np.asarray(o).ravel() for o in out)
         return Reference(p, v, a, rot.reshape(3, 3, order="F"), w, w_dot)
+
+    def feedforward_wrench(self, params: OmavParams, t: np.ndarray) -> np.ndarray:
+        """The body wrench that flies the reference exactly, at the times ``t``.
+
+        The rigid body (5.1) inverted along the reference: ``F^B = m R_D^T (a + g e_z)`` and
+        ``M^B = I omega_D_dot + omega_D x I omega_D``, what the controller (5.4)-(5.7)
+        commands with zero tracking error.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(len(t), 6)`` wrenches ``(F_x, F_y, F_z, M_x, M_y, M_z)`` [N, N m].
+
+        Examples
+        --------
+        Turning in place, the vehicle carries its weight along the body's vertical: the force
+        is ``m g`` throughout, and at the attitude figure-8's largest roll, 26 degrees, its
+        lift along body z is ``m g cos 26 deg``:
+
+        >>> import numpy as np
+        >>> from omnispin.toolbox.omav import OmavParams
+        >>> omav = OmavParams.reference()
+        >>> eight = trajectory("attitude8")
+        >>> t = np.linspace(0.0, eight.duration_s, 7)
+        >>> wrench = eight.feedforward_wrench(omav, t)
+        >>> wrench.shape, bool(np.allclose(np.linalg.norm(wrench[:, :3], axis=1), 39.24))
+        ((7, 6), True)
+        >>> lift = eight.feedforward_wrench(omav, np.array([eight.duration_s / 4]))[0, 2]
+        >>> round(float(lift), 3), round(39.24 * float(np.cos(np.radians(26.0))), 3)
+        (35.269, 35.269)
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        mapped = self.loop_function().map(t.size)
+        out = [np.asarray(o) for o in mapped(t[None, :], np.tile(self.theta[:, None], t.size))]
+        _, _, acc, rot, omega, omega_dot = out
+        rot = rot.T.reshape(t.size, 3, 3).transpose(0, 2, 1)  # column-major R_D per sample
+        inertia = np.asarray(params.inertia)
+        gravity = np.array([0.0, 0.0, params.gravity])
+        force = params.mass * np.einsum("kji,jk->ki", rot, acc + gravity[:, None])
+        w = omega.T
+        torque = omega_dot.T @ inertia.T + np.cross(w, w @ inertia.T)
+        wrench = np.empty((t.size, WRENCH.size))
+        wrench[:, WRENCH["F"]], wrench[:, WRENCH["M"]] = force, torque
+        return wrench
 
     def loop_function(self) -> ca.Function:
         """The reference as ``(t, theta) -> (...)``, the form the loop step composes."""

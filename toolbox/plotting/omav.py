@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omnispin.symbolic.omav import ACTUATORS, ARM_AZIMUTHS, N_ARMS  # noqa: E402
-from omnispin.toolbox.omav.analysis import OmavAnalysis  # noqa: E402
+from omnispin.toolbox.omav.analysis import OmavAnalysis, TrajectoryDemand  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
 __all__ = ["plot_analysis", "plot_flight"]
@@ -72,12 +72,33 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     return [errors_path, actuators_path]
 
 
+def _plot_demand(ax: plt.Axes, demand: TrajectoryDemand) -> None:
+    """The trajectory's demand over time, each quantity over its limit (1 is the limit)."""
+    params = demand.params
+    thrust = demand.u[:, ACTUATORS["f"]].max(axis=1) / params.thrust_max
+    rate = np.abs(demand.tilt_rate).max(axis=1) / params.tilt_rate_max
+    ax.plot(demand.t, thrust, label="largest rotor thrust / f_max")
+    ax.plot(demand.t, rate, label="fastest tilt servo / its rate limit")
+    ax.plot(demand.margin_t, 1.0 / demand.margin, "o-", ms=3,
+            label="wrench / the envelope along it (1 / margin)")  # fmt: skip
+    ax.axhline(1.0, color="k", lw=1.0, ls="--")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("demand / limit")
+    ax.set_ylim(0.0, 1.3 * max(1.0, float(np.nanmax([thrust.max(), rate.max()]))))
+    ax.set_title(f"Trajectory {demand.name!r} flown exactly: feedforward wrench, pseudo-inverse "
+                 "allocation (5.8)")  # fmt: skip
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper center", ncol=3, fontsize="small")
+
+
 def _is_level(q: np.ndarray) -> bool:
     """Whether the quaternion ``q`` is the level attitude (no rotation)."""
     return bool(np.allclose(q, [1.0, 0.0, 0.0, 0.0]))
 
 
-def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
+def plot_analysis(
+    analysis: OmavAnalysis, path: Path, demand: TrajectoryDemand | None = None
+) -> Path:
     """The force envelope over the body directions and the torque available in hover.
 
     Left: the largest force with zero torque along each body direction (azimuth and
@@ -85,7 +106,9 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
     that direction up, and the line at 1 bounds the attitudes it can hover at. The arms'
     azimuths are dotted; a star marks the body direction of the vertical at the analysed hover
     attitude (when it is not level). Right: the largest torque about each body axis, both
-    signs, while hovering at the analysed attitude.
+    signs, while hovering at the analysed attitude. With a :class:`TrajectoryDemand`, a third
+    panel below: over the trajectory, the largest rotor thrust, the fastest tilt servo and the
+    wrench, each over its limit.
 
     Examples
     --------
@@ -101,9 +124,15 @@ def plot_analysis(analysis: OmavAnalysis, path: Path) -> Path:
     """
     envelope = analysis.envelope
     ratio = envelope.thrust_to_weight
-    fig, (ax1, ax2) = plt.subplots(
-        1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [2.2, 1.0]}
-    )
+    if demand is None:
+        fig, (ax1, ax2) = plt.subplots(
+            1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [2.2, 1.0]}
+        )
+    else:
+        fig = plt.figure(figsize=(12, 8.4))
+        grid = fig.add_gridspec(2, 2, width_ratios=[2.2, 1.0], height_ratios=[1.15, 1.0])
+        ax1, ax2 = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+        _plot_demand(fig.add_subplot(grid[1, :]), demand)
     mesh = ax1.pcolormesh(
         envelope.azimuth_deg, envelope.elevation_deg, ratio, shading="gouraud", cmap="viridis"
     )

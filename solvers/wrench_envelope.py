@@ -288,7 +288,7 @@ def sphere_directions(resolution_deg: float) -> tuple[np.ndarray, np.ndarray, np
     Parameters
     ----------
     resolution_deg
-        Grid spacing in elevation and azimuth [deg]; must divide 90.
+        Grid spacing in elevation and azimuth [deg]; must divide 90 (at most 90).
 
     Returns
     -------
@@ -304,9 +304,9 @@ def sphere_directions(resolution_deg: float) -> tuple[np.ndarray, np.ndarray, np
     >>> bool(np.allclose(np.linalg.norm(d, axis=-1), 1.0)), d[-1, 0].round(12).tolist()
     (True, [0.0, 0.0, 1.0])
     """
-    steps = 90.0 / resolution_deg
-    if not (resolution_deg > 0 and abs(steps - round(steps)) < 1e-9):
-        raise ValueError(f"resolution_deg: must be > 0 and divide 90 (got {resolution_deg})")
+    steps = 90.0 / resolution_deg if resolution_deg > 0 else 0.0
+    if not (steps >= 1 and abs(steps - round(steps)) < 1e-9):
+        raise ValueError(f"resolution_deg: must divide 90, at most 90 (got {resolution_deg})")
     n = round(steps)
     elevation = np.linspace(-90.0, 90.0, 2 * n + 1)
     azimuth = np.linspace(0.0, 360.0, 4 * n + 1)

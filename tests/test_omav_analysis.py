@@ -236,10 +236,11 @@ def test_cli_json_equals_the_summary_and_writes_the_figure(capsys, tmp_path):
     assert "hovers at any attitude             yes" in text
 
 
-def test_cli_names_a_bad_resolution(capsys):
-    assert main(["omav", "analyze", "--resolution-deg", "7"]) == 2
+@pytest.mark.parametrize("value", ["7", "0", "-10", "180", "1e308", "nan"])
+def test_cli_names_a_bad_resolution(capsys, value):
+    assert main(["omav", "analyze", "--resolution-deg", value]) == 2
     err = capsys.readouterr().err
-    assert "--resolution-deg" in err and "Traceback" not in err
+    assert "--resolution-deg: must divide 90" in err and "Traceback" not in err
 
 
 def test_cli_analyses_the_hover_at_a_roll_and_a_pitch(capsys):

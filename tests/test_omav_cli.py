@@ -179,6 +179,7 @@ def test_output_that_is_a_file_is_one_line_and_status_2(tmp_path, argv, message)
         ("--controller-rate", "50", "--controller-rate: must be within 100-500 Hz"),
         ("--duration", "0.001", "--duration: must be at least one controller period (0.004 s)"),
         ("--duration", "-1", "--duration: must be at least one controller period"),
+        ("--duration", "1e308", "--duration: must be at most"),
     ],
 )
 def test_fly_rejects_bad_timing_naming_the_option(option, value, constraint):

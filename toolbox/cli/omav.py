@@ -215,7 +215,11 @@ def run_fly(args: argparse.Namespace) -> int:
     try:
         log = simulate(params, reference, plant=plant, config=config,
                        duration_s=args.duration, **blocks)  # fmt: skip
-    except ValueError as exc:
+    except ParameterError as exc:
+        if exc.field != "duration_s":
+            raise
+        raise ParameterError("--duration", exc.constraint) from None
+    except ValueError as exc:  # raised by a user's plant
         raise UsageError(f"--plant: {exc}") from None
     errors = tracking_errors(log)
     out = {"trajectory": args.trajectory, "plant": args.plant, "controller": args.controller,

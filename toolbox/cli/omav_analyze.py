@@ -64,8 +64,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 def run_analyze(args: argparse.Namespace) -> int:
     """Analyse the vehicle; print the JSON summary or a readable report; write the figure."""
     steps = 90.0 / args.resolution_deg if args.resolution_deg > 0 else math.nan
-    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and steps <= 90):
-        raise ParameterError("--resolution-deg", "must divide 90 and be at least 1 degree "
+    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and 1 <= steps <= 90):
+        raise ParameterError("--resolution-deg", "must divide 90, from 1 to 90 degrees "
                              f"(got {args.resolution_deg:g})")  # fmt: skip
     for option, value in (("--roll-deg", args.roll_deg), ("--pitch-deg", args.pitch_deg)):
         if not (math.isfinite(value) and abs(value) <= 180.0):

@@ -203,13 +203,19 @@ class SimulationConfig:
         ------
         ParameterError
             If the flight rounds to less than one control period (or is not finite): a
-            duration is rounded to whole control periods.
+            duration is rounded to whole control periods; or to more than ``2**53`` of them.
         """
         duration = float(duration_s)
-        if not (np.isfinite(duration) and round(duration / self.dt_control) >= 1):
+        if not np.isfinite(duration):
+            raise ParameterError("duration_s", f"must be finite (got {duration:g})")
+        periods = duration / self.dt_control
+        if periods > 2.0**53:
+            raise ParameterError("duration_s", f"must be at most {2.0**53 * self.dt_control:.3g}"
+                                 f" s at this control period (got {duration:g})")  # fmt: skip
+        if not round(periods) >= 1:
             raise ParameterError("duration_s", f"must be at least one control period "
                                  f"({self.dt_control:g} s; got {duration:g})")  # fmt: skip
-        return int(round(duration / self.dt_control))
+        return int(round(periods))
 
     def noise_groups(self) -> tuple[NoiseGroup, NoiseGroup]:
         """The IMU's normals per control step and the motion capture's per sample.

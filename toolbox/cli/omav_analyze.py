@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from omnispin.solvers.wrench_envelope import sphere_directions
 from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
 from omnispin.toolbox.omav.analysis import (
     LEVEL,
@@ -63,10 +64,13 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def run_analyze(args: argparse.Namespace) -> int:
     """Analyse the vehicle; print the JSON summary or a readable report; write the figure."""
-    steps = 90.0 / args.resolution_deg if args.resolution_deg > 0 else math.nan
-    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9 and 1 <= steps <= 90):
+    try:  # a grid finer than a degree would take hours
+        if not args.resolution_deg >= 1.0:
+            raise ValueError
+        sphere_directions(args.resolution_deg)
+    except ValueError:
         raise ParameterError("--resolution-deg", "must divide 90, from 1 to 90 degrees "
-                             f"(got {args.resolution_deg:g})")  # fmt: skip
+                             f"(got {args.resolution_deg:g})") from None  # fmt: skip
     for option, value in (("--roll-deg", args.roll_deg), ("--pitch-deg", args.pitch_deg)):
         if not (math.isfinite(value) and abs(value) <= 180.0):
             raise ParameterError(option, f"must be within [-180, 180] degrees (got {value:g})")
@@ -82,6 +86,12 @@ def run_analyze(args: argparse.Namespace) -> int:
     if figure is not None and not args.json:
         print(f"figure: {figure}")
     return 0 if summary["hover"]["status"] == "exact" else EXIT_NO_HOVER
+
+
+def _force(value: float | None, direction: list[float]) -> str:
+    if value is None:
+        return "none found"
+    return f"{value:.2f} N along (" + ", ".join(f"{c:+.2f}" for c in direction) + ")"
 
 
 def _signed(points: dict[str, float | None]) -> str:
@@ -114,15 +124,13 @@ def report(summary: dict[str, Any]) -> str:
             "  controllable through the actuators "
             + ("yes" if summary["actuator_controllable"] else "no"),
         ]
-    minimum = envelope["min_N"]
     lines += [
         f"Force envelope (zero torque, every {envelope['resolution_deg']:g} deg of body "
         "direction)",
-        f"  largest  {envelope['max_N']:.2f} N along "
-        + "(" + ", ".join(f"{c:+.2f}" for c in envelope["max_direction"]) + ")",
-        f"  smallest {minimum:.2f} N along "
-        + "(" + ", ".join(f"{c:+.2f}" for c in envelope["min_direction"]) + ")"
-        + f" = {envelope['min_thrust_to_weight']:.2f} times the weight",
+        f"  largest  {_force(envelope['max_N'], envelope['max_direction'])}",
+        f"  smallest {_force(envelope['min_N'], envelope['min_direction'])}"
+        + ("" if envelope["min_N"] is None else
+           f" = {envelope['min_thrust_to_weight']:.2f} times the weight"),
         "  hovers at any attitude             "
         + ("yes" if envelope["hover_at_any_attitude"] else
            f"no ({100 * envelope['hover_fraction']:.1f} % of the body directions carry the "

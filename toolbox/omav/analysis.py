@@ -33,6 +33,7 @@ allocation (5.8) of it asks of the rotors and of the tilt servos, against their 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -231,6 +232,8 @@ class ForceEnvelope:
 
     def _extreme(self, pick: Any) -> tuple[float, np.ndarray]:
         flat = self.force_N.ravel()
+        if np.all(np.isnan(flat)):
+            return math.nan, self.directions.reshape(-1, 3)[0]
         i = int(pick(flat))
         return float(flat[i]), self.directions.reshape(-1, 3)[i]
 
@@ -262,8 +265,8 @@ class ForceEnvelope:
 
     @property
     def hovers_at_any_attitude(self) -> bool:
-        """Whether every direction of the grid can carry the weight."""
-        return bool(np.nanmin(self.force_N) >= self.weight_N)
+        """Whether every direction of the grid can carry the weight (NaN: it cannot)."""
+        return bool(np.all(self.force_N >= self.weight_N))
 
 
 def force_envelope(params: OmavParams, resolution_deg: float = 10.0) -> ForceEnvelope:

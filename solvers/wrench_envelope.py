@@ -90,6 +90,23 @@ class EnvelopePoint:
         ``T_i = |(v_2i, v_2i+1)|`` of the six arms [N].
     success
         Whether ipopt converged in every stage it ran.
+
+    Examples
+    --------
+    The maximiser is an allocation: its arm thrusts are within ``2 f_max`` and its
+    decomposed forces produce ``scale`` times the direction:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import decomposed_matrix
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> roll = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # a pure roll torque
+    >>> point = max_wrench_along(omav, roll)
+    >>> A = np.asarray(decomposed_matrix()(omav.vector()))
+    >>> bool(np.allclose(A @ point.decomposed, point.scale * roll, atol=1e-6))
+    True
+    >>> bool(point.arm_thrust.max() <= 2 * omav.thrust_max + 1e-6), point.success
+    (True, True)
     """
 
     scale: float

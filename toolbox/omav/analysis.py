@@ -144,6 +144,21 @@ class OmavLinearization:
         ``dh/du`` at ``u_bar`` (6 x 18), the actuation map's Jacobian (5.2).
     B_u
         ``B H``: the actuator deviation as input (12 x 18).
+
+    Examples
+    --------
+    A body torque about z reaches the yaw rate through ``1 / I_zz`` and nothing else:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import ERROR_STATE
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> lin = linearize(omav, hover_allocation(omav).u)
+    >>> column = lin.B[:, 5]  # M_z
+    >>> round(float(column[ERROR_STATE["omega"]][2] * omav.inertia[2, 2]), 9)
+    1.0
+    >>> int(np.count_nonzero(np.abs(column) > 1e-12))
+    1
     """
 
     q_bar: np.ndarray
@@ -215,6 +230,15 @@ class ForceEnvelope:
         (:attr:`~omnispin.solvers.wrench_envelope.EnvelopePoint.scale` is NaN): none exists
         (arms that tilt little cannot push sideways with zero lift while their rotors
         idle), or the idle-thrust stages missed it (see ``relaxed_N``).
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> envelope = force_envelope(OmavParams.reference(), resolution_deg=45.0)
+    >>> envelope.force_N.shape, envelope.failures
+    ((5, 9), 0)
+    >>> bool((envelope.force_N <= envelope.relaxed_N + 1e-6).all())  # the bound holds
+    True
     """
 
     elevation_deg: np.ndarray
@@ -368,6 +392,20 @@ class OmavAnalysis:
         The force envelope.
     torque
         :func:`torque_in_hover` at ``q_bar``.
+
+    Examples
+    --------
+    Hovering at 45 degrees of roll, the vehicle is still controllable through its actuators
+    and has torque left about every axis:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> q = hover_attitude(np.radians(45.0), 0.0)
+    >>> analysis = analyze(OmavParams.reference(), resolution_deg=45.0, q_bar=q)
+    >>> analysis.hover.status, analysis.actuator_pbh.controllable
+    ('exact', True)
+    >>> all(p.scale > 1.0 for points in analysis.torque.values() for p in points.values())
+    True
     """
 
     params: OmavParams
@@ -468,6 +506,17 @@ class TrajectoryDemand:
         inside the envelope).
     params
         The vehicle.
+
+    Examples
+    --------
+    The attitude figure-8 turns in place: its allocation's rotor thrusts sum to at least the
+    weight at every sample (tilted arms spend some of it sideways):
+
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> omav = OmavParams.reference()
+    >>> demand = trajectory_demand(omav, trajectory("attitude8"), margin_every=100)
+    >>> demand.u.shape[1], bool((demand.u[:, :12].sum(axis=1) >= 39.24 - 1e-9).all())
+    (18, True)
     """
 
     name: str

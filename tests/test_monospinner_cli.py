@@ -148,6 +148,15 @@ def test_no_hover_solution_is_reported_not_raised(tmp_path, reference, capsys):
     assert out["eigenvalues"] is None
     assert main(["monospinner", "analyze", "--params", str(path)]) == 3
     assert "NO HOVER SOLUTION" in capsys.readouterr().out
+    # Without hover there is no spectrum to draw: no figure, the same verdict.
+    assert main(["monospinner", "analyze", "--params", str(path), "--out", str(tmp_path)]) == 3
+    assert not (tmp_path / "monospinner_analysis.png").exists()
+
+
+def test_analyze_writes_the_figure_of_the_demo(tmp_path, capsys):
+    assert main(["monospinner", "analyze", "--out", str(tmp_path / "fig")]) == 0
+    assert (tmp_path / "fig" / "monospinner_analysis.png").read_bytes()[1:4] == b"PNG"
+    assert capsys.readouterr().out.rstrip().endswith("monospinner_analysis.png")
 
 
 @pytest.mark.parametrize("command", [["roa", "--samples", "5"], ["codegen"]])

@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from omnispin.toolbox.cli.main import output_directory
-from omnispin.toolbox.cli.monospinner import report
+from omnispin.toolbox.cli.monospinner import FIGURE, report
+from omnispin.toolbox.cli.omav_analyze import FIGURE as OMAV_FIGURE
 from omnispin.toolbox.cli.omav_analyze import report as omav_report
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.control import design_controller
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     monospinner = MonospinnerParams.reference()
     analysis = analyze(monospinner)
     print(report(analysis_summary(analysis)))
-    figure = out / "monospinner_analysis.png"
+    figure = out / FIGURE
     plot_analysis(analysis, figure, reference_spectrum=THESIS_SPECTRUM)
     print(f"figure: {figure}")
     design = design_controller(monospinner)
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     omav = OmavParams.reference()
     omav_analysis = analyze_omav(omav)
     print(omav_report(omav_analysis_summary(omav_analysis)))
-    figure = plot_omav_analysis(omav_analysis, out / "omav_analysis.png")
+    figure = plot_omav_analysis(omav_analysis, out / OMAV_FIGURE)
     print(f"figure: {figure}")
     print("Figure-8 up to 63 degrees, nominal controller (5.4)-(5.7)")
     for name, plant in (("nominal", "nominal"), ("default", DefaultMismatch(omav, seed=0))):

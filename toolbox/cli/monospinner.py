@@ -15,11 +15,15 @@ from omnispin.toolbox.cli import (
     monospinner_roa,
     vehicle_params,
 )
-from omnispin.toolbox.cli.main import EXIT_NO_HOVER
-from omnispin.toolbox.monospinner.analysis import analysis_summary, analyze
+from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
+from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
+from omnispin.toolbox.plotting.monospinner import plot_analysis
 
-__all__ = ["load_params", "register", "report", "run_analyze"]
+__all__ = ["FIGURE", "load_params", "register", "report", "run_analyze"]
+
+#: File name of the figure ``analyze --out DIR`` writes.
+FIGURE = "monospinner_analysis.png"
 
 
 def load_params(path: str | None) -> MonospinnerParams:
@@ -40,6 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     analyze_parser.add_argument(
         "--params", metavar="FILE", help="vehicle parameter file (default: reference vehicle)"
     )
+    analyze_parser.add_argument(
+        "--out", type=output_directory, metavar="DIR",
+        help=f"write the figure {FIGURE} into DIR (the spectrum of A_c with the thesis's, "
+        "the PBH distance to rank loss of every mode)",
+    )  # fmt: skip
     analyze_parser.add_argument("--json", action="store_true", help="print one JSON object")
     analyze_parser.set_defaults(func=run_analyze)
     vehicle_params.register(sub, MonospinnerParams)
@@ -49,9 +58,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_analyze(args: argparse.Namespace) -> int:
-    """Analyse the vehicle and print the JSON summary or a readable report."""
-    summary = analysis_summary(analyze(load_params(args.params)))
+    """Analyse the vehicle; print the JSON summary or a readable report; write the figure."""
+    analysis = analyze(load_params(args.params))
+    summary = analysis_summary(analysis)
+    figure = None
+    if args.out is not None and summary["hover"]["exists"]:  # no spectrum without hover
+        figure = args.out / FIGURE
+        figure.parent.mkdir(parents=True, exist_ok=True)
+        plot_analysis(analysis, figure, reference_spectrum=THESIS_SPECTRUM)
     print(json.dumps(summary, indent=2) if args.json else report(summary))
+    if figure is not None and not args.json:
+        print(f"figure: {figure}")
     return 0 if summary["hover"]["exists"] else EXIT_NO_HOVER
 
 

@@ -47,7 +47,25 @@ CLOSED_FORM = {1: case1_hover, 2: case2_hover, 3: case3_hover}
 
 
 def evaluate_case(case: int, n: int, seed: int, progress: bool = False) -> dict[str, Any]:
-    """Run the pipeline on ``n`` random vehicles of one case and tally the verdicts."""
+    """Run the pipeline on ``n`` random vehicles of one case and tally the verdicts.
+
+    Examples
+    --------
+    Three random vehicles of case 1 (a planar object with offset thrust) all hover as the
+    closed form says and are stabilizable, as the thesis claims; those of case 3 (thrust
+    through the centre of mass) hover but are not:
+
+    >>> planar = evaluate_case(1, 3, seed=0)
+    >>> planar["hover_found"], planar["stabilizable"], planar["u_tests_agree"]
+    (3, 3, 3)
+    >>> planar["hover_max_rel_error_vs_closed_form"] < 1e-10, planar["agrees_with_thesis"]
+    (True, True)
+    >>> central = evaluate_case(3, 3, seed=0)
+    >>> central["thesis_stabilizable"], central["hover_found"], central["stabilizable"]
+    (False, 3, 0)
+    >>> central["Ui_rank_max"], central["agrees_with_thesis"]
+    (3, True)
+    """
     rng = np.random.default_rng([seed, case])
     tally = {"hover_found": 0, "stabilizable": 0, "controllable": 0, "u_tests_agree": 0}
     hover_error, ui_ranks = [], []
@@ -98,7 +116,21 @@ def symbolic_results() -> dict[str, str]:
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    """Markdown table of the per-case results."""
+    """Markdown table of the per-case results.
+
+    Examples
+    --------
+    A header, its separator and one row per case:
+
+    >>> text = table([evaluate_case(case, 2, seed=0) for case in (1, 2, 3)])
+    >>> lines = text.splitlines()
+    >>> len(lines), lines[1].count("|---")
+    (5, 10)
+    >>> print(lines[2])
+    | 1 | planar object, offset thrust | yes | 2 | 2 | 2 | 2 | 2 | 4-4 | ... |
+    >>> print(lines[4])
+    | 3 | thrust through the centre of mass | no | 2 | 2 | 0 | 0 | 2 | 3-3 | ... |
+    """
     header = (
         "| case | shape | thesis: stabilizable | vehicles | hover found | stabilizable "
         "| controllable | U-tests agree with PBH | Ui rank | hover vs closed form |\n"

@@ -73,7 +73,27 @@ THRUST_COEFFICIENT = PROP_THRUST_COEFFICIENT_CT * AIR_DENSITY * PROP_DIAMETER**4
 
 
 def known_parameters() -> np.ndarray:
-    """Parameter vector with the stated and chosen values; the fitted entries are zero."""
+    """Parameter vector with the stated and chosen values; the fitted entries are zero.
+
+    Examples
+    --------
+    The zero entries are the fitted ones and ``r_P_z`` (chosen 0); the stated and chosen
+    entries are the shipped reference vehicle's:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.identification import FITTED
+    >>> from omnispin.symbolic.monospinner import PARAMETERS
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> p = known_parameters()
+    >>> p.shape, [PARAMETERS[i] for i in np.flatnonzero(p == 0.0)]
+    ((18,), ['r_P_x', 'r_P_y', 'r_P_z', 'K_d_xx', 'K_d_yy', 'K_d_zz', 'kappa', 'I_P'])
+    >>> fitted = [PARAMETERS.index(name) for name, *_ in FITTED]
+    >>> known = np.setdiff1d(np.arange(p.size), fitted)
+    >>> bool(np.array_equal(p[known], MonospinnerParams.reference().vector()[known]))
+    True
+    >>> float(p[PARAMETERS.index("mass")]), round(float(p[PARAMETERS.index("kappa_f")]) * 1e6, 3)
+    (0.208, 5.182)
+    """
     i = THESIS_INERTIA
     values = {
         "mass": THESIS_MASS,
@@ -88,7 +108,25 @@ def known_parameters() -> np.ndarray:
 
 
 def fitted_vehicle(n_starts: int = 12, seed: int = 0) -> tuple[MonospinnerParams, Any]:
-    """Run the fit and return the fitted vehicle with its provenance, and the fit result."""
+    """Run the fit and return the fitted vehicle with its provenance, and the fit result.
+
+    Examples
+    --------
+    Four starts already find the shipped reference vehicle, whose hover body rates are
+    within 0.04 rad/s of the thesis's (4.60):
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams
+    >>> from omnispin.toolbox.monospinner.analysis import THESIS_OMEGA_BODY
+    >>> vehicle, fit = fitted_vehicle(n_starts=4)
+    >>> reference = MonospinnerParams.reference()
+    >>> bool(np.allclose(vehicle.vector(), reference.vector(), rtol=1e-6, atol=0))
+    True
+    >>> vehicle.max_thrust, len(fit.costs), bool(np.isclose(fit.cost, min(fit.costs)))
+    (2.8267, 4, True)
+    >>> bool(np.max(np.abs(fit.omega_body - THESIS_OMEGA_BODY)) < 0.04)
+    True
+    """
     fit = fit_parameters(
         known_parameters(), FitData(THESIS_OMEGA_BODY, THESIS_A_S), n_starts=n_starts, seed=seed
     )

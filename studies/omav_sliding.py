@@ -169,7 +169,21 @@ def _by_controller(value: Callable[[int], Any]) -> dict[str, Any]:
 
 
 def spread(values: np.ndarray) -> dict[str, float | int | None]:
-    """Mean, median, standard deviation, extremes and count of the finite ``values``."""
+    """Mean, median, standard deviation, extremes and count of the finite ``values``.
+
+    Examples
+    --------
+    NaN (an unstable rollout) and infinities are left out; without finite values every
+    statistic is ``None``:
+
+    >>> import numpy as np
+    >>> s = spread(np.array([3.0, np.nan, 1.0, 2.0, np.inf]))
+    >>> s["n"], s["mean"], s["median"], s["min"], s["max"], round(s["std"], 4)
+    (3, 2.0, 2.0, 1.0, 3.0, 0.8165)
+    >>> empty = spread(np.array([np.nan]))
+    >>> empty["n"], empty["mean"], empty["std"]
+    (0, None, None)
+    """
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if v.size == 0:

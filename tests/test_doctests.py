@@ -8,9 +8,7 @@ import omnispin
 import pytest
 
 MODULES = sorted(
-    info.name
-    for info in pkgutil.walk_packages(omnispin.__path__, prefix="omnispin.")
-    if ".cli" not in info.name
+    info.name for info in pkgutil.walk_packages(omnispin.__path__, prefix="omnispin.")
 )
 
 

@@ -115,6 +115,18 @@ def synthetic_mismatch(wrench_cmd: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray
         ``(n, 6)`` mismatch ``W - W_cmd``.
+
+    Examples
+    --------
+    In hover the force points along body z (``u = e_z``): the mismatch is the offset alone.
+    A force tilted towards x (``u = (0.6, 0, 0.8)``) and one along -y (``u = -e_y``) add
+    their tilt terms; the forces are never affected:
+
+    >>> synthetic_mismatch([0.0, 0.0, 39.24, 0.0, 0.0, 0.0]).tolist()
+    [[0.0, 0.0, 0.0, 0.15, -0.18, 0.45]]
+    >>> tilted = [[3.0, 0.0, 4.0, 0.0, 0.0, 0.0], [0.0, -39.24, 0.0, 1.0, 2.0, 3.0]]
+    >>> synthetic_mismatch(tilted).round(6).tolist()
+    [[0.0, 0.0, 0.0, 0.15, -0.12, 0.486], [0.0, 0.0, 0.0, 0.03, -0.18, 0.55]]
     """
     w = np.atleast_2d(wrench_cmd)
     force = w[:, WRENCH["F"]]
@@ -143,6 +155,29 @@ class thesis_baseline:  # noqa: N801  (a callable named after what it reproduces
     three GPy models' ``predict`` and ``predictive_gradients`` per objective evaluation,
     applies the acceptance rule (another evaluation at ``dW = 0`` when needed) and the filter
     with GPy's predictive variance at the solution.
+
+    Examples
+    --------
+    A model of a constant torque offset of 0.3 N m about x (as in
+    :func:`~omnispin.solvers.compensation.compensation_step`): the baseline compensates it by
+    -0.3 N m, as the toolbox's solver does, to 1e-5 N m; its next call starts from there:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.compensation import CompensatorSettings, compensation_step
+    >>> X = np.random.default_rng(0).normal(size=(30, 6))
+    >>> model = GPModel.from_data(X, np.full((30, 1), 0.3), output_index=[3],
+    ...                           lengthscale=np.full((1, 6), 3.0), signal_variance=[0.01],
+    ...                           noise_variance=[1e-4], mean=[0.3])
+    >>> settings = CompensatorSettings()
+    >>> baseline = thesis_baseline(model, settings)
+    >>> delta_w = baseline(np.zeros(6))
+    >>> (delta_w.round(4) + 0.0).tolist()
+    [0.0, 0.0, 0.0, -0.3, 0.0, 0.0]
+    >>> step = compensation_step(model, settings, np.zeros(6), np.zeros(6))
+    >>> bool(np.allclose(delta_w, step.delta_w, rtol=0, atol=1e-5))
+    True
+    >>> bool(np.array_equal(baseline.delta_w, delta_w))  # the warm start of the next call
+    True
     """
 
     def __init__(self, model: GPModel, settings: CompensatorSettings) -> None:

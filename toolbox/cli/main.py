@@ -60,7 +60,19 @@ EXIT_NO_HOVER = 3
 
 
 class UsageError(Exception):
-    """Invalid command-line input that argparse cannot detect (reported with exit status 2)."""
+    """Invalid command-line input that argparse cannot detect (reported with exit status 2).
+
+    :func:`main` prints it as one line, ``omnispin: error: MESSAGE``, and returns 2.
+
+    Examples
+    --------
+    >>> issubclass(UsageError, Exception), issubclass(UsageError, ValueError)
+    (True, False)
+    >>> raise UsageError("study monospinner-fit does not take --seed")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.cli.main.UsageError: study monospinner-fit does not take --seed
+    """
 
 
 #: Largest ``--seed``: seeds pass through 64-bit signed integers on their way to the noise.
@@ -68,7 +80,25 @@ SEED_MAX = 2**63 - 1
 
 
 def seed_argument(text: str) -> int:
-    """Argparse type of ``--seed``: an integer in ``[0, SEED_MAX]``."""
+    """Argparse type of ``--seed``: an integer in ``[0, SEED_MAX]``.
+
+    Examples
+    --------
+    >>> seed_argument("42"), seed_argument(" 7 "), seed_argument(str(SEED_MAX)) == 2**63 - 1
+    (42, 7, True)
+    >>> seed_argument("1.5")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a non-negative integer, got '1.5'
+    >>> seed_argument("-1")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a non-negative integer, got -1
+    >>> seed_argument(str(2**63))
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be at most 2**63 - 1, got 9223372036854775808
+    """
     try:
         value = int(text)
     except ValueError:
@@ -91,6 +121,18 @@ def codegen_checks_pass(summary: dict) -> bool:
 
     The host check of the C against CasADi (``check``), the estimator's (``estimator.check``)
     and the Cortex-M7 run against the host's (``run.host_comparison``), where present.
+
+    Examples
+    --------
+    A summary without checks passes; one mismatch anywhere fails it:
+
+    >>> codegen_checks_pass({}), codegen_checks_pass({"check": {"match": True}, "estimator": None})
+    (True, True)
+    >>> codegen_checks_pass({"check": {"match": True},
+    ...                      "run": {"host_comparison": {"match": False}}})
+    False
+    >>> codegen_checks_pass({"estimator": {"check": {"match": False}}})
+    False
     """
     checks = (summary.get("check"), (summary.get("estimator") or {}).get("check"),
               summary.get("run", {}).get("host_comparison"))  # fmt: skip
@@ -134,7 +176,18 @@ def example_run(
 
 
 def example_run_line(run: dict[str, Any], unit: str = "calls") -> str:
-    """The line a code generator prints for its ``--run`` (:func:`example_run`'s summary)."""
+    """The line a code generator prints for its ``--run`` (:func:`example_run`'s summary).
+
+    Examples
+    --------
+    A host run, and a Cortex-M7 run compared with the host's:
+
+    >>> example_run_line({"steps": 100, "done": True})
+    'example: 100 calls, done True'
+    >>> example_run_line({"steps": 250, "done": True, "host_comparison": {"match": True}},
+    ...                  unit="steps")
+    "example: 250 steps, done True, identical to the host's: True"
+    """
     match = run.get("host_comparison", {}).get("match")
     return (f"example: {run['steps']} {unit}, done {run['done']}"
             + ("" if match is None else f", identical to the host's: {match}"))  # fmt: skip
@@ -168,6 +221,16 @@ def strict_json(value: Any) -> Any:
     A study's or benchmark's number is not finite when what it measures did not happen or
     failed (an empty bin, a diverged flight's error); JSON has no such numbers, so it is
     ``null`` there.
+
+    Examples
+    --------
+    Nested containers are walked (tuples become lists); other values pass unchanged:
+
+    >>> import json, math
+    >>> strict_json({"a": math.nan, "b": [1.0, math.inf, (2, -math.inf)], "c": "x"})
+    {'a': None, 'b': [1.0, None, [2, None]], 'c': 'x'}
+    >>> json.dumps(strict_json({"error_m": math.nan}), allow_nan=False)
+    '{"error_m": null}'
     """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
@@ -179,7 +242,26 @@ def strict_json(value: Any) -> Any:
 
 
 def output_directory(text: str) -> Path:
-    """Argparse type of ``--out``: a directory, created when needed (not an existing file)."""
+    """Argparse type of ``--out``: a directory, created when needed (not an existing file).
+
+    Examples
+    --------
+    An existing directory or a path not there yet is accepted (and not created here); an
+    existing file is refused:
+
+    >>> import tempfile
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> output_directory(str(folder)) == folder, output_directory(str(folder / "new")).exists()
+    (True, False)
+    >>> (folder / "summary.json").write_text("{}")
+    2
+    >>> output_directory(str(folder / "summary.json"))
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a directory, '.../summary.json' is a file
+    >>> import shutil
+    >>> shutil.rmtree(folder)
+    """
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"must be a directory, {text!r} is a file")

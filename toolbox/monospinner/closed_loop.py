@@ -241,6 +241,38 @@ class Trajectories:
         Layout of :attr:`state` (plant, estimator, u_prev, controller).
     block_times
         :func:`simulate` only: compute time of each block per control step [s].
+
+    Examples
+    --------
+    A tenth of a second of hover from :func:`simulate`: 100 control steps of 1 ms, recorded
+    every 10 ms from ``t[0] = 0``; one vehicle, alive, with no command before the first step:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner import hover_state
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> flight = simulate(vehicle, design, config=SimulationConfig(duration_s=0.1))
+    >>> flight.t.shape, float(flight.t[0]), flight.tick
+    ((11,), 0.0, 100)
+    >>> flight.plant.shape, flight.estimate.shape, flight.f_com.shape, flight.s_ref.shape
+    ((11, 1, 14), (11, 1, 12), (11, 1), (11, 1, 3))
+    >>> bool(flight.alive[0]), bool(np.isnan(flight.f_com[0, 0])), flight.distance().shape
+    (True, True, (11, 1))
+    >>> flight.state is None, sorted(flight.block_times)  # the Python loop's
+    (True, ['controller', 'estimator', 'plant'])
+
+    Started at control step 50, the records start at ``t[0] = 0.05 s``; a flight 1 m from
+    the reference with a divergence limit of 0.5 m is stopped at once, never commanded:
+
+    >>> later = simulate(vehicle, design, config=SimulationConfig(duration_s=0.1, tick0=50))
+    >>> float(later.t[0]), later.tick
+    (0.05, 150)
+    >>> low = hover_state(design, s_ref=np.array([0.0, 0.0, -1.0]))
+    >>> config = SimulationConfig(duration_s=0.1, divergence_distance_m=0.5)
+    >>> lost = simulate(vehicle, design, config=config, x0=low)
+    >>> bool(lost.alive[0]), bool(np.isnan(lost.f_com).all())
+    (False, True)
     """
 
     t: np.ndarray

@@ -316,6 +316,24 @@ def evaluate_saturation_batch(
     -------
     list of dict
         One record per design, in the order of ``points``.
+
+    Examples
+    --------
+    The thesis's chosen design, one that cannot hover and a third one in one call; each record
+    is the one :func:`evaluate_design` gives for that design:
+
+    >>> import numpy as np
+    >>> points = [(-0.32, -0.03), (-0.24, 0.0), (-0.30, -0.02)]
+    >>> records = evaluate_saturation_batch(points)
+    >>> [rec["status"] for rec in records]
+    ['ok', 'no_hover', 'ok']
+    >>> round(records[0]["log10_saturation_probability"], 2), records[1]["reason"]
+    (-16.06, 'every physical root needs more than the maximum thrust 2.8267 N')
+    >>> def same(a, b):
+    ...     return all(np.isclose(a[k], b[k], rtol=1e-6, atol=0) if isinstance(a[k], float)
+    ...                else a[k] == b[k] for k in RECORD_KEYS)
+    >>> all(same(rec, evaluate_design(*point)) for rec, point in zip(records, points))
+    True
     """
     base = _base(base)
     points = np.atleast_2d(np.asarray(points, dtype=float))

@@ -336,6 +336,33 @@ def takeoff(
     ParameterError
         If ``height`` is not finite, ``end_time`` does not leave 2 s after the step at
         :data:`STEP_TIME`, or both ``controller`` and ``integral_weight`` are given.
+
+    Examples
+    --------
+    A vehicle 3 % heavier than the controller's model spins up on the platform, is released
+    from it at 11.16 s, lifts off and follows the step to ``(0, 1, 1) m``, but settles about
+    0.16 m low (the offset of Fig. 4.8); the height integral removes most of the offset:
+
+    >>> from omnispin.symbolic.monospinner import INERTIAL_LAYOUT
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> vehicle = MonospinnerParams.reference()
+    >>> design = design_controller(vehicle)
+    >>> heavy = vehicle.replace(mass=1.03 * vehicle.mass)
+    >>> plain = takeoff(design, heavy)
+    >>> plain.platform.release_time, float(plain.flight.t[0])  # the flight starts at release
+    (11.16, 11.16)
+    >>> z = plain.flight.plant[:, 0, INERTIAL_LAYOUT.index("s_z")]
+    >>> float(z[0]), bool(z[-1] > 0.8), plain.flight.s_ref[-1, 0].tolist()
+    (0.0, True, [0.0, 1.0, 1.0])
+    >>> plain.recovered, round(plain.height_offset, 2)
+    (True, -0.16)
+    >>> held = takeoff(design, heavy, integral_weight=0.3)
+    >>> held.recovered, bool(abs(held.height_offset) < 0.02)
+    (True, True)
+    >>> takeoff(design, vehicle, end_time=16.0)
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: end_time: must be at least 17 s (2 s past the step ...
     """
     if not np.isfinite(height):
         raise ParameterError("height", "must be finite")

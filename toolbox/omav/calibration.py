@@ -58,6 +58,33 @@ def mismatch_signature(
         ``draw0``: the first draw's ``torque_mean_N_m``, ``torque_std_N_m`` and
         ``force_mean_N`` from the true wrench, and ``measured_torque_mean_N_m``,
         ``measured_torque_std_N_m`` from the IMU, as Table 5.1 was measured.
+
+    Examples
+    --------
+    Four draws of the ``default`` preset on the pitching trajectory have the signature of
+    Table 5.1: the torque error is largest about body z, about 0.5 N m in the first draw, and
+    the IMU measures the first draw's torque error to within 0.01 N m:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.params import MISMATCH_PRESETS
+    >>> omav = OmavParams.reference()
+    >>> signature = mismatch_signature(omav, MISMATCH_PRESETS["default"], draws=4)
+    >>> torque = signature["torque_mean_N_m"]
+    >>> signature["draws"], bool(torque[2] > max(torque[:2])), THESIS_TABLE_5_1["mean"][2]
+    (4, True, 0.5)
+    >>> draw0 = signature["draw0"]
+    >>> round(draw0["torque_mean_N_m"][2], 2)
+    0.5
+    >>> error = np.subtract(draw0["measured_torque_mean_N_m"], draw0["torque_mean_N_m"])
+    >>> bool(np.all(np.abs(error) < 0.01))
+    True
+
+    The ``severe`` preset's lift loss shows as a force error of several newtons along body z:
+
+    >>> severe = mismatch_signature(omav, MISMATCH_PRESETS["severe"], draws=2)
+    >>> bool(severe["force_mean_N"][2] > 3.0), bool(signature["force_mean_N"][2] < 1.0)
+    (True, True)
     """
     vehicle = params.replace(mismatch=mismatch)
     plants = [DefaultMismatch(vehicle, seed=s) for s in range(draws)]

@@ -85,6 +85,30 @@ def training_data(
         Simulation settings.
     window_s
         Smoothing window of the measured wrench.
+
+    Examples
+    --------
+    Three flights of the excited pitching trajectory on the default mismatched plant: one row
+    per control period but each flight's last (1728 of its 1729 records), the commands are the
+    flights', and the measured torque mismatch is the signature of Table 5.1 (about 0.2, 0.1
+    and 0.5 N m), on average within 0.03 N m of the plant's true one:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import WRENCH
+    >>> from omnispin.toolbox.omav import OmavParams, trajectory
+    >>> from omnispin.toolbox.omav.trajectories import excited
+    >>> omav = OmavParams.reference()
+    >>> data = training_data(omav, excited(trajectory("pitch")), plant="default")
+    >>> data.wrench_cmd.shape, data.mismatch.shape, [log.t.size for log in data.logs]
+    ((5184, 6), (5184, 6), [1729, 1729, 1729])
+    >>> bool(np.array_equal(data.wrench_cmd[:1728], data.logs[0].wrench_cmd[:-1]))
+    True
+    >>> M = WRENCH["M"]
+    >>> np.abs(data.mismatch[:, M]).mean(axis=0).round(1).tolist()
+    [0.2, 0.1, 0.5]
+    >>> true = np.vstack([log.wrench_true[:-1] - log.wrench_cmd[:-1] for log in data.logs])
+    >>> bool(np.all(np.abs(data.mismatch - true)[:, M].mean(axis=0) < 0.03))
+    True
     """
     logs = fly(params, trajectory, seeds=seeds, plant=plant, config=config)
     measured = [measured_wrench(log, params, window_s=window_s) for log in logs]

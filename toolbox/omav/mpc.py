@@ -267,6 +267,29 @@ def own_model_sequence(
     tuple
         States ``(K, 13)``, references ``(K, N+1, 24)``, wrench commands ``(K, 6)`` and the
         statuses of the ``K`` calls.
+
+    Examples
+    --------
+    Twenty calls (0.8 s) of the default NMPC (15 intervals of 40 ms) on the figure-8: every
+    state is the prediction model's step from the previous one under its command, each
+    call's horizon starts one interval later, and the position error shrinks from the start
+    offset of 0.137 m to under 2 cm:
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.omav_nmpc import nmpc_problem
+    >>> from omnispin.symbolic.omav import STATE
+    >>> from omnispin.symbolic.omav_loop import REFERENCE
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> problem = nmpc_problem(OmavParams.reference())
+    >>> states, refs, wrenches, statuses = own_model_sequence(problem, "figure8", 20)
+    >>> states.shape, refs.shape, wrenches.shape, set(statuses)
+    ((20, 13), (20, 16, 24), (20, 6), {'ok'})
+    >>> steps = [np.asarray(problem.interval(x, w)).ravel() for x, w in zip(states, wrenches)]
+    >>> bool(np.allclose(steps[:-1], states[1:])), bool(np.allclose(refs[1:, 0], refs[:-1, 1]))
+    (True, True)
+    >>> error = np.linalg.norm(states[:, STATE["p"]] - refs[:, 0, REFERENCE["p"]], axis=1)
+    >>> round(float(error[0]), 3), bool(error[-1] < 0.02)
+    (0.137, True)
     """
     reference, h = trajectory(name), problem.settings.step_s
     n = problem.settings.horizon_steps

@@ -18,6 +18,9 @@
   generated flight code run under ``qemu-system-arm`` (the MPS2 AN500 board);
   :func:`hex_double`, :func:`hex_int32` read the exact output of their example programs
   (``solvers/c/omnispin_example_output.h``).
+* The pieces every package of flight code shares: :func:`c_source` (a file of
+  ``solvers/c``), :func:`c_list` (a C initialiser), :func:`work_sizes` (the work arrays of
+  generated Functions) and :func:`pointer` (an array for a ctypes call).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -38,12 +42,16 @@ import numpy as np
 
 __all__ = [
     "CFLAGS",
+    "DOUBLE_P",
+    "INT_P",
     "FLOATING_POINT_ENVIRONMENT_FLAGS",
     "LANES",
     "LIBS",
     "STARTUP_SOURCE",
     "UNUSED_PARAMETER_PRAGMA",
     "CompileError",
+    "c_list",
+    "c_source",
     "cache_directory",
     "compile_c",
     "compile_example",
@@ -57,11 +65,13 @@ __all__ = [
     "hex_double",
     "hex_int32",
     "mps2_an500_linker_script",
+    "pointer",
     "qemu_command",
     "run_example_program",
     "run_program",
     "simd_body",
     "stack_used_bytes",
+    "work_sizes",
 ]
 
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
@@ -892,3 +902,56 @@ def hex_int32(bits: str) -> int:
     """
     value = int(bits, 16)
     return value - (1 << 32) if value >= 1 << 31 else value
+
+
+#: ctypes pointer types of the flight APIs' arrays.
+DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+INT_P = ctypes.POINTER(ctypes.c_int)
+
+
+def c_source(name: str) -> str:
+    """The text of a file of the shipped C sources (``omnispin/solvers/c``).
+
+    Examples
+    --------
+    >>> c_source("omnispin_example_output.h").startswith("/*")
+    True
+    """
+    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
+
+
+def c_list(values: Any) -> str:
+    """A C initialiser ``{...}`` of doubles, each the shortest decimal that reads back exactly.
+
+    Examples
+    --------
+    >>> c_list([1.0, 0.1, -2.5e-300])
+    '{1.0, 0.1, -2.5e-300}'
+    """
+    return "{" + ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel()) + "}"
+
+
+def work_sizes(functions: Sequence[ca.Function]) -> dict[str, int]:
+    """The work arrays ``arg``, ``res``, ``iw``, ``w`` that serve every one of ``functions``.
+
+    At least 1 each: C has no empty arrays.
+
+    Examples
+    --------
+    >>> x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 3)
+    >>> f, g = ca.Function("f", [x], [ca.sin(x) * x]), ca.Function("g", [x, y], [x + y, y])
+    >>> sizes = work_sizes([f, g])
+    >>> sizes["arg"] == g.sz_arg() == 2, sizes["w"] == max(f.sz_w(), g.sz_w(), 1)
+    (True, True)
+    """
+    return {
+        "arg": max(1, *(f.sz_arg() for f in functions)),
+        "res": max(1, *(f.sz_res() for f in functions)),
+        "iw": max(1, *(f.sz_iw() for f in functions)),
+        "w": max(1, *(f.sz_w() for f in functions)),
+    }
+
+
+def pointer(array: np.ndarray, kind: Any = DOUBLE_P) -> Any:
+    """A ctypes pointer to the data of a contiguous NumPy ``array`` (doubles by default)."""
+    return array.ctypes.data_as(kind)

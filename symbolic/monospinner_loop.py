@@ -53,6 +53,7 @@ __all__ = [
     "CONTROLLER_PARAMETERS",
     "DIVERGENCE_LIMITS",
     "EKF_PARAMETERS",
+    "FlightStep",
     "ESTIMATOR_PARAMETERS",
     "INTEGRAL_CLIP",
     "MEASURED_STATES",
@@ -66,6 +67,7 @@ __all__ = [
     "c_frame_state",
     "closed_loop_step",
     "extended_kalman_filter",
+    "flight_step",
     "health",
     "kalman_filter",
     "lqr_control",
@@ -639,6 +641,129 @@ def _block_function(f: ca.Function, n_signals: int, what: str) -> ca.Function:
     return f
 
 
+@dataclass(frozen=True)
+class FlightStep:
+    """The flight computer's part of the control step and the layouts of its vectors.
+
+    Attributes
+    ----------
+    function
+        SX Function ``(z, state, params) -> (f_com, state_next, estimate, u)``
+        (:func:`flight_step`).
+    state
+        Layout of ``state``: ``estimator`` (the estimator's state), ``u_prev`` (the thrust
+        command deviation sent at the step before) and ``controller`` (the controller's state).
+    params
+        Layout of ``params``: ``f_bar``, ``f_max``, ``dt``, ``estimator`` and ``controller``
+        (the blocks' parameters).
+
+    Examples
+    --------
+    >>> flight = flight_step()
+    >>> flight.state, flight.params.names
+    (Layout(estimator:12, u_prev:1, controller:1), ('f_bar', 'f_max', 'dt', 'estimator', \
+'controller'))
+    """
+
+    function: ca.Function
+    state: Layout
+    params: Layout
+
+
+@cache
+def flight_step(
+    estimator: ca.Function | None = None, controller: ca.Function | None = None
+) -> FlightStep:
+    """What the flight computer computes in one control period (4.47)-(4.50), from ``z`` on.
+
+    The estimator (default :func:`kalman_filter`) is fed the measurement ``z`` (order (4.48))
+    and the command deviation ``u_prev`` sent at the step before; the controller (default
+    :func:`lqr_control`) is given the estimate and the reference ``x_ref = 0`` (hover at
+    ``s_ref``); the command ``f_com = clip(f_bar + u, 0, f_max)`` (4.45) is sent, and
+    ``u_prev = f_com - f_bar`` is what the estimator is told at the next step. Outputs
+    ``(f_com, state_next, estimate, u)``, ``u`` the controller's unsaturated deviation.
+    :func:`closed_loop_step` composes it with the sensor and the plant, and
+    :mod:`omnispin.solvers.monospinner_flight_codegen` writes it as C.
+
+    Parameters
+    ----------
+    estimator
+        A block ``(measurement, state, params) -> (estimate, state_next)`` (SX, or MX that
+        expands to SX), or ``None`` for the Kalman filter.
+    controller
+        A block ``(reference, estimate, dt, state, params) -> (u, state_next)``, or ``None``
+        for the LQR.
+
+    Examples
+    --------
+    From a zero estimate a measured height 10 cm above the reference takes thrust off; from an
+    estimate 1 m below it the command is beyond the thrust limit, sent saturated, and the
+    estimator is told so:
+
+    >>> import numpy as np
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.blocks import controller_parameters, kalman_parameters
+    >>> design = design_controller(MonospinnerParams.reference())
+    >>> flight = flight_step()
+    >>> p = flight.params.pack(f_bar=design.f_bar, f_max=design.max_thrust, dt=design.dt,
+    ...                        estimator=kalman_parameters(design),
+    ...                        controller=controller_parameters(design))
+    >>> z = np.zeros(len(MEASURED_STATES))
+    >>> z[MEASURED_STATES.index("s_z")] = 0.1
+    >>> f_com, state_next, estimate, u = flight.function(z, np.zeros(flight.state.size), p)
+    >>> bool(0.0 <= float(f_com) < design.f_bar), bool(np.isclose(float(u), float(f_com) -
+    ...                                                            design.f_bar))
+    (True, True)
+    >>> state = np.zeros(flight.state.size)
+    >>> state[flight.state["estimator"].start + 2] = -1.0  # estimated 1 m below: s_z = -1
+    >>> f_com, state_next, _, u = flight.function(np.zeros(len(MEASURED_STATES)), state, p)
+    >>> float(f_com) == design.max_thrust, bool(float(u) > design.max_thrust - design.f_bar)
+    (True, True)
+    >>> u_prev = float(flight.state.split(state_next.full().ravel())["u_prev"][0])
+    >>> bool(np.isclose(u_prev, design.max_thrust - design.f_bar))
+    True
+    """
+    estimator = _block_function(estimator or kalman_filter(), 1, "estimator")
+    controller = _block_function(controller or lqr_control(), 3, "controller")
+    if estimator.numel_in(0) != MEASUREMENT_BLOCKS.size or estimator.numel_out(0) != _N_REDUCED:
+        raise ValueError(
+            f"the estimator block {estimator.name()!r} must map a measurement of "
+            f"{MEASUREMENT_BLOCKS.size} entries to an estimate of {_N_REDUCED}"
+        )
+    if (controller.numel_in(0), controller.numel_in(1), controller.numel_in(2)) != (
+        _N_REDUCED, _N_REDUCED, 1
+    ) or controller.numel_out(0) != 1:
+        raise ValueError(
+            f"the controller block {controller.name()!r} must map a reference and an estimate "
+            f"of {_N_REDUCED} entries and dt to one thrust command deviation"
+        )
+    state = Layout(
+        ("estimator", estimator.numel_in(1)), ("u_prev", 1), ("controller", controller.numel_in(3))
+    )
+    params = Layout(
+        "f_bar", "f_max", "dt", ("estimator", estimator.numel_in(2)),
+        ("controller", controller.numel_in(4)),
+    )  # fmt: skip
+    z = ca.SX.sym("z", len(MEASURED_STATES))
+    x = ca.SX.sym("state", state.size)
+    p = ca.SX.sym("params", params.size)
+    xs, ps = state.split(x), params.split(p)
+    x_hat, estimator_next = estimator(ca.vertcat(z, xs["u_prev"]), xs["estimator"],
+                                      ps["estimator"])  # fmt: skip
+    reference = ca.DM.zeros(_N_REDUCED)
+    u, controller_next = controller(reference, x_hat, ps["dt"], xs["controller"],
+                                    ps["controller"])  # fmt: skip
+    f_com = ca.fmin(ca.fmax(ps["f_bar"] + u, 0.0), ps["f_max"])  # (4.45)
+    state_next = state.vertcat(
+        {"estimator": estimator_next, "u_prev": f_com - ps["f_bar"], "controller": controller_next}
+    )
+    function = ca.Function(
+        "monospinner_flight_step", [z, x, p], [f_com, state_next, x_hat, u],
+        ["z", "state", "params"], ["f_com", "state_next", "estimate", "u"],
+    )  # fmt: skip
+    return FlightStep(function, state, params)
+
+
 @cache
 def closed_loop_step(
     drag_law: str = "norm",
@@ -701,26 +826,9 @@ def closed_loop_step(
     >>> bool(record["f_com"][0] < design.f_bar)
     True
     """
-    estimator = _block_function(estimator or kalman_filter(), 1, "estimator")
-    controller = _block_function(controller or lqr_control(), 3, "controller")
-    if estimator.numel_in(0) != MEASUREMENT_BLOCKS.size or estimator.numel_out(0) != _N_REDUCED:
-        raise ValueError(
-            f"the estimator block {estimator.name()!r} must map a measurement of "
-            f"{MEASUREMENT_BLOCKS.size} entries to an estimate of {_N_REDUCED}"
-        )
-    if (controller.numel_in(0), controller.numel_in(1), controller.numel_in(2)) != (
-        _N_REDUCED, _N_REDUCED, 1
-    ) or controller.numel_out(0) != 1:
-        raise ValueError(
-            f"the controller block {controller.name()!r} must map a reference and an estimate "
-            f"of {_N_REDUCED} entries and dt to one thrust command deviation"
-        )
-    state = Layout(
-        ("plant", N_INERTIAL),
-        ("estimator", estimator.numel_in(1)),
-        ("u_prev", 1),
-        ("controller", controller.numel_in(3)),
-    )
+    flight = flight_step(estimator, controller)
+    state = Layout(("plant", N_INERTIAL),
+                   *((name, flight.state.width(name)) for name in flight.state.names))
     params = Layout(
         ("vehicle", N_PARAMETERS),
         ("sensor", SENSOR_PARAMETERS.size),
@@ -728,8 +836,8 @@ def closed_loop_step(
         "f_max",
         "dt",
         "actuator_std",
-        ("estimator", estimator.numel_in(2)),
-        ("controller", controller.numel_in(4)),
+        ("estimator", flight.params.width("estimator")),
+        ("controller", flight.params.width("controller")),
         ("s_ref", 3),
         ("limits", DIVERGENCE_LIMITS.size),
     )
@@ -741,26 +849,21 @@ def closed_loop_step(
     xs, ps = state.split(x), params.split(p)
     w_sensor = ca.vertcat(*(w[NOISE_BLOCKS[name]] for name in SENSOR_NOISE.names))
     z = measurement()(xs["plant"], ps["s_ref"], w_sensor, ps["sensor"])
-    x_hat, estimator_next = estimator(ca.vertcat(z, xs["u_prev"]), xs["estimator"],
-                                      ps["estimator"])  # fmt: skip
-    reference = ca.DM.zeros(_N_REDUCED)
-    u, controller_next = controller(reference, x_hat, ps["dt"], xs["controller"],
-                                    ps["controller"])  # fmt: skip
-    f_cmd = ps["f_bar"] + u
-    u_sent = ca.fmin(ca.fmax(f_cmd, 0.0), ps["f_max"]) - ps["f_bar"]  # (4.45)
+    # the flight computer's part of the step: its state follows the plant's in x
+    flight_x = x[state["plant"].stop :]
+    flight_p = flight.params.vertcat({name: ps[name] for name in flight.params.names})
+    _, flight_next, x_hat, u = flight.function(z, flight_x, flight_p)
     plant_params = PLANT_PARAMETERS.vertcat({name: ps[name] for name in PLANT_PARAMETERS.names})
+    # the plant adds the actuator noise to the unsaturated command, then saturates (4.45)
     f_com, plant_next = thrust_plant(drag_law)(
-        f_cmd, w[NOISE_BLOCKS["actuator"]], xs["plant"], plant_params
+        ps["f_bar"] + u, w[NOISE_BLOCKS["actuator"]], xs["plant"], plant_params
     )
     ok = health()(plant_next, ps["s_ref"], ps["limits"])
-    x_next = state.vertcat(
-        {"plant": plant_next, "estimator": estimator_next, "u_prev": u_sent,
-         "controller": controller_next}
-    )  # fmt: skip
     function = ca.Function(
         "monospinner_closed_loop_step",
         [x, p, w, tick],
-        [x_next, record.vertcat({"f_com": f_com, "estimate": x_hat}), ok],
+        [ca.vertcat(plant_next, flight_next), record.vertcat({"f_com": f_com, "estimate": x_hat}),
+         ok],
         ["x", "p", "w", "k"],
         ["x_next", "y", "ok"],
         {"cse": True, "live_variables": False},

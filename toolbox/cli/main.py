@@ -145,6 +145,7 @@ def example_run(
     out: Path,
     target: str,
     outputs: Sequence[str],
+    tolerance: float = 0.0,
 ) -> dict[str, Any]:
     """A code generator's ``--run``: its example program, and for the Cortex-M7 the host's.
 
@@ -153,7 +154,9 @@ def example_run(
     ``command``, ``returncode``, ``steps``, ``done``, ``stack_used_bytes`` (and
     ``state_bytes``, ``workspace_bytes`` where the program prints them); for ``cortex-m7``
     ``host_comparison``: ``steps``, ``max_difference`` (over ``outputs``; ``None`` if their
-    shapes differ), ``same_status``, ``match`` (the same status codes and bit-for-bit outputs).
+    shapes differ), ``same_status``, ``match`` (the same status codes and outputs within
+    ``tolerance``: bit for bit by default; code that calls the C library's ``sin`` or ``cos``
+    may differ in the last bit, the board's newlib and the host's glibc rounding differently).
     """
     result = run_example(build_example(out, target), target)
     summary = {"command": result["command"], "returncode": result["returncode"],
@@ -170,7 +173,8 @@ def example_run(
         same_status = same_shape and bool(np.array_equal(host["status"], result["status"]))
         summary["host_comparison"] = {
             "steps": int(host["status"].size), "max_difference": difference,
-            "same_status": same_status, "match": bool(same_status and difference == 0.0),
+            "same_status": same_status,
+            "match": bool(same_status and difference is not None and difference <= tolerance),
         }  # fmt: skip
     return summary
 

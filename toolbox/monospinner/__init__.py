@@ -15,7 +15,9 @@ The workflow a user runs, each step one call:
   :func:`region_of_attraction`;
 * :class:`MPCController` -- the thrust-constrained linear MPC, a controller block
   (:meth:`MPCController.compiled`: its generated C, :class:`CompiledMPCController`);
-  :func:`compare_roa` -- the throws it and the LQR recover.
+  :func:`compare_roa` -- the throws it and the LQR recover;
+* :class:`FlightCode` -- the estimator, the controller and the thrust limit as the flight
+  computer runs them, and their generated C (``FlightCode.lqr(design).write_c(DIR)``).
 
 ``docs/monospinner.md``, ``docs/monospinner-design.md`` and ``docs/monospinner-simulation.md``
 explain the conventions.
@@ -56,6 +58,7 @@ from omnispin.toolbox.monospinner.control import (
     saturation_probability,
 )
 from omnispin.toolbox.monospinner.flight import FlightResult, flight_summary, hand_launch, takeoff
+from omnispin.toolbox.monospinner.flight_code import FlightCode
 from omnispin.toolbox.monospinner.frames import (
     from_c_frame,
     hover_state,
@@ -84,6 +87,7 @@ __all__ = [
     "ControllerBlock",
     "ControllerDesign",
     "EstimatorBlock",
+    "FlightCode",
     "FlightResult",
     "KalmanFilter",
     "LQRController",

@@ -39,7 +39,6 @@ import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -47,10 +46,14 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    DOUBLE_P,
+    INT_P,
     CompileError,
+    c_source,
     compile_c,
     example_output,
     mps2_an500_linker_script,
+    pointer,
     run_program,
 )
 from omnispin.solvers.compensation import (
@@ -148,10 +151,6 @@ _FIXED = {
                   "omnispin_startup.c", "omnispin_gp_footprint.c"),
 }
 _VARIANCE_MODE = {"exact": 0, "local": 1}
-
-
-def _resource(name: str) -> str:
-    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
 
 
 def _c(value: float) -> str:
@@ -434,7 +433,7 @@ def write_sources(
     files = []
     for name in _FIXED[target]:
         path = directory / name
-        path.write_text(_resource(name))
+        path.write_text(c_source(name))
         files.append(path)
     generated = {
         "omnispin_gp_config.h": _config_header(model, settings, include_cholesky, source),
@@ -718,14 +717,6 @@ def _c_settings(settings: CompensatorSettings) -> _CSettings:
     return s
 
 
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-_INT_P = ctypes.POINTER(ctypes.c_int)
-
-
-def _ptr(array: np.ndarray, kind: Any = _DOUBLE_P) -> Any:
-    return array.ctypes.data_as(kind)
-
-
 class CompiledCompensation:
     """The generated C compensator compiled for this host and loaded with ctypes.
 
@@ -753,23 +744,23 @@ class CompiledCompensation:
         lib = ctypes.CDLL(str(self.library_path))
         lib.omnispin_gp_compensate.restype = ctypes.c_int
         lib.omnispin_gp_compensate.argtypes = [
-            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, _DOUBLE_P,
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), DOUBLE_P, DOUBLE_P,
             ctypes.POINTER(_CInfo),
         ]
         lib.omnispin_gp_run.restype = None
         lib.omnispin_gp_run.argtypes = [
-            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, ctypes.c_int,
-            _DOUBLE_P, _INT_P, _INT_P, _DOUBLE_P, _DOUBLE_P,
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), DOUBLE_P, ctypes.c_int,
+            DOUBLE_P, INT_P, INT_P, DOUBLE_P, DOUBLE_P,
         ]
         lib.omnispin_gp_default_settings.argtypes = [ctypes.POINTER(_CSettings)]
         lib.omnispin_gp_check_settings.argtypes = [ctypes.POINTER(_CSettings)]
         lib.omnispin_gp_mean_jacobian.restype = ctypes.c_int
-        lib.omnispin_gp_mean_jacobian.argtypes = [_DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_gp_mean_jacobian.argtypes = [DOUBLE_P, DOUBLE_P, DOUBLE_P]
         lib.omnispin_gp_variance.restype = ctypes.c_int
-        lib.omnispin_gp_variance.argtypes = [_DOUBLE_P, ctypes.c_int, ctypes.c_int, _DOUBLE_P]
+        lib.omnispin_gp_variance.argtypes = [DOUBLE_P, ctypes.c_int, ctypes.c_int, DOUBLE_P]
         lib.omnispin_gp_time_sequence.argtypes = [
-            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), _DOUBLE_P, ctypes.c_int,
-            _DOUBLE_P, _INT_P,
+            ctypes.POINTER(_CSettings), ctypes.POINTER(_CState), DOUBLE_P, ctypes.c_int,
+            DOUBLE_P, INT_P,
         ]
         self._lib = lib
 
@@ -790,7 +781,7 @@ class CompiledCompensation:
                           sequence=np.zeros((1, 6)))
             extra = ("omnispin_gp_bench.c", "omnispin_gp_casadi.c")
             for name in extra:
-                (folder / name).write_text(_resource(name))
+                (folder / name).write_text(c_source(name))
             library = compile_c([folder / "omnispin_gp.c", *(folder / name for name in extra)],
                                 kind="shared", flags=flags, name="libomnispin_gp.so")
         return cls(library, model)
@@ -827,8 +818,8 @@ class CompiledCompensation:
         delta_w = np.zeros(6)
         info = _CInfo()
         code = self._lib.omnispin_gp_compensate(
-            ctypes.byref(_c_settings(settings)), ctypes.byref(state), _ptr(wrench),
-            _ptr(delta_w), ctypes.byref(info),
+            ctypes.byref(_c_settings(settings)), ctypes.byref(state), pointer(wrench),
+            pointer(delta_w), ctypes.byref(info),
         )
         return CompensationStep(
             delta_w=delta_w,
@@ -866,9 +857,9 @@ class CompiledCompensation:
             "beta": np.zeros(k),
         }
         self._lib.omnispin_gp_run(
-            ctypes.byref(_c_settings(settings)), ctypes.byref(state), _ptr(wrench), k,
-            _ptr(out["delta_w"]), _ptr(out["status"], _INT_P), _ptr(out["iterations"], _INT_P),
-            _ptr(out["sigma"]), _ptr(out["beta"]),
+            ctypes.byref(_c_settings(settings)), ctypes.byref(state), pointer(wrench), k,
+            pointer(out["delta_w"]), pointer(out["status"], INT_P),
+            pointer(out["iterations"], INT_P), pointer(out["sigma"]), pointer(out["beta"]),
         )
         return out
 
@@ -881,8 +872,8 @@ class CompiledCompensation:
         seconds = np.zeros(k)
         iterations = np.zeros(k, dtype=np.intc)
         self._lib.omnispin_gp_time_sequence(
-            ctypes.byref(_c_settings(settings)), ctypes.byref(_CState()), _ptr(wrench), k,
-            _ptr(seconds), _ptr(iterations, _INT_P),
+            ctypes.byref(_c_settings(settings)), ctypes.byref(_CState()), pointer(wrench), k,
+            pointer(seconds), pointer(iterations, INT_P),
         )
         return seconds, iterations
 
@@ -897,7 +888,7 @@ class CompiledCompensation:
         x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
         mean = np.zeros(self.model.n_outputs)
         jac = np.zeros((self.model.n_outputs, 6))
-        code = self._lib.omnispin_gp_mean_jacobian(_ptr(x), _ptr(mean), _ptr(jac))
+        code = self._lib.omnispin_gp_mean_jacobian(pointer(x), pointer(mean), pointer(jac))
         if code != 0:
             raise ParameterError("xi", f"rejected by the C code ({STATUS_CODES[code]})")
         return mean, jac
@@ -914,8 +905,8 @@ class CompiledCompensation:
         """
         x = np.ascontiguousarray(np.asarray(xi, float).reshape(6))
         out = np.zeros(self.model.n_outputs)
-        code = self._lib.omnispin_gp_variance(_ptr(x), _VARIANCE_MODE[variance],
-                                              int(local_points), _ptr(out))
+        code = self._lib.omnispin_gp_variance(pointer(x), _VARIANCE_MODE[variance],
+                                              int(local_points), pointer(out))
         if code != 0:
             field = "xi" if STATUS_CODES[code] == "nonfinite_input" else "variance"
             raise ParameterError(field, f"rejected by the C code ({STATUS_CODES[code]})")
@@ -956,7 +947,7 @@ def fuzz(
         folder = Path(tmp)
         write_sources(model, folder, settings=settings, include_cholesky=include_cholesky,
                       sequence=np.zeros((1, 6)))
-        (folder / "omnispin_gp_fuzz.c").write_text(_resource("omnispin_gp_fuzz.c"))
+        (folder / "omnispin_gp_fuzz.c").write_text(c_source("omnispin_gp_fuzz.c"))
         (folder / "omnispin_gp_fuzz_points.h").write_text(
             "/* Training inputs and modelled components, for drawing inputs near the data. */\n"
             "#ifndef OMNISPIN_GP_FUZZ_POINTS_H\n#define OMNISPIN_GP_FUZZ_POINTS_H\n"

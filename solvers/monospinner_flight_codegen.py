@@ -38,6 +38,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    DOUBLE_P,
     INT_P,
     STARTUP_SOURCE,
     c_list,
@@ -392,15 +393,14 @@ class CompiledFlightStep:
 
         lib = ctypes.CDLL(str(self.library_path))
         state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
-        double_p = ctypes.POINTER(ctypes.c_double)
         lib.omnispin_monospinner_reset.argtypes = [state_p]
         lib.omnispin_monospinner_reset.restype = None
-        lib.omnispin_monospinner_move_reference.argtypes = [state_p, double_p]
+        lib.omnispin_monospinner_move_reference.argtypes = [state_p, DOUBLE_P]
         lib.omnispin_monospinner_move_reference.restype = ctypes.c_int
-        lib.omnispin_monospinner_step.argtypes = [state_p, work_p, double_p, double_p]
+        lib.omnispin_monospinner_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P]
         lib.omnispin_monospinner_step.restype = ctypes.c_int
-        lib.omnispin_monospinner_time_sequence.argtypes = [state_p, work_p, double_p, ctypes.c_int,
-                                                           double_p, INT_P, double_p]
+        lib.omnispin_monospinner_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, ctypes.c_int,
+                                                           DOUBLE_P, INT_P, DOUBLE_P]
         lib.omnispin_monospinner_time_sequence.restype = None
         self._lib = lib
         self._state = State()

@@ -35,7 +35,6 @@ from __future__ import annotations
 import ctypes
 import tempfile
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -43,10 +42,14 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    DOUBLE_P,
+    INT_P,
     STARTUP_SOURCE,
+    c_source,
     compile_c,
     compile_example,
     mps2_an500_linker_script,
+    pointer,
     run_example_program,
 )
 from omnispin.solvers.compensation_codegen import (
@@ -155,10 +158,6 @@ class FastGradientMPC:
     def parameters(self) -> np.ndarray:
         """The Function's parameter vector (the QP's data and the bounds)."""
         return fast_gradient_parameters(self.qp, float(self.lower), float(self.upper))
-
-
-def _resource(name: str) -> str:
-    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
 
 
 def _c_array(values: np.ndarray) -> str:
@@ -285,9 +284,9 @@ def write_sources(
     generated = {"omnispin_mpc_config.h": _config_header(mpc),
                  "omnispin_mpc_example_inputs.h": _example_inputs(inputs)}  # fmt: skip
     for name in (*_FIXED, "omnispin_mpc_example.c", "omnispin_example_output.h"):
-        generated[name] = _resource(name)
+        generated[name] = c_source(name)
     if target == "cortex-m7":
-        generated[STARTUP_SOURCE] = _resource(STARTUP_SOURCE)
+        generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
         generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
     files = []
     for name, text in generated.items():
@@ -350,14 +349,6 @@ def build(mpc: FastGradientMPC, *, flags: tuple[str, ...] = STRICT_HOST_FLAGS) -
         return compile_c(sources, kind="shared", flags=flags, name="libomnispin_mpc.so")
 
 
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-_INT_P = ctypes.POINTER(ctypes.c_int)
-
-
-def _ptr(array: np.ndarray, kind: type = _DOUBLE_P) -> ctypes._Pointer:
-    return array.ctypes.data_as(kind)
-
-
 class CompiledMPC:
     """The generated C MPC, compiled for this host and loaded with ctypes.
 
@@ -413,10 +404,10 @@ class CompiledMPC:
         state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
         lib.omnispin_mpc_reset.argtypes = [state_p]
         lib.omnispin_mpc_reset.restype = None
-        lib.omnispin_mpc_step.argtypes = [state_p, work_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_mpc_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P]
         lib.omnispin_mpc_step.restype = ctypes.c_int
-        lib.omnispin_mpc_time_sequence.argtypes = [state_p, work_p, _DOUBLE_P, ctypes.c_int,
-                                                   _DOUBLE_P, _DOUBLE_P, _INT_P]  # fmt: skip
+        lib.omnispin_mpc_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, ctypes.c_int,
+                                                   DOUBLE_P, DOUBLE_P, INT_P]  # fmt: skip
         lib.omnispin_mpc_time_sequence.restype = None
         self._lib = lib
         self._state = State()
@@ -447,7 +438,7 @@ class CompiledMPC:
                 raise ParameterError(name, f"must have {n_x} entries (got {value.size})")
         u = np.zeros(1)
         code = self._lib.omnispin_mpc_step(ctypes.byref(self._state), ctypes.byref(self._work),
-                                           _ptr(x_hat), _ptr(ref), _ptr(u))  # fmt: skip
+                                           pointer(x_hat), pointer(ref), pointer(u))  # fmt: skip
         return MPC_STATUS[code], float(u[0])
 
     def time_sequence(self, estimates: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -465,7 +456,7 @@ class CompiledMPC:
         seconds, u = np.zeros(k), np.zeros(k)
         status = np.zeros(k, dtype=np.intc)
         self._lib.omnispin_mpc_time_sequence(
-            ctypes.byref(self._state), ctypes.byref(self._work), _ptr(x_hats), k, _ptr(seconds),
-            _ptr(u), _ptr(status, _INT_P),
+            ctypes.byref(self._state), ctypes.byref(self._work), pointer(x_hats), k,
+            pointer(seconds), pointer(u), pointer(status, INT_P),
         )
         return seconds, u, status

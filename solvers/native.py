@@ -15,10 +15,9 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from omnispin.solvers.codegen import DOUBLE_P
 
 __all__ = ["NativeFunction"]
-
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
 class NativeFunction:
@@ -59,8 +58,8 @@ class NativeFunction:
         sizes = [ctypes.c_longlong() for _ in range(4)]
         work(*(ctypes.byref(s) for s in sizes))
         n_arg, n_res, n_iw, n_w = (max(int(s.value), 1) for s in sizes)
-        self._arg = (_DOUBLE_P * n_arg)()
-        self._res = (_DOUBLE_P * n_res)()
+        self._arg = (DOUBLE_P * n_arg)()
+        self._res = (DOUBLE_P * n_res)()
         self._iw = (ctypes.c_longlong * n_iw)()
         self._w = (ctypes.c_double * n_w)()
         self.shapes_in = [function.size_in(i) for i in range(function.n_in())]
@@ -73,9 +72,9 @@ class NativeFunction:
         buffers = [_column_major(a, shape) for a, shape in zip(args, self.shapes_in, strict=True)]
         outputs = [np.zeros(shape, order="F") for shape in self.shapes_out]
         for i, b in enumerate(buffers):
-            self._arg[i] = b.ctypes.data_as(_DOUBLE_P)
+            self._arg[i] = b.ctypes.data_as(DOUBLE_P)
         for i, o in enumerate(outputs):
-            self._res[i] = o.ctypes.data_as(_DOUBLE_P)
+            self._res[i] = o.ctypes.data_as(DOUBLE_P)
         status = self._call(self._arg, self._res, self._iw, self._w, 0)
         if status != 0:
             raise RuntimeError(f"{self.function.name()} returned status {status}")

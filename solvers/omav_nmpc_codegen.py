@@ -32,18 +32,22 @@ from __future__ import annotations
 
 import ctypes
 import tempfile
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    DOUBLE_P,
+    INT_P,
     STARTUP_SOURCE,
+    c_list,
+    c_source,
     compile_c,
     compile_example,
     generate_c,
     mps2_an500_linker_script,
+    pointer,
     run_example_program,
 )
 from omnispin.solvers.compensation_codegen import (
@@ -72,14 +76,6 @@ NMPC_STATUS: dict[int, str] = {
 _SOLVER_NAME = "omav_nmpc_rti"
 _FIXED = ("omnispin_nmpc.h", "omnispin_nmpc.c", "omnispin_nmpc_bench.c")
 _BOARD_SCRIPT = "omnispin_nmpc_mps2_an500.ld"
-
-
-def _resource(name: str) -> str:
-    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
-
-
-def _c_list(values: np.ndarray) -> str:
-    return "{" + ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel()) + "}"
 
 
 def _config_header(problem: NMPCProblem, rti: RealTimeIteration) -> str:
@@ -113,9 +109,9 @@ def _config_header(problem: NMPCProblem, rti: RealTimeIteration) -> str:
         f"#define OMNISPIN_NMPC_SZ_W {sz_w}",
         "/* qrqp's cap on active-set iterations (NMPCSettings.qp_max_iter) */",
         f"#define OMNISPIN_NMPC_QP_MAX_ITER {problem.settings.qp_max_iter}",
-        f"#define OMNISPIN_NMPC_WRENCH_MIN {_c_list(problem.wrench_min)}",
-        f"#define OMNISPIN_NMPC_WRENCH_MAX {_c_list(problem.wrench_max)}",
-        f"#define OMNISPIN_NMPC_HOVER_WRENCH {_c_list(hover)}",
+        f"#define OMNISPIN_NMPC_WRENCH_MIN {c_list(problem.wrench_min)}",
+        f"#define OMNISPIN_NMPC_WRENCH_MAX {c_list(problem.wrench_max)}",
+        f"#define OMNISPIN_NMPC_HOVER_WRENCH {c_list(hover)}",
         "#endif /* OMNISPIN_NMPC_CONFIG_H */",
         "",
     ]
@@ -205,16 +201,16 @@ def write_sources(
                                  f"{REFERENCE.size})")  # fmt: skip
         generated["omnispin_nmpc_example_inputs.h"] = _example_inputs(states, references)
         for name in ("omnispin_nmpc_example.c", "omnispin_example_output.h"):
-            generated[name] = _resource(name)
+            generated[name] = c_source(name)
         if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = _resource(STARTUP_SOURCE)
+            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
             generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
     rti = rti_solver(problem)
     files = generate_c(rti.qp_data, directory, name=_SOLVER_NAME,
                        more=(rti.qp, problem.cold_start))  # fmt: skip
     generated["omnispin_nmpc_config.h"] = _config_header(problem, rti)
     for name in _FIXED:
-        generated[name] = _resource(name)
+        generated[name] = c_source(name)
     for name, text in generated.items():
         path = directory / name
         path.write_text(text)
@@ -263,14 +259,6 @@ def build(problem: NMPCProblem, *, flags: tuple[str, ...] = HOST_FLAGS) -> Path:
         return compile_c(sources, kind="shared", flags=flags, name="libomnispin_nmpc.so")
 
 
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-_INT_P = ctypes.POINTER(ctypes.c_int)
-
-
-def _ptr(array: np.ndarray, kind: type = _DOUBLE_P) -> ctypes._Pointer:
-    return array.ctypes.data_as(kind)
-
-
 class CompiledNMPC:
     """The generated C real-time iteration, compiled for this host and loaded with ctypes.
 
@@ -309,10 +297,10 @@ class CompiledNMPC:
         state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
         lib.omnispin_nmpc_reset.argtypes = [state_p]
         lib.omnispin_nmpc_reset.restype = None
-        lib.omnispin_nmpc_solve.argtypes = [state_p, work_p, _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_nmpc_solve.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P]
         lib.omnispin_nmpc_solve.restype = ctypes.c_int
-        lib.omnispin_nmpc_time_sequence.argtypes = [state_p, work_p, _DOUBLE_P, _DOUBLE_P,
-                                                    ctypes.c_int, _DOUBLE_P, _DOUBLE_P, _INT_P]
+        lib.omnispin_nmpc_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P,
+                                                    ctypes.c_int, DOUBLE_P, DOUBLE_P, INT_P]
         lib.omnispin_nmpc_time_sequence.restype = None
         self._lib = lib
         self._state = State()
@@ -357,7 +345,7 @@ class CompiledNMPC:
         refs = np.ascontiguousarray(p[N_STATES:])
         wrench = np.zeros(WRENCH.size)
         code = self._lib.omnispin_nmpc_solve(ctypes.byref(self._state), ctypes.byref(self._work),
-                                             _ptr(x_hat), _ptr(refs), _ptr(wrench))
+                                             pointer(x_hat), pointer(refs), pointer(wrench))
         return NMPC_STATUS[code], wrench
 
     def time_sequence(
@@ -378,8 +366,8 @@ class CompiledNMPC:
         seconds, wrenches = np.zeros(k), np.zeros((k, WRENCH.size))
         status = np.zeros(k, dtype=np.intc)
         self._lib.omnispin_nmpc_time_sequence(
-            ctypes.byref(self._state), ctypes.byref(self._work), _ptr(x_hats), _ptr(refs), k,
-            _ptr(seconds), _ptr(wrenches), _ptr(status, _INT_P),
+            ctypes.byref(self._state), ctypes.byref(self._work), pointer(x_hats), pointer(refs), k,
+            pointer(seconds), pointer(wrenches), pointer(status, INT_P),
         )
         return seconds, wrenches, status
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import ctypes
 import tempfile
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -39,12 +38,18 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    DOUBLE_P,
+    INT_P,
     STARTUP_SOURCE,
+    c_list,
+    c_source,
     compile_c,
     compile_example,
     generate_c,
     mps2_an500_linker_script,
+    pointer,
     run_example_program,
+    work_sizes,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -95,14 +100,6 @@ INITIAL_ACTION: tuple[float, ...] = (0.5,) * ADAPTED_GAINS.size
 _HELD_FUNCTION = "sliding_held_gains"
 _FIXED = ("omnispin_sliding.h", "omnispin_sliding.c", "omnispin_sliding_bench.c")
 _BOARD_SCRIPT = "omnispin_sliding_mps2_an500.ld"
-
-
-def _resource(name: str) -> str:
-    return resources.files("omnispin.solvers").joinpath("c", name).read_text()
-
-
-def _c_list(values: ArrayLike) -> str:
-    return "{" + ", ".join(repr(float(v)) for v in np.asarray(values, float).ravel()) + "}"
 
 
 def check_parameters(parameters: ArrayLike) -> np.ndarray:
@@ -208,16 +205,6 @@ def schedule_functions(policy: ca.Function) -> tuple[ca.Function, ca.Function]:
     return gain_schedule(policy, SCHEDULE_FUNCTION), held_gains(_HELD_FUNCTION)
 
 
-def _work_sizes(functions: tuple[ca.Function, ...]) -> dict[str, int]:
-    """The work arrays of the generated Functions (``arg``, ``res``, ``iw``, ``w``)."""
-    return {
-        "arg": max(1, *(f.sz_arg() for f in functions)),
-        "res": max(1, *(f.sz_res() for f in functions)),
-        "iw": max(1, *(f.sz_iw() for f in functions)),
-        "w": max(1, *(f.sz_w() for f in functions)),
-    }
-
-
 def _config_header(schedule: ca.Function, held: ca.Function, parameters: np.ndarray) -> str:
     functions = (schedule, held)
     axes = ", ".join(ADAPTED_GAINS.names)
@@ -237,14 +224,14 @@ def _config_header(schedule: ca.Function, held: ca.Function, parameters: np.ndar
         "/* work sizes: the largest of the generated Functions' (at least 1: C has no empty",
         " * arrays) */",
         *(f"#define OMNISPIN_SLIDING_SZ_{name.upper()} {size}"
-          for name, size in _work_sizes(functions).items()),
+          for name, size in work_sizes(functions).items()),
         "/* the filters' gains and the slew limit per control period, the stiffness range of the",
         " * normal and the pitch axis [1/s^2], zeta of (7.7):",
         f" * {names} */",
-        f"#define OMNISPIN_SLIDING_PARAMS {_c_list(parameters)}",
+        f"#define OMNISPIN_SLIDING_PARAMS {c_list(parameters)}",
         "/* the filtered normalised gains after a reset, and the gains they give */",
-        f"#define OMNISPIN_SLIDING_INITIAL_ACTION {_c_list(INITIAL_ACTION)}",
-        f"#define OMNISPIN_SLIDING_INITIAL_GAINS {_c_list(gains)}",
+        f"#define OMNISPIN_SLIDING_INITIAL_ACTION {c_list(INITIAL_ACTION)}",
+        f"#define OMNISPIN_SLIDING_INITIAL_GAINS {c_list(gains)}",
         "#endif /* OMNISPIN_SLIDING_CONFIG_H */",
         "",
     ]
@@ -340,14 +327,14 @@ def write_sources(
                                  f"(K, {SCHEDULE_MEASUREMENT.size})")  # fmt: skip
         generated["omnispin_sliding_example_inputs.h"] = _example_inputs(measurements)
         for name in ("omnispin_sliding_example.c", "omnispin_example_output.h"):
-            generated[name] = _resource(name)
+            generated[name] = c_source(name)
         if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = _resource(STARTUP_SOURCE)
+            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
             generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
     files = generate_c(schedule, directory, more=(held,))
     generated["omnispin_sliding_config.h"] = _config_header(schedule, held, values)
     for name in _FIXED:
-        generated[name] = _resource(name)
+        generated[name] = c_source(name)
     for name, text in generated.items():
         path = directory / name
         path.write_text(text)
@@ -395,14 +382,6 @@ def build(policy: ca.Function, parameters: ArrayLike, *,
         sources = [folder / f"{SCHEDULE_FUNCTION}.c", folder / "omnispin_sliding.c",
                    folder / "omnispin_sliding_bench.c"]  # fmt: skip
         return compile_c(sources, kind="shared", flags=flags, name="libomnispin_sliding.so")
-
-
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-_INT_P = ctypes.POINTER(ctypes.c_int)
-
-
-def _ptr(array: np.ndarray, kind: type = _DOUBLE_P) -> ctypes._Pointer:
-    return array.ctypes.data_as(kind)
 
 
 class CompiledGainSchedule:
@@ -456,7 +435,7 @@ class CompiledGainSchedule:
         schedule, held = schedule_functions(policy)
         self.library_path = (Path(library) if library is not None
                              else build(policy, self.parameters))  # fmt: skip
-        sz = _work_sizes((schedule, held))
+        sz = work_sizes((schedule, held))
         n_x, n_k, n_a = SCHEDULE_STATE.size, SCHEDULED_GAINS.size, ADAPTED_GAINS.size
 
         class State(ctypes.Structure):
@@ -474,10 +453,10 @@ class CompiledGainSchedule:
         state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
         lib.omnispin_sliding_reset.argtypes = [state_p]
         lib.omnispin_sliding_reset.restype = None
-        lib.omnispin_sliding_step.argtypes = [state_p, work_p, _DOUBLE_P, _DOUBLE_P]
+        lib.omnispin_sliding_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P]
         lib.omnispin_sliding_step.restype = ctypes.c_int
-        lib.omnispin_sliding_time_sequence.argtypes = [state_p, work_p, _DOUBLE_P, ctypes.c_int,
-                                                       _DOUBLE_P, _INT_P, _DOUBLE_P]
+        lib.omnispin_sliding_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, ctypes.c_int,
+                                                       DOUBLE_P, INT_P, DOUBLE_P]
         lib.omnispin_sliding_time_sequence.restype = None
         self._lib = lib
         self._state = State()
@@ -505,7 +484,7 @@ class CompiledGainSchedule:
                                  f"{SCHEDULE_MEASUREMENT.names} (got {m.size})")  # fmt: skip
         gains = np.zeros(SCHEDULED_GAINS.size)
         code = self._lib.omnispin_sliding_step(ctypes.byref(self._state),
-                                               ctypes.byref(self._work), _ptr(m), _ptr(gains))
+                                               ctypes.byref(self._work), pointer(m), pointer(gains))
         return SLIDING_STATUS[code], gains
 
     def time_sequence(self, measurements: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -522,7 +501,7 @@ class CompiledGainSchedule:
         seconds, gains = np.zeros(k), np.zeros((k, SCHEDULED_GAINS.size))
         status = np.zeros(k, dtype=np.intc)
         self._lib.omnispin_sliding_time_sequence(
-            ctypes.byref(self._state), ctypes.byref(self._work), _ptr(m), k, _ptr(gains),
-            _ptr(status, _INT_P), _ptr(seconds),
+            ctypes.byref(self._state), ctypes.byref(self._work), pointer(m), k, pointer(gains),
+            pointer(status, INT_P), pointer(seconds),
         )
         return seconds, gains, status.astype(int)

@@ -4,6 +4,7 @@ import ctypes
 
 import numpy as np
 import pytest
+from omnispin.solvers.codegen import DOUBLE_P, pointer
 from omnispin.solvers.compensation import (
     STATUS_CODES,
     CompensatorSettings,
@@ -14,13 +15,11 @@ from omnispin.solvers.compensation import (
     sigmoid,
 )
 from omnispin.solvers.compensation_codegen import (
-    _DOUBLE_P,
     _VARIANCE_MODE,
     CompiledCompensation,
     _c_settings,
     _CInfo,
     _CState,
-    _ptr,
 )
 from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.bench.compensation import feedforward_wrench, synthetic_mismatch
@@ -260,12 +259,13 @@ def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compil
         xi = np.asarray(mismatch_model.X)[0].copy()
         xi[4] = bad
         mean, jac, variance = np.full(n_out, np.nan), np.full((n_out, 6), np.nan), np.zeros(n_out)
-        status = lib.omnispin_gp_mean_jacobian(_ptr(xi), _ptr(mean), _ptr(jac))
+        status = lib.omnispin_gp_mean_jacobian(pointer(xi), pointer(mean), pointer(jac))
         assert STATUS_CODES[status] == "nonfinite_input"
         assert np.all(mean == 0.0) and np.all(jac == 0.0)
         for mode in ("exact", "local"):
             variance[:] = np.nan
-            status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE[mode], 8, _ptr(variance))
+            status = lib.omnispin_gp_variance(pointer(xi), _VARIANCE_MODE[mode], 8,
+                                              pointer(variance))
             assert STATUS_CODES[status] == "nonfinite_input"
             np.testing.assert_array_equal(variance, prior)  # what the GP knows without data
         with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
@@ -273,7 +273,7 @@ def test_c_posterior_of_a_nonfinite_input_is_an_error_with_finite_outputs(compil
         with pytest.raises(ParameterError, match="xi: .*nonfinite_input"):
             compiled.variance(xi)
     variance = np.full(n_out, np.nan)
-    status = lib.omnispin_gp_variance(_ptr(xi), _VARIANCE_MODE["local"], 0, _ptr(variance))
+    status = lib.omnispin_gp_variance(pointer(xi), _VARIANCE_MODE["local"], 0, pointer(variance))
     assert STATUS_CODES[status] == "invalid_settings"
     np.testing.assert_array_equal(variance, prior)
 
@@ -291,7 +291,7 @@ def _c_call(compiled, settings, state, wrench, delta_w):
 def test_c_without_an_output_array_still_reports_through_info(compiled):
     state = _CState()
     wrench = np.zeros(6)
-    code, info = _c_call(compiled, CompensatorSettings(), state, _ptr(wrench), None)
+    code, info = _c_call(compiled, CompensatorSettings(), state, pointer(wrench), None)
     assert STATUS_CODES[code] == "invalid_settings" and info.status == code
     assert (info.iterations, info.cost, info.sigma, info.beta) == (0, 0.0, 0.0, 0.0)
     assert list(info.delta_w_star) == [0.0] * 6
@@ -308,13 +308,13 @@ def test_c_output_may_overlap_the_wrench_or_the_state(compiled, mismatch_model, 
     state = _CState()
     state.delta_w[:] = list(prev)
     buffer = w.copy()
-    code, info = _c_call(compiled, settings, state, _ptr(buffer), _ptr(buffer))
+    code, info = _c_call(compiled, settings, state, pointer(buffer), pointer(buffer))
     assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
     np.testing.assert_array_equal(buffer, expected.delta_w)
     state.delta_w[:] = list(prev)
     wrench = w.copy()
-    code, info = _c_call(compiled, settings, state, _ptr(wrench),
-                         ctypes.cast(state.delta_w, _DOUBLE_P))
+    code, info = _c_call(compiled, settings, state, pointer(wrench),
+                         ctypes.cast(state.delta_w, DOUBLE_P))
     assert STATUS_CODES[code] == expected.status and info.iterations == expected.iterations
     np.testing.assert_array_equal(state.delta_w[:], expected.delta_w)
 

@@ -489,8 +489,17 @@ class QPAllocator(_Allocator):
 
     When the equality is infeasible under the bounds, the QP
     ``min (A v - W)^T S (A v - W) + regularization * (effort + tilt penalty)`` over the same
-    bounds is solved instead and the result's status says ``"saturated"``. ``S`` is
+    bounds is solved instead. The idle bound's half-planes lie along the reference headings,
+    which may point away from the force an arm has to make near idle; so, up to
+    ``heading_rounds`` times in all, the headings of the least-error solution become the
+    reference and the equality is tried again (the rounds the envelope computation makes,
+    :mod:`omnispin.solvers.wrench_envelope`). If none succeeds, the last least-error solution
+    is returned and the result's status says ``"saturated"``. ``S`` is
     ``diag(wrench_weights)``; by default torques are weighted by ``1/arm_length^2``.
+
+    The polygon costs ``1 - cos(pi / polygon_sides)`` of the largest arm thrust (0.86 % with
+    24 sides), so near the edge of the envelope a wrench the NLP allocation reaches exactly
+    comes out ``"saturated"`` here.
 
     Examples
     --------
@@ -527,6 +536,7 @@ class QPAllocator(_Allocator):
         wrench_weights: np.ndarray | None = None,
         regularization: float = 1e-6,
         tolerance: float = 1e-9,
+        heading_rounds: int = 2,
     ) -> None:
         if solver not in qpsolvers.available_solvers:
             raise ValueError(
@@ -534,7 +544,10 @@ class QPAllocator(_Allocator):
             )
         if polygon_sides < 4:
             raise ValueError("polygon_sides must be >= 4")
+        if heading_rounds < 1:
+            raise ValueError("heading_rounds must be >= 1")
         self._setup(params)
+        self.heading_rounds = int(heading_rounds)
         self.tilt_weight = float(tilt_weight)
         self.solver = solver
         self.regularization = float(regularization)
@@ -575,12 +588,12 @@ class QPAllocator(_Allocator):
             return None
         return np.asarray(solution.x, dtype=float)
 
-    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
-        if self.previous is not None:
-            ref_tilt = self.previous[ACTUATORS["alpha"]]
-        else:
-            pairs = (self.pinv @ wrench).reshape(N_ARMS, 2)
-            ref_tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
+    def _round(self, wrench: np.ndarray, ref_tilt: np.ndarray) -> tuple[np.ndarray | None, bool]:
+        """One round at the reference headings ``ref_tilt``.
+
+        Returns the least-effort solution ``v`` and ``True``, or the least-error one (``None``
+        if that failed too) and ``False``.
+        """
         n_ref = np.column_stack([np.cos(ref_tilt), np.sin(ref_tilt)])
         m_ref = np.column_stack([-np.sin(ref_tilt), np.cos(ref_tilt)])
         penalty = sp.block_diag([np.outer(m, m) for m in m_ref], format="csc")
@@ -589,22 +602,46 @@ class QPAllocator(_Allocator):
         G = sp.vstack([self._upper_rows, lower_rows], format="csc")  # noqa: N806
         h = np.concatenate([self._upper_bound, np.full(N_ARMS, -2.0 * self.bounds.thrust_min)])
         v = self._solve(2.0 * effort, np.zeros(N_DECOMPOSED), G, h, self.matrix, wrench)
+        if v is not None:
+            return v, True
+        weights = sp.diags(self.wrench_weights)
+        A = sp.csc_matrix(self.matrix)  # noqa: N806
+        P = 2.0 * (A.T @ weights @ A + self.regularization * effort)  # noqa: N806
+        q = -2.0 * (A.T @ (self.wrench_weights * wrench))
+        return self._solve(sp.csc_matrix(P), np.asarray(q).ravel(), G, h), False
+
+    def _error(self, v: np.ndarray, wrench: np.ndarray) -> float:
+        """The weighted wrench error of the decomposed forces ``v``, saturated."""
+        r = actuation(saturate(actuators_from_decomposed(v), self.p), self.p) - wrench
+        return float(r @ (self.wrench_weights * r))
+
+    def _allocate(self, wrench: np.ndarray) -> AllocationResult:
+        if self.previous is not None:
+            ref_tilt = self.previous[ACTUATORS["alpha"]]
+        else:
+            pairs = (self.pinv @ wrench).reshape(N_ARMS, 2)
+            ref_tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
+        best: np.ndarray | None = None  # the least-error solution of least error so far
+        for _ in range(self.heading_rounds):
+            v, exact = self._round(wrench, ref_tilt)
+            if exact or v is None:
+                break
+            if best is None or self._error(v, wrench) < self._error(best, wrench):
+                best = v
+            pairs = v.reshape(N_ARMS, 2)  # the least-error solution's headings
+            ref_tilt = np.arctan2(pairs[:, 1], pairs[:, 0])
+        if not exact:
+            v = best
         message = ""
         unclipped = None if v is None else actuators_from_decomposed(v)
-        if v is None:
-            weights = sp.diags(self.wrench_weights)
-            A = sp.csc_matrix(self.matrix)  # noqa: N806
-            P = 2.0 * (A.T @ weights @ A + self.regularization * effort)  # noqa: N806
-            q = -2.0 * (A.T @ (self.wrench_weights * wrench))
-            v = self._solve(sp.csc_matrix(P), np.asarray(q).ravel(), G, h)
+        if exact:
+            u = saturate(unclipped, self.p)
+        else:
             message = "infeasible wrench command: minimised the weighted wrench error instead"
-            candidate = None if v is None else saturate(actuators_from_decomposed(v), self.p)
-            unclipped = None if v is None else actuators_from_decomposed(v)
+            candidate = None if v is None else saturate(unclipped, self.p)
             u, from_pinv = self._least_error_guard(candidate, wrench, self.wrench_weights)
             if from_pinv:
                 message += " (the saturated pseudo-inverse's error was lower)"
-        else:
-            u = saturate(unclipped, self.p)
         if v is not None:
             self._warm = v
         self.previous = u

@@ -231,3 +231,26 @@ def test_overflowing_wrench_saturates_to_the_bounds(omav, allocator):
     thrusts = result.u[ACTUATORS["f"]]
     assert np.all(np.isfinite(result.u))
     assert np.allclose(thrusts, omav.thrust_max)
+
+
+def test_qp_reaches_the_envelope_within_its_polygon(omav):
+    """Along random torque directions on the hover wrench and force directions, the QP is exact
+    at 98 % of the envelope (``max_wrench_along``, an independent convex problem; the 24-gon
+    costs 0.86 %) and saturated beyond the envelope's upper bound. Without the heading rounds
+    one torque direction of these saturates at 93 % of it."""
+    from omnispin.solvers.wrench_envelope import max_wrench_along
+
+    weight = np.r_[0.0, 0.0, omav.mass * omav.gravity, np.zeros(3)]
+    directions = np.random.default_rng(0).normal(size=(20, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    reached = []
+    for kind in ("force", "torque"):
+        for d in directions:
+            w = np.r_[d, np.zeros(3)] if kind == "force" else np.r_[np.zeros(3), d]
+            base = np.zeros(6) if kind == "force" else weight
+            point = max_wrench_along(omav, w, base=base)
+            assert QPAllocator(omav)(base + 0.98 * point.scale * w).status == "exact"
+            assert QPAllocator(omav)(base + 1.01 * point.relaxed_scale * w).status == "saturated"
+            reached.append(QPAllocator(omav, heading_rounds=1)(base + 0.98 * point.scale * w)
+                           .status == "exact")  # fmt: skip
+    assert not all(reached)  # the rounds are what reaches it

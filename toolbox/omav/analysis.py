@@ -27,6 +27,9 @@ exactly (:meth:`~omnispin.toolbox.omav.trajectories.Trajectory.feedforward_wrenc
 inside the envelope it stays (the largest multiple of it within the bounds), and what the
 allocation (5.8) of it asks of the rotors and of the tilt servos, against their limits.
 
+:func:`allocation_reach` asks how much of the envelope an allocator delivers: along random
+force and torque directions, the largest fraction of the envelope it still allocates exactly.
+
 :func:`analysis_summary` is the JSON object of ``omnispin omav analyze --json`` (keys in
 ``docs/cli.md``).
 """
@@ -34,6 +37,7 @@ allocation (5.8) of it asks of the rotors and of the tilt servos, against their 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,6 +58,7 @@ __all__ = [
     "OmavAnalysis",
     "OmavLinearization",
     "TrajectoryDemand",
+    "allocation_reach",
     "analysis_summary",
     "analyze",
     "force_envelope",
@@ -362,6 +367,78 @@ def torque_in_hover(
             direction = np.zeros(6)
             direction[3 + k] = sign
             out[axis][name] = max_wrench_along(params, direction, base=base)
+    return out
+
+
+def allocation_reach(
+    params: OmavParams,
+    allocator: Callable[[], Callable[[np.ndarray], AllocationResult]],
+    n_directions: int = 20,
+    seed: int = 0,
+    bisections: int = 12,
+) -> dict[str, np.ndarray]:
+    """How much of the envelope an allocator delivers exactly, along random directions.
+
+    For each of ``n_directions`` directions uniform on the sphere, the force direction (on no
+    base wrench) and the torque direction on the hover wrench: the largest fraction of the
+    envelope's ``scale`` (:func:`~omnispin.solvers.wrench_envelope.max_wrench_along`) at which
+    a fresh allocator still returns ``"exact"``, found by bisection over ``[0, 1.05]``
+    (``bisections`` halvings: a resolution of ``1.05 / 2**bisections``). An allocator that
+    delivers the whole envelope gives fractions near 1 (the envelope's ``scale`` is a lower
+    bound of the largest wrench, so they may exceed 1 slightly).
+
+    Parameters
+    ----------
+    params
+        The vehicle.
+    allocator
+        Builds a fresh allocator (no previous command), e.g. ``lambda: QPAllocator(params)``.
+    n_directions, seed
+        The number of random directions and their seed.
+    bisections
+        Halvings of the bisection.
+
+    Returns
+    -------
+    dict
+        ``"force"`` and ``"torque"``: the fractions, one per direction (NaN where the
+        envelope has no point).
+
+    Examples
+    --------
+    The pseudo-inverse allocation clips rather than redistributes: it reaches less of the
+    envelope along a force direction than the QP, which is limited by its 24-gon (0.86 %):
+
+    >>> import numpy as np
+    >>> from omnispin.solvers.allocation import PinvAllocator
+    >>> omav = OmavParams.reference()
+    >>> qp = allocation_reach(omav, lambda: QPAllocator(omav), n_directions=2)
+    >>> pinv = allocation_reach(omav, lambda: PinvAllocator(omav), n_directions=2)
+    >>> bool(np.all(qp["force"] > 0.98)), bool(np.all(pinv["force"] < qp["force"]))
+    (True, True)
+    """
+    directions = np.random.default_rng(seed).normal(size=(int(n_directions), 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    weight = hover_wrench(params)
+    out: dict[str, np.ndarray] = {}
+    for kind in ("force", "torque"):
+        fractions = []
+        for d in directions:
+            w = np.r_[d, np.zeros(3)] if kind == "force" else np.r_[np.zeros(3), d]
+            base = np.zeros(6) if kind == "force" else weight
+            scale = max_wrench_along(params, w, base=base).scale
+            if not math.isfinite(scale):  # no envelope point along it: nothing to reach
+                fractions.append(math.nan)
+                continue
+            lo, hi = 0.0, 1.05
+            for _ in range(int(bisections)):
+                mid = 0.5 * (lo + hi)
+                if allocator()(base + mid * scale * w).status == "exact":
+                    lo = mid
+                else:
+                    hi = mid
+            fractions.append(lo)
+        out[kind] = np.array(fractions)
     return out
 
 

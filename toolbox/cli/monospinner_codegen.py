@@ -129,6 +129,12 @@ def _check(mpc: MPCController, compiled: CompiledMPC, seed: int) -> dict[str, An
                          float(np.max(np.abs(compiled.U - np.asarray(U).ravel()))))  # fmt: skip
     compiled.reset()
     seconds, _, _ = compiled.time_sequence(estimates)
+    return _check_summary(difference, statuses, seconds)
+
+
+def _check_summary(difference: float, statuses: dict[str, int],
+                   seconds: np.ndarray) -> dict[str, Any]:  # fmt: skip
+    """``check`` and ``timing`` of the summary: the C against CasADi, and the C's own times."""
     return {
         "check": {"steps": CHECK_STEPS, "max_difference": difference, "statuses": statuses,
                   "match": difference <= CHECK_TOLERANCE},
@@ -276,12 +282,7 @@ def _check_flight_code(code: FlightCode, compiled: flight_codegen.CompiledFlight
                          float(np.max(np.abs(compiled.state - state))))  # fmt: skip
     compiled.reset()
     seconds, _, _ = compiled.time_sequence(measurements)
-    return {
-        "check": {"steps": CHECK_STEPS, "max_difference": difference, "statuses": statuses,
-                  "match": difference <= CHECK_TOLERANCE},
-        "timing": {"calls": CHECK_STEPS, "median_us": float(np.median(seconds) * 1e6),
-                   "max_us": float(np.max(seconds) * 1e6)},
-    }  # fmt: skip
+    return _check_summary(difference, statuses, seconds)
 
 
 def _run_lqr(args: argparse.Namespace, params: MonospinnerParams, design: ControllerDesign,

@@ -7,9 +7,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from omnispin.solvers.allocation import PinvAllocator, actuation, make_allocator
+from omnispin.solvers.allocation import PinvAllocator, actuation, make_allocator, pinv_allocation
 from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.omav_allocation_codegen import build_example, run_example
 from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.cli.omav_codegen import EXAMPLE_STEPS, wrench_commands
 from omnispin.toolbox.omav.params import OmavParams
 
 
@@ -139,6 +141,37 @@ def test_codegen_c_builds_strictly_and_guards_non_finite_and_huge_commands(tmp_p
     np.testing.assert_allclose(u, PinvAllocator(params)(np.array([0, 0, 1e6, 0, 0, 0])).u,
                                atol=1e-12)
     np.testing.assert_allclose(u[:12], params.thrust_max)
+
+
+def test_codegen_builds_checks_and_runs_the_allocation(tmp_path, capsys):
+    argv = ["omav", "codegen", "--out", str(tmp_path), "--run", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["function"], out["target"]) == ("omav_pinv_allocation", "host")
+    check = out["check"]  # the compiled C against the CasADi Function, non-finite commands too
+    assert check["match"] and check["max_difference"] < 1e-12
+    assert check["statuses"] == {"ok": check["steps"] - 20, "nonfinite_input": 20}
+    assert out["run"]["done"] and out["run"]["steps"] == 200 and out["run"]["returncode"] == 0
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                    or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_codegen_runs_the_allocation_on_the_cortex_m7_as_on_the_host(tmp_path, capsys):
+    argv = ["omav", "codegen", "--out", str(tmp_path), "--target", "cortex-m7", "--run",
+            "--json"]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["build"]["flash_bytes"] is None or out["build"]["flash_bytes"] > 0
+    comparison = out["run"]["host_comparison"]
+    assert comparison["match"] and comparison["same_status"]
+    assert comparison["max_difference"] <= 1e-12  # atan2 of newlib against glibc's
+    # the example's commands are those of the CasADi Function
+    host = run_example(build_example(tmp_path, "host"), "host")
+    params = OmavParams.reference()
+    wrenches = wrench_commands(params, EXAMPLE_STEPS, 1)  # the example's, of --seed 0
+    u_ref = np.asarray(pinv_allocation().map(EXAMPLE_STEPS)(wrenches.T, params.vector())[0]).T
+    np.testing.assert_allclose(host["u"], u_ref, rtol=0, atol=1e-12)
 
 
 def test_allocators_scale_a_huge_command_and_report_it_saturated():

@@ -1,6 +1,6 @@
 """The ``omnispin omav`` command group.
 
-``allocate``, ``fly`` and ``codegen`` (the allocation's C) here; ``analyze``, ``params``,
+``allocate`` and ``fly`` here; ``analyze``, ``params``, ``codegen`` (the allocation's C),
 ``nmpc-codegen``, ``compensation-codegen``, ``sliding-train`` and ``sliding-codegen`` in their
 own modules of :mod:`omnispin.toolbox.cli`.
 """
@@ -16,14 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.allocation import ALLOCATORS, make_allocator, pinv_allocation
-from omnispin.solvers.codegen import generate_c
+from omnispin.solvers.allocation import ALLOCATORS, make_allocator
 from omnispin.solvers.compensation import GPCompensator
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
-from omnispin.symbolic.omav import PARAMETERS as OMAV_PARAMETERS
 from omnispin.toolbox.cli import (
     omav_analyze,
+    omav_codegen,
     omav_compensation_codegen,
     omav_nmpc_codegen,
     omav_sliding_codegen,
@@ -41,7 +40,7 @@ from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight
 
-__all__ = ["FLY_CONTROLLERS", "register", "run_allocate", "run_codegen", "run_fly"]
+__all__ = ["FLY_CONTROLLERS", "register", "run_allocate", "run_fly"]
 
 #: Controllers ``omav fly --controller`` flies.
 FLY_CONTROLLERS: tuple[str, ...] = ("geometric", "nmpc")
@@ -106,19 +105,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
 
-    codegen = commands.add_parser(
-        "codegen",
-        help="generate C for the pseudo-inverse allocation (5.8) for a flight computer",
-        description="Write omav_pinv_allocation.c/.h (CasADi code generation, no runtime "
-        "dependency) and omav_pinv_allocation_params.h with the vehicle's parameter vector.",
-    )
-    codegen.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
-    codegen.add_argument(
-        "--out", type=output_directory, default=Path("omnispin-out/omav-codegen"),
-        help="output directory (default: %(default)s)",
-    )
-    codegen.add_argument("--json", action="store_true", help="print JSON")
-    codegen.set_defaults(func=run_codegen)
+    omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)
     omav_compensation_codegen.register(commands)
     omav_sliding_train.register(commands)
@@ -248,21 +235,3 @@ def _nmpc_summary(controller: Any) -> dict[str, Any] | None:
         "solve_max_ms": float(np.max(seconds) * 1e3) if seconds.size else None,
         "statuses": dict(Counter(controller.statuses)),
     }
-
-
-def run_codegen(args: argparse.Namespace) -> int:
-    """Generate the allocation's C code and the parameter header."""
-    params = _load_params(args.params)
-    function = pinv_allocation()
-    files = generate_c(function, args.out, params.vector(), OMAV_PARAMETERS)
-    out = {
-        "function": function.name(),
-        "inputs": [function.name_in(i) for i in range(function.n_in())],
-        "outputs": [function.name_out(i) for i in range(function.n_out())],
-        "files": [str(f) for f in files],
-    }
-    if args.json:
-        print(json.dumps(out))
-    else:
-        print("\n".join(out["files"]))
-    return 0

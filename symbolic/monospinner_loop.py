@@ -11,8 +11,10 @@ Builders of CasADi Functions, each cached per drag law:
   nonlinear prediction), :func:`lqr_control` (4.44) with the optional height
   integral, :func:`thrust_plant` (command noise and saturation (4.45), (4.50), motor lag and
   rigid body);
-* :func:`closed_loop_step` -- the blocks composed into the step ``(x, p, w, k) -> (x_next, y,
-  ok)`` of :class:`omnispin.solvers.batch.BatchStep`.
+* :func:`flight_step` -- what the flight computer runs each control period: the estimator,
+  the controller and the thrust limit composed, ``(z, state, params) -> (f_com, ...)``;
+* :func:`closed_loop_step` -- the sensor, that flight step and the plant composed into the step
+  ``(x, p, w, k) -> (x_next, y, ok)`` of :class:`omnispin.solvers.batch.BatchStep`.
 
 Every vector is laid out by name (:class:`omnispin.symbolic.layout.Layout`); the signals of the
 loop are documented in ``docs/monospinner-simulation.md``.
@@ -50,10 +52,10 @@ from omnispin.symbolic.rotations import quaternion_to_rotation
 
 __all__ = [
     "ClosedLoopStep",
+    "FlightStep",
     "CONTROLLER_PARAMETERS",
     "DIVERGENCE_LIMITS",
     "EKF_PARAMETERS",
-    "FlightStep",
     "ESTIMATOR_PARAMETERS",
     "INTEGRAL_CLIP",
     "MEASURED_STATES",

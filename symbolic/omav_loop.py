@@ -18,6 +18,10 @@ The signal layouts are :data:`REFERENCE`, :data:`ESTIMATE`, :data:`MEASUREMENT`,
 :data:`omnispin.symbolic.omav.WRENCH`, :data:`omnispin.symbolic.omav.ACTUATORS` and
 :data:`omnispin.symbolic.omav.STATE`. Rotation matrices travel column-major (``ca.vec``).
 
+:func:`flight_step` composes the estimator, the controller and the allocator into what the
+flight computer runs in each control period, measurement and reference in, actuator commands
+out (the Omav's flight code, written as C by :mod:`omnispin.solvers.omav_flight_codegen`).
+
 :func:`loop_step` composes the blocks, the sensors and the rigid body (7.1) into one step of
 the control period (the controller and allocation once, then ``substeps`` RK4 steps with the
 plant and the disturbance evaluated at each), the step Function that
@@ -54,6 +58,7 @@ __all__ = [
     "ESTIMATE",
     "ESTIMATOR_PARAMETERS",
     "ESTIMATOR_STATE",
+    "FlightStep",
     "GAINS",
     "LoopTiming",
     "MEASUREMENT",
@@ -61,6 +66,7 @@ __all__ = [
     "RECORD",
     "REFERENCE",
     "loop_layouts",
+    "flight_step",
     "geometric_controller",
     "identity_compensator",
     "loop_step",
@@ -470,6 +476,116 @@ def mocap_sample() -> ca.Function:
                     rotation_exp(std["attitude"] * normals["attitude"]))  # fmt: skip
     return ca.Function("omav_mocap_sample", [x, n, s], [p, ca.vec(rot)], ["x", "n", "s"],
                        ["p", "R"])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FlightStep:
+    """The flight computer's part of the Omav's control step and the layouts of its vectors.
+
+    Attributes
+    ----------
+    function
+        SX Function ``(measurement, reference, state, params) -> (u, status, W_des,
+        state_next)`` (:func:`flight_step`).
+    state
+        Layout of ``state``: the ``estimator``'s, ``controller``'s and ``allocator``'s states
+        and ``u``, the actuator commands sent last.
+    params
+        Layout of ``params``: the ``estimator``'s, ``controller``'s and ``allocator``'s
+        parameters.
+
+    Examples
+    --------
+    >>> flight = flight_step()
+    >>> flight.state
+    Layout(estimator:15, controller:6, allocator:7, u:18)
+    >>> flight.params
+    Layout(estimator:5, controller:28, allocator:150)
+    """
+
+    function: ca.Function
+    state: Layout
+    params: Layout
+
+
+@cache
+def flight_step(
+    estimator: ca.Function | None = None,
+    controller: ca.Function | None = None,
+    allocator: ca.Function | None = None,
+) -> FlightStep:
+    """What the Omav's flight computer computes in one control period.
+
+    The estimator (default :func:`mocap_imu_estimator`) is fed the measurement
+    (:data:`MEASUREMENT`), the controller (default :func:`geometric_controller`, (5.4)-(5.7))
+    the reference (:data:`REFERENCE`) and the estimate, and the allocator (default
+    :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``, as in :func:`loop_step` with
+    the identity compensator (the GP compensation has its own generated solver,
+    :mod:`omnispin.solvers.compensation_codegen`). Outputs ``(u, status, W_des, state_next)``;
+    the state keeps the commands ``u`` sent, which the C holds when an input is not finite.
+
+    Parameters
+    ----------
+    estimator, controller, allocator
+        SX Functions of the blocks (the signals of the module's table, then ``state`` and
+        ``params``), or ``None`` for the defaults.
+
+    Examples
+    --------
+    At rest at the reference with the vehicle level, the controller asks for the weight and
+    the allocation sends it exactly (status 0), the same thrust on every rotor:
+
+    >>> import numpy as np
+    >>> from omnispin.symbolic.omav import PARAMETERS, parameter_vector
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> from omnispin.toolbox.omav.blocks import resolve_blocks
+    >>> from omnispin.toolbox.omav.control import Estimate
+    >>> omav = OmavParams.reference()
+    >>> rest = Estimate(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+    >>> blocks = resolve_blocks(omav, rest, dt_control=0.004, dt_mocap=0.01, allocation="pinv",
+    ...                         rate_limit=True, filter_alpha=0.4, filter_beta=0.1,
+    ...                         plant="nominal", plant_seed=0).casadi_blocks()
+    >>> flight = flight_step()
+    >>> state = flight.state.pack({r: blocks[r].state0 for r in ("estimator", "controller",
+    ...                                                          "allocator")}, u=np.zeros(18))
+    >>> params = flight.params.pack({r: blocks[r].params for r in ("estimator", "controller",
+    ...                                                            "allocator")})
+    >>> m = MEASUREMENT.pack(gyro=np.zeros(3), accel=[0, 0, omav.gravity], mocap_p=np.zeros(3),
+    ...                      mocap_R=np.eye(3).ravel(), mocap_new=1)
+    >>> r = REFERENCE.pack(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), R=np.eye(3).ravel(),
+    ...                    omega=np.zeros(3), omega_dot=np.zeros(3))
+    >>> u, status, w_des, state_next = (np.asarray(v).ravel()
+    ...                                 for v in flight.function(m, r, state, params))
+    >>> w_des.round(6).tolist(), int(status[0]), round(float(u[0]), 4)
+    ([0.0, 0.0, 39.24, 0.0, 0.0, 0.0], 0, 3.27)
+    >>> bool(np.array_equal(flight.state.split(state_next)["u"], u))
+    True
+    """
+    blocks = {"estimator": estimator or mocap_imu_estimator(),
+              "controller": controller or geometric_controller(),
+              "allocator": allocator or pinv_allocator()}  # fmt: skip
+    for role, f in blocks.items():
+        if not f.is_a("SXFunction"):
+            raise ValueError(f"the {role} block {f.name()!r} must be an SX Function")
+    state = Layout(*((role, f.numel_in(f.n_in() - 2)) for role, f in blocks.items()),
+                   ("u", N_ACTUATORS))  # fmt: skip
+    params = Layout(*((role, f.numel_in(f.n_in() - 1)) for role, f in blocks.items()))
+    meas = ca.SX.sym("measurement", MEASUREMENT.size)
+    ref = ca.SX.sym("reference", REFERENCE.size)
+    x = ca.SX.sym("state", state.size)
+    p = ca.SX.sym("params", params.size)
+    xs, ps = state.split(x), params.split(p)
+    estimate, est_state = blocks["estimator"](meas, xs["estimator"], ps["estimator"])
+    wrench_des, ctrl_state = blocks["controller"](ref, estimate, xs["controller"],
+                                                  ps["controller"])  # fmt: skip
+    u, status, alloc_state = blocks["allocator"](wrench_des, xs["allocator"], ps["allocator"])
+    state_next = state.vertcat({"estimator": est_state, "controller": ctrl_state,
+                                "allocator": alloc_state, "u": u})  # fmt: skip
+    function = ca.Function(
+        "omav_flight_step", [meas, ref, x, p], [u, status, wrench_des, state_next],
+        ["measurement", "reference", "state", "params"], ["u", "status", "W_des", "state_next"],
+    )  # fmt: skip
+    return FlightStep(function, state, params)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,15 @@
-"""``omnispin omav codegen``: the pseudo-inverse allocation (5.8) as C for a flight computer.
+"""``omnispin omav codegen``: the allocation (5.8), or the whole flight code, as C.
 
-The wrench commands the C is checked on (and its example program replays) are the hover
-wrench plus uniform deviations wide enough that some commands saturate rotors, and, for the
-check, commands with a NaN or infinite entry.
+By default the pseudo-inverse allocation (5.8): the wrench commands the C is checked on (and
+its example program replays) are the hover wrench plus uniform deviations wide enough that
+some commands saturate rotors, and, for the check, commands with a NaN or infinite entry.
+
+``--flight``: the flight code, the estimator, the geometric controller (5.4)-(5.7) and the
+allocation (5.8) as one step (:class:`~omnispin.toolbox.omav.OmavFlightCode`). It is checked
+on what the toolbox's closed loop gave and sent in a noisy flight along ``--trajectory``
+(:func:`~omnispin.toolbox.omav.flight_code.record_flight`): fed the loop's measurements and
+references, the C must send the loop's commands with the same allocation bits; the example
+program replays a stretch of that flight.
 
 JSON keys (``--json``) are documented in ``docs/cli.md``.
 """
@@ -17,6 +24,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from omnispin.solvers import omav_flight_codegen
 from omnispin.solvers.allocation import pinv_allocation
 from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
@@ -27,19 +35,35 @@ from omnispin.solvers.omav_allocation_codegen import (
     run_example,
     write_sources,
 )
+from omnispin.symbolic.omav_loop import ALLOCATION_STATUS
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
     add_flight_code_arguments,
     codegen_checks_pass,
+    cortex_m7_objects,
     example_run,
     example_run_line,
     seed_argument,
 )
 from omnispin.toolbox.omav.analysis import hover_wrench
+from omnispin.toolbox.omav.control import Estimate
+from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
 from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.simulation import SimulationConfig
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from omnispin.toolbox.params import ParameterError
 
-__all__ = ["CHECK_STEPS", "EXAMPLE_STEPS", "RUN_TOLERANCE", "register", "run", "wrench_commands"]
+__all__ = [
+    "CHECK_STEPS",
+    "EXAMPLE_STEPS",
+    "FLIGHT_CHECK_STEPS",
+    "FLIGHT_EXAMPLE_STEPS",
+    "RUN_TOLERANCE",
+    "register",
+    "run",
+    "wrench_commands",
+]
 
 #: Wrench commands of the host check of the generated C against the CasADi Function.
 CHECK_STEPS = 2000
@@ -49,6 +73,11 @@ EXAMPLE_STEPS = 200
 #: ``atan2``, which the board's newlib and the host's glibc may round differently in the last
 #: bit.
 RUN_TOLERANCE = 1e-12
+#: Control periods of the flight the ``--flight`` check replays (12 s at 250 Hz: once round
+#: the figure-8, to its largest tilt and back).
+FLIGHT_CHECK_STEPS = 3000
+#: Control periods the ``--flight`` example program replays: the middle of that flight.
+FLIGHT_EXAMPLE_STEPS = 200
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,8 +91,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Cortex-M7 object.",
     )
     p.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
+    p.add_argument("--flight", action="store_true",
+                   help="the flight code instead: the estimator, the geometric controller "
+                   "(5.4)-(5.7) and the allocation (5.8) as one step, checked on a flight of "
+                   "the closed loop")  # fmt: skip
+    p.add_argument("--trajectory", choices=TRAJECTORIES,
+                   help="with --flight: the flight the C is checked on (default: figure8)")
     p.add_argument("--seed", type=seed_argument, default=0,
-                   help="seed of the check's wrench commands (default: %(default)s)")
+                   help="seed of the check's wrench commands or flight noise "
+                   "(default: %(default)s)")  # fmt: skip
     add_flight_code_arguments(p, "omnispin-out/omav-codegen")
     p.set_defaults(func=run)
 
@@ -107,12 +143,17 @@ def _check(allocation: ca.Function, params: OmavParams, seed: int) -> dict[str, 
 
 
 def run(args: argparse.Namespace) -> int:
-    """Generate the allocation's C and its parameter header; build and check it."""
+    """Generate the allocation's (or the flight code's) C; build and check it."""
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    if args.flight:
+        return _run_flight(args, params)
+    if args.trajectory is not None:
+        raise ParameterError("--trajectory", "applies to --flight only")
     function = pinv_allocation()
     example = wrench_commands(params, EXAMPLE_STEPS, args.seed + 1) if args.run else None
     files = write_sources(params.vector(), args.out, target=args.target, example=example)
     summary: dict[str, Any] = {
+        "code": "allocation",
         "function": function.name(),
         "inputs": [function.name_in(i) for i in range(function.n_in())],
         "outputs": [function.name_out(i) for i in range(function.n_out())],
@@ -149,4 +190,83 @@ def run(args: argparse.Namespace) -> int:
                   f"max difference {check['max_difference']:.3g}")  # fmt: skip
         if "run" in summary:
             print(example_run_line(summary["run"], "calls"))
+    return 0 if codegen_checks_pass(summary) else 1
+
+
+def _check_flight(code: OmavFlightCode, compiled: omav_flight_codegen.CompiledOmavFlight,
+                  recording: FlightRecording) -> dict[str, Any]:  # fmt: skip
+    """``check`` and ``timing``: the C on a recorded flight of the closed loop; its own times."""
+    compiled.reset()
+    difference, statuses = 0.0, {}
+    steps = recording.u.shape[0]
+    bits = np.zeros(steps, dtype=int)
+    for k, (m, r) in enumerate(zip(recording.measurements, recording.references, strict=True)):
+        status, u, bits[k] = compiled.step(m, r)
+        statuses[status] = statuses.get(status, 0) + 1
+        difference = max(difference, float(np.max(np.abs(u - recording.u[k]))),
+                         float(np.max(np.abs(compiled.wrench_des - recording.wrench_des[k]))))
+    allocation = {"exact": int(np.sum(bits == 0)),
+                  **{name: int(np.sum(bits & bit > 0)) for name, bit in ALLOCATION_STATUS.items()}}
+    same_bits = bool(np.array_equal(bits, recording.status))
+    compiled.reset()
+    seconds, _, _ = compiled.time_sequence(recording.measurements, recording.references)
+    return {
+        "check": {"steps": steps, "max_difference": difference, "statuses": statuses,
+                  "allocation": allocation, "same_allocation": same_bits,
+                  "match": difference <= CHECK_TOLERANCE and same_bits},
+        "timing": {"calls": steps, "median_us": float(np.median(seconds) * 1e6),
+                   "max_us": float(np.max(seconds) * 1e6)},
+    }  # fmt: skip
+
+
+def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
+    """``--flight``: the estimator, the geometric controller and the allocation as one step."""
+    name = args.trajectory or "figure8"
+    reference = trajectory(name)
+    start = reference.sample(0.0)
+    code = OmavFlightCode.geometric(params, initial=Estimate(start.position, start.velocity,
+                                                             start.rotation, start.omega))
+    recording = record_flight(params, reference, FLIGHT_CHECK_STEPS, seed=args.seed)
+    middle = slice((FLIGHT_CHECK_STEPS - FLIGHT_EXAMPLE_STEPS) // 2,
+                   (FLIGHT_CHECK_STEPS + FLIGHT_EXAMPLE_STEPS) // 2)  # fmt: skip
+    example = ((recording.measurements[middle], recording.references[middle]) if args.run
+               else None)  # fmt: skip
+    files = code.write_c(args.out, target=args.target, example=example)
+    summary: dict[str, Any] = {
+        "code": "flight",
+        "vehicle": params.name,
+        "target": args.target,
+        "trajectory": name,
+        "dt_s": SimulationConfig().dt_control,
+        "state": {part: code.step.state.width(part) for part in code.step.state.names},
+        "params": {part: code.step.params.width(part) for part in code.step.params.names},
+        "files": [str(f) for f in files],
+    }
+    try:
+        if args.target == "host":
+            compiled = code.compiled()
+            summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
+                                "library": str(compiled.library_path)}  # fmt: skip
+            summary.update(_check_flight(code, compiled, recording))
+        else:
+            summary["build"] = cortex_m7_objects(args.out, omav_flight_codegen.OMAV_FLIGHT_FUNCTION,
+                                                 "omnispin_omav")  # fmt: skip
+        if args.run:
+            summary["run"] = example_run(omav_flight_codegen.build_example,
+                                         omav_flight_codegen.run_example, args.out, args.target,
+                                         ("allocation", "u"), tolerance=RUN_TOLERANCE)
+    except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
+        raise UsageError(f"omav codegen: {exc}") from None
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {len(files)} files of the flight code to {args.out}; built for "
+              f"{args.target}")  # fmt: skip
+        if "check" in summary:
+            check = summary["check"]
+            print(f"C against the closed loop over {check['steps']} periods of the {name} "
+                  f"({check['allocation']}): max difference {check['max_difference']:.3g}; "
+                  f"median {summary['timing']['median_us']:.2f} us per step")  # fmt: skip
+        if "run" in summary:
+            print(example_run_line(summary["run"], "steps"))
     return 0 if codegen_checks_pass(summary) else 1

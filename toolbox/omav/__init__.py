@@ -34,6 +34,7 @@ from omnispin.toolbox.omav.control import (
     Reference,
 )
 from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
+from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.params import MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import (
@@ -66,6 +67,7 @@ __all__ = [
     "NMPCController",
     "NominalPlant",
     "OmavAnalysis",
+    "OmavFlightCode",
     "OmavLinearization",
     "OmavParams",
     "Reference",

@@ -1,0 +1,79 @@
+/* The Omav's flight code: the C wrapper of the generated estimator, geometric controller and
+ * allocation. See omnispin_omav.h. C99, no dynamic memory, a fixed amount of work per call. */
+#include "omnispin_omav.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#include "omav_flight_step.h"
+
+static const double omnispin_omav_params[OMNISPIN_OMAV_N_PARAMS] = OMNISPIN_OMAV_PARAMS;
+static const double omnispin_omav_initial_state[OMNISPIN_OMAV_N_STATE] =
+    OMNISPIN_OMAV_INITIAL_STATE;
+
+static int all_finite(const double *x, int n) {
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) return 0;
+    }
+    return 1;
+}
+
+void omnispin_omav_reset(omnispin_omav_state *state) {
+    int i;
+    for (i = 0; i < OMNISPIN_OMAV_N_STATE; ++i) state->x[i] = omnispin_omav_initial_state[i];
+}
+
+static void held(const omnispin_omav_state *state, double *u) {
+    int i;
+    for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) u[i] = state->x[OMNISPIN_OMAV_U + i];
+}
+
+/* Keep the state and command what it holds (after a reset if it is not finite). */
+static int fail(omnispin_omav_state *state, double *u, int code) {
+    if (!all_finite(state->x, OMNISPIN_OMAV_N_STATE)) omnispin_omav_reset(state);
+    held(state, u);
+    return code;
+}
+
+int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                       const double *measurement, const double *reference, double *u,
+                       int *allocation) {
+    int i;
+    if (allocation != NULL) *allocation = 0;
+    if (u == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    if (state == NULL || work == NULL) {
+        for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) {
+            u[i] = omnispin_omav_initial_state[OMNISPIN_OMAV_U + i];
+        }
+        return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    }
+    if (measurement == NULL || reference == NULL) {
+        return fail(state, u, OMNISPIN_OMAV_INVALID_ARGUMENT);
+    }
+    if (!all_finite(measurement, OMNISPIN_OMAV_N_MEASUREMENT) ||
+        !all_finite(reference, OMNISPIN_OMAV_N_REFERENCE)) {
+        return fail(state, u, OMNISPIN_OMAV_NONFINITE_INPUT);
+    }
+    for (i = 0; i < OMNISPIN_OMAV_SZ_ARG; ++i) work->arg[i] = 0;
+    for (i = 0; i < OMNISPIN_OMAV_SZ_RES; ++i) work->res[i] = 0;
+    work->arg[0] = measurement;
+    work->arg[1] = reference;
+    work->arg[2] = state->x;
+    work->arg[3] = omnispin_omav_params;
+    work->res[0] = work->u;
+    work->res[1] = &work->status;
+    work->res[2] = work->wrench_des;
+    work->res[3] = work->state_next;
+    if (omav_flight_step(work->arg, work->res, work->iw, work->w, 0) != 0) {
+        return fail(state, u, OMNISPIN_OMAV_SOLVER_FAILURE);
+    }
+    if (!all_finite(work->u, OMNISPIN_OMAV_N_U) ||
+        !all_finite(work->state_next, OMNISPIN_OMAV_N_STATE)) {
+        return fail(state, u, OMNISPIN_OMAV_NUMERICAL_FAILURE);
+    }
+    for (i = 0; i < OMNISPIN_OMAV_N_STATE; ++i) state->x[i] = work->state_next[i];
+    for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) u[i] = work->u[i];
+    if (allocation != NULL) *allocation = (int)work->status;
+    return OMNISPIN_OMAV_OK;
+}

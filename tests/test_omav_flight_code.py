@@ -1,0 +1,213 @@
+"""The Omav's flight code (estimator, geometric controller, allocation) and its generated C.
+
+The C is checked against the closed loop the toolbox flies (fed the loop's measurements and
+references it sends the loop's commands, with the same allocation bits), against the Python
+blocks, against itself on the Cortex-M7 under qemu, and for its guards.
+"""
+
+import ctypes
+import json
+import shutil
+
+import numpy as np
+import pytest
+from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
+from omnispin.solvers.omav_flight_codegen import (
+    OMAV_FLIGHT_FUNCTION,
+    OMAV_FLIGHT_STATUS,
+    build_example,
+    run_example,
+    write_sources,
+)
+from omnispin.symbolic.omav_loop import ALLOCATION_STATUS, MEASUREMENT, REFERENCE
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.omav import (
+    Estimate,
+    OmavFlightCode,
+    OmavParams,
+    SimulationConfig,
+    trajectory,
+)
+from omnispin.toolbox.omav.blocks import loop_blocks
+from omnispin.toolbox.omav.control import Reference
+from omnispin.toolbox.omav.estimation import Measurement
+from omnispin.toolbox.omav.flight_code import record_flight
+from omnispin.toolbox.params import ParameterError
+
+STEPS = 3000  # 12 s at 250 Hz: the figure-8 to its 63 degrees of tilt and back
+
+
+@pytest.fixture(scope="module")
+def omav():
+    return OmavParams.reference()
+
+
+@pytest.fixture(scope="module")
+def figure8():
+    return trajectory("figure8")
+
+
+@pytest.fixture(scope="module")
+def code(omav, figure8):
+    start = figure8.sample(0.0)
+    return OmavFlightCode.geometric(omav, initial=Estimate(start.position, start.velocity,
+                                                           start.rotation, start.omega))
+
+
+@pytest.fixture(scope="module")
+def recording(omav, figure8):
+    return record_flight(omav, figure8, STEPS, seed=4)
+
+
+@pytest.fixture(scope="module")
+def compiled(code):
+    return code.compiled()
+
+
+def test_the_c_flies_the_closed_loop_like_the_compiled_step(code, compiled, recording):
+    """The loop's commands within rounding, saturated and rate-limited periods included."""
+    bits = recording.status
+    assert np.any(bits & ALLOCATION_STATUS["saturated"])
+    assert np.any(bits & ALLOCATION_STATUS["rate_limited"]) and np.any(bits == 0)
+    compiled.reset()
+    u_c, bits_c, wrench_c = [], [], []
+    state = code.initial_state
+    for m, r in zip(recording.measurements, recording.references, strict=True):
+        status, u, allocation = compiled.step(m, r)
+        assert status == "ok"
+        u_c.append(u)
+        bits_c.append(allocation)
+        wrench_c.append(compiled.wrench_des)
+        _, _, _, state = code(m, r, state)
+    np.testing.assert_allclose(u_c, recording.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(wrench_c, recording.wrench_des, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(bits_c, bits)
+    np.testing.assert_allclose(compiled.state, state, rtol=0, atol=1e-9)
+
+
+def test_the_flight_code_is_the_python_blocks_composed(omav, figure8, code, recording):
+    """The CasADi composition against the simulator's Python estimator, controller and
+    allocator, on the first 300 periods (the measurements the loop gave)."""
+    blocks = loop_blocks(omav, figure8, SimulationConfig(), plant="nominal")
+    state = code.initial_state
+    for k, (m, r) in enumerate(zip(recording.measurements[:300], recording.references[:300],
+                                   strict=True)):
+        parts = MEASUREMENT.split(m)
+        ref = REFERENCE.split(r)
+        measurement = Measurement(parts["gyro"], parts["accel"], parts["mocap_p"],
+                                  parts["mocap_R"].reshape(3, 3, order="F"),
+                                  bool(parts["mocap_new"][0]), k * blocks.dt_control)  # fmt: skip
+        estimate = blocks.estimator(measurement)
+        reference = Reference(ref["p"], ref["v"], ref["a"], ref["R"].reshape(3, 3, order="F"),
+                              ref["omega"], ref["omega_dot"])  # fmt: skip
+        wrench = blocks.controller(reference, estimate, blocks.dt_control)
+        allocation = blocks.allocator(wrench)
+        u, _, w_des, state = code(m, r, state)
+        np.testing.assert_allclose(w_des, wrench, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(u, allocation.u, rtol=0, atol=1e-8)
+
+
+def test_nonfinite_input_holds_the_last_command_and_keeps_the_state(code, compiled,
+                                                                    recording):  # fmt: skip
+    compiled.reset()
+    for m, r in zip(recording.measurements[:100], recording.references[:100], strict=True):
+        status, u, _ = compiled.step(m, r)
+    assert status == "ok"
+    state = compiled.state
+    m, r = recording.measurements[100].copy(), recording.references[100].copy()
+    m[MEASUREMENT["gyro"].start] = np.nan
+    status, held, bits = compiled.step(m, r)
+    assert (status, bits) == ("nonfinite_input", 0)
+    np.testing.assert_array_equal(held, u)
+    np.testing.assert_array_equal(compiled.state, state)
+    r[REFERENCE["omega_dot"].start] = np.inf
+    assert compiled.step(recording.measurements[100], r)[0] == "nonfinite_input"
+    np.testing.assert_array_equal(compiled.state, state)
+    compiled.state = np.full(code.step.state.size, np.nan)  # a corrupted state is reset
+    status, u_reset, _ = compiled.step(recording.measurements[100], recording.references[100])
+    assert status == "numerical_failure"
+    np.testing.assert_array_equal(compiled.state, code.initial_state)
+    np.testing.assert_array_equal(u_reset, code.initial_state[code.step.state["u"]])
+    with pytest.raises(ParameterError, match="measurement"):
+        compiled.step(np.zeros(3), recording.references[0])
+
+
+def test_null_arguments_give_a_status_and_a_finite_command(code, compiled, recording):
+    """The flight API's NULL guard, called through the compiled library itself."""
+    lib = compiled._lib
+    compiled.reset()
+    state, work = ctypes.byref(compiled._state), ctypes.byref(compiled._work)
+    u = np.full(18, np.nan)
+    pu = u.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    m = np.ascontiguousarray(recording.measurements[0])
+    pm = m.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    idle = code.initial_state[code.step.state["u"]]
+    assert OMAV_FLIGHT_STATUS[lib.omnispin_omav_step(state, work, pm, None, pu, None)] == (
+        "invalid_argument")
+    np.testing.assert_array_equal(u, idle)
+    u[:] = np.nan
+    assert OMAV_FLIGHT_STATUS[lib.omnispin_omav_step(None, work, pm, pm, pu, None)] == (
+        "invalid_argument")
+    np.testing.assert_array_equal(u, idle)  # no state: the reset state's commands
+    assert OMAV_FLIGHT_STATUS[lib.omnispin_omav_step(state, work, pm, pm, None, None)] == (
+        "invalid_argument")
+
+
+def test_sources_are_strict_c_without_dynamic_memory_and_inputs_are_checked(omav, code,
+                                                                            tmp_path):
+    code.write_c(tmp_path)
+    wrapper = tmp_path / "omnispin_omav.c"
+    for path in (wrapper, tmp_path / f"{OMAV_FLIGHT_FUNCTION}.c"):
+        assert "malloc" not in path.read_text()
+    compile_c([wrapper], kind="executable", flags=(*STRICT_HOST_FLAGS, f"-I{tmp_path}", "-c"),
+              libraries=(), name="omnispin_omav.o")  # fmt: skip
+    with pytest.raises(ParameterError, match="parameters"):
+        write_sources(code.step, code.parameters[:-1], code.initial_state, tmp_path)
+    bad = code.initial_state.copy()
+    bad[0] = np.nan
+    with pytest.raises(ParameterError, match="initial_state"):
+        write_sources(code.step, code.parameters, bad, tmp_path)
+    with pytest.raises(ParameterError, match="example"):
+        code.write_c(tmp_path, example=(np.zeros((3, 19)), np.zeros((2, 24))))
+    with pytest.raises(ParameterError, match="config.allocation"):
+        OmavFlightCode.geometric(omav, config=SimulationConfig(allocation="qp"))
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                    or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_cortex_m7_under_qemu_equals_the_host_and_the_python_binding(code, compiled,
+                                                                     recording, tmp_path):
+    """The same statuses and bits, the commands within the last bits: the board's newlib and
+    the host's glibc may round the allocation's ``atan2`` differently."""
+    window = slice(1500, 1700)  # the high-tilt part of the figure-8, where the servos limit
+    example = (recording.measurements[window], recording.references[window])
+    code.write_c(tmp_path, target="cortex-m7", example=example)
+    board = run_example(build_example(tmp_path, "cortex-m7"), "cortex-m7")
+    host = run_example(build_example(tmp_path, "host"), "host")
+    assert board["done"] and board["returncode"] == 0 and board["stack_used_bytes"] > 0
+    assert np.array_equal(board["status"], host["status"]) and np.all(host["status"] == 0)
+    np.testing.assert_array_equal(board["allocation"], host["allocation"])
+    np.testing.assert_allclose(board["u"], host["u"], rtol=1e-13, atol=1e-13)
+    compiled.reset()
+    np.testing.assert_array_equal([compiled.step(m, r)[1] for m, r in zip(*example,
+                                                                           strict=True)],
+                                  host["u"])  # fmt: skip
+
+
+def test_cli_writes_builds_and_checks_the_flight_code(tmp_path, capsys):
+    argv = ["omav", "codegen", "--flight", "--out", str(tmp_path), "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["code"], out["target"], out["trajectory"]) == ("flight", "host", "figure8")
+    check = out["check"]
+    assert check["match"] and check["max_difference"] < 1e-12
+    assert check["statuses"] == {"ok": check["steps"]}
+    assert check["allocation"]["saturated"] > 0 and check["allocation"]["rate_limited"] > 0
+    assert out["timing"]["median_us"] > 0 and out["state"] == {
+        "estimator": 15, "controller": 6, "allocator": 7, "u": 18}
+    assert (tmp_path / "omnispin_omav_config.h").exists()
+    assert main(["omav", "codegen", "--trajectory", "pitch", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--trajectory" in err and "Traceback" not in err

@@ -33,6 +33,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import casadi as ca
 from omnispin.symbolic.layout import Layout
@@ -478,6 +479,35 @@ def mocap_sample() -> ca.Function:
                        ["p", "R"])  # fmt: skip
 
 
+#: The blocks of one control period, in the order they are called.
+_PERIOD_ROLES = ("estimator", "controller", "compensator", "allocator")
+
+
+def _control_period(
+    blocks: Mapping[str, ca.Function], meas: ca.SX | ca.MX, ref: ca.SX | ca.MX,
+    t: ca.SX | ca.MX | float, states: Mapping[str, Any], params: Mapping[str, Any],
+) -> dict[str, Any]:  # fmt: skip
+    """The blocks of one control period, composed for :func:`loop_step` and :func:`flight_step`.
+
+    The measurement to the estimator, the reference and the estimate to the controller, its
+    ``W_des`` through the compensator to the allocator.
+
+    Returns the expressions ``estimate``, ``W_des``, ``W_cmd``, ``u``, ``status`` and each
+    block's next state by its role.
+    """
+    estimate, est_state = blocks["estimator"](meas, states["estimator"], params["estimator"])
+    wrench_des, ctrl_state = blocks["controller"](ref, estimate, states["controller"],
+                                                  params["controller"])  # fmt: skip
+    wrench_cmd, comp_state = blocks["compensator"](wrench_des, estimate, t,
+                                                   states["compensator"],
+                                                   params["compensator"])  # fmt: skip
+    u, status, alloc_state = blocks["allocator"](wrench_cmd, states["allocator"],
+                                                 params["allocator"])  # fmt: skip
+    return {"estimate": estimate, "W_des": wrench_des, "W_cmd": wrench_cmd, "u": u,
+            "status": status, "estimator": est_state, "controller": ctrl_state,
+            "compensator": comp_state, "allocator": alloc_state}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class FlightStep:
     """The flight computer's part of the Omav's control step and the layouts of its vectors.
@@ -519,10 +549,11 @@ def flight_step(
     The estimator (default :func:`mocap_imu_estimator`) is fed the measurement
     (:data:`MEASUREMENT`), the controller (default :func:`geometric_controller`, (5.4)-(5.7))
     the reference (:data:`REFERENCE`) and the estimate, and the allocator (default
-    :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``, as in :func:`loop_step` with
-    the identity compensator (the GP compensation has its own generated solver,
-    :mod:`omnispin.solvers.compensation_codegen`). Outputs ``(u, status, W_des, state_next)``;
-    the state keeps the commands ``u`` sent, which the C holds when an input is not finite.
+    :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``, composed by the code that
+    composes :func:`loop_step`'s control period, with the identity compensator (the GP
+    compensation has its own generated solver, :mod:`omnispin.solvers.compensation_codegen`).
+    Outputs ``(u, status, W_des, state_next)``; the state keeps the commands ``u`` sent, which
+    the C holds when an input is not finite.
 
     Parameters
     ----------
@@ -574,15 +605,13 @@ def flight_step(
     ref = ca.SX.sym("reference", REFERENCE.size)
     x = ca.SX.sym("state", state.size)
     p = ca.SX.sym("params", params.size)
-    xs, ps = state.split(x), params.split(p)
-    estimate, est_state = blocks["estimator"](meas, xs["estimator"], ps["estimator"])
-    wrench_des, ctrl_state = blocks["controller"](ref, estimate, xs["controller"],
-                                                  ps["controller"])  # fmt: skip
-    u, status, alloc_state = blocks["allocator"](wrench_des, xs["allocator"], ps["allocator"])
-    state_next = state.vertcat({"estimator": est_state, "controller": ctrl_state,
-                                "allocator": alloc_state, "u": u})  # fmt: skip
+    none = {"compensator": ca.SX(0, 1)}
+    period = _control_period({**blocks, "compensator": identity_compensator()}, meas, ref, 0.0,
+                             {**state.split(x), **none}, {**params.split(p), **none})  # fmt: skip
+    u = period["u"]
+    state_next = state.vertcat({**{role: period[role] for role in blocks}, "u": u})
     function = ca.Function(
-        "omav_flight_step", [meas, ref, x, p], [u, status, wrench_des, state_next],
+        "omav_flight_step", [meas, ref, x, p], [u, period["status"], period["W_des"], state_next],
         ["measurement", "reference", "state", "params"], ["u", "status", "W_des", "state_next"],
     )  # fmt: skip
     return FlightStep(function, state, params)
@@ -752,13 +781,9 @@ def loop_step(
         "mocap_new": s["mocap_new"],
     })  # fmt: skip
     measured = MEASUREMENT.split(meas)
-    estimate, est_state = blocks["estimator"](meas, s["estimator"], c["estimator"])
     ref = ca.vertcat(*trajectory(t, c["trajectory"]))
-    wrench_des, ctrl_state = blocks["controller"](ref, estimate, s["controller"], c["controller"])
-    wrench_cmd, comp_state = blocks["compensator"](
-        wrench_des, estimate, t, s["compensator"], c["compensator"]
-    )
-    u, status, alloc_state = blocks["allocator"](wrench_cmd, s["allocator"], c["allocator"])
+    period = _control_period(blocks, meas, ref, t, s, c)
+    wrench_des, wrench_cmd, u = period["W_des"], period["W_cmd"], period["u"]
     plant_state, dist_state = s["plant"], s["disturbance"]
     mocap_p, mocap_r, mocap_new = s["mocap_p"], s["mocap_R"], 0
     wrench_sum = sym.zeros(6)
@@ -784,15 +809,15 @@ def loop_step(
         distance < c["divergence_distance"], ca.norm_2(x[STATE["omega"]]) < c["divergence_rate"]
     )
     x_next = loop.vertcat({
-        "x": x, "estimator": est_state, "controller": ctrl_state, "compensator": comp_state,
-        "allocator": alloc_state, "plant": plant_state, "disturbance": dist_state,
+        **{role: period[role] for role in _PERIOD_ROLES}, "x": x, "plant": plant_state,
+        "disturbance": dist_state,
         "mocap_p": mocap_p, "mocap_R": mocap_r, "mocap_new": mocap_new,
         "accel_true": accel_true,
     })  # fmt: skip
     y = RECORD.vertcat({
         "x": x_k, "p_ref": ref_parts["p"], "R_ref": ref_parts["R"], "W_des": wrench_des,
         "W_cmd": wrench_cmd, "u": u, "W_true": wrench_sum / substeps, "gyro": measured["gyro"],
-        "accel": measured["accel"], "status": status,
+        "accel": measured["accel"], "status": period["status"],
     })  # fmt: skip
     options = {} if mx else {"cse": True, "live_variables": False}
     step = ca.Function(

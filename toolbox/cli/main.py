@@ -184,17 +184,27 @@ def example_run_line(run: dict[str, Any], unit: str = "calls") -> str:
 
     Examples
     --------
-    A host run, and a Cortex-M7 run compared with the host's:
+    A host run, and Cortex-M7 runs compared with the host's, bit for bit and within the last
+    bits of the C library's ``atan2``:
 
     >>> example_run_line({"steps": 100, "done": True})
     'example: 100 calls, done True'
-    >>> example_run_line({"steps": 250, "done": True, "host_comparison": {"match": True}},
+    >>> example_run_line({"steps": 250, "done": True,
+    ...                   "host_comparison": {"match": True, "max_difference": 0.0}},
     ...                  unit="steps")
     "example: 250 steps, done True, identical to the host's: True"
+    >>> example_run_line({"steps": 200, "done": True,
+    ...                   "host_comparison": {"match": True, "max_difference": 2.2e-16}})
+    "example: 200 calls, done True, the host's within 2.2e-16: True"
     """
-    match = run.get("host_comparison", {}).get("match")
-    return (f"example: {run['steps']} {unit}, done {run['done']}"
-            + ("" if match is None else f", identical to the host's: {match}"))  # fmt: skip
+    comparison = run.get("host_comparison")
+    line = f"example: {run['steps']} {unit}, done {run['done']}"
+    if comparison is None:
+        return line
+    difference = comparison.get("max_difference")
+    if difference:
+        return f"{line}, the host's within {difference:.2g}: {comparison['match']}"
+    return f"{line}, identical to the host's: {comparison['match']}"
 
 
 def cortex_m7_objects(out: Path, generated: str, wrapper: str) -> dict[str, Any]:

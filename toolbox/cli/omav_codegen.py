@@ -84,11 +84,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``codegen`` command to the ``omav`` group's subparsers."""
     p = subparsers.add_parser(
         "codegen",
-        help="generate C for the pseudo-inverse allocation (5.8) for a flight computer",
+        help="generate C for the pseudo-inverse allocation (5.8), or with --flight the whole "
+        "flight code, for a flight computer",
         description="Write omav_pinv_allocation.c/.h (CasADi code generation, no runtime "
         "dependency) and omav_pinv_allocation_params.h with the vehicle's parameter vector, "
         "and build it: on the host (then checked against the CasADi Function) or as a "
-        "Cortex-M7 object.",
+        "Cortex-M7 object. With --flight: the estimator, the geometric controller (5.4)-(5.7) "
+        "and the allocation as one step with a status code (omnispin_omav.h), checked on the "
+        "host against a recorded flight of the closed loop.",
     )
     p.add_argument("--params", type=Path, help="Omav parameter file (default: reference)")
     p.add_argument("--flight", action="store_true",

@@ -6,6 +6,7 @@ blocks, against itself on the Cortex-M7 under qemu, and for its guards.
 """
 
 import ctypes
+import dataclasses
 import json
 import shutil
 
@@ -23,7 +24,9 @@ from omnispin.solvers.omav_flight_codegen import (
 from omnispin.symbolic.omav_loop import ALLOCATION_STATUS, MEASUREMENT, REFERENCE
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.omav import (
+    ControllerGains,
     Estimate,
+    GeometricController,
     OmavFlightCode,
     OmavParams,
     SimulationConfig,
@@ -211,3 +214,26 @@ def test_cli_writes_builds_and_checks_the_flight_code(tmp_path, capsys):
     assert main(["omav", "codegen", "--trajectory", "pitch", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--trajectory" in err and "Traceback" not in err
+
+
+def test_flight_code_of_other_blocks_flies_their_loop(omav, figure8):
+    """``from_blocks`` with a controller of other gains: its C sends what the loop flown with
+    that controller sent, and not what the default gains send."""
+    soft = GeometricController(omav, ControllerGains(position_frequency_rad_s=2.0,
+                                                     attitude_integral_gain=0.0))  # fmt: skip
+    recording = record_flight(omav, figure8, 500, seed=7, controller=soft)
+    blocks = loop_blocks(omav, figure8, SimulationConfig(), plant="nominal",
+                         controller=soft).casadi_blocks()  # fmt: skip
+    code = OmavFlightCode.from_blocks(omav, blocks["estimator"], blocks["controller"],
+                                      blocks["allocator"])  # fmt: skip
+    compiled = code.compiled()
+    u = np.array([compiled.step(m, r)[1] for m, r in zip(recording.measurements,
+                                                          recording.references, strict=True)])
+    np.testing.assert_allclose(u, recording.u, rtol=0, atol=1e-9)
+    default = record_flight(omav, figure8, 500, seed=7)
+    assert np.max(np.abs(default.u - recording.u)) > 1e-3
+    with pytest.raises(ValueError, match="SX Function"):
+        mx = blocks["controller"].function.wrap()
+        OmavFlightCode.from_blocks(omav, blocks["estimator"],
+                                   dataclasses.replace(blocks["controller"], function=mx),
+                                   blocks["allocator"])  # fmt: skip

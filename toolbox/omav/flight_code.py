@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -121,8 +122,48 @@ class OmavFlightCode:
             filter_beta=config.filter_beta, plant="nominal", plant_seed=0,
             controller=GeometricController(params, gains),
         ).casadi_blocks()  # fmt: skip
-        blocks = {role: loop[role] for role in FLIGHT_ROLES}
-        step = flight_step(*(blocks[role].function for role in FLIGHT_ROLES))
+        return cls.from_blocks(params, *(loop[role] for role in FLIGHT_ROLES))
+
+    @classmethod
+    def from_blocks(
+        cls,
+        params: OmavParams,
+        estimator: CasadiBlock,
+        controller: CasadiBlock,
+        allocator: CasadiBlock,
+    ) -> OmavFlightCode:
+        """The flight code of any estimator, controller and allocator block of the loop.
+
+        Parameters
+        ----------
+        params
+            The vehicle: the commands held before the first period are its idle thrust at zero
+            tilt.
+        estimator, controller, allocator
+            CasADi blocks (:class:`~omnispin.symbolic.block.CasadiBlock`) with the signals of
+            the Omav's loop (:mod:`omnispin.symbolic.omav_loop`) and SX Functions, e.g. those
+            of :func:`~omnispin.toolbox.omav.blocks.resolve_blocks`'s ``casadi_blocks()``.
+
+        Raises
+        ------
+        ValueError
+            A block's Function is not an SX Function.
+
+        Examples
+        --------
+        The geometric controller with a softer position loop, the other blocks the defaults:
+
+        >>> from omnispin.toolbox.omav import ControllerGains, SimulationConfig, trajectory
+        >>> omav = OmavParams.reference()
+        >>> soft = GeometricController(omav, ControllerGains(position_frequency_rad_s=2.0))
+        >>> blocks = loop_blocks(omav, trajectory("pitch"), SimulationConfig(), plant="nominal",
+        ...                      controller=soft).casadi_blocks()
+        >>> code = OmavFlightCode.from_blocks(omav, *(blocks[r] for r in FLIGHT_ROLES))
+        >>> code.step.state
+        Layout(estimator:15, controller:6, allocator:7, u:18)
+        """
+        blocks = {"estimator": estimator, "controller": controller, "allocator": allocator}
+        step = flight_step(*(b.function for b in blocks.values()))
         parameters = step.params.pack({role: b.params for role, b in blocks.items()})
         state = step.state.pack({role: b.state0 for role, b in blocks.items()},
                                 u=idle_command(params))  # fmt: skip
@@ -192,14 +233,18 @@ def record_flight(
     *,
     config: SimulationConfig | None = None,
     seed: int = 0,
+    **blocks: Any,
 ) -> FlightRecording:
     """Fly the toolbox's closed loop and record the flight computer's inputs and outputs.
 
-    The loop (:func:`~omnispin.symbolic.omav_loop.loop_step`) of the default blocks with the
+    The loop (:func:`~omnispin.symbolic.omav_loop.loop_step`) of the default blocks, or of the
+    ``estimator``, ``controller`` or ``allocator`` given (CasADi blocks or the toolbox's blocks
+    with a CasADi form, as for :func:`~omnispin.toolbox.omav.blocks.loop_blocks`), with the
     nominal plant along ``trajectory`` from its start, with the sensor noise of ``config``
-    (standard normals drawn with ``seed``). The flight code :meth:`OmavFlightCode.geometric`
-    with the same ``config`` and the reference's initial pose as ``initial``, fed these
-    measurements and references, sends these commands.
+    (standard normals drawn with ``seed``). The flight code of the same blocks
+    (:meth:`OmavFlightCode.geometric` with the same ``config`` and the reference's initial pose
+    as ``initial``, for the defaults), fed these measurements and references, sends these
+    commands.
 
     Examples
     --------
@@ -209,7 +254,7 @@ def record_flight(
     ((50, 19), (50, 24), (50, 18))
     """
     config = SimulationConfig() if config is None else config
-    blocks = loop_blocks(params, trajectory, config, plant="nominal").casadi_blocks()
+    blocks = loop_blocks(params, trajectory, config, plant="nominal", **blocks).casadi_blocks()
     step, loop, flight = loop_step({role: b.function for role, b in blocks.items()},
                                    trajectory.loop_function(), config.timing)  # fmt: skip
     start = trajectory.sample(0.0)

@@ -243,6 +243,32 @@ class CompiledOmavFlight:
     library
         A library built by :func:`build` with the same arguments (default: build it, or load
         it from the cache).
+
+    Examples
+    --------
+    The compiled C against the CasADi step at rest at the reference, level, for five periods;
+    a NaN in the measurement keeps the state and holds the commands sent last:
+
+    >>> from omnispin.symbolic.omav_loop import MEASUREMENT, REFERENCE
+    >>> from omnispin.toolbox.omav import OmavFlightCode, OmavParams
+    >>> omav = OmavParams.reference()
+    >>> code = OmavFlightCode.geometric(omav)
+    >>> compiled = CompiledOmavFlight(code.step, code.parameters, code.initial_state)
+    >>> m = MEASUREMENT.pack(gyro=np.zeros(3), accel=[0, 0, omav.gravity], mocap_p=np.zeros(3),
+    ...                      mocap_R=np.eye(3).ravel(), mocap_new=1)
+    >>> r = REFERENCE.pack(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), R=np.eye(3).ravel(),
+    ...                    omega=np.zeros(3), omega_dot=np.zeros(3))
+    >>> state, checks = code.initial_state, []
+    >>> for _ in range(5):
+    ...     status, u, bits = compiled.step(m, r)
+    ...     expected, _, _, state = code(m, r, state)
+    ...     checks.append(status == "ok" and bool(np.allclose(u, expected)))
+    >>> checks
+    [True, True, True, True, True]
+    >>> m[0] = np.nan
+    >>> held = compiled.step(m, r)
+    >>> held[0], bool(np.array_equal(held[1], u)), bool(np.array_equal(compiled.state, state))
+    ('nonfinite_input', True, True)
     """
 
     def __init__(self, flight: FlightStep, parameters: ArrayLike, initial_state: ArrayLike,

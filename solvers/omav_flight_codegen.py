@@ -55,7 +55,7 @@ from omnispin.solvers.compensation_codegen import (
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import N_ACTUATORS
-from omnispin.symbolic.omav_loop import MEASUREMENT, REFERENCE, FlightStep
+from omnispin.symbolic.omav_loop import ESTIMATE, MEASUREMENT, REFERENCE, FlightStep
 
 __all__ = [
     "OMAV_FLIGHT_FUNCTION",
@@ -106,6 +106,8 @@ def _config_header(flight: FlightStep, values: np.ndarray, state: np.ndarray) ->
         f"#define OMNISPIN_OMAV_N_MEASUREMENT {MEASUREMENT.size}",
         f"#define OMNISPIN_OMAV_N_REFERENCE {REFERENCE.size}",
         f"#define OMNISPIN_OMAV_N_U {N_ACTUATORS}",
+        "/* the estimate: position, velocity (E), attitude R (B to E, column-major), body rate */",
+        f"#define OMNISPIN_OMAV_N_ESTIMATE {ESTIMATE.size}",
         f"#define OMNISPIN_OMAV_N_STATE {flight.state.size}",
         f"#define OMNISPIN_OMAV_N_PARAMS {flight.params.size}",
         "/* index of the commands sent last in the state */",
@@ -288,7 +290,8 @@ class CompiledOmavFlight:
                 ("arg", ctypes.c_void_p * sz["arg"]), ("res", ctypes.c_void_p * sz["res"]),
                 ("iw", ctypes.c_longlong * sz["iw"]), ("w", ctypes.c_double * sz["w"]),
                 ("state_next", ctypes.c_double * n_x), ("u", ctypes.c_double * N_ACTUATORS),
-                ("wrench_des", ctypes.c_double * 6), ("status", ctypes.c_double),
+                ("wrench_des", ctypes.c_double * 6),
+                ("estimate", ctypes.c_double * ESTIMATE.size), ("status", ctypes.c_double),
             ]  # fmt: skip
 
         lib = ctypes.CDLL(str(self.library_path))
@@ -320,8 +323,13 @@ class CompiledOmavFlight:
 
     @property
     def wrench_des(self) -> np.ndarray:
-        """The controller's desired wrench ``W_des`` of the last call that computed one."""
+        """The controller's desired wrench ``W_des`` of the last ``"ok"`` call."""
         return np.array(self._work.wrench_des[:])
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The estimate of the last ``"ok"`` call (layout :data:`ESTIMATE`)."""
+        return np.array(self._work.estimate[:])
 
     def step(self, measurement: ArrayLike, reference: ArrayLike) -> tuple[str, np.ndarray, int]:
         """One control period: the status name, the 18 commands and the allocation's bits."""

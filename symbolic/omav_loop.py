@@ -516,7 +516,7 @@ class FlightStep:
     ----------
     function
         SX Function ``(measurement, reference, state, params) -> (u, status, W_des,
-        state_next)`` (:func:`flight_step`).
+        state_next, estimate)`` (:func:`flight_step`).
     state
         Layout of ``state``: the ``estimator``'s, ``controller``'s and ``allocator``'s states
         and ``u``, the actuator commands sent last.
@@ -552,8 +552,9 @@ def flight_step(
     :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``, composed by the code that
     composes :func:`loop_step`'s control period, with the identity compensator (the GP
     compensation has its own generated solver, :mod:`omnispin.solvers.compensation_codegen`).
-    Outputs ``(u, status, W_des, state_next)``; the state keeps the commands ``u`` sent, which
-    the C holds when an input is not finite.
+    Outputs ``(u, status, W_des, state_next, estimate)`` (the estimate of this period,
+    :data:`ESTIMATE`); the state keeps the commands ``u`` sent, which the C holds when an input
+    is not finite.
 
     Parameters
     ----------
@@ -585,8 +586,8 @@ def flight_step(
     ...                      mocap_R=np.eye(3).ravel(), mocap_new=1)
     >>> r = REFERENCE.pack(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), R=np.eye(3).ravel(),
     ...                    omega=np.zeros(3), omega_dot=np.zeros(3))
-    >>> u, status, w_des, state_next = (np.asarray(v).ravel()
-    ...                                 for v in flight.function(m, r, state, params))
+    >>> u, status, w_des, state_next, estimate = (np.asarray(v).ravel()
+    ...                                           for v in flight.function(m, r, state, params))
     >>> w_des.round(6).tolist(), int(status[0]), round(float(u[0]), 4)
     ([0.0, 0.0, 39.24, 0.0, 0.0, 0.0], 0, 3.27)
     >>> bool(np.array_equal(flight.state.split(state_next)["u"], u))
@@ -611,8 +612,10 @@ def flight_step(
     u = period["u"]
     state_next = state.vertcat({**{role: period[role] for role in blocks}, "u": u})
     function = ca.Function(
-        "omav_flight_step", [meas, ref, x, p], [u, period["status"], period["W_des"], state_next],
-        ["measurement", "reference", "state", "params"], ["u", "status", "W_des", "state_next"],
+        "omav_flight_step", [meas, ref, x, p],
+        [u, period["status"], period["W_des"], state_next, period["estimate"]],
+        ["measurement", "reference", "state", "params"],
+        ["u", "status", "W_des", "state_next", "estimate"],
     )  # fmt: skip
     return FlightStep(function, state, params)
 

@@ -30,6 +30,7 @@ from omnispin.toolbox.omav import (
     OmavFlightCode,
     OmavParams,
     SimulationConfig,
+    simulate,
     trajectory,
 )
 from omnispin.toolbox.omav.blocks import loop_blocks
@@ -82,7 +83,9 @@ def test_the_c_flies_the_closed_loop_like_the_compiled_step(code, compiled, reco
         u_c.append(u)
         bits_c.append(allocation)
         wrench_c.append(compiled.wrench_des)
-        _, _, _, state = code(m, r, state)
+        *_, state, estimate = (np.asarray(v).ravel()
+                               for v in code.step.function(m, r, state, code.parameters))
+        np.testing.assert_allclose(compiled.estimate, estimate, rtol=0, atol=1e-9)
     np.testing.assert_allclose(u_c, recording.u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(wrench_c, recording.wrench_des, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(bits_c, bits)
@@ -237,3 +240,35 @@ def test_flight_code_of_other_blocks_flies_their_loop(omav, figure8):
         OmavFlightCode.from_blocks(omav, blocks["estimator"],
                                    dataclasses.replace(blocks["controller"], function=mx),
                                    blocks["allocator"])  # fmt: skip
+
+
+def test_software_in_the_loop_flies_as_the_python_blocks(omav, figure8, code, compiled):
+    """The compiled C flown in the loop against the default blocks, on the mismatched plant."""
+    blocks = simulate(omav, figure8, plant="default", duration_s=2.0)
+    c = simulate(omav, figure8, plant="default", duration_s=2.0, flight_code=compiled)
+    assert c.status == blocks.status and "rate_limited" in c.status
+    for name in ("state", "u_cmd", "wrench_des", "estimate"):
+        np.testing.assert_allclose(getattr(c, name), getattr(blocks, name), rtol=0, atol=1e-9)
+    with pytest.raises(ParameterError, match="flight_code.*controller"):
+        simulate(omav, figure8, flight_code=compiled, duration_s=0.1,
+                 controller=GeometricController(omav))  # fmt: skip
+    slow = OmavFlightCode.geometric(omav, config=SimulationConfig(controller_rate_hz=100.0))
+    with pytest.raises(ParameterError, match="control period of 0.01 s"):
+        simulate(omav, figure8, flight_code=slow.compiled(), duration_s=0.1)
+
+
+def test_cli_flies_the_flight_code_in_the_loop(capsys):
+    argv = ["omav", "fly", "--trajectory", "pitch", "--duration", "1", "--plant", "default",
+            "--json"]  # fmt: skip
+    assert main([*argv, "--controller", "flight-code"]) == 0
+    c = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    python = json.loads(capsys.readouterr().out)
+    assert c["controller"] == "flight-code" and python["flight_code"] is None
+    assert c["flight_code"]["calls"] == c["samples"] == 250
+    np.testing.assert_allclose(c["attitude_rms_deg"], python["attitude_rms_deg"], rtol=1e-9)
+    for option, field in ((["--allocation", "qp"], "--allocation"),
+                          (["--model", "x.npz"], "--model")):  # fmt: skip
+        assert main([*argv, "--controller", "flight-code", *option]) == 2
+        err = capsys.readouterr().err
+        assert field in err and "Traceback" not in err

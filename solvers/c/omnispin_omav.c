@@ -65,6 +65,7 @@ int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work
     work->res[1] = &work->status;
     work->res[2] = work->wrench_des;
     work->res[3] = work->state_next;
+    work->res[4] = work->estimate;
     if (omav_flight_step(work->arg, work->res, work->iw, work->w, 0) != 0) {
         return fail(state, u, OMNISPIN_OMAV_SOLVER_FAILURE);
     }

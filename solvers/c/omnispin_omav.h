@@ -43,6 +43,7 @@ typedef struct {
     double state_next[OMNISPIN_OMAV_N_STATE];
     double u[OMNISPIN_OMAV_N_U];
     double wrench_des[6]; /* the controller's desired wrench W_des, body frame */
+    double estimate[OMNISPIN_OMAV_N_ESTIMATE]; /* the estimator's estimate of this period */
     double status;
 } omnispin_omav_workspace;
 

@@ -48,7 +48,7 @@ class OmavFlightCode:
     ----------
     step
         The composed step ``(measurement, reference, state, params) -> (u, status, W_des,
-        state_next)``.
+        state_next, estimate)``.
     parameters
         Its parameter vector (layout ``step.params``).
     initial_state
@@ -177,9 +177,9 @@ class OmavFlightCode:
         ``state`` defaults to :attr:`initial_state`.
         """
         x = self.initial_state if state is None else np.asarray(state, dtype=float)
-        u, status, w_des, x_next = (np.asarray(v).ravel() for v in
-                                    self.step.function(measurement, reference, x,
-                                                       self.parameters))  # fmt: skip
+        u, status, w_des, x_next, _ = (np.asarray(v).ravel() for v in
+                                       self.step.function(measurement, reference, x,
+                                                          self.parameters))  # fmt: skip
         return u, int(status[0]), w_des, x_next
 
     def write_c(

@@ -29,13 +29,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.allocation import ALLOCATORS
+from omnispin.solvers.allocation import ALLOCATORS, status_name
 from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
+from omnispin.solvers.omav_flight_codegen import CompiledOmavFlight
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
-from omnispin.symbolic.omav_loop import LoopTiming, mocap_sample
+from omnispin.symbolic.omav_loop import (
+    CONTROLLER_PARAMETERS,
+    ESTIMATOR_PARAMETERS,
+    LoopTiming,
+    mocap_sample,
+)
 from omnispin.toolbox.omav.blocks import ROLES, loop_blocks
-from omnispin.toolbox.omav.control import matrix_to_quaternion
+from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion
 from omnispin.toolbox.omav.estimation import Measurement
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import CommandHistory
@@ -333,7 +339,7 @@ def quaternion_matrices(q: np.ndarray) -> np.ndarray:
     :func:`~omnispin.toolbox.omav.control.matrix_to_quaternion` returns them, up to sign):
 
     >>> import numpy as np
-    >>> from omnispin.toolbox.omav.control import matrix_to_quaternion
+    >>> from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion
     >>> q = np.array([[1.0, 0.0, 0.0, 0.0], [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]])
     >>> R = quaternion_matrices(q)
     >>> R.shape, (R[1].round(12) + 0.0).tolist()
@@ -408,6 +414,7 @@ def simulate(
     disturbance: Any = None,
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
+    flight_code: CompiledOmavFlight | None = None,
 ) -> SimulationLog:
     """Fly the closed loop along ``trajectory``; every block may be replaced.
 
@@ -431,6 +438,14 @@ def simulate(
         Simulation settings.
     duration_s
         Simulated time [s]; the trajectory's duration by default.
+    flight_code
+        The compiled C of the flight code
+        (:meth:`~omnispin.toolbox.omav.OmavFlightCode.compiled`): it replaces the estimator,
+        the controller, the compensator and the allocator, fed the measurement and the
+        reference of each control period, a software-in-the-loop flight of the very code a
+        flight computer runs. It is reset first; its step is timed as the ``controller``'s,
+        and the log's estimate and ``W_des`` (``= W_cmd``) are the C's. Its control period and
+        motion-capture period must be ``config``'s.
 
     Returns
     -------
@@ -440,7 +455,9 @@ def simulate(
     Raises
     ------
     ParameterError
-        If ``duration_s`` is shorter than one control period (``duration_s``).
+        If ``duration_s`` is shorter than one control period (``duration_s``), or the flight
+        code comes with an estimator, controller, compensator or allocator or was built for
+        other periods (``flight_code``).
     ValueError
         If a block specification is not understood (:func:`~omnispin.toolbox.omav.plant.
         as_plant`, :mod:`omnispin.toolbox.omav.blocks`).
@@ -461,6 +478,10 @@ def simulate(
     timing = config.timing
     dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
     dt_control = config.dt_control
+    if flight_code is not None:
+        _check_flight_code(flight_code, config, controller=controller, compensator=compensator,
+                           allocator=allocator, estimator=estimator)  # fmt: skip
+        flight_code.reset()
     x = initial_state(trajectory)
     blocks = loop_blocks(
         params, trajectory, config, plant=plant, controller=controller,
@@ -509,14 +530,22 @@ def simulate(
         gyro = x[STATE["omega"]] + config.gyro_noise_rad_s * w_gyro
         accel = accel_true + config.accel_noise_m_s2 * w_accel
         measurement = Measurement(gyro, accel, mocap_p, mocap_r, mocap_new, t)
-        estimate = timed("estimator", blocks.estimator, measurement)
         reference = trajectory.sample(t)
-        wrench_des = np.asarray(
-            timed("controller", blocks.controller, reference, estimate, dt_control), dtype=float
-        ).ravel()
-        wrench_cmd = timed("compensator", blocks.compensate, wrench_des, estimate, t)
-        result = timed("allocator", blocks.allocator, wrench_cmd)
-        u = np.asarray(result.u, dtype=float).ravel()
+        if flight_code is None:
+            estimate = timed("estimator", blocks.estimator, measurement)
+            wrench_des = np.asarray(
+                timed("controller", blocks.controller, reference, estimate, dt_control),
+                dtype=float,
+            ).ravel()
+            wrench_cmd = timed("compensator", blocks.compensate, wrench_des, estimate, t)
+            result = timed("allocator", blocks.allocator, wrench_cmd)
+            u, status = np.asarray(result.u, dtype=float).ravel(), result.status
+        else:
+            code, u, bits = timed("controller", flight_code.step, measurement.vector(),
+                                  reference.vector())  # fmt: skip
+            estimate = Estimate.from_vector(flight_code.estimate)
+            wrench_des = wrench_cmd = flight_code.wrench_des
+            status = status_name(bits) if code == "ok" else code
         times.append(t)
         commands.append(u)
         history_times, history_commands = np.array(times), np.array(commands)
@@ -556,7 +585,7 @@ def simulate(
         logs["wrench_cmd"].append(wrench_cmd)
         logs["u_cmd"].append(u)
         logs["wrench_true"].append(wrench_sum / substeps)
-        logs["status"].append(result.status)
+        logs["status"].append(status)
         logs["omega_meas"].append(gyro)
         logs["accel_meas"].append(accel)
 
@@ -568,6 +597,26 @@ def simulate(
         diverged_at=diverged_at,
         **arrays,
     )
+
+
+def _check_flight_code(flight_code: CompiledOmavFlight, config: SimulationConfig,
+                       **blocks: Any) -> None:  # fmt: skip
+    """The flight code replaces those blocks and runs at ``config``'s periods."""
+    given = sorted(role for role, block in blocks.items() if block is not None)
+    if given:
+        raise ParameterError("flight_code", "replaces the estimator, controller, compensator "
+                             f"and allocator: pass none of them (got {', '.join(given)})")
+    parts = flight_code.flight.params.split(flight_code.parameters)
+    periods = {
+        "control period": (float(parts["controller"][CONTROLLER_PARAMETERS["dt"]][0]),
+                           config.dt_control),
+        "motion-capture period": (float(parts["estimator"][ESTIMATOR_PARAMETERS["dt_mocap"]][0]),
+                                  config.timing.mocap_every * config.timing.dt),
+    }  # fmt: skip
+    for name, (built, flown) in periods.items():
+        if not np.isclose(built, flown, rtol=1e-9, atol=0.0):
+            raise ParameterError("flight_code", f"was built for a {name} of {built:g} s; the "
+                                 f"simulation's is {flown:g} s")  # fmt: skip
 
 
 def tracking_errors(log: SimulationLog) -> dict[str, list[float] | float | int | bool]:

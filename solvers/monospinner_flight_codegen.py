@@ -409,6 +409,16 @@ class CompiledFlightStep:
     def state(self, value: ArrayLike) -> None:
         self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
 
+    @property
+    def estimate(self) -> np.ndarray:
+        """The estimate of the last ``"ok"`` call (the 12 states of (4.43))."""
+        return np.array(self._work.estimate[:])
+
+    @property
+    def u(self) -> float:
+        """The controller's command ``u`` of the last ``"ok"`` call, before the limit (4.45)."""
+        return float(self._work.u)
+
     def move_reference(self, offset: ArrayLike) -> str:
         """The reference position stepped: the C-frame position estimate jumps by ``offset``."""
         o = np.ascontiguousarray(np.asarray(offset, float).ravel())

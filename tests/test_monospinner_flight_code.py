@@ -36,9 +36,10 @@ from omnispin.toolbox.monospinner import (
     KalmanFilter,
     LQRController,
     design_controller,
+    simulate,
 )
 from omnispin.toolbox.monospinner.blocks import sensor_parameters
-from omnispin.toolbox.monospinner.flight import hand_launch_state
+from omnispin.toolbox.monospinner.flight import hand_launch, hand_launch_state, takeoff
 from omnispin.toolbox.params import ParameterError
 
 
@@ -239,3 +240,49 @@ def test_cli_writes_builds_and_checks_the_lqr_flight_code(tmp_path, capsys):
         assert main(["monospinner", "codegen", *argv, "--out", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert field in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("estimator", ["kalman", "ekf"])
+def test_software_in_the_loop_flies_the_throw_as_the_compiled_batch(reference, design,
+                                                                    estimator):  # fmt: skip
+    """The compiled C flown in the Python loop (``flight_code``) against the blocks flown in
+    the compiled batch, on a throw past the LQR's linear region with noise."""
+    code = FlightCode.lqr(design, reference, estimator=estimator)
+    ekf = ConstantGainEKF(design, reference) if estimator == "ekf" else None
+    blocks = hand_launch(design, reference, rate_fraction=0.5, tilt_deg=35.0, estimator=ekf)
+    c = hand_launch(design, reference, rate_fraction=0.5, tilt_deg=35.0,
+                    flight_code=code.compiled())  # fmt: skip
+    saturated = np.isin(blocks.flight.f_com, (0.0, design.max_thrust))
+    assert np.any(saturated)
+    np.testing.assert_allclose(c.flight.plant, blocks.flight.plant, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(c.flight.f_com, blocks.flight.f_com, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(c.flight.estimate, blocks.flight.estimate, rtol=0, atol=1e-9)
+    assert c.flight.block_times["controller"].size > 0
+
+
+def test_software_in_the_loop_follows_the_take_off_step(reference, design):
+    """The reference step reaches the C through ``move_reference``; the height integral too."""
+    heavy = reference.replace(mass=1.03 * reference.mass)
+    code = FlightCode.lqr(design, integral_weight=0.3)
+    blocks = takeoff(design, heavy, integral_weight=0.3)
+    c = takeoff(design, heavy, flight_code=code.compiled())
+    np.testing.assert_allclose(c.flight.plant, blocks.flight.plant, rtol=0, atol=1e-9)
+    assert c.recovered and c.height_offset == pytest.approx(blocks.height_offset, abs=1e-9)
+    with pytest.raises(ParameterError, match="flight_code"):
+        simulate(reference, design, flight_code=code.compiled(),
+                 controller=LQRController(design))  # fmt: skip
+    with pytest.raises(ParameterError, match="integral_weight"):
+        takeoff(design, heavy, integral_weight=0.3, flight_code=code.compiled())
+
+
+def test_cli_flies_the_flight_code_in_the_loop(tmp_path, capsys):
+    argv = ["monospinner", "fly", "--estimator", "ekf", "--duration", "3", "--json"]
+    assert main([*argv, "--flight-code", "--out", str(tmp_path / "c")]) == 0
+    c = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--out", str(tmp_path / "blocks")]) == 0
+    blocks = json.loads(capsys.readouterr().out)
+    assert blocks["flight_code"] is None and c["flight_code"]["calls"] == 3000
+    assert c["max_distance_m"] == pytest.approx(blocks["max_distance_m"], abs=1e-9)
+    assert main([*argv, "--flight-code", "--controller", "mpc", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--flight-code" in err and "Traceback" not in err

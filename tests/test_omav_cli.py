@@ -297,7 +297,7 @@ def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
     ("argv", "message"),
     [(["--nmpc-backend", "ipopt"], "--nmpc-backend: applies to --controller nmpc only"),
      (["--controller", "nmpc", "--integral-gain", "0.3"],
-      "--integral-gain: applies to --controller geometric or flight-code only"),
+      "--integral-gain: applies to --controller geometric only"),
      (["--integral-gain", "-1"], "--integral-gain: must be >= 0")],
 )  # fmt: skip
 def test_fly_names_an_option_of_the_other_controller(argv, message):

@@ -260,15 +260,16 @@ def test_software_in_the_loop_flies_as_the_python_blocks(omav, figure8, code, co
 def test_cli_flies_the_flight_code_in_the_loop(capsys):
     argv = ["omav", "fly", "--trajectory", "pitch", "--duration", "1", "--plant", "default",
             "--json"]  # fmt: skip
-    assert main([*argv, "--controller", "flight-code"]) == 0
+    assert main([*argv, "--flight-code"]) == 0
     c = json.loads(capsys.readouterr().out)
     assert main(argv) == 0
     python = json.loads(capsys.readouterr().out)
-    assert c["controller"] == "flight-code" and python["flight_code"] is None
+    assert c["controller"] == "geometric" and python["flight_code"] is None
     assert c["flight_code"]["calls"] == c["samples"] == 250
     np.testing.assert_allclose(c["attitude_rms_deg"], python["attitude_rms_deg"], rtol=1e-9)
     for option, field in ((["--allocation", "qp"], "--allocation"),
-                          (["--model", "x.npz"], "--model")):  # fmt: skip
-        assert main([*argv, "--controller", "flight-code", *option]) == 2
+                          (["--model", "x.npz"], "--model"),
+                          (["--controller", "nmpc"], "--flight-code")):  # fmt: skip
+        assert main([*argv, "--flight-code", *option]) == 2
         err = capsys.readouterr().err
         assert field in err and "Traceback" not in err

@@ -207,6 +207,25 @@ def example_run_line(run: dict[str, Any], unit: str = "calls") -> str:
     return f"{line}, identical to the host's: {comparison['match']}"
 
 
+def flight_code_summary(compiled: Any, seconds: np.ndarray | None) -> dict[str, Any] | None:
+    """``flight_code`` of a ``fly`` command's JSON: the compiled C flown and its calls' times.
+
+    ``compiled`` is a vehicle's compiled flight code (``None``: none was flown, and so
+    ``None``), ``seconds`` the wall-clock time of each of its calls from Python.
+
+    Examples
+    --------
+    >>> flight_code_summary(None, None) is None
+    True
+    """
+    if compiled is None:
+        return None
+    seconds = np.zeros(0) if seconds is None else np.asarray(seconds, dtype=float)
+    return {"library": str(compiled.library_path), "calls": int(seconds.size),
+            "call_median_us": float(np.median(seconds) * 1e6) if seconds.size else None,
+            "call_max_us": float(np.max(seconds) * 1e6) if seconds.size else None}  # fmt: skip
+
+
 def cortex_m7_objects(out: Path, generated: str, wrapper: str) -> dict[str, Any]:
     """Cortex-M7 objects of a package's generated C and its hand-written wrapper, and sizes.
 

@@ -17,7 +17,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-from omnispin.toolbox.cli.main import output_directory, seed_argument, strict_json
+from omnispin.toolbox.cli.main import (
+    flight_code_summary,
+    output_directory,
+    seed_argument,
+    strict_json,
+)
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF, LQRController
 from omnispin.toolbox.monospinner.control import (
@@ -33,6 +38,7 @@ from omnispin.toolbox.monospinner.flight import (
     hand_launch,
     takeoff,
 )
+from omnispin.toolbox.monospinner.flight_code import FlightCode
 from omnispin.toolbox.monospinner.mpc import MPCController
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.monospinner.roa import ROA_ESTIMATORS
@@ -73,6 +79,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--estimator", choices=ROA_ESTIMATORS, default="kalman",
                    help="the Kalman filter (4.49) or the constant-gain extended Kalman filter "
                         "(default: %(default)s)")  # fmt: skip
+    p.add_argument("--flight-code", action="store_true",
+                   help="lqr: fly the generated C of the flight code (the estimator, the LQR "
+                        "and the thrust limit as one step) in place of those blocks, software "
+                        "in the loop")  # fmt: skip
     hand, take = SCENARIOS["hand-launch"], SCENARIOS["takeoff"]
     p.add_argument("--rate-fraction", type=float,
                    help="hand launch: the throw spins this fraction of the hover rate too slow "
@@ -153,12 +163,16 @@ def run(args: argparse.Namespace) -> int:
             raise ParameterError("--integral-weight", exc.constraint) from None
     else:
         controller = None  # the scenario's default, the LQR (4.44)
-    blocks = {
-        "controller": controller,
-        "estimator": ConstantGainEKF(design, vehicle) if args.estimator == "ekf" else None,
-        "seed": args.seed,
-        "noise": not args.no_noise,
-    }
+    blocks: dict[str, Any] = {"seed": args.seed, "noise": not args.no_noise}
+    if args.flight_code:
+        if args.controller != "lqr":
+            raise ParameterError("--flight-code", "applies to --controller lqr only")
+        code = FlightCode.lqr(design, vehicle, estimator=args.estimator,
+                              integral_weight=args.integral_weight)  # fmt: skip
+        blocks["flight_code"] = code.compiled()
+    else:
+        blocks["controller"] = controller
+        blocks["estimator"] = ConstantGainEKF(design, vehicle) if args.estimator == "ekf" else None
     try:
         result = _fly(args.scenario, design, plant, options, blocks)
     except ParameterError as exc:  # the scenario's argument named as its option
@@ -187,6 +201,8 @@ def run(args: argparse.Namespace) -> int:
                                                "iterations": settings.iterations},
         "integral_weight": args.integral_weight,
         "estimator": args.estimator,
+        "flight_code": flight_code_summary(blocks.get("flight_code"),
+                                           (result.flight.block_times or {}).get("controller")),
         "seed": args.seed,
         "noise": not args.no_noise,
         **flight_summary(result, design),

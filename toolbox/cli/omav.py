@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator
 from omnispin.solvers.compensation import GPCompensator
-from omnispin.solvers.omav_flight_codegen import CompiledOmavFlight
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.cli import (
@@ -30,7 +29,12 @@ from omnispin.toolbox.cli import (
     omav_sliding_train,
     vehicle_params,
 )
-from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.cli.main import (
+    UsageError,
+    flight_code_summary,
+    output_directory,
+    seed_argument,
+)
 from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricController
 from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
@@ -39,7 +43,6 @@ from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import (
     SimulationConfig,
-    SimulationLog,
     simulate,
     tracking_errors,
 )
@@ -50,7 +53,7 @@ from omnispin.toolbox.plotting.omav import plot_flight
 __all__ = ["FLY_CONTROLLERS", "register", "run_allocate", "run_fly"]
 
 #: Controllers ``omav fly --controller`` flies.
-FLY_CONTROLLERS: tuple[str, ...] = ("geometric", "nmpc", "flight-code")
+FLY_CONTROLLERS: tuple[str, ...] = ("geometric", "nmpc")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -80,10 +83,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "trajectory")  # fmt: skip
     fly.add_argument("--trajectory", choices=TRAJECTORIES, default="figure8")
     fly.add_argument("--controller", choices=FLY_CONTROLLERS, default="geometric",
-                     help="the geometric PID controller (5.4)-(5.7), the trajectory-tracking "
-                          "NMPC, or flight-code: the generated C of the estimator, the "
-                          "geometric controller and the allocation (5.8) flown in the loop "
-                          "(software in the loop) (default: %(default)s)")  # fmt: skip
+                     help="the geometric PID controller (5.4)-(5.7) or the trajectory-tracking "
+                          "NMPC (default: %(default)s)")  # fmt: skip
+    fly.add_argument("--flight-code", action="store_true",
+                     help="geometric: fly the generated C of the flight code (the estimator, "
+                          "the controller and the allocation (5.8) as one step) in place of "
+                          "those blocks, software in the loop")  # fmt: skip
     fly.add_argument("--nmpc-backend", choices=NMPC_BACKENDS,
                      help="NMPC: the generated C real-time iteration (c, the default), the "
                           "same iteration in CasADi (casadi) or ipopt to convergence")
@@ -165,9 +170,8 @@ def run_fly(args: argparse.Namespace) -> int:
     params = _load_params(args.params)
     plant = _plant_from_spec(args.plant, params, args.plant_seed)
     if args.integral_gain is not None:
-        if args.controller == "nmpc":
-            raise ParameterError("--integral-gain", "applies to --controller geometric or "
-                                 "flight-code only")  # fmt: skip
+        if args.controller != "geometric":
+            raise ParameterError("--integral-gain", "applies to --controller geometric only")
         if not (math.isfinite(args.integral_gain) and args.integral_gain >= 0.0):
             raise ParameterError("--integral-gain", "must be >= 0")
     if not (math.isfinite(args.dt) and args.dt > 0):
@@ -193,13 +197,15 @@ def run_fly(args: argparse.Namespace) -> int:
         ) from None
     if args.controller != "nmpc" and args.nmpc_backend is not None:
         raise ParameterError("--nmpc-backend", "applies to --controller nmpc only")
-    if args.controller == "flight-code":
+    if args.flight_code:
+        if args.controller != "geometric":
+            raise ParameterError("--flight-code", "applies to --controller geometric only")
         if args.model is not None:
-            raise ParameterError("--model", "applies to --controller geometric or nmpc (the "
-                                 "flight code has no compensator)")  # fmt: skip
+            raise ParameterError("--model", "cannot go with --flight-code (the flight code has "
+                                 "no compensator)")  # fmt: skip
         if args.allocation != "pinv":
-            raise ParameterError("--allocation", "must be pinv for --controller flight-code "
-                                 "(the allocation (5.8) it generates as C)")  # fmt: skip
+            raise ParameterError("--allocation", "must be pinv with --flight-code (the "
+                                 "allocation (5.8) it generates as C)")  # fmt: skip
     model = None if args.model is None else GPModel.load(args.model)
     reference = trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
@@ -213,7 +219,7 @@ def run_fly(args: argparse.Namespace) -> int:
     else:
         gains = ControllerGains() if args.integral_gain is None else (
             ControllerGains(attitude_integral_gain=args.integral_gain))
-        if args.controller == "flight-code":
+        if args.flight_code:
             start = reference.sample(0.0)
             code = OmavFlightCode.geometric(params, config=config, gains=gains,
                                             initial=Estimate(start.position, start.velocity,
@@ -236,7 +242,8 @@ def run_fly(args: argparse.Namespace) -> int:
     out = {"trajectory": args.trajectory, "plant": args.plant, "controller": args.controller,
            "model": None if args.model is None else str(args.model), **errors,
            "nmpc": _nmpc_summary(blocks.get("controller")),
-           "flight_code": _flight_code_summary(blocks.get("flight_code"), log)}  # fmt: skip
+           "flight_code": flight_code_summary(blocks.get("flight_code"),
+                                              log.compute_time["controller"])}  # fmt: skip
     if args.out is not None:  # no plots of a flight that diverged before its first sample
         out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
                         if log.t.size else [])  # fmt: skip
@@ -246,17 +253,6 @@ def run_fly(args: argparse.Namespace) -> int:
         for key, value in out.items():
             print(f"{key}: {value}")
     return 0
-
-
-def _flight_code_summary(compiled: CompiledOmavFlight | None,
-                         log: SimulationLog) -> dict[str, Any] | None:  # fmt: skip
-    """The flight code's library and the wall time of its calls; ``None`` without it."""
-    if compiled is None:
-        return None
-    seconds = log.compute_time["controller"]
-    return {"library": str(compiled.library_path), "calls": int(seconds.size),
-            "call_median_us": float(np.median(seconds) * 1e6) if seconds.size else None,
-            "call_max_us": float(np.max(seconds) * 1e6) if seconds.size else None}  # fmt: skip
 
 
 def _nmpc_summary(controller: Any) -> dict[str, Any] | None:

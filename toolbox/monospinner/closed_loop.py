@@ -26,6 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from omnispin.solvers.batch import BatchStep
+from omnispin.solvers.monospinner_flight_codegen import CompiledFlightStep
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
     INERTIAL_BLOCKS,
@@ -644,6 +645,31 @@ def _command(value: Any) -> float:
     return float(u[0])
 
 
+def _check_flight_code(flight_code: CompiledFlightStep, design: ControllerDesign,
+                       **given: Any) -> None:  # fmt: skip
+    """The flight code replaces those arguments and runs at the design's control period."""
+    names = sorted(name for name, value in given.items() if value is not None)
+    if names:
+        raise ParameterError("flight_code", "replaces the estimator and the controller: pass "
+                             f"none of {', '.join(names)}")  # fmt: skip
+    dt = float(flight_code.flight.params.split(flight_code.parameters)["dt"][0])
+    if not np.isclose(dt, design.dt, rtol=1e-9, atol=0.0):
+        raise ParameterError("flight_code", f"was built for a control period of {dt:g} s; the "
+                             f"design's is {design.dt:g} s")  # fmt: skip
+
+
+def _with_estimate(flight_code: CompiledFlightStep, x_hat0: np.ndarray) -> np.ndarray:
+    """The flight code's state with its estimator's state set to ``x_hat0``."""
+    layout = flight_code.flight.state
+    x_hat0 = np.asarray(x_hat0, dtype=float).ravel()
+    if layout.width("estimator") != N_STATES or x_hat0.size != N_STATES:
+        raise ParameterError("x_hat0", f"must be the {N_STATES} states of the flight code's "
+                             f"estimator ({layout!r}; got {x_hat0.size})")  # fmt: skip
+    state = flight_code.state
+    state[layout["estimator"]] = x_hat0
+    return state
+
+
 def simulate(
     params: MonospinnerParams,
     design: ControllerDesign,
@@ -655,6 +681,7 @@ def simulate(
     x_hat0: np.ndarray | None = None,
     reference: Reference | None = None,
     vehicle_id: int = 0,
+    flight_code: CompiledFlightStep | None = None,
 ) -> Trajectories:
     """Fly one vehicle in a Python loop of blocks, one control step at a time.
 
@@ -684,14 +711,22 @@ def simulate(
     x0
         Initial inertial state (14,); the hover state (4.27) by default.
     x_hat0
-        Initial estimate of the default Kalman filter (12); give your own estimator its
-        initial state instead.
+        Initial estimate of the default Kalman filter (12), or of the flight code's estimator;
+        give your own estimator its initial state instead.
     reference
         Piecewise-constant reference position ``[(t_start, s_ref), ...]`` in E [m], start
         times increasing, on the flight's clock as in :func:`simulate_batch`. At a step an
         estimator with ``move_reference(offset)`` is told the jump of ``s^C``.
     vehicle_id
         The vehicle's noise identity (its index in a batch).
+    flight_code
+        The compiled C of a flight code (:meth:`~omnispin.toolbox.monospinner.FlightCode.
+        compiled`): it replaces the estimator, the controller and the command limit, fed the
+        measurement ``z`` of each step and told a reference step, a software-in-the-loop
+        flight of the very code a flight computer runs. It is reset first; its step is timed
+        as the ``controller``'s and the estimate recorded is the C's; the plant takes its
+        command ``f_bar + u`` before the limit, as in the loop of blocks (the actuator noise
+        enters before the saturation). Its control period must be the design's.
 
     Returns
     -------
@@ -719,6 +754,12 @@ def simulate(
     True
     """
     config = config or SimulationConfig()
+    if flight_code is not None:
+        _check_flight_code(flight_code, design, controller=controller, estimator=estimator)
+        flight_code.reset()
+        if x_hat0 is not None:
+            flight_code.state = _with_estimate(flight_code, x_hat0)
+        x_hat0 = None
     if estimator is not None and x_hat0 is not None:
         raise ValueError("x_hat0 initialises the default Kalman filter; set the initial state "
                          "of your own estimator on it")  # fmt: skip
@@ -750,7 +791,8 @@ def simulate(
     u_prev = 0.0
     alive = True
     timer = BlockTimer(("estimator", "controller", "plant"))
-    state0 = getattr(est, "state", None)
+    state0 = (getattr(est, "state", None) if flight_code is None
+              else flight_code.state[flight_code.flight.state["estimator"]])  # fmt: skip
     estimate = (
         np.array(state0, dtype=float)
         if state0 is not None and np.size(state0) == N_STATES
@@ -763,18 +805,25 @@ def simulate(
     for k in range(n_ticks):
         if k in starts and k > 0:
             new_ref = starts[k]
-            move = getattr(est, "move_reference", None)
+            move = getattr(est if flight_code is None else flight_code, "move_reference", None)
             if alive and callable(move):
                 move(reference_offset(x, design.lin.R_CB, s_ref, new_ref)[0])
             s_ref = new_ref
         if alive:
             w = noise[k]
             (z,) = sensor(x, s_ref, w[sensor_rows], sensor_p)
-            meas = MEASUREMENT_BLOCKS.pack(z=z, u_prev=u_prev)
-            estimate = np.asarray(timer.call("estimator", est, meas), dtype=float).ravel()
-            u = _command(timer.call("controller", ctrl, x_ref, estimate, dt))
-            f_cmd = f_bar + u
-            u_prev = min(max(f_cmd, 0.0), f_max) - f_bar  # (4.45)
+            if flight_code is None:
+                meas = MEASUREMENT_BLOCKS.pack(z=z, u_prev=u_prev)
+                estimate = np.asarray(timer.call("estimator", est, meas), dtype=float).ravel()
+                u = _command(timer.call("controller", ctrl, x_ref, estimate, dt))
+                f_cmd = f_bar + u
+                u_prev = min(max(f_cmd, 0.0), f_max) - f_bar  # (4.45)
+            else:  # the C limits the command (4.45) and keeps u_prev itself
+                status, f_sent = timer.call("controller", flight_code.step, z)
+                # the plant takes the command before the limit, as in the loop: the actuator
+                # noise enters before the saturation (4.50)
+                f_cmd = f_bar + flight_code.u if status == "ok" else f_sent
+                estimate = flight_code.estimate
             f_out, x_next = timer.call("plant", plant, f_cmd, w[actuator], x, plant_p)
             ok = bool(np.all(np.isfinite(x_next))) and healthy(x_next, s_ref, limits)[0][0] > 0
             if ok:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from omnispin.solvers.monospinner_flight_codegen import CompiledFlightStep
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
     C_FRAME_BLOCKS,
@@ -33,7 +34,12 @@ from omnispin.symbolic.monospinner import (
 from omnispin.symbolic.monospinner_loop import platform_rhs
 from omnispin.toolbox.loop import CasadiBlock, NumericFunction
 from omnispin.toolbox.monospinner.blocks import ControllerBlock, EstimatorBlock, LQRController
-from omnispin.toolbox.monospinner.closed_loop import SimulationConfig, Trajectories, simulate_batch
+from omnispin.toolbox.monospinner.closed_loop import (
+    SimulationConfig,
+    Trajectories,
+    simulate,
+    simulate_batch,
+)
 from omnispin.toolbox.monospinner.control import ControllerDesign
 from omnispin.toolbox.monospinner.frames import (
     from_c_frame,
@@ -299,6 +305,7 @@ def takeoff(
     noise: bool = True,
     controller: ControllerBlock | CasadiBlock | None = None,
     estimator: EstimatorBlock | CasadiBlock | None = None,
+    flight_code: CompiledFlightStep | None = None,
 ) -> FlightResult:
     """Take-off from the rotating platform and a 1 m step in y at 15 s (Fig. 4.8).
 
@@ -324,6 +331,10 @@ def takeoff(
         them, e.g. :class:`~omnispin.toolbox.monospinner.mpc.MPCController` and
         :class:`~omnispin.toolbox.monospinner.blocks.ConstantGainEKF`); the LQR (4.44) and
         the Kalman filter (4.49) by default. The estimator starts from the true deviation.
+    flight_code
+        The compiled C of a flight code (:meth:`~omnispin.toolbox.monospinner.FlightCode.
+        compiled`) flown instead of the blocks (software in the loop, :func:`simulate`; its
+        estimator starts from the true deviation).
 
     Returns
     -------
@@ -377,7 +388,10 @@ def takeoff(
     psi0 = design.lin.omega_bar * t_on
     s_ref0 = np.array([0.0, 0.0, height])
     x_hat0 = reduced_deviation(to_c_frame(x0, design, psi0, s_ref0), design)
-    if controller is None:
+    if flight_code is not None and integral_weight is not None:
+        raise ParameterError("integral_weight", "is the LQR's: give it or a flight code, not "
+                             "both")  # fmt: skip
+    if controller is None and flight_code is None:
         controller = (
             LQRController(design)
             if integral_weight is None
@@ -386,16 +400,14 @@ def takeoff(
     config = SimulationConfig(
         duration_s=end_time - t_on, seed=seed, noise=noise, tick0=int(round(t_on / design.dt))
     )
-    flight = simulate_batch(
-        design,
-        plant,
-        x0,
-        config,
-        x_hat0=x_hat0,
-        controller=controller,
-        estimator=estimator,
-        reference=[(t_on, s_ref0), (STEP_TIME, s_ref0 + np.array([0.0, step, 0.0]))],
-    )
+    reference = [(t_on, s_ref0), (STEP_TIME, s_ref0 + np.array([0.0, step, 0.0]))]
+    flight = (
+        simulate_batch(design, plant, x0, config, x_hat0=x_hat0, controller=controller,
+                       estimator=estimator, reference=reference)
+        if flight_code is None
+        else simulate(plant, design, config=config, x0=x0, x_hat0=x_hat0, reference=reference,
+                      controller=controller, estimator=estimator, flight_code=flight_code)
+    )  # fmt: skip
     result = assess(flight, design)
     return FlightResult(
         flight, result.recovered, result.final_position_error, result.height_offset, phase
@@ -456,6 +468,7 @@ def hand_launch(
     height: float = 1.5,
     controller: ControllerBlock | CasadiBlock | None = None,
     estimator: EstimatorBlock | CasadiBlock | None = None,
+    flight_code: CompiledFlightStep | None = None,
 ) -> FlightResult:
     """Hand launch (Fig. 4.9): body rates ``rate_fraction`` off, roll and pitch ``tilt_deg`` off.
 
@@ -485,6 +498,8 @@ def hand_launch(
         The blocks flown (CasADi blocks, as :func:`simulate_batch` flies them); the LQR
         (4.44) and the Kalman filter (4.49) by default. The estimator starts from the true
         deviation.
+    flight_code
+        The compiled C of a flight code flown instead of the blocks, as for :func:`takeoff`.
 
     Returns
     -------
@@ -530,8 +545,14 @@ def hand_launch(
     x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise)
-    flight = simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
-                            controller=controller, estimator=estimator)  # fmt: skip
+    flight = (
+        simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
+                       controller=controller, estimator=estimator)
+        if flight_code is None
+        else simulate(plant, design, config=config, x0=x0, x_hat0=x_hat0,
+                      reference=[(0.0, s_ref)], controller=controller, estimator=estimator,
+                      flight_code=flight_code)
+    )  # fmt: skip
     return assess(flight, design)
 
 

@@ -752,6 +752,13 @@ def simulate(
     >>> mine = simulate(vehicle, design, controller=lqr, config=config)
     >>> bool(np.allclose(mine.plant, flight.plant, rtol=0, atol=1e-12))
     True
+
+    The compiled C of the flight code in place of the blocks (software in the loop):
+
+    >>> from omnispin.toolbox.monospinner import FlightCode
+    >>> c = simulate(vehicle, design, config=config, flight_code=FlightCode.lqr(design).compiled())
+    >>> bool(np.allclose(c.plant, flight.plant, rtol=0, atol=1e-12))
+    True
     """
     config = config or SimulationConfig()
     if flight_code is not None:

@@ -473,6 +473,18 @@ def simulate(
     ...                compensator=lambda w: w + offset, duration_s=0.1)
     >>> np.allclose(log.wrench_cmd - log.wrench_des, offset)
     True
+
+    The compiled C of the flight code flown in place of the default blocks (the pitching
+    trajectory starts at rest, level, at the origin, where the flight code's estimator starts
+    by default) flies their flight:
+
+    >>> from omnispin.toolbox.omav import OmavFlightCode
+    >>> omav = OmavParams.reference()
+    >>> c = simulate(omav, trajectory("pitch"), plant="default", duration_s=0.5,
+    ...              flight_code=OmavFlightCode.geometric(omav).compiled())
+    >>> blocks = simulate(omav, trajectory("pitch"), plant="default", duration_s=0.5)
+    >>> bool(np.allclose(c.state, blocks.state, rtol=0, atol=1e-9)), c.t.size
+    (True, 125)
     """
     config = config or SimulationConfig()
     timing = config.timing

@@ -5,12 +5,16 @@ flight_step` (the motion-capture and IMU estimator, the geometric controller (5.
 pseudo-inverse allocation (5.8) with the servos' rate limit), written by :func:`write_sources`
 as a C99 package for a flight computer:
 
-* ``omav_flight_step.c`` / ``.h`` -- CasADi's generated code of the step (no CasADi runtime,
-  no dynamic memory, no loops; a pragma at the top silences exactly ``-Wunused-parameter``);
-* ``omnispin_omav.h`` / ``omnispin_omav.c`` -- the flight API (``omnispin_omav_step``): a
-  non-finite input gives status ``-1``, a non-finite result ``-4``, a NULL argument ``-3``; on
-  an error the state is kept and the commands are those sent last, so the output is always
-  finite and inside the actuator bounds; the allocation's saturation and rate-limit bits;
+* ``omav_flight_step.c`` / ``.h`` -- CasADi's generated code of the step's two halves,
+  ``omav_flight_control`` (estimator, controller) and ``omav_flight_allocate`` (allocator)
+  (no CasADi runtime, no dynamic memory, no loops; a pragma at the top silences exactly
+  ``-Wunused-parameter``);
+* ``omnispin_omav.h`` / ``omnispin_omav.c`` -- the flight API (``omnispin_omav_step``, or its
+  halves ``omnispin_omav_control`` and ``omnispin_omav_allocate`` with a compensation of the
+  desired wrench between them): a non-finite input gives status ``-1``, a non-finite result
+  ``-4``, a NULL argument or an allocation without its control half ``-3``; on an error the
+  state is kept and the commands are those sent last, so the output is always finite and
+  inside the actuator bounds; the allocation's saturation and rate-limit bits;
 * ``omnispin_omav_config.h`` -- sizes, the vehicle's parameters, gains and filter constants,
   the initial state (generated);
 * ``omnispin_omav_bench.c`` -- a loop timing every call inside C (host only);
@@ -114,7 +118,7 @@ def _config_header(flight: FlightStep, values: np.ndarray, state: np.ndarray) ->
         f"#define OMNISPIN_OMAV_U {flight.state['u'].start}",
         "/* work sizes of the generated step (at least 1: C has no empty arrays) */",
         *(f"#define OMNISPIN_OMAV_SZ_{name.upper()} {size}"
-          for name, size in work_sizes([flight.function]).items()),
+          for name, size in work_sizes([flight.control, flight.allocate]).items()),
         f"/* the step's parameter vector: {flight.params!r} */",
         f"#define OMNISPIN_OMAV_PARAMS {c_list(values)}",
         f"/* the state after a reset: {flight.state!r} */",
@@ -184,7 +188,8 @@ def write_sources(
         if target == "cortex-m7":
             generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
             generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
-    files = generate_c(flight.function, directory)
+    files = generate_c(flight.control, directory, name=OMAV_FLIGHT_FUNCTION,
+                       more=(flight.allocate,))  # fmt: skip
     generated["omnispin_omav_config.h"] = _config_header(flight, values, state)
     for name in _FIXED:
         generated[name] = c_source(name)
@@ -236,7 +241,7 @@ class CompiledOmavFlight:
     """The generated C flight step of the Omav, compiled for this host and loaded with ctypes.
 
     Holds one state (settable through :attr:`state`) and one workspace; :meth:`step` is one
-    call of ``omnispin_omav_step``.
+    call of ``omnispin_omav_step``, :meth:`control` and :meth:`allocate` its halves.
 
     Parameters
     ----------
@@ -279,7 +284,7 @@ class CompiledOmavFlight:
         self.flight = flight
         self.library_path = (Path(library) if library is not None
                              else build(flight, self.parameters, self.initial_state))  # fmt: skip
-        sz = work_sizes([flight.function])
+        sz = work_sizes([flight.control, flight.allocate])
         n_x = flight.state.size
 
         class State(ctypes.Structure):
@@ -289,9 +294,10 @@ class CompiledOmavFlight:
             _fields_ = [
                 ("arg", ctypes.c_void_p * sz["arg"]), ("res", ctypes.c_void_p * sz["res"]),
                 ("iw", ctypes.c_longlong * sz["iw"]), ("w", ctypes.c_double * sz["w"]),
-                ("state_next", ctypes.c_double * n_x), ("u", ctypes.c_double * N_ACTUATORS),
-                ("wrench_des", ctypes.c_double * 6),
+                ("state_half", ctypes.c_double * n_x), ("state_next", ctypes.c_double * n_x),
+                ("u", ctypes.c_double * N_ACTUATORS), ("wrench_des", ctypes.c_double * 6),
                 ("estimate", ctypes.c_double * ESTIMATE.size), ("status", ctypes.c_double),
+                ("pending", ctypes.c_int),
             ]  # fmt: skip
 
         lib = ctypes.CDLL(str(self.library_path))
@@ -300,6 +306,10 @@ class CompiledOmavFlight:
         lib.omnispin_omav_reset.restype = None
         lib.omnispin_omav_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P, INT_P]
         lib.omnispin_omav_step.restype = ctypes.c_int
+        lib.omnispin_omav_control.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P]
+        lib.omnispin_omav_control.restype = ctypes.c_int
+        lib.omnispin_omav_allocate.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, INT_P]
+        lib.omnispin_omav_allocate.restype = ctypes.c_int
         lib.omnispin_omav_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P,
                                                     ctypes.c_int, DOUBLE_P, INT_P, DOUBLE_P]
         lib.omnispin_omav_time_sequence.restype = None
@@ -333,18 +343,52 @@ class CompiledOmavFlight:
 
     def step(self, measurement: ArrayLike, reference: ArrayLike) -> tuple[str, np.ndarray, int]:
         """One control period: the status name, the 18 commands and the allocation's bits."""
-        m = np.ascontiguousarray(np.asarray(measurement, float).ravel())
-        r = np.ascontiguousarray(np.asarray(reference, float).ravel())
-        for name, value, layout in (("measurement", m, MEASUREMENT), ("reference", r, REFERENCE)):
-            if value.size != layout.size:
-                raise ParameterError(name, f"must have {layout.size} entries ({layout!r}), got "
-                                     f"{value.size}")  # fmt: skip
+        m, r = self._inputs(measurement, reference)
         u = np.zeros(N_ACTUATORS)
         bits = ctypes.c_int()
         code = self._lib.omnispin_omav_step(ctypes.byref(self._state), ctypes.byref(self._work),
                                             pointer(m), pointer(r), pointer(u),
                                             ctypes.byref(bits))  # fmt: skip
         return OMAV_FLIGHT_STATUS[code], u, bits.value
+
+    def control(self, measurement: ArrayLike, reference: ArrayLike) -> tuple[str, np.ndarray]:
+        """The first half of a period (``omnispin_omav_control``): the status and ``W_des``.
+
+        The estimator and the controller; the state changes only with :meth:`allocate`.
+        """
+        m, r = self._inputs(measurement, reference)
+        wrench = np.zeros(6)
+        code = self._lib.omnispin_omav_control(ctypes.byref(self._state),
+                                               ctypes.byref(self._work), pointer(m), pointer(r),
+                                               pointer(wrench))  # fmt: skip
+        return OMAV_FLIGHT_STATUS[code], wrench
+
+    def allocate(self, wrench_cmd: ArrayLike) -> tuple[str, np.ndarray, int]:
+        """The second half (``omnispin_omav_allocate``): status, 18 commands, allocation bits.
+
+        For a wrench command after :meth:`control` in the same period, e.g. its ``W_des`` with
+        a compensation (5.15); only then does the state move to the next period.
+        """
+        w = np.ascontiguousarray(np.asarray(wrench_cmd, float).ravel())
+        if w.size != 6:
+            raise ParameterError("wrench_cmd", f"must have 6 entries (got {w.size})")
+        u = np.zeros(N_ACTUATORS)
+        bits = ctypes.c_int()
+        code = self._lib.omnispin_omav_allocate(ctypes.byref(self._state),
+                                                ctypes.byref(self._work), pointer(w), pointer(u),
+                                                ctypes.byref(bits))  # fmt: skip
+        return OMAV_FLIGHT_STATUS[code], u, bits.value
+
+    def _inputs(self, measurement: ArrayLike,
+                reference: ArrayLike) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The measurement and the reference as contiguous arrays, their sizes checked."""
+        m = np.ascontiguousarray(np.asarray(measurement, float).ravel())
+        r = np.ascontiguousarray(np.asarray(reference, float).ravel())
+        for name, value, layout in (("measurement", m, MEASUREMENT), ("reference", r, REFERENCE)):
+            if value.size != layout.size:
+                raise ParameterError(name, f"must have {layout.size} entries ({layout!r}), got "
+                                     f"{value.size}")  # fmt: skip
+        return m, r
 
     def time_sequence(
         self, measurements: ArrayLike, references: ArrayLike

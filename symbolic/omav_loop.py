@@ -483,29 +483,49 @@ def mocap_sample() -> ca.Function:
 _PERIOD_ROLES = ("estimator", "controller", "compensator", "allocator")
 
 
-def _control_period(
+def _estimate_and_control(
     blocks: Mapping[str, ca.Function], meas: ca.SX | ca.MX, ref: ca.SX | ca.MX,
-    t: ca.SX | ca.MX | float, states: Mapping[str, Any], params: Mapping[str, Any],
+    states: Mapping[str, Any], params: Mapping[str, Any],
 ) -> dict[str, Any]:  # fmt: skip
-    """The blocks of one control period, composed for :func:`loop_step` and :func:`flight_step`.
+    """The first half of a control period: the estimator, then the controller.
 
-    The measurement to the estimator, the reference and the estimate to the controller, its
-    ``W_des`` through the compensator to the allocator.
-
-    Returns the expressions ``estimate``, ``W_des``, ``W_cmd``, ``u``, ``status`` and each
-    block's next state by its role.
+    The measurement to the estimator, the reference and the estimate to the controller;
+    returns ``estimate``, ``W_des`` and the two blocks' next states by role.
     """
     estimate, est_state = blocks["estimator"](meas, states["estimator"], params["estimator"])
     wrench_des, ctrl_state = blocks["controller"](ref, estimate, states["controller"],
                                                   params["controller"])  # fmt: skip
-    wrench_cmd, comp_state = blocks["compensator"](wrench_des, estimate, t,
-                                                   states["compensator"],
-                                                   params["compensator"])  # fmt: skip
+    return {"estimate": estimate, "W_des": wrench_des, "estimator": est_state,
+            "controller": ctrl_state}  # fmt: skip
+
+
+def _allocate(
+    blocks: Mapping[str, ca.Function], wrench_cmd: ca.SX | ca.MX, states: Mapping[str, Any],
+    params: Mapping[str, Any],
+) -> dict[str, Any]:  # fmt: skip
+    """The second half: the wrench command to the allocator; ``u``, ``status``, its state."""
     u, status, alloc_state = blocks["allocator"](wrench_cmd, states["allocator"],
                                                  params["allocator"])  # fmt: skip
-    return {"estimate": estimate, "W_des": wrench_des, "W_cmd": wrench_cmd, "u": u,
-            "status": status, "estimator": est_state, "controller": ctrl_state,
-            "compensator": comp_state, "allocator": alloc_state}  # fmt: skip
+    return {"u": u, "status": status, "allocator": alloc_state}
+
+
+def _control_period(
+    blocks: Mapping[str, ca.Function], meas: ca.SX | ca.MX, ref: ca.SX | ca.MX,
+    t: ca.SX | ca.MX | float, states: Mapping[str, Any], params: Mapping[str, Any],
+) -> dict[str, Any]:  # fmt: skip
+    """The blocks of one control period, as :func:`loop_step` calls them.
+
+    The halves :func:`flight_step` generates as C, with the compensator between them: its
+    ``W_des`` through the compensator to the allocator. Returns the expressions
+    ``estimate``, ``W_des``, ``W_cmd``, ``u``, ``status`` and each block's next state by its
+    role.
+    """
+    first = _estimate_and_control(blocks, meas, ref, states, params)
+    wrench_cmd, comp_state = blocks["compensator"](first["W_des"], first["estimate"], t,
+                                                   states["compensator"],
+                                                   params["compensator"])  # fmt: skip
+    return {**first, "W_cmd": wrench_cmd, "compensator": comp_state,
+            **_allocate(blocks, wrench_cmd, states, params)}
 
 
 @dataclass(frozen=True)
@@ -517,6 +537,14 @@ class FlightStep:
     function
         SX Function ``(measurement, reference, state, params) -> (u, status, W_des,
         state_next, estimate)`` (:func:`flight_step`).
+    control
+        Its first half, ``(measurement, reference, state, params) -> (W_des, estimate,
+        state_next)``: the estimator and the controller (``state_next`` has their next states,
+        the rest of ``state`` as it was).
+    allocate
+        Its second half, ``(W_cmd, state, params) -> (u, status, state_next)``: the allocator
+        of a wrench command (``W_des`` or a compensated one, (5.15)), its next state and the
+        commands in ``state_next``.
     state
         Layout of ``state``: the ``estimator``'s, ``controller``'s and ``allocator``'s states
         and ``u``, the actuator commands sent last.
@@ -534,6 +562,8 @@ class FlightStep:
     """
 
     function: ca.Function
+    control: ca.Function
+    allocate: ca.Function
     state: Layout
     params: Layout
 
@@ -549,9 +579,11 @@ def flight_step(
     The estimator (default :func:`mocap_imu_estimator`) is fed the measurement
     (:data:`MEASUREMENT`), the controller (default :func:`geometric_controller`, (5.4)-(5.7))
     the reference (:data:`REFERENCE`) and the estimate, and the allocator (default
-    :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``, composed by the code that
-    composes :func:`loop_step`'s control period, with the identity compensator (the GP
-    compensation has its own generated solver, :mod:`omnispin.solvers.compensation_codegen`).
+    :func:`pinv_allocator`, (5.8)) its desired wrench ``W_des``: the halves of
+    :func:`loop_step`'s control period without the compensator. The halves are Functions of
+    their own (:attr:`FlightStep.control`, :attr:`FlightStep.allocate`), so that a
+    compensation (5.15) fits between them (the GP compensation has its own generated solver,
+    :mod:`omnispin.solvers.compensation_codegen`).
     Outputs ``(u, status, W_des, state_next, estimate)`` (the estimate of this period,
     :data:`ESTIMATE`); the state keeps the commands ``u`` sent, which the C holds when an input
     is not finite.
@@ -604,20 +636,34 @@ def flight_step(
     params = Layout(*((role, f.numel_in(f.n_in() - 1)) for role, f in blocks.items()))
     meas = ca.SX.sym("measurement", MEASUREMENT.size)
     ref = ca.SX.sym("reference", REFERENCE.size)
+    wrench_cmd = ca.SX.sym("W_cmd", WRENCH.size)
     x = ca.SX.sym("state", state.size)
     p = ca.SX.sym("params", params.size)
-    none = {"compensator": ca.SX(0, 1)}
-    period = _control_period({**blocks, "compensator": identity_compensator()}, meas, ref, 0.0,
-                             {**state.split(x), **none}, {**params.split(p), **none})  # fmt: skip
-    u = period["u"]
-    state_next = state.vertcat({**{role: period[role] for role in blocks}, "u": u})
+    xs, ps = state.split(x), params.split(p)
+    first = _estimate_and_control(blocks, meas, ref, xs, ps)
+    control = ca.Function(
+        "omav_flight_control", [meas, ref, x, p],
+        [first["W_des"], first["estimate"],
+         state.vertcat({**xs, "estimator": first["estimator"],
+                        "controller": first["controller"]})],
+        ["measurement", "reference", "state", "params"], ["W_des", "estimate", "state_next"],
+    )  # fmt: skip
+    second = _allocate(blocks, wrench_cmd, xs, ps)
+    allocate = ca.Function(
+        "omav_flight_allocate", [wrench_cmd, x, p],
+        [second["u"], second["status"],
+         state.vertcat({**xs, "allocator": second["allocator"], "u": second["u"]})],
+        ["W_cmd", "state", "params"], ["u", "status", "state_next"],
+    )  # fmt: skip
+    # the two halves composed without compensation, W_cmd = W_des
+    w_des, estimate, x_half = control(meas, ref, x, p)
+    u, status, x_next = allocate(w_des, x_half, p)
     function = ca.Function(
-        "omav_flight_step", [meas, ref, x, p],
-        [u, period["status"], period["W_des"], state_next, period["estimate"]],
+        "omav_flight_step", [meas, ref, x, p], [u, status, w_des, x_next, estimate],
         ["measurement", "reference", "state", "params"],
         ["u", "status", "W_des", "state_next", "estimate"],
     )  # fmt: skip
-    return FlightStep(function, state, params)
+    return FlightStep(function, control, allocate, state, params)
 
 
 @dataclass(frozen=True)

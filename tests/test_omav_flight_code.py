@@ -13,6 +13,7 @@ import shutil
 import numpy as np
 import pytest
 from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.compensation import GPCompensator
 from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
 from omnispin.solvers.omav_flight_codegen import (
     OMAV_FLIGHT_FUNCTION,
@@ -257,19 +258,56 @@ def test_software_in_the_loop_flies_as_the_python_blocks(omav, figure8, code, co
         simulate(omav, figure8, flight_code=slow.compiled(), duration_s=0.1)
 
 
-def test_cli_flies_the_flight_code_in_the_loop(capsys):
+def test_cli_flies_the_flight_code_in_the_loop(capsys, tmp_path, mismatch_model):
     argv = ["omav", "fly", "--trajectory", "pitch", "--duration", "1", "--plant", "default",
             "--json"]  # fmt: skip
-    assert main([*argv, "--flight-code"]) == 0
-    c = json.loads(capsys.readouterr().out)
-    assert main(argv) == 0
-    python = json.loads(capsys.readouterr().out)
-    assert c["controller"] == "geometric" and python["flight_code"] is None
-    assert c["flight_code"]["calls"] == c["samples"] == 250
-    np.testing.assert_allclose(c["attitude_rms_deg"], python["attitude_rms_deg"], rtol=1e-9)
+    model = str(mismatch_model.save(tmp_path / "gp.npz"))
+    for extra in ([], ["--model", model]):
+        assert main([*argv, *extra, "--flight-code"]) == 0
+        c = json.loads(capsys.readouterr().out)
+        assert main([*argv, *extra]) == 0
+        python = json.loads(capsys.readouterr().out)
+        assert c["controller"] == "geometric" and python["flight_code"] is None
+        assert c["flight_code"]["calls"] == c["samples"] == 250
+        np.testing.assert_allclose(c["attitude_rms_deg"], python["attitude_rms_deg"],
+                                   rtol=1e-9)  # fmt: skip
     for option, field in ((["--allocation", "qp"], "--allocation"),
-                          (["--model", "x.npz"], "--model"),
                           (["--controller", "nmpc"], "--flight-code")):  # fmt: skip
         assert main([*argv, "--flight-code", *option]) == 2
         err = capsys.readouterr().err
         assert field in err and "Traceback" not in err
+
+
+def test_gp_compensation_goes_between_the_halves(omav, figure8, code, compiled, recording,
+                                                 mismatch_model):  # fmt: skip
+    """The GP compensator's C (5.15)-(5.20) between ``control`` and ``allocate`` flies as the
+    blocks with the same compensator; the compensation is not nothing."""
+    gp = GPCompensator(mismatch_model, backend="c")
+    blocks = simulate(omav, figure8, plant="default", duration_s=1.0, compensator=gp)
+    gp = GPCompensator(mismatch_model, backend="c")
+    c = simulate(omav, figure8, plant="default", duration_s=1.0, compensator=gp,
+                 flight_code=compiled)  # fmt: skip
+    assert np.max(np.abs(c.wrench_cmd - c.wrench_des)) > 1e-3
+    for name in ("state", "u_cmd", "wrench_des", "wrench_cmd"):
+        np.testing.assert_allclose(getattr(c, name), getattr(blocks, name), rtol=0, atol=1e-9)
+
+
+def test_the_halves_guard_their_order_and_inputs(code, compiled, recording):
+    compiled.reset()
+    status, u, _ = compiled.allocate(np.zeros(6))  # no control in this period
+    assert status == "invalid_argument"
+    np.testing.assert_array_equal(u, code.initial_state[code.step.state["u"]])
+    m, r = recording.measurements[0], recording.references[0]
+    status, wrench = compiled.control(m, r)
+    np.testing.assert_allclose(wrench, recording.wrench_des[0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(compiled.state, code.initial_state)  # not yet committed
+    assert compiled.allocate([np.nan, 0, 0, 0, 0, 0])[0] == "nonfinite_input"
+    np.testing.assert_array_equal(compiled.state, code.initial_state)  # the period discarded
+    assert compiled.allocate(np.zeros(6))[0] == "invalid_argument"  # nothing pending now
+    assert compiled.control(m, r)[0] == "ok"
+    status, u, bits = compiled.allocate(wrench)
+    assert status == "ok" and bits == recording.status[0]
+    np.testing.assert_allclose(u, recording.u[0], rtol=0, atol=1e-9)
+    assert compiled.step(m, r)[0] == "ok"
+    with pytest.raises(ParameterError, match="wrench_cmd"):
+        compiled.allocate(np.zeros(5))

@@ -36,10 +36,43 @@ static int fail(omnispin_omav_state *state, double *u, int code) {
     return code;
 }
 
-int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work,
-                       const double *measurement, const double *reference, double *u,
-                       int *allocation) {
+int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                          const double *measurement, const double *reference,
+                          double *wrench_des) {
     int i;
+    if (state == NULL || work == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    work->pending = 0;
+    if (measurement == NULL || reference == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    if (!all_finite(measurement, OMNISPIN_OMAV_N_MEASUREMENT) ||
+        !all_finite(reference, OMNISPIN_OMAV_N_REFERENCE)) {
+        return OMNISPIN_OMAV_NONFINITE_INPUT;
+    }
+    for (i = 0; i < OMNISPIN_OMAV_SZ_ARG; ++i) work->arg[i] = 0;
+    for (i = 0; i < OMNISPIN_OMAV_SZ_RES; ++i) work->res[i] = 0;
+    work->arg[0] = measurement;
+    work->arg[1] = reference;
+    work->arg[2] = state->x;
+    work->arg[3] = omnispin_omav_params;
+    work->res[0] = work->wrench_des;
+    work->res[1] = work->estimate;
+    work->res[2] = work->state_half;
+    if (omav_flight_control(work->arg, work->res, work->iw, work->w, 0) != 0) {
+        return OMNISPIN_OMAV_SOLVER_FAILURE;
+    }
+    if (!all_finite(work->wrench_des, 6) ||
+        !all_finite(work->state_half, OMNISPIN_OMAV_N_STATE)) {
+        return OMNISPIN_OMAV_NUMERICAL_FAILURE;
+    }
+    if (wrench_des != NULL) {
+        for (i = 0; i < 6; ++i) wrench_des[i] = work->wrench_des[i];
+    }
+    work->pending = 1;
+    return OMNISPIN_OMAV_OK;
+}
+
+int omnispin_omav_allocate(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                           const double *wrench_cmd, double *u, int *allocation) {
+    int i, pending;
     if (allocation != NULL) *allocation = 0;
     if (u == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
     if (state == NULL || work == NULL) {
@@ -48,25 +81,19 @@ int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work
         }
         return OMNISPIN_OMAV_INVALID_ARGUMENT;
     }
-    if (measurement == NULL || reference == NULL) {
-        return fail(state, u, OMNISPIN_OMAV_INVALID_ARGUMENT);
-    }
-    if (!all_finite(measurement, OMNISPIN_OMAV_N_MEASUREMENT) ||
-        !all_finite(reference, OMNISPIN_OMAV_N_REFERENCE)) {
-        return fail(state, u, OMNISPIN_OMAV_NONFINITE_INPUT);
-    }
+    pending = work->pending;
+    work->pending = 0;
+    if (!pending || wrench_cmd == NULL) return fail(state, u, OMNISPIN_OMAV_INVALID_ARGUMENT);
+    if (!all_finite(wrench_cmd, 6)) return fail(state, u, OMNISPIN_OMAV_NONFINITE_INPUT);
     for (i = 0; i < OMNISPIN_OMAV_SZ_ARG; ++i) work->arg[i] = 0;
     for (i = 0; i < OMNISPIN_OMAV_SZ_RES; ++i) work->res[i] = 0;
-    work->arg[0] = measurement;
-    work->arg[1] = reference;
-    work->arg[2] = state->x;
-    work->arg[3] = omnispin_omav_params;
+    work->arg[0] = wrench_cmd;
+    work->arg[1] = work->state_half;
+    work->arg[2] = omnispin_omav_params;
     work->res[0] = work->u;
     work->res[1] = &work->status;
-    work->res[2] = work->wrench_des;
-    work->res[3] = work->state_next;
-    work->res[4] = work->estimate;
-    if (omav_flight_step(work->arg, work->res, work->iw, work->w, 0) != 0) {
+    work->res[2] = work->state_next;
+    if (omav_flight_allocate(work->arg, work->res, work->iw, work->w, 0) != 0) {
         return fail(state, u, OMNISPIN_OMAV_SOLVER_FAILURE);
     }
     if (!all_finite(work->u, OMNISPIN_OMAV_N_U) ||
@@ -77,4 +104,21 @@ int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work
     for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) u[i] = work->u[i];
     if (allocation != NULL) *allocation = (int)work->status;
     return OMNISPIN_OMAV_OK;
+}
+
+int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                       const double *measurement, const double *reference, double *u,
+                       int *allocation) {
+    int i, code;
+    if (allocation != NULL) *allocation = 0;
+    if (u == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    if (state == NULL || work == NULL) {
+        for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) {
+            u[i] = omnispin_omav_initial_state[OMNISPIN_OMAV_U + i];
+        }
+        return OMNISPIN_OMAV_INVALID_ARGUMENT;
+    }
+    code = omnispin_omav_control(state, work, measurement, reference, NULL);
+    if (code != OMNISPIN_OMAV_OK) return fail(state, u, code);
+    return omnispin_omav_allocate(state, work, work->wrench_des, u, allocation);
 }

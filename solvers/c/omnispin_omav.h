@@ -20,7 +20,7 @@
 #define OMNISPIN_OMAV_OK 0                   /* the commands of the new inputs */
 #define OMNISPIN_OMAV_NONFINITE_INPUT (-1)   /* NaN/Inf in an input: commands held */
 #define OMNISPIN_OMAV_SOLVER_FAILURE (-2)    /* the generated function returned an error */
-#define OMNISPIN_OMAV_INVALID_ARGUMENT (-3)  /* a NULL pointer argument */
+#define OMNISPIN_OMAV_INVALID_ARGUMENT (-3)  /* a NULL pointer, or allocate without control */
 #define OMNISPIN_OMAV_NUMERICAL_FAILURE (-4) /* a non-finite result: commands held */
 
 /* Bits of *allocation (OMNISPIN_OMAV_OK only): the wrench asked for was not achieved within
@@ -40,18 +40,20 @@ typedef struct {
     double *res[OMNISPIN_OMAV_SZ_RES];
     long long int iw[OMNISPIN_OMAV_SZ_IW];
     double w[OMNISPIN_OMAV_SZ_W];
+    double state_half[OMNISPIN_OMAV_N_STATE]; /* the state after omnispin_omav_control */
     double state_next[OMNISPIN_OMAV_N_STATE];
     double u[OMNISPIN_OMAV_N_U];
     double wrench_des[6]; /* the controller's desired wrench W_des, body frame */
     double estimate[OMNISPIN_OMAV_N_ESTIMATE]; /* the estimator's estimate of this period */
     double status;
+    int pending; /* 1 from a successful omnispin_omav_control to its omnispin_omav_allocate */
 } omnispin_omav_workspace;
 
 /* The initial state (OMNISPIN_OMAV_INITIAL_STATE: the estimator at the initial pose, no
  * integrals, no previous tilt, the commands idle thrust at zero tilt). */
 void omnispin_omav_reset(omnispin_omav_state *state);
 
-/* One control period.
+/* One control period: omnispin_omav_control, then omnispin_omav_allocate of its W_des.
  * measurement: OMNISPIN_OMAV_N_MEASUREMENT values: gyro [rad/s] and accelerometer [m/s^2]
  *   (body frame), motion-capture position [m] and attitude (R, B to E, column-major), 1 if
  *   that pose is new since the previous call, else 0;
@@ -66,6 +68,25 @@ void omnispin_omav_reset(omnispin_omav_state *state);
 int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work,
                        const double *measurement, const double *reference, double *u,
                        int *allocation);
+
+/* The period in two halves, for a compensation of the desired wrench between them (e.g. the
+ * GP compensation of omnispin_gp.h, (5.15): W_cmd = W_des + dW):
+ * omnispin_omav_control runs the estimator and the controller and gives W_des (wrench_des,
+ * 6 values, may be NULL); it leaves the state as it was (the next one waits in work).
+ * Returns OMNISPIN_OMAV_OK, or OMNISPIN_OMAV_NONFINITE_INPUT, OMNISPIN_OMAV_NUMERICAL_FAILURE,
+ * OMNISPIN_OMAV_INVALID_ARGUMENT (NULL state, workspace or input), with nothing pending. */
+int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                          const double *measurement, const double *reference,
+                          double *wrench_des);
+
+/* omnispin_omav_allocate allocates the wrench command (6 values) after a successful
+ * omnispin_omav_control of this period and only then commits the period's state; u and
+ * allocation as for omnispin_omav_step. Without a pending omnispin_omav_control, or with a
+ * NULL wrench command: OMNISPIN_OMAV_INVALID_ARGUMENT and the commands held; a non-finite
+ * command: OMNISPIN_OMAV_NONFINITE_INPUT, the commands held and the period discarded (the state
+ * as before omnispin_omav_control). */
+int omnispin_omav_allocate(omnispin_omav_state *state, omnispin_omav_workspace *work,
+                           const double *wrench_cmd, double *u, int *allocation);
 
 /* The K calls of sequences of measurements and references (K x N_MEASUREMENT and
  * K x N_REFERENCE, row after row): commands (K x N_U), status (K) and seconds per call timed

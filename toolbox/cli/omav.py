@@ -87,8 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           "NMPC (default: %(default)s)")  # fmt: skip
     fly.add_argument("--flight-code", action="store_true",
                      help="geometric: fly the generated C of the flight code (the estimator, "
-                          "the controller and the allocation (5.8) as one step) in place of "
-                          "those blocks, software in the loop")  # fmt: skip
+                          "the controller and the allocation (5.8)) in place of those blocks, "
+                          "software in the loop; with --model the GP compensator's C between "
+                          "its halves")  # fmt: skip
     fly.add_argument("--nmpc-backend", choices=NMPC_BACKENDS,
                      help="NMPC: the generated C real-time iteration (c, the default), the "
                           "same iteration in CasADi (casadi) or ipopt to convergence")
@@ -200,9 +201,6 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.flight_code:
         if args.controller != "geometric":
             raise ParameterError("--flight-code", "applies to --controller geometric only")
-        if args.model is not None:
-            raise ParameterError("--model", "cannot go with --flight-code (the flight code has "
-                                 "no compensator)")  # fmt: skip
         if args.allocation != "pinv":
             raise ParameterError("--allocation", "must be pinv with --flight-code (the "
                                  "allocation (5.8) it generates as C)")  # fmt: skip
@@ -243,7 +241,8 @@ def run_fly(args: argparse.Namespace) -> int:
            "model": None if args.model is None else str(args.model), **errors,
            "nmpc": _nmpc_summary(blocks.get("controller")),
            "flight_code": flight_code_summary(blocks.get("flight_code"),
-                                              log.compute_time["controller"])}  # fmt: skip
+                                              log.compute_time["controller"]
+                                              + log.compute_time["allocator"])}  # fmt: skip
     if args.out is not None:  # no plots of a flight that diverged before its first sample
         out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
                         if log.t.size else [])  # fmt: skip

@@ -441,11 +441,12 @@ def simulate(
     flight_code
         The compiled C of the flight code
         (:meth:`~omnispin.toolbox.omav.OmavFlightCode.compiled`): it replaces the estimator,
-        the controller, the compensator and the allocator, fed the measurement and the
-        reference of each control period, a software-in-the-loop flight of the very code a
-        flight computer runs. It is reset first; its step is timed as the ``controller``'s,
-        and the log's estimate and ``W_des`` (``= W_cmd``) are the C's. Its control period and
-        motion-capture period must be ``config``'s.
+        the controller and the allocator, fed the measurement and the reference of each
+        control period, a software-in-the-loop flight of the very code a flight computer
+        runs; a ``compensator`` goes between its two halves (``control``, timed as the
+        ``controller``, and ``allocate``, timed as the ``allocator``). It is reset first; the
+        log's estimate and ``W_des`` are the C's. Its control period and motion-capture period
+        must be ``config``'s.
 
     Returns
     -------
@@ -456,8 +457,8 @@ def simulate(
     ------
     ParameterError
         If ``duration_s`` is shorter than one control period (``duration_s``), or the flight
-        code comes with an estimator, controller, compensator or allocator or was built for
-        other periods (``flight_code``).
+        code comes with an estimator, controller or allocator or was built for other periods
+        (``flight_code``).
     ValueError
         If a block specification is not understood (:func:`~omnispin.toolbox.omav.plant.
         as_plant`, :mod:`omnispin.toolbox.omav.blocks`).
@@ -491,8 +492,8 @@ def simulate(
     dt, substeps, every = timing.dt, timing.substeps, timing.mocap_every
     dt_control = config.dt_control
     if flight_code is not None:
-        _check_flight_code(flight_code, config, controller=controller, compensator=compensator,
-                           allocator=allocator, estimator=estimator)  # fmt: skip
+        _check_flight_code(flight_code, config, controller=controller, allocator=allocator,
+                           estimator=estimator)  # fmt: skip
         flight_code.reset()
     x = initial_state(trajectory)
     blocks = loop_blocks(
@@ -552,12 +553,15 @@ def simulate(
             wrench_cmd = timed("compensator", blocks.compensate, wrench_des, estimate, t)
             result = timed("allocator", blocks.allocator, wrench_cmd)
             u, status = np.asarray(result.u, dtype=float).ravel(), result.status
-        else:
-            code, u, bits = timed("controller", flight_code.step, measurement.vector(),
-                                  reference.vector())  # fmt: skip
+        else:  # the C's two halves, the compensator between them
+            code, wrench_des = timed("controller", flight_code.control, measurement.vector(),
+                                     reference.vector())  # fmt: skip
             estimate = Estimate.from_vector(flight_code.estimate)
-            wrench_des = wrench_cmd = flight_code.wrench_des
-            status = status_name(bits) if code == "ok" else code
+            wrench_cmd = (timed("compensator", blocks.compensate, wrench_des, estimate, t)
+                          if code == "ok" else wrench_des)  # fmt: skip
+            allocated, u, bits = timed("allocator", flight_code.allocate, wrench_cmd)
+            status = code if code != "ok" else (
+                status_name(bits) if allocated == "ok" else allocated)
         times.append(t)
         commands.append(u)
         history_times, history_commands = np.array(times), np.array(commands)
@@ -616,8 +620,8 @@ def _check_flight_code(flight_code: CompiledOmavFlight, config: SimulationConfig
     """The flight code replaces those blocks and runs at ``config``'s periods."""
     given = sorted(role for role, block in blocks.items() if block is not None)
     if given:
-        raise ParameterError("flight_code", "replaces the estimator, controller, compensator "
-                             f"and allocator: pass none of them (got {', '.join(given)})")
+        raise ParameterError("flight_code", "replaces the estimator, controller and "
+                             f"allocator: pass none of them (got {', '.join(given)})")
     parts = flight_code.flight.params.split(flight_code.parameters)
     periods = {
         "control period": (float(parts["controller"][CONTROLLER_PARAMETERS["dt"]][0]),

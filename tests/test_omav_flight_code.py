@@ -211,7 +211,8 @@ def test_cli_writes_builds_and_checks_the_flight_code(tmp_path, capsys):
     check = out["check"]
     assert check["match"] and check["max_difference"] < 1e-12
     assert check["statuses"] == {"ok": check["steps"]}
-    assert check["allocation"]["saturated"] > 0 and check["allocation"]["rate_limited"] > 0
+    assert check["allocation"]["rate_limited"] > 0 and check["allocation"]["exact"] > 0
+    assert sum(check["allocation"].values()) == check["steps"]
     assert out["timing"]["median_us"] > 0 and out["state"] == {
         "estimator": 15, "controller": 6, "allocator": 7, "u": 18}
     assert (tmp_path / "omnispin_omav_config.h").exists()
@@ -311,3 +312,30 @@ def test_the_halves_guard_their_order_and_inputs(code, compiled, recording):
     assert compiled.step(m, r)[0] == "ok"
     with pytest.raises(ParameterError, match="wrench_cmd"):
         compiled.allocate(np.zeros(5))
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None
+                    or shutil.which("qemu-system-arm") is None,
+                    reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_the_example_program_compensates_between_the_halves(code, compiled, recording,
+                                                            mismatch_model, tmp_path):
+    """The package written with a GP model: its example program, on the board under qemu and
+    on the host, sends what the halves and the GP compensator's C send from Python."""
+    window = slice(1500, 1600)
+    example = (recording.measurements[window], recording.references[window])
+    code.write_c(tmp_path, target="cortex-m7", example=example, gp=mismatch_model)
+    board = run_example(build_example(tmp_path, "cortex-m7"), "cortex-m7")
+    host = run_example(build_example(tmp_path, "host"), "host")
+    assert board["done"] and board["returncode"] == 0 and np.all(host["status"] == 0)
+    np.testing.assert_array_equal(board["allocation"], host["allocation"])
+    np.testing.assert_allclose(board["u"], host["u"], rtol=0, atol=1e-12)
+    gp = GPCompensator(mismatch_model, backend="c")
+    compiled.reset()
+    u_python, u_plain = [], []
+    for m, r in zip(*example, strict=True):
+        _, wrench = compiled.control(m, r)
+        u_python.append(compiled.allocate(gp(wrench))[1])
+    compiled.reset()
+    u_plain = [compiled.step(m, r)[1] for m, r in zip(*example, strict=True)]
+    np.testing.assert_allclose(host["u"], u_python, rtol=0, atol=1e-12)
+    assert np.max(np.abs(host["u"] - np.array(u_plain))) > 1e-4  # the compensation acts

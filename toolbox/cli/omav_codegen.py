@@ -9,7 +9,9 @@ allocation (5.8) as one step (:class:`~omnispin.toolbox.omav.OmavFlightCode`). I
 on what the toolbox's closed loop gave and sent in a noisy flight along ``--trajectory``
 (:func:`~omnispin.toolbox.omav.flight_code.record_flight`): fed the loop's measurements and
 references, the C must send the loop's commands with the same allocation bits; the example
-program replays a stretch of that flight.
+program replays a stretch of that flight. ``--model FILE`` adds the GP compensation's package
+and puts its compensation between the two halves of each period, in the example program and
+in the check (the C flown in the loop against the blocks with the same compensator).
 
 JSON keys (``--json``) are documented in ``docs/cli.md``.
 """
@@ -19,14 +21,16 @@ from __future__ import annotations
 import argparse
 import json
 import subprocess
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 from omnispin.solvers import omav_flight_codegen
-from omnispin.solvers.allocation import pinv_allocation
+from omnispin.solvers.allocation import STATUSES, pinv_allocation, status_name
 from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.compensation import GPCompensator
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
 from omnispin.solvers.omav_allocation_codegen import (
     ALLOCATION_FUNCTION,
@@ -35,7 +39,7 @@ from omnispin.solvers.omav_allocation_codegen import (
     run_example,
     write_sources,
 )
-from omnispin.symbolic.omav_loop import ALLOCATION_STATUS
+from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
     UsageError,
@@ -50,8 +54,8 @@ from omnispin.toolbox.omav.analysis import hover_wrench
 from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.simulation import SimulationConfig
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
+from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, trajectory
 from omnispin.toolbox.params import ParameterError
 
 __all__ = [
@@ -100,6 +104,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "the closed loop")  # fmt: skip
     p.add_argument("--trajectory", choices=TRAJECTORIES,
                    help="with --flight: the flight the C is checked on (default: figure8)")
+    p.add_argument("--model", type=Path,
+                   help="with --flight: a learned GP model of the mismatch (.npz); its "
+                        "compensation's C (5.15) goes beside the flight code and between its "
+                        "halves in the example and the check")  # fmt: skip
     p.add_argument("--seed", type=seed_argument, default=0,
                    help="seed of the check's wrench commands or flight noise "
                    "(default: %(default)s)")  # fmt: skip
@@ -150,8 +158,9 @@ def run(args: argparse.Namespace) -> int:
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     if args.flight:
         return _run_flight(args, params)
-    if args.trajectory is not None:
-        raise ParameterError("--trajectory", "applies to --flight only")
+    for option, value in (("--trajectory", args.trajectory), ("--model", args.model)):
+        if value is not None:
+            raise ParameterError(option, "applies to --flight only")
     function = pinv_allocation()
     example = wrench_commands(params, EXAMPLE_STEPS, args.seed + 1) if args.run else None
     files = write_sources(params.vector(), args.out, target=args.target, example=example)
@@ -198,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_flight(code: OmavFlightCode, compiled: omav_flight_codegen.CompiledOmavFlight,
                   recording: FlightRecording) -> dict[str, Any]:  # fmt: skip
-    """``check`` and ``timing``: the C on a recorded flight of the closed loop; its own times."""
+    """``check``: the C on a recorded flight of the closed loop."""
     compiled.reset()
     difference, statuses = 0.0, {}
     steps = recording.u.shape[0]
@@ -208,18 +217,40 @@ def _check_flight(code: OmavFlightCode, compiled: omav_flight_codegen.CompiledOm
         statuses[status] = statuses.get(status, 0) + 1
         difference = max(difference, float(np.max(np.abs(u - recording.u[k]))),
                          float(np.max(np.abs(compiled.wrench_des - recording.wrench_des[k]))))
-    allocation = {"exact": int(np.sum(bits == 0)),
-                  **{name: int(np.sum(bits & bit > 0)) for name, bit in ALLOCATION_STATUS.items()}}
+    names = [status_name(int(b)) for b in bits]
+    allocation = {name: names.count(name) for name in STATUSES}
     same_bits = bool(np.array_equal(bits, recording.status))
-    compiled.reset()
-    seconds, _, _ = compiled.time_sequence(recording.measurements, recording.references)
-    return {
-        "check": {"steps": steps, "max_difference": difference, "statuses": statuses,
-                  "allocation": allocation, "same_allocation": same_bits,
-                  "match": difference <= CHECK_TOLERANCE and same_bits},
-        "timing": {"calls": steps, "median_us": float(np.median(seconds) * 1e6),
-                   "max_us": float(np.max(seconds) * 1e6)},
+    return {"steps": steps, "max_difference": difference, "statuses": statuses,
+            "allocation": allocation, "same_allocation": same_bits,
+            "match": difference <= CHECK_TOLERANCE and same_bits}  # fmt: skip
+
+
+def _check_compensated_flight(compiled: omav_flight_codegen.CompiledOmavFlight,
+                              model: GPModel, params: OmavParams, reference: Trajectory,
+                              seed: int) -> dict[str, Any]:  # fmt: skip
+    """``check`` with a GP model, on the default mismatched plant.
+
+    The C's halves with the GP compensation's C between them flown in the loop against the
+    default blocks with the same compensator.
+    """
+    config = SimulationConfig(seed=seed)
+    duration = FLIGHT_CHECK_STEPS * config.dt_control
+    flown = {
+        kind: simulate(params, reference, plant="default", config=config, duration_s=duration,
+                       compensator=GPCompensator(model, backend="c"), **extra)
+        for kind, extra in (("blocks", {}), ("c", {"flight_code": compiled}))
     }  # fmt: skip
+    c, blocks = flown["c"], flown["blocks"]
+    steps = int(min(c.t.size, blocks.t.size))
+    difference = (max(float(np.max(np.abs(getattr(c, key)[:steps] - getattr(blocks, key)[:steps])))
+                      for key in ("u_cmd", "wrench_des", "wrench_cmd")) if steps else 0.0)
+    same = c.status == blocks.status and c.t.size == blocks.t.size
+    allocation = {name: int(sum(status == name for status in c.status)) for name in STATUSES}
+    return {"steps": steps, "max_difference": difference, "plant": "default",
+            "statuses": dict(Counter("ok" if status in STATUSES else status
+                                     for status in c.status)),
+            "allocation": allocation, "same_allocation": same,
+            "match": difference <= CHECK_TOLERANCE and same}  # fmt: skip
 
 
 def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
@@ -229,17 +260,19 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
     start = reference.sample(0.0)
     code = OmavFlightCode.geometric(params, initial=Estimate(start.position, start.velocity,
                                                              start.rotation, start.omega))
+    model = None if args.model is None else GPModel.load(args.model)
     recording = record_flight(params, reference, FLIGHT_CHECK_STEPS, seed=args.seed)
     middle = slice((FLIGHT_CHECK_STEPS - FLIGHT_EXAMPLE_STEPS) // 2,
                    (FLIGHT_CHECK_STEPS + FLIGHT_EXAMPLE_STEPS) // 2)  # fmt: skip
     example = ((recording.measurements[middle], recording.references[middle]) if args.run
                else None)  # fmt: skip
-    files = code.write_c(args.out, target=args.target, example=example)
+    files = code.write_c(args.out, target=args.target, example=example, gp=model)
     summary: dict[str, Any] = {
         "code": "flight",
         "vehicle": params.name,
         "target": args.target,
         "trajectory": name,
+        "model": None if args.model is None else str(args.model),
         "dt_s": SimulationConfig().dt_control,
         "state": {part: code.step.state.width(part) for part in code.step.state.names},
         "params": {part: code.step.params.width(part) for part in code.step.params.names},
@@ -250,7 +283,15 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
             compiled = code.compiled()
             summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
                                 "library": str(compiled.library_path)}  # fmt: skip
-            summary.update(_check_flight(code, compiled, recording))
+            summary["check"] = (_check_flight(code, compiled, recording) if model is None
+                                else _check_compensated_flight(compiled, model, params,
+                                                               reference, args.seed))
+            compiled.reset()
+            seconds, _, _ = compiled.time_sequence(recording.measurements,
+                                                   recording.references)  # fmt: skip
+            summary["timing"] = {"calls": int(seconds.size),
+                                 "median_us": float(np.median(seconds) * 1e6),
+                                 "max_us": float(np.max(seconds) * 1e6)}  # fmt: skip
         else:
             summary["build"] = cortex_m7_objects(args.out, omav_flight_codegen.OMAV_FLIGHT_FUNCTION,
                                                  "omnispin_omav")  # fmt: skip

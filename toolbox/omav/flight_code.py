@@ -20,9 +20,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.allocation import idle_command
+from omnispin.solvers.compensation import CompensatorSettings
 from omnispin.solvers.omav_flight_codegen import CompiledOmavFlight, write_sources
 from omnispin.symbolic.block import CasadiBlock
 from omnispin.symbolic.errors import ParameterError
+from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav_loop import MEASUREMENT, RECORD, FlightStep, flight_step, loop_step
 from omnispin.toolbox.omav.blocks import loop_blocks, resolve_blocks
 from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricController
@@ -184,16 +186,19 @@ class OmavFlightCode:
 
     def write_c(
         self, directory: str | Path, *, target: str = "host",
-        example: tuple[ArrayLike, ArrayLike] | None = None,
+        example: tuple[ArrayLike, ArrayLike] | None = None, gp: GPModel | None = None,
+        gp_settings: CompensatorSettings | None = None,
     ) -> list[Path]:  # fmt: skip
         """Write the C package into ``directory``; return the files.
 
         :func:`omnispin.solvers.omav_flight_codegen.write_sources` with this code's step,
         parameters and initial state; ``example`` the ``(measurements, references)`` its
-        example program replays.
+        example program replays; ``gp`` a GP model whose compensation (5.15) goes beside it
+        and into the example, between the two halves of each period.
         """
         return write_sources(self.step, self.parameters, self.initial_state, directory,
-                             target=target, example=example)  # fmt: skip
+                             target=target, example=example, gp=gp,
+                             gp_settings=gp_settings)  # fmt: skip
 
     def compiled(self) -> CompiledOmavFlight:
         """The generated C compiled for this host and loaded (cached by content)."""

@@ -215,10 +215,23 @@ def test_cli_writes_builds_and_checks_the_flight_code(tmp_path, capsys):
     assert sum(check["allocation"].values()) == check["steps"]
     assert out["timing"]["median_us"] > 0 and out["state"] == {
         "estimator": 15, "controller": 6, "allocator": 7, "u": 18}
-    assert (tmp_path / "omnispin_omav_config.h").exists()
-    assert main(["omav", "codegen", "--trajectory", "pitch", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert "--trajectory" in err and "Traceback" not in err
+    assert (tmp_path / "omnispin_omav_config.h").exists() and out["model"] is None
+    for option in (["--trajectory", "pitch"], ["--model", "gp.npz"]):
+        assert main(["omav", "codegen", *option, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert option[0] in err and "Traceback" not in err
+
+
+def test_cli_writes_and_checks_the_compensated_flight_code(tmp_path, capsys, mismatch_model):
+    model = str(mismatch_model.save(tmp_path / "gp.npz"))
+    out_dir = tmp_path / "c"
+    assert main(["omav", "codegen", "--flight", "--model", model, "--run", "--out",
+                 str(out_dir), "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["model"] == model and out["check"]["plant"] == "default"
+    assert out["check"]["match"] and out["check"]["statuses"] == {"ok": out["check"]["steps"]}
+    assert out["run"]["done"] and (out_dir / "omnispin_gp.c").exists()
+    assert "#define OMNISPIN_OMAV_WITH_GP 1" in (out_dir / "omnispin_omav_config.h").read_text()
 
 
 def test_flight_code_of_other_blocks_flies_their_loop(omav, figure8):

@@ -339,7 +339,7 @@ def quaternion_matrices(q: np.ndarray) -> np.ndarray:
     :func:`~omnispin.toolbox.omav.control.matrix_to_quaternion` returns them, up to sign):
 
     >>> import numpy as np
-    >>> from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion
+    >>> from omnispin.toolbox.omav.control import matrix_to_quaternion
     >>> q = np.array([[1.0, 0.0, 0.0, 0.0], [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]])
     >>> R = quaternion_matrices(q)
     >>> R.shape, (R[1].round(12) + 0.0).tolist()

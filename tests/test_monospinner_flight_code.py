@@ -11,6 +11,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from omnispin.solvers.codegen import compile_c
 from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
 from omnispin.solvers.monospinner_flight_codegen import (
@@ -46,6 +48,11 @@ from omnispin.toolbox.params import ParameterError
 @pytest.fixture(scope="module")
 def design(reference):
     return design_controller(reference)
+
+
+@pytest.fixture(scope="module")
+def ekf_flight(reference, design):
+    return FlightCode.lqr(design, reference, estimator="ekf", integral_weight=1.0).compiled()
 
 
 def _thrown_flight(code: FlightCode, vehicle, design, steps: int, seed: int):
@@ -286,3 +293,30 @@ def test_cli_flies_the_flight_code_in_the_loop(tmp_path, capsys):
     assert main([*argv, "--flight-code", "--controller", "mpc", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--flight-code" in err and "Traceback" not in err
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_every_command_is_finite_and_inside_the_bounds_whatever_the_measurements(design,
+                                                                                 ekf_flight,
+                                                                                 seed):  # fmt: skip
+    """Measurements with entries scaled by up to 1e300, NaN or +-inf, and reference moves of
+    any size, into the extended filter and the LQR with the height integral: ``f_com`` stays
+    finite and inside ``[0, f_max]``, and so does the state."""
+    compiled = ekf_flight
+    rng = np.random.default_rng(seed)
+    compiled.reset()
+    for _ in range(40):
+        z = rng.normal(0.0, 0.3, len(MEASURED_STATES))
+        hits = rng.random(z.shape) < 0.15
+        z[hits] *= 10.0 ** rng.uniform(-3.0, 300.0, int(hits.sum()))
+        bad = rng.random(z.shape) < 0.03
+        z[bad] = rng.choice([np.nan, np.inf, -np.inf], int(bad.sum()))
+        if rng.random() < 0.1:
+            assert compiled.move_reference(rng.normal(0.0, 1.0, 3) * 10.0 ** rng.uniform(
+                0.0, 300.0)) in FLIGHT_STATUS.values()  # fmt: skip
+        status, f_com = compiled.step(z)
+        assert status in FLIGHT_STATUS.values()
+        assert np.isfinite(f_com) and 0.0 <= f_com <= design.max_thrust
+        assert np.all(np.isfinite(compiled.state))
+

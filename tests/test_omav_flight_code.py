@@ -12,6 +12,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from omnispin.solvers.codegen import compile_c
 from omnispin.solvers.compensation import GPCompensator
 from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
@@ -22,6 +24,7 @@ from omnispin.solvers.omav_flight_codegen import (
     run_example,
     write_sources,
 )
+from omnispin.symbolic.omav import ACTUATORS
 from omnispin.symbolic.omav_loop import ALLOCATION_STATUS, MEASUREMENT, REFERENCE
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.omav import (
@@ -352,3 +355,39 @@ def test_the_example_program_compensates_between_the_halves(code, compiled, reco
     u_plain = [compiled.step(m, r)[1] for m, r in zip(*example, strict=True)]
     np.testing.assert_allclose(host["u"], u_python, rtol=0, atol=1e-12)
     assert np.max(np.abs(host["u"] - np.array(u_plain))) > 1e-4  # the compensation acts
+
+
+def _hostile(rng: np.random.Generator, values: np.ndarray) -> np.ndarray:
+    """``values`` with some entries scaled by up to 1e300 or replaced by NaN or +-inf."""
+    out = values.copy()
+    hits = rng.random(out.shape) < 0.15
+    out[hits] *= 10.0 ** rng.uniform(-3.0, 300.0, int(hits.sum()))
+    bad = rng.random(out.shape) < 0.03
+    out[bad] = rng.choice([np.nan, np.inf, -np.inf], int(bad.sum()))
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_every_command_is_finite_and_inside_the_bounds_whatever_the_inputs(omav, code,
+                                                                           compiled, recording,
+                                                                           seed):  # fmt: skip
+    """Hostile measurements, references and wrench commands through the step and the halves:
+    the commands stay finite and inside the actuator bounds, and so does the state."""
+    rng = np.random.default_rng(seed)
+    compiled.reset()
+    start = int(rng.integers(0, STEPS - 40))
+    for k in range(start, start + 40):
+        m = _hostile(rng, recording.measurements[k])
+        r = _hostile(rng, recording.references[k])
+        if rng.random() < 0.5:
+            status, u, _ = compiled.step(m, r)
+        else:
+            compiled.control(m, r)
+            w = _hostile(rng, recording.wrench_des[k])
+            status, u, _ = compiled.allocate(w)
+        assert status in OMAV_FLIGHT_STATUS.values()
+        parts = ACTUATORS.split(u)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(compiled.state))
+        assert np.all((parts["f"] >= omav.thrust_min) & (parts["f"] <= omav.thrust_max))
+        assert np.all((parts["alpha"] >= omav.tilt_min) & (parts["alpha"] <= omav.tilt_max))

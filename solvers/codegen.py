@@ -44,6 +44,7 @@ import numpy as np
 __all__ = [
     "CFLAGS",
     "DOUBLE_P",
+    "FLIGHT_INPUT_LIMIT",
     "INT_P",
     "FLOATING_POINT_ENVIRONMENT_FLAGS",
     "LANES",
@@ -909,6 +910,11 @@ def hex_int32(bits: str) -> int:
 #: ctypes pointer types of the flight APIs' arrays.
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 INT_P = ctypes.POINTER(ctypes.c_int)
+#: Largest magnitude of an input entry the flight codes' C accepts (status ``out_of_range``
+#: above it: the commands held, the state kept). No measurement, reference or wrench of these
+#: vehicles comes near it (the allocation's ``WRENCH_LIMIT`` is the same number); it keeps a
+#: finite sensor glitch from overflowing the estimator's state.
+FLIGHT_INPUT_LIMIT = 1e6
 
 
 def c_source(name: str) -> str:

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
+    FLIGHT_INPUT_LIMIT,
     INT_P,
     STARTUP_SOURCE,
     c_list,
@@ -79,6 +80,7 @@ FLIGHT_STATUS: dict[int, str] = {
     -2: "solver_failure",
     -3: "invalid_argument",
     -4: "numerical_failure",
+    -5: "out_of_range",
 }
 #: Name of the generated step (its C symbol and file).
 FLIGHT_FUNCTION = "monospinner_flight_step"
@@ -162,6 +164,8 @@ def _config_header(flight: FlightStep, function: ca.Function, values: np.ndarray
         f"#define OMNISPIN_MONOSPINNER_N_STATE {flight.state.size}",
         f"#define OMNISPIN_MONOSPINNER_N_ESTIMATE {function.numel_out(2)}",
         f"#define OMNISPIN_MONOSPINNER_N_PARAMS {flight.params.size}",
+        "/* the largest magnitude of an input entry (above: status ..._OUT_OF_RANGE) */",
+        f"#define OMNISPIN_MONOSPINNER_INPUT_LIMIT {FLIGHT_INPUT_LIMIT!r}",
         "/* indices in the state: the C-frame position estimate (three entries), u_prev */",
         f"#define OMNISPIN_MONOSPINNER_POSITION {flight.state['estimator'].start}",
         f"#define OMNISPIN_MONOSPINNER_U_PREV {flight.state.index('u_prev')}",

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike
 from omnispin.solvers import compensation_codegen
 from omnispin.solvers.codegen import (
     DOUBLE_P,
+    FLIGHT_INPUT_LIMIT,
     INT_P,
     STARTUP_SOURCE,
     c_list,
@@ -81,6 +82,7 @@ OMAV_FLIGHT_STATUS: dict[int, str] = {
     -2: "solver_failure",
     -3: "invalid_argument",
     -4: "numerical_failure",
+    -5: "out_of_range",
 }
 #: Name of the generated step (its C symbol and file).
 OMAV_FLIGHT_FUNCTION = "omav_flight_step"
@@ -119,7 +121,10 @@ def _config_header(flight: FlightStep, values: np.ndarray, state: np.ndarray, *,
         f"#define OMNISPIN_OMAV_N_ESTIMATE {ESTIMATE.size}",
         f"#define OMNISPIN_OMAV_N_STATE {flight.state.size}",
         f"#define OMNISPIN_OMAV_N_PARAMS {flight.params.size}",
-        "/* index of the commands sent last in the state */",
+        "/* the largest magnitude of an input entry (above: status OMNISPIN_OMAV_OUT_OF_RANGE) */",
+        f"#define OMNISPIN_OMAV_INPUT_LIMIT {FLIGHT_INPUT_LIMIT!r}",
+        "/* indices in the state: the allocator's state, the commands sent last */",
+        f"#define OMNISPIN_OMAV_ALLOCATOR {flight.state['allocator'].start}",
         f"#define OMNISPIN_OMAV_U {flight.state['u'].start}",
         "/* work sizes of the generated step (at least 1: C has no empty arrays) */",
         *(f"#define OMNISPIN_OMAV_SZ_{name.upper()} {size}"

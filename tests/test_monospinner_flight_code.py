@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.codegen import FLIGHT_INPUT_LIMIT, compile_c
 from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
 from omnispin.solvers.monospinner_flight_codegen import (
     FLIGHT_FUNCTION,
@@ -131,6 +131,9 @@ def test_nonfinite_input_holds_the_last_command_and_keeps_the_state(design):
     bad = z.copy()
     bad[MEASURED_STATES.index("q")] = np.inf
     assert compiled.step(bad) == ("nonfinite_input", f_com)
+    np.testing.assert_array_equal(compiled.state, state)
+    bad[MEASURED_STATES.index("q")] = 2.0 * FLIGHT_INPUT_LIMIT  # finite, but no measurement
+    assert compiled.step(bad) == ("out_of_range", f_com)
     np.testing.assert_array_equal(compiled.state, state)
     u_prev = state[code.step.state["u_prev"]][0]
     assert f_com == pytest.approx(design.f_bar + u_prev, abs=1e-12)
@@ -319,4 +322,8 @@ def test_every_command_is_finite_and_inside_the_bounds_whatever_the_measurements
         assert status in FLIGHT_STATUS.values()
         assert np.isfinite(f_com) and 0.0 <= f_com <= design.max_thrust
         assert np.all(np.isfinite(compiled.state))
+    # finite glitches above the input limit are refused, so the state recovers on sane inputs
+    for z in rng.normal(0.0, 0.05, (50, len(MEASURED_STATES))):
+        status, _ = compiled.step(z)
+    assert status == "ok"
 

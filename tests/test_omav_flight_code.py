@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.codegen import FLIGHT_INPUT_LIMIT, compile_c
 from omnispin.solvers.compensation import GPCompensator
 from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
 from omnispin.solvers.omav_flight_codegen import (
@@ -133,6 +133,11 @@ def test_nonfinite_input_holds_the_last_command_and_keeps_the_state(code, compil
     np.testing.assert_array_equal(compiled.state, state)
     r[REFERENCE["omega_dot"].start] = np.inf
     assert compiled.step(recording.measurements[100], r)[0] == "nonfinite_input"
+    np.testing.assert_array_equal(compiled.state, state)
+    r[REFERENCE["omega_dot"].start] = 2.0 * FLIGHT_INPUT_LIMIT  # finite, but no reference
+    status, held_again, _ = compiled.step(recording.measurements[100], r)
+    assert status == "out_of_range"
+    np.testing.assert_array_equal(held_again, u)
     np.testing.assert_array_equal(compiled.state, state)
     compiled.state = np.full(code.step.state.size, np.nan)  # a corrupted state is reset
     status, u_reset, _ = compiled.step(recording.measurements[100], recording.references[100])
@@ -358,8 +363,11 @@ def test_the_example_program_compensates_between_the_halves(code, compiled, reco
 
 
 def _hostile(rng: np.random.Generator, values: np.ndarray) -> np.ndarray:
-    """``values`` with some entries scaled by up to 1e300 or replaced by NaN or +-inf."""
+    """``values``, or (one time in three) with some entries scaled by up to 1e300 or replaced
+    by NaN or +-inf."""
     out = values.copy()
+    if rng.random() < 2.0 / 3.0:
+        return out
     hits = rng.random(out.shape) < 0.15
     out[hits] *= 10.0 ** rng.uniform(-3.0, 300.0, int(hits.sum()))
     bad = rng.random(out.shape) < 0.03
@@ -391,3 +399,8 @@ def test_every_command_is_finite_and_inside_the_bounds_whatever_the_inputs(omav,
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(compiled.state))
         assert np.all((parts["f"] >= omav.thrust_min) & (parts["f"] <= omav.thrust_max))
         assert np.all((parts["alpha"] >= omav.tilt_min) & (parts["alpha"] <= omav.tilt_max))
+    # finite glitches above the input limit are refused, so the state recovers on sane inputs
+    for k in range(start + 40, start + 90):
+        status, _, _ = compiled.step(recording.measurements[k % STEPS],
+                                     recording.references[k % STEPS])  # fmt: skip
+    assert status == "ok"

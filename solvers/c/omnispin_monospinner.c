@@ -42,34 +42,57 @@ double omnispin_monospinner_held_command(const omnispin_monospinner_state *state
     return f;
 }
 
+/* OMNISPIN_MONOSPINNER_NONFINITE_INPUT for NaN/Inf, OUT_OF_RANGE for an entry above the input
+ * limit in magnitude, else OK. */
+static int input_status(const double *x, int n) {
+    int i, status = OMNISPIN_MONOSPINNER_OK;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) return OMNISPIN_MONOSPINNER_NONFINITE_INPUT;
+        if (fabs(x[i]) > OMNISPIN_MONOSPINNER_INPUT_LIMIT) {
+            status = OMNISPIN_MONOSPINNER_OUT_OF_RANGE;
+        }
+    }
+    return status;
+}
+
 int omnispin_monospinner_move_reference(omnispin_monospinner_state *state, const double *offset) {
-    int i;
+    int i, code;
     if (state == NULL || offset == NULL) return OMNISPIN_MONOSPINNER_INVALID_ARGUMENT;
-    if (!all_finite(offset, 3)) return OMNISPIN_MONOSPINNER_NONFINITE_INPUT;
+    code = input_status(offset, 3);
+    if (code != OMNISPIN_MONOSPINNER_OK) return code;
     for (i = 0; i < 3; ++i) state->x[OMNISPIN_MONOSPINNER_POSITION + i] += offset[i];
     return OMNISPIN_MONOSPINNER_OK;
 }
 
-/* Keep the state and command what it holds (after a reset if it is not finite). */
+/* The estimator and the controller start again from their initial states; the command sent
+ * last (u_prev) is kept: it is what the motor was told. */
+static void recover(omnispin_monospinner_state *state) {
+    const double u_prev = state->x[OMNISPIN_MONOSPINNER_U_PREV];
+    omnispin_monospinner_reset(state);
+    state->x[OMNISPIN_MONOSPINNER_U_PREV] = u_prev;
+}
+
+/* Command what the state holds (after a reset if it is not finite); a state that gave a
+ * non-finite result is not used again: its estimator and controller restart. */
 static int fail(omnispin_monospinner_state *state, double *f_com, int code) {
     if (!all_finite(state->x, OMNISPIN_MONOSPINNER_N_STATE)) omnispin_monospinner_reset(state);
     *f_com = omnispin_monospinner_held_command(state);
+    if (code == OMNISPIN_MONOSPINNER_NUMERICAL_FAILURE) recover(state);
     return code;
 }
 
 int omnispin_monospinner_step(omnispin_monospinner_state *state,
                               omnispin_monospinner_workspace *work, const double *z,
                               double *f_com) {
-    int i;
+    int i, code;
     if (f_com == NULL) return OMNISPIN_MONOSPINNER_INVALID_ARGUMENT;
     if (state == NULL || work == NULL) {
         *f_com = OMNISPIN_MONOSPINNER_F_BAR;
         return OMNISPIN_MONOSPINNER_INVALID_ARGUMENT;
     }
     if (z == NULL) return fail(state, f_com, OMNISPIN_MONOSPINNER_INVALID_ARGUMENT);
-    if (!all_finite(z, OMNISPIN_MONOSPINNER_N_Z)) {
-        return fail(state, f_com, OMNISPIN_MONOSPINNER_NONFINITE_INPUT);
-    }
+    code = input_status(z, OMNISPIN_MONOSPINNER_N_Z);
+    if (code != OMNISPIN_MONOSPINNER_OK) return fail(state, f_com, code);
     clear_work(work);
     work->arg[0] = z;
     work->arg[1] = state->x;

@@ -23,6 +23,8 @@
 #define OMNISPIN_MONOSPINNER_SOLVER_FAILURE (-2)    /* the generated function returned an error */
 #define OMNISPIN_MONOSPINNER_INVALID_ARGUMENT (-3)  /* a NULL pointer argument */
 #define OMNISPIN_MONOSPINNER_NUMERICAL_FAILURE (-4) /* a non-finite result: command held */
+/* an input entry above OMNISPIN_MONOSPINNER_INPUT_LIMIT in magnitude: command held */
+#define OMNISPIN_MONOSPINNER_OUT_OF_RANGE (-5)
 
 /* Carried from call to call (layout FlightStep.state): the estimator's state (its first three
  * entries the C-frame position estimate), the command deviation u_prev = f_com - f_bar sent at
@@ -52,16 +54,19 @@ double omnispin_monospinner_held_command(const omnispin_monospinner_state *state
 
 /* The reference position moved: the C-frame position estimate jumps by offset [m]
  * (R^CE (s_ref,old - s_ref,new)), as the toolbox's estimators' move_reference. Returns
- * OMNISPIN_MONOSPINNER_OK, NONFINITE_INPUT (state unchanged) or INVALID_ARGUMENT. */
+ * OMNISPIN_MONOSPINNER_OK, NONFINITE_INPUT or OUT_OF_RANGE (state unchanged) or
+ * INVALID_ARGUMENT. */
 int omnispin_monospinner_move_reference(omnispin_monospinner_state *state, const double *offset);
 
 /* One control period.
  * z: the OMNISPIN_MONOSPINNER_N_Z measured deviations of (4.48), order s_x, s_y, s_z, phi,
  *   theta, p, q, r, f_P;
  * f_com: out, the thrust command [N]; always finite and inside [0, f_max].
- * Returns a status code. On OMNISPIN_MONOSPINNER_NONFINITE_INPUT and
- * OMNISPIN_MONOSPINNER_NUMERICAL_FAILURE the state is kept and f_com is the command it holds
- * (a state that is itself not finite is reset first); OMNISPIN_MONOSPINNER_INVALID_ARGUMENT: for
+ * Returns a status code. On OMNISPIN_MONOSPINNER_NONFINITE_INPUT and OUT_OF_RANGE the state
+ * is kept and f_com is the command it holds, the last one sent (a state that is itself not
+ * finite is reset first); on OMNISPIN_MONOSPINNER_NUMERICAL_FAILURE f_com is that command and
+ * the estimator and the controller restart from their initial states (the command sent last
+ * is kept), so that a state blown up by earlier inputs is not used again; OMNISPIN_MONOSPINNER_INVALID_ARGUMENT: for
  * a NULL z the command the state holds, for a NULL state or workspace the hover thrust,
  * nothing for a NULL f_com. */
 int omnispin_monospinner_step(omnispin_monospinner_state *state,

@@ -19,6 +19,17 @@ static int all_finite(const double *x, int n) {
     return 1;
 }
 
+/* OMNISPIN_OMAV_NONFINITE_INPUT for NaN/Inf, OMNISPIN_OMAV_OUT_OF_RANGE for an entry above
+ * the input limit in magnitude, else OMNISPIN_OMAV_OK. */
+static int input_status(const double *x, int n) {
+    int i, status = OMNISPIN_OMAV_OK;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) return OMNISPIN_OMAV_NONFINITE_INPUT;
+        if (fabs(x[i]) > OMNISPIN_OMAV_INPUT_LIMIT) status = OMNISPIN_OMAV_OUT_OF_RANGE;
+    }
+    return status;
+}
+
 void omnispin_omav_reset(omnispin_omav_state *state) {
     int i;
     for (i = 0; i < OMNISPIN_OMAV_N_STATE; ++i) state->x[i] = omnispin_omav_initial_state[i];
@@ -29,24 +40,32 @@ static void held(const omnispin_omav_state *state, double *u) {
     for (i = 0; i < OMNISPIN_OMAV_N_U; ++i) u[i] = state->x[OMNISPIN_OMAV_U + i];
 }
 
-/* Keep the state and command what it holds (after a reset if it is not finite). */
+/* The estimator and the controller start again from their initial states; the allocator's
+ * state and the commands sent last are kept: they are what the actuators were told. */
+static void recover(omnispin_omav_state *state) {
+    int i;
+    for (i = 0; i < OMNISPIN_OMAV_ALLOCATOR; ++i) state->x[i] = omnispin_omav_initial_state[i];
+}
+
+/* Command what the state holds (after a reset if it is not finite); a state that gave a
+ * non-finite result is not used again: its estimator and controller restart. */
 static int fail(omnispin_omav_state *state, double *u, int code) {
     if (!all_finite(state->x, OMNISPIN_OMAV_N_STATE)) omnispin_omav_reset(state);
     held(state, u);
+    if (code == OMNISPIN_OMAV_NUMERICAL_FAILURE) recover(state);
     return code;
 }
 
 int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *work,
                           const double *measurement, const double *reference,
                           double *wrench_des) {
-    int i;
+    int i, code;
     if (state == NULL || work == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
     work->pending = 0;
     if (measurement == NULL || reference == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
-    if (!all_finite(measurement, OMNISPIN_OMAV_N_MEASUREMENT) ||
-        !all_finite(reference, OMNISPIN_OMAV_N_REFERENCE)) {
-        return OMNISPIN_OMAV_NONFINITE_INPUT;
-    }
+    code = input_status(measurement, OMNISPIN_OMAV_N_MEASUREMENT);
+    if (code == OMNISPIN_OMAV_OK) code = input_status(reference, OMNISPIN_OMAV_N_REFERENCE);
+    if (code != OMNISPIN_OMAV_OK) return code;
     for (i = 0; i < OMNISPIN_OMAV_SZ_ARG; ++i) work->arg[i] = 0;
     for (i = 0; i < OMNISPIN_OMAV_SZ_RES; ++i) work->res[i] = 0;
     work->arg[0] = measurement;
@@ -61,6 +80,11 @@ int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *w
     }
     if (!all_finite(work->wrench_des, 6) ||
         !all_finite(work->state_half, OMNISPIN_OMAV_N_STATE)) {
+        if (all_finite(state->x, OMNISPIN_OMAV_N_STATE)) {
+            recover(state);
+        } else {
+            omnispin_omav_reset(state);
+        }
         return OMNISPIN_OMAV_NUMERICAL_FAILURE;
     }
     if (wrench_des != NULL) {
@@ -72,7 +96,7 @@ int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *w
 
 int omnispin_omav_allocate(omnispin_omav_state *state, omnispin_omav_workspace *work,
                            const double *wrench_cmd, double *u, int *allocation) {
-    int i, pending;
+    int i, pending, code;
     if (allocation != NULL) *allocation = 0;
     if (u == NULL) return OMNISPIN_OMAV_INVALID_ARGUMENT;
     if (state == NULL || work == NULL) {
@@ -84,7 +108,8 @@ int omnispin_omav_allocate(omnispin_omav_state *state, omnispin_omav_workspace *
     pending = work->pending;
     work->pending = 0;
     if (!pending || wrench_cmd == NULL) return fail(state, u, OMNISPIN_OMAV_INVALID_ARGUMENT);
-    if (!all_finite(wrench_cmd, 6)) return fail(state, u, OMNISPIN_OMAV_NONFINITE_INPUT);
+    code = input_status(wrench_cmd, 6);
+    if (code != OMNISPIN_OMAV_OK) return fail(state, u, code);
     for (i = 0; i < OMNISPIN_OMAV_SZ_ARG; ++i) work->arg[i] = 0;
     for (i = 0; i < OMNISPIN_OMAV_SZ_RES; ++i) work->res[i] = 0;
     work->arg[0] = wrench_cmd;

@@ -22,6 +22,8 @@
 #define OMNISPIN_OMAV_SOLVER_FAILURE (-2)    /* the generated function returned an error */
 #define OMNISPIN_OMAV_INVALID_ARGUMENT (-3)  /* a NULL pointer, or allocate without control */
 #define OMNISPIN_OMAV_NUMERICAL_FAILURE (-4) /* a non-finite result: commands held */
+/* an input entry above OMNISPIN_OMAV_INPUT_LIMIT in magnitude: commands held */
+#define OMNISPIN_OMAV_OUT_OF_RANGE (-5)
 
 /* Bits of *allocation (OMNISPIN_OMAV_OK only): the wrench asked for was not achieved within
  * the actuator bounds, a tilt was limited by the servos' rate. */
@@ -61,10 +63,13 @@ void omnispin_omav_reset(omnispin_omav_state *state);
  *   R_D (column-major), body rate and its derivative (D);
  * u: out, the 18 actuator commands, always finite and inside the actuator bounds;
  * allocation: out (may be NULL), the allocation's bits (OMNISPIN_OMAV_SATURATED, ...).
- * Returns a status code. On OMNISPIN_OMAV_NONFINITE_INPUT and OMNISPIN_OMAV_NUMERICAL_FAILURE
- * the state is kept and u is the commands it holds, those sent last (a state that is itself
- * not finite is reset first); OMNISPIN_OMAV_INVALID_ARGUMENT: for a NULL input the commands
- * the state holds, for a NULL state or workspace the reset state's, nothing for a NULL u. */
+ * Returns a status code. On OMNISPIN_OMAV_NONFINITE_INPUT and OMNISPIN_OMAV_OUT_OF_RANGE the
+ * state is kept and u is the commands it holds, those sent last (a state that is itself not
+ * finite is reset first); on OMNISPIN_OMAV_NUMERICAL_FAILURE u is those commands and the
+ * estimator and the controller restart from their initial states (the allocator's state and
+ * the commands sent last are kept), so that a state blown up by earlier inputs is not used
+ * again; OMNISPIN_OMAV_INVALID_ARGUMENT: for a NULL input the commands the state holds, for a
+ * NULL state or workspace the reset state's, nothing for a NULL u. */
 int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work,
                        const double *measurement, const double *reference, double *u,
                        int *allocation);
@@ -72,9 +77,11 @@ int omnispin_omav_step(omnispin_omav_state *state, omnispin_omav_workspace *work
 /* The period in two halves, for a compensation of the desired wrench between them (e.g. the
  * GP compensation of omnispin_gp.h, (5.15): W_cmd = W_des + dW):
  * omnispin_omav_control runs the estimator and the controller and gives W_des (wrench_des,
- * 6 values, may be NULL); it leaves the state as it was (the next one waits in work).
- * Returns OMNISPIN_OMAV_OK, or OMNISPIN_OMAV_NONFINITE_INPUT, OMNISPIN_OMAV_NUMERICAL_FAILURE,
- * OMNISPIN_OMAV_INVALID_ARGUMENT (NULL state, workspace or input), with nothing pending. */
+ * 6 values, may be NULL); it leaves the state as it was (the next one waits in work), but on
+ * OMNISPIN_OMAV_NUMERICAL_FAILURE, when the estimator and the controller restart.
+ * Returns OMNISPIN_OMAV_OK, or OMNISPIN_OMAV_NONFINITE_INPUT, OMNISPIN_OMAV_OUT_OF_RANGE,
+ * OMNISPIN_OMAV_NUMERICAL_FAILURE, OMNISPIN_OMAV_INVALID_ARGUMENT (NULL state, workspace or
+ * input), with nothing pending. */
 int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *work,
                           const double *measurement, const double *reference,
                           double *wrench_des);
@@ -83,8 +90,8 @@ int omnispin_omav_control(omnispin_omav_state *state, omnispin_omav_workspace *w
  * omnispin_omav_control of this period and only then commits the period's state; u and
  * allocation as for omnispin_omav_step. Without a pending omnispin_omav_control, or with a
  * NULL wrench command: OMNISPIN_OMAV_INVALID_ARGUMENT and the commands held; a non-finite
- * command: OMNISPIN_OMAV_NONFINITE_INPUT, the commands held and the period discarded (the state
- * as before omnispin_omav_control). */
+ * command or one out of range: OMNISPIN_OMAV_NONFINITE_INPUT or OMNISPIN_OMAV_OUT_OF_RANGE,
+ * the commands held and the period discarded (the state as before omnispin_omav_control). */
 int omnispin_omav_allocate(omnispin_omav_state *state, omnispin_omav_workspace *work,
                            const double *wrench_cmd, double *u, int *allocation);
 

@@ -34,7 +34,7 @@ from omnispin.toolbox.omav.control import (
     Reference,
 )
 from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
-from omnispin.toolbox.omav.flight_code import OmavFlightCode
+from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
 from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.params import MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import (
@@ -59,6 +59,7 @@ __all__ = [
     "ControllerGains",
     "DefaultMismatch",
     "Estimate",
+    "FlightRecording",
     "ForceEnvelope",
     "GeometricController",
     "Measurement",
@@ -80,6 +81,7 @@ __all__ = [
     "as_plant",
     "fly",
     "hover_allocation",
+    "record_flight",
     "simulate",
     "simulate_batch",
     "tracking_errors",

@@ -226,21 +226,21 @@ def flight_code_summary(compiled: Any, seconds: np.ndarray | None) -> dict[str, 
             "call_max_us": float(np.max(seconds) * 1e6) if seconds.size else None}  # fmt: skip
 
 
-def cortex_m7_objects(out: Path, generated: str, wrapper: str) -> dict[str, Any]:
+def cortex_m7_objects(out: Path, generated: str, wrapper: str, *more: str) -> dict[str, Any]:
     """Cortex-M7 objects of a package's generated C and its hand-written wrapper, and sizes.
 
     ``OUT/GENERATED.c`` is CasADi's code, built with
     :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`; ``OUT/WRAPPER.c`` the
-    wrapper, built with the further warnings of
+    wrapper, and the further hand-written files ``more``, built with the further warnings of
     :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`. Returns
     ``compiler``, ``objects`` (name to path), ``flash_bytes`` (text and data in all, ``None``
     without ``arm-none-eabi-size``) and ``flash_bytes_by_object``.
     """
-    flags = {generated: CORTEX_M7_FLAGS, wrapper: STRICT_CORTEX_M7_FLAGS}
+    flags = {generated: CORTEX_M7_FLAGS, **dict.fromkeys((wrapper, *more), STRICT_CORTEX_M7_FLAGS)}
     objects = {
         f"{name}.o": compile_c([out / f"{name}.c"], kind="executable", flags=(*flags[name], "-c"),
                                libraries=(), compiler="arm-none-eabi-gcc", name=f"{name}.o")
-        for name in (generated, wrapper)
+        for name in flags
     }  # fmt: skip
     sizes = {name: flash_bytes(path) for name, path in objects.items()}
     total = None if None in sizes.values() else sum(sizes.values())

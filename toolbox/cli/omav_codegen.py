@@ -293,8 +293,10 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
                                  "median_us": float(np.median(seconds) * 1e6),
                                  "max_us": float(np.max(seconds) * 1e6)}  # fmt: skip
         else:
-            summary["build"] = cortex_m7_objects(args.out, omav_flight_codegen.OMAV_FLIGHT_FUNCTION,
-                                                 "omnispin_omav")  # fmt: skip
+            summary["build"] = cortex_m7_objects(
+                args.out, omav_flight_codegen.OMAV_FLIGHT_FUNCTION, "omnispin_omav",
+                *(() if model is None else ("omnispin_gp",)),
+            )  # fmt: skip
         if args.run:
             summary["run"] = example_run(omav_flight_codegen.build_example,
                                          omav_flight_codegen.run_example, args.out, args.target,

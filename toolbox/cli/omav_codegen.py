@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if codegen_checks_pass(summary) else 1
 
 
-def _check_flight(code: OmavFlightCode, compiled: omav_flight_codegen.CompiledOmavFlight,
+def _check_flight(compiled: omav_flight_codegen.CompiledOmavFlight,
                   recording: FlightRecording) -> dict[str, Any]:  # fmt: skip
     """``check``: the C on a recorded flight of the closed loop."""
     compiled.reset()
@@ -283,7 +283,7 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
             compiled = code.compiled()
             summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
                                 "library": str(compiled.library_path)}  # fmt: skip
-            summary["check"] = (_check_flight(code, compiled, recording) if model is None
+            summary["check"] = (_check_flight(compiled, recording) if model is None
                                 else _check_compensated_flight(compiled, model, params,
                                                                reference, args.seed))
             compiled.reset()

@@ -40,6 +40,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "CFLAGS",
@@ -50,8 +51,11 @@ __all__ = [
     "LANES",
     "LIBS",
     "STARTUP_SOURCE",
+    "STATE_ARG",
     "UNUSED_PARAMETER_PRAGMA",
+    "WORK_ARG",
     "CompileError",
+    "FlightLibrary",
     "c_list",
     "c_source",
     "cache_directory",
@@ -963,6 +967,87 @@ def work_sizes(functions: Sequence[ca.Function]) -> dict[str, int]:
 def pointer(array: np.ndarray, kind: Any = DOUBLE_P) -> Any:
     """A ctypes pointer to the data of a contiguous NumPy ``array`` (doubles by default)."""
     return array.ctypes.data_as(kind)
+
+
+#: In the argument types of :class:`FlightLibrary`'s functions: a pointer to its state, to
+#: its workspace.
+STATE_ARG, WORK_ARG = "state", "work"
+
+
+class FlightLibrary:
+    """A flight API compiled for this host and loaded with ctypes, with one state and workspace.
+
+    The base of the vehicles' compiled flight codes. The C API it loads has a state struct
+    ``{double x[n_state];}``, a workspace struct that starts with CasADi's work arrays
+    ``arg``, ``res``, ``iw``, ``w`` (``sizes``, :func:`work_sizes`) and goes on with
+    ``work_fields``, and ``PREFIX_reset(state)``.
+
+    Parameters
+    ----------
+    library
+        The shared library.
+    prefix
+        The API's C prefix (``omnispin_omav``).
+    n_state, sizes, work_fields
+        The structs' layouts, as the C header declares them.
+    functions
+        ``NAME -> (argument types, result type)`` of the further functions ``PREFIX_NAME``;
+        :data:`STATE_ARG` and :data:`WORK_ARG` stand for the pointers to the state and the
+        workspace.
+
+    Examples
+    --------
+    The Omav's compiled flight code is one; a reset restores the state the code was generated
+    with:
+
+    >>> from omnispin.toolbox.omav import OmavFlightCode, OmavParams
+    >>> code = OmavFlightCode.geometric(OmavParams.reference())
+    >>> compiled = code.compiled()
+    >>> isinstance(compiled, FlightLibrary), compiled.state.size
+    (True, 46)
+    >>> compiled.state = np.zeros(46)
+    >>> compiled.reset()
+    >>> bool(np.array_equal(compiled.state, code.initial_state))
+    True
+    """
+
+    def __init__(self, library: str | Path, prefix: str, n_state: int, sizes: Mapping[str, int],
+                 work_fields: Sequence[tuple[str, Any]],
+                 functions: Mapping[str, tuple[Sequence[Any], Any]]) -> None:  # fmt: skip
+        class State(ctypes.Structure):
+            _fields_ = [("x", ctypes.c_double * n_state)]
+
+        class Workspace(ctypes.Structure):
+            _fields_ = [
+                ("arg", ctypes.c_void_p * sizes["arg"]), ("res", ctypes.c_void_p * sizes["res"]),
+                ("iw", ctypes.c_longlong * sizes["iw"]), ("w", ctypes.c_double * sizes["w"]),
+                *work_fields,
+            ]  # fmt: skip
+
+        self.library_path = Path(library)
+        lib = ctypes.CDLL(str(self.library_path))
+        pointers = {STATE_ARG: ctypes.POINTER(State), WORK_ARG: ctypes.POINTER(Workspace)}
+        for name, (argtypes, restype) in {"reset": ([STATE_ARG], None), **functions}.items():
+            function = getattr(lib, f"{prefix}_{name}")
+            function.argtypes = [pointers.get(a, a) if isinstance(a, str) else a
+                                 for a in argtypes]  # fmt: skip
+            function.restype = restype
+        self._lib, self._prefix = lib, prefix
+        self._state, self._work = State(), Workspace()
+        self.reset()
+
+    def reset(self) -> None:
+        """The initial state (``PREFIX_reset``)."""
+        getattr(self._lib, f"{self._prefix}_reset")(ctypes.byref(self._state))
+
+    @property
+    def state(self) -> np.ndarray:
+        """The flight state (layout ``flight.state``)."""
+        return np.array(self._state.x[:])
+
+    @state.setter
+    def state(self, value: ArrayLike) -> None:
+        self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
 
 
 def example_inputs_header(prefix: str, what: str, arrays: Mapping[str, tuple[np.ndarray, str]],

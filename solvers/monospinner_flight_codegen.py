@@ -42,6 +42,9 @@ from omnispin.solvers.codegen import (
     FLIGHT_INPUT_LIMIT,
     INT_P,
     STARTUP_SOURCE,
+    STATE_ARG,
+    WORK_ARG,
+    FlightLibrary,
     c_list,
     c_source,
     compile_c,
@@ -320,7 +323,7 @@ def build(flight: FlightStep, parameters: ArrayLike, *, initial_state: ArrayLike
         return compile_c(sources, kind="shared", flags=flags, name="libomnispin_monospinner.so")
 
 
-class CompiledFlightStep:
+class CompiledFlightStep(FlightLibrary):
     """The generated C flight step, compiled for this host and loaded with ctypes.
 
     Holds one state (settable through :attr:`state`) and one workspace; :meth:`step` is one
@@ -367,51 +370,19 @@ class CompiledFlightStep:
                  library: str | Path | None = None) -> None:  # fmt: skip
         function, self.parameters = check_flight(flight, parameters)
         self.flight = flight
-        self.library_path = (Path(library) if library is not None
-                             else build(flight, self.parameters,
-                                        initial_state=initial_state))  # fmt: skip
-        sz = work_sizes([function])
-        n_x, n_e = flight.state.size, function.numel_out(2)
-
-        class State(ctypes.Structure):
-            _fields_ = [("x", ctypes.c_double * n_x)]
-
-        class Workspace(ctypes.Structure):
-            _fields_ = [
-                ("arg", ctypes.c_void_p * sz["arg"]), ("res", ctypes.c_void_p * sz["res"]),
-                ("iw", ctypes.c_longlong * sz["iw"]), ("w", ctypes.c_double * sz["w"]),
-                ("state_next", ctypes.c_double * n_x), ("estimate", ctypes.c_double * n_e),
-                ("f_com", ctypes.c_double), ("u", ctypes.c_double),
-            ]  # fmt: skip
-
-        lib = ctypes.CDLL(str(self.library_path))
-        state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
-        lib.omnispin_monospinner_reset.argtypes = [state_p]
-        lib.omnispin_monospinner_reset.restype = None
-        lib.omnispin_monospinner_move_reference.argtypes = [state_p, DOUBLE_P]
-        lib.omnispin_monospinner_move_reference.restype = ctypes.c_int
-        lib.omnispin_monospinner_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P]
-        lib.omnispin_monospinner_step.restype = ctypes.c_int
-        lib.omnispin_monospinner_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, ctypes.c_int,
-                                                           DOUBLE_P, INT_P, DOUBLE_P]
-        lib.omnispin_monospinner_time_sequence.restype = None
-        self._lib = lib
-        self._state = State()
-        self._work = Workspace()
-        self.reset()
-
-    def reset(self) -> None:
-        """The initial state (``omnispin_monospinner_reset``)."""
-        self._lib.omnispin_monospinner_reset(ctypes.byref(self._state))
-
-    @property
-    def state(self) -> np.ndarray:
-        """The flight state (layout ``flight.state``)."""
-        return np.array(self._state.x[:])
-
-    @state.setter
-    def state(self, value: ArrayLike) -> None:
-        self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
+        n_x = flight.state.size
+        super().__init__(
+            Path(library) if library is not None
+            else build(flight, self.parameters, initial_state=initial_state),
+            "omnispin_monospinner", n_x, work_sizes([function]),
+            [("state_next", ctypes.c_double * n_x),
+             ("estimate", ctypes.c_double * function.numel_out(2)),
+             ("f_com", ctypes.c_double), ("u", ctypes.c_double)],
+            {"move_reference": ([STATE_ARG, DOUBLE_P], ctypes.c_int),
+             "step": ([STATE_ARG, WORK_ARG, DOUBLE_P, DOUBLE_P], ctypes.c_int),
+             "time_sequence": ([STATE_ARG, WORK_ARG, DOUBLE_P, ctypes.c_int, DOUBLE_P, INT_P,
+                                DOUBLE_P], None)},
+        )  # fmt: skip
 
     @property
     def estimate(self) -> np.ndarray:

@@ -42,6 +42,9 @@ from omnispin.solvers.codegen import (
     FLIGHT_INPUT_LIMIT,
     INT_P,
     STARTUP_SOURCE,
+    STATE_ARG,
+    WORK_ARG,
+    FlightLibrary,
     c_list,
     c_source,
     compile_c,
@@ -265,7 +268,7 @@ def build(flight: FlightStep, parameters: ArrayLike, initial_state: ArrayLike, *
         return compile_c(sources, kind="shared", flags=flags, name="libomnispin_omav.so")
 
 
-class CompiledOmavFlight:
+class CompiledOmavFlight(FlightLibrary):
     """The generated C flight step of the Omav, compiled for this host and loaded with ctypes.
 
     Holds one state (settable through :attr:`state`) and one workspace; :meth:`step` is one
@@ -310,54 +313,21 @@ class CompiledOmavFlight:
                  library: str | Path | None = None) -> None:  # fmt: skip
         self.parameters, self.initial_state = _checked(flight, parameters, initial_state)
         self.flight = flight
-        self.library_path = (Path(library) if library is not None
-                             else build(flight, self.parameters, self.initial_state))  # fmt: skip
-        sz = work_sizes([flight.control, flight.allocate])
         n_x = flight.state.size
-
-        class State(ctypes.Structure):
-            _fields_ = [("x", ctypes.c_double * n_x)]
-
-        class Workspace(ctypes.Structure):
-            _fields_ = [
-                ("arg", ctypes.c_void_p * sz["arg"]), ("res", ctypes.c_void_p * sz["res"]),
-                ("iw", ctypes.c_longlong * sz["iw"]), ("w", ctypes.c_double * sz["w"]),
-                ("state_half", ctypes.c_double * n_x), ("state_next", ctypes.c_double * n_x),
-                ("u", ctypes.c_double * N_ACTUATORS), ("wrench_des", ctypes.c_double * 6),
-                ("estimate", ctypes.c_double * ESTIMATE.size), ("status", ctypes.c_double),
-                ("pending", ctypes.c_int),
-            ]  # fmt: skip
-
-        lib = ctypes.CDLL(str(self.library_path))
-        state_p, work_p = ctypes.POINTER(State), ctypes.POINTER(Workspace)
-        lib.omnispin_omav_reset.argtypes = [state_p]
-        lib.omnispin_omav_reset.restype = None
-        lib.omnispin_omav_step.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P, INT_P]
-        lib.omnispin_omav_step.restype = ctypes.c_int
-        lib.omnispin_omav_control.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, DOUBLE_P]
-        lib.omnispin_omav_control.restype = ctypes.c_int
-        lib.omnispin_omav_allocate.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P, INT_P]
-        lib.omnispin_omav_allocate.restype = ctypes.c_int
-        lib.omnispin_omav_time_sequence.argtypes = [state_p, work_p, DOUBLE_P, DOUBLE_P,
-                                                    ctypes.c_int, DOUBLE_P, INT_P, DOUBLE_P]
-        lib.omnispin_omav_time_sequence.restype = None
-        self._lib = lib
-        self._state = State()
-        self._work = Workspace()
-        self.reset()
-
-    def reset(self) -> None:
-        """The initial state (``omnispin_omav_reset``)."""
-        self._lib.omnispin_omav_reset(ctypes.byref(self._state))
-
-    @property
-    def state(self) -> np.ndarray:
-        """The flight state (layout ``flight.state``)."""
-        return np.array(self._state.x[:])
-
-    @state.setter
-    def state(self, value: ArrayLike) -> None:
-        self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
+        super().__init__(
+            Path(library) if library is not None
+            else build(flight, self.parameters, self.initial_state),
+            "omnispin_omav", n_x, work_sizes([flight.control, flight.allocate]),
+            [("state_half", ctypes.c_double * n_x), ("state_next", ctypes.c_double * n_x),
+             ("u", ctypes.c_double * N_ACTUATORS), ("wrench_des", ctypes.c_double * 6),
+             ("estimate", ctypes.c_double * ESTIMATE.size), ("status", ctypes.c_double),
+             ("pending", ctypes.c_int)],
+            {"step": ([STATE_ARG, WORK_ARG, DOUBLE_P, DOUBLE_P, DOUBLE_P, INT_P], ctypes.c_int),
+             "control": ([STATE_ARG, WORK_ARG, DOUBLE_P, DOUBLE_P, DOUBLE_P], ctypes.c_int),
+             "allocate": ([STATE_ARG, WORK_ARG, DOUBLE_P, DOUBLE_P, INT_P], ctypes.c_int),
+             "time_sequence": ([STATE_ARG, WORK_ARG, DOUBLE_P, DOUBLE_P, ctypes.c_int, DOUBLE_P,
+                                INT_P, DOUBLE_P], None)},
+        )  # fmt: skip
 
     @property
     def wrench_des(self) -> np.ndarray:

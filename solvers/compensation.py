@@ -58,7 +58,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
-from omnispin.symbolic.block import CasadiBlock
+from omnispin.symbolic.block import CasadiBlock, all_finite
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import WRENCH_NAMES, GPModel
 from omnispin.symbolic.layout import Layout
@@ -668,11 +668,6 @@ class GPCompensator:
 # -- CasADi form -------------------------------------------------------------------------------
 
 
-def _finite_mx(x: ca.MX) -> ca.MX:
-    """1 where every entry is finite (``|x| < inf`` is false for NaN and Inf)."""
-    return ca.mmin(ca.fabs(x) < np.inf)
-
-
 def compensation_function(model: GPModel, settings: CompensatorSettings) -> ca.Function:
     """The compensator as a CasADi Function with explicit state (exact variance).
 
@@ -933,7 +928,7 @@ def _compensation_graph(
     sigma_th = constants["sigma_threshold"]
     zero = type(w_in)(0)
 
-    finite = ca.logic_and(_finite_mx(w_in), _finite_mx(st_in))
+    finite = ca.logic_and(all_finite(w_in), all_finite(st_in))
     limit = settings.wrench_limit
     in_range = ca.logic_and(ca.mmax(ca.fabs(w_in)) <= limit, ca.mmax(ca.fabs(st_in)) <= limit)
     valid = ca.logic_and(finite, in_range)
@@ -978,7 +973,7 @@ def _compensation_graph(
         active = ca.logic_not(done)
         hessian = ca.mtimes(cur["jr"].T, cur["jr"]) + (rho + damping) * eye
         step = ca.solve(hessian, -g)
-        ok = _finite_mx(step)
+        ok = all_finite(step)
         cand = point(ca.fmin(ca.fmax(cur["d"] + step, lo), hi))
         accept = ca.logic_and(ca.logic_and(active, ok), cand["f"] < cur["f"])
         cur = {key: ca.if_else(accept, cand[key], cur[key]) for key in cur}
@@ -998,6 +993,6 @@ def _compensation_graph(
     beta = ca.if_else(z >= 0, 1.0 / (1.0 + ca.exp(-z)), ca.exp(z) / (1.0 + ca.exp(z)))
     filtered = a * beta * ca.mtimes(E.T, st) + (1.0 - beta) * dstar
     delta_w = ca.mtimes(E, ca.fmin(ca.fmax(filtered, lo), hi))
-    good = ca.logic_and(valid, _finite_mx(delta_w))
+    good = ca.logic_and(valid, all_finite(delta_w))
     delta_w = ca.if_else(good, delta_w, ca.DM.zeros(_N))
     return w_in + delta_w, delta_w

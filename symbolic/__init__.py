@@ -14,7 +14,8 @@ model: import the module you need.
   step (4.44)-(4.50);
 * :mod:`~omnispin.symbolic.omav`, :mod:`~omnispin.symbolic.omav_plant`,
   :mod:`~omnispin.symbolic.omav_loop` -- the Omav's rigid body, actuation, true plant and
-  closed loop; :mod:`~omnispin.symbolic.gp` -- the GP mismatch model;
+  closed loop; :mod:`~omnispin.symbolic.omav_observer` -- its Kalman-filter wrench observer
+  and wind gusts; :mod:`~omnispin.symbolic.gp` -- the GP mismatch model;
   :mod:`~omnispin.symbolic.contact`, :mod:`~omnispin.symbolic.impedance`,
   :mod:`~omnispin.symbolic.policy` -- contact, impedance control and the gain policy of
   aerial sliding;
@@ -36,6 +37,7 @@ __all__ = [
     "monospinner_loop",
     "omav",
     "omav_loop",
+    "omav_observer",
     "omav_plant",
     "policy",
     "rotations",

@@ -19,7 +19,7 @@ import numpy as np
 __all__ = ["CasadiBlock", "all_finite"]
 
 
-def all_finite(v: ca.SX) -> ca.SX:
+def all_finite(v: ca.SX | ca.MX) -> ca.SX | ca.MX:
     """1 where every entry of ``v`` is finite, else 0: a block's guard on its inputs.
 
     ``|v_i| <= DBL_MAX`` is false for NaN and for infinities, in CasADi's evaluation and in its
@@ -35,7 +35,8 @@ def all_finite(v: ca.SX) -> ca.SX:
     >>> [int(guard(x)) for x in ([1.0, -2.0, 3.0], [1.0, np.nan, 3.0], [np.inf, 0.0, 0.0])]
     [1, 0, 0]
     """
-    return ca.logic_all(ca.fabs(v) <= np.finfo(float).max)
+    test = ca.fabs(v) <= np.finfo(float).max
+    return ca.mmin(test) if isinstance(v, ca.MX) else ca.logic_all(test)
 
 
 @dataclass(frozen=True)

@@ -308,3 +308,52 @@ def test_fly_names_an_option_of_the_other_controller(argv, message):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0] == f"omnispin: error: {message}", lines
+
+
+def test_fly_with_a_gust_and_the_wrench_observer(tmp_path, capsys):
+    """``--gust`` and ``--observer`` fly the blocks of the Python API, and the JSON reports
+    the observer's errors against the gust's true force."""
+    from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
+    from omnispin.symbolic.gp import GPModel
+    from omnispin.toolbox.omav import WrenchObserver, simulate, tracking_errors, trajectory
+    from omnispin.toolbox.omav.observer import estimate_errors, wind_gust
+
+    path = torque_model(tmp_path)
+    model, omav, pitch = GPModel.load(path), OmavParams.reference(), trajectory("pitch")
+    args = ["omav", "fly", "--trajectory", "pitch", "--duration", "1.0", "--plant", "default",
+            "--gust", "6", "0", "-2", "--gust-start", "0.2", "--gust-duration", "0.5", "--json"]
+    gust = wind_gust([6.0, 0.0, -2.0], start_s=0.2, duration_s=0.5)
+    inner = GPCompensator(model, CompensatorSettings(variance="exact"))
+    for options, observer in (([], None), (["--observer"], WrenchObserver(omav, 0.004)),
+                              (["--observer", "--model", str(path)],
+                               WrenchObserver(omav, 0.004, model=model, compensator=inner))):
+        assert main([*args, *options]) == 0
+        out = json.loads(capsys.readouterr().out)
+        log = simulate(omav, pitch, plant="default", duration_s=1.0, compensator=observer,
+                       disturbance=gust)  # fmt: skip
+        assert out["attitude_rms_deg"] == tracking_errors(log)["attitude_rms_deg"], options
+        assert out["disturbance"] == {"gust_N": [6.0, 0.0, -2.0], "start_s": 0.2,
+                                      "duration_s": 0.5, "steady_N": [0.0, 0.0, 0.0]}
+        if observer is None:
+            assert out["observer"] is None
+        else:
+            assert out["observer"]["with_model"] == (model is observer.model)
+            assert out["observer"]["external_wrench_error_rms"] == estimate_errors(observer, gust)
+            final = out["observer"]["final_estimate"]
+            assert final["force_N"] == observer.estimates[-1][:3].tolist()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [(["--gust", "1", "0", "0", "--gust-duration", "0"], "--gust-duration: must be > 0 [s]"),
+     (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]"),
+     (["--observer", "--flight-code"], "--observer: is not part of the flight code")],
+)  # fmt: skip
+def test_fly_names_a_bad_gust_or_observer_option(argv, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", *argv],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"omnispin: error: {message}"), lines

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 from omnispin.solvers.allocation import ALLOCATORS, make_allocator
-from omnispin.solvers.compensation import GPCompensator
+from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.cli import (
@@ -39,6 +39,7 @@ from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricCo
 from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
 from omnispin.toolbox.omav.mpc import NMPCController
+from omnispin.toolbox.omav.observer import WrenchObserver, estimate_errors, wind_gust
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import (
@@ -97,6 +98,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="learned GP model of the mismatch (.npz): the geometric controller "
                           "flies with the GP compensator (5.15), the NMPC predicts with it "
                           "(GP-NMPC)")  # fmt: skip
+    fly.add_argument("--observer", action="store_true",
+                     help="geometric or NMPC: the Kalman-filter wrench observer estimates the "
+                          "external wrench and cancels it (with --model, the GP's mean in its "
+                          "process model and its variance as process noise, the GP "
+                          "compensator after it)")  # fmt: skip
+    fly.add_argument("--gust", nargs=3, type=float, metavar=("FX", "FY", "FZ"),
+                     help="a wind gust: peak force in the inertial frame [N] (1 - cosine)")
+    fly.add_argument("--gust-start", type=float, default=4.0, help="[s] (default %(default)s)")
+    fly.add_argument("--gust-duration", type=float, default=2.0,
+                     help="[s] (default %(default)s)")
+    fly.add_argument("--wind", nargs=3, type=float, metavar=("FX", "FY", "FZ"),
+                     help="a steady wind force in the inertial frame [N]")
     fly.add_argument(
         "--plant",
         default="nominal",
@@ -204,9 +217,15 @@ def run_fly(args: argparse.Namespace) -> int:
         if args.allocation != "pinv":
             raise ParameterError("--allocation", "must be pinv with --flight-code (the "
                                  "allocation (5.8) it generates as C)")  # fmt: skip
+    if args.observer and args.flight_code:
+        raise ParameterError("--observer", "is not part of the flight code; fly it without "
+                             "--flight-code")  # fmt: skip
     model = None if args.model is None else GPModel.load(args.model)
     reference = trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
+    gust = _gust(args)
+    if gust is not None:
+        blocks["disturbance"] = gust
     if (args.nmpc_backend or "c") == "c" and (args.controller == "nmpc" or model is not None):
         print("omnispin omav fly: generating and compiling the C of the "
               f"{'NMPC' if args.controller == 'nmpc' else 'GP compensator'} (cached; the first "
@@ -225,8 +244,13 @@ def run_fly(args: argparse.Namespace) -> int:
             blocks["flight_code"] = code.compiled()
         else:
             blocks["controller"] = GeometricController(params, gains)
-        if model is not None:
+        if model is not None and not args.observer:
             blocks["compensator"] = GPCompensator(model, backend="c")
+    if args.observer:
+        inner = None if model is None or args.controller == "nmpc" else GPCompensator(
+            model, CompensatorSettings(variance="exact"))
+        blocks["compensator"] = WrenchObserver(params, config.dt_control, model=model,
+                                               compensator=inner)  # fmt: skip
     try:
         log = simulate(params, reference, plant=plant, config=config,
                        duration_s=args.duration, **blocks)  # fmt: skip
@@ -242,7 +266,11 @@ def run_fly(args: argparse.Namespace) -> int:
            "nmpc": _nmpc_summary(blocks.get("controller")),
            "flight_code": flight_code_summary(blocks.get("flight_code"),
                                               log.compute_time["controller"]
-                                              + log.compute_time["allocator"])}  # fmt: skip
+                                              + log.compute_time["allocator"]),
+           "disturbance": None if gust is None else {
+               "gust_N": list(args.gust or (0.0, 0.0, 0.0)), "start_s": args.gust_start,
+               "duration_s": args.gust_duration, "steady_N": list(args.wind or (0.0, 0.0, 0.0))},
+           "observer": _observer_summary(blocks.get("compensator"), gust)}  # fmt: skip
     if args.out is not None:  # no plots of a flight that diverged before its first sample
         out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
                         if log.t.size else [])  # fmt: skip
@@ -252,6 +280,32 @@ def run_fly(args: argparse.Namespace) -> int:
         for key, value in out.items():
             print(f"{key}: {value}")
     return 0
+
+
+def _gust(args: argparse.Namespace) -> Any:
+    """The ``--gust``/``--wind`` disturbance block, or ``None`` without either."""
+    if args.gust is None and args.wind is None:
+        return None
+    for name, value in (("--gust-start", args.gust_start), ("--gust-duration", args.gust_duration)):
+        if not math.isfinite(value):
+            raise ParameterError(name, "must be finite [s]")
+    if not args.gust_duration > 0:
+        raise ParameterError("--gust-duration", "must be > 0 [s]")
+    for name, value in (("--gust", args.gust), ("--wind", args.wind)):
+        if value is not None and not all(math.isfinite(v) for v in value):
+            raise ParameterError(name, "must be three finite numbers [N]")
+    return wind_gust(args.gust or (0.0, 0.0, 0.0), start_s=args.gust_start,
+                     duration_s=args.gust_duration, steady_N=args.wind or (0.0, 0.0, 0.0))
+
+
+def _observer_summary(compensator: Any, gust: Any) -> dict[str, Any] | None:
+    """The wrench observer's errors against the true external wrench; ``None`` without it."""
+    if not isinstance(compensator, WrenchObserver):
+        return None
+    final = compensator.estimates[-1] if compensator.estimates else np.zeros(6)
+    return {"with_model": compensator.model is not None,
+            "external_wrench_error_rms": estimate_errors(compensator, gust),
+            "final_estimate": {"force_N": final[:3].tolist(), "torque_N_m": final[3:].tolist()}}
 
 
 def _nmpc_summary(controller: Any) -> dict[str, Any] | None:

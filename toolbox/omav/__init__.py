@@ -36,6 +36,7 @@ from omnispin.toolbox.omav.control import (
 from omnispin.toolbox.omav.estimation import Measurement, MocapImuEstimator
 from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
 from omnispin.toolbox.omav.mpc import NMPCController
+from omnispin.toolbox.omav.observer import ObserverSettings, WrenchObserver, wind_gust
 from omnispin.toolbox.omav.params import MismatchParams, OmavParams
 from omnispin.toolbox.omav.plant import (
     CommandHistory,
@@ -67,6 +68,7 @@ __all__ = [
     "MocapImuEstimator",
     "NMPCController",
     "NominalPlant",
+    "ObserverSettings",
     "OmavAnalysis",
     "OmavFlightCode",
     "OmavLinearization",
@@ -76,6 +78,7 @@ __all__ = [
     "SimulationLog",
     "Trajectory",
     "TrajectoryDemand",
+    "WrenchObserver",
     "allocation_reach",
     "analyze",
     "as_plant",
@@ -87,4 +90,5 @@ __all__ = [
     "tracking_errors",
     "trajectory",
     "trajectory_demand",
+    "wind_gust",
 ]

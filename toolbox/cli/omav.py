@@ -49,7 +49,7 @@ from omnispin.toolbox.omav.simulation import (
 )
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
-from omnispin.toolbox.plotting.omav import plot_flight
+from omnispin.toolbox.plotting.omav import plot_flight, plot_observer
 
 __all__ = ["FLY_CONTROLLERS", "register", "run_allocate", "run_fly"]
 
@@ -274,6 +274,8 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.out is not None:  # no plots of a flight that diverged before its first sample
         out["plots"] = ([str(p) for p in plot_flight(log, args.out, args.trajectory)]
                         if log.t.size else [])  # fmt: skip
+        if out["observer"] is not None and log.t.size:
+            out["plots"].append(str(plot_observer(blocks["compensator"], gust, args.out)))
     if args.json:
         print(json.dumps(out))
     else:

@@ -10,10 +10,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omnispin.symbolic.omav import ACTUATORS, ARM_AZIMUTHS, N_ARMS  # noqa: E402
+from omnispin.toolbox.loop import CasadiBlock  # noqa: E402
 from omnispin.toolbox.omav.analysis import OmavAnalysis, TrajectoryDemand  # noqa: E402
+from omnispin.toolbox.omav.observer import WrenchObserver, gust_force  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_flight"]
+__all__ = ["plot_analysis", "plot_flight", "plot_observer"]
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
@@ -70,6 +72,52 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     fig.savefig(actuators_path, dpi=120)
     plt.close(fig)
     return [errors_path, actuators_path]
+
+
+def plot_observer(observer: WrenchObserver, gust: CasadiBlock | None, directory: Path) -> Path:
+    """Plot the wrench observer's external force and torque over a flight against the truth.
+
+    The truth is the gust's force (:func:`~omnispin.toolbox.omav.observer.gust_force`, zero
+    without one) and zero external torque; what the observer finds beyond it is actuation
+    mismatch it has not been told of (its ``model``).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from omnispin.toolbox.omav import OmavParams, WrenchObserver, simulate, trajectory
+    >>> from omnispin.toolbox.omav.observer import wind_gust
+    >>> omav, gust = OmavParams.reference(), wind_gust([3.0, 0.0, 0.0], duration_s=0.1)
+    >>> observer = WrenchObserver(omav, 0.004)
+    >>> log = simulate(omav, trajectory("pitch"), duration_s=0.1, compensator=observer,
+    ...                disturbance=gust)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = plot_observer(observer, gust, Path(tmp))
+    ...     print(path.name, path.exists())
+    omav_fly_observer.png True
+    """
+    directory.mkdir(parents=True, exist_ok=True)
+    estimates = np.asarray(observer.estimates).reshape(-1, 6)
+    t = np.arange(estimates.shape[0]) * observer.dt
+    truth = np.zeros((t.size, 3)) if gust is None or not t.size else gust_force(gust, t)
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+    for i, axis in enumerate("xyz"):
+        line = axes[0].plot(t, estimates[:, i], label=f"estimated, inertial {axis}")[0]
+        axes[0].plot(t, truth[:, i], "--", color=line.get_color(), label=f"true, inertial {axis}")
+        axes[1].plot(t, estimates[:, 3 + i], label=f"estimated, body {axis}")
+    axes[1].axhline(0.0, color="k", lw=0.8, ls="--", label="true (none)")
+    model = "with the learned mismatch model" if observer.model is not None else "without a model"
+    axes[0].set_title(f"Wrench observer {model}: external wrench")
+    axes[0].set_ylabel("external force [N]")
+    axes[1].set_ylabel("external torque [N m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    fig.tight_layout()
+    path = directory / "omav_fly_observer.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def _plot_demand(ax: plt.Axes, demand: TrajectoryDemand) -> None:

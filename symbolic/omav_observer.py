@@ -195,8 +195,7 @@ def wrench_observer(
     started = own["started"] > 0.5
     z_new = ca.if_else(started, z_post, z0)
     p_new = ca.if_else(started, p_new, p0)
-    ok = ca.logic_and(all_finite(ca.vertcat(w_des, est, ca.vec(p_new), z_new)),
-                      all_finite(ca.vertcat(w_prev, g_mean, g_var)))  # fmt: skip
+    ok = all_finite(ca.vertcat(w_des, est, ca.vec(p_new), z_new))
     z_new = ca.if_else(ok, z_new, ca.MX.zeros(_NZ))
     p_new = ca.if_else(ok, p_new, ca.MX.zeros(_NZ, _NZ))
     d_new = FILTER_STATE.split(z_new)

@@ -298,9 +298,13 @@ def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
     [(["--nmpc-backend", "ipopt"], "--nmpc-backend: applies to --controller nmpc only"),
      (["--controller", "nmpc", "--integral-gain", "0.3"],
       "--integral-gain: applies to --controller geometric only"),
-     (["--integral-gain", "-1"], "--integral-gain: must be >= 0")],
+     (["--integral-gain", "-1"], "--integral-gain: must be >= 0"),
+     (["--gust", "1", "0", "0", "--gust-duration", "0"], "--gust-duration: must be > 0 [s]"),
+     (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]"),
+     (["--observer", "--flight-code"],
+      "--observer: is not part of the flight code; fly it without --flight-code")],
 )  # fmt: skip
-def test_fly_names_an_option_of_the_other_controller(argv, message):
+def test_fly_names_a_bad_option_or_one_of_the_other_controller(argv, message):
     proc = subprocess.run(
         [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", *argv],
         capture_output=True, text=True,
@@ -342,18 +346,3 @@ def test_fly_with_a_gust_and_the_wrench_observer(tmp_path, capsys):
             final = out["observer"]["final_estimate"]
             assert final["force_N"] == observer.estimates[-1][:3].tolist()
 
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [(["--gust", "1", "0", "0", "--gust-duration", "0"], "--gust-duration: must be > 0 [s]"),
-     (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]"),
-     (["--observer", "--flight-code"], "--observer: is not part of the flight code")],
-)  # fmt: skip
-def test_fly_names_a_bad_gust_or_observer_option(argv, message):
-    proc = subprocess.run(
-        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "fly", *argv],
-        capture_output=True, text=True,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"omnispin: error: {message}"), lines

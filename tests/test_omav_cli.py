@@ -332,7 +332,9 @@ def test_fly_with_a_gust_and_the_wrench_observer(tmp_path, capsys):
                               (["--observer", "--model", str(path)],
                                WrenchObserver(omav, 0.004, model=model, compensator=inner))):
         assert main([*args, *options]) == 0
-        out = json.loads(capsys.readouterr().out)
+        captured = capsys.readouterr()
+        out = json.loads(captured.out)
+        assert "compiling the C" not in captured.err  # the observer's GP is not the C solver
         log = simulate(omav, pitch, plant="default", duration_s=1.0, compensator=observer,
                        disturbance=gust)  # fmt: skip
         assert out["attitude_rms_deg"] == tracking_errors(log)["attitude_rms_deg"], options

@@ -226,7 +226,8 @@ def run_fly(args: argparse.Namespace) -> int:
     gust = _gust(args)
     if gust is not None:
         blocks["disturbance"] = gust
-    if (args.nmpc_backend or "c") == "c" and (args.controller == "nmpc" or model is not None):
+    compiles_gp = model is not None and not args.observer
+    if (args.nmpc_backend or "c") == "c" and (args.controller == "nmpc" or compiles_gp):
         print("omnispin omav fly: generating and compiling the C of the "
               f"{'NMPC' if args.controller == 'nmpc' else 'GP compensator'} (cached; the first "
               "build of a model may take minutes)", file=sys.stderr, flush=True)  # fmt: skip
@@ -244,7 +245,7 @@ def run_fly(args: argparse.Namespace) -> int:
             blocks["flight_code"] = code.compiled()
         else:
             blocks["controller"] = GeometricController(params, gains)
-        if model is not None and not args.observer:
+        if compiles_gp:
             blocks["compensator"] = GPCompensator(model, backend="c")
     if args.observer:
         inner = None if model is None or args.controller == "nmpc" else GPCompensator(

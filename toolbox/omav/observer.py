@@ -157,7 +157,6 @@ class WrenchObserver:
         self.params, self.dt, self.model = params, float(dt), model
         self.settings = settings if settings is not None else ObserverSettings()
         inner = None if compensator is None else compensator.casadi_block()
-        self._inner = inner
         gp = () if model is None else (posterior_mean(model), posterior_variance(model),
                                        tuple(int(i) for i in model.output_index))  # fmt: skip
         function = wrench_observer(*gp, inner=None if inner is None else inner.function)

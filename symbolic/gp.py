@@ -480,6 +480,39 @@ def _variance_expression(model: GPModel, xi: ca.MX) -> ca.MX:
     return ca.vertcat(*rows)
 
 
+def _local_variance_expression(model: GPModel, xi: ca.MX, points: int) -> ca.MX:
+    """(5.13) conditioned on the ``points`` training points of largest ``k_l(xi, x_i)``.
+
+    The points are picked one at a time, the largest remaining kernel value each (ties to the
+    lower index: the equal one of the highest rank ``N - i``), as one-hot vectors, so the
+    expression holds the training inputs and no ``N x N`` constant; their kernel matrix is
+    one matrix expression.
+    """
+    k = _kernel_rows(model, xi)
+    m = min(int(points), model.n_points)
+    inputs = ca.MX(ca.DM(model.X.T))  # one constant, however many points are picked
+    rank = ca.MX(ca.DM(np.arange(model.n_points, 0, -1, dtype=float)))
+    rows = []
+    for out in range(model.n_outputs):
+        row = k[out, :].T
+        remaining, picked = row, []
+        for _ in range(m):
+            tied = (remaining >= ca.mmax(remaining)) * rank
+            first = tied >= ca.mmax(tied)
+            picked.append(first)
+            remaining = remaining - first * (remaining + 1.0)  # kernel values are >= 0
+        onehot = ca.horzcat(*picked)
+        scaled = ca.mtimes(ca.diag(ca.DM(1.0 / model.lengthscale[out])), ca.mtimes(inputs, onehot))
+        inner = ca.mtimes(scaled.T, scaled)
+        norms = ca.diag(inner)
+        squared = ca.repmat(norms, 1, m) + ca.repmat(norms.T, m, 1) - 2 * inner
+        sf2 = float(model.signal_variance[out])
+        gram = sf2 * ca.exp(-0.5 * squared) + float(model.noise_variance[out]) * ca.MX.eye(m)
+        k_s = ca.mtimes(onehot.T, row)
+        rows.append(sf2 + float(model.noise_variance[out]) - ca.dot(k_s, ca.solve(gram, k_s)))
+    return ca.vertcat(*rows)
+
+
 def posterior_mean(model: GPModel) -> ca.Function:
     """CasADi Function ``gp_mean(xi[6]) -> mu[n_out]``, the posterior mean (5.12).
 
@@ -498,8 +531,25 @@ def posterior_mean(model: GPModel) -> ca.Function:
     return ca.Function("gp_mean", [xi], [_mean_expression(model, xi)], ["xi"], ["mu"])
 
 
-def posterior_variance(model: GPModel) -> ca.Function:
+def posterior_variance(model: GPModel, local_points: int | None = None) -> ca.Function:
     """CasADi Function ``gp_variance(xi[6]) -> var[n_out]``, the variance (5.13), noise included.
+
+    Parameters
+    ----------
+    model
+        The GP model.
+    local_points
+        ``None``: the exact variance, with the ``N x N`` factor ``L^-1`` of each output as a
+        constant. ``M``: the local variance, (5.13) conditioned on the ``M`` training points
+        with the largest kernel value at ``xi`` (as
+        :func:`omnispin.solvers.compensation.local_variance` computes it: an upper bound of the
+        exact variance, equal to it for ``M >= N``), whose Function holds the training inputs
+        only -- for flight computers, where ``N x N`` constants do not fit.
+
+    Raises
+    ------
+    ParameterError
+        If ``local_points`` is not a positive integer.
 
     Examples
     --------
@@ -518,9 +568,26 @@ def posterior_variance(model: GPModel) -> ca.Function:
     [1.01, 1.01]
     >>> bool(np.allclose(np.asarray(var(X[3])).ravel(), model.predict(X[3])[1][0], atol=1e-12))
     True
+
+    The local variance with all ten points is the exact one; with three, an upper bound:
+
+    >>> xi = 0.5 * np.ones(6)
+    >>> exact = np.asarray(var(xi)).ravel()
+    >>> bool(np.allclose(np.asarray(posterior_variance(model, 10)(xi)).ravel(), exact))
+    True
+    >>> bool(np.all(np.asarray(posterior_variance(model, 3)(xi)).ravel() >= exact))
+    True
     """
     xi = ca.MX.sym("xi", len(WRENCH_NAMES))
-    return ca.Function("gp_variance", [xi], [_variance_expression(model, xi)], ["xi"], ["var"])
+    if local_points is None:
+        return ca.Function("gp_variance", [xi], [_variance_expression(model, xi)], ["xi"],
+                           ["var"])  # fmt: skip
+    if isinstance(local_points, bool) or not isinstance(local_points, (int, np.integer)) or (
+            local_points < 1):
+        raise ParameterError("local_points", f"must be a positive integer (got {local_points!r})")
+    return ca.Function("gp_variance_local", [xi],
+                       [_local_variance_expression(model, xi, int(local_points))], ["xi"],
+                       ["var"])  # fmt: skip
 
 
 def posterior_mean_jacobian(model: GPModel) -> ca.Function:

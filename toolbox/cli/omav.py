@@ -39,7 +39,12 @@ from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricCo
 from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
 from omnispin.toolbox.omav.mpc import NMPCController
-from omnispin.toolbox.omav.observer import WrenchObserver, estimate_errors, wind_gust
+from omnispin.toolbox.omav.observer import (
+    ObserverSettings,
+    WrenchObserver,
+    estimate_errors,
+    wind_gust,
+)
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import (
@@ -90,7 +95,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="geometric: fly the generated C of the flight code (the estimator, "
                           "the controller and the allocation (5.8)) in place of those blocks, "
                           "software in the loop; with --model the GP compensator's C between "
-                          "its halves")  # fmt: skip
+                          "its halves, with --observer the wrench observer's C before "
+                          "it")  # fmt: skip
     fly.add_argument("--nmpc-backend", choices=NMPC_BACKENDS,
                      help="NMPC: the generated C real-time iteration (c, the default), the "
                           "same iteration in CasADi (casadi) or ipopt to convergence")
@@ -217,16 +223,16 @@ def run_fly(args: argparse.Namespace) -> int:
         if args.allocation != "pinv":
             raise ParameterError("--allocation", "must be pinv with --flight-code (the "
                                  "allocation (5.8) it generates as C)")  # fmt: skip
-    if args.observer and args.flight_code:
-        raise ParameterError("--observer", "is not part of the flight code; fly it without "
-                             "--flight-code")  # fmt: skip
     model = None if args.model is None else GPModel.load(args.model)
     reference = trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
     gust = _gust(args)
     if gust is not None:
         blocks["disturbance"] = gust
-    compiles_gp = model is not None and not args.observer
+    # the GP compensator's C flies alone, and after the observer's C in the flight code; the
+    # observer of the blocks runs the exact-variance compensator inside its CasADi block
+    compiles_gp = model is not None and args.controller == "geometric" and (
+        args.flight_code or not args.observer)
     if (args.nmpc_backend or "c") == "c" and (args.controller == "nmpc" or compiles_gp):
         print("omnispin omav fly: generating and compiling the C of the "
               f"{'NMPC' if args.controller == 'nmpc' else 'GP compensator'} (cached; the first "
@@ -248,10 +254,14 @@ def run_fly(args: argparse.Namespace) -> int:
         if compiles_gp:
             blocks["compensator"] = GPCompensator(model, backend="c")
     if args.observer:
-        inner = None if model is None or args.controller == "nmpc" else GPCompensator(
-            model, CompensatorSettings(variance="exact"))
-        blocks["compensator"] = WrenchObserver(params, config.dt_control, model=model,
-                                               compensator=inner)  # fmt: skip
+        inner = blocks.get("compensator")
+        if inner is None and model is not None and args.controller == "geometric":
+            inner = GPCompensator(model, CompensatorSettings(variance="exact"))
+        # the flight code's GP parts take the local variance, as its generated package does
+        blocks["compensator"] = WrenchObserver(
+            params, config.dt_control, model=model, compensator=inner,
+            settings=ObserverSettings(variance="local" if args.flight_code else "exact"),
+            backend="c" if args.flight_code else "casadi")
     try:
         log = simulate(params, reference, plant=plant, config=config,
                        duration_s=args.duration, **blocks)  # fmt: skip
@@ -306,7 +316,8 @@ def _observer_summary(compensator: Any, gust: Any) -> dict[str, Any] | None:
     if not isinstance(compensator, WrenchObserver):
         return None
     final = compensator.estimates[-1] if compensator.estimates else np.zeros(6)
-    return {"with_model": compensator.model is not None,
+    return {"with_model": compensator.model is not None, "backend": compensator.backend,
+            "statuses": (dict(compensator.statuses) if compensator.backend == "c" else None),
             "external_wrench_error_rms": estimate_errors(compensator, gust),
             "final_estimate": {"force_N": final[:3].tolist(), "torque_N_m": final[3:].tolist()}}
 

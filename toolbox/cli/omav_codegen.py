@@ -12,6 +12,9 @@ references, the C must send the loop's commands with the same allocation bits; t
 program replays a stretch of that flight. ``--model FILE`` adds the GP compensation's package
 and puts its compensation between the two halves of each period, in the example program and
 in the check (the C flown in the loop against the blocks with the same compensator).
+``--observer`` adds the wrench observer's package (with ``--model``, the model in its process
+model) before the compensation, in the example and the check, and checks the observer's C
+against its CasADi filter replayed along that flight.
 
 JSON keys (``--json``) are documented in ``docs/cli.md``.
 """
@@ -30,7 +33,7 @@ import numpy as np
 from omnispin.solvers import omav_flight_codegen
 from omnispin.solvers.allocation import STATUSES, pinv_allocation, status_name
 from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
-from omnispin.solvers.compensation import GPCompensator
+from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
 from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
 from omnispin.solvers.omav_allocation_codegen import (
     ALLOCATION_FUNCTION,
@@ -39,6 +42,7 @@ from omnispin.solvers.omav_allocation_codegen import (
     run_example,
     write_sources,
 )
+from omnispin.solvers.omav_observer_codegen import OBSERVER_FUNCTION
 from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import (
     CHECK_TOLERANCE,
@@ -53,6 +57,7 @@ from omnispin.toolbox.cli.main import (
 from omnispin.toolbox.omav.analysis import hover_wrench
 from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
+from omnispin.toolbox.omav.observer import ObserverSettings, WrenchObserver
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, trajectory
@@ -63,6 +68,7 @@ __all__ = [
     "EXAMPLE_STEPS",
     "FLIGHT_CHECK_STEPS",
     "FLIGHT_EXAMPLE_STEPS",
+    "FLIGHT_VARIANCE",
     "RUN_TOLERANCE",
     "register",
     "run",
@@ -82,6 +88,10 @@ RUN_TOLERANCE = 1e-12
 FLIGHT_CHECK_STEPS = 3000
 #: Control periods the ``--flight`` example program replays: the middle of that flight.
 FLIGHT_EXAMPLE_STEPS = 200
+#: How the GP parts of ``--flight --model`` compute the predictive variance (5.13) by default:
+#: conditioned on the nearest training points, as the GP compensation's C does by default (the
+#: exact variance puts each GP's ``N x N`` factor into the flight computer's flash).
+FLIGHT_VARIANCE = "local"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -108,6 +118,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="with --flight: a learned GP model of the mismatch (.npz); its "
                         "compensation's C (5.15) goes beside the flight code and between its "
                         "halves in the example and the check")  # fmt: skip
+    p.add_argument("--observer", action="store_true",
+                   help="with --flight: the Kalman-filter wrench observer's C (with --model, "
+                        "the GP in its process model) goes beside, between the halves before "
+                        "the compensation, and is checked against its CasADi filter")  # fmt: skip
+    p.add_argument("--variance", choices=("local", "exact"),
+                   help="with --flight --model: the GP's predictive variance in the compensation "
+                        "and the observer, conditioned on the 8 nearest training points "
+                        "(local, the default) or on all of them (exact)")  # fmt: skip
     p.add_argument("--seed", type=seed_argument, default=0,
                    help="seed of the check's wrench commands or flight noise "
                    "(default: %(default)s)")  # fmt: skip
@@ -158,7 +176,9 @@ def run(args: argparse.Namespace) -> int:
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     if args.flight:
         return _run_flight(args, params)
-    for option, value in (("--trajectory", args.trajectory), ("--model", args.model)):
+    for option, value in (("--trajectory", args.trajectory), ("--model", args.model),
+                          ("--variance", args.variance),
+                          ("--observer", args.observer or None)):
         if value is not None:
             raise ParameterError(option, "applies to --flight only")
     function = pinv_allocation()
@@ -226,18 +246,31 @@ def _check_flight(compiled: omav_flight_codegen.CompiledOmavFlight,
 
 
 def _check_compensated_flight(compiled: omav_flight_codegen.CompiledOmavFlight,
-                              model: GPModel, params: OmavParams, reference: Trajectory,
+                              model: GPModel | None, variance: str, observer: bool,
+                              params: OmavParams, reference: Trajectory,
                               seed: int) -> dict[str, Any]:  # fmt: skip
-    """``check`` with a GP model, on the default mismatched plant.
+    """``check`` with a GP model or the wrench observer, on the default mismatched plant.
 
-    The C's halves with the GP compensation's C between them flown in the loop against the
-    default blocks with the same compensator.
+    The C's halves with the observer's and the GP compensation's C between them flown in the
+    loop against the default blocks with the same compensator; with the observer also
+    ``observer``, its C against its CasADi filter replayed along the C's flight
+    (:meth:`~omnispin.toolbox.omav.WrenchObserver.replay`), and its C timed inside C along the
+    flight's desired wrenches and estimates.
     """
     config = SimulationConfig(seed=seed)
     duration = FLIGHT_CHECK_STEPS * config.dt_control
+
+    def compensator() -> Any:
+        gp = None if model is None else GPCompensator(
+            model, CompensatorSettings(variance=variance), backend="c")
+        return gp if not observer else WrenchObserver(
+            params, config.dt_control, model=model, compensator=gp,
+            settings=ObserverSettings(variance=variance), backend="c")
+
+    compensators = {"blocks": compensator(), "c": compensator()}
     flown = {
         kind: simulate(params, reference, plant="default", config=config, duration_s=duration,
-                       compensator=GPCompensator(model, backend="c"), **extra)
+                       compensator=compensators[kind], **extra)
         for kind, extra in (("blocks", {}), ("c", {"flight_code": compiled}))
     }  # fmt: skip
     c, blocks = flown["c"], flown["blocks"]
@@ -246,11 +279,36 @@ def _check_compensated_flight(compiled: omav_flight_codegen.CompiledOmavFlight,
                       for key in ("u_cmd", "wrench_des", "wrench_cmd")) if steps else 0.0)
     same = c.status == blocks.status and c.t.size == blocks.t.size
     allocation = {name: int(sum(status == name for status in c.status)) for name in STATUSES}
-    return {"steps": steps, "max_difference": difference, "plant": "default",
-            "statuses": dict(Counter("ok" if status in STATUSES else status
-                                     for status in c.status)),
-            "allocation": allocation, "same_allocation": same,
-            "match": difference <= CHECK_TOLERANCE and same}  # fmt: skip
+    check = {"steps": steps, "max_difference": difference, "plant": "default",
+             "statuses": dict(Counter("ok" if status in STATUSES else status
+                                      for status in c.status)),
+             "allocation": allocation, "same_allocation": same,
+             "match": difference <= CHECK_TOLERANCE and same}  # fmt: skip
+    if observer:
+        flown_observer = compensators["c"]
+        wrench, external = flown_observer.replay(c.wrench_des, c.estimate, c.wrench_cmd)
+        estimates = np.asarray(flown_observer.estimates).reshape(-1, 6)[: c.t.size]
+        gap = float(np.max(np.abs(external - estimates), initial=0.0))
+        if model is None:  # nothing after the observer: its output is the command
+            gap = max(gap, float(np.max(np.abs(wrench - c.wrench_cmd), initial=0.0)))
+        filter_c = flown_observer.compiled()
+        filter_c.reset()
+        seconds, _, _ = filter_c.time_sequence(c.wrench_des, c.estimate)
+        check["observer"] = {"steps": int(c.t.size), "max_difference": gap,
+                             "statuses": dict(flown_observer.statuses),
+                             "match": gap <= CHECK_TOLERANCE,
+                             "median_us": float(np.median(seconds) * 1e6),
+                             "max_us": float(np.max(seconds) * 1e6)}  # fmt: skip
+        check["match"] = check["match"] and check["observer"]["match"]
+    return check
+
+
+def _merge_objects(build: dict[str, Any], more: dict[str, Any]) -> None:
+    """Add the objects of a further package to a :func:`cortex_m7_objects` summary."""
+    build["objects"].update(more["objects"])
+    build["flash_bytes_by_object"].update(more["flash_bytes_by_object"])
+    sizes = build["flash_bytes_by_object"].values()
+    build["flash_bytes"] = None if None in sizes else sum(sizes)
 
 
 def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
@@ -261,18 +319,28 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
     code = OmavFlightCode.geometric(params, initial=Estimate(start.position, start.velocity,
                                                              start.rotation, start.omega))
     model = None if args.model is None else GPModel.load(args.model)
+    if args.variance is not None and model is None:
+        raise ParameterError("--variance", "applies to --model only")
+    variance = args.variance or FLIGHT_VARIANCE
+    observer = (WrenchObserver(params, SimulationConfig().dt_control, model=model,
+                               settings=ObserverSettings(variance=variance))
+                if args.observer else None)  # fmt: skip
     recording = record_flight(params, reference, FLIGHT_CHECK_STEPS, seed=args.seed)
     middle = slice((FLIGHT_CHECK_STEPS - FLIGHT_EXAMPLE_STEPS) // 2,
                    (FLIGHT_CHECK_STEPS + FLIGHT_EXAMPLE_STEPS) // 2)  # fmt: skip
     example = ((recording.measurements[middle], recording.references[middle]) if args.run
                else None)  # fmt: skip
-    files = code.write_c(args.out, target=args.target, example=example, gp=model)
+    files = code.write_c(args.out, target=args.target, example=example, gp=model,
+                         gp_settings=CompensatorSettings(variance=variance),
+                         observer=observer)  # fmt: skip
     summary: dict[str, Any] = {
         "code": "flight",
         "vehicle": params.name,
         "target": args.target,
         "trajectory": name,
         "model": None if args.model is None else str(args.model),
+        "observer": observer is not None,
+        "variance": variance if model is not None else None,
         "dt_s": SimulationConfig().dt_control,
         "state": {part: code.step.state.width(part) for part in code.step.state.names},
         "params": {part: code.step.params.width(part) for part in code.step.params.names},
@@ -283,9 +351,10 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
             compiled = code.compiled()
             summary["build"] = {"compiler": "gcc", "flags": list(HOST_FLAGS),
                                 "library": str(compiled.library_path)}  # fmt: skip
-            summary["check"] = (_check_flight(compiled, recording) if model is None
-                                else _check_compensated_flight(compiled, model, params,
-                                                               reference, args.seed))
+            summary["check"] = (
+                _check_flight(compiled, recording) if model is None and observer is None
+                else _check_compensated_flight(compiled, model, variance, args.observer,
+                                               params, reference, args.seed))
             compiled.reset()
             seconds, _, _ = compiled.time_sequence(recording.measurements,
                                                    recording.references)  # fmt: skip
@@ -297,6 +366,9 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
                 args.out, omav_flight_codegen.OMAV_FLIGHT_FUNCTION, "omnispin_omav",
                 *(() if model is None else ("omnispin_gp",)),
             )  # fmt: skip
+            if observer is not None:
+                _merge_objects(summary["build"], cortex_m7_objects(
+                    args.out, OBSERVER_FUNCTION, "omnispin_observer"))
         if args.run:
             summary["run"] = example_run(omav_flight_codegen.build_example,
                                          omav_flight_codegen.run_example, args.out, args.target,

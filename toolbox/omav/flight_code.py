@@ -28,6 +28,7 @@ from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav_loop import MEASUREMENT, RECORD, FlightStep, flight_step, loop_step
 from omnispin.toolbox.omav.blocks import loop_blocks, resolve_blocks
 from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricController
+from omnispin.toolbox.omav.observer import WrenchObserver
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import (
     SimulationConfig,
@@ -187,18 +188,22 @@ class OmavFlightCode:
     def write_c(
         self, directory: str | Path, *, target: str = "host",
         example: tuple[ArrayLike, ArrayLike] | None = None, gp: GPModel | None = None,
-        gp_settings: CompensatorSettings | None = None,
+        gp_settings: CompensatorSettings | None = None, observer: WrenchObserver | None = None,
     ) -> list[Path]:  # fmt: skip
         """Write the C package into ``directory``; return the files.
 
         :func:`omnispin.solvers.omav_flight_codegen.write_sources` with this code's step,
         parameters and initial state; ``example`` the ``(measurements, references)`` its
         example program replays; ``gp`` a GP model whose compensation (5.15) goes beside it
-        and into the example, between the two halves of each period.
+        and into the example, between the two halves of each period; ``observer`` a wrench
+        observer whose C goes beside it and into the example, between the halves before the
+        compensation.
         """
+        observed = None if observer is None else (observer.function, observer.parameters,
+                                                  observer.model is not None)  # fmt: skip
         return write_sources(self.step, self.parameters, self.initial_state, directory,
-                             target=target, example=example, gp=gp,
-                             gp_settings=gp_settings)  # fmt: skip
+                             target=target, example=example, gp=gp, gp_settings=gp_settings,
+                             observer=observed)  # fmt: skip
 
     def compiled(self) -> CompiledOmavFlight:
         """The generated C compiled for this host and loaded (cached by content)."""

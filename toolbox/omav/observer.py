@@ -13,11 +13,14 @@ the loop: a "1 - cosine" gust force.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from omnispin.solvers.omav_observer_codegen import CompiledWrenchObserver, write_sources
 from omnispin.symbolic.gp import GPModel, posterior_mean, posterior_variance
 from omnispin.symbolic.omav import STATE
 from omnispin.symbolic.omav_observer import (
@@ -32,12 +35,19 @@ from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.params import ParameterError
 
-__all__ = ["ObserverSettings", "WrenchObserver", "estimate_errors", "gust_force", "wind_gust"]
+__all__ = ["BACKENDS", "ObserverSettings", "WrenchObserver", "estimate_errors", "gust_force",
+           "wind_gust"]
+
+#: Where :class:`WrenchObserver` runs its filter: CasADi (the block of the loop), or the
+#: generated C a flight computer runs (:mod:`omnispin.solvers.omav_observer_codegen`).
+BACKENDS: tuple[str, ...] = ("casadi", "c")
 
 
 @dataclass(frozen=True)
 class ObserverSettings:
     """Noise levels of the wrench observer (standard deviations; the thesis gives none).
+
+    And how the GP's predictive variance (5.13) in its process noise is computed.
 
     Attributes
     ----------
@@ -59,11 +69,20 @@ class ObserverSettings:
         Standard deviations of the external force and torque at the start.
     reject
         Cancel the estimated external wrench (``True``) or only estimate it (``False``).
+    variance
+        ``"exact"``: (5.13) with the ``N x N`` factor of each GP as a constant; ``"local"``:
+        conditioned on the ``local_points`` nearest training points only (an upper bound of
+        it, :func:`omnispin.symbolic.gp.posterior_variance`), whose generated C holds the
+        training inputs only: about 1 MB of flash less for 200 points and three GPs.
+    local_points
+        ``M`` of the local variance (8, as the GP compensation's C,
+        :class:`~omnispin.solvers.compensation.CompensatorSettings`).
 
     Raises
     ------
     ParameterError
-        If a level is not a positive finite number, naming it.
+        If a level is not a positive finite number, the variance not ``"exact"`` or
+        ``"local"`` or ``local_points`` not a positive integer, naming it.
 
     Examples
     --------
@@ -84,13 +103,20 @@ class ObserverSettings:
     force_initial_N: float = 2.0
     torque_initial_N_m: float = 0.2
     reject: bool = True
+    variance: str = "exact"
+    local_points: int = 8
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if name == "reject":
+            if name in ("reject", "variance", "local_points"):
                 continue
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(name, "must be a positive finite number")
+        if self.variance not in ("exact", "local"):
+            raise ParameterError("variance", f"must be 'exact' or 'local' (got {self.variance!r})")
+        if (isinstance(self.local_points, bool) or not isinstance(self.local_points, int)
+                or self.local_points < 1):
+            raise ParameterError("local_points", "must be a positive integer")
 
 
 class WrenchObserver:
@@ -111,15 +137,31 @@ class WrenchObserver:
         The GP of the actuation mismatch (5.10) in the process model, its variance (5.13) as
         process noise; ``None``: no model (the observer lumps the mismatch in).
     compensator
-        A compensator with a CasADi block run after the rejection, normally the
+        A compensator run after the rejection, normally the
         :class:`~omnispin.solvers.compensation.GPCompensator` of ``model``; ``None``: none.
+        With ``backend="casadi"`` its CasADi block (``casadi_block()``) runs inside the
+        observer's; with ``"c"`` it is called as a compensator,
+        ``compensator(W, estimate=..., t=...)`` (a ``GPCompensator`` with ``backend="c"``:
+        the flight computer's C), and the command it returns is what the filter is told was
+        sent.
     settings
         Noise levels (:class:`ObserverSettings`).
+    backend
+        ``"casadi"`` (the loop's block) or ``"c"``: the filter in its generated C, compiled
+        for this host (cached) and called through ctypes, the code a flight computer runs
+        (:class:`omnispin.solvers.omav_observer_codegen.CompiledWrenchObserver`).
 
     Attributes
     ----------
+    function
+        The filter alone, :func:`~omnispin.symbolic.omav_observer.wrench_observer` with this
+        observer's model and no inner compensator (what :meth:`write_c` generates).
+    parameters
+        Its parameter vector (:data:`~omnispin.symbolic.omav_observer.OBSERVER_PARAMETERS`).
     estimates : list of numpy.ndarray
         The external wrench after each call from Python, ``(d_F^E, d_M^B)``.
+    statuses : collections.Counter
+        With ``backend="c"``: the C's status names over the calls (``"ok"`` normally).
 
     Examples
     --------
@@ -151,43 +193,116 @@ class WrenchObserver:
         model: GPModel | None = None,
         compensator: Any = None,
         settings: ObserverSettings | None = None,
+        backend: str = "casadi",
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ParameterError("dt", "must be a positive finite number [s]")
+        if backend not in BACKENDS:
+            raise ParameterError("backend", f"must be one of {BACKENDS} (got {backend!r})")
         self.params, self.dt, self.model = params, float(dt), model
+        self.compensator, self.backend = compensator, backend
         self.settings = settings if settings is not None else ObserverSettings()
-        inner = None if compensator is None else compensator.casadi_block()
-        gp = () if model is None else (posterior_mean(model), posterior_variance(model),
+        local = self.settings.local_points if self.settings.variance == "local" else None
+        gp = () if model is None else (posterior_mean(model), posterior_variance(model, local),
                                        tuple(int(i) for i in model.output_index))  # fmt: skip
-        function = wrench_observer(*gp, inner=None if inner is None else inner.function)
+        self._gp = gp
+        self.function = wrench_observer(*gp)
         s = self.settings
-        own = OBSERVER_PARAMETERS.pack(
+        self.parameters = OBSERVER_PARAMETERS.pack(
             vehicle=params.vector(), dt=self.dt, q_velocity=s.velocity_walk**2,
             q_rate=s.rate_walk**2, q_force=s.force_walk_N**2, q_torque=s.torque_walk_N_m**2,
             r_velocity=s.velocity_std_m_s**2, r_rate=s.rate_std_rad_s**2,
             p_force=s.force_initial_N**2, p_torque=s.torque_initial_N_m**2,
             reject=float(s.reject),
         )  # fmt: skip
-        state0 = np.zeros(OBSERVER_STATE.size)
-        if inner is not None:
-            own = np.r_[own, inner.params]
-            state0 = np.r_[state0, inner.state0]
-        self._block = CasadiBlock(function, state0, own)
-        self._runner = BlockRunner(self._block)
+        self._block: CasadiBlock | None = None
+        self._runner: BlockRunner | None = None
+        self._compiled: CompiledWrenchObserver | None = None
+        if backend == "c":
+            self._compiled = CompiledWrenchObserver(self.function, self.parameters)
+        else:
+            self._runner = BlockRunner(self.casadi_block())
         self.estimates: list[np.ndarray] = []
+        self.statuses: Counter[str] = Counter()
 
     def casadi_block(self) -> CasadiBlock:
         """The observer (with its inner compensator) as a block of the compiled loop."""
+        if self._block is None:
+            inner = None if self.compensator is None else self.compensator.casadi_block()
+            function = (self.function if inner is None
+                        else wrench_observer(*self._gp, inner=inner.function))  # fmt: skip
+            own, state0 = self.parameters, np.zeros(OBSERVER_STATE.size)
+            if inner is not None:
+                own, state0 = np.r_[own, inner.params], np.r_[state0, inner.state0]
+            self._block = CasadiBlock(function, state0, own)
         return self._block
 
+    def compiled(self) -> CompiledWrenchObserver:
+        """The generated C of the observer (without the compensator), compiled for this host.
+
+        The one this observer runs with ``backend="c"``; else a new one (built, or loaded
+        from the cache).
+        """
+        return self._compiled or CompiledWrenchObserver(self.function, self.parameters)
+
+    def write_c(
+        self, directory: str | Path, *, target: str = "host",
+        example: tuple[ArrayLike, ArrayLike, ArrayLike] | None = None,
+    ) -> list[Path]:  # fmt: skip
+        """Write the observer's C package for a flight computer; return the files.
+
+        :func:`omnispin.solvers.omav_observer_codegen.write_sources` with this observer's
+        filter (and model) and parameters; a compensator after it has its own C
+        (:func:`omnispin.solvers.compensation_codegen.write_sources`).
+        """
+        return write_sources(self.function, self.parameters, directory,
+                             with_model=self.model is not None, target=target,
+                             example=example)  # fmt: skip
+
+    def replay(self, wrenches_des: ArrayLike, estimates: ArrayLike,
+               wrenches_sent: ArrayLike) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The filter alone (CasADi) along a recorded sequence, from its start.
+
+        What the C example program does (``omnispin_observer_example.c``): each period
+        :attr:`function` of ``W_des`` and the estimate, then the command sent that period in
+        place of its own output (``omnispin_observer_sent``), as when a compensation follows.
+        This observer's own state is not touched.
+
+        Returns
+        -------
+        tuple
+            The filter's wrench ``W_des - (R^T d_F, d_M)`` (K, 6) and the external wrench
+            after each period (K, 6).
+        """
+        w = np.asarray(wrenches_des, dtype=float).reshape(-1, 6)
+        e = np.asarray(estimates, dtype=float).reshape(w.shape[0], -1)
+        sent = np.asarray(wrenches_sent, dtype=float).reshape(w.shape[0], 6)
+        state = np.zeros(OBSERVER_STATE.size)
+        out, external = np.zeros_like(w), np.zeros_like(w)
+        for k in range(w.shape[0]):
+            wrench, state = (np.asarray(v).ravel()
+                             for v in self.function(w[k], e[k], 0.0, state, self.parameters))
+            z = FILTER_STATE.split(OBSERVER_STATE.split(state)["z"])
+            out[k], external[k] = wrench, np.r_[z["d_F"], z["d_M"]]
+            state[OBSERVER_STATE["W_prev"]] = sent[k]
+        return out, external
+
     def reset(self) -> None:
-        """Restart the filter (and the inner compensator) and forget the estimates."""
-        self._runner.reset()
+        """Restart the filter (and the compensator) and forget the estimates."""
+        if self._compiled is not None:
+            self._compiled.reset()
+            if hasattr(self.compensator, "reset"):
+                self.compensator.reset()
+        else:
+            self._runner.reset()
         self.estimates = []
+        self.statuses = Counter()
 
     @property
     def external_wrench(self) -> np.ndarray:
         """The current estimate of the external wrench ``(d_F^E, d_M^B)`` [N, N m]."""
+        if self._compiled is not None:
+            return self._compiled.external_wrench
         z = FILTER_STATE.split(OBSERVER_STATE.split(self._runner.state[: OBSERVER_STATE.size])["z"])
         return np.r_[z["d_F"], z["d_M"]]
 
@@ -201,7 +316,15 @@ class WrenchObserver:
         if wrench.size != 6:
             raise ParameterError("wrench_des", f"must have the 6 entries of a wrench "
                                  f"(got {wrench.size})")  # fmt: skip
-        (w_cmd,) = self._runner(wrench, estimate.vector(), t)
+        if self._compiled is None:
+            (w_cmd,) = self._runner(wrench, estimate.vector(), t)
+        else:
+            status, w_cmd = self._compiled.step(wrench, estimate.vector())
+            self.statuses[status] += 1
+            if self.compensator is not None:
+                w_cmd = np.asarray(self.compensator(w_cmd, estimate=estimate, t=t),
+                                   dtype=float).ravel()
+                self._compiled.sent(w_cmd)
         self.estimates.append(self.external_wrench)
         return w_cmd
 

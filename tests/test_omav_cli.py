@@ -300,7 +300,9 @@ def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
       "--integral-gain: applies to --controller geometric only"),
      (["--integral-gain", "-1"], "--integral-gain: must be >= 0"),
      (["--gust", "1", "0", "0", "--gust-duration", "0"], "--gust-duration: must be > 0 [s]"),
-     (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]")],
+     (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]"),
+     (["--plant", "ideal"], "--plant: must be one of nominal, default, severe, partb2, "
+      "partb2-static or MODULE:FUNCTION (got 'ideal')")],
 )  # fmt: skip
 def test_fly_names_a_bad_option_or_one_of_the_other_controller(argv, message):
     proc = subprocess.run(

@@ -354,4 +354,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m`` runs this file as ``__main__``, a second copy of the module whose
+    # ``UsageError`` is not the one the commands raise: run the module they import
+    sys.exit(importlib.import_module("omnispin.toolbox.cli.main").main())

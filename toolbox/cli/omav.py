@@ -24,6 +24,7 @@ from omnispin.toolbox.cli import (
     omav_analyze,
     omav_codegen,
     omav_compensation_codegen,
+    omav_learn,
     omav_nmpc_codegen,
     omav_sliding_codegen,
     omav_sliding_train,
@@ -139,6 +140,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.add_argument("--json", action="store_true", help="print JSON")
     fly.set_defaults(func=run_fly)
 
+    omav_learn.register(commands)
     omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)
     omav_compensation_codegen.register(commands)

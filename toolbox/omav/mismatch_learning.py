@@ -18,8 +18,7 @@ from typing import Any
 
 import numpy as np
 from omnispin.solvers.compensation import CompensatorSettings
-from omnispin.symbolic.gp import GPModel
-from omnispin.symbolic.omav import WRENCH
+from omnispin.symbolic.gp import WRENCH_NAMES, GPModel
 from omnispin.toolbox.learning import fit_mismatch_gp
 from omnispin.toolbox.omav.batch import fly
 from omnispin.toolbox.omav.measured_wrench import MeasuredWrench, measured_wrench
@@ -154,10 +153,15 @@ def learn_mismatch(
     )  # fmt: skip
 
 
-def prediction_errors(model: GPModel, measured: MeasuredWrench) -> dict[str, list[float]]:
+def prediction_errors(
+    model: GPModel, measured: MeasuredWrench, components: Sequence[str] = WRENCH_NAMES[3:]
+) -> dict[str, list[float]]:
     """Table 5.1: mean and std per body axis of ``|M_cmd - M_meas|`` and ``|M_pred - M_meas|``.
 
     ``M_pred = M_cmd + mu_M(W_cmd)`` is the torque the learned model predicts for the command.
+    ``components`` (names of :data:`~omnispin.symbolic.gp.WRENCH_NAMES`; the torques by
+    default, as the table) gives the same for other wrench components, e.g. the model's own
+    ``model.output_names``; a component the model does not have is predicted as commanded.
 
     Examples
     --------
@@ -185,14 +189,14 @@ def prediction_errors(model: GPModel, measured: MeasuredWrench) -> dict[str, lis
     >>> bool(min(errors["reduction"]) > 0.9)
     True
     """
-    torque = WRENCH["M"]
-    cmd = measured.wrench_cmd[:, torque]
-    meas = measured.wrench_meas[:, torque]
+    columns = [WRENCH_NAMES.index(name) for name in components]
+    cmd = measured.wrench_cmd[:, columns]
+    meas = measured.wrench_meas[:, columns]
     mean, _ = model.predict(measured.wrench_cmd)
     pred = cmd.copy()
-    for column, index in enumerate(model.output_index):
-        if index >= torque.start:
-            pred[:, index - torque.start] += mean[:, column]
+    for output, index in enumerate(model.output_index):
+        if index in columns:
+            pred[:, columns.index(index)] += mean[:, output]
     nominal, learned = np.abs(cmd - meas), np.abs(pred - meas)
     return {
         "nominal_mean": nominal.mean(axis=0).tolist(),

@@ -1,0 +1,76 @@
+"""``omnispin omav learn``: the model file it writes is the Python pipeline's, checked on a new
+flight; bad options are named."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from omnispin.symbolic.gp import GPModel
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.omav import OmavParams, SimulationConfig, simulate, trajectory
+from omnispin.toolbox.omav.measured_wrench import measured_wrench
+from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, training_data
+from omnispin.toolbox.omav.trajectories import excited
+
+ARGS = ["omav", "learn", "--trajectory", "pitch", "--points", "40", "--flights", "2",
+        "--restarts", "1", "--json"]  # fmt: skip
+
+
+def test_learn_writes_the_pipelines_model_and_checks_it_on_a_new_flight(tmp_path, capsys):
+    assert main([*ARGS, "--out", str(tmp_path / "model")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    model = GPModel.load(out["model"])
+    assert out["model"].endswith("model.npz") and out["outputs"] == ["M_x", "M_y", "M_z"]
+    omav = OmavParams.reference()
+    data = training_data(omav, excited(trajectory("pitch")), plant="default", seeds=(0, 1))
+    expected = learn_mismatch(data, n_points=40, restarts=1, seed=0)
+    assert out["samples"] == data.wrench_cmd.shape[0] and out["points"] == 40
+    np.testing.assert_array_equal(model.X, expected.X)
+    np.testing.assert_allclose(model.lengthscale, expected.lengthscale, rtol=1e-9)
+    assert out["hyperparameters"]["M_z"]["noise_variance"] == pytest.approx(
+        float(expected.noise_variance[2]), rel=1e-9)
+    # the validation flight, measured independently: the learned torque is closer to it
+    log = simulate(omav, trajectory("pitch"), plant="default", config=SimulationConfig(seed=50))
+    measured = measured_wrench(log, omav)
+    mean, _ = model.predict(measured.wrench_cmd)
+    learned = np.abs(measured.wrench_cmd[:, 3:] + mean - measured.wrench_meas[:, 3:]).mean(0)
+    np.testing.assert_allclose(out["validation"]["learned_mean"], learned, rtol=1e-9)
+    assert all(r > 0.5 for r in out["validation"]["reduction"])  # the mismatch is learned
+    assert out["validation"]["seed"] == 50 and not out["validation"]["diverged"]
+
+
+def test_learn_models_the_forces_when_asked(tmp_path, capsys):
+    assert main([*ARGS, "--outputs", "forces", "--flights", "1", "--out",
+                 str(tmp_path / "forces.npz")]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["outputs"] == ["F_x", "F_y", "F_z"] == list(GPModel.load(out["model"]).output_names)
+    assert len(out["validation"]["nominal_mean"]) == 3
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--points", "0"], "argument --points: must be a positive integer (got 0)"),
+    (["--excitation", "-0.1"], "--excitation: must be within [0, 0.5] rad (got -0.1)"),
+    (["--points", "100000", "--flights", "1"],
+     "--points: must be at most the 1728 training samples the flights gave"),
+    (["--plant", "ideal"], "--plant: must be one of nominal, default"),
+])  # fmt: skip
+def test_learn_names_a_bad_option(tmp_path, argv, message):
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "learn", "--trajectory",
+         "pitch", "--out", str(tmp_path / "m.npz"), *argv],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert "Traceback" not in proc.stderr and message in lines[-1], lines
+    assert len(lines) == 1 or lines[0].startswith("usage: omnispin omav learn"), lines
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_learn_refuses_a_directory_as_the_model_file(tmp_path, capsys):
+    assert main([*ARGS, "--out", str(tmp_path)]) == 2
+    assert f"--out: is a directory, not a model file ({tmp_path})" in capsys.readouterr().err

@@ -1,0 +1,154 @@
+"""``omnispin omav learn``: learn the Omav's actuation mismatch from flights, as a model file.
+
+The pipeline of thesis Part B1 sections 5.2 and 6.1 (:mod:`omnispin.toolbox.omav.
+mismatch_learning`): fly the excited training trajectory with the nominal controller on the
+true plant, measure the wrench with the IMU, subsample the ``(W_cmd, W_meas - W_cmd)`` pairs
+with k-medoids and fit the GPs (5.11)-(5.14) by maximum likelihood; then fly the trajectory
+once more without excitation, a flight the model has not seen, and report how far the command
+and the command plus the learned mismatch are from the measured wrench (Table 5.1). The model
+file is what ``omav fly --model``, ``omav codegen --flight --model`` and ``omav
+compensation-codegen --model`` read. JSON keys (``--json``) are documented in ``docs/cli.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from omnispin.toolbox.cli.main import SEED_MAX, UsageError, seed_argument
+from omnispin.toolbox.omav.measured_wrench import measured_wrench
+from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, prediction_errors, training_data
+from omnispin.toolbox.omav.params import OmavParams
+from omnispin.toolbox.omav.plant import PLANTS, load_plant
+from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
+from omnispin.toolbox.omav.trajectories import TRAJECTORIES, excited, trajectory
+from omnispin.toolbox.params import ParameterError
+
+__all__ = ["OUTPUTS", "VALIDATION_SEED_OFFSET", "register", "run_learn"]
+
+#: The wrench components ``--outputs`` can model.
+OUTPUTS: tuple[str, ...] = ("torques", "forces", "wrench")
+#: The validation flight's noise seed is ``--seed`` plus this, as in the compensation study.
+VALIDATION_SEED_OFFSET = 50
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer (got {text!r})") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer (got {value})")
+    return value
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``learn`` to the ``omav`` command group."""
+    parser = commands.add_parser(
+        "learn",
+        help="learn the actuation mismatch from training flights: a GP model file",
+        description="Fly the training trajectory with sinusoidal attitude excitation and the "
+        "nominal geometric controller on the true plant, measure the wrench with the IMU, "
+        "fit GPs of the mismatch W_meas - W_cmd on k-medoid points by maximum likelihood "
+        "(5.11)-(5.14) and write them as a model file; then check the model on one more "
+        "flight without excitation (Table 5.1).",
+    )
+    parser.add_argument("--out", type=Path, required=True, metavar="FILE",
+                        help="the model file to write (.npz)")  # fmt: skip
+    parser.add_argument("--trajectory", choices=TRAJECTORIES, default="tilt-sweep",
+                        help="training trajectory (default: %(default)s, the tilts of the "
+                             "figure-8)")  # fmt: skip
+    parser.add_argument("--plant", default="default",
+                        help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (default: "
+                             "%(default)s)")  # fmt: skip
+    parser.add_argument("--plant-seed", type=seed_argument, default=0,
+                        help="seed of the default mismatched plant's random draw")
+    parser.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
+    parser.add_argument("--outputs", choices=OUTPUTS, default="torques",
+                        help="modelled wrench components (default: %(default)s, as the "
+                             "thesis)")  # fmt: skip
+    parser.add_argument("--points", type=_positive_int, default=200,
+                        help="k-medoid training points per GP (default: %(default)s)")
+    parser.add_argument("--flights", type=_positive_int, default=2,
+                        help="training flights, one per noise seed (default: %(default)s)")
+    parser.add_argument("--restarts", type=_positive_int, default=3,
+                        help="maximum-likelihood optimisations per GP (default: %(default)s)")
+    parser.add_argument("--excitation", type=float, default=0.06, metavar="RAD",
+                        help="amplitude of the attitude excitation about each axis [rad] "
+                             "(default: %(default)s; 0: none)")  # fmt: skip
+    parser.add_argument("--seed", type=seed_argument, default=0,
+                        help="noise seed of the first training flight, and of the fit")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run_learn)
+
+
+def run_learn(args: argparse.Namespace) -> int:
+    """Fly, learn, write the model file, check it on a fresh flight; print the summary."""
+    if not (math.isfinite(args.excitation) and 0.0 <= args.excitation <= 0.5):
+        raise ParameterError("--excitation", f"must be within [0, 0.5] rad (got "
+                             f"{args.excitation:g})")  # fmt: skip
+    if args.seed + max(args.flights - 1, VALIDATION_SEED_OFFSET) > SEED_MAX:
+        raise ParameterError("--seed", f"must leave room for the flights' seeds: at most "
+                             f"{SEED_MAX - max(args.flights - 1, VALIDATION_SEED_OFFSET)}")
+    if args.out.exists() and args.out.is_dir():
+        raise ParameterError("--out", f"is a directory, not a model file ({args.out})")
+    params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    try:
+        plant = load_plant(args.plant, params, seed=args.plant_seed)
+    except ValueError as exc:
+        raise UsageError(f"--plant: {exc}") from None
+    config = SimulationConfig()
+    base = trajectory(args.trajectory)
+    training = (excited(base, amplitudes_rad=(args.excitation,) * 3) if args.excitation > 0
+                else base)  # fmt: skip
+    seeds = tuple(range(args.seed, args.seed + args.flights))
+    start = time.perf_counter()
+    data = training_data(params, training, plant=plant, seeds=seeds, config=config)
+    flown = time.perf_counter()
+    if data.wrench_cmd.shape[0] < args.points:
+        raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
+                             "training samples the flights gave")  # fmt: skip
+    model = learn_mismatch(data, n_points=args.points, outputs=args.outputs,
+                           restarts=args.restarts, seed=args.seed)  # fmt: skip
+    fitted = time.perf_counter()
+    path = model.save(args.out)
+    validation = simulate(params, base, plant=plant,
+                          config=config.replace(seed=args.seed + VALIDATION_SEED_OFFSET))
+    errors = prediction_errors(model, measured_wrench(validation, params), model.output_names)
+    summary: dict[str, Any] = {
+        "model": str(path),
+        "trajectory": args.trajectory,
+        "plant": args.plant,
+        "outputs": list(model.output_names),
+        "points": model.n_points,
+        "flights": args.flights,
+        "samples": int(data.wrench_cmd.shape[0]),
+        "excitation_rad": args.excitation,
+        "seed": args.seed,
+        "diverged_flights": int(sum(log.diverged for log in data.logs)),
+        "hyperparameters": {
+            name: {"lengthscale": model.lengthscale[k].tolist(),
+                   "signal_variance": float(model.signal_variance[k]),
+                   "noise_variance": float(model.noise_variance[k]),
+                   "mean": float(model.mean[k])}
+            for k, name in enumerate(model.output_names)
+        },  # fmt: skip
+        "validation": {"trajectory": args.trajectory,
+                       "seed": args.seed + VALIDATION_SEED_OFFSET,
+                       "diverged": validation.diverged, **errors},  # fmt: skip
+        "seconds": {"flights": flown - start, "fit": fitted - flown},
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {path}: GPs of {', '.join(model.output_names)} on {model.n_points} of "
+              f"{summary['samples']} samples of {args.flights} {args.trajectory} flights")
+        for k, name in enumerate(model.output_names):
+            print(f"  {name}: mean |command - measured| {errors['nominal_mean'][k]:.4f}, "
+                  f"|command + learned - measured| {errors['learned_mean'][k]:.4f} on a new "
+                  f"flight ({100 * errors['reduction'][k]:.1f} % less)")  # fmt: skip
+    return 0

@@ -56,6 +56,7 @@ __all__ = [
     "WORK_ARG",
     "CompileError",
     "FlightLibrary",
+    "board_script",
     "c_list",
     "c_source",
     "cache_directory",
@@ -64,6 +65,7 @@ __all__ = [
     "compile_function",
     "compile_library",
     "compile_shared",
+    "example_files",
     "example_inputs_header",
     "example_output",
     "example_rows",
@@ -79,6 +81,7 @@ __all__ = [
     "simd_body",
     "stack_used_bytes",
     "work_sizes",
+    "write_texts",
 ]
 
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
@@ -1048,6 +1051,71 @@ class FlightLibrary:
     @state.setter
     def state(self, value: ArrayLike) -> None:
         self._state.x[:] = [float(v) for v in np.asarray(value, float).ravel()]
+
+
+def board_script(prefix: str) -> str:
+    """The name of the MPS2 AN500 linker script of the package ``prefix`` (its example on qemu).
+
+    Examples
+    --------
+    >>> board_script("omnispin_omav")
+    'omnispin_omav_mps2_an500.ld'
+    """
+    return f"{prefix}_mps2_an500.ld"
+
+
+def example_files(
+    prefix: str, what: str, arrays: Mapping[str, tuple[np.ndarray, str]], target: str,
+    defines: Mapping[str, int] | None = None,
+) -> dict[str, str]:
+    """The files an example program adds to the C package ``prefix``, name to text.
+
+    The recorded inputs ``PREFIX_example_inputs.h`` (:func:`example_inputs_header` of
+    ``prefix``, ``what``, ``arrays`` and ``defines``), the shipped program ``PREFIX_example.c``
+    and ``omnispin_example_output.h``; for ``target="cortex-m7"`` also the bare-metal start-up
+    (:data:`STARTUP_SOURCE`) and the board's linker script (:func:`board_script`: 4 MB of
+    flash and of RAM, a 64 kB stack), for qemu.
+
+    Examples
+    --------
+    >>> inputs = {"estimates": (np.zeros((2, 3)), "3")}
+    >>> sorted(example_files("omnispin_mpc", "estimates", inputs, "host"))
+    ['omnispin_example_output.h', 'omnispin_mpc_example.c', 'omnispin_mpc_example_inputs.h']
+    >>> sorted(set(example_files("omnispin_mpc", "estimates", inputs, "cortex-m7"))
+    ...        - set(example_files("omnispin_mpc", "estimates", inputs, "host")))
+    ['omnispin_mpc_mps2_an500.ld', 'omnispin_startup.c']
+    """
+    files = {
+        f"{prefix}_example_inputs.h": example_inputs_header(prefix, what, arrays, defines),
+        **{name: c_source(name) for name in (f"{prefix}_example.c", "omnispin_example_output.h")},
+    }
+    if target == "cortex-m7":
+        files[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
+        files[board_script(prefix)] = mps2_an500_linker_script("4M", "4M", "64K")
+    return files
+
+
+def write_texts(directory: str | Path, texts: Mapping[str, str],
+                files: Sequence[Path] = ()) -> list[Path]:  # fmt: skip
+    """Write each ``name -> text`` of ``texts`` into ``directory``; return ``files`` and them.
+
+    The last step of a package's ``write_sources``: its generated headers and the shipped
+    sources (:func:`c_source`) beside CasADi's files (``files``, :func:`generate_c`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = write_texts(tmp, {"a.h": "/* a */", "b.c": "int b;"})
+    ...     [(p.name, p.read_text()) for p in paths]
+    [('a.h', '/* a */'), ('b.c', 'int b;')]
+    """
+    written = list(files)
+    for name, text in texts.items():
+        path = Path(directory) / name
+        path.write_text(text)
+        written.append(path)
+    return written
 
 
 def example_inputs_header(prefix: str, what: str, arrays: Mapping[str, tuple[np.ndarray, str]],

@@ -41,20 +41,20 @@ from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
     INT_P,
-    STARTUP_SOURCE,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
+    board_script,
     c_list,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     pointer,
     run_example_program,
     work_sizes,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -90,7 +90,7 @@ FLIGHT_FUNCTION = "monospinner_flight_step"
 
 _N_Z = len(MEASURED_STATES)
 _FIXED = ("omnispin_monospinner.h", "omnispin_monospinner.c", "omnispin_monospinner_bench.c")
-_BOARD_SCRIPT = "omnispin_monospinner_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_monospinner")
 
 
 def check_flight(flight: FlightStep, parameters: ArrayLike) -> tuple[ca.Function, np.ndarray]:
@@ -260,23 +260,12 @@ def write_sources(
         if measurements.shape[1] != _N_Z or not np.all(np.isfinite(measurements)):
             raise ParameterError("example", f"must be finite measurements (K, {_N_Z}) in the "
                                  f"order {MEASURED_STATES}")  # fmt: skip
-        generated["omnispin_monospinner_example_inputs.h"] = example_inputs_header(
-            "omnispin_monospinner", "measurements",
-            {"z": (measurements, "OMNISPIN_MONOSPINNER_N_Z")})
-        for name in ("omnispin_monospinner_example.c", "omnispin_example_output.h"):
-            generated[name] = c_source(name)
-        if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+        generated = example_files("omnispin_monospinner", "measurements",
+                                  {"z": (measurements, "OMNISPIN_MONOSPINNER_N_Z")}, target)
     files = generate_c(function, directory)
     generated["omnispin_monospinner_config.h"] = _config_header(flight, function, values, state0)
-    for name in _FIXED:
-        generated[name] = c_source(name)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    generated.update((name, c_source(name)) for name in _FIXED)
+    return write_texts(directory, generated, files)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

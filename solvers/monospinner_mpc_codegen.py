@@ -44,14 +44,14 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     INT_P,
-    STARTUP_SOURCE,
+    board_script,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
-    mps2_an500_linker_script,
+    example_files,
     pointer,
     run_example_program,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_LINK_FLAGS,
@@ -86,7 +86,7 @@ MPC_STATUS: dict[int, str] = {
 }
 
 _FIXED = ("omnispin_mpc.h", "omnispin_mpc.c", "omnispin_mpc_bench.c")
-_BOARD_SCRIPT = "omnispin_mpc_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_mpc")
 
 
 @dataclass(frozen=True)
@@ -271,21 +271,11 @@ def write_sources(
         np.asarray(estimates, dtype=float))  # fmt: skip
     if inputs.shape[1] != mpc.n_states or not np.all(np.isfinite(inputs)):
         raise ParameterError("estimates", f"must be finite, of shape (K, {mpc.n_states})")
-    example = example_inputs_header("omnispin_mpc", "estimates",
-                                    {"inputs": (inputs, "OMNISPIN_MPC_N_X")})  # fmt: skip
     generated = {"omnispin_mpc_config.h": _config_header(mpc),
-                 "omnispin_mpc_example_inputs.h": example}  # fmt: skip
-    for name in (*_FIXED, "omnispin_mpc_example.c", "omnispin_example_output.h"):
-        generated[name] = c_source(name)
-    if target == "cortex-m7":
-        generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-        generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
-    files = []
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+                 **{name: c_source(name) for name in _FIXED},
+                 **example_files("omnispin_mpc", "estimates",
+                                 {"inputs": (inputs, "OMNISPIN_MPC_N_X")}, target)}  # fmt: skip
+    return write_texts(directory, generated)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

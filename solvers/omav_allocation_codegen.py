@@ -30,15 +30,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.allocation import pinv_allocation
 from omnispin.solvers.codegen import (
-    STARTUP_SOURCE,
-    c_source,
+    board_script,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     run_example_program,
     work_sizes,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -61,7 +60,7 @@ __all__ = [
 #: Name of the generated allocation (its C symbol and file).
 ALLOCATION_FUNCTION = "omav_pinv_allocation"
 
-_BOARD_SCRIPT = "omnispin_allocation_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_allocation")
 
 
 def _parameters(params: ArrayLike) -> np.ndarray:
@@ -117,21 +116,9 @@ def write_sources(
     if wrenches.shape[1] != 6 or not np.all(np.isfinite(wrenches)):
         raise ParameterError("example", "must be finite wrench commands (K, 6)")
     sizes = {f"SZ_{name.upper()}": size for name, size in work_sizes([function]).items()}
-    generated = {
-        "omnispin_allocation_example_inputs.h": example_inputs_header(
-            "omnispin_allocation", "wrench commands", {"wrenches": (wrenches, "6")}, sizes),
-        "omnispin_allocation_example.c": c_source("omnispin_allocation_example.c"),
-        "omnispin_example_output.h": c_source("omnispin_example_output.h"),
-    }  # fmt: skip
-    if target == "cortex-m7":
-        generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-        generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
-    directory = Path(directory)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    return write_texts(directory, example_files("omnispin_allocation", "wrench commands",
+                                                {"wrenches": (wrenches, "6")}, target, sizes),
+                       files)  # fmt: skip
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

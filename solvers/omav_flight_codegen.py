@@ -42,20 +42,20 @@ from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
     INT_P,
-    STARTUP_SOURCE,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
+    board_script,
     c_list,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     pointer,
     run_example_program,
     work_sizes,
+    write_texts,
 )
 from omnispin.solvers.compensation import CompensatorSettings
 from omnispin.solvers.compensation_codegen import (
@@ -94,7 +94,7 @@ OMAV_FLIGHT_FUNCTION = "omav_flight_step"
 _FIXED = ("omnispin_omav.h", "omnispin_omav.c", "omnispin_omav_bench.c")
 _WITH_GP = "OMNISPIN_OMAV_WITH_GP"
 _WITH_OBSERVER = "OMNISPIN_OMAV_WITH_OBSERVER"
-_BOARD_SCRIPT = "omnispin_omav_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_omav")
 
 
 def _checked(flight: FlightStep, parameters: ArrayLike,
@@ -214,15 +214,10 @@ def write_sources(
                 or not np.all(np.isfinite(measurements)) or not np.all(np.isfinite(references))):
             raise ParameterError("example", f"must be finite measurements (K, {MEASUREMENT.size}) "
                                  f"and references (K, {REFERENCE.size})")  # fmt: skip
-        generated["omnispin_omav_example_inputs.h"] = example_inputs_header(
+        generated = example_files(
             "omnispin_omav", "measurements and references",
             {"measurements": (measurements, "OMNISPIN_OMAV_N_MEASUREMENT"),
-             "references": (references, "OMNISPIN_OMAV_N_REFERENCE")})  # fmt: skip
-        for name in ("omnispin_omav_example.c", "omnispin_example_output.h"):
-            generated[name] = c_source(name)
-        if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+             "references": (references, "OMNISPIN_OMAV_N_REFERENCE")}, target)  # fmt: skip
     files = generate_c(flight.control, directory, name=OMAV_FLIGHT_FUNCTION,
                        more=(flight.allocate,))  # fmt: skip
     if gp is not None:
@@ -235,13 +230,8 @@ def write_sources(
                                                      target=target)  # fmt: skip
     generated["omnispin_omav_config.h"] = _config_header(
         flight, values, state, with_gp=gp is not None, with_observer=observer is not None)
-    for name in _FIXED:
-        generated[name] = c_source(name)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    generated.update((name, c_source(name)) for name in _FIXED)
+    return write_texts(directory, generated, files)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

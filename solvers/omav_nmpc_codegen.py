@@ -40,16 +40,16 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     INT_P,
-    STARTUP_SOURCE,
+    board_script,
     c_list,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     pointer,
     run_example_program,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -76,7 +76,7 @@ NMPC_STATUS: dict[int, str] = {
 
 _SOLVER_NAME = "omav_nmpc_rti"
 _FIXED = ("omnispin_nmpc.h", "omnispin_nmpc.c", "omnispin_nmpc_bench.c")
-_BOARD_SCRIPT = "omnispin_nmpc_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_nmpc")
 
 
 def _config_header(problem: NMPCProblem, rti: RealTimeIteration) -> str:
@@ -185,26 +185,17 @@ def write_sources(
             raise ParameterError("example", f"must be finite states (K, {N_STATES}) and "
                                  f"references (K, {problem.settings.horizon_steps + 1}, "
                                  f"{REFERENCE.size})")  # fmt: skip
-        generated["omnispin_nmpc_example_inputs.h"] = example_inputs_header(
+        generated = example_files(
             "omnispin_nmpc", "states and references",
             {"states": (states, "OMNISPIN_NMPC_N_X"),
-             "references": (references, "OMNISPIN_NMPC_N_P - OMNISPIN_NMPC_N_X")})  # fmt: skip
-        for name in ("omnispin_nmpc_example.c", "omnispin_example_output.h"):
-            generated[name] = c_source(name)
-        if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+             "references": (references, "OMNISPIN_NMPC_N_P - OMNISPIN_NMPC_N_X")},
+            target)  # fmt: skip
     rti = rti_solver(problem)
     files = generate_c(rti.qp_data, directory, name=_SOLVER_NAME,
                        more=(rti.qp, problem.cold_start))  # fmt: skip
     generated["omnispin_nmpc_config.h"] = _config_header(problem, rti)
-    for name in _FIXED:
-        generated[name] = c_source(name)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    generated.update((name, c_source(name)) for name in _FIXED)
+    return write_texts(directory, generated, files)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

@@ -41,20 +41,20 @@ from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
     INT_P,
-    STARTUP_SOURCE,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
+    board_script,
     c_list,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     pointer,
     run_example_program,
     work_sizes,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -90,7 +90,7 @@ OBSERVER_STATUS: dict[int, str] = {
 OBSERVER_FUNCTION = "omav_wrench_observer"
 
 _FIXED = ("omnispin_observer.h", "omnispin_observer.c", "omnispin_observer_bench.c")
-_BOARD_SCRIPT = "omnispin_observer_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_observer")
 _POSITIVE = ("dt", "q_velocity", "q_rate", "q_force", "q_torque", "r_velocity", "r_rate",
              "p_force", "p_torque")  # fmt: skip
 
@@ -236,26 +236,16 @@ def write_sources(
                 or not all(np.all(np.isfinite(a)) for a in (wrenches, estimates, sent))):
             raise ParameterError("example", "must be finite desired wrenches (K, 6), estimates "
                                  f"(K, {ESTIMATE.size}) and sent wrenches (K, 6)")  # fmt: skip
-        generated["omnispin_observer_example_inputs.h"] = example_inputs_header(
+        generated = example_files(
             "omnispin_observer", "desired wrenches, estimates and sent commands",
             {"wrenches_des": (wrenches, "OMNISPIN_OBSERVER_WRENCH"),
              "estimates": (estimates, "OMNISPIN_OBSERVER_N_ESTIMATE"),
-             "wrenches_sent": (sent, "OMNISPIN_OBSERVER_WRENCH")})  # fmt: skip
-        for name in ("omnispin_observer_example.c", "omnispin_example_output.h"):
-            generated[name] = c_source(name)
-        if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+             "wrenches_sent": (sent, "OMNISPIN_OBSERVER_WRENCH")}, target)  # fmt: skip
     files = generate_c(function, directory)
     generated["omnispin_observer_config.h"] = _config_header(function, values,
                                                              with_model=with_model)
-    for name in _FIXED:
-        generated[name] = c_source(name)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    generated.update((name, c_source(name)) for name in _FIXED)
+    return write_texts(directory, generated, files)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

@@ -40,17 +40,17 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     INT_P,
-    STARTUP_SOURCE,
+    board_script,
     c_list,
     c_source,
     compile_c,
     compile_example,
-    example_inputs_header,
+    example_files,
     generate_c,
-    mps2_an500_linker_script,
     pointer,
     run_example_program,
     work_sizes,
+    write_texts,
 )
 from omnispin.solvers.compensation_codegen import (
     CORTEX_M7_FLAGS,
@@ -100,7 +100,7 @@ INITIAL_ACTION: tuple[float, ...] = (0.5,) * ADAPTED_GAINS.size
 
 _HELD_FUNCTION = "sliding_held_gains"
 _FIXED = ("omnispin_sliding.h", "omnispin_sliding.c", "omnispin_sliding_bench.c")
-_BOARD_SCRIPT = "omnispin_sliding_mps2_an500.ld"
+_BOARD_SCRIPT = board_script("omnispin_sliding")
 
 
 def check_parameters(parameters: ArrayLike) -> np.ndarray:
@@ -313,23 +313,13 @@ def write_sources(
                 or not np.all(np.isfinite(measurements))):
             raise ParameterError("example", f"must be finite measurements "
                                  f"(K, {SCHEDULE_MEASUREMENT.size})")  # fmt: skip
-        generated["omnispin_sliding_example_inputs.h"] = example_inputs_header(
+        generated = example_files(
             "omnispin_sliding", "measurements",
-            {"measurements": (measurements, "OMNISPIN_SLIDING_N_MEASUREMENT")})
-        for name in ("omnispin_sliding_example.c", "omnispin_example_output.h"):
-            generated[name] = c_source(name)
-        if target == "cortex-m7":
-            generated[STARTUP_SOURCE] = c_source(STARTUP_SOURCE)
-            generated[_BOARD_SCRIPT] = mps2_an500_linker_script("4M", "4M", "64K")
+            {"measurements": (measurements, "OMNISPIN_SLIDING_N_MEASUREMENT")}, target)
     files = generate_c(schedule, directory, more=(held,))
     generated["omnispin_sliding_config.h"] = _config_header(schedule, held, values)
-    for name in _FIXED:
-        generated[name] = c_source(name)
-    for name, text in generated.items():
-        path = directory / name
-        path.write_text(text)
-        files.append(path)
-    return files
+    generated.update((name, c_source(name)) for name in _FIXED)
+    return write_texts(directory, generated, files)
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:

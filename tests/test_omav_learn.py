@@ -52,7 +52,8 @@ def test_learn_models_the_forces_when_asked(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--points", "0"], "argument --points: must be a positive integer (got 0)"),
+    (["--points", "0"], "--points: must be a positive integer (got 0)"),
+    (["--flights", "-1"], "--flights: must be a positive integer (got -1)"),
     (["--excitation", "-0.1"], "--excitation: must be within [0, 0.5] rad (got -0.1)"),
     (["--points", "100000", "--flights", "1"],
      "--points: must be at most the 1728 training samples the flights gave"),
@@ -66,8 +67,7 @@ def test_learn_names_a_bad_option(tmp_path, argv, message):
     )  # fmt: skip
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
-    assert "Traceback" not in proc.stderr and message in lines[-1], lines
-    assert len(lines) == 1 or lines[0].startswith("usage: omnispin omav learn"), lines
+    assert len(lines) == 1 and message in lines[0], lines
     assert not (tmp_path / "m.npz").exists()
 
 

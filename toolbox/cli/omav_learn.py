@@ -36,16 +36,6 @@ OUTPUTS: tuple[str, ...] = ("torques", "forces", "wrench")
 VALIDATION_SEED_OFFSET = 50
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer (got {text!r})") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer (got {value})")
-    return value
-
-
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``learn`` to the ``omav`` command group."""
     parser = commands.add_parser(
@@ -71,11 +61,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--outputs", choices=OUTPUTS, default="torques",
                         help="modelled wrench components (default: %(default)s, as the "
                              "thesis)")  # fmt: skip
-    parser.add_argument("--points", type=_positive_int, default=200,
+    parser.add_argument("--points", type=int, default=200,
                         help="k-medoid training points per GP (default: %(default)s)")
-    parser.add_argument("--flights", type=_positive_int, default=2,
+    parser.add_argument("--flights", type=int, default=2,
                         help="training flights, one per noise seed (default: %(default)s)")
-    parser.add_argument("--restarts", type=_positive_int, default=3,
+    parser.add_argument("--restarts", type=int, default=3,
                         help="maximum-likelihood optimisations per GP (default: %(default)s)")
     parser.add_argument("--excitation", type=float, default=0.06, metavar="RAD",
                         help="amplitude of the attitude excitation about each axis [rad] "
@@ -88,6 +78,10 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def run_learn(args: argparse.Namespace) -> int:
     """Fly, learn, write the model file, check it on a fresh flight; print the summary."""
+    for option, value in (("--points", args.points), ("--flights", args.flights),
+                          ("--restarts", args.restarts)):
+        if value < 1:
+            raise ParameterError(option, f"must be a positive integer (got {value})")
     if not (math.isfinite(args.excitation) and 0.0 <= args.excitation <= 0.5):
         raise ParameterError("--excitation", f"must be within [0, 0.5] rad (got "
                              f"{args.excitation:g})")  # fmt: skip

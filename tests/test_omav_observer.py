@@ -117,11 +117,15 @@ def test_inner_compensator_runs_after_the_rejection(omav, mismatch_model):
     assert np.abs(observer.estimates[-1]).max() > 0  # the filter moved
 
 
-def test_compiled_batch_flies_as_the_python_loop(omav):
-    """The observer and the gust as CasADi blocks: the batch equals the Python loop."""
+@pytest.mark.parametrize("variance", [None, "exact", "local"])
+def test_compiled_batch_flies_as_the_python_loop(omav, mismatch_model, variance):
+    """The observer (without a model, or with the GP's exact or local variance) and the gust as
+    CasADi blocks: the batch equals the Python loop."""
     config = SimulationConfig()
     wind = wind_gust([6.0, -3.0, 0.0], start_s=0.5, duration_s=1.0)
-    observer = WrenchObserver(omav, config.dt_control)
+    observer = WrenchObserver(omav, config.dt_control,
+                              model=None if variance is None else mismatch_model,
+                              settings=ObserverSettings(variance=variance or "exact"))
     log = simulate(omav, trajectory("figure8"), plant="default", config=config, duration_s=2.0,
                    compensator=observer, disturbance=wind)  # fmt: skip
     batch = simulate_batch(omav, trajectory("figure8"), seeds=[0], plant="default", config=config,

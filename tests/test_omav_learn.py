@@ -4,6 +4,7 @@ flight; bad options are named."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -74,3 +75,18 @@ def test_learn_names_a_bad_option(tmp_path, argv, message):
 def test_learn_refuses_a_directory_as_the_model_file(tmp_path, capsys):
     assert main([*ARGS, "--out", str(tmp_path)]) == 2
     assert f"--out: is a directory, not a model file ({tmp_path})" in capsys.readouterr().err
+
+
+def test_learn_reports_a_failing_plant_in_one_line(tmp_path):
+    (tmp_path / "faulty_plant.py").write_text(
+        "def thrust_table(u):\n    raise ValueError('thrust table out of range')\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", "omav", "learn", "--trajectory",
+         "pitch", "--flights", "1", "--plant", "faulty_plant:thrust_table",
+         "--out", str(tmp_path / "m.npz")],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(tmp_path)},
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant: "), lines
+    assert "thrust table out of range" in lines[0]

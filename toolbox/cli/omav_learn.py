@@ -101,7 +101,10 @@ def run_learn(args: argparse.Namespace) -> int:
                 else base)  # fmt: skip
     seeds = tuple(range(args.seed, args.seed + args.flights))
     start = time.perf_counter()
-    data = training_data(params, training, plant=plant, seeds=seeds, config=config)
+    try:
+        data = training_data(params, training, plant=plant, seeds=seeds, config=config)
+    except ValueError as exc:  # raised by a user's plant, or a flight too short to measure
+        raise UsageError(f"--plant: {exc}") from None
     flown = time.perf_counter()
     if data.wrench_cmd.shape[0] < args.points:
         raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
@@ -110,9 +113,13 @@ def run_learn(args: argparse.Namespace) -> int:
                            restarts=args.restarts, seed=args.seed)  # fmt: skip
     fitted = time.perf_counter()
     path = model.save(args.out)
-    validation = simulate(params, base, plant=plant,
-                          config=config.replace(seed=args.seed + VALIDATION_SEED_OFFSET))
-    errors = prediction_errors(model, measured_wrench(validation, params), model.output_names)
+    try:
+        validation = simulate(params, base, plant=plant,
+                              config=config.replace(seed=args.seed + VALIDATION_SEED_OFFSET))
+        errors = prediction_errors(model, measured_wrench(validation, params),
+                                   model.output_names)  # fmt: skip
+    except ValueError as exc:
+        raise UsageError(f"--plant: the validation flight: {exc}") from None
     summary: dict[str, Any] = {
         "model": str(path),
         "trajectory": args.trajectory,
@@ -141,6 +148,10 @@ def run_learn(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {path}: GPs of {', '.join(model.output_names)} on {model.n_points} of "
               f"{summary['samples']} samples of {args.flights} {args.trajectory} flights")
+        diverged = summary["diverged_flights"] + validation.diverged
+        if diverged:
+            print(f"  {diverged} of the {args.flights + 1} flights diverged: their records end "
+                  "there")  # fmt: skip
         for k, name in enumerate(model.output_names):
             print(f"  {name}: mean |command - measured| {errors['nominal_mean'][k]:.4f}, "
                   f"|command + learned - measured| {errors['learned_mean'][k]:.4f} on a new "

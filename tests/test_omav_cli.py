@@ -1,4 +1,5 @@
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -348,3 +349,21 @@ def test_fly_with_a_gust_and_the_wrench_observer(tmp_path, capsys):
             final = out["observer"]["final_estimate"]
             assert final["force_N"] == observer.estimates[-1][:3].tolist()
 
+
+
+@pytest.mark.parametrize("command", [["omav", "fly", "--trajectory", "pitch"],
+                                     ["study", "omav-compensation", "--quick", "--no-progress"]])
+def test_a_users_plant_that_fails_in_flight_is_one_line(tmp_path, command):
+    """Whichever command flies it, a ``MODULE:FUNCTION`` plant that raises is reported on one
+    line with status 2, naming ``--plant`` and what failed."""
+    (tmp_path / "faulty_plant.py").write_text(
+        "def thrust_table(u):\n    raise ValueError('thrust table out of range')\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "omnispin.toolbox.cli.main", *command, "--plant",
+         "faulty_plant:thrust_table", "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(tmp_path)},
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant: the plant "), lines
+    assert lines[0].endswith("failed: thrust table out of range")

@@ -25,6 +25,7 @@ from omnispin.solvers.compensation_codegen import (
 )
 from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
+from omnispin.toolbox.omav.plant import PlantError
 from omnispin.toolbox.params import ParameterError
 
 __all__ = [
@@ -339,6 +340,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ParameterError, UsageError, MissingExtraError) as exc:
         print(f"omnispin: error: {exc}", file=sys.stderr)
+        return 2
+    except PlantError as exc:  # a user's plant, flown by any command
+        print(f"omnispin: error: --plant: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output that cannot be written, a file that cannot be read
         where = f"{exc.filename}: " if exc.filename is not None else ""

@@ -51,9 +51,25 @@ __all__ = [
     "DefaultMismatch",
     "NominalPlant",
     "Plant",
+    "PlantError",
     "as_plant",
     "load_plant",
 ]
+
+
+class PlantError(ValueError):
+    """A true plant given by the user failed in flight, or returned no finite wrench.
+
+    A ``ValueError`` (what the adapters raised before it had its own class); the ``omnispin``
+    command prints it as one line, ``omnispin: error: --plant: MESSAGE``, with exit status 2,
+    whichever command flew the plant (``omav fly``, ``omav learn``, a study's ``--plant``).
+
+    Examples
+    --------
+    >>> error = PlantError("the plant <function f> failed: table out of range")
+    >>> isinstance(error, ValueError), str(error)
+    (True, 'the plant <function f> failed: table out of range')
+    """
 
 
 @dataclass(frozen=True)
@@ -156,7 +172,7 @@ class CallablePlant:
     >>> CallablePlant(lambda u: u)(u, history, np.zeros(13))  # returns u, not W
     Traceback (most recent call last):
     ...
-    ValueError: a plant must return a finite 6-vector wrench
+    omnispin.toolbox.omav.plant.PlantError: a plant must return a finite 6-vector wrench
     """
 
     def __init__(self, function: Callable[..., Any]) -> None:
@@ -179,7 +195,7 @@ class CallablePlant:
         try:
             out = self.function(u, history, state) if self.dynamic else self.function(u)
         except Exception as exc:  # a user's plant: report what failed, not a traceback
-            raise ValueError(f"the plant {self.function!r} failed: {exc}") from exc
+            raise PlantError(f"the plant {self.function!r} failed: {exc}") from exc
         return _check_wrench(out)
 
 
@@ -336,7 +352,7 @@ def _arity(function: Callable[..., Any]) -> int | None:
 def _check_wrench(out: Any) -> np.ndarray:
     wrench = np.asarray(out, dtype=float).ravel()
     if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
-        raise ValueError("a plant must return a finite 6-vector wrench")
+        raise PlantError("a plant must return a finite 6-vector wrench")
     return wrench
 
 

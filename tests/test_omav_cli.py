@@ -367,3 +367,17 @@ def test_a_users_plant_that_fails_in_flight_is_one_line(tmp_path, command):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant: the plant "), lines
     assert lines[0].endswith("failed: thrust table out of range")
+
+
+def test_fly_json_stays_json_when_a_flight_overflows(capsys):
+    """A wind of 1e300 N blows the flight and the observer's error up: the JSON has ``null``
+    where a number is not finite, never ``Infinity``."""
+    assert main(["omav", "fly", "--trajectory", "pitch", "--duration", "0.2", "--wind", "1e300",
+                 "0", "0", "--observer", "--json"]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in the JSON")
+
+    out = json.loads(text, parse_constant=refuse)
+    assert out["diverged"] and out["observer"]["external_wrench_error_rms"]["force_N"][0] is None

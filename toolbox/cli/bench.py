@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 import time
 
 from omnispin.toolbox.bench import BENCHMARKS
-from omnispin.toolbox.cli.main import strict_json
+from omnispin.toolbox.cli.main import json_text
 
 __all__ = ["register", "run"]
 
@@ -36,7 +35,5 @@ def run(args: argparse.Namespace) -> int:
     result = getattr(importlib.import_module(module), function)(quick=args.quick)
     print(f"omnispin bench {args.name}: done in {time.perf_counter() - start:.0f} s",
           file=sys.stderr)  # fmt: skip
-    result = strict_json(result)
-    print(json.dumps(result, allow_nan=False) if args.json
-          else json.dumps(result, indent=2, allow_nan=False))  # fmt: skip
+    print(json_text(result, None if args.json else 2))
     return 0

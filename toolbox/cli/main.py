@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -39,6 +40,7 @@ __all__ = [
     "cortex_m7_objects",
     "example_run",
     "example_run_line",
+    "json_text",
     "main",
     "output_directory",
     "seed_argument",
@@ -247,6 +249,18 @@ def cortex_m7_objects(out: Path, generated: str, wrapper: str, *more: str) -> di
     total = None if None in sizes.values() else sum(sizes.values())
     return {"compiler": "arm-none-eabi-gcc", "objects": {k: str(v) for k, v in objects.items()},
             "flash_bytes": total, "flash_bytes_by_object": sizes}  # fmt: skip
+
+
+def json_text(value: Any, indent: int | None = None) -> str:
+    """The JSON text a command prints or writes: :func:`strict_json` of ``value``, valid JSON.
+
+    Examples
+    --------
+    >>> import math
+    >>> json_text({"rms": [0.5, math.inf], "diverged": True})
+    '{"rms": [0.5, null], "diverged": true}'
+    """
+    return json.dumps(strict_json(value), indent=indent, allow_nan=False)
 
 
 def strict_json(value: Any) -> Any:

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from omnispin.toolbox.cli import (
@@ -15,7 +14,7 @@ from omnispin.toolbox.cli import (
     monospinner_roa,
     vehicle_params,
 )
-from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
+from omnispin.toolbox.cli.main import EXIT_NO_HOVER, json_text, output_directory
 from omnispin.toolbox.monospinner.analysis import THESIS_SPECTRUM, analysis_summary, analyze
 from omnispin.toolbox.monospinner.params import MonospinnerParams
 from omnispin.toolbox.plotting.monospinner import plot_analysis
@@ -66,7 +65,7 @@ def run_analyze(args: argparse.Namespace) -> int:
         figure = args.out / FIGURE
         figure.parent.mkdir(parents=True, exist_ok=True)
         plot_analysis(analysis, figure, reference_spectrum=THESIS_SPECTRUM)
-    print(json.dumps(summary, indent=2) if args.json else report(summary))
+    print(json_text(summary, 2) if args.json else report(summary))
     if figure is not None and not args.json:
         print(f"figure: {figure}")
     return 0 if summary["hover"]["exists"] else EXIT_NO_HOVER

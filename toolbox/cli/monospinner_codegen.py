@@ -9,7 +9,6 @@ limit (4.45) as one step (:class:`~omnispin.toolbox.monospinner.FlightCode`). JS
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import subprocess
 from pathlib import Path
@@ -39,6 +38,7 @@ from omnispin.toolbox.cli.main import (
     cortex_m7_objects,
     example_run,
     example_run_line,
+    json_text,
     seed_argument,
 )
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
@@ -248,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"monospinner codegen: {exc}") from None
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         estimator = summary["estimator"]
         extra = "" if estimator is None else f" and {estimator['function']}.c/.h/_params.h"
@@ -325,7 +325,7 @@ def _run_lqr(args: argparse.Namespace, params: MonospinnerParams, design: Contro
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"monospinner codegen: {exc}") from None
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         print(f"wrote {len(files)} files of the LQR flight code ({estimator} estimator) to "
               f"{args.out}; built for {args.target}")  # fmt: skip

@@ -12,13 +12,13 @@ from the one the controller was designed for. JSON keys (``--json``) are documen
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from omnispin.toolbox.cli.main import (
     flight_code_summary,
+    json_text,
     output_directory,
     seed_argument,
     strict_json,
@@ -210,9 +210,9 @@ def run(args: argparse.Namespace) -> int:
         "figure": str(figure),
     }
     summary = strict_json(summary)
-    (args.out / "fly.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    (args.out / "fly.json").write_text(json_text(summary, 2))
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         verdict = "recovered" if summary["recovered"] else "NOT recovered"
         print(f"{args.scenario}: {verdict}, {summary['final_position_error_m']:.3f} m from the "

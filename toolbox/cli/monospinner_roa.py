@@ -6,11 +6,10 @@ JSON keys (``--json``) are documented in ``docs/monospinner-simulation.md``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
-from omnispin.toolbox.cli.main import output_directory, seed_argument, strict_json
+from omnispin.toolbox.cli.main import json_text, output_directory, seed_argument, strict_json
 from omnispin.toolbox.cli.mpc_arguments import add_mpc_arguments, mpc_settings
 from omnispin.toolbox.monospinner.blocks import ConstantGainEKF
 from omnispin.toolbox.monospinner.control import (
@@ -100,9 +99,9 @@ def run(args: argparse.Namespace) -> int:
         "figure": str(args.out / "roa.png"),
     }
     summary = strict_json(summary)
-    (args.out / "roa.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    (args.out / "roa.json").write_text(json_text(summary, 2))
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         print(f"recovered {summary['recovered_fraction']:.1%} of {summary['samples']} throws; "
               f"figure {summary['figure']}")

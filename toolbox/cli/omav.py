@@ -8,7 +8,6 @@ own modules of :mod:`omnispin.toolbox.cli`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections import Counter
@@ -33,6 +32,7 @@ from omnispin.toolbox.cli import (
 from omnispin.toolbox.cli.main import (
     UsageError,
     flight_code_summary,
+    json_text,
     output_directory,
     seed_argument,
 )
@@ -169,7 +169,7 @@ def run_allocate(args: argparse.Namespace) -> int:
         "message": result.message,
     }
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         print(f"status: {result.status} ({result.method}) {result.message}".rstrip())
         u = ACTUATORS.split(result.u)
@@ -290,7 +290,7 @@ def run_fly(args: argparse.Namespace) -> int:
         if out["observer"] is not None and log.t.size:
             out["plots"].append(str(plot_observer(blocks["compensator"], gust, args.out)))
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         for key, value in out.items():
             print(f"{key}: {value}")

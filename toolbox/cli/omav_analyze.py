@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 from omnispin.solvers.wrench_envelope import sphere_directions
-from omnispin.toolbox.cli.main import EXIT_NO_HOVER, output_directory
+from omnispin.toolbox.cli.main import EXIT_NO_HOVER, json_text, output_directory
 from omnispin.toolbox.omav.analysis import (
     LEVEL,
     analysis_summary,
@@ -82,7 +81,7 @@ def run_analyze(args: argparse.Namespace) -> int:
         demand = trajectory_demand(params, trajectory(args.trajectory))
     summary = analysis_summary(analysis, demand)
     figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE, demand)
-    print(json.dumps(summary, indent=2) if args.json else report(summary))
+    print(json_text(summary, 2) if args.json else report(summary))
     if figure is not None and not args.json:
         print(f"figure: {figure}")
     return 0 if summary["hover"]["status"] == "exact" else EXIT_NO_HOVER

@@ -22,7 +22,6 @@ JSON keys (``--json``) are documented in ``docs/cli.md``.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 from collections import Counter
 from pathlib import Path
@@ -52,6 +51,7 @@ from omnispin.toolbox.cli.main import (
     cortex_m7_objects,
     example_run,
     example_run_line,
+    json_text,
     seed_argument,
 )
 from omnispin.toolbox.omav.analysis import hover_wrench
@@ -213,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"omav codegen: {exc}") from None
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         print("\n".join(summary["files"]))
         if "check" in summary:
@@ -376,7 +376,7 @@ def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"omav codegen: {exc}") from None
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         print(f"wrote {len(files)} files of the flight code to {args.out}; built for "
               f"{args.target}")  # fmt: skip

@@ -7,7 +7,6 @@ its name before the Omav's code generators were gathered in the ``omav`` group.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,7 @@ from omnispin.solvers.compensation_codegen import (
     write_sources,
 )
 from omnispin.symbolic.gp import GPModel
-from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument
+from omnispin.toolbox.cli.main import UsageError, json_text, output_directory, seed_argument
 from omnispin.toolbox.params import ParameterError
 
 __all__ = ["QEMU_TOLERANCE", "register", "run_compensation"]
@@ -163,7 +162,7 @@ def run_compensation(args: argparse.Namespace) -> int:
     except (CompileError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"{args.command_name}: {exc}") from None
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     else:
         b = out["build"]
         print(f"wrote {len(files)} files to {args.out} ({model.n_points} points, "

@@ -13,13 +13,12 @@ compensation-codegen --model`` read. JSON keys (``--json``) are documented in ``
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
 from typing import Any
 
-from omnispin.toolbox.cli.main import SEED_MAX, UsageError, seed_argument
+from omnispin.toolbox.cli.main import SEED_MAX, UsageError, json_text, seed_argument
 from omnispin.toolbox.omav.measured_wrench import measured_wrench
 from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, prediction_errors, training_data
 from omnispin.toolbox.omav.params import OmavParams
@@ -144,7 +143,7 @@ def run_learn(args: argparse.Namespace) -> int:
         "seconds": {"flights": flown - start, "fit": fitted - flown},
     }
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         print(f"wrote {path}: GPs of {', '.join(model.output_names)} on {model.n_points} of "
               f"{summary['samples']} samples of {args.flights} {args.trajectory} flights")

@@ -11,7 +11,6 @@ JSON keys (``--json``) are documented in ``docs/cli.md``.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from omnispin.toolbox.cli.main import (
     cortex_m7_objects,
     example_run,
     example_run_line,
+    json_text,
 )
 from omnispin.toolbox.omav.mpc import own_model_sequence
 from omnispin.toolbox.omav.params import OmavParams
@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     except (CompileError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
         raise UsageError(f"omav nmpc-codegen: {exc}") from None
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         print(f"wrote {len(files)} NMPC files to {args.out}; built for {args.target}")
         if "check" in summary:

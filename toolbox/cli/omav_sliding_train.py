@@ -14,11 +14,10 @@ JSON keys (``--json``) are documented in ``docs/cli.md``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
-from omnispin.toolbox.cli.main import output_directory, seed_argument
+from omnispin.toolbox.cli.main import json_text, output_directory, seed_argument
 from omnispin.toolbox.sliding.learning import KINDS, train_policy
 from omnispin.toolbox.sliding.params import SlidingParams
 from omnispin.toolbox.study_runner import check_resume
@@ -81,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                                                  "teacher_reward", "student_reward")},
     }  # fmt: skip
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary, 2))
     else:
         student = summary["student"]
         print(f"{'read' if reused else 'trained'} the {args.kind} policy: "

@@ -5,11 +5,15 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
-import json
 from pathlib import Path
 
 from omnispin.studies import STUDIES
-from omnispin.toolbox.cli.main import UsageError, output_directory, seed_argument, strict_json
+from omnispin.toolbox.cli.main import (
+    UsageError,
+    json_text,
+    output_directory,
+    seed_argument,
+)
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.params import ParameterError
@@ -66,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) / args.name
     summary = module.run(out_dir, quick=args.quick, progress=not args.no_progress, **options)
     summary = {"study": args.name, "title": module.TITLE, "quick": args.quick, **summary}
-    text = json.dumps(strict_json(summary), indent=2, allow_nan=False)
+    text = json_text(summary, 2)
     (out_dir / "summary.json").write_text(text)
     if args.json:
         print(text)

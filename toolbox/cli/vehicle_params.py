@@ -11,12 +11,12 @@ changed by ``--set TABLE.KEY=VALUE``, validated, so that a design variant is one
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tomllib
 from pathlib import Path
 from typing import Any
 
+from omnispin.toolbox.cli.main import json_text
 from omnispin.toolbox.params import ParameterError, VehicleParams
 
 __all__ = ["parse_setting", "register", "run_params"]
@@ -90,7 +90,7 @@ def run_params(args: argparse.Namespace) -> int:
             header += " with " + ", ".join(f"{k} = {v!r}" for k, v in changes.items())
         text = vehicle.toml_text(header)
     if args.json:
-        print(json.dumps(vehicle.to_dict()))
+        print(json_text(vehicle.to_dict()))
         return 0
     if args.out is None:
         sys.stdout.write(text)

@@ -402,5 +402,6 @@ def estimate_errors(observer: WrenchObserver, gust: CasadiBlock | None) -> dict[
     truth = np.zeros_like(estimates)
     if gust is not None and times.size:
         truth[:, :3] = gust_force(gust, times)
-    rms = np.sqrt(np.mean((estimates - truth) ** 2, axis=0)) if times.size else np.zeros(6)
+    with np.errstate(over="ignore", invalid="ignore"):  # an estimate blown up: inf
+        rms = np.sqrt(np.mean((estimates - truth) ** 2, axis=0)) if times.size else np.zeros(6)
     return {"force_N": rms[:3].tolist(), "torque_N_m": rms[3:].tolist()}

@@ -582,11 +582,13 @@ def simulate(
             if (k * substeps + j + 1) % every == 0:
                 mocap_p, mocap_r = take_mocap(x, (k * substeps + j + 1) // every)
                 mocap_new = True
-        distance = np.linalg.norm(x[STATE["p"]] - reference.position)
+        with np.errstate(over="ignore", invalid="ignore"):  # a state blown up: diverged
+            distance = np.linalg.norm(x[STATE["p"]] - reference.position)
+            rate = np.linalg.norm(x[STATE["omega"]])
         if not (
             np.all(np.isfinite(x))
             and distance < config.divergence_distance_m
-            and np.linalg.norm(x[STATE["omega"]]) < config.divergence_rate_rad_s
+            and rate < config.divergence_rate_rad_s
         ):
             diverged_at = t
             for role in ROLES:

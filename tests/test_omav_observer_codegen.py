@@ -267,3 +267,25 @@ def test_cli_cortex_m7_under_qemu_equals_the_host(tmp_path, capsys):
     compile_c([tmp_path / "omnispin_observer.c"], kind="executable",
               flags=(*STRICT_CORTEX_M7_FLAGS, "-c"), libraries=(),
               compiler="arm-none-eabi-gcc", name="omnispin_observer.o")  # fmt: skip
+
+
+def test_extreme_inputs_keep_every_output_finite(compiled, omav, rng):
+    """Random desired wrenches and estimates up to the input limit, with NaN, infinities and
+    huge entries among them: every output and state stays finite, every status is named."""
+    compiled.reset()
+    hover = np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0])
+    statuses = set()
+    for k in range(600):
+        scale = 10.0 ** rng.integers(-3, 7)
+        wrench = hover + scale * rng.standard_normal(6)
+        estimate = scale * rng.standard_normal(ESTIMATE.size)
+        if k % 7 == 0:
+            estimate[rng.integers(ESTIMATE.size)] = rng.choice([np.nan, np.inf, -np.inf])
+        if k % 11 == 0:
+            wrench[rng.integers(6)] = np.nan
+        status, out = compiled.step(wrench, estimate)
+        statuses.add(status)
+        assert np.all(np.isfinite(out)) and np.all(np.isfinite(compiled.state)), (k, status)
+        assert np.all(np.isfinite(compiled.external_wrench))
+    assert statuses <= {"ok", "nonfinite_input", "out_of_range", "numerical_failure"}
+    assert {"ok", "nonfinite_input", "out_of_range"} <= statuses

@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, str] = {
     "omav-sim": "omnispin.toolbox.bench.omav:bench_simulation",
     "mpc": "omnispin.toolbox.bench.mpc:bench_mpc",
     "monte-carlo": "omnispin.toolbox.bench.simulation:bench_monte_carlo",
+    "observer": "omnispin.toolbox.bench.observer:bench_observer",
     "saturation-grid": "omnispin.toolbox.bench.design:bench_saturation_grid",
     "sliding": "omnispin.toolbox.bench.sliding:bench_sliding",
 }

@@ -41,8 +41,18 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
+from omnispin.symbolic.errors import ParameterError
 
 __all__ = [
+    "CORTEX_M7_LINK_FLAGS",
+    "STRICT_CORTEX_M7_FLAGS",
+    "STRICT_HOST_FLAGS",
+    "CORTEX_M7_FLAGS",
+    "HOST_FLAGS",
+    "STRICT_WARNING_FLAGS",
+    "WARNING_FLAGS",
+    "check_target",
+    "TARGETS",
     "CFLAGS",
     "DOUBLE_P",
     "FLIGHT_INPUT_LIMIT",
@@ -63,6 +73,7 @@ __all__ = [
     "compile_c",
     "compile_example",
     "compile_function",
+    "compile_package_example",
     "compile_library",
     "compile_shared",
     "example_files",
@@ -83,6 +94,57 @@ __all__ = [
     "work_sizes",
     "write_texts",
 ]
+
+#: Code-generation targets.
+TARGETS: tuple[str, ...] = ("host", "cortex-m7")
+
+
+def check_target(target: str) -> None:
+    """Raise a :class:`ParameterError` naming ``target`` unless it is one of :data:`TARGETS`.
+
+    Examples
+    --------
+    >>> check_target("cortex-m7")
+    >>> check_target("cortex-m4")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: target: must be one of host, cortex-m7 (got 'cortex-m4')
+    """
+    if target not in TARGETS:
+        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
+
+#: Warnings as errors, as flight code is built.
+WARNING_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror")
+#: Further warnings for the hand-written flight code of ``solvers/c`` (CasADi's generated code
+#: defines its functions without separate prototypes, so it is built without them).
+STRICT_WARNING_FLAGS: tuple[str, ...] = (
+    "-Wpedantic",
+    "-Wshadow",
+    "-Wdouble-promotion",
+    "-Wcast-qual",
+    "-Wstrict-prototypes",
+    "-Wmissing-prototypes",
+    "-Wvla",
+)
+#: Host build of flight code.
+HOST_FLAGS: tuple[str, ...] = (*WARNING_FLAGS, "-O2")
+#: Cortex-M7 (Pixhawk-class flight controller, double-precision FPU) build, newlib.
+CORTEX_M7_FLAGS: tuple[str, ...] = (
+    *WARNING_FLAGS,
+    "-O2",
+    "-mcpu=cortex-m7",
+    "-mfpu=fpv5-d16",
+    "-mfloat-abi=hard",
+    "-mthumb",
+    "-ffunction-sections",
+    "-fdata-sections",
+)
+#: Host and Cortex-M7 builds of the hand-written flight code (the solver, the MPC).
+STRICT_HOST_FLAGS: tuple[str, ...] = (*HOST_FLAGS, *STRICT_WARNING_FLAGS)
+STRICT_CORTEX_M7_FLAGS: tuple[str, ...] = (*CORTEX_M7_FLAGS, *STRICT_WARNING_FLAGS)
+#: Bare-metal link of a Cortex-M7 program (own start-up, newlib nano, no system calls).
+CORTEX_M7_LINK_FLAGS: tuple[str, ...] = ("-nostartfiles", "--specs=nano.specs",
+                                         "--specs=nosys.specs", "-Wl,--gc-sections")
 
 #: Vehicles evaluated per vector instruction (8 doubles fill an AVX-512 register).
 LANES = 8
@@ -657,6 +719,31 @@ def compile_example(
         flags=(*cortex_m7_flags, "-DOMNISPIN_SEMIHOSTING", "-T", str(board)),
         compiler="arm-none-eabi-gcc", inputs=[board], name=f"{name}.elf",
     )  # fmt: skip
+
+
+def compile_package_example(directory: str | Path, prefix: str, sources: Sequence[str],
+                            target: str = "host", *, strict: bool = False) -> Path:  # fmt: skip
+    """Compile the example program ``PREFIX_example`` of a package written with one (cached).
+
+    ``sources`` (names in ``directory``) and ``PREFIX_example.c``: for the host with
+    :data:`HOST_FLAGS`, for the Cortex-M7 with ``arm-none-eabi-gcc``, :data:`CORTEX_M7_FLAGS`,
+    the bare-metal start-up and the board's linker script (:func:`board_script`), printing
+    through semihosting (:func:`compile_example`); ``strict`` adds the further warnings of
+    :data:`STRICT_WARNING_FLAGS`, for packages without CasADi's generated code.
+
+    Raises
+    ------
+    ParameterError
+        If ``target`` is not one of :data:`TARGETS`.
+    """
+    check_target(target)
+    directory = Path(directory)
+    host, board = (STRICT_HOST_FLAGS, STRICT_CORTEX_M7_FLAGS) if strict else (HOST_FLAGS,
+                                                                              CORTEX_M7_FLAGS)
+    files = [directory / name for name in (*sources, f"{prefix}_example.c")]
+    return compile_example(files, f"{prefix}_example", target, host_flags=host,
+                           cortex_m7_flags=(*board, *CORTEX_M7_LINK_FLAGS),
+                           board=directory / board_script(prefix))  # fmt: skip
 
 
 def run_program(program: str | Path, target: str = "host",

@@ -46,10 +46,16 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
+    CORTEX_M7_LINK_FLAGS,
     DOUBLE_P,
     INT_P,
+    STRICT_CORTEX_M7_FLAGS,
+    STRICT_HOST_FLAGS,
+    STRICT_WARNING_FLAGS,
+    WARNING_FLAGS,
     CompileError,
     c_source,
+    check_target,
     compile_c,
     example_output,
     mps2_an500_linker_script,
@@ -67,14 +73,6 @@ from omnispin.symbolic.gp import GPModel
 __all__ = [
     "BUDGET_FLASH_BYTES",
     "BUDGET_RAM_BYTES",
-    "CORTEX_M7_FLAGS",
-    "CORTEX_M7_LINK_FLAGS",
-    "HOST_FLAGS",
-    "STRICT_CORTEX_M7_FLAGS",
-    "STRICT_HOST_FLAGS",
-    "STRICT_WARNING_FLAGS",
-    "TARGETS",
-    "check_target",
     "BuildReport",
     "CompiledCompensation",
     "build",
@@ -86,56 +84,6 @@ __all__ = [
     "write_sources",
 ]
 
-#: Code-generation targets.
-TARGETS: tuple[str, ...] = ("host", "cortex-m7")
-
-
-def check_target(target: str) -> None:
-    """Raise a :class:`ParameterError` naming ``target`` unless it is one of :data:`TARGETS`.
-
-    Examples
-    --------
-    >>> check_target("cortex-m7")
-    >>> check_target("cortex-m4")
-    Traceback (most recent call last):
-    ...
-    omnispin.toolbox.params.ParameterError: target: must be one of host, cortex-m7 (got 'cortex-m4')
-    """
-    if target not in TARGETS:
-        raise ParameterError("target", f"must be one of {', '.join(TARGETS)} (got {target!r})")
-
-#: Warnings as errors, as flight code is built.
-WARNING_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Werror")
-#: Further warnings for the hand-written flight code of ``solvers/c`` (CasADi's generated code
-#: defines its functions without separate prototypes, so it is built without them).
-STRICT_WARNING_FLAGS: tuple[str, ...] = (
-    "-Wpedantic",
-    "-Wshadow",
-    "-Wdouble-promotion",
-    "-Wcast-qual",
-    "-Wstrict-prototypes",
-    "-Wmissing-prototypes",
-    "-Wvla",
-)
-#: Host build of flight code.
-HOST_FLAGS: tuple[str, ...] = (*WARNING_FLAGS, "-O2")
-#: Cortex-M7 (Pixhawk-class flight controller, double-precision FPU) build, newlib.
-CORTEX_M7_FLAGS: tuple[str, ...] = (
-    *WARNING_FLAGS,
-    "-O2",
-    "-mcpu=cortex-m7",
-    "-mfpu=fpv5-d16",
-    "-mfloat-abi=hard",
-    "-mthumb",
-    "-ffunction-sections",
-    "-fdata-sections",
-)
-#: Host and Cortex-M7 builds of the hand-written flight code (the solver, the MPC).
-STRICT_HOST_FLAGS: tuple[str, ...] = (*HOST_FLAGS, *STRICT_WARNING_FLAGS)
-STRICT_CORTEX_M7_FLAGS: tuple[str, ...] = (*CORTEX_M7_FLAGS, *STRICT_WARNING_FLAGS)
-#: Bare-metal link of a Cortex-M7 program (own start-up, newlib nano, no system calls).
-CORTEX_M7_LINK_FLAGS: tuple[str, ...] = ("-nostartfiles", "--specs=nano.specs",
-                                         "--specs=nosys.specs", "-Wl,--gc-sections")
 _STACK_FLAGS = ("-fstack-usage", "-fcallgraph-info=su")
 _SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1")
 

@@ -40,27 +40,22 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
+    HOST_FLAGS,
     INT_P,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
-    board_script,
     c_list,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     pointer,
     run_example_program,
     work_sizes,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.monospinner_loop import MEASURED_STATES, FlightStep
@@ -90,7 +85,6 @@ FLIGHT_FUNCTION = "monospinner_flight_step"
 
 _N_Z = len(MEASURED_STATES)
 _FIXED = ("omnispin_monospinner.h", "omnispin_monospinner.c", "omnispin_monospinner_bench.c")
-_BOARD_SCRIPT = board_script("omnispin_monospinner")
 
 
 def check_flight(flight: FlightStep, parameters: ArrayLike) -> tuple[ca.Function, np.ndarray]:
@@ -271,19 +265,10 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written with an example (cached).
 
-    The host program is built with :data:`~omnispin.solvers.compensation_codegen.HOST_FLAGS`;
-    the Cortex-M7 one with ``arm-none-eabi-gcc``,
-    :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the start-up and the
-    board's linker script, printing through semihosting.
+    :func:`~omnispin.solvers.codegen.compile_package_example`.
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{FLIGHT_FUNCTION}.c", directory / "omnispin_monospinner.c",
-               directory / "omnispin_monospinner_example.c"]  # fmt: skip
-    return compile_example(sources, "omnispin_monospinner_example", target,
-                           host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    return compile_package_example(directory, "omnispin_monospinner",
+                                   [f"{FLIGHT_FUNCTION}.c", "omnispin_monospinner.c"], target)
 
 
 def run_example(program: str | Path, target: str = "host", timeout_s: float = 600.0, *,

@@ -25,7 +25,7 @@ of that graph: its size); the tests check the two against each other.
 
 :func:`build` compiles it through :func:`omnispin.solvers.codegen.compile_c` (cached by content)
 with ``-std=c99 -Wall -Wextra -Werror -O2`` and the further warnings of
-:data:`~omnispin.solvers.compensation_codegen.STRICT_WARNING_FLAGS`, and :class:`CompiledMPC`
+:data:`~omnispin.solvers.codegen.STRICT_WARNING_FLAGS`, and :class:`CompiledMPC`
 loads it with ctypes: Python runs the very code a flight computer would. The toolbox's
 :meth:`omnispin.toolbox.monospinner.MPCController.compiled` gives it as a controller block.
 """
@@ -44,20 +44,15 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     INT_P,
-    board_script,
+    STRICT_HOST_FLAGS,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     pointer,
     run_example_program,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_LINK_FLAGS,
-    STRICT_CORTEX_M7_FLAGS,
-    STRICT_HOST_FLAGS,
-    check_target,
 )
 from omnispin.solvers.monospinner_mpc import (
     CondensedQP,
@@ -86,7 +81,6 @@ MPC_STATUS: dict[int, str] = {
 }
 
 _FIXED = ("omnispin_mpc.h", "omnispin_mpc.c", "omnispin_mpc_bench.c")
-_BOARD_SCRIPT = board_script("omnispin_mpc")
 
 
 @dataclass(frozen=True)
@@ -279,20 +273,13 @@ def write_sources(
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:
-    """Compile the example program of a package written by :func:`write_sources` (cached).
+    """Compile the example program of a package written with an example (cached).
 
-    The host program is built with
-    :data:`~omnispin.solvers.compensation_codegen.STRICT_HOST_FLAGS`; the Cortex-M7 one with
-    ``arm-none-eabi-gcc`` and
-    :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`, the start-up and
-    the board's linker script, printing through semihosting.
+    :func:`~omnispin.solvers.codegen.compile_package_example` with the further warnings (no
+    CasADi code in the package).
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / "omnispin_mpc.c", directory / "omnispin_mpc_example.c"]
-    return compile_example(sources, "omnispin_mpc_example", target, host_flags=STRICT_HOST_FLAGS,
-                           cortex_m7_flags=(*STRICT_CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    return compile_package_example(directory, "omnispin_mpc",
+                                   ["omnispin_mpc.c"], target, strict=True)
 
 
 def run_example(program: str | Path, target: str = "host",

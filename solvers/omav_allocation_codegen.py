@@ -30,20 +30,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.allocation import pinv_allocation
 from omnispin.solvers.codegen import (
-    board_script,
+    HOST_FLAGS,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     run_example_program,
     work_sizes,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import N_ACTUATORS, N_PARAMETERS, PARAMETER
@@ -60,7 +55,6 @@ __all__ = [
 #: Name of the generated allocation (its C symbol and file).
 ALLOCATION_FUNCTION = "omav_pinv_allocation"
 
-_BOARD_SCRIPT = board_script("omnispin_allocation")
 
 
 def _parameters(params: ArrayLike) -> np.ndarray:
@@ -122,13 +116,12 @@ def write_sources(
 
 
 def build_example(directory: str | Path, target: str = "host") -> Path:
-    """Compile the example program of a package written with an example (cached)."""
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{ALLOCATION_FUNCTION}.c", directory / "omnispin_allocation_example.c"]
-    return compile_example(sources, "omnispin_allocation_example", target, host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    """Compile the example program of a package written with an example (cached).
+
+    :func:`~omnispin.solvers.codegen.compile_package_example`.
+    """
+    return compile_package_example(directory, "omnispin_allocation",
+                                   [f"{ALLOCATION_FUNCTION}.c"], target)
 
 
 def run_example(program: str | Path, target: str = "host",

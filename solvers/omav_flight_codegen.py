@@ -41,15 +41,16 @@ from omnispin.solvers import compensation_codegen, omav_observer_codegen
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
+    HOST_FLAGS,
     INT_P,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
-    board_script,
     c_list,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     pointer,
@@ -58,12 +59,6 @@ from omnispin.solvers.codegen import (
     write_texts,
 )
 from omnispin.solvers.compensation import CompensatorSettings
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
-)
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import N_ACTUATORS
@@ -94,7 +89,6 @@ OMAV_FLIGHT_FUNCTION = "omav_flight_step"
 _FIXED = ("omnispin_omav.h", "omnispin_omav.c", "omnispin_omav_bench.c")
 _WITH_GP = "OMNISPIN_OMAV_WITH_GP"
 _WITH_OBSERVER = "OMNISPIN_OMAV_WITH_OBSERVER"
-_BOARD_SCRIPT = board_script("omnispin_omav")
 
 
 def _checked(flight: FlightStep, parameters: ArrayLike,
@@ -237,22 +231,16 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written with an example (cached).
 
-    With the GP compensation's and the wrench observer's packages when the package was
-    written with them.
+    :func:`~omnispin.solvers.codegen.compile_package_example`, with the GP compensation's and
+    the wrench observer's packages when the package was written with them.
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{OMAV_FLIGHT_FUNCTION}.c", directory / "omnispin_omav.c",
-               directory / "omnispin_omav_example.c"]  # fmt: skip
-    config = (directory / "omnispin_omav_config.h").read_text()
+    sources = [f"{OMAV_FLIGHT_FUNCTION}.c", "omnispin_omav.c"]
+    config = (Path(directory) / "omnispin_omav_config.h").read_text()
     if f"#define {_WITH_GP} 1" in config:
-        sources.append(directory / "omnispin_gp.c")
+        sources.append("omnispin_gp.c")
     if f"#define {_WITH_OBSERVER} 1" in config:
-        sources += [directory / f"{omav_observer_codegen.OBSERVER_FUNCTION}.c",
-                    directory / "omnispin_observer.c"]  # fmt: skip
-    return compile_example(sources, "omnispin_omav_example", target, host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+        sources += [f"{omav_observer_codegen.OBSERVER_FUNCTION}.c", "omnispin_observer.c"]
+    return compile_package_example(directory, "omnispin_omav", sources, target)
 
 
 def run_example(program: str | Path, target: str = "host",

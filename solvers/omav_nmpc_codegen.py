@@ -39,23 +39,18 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
+    HOST_FLAGS,
     INT_P,
-    board_script,
     c_list,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     pointer,
     run_example_program,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
 )
 from omnispin.solvers.omav_nmpc import NMPCProblem, RealTimeIteration, rti_solver
 from omnispin.symbolic.errors import ParameterError
@@ -76,7 +71,6 @@ NMPC_STATUS: dict[int, str] = {
 
 _SOLVER_NAME = "omav_nmpc_rti"
 _FIXED = ("omnispin_nmpc.h", "omnispin_nmpc.c", "omnispin_nmpc_bench.c")
-_BOARD_SCRIPT = board_script("omnispin_nmpc")
 
 
 def _config_header(problem: NMPCProblem, rti: RealTimeIteration) -> str:
@@ -201,18 +195,10 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written with an example (cached).
 
-    The host program is built with :data:`HOST_FLAGS`; the Cortex-M7 one with
-    ``arm-none-eabi-gcc``, :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the
-    start-up and the board's linker script, printing through semihosting. (CasADi's generated
-    file is built without the further warnings of the hand-written code, as everywhere.)
+    :func:`~omnispin.solvers.codegen.compile_package_example`.
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{_SOLVER_NAME}.c", directory / "omnispin_nmpc.c",
-               directory / "omnispin_nmpc_example.c"]  # fmt: skip
-    return compile_example(sources, "omnispin_nmpc_example", target, host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    return compile_package_example(directory, "omnispin_nmpc",
+                                   [f"{_SOLVER_NAME}.c", "omnispin_nmpc.c"], target)
 
 
 def run_example(program: str | Path, target: str = "host",

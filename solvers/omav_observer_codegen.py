@@ -40,27 +40,22 @@ from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
     FLIGHT_INPUT_LIMIT,
+    HOST_FLAGS,
     INT_P,
     STATE_ARG,
     WORK_ARG,
     FlightLibrary,
-    board_script,
     c_list,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     pointer,
     run_example_program,
     work_sizes,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav_loop import ESTIMATE
@@ -90,7 +85,6 @@ OBSERVER_STATUS: dict[int, str] = {
 OBSERVER_FUNCTION = "omav_wrench_observer"
 
 _FIXED = ("omnispin_observer.h", "omnispin_observer.c", "omnispin_observer_bench.c")
-_BOARD_SCRIPT = board_script("omnispin_observer")
 _POSITIVE = ("dt", "q_velocity", "q_rate", "q_force", "q_torque", "r_velocity", "r_rate",
              "p_force", "p_torque")  # fmt: skip
 
@@ -251,17 +245,10 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written with an example (cached).
 
-    The host program is built with :data:`HOST_FLAGS`; the Cortex-M7 one with
-    ``arm-none-eabi-gcc``, :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the
-    start-up and the board's linker script, printing through semihosting.
+    :func:`~omnispin.solvers.codegen.compile_package_example`.
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{OBSERVER_FUNCTION}.c", directory / "omnispin_observer.c",
-               directory / "omnispin_observer_example.c"]  # fmt: skip
-    return compile_example(sources, "omnispin_observer_example", target, host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    return compile_package_example(directory, "omnispin_observer",
+                                   [f"{OBSERVER_FUNCTION}.c", "omnispin_observer.c"], target)
 
 
 def run_example(program: str | Path, target: str = "host",

@@ -39,24 +39,19 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.solvers.codegen import (
     DOUBLE_P,
+    HOST_FLAGS,
     INT_P,
-    board_script,
     c_list,
     c_source,
+    check_target,
     compile_c,
-    compile_example,
+    compile_package_example,
     example_files,
     generate_c,
     pointer,
     run_example_program,
     work_sizes,
     write_texts,
-)
-from omnispin.solvers.compensation_codegen import (
-    CORTEX_M7_FLAGS,
-    CORTEX_M7_LINK_FLAGS,
-    HOST_FLAGS,
-    check_target,
 )
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.impedance import (
@@ -100,7 +95,6 @@ INITIAL_ACTION: tuple[float, ...] = (0.5,) * ADAPTED_GAINS.size
 
 _HELD_FUNCTION = "sliding_held_gains"
 _FIXED = ("omnispin_sliding.h", "omnispin_sliding.c", "omnispin_sliding_bench.c")
-_BOARD_SCRIPT = board_script("omnispin_sliding")
 
 
 def check_parameters(parameters: ArrayLike) -> np.ndarray:
@@ -325,17 +319,10 @@ def write_sources(
 def build_example(directory: str | Path, target: str = "host") -> Path:
     """Compile the example program of a package written with an example (cached).
 
-    The host program is built with :data:`HOST_FLAGS`; the Cortex-M7 one with
-    ``arm-none-eabi-gcc``, :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`, the
-    start-up and the board's linker script, printing through semihosting.
+    :func:`~omnispin.solvers.codegen.compile_package_example`.
     """
-    check_target(target)
-    directory = Path(directory)
-    sources = [directory / f"{SCHEDULE_FUNCTION}.c", directory / "omnispin_sliding.c",
-               directory / "omnispin_sliding_example.c"]  # fmt: skip
-    return compile_example(sources, "omnispin_sliding_example", target, host_flags=HOST_FLAGS,
-                           cortex_m7_flags=(*CORTEX_M7_FLAGS, *CORTEX_M7_LINK_FLAGS),
-                           board=directory / _BOARD_SCRIPT)  # fmt: skip
+    return compile_package_example(directory, "omnispin_sliding",
+                                   [f"{SCHEDULE_FUNCTION}.c", "omnispin_sliding.c"], target)
 
 
 def run_example(program: str | Path, target: str = "host",

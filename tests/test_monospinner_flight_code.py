@@ -13,8 +13,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from omnispin.solvers.codegen import FLIGHT_INPUT_LIMIT, compile_c
-from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
+from omnispin.solvers.codegen import (
+    FLIGHT_INPUT_LIMIT,
+    STRICT_HOST_FLAGS,
+    compile_c,
+)
 from omnispin.solvers.monospinner_flight_codegen import (
     FLIGHT_FUNCTION,
     FLIGHT_STATUS,

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from omnispin.solvers.codegen import compile_c
-from omnispin.solvers.compensation_codegen import STRICT_CORTEX_M7_FLAGS
+from omnispin.solvers.codegen import HOST_FLAGS, STRICT_CORTEX_M7_FLAGS, compile_c
 from omnispin.solvers.monospinner_mpc_codegen import (
     MPC_STATUS,
     CompiledMPC,
@@ -180,7 +179,6 @@ def test_cli_writes_builds_and_checks_the_c(tmp_path, capsys):
 
 def test_exported_kalman_filter_names_its_parameters_and_equals_casadi(design, tmp_path):
     import casadi as ca
-    from omnispin.solvers.compensation_codegen import HOST_FLAGS
     from omnispin.toolbox.monospinner import KalmanFilter
 
     block = KalmanFilter(design)

@@ -113,7 +113,7 @@ def test_codegen_writes_c_that_compiles_and_matches_python(tmp_path, capsys):
 
 
 def test_codegen_c_builds_strictly_and_guards_non_finite_and_huge_commands(tmp_path, capsys):
-    from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
+    from omnispin.solvers.codegen import CORTEX_M7_FLAGS, HOST_FLAGS
 
     assert main(["omav", "codegen", "--out", str(tmp_path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

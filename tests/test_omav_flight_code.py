@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from omnispin.solvers.codegen import FLIGHT_INPUT_LIMIT, compile_c
+from omnispin.solvers.codegen import (
+    FLIGHT_INPUT_LIMIT,
+    STRICT_HOST_FLAGS,
+    compile_c,
+)
 from omnispin.solvers.compensation import GPCompensator
-from omnispin.solvers.compensation_codegen import STRICT_HOST_FLAGS
 from omnispin.solvers.omav_flight_codegen import (
     OMAV_FLIGHT_FUNCTION,
     OMAV_FLIGHT_STATUS,

@@ -9,8 +9,7 @@ import sys
 import casadi as ca
 import numpy as np
 import pytest
-from omnispin.solvers.codegen import compile_c
-from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS
+from omnispin.solvers.codegen import CORTEX_M7_FLAGS, STRICT_CORTEX_M7_FLAGS, compile_c
 from omnispin.solvers.omav_nmpc import (
     QRQP_OPTIONS,
     NMPCSettings,

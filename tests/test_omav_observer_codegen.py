@@ -15,9 +15,8 @@ import shutil
 
 import numpy as np
 import pytest
-from omnispin.solvers.codegen import compile_c
+from omnispin.solvers.codegen import STRICT_CORTEX_M7_FLAGS, STRICT_HOST_FLAGS, compile_c
 from omnispin.solvers.compensation import GPCompensator, local_variance
-from omnispin.solvers.compensation_codegen import STRICT_CORTEX_M7_FLAGS, STRICT_HOST_FLAGS
 from omnispin.solvers.omav_observer_codegen import (
     CompiledWrenchObserver,
     build_example,

@@ -14,10 +14,10 @@ import sys
 
 import numpy as np
 import pytest
-from omnispin.solvers.codegen import compile_c
-from omnispin.solvers.compensation_codegen import (
+from omnispin.solvers.codegen import (
     STRICT_CORTEX_M7_FLAGS,
     STRICT_HOST_FLAGS,
+    compile_c,
 )
 from omnispin.solvers.sliding_codegen import (
     CompiledGainSchedule,

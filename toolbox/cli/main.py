@@ -18,11 +18,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.codegen import compile_c, flash_bytes
-from omnispin.solvers.compensation_codegen import (
+from omnispin.solvers.codegen import (
     CORTEX_M7_FLAGS,
     STRICT_CORTEX_M7_FLAGS,
     TARGETS,
+    compile_c,
+    flash_bytes,
 )
 from omnispin.symbolic.errors import MissingExtraError
 from omnispin.toolbox import __version__
@@ -233,9 +234,9 @@ def cortex_m7_objects(out: Path, generated: str, wrapper: str, *more: str) -> di
     """Cortex-M7 objects of a package's generated C and its hand-written wrapper, and sizes.
 
     ``OUT/GENERATED.c`` is CasADi's code, built with
-    :data:`~omnispin.solvers.compensation_codegen.CORTEX_M7_FLAGS`; ``OUT/WRAPPER.c`` the
+    :data:`~omnispin.solvers.codegen.CORTEX_M7_FLAGS`; ``OUT/WRAPPER.c`` the
     wrapper, and the further hand-written files ``more``, built with the further warnings of
-    :data:`~omnispin.solvers.compensation_codegen.STRICT_CORTEX_M7_FLAGS`. Returns
+    :data:`~omnispin.solvers.codegen.STRICT_CORTEX_M7_FLAGS`. Returns
     ``compiler``, ``objects`` (name to path), ``flash_bytes`` (text and data in all, ``None``
     without ``arm-none-eabi-size``) and ``flash_bytes_by_object``.
     """

@@ -17,12 +17,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from omnispin.solvers import monospinner_flight_codegen as flight_codegen
-from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
-from omnispin.solvers.compensation_codegen import (
+from omnispin.solvers.codegen import (
     CORTEX_M7_FLAGS,
     HOST_FLAGS,
     STRICT_CORTEX_M7_FLAGS,
     STRICT_HOST_FLAGS,
+    CompileError,
+    compile_c,
+    flash_bytes,
 )
 from omnispin.solvers.monospinner_mpc_codegen import (
     CompiledMPC,

@@ -31,9 +31,14 @@ import casadi as ca
 import numpy as np
 from omnispin.solvers import omav_flight_codegen
 from omnispin.solvers.allocation import STATUSES, pinv_allocation, status_name
-from omnispin.solvers.codegen import CompileError, compile_c, flash_bytes
+from omnispin.solvers.codegen import (
+    CORTEX_M7_FLAGS,
+    HOST_FLAGS,
+    CompileError,
+    compile_c,
+    flash_bytes,
+)
 from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
-from omnispin.solvers.compensation_codegen import CORTEX_M7_FLAGS, HOST_FLAGS
 from omnispin.solvers.omav_allocation_codegen import (
     ALLOCATION_FUNCTION,
     build,

@@ -12,10 +12,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.codegen import CompileError
+from omnispin.solvers.codegen import (
+    TARGETS,
+    CompileError,
+)
 from omnispin.solvers.compensation import CompensatorSettings
 from omnispin.solvers.compensation_codegen import (
-    TARGETS,
     build,
     fuzz,
     model_hash,

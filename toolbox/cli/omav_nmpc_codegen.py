@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omnispin.solvers.codegen import CompileError
-from omnispin.solvers.compensation_codegen import (
+from omnispin.solvers.codegen import (
     HOST_FLAGS,
+    CompileError,
 )
 from omnispin.solvers.omav_nmpc import NMPCSettings, nmpc_problem
 from omnispin.solvers.omav_nmpc_codegen import (

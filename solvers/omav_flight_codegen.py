@@ -401,6 +401,9 @@ class CompiledOmavFlight(FlightLibrary):
         """
         m = np.ascontiguousarray(np.asarray(measurements, float).reshape(-1, MEASUREMENT.size))
         r = np.ascontiguousarray(np.asarray(references, float).reshape(-1, REFERENCE.size))
+        if r.shape[0] != m.shape[0]:
+            raise ParameterError("references", f"must be one per measurement ({m.shape[0]}), "
+                                 f"got {r.shape[0]}")  # fmt: skip
         k = m.shape[0]
         seconds, u = np.zeros(k), np.zeros((k, N_ACTUATORS))
         status = np.zeros(k, dtype=np.intc)

@@ -377,6 +377,9 @@ class CompiledWrenchObserver(FlightLibrary):
         """
         w = np.ascontiguousarray(np.asarray(wrenches_des, float).reshape(-1, 6))
         e = np.ascontiguousarray(np.asarray(estimates, float).reshape(-1, ESTIMATE.size))
+        if e.shape[0] != w.shape[0]:
+            raise ParameterError("estimates", f"must be one per desired wrench ({w.shape[0]}), "
+                                 f"got {e.shape[0]}")  # fmt: skip
         k = w.shape[0]
         seconds, out = np.zeros(k), np.zeros((k, 6))
         status = np.zeros(k, dtype=np.intc)

@@ -336,6 +336,8 @@ def test_the_halves_guard_their_order_and_inputs(code, compiled, recording):
     assert compiled.step(m, r)[0] == "ok"
     with pytest.raises(ParameterError, match="wrench_cmd"):
         compiled.allocate(np.zeros(5))
+    with pytest.raises(ParameterError, match="^references: must be one per measurement"):
+        compiled.time_sequence(recording.measurements[:3], recording.references[:2])
 
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None

@@ -288,3 +288,8 @@ def test_extreme_inputs_keep_every_output_finite(compiled, omav, rng):
         assert np.all(np.isfinite(compiled.external_wrench))
     assert statuses <= {"ok", "nonfinite_input", "out_of_range", "numerical_failure"}
     assert {"ok", "nonfinite_input", "out_of_range"} <= statuses
+
+
+def test_a_sequence_of_unequal_lengths_is_refused(compiled):
+    with pytest.raises(ParameterError, match="^estimates: must be one per desired wrench"):
+        compiled.time_sequence(np.zeros((5, 6)), np.zeros((4, ESTIMATE.size)))

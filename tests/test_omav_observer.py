@@ -165,3 +165,24 @@ def test_bad_settings_and_gusts_are_named(omav):
         wind_gust([1.0, 0.0, 0.0], duration_s=0.0)
     with pytest.raises(ParameterError, match="estimate: the wrench observer needs"):
         WrenchObserver(omav, 0.004)(np.zeros(6))
+
+
+def test_in_front_of_the_nmpc_the_observer_needs_its_slower_torque_walk(omav):
+    """On the default plant (actuator lag) the NMPC with the observer's default torque walk
+    diverges; with ``NMPC_TORQUE_WALK_N_M`` it flies, and better than the NMPC alone."""
+    from omnispin.toolbox.omav import NMPCController
+    from omnispin.toolbox.omav.observer import NMPC_TORQUE_WALK_N_M
+
+    pitch = trajectory("pitch")
+    logs = {
+        walk: simulate(omav, pitch, plant="default", duration_s=3.0,
+                       controller=NMPCController(omav, pitch),
+                       compensator=None if walk is None else WrenchObserver(
+                           omav, 0.004, settings=ObserverSettings(torque_walk_N_m=walk)))
+        for walk in (None, 0.5, NMPC_TORQUE_WALK_N_M)
+    }  # fmt: skip
+    assert logs[0.5].diverged
+    assert not logs[None].diverged and not logs[NMPC_TORQUE_WALK_N_M].diverged
+    alone, observed = (np.sqrt(np.mean(logs[w].attitude_error() ** 2, axis=0))
+                       for w in (None, NMPC_TORQUE_WALK_N_M))  # fmt: skip
+    assert np.all(observed < alone)

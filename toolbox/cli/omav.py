@@ -11,6 +11,7 @@ import argparse
 import math
 import sys
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,7 @@ from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
 from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.observer import (
+    NMPC_TORQUE_WALK_N_M,
     ObserverSettings,
     WrenchObserver,
     estimate_errors,
@@ -260,9 +262,11 @@ def run_fly(args: argparse.Namespace) -> int:
         if inner is None and model is not None and args.controller == "geometric":
             inner = GPCompensator(model, CompensatorSettings(variance="exact"))
         # the flight code's GP parts take the local variance, as its generated package does
+        settings = ObserverSettings(variance="local" if args.flight_code else "exact")
+        if args.controller == "nmpc":
+            settings = replace(settings, torque_walk_N_m=NMPC_TORQUE_WALK_N_M)
         blocks["compensator"] = WrenchObserver(
-            params, config.dt_control, model=model, compensator=inner,
-            settings=ObserverSettings(variance="local" if args.flight_code else "exact"),
+            params, config.dt_control, model=model, compensator=inner, settings=settings,
             backend="c" if args.flight_code else "casadi")
     try:
         log = simulate(params, reference, plant=plant, config=config,

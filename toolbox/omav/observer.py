@@ -35,12 +35,18 @@ from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.params import ParameterError
 
-__all__ = ["BACKENDS", "ObserverSettings", "WrenchObserver", "estimate_errors", "gust_force",
-           "wind_gust"]
+__all__ = ["BACKENDS", "NMPC_TORQUE_WALK_N_M", "ObserverSettings", "WrenchObserver",
+           "estimate_errors", "gust_force", "wind_gust"]
 
 #: Where :class:`WrenchObserver` runs its filter: CasADi (the block of the loop), or the
 #: generated C a flight computer runs (:mod:`omnispin.solvers.omav_observer_codegen`).
 BACKENDS: tuple[str, ...] = ("casadi", "c")
+#: The external torque's random walk [N m/sqrt(s)] of the observer in front of the NMPC. The
+#: filter does not model the actuators' lag, so the loop it closes through them must stay slower
+#: than they are; the NMPC's tighter tracking leaves less room than the geometric controller's:
+#: on the default plant's figure-8 it diverges with the default 0.5 and with 0.2 (``omnispin omav
+#: fly --controller nmpc --observer`` takes this value; ``docs/omav.md``).
+NMPC_TORQUE_WALK_N_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -64,7 +70,8 @@ class ObserverSettings:
     force_walk_N, torque_walk_N_m
         Random-walk densities of the external force and torque [N/sqrt(s)], [N m/sqrt(s)]:
         how fast the external wrench may change. 5 N/sqrt(s) lets a force of several newtons
-        (a wind gust on a 0.8 m vehicle) build up within a second.
+        (a wind gust on a 0.8 m vehicle) build up within a second. The torque's 0.5 suits the
+        geometric controller; in front of the NMPC take :data:`NMPC_TORQUE_WALK_N_M`.
     force_initial_N, torque_initial_N_m
         Standard deviations of the external force and torque at the start.
     reject

@@ -381,3 +381,25 @@ def test_fly_json_stays_json_when_a_flight_overflows(capsys):
 
     out = json.loads(text, parse_constant=refuse)
     assert out["diverged"] and out["observer"]["external_wrench_error_rms"]["force_N"][0] is None
+
+
+def test_fly_the_nmpc_with_the_observer_takes_its_torque_walk(capsys):
+    """``--controller nmpc --observer`` flies the Python API's NMPC and observer with
+    ``NMPC_TORQUE_WALK_N_M``."""
+    from omnispin.toolbox.omav import NMPCController, simulate, tracking_errors, trajectory
+    from omnispin.toolbox.omav.observer import (
+        NMPC_TORQUE_WALK_N_M,
+        ObserverSettings,
+        WrenchObserver,
+    )
+
+    assert main(["omav", "fly", "--trajectory", "pitch", "--duration", "1.0", "--plant", "default",
+                 "--controller", "nmpc", "--observer", "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    omav, pitch = OmavParams.reference(), trajectory("pitch")
+    observer = WrenchObserver(omav, 0.004, settings=ObserverSettings(
+        torque_walk_N_m=NMPC_TORQUE_WALK_N_M))
+    log = simulate(omav, pitch, plant="default", duration_s=1.0, compensator=observer,
+                   controller=NMPCController(omav, pitch))  # fmt: skip
+    assert out["attitude_rms_deg"] == tracking_errors(log)["attitude_rms_deg"]
+    assert out["observer"]["final_estimate"]["torque_N_m"] == observer.estimates[-1][3:].tolist()

@@ -103,7 +103,7 @@ def check_parameters(parameters: ArrayLike) -> np.ndarray:
     >>> from omnispin.toolbox.omav import OmavParams
     >>> good = dict(vehicle=OmavParams.reference().vector(), dt=0.004, q_velocity=1e-4,
     ...             q_rate=1e-4, q_force=1.0, q_torque=0.01, r_velocity=1e-4, r_rate=2.5e-5,
-    ...             p_force=1.0, p_torque=0.01, reject=1)
+    ...             p_force=1.0, p_torque=0.01, reject=1, actuator_time_constant=0.0)
     >>> check_parameters(OBSERVER_PARAMETERS.pack(**good)).size == OBSERVER_PARAMETERS.size
     True
     >>> check_parameters(OBSERVER_PARAMETERS.pack(**{**good, "r_rate": 0.0}))
@@ -122,6 +122,9 @@ def check_parameters(parameters: ArrayLike) -> np.ndarray:
     for name in _POSITIVE:
         if not float(c[name][0]) > 0.0:
             raise ParameterError(f"parameters.{name}", f"must be > 0 (got {c[name][0]})")
+    if not float(c["actuator_time_constant"][0]) >= 0.0:
+        raise ParameterError("parameters.actuator_time_constant",
+                             f"must be >= 0 (got {c['actuator_time_constant'][0]})")  # fmt: skip
     if float(c["reject"][0]) not in (0.0, 1.0):
         raise ParameterError("parameters.reject", f"must be 0 or 1 (got {c['reject'][0]})")
     return values
@@ -150,10 +153,11 @@ def _config_header(function: ca.Function, values: np.ndarray, *, with_model: boo
         f"#define OMNISPIN_OBSERVER_N_PARAMS {OBSERVER_PARAMETERS.size}",
         "/* the largest magnitude of an input entry (above: OMNISPIN_OBSERVER_OUT_OF_RANGE) */",
         f"#define OMNISPIN_OBSERVER_INPUT_LIMIT {FLIGHT_INPUT_LIMIT!r}",
-        "/* indices in the state: the external wrench (d_F^E, d_M^B), the command sent last,",
-        " * whether the filter has started */",
+        "/* indices in the state: the external wrench (d_F^E, d_M^B), the command sent last, the",
+        " * actuators' lagged wrench, whether the filter has started */",
         f"#define OMNISPIN_OBSERVER_D {OBSERVER_STATE['z'].start + FILTER_STATE['d_F'].start}",
         f"#define OMNISPIN_OBSERVER_W_PREV {OBSERVER_STATE['W_prev'].start}",
+        f"#define OMNISPIN_OBSERVER_W_LAG {OBSERVER_STATE['W_lag'].start}",
         f"#define OMNISPIN_OBSERVER_STARTED {OBSERVER_STATE['started'].start}",
         "/* 1: the learned mismatch (5.12)-(5.13) is in the process model, 0: no model */",
         f"#define OMNISPIN_OBSERVER_WITH_MODEL {int(with_model)}",

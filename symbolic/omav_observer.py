@@ -20,7 +20,11 @@ without a model), the process model is (5.1) with an explicit Euler step::
     omega^+ = omega + dt I^-1 (M + g_M(W) - omega x I omega + d_M)
     d^+     = d
 
-with process noise ``Q = dt diag(q_v, q_omega, q_F, q_M) + dt^2 G diag(sigma^2(W)) G^T``,
+where ``(F, M)`` is the mean over the period of the actuators' wrench, the command ``W``
+through a first-order lag of time constant ``tau`` (the thesis's nominal actuation is static,
+``tau = 0``, the command itself; the lag is a parameter, because a disturbance observer that
+ignores the actuators' lag closes a loop through them that a fast controller can drive
+unstable), with process noise ``Q = dt diag(q_v, q_omega, q_F, q_M) + dt^2 G diag(sigma^2(W)) G^T``,
 the GP's predictive variance (5.13) entering through ``G`` (``R / m`` for forces, ``I^-1``
 for torques). The measurement is the state estimator's velocity and body rates,
 ``y = (v_hat, omega_hat) + noise`` with variances ``(r_v, r_omega)``. Prediction and update
@@ -53,16 +57,17 @@ __all__ = [
 FILTER_STATE = Layout(("v", 3), ("omega", 3), ("d_F", 3), ("d_M", 3))
 _NZ = FILTER_STATE.size
 #: State of :func:`wrench_observer` (before the inner compensator's, which follows it): the
-#: filter's mean and covariance (column-major), the wrench command of the previous call and
+#: filter's mean and covariance (column-major), the wrench command of the previous call, the
+#: actuators' wrench at the start of that call's period (the first-order lag's state) and
 #: whether the filter has started (0 until the first call; 0 again after a non-finite result).
-OBSERVER_STATE = Layout(("z", _NZ), ("P", _NZ * _NZ), ("W_prev", 6), "started")
+OBSERVER_STATE = Layout(("z", _NZ), ("P", _NZ * _NZ), ("W_prev", 6), ("W_lag", 6), "started")
 #: Parameters of :func:`wrench_observer` (before the inner compensator's): the vehicle, the
 #: control period, the process-noise densities ``q`` [unit^2/s], the measurement variances
-#: ``r``, the initial variances of the external wrench and whether it is rejected (1) or only
-#: estimated (0).
+#: ``r``, the initial variances of the external wrench, whether it is rejected (1) or only
+#: estimated (0), and the time constant [s] of the actuators' first-order lag (0: none).
 OBSERVER_PARAMETERS = Layout(
     ("vehicle", N_PARAMETERS), "dt", "q_velocity", "q_rate", "q_force", "q_torque",
-    "r_velocity", "r_rate", "p_force", "p_torque", "reject",
+    "r_velocity", "r_rate", "p_force", "p_torque", "reject", "actuator_time_constant",
 )  # fmt: skip
 
 
@@ -128,7 +133,8 @@ def wrench_observer(
     >>> f = wrench_observer()
     >>> params = OBSERVER_PARAMETERS.pack(
     ...     vehicle=omav.vector(), dt=0.004, q_velocity=1e-4, q_rate=1e-4, q_force=1.0,
-    ...     q_torque=0.01, r_velocity=1e-4, r_rate=2.5e-5, p_force=1.0, p_torque=0.01, reject=1)
+    ...     q_torque=0.01, r_velocity=1e-4, r_rate=2.5e-5, p_force=1.0, p_torque=0.01, reject=1,
+    ...     actuator_time_constant=0.0)
     >>> rest = ESTIMATE.pack(p=np.zeros(3), v=np.zeros(3), R=np.eye(3).ravel(), omega=np.zeros(3))
     >>> hover = np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0])
     >>> state = np.zeros(OBSERVER_STATE.size)
@@ -158,10 +164,16 @@ def wrench_observer(
     inertia = vehicle.inertia
     y = ca.vertcat(e["v"], e["omega"])
 
-    # prediction (5.1) over the last period with the previous command and its mismatch (5.10)
+    # prediction (5.1) over the last period with the previous command and its mismatch (5.10),
+    # through the actuators' first-order lag: its exact mean over the period from W_lag
     w_prev = own["W_prev"]
+    tau = par["actuator_time_constant"]
+    lagged = tau > 0
+    step = ca.if_else(lagged, 1 - ca.exp(-dt / ca.if_else(lagged, tau, 1)), 1)
+    mean_weight = ca.if_else(lagged, tau / dt * step, 0)  # the lag's share of the period's mean
+    w_lag_next = own["W_lag"] + step * (w_prev - own["W_lag"])
     g_mean, g_var = _mismatch(gp_mean, gp_variance, output_index, w_prev)
-    applied = w_prev + g_mean
+    applied = w_prev - mean_weight * (w_prev - own["W_lag"]) + g_mean
     z = ca.MX.sym("z", _NZ)
     zs = FILTER_STATE.split(z)
     gravity = ca.vertcat(0, 0, vehicle.gravity)
@@ -205,8 +217,10 @@ def wrench_observer(
         w_cmd, inner_next = w_in, inner_state
     else:
         w_cmd, inner_next = inner(w_in, est, t, inner_state, inner_params)
+    running = ca.logic_and(ok, started)  # the lag starts at the first command, as the filter
     state_next = ca.vertcat(
         OBSERVER_STATE.vertcat({"z": z_new, "P": ca.vec(p_new), "W_prev": w_cmd,
+                                "W_lag": ca.if_else(running, w_lag_next, w_cmd),
                                 "started": ca.if_else(ok, 1, 0)}),
         inner_next,
     )  # fmt: skip

@@ -303,7 +303,9 @@ def test_fly_flies_the_chosen_controller_and_model(tmp_path, capsys):
      (["--gust", "1", "0", "0", "--gust-duration", "0"], "--gust-duration: must be > 0 [s]"),
      (["--wind", "1", "nan", "0"], "--wind: must be three finite numbers [N]"),
      (["--plant", "ideal"], "--plant: must be one of nominal, default, severe, partb2, "
-      "partb2-static or MODULE:FUNCTION (got 'ideal')")],
+      "partb2-static or MODULE:FUNCTION (got 'ideal')"),
+     (["--observer-lag", "0.02"], "--observer-lag: applies to --observer only"),
+     (["--observer", "--observer-lag", "-1"], "--observer-lag: must be a finite number >= 0 [s]")],
 )  # fmt: skip
 def test_fly_names_a_bad_option_or_one_of_the_other_controller(argv, message):
     proc = subprocess.run(
@@ -383,12 +385,12 @@ def test_fly_json_stays_json_when_a_flight_overflows(capsys):
     assert out["diverged"] and out["observer"]["external_wrench_error_rms"]["force_N"][0] is None
 
 
-def test_fly_the_nmpc_with_the_observer_takes_its_torque_walk(capsys):
+def test_fly_the_nmpc_with_the_observer_takes_the_actuators_lag(capsys):
     """``--controller nmpc --observer`` flies the Python API's NMPC and observer with
-    ``NMPC_TORQUE_WALK_N_M``."""
+    ``NMPC_ACTUATOR_TIME_CONSTANT_S``."""
     from omnispin.toolbox.omav import NMPCController, simulate, tracking_errors, trajectory
     from omnispin.toolbox.omav.observer import (
-        NMPC_TORQUE_WALK_N_M,
+        NMPC_ACTUATOR_TIME_CONSTANT_S,
         ObserverSettings,
         WrenchObserver,
     )
@@ -398,7 +400,7 @@ def test_fly_the_nmpc_with_the_observer_takes_its_torque_walk(capsys):
     out = json.loads(capsys.readouterr().out)
     omav, pitch = OmavParams.reference(), trajectory("pitch")
     observer = WrenchObserver(omav, 0.004, settings=ObserverSettings(
-        torque_walk_N_m=NMPC_TORQUE_WALK_N_M))
+        actuator_time_constant_s=NMPC_ACTUATOR_TIME_CONSTANT_S))
     log = simulate(omav, pitch, plant="default", duration_s=1.0, compensator=observer,
                    controller=NMPCController(omav, pitch))  # fmt: skip
     assert out["attitude_rms_deg"] == tracking_errors(log)["attitude_rms_deg"]

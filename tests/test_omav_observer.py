@@ -167,22 +167,53 @@ def test_bad_settings_and_gusts_are_named(omav):
         WrenchObserver(omav, 0.004)(np.zeros(6))
 
 
-def test_in_front_of_the_nmpc_the_observer_needs_its_slower_torque_walk(omav):
-    """On the default plant (actuator lag) the NMPC with the observer's default torque walk
-    diverges; with ``NMPC_TORQUE_WALK_N_M`` it flies, and better than the NMPC alone."""
+def test_in_front_of_the_nmpc_the_observer_needs_the_actuators_lag(omav):
+    """On the default plant (motor and servo lag) the NMPC with an observer that ignores the
+    lag diverges; with ``NMPC_ACTUATOR_TIME_CONSTANT_S`` in its prediction it flies, and better
+    than the NMPC alone."""
     from omnispin.toolbox.omav import NMPCController
-    from omnispin.toolbox.omav.observer import NMPC_TORQUE_WALK_N_M
+    from omnispin.toolbox.omav.observer import NMPC_ACTUATOR_TIME_CONSTANT_S
 
     pitch = trajectory("pitch")
     logs = {
-        walk: simulate(omav, pitch, plant="default", duration_s=3.0,
-                       controller=NMPCController(omav, pitch),
-                       compensator=None if walk is None else WrenchObserver(
-                           omav, 0.004, settings=ObserverSettings(torque_walk_N_m=walk)))
-        for walk in (None, 0.5, NMPC_TORQUE_WALK_N_M)
+        lag: simulate(omav, pitch, plant="default", duration_s=3.0,
+                      controller=NMPCController(omav, pitch),
+                      compensator=None if lag is None else WrenchObserver(
+                          omav, 0.004, settings=ObserverSettings(actuator_time_constant_s=lag)))
+        for lag in (None, 0.0, NMPC_ACTUATOR_TIME_CONSTANT_S)
     }  # fmt: skip
-    assert logs[0.5].diverged
-    assert not logs[None].diverged and not logs[NMPC_TORQUE_WALK_N_M].diverged
-    alone, observed = (np.sqrt(np.mean(logs[w].attitude_error() ** 2, axis=0))
-                       for w in (None, NMPC_TORQUE_WALK_N_M))  # fmt: skip
+    assert logs[0.0].diverged
+    assert not logs[None].diverged and not logs[NMPC_ACTUATOR_TIME_CONSTANT_S].diverged
+    alone, observed = (np.sqrt(np.mean(logs[lag].attitude_error() ** 2, axis=0))
+                       for lag in (None, NMPC_ACTUATOR_TIME_CONSTANT_S))  # fmt: skip
     assert np.all(observed < alone)
+
+
+def test_with_the_actuators_lag_in_its_model_the_lag_is_no_external_force(omav):
+    """A step of the commanded force reaches a vehicle through a first-order lag: the observer
+    without the lag in its model takes the missing force for an external one, the observer
+    with it does not; its lag state is the lag's response to the step."""
+    dt, tau, push = 0.004, 0.05, 4.0
+    hover = np.array([0.0, 0.0, omav.mass * omav.gravity, 0.0, 0.0, 0.0])
+    step = hover + [push, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    def lagged_velocity(t):  # of a vehicle pushed through the lag from t = 0
+        return push / omav.mass * (t - tau * (1.0 - np.exp(-t / tau)))
+
+    external, lag_state = {}, {}
+    for lag in (0.0, tau):
+        runner = BlockRunner(WrenchObserver(omav, dt, settings=ObserverSettings(
+            actuator_time_constant_s=lag, reject=False)).casadi_block())
+        runner(hover, _rest(), 0.0)  # starts the filter and the lag at the hover wrench
+        for k in range(1, 13):  # the step is sent at the first of these calls
+            estimate = _rest()
+            estimate[ESTIMATE["v"].start] = lagged_velocity((k - 1) * dt)
+            runner(step, estimate, 0.0)
+        state = OBSERVER_STATE.split(runner.state)
+        external[lag] = FILTER_STATE.split(state["z"])["d_F"][0]
+        lag_state[lag] = state["W_lag"][0]
+    assert external[0.0] < -0.2 * push  # the lag's missing force, taken for an external one
+    assert abs(external[tau]) < 0.05 * push
+    # the lag state at the start of the last period: 11 periods of the step through the lag
+    np.testing.assert_allclose(lag_state[tau], push * (1.0 - np.exp(-11 * dt / tau)), rtol=1e-9)
+    assert lag_state[0.0] == push  # no lag: the command itself

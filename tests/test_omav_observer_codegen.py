@@ -110,6 +110,7 @@ def _started(compiled, omav, steps=20):
 def _restarted(sent):
     state = np.zeros(OBSERVER_STATE.size)
     state[OBSERVER_STATE["W_prev"]] = sent
+    state[OBSERVER_STATE["W_lag"]] = sent
     return state
 
 

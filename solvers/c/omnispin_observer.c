@@ -51,6 +51,7 @@ static int restart(omnispin_observer_state *state, const double *wrench_des, dou
     for (i = 0; i < OMNISPIN_OBSERVER_W_PREV; ++i) state->x[i] = 0.0;
     for (i = 0; i < OMNISPIN_OBSERVER_WRENCH; ++i) {
         state->x[OMNISPIN_OBSERVER_W_PREV + i] = wrench_out[i];
+        state->x[OMNISPIN_OBSERVER_W_LAG + i] = wrench_out[i];
     }
     state->x[OMNISPIN_OBSERVER_STARTED] = 0.0;
     return code;

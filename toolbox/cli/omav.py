@@ -11,7 +11,6 @@ import argparse
 import math
 import sys
 from collections import Counter
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +41,7 @@ from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
 from omnispin.toolbox.omav.mpc import NMPCController
 from omnispin.toolbox.omav.observer import (
-    NMPC_TORQUE_WALK_N_M,
+    NMPC_ACTUATOR_TIME_CONSTANT_S,
     ObserverSettings,
     WrenchObserver,
     estimate_errors,
@@ -112,6 +111,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           "external wrench and cancels it (with --model, the GP's mean in its "
                           "process model and its variance as process noise, the GP "
                           "compensator after it)")  # fmt: skip
+    fly.add_argument("--observer-lag", type=float, metavar="S",
+                     help="with --observer: the actuators' time constant in its prediction [s] "
+                          "(default: 0 for geometric, 0.02 for nmpc)")  # fmt: skip
     fly.add_argument("--gust", nargs=3, type=float, metavar=("FX", "FY", "FZ"),
                      help="a wind gust: peak force in the inertial frame [N] (1 - cosine)")
     fly.add_argument("--gust-start", type=float, default=4.0, help="[s] (default %(default)s)")
@@ -227,6 +229,8 @@ def run_fly(args: argparse.Namespace) -> int:
         if args.allocation != "pinv":
             raise ParameterError("--allocation", "must be pinv with --flight-code (the "
                                  "allocation (5.8) it generates as C)")  # fmt: skip
+    if args.observer_lag is not None and not args.observer:
+        raise ParameterError("--observer-lag", "applies to --observer only")
     model = None if args.model is None else GPModel.load(args.model)
     reference = trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
@@ -262,9 +266,14 @@ def run_fly(args: argparse.Namespace) -> int:
         if inner is None and model is not None and args.controller == "geometric":
             inner = GPCompensator(model, CompensatorSettings(variance="exact"))
         # the flight code's GP parts take the local variance, as its generated package does
-        settings = ObserverSettings(variance="local" if args.flight_code else "exact")
-        if args.controller == "nmpc":
-            settings = replace(settings, torque_walk_N_m=NMPC_TORQUE_WALK_N_M)
+        lag = args.observer_lag
+        if lag is None:
+            lag = NMPC_ACTUATOR_TIME_CONSTANT_S if args.controller == "nmpc" else 0.0
+        try:
+            settings = ObserverSettings(variance="local" if args.flight_code else "exact",
+                                        actuator_time_constant_s=lag)  # fmt: skip
+        except ParameterError:
+            raise ParameterError("--observer-lag", "must be a finite number >= 0 [s]") from None
         blocks["compensator"] = WrenchObserver(
             params, config.dt_control, model=model, compensator=inner, settings=settings,
             backend="c" if args.flight_code else "casadi")

@@ -35,18 +35,19 @@ from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.params import ParameterError
 
-__all__ = ["BACKENDS", "NMPC_TORQUE_WALK_N_M", "ObserverSettings", "WrenchObserver",
+__all__ = ["BACKENDS", "NMPC_ACTUATOR_TIME_CONSTANT_S", "ObserverSettings", "WrenchObserver",
            "estimate_errors", "gust_force", "wind_gust"]
 
 #: Where :class:`WrenchObserver` runs its filter: CasADi (the block of the loop), or the
 #: generated C a flight computer runs (:mod:`omnispin.solvers.omav_observer_codegen`).
 BACKENDS: tuple[str, ...] = ("casadi", "c")
-#: The external torque's random walk [N m/sqrt(s)] of the observer in front of the NMPC. The
-#: filter does not model the actuators' lag, so the loop it closes through them must stay slower
-#: than they are; the NMPC's tighter tracking leaves less room than the geometric controller's:
-#: on the default plant's figure-8 it diverges with the default 0.5 and with 0.2 (``omnispin omav
-#: fly --controller nmpc --observer`` takes this value; ``docs/omav.md``).
-NMPC_TORQUE_WALK_N_M = 0.1
+#: The actuators' time constant [s] the observer's prediction takes in front of the NMPC
+#: (``ObserverSettings.actuator_time_constant_s``). A filter that ignores the actuators' lag
+#: closes a loop through them that the NMPC's tight tracking drives unstable on the default
+#: plant (it diverges after 2.7 s of the figure-8; the geometric controller flies best without
+#: the lag); 0.02 s is the order of a multirotor motor's time constant (the default plant's
+#: motors; its servos take 0.04 s). ``omnispin omav fly --controller nmpc --observer`` takes it.
+NMPC_ACTUATOR_TIME_CONSTANT_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -70,12 +71,17 @@ class ObserverSettings:
     force_walk_N, torque_walk_N_m
         Random-walk densities of the external force and torque [N/sqrt(s)], [N m/sqrt(s)]:
         how fast the external wrench may change. 5 N/sqrt(s) lets a force of several newtons
-        (a wind gust on a 0.8 m vehicle) build up within a second. The torque's 0.5 suits the
-        geometric controller; in front of the NMPC take :data:`NMPC_TORQUE_WALK_N_M`.
+        (a wind gust on a 0.8 m vehicle) build up within a second.
     force_initial_N, torque_initial_N_m
         Standard deviations of the external force and torque at the start.
     reject
         Cancel the estimated external wrench (``True``) or only estimate it (``False``).
+    actuator_time_constant_s
+        Time constant [s] of a first-order lag between the command and the actuators' wrench
+        in the filter's prediction; 0 (the default): none, the nominal actuation of the thesis
+        (static). The loop the observer closes through the actuators stays stable behind a
+        fast controller (the NMPC: :data:`NMPC_ACTUATOR_TIME_CONSTANT_S`) or with slow
+        actuators when their lag is in its model.
     variance
         ``"exact"``: (5.13) with the ``N x N`` factor of each GP as a constant; ``"local"``:
         conditioned on the ``local_points`` nearest training points only (an upper bound of
@@ -110,15 +116,19 @@ class ObserverSettings:
     force_initial_N: float = 2.0
     torque_initial_N_m: float = 0.2
     reject: bool = True
+    actuator_time_constant_s: float = 0.0
     variance: str = "exact"
     local_points: int = 8
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if name in ("reject", "variance", "local_points"):
+            if name in ("reject", "variance", "local_points", "actuator_time_constant_s"):
                 continue
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(name, "must be a positive finite number")
+        lag = self.actuator_time_constant_s
+        if not (isinstance(lag, (int, float)) and math.isfinite(lag) and lag >= 0):
+            raise ParameterError("actuator_time_constant_s", "must be a finite number >= 0 [s]")
         if self.variance not in ("exact", "local"):
             raise ParameterError("variance", f"must be 'exact' or 'local' (got {self.variance!r})")
         if (isinstance(self.local_points, bool) or not isinstance(self.local_points, int)
@@ -220,7 +230,7 @@ class WrenchObserver:
             q_rate=s.rate_walk**2, q_force=s.force_walk_N**2, q_torque=s.torque_walk_N_m**2,
             r_velocity=s.velocity_std_m_s**2, r_rate=s.rate_std_rad_s**2,
             p_force=s.force_initial_N**2, p_torque=s.torque_initial_N_m**2,
-            reject=float(s.reject),
+            reject=float(s.reject), actuator_time_constant=s.actuator_time_constant_s,
         )  # fmt: skip
         self._block: CasadiBlock | None = None
         self._runner: BlockRunner | None = None

@@ -385,6 +385,23 @@ def test_fly_json_stays_json_when_a_flight_overflows(capsys):
     assert out["diverged"] and out["observer"]["external_wrench_error_rms"]["force_N"][0] is None
 
 
+def test_fly_prints_a_report_of_the_json_numbers(capsys):
+    """Without ``--json`` the flight is a report in rounded units: the JSON's numbers, a
+    diverged flight said so, and an overflowing one still printed."""
+    argv = ["omav", "fly", "--trajectory", "pitch", "--duration", "0.2", "--observer"]
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    rms = " ".join(f"{v:.3f}" for v in out["attitude_rms_deg"])
+    assert f"attitude error [deg]  RMS {rms}" in text
+    assert f"{out['samples']} samples" in text and "wrench observer (casadi" in text
+    assert "DIVERGED" not in text
+    assert main(["omav", "fly", "--trajectory", "pitch", "--duration", "0.2", "--wind", "1e300",
+                 "0", "0", "--observer"]) == 0  # fmt: skip
+    assert "DIVERGED" in capsys.readouterr().out
+
+
 def test_fly_the_nmpc_with_the_observer_takes_the_actuators_lag(capsys):
     """``--controller nmpc --observer`` flies the Python API's NMPC and observer with
     ``NMPC_ACTUATOR_TIME_CONSTANT_S``."""

@@ -302,12 +302,86 @@ def run_fly(args: argparse.Namespace) -> int:
                         if log.t.size else [])  # fmt: skip
         if out["observer"] is not None and log.t.size:
             out["plots"].append(str(plot_observer(blocks["compensator"], gust, args.out)))
-    if args.json:
-        print(json_text(out))
-    else:
-        for key, value in out.items():
-            print(f"{key}: {value}")
+    print(json_text(out) if args.json else "\n".join(flight_report(out)))
     return 0
+
+
+def _triple(values: list[float] | None, scale: float, digits: int) -> str:
+    """Three per-axis values scaled and rounded; ``-`` for a value (or all) not measured."""
+    if values is None:
+        return "-"
+    return " ".join("-" if v is None else f"{scale * v:.{digits}f}" for v in values)
+
+
+def flight_report(out: dict[str, Any]) -> list[str]:
+    r"""The text lines ``omnispin omav fly`` prints for its JSON object ``out``.
+
+    Examples
+    --------
+    >>> out = {"trajectory": "figure8", "plant": "nominal", "controller": "geometric",
+    ...        "model": None, "attitude_rms_deg": [0.1, 0.2, 0.3],
+    ...        "attitude_max_deg": [0.4, 0.5, 0.6], "position_rms_m": [0.001, 0.002, 0.003],
+    ...        "position_max_m": [0.004, 0.005, 0.006], "samples": 10, "saturated_samples": 0,
+    ...        "rate_limited_samples": 2, "tilt_rate_max_rad_s": 4.8, "diverged": False,
+    ...        "nmpc": None, "flight_code": None, "disturbance": None, "observer": None}
+    >>> print("\n".join(flight_report(out)))
+    figure8 on the nominal plant, geometric controller
+      attitude error [deg]  RMS 0.100 0.200 0.300  max 0.400 0.500 0.600  (roll pitch yaw)
+      position error [mm]   RMS 1.0 2.0 3.0  max 4.0 5.0 6.0  (x y z)
+      10 samples: 0 with a saturated actuator, 2 at the tilt-rate limit (largest 4.80 rad/s)
+    """
+    head = f"{out['trajectory']} on the {out['plant']} plant, {out['controller']} controller"
+    if out["model"] is not None:
+        head += f" with the learned model {out['model']}"
+    lines = [head]
+    if out["diverged"]:
+        lines.append("  DIVERGED: the flight left the envelope and stopped early")
+    lines += [
+        f"  attitude error [deg]  RMS {_triple(out['attitude_rms_deg'], 1.0, 3)}  "
+        f"max {_triple(out['attitude_max_deg'], 1.0, 3)}  (roll pitch yaw)",
+        f"  position error [mm]   RMS {_triple(out['position_rms_m'], 1e3, 1)}  "
+        f"max {_triple(out['position_max_m'], 1e3, 1)}  (x y z)",
+    ]
+    if out["samples"]:
+        lines.append(f"  {out['samples']} samples: {out['saturated_samples']} with a saturated "
+                     f"actuator, {out['rate_limited_samples']} at the tilt-rate limit (largest "
+                     f"{out['tilt_rate_max_rad_s']:.2f} rad/s)")  # fmt: skip
+    else:
+        lines.append("  no samples: the flight ended before the first")
+    nmpc = out["nmpc"]
+    if nmpc is not None and nmpc["calls"]:
+        statuses = ", ".join(f"{n} {name}" for name, n in nmpc["statuses"].items())
+        lines.append(f"  NMPC ({nmpc['backend']}): {nmpc['calls']} solves, median "
+                     f"{nmpc['solve_median_ms']:.3f} ms, max {nmpc['solve_max_ms']:.3f} ms; "
+                     f"{statuses}")  # fmt: skip
+    code = out["flight_code"]
+    if code is not None and code["calls"]:
+        lines.append(f"  flight code {code['library']}: {code['calls']} calls, median "
+                     f"{code['call_median_us']:.1f} us, max "
+                     f"{code['call_max_us']:.1f} us")  # fmt: skip
+    gust = out["disturbance"]
+    if gust is not None:
+        gust_n, steady_n = (" ".join(f"{v:g}" for v in gust[k]) for k in ("gust_N", "steady_N"))
+        lines.append(f"  gust {gust_n} N from {gust['start_s']:g} s for {gust['duration_s']:g} s, "
+                     f"steady wind {steady_n} N")  # fmt: skip
+    observer = out["observer"]
+    if observer is not None:
+        errors = observer["external_wrench_error_rms"]
+        final = observer["final_estimate"]
+        model = "with the model" if observer["with_model"] else "without a model"
+        lines += [
+            f"  wrench observer ({observer['backend']}, {model}): external-wrench error RMS "
+            f"force {_triple(errors['force_N'], 1.0, 3)} N, "
+            f"torque {_triple(errors['torque_N_m'], 1.0, 3)} N m",
+            f"    final estimate force {_triple(final['force_N'], 1.0, 3)} N, "
+            f"torque {_triple(final['torque_N_m'], 1.0, 3)} N m",
+        ]
+        if observer["statuses"]:
+            statuses = ", ".join(f"{n} {name}" for name, n in observer["statuses"].items())
+            lines.append(f"    statuses: {statuses}")
+    for path in out.get("plots", []):
+        lines.append(f"  figure {path}")
+    return lines
 
 
 def _gust(args: argparse.Namespace) -> Any:

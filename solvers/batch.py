@@ -32,7 +32,13 @@ from importlib import resources
 
 import casadi as ca
 import numpy as np
-from omnispin.solvers.codegen import CFLAGS, LANES, compile_library, simd_body
+from omnispin.solvers.codegen import (
+    CFLAGS,
+    LANES,
+    calls_functions,
+    compile_library,
+    simd_body,
+)
 
 __all__ = ["BatchRun", "BatchStep", "NoiseGroup", "flight_keys", "normals"]
 
@@ -288,7 +294,8 @@ class BatchStep:
             first += group.count
         if not self.noise:
             keys.append("    (void)salts; (void)keys;")
-        if self.step.is_a("SXFunction"):
+        # an SX step that calls Functions (a sampled trajectory's B-splines) is CasADi's C
+        if self.step.is_a("SXFunction") and not calls_functions(self.step):
             body, generated = simd_body(
                 self.step, ["in0", "in1", "in2", "in3"], ["out0", "out1", "out2"]
             ), ""

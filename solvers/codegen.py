@@ -6,7 +6,8 @@
   parameters.
 * :func:`simd_body` translates an SX Function into the body of a lane-parallel loop, so the
   compiler evaluates :data:`LANES` flights per vector instruction
-  (:mod:`omnispin.solvers.batch`).
+  (:mod:`omnispin.solvers.batch`); :func:`calls_functions` says when it cannot (a call of a
+  Function, such as a B-spline, goes through CasADi's generator instead).
 * :func:`compile_c` is the single place where the toolbox runs a C compiler (host gcc or a
   cross gcc such as ``arm-none-eabi-gcc``): it builds a shared library or an executable from
   C sources with the given flags, cached by a hash of everything that determines the result.
@@ -74,6 +75,7 @@ __all__ = [
     "compile_example",
     "compile_function",
     "compile_package_example",
+    "calls_functions",
     "compile_library",
     "compile_shared",
     "example_files",
@@ -217,6 +219,23 @@ def _c_constant(value: float) -> str:
     if value in (float("inf"), float("-inf")):
         return "INFINITY" if value > 0 else "(-INFINITY)"
     return repr(value)
+
+
+def calls_functions(f: ca.Function) -> bool:
+    """Whether the SX Function ``f`` calls other Functions (``OP_CALL``, e.g. a B-spline).
+
+    :func:`simd_body` translates elementary operations only; such a Function goes through
+    CasADi's own code generator.
+
+    Examples
+    --------
+    >>> t = ca.SX.sym("t")
+    >>> spline = ca.interpolant("s", "bspline", [[0.0, 1.0, 2.0, 3.0]], [0.0, 1.0, 4.0, 9.0])
+    >>> calls_functions(ca.Function("f", [t], [spline(t)])), calls_functions(ca.Function(
+    ...     "g", [t], [ca.sin(t)]))
+    (True, False)
+    """
+    return any(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions()))
 
 
 def simd_body(f: ca.Function, inputs: list[str], outputs: list[str]) -> str:

@@ -30,7 +30,11 @@ from omnispin.toolbox.omav.batch import CompiledLoop
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import DefaultMismatch
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
-from omnispin.toolbox.omav.trajectories import trajectory
+from omnispin.toolbox.omav.trajectories import (
+    read_trajectory_file,
+    trajectory,
+    write_trajectory_file,
+)
 
 __all__ = ["bench_allocation", "bench_simulation", "compile_pinv"]
 
@@ -156,6 +160,9 @@ def bench_simulation(quick: bool = False) -> dict:
     the compiled batch B = 64 vehicles (64 plant draws and noise seeds; compilation outside
     the timing, median of repeats). ``max_state_difference`` is the largest difference
     between the Python loop's states and the batch's flight of the same seed and draw.
+    ``sampled_trajectory`` flies the same batch along the figure-8 sampled at 50 Hz
+    (:func:`~omnispin.toolbox.omav.trajectories.read_trajectory_file`): its rate, its ratio
+    to the analytic figure-8's and its largest state difference from those flights.
 
     Parameters
     ----------
@@ -185,6 +192,7 @@ def bench_simulation(quick: bool = False) -> dict:
     python_s, batch_s = float(np.median(python_times)), float(np.median(batch_times))
     python_rate = duration / python_s
     batch_rate = batch * duration / batch_s
+    sampled = _sampled_batch(params, plants, config, duration, batch, result.state)
     return {
         "benchmark": "omav-sim",
         "trajectory": "figure8",
@@ -200,4 +208,34 @@ def bench_simulation(quick: bool = False) -> dict:
         "batch_median_s": batch_s,
         "build_and_compile_s": build_s,
         "target_ratio": 200.0,
+        "sampled_trajectory": {**sampled, "ratio_to_analytic": sampled["batched_vehicle_s_per_s"]
+                               / batch_rate},  # fmt: skip
     }
+
+
+#: Sample rate of the figure-8 written to a file for the sampled-trajectory batch [Hz].
+SAMPLED_RATE_HZ = 50.0
+
+
+def _sampled_batch(params: OmavParams, plants: list, config: SimulationConfig, duration: float,
+                   batch: int, analytic_states: np.ndarray) -> dict:
+    """The same batch along the figure-8 sampled at 50 Hz and read back from its file.
+
+    The sampled trajectory's B-splines make the step call Functions, which the compiled batch
+    runs as CasADi's generated C instead of its lane-parallel translation.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_trajectory_file(Path(tmp) / "figure8.csv", trajectory("figure8"),
+                                     SAMPLED_RATE_HZ)  # fmt: skip
+        sampled = read_trajectory_file(path)
+    loop = CompiledLoop(params, sampled, plant=plants, config=config)
+    loop.compile()
+    times, result = [], None
+    for _ in range(5):
+        start = time.perf_counter()
+        result = loop.run(list(range(batch)), duration_s=duration)
+        times.append(time.perf_counter() - start)
+    median = float(np.median(times))
+    return {"rate_hz": SAMPLED_RATE_HZ, "batched_vehicle_s_per_s": batch * duration / median,
+            "batch_median_s": median,
+            "max_state_difference": float(np.max(np.abs(result.state - analytic_states)))}

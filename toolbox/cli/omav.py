@@ -36,6 +36,7 @@ from omnispin.toolbox.cli.main import (
     output_directory,
     seed_argument,
 )
+from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.control import ControllerGains, Estimate, GeometricController
 from omnispin.toolbox.omav.flight_code import OmavFlightCode
 from omnispin.toolbox.omav.mpc import BACKENDS as NMPC_BACKENDS
@@ -54,7 +55,6 @@ from omnispin.toolbox.omav.simulation import (
     simulate,
     tracking_errors,
 )
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_flight, plot_observer
 
@@ -89,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     fly = commands.add_parser("fly", help="fly the geometric controller or the NMPC along a "
                                           "trajectory")  # fmt: skip
-    fly.add_argument("--trajectory", choices=TRAJECTORIES, default="figure8")
+    add_trajectory_argument(fly, "the reference flown", "figure8")
     fly.add_argument("--controller", choices=FLY_CONTROLLERS, default="geometric",
                      help="the geometric PID controller (5.4)-(5.7) or the trajectory-tracking "
                           "NMPC (default: %(default)s)")  # fmt: skip
@@ -232,7 +232,7 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.observer_lag is not None and not args.observer:
         raise ParameterError("--observer-lag", "applies to --observer only")
     model = None if args.model is None else GPModel.load(args.model)
-    reference = trajectory(args.trajectory)
+    reference = reference_trajectory(args.trajectory)
     blocks: dict[str, Any] = {}
     gust = _gust(args)
     if gust is not None:

@@ -9,6 +9,7 @@ from typing import Any
 
 from omnispin.solvers.wrench_envelope import sphere_directions
 from omnispin.toolbox.cli.main import EXIT_NO_HOVER, json_text, output_directory
+from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.analysis import (
     LEVEL,
     analysis_summary,
@@ -17,7 +18,6 @@ from omnispin.toolbox.omav.analysis import (
     trajectory_demand,
 )
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, trajectory
 from omnispin.toolbox.params import ParameterError
 from omnispin.toolbox.plotting.omav import plot_analysis
 
@@ -50,11 +50,10 @@ def register(commands: argparse._SubParsersAction) -> None:
             f"--{angle}-deg", type=float, default=0.0, metavar="DEG",
             help=f"{angle} of the hover attitude analysed (default: level)",
         )  # fmt: skip
-    parser.add_argument(
-        "--trajectory", choices=TRAJECTORIES,
-        help="also what flying this reference exactly asks: its wrench's margin to the "
+    add_trajectory_argument(
+        parser, "also what flying this reference exactly asks: its wrench's margin to the "
         "envelope, the allocated rotor thrusts and the tilt servos' rates",
-    )  # fmt: skip
+    )
     parser.add_argument("--out", type=output_directory, metavar="DIR",
                         help=f"write the figure {FIGURE} into DIR")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -78,7 +77,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     analysis = analyze(params, args.resolution_deg, q_bar)
     demand = None
     if args.trajectory is not None:
-        demand = trajectory_demand(params, trajectory(args.trajectory))
+        demand = trajectory_demand(params, reference_trajectory(args.trajectory))
     summary = analysis_summary(analysis, demand)
     figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE, demand)
     print(json_text(summary, 2) if args.json else report(summary))

@@ -59,13 +59,14 @@ from omnispin.toolbox.cli.main import (
     json_text,
     seed_argument,
 )
+from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.analysis import hover_wrench
 from omnispin.toolbox.omav.control import Estimate
 from omnispin.toolbox.omav.flight_code import FlightRecording, OmavFlightCode, record_flight
 from omnispin.toolbox.omav.observer import ObserverSettings, WrenchObserver
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, trajectory
+from omnispin.toolbox.omav.trajectories import Trajectory
 from omnispin.toolbox.params import ParameterError
 
 __all__ = [
@@ -117,8 +118,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the flight code instead: the estimator, the geometric controller "
                    "(5.4)-(5.7) and the allocation (5.8) as one step, checked on a flight of "
                    "the closed loop")  # fmt: skip
-    p.add_argument("--trajectory", choices=TRAJECTORIES,
-                   help="with --flight: the flight the C is checked on (default: figure8)")
+    add_trajectory_argument(p, "with --flight: the flight the C is checked on (default: figure8)")
     p.add_argument("--model", type=Path,
                    help="with --flight: a learned GP model of the mismatch (.npz); its "
                         "compensation's C (5.15) goes beside the flight code and between its "
@@ -319,7 +319,7 @@ def _merge_objects(build: dict[str, Any], more: dict[str, Any]) -> None:
 def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
     """``--flight``: the estimator, the geometric controller and the allocation as one step."""
     name = args.trajectory or "figure8"
-    reference = trajectory(name)
+    reference = reference_trajectory(name)
     start = reference.sample(0.0)
     code = OmavFlightCode.geometric(params, initial=Estimate(start.position, start.velocity,
                                                              start.rotation, start.omega))

@@ -19,12 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from omnispin.toolbox.cli.main import SEED_MAX, UsageError, json_text, seed_argument
+from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.measured_wrench import measured_wrench
 from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, prediction_errors, training_data
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, excited, trajectory
+from omnispin.toolbox.omav.trajectories import excited
 from omnispin.toolbox.params import ParameterError
 
 __all__ = ["OUTPUTS", "VALIDATION_SEED_OFFSET", "register", "run_learn"]
@@ -48,9 +49,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, metavar="FILE",
                         help="the model file to write (.npz)")  # fmt: skip
-    parser.add_argument("--trajectory", choices=TRAJECTORIES, default="tilt-sweep",
-                        help="training trajectory (default: %(default)s, the tilts of the "
-                             "figure-8)")  # fmt: skip
+    add_trajectory_argument(parser, "training trajectory, excited (tilt-sweep: the tilts of the "
+                            "figure-8)", "tilt-sweep")  # fmt: skip
     parser.add_argument("--plant", default="default",
                         help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (default: "
                              "%(default)s)")  # fmt: skip
@@ -95,7 +95,7 @@ def run_learn(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(f"--plant: {exc}") from None
     config = SimulationConfig()
-    base = trajectory(args.trajectory)
+    base = reference_trajectory(args.trajectory)
     training = (excited(base, amplitudes_rad=(args.excitation,) * 3) if args.excitation > 0
                 else base)  # fmt: skip
     seeds = tuple(range(args.seed, args.seed + args.flights))

@@ -39,9 +39,9 @@ from omnispin.toolbox.cli.main import (
     example_run_line,
     json_text,
 )
+from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.mpc import own_model_sequence
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES
 from omnispin.toolbox.params import ParameterError
 
 __all__ = ["register", "run"]
@@ -71,8 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="interval length h [s] (default: %(default)s)")  # fmt: skip
     p.add_argument("--qp-max-iter", type=int, default=defaults.qp_max_iter,
                    help="qrqp's iteration cap per call (default: %(default)s)")  # fmt: skip
-    p.add_argument("--trajectory", choices=sorted(TRAJECTORIES), default="figure8",
-                   help="reference of the check and the example (default: %(default)s)")
+    add_trajectory_argument(p, "reference of the check and the example", "figure8")
     p.add_argument("--steps", type=int, default=50,
                    help="calls of the check and the example (default: %(default)s)")
     add_flight_code_arguments(p, "omnispin-out/omav-nmpc-codegen")
@@ -112,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     model = None if args.model is None else GPModel.load(args.model)
     problem = nmpc_problem(params, settings, model)
-    sequence = own_model_sequence(problem, args.trajectory, args.steps)
+    sequence = own_model_sequence(problem, reference_trajectory(args.trajectory), args.steps)
     if not np.all(np.isfinite(sequence[0])):
         raise UsageError(f"--step, --horizon: the NMPC's flight of its own model diverged "
                          f"within --steps {args.steps} (a shorter --step or another --horizon)")

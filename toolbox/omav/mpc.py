@@ -243,7 +243,7 @@ class NMPCController:
 
 
 def own_model_sequence(
-    problem: NMPCProblem, name: str, steps: int
+    problem: NMPCProblem, reference: str | Trajectory, steps: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """The CasADi real-time iteration flying its own prediction model along a trajectory.
 
@@ -257,8 +257,9 @@ def own_model_sequence(
     ----------
     problem
         The NLP.
-    name
-        The reference trajectory (:data:`~omnispin.toolbox.omav.trajectories.TRAJECTORIES`).
+    reference
+        The reference trajectory, or the name of one of
+        :data:`~omnispin.toolbox.omav.trajectories.TRAJECTORIES`.
     steps
         Number of calls ``K``.
 
@@ -291,7 +292,9 @@ def own_model_sequence(
     >>> round(float(error[0]), 3), bool(error[-1] < 0.02)
     (0.137, True)
     """
-    reference, h = trajectory(name), problem.settings.step_s
+    if isinstance(reference, str):
+        reference = trajectory(reference)
+    h = problem.settings.step_s
     n = problem.settings.horizon_steps
     start = REFERENCE.split(reference.sample(0.0).vector())
     x = STATE.pack(p=start["p"] + np.array(START_OFFSET["p"]),

@@ -6,6 +6,9 @@ exact derivatives obtained by algorithmic differentiation. The attitude is given
 ``phi``, pitch ``theta`` and yaw ``psi`` with ``R_D = (R_x(phi) R_y(theta) R_z(psi))^T`` (the
 transpose of (4.17): ``R_D`` maps D-coordinates to E-coordinates).
 
+A user's trajectory comes from samples (:func:`sampled_trajectory`, a CSV file:
+:func:`read_trajectory_file`) or from a module (:func:`load_trajectory` of ``MODULE:FUNCTION``).
+
 * ``pitch`` -- 0 -> 60 -> 0 degrees in pitch, zero roll and yaw, constant position: two
   minimum-jerk segments (up, then down), whose peak angular acceleration is 1 rad/s^2 (Part
   B1 section 6: "a smooth feasible reference pitching trajectory"). Angle, rate and
@@ -23,12 +26,17 @@ chosen so that the peak angular accelerations are of the order of the pitching t
 
 from __future__ import annotations
 
+import csv
+import importlib
+import inspect
 from dataclasses import dataclass, field
 from functools import cache
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 from omnispin.symbolic.omav import WRENCH
 from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
 from omnispin.toolbox.omav.control import Reference
@@ -45,8 +53,12 @@ __all__ = [
     "figure8_amplitude",
     "minimum_jerk",
     "pitch_period",
+    "load_trajectory",
+    "read_trajectory_file",
     "reference_function",
+    "sampled_trajectory",
     "trajectory",
+    "write_trajectory_file",
 ]
 
 TRAJECTORIES: tuple[str, ...] = (
@@ -442,3 +454,251 @@ def excited(
     name = f"{base.name}-excited"
     function = reference_function(name.replace("-", "_"), t, p, rot_excited)
     return Trajectory(name, base.duration_s, function)
+
+
+#: Columns of a trajectory file (:func:`read_trajectory_file`): time [s], position [m] and the
+#: attitude as roll, pitch and yaw, each ``_deg`` or ``_rad``.
+TRAJECTORY_FILE_COLUMNS: tuple[str, ...] = ("t_s", "x_m", "y_m", "z_m", "roll", "pitch", "yaw")
+#: Fewest samples of a sampled trajectory: a cubic spline's four coefficients.
+MIN_TRAJECTORY_SAMPLES = 4
+
+
+def sampled_trajectory(
+    name: str, t: ArrayLike, position: ArrayLike, euler: ArrayLike
+) -> Trajectory:
+    """A trajectory through samples: cubic splines of the position and of the Euler angles.
+
+    Each coordinate of ``p_D`` and each of roll ``phi``, pitch ``theta`` and yaw ``psi``
+    (``R_D = (R_x(phi) R_y(theta) R_z(psi))^T``, the module's convention) is CasADi's
+    interpolating cubic B-spline of its samples (``interpolant(..., "bspline")``, not-a-knot
+    ends; it evaluates in SX, so the trajectory composes into the loops and their C as the
+    analytic ones do). Velocity, acceleration, ``omega_D`` and ``omega_D_dot`` are its
+    derivatives by AD (:func:`reference_function`): continuous, the second derivatives
+    piecewise linear. A cubic spline is chosen over a smoothing fit so the reference passes
+    through the samples a user planned.
+
+    The trajectory's time starts at the first sample (``t - t[0]``) and lasts until the last;
+    outside, the reference holds the end pose at rest (the spline's time is clamped, so the
+    derivatives are zero there). Yaw is unwrapped (a jump of 2 pi between samples is a turn of
+    less than pi).
+
+    Parameters
+    ----------
+    name
+        The trajectory's name.
+    t
+        ``(N,)`` sample times [s], strictly increasing, ``N >= 4``.
+    position
+        ``(N, 3)`` positions ``p_D`` [m].
+    euler
+        ``(N, 3)`` roll, pitch, yaw [rad].
+
+    Raises
+    ------
+    omnispin.toolbox.params.ParameterError
+        Naming ``t``, ``position`` or ``euler`` and what it violates.
+
+    Examples
+    --------
+    A cubic is its own not-a-knot spline: its derivatives come out exact.
+
+    >>> import numpy as np
+    >>> t = np.linspace(0.0, 2.0, 9)
+    >>> x = 0.5 * t**3 - t
+    >>> rise = sampled_trajectory("rise", t, np.column_stack([x, 0 * t, 0 * t]), np.zeros((9, 3)))
+    >>> ref = rise.sample(1.3)
+    >>> round(float(ref.velocity[0]), 9), round(float(ref.acceleration[0]), 9)  # 1.5 t^2 - 1, 3 t
+    (1.535, 3.9)
+    >>> rise.duration_s, rise.sample(5.0).velocity.tolist()  # held at rest after the end
+    (2.0, [0.0, 0.0, 0.0])
+    """
+    from omnispin.toolbox.params import ParameterError
+
+    times = np.asarray(t, dtype=float)
+    if times.ndim != 1 or times.size < MIN_TRAJECTORY_SAMPLES:
+        raise ParameterError("t", f"must be a vector of at least {MIN_TRAJECTORY_SAMPLES} "
+                                  f"sample times (got shape {times.shape})")  # fmt: skip
+    values = {}
+    for field_name, array in (("position", position), ("euler", euler)):
+        values[field_name] = np.asarray(array, dtype=float)
+        if values[field_name].shape != (times.size, 3):
+            raise ParameterError(field_name, f"must be ({times.size}, 3), a row per sample time "
+                                             f"(got {values[field_name].shape})")  # fmt: skip
+    for field_name, array in (("t", times), *values.items()):
+        bad = np.flatnonzero(~np.all(np.isfinite(array.reshape(times.size, -1)), axis=1))
+        if bad.size:
+            raise ParameterError(field_name, f"must be finite (sample {bad[0]})")
+    steps = np.flatnonzero(np.diff(times) <= 0.0)
+    if steps.size:
+        k = steps[0] + 1
+        raise ParameterError("t", f"must be strictly increasing (sample {k}: "
+                                  f"{times[k]:g} s after {times[k - 1]:g} s)")  # fmt: skip
+    angles = values["euler"].copy()
+    angles[:, 2] = np.unwrap(angles[:, 2])
+    grid = [(times - times[0]).tolist()]
+    tau = ca.SX.sym("t")
+    # clamped by if_else, not fmin/fmax, whose derivative at the ends would be one half
+    clamped = ca.if_else(tau < 0.0, 0.0, ca.if_else(tau > grid[0][-1], grid[0][-1], tau))
+
+    def spline(column: np.ndarray, label: str) -> ca.SX:
+        return ca.interpolant(f"{name}_{label}", "bspline", grid, column.tolist())(clamped)
+
+    p = ca.vertcat(*(spline(values["position"][:, i], axis) for i, axis in enumerate("xyz")))
+    roll, pitch, yaw = (spline(angles[:, i], axis)
+                        for i, axis in enumerate(("roll", "pitch", "yaw")))  # fmt: skip
+    label = "".join(c if c.isalnum() else "_" for c in name)
+    function = reference_function(label, tau, p, euler_ypr_matrix(roll, pitch, yaw).T)
+    return Trajectory(name, float(grid[0][-1]), function)
+
+
+def read_trajectory_file(path: str | Path) -> Trajectory:
+    """The trajectory of a CSV file of samples (:func:`sampled_trajectory`).
+
+    The header names the columns of :data:`TRAJECTORY_FILE_COLUMNS`, in any order: ``t_s``,
+    ``x_m``, ``y_m``, ``z_m`` and ``roll``, ``pitch``, ``yaw`` each with its unit, ``_deg`` or
+    ``_rad`` (``roll_deg``); further columns are ignored. A row per sample; lines starting
+    with ``#`` are comments. The trajectory is named after the file's stem.
+
+    Raises
+    ------
+    omnispin.toolbox.params.ParameterError
+        Naming the file and the column or row that is wrong.
+
+    Examples
+    --------
+    :func:`write_trajectory_file` writes such a file; read back, the samples are the
+    reference's:
+
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> eight = trajectory("figure8")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = write_trajectory_file(Path(folder) / "eight.csv", eight, rate_hz=50.0)
+    ...     again = read_trajectory_file(path)
+    >>> again.name, again.duration_s
+    ('eight', 12.0)
+    >>> bool(np.allclose(again.sample(3.0).rotation, eight.sample(3.0).rotation, atol=1e-9))
+    True
+    """
+    from omnispin.toolbox.params import ParameterError
+
+    path = Path(path)
+    try:
+        lines = [line for line in path.read_text().splitlines()
+                 if line.strip() and not line.lstrip().startswith("#")]  # fmt: skip
+    except OSError as exc:
+        raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
+    rows = list(csv.reader(lines))
+    if not rows:
+        raise ParameterError(str(path), "has no header (t_s,x_m,y_m,z_m,roll_deg,...)")
+    header = [h.strip() for h in rows[0]]
+    columns, scales = {}, {}
+    for key in TRAJECTORY_FILE_COLUMNS:
+        names = [key] if key.endswith(("_s", "_m")) else [f"{key}_deg", f"{key}_rad"]
+        found = [n for n in names if n in header]
+        if len(found) != 1:
+            raise ParameterError(f"{path}: header", f"must have one column {' or '.join(names)} "
+                                                    f"(got {', '.join(header)})")  # fmt: skip
+        columns[key] = header.index(found[0])
+        scales[key] = np.pi / 180.0 if found[0].endswith("_deg") else 1.0
+    data = np.empty((len(rows) - 1, len(TRAJECTORY_FILE_COLUMNS)))
+    for i, row in enumerate(rows[1:]):
+        for j, key in enumerate(TRAJECTORY_FILE_COLUMNS):
+            try:
+                data[i, j] = float(row[columns[key]]) * scales[key]
+            except (IndexError, ValueError):
+                column = header[columns[key]]
+                raise ParameterError(f"{path}: row {i + 1}",
+                                     f"column {column} must be a number") from None  # fmt: skip
+    try:
+        return sampled_trajectory(path.stem, data[:, 0], data[:, 1:4], data[:, 4:7])
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: {exc.field}", exc.constraint) from None
+
+
+def write_trajectory_file(path: str | Path, reference: Trajectory, rate_hz: float = 100.0) -> Path:
+    """Write ``reference`` sampled at ``rate_hz`` as a trajectory file (degrees); returns ``path``.
+
+    The file :func:`read_trajectory_file` reads: a start for a user's own trajectory. The
+    angles are roll, pitch and yaw of ``R_D`` (yaw unwrapped along the samples).
+    """
+    from omnispin.toolbox.params import ParameterError
+
+    if not (np.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ParameterError("rate_hz", "must be > 0")
+    n = max(int(round(reference.duration_s * rate_hz)), MIN_TRAJECTORY_SAMPLES - 1) + 1
+    t = np.linspace(0.0, reference.duration_s, n)
+    rows = []
+    for tk in t:
+        ref = reference.sample(float(tk))
+        r = ref.rotation.T  # R_x(phi) R_y(theta) R_z(psi) of the passive rotations (4.17)
+        pitch = np.arcsin(np.clip(-r[0, 2], -1.0, 1.0))
+        roll, yaw = np.arctan2(r[1, 2], r[2, 2]), np.arctan2(r[0, 1], r[0, 0])
+        rows.append([tk, *ref.position, roll, pitch, yaw])
+    data = np.asarray(rows)
+    data[:, 6] = np.unwrap(data[:, 6])
+    data[:, 4:7] = np.degrees(data[:, 4:7])
+    path = Path(path)
+    with path.open("w", newline="") as stream:
+        stream.write(f"# {reference.name}, sampled at {rate_hz:g} Hz; roll, pitch, yaw of "
+                     "R_D = (R_x R_y R_z)^T\n")  # fmt: skip
+        writer = csv.writer(stream)
+        writer.writerow(["t_s", "x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"])
+        writer.writerows([[repr(float(v)) for v in row] for row in data])
+    return path
+
+
+def load_trajectory(spec: str) -> Trajectory:
+    """The trajectory a command line names.
+
+    One of :data:`TRAJECTORIES`, a ``.csv`` file of samples (:func:`read_trajectory_file`) or
+    ``MODULE:FUNCTION``, which imports ``MODULE``: its attribute ``FUNCTION`` is a
+    :class:`Trajectory`, or a callable without parameters that returns one.
+
+    Raises
+    ------
+    ValueError
+        Saying what is wrong with ``spec`` (a :class:`~omnispin.toolbox.params.ParameterError`
+        for a file).
+
+    Examples
+    --------
+    >>> load_trajectory("pitch") is trajectory("pitch")
+    True
+    >>> load_trajectory("omnispin.toolbox.omav.trajectories:trajectory")
+    Traceback (most recent call last):
+    ...
+    ValueError: omnispin.toolbox.omav.trajectories:trajectory: must be a Trajectory or ...
+    >>> load_trajectory("loop")
+    Traceback (most recent call last):
+    ...
+    ValueError: must be one of pitch, figure8, ..., FILE.csv or MODULE:FUNCTION (got 'loop')
+    """
+    if spec in TRAJECTORIES:
+        return trajectory(spec)
+    if spec.lower().endswith(".csv"):
+        return read_trajectory_file(spec)
+    module_name, sep, attribute = spec.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ValueError(f"must be one of {', '.join(TRAJECTORIES)}, FILE.csv or "
+                         f"MODULE:FUNCTION (got {spec!r})")  # fmt: skip
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r} ({exc})") from None
+    obj = getattr(module, attribute, None)
+    if obj is None:
+        raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
+    if callable(obj) and not isinstance(obj, Trajectory):
+        try:
+            inspect.signature(obj).bind()
+        except TypeError:  # it needs arguments
+            obj = None
+        except ValueError:  # no signature to inspect (a builtin): try the call
+            pass
+        if obj is not None:
+            obj = obj()
+    if not isinstance(obj, Trajectory):
+        raise ValueError(f"{spec}: must be a Trajectory or return one when called without "
+                         "arguments")  # fmt: skip
+    return obj

@@ -208,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
         **flight_summary(result, design),
         "release_time_s": None if result.platform is None else result.platform.release_time,
         "figure": str(figure),
+        "log": str(result.flight.write_csv(args.out / "fly.csv")),
     }
     summary = strict_json(summary)
     (args.out / "fly.json").write_text(json_text(summary, 2))
@@ -216,5 +217,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         verdict = "recovered" if summary["recovered"] else "NOT recovered"
         print(f"{args.scenario}: {verdict}, {summary['final_position_error_m']:.3f} m from the "
-              f"reference over the last second; figure {summary['figure']}")  # fmt: skip
+              f"reference over the last second; figure {summary['figure']}, log "
+              f"{summary['log']}")  # fmt: skip
     return 0

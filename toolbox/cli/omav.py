@@ -302,6 +302,7 @@ def run_fly(args: argparse.Namespace) -> int:
                         if log.t.size else [])  # fmt: skip
         if out["observer"] is not None and log.t.size:
             out["plots"].append(str(plot_observer(blocks["compensator"], gust, args.out)))
+        out["log"] = str(log.write_csv(args.out / "omav_fly_log.csv"))
     print(json_text(out) if args.json else "\n".join(flight_report(out)))
     return 0
 
@@ -381,6 +382,8 @@ def flight_report(out: dict[str, Any]) -> list[str]:
             lines.append(f"    statuses: {statuses}")
     for path in out.get("plots", []):
         lines.append(f"  figure {path}")
+    if "log" in out:
+        lines.append(f"  flight log {out['log']}")
     return lines
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -30,9 +31,11 @@ from omnispin.solvers.monospinner_flight_codegen import CompiledFlightStep
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
     INERTIAL_BLOCKS,
+    INERTIAL_STATES,
     N_INERTIAL,
     N_PARAMETERS,
     REDUCED_BLOCKS,
+    REDUCED_STATES,
 )
 from omnispin.symbolic.monospinner_loop import (
     DIVERGENCE_LIMITS,
@@ -45,6 +48,7 @@ from omnispin.symbolic.monospinner_loop import (
     measurement,
     thrust_plant,
 )
+from omnispin.toolbox.flight_log import entry_columns, read_columns, write_columns
 from omnispin.toolbox.loop import BlockTimer, CasadiBlock, NumericFunction, reset_block
 from omnispin.toolbox.monospinner.blocks import (
     ControllerBlock,
@@ -72,6 +76,7 @@ __all__ = [
     "BACKENDS",
     "DIVERGENCE_DISTANCE",
     "DIVERGENCE_RATE",
+    "LOG_COLUMNS",
     "CompiledLoop",
     "SimulationConfig",
     "Trajectories",
@@ -304,6 +309,83 @@ class Trajectories:
         if self.state is None or self.layout is None:
             raise ValueError("the Python loop does not record a loop state")
         return self.state[:, :, self.layout["controller"]]
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Write the flights as a CSV flight log (:mod:`omnispin.toolbox.flight_log`).
+
+        A row per vehicle and record (vehicle by vehicle), the columns ``vehicle``, ``t_s``
+        and :data:`LOG_COLUMNS`: the inertial state, the estimate (deviations in the order
+        (4.58)), the applied thrust command and the reference position. Which vehicles stayed
+        alive and the final tick are in the first line's facts; the batch's loop state and
+        the compute times are not written. Returns ``path``.
+
+        Examples
+        --------
+        Written and read back, the flight is the same:
+
+        >>> import tempfile, numpy as np
+        >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+        >>> vehicle = MonospinnerParams.reference()
+        >>> flight = simulate(vehicle, design_controller(vehicle),
+        ...                   config=SimulationConfig(duration_s=0.05))
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     again = Trajectories.read_csv(flight.write_csv(f"{folder}/flight.csv"))
+        >>> bool(np.array_equal(again.plant, flight.plant)), again.tick == flight.tick
+        (True, True)
+        >>> LOG_COLUMNS["plant"][:2], LOG_COLUMNS["estimate"][-1], LOG_COLUMNS["f_com"]
+        (['s_x_m', 's_y_m'], 'est_f_P_N', ['f_com_N'])
+        """
+        n_t, n = self.f_com.shape
+        columns: dict[str, Any] = {"vehicle": np.repeat(np.arange(n), n_t),
+                                   "t_s": np.tile(self.t, n)}  # fmt: skip
+        for name, labels in LOG_COLUMNS.items():
+            values = np.reshape(getattr(self, name), (n_t, n, len(labels))).transpose(1, 0, 2)
+            columns.update(zip(labels, values.reshape(n * n_t, -1).T, strict=True))
+        facts = {"vehicle_type": "monospinner", "format": LOG_FORMAT,
+                 "alive": self.alive.tolist(), "tick": self.tick}  # fmt: skip
+        return write_columns(path, columns, facts)
+
+    @classmethod
+    def read_csv(cls, path: str | Path) -> Trajectories:
+        """The flights of a log :meth:`write_csv` wrote (without loop state, compute times).
+
+        Raises
+        ------
+        ParameterError
+            Naming the file, when it is not a Monospinner flight log or lacks a column.
+        """
+        columns, facts = read_columns(path)
+        if facts.get("format") != LOG_FORMAT:
+            raise ParameterError(str(path), f"is not a Monospinner flight log (format "
+                                            f"{LOG_FORMAT!r}, got {facts.get('format')!r})")
+        missing = [c for c in ("vehicle", "t_s", *sum(LOG_COLUMNS.values(), []))
+                   if c not in columns]  # fmt: skip
+        if missing:
+            raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+        n = len(facts["alive"])
+        n_t = len(columns["t_s"]) // max(n, 1)
+        fields = {name: np.column_stack([columns[c] for c in labels])
+                  .reshape(n, n_t, len(labels)).transpose(1, 0, 2)
+                  for name, labels in LOG_COLUMNS.items()}  # fmt: skip
+        fields["f_com"] = fields["f_com"][:, :, 0]
+        return cls(t=np.asarray(columns["t_s"][:n_t], dtype=float), alive=np.array(facts["alive"]),
+                   tick=int(facts["tick"]), **fields)  # fmt: skip
+
+
+#: Format of a Monospinner flight log's facts (:meth:`Trajectories.write_csv`).
+LOG_FORMAT = "omnispin-monospinner-flight-1"
+#: Units of the states' entries in the log's column names (the quaternion's: none).
+_UNITS = {"phi": "rad", "theta": "rad", "p": "rad_s", "q": "rad_s", "r": "rad_s",
+          "p_B": "rad_s", "q_B": "rad_s", "r_B": "rad_s", "f_P": "N",
+          **{f"s_{a}": "m" for a in "xyz"}, **{f"v_{a}": "m_s" for a in "xyz"}}  # fmt: skip
+#: The columns of a Monospinner flight log, by :class:`Trajectories` field (besides
+#: ``vehicle`` and ``t_s``), with their units.
+LOG_COLUMNS: dict[str, list[str]] = {
+    "plant": entry_columns(Layout.from_names(INERTIAL_STATES), units=_UNITS),
+    "estimate": entry_columns(Layout.from_names(REDUCED_STATES), "est_", units=_UNITS),
+    "f_com": ["f_com_N"],
+    "s_ref": entry_columns(Layout(("s_ref", 3)), units={"s_ref": "m"}),
+}
 
 
 # --------------------------------------------------------------------------------------------

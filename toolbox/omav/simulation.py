@@ -26,6 +26,7 @@ import dataclasses
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,13 +34,16 @@ from omnispin.solvers.allocation import ALLOCATORS, status_name
 from omnispin.solvers.batch import NoiseGroup, flight_keys, normals
 from omnispin.solvers.omav_flight_codegen import CompiledOmavFlight
 from omnispin.symbolic.errors import ParameterError
-from omnispin.symbolic.omav import ACTUATORS, STATE, WRENCH, rk4_step
+from omnispin.symbolic.layout import Layout
+from omnispin.symbolic.omav import ACTUATORS, N_ARMS, STATE, WRENCH, rk4_step
 from omnispin.symbolic.omav_loop import (
     CONTROLLER_PARAMETERS,
+    ESTIMATE,
     ESTIMATOR_PARAMETERS,
     LoopTiming,
     mocap_sample,
 )
+from omnispin.toolbox.flight_log import AXES, entry_columns, read_columns, write_columns
 from omnispin.toolbox.omav.blocks import ROLES, loop_blocks
 from omnispin.toolbox.omav.control import Estimate, matrix_to_quaternion
 from omnispin.toolbox.omav.estimation import Measurement
@@ -49,6 +53,7 @@ from omnispin.toolbox.omav.trajectories import Trajectory
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "LOG_COLUMNS",
     "SimulationConfig",
     "SimulationLog",
     "initial_specific_force",
@@ -328,6 +333,86 @@ class SimulationLog:
     def position_error(self) -> np.ndarray:
         """``p - p_des`` per sample, inertial axes [m]."""
         return self.state[:, STATE["p"]] - self.position_ref
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Write the flight as a CSV flight log (:mod:`omnispin.toolbox.flight_log`).
+
+        A row per sample; the columns :data:`LOG_COLUMNS` names (time, state, references,
+        estimate, wrenches, actuator commands, measurements, allocation status), rotation
+        matrices column-major (``R_xy`` is row x, column y). Whether and when the flight
+        diverged is in the first line's facts; the blocks' compute times are not written
+        (they are the computer's, not the flight's). Returns ``path``.
+
+        Examples
+        --------
+        Written and read back, the log is the same:
+
+        >>> import tempfile, numpy as np
+        >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+        >>> log = simulate(OmavParams.reference(), trajectory("pitch"), duration_s=0.1)
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     again = SimulationLog.read_csv(log.write_csv(f"{folder}/flight.csv"))
+        >>> bool(np.array_equal(again.u_cmd, log.u_cmd)), again.status == log.status
+        (True, True)
+        >>> LOG_COLUMNS["u_cmd"][:2], LOG_COLUMNS["u_cmd"][-1], LOG_COLUMNS["rotation_ref"][1]
+        (['f_1u_N', 'f_1l_N'], 'alpha_6_rad', 'R_ref_yx')
+        """
+        columns: dict[str, Any] = {"t_s": self.t}
+        for name, labels in LOG_COLUMNS.items():
+            values = getattr(self, name)
+            if name == "rotation_ref":
+                values = np.reshape(values, (-1, 3, 3)).transpose(0, 2, 1)  # column-major
+            columns.update(zip(labels, np.reshape(values, (self.t.size, len(labels))).T,
+                               strict=True))  # fmt: skip
+        columns["status"] = list(self.status)
+        facts = {"vehicle_type": "omav", "format": LOG_FORMAT, "diverged": self.diverged,
+                 "diverged_at": self.diverged_at}  # fmt: skip
+        return write_columns(path, columns, facts)
+
+    @classmethod
+    def read_csv(cls, path: str | Path) -> SimulationLog:
+        """The flight of a log :meth:`write_csv` wrote (without compute times).
+
+        Raises
+        ------
+        ParameterError
+            Naming the file, when it is not an Omav flight log or lacks a column.
+        """
+        columns, facts = read_columns(path)
+        if facts.get("format") != LOG_FORMAT:
+            raise ParameterError(str(path), f"is not an Omav flight log (format {LOG_FORMAT!r}, "
+                                            f"got {facts.get('format')!r})")  # fmt: skip
+        missing = [c for c in ("t_s", "status", *sum(LOG_COLUMNS.values(), []))
+                   if c not in columns]  # fmt: skip
+        if missing:
+            raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+        t = np.asarray(columns["t_s"], dtype=float)
+        fields = {name: np.column_stack([columns[c] for c in labels]).astype(float)
+                  for name, labels in LOG_COLUMNS.items()}  # fmt: skip
+        fields["rotation_ref"] = fields["rotation_ref"].reshape(-1, 3, 3).transpose(0, 2, 1)
+        return cls(t=t, status=tuple(columns["status"]) if t.size else (),
+                   diverged=bool(facts["diverged"]), diverged_at=facts["diverged_at"],
+                   **fields)  # fmt: skip
+
+
+#: Format of an Omav flight log's facts (:meth:`SimulationLog.write_csv`).
+LOG_FORMAT = "omnispin-omav-flight-1"
+_ROTATION = tuple(f"{r}{c}" for c in AXES for r in AXES)  # column-major
+#: The columns of an Omav flight log, by :class:`SimulationLog` field (besides ``t_s`` and
+#: ``status``): the entries of each vector with their units.
+LOG_COLUMNS: dict[str, list[str]] = {
+    "state": entry_columns(STATE, units={"p": "m", "v": "m_s", "omega": "rad_s"}),
+    "position_ref": entry_columns(Layout(("p_ref", 3)), units={"p_ref": "m"}),
+    "rotation_ref": entry_columns(Layout(("R_ref", 9)), components={"R_ref": _ROTATION}),
+    "estimate": entry_columns(ESTIMATE, "est_", components={"R": _ROTATION},
+                              units={"p": "m", "v": "m_s", "omega": "rad_s"}),
+    **{f"wrench_{kind}": entry_columns(WRENCH, f"wrench_{kind}_", units={"F": "N", "M": "N_m"})
+       for kind in ("des", "cmd", "true")},
+    "u_cmd": entry_columns(ACTUATORS, units={"f": "N", "alpha": "rad"}, components={
+        "f": tuple(f"{arm + 1}{rotor}" for arm in range(N_ARMS) for rotor in "ul")}),
+    "omega_meas": entry_columns(Layout(("omega_meas", 3)), units={"omega_meas": "rad_s"}),
+    "accel_meas": entry_columns(Layout(("accel_meas", 3)), units={"accel_meas": "m_s2"}),
+}  # fmt: skip
 
 
 def quaternion_matrices(q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,88 @@
+"""Flight logs as CSV: both vehicles' logs written, read back equal, and read by other tools."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
+from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.flight_log import read_columns, write_columns
+from omnispin.toolbox.monospinner import MonospinnerParams, design_controller, hover_state
+from omnispin.toolbox.monospinner.closed_loop import SimulationConfig as MonospinnerConfig
+from omnispin.toolbox.monospinner.closed_loop import Trajectories, simulate_batch
+from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+from omnispin.toolbox.omav.simulation import LOG_COLUMNS, SimulationLog
+from omnispin.toolbox.params import ParameterError
+
+
+def test_an_omav_flight_reads_back_equal_and_its_columns_are_its_vectors(tmp_path):
+    """The default plant's figure-8 (statuses of several kinds) round-trips exactly, and a
+    plain CSV reader finds each named column where the log's vector has it."""
+    log = simulate(OmavParams.reference(), trajectory("figure8"), plant="default",
+                   duration_s=1.0)  # fmt: skip
+    path = log.write_csv(tmp_path / "flight.csv")
+    again = SimulationLog.read_csv(path)
+    for name in ("t", "state", "position_ref", "rotation_ref", "estimate", "wrench_des",
+                 "wrench_cmd", "u_cmd", "wrench_true", "omega_meas", "accel_meas"):  # fmt: skip
+        assert np.array_equal(getattr(again, name), getattr(log, name)), name
+    assert again.status == log.status and len(set(log.status)) > 1
+    assert (again.diverged, again.diverged_at) == (False, None)
+    lines = path.read_text().splitlines()
+    rows = list(csv.DictReader(lines[1:]))
+    k = 100
+    assert float(rows[k]["q_w"]) == log.state[k, 6] and float(rows[k]["f_3l_N"]) == log.u_cmd[k, 5]
+    assert float(rows[k]["alpha_2_rad"]) == log.u_cmd[k, 13]
+    assert float(rows[k]["R_ref_xy"]) == log.rotation_ref[k, 0, 1]  # row x, column y
+    assert float(rows[k]["wrench_true_M_z_N_m"]) == log.wrench_true[k, 5]
+    assert rows[k]["status"] == log.status[k]
+    assert len(rows[0]) == 2 + sum(len(c) for c in LOG_COLUMNS.values())
+
+
+def test_a_diverged_omav_flight_keeps_its_facts(tmp_path):
+    log = simulate(OmavParams.reference(), trajectory("pitch"), duration_s=0.2,
+                   disturbance=lambda t, state: np.array([1e300, 0, 0, 0, 0, 0]))  # fmt: skip
+    again = SimulationLog.read_csv(log.write_csv(tmp_path / "lost.csv"))
+    assert log.diverged and (again.diverged, again.diverged_at) == (True, log.diverged_at)
+    assert again.t.size == log.t.size
+
+
+def test_monospinner_flights_of_a_batch_read_back_equal(tmp_path):
+    """Three vehicles of the compiled batch, the Kalman filter's estimate and the NaN command
+    at ``t[0]`` included."""
+    vehicle = MonospinnerParams.reference()
+    design = design_controller(vehicle)
+    x0 = np.repeat(hover_state(design)[:, None], 3, axis=1)
+    x0[INERTIAL_BLOCKS["omega"]] *= np.array([0.8, 1.0, 1.2])
+    flights = simulate_batch(design, vehicle, x0, MonospinnerConfig(duration_s=0.3))
+    again = Trajectories.read_csv(flights.write_csv(tmp_path / "three.csv"))
+    for name in ("t", "plant", "estimate", "f_com", "s_ref", "alive"):
+        assert np.array_equal(getattr(again, name), getattr(flights, name), equal_nan=True), name
+    assert again.tick == flights.tick and np.isnan(again.f_com[0]).all()
+
+
+def test_a_file_that_is_not_a_log_is_named(tmp_path):
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    with pytest.raises(ParameterError, match="is not a flight log"):
+        read_columns(other)
+    monospinner = write_columns(tmp_path / "m.csv", {"t_s": np.zeros(2)},
+                                {"format": "omnispin-monospinner-flight-1"})  # fmt: skip
+    with pytest.raises(ParameterError, match="is not an Omav flight log"):
+        SimulationLog.read_csv(monospinner)
+    with pytest.raises(ValueError, match="unequal lengths"):
+        write_columns(tmp_path / "x.csv", {"a": np.zeros(2), "b": np.zeros(3)}, {})
+
+
+def test_the_fly_commands_write_their_logs(tmp_path, capsys):
+    out = tmp_path / "omav"
+    assert main(["omav", "fly", "--trajectory", "pitch", "--duration", "0.2", "--out", str(out),
+                 "--json"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    log = SimulationLog.read_csv(summary["log"])
+    assert summary["samples"] == log.t.size == 50
+    out = tmp_path / "monospinner"
+    assert main(["monospinner", "fly", "--duration", "2", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    flight = Trajectories.read_csv(summary["log"])
+    assert flight.plant.shape == (201, 1, 14) and bool(flight.alive[0])

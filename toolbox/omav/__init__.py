@@ -50,7 +50,15 @@ from omnispin.toolbox.omav.simulation import (
     simulate,
     tracking_errors,
 )
-from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, trajectory
+from omnispin.toolbox.omav.trajectories import (
+    TRAJECTORIES,
+    Trajectory,
+    load_trajectory,
+    read_trajectory_file,
+    sampled_trajectory,
+    trajectory,
+    write_trajectory_file,
+)
 
 __all__ = [
     "TRAJECTORIES",
@@ -84,11 +92,15 @@ __all__ = [
     "as_plant",
     "fly",
     "hover_allocation",
+    "load_trajectory",
+    "read_trajectory_file",
     "record_flight",
+    "sampled_trajectory",
     "simulate",
     "simulate_batch",
     "tracking_errors",
     "trajectory",
     "trajectory_demand",
     "wind_gust",
+    "write_trajectory_file",
 ]

@@ -12,10 +12,21 @@ import numpy as np
 import pytest
 from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import main
+from omnispin.toolbox.flight_log import read_columns, write_columns
 from omnispin.toolbox.omav import OmavParams, SimulationConfig, simulate, trajectory
-from omnispin.toolbox.omav.measured_wrench import measured_wrench
-from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, training_data
+from omnispin.toolbox.omav.measured_wrench import (
+    IMU_LOG_COLUMNS,
+    measured_wrench,
+    read_measured_wrench,
+)
+from omnispin.toolbox.omav.mismatch_learning import (
+    TrainingData,
+    learn_mismatch,
+    prediction_errors,
+    training_data,
+)
 from omnispin.toolbox.omav.trajectories import excited
+from omnispin.toolbox.params import ParameterError
 
 ARGS = ["omav", "learn", "--trajectory", "pitch", "--points", "40", "--flights", "2",
         "--restarts", "1", "--json"]  # fmt: skip
@@ -90,3 +101,76 @@ def test_learn_reports_a_failing_plant_in_one_line(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("omnispin: error: --plant: "), lines
     assert "thrust table out of range" in lines[0]
+
+
+@pytest.fixture(scope="module")
+def flight_logs(tmp_path_factory):
+    """Two flights of the default plant written as flight logs: an excited pitching one to
+    learn from, and a plain one to check on."""
+    folder = tmp_path_factory.mktemp("logs")
+    omav = OmavParams.reference()
+    train = simulate(omav, excited(trajectory("pitch")), plant="default")
+    check = simulate(omav, trajectory("pitch"), plant="default", config=SimulationConfig(seed=9))
+    paths = [log.write_csv(folder / f"{name}.csv") for log, name in ((train, "train"),
+                                                                     (check, "check"))]
+    return train, paths[0], check, paths[1]
+
+
+def test_learn_from_a_log_is_the_pipeline_on_the_logged_flight(tmp_path, capsys, flight_logs):
+    """``--log`` learns what the Python pipeline learns from the same flight, and
+    ``--validation-log`` checks it on the other log as Table 5.1 does."""
+    train, train_path, check, check_path = flight_logs
+    assert main(["omav", "learn", "--log", str(train_path), "--validation-log", str(check_path),
+                 "--points", "40", "--restarts", "1", "--out", str(tmp_path / "m.npz"),
+                 "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    omav = OmavParams.reference()
+    measured = measured_wrench(train, omav)
+    data = TrainingData(wrench_cmd=measured.wrench_cmd, mismatch=measured.residual(), logs=())
+    expected = learn_mismatch(data, n_points=40, restarts=1, seed=0)
+    model = GPModel.load(out["model"])
+    np.testing.assert_array_equal(model.X, expected.X)
+    np.testing.assert_allclose(model.lengthscale, expected.lengthscale, rtol=1e-9)
+    errors = prediction_errors(model, measured_wrench(check, omav), model.output_names)
+    assert out["validation"] == {"log": str(check_path), **errors}
+    assert (out["logs"], out["flights"], out["trajectory"], out["plant"]) == (
+        [str(train_path)], 1, None, None)
+    assert all(r > 0.5 for r in errors["reduction"])
+
+
+def test_a_real_vehicles_log_needs_only_the_imu_and_the_commands(tmp_path, flight_logs):
+    """A log of another program: the IMU and command columns in another order, no facts line;
+    a jittered clock is refused with the row named."""
+    train, train_path, _, _ = flight_logs
+    columns, _ = read_columns(train_path)
+    keep = list(reversed(IMU_LOG_COLUMNS))
+    mine = write_columns(tmp_path / "mine.csv", {c: columns[c] for c in keep}, {})
+    mine.write_text("\n".join(mine.read_text().splitlines()[1:]) + "\n")  # no facts line
+    omav = OmavParams.reference()
+    from_file = read_measured_wrench(mine, omav)
+    np.testing.assert_array_equal(from_file.wrench_meas, measured_wrench(train, omav).wrench_meas)
+    assert from_file.wrench_true is None
+    jittered = dict(columns)
+    jittered["t_s"] = columns["t_s"].copy()
+    jittered["t_s"][100:] += 0.0004  # one period 10 % long
+    bad = write_columns(tmp_path / "bad.csv", {c: jittered[c] for c in IMU_LOG_COLUMNS}, {})
+    with pytest.raises(ParameterError) as error:
+        read_measured_wrench(bad, omav)
+    assert error.value.field == f"{bad}: t_s"
+    assert error.value.constraint.startswith("must be sampled uniformly: period 0.0044 s after "
+                                             "row 100")  # fmt: skip
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--plant", "default"], "--plant: applies to flown training, not to --log"),
+    (["--flights", "2"], "--flights: applies to flown training, not to --log"),
+    (["--points", "100000"], "--points: must be at most the 1728 training samples the logs gave"),
+])  # fmt: skip
+def test_learn_from_logs_names_a_bad_option(tmp_path, capsys, flight_logs, argv, message):
+    _, train_path, _, _ = flight_logs
+    assert main(["omav", "learn", "--log", str(train_path), "--out", str(tmp_path / "m.npz"),
+                 *argv]) == 2  # fmt: skip
+    assert message in capsys.readouterr().err
+    assert main(["omav", "learn", "--validation-log", str(train_path), "--out",
+                 str(tmp_path / "m.npz")]) == 2  # fmt: skip
+    assert "--validation-log: applies to --log only" in capsys.readouterr().err

@@ -104,10 +104,14 @@ def write_columns(
     return path
 
 
-def read_columns(path: str | Path) -> tuple[dict[str, np.ndarray | list[str]], dict[str, Any]]:
+def read_columns(
+    path: str | Path, *, require_facts: bool = True
+) -> tuple[dict[str, np.ndarray | list[str]], dict[str, Any]]:
     """The columns and facts of a flight log of :func:`write_columns`.
 
-    A column of numbers comes back as a float array, any other as a list of strings.
+    A column of numbers comes back as a float array, any other as a list of strings. With
+    ``require_facts=False`` any CSV with a header is read (a log of another program): the
+    facts line is optional (``{}`` without), further ``#`` lines are skipped.
 
     Raises
     ------
@@ -119,14 +123,16 @@ def read_columns(path: str | Path) -> tuple[dict[str, np.ndarray | list[str]], d
         lines = path.read_text().splitlines()
     except OSError as exc:
         raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
-    if not lines or not lines[0].startswith(LOG_MARKER):
+    facts: dict[str, Any] = {}
+    if lines and lines[0].startswith(LOG_MARKER):
+        try:
+            facts = json.loads(lines[0][len(LOG_MARKER):])
+        except json.JSONDecodeError:
+            raise ParameterError(str(path), "has no JSON after the flight log's marker") from None
+    elif require_facts:
         raise ParameterError(str(path), f"is not a flight log (its first line must start "
                                         f"with {LOG_MARKER.strip()!r})")  # fmt: skip
-    try:
-        facts = json.loads(lines[0][len(LOG_MARKER):])
-    except json.JSONDecodeError:
-        raise ParameterError(str(path), "has no JSON after the flight log's marker") from None
-    rows = list(csv.reader(lines[1:]))
+    rows = list(csv.reader(line for line in lines if line.strip() and not line.startswith("#")))
     if not rows:
         raise ParameterError(str(path), "has no header")
     header, body = rows[0], rows[1:]

@@ -5,7 +5,10 @@ mismatch_learning`): fly the excited training trajectory with the nominal contro
 true plant, measure the wrench with the IMU, subsample the ``(W_cmd, W_meas - W_cmd)`` pairs
 with k-medoids and fit the GPs (5.11)-(5.14) by maximum likelihood; then fly the trajectory
 once more without excitation, a flight the model has not seen, and report how far the command
-and the command plus the learned mismatch are from the measured wrench (Table 5.1). The model
+and the command plus the learned mismatch are from the measured wrench (Table 5.1). With
+``--log`` the training flights are files instead (a real vehicle's flight logs,
+:func:`~omnispin.toolbox.omav.mismatch_learning.training_data_from_logs`), and
+``--validation-log`` the flight it is checked on. The model
 file is what ``omav fly --model``, ``omav codegen --flight --model`` and ``omav
 compensation-codegen --model`` read. JSON keys (``--json``) are documented in ``docs/cli.md``.
 """
@@ -20,8 +23,13 @@ from typing import Any
 
 from omnispin.toolbox.cli.main import SEED_MAX, UsageError, json_text, seed_argument
 from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
-from omnispin.toolbox.omav.measured_wrench import measured_wrench
-from omnispin.toolbox.omav.mismatch_learning import learn_mismatch, prediction_errors, training_data
+from omnispin.toolbox.omav.measured_wrench import measured_wrench, read_measured_wrench
+from omnispin.toolbox.omav.mismatch_learning import (
+    learn_mismatch,
+    prediction_errors,
+    training_data,
+    training_data_from_logs,
+)
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.plant import PLANTS, load_plant
 from omnispin.toolbox.omav.simulation import SimulationConfig, simulate
@@ -34,6 +42,13 @@ __all__ = ["OUTPUTS", "VALIDATION_SEED_OFFSET", "register", "run_learn"]
 OUTPUTS: tuple[str, ...] = ("torques", "forces", "wrench")
 #: The validation flight's noise seed is ``--seed`` plus this, as in the compensation study.
 VALIDATION_SEED_OFFSET = 50
+#: The flights' defaults: the training trajectory, the true plant, the number of training
+#: flights and the excitation's amplitude [rad].
+DEFAULT_TRAJECTORY, DEFAULT_PLANT, DEFAULT_FLIGHTS, DEFAULT_EXCITATION_RAD = (
+    "tilt-sweep", "default", 2, 0.06)
+#: The options that say how to fly, which ``--log`` replaces.
+FLIGHT_OPTIONS = {"trajectory": "--trajectory", "plant": "--plant", "plant_seed": "--plant-seed",
+                  "flights": "--flights", "excitation": "--excitation"}  # fmt: skip
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -45,30 +60,37 @@ def register(commands: argparse._SubParsersAction) -> None:
         "nominal geometric controller on the true plant, measure the wrench with the IMU, "
         "fit GPs of the mismatch W_meas - W_cmd on k-medoid points by maximum likelihood "
         "(5.11)-(5.14) and write them as a model file; then check the model on one more "
-        "flight without excitation (Table 5.1).",
+        "flight without excitation (Table 5.1). With --log: learn from flight log files "
+        "instead (a real vehicle's), checked on --validation-log if given.",
     )
     parser.add_argument("--out", type=Path, required=True, metavar="FILE",
                         help="the model file to write (.npz)")  # fmt: skip
-    add_trajectory_argument(parser, "training trajectory, excited (tilt-sweep: the tilts of the "
-                            "figure-8)", "tilt-sweep")  # fmt: skip
-    parser.add_argument("--plant", default="default",
+    parser.add_argument("--log", type=Path, action="append", dest="logs", metavar="FILE",
+                        help="learn from this flight log (CSV with t_s, wrench_cmd_*, "
+                             "omega_meas_*, accel_meas_*; repeatable) instead of "
+                             "flying")  # fmt: skip
+    parser.add_argument("--validation-log", type=Path, metavar="FILE",
+                        help="with --log: the flight log the model is checked on")
+    add_trajectory_argument(parser, "training trajectory, excited (default: "
+                            f"{DEFAULT_TRAJECTORY}, the tilts of the figure-8)")  # fmt: skip
+    parser.add_argument("--plant",
                         help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (default: "
-                             "%(default)s)")  # fmt: skip
-    parser.add_argument("--plant-seed", type=seed_argument, default=0,
-                        help="seed of the default mismatched plant's random draw")
+                             f"{DEFAULT_PLANT})")  # fmt: skip
+    parser.add_argument("--plant-seed", type=seed_argument,
+                        help="seed of the default mismatched plant's random draw (default: 0)")
     parser.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
     parser.add_argument("--outputs", choices=OUTPUTS, default="torques",
                         help="modelled wrench components (default: %(default)s, as the "
                              "thesis)")  # fmt: skip
     parser.add_argument("--points", type=int, default=200,
                         help="k-medoid training points per GP (default: %(default)s)")
-    parser.add_argument("--flights", type=int, default=2,
-                        help="training flights, one per noise seed (default: %(default)s)")
+    parser.add_argument("--flights", type=int,
+                        help=f"training flights, one per noise seed (default: {DEFAULT_FLIGHTS})")
     parser.add_argument("--restarts", type=int, default=3,
                         help="maximum-likelihood optimisations per GP (default: %(default)s)")
-    parser.add_argument("--excitation", type=float, default=0.06, metavar="RAD",
+    parser.add_argument("--excitation", type=float, metavar="RAD",
                         help="amplitude of the attitude excitation about each axis [rad] "
-                             "(default: %(default)s; 0: none)")  # fmt: skip
+                             f"(default: {DEFAULT_EXCITATION_RAD}; 0: none)")  # fmt: skip
     parser.add_argument("--seed", type=seed_argument, default=0,
                         help="noise seed of the first training flight, and of the fit")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -77,6 +99,17 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def run_learn(args: argparse.Namespace) -> int:
     """Fly, learn, write the model file, check it on a fresh flight; print the summary."""
+    if args.out.exists() and args.out.is_dir():
+        raise ParameterError("--out", f"is a directory, not a model file ({args.out})")
+    if args.logs:
+        return _learn_from_logs(args)
+    if args.validation_log is not None:
+        raise ParameterError("--validation-log", "applies to --log only")
+    args.trajectory = args.trajectory or DEFAULT_TRAJECTORY
+    args.plant = args.plant or DEFAULT_PLANT
+    args.plant_seed = 0 if args.plant_seed is None else args.plant_seed
+    args.flights = DEFAULT_FLIGHTS if args.flights is None else args.flights
+    args.excitation = DEFAULT_EXCITATION_RAD if args.excitation is None else args.excitation
     for option, value in (("--points", args.points), ("--flights", args.flights),
                           ("--restarts", args.restarts)):
         if value < 1:
@@ -87,8 +120,6 @@ def run_learn(args: argparse.Namespace) -> int:
     if args.seed + max(args.flights - 1, VALIDATION_SEED_OFFSET) > SEED_MAX:
         raise ParameterError("--seed", f"must leave room for the flights' seeds: at most "
                              f"{SEED_MAX - max(args.flights - 1, VALIDATION_SEED_OFFSET)}")
-    if args.out.exists() and args.out.is_dir():
-        raise ParameterError("--out", f"is a directory, not a model file ({args.out})")
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     try:
         plant = load_plant(args.plant, params, seed=args.plant_seed)
@@ -130,13 +161,8 @@ def run_learn(args: argparse.Namespace) -> int:
         "excitation_rad": args.excitation,
         "seed": args.seed,
         "diverged_flights": int(sum(log.diverged for log in data.logs)),
-        "hyperparameters": {
-            name: {"lengthscale": model.lengthscale[k].tolist(),
-                   "signal_variance": float(model.signal_variance[k]),
-                   "noise_variance": float(model.noise_variance[k]),
-                   "mean": float(model.mean[k])}
-            for k, name in enumerate(model.output_names)
-        },  # fmt: skip
+        "hyperparameters": _hyperparameters(model),
+        "logs": None,
         "validation": {"trajectory": args.trajectory,
                        "seed": args.seed + VALIDATION_SEED_OFFSET,
                        "diverged": validation.diverged, **errors},  # fmt: skip
@@ -151,8 +177,65 @@ def run_learn(args: argparse.Namespace) -> int:
         if diverged:
             print(f"  {diverged} of the {args.flights + 1} flights diverged: their records end "
                   "there")  # fmt: skip
-        for k, name in enumerate(model.output_names):
-            print(f"  {name}: mean |command - measured| {errors['nominal_mean'][k]:.4f}, "
-                  f"|command + learned - measured| {errors['learned_mean'][k]:.4f} on a new "
-                  f"flight ({100 * errors['reduction'][k]:.1f} % less)")  # fmt: skip
+        _print_errors(model, errors, "on a new flight")
+    return 0
+
+
+def _hyperparameters(model: Any) -> dict[str, dict[str, Any]]:
+    """The JSON's ``hyperparameters``: each GP's, by output name."""
+    return {name: {"lengthscale": model.lengthscale[k].tolist(),
+                   "signal_variance": float(model.signal_variance[k]),
+                   "noise_variance": float(model.noise_variance[k]),
+                   "mean": float(model.mean[k])}
+            for k, name in enumerate(model.output_names)}  # fmt: skip
+
+
+def _print_errors(model: Any, errors: dict[str, list[float]], where: str) -> None:
+    """A line per output of Table 5.1's errors (:func:`prediction_errors`)."""
+    for k, name in enumerate(model.output_names):
+        print(f"  {name}: mean |command - measured| {errors['nominal_mean'][k]:.4f}, "
+              f"|command + learned - measured| {errors['learned_mean'][k]:.4f} {where} "
+              f"({100 * errors['reduction'][k]:.1f} % less)")  # fmt: skip
+
+
+def _learn_from_logs(args: argparse.Namespace) -> int:
+    """``--log``: learn from flight log files, check on ``--validation-log``; print it."""
+    given = [flag for name, flag in FLIGHT_OPTIONS.items() if getattr(args, name) is not None]
+    if given:
+        raise ParameterError(given[0], "applies to flown training, not to --log")
+    for option, value in (("--points", args.points), ("--restarts", args.restarts)):
+        if value < 1:
+            raise ParameterError(option, f"must be a positive integer (got {value})")
+    params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    start = time.perf_counter()
+    data = training_data_from_logs(args.logs, params)
+    read = time.perf_counter()
+    if data.wrench_cmd.shape[0] < args.points:
+        raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
+                             "training samples the logs gave")  # fmt: skip
+    model = learn_mismatch(data, n_points=args.points, outputs=args.outputs,
+                           restarts=args.restarts, seed=args.seed)  # fmt: skip
+    fitted = time.perf_counter()
+    path = model.save(args.out)
+    validation = None
+    if args.validation_log is not None:
+        errors = prediction_errors(model, read_measured_wrench(args.validation_log, params),
+                                   model.output_names)  # fmt: skip
+        validation = {"log": str(args.validation_log), **errors}
+    summary: dict[str, Any] = {
+        "model": str(path), "trajectory": None, "plant": None,
+        "outputs": list(model.output_names), "points": model.n_points,
+        "flights": len(args.logs), "samples": int(data.wrench_cmd.shape[0]),
+        "excitation_rad": None, "seed": args.seed, "diverged_flights": None,
+        "hyperparameters": _hyperparameters(model), "logs": [str(p) for p in args.logs],
+        "validation": validation, "seconds": {"logs": read - start, "fit": fitted - read},
+    }  # fmt: skip
+    if args.json:
+        print(json_text(summary))
+        return 0
+    print(f"wrote {path}: GPs of {', '.join(model.output_names)} on {model.n_points} of "
+          f"{summary['samples']} samples of {len(args.logs)} flight log"
+          f"{'' if len(args.logs) == 1 else 's'}")
+    if validation is not None:
+        _print_errors(model, validation, f"on {args.validation_log}")
     return 0

@@ -15,19 +15,43 @@ accelerometer are therefore smoothed with a zero-phase Savitzky-Golay filter (Sc
 smoothed gyro difference ``(omega[k+1] - omega[k]) / T`` is the mean angular acceleration over
 that period, and the accelerometer sample at ``t_k+1`` reads the specific force at its end;
 both are paired with ``W_cmd[k]``. The last sample has no successor and is dropped.
+
+A real vehicle's flight comes as a file (:func:`read_measured_wrench`): a CSV flight log with
+the time, the wrench commands and the IMU's samples at the control rate, the columns of
+:data:`IMU_LOG_COLUMNS` (the simulator's flight logs have them, and more).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import WRENCH
+from omnispin.toolbox.flight_log import read_columns
 from omnispin.toolbox.omav.params import OmavParams
-from omnispin.toolbox.omav.simulation import SimulationLog
+from omnispin.toolbox.omav.simulation import LOG_COLUMNS, SimulationLog
 from scipy.signal import savgol_filter
 
-__all__ = ["MeasuredWrench", "measured_wrench"]
+__all__ = [
+    "IMU_LOG_COLUMNS",
+    "MeasuredWrench",
+    "imu_wrench",
+    "measured_wrench",
+    "read_measured_wrench",
+]
+
+#: The columns a flight log needs for the measured wrench: the time, the wrench command and
+#: the IMU's body rates and specific force (names of :data:`~omnispin.toolbox.omav.
+#: simulation.LOG_COLUMNS`).
+IMU_LOG_COLUMNS: tuple[str, ...] = (
+    "t_s", *LOG_COLUMNS["wrench_cmd"], *LOG_COLUMNS["omega_meas"], *LOG_COLUMNS["accel_meas"],
+)
+#: Largest deviation of a logged sample period from the median one (a fraction of it): the
+#: smoothing and the differences assume a uniform rate.
+PERIOD_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -50,7 +74,7 @@ class MeasuredWrench:
     t: np.ndarray  #: start of each control period [s], (N,)
     wrench_cmd: np.ndarray  #: W_cmd^B, (N, 6)
     wrench_meas: np.ndarray  #: W_meas^B from the IMU, (N, 6)
-    wrench_true: np.ndarray  #: the plant's wrench over the period (simulation only), (N, 6)
+    wrench_true: np.ndarray | None  #: the plant's wrench over the period (simulation), (N, 6)
 
     def residual(self) -> np.ndarray:
         """Training targets ``W_meas - W_cmd`` of (5.10)-(5.11), (N, 6)."""
@@ -100,25 +124,99 @@ def measured_wrench(
     ...
     ValueError: the log has 12 samples, fewer than the window 25 + 1
     """
-    dt = float(np.median(np.diff(log.t)))
+    measured = imu_wrench(log.t, log.wrench_cmd, log.omega_meas, log.accel_meas, params,
+                          window_s=window_s, order=order)  # fmt: skip
+    return MeasuredWrench(t=measured.t, wrench_cmd=measured.wrench_cmd,
+                          wrench_meas=measured.wrench_meas, wrench_true=log.wrench_true[:-1])
+
+
+def imu_wrench(
+    t: ArrayLike, wrench_cmd: ArrayLike, omega_meas: ArrayLike, accel_meas: ArrayLike,
+    params: OmavParams, *, window_s: float = 0.1, order: int = 3,
+) -> MeasuredWrench:
+    """The measured wrench of each control period from a flight's IMU samples.
+
+    What :func:`measured_wrench` does with a log, on arrays: ``t`` (N,) at the control rate,
+    ``wrench_cmd`` (N, 6), ``omega_meas`` and ``accel_meas`` (N, 3); ``wrench_true`` is
+    ``None``.
+
+    Raises
+    ------
+    ValueError
+        If the flight is shorter than the smoothing window or the order not below it.
+    """
+    t = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(t)))
     window = int(round(window_s / dt)) | 1  # odd
-    if log.t.size < window + 1:
-        raise ValueError(f"the log has {log.t.size} samples, fewer than the window {window} + 1")
+    if t.size < window + 1:
+        raise ValueError(f"the log has {t.size} samples, fewer than the window {window} + 1")
     if not order < window:
         raise ValueError("the smoothing order must be below the window length")
-    omega = savgol_filter(log.omega_meas, window, order, axis=0)
-    accel = savgol_filter(log.accel_meas, window, order, axis=0)
+    omega = savgol_filter(np.asarray(omega_meas, dtype=float), window, order, axis=0)
+    accel = savgol_filter(np.asarray(accel_meas, dtype=float), window, order, axis=0)
     omega_dot = np.diff(omega, axis=0) / dt
     omega_mid = 0.5 * (omega[1:] + omega[:-1])
     inertia = params.inertia
     torque = omega_dot @ inertia.T + np.cross(omega_mid, omega_mid @ inertia.T)
     force = params.mass * accel[1:]
-    wrench_meas = np.empty((log.t.size - 1, 6))
+    wrench_meas = np.empty((t.size - 1, 6))
     wrench_meas[:, WRENCH["F"]] = force
     wrench_meas[:, WRENCH["M"]] = torque
-    return MeasuredWrench(
-        t=log.t[:-1],
-        wrench_cmd=log.wrench_cmd[:-1],
-        wrench_meas=wrench_meas,
-        wrench_true=log.wrench_true[:-1],
-    )
+    return MeasuredWrench(t=t[:-1], wrench_cmd=np.asarray(wrench_cmd, dtype=float)[:-1],
+                          wrench_meas=wrench_meas, wrench_true=None)  # fmt: skip
+
+
+def read_measured_wrench(
+    path: str | Path, params: OmavParams, *, window_s: float = 0.1, order: int = 3
+) -> MeasuredWrench:
+    """The measured wrench of a flight log file: a real vehicle's flight, or the simulator's.
+
+    The file is a CSV with a header naming at least :data:`IMU_LOG_COLUMNS` (in any order,
+    further columns ignored, ``#`` lines skipped): ``t_s``; ``wrench_cmd_F_x_N`` ...
+    ``wrench_cmd_M_z_N_m``, the body wrench the allocation was given; ``omega_meas_x_rad_s``
+    ..., the gyro; ``accel_meas_x_m_s2`` ..., the accelerometer's specific force in B; a row
+    per control period, sampled uniformly (each period within 1 % of the median). An Omav
+    flight log of :meth:`~omnispin.toolbox.omav.SimulationLog.write_csv` is such a file, and
+    then gives what :func:`measured_wrench` gives for the log, without ``wrench_true``.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file, and the column or the constraint it violates.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> omav = OmavParams.reference()
+    >>> log = simulate(omav, trajectory("pitch"), plant="default", duration_s=0.5)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     from_file = read_measured_wrench(log.write_csv(f"{folder}/flight.csv"), omav)
+    >>> bool(np.array_equal(from_file.wrench_meas, measured_wrench(log, omav).wrench_meas))
+    True
+    """
+    columns, _ = read_columns(path, require_facts=False)
+    missing = [name for name in IMU_LOG_COLUMNS if name not in columns]
+    if missing:
+        raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+    for name in IMU_LOG_COLUMNS:
+        values = columns[name]
+        if not isinstance(values, np.ndarray) or not np.all(np.isfinite(values)):
+            raise ParameterError(f"{path}: {name}", "must be finite numbers in every row")
+    t = columns["t_s"]
+    periods = np.diff(t)
+    if t.size < 2 or not np.all(periods > 0.0):
+        raise ParameterError(f"{path}: t_s", "must increase from row to row (two rows or more)")
+    median = float(np.median(periods))
+    worst = int(np.argmax(np.abs(periods - median)))
+    if abs(periods[worst] - median) > PERIOD_TOLERANCE * median:
+        raise ParameterError(f"{path}: t_s", f"must be sampled uniformly: period "
+                             f"{periods[worst]:g} s after row {worst + 1}, the median "
+                             f"{median:g} s (resample the log to the control rate)")  # fmt: skip
+    stack = {name: np.column_stack([columns[c] for c in LOG_COLUMNS[name]])
+             for name in ("wrench_cmd", "omega_meas", "accel_meas")}  # fmt: skip
+    try:
+        return imu_wrench(t, stack["wrench_cmd"], stack["omega_meas"], stack["accel_meas"],
+                          params, window_s=window_s, order=order)  # fmt: skip
+    except ValueError as exc:
+        raise ParameterError(str(path), str(exc)) from None

@@ -7,6 +7,7 @@ wrench command ``W_cmd`` with the measured mismatch ``W_meas - W_cmd`` (5.9)-(5.
 subsample with k-medoids and fit independent GPs by maximum likelihood
 (:func:`omnispin.toolbox.learning.fit_mismatch_gp`). :func:`prediction_errors` is Table 5.1:
 how far the command, and the command plus the learned mismatch, are from the measured torque.
+A real vehicle's flights enter as log files (:func:`training_data_from_logs`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +23,11 @@ from omnispin.solvers.compensation import CompensatorSettings
 from omnispin.symbolic.gp import WRENCH_NAMES, GPModel
 from omnispin.toolbox.learning import fit_mismatch_gp
 from omnispin.toolbox.omav.batch import fly
-from omnispin.toolbox.omav.measured_wrench import MeasuredWrench, measured_wrench
+from omnispin.toolbox.omav.measured_wrench import (
+    MeasuredWrench,
+    measured_wrench,
+    read_measured_wrench,
+)
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import SimulationConfig, SimulationLog
 from omnispin.toolbox.omav.trajectories import Trajectory
@@ -32,6 +38,7 @@ __all__ = [
     "learn_mismatch",
     "prediction_errors",
     "training_data",
+    "training_data_from_logs",
 ]
 
 
@@ -116,6 +123,34 @@ def training_data(
         mismatch=np.vstack([m.residual() for m in measured]),
         logs=tuple(logs),
     )
+
+
+def training_data_from_logs(
+    paths: Sequence[str | Path], params: OmavParams, *, window_s: float = 0.1
+) -> TrainingData:
+    """The training data of flight log files: a real vehicle's flights, in place of simulated.
+
+    One file per flight, read by
+    :func:`~omnispin.toolbox.omav.measured_wrench.read_measured_wrench`; the rows of every
+    file's measured wrench, in the order of ``paths``; ``logs`` is empty.
+
+    Examples
+    --------
+    A simulated flight written as a log gives the data :func:`training_data` takes from it:
+
+    >>> import tempfile, numpy as np
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> omav = OmavParams.reference()
+    >>> log = simulate(omav, trajectory("pitch"), plant="default", duration_s=0.5)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     data = training_data_from_logs([log.write_csv(f"{folder}/a.csv")], omav)
+    >>> measured = measured_wrench(log, omav)
+    >>> bool(np.array_equal(data.mismatch, measured.residual())), data.logs
+    (True, ())
+    """
+    measured = [read_measured_wrench(path, params, window_s=window_s) for path in paths]
+    return TrainingData(wrench_cmd=np.vstack([m.wrench_cmd for m in measured]),
+                        mismatch=np.vstack([m.residual() for m in measured]), logs=())  # fmt: skip
 
 
 def learn_mismatch(

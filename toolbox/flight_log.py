@@ -105,13 +105,16 @@ def write_columns(
 
 
 def read_columns(
-    path: str | Path, *, require_facts: bool = True
+    path: str | Path, *, require_facts: bool = True, log_format: tuple[str, str] | None = None,
+    required: Sequence[str] = (),
 ) -> tuple[dict[str, np.ndarray | list[str]], dict[str, Any]]:
     """The columns and facts of a flight log of :func:`write_columns`.
 
     A column of numbers comes back as a float array, any other as a list of strings. With
     ``require_facts=False`` any CSV with a header is read (a log of another program): the
     facts line is optional (``{}`` without), further ``#`` lines are skipped.
+    ``log_format = (format, what)`` requires the facts' ``format`` (``what`` names it in the
+    error, e.g. ``"an Omav flight log"``); ``required`` names columns the file must have.
 
     Raises
     ------
@@ -139,6 +142,12 @@ def read_columns(
     if any(len(row) != len(header) for row in body):
         raise ParameterError(str(path), f"every row must have the header's {len(header)} "
                                         "values")  # fmt: skip
+    if log_format is not None and facts.get("format") != log_format[0]:
+        raise ParameterError(str(path), f"is not {log_format[1]} (format {log_format[0]!r}, "
+                                        f"got {facts.get('format')!r})")  # fmt: skip
+    missing = [name for name in required if name not in header]
+    if missing:
+        raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
     columns: dict[str, np.ndarray | list[str]] = {}
     for j, name in enumerate(header):
         values = [row[j] for row in body]

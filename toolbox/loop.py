@@ -44,6 +44,7 @@ A compensator that adds a constant torque, as a CasADi block:
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
@@ -64,8 +65,46 @@ __all__ = [
     "Disturbance",
     "Estimator",
     "Plant",
+    "import_attribute",
     "reset_block",
 ]
+
+
+def import_attribute(spec: str, expected: str) -> Any:
+    """What a command line's ``MODULE:NAME`` names: the attribute ``NAME`` of ``MODULE``.
+
+    How a user's plant or trajectory comes in (``--plant``, ``--trajectory``); ``expected``
+    says what ``spec`` may be, for the error when it is not ``MODULE:NAME``.
+
+    Raises
+    ------
+    ValueError
+        If ``spec`` is not ``MODULE:NAME``, the module does not import or has no ``NAME``.
+
+    Examples
+    --------
+    >>> import_attribute("math:pi", "MODULE:NAME")
+    3.141592653589793
+    >>> import_attribute("pi", "one of nominal, default or MODULE:FUNCTION")
+    Traceback (most recent call last):
+    ...
+    ValueError: must be one of nominal, default or MODULE:FUNCTION (got 'pi')
+    >>> import_attribute("math:tau_", "MODULE:NAME")
+    Traceback (most recent call last):
+    ...
+    ValueError: module 'math' has no attribute 'tau_'
+    """
+    module_name, sep, attribute = spec.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ValueError(f"must be {expected} (got {spec!r})")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r} ({exc})") from None
+    obj = getattr(module, attribute, None)
+    if obj is None:
+        raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
+    return obj
 
 
 @runtime_checkable

@@ -21,10 +21,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from omnispin.symbolic.gp import GPModel
 from omnispin.toolbox.cli.main import SEED_MAX, UsageError, json_text, seed_argument
 from omnispin.toolbox.cli.trajectory_arguments import add_trajectory_argument, reference_trajectory
 from omnispin.toolbox.omav.measured_wrench import measured_wrench, read_measured_wrench
 from omnispin.toolbox.omav.mismatch_learning import (
+    TrainingData,
     learn_mismatch,
     prediction_errors,
     training_data,
@@ -136,13 +138,8 @@ def run_learn(args: argparse.Namespace) -> int:
     except ValueError as exc:  # raised by a user's plant, or a flight too short to measure
         raise UsageError(f"--plant: {exc}") from None
     flown = time.perf_counter()
-    if data.wrench_cmd.shape[0] < args.points:
-        raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
-                             "training samples the flights gave")  # fmt: skip
-    model = learn_mismatch(data, n_points=args.points, outputs=args.outputs,
-                           restarts=args.restarts, seed=args.seed)  # fmt: skip
+    model, path = _fit(args, data, "flights")
     fitted = time.perf_counter()
-    path = model.save(args.out)
     try:
         validation = simulate(params, base, plant=plant,
                               config=config.replace(seed=args.seed + VALIDATION_SEED_OFFSET))
@@ -181,6 +178,16 @@ def run_learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fit(args: argparse.Namespace, data: TrainingData, source: str) -> tuple[GPModel, Path]:
+    """The GPs of ``data`` as the options ask, and the model file written."""
+    if data.wrench_cmd.shape[0] < args.points:
+        raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
+                             f"training samples the {source} gave")  # fmt: skip
+    model = learn_mismatch(data, n_points=args.points, outputs=args.outputs,
+                           restarts=args.restarts, seed=args.seed)  # fmt: skip
+    return model, model.save(args.out)
+
+
 def _hyperparameters(model: Any) -> dict[str, dict[str, Any]]:
     """The JSON's ``hyperparameters``: each GP's, by output name."""
     return {name: {"lengthscale": model.lengthscale[k].tolist(),
@@ -210,13 +217,8 @@ def _learn_from_logs(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     data = training_data_from_logs(args.logs, params)
     read = time.perf_counter()
-    if data.wrench_cmd.shape[0] < args.points:
-        raise ParameterError("--points", f"must be at most the {data.wrench_cmd.shape[0]} "
-                             "training samples the logs gave")  # fmt: skip
-    model = learn_mismatch(data, n_points=args.points, outputs=args.outputs,
-                           restarts=args.restarts, seed=args.seed)  # fmt: skip
+    model, path = _fit(args, data, "logs")
     fitted = time.perf_counter()
-    path = model.save(args.out)
     validation = None
     if args.validation_log is not None:
         errors = prediction_errors(model, read_measured_wrench(args.validation_log, params),

@@ -354,14 +354,9 @@ class Trajectories:
         ParameterError
             Naming the file, when it is not a Monospinner flight log or lacks a column.
         """
-        columns, facts = read_columns(path)
-        if facts.get("format") != LOG_FORMAT:
-            raise ParameterError(str(path), f"is not a Monospinner flight log (format "
-                                            f"{LOG_FORMAT!r}, got {facts.get('format')!r})")
-        missing = [c for c in ("vehicle", "t_s", *sum(LOG_COLUMNS.values(), []))
-                   if c not in columns]  # fmt: skip
-        if missing:
-            raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+        columns, facts = read_columns(
+            path, log_format=(LOG_FORMAT, "a Monospinner flight log"),
+            required=("vehicle", "t_s", *sum(LOG_COLUMNS.values(), [])))
         n = len(facts["alive"])
         n_t = len(columns["t_s"]) // max(n, 1)
         fields = {name: np.column_stack([columns[c] for c in labels])

@@ -195,10 +195,7 @@ def read_measured_wrench(
     >>> bool(np.array_equal(from_file.wrench_meas, measured_wrench(log, omav).wrench_meas))
     True
     """
-    columns, _ = read_columns(path, require_facts=False)
-    missing = [name for name in IMU_LOG_COLUMNS if name not in columns]
-    if missing:
-        raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+    columns, _ = read_columns(path, require_facts=False, required=IMU_LOG_COLUMNS)
     for name in IMU_LOG_COLUMNS:
         values = columns[name]
         if not isinstance(values, np.ndarray) or not np.all(np.isfinite(values)):

@@ -23,7 +23,6 @@ mismatch the thesis names (conclusions; Part B1 sections 4.2 and 6.1; Part B2 se
 
 from __future__ import annotations
 
-import importlib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,7 +38,7 @@ from omnispin.symbolic.omav_plant import (
     mismatch_plant,
     nominal_plant,
 )
-from omnispin.toolbox.loop import BlockRunner, CasadiBlock, Plant
+from omnispin.toolbox.loop import BlockRunner, CasadiBlock, Plant, import_attribute
 from omnispin.toolbox.omav.params import MISMATCH_PRESETS, OmavParams
 
 __all__ = [
@@ -451,16 +450,7 @@ def load_plant(spec: str, params: OmavParams, *, seed: int = 0) -> Plant:
     """
     if spec in PLANTS:
         return as_plant(spec, params, seed=seed)
-    module_name, sep, attribute = spec.partition(":")
-    if not sep or not module_name or not attribute:
-        raise ValueError(f"must be one of {', '.join(PLANTS)} or MODULE:FUNCTION (got {spec!r})")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"cannot import module {module_name!r} ({exc})") from None
-    obj = getattr(module, attribute, None)
-    if obj is None:
-        raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
+    obj = import_attribute(spec, f"one of {', '.join(PLANTS)} or MODULE:FUNCTION")
     try:
         return as_plant(obj, params)
     except ValueError as exc:

@@ -378,14 +378,8 @@ class SimulationLog:
         ParameterError
             Naming the file, when it is not an Omav flight log or lacks a column.
         """
-        columns, facts = read_columns(path)
-        if facts.get("format") != LOG_FORMAT:
-            raise ParameterError(str(path), f"is not an Omav flight log (format {LOG_FORMAT!r}, "
-                                            f"got {facts.get('format')!r})")  # fmt: skip
-        missing = [c for c in ("t_s", "status", *sum(LOG_COLUMNS.values(), []))
-                   if c not in columns]  # fmt: skip
-        if missing:
-            raise ParameterError(str(path), f"lacks the columns {', '.join(missing)}")
+        columns, facts = read_columns(path, log_format=(LOG_FORMAT, "an Omav flight log"),
+                                      required=("t_s", "status", *sum(LOG_COLUMNS.values(), [])))
         t = np.asarray(columns["t_s"], dtype=float)
         fields = {name: np.column_stack([columns[c] for c in labels]).astype(float)
                   for name, labels in LOG_COLUMNS.items()}  # fmt: skip

@@ -27,7 +27,6 @@ chosen so that the peak angular accelerations are of the order of the pitching t
 from __future__ import annotations
 
 import csv
-import importlib
 import inspect
 from dataclasses import dataclass, field
 from functools import cache
@@ -39,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.symbolic.omav import WRENCH
 from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
+from omnispin.toolbox.loop import import_attribute
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
 
@@ -678,17 +678,8 @@ def load_trajectory(spec: str) -> Trajectory:
         return trajectory(spec)
     if spec.lower().endswith(".csv"):
         return read_trajectory_file(spec)
-    module_name, sep, attribute = spec.partition(":")
-    if not sep or not module_name or not attribute:
-        raise ValueError(f"must be one of {', '.join(TRAJECTORIES)}, FILE.csv or "
-                         f"MODULE:FUNCTION (got {spec!r})")  # fmt: skip
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"cannot import module {module_name!r} ({exc})") from None
-    obj = getattr(module, attribute, None)
-    if obj is None:
-        raise ValueError(f"module {module_name!r} has no attribute {attribute!r}")
+    obj = import_attribute(spec, f"one of {', '.join(TRAJECTORIES)}, FILE.csv or "
+                                 "MODULE:FUNCTION")  # fmt: skip
     if callable(obj) and not isinstance(obj, Trajectory):
         try:
             inspect.signature(obj).bind()

@@ -23,6 +23,7 @@ from omnispin.toolbox.cli import (
     omav_analyze,
     omav_codegen,
     omav_compensation_codegen,
+    omav_informative,
     omav_learn,
     omav_nmpc_codegen,
     omav_sliding_codegen,
@@ -145,6 +146,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.set_defaults(func=run_fly)
 
     omav_learn.register(commands)
+    omav_informative.register(commands)
     omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)
     omav_compensation_codegen.register(commands)

@@ -128,7 +128,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"true plant: {', '.join(PLANTS)} or MODULE:FUNCTION (a callable or CasADi "
         "Function)",
     )
-    fly.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
+    fly.add_argument("--params", type=Path,
+                     help="the vehicle the flight computer's blocks are made for (TOML; "
+                          "default: the reference)")  # fmt: skip
+    fly.add_argument("--plant-params", type=Path, metavar="FILE",
+                     help="the vehicle flown: its rigid body and named plant (TOML; default: "
+                          "the one of --params)")  # fmt: skip
     fly.add_argument("--allocation", choices=tuple(ALLOCATORS), default="pinv")
     fly.add_argument("--duration", type=float, help="simulated time [s] (default: trajectory)")
     fly.add_argument("--dt", type=float, default=0.001, help="RK4 step [s]")
@@ -196,7 +201,8 @@ def _plant_from_spec(spec: str, params: OmavParams, seed: int) -> Any:
 def run_fly(args: argparse.Namespace) -> int:
     """Fly the chosen controller (and model) and print the tracking errors."""
     params = _load_params(args.params)
-    plant = _plant_from_spec(args.plant, params, args.plant_seed)
+    true_params = None if args.plant_params is None else _load_params(args.plant_params)
+    plant = _plant_from_spec(args.plant, true_params or params, args.plant_seed)
     if args.integral_gain is not None:
         if args.controller != "geometric":
             raise ParameterError("--integral-gain", "applies to --controller geometric only")
@@ -280,8 +286,8 @@ def run_fly(args: argparse.Namespace) -> int:
             params, config.dt_control, model=model, compensator=inner, settings=settings,
             backend="c" if args.flight_code else "casadi")
     try:
-        log = simulate(params, reference, plant=plant, config=config,
-                       duration_s=args.duration, **blocks)  # fmt: skip
+        log = simulate(params, reference, plant=plant, config=config, duration_s=args.duration,
+                       true_params=true_params, **blocks)  # fmt: skip
     except ParameterError as exc:
         if exc.field != "duration_s":
             raise
@@ -289,7 +295,9 @@ def run_fly(args: argparse.Namespace) -> int:
     except ValueError as exc:  # raised by a user's plant
         raise UsageError(f"--plant: {exc}") from None
     errors = tracking_errors(log)
-    out = {"trajectory": args.trajectory, "plant": args.plant, "controller": args.controller,
+    out = {"trajectory": args.trajectory, "plant": args.plant,
+           "plant_params": None if args.plant_params is None else str(args.plant_params),
+           "controller": args.controller,
            "model": None if args.model is None else str(args.model), **errors,
            "nmpc": _nmpc_summary(blocks.get("controller")),
            "flight_code": flight_code_summary(blocks.get("flight_code"),
@@ -336,6 +344,8 @@ def flight_report(out: dict[str, Any]) -> list[str]:
     head = f"{out['trajectory']} on the {out['plant']} plant, {out['controller']} controller"
     if out["model"] is not None:
         head += f" with the learned model {out['model']}"
+    if out.get("plant_params") is not None:
+        head += f"; the vehicle flown is {out['plant_params']}"
     lines = [head]
     if out["diverged"]:
         lines.append("  DIVERGED: the flight left the envelope and stopped early")

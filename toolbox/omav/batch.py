@@ -36,6 +36,7 @@ from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import (
     SimulationConfig,
     SimulationLog,
+    flown_vehicle,
     initial_specific_force,
     initial_state,
     simulate,
@@ -192,12 +193,13 @@ class CompiledLoop:
         disturbance: Any = None,
         config: SimulationConfig | None = None,
         n_flights: int | None = None,
+        true_params: OmavParams | Sequence[OmavParams] | None = None,
     ) -> None:
         self.config = config = config or SimulationConfig()
         specs = dict(
             params=params, trajectory=trajectory, plant=plant, controller=controller,
             compensator=compensator, allocator=allocator, estimator=estimator,
-            disturbance=disturbance,
+            disturbance=disturbance, true_params=true_params,
         )  # fmt: skip
         if n_flights is not None and not (int(n_flights) == n_flights and n_flights >= 1):
             raise ParameterError("n_flights", f"must be an integer >= 1 (got {n_flights!r})")
@@ -208,13 +210,15 @@ class CompiledLoop:
         self.n_flights = n
         per = {key: _per_flight(value, n, key) for key, value in specs.items()}
         self.trajectories: list[Trajectory] = per["trajectory"]
-        self.vehicles: list[OmavParams] = per["params"]
+        #: the vehicles flown (their rigid bodies), ``true_params`` or ``params`` per flight
+        self.vehicles: list[OmavParams] = [flown_vehicle(p, t) for p, t in zip(
+            per["params"], per["true_params"], strict=True)]  # fmt: skip
         timing = config.timing
         blocks = []
         for i in range(n):
             resolved = loop_blocks(
-                self.vehicles[i], self.trajectories[i], config,
-                **{role: per[role][i] for role in ROLES},
+                per["params"][i], self.trajectories[i], config,
+                **{role: per[role][i] for role in ROLES}, true_params=per["true_params"][i],
             )  # fmt: skip
             blocks.append(resolved.casadi_blocks())
         self.blocks: list[dict[str, CasadiBlock]] = blocks
@@ -344,6 +348,7 @@ def simulate_batch(
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
     backend: str = "c",
+    true_params: OmavParams | Sequence[OmavParams] | None = None,
 ) -> BatchLog:
     """Fly B flights of the compiled loop (see :class:`CompiledLoop`) in one call.
 
@@ -357,6 +362,9 @@ def simulate_batch(
     params, trajectory, plant, controller, compensator, allocator, estimator, disturbance
         As for :func:`~omnispin.toolbox.omav.simulate`, one for all flights or one per
         flight; every block must have a CasADi form.
+    true_params
+        As for :func:`~omnispin.toolbox.omav.simulate` (the vehicle flown), one or one per
+        flight.
     seeds
         Noise seeds, one per flight (or one for all).
     config
@@ -401,7 +409,7 @@ def simulate_batch(
     loop = CompiledLoop(
         params, trajectory, plant=plant, controller=controller, compensator=compensator,
         allocator=allocator, estimator=estimator, disturbance=disturbance, config=config,
-        n_flights=len(seeds) if len(seeds) > 1 else None,
+        n_flights=len(seeds) if len(seeds) > 1 else None, true_params=true_params,
     )  # fmt: skip
     return loop.run(seeds, duration_s=duration_s, backend=backend)
 
@@ -419,6 +427,7 @@ def fly(
     disturbance: Any = None,
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
+    true_params: OmavParams | None = None,
 ) -> list[SimulationLog]:
     """Flights of one loop with several noise seeds, as :class:`SimulationLog` each.
 
@@ -430,6 +439,8 @@ def fly(
     ----------
     params, trajectory, plant, controller, compensator, allocator, estimator, disturbance
         As for :func:`~omnispin.toolbox.omav.simulate` (the loop (5.1)-(5.8)).
+    true_params
+        The vehicle flown, as for :func:`~omnispin.toolbox.omav.simulate`.
     seeds
         Noise seeds, one per flight.
     config
@@ -464,9 +475,9 @@ def fly(
     except ValueError:
         return [
             simulate(params, trajectory, config=config.replace(seed=int(s)),
-                     duration_s=duration_s, **blocks)  # fmt: skip
+                     duration_s=duration_s, true_params=true_params, **blocks)  # fmt: skip
             for s in seeds
         ]
     log = simulate_batch(params, trajectory, seeds=list(seeds), config=config,
-                         duration_s=duration_s, **blocks)  # fmt: skip
+                         duration_s=duration_s, true_params=true_params, **blocks)  # fmt: skip
     return [log.flight(i) for i in range(len(seeds))]

@@ -350,8 +350,12 @@ def resolve_blocks(
     allocator: Any = None,
     estimator: Any = None,
     disturbance: Any = None,
+    true_params: OmavParams | None = None,
 ) -> LoopBlocks:
     """The loop's blocks from what the user passed (``None``: the default block).
+
+    The blocks of the flight computer (estimator, controller, allocator) are ``params``'s; a
+    named plant is the true vehicle's, ``true_params`` (``params`` if ``None``).
 
     Raises
     ------
@@ -429,7 +433,7 @@ def resolve_blocks(
         controller=controller,
         compensator=compensator,
         allocator=allocator,
-        plant=as_plant(plant, params, seed=plant_seed),
+        plant=as_plant(plant, params if true_params is None else true_params, seed=plant_seed),
         disturbance=disturbance,
         dt_control=dt_control,
     )

@@ -56,6 +56,7 @@ __all__ = [
     "LOG_COLUMNS",
     "SimulationConfig",
     "SimulationLog",
+    "flown_vehicle",
     "initial_specific_force",
     "initial_state",
     "quaternion_matrices",
@@ -436,6 +437,28 @@ def quaternion_matrices(q: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(np.column_stack([q[:, 1:4], q[:, 0]])).as_matrix()
 
 
+def flown_vehicle(params: OmavParams, true_params: OmavParams | None) -> OmavParams:
+    """The vehicle flown: ``true_params``, or ``params`` (the blocks' vehicle) if ``None``.
+
+    Examples
+    --------
+    >>> from omnispin.toolbox.omav import OmavParams
+    >>> omav = OmavParams.reference()
+    >>> flown_vehicle(omav, None) is omav, flown_vehicle(omav, omav.replace(mass=4.5)).mass
+    (True, 4.5)
+    >>> flown_vehicle(omav, "heavy")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: true_params: must be OmavParams (got str)
+    """
+    if true_params is None:
+        return params
+    if not isinstance(true_params, OmavParams):
+        name = type(true_params).__name__
+        raise ParameterError("true_params", f"must be OmavParams (got {name})")
+    return true_params
+
+
 def initial_state(trajectory: Trajectory) -> np.ndarray:
     """The rigid-body state on the reference at ``t = 0``.
 
@@ -494,6 +517,7 @@ def simulate(
     config: SimulationConfig | None = None,
     duration_s: float | None = None,
     flight_code: CompiledOmavFlight | None = None,
+    true_params: OmavParams | None = None,
 ) -> SimulationLog:
     """Fly the closed loop along ``trajectory``; every block may be replaced.
 
@@ -526,6 +550,11 @@ def simulate(
         ``controller``, and ``allocate``, timed as the ``allocator``). It is reset first; the
         log's estimate and ``W_des`` are the C's. Its control period and motion-capture period
         must be ``config``'s.
+    true_params
+        The vehicle flown, when it is not the one the flight computer's blocks were made for
+        (``params``): its mass, inertia and geometry drive the rigid body (5.1) and a named
+        ``plant`` (``"nominal"``, ``"default"``, ...), e.g. a vehicle heavier than its model.
+        ``None``: ``params``.
 
     Returns
     -------
@@ -578,12 +607,13 @@ def simulate(
     blocks = loop_blocks(
         params, trajectory, config, plant=plant, controller=controller,
         compensator=compensator, allocator=allocator, estimator=estimator,
-        disturbance=disturbance,
+        disturbance=disturbance, true_params=true_params,
     )  # fmt: skip
     blocks.reset()
     step = rk4_step()
     sample = mocap_sample()
-    p_vec = params.vector()
+    vehicle = flown_vehicle(params, true_params)
+    p_vec = vehicle.vector()
     no_disturbance = np.zeros(6)
     duration = trajectory.duration_s if duration_s is None else float(duration_s)
     n_control = config.control_steps(duration)
@@ -597,7 +627,7 @@ def simulate(
 
     mocap_p, mocap_r = take_mocap(x, 0)
     mocap_new = True
-    accel_true = initial_specific_force(trajectory, params)
+    accel_true = initial_specific_force(trajectory, vehicle)
     times: deque[float] = deque(maxlen=config.history_length)
     commands: deque[np.ndarray] = deque(maxlen=config.history_length)
     logs: dict[str, list] = {
@@ -657,7 +687,7 @@ def simulate(
             )
             x = np.asarray(step(x, wrench, w_dist, p_vec, dt)).ravel()
             wrench_sum += wrench
-            accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / params.mass
+            accel_true = (wrench[WRENCH["F"]] + w_dist[WRENCH["F"]]) / vehicle.mass
             if (k * substeps + j + 1) % every == 0:
                 mocap_p, mocap_r = take_mocap(x, (k * substeps + j + 1) // every)
                 mocap_new = True

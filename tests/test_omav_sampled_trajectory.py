@@ -59,11 +59,14 @@ def test_a_cubic_is_reproduced_exactly_and_yaw_is_unwrapped():
     np.testing.assert_allclose(s.omega, [0.0, 0.0, 0.4], atol=1e-9)  # yaw rate, the wrap gone
 
 
-def test_a_sampled_trajectory_flies_as_the_analytic_one_in_both_loops(eight_file):
-    """Flown by the Python loop of blocks and by the compiled batch, the sampled figure-8's
-    tracking equals the analytic one's (the references differ by under 1e-5)."""
+def test_a_sampled_trajectory_flies_as_the_analytic_one_in_both_loops(eight_file, tmp_path):
+    """Flown by the Python loop of blocks and by the compiled batch (its C names the splines
+    after the file, whose name is no C identifier), the sampled figure-8's tracking equals the
+    analytic one's (the references differ by under 1e-5)."""
     omav = OmavParams.reference()
-    analytic, sampled = trajectory("figure8"), read_trajectory_file(eight_file)
+    renamed = tmp_path / "my figure-8.csv"
+    renamed.write_text(eight_file.read_text())
+    analytic, sampled = trajectory("figure8"), read_trajectory_file(renamed)
     a = tracking_errors(simulate(omav, analytic, duration_s=3.0))
     s = tracking_errors(simulate(omav, sampled, duration_s=3.0))
     np.testing.assert_allclose(s["attitude_rms_deg"], a["attitude_rms_deg"], rtol=1e-3)

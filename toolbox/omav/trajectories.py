@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
+from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import WRENCH
 from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
 from omnispin.toolbox.loop import import_attribute
@@ -512,8 +513,6 @@ def sampled_trajectory(
     >>> rise.duration_s, rise.sample(5.0).velocity.tolist()  # held at rest after the end
     (2.0, [0.0, 0.0, 0.0])
     """
-    from omnispin.toolbox.params import ParameterError
-
     times = np.asarray(t, dtype=float)
     if times.ndim != 1 or times.size < MIN_TRAJECTORY_SAMPLES:
         raise ParameterError("t", f"must be a vector of at least {MIN_TRAJECTORY_SAMPLES} "
@@ -536,17 +535,17 @@ def sampled_trajectory(
     angles = values["euler"].copy()
     angles[:, 2] = np.unwrap(angles[:, 2])
     grid = [(times - times[0]).tolist()]
+    label = "".join(c if c.isalnum() else "_" for c in name)  # a C identifier's characters
     tau = ca.SX.sym("t")
     # clamped by if_else, not fmin/fmax, whose derivative at the ends would be one half
     clamped = ca.if_else(tau < 0.0, 0.0, ca.if_else(tau > grid[0][-1], grid[0][-1], tau))
 
-    def spline(column: np.ndarray, label: str) -> ca.SX:
-        return ca.interpolant(f"{name}_{label}", "bspline", grid, column.tolist())(clamped)
+    def spline(column: np.ndarray, axis: str) -> ca.SX:
+        return ca.interpolant(f"{label}_{axis}", "bspline", grid, column.tolist())(clamped)
 
     p = ca.vertcat(*(spline(values["position"][:, i], axis) for i, axis in enumerate("xyz")))
     roll, pitch, yaw = (spline(angles[:, i], axis)
                         for i, axis in enumerate(("roll", "pitch", "yaw")))  # fmt: skip
-    label = "".join(c if c.isalnum() else "_" for c in name)
     function = reference_function(label, tau, p, euler_ypr_matrix(roll, pitch, yaw).T)
     return Trajectory(name, float(grid[0][-1]), function)
 
@@ -580,8 +579,6 @@ def read_trajectory_file(path: str | Path) -> Trajectory:
     >>> bool(np.allclose(again.sample(3.0).rotation, eight.sample(3.0).rotation, atol=1e-9))
     True
     """
-    from omnispin.toolbox.params import ParameterError
-
     path = Path(path)
     try:
         lines = [line for line in path.read_text().splitlines()
@@ -622,8 +619,6 @@ def write_trajectory_file(path: str | Path, reference: Trajectory, rate_hz: floa
     The file :func:`read_trajectory_file` reads: a start for a user's own trajectory. The
     angles are roll, pitch and yaw of ``R_D`` (yaw unwrapped along the samples).
     """
-    from omnispin.toolbox.params import ParameterError
-
     if not (np.isfinite(rate_hz) and rate_hz > 0.0):
         raise ParameterError("rate_hz", "must be > 0")
     n = max(int(round(reference.duration_s * rate_hz)), MIN_TRAJECTORY_SAMPLES - 1) + 1

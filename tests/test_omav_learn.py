@@ -174,3 +174,12 @@ def test_learn_from_logs_names_a_bad_option(tmp_path, capsys, flight_logs, argv,
     assert main(["omav", "learn", "--validation-log", str(train_path), "--out",
                  str(tmp_path / "m.npz")]) == 2  # fmt: skip
     assert "--validation-log: applies to --log only" in capsys.readouterr().err
+
+
+def test_a_log_with_a_byte_order_mark_reads(tmp_path, flight_logs):
+    train, train_path, _, _ = flight_logs
+    mine = tmp_path / "exported.csv"
+    mine.write_bytes(b"\xef\xbb\xbf" + train_path.read_bytes())
+    omav = OmavParams.reference()
+    np.testing.assert_array_equal(read_measured_wrench(mine, omav).wrench_meas,
+                                  measured_wrench(train, omav).wrench_meas)  # fmt: skip

@@ -151,3 +151,11 @@ def test_the_commands_fly_a_file_and_name_a_bad_one(tmp_path, eight_file, capsys
     assert capsys.readouterr().err.startswith(f"omnispin: error: --trajectory: {tmp_path}")
     assert main(["omav", "fly", "--trajectory", "loop"]) == 2
     assert "FILE.csv or MODULE:FUNCTION (got 'loop')" in capsys.readouterr().err
+
+
+def test_a_spreadsheets_file_with_a_byte_order_mark_and_crlf_reads(tmp_path, eight_file):
+    """A CSV saved by a spreadsheet program (UTF-8 with a byte order mark, CRLF line ends)."""
+    mine = tmp_path / "exported.csv"
+    mine.write_bytes(b"\xef\xbb\xbf" + eight_file.read_text().replace("\n", "\r\n").encode())
+    a, b = read_trajectory_file(mine).sample(2.2), read_trajectory_file(eight_file).sample(2.2)
+    np.testing.assert_array_equal(a.rotation, b.rotation)

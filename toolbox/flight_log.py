@@ -123,7 +123,7 @@ def read_columns(
     """
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a BOM is no header
     except OSError as exc:
         raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
     facts: dict[str, Any] = {}

@@ -581,7 +581,7 @@ def read_trajectory_file(path: str | Path) -> Trajectory:
     """
     path = Path(path)
     try:
-        lines = [line for line in path.read_text().splitlines()
+        lines = [line for line in path.read_text(encoding="utf-8-sig").splitlines()
                  if line.strip() and not line.lstrip().startswith("#")]  # fmt: skip
     except OSError as exc:
         raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None

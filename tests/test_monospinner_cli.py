@@ -315,3 +315,25 @@ def test_fly_takeoff_of_a_heavier_plant_settles_low_unless_integrated(tmp_path, 
 def test_fly_names_the_bad_option(argv, message, tmp_path):
     line = cli_error("monospinner", "fly", *argv, "--out", str(tmp_path))
     assert line.startswith(f"omnispin: error: {message}"), line
+
+
+def test_fly_hand_launch_through_waypoints_of_a_file(tmp_path, capsys):
+    """``--waypoints`` steps the reference at the file's times: the log's reference is the
+    file's, and the vehicle ends at the last waypoint; a row out of order is named."""
+    from omnispin.toolbox.monospinner.closed_loop import Trajectories
+
+    waypoints = tmp_path / "steps.csv"
+    waypoints.write_text("t_s,x_m,y_m,z_m\n3,1,0,1.5\n6,1,1,1\n")
+    out = tmp_path / "fly"
+    assert main(["monospinner", "fly", "--waypoints", str(waypoints), "--duration", "10",
+                 "--out", str(out), "--json"]) == 0  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    flight = Trajectories.read_csv(summary["log"])
+    t, s_ref = flight.t, flight.s_ref[:, 0]
+    before, between = t < 3.0 - 1e-9, (t > 3.0 + 1e-9) & (t < 6.0 - 1e-9)
+    assert np.all(s_ref[before] == [0.0, 0.0, 1.5]) and np.all(s_ref[between] == [1.0, 0.0, 1.5])
+    assert np.all(s_ref[t > 6.0 + 1e-9] == [1.0, 1.0, 1.0]) and before.any() and between.any()
+    assert summary["waypoints"] == str(waypoints) and summary["recovered"]
+    waypoints.write_text("t_s,x_m,y_m,z_m\n3,1,0,1.5\n2,1,1,1\n")
+    assert main(["monospinner", "fly", "--waypoints", str(waypoints), "--out", str(out)]) == 2
+    assert f"--waypoints: {waypoints}: row 2: the time must be after" in capsys.readouterr().err

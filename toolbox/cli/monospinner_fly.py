@@ -36,6 +36,7 @@ from omnispin.toolbox.monospinner.flight import (
     FlightResult,
     flight_summary,
     hand_launch,
+    read_waypoints,
     takeoff,
 )
 from omnispin.toolbox.monospinner.flight_code import FlightCode
@@ -99,6 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"hand launch: flight time after release (default {hand['duration']:g} "
                         f"s); take-off: end of the simulation on the platform's clock "
                         f"(default {take['duration']:g} s)")  # fmt: skip
+    p.add_argument("--waypoints", type=Path, metavar="FILE",
+                   help="hand launch: reference positions after release, a CSV with t_s, x_m, "
+                        "y_m, z_m (the reference steps to each at its time)")  # fmt: skip
     p.add_argument("--seed", type=seed_argument, default=0, help="noise seed")
     p.add_argument("--no-noise", action="store_true", help="fly without noise")
     p.add_argument(
@@ -126,12 +130,13 @@ def _scenario_options(args: argparse.Namespace) -> dict[str, float]:
 
 
 def _fly(scenario: str, design: ControllerDesign, plant: MonospinnerParams,
-         options: dict[str, float], blocks: dict[str, Any]) -> FlightResult:
+         options: dict[str, float], blocks: dict[str, Any],
+         waypoints: list[tuple[float, Any]]) -> FlightResult:
     """Fly the scenario with its options and the blocks, seed and noise of ``blocks``."""
     if scenario == "hand-launch":
         return hand_launch(design, plant, rate_fraction=options["rate_fraction"],
                            tilt_deg=options["tilt_deg"], duration=options["duration"],
-                           height=options["height"], **blocks)
+                           height=options["height"], waypoints=waypoints, **blocks)
     return takeoff(design, plant, height=options["height"], step=options["step"],
                    end_time=options["duration"], **blocks)
 
@@ -173,9 +178,18 @@ def run(args: argparse.Namespace) -> int:
     else:
         blocks["controller"] = controller
         blocks["estimator"] = ConstantGainEKF(design, vehicle) if args.estimator == "ekf" else None
+    waypoints = []
+    if args.waypoints is not None:
+        if args.scenario != "hand-launch":
+            raise ParameterError("--waypoints", f"does not apply to --scenario {args.scenario}")
+        waypoints = read_waypoints(args.waypoints)
     try:
-        result = _fly(args.scenario, design, plant, options, blocks)
+        result = _fly(args.scenario, design, plant, options, blocks, waypoints)
     except ParameterError as exc:  # the scenario's argument named as its option
+        if exc.field.startswith("waypoints["):  # a row of the file (the header is row 0)
+            row = int(exc.field[len("waypoints["):-1]) + 1
+            raise ParameterError(f"--waypoints: {args.waypoints}: row {row}",
+                                 exc.constraint) from None
         flag = {"end_time": "duration", "config.duration_s": "duration"}.get(
             exc.field, exc.field).replace("_", "-")
         raise ParameterError(f"--{flag}", exc.constraint) from None
@@ -183,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
         events = ((0.0, " release, control on"),)
         title = (f"Hand launch: body rates {100 * options['rate_fraction']:g} % and roll/pitch "
                  f"{options['tilt_deg']:g} deg off hover")  # fmt: skip
+        if waypoints:
+            title += f", {len(waypoints)} waypoints"
     else:
         events = ((result.platform.release_time, " control on, take-off"),
                   (STEP_TIME, f" {options['step']:g} m step in y"))  # fmt: skip
@@ -196,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
         "plant": plant.name,
         "scenario": args.scenario,
         "options": options,
+        "waypoints": None if args.waypoints is None else str(args.waypoints),
         "controller": args.controller,
         "mpc": None if settings is None else {"horizon": settings.horizon, "block": settings.block,
                                                "iterations": settings.iterations},

@@ -17,10 +17,13 @@ expected and the true hover solution, which an integral term on the height remov
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from omnispin.solvers.monospinner_flight_codegen import CompiledFlightStep
 from omnispin.symbolic.layout import Layout
 from omnispin.symbolic.monospinner import (
@@ -32,6 +35,7 @@ from omnispin.symbolic.monospinner import (
     REDUCED_BLOCKS,
 )
 from omnispin.symbolic.monospinner_loop import platform_rhs
+from omnispin.toolbox.flight_log import read_columns
 from omnispin.toolbox.loop import CasadiBlock, NumericFunction
 from omnispin.toolbox.monospinner.blocks import ControllerBlock, EstimatorBlock, LQRController
 from omnispin.toolbox.monospinner.closed_loop import (
@@ -64,6 +68,7 @@ __all__ = [
     "hand_launch",
     "hand_launch_state",
     "platform_phase",
+    "read_waypoints",
     "takeoff",
 ]
 
@@ -76,6 +81,8 @@ STEP_TIME = 15.0
 RECOVERY_POSITION_M = 0.25
 RECOVERY_TILT_RAD = 0.1
 RECOVERY_RATE_FRACTION = 0.1
+#: Columns of a waypoint file (:func:`read_waypoints`).
+WAYPOINT_COLUMNS: tuple[str, ...] = ("t_s", "x_m", "y_m", "z_m")
 
 
 @dataclass(frozen=True)
@@ -469,6 +476,7 @@ def hand_launch(
     controller: ControllerBlock | CasadiBlock | None = None,
     estimator: EstimatorBlock | CasadiBlock | None = None,
     flight_code: CompiledFlightStep | None = None,
+    waypoints: Sequence[tuple[float, np.ndarray]] = (),
 ) -> FlightResult:
     """Hand launch (Fig. 4.9): body rates ``rate_fraction`` off, roll and pitch ``tilt_deg`` off.
 
@@ -500,6 +508,10 @@ def hand_launch(
         deviation.
     flight_code
         The compiled C of a flight code flown instead of the blocks, as for :func:`takeoff`.
+    waypoints
+        ``(t, s_ref)`` pairs after the release: from time ``t`` [s] the reference position is
+        ``s_ref`` (E [m]), the steps of Fig. 4.8's kind (:func:`read_waypoints` reads them
+        from a file); the recovery is judged against the reference of the last second.
 
     Returns
     -------
@@ -511,7 +523,8 @@ def hand_launch(
     ParameterError
         If ``rate_fraction`` is not in ``(-1, 1)`` (a throw spinning the right way, at most
         twice the hover rate), ``tilt_deg`` not in ``[0, 90)``, ``duration`` not longer than
-        the one second the verdict looks at, or ``height`` not finite.
+        the one second the verdict looks at, ``height`` not finite, or the ``waypoints``' times
+        not increasing within ``(0, duration)`` or a position not three finite numbers.
 
     Examples
     --------
@@ -528,6 +541,12 @@ def hand_launch(
     >>> heavy = hand_launch(design, vehicle.replace(mass=1.05 * vehicle.mass))
     >>> bool(heavy.height_offset < -0.1), bool(abs(caught.height_offset) < 0.05)
     (True, True)
+
+    Caught, it flies on to a waypoint 1 m aside (at 4 s) and hovers there:
+
+    >>> moved = hand_launch(design, vehicle, waypoints=[(4.0, [1.0, 0.0, 1.5])])
+    >>> moved.recovered, bool(moved.final_position_error < 0.05)
+    (True, True)
     """
     if not -1.0 < rate_fraction < 1.0:
         raise ParameterError("rate_fraction", f"must be in (-1, 1) (got {rate_fraction!r})")
@@ -541,19 +560,66 @@ def hand_launch(
     lin = design.lin
     omega_bar_B = lin.R_CB.T @ np.array([0.0, 0.0, lin.omega_bar])
     s_ref = np.array([0.0, 0.0, height])
+    reference = [(0.0, s_ref), *_checked_waypoints(waypoints, duration)]
     tilt = np.radians(tilt_deg)
     x0 = hand_launch_state(design, -rate_fraction * omega_bar_B, tilt, tilt, s_ref)
     x_hat0 = reduced_deviation(to_c_frame(x0, design, 0.0, s_ref), design)
     config = SimulationConfig(duration_s=duration, seed=seed, noise=noise)
     flight = (
-        simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=[(0.0, s_ref)],
+        simulate_batch(design, plant, x0, config, x_hat0=x_hat0, reference=reference,
                        controller=controller, estimator=estimator)
         if flight_code is None
         else simulate(plant, design, config=config, x0=x0, x_hat0=x_hat0,
-                      reference=[(0.0, s_ref)], controller=controller, estimator=estimator,
+                      reference=reference, controller=controller, estimator=estimator,
                       flight_code=flight_code)
     )  # fmt: skip
     return assess(flight, design)
+
+
+def _checked_waypoints(
+    waypoints: Sequence[tuple[float, ArrayLike]], duration: float
+) -> list[tuple[float, np.ndarray]]:
+    """The waypoints as ``(t, s_ref)`` with float arrays; :func:`hand_launch`'s constraints."""
+    checked, last = [], 0.0
+    for k, (t, position) in enumerate(waypoints):
+        s_ref = np.asarray(position, dtype=float).ravel()
+        if s_ref.shape != (3,) or not np.all(np.isfinite(s_ref)):
+            raise ParameterError(f"waypoints[{k}]", "the position must be three finite numbers")
+        if not (np.isfinite(t) and last < t < duration):
+            raise ParameterError(f"waypoints[{k}]", f"the time must be after the previous one "
+                                 f"({last:g} s) and before the end ({duration:g} s); got {t!r}")
+        checked.append((float(t), s_ref))
+        last = float(t)
+    return checked
+
+
+def read_waypoints(path: str | Path) -> list[tuple[float, np.ndarray]]:
+    r"""Waypoints of a CSV file: columns ``t_s``, ``x_m``, ``y_m``, ``z_m``, a row each.
+
+    The reference position steps to ``(x, y, z)`` (E, z up) at ``t`` seconds after release;
+    further columns are ignored, ``#`` lines skipped (:func:`hand_launch`'s ``waypoints``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the file and the column it lacks or that holds something else than numbers.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "steps.csv"
+    ...     _ = path.write_text("t_s,x_m,y_m,z_m\n3,1,0,1.5\n6,1,1,1.5\n")
+    ...     [(t, p.tolist()) for t, p in read_waypoints(path)]
+    [(3.0, [1.0, 0.0, 1.5]), (6.0, [1.0, 1.0, 1.5])]
+    """
+    columns, _ = read_columns(path, require_facts=False, required=WAYPOINT_COLUMNS)
+    for name in WAYPOINT_COLUMNS:
+        if not isinstance(columns[name], np.ndarray):
+            raise ParameterError(f"{path}: {name}", "must be numbers in every row")
+    positions = np.column_stack([columns[name] for name in WAYPOINT_COLUMNS[1:]])
+    return [(float(t), p) for t, p in zip(columns["t_s"], positions, strict=True)]
+
 
 
 def flight_summary(result: FlightResult, design: ControllerDesign) -> dict[str, Any]:

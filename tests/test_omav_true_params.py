@@ -59,3 +59,17 @@ def test_fly_plant_params_flies_the_other_vehicle(tmp_path, capsys):
     assert out["plant_params"] == str(path)
     np.testing.assert_allclose(out["position_rms_m"][2],
                                np.sqrt(np.mean(expected.position_error()[:, 2] ** 2)), rtol=1e-9)
+
+
+def test_a_mass_error_is_learned_as_force_mismatch():
+    """Flown heavier than modelled on the nominal actuation, the IMU (read with the model's
+    mass) measures ``m / m_true`` of the commanded force: the training data's force mismatch
+    is ``(m / m_true - 1) W_cmd`` on average (the smoothing spreads each command's noise over
+    its neighbours; no accelerometer noise here)."""
+    from omnispin.toolbox.omav.mismatch_learning import training_data
+
+    data = training_data(OMAV, trajectory("pitch"), plant="nominal", seeds=(0,),
+                         config=SimulationConfig(accel_noise_m_s2=0.0), true_params=HEAVY)
+    expected = (OMAV.mass / HEAVY.mass - 1.0) * data.wrench_cmd[:, WRENCH["F"]]
+    error = np.abs(data.mismatch[:, WRENCH["F"]].mean(axis=0) - expected.mean(axis=0))
+    assert np.all(error < 0.01) and abs(expected[:, 2].mean()) > 3.0  # [N]

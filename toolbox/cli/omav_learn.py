@@ -50,7 +50,8 @@ DEFAULT_TRAJECTORY, DEFAULT_PLANT, DEFAULT_FLIGHTS, DEFAULT_EXCITATION_RAD = (
     "tilt-sweep", "default", 2, 0.06)
 #: The options that say how to fly, which ``--log`` replaces.
 FLIGHT_OPTIONS = {"trajectory": "--trajectory", "plant": "--plant", "plant_seed": "--plant-seed",
-                  "flights": "--flights", "excitation": "--excitation"}  # fmt: skip
+                  "flights": "--flights", "excitation": "--excitation",
+                  "plant_params": "--plant-params"}  # fmt: skip
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -81,6 +82,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--plant-seed", type=seed_argument,
                         help="seed of the default mismatched plant's random draw (default: 0)")
     parser.add_argument("--params", type=Path, help="Omav parameter file (TOML)")
+    parser.add_argument("--plant-params", type=Path, metavar="FILE",
+                        help="the vehicle flown, if not --params (TOML): its rigid body and "
+                             "named plant; its mass and inertia error is learned as "
+                             "mismatch")  # fmt: skip
     parser.add_argument("--outputs", choices=OUTPUTS, default="torques",
                         help="modelled wrench components (default: %(default)s, as the "
                              "thesis)")  # fmt: skip
@@ -123,8 +128,9 @@ def run_learn(args: argparse.Namespace) -> int:
         raise ParameterError("--seed", f"must leave room for the flights' seeds: at most "
                              f"{SEED_MAX - max(args.flights - 1, VALIDATION_SEED_OFFSET)}")
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
+    true_params = None if args.plant_params is None else OmavParams.from_toml(args.plant_params)
     try:
-        plant = load_plant(args.plant, params, seed=args.plant_seed)
+        plant = load_plant(args.plant, true_params or params, seed=args.plant_seed)
     except ValueError as exc:
         raise UsageError(f"--plant: {exc}") from None
     config = SimulationConfig()
@@ -134,14 +140,15 @@ def run_learn(args: argparse.Namespace) -> int:
     seeds = tuple(range(args.seed, args.seed + args.flights))
     start = time.perf_counter()
     try:
-        data = training_data(params, training, plant=plant, seeds=seeds, config=config)
+        data = training_data(params, training, plant=plant, seeds=seeds, config=config,
+                             true_params=true_params)  # fmt: skip
     except ValueError as exc:  # raised by a user's plant, or a flight too short to measure
         raise UsageError(f"--plant: {exc}") from None
     flown = time.perf_counter()
     model, path = _fit(args, data, "flights")
     fitted = time.perf_counter()
     try:
-        validation = simulate(params, base, plant=plant,
+        validation = simulate(params, base, plant=plant, true_params=true_params,
                               config=config.replace(seed=args.seed + VALIDATION_SEED_OFFSET))
         errors = prediction_errors(model, measured_wrench(validation, params),
                                    model.output_names)  # fmt: skip
@@ -151,6 +158,7 @@ def run_learn(args: argparse.Namespace) -> int:
         "model": str(path),
         "trajectory": args.trajectory,
         "plant": args.plant,
+        "plant_params": None if args.plant_params is None else str(args.plant_params),
         "outputs": list(model.output_names),
         "points": model.n_points,
         "flights": args.flights,
@@ -225,7 +233,7 @@ def _learn_from_logs(args: argparse.Namespace) -> int:
                                    model.output_names)  # fmt: skip
         validation = {"log": str(args.validation_log), **errors}
     summary: dict[str, Any] = {
-        "model": str(path), "trajectory": None, "plant": None,
+        "model": str(path), "trajectory": None, "plant": None, "plant_params": None,
         "outputs": list(model.output_names), "points": model.n_points,
         "flights": len(args.logs), "samples": int(data.wrench_cmd.shape[0]),
         "excitation_rad": None, "seed": args.seed, "diverged_flights": None,

@@ -76,6 +76,7 @@ def training_data(
     seeds: Sequence[int] = (0, 1, 2),
     config: SimulationConfig | None = None,
     window_s: float = 0.1,
+    true_params: OmavParams | None = None,
 ) -> TrainingData:
     """Fly ``trajectory`` once per noise seed with the nominal controller; measure the mismatch.
 
@@ -91,6 +92,10 @@ def training_data(
         Simulation settings.
     window_s
         Smoothing window of the measured wrench.
+    true_params
+        The vehicle flown, if not ``params`` (:func:`~omnispin.toolbox.omav.simulate`); the
+        wrench is measured with ``params``'s mass and inertia, as a flight computer does, so
+        a model's mass or inertia error is part of the mismatch learned.
 
     Examples
     --------
@@ -116,7 +121,8 @@ def training_data(
     >>> bool(np.all(np.abs(data.mismatch - true)[:, M].mean(axis=0) < 0.03))
     True
     """
-    logs = fly(params, trajectory, seeds=seeds, plant=plant, config=config)
+    logs = fly(params, trajectory, seeds=seeds, plant=plant, config=config,
+               true_params=true_params)
     measured = [measured_wrench(log, params, window_s=window_s) for log in logs]
     return TrainingData(
         wrench_cmd=np.vstack([m.wrench_cmd for m in measured]),

@@ -196,7 +196,7 @@ def _fit(args: argparse.Namespace, data: TrainingData, source: str) -> tuple[GPM
     return model, model.save(args.out)
 
 
-def _hyperparameters(model: Any) -> dict[str, dict[str, Any]]:
+def _hyperparameters(model: GPModel) -> dict[str, dict[str, Any]]:
     """The JSON's ``hyperparameters``: each GP's, by output name."""
     return {name: {"lengthscale": model.lengthscale[k].tolist(),
                    "signal_variance": float(model.signal_variance[k]),
@@ -205,7 +205,7 @@ def _hyperparameters(model: Any) -> dict[str, dict[str, Any]]:
             for k, name in enumerate(model.output_names)}  # fmt: skip
 
 
-def _print_errors(model: Any, errors: dict[str, list[float]], where: str) -> None:
+def _print_errors(model: GPModel, errors: dict[str, list[float]], where: str) -> None:
     """A line per output of Table 5.1's errors (:func:`prediction_errors`)."""
     for k, name in enumerate(model.output_names):
         print(f"  {name}: mean |command - measured| {errors['nominal_mean'][k]:.4f}, "

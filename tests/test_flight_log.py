@@ -5,6 +5,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from omnispin.symbolic.monospinner import INERTIAL_BLOCKS
 from omnispin.toolbox.cli.main import main
 from omnispin.toolbox.flight_log import read_columns, write_columns
@@ -86,3 +88,28 @@ def test_the_fly_commands_write_their_logs(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     flight = Trajectories.read_csv(summary["log"])
     assert flight.plant.shape == (201, 1, 14) and bool(flight.alive[0])
+
+
+@given(values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1,
+                       max_size=20),
+       text=st.lists(st.text(alphabet=st.characters(blacklist_categories=("Cs",)), min_size=1,
+                             max_size=8), min_size=1, max_size=20))  # fmt: skip
+@settings(max_examples=60, deadline=None)
+def test_any_numbers_and_words_read_back_exactly(tmp_path_factory, values, text):
+    """Every double (NaN, infinities, subnormals) and any word (commas, quotes, line breaks:
+    the csv module quotes them) reads back as written."""
+    n = min(len(values), len(text))
+    words = [w if _not_a_number(w) else f"w{w}" for w in text[:n]]
+    path = tmp_path_factory.mktemp("log") / "log.csv"
+    write_columns(path, {"x": np.array(values[:n]), "word": words}, {"n": n})
+    columns, facts = read_columns(path)
+    np.testing.assert_array_equal(columns["x"], np.array(values[:n]))
+    assert columns["word"] == words and facts == {"n": n}
+
+
+def _not_a_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return True
+    return False

@@ -183,3 +183,19 @@ def test_a_log_with_a_byte_order_mark_reads(tmp_path, flight_logs):
     omav = OmavParams.reference()
     np.testing.assert_array_equal(read_measured_wrench(mine, omav).wrench_meas,
                                   measured_wrench(train, omav).wrench_meas)  # fmt: skip
+
+
+def test_a_log_with_a_gap_names_the_row(tmp_path, flight_logs):
+    """A missing gyro sample (NaN) or a word where a number belongs is named by its row."""
+    _, train_path, _, _ = flight_logs
+    columns, _ = read_columns(train_path)
+    omav = OmavParams.reference()
+    for value, constraint in ((np.nan, "column omega_meas_y_rad_s must be finite"),
+                              ("lost", "column omega_meas_y_rad_s must be a number (got 'lost')")):
+        mine = {c: (list(columns[c]) if c == "omega_meas_y_rad_s" else columns[c])
+                for c in IMU_LOG_COLUMNS}  # fmt: skip
+        mine["omega_meas_y_rad_s"][41] = value
+        path = write_columns(tmp_path / "gap.csv", mine, {})
+        with pytest.raises(ParameterError) as error:
+            read_measured_wrench(path, omav)
+        assert (error.value.field, error.value.constraint) == (f"{path}: row 42", constraint)

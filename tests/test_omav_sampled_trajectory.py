@@ -89,7 +89,9 @@ def test_a_sampled_trajectory_flies_as_the_analytic_one_in_both_loops(eight_file
      ("t_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg\n0,0,0,0,0,0,0\n1,0,0,0,0,0,0\n"
       "2,0,0,0,0,0,0\n3,0,0,nan,0,0,0\n", "position", "must be finite (sample 3)"),
      ("t_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg\n0,0,0,0,0,0\n", "row 1",
-      "column yaw_deg must be a number")],
+      "must have the header's 7 values (got 6)"),
+     ("t_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg\n0,0,0,0,0,0,0\n1,0,0,0,0,0,x\n", "row 2",
+      "column yaw_deg must be a number (got 'x')")],
 )  # fmt: skip
 def test_a_bad_file_names_the_column_or_row(tmp_path, text, field, constraint):
     path = tmp_path / "mine.csv"

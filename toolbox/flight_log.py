@@ -25,7 +25,7 @@ import numpy as np
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.layout import Layout
 
-__all__ = ["LOG_MARKER", "entry_columns", "read_columns", "write_columns"]
+__all__ = ["LOG_MARKER", "entry_columns", "numbers", "read_columns", "write_columns"]
 
 #: The first line of a flight log starts with this, the log's facts as JSON after it.
 LOG_MARKER = "# omnispin flight log "
@@ -94,7 +94,7 @@ def write_columns(
     if len(lengths) > 1:
         raise ValueError(f"columns of unequal lengths {sorted(lengths)}")
     path = Path(path)
-    text = [list(values) if _is_text(values) else [repr(float(v)) for v in values]
+    text = [[v if isinstance(v, str) else repr(float(v)) for v in values]
             for values in columns.values()]  # fmt: skip
     with path.open("w", newline="") as stream:
         stream.write(LOG_MARKER + json.dumps(dict(facts)) + "\n")
@@ -122,26 +122,32 @@ def read_columns(
         Naming the file when it cannot be read or is not a flight log.
     """
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a BOM is no header
+    try:  # utf-8-sig: a spreadsheet's byte order mark is no part of the header
+        with path.open(newline="", encoding="utf-8-sig") as stream:
+            first = stream.readline()
+            rest = list(csv.reader(stream))
     except OSError as exc:
         raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
     facts: dict[str, Any] = {}
-    if lines and lines[0].startswith(LOG_MARKER):
+    if first.startswith(LOG_MARKER):
         try:
-            facts = json.loads(lines[0][len(LOG_MARKER):])
+            facts = json.loads(first[len(LOG_MARKER):])
         except json.JSONDecodeError:
             raise ParameterError(str(path), "has no JSON after the flight log's marker") from None
     elif require_facts:
         raise ParameterError(str(path), f"is not a flight log (its first line must start "
                                         f"with {LOG_MARKER.strip()!r})")  # fmt: skip
-    rows = list(csv.reader(line for line in lines if line.strip() and not line.startswith("#")))
+    else:
+        rest = list(csv.reader([first])) + rest
+    # rows of the csv module (quoted commas and line breaks kept); blank and # lines skipped
+    rows = [row for row in rest if row and any(row) and not row[0].startswith("#")]
     if not rows:
         raise ParameterError(str(path), "has no header")
-    header, body = rows[0], rows[1:]
-    if any(len(row) != len(header) for row in body):
-        raise ParameterError(str(path), f"every row must have the header's {len(header)} "
-                                        "values")  # fmt: skip
+    header, body = [name.strip() for name in rows[0]], rows[1:]
+    for k, row in enumerate(body):
+        if len(row) != len(header):
+            raise ParameterError(f"{path}: row {k + 1}", f"must have the header's {len(header)} "
+                                                         f"values (got {len(row)})")  # fmt: skip
     if log_format is not None and facts.get("format") != log_format[0]:
         raise ParameterError(str(path), f"is not {log_format[1]} (format {log_format[0]!r}, "
                                         f"got {facts.get('format')!r})")  # fmt: skip
@@ -158,5 +164,30 @@ def read_columns(
     return columns, facts
 
 
-def _is_text(values: np.ndarray | Sequence[str]) -> bool:
-    return len(values) > 0 and isinstance(values[0], str)
+def numbers(
+    columns: Mapping[str, np.ndarray | list[str]], name: str, path: str | Path
+) -> np.ndarray:
+    """The column ``name`` of :func:`read_columns`'s ``columns`` as numbers.
+
+    Raises
+    ------
+    ParameterError
+        ``PATH: row K`` and ``column NAME must be a number`` for its first row that is not.
+
+    Examples
+    --------
+    >>> numbers({"t_s": ["0", "0.1", "x"]}, "t_s", "log.csv")
+    Traceback (most recent call last):
+    ...
+    omnispin.toolbox.params.ParameterError: log.csv: row 3: column t_s must be a number (got 'x')
+    """
+    values = columns[name]
+    if isinstance(values, np.ndarray):
+        return values
+    for k, value in enumerate(values):
+        try:
+            float(value)
+        except ValueError:
+            raise ParameterError(f"{path}: row {k + 1}", f"column {name} must be a number "
+                                                         f"(got {value!r})") from None  # fmt: skip
+    return np.array([float(v) for v in values])

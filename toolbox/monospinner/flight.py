@@ -35,7 +35,7 @@ from omnispin.symbolic.monospinner import (
     REDUCED_BLOCKS,
 )
 from omnispin.symbolic.monospinner_loop import platform_rhs
-from omnispin.toolbox.flight_log import read_columns
+from omnispin.toolbox.flight_log import numbers, read_columns
 from omnispin.toolbox.loop import CasadiBlock, NumericFunction
 from omnispin.toolbox.monospinner.blocks import ControllerBlock, EstimatorBlock, LQRController
 from omnispin.toolbox.monospinner.closed_loop import (
@@ -614,11 +614,8 @@ def read_waypoints(path: str | Path) -> list[tuple[float, np.ndarray]]:
     [(3.0, [1.0, 0.0, 1.5]), (6.0, [1.0, 1.0, 1.5])]
     """
     columns, _ = read_columns(path, require_facts=False, required=WAYPOINT_COLUMNS)
-    for name in WAYPOINT_COLUMNS:
-        if not isinstance(columns[name], np.ndarray):
-            raise ParameterError(f"{path}: {name}", "must be numbers in every row")
-    positions = np.column_stack([columns[name] for name in WAYPOINT_COLUMNS[1:]])
-    return [(float(t), p) for t, p in zip(columns["t_s"], positions, strict=True)]
+    t, *position = (numbers(columns, name, path) for name in WAYPOINT_COLUMNS)
+    return [(float(tk), p) for tk, p in zip(t, np.column_stack(position), strict=True)]
 
 
 

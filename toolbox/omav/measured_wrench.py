@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import WRENCH
-from omnispin.toolbox.flight_log import read_columns
+from omnispin.toolbox.flight_log import numbers, read_columns
 from omnispin.toolbox.omav.params import OmavParams
 from omnispin.toolbox.omav.simulation import LOG_COLUMNS, SimulationLog
 from scipy.signal import savgol_filter
@@ -197,9 +197,10 @@ def read_measured_wrench(
     """
     columns, _ = read_columns(path, require_facts=False, required=IMU_LOG_COLUMNS)
     for name in IMU_LOG_COLUMNS:
-        values = columns[name]
-        if not isinstance(values, np.ndarray) or not np.all(np.isfinite(values)):
-            raise ParameterError(f"{path}: {name}", "must be finite numbers in every row")
+        columns[name] = numbers(columns, name, path)
+        bad = np.flatnonzero(~np.isfinite(columns[name]))
+        if bad.size:
+            raise ParameterError(f"{path}: row {bad[0] + 1}", f"column {name} must be finite")
     t = columns["t_s"]
     periods = np.diff(t)
     if t.size < 2 or not np.all(periods > 0.0):

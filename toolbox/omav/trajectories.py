@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.omav import WRENCH
 from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
+from omnispin.toolbox.flight_log import numbers, read_columns
 from omnispin.toolbox.loop import import_attribute
 from omnispin.toolbox.omav.control import Reference
 from scipy.optimize import brentq
@@ -580,33 +581,17 @@ def read_trajectory_file(path: str | Path) -> Trajectory:
     True
     """
     path = Path(path)
-    try:
-        lines = [line for line in path.read_text(encoding="utf-8-sig").splitlines()
-                 if line.strip() and not line.lstrip().startswith("#")]  # fmt: skip
-    except OSError as exc:
-        raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
-    rows = list(csv.reader(lines))
-    if not rows:
-        raise ParameterError(str(path), "has no header (t_s,x_m,y_m,z_m,roll_deg,...)")
-    header = [h.strip() for h in rows[0]]
-    columns, scales = {}, {}
+    columns, _ = read_columns(path, require_facts=False)
+    data = []
     for key in TRAJECTORY_FILE_COLUMNS:
         names = [key] if key.endswith(("_s", "_m")) else [f"{key}_deg", f"{key}_rad"]
-        found = [n for n in names if n in header]
+        found = [n for n in names if n in columns]
         if len(found) != 1:
             raise ParameterError(f"{path}: header", f"must have one column {' or '.join(names)} "
-                                                    f"(got {', '.join(header)})")  # fmt: skip
-        columns[key] = header.index(found[0])
-        scales[key] = np.pi / 180.0 if found[0].endswith("_deg") else 1.0
-    data = np.empty((len(rows) - 1, len(TRAJECTORY_FILE_COLUMNS)))
-    for i, row in enumerate(rows[1:]):
-        for j, key in enumerate(TRAJECTORY_FILE_COLUMNS):
-            try:
-                data[i, j] = float(row[columns[key]]) * scales[key]
-            except (IndexError, ValueError):
-                column = header[columns[key]]
-                raise ParameterError(f"{path}: row {i + 1}",
-                                     f"column {column} must be a number") from None  # fmt: skip
+                                                    f"(got {', '.join(columns)})")  # fmt: skip
+        scale = np.pi / 180.0 if found[0].endswith("_deg") else 1.0
+        data.append(scale * numbers(columns, found[0], path))
+    data = np.column_stack(data)
     try:
         return sampled_trajectory(path.stem, data[:, 0], data[:, 1:4], data[:, 4:7])
     except ParameterError as exc:

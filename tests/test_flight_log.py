@@ -113,3 +113,26 @@ def _not_a_number(word: str) -> bool:
     except ValueError:
         return True
     return False
+
+
+def test_compare_prints_each_logs_errors_and_overlays_them(tmp_path, capsys):
+    """``omav compare`` gives each log's ``tracking_errors`` and writes one figure; a file that
+    is no Omav flight log, or a log given twice, is one line naming it."""
+    from omnispin.toolbox.omav import tracking_errors
+
+    pitch = trajectory("pitch")
+    paths = [simulate(OmavParams.reference(), pitch, plant=plant, duration_s=0.4)
+             .write_csv(tmp_path / f"{plant}.csv") for plant in ("nominal", "default")]  # fmt: skip
+    assert main(["omav", "compare", *map(str, paths), "--out", str(tmp_path / "cmp"),
+                 "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    for flight, path in zip(out["flights"], paths, strict=True):
+        expected = tracking_errors(SimulationLog.read_csv(path))
+        assert flight == {"log": str(path), **expected}
+    assert out["flights"][1]["attitude_rms_deg"][2] > 10 * out["flights"][0]["attitude_rms_deg"][2]
+    assert (tmp_path / "cmp" / "omav_compare.png").exists() and out["figure"].endswith(".png")
+    assert main(["omav", "compare", str(paths[0]), str(paths[0])]) == 2
+    assert "LOG: each log may be given once" in capsys.readouterr().err
+    other = write_columns(tmp_path / "m.csv", {"t_s": np.zeros(2)}, {"format": "x"})
+    assert main(["omav", "compare", str(other)]) == 2
+    assert f"{other}: is not an Omav flight log" in capsys.readouterr().err

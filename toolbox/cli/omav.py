@@ -22,6 +22,7 @@ from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.cli import (
     omav_analyze,
     omav_codegen,
+    omav_compare,
     omav_compensation_codegen,
     omav_informative,
     omav_learn,
@@ -151,6 +152,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.set_defaults(func=run_fly)
 
     omav_learn.register(commands)
+    omav_compare.register(commands)
     omav_informative.register(commands)
     omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)

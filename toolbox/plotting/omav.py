@@ -15,7 +15,7 @@ from omnispin.toolbox.omav.analysis import OmavAnalysis, TrajectoryDemand  # noq
 from omnispin.toolbox.omav.observer import WrenchObserver, gust_force  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_flight", "plot_observer"]
+__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_observer"]
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
@@ -57,9 +57,9 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
     for arm in range(N_ARMS):
         upper = log.u_cmd[:, ACTUATORS["f"]][:, 2 * arm]  # f_iu, f_il of each arm in turn
-        axes[0].plot(log.t, upper, label=f"arm {arm}")
+        axes[0].plot(log.t, upper, label=f"arm {arm + 1}")  # arms 1-6, as the log's columns
         tilt = log.u_cmd[:, ACTUATORS["alpha"]][:, arm]
-        axes[1].plot(log.t, np.rad2deg(tilt), label=f"arm {arm}")
+        axes[1].plot(log.t, np.rad2deg(tilt), label=f"arm {arm + 1}")
     axes[0].set_ylabel("upper-rotor thrust command [N]")
     axes[1].set_ylabel("tilt command [deg]")
     axes[1].set_xlabel("time [s]")
@@ -72,6 +72,47 @@ def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
     fig.savefig(actuators_path, dpi=120)
     plt.close(fig)
     return [errors_path, actuators_path]
+
+
+def plot_comparison(logs: dict[str, SimulationLog], path: Path) -> Path:
+    """Overlay the tracking errors of several flights, one line per flight; return ``path``.
+
+    Three rows of attitude error (body x, y, z, the rotation vector of ``R_D^T R``) and three
+    of position error (inertial x, y, z), each flight in its colour, labelled by its key
+    (e.g. its log file); a flight that diverged ends where it stopped.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from omnispin.toolbox.omav import OmavParams, simulate, trajectory
+    >>> omav, pitch = OmavParams.reference(), trajectory("pitch")
+    >>> logs = {"nominal": simulate(omav, pitch, duration_s=0.2),
+    ...         "default": simulate(omav, pitch, plant="default", duration_s=0.2)}
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = plot_comparison(logs, Path(tmp) / "compare.png")
+    ...     print(out.name, out.exists())
+    compare.png True
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 2, sharex=True, figsize=(12, 7.5))
+    for name, log in logs.items():
+        att, pos = np.rad2deg(log.attitude_error()), 1000.0 * log.position_error()
+        for i, axis in enumerate("xyz"):
+            line = axes[i, 0].plot(log.t, att[:, i], lw=1.0, label=name)[0]
+            axes[i, 1].plot(log.t, pos[:, i], lw=1.0, color=line.get_color(), label=name)
+            axes[i, 0].set_ylabel(f"attitude error, body {axis} [deg]")
+            axes[i, 1].set_ylabel(f"position error, {axis} [mm]")
+    for ax in axes.ravel():
+        ax.grid(True)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].set_title("attitude errors (rotation vector of R_D^T R)")
+    axes[0, 1].set_title("position errors (inertial axes)")
+    axes[0, 1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def plot_observer(observer: WrenchObserver, gust: CasadiBlock | None, directory: Path) -> Path:

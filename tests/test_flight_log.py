@@ -136,3 +136,24 @@ def test_compare_prints_each_logs_errors_and_overlays_them(tmp_path, capsys):
     other = write_columns(tmp_path / "m.csv", {"t_s": np.zeros(2)}, {"format": "x"})
     assert main(["omav", "compare", str(other)]) == 2
     assert f"{other}: is not an Omav flight log" in capsys.readouterr().err
+
+
+def test_monospinner_compare_prints_each_logs_distances(tmp_path, capsys):
+    """``monospinner compare`` gives each log's distances from the reference (the largest, and
+    over the last second) and one figure; an Omav log is refused."""
+    vehicle = MonospinnerParams.reference()
+    design = design_controller(vehicle)
+    x0 = np.repeat(hover_state(design)[:, None], 2, axis=1)
+    x0[INERTIAL_BLOCKS["omega"]] *= np.array([0.9, 1.1])
+    flights = simulate_batch(design, vehicle, x0, MonospinnerConfig(duration_s=2.0))
+    path = flights.write_csv(tmp_path / "two.csv")
+    assert main(["monospinner", "compare", str(path), "--out", str(tmp_path), "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)["flights"][0]
+    distance = flights.distance()
+    assert row["vehicles"] == 2 and row["alive"] == [True, True]
+    np.testing.assert_allclose(row["max_distance_m"], distance.max(axis=0))
+    np.testing.assert_allclose(row["final_distance_m"], distance[flights.t >= 1.0].mean(axis=0))
+    assert (tmp_path / "monospinner_compare.png").exists()
+    omav = simulate(OmavParams.reference(), trajectory("pitch"), duration_s=0.1)
+    assert main(["monospinner", "compare", str(omav.write_csv(tmp_path / "omav.csv"))]) == 2
+    assert "is not a Monospinner flight log" in capsys.readouterr().err

@@ -10,6 +10,7 @@ from typing import Any
 
 from omnispin.toolbox.cli import (
     monospinner_codegen,
+    monospinner_compare,
     monospinner_fly,
     monospinner_roa,
     vehicle_params,
@@ -54,6 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     monospinner_fly.register(sub)
     monospinner_roa.register(sub)
     monospinner_codegen.register(sub)
+    monospinner_compare.register(sub)
 
 
 def run_analyze(args: argparse.Namespace) -> int:

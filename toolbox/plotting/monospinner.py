@@ -12,10 +12,11 @@ import numpy as np  # noqa: E402
 from omnispin.symbolic.monospinner import INERTIAL_LAYOUT  # noqa: E402
 from omnispin.toolbox.controllability import RANK_RTOL  # noqa: E402
 from omnispin.toolbox.monospinner.analysis import Analysis  # noqa: E402
+from omnispin.toolbox.monospinner.closed_loop import Trajectories  # noqa: E402
 from omnispin.toolbox.monospinner.flight import FlightResult, euler_123  # noqa: E402
 from omnispin.toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_flight", "plot_roa"]
+__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_roa"]
 
 
 def plot_analysis(
@@ -156,6 +157,48 @@ def plot_flight(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_comparison(flights: dict[str, Trajectories], path: Path) -> Path:
+    """Overlay several logs' flights: distance from the reference and tilt; return ``path``.
+
+    One colour per log (labelled by its key), every vehicle of a log in it; the tilt is the
+    angle between body z and inertial z (Euler (1, 2, 3) roll and pitch combined).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from omnispin.toolbox.monospinner import MonospinnerParams, design_controller
+    >>> from omnispin.toolbox.monospinner.flight import hand_launch
+    >>> vehicle = MonospinnerParams.reference()
+    >>> caught = hand_launch(design_controller(vehicle), vehicle, duration=2.0).flight
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = plot_comparison({"throw": caught}, Path(tmp) / "compare.png")
+    ...     print(out.name, out.exists())
+    compare.png True
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for k, (name, flight) in enumerate(flights.items()):
+        colour = f"C{k % 10}"
+        distance = flight.distance()
+        for j in range(distance.shape[1]):
+            angles = euler_123(flight.plant[:, j])
+            tilt = np.degrees(np.arccos(np.clip(np.cos(angles[:, 0]) * np.cos(angles[:, 1]),
+                                                -1.0, 1.0)))  # fmt: skip
+            label = name if j == 0 else None
+            axes[0].plot(flight.t, distance[:, j], color=colour, lw=1.0, label=label)
+            axes[1].plot(flight.t, tilt, color=colour, lw=0.8, label=label)
+    axes[0].set_ylabel("distance from the reference [m]")
+    axes[1].set_ylabel("tilt of body z [deg]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_roa(roa: RegionOfAttraction, path: Path) -> None:

@@ -9,6 +9,7 @@ import argparse
 from typing import Any
 
 from omnispin.toolbox.cli import (
+    flight_compare,
     monospinner_codegen,
     monospinner_compare,
     monospinner_fly,
@@ -55,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     monospinner_fly.register(sub)
     monospinner_roa.register(sub)
     monospinner_codegen.register(sub)
-    monospinner_compare.register(sub)
+    flight_compare.register(sub, monospinner_compare.MONOSPINNER)
 
 
 def run_analyze(args: argparse.Namespace) -> int:

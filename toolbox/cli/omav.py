@@ -20,6 +20,7 @@ from omnispin.solvers.compensation import CompensatorSettings, GPCompensator
 from omnispin.symbolic.gp import GPModel
 from omnispin.symbolic.omav import ACTUATORS
 from omnispin.toolbox.cli import (
+    flight_compare,
     omav_analyze,
     omav_codegen,
     omav_compare,
@@ -152,7 +153,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fly.set_defaults(func=run_fly)
 
     omav_learn.register(commands)
-    omav_compare.register(commands)
+    flight_compare.register(commands, omav_compare.OMAV)
     omav_informative.register(commands)
     omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)

@@ -58,7 +58,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     """Add ``learn`` to the ``omav`` command group."""
     parser = commands.add_parser(
         "learn",
-        help="learn the actuation mismatch from training flights: a GP model file",
+        help="learn the actuation mismatch from training flights or flight logs: a GP model "
+        "file",
         description="Fly the training trajectory with sinusoidal attitude excitation and the "
         "nominal geometric controller on the true plant, measure the wrench with the IMU, "
         "fit GPs of the mismatch W_meas - W_cmd on k-medoid points by maximum likelihood "

@@ -53,8 +53,10 @@ def register(commands: argparse._SubParsersAction, params_type: type[VehiclePara
     kind = params_type.VEHICLE_TYPE
     parser = commands.add_parser(
         "params",
-        help=f"print or write a parameter file of the {kind} (the reference, or a changed one)",
-        description=f"Without options, the shipped reference {kind} file with the comment on "
+        help=f"print or write a parameter file of the {kind.capitalize()} (the reference, or a "
+        "changed one)",
+        description=f"Without options, the shipped reference {kind.capitalize()} file with the "
+        "comment on "
         "each value. With --params and/or --set, that vehicle validated and changed, as a "
         "file without comments.",
     )

@@ -199,3 +199,27 @@ def test_a_log_with_a_gap_names_the_row(tmp_path, flight_logs):
         with pytest.raises(ParameterError) as error:
             read_measured_wrench(path, omav)
         assert (error.value.field, error.value.constraint) == (f"{path}: row 42", constraint)
+
+
+def test_a_jittered_log_is_resampled_when_asked(tmp_path, capsys, flight_logs):
+    """A clock jittering by up to 5 % of the period is refused, and with ``--resample`` put on
+    the uniform grid: the model learned from it checks on the other log as well as the one
+    learned from the clean log (reductions within 2 points)."""
+    _, train_path, _, check_path = flight_logs
+    columns, _ = read_columns(train_path)
+    jittered = {c: columns[c] for c in IMU_LOG_COLUMNS}
+    noise = np.random.default_rng(0).uniform(-0.0002, 0.0002, columns["t_s"].size)
+    noise[0] = 0.0
+    jittered["t_s"] = columns["t_s"] + noise
+    path = write_columns(tmp_path / "jittered.csv", jittered, {})
+    base = ["omav", "learn", "--validation-log", str(check_path), "--points", "40",
+            "--restarts", "1", "--json"]  # fmt: skip
+    assert main([*base, "--log", str(path), "--out", str(tmp_path / "j.npz")]) == 2
+    assert "must be sampled uniformly" in capsys.readouterr().err
+    reductions = []
+    for log, extra in ((train_path, []), (path, ["--resample"])):
+        assert main([*base, "--log", str(log), *extra, "--out", str(tmp_path / "m.npz")]) == 0
+        reductions.append(json.loads(capsys.readouterr().out)["validation"]["reduction"])
+    np.testing.assert_allclose(reductions[1], reductions[0], atol=0.02)
+    assert main(["omav", "learn", "--resample", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--resample: applies to --log only" in capsys.readouterr().err

@@ -75,6 +75,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                              "flying")  # fmt: skip
     parser.add_argument("--validation-log", type=Path, metavar="FILE",
                         help="with --log: the flight log the model is checked on")
+    parser.add_argument("--resample", action="store_true",
+                        help="with --log: put logs whose clock jitters on a uniform grid (IMU "
+                             "interpolated, commands held) instead of refusing them")  # fmt: skip
     add_trajectory_argument(parser, "training trajectory, excited (default: "
                             f"{DEFAULT_TRAJECTORY}, the tilts of the figure-8)")  # fmt: skip
     parser.add_argument("--plant",
@@ -111,8 +114,10 @@ def run_learn(args: argparse.Namespace) -> int:
         raise ParameterError("--out", f"is a directory, not a model file ({args.out})")
     if args.logs:
         return _learn_from_logs(args)
-    if args.validation_log is not None:
-        raise ParameterError("--validation-log", "applies to --log only")
+    for option, given in (("--validation-log", args.validation_log is not None),
+                          ("--resample", args.resample)):
+        if given:
+            raise ParameterError(option, "applies to --log only")
     args.trajectory = args.trajectory or DEFAULT_TRAJECTORY
     args.plant = args.plant or DEFAULT_PLANT
     args.plant_seed = 0 if args.plant_seed is None else args.plant_seed
@@ -224,14 +229,14 @@ def _learn_from_logs(args: argparse.Namespace) -> int:
             raise ParameterError(option, f"must be a positive integer (got {value})")
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     start = time.perf_counter()
-    data = training_data_from_logs(args.logs, params)
+    data = training_data_from_logs(args.logs, params, resample=args.resample)
     read = time.perf_counter()
     model, path = _fit(args, data, "logs")
     fitted = time.perf_counter()
     validation = None
     if args.validation_log is not None:
-        errors = prediction_errors(model, read_measured_wrench(args.validation_log, params),
-                                   model.output_names)  # fmt: skip
+        measured = read_measured_wrench(args.validation_log, params, resample=args.resample)
+        errors = prediction_errors(model, measured, model.output_names)
         validation = {"log": str(args.validation_log), **errors}
     summary: dict[str, Any] = {
         "model": str(path), "trajectory": None, "plant": None, "plant_params": None,

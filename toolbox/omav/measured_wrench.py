@@ -41,6 +41,7 @@ __all__ = [
     "imu_wrench",
     "measured_wrench",
     "read_measured_wrench",
+    "resample_uniform",
 ]
 
 #: The columns a flight log needs for the measured wrench: the time, the wrench command and
@@ -166,8 +167,42 @@ def imu_wrench(
                           wrench_meas=wrench_meas, wrench_true=None)  # fmt: skip
 
 
+def resample_uniform(
+    t: np.ndarray, signals: dict[str, np.ndarray], *, held: tuple[str, ...] = ()
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Signals sampled at increasing times ``t``, on the uniform grid of the median period.
+
+    The grid starts at ``t[0]`` and ends at or before ``t[-1]``; a signal named in ``held`` is
+    held from each sample's time (zero-order hold: a command in force until the next), every
+    other is interpolated linearly (``numpy.interp``, per column).
+
+    Examples
+    --------
+    A clock running 10 % slow between two rows; the command held, the gyro interpolated:
+
+    >>> t = np.array([0.0, 0.004, 0.0084, 0.012, 0.016])
+    >>> grid, out = resample_uniform(t, {"cmd": np.arange(5.0)[:, None],
+    ...                                  "gyro": 10 * t[:, None]}, held=("cmd",))
+    >>> grid.round(4).tolist(), out["cmd"].ravel().tolist()
+    ([0.0, 0.004, 0.008, 0.012, 0.016], [0.0, 1.0, 1.0, 3.0, 4.0])
+    >>> out["gyro"].ravel().round(6).tolist()
+    [0.0, 0.04, 0.08, 0.12, 0.16]
+    """
+    period = float(np.median(np.diff(t)))
+    grid = t[0] + period * np.arange(int(np.floor((t[-1] - t[0]) / period + 1e-9)) + 1)
+    out = {}
+    for name, values in signals.items():
+        if name in held:
+            index = np.searchsorted(t, grid + 1e-9 * period, side="right") - 1
+            out[name] = values[np.clip(index, 0, t.size - 1)]
+        else:
+            out[name] = np.column_stack([np.interp(grid, t, column) for column in values.T])
+    return grid, out
+
+
 def read_measured_wrench(
-    path: str | Path, params: OmavParams, *, window_s: float = 0.1, order: int = 3
+    path: str | Path, params: OmavParams, *, window_s: float = 0.1, order: int = 3,
+    resample: bool = False,
 ) -> MeasuredWrench:
     """The measured wrench of a flight log file: a real vehicle's flight, or the simulator's.
 
@@ -178,6 +213,10 @@ def read_measured_wrench(
     per control period, sampled uniformly (each period within 1 % of the median). An Omav
     flight log of :meth:`~omnispin.toolbox.omav.SimulationLog.write_csv` is such a file, and
     then gives what :func:`measured_wrench` gives for the log, without ``wrench_true``.
+
+    With ``resample`` a log whose clock jitters is first put on the uniform grid of its
+    median period (:func:`resample_uniform`): the IMU's samples interpolated linearly, each
+    command held from its row's time (what the vehicle flew), instead of being refused.
 
     Raises
     ------
@@ -207,12 +246,14 @@ def read_measured_wrench(
         raise ParameterError(f"{path}: t_s", "must increase from row to row (two rows or more)")
     median = float(np.median(periods))
     worst = int(np.argmax(np.abs(periods - median)))
-    if abs(periods[worst] - median) > PERIOD_TOLERANCE * median:
-        raise ParameterError(f"{path}: t_s", f"must be sampled uniformly: period "
-                             f"{periods[worst]:g} s after row {worst + 1}, the median "
-                             f"{median:g} s (resample the log to the control rate)")  # fmt: skip
     stack = {name: np.column_stack([columns[c] for c in LOG_COLUMNS[name]])
              for name in ("wrench_cmd", "omega_meas", "accel_meas")}  # fmt: skip
+    if resample:
+        t, stack = resample_uniform(t, stack, held=("wrench_cmd",))
+    elif abs(periods[worst] - median) > PERIOD_TOLERANCE * median:
+        raise ParameterError(f"{path}: t_s", f"must be sampled uniformly: period "
+                             f"{periods[worst]:g} s after row {worst + 1}, the median "
+                             f"{median:g} s (resample it: --resample)")  # fmt: skip
     try:
         return imu_wrench(t, stack["wrench_cmd"], stack["omega_meas"], stack["accel_meas"],
                           params, window_s=window_s, order=order)  # fmt: skip

@@ -132,13 +132,15 @@ def training_data(
 
 
 def training_data_from_logs(
-    paths: Sequence[str | Path], params: OmavParams, *, window_s: float = 0.1
+    paths: Sequence[str | Path], params: OmavParams, *, window_s: float = 0.1,
+    resample: bool = False,
 ) -> TrainingData:
     """The training data of flight log files: a real vehicle's flights, in place of simulated.
 
     One file per flight, read by
     :func:`~omnispin.toolbox.omav.measured_wrench.read_measured_wrench`; the rows of every
-    file's measured wrench, in the order of ``paths``; ``logs`` is empty.
+    file's measured wrench, in the order of ``paths``; ``logs`` is empty. ``resample`` puts
+    a jittered log on a uniform grid first.
 
     Examples
     --------
@@ -154,7 +156,8 @@ def training_data_from_logs(
     >>> bool(np.array_equal(data.mismatch, measured.residual())), data.logs
     (True, ())
     """
-    measured = [read_measured_wrench(path, params, window_s=window_s) for path in paths]
+    measured = [read_measured_wrench(path, params, window_s=window_s, resample=resample)
+                for path in paths]  # fmt: skip
     return TrainingData(wrench_cmd=np.vstack([m.wrench_cmd for m in measured]),
                         mismatch=np.vstack([m.residual() for m in measured]), logs=())  # fmt: skip
 

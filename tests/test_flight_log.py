@@ -72,6 +72,10 @@ def test_a_file_that_is_not_a_log_is_named(tmp_path):
                                 {"format": "omnispin-monospinner-flight-1"})  # fmt: skip
     with pytest.raises(ParameterError, match="is not an Omav flight log"):
         SimulationLog.read_csv(monospinner)
+    binary = tmp_path / "binary.csv"
+    binary.write_bytes(b"\xff\xfe\x00\x01")
+    with pytest.raises(ParameterError, match="binary.csv: must be a text"):
+        read_columns(binary, require_facts=False)
     with pytest.raises(ValueError, match="unequal lengths"):
         write_columns(tmp_path / "x.csv", {"a": np.zeros(2), "b": np.zeros(3)}, {})
 

@@ -128,6 +128,8 @@ def read_columns(
             rest = list(csv.reader(stream))
     except OSError as exc:
         raise ParameterError(str(path), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError(str(path), "must be a text (UTF-8) CSV file") from None
     facts: dict[str, Any] = {}
     if first.startswith(LOG_MARKER):
         try:

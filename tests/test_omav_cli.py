@@ -422,3 +422,35 @@ def test_fly_the_nmpc_with_the_observer_takes_the_actuators_lag(capsys):
                    controller=NMPCController(omav, pitch))  # fmt: skip
     assert out["attitude_rms_deg"] == tracking_errors(log)["attitude_rms_deg"]
     assert out["observer"]["final_estimate"]["torque_N_m"] == observer.estimates[-1][3:].tolist()
+
+
+def test_monte_carlo_flies_each_draw_as_a_single_flight(tmp_path, capsys):
+    """``omav monte-carlo``: flight i is the single flight of plant draw ``--plant-seed + i``
+    and noise seed ``--seed + i``, in one compiled batch; the spread is over them."""
+    from omnispin.toolbox.omav import (
+        DefaultMismatch,
+        SimulationConfig,
+        simulate,
+        tracking_errors,
+        trajectory,
+    )
+
+    assert main(["omav", "monte-carlo", "--draws", "3", "--trajectory", "pitch", "--duration",
+                 "0.5", "--plant-seed", "4", "--seed", "7", "--out", str(tmp_path),
+                 "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["compiled_batch"] and len(out["flights"]) == 3
+    omav = OmavParams.reference()
+    for i, flight in enumerate(out["flights"]):
+        assert (flight["plant_seed"], flight["seed"]) == (4 + i, 7 + i)
+        single = tracking_errors(simulate(omav, trajectory("pitch"), duration_s=0.5,
+                                          plant=DefaultMismatch(omav, seed=4 + i),
+                                          config=SimulationConfig(seed=7 + i)))  # fmt: skip
+        np.testing.assert_allclose(flight["attitude_rms_deg"], single["attitude_rms_deg"],
+                                   rtol=1e-6)  # fmt: skip
+    rms = np.array([f["attitude_rms_deg"] for f in out["flights"]])
+    np.testing.assert_allclose(out["spread"]["attitude_rms_deg"]["mean"], rms.mean(axis=0))
+    np.testing.assert_allclose(out["spread"]["attitude_rms_deg"]["max"], rms.max(axis=0))
+    assert out["spread"]["diverged"] == 0 and (tmp_path / "omav_monte_carlo.png").exists()
+    assert main(["omav", "monte-carlo", "--draws", "0"]) == 2
+    assert "--draws: must be a positive integer (got 0)" in capsys.readouterr().err

@@ -27,6 +27,7 @@ from omnispin.toolbox.cli import (
     omav_compensation_codegen,
     omav_informative,
     omav_learn,
+    omav_monte_carlo,
     omav_nmpc_codegen,
     omav_sliding_codegen,
     omav_sliding_train,
@@ -154,6 +155,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     omav_learn.register(commands)
     flight_compare.register(commands, omav_compare.OMAV)
+    omav_monte_carlo.register(commands)
     omav_informative.register(commands)
     omav_codegen.register(commands)
     omav_nmpc_codegen.register(commands)

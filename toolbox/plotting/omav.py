@@ -15,7 +15,7 @@ from omnispin.toolbox.omav.analysis import OmavAnalysis, TrajectoryDemand  # noq
 from omnispin.toolbox.omav.observer import WrenchObserver, gust_force  # noqa: E402
 from omnispin.toolbox.omav.simulation import SimulationLog  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_observer"]
+__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_monte_carlo", "plot_observer"]
 
 
 def plot_flight(log: SimulationLog, directory: Path, title: str) -> list[Path]:
@@ -109,6 +109,46 @@ def plot_comparison(logs: dict[str, SimulationLog], path: Path) -> Path:
     axes[0, 0].set_title("attitude errors (rotation vector of R_D^T R)")
     axes[0, 1].set_title("position errors (inertial axes)")
     axes[0, 1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_monte_carlo(flights: list[dict], path: Path) -> Path:
+    """Each flight's RMS attitude and position errors per axis, as points; return ``path``.
+
+    ``flights`` are :func:`~omnispin.toolbox.omav.tracking_errors` of each draw (diverged
+    flights left out, their count in the title); a bar marks each axis's mean.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> flights = [{"attitude_rms_deg": [1.0, 2.0, 3.0], "position_rms_m": [0.01] * 3,
+    ...             "diverged": False}] * 3
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = plot_monte_carlo(flights, Path(tmp) / "mc.png")
+    ...     print(out.name, out.exists())
+    mc.png True
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kept = [f for f in flights if not f["diverged"]]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    rng = np.random.default_rng(0)  # horizontal jitter of the points, for the eye only
+    for ax, key, scale, unit in ((axes[0], "attitude_rms_deg", 1.0, "deg"),
+                                 (axes[1], "position_rms_m", 1000.0, "mm")):  # fmt: skip
+        values = scale * np.array([f[key] for f in kept], dtype=float).reshape(-1, 3)
+        for i in range(3):
+            x = i + rng.uniform(-0.15, 0.15, values.shape[0])
+            ax.plot(x, values[:, i], "o", ms=3, alpha=0.6, color=f"C{i}")
+            if values.size:
+                ax.hlines(values[:, i].mean(), i - 0.3, i + 0.3, color="k", lw=2)
+        ax.set_xticks(range(3), ["x", "y", "z"])
+        ax.set_ylabel(f"RMS {key.split('_')[0]} error [{unit}]")
+        ax.grid(True, axis="y")
+    axes[0].set_xlabel("body axis")
+    axes[1].set_xlabel("inertial axis")
+    fig.suptitle(f"{len(flights)} flights, {len(flights) - len(kept)} diverged; bars: means")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

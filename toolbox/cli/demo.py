@@ -98,5 +98,6 @@ def _fly_figure8(omav: OmavParams, plant: Any, compensator: Any, out: Path, name
     rms = ", ".join(f"{e:.3f}" for e in errors["attitude_rms_deg"])
     pos = ", ".join(f"{1000 * e:.1f}" for e in errors["position_rms_m"])
     paths = plot_flight(log, out / f"omav_figure8_{name}", f"figure8, {label}")
+    flight_log = log.write_csv(out / f"omav_figure8_{name}" / "omav_fly_log.csv")
     print(f"  {label}: attitude RMS ({rms}) deg, position RMS ({pos}) mm")
-    print(f"    figures: {', '.join(str(p) for p in paths)}")
+    print(f"    figures: {', '.join(str(p) for p in paths)}; flight log: {flight_log}")

@@ -337,3 +337,22 @@ def test_fly_hand_launch_through_waypoints_of_a_file(tmp_path, capsys):
     waypoints.write_text("t_s,x_m,y_m,z_m\n3,1,0,1.5\n2,1,1,1\n")
     assert main(["monospinner", "fly", "--waypoints", str(waypoints), "--out", str(out)]) == 2
     assert f"--waypoints: {waypoints}: row 2: the time must be after" in capsys.readouterr().err
+
+
+def test_monte_carlo_is_the_robustness_test_of_section_5_2(tmp_path, capsys):
+    """``monospinner monte-carlo`` reports ``monte_carlo``'s failures and distances for the
+    same vehicles and seed; a perturbation of 1 or more is refused."""
+    from omnispin.toolbox.monospinner import MonospinnerParams, design_controller, monte_carlo
+
+    assert main(["monospinner", "monte-carlo", "--vehicles", "16", "--perturbation", "0.3",
+                 "--duration", "3", "--seed", "5", "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    vehicle = MonospinnerParams.reference()
+    result = monte_carlo(design_controller(vehicle), vehicle, n_vehicles=16, perturbation=0.3,
+                         duration=3.0, seed=5)  # fmt: skip
+    assert (out["vehicles"], out["failures"]) == (16, result.failures)
+    finite = result.final_distance[np.isfinite(result.final_distance)]
+    assert out["final_distance_m"]["median"] == pytest.approx(float(np.median(finite)))
+    assert (tmp_path / "monospinner_monte_carlo.png").exists()
+    assert main(["monospinner", "monte-carlo", "--perturbation", "1"]) == 2
+    assert "--perturbation: must be in [0, 1)" in capsys.readouterr().err

@@ -13,6 +13,7 @@ from omnispin.toolbox.cli import (
     monospinner_codegen,
     monospinner_compare,
     monospinner_fly,
+    monospinner_monte_carlo,
     monospinner_roa,
     vehicle_params,
 )
@@ -55,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     vehicle_params.register(sub, MonospinnerParams)
     monospinner_fly.register(sub)
     monospinner_roa.register(sub)
+    monospinner_monte_carlo.register(sub)
     monospinner_codegen.register(sub)
     flight_compare.register(sub, monospinner_compare.MONOSPINNER)
 

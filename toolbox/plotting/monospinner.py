@@ -15,8 +15,9 @@ from omnispin.toolbox.monospinner.analysis import Analysis  # noqa: E402
 from omnispin.toolbox.monospinner.closed_loop import Trajectories  # noqa: E402
 from omnispin.toolbox.monospinner.flight import FlightResult, euler_123  # noqa: E402
 from omnispin.toolbox.monospinner.roa import RegionOfAttraction  # noqa: E402
+from omnispin.toolbox.monospinner.robustness import MonteCarloResult  # noqa: E402
 
-__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_roa"]
+__all__ = ["plot_analysis", "plot_comparison", "plot_flight", "plot_monte_carlo", "plot_roa"]
 
 
 def plot_analysis(
@@ -195,6 +196,47 @@ def plot_comparison(flights: dict[str, Trajectories], path: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_monte_carlo(result: MonteCarloResult, path: Path) -> Path:
+    """Histogram of the vehicles' distances from the reference at the end; return ``path``.
+
+    Logarithmic bins; the failure distance is marked, diverged vehicles are counted in the
+    title.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> result = MonteCarloResult(
+    ...     failures=1, final_distance=np.array([0.02, 0.05, np.inf]),
+    ...     finite=np.array([True, True, False]), vehicles_p=np.zeros((18, 3)),
+    ...     duration=10.0, perturbation=0.1, failure_distance=5.0)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = plot_monte_carlo(result, Path(tmp) / "mc.png")
+    ...     print(out.name, out.exists())
+    mc.png True
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    distance = result.final_distance[np.isfinite(result.final_distance)]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if distance.size:
+        low = max(float(distance.min()), 1e-4)
+        high = max(float(distance.max()), result.failure_distance) * 1.5
+        ax.hist(distance, bins=np.geomspace(low, high, 30), color="tab:blue", alpha=0.8)
+    ax.axvline(result.failure_distance, color="tab:red", ls="--",
+               label=f"failure distance {result.failure_distance:g} m")  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_xlabel("distance from the reference at the end [m]")
+    ax.set_ylabel("vehicles")
+    ax.set_title(f"{result.n_vehicles} vehicles perturbed by up to "
+                 f"{100 * result.perturbation:g} %, {result.duration:g} s: {result.failures} "
+                 f"failed ({int(np.sum(~result.finite))} diverged)")  # fmt: skip
+    ax.legend()
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

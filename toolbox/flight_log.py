@@ -25,7 +25,15 @@ import numpy as np
 from omnispin.symbolic.errors import ParameterError
 from omnispin.symbolic.layout import Layout
 
-__all__ = ["LOG_MARKER", "entry_columns", "numbers", "read_columns", "write_columns"]
+__all__ = [
+    "AXES",
+    "LOG_MARKER",
+    "QUATERNION",
+    "entry_columns",
+    "numbers",
+    "read_columns",
+    "write_columns",
+]
 
 #: The first line of a flight log starts with this, the log's facts as JSON after it.
 LOG_MARKER = "# omnispin flight log "

@@ -454,3 +454,10 @@ def test_monte_carlo_flies_each_draw_as_a_single_flight(tmp_path, capsys):
     assert out["spread"]["diverged"] == 0 and (tmp_path / "omav_monte_carlo.png").exists()
     assert main(["omav", "monte-carlo", "--draws", "0"]) == 2
     assert "--draws: must be a positive integer (got 0)" in capsys.readouterr().err
+    assert main(["omav", "monte-carlo", "--draws", "2", "--duration", "0.2", "--out",
+                 str(tmp_path / "logs"), "--logs", "--json"]) == 0  # fmt: skip
+    flights = json.loads(capsys.readouterr().out)["flights"]
+    assert [Path(f["log"]).name for f in flights] == ["flight_0.csv", "flight_1.csv"]
+    assert main(["omav", "compare", *(f["log"] for f in flights), "--json"]) == 0
+    compared = json.loads(capsys.readouterr().out)["flights"]
+    assert [c["attitude_rms_deg"] for c in compared] == [f["attitude_rms_deg"] for f in flights]

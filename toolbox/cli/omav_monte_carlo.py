@@ -68,6 +68,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help="the vehicle flown, if not --params (TOML)")
     parser.add_argument("--duration", type=float, help="simulated time [s] (default: trajectory)")
     parser.add_argument("--out", type=output_directory, metavar="DIR", help=f"write {FIGURE}")
+    parser.add_argument("--logs", action="store_true",
+                        help="with --out: also every flight's log, DIR/flight_I.csv (about 5 MB "
+                             "each for the figure-8), for omav compare")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(func=run_monte_carlo)
 
@@ -107,6 +110,8 @@ def run_monte_carlo(args: argparse.Namespace) -> int:
                                  f"{SEED_MAX - args.draws + 1}")  # fmt: skip
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError("--duration", "must be > 0 [s]")
+    if args.logs and args.out is None:
+        raise ParameterError("--logs", "needs --out DIR")
     load = OmavParams.from_toml
     params = OmavParams.reference() if args.params is None else load(args.params)
     true_params = None if args.plant_params is None else load(args.plant_params)
@@ -142,6 +147,10 @@ def run_monte_carlo(args: argparse.Namespace) -> int:
                for ps, s, log in zip(plant_seeds, seeds, logs, strict=True)]  # fmt: skip
     spread = error_spread(flights)
     figure = None if args.out is None else str(plot_monte_carlo(flights, args.out / FIGURE))
+    if args.logs:
+        width = len(str(args.draws - 1))
+        for i, (flight, log) in enumerate(zip(flights, logs, strict=True)):
+            flight["log"] = str(log.write_csv(args.out / f"flight_{i:0{width}d}.csv"))
     summary = {"trajectory": args.trajectory, "plant": args.plant,
                "model": None if args.model is None else str(args.model), "draws": args.draws,
                "compiled_batch": compiled, "flights": flights, "spread": spread,

@@ -161,3 +161,37 @@ def test_a_spreadsheets_file_with_a_byte_order_mark_and_crlf_reads(tmp_path, eig
     mine.write_bytes(b"\xef\xbb\xbf" + eight_file.read_text().replace("\n", "\r\n").encode())
     a, b = read_trajectory_file(mine).sample(2.2), read_trajectory_file(eight_file).sample(2.2)
     np.testing.assert_array_equal(a.rotation, b.rotation)
+
+
+def test_smoothing_recorded_samples_keeps_the_derivatives(tmp_path):
+    """Recorded samples of the figure-8 at 100 Hz with motion-capture-like noise (0.5 mm,
+    1 mrad): interpolated exactly, the spline's second derivatives amplify the noise beyond
+    any use; smoothed (cross-validated), the acceleration and angular acceleration are within
+    a few hundredths of the truth. The command line takes the file with the same smoothing."""
+    eight = trajectory("figure8")
+    t = np.linspace(0.0, 12.0, 1201)
+    rows = []
+    for tk in t:
+        ref = eight.sample(tk)
+        r = ref.rotation.T
+        rows.append([*ref.position, np.arctan2(r[1, 2], r[2, 2]), np.arcsin(-r[0, 2]),
+                     np.arctan2(r[0, 1], r[0, 0])])  # fmt: skip
+    rows = np.array(rows)
+    rng = np.random.default_rng(0)
+    noisy = rows + np.r_[[0.0005] * 3, [0.001] * 3] * rng.standard_normal(rows.shape)
+    errors = {}
+    for smoothing in (None, "gcv"):
+        mine = sampled_trajectory("recorded", t, noisy[:, :3], noisy[:, 3:], smoothing=smoothing)
+        errors[smoothing] = max(
+            max(np.abs(mine.sample(x).acceleration - eight.sample(x).acceleration).max(),
+                np.abs(mine.sample(x).omega_dot - eight.sample(x).omega_dot).max())
+            for x in np.linspace(1.0, 11.0, 41))  # fmt: skip
+    assert errors["gcv"] < 0.1 < 10.0 < errors[None]
+    with pytest.raises(ParameterError, match="smoothing: must be None, 'gcv' or a number"):
+        sampled_trajectory("x", t, noisy[:, :3], noisy[:, 3:], smoothing="spline")
+    path = tmp_path / "recorded.csv"
+    lines = [",".join(repr(float(v)) for v in (tk, *row)) for tk, row in zip(t, noisy, strict=True)]
+    path.write_text("t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad\n" + "\n".join(lines) + "\n")
+    assert main(["omav", "fly", "--trajectory", str(path), "--trajectory-smoothing", "gcv",
+                 "--duration", "0.5", "--json"]) == 0  # fmt: skip
+    assert main(["omav", "fly", "--trajectory", "pitch", "--trajectory-smoothing", "gcv"]) == 2

@@ -245,7 +245,7 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.observer_lag is not None and not args.observer:
         raise ParameterError("--observer-lag", "applies to --observer only")
     model = None if args.model is None else GPModel.load(args.model)
-    reference = reference_trajectory(args.trajectory)
+    reference = reference_trajectory(args.trajectory, args.trajectory_smoothing)
     blocks: dict[str, Any] = {}
     gust = _gust(args)
     if gust is not None:

@@ -77,7 +77,8 @@ def run_analyze(args: argparse.Namespace) -> int:
     analysis = analyze(params, args.resolution_deg, q_bar)
     demand = None
     if args.trajectory is not None:
-        demand = trajectory_demand(params, reference_trajectory(args.trajectory))
+        reference = reference_trajectory(args.trajectory, args.trajectory_smoothing)
+        demand = trajectory_demand(params, reference)
     summary = analysis_summary(analysis, demand)
     figure = None if args.out is None else plot_analysis(analysis, args.out / FIGURE, demand)
     print(json_text(summary, 2) if args.json else report(summary))

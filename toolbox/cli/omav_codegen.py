@@ -319,7 +319,7 @@ def _merge_objects(build: dict[str, Any], more: dict[str, Any]) -> None:
 def _run_flight(args: argparse.Namespace, params: OmavParams) -> int:
     """``--flight``: the estimator, the geometric controller and the allocation as one step."""
     name = args.trajectory or "figure8"
-    reference = reference_trajectory(name)
+    reference = reference_trajectory(name, args.trajectory_smoothing)
     start = reference.sample(0.0)
     code = OmavFlightCode.geometric(params, initial=Estimate(start.position, start.velocity,
                                                              start.rotation, start.omega))

@@ -87,7 +87,7 @@ def run_informative(args: argparse.Namespace) -> int:
         raise ParameterError("--model", "must model the three torques M_x, M_y, M_z (omav "
                              f"learn --outputs torques; got {', '.join(model.output_names)})")
     task_name = args.trajectory or DEFAULT_TASK
-    task = reference_trajectory(task_name)
+    task = reference_trajectory(task_name, args.trajectory_smoothing)
     if task.function.n_in() != 1:
         raise ParameterError("--trajectory", "must be a trajectory of time alone")
     settings = InformativeSettings(n_candidates=args.candidates)

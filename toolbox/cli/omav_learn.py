@@ -140,7 +140,7 @@ def run_learn(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(f"--plant: {exc}") from None
     config = SimulationConfig()
-    base = reference_trajectory(args.trajectory)
+    base = reference_trajectory(args.trajectory, args.trajectory_smoothing)
     training = (excited(base, amplitudes_rad=(args.excitation,) * 3) if args.excitation > 0
                 else base)  # fmt: skip
     seeds = tuple(range(args.seed, args.seed + args.flights))

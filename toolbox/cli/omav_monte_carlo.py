@@ -115,7 +115,7 @@ def run_monte_carlo(args: argparse.Namespace) -> int:
     load = OmavParams.from_toml
     params = OmavParams.reference() if args.params is None else load(args.params)
     true_params = None if args.plant_params is None else load(args.plant_params)
-    reference = reference_trajectory(args.trajectory)
+    reference = reference_trajectory(args.trajectory, args.trajectory_smoothing)
     plant_seeds = list(range(args.plant_seed, args.plant_seed + args.draws))
     seeds = list(range(args.seed, args.seed + args.draws))
     try:

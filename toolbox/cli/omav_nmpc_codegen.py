@@ -111,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     params = OmavParams.reference() if args.params is None else OmavParams.from_toml(args.params)
     model = None if args.model is None else GPModel.load(args.model)
     problem = nmpc_problem(params, settings, model)
-    sequence = own_model_sequence(problem, reference_trajectory(args.trajectory), args.steps)
+    reference = reference_trajectory(args.trajectory, args.trajectory_smoothing)
+    sequence = own_model_sequence(problem, reference, args.steps)
     if not np.all(np.isfinite(sequence[0])):
         raise UsageError(f"--step, --horizon: the NMPC's flight of its own model diverged "
                          f"within --steps {args.steps} (a shorter --step or another --horizon)")

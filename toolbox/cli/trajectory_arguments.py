@@ -12,6 +12,7 @@ import argparse
 
 from omnispin.toolbox.cli.main import UsageError
 from omnispin.toolbox.omav.trajectories import TRAJECTORIES, Trajectory, load_trajectory
+from omnispin.toolbox.params import ParameterError
 
 __all__ = ["add_trajectory_argument", "reference_trajectory"]
 
@@ -29,10 +30,25 @@ def add_trajectory_argument(
         help=f"{purpose}{shown}: a shipped one, a CSV file of samples (t_s, x_m, y_m, z_m, "
         "roll_deg, pitch_deg, yaw_deg) or a Python Trajectory (docs/omav.md, 'Trajectories')",
     )  # fmt: skip
+    parser.add_argument(
+        "--trajectory-smoothing", type=_smoothing, metavar="gcv|LAMBDA",
+        help="with --trajectory FILE.csv of recorded (noisy) samples: smooth them first, the "
+        "smoothing parameter by cross-validation (gcv) or given",
+    )  # fmt: skip
 
 
-def reference_trajectory(spec: str) -> Trajectory:
-    """The trajectory ``--trajectory`` names.
+def _smoothing(text: str) -> str | float:
+    """``--trajectory-smoothing``: ``gcv`` or a number (checked by the trajectory)."""
+    if text == "gcv":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be gcv or a number (got {text!r})") from None
+
+
+def reference_trajectory(spec: str, smoothing: str | float | None = None) -> Trajectory:
+    """The trajectory ``--trajectory`` names (``--trajectory-smoothing`` for a file).
 
     Raises
     ------
@@ -49,6 +65,10 @@ def reference_trajectory(spec: str) -> Trajectory:
     omnispin.toolbox.cli.main.UsageError: --trajectory: nowhere.csv: cannot be read (No such ...)
     """
     try:
-        return load_trajectory(spec)
+        return load_trajectory(spec, smoothing)
+    except ParameterError as exc:
+        if exc.field == "smoothing":
+            raise ParameterError("--trajectory-smoothing", exc.constraint) from None
+        raise UsageError(f"--trajectory: {exc}") from None
     except ValueError as exc:
         raise UsageError(f"--trajectory: {exc}") from None

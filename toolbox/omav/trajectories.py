@@ -42,6 +42,7 @@ from omnispin.symbolic.rotations import euler_ypr_matrix, rotation_exp, vee
 from omnispin.toolbox.flight_log import numbers, read_columns
 from omnispin.toolbox.loop import import_attribute
 from omnispin.toolbox.omav.control import Reference
+from scipy.interpolate import make_smoothing_spline
 from scipy.optimize import brentq
 
 if TYPE_CHECKING:
@@ -466,7 +467,8 @@ MIN_TRAJECTORY_SAMPLES = 4
 
 
 def sampled_trajectory(
-    name: str, t: ArrayLike, position: ArrayLike, euler: ArrayLike
+    name: str, t: ArrayLike, position: ArrayLike, euler: ArrayLike,
+    smoothing: str | float | None = None,
 ) -> Trajectory:
     """A trajectory through samples: cubic splines of the position and of the Euler angles.
 
@@ -477,7 +479,11 @@ def sampled_trajectory(
     analytic ones do). Velocity, acceleration, ``omega_D`` and ``omega_D_dot`` are its
     derivatives by AD (:func:`reference_function`): continuous, the second derivatives
     piecewise linear. A cubic spline is chosen over a smoothing fit so the reference passes
-    through the samples a user planned.
+    through the samples a user planned. Recorded samples (motion capture) carry noise, which
+    the splines' second derivatives amplify: ``smoothing`` first replaces each coordinate and
+    angle by SciPy's cubic smoothing spline (``make_smoothing_spline``) at the sample times,
+    ``"gcv"`` with its smoothing parameter chosen by generalised cross-validation, a number
+    with that parameter (``lam``), ``None`` (the default) not at all.
 
     The trajectory's time starts at the first sample (``t - t[0]``) and lasts until the last;
     outside, the reference holds the end pose at rest (the spline's time is clamped, so the
@@ -494,6 +500,8 @@ def sampled_trajectory(
         ``(N, 3)`` positions ``p_D`` [m].
     euler
         ``(N, 3)`` roll, pitch, yaw [rad].
+    smoothing
+        ``None``, ``"gcv"`` or a smoothing parameter ``>= 0`` (see above).
 
     Raises
     ------
@@ -535,6 +543,9 @@ def sampled_trajectory(
                                   f"{times[k]:g} s after {times[k - 1]:g} s)")  # fmt: skip
     angles = values["euler"].copy()
     angles[:, 2] = np.unwrap(angles[:, 2])
+    if smoothing is not None:
+        values["position"], angles = (_smoothed(times, v, smoothing)
+                                      for v in (values["position"], angles))  # fmt: skip
     grid = [(times - times[0]).tolist()]
     label = "".join(c if c.isalnum() else "_" for c in name)  # a C identifier's characters
     tau = ca.SX.sym("t")
@@ -551,8 +562,23 @@ def sampled_trajectory(
     return Trajectory(name, float(grid[0][-1]), function)
 
 
-def read_trajectory_file(path: str | Path) -> Trajectory:
-    """The trajectory of a CSV file of samples (:func:`sampled_trajectory`).
+def _smoothed(t: np.ndarray, columns: np.ndarray, smoothing: str | float) -> np.ndarray:
+    """Each column replaced by its cubic smoothing spline's values at ``t`` (SciPy)."""
+    if isinstance(smoothing, str):
+        if smoothing != "gcv":
+            raise ParameterError("smoothing", f"must be None, 'gcv' or a number >= 0 (got "
+                                              f"{smoothing!r})")  # fmt: skip
+        lam = None
+    else:
+        lam = float(smoothing)
+        if not (np.isfinite(lam) and lam >= 0.0):
+            raise ParameterError("smoothing", f"must be None, 'gcv' or a number >= 0 (got "
+                                              f"{smoothing!r})")  # fmt: skip
+    return np.column_stack([make_smoothing_spline(t, column, lam=lam)(t) for column in columns.T])
+
+
+def read_trajectory_file(path: str | Path, smoothing: str | float | None = None) -> Trajectory:
+    """The trajectory of a CSV file of samples (:func:`sampled_trajectory`, with ``smoothing``).
 
     The header names the columns of :data:`TRAJECTORY_FILE_COLUMNS`, in any order: ``t_s``,
     ``x_m``, ``y_m``, ``z_m`` and ``roll``, ``pitch``, ``yaw`` each with its unit, ``_deg`` or
@@ -593,7 +619,8 @@ def read_trajectory_file(path: str | Path) -> Trajectory:
         data.append(scale * numbers(columns, found[0], path))
     data = np.column_stack(data)
     try:
-        return sampled_trajectory(path.stem, data[:, 0], data[:, 1:4], data[:, 4:7])
+        return sampled_trajectory(path.stem, data[:, 0], data[:, 1:4], data[:, 4:7],
+                                  smoothing=smoothing)  # fmt: skip
     except ParameterError as exc:
         raise ParameterError(f"{path}: {exc.field}", exc.constraint) from None
 
@@ -628,12 +655,13 @@ def write_trajectory_file(path: str | Path, reference: Trajectory, rate_hz: floa
     return path
 
 
-def load_trajectory(spec: str) -> Trajectory:
+def load_trajectory(spec: str, smoothing: str | float | None = None) -> Trajectory:
     """The trajectory a command line names.
 
     One of :data:`TRAJECTORIES`, a ``.csv`` file of samples (:func:`read_trajectory_file`) or
     ``MODULE:FUNCTION``, which imports ``MODULE``: its attribute ``FUNCTION`` is a
-    :class:`Trajectory`, or a callable without parameters that returns one.
+    :class:`Trajectory`, or a callable without parameters that returns one. ``smoothing``
+    applies to a file (:func:`read_trajectory_file`); for another trajectory it is refused.
 
     Raises
     ------
@@ -654,10 +682,12 @@ def load_trajectory(spec: str) -> Trajectory:
     ...
     ValueError: must be one of pitch, figure8, ..., FILE.csv or MODULE:FUNCTION (got 'loop')
     """
+    if spec.lower().endswith(".csv"):
+        return read_trajectory_file(spec, smoothing)
+    if smoothing is not None:
+        raise ParameterError("smoothing", "applies to a file of samples (FILE.csv) only")
     if spec in TRAJECTORIES:
         return trajectory(spec)
-    if spec.lower().endswith(".csv"):
-        return read_trajectory_file(spec)
     obj = import_attribute(spec, f"one of {', '.join(TRAJECTORIES)}, FILE.csv or "
                                  "MODULE:FUNCTION")  # fmt: skip
     if callable(obj) and not isinstance(obj, Trajectory):

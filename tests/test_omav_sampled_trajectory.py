@@ -195,3 +195,19 @@ def test_smoothing_recorded_samples_keeps_the_derivatives(tmp_path):
     assert main(["omav", "fly", "--trajectory", str(path), "--trajectory-smoothing", "gcv",
                  "--duration", "0.5", "--json"]) == 0  # fmt: skip
     assert main(["omav", "fly", "--trajectory", "pitch", "--trajectory-smoothing", "gcv"]) == 2
+
+
+def test_a_plant_with_a_lookup_table_flies_in_the_compiled_batch():
+    """A user's plant built on a CasADi interpolant (a call in its SX graph) flies in the
+    compiled batch, through CasADi's generated C, the Python loop's flight."""
+    import casadi as ca
+    from omnispin.symbolic.omav import N_ACTUATORS, actuation_map
+
+    omav = OmavParams.reference()
+    u = ca.SX.sym("u", N_ACTUATORS)
+    gain = ca.interpolant("thrust_gain", "bspline", [[0.0, 3.0, 6.0, 9.0]], [0.97, 0.99, 1.0, 1.02])
+    plant = ca.Function("lookup_plant", [u], [actuation_map()(u, omav.vector()) * gain(u[0])])
+    python = simulate(omav, trajectory("pitch"), plant=plant, duration_s=0.5)
+    batch = simulate_batch(omav, trajectory("pitch"), plant=plant, duration_s=0.5)
+    np.testing.assert_allclose(batch.state[0], python.state, atol=1e-9)
+    assert not np.allclose(python.wrench_true, python.wrench_cmd)  # the table acts
